@@ -1,0 +1,69 @@
+"""The kinematic car-like robot (3.1)."""
+
+import numpy as np
+from pydrake.math import cos, sin, tan
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.params import CarParams
+from cvdrake.scalar import is_symbolic, value_of
+
+__all__ = ["CarPlant", "CarPlant_", "CAR_STATE_SIZE"]
+
+CAR_STATE_SIZE = 4
+# Steering angles with |cos x4| below this stop the run (tan x4 is unbounded at 90 deg).
+_STEERING_COS_LIMIT = 1e-6
+
+
+@TemplateSystem.define("CarPlant_")
+def CarPlant_(T):
+    class Impl(LeafSystem_[T]):
+        """Kinematic car (3.1): x1' = v cos x3, x2' = v sin x3, x3' = (v / l) tan x4,
+        x4' = omega.
+
+        Input port ``speed_steering_rate`` (2): (v [m/s], omega [rad/s]).
+        Output port ``state`` (4): (x1, x2 [m] rear-axle position, x3 [rad] heading,
+        x4 [rad] steering angle). Continuous state: the same.
+        Keyword argument ``params`` (CarParams: wheelbase l). The steering limit of the
+        params is an actuator property; this kinematic model does not clip.
+        """
+
+        def _construct(self, params=None, *, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            params = CarParams() if params is None else params
+            if not isinstance(params, CarParams):
+                raise ValueError("CarPlant: params must be a CarParams")
+            self.params = params
+            self.DeclareContinuousState(BasicVector_[T](np.zeros(CAR_STATE_SIZE)))
+            self.input_port = self.DeclareVectorInputPort("speed_steering_rate", 2)
+            self.state_port = self.DeclareVectorOutputPort(
+                "state", CAR_STATE_SIZE, self._copy_state,
+                prerequisites_of_calc={self.all_state_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def _copy_state(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            if not is_symbolic(x[3]) and abs(value_of(cos(x[3]))) < _STEERING_COS_LIMIT:
+                raise ValueError(
+                    f"CarPlant: steering angle x4 = {np.degrees(value_of(x[3])):.4f} deg at "
+                    f"t = {value_of(context.get_time()):.6g} s reached 90 deg (tan x4 unbounded)"
+                )
+            u = self.input_port.Eval(context)
+            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
+
+        def dynamics(self, x, u):
+            """State derivative for state `x` (4) and input `u` = (v, omega) (2)."""
+            v, omega = u[0], u[1]
+            return np.array(
+                [v * cos(x[2]), v * sin(x[2]), v * tan(x[3]) / self.params.l, omega]
+            )
+
+    return Impl
+
+
+CarPlant = CarPlant_[None]

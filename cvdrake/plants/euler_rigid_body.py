@@ -1,0 +1,109 @@
+"""The rigid body in z-y-x Euler angles, (4.5) with the drag of (5.2).
+
+Derived from the SO(3) model in the project's frame, not copied: `Phi' = M(Phi) Omega`
+(4.2), the same `Omega` and translational equations as `RigidBodyPlant`, with `R = R(Phi)`:
+
+    chi'' = g e3 - (u_t / m) R(Phi) e3 - (k_t / m) chi'
+
+(4.5) prints `+(1/m)(...) u_f` in the x and y rows, which contradicts (2.7) in its own
+z-down frame; the signs here follow (2.7), and the agreement with `RigidBodyPlant` is tested.
+The chart is singular at theta = +-90 deg: a float or AutoDiffXd evaluation with
+cos(theta) < `singularity_cos` (at, or stepped across, the singularity) stops with a
+ValueError naming the time and the angle, never with inf/NaN.
+"""
+
+import numpy as np
+from pydrake.math import cos
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.params import RigidBodyParams
+from cvdrake.plants.rigid_body import split_rigid_body_state
+from cvdrake.scalar import as_vector, cross, is_symbolic, value_of
+from cvdrake.so3 import euler_rate_map, euler_to_rotation, rotation_to_euler
+
+__all__ = [
+    "EulerRigidBodyPlant",
+    "EulerRigidBodyPlant_",
+    "EULER_STATE_SIZE",
+    "euler_state_from_rigid_body",
+]
+
+EULER_STATE_SIZE = 12
+DEFAULT_SINGULARITY_COS = 1e-6
+
+
+def euler_state_from_rigid_body(x_rb):
+    """12-state `(Phi, Omega, chi, chi')` of an 18-state `RigidBodyPlant` state."""
+    R, Omega, chi, v = split_rigid_body_state(x_rb)
+    return np.concatenate([rotation_to_euler(R), Omega, chi, v])
+
+
+@TemplateSystem.define("EulerRigidBodyPlant_")
+def EulerRigidBodyPlant_(T):
+    class Impl(LeafSystem_[T]):
+        """Rigid body in Euler angles (4.5), drag of (5.2).
+
+        Input port ``thrust_torque`` (4): (u_t [N], tau [N m]).
+        Output port ``state`` (12): [Phi = (phi, theta, psi) [rad], Omega [rad/s],
+        chi [m], chi' [m/s]] (inertial, z down). Continuous state: the same 12 numbers.
+
+        Keyword arguments: ``params`` (RigidBodyParams), ``singularity_cos``: the run stops
+        when |cos theta| falls below it (default 1e-6).
+        """
+
+        def _construct(self, params=None, *, singularity_cos=DEFAULT_SINGULARITY_COS,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            params = RigidBodyParams() if params is None else params
+            if not isinstance(params, RigidBodyParams):
+                raise ValueError("EulerRigidBodyPlant: params must be a RigidBodyParams")
+            if not 0 < singularity_cos < 1:
+                raise ValueError(
+                    f"EulerRigidBodyPlant: singularity_cos must be in (0, 1), got {singularity_cos}"
+                )
+            self.params = params
+            self.singularity_cos = float(singularity_cos)
+            self._J = np.array(params.J)
+            self._J_inv = np.linalg.inv(self._J)
+            self.DeclareContinuousState(BasicVector_[T](np.zeros(EULER_STATE_SIZE)))
+            self.input_port = self.DeclareVectorInputPort("thrust_torque", 4)
+            self.state_port = self.DeclareVectorOutputPort(
+                "state", EULER_STATE_SIZE, self._copy_state,
+                prerequisites_of_calc={self.all_state_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, singularity_cos=other.singularity_cos,
+                            converter=converter)
+
+        def _copy_state(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            theta = x[1]
+            if not is_symbolic(theta) and value_of(cos(theta)) < self.singularity_cos:
+                raise ValueError(
+                    f"EulerRigidBodyPlant: pitch theta = {np.degrees(value_of(theta)):.6f} deg "
+                    f"at t = {value_of(context.get_time()):.6g} s reached the z-y-x chart "
+                    "singularity (theta = +-90 deg); use RigidBodyPlant for such attitudes"
+                )
+            u = self.input_port.Eval(context)
+            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
+
+        def dynamics(self, x, u):
+            """State derivative for state `x` (12) and input `u` = (u_t, tau) (4)."""
+            p = self.params
+            x = as_vector(x, EULER_STATE_SIZE, "Euler state")
+            Phi, Omega, v = x[0:3], x[3:6], x[9:12]
+            u_t, tau = u[0], u[1:4]
+            Phi_dot = euler_rate_map(Phi) @ Omega
+            Omega_dot = self._J_inv @ (tau - cross(Omega, self._J @ Omega) - p.k_r * Omega)
+            b3 = euler_to_rotation(Phi)[:, 2]
+            v_dot = np.array([0.0, 0.0, p.g]) - (u_t / p.m) * b3 - (p.k_t / p.m) * v
+            return np.concatenate([Phi_dot, Omega_dot, v, v_dot])
+
+    return Impl
+
+
+EulerRigidBodyPlant = EulerRigidBodyPlant_[None]

@@ -1,0 +1,120 @@
+"""The rigid body on SO(3): (2.3), (2.6), (2.7), with the optional linear drag of (5.2).
+
+Frame: inertial z down, gravity `+g e3`, thrust `u_t` along `-R e3` (ERRATA 1):
+
+    R'     = R hat(Omega) - (k_orth / 2) R (R^T R - I)
+    J Omega' = tau - Omega x J Omega - k_r Omega
+    chi'   = v
+    m v'   = m g e3 - u_t R e3 - k_t v
+
+The term with `k_orth` vanishes on SO(3) and pulls a drifting `R` back to it
+(`d/dt (R^T R - I) = -k_orth (R^T R - I) + rotation terms`), so numerical drift stays at
+the integrator's local error level instead of growing.
+"""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.params import RigidBodyParams
+from cvdrake.scalar import as_matrix3, as_vector, cross
+from cvdrake.so3 import hat
+
+__all__ = [
+    "RigidBodyPlant",
+    "RigidBodyPlant_",
+    "RIGID_BODY_STATE_SIZE",
+    "RIGID_BODY_STATE_NAMES",
+    "rigid_body_state",
+    "split_rigid_body_state",
+]
+
+RIGID_BODY_STATE_SIZE = 18
+RIGID_BODY_STATE_NAMES = (
+    [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
+    + ["Omega1", "Omega2", "Omega3", "x", "y", "z", "vx", "vy", "vz"]
+)
+DEFAULT_ORTHOGONALITY_GAIN = 10.0  # 1/s
+
+
+def rigid_body_state(R=np.eye(3), Omega=np.zeros(3), chi=np.zeros(3), v=np.zeros(3)):
+    """Pack `[R row-major (9), Omega (3), chi (3), v (3)]`."""
+    return np.concatenate(
+        [
+            as_matrix3(R, "R").reshape(9),
+            as_vector(Omega, 3, "Omega"),
+            as_vector(chi, 3, "chi"),
+            as_vector(v, 3, "v"),
+        ]
+    )
+
+
+def split_rigid_body_state(x):
+    """Unpack an 18-vector into `(R (3x3), Omega, chi, v)`."""
+    x = as_vector(x, RIGID_BODY_STATE_SIZE, "rigid body state")
+    return x[0:9].reshape(3, 3), x[9:12], x[12:15], x[15:18]
+
+
+@TemplateSystem.define("RigidBodyPlant_")
+def RigidBodyPlant_(T):
+    class Impl(LeafSystem_[T]):
+        """Rigid body moving in free space (thesis (2.3), (2.6), (2.7), drag of (5.2)).
+
+        Input port ``thrust_torque`` (4): U_RB = (u_t [N], tau [N m], body frame).
+        Output port ``state`` (18): [R row-major (9), Omega [rad/s] (3), chi [m] (3),
+        v [m/s] (3)], R body-to-inertial, chi and v inertial (z down).
+        Continuous state: the same 18 numbers.
+
+        Keyword arguments: ``params`` (RigidBodyParams, default §4.5), ``orthogonality_gain``
+        (k_orth >= 0, 1/s, pulls R back to SO(3)).
+        """
+
+        def _construct(self, params=None, *, orthogonality_gain=DEFAULT_ORTHOGONALITY_GAIN,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            params = RigidBodyParams() if params is None else params
+            if not isinstance(params, RigidBodyParams):
+                raise ValueError("RigidBodyPlant: params must be a RigidBodyParams")
+            if not np.isfinite(orthogonality_gain) or orthogonality_gain < 0:
+                raise ValueError(
+                    f"RigidBodyPlant: orthogonality_gain must be >= 0, got {orthogonality_gain}"
+                )
+            self.params = params
+            self.orthogonality_gain = float(orthogonality_gain)
+            self._J = np.array(params.J)
+            self._J_inv = np.linalg.inv(self._J)
+            self.DeclareContinuousState(BasicVector_[T](rigid_body_state()))
+            self.input_port = self.DeclareVectorInputPort("thrust_torque", 4)
+            self.state_port = self.DeclareVectorOutputPort(
+                "state", RIGID_BODY_STATE_SIZE, self._copy_state,
+                prerequisites_of_calc={self.all_state_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, orthogonality_gain=other.orthogonality_gain,
+                            converter=converter)
+
+        def _copy_state(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            u = self.input_port.Eval(context)
+            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
+
+        def dynamics(self, x, u):
+            """State derivative for state `x` (18) and input `u` = (u_t, tau) (4)."""
+            p = self.params
+            R = x[0:9].reshape(3, 3)
+            Omega, v = x[9:12], x[15:18]
+            u_t, tau = u[0], u[1:4]
+            E = R.T @ R - np.eye(3)
+            R_dot = R @ hat(Omega) - (0.5 * self.orthogonality_gain) * (R @ E)
+            J_Omega = self._J @ Omega
+            Omega_dot = self._J_inv @ (tau - cross(Omega, J_Omega) - p.k_r * Omega)
+            v_dot = np.array([0.0, 0.0, p.g]) - (u_t / p.m) * R[:, 2] - (p.k_t / p.m) * v
+            return np.concatenate([R_dot.reshape(9), Omega_dot, v, v_dot])
+
+    return Impl
+
+
+RigidBodyPlant = RigidBodyPlant_[None]

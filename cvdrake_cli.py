@@ -1,0 +1,97 @@
+"""The `cvdrake` command: list and run the named scenarios.
+
+    cvdrake list
+    cvdrake run NAME [--out DIR] [--config FILE.toml] [--set key=value ...] [--seed N]
+                     [--duration S] [--no-plots] [--print-config]
+
+Bad input stops with one line `cvdrake: error: ...` and exit status 2; a simulation that a
+system stops (a singularity, a non-finite signal) exits with status 1 and one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cvdrake",
+        description="Nonlinear and geometric controllers for rigid-body vehicles, on Drake.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="name the scenarios")
+    run = sub.add_parser("run", help="run a scenario")
+    run.add_argument("name", help="scenario name (see `cvdrake list`)")
+    run.add_argument("--out", metavar="DIR", help="write summary.json, log.npz and figures here")
+    run.add_argument("--config", metavar="FILE.toml", help="config overrides from a TOML file")
+    run.add_argument("--set", metavar="key=value", action="append", default=[],
+                     help="override one config value (TOML syntax), repeatable")
+    run.add_argument("--seed", type=int, default=0, help="seed of every noise source (default 0)")
+    run.add_argument("--duration", type=float, metavar="S", help="simulated time [s]")
+    run.add_argument("--no-plots", action="store_true", help="skip figures and diagram pictures")
+    run.add_argument("--print-config", action="store_true",
+                     help="print the resolved config as TOML and exit")
+    return parser
+
+
+def _overrides(args) -> dict:
+    from diagrams.config import load_toml, parse_assignment
+
+    overrides: dict = {}
+    if args.config:
+        overrides.update(load_toml(args.config))
+    for item in args.set:
+        key, value = parse_assignment(item)
+        overrides[key] = value
+    return overrides
+
+
+def _run(args) -> int:
+    from diagrams.config import to_toml
+    from diagrams.runner import resolved_config, run
+
+    overrides = _overrides(args)
+    if args.print_config:
+        sys.stdout.write(to_toml(resolved_config(args.name, overrides, args.duration)))
+        return 0
+    result = run(args.name, overrides, seed=args.seed, duration=args.duration, out=args.out,
+                 plots=not args.no_plots, progress=None)
+    print(f"{result.scenario}: {result.sim_time_s:g} s simulated in {result.wall_time_s:.2f} s "
+          f"(realtime factor {result.realtime_factor:.1f}), seed {result.seed}")
+    width = max((len(k) for k in result.metrics), default=0)
+    for key, value in result.metrics.items():
+        print(f"  {key:<{width}} = {value:.6g}")
+    if args.out:
+        print(f"results in {args.out}/ ({', '.join(result.files + ['summary.json'])})")
+    return 0
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from diagrams.config import ConfigError
+    from diagrams.simulation import SimulationError
+
+    try:
+        if args.command == "list":
+            from diagrams.scenario import get_scenario, scenario_names
+
+            names = scenario_names()
+            width = max(len(n) for n in names)
+            for name in names:
+                print(f"{name:<{width}}  {get_scenario(name).summary}")
+            return 0
+        return _run(args)
+    except SimulationError as err:
+        print(f"cvdrake: {err}", file=sys.stderr)
+        return 1
+    except (ConfigError, ValueError, OSError) as err:
+        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        print(f"cvdrake: error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

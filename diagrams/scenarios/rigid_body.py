@@ -1,0 +1,191 @@
+"""Free rigid-body scenarios: conservation laws and the SO(3) state kept on SO(3).
+
+* `rigid-body-tumble`: the thesis' rigid body (§4.5) tumbling torque-free at ~10 rad/s;
+  energy, spatial angular momentum and `||R^T R - I||` over time.
+* `demo`: the intermediate-axis (tennis-racket) instability: a body spun about its middle
+  principal axis flips over and back while energy and momentum stay constant — the attitude
+  travels across the whole of SO(3), through every Euler-angle singularity, with `R` exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from cvdrake.compiled import compile_system
+from cvdrake.params import RigidBodyParams
+from cvdrake.plants import RIGID_BODY_STATE_NAMES, RigidBodyPlant, rigid_body_state
+from cvdrake.so3 import exp
+from diagrams.plotting import stacked_axes
+from diagrams.scenario import Scenario, ScenarioOutput, register
+from diagrams.simulation import IntegratorSettings, simulate
+from diagrams.timeseries import Logs
+
+__all__ = ["free_body_metrics", "count_flips"]
+
+
+def _defaults(body: RigidBodyParams, omega, duration: float) -> dict:
+    return {
+        "duration": duration,
+        "log_period": 0.01,
+        "plant": "python",
+        "body": body.as_dict(),
+        "initial": {"omega": [float(w) for w in omega], "rotvec": [0.0, 0.0, 0.0]},
+        "integrator": asdict(IntegratorSettings()),
+    }
+
+
+def _unpack(series, J):
+    s = series["state"]
+    R = s.data[:, 0:9].reshape(-1, 3, 3)
+    Omega = s.data[:, 9:12]
+    energy = 0.5 * np.einsum("ni,ij,nj->n", Omega, J, Omega)
+    momentum = np.einsum("nij,jk,nk->ni", R, J, Omega)  # spatial: R J Omega
+    ortho = np.linalg.norm(np.einsum("nji,njk->nik", R, R) - np.eye(3), axis=(1, 2))
+    return s.t, R, Omega, energy, momentum, ortho
+
+
+def count_flips(R, momentum, axis: int = 1) -> int:
+    """Number of times body axis `axis` turns over relative to the momentum direction
+    (its component along h crosses from above +0.5 to below -0.5, or back)."""
+    h_dir = momentum / np.linalg.norm(momentum, axis=1, keepdims=True)
+    c = np.einsum("ni,ni->n", R[:, :, axis], h_dir)
+    flips, side = 0, np.sign(c[0]) if abs(c[0]) > 0.5 else 0
+    for value in c:
+        if value > 0.5 and side < 0 or value < -0.5 and side > 0:
+            flips += 1
+        if abs(value) > 0.5:
+            side = np.sign(value)
+    return flips
+
+
+def free_body_metrics(series, J) -> dict:
+    """energy_drift and momentum_drift (max relative change), orthogonality_error (max
+    ||R^T R - I||_F) and flips (of the middle axis) over the logged run."""
+    _, R, _, energy, momentum, ortho = _unpack(series, J)
+    h0 = np.linalg.norm(momentum[0])
+    return {
+        "energy_drift": float(np.max(np.abs(energy - energy[0])) / energy[0]),
+        "momentum_drift": float(np.max(np.linalg.norm(momentum - momentum[0], axis=1)) / h0),
+        "orthogonality_error": float(np.max(ortho)),
+        "flips": float(count_flips(R, momentum)),
+    }
+
+
+def _drift_figure(J, title):
+    def make(series):
+        t, _, _, energy, momentum, ortho = _unpack(series, J)
+        fig, ax = stacked_axes(3, title)
+        tiny = 1e-18
+        ax[0].semilogy(t, np.abs(energy - energy[0]) / energy[0] + tiny)
+        ax[0].set_ylabel("|E - E0| / E0")
+        h0 = np.linalg.norm(momentum[0])
+        ax[1].semilogy(t, np.linalg.norm(momentum - momentum[0], axis=1) / h0 + tiny)
+        ax[1].set_ylabel("|h - h0| / |h0|")
+        ax[2].semilogy(t, ortho + tiny)
+        ax[2].set_ylabel("||R^T R - I||_F")
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _rates_figure(series):
+    s = series["state"]
+    fig, ax = stacked_axes(1, "Body angular velocity")
+    for k in range(3):
+        ax[0].plot(s.t, s[f"Omega{k + 1}"], label=f"Omega{k + 1}")
+    ax[0].set_ylabel("rad/s")
+    ax[0].legend(loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def _flip_figure(J):
+    def make(series):
+        t, R, _, _, momentum, _ = _unpack(series, J)
+        h_dir = momentum / np.linalg.norm(momentum, axis=1, keepdims=True)
+        fig, ax = stacked_axes(1, "Intermediate-axis flips: body axes along the momentum h")
+        for k, name in enumerate(["b1", "b2 (middle axis)", "b3"]):
+            ax[0].plot(t, np.einsum("ni,ni->n", R[:, :, k], h_dir), label=name)
+        ax[0].set_ylabel("<b_i, h / |h|>")
+        ax[0].set_ylim(-1.1, 1.1)
+        ax[0].legend(loc="lower right")
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _simulate_free_body(config, *, seed=0, progress=None, label=""):
+    params = RigidBodyParams(**config["body"])
+    plant = RigidBodyPlant(params)
+    if config["plant"] == "compiled":
+        plant = compile_system(plant)
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("rigid_body", plant)
+    torque_free = builder.AddNamedSystem("zero_input", ConstantVectorSource(np.zeros(4)))
+    builder.Connect(torque_free.get_output_port(), plant.get_input_port(0))
+    logs = Logs()
+    logs.add(builder, "state", plant.get_output_port(0), RIGID_BODY_STATE_NAMES,
+             period=config["log_period"])
+    diagram = builder.Build()
+    diagram.set_name(label)
+    x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
+
+    def initialize(context):
+        plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
+
+    series = simulate(diagram, logs, config["duration"],
+                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                      initialize=initialize, label=label, progress=progress)
+    return diagram, series, params.J
+
+
+def _tumble(config, *, seed=0, progress=None):
+    diagram, series, J = _simulate_free_body(config, seed=seed, progress=progress,
+                                             label="rigid-body-tumble")
+    return ScenarioOutput(
+        diagram=diagram,
+        series=series,
+        metrics=free_body_metrics(series, J),
+        sim_time_s=config["duration"],
+        figures={"drift": _drift_figure(J, "Torque-free rigid body: conservation and SO(3)"),
+                 "body_rates": _rates_figure},
+    )
+
+
+def _demo(config, *, seed=0, progress=None):
+    diagram, series, J = _simulate_free_body(config, seed=seed, progress=progress, label="demo")
+    return ScenarioOutput(
+        diagram=diagram,
+        series=series,
+        metrics=free_body_metrics(series, J),
+        sim_time_s=config["duration"],
+        figures={"flips": _flip_figure(J),
+                 "drift": _drift_figure(J, "Flipping body: conservation and SO(3)"),
+                 "body_rates": _rates_figure},
+    )
+
+
+register(Scenario(
+    name="rigid-body-tumble",
+    summary="torque-free tumble of the §4.5 rigid body at ~10 rad/s: energy, momentum, "
+            "orthogonality drift",
+    defaults=_defaults(RigidBodyParams(), [3.0, 9.0, 2.0], 20.0),
+    simulate=_tumble,
+    choices={"plant": ["python", "compiled"]},
+))
+
+register(Scenario(
+    name="demo",
+    summary="intermediate-axis flips of a free rigid body on SO(3), energy and momentum "
+            "conserved to ~1e-11",
+    defaults=_defaults(RigidBodyParams(J=np.diag([0.177, 0.25, 0.344])), [0.02, 6.0, 0.02],
+                       30.0),
+    simulate=_demo,
+    choices={"plant": ["python", "compiled"]},
+))

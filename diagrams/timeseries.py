@@ -1,0 +1,82 @@
+"""Named time series logged from Diagram ports, and their `log.npz` form.
+
+`log.npz` holds, for each channel NAME: `NAME.t` (N,), `NAME.data` (N, k) and
+`NAME.columns` (k,) strings. `load_log(path)` reads it back into `Series` objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.primitives import LogVectorOutput
+
+__all__ = ["Series", "Logs", "save_log", "load_log"]
+
+
+@dataclass
+class Series:
+    """Samples `data` (N, k) at times `t` (N,) with one name per column."""
+
+    t: np.ndarray
+    data: np.ndarray
+    columns: list
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        try:
+            return self.data[:, self.columns.index(column)]
+        except ValueError:
+            raise KeyError(f"no column {column!r}; columns: {', '.join(self.columns)}") from None
+
+    def block(self, *columns: str) -> np.ndarray:
+        """Columns stacked as (N, len(columns))."""
+        return np.column_stack([self[c] for c in columns])
+
+
+class Logs:
+    """Adds Drake loggers for named ports while a Diagram is built; collects them after."""
+
+    def __init__(self):
+        self._sinks: dict[str, tuple] = {}
+
+    def add(self, builder, name: str, port, columns, period: float | None = None):
+        """Log output `port` as channel `name` with column names `columns`
+        (every `period` seconds, or at every step when None)."""
+        if name in self._sinks:
+            raise ValueError(f"log channel {name!r} added twice")
+        columns = list(columns)
+        if len(columns) != port.size():
+            raise ValueError(f"log channel {name!r}: {len(columns)} column names for a port "
+                             f"of size {port.size()}")
+        sink = LogVectorOutput(port, builder, publish_period=period or 0.0)
+        sink.set_name(f"log_{name}")
+        self._sinks[name] = (sink, columns)
+        return sink
+
+    def collect(self, root_context) -> dict[str, Series]:
+        """The logged series of a finished simulation."""
+        out = {}
+        for name, (sink, columns) in self._sinks.items():
+            log = sink.FindLog(root_context)
+            out[name] = Series(np.array(log.sample_times()), np.array(log.data()).T, columns)
+        return out
+
+
+def save_log(path: str, series: dict[str, Series]):
+    """Write channels to an open file-like object or path as `.npz` (see module doc)."""
+    arrays = {}
+    for name, s in series.items():
+        arrays[f"{name}.t"] = s.t
+        arrays[f"{name}.data"] = s.data
+        arrays[f"{name}.columns"] = np.array(s.columns, dtype=str)
+    np.savez_compressed(path, **arrays)
+
+
+def load_log(path: str) -> dict[str, Series]:
+    """Read a `log.npz` written by `save_log`."""
+    with np.load(path) as npz:
+        names = sorted({k.rsplit(".", 1)[0] for k in npz.files})
+        return {
+            n: Series(npz[f"{n}.t"], npz[f"{n}.data"], [str(c) for c in npz[f"{n}.columns"]])
+            for n in names
+        }
