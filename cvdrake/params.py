@@ -100,8 +100,8 @@ class QuadrotorParams:
     * the vehicle is lighter than the 4.493 kg of §4.5: `m = 1.65 kg`, the Pelican's
       take-off mass without payload, so hover needs 0.41 kgf per rotor (pwm ~109 of 160,
       half of the capped thrust; thrust-to-weight 2.0);
-    * inertia `diag(0.0347, 0.0347, 0.0977)` kg m^2 (a Pelican-class estimate; any SPD
-      value may be set);
+    * inertia `diag(0.0347, 0.0347, 0.0605)` kg m^2: Pelican-class roll/pitch inertia, and
+      a yaw inertia below Jx + Jy as a flat mass distribution requires;
     * arm length `l = 0.21 m` (651 mm frame with 10-inch propellers) and drag/thrust
       ratio `d = 0.016 m` (yaw torque per newton of rotor thrust, typical of 10-inch props);
     * first-order motor time constant 0.02 s (§2.3.2 calls the motors "fast enough").
@@ -109,7 +109,7 @@ class QuadrotorParams:
 
     body: RigidBodyParams = field(
         default_factory=lambda: RigidBodyParams(
-            m=1.65, J=np.diag([0.0347, 0.0347, 0.0977]), g=9.8
+            m=1.65, J=np.diag([0.0347, 0.0347, 0.0605]), g=9.8
         )
     )
     l: float = 0.21

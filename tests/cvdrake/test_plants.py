@@ -1,0 +1,269 @@
+import numpy as np
+import pytest
+from pydrake.symbolic import Expression, MakeVectorVariable
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Linearize, Sine
+
+from cvdrake import so3
+from cvdrake.params import CarParams, QuadrotorParams, RigidBodyParams
+from cvdrake.plants import (
+    CarPlant,
+    EulerRigidBodyPlant,
+    RigidBodyPlant,
+    euler_state_from_rigid_body,
+    rigid_body_state,
+    split_rigid_body_state,
+)
+from diagrams.simulation import make_simulator
+
+TUMBLE_BODY = RigidBodyParams(m=4.493, J=np.diag([0.177, 0.25, 0.344]))
+
+
+def free_body_run(params, Omega0, duration, R0=np.eye(3)):
+    plant = RigidBodyPlant(params)
+    simulator = make_simulator(plant)
+    context = simulator.get_mutable_context()
+    plant.get_input_port().FixValue(context, np.zeros(4))
+    context.SetContinuousState(rigid_body_state(R=R0, Omega=Omega0))
+    simulator.AdvanceTo(duration)
+    return split_rigid_body_state(context.get_continuous_state_vector().CopyToVector())
+
+
+def test_rotation_stays_on_so3_after_60_s_of_tumbling_at_10_rad_s():
+    Omega0 = np.array([3.0, 9.0, 2.0])  # |Omega| = 9.7 rad/s, all three axes excited
+    R, _, _, _ = free_body_run(TUMBLE_BODY, Omega0, 60.0)
+    assert so3.orthogonality_error(R) <= 1e-9
+
+
+def test_torque_free_body_conserves_energy_and_spatial_momentum():
+    J = TUMBLE_BODY.J
+    Omega0 = np.array([3.0, 9.0, 2.0])
+    R0 = so3.exp([0.3, -0.7, 1.9])
+    R, Omega, _, _ = free_body_run(TUMBLE_BODY, Omega0, 20.0, R0)
+    E0, E = 0.5 * Omega0 @ J @ Omega0, 0.5 * Omega @ J @ Omega
+    h0, h = R0 @ J @ Omega0, R @ J @ Omega
+    assert abs(E - E0) / E0 <= 1e-8
+    assert np.linalg.norm(h - h0) / np.linalg.norm(h0) <= 1e-8
+
+
+def test_torque_free_axisymmetric_body_matches_the_closed_form():
+    # J = diag(a, a, c): Omega3 is constant and (Omega1, Omega2) rotates at
+    # lambda = (c - a) / a * Omega3.
+    p = RigidBodyParams()
+    a, c = p.J[0, 0], p.J[2, 2]
+    Omega0 = np.array([1.0, 0.0, 4.0])
+    _, Omega, _, _ = free_body_run(p, Omega0, 3.0)
+    lam = (c - a) / a * Omega0[2]
+    expected = np.array([np.cos(lam * 3.0), np.sin(lam * 3.0), 4.0])
+    assert np.allclose(Omega, expected, atol=1e-8)
+
+
+def test_free_fall_and_constant_thrust_have_closed_forms():
+    p = RigidBodyParams()
+    plant = RigidBodyPlant(p)
+    simulator = make_simulator(plant)
+    context = simulator.get_mutable_context()
+    R0 = so3.exp([0.4, 0.0, 0.0])
+    u_t = 30.0
+    plant.get_input_port().FixValue(context, [u_t, 0, 0, 0])
+    context.SetContinuousState(rigid_body_state(R=R0, v=[1.0, 0.0, 0.0]))
+    simulator.AdvanceTo(2.0)
+    _, _, chi, v = split_rigid_body_state(context.get_continuous_state_vector().CopyToVector())
+    a = np.array([0, 0, p.g]) - u_t / p.m * R0[:, 2]
+    assert np.allclose(v, [1.0, 0, 0] + 2.0 * a, atol=1e-9)
+    assert np.allclose(chi, [2.0, 0, 0] + 0.5 * 4.0 * a, atol=1e-9)
+
+
+def test_drag_terms_of_5_2():
+    p = RigidBodyParams(k_t=0.5, k_r=0.2)
+    plant = RigidBodyPlant(p)
+    x = rigid_body_state(Omega=[1.0, 2.0, 3.0], v=[1.0, -1.0, 2.0])
+    xd = plant.dynamics(x, np.array([p.m * p.g, 0, 0, 0]))
+    assert np.allclose(xd[9:12], np.linalg.solve(p.J, -np.cross([1, 2, 3], p.J @ [1, 2, 3])
+                                                  - 0.2 * np.array([1, 2, 3])))
+    assert np.allclose(xd[15:18], -0.5 / p.m * np.array([1.0, -1.0, 2.0]))
+
+
+@pytest.mark.parametrize("plant_type", [RigidBodyPlant, EulerRigidBodyPlant])
+def test_hover_is_an_equilibrium(plant_type):
+    p = RigidBodyParams()
+    plant = plant_type(p)
+    context = plant.CreateDefaultContext()
+    n = context.num_continuous_states()
+    x = rigid_body_state(chi=[1.0, 2.0, -3.0]) if n == 18 else np.r_[np.zeros(6), 1, 2, -3, 0, 0, 0]
+    context.SetContinuousState(x)
+    plant.get_input_port().FixValue(context, [p.m * p.g, 0, 0, 0])
+    assert np.abs(plant.EvalTimeDerivatives(context).CopyToVector()).max() < 1e-14
+
+
+def test_linearization_at_hover_gives_the_expected_A_and_B():
+    p = RigidBodyParams()
+    plant = RigidBodyPlant(p)
+    k = plant.orthogonality_gain
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState(rigid_body_state())
+    plant.get_input_port().FixValue(context, [p.m * p.g, 0, 0, 0])
+    lin = Linearize(plant, context)
+    A_expected = np.zeros((18, 18))
+    # dR' = hat(dOmega) - (k/2)(dR + dR^T) at R = I
+    for i in range(3):
+        for j in range(3):
+            A_expected[3 * i + j, 3 * i + j] -= k / 2
+            A_expected[3 * i + j, 3 * j + i] -= k / 2
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = 1.0
+        A_expected[0:9, 9 + a] = so3.hat(e).reshape(9)
+    A_expected[12:15, 15:18] = np.eye(3)
+    # dv' = -(u_t/m) dR e3 = -g (dR13, dR23, dR33)
+    for i in range(3):
+        A_expected[15 + i, 3 * i + 2] = -p.g
+    B_expected = np.zeros((18, 4))
+    B_expected[9:12, 1:4] = np.linalg.inv(p.J)
+    B_expected[17, 0] = -1.0 / p.m
+    assert np.allclose(lin.A(), A_expected, atol=1e-12)
+    assert np.allclose(lin.B(), B_expected, atol=1e-12)
+
+
+def _drive(plant, x0, duration, torque_amplitude=0.05):
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(plant)
+    p = plant.params
+    source = builder.AddSystem(Sine(
+        amplitudes=[2.0, torque_amplitude, torque_amplitude, 0.3 * torque_amplitude],
+        frequencies=[1.0, 1.3, 0.7, 2.1], phases=[0.0, 0.3, 1.0, 0.2]))
+    bias = builder.AddSystem(ConstantVectorSource([p.m * p.g, 0.0, 0.0, 0.0]))
+    from pydrake.systems.primitives import Adder
+
+    add = builder.AddSystem(Adder(2, 4))
+    builder.Connect(source.get_output_port(0), add.get_input_port(0))
+    builder.Connect(bias.get_output_port(), add.get_input_port(1))
+    builder.Connect(add.get_output_port(), plant.get_input_port())
+    diagram = builder.Build()
+    simulator = make_simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
+    samples = []
+    for t in np.linspace(0.5, duration, 20):
+        simulator.AdvanceTo(t)
+        samples.append(plant.get_output_port().Eval(plant.GetMyContextFromRoot(context)).copy())
+    return samples
+
+
+def test_euler_model_agrees_with_the_so3_model_away_from_the_singularity():
+    p = RigidBodyParams(J=np.array([[0.177, 0.01, 0.0], [0.01, 0.2, -0.005],
+                                    [0.0, -0.005, 0.344]]), k_t=0.1, k_r=0.02)
+    Phi0 = np.array([0.3, -0.4, 1.0])
+    x_rb = rigid_body_state(R=so3.euler_to_rotation(Phi0), Omega=[0.2, -0.3, 0.5],
+                            chi=[0.0, 1.0, -2.0], v=[0.5, 0.0, -0.2])
+    rb = _drive(RigidBodyPlant(p), x_rb, 8.0)
+    eu = _drive(EulerRigidBodyPlant(p), euler_state_from_rigid_body(x_rb), 8.0)
+    worst = 0.0
+    max_pitch = 0.0
+    for a, b in zip(rb, eu):
+        R, Omega, chi, v = split_rigid_body_state(a)
+        max_pitch = max(max_pitch, abs(b[1]))
+        worst = max(worst, np.abs(so3.euler_to_rotation(b[0:3]) - R).max(),
+                    np.abs(b[3:6] - Omega).max(), np.abs(b[6:9] - chi).max(),
+                    np.abs(b[9:12] - v).max())
+    assert max_pitch < np.radians(80)  # the trajectory stays away from the singularity
+    assert worst <= 1e-8
+
+
+def test_euler_model_stops_with_a_clear_error_at_the_singularity():
+    plant = EulerRigidBodyPlant()
+    simulator = make_simulator(plant)
+    context = simulator.get_mutable_context()
+    plant.get_input_port().FixValue(context, [0.0, 0.0, 0.5, 0.0])
+    context.SetContinuousState(np.r_[0.0, 1.4, 0.0, np.zeros(9)])
+    with pytest.raises(ValueError, match=r"singularity \(theta = \+-90 deg\)"):
+        simulator.AdvanceTo(5.0)
+    assert np.all(np.isfinite(context.get_continuous_state_vector().CopyToVector()))
+
+
+def test_car_follows_a_circle_of_radius_l_over_tan_steering():
+    car = CarPlant(CarParams(l=0.2))
+    simulator = make_simulator(car)
+    context = simulator.get_mutable_context()
+    delta, v, T = 0.3, 0.5, 4.0
+    car.get_input_port().FixValue(context, [v, 0.0])
+    context.SetContinuousState([0.0, 0.0, 0.0, delta])
+    simulator.AdvanceTo(T)
+    x = context.get_continuous_state_vector().CopyToVector()
+    r = 0.2 / np.tan(delta)
+    heading = v * T / r
+    assert np.allclose(x, [r * np.sin(heading), r * (1 - np.cos(heading)), heading, delta],
+                       atol=1e-9)
+
+
+def test_car_steering_rate_integrates():
+    car = CarPlant()
+    context = car.CreateDefaultContext()
+    car.get_input_port().FixValue(context, [0.0, 0.7])
+    assert np.allclose(car.EvalTimeDerivatives(context).CopyToVector(), [0, 0, 0, 0.7])
+
+
+@pytest.mark.parametrize("plant", [RigidBodyPlant(), EulerRigidBodyPlant(), CarPlant()],
+                         ids=["rigid_body", "euler", "car"])
+def test_diagram_with_each_plant_converts_to_autodiff_and_symbolic(plant):
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(plant)
+    n_u = plant.get_input_port().size()
+    src = builder.AddSystem(ConstantVectorSource(np.linspace(0.1, 0.4, n_u)))
+    builder.Connect(src.get_output_port(), plant.get_input_port())
+    builder.ExportOutput(plant.get_output_port(), "state")
+    diagram = builder.Build()
+    rng = np.random.default_rng(3)
+    ctx = diagram.CreateDefaultContext()
+    x = rng.uniform(-0.5, 0.5, ctx.num_continuous_states())
+    ctx.SetContinuousState(x)
+    f = diagram.EvalTimeDerivatives(ctx).CopyToVector()
+
+    ad = diagram.ToAutoDiffXd()
+    ad_ctx = ad.CreateDefaultContext()
+    ad_ctx.SetContinuousState(x)
+    f_ad = np.array([e.value() for e in ad.EvalTimeDerivatives(ad_ctx).CopyToVector()])
+    assert np.allclose(f_ad, f, atol=1e-14)
+
+    sym = diagram.ToSymbolic()
+    s_ctx = sym.CreateDefaultContext()
+    xs = MakeVectorVariable(len(x), "x")
+    s_ctx.SetContinuousState(xs)
+    f_sym = sym.EvalTimeDerivatives(s_ctx).CopyToVector()
+    env = {xs[i]: x[i] for i in range(len(x))}
+    assert all(isinstance(e, Expression) for e in f_sym)
+    assert np.allclose([e.Evaluate(env) for e in f_sym], f, atol=1e-12)
+
+
+def test_params_validation_names_the_field():
+    with pytest.raises(ValueError, match="RigidBodyParams.m must be a positive"):
+        RigidBodyParams(m=0.0)
+    with pytest.raises(ValueError, match="RigidBodyParams.J must be positive definite"):
+        RigidBodyParams(J=np.diag([1.0, -1.0, 1.0]))
+    with pytest.raises(ValueError, match="RigidBodyParams.J must be symmetric"):
+        RigidBodyParams(J=[[1.0, 0.1, 0], [0, 1.0, 0], [0, 0, 1.0]])
+    with pytest.raises(ValueError, match=r"RigidBodyParams.J must be 3x3 .*shape \(2, 2\)"):
+        RigidBodyParams(J=np.eye(2))
+    with pytest.raises(ValueError, match="triangle inequality"):
+        RigidBodyParams(J=np.diag([0.1, 0.1, 1.0]))
+    with pytest.raises(ValueError, match="RigidBodyParams.k_t must be a non-negative"):
+        RigidBodyParams(k_t=-1.0)
+    with pytest.raises(ValueError, match="CarParams.l"):
+        CarParams(l=-0.2)
+    with pytest.raises(ValueError, match="QuadrotorParams: hover needs"):
+        QuadrotorParams(body=RigidBodyParams())  # the 4.493 kg body: ERRATA 17
+    with pytest.raises(ValueError, match="RigidBodyPlant: params"):
+        RigidBodyPlant(params="heavy")
+
+
+def test_thesis_parameter_sets():
+    rb = RigidBodyParams()
+    assert rb.m == 4.493 and rb.g == 9.8
+    assert np.allclose(rb.J, np.diag([0.177, 0.177, 0.344]))
+    q = QuadrotorParams()
+    # hover under the pwm cap of 160 with margin (ERRATA 17)
+    assert q.hover_pwm() < 0.75 * q.pwm_cap
+    assert q.max_rotor_force() / q.hover_rotor_force() > 1.8
+    assert q.rotor_force(q.hover_pwm()) == pytest.approx(q.hover_rotor_force())
+    car = CarParams()
+    assert car.max_steering_deg == 27.0
