@@ -1,5 +1,8 @@
 """Realtime factor of the rigid body under a 1 kHz zero-order-held input: Python vs compiled.
 
+The variant with the orthogonality gain k_orth = 0 shows what the SO(3)-restoring term costs
+in the compiled (symbolic) form.
+
 Run: `python bench/plants.py [--duration S]`. Prints one line per variant and exits 0.
 """
 
@@ -51,10 +54,13 @@ def main():
         ("project default integrator", IntegratorSettings()),
         ("runge_kutta3, accuracy 1e-4", IntegratorSettings(scheme="runge_kutta3", accuracy=1e-4)),
     ]:
-        for variant, plant in [("python", RigidBodyPlant()),
-                               ("compiled", compile_system(RigidBodyPlant()))]:
+        for variant, plant in [
+            ("python", RigidBodyPlant()),
+            ("compiled", compile_system(RigidBodyPlant())),
+            ("compiled, k_orth = 0", compile_system(RigidBodyPlant(orthogonality_gain=0.0))),
+        ]:
             rtf, steps = realtime_factor(build(plant), args.duration, settings)
-            print(f"rigid body, 1 kHz ZOH input, {label:30s} {variant:8s}: "
+            print(f"rigid body, 1 kHz ZOH input, {label:30s} {variant:20s}: "
                   f"realtime factor {rtf:8.1f}  ({steps} steps for {args.duration:g} s)")
 
 

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+
+from cvdrake.compiled import compile_system
+from cvdrake.params import RigidBodyParams
+from cvdrake.plants import CarPlant, EulerRigidBodyPlant, RigidBodyPlant, rigid_body_state
+from diagrams.simulation import make_simulator
+
+
+def port_names(system):
+    return ([system.get_input_port(i).get_name() for i in range(system.num_input_ports())],
+            [system.get_output_port(i).get_name() for i in range(system.num_output_ports())])
+
+
+PLANTS = {
+    "rigid_body": lambda: RigidBodyPlant(RigidBodyParams(k_t=0.3, k_r=0.05)),
+    "euler": lambda: EulerRigidBodyPlant(RigidBodyParams(k_t=0.3, k_r=0.05)),
+    "car": lambda: CarPlant(),
+}
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_compiled_plant_agrees_with_python_on_random_states_and_inputs(name):
+    plant = PLANTS[name]()
+    compiled = compile_system(plant)
+    assert port_names(compiled) == port_names(plant)
+    c_py, c_cc = plant.CreateDefaultContext(), compiled.CreateDefaultContext()
+    assert c_py.num_continuous_states() == c_cc.num_continuous_states()
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for _ in range(500):
+        x = rng.uniform(-1.2, 1.2, c_py.num_continuous_states())
+        u = rng.uniform(-5, 5, plant.get_input_port().size())
+        for ctx, sys_ in ((c_py, plant), (c_cc, compiled)):
+            ctx.SetContinuousState(x)
+            sys_.get_input_port(0).FixValue(ctx, u)
+        worst = max(worst,
+                    np.abs(plant.EvalTimeDerivatives(c_py).CopyToVector()
+                           - compiled.EvalTimeDerivatives(c_cc).CopyToVector()).max(),
+                    np.abs(plant.get_output_port().Eval(c_py)
+                           - compiled.get_output_port(0).Eval(c_cc)).max())
+    assert worst <= 1e-9
+
+
+def test_compiled_rigid_body_simulates_like_the_python_one():
+    finals = []
+    for plant in (RigidBodyPlant(), compile_system(RigidBodyPlant())):
+        simulator = make_simulator(plant)
+        ctx = simulator.get_mutable_context()
+        plant.get_input_port(0).FixValue(ctx, [40.0, 0.1, -0.2, 0.05])
+        ctx.SetContinuousState(rigid_body_state(Omega=[1.0, -2.0, 0.5]))
+        simulator.AdvanceTo(2.0)
+        finals.append(ctx.get_continuous_state_vector().CopyToVector())
+    assert np.abs(finals[0] - finals[1]).max() < 1e-8
+
+
+def test_compiled_system_with_several_ports_keeps_names_and_order():
+    builder = DiagramBuilder()
+    car = builder.AddNamedSystem("car", CarPlant())
+    body = builder.AddNamedSystem("body", RigidBodyPlant())
+    builder.ExportInput(body.get_input_port(), "thrust_torque")
+    builder.ExportInput(car.get_input_port(), "speed_steering_rate")
+    builder.ExportOutput(car.get_output_port(), "car_state")
+    builder.ExportOutput(body.get_output_port(), "body_state")
+    diagram = builder.Build()
+    compiled = compile_system(diagram)
+    assert port_names(compiled) == port_names(diagram)
+    ctx_d, ctx_c = diagram.CreateDefaultContext(), compiled.CreateDefaultContext()
+    x = np.random.default_rng(1).normal(size=ctx_d.num_continuous_states())
+    for ctx, s in ((ctx_d, diagram), (ctx_c, compiled)):
+        ctx.SetContinuousState(x)
+        s.get_input_port(0).FixValue(ctx, [1.0, 2.0, 3.0, 4.0])
+        s.get_input_port(1).FixValue(ctx, [0.5, -0.1])
+    assert np.allclose(diagram.EvalTimeDerivatives(ctx_d).CopyToVector(),
+                       compiled.EvalTimeDerivatives(ctx_c).CopyToVector(), atol=1e-12)
+    assert np.allclose(diagram.get_output_port(1).Eval(ctx_d),
+                       compiled.get_output_port(1).Eval(ctx_c))
+
+
+def test_discrete_systems_are_refused():
+    builder = DiagramBuilder()
+    zoh = builder.AddSystem(ZeroOrderHold(0.01, 2))
+    src = builder.AddSystem(ConstantVectorSource([1.0, 2.0]))
+    builder.Connect(src.get_output_port(), zoh.get_input_port())
+    with pytest.raises(ValueError, match="only continuous-time or stateless"):
+        compile_system(builder.Build())

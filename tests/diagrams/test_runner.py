@@ -1,0 +1,85 @@
+import json
+import os
+
+import numpy as np
+import pytest
+
+import diagrams
+from diagrams.config import ConfigError
+from diagrams.timeseries import load_log
+
+
+def test_scenarios_are_listed():
+    names = diagrams.scenario_names()
+    assert {"demo", "rigid-body-tumble"} <= set(names)
+
+
+def test_tumble_run_writes_a_complete_result(tmp_path):
+    out = tmp_path / "tumble"
+    result = diagrams.run("rigid-body-tumble", {"initial.omega": [3.0, 9.0, 2.0]},
+                          duration=20.0, out=str(out), seed=3)
+    # the claims of the scenario: conservation and orthogonality over 20 s at ~10 rad/s
+    assert result.metrics["energy_drift"] <= 1e-8
+    assert result.metrics["momentum_drift"] <= 1e-8
+    assert result.metrics["orthogonality_error"] <= 1e-9
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) >= {"scenario", "seed", "config", "metrics", "sim_time_s",
+                            "wall_time_s", "realtime_factor", "versions"}
+    assert summary["scenario"] == "rigid-body-tumble" and summary["seed"] == 3
+    assert summary["config"]["duration"] == 20.0
+    assert summary["metrics"] == result.metrics
+    assert summary["versions"]["drake"] not in ("", None)
+    for name in ["log.npz", "drift.png", "body_rates.png", "diagram.png", "diagram.dot"]:
+        assert (out / name).stat().st_size > 0, name
+    assert not [f for f in os.listdir(out) if f.startswith(".tmp-") or ".tmp" in f]
+    log = load_log(str(out / "log.npz"))
+    state = log["state"]
+    assert state.columns[:3] == ["R11", "R12", "R13"] and state.data.shape[1] == 18
+    assert state.t[-1] == pytest.approx(20.0)
+    assert np.allclose(state.block("Omega1", "Omega2", "Omega3")[0], [3.0, 9.0, 2.0])
+
+
+def test_demo_shows_intermediate_axis_flips_with_conservation():
+    result = diagrams.run("demo")
+    assert result.metrics["flips"] >= 3  # 4 flips of the middle axis in the default 30 s
+    assert result.metrics["energy_drift"] <= 1e-9
+    assert result.metrics["momentum_drift"] <= 1e-9
+    assert result.metrics["orthogonality_error"] <= 1e-9
+
+
+def test_compiled_plant_gives_the_same_run():
+    a = diagrams.run("rigid-body-tumble", duration=2.0)
+    b = diagrams.run("rigid-body-tumble", {"plant": "compiled"}, duration=2.0)
+    assert np.abs(a.series["state"].data - b.series["state"].data).max() < 1e-8
+
+
+def test_same_seed_same_log():
+    a = diagrams.run("demo", duration=1.0, seed=5)
+    b = diagrams.run("demo", duration=1.0, seed=5)
+    assert np.array_equal(a.series["state"].data, b.series["state"].data)
+
+
+def test_bad_inputs_are_refused_before_running(tmp_path):
+    with pytest.raises(ConfigError, match="unknown scenario 'nope'; available: .*demo"):
+        diagrams.run("nope")
+    with pytest.raises(ConfigError, match="duration"):
+        diagrams.run("demo", duration=-1.0)
+    with pytest.raises(ValueError, match="RigidBodyParams.m must be a positive"):
+        diagrams.run("demo", {"body.m": -1.0}, out=str(tmp_path / "x"))
+    assert not (tmp_path / "x" / "summary.json").exists()
+
+
+def test_a_failed_rerun_leaves_no_stale_summary(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    diagrams.run("demo", duration=0.5, out=str(out), plots=False)
+    assert (out / "summary.json").exists()
+    import diagrams.runner as runner
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(runner, "save_log", broken)
+    with pytest.raises(RuntimeError, match="disk full"):
+        diagrams.run("demo", duration=0.5, out=str(out), plots=False)
+    assert not (out / "summary.json").exists()
+    assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]

@@ -1,0 +1,54 @@
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, SymbolicVectorSystem
+from pydrake.symbolic import Variable
+
+from cvdrake.plants import EULER_STATE_SIZE, EulerRigidBodyPlant
+from diagrams.simulation import IntegratorSettings, SimulationError, simulate
+from diagrams.timeseries import Logs
+
+
+def _euler_diagram(torque):
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("euler", EulerRigidBodyPlant())
+    src = builder.AddNamedSystem("u", ConstantVectorSource([0.0, 0.0, torque, 0.0]))
+    builder.Connect(src.get_output_port(), plant.get_input_port())
+    logs = Logs()
+    logs.add(builder, "state", plant.get_output_port(), [f"x{i}" for i in range(12)], 0.01)
+    return builder.Build(), plant, logs
+
+
+def test_a_system_error_becomes_one_simulation_error_with_the_time():
+    diagram, plant, logs = _euler_diagram(0.5)
+
+    def init(context):
+        plant.GetMyMutableContextFromRoot(context).SetContinuousState(
+            np.r_[0.0, 1.4, np.zeros(EULER_STATE_SIZE - 2)])
+
+    with pytest.raises(SimulationError, match=r"simulation stopped at t = .* singularity"):
+        simulate(diagram, logs, 5.0, initialize=init)
+
+
+def test_non_finite_signals_are_reported_by_name():
+    x = Variable("x")
+    builder = DiagramBuilder()
+    blowup = builder.AddNamedSystem(
+        "blowup", SymbolicVectorSystem(state=[x], dynamics=[x * x], output=[x]))
+    logs = Logs()
+    logs.add(builder, "x", blowup.get_output_port(), ["x"], period=0.01)
+    diagram = builder.Build()
+
+    def init(context):
+        blowup.GetMyMutableContextFromRoot(context).SetContinuousState([1.0])
+
+    with pytest.raises(SimulationError, match=r"signal 'x\.x' became non-finite at t = 1\.0"):
+        simulate(diagram, logs, 2.0, initialize=init,
+                 settings=IntegratorSettings(scheme="runge_kutta2", max_step=0.01))
+
+
+def test_integrator_settings_are_validated():
+    with pytest.raises(ValueError, match="unknown scheme 'rk45'"):
+        IntegratorSettings(scheme="rk45")
+    with pytest.raises(ValueError, match="accuracy"):
+        IntegratorSettings(accuracy=0.0)

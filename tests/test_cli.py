@@ -1,0 +1,70 @@
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cvdrake_cli import main
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:
+    import tomli as tomllib
+
+
+def test_list_names_every_scenario(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "demo" in out and "rigid-body-tumble" in out
+
+
+def test_print_config_is_toml_with_overrides(capsys):
+    assert main(["run", "rigid-body-tumble", "--set", "body.m=2.5", "--set",
+                 "initial.omega=[1, 2, 3]", "--duration", "4", "--print-config"]) == 0
+    config = tomllib.loads(capsys.readouterr().out)
+    assert config["body"]["m"] == 2.5
+    assert config["initial"]["omega"] == [1.0, 2.0, 3.0]
+    assert config["duration"] == 4.0
+
+
+def test_config_file_and_set_combine(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("duration = 0.5\n[initial]\nomega = [0.0, 0.0, 1.0]\n")
+    out = tmp_path / "out"
+    assert main(["run", "demo", "--config", str(cfg), "--set", "body.g=9.81", "--out",
+                 str(out), "--no-plots"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["duration"] == 0.5
+    assert summary["config"]["initial"]["omega"] == [0.0, 0.0, 1.0]
+    assert summary["config"]["body"]["g"] == 9.81
+    assert not list(out.glob("*.png"))
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["run", "nope"], "unknown scenario 'nope'"),
+    (["run", "demo", "--set", "body.mass=1"], "unknown config key 'body.mass'; valid keys:"),
+    (["run", "demo", "--set", "initial.omega=[1, 2]"], "config key 'initial.omega'"),
+    (["run", "demo", "--set", "body.m=-1"], "RigidBodyParams.m must be a positive"),
+    (["run", "demo", "--set", "body.J=[[1,0,0],[0,1,0],[0,0,5]]"], "triangle inequality"),
+    (["run", "demo", "--config", "/nonexistent.toml"], "not found"),
+    (["run", "demo", "--set", "plant=fast"], "not one of"),
+])
+def test_bad_input_gives_one_line_and_exit_2(argv, fragment, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("cvdrake: error: ") and fragment in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_console_script_runs_the_demo(tmp_path):
+    beside_python = Path(sys.executable).parent / "cvdrake"
+    exe = str(beside_python) if beside_python.exists() else shutil.which("cvdrake")
+    if exe is None:
+        pytest.skip("the cvdrake command is not on PATH (package not installed)")
+    proc = subprocess.run([exe, "run", "demo", "--duration", "1", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "energy_drift" in proc.stdout
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "flips.png").exists()
