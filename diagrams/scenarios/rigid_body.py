@@ -63,15 +63,14 @@ def count_flips(R, momentum, axis: int = 1) -> int:
 
 
 def free_body_metrics(series, J) -> dict:
-    """energy_drift and momentum_drift (max relative change), orthogonality_error (max
-    ||R^T R - I||_F) and flips (of the middle axis) over the logged run."""
-    _, R, _, energy, momentum, ortho = _unpack(series, J)
+    """energy_drift and momentum_drift (max relative change) and orthogonality_error (max
+    ||R^T R - I||_F) over the logged run."""
+    _, _, _, energy, momentum, ortho = _unpack(series, J)
     h0 = np.linalg.norm(momentum[0])
     return {
         "energy_drift": float(np.max(np.abs(energy - energy[0])) / energy[0]),
         "momentum_drift": float(np.max(np.linalg.norm(momentum - momentum[0], axis=1)) / h0),
         "orthogonality_error": float(np.max(ortho)),
-        "flips": float(count_flips(R, momentum)),
     }
 
 
@@ -160,10 +159,11 @@ def _tumble(config, *, seed=0, progress=None):
 
 def _demo(config, *, seed=0, progress=None):
     diagram, series, J = _simulate_free_body(config, seed=seed, progress=progress, label="demo")
+    _, R, _, _, momentum, _ = _unpack(series, J)
     return ScenarioOutput(
         diagram=diagram,
         series=series,
-        metrics=free_body_metrics(series, J),
+        metrics={**free_body_metrics(series, J), "flips": float(count_flips(R, momentum))},
         sim_time_s=config["duration"],
         figures={"flips": _flip_figure(J),
                  "drift": _drift_figure(J, "Flipping body: conservation and SO(3)"),
