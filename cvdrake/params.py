@@ -3,6 +3,8 @@
 * `RigidBodyParams()` defaults to the thesis' rigid body of §4.5.
 * `QuadrotorParams()` is a Pelican-like quadrotor in which hover is feasible under the pwm cap
   (ERRATA 17-18; the choices are stated in its docstring).
+* `UnderwaterParams()`, `TailsitterParams()`: the vehicles of §2.3.3 and §2.3.4 with the
+  constants the thesis does not give chosen and stated.
 * `CarParams()` is the Chameleon R100 car-like robot of §3.3.1.
 
 Bad values raise `ValueError` naming the field.
@@ -15,7 +17,14 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-__all__ = ["RigidBodyParams", "QuadrotorParams", "CarParams", "KGF_IN_N"]
+__all__ = [
+    "RigidBodyParams",
+    "QuadrotorParams",
+    "UnderwaterParams",
+    "TailsitterParams",
+    "CarParams",
+    "KGF_IN_N",
+]
 
 KGF_IN_N = 9.80665  # one kilogram-force in newtons
 
@@ -104,7 +113,9 @@ class QuadrotorParams:
       a yaw inertia below Jx + Jy as a flat mass distribution requires;
     * arm length `l = 0.21 m` (651 mm frame with 10-inch propellers) and drag/thrust
       ratio `d = 0.016 m` (yaw torque per newton of rotor thrust, typical of 10-inch props);
-    * first-order motor time constant 0.02 s (§2.3.2 calls the motors "fast enough").
+    * first-order motor time constant 0.02 s (§2.3.2 calls the motors "fast enough");
+    * motor speed proportional to pwm, 4.2 rad/s per pwm unit (about 8000 rpm at 200), so
+      (2.9) reads `f = a + b (omega / 4.2)^2` in terms of the hall-sensor speed `omega`.
     """
 
     body: RigidBodyParams = field(
@@ -119,11 +130,13 @@ class QuadrotorParams:
     pwm_max: float = 200.0
     pwm_cap: float = 160.0
     motor_time_constant: float = 0.02
+    motor_speed_per_pwm: float = 4.2
 
     def __post_init__(self):
         if not isinstance(self.body, RigidBodyParams):
             raise ValueError("QuadrotorParams.body must be a RigidBodyParams")
-        for name in ("l", "d", "pwm_offset_kgf", "pwm_gain_kgf", "pwm_max", "pwm_cap"):
+        for name in ("l", "d", "pwm_offset_kgf", "pwm_gain_kgf", "pwm_max", "pwm_cap",
+                     "motor_speed_per_pwm"):
             _positive(self, name)
         _non_negative(self, "motor_time_constant")
         if self.pwm_cap > self.pwm_max:
@@ -137,9 +150,22 @@ class QuadrotorParams:
                 f"{self.pwm_cap} gives only {self.max_rotor_force():.3f} N"
             )
 
-    def rotor_force(self, pwm: float) -> float:
-        """Rotor force (N) of (2.9) at a pwm value."""
+    def rotor_force(self, pwm):
+        """Rotor force (N) of (2.9) at a pwm value (scalar-generic)."""
         return KGF_IN_N * (self.pwm_offset_kgf + self.pwm_gain_kgf * pwm * pwm)
+
+    def pwm_for_force(self, force):
+        """Inverse of (2.9): the pwm value giving `force` (N), scalar-generic; forces below
+        `rotor_force(0)` map to (almost) 0 (clipped inside the square root)."""
+        from pydrake.math import max as smax
+        from pydrake.math import sqrt
+
+        q = (force / KGF_IN_N - self.pwm_offset_kgf) / self.pwm_gain_kgf
+        return sqrt(smax(q, 1e-12))
+
+    def min_rotor_force(self) -> float:
+        """Smallest force (N) of a running rotor, at pwm 0."""
+        return self.rotor_force(0.0)
 
     def max_rotor_force(self) -> float:
         """Largest rotor force (N), at the pwm cap."""
@@ -151,8 +177,99 @@ class QuadrotorParams:
 
     def hover_pwm(self) -> float:
         """pwm value per rotor for hover."""
-        f_kgf = self.hover_rotor_force() / KGF_IN_N
-        return math.sqrt((f_kgf - self.pwm_offset_kgf) / self.pwm_gain_kgf)
+        return float(self.pwm_for_force(self.hover_rotor_force()))
+
+
+@dataclass(frozen=True)
+class UnderwaterParams:
+    """An underwater vehicle (§2.3.3) with its long axis along b3 (thrust `u_t`, propeller
+    at the tail) and a rudder (`tau_x`) and stern plane (`tau_y`); no yaw torque (ERRATA 20).
+
+    Fin torque: `tau = 1/2 x rho c_L S delta v^2` with the effective speed over the fin
+    `v^2 = v_axial^2 + 2 u_t / (rho A_prop)` (free stream along b3 plus the propeller
+    slipstream of momentum theory, the model the tailsitter's flaps use in (2.11)).
+    Chosen constants (SandShark-class, the thesis gives none): m = 5 kg, J = diag(0.15, 0.15,
+    0.009) kg m^2, rho = 1025 kg/m^3, c_L = 3 /rad, x_R = x_S = 0.3 m, S_R = S_S = 0.004 m^2,
+    A_prop = 0.005 m^2, fins limited to +-25 deg. Buoyancy is not modelled (as in the
+    thesis): hover means thrust equal to weight.
+    """
+
+    body: RigidBodyParams = field(
+        default_factory=lambda: RigidBodyParams(m=5.0, J=np.diag([0.15, 0.15, 0.009]), g=9.8)
+    )
+    rho: float = 1025.0
+    lift_slope: float = 3.0
+    rudder_arm: float = 0.3
+    rudder_area: float = 0.004
+    stern_arm: float = 0.3
+    stern_area: float = 0.004
+    prop_disk_area: float = 0.005
+    max_fin_deg: float = 25.0
+    max_thrust: float = 150.0
+
+    def __post_init__(self):
+        if not isinstance(self.body, RigidBodyParams):
+            raise ValueError("UnderwaterParams.body must be a RigidBodyParams")
+        for name in ("rho", "lift_slope", "rudder_arm", "rudder_area", "stern_arm",
+                     "stern_area", "prop_disk_area", "max_fin_deg", "max_thrust"):
+            _positive(self, name)
+        if self.max_fin_deg >= 90:
+            raise ValueError(f"UnderwaterParams.max_fin_deg must be below 90, got "
+                             f"{self.max_fin_deg}")
+
+
+@dataclass(frozen=True)
+class TailsitterParams:
+    """A flying-wing tailsitter (§2.3.4): two rotors (forces f_r, f_l along b3) and two
+    flaps in their slipstream (angles delta_r, delta_l), model (2.10)-(2.14) with ERRATA 10.
+
+    Chosen constants (the thesis cites [60] for them and gives none): m = 0.5 kg,
+    J = diag(0.003, 0.0015, 0.004) kg m^2, air density 1.225 kg/m^3, propeller disk area
+    0.0127 m^2 (5-inch props), rotor lever arm l = 0.12 m, torque-to-thrust ratio
+    kappa = 0.01 m, wing constants k_x = 0, k_y = -2e-4, k_z = 5e-5 and flap constants
+    p_x = 3e-4, p_z = 1.5e-4 N m s^2/m^2 (per rad for p), flaps limited to +-30 deg, rotor
+    forces to [0, 5] N.
+    """
+
+    body: RigidBodyParams = field(
+        default_factory=lambda: RigidBodyParams(m=0.5, J=np.diag([0.003, 0.0015, 0.004]),
+                                                g=9.8)
+    )
+    rho: float = 1.225
+    prop_disk_area: float = 0.0127
+    l: float = 0.12
+    kappa: float = 0.01
+    k_x: float = 0.0
+    k_y: float = -2e-4
+    k_z: float = 5e-5
+    p_x: float = 3e-4
+    p_z: float = 1.5e-4
+    max_flap_deg: float = 30.0
+    max_rotor_force: float = 5.0
+
+    def __post_init__(self):
+        if not isinstance(self.body, RigidBodyParams):
+            raise ValueError("TailsitterParams.body must be a RigidBodyParams")
+        for name in ("rho", "prop_disk_area", "l", "kappa", "p_x", "p_z", "max_flap_deg",
+                     "max_rotor_force"):
+            _positive(self, name)
+        for name in ("k_x", "k_y", "k_z"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"TailsitterParams.{name} must be a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if self.max_flap_deg >= 90:
+            raise ValueError(f"TailsitterParams.max_flap_deg must be below 90, got "
+                             f"{self.max_flap_deg}")
+        if abs(self.k_y * self.slipstream_gain() - self.l) < 1e-9:
+            raise ValueError("TailsitterParams: k_y * 2/(rho A) equals l, so differential "
+                             "thrust produces no pitch torque")
+        if 2 * self.max_rotor_force <= self.body.m * self.body.g:
+            raise ValueError("TailsitterParams: the two rotors cannot carry the weight")
+
+    def slipstream_gain(self) -> float:
+        """`2 / (rho A)`: squared slipstream speed per newton of rotor force ((m/s)^2/N)."""
+        return 2.0 / (self.rho * self.prop_disk_area)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,177 @@
+"""Sensors and their noise: Table 4.1 at the rates of §2.3.2.
+
+Table 4.1 (ERRATA 21: "Range" is a hard bound on a Gaussian of the given standard deviation,
+angles in degrees), in SI units here:
+
+| channel        | source | sigma            | bound            | rate    |
+|----------------|--------|------------------|------------------|---------|
+| position       | IPS    | 10e-6 m          | 50e-6 m          | 100 Hz  |
+| velocity       | IPS    | 3e-4 m/s         | 2e-3 m/s         | 100 Hz  |
+| euler (IPS)    | IPS    | 0.005 deg        | 0.02 deg         | 100 Hz  |
+| euler (IMU)    | IMU    | 0.01 deg         | 0.1 deg          | 1 kHz   |
+| body rates     | IMU    | 0.02 rad/s       | 0.08 rad/s       | 1 kHz   |
+| motor speeds   | hall   | 2 rad/s (chosen) | 6 rad/s (chosen) | 1 kHz   |
+
+The IMU attitude is also given as a rotation, `R_meas = R exp(hat(n))` with `n` the IMU
+angle noise (the same `n` is added to the IMU Euler angles), so it is exactly a rotation.
+Noise is Gaussian from Drake's `RandomSource`, clipped at the bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.params import QuadrotorParams
+from cvdrake.so3 import exp, rotation_to_euler
+
+__all__ = [
+    "SensorNoise",
+    "NoiseProfile",
+    "TABLE_4_1",
+    "IPS_PERIOD",
+    "IMU_PERIOD",
+    "MOTOR_SPEED_PERIOD",
+    "EulerFromState",
+    "EulerFromState_",
+    "RotationNoise",
+    "RotationNoise_",
+    "ThrustFromMotorSpeeds",
+    "ThrustFromMotorSpeeds_",
+]
+
+IPS_PERIOD = 0.01  # s, indoor positioning system (100 Hz)
+IMU_PERIOD = 0.001  # s, IMU (1 kHz)
+MOTOR_SPEED_PERIOD = 0.001  # s, hall-effect motor speed sensors (1 kHz)
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Zero-mean Gaussian noise of standard deviation `sigma`, clipped at +-`bound` (SI)."""
+
+    sigma: float
+    bound: float
+    unit: str
+
+    def scaled(self, scale: float) -> "SensorNoise":
+        return SensorNoise(self.sigma * scale, self.bound * scale, self.unit)
+
+
+TABLE_4_1 = {
+    "ips_position": SensorNoise(10e-6, 50e-6, "m"),
+    "ips_velocity": SensorNoise(3e-4, 2e-3, "m/s"),
+    "ips_euler": SensorNoise(np.radians(0.005), np.radians(0.02), "rad"),
+    "imu_euler": SensorNoise(np.radians(0.01), np.radians(0.1), "rad"),
+    "imu_rates": SensorNoise(0.02, 0.08, "rad/s"),
+    "motor_speeds": SensorNoise(2.0, 6.0, "rad/s"),
+}
+
+_PROFILES = ("none", "table-4.1")
+
+
+@dataclass(frozen=True)
+class NoiseProfile:
+    """A named noise level: `none`, or `table-4.1` with every sigma and bound times `scale`."""
+
+    name: str = "none"
+    scale: float = 1.0
+
+    def __post_init__(self):
+        if self.name not in _PROFILES:
+            raise ValueError(f"noise profile must be one of {', '.join(_PROFILES)}, "
+                             f"got {self.name!r}")
+        if not (np.isfinite(self.scale) and self.scale >= 0):
+            raise ValueError(f"noise scale must be a finite number >= 0, got {self.scale}")
+
+    @property
+    def enabled(self) -> bool:
+        return self.name != "none" and self.scale > 0
+
+    def noise(self, channel: str) -> SensorNoise | None:
+        """The noise of `channel` (a key of TABLE_4_1) under this profile, None if off."""
+        if channel not in TABLE_4_1:
+            raise ValueError(f"unknown sensor channel {channel!r}; "
+                             f"known: {', '.join(TABLE_4_1)}")
+        return TABLE_4_1[channel].scaled(self.scale) if self.enabled else None
+
+
+@TemplateSystem.define("EulerFromState_")
+def EulerFromState_(T):
+    class Impl(LeafSystem_[T]):
+        """z-y-x Euler angles of the attitude in a rigid-body state.
+
+        Input port ``state`` (18). Output port ``euler`` (3): (phi, theta, psi) [rad].
+        """
+
+        def _construct(self, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.DeclareVectorInputPort("state", 18)
+            self.DeclareVectorOutputPort("euler", 3, self._calc)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter)
+
+        def _calc(self, context, output):
+            x = self.get_input_port(0).Eval(context)
+            output.SetFromVector(rotation_to_euler(np.asarray(x[0:9]).reshape(3, 3)))
+
+    return Impl
+
+
+@TemplateSystem.define("RotationNoise_")
+def RotationNoise_(T):
+    class Impl(LeafSystem_[T]):
+        """Attitude with rotation noise: `R_meas = R exp(hat(n))`, a rotation for any n.
+
+        Input ports ``R`` (9, row-major) and ``noise`` (3) [rad]. Output ``R_measured`` (9).
+        """
+
+        def _construct(self, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.DeclareVectorInputPort("R", 9)
+            self.DeclareVectorInputPort("noise", 3)
+            self.DeclareVectorOutputPort("R_measured", 9, self._calc)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter)
+
+        def _calc(self, context, output):
+            R = np.asarray(self.get_input_port(0).Eval(context)).reshape(3, 3)
+            n = self.get_input_port(1).Eval(context)
+            output.SetFromVector((R @ exp(n)).reshape(9))
+
+    return Impl
+
+
+@TemplateSystem.define("ThrustFromMotorSpeeds_")
+def ThrustFromMotorSpeeds_(T):
+    class Impl(LeafSystem_[T]):
+        """Total thrust from measured motor speeds: `sum_i a + b (omega_i / k)^2` ((2.9)).
+
+        Input port ``motor_speeds`` (4) [rad/s]. Output port ``thrust`` (1) [N].
+        (A stopped rotor reads the fit's offset `a`, as (2.9) does at pwm 0.)
+        """
+
+        def _construct(self, params=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.params = QuadrotorParams() if params is None else params
+            self.DeclareVectorInputPort("motor_speeds", 4)
+            self.DeclareVectorOutputPort("thrust", 1, self._calc)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def _calc(self, context, output):
+            w = self.get_input_port(0).Eval(context)
+            k = self.params.motor_speed_per_pwm
+            output.SetFromVector([sum(self.params.rotor_force(w[i] / k) for i in range(4))])
+
+    return Impl
+
+
+EulerFromState = EulerFromState_[None]
+RotationNoise = RotationNoise_[None]
+ThrustFromMotorSpeeds = ThrustFromMotorSpeeds_[None]
