@@ -2,6 +2,8 @@
 first-order motor -> rotor force, with motor speeds (the hall-effect sensor of §2.3.2) and an
 optional rotor failure at a chosen time."""
 
+import sys
+
 import numpy as np
 from pydrake.math import max as smax
 from pydrake.math import min as smin
@@ -15,7 +17,7 @@ from cvdrake.scalar import is_symbolic, value_of
 __all__ = ["QuadrotorActuators", "QuadrotorActuators_"]
 
 
-@TemplateSystem.define("QuadrotorActuators_")
+@TemplateSystem.define("QuadrotorActuators_", scope=sys.modules[__name__])
 def QuadrotorActuators_(T):
     class Impl(LeafSystem_[T]):
         """Four motors of a quadrotor.
@@ -77,7 +79,9 @@ def QuadrotorActuators_(T):
             alive = [1.0 + 0.0 * t for _ in range(4)]
             if self.failed_rotor is not None:
                 i = self.failed_rotor - 1
-                if is_symbolic(t):
+                if self.failure_time <= 0:  # failed from the start: no switch at all
+                    alive[i] = 0.0 * t
+                elif is_symbolic(t):
                     alive[i] = if_then_else(t >= self.failure_time, 0.0, 1.0)
                 else:
                     alive[i] = 0.0 * t if value_of(t) >= self.failure_time else 1.0 + 0.0 * t

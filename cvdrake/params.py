@@ -16,6 +16,8 @@ import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
+from pydrake.math import max as smax
+from pydrake.math import sqrt
 
 __all__ = [
     "RigidBodyParams",
@@ -157,9 +159,6 @@ class QuadrotorParams:
     def pwm_for_force(self, force):
         """Inverse of (2.9): the pwm value giving `force` (N), scalar-generic; forces below
         `rotor_force(0)` map to (almost) 0 (clipped inside the square root)."""
-        from pydrake.math import max as smax
-        from pydrake.math import sqrt
-
         q = (force / KGF_IN_N - self.pwm_offset_kgf) / self.pwm_gain_kgf
         return sqrt(smax(q, 1e-12))
 

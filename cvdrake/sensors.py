@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import sys
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -98,7 +100,7 @@ class NoiseProfile:
         return TABLE_4_1[channel].scaled(self.scale) if self.enabled else None
 
 
-@TemplateSystem.define("EulerFromState_")
+@TemplateSystem.define("EulerFromState_", scope=sys.modules[__name__])
 def EulerFromState_(T):
     class Impl(LeafSystem_[T]):
         """z-y-x Euler angles of the attitude in a rigid-body state.
@@ -121,7 +123,7 @@ def EulerFromState_(T):
     return Impl
 
 
-@TemplateSystem.define("RotationNoise_")
+@TemplateSystem.define("RotationNoise_", scope=sys.modules[__name__])
 def RotationNoise_(T):
     class Impl(LeafSystem_[T]):
         """Attitude with rotation noise: `R_meas = R exp(hat(n))`, a rotation for any n.
@@ -146,7 +148,7 @@ def RotationNoise_(T):
     return Impl
 
 
-@TemplateSystem.define("ThrustFromMotorSpeeds_")
+@TemplateSystem.define("ThrustFromMotorSpeeds_", scope=sys.modules[__name__])
 def ThrustFromMotorSpeeds_(T):
     class Impl(LeafSystem_[T]):
         """Total thrust from measured motor speeds: `sum_i a + b (omega_i / k)^2` ((2.9)).

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import Diagram
+from pydrake.systems.primitives import ZeroOrderHold
 
 __all__ = [
     "IntegratorSettings",
@@ -23,6 +25,7 @@ __all__ = [
     "make_simulator",
     "advance_with_progress",
     "simulate",
+    "prime_sample_holds",
 ]
 
 _SCHEMES = (
@@ -117,6 +120,7 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
     diagram.SetRandomContext(context, RandomGenerator(int(seed)))
     if initialize is not None:
         initialize(context)
+    prime_sample_holds(diagram, context)
     try:
         simulator.Initialize()
         advance_with_progress(simulator, duration, label=label, progress=progress)
@@ -132,3 +136,22 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
             col = s.columns[int(np.argmax(~np.isfinite(s.data[k])))]
             raise SimulationError(f"signal '{name}.{col}' became non-finite at t = {s.t[k]:.6g} s")
     return series
+
+
+def _sample_holds(diagram):
+    for system in diagram.GetSystems():
+        if isinstance(system, ZeroOrderHold):
+            yield system
+        elif isinstance(system, Diagram):
+            yield from _sample_holds(system)
+
+
+def prime_sample_holds(diagram, root_context):
+    """Load every ZeroOrderHold of `diagram` (nested ones too) with its input's value at the
+    current state, so a sampled signal holds its first sample from t = 0 on instead of
+    Drake's default zero (the periodic update at t = 0 then takes the same value)."""
+    holds = list(_sample_holds(diagram))
+    for _ in range(2):  # a hold fed by another hold needs the second pass
+        for hold in holds:
+            ctx = hold.GetMyMutableContextFromRoot(root_context)
+            hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))

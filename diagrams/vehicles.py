@@ -17,13 +17,15 @@ quadrotors also:
 
 Every sensor samples and holds (ZeroOrderHold) at its rate; with a noise profile other than
 `none` it adds clipped Gaussian noise from a `RandomSource` updated at the same rate. Without
-noise the whole block converts to AutoDiffXd (`vehicle.ToAutoDiffXd()`).
+noise the whole block converts to AutoDiffXd (`vehicle.ToAutoDiffXd()`). The continuous
+core (allocation, actuators, input map, rigid body) can run compiled (`compiled=True`), as
+one C++-evaluated system that agrees with the Python one (tested).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
     DiscreteDerivative,
@@ -37,6 +39,7 @@ from pydrake.systems.primitives import (
 from pydrake.common import RandomDistribution
 
 from cvdrake.actuators import QuadrotorActuators
+from cvdrake.compiled import compile_system
 from cvdrake.params import QuadrotorParams, RigidBodyParams, TailsitterParams, UnderwaterParams
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.sensors import (
@@ -58,10 +61,20 @@ from cvdrake.vehicles import (
     Underwater,
 )
 
-__all__ = ["VEHICLE_NAMES", "vehicle_model", "make_vehicle", "set_vehicle_state",
-           "vehicle_subsystems"]
+__all__ = ["VEHICLE_NAMES", "SENSOR_COLUMNS", "VehicleDiagram", "vehicle_model", "make_vehicle",
+           "add_rigid_body_sensors"]
 
 VEHICLE_NAMES = ("satellite", "quadrotor", "quadrotor-3rotor", "underwater", "tailsitter")
+SENSOR_COLUMNS = {
+    "ips_position": ["x", "y", "z"],
+    "ips_velocity": ["vx", "vy", "vz"],
+    "ips_euler": ["phi", "theta", "psi"],
+    "imu_rates": ["p", "q", "r"],
+    "imu_euler": ["phi", "theta", "psi"],
+    "imu_attitude": [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)],
+    "motor_speeds": ["w1", "w2", "w3", "w4"],
+    "thrust_sensor": ["zeta1", "zeta2"],
+}
 
 
 def vehicle_model(name: str, params=None, *, failed_rotor: int = 2, free_axis: str = "tau_z",
@@ -117,7 +130,10 @@ def _add_noise(builder, name, port, size, period, noise):
     return adder.get_output_port()
 
 
-def _add_rigid_body_sensors(builder, state_port, profile: NoiseProfile):
+def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
+    """IPS and IMU sensors of a rigid-body state port (see the module doc); returns their
+    output ports by name."""
+    out = {}
     ips = builder.AddNamedSystem("ips_sample", ZeroOrderHold(IPS_PERIOD, 18))
     imu = builder.AddNamedSystem("imu_sample", ZeroOrderHold(IMU_PERIOD, 18))
     builder.Connect(state_port, ips.get_input_port())
@@ -125,86 +141,136 @@ def _add_rigid_body_sensors(builder, state_port, profile: NoiseProfile):
     for name, rows in (("ips_position", [12, 13, 14]), ("ips_velocity", [15, 16, 17])):
         sel = builder.AddNamedSystem(f"{name}_select", MatrixGain(_selector(rows)))
         builder.Connect(ips.get_output_port(), sel.get_input_port())
-        builder.ExportOutput(_add_noise(builder, name, sel.get_output_port(), 3, IPS_PERIOD,
-                                        profile.noise(name)), name)
+        out[name] = _add_noise(builder, name, sel.get_output_port(), 3, IPS_PERIOD,
+                               profile.noise(name))
     ips_euler = builder.AddNamedSystem("ips_euler_angles", EulerFromState())
     builder.Connect(ips.get_output_port(), ips_euler.get_input_port(0))
-    builder.ExportOutput(_add_noise(builder, "ips_euler", ips_euler.get_output_port(0), 3,
-                                    IPS_PERIOD, profile.noise("ips_euler")), "ips_euler")
+    out["ips_euler"] = _add_noise(builder, "ips_euler", ips_euler.get_output_port(0), 3,
+                                  IPS_PERIOD, profile.noise("ips_euler"))
 
     rates = builder.AddNamedSystem("imu_rates_select", MatrixGain(_selector([9, 10, 11])))
     builder.Connect(imu.get_output_port(), rates.get_input_port())
-    builder.ExportOutput(_add_noise(builder, "imu_rates", rates.get_output_port(), 3,
-                                    IMU_PERIOD, profile.noise("imu_rates")), "imu_rates")
+    out["imu_rates"] = _add_noise(builder, "imu_rates", rates.get_output_port(), 3,
+                                  IMU_PERIOD, profile.noise("imu_rates"))
     imu_euler = builder.AddNamedSystem("imu_euler_angles", EulerFromState())
     builder.Connect(imu.get_output_port(), imu_euler.get_input_port(0))
     attitude = builder.AddNamedSystem("imu_attitude_select", MatrixGain(_selector(range(9))))
     builder.Connect(imu.get_output_port(), attitude.get_input_port())
     angle_noise = profile.noise("imu_euler")
     if angle_noise is None:
-        builder.ExportOutput(imu_euler.get_output_port(0), "imu_euler")
-        builder.ExportOutput(attitude.get_output_port(), "imu_attitude")
+        out["imu_euler"] = imu_euler.get_output_port(0)
+        out["imu_attitude"] = attitude.get_output_port()
     else:
         n = _noise_source(builder, "imu_angle", 3, IMU_PERIOD, angle_noise)
         adder = builder.AddNamedSystem("imu_euler_noisy", Adder(2, 3))
         builder.Connect(imu_euler.get_output_port(0), adder.get_input_port(0))
         builder.Connect(n, adder.get_input_port(1))
-        builder.ExportOutput(adder.get_output_port(), "imu_euler")
+        out["imu_euler"] = adder.get_output_port()
         rot = builder.AddNamedSystem("imu_attitude_noisy", RotationNoise())
         builder.Connect(attitude.get_output_port(), rot.get_input_port(0))
         builder.Connect(n, rot.get_input_port(1))
-        builder.ExportOutput(rot.get_output_port(0), "imu_attitude")
+        out["imu_attitude"] = rot.get_output_port(0)
+    return out
 
 
-def make_vehicle(name: str, params=None, *, noise: NoiseProfile | None = None,
-                 failed_rotor: int | None = None, failure_time: float = 0.0,
-                 free_axis: str = "tau_z", free_stream: bool = False):
-    """The vehicle block `name` (see the module doc for its ports).
+class VehicleDiagram(Diagram):
+    """A vehicle block (see the module doc for its ports); build with `make_vehicle`.
 
-    `params`: the vehicle's parameter set (RigidBodyParams for the satellite,
-    QuadrotorParams, UnderwaterParams, TailsitterParams). `noise`: a NoiseProfile (default
-    none). Quadrotors: `failed_rotor` (1..4) fails at `failure_time` [s] for `quadrotor`
-    (the allocation does not know); `quadrotor-3rotor` flies without it from the start
-    (default rotor 2, the allocation leaves `free_axis` free). Tailsitter: `free_stream`
-    uses the body velocity in the aerodynamic model.
+    Attributes: `vehicle_name`, `model` (the VehicleModel of its allocation), `body`
+    (RigidBodyParams), `plant` (the RigidBodyPlant), `motors` (QuadrotorActuators or None),
+    `compiled` (whether the continuous core runs as a C++-evaluated system).
     """
-    profile = noise or NoiseProfile()
-    if name == "quadrotor-3rotor":
-        failed_rotor = 2 if failed_rotor is None else failed_rotor
-        failure_time = 0.0
-    model = vehicle_model(name, params, failed_rotor=failed_rotor or 2, free_axis=free_axis,
-                          free_stream=free_stream)
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(model.body))
-    is_quadrotor = name in ("quadrotor", "quadrotor-3rotor")
-    allocator = builder.AddNamedSystem("allocation", AllocatorSystem(model, clip=not is_quadrotor))
-    command = allocator.get_input_port(0)
-    builder.ExportInput(command, "thrust_torque")
 
-    if is_quadrotor:
-        quad_params = model.params
-        actuators = builder.AddNamedSystem(
-            "motors", QuadrotorActuators(quad_params, failed_rotor=failed_rotor,
-                                         failure_time=failure_time))
+    def __init__(self, name, params=None, *, noise=None, failed_rotor=None, failure_time=0.0,
+                 free_axis="tau_z", free_stream=False, compiled=False):
+        Diagram.__init__(self)
+        profile = noise or NoiseProfile()
         if name == "quadrotor-3rotor":
-            expand = builder.AddNamedSystem(
-                "working_rotors", MatrixGain(_selector(model.working, 4).T))
-            builder.Connect(allocator.get_output_port(0), expand.get_input_port())
-            builder.Connect(expand.get_output_port(), actuators.get_input_port(0))
+            failed_rotor = 2 if failed_rotor is None else failed_rotor
+            failure_time = 0.0
+        self.vehicle_name = name
+        self.model = vehicle_model(name, params, failed_rotor=failed_rotor or 2,
+                                   free_axis=free_axis, free_stream=free_stream)
+        self.body = self.model.body
+        self.compiled = bool(compiled)
+        self._core = self._build_core(failed_rotor, failure_time)
+        core_system = compile_system(self._core, name="core (compiled)") if compiled \
+            else self._core
+
+        builder = DiagramBuilder()
+        core = builder.AddNamedSystem("core", core_system)
+        self._core_in_diagram = core
+        builder.ExportInput(core.GetInputPort("thrust_torque"), "thrust_torque")
+        for port in ("state", "thrust_torque_achieved", "vehicle_input"):
+            builder.ExportOutput(core.GetOutputPort(port), port)
+        # achieved - commanded: the commanded U_RB reaches the adder through a -1 gain
+        negate = builder.AddNamedSystem("negated_command", Gain(-1.0, 4))
+        error = builder.AddNamedSystem("thrust_torque_error", Adder(2, 4))
+        builder.ConnectInput("thrust_torque", negate.get_input_port())
+        builder.Connect(core.GetOutputPort("thrust_torque_achieved"), error.get_input_port(0))
+        builder.Connect(negate.get_output_port(), error.get_input_port(1))
+        builder.ExportOutput(error.get_output_port(), "thrust_torque_error")
+        if self.motors is not None:
+            self._add_motor_sensors(builder, core, profile)
+        sensors = add_rigid_body_sensors(builder, core.GetOutputPort("state"), profile)
+        for sensor, port in sensors.items():
+            builder.ExportOutput(port, sensor)
+        builder.BuildInto(self)
+        self.set_name(f"vehicle {name}")
+
+    def _build_core(self, failed_rotor, failure_time):
+        """allocation -> (motors) -> input map -> rigid body: the continuous part."""
+        model = self.model
+        builder = DiagramBuilder()
+        self.plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(model.body))
+        is_quadrotor = isinstance(model, (Quadrotor, FailedRotorQuadrotor))
+        allocator = builder.AddNamedSystem("allocation",
+                                           AllocatorSystem(model, clip=not is_quadrotor))
+        builder.ExportInput(allocator.get_input_port(0), "thrust_torque")
+        self.motors = None
+        if is_quadrotor:
+            self.motors = builder.AddNamedSystem(
+                "motors", QuadrotorActuators(model.params, failed_rotor=failed_rotor,
+                                             failure_time=failure_time))
+            forces = allocator.get_output_port(0)
+            if isinstance(model, FailedRotorQuadrotor):
+                expand = builder.AddNamedSystem("working_rotors",
+                                                MatrixGain(_selector(model.working, 4).T))
+                builder.Connect(forces, expand.get_input_port())
+                forces = expand.get_output_port()
+            builder.Connect(forces, self.motors.get_input_port(0))
+            input_map = builder.AddNamedSystem("input_map",
+                                               InputMapSystem(Quadrotor(model.params)))
+            applied = self.motors.GetOutputPort("rotor_forces")
+            for port in ("pwm", "rotor_forces", "motor_speeds"):
+                builder.ExportOutput(self.motors.GetOutputPort(port), port)
         else:
-            builder.Connect(allocator.get_output_port(0), actuators.get_input_port(0))
-        input_map = builder.AddNamedSystem("input_map", InputMapSystem(Quadrotor(quad_params)))
-        builder.Connect(actuators.GetOutputPort("rotor_forces"), input_map.get_input_port(0))
-        applied = actuators.GetOutputPort("rotor_forces")
-        builder.ExportOutput(actuators.GetOutputPort("pwm"), "pwm")
-        builder.ExportOutput(actuators.GetOutputPort("rotor_forces"), "rotor_forces")
+            input_map = builder.AddNamedSystem("input_map", InputMapSystem(model))
+            applied = allocator.get_output_port(0)
+        builder.Connect(applied, input_map.get_input_port(0))
+        if model.needs_state:
+            builder.Connect(self.plant.get_output_port(), allocator.GetInputPort("state"))
+        if input_map.model.needs_state:
+            builder.Connect(self.plant.get_output_port(), input_map.GetInputPort("state"))
+        builder.Connect(input_map.get_output_port(0), self.plant.get_input_port())
+        builder.ExportOutput(self.plant.get_output_port(), "state")
+        builder.ExportOutput(input_map.get_output_port(0), "thrust_torque_achieved")
+        builder.ExportOutput(applied, "vehicle_input")
+        core = builder.Build()
+        core.set_name("core")
+        return core
+
+    def _add_motor_sensors(self, builder, core, profile):
+        builder.ExportOutput(core.GetOutputPort("pwm"), "pwm")
+        builder.ExportOutput(core.GetOutputPort("rotor_forces"), "rotor_forces")
         speeds = builder.AddNamedSystem("motor_speed_sample",
                                         ZeroOrderHold(MOTOR_SPEED_PERIOD, 4))
-        builder.Connect(actuators.GetOutputPort("motor_speeds"), speeds.get_input_port())
+        builder.Connect(core.GetOutputPort("motor_speeds"), speeds.get_input_port())
         measured = _add_noise(builder, "motor_speeds", speeds.get_output_port(), 4,
                               MOTOR_SPEED_PERIOD, profile.noise("motor_speeds"))
         builder.ExportOutput(measured, "motor_speeds")
-        thrust = builder.AddNamedSystem("thrust_from_speeds", ThrustFromMotorSpeeds(quad_params))
+        thrust = builder.AddNamedSystem("thrust_from_speeds",
+                                        ThrustFromMotorSpeeds(self.model.params))
         builder.Connect(measured, thrust.get_input_port(0))
         rate = builder.AddNamedSystem("thrust_rate", DiscreteDerivative(1, MOTOR_SPEED_PERIOD))
         builder.Connect(thrust.get_output_port(0), rate.get_input_port())
@@ -212,51 +278,43 @@ def make_vehicle(name: str, params=None, *, noise: NoiseProfile | None = None,
         builder.Connect(thrust.get_output_port(0), mux.get_input_port(0))
         builder.Connect(rate.get_output_port(), mux.get_input_port(1))
         builder.ExportOutput(mux.get_output_port(0), "thrust_sensor")
-    else:
-        input_map = builder.AddNamedSystem("input_map", InputMapSystem(model))
-        builder.Connect(allocator.get_output_port(0), input_map.get_input_port(0))
-        applied = allocator.get_output_port(0)
-    if model.needs_state:
-        builder.Connect(plant.get_output_port(), allocator.GetInputPort("state"))
-    if input_map.model.needs_state:
-        builder.Connect(plant.get_output_port(), input_map.GetInputPort("state"))
-    builder.Connect(input_map.get_output_port(0), plant.get_input_port())
 
-    builder.ExportOutput(plant.get_output_port(), "state")
-    builder.ExportOutput(input_map.get_output_port(0), "thrust_torque_achieved")
-    builder.ExportOutput(applied, "vehicle_input")
-    # achieved - commanded: the commanded U_RB reaches the adder through a -1 gain
-    negate = builder.AddNamedSystem("negated_command", Gain(-1.0, 4))
-    error = builder.AddNamedSystem("thrust_torque_error", Adder(2, 4))
-    builder.ConnectInput("thrust_torque", negate.get_input_port())
-    builder.Connect(input_map.get_output_port(0), error.get_input_port(0))
-    builder.Connect(negate.get_output_port(), error.get_input_port(1))
-    builder.ExportOutput(error.get_output_port(), "thrust_torque_error")
-    _add_rigid_body_sensors(builder, plant.get_output_port(), profile)
-    diagram = builder.Build()
-    diagram.set_name(f"vehicle {name}")
-    return diagram
+    def set_state(self, root_context, x0, thrust_torque=None):
+        """Set the rigid-body state to `x0` (18) and, with motor dynamics, the motor speeds
+        to the steady state of the command `thrust_torque` (default: hover), so an open-loop
+        hover starts in equilibrium. `root_context` is the context of the enclosing Diagram."""
+        core_ctx = self._core.CreateDefaultContext()
+        self._core.GetMutableSubsystemContext(self.plant, core_ctx).SetContinuousState(
+            np.asarray(x0, dtype=float))
+        if self.motors is not None and self.motors.dynamic:
+            body = self.body
+            u_rb = (np.array([body.m * body.g, 0.0, 0.0, 0.0]) if thrust_torque is None
+                    else np.asarray(thrust_torque, dtype=float))
+            forces = np.asarray(self.model.allocate(u_rb), dtype=float)
+            if isinstance(self.model, FailedRotorQuadrotor):
+                forces = _selector(self.model.working, 4).T @ forces
+            motors = self.motors
+            speeds = [0.0 if (motors.failed_rotor == i + 1 and motors.failure_time <= 0)
+                      else motors.speed_for_force(f) for i, f in enumerate(forces)]
+            self._core.GetMutableSubsystemContext(motors, core_ctx).SetContinuousState(speeds)
+        x = core_ctx.get_continuous_state_vector().CopyToVector()
+        self._core_in_diagram.GetMyMutableContextFromRoot(root_context).SetContinuousState(x)
 
 
-def vehicle_subsystems(vehicle) -> dict:
-    """The named subsystems of a vehicle block (`rigid_body`, `allocation`, `motors`, ...)."""
-    return {s.get_name(): s for s in vehicle.GetSystems()}
+def make_vehicle(name: str, params=None, *, noise: NoiseProfile | None = None,
+                 failed_rotor: int | None = None, failure_time: float = 0.0,
+                 free_axis: str = "tau_z", free_stream: bool = False,
+                 compiled: bool = False) -> VehicleDiagram:
+    """The vehicle block `name` (see the module doc for its ports).
 
-
-def set_vehicle_state(vehicle, root_context, x0, thrust_torque=None):
-    """Set the rigid-body state of the vehicle block to `x0` (18) and, for quadrotors with
-    motor dynamics, the motor speeds to the steady state of command `thrust_torque`
-    (default: hover), so an open-loop hover starts in equilibrium."""
-    systems = vehicle_subsystems(vehicle)
-    plant = systems["rigid_body"]
-    plant.GetMyMutableContextFromRoot(root_context).SetContinuousState(np.asarray(x0, float))
-    motors = systems.get("motors")
-    if motors is not None and motors.dynamic:
-        body = plant.params
-        u_rb = np.array([body.m * body.g, 0, 0, 0]) if thrust_torque is None else thrust_torque
-        forces = np.asarray(systems["allocation"].model.allocate(np.asarray(u_rb, float)))
-        if forces.size == 3:
-            forces = _selector(systems["allocation"].model.working, 4).T @ forces
-        speeds = [0.0 if (motors.failed_rotor == i + 1 and motors.failure_time <= 0)
-                  else motors.speed_for_force(f) for i, f in enumerate(forces)]
-        motors.GetMyMutableContextFromRoot(root_context).SetContinuousState(speeds)
+    `params`: the vehicle's parameter set (RigidBodyParams for the satellite,
+    QuadrotorParams, UnderwaterParams, TailsitterParams). `noise`: a NoiseProfile (default
+    none). Quadrotors: `failed_rotor` (1..4) fails at `failure_time` [s] for `quadrotor`
+    (the allocation does not know); `quadrotor-3rotor` flies without it from the start
+    (default rotor 2, the allocation leaves `free_axis` free). Tailsitter: `free_stream`
+    uses the body velocity in the aerodynamic model. `compiled`: run the continuous core
+    (allocation, motors, input map, rigid body) as one C++-evaluated system.
+    """
+    return VehicleDiagram(name, params, noise=noise, failed_rotor=failed_rotor,
+                          failure_time=failure_time, free_axis=free_axis,
+                          free_stream=free_stream, compiled=compiled)

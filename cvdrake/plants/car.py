@@ -1,5 +1,7 @@
 """The kinematic car-like robot (3.1)."""
 
+import sys
+
 import numpy as np
 from pydrake.math import cos, sin, tan
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -15,7 +17,7 @@ CAR_STATE_SIZE = 4
 _STEERING_COS_LIMIT = 1e-6
 
 
-@TemplateSystem.define("CarPlant_")
+@TemplateSystem.define("CarPlant_", scope=sys.modules[__name__])
 def CarPlant_(T):
     class Impl(LeafSystem_[T]):
         """Kinematic car (3.1): x1' = v cos x3, x2' = v sin x3, x3' = (v / l) tan x4,

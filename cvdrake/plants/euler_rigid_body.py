@@ -12,6 +12,8 @@ cos(theta) < `singularity_cos` (at, or stepped across, the singularity) stops wi
 ValueError naming the time and the angle, never with inf/NaN.
 """
 
+import sys
+
 import numpy as np
 from pydrake.math import cos
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -39,7 +41,7 @@ def euler_state_from_rigid_body(x_rb):
     return np.concatenate([rotation_to_euler(R), Omega, chi, v])
 
 
-@TemplateSystem.define("EulerRigidBodyPlant_")
+@TemplateSystem.define("EulerRigidBodyPlant_", scope=sys.modules[__name__])
 def EulerRigidBodyPlant_(T):
     class Impl(LeafSystem_[T]):
         """Rigid body in Euler angles (4.5), drag of (5.2).

@@ -12,6 +12,8 @@ The term with `k_orth` vanishes on SO(3) and pulls a drifting `R` back to it
 the integrator's local error level instead of growing.
 """
 
+import sys
+
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -55,7 +57,7 @@ def split_rigid_body_state(x):
     return x[0:9].reshape(3, 3), x[9:12], x[12:15], x[15:18]
 
 
-@TemplateSystem.define("RigidBodyPlant_")
+@TemplateSystem.define("RigidBodyPlant_", scope=sys.modules[__name__])
 def RigidBodyPlant_(T):
     class Impl(LeafSystem_[T]):
         """Rigid body moving in free space (thesis (2.3), (2.6), (2.7), drag of (5.2)).

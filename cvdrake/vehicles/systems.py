@@ -1,5 +1,7 @@
 """The vehicle models as Drake systems: input map (U_i -> U_RB) and allocator (U_RB -> U_i)."""
 
+import sys
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -15,7 +17,7 @@ def _check_model(model, who):
         raise ValueError(f"{who}: model must be a VehicleModel, got {type(model).__name__}")
 
 
-@TemplateSystem.define("InputMapSystem_")
+@TemplateSystem.define("InputMapSystem_", scope=sys.modules[__name__])
 def InputMapSystem_(T):
     class Impl(LeafSystem_[T]):
         """M_i of a vehicle: vehicle inputs to rigid-body inputs.
@@ -45,7 +47,7 @@ def InputMapSystem_(T):
     return Impl
 
 
-@TemplateSystem.define("AllocatorSystem_")
+@TemplateSystem.define("AllocatorSystem_", scope=sys.modules[__name__])
 def AllocatorSystem_(T):
     class Impl(LeafSystem_[T]):
         """Allocation of a vehicle: rigid-body inputs to vehicle inputs.

@@ -1,3 +1,3 @@
 """The named scenarios; importing this package registers them all."""
 
-from diagrams.scenarios import rigid_body  # noqa: F401
+from diagrams.scenarios import rigid_body, vehicles  # noqa: F401

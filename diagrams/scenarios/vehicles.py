@@ -1,0 +1,311 @@
+"""Vehicle scenarios: open-loop hover of every C_V vehicle, and the sensors of Table 4.1.
+
+* `vehicle-hover-<name>`: the hover command U_RB = (m g, 0, 0, 0) allocated open loop
+  through the vehicle block (noise off by default). Metrics `hover_position_drift` (m, the
+  largest distance from the start), `actuator_saturation_fraction` (share of samples with
+  an actuator at a limit), `max_tilt_deg`, `final_body_rate` (rad/s).
+* `sensors-table-4.1`: one minute of quadrotor hover with Table 4.1 noise; every sensor
+  logged at its own rate; histograms of the measurement errors against the table's sigma.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
+from cvdrake.sensors import IMU_PERIOD, IPS_PERIOD, MOTOR_SPEED_PERIOD, TABLE_4_1, NoiseProfile
+from cvdrake.so3 import rotation_to_euler
+from diagrams.plotting import stacked_axes
+from diagrams.scenario import Scenario, ScenarioOutput, register
+from diagrams.simulation import IntegratorSettings, simulate
+from diagrams.timeseries import Logs
+from diagrams.vehicles import SENSOR_COLUMNS, VEHICLE_NAMES, make_vehicle
+
+__all__ = ["saturation_mask", "tilt_deg"]
+
+_SENSOR_PERIOD = {"ips_position": IPS_PERIOD, "ips_velocity": IPS_PERIOD,
+                  "ips_euler": IPS_PERIOD, "imu_rates": IMU_PERIOD, "imu_euler": IMU_PERIOD,
+                  "imu_attitude": IMU_PERIOD, "motor_speeds": MOTOR_SPEED_PERIOD,
+                  "thrust_sensor": MOTOR_SPEED_PERIOD}
+_UNITS = {"ips_position": "m", "ips_velocity": "m/s", "ips_euler": "deg",
+          "imu_euler": "deg", "imu_rates": "rad/s", "motor_speeds": "rad/s"}
+
+
+def tilt_deg(state_data) -> np.ndarray:
+    """Angle [deg] between body b3 and inertial e3 for rows of 18-states."""
+    return np.degrees(np.arccos(np.clip(state_data[:, 8], -1.0, 1.0)))
+
+
+def saturation_mask(vehicle, series) -> np.ndarray:
+    """Per logged sample: is any actuator of `vehicle` at a limit?"""
+    model = vehicle.model
+    if vehicle.motors is not None:
+        motors = vehicle.motors
+        pwm = series["pwm"].data
+        working = [i for i in range(4) if motors.failed_rotor != i + 1]
+        pwm = pwm[:, working]
+        return np.any((pwm <= 1e-6) | (pwm >= motors.params.pwm_cap - 1e-9), axis=1)
+    u = series["vehicle_input"].data
+    tol = 1e-9 * np.maximum(1.0, np.abs(np.where(np.isfinite(model.upper), model.upper, 1.0)))
+    at_low = np.isfinite(model.lower) & (u <= model.lower + tol)
+    at_high = np.isfinite(model.upper) & (u >= model.upper - tol)
+    return np.any(at_low | at_high, axis=1)
+
+
+def _hover_defaults(duration=5.0):
+    return {
+        "duration": duration,
+        "log_period": 0.01,
+        "plant": "compiled",
+        "noise": {"profile": "none", "scale": 1.0},
+        "initial": {"position": [0.0, 0.0, -1.0]},
+        "integrator": asdict(IntegratorSettings()),
+    }
+
+
+def _build_hover(name, config, extra_logs=()):
+    noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
+    vehicle = make_vehicle(name, noise=noise, compiled=config["plant"] == "compiled")
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("vehicle", vehicle)
+    body = vehicle.body
+    hover = np.array([body.m * body.g, 0.0, 0.0, 0.0])
+    command = builder.AddNamedSystem("hover_command", ConstantVectorSource(hover))
+    builder.Connect(command.get_output_port(), vehicle.GetInputPort("thrust_torque"))
+    logs = Logs()
+    period = config["log_period"]
+    model = vehicle.model
+    logs.add(builder, "state", vehicle.GetOutputPort("state"), RIGID_BODY_STATE_NAMES, period)
+    n_in = vehicle.GetOutputPort("vehicle_input").size()
+    in_names = model.input_names if n_in == model.num_inputs else [f"f{i}" for i in range(1, 5)]
+    logs.add(builder, "vehicle_input", vehicle.GetOutputPort("vehicle_input"), in_names, period)
+    rb_names = ["u_t", "tau_x", "tau_y", "tau_z"]
+    logs.add(builder, "thrust_torque_achieved", vehicle.GetOutputPort("thrust_torque_achieved"),
+             rb_names, period)
+    logs.add(builder, "thrust_torque_error", vehicle.GetOutputPort("thrust_torque_error"),
+             rb_names, period)
+    if vehicle.HasOutputPort("pwm"):
+        logs.add(builder, "pwm", vehicle.GetOutputPort("pwm"), ["pwm1", "pwm2", "pwm3", "pwm4"],
+                 period)
+    for channel in extra_logs:
+        if vehicle.HasOutputPort(channel):
+            logs.add(builder, channel, vehicle.GetOutputPort(channel), SENSOR_COLUMNS[channel],
+                     _SENSOR_PERIOD[channel])
+    diagram = builder.Build()
+    x0 = rigid_body_state(chi=config["initial"]["position"])
+
+    def initialize(context):
+        vehicle.set_state(context, x0, hover)
+
+    return diagram, vehicle, logs, initialize
+
+
+def _actuator_figure(name, vehicle):
+    model = vehicle.model
+
+    def make(series):
+        has_pwm = "pwm" in series
+        fig, ax = stacked_axes(3 if has_pwm else 2, f"{name}: actuators in open-loop hover")
+        u = series["vehicle_input"]
+        for k, col in enumerate(u.columns):
+            unit = model.input_units[min(k, len(model.input_units) - 1)] if \
+                len(u.columns) == model.num_inputs else "N"
+            scale = np.degrees(1.0) if unit == "rad" else 1.0
+            ax[0].plot(u.t, u.data[:, k] * scale, label=f"{col} [{'deg' if unit == 'rad' else unit}]")
+        ax[0].set_ylabel("vehicle inputs")
+        ax[0].legend(loc="best", fontsize=8)
+        err = series["thrust_torque_error"]
+        for k, col in enumerate(err.columns):
+            ax[1].plot(err.t, err.data[:, k], label=col)
+        ax[1].set_ylabel("achieved - commanded U_RB")
+        ax[1].legend(loc="best", fontsize=8)
+        if has_pwm:
+            p = series["pwm"]
+            for k, col in enumerate(p.columns):
+                ax[2].plot(p.t, p.data[:, k], label=col)
+            ax[2].axhline(vehicle.motors.params.pwm_cap, color="k",
+                          ls="--", lw=0.8, label="pwm cap")
+            ax[2].set_ylabel("pwm")
+            ax[2].legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _drift_figure(name):
+    def make(series):
+        s = series["state"]
+        fig, ax = stacked_axes(2, f"{name}: open-loop hover")
+        chi = s.block("x", "y", "z")
+        for k, col in enumerate("xyz"):
+            ax[0].plot(s.t, chi[:, k] - chi[0, k], label=col)
+        ax[0].set_ylabel("position - start [m]")
+        ax[0].legend(loc="best")
+        ax[1].plot(s.t, tilt_deg(s.data))
+        ax[1].set_ylabel("tilt [deg]")
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _hover_scenario(name):
+    def run(config, *, seed=0, progress=None):
+        diagram, vehicle, logs, initialize = _build_hover(name, config)
+        series = simulate(diagram, logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=initialize, label=f"vehicle-hover-{name}",
+                          progress=progress)
+        s = series["state"]
+        chi = s.block("x", "y", "z")
+        metrics = {
+            "hover_position_drift": float(np.max(np.linalg.norm(chi - chi[0], axis=1))),
+            "actuator_saturation_fraction": float(np.mean(saturation_mask(vehicle, series))),
+            "max_tilt_deg": float(np.max(tilt_deg(s.data))),
+            "final_body_rate": float(np.linalg.norm(s.block("Omega1", "Omega2", "Omega3")[-1])),
+        }
+        return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
+                              sim_time_s=config["duration"],
+                              figures={"actuators": _actuator_figure(name, vehicle),
+                                       "drift": _drift_figure(name)})
+
+    return run
+
+
+_HOVER_NOTES = {
+    "satellite": "satellite with a thruster along b3",
+    "quadrotor": "Pelican-like quadrotor through pwm map, motors and saturation",
+    "quadrotor-3rotor": "quadrotor with rotor 2 failed: U_RB off the reachable set, it drifts",
+    "underwater": "underwater vehicle, rudder and stern in the propeller slipstream",
+    "tailsitter": "flying-wing tailsitter, zero free-stream velocity",
+}
+
+for _name in VEHICLE_NAMES:
+    register(Scenario(
+        name=f"vehicle-hover-{_name}",
+        summary=f"open-loop hover command allocated on the {_HOVER_NOTES[_name]}",
+        defaults=_hover_defaults(),
+        simulate=_hover_scenario(_name),
+        choices={"noise.profile": ["none", "table-4.1"], "plant": ["python", "compiled"]},
+    ))
+
+
+# --- sensors-table-4.1 ----------------------------------------------------------------
+
+_TABLE_CHANNELS = ("ips_position", "ips_velocity", "ips_euler", "imu_euler", "imu_rates")
+
+
+def _truth(channel, state):
+    if channel == "ips_position":
+        return state[:, 12:15]
+    if channel == "ips_velocity":
+        return state[:, 15:18]
+    if channel in ("ips_euler", "imu_euler"):
+        return np.array([rotation_to_euler(x[0:9].reshape(3, 3)) for x in state])
+    if channel == "imu_rates":
+        return state[:, 9:12]
+    raise ValueError(channel)
+
+
+def _sensor_errors(series):
+    """Measurement minus truth per Table 4.1 channel (truth: the true state, logged at the
+    IMU rate, at the same instants)."""
+    truth_log = series["state"]
+    out = {}
+    for channel in _TABLE_CHANNELS:
+        s = series[channel]
+        idx = np.clip(np.searchsorted(truth_log.t, s.t - 1e-12), 0, len(truth_log.t) - 1)
+        out[channel] = s.data - _truth(channel, truth_log.data[idx])
+    return out
+
+
+def _histogram_figure(scale):
+    def make(series):
+        import matplotlib.pyplot as plt
+
+        errors = _sensor_errors(series)
+        fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+        fig.suptitle("Sensor errors against Table 4.1 (Gaussian of the table's sigma, "
+                     "dashed: the table's range)")
+        for ax, channel in zip(axes.ravel(), _TABLE_CHANNELS + ("thrust_sensor",)):
+            if channel == "thrust_sensor":
+                z = series["thrust_sensor"]
+                ax.hist(z["zeta1"] - np.median(z["zeta1"]), bins=60, density=True, alpha=0.7)
+                ax.set_title(f"zeta1 (thrust from motor speeds), sigma "
+                             f"{np.std(z['zeta1']):.3g} N")
+                ax.set_xlabel("N")
+                continue
+            noise = TABLE_4_1[channel].scaled(scale)
+            factor = np.degrees(1.0) if _UNITS[channel] == "deg" else 1.0
+            err = errors[channel] * factor
+            sigma, bound = noise.sigma * factor, noise.bound * factor
+            for k, col in enumerate(SENSOR_COLUMNS[channel]):
+                ax.hist(err[:, k], bins=60, density=True, histtype="step", label=col)
+            grid = np.linspace(-bound, bound, 200)
+            ax.plot(grid, np.exp(-0.5 * (grid / sigma) ** 2) / (sigma * np.sqrt(2 * np.pi)),
+                    "k", lw=1.2, label=f"sigma {sigma:.3g}")
+            ax.axvline(-bound, color="k", ls="--", lw=0.8)
+            ax.axvline(bound, color="k", ls="--", lw=0.8)
+            ax.set_title(f"{channel} ({len(err)} samples)")
+            ax.set_xlabel(_UNITS[channel])
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _thrust_sensor_figure(series):
+    z = series["thrust_sensor"]
+    fig, ax = stacked_axes(2, "Augmented states from the motor-speed sensors (§4.6.3)")
+    ax[0].plot(z.t, z["zeta1"], lw=0.5)
+    ax[0].set_ylabel("zeta1 = thrust [N]")
+    ax[1].plot(z.t, z["zeta2"], lw=0.5)
+    ax[1].set_ylabel("zeta2 = d thrust/dt [N/s]")
+    fig.tight_layout()
+    return fig
+
+
+def _sensors_table(config, *, seed=0, progress=None):
+    channels = _TABLE_CHANNELS + ("imu_attitude", "motor_speeds", "thrust_sensor")
+    diagram, vehicle, logs, initialize = _build_hover("quadrotor", config, channels)
+    series = simulate(diagram, logs, config["duration"],
+                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                      initialize=initialize, label="sensors-table-4.1", progress=progress)
+    errors = _sensor_errors(series)
+    scale = config["noise"]["scale"]
+    metrics = {}
+    for channel in _TABLE_CHANNELS:
+        noise = TABLE_4_1[channel].scaled(scale)
+        err = errors[channel]
+        metrics[f"samples_{channel}"] = float(len(err))
+        metrics[f"sigma_ratio_{channel}"] = float(np.max(np.abs(err.std(axis=0) / noise.sigma)))
+        metrics[f"bound_ratio_{channel}"] = float(np.abs(err).max() / noise.bound)
+    z = series["thrust_sensor"]
+    metrics["zeta1_sigma"] = float(np.std(z["zeta1"]))
+    metrics["zeta2_sigma"] = float(np.std(z["zeta2"]))
+    return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
+                          sim_time_s=config["duration"],
+                          figures={"histograms": _histogram_figure(scale),
+                                   "thrust_sensor": _thrust_sensor_figure})
+
+
+def _sensor_defaults():
+    d = _hover_defaults(60.0)
+    d["noise"] = {"profile": "table-4.1", "scale": 1.0}
+    d["log_period"] = IMU_PERIOD
+    return d
+
+
+register(Scenario(
+    name="sensors-table-4.1",
+    summary="one minute of quadrotor hover with every sensor of Table 4.1 at its own rate",
+    defaults=_sensor_defaults(),
+    simulate=_sensors_table,
+    choices={"noise.profile": ["table-4.1"], "plant": ["python", "compiled"]},
+))

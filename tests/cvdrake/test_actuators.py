@@ -1,0 +1,91 @@
+import numpy as np
+import pytest
+from pydrake.symbolic import MakeVectorVariable, Variable
+
+from cvdrake.actuators import QuadrotorActuators
+from cvdrake.params import KGF_IN_N, QuadrotorParams
+from diagrams.simulation import make_simulator
+
+Q = QuadrotorParams()
+
+
+def test_pwm_map_2_9_and_its_inverse():
+    for pwm in np.linspace(1.0, 200.0, 50):
+        f = Q.rotor_force(pwm)
+        assert f == pytest.approx(KGF_IN_N * (0.053 + 3.0153e-5 * pwm ** 2))
+        assert Q.pwm_for_force(f) == pytest.approx(pwm, rel=1e-12)
+    assert Q.max_rotor_force() == pytest.approx(KGF_IN_N * (0.053 + 3.0153e-5 * 160 ** 2))
+    assert Q.pwm_for_force(0.0) < 1e-5  # below the pwm-0 force: pwm 0
+
+
+def _actuators_at(command, *, tau=None, **kw):
+    params = Q if tau is None else QuadrotorParams(motor_time_constant=tau)
+    act = QuadrotorActuators(params, **kw)
+    ctx = act.CreateDefaultContext()
+    act.get_input_port(0).FixValue(ctx, command)
+    return act, ctx
+
+
+def test_saturation_holds_pwm_in_0_to_cap_and_forces_in_the_implied_range():
+    act, ctx = _actuators_at([20.0, -3.0, 4.0, Q.hover_rotor_force()], tau=0.0)
+    pwm = act.GetOutputPort("pwm").Eval(ctx)
+    assert pwm[0] == Q.pwm_cap and pwm[1] == pytest.approx(0.0, abs=1e-5)
+    forces = act.GetOutputPort("rotor_forces").Eval(ctx)
+    assert forces[0] == pytest.approx(Q.max_rotor_force())
+    assert forces[1] == pytest.approx(Q.min_rotor_force(), abs=1e-9)
+    assert forces[2] == pytest.approx(4.0) and forces[3] == pytest.approx(Q.hover_rotor_force())
+
+
+def test_first_order_motor_step_response_is_exponential():
+    tau = 0.05
+    act = QuadrotorActuators(QuadrotorParams(motor_time_constant=tau))
+    sim = make_simulator(act)
+    ctx = sim.get_mutable_context()
+    f_target = 6.0
+    act.get_input_port(0).FixValue(ctx, np.full(4, f_target))
+    w0 = 200.0
+    ctx.SetContinuousState(np.full(4, w0))
+    w_target = Q.pwm_for_force(f_target) * Q.motor_speed_per_pwm
+    for t in [0.01, 0.05, 0.2]:
+        sim.AdvanceTo(t)
+        w = act.GetOutputPort("motor_speeds").Eval(ctx)
+        assert np.allclose(w, w_target + (w0 - w_target) * np.exp(-t / tau), atol=1e-7)
+    f = act.GetOutputPort("rotor_forces").Eval(ctx)
+    assert np.allclose(f, Q.rotor_force(w / Q.motor_speed_per_pwm))
+
+
+def test_rotor_failure_event_drops_that_force_to_zero_at_its_time():
+    act = QuadrotorActuators(Q, failed_rotor=3, failure_time=0.5)
+    sim = make_simulator(act)
+    ctx = sim.get_mutable_context()
+    act.get_input_port(0).FixValue(ctx, np.full(4, Q.hover_rotor_force()))
+    ctx.SetContinuousState(np.full(4, act.hover_speed()))
+    sim.AdvanceTo(0.49)
+    assert np.allclose(act.GetOutputPort("rotor_forces").Eval(ctx), Q.hover_rotor_force())
+    sim.AdvanceTo(0.6)
+    f = act.GetOutputPort("rotor_forces").Eval(ctx)
+    assert f[2] == 0.0 and np.allclose(f[[0, 1, 3]], Q.hover_rotor_force())
+    assert act.GetOutputPort("pwm").Eval(ctx)[2] == 0.0
+    speeds = act.GetOutputPort("motor_speeds").Eval(ctx)
+    expected = act.hover_speed() * np.exp(-0.1 / Q.motor_time_constant)
+    assert speeds[2] == pytest.approx(expected, rel=1e-5)
+
+
+def test_bad_actuator_options_are_refused():
+    with pytest.raises(ValueError, match="failed_rotor must be 1..4"):
+        QuadrotorActuators(Q, failed_rotor=0)
+    with pytest.raises(ValueError, match="failure_time"):
+        QuadrotorActuators(Q, failed_rotor=1, failure_time=-1.0)
+
+
+def test_actuators_convert_to_autodiff_and_symbolic():
+    act = QuadrotorActuators(Q, failed_rotor=2, failure_time=1.0)
+    ad = act.ToAutoDiffXd()
+    ad.CreateDefaultContext()
+    sym = act.ToSymbolic()
+    ctx = sym.CreateDefaultContext()
+    ctx.SetTime(Variable("t"))
+    ctx.SetContinuousState(MakeVectorVariable(4, "w"))
+    sym.get_input_port(0).FixValue(ctx, MakeVectorVariable(4, "f"))
+    assert len(sym.EvalTimeDerivatives(ctx).CopyToVector()) == 4
+    assert len(sym.GetOutputPort("rotor_forces").Eval(ctx)) == 4
