@@ -4,8 +4,11 @@
   through the vehicle block (noise off by default). Metrics `hover_position_drift` (m, the
   largest distance from the start), `actuator_saturation_fraction` (share of samples with
   an actuator at a limit), `max_tilt_deg`, `final_body_rate` (rad/s).
-* `sensors-table-4.1`: one minute of quadrotor hover with Table 4.1 noise; every sensor
-  logged at its own rate; histograms of the measurement errors against the table's sigma.
+* `sensors-table-4.1`: one minute of hover (quadrotor; `vehicle` selects any other) with
+  Table 4.1 noise; every sensor logged at its own rate; histograms of the measurement errors
+  against the table's sigma; metrics `sigma_ratio_<channel>` (empirical / table sigma,
+  worst axis), `bound_ratio_<channel>` (largest error / the table's range), sample counts,
+  and for quadrotors `zeta1_sigma` [N], `zeta2_sigma` [N/s].
 """
 
 from __future__ import annotations
@@ -233,11 +236,13 @@ def _histogram_figure(scale):
         fig.suptitle("Sensor errors against Table 4.1 (Gaussian of the table's sigma, "
                      "dashed: the table's range)")
         for ax, channel in zip(axes.ravel(), _TABLE_CHANNELS + ("thrust_sensor",)):
+            if channel == "thrust_sensor" and channel not in series:
+                ax.axis("off")
+                continue
             if channel == "thrust_sensor":
                 z = series["thrust_sensor"]
                 ax.hist(z["zeta1"] - np.median(z["zeta1"]), bins=60, density=True, alpha=0.7)
-                ax.set_title(f"zeta1 (thrust from motor speeds), sigma "
-                             f"{np.std(z['zeta1']):.3g} N")
+                ax.set_title(f"zeta1 from motor speeds, sigma {np.std(z['zeta1']):.3g} N")
                 ax.set_xlabel("N")
                 continue
             noise = TABLE_4_1[channel].scaled(scale)
@@ -273,7 +278,7 @@ def _thrust_sensor_figure(series):
 
 def _sensors_table(config, *, seed=0, progress=None):
     channels = _TABLE_CHANNELS + ("imu_attitude", "motor_speeds", "thrust_sensor")
-    diagram, vehicle, logs, initialize = _build_hover("quadrotor", config, channels)
+    diagram, vehicle, logs, initialize = _build_hover(config["vehicle"], config, channels)
     series = simulate(diagram, logs, config["duration"],
                       settings=IntegratorSettings(**config["integrator"]), seed=seed,
                       initialize=initialize, label="sensors-table-4.1", progress=progress)
@@ -286,19 +291,21 @@ def _sensors_table(config, *, seed=0, progress=None):
         metrics[f"samples_{channel}"] = float(len(err))
         metrics[f"sigma_ratio_{channel}"] = float(np.max(np.abs(err.std(axis=0) / noise.sigma)))
         metrics[f"bound_ratio_{channel}"] = float(np.abs(err).max() / noise.bound)
-    z = series["thrust_sensor"]
-    metrics["zeta1_sigma"] = float(np.std(z["zeta1"]))
-    metrics["zeta2_sigma"] = float(np.std(z["zeta2"]))
+    figures = {"histograms": _histogram_figure(scale)}
+    if "thrust_sensor" in series:
+        z = series["thrust_sensor"]
+        metrics["zeta1_sigma"] = float(np.std(z["zeta1"]))
+        metrics["zeta2_sigma"] = float(np.std(z["zeta2"]))
+        figures["thrust_sensor"] = _thrust_sensor_figure
     return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
-                          sim_time_s=config["duration"],
-                          figures={"histograms": _histogram_figure(scale),
-                                   "thrust_sensor": _thrust_sensor_figure})
+                          sim_time_s=config["duration"], figures=figures)
 
 
 def _sensor_defaults():
     d = _hover_defaults(60.0)
     d["noise"] = {"profile": "table-4.1", "scale": 1.0}
     d["log_period"] = IMU_PERIOD
+    d["vehicle"] = "quadrotor"
     return d
 
 
@@ -307,5 +314,6 @@ register(Scenario(
     summary="one minute of quadrotor hover with every sensor of Table 4.1 at its own rate",
     defaults=_sensor_defaults(),
     simulate=_sensors_table,
-    choices={"noise.profile": ["table-4.1"], "plant": ["python", "compiled"]},
+    choices={"noise.profile": ["table-4.1"], "plant": ["python", "compiled"],
+             "vehicle": list(VEHICLE_NAMES)},
 ))
