@@ -76,7 +76,7 @@ def main(argv=None) -> int:
 
     try:
         if args.command == "list":
-            from diagrams.scenario import get_scenario, scenario_names
+            from diagrams.scenarios import get_scenario, scenario_names
 
             names = scenario_names()
             width = max(len(n) for n in names)

@@ -5,6 +5,6 @@
 """
 
 from diagrams.runner import RunResult, run
-from diagrams.scenario import get_scenario, scenario_names
+from diagrams.scenarios import get_scenario, scenario_names
 
 __all__ = ["run", "RunResult", "scenario_names", "get_scenario"]

@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from diagrams.config import ConfigError, resolve_config  # noqa: E402
 from diagrams.picture import write_diagram_pictures  # noqa: E402
-from diagrams.scenario import get_scenario  # noqa: E402
+from diagrams.scenarios import get_scenario  # noqa: E402
 from diagrams.timeseries import save_log  # noqa: E402
 
 __all__ = ["RunResult", "run", "resolved_config", "versions"]

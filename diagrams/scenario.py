@@ -1,4 +1,5 @@
-"""The scenario registry: named, configurable experiments.
+"""The scenario registry: named, configurable experiments (the catalogue of the project's
+scenarios is `diagrams.scenarios`).
 
 A scenario is a name, a one-line summary, a default config (nested dict; every scenario has
 `duration` [s] and an `integrator` table) and a function `simulate(config, seed, progress)`
@@ -10,9 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
-from diagrams.config import ConfigError
-
-__all__ = ["Scenario", "ScenarioOutput", "register", "get_scenario", "scenario_names"]
+__all__ = ["Scenario", "ScenarioOutput", "register", "registered"]
 
 
 @dataclass
@@ -51,22 +50,6 @@ def register(scenario: Scenario) -> Scenario:
     return scenario
 
 
-def _load():
-    import diagrams.scenarios  # noqa: F401  (registers the scenarios)
-
-
-def scenario_names() -> list[str]:
-    """Names of all registered scenarios, sorted."""
-    _load()
-    return sorted(_REGISTRY)
-
-
-def get_scenario(name: str) -> Scenario:
-    """The scenario called `name`; ConfigError listing the available ones otherwise."""
-    _load()
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise ConfigError(
-            f"unknown scenario '{name}'; available: {', '.join(sorted(_REGISTRY))}"
-        ) from None
+def registered() -> dict:
+    """The registered scenarios by name (`diagrams.scenarios` registers the project's)."""
+    return dict(_REGISTRY)

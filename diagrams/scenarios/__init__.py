@@ -1,3 +1,23 @@
-"""The named scenarios; importing this package registers them all."""
+"""The named scenarios: importing this package registers them all."""
 
-from diagrams.scenarios import rigid_body, vehicles  # noqa: F401
+from diagrams.config import ConfigError
+from diagrams.scenario import Scenario, registered
+from diagrams.scenarios import rigid_body, vehicles  # noqa: F401  (they register)
+
+__all__ = ["get_scenario", "scenario_names"]
+
+
+def scenario_names() -> list[str]:
+    """Names of all scenarios, sorted."""
+    return sorted(registered())
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called `name`; ConfigError listing the available ones otherwise."""
+    scenarios = registered()
+    try:
+        return scenarios[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown scenario '{name}'; available: {', '.join(sorted(scenarios))}"
+        ) from None
