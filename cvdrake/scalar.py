@@ -1,21 +1,153 @@
-"""Scalar-generic helpers shared by every system: float, AutoDiffXd and Expression.
+"""Scalar-generic helpers shared by every system: float, AutoDiffXd, Expression, Jet.
 
 The functions here never call `float()` on their arguments, so the same code runs on
-numbers, on `AutoDiffXd` (derivatives) and on `symbolic.Expression` (formulas).
+numbers, on `AutoDiffXd` (first derivatives), on `symbolic.Expression` (formulas) and on
+`Jet` (exact second derivatives along one direction, see below). The elementary functions
+`sin`, `cos`, `sqrt`, `atan2` dispatch to `pydrake.math` or to `Jet`.
 """
 
+
 import numpy as np
+import pydrake.math as _dm
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Formula, Variable
 
 __all__ = [
+    "Jet",
     "is_symbolic",
     "value_of",
     "as_vector",
     "as_matrix3",
     "cross",
     "dot",
+    "sin",
+    "cos",
+    "sqrt",
+    "atan2",
 ]
+
+
+class Jet:
+    """Truncated Taylor polynomial `x(s) = v + d1 s + d2 s^2 / 2` in one parameter s.
+
+    Arithmetic on Jets propagates the value and the first two derivatives with respect to
+    s exactly (forward-mode differentiation of order two). The coefficients may themselves
+    be floats or AutoDiffXd, so a Jet computation inside an AutoDiffXd system still gives
+    exact gradients. Used for second derivatives along a flow (the class C_R controller,
+    reference generators), which Drake's first-order AutoDiffXd cannot give.
+    """
+
+    __slots__ = ("v", "d1", "d2")
+
+    def __init__(self, v, d1=0.0, d2=0.0):
+        self.v, self.d1, self.d2 = v, d1, d2
+
+    @staticmethod
+    def variable(v, d1=1.0):
+        return Jet(v, d1, 0.0 * d1)
+
+    def __repr__(self):
+        return f"Jet({self.v!r}, {self.d1!r}, {self.d2!r})"
+
+    def __add__(self, o):
+        if isinstance(o, np.ndarray):
+            return NotImplemented
+        if isinstance(o, Jet):
+            return Jet(self.v + o.v, self.d1 + o.d1, self.d2 + o.d2)
+        return Jet(self.v + o, self.d1, self.d2)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Jet(-self.v, -self.d1, -self.d2)
+
+    def __sub__(self, o):
+        if isinstance(o, np.ndarray):
+            return NotImplemented
+        if isinstance(o, Jet):
+            return Jet(self.v - o.v, self.d1 - o.d1, self.d2 - o.d2)
+        return Jet(self.v - o, self.d1, self.d2)
+
+    def __rsub__(self, o):
+        if isinstance(o, np.ndarray):
+            return NotImplemented
+        return Jet(o - self.v, -self.d1, -self.d2)
+
+    def __mul__(self, o):
+        if isinstance(o, np.ndarray):
+            return NotImplemented
+        if isinstance(o, Jet):
+            return Jet(self.v * o.v, self.d1 * o.v + self.v * o.d1,
+                       self.d2 * o.v + 2.0 * self.d1 * o.d1 + self.v * o.d2)
+        return Jet(self.v * o, self.d1 * o, self.d2 * o)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        if isinstance(o, np.ndarray):
+            return NotImplemented
+        if not isinstance(o, Jet):
+            return Jet(self.v / o, self.d1 / o, self.d2 / o)
+        h0 = self.v / o.v
+        h1 = (self.d1 - h0 * o.d1) / o.v
+        h2 = (self.d2 - 2.0 * h1 * o.d1 - h0 * o.d2) / o.v
+        return Jet(h0, h1, h2)
+
+    def __rtruediv__(self, o):
+        if isinstance(o, np.ndarray):
+            return NotImplemented
+        return Jet(o) / self
+
+    def __pow__(self, n):
+        if n == 2:
+            return self * self
+        if n == 3:
+            return self * self * self
+        raise ValueError("Jet supports only the powers 2 and 3")
+
+    def _chain(self, f0, f1, f2):
+        return Jet(f0, f1 * self.d1, f2 * self.d1 * self.d1 + f1 * self.d2)
+
+    def sin(self):
+        s, c = _dm.sin(self.v), _dm.cos(self.v)
+        return self._chain(s, c, -s)
+
+    def cos(self):
+        s, c = _dm.sin(self.v), _dm.cos(self.v)
+        return self._chain(c, -s, -c)
+
+    def sqrt(self):
+        r = _dm.sqrt(self.v)
+        return self._chain(r, 0.5 / r, -0.25 / (r * self.v))
+
+    @staticmethod
+    def atan2(y, x):
+        y = y if isinstance(y, Jet) else Jet(y, 0.0 * x.d1, 0.0 * x.d1)
+        x = x if isinstance(x, Jet) else Jet(x, 0.0 * y.d1, 0.0 * y.d1)
+        h0 = _dm.atan2(y.v, x.v)
+        num, den = x.v * y.d1 - y.v * x.d1, x.v * x.v + y.v * y.v
+        h1 = num / den
+        dnum = x.v * y.d2 - y.v * x.d2
+        dden = 2.0 * (x.v * x.d1 + y.v * y.d1)
+        return Jet(h0, h1, (dnum * den - num * dden) / (den * den))
+
+
+def sin(x):
+    return x.sin() if isinstance(x, Jet) else _dm.sin(x)
+
+
+def cos(x):
+    return x.cos() if isinstance(x, Jet) else _dm.cos(x)
+
+
+def sqrt(x):
+    return x.sqrt() if isinstance(x, Jet) else _dm.sqrt(x)
+
+
+def atan2(y, x):
+    if isinstance(y, Jet) or isinstance(x, Jet):
+        return Jet.atan2(y, x)
+    return _dm.atan2(y, x)
 
 
 def is_symbolic(*xs) -> bool:
@@ -36,6 +168,8 @@ def value_of(x):
     arr = np.asarray(x, dtype=object)
     out = np.empty(arr.shape, dtype=float)
     for idx, e in np.ndenumerate(arr):
+        while isinstance(e, Jet):
+            e = e.v
         if isinstance(e, AutoDiffXd):
             out[idx] = e.value()
         elif isinstance(e, (Expression, Variable)):

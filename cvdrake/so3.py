@@ -16,10 +16,9 @@ derivatives are exact everywhere, including at the identity.
 """
 
 import numpy as np
-from pydrake.math import atan2, cos, sin, sqrt
 from pydrake.symbolic import if_then_else, logical_and
 
-from cvdrake.scalar import as_matrix3, as_vector, dot, is_symbolic, value_of
+from cvdrake.scalar import as_matrix3, as_vector, atan2, cos, dot, is_symbolic, sin, sqrt, value_of
 
 __all__ = [
     "hat",

@@ -1,0 +1,224 @@
+"""Geometric attitude controllers of the class C_R (chapter 6).
+
+All three share the ports and the preliminary feedback `tau = Omega x J Omega + J u` (§6.1):
+
+input ports  ``R`` (9, row-major, body to inertial), ``Omega`` (3) [rad/s],
+             ``reference`` (15) = [R_d (9), Omega_d (3), u_d (3)] (the exosystem (6.4))
+output ports ``torque`` (3) [N m], ``lyapunov`` (1), ``attitude_error`` (1) Lambda,
+             ``f`` (3) the error function, ``f_dot`` (3) its rate (see each law)
+
+* `ExactCRController(f, ...)`: the class-C_R law (6.12) for any error function f of F_R,
+  with exact derivatives: `u = A^-1 (-B u_d - c - K1 f - K2 f')`, so that
+  `f'' + K2 f' + K1 f = 0` holds exactly. Lyapunov function (ERRATA 15)
+  `V = 1/2 |f'|^2 + 1/2 f^T K1 f`, `V' = -f'^T K2 f'`.
+* `AlmostGlobalController` (6.19) as printed, f = log(R_d^T R): an exact linearisation not
+  of f but of the body-rate error `e_Omega = Omega - E^T Omega_d` (E = R_d^T R, ERRATA 14):
+  `e_Omega' = -K1 log(E) - K2 e_Omega`. Its ``f_dot`` output is that e_Omega (the printed
+  (6.9)); `V = 1/2 f^T K1 f + 1/2 |e_Omega|^2`, non-increasing for scalar gains.
+  Defined everywhere: at trace(E) = -1 the logarithm of `cvdrake.so3.log` is used.
+* `LocalController` (6.23), f = R_d^T R - R^T R_d, exact (product rule only, ERRATA 16),
+  with `D = trace(E) I - E^T`, det D = 4 cos(a)(1 + cos(a)) for a relative rotation a:
+  singular at Lambda = 2 and 2 sqrt 2. (6.23) prints `... Omega_d (K1 f)^ - (K2 f')^`; the
+  missing minus sign before `(K1 f)^` is restored. `V` as for the exact law.
+
+Where A (or D) is singular the torque comes from a damped least-squares solve
+(`(A^T A + 1e-9 I)^-1 A^T b`): finite, never NaN, and documented as outside the law's domain.
+Gains K1, K2: positive scalars or symmetric positive definite 3x3 matrices.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.math import inv
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.controllers.error_functions import ErrorFunction, error_function
+from cvdrake.params import RigidBodyParams
+from cvdrake.references import REFERENCE_SIZE
+from cvdrake.scalar import cross, is_symbolic, value_of
+from cvdrake.so3 import distance, hat, log, vee
+
+__all__ = [
+    "ExactCRController",
+    "ExactCRController_",
+    "AlmostGlobalController",
+    "AlmostGlobalController_",
+    "LocalController",
+    "LocalController_",
+    "gain_matrix",
+    "DAMPING",
+]
+
+DAMPING = 1e-9  # regularisation of the solve where A (or D) is singular
+_SINGULAR_DET = 1e-9
+
+
+def gain_matrix(K, name: str) -> np.ndarray:
+    """A positive scalar or an SPD 3x3 matrix as a 3x3 array; ValueError naming `name`."""
+    K = np.asarray(K, dtype=float)
+    if K.shape == ():
+        K = K * np.eye(3)
+    elif K.shape == (3,):
+        K = np.diag(K)
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)):
+        raise ValueError(f"gain {name} must be a positive number, a 3-vector or a 3x3 matrix")
+    if not np.allclose(K, K.T, atol=1e-12):
+        raise ValueError(f"gain {name} must be symmetric")
+    if np.linalg.eigvalsh(K)[0] <= 0:
+        raise ValueError(f"gain {name} must be positive definite (eigenvalues "
+                         f"{np.linalg.eigvalsh(K)})")
+    return K
+
+
+def _inertia(J):
+    if isinstance(J, RigidBodyParams):
+        return np.array(J.J)
+    return np.array(RigidBodyParams(J=J).J)
+
+
+def _solve(A, b):
+    """A^-1 b, or the damped least-squares solution where A is (nearly) singular."""
+    if not is_symbolic(A) and abs(np.linalg.det(np.asarray(value_of(A), float))) < _SINGULAR_DET:
+        return inv(A.T @ A + DAMPING * np.eye(3)) @ (A.T @ b)
+    return inv(A) @ b
+
+
+class _AttitudeControllerBase:
+    """Ports, parameters and output plumbing shared by the laws (mixin for LeafSystem_)."""
+
+    def _declare(self, J, K1, K2):
+        self.J = _inertia(J)
+        self.K1 = gain_matrix(K1, "K1")
+        self.K2 = gain_matrix(K2, "K2")
+        self.R_port = self.DeclareVectorInputPort("R", 9)
+        self.Omega_port = self.DeclareVectorInputPort("Omega", 3)
+        self.reference_port = self.DeclareVectorInputPort("reference", REFERENCE_SIZE)
+        self._memo = (None, None)
+        for name, size, index in (("torque", 3, 0), ("lyapunov", 1, 1),
+                                  ("attitude_error", 1, 2), ("f", 3, 3), ("f_dot", 3, 4)):
+            self.DeclareVectorOutputPort(name, size, self._output_calc(index))
+
+    def _output_calc(self, index):
+        def calc(context, output):
+            output.SetFromVector(np.atleast_1d(self._evaluate(context)[index]))
+        return calc
+
+    def _evaluate(self, context):
+        R = np.asarray(self.R_port.Eval(context)).reshape(3, 3)
+        Omega = np.asarray(self.Omega_port.Eval(context))
+        ref = np.asarray(self.reference_port.Eval(context))
+        key = None
+        if R.dtype != object:  # float: evaluate once for all five outputs
+            key = (R.tobytes(), Omega.tobytes(), ref.tobytes())
+            if self._memo[0] == key:
+                return self._memo[1]
+        R_d, Omega_d, u_d = ref[0:9].reshape(3, 3), ref[9:12], ref[12:15]
+        u, V, f, f_dot = self.law(R, Omega, R_d, Omega_d, u_d)
+        torque = cross(Omega, self.J @ Omega) + self.J @ u
+        result = (torque, V, distance(R_d, R), f, f_dot)
+        if key is not None:
+            self._memo = (key, result)
+        return result
+
+    def torque(self, R, Omega, R_d, Omega_d=np.zeros(3), u_d=np.zeros(3)):
+        """Body torque [N m] of the law at one point (plain function form)."""
+        u = self.law(np.asarray(R), np.asarray(Omega), np.asarray(R_d), np.asarray(Omega_d),
+                     np.asarray(u_d))[0]
+        return cross(Omega, self.J @ Omega) + self.J @ u
+
+
+@TemplateSystem.define("ExactCRController_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
+def ExactCRController_(T):
+    class Impl(LeafSystem_[T], _AttitudeControllerBase):
+        """Class-C_R law (6.12) with exact derivatives of any error function (module doc).
+
+        Keyword arguments: ``f`` (ErrorFunction, example name such as "6.4.2", or
+        fn(R, R_d)), ``J`` (3x3 inertia or RigidBodyParams), ``K1``, ``K2``.
+        """
+
+        def _construct(self, f="6.4.2", *, J=None, K1=9.0, K2=6.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.error_function = error_function(f)
+            self._declare(RigidBodyParams() if J is None else J, K1, K2)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.error_function, J=other.J, K1=other.K1, K2=other.K2,
+                            converter=converter)
+
+        def law(self, R, Omega, R_d, Omega_d, u_d):
+            d = self.error_function.flow_derivatives(R, R_d, Omega, Omega_d, u_d)
+            b = -d.B_ud - d.c - self.K1 @ d.f - self.K2 @ d.f_dot
+            u = _solve(d.A, b)
+            V = 0.5 * (d.f_dot @ d.f_dot) + 0.5 * (d.f @ (self.K1 @ d.f))
+            return u, V, d.f, d.f_dot
+
+    return Impl
+
+
+@TemplateSystem.define("AlmostGlobalController_", scope=sys.modules[__name__])
+def AlmostGlobalController_(T):
+    class Impl(LeafSystem_[T], _AttitudeControllerBase):
+        """(6.19) as printed with f = log(R_d^T R) (module doc). Keyword arguments ``J``,
+        ``K1``, ``K2``."""
+
+        def _construct(self, *, J=None, K1=9.0, K2=6.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._declare(RigidBodyParams() if J is None else J, K1, K2)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)
+
+        def law(self, R, Omega, R_d, Omega_d, u_d):
+            E = R_d.T @ R
+            Et = E.T  # R^T R_d
+            f = log(E)
+            e_Omega = Omega - Et @ Omega_d  # the printed (6.9): Omega^ - E^T Omega_d^ E
+            W, Wd, Ud = hat(Omega), hat(Omega_d), hat(u_d)
+            u_hat = (Et @ Ud @ E
+                     + (Et @ Wd - W @ Et) @ Wd @ E
+                     + Et @ Wd @ (E @ W - Wd @ E))
+            u = vee(u_hat) - self.K1 @ f - self.K2 @ e_Omega
+            V = 0.5 * (f @ (self.K1 @ f)) + 0.5 * (e_Omega @ e_Omega)
+            return u, V, f, e_Omega
+
+    return Impl
+
+
+@TemplateSystem.define("LocalController_", scope=sys.modules[__name__])
+def LocalController_(T):
+    class Impl(LeafSystem_[T], _AttitudeControllerBase):
+        """(6.23) with f = R_d^T R - R^T R_d (module doc). Keyword arguments ``J``, ``K1``,
+        ``K2``."""
+
+        def _construct(self, *, J=None, K1=9.0, K2=6.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._declare(RigidBodyParams() if J is None else J, K1, K2)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)
+
+        def law(self, R, Omega, R_d, Omega_d, u_d):
+            E = R_d.T @ R
+            Et = E.T
+            W, Wd, Ud = hat(Omega), hat(Omega_d), hat(u_d)
+            f = vee(E - Et)
+            E_dot = E @ W - Wd @ E  # (6.10), product rule
+            Et_dot = Et @ Wd - W @ Et
+            f_dot = vee(E_dot - Et_dot)
+            D = (E[0, 0] + E[1, 1] + E[2, 2]) * np.eye(3) - Et
+            bracket = (Ud @ E + Et @ Ud - E_dot @ W - W @ Et_dot + Wd @ E_dot + Et_dot @ Wd)
+            u = _solve(D, vee(bracket) - self.K1 @ f - self.K2 @ f_dot)
+            V = 0.5 * (f_dot @ f_dot) + 0.5 * (f @ (self.K1 @ f))
+            return u, V, f, f_dot
+
+    return Impl
+
+
+ExactCRController = ExactCRController_[None]
+AlmostGlobalController = AlmostGlobalController_[None]
+LocalController = LocalController_[None]

@@ -1,0 +1,133 @@
+"""Attitude references: the exosystem (6.4), `R_d' = R_d hat(Omega_d)`, `Omega_d' = u_d`.
+
+`AttitudeReference` is a source system whose output ``reference`` (15) is
+`[R_d row-major (9), Omega_d [rad/s] (3), u_d [rad/s^2] (3)]` at time t, for one of:
+
+* `constant(R_d)`;
+* `sinusoid(axis, amplitude, frequency, R0)`: `R_d = R0 exp(A sin(w t) hat(a))`;
+* `flips(axis, rate, R0)`: `R_d = R0 exp(w t hat(a))`, constant-rate revolutions;
+* `from_function(fn)`: any scalar-generic `fn(t) -> R_d` (written with numpy and
+  `cvdrake.so3`/`cvdrake.scalar` functions); `Omega_d` and `u_d` come from exact second-order
+  differentiation (`Jet`): `hat(Omega_d) = R_d^T R_d'`, `hat(u_d) = R_d'^T R_d' + R_d^T R_d''`.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.scalar import Jet, as_vector, cos, sin, value_of
+from cvdrake.so3 import check_rotation, exp, vee
+
+__all__ = ["ReferenceSpec", "constant", "sinusoid", "flips", "from_function",
+           "reference_at", "AttitudeReference", "AttitudeReference_", "REFERENCE_SIZE"]
+
+REFERENCE_SIZE = 15
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """What an AttitudeReference generates: `kind` and its numbers (see the module doc)."""
+
+    kind: str
+    R0: np.ndarray
+    axis: np.ndarray = None
+    amplitude: float = 0.0
+    frequency: float = 0.0
+    rate: float = 0.0
+    function: Callable = None
+
+
+def _unit(axis, name="axis"):
+    a = np.asarray(axis, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
+        raise ValueError(f"reference {name} must be a non-zero 3-vector, got {axis!r}")
+    return a / np.linalg.norm(a)
+
+
+def constant(R_d=np.eye(3)) -> ReferenceSpec:
+    """R_d constant, Omega_d = u_d = 0."""
+    return ReferenceSpec("constant", check_rotation(R_d, "R_d"))
+
+
+def sinusoid(axis, amplitude: float, frequency: float, R0=np.eye(3)) -> ReferenceSpec:
+    """`R_d(t) = R0 exp(amplitude sin(frequency t) hat(axis))` (amplitude in rad,
+    frequency in rad/s)."""
+    if not (np.isfinite(amplitude) and np.isfinite(frequency)):
+        raise ValueError("sinusoid reference: amplitude and frequency must be finite")
+    return ReferenceSpec("sinusoid", check_rotation(R0, "R0"), _unit(axis), float(amplitude),
+                         float(frequency))
+
+
+def flips(axis, rate: float, R0=np.eye(3)) -> ReferenceSpec:
+    """`R_d(t) = R0 exp(rate t hat(axis))`: a revolution every 2 pi / rate seconds."""
+    if not np.isfinite(rate):
+        raise ValueError("flips reference: rate must be finite")
+    return ReferenceSpec("flips", check_rotation(R0, "R0"), _unit(axis), rate=float(rate))
+
+
+def from_function(fn: Callable) -> ReferenceSpec:
+    """`R_d(t) = fn(t)`, any scalar-generic function of time returning a rotation."""
+    if not callable(fn):
+        raise ValueError("from_function reference: fn must be callable")
+    check_rotation(np.asarray(value_of(fn(0.0))), "reference fn(0)")
+    return ReferenceSpec("function", np.eye(3), function=fn)
+
+
+def reference_at(spec: ReferenceSpec, t):
+    """(R_d (3x3), Omega_d (3), u_d (3)) of `spec` at time t (scalar-generic)."""
+    zero = 0.0 * t
+    if spec.kind == "constant":
+        return spec.R0 + zero, np.array([zero] * 3), np.array([zero] * 3)
+    if spec.kind == "sinusoid":
+        a, A, w = spec.axis, spec.amplitude, spec.frequency
+        angle = A * sin(w * t)
+        R = spec.R0 @ exp(a * angle)
+        return R, a * (A * w * cos(w * t)), a * (-A * w * w * sin(w * t))
+    if spec.kind == "flips":
+        a, w = spec.axis, spec.rate
+        return spec.R0 @ exp(a * (w * t)), a * w + zero, np.array([zero] * 3)
+    if spec.kind == "function":
+        jet = Jet.variable(t, 1.0 + zero)
+        Rj = np.asarray(spec.function(jet), dtype=object)
+        R = np.vectorize(lambda e: e.v if isinstance(e, Jet) else e, otypes=[object])(Rj)
+        R1 = np.vectorize(lambda e: e.d1 if isinstance(e, Jet) else 0.0 * t, otypes=[object])(Rj)
+        R2 = np.vectorize(lambda e: e.d2 if isinstance(e, Jet) else 0.0 * t, otypes=[object])(Rj)
+        Omega = vee(R.T @ R1)
+        u = vee(R1.T @ R1 + R.T @ R2)
+        return R, Omega, u
+    raise ValueError(f"unknown reference kind {spec.kind!r}")
+
+
+@TemplateSystem.define("AttitudeReference_", scope=sys.modules[__name__])
+def AttitudeReference_(T):
+    class Impl(LeafSystem_[T]):
+        """Source of the exosystem (6.4). Output port ``reference`` (15):
+        [R_d row-major (9), Omega_d [rad/s] (3), u_d [rad/s^2] (3)]. No state."""
+
+        def _construct(self, spec: ReferenceSpec, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(spec, ReferenceSpec):
+                raise ValueError("AttitudeReference: spec must be a ReferenceSpec")
+            self.spec = spec
+            self.DeclareVectorOutputPort("reference", REFERENCE_SIZE, self._calc,
+                                         prerequisites_of_calc={self.time_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.spec, converter=converter)
+
+        def _calc(self, context, output):
+            R, Omega, u = reference_at(self.spec, context.get_time())
+            output.SetFromVector(np.concatenate([np.asarray(R).reshape(9),
+                                                 as_vector(Omega, 3, "Omega_d"),
+                                                 as_vector(u, 3, "u_d")]))
+
+    return Impl
+
+
+AttitudeReference = AttitudeReference_[None]

@@ -1,0 +1,109 @@
+"""The attitude loop: a class-C_R controller closing the loop around a vehicle block.
+
+`build_attitude_loop(...)` wires reference (6.4) -> controller -> torque, with thrust held
+constant, into either
+
+* a vehicle block (`sampled=True`): the controller reads the IMU (`imu_attitude`,
+  `imu_rates`, 1 kHz, with the block's noise) and its torque is held by a ZeroOrderHold at
+  the control rate (a digital inner loop), or
+* the bare `RigidBodyPlant` in continuous time (`vehicle=None`): the controller reads the
+  true state; this is the loop the exactness and Lyapunov tests use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, Multiplexer, ZeroOrderHold
+
+from cvdrake.controllers.attitude import AlmostGlobalController, ExactCRController, LocalController
+from cvdrake.params import RigidBodyParams
+from cvdrake.plants import RigidBodyPlant
+from cvdrake.references import AttitudeReference, ReferenceSpec
+from cvdrake.sensors import IMU_PERIOD, NoiseProfile
+from diagrams.vehicles import make_vehicle
+
+__all__ = ["CONTROLLER_LAWS", "make_attitude_controller", "AttitudeLoop", "build_attitude_loop"]
+
+CONTROLLER_LAWS = ("6.19", "6.23", "exact")
+
+
+def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4.2"):
+    """The controller `law` ("6.19", "6.23" or "exact" with `error_function`)."""
+    if law == "6.19":
+        return AlmostGlobalController(J=J, K1=K1, K2=K2)
+    if law == "6.23":
+        return LocalController(J=J, K1=K1, K2=K2)
+    if law == "exact":
+        return ExactCRController(error_function, J=J, K1=K1, K2=K2)
+    raise ValueError(f"unknown attitude controller {law!r}; available: {', '.join(CONTROLLER_LAWS)}")
+
+
+@dataclass
+class AttitudeLoop:
+    """A built attitude loop: the Diagram and its named parts."""
+
+    diagram: object
+    controller: object
+    reference: object
+    plant_or_vehicle: object
+    state_port: object
+    torque_port: object
+
+    def set_state(self, root_context, x0):
+        """Set the rigid-body state (18) of the loop."""
+        if isinstance(self.plant_or_vehicle, RigidBodyPlant):
+            self.plant_or_vehicle.GetMyMutableContextFromRoot(root_context).SetContinuousState(
+                np.asarray(x0, dtype=float))
+        else:
+            self.plant_or_vehicle.set_state(root_context, x0)
+
+
+def _selector(rows, n=18):
+    S = np.zeros((len(rows), n))
+    S[np.arange(len(rows)), list(rows)] = 1.0
+    return S
+
+
+def build_attitude_loop(controller, reference: ReferenceSpec, *, vehicle="satellite",
+                        body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
+                        control_period: float = IMU_PERIOD, thrust: float = 0.0,
+                        compiled: bool = True) -> AttitudeLoop:
+    """Close the loop of `controller` around `vehicle` (a name of `diagrams.vehicles`, a
+    VehicleDiagram, or None for the bare rigid body `body` in continuous time)."""
+    builder = DiagramBuilder()
+    controller = builder.AddNamedSystem("attitude_controller", controller)
+    ref = builder.AddNamedSystem("reference", AttitudeReference(reference))
+    builder.Connect(ref.get_output_port(0), controller.GetInputPort("reference"))
+    if vehicle is None:
+        plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(body or RigidBodyParams()))
+        state = plant.get_output_port()
+        for name, rows in (("R", range(9)), ("Omega", range(9, 12))):
+            sel = builder.AddNamedSystem(f"{name}_true", MatrixGain(_selector(rows)))
+            builder.Connect(state, sel.get_input_port())
+            builder.Connect(sel.get_output_port(), controller.GetInputPort(name))
+        torque = controller.GetOutputPort("torque")
+        command_in = plant.get_input_port()
+        loop_plant = plant
+    else:
+        if isinstance(vehicle, str):
+            vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
+        builder.AddNamedSystem("vehicle", vehicle)
+        builder.Connect(vehicle.GetOutputPort("imu_attitude"), controller.GetInputPort("R"))
+        builder.Connect(vehicle.GetOutputPort("imu_rates"), controller.GetInputPort("Omega"))
+        hold = builder.AddNamedSystem("torque_hold", ZeroOrderHold(control_period, 3))
+        builder.Connect(controller.GetOutputPort("torque"), hold.get_input_port())
+        torque = hold.get_output_port()
+        command_in = vehicle.GetInputPort("thrust_torque")
+        state = vehicle.GetOutputPort("state")
+        loop_plant = vehicle
+    thrust_source = builder.AddNamedSystem("thrust", ConstantVectorSource([float(thrust)]))
+    mux = builder.AddNamedSystem("thrust_torque", Multiplexer([1, 3]))
+    builder.Connect(thrust_source.get_output_port(), mux.get_input_port(0))
+    builder.Connect(torque, mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(0), command_in)
+    diagram = builder.Build()
+    diagram.set_name("attitude loop")
+    return AttitudeLoop(diagram, controller, ref, loop_plant, state, torque)
