@@ -9,8 +9,9 @@ vector). Along `R' = R hat(Omega)`, `Omega' = u`, `R_d' = R_d hat(Omega_d)`,
 
 with `A = d/dxi f(R exp(hat xi), R_d)`, `B = d/dxi f(R, R_d exp(hat xi))` at xi = 0, and
 `c` the second derivative along `s -> (R exp(s hat Omega), R_d exp(s hat Omega_d))`. All are
-computed exactly by second-order forward differentiation (`cvdrake.scalar.Jet`), never from
-the printed Propositions 6.3.8/6.3.10 (ERRATA 13).
+computed exactly, never from the printed Propositions 6.3.8/6.3.10 (ERRATA 13): A and B u_d
+by Drake's AutoDiffXd (numeric inputs), f' and c by second-order forward differentiation
+(`cvdrake.scalar.Jet`, which also carries AutoDiffXd coefficients for linearisation).
 
 `EXAMPLES` holds Examples 6.4.2, 6.4.3 and the ten functions listed after them;
 `check_error_function` tests P1-P3 numerically and reports where A is invertible.
@@ -22,9 +23,10 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 from cvdrake.scalar import Jet, value_of
-from cvdrake.so3 import exp, log, vee
+from cvdrake.so3 import exp, hat, log, vee
 
 __all__ = ["ErrorFunction", "FlowDerivatives", "EXAMPLES", "error_function",
            "check_error_function", "ErrorFunctionReport"]
@@ -57,8 +59,10 @@ class FlowDerivatives:
 
 
 def _coeffs(values, attr):
-    return np.array([getattr(e, attr) if isinstance(e, Jet) else 0.0 * e for e in values],
-                    dtype=object)
+    out = [getattr(e, attr) if isinstance(e, Jet) else 0.0 * e for e in values]
+    if all(isinstance(e, (float, int, np.floating)) for e in out):
+        return np.array(out, dtype=float)
+    return np.array(out, dtype=object)
 
 
 @dataclass(frozen=True)
@@ -77,31 +81,48 @@ class ErrorFunction:
     def __call__(self, R, R_d):
         return _as_error_vector(self.fn(np.asarray(R), np.asarray(R_d)), self.name)
 
-    def _along(self, R, R_d, xi, xi_d, s):
-        R_s = R @ exp(np.array([s * x for x in xi])) if xi is not None else R
-        Rd_s = R_d @ exp(np.array([s * x for x in xi_d])) if xi_d is not None else R_d
-        return self(R_s, Rd_s)
+    def _along(self, R, R_d, xi, xi_d):
+        """f along s -> (R exp(s hat xi), R_d exp(s hat xi_d)) as Jets in s (None: fixed)."""
+        return self(_flow_jets(R, xi), _flow_jets(R_d, xi_d))
 
     def flow_derivatives(self, R, R_d, Omega, Omega_d, u_d) -> FlowDerivatives:
         """Exact f, f', A, B u_d and c at (R, R_d, Omega, Omega_d, u_d)."""
         zero = 0.0 * Omega[0]
-        s = Jet.variable(zero, 1.0 + zero)
-        flow = self._along(R, R_d, Omega, Omega_d, s)
+        flow = self._along(R, R_d, Omega, Omega_d)
         f = _coeffs(flow, "v")
         f_dot = _coeffs(flow, "d1")
         c = _coeffs(flow, "d2")
+        if f.dtype == float:
+            # numeric inputs: A and B u_d in one AutoDiffXd pass (4 directions)
+            # to first order R exp(hat xi) = R (I + hat xi): value R, derivative R hat(e_i)
+            xi = InitializeAutoDiff(np.zeros(4)).reshape(4)
+            grad = ExtractGradient(self(R @ (np.eye(3) + hat(xi[0:3])),
+                                        R_d @ (np.eye(3) + hat(np.array([xi[3] * w
+                                                                         for w in u_d])))))
+            return FlowDerivatives(f, f_dot, grad[:, 0:3], grad[:, 3], c)
         cols = []
         for i in range(3):
             e = np.array([zero, zero, zero])
             e[i] = 1.0 + zero
-            cols.append(_coeffs(self._along(R, R_d, e, None, Jet.variable(zero, 1.0 + zero)),
-                                "d1"))
+            cols.append(_coeffs(self._along(R, R_d, e, None), "d1"))
         A = np.column_stack(cols)
         if np.any(np.asarray(value_of(u_d)) != 0):
-            B_ud = _coeffs(self._along(R, R_d, None, u_d, Jet.variable(zero, 1.0 + zero)), "d1")
+            B_ud = _coeffs(self._along(R, R_d, None, u_d), "d1")
         else:
             B_ud = np.array([zero, zero, zero])
         return FlowDerivatives(f, f_dot, A, B_ud, c)
+
+
+def _flow_jets(R, xi):
+    """R exp(s hat xi) as a 3x3 array of Jets in s: value R, R hat xi, R hat xi^2 (exact
+    to second order, which is all a Jet carries)."""
+    if xi is None:
+        return R
+    W = hat(xi)
+    R1 = R @ W
+    R2 = R1 @ W
+    return np.array([[Jet(R[i, j], R1[i, j], R2[i, j]) for j in range(3)] for i in range(3)],
+                    dtype=object)
 
 
 def _skew(M):
