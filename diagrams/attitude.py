@@ -3,9 +3,9 @@
 `build_attitude_loop(...)` wires reference (6.4) -> controller -> torque, with thrust held
 constant, into either
 
-* a vehicle block (`sampled=True`): the controller reads the IMU (`imu_attitude`,
-  `imu_rates`, 1 kHz, with the block's noise) and its torque is held by a ZeroOrderHold at
-  the control rate (a digital inner loop), or
+* a vehicle block: the controller reads the IMU (`imu_attitude`, `imu_rates`, 1 kHz, with
+  the block's noise) and the reference sampled at the same instants, and its torque is held
+  by a ZeroOrderHold at the control rate (a digital inner loop: one sample of delay), or
 * the bare `RigidBodyPlant` in continuous time (`vehicle=None`): the controller reads the
   true state; this is the loop the exactness and Lyapunov tests use.
 """
@@ -25,7 +25,8 @@ from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, NoiseProfile
 from diagrams.vehicles import make_vehicle
 
-__all__ = ["CONTROLLER_LAWS", "make_attitude_controller", "AttitudeLoop", "build_attitude_loop"]
+__all__ = ["CONTROLLER_LAWS", "make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
+           "build_attitude_loop"]
 
 CONTROLLER_LAWS = ("6.19", "6.23", "exact")
 
@@ -43,14 +44,15 @@ def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4
 
 @dataclass
 class AttitudeLoop:
-    """A built attitude loop: the Diagram and its named parts."""
+    """The parts of an attitude loop: controller, reference, plant or vehicle block, and the
+    true state and applied torque ports (`diagram` is set once built)."""
 
-    diagram: object
     controller: object
     reference: object
     plant_or_vehicle: object
     state_port: object
     torque_port: object
+    diagram: object = None
 
     def set_state(self, root_context, x0):
         """Set the rigid-body state (18) of the loop."""
@@ -67,17 +69,26 @@ def _selector(rows, n=18):
     return S
 
 
-def build_attitude_loop(controller, reference: ReferenceSpec, *, vehicle="satellite",
-                        body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
-                        control_period: float = IMU_PERIOD, thrust: float = 0.0,
-                        compiled: bool = True) -> AttitudeLoop:
-    """Close the loop of `controller` around `vehicle` (a name of `diagrams.vehicles`, a
-    VehicleDiagram, or None for the bare rigid body `body` in continuous time)."""
+def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> AttitudeLoop:
+    """`add_attitude_loop` into a new Diagram; the loop's `diagram` is that Diagram."""
     builder = DiagramBuilder()
+    loop = add_attitude_loop(builder, controller, reference, **kwargs)
+    loop.diagram = builder.Build()
+    loop.diagram.set_name("attitude loop")
+    return loop
+
+
+def add_attitude_loop(builder, controller, reference: ReferenceSpec, *, vehicle="satellite",
+                      body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
+                      control_period: float = IMU_PERIOD, thrust: float = 0.0,
+                      compiled: bool = True) -> AttitudeLoop:
+    """Close the loop of `controller` around `vehicle` (a name of `diagrams.vehicles`, a
+    VehicleDiagram, or None for the bare rigid body `body` in continuous time), inside
+    `builder`."""
     controller = builder.AddNamedSystem("attitude_controller", controller)
     ref = builder.AddNamedSystem("reference", AttitudeReference(reference))
-    builder.Connect(ref.get_output_port(0), controller.GetInputPort("reference"))
     if vehicle is None:
+        builder.Connect(ref.get_output_port(0), controller.GetInputPort("reference"))
         plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(body or RigidBodyParams()))
         state = plant.get_output_port()
         for name, rows in (("R", range(9)), ("Omega", range(9, 12))):
@@ -91,6 +102,12 @@ def build_attitude_loop(controller, reference: ReferenceSpec, *, vehicle="satell
         if isinstance(vehicle, str):
             vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
         builder.AddNamedSystem("vehicle", vehicle)
+        # the reference is sampled with the IMU, so measurement and reference belong to the
+        # same instant (no artificial one-sample skew between them)
+        ref_hold = builder.AddNamedSystem("reference_sample",
+                                          ZeroOrderHold(IMU_PERIOD, ref.get_output_port(0).size()))
+        builder.Connect(ref.get_output_port(0), ref_hold.get_input_port())
+        builder.Connect(ref_hold.get_output_port(), controller.GetInputPort("reference"))
         builder.Connect(vehicle.GetOutputPort("imu_attitude"), controller.GetInputPort("R"))
         builder.Connect(vehicle.GetOutputPort("imu_rates"), controller.GetInputPort("Omega"))
         hold = builder.AddNamedSystem("torque_hold", ZeroOrderHold(control_period, 3))
@@ -104,6 +121,4 @@ def build_attitude_loop(controller, reference: ReferenceSpec, *, vehicle="satell
     builder.Connect(thrust_source.get_output_port(), mux.get_input_port(0))
     builder.Connect(torque, mux.get_input_port(1))
     builder.Connect(mux.get_output_port(0), command_in)
-    diagram = builder.Build()
-    diagram.set_name("attitude loop")
-    return AttitudeLoop(diagram, controller, ref, loop_plant, state, torque)
+    return AttitudeLoop(controller, ref, loop_plant, state, torque)
