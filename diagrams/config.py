@@ -115,11 +115,15 @@ def resolve_config(defaults: dict, overrides: dict | None = None,
 
 
 def _coerce_numbers(value, default):
-    """Integers where the default is a float (or list of floats) become floats."""
+    """Integers where the default is a float (or list of floats) become floats; a number
+    where the default is a string (a name such as "6.23" read by TOML as a number) becomes
+    that string."""
     if isinstance(value, list) and isinstance(default, list) and len(value) == len(default):
         return [_coerce_numbers(v, d) for v, d in zip(value, default)]
     if isinstance(value, int) and not isinstance(value, bool) and isinstance(default, float):
         return float(value)
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and isinstance(default, str):
+        return f"{value:g}" if isinstance(value, float) else str(value)  # --set law=6.23
     return value
 
 

@@ -17,7 +17,7 @@ else:
 def test_list_names_every_scenario(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    assert "demo" in out and "rigid-body-tumble" in out
+    assert "demo" in out and "free-body-flips" in out and "rigid-body-tumble" in out
 
 
 def test_print_config_is_toml_with_overrides(capsys):
@@ -33,7 +33,7 @@ def test_config_file_and_set_combine(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text("duration = 0.5\n[initial]\nomega = [0.0, 0.0, 1.0]\n")
     out = tmp_path / "out"
-    assert main(["run", "demo", "--config", str(cfg), "--set", "body.g=9.81", "--out",
+    assert main(["run", "free-body-flips", "--config", str(cfg), "--set", "body.g=9.81", "--out",
                  str(out), "--no-plots"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["config"]["duration"] == 0.5
@@ -44,12 +44,14 @@ def test_config_file_and_set_combine(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,fragment", [
     (["run", "nope"], "unknown scenario 'nope'"),
-    (["run", "demo", "--set", "body.mass=1"], "unknown config key 'body.mass'; valid keys:"),
-    (["run", "demo", "--set", "initial.omega=[1, 2]"], "config key 'initial.omega'"),
-    (["run", "demo", "--set", "body.m=-1"], "RigidBodyParams.m must be a positive"),
-    (["run", "demo", "--set", "body.J=[[1,0,0],[0,1,0],[0,0,5]]"], "triangle inequality"),
-    (["run", "demo", "--config", "/nonexistent.toml"], "not found"),
-    (["run", "demo", "--set", "plant=fast"], "not one of"),
+    (["run", "free-body-flips", "--set", "body.mass=1"], "unknown config key 'body.mass'; valid keys:"),
+    (["run", "free-body-flips", "--set", "initial.omega=[1, 2]"], "config key 'initial.omega'"),
+    (["run", "free-body-flips", "--set", "body.m=-1"], "RigidBodyParams.m must be a positive"),
+    (["run", "free-body-flips", "--set", "body.J=[[1,0,0],[0,1,0],[0,0,5]]"], "triangle inequality"),
+    (["run", "free-body-flips", "--config", "/nonexistent.toml"], "not found"),
+    (["run", "free-body-flips", "--set", "plant=fast"], "not one of"),
+    (["run", "attitude-flips", "--set", "controller.law=6.23"], "singular configuration"),
+    (["run", "attitude-flips", "--set", "controller.law=7.1"], "not one of"),
 ])
 def test_bad_input_gives_one_line_and_exit_2(argv, fragment, capsys):
     assert main(argv) == 2
@@ -58,7 +60,7 @@ def test_bad_input_gives_one_line_and_exit_2(argv, fragment, capsys):
     assert err.count("\n") == 1 and "Traceback" not in err
 
 
-def test_console_script_runs_the_demo(tmp_path):
+def test_console_script_runs_the_headline_demo(tmp_path):
     beside_python = Path(sys.executable).parent / "cvdrake"
     exe = str(beside_python) if beside_python.exists() else shutil.which("cvdrake")
     if exe is None:
@@ -66,5 +68,5 @@ def test_console_script_runs_the_demo(tmp_path):
     proc = subprocess.run([exe, "run", "demo", "--duration", "1", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "energy_drift" in proc.stdout
-    assert (tmp_path / "summary.json").exists() and (tmp_path / "flips.png").exists()
+    assert "final_attitude_error" in proc.stdout
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "euler_torques.png").exists()

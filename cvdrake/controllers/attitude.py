@@ -124,6 +124,17 @@ class _AttitudeControllerBase:
             self._memo = (key, result)
         return result
 
+    def check_start(self, R, R_d, min_det: float = 1e-3):
+        """ValueError if the law's input matrix is (nearly) singular at (R, R_d): a start
+        on or next to the excluded set, where the torques would be unbounded."""
+        det = float(np.linalg.det(self.input_matrix(np.asarray(R, float),
+                                                    np.asarray(R_d, float))))
+        if abs(det) < min_det:
+            raise ValueError(
+                f"{type(self).__name__.split('_')[0]}: the start (Lambda = "
+                f"{float(distance(np.asarray(R_d, float), np.asarray(R, float))):.4f}) is at a "
+                f"singular configuration of the law (|det| = {abs(det):.2e} < {min_det:g})")
+
     def torque(self, R, Omega, R_d, Omega_d=np.zeros(3), u_d=np.zeros(3)):
         """Body torque [N m] of the law at one point (plain function form)."""
         u = self.law(np.asarray(R), np.asarray(Omega), np.asarray(R_d), np.asarray(Omega_d),
@@ -150,6 +161,11 @@ def ExactCRController_(T):
             Impl._construct(self, other.error_function, J=other.J, K1=other.K1, K2=other.K2,
                             converter=converter)
 
+        def input_matrix(self, R, R_d):
+            """A = d f' / d Omega at (R, R_d): the law needs it invertible."""
+            z = np.zeros(3)
+            return np.asarray(self.error_function.flow_derivatives(R, R_d, z, z, z).A, float)
+
         def law(self, R, Omega, R_d, Omega_d, u_d):
             d = self.error_function.flow_derivatives(R, R_d, Omega, Omega_d, u_d)
             b = -d.B_ud - d.c - self.K1 @ d.f - self.K2 @ d.f_dot
@@ -172,6 +188,10 @@ def AlmostGlobalController_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)
+
+        def input_matrix(self, R, R_d):
+            """The identity: (6.19) needs no inversion."""
+            return np.eye(3)
 
         def law(self, R, Omega, R_d, Omega_d, u_d):
             E = R_d.T @ R
@@ -201,6 +221,11 @@ def LocalController_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)
+
+        def input_matrix(self, R, R_d):
+            """D = trace(E) I - E^T (E = R_d^T R), singular at Lambda = 2 and 2 sqrt 2."""
+            E = np.asarray(R_d).T @ np.asarray(R)
+            return np.trace(E) * np.eye(3) - E.T
 
         def law(self, R, Omega, R_d, Omega_d, u_d):
             E = R_d.T @ R

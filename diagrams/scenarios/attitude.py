@@ -27,7 +27,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from cvdrake.controllers.error_functions import EXAMPLES
 from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
-from cvdrake.references import constant, flips, sinusoid
+from cvdrake.references import constant, flips, reference_at, sinusoid
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp, log, rotation_to_euler
 from diagrams.attitude import CONTROLLER_LAWS, add_attitude_loop, make_attitude_controller
@@ -144,6 +144,8 @@ def _build(config, law=None, label=""):
     diagram = builder.Build()
     diagram.set_name(label)
     x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
+    R_d0 = reference_at(_reference(config["reference"]), 0.0)[0]
+    controller.check_start(x0[0:9].reshape(3, 3), R_d0)
     return diagram, loop, logs, lambda ctx: loop.set_state(ctx, x0)
 
 
@@ -238,6 +240,13 @@ _scenario("attitude-sinusoid",
 _scenario("attitude-flips",
           "(6.19) tracks constant-rate flips about e1: eight revolutions in 20 s (§6.5.3)",
           _defaults(duration=20.0, rotvec=[0.0, np.pi / 2, 0.0], reference={"kind": "flips"}))
+_demo_defaults = _defaults(duration=20.0, rotvec=[0.0, np.pi / 2, 0.0],
+                           reference={"kind": "flips"})
+_demo_defaults["noise"]["profile"] = "table-4.1"
+_scenario("demo",
+          "the headline: (6.19) flips the satellite eight times in 20 s through Table 4.1 "
+          "IMU noise at 1 kHz",
+          _demo_defaults)
 _scenario("local-stabilization",
           "(6.23) stabilises from Lambda = 1.6 (§6.6.1)",
           _defaults(duration=10.0, law="6.23", reference={},

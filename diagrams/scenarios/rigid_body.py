@@ -2,7 +2,7 @@
 
 * `rigid-body-tumble`: the thesis' rigid body (§4.5) tumbling torque-free at ~10 rad/s;
   energy, spatial angular momentum and `||R^T R - I||` over time.
-* `demo`: the intermediate-axis (tennis-racket) instability: a body spun about its middle
+* `free-body-flips`: the intermediate-axis (tennis-racket) instability: a body spun about its middle
   principal axis flips over and back while energy and momentum stay constant — the attitude
   travels across the whole of SO(3), through every Euler-angle singularity, with `R` exact.
 """
@@ -157,8 +157,9 @@ def _tumble(config, *, seed=0, progress=None):
     )
 
 
-def _demo(config, *, seed=0, progress=None):
-    diagram, series, J = _simulate_free_body(config, seed=seed, progress=progress, label="demo")
+def _free_body_flips(config, *, seed=0, progress=None):
+    diagram, series, J = _simulate_free_body(config, seed=seed, progress=progress,
+                                             label="free-body-flips")
     _, R, _, _, momentum, _ = _unpack(series, J)
     return ScenarioOutput(
         diagram=diagram,
@@ -181,11 +182,11 @@ register(Scenario(
 ))
 
 register(Scenario(
-    name="demo",
+    name="free-body-flips",
     summary="intermediate-axis flips of a free rigid body on SO(3), energy and momentum "
             "conserved to ~1e-11",
     defaults=_defaults(RigidBodyParams(J=np.diag([0.177, 0.25, 0.344])), [0.02, 6.0, 0.02],
                        30.0),
-    simulate=_demo,
+    simulate=_free_body_flips,
     choices={"plant": ["python", "compiled"]},
 ))

@@ -46,6 +46,12 @@ def test_wrong_shape_or_type_is_refused_with_the_key(key, value, fragment):
     assert fragment in str(err.value)
 
 
+def test_a_number_given_for_a_name_is_read_as_the_name():
+    # `--set controller.law=6.23` reaches resolve_config as the float 6.23
+    c = resolve_config({"law": "6.19", "ef": "6.4.2"}, {"law": 6.23, "ef": 10})
+    assert c == {"law": "6.23", "ef": "10"}
+
+
 def test_choices_are_enforced():
     with pytest.raises(ConfigError, match="not one of 'python', 'compiled'"):
         resolve_config(DEFAULTS, {"plant": "fast"}, {"plant": ["python", "compiled"]})

@@ -11,7 +11,7 @@ from diagrams.timeseries import load_log
 
 def test_scenarios_are_listed():
     names = diagrams.scenario_names()
-    assert {"demo", "rigid-body-tumble"} <= set(names)
+    assert {"demo", "free-body-flips", "rigid-body-tumble", "attitude-flips"} <= set(names)
 
 
 def test_tumble_run_writes_a_complete_result(tmp_path):
@@ -39,8 +39,8 @@ def test_tumble_run_writes_a_complete_result(tmp_path):
     assert np.allclose(state.block("Omega1", "Omega2", "Omega3")[0], [3.0, 9.0, 2.0])
 
 
-def test_demo_shows_intermediate_axis_flips_with_conservation():
-    result = diagrams.run("demo")
+def test_free_body_flips_show_intermediate_axis_flips_with_conservation():
+    result = diagrams.run("free-body-flips")
     assert result.metrics["flips"] >= 3  # 4 flips of the middle axis in the default 30 s
     assert result.metrics["energy_drift"] <= 1e-9
     assert result.metrics["momentum_drift"] <= 1e-9
@@ -54,8 +54,8 @@ def test_compiled_plant_gives_the_same_run():
 
 
 def test_same_seed_same_log():
-    a = diagrams.run("demo", duration=1.0, seed=5)
-    b = diagrams.run("demo", duration=1.0, seed=5)
+    a = diagrams.run("free-body-flips", duration=1.0, seed=5)
+    b = diagrams.run("free-body-flips", duration=1.0, seed=5)
     assert np.array_equal(a.series["state"].data, b.series["state"].data)
 
 
@@ -63,15 +63,15 @@ def test_bad_inputs_are_refused_before_running(tmp_path):
     with pytest.raises(ConfigError, match="unknown scenario 'nope'; available: .*demo"):
         diagrams.run("nope")
     with pytest.raises(ConfigError, match="duration"):
-        diagrams.run("demo", duration=-1.0)
+        diagrams.run("free-body-flips", duration=-1.0)
     with pytest.raises(ValueError, match="RigidBodyParams.m must be a positive"):
-        diagrams.run("demo", {"body.m": -1.0}, out=str(tmp_path / "x"))
+        diagrams.run("free-body-flips", {"body.m": -1.0}, out=str(tmp_path / "x"))
     assert not (tmp_path / "x" / "summary.json").exists()
 
 
 def test_a_failed_rerun_leaves_no_stale_summary(tmp_path, monkeypatch):
     out = tmp_path / "run"
-    diagrams.run("demo", duration=0.5, out=str(out), plots=False)
+    diagrams.run("free-body-flips", duration=0.5, out=str(out), plots=False)
     assert (out / "summary.json").exists()
     import diagrams.runner as runner
 
@@ -80,6 +80,6 @@ def test_a_failed_rerun_leaves_no_stale_summary(tmp_path, monkeypatch):
 
     monkeypatch.setattr(runner, "save_log", broken)
     with pytest.raises(RuntimeError, match="disk full"):
-        diagrams.run("demo", duration=0.5, out=str(out), plots=False)
+        diagrams.run("free-body-flips", duration=0.5, out=str(out), plots=False)
     assert not (out / "summary.json").exists()
     assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]
