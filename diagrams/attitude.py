@@ -23,7 +23,7 @@ from cvdrake.params import RigidBodyParams
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, NoiseProfile
-from diagrams.vehicles import make_vehicle
+from diagrams.vehicles import make_vehicle, selector
 
 __all__ = ["CONTROLLER_LAWS", "make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
            "build_attitude_loop"]
@@ -63,12 +63,6 @@ class AttitudeLoop:
             self.plant_or_vehicle.set_state(root_context, x0)
 
 
-def _selector(rows, n=18):
-    S = np.zeros((len(rows), n))
-    S[np.arange(len(rows)), list(rows)] = 1.0
-    return S
-
-
 def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> AttitudeLoop:
     """`add_attitude_loop` into a new Diagram; the loop's `diagram` is that Diagram."""
     builder = DiagramBuilder()
@@ -92,7 +86,7 @@ def add_attitude_loop(builder, controller, reference: ReferenceSpec, *, vehicle=
         plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(body or RigidBodyParams()))
         state = plant.get_output_port()
         for name, rows in (("R", range(9)), ("Omega", range(9, 12))):
-            sel = builder.AddNamedSystem(f"{name}_true", MatrixGain(_selector(rows)))
+            sel = builder.AddNamedSystem(f"{name}_true", MatrixGain(selector(rows)))
             builder.Connect(state, sel.get_input_port())
             builder.Connect(sel.get_output_port(), controller.GetInputPort(name))
         torque = controller.GetOutputPort("torque")

@@ -62,7 +62,7 @@ from cvdrake.vehicles import (
 )
 
 __all__ = ["VEHICLE_NAMES", "SENSOR_COLUMNS", "VehicleDiagram", "vehicle_model", "make_vehicle",
-           "add_rigid_body_sensors"]
+           "add_rigid_body_sensors", "selector"]
 
 VEHICLE_NAMES = ("satellite", "quadrotor", "quadrotor-3rotor", "underwater", "tailsitter")
 SENSOR_COLUMNS = {
@@ -102,7 +102,8 @@ def _params(params, kind, name):
     return params
 
 
-def _selector(indices, n=18):
+def selector(indices, n=18):
+    """The 0/1 matrix picking entries `indices` of an n-vector (for MatrixGain)."""
     S = np.zeros((len(indices), n))
     for row, col in enumerate(indices):
         S[row, col] = 1.0
@@ -139,7 +140,7 @@ def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     builder.Connect(state_port, ips.get_input_port())
     builder.Connect(state_port, imu.get_input_port())
     for name, rows in (("ips_position", [12, 13, 14]), ("ips_velocity", [15, 16, 17])):
-        sel = builder.AddNamedSystem(f"{name}_select", MatrixGain(_selector(rows)))
+        sel = builder.AddNamedSystem(f"{name}_select", MatrixGain(selector(rows)))
         builder.Connect(ips.get_output_port(), sel.get_input_port())
         out[name] = _add_noise(builder, name, sel.get_output_port(), 3, IPS_PERIOD,
                                profile.noise(name))
@@ -148,13 +149,13 @@ def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     out["ips_euler"] = _add_noise(builder, "ips_euler", ips_euler.get_output_port(0), 3,
                                   IPS_PERIOD, profile.noise("ips_euler"))
 
-    rates = builder.AddNamedSystem("imu_rates_select", MatrixGain(_selector([9, 10, 11])))
+    rates = builder.AddNamedSystem("imu_rates_select", MatrixGain(selector([9, 10, 11])))
     builder.Connect(imu.get_output_port(), rates.get_input_port())
     out["imu_rates"] = _add_noise(builder, "imu_rates", rates.get_output_port(), 3,
                                   IMU_PERIOD, profile.noise("imu_rates"))
     imu_euler = builder.AddNamedSystem("imu_euler_angles", EulerFromState())
     builder.Connect(imu.get_output_port(), imu_euler.get_input_port(0))
-    attitude = builder.AddNamedSystem("imu_attitude_select", MatrixGain(_selector(range(9))))
+    attitude = builder.AddNamedSystem("imu_attitude_select", MatrixGain(selector(range(9))))
     builder.Connect(imu.get_output_port(), attitude.get_input_port())
     angle_noise = profile.noise("imu_euler")
     if angle_noise is None:
@@ -235,7 +236,7 @@ class VehicleDiagram(Diagram):
             forces = allocator.get_output_port(0)
             if isinstance(model, FailedRotorQuadrotor):
                 expand = builder.AddNamedSystem("working_rotors",
-                                                MatrixGain(_selector(model.working, 4).T))
+                                                MatrixGain(selector(model.working, 4).T))
                 builder.Connect(forces, expand.get_input_port())
                 forces = expand.get_output_port()
             builder.Connect(forces, self.motors.get_input_port(0))
@@ -292,7 +293,7 @@ class VehicleDiagram(Diagram):
                     else np.asarray(thrust_torque, dtype=float))
             forces = np.asarray(self.model.allocate(u_rb), dtype=float)
             if isinstance(self.model, FailedRotorQuadrotor):
-                forces = _selector(self.model.working, 4).T @ forces
+                forces = selector(self.model.working, 4).T @ forces
             motors = self.motors
             speeds = [0.0 if (motors.failed_rotor == i + 1 and motors.failure_time <= 0)
                       else motors.speed_for_force(f) for i, f in enumerate(forces)]
