@@ -44,8 +44,9 @@ def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4
 
 @dataclass
 class AttitudeLoop:
-    """The parts of an attitude loop: controller, reference, plant or vehicle block, and the
-    true state and applied torque ports (`diagram` is set once built)."""
+    """The parts of an attitude loop: controller, reference (None when fed by a port), plant
+    or vehicle block, and the true state and applied torque ports (`diagram` is set once
+    built)."""
 
     controller: object
     reference: object
@@ -72,17 +73,22 @@ def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> Attit
     return loop
 
 
-def add_attitude_loop(builder, controller, reference: ReferenceSpec, *, vehicle="satellite",
+def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
                       body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
-                      control_period: float = IMU_PERIOD, thrust: float = 0.0,
+                      control_period: float = IMU_PERIOD, thrust=0.0,
                       compiled: bool = True) -> AttitudeLoop:
     """Close the loop of `controller` around `vehicle` (a name of `diagrams.vehicles`, a
     VehicleDiagram, or None for the bare rigid body `body` in continuous time), inside
-    `builder`."""
+    `builder`. `reference`: a ReferenceSpec, or an output port giving the 15-vector
+    (an outer loop's ``attitude_reference``); `thrust`: newtons, or an output port (1)."""
     controller = builder.AddNamedSystem("attitude_controller", controller)
-    ref = builder.AddNamedSystem("reference", AttitudeReference(reference))
+    if isinstance(reference, ReferenceSpec):
+        ref = builder.AddNamedSystem("reference", AttitudeReference(reference))
+        ref_port = ref.get_output_port(0)
+    else:
+        ref, ref_port = None, reference
     if vehicle is None:
-        builder.Connect(ref.get_output_port(0), controller.GetInputPort("reference"))
+        builder.Connect(ref_port, controller.GetInputPort("reference"))
         plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(body or RigidBodyParams()))
         state = plant.get_output_port()
         for name, rows in (("R", range(9)), ("Omega", range(9, 12))):
@@ -99,8 +105,8 @@ def add_attitude_loop(builder, controller, reference: ReferenceSpec, *, vehicle=
         # the reference is sampled with the IMU, so measurement and reference belong to the
         # same instant (no artificial one-sample skew between them)
         ref_hold = builder.AddNamedSystem("reference_sample",
-                                          ZeroOrderHold(IMU_PERIOD, ref.get_output_port(0).size()))
-        builder.Connect(ref.get_output_port(0), ref_hold.get_input_port())
+                                          ZeroOrderHold(IMU_PERIOD, ref_port.size()))
+        builder.Connect(ref_port, ref_hold.get_input_port())
         builder.Connect(ref_hold.get_output_port(), controller.GetInputPort("reference"))
         builder.Connect(vehicle.GetOutputPort("imu_attitude"), controller.GetInputPort("R"))
         builder.Connect(vehicle.GetOutputPort("imu_rates"), controller.GetInputPort("Omega"))
@@ -110,9 +116,11 @@ def add_attitude_loop(builder, controller, reference: ReferenceSpec, *, vehicle=
         command_in = vehicle.GetInputPort("thrust_torque")
         state = vehicle.GetOutputPort("state")
         loop_plant = vehicle
-    thrust_source = builder.AddNamedSystem("thrust", ConstantVectorSource([float(thrust)]))
+    if isinstance(thrust, (int, float)):
+        thrust = builder.AddNamedSystem(
+            "thrust", ConstantVectorSource([float(thrust)])).get_output_port()
     mux = builder.AddNamedSystem("thrust_torque", Multiplexer([1, 3]))
-    builder.Connect(thrust_source.get_output_port(), mux.get_input_port(0))
+    builder.Connect(thrust, mux.get_input_port(0))
     builder.Connect(torque, mux.get_input_port(1))
     builder.Connect(mux.get_output_port(0), command_in)
     return AttitudeLoop(controller, ref, loop_plant, state, torque)
