@@ -183,12 +183,15 @@ class VehicleDiagram(Diagram):
     """
 
     def __init__(self, name, params=None, *, noise=None, failed_rotor=None, failure_time=0.0,
-                 free_axis="tau_z", free_stream=False, compiled=False):
+                 free_axis="tau_z", free_stream=False, compiled=False, mixer="priority"):
         Diagram.__init__(self)
         profile = noise or NoiseProfile()
         if name == "quadrotor-3rotor":
             failed_rotor = 2 if failed_rotor is None else failed_rotor
             failure_time = 0.0
+        if mixer not in ("priority", "clip"):
+            raise ValueError(f"vehicle mixer must be 'priority' or 'clip', got {mixer!r}")
+        self.mixer = mixer
         self.vehicle_name = name
         self.model = vehicle_model(name, params, failed_rotor=failed_rotor or 2,
                                    free_axis=free_axis, free_stream=free_stream)
@@ -225,8 +228,9 @@ class VehicleDiagram(Diagram):
         builder = DiagramBuilder()
         self.plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(model.body))
         is_quadrotor = isinstance(model, (Quadrotor, FailedRotorQuadrotor))
-        allocator = builder.AddNamedSystem("allocation",
-                                           AllocatorSystem(model, clip=not is_quadrotor))
+        allocator = builder.AddNamedSystem("allocation", AllocatorSystem(
+            model, clip=not is_quadrotor,
+            priority=self.mixer == "priority" and isinstance(model, Quadrotor)))
         builder.ExportInput(allocator.get_input_port(0), "thrust_torque")
         self.motors = None
         if is_quadrotor:
@@ -305,7 +309,7 @@ class VehicleDiagram(Diagram):
 def make_vehicle(name: str, params=None, *, noise: NoiseProfile | None = None,
                  failed_rotor: int | None = None, failure_time: float = 0.0,
                  free_axis: str = "tau_z", free_stream: bool = False,
-                 compiled: bool = False) -> VehicleDiagram:
+                 compiled: bool = False, mixer: str = "priority") -> VehicleDiagram:
     """The vehicle block `name` (see the module doc for its ports).
 
     `params`: the vehicle's parameter set (RigidBodyParams for the satellite,
@@ -314,8 +318,10 @@ def make_vehicle(name: str, params=None, *, noise: NoiseProfile | None = None,
     (the allocation does not know); `quadrotor-3rotor` flies without it from the start
     (default rotor 2, the allocation leaves `free_axis` free). Tailsitter: `free_stream`
     uses the body velocity in the aerodynamic model. `compiled`: run the continuous core
-    (allocation, motors, input map, rigid body) as one C++-evaluated system.
+    (allocation, motors, input map, rigid body) as one C++-evaluated system. `mixer` (the
+    4-rotor quadrotor): "priority" keeps torques and gives way on thrust when rotors would
+    saturate (`Quadrotor.mix`), "clip" applies N_Q^-1 and lets each pwm saturate.
     """
     return VehicleDiagram(name, params, noise=noise, failed_rotor=failed_rotor,
                           failure_time=failure_time, free_axis=free_axis,
-                          free_stream=free_stream, compiled=compiled)
+                          free_stream=free_stream, compiled=compiled, mixer=mixer)

@@ -127,8 +127,9 @@ def quadrotor_matrix(l: float, d: float) -> np.ndarray:
 
 class Quadrotor(VehicleModel):
     """Quadrotor (§2.3.2): U_Q = rotor forces (f1..f4) [N], U_RB = N_Q U_Q (2.8), allocation
-    N_Q^-1. Limits: the forces of pwm 0 and of the pwm cap (the actuator chain enforces
-    them through the pwm saturation)."""
+    N_Q^-1 (`allocate`), or with attitude priority inside the limits (`mix`). Limits: the
+    forces of pwm 0 and of the pwm cap (the actuator chain enforces them through the pwm
+    saturation)."""
 
     name = "quadrotor"
     input_names = ("f1", "f2", "f3", "f4")
@@ -147,6 +148,22 @@ class Quadrotor(VehicleModel):
 
     def allocate(self, u_rb, x=None):
         return self.N_inv @ as_vector(u_rb, 4, "thrust_torque")
+
+    def mix(self, u_rb, x=None):
+        """Rotor forces with attitude priority (scalar-generic): the torque part
+        `N^-1 (0, tau)` is scaled down only if its spread exceeds the force range, then the
+        collective force is moved as little as possible so every rotor stays inside
+        [lower, upper]. Torques are met exactly whenever their spread fits; the thrust gives
+        way first (what keeps a saturated quadrotor controllable)."""
+        u_rb = as_vector(u_rb, 4, "thrust_torque")
+        zero = 0.0 * u_rb[0]
+        f_tau = self.N_inv @ np.array([zero, u_rb[1], u_rb[2], u_rb[3]])
+        lo, hi = float(self.lower[0]), float(self.upper[0])
+        top = smax(smax(f_tau[0], f_tau[1]), smax(f_tau[2], f_tau[3]))
+        bottom = smin(smin(f_tau[0], f_tau[1]), smin(f_tau[2], f_tau[3]))
+        k = smin(1.0 + zero, (hi - lo) / smax(top - bottom, 1e-12))
+        collective = smin(smax(0.25 * u_rb[0], lo - k * bottom), hi - k * top)
+        return np.array([collective + k * f_tau[i] for i in range(4)])
 
 
 _AXES = {"tau_x": 1, "tau_y": 2, "tau_z": 3}

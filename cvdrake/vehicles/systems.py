@@ -54,25 +54,34 @@ def AllocatorSystem_(T):
 
         Input ports: ``thrust_torque_command`` (4) and, where the map needs it, ``state``
         (18). Output port ``vehicle_input`` (model.num_inputs): the exact allocation, held
-        inside the actuator limits when ``clip`` (keyword, default True). Stateless.
+        inside the actuator limits when ``clip`` (keyword, default True); with
+        ``priority=True`` (models that have `mix`, the quadrotor) the attitude-priority mix
+        instead. Stateless.
         """
 
-        def _construct(self, model, *, clip=True, converter=None):
+        def _construct(self, model, *, clip=True, priority=False, converter=None):
             LeafSystem_[T].__init__(self, converter)
             _check_model(model, "AllocatorSystem")
+            if priority and not hasattr(model, "mix"):
+                raise ValueError(f"AllocatorSystem: {model.name} has no priority mix")
             self.model = model
             self.clip = bool(clip)
+            self.priority = bool(priority)
             self.command_port = self.DeclareVectorInputPort("thrust_torque_command", 4)
             self.state_port = (self.DeclareVectorInputPort("state", RIGID_BODY_STATE_SIZE)
                                if model.needs_state else None)
             self.DeclareVectorOutputPort("vehicle_input", model.num_inputs, self._calc)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, clip=other.clip, converter=converter)
+            Impl._construct(self, other.model, clip=other.clip, priority=other.priority,
+                            converter=converter)
 
         def _calc(self, context, output):
             u_rb = self.command_port.Eval(context)
             x = self.state_port.Eval(context) if self.state_port is not None else None
+            if self.priority:
+                output.SetFromVector(np.asarray(self.model.mix(u_rb, x)))
+                return
             u = self.model.allocate(u_rb, x)
             output.SetFromVector(np.asarray(self.model.clip(u) if self.clip else u))
 

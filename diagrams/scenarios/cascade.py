@@ -1,0 +1,274 @@
+"""Cascade scenarios of chapter 7: the tracking outer loop over the class-C_R inner loop.
+
+* `cascade-tracking-circle`: the unit circle at `speed` (1.2 m/s; `--set speed=3.3` for the
+  aggressive case), Table 4.1 noise, from a point 0.1 m off the circle at rest; the speed
+  rises over `ramp_time` s. The heading follows the travel (`outer.heading_mode`): with a
+  fixed heading the yaw acceleration the reference demands at 3.3 m/s (about 10 rad/s^2)
+  is five times what the quadrotor's rotor drag can give.
+* `cascade-upside-down`: hover target, the vehicle released at 178 deg about b1; rotor forces
+  stay in [f(pwm 0), f(pwm cap)] (never negative).
+
+Metrics: `position_rms_error`, `position_max_error` (m, after `settle_time`, 5 s),
+`attitude_error_rms` (Lambda between R and the commanded R_d, after `settle_time`),
+`max_tilt_command_deg` (largest angle of b3d from the vertical after `settle_time`),
+`thrust_saturation_fraction` (share of samples with a rotor at a force limit); for
+upside-down also `altitude_loss` (m, the largest drop below the start) and `recovery_time`
+(s, from which on Lambda < 0.01 and the position error < 5 cm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
+from cvdrake.references import circle, hover_at, trajectory_at
+from cvdrake.sensors import NoiseProfile
+from cvdrake.so3 import exp, rotation_to_euler
+from diagrams.attitude import CONTROLLER_LAWS
+from diagrams.cascade import add_cascade
+from diagrams.plotting import stacked_axes
+from diagrams.scenario import Scenario, ScenarioOutput, register
+from diagrams.simulation import IntegratorSettings, simulate
+from diagrams.timeseries import Logs
+from diagrams.vehicles import VEHICLE_NAMES, make_vehicle
+
+__all__ = ["cascade_metrics"]
+
+_REF = [f"Rd{i}{j}" for i in range(1, 4) for j in range(1, 4)] + ["Wd1", "Wd2", "Wd3",
+                                                                  "dWd1", "dWd2", "dWd3"]
+_TRAJ = [f"{q}{a}" for q in ("p", "v", "a", "j", "s") for a in "xyz"]
+
+
+def _defaults(duration, **extra):
+    d = {
+        "duration": duration,
+        "log_period": 0.01,
+        "settle_time": 5.0,
+        "vehicle": "quadrotor",
+        "plant": "compiled",
+        "mixer": "priority",
+        "noise": {"profile": "table-4.1", "scale": 1.0},
+        "inner": {"law": "6.19", "error_function": "6.4.2", "k1": 100.0, "k2": 20.0},
+        "outer": {"k_x": 4.0, "k_v": 4.0, "omega_terms": True, "heading_mode": "velocity"},
+        "initial": {"position": [1.1, 0.0, -1.0], "rotvec": [0.0, 0.0, 0.0]},
+        "integrator": asdict(IntegratorSettings()),
+    }
+    d.update(extra)
+    return d
+
+
+_CHOICES = {
+    "vehicle": list(VEHICLE_NAMES),
+    "plant": ["python", "compiled"],
+    "mixer": ["priority", "clip"],
+    "noise.profile": ["none", "table-4.1"],
+    "inner.law": list(CONTROLLER_LAWS),
+    "outer.heading_mode": ["fixed", "velocity"],
+}
+
+
+def _trajectory(config):
+    if "speed" in config:
+        return circle(1.0, config["speed"], center=(0.0, 0.0, -1.0),
+                      ramp_time=config["ramp_time"])
+    return hover_at(config["target"])
+
+
+def _heading_at_start(spec):
+    """A fixed heading matching the start of `spec` (the travel direction of a circle)."""
+    if spec.kind == "circle":
+        v = trajectory_at(spec, 1e-3)[3:6]
+        u = v / np.linalg.norm(v)
+        return np.array([u[1], -u[0], 0.0])
+    return np.array([0.0, -1.0, 0.0])
+
+
+def _build(config, label):
+    spec = _trajectory(config)
+    heading = _heading_at_start(spec)
+    noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
+    vehicle = make_vehicle(config["vehicle"], noise=noise, compiled=config["plant"] == "compiled",
+                           mixer=config["mixer"])
+    builder = DiagramBuilder()
+    i, o = config["inner"], config["outer"]
+    cascade = add_cascade(builder, spec, vehicle=vehicle, inner_law=i["law"],
+                          inner_k1=i["k1"], inner_k2=i["k2"], error_function=i["error_function"],
+                          outer_k_x=o["k_x"], outer_k_v=o["k_v"],
+                          omega_terms=o["omega_terms"], heading=heading,
+                          heading_mode=o["heading_mode"])
+    logs = Logs()
+    period = config["log_period"]
+    logs.add(builder, "state", cascade.state_port, RIGID_BODY_STATE_NAMES, period)
+    logs.add(builder, "trajectory", cascade.trajectory.get_output_port(0), _TRAJ, period)
+    logs.add(builder, "attitude_reference", cascade.outer.GetOutputPort("attitude_reference"),
+             _REF, period)
+    logs.add(builder, "thrust", cascade.outer.GetOutputPort("thrust"), ["u_t"], period)
+    logs.add(builder, "torque", cascade.torque_port, ["tau_x", "tau_y", "tau_z"], period)
+    if vehicle.HasOutputPort("rotor_forces"):
+        logs.add(builder, "rotor_forces", vehicle.GetOutputPort("rotor_forces"),
+                 ["f1", "f2", "f3", "f4"], period)
+    else:
+        logs.add(builder, "vehicle_input", vehicle.GetOutputPort("vehicle_input"),
+                 list(vehicle.model.input_names), period)
+    diagram = builder.Build()
+    diagram.set_name(label)
+    # start with the heading the outer loop will ask for: v_d = (sin psi, -cos psi, 0)
+    yaw = np.arctan2(heading[0], -heading[1])
+    R0 = exp([0.0, 0.0, yaw]) @ exp(config["initial"]["rotvec"])
+    x0 = rigid_body_state(R=R0, chi=config["initial"]["position"])
+    return diagram, cascade, logs, lambda ctx: cascade.set_state(ctx, x0)
+
+
+def _saturation(series, vehicle):
+    if "rotor_forces" in series:
+        f = series["rotor_forces"].data
+        lo, hi = vehicle.model.lower[0], vehicle.model.upper[0]
+        working = np.ones(4, bool)
+        if vehicle.motors is not None and vehicle.motors.failed_rotor:
+            working[vehicle.motors.failed_rotor - 1] = False
+        f = f[:, working]
+        return np.any((f <= lo + 1e-6) | (f >= hi - 1e-6), axis=1)
+    u = series["vehicle_input"].data
+    return np.any((u <= vehicle.model.lower + 1e-9) | (u >= vehicle.model.upper - 1e-9), axis=1)
+
+
+def cascade_metrics(series, vehicle, settle_time):
+    """The metrics of the module doc (upside-down ones are added by that scenario)."""
+    s, tr, ref = series["state"], series["trajectory"], series["attitude_reference"]
+    err = np.linalg.norm(s.data[:, 12:15] - tr.data[:, 0:3], axis=1)
+    R = s.data[:, 0:9].reshape(-1, 3, 3)
+    R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
+    lam = np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R), axis=(1, 2))
+    tilt = np.degrees(np.arccos(np.clip(R_d[:, 2, 2], -1.0, 1.0)))
+    late = s.t >= min(settle_time, s.t[-1])
+    return {
+        "position_rms_error": float(np.sqrt(np.mean(err[late] ** 2))),
+        "position_max_error": float(np.max(err[late])),
+        "attitude_error_rms": float(np.sqrt(np.mean(lam[late] ** 2))),
+        "max_tilt_command_deg": float(np.max(tilt[late])),
+        "thrust_saturation_fraction": float(np.mean(_saturation(series, vehicle))),
+    }, err, lam
+
+
+def _path_figure(title):
+    def make(series):
+        import matplotlib.pyplot as plt
+
+        s, tr = series["state"], series["trajectory"]
+        fig = plt.figure(figsize=(12, 5))
+        ax = fig.add_subplot(1, 2, 1)
+        ax.plot(tr["px"], tr["py"], "g", lw=2, label="desired")
+        ax.plot(s["x"], s["y"], "r", lw=1, label="actual")
+        ax.plot(s["x"][0], s["y"][0], "ro")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.legend()
+        ax3 = fig.add_subplot(1, 2, 2, projection="3d")
+        ax3.plot(tr["px"], tr["py"], -tr["pz"], "g", lw=2)
+        ax3.plot(s["x"], s["y"], -s["z"], "r", lw=1)
+        ax3.set_xlabel("x [m]")
+        ax3.set_ylabel("y [m]")
+        ax3.set_zlabel("height -z [m]")
+        fig.suptitle(title)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _errors_figure(title):
+    def make(series):
+        s, tr, ref = series["state"], series["trajectory"], series["attitude_reference"]
+        fig, ax = stacked_axes(3, title)
+        e = s.data[:, 12:15] - tr.data[:, 0:3]
+        for k, a in enumerate("xyz"):
+            ax[0].plot(s.t, e[:, k], label=f"e_{a}")
+        ax[0].set_ylabel("position error [m]")
+        ax[0].legend(loc="upper right", fontsize=8)
+        R = s.data[:, 0:9].reshape(-1, 3, 3)
+        R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
+        ax[1].plot(s.t, np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R),
+                                       axis=(1, 2)), "k")
+        ax[1].set_ylabel("Lambda(R, R_d)")
+        rate_err = s.data[:, 9:12] - ref.data[:, 9:12]
+        for k in range(3):
+            ax[2].plot(s.t, rate_err[:, k], label=f"Omega{k + 1} - Omega_d{k + 1}")
+        ax[2].set_ylabel("rate error [rad/s]")
+        ax[2].legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _euler_figure(title):
+    def make(series):
+        s, ref = series["state"], series["attitude_reference"]
+        R = s.data[:, 0:9].reshape(-1, 3, 3)
+        R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
+        eul = np.degrees(np.array([rotation_to_euler(r) for r in R]))
+        eul_d = np.degrees(np.array([rotation_to_euler(r) for r in R_d]))
+        fig, ax = stacked_axes(3, title)
+        for k, name in enumerate(["phi", "theta", "psi"]):
+            ax[k].plot(s.t, eul_d[:, k], "g", lw=2, label=f"{name}_d")
+            ax[k].plot(s.t, eul[:, k], "r", lw=1, label=name)
+            ax[k].set_ylabel(f"{name} [deg]")
+            ax[k].legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _run(name, *, upside_down=False):
+    def run(config, *, seed=0, progress=None):
+        diagram, cascade, logs, init = _build(config, name)
+        series = simulate(diagram, logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=init, label=name, progress=progress)
+        metrics, err, lam = cascade_metrics(series, cascade.vehicle, config["settle_time"])
+        if upside_down:
+            z = series["state"]["z"]
+            t = series["state"].t
+            metrics["altitude_loss"] = float(max(0.0, np.max(z - z[0])))
+            bad = np.nonzero((lam >= 0.01) | (err >= 0.05))[0]
+            recovered = bad.size == 0 or bad[-1] < len(t) - 1
+            metrics["recovery_time"] = (0.0 if bad.size == 0 else
+                                        float(t[bad[-1] + 1]) if recovered else
+                                        float(config["duration"]))
+            metrics["recovered"] = float(recovered)
+            metrics["min_rotor_force"] = float(series["rotor_forces"].data.min()) \
+                if "rotor_forces" in series else 0.0
+        figures = {"path": _path_figure(f"{name}: path"),
+                   "errors": _errors_figure(f"{name}: translational and attitude errors"),
+                   "attitude": _euler_figure(f"{name}: desired and actual attitude")}
+        return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
+                              sim_time_s=config["duration"], figures=figures)
+
+    return run
+
+
+register(Scenario(
+    name="cascade-tracking-circle",
+    summary="tracking outer loop (7.5) over (6.19) on the unit circle, Table 4.1 noise "
+            "(--set speed=3.3 for ~48 deg of tilt)",
+    defaults=_defaults(20.0, speed=1.2, ramp_time=3.0),
+    simulate=_run("cascade-tracking-circle"),
+    choices=_CHOICES,
+))
+
+register(Scenario(
+    name="cascade-upside-down",
+    summary="hover target, released at 178 deg about b1: attitude-priority mixing, no "
+            "negative rotor force",
+    defaults=_defaults(10.0, target=[0.0, 0.0, -1.0],
+                       initial={"position": [0.0, 0.0, -1.0],
+                                "rotvec": [float(np.radians(178.0)), 0.0, 0.0]},
+                       settle_time=8.0),
+    simulate=_run("cascade-upside-down", upside_down=True),
+    choices=_CHOICES,
+))
