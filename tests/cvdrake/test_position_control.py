@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from cvdrake import so3
+from cvdrake.controllers.position import PositionTrackingController, extract_thrust_attitude
+from cvdrake.params import QuadrotorParams
+from cvdrake.references import circle, hover_at, trajectory_at
+from cvdrake.vehicles import Quadrotor
+
+Q = QuadrotorParams()
+
+
+def test_extraction_inverts_the_thrust_acceleration_in_the_z_down_frame():
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        T = rng.normal(size=3) + np.array([0.0, 0.0, -9.8])
+        v_d = rng.normal(size=3)
+        n, R_d = extract_thrust_attitude(T, v_d)
+        assert so3.is_rotation(R_d, 1e-12)
+        assert np.allclose(-n * R_d[:, 2], T)  # T = -(u_t/m) R_d e3 (7.3)
+        assert abs(R_d[:, 0] @ v_d) < 1e-12  # b1d is perpendicular to v_d (ERRATA 11)
+    n, R_d = extract_thrust_attitude(np.array([0.0, 0.0, -9.8]), np.array([0.0, -1.0, 0.0]))
+    assert n == pytest.approx(9.8) and np.allclose(R_d, np.eye(3))  # hover, yaw 0
+
+
+@pytest.mark.parametrize("heading_mode", ["fixed", "velocity"])
+def test_omega_d_and_its_rate_are_the_derivatives_of_the_extracted_attitude(heading_mode):
+    ctrl = PositionTrackingController(Q.body, heading_mode=heading_mode,
+                                      heading=(1.0, 0.0, 0.0))
+    spec = circle(1.0, 3.3, ramp_time=2.0)
+    k_x, k_v = ctrl.k_x, ctrl.k_v
+    # a state whose errors follow the ideal error dynamics (7.6) exactly
+    e0, ev0 = np.array([0.05, -0.02, 0.03]), np.array([0.1, 0.0, -0.05])
+    M = np.block([[np.zeros((3, 3)), np.eye(3)], [-k_x, -k_v]])
+    from scipy.linalg import expm
+
+    def at(t):
+        e = expm(M * t) @ np.concatenate([e0, ev0])
+        traj = trajectory_at(spec, t)
+        return ctrl.command(traj[0:3] + e[0:3], traj[3:6] + e[3:6], traj)
+
+    for t in [0.5, 1.5, 3.0]:
+        h = 1e-5
+        _, R, W, Wd, _ = at(t)
+        _, Rp, Wp, _, _ = at(t + h)
+        _, Rm, Wm, _, _ = at(t - h)
+        assert np.allclose(so3.vee(R.T @ (Rp - Rm) / (2 * h)), W, atol=1e-6)
+        assert np.allclose((Wp - Wm) / (2 * h), Wd, atol=1e-4)
+
+
+def test_without_omega_terms_the_reference_rates_are_zero():
+    ctrl = PositionTrackingController(Q.body, omega_terms=False)
+    traj = trajectory_at(circle(1.0, 3.3), 0.7)
+    _, _, W, Wd, _ = ctrl.command(traj[0:3], traj[3:6], traj)
+    assert np.all(W == 0) and np.all(Wd == 0)
+
+
+def test_trajectory_derivatives_are_consistent_with_a_smooth_start():
+    spec = circle(1.5, 2.0, ramp_time=2.0, center=(0.5, 0.0, -2.0))
+    for t in [0.0, 0.4, 1.3, 1.99, 2.01, 2.7]:  # away from the C4 seam at the ramp end
+        h = 1e-5
+        a = trajectory_at(spec, t).reshape(5, 3)
+        d = (trajectory_at(spec, t + h) - trajectory_at(spec, t - h)).reshape(5, 3) / (2 * h)
+        assert np.allclose(d[:4], a[1:], atol=1e-6 * max(1, np.abs(a).max()))
+    assert np.allclose(trajectory_at(spec, 0.0)[3:], 0.0)  # starts at rest
+    v = trajectory_at(spec, 5.0)[3:6]
+    assert np.linalg.norm(v) == pytest.approx(2.0)
+    assert np.allclose(trajectory_at(hover_at([1, 2, 3]), 4.0), np.r_[1, 2, 3, np.zeros(12)])
+    with pytest.raises(ValueError, match="radius"):
+        circle(0.0, 1.0)
+
+
+def test_priority_mixer_keeps_torques_and_gives_way_on_thrust():
+    quad = Quadrotor(Q)
+    lo, hi = quad.lower[0], quad.upper[0]
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        u_rb = np.array([rng.uniform(0, 40), *rng.normal(scale=0.6, size=2),
+                         rng.normal(scale=0.05)])
+        f = quad.mix(u_rb)
+        assert np.all(f >= lo - 1e-12) and np.all(f <= hi + 1e-12)
+        achieved = quad.map(f)
+        spread = np.ptp(quad.N_inv @ np.r_[0.0, u_rb[1:]])
+        if spread <= hi - lo:
+            assert np.allclose(achieved[1:], u_rb[1:], atol=1e-12)  # torques met exactly
+        if np.all((quad.allocate(u_rb) >= lo) & (quad.allocate(u_rb) <= hi)):
+            assert np.allclose(f, quad.allocate(u_rb))  # feasible: the plain allocation

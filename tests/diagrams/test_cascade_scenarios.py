@@ -1,0 +1,27 @@
+import numpy as np
+import pytest
+
+import diagrams
+
+
+@pytest.mark.parametrize("speed,max_rms,tilt", [(1.2, 0.01, (6.0, 12.0)),
+                                                 (3.3, 0.03, (40.0, 55.0))])
+def test_tracking_circle_with_table_4_1_noise(speed, max_rms, tilt):
+    r = diagrams.run("cascade-tracking-circle", {"speed": speed}, duration=8.0, seed=2)
+    m = r.metrics
+    assert m["position_rms_error"] <= max_rms
+    assert tilt[0] <= m["max_tilt_command_deg"] <= tilt[1]
+    # centripetal acceleration against gravity: the commanded tilt is atan(v^2 / (r g))
+    assert m["max_tilt_command_deg"] == pytest.approx(np.degrees(np.arctan(speed ** 2 / 9.8)),
+                                                      abs=1.0)
+    assert m["attitude_error_rms"] < 0.01
+    assert m["thrust_saturation_fraction"] < 0.05
+
+
+def test_upside_down_recovery_without_negative_rotor_force():
+    r = diagrams.run("cascade-upside-down", {"noise.profile": "none"}, duration=7.0)
+    m = r.metrics
+    assert m["recovered"] == 1.0 and m["recovery_time"] < 10.0
+    assert m["min_rotor_force"] >= 0.0
+    assert 0.5 < m["altitude_loss"] < 10.0
+    assert m["position_max_error"] < 0.05
