@@ -7,6 +7,10 @@
   is five times what the quadrotor's rotor drag can give.
 * `cascade-upside-down`: hover target, the vehicle released at 178 deg about b1; rotor forces
   stay in [f(pwm 0), f(pwm cap)] (never negative).
+* `cascade-tracking-satellite`, `cascade-tracking-tailsitter`: the unit circle at 1.2 m/s;
+  `cascade-reposition-underwater`: a 1.1 m move to a hover point at a fixed heading. The
+  underwater vehicle has no yaw torque (tau_z = 0), so its heading stays where it is: a
+  curve whose attitude reference turns about b3 is beyond it.
 
 Metrics: `position_rms_error`, `position_max_error` (m, after `settle_time`, 5 s),
 `attitude_error_rms` (Lambda between R and the commanded R_d, after `settle_time`),
@@ -225,6 +229,7 @@ def _euler_figure(title):
 
 
 def _run(name, *, upside_down=False):
+    """The scenario function; `upside_down` adds the recovery metrics (any hover target)."""
     def run(config, *, seed=0, progress=None):
         diagram, cascade, logs, init = _build(config, name)
         series = simulate(diagram, logs, config["duration"],
@@ -270,5 +275,44 @@ register(Scenario(
                                 "rotvec": [float(np.radians(178.0)), 0.0, 0.0]},
                        settle_time=8.0),
     simulate=_run("cascade-upside-down", upside_down=True),
+    choices=_CHOICES,
+))
+
+
+# --- the other vehicles, on references they can physically follow ---------------------------
+
+def _vehicle_defaults(vehicle, duration, **extra):
+    d = _defaults(duration, **extra)
+    d["vehicle"] = vehicle
+    return d
+
+
+register(Scenario(
+    name="cascade-tracking-satellite",
+    summary="the satellite with its b3 thruster on the unit circle at 1.2 m/s (full torque "
+            "authority: a quadrotor's task without rotor limits)",
+    defaults=_vehicle_defaults("satellite", 20.0, speed=1.2, ramp_time=3.0),
+    simulate=_run("cascade-tracking-satellite"),
+    choices=_CHOICES,
+))
+
+register(Scenario(
+    name="cascade-tracking-tailsitter",
+    summary="the tailsitter on the unit circle at 1.2 m/s (yaw from differential flap "
+            "deflection in the slipstream)",
+    defaults=_vehicle_defaults("tailsitter", 20.0, speed=1.2, ramp_time=3.0),
+    simulate=_run("cascade-tracking-tailsitter"),
+    choices=_CHOICES,
+))
+
+register(Scenario(
+    name="cascade-reposition-underwater",
+    summary="the underwater vehicle moves 1.1 m to a hover point at a fixed heading (it has "
+            "no yaw torque, so it cannot turn its heading or fly a curve that needs it)",
+    defaults=_vehicle_defaults(
+        "underwater", 10.0, target=[0.0, 0.0, -1.0], settle_time=6.0,
+        initial={"position": [1.0, 0.5, -1.0], "rotvec": [0.0, 0.0, 0.0]},
+        outer={"k_x": 4.0, "k_v": 4.0, "omega_terms": True, "heading_mode": "fixed"}),
+    simulate=_run("cascade-reposition-underwater", upside_down=True),
     choices=_CHOICES,
 ))

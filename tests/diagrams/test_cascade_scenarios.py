@@ -25,3 +25,11 @@ def test_upside_down_recovery_without_negative_rotor_force():
     assert m["min_rotor_force"] >= 0.0
     assert 0.5 < m["altitude_loss"] < 10.0
     assert m["position_max_error"] < 0.05
+
+
+@pytest.mark.parametrize("name", ["cascade-tracking-satellite", "cascade-tracking-tailsitter",
+                                  "cascade-reposition-underwater"])
+def test_other_vehicles_follow_references_they_can_follow(name):
+    r = diagrams.run(name, duration=7.0, seed=1)
+    assert r.metrics["position_rms_error"] < 0.01
+    assert r.metrics["attitude_error_rms"] < 0.01
