@@ -33,3 +33,16 @@ def test_other_vehicles_follow_references_they_can_follow(name):
     r = diagrams.run(name, duration=7.0, seed=1)
     assert r.metrics["position_rms_error"] < 0.01
     assert r.metrics["attitude_error_rms"] < 0.01
+
+
+def test_without_attitude_priority_the_upside_down_start_is_lost():
+    r = diagrams.run("cascade-upside-down", {"noise.profile": "none", "mixer": "clip"},
+                     duration=4.0)
+    assert r.metrics["recovered"] == 0.0 and r.metrics["altitude_loss"] > 10.0
+
+
+def test_fixed_heading_at_3_3_m_s_asks_for_more_yaw_torque_than_the_rotors_have():
+    r = diagrams.run("cascade-tracking-circle", {"speed": 3.3, "outer.heading_mode": "fixed",
+                                                 "noise.profile": "none"}, duration=7.0)
+    assert r.metrics["position_rms_error"] > 0.1
+    assert r.metrics["thrust_saturation_fraction"] > 0.1
