@@ -20,7 +20,8 @@ __all__ = ["Cascade", "add_cascade"]
 
 @dataclass
 class Cascade:
-    """The parts of a cascade: vehicle block, outer and inner controllers, trajectory."""
+    """The parts of a cascade: vehicle block, outer and inner controllers, trajectory source
+    (None for path following)."""
 
     vehicle: object
     outer: object
@@ -34,23 +35,29 @@ class Cascade:
         self.vehicle.set_state(root_context, x0)
 
 
-def add_cascade(builder, trajectory: TrajectorySpec, *, vehicle="quadrotor",
+def add_cascade(builder, trajectory, *, vehicle="quadrotor",
                 noise: NoiseProfile | None = None, inner_law="6.19", inner_k1=100.0,
                 inner_k2=20.0, error_function="6.4.2", outer_k_x=4.0, outer_k_v=4.0,
                 omega_terms=True, heading=(0.0, -1.0, 0.0), heading_mode="fixed",
                 compiled=True) -> Cascade:
-    """Add the cascade for `trajectory` around `vehicle` (a name or a VehicleDiagram)."""
+    """Add the cascade around `vehicle` (a name or a VehicleDiagram). `trajectory`: a
+    TrajectorySpec (tracking outer loop (7.5)), or a PathFollowingController (the path
+    following outer loop of §7.2, already configured)."""
     if isinstance(vehicle, str):
         vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
-    traj = builder.AddNamedSystem("trajectory", PositionTrajectory(trajectory))
-    outer = builder.AddNamedSystem("position_controller", PositionTrackingController(
-        vehicle.body, k_x=outer_k_x, k_v=outer_k_v, heading=heading, heading_mode=heading_mode,
-        omega_terms=omega_terms))
+    if isinstance(trajectory, TrajectorySpec):
+        traj = builder.AddNamedSystem("trajectory", PositionTrajectory(trajectory))
+        outer = builder.AddNamedSystem("position_controller", PositionTrackingController(
+            vehicle.body, k_x=outer_k_x, k_v=outer_k_v, heading=heading,
+            heading_mode=heading_mode, omega_terms=omega_terms))
+        builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
+    else:
+        traj = None
+        outer = builder.AddNamedSystem("path_controller", trajectory)
     inner = make_attitude_controller(inner_law, J=vehicle.body, K1=inner_k1, K2=inner_k2,
                                      error_function=error_function)
     loop = add_attitude_loop(builder, inner, outer.GetOutputPort("attitude_reference"),
                              vehicle=vehicle, thrust=outer.GetOutputPort("thrust"))
-    builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
     builder.Connect(vehicle.GetOutputPort("ips_position"), outer.GetInputPort("position"))
     builder.Connect(vehicle.GetOutputPort("ips_velocity"), outer.GetInputPort("velocity"))
     return Cascade(vehicle, outer, loop.controller, traj, loop.state_port, loop.torque_port)

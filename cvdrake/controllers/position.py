@@ -38,7 +38,8 @@ from cvdrake.scalar import Jet, cross, dot, sqrt, value_of
 from cvdrake.so3 import exp, vee
 
 __all__ = ["extract_thrust_attitude", "PositionTrackingController",
-           "PositionTrackingController_", "OUTER_PERIOD"]
+           "PositionTrackingController_", "PathFollowingController", "PathFollowingController_",
+           "OUTER_PERIOD"]
 
 OUTER_PERIOD = 0.01  # s, the positioning system's rate
 _STATE = 18  # [u_t, R_d (9), Omega_d (3), Omega_d' (3), t_k, valid]
@@ -56,9 +57,90 @@ def extract_thrust_attitude(T, v_d):
     return n, np.array([[b1[i], b2[i], b3[i]] for i in range(3)])
 
 
+def _heading_jets(mode, fixed, v, a, j, rate_terms):
+    """v_d of the extraction as Jets in time: the fixed vector, or `u x e3` with u the
+    direction of the velocity v (derivatives a, j; dropped without rate terms)."""
+    if mode == "fixed" or value_of(dot(v, v)) < 1e-6:
+        return fixed
+    if rate_terms:
+        vel = np.array([Jet(v[i], a[i], j[i]) for i in range(3)], dtype=object)
+    else:  # no rate terms: the heading as a constant of the instant
+        vel = np.array([Jet(v[i], 0.0 * a[i], 0.0 * a[i]) for i in range(3)], dtype=object)
+    n = sqrt(dot(vel, vel))
+    u = np.array([vel[0] / n, vel[1] / n, vel[2] / n])
+    return np.array([u[1], -u[0], 0.0 * u[2]])  # u x e3
+
+
+def _attitude_from_jets(T_jet, v_d):
+    """(u_t / m, R_d, Omega_d, Omega_d') from the thrust acceleration as Jets in time."""
+    n, Rj = extract_thrust_attitude(T_jet, v_d)
+    R_d = np.vectorize(lambda e: e.v, otypes=[object])(Rj)
+    R1 = np.vectorize(lambda e: e.d1, otypes=[object])(Rj)
+    R2 = np.vectorize(lambda e: e.d2, otypes=[object])(Rj)
+    return n.v, R_d, vee(R_d.T @ R1), vee(R1.T @ R1 + R_d.T @ R2)
+
+
+class _OuterLoop:
+    """Ports, state and inner-loop reference shared by the outer loops (LeafSystem mixin):
+    a subclass defines `_inputs_declare()` and `command(context) -> (u_t, R_d, Omega_d,
+    Omega_d', T)`."""
+
+    def _declare_outer(self, body, heading, heading_mode, omega_terms, period, offset):
+        self.body = RigidBodyParams() if body is None else body
+        self.heading = np.asarray(heading, dtype=float)
+        if self.heading.shape != (3,) or np.linalg.norm(self.heading) < 1e-9:
+            raise ValueError(f"{type(self).__name__.split('_')[0]}: heading must be a "
+                             f"non-zero 3-vector, got {heading!r}")
+        if heading_mode not in ("fixed", "velocity"):
+            raise ValueError(f"heading_mode must be 'fixed' or 'velocity', got {heading_mode!r}")
+        if not (period > 0 and 0 <= offset < period):
+            raise ValueError("outer loop: need period > 0 and 0 <= offset < period")
+        self.heading_mode = heading_mode
+        self.omega_terms = bool(omega_terms)
+        self.period, self.offset = float(period), float(offset)
+        self.position_port = self.DeclareVectorInputPort("position", 3)
+        self.velocity_port = self.DeclareVectorInputPort("velocity", 3)
+        self._inputs_declare()
+        x0 = np.zeros(_STATE)
+        x0[0] = self.body.m * self.body.g
+        x0[1:10] = np.eye(3).reshape(9)
+        self.DeclareDiscreteState(BasicVector_[self._T](x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
+        self.DeclareVectorOutputPort("thrust", 1, self._calc_thrust,
+                                     prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclareVectorOutputPort(
+            "attitude_reference", REFERENCE_SIZE, self._calc_reference,
+            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort("thrust_acceleration", 3, self._calc_T,
+                                     prerequisites_of_calc={self.all_input_ports_ticket(),
+                                                            self.time_ticket()})
+
+    def _update(self, context, discrete_state):
+        u_t, R_d, Omega_d, Omega_d_dot, _ = self.command(context)
+        x = np.concatenate([[u_t], np.asarray(R_d).reshape(9), Omega_d, Omega_d_dot,
+                            [context.get_time(), 1.0 + 0.0 * u_t]])
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    def _calc_thrust(self, context, output):
+        output.SetFromVector([context.get_discrete_state_vector().GetAtIndex(0)])
+
+    def _calc_reference(self, context, output):
+        x = context.get_discrete_state_vector().CopyToVector()
+        R_k, Omega_k, Omega_dot = x[1:10].reshape(3, 3), x[10:13], x[13:16]
+        dt = context.get_time() - x[16]
+        if value_of(x[17]) == 0:  # no update yet: hold the initial reference
+            dt = 0.0 * dt
+        R = R_k @ exp(np.array([dt * w for w in Omega_k]))
+        output.SetFromVector(np.concatenate([R.reshape(9), Omega_k + dt * Omega_dot,
+                                             Omega_dot]))
+
+    def _calc_T(self, context, output):
+        output.SetFromVector(self.command(context)[4])
+
+
 @TemplateSystem.define("PositionTrackingController_", scope=sys.modules[__name__])
 def PositionTrackingController_(T):
-    class Impl(LeafSystem_[T]):
+    class Impl(LeafSystem_[T], _OuterLoop):
         """Tracking outer loop (7.5) with thrust and attitude extraction (module doc).
 
         Input ports ``position`` (3) [m], ``velocity`` (3) [m/s] (from the positioning
@@ -75,49 +157,31 @@ def PositionTrackingController_(T):
         ``omega_terms`` (bool), ``period``, ``offset``.
         """
 
+        _T = T
+
         def _construct(self, body=None, *, k_x=4.0, k_v=4.0, heading=(0.0, -1.0, 0.0),
                        heading_mode="fixed", omega_terms=True, period=OUTER_PERIOD,
                        offset=1e-4, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self.body = RigidBodyParams() if body is None else body
             self.k_x = gain_matrix(k_x, "k_x")
             self.k_v = gain_matrix(k_v, "k_v")
-            self.heading = np.asarray(heading, dtype=float)
-            if self.heading.shape != (3,) or np.linalg.norm(self.heading) < 1e-9:
-                raise ValueError(f"PositionTrackingController: heading must be a non-zero "
-                                 f"3-vector, got {heading!r}")
-            if not (period > 0 and 0 <= offset < period):
-                raise ValueError("PositionTrackingController: need period > 0 and "
-                                 "0 <= offset < period")
-            if heading_mode not in ("fixed", "velocity"):
-                raise ValueError(f"PositionTrackingController: heading_mode must be 'fixed' or "
-                                 f"'velocity', got {heading_mode!r}")
-            self.heading_mode = heading_mode
-            self.omega_terms = bool(omega_terms)
-            self.period, self.offset = float(period), float(offset)
-            self.position_port = self.DeclareVectorInputPort("position", 3)
-            self.velocity_port = self.DeclareVectorInputPort("velocity", 3)
+            self._declare_outer(body, heading, heading_mode, omega_terms, period, offset)
+
+        def _inputs_declare(self):
             self.trajectory_port = self.DeclareVectorInputPort("trajectory", TRAJECTORY_SIZE)
-            x0 = np.zeros(_STATE)
-            x0[0] = self.body.m * self.body.g
-            x0[1:10] = np.eye(3).reshape(9)
-            self.state_index = self.DeclareDiscreteState(BasicVector_[T](x0))
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
-            self.DeclareVectorOutputPort("thrust", 1, self._calc_thrust,
-                                         prerequisites_of_calc={self.all_state_ticket()})
-            self.DeclareVectorOutputPort(
-                "attitude_reference", REFERENCE_SIZE, self._calc_reference,
-                prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-            self.DeclareVectorOutputPort("thrust_acceleration", 3, self._calc_T,
-                                         prerequisites_of_calc={self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.body, k_x=other.k_x, k_v=other.k_v,
                             heading=other.heading, heading_mode=other.heading_mode,
-                            omega_terms=other.omega_terms,
-                            period=other.period, offset=other.offset, converter=converter)
+                            omega_terms=other.omega_terms, period=other.period,
+                            offset=other.offset, converter=converter)
 
-        def command(self, position, velocity, trajectory):
+        def command(self, context):
+            return self.command_at(self.position_port.Eval(context),
+                                   self.velocity_port.Eval(context),
+                                   self.trajectory_port.Eval(context))
+
+        def command_at(self, position, velocity, trajectory):
             """(u_t [N], R_d, Omega_d, Omega_d', T) for one measurement (plain function)."""
             traj = np.asarray(trajectory)
             chi_d, v_d, a_d, j_d, s_d = (traj[3 * k:3 * k + 3] for k in range(5))
@@ -132,56 +196,140 @@ def PositionTrackingController_(T):
             else:
                 T1 = T2 = np.zeros(3) * T_cmd[0]
             T_jet = np.array([Jet(T_cmd[i], T1[i], T2[i]) for i in range(3)], dtype=object)
-            n, Rj = extract_thrust_attitude(T_jet, self._heading_vector(v_d, a_d, j_d))
-            R_d = np.vectorize(lambda e: e.v, otypes=[object])(Rj)
-            R1 = np.vectorize(lambda e: e.d1, otypes=[object])(Rj)
-            R2 = np.vectorize(lambda e: e.d2, otypes=[object])(Rj)
-            Omega_d = vee(R_d.T @ R1)
-            Omega_d_dot = vee(R1.T @ R1 + R_d.T @ R2)
-            return self.body.m * n.v, R_d, Omega_d, Omega_d_dot, T_cmd
+            heading = _heading_jets(self.heading_mode, self.heading, v_d, a_d, j_d,
+                                    self.omega_terms)
+            n, R_d, Omega_d, Omega_d_dot = _attitude_from_jets(T_jet, heading)
+            return self.body.m * n, R_d, Omega_d, Omega_d_dot, T_cmd
 
-        def _heading_vector(self, v_d, a_d, j_d):
-            """v_d of the extraction: fixed, or `u x e3` with u the direction of the
-            desired velocity (b1d along the travel), as Jets in time."""
-            speed2 = value_of(dot(v_d, v_d))
-            if self.heading_mode == "fixed" or speed2 < 1e-6:
-                return self.heading
+    return Impl
+
+
+@TemplateSystem.define("PathFollowingController_", scope=sys.modules[__name__])
+def PathFollowingController_(T):
+    class Impl(LeafSystem_[T], _OuterLoop):
+        """Path-following outer loop (§7.2) in the z-down frame.
+
+        Height: f_z = z - z_0, `f_z'' = f_z''(z) z'^2 + f_z'(z) z''` (ERRATA 12; the first
+        term vanishes for this f_z), with `f_z'' = -k_z1 f_z - k_z2 f_z'`. Plane: the
+        transversal alpha1 and tangential alpha2 of `path` (cvdrake.paths) obey
+        `alpha1'' = -k_t1 alpha1 - k_t2 alpha1'` and `alpha2'' = -k_s (alpha2' - v g)` with
+        v the desired speed and g the rate of alpha2 per metre along the path; the
+        accelerations come from `[grad alpha1; grad alpha2] (x'', y'') = (alpha'' - v^T H v)`,
+        whose matrix is (7.19) up to the factor u_t/m (singular where the gradients are
+        dependent, e.g. a circle's centre). The acceleration is turned into thrust and
+        attitude as in the tracking loop; Omega_d and Omega_d' come from the derivatives
+        of the law along the ideal closed loop (two Jet passes). With
+        ``heading_mode="velocity"`` b1d follows the path's tangent at the vehicle's position.
+
+        Input ports ``position`` (3), ``velocity`` (3). Outputs as PositionTrackingController,
+        plus ``path_errors`` (3) = (alpha1 [m], alpha2' - v g, f_z [m]).
+        Keyword arguments: ``path``, ``speed`` [m/s], ``height_z`` (z_0, m, z down),
+        ``k_t`` (k_t1, k_t2), ``k_s``, ``k_z`` (k_z1, k_z2), ``body``, ``heading``,
+        ``heading_mode``, ``omega_terms``, ``period``, ``offset``.
+        """
+
+        _T = T
+
+        def _construct(self, path=None, *, speed=1.0, height_z=-1.0, k_t=(4.0, 4.0), k_s=2.0,
+                       k_z=(4.0, 4.0), body=None, heading=(0.0, -1.0, 0.0),
+                       heading_mode="velocity", omega_terms=True, period=OUTER_PERIOD,
+                       offset=1e-4, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            from cvdrake.paths import PlanarPath, circle_path
+
+            self.path = circle_path(1.0) if path is None else path
+            if not isinstance(self.path, PlanarPath):
+                raise ValueError("PathFollowingController: path must be a PlanarPath")
+            for name, gains in (("k_t", k_t), ("k_z", k_z)):
+                if len(gains) != 2 or min(gains) <= 0:
+                    raise ValueError(f"PathFollowingController: {name} must be two positive "
+                                     f"gains, got {gains!r}")
+            if not k_s > 0:
+                raise ValueError(f"PathFollowingController: k_s must be > 0, got {k_s}")
+            self.speed, self.height_z = float(speed), float(height_z)
+            self.k_t, self.k_s, self.k_z = tuple(map(float, k_t)), float(k_s), \
+                tuple(map(float, k_z))
+            self._declare_outer(body, heading, heading_mode, omega_terms, period, offset)
+            self.DeclareVectorOutputPort("path_errors", 3, self._calc_errors,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
+
+        def _inputs_declare(self):
+            pass
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.path, speed=other.speed, height_z=other.height_z,
+                            k_t=other.k_t, k_s=other.k_s, k_z=other.k_z, body=other.body,
+                            heading=other.heading, heading_mode=other.heading_mode,
+                            omega_terms=other.omega_terms, period=other.period,
+                            offset=other.offset, converter=converter)
+
+        def acceleration(self, p, v):
+            """Commanded acceleration (3) and the path errors at position p, velocity v."""
+            a1, g1, h1, _, g2, h2 = self.path.functions(p[0], p[1])
+            vx, vy = v[0], v[1]
+            a1_dot = g1[0] * vx + g1[1] * vy
+            a2_dot = g2[0] * vx + g2[1] * vy
+            q1 = vx * (h1[0][0] * vx + h1[0][1] * vy) + vy * (h1[1][0] * vx + h1[1][1] * vy)
+            q2 = vx * (h2[0][0] * vx + h2[0][1] * vy) + vy * (h2[1][0] * vx + h2[1][1] * vy)
+            target = self.speed * self.path.tangent_gain(p[0], p[1])
+            w1 = -self.k_t[0] * a1 - self.k_t[1] * a1_dot - q1
+            w2 = -self.k_s * (a2_dot - target) - q2
+            det = g1[0] * g2[1] - g1[1] * g2[0]
+            ax = (g2[1] * w1 - g1[1] * w2) / det
+            ay = (-g2[0] * w1 + g1[0] * w2) / det
+            f_z = p[2] - self.height_z
+            az = -self.k_z[0] * f_z - self.k_z[1] * v[2]
+            return np.array([ax, ay, az]), np.array([a1, a2_dot - target, f_z])
+
+        def command(self, context):
+            return self.command_at(self.position_port.Eval(context),
+                                   self.velocity_port.Eval(context))
+
+        def command_at(self, position, velocity):
+            """(u_t [N], R_d, Omega_d, Omega_d', T) for one measurement (plain function)."""
+            p, v = np.asarray(position), np.asarray(velocity)
+            self.path.check_point(value_of(p[0]), value_of(p[1]))
+            a, _ = self.acceleration(p, v)
+            g_e3 = np.array([0.0, 0.0, self.body.g])
             if self.omega_terms:
-                vel = np.array([Jet(v_d[i], a_d[i], j_d[i]) for i in range(3)], dtype=object)
-            else:  # no rate terms: the heading as a constant of the instant
-                vel = np.array([Jet(v_d[i], 0.0 * a_d[i], 0.0 * a_d[i]) for i in range(3)],
-                               dtype=object)
-            n = sqrt(dot(vel, vel))
-            u = np.array([vel[0] / n, vel[1] / n, vel[2] / n])
-            return np.array([u[1], -u[0], 0.0 * u[2]])  # u x e3
+                # along the ideal closed loop p' = v, v' = a: pass 1 gives a', pass 2 a''
+                a1 = self._flow(p, v, a, np.zeros(3) * a[0], "d1")
+                a2 = self._flow(p, v, a, a1, "d2")
+            else:
+                a1 = a2 = np.zeros(3) * a[0]
+            T_jet = np.array([Jet(a[i] - g_e3[i], a1[i], a2[i]) for i in range(3)],
+                             dtype=object)
+            heading = self.heading if self.heading_mode == "fixed" else \
+                self._tangent_heading(p, v, a)
+            n, R_d, Omega_d, Omega_d_dot = _attitude_from_jets(T_jet, heading)
+            return self.body.m * n, R_d, Omega_d, Omega_d_dot, a - g_e3
 
-        def _update(self, context, discrete_state):
-            u_t, R_d, Omega_d, Omega_d_dot, _ = self.command(
-                self.position_port.Eval(context), self.velocity_port.Eval(context),
-                self.trajectory_port.Eval(context))
-            x = np.concatenate([[u_t], np.asarray(R_d).reshape(9), Omega_d, Omega_d_dot,
-                                [context.get_time(), 1.0 + 0.0 * u_t]])
-            discrete_state.get_mutable_vector().SetFromVector(x)
+        def _tangent_heading(self, p, v, a):
+            """v_d = t x e3 with t the path's unit tangent (direction of travel) at the
+            position, as Jets along the ideal closed loop (b1d along the path)."""
+            if self.omega_terms:
+                pj = [Jet(p[0], v[0], a[0]), Jet(p[1], v[1], a[1])]
+            else:
+                pj = [Jet(p[0], 0.0 * v[0], 0.0 * v[0]), Jet(p[1], 0.0 * v[1], 0.0 * v[1])]
+            _, g1, _, _, g2, _ = self.path.functions(pj[0], pj[1])
+            n = sqrt(g1[0] * g1[0] + g1[1] * g1[1])
+            t = [g1[1] / n, -g1[0] / n]
+            if value_of(g2[0] * t[0] + g2[1] * t[1]) < 0:
+                t = [-t[0], -t[1]]
+            return np.array([t[1], -t[0], 0.0 * t[0]], dtype=object)
 
-        def _calc_thrust(self, context, output):
-            output.SetFromVector([context.get_discrete_state_vector().GetAtIndex(0)])
+        def _flow(self, p, v, a, a_dot, which):
+            pj = np.array([Jet(p[i], v[i], a[i]) for i in range(3)], dtype=object)
+            vj = np.array([Jet(v[i], a[i], a_dot[i]) for i in range(3)], dtype=object)
+            acc, _ = self.acceleration(pj, vj)
+            return np.array([getattr(e, which) for e in acc])
 
-        def _calc_reference(self, context, output):
-            x = context.get_discrete_state_vector().CopyToVector()
-            R_k, Omega_k, Omega_dot = x[1:10].reshape(3, 3), x[10:13], x[13:16]
-            dt = context.get_time() - x[16]
-            if value_of(x[17]) == 0:  # no update yet: hold the initial reference
-                dt = 0.0 * dt
-            R = R_k @ exp(np.array([dt * w for w in Omega_k]))
-            output.SetFromVector(np.concatenate([R.reshape(9), Omega_k + dt * Omega_dot,
-                                                 Omega_dot]))
-
-        def _calc_T(self, context, output):
-            output.SetFromVector(self.command(
-                self.position_port.Eval(context), self.velocity_port.Eval(context),
-                self.trajectory_port.Eval(context))[4])
+        def _calc_errors(self, context, output):
+            p = self.position_port.Eval(context)
+            output.SetFromVector(self.acceleration(p, self.velocity_port.Eval(context))[1])
 
     return Impl
 
 
 PositionTrackingController = PositionTrackingController_[None]
+PathFollowingController = PathFollowingController_[None]

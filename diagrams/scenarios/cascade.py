@@ -28,6 +28,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
 from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
+from cvdrake.controllers.position import PathFollowingController
+from cvdrake.paths import circle_path
 from cvdrake.references import circle, hover_at, trajectory_at
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp, rotation_to_euler
@@ -39,7 +41,7 @@ from diagrams.simulation import IntegratorSettings, simulate
 from diagrams.timeseries import Logs
 from diagrams.vehicles import VEHICLE_NAMES, make_vehicle
 
-__all__ = ["cascade_metrics"]
+__all__ = ["cascade_metrics", "position_errors"]
 
 _REF = [f"Rd{i}{j}" for i in range(1, 4) for j in range(1, 4)] + ["Wd1", "Wd2", "Wd3",
                                                                   "dWd1", "dWd2", "dWd3"]
@@ -56,7 +58,8 @@ def _defaults(duration, **extra):
         "mixer": "priority",
         "noise": {"profile": "table-4.1", "scale": 1.0},
         "inner": {"law": "6.19", "error_function": "6.4.2", "k1": 100.0, "k2": 20.0},
-        "outer": {"k_x": 4.0, "k_v": 4.0, "omega_terms": True, "heading_mode": "velocity"},
+        "outer": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
+                  "heading_mode": "velocity"},
         "initial": {"position": [1.1, 0.0, -1.0], "rotvec": [0.0, 0.0, 0.0]},
         "integrator": asdict(IntegratorSettings()),
     }
@@ -71,6 +74,7 @@ _CHOICES = {
     "noise.profile": ["none", "table-4.1"],
     "inner.law": list(CONTROLLER_LAWS),
     "outer.heading_mode": ["fixed", "velocity"],
+    "outer.type": ["tracking", "pathfollow"],
 }
 
 
@@ -93,12 +97,19 @@ def _heading_at_start(spec):
 def _build(config, label):
     spec = _trajectory(config)
     heading = _heading_at_start(spec)
+    pathfollow = config["outer"].get("type", "tracking") == "pathfollow"
     noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
     vehicle = make_vehicle(config["vehicle"], noise=noise, compiled=config["plant"] == "compiled",
                            mixer=config["mixer"])
     builder = DiagramBuilder()
     i, o = config["inner"], config["outer"]
-    cascade = add_cascade(builder, spec, vehicle=vehicle, inner_law=i["law"],
+    reference = spec
+    if pathfollow:
+        reference = PathFollowingController(
+            circle_path(1.0, center=(0.0, 0.0)), speed=config["speed"], height_z=-1.0,
+            body=vehicle.body, heading=heading, heading_mode=o["heading_mode"],
+            omega_terms=o["omega_terms"])
+    cascade = add_cascade(builder, reference, vehicle=vehicle, inner_law=i["law"],
                           inner_k1=i["k1"], inner_k2=i["k2"], error_function=i["error_function"],
                           outer_k_x=o["k_x"], outer_k_v=o["k_v"],
                           omega_terms=o["omega_terms"], heading=heading,
@@ -106,7 +117,11 @@ def _build(config, label):
     logs = Logs()
     period = config["log_period"]
     logs.add(builder, "state", cascade.state_port, RIGID_BODY_STATE_NAMES, period)
-    logs.add(builder, "trajectory", cascade.trajectory.get_output_port(0), _TRAJ, period)
+    if pathfollow:
+        logs.add(builder, "path_errors", cascade.outer.GetOutputPort("path_errors"),
+                 ["alpha1", "speed_error", "f_z"], period)
+    else:
+        logs.add(builder, "trajectory", cascade.trajectory.get_output_port(0), _TRAJ, period)
     logs.add(builder, "attitude_reference", cascade.outer.GetOutputPort("attitude_reference"),
              _REF, period)
     logs.add(builder, "thrust", cascade.outer.GetOutputPort("thrust"), ["u_t"], period)
@@ -139,10 +154,19 @@ def _saturation(series, vehicle):
     return np.any((u <= vehicle.model.lower + 1e-9) | (u >= vehicle.model.upper - 1e-9), axis=1)
 
 
+def position_errors(series):
+    """Per sample (N, 3): chi - chi_d when tracking; (alpha1, 0, f_z) when following a path
+    (alpha1 is the signed distance to the circle to first order)."""
+    if "path_errors" in series:
+        e = series["path_errors"].data
+        return np.column_stack([e[:, 0], np.zeros(len(e)), e[:, 2]])
+    return series["state"].data[:, 12:15] - series["trajectory"].data[:, 0:3]
+
+
 def cascade_metrics(series, vehicle, settle_time):
     """The metrics of the module doc (upside-down ones are added by that scenario)."""
-    s, tr, ref = series["state"], series["trajectory"], series["attitude_reference"]
-    err = np.linalg.norm(s.data[:, 12:15] - tr.data[:, 0:3], axis=1)
+    s, ref = series["state"], series["attitude_reference"]
+    err = np.linalg.norm(position_errors(series), axis=1)
     R = s.data[:, 0:9].reshape(-1, 3, 3)
     R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
     lam = np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R), axis=(1, 2))
@@ -161,10 +185,16 @@ def _path_figure(title):
     def make(series):
         import matplotlib.pyplot as plt
 
-        s, tr = series["state"], series["trajectory"]
+        s = series["state"]
+        if "trajectory" in series:
+            tr = series["trajectory"]
+            px, py, pz = tr["px"], tr["py"], tr["pz"]
+        else:  # the unit circle at z = -1
+            th = np.linspace(0, 2 * np.pi, 361)
+            px, py, pz = np.cos(th), np.sin(th), -np.ones_like(th)
         fig = plt.figure(figsize=(12, 5))
         ax = fig.add_subplot(1, 2, 1)
-        ax.plot(tr["px"], tr["py"], "g", lw=2, label="desired")
+        ax.plot(px, py, "g", lw=2, label="desired")
         ax.plot(s["x"], s["y"], "r", lw=1, label="actual")
         ax.plot(s["x"][0], s["y"][0], "ro")
         ax.set_aspect("equal")
@@ -172,7 +202,7 @@ def _path_figure(title):
         ax.set_ylabel("y [m]")
         ax.legend()
         ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-        ax3.plot(tr["px"], tr["py"], -tr["pz"], "g", lw=2)
+        ax3.plot(px, py, -pz, "g", lw=2)
         ax3.plot(s["x"], s["y"], -s["z"], "r", lw=1)
         ax3.set_xlabel("x [m]")
         ax3.set_ylabel("y [m]")
@@ -186,9 +216,9 @@ def _path_figure(title):
 
 def _errors_figure(title):
     def make(series):
-        s, tr, ref = series["state"], series["trajectory"], series["attitude_reference"]
+        s, ref = series["state"], series["attitude_reference"]
         fig, ax = stacked_axes(3, title)
-        e = s.data[:, 12:15] - tr.data[:, 0:3]
+        e = position_errors(series)
         for k, a in enumerate("xyz"):
             ax[0].plot(s.t, e[:, k], label=f"e_{a}")
         ax[0].set_ylabel("position error [m]")
@@ -312,7 +342,74 @@ register(Scenario(
     defaults=_vehicle_defaults(
         "underwater", 10.0, target=[0.0, 0.0, -1.0], settle_time=6.0,
         initial={"position": [1.0, 0.5, -1.0], "rotvec": [0.0, 0.0, 0.0]},
-        outer={"k_x": 4.0, "k_v": 4.0, "omega_terms": True, "heading_mode": "fixed"}),
+        outer={"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
+               "heading_mode": "fixed"}),
     simulate=_run("cascade-reposition-underwater", upside_down=True),
+    choices=_CHOICES,
+))
+
+
+# --- path following (§7.2) and the comparison of the two outer loops ------------------------
+
+def _pathfollow_defaults():
+    d = _defaults(20.0, speed=1.2, ramp_time=3.0)
+    d["outer"]["type"] = "pathfollow"
+    return d
+
+
+register(Scenario(
+    name="cascade-pathfollow-circle",
+    summary="path-following outer loop (§7.2) over (6.19) on the unit circle, Table 4.1 noise "
+            "(--set speed=3.3)",
+    defaults=_pathfollow_defaults(),
+    simulate=_run("cascade-pathfollow-circle"),
+    choices=_CHOICES,
+))
+
+
+def _compare(config, *, seed=0, progress=None):
+    import copy
+
+    outputs = {}
+    for kind in ("tracking", "pathfollow"):
+        cfg = copy.deepcopy(config)
+        cfg["outer"]["type"] = kind
+        outputs[kind] = _run(f"cascade-compare-outer-loops ({kind})")(cfg, seed=seed,
+                                                                     progress=progress)
+    metrics = {}
+    for kind, out in outputs.items():
+        metrics.update({f"{kind}_{k}": v for k, v in out.metrics.items()})
+    metrics["attitude_error_ratio"] = (metrics["pathfollow_attitude_error_rms"]
+                                       / metrics["tracking_attitude_error_rms"])
+    series = {f"{kind}_{k}": v for kind, out in outputs.items() for k, v in out.series.items()}
+
+    def figure(_series):
+        fig, ax = stacked_axes(2, f"Outer loops at {config['speed']:g} m/s: tracking (7.5) "
+                                  "against path following (§7.2)")
+        for kind, out in outputs.items():
+            s, ref = out.series["state"], out.series["attitude_reference"]
+            R = s.data[:, 0:9].reshape(-1, 3, 3)
+            R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
+            lam = np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R), axis=(1, 2))
+            ax[0].semilogy(s.t, np.linalg.norm(position_errors(out.series), axis=1) + 1e-9,
+                           label=kind)
+            ax[1].semilogy(s.t, lam + 1e-12, label=kind)
+        ax[0].set_ylabel("position / path error [m]")
+        ax[1].set_ylabel("Lambda(R, R_d)")
+        ax[0].legend()
+        fig.tight_layout()
+        return fig
+
+    return ScenarioOutput(diagram=outputs["tracking"].diagram, series=series, metrics=metrics,
+                          sim_time_s=2 * config["duration"],
+                          figures={"compare_outer_loops": figure})
+
+
+register(Scenario(
+    name="cascade-compare-outer-loops",
+    summary="tracking and path-following outer loops on the same circle at 3.3 m/s, errors "
+            "side by side (§7.3.2)",
+    defaults=_defaults(20.0, speed=3.3, ramp_time=3.0),
+    simulate=_compare,
     choices=_CHOICES,
 ))

@@ -37,7 +37,7 @@ def test_omega_d_and_its_rate_are_the_derivatives_of_the_extracted_attitude(head
     def at(t):
         e = expm(M * t) @ np.concatenate([e0, ev0])
         traj = trajectory_at(spec, t)
-        return ctrl.command(traj[0:3] + e[0:3], traj[3:6] + e[3:6], traj)
+        return ctrl.command_at(traj[0:3] + e[0:3], traj[3:6] + e[3:6], traj)
 
     for t in [0.5, 1.5, 3.0]:
         h = 1e-5
@@ -51,7 +51,7 @@ def test_omega_d_and_its_rate_are_the_derivatives_of_the_extracted_attitude(head
 def test_without_omega_terms_the_reference_rates_are_zero():
     ctrl = PositionTrackingController(Q.body, omega_terms=False)
     traj = trajectory_at(circle(1.0, 3.3), 0.7)
-    _, _, W, Wd, _ = ctrl.command(traj[0:3], traj[3:6], traj)
+    _, _, W, Wd, _ = ctrl.command_at(traj[0:3], traj[3:6], traj)
     assert np.all(W == 0) and np.all(Wd == 0)
 
 
