@@ -85,3 +85,32 @@ def test_priority_mixer_keeps_torques_and_gives_way_on_thrust():
             assert np.allclose(achieved[1:], u_rb[1:], atol=1e-12)  # torques met exactly
         if np.all((quad.allocate(u_rb) >= lo) & (quad.allocate(u_rb) <= hi)):
             assert np.allclose(f, quad.allocate(u_rb))  # feasible: the plain allocation
+
+
+def test_path_following_law_gives_the_designed_transversal_and_tangential_dynamics():
+    from cvdrake.controllers.position import PathFollowingController
+    from cvdrake.paths import circle_path, line_path, sinusoid_path
+    from cvdrake.scalar import Jet
+
+    for path in (circle_path(1.5, center=(0.2, -0.1)), line_path((0, 1), (1, 1)),
+                 sinusoid_path(0.8, 1.0)):
+        ctrl = PathFollowingController(path, speed=2.0, body=Q.body)
+        p, v = np.array([1.0, 0.7, -1.2]), np.array([0.3, 1.1, 0.1])
+        a, errors = ctrl.acceleration(p, v)
+        # alpha'' along p'' = a from exact Jets, against the designed linear laws
+        s_p = [Jet(p[i], v[i], a[i]) for i in range(2)]
+        a1, _, _, a2, _, _ = path.functions(*s_p)
+        k1, k2 = ctrl.k_t
+        assert a1.d2 == pytest.approx(-k1 * a1.v - k2 * a1.d1, abs=1e-9)
+        target = 2.0 * path.tangent_gain(p[0], p[1])
+        assert a2.d2 == pytest.approx(-ctrl.k_s * (a2.d1 - target), abs=1e-9)
+        assert a[2] == pytest.approx(-ctrl.k_z[0] * (-0.2) - ctrl.k_z[1] * 0.1)  # f_z = -0.2
+
+
+def test_path_following_refuses_the_singular_point_of_its_decoupling_matrix():
+    from cvdrake.controllers.position import PathFollowingController
+    from cvdrake.paths import circle_path
+
+    ctrl = PathFollowingController(circle_path(1.0), body=Q.body)
+    with pytest.raises(ValueError, match="decoupling matrix"):
+        ctrl.command_at([0.0, 0.0, -1.0], [0.0, 0.0, 0.0])  # the circle's centre

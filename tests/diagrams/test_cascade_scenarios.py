@@ -46,3 +46,12 @@ def test_fixed_heading_at_3_3_m_s_asks_for_more_yaw_torque_than_the_rotors_have(
                                                  "noise.profile": "none"}, duration=7.0)
     assert r.metrics["position_rms_error"] > 0.1
     assert r.metrics["thrust_saturation_fraction"] > 0.1
+
+
+@pytest.mark.parametrize("speed,max_rms,tilt", [(1.2, 0.01, (6.0, 12.0)),
+                                                 (3.3, 0.03, (40.0, 55.0))])
+def test_path_following_circle_with_table_4_1_noise(speed, max_rms, tilt):
+    r = diagrams.run("cascade-pathfollow-circle", {"speed": speed}, duration=7.0, seed=2)
+    assert r.metrics["position_rms_error"] <= max_rms
+    assert tilt[0] <= r.metrics["max_tilt_command_deg"] <= tilt[1]
+    assert r.metrics["thrust_saturation_fraction"] < 0.05
