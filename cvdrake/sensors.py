@@ -111,7 +111,8 @@ def EulerFromState_(T):
         def _construct(self, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.DeclareVectorInputPort("state", 18)
-            self.DeclareVectorOutputPort("euler", 3, self._calc)
+            self.DeclareVectorOutputPort("euler", 3, self._calc,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter)
@@ -135,7 +136,8 @@ def RotationNoise_(T):
             LeafSystem_[T].__init__(self, converter)
             self.DeclareVectorInputPort("R", 9)
             self.DeclareVectorInputPort("noise", 3)
-            self.DeclareVectorOutputPort("R_measured", 9, self._calc)
+            self.DeclareVectorOutputPort("R_measured", 9, self._calc,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter)
@@ -161,7 +163,8 @@ def ThrustFromMotorSpeeds_(T):
             LeafSystem_[T].__init__(self, converter)
             self.params = QuadrotorParams() if params is None else params
             self.DeclareVectorInputPort("motor_speeds", 4)
-            self.DeclareVectorOutputPort("thrust", 1, self._calc)
+            self.DeclareVectorOutputPort("thrust", 1, self._calc,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)

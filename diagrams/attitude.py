@@ -16,13 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, ZeroOrderHold
 
 from cvdrake.controllers.attitude import AlmostGlobalController, ExactCRController, LocalController
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, NoiseProfile
+from cvdrake.signals import Concatenate
 from diagrams.vehicles import make_vehicle, selector
 
 __all__ = ["CONTROLLER_LAWS", "make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
@@ -119,7 +120,7 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
     if isinstance(thrust, (int, float)):
         thrust = builder.AddNamedSystem(
             "thrust", ConstantVectorSource([float(thrust)])).get_output_port()
-    mux = builder.AddNamedSystem("thrust_torque", Multiplexer([1, 3]))
+    mux = builder.AddNamedSystem("thrust_torque", Concatenate([1, 3]))
     builder.Connect(thrust, mux.get_input_port(0))
     builder.Connect(torque, mux.get_input_port(1))
     builder.Connect(mux.get_output_port(0), command_in)

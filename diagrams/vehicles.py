@@ -32,6 +32,7 @@ from pydrake.systems.primitives import (
     Gain,
     MatrixGain,
     Multiplexer,
+    PassThrough,
     RandomSource,
     Saturation,
     ZeroOrderHold,
@@ -204,7 +205,14 @@ class VehicleDiagram(Diagram):
         builder = DiagramBuilder()
         core = builder.AddNamedSystem("core", core_system)
         self._core_in_diagram = core
-        builder.ExportInput(core.GetInputPort("thrust_torque"), "thrust_torque")
+        if self._allocation_outside:
+            # its input is the held command: evaluated once per sample, not at every
+            # integration stage of the core
+            allocator = builder.AddNamedSystem("allocation", self._allocator())
+            builder.ExportInput(allocator.get_input_port(0), "thrust_torque")
+            builder.Connect(allocator.get_output_port(0), core.GetInputPort("vehicle_command"))
+        else:
+            builder.ExportInput(core.GetInputPort("thrust_torque"), "thrust_torque")
         for port in ("state", "thrust_torque_achieved", "vehicle_input"):
             builder.ExportOutput(core.GetOutputPort(port), port)
         # achieved - commanded: the commanded U_RB reaches the adder through a -1 gain
@@ -222,22 +230,35 @@ class VehicleDiagram(Diagram):
         builder.BuildInto(self)
         self.set_name(f"vehicle {name}")
 
+    def _allocator(self):
+        model = self.model
+        is_quadrotor = isinstance(model, (Quadrotor, FailedRotorQuadrotor))
+        return AllocatorSystem(model, clip=not is_quadrotor,
+                               priority=self.mixer == "priority" and isinstance(model, Quadrotor))
+
     def _build_core(self, failed_rotor, failure_time):
-        """allocation -> (motors) -> input map -> rigid body: the continuous part."""
+        """(allocation ->) (motors ->) input map -> rigid body: the continuous part. An
+        allocation that does not read the state sits outside it (input ``vehicle_command``)."""
         model = self.model
         builder = DiagramBuilder()
         self.plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(model.body))
         is_quadrotor = isinstance(model, (Quadrotor, FailedRotorQuadrotor))
-        allocator = builder.AddNamedSystem("allocation", AllocatorSystem(
-            model, clip=not is_quadrotor,
-            priority=self.mixer == "priority" and isinstance(model, Quadrotor)))
-        builder.ExportInput(allocator.get_input_port(0), "thrust_torque")
+        self._allocation_outside = not model.needs_state
+        if self._allocation_outside:
+            split = builder.AddNamedSystem("vehicle_command",
+                                           PassThrough(model.num_inputs))
+            builder.ExportInput(split.get_input_port(), "vehicle_command")
+            allocated = split.get_output_port()
+        else:
+            allocator = builder.AddNamedSystem("allocation", self._allocator())
+            builder.ExportInput(allocator.get_input_port(0), "thrust_torque")
+            allocated = allocator.get_output_port(0)
         self.motors = None
         if is_quadrotor:
             self.motors = builder.AddNamedSystem(
                 "motors", QuadrotorActuators(model.params, failed_rotor=failed_rotor,
                                              failure_time=failure_time))
-            forces = allocator.get_output_port(0)
+            forces = allocated
             if isinstance(model, FailedRotorQuadrotor):
                 expand = builder.AddNamedSystem("working_rotors",
                                                 MatrixGain(selector(model.working, 4).T))
@@ -251,7 +272,7 @@ class VehicleDiagram(Diagram):
                 builder.ExportOutput(self.motors.GetOutputPort(port), port)
         else:
             input_map = builder.AddNamedSystem("input_map", InputMapSystem(model))
-            applied = allocator.get_output_port(0)
+            applied = allocated
         builder.Connect(applied, input_map.get_input_port(0))
         if model.needs_state:
             builder.Connect(self.plant.get_output_port(), allocator.GetInputPort("state"))

@@ -100,7 +100,8 @@ class _AttitudeControllerBase:
         self._memo = (None, None)
         for name, size, index in (("torque", 3, 0), ("lyapunov", 1, 1),
                                   ("attitude_error", 1, 2), ("f", 3, 3), ("f_dot", 3, 4)):
-            self.DeclareVectorOutputPort(name, size, self._output_calc(index))
+            self.DeclareVectorOutputPort(name, size, self._output_calc(index),
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
 
     def _output_calc(self, index):
         def calc(context, output):

@@ -34,7 +34,8 @@ def InputMapSystem_(T):
             self.input_port = self.DeclareVectorInputPort("vehicle_input", model.num_inputs)
             self.state_port = (self.DeclareVectorInputPort("state", RIGID_BODY_STATE_SIZE)
                                if model.needs_state else None)
-            self.DeclareVectorOutputPort("thrust_torque", 4, self._calc)
+            self.DeclareVectorOutputPort("thrust_torque", 4, self._calc,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, converter=converter)
@@ -70,7 +71,8 @@ def AllocatorSystem_(T):
             self.command_port = self.DeclareVectorInputPort("thrust_torque_command", 4)
             self.state_port = (self.DeclareVectorInputPort("state", RIGID_BODY_STATE_SIZE)
                                if model.needs_state else None)
-            self.DeclareVectorOutputPort("vehicle_input", model.num_inputs, self._calc)
+            self.DeclareVectorOutputPort("vehicle_input", model.num_inputs, self._calc,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, clip=other.clip, priority=other.priority,
