@@ -3,7 +3,8 @@
 Drake's stateless primitives (Multiplexer, Gain, Adder, ...) declare their outputs as
 depending on time too, so a Python system fed by them is re-evaluated at every integrator
 stage even when its inputs hold still between samples. `Concatenate` passes a held command
-on without that dependency, so the system it feeds computes once per sample.
+on without that dependency, so the system it feeds computes once per sample;
+`ConstantSignal` is a constant without it.
 """
 
 import sys
@@ -12,7 +13,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-__all__ = ["Concatenate", "Concatenate_"]
+__all__ = ["Concatenate", "Concatenate_", "ConstantSignal", "ConstantSignal_"]
 
 
 @TemplateSystem.define("Concatenate_", scope=sys.modules[__name__])
@@ -42,3 +43,27 @@ def Concatenate_(T):
 
 
 Concatenate = Concatenate_[None]
+
+
+@TemplateSystem.define("ConstantSignal_", scope=sys.modules[__name__])
+def ConstantSignal_(T):
+    class Impl(LeafSystem_[T]):
+        """Output port ``y``: a constant vector that never needs recomputing (unlike Drake's
+        ConstantVectorSource, whose output is declared time dependent)."""
+
+        def _construct(self, value, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.value = np.asarray(value, dtype=float).reshape(-1)
+            self.DeclareVectorOutputPort("y", self.value.size, self._calc,
+                                         prerequisites_of_calc={self.nothing_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.value, converter=converter)
+
+        def _calc(self, context, output):
+            output.SetFromVector(self.value)
+
+    return Impl
+
+
+ConstantSignal = ConstantSignal_[None]

@@ -16,14 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, ZeroOrderHold
+from pydrake.systems.primitives import MatrixGain, ZeroOrderHold
 
 from cvdrake.controllers.attitude import AlmostGlobalController, ExactCRController, LocalController
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, NoiseProfile
-from cvdrake.signals import Concatenate
+from cvdrake.signals import Concatenate, ConstantSignal
 from diagrams.vehicles import make_vehicle, selector
 
 __all__ = ["CONTROLLER_LAWS", "make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
@@ -119,7 +119,7 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
         loop_plant = vehicle
     if isinstance(thrust, (int, float)):
         thrust = builder.AddNamedSystem(
-            "thrust", ConstantVectorSource([float(thrust)])).get_output_port()
+            "thrust", ConstantSignal([float(thrust)])).get_output_port()
     mux = builder.AddNamedSystem("thrust_torque", Concatenate([1, 3]))
     builder.Connect(thrust, mux.get_input_port(0))
     builder.Connect(torque, mux.get_input_port(1))

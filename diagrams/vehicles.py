@@ -237,13 +237,15 @@ class VehicleDiagram(Diagram):
                                priority=self.mixer == "priority" and isinstance(model, Quadrotor))
 
     def _build_core(self, failed_rotor, failure_time):
-        """(allocation ->) (motors ->) input map -> rigid body: the continuous part. An
-        allocation that does not read the state sits outside it (input ``vehicle_command``)."""
+        """(allocation ->) (motors ->) input map -> rigid body: the continuous part. The
+        quadrotors' allocation sits outside it (input ``vehicle_command``)."""
         model = self.model
         builder = DiagramBuilder()
         self.plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(model.body))
         is_quadrotor = isinstance(model, (Quadrotor, FailedRotorQuadrotor))
-        self._allocation_outside = not model.needs_state
+        # the quadrotor's attitude-priority mix is a large expression: outside the compiled
+        # core it runs once per command sample instead of at every integration stage
+        self._allocation_outside = is_quadrotor
         if self._allocation_outside:
             split = builder.AddNamedSystem("vehicle_command",
                                            PassThrough(model.num_inputs))
