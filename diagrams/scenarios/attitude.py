@@ -29,9 +29,9 @@ from cvdrake.controllers.error_functions import EXAMPLES
 from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.references import constant, flips, reference_at, sinusoid
 from cvdrake.sensors import NoiseProfile
-from cvdrake.so3 import exp, log, rotation_to_euler
+from cvdrake.so3 import exp, log
 from diagrams.attitude import CONTROLLER_LAWS, add_attitude_loop, make_attitude_controller
-from diagrams.plotting import stacked_axes
+from diagrams.plotting import attitude_error, euler_degrees, rotations, stacked_axes
 from diagrams.scenario import Scenario, ScenarioOutput, register
 from diagrams.simulation import IntegratorSettings, simulate
 from diagrams.timeseries import Logs
@@ -51,10 +51,7 @@ def det_D(angle):
 
 def lambda_series(series):
     """Lambda(R(t), R_d(t)) from the logged true state and reference."""
-    R = series["state"].data[:, 0:9].reshape(-1, 3, 3)
-    R_d = series["reference"].data[:, 0:9].reshape(-1, 3, 3)
-    E = np.einsum("nji,njk->nik", R_d, R)
-    return np.linalg.norm(np.eye(3) - E, axis=(1, 2))
+    return attitude_error(rotations(series["state"]), rotations(series["reference"]))
 
 
 def count_revolutions(R) -> int:
@@ -80,7 +77,7 @@ def attitude_metrics(series, duration: float) -> dict:
         "settling_time": settling,
         "settled": float(settled),
         "max_torque": float(np.max(np.linalg.norm(torque, axis=1))),
-        "flips": float(count_revolutions(series["state"].data[:, 0:9].reshape(-1, 3, 3))),
+        "flips": float(count_revolutions(rotations(series["state"]))),
         "steady_state_attitude_error": float(np.mean(tail)),
         "steady_state_attitude_error_max": float(np.max(tail)),
     }
@@ -170,10 +167,7 @@ def _attitude_figure(title):
 def _euler_figure(title):
     def make(series):
         s, ref = series["state"], series["reference"]
-        R = s.data[:, 0:9].reshape(-1, 3, 3)
-        R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
-        eul = np.degrees(np.array([rotation_to_euler(r) for r in R]))
-        eul_d = np.degrees(np.array([rotation_to_euler(r) for r in R_d]))
+        eul, eul_d = euler_degrees(rotations(s)), euler_degrees(rotations(ref))
         fig, ax = stacked_axes(2, title)
         for k, name in enumerate(["phi", "theta", "psi"]):
             line, = ax[0].plot(s.t, eul[:, k], label=name)

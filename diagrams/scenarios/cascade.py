@@ -32,10 +32,10 @@ from cvdrake.controllers.position import PathFollowingController
 from cvdrake.paths import circle_path
 from cvdrake.references import circle, hover_at, trajectory_at
 from cvdrake.sensors import NoiseProfile
-from cvdrake.so3 import exp, rotation_to_euler
+from cvdrake.so3 import exp
 from diagrams.attitude import CONTROLLER_LAWS
 from diagrams.cascade import add_cascade
-from diagrams.plotting import stacked_axes
+from diagrams.plotting import attitude_error, euler_degrees, rotations, stacked_axes
 from diagrams.scenario import Scenario, ScenarioOutput, register
 from diagrams.simulation import IntegratorSettings, simulate
 from diagrams.timeseries import Logs
@@ -167,9 +167,8 @@ def cascade_metrics(series, vehicle, settle_time):
     """The metrics of the module doc (upside-down ones are added by that scenario)."""
     s, ref = series["state"], series["attitude_reference"]
     err = np.linalg.norm(position_errors(series), axis=1)
-    R = s.data[:, 0:9].reshape(-1, 3, 3)
-    R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
-    lam = np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R), axis=(1, 2))
+    R_d = rotations(ref)
+    lam = attitude_error(rotations(s), R_d)
     tilt = np.degrees(np.arccos(np.clip(R_d[:, 2, 2], -1.0, 1.0)))
     late = s.t >= min(settle_time, s.t[-1])
     return {
@@ -223,10 +222,7 @@ def _errors_figure(title):
             ax[0].plot(s.t, e[:, k], label=f"e_{a}")
         ax[0].set_ylabel("position error [m]")
         ax[0].legend(loc="upper right", fontsize=8)
-        R = s.data[:, 0:9].reshape(-1, 3, 3)
-        R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
-        ax[1].plot(s.t, np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R),
-                                       axis=(1, 2)), "k")
+        ax[1].plot(s.t, attitude_error(rotations(s), rotations(ref)), "k")
         ax[1].set_ylabel("Lambda(R, R_d)")
         rate_err = s.data[:, 9:12] - ref.data[:, 9:12]
         for k in range(3):
@@ -242,10 +238,7 @@ def _errors_figure(title):
 def _euler_figure(title):
     def make(series):
         s, ref = series["state"], series["attitude_reference"]
-        R = s.data[:, 0:9].reshape(-1, 3, 3)
-        R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
-        eul = np.degrees(np.array([rotation_to_euler(r) for r in R]))
-        eul_d = np.degrees(np.array([rotation_to_euler(r) for r in R_d]))
+        eul, eul_d = euler_degrees(rotations(s)), euler_degrees(rotations(ref))
         fig, ax = stacked_axes(3, title)
         for k, name in enumerate(["phi", "theta", "psi"]):
             ax[k].plot(s.t, eul_d[:, k], "g", lw=2, label=f"{name}_d")
@@ -388,9 +381,7 @@ def _compare(config, *, seed=0, progress=None):
                                   "against path following (§7.2)")
         for kind, out in outputs.items():
             s, ref = out.series["state"], out.series["attitude_reference"]
-            R = s.data[:, 0:9].reshape(-1, 3, 3)
-            R_d = ref.data[:, 0:9].reshape(-1, 3, 3)
-            lam = np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R), axis=(1, 2))
+            lam = attitude_error(rotations(s), rotations(ref))
             ax[0].semilogy(s.t, np.linalg.norm(position_errors(out.series), axis=1) + 1e-9,
                            label=kind)
             ax[1].semilogy(s.t, lam + 1e-12, label=kind)
