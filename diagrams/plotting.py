@@ -9,7 +9,7 @@ from cvdrake.so3 import rotation_to_euler
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ["stacked_axes", "rotations", "attitude_error", "euler_degrees"]
+__all__ = ["stacked_axes", "rotations", "attitude_error", "euler_degrees", "plot_rate_errors"]
 
 
 def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: float = 2.2):
@@ -38,3 +38,12 @@ def attitude_error(R, R_d):
 def euler_degrees(R):
     """z-y-x Euler angles (phi, theta, psi) [deg] per sample of an (N, 3, 3) rotation log."""
     return np.degrees(np.array([rotation_to_euler(r) for r in R]))
+
+
+def plot_rate_errors(ax, state, reference):
+    """Omega - Omega_d per axis on `ax` (columns 9..11 of both series)."""
+    rate_err = state.data[:, 9:12] - reference.data[:, 9:12]
+    for k in range(3):
+        ax.plot(state.t, rate_err[:, k], label=f"Omega{k + 1} - Omega_d{k + 1}")
+    ax.set_ylabel("body-rate error [rad/s]")
+    ax.legend(loc="upper right", fontsize=8)

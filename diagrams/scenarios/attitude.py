@@ -31,7 +31,13 @@ from cvdrake.references import constant, flips, reference_at, sinusoid
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp, log
 from diagrams.attitude import CONTROLLER_LAWS, add_attitude_loop, make_attitude_controller
-from diagrams.plotting import attitude_error, euler_degrees, rotations, stacked_axes
+from diagrams.plotting import (
+    attitude_error,
+    euler_degrees,
+    plot_rate_errors,
+    rotations,
+    stacked_axes,
+)
 from diagrams.scenario import Scenario, ScenarioOutput, register
 from diagrams.simulation import IntegratorSettings, simulate
 from diagrams.timeseries import Logs
@@ -153,11 +159,7 @@ def _attitude_figure(title):
         ax[0].plot(s.t, lambda_series(series), "k")
         ax[0].set_ylabel("Lambda = ||I - R_d^T R||_F")
         ax[0].set_ylim(bottom=0.0)
-        rate_err = s.data[:, 9:12] - ref.data[:, 9:12]
-        for k in range(3):
-            ax[1].plot(s.t, rate_err[:, k], label=f"Omega{k + 1} - Omega_d{k + 1}")
-        ax[1].set_ylabel("body-rate error [rad/s]")
-        ax[1].legend(loc="upper right", fontsize=8)
+        plot_rate_errors(ax[1], s, ref)
         fig.tight_layout()
         return fig
 

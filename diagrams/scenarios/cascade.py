@@ -35,7 +35,13 @@ from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from diagrams.attitude import CONTROLLER_LAWS
 from diagrams.cascade import add_cascade
-from diagrams.plotting import attitude_error, euler_degrees, rotations, stacked_axes
+from diagrams.plotting import (
+    attitude_error,
+    euler_degrees,
+    plot_rate_errors,
+    rotations,
+    stacked_axes,
+)
 from diagrams.scenario import Scenario, ScenarioOutput, register
 from diagrams.simulation import IntegratorSettings, simulate
 from diagrams.timeseries import Logs
@@ -224,11 +230,7 @@ def _errors_figure(title):
         ax[0].legend(loc="upper right", fontsize=8)
         ax[1].plot(s.t, attitude_error(rotations(s), rotations(ref)), "k")
         ax[1].set_ylabel("Lambda(R, R_d)")
-        rate_err = s.data[:, 9:12] - ref.data[:, 9:12]
-        for k in range(3):
-            ax[2].plot(s.t, rate_err[:, k], label=f"Omega{k + 1} - Omega_d{k + 1}")
-        ax[2].set_ylabel("rate error [rad/s]")
-        ax[2].legend(loc="upper right", fontsize=8)
+        plot_rate_errors(ax[2], s, ref)
         fig.tight_layout()
         return fig
 
@@ -251,15 +253,16 @@ def _euler_figure(title):
     return make
 
 
-def _run(name, *, upside_down=False):
-    """The scenario function; `upside_down` adds the recovery metrics (any hover target)."""
+def _run(name, *, recovery_metrics=False):
+    """The scenario function; `recovery_metrics` adds altitude loss and recovery time (for
+    runs to a hover target: the upside-down release, the underwater reposition)."""
     def run(config, *, seed=0, progress=None):
         diagram, cascade, logs, init = _build(config, name)
         series = simulate(diagram, logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
                           initialize=init, label=name, progress=progress)
         metrics, err, lam = cascade_metrics(series, cascade.vehicle, config["settle_time"])
-        if upside_down:
+        if recovery_metrics:
             z = series["state"]["z"]
             t = series["state"].t
             metrics["altitude_loss"] = float(max(0.0, np.max(z - z[0])))
@@ -297,7 +300,7 @@ register(Scenario(
                        initial={"position": [0.0, 0.0, -1.0],
                                 "rotvec": [float(np.radians(178.0)), 0.0, 0.0]},
                        settle_time=8.0),
-    simulate=_run("cascade-upside-down", upside_down=True),
+    simulate=_run("cascade-upside-down", recovery_metrics=True),
     choices=_CHOICES,
 ))
 
@@ -337,7 +340,7 @@ register(Scenario(
         initial={"position": [1.0, 0.5, -1.0], "rotvec": [0.0, 0.0, 0.0]},
         outer={"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
                "heading_mode": "fixed"}),
-    simulate=_run("cascade-reposition-underwater", upside_down=True),
+    simulate=_run("cascade-reposition-underwater", recovery_metrics=True),
     choices=_CHOICES,
 ))
 

@@ -196,6 +196,7 @@ def test_distance_is_the_thesis_lambda():
     for a in np.linspace(0, np.pi, 13):
         R = so3.exp([0.0, a, 0.0])
         assert so3.distance(np.eye(3), R) == pytest.approx(2 * np.sqrt(1 - np.cos(a)), abs=1e-14)
+        assert so3.angle(R) == pytest.approx(a, abs=1e-12)
     assert so3.distance(np.eye(3), so3.exp([np.pi / 2, 0, 0])) == pytest.approx(2.0)
 
 
