@@ -148,9 +148,10 @@ TRAJECTORY_SIZE = 15
 @dataclass(frozen=True)
 class TrajectorySpec:
     """A position reference: `kind` "hover" (at `center`) or "circle" (radius `radius` [m]
-    about `center` in the horizontal plane, at `speed` [m/s], starting at angle `phase`; the
-    speed rises from 0 over `ramp_time` [s] with a degree-7 smoothstep, whose first three
-    derivatives vanish at both ends, so the snap stays bounded)."""
+    about `center` in the horizontal plane, at `speed` [m/s], starting at angle `phase`
+    after holding the start point for `hold_time` [s]; the speed then rises from 0 over
+    `ramp_time` [s] with a degree-7 smoothstep, whose first three derivatives vanish at both
+    ends, so the snap stays bounded)."""
 
     kind: str
     center: np.ndarray
@@ -158,6 +159,7 @@ class TrajectorySpec:
     speed: float = 0.0
     phase: float = 0.0
     ramp_time: float = 0.0
+    hold_time: float = 0.0
 
 
 def hover_at(point) -> TrajectorySpec:
@@ -166,23 +168,30 @@ def hover_at(point) -> TrajectorySpec:
 
 
 def circle(radius: float, speed: float, center=(0.0, 0.0, -1.0), phase: float = 0.0,
-           ramp_time: float = 0.0):
-    """Horizontal circle of `radius` [m] about `center`, flown at `speed` [m/s] after a
-    smooth start of `ramp_time` [s] (0: at full speed from t = 0)."""
+           ramp_time: float = 0.0, hold_time: float = 0.0):
+    """Horizontal circle of `radius` [m] about `center`, flown at `speed` [m/s] after
+    `hold_time` [s] at the start point and a smooth start of `ramp_time` [s] (both 0: at
+    full speed from t = 0)."""
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"circle trajectory: radius must be > 0, got {radius}")
     if not np.isfinite(speed):
         raise ValueError(f"circle trajectory: speed must be finite, got {speed}")
     if not (np.isfinite(ramp_time) and ramp_time >= 0):
         raise ValueError(f"circle trajectory: ramp_time must be >= 0, got {ramp_time}")
+    if not (np.isfinite(hold_time) and hold_time >= 0):
+        raise ValueError(f"circle trajectory: hold_time must be >= 0, got {hold_time}")
     return TrajectorySpec("circle", as_vector(np.asarray(center, float), 3, "circle center"),
-                          float(radius), float(speed), float(phase), float(ramp_time))
+                          float(radius), float(speed), float(phase), float(ramp_time),
+                          float(hold_time))
 
 
 def _angle_derivatives(spec, t):
     """theta and its first four derivatives along the (ramped) circle."""
     w, T = spec.speed / spec.radius, spec.ramp_time
     zero = 0.0 * t
+    t = t - spec.hold_time
+    if value_of(t) < 0:
+        return (spec.phase + zero, zero, zero, zero, zero)
     if T > 0 and value_of(t) < T:
         x = t / T  # degree-7 smoothstep s(x) and its integral S(x)
         S = x ** 5 * (7.0 - 14.0 * x + 10.0 * x * x - 2.5 * x ** 3)

@@ -153,6 +153,8 @@ def atan2(y, x):
 def is_symbolic(*xs) -> bool:
     """True if any element of the arguments is a symbolic `Expression` or `Variable`."""
     for x in xs:
+        if isinstance(x, (float, int)) or (isinstance(x, np.ndarray) and x.dtype != object):
+            continue
         arr = np.asarray(x, dtype=object).ravel()
         for e in arr:
             if isinstance(e, (Expression, Variable, Formula)):
@@ -165,6 +167,10 @@ def value_of(x):
 
     Raises TypeError for symbolic input, which has no value.
     """
+    if isinstance(x, float):
+        return x
+    if isinstance(x, np.ndarray) and x.dtype != object:
+        return x.astype(float)
     arr = np.asarray(x, dtype=object)
     out = np.empty(arr.shape, dtype=float)
     for idx, e in np.ndenumerate(arr):

@@ -4,6 +4,11 @@ The project's default integrator is Drake's error-controlled fifth-order Runge-K
 target accuracy of 1e-10: on a free rigid body tumbling at 10 rad/s it keeps
 `||R^T R - I||` near 1e-10 and the energy to ~1e-11 over 60 s (`tests/cvdrake/test_plants.py`),
 where Drake's own default (RK3, accuracy 1e-4) drifts to ~1e-5.
+
+Loops closed through 1 kHz samples use `SAMPLED_LOOP_INTEGRATOR` (accuracy 1e-7): the
+sample events already cut the steps to 1 ms, where RK5 meets 1e-7 in one step; a tighter
+target only splits steps. On the 3.3 m/s cascade the states agree with the 1e-10 run to
+~1e-8 in the transient and ~1e-12 later, at 1.5x the speed (`tests/diagrams/test_simulation.py`).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from pydrake.systems.primitives import ZeroOrderHold
 
 __all__ = [
     "IntegratorSettings",
+    "SAMPLED_LOOP_INTEGRATOR",
     "SimulationError",
     "configure_integrator",
     "make_simulator",
@@ -59,6 +65,9 @@ class IntegratorSettings:
             raise ValueError(f"integrator.accuracy must be in (0, 1), got {self.accuracy}")
         if not self.max_step > 0:
             raise ValueError(f"integrator.max_step must be > 0, got {self.max_step}")
+
+
+SAMPLED_LOOP_INTEGRATOR = IntegratorSettings(accuracy=1e-7)
 
 
 def configure_integrator(simulator: Simulator, settings: IntegratorSettings):

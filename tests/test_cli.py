@@ -68,5 +68,5 @@ def test_console_script_runs_the_headline_demo(tmp_path):
     proc = subprocess.run([exe, "run", "demo", "--duration", "1", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "final_attitude_error" in proc.stdout
-    assert (tmp_path / "summary.json").exists() and (tmp_path / "euler_torques.png").exists()
+    assert "recovery_time" in proc.stdout
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "overview.png").exists()

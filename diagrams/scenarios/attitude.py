@@ -39,7 +39,7 @@ from diagrams.plotting import (
     stacked_axes,
 )
 from diagrams.scenario import Scenario, ScenarioOutput, register
-from diagrams.simulation import IntegratorSettings, simulate
+from diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, IntegratorSettings, simulate
 from diagrams.timeseries import Logs
 from diagrams.vehicles import VEHICLE_NAMES, make_vehicle
 
@@ -102,7 +102,7 @@ def _defaults(*, duration, law="6.19", rotvec, reference):
         "initial": {"rotvec": [float(v) for v in rotvec], "omega": [0.0, 0.0, 0.0]},
         "reference": {"kind": "constant", "axis": [1.0, 0.0, 0.0], "amplitude_deg": 170.0,
                       "frequency": 0.5, "rate": 2.5, **reference},
-        "integrator": asdict(IntegratorSettings()),
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
     }
 
 
@@ -236,13 +236,6 @@ _scenario("attitude-sinusoid",
 _scenario("attitude-flips",
           "(6.19) tracks constant-rate flips about e1: eight revolutions in 20 s (§6.5.3)",
           _defaults(duration=20.0, rotvec=[0.0, np.pi / 2, 0.0], reference={"kind": "flips"}))
-_demo_defaults = _defaults(duration=20.0, rotvec=[0.0, np.pi / 2, 0.0],
-                           reference={"kind": "flips"})
-_demo_defaults["noise"]["profile"] = "table-4.1"
-_scenario("demo",
-          "the headline: (6.19) flips the satellite eight times in 20 s through Table 4.1 "
-          "IMU noise at 1 kHz",
-          _demo_defaults)
 _scenario("local-stabilization",
           "(6.23) stabilises from Lambda = 1.6 (§6.6.1)",
           _defaults(duration=10.0, law="6.23", reference={},

@@ -7,6 +7,8 @@
   is five times what the quadrotor's rotor drag can give.
 * `cascade-upside-down`: hover target, the vehicle released at 178 deg about b1; rotor forces
   stay in [f(pwm 0), f(pwm cap)] (never negative).
+* `demo`: both in one flight: released upside down at the start of the unit circle, held
+  there for `hold_time` (6 s), then the circle ramps up to 3.3 m/s.
 * `cascade-tracking-satellite`, `cascade-tracking-tailsitter`: the unit circle at 1.2 m/s;
   `cascade-reposition-underwater`: a 1.1 m move to a hover point at a fixed heading. The
   underwater vehicle has no yaw torque (tau_z = 0), so its heading stays where it is: a
@@ -43,7 +45,7 @@ from diagrams.plotting import (
     stacked_axes,
 )
 from diagrams.scenario import Scenario, ScenarioOutput, register
-from diagrams.simulation import IntegratorSettings, simulate
+from diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, IntegratorSettings, simulate
 from diagrams.timeseries import Logs
 from diagrams.vehicles import VEHICLE_NAMES, make_vehicle
 
@@ -67,7 +69,7 @@ def _defaults(duration, **extra):
         "outer": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
                   "heading_mode": "velocity"},
         "initial": {"position": [1.1, 0.0, -1.0], "rotvec": [0.0, 0.0, 0.0]},
-        "integrator": asdict(IntegratorSettings()),
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
     }
     d.update(extra)
     return d
@@ -87,14 +89,14 @@ _CHOICES = {
 def _trajectory(config):
     if "speed" in config:
         return circle(1.0, config["speed"], center=(0.0, 0.0, -1.0),
-                      ramp_time=config["ramp_time"])
+                      ramp_time=config["ramp_time"], hold_time=config.get("hold_time", 0.0))
     return hover_at(config["target"])
 
 
 def _heading_at_start(spec):
     """A fixed heading matching the start of `spec` (the travel direction of a circle)."""
     if spec.kind == "circle":
-        v = trajectory_at(spec, 1e-3)[3:6]
+        v = trajectory_at(spec, spec.hold_time + 1e-3)[3:6]
         u = v / np.linalg.norm(v)
         return np.array([u[1], -u[0], 0.0])
     return np.array([0.0, -1.0, 0.0])
@@ -253,6 +255,27 @@ def _euler_figure(title):
     return make
 
 
+def _overview_figure(title):
+    """Log-scale position error and Lambda, with tilt and speed: a whole flight at a glance."""
+    def make(series):
+        s, ref = series["state"], series["attitude_reference"]
+        R = rotations(s)
+        fig, ax = stacked_axes(3, title)
+        ax[0].semilogy(s.t, np.linalg.norm(position_errors(series), axis=1) + 1e-9, "k")
+        ax[0].set_ylabel("|position error| [m]")
+        ax[1].semilogy(s.t, attitude_error(R, rotations(ref)) + 1e-12, "k")
+        ax[1].set_ylabel("Lambda(R, R_d)")
+        ax[2].plot(s.t, np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0))), "r",
+                   label="tilt of b3 [deg]")
+        speed = np.sqrt(s["vx"] ** 2 + s["vy"] ** 2 + s["vz"] ** 2)
+        ax[2].plot(s.t, 10.0 * speed, "b", label="10 x speed [m/s]")
+        ax[2].legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
 def _run(name, *, recovery_metrics=False):
     """The scenario function; `recovery_metrics` adds altitude loss and recovery time (for
     runs to a hover target: the upside-down release, the underwater reposition)."""
@@ -274,7 +297,8 @@ def _run(name, *, recovery_metrics=False):
             metrics["recovered"] = float(recovered)
             metrics["min_rotor_force"] = float(series["rotor_forces"].data.min()) \
                 if "rotor_forces" in series else 0.0
-        figures = {"path": _path_figure(f"{name}: path"),
+        figures = {"overview": _overview_figure(f"{name}: errors, tilt and speed"),
+                   "path": _path_figure(f"{name}: path"),
                    "errors": _errors_figure(f"{name}: translational and attitude errors"),
                    "attitude": _euler_figure(f"{name}: desired and actual attitude")}
         return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
@@ -301,6 +325,18 @@ register(Scenario(
                                 "rotvec": [float(np.radians(178.0)), 0.0, 0.0]},
                        settle_time=8.0),
     simulate=_run("cascade-upside-down", recovery_metrics=True),
+    choices=_CHOICES,
+))
+
+
+register(Scenario(
+    name="demo",
+    summary="the headline: the quadrotor released upside down (178 deg) recovers, then flies "
+            "the unit circle at 3.3 m/s (~48 deg of tilt), Table 4.1 noise throughout",
+    defaults=_defaults(20.0, speed=3.3, ramp_time=3.0, hold_time=6.0, settle_time=12.0,
+                       initial={"position": [1.0, 0.0, -1.0],
+                                "rotvec": [float(np.radians(178.0)), 0.0, 0.0]}),
+    simulate=_run("demo", recovery_metrics=True),
     choices=_CHOICES,
 ))
 

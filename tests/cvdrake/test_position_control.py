@@ -57,7 +57,7 @@ def test_without_omega_terms_the_reference_rates_are_zero():
 
 def test_trajectory_derivatives_are_consistent_with_a_smooth_start():
     spec = circle(1.5, 2.0, ramp_time=2.0, center=(0.5, 0.0, -2.0))
-    for t in [0.0, 0.4, 1.3, 1.99, 2.01, 2.7]:  # away from the C4 seam at the ramp end
+    for t in [0.01, 0.4, 1.3, 1.99, 2.01, 2.7]:  # away from the C4 seams at the ramp ends
         h = 1e-5
         a = trajectory_at(spec, t).reshape(5, 3)
         d = (trajectory_at(spec, t + h) - trajectory_at(spec, t - h)).reshape(5, 3) / (2 * h)
@@ -68,6 +68,17 @@ def test_trajectory_derivatives_are_consistent_with_a_smooth_start():
     assert np.allclose(trajectory_at(hover_at([1, 2, 3]), 4.0), np.r_[1, 2, 3, np.zeros(12)])
     with pytest.raises(ValueError, match="radius"):
         circle(0.0, 1.0)
+
+
+def test_a_held_circle_waits_at_its_start_point_then_ramps_as_a_delayed_copy():
+    held = circle(1.0, 3.3, ramp_time=3.0, hold_time=6.0, phase=0.4)
+    plain = circle(1.0, 3.3, ramp_time=3.0, phase=0.4)
+    for t in [0.0, 2.0, 5.999]:
+        assert np.allclose(trajectory_at(held, t), trajectory_at(plain, 0.0), atol=1e-12)
+    for t in [6.0, 6.5, 8.0, 12.0]:
+        assert np.allclose(trajectory_at(held, t), trajectory_at(plain, t - 6.0), atol=1e-12)
+    with pytest.raises(ValueError, match="hold_time"):
+        circle(1.0, 1.0, hold_time=-1.0)
 
 
 def test_priority_mixer_keeps_torques_and_gives_way_on_thrust():

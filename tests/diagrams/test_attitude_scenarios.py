@@ -75,11 +75,3 @@ def test_det_D_is_figure_6_2():
 def test_revolution_counter():
     R = np.array([so3.exp([0.0, 0.0, t]) for t in np.linspace(0, 6.5 * np.pi, 2000)])
     assert count_revolutions(R) == 3
-
-
-def test_headline_demo_flips_through_imu_noise():
-    r = diagrams.run("demo", duration=4.0, seed=1)
-    assert r.config["noise"]["profile"] == "table-4.1"
-    assert r.config["reference"]["kind"] == "flips"
-    assert r.metrics["final_attitude_error"] < 0.01
-    assert r.metrics["flips"] >= 1

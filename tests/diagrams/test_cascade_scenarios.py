@@ -27,6 +27,16 @@ def test_upside_down_recovery_without_negative_rotor_force():
     assert m["position_max_error"] < 0.05
 
 
+def test_headline_demo_recovers_from_upside_down_then_flies_the_fast_circle():
+    # shortened to 14 s: errors judged over the last 2 s at 3.3 m/s
+    r = diagrams.run("demo", duration=14.0, seed=1)
+    m = r.metrics
+    assert r.config["noise"]["profile"] == "table-4.1" and r.config["speed"] == 3.3
+    assert m["recovered"] == 1.0 and m["recovery_time"] < 5.0
+    assert m["min_rotor_force"] >= 0.0 and m["altitude_loss"] > 1.0
+    assert m["position_rms_error"] < 0.03 and 40.0 <= m["max_tilt_command_deg"] <= 55.0
+
+
 @pytest.mark.parametrize("name", ["cascade-tracking-satellite", "cascade-tracking-tailsitter",
                                   "cascade-reposition-underwater"])
 def test_other_vehicles_follow_references_they_can_follow(name):

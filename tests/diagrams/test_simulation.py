@@ -52,3 +52,18 @@ def test_integrator_settings_are_validated():
         IntegratorSettings(scheme="rk45")
     with pytest.raises(ValueError, match="accuracy"):
         IntegratorSettings(accuracy=0.0)
+
+
+def test_sampled_loop_accuracy_loses_nothing_against_the_default():
+    """The 1 kHz samples bound the steps: at 1e-7 the 3.3 m/s cascade stays with 1e-10."""
+    import diagrams
+    from dataclasses import asdict
+    from diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
+
+    runs = [diagrams.run("cascade-tracking-circle",
+                         {"speed": 3.3, "noise.profile": "none", "ramp_time": 0.5,
+                          "integrator": asdict(settings)}, duration=1.5, progress=False)
+            for settings in (IntegratorSettings(), SAMPLED_LOOP_INTEGRATOR)]
+    a, b = (r.series["state"].data for r in runs)
+    assert a.shape == b.shape
+    assert np.max(np.abs(a - b)) < 1e-7  # measured 5.7e-9; the noise is 1e-3
