@@ -4,14 +4,18 @@ Every plant and smooth controller of the project also runs on `symbolic.Expressi
 symbolic form (time derivatives and outputs as formulas of time, state and inputs) is
 handed to Drake's `SymbolicVectorSystem`, which evaluates in C++ with no Python callback.
 The Python original stays the reference for analysis; tests check that both agree.
+`compile_expressions` turns formulas into a plain Python function for float evaluation
+(the path-following controllers derived symbolically use it).
 """
 
+import math
+
 import numpy as np
-from pydrake.symbolic import Expression, MakeVectorVariable, Variable
+from pydrake.symbolic import Expression, ExpressionKind, MakeVectorVariable, Variable
 from pydrake.systems.framework import DiagramBuilder, PortDataType
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
 
-__all__ = ["compile_system"]
+__all__ = ["compile_system", "compile_expressions"]
 
 
 def compile_system(system, *, name=None):
@@ -88,3 +92,71 @@ def compile_system(system, *, name=None):
 
 def _expression(e):
     return e if isinstance(e, Expression) else Expression(e)
+
+
+_UNARY = {
+    ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
+    ExpressionKind.Asin: "asin", ExpressionKind.Acos: "acos", ExpressionKind.Atan: "atan",
+    ExpressionKind.Sinh: "sinh", ExpressionKind.Cosh: "cosh", ExpressionKind.Tanh: "tanh",
+    ExpressionKind.Exp: "exp", ExpressionKind.Log: "log", ExpressionKind.Sqrt: "sqrt",
+    ExpressionKind.Abs: "fabs", ExpressionKind.Ceil: "ceil", ExpressionKind.Floor: "floor",
+}
+_BINARY = {ExpressionKind.Div: "({} / {})", ExpressionKind.Pow: "pow({}, {})",
+           ExpressionKind.Atan2: "atan2({}, {})", ExpressionKind.Min: "min({}, {})",
+           ExpressionKind.Max: "max({}, {})"}
+
+
+def compile_expressions(expressions, variables, *, name="compiled"):
+    """A plain Python function `fn(values) -> float ndarray` evaluating the symbolic
+    `expressions` (any shape) at `values` of `variables` (same order), for floats.
+
+    The expression trees are turned into straight-line Python code over `math` with common
+    subexpressions shared (hash-consing on the tree), so a call costs a few microseconds
+    per hundred operations, far less than `Expression.Evaluate`. Raises ValueError for a
+    variable that is not in `variables` or an operation it cannot translate.
+    """
+    exprs = np.asarray(expressions, dtype=object)
+    index = {v.get_id(): k for k, v in enumerate(variables)}
+    lines, memo = [], {}
+
+    def emit(code):
+        if code not in memo:
+            memo[code] = f"t{len(memo)}"
+            lines.append(f"    {memo[code]} = {code}")
+        return memo[code]
+
+    def visit(e):
+        if not isinstance(e, Expression):
+            return repr(float(e))
+        kind = e.get_kind()
+        _, args = e.Unapply()
+        if kind == ExpressionKind.Constant:
+            return repr(float(args[0]))
+        if kind == ExpressionKind.Var:
+            k = index.get(args[0].get_id())
+            if k is None:
+                raise ValueError(f"compile_expressions: variable {args[0]} is not among the "
+                                 f"inputs {', '.join(str(v) for v in variables)}")
+            return f"x[{k}]"
+        if kind in (ExpressionKind.Add, ExpressionKind.Mul):
+            op = " + " if kind == ExpressionKind.Add else " * "
+            return emit("(" + op.join(visit(a) for a in args) + ")")
+        if kind in _UNARY:
+            return emit(f"{_UNARY[kind]}({visit(args[0])})")
+        if kind in _BINARY:
+            return emit(_BINARY[kind].format(visit(args[0]), visit(args[1])))
+        raise ValueError(f"compile_expressions: cannot translate {kind.name} ({e})")
+
+    outputs = [visit(e) for e in exprs.ravel()]
+    source = (f"def {name}(x):\n" + "\n".join(lines)
+              + f"\n    return array([{', '.join(outputs)}], dtype=float)\n")
+    namespace = {k: getattr(math, k) for k in set(_UNARY.values()) | {"pow", "atan2"}}
+    namespace["array"] = np.array
+    exec(compile(source, f"<{name}>", "exec"), namespace)
+    fn, shape = namespace[name], exprs.shape
+
+    def evaluate(values):
+        return fn(np.asarray(values, dtype=float).tolist()).reshape(shape)
+
+    evaluate.source = source
+    return evaluate

@@ -6,17 +6,26 @@ its gradient and Hessian in closed form, scalar-generic (float, AutoDiffXd, Jet)
 alpha2 = r atan2 (arc length); closed; singular at the centre (gradients dependent).
 `line_path(point, direction)`: alpha1 = n.(p - p0), alpha2 = d.(p - p0).
 `sinusoid_path(a, b)`: y = a cos(b x); alpha1 = y - a cos(b x), alpha2 = x (not closed).
+These are the closed forms the §7.2 outer loop evaluates on every scalar type.
+
+`Path` is the general curve of Definition 4.2.1 (plane or space) for the transverse feedback
+linearisation engine (`cvdrake.tfl`): parameterisation, implicit form, closest point, arc
+length, and the virtual outputs as formulas.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
+from pydrake.symbolic import Expression, Jacobian, Variable
 
+from cvdrake.compiled import compile_expressions
 from cvdrake.scalar import atan2, cos, sin, sqrt, value_of
 
-__all__ = ["PlanarPath", "circle_path", "line_path", "sinusoid_path"]
+__all__ = ["PlanarPath", "circle_path", "line_path", "sinusoid_path", "Path", "PathCoordinate",
+           "TangentialOutput"]
 
 
 @dataclass(frozen=True)
@@ -104,3 +113,237 @@ def sinusoid_path(amplitude: float, wavenumber: float) -> PlanarPath:
     if not (np.isfinite(amplitude) and np.isfinite(wavenumber)):
         raise ValueError("sinusoid path: amplitude and wavenumber must be finite")
     return PlanarPath("sinusoid", amplitude=float(amplitude), wavenumber=float(wavenumber))
+
+
+# --- general curves for path following by transverse feedback linearisation ----------------
+
+@dataclass(frozen=True)
+class PathCoordinate:
+    """A coordinate z(y) of the output space known numerically and by its differential:
+    `value(y, known)` [known: values of the coordinates listed before it], and `gradient(y)`,
+    the formulas dz/dy_k in the symbols `y` and the `symbol`s of the coordinates."""
+
+    symbol: Variable
+    value: Callable
+    gradient: Callable
+
+
+@dataclass(frozen=True)
+class TangentialOutput:
+    """The tangential function as a formula `expr` in y and the `coordinates`' symbols."""
+
+    expr: object
+    coordinates: tuple = ()
+
+
+class Path:
+    """A regular curve `sigma: D -> R^n` (n = 2 or 3) with an implicit form `s: R^n ->
+    R^(n-1)`, `s(sigma(lambda)) = 0` with 0 a regular value (Definition 4.2.1), and a
+    tangential function: the arc length at the closest point (varpi of (4.15), followed by
+    the arc length), or a closed form of it.
+
+    Arguments: `sigma(lam)` and `s(y)`, written with `cvdrake.scalar`/`pydrake.math`
+    functions so they accept symbolic input; `domain` (lo, hi) of lambda [for a closed
+    curve one period, else the stretch that is checked and searched]; `closed`;
+    `tangential(y)` (optional closed form of the arc length at the closest point);
+    `name`. Construction checks regularity, `s o sigma = 0` and rank(ds) = n - 1 on 200
+    points of the domain and refuses the path with a one-line reason otherwise.
+    """
+
+    def __init__(self, sigma, s, *, domain, closed=False, tangential=None, name="path"):
+        lo, hi = (float(d) for d in domain)
+        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+            raise ValueError(f"{name}: domain must be a finite interval (lo < hi), got {domain}")
+        self.name, self.domain, self.closed = name, (lo, hi), bool(closed)
+        lam = Variable("lambda")
+        sig = np.array([_expr(e) for e in np.atleast_1d(sigma(lam))])
+        self.dim = len(sig)
+        if self.dim not in (2, 3):
+            raise ValueError(f"{name}: sigma must map into R^2 or R^3, got {self.dim} entries")
+        y = np.array([Variable(f"y{k + 1}") for k in range(self.dim)])
+        s_expr = np.array([_expr(e) for e in np.atleast_1d(s(y))])
+        if len(s_expr) != self.dim - 1:
+            raise ValueError(f"{name}: s must have {self.dim - 1} entries for a curve in "
+                             f"R^{self.dim}, got {len(s_expr)}")
+        self._sigma_fn, self._s_fn = sigma, s
+        self._tangential_fn = tangential
+        d1 = np.array([e.Differentiate(lam) for e in sig])
+        d2 = np.array([e.Differentiate(lam) for e in d1])
+        self._curve = compile_expressions(np.vstack([sig, d1, d2]), [lam], name="curve")
+        self._s = compile_expressions(s_expr, list(y), name="s")
+        self._ds = compile_expressions(Jacobian(s_expr, y), list(y), name="ds")
+        self._speed = compile_expressions([sqrt(d1 @ d1)], [lam], name="speed")
+        self._grid = np.linspace(*self.domain, 401)
+        self._grid_pts = np.array([self._curve([g])[0] for g in self._grid])
+        self._grid_arc = np.concatenate([[0.0], np.cumsum(
+            [self._segment(a, b) for a, b in zip(self._grid[:-1], self._grid[1:])])])
+        self._check()
+
+    # numeric functions ------------------------------------------------------------------
+    def sigma(self, lam):
+        """sigma(lam), sigma'(lam), sigma''(lam) (3, n) at one parameter value."""
+        return self._curve([lam])
+
+    def s(self, y):
+        """The implicit form (n - 1,) at a point y."""
+        return self._s(y)
+
+    def arclength(self, lam):
+        """Arc length [m] from the start of the domain to `lam` (negative before it): a
+        table on 400 intervals plus a 16-point Gauss-Legendre rule on the rest."""
+        lo, hi = self.domain
+        k = int(np.clip(np.searchsorted(self._grid, lam) - 1, 0, len(self._grid) - 2))
+        return float(self._grid_arc[k] + self._segment(self._grid[k], lam))
+
+    def _segment(self, a, b):
+        mid, half = 0.5 * (a + b), 0.5 * (b - a)
+        return half * sum(w * self._speed([mid + half * q])[0]
+                          for q, w in zip(_GL_NODES, _GL_WEIGHTS))
+
+    def closest_parameter(self, y):
+        """varpi(y) of (4.15): the parameter of the closest point of the curve (the nearest
+        of 401 points of the domain, then Newton on <sigma - y, sigma'> = 0)."""
+        y = np.asarray(y, float)
+        lam = float(self._grid[np.argmin(np.sum((self._grid_pts - y) ** 2, axis=1))])
+        for _ in range(30):
+            c, c1, c2 = self._curve([lam])
+            g, dg = (c - y) @ c1, c1 @ c1 + (c - y) @ c2
+            step = g / dg if dg > 0 else g / (c1 @ c1)
+            lam -= step
+            if abs(step) < 1e-13:
+                break
+        if self.closed:
+            lo, hi = self.domain
+            lam = lo + (lam - lo) % (hi - lo)
+        return lam
+
+    def distance(self, y):
+        """Distance [m] from y to the curve, signed by s_1 in the plane."""
+        y = np.asarray(y, float)
+        d = float(np.linalg.norm(y - self._curve([self.closest_parameter(y)])[0]))
+        return d if self.dim == 3 or self.s(y)[0] >= 0 else -d
+
+    # formulas for the engine ----------------------------------------------------------------
+    def transversal_outputs(self, y):
+        """s(y) for symbolic y: the transversal virtual outputs alpha = s o h."""
+        return np.array([_expr(e) for e in np.atleast_1d(self._s_fn(np.asarray(y)))])
+
+    def tangential_output(self, y) -> TangentialOutput:
+        """The arc length at the closest point for symbolic y: the closed form if the path
+        has one, else through the coordinates lambda = varpi(y) (gradient
+        sigma'^T / (|sigma'|^2 - <y - sigma, sigma''>), by differentiating
+        <sigma(lambda) - y, sigma'(lambda)> = 0) and S = arclength(lambda)."""
+        y = np.asarray(y)
+        if self._tangential_fn is not None:
+            return TangentialOutput(_expr(self._tangential_fn(y)))
+        lam, arc = Variable("varpi"), Variable("arclength")
+        sig = np.array([_expr(e) for e in np.atleast_1d(self._sigma_fn(lam))])
+        d1 = np.array([e.Differentiate(lam) for e in sig])
+        d2 = np.array([e.Differentiate(lam) for e in d1])
+
+        def dlam(yy):
+            r = np.asarray(yy) - sig
+            return d1 / (d1 @ d1 - r @ d2)
+
+        def darc(yy):
+            return sqrt(d1 @ d1) * dlam(yy)
+
+        return TangentialOutput(arc, (
+            PathCoordinate(lam, lambda yv, known: self.closest_parameter(yv), dlam),
+            PathCoordinate(arc, lambda yv, known: self.arclength(known[0]), darc)))
+
+    # construction checks ------------------------------------------------------------------
+    def _check(self):
+        lo, hi = self.domain
+        grid = np.linspace(lo, hi, 200, endpoint=not self.closed)
+        scale = max(1.0, max(np.max(np.abs(self._curve([g])[0])) for g in grid))
+
+        def speed(lam):
+            return float(np.linalg.norm(self._curve([lam])[1]))
+
+        def rank_margin(lam):
+            return float(np.linalg.svd(np.atleast_2d(self._ds(self._curve([lam])[0])),
+                                       compute_uv=False).min())
+
+        for lam in grid:
+            res = np.max(np.abs(self._s(self._curve([lam])[0])))
+            if res > 1e-8 * scale:
+                raise ValueError(f"{self.name}: s does not vanish on sigma: "
+                                 f"|s(sigma({lam:.4g}))| = {res:.3g}")
+        lam, value = _refined_min(speed, grid)
+        if value < 1e-9:
+            raise ValueError(f"{self.name}: not regular, sigma'({lam:.4g}) = 0")
+        lam, value = _refined_min(rank_margin, grid)
+        if value < 1e-9:
+            raise ValueError(f"{self.name}: 0 is not a regular value of s: ds has rank < "
+                             f"{self.dim - 1} at sigma({lam:.4g})")
+        if self.closed:
+            a, b = self._curve([lo])[0], self._curve([hi])[0]
+            if np.linalg.norm(a - b) > 1e-9 * scale:
+                raise ValueError(f"{self.name}: closed, but sigma(lo) != sigma(hi)")
+
+    # the paths of the thesis ------------------------------------------------------------------
+    @classmethod
+    def circle(cls, radius=1.0, center=(0.0, 0.0)):
+        """Circle of `radius` [m] about `center` in the plane, by arc length
+        (counter-clockwise): s = |y - c|^2 - r^2 (the thesis' x1^2 + x2^2 - 1 for r = 1),
+        tangential r atan2 (the closest point in closed form)."""
+        r, c = float(radius), np.asarray(center, float)
+        if not (np.isfinite(r) and r > 0):
+            raise ValueError(f"circle path: radius must be > 0, got {radius}")
+        if c.shape != (2,):
+            raise ValueError(f"circle path: center must be a 2-vector, got {center!r}")
+        return cls(lambda l: [c[0] + r * cos(l / r), c[1] + r * sin(l / r)],
+                   lambda y: [(y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2 - r * r],
+                   domain=(0.0, 2 * np.pi * r), closed=True,
+                   tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
+                   name=f"circle (r = {r:g})")
+
+    @classmethod
+    def line(cls, point=(0.0, 0.0), direction=(1.0, 0.0), domain=(-10.0, 10.0)):
+        """Straight line through `point` along `direction` in the plane, by arc length."""
+        p, d = np.asarray(point, float), np.asarray(direction, float)
+        if d.shape != (2,) or np.linalg.norm(d) < 1e-12:
+            raise ValueError(f"line path: direction must be a non-zero 2-vector, got "
+                             f"{direction!r}")
+        d = d / np.linalg.norm(d)
+        return cls(lambda l: [p[0] + l * d[0], p[1] + l * d[1]],
+                   lambda y: [d[0] * (y[1] - p[1]) - d[1] * (y[0] - p[0])],
+                   domain=domain, tangential=lambda y: d[0] * (y[0] - p[0])
+                   + d[1] * (y[1] - p[1]) - domain[0], name="line")
+
+    @classmethod
+    def sinusoid(cls, amplitude=0.8, wavenumber=1.0, domain=(-2.0, 12.0)):
+        """(lambda, a cos(b lambda)), s = y2 - a cos(b y1) (§3.3.2: a = 0.8, b = 1); the
+        closest point has no closed form."""
+        a, b = float(amplitude), float(wavenumber)
+        if not (np.isfinite(a) and np.isfinite(b)):
+            raise ValueError("sinusoid path: amplitude and wavenumber must be finite")
+        return cls(lambda l: [l, a * cos(b * l)], lambda y: [y[1] - a * cos(b * y[0])],
+                   domain=domain, name=f"sinusoid ({a:g} cos {b:g} lambda)")
+
+
+def _refined_min(fn, grid):
+    """(argmin, min) of fn over the interval of `grid`: the best grid point refined by a
+    golden-section search between its neighbours."""
+    values = [fn(g) for g in grid]
+    k = int(np.argmin(values))
+    a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    ratio = 0.5 * (np.sqrt(5.0) - 1.0)
+    for _ in range(80):
+        c, d = b - ratio * (b - a), a + ratio * (b - a)
+        if fn(c) < fn(d):
+            b = d
+        else:
+            a = c
+    best = 0.5 * (a + b)
+    return (best, fn(best)) if fn(best) < values[k] else (grid[k], values[k])
+
+
+# 16-point Gauss-Legendre rule on [-1, 1] for the arc length.
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(16)
+
+
+def _expr(e):
+    return e if isinstance(e, Expression) else Expression(float(e)) if not isinstance(
+        e, Variable) else Expression(e)

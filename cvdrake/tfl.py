@@ -1,0 +1,443 @@
+"""Path following by dynamic extension and transverse feedback linearisation (chapters 3-5).
+
+The method, once for any control-affine plant `x' = f(x) + G(x) u`:
+
+1. `ControlAffineForm.from_system(system)` reads f and G off a Drake system's symbolic form
+   (refusing a system that is not affine in its input).
+2. `DynamicExtension(chains, offsets)` puts chains of integrators in front of inputs
+   (`u_i = offset_i + zeta_i1, zeta_i1' = zeta_i2, ..., zeta_ik' = w_i`); `extend(plant,
+   ...)` wires it to a plant, giving the extended system with input w.
+3. `TransverseFeedbackLinearization(form, output_map, outputs)` takes virtual outputs as
+   formulas (for a path: `alpha = s o h` and the tangential function `pi`, see
+   `cvdrake.paths.Path`), computes the Lie derivatives, the vector relative degree, the
+   decoupling matrix D(x), the map T(x) to the chains (eta, xi) and the feedback
+   `w = D^-1 (-L_f^r y + v)`, which turns every output into a chain of integrators
+   `y_j^(r_j) = v_j`. Tangential functions without a closed form enter through
+   coordinates z(y) (the closest-point parameter, the arc length) whose differentials are
+   known: their rates `dz/dy . y'` extend the vector fields, so the derivation stays exact.
+4. `TFLController` closes linear loops on the chains (`v_j = ref_j^(r_j) - sum_i k_ji
+   (y_j^(i-1) - ref_j^(i-1))`, (3.12), (3.13)) as a Drake system, evaluated through code
+   generated from the formulas (`cvdrake.compiled.compile_expressions`).
+
+Where D is singular the controller stops the run with a one-line error naming the
+condition (for the car: `v + x5 = 0`, the car stops) instead of dividing by zero.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable, Variable
+from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.compiled import compile_expressions
+from cvdrake.paths import PathCoordinate, TangentialOutput
+from cvdrake.signals import Concatenate
+
+__all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend",
+           "VirtualOutput", "TransverseFeedbackLinearization", "TFLController",
+           "constant_speed_reference"]
+
+
+def _expr(e):
+    return e if isinstance(e, Expression) else Expression(e)
+
+
+def _is_zero(e):
+    return _expr(e).Expand().EqualTo(Expression(0.0))
+
+
+def _drop_zero(e, variables):
+    """`e`, or the constant 0 where it vanishes identically but Drake's simplifier leaves
+    it as a formula (e.g. `0 / cos(x)^2` from differentiating `tan`)."""
+    e = _expr(e)
+    if _is_zero(e):
+        return Expression(0.0)
+    fn = compile_expressions([e], list(variables), name="zero_test")
+    rng = np.random.default_rng(1)
+    if all(fn(rng.uniform(-1, 1, len(variables)))[0] == 0.0 for _ in range(5)):
+        return Expression(0.0)
+    return e
+
+
+@dataclass
+class ControlAffineForm:
+    """x' = f(x) + G(x) u as formulas: `x` (n Variables), `f` (n), `G` (n, m)."""
+
+    x: np.ndarray
+    f: np.ndarray
+    G: np.ndarray
+
+    @classmethod
+    def from_system(cls, system, *, name="x"):
+        """Read f and G from `system` (one vector input port, continuous state, supporting
+        Expression), with state variables `x1..xn`. ValueError if not input-affine."""
+        if system.num_input_ports() != 1:
+            raise ValueError(f"ControlAffineForm: {system.get_name()!r} must have exactly one "
+                             f"input port, has {system.num_input_ports()}")
+        try:
+            sym = system.ToSymbolic()
+        except RuntimeError as err:
+            raise ValueError(f"ControlAffineForm: {system.get_name()!r} does not support "
+                             f"symbolic Expression ({str(err).splitlines()[0]})") from None
+        ctx = sym.CreateDefaultContext()
+        n = ctx.num_continuous_states()
+        if n == 0 or ctx.num_discrete_state_groups():
+            raise ValueError("ControlAffineForm: the system needs continuous state only")
+        x = np.array([Variable(f"{name}{k + 1}") for k in range(n)])
+        m = sym.get_input_port(0).size()
+        u = MakeVectorVariable(m, "u")
+        ctx.SetContinuousState(x)
+        sym.get_input_port(0).FixValue(ctx, u)
+        xdot = np.array([_expr(e) for e in sym.EvalTimeDerivatives(ctx).CopyToVector()])
+        f = np.array([e.Substitute({ui: 0.0 for ui in u}) for e in xdot])
+        G = np.array([[_drop_zero(e, x) for e in row] for row in Jacobian(xdot, u)])
+        # affine: x' = f + G u at random states and inputs
+        full = compile_expressions(xdot, list(x) + list(u), name="xdot")
+        fg = compile_expressions(np.concatenate([f, G.reshape(-1)]), list(x), name="fg")
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            xs, us = rng.uniform(-1, 1, n), rng.uniform(-2, 2, m)
+            v = fg(xs)
+            if not np.allclose(full(np.concatenate([xs, us])), v[:n] + v[n:].reshape(n, m) @ us,
+                               rtol=1e-9, atol=1e-9):
+                raise ValueError(f"ControlAffineForm: {system.get_name()!r} is not affine in "
+                                 "its input")
+        return cls(x, f, G)
+
+
+@TemplateSystem.define("DynamicExtension_", scope=sys.modules[__name__])
+def DynamicExtension_(T):
+    class Impl(LeafSystem_[T]):
+        """Chains of integrators in front of a plant's inputs (module doc, step 2).
+
+        Input port ``w`` (m): the new inputs. Output ports ``u`` (m): the plant's inputs,
+        `offset_i + zeta_i1` (or `offset_i + w_i` for a chain of length 0), and ``zeta``
+        (sum of the chain lengths): the integrator states, chain after chain.
+        Arguments: ``chains`` (length per input), ``offsets`` (per input, default 0).
+        """
+
+        def _construct(self, chains, offsets=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.chains = [int(k) for k in chains]
+            if not self.chains or min(self.chains) < 0:
+                raise ValueError(f"DynamicExtension: chain lengths must be >= 0, got {chains!r}")
+            m = len(self.chains)
+            self.offsets = np.zeros(m) if offsets is None else np.asarray(offsets, float)
+            if self.offsets.shape != (m,):
+                raise ValueError(f"DynamicExtension: need {m} offsets, got {offsets!r}")
+            self._start = np.cumsum([0] + self.chains)[:-1]
+            size = sum(self.chains)
+            if size:
+                self.DeclareContinuousState(BasicVector_[T](np.zeros(size)))
+            self.DeclareVectorInputPort("w", m)
+            feeds = {self.all_state_ticket()}
+            if 0 in self.chains:
+                feeds.add(self.all_input_ports_ticket())
+            self.DeclareVectorOutputPort("u", m, self._calc_u, prerequisites_of_calc=feeds)
+            self.DeclareVectorOutputPort("zeta", max(size, 0), self._calc_zeta,
+                                         prerequisites_of_calc={self.all_state_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.chains, other.offsets, converter=converter)
+
+        def _zeta(self, context):
+            if not sum(self.chains):
+                return np.zeros(0)
+            return context.get_continuous_state_vector().CopyToVector()
+
+        def _calc_u(self, context, output):
+            z = self._zeta(context)
+            w = self.get_input_port(0).Eval(context) if 0 in self.chains else None
+            u = [self.offsets[i] + (z[self._start[i]] if k else w[i])
+                 for i, k in enumerate(self.chains)]
+            output.SetFromVector(np.array(u))
+
+        def _calc_zeta(self, context, output):
+            output.SetFromVector(self._zeta(context))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            z = self._zeta(context)
+            w = self.get_input_port(0).Eval(context)
+            dz = []
+            for i, k in enumerate(self.chains):
+                seg = z[self._start[i]:self._start[i] + k]
+                dz.extend(list(seg[1:]) + ([w[i]] if k else []))
+            derivatives.get_mutable_vector().SetFromVector(np.array(dz))
+
+    return Impl
+
+
+DynamicExtension = DynamicExtension_[None]
+
+
+def extend(plant, chains, offsets=None, *, name=None):
+    """The plant behind a `DynamicExtension`: a Diagram with input ``w``, output ``state``
+    (plant state, then the integrator states) and the plant's other outputs unchanged.
+    Its continuous state has the same order as ``state``."""
+    builder = DiagramBuilder()
+    p = builder.AddNamedSystem("plant", plant)
+    ext = builder.AddNamedSystem("extension", DynamicExtension(chains, offsets))
+    builder.Connect(ext.get_output_port(0), p.get_input_port(0))
+    builder.ExportInput(ext.get_input_port(0), "w")
+    n_p, n_z = plant.num_continuous_states(), sum(ext.chains)
+    state_port = next(plant.get_output_port(i) for i in range(plant.num_output_ports())
+                      if plant.get_output_port(i).size() == n_p)
+    if n_z:
+        cat = builder.AddNamedSystem("state", Concatenate([n_p, n_z]))
+        builder.Connect(state_port, cat.get_input_port(0))
+        builder.Connect(ext.GetOutputPort("zeta"), cat.get_input_port(1))
+        builder.ExportOutput(cat.get_output_port(0), "state")
+    else:
+        builder.ExportOutput(state_port, "state")
+    diagram = builder.Build()
+    diagram.set_name(name or f"{plant.get_name() or 'plant'} (extended)")
+    return diagram
+
+
+@dataclass(frozen=True)
+class VirtualOutput:
+    """One virtual output: a `name` and its formula `expr` in the state and the symbols of
+    `coordinates` (PathCoordinate, in order), or a `TangentialOutput`."""
+
+    name: str
+    expr: object
+    coordinates: tuple = ()
+
+    @classmethod
+    def of(cls, name, value):
+        if isinstance(value, TangentialOutput):
+            return cls(name, value.expr, tuple(value.coordinates))
+        return cls(name, value)
+
+
+class TransverseFeedbackLinearization:
+    """Relative degree, decoupling matrix, T(x) and the linearising feedback of a
+    control-affine `form` for virtual `outputs` (module doc, step 3).
+
+    `output_map`: y = h(x), the formulas the path coordinates' gradients are written in
+    (e.g. `form.x[:2]` for the car). `outputs`: VirtualOutput list (as many as inputs).
+    `at`: a state where the relative degree is computed (on the path, away from the
+    singular set); a Lie derivative counts as zero there if it vanishes identically or
+    at `at` and 8 states around it. `singular_hint`: how the singular set reads for this
+    plant (used in the error message).
+
+    Attributes: `relative_degree` (per output), `D` (m, m) and `b` (m) formulas
+    (`y_j^(r_j) = b_j + D_j w`), `chains` (per output the formulas y_j, L_f y_j, ...,
+    L_f^(r_j - 1) y_j), `internal_dimension` (n - sum r: the dimension of the internal
+    dynamics), `variables` (state then coordinate symbols).
+    """
+
+    def __init__(self, form: ControlAffineForm, output_map, outputs, *, at,
+                 singular_hint="", max_order=None):
+        self.form = form
+        self.outputs = [o if isinstance(o, VirtualOutput) else VirtualOutput.of(*o)
+                        for o in outputs]
+        n, m = len(form.x), form.G.shape[1]
+        if len(self.outputs) != m:
+            raise ValueError(f"TransverseFeedbackLinearization: {len(self.outputs)} virtual "
+                             f"outputs for {m} inputs; the decoupling matrix must be square")
+        self.singular_hint = singular_hint
+        h = np.array([_expr(e) for e in output_map])
+        self._h = compile_expressions(h, list(form.x), name="output_map")
+        coords = []
+        for o in self.outputs:
+            for c in o.coordinates:
+                if all(c.symbol.get_id() != k.symbol.get_id() for k in coords):
+                    coords.append(c)
+        self.coordinates = coords
+        self.variables = list(form.x) + [c.symbol for c in coords]
+        # vector fields on (x, z): z' = dz/dy . (dh/dx) x'
+        dh = Jacobian(h, form.x)
+        hf, hG = dh @ form.f, dh @ form.G
+        F, Gz = list(form.f), [list(row) for row in form.G]
+        for c in coords:
+            grad = np.array([_expr(e) for e in c.gradient(h)])
+            F.append(grad @ hf)
+            Gz.append(list(grad @ hG))
+        self.F = np.array([_expr(e) for e in F])
+        self.GG = np.array([[_expr(e) for e in row] for row in Gz])
+        at = np.asarray(at, float)
+        if at.shape != (n,):
+            raise ValueError(f"TransverseFeedbackLinearization: `at` must have {n} entries")
+        probes = [at] + [at + 1e-2 * (1 + np.abs(at)) * np.random.default_rng(k).normal(size=n)
+                         for k in range(8)]
+        probe_values = [self._full(p) for p in probes]
+        max_order = max_order or n + len(coords)
+        self.relative_degree, self.chains, D, b = [], [], [], []
+        for o in self.outputs:
+            L = _expr(o.expr)
+            chain = []
+            for order in range(1, max_order + 1):
+                chain.append(L)
+                grad = Jacobian(np.array([L]), self.variables)[0]
+                row = grad @ self.GG
+                if not self._vanishes(row, probe_values):
+                    self.relative_degree.append(order)
+                    D.append(row)
+                    b.append(grad @ self.F)
+                    break
+                L = grad @ self.F
+            else:
+                raise ValueError(f"virtual output {o.name!r}: no input appears in its first "
+                                 f"{max_order} derivatives (no relative degree at `at`)")
+            self.chains.append(chain)
+        self.D = np.array(D)
+        self.b = np.array(b)
+        self.internal_dimension = n - sum(self.relative_degree)
+        if self.internal_dimension < 0:
+            raise ValueError("TransverseFeedbackLinearization: relative degrees sum to more "
+                             f"than the state dimension {n}")
+        flat = [e for chain in self.chains for e in chain]
+        self._all = compile_expressions(
+            np.concatenate([flat, self.b, self.D.reshape(-1)]), self.variables, name="tfl")
+        self._sizes = (len(flat), m)
+        det = abs(np.linalg.det(self.decoupling_matrix(at)))
+        if not det > 1e-9:
+            raise ValueError(f"the decoupling matrix is singular at `at` (|det D| = {det:.3g})"
+                             + (f"; singular where {singular_hint}" if singular_hint else ""))
+
+    def _full(self, x):
+        """(x, z(x)): the state with the path coordinates' values appended."""
+        x = np.asarray(x, float)
+        y = self._h(x)
+        known = []
+        for c in self.coordinates:
+            known.append(float(c.value(y, known)))
+        return np.concatenate([x, known])
+
+    def _vanishes(self, row, probe_values):
+        if all(_is_zero(e) for e in row):
+            return True
+        fn = compile_expressions(row, self.variables, name="probe")
+        return max(np.max(np.abs(fn(p))) for p in probe_values) < 1e-10
+
+    def evaluate(self, x):
+        """(chains, b, D) at state x: the per-output lists of y_j, ..., y_j^(r_j - 1)
+        (the transformed coordinates (eta, xi) of (3.8)), then b (m) and D (m, m)."""
+        k, m = self._sizes
+        v = self._all(self._full(x))
+        flat, b, D = v[:k], v[k:k + m], v[k + m:].reshape(m, m)
+        chains, i = [], 0
+        for r in self.relative_degree:
+            chains.append(flat[i:i + r])
+            i += r
+        return chains, b, D
+
+    def transform(self, x):
+        """T(x): the transformed coordinates, output after output (3.8)."""
+        return np.concatenate(self.evaluate(x)[0])
+
+    def decoupling_matrix(self, x):
+        return self.evaluate(x)[2]
+
+    def feedback(self, x, v, *, t=None):
+        """w = D^-1 (-b + v) at state x for auxiliary inputs v (m). ValueError where D is
+        singular (naming the condition)."""
+        _, b, D = self.evaluate(x)
+        det = np.linalg.det(D)
+        scale = max(1.0, float(np.max(np.abs(D))))
+        if not abs(det) > 1e-9 * scale ** len(b):
+            when = "" if t is None else f" at t = {t:.6g} s"
+            raise ValueError(f"decoupling matrix singular{when} (|det D| = {abs(det):.2e})"
+                             + (f": {self.singular_hint}" if self.singular_hint else ""))
+        return np.linalg.solve(D, np.asarray(v, float) - b)
+
+
+def constant_speed_reference(speed, order, start=0.0):
+    """Reference for a tangential chain of length `order`: position `start + speed t`,
+    speed `speed`, higher derivatives 0 (returns fn(t) -> order + 1 values)."""
+    def ref(t):
+        out = np.zeros(order + 1)
+        out[0] = start + speed * t
+        if order >= 1:
+            out[1] = speed
+        return out
+    return ref
+
+
+class TFLController(LeafSystem):
+    """Linear loops on the chains of a `TransverseFeedbackLinearization` (module doc).
+
+    Input port ``state`` (n): the plant's (extended) state, measured or estimated.
+    Output ports ``input`` (m): w; ``transformed`` (sum r): the chain coordinates;
+    ``auxiliary`` (m): v. With `period` [s] the law is sampled (held between samples, at
+    `offset`); with `period=None` it is evaluated continuously.
+    `gains`: per output the r_j gains (k_1 on y_j, ..., k_r on y_j^(r-1)); `references`:
+    per output None (regulate to 0) or fn(t) -> r_j + 1 values (the reference and its
+    derivatives, the last one the feedforward); `periods`: per output None, or the length
+    of a closed path (errors of that output are wrapped into half a period).
+    """
+
+    def __init__(self, tfl: TransverseFeedbackLinearization, gains, references=None, *,
+                 periods=None, period=None, offset=0.0):
+        super().__init__()
+        self.tfl = tfl
+        m = len(tfl.relative_degree)
+        self.gains = [np.asarray(g, float) for g in gains]
+        for g, r, o in zip(self.gains, tfl.relative_degree, tfl.outputs):
+            if g.shape != (r,):
+                raise ValueError(f"TFLController: output {o.name!r} has relative degree {r}, "
+                                 f"got {g.size} gains")
+        if len(self.gains) != m:
+            raise ValueError(f"TFLController: need gains for {m} outputs, got {len(gains)}")
+        self.references = list(references) if references is not None else [None] * m
+        self.periods = list(periods) if periods is not None else [None] * m
+        n = len(tfl.form.x)
+        self.DeclareVectorInputPort("state", n)
+        total = sum(tfl.relative_degree)
+        self.period = period
+        if period is None:
+            deps = {self.all_input_ports_ticket(), self.time_ticket()}
+            self.DeclareVectorOutputPort("input", m, lambda c, o: o.SetFromVector(
+                self._law(c)[0]), prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort("transformed", total, lambda c, o: o.SetFromVector(
+                self._law(c)[1]), prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort("auxiliary", m, lambda c, o: o.SetFromVector(
+                self._law(c)[2]), prerequisites_of_calc=deps)
+        else:
+            if not (period > 0 and 0 <= offset < period):
+                raise ValueError("TFLController: need period > 0 and 0 <= offset < period")
+            self.DeclareDiscreteState(np.zeros(m + total + m))
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+            deps = {self.all_state_ticket()}
+            for name, lo, size in (("input", 0, m), ("transformed", m, total),
+                                   ("auxiliary", m + total, m)):
+                self.DeclareVectorOutputPort(
+                    name, size, self._held(lo, size), prerequisites_of_calc=deps)
+        self._memo = (None, None)
+
+    def _held(self, lo, size):
+        def calc(context, output):
+            output.SetFromVector(context.get_discrete_state_vector().CopyToVector()[
+                lo:lo + size])
+        return calc
+
+    def _update(self, context, state):
+        w, eta, v = self._law(context)
+        state.get_mutable_vector().SetFromVector(np.concatenate([w, eta, v]))
+
+    def control(self, x, t):
+        """(w, transformed coordinates, v) at state x and time t (plain function)."""
+        chains, _, _ = self.tfl.evaluate(x)
+        v = []
+        for chain, k, ref, per in zip(chains, self.gains, self.references, self.periods):
+            r = len(chain)
+            target = np.zeros(r + 1) if ref is None else np.asarray(ref(t), float)
+            err = chain - target[:r]
+            if per is not None:
+                err[0] = (err[0] + 0.5 * per) % per - 0.5 * per
+            v.append(target[r] - k @ err)
+        v = np.array(v)
+        return self.tfl.feedback(x, v, t=t), np.concatenate(chains), v
+
+    def _law(self, context):
+        x = self.get_input_port(0).Eval(context)
+        t = context.get_time()
+        key = (t, x.tobytes())
+        if self._memo[0] != key:
+            self._memo = (key, self.control(x, t))
+        return self._memo[1]
