@@ -64,6 +64,9 @@ def _run(args) -> int:
     width = max((len(k) for k in result.metrics), default=0)
     for key, value in result.metrics.items():
         print(f"  {key:<{width}} = {value:.6g}")
+    for text in result.tables.values():
+        print()
+        print(text.rstrip("\n"))
     if args.out:
         print(f"results in {args.out}/ ({', '.join(result.files + ['summary.json'])})")
     return 0

@@ -284,17 +284,25 @@ class Path:
 
     # the paths of the thesis ------------------------------------------------------------------
     @classmethod
-    def circle(cls, radius=1.0, center=(0.0, 0.0)):
+    def circle(cls, radius=1.0, center=(0.0, 0.0), implicit="distance"):
         """Circle of `radius` [m] about `center` in the plane, by arc length
-        (counter-clockwise): s = |y - c|^2 - r^2 (the thesis' x1^2 + x2^2 - 1 for r = 1),
-        tangential r atan2 (the closest point in closed form)."""
+        (counter-clockwise), tangential r atan2 (the closest point in closed form).
+        `implicit`: "distance", s = |y - c| - r (the signed distance), or "quadratic",
+        s = |y - c|^2 - r^2 (the thesis' x1^2 + x2^2 - 1). Both have the circle as regular
+        zero set; linear laws on s are then linear in the distance, or in its square, which
+        asks for far more steering far from the path."""
+        if implicit not in ("distance", "quadratic"):
+            raise ValueError(f"circle path: implicit must be 'distance' or 'quadratic', got "
+                             f"{implicit!r}")
+        quadratic = implicit == "quadratic"
         r, c = float(radius), np.asarray(center, float)
         if not (np.isfinite(r) and r > 0):
             raise ValueError(f"circle path: radius must be > 0, got {radius}")
         if c.shape != (2,):
             raise ValueError(f"circle path: center must be a 2-vector, got {center!r}")
         return cls(lambda l: [c[0] + r * cos(l / r), c[1] + r * sin(l / r)],
-                   lambda y: [(y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2 - r * r],
+                   lambda y: [(y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2 - r * r if quadratic
+                              else sqrt((y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2) - r],
                    domain=(0.0, 2 * np.pi * r), closed=True,
                    tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
                    name=f"circle (r = {r:g})")

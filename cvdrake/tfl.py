@@ -42,6 +42,10 @@ __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend
            "constant_speed_reference"]
 
 
+# D counts as singular where its smallest singular value is below this (in D's own units).
+SINGULAR_TOLERANCE = 1e-9
+
+
 def _expr(e):
     return e if isinstance(e, Expression) else Expression(e)
 
@@ -94,8 +98,13 @@ class ControlAffineForm:
         sym.get_input_port(0).FixValue(ctx, u)
         xdot = np.array([_expr(e) for e in sym.EvalTimeDerivatives(ctx).CopyToVector()])
         f = np.array([e.Substitute({ui: 0.0 for ui in u}) for e in xdot])
-        G = np.array([[_drop_zero(e, x) for e in row] for row in Jacobian(xdot, u)])
-        # affine: x' = f + G u at random states and inputs
+        G = Jacobian(xdot, u)
+        # affine: G free of u, and x' = f + G u at random states and inputs
+        u_ids = {ui.get_id() for ui in u}
+        if any(v.get_id() in u_ids for e in G.reshape(-1) for v in e.GetVariables()):
+            raise ValueError(f"ControlAffineForm: {system.get_name()!r} is not affine in "
+                             "its input")
+        G = np.array([[_drop_zero(e, x) for e in row] for row in G])
         full = compile_expressions(xdot, list(x) + list(u), name="xdot")
         fg = compile_expressions(np.concatenate([f, G.reshape(-1)]), list(x), name="fg")
         rng = np.random.default_rng(0)
@@ -295,9 +304,10 @@ class TransverseFeedbackLinearization:
         self._all = compile_expressions(
             np.concatenate([flat, self.b, self.D.reshape(-1)]), self.variables, name="tfl")
         self._sizes = (len(flat), m)
-        det = abs(np.linalg.det(self.decoupling_matrix(at)))
-        if not det > 1e-9:
-            raise ValueError(f"the decoupling matrix is singular at `at` (|det D| = {det:.3g})"
+        smallest = np.linalg.svd(self.decoupling_matrix(at), compute_uv=False).min()
+        if not smallest > SINGULAR_TOLERANCE:
+            raise ValueError(f"the decoupling matrix is singular at `at` (smallest singular "
+                             f"value {smallest:.3g})"
                              + (f"; singular where {singular_hint}" if singular_hint else ""))
 
     def _full(self, x):
@@ -338,11 +348,11 @@ class TransverseFeedbackLinearization:
         """w = D^-1 (-b + v) at state x for auxiliary inputs v (m). ValueError where D is
         singular (naming the condition)."""
         _, b, D = self.evaluate(x)
-        det = np.linalg.det(D)
-        scale = max(1.0, float(np.max(np.abs(D))))
-        if not abs(det) > 1e-9 * scale ** len(b):
+        smallest = np.linalg.svd(D, compute_uv=False).min() if np.all(np.isfinite(D)) else 0.0
+        if not smallest > SINGULAR_TOLERANCE:
             when = "" if t is None else f" at t = {t:.6g} s"
-            raise ValueError(f"decoupling matrix singular{when} (|det D| = {abs(det):.2e})"
+            raise ValueError(f"decoupling matrix singular{when} (smallest singular value "
+                             f"{smallest:.2e})"
                              + (f": {self.singular_hint}" if self.singular_hint else ""))
         return np.linalg.solve(D, np.asarray(v, float) - b)
 

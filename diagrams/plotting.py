@@ -12,9 +12,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 __all__ = ["stacked_axes", "rotations", "attitude_error", "euler_degrees", "plot_rate_errors"]
 
 
-def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: float = 2.2):
-    """A figure with `n` axes stacked vertically sharing the time axis; returns (fig, axes)."""
-    fig, axes = plt.subplots(n, 1, figsize=(width, 1.0 + height_per_axis * n), sharex=True,
+def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: float = 2.2,
+                 sharex: bool = True):
+    """A figure with `n` axes stacked vertically, sharing the time axis unless `sharex` is
+    False; returns (fig, axes)."""
+    fig, axes = plt.subplots(n, 1, figsize=(width, 1.0 + height_per_axis * n), sharex=sharex,
                              squeeze=False)
     axes = axes[:, 0]
     fig.suptitle(title)

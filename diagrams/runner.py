@@ -7,6 +7,7 @@ Output directory layout (all files written atomically: to a temporary name, then
                    realtime_factor, versions, files
     log.npz        time series (see `diagrams.timeseries`)
     *.png          the scenario's figures
+    *.txt          the scenario's tables (e.g. the per-run table of `car-six-runs`)
     diagram.dot / diagram.png (/ diagram.svg)   the Diagram that ran
 """
 
@@ -47,6 +48,7 @@ class RunResult:
     realtime_factor: float
     versions: dict
     series: dict = field(repr=False, default_factory=dict)
+    tables: dict = field(default_factory=dict)
     out_dir: str | None = None
     files: list = field(default_factory=list)
 
@@ -117,6 +119,7 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
         realtime_factor=float(output.sim_time_s) / wall if wall > 0 else float("inf"),
         versions=versions(),
         series=output.series,
+        tables=dict(output.tables),
         out_dir=out,
     )
     if out is not None:
@@ -147,6 +150,12 @@ def _write(result: RunResult, output, out: str, plots: bool):
     files = []
     _atomic(os.path.join(out, "log.npz"), lambda tmp: save_log(tmp, result.series))
     files.append("log.npz")
+    for stem, text in result.tables.items():
+        def write_table(tmp, text=text):
+            with open(tmp, "w") as fh:
+                fh.write(text.rstrip("\n") + "\n")
+        _atomic(os.path.join(out, stem + ".txt"), write_table)
+        files.append(stem + ".txt")
     if plots:
         for stem, make_figure in output.figures.items():
             fig = make_figure(result.series)

@@ -17,14 +17,15 @@ __all__ = ["Scenario", "ScenarioOutput", "register", "registered"]
 @dataclass
 class ScenarioOutput:
     """What a scenario's run gives back: the Diagram it ran, the logged series, its metrics
-    (name -> float), the simulated time (s) and its figures (file stem -> function of the
-    series returning a matplotlib Figure)."""
+    (name -> float), the simulated time (s), its figures (file stem -> function of the
+    series returning a matplotlib Figure) and its tables (file stem -> plain text)."""
 
     diagram: object
     series: dict
     metrics: dict
     sim_time_s: float
     figures: dict = field(default_factory=dict)
+    tables: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

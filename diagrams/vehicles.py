@@ -111,24 +111,27 @@ def selector(indices, n=18):
     return S
 
 
-def _noise_source(builder, name, size, period, noise):
-    """Clipped Gaussian noise of `noise.sigma`, updated every `period` s; returns its port."""
+def noise_source(builder, name, size, period, noise):
+    """Clipped Gaussian noise of `noise.sigma` (a SensorNoise, or one per entry), updated
+    every `period` s; returns its port."""
+    entries = list(noise) if isinstance(noise, (list, tuple)) else [noise] * size
+    sigma = np.array([e.sigma for e in entries])
+    bound = np.array([e.bound for e in entries])
     source = builder.AddNamedSystem(
         f"{name}_random", RandomSource(RandomDistribution.kGaussian, size, period))
-    gain = builder.AddNamedSystem(f"{name}_sigma", Gain(noise.sigma, size))
-    clip = builder.AddNamedSystem(
-        f"{name}_bound", Saturation(np.full(size, -noise.bound), np.full(size, noise.bound)))
+    gain = builder.AddNamedSystem(f"{name}_sigma", Gain(sigma))
+    clip = builder.AddNamedSystem(f"{name}_bound", Saturation(-bound, bound))
     builder.Connect(source.get_output_port(0), gain.get_input_port())
     builder.Connect(gain.get_output_port(), clip.get_input_port())
     return clip.get_output_port()
 
 
-def _add_noise(builder, name, port, size, period, noise):
+def add_noise(builder, name, port, size, period, noise):
     if noise is None:
         return port
     adder = builder.AddNamedSystem(f"{name}_noisy", Adder(2, size))
     builder.Connect(port, adder.get_input_port(0))
-    builder.Connect(_noise_source(builder, name, size, period, noise), adder.get_input_port(1))
+    builder.Connect(noise_source(builder, name, size, period, noise), adder.get_input_port(1))
     return adder.get_output_port()
 
 
@@ -143,16 +146,16 @@ def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     for name, rows in (("ips_position", [12, 13, 14]), ("ips_velocity", [15, 16, 17])):
         sel = builder.AddNamedSystem(f"{name}_select", MatrixGain(selector(rows)))
         builder.Connect(ips.get_output_port(), sel.get_input_port())
-        out[name] = _add_noise(builder, name, sel.get_output_port(), 3, IPS_PERIOD,
+        out[name] = add_noise(builder, name, sel.get_output_port(), 3, IPS_PERIOD,
                                profile.noise(name))
     ips_euler = builder.AddNamedSystem("ips_euler_angles", EulerFromState())
     builder.Connect(ips.get_output_port(), ips_euler.get_input_port(0))
-    out["ips_euler"] = _add_noise(builder, "ips_euler", ips_euler.get_output_port(0), 3,
+    out["ips_euler"] = add_noise(builder, "ips_euler", ips_euler.get_output_port(0), 3,
                                   IPS_PERIOD, profile.noise("ips_euler"))
 
     rates = builder.AddNamedSystem("imu_rates_select", MatrixGain(selector([9, 10, 11])))
     builder.Connect(imu.get_output_port(), rates.get_input_port())
-    out["imu_rates"] = _add_noise(builder, "imu_rates", rates.get_output_port(), 3,
+    out["imu_rates"] = add_noise(builder, "imu_rates", rates.get_output_port(), 3,
                                   IMU_PERIOD, profile.noise("imu_rates"))
     imu_euler = builder.AddNamedSystem("imu_euler_angles", EulerFromState())
     builder.Connect(imu.get_output_port(), imu_euler.get_input_port(0))
@@ -163,7 +166,7 @@ def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
         out["imu_euler"] = imu_euler.get_output_port(0)
         out["imu_attitude"] = attitude.get_output_port()
     else:
-        n = _noise_source(builder, "imu_angle", 3, IMU_PERIOD, angle_noise)
+        n = noise_source(builder, "imu_angle", 3, IMU_PERIOD, angle_noise)
         adder = builder.AddNamedSystem("imu_euler_noisy", Adder(2, 3))
         builder.Connect(imu_euler.get_output_port(0), adder.get_input_port(0))
         builder.Connect(n, adder.get_input_port(1))
@@ -294,7 +297,7 @@ class VehicleDiagram(Diagram):
         speeds = builder.AddNamedSystem("motor_speed_sample",
                                         ZeroOrderHold(MOTOR_SPEED_PERIOD, 4))
         builder.Connect(core.GetOutputPort("motor_speeds"), speeds.get_input_port())
-        measured = _add_noise(builder, "motor_speeds", speeds.get_output_port(), 4,
+        measured = add_noise(builder, "motor_speeds", speeds.get_output_port(), 4,
                               MOTOR_SPEED_PERIOD, profile.noise("motor_speeds"))
         builder.ExportOutput(measured, "motor_speeds")
         thrust = builder.AddNamedSystem("thrust_from_speeds",

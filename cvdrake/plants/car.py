@@ -26,16 +26,25 @@ def CarPlant_(T):
         Input port ``speed_steering_rate`` (2): (v [m/s], omega [rad/s]).
         Output port ``state`` (4): (x1, x2 [m] rear-axle position, x3 [rad] heading,
         x4 [rad] steering angle). Continuous state: the same.
-        Keyword argument ``params`` (CarParams: wheelbase l). The steering limit of the
-        params is an actuator property; this kinematic model does not clip.
+        Keyword arguments: ``params`` (CarParams: wheelbase l, steering limit);
+        ``linkage_error`` [rad]: the wheels stand at x4 + linkage_error (an error of the
+        steering linkage that a controller's model does not know, §3.3.1);
+        ``limit_steering``: hold x4 inside +-max_steering_deg (the servo's travel; floats
+        only). With the defaults the model is (3.1) exactly.
         """
 
-        def _construct(self, params=None, *, converter=None):
+        def _construct(self, params=None, *, linkage_error=0.0, limit_steering=False,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
             params = CarParams() if params is None else params
             if not isinstance(params, CarParams):
                 raise ValueError("CarPlant: params must be a CarParams")
+            if not (np.isfinite(linkage_error) and abs(linkage_error) < np.pi / 4):
+                raise ValueError(f"CarPlant: linkage_error must be a finite angle below 45 deg "
+                                 f"[rad], got {linkage_error}")
             self.params = params
+            self.linkage_error = float(linkage_error)
+            self.limit_steering = bool(limit_steering)
             self.DeclareContinuousState(BasicVector_[T](np.zeros(CAR_STATE_SIZE)))
             self.input_port = self.DeclareVectorInputPort("speed_steering_rate", 2)
             self.state_port = self.DeclareVectorOutputPort(
@@ -43,7 +52,8 @@ def CarPlant_(T):
                 prerequisites_of_calc={self.all_state_ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
+            Impl._construct(self, other.params, linkage_error=other.linkage_error,
+                            limit_steering=other.limit_steering, converter=converter)
 
         def _copy_state(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
@@ -61,8 +71,16 @@ def CarPlant_(T):
         def dynamics(self, x, u):
             """State derivative for state `x` (4) and input `u` = (v, omega) (2)."""
             v, omega = u[0], u[1]
+            if self.limit_steering:
+                if is_symbolic(x[3], omega):
+                    raise ValueError("CarPlant: the steering stop has no symbolic form "
+                                     "(limit_steering=True runs on float and AutoDiffXd)")
+                limit = np.radians(self.params.max_steering_deg)
+                if value_of(x[3]) * np.sign(value_of(omega)) >= limit:
+                    omega = 0.0 * omega  # at the stop, pushing outwards
+            wheels = x[3] + self.linkage_error if self.linkage_error else x[3]
             return np.array(
-                [v * cos(x[2]), v * sin(x[2]), v * tan(x[3]) / self.params.l, omega]
+                [v * cos(x[2]), v * sin(x[2]), v * tan(wheels) / self.params.l, omega]
             )
 
     return Impl

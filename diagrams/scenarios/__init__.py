@@ -2,7 +2,7 @@
 
 from diagrams.config import ConfigError
 from diagrams.scenario import Scenario, registered
-from diagrams.scenarios import attitude, cascade, rigid_body, vehicles  # noqa: F401
+from diagrams.scenarios import attitude, car, cascade, rigid_body, vehicles  # noqa: F401
 
 __all__ = ["get_scenario", "scenario_names"]
 

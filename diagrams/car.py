@@ -1,0 +1,113 @@
+"""The car-like robot's path-following loop of §3.3 as one Diagram.
+
+    truth: CarPlant (linkage error, steering stop) behind the dynamic extension (3.4)
+      -> IPS: (x1, x2, x3) sampled at 100 Hz with clipped Gaussian noise
+      -> EKF (`cvdrake.estimation`) on the extended model (6 states), at +0.1 ms
+      -> path-following controller (`cvdrake.controllers.car`), sampled at +0.2 ms
+      -> w held -> the extension's integrators -> (v, omega) -> truth.
+
+The estimate of the steering angle x4 absorbs the linkage error: the EKF's model knows no
+linkage, so it estimates the wheels' angle the model needs. Without an estimator the
+controller reads the true extended state (continuously with `period=None`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, MatrixGain, ZeroOrderHold
+
+from cvdrake.controllers.car import car_model, car_path_following
+from cvdrake.estimation import ExtendedKalmanFilter
+from cvdrake.params import CarParams
+from cvdrake.paths import Path
+from cvdrake.sensors import IPS_PERIOD, NoiseProfile
+from diagrams.timeseries import Logs
+from diagrams.vehicles import noise_source, selector
+
+__all__ = ["CarLoop", "build_car_loop", "CAR_STATE_NAMES"]
+
+CAR_STATE_NAMES = ["x1", "x2", "x3", "x4", "x5", "x6"]
+_EKF_OFFSET, _CONTROL_OFFSET = 1e-4, 2e-4
+
+
+@dataclass
+class CarLoop:
+    """The built loop: the Diagram, its parts and how to start it."""
+
+    diagram: object
+    truth: object
+    controller: object
+    ekf: object | None
+    path: Path
+    speed: float
+
+    def set_state(self, context, pose, steering=0.0):
+        """Start the truth at `pose` = (x1, x2, x3), the given steering, nominal speed; the
+        EKF at the same pose with zero steering."""
+        x0 = np.array([pose[0], pose[1], pose[2], steering, 0.0, 0.0])
+        self.truth.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
+        if self.ekf is not None:
+            est = x0.copy()
+            est[3] = 0.0
+            self.ekf.set_initial(self.ekf.GetMyMutableContextFromRoot(context), est)
+
+
+def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
+                   linkage_error_deg=0.0, limit_steering=True, noise: NoiseProfile = None,
+                   estimator=True, period=IPS_PERIOD, gains=None, substeps=2,
+                   log_period=0.01):
+    """The loop of the module doc; returns (CarLoop, Logs)."""
+    params = CarParams() if params is None else params
+    noise = NoiseProfile() if noise is None else noise
+    builder = DiagramBuilder()
+    truth = builder.AddNamedSystem("car", car_model(
+        params, speed, linkage_error=np.radians(linkage_error_deg),
+        limit_steering=limit_steering))
+    controller = builder.AddNamedSystem("path_following", car_path_following(
+        path, params=params, speed=speed, gains=gains,
+        period=period if period else None, offset=_CONTROL_OFFSET if period else 0.0))
+    builder.Connect(controller.GetOutputPort("input"), truth.get_input_port(0))
+    logs = Logs()
+    ekf = None
+    if estimator:
+        if not period:
+            raise ValueError("car loop: the EKF needs a sampled controller (period > 0)")
+        pick = builder.AddNamedSystem("ips_select", MatrixGain(selector([0, 1, 2], 6)))
+        hold = builder.AddNamedSystem("ips_sample", ZeroOrderHold(IPS_PERIOD, 3))
+        builder.Connect(truth.GetOutputPort("state"), pick.get_input_port())
+        builder.Connect(pick.get_output_port(), hold.get_input_port())
+        measured = hold.get_output_port()
+        channels = [noise.noise("ips_position")] * 2 + [noise.noise("ips_euler")]
+        if noise.enabled:
+            adder = builder.AddNamedSystem("ips_noisy", Adder(2, 3))
+            builder.Connect(hold.get_output_port(), adder.get_input_port(0))
+            builder.Connect(noise_source(builder, "ips", 3, IPS_PERIOD, channels),
+                            adder.get_input_port(1))
+            measured = adder.get_output_port()
+            r = np.array([c.sigma for c in channels]) ** 2
+        else:
+            r = np.array([1e-5, 1e-5, np.radians(0.01)]) ** 2
+        P0 = np.diag([*r, np.radians(10.0) ** 2, 1e-4, 1e-4])
+        Q = np.diag([1e-9, 1e-9, 1e-8, 1e-6, 1e-7, 1e-5])
+        ekf = builder.AddNamedSystem("ekf", ExtendedKalmanFilter(
+            car_model(params, speed), lambda x: x[:3], period=IPS_PERIOD, Q=Q, R=np.diag(r),
+            x0=np.zeros(6), P0=P0, angles=(2,), substeps=substeps, offset=_EKF_OFFSET))
+        builder.Connect(controller.GetOutputPort("input"), ekf.GetInputPort("u"))
+        builder.Connect(measured, ekf.GetInputPort("y"))
+        builder.Connect(ekf.GetOutputPort("estimate"), controller.GetInputPort("state"))
+        logs.add(builder, "estimate", ekf.GetOutputPort("estimate"), CAR_STATE_NAMES,
+                 log_period)
+        logs.add(builder, "measurement", measured, ["y1", "y2", "y3"], log_period)
+        logs.add(builder, "nis", ekf.GetOutputPort("nis"), ["nis"], log_period)
+    else:
+        builder.Connect(truth.GetOutputPort("state"), controller.GetInputPort("state"))
+    logs.add(builder, "state", truth.GetOutputPort("state"), CAR_STATE_NAMES, log_period)
+    logs.add(builder, "transformed", controller.GetOutputPort("transformed"),
+             ["eta1", "eta2", "eta3", "xi1", "xi2", "xi3"], log_period)
+    logs.add(builder, "input", controller.GetOutputPort("input"), ["u1", "u2"], log_period)
+    diagram = builder.Build()
+    diagram.set_name("car path following")
+    return CarLoop(diagram, truth, controller, ekf, path, speed), logs

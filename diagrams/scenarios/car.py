@@ -1,0 +1,304 @@
+"""Car-like robot experiments of §3.3: path following by transverse feedback linearisation
+through IPS noise, an EKF and an unmodelled steering linkage error.
+
+* `car-circle`: the circle of radius 1.3 m at 0.3 m/s from the first pose of Table 3.2.
+* `car-sinusoid`: the non-closed path (lambda, 0.8 cos lambda) at 0.3 m/s.
+* `car-six-runs`: the circle from the six initial poses of Table 3.2, a table of
+  steady-state errors per run with their mean and standard deviation.
+
+The IPS measures (x1, x2, x3) at 100 Hz; its noise is Table 4.1's positioning noise times
+`noise.scale` (100 by default: 1 mm and 0.5 deg, a ground robot tracked over WiFi rather
+than the quadrotor of chapter 4). The plant's wheels stand `linkage_error_deg` off the
+steering angle (7 deg, the most the Chameleon's linkage permits) and stop at +-27 deg;
+the controller and the EKF know neither. `--set estimator=none --set controller.period=0
+--set linkage_error_deg=0` is the ideal loop: continuous feedback of the true state.
+
+Metrics: `steady_state_path_error` (m, lim sup |e| taken as the largest |e| over the last
+30 % of the run; e the signed distance to the path, for the circle sqrt(x1^2 + x2^2) - r),
+`speed_error_rms` (m/s, v - v_ref over the same stretch), `estimation_error_rms_<x>` (per
+state, same stretch; x4's equals the linkage error: the EKF estimates the wheels' angle its
+model needs), `max_steering_deg`.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict
+
+import numpy as np
+
+from cvdrake.paths import Path
+from cvdrake.sensors import IPS_PERIOD, NoiseProfile
+from diagrams.car import CAR_STATE_NAMES, build_car_loop
+from diagrams.config import ConfigError
+from diagrams.plotting import stacked_axes
+from diagrams.scenario import Scenario, ScenarioOutput, register
+from diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, IntegratorSettings, simulate
+
+__all__ = ["TABLE_3_2_POSES", "car_metrics", "estimation_errors", "path_errors"]
+
+# Table 3.2: initial (x1, x2) [m] and x3 [rad] of the six runs, and the measured
+# steady-state error [cm] of the real robot.
+TABLE_3_2_POSES = [(3.0267, 0.4083, 1.8153), (-0.1675, -1.7628, 0.1440),
+                   (2.7383, 1.2309, 2.3205), (1.4719, 1.8907, 2.9793),
+                   (-0.0971, -0.3565, -0.6987), (-2.2894, -0.4131, -1.0454)]
+TABLE_3_2_ERRORS_CM = [1.0580, 1.3766, 0.9556, 1.0089, 1.0148, 0.9992]
+_LATE = 0.3  # the steady state: the last 30 % of a run
+
+
+def _defaults(duration, path, pose):
+    return {
+        "duration": duration,
+        "log_period": 0.01,
+        "path": path,
+        "speed": 0.3,
+        "initial": {"pose": list(pose), "steering_deg": 0.0},
+        "linkage_error_deg": 7.0,
+        "steering_limit": True,
+        "estimator": "ekf",
+        "controller": {"period": 0.01, "k_transversal": [30.0, 20.0, 10.0],
+                       "k_tangential": [0.0, 30.0, 20.0]},
+        "noise": {"profile": "table-4.1", "scale": 100.0},
+        "ekf": {"substeps": 2},
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+    }
+
+
+_CHOICES = {"estimator": ["ekf", "none"], "noise.profile": ["none", "table-4.1"]}
+
+
+def _path(config):
+    p = config["path"]
+    if "radius" in p:
+        return Path.circle(p["radius"], p.get("center", (0.0, 0.0)))
+    return Path.sinusoid(p["amplitude"], p["wavenumber"], domain=p["domain"])
+
+
+def _simulate_one(config, path, pose, *, seed, progress, label):
+    c = config["controller"]
+    if config["estimator"] == "ekf" and abs(config["log_period"] - IPS_PERIOD) > 1e-12:
+        raise ConfigError(f"config key 'log_period': with the EKF it must be the IPS period "
+                          f"{IPS_PERIOD} s, got {config['log_period']}")
+    loop, logs = build_car_loop(
+        path, speed=config["speed"], linkage_error_deg=config["linkage_error_deg"],
+        limit_steering=config["steering_limit"],
+        noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
+        estimator=config["estimator"] == "ekf", period=c["period"],
+        gains={"transversal": c["k_transversal"], "tangential": c["k_tangential"]},
+        substeps=config["ekf"]["substeps"], log_period=config["log_period"])
+    steering = np.radians(config["initial"]["steering_deg"])
+    series = simulate(loop.diagram, logs, config["duration"],
+                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                      initialize=lambda ctx: loop.set_state(ctx, pose, steering),
+                      label=label, progress=progress)
+    return loop, series
+
+
+def path_errors(series, path):
+    """Signed distance [m] of the rear axle to the path, per logged sample."""
+    s = series["state"]
+    return np.array([path.distance(p) for p in zip(s["x1"], s["x2"])])
+
+
+def car_metrics(series, path, speed):
+    """The metrics of the module doc, and the path error per sample."""
+    s = series["state"]
+    e = path_errors(series, path)
+    late = s.t >= (1.0 - _LATE) * s.t[-1]
+    v = speed + s["x5"]
+    m = {"steady_state_path_error": float(np.max(np.abs(e[late]))),
+         "speed_error_rms": float(np.sqrt(np.mean((v[late] - speed) ** 2))),
+         "max_steering_deg": float(np.degrees(np.max(np.abs(s["x4"]))))}
+    if "estimate" in series:
+        err = estimation_errors(series)
+        for k, name in enumerate(CAR_STATE_NAMES):
+            m[f"estimation_error_rms_{name}"] = float(np.sqrt(np.mean(err[late, k] ** 2)))
+    return m, e
+
+
+def estimation_errors(series):
+    """x_hat - x per logged sample (N, 6), heading wrapped. The estimate of x(t_k) is
+    published 0.1 ms after t_k, so the sample logged at t_k+1 is compared with the truth
+    logged at t_k (the log period is the IPS period); the first row is the initial guess."""
+    s, est = series["state"].data, series["estimate"].data
+    err = np.empty_like(s)
+    err[0] = est[0] - s[0]
+    err[1:] = est[1:] - s[:-1]
+    err[:, 2] = (err[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    return err
+
+
+def _path_points(path):
+    lam = np.linspace(*path.domain, 600)
+    return np.array([path.sigma(x)[0] for x in lam])
+
+
+def _path_figure(title, path, runs):
+    def make(_series):
+        import matplotlib.pyplot as plt
+
+        pts = _path_points(path)
+        span = np.ptp(pts, axis=0) + 1.0
+        fig, ax = plt.subplots(figsize=(9, float(np.clip(9 * span[1] / span[0], 3.5, 8))))
+        ax.plot(pts[:, 0], pts[:, 1], "k--", lw=1.5, label="path")
+        for k, (series, _) in enumerate(runs):
+            s = series["state"]
+            ax.plot(s["x1"], s["x2"], lw=1, label=f"run {k + 1}" if len(runs) > 1 else "car")
+            ax.plot(s["x1"][0], s["x2"][0], "o", color="g", ms=7)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x1 [m]")
+        ax.set_ylabel("x2 [m]")
+        ax.legend(fontsize=8)
+        ax.set_title(title)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _chains_figure(title, speed, path):
+    length = path.arclength(path.domain[1]) if path.closed else None
+
+    def make(series):
+        tr = series["transformed"]
+        eta1 = tr["eta1"] % length if length else tr["eta1"]
+        fig, ax = stacked_axes(3, title)
+        for name in ("xi1", "xi2", "xi3"):
+            ax[0].plot(tr.t, tr[name], label=name)
+        ax[0].set_ylabel("transversal xi")
+        ax[0].legend(loc="upper right", fontsize=8)
+        ax[1].plot(tr.t, eta1, "k")
+        ax[1].set_ylabel("eta1: position\nalong the path [m]")
+        ax[2].plot(tr.t, tr["eta2"], "r", label="eta2 (speed along the path)")
+        ax[2].axhline(speed, color="g", ls="--", label="reference")
+        ax[2].set_ylabel("speed [m/s]")
+        ax[2].legend(loc="lower right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _error_figure(title, runs):
+    def make(_series):
+        fig, ax = stacked_axes(2, title, sharex=False)
+        for k, (series, e) in enumerate(runs):
+            t = series["state"].t
+            late = t >= (1.0 - _LATE) * t[-1]
+            label = f"run {k + 1}" if len(runs) > 1 else None
+            ax[0].plot(t, e, lw=1, label=label)
+            ax[1].plot(t[late], 100 * e[late], lw=1, label=label)
+        ax[0].set_ylabel("path error e [m]")
+        ax[1].set_ylabel("zoom: e [cm]")
+        ax[1].set_xlabel("time [s]")
+        if len(runs) > 1:
+            ax[0].legend(fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _estimation_figure(title):
+    def make(series):
+        s = series["state"]
+        err = estimation_errors(series)
+        fig, ax = stacked_axes(3, title)
+        ax[0].plot(s.t, 1000 * err[:, 0], label="x1")
+        ax[0].plot(s.t, 1000 * err[:, 1], label="x2")
+        ax[0].set_ylabel("position [mm]")
+        ax[1].plot(s.t, np.degrees(err[:, 2]), label="x3 heading")
+        ax[1].plot(s.t, np.degrees(err[:, 3]), label="x4 steering")
+        ax[1].set_ylabel("angle [deg]")
+        ax[2].plot(s.t, err[:, 4], label="x5 [m/s]")
+        ax[2].plot(s.t, err[:, 5], label="x6 [m/s^2]")
+        ax[2].set_ylabel("extension states")
+        for a in ax:
+            a.legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _run_single(name):
+    def run(config, *, seed=0, progress=None):
+        path = _path(config)
+        loop, series = _simulate_one(config, path, config["initial"]["pose"], seed=seed,
+                                     progress=progress, label=name)
+        metrics, e = car_metrics(series, path, config["speed"])
+        figures = {"path": _path_figure(f"{name}: {path.name}", path, [(series, e)]),
+                   "chains": _chains_figure(f"{name}: transformed states", config["speed"],
+                                             path),
+                   "path_error": _error_figure(f"{name}: path error", [(series, e)])}
+        if "estimate" in series:
+            figures["estimation"] = _estimation_figure(f"{name}: EKF estimation errors")
+        return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
+                              sim_time_s=config["duration"], figures=figures)
+
+    return run
+
+
+def _six_runs(config, *, seed=0, progress=None):
+    path = _path(config)
+    runs, metrics, rows = [], {}, []
+    diagram = None
+    for k, pose in enumerate(TABLE_3_2_POSES):
+        cfg = copy.deepcopy(config)
+        loop, series = _simulate_one(cfg, path, pose, seed=seed + k, progress=progress,
+                                     label=f"car-six-runs (run {k + 1})")
+        diagram = loop.diagram
+        m, e = car_metrics(series, path, config["speed"])
+        runs.append((series, e))
+        for key, value in m.items():
+            metrics[f"run{k + 1}_{key}"] = value
+        rows.append((k + 1, pose, m["steady_state_path_error"], m["speed_error_rms"]))
+    errors = np.array([r[2] for r in rows])
+    metrics["mean_steady_state_path_error"] = float(errors.mean())
+    metrics["std_steady_state_path_error"] = float(errors.std(ddof=1))
+    metrics["max_steady_state_path_error"] = float(errors.max())
+    lines = ["Steady-state path following error (cf. Table 3.2); initial (x1, x2) [m], "
+             "x3 [rad]; errors [cm]",
+             f"{'Test':>4}  {'(x1(0), x2(0))':>20}  {'x3(0)':>8}  {'|e_ss| sim':>10}  "
+             f"{'|e_ss| thesis':>13}  {'speed err [cm/s]':>16}"]
+    for (k, pose, err, sp), thesis in zip(rows, TABLE_3_2_ERRORS_CM):
+        lines.append(f"{k:>4}  {f'({pose[0]:.4f}, {pose[1]:.4f})':>20}  {pose[2]:>8.4f}  "
+                     f"{100 * err:>10.4f}  {thesis:>13.4f}  {100 * sp:>16.4f}")
+    lines.append(f"mean {100 * errors.mean():.4f} cm, standard deviation "
+                 f"{100 * errors.std(ddof=1):.4f} cm (thesis: 1.0689 cm, 0.154 cm)")
+    series = {f"run{k + 1}_{key}": v for k, (s, _) in enumerate(runs) for key, v in s.items()}
+    figures = {"paths": _path_figure("car-six-runs: the six starts of Table 3.2", path, runs),
+               "path_errors": _error_figure("car-six-runs: path errors", runs)}
+    return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
+                          sim_time_s=len(TABLE_3_2_POSES) * config["duration"],
+                          figures=figures, tables={"table_3_2": "\n".join(lines)})
+
+
+_CIRCLE = {"radius": 1.3}
+_SINUSOID = {"amplitude": 0.8, "wavenumber": 1.0, "domain": [-2.0, 12.0]}
+
+register(Scenario(
+    name="car-circle",
+    summary="the car on the r = 1.3 m circle at 0.3 m/s: IPS noise, EKF, 7 deg linkage error "
+            "(§3.3.2)",
+    defaults=_defaults(60.0, _CIRCLE, TABLE_3_2_POSES[0]),
+    simulate=_run_single("car-circle"),
+    choices=_CHOICES,
+))
+
+register(Scenario(
+    name="car-sinusoid",
+    summary="the car on the non-closed path (lambda, 0.8 cos lambda) at 0.3 m/s (§3.3.2)",
+    defaults=_defaults(30.0, _SINUSOID, (0.0, 0.3, 0.0)),
+    simulate=_run_single("car-sinusoid"),
+    choices=_CHOICES,
+))
+
+register(Scenario(
+    name="car-six-runs",
+    summary="the circle from the six initial poses of Table 3.2: steady-state errors per run, "
+            "mean and standard deviation",
+    defaults=_defaults(60.0, _CIRCLE, TABLE_3_2_POSES[0]),
+    simulate=_six_runs,
+    choices=_CHOICES,
+))

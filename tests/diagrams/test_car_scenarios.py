@@ -1,0 +1,41 @@
+"""The car experiments of §3.3 (shortened where the claim still shows)."""
+
+import numpy as np
+import pytest
+
+import diagrams
+
+IDEAL = {"estimator": "none", "controller.period": 0.0, "linkage_error_deg": 0.0,
+         "noise.profile": "none"}
+
+
+def test_ideal_loop_converges_to_the_circle_exactly():
+    r = diagrams.run("car-circle", IDEAL, duration=40.0)
+    assert r.metrics["steady_state_path_error"] <= 1e-6
+    assert r.metrics["speed_error_rms"] <= 1e-6
+
+
+def test_circle_through_ips_noise_ekf_and_linkage_error():
+    r = diagrams.run("car-circle", duration=40.0, seed=3)
+    m = r.metrics
+    assert r.config["linkage_error_deg"] == 7.0 and r.config["estimator"] == "ekf"
+    assert m["steady_state_path_error"] <= 0.02 and m["speed_error_rms"] <= 0.01
+    assert m["estimation_error_rms_x1"] < 1e-3  # below the IPS noise of 1 mm
+    # the EKF's steering estimate absorbs the linkage error it does not model
+    assert m["estimation_error_rms_x4"] == pytest.approx(np.radians(7.0), abs=np.radians(1.0))
+
+
+def test_sinusoid_through_ips_noise_ekf_and_linkage_error():
+    r = diagrams.run("car-sinusoid", duration=25.0, seed=1)
+    assert r.metrics["steady_state_path_error"] <= 0.02
+    assert r.metrics["speed_error_rms"] <= 0.01
+
+
+def test_six_runs_of_table_3_2_give_a_table_and_centimetre_errors(tmp_path):
+    r = diagrams.run("car-six-runs", duration=35.0, out=str(tmp_path), plots=False)
+    errors = [r.metrics[f"run{k}_steady_state_path_error"] for k in range(1, 7)]
+    assert max(errors) <= 0.02
+    assert r.metrics["mean_steady_state_path_error"] == pytest.approx(np.mean(errors))
+    table = (tmp_path / "table_3_2.txt").read_text()
+    assert len([ln for ln in table.splitlines() if ln.strip()[:1].isdigit()]) == 6
+    assert "mean" in table and "standard deviation" in table and "3.0267" in table
