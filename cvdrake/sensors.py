@@ -27,6 +27,8 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from pydrake.math import cos, sin
+
 from cvdrake.params import QuadrotorParams
 from cvdrake.so3 import exp, rotation_to_euler
 
@@ -43,6 +45,8 @@ __all__ = [
     "RotationNoise_",
     "ThrustFromMotorSpeeds",
     "ThrustFromMotorSpeeds_",
+    "PlanarMarker",
+    "PlanarMarker_",
 ]
 
 IPS_PERIOD = 0.01  # s, indoor positioning system (100 Hz)
@@ -122,6 +126,44 @@ def EulerFromState_(T):
             output.SetFromVector(rotation_to_euler(np.asarray(x[0:9]).reshape(3, 3)))
 
     return Impl
+
+
+@TemplateSystem.define("PlanarMarker_", scope=sys.modules[__name__])
+def PlanarMarker_(T):
+    class Impl(LeafSystem_[T]):
+        """What an IPS sees of a ground robot: the pose of its marker frame, `offset` =
+        (forward, left) [m] from the rear axle in the body frame (a calibration error of
+        §3.3.2 when non-zero).
+
+        Input port ``state`` (>= 3: x1, x2 [m], x3 [rad], ...). Output port ``pose`` (3):
+        (x1 + a cos x3 - b sin x3, x2 + a sin x3 + b cos x3, x3).
+        """
+
+        def _construct(self, size, offset=(0.0, 0.0), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.size = int(size)
+            self.offset = np.asarray(offset, float)
+            if self.size < 3 or self.offset.shape != (2,) or not np.all(
+                    np.isfinite(self.offset)):
+                raise ValueError(f"PlanarMarker: need a state of size >= 3 and a finite "
+                                 f"(forward, left) offset, got {size}, {offset!r}")
+            self.DeclareVectorInputPort("state", self.size)
+            self.DeclareVectorOutputPort("pose", 3, self._calc,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.size, other.offset, converter=converter)
+
+        def _calc(self, context, output):
+            x = self.get_input_port(0).Eval(context)
+            a, b = self.offset
+            c, s = cos(x[2]), sin(x[2])
+            output.SetFromVector([x[0] + a * c - b * s, x[1] + a * s + b * c, x[2]])
+
+    return Impl
+
+
+PlanarMarker = PlanarMarker_[None]
 
 
 @TemplateSystem.define("RotationNoise_", scope=sys.modules[__name__])

@@ -1,7 +1,8 @@
 """The car-like robot's path-following loop of §3.3 as one Diagram.
 
     truth: CarPlant (linkage error, steering stop) behind the dynamic extension (3.4)
-      -> IPS: (x1, x2, x3) sampled at 100 Hz with clipped Gaussian noise
+      -> IPS: the marker's pose (x1, x2, x3 with an optional mounting offset the EKF does
+         not know) sampled at 100 Hz with clipped Gaussian noise
       -> EKF (`cvdrake.estimation`) on the extended model (6 states), at +0.1 ms
       -> path-following controller (`cvdrake.controllers.car`), sampled at +0.2 ms
       -> w held -> the extension's integrators -> (v, omega) -> truth.
@@ -17,15 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, MatrixGain, ZeroOrderHold
+from pydrake.systems.primitives import Adder, ZeroOrderHold
 
 from cvdrake.controllers.car import car_model, car_path_following
 from cvdrake.estimation import ExtendedKalmanFilter
 from cvdrake.params import CarParams
 from cvdrake.paths import Path
-from cvdrake.sensors import IPS_PERIOD, NoiseProfile
+from cvdrake.sensors import IPS_PERIOD, NoiseProfile, PlanarMarker
 from diagrams.timeseries import Logs
-from diagrams.vehicles import noise_source, selector
+from diagrams.vehicles import noise_source
 
 __all__ = ["CarLoop", "build_car_loop", "CAR_STATE_NAMES"]
 
@@ -58,7 +59,7 @@ class CarLoop:
 def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
                    linkage_error_deg=0.0, limit_steering=True, noise: NoiseProfile = None,
                    estimator=True, period=IPS_PERIOD, gains=None, substeps=2,
-                   log_period=0.01):
+                   ips_marker_offset=(0.0, 0.0), log_period=0.01):
     """The loop of the module doc; returns (CarLoop, Logs)."""
     params = CarParams() if params is None else params
     noise = NoiseProfile() if noise is None else noise
@@ -75,9 +76,9 @@ def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
     if estimator:
         if not period:
             raise ValueError("car loop: the EKF needs a sampled controller (period > 0)")
-        pick = builder.AddNamedSystem("ips_select", MatrixGain(selector([0, 1, 2], 6)))
-        hold = builder.AddNamedSystem("ips_sample", ZeroOrderHold(IPS_PERIOD, 3))
+        pick = builder.AddNamedSystem("ips_marker", PlanarMarker(6, ips_marker_offset))
         builder.Connect(truth.GetOutputPort("state"), pick.get_input_port())
+        hold = builder.AddNamedSystem("ips_sample", ZeroOrderHold(IPS_PERIOD, 3))
         builder.Connect(pick.get_output_port(), hold.get_input_port())
         measured = hold.get_output_port()
         channels = [noise.noise("ips_position")] * 2 + [noise.noise("ips_euler")]

@@ -10,8 +10,10 @@ The IPS measures (x1, x2, x3) at 100 Hz; its noise is Table 4.1's positioning no
 `noise.scale` (100 by default: 1 mm and 0.5 deg, a ground robot tracked over WiFi rather
 than the quadrotor of chapter 4). The plant's wheels stand `linkage_error_deg` off the
 steering angle (7 deg, the most the Chameleon's linkage permits) and stop at +-27 deg;
-the controller and the EKF know neither. `--set estimator=none --set controller.period=0
---set linkage_error_deg=0` is the ideal loop: continuous feedback of the true state.
+the controller and the EKF know neither. `ips_marker_offset` (forward, left) [m] moves the
+IPS marker off the rear axle, the calibration error §3.3.2 names as the main error source.
+`--set estimator=none --set controller.period=0 --set linkage_error_deg=0` is the ideal
+loop: continuous feedback of the true state.
 
 Metrics: `steady_state_path_error` (m, lim sup |e| taken as the largest |e| over the last
 30 % of the run; e the signed distance to the path, for the circle sqrt(x1^2 + x2^2) - r),
@@ -54,6 +56,7 @@ def _defaults(duration, path, pose):
         "speed": 0.3,
         "initial": {"pose": list(pose), "steering_deg": 0.0},
         "linkage_error_deg": 7.0,
+        "ips_marker_offset": [0.0, 0.0],
         "steering_limit": True,
         "estimator": "ekf",
         "controller": {"period": 0.01, "k_transversal": [30.0, 20.0, 10.0],
@@ -85,7 +88,8 @@ def _simulate_one(config, path, pose, *, seed, progress, label):
         noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
         estimator=config["estimator"] == "ekf", period=c["period"],
         gains={"transversal": c["k_transversal"], "tangential": c["k_tangential"]},
-        substeps=config["ekf"]["substeps"], log_period=config["log_period"])
+        substeps=config["ekf"]["substeps"], ips_marker_offset=config["ips_marker_offset"],
+        log_period=config["log_period"])
     steering = np.radians(config["initial"]["steering_deg"])
     series = simulate(loop.diagram, logs, config["duration"],
                       settings=IntegratorSettings(**config["integrator"]), seed=seed,

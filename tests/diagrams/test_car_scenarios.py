@@ -39,3 +39,21 @@ def test_six_runs_of_table_3_2_give_a_table_and_centimetre_errors(tmp_path):
     table = (tmp_path / "table_3_2.txt").read_text()
     assert len([ln for ln in table.splitlines() if ln.strip()[:1].isdigit()]) == 6
     assert "mean" in table and "standard deviation" in table and "3.0267" in table
+
+
+def test_an_ips_marker_off_the_axle_gives_the_thesis_centimetre():
+    """§3.3.2: a misaligned IPS frame shows up in the path error; 1 cm to the left of the
+    rear axle gives the real robot's ~1 cm."""
+    r = diagrams.run("car-circle", {"ips_marker_offset": [0.0, 0.01]}, duration=35.0)
+    assert 0.007 <= r.metrics["steady_state_path_error"] <= 0.015
+
+
+def test_the_marker_pose_is_the_rear_axle_moved_in_the_body_frame():
+    from cvdrake.sensors import PlanarMarker
+
+    marker = PlanarMarker(6, (0.1, 0.02))
+    ctx = marker.CreateDefaultContext()
+    marker.get_input_port(0).FixValue(ctx, [1.0, 2.0, np.pi / 2, 0.3, 0.0, 0.0])
+    assert np.allclose(marker.get_output_port(0).Eval(ctx), [1.0 - 0.02, 2.0 + 0.1, np.pi / 2])
+    with pytest.raises(ValueError, match="PlanarMarker"):
+        PlanarMarker(2)
