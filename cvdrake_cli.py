@@ -1,8 +1,10 @@
-"""The `cvdrake` command: list and run the named scenarios.
+"""The `cvdrake` command: list and run the named scenarios, and run the analyses.
 
     cvdrake list
     cvdrake run NAME [--out DIR] [--config FILE.toml] [--set key=value ...] [--seed N]
                      [--duration S] [--no-plots] [--print-config]
+    cvdrake analyze NAME [--out DIR] [--no-plots]
+    cvdrake analyze --list
 
 Bad input stops with one line `cvdrake: error: ...` and exit status 2; a simulation that a
 system stops (a singularity, a non-finite signal) exits with status 1 and one line.
@@ -34,7 +36,35 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="skip figures and diagram pictures")
     run.add_argument("--print-config", action="store_true",
                      help="print the resolved config as TOML and exit")
+    analyze = sub.add_parser("analyze", help="run an analysis (linearisation, Lyapunov "
+                             "checks, relative degrees)")
+    analyze.add_argument("name", nargs="?", help="analysis name (see `cvdrake analyze --list`)")
+    analyze.add_argument("--list", action="store_true", help="name the analyses")
+    analyze.add_argument("--out", metavar="DIR", help="write result.json and figures here")
+    analyze.add_argument("--no-plots", action="store_true", help="skip the figures")
     return parser
+
+
+def _analyze(args) -> int:
+    from analysis.catalogue import analysis_names, get_analysis, run_analysis
+    from diagrams.config import ConfigError
+
+    if args.list:
+        names = analysis_names()
+        width = max(len(n) for n in names)
+        for name in names:
+            print(f"{name:<{width}}  {get_analysis(name).summary}")
+        return 0
+    if not args.name:
+        raise ConfigError("analyze needs an analysis name or --list")
+    result = run_analysis(args.name, out=args.out, plots=not args.no_plots)
+    import json
+
+    shown = {k: v for k, v in result.items() if k not in ("files",)}
+    print(json.dumps(shown, indent=2))
+    if args.out:
+        print(f"results in {args.out}/ ({', '.join(result['files'] + ['result.json'])})")
+    return 0
 
 
 def _overrides(args) -> dict:
@@ -86,6 +116,8 @@ def main(argv=None) -> int:
             for name in names:
                 print(f"{name:<{width}}  {get_scenario(name).summary}")
             return 0
+        if args.command == "analyze":
+            return _analyze(args)
         return _run(args)
     except SimulationError as err:
         print(f"cvdrake: {err}", file=sys.stderr)

@@ -146,11 +146,14 @@ class Path:
     functions so they accept symbolic input; `domain` (lo, hi) of lambda [for a closed
     curve one period, else the stretch that is checked and searched]; `closed`;
     `tangential(y)` (optional closed form of the arc length at the closest point);
-    `name`. Construction checks regularity, `s o sigma = 0` and rank(ds) = n - 1 on 200
+    `parameter(y)` (optional closed form of a parameter map near the curve, e.g. y1 for a
+    graph over y1: then the tangential function is the arc length at that parameter, which
+    agrees with the closest point's on the curve and keeps the formulas small); `name`. Construction checks regularity, `s o sigma = 0` and rank(ds) = n - 1 on 200
     points of the domain and refuses the path with a one-line reason otherwise.
     """
 
-    def __init__(self, sigma, s, *, domain, closed=False, tangential=None, name="path"):
+    def __init__(self, sigma, s, *, domain, closed=False, tangential=None, parameter=None,
+                 name="path"):
         lo, hi = (float(d) for d in domain)
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
             raise ValueError(f"{name}: domain must be a finite interval (lo < hi), got {domain}")
@@ -166,7 +169,9 @@ class Path:
             raise ValueError(f"{name}: s must have {self.dim - 1} entries for a curve in "
                              f"R^{self.dim}, got {len(s_expr)}")
         self._sigma_fn, self._s_fn = sigma, s
+        self._lam, self._sig, self._y = lam, sig, y
         self._tangential_fn = tangential
+        self._parameter_fn = parameter
         d1 = np.array([e.Differentiate(lam) for e in sig])
         d2 = np.array([e.Differentiate(lam) for e in d1])
         self._curve = compile_expressions(np.vstack([sig, d1, d2]), [lam], name="curve")
@@ -236,6 +241,20 @@ class Path:
         y = np.asarray(y)
         if self._tangential_fn is not None:
             return TangentialOutput(_expr(self._tangential_fn(y)))
+        if self._parameter_fn is not None:
+            arc = Variable("arclength")
+            lam_y = _expr(self._parameter_fn(self._y))  # in the path's own y1..yn
+            lam_fn = compile_expressions([lam_y], list(self._y), name="parameter")
+            speed = sqrt(sum(_expr(e).Differentiate(self._lam) ** 2 for e in self._sig))
+            own = [speed.Substitute({self._lam: lam_y}) * lam_y.Differentiate(v)
+                   for v in self._y]
+
+            def darc(yy):
+                sub = {v: _expr(e) for v, e in zip(self._y, yy)}
+                return np.array([g.Substitute(sub) for g in own])
+
+            return TangentialOutput(arc, (PathCoordinate(
+                arc, lambda yv, known: self.arclength(float(lam_fn(yv)[0])), darc),))
         lam, arc = Variable("varpi"), Variable("arclength")
         sig = np.array([_expr(e) for e in np.atleast_1d(self._sigma_fn(lam))])
         d1 = np.array([e.Differentiate(lam) for e in sig])

@@ -70,3 +70,18 @@ def test_console_script_runs_the_headline_demo(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "recovery_time" in proc.stdout
     assert (tmp_path / "summary.json").exists() and (tmp_path / "overview.png").exists()
+
+
+def test_analyze_lists_and_writes_json(tmp_path, capsys):
+    from cvdrake_cli import main
+
+    assert main(["analyze", "--list"]) == 0
+    assert "relative-degree" in capsys.readouterr().out
+    assert main(["analyze", "attitude-eigenvalues", "--out", str(tmp_path)]) == 0
+    import json
+
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["laws"]["6.19"]["max_error_to_designed"] < 1e-6
+    assert (tmp_path / "eigenvalues.png").exists()
+    assert main(["analyze", "nope"]) == 2
+    assert "unknown analysis 'nope'" in capsys.readouterr().err

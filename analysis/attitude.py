@@ -1,0 +1,44 @@
+"""The attitude loop at R = R_d: eigenvalues of the exact class-C_R law, (6.19) and (6.23)
+against the roots of s^2 + k2 s + k1 of the designed error dynamics, per axis."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.linearize import linearize
+from cvdrake.params import RigidBodyParams
+from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
+from cvdrake.references import constant
+from cvdrake.so3 import exp
+from diagrams.attitude import CONTROLLER_LAWS, build_attitude_loop, make_attitude_controller
+
+__all__ = ["attitude_eigenvalues", "designed_roots"]
+
+
+def designed_roots(K1, K2):
+    """Roots of det(s^2 I + K2 s + K1) for diagonal gains, sorted like eigenvalues."""
+    k1, k2 = np.broadcast_to(np.diag(np.atleast_2d(K1)) if np.ndim(K1) else K1, 3), \
+        np.broadcast_to(np.diag(np.atleast_2d(K2)) if np.ndim(K2) else K2, 3)
+    roots = np.concatenate([np.roots([1.0, b, a]) for a, b in zip(k1, k2)]).astype(complex)
+    return roots[np.lexsort((roots.imag, roots.real))]
+
+
+def attitude_eigenvalues(law, *, K1=9.0, K2=6.0, error_function="6.4.2", R_d=None,
+                         body=None):
+    """Eigenvalues of the continuous attitude loop of `law` around the bare rigid body at
+    R = R_d, Omega = 0 (the attitude coordinates delta, Omega of the SO(3)-reduced
+    linearisation; translation is decoupled from them and left out)."""
+    if law not in CONTROLLER_LAWS:
+        raise ValueError(f"unknown law {law!r}; available: {', '.join(CONTROLLER_LAWS)}")
+    body = RigidBodyParams() if body is None else body
+    R_d = exp([0.3, -0.5, 0.8]) if R_d is None else np.asarray(R_d, float)
+    ctrl = make_attitude_controller(law, J=body.J, K1=K1, K2=K2, error_function=error_function)
+    loop = build_attitude_loop(ctrl, constant(R_d), vehicle=None, body=body)
+    ctx = loop.diagram.CreateDefaultContext()
+    loop.set_state(ctx, rigid_body_state(R=R_d))
+    lin = linearize(loop.diagram, ctx, so3_offsets=(0,), names=RIGID_BODY_STATE_NAMES,
+                    equilibrium=False)
+    keep = [i for i, n in enumerate(lin.names) if n.startswith(("delta", "Omega"))]
+    A = lin.A[np.ix_(keep, keep)]
+    ev = np.linalg.eigvals(A)
+    return ev[np.lexsort((ev.imag, ev.real))], A

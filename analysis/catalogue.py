@@ -1,0 +1,303 @@
+"""The named analyses behind `cvdrake analyze NAME`: each computes a JSON-ready result and
+its figures; `run_analysis(name, out=DIR)` writes `result.json` (atomically, last) and the
+figures as PNG.
+
+| name | what it checks |
+|---|---|
+| `attitude-eigenvalues` | exact C_R, (6.19), (6.23) at R = R_d: eigenvalues = roots of s^2 + k2 s + k1 per axis |
+| `lyapunov-attitude` | dV/dt on 10^4 states: exact law, (6.19) with scalar and anisotropic K1, the printed V (6.14) |
+| `lyapunov-body-rates` | Lemma 5.6.1: V = sum J_i x_i^2 along the body rates with drag (5.14) |
+| `region-of-attraction-6.23` | (6.23) from rest at sampled attitudes: converged or not, against Lambda < 2 |
+| `relative-degree` | car (3.7), C_V model (4.13)/(4.16) on a circle and the spline, failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20) |
+| `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep |
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["Analysis", "analysis_names", "get_analysis", "run_analysis"]
+
+
+@dataclass(frozen=True)
+class Analysis:
+    name: str
+    summary: str
+    compute: Callable[[], tuple]  # -> (result dict, {stem: fn() -> Figure})
+
+
+_REGISTRY: dict[str, Analysis] = {}
+
+
+def _register(name, summary):
+    def wrap(fn):
+        _REGISTRY[name] = Analysis(name, summary, fn)
+        return fn
+    return wrap
+
+
+def analysis_names():
+    return sorted(_REGISTRY)
+
+
+def get_analysis(name):
+    from diagrams.config import ConfigError
+
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ConfigError(f"unknown analysis '{name}'; available: "
+                          f"{', '.join(analysis_names())}") from None
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (complex, np.complexfloating)):
+        return {"re": float(value.real), "im": float(value.imag)}
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if np.isfinite(v) else str(v)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    return value
+
+
+def _atomic(path, write):
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1],
+                               dir=os.path.dirname(os.path.abspath(path)))
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def run_analysis(name, out=None, plots=True):
+    """Compute analysis `name`; with `out`, write its figures and `result.json` there.
+    Returns the result dict (with `wall_time_s` and, with `out`, `files`)."""
+    analysis = get_analysis(name)
+    start = time.perf_counter()
+    result, figures = analysis.compute()
+    result = _plain(result)
+    result["analysis"] = name
+    result["wall_time_s"] = time.perf_counter() - start
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
+        summary = os.path.join(out, "result.json")
+        if os.path.exists(summary):
+            os.remove(summary)
+        files = []
+        if plots:
+            for stem, make in figures.items():
+                fig = make()
+                try:
+                    _atomic(os.path.join(out, stem + ".png"),
+                            lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+                finally:
+                    plt.close(fig)
+                files.append(stem + ".png")
+        result["files"] = files
+
+        def write(tmp):
+            with open(tmp, "w") as fh:
+                json.dump(result, fh, indent=2, allow_nan=False)
+                fh.write("\n")
+
+        _atomic(summary, write)
+    return result
+
+
+# --- the analyses --------------------------------------------------------------------------
+
+_GAINS = {"K1": [9.0, 16.0, 4.0], "K2": [6.0, 5.0, 3.0]}
+
+
+@_register("attitude-eigenvalues", "exact C_R, (6.19), (6.23) linearised at R = R_d: "
+           "eigenvalues against the roots of s^2 + k2 s + k1 per axis")
+def _attitude_eigenvalues():
+    from analysis.attitude import attitude_eigenvalues, designed_roots
+    from analysis.linearize import modes
+
+    K1, K2 = np.diag(_GAINS["K1"]), np.diag(_GAINS["K2"])
+    roots = designed_roots(K1, K2)
+    result = {"gains": _GAINS, "designed_roots": roots, "laws": {}}
+    evs = {}
+    for law in ("exact", "6.19", "6.23"):
+        ev, _ = attitude_eigenvalues(law, K1=K1, K2=K2)
+        evs[law] = ev
+        result["laws"][law] = {
+            "eigenvalues": ev,
+            "max_error_to_designed": float(np.max(np.abs(ev - roots))),
+            "modes": [{"eigenvalue": m[0], "damping": m[1], "time_constant_s": m[2]}
+                      for m in modes(ev)]}
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(7, 5))
+        ax.plot(roots.real, roots.imag, "ko", ms=12, mfc="none", label="s^2 + k2 s + k1")
+        for marker, (law, ev) in zip("x+.", evs.items()):
+            ax.plot(ev.real, ev.imag, marker, ms=9, label=law)
+        ax.axvline(0, color="k", lw=0.5)
+        ax.set_xlabel("Re")
+        ax.set_ylabel("Im")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        ax.set_title("attitude loop at R = R_d: eigenvalues")
+        return fig
+
+    return result, {"eigenvalues": figure}
+
+
+@_register("lyapunov-attitude", "dV/dt on 10^4 sampled states: exact law, (6.19) with scalar "
+           "and anisotropic K1, the printed V (6.14)")
+def _lyapunov_attitude():
+    from analysis.lyapunov import check_attitude_candidate
+
+    cases = {"exact (V = 1/2|f'|^2 + 1/2 f'K1 f)": ("exact", 9.0),
+             "6.19 scalar k1 (V = k1/2|log E|^2 + 1/2|e_Omega|^2)": ("6.19", 9.0),
+             "6.19 anisotropic K1 = diag(4, 9, 25)": ("6.19", np.diag([4.0, 9.0, 25.0])),
+             "6.19 with the printed V (6.14)": ("6.19-printed", 9.0)}
+    reports, result = {}, {"samples": 10000, "region": "Lambda(R, R_d) < 2 sqrt 2, |Omega| "
+                           "< 2 rad/s, |Omega_d| < 1 rad/s, |u_d| < 1 rad/s^2", "cases": {}}
+    for label, (name, K1) in cases.items():
+        rep = check_attitude_candidate(name, K1=K1, K2=6.0, samples=10000)
+        reports[label] = rep
+        result["cases"][label] = rep.summary()
+
+    def histograms():
+        fig, axes = plt.subplots(len(reports), 1, figsize=(8, 2.4 * len(reports)))
+        for ax, (label, rep) in zip(axes, reports.items()):
+            ax.hist(rep.v_dot, bins=100, color="tab:blue")
+            bad = rep.violations
+            if bad.size:
+                ax.hist(rep.v_dot[bad], bins=50, color="tab:red", label="violations")
+                ax.legend(fontsize=8)
+            ax.set_title(label, fontsize=9)
+            ax.set_yscale("log")
+        axes[-1].set_xlabel("dV/dt")
+        fig.tight_layout()
+        return fig
+
+    def where():
+        fig, ax = plt.subplots(figsize=(8, 4))
+        for label, rep in reports.items():
+            bad = rep.violations
+            if bad.size:
+                ax.plot(rep.lam[bad], rep.v_dot[bad], ".", ms=3, label=label)
+        ax.set_xlabel("Lambda(R, R_d)")
+        ax.set_ylabel("dV/dt > 0")
+        ax.set_yscale("log")
+        ax.legend(fontsize=8)
+        ax.set_title("where the candidates fail")
+        fig.tight_layout()
+        return fig
+
+    return result, {"lyapunov_histograms": histograms, "lyapunov_violations": where}
+
+
+@_register("lyapunov-body-rates", "Lemma 5.6.1: V = sum J_i x_i^2 along the body rates with "
+           "rotor drag (5.14)")
+def _lyapunov_body_rates():
+    from analysis.lyapunov import check_body_rate_drag
+
+    rep = check_body_rate_drag()
+    result = dict(rep.summary(), bound_error=rep.bound_error,
+                  claim="dV/dt = -2 k_r |x|^2 with p_i = J_i")
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(7, 4))
+        ax.hist(rep.v_dot, bins=100)
+        ax.set_xlabel("dV/dt")
+        ax.set_title("Lemma 5.6.1 on 10^4 body rates (|x| < 20 rad/s)")
+        return fig
+
+    return result, {"body_rates_histogram": figure}
+
+
+@_register("region-of-attraction-6.23", "(6.23) from rest at 300 sampled attitudes: converged "
+           "or not, against the claimed Lambda < 2")
+def _roa():
+    from analysis.lyapunov import region_of_attraction
+
+    runs = region_of_attraction(samples=300)
+    lam = np.array([r[0] for r in runs])
+    ok = np.array([r[1] for r in runs])
+    result = {"samples": len(runs),
+              "largest_converged_lambda": float(lam[ok].max()) if ok.any() else None,
+              "smallest_failed_lambda": float(lam[~ok].min()) if (~ok).any() else None,
+              "converged_below_2": float(np.mean(ok[lam < 2])),
+              "converged_above_2": float(np.mean(ok[lam >= 2])) if (lam >= 2).any() else None}
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(8, 3))
+        ax.plot(lam[ok], np.ones(ok.sum()), "g|", ms=20, label="converged")
+        ax.plot(lam[~ok], np.zeros((~ok).sum()), "r|", ms=20, label="not converged")
+        ax.axvline(2.0, color="k", ls="--", label="Lambda = 2")
+        ax.set_yticks([0, 1])
+        ax.set_yticklabels(["no", "yes"])
+        ax.set_xlabel("Lambda(R(0), R_d)")
+        ax.legend(fontsize=8)
+        ax.set_title("(6.23): region of attraction by simulation")
+        fig.tight_layout()
+        return fig
+
+    return result, {"region_of_attraction": figure}
+
+
+@_register("relative-degree", "relative degrees and decoupling determinants: car (3.7), "
+           "C_V (4.13)/(4.16), failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20)")
+def _relative_degree():
+    from analysis import relative_degree as rd
+
+    result = {"car": rd.car(), "cv_circle": rd.cv_extended("circle"),
+              "cv_spline": rd.cv_extended("spline"), "failed_rotor": rd.failed_rotor(),
+              "xy_outer_loop": rd.xy_outer_loop()}
+
+    def det_map():
+        from cvdrake.paths import circle_path
+
+        planar = circle_path(1.3)
+        xs = np.linspace(-2.5, 2.5, 201)
+        det = np.zeros((len(xs), len(xs)))
+        for i, y in enumerate(xs):
+            for j, x in enumerate(xs):
+                _, g1, _, _, g2, _ = planar.functions(x, y)
+                det[i, j] = g1[0] * g2[1] - g1[1] * g2[0]
+        fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+        im = ax[0].pcolormesh(xs, xs, np.log10(np.abs(det) + 1e-6), shading="auto")
+        fig.colorbar(im, ax=ax[0], label="log10 |det D| / (u_t/m)^2")
+        ax[0].set_aspect("equal")
+        ax[0].set_title("(7.20): x-y outer loop, circle r = 1.3")
+        x4 = np.radians(np.linspace(-80, 80, 161))
+        v = np.linspace(-0.5, 1.0, 151)
+        X4, V = np.meshgrid(x4, v)
+        car = 2 * V ** 2 / (0.2 * np.cos(X4) ** 2)
+        im = ax[1].pcolormesh(np.degrees(x4), v, np.log10(car + 1e-6), shading="auto")
+        fig.colorbar(im, ax=ax[1], label="log10 |det D|")
+        ax[1].set_xlabel("steering x4 [deg]")
+        ax[1].set_ylabel("speed v + x5 [m/s]")
+        ax[1].set_title("(3.7): the car, singular at v + x5 = 0")
+        fig.tight_layout()
+        return fig
+
+    return result, {"det_D_maps": det_map}

@@ -1,0 +1,208 @@
+"""Sampled Lyapunov checks: dV/dt along the closed loop, exactly, on >= 10^4 states.
+
+States are drawn uniformly on SO(3) (Haar measure) up to a distance bound from R_d, body
+rates uniformly in a ball, and reference rates and accelerations in balls (tracking). Along
+the closed loop `R' = R hat(Omega)`, `Omega' = u(R, Omega, R_d, Omega_d, u_d)` (the law's
+angular acceleration), `R_d' = R_d hat(Omega_d)`, `Omega_d' = u_d`, every quantity is
+carried as a second-order Taylor `Jet` in time, so dV/dt (and f'' where V contains f')
+are exact to rounding, with no finite differences. A violation is a sample with
+dV/dt > tol * (1 + |V|).
+
+Candidates (`CANDIDATES`):
+* `exact`: the class-C_R law with exact derivatives, V = 1/2 |f'|^2 + 1/2 f^T K1 f
+  (ERRATA 15; f'' + K2 f' + K1 f = 0 gives dV/dt = -f'^T K2 f').
+* `6.19`: (6.19) with V = 1/2 f^T K1 f + 1/2 |e_Omega|^2, f = log(R_d^T R),
+  e_Omega = Omega - E^T Omega_d (ERRATA 14; dV/dt = -e^T K2 e for scalar K1 only).
+* `6.19-printed`: (6.19) with the printed V (6.14) = 1/2 |g|^2 + 1/2 |K1 f|^2, g the
+  printed (6.13) (= e_Omega, by the false Proposition 6.3.8).
+* `lemma-5.6.1`: the body rates with rotor drag (5.14), V = sum J_i x_i^2 (5.16).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cvdrake.controllers.attitude import AlmostGlobalController, ExactCRController
+from cvdrake.controllers.attitude import LocalController
+from cvdrake.params import RigidBodyParams
+from cvdrake.scalar import Jet
+from cvdrake.so3 import distance, exp, hat, log
+
+__all__ = ["LyapunovReport", "sample_attitude_states", "check_attitude_candidate",
+           "check_body_rate_drag", "region_of_attraction", "CANDIDATES"]
+
+CANDIDATES = ("exact", "6.19", "6.19-printed")
+
+
+@dataclass
+class LyapunovReport:
+    """`v_dot` per sample, its maximum, the violating samples and where they are (Lambda
+    of each violation)."""
+
+    name: str
+    samples: int
+    v_dot: np.ndarray
+    V: np.ndarray
+    lam: np.ndarray
+    tolerance: float
+
+    @property
+    def violations(self):
+        return np.nonzero(self.v_dot > self.tolerance * (1.0 + np.abs(self.V)))[0]
+
+    @property
+    def max_v_dot(self):
+        return float(np.max(self.v_dot))
+
+    def summary(self):
+        bad = self.violations
+        return {"samples": self.samples, "max_v_dot": self.max_v_dot,
+                "violations": int(bad.size),
+                "violation_fraction": float(bad.size / self.samples),
+                "min_lambda_of_violation": float(self.lam[bad].min()) if bad.size else None}
+
+
+def _haar_angles(rng, n, max_angle):
+    """Rotation angles of Haar-uniform rotations, conditioned on angle <= max_angle
+    (density proportional to 1 - cos(theta))."""
+    grid = np.linspace(0.0, max_angle, 4001)
+    cdf = grid - np.sin(grid)
+    return np.interp(rng.uniform(0, cdf[-1], n), cdf, grid)
+
+
+def _ball(rng, n, radius):
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return d * (radius * rng.uniform(0, 1, (n, 1)) ** (1 / 3))
+
+
+def sample_attitude_states(n, *, max_lambda=2 * np.sqrt(2) * 0.999, max_rate=2.0,
+                           tracking=True, reference_rate=1.0, reference_accel=1.0, seed=0):
+    """n samples (R, Omega, R_d, Omega_d, u_d): R_d uniform on SO(3), R uniform among the
+    rotations within Lambda(R, R_d) <= max_lambda, rates in balls [rad/s, rad/s^2]."""
+    rng = np.random.default_rng(seed)
+    max_angle = float(np.arccos(np.clip(1.0 - max_lambda ** 2 / 4.0, -1.0, 1.0)))
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = _haar_angles(rng, n, max_angle)
+    out = []
+    rd_axes = rng.normal(size=(n, 3))
+    rd_angles = _haar_angles(rng, n, np.pi)
+    W = _ball(rng, n, max_rate)
+    Wd = _ball(rng, n, reference_rate) if tracking else np.zeros((n, 3))
+    Ud = _ball(rng, n, reference_accel) if tracking else np.zeros((n, 3))
+    for k in range(n):
+        R_d = exp(rd_angles[k] * rd_axes[k] / np.linalg.norm(rd_axes[k]))
+        R = R_d @ exp(angles[k] * axes[k])
+        out.append((R, W[k], R_d, Wd[k], Ud[k]))
+    return out
+
+
+def _rot_jet(R, W, W_dot):
+    """R(t) to second order along R' = R hat(W(t)): R, R hat W, R (hat W^2 + hat W')."""
+    H = hat(W)
+    R1, R2 = R @ H, R @ (H @ H + hat(W_dot))
+    return np.array([[Jet(R[i, j], R1[i, j], R2[i, j]) for j in range(3)] for i in range(3)],
+                    dtype=object)
+
+
+def _vec_jet(v, v_dot):
+    return np.array([Jet(v[i], v_dot[i], 0.0) for i in range(3)], dtype=object)
+
+
+def _controller(name, K1, K2, J):
+    if name == "exact":
+        return ExactCRController("6.4.2", J=J, K1=K1, K2=K2)
+    return AlmostGlobalController(J=J, K1=K1, K2=K2)
+
+
+def _v_and_rate(name, ctrl, R, W, R_d, W_d, u_d):
+    u = ctrl.law(R, W, R_d, W_d, u_d)[0]  # the closed loop's Omega'
+    Rj, Rdj = _rot_jet(R, W, u), _rot_jet(R_d, W_d, u_d)
+    K1 = ctrl.K1
+    if name == "exact":
+        f = ctrl.error_function(Rj, Rdj)
+        fv = np.array([e.v for e in f])
+        f1 = np.array([e.d1 for e in f])
+        f2 = np.array([e.d2 for e in f])
+        return 0.5 * f1 @ f1 + 0.5 * fv @ K1 @ fv, f1 @ f2 + fv @ K1 @ f1
+    Wj, Wdj = _vec_jet(W, u), _vec_jet(W_d, u_d)
+    E = Rdj.T @ Rj
+    f = log(E)
+    e = Wj - E.T @ Wdj
+    if name == "6.19":
+        V = 0.5 * (f @ (K1 @ f)) + 0.5 * (e @ e)
+    else:  # the printed (6.14) with g = e_Omega
+        K1f = K1 @ f
+        V = 0.5 * (e @ e) + 0.5 * (K1f @ K1f)
+    return V.v, V.d1
+
+
+def check_attitude_candidate(name, *, K1=9.0, K2=6.0, samples=10000, tolerance=1e-9,
+                             body=None, **sampling):
+    """dV/dt of candidate `name` (module doc) on `samples` states; a LyapunovReport."""
+    if name not in CANDIDATES:
+        raise ValueError(f"unknown candidate {name!r}; available: {', '.join(CANDIDATES)}")
+    body = RigidBodyParams() if body is None else body
+    ctrl = _controller(name, K1, K2, body.J)
+    states = sample_attitude_states(samples, **sampling)
+    V, Vd, lam = np.empty(samples), np.empty(samples), np.empty(samples)
+    for k, (R, W, R_d, W_d, u_d) in enumerate(states):
+        V[k], Vd[k] = _v_and_rate(name, ctrl, R, W, R_d, W_d, u_d)
+        lam[k] = distance(R_d, R)
+    return LyapunovReport(name, samples, Vd, V, lam, tolerance)
+
+
+def check_body_rate_drag(*, J=None, k_r=0.05, samples=10000, max_rate=20.0, seed=0,
+                         tolerance=1e-12):
+    """Lemma 5.6.1: dV/dt of V = sum J_i x_i^2 along (5.14) (rotor drag k_r [N m s])."""
+    J = np.diag(RigidBodyParams().J) if J is None else np.asarray(J, float)
+    Jx, Jy, Jz = J
+    x = _ball(np.random.default_rng(seed), samples, max_rate)
+    x4, x5, x6 = x.T
+    dx = np.column_stack([-((Jz - Jy) / Jx) * x5 * x6 - k_r * x4 / Jx,
+                          -((Jx - Jz) / Jy) * x4 * x6 - k_r * x5 / Jy,
+                          -((Jy - Jx) / Jz) * x4 * x5 - k_r * x6 / Jz])
+    V = x ** 2 @ J
+    v_dot = 2.0 * np.sum(J * x * dx, axis=1)
+    # the proof's bound: dV/dt = -2 k_r |x|^2
+    report = LyapunovReport("lemma-5.6.1", samples, v_dot, V, np.zeros(samples), tolerance)
+    report.bound_error = float(np.max(np.abs(v_dot + 2.0 * k_r * np.sum(x ** 2, axis=1))))
+    return report
+
+
+def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, body=None):
+    """(6.23) regulated to R_d = I from rest at sampled attitudes over 0 < Lambda < 2 sqrt 2:
+    per sample (Lambda(0), converged), by simulating the continuous loop (the law's
+    singular set Lambda = 2 stops a run: not converged)."""
+    from diagrams.attitude import build_attitude_loop
+    from diagrams.simulation import IntegratorSettings, make_simulator
+    from cvdrake.plants import rigid_body_state
+    from cvdrake.references import constant
+
+    body = RigidBodyParams() if body is None else body
+    rng = np.random.default_rng(seed)
+    lam0 = rng.uniform(0.05, 2 * np.sqrt(2) * 0.995, samples)
+    result = []
+    for lam in lam0:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = float(np.arccos(1.0 - lam ** 2 / 4.0))
+        R0 = exp(angle * axis)
+        loop = build_attitude_loop(LocalController(J=body.J, K1=K1, K2=K2), constant(),
+                                   vehicle=None, body=body)
+        sim = make_simulator(loop.diagram, IntegratorSettings(accuracy=1e-8))
+        ctx = sim.get_mutable_context()
+        loop.set_state(ctx, rigid_body_state(R=R0))
+        try:
+            sim.AdvanceTo(duration)
+            plant = loop.plant_or_vehicle
+            x = plant.get_output_port().Eval(plant.GetMyContextFromRoot(ctx))
+            R = np.asarray(x[:9]).reshape(3, 3)
+            converged = bool(distance(np.eye(3), R) < 1e-4)
+        except (RuntimeError, ValueError):
+            converged = False
+        result.append((float(lam), converged))
+    return result

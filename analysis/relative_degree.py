@@ -1,0 +1,255 @@
+"""Relative degrees and decoupling matrices, computed symbolically by the engine of
+`cvdrake.tfl`, next to the printed formulas:
+
+* `car()`: the car (3.5) with output (3.6) on the unit circle: {3, 3}, det D against (3.7).
+* `cv_extended(path)`: the Euler model (4.5) with the thrust behind two integrators (4.13)
+  and output (4.16) (alpha1, alpha2 = s o h, pi1 the arc length at the closest point,
+  pi2 = psi): {4, 4, 4, 2}, det D against (4.19). Inputs are (u_t'', tau): torques, not
+  rotor forces, so (4.19)'s factor l^2 cannot appear (ERRATA 22); the report gives the ratio
+  of the computed det D to (4.19) without it.
+* `failed_rotor()`: the quadrotor with rotor 2 off (5.4) (drag of (5.2), tau_p = (l/2)
+  (u_t - tau_r/d), ERRATA 6) and output (5.6) on the path of §5.7 (ERRATA 9): {4, 4, 4},
+  two internal states; the annihilator condition d(mu2) g_i = 0 of (5.8) for the printed
+  and the corrected mu2 (ERRATA 7); det(dT/dx) with mu1 = x3 against (5.9).
+* `xy_outer_loop()`: the x-y stage (7.18) of the path-following outer loop: {2, 2} and
+  det D against (7.20), with the outer loop's own closed forms for alpha1, alpha2.
+
+Each function returns a plain dict (JSON-ready) with the computed and printed numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.symbolic import Jacobian
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LinearSystem, MatrixGain
+
+from cvdrake.compiled import compile_expressions
+from cvdrake.controllers.car import car_model, on_path_state
+from cvdrake.params import CarParams, QuadrotorParams, RigidBodyParams
+from cvdrake.paths import Path, circle_path
+from cvdrake.plants import EulerRigidBodyPlant
+from cvdrake.scalar import atan2, cos, sin
+from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
+
+__all__ = ["car", "cv_extended", "failed_rotor", "xy_outer_loop", "SPLINE_COEFFICIENTS"]
+
+# ERRATA 8: the spline of §4.5, s1 = y2 - (a4 y1^4 + ... + a0); the thesis gives no a_i:
+# these make a gentle S-bend over 0 <= y1 <= 10, at the height of s2 = y3 - 3.
+SPLINE_COEFFICIENTS = (0.0, 0.6, -0.09, 0.0035, 0.0)  # a0, a1, a2, a3, a4
+
+
+def _ratio_stats(computed, printed):
+    r = np.asarray(computed) / np.asarray(printed)
+    return {"min": float(r.min()), "max": float(r.max())}
+
+
+def car(samples=8, seed=0):
+    """Relative degree and det D of the car on the unit circle (module doc)."""
+    params = CarParams()
+    form = ControlAffineForm.from_system(car_model(params, 0.3))
+    path = Path.circle(1.0, implicit="quadratic")
+    h = form.x[:2]
+    tfl = TransverseFeedbackLinearization(
+        form, h, [VirtualOutput.of("pi", path.tangential_output(h)),
+                  VirtualOutput("alpha", path.transversal_outputs(h)[0])],
+        at=on_path_state(path, 1.0, params))
+    rng = np.random.default_rng(seed)
+    computed, printed = [], []
+    for _ in range(samples):
+        th = rng.uniform(0, 2 * np.pi)
+        x = np.array([np.cos(th), np.sin(th), rng.uniform(-3, 3), rng.uniform(-1.2, 1.2),
+                      rng.uniform(-0.2, 0.5), rng.uniform(-1, 1)])
+        computed.append(np.linalg.det(tfl.decoupling_matrix(x)))
+        printed.append(2 * (0.3 + x[4]) ** 2 / (params.l * np.cos(x[3]) ** 2))
+    return {"relative_degree": tfl.relative_degree, "printed_relative_degree": [3, 3],
+            "internal_dimension": tfl.internal_dimension,
+            "det_D_ratio_to_3_7": _ratio_stats(computed, printed),
+            "printed": "det D = 2 (v + x5)^2 / (l cos^2 x4)",
+            "finding": "equal up to sign: det D = -2 (v + x5)^2 / (l cos^2 x4) with the rows "
+                       "ordered (pi, alpha)"}
+
+
+def _cv_form(body):
+    return ControlAffineForm.from_system(extend(EulerRigidBodyPlant(body), [2, 0, 0, 0]))
+
+
+def _cv_path(name):
+    if name == "circle":
+        r, z0 = 1.0, -1.0
+        return Path(lambda l: [r * cos(l / r), r * sin(l / r), z0 + 0.0 * l],
+                    lambda y: [y[0] ** 2 + y[1] ** 2 - r * r, y[2] - z0],
+                    domain=(0.0, 2 * np.pi * r), closed=True,
+                    tangential=lambda y: r * atan2(y[1], y[0]), name="circle (r = 1, z = -1)")
+    if name == "spline":
+        a = SPLINE_COEFFICIENTS
+
+        def poly(q):
+            return a[0] + q * (a[1] + q * (a[2] + q * (a[3] + q * a[4])))
+
+        return Path(lambda l: [l, poly(l), 3.0 + 0.0 * l], lambda y: [y[1] - poly(y[0]),
+                                                                       y[2] - 3.0],
+                    domain=(0.0, 10.0), parameter=lambda y: y[0], name="spline of §4.5")
+    raise ValueError(f"unknown path {name!r}; available: circle, spline")
+
+
+def _triple(path, chi, s_grad):
+    """<d alpha1, d alpha2 x sigma'> at chi (sigma' the unit tangent at the closest point)."""
+    lam = path.closest_parameter(chi)
+    t = path.sigma(lam)[1]
+    t = t / np.linalg.norm(t)
+    g = s_grad(chi)
+    return float(g[0] @ np.cross(g[1], t))
+
+
+def cv_extended(path_name="circle", samples=6, seed=0, body=None):
+    """Relative degree and det D of (4.13) with output (4.16) (module doc)."""
+    body = RigidBodyParams() if body is None else body
+    form = _cv_form(body)
+    path = _cv_path(path_name)
+    h = form.x[6:9]
+    s = path.transversal_outputs(h)
+    lam0 = 0.5 * (path.domain[0] + path.domain[1])
+    c, c1, _ = path.sigma(lam0)
+    at = np.zeros(14)
+    at[6:9], at[9:12], at[12] = c, 0.5 * c1 / np.linalg.norm(c1), body.m * body.g
+    tfl = TransverseFeedbackLinearization(
+        form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
+                  VirtualOutput.of("pi1", path.tangential_output(h)),
+                  VirtualOutput("pi2", form.x[2])], at=at)
+    grad = compile_expressions(Jacobian(s, h), list(form.x[6:9]), name="ds")
+    Jx, Jy, Jz = np.diag(body.J)
+    rng = np.random.default_rng(seed)
+    computed, printed = [], []
+    for _ in range(samples):
+        lam = rng.uniform(*path.domain)
+        c, c1, _ = path.sigma(lam)
+        x = at.copy()
+        x[0:6] = rng.normal(scale=0.3, size=6)
+        x[6:9] = c
+        x[9:12] = rng.uniform(0.2, 1.5) * c1 / np.linalg.norm(c1)
+        x[12] = body.m * body.g * rng.uniform(0.5, 1.5)
+        x[13] = rng.normal()
+        computed.append(np.linalg.det(tfl.decoupling_matrix(x)))
+        printed.append(x[12] ** 2 * np.cos(x[0]) / (Jx * Jy * Jz * body.m ** 3 * np.cos(x[1]))
+                       * _triple(path, x[6:9], grad))
+    return {"path": path.name, "relative_degree": tfl.relative_degree,
+            "printed_relative_degree": [4, 4, 4, 2],
+            "internal_dimension": tfl.internal_dimension,
+            "det_D_ratio_to_4_19_without_l2": _ratio_stats(computed, printed),
+            "printed": "det D = l^2 x13^2 cos x1 / (Ix Iy Iz m^3 cos x2) (d pi2/d x3) "
+                       "<d alpha1, d alpha2 x sigma'>",
+            "finding": "det D = -x13^2 cos x1 / (Ix Iy Iz m^3 cos x2) <d alpha1, d alpha2 x "
+                       "sigma'>: no l^2 (torque inputs), opposite sign"}
+
+
+def _failed_rotor_form(quad):
+    b = quad.body
+    body = RigidBodyParams(m=b.m, J=b.J, g=b.g, k_t=0.2, k_r=0.01)
+    l, d = quad.l, quad.d
+    # (u_t, tau_q, tau_r) -> (u_t, tau_p, tau_q, tau_r), tau_p = (l/2)(u_t - tau_r/d)
+    M = np.array([[1.0, 0.0, 0.0], [l / 2, 0.0, -l / (2 * d)], [0.0, 1.0, 0.0],
+                  [0.0, 0.0, 1.0]])
+    builder = DiagramBuilder()
+    mix = builder.AddNamedSystem("tau_p", MatrixGain(M))
+    plant = builder.AddNamedSystem("euler", EulerRigidBodyPlant(body))
+    builder.Connect(mix.get_output_port(), plant.get_input_port())
+    builder.ExportInput(mix.get_input_port(), "u")
+    builder.ExportOutput(plant.get_output_port(), "state")
+    inner = builder.Build()
+    return ControlAffineForm.from_system(extend(inner, [2, 0, 0])), body
+
+
+def failed_rotor(samples=6, seed=0, quad=None):
+    """(5.4) with output (5.6): relative degree, annihilator of (5.8), det(dT/dx) vs (5.9)."""
+    quad = QuadrotorParams() if quad is None else quad
+    form, body = _failed_rotor_form(quad)
+    path = Path(lambda l: [l, cos(l), sin(l) + 3.0],
+                lambda y: [y[1] - cos(y[0]), y[2] - sin(y[0]) - 3.0],
+                domain=(0.0, 10.0), parameter=lambda y: y[0],
+                name="§5.7: (l, cos l, sin l + 3)")
+    x = form.x
+    h = x[6:9]
+    s = path.transversal_outputs(h)
+    c, c1, _ = path.sigma(5.0)
+    at = np.zeros(14)
+    at[6:9], at[9:12], at[12] = c, 0.5 * c1 / np.linalg.norm(c1), body.m * body.g
+    tfl = TransverseFeedbackLinearization(
+        form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
+                  VirtualOutput.of("pi", path.tangential_output(h))], at=at)
+    Jx, Jz, l, d = body.J[0, 0], body.J[2, 2], quad.l, quad.d
+    mu2_printed = -(-x[3]) / Jz - l * x[5] / (2 * Jx * d)
+    mu2_fixed = x[3] / Jz + l * x[5] / (2 * Jx * d)
+    G = form.G
+
+    def annihilator(mu):
+        dmu = Jacobian(np.array([mu]), x)[0]
+        fn = compile_expressions(dmu @ G, list(x), name="annihilator")
+        return float(np.max(np.abs(fn(at))))
+
+    # dT/dx with T = (chains, mu1 = x3, mu2)
+    chains = [e for chain in tfl.chains for e in chain]
+    coords = [c.symbol for c in tfl.coordinates]
+    T_exprs = np.array(chains + [x[2] + 0.0 * x[0], mu2_fixed])
+    dT = Jacobian(T_exprs, list(x) + coords)
+    dT_fn = compile_expressions(dT, tfl.variables, name="dT")
+    gz_fn = compile_expressions(np.array([list(cc.gradient(h)) for cc in tfl.coordinates]),
+                                tfl.variables, name="dz")
+    grad = compile_expressions(Jacobian(s, h), list(x[6:9]), name="ds")
+    rng = np.random.default_rng(seed)
+    computed, printed = [], []
+    for _ in range(samples):
+        lam = rng.uniform(1.0, 9.0)
+        c, c1, _ = path.sigma(lam)
+        xs = at.copy()
+        xs[0:6] = rng.normal(scale=0.3, size=6)
+        xs[6:9] = c
+        xs[9:12] = rng.uniform(0.2, 1.5) * c1 / np.linalg.norm(c1)
+        xs[12] = body.m * body.g * rng.uniform(0.5, 1.5)
+        xs[13] = rng.normal()
+        full = tfl._full(xs)
+        J_full = dT_fn(full)
+        dz_dy = gz_fn(full)  # (n_coords, 3)
+        J = J_full[:, :14].copy()
+        for k in range(len(coords)):  # z_k depends on x through y = chi (x7..x9); its
+            dz_dx = np.zeros(14)          # gradient formula is already the total dz/dy
+            dz_dx[6:9] = dz_dy[k]
+            J += np.outer(J_full[:, 14 + k], dz_dx)
+        computed.append(np.linalg.det(J))
+        printed.append(-l * xs[12] ** 4 * np.cos(xs[0]) / (2 * Jx * body.m ** 6 * d)
+                       * _triple(path, xs[6:9], grad))
+    return {"path": path.name, "relative_degree": tfl.relative_degree,
+            "printed_relative_degree": [4, 4, 4],
+            "internal_dimension": tfl.internal_dimension,
+            "annihilator_printed_mu2": annihilator(mu2_printed),
+            "annihilator_corrected_mu2": annihilator(mu2_fixed),
+            "corrected_mu2": "x4 / Jz + l x6 / (2 Jx d)",
+            "det_dT_ratio_to_5_9": _ratio_stats(computed, printed),
+            "printed": "det dT/dx = -l x13^4 C1 / (2 Jx m^6 d) <d alpha1, d alpha2 x sigma'>"}
+
+
+def xy_outer_loop(u_t=16.17, m=1.65, samples=8, seed=0, radius=1.3):
+    """(7.18) with the §7.2 outer loop's circle functions: {2, 2} and det D vs (7.20)."""
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [np.zeros((2, 4))]])
+    B = np.vstack([np.zeros((2, 2)), (u_t / m) * np.eye(2)])
+    form = ControlAffineForm.from_system(LinearSystem(A, B, np.eye(4), np.zeros((4, 2))))
+    p, q = form.x[0], form.x[1]
+    r = radius
+    alpha1 = ((p * p + q * q) - r * r) / (2 * r)
+    alpha2 = r * atan2(q, p)
+    tfl = TransverseFeedbackLinearization(form, form.x[:2],
+                                          [VirtualOutput("alpha1", alpha1),
+                                           VirtualOutput("alpha2", alpha2)],
+                                          at=[r, 0.0, 0.0, 1.0])
+    planar = circle_path(r)
+    rng = np.random.default_rng(seed)
+    computed, printed = [], []
+    for _ in range(samples):
+        xy = rng.uniform(-2, 2, 2)
+        x = np.concatenate([xy, rng.normal(size=2)])
+        computed.append(np.linalg.det(tfl.decoupling_matrix(x)))
+        _, g1, _, _, g2, _ = planar.functions(*xy)
+        printed.append((u_t / m) ** 2 * (g1[0] * g2[1] - g1[1] * g2[0]))  # <g1, (g2)_-pi/2>
+    return {"relative_degree": tfl.relative_degree, "printed_relative_degree": [2, 2],
+            "det_D_ratio_to_7_20": _ratio_stats(computed, printed),
+            "printed": "det D = (u_t/m)^2 <d alpha1, (d alpha2)_(-pi/2)>"}
