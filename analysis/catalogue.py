@@ -274,29 +274,36 @@ def _relative_degree():
               "xy_outer_loop": rd.xy_outer_loop()}
 
     def det_map():
-        from cvdrake.paths import circle_path
-
-        planar = circle_path(1.3)
-        xs = np.linspace(-2.5, 2.5, 201)
-        det = np.zeros((len(xs), len(xs)))
-        for i, y in enumerate(xs):
-            for j, x in enumerate(xs):
-                _, g1, _, _, g2, _ = planar.functions(x, y)
-                det[i, j] = g1[0] * g2[1] - g1[1] * g2[0]
+        tfl, _, at = rd.cv_tfl("circle")
+        angles = np.radians(np.linspace(-89, 89, 90))
+        det = np.zeros((len(angles), len(angles)))
+        for i, pitch in enumerate(angles):
+            for j, roll in enumerate(angles):
+                x = at.copy()
+                x[0], x[1] = roll, pitch
+                det[i, j] = abs(np.linalg.det(tfl.decoupling_matrix(x)))
         fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
-        im = ax[0].pcolormesh(xs, xs, np.log10(np.abs(det) + 1e-6), shading="auto")
-        fig.colorbar(im, ax=ax[0], label="log10 |det D| / (u_t/m)^2")
-        ax[0].set_aspect("equal")
-        ax[0].set_title("(7.20): x-y outer loop, circle r = 1.3")
+        im = ax[0].pcolormesh(np.degrees(angles), np.degrees(angles), np.log10(det + 1e-12),
+                              shading="auto")
+        fig.colorbar(im, ax=ax[0], label="log10 |det D|")
+        ax[0].set_xlabel("roll x1 [deg]")
+        ax[0].set_ylabel("pitch x2 [deg]")
+        ax[0].set_title("(4.13)/(4.16) on a circle: zero at roll +-90 deg,\n"
+                        "unbounded at pitch +-90 deg", fontsize=9)
         x4 = np.radians(np.linspace(-80, 80, 161))
         v = np.linspace(-0.5, 1.0, 151)
         X4, V = np.meshgrid(x4, v)
-        car = 2 * V ** 2 / (0.2 * np.cos(X4) ** 2)
-        im = ax[1].pcolormesh(np.degrees(x4), v, np.log10(car + 1e-6), shading="auto")
+        car = np.zeros_like(X4)
+        car_tfl = rd.car_tfl()
+        for i in range(X4.shape[0]):
+            for j in range(X4.shape[1]):
+                car[i, j] = abs(np.linalg.det(car_tfl.decoupling_matrix(
+                    [1.0, 0.0, 1.5, X4[i, j], V[i, j] - 0.3, 0.0])))
+        im = ax[1].pcolormesh(np.degrees(x4), v, np.log10(car + 1e-12), shading="auto")
         fig.colorbar(im, ax=ax[1], label="log10 |det D|")
         ax[1].set_xlabel("steering x4 [deg]")
         ax[1].set_ylabel("speed v + x5 [m/s]")
-        ax[1].set_title("(3.7): the car, singular at v + x5 = 0")
+        ax[1].set_title("(3.7): the car, zero at v + x5 = 0", fontsize=9)
         fig.tight_layout()
         return fig
 

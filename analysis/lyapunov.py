@@ -175,8 +175,9 @@ def check_body_rate_drag(*, J=None, k_r=0.05, samples=10000, max_rate=20.0, seed
 
 def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, body=None):
     """(6.23) regulated to R_d = I from rest at sampled attitudes over 0 < Lambda < 2 sqrt 2:
-    per sample (Lambda(0), converged), by simulating the continuous loop (the law's
-    singular set Lambda = 2 stops a run: not converged)."""
+    per sample (Lambda(0), converged), by simulating the continuous loop in 0.5 s chunks.
+    Converged: Lambda < 1e-4 by `duration`; not converged: otherwise, including runs the
+    law's singular set (Lambda = 2) stops or that blow up (|Omega| > 1e3 rad/s)."""
     from diagrams.attitude import build_attitude_loop
     from diagrams.simulation import IntegratorSettings, make_simulator
     from cvdrake.plants import rigid_body_state
@@ -190,19 +191,24 @@ def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, b
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
         angle = float(np.arccos(1.0 - lam ** 2 / 4.0))
-        R0 = exp(angle * axis)
         loop = build_attitude_loop(LocalController(J=body.J, K1=K1, K2=K2), constant(),
                                    vehicle=None, body=body)
         sim = make_simulator(loop.diagram, IntegratorSettings(accuracy=1e-8))
         ctx = sim.get_mutable_context()
-        loop.set_state(ctx, rigid_body_state(R=R0))
-        try:
-            sim.AdvanceTo(duration)
-            plant = loop.plant_or_vehicle
-            x = plant.get_output_port().Eval(plant.GetMyContextFromRoot(ctx))
-            R = np.asarray(x[:9]).reshape(3, 3)
-            converged = bool(distance(np.eye(3), R) < 1e-4)
-        except (RuntimeError, ValueError):
-            converged = False
+        loop.set_state(ctx, rigid_body_state(R=exp(angle * axis)))
+        plant = loop.plant_or_vehicle
+        converged = False
+        with np.errstate(over="ignore", invalid="ignore"):
+            try:
+                for k in range(1, int(np.ceil(duration / 0.5)) + 1):
+                    sim.AdvanceTo(min(0.5 * k, duration))
+                    x = np.asarray(plant.get_output_port().Eval(plant.GetMyContextFromRoot(ctx)))
+                    if not np.all(np.isfinite(x)) or np.linalg.norm(x[9:12]) > 1e3:
+                        break
+                    if distance(np.eye(3), x[:9].reshape(3, 3)) < 1e-4:
+                        converged = True
+                        break
+            except (RuntimeError, ValueError):
+                converged = False
         result.append((float(lam), converged))
     return result

@@ -32,7 +32,7 @@ from cvdrake.plants import EulerRigidBodyPlant
 from cvdrake.scalar import atan2, cos, sin
 from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
 
-__all__ = ["car", "cv_extended", "failed_rotor", "xy_outer_loop", "SPLINE_COEFFICIENTS"]
+__all__ = ["car", "car_tfl", "cv_tfl", "cv_extended", "failed_rotor", "xy_outer_loop", "SPLINE_COEFFICIENTS"]
 
 # ERRATA 8: the spline of §4.5, s1 = y2 - (a4 y1^4 + ... + a0); the thesis gives no a_i:
 # these make a gentle S-bend over 0 <= y1 <= 10, at the height of s2 = y3 - 3.
@@ -44,16 +44,22 @@ def _ratio_stats(computed, printed):
     return {"min": float(r.min()), "max": float(r.max())}
 
 
-def car(samples=8, seed=0):
-    """Relative degree and det D of the car on the unit circle (module doc)."""
-    params = CarParams()
+def car_tfl(params=None):
+    """The engine for the car (3.5) with output (3.6) on the unit circle (nominal 0.3 m/s)."""
+    params = CarParams() if params is None else params
     form = ControlAffineForm.from_system(car_model(params, 0.3))
     path = Path.circle(1.0, implicit="quadratic")
     h = form.x[:2]
-    tfl = TransverseFeedbackLinearization(
+    return TransverseFeedbackLinearization(
         form, h, [VirtualOutput.of("pi", path.tangential_output(h)),
                   VirtualOutput("alpha", path.transversal_outputs(h)[0])],
         at=on_path_state(path, 1.0, params))
+
+
+def car(samples=8, seed=0):
+    """Relative degree and det D of the car on the unit circle (module doc)."""
+    params = CarParams()
+    tfl = car_tfl(params)
     rng = np.random.default_rng(seed)
     computed, printed = [], []
     for _ in range(samples):
@@ -102,8 +108,8 @@ def _triple(path, chi, s_grad):
     return float(g[0] @ np.cross(g[1], t))
 
 
-def cv_extended(path_name="circle", samples=6, seed=0, body=None):
-    """Relative degree and det D of (4.13) with output (4.16) (module doc)."""
+def cv_tfl(path_name="circle", body=None):
+    """(engine, path, a state on the path) for (4.13) with output (4.16)."""
     body = RigidBodyParams() if body is None else body
     form = _cv_form(body)
     path = _cv_path(path_name)
@@ -117,6 +123,16 @@ def cv_extended(path_name="circle", samples=6, seed=0, body=None):
         form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
                   VirtualOutput.of("pi1", path.tangential_output(h)),
                   VirtualOutput("pi2", form.x[2])], at=at)
+    return tfl, path, at
+
+
+def cv_extended(path_name="circle", samples=6, seed=0, body=None):
+    """Relative degree and det D of (4.13) with output (4.16) (module doc)."""
+    body = RigidBodyParams() if body is None else body
+    tfl, path, at = cv_tfl(path_name, body)
+    form = tfl.form
+    h = form.x[6:9]
+    s = path.transversal_outputs(h)
     grad = compile_expressions(Jacobian(s, h), list(form.x[6:9]), name="ds")
     Jx, Jy, Jz = np.diag(body.J)
     rng = np.random.default_rng(seed)
