@@ -9,7 +9,7 @@ figures as PNG.
 | `lyapunov-body-rates` | Lemma 5.6.1: V = sum J_i x_i^2 along the body rates with drag (5.14) |
 | `region-of-attraction-6.23` | (6.23) from rest at sampled attitudes: converged or not, against Lambda < 2 |
 | `relative-degree` | car (3.7), C_V model (4.13)/(4.16) on a circle and the spline, failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20) |
-| `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep |
+| `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep (about 2.5 min) |
 """
 
 from __future__ import annotations

@@ -174,10 +174,16 @@ def check_body_rate_drag(*, J=None, k_r=0.05, samples=10000, max_rate=20.0, seed
 
 
 def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, body=None):
-    """(6.23) regulated to R_d = I from rest at sampled attitudes over 0 < Lambda < 2 sqrt 2:
-    per sample (Lambda(0), converged), by simulating the continuous loop in 0.5 s chunks.
-    Converged: Lambda < 1e-4 by `duration`; not converged: otherwise, including runs the
-    law's singular set (Lambda = 2) stops or that blow up (|Omega| > 1e3 rad/s)."""
+    """(6.23) regulated to R_d = I from rest at sampled attitudes over 0 < Lambda < 2 sqrt 2
+    (without the band |Lambda - 2| < 0.01 around the law's singular set, where the torque
+    is unbounded and a run is only stiffness): per sample (Lambda(0), converged), by
+    simulating the continuous loop in 0.5 s chunks.
+    Converged: Lambda < 1e-4 by `duration`; not converged: otherwise, including runs that
+    reach the law's singular set (|Lambda - 2| < 1e-3, where its torque is unbounded) or
+    blow up (|Omega| > 100 rad/s), or turn stiff near the singular set (more than 50000
+    steps, or a step below 1e-7 s); a monitor and the integrator end those runs at once."""
+    from pydrake.systems.framework import EventStatus
+
     from diagrams.attitude import build_attitude_loop
     from diagrams.simulation import IntegratorSettings, make_simulator
     from cvdrake.plants import rigid_body_state
@@ -185,7 +191,8 @@ def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, b
 
     body = RigidBodyParams() if body is None else body
     rng = np.random.default_rng(seed)
-    lam0 = rng.uniform(0.05, 2 * np.sqrt(2) * 0.995, samples)
+    lam0 = rng.uniform(0.05, 2 * np.sqrt(2) * 0.995 - 0.02, samples)
+    lam0 = np.where(lam0 > 1.99, lam0 + 0.02, lam0)  # skip [1.99, 2.01]
     result = []
     for lam in lam0:
         axis = rng.normal(size=3)
@@ -194,17 +201,34 @@ def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, b
         loop = build_attitude_loop(LocalController(J=body.J, K1=K1, K2=K2), constant(),
                                    vehicle=None, body=body)
         sim = make_simulator(loop.diagram, IntegratorSettings(accuracy=1e-8))
+        integrator = sim.get_mutable_integrator()
+        integrator.set_requested_minimum_step_size(1e-7)  # stiff near the singular set:
+        integrator.set_throw_on_minimum_step_size_violation(True)  # a failed run, not a hang
         ctx = sim.get_mutable_context()
         loop.set_state(ctx, rigid_body_state(R=exp(angle * axis)))
         plant = loop.plant_or_vehicle
+        plant_ctx = plant.GetMyContextFromRoot(ctx)
+
+        steps = [0]
+
+        def monitor(_root, plant=plant, plant_ctx=plant_ctx, steps=steps):
+            steps[0] += 1
+            x = plant_ctx.get_continuous_state_vector().CopyToVector()
+            lam_now = distance(np.eye(3), x[:9].reshape(3, 3))
+            if (not np.all(np.isfinite(x)) or np.linalg.norm(x[9:12]) > 100.0
+                    or abs(lam_now - 2.0) < 1e-3 or steps[0] > 50000):
+                return EventStatus.ReachedTermination(plant, "left the region")
+            return EventStatus.Succeeded()
+
+        sim.set_monitor(monitor)
         converged = False
         with np.errstate(over="ignore", invalid="ignore"):
             try:
                 for k in range(1, int(np.ceil(duration / 0.5)) + 1):
-                    sim.AdvanceTo(min(0.5 * k, duration))
-                    x = np.asarray(plant.get_output_port().Eval(plant.GetMyContextFromRoot(ctx)))
-                    if not np.all(np.isfinite(x)) or np.linalg.norm(x[9:12]) > 1e3:
+                    status = sim.AdvanceTo(min(0.5 * k, duration))
+                    if status.reason() == status.ReturnReason.kReachedTerminationCondition:
                         break
+                    x = np.asarray(plant.get_output_port().Eval(plant_ctx))
                     if distance(np.eye(3), x[:9].reshape(3, 3)) < 1e-4:
                         converged = True
                         break

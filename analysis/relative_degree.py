@@ -241,7 +241,11 @@ def failed_rotor(samples=6, seed=0, quad=None):
             "annihilator_corrected_mu2": annihilator(mu2_fixed),
             "corrected_mu2": "x4 / Jz + l x6 / (2 Jx d)",
             "det_dT_ratio_to_5_9": _ratio_stats(computed, printed),
-            "printed": "det dT/dx = -l x13^4 C1 / (2 Jx m^6 d) <d alpha1, d alpha2 x sigma'>"}
+            "printed": "det dT/dx = -l x13^4 C1 / (2 Jx m^6 d) <d alpha1, d alpha2 x sigma'>",
+            "finding": "the printed mu2 is not in the annihilator of span{g_i}; with the "
+                       "corrected mu2 det dT/dx is a constant multiple of (5.9) (the multiple "
+                       "set by the scales of mu2 and of sigma', |sigma'| = sqrt 2 here), so it "
+                       "vanishes exactly where (5.9) does: C1 = 0"}
 
 
 def xy_outer_loop(u_t=16.17, m=1.65, samples=8, seed=0, radius=1.3):
@@ -268,4 +272,5 @@ def xy_outer_loop(u_t=16.17, m=1.65, samples=8, seed=0, radius=1.3):
         printed.append((u_t / m) ** 2 * (g1[0] * g2[1] - g1[1] * g2[0]))  # <g1, (g2)_-pi/2>
     return {"relative_degree": tfl.relative_degree, "printed_relative_degree": [2, 2],
             "det_D_ratio_to_7_20": _ratio_stats(computed, printed),
-            "printed": "det D = (u_t/m)^2 <d alpha1, (d alpha2)_(-pi/2)>"}
+            "printed": "det D = (u_t/m)^2 <d alpha1, (d alpha2)_(-pi/2)>",
+            "finding": "equal, with the outer loop's closed-form alpha1, alpha2 of the circle"}
