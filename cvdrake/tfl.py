@@ -34,7 +34,7 @@ from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, 
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.compiled import compile_expressions
-from cvdrake.paths import PathCoordinate, TangentialOutput
+from cvdrake.paths import TangentialOutput
 from cvdrake.signals import Concatenate
 
 __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend",

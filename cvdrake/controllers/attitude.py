@@ -36,7 +36,7 @@ from pydrake.math import inv
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.controllers.error_functions import ErrorFunction, error_function
+from cvdrake.controllers.error_functions import error_function
 from cvdrake.params import RigidBodyParams
 from cvdrake.references import REFERENCE_SIZE
 from cvdrake.scalar import cross, is_symbolic, value_of

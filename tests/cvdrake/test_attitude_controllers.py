@@ -18,7 +18,6 @@ from cvdrake.plants import rigid_body_state
 from cvdrake.references import constant, flips, from_function, reference_at, sinusoid
 from cvdrake.scalar import Jet
 from cvdrake.scalar import sin as scalar_sin
-from diagrams.attitude import build_attitude_loop
 from diagrams.simulation import simulate
 from diagrams.timeseries import Logs
 
