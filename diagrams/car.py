@@ -7,6 +7,9 @@
       -> path-following controller (`cvdrake.controllers.car`), sampled at +0.2 ms
       -> w held -> the extension's integrators -> (v, omega) -> truth.
 
+The EKF predicts each period with the command that is held when it updates; the command
+changes 0.2 ms into the period, so the first 2 % of each period ran on the previous one
+(a small model error, left in: a real control computer has the same skew).
 The estimate of the steering angle x4 absorbs the linkage error: the EKF's model knows no
 linkage, so it estimates the wheels' angle the model needs. Without an estimator the
 controller reads the true extended state (continuously with `period=None`).
