@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -26,6 +25,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from diagrams.runner import atomic_write  # noqa: E402
 
 __all__ = ["Analysis", "analysis_names", "get_analysis", "run_analysis"]
 
@@ -80,19 +81,6 @@ def _plain(value):
     return value
 
 
-def _atomic(path, write):
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1],
-                               dir=os.path.dirname(os.path.abspath(path)))
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-
-
 def run_analysis(name, out=None, plots=True):
     """Compute analysis `name`; with `out`, write its figures and `result.json` there.
     Returns the result dict (with `wall_time_s` and, with `out`, `files`)."""
@@ -112,7 +100,7 @@ def run_analysis(name, out=None, plots=True):
             for stem, make in figures.items():
                 fig = make()
                 try:
-                    _atomic(os.path.join(out, stem + ".png"),
+                    atomic_write(os.path.join(out, stem + ".png"),
                             lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
                 finally:
                     plt.close(fig)
@@ -124,7 +112,7 @@ def run_analysis(name, out=None, plots=True):
                 json.dump(result, fh, indent=2, allow_nan=False)
                 fh.write("\n")
 
-        _atomic(summary, write)
+        atomic_write(summary, write)
     return result
 
 

@@ -50,6 +50,9 @@ class ExtendedKalmanFilter(LeafSystem):
     accept AutoDiffXd arrays, or a p x n matrix); `period` [s]; `Q` (n x n, per period),
     `R` (p x p); `x0`, `P0` (the initial estimate and covariance); `angles` (indices of
     measurement entries that are angles); `substeps` (RK4 steps per period).
+
+    Float only (a plain LeafSystem): the filter differentiates its model internally with
+    AutoDiffXd; a Diagram holding it is simulated, not linearised through it.
     """
 
     def __init__(self, model, measurement, *, period, Q, R, x0, P0, angles=(), substeps=4,

@@ -380,6 +380,10 @@ class TFLController(LeafSystem):
     per output None (regulate to 0) or fn(t) -> r_j + 1 values (the reference and its
     derivatives, the last one the feedforward); `periods`: per output None, or the length
     of a closed path (errors of that output are wrapped into half a period).
+
+    Float only (a plain LeafSystem, not a TemplateSystem): it evaluates the engine's formulas
+    through generated float code; for symbolic or AutoDiffXd work use the engine's formulas
+    (`tfl.D`, `tfl.b`, `tfl.chains`) directly.
     """
 
     def __init__(self, tfl: TransverseFeedbackLinearization, gains, references=None, *,

@@ -32,7 +32,7 @@ from diagrams.picture import write_diagram_pictures  # noqa: E402
 from diagrams.scenarios import get_scenario  # noqa: E402
 from diagrams.timeseries import save_log  # noqa: E402
 
-__all__ = ["RunResult", "run", "resolved_config", "versions"]
+__all__ = ["RunResult", "run", "resolved_config", "versions", "atomic_write"]
 
 
 @dataclass
@@ -127,7 +127,7 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
     return result
 
 
-def _atomic(path: str, write):
+def atomic_write(path: str, write):
     """Call `write(tmp_path)`, then rename the temporary file to `path`."""
     directory = os.path.dirname(os.path.abspath(path))
     suffix = os.path.splitext(path)[1]
@@ -148,19 +148,19 @@ def _write(result: RunResult, output, out: str, plots: bool):
     if os.path.exists(summary_path):
         os.remove(summary_path)
     files = []
-    _atomic(os.path.join(out, "log.npz"), lambda tmp: save_log(tmp, result.series))
+    atomic_write(os.path.join(out, "log.npz"), lambda tmp: save_log(tmp, result.series))
     files.append("log.npz")
     for stem, text in result.tables.items():
         def write_table(tmp, text=text):
             with open(tmp, "w") as fh:
                 fh.write(text.rstrip("\n") + "\n")
-        _atomic(os.path.join(out, stem + ".txt"), write_table)
+        atomic_write(os.path.join(out, stem + ".txt"), write_table)
         files.append(stem + ".txt")
     if plots:
         for stem, make_figure in output.figures.items():
             fig = make_figure(result.series)
             try:
-                _atomic(os.path.join(out, stem + ".png"),
+                atomic_write(os.path.join(out, stem + ".png"),
                         lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
             finally:
                 plt.close(fig)
@@ -179,4 +179,4 @@ def _write(result: RunResult, output, out: str, plots: bool):
             json.dump(result.summary(), fh, indent=2, allow_nan=False)
             fh.write("\n")
 
-    _atomic(summary_path, write_summary)
+    atomic_write(summary_path, write_summary)
