@@ -26,7 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from diagrams.runner import atomic_write  # noqa: E402
+from diagrams.runner import atomic_write, save_figure  # noqa: E402
 
 __all__ = ["Analysis", "analysis_names", "get_analysis", "run_analysis"]
 
@@ -98,12 +98,7 @@ def run_analysis(name, out=None, plots=True):
         files = []
         if plots:
             for stem, make in figures.items():
-                fig = make()
-                try:
-                    atomic_write(os.path.join(out, stem + ".png"),
-                            lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-                finally:
-                    plt.close(fig)
+                save_figure(make(), os.path.join(out, stem + ".png"))
                 files.append(stem + ".png")
         result["files"] = files
 

@@ -99,6 +99,28 @@ def _cv_path(name):
     raise ValueError(f"unknown path {name!r}; available: circle, spline")
 
 
+def _path_start(path, lam, hover_thrust):
+    """A 14-state extended Euler state on `path` at `lam`: level, at rest in attitude,
+    moving along the tangent at 0.5 m/s, with hover thrust."""
+    c, c1, _ = path.sigma(lam)
+    at = np.zeros(14)
+    at[6:9], at[9:12], at[12] = c, 0.5 * c1 / np.linalg.norm(c1), hover_thrust
+    return at
+
+
+def _random_on_path(rng, path, at, hover_thrust, lam_range):
+    """`at` moved to a random point of the path with random attitude, rates, speed along
+    the tangent, thrust and thrust rate (where the formulas are compared)."""
+    c, c1, _ = path.sigma(rng.uniform(*lam_range))
+    x = at.copy()
+    x[0:6] = rng.normal(scale=0.3, size=6)
+    x[6:9] = c
+    x[9:12] = rng.uniform(0.2, 1.5) * c1 / np.linalg.norm(c1)
+    x[12] = hover_thrust * rng.uniform(0.5, 1.5)
+    x[13] = rng.normal()
+    return x
+
+
 def _triple(path, chi, s_grad):
     """<d alpha1, d alpha2 x sigma'> at chi (sigma' the unit tangent at the closest point)."""
     lam = path.closest_parameter(chi)
@@ -115,10 +137,7 @@ def cv_tfl(path_name="circle", body=None):
     path = _cv_path(path_name)
     h = form.x[6:9]
     s = path.transversal_outputs(h)
-    lam0 = 0.5 * (path.domain[0] + path.domain[1])
-    c, c1, _ = path.sigma(lam0)
-    at = np.zeros(14)
-    at[6:9], at[9:12], at[12] = c, 0.5 * c1 / np.linalg.norm(c1), body.m * body.g
+    at = _path_start(path, 0.5 * (path.domain[0] + path.domain[1]), body.m * body.g)
     tfl = TransverseFeedbackLinearization(
         form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
                   VirtualOutput.of("pi1", path.tangential_output(h)),
@@ -138,14 +157,7 @@ def cv_extended(path_name="circle", samples=6, seed=0, body=None):
     rng = np.random.default_rng(seed)
     computed, printed = [], []
     for _ in range(samples):
-        lam = rng.uniform(*path.domain)
-        c, c1, _ = path.sigma(lam)
-        x = at.copy()
-        x[0:6] = rng.normal(scale=0.3, size=6)
-        x[6:9] = c
-        x[9:12] = rng.uniform(0.2, 1.5) * c1 / np.linalg.norm(c1)
-        x[12] = body.m * body.g * rng.uniform(0.5, 1.5)
-        x[13] = rng.normal()
+        x = _random_on_path(rng, path, at, body.m * body.g, path.domain)
         computed.append(np.linalg.det(tfl.decoupling_matrix(x)))
         printed.append(x[12] ** 2 * np.cos(x[0]) / (Jx * Jy * Jz * body.m ** 3 * np.cos(x[1]))
                        * _triple(path, x[6:9], grad))
@@ -187,9 +199,7 @@ def failed_rotor(samples=6, seed=0, quad=None):
     x = form.x
     h = x[6:9]
     s = path.transversal_outputs(h)
-    c, c1, _ = path.sigma(5.0)
-    at = np.zeros(14)
-    at[6:9], at[9:12], at[12] = c, 0.5 * c1 / np.linalg.norm(c1), body.m * body.g
+    at = _path_start(path, 5.0, body.m * body.g)
     tfl = TransverseFeedbackLinearization(
         form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
                   VirtualOutput.of("pi", path.tangential_output(h))], at=at)
@@ -215,15 +225,8 @@ def failed_rotor(samples=6, seed=0, quad=None):
     rng = np.random.default_rng(seed)
     computed, printed = [], []
     for _ in range(samples):
-        lam = rng.uniform(1.0, 9.0)
-        c, c1, _ = path.sigma(lam)
-        xs = at.copy()
-        xs[0:6] = rng.normal(scale=0.3, size=6)
-        xs[6:9] = c
-        xs[9:12] = rng.uniform(0.2, 1.5) * c1 / np.linalg.norm(c1)
-        xs[12] = body.m * body.g * rng.uniform(0.5, 1.5)
-        xs[13] = rng.normal()
-        full = tfl._full(xs)
+        xs = _random_on_path(rng, path, at, body.m * body.g, (1.0, 9.0))
+        full = tfl.with_coordinates(xs)
         J_full = dT_fn(full)
         dz_dy = gz_fn(full)  # (n_coords, 3)
         J = J_full[:, :14].copy()

@@ -274,7 +274,7 @@ class TransverseFeedbackLinearization:
             raise ValueError(f"TransverseFeedbackLinearization: `at` must have {n} entries")
         probes = [at] + [at + 1e-2 * (1 + np.abs(at)) * np.random.default_rng(k).normal(size=n)
                          for k in range(8)]
-        probe_values = [self._full(p) for p in probes]
+        probe_values = [self.with_coordinates(p) for p in probes]
         max_order = max_order or n + len(coords)
         self.relative_degree, self.chains, D, b = [], [], [], []
         for o in self.outputs:
@@ -310,7 +310,7 @@ class TransverseFeedbackLinearization:
                              f"value {smallest:.3g})"
                              + (f"; singular where {singular_hint}" if singular_hint else ""))
 
-    def _full(self, x):
+    def with_coordinates(self, x):
         """(x, z(x)): the state with the path coordinates' values appended."""
         x = np.asarray(x, float)
         y = self._h(x)
@@ -329,7 +329,7 @@ class TransverseFeedbackLinearization:
         """(chains, b, D) at state x: the per-output lists of y_j, ..., y_j^(r_j - 1)
         (the transformed coordinates (eta, xi) of (3.8)), then b (m) and D (m, m)."""
         k, m = self._sizes
-        v = self._all(self._full(x))
+        v = self._all(self.with_coordinates(x))
         flat, b, D = v[:k], v[k:k + m], v[k + m:].reshape(m, m)
         chains, i = [], 0
         for r in self.relative_degree:

@@ -32,7 +32,8 @@ from diagrams.picture import write_diagram_pictures  # noqa: E402
 from diagrams.scenarios import get_scenario  # noqa: E402
 from diagrams.timeseries import save_log  # noqa: E402
 
-__all__ = ["RunResult", "run", "resolved_config", "versions", "atomic_write"]
+__all__ = ["RunResult", "run", "resolved_config", "versions", "atomic_write",
+           "save_figure"]
 
 
 @dataclass
@@ -142,6 +143,14 @@ def atomic_write(path: str, write):
         raise
 
 
+def save_figure(fig, path: str):
+    """Write a matplotlib figure as PNG atomically, then close it."""
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    finally:
+        plt.close(fig)
+
+
 def _write(result: RunResult, output, out: str, plots: bool):
     os.makedirs(out, exist_ok=True)
     summary_path = os.path.join(out, "summary.json")
@@ -158,12 +167,7 @@ def _write(result: RunResult, output, out: str, plots: bool):
         files.append(stem + ".txt")
     if plots:
         for stem, make_figure in output.figures.items():
-            fig = make_figure(result.series)
-            try:
-                atomic_write(os.path.join(out, stem + ".png"),
-                        lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-            finally:
-                plt.close(fig)
+            save_figure(make_figure(result.series), os.path.join(out, stem + ".png"))
             files.append(stem + ".png")
         stem = os.path.join(out, "diagram")
         written = write_diagram_pictures(output.diagram, stem + ".tmp",
