@@ -1,0 +1,172 @@
+"""Speed against an all-C++ Drake baseline: the realtime factor of each scenario family on
+the "fast" and the "reference" engine, next to Drake's own quadrotor under LQR, and the
+start-up time of a cached command-line run.
+
+Run: `python bench/speed.py [--repeats 3] [--quick]`. Prints its figures and exits 0; no
+timing is asserted. `--quick` runs a fifth of every duration, once.
+
+The baseline runs in this process and has no Python callback: `pydrake.examples`'
+QuadrotorPlant stabilised at hover by StabilizingLQRController, the command held at 1 kHz
+by a ZeroOrderHold, Drake's RK3 integrator in fixed 1 ms steps, released 0.1 m and 3 deg of
+roll off hover; its time is that of AdvanceTo alone. A scenario's factor is its
+`RunResult.realtime_factor` (simulated time over the wall time of building, simulating and
+scoring the run). Every figure is the median of the repeats. "n/a": the scenario refuses
+the `engine` key; a run that stopped or diverged shows its status instead of a number.
+Cascade scenarios score their errors after `settle_time`; a default beyond half of the
+family's duration is brought to that half.
+
+Start-up: the wall time of `python -m cvdrake_cli run attitude-flips --duration 0.01 ...`
+in a subprocess, each run into a fresh output directory, after one uncounted run that warms
+the caches; and that of `python -c "import cvdrake.diagrams"`.
+"""
+
+import argparse
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.examples import QuadrotorPlant, StabilizingLQRController
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ZeroOrderHold
+
+from cvdrake import diagrams
+from cvdrake.diagrams.simulation import SimulationError
+
+ENGINES = ("reference", "fast")
+FAMILIES = [
+    # (label, scenario name, config overrides, simulated seconds)
+    ("attitude-flips", "attitude-flips", {}, 20.0),
+    ("cascade-tracking-circle 3.3 m/s", "cascade-tracking-circle",
+     {"trajectory.speed": 3.3}, 10.0),
+    ("cascade-pathfollow-circle 3.3 m/s", "cascade-pathfollow-circle",
+     {"trajectory.speed": 3.3}, 10.0),
+    ("demo", "demo", {}, 10.0),
+    ("car-circle", "car-circle", {}, 20.0),
+]
+BASELINE_DURATION_S = 20.0
+CONTROL_PERIOD_S = 1e-3
+# 0.01 s of attitude-flips started on its reference (so that it ends "ok"), ten samples
+CLI_RUN = ["run", "attitude-flips", "--duration", "0.01", "--set", "log_period=0.001",
+           "--set", "initial.rotvec=[0,0,0]", "--set", "initial.omega=[2.5,0,0]", "--no-plots"]
+
+
+def cpp_baseline_factor(duration: float) -> float:
+    """Realtime factor of Drake's quadrotor under LQR through a 1 kHz hold, RK3 fixed steps."""
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(QuadrotorPlant())
+    controller = builder.AddSystem(StabilizingLQRController(plant, [0.0, 0.0, 1.0]))
+    hold = builder.AddSystem(ZeroOrderHold(CONTROL_PERIOD_S, plant.get_input_port(0).size()))
+    builder.Connect(plant.get_output_port(0), controller.get_input_port())
+    builder.Connect(controller.get_output_port(), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), plant.get_input_port(0))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    integrator = ResetIntegratorFromFlags(simulator, "runge_kutta3", CONTROL_PERIOD_S)
+    integrator.set_fixed_step_mode(True)
+    start = np.zeros(12)  # x, y, z, roll, pitch, yaw, then their rates
+    start[:4] = [0.1, 0.0, 1.0, math.radians(3.0)]
+    plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    plant_context.SetContinuousState(start)
+    simulator.Initialize()
+    wall = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return duration / (time.perf_counter() - wall)
+
+
+def run_overrides(name: str, overrides: dict, duration: float) -> dict:
+    """`overrides` with a default `settle_time` beyond half of `duration` brought to it."""
+    default_settle = diagrams.get_scenario(name).defaults.get("settle_time")
+    if default_settle is None or "settle_time" in overrides or default_settle <= duration / 2:
+        return dict(overrides)
+    return {**overrides, "settle_time": duration / 2}
+
+
+def engine_factor(name: str, overrides: dict, engine: str, duration: float,
+                  repeats: int) -> float | str:
+    """Median realtime factor of `name` on `engine`; "n/a" when the scenario refuses the
+    engine key, the run's status when it stopped or diverged."""
+    factors = []
+    for _ in range(repeats):
+        try:
+            result = diagrams.run(name, {**overrides, "engine": engine}, duration=duration,
+                                  progress=False)
+        except ValueError as err:  # ConfigError is one; it quotes the key it refuses
+            if "'engine'" in str(err):
+                return "n/a"
+            raise
+        except SimulationError as err:
+            return err.status
+        factors.append(result.realtime_factor)
+    return statistics.median(factors)
+
+
+def median_wall(command: list[str], repeats: int, *, fresh_out: bool = False) -> float:
+    """Median wall time (s) of subprocess `command` after one uncounted warm-up run; with
+    `fresh_out`, each run writes into a new `--out` directory."""
+    times = []
+    for _ in range(repeats + 1):
+        with tempfile.TemporaryDirectory() as tmp:
+            args = command + (["--out", str(Path(tmp) / "out")] if fresh_out else [])
+            start = time.perf_counter()
+            done = subprocess.run(args, capture_output=True, text=True)
+            times.append(time.perf_counter() - start)
+        if done.returncode != 0:
+            raise RuntimeError(f"{' '.join(args)} exited {done.returncode}: {done.stderr.strip()}")
+    return statistics.median(times[1:])
+
+
+def cell(value: float | str) -> str:
+    return value if isinstance(value, str) else f"{value:.2f}"
+
+
+def ratio(value: float | str, baseline: float) -> str:
+    return "" if isinstance(value, str) else f"{value / baseline:.3g}"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="runs per figure (default 3; --quick: 1)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a fifth of every duration, one repeat")
+    args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1")
+    repeats, scale = (1, 0.2) if args.quick else (args.repeats, 1.0)
+
+    baseline = statistics.median(cpp_baseline_factor(BASELINE_DURATION_S * scale)
+                                 for _ in range(repeats))
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"C++ baseline (Drake QuadrotorPlant + LQR, 1 kHz hold, RK3 fixed 1 ms): realtime "
+          f"factor {baseline:.0f}; load average {load} on {os.cpu_count()} CPUs")
+
+    header = ("family", "reference x", "fast x", "fast / C++", "reference / C++")
+    rows = []
+    for label, name, overrides, duration in FAMILIES:
+        duration *= scale
+        fitted = run_overrides(name, overrides, duration)
+        factor = {engine: engine_factor(name, fitted, engine, duration, repeats)
+                  for engine in ENGINES}
+        rows.append((f"{label} ({duration:g} s)", cell(factor["reference"]), cell(factor["fast"]),
+                     ratio(factor["fast"], baseline), ratio(factor["reference"], baseline)))
+    widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
+    for row in (header, *rows):
+        print(" | ".join(text.ljust(width) for text, width in zip(row, widths)).rstrip())
+
+    cli = median_wall([sys.executable, "-m", "cvdrake_cli", *CLI_RUN], repeats, fresh_out=True)
+    print(f"CLI start-up of a cached run: {cli:.2f} s (import, build, kernel load; 0.01 s "
+          f"simulated)")
+    imported = median_wall([sys.executable, "-c", "import cvdrake.diagrams"], repeats)
+    print(f"import cvdrake.diagrams alone: {imported:.3f} s")
+
+
+if __name__ == "__main__":
+    main()
