@@ -9,13 +9,69 @@ The Python original stays the reference for analysis; tests check that both agre
 """
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
-from pydrake.symbolic import Expression, ExpressionKind, MakeVectorVariable, Variable
-from pydrake.systems.framework import DiagramBuilder, PortDataType
+from pydrake.symbolic import Expression, MakeVectorVariable, Variable
+from pydrake.systems.framework import DiagramBuilder, PortDataType, System_
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
 
-__all__ = ["compile_system", "compile_expressions"]
+from cvdrake.kernels import function_source
+
+__all__ = ["compile_system", "compile_expressions", "symbolic_form", "SymbolicForm"]
+
+
+@dataclass(frozen=True)
+class SymbolicForm:
+    """A system's formulas: `time` (Variable), `state` (its continuous state variables),
+    `inputs` (one variable per input entry, ports in order, concatenated), `derivatives`
+    (continuous state derivatives) and `outputs` (port name -> formulas); `variables` is
+    `[time, *state, *inputs]`, the argument order of the generated code."""
+
+    time: Variable
+    state: np.ndarray
+    inputs: np.ndarray
+    derivatives: np.ndarray
+    outputs: dict
+
+    @property
+    def variables(self) -> list:
+        return [self.time, *self.state, *self.inputs]
+
+
+def symbolic_form(system) -> SymbolicForm:
+    """The SymbolicForm of `system` (a System_[Expression] or one that converts with
+    `ToSymbolic`), with its parameters at their defaults; ValueError if it does not
+    support Expression or has discrete or abstract state."""
+    if not isinstance(system, System_[Expression]):
+        try:
+            system = system.ToSymbolic()
+        except RuntimeError as err:
+            raise ValueError(f"{system.get_name()!r} does not support symbolic Expression "
+                             f"({err})") from None
+    ctx = system.CreateDefaultContext()
+    if ctx.num_discrete_state_groups() or ctx.num_abstract_states():
+        raise ValueError(f"{system.get_name()!r}: only continuous-time or stateless systems "
+                         "have a symbolic form here (found discrete or abstract state)")
+    t = Variable("t")
+    ctx.SetTime(t)
+    n = ctx.num_continuous_states()
+    x = MakeVectorVariable(n, "x") if n else np.array([], dtype=object)
+    if n:
+        ctx.SetContinuousState(x)
+    inputs = []
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
+        u_i = MakeVectorVariable(port.size(), f"u{i}_")
+        port.FixValue(ctx, u_i)
+        inputs.append(u_i)
+    u = np.concatenate(inputs) if inputs else np.array([], dtype=object)
+    f = system.EvalTimeDerivatives(ctx).CopyToVector() if n else np.array([], dtype=object)
+    outputs = {system.get_output_port(j).get_name(): np.asarray(
+        system.get_output_port(j).Eval(ctx), dtype=object)
+        for j in range(system.num_output_ports())}
+    return SymbolicForm(t, np.asarray(x, dtype=object), u, np.asarray(f, dtype=object),
+                        outputs)
 
 
 def compile_system(system, *, name=None):
@@ -43,21 +99,10 @@ def compile_system(system, *, name=None):
         if port.get_data_type() != PortDataType.kVectorValued:
             raise ValueError(f"compile_system: port {port.get_name()!r} is not vector-valued")
 
-    t = Variable("t")
-    ctx.SetTime(t)
-    n = ctx.num_continuous_states()
-    x = MakeVectorVariable(n, "x") if n else np.array([], dtype=object)
-    if n:
-        ctx.SetContinuousState(x)
-    inputs = []
-    for i in range(sym.num_input_ports()):
-        port = sym.get_input_port(i)
-        u_i = MakeVectorVariable(port.size(), f"u{i}_")
-        port.FixValue(ctx, u_i)
-        inputs.append(u_i)
-    u = np.concatenate(inputs) if inputs else np.array([], dtype=object)
-    f = sym.EvalTimeDerivatives(ctx).CopyToVector() if n else np.array([], dtype=object)
-    outputs = [sym.get_output_port(j).Eval(ctx) for j in range(sym.num_output_ports())]
+    form = symbolic_form(sym)
+    t, x, u, f = form.time, form.state, form.inputs, form.derivatives
+    outputs = [form.outputs[sym.get_output_port(j).get_name()]
+               for j in range(sym.num_output_ports())]
     y = np.concatenate(outputs) if outputs else np.array([], dtype=object)
     core = SymbolicVectorSystem(
         time=t,
@@ -94,69 +139,23 @@ def _expression(e):
     return e if isinstance(e, Expression) else Expression(e)
 
 
-_UNARY = {
-    ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
-    ExpressionKind.Asin: "asin", ExpressionKind.Acos: "acos", ExpressionKind.Atan: "atan",
-    ExpressionKind.Sinh: "sinh", ExpressionKind.Cosh: "cosh", ExpressionKind.Tanh: "tanh",
-    ExpressionKind.Exp: "exp", ExpressionKind.Log: "log", ExpressionKind.Sqrt: "sqrt",
-    ExpressionKind.Abs: "fabs", ExpressionKind.Ceil: "ceil", ExpressionKind.Floor: "floor",
-}
-_BINARY = {ExpressionKind.Div: "({} / {})", ExpressionKind.Pow: "pow({}, {})",
-           ExpressionKind.Atan2: "atan2({}, {})", ExpressionKind.Min: "min({}, {})",
-           ExpressionKind.Max: "max({}, {})"}
-
-
 def compile_expressions(expressions, variables, *, name="compiled"):
     """A plain Python function `fn(values) -> float ndarray` evaluating the symbolic
     `expressions` (any shape) at `values` of `variables` (same order), for floats.
 
-    The expression trees are turned into straight-line Python code over `math` with common
-    subexpressions shared (hash-consing on the tree), so a call costs a few microseconds
-    per hundred operations, far less than `Expression.Evaluate`. Raises ValueError for a
-    variable that is not in `variables` or an operation it cannot translate.
+    The formulas become straight-line Python code over `math` (`cvdrake.kernels`: every
+    shared subexpression computed once), so a call costs a few microseconds per hundred
+    operations, far less than `Expression.Evaluate`. Raises ValueError for a variable that
+    is not in `variables` or an operation it cannot translate.
     """
     exprs = np.asarray(expressions, dtype=object)
-    index = {v.get_id(): k for k, v in enumerate(variables)}
-    lines, memo = [], {}
-
-    def emit(code):
-        if code not in memo:
-            memo[code] = f"t{len(memo)}"
-            lines.append(f"    {memo[code]} = {code}")
-        return memo[code]
-
-    def visit(e):
-        if not isinstance(e, Expression):
-            return repr(float(e))
-        kind = e.get_kind()
-        _, args = e.Unapply()
-        if kind == ExpressionKind.Constant:
-            return repr(float(args[0]))
-        if kind == ExpressionKind.Var:
-            k = index.get(args[0].get_id())
-            if k is None:
-                raise ValueError(f"compile_expressions: variable {args[0]} is not among the "
-                                 f"inputs {', '.join(str(v) for v in variables)}")
-            return f"x[{k}]"
-        if kind in (ExpressionKind.Add, ExpressionKind.Mul):
-            op = " + " if kind == ExpressionKind.Add else " * "
-            return emit("(" + op.join(visit(a) for a in args) + ")")
-        if kind in _UNARY:
-            return emit(f"{_UNARY[kind]}({visit(args[0])})")
-        if kind in _BINARY:
-            return emit(_BINARY[kind].format(visit(args[0]), visit(args[1])))
-        raise ValueError(f"compile_expressions: cannot translate {kind.name} ({e})")
-
-    outputs = [visit(e) for e in exprs.ravel()]
-    source = (f"def {name}(x):\n" + "\n".join(lines)
-              + f"\n    return array([{', '.join(outputs)}], dtype=float)\n")
-    namespace = {k: getattr(math, k) for k in set(_UNARY.values()) | {"pow", "atan2"}}
-    namespace["array"] = np.array
+    source = function_source(name, exprs, variables)
+    namespace = {"math": math, "np": np}
     exec(compile(source, f"<{name}>", "exec"), namespace)
     fn, shape = namespace[name], exprs.shape
 
     def evaluate(values):
-        return fn(np.asarray(values, dtype=float).tolist()).reshape(shape)
+        return fn(np.asarray(values, dtype=float)).reshape(shape)
 
     evaluate.source = source
     return evaluate

@@ -4,8 +4,9 @@
 constant, into either
 
 * a vehicle block: the controller reads the IMU (`imu_attitude`, `imu_rates`, 1 kHz, with
-  the block's noise) and the reference sampled at the same instants, and its torque is held
-  by a ZeroOrderHold at the control rate (a digital inner loop: one sample of delay), or
+  the block's noise) and the reference sampled at the same instants, and its torque (with
+  a thrust that comes from a port, an outer loop's) is held by a ZeroOrderHold at the
+  control rate (a digital inner loop: one sample of delay), or
 * the bare `RigidBodyPlant` in continuous time (`vehicle=None`): the controller reads the
   true state; this is the loop the exactness and Lyapunov tests use.
 """
@@ -109,6 +110,12 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
         hold = builder.AddNamedSystem("torque_hold", ZeroOrderHold(control_period, 3))
         builder.Connect(controller.GetOutputPort("torque"), hold.get_input_port())
         torque = hold.get_output_port()
+        if not isinstance(thrust, (int, float)):
+            # the inner loop applies (u_t, tau) together at its own rate
+            thrust_hold = builder.AddNamedSystem("thrust_hold",
+                                                 ZeroOrderHold(control_period, 1))
+            builder.Connect(thrust, thrust_hold.get_input_port())
+            thrust = thrust_hold.get_output_port()
         command_in = vehicle.GetInputPort("thrust_torque")
         state = vehicle.GetOutputPort("state")
         loop_plant = vehicle

@@ -5,10 +5,10 @@ Installed with `Simulator.set_monitor`, it is called after every integrator step
 it costs a time read and two comparisons. Every `check_period` seconds of simulated time
 (the log period) and every `COLLAPSE_STEPS` (256) steps it checks that
 
-- every continuous and discrete state entry is finite (else status "stopped", naming the
-  first non-finite logged sample if there is one, else the system whose state it is), and,
-  every 8th check, every sample logged since (each sample is checked, within 8 log periods);
 - each scenario `Bound` holds (else status "diverged");
+- every 8th check, every sample logged since and every continuous and discrete state entry
+  is finite (else status "stopped", naming the first non-finite logged sample if there is
+  one, else the system whose state it is): each sample is checked, within 8 log periods;
 - the wall-clock budget of the innermost `wall_budget(seconds)` is not used up ("stopped");
 - the steps have not collapsed: `COLLAPSE_STEPS` or more steps that together advanced
   simulated time by less than `COLLAPSE_SPAN` (1e-9 s) stop the run ("stopped").
@@ -187,9 +187,24 @@ class RunMonitor:
             return Stop("stopped", t, f"wall-clock budget of {self._budget:g} s used up")
         self._checks += 1
         if self._checks % _SINKS_EVERY == 1:
-            stop = self._check_logs(context)
+            stop = self._check_logs(context) or self._check_states(context)
             if stop is not None:
                 return stop
+        for bound in self.bounds:
+            value = float(bound.value(context))
+            if not math.isfinite(value):
+                return (self._check_logs(context) or self._check_states(context)
+                        or Stop("stopped", t, f"{bound.name} is not finite ({value})"))
+            if value > bound.limit:
+                unit = f" {bound.unit}" if bound.unit else ""
+                return Stop("diverged", t, f"{bound.name} {value:.4g}{unit} beyond its bound "
+                                           f"{bound.limit:g}{unit}")
+        return None
+
+    def _check_states(self, context) -> Stop | None:
+        """Every continuous and discrete state entry finite, else a Stop naming the first
+        non-finite logged sample or the system whose state it is."""
+        t = context.get_time()
         xc = context.get_continuous_state_vector().CopyToVector()
         if not math.isfinite(_SUM(xc)) and not np.all(np.isfinite(xc)):
             return self._check_logs(context) or Stop("stopped", t,
@@ -200,14 +215,6 @@ class RunMonitor:
             if not math.isfinite(_SUM(xd, axis=None)) and not np.all(np.isfinite(xd)):
                 return self._check_logs(context) or Stop("stopped", t,
                                                          self._bad_state(context, "discrete"))
-        for bound in self.bounds:
-            value = float(bound.value(context))
-            if not math.isfinite(value):
-                return Stop("stopped", t, f"{bound.name} is not finite ({value})")
-            if value > bound.limit:
-                unit = f" {bound.unit}" if bound.unit else ""
-                return Stop("diverged", t, f"{bound.name} {value:.4g}{unit} beyond its bound "
-                                           f"{bound.limit:g}{unit}")
         return None
 
     def _check_logs(self, context) -> Stop | None:

@@ -22,7 +22,10 @@ are removed first and the new `summary.json` is written last, so a directory wit
 holds one complete result):
 
     summary.json   scenario, status, reason, stop_time, seed, config, metrics, sim_time_s,
-                   wall_time_s, realtime_factor, versions, files
+                   wall_time_s, realtime_factor (the whole run), simulation_wall_time_s and
+                   simulation_realtime_factor (the simulators alone), engine ("fast" or
+                   "reference") and engine_note (why not the one asked for), versions,
+                   files
     log.npz        time series (see `cvdrake.diagrams.timeseries`); for a stopped or
                    diverged run, the samples up to the stop
     *.png          the scenario's figures (finished runs only)
@@ -62,6 +65,7 @@ from cvdrake.diagrams.simulation import (
     SEED_MAX,
     RunDiverged,
     SimulationError,
+    simulation_clock,
 )
 from cvdrake.diagrams.timeseries import save_log
 
@@ -92,10 +96,20 @@ class RunResult:
     status: str = "ok"
     reason: str | None = None
     stop_time: float | None = None
+    engine: str | None = None
+    engine_note: str | None = None
+    simulation_wall_time_s: float | None = None
     series: dict = field(repr=False, default_factory=dict)
     tables: dict = field(default_factory=dict)
     out_dir: str | None = None
     files: list = field(default_factory=list)
+
+    @property
+    def simulation_realtime_factor(self) -> float | None:
+        """Simulated time over the wall time of the simulation alone (no building,
+        kernel loading or scoring)."""
+        wall = self.simulation_wall_time_s
+        return self.sim_time_s / wall if wall else None
 
     def summary(self) -> dict:
         """The content of `summary.json`."""
@@ -110,6 +124,10 @@ class RunResult:
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
             "realtime_factor": self.realtime_factor,
+            "simulation_wall_time_s": self.simulation_wall_time_s,
+            "simulation_realtime_factor": self.simulation_realtime_factor,
+            "engine": self.engine,
+            "engine_note": self.engine_note,
             "versions": self.versions,
             "files": self.files,
         }
@@ -207,14 +225,15 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
             # numpy's floating-point warnings are not needed: every non-finite state,
             # signal and metric is refused by the monitor or below
             with wall_budget(max_wall), np.errstate(divide="ignore", invalid="ignore",
-                                                    over="ignore"):
+                                                    over="ignore"), simulation_clock() as clock:
                 output = scenario.simulate(config, seed=seed, progress=progress)
         except SimulationError as err:
             wall = time.perf_counter() - start
             series = err.series or {}
             stop = err.time if err.time is not None else _last_time(series)
             result = _result(name, seed, config, {}, stop, wall, series, out,
-                             status=err.status, reason=err.reason, stop_time=err.time)
+                             status=err.status, reason=err.reason, stop_time=err.time,
+                             simulation_wall_time_s=clock.seconds)
             if out is not None:
                 _write(result, None, out, plots)
             err.result = result
@@ -223,7 +242,9 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
         metrics, stopped = _finite_metrics(output.metrics)
         result = _result(name, seed, config, {} if stopped else metrics,
                          float(output.sim_time_s), wall, output.series, out,
-                         tables=dict(output.tables))
+                         tables=dict(output.tables), engine=output.engine,
+                         engine_note=output.engine_note,
+                         simulation_wall_time_s=clock.seconds)
         error = None
         if stopped:
             result.status, result.reason = "stopped", stopped

@@ -33,7 +33,9 @@ __all__ = ["Scenario", "ScenarioOutput", "register", "registered"]
 class ScenarioOutput:
     """What a scenario's run gives back: the Diagram it ran, the logged series, its metrics
     (name -> float), the simulated time (s), its figures (file stem -> function of the
-    series returning a matplotlib Figure) and its tables (file stem -> plain text)."""
+    series returning a matplotlib Figure), its tables (file stem -> plain text), the
+    engine that ran ("fast" or "reference") and, when that is not the engine asked for,
+    the one-line reason."""
 
     diagram: object
     series: dict
@@ -41,6 +43,8 @@ class ScenarioOutput:
     sim_time_s: float
     figures: dict = field(default_factory=dict)
     tables: dict = field(default_factory=dict)
+    engine: str = "reference"
+    engine_note: str | None = None
 
 
 @dataclass(frozen=True)

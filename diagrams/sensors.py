@@ -10,14 +10,17 @@
   §4.6.3).
 
 Every sensor samples and holds (ZeroOrderHold) at its rate; with a noise profile other than
-`none` it adds clipped Gaussian noise from a `RandomSource` updated at the same rate
-(`noise_source`, `add_noise`). `SENSOR_COLUMNS` names the entries of each channel.
+`none` it adds clipped Gaussian noise from a `RandomSource` (`noise_source`, `add_noise`):
+drawn at the sensor's rate for the 100 Hz sensors, and for the 1 kHz ones drawn ten samples
+at a time every 10 ms and held one by one (`noise_block`, `NoiseBlockSampler`), so the fast
+engine reads a whole outer period of noise at once. `SENSOR_COLUMNS` names the entries of each channel.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.common import RandomDistribution
+from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import (
     Adder,
     DiscreteDerivative,
@@ -40,7 +43,9 @@ from cvdrake.sensors import (
 )
 
 __all__ = ["SENSOR_COLUMNS", "SENSOR_PERIODS", "selector", "noise_source", "add_noise",
-           "add_rigid_body_sensors", "add_motor_sensors"]
+           "add_rigid_body_sensors", "add_ips_sensors", "add_imu_sensors", "add_imu_noise_blocks",
+           "noise_block", "NoiseBlockSampler", "NOISE_BLOCK_PERIOD",
+           "add_motor_sensors"]
 
 SENSOR_COLUMNS = {
     "ips_position": ["x", "y", "z"],
@@ -52,6 +57,9 @@ SENSOR_COLUMNS = {
     "motor_speeds": ["w1", "w2", "w3", "w4"],
     "thrust_sensor": ["zeta1", "zeta2"],
 }
+NOISE_BLOCK_PERIOD = IPS_PERIOD
+"""Noise of channels faster than this is drawn this often, a block of samples at a time:
+one random draw per outer period instead of one per sample."""
 SENSOR_PERIODS = {"ips_position": IPS_PERIOD, "ips_velocity": IPS_PERIOD,
                   "ips_euler": IPS_PERIOD, "imu_rates": IMU_PERIOD, "imu_euler": IMU_PERIOD,
                   "imu_attitude": IMU_PERIOD, "motor_speeds": MOTOR_SPEED_PERIOD,
@@ -66,19 +74,65 @@ def selector(indices, n=18):
     return S
 
 
-def noise_source(builder, name, size, period, noise):
-    """Clipped Gaussian noise of `noise.sigma` (a SensorNoise, or one per entry), updated
-    every `period` s; returns its port."""
+def noise_block(builder, name, size, period, noise):
+    """Clipped Gaussian noise of `noise.sigma` (a SensorNoise, or one per entry) for a
+    channel of `size` entries sampled every `period` s, drawn `n` samples at a time every
+    `n * period` s (n = NOISE_BLOCK_PERIOD / period, 1 for slow channels). Returns
+    (port of the block (n * size: sample 0, sample 1, ...), n)."""
     entries = list(noise) if isinstance(noise, (list, tuple)) else [noise] * size
-    sigma = np.array([e.sigma for e in entries])
-    bound = np.array([e.bound for e in entries])
+    n = max(1, int(round(NOISE_BLOCK_PERIOD / period)))
+    sigma = np.tile([e.sigma for e in entries], n)
+    bound = np.tile([e.bound for e in entries], n)
     source = builder.AddNamedSystem(
-        f"{name}_random", RandomSource(RandomDistribution.kGaussian, size, period))
+        f"{name}_random", RandomSource(RandomDistribution.kGaussian, n * size, n * period))
     gain = builder.AddNamedSystem(f"{name}_sigma", Gain(sigma))
     clip = builder.AddNamedSystem(f"{name}_bound", Saturation(-bound, bound))
     builder.Connect(source.get_output_port(0), gain.get_input_port())
     builder.Connect(gain.get_output_port(), clip.get_input_port())
-    return clip.get_output_port()
+    return clip.get_output_port(), n
+
+
+def noise_source(builder, name, size, period, noise):
+    """Clipped Gaussian noise of `noise.sigma` (a SensorNoise, or one per entry), a new
+    sample every `period` s; returns its port. Channels faster than NOISE_BLOCK_PERIOD
+    take their samples one by one from a `noise_block` (`NoiseBlockSampler`)."""
+    block, n = noise_block(builder, name, size, period, noise)
+    if n == 1:
+        return block
+    sampler = builder.AddNamedSystem(f"{name}_sample", NoiseBlockSampler(size, n, period))
+    builder.Connect(block, sampler.get_input_port())
+    return sampler.get_output_port()
+
+
+class NoiseBlockSampler(LeafSystem):
+    """One sample at a time of a noise block: at t_m = m `period` the held sample becomes
+    entry m mod n of the block the input shows then, the block drawn at the last multiple
+    of n `period` up to t_m (Drake's random sources draw before the discrete updates of
+    the same instant).
+
+    Input ``block`` (n * size); output ``sample`` (size), held. Float only."""
+
+    def __init__(self, size: int, n: int, period: float):
+        LeafSystem.__init__(self)
+        self.size, self.n, self.period = int(size), int(n), float(period)
+        self.block_port = self.DeclareVectorInputPort("block", self.n * self.size)
+        state = self.DeclareDiscreteState(self.size)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareStateOutputPort("sample", state)
+
+    def _entry(self, context):
+        m = int(round(context.get_time() / self.period))
+        k = m % self.n
+        return self.block_port.Eval(context)[k * self.size:(k + 1) * self.size]
+
+    def _update(self, context, discrete_state):
+        discrete_state.set_value(self._entry(context))
+
+    def prime_samples(self, root_context):
+        """Hold the sample of the current time before the first update (see
+        `cvdrake.diagrams.simulation.prime_sample_holds`)."""
+        ctx = self.GetMyMutableContextFromRoot(root_context)
+        ctx.SetDiscreteState(self._entry(ctx))
 
 
 def add_noise(builder, name, port, size, period, noise):
@@ -94,11 +148,17 @@ def add_noise(builder, name, port, size, period, noise):
 def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     """IPS and IMU sensors of a rigid-body state port (see the module doc); returns their
     output ports by name."""
+    out = add_imu_sensors(builder, state_port, profile)  # the IMU's sources draw first
+    out.update(add_ips_sensors(builder, state_port, profile))
+    return out
+
+
+def add_ips_sensors(builder, state_port, profile: NoiseProfile) -> dict:
+    """The 100 Hz motion-capture sensors ``ips_position``, ``ips_velocity``, ``ips_euler``
+    of a rigid-body state port; returns their ports."""
     out = {}
     ips = builder.AddNamedSystem("ips_sample", ZeroOrderHold(IPS_PERIOD, 18))
-    imu = builder.AddNamedSystem("imu_sample", ZeroOrderHold(IMU_PERIOD, 18))
     builder.Connect(state_port, ips.get_input_port())
-    builder.Connect(state_port, imu.get_input_port())
     for name, rows in (("ips_position", [12, 13, 14]), ("ips_velocity", [15, 16, 17])):
         sel = builder.AddNamedSystem(f"{name}_select", MatrixGain(selector(rows)))
         builder.Connect(ips.get_output_port(), sel.get_input_port())
@@ -108,7 +168,32 @@ def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     builder.Connect(ips.get_output_port(), ips_euler.get_input_port(0))
     out["ips_euler"] = add_noise(builder, "ips_euler", ips_euler.get_output_port(0), 3,
                                  IPS_PERIOD, profile.noise("ips_euler"))
+    return out
 
+
+def add_imu_noise_blocks(builder, profile: NoiseProfile):
+    """The IMU's noise blocks as one port: n samples of body-rate noise [rad/s] (3 n),
+    then n samples of angle noise [rad] (3 n), from the same sources (names, order, block
+    size n) as `add_imu_sensors`; returns (port, n), or (None, n) without noise. A seed
+    gives the same draws as in a vehicle block, where the IMU's sources come first."""
+    rates, angles = profile.noise("imu_rates"), profile.noise("imu_euler")
+    n = max(1, int(round(NOISE_BLOCK_PERIOD / IMU_PERIOD)))
+    if rates is None:
+        return None, n
+    rate_block, n = noise_block(builder, "imu_rates", 3, IMU_PERIOD, rates)
+    angle_block, _ = noise_block(builder, "imu_angle", 3, IMU_PERIOD, angles)
+    mux = builder.AddNamedSystem("imu_noise", Multiplexer([3 * n, 3 * n]))
+    builder.Connect(rate_block, mux.get_input_port(0))
+    builder.Connect(angle_block, mux.get_input_port(1))
+    return mux.get_output_port(0), n
+
+
+def add_imu_sensors(builder, state_port, profile: NoiseProfile) -> dict:
+    """The 1 kHz IMU ``imu_rates``, ``imu_euler``, ``imu_attitude`` of a rigid-body state
+    port; returns their ports."""
+    out = {}
+    imu = builder.AddNamedSystem("imu_sample", ZeroOrderHold(IMU_PERIOD, 18))
+    builder.Connect(state_port, imu.get_input_port())
     rates = builder.AddNamedSystem("imu_rates_select", MatrixGain(selector([9, 10, 11])))
     builder.Connect(imu.get_output_port(), rates.get_input_port())
     out["imu_rates"] = add_noise(builder, "imu_rates", rates.get_output_port(), 3,

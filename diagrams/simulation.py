@@ -13,7 +13,9 @@ target only splits steps. On the 3.3 m/s cascade the states agree with the 1e-10
 
 from __future__ import annotations
 
+import contextvars
 import sys
+from contextlib import contextmanager
 import time
 from dataclasses import dataclass
 
@@ -34,6 +36,7 @@ __all__ = [
     "SEED_MAX",
     "MAX_DURATION_S",
     "check_seed",
+    "simulation_clock",
     "configure_integrator",
     "make_simulator",
     "advance_with_progress",
@@ -172,6 +175,29 @@ def _first_line(err: BaseException) -> str:
     return brief(lines[0].strip(), 300) if lines else type(err).__name__
 
 
+class SimulationClock:
+    """Wall time [s] spent advancing simulators (`Initialize` and `AdvanceTo`, not building
+    or scoring) while it is active (`simulation_clock()`)."""
+
+    def __init__(self):
+        self.seconds = 0.0
+
+
+_CLOCK = contextvars.ContextVar("simulation_clock", default=None)
+
+
+@contextmanager
+def simulation_clock():
+    """Measure the wall time of every `simulate` inside the block: yields a
+    SimulationClock."""
+    clock = SimulationClock()
+    token = _CLOCK.set(clock)
+    try:
+        yield clock
+    finally:
+        _CLOCK.reset(token)
+
+
 def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | None = None,
              seed: int = 0, initialize=None, label: str = "", progress: bool | None = None,
              bounds=()):
@@ -200,6 +226,7 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
     if initialize is not None:
         initialize(context)
     prime_sample_holds(diagram, context)
+    start = time.perf_counter()
     try:
         status = simulator.Initialize()
         if status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
@@ -207,6 +234,10 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
     except (ValueError, RuntimeError, ArithmeticError) as err:
         raise SimulationError(_first_line(err), time=context.get_time(),
                               series=logs.collect(context)) from err
+    finally:
+        clock = _CLOCK.get()
+        if clock is not None:
+            clock.seconds += time.perf_counter() - start
     series = logs.collect(context)
     stop = monitor.stop
     if stop is not None:
@@ -225,7 +256,7 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
 
 def _sample_holds(diagram):
     for system in diagram.GetSystems():
-        if isinstance(system, ZeroOrderHold):
+        if isinstance(system, ZeroOrderHold) or hasattr(system, "prime_samples"):
             yield system
         elif isinstance(system, Diagram):
             yield from _sample_holds(system)
@@ -234,9 +265,14 @@ def _sample_holds(diagram):
 def prime_sample_holds(diagram, root_context):
     """Load every ZeroOrderHold of `diagram` (nested ones too) with its input's value at the
     current state, so a sampled signal holds its first sample from t = 0 on instead of
-    Drake's default zero (the periodic update at t = 0 then takes the same value)."""
+    Drake's default zero (the periodic update at t = 0 then takes the same value). Systems
+    with holds of their own (a `prime_samples(root_context)` method, the fast engine's
+    inner loop) are primed the same way, after the ZeroOrderHolds."""
     holds = list(_sample_holds(diagram))
     for _ in range(2):  # a hold fed by another hold needs the second pass
         for hold in holds:
-            ctx = hold.GetMyMutableContextFromRoot(root_context)
-            hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
+            if isinstance(hold, ZeroOrderHold):
+                ctx = hold.GetMyMutableContextFromRoot(root_context)
+                hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
+            else:
+                hold.prime_samples(root_context)

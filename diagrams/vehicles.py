@@ -160,6 +160,10 @@ class VehicleDiagram(Diagram):
         builder.Connect(core.GetOutputPort("thrust_torque_achieved"), error.get_input_port(0))
         builder.Connect(negate.get_output_port(), error.get_input_port(1))
         builder.ExportOutput(error.get_output_port(), "thrust_torque_error")
+        # the random sources draw their seeds in this order: IMU, IPS, motor speeds
+        sensors = add_rigid_body_sensors(builder, core.GetOutputPort("state"), profile)
+        for sensor, port in sensors.items():
+            builder.ExportOutput(port, sensor)
         if self.motors is not None:
             builder.ExportOutput(core.GetOutputPort("pwm"), "pwm")
             builder.ExportOutput(core.GetOutputPort("rotor_forces"), "rotor_forces")
@@ -167,9 +171,6 @@ class VehicleDiagram(Diagram):
                                               model.params, profile)
             for sensor, port in motor_sensors.items():
                 builder.ExportOutput(port, sensor)
-        sensors = add_rigid_body_sensors(builder, core.GetOutputPort("state"), profile)
-        for sensor, port in sensors.items():
-            builder.ExportOutput(port, sensor)
         builder.BuildInto(self)
         self.set_name(f"vehicle {name}")
 
@@ -242,6 +243,12 @@ class VehicleDiagram(Diagram):
         """Set the rigid-body state to `x0` (18) and, with motor dynamics, the motor speeds
         to the steady state of the command `thrust_torque` (default: hover), so an open-loop
         hover starts in equilibrium. `root_context` is the context of the enclosing Diagram."""
+        self._core_in_diagram.GetMyMutableContextFromRoot(root_context).SetContinuousState(
+            self.core_state(x0, thrust_torque))
+
+    def core_state(self, x0, thrust_torque=None):
+        """The continuous state of the core for the rigid-body state `x0` (18) with the
+        motors (if dynamic) at the steady state of `thrust_torque` (default: hover)."""
         core_ctx = self._core.CreateDefaultContext()
         self._core.GetMutableSubsystemContext(self.plant, core_ctx).SetContinuousState(
             np.asarray(x0, dtype=float))
@@ -255,8 +262,7 @@ class VehicleDiagram(Diagram):
             speeds = [0.0 if (motors.failed_rotor == i + 1 and motors.failure_time <= 0)
                       else motors.speed_for_force(f) for i, f in enumerate(forces)]
             self._core.GetMutableSubsystemContext(motors, core_ctx).SetContinuousState(speeds)
-        x = core_ctx.get_continuous_state_vector().CopyToVector()
-        self._core_in_diagram.GetMyMutableContextFromRoot(root_context).SetContinuousState(x)
+        return core_ctx.get_continuous_state_vector().CopyToVector()
 
 
 def make_vehicle(name: str, params=None, *, noise: NoiseProfile | None = None,

@@ -28,6 +28,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+from pydrake.symbolic import if_then_else
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -38,7 +39,7 @@ from cvdrake.references import REFERENCE_SIZE, TRAJECTORY_SIZE
 from cvdrake.scalar import Jet, cross, dot, is_symbolic, sqrt, value_of
 from cvdrake.so3 import exp, vee
 
-__all__ = ["extract_thrust_attitude", "PositionTrackingController",
+__all__ = ["extract_thrust_attitude", "carried_reference", "PositionTrackingController",
            "PositionTrackingController_", "PathFollowingController", "PathFollowingController_",
            "OUTER_PERIOD"]
 
@@ -90,6 +91,22 @@ def _attitude_from_jets(T_jet, v_d):
     return n.v, R_d, vee(R_d.T @ R1), vee(R1.T @ R1 + R_d.T @ R2)
 
 
+def carried_reference(command, t):
+    """The inner loop's reference (15) = [R_d (9), Omega_d (3), Omega_d' (3)] at time `t`
+    from an outer loop's held `command` (18, its discrete state): `R_d(t_k) exp((t - t_k)
+    hat Omega_d)`, `Omega_d + (t - t_k) Omega_d'`; before the first update (flag 0) the
+    initial reference itself. Scalar-generic (the flag through `if_then_else` for
+    Expression)."""
+    x = command
+    R_k, Omega_k, Omega_dot = np.asarray(x[1:10]).reshape(3, 3), x[10:13], x[13:16]
+    if is_symbolic(x[17]):
+        dt = if_then_else(x[17] == 0, 0.0, t - x[16])
+    else:
+        dt = t - x[16] if value_of(x[17]) != 0 else 0.0 * (t - x[16])
+    R = R_k @ exp(np.array([dt * w for w in Omega_k]))
+    return np.concatenate([R.reshape(9), Omega_k + dt * Omega_dot, Omega_dot])
+
+
 class _OuterLoop:
     """Ports, state and inner-loop reference shared by the outer loops (LeafSystem mixin):
     a subclass defines `_inputs_declare()` and `command(context) -> (u_t, R_d, Omega_d,
@@ -114,13 +131,15 @@ class _OuterLoop:
         x0 = np.zeros(_STATE)
         x0[0] = self.body.m * self.body.g
         x0[1:10] = np.eye(3).reshape(9)
-        self.DeclareDiscreteState(BasicVector_[self._T](x0))
+        command_state = self.DeclareDiscreteState(BasicVector_[self._T](x0))
         # the first command comes from the measurements and the reference at the start, so
         # the inner loop steers toward the true R_d from t = 0 (not toward R_d = I)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
         self.DeclareVectorOutputPort("thrust", 1, self._calc_thrust,
                                      prerequisites_of_calc={self.all_state_ticket()})
+        # the held command itself (for a sampled inner loop that carries the reference)
+        self.DeclareStateOutputPort("command", command_state)
         self.DeclareVectorOutputPort(
             "attitude_reference", REFERENCE_SIZE, self._calc_reference,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
@@ -152,14 +171,8 @@ class _OuterLoop:
         output.SetFromVector([context.get_discrete_state_vector().GetAtIndex(0)])
 
     def _calc_reference(self, context, output):
-        x = context.get_discrete_state_vector().CopyToVector()
-        R_k, Omega_k, Omega_dot = x[1:10].reshape(3, 3), x[10:13], x[13:16]
-        dt = context.get_time() - x[16]
-        if value_of(x[17]) == 0:  # no update yet: hold the initial reference
-            dt = 0.0 * dt
-        R = R_k @ exp(np.array([dt * w for w in Omega_k]))
-        output.SetFromVector(np.concatenate([R.reshape(9), Omega_k + dt * Omega_dot,
-                                             Omega_dot]))
+        output.SetFromVector(carried_reference(context.get_discrete_state_vector().CopyToVector(),
+                                               context.get_time()))
 
     def _calc_T(self, context, output):
         output.SetFromVector(self.command(context)[4])
@@ -175,7 +188,8 @@ def PositionTrackingController_(T):
         Output ports ``thrust`` (1) [N] and ``attitude_reference`` (15) = [R_d (9),
         Omega_d (3), Omega_d' (3)] for the inner loop; between two updates R_d is carried
         forward as `R_d(t_k) exp((t - t_k) hat Omega_d)` so the inner loop sees a smooth
-        reference. ``thrust_acceleration`` (3): the commanded T.
+        reference. ``thrust_acceleration`` (3): the commanded T; ``command`` (18): the held
+        command (the discrete state, see `carried_reference`).
         Discrete state (18), set at initialisation from the inputs at the start (the
         measured state and the trajectory at t = 0) and updated every `period` s at
         `offset` (the measurement latency, so the update reads the sample of the same

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import asdict
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -42,6 +43,7 @@ from cvdrake.so3 import exp
 from cvdrake.vehicles import vehicle_names
 from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
 from cvdrake.diagrams.config import ConfigError, as_matrix
+from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable, add_fast_inner_loop
 from cvdrake.diagrams.metrics import (
     attitude_errors,
     euler_degrees,
@@ -124,6 +126,7 @@ def _defaults(*, duration, law="6.19", rotvec, reference):
         "duration": duration,
         "log_period": 0.01,
         "vehicle": "satellite",
+        "engine": "fast",
         "plant": "compiled",
         "thrust_fraction": 1.0,
         "noise": {"profile": "none", "scale": 1.0},
@@ -139,6 +142,7 @@ def _defaults(*, duration, law="6.19", rotvec, reference):
 
 _CHOICES = {
     "vehicle": list(vehicle_names()),
+    "engine": list(ENGINES),
     "plant": ["python", "compiled"],
     "noise.profile": ["none", "table-4.1"],
     "attitude.law": list(law_names()),
@@ -189,6 +193,15 @@ def _make_vehicle(config, noise):
     return make_vehicle(name, params, noise=noise, compiled=config["plant"] == "compiled")
 
 
+class _Built(NamedTuple):
+    diagram: object
+    plant: object  # the system whose ``state`` output is the true state
+    logs: Logs
+    initialize: object
+    engine: str
+    engine_note: str | None
+
+
 def _build(config, law=None, label=""):
     a = config["attitude"]
     noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
@@ -199,30 +212,51 @@ def _build(config, law=None, label=""):
                                           error_function=a["error_function"])
     builder = DiagramBuilder()
     body = vehicle.body
-    loop = add_attitude_loop(builder, controller, _reference(config["reference"]),
-                             vehicle=vehicle, control_period=1.0 / a["rate_hz"],
-                             thrust=config["thrust_fraction"] * body.m * body.g)
+    reference = _reference(config["reference"])
+    thrust = config["thrust_fraction"] * body.m * body.g
+    engine, note = config["engine"], None
+    if engine == "fast":
+        try:
+            loop, _ = add_fast_inner_loop(builder, vehicle, controller, noise,
+                                          reference=reference, thrust=thrust,
+                                          period=1.0 / a["rate_hz"])
+        except FastEngineUnavailable as err:
+            engine, note = "reference", f"{err}; running the reference engine"
+            builder = DiagramBuilder()
+    if engine == "fast":
+        ref_port = loop.GetOutputPort("reference")
+        state, torque, lyapunov, plant = (loop.GetOutputPort("state"),
+                                          loop.GetOutputPort("torque"),
+                                          loop.GetOutputPort("lyapunov"), loop)
+    else:
+        ref_loop = add_attitude_loop(builder, controller, reference, vehicle=vehicle,
+                                     control_period=1.0 / a["rate_hz"], thrust=thrust)
+        ref_port = ref_loop.reference.get_output_port(0)
+        state, torque, lyapunov, plant = (ref_loop.state_port, ref_loop.torque_port,
+                                          controller.GetOutputPort("lyapunov"),
+                                          ref_loop.plant_or_vehicle)
+        loop = ref_loop
     logs = Logs()
     period = config["log_period"]
-    logs.add(builder, "state", loop.state_port, RIGID_BODY_STATE_NAMES, period)
-    logs.add(builder, "reference", loop.reference.get_output_port(0), _REF_COLUMNS, period)
-    logs.add(builder, "torque", loop.torque_port, ["tau_x", "tau_y", "tau_z"], period)
-    logs.add(builder, "lyapunov", controller.GetOutputPort("lyapunov"), ["V"], period)
+    logs.add(builder, "state", state, RIGID_BODY_STATE_NAMES, period)
+    logs.add(builder, "reference", ref_port, _REF_COLUMNS, period)
+    logs.add(builder, "torque", torque, ["tau_x", "tau_y", "tau_z"], period)
+    logs.add(builder, "lyapunov", lyapunov, ["V"], period)
     diagram = builder.Build()
     diagram.set_name(label)
     x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
-    R_d0 = reference_at(_reference(config["reference"]), 0.0)[0]
+    R_d0 = reference_at(reference, 0.0)[0]
     controller.check_start(x0[0:9].reshape(3, 3), R_d0)
-    return diagram, loop, logs, lambda ctx: loop.set_state(ctx, x0)
+    return _Built(diagram, plant, logs, lambda ctx: loop.set_state(ctx, x0), engine, note)
 
 
 def _run(config, *, law=None, label="", seed=0, progress=None):
-    diagram, loop, logs, init = _build(config, law=law, label=label)
-    series = simulate(diagram, logs, config["duration"],
+    built = _build(config, law=law, label=label)
+    series = simulate(built.diagram, built.logs, config["duration"],
                       settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                      initialize=init, label=label, progress=progress,
-                      bounds=(body_rate_bound(loop.plant_or_vehicle),))
-    return diagram, series
+                      initialize=built.initialize, label=label, progress=progress,
+                      bounds=(body_rate_bound(built.plant),))
+    return built, series
 
 
 def _attitude_figure(title):
@@ -282,12 +316,13 @@ def _det_figure(series):
 
 def _scenario(name, summary, defaults, *, local=False, tracking=False):
     def run(config, *, seed=0, progress=None):
-        diagram, series = _run(config, label=name, seed=seed, progress=progress)
+        built, series = _run(config, label=name, seed=seed, progress=progress)
         figures = {"attitude_error": _attitude_figure(f"{name}: attitude and rate errors"),
                    "euler_torques": _euler_figure(f"{name}: Euler angles and torques")}
         if local:
             figures["det_D"] = _det_figure
-        return ScenarioOutput(diagram=diagram, series=series,
+        return ScenarioOutput(diagram=built.diagram, series=series, engine=built.engine,
+                              engine_note=built.engine_note,
                               metrics=attitude_metrics(series, config["duration"]),
                               sim_time_s=config["duration"], figures=figures)
 
@@ -357,7 +392,11 @@ def _exact_vs_printed(config, *, seed=0, progress=None):
         fig.tight_layout()
         return fig
 
-    return ScenarioOutput(diagram=runs["exact"][0], series=series, metrics=metrics,
+    notes = [runs[law][0].engine_note for law in runs if runs[law][0].engine_note]
+    engines = {runs[law][0].engine for law in runs}
+    return ScenarioOutput(diagram=runs["exact"][0].diagram, series=series, metrics=metrics,
+                          engine=engines.pop() if len(engines) == 1 else "mixed",
+                          engine_note="; ".join(notes) or None,
                           sim_time_s=2 * config["duration"], figures={"exact_vs_printed": figure})
 
 

@@ -1,0 +1,244 @@
+"""Straight-line code from symbolic formulas, and numba kernels built from it.
+
+The scalar-generic systems of the project evaluate on `pydrake.symbolic.Expression`; their
+formulas are the one source of truth. This module turns them into code:
+
+* `function_source(name, expressions, variables)`: the source of `def name(x)` returning
+  the formulas at `x` (a float array ordered like `variables`) as a flat float array,
+  over `math`, with every shared subexpression computed once;
+* `kernel_module(name, functions, glue=(), constants={})`: a module holding those
+  functions and the Python functions `glue` (their own source, which calls the generated
+  ones by name), every one compiled by `numba.njit`. The module is written to the kernel
+  cache (`kernel_cache_dir()`) under a name made from a hash of its source, so numba's
+  on-disk cache of the compiled machine code is found again by the next process and a
+  changed formula never meets a stale kernel. With `NUMBA_DISABLE_JIT=1` the same module
+  runs as plain Python (slowly).
+
+Each distinct subexpression is emitted once, but the walk itself follows the formulas as
+trees (pydrake exposes no node identity), so formulas that share deep subtrees many times
+over cost time exponential in that depth to translate (not to run).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import math
+import os
+import sys
+import tempfile
+import textwrap
+from pathlib import Path
+
+import numpy as np
+from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind
+
+__all__ = ["function_source", "kernel_module", "kernel_cache_dir", "ExpressionWriter"]
+
+_UNARY = {
+    ExpressionKind.Sin: "math.sin", ExpressionKind.Cos: "math.cos",
+    ExpressionKind.Tan: "math.tan", ExpressionKind.Asin: "math.asin",
+    ExpressionKind.Acos: "math.acos", ExpressionKind.Atan: "math.atan",
+    ExpressionKind.Sinh: "math.sinh", ExpressionKind.Cosh: "math.cosh",
+    ExpressionKind.Tanh: "math.tanh", ExpressionKind.Exp: "math.exp",
+    ExpressionKind.Log: "math.log", ExpressionKind.Sqrt: "math.sqrt",
+    ExpressionKind.Abs: "abs", ExpressionKind.Ceil: "math.ceil",
+    ExpressionKind.Floor: "math.floor",
+}
+_BINARY = {ExpressionKind.Div: "({} / {})", ExpressionKind.Pow: "math.pow({}, {})",
+           ExpressionKind.Atan2: "math.atan2({}, {})", ExpressionKind.Min: "min({}, {})",
+           ExpressionKind.Max: "max({}, {})"}
+_COMPARE = {FormulaKind.Eq: "==", FormulaKind.Neq: "!=", FormulaKind.Gt: ">",
+            FormulaKind.Geq: ">=", FormulaKind.Lt: "<", FormulaKind.Leq: "<="}
+
+
+class ExpressionWriter:
+    """Turns Expressions into assignments `t<k> = ...` over the inputs `x[i]` (the
+    `variables`, in order), one line per distinct node. `value(e)` returns the name (or
+    literal) holding e; `lines` the assignments so far."""
+
+    def __init__(self, variables, indent="    "):
+        self.index = {v.get_id(): k for k, v in enumerate(variables)}
+        self.variables = list(variables)
+        self.lines = []
+        self.indent = indent
+        self._by_code = {}
+        self._count = 0
+
+    def _emit(self, code):
+        name = self._by_code.get(code)
+        if name is None:
+            name = self._new_name()
+            self._by_code[code] = name
+            self.lines.append(f"{self.indent}{name} = {code}")
+        return name
+
+    def _new_name(self):
+        self._count += 1
+        return f"t{self._count - 1}"
+
+    def value(self, e) -> str:
+        if isinstance(e, Formula):
+            return self._formula(e)
+        if not isinstance(e, Expression):
+            return _number(e)
+        return self._expression(e)
+
+    def _branch(self, e) -> tuple[list, str]:
+        """The lines computing `e` inside a branch (one level deeper) and its name; what a
+        branch computes is not reused outside it."""
+        outer_lines, outer_memo, outer_indent = self.lines, dict(self._by_code), self.indent
+        self.lines, self.indent = [], outer_indent + "    "
+        name = self.value(e)
+        lines = self.lines
+        self.lines, self._by_code, self.indent = outer_lines, outer_memo, outer_indent
+        return lines, name
+
+    def _expression(self, e) -> str:
+        kind = e.get_kind()
+        _, args = e.Unapply()
+        if kind == ExpressionKind.Constant:
+            return _number(args[0])
+        if kind == ExpressionKind.Var:
+            k = self.index.get(args[0].get_id())
+            if k is None:
+                raise ValueError(f"kernel: variable {args[0]} is not among the inputs "
+                                 f"{', '.join(str(v) for v in self.variables)}")
+            return f"x[{k}]"
+        if kind in (ExpressionKind.Add, ExpressionKind.Mul):
+            op = " + " if kind == ExpressionKind.Add else " * "
+            return self._emit("(" + op.join(self.value(a) for a in args) + ")")
+        if kind in _UNARY:
+            return self._emit(f"{_UNARY[kind]}({self.value(args[0])})")
+        if kind in _BINARY:
+            return self._emit(_BINARY[kind].format(self.value(args[0]), self.value(args[1])))
+        if kind == ExpressionKind.IfThenElse:
+            # only the branch taken is evaluated (the other may divide by zero)
+            cond = self.value(args[0])
+            then_lines, then_value = self._branch(args[1])
+            else_lines, else_value = self._branch(args[2])
+            name = self._new_name()
+            inner = self.indent + "    "
+            self.lines.append(f"{self.indent}if {cond}:")
+            self.lines += then_lines + [f"{inner}{name} = {then_value}"]
+            self.lines.append(f"{self.indent}else:")
+            self.lines += else_lines + [f"{inner}{name} = {else_value}"]
+            return name
+        raise ValueError(f"kernel: cannot translate {kind.name} ({e})")
+
+    def _formula(self, f) -> str:
+        kind = f.get_kind()
+        if kind == FormulaKind.True_:
+            return "True"
+        if kind == FormulaKind.False_:
+            return "False"
+        _, args = f.Unapply()
+        if kind in _COMPARE:
+            return self._emit(f"({self.value(args[0])} {_COMPARE[kind]} "
+                              f"{self.value(args[1])})")
+        if kind in (FormulaKind.And, FormulaKind.Or):
+            op = " and " if kind == FormulaKind.And else " or "
+            return self._emit("(" + op.join(self.value(a) for a in args) + ")")
+        if kind == FormulaKind.Not:
+            return self._emit(f"(not {self.value(args[0])})")
+        raise ValueError(f"kernel: cannot translate the formula {kind.name} ({f})")
+
+
+def _number(value) -> str:
+    v = float(value)
+    if math.isfinite(v):
+        return repr(v)
+    return "math.nan" if math.isnan(v) else ("math.inf" if v > 0 else "(-math.inf)")
+
+
+def function_source(name: str, expressions, variables) -> str:
+    """Source of `def name(x)`: the `expressions` (any shape, flattened row-major) at the
+    input `x` ordered like `variables`, returned as a float64 array."""
+    flat = np.asarray(expressions, dtype=object).ravel()
+    writer = ExpressionWriter(variables)
+    outputs = [writer.value(e) for e in flat]
+    body = writer.lines + [f"    out = np.empty({len(outputs)})"]
+    body += [f"    out[{k}] = {value}" for k, value in enumerate(outputs)]
+    return f"def {name}(x):\n" + "\n".join(body) + "\n    return out\n"
+
+
+def kernel_cache_dir() -> Path:
+    """Where kernels and their compiled code live: `$CVDRAKE_KERNEL_CACHE`, else
+    `$XDG_CACHE_HOME/cvdrake/kernels` (default `~/.cache/cvdrake/kernels`); falls back to
+    a directory in the system's temporary folder when the home cache is not writable."""
+    explicit = os.environ.get("CVDRAKE_KERNEL_CACHE")
+    if explicit:
+        candidates = [Path(explicit)]
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+        candidates = [Path(base) / "cvdrake" / "kernels",
+                      Path(tempfile.gettempdir()) / f"cvdrake-kernels-{os.getuid()}"]
+    for path in candidates:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(path, os.W_OK):
+            return path
+    raise OSError(f"no writable directory for the kernel cache among "
+                  f"{', '.join(str(p) for p in candidates)} (set CVDRAKE_KERNEL_CACHE)")
+
+
+_HEADER = "import math\n\nimport numpy as np\nfrom numba import njit\n\n"
+_LOADED = {}
+
+
+def kernel_module(name: str, functions=(), glue=(), constants=None):
+    """A module of numba-compiled functions (module doc).
+
+    `functions`: (function name, expressions, variables) triples for `function_source`;
+    `glue`: plain Python functions (numba-compatible, module-level, no closures) copied by
+    source, which may call the generated functions and each other by name; `constants`:
+    name -> float, int or float array, module globals the functions read (frozen into the
+    compiled code). Returns the imported module; the same source in the same process
+    returns the same module."""
+    parts = [_HEADER]
+    for key, value in sorted((constants or {}).items()):
+        parts.append(f"{key} = {_literal(value)}\n")
+    for fname, expressions, variables in functions:
+        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n" + function_source(fname, expressions,
+                                                                  variables))
+    for fn in glue:
+        source = textwrap.dedent(inspect.getsource(fn))
+        if fn.__code__.co_freevars:
+            raise ValueError(f"kernel_module: {fn.__name__} is a closure; glue must be a "
+                             f"module-level function")
+        lines = [line for line in source.splitlines() if not line.startswith("@")]
+        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n" + "\n".join(lines) + "\n")
+    source = "".join(parts)
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    module_name = f"cvdrake_kernel_{name}_{digest}"
+    if module_name in _LOADED:
+        return _LOADED[module_name]
+    path = kernel_cache_dir() / f"{module_name}.py"
+    if not path.exists() or path.read_text() != source:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as handle:
+            handle.write(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    spec.loader.exec_module(module)
+    _LOADED[module_name] = module
+    return module
+
+
+def _literal(value) -> str:
+    if isinstance(value, (bool, int, np.integer)):
+        return repr(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if not math.isfinite(v):
+            raise ValueError(f"kernel_module: constant {v} is not finite")
+        return repr(v)
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("kernel_module: constant arrays must be finite")
+    return f"np.array({arr.tolist()!r})"
