@@ -121,7 +121,11 @@ def _run(args) -> int:
     result = run(args.name, overrides, seed=args.seed, duration=args.duration, out=args.out,
                  plots=not args.no_plots, progress=None, max_wall=args.max_wall)
     print(f"{result.scenario}: {result.sim_time_s:g} s simulated in {result.wall_time_s:.2f} s "
-          f"(realtime factor {result.realtime_factor or 0.0:.1f}), seed {result.seed}")
+          f"(realtime factor {result.realtime_factor or 0.0:.1f}; simulation alone "
+          f"{result.simulation_realtime_factor or 0.0:.1f}, {result.engine} engine), "
+          f"seed {result.seed}")
+    if result.engine_note:
+        print(f"note: {result.engine_note}")
     width = max((len(k) for k in result.metrics), default=0)
     for key, value in result.metrics.items():
         print(f"  {key:<{width}} = {value:.6g}")

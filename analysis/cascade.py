@@ -37,6 +37,7 @@ def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True):
         initial={"position": (target + np.asarray(offset, float)).tolist(),
                  "rotvec": [0.0, 0.0, 0.0]})
     cfg["noise"]["profile"] = "none"
+    cfg["engine"] = "reference"  # the period map is taken on the scalar-generic diagram
     cfg["attitude"].update(K1=w_i ** 2, K2=2.0 * w_i)
     cfg["position"].update(k_x=w_o ** 2, k_v=2.0 * w_o, omega_terms=bool(omega_terms))
     build = build_cascade(cfg, label="hover cascade")

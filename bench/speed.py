@@ -9,8 +9,9 @@ The baseline runs in this process and has no Python callback: `pydrake.examples`
 QuadrotorPlant stabilised at hover by StabilizingLQRController, the command held at 1 kHz
 by a ZeroOrderHold, Drake's RK3 integrator in fixed 1 ms steps, released 0.1 m and 3 deg of
 roll off hover; its time is that of AdvanceTo alone. A scenario's factor is its
-`RunResult.realtime_factor` (simulated time over the wall time of building, simulating and
-scoring the run). Every figure is the median of the repeats. "n/a": the scenario refuses
+`RunResult.simulation_realtime_factor` (simulated time over the wall time of its
+simulators alone, as for the baseline; building, kernel loading and scoring are in the
+start-up time below). A fast run that fell back to the reference engine is marked "(ref)". Every figure is the median of the repeats. "n/a": the scenario refuses
 the `engine` key; a run that stopped or diverged shows its status instead of a number.
 Cascade scenarios score their errors after `settle_time`; a default beyond half of the
 family's duration is brought to that half.
@@ -103,7 +104,9 @@ def engine_factor(name: str, overrides: dict, engine: str, duration: float,
             raise
         except SimulationError as err:
             return err.status
-        factors.append(result.realtime_factor)
+        if result.engine != engine:
+            return "(ref)"
+        factors.append(result.simulation_realtime_factor)
     return statistics.median(factors)
 
 

@@ -149,7 +149,7 @@ def compile_expressions(expressions, variables, *, name="compiled"):
     is not in `variables` or an operation it cannot translate.
     """
     exprs = np.asarray(expressions, dtype=object)
-    source = function_source(name, exprs, variables)
+    source = function_source(name, exprs, variables, library="math")
     namespace = {"math": math, "np": np}
     exec(compile(source, f"<{name}>", "exec"), namespace)
     fn, shape = namespace[name], exprs.shape

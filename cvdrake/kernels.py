@@ -32,22 +32,20 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
-from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind
+from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
 __all__ = ["function_source", "kernel_module", "kernel_cache_dir", "ExpressionWriter"]
 
-_UNARY = {
-    ExpressionKind.Sin: "math.sin", ExpressionKind.Cos: "math.cos",
-    ExpressionKind.Tan: "math.tan", ExpressionKind.Asin: "math.asin",
-    ExpressionKind.Acos: "math.acos", ExpressionKind.Atan: "math.atan",
-    ExpressionKind.Sinh: "math.sinh", ExpressionKind.Cosh: "math.cosh",
-    ExpressionKind.Tanh: "math.tanh", ExpressionKind.Exp: "math.exp",
-    ExpressionKind.Log: "math.log", ExpressionKind.Sqrt: "math.sqrt",
-    ExpressionKind.Abs: "abs", ExpressionKind.Ceil: "math.ceil",
-    ExpressionKind.Floor: "math.floor",
+_FUNCTIONS = {
+    ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
+    ExpressionKind.Asin: "arcsin", ExpressionKind.Acos: "arccos",
+    ExpressionKind.Atan: "arctan", ExpressionKind.Sinh: "sinh", ExpressionKind.Cosh: "cosh",
+    ExpressionKind.Tanh: "tanh", ExpressionKind.Exp: "exp", ExpressionKind.Log: "log",
+    ExpressionKind.Sqrt: "sqrt", ExpressionKind.Abs: "abs", ExpressionKind.Ceil: "ceil",
+    ExpressionKind.Floor: "floor",
 }
-_BINARY = {ExpressionKind.Div: "({} / {})", ExpressionKind.Pow: "math.pow({}, {})",
-           ExpressionKind.Atan2: "math.atan2({}, {})", ExpressionKind.Min: "min({}, {})",
+_MATH_NAMES = {"arcsin": "asin", "arccos": "acos", "arctan": "atan", "abs": "fabs"}
+_BINARY = {ExpressionKind.Div: "({} / {})", ExpressionKind.Min: "min({}, {})",
            ExpressionKind.Max: "max({}, {})"}
 _COMPARE = {FormulaKind.Eq: "==", FormulaKind.Neq: "!=", FormulaKind.Gt: ">",
             FormulaKind.Geq: ">=", FormulaKind.Lt: "<", FormulaKind.Leq: "<="}
@@ -55,45 +53,41 @@ _COMPARE = {FormulaKind.Eq: "==", FormulaKind.Neq: "!=", FormulaKind.Gt: ">",
 
 class ExpressionWriter:
     """Turns Expressions into assignments `t<k> = ...` over the inputs `x[i]` (the
-    `variables`, in order), one line per distinct node. `value(e)` returns the name (or
-    literal) holding e; `lines` the assignments so far."""
+    `variables`, in order), one line per distinct node, calling the functions of
+    `library` ("np" or "math"). `value(e)` returns the name (or literal) holding e;
+    `lines` the assignments so far."""
 
-    def __init__(self, variables, indent="    "):
+    def __init__(self, variables, library="np"):
+        if library not in ("np", "math"):
+            raise ValueError(f"kernel: library must be 'np' or 'math', got {library!r}")
         self.index = {v.get_id(): k for k, v in enumerate(variables)}
         self.variables = list(variables)
+        self.library = library
         self.lines = []
-        self.indent = indent
         self._by_code = {}
-        self._count = 0
 
     def _emit(self, code):
         name = self._by_code.get(code)
         if name is None:
-            name = self._new_name()
+            name = f"t{len(self._by_code)}"
             self._by_code[code] = name
-            self.lines.append(f"{self.indent}{name} = {code}")
+            self.lines.append(f"    {name} = {code}")
         return name
 
-    def _new_name(self):
-        self._count += 1
-        return f"t{self._count - 1}"
+    def _function(self, name: str) -> str:
+        if self.library == "math":
+            name = _MATH_NAMES.get(name, name)
+            return {"power": "math.pow", "arctan2": "math.atan2"}.get(name, f"math.{name}")
+        return f"np.{name}"
 
     def value(self, e) -> str:
         if isinstance(e, Formula):
             return self._formula(e)
+        if isinstance(e, Variable):
+            e = Expression(e)
         if not isinstance(e, Expression):
             return _number(e)
         return self._expression(e)
-
-    def _branch(self, e) -> tuple[list, str]:
-        """The lines computing `e` inside a branch (one level deeper) and its name; what a
-        branch computes is not reused outside it."""
-        outer_lines, outer_memo, outer_indent = self.lines, dict(self._by_code), self.indent
-        self.lines, self.indent = [], outer_indent + "    "
-        name = self.value(e)
-        lines = self.lines
-        self.lines, self._by_code, self.indent = outer_lines, outer_memo, outer_indent
-        return lines, name
 
     def _expression(self, e) -> str:
         kind = e.get_kind()
@@ -109,22 +103,21 @@ class ExpressionWriter:
         if kind in (ExpressionKind.Add, ExpressionKind.Mul):
             op = " + " if kind == ExpressionKind.Add else " * "
             return self._emit("(" + op.join(self.value(a) for a in args) + ")")
-        if kind in _UNARY:
-            return self._emit(f"{_UNARY[kind]}({self.value(args[0])})")
+        if kind in _FUNCTIONS:
+            return self._emit(f"{self._function(_FUNCTIONS[kind])}({self.value(args[0])})")
+        if kind == ExpressionKind.Pow:
+            return self._emit(f"{self._function('power')}({self.value(args[0])}, "
+                              f"{self.value(args[1])})")
+        if kind == ExpressionKind.Atan2:
+            return self._emit(f"{self._function('arctan2')}({self.value(args[0])}, "
+                              f"{self.value(args[1])})")
         if kind in _BINARY:
             return self._emit(_BINARY[kind].format(self.value(args[0]), self.value(args[1])))
         if kind == ExpressionKind.IfThenElse:
-            # only the branch taken is evaluated (the other may divide by zero)
-            cond = self.value(args[0])
-            then_lines, then_value = self._branch(args[1])
-            else_lines, else_value = self._branch(args[2])
-            name = self._new_name()
-            inner = self.indent + "    "
-            self.lines.append(f"{self.indent}if {cond}:")
-            self.lines += then_lines + [f"{inner}{name} = {then_value}"]
-            self.lines.append(f"{self.indent}else:")
-            self.lines += else_lines + [f"{inner}{name} = {else_value}"]
-            return name
+            # both branches are computed (they share most of their terms); with numpy
+            # scalars the one not taken may overflow or divide by zero harmlessly
+            cond, then, other = (self.value(a) for a in args)
+            return self._emit(f"({then} if {cond} else {other})")
         raise ValueError(f"kernel: cannot translate {kind.name} ({e})")
 
     def _formula(self, f) -> str:
@@ -152,11 +145,14 @@ def _number(value) -> str:
     return "math.nan" if math.isnan(v) else ("math.inf" if v > 0 else "(-math.inf)")
 
 
-def function_source(name: str, expressions, variables) -> str:
+def function_source(name: str, expressions, variables, library: str = "np") -> str:
     """Source of `def name(x)`: the `expressions` (any shape, flattened row-major) at the
-    input `x` ordered like `variables`, returned as a float64 array."""
+    input `x` (a float64 array) ordered like `variables`, returned as a float64 array.
+    `library`: "np" (numpy's functions: IEEE results where an untaken branch divides by
+    zero or leaves a function's domain; numba compiles them to the same code) or "math"
+    (faster in plain Python, for formulas that stay in their domain)."""
     flat = np.asarray(expressions, dtype=object).ravel()
-    writer = ExpressionWriter(variables)
+    writer = ExpressionWriter(variables, library)
     outputs = [writer.value(e) for e in flat]
     body = writer.lines + [f"    out = np.empty({len(outputs)})"]
     body += [f"    out[{k}] = {value}" for k, value in enumerate(outputs)]

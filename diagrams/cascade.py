@@ -20,7 +20,9 @@ and for the analyses alike:
   `k_x`, `k_v` (tracking; number, diagonal or 3 x 3), `omega_terms`, `heading_mode`;
 * `body`: `m` [kg], `J` [kg m^2], `g`, `k_t`, `k_r`: the body flown (its defaults are the
   chosen vehicle's own body);
-* `vehicle`, `plant` ("compiled" | "python"), `mixer`, `noise.profile`, `noise.scale`,
+* `engine` ("fast" | "reference", `cvdrake.diagrams.fast`), `vehicle`, `plant`
+  ("compiled" | "python", the reference engine's vehicle core), `mixer`, `noise.profile`,
+  `noise.scale`,
   `initial.position` [m], `initial.rotvec` [rad] (about the start heading), `log_period`.
 """
 
@@ -46,6 +48,7 @@ from cvdrake.references import (
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
+from cvdrake.diagrams.fast import FastEngineUnavailable, add_fast_inner_loop
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import (
@@ -56,7 +59,8 @@ from cvdrake.diagrams.vehicles import (
     vehicle_params,
 )
 
-__all__ = ["Cascade", "CascadeBuild", "add_cascade", "build_cascade", "cascade_defaults",
+__all__ = ["Cascade", "CascadeBuild", "add_cascade", "add_fast_cascade", "build_cascade",
+           "cascade_defaults",
            "trajectory_table", "trajectory_from_table", "path_from_trajectory",
            "TRAJECTORY_TABLE_KINDS", "TRAJECTORY_KEYS"]
 
@@ -129,6 +133,32 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
     return Cascade(vehicle, outer, loop.controller, traj, loop.state_port, loop.torque_port)
 
 
+def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0, K2=20.0,
+                     error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
+                     heading=(0.0, -1.0, 0.0), heading_mode="fixed") -> Cascade:
+    """`add_cascade` on the fast engine: the same outer loop (a Python system at 100 Hz)
+    over `cvdrake.diagrams.fast.SampledInnerLoop` for the VehicleDiagram `vehicle` (not
+    added itself), with the noise profile `noise`. The Cascade's `vehicle` is that inner
+    loop. FastEngineUnavailable where the fast engine cannot run the inner law."""
+    if isinstance(reference, TrajectorySpec):
+        traj = builder.AddNamedSystem("trajectory", PositionTrajectory(reference))
+        outer = builder.AddNamedSystem("position_controller", PositionTrackingController(
+            vehicle.body, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
+            omega_terms=omega_terms))
+        builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
+    else:
+        traj = None
+        outer = builder.AddNamedSystem("path_controller", reference)
+    inner = make_attitude_controller(law, J=vehicle.body, K1=K1, K2=K2,
+                                     error_function=error_function)
+    loop, ips = add_fast_inner_loop(builder, vehicle, inner, noise,
+                                    command=outer.GetOutputPort("command"))
+    builder.Connect(ips["ips_position"], outer.GetInputPort("position"))
+    builder.Connect(ips["ips_velocity"], outer.GetInputPort("velocity"))
+    return Cascade(loop, outer, inner, traj, loop.GetOutputPort("state"),
+                   loop.GetOutputPort("torque"))
+
+
 def trajectory_from_table(table: dict):
     """The reference of a `trajectory` config table (module doc): a TrajectorySpec, or for
     kind "sinusoid" the Path (z at center[2]) with its speed. ValueError for an unknown kind
@@ -176,7 +206,9 @@ class CascadeBuild:
     """What `build_cascade` returns: the built `diagram`, its `cascade` parts, the `logs`,
     `initialize(root_context)` (the vehicle's start), the `reference` (TrajectorySpec for
     tracking), the followed `path` (Path, for path following, else None), the start state
-    `x0` (18) and the trajectory's length scale `size` [m] (for divergence bounds)."""
+    `x0` (18), the trajectory's length scale `size` [m] (for divergence bounds), the
+    `engine` that runs it and, when that is not the one asked for, the reason, and the
+    `vehicle` (its VehicleDiagram: model, motors, limits)."""
 
     diagram: object
     cascade: Cascade
@@ -186,6 +218,9 @@ class CascadeBuild:
     path: Path | None
     x0: np.ndarray
     size: float
+    engine: str = "reference"
+    engine_note: str | None = None
+    vehicle: object = None
 
 
 def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> CascadeBuild:
@@ -229,11 +264,24 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         heading = initial_heading(reference)
         outer = reference
         size = trajectory_size(reference, duration)
-    builder = DiagramBuilder()
-    cascade = add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],
-                          K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
-                          k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
-                          heading_mode=o["heading_mode"])
+    engine, note = config.get("engine", "reference"), None
+    cascade = None
+    if engine == "fast":
+        builder = DiagramBuilder()
+        try:
+            cascade = add_fast_cascade(builder, outer, vehicle, noise, law=a["law"],
+                                       K1=a["K1"], K2=a["K2"],
+                                       error_function=a["error_function"], k_x=o["k_x"],
+                                       k_v=o["k_v"], omega_terms=o["omega_terms"],
+                                       heading=heading, heading_mode=o["heading_mode"])
+        except FastEngineUnavailable as err:
+            engine, note = "reference", f"{err}; running the reference engine"
+    if cascade is None:
+        builder = DiagramBuilder()
+        cascade = add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],
+                              K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
+                              k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
+                              heading_mode=o["heading_mode"])
     logs = Logs()
     period = config["log_period"]
     logs.add(builder, "state", cascade.state_port, RIGID_BODY_STATE_NAMES, period)
@@ -246,11 +294,12 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
              _REF, period)
     logs.add(builder, "thrust", cascade.outer.GetOutputPort("thrust"), ["u_t"], period)
     logs.add(builder, "torque", cascade.torque_port, ["tau_x", "tau_y", "tau_z"], period)
-    if vehicle.HasOutputPort("rotor_forces"):
-        logs.add(builder, "rotor_forces", vehicle.GetOutputPort("rotor_forces"),
+    block = cascade.vehicle  # the vehicle block, or the fast engine's inner loop
+    if block.HasOutputPort("rotor_forces"):
+        logs.add(builder, "rotor_forces", block.GetOutputPort("rotor_forces"),
                  ["f1", "f2", "f3", "f4"], period)
     else:
-        logs.add(builder, "vehicle_input", vehicle.GetOutputPort("vehicle_input"),
+        logs.add(builder, "vehicle_input", block.GetOutputPort("vehicle_input"),
                  list(vehicle.model.input_names), period)
     diagram = builder.Build()
     diagram.set_name(label)
@@ -259,7 +308,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
     R0 = exp([0.0, 0.0, yaw]) @ exp(config["initial"]["rotvec"])
     x0 = rigid_body_state(R=R0, chi=config["initial"]["position"])
     return CascadeBuild(diagram, cascade, logs, lambda ctx: cascade.set_state(ctx, x0),
-                        reference, path, x0, float(size))
+                        reference, path, x0, float(size), engine, note, vehicle)
 
 
 def trajectory_table(kind="circle", **values):
@@ -284,6 +333,7 @@ def cascade_defaults(duration, vehicle="quadrotor", **extra):
         "log_period": 0.01,
         "settle_time": 5.0,
         "vehicle": vehicle,
+        "engine": "fast",
         "plant": "compiled",
         "mixer": "priority",
         "noise": {"profile": "table-4.1", "scale": 1.0},

@@ -6,7 +6,8 @@ the IMU hold takes the true state, the reference hold the attitude reference, th
 hold (u_t, tau) the controller's output on the previous samples, and the noise hold its
 next sample; between samples the vehicle's continuous core (allocation, motors, input
 map, rigid body) integrates with the command held. `SampledInnerLoop` is the same system
-with the core integrated by one classical Runge-Kutta step (RK4) per sample, and the ten
+with the core integrated by classical Runge-Kutta steps (RK4; one per sample, two with
+motor dynamics), and the ten
 samples of one 10 ms outer period computed in one event:
 
     at t = 0                keep the outer loop's command as sample 0 sees it (after the
@@ -132,7 +133,10 @@ def sample_update(t, x, previous, noise, command):
     record[0:18] = core_state(core_point(t, x, w))
     record[18:33] = sampled_reference(t, command)
     record[37:43] = noise
-    return record, rk4(t, x, w, PERIOD)
+    h = PERIOD / SUBSTEPS
+    for i in range(SUBSTEPS):
+        x = rk4(t + i * h, x, w, h)
+    return record, x
 
 
 def keep(s, command):
@@ -295,7 +299,11 @@ class SampledInnerLoop(LeafSystem):
         else:
             ref = symbolic_form(AttitudeReference(reference))
             functions.append(("reference", ref.outputs["reference"], ref.variables))
+        # RK4 steps per sample: one for the rigid body; motors (time constants of tens of
+        # ms) take two, which keeps the demo within 1e-8 m of the reference over 15 s
+        self.substeps = 2 if vehicle.motors is not None and vehicle.motors.dynamic else 1
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
+                     "SUBSTEPS": self.substeps,
                      "THRUST": float(thrust), "HAS_OUTER_LOOP": has_outer,
                      "HAS_NOISE": noise_samples is not None,
                      "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
@@ -354,6 +362,11 @@ class SampledInnerLoop(LeafSystem):
         j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
         discrete_state.get_mutable_vector(self._state_index).set_value(
             self.kernels.block_step(j, self._state(context), noise, command))
+
+    def actuator_limits(self):
+        """The vehicle's actuator limits (`VehicleDiagram.actuator_limits`), on this
+        system's ports of the same names."""
+        return self.vehicle.actuator_limits()
 
     def set_state(self, root_context, x0):
         """Start the rigid body at `x0` (18) with the motors (if any) at hover, as

@@ -50,6 +50,7 @@ from cvdrake.diagrams.cascade import (
     trajectory_table,
 )
 from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.vehicles import body_follows_vehicle
 from cvdrake.diagrams.metrics import (
     at_limit,
@@ -73,6 +74,7 @@ _INF = float("inf")
 
 _CHOICES = {
     "vehicle": list(vehicle_names()),
+    "engine": list(ENGINES),
     "plant": ["python", "compiled"],
     "mixer": ["priority", "clip"],
     "noise.profile": ["none", "table-4.1"],
@@ -277,7 +279,7 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
                       settings=IntegratorSettings(**config["integrator"]), seed=seed,
                       initialize=build.initialize, label=name, progress=progress,
                       bounds=cascade_bounds(build))
-    vehicle = build.cascade.vehicle
+    vehicle = build.vehicle
     metrics, err, lam = cascade_metrics(series, vehicle, config["settle_time"], build.path)
     if recovery_metrics:
         z = series["state"]["z"]
@@ -297,7 +299,8 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
                                         build.path),
                "attitude": _euler_figure(f"{name}: desired and actual attitude")}
     return ScenarioOutput(diagram=build.diagram, series=series, metrics=metrics,
-                          sim_time_s=config["duration"], figures=figures), build
+                          sim_time_s=config["duration"], figures=figures,
+                          engine=build.engine, engine_note=build.engine_note), build
 
 
 def _register(name, summary, defaults, *, recovery_metrics=False):

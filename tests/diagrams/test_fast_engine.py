@@ -1,0 +1,83 @@
+"""The fast engine against the reference engine: same scenario, same seed, same noise.
+
+Tolerance: the fast engine integrates the vehicle's core between two 1 ms samples with
+fixed classical RK4 steps (one; two with motor dynamics), the reference engine with RK5
+under error control, here at accuracy 1e-10. Over 5 s the states agree to ~2e-10 rad and
+~1e-9 m (measured; the 15 s demo with one step per sample reached 3e-8 m, hence two with
+motors), so 1e-8 holds with a margin while any wiring error (a sample of delay, a noise
+draw out of order, a wrong formula) shows up at 1e-4 or more. Metrics are compared to 5
+significant digits.
+"""
+
+import numpy as np
+import pytest
+
+from cvdrake import diagrams
+from cvdrake.diagrams.metrics import rotations
+from cvdrake.diagrams.simulation import RunDiverged
+
+STATE_TOLERANCE = 1e-8  # rad (rotation), m (position)
+
+
+def _both(name, overrides, duration, seed=3):
+    runs = {}
+    for engine in ("fast", "reference"):
+        extra = {"integrator.accuracy": 1e-10} if engine == "reference" else {}
+        runs[engine] = diagrams.run(name, {**overrides, **extra, "engine": engine},
+                                    duration=duration, seed=seed, progress=False)
+        assert runs[engine].engine == engine
+    return runs["fast"], runs["reference"]
+
+
+def _assert_equivalent(fast, ref, metrics=None):
+    a, b = fast.series["state"], ref.series["state"]
+    assert np.array_equal(a.t, b.t)
+    Ra, Rb = rotations(a), rotations(b)
+    rotation_gap = max(np.linalg.norm(Ra[k].T @ Rb[k] - np.eye(3)) for k in range(len(Ra)))
+    position_gap = np.abs(a.data[:, 12:15] - b.data[:, 12:15]).max()
+    assert rotation_gap <= STATE_TOLERANCE, rotation_gap
+    assert position_gap <= STATE_TOLERANCE, position_gap
+    assert rotation_gap > 0.0  # two engines really ran
+    for key in metrics or fast.metrics:
+        assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=5e-6, abs=1e-12), key
+
+
+def test_attitude_flips_with_table_4_1_noise_agree_on_both_engines():
+    fast, ref = _both("attitude-flips", {"noise.profile": "table-4.1"}, 5.0)
+    _assert_equivalent(fast, ref)
+
+
+def test_local_law_agrees_on_both_engines():
+    fast, ref = _both("local-stabilization", {"noise.profile": "table-4.1"}, 5.0)
+    _assert_equivalent(fast, ref)
+
+
+def test_cascade_tracking_at_3_3_m_s_agrees_on_both_engines():
+    fast, ref = _both("cascade-tracking-circle", {"trajectory.speed": 3.3,
+                                                  "settle_time": 2.0}, 5.0)
+    _assert_equivalent(fast, ref)
+
+
+def test_path_following_cascade_agrees_on_both_engines():
+    fast, ref = _both("cascade-pathfollow-circle", {"settle_time": 2.0}, 5.0)
+    _assert_equivalent(fast, ref)
+
+
+def test_demo_recovery_and_position_rms_agree_on_both_engines():
+    fast, ref = _both("demo", {}, None, seed=0)
+    _assert_equivalent(fast, ref, ["recovery_time", "position_rms_error", "altitude_loss"])
+
+
+def test_a_law_without_a_symbolic_form_runs_on_the_reference_engine_and_says_so():
+    result = diagrams.run("attitude-stabilization", {"attitude.law": "exact"}, duration=4.0,
+                          progress=False)
+    assert result.engine == "reference"
+    assert "no symbolic form" in result.engine_note
+    assert result.summary()["engine_note"] == result.engine_note
+
+
+def test_a_loop_that_blows_up_inside_a_block_is_reported_as_diverged():
+    # K2 T = 10 > 2: unstable within a few samples, inside the first 10 ms block
+    with pytest.raises(RunDiverged, match="body rate"):
+        diagrams.run("attitude-stabilization", {"attitude.K1": 1e6, "attitude.K2": 1e4,
+                                                "engine": "fast"}, progress=False)
