@@ -23,10 +23,11 @@ __all__ = ["compile_system", "compile_expressions", "symbolic_form", "SymbolicFo
 
 @dataclass(frozen=True)
 class SymbolicForm:
-    """A system's formulas: `time` (Variable), `state` (its continuous state variables),
-    `inputs` (one variable per input entry, ports in order, concatenated), `derivatives`
-    (continuous state derivatives) and `outputs` (port name -> formulas); `variables` is
-    `[time, *state, *inputs]`, the argument order of the generated code."""
+    """A system's formulas: `time` (Variable), `state` (its state variables), `inputs`
+    (one variable per input entry, ports in order, concatenated), `derivatives` (the
+    continuous state's derivatives, or a discrete system's update) and `outputs` (port
+    name -> formulas); `variables` is `[time, *state, *inputs]`, the argument order of
+    the generated code."""
 
     time: Variable
     state: np.ndarray
@@ -42,7 +43,9 @@ class SymbolicForm:
 def symbolic_form(system) -> SymbolicForm:
     """The SymbolicForm of `system` (a System_[Expression] or one that converts with
     `ToSymbolic`), with its parameters at their defaults; ValueError if it does not
-    support Expression or has discrete or abstract state."""
+    support Expression. Its `state` is the continuous state, or for a system with one
+    discrete state group and a unique periodic discrete update, that group, and then
+    `derivatives` holds the update's new values (`EvalUniquePeriodicDiscreteUpdate`)."""
     if not isinstance(system, System_[Expression]):
         try:
             system = system.ToSymbolic()
@@ -50,14 +53,18 @@ def symbolic_form(system) -> SymbolicForm:
             raise ValueError(f"{system.get_name()!r} does not support symbolic Expression "
                              f"({err})") from None
     ctx = system.CreateDefaultContext()
-    if ctx.num_discrete_state_groups() or ctx.num_abstract_states():
-        raise ValueError(f"{system.get_name()!r}: only continuous-time or stateless systems "
-                         "have a symbolic form here (found discrete or abstract state)")
+    discrete = ctx.num_discrete_state_groups()
+    if ctx.num_abstract_states() or discrete > 1 or (discrete and
+                                                     ctx.num_continuous_states()):
+        raise ValueError(f"{system.get_name()!r}: a symbolic form needs continuous state "
+                         "only, or one discrete state group (found abstract state or more)")
     t = Variable("t")
     ctx.SetTime(t)
-    n = ctx.num_continuous_states()
+    n = ctx.get_discrete_state(0).size() if discrete else ctx.num_continuous_states()
     x = MakeVectorVariable(n, "x") if n else np.array([], dtype=object)
-    if n:
+    if discrete:
+        ctx.SetDiscreteState(0, x)
+    elif n:
         ctx.SetContinuousState(x)
     inputs = []
     for i in range(system.num_input_ports()):
@@ -66,7 +73,11 @@ def symbolic_form(system) -> SymbolicForm:
         port.FixValue(ctx, u_i)
         inputs.append(u_i)
     u = np.concatenate(inputs) if inputs else np.array([], dtype=object)
-    f = system.EvalTimeDerivatives(ctx).CopyToVector() if n else np.array([], dtype=object)
+    if discrete:
+        f = system.EvalUniquePeriodicDiscreteUpdate(ctx).value()
+    else:
+        f = system.EvalTimeDerivatives(ctx).CopyToVector() if n else \
+            np.array([], dtype=object)
     outputs = {system.get_output_port(j).get_name(): np.asarray(
         system.get_output_port(j).Eval(ctx), dtype=object)
         for j in range(system.num_output_ports())}

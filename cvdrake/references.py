@@ -36,10 +36,11 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from pydrake.symbolic import if_then_else
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.scalar import Jet, as_vector, cos, sin, value_of
+from cvdrake.scalar import Jet, as_vector, cos, is_symbolic, sin, value_of
 from cvdrake.so3 import check_rotation, exp, vee
 
 __all__ = ["ReferenceSpec", "constant", "sinusoid", "flips", "from_function",
@@ -298,22 +299,33 @@ def _rate(spec):
 
 def _parameter_derivatives(spec, t):
     """The trajectory's parameter and its first four time derivatives: held at `phase`,
-    then ramped to its full rate (module doc)."""
+    then ramped to its full rate (module doc). For Expression `t` the three phases are
+    chosen by `if_then_else`."""
     w, T = _rate(spec), spec.ramp_time
     zero = 0.0 * t
     t = t - spec.hold_time
+    held = (spec.phase + zero, zero, zero, zero, zero)
+    cruise = (spec.phase + w * (t - 0.5 * T), w + zero, zero, zero, zero)
+    if is_symbolic(t):
+        out = cruise
+        if T > 0:
+            out = tuple(if_then_else(t < T, r, c) for r, c in zip(_ramp(spec.phase, w, T, t), out))
+        return tuple(if_then_else(t < 0, h, o) for h, o in zip(held, out))
     if value_of(t) < 0:
-        return (spec.phase + zero, zero, zero, zero, zero)
+        return held
     if T > 0 and value_of(t) < T:
-        x = t / T  # degree-7 smoothstep s(x) and its integral S(x)
-        S = x ** 5 * (7.0 - 14.0 * x + 10.0 * x * x - 2.5 * x ** 3)
-        s = x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
-        s1 = x ** 3 * (140.0 - 420.0 * x + 420.0 * x * x - 140.0 * x ** 3)
-        s2 = x * x * (420.0 - 1680.0 * x + 2100.0 * x * x - 840.0 * x ** 3)
-        s3 = x * (840.0 - 5040.0 * x + 8400.0 * x * x - 4200.0 * x ** 3)
-        return (spec.phase + w * T * S, w * s, w * s1 / T, w * s2 / (T * T),
-                w * s3 / (T * T * T))
-    return (spec.phase + w * (t - 0.5 * T), w + zero, zero, zero, zero)
+        return _ramp(spec.phase, w, T, t)
+    return cruise
+
+
+def _ramp(phase, w, T, t):
+    x = t / T  # degree-7 smoothstep s(x) and its integral S(x)
+    S = x ** 5 * (7.0 - 14.0 * x + 10.0 * x * x - 2.5 * x ** 3)
+    s = x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
+    s1 = x ** 3 * (140.0 - 420.0 * x + 420.0 * x * x - 140.0 * x ** 3)
+    s2 = x * x * (420.0 - 1680.0 * x + 2100.0 * x * x - 840.0 * x ** 3)
+    s3 = x * (840.0 - 5040.0 * x + 8400.0 * x * x - 4200.0 * x ** 3)
+    return (phase + w * T * S, w * s, w * s1 / T, w * s2 / (T * T), w * s3 / (T * T * T))
 
 
 def _curve_derivatives(spec, th):

@@ -151,13 +151,20 @@ def atan2(y, x):
 
 
 def is_symbolic(*xs) -> bool:
-    """True if any element of the arguments is a symbolic `Expression` or `Variable`."""
+    """True if any element of the arguments (or of a Jet's coefficients) is a symbolic
+    `Expression`, `Variable` or `Formula`."""
     for x in xs:
         if isinstance(x, (float, int)) or (isinstance(x, np.ndarray) and x.dtype != object):
+            continue
+        if isinstance(x, Jet):
+            if is_symbolic(x.v, x.d1, x.d2):
+                return True
             continue
         arr = np.asarray(x, dtype=object).ravel()
         for e in arr:
             if isinstance(e, (Expression, Variable, Formula)):
+                return True
+            if isinstance(e, Jet) and is_symbolic(e):
                 return True
     return False
 

@@ -48,7 +48,7 @@ from cvdrake.references import (
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
-from cvdrake.diagrams.fast import FastEngineUnavailable, add_fast_inner_loop
+from cvdrake.diagrams.fast import FastEngineUnavailable, FastOuterLoop, add_fast_inner_loop
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import (
@@ -95,6 +95,8 @@ class Cascade:
         held command to the one for that state (so the inner loop's first sample of the
         attitude reference is the true R_d at t = 0, not the identity)."""
         self.vehicle.set_state(root_context, x0)
+        if self.outer is self.vehicle:  # the fast engine's fused loop starts from x0 itself
+            return
         x0 = np.asarray(x0, float)
         self.outer.set_initial_command(self.outer.GetMyMutableContextFromRoot(root_context),
                                        x0[12:15], x0[15:18])
@@ -140,17 +142,29 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
     over `cvdrake.diagrams.fast.SampledInnerLoop` for the VehicleDiagram `vehicle` (not
     added itself), with the noise profile `noise`. The Cascade's `vehicle` is that inner
     loop. FastEngineUnavailable where the fast engine cannot run the inner law."""
-    if isinstance(reference, TrajectorySpec):
-        traj = builder.AddNamedSystem("trajectory", PositionTrajectory(reference))
-        outer = builder.AddNamedSystem("position_controller", PositionTrackingController(
-            vehicle.body, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
-            omega_terms=omega_terms))
-        builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
-    else:
-        traj = None
-        outer = builder.AddNamedSystem("path_controller", reference)
     inner = make_attitude_controller(law, J=vehicle.body, K1=K1, K2=K2,
                                      error_function=error_function)
+    if isinstance(reference, TrajectorySpec):
+        controller = PositionTrackingController(
+            vehicle.body, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
+            omega_terms=omega_terms)
+        trajectory = PositionTrajectory(reference)
+        try:  # the outer loop inside the inner loop's kernel
+            loop, _ = add_fast_inner_loop(builder, vehicle, inner, noise, outer=controller,
+                                          trajectory=trajectory)
+            return Cascade(loop, loop, inner, loop, loop.GetOutputPort("state"),
+                           loop.GetOutputPort("torque"))
+        except FastEngineUnavailable:
+            pass
+        outer = builder.AddNamedSystem("position_controller", FastOuterLoop(
+            controller, trajectory))
+        traj = outer  # its output "trajectory"
+    else:
+        traj = None
+        try:
+            outer = builder.AddNamedSystem("path_controller", FastOuterLoop(reference))
+        except FastEngineUnavailable:  # the reference's Python outer loop, at 100 Hz
+            outer = builder.AddNamedSystem("path_controller", reference)
     loop, ips = add_fast_inner_loop(builder, vehicle, inner, noise,
                                     command=outer.GetOutputPort("command"))
     builder.Connect(ips["ips_position"], outer.GetInputPort("position"))
@@ -289,7 +303,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         logs.add(builder, "path_errors", cascade.outer.GetOutputPort("path_errors"),
                  ["alpha1", "speed_error", "f_z"], period)
     else:
-        logs.add(builder, "trajectory", cascade.trajectory.get_output_port(0), _TRAJ, period)
+        logs.add(builder, "trajectory", cascade.trajectory.GetOutputPort("trajectory"), _TRAJ,
+                 period)
     logs.add(builder, "attitude_reference", cascade.outer.GetOutputPort("attitude_reference"),
              _REF, period)
     logs.add(builder, "thrust", cascade.outer.GetOutputPort("thrust"), ["u_t"], period)

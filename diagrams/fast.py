@@ -39,14 +39,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer
 
 from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
 
-__all__ = ["SampledInnerLoop", "add_fast_inner_loop", "FastEngineUnavailable", "ENGINES"]
+__all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "CompiledDiscreteSystem", "FastOuterLoop",
+           "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
 _RECORD = 43  # one sample's holds: imu (18), reference (15), command (4), noise (6)
@@ -65,7 +68,10 @@ class FastEngineUnavailable(ValueError):
 # reference([t]) -> 15 (own reference) or carried([t, command (18)]) -> 15 (outer loop).
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (_RECORD each),
 #         command kept for the first sample of the next block (18), health (NaN once a
-#         sample came out non-finite: the samples after it hold the last finite one)].
+#         sample came out non-finite: the samples after it hold the last finite one),
+#         the command after this block's outer update (18, with a fused outer loop)].
+# A fused outer loop adds outer_update([t, command (18), position, velocity (6),
+# trajectory (15)]) -> command (18) and trajectory([t]) -> 15.
 
 def core_input(t, command):
     if ALLOCATION_OUTSIDE_CORE:
@@ -117,11 +123,9 @@ def sampled_reference(t, command):
 
 
 def block_noise(block, k):
-    n = np.zeros(6)
     if HAS_NOISE:
-        n[0:3] = block[3 * k:3 * k + 3]
-        n[3:6] = block[3 * NB + 3 * k:3 * NB + 3 * k + 3]
-    return n
+        return block[6 * k:6 * k + 6].copy()
+    return np.zeros(6)
 
 
 def sample_update(t, x, previous, noise, command):
@@ -146,13 +150,31 @@ def keep(s, command):
     return out
 
 
-def block_step(j, s, block, command):
+def outer_command(t, previous, measured):
+    z = np.empty(40)
+    z[0] = t
+    z[1:19] = previous
+    z[19:25] = measured
+    tz = np.empty(1)
+    tz[0] = t
+    z[25:40] = trajectory(tz)
+    return outer_update(z)
+
+
+def block_step(j, s, block, command, ips_noise):
     out = s.copy()
     out[0] = j * NB * PERIOD
     xs, records, kept = 1, 1 + (NB + 1) * NC, 1 + (NB + 1) * NC + NB * 43
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     previous = s[records + (NB - 1) * 43:records + NB * 43].copy()
     out[xs:xs + NC] = x
+    if FUSED_OUTER_LOOP:
+        # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample
+        # of 10 ms j (the state then, plus the noise drawn then)
+        ips = core_state(core_point(out[0], x, np.zeros(NW)))
+        command = outer_command(OUTER_OFFSET + j * NB * PERIOD, s[kept:kept + 18],
+                                ips[12:18] + ips_noise[0:6])
+        out[kept + 19:kept + 37] = command
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         # sample 10 j takes the command held before the outer loop's update
@@ -175,13 +197,20 @@ def block_step(j, s, block, command):
     return out
 
 
-def prime(t, s, block, command):
+def prime(t, s, block, command, ips_noise):
     out = s.copy()
-    xs, records = 1, 1 + (NB + 1) * NC
+    xs, records, kept = 1, 1 + (NB + 1) * NC, 1 + (NB + 1) * NC + NB * 43
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     out[0] = t - NB * PERIOD
     record = np.empty(43)
     record[0:18] = core_state(core_point(t, x, np.zeros(NW)))
+    if FUSED_OUTER_LOOP:
+        # the holds start from the command for the true start state (`set_initial_command`);
+        # the outer loop's initialisation update then takes the first IPS measurement
+        command = outer_command(t, np.zeros(18), record[12:18])
+        first = outer_command(t, command, record[12:18] + ips_noise[0:6])
+        out[kept:kept + 18] = first
+        out[kept + 19:kept + 37] = first
     record[18:33] = sampled_reference(t, command)
     record[37:43] = block_noise(block, 0)
     c = controller(t, record)
@@ -211,8 +240,45 @@ def record_at(t, s):
     return s[k:k + 43].copy()
 
 
-def lyapunov_at(t, s):
-    return controller(t, record_at(t, s))[3:4]
+def command_at(t, s):
+    k = 1 + (NB + 1) * NC + NB * 43
+    if t > s[0] + OUTER_OFFSET:
+        return s[k + 19:k + 37].copy()
+    return s[k:k + 18].copy()
+
+
+def outer_outputs_at(t, s):
+    out = np.empty(49)
+    c = command_at(t, s)
+    out[0:18] = c
+    out[18] = c[0]
+    z = np.empty(19)
+    z[0] = t
+    z[1:19] = c
+    out[19:34] = carried(z)
+    tz = np.empty(1)
+    tz[0] = t
+    out[34:49] = trajectory(tz)
+    return out
+
+
+def observables_at(t, s):
+    record = record_at(t, s)
+    core = outputs_at(t, s)
+    out = np.empty(NOBSERVED)
+    out[0:18] = state_at(t, s)
+    out[18:22] = record[33:37]
+    out[22:25] = record[34:37]
+    out[25] = controller(t, record)[3]
+    k = 26
+    if not HAS_OUTER_LOOP:
+        out[k:k + 15] = reference_at(t)
+        k += 15
+    out[k:k + core.size] = core
+    k += core.size
+    if FUSED_OUTER_LOOP:
+        out[k:k + 49] = outer_outputs_at(t, s)
+    return out
 
 
 def reference_at(t):
@@ -226,35 +292,34 @@ def outputs_at(t, s):
 
 
 _GLUE = (core_input, core_point, rk4, controller, sampled_reference, block_noise,
-         sample_update, keep, block_step, prime, sample_index, hold_index, state_at,
-         record_at, lyapunov_at, reference_at, outputs_at)
+         sample_update, keep, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at,
+         record_at, observables_at, reference_at, outputs_at)
 
 
 def _first_outputs(form, names):
     return np.concatenate([form.outputs[n] for n in names])
 
 
-class SampledInnerLoop(LeafSystem):
+class InnerLoopKernel(LeafSystem):
     """A vehicle block with its class-C_R inner loop at `period` s, float-only (module
-    doc). `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation and
-    body are used; the block itself is not added); `controller`: a law system of
+    doc). `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation
+    and body are used; the block itself is not added); `controller`: a law system of
     `cvdrake.controllers` (ports R, Omega, reference); `reference`: a ReferenceSpec (own
-    attitude reference, with `thrust` [N]) or None (an outer loop's held command arrives
-    on the input ``command``); `noise_samples`: samples per noise block (None: no noise).
+    attitude reference, with `thrust` [N]) or None: an outer loop's held command arrives
+    on the input ``command``, or, with `outer` (a tracking outer loop of
+    `cvdrake.controllers.position`, 100 Hz) and `trajectory` (its PositionTrajectory), the
+    outer loop runs inside too (fused), reading the IPS sample (the state plus the input
+    ``ips_noise`` (9)); `noise_samples`: samples per noise block (None: no noise).
 
-    Input ports: ``noise`` (6 n: n IMU rate-noise samples [rad/s] (3 each), then n angle
-    samples [rad]) with noise; ``command`` (18, an outer loop's held command, see
-    `cvdrake.controllers.position`) without own reference.
-    Output ports: ``state`` (18), ``thrust_torque`` (4) the held command, ``torque`` (3),
-    ``lyapunov`` (1) (the law's V on the held samples), ``reference`` (15, own reference
-    only: the attitude reference at the current time), and the core's outputs
-    ``thrust_torque_achieved`` (4), ``vehicle_input`` (n) and with rotor motors ``pwm``,
-    ``rotor_forces``, ``motor_speeds`` (4 each). Exact at the sample times.
+    Input ports: ``noise`` (6 n: n samples of IMU rate noise [rad/s] (3) and angle noise
+    [rad] (3)) with noise; ``command`` (18) or ``ips_noise`` (9) as above.
+    Output port ``observables``: everything it shows, laid out as `layout` ((name, size)
+    pairs; see `SampledInnerLoop`).
     """
 
     def __init__(self, vehicle, controller, *, reference: ReferenceSpec | None = None,
                  thrust: float = 0.0, noise_samples: int | None = None,
-                 period: float = IMU_PERIOD, block: int = 10):
+                 period: float = IMU_PERIOD, block: int = 10, outer=None, trajectory=None):
         LeafSystem.__init__(self)
         if not np.isclose(period, IMU_PERIOD, rtol=0, atol=1e-12):
             raise FastEngineUnavailable(
@@ -290,6 +355,25 @@ class SampledInnerLoop(LeafSystem):
         functions.append(("law", _first_outputs(law, ["torque", "lyapunov", "attitude_error",
                                                       "f", "f_dot"]), law.variables))
         has_outer = reference is None
+        fused = outer is not None
+        outer_offset = 0.0
+        if fused:
+            events = outer.GetUniquePeriodicDiscreteUpdateAttribute()
+            outer_offset = events.offset_sec()
+            if not (np.isclose(events.period_sec(), self.block * self.period, rtol=1e-12)
+                    and 0 <= outer_offset < 0.5 * self.period):
+                raise FastEngineUnavailable("the fast engine fuses an outer loop at "
+                                            f"{1 / (self.block * self.period):g} Hz only")
+            try:
+                update = symbolic_form(outer)
+                traj = symbolic_form(trajectory)
+            except (TypeError, ValueError, RuntimeError) as err:
+                raise FastEngineUnavailable(
+                    f"the outer loop {type(outer).__name__.split('_')[0]} has no symbolic "
+                    f"form for the fast engine ({str(err).splitlines()[0]})") from None
+            functions.append(("outer_update", update.derivatives, update.variables))
+            functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
+            self.outer_body = outer.body
         if has_outer:
             from pydrake.symbolic import MakeVectorVariable, Variable
 
@@ -302,43 +386,47 @@ class SampledInnerLoop(LeafSystem):
         # RK4 steps per sample: one for the rigid body; motors (time constants of tens of
         # ms) take two, which keeps the demo within 1e-8 m of the reference over 15 s
         self.substeps = 2 if vehicle.motors is not None and vehicle.motors.dynamic else 1
+        observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + (49 if fused else 0)
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
+                     "NOBSERVED": observed,
                      "SUBSTEPS": self.substeps,
                      "THRUST": float(thrust), "HAS_OUTER_LOOP": has_outer,
+                     "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,
                      "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
         self.kernels = kernel_module(f"inner_loop_{vehicle.vehicle_name.replace('-', '_')}",
                                      functions, _GLUE, constants)
-        self._size = 1 + (self.block + 1) * nc + self.block * _RECORD + 19
+        self.fused = fused
+        self._size = 1 + (self.block + 1) * nc + self.block * _RECORD + 37
         self._state_index = self.DeclareDiscreteState(BasicVector(np.zeros(self._size)))
         self.noise_port = self.DeclareVectorInputPort("noise", 6 * self.block) \
             if noise_samples is not None else None
-        self.command_port = self.DeclareVectorInputPort("command", 18) if has_outer else None
+        self.command_port = self.DeclareVectorInputPort("command", 18) \
+            if has_outer and not fused else None
+        self.ips_noise_port = self.DeclareVectorInputPort("ips_noise", 9) \
+            if fused and noise_samples is not None else None
         self._no_noise = np.zeros(6 * self.block)
         self._no_command = np.zeros(18)
+        self._no_ips_noise = np.zeros(9)
         outer_period = self.block * self.period
-        # what sample 0 sees (after the outer loop's initialisation); each block keeps it
-        # for the next one
-        self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, 0.0, self._keep)
+        if not fused:
+            # what sample 0 sees (after the outer loop's initialisation); each block keeps
+            # it for the next one
+            self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, 0.0, self._keep)
         self.DeclarePeriodicDiscreteUpdateEvent(outer_period, 0.5 * self.period, self._block)
-        deps = {self.all_state_ticket(), self.time_ticket()}
-        self.DeclareVectorOutputPort("state", 18, self._calc_state,
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("thrust_torque", 4, self._calc_held(0, 4),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("torque", 3, self._calc_held(1, 4),
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("lyapunov", 1, self._calc_lyapunov,
-                                     prerequisites_of_calc=deps)
+        # everything it shows, in one port (one callback per instant; the Diagram around it
+        # splits it into the named ports)
+        self.layout = [("state", 18), ("thrust_torque", 4), ("torque", 3), ("lyapunov", 1)]
         if not has_outer:
-            self.DeclareVectorOutputPort("reference", 15, self._calc_reference,
-                                         prerequisites_of_calc={self.time_ticket()})
-        offset = 0
-        for name, size in zip(self._out_names, self._out_sizes):
-            if name != "state":
-                self.DeclareVectorOutputPort(name, size, self._core_output(offset, size),
-                                             prerequisites_of_calc=deps)
-            offset += size
+            self.layout.append(("reference", 15))
+        self.layout += [(name if name != "state" else "core_state", size)
+                        for name, size in zip(self._out_names, self._out_sizes)]
+        if fused:
+            self.layout += [("command", 18), ("thrust", 1), ("attitude_reference", 15),
+                            ("trajectory", 15)]
+        self.observables_port = self.DeclareVectorOutputPort(
+            "observables", sum(size for _, size in self.layout), self._calc_observables,
+            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
         self.set_name("fast inner loop")
 
     # --- inputs and state -------------------------------------------------------------
@@ -357,16 +445,16 @@ class SampledInnerLoop(LeafSystem):
         discrete_state.get_mutable_vector(self._state_index).set_value(
             self.kernels.keep(self._state(context), command))
 
+    def _ips_noise(self, context):
+        return self.ips_noise_port.Eval(context) if self.ips_noise_port is not None \
+            else self._no_ips_noise
+
     def _block(self, context, discrete_state):
         noise, command = self._inputs(context)
         j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
         discrete_state.get_mutable_vector(self._state_index).set_value(
-            self.kernels.block_step(j, self._state(context), noise, command))
-
-    def actuator_limits(self):
-        """The vehicle's actuator limits (`VehicleDiagram.actuator_limits`), on this
-        system's ports of the same names."""
-        return self.vehicle.actuator_limits()
+            self.kernels.block_step(j, self._state(context), noise, command,
+                                    self._ips_noise(context)))
 
     def set_state(self, root_context, x0):
         """Start the rigid body at `x0` (18) with the motors (if any) at hover, as
@@ -382,51 +470,225 @@ class SampledInnerLoop(LeafSystem):
         ctx = self.GetMyMutableContextFromRoot(root_context)
         noise, command = self._inputs(ctx)
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx).copy(), noise, command))
+            ctx.get_time(), self._state(ctx).copy(), noise, command, self._ips_noise(ctx)))
 
-    # --- outputs ----------------------------------------------------------------------
-    def _calc_state(self, context, output):
-        output.SetFromVector(self.kernels.state_at(context.get_time(), self._state(context)))
+    def _calc_observables(self, context, output):
+        output.SetFromVector(self.kernels.observables_at(context.get_time(),
+                                                         self._state(context)))
 
-    def _calc_held(self, first, last):
-        def calc(context, output):
-            record = self.kernels.record_at(context.get_time(), self._state(context))
-            output.SetFromVector(record[33 + first:33 + last])
-        return calc
 
-    def _calc_reference(self, context, output):
-        output.SetFromVector(self.kernels.reference_at(context.get_time()))
+class SampledInnerLoop(Diagram):
+    """The fast engine's inner loop (module doc): an `InnerLoopKernel` (same arguments) and
+    the split of its observables into named output ports: ``state`` (18),
+    ``thrust_torque`` (4) the held command, ``torque`` (3), ``lyapunov`` (1) (the law's V
+    on the held samples), ``reference`` (15, own reference only), the core's outputs
+    ``thrust_torque_achieved`` (4), ``vehicle_input`` (n) and with rotor motors ``pwm``,
+    ``rotor_forces``, ``motor_speeds`` (4 each), and with a fused outer loop ``command``
+    (18), ``thrust`` (1), ``attitude_reference`` (15), ``trajectory`` (15). Inputs as the
+    kernel's. Exact at the sample times."""
 
-    def _calc_lyapunov(self, context, output):
-        output.SetFromVector(self.kernels.lyapunov_at(context.get_time(),
-                                                      self._state(context)))
+    def __init__(self, vehicle, controller, **kwargs):
+        Diagram.__init__(self)
+        builder = DiagramBuilder()
+        self.kernel = builder.AddNamedSystem("kernel", InnerLoopKernel(vehicle, controller,
+                                                                       **kwargs))
+        split = builder.AddNamedSystem("observables", Demultiplexer(
+            [size for _, size in self.kernel.layout]))
+        builder.Connect(self.kernel.observables_port, split.get_input_port(0))
+        for i, (name, _) in enumerate(self.kernel.layout):
+            if name != "core_state":
+                builder.ExportOutput(split.get_output_port(i), name)
+        for i in range(self.kernel.num_input_ports()):
+            port = self.kernel.get_input_port(i)
+            builder.ExportInput(port, port.get_name())
+        builder.BuildInto(self)
+        self.set_name("fast inner loop")
+        self.vehicle, self.body, self.kernels = vehicle, vehicle.body, self.kernel.kernels
+        self.fused, self.substeps = self.kernel.fused, self.kernel.substeps
 
-    def _core_output(self, offset, size):
-        def calc(context, output):
-            out = self.kernels.outputs_at(context.get_time(), self._state(context))
-            output.SetFromVector(out[offset:offset + size])
-        return calc
+    def actuator_limits(self):
+        """The vehicle's actuator limits (`VehicleDiagram.actuator_limits`), on this
+        system's ports of the same names."""
+        return self.vehicle.actuator_limits()
+
+    def set_state(self, root_context, x0):
+        """Start the rigid body at `x0` (18), motors (if any) at hover."""
+        self.kernel.set_state(root_context, x0)
 
 
 def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None,
-                        thrust=0.0, command=None, period=IMU_PERIOD):
+                        thrust=0.0, command=None, outer=None, trajectory=None,
+                        period=IMU_PERIOD):
     """Add a `SampledInnerLoop` for `vehicle` (a VehicleDiagram, which itself is not
     added) with the IMU's noise sources and, with an outer loop, the 100 Hz IPS sensors,
     in the reference engine's order; returns (loop, IPS ports by name, empty without an
     outer loop). `reference` (a ReferenceSpec)
     and `thrust` [N], or `command`: the output port of an outer loop's held command."""
-    from cvdrake.diagrams.sensors import add_imu_noise_blocks, add_ips_sensors
+    from cvdrake.diagrams.sensors import add_imu_noise_blocks, add_ips_sensors, noise_source
 
     # the IMU's sources draw their seeds first, as in the vehicle block; the IPS sensors
     # (and their sources) only where an outer loop reads them
     noise_port, n = add_imu_noise_blocks(builder, profile)
     loop = SampledInnerLoop(vehicle, controller, reference=reference, thrust=thrust,
-                            noise_samples=None if noise_port is None else n, period=period)
+                            noise_samples=None if noise_port is None else n, period=period,
+                            outer=outer, trajectory=trajectory)
     builder.AddNamedSystem("inner_loop", loop)
     if noise_port is not None:
         builder.Connect(noise_port, loop.GetInputPort("noise"))
     ips = {}
-    if command is not None:
+    if outer is not None:
+        if noise_port is not None:
+            entries = [profile.noise(c) for c in ("ips_position", "ips_velocity",
+                                                  "ips_euler") for _ in range(3)]
+            builder.Connect(noise_source(builder, "ips", 9, 0.01, entries),
+                            loop.GetInputPort("ips_noise"))
+    elif command is not None:
         builder.Connect(command, loop.GetInputPort("command"))
         ips = add_ips_sensors(builder, loop.GetOutputPort("state"), profile)
     return loop, ips
+
+
+class CompiledDiscreteSystem(LeafSystem):
+    """The float-only twin of a scalar-generic LeafSystem with one discrete state group
+    updated by a unique periodic event (and, with `initialization_update`, the same update
+    at initialisation): the same input ports, state, events and vector output ports, each
+    evaluated by a numba kernel generated from the system's symbolic form.
+
+    `sources`: input port name -> a system without inputs or state (a trajectory) whose
+    output the twin computes itself at the current time instead of reading the port; it
+    is also an output port of the twin, named after the input."""
+
+    def __init__(self, system, *, sources=None, initialization_update=False, name=None):
+        LeafSystem.__init__(self)
+        sources = dict(sources or {})
+        form = symbolic_form(system)
+        events = system.GetUniquePeriodicDiscreteUpdateAttribute()
+        if events is None:
+            raise FastEngineUnavailable(f"{system.get_name()!r} has no unique periodic "
+                                        f"discrete update")
+        self.period, self.offset = events.period_sec(), events.offset_sec()
+        ports = [system.get_input_port(i) for i in range(system.num_input_ports())]
+        unknown = set(sources) - {p.get_name() for p in ports}
+        if unknown:
+            raise ValueError(f"CompiledDiscreteSystem: no input port {sorted(unknown)}")
+        functions = [("update", form.derivatives, form.variables)]
+        self._outputs = []  # (name, size, kernel or None for the state itself, reads inputs)
+        input_ids = {v.get_id() for v in form.inputs}
+        state = list(form.state)
+        for j in range(system.num_output_ports()):
+            port = system.get_output_port(j)
+            exprs = form.outputs[port.get_name()]
+            if len(exprs) == len(state) and all(
+                    isinstance(e, Expression) and e.EqualTo(Expression(v))
+                    for e, v in zip(exprs, state)):
+                self._outputs.append((port.get_name(), port.size(), None, False))
+                continue
+            reads = any(v.get_id() in input_ids for e in exprs if isinstance(e, Expression)
+                        for v in e.GetVariables())
+            functions.append((f"output_{j}", exprs, form.variables))
+            self._outputs.append((port.get_name(), port.size(), f"output_{j}", reads))
+        self._sources = {}
+        for k, (port_name, source) in enumerate(sources.items()):
+            src = symbolic_form(source)
+            functions.append((f"source_{k}", src.outputs[source.get_output_port(0).get_name()],
+                              src.variables))
+            self._sources[port_name] = f"source_{k}"
+        label = name or system.get_name() or type(system).__name__.split("_")[0]
+        self.kernels = kernel_module(f"discrete_{type(system).__name__.split('_')[0]}",
+                                     functions)
+        self._inputs = []  # (port or source kernel name, size) in the original order
+        for port in ports:
+            if port.get_name() in self._sources:
+                self._inputs.append((self._sources[port.get_name()], port.size()))
+            else:
+                self._inputs.append((self.DeclareVectorInputPort(port.get_name(),
+                                                                 port.size()), port.size()))
+        x0 = system.CreateDefaultContext().get_discrete_state(0).get_value().copy()
+        self._state_index = self.DeclareDiscreteState(BasicVector(x0))
+        if initialization_update:
+            self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
+        self._names = [p.get_name() for p in ports]
+        self._no_inputs = np.zeros(sum(p.size() for p in ports))
+        for port_name, size, kernel, reads in self._outputs:
+            if kernel is None:  # the state itself: no callback at all
+                self.DeclareStateOutputPort(port_name, self._state_index)
+                continue
+            deps = {self.all_state_ticket(), self.time_ticket()}
+            if reads:
+                deps.add(self.all_input_ports_ticket())
+            self.DeclareVectorOutputPort(port_name, size, self._calc(kernel, reads), deps)
+        for port_name, kernel in self._sources.items():
+            self.DeclareVectorOutputPort(port_name, dict(
+                (p.get_name(), p.size()) for p in ports)[port_name], self._calc_source(kernel),
+                {self.time_ticket()})
+        self.set_name(label)
+
+    def _point(self, context, reads=True, **given):
+        t = context.get_time()
+        parts = [[t], self._state(context)]
+        if not reads:
+            parts.append(self._no_inputs)
+            return np.concatenate(parts)
+        for (source, size), port in zip(self._inputs, self._names):
+            if port in given:
+                parts.append(np.asarray(given[port], float))
+            elif isinstance(source, str):
+                parts.append(getattr(self.kernels, source)(np.array([t])))
+            else:
+                parts.append(source.Eval(context))
+        return np.concatenate(parts)
+
+    def _state(self, context):
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _checked_update(self, context, **given):
+        x = self.kernels.update(self._point(context, **given))
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{self.get_name()}: its update came out non-finite at t = "
+                             f"{context.get_time():.6g} s")
+        return x
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state_index).set_value(
+            self._checked_update(context))
+
+    def set_state_from_inputs(self, context, **inputs):
+        """Set the state to the update's value at the current time with the given input
+        values (port name -> vector; the others read as usual)."""
+        context.SetDiscreteState(self._state_index, self._checked_update(context, **inputs))
+
+    def _calc(self, kernel, reads):
+        function = getattr(self.kernels, kernel)
+
+        def calc(context, output):
+            output.SetFromVector(function(self._point(context, reads)))
+        return calc
+
+    def _calc_source(self, kernel):
+        def calc(context, output):
+            output.SetFromVector(getattr(self.kernels, kernel)(np.array([context.get_time()])))
+        return calc
+
+
+class FastOuterLoop(CompiledDiscreteSystem):
+    """A `cvdrake.controllers.position` outer loop compiled (`CompiledDiscreteSystem`), its
+    trajectory (a `PositionTrajectory`, or None for path following) computed inside and
+    offered on the output ``trajectory``. Same ports and `set_initial_command` as the
+    outer loop; `body` its body."""
+
+    def __init__(self, outer, trajectory=None):
+        try:
+            CompiledDiscreteSystem.__init__(
+                self, outer, sources={"trajectory": trajectory} if trajectory is not None
+                else None, initialization_update=True, name=outer.get_name())
+        except (TypeError, RuntimeError) as err:
+            raise FastEngineUnavailable(
+                f"the outer loop {type(outer).__name__.split('_')[0]} has no symbolic form "
+                f"for the fast engine ({str(err).splitlines()[0]})") from None
+        self.body = outer.body
+
+    def set_initial_command(self, context, position, velocity):
+        """As the outer loop's: the held command for the measurement (`position` [m],
+        `velocity` [m/s]) at the context's time."""
+        self.set_state_from_inputs(context, position=position, velocity=velocity)

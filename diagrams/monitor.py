@@ -152,7 +152,8 @@ class RunMonitor:
         t = context.get_time()
         if t < self._next_check and self._calls % COLLAPSE_STEPS:
             return _NOTHING
-        self._next_check = t + self.check_period
+        # a hair early, so the checks fall on the log samples (whose outputs are cached)
+        self._next_check = t + self.check_period * (1.0 - 1e-9)
         try:
             stop = self._collapse(t) or self.check(context)
         except Exception as err:  # a bound that cannot be evaluated stops the run, named

@@ -23,6 +23,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import (
     Adder,
+    Demultiplexer,
     DiscreteDerivative,
     Gain,
     MatrixGain,
@@ -99,7 +100,7 @@ def noise_source(builder, name, size, period, noise):
     block, n = noise_block(builder, name, size, period, noise)
     if n == 1:
         return block
-    sampler = builder.AddNamedSystem(f"{name}_sample", NoiseBlockSampler(size, n, period))
+    sampler = builder.AddNamedSystem(f"{name}_held", NoiseBlockSampler(size, n, period))
     builder.Connect(block, sampler.get_input_port())
     return sampler.get_output_port()
 
@@ -153,70 +154,84 @@ def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     return out
 
 
+def _split(builder, name, port, sizes):
+    """The parts of `port` (sizes in order) as ports, through a Demultiplexer."""
+    demux = builder.AddNamedSystem(f"{name}_parts", Demultiplexer(list(sizes)))
+    builder.Connect(port, demux.get_input_port(0))
+    return [demux.get_output_port(i) for i in range(len(sizes))]
+
+
+def _noisy(builder, name, port, noise_port, size):
+    adder = builder.AddNamedSystem(f"{name}_noisy", Adder(2, size))
+    builder.Connect(port, adder.get_input_port(0))
+    builder.Connect(noise_port, adder.get_input_port(1))
+    return adder.get_output_port()
+
+
 def add_ips_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     """The 100 Hz motion-capture sensors ``ips_position``, ``ips_velocity``, ``ips_euler``
-    of a rigid-body state port; returns their ports."""
-    out = {}
+    of a rigid-body state port; returns their ports. Their noise comes from one source
+    (9 entries: position, velocity, angles)."""
     ips = builder.AddNamedSystem("ips_sample", ZeroOrderHold(IPS_PERIOD, 18))
     builder.Connect(state_port, ips.get_input_port())
+    out = {}
     for name, rows in (("ips_position", [12, 13, 14]), ("ips_velocity", [15, 16, 17])):
         sel = builder.AddNamedSystem(f"{name}_select", MatrixGain(selector(rows)))
         builder.Connect(ips.get_output_port(), sel.get_input_port())
-        out[name] = add_noise(builder, name, sel.get_output_port(), 3, IPS_PERIOD,
-                              profile.noise(name))
+        out[name] = sel.get_output_port()
     ips_euler = builder.AddNamedSystem("ips_euler_angles", EulerFromState())
     builder.Connect(ips.get_output_port(), ips_euler.get_input_port(0))
-    out["ips_euler"] = add_noise(builder, "ips_euler", ips_euler.get_output_port(0), 3,
-                                 IPS_PERIOD, profile.noise("ips_euler"))
+    out["ips_euler"] = ips_euler.get_output_port(0)
+    channels = ("ips_position", "ips_velocity", "ips_euler")
+    if profile.noise("ips_position") is None:
+        return out
+    entries = [profile.noise(c) for c in channels for _ in range(3)]
+    noise = noise_source(builder, "ips", 9, IPS_PERIOD, entries)
+    for channel, part in zip(channels, _split(builder, "ips_noise", noise, [3, 3, 3])):
+        out[channel] = _noisy(builder, channel, out[channel], part, 3)
     return out
 
 
-def add_imu_noise_blocks(builder, profile: NoiseProfile):
-    """The IMU's noise blocks as one port: n samples of body-rate noise [rad/s] (3 n),
-    then n samples of angle noise [rad] (3 n), from the same sources (names, order, block
-    size n) as `add_imu_sensors`; returns (port, n), or (None, n) without noise. A seed
-    gives the same draws as in a vehicle block, where the IMU's sources come first."""
+def _imu_noise_entries(profile):
     rates, angles = profile.noise("imu_rates"), profile.noise("imu_euler")
-    n = max(1, int(round(NOISE_BLOCK_PERIOD / IMU_PERIOD)))
-    if rates is None:
-        return None, n
-    rate_block, n = noise_block(builder, "imu_rates", 3, IMU_PERIOD, rates)
-    angle_block, _ = noise_block(builder, "imu_angle", 3, IMU_PERIOD, angles)
-    mux = builder.AddNamedSystem("imu_noise", Multiplexer([3 * n, 3 * n]))
-    builder.Connect(rate_block, mux.get_input_port(0))
-    builder.Connect(angle_block, mux.get_input_port(1))
-    return mux.get_output_port(0), n
+    return None if rates is None else [rates] * 3 + [angles] * 3
+
+
+def add_imu_noise_blocks(builder, profile: NoiseProfile):
+    """The IMU's noise blocks as one port: n samples of 6 (body-rate noise [rad/s] (3),
+    angle noise [rad] (3)), from the same source (name, block size n) as
+    `add_imu_sensors`; returns (port, n), or (None, n) without noise. A seed gives the same
+    draws as in a vehicle block, where the IMU's source comes first."""
+    entries = _imu_noise_entries(profile)
+    if entries is None:
+        return None, max(1, int(round(NOISE_BLOCK_PERIOD / IMU_PERIOD)))
+    return noise_block(builder, "imu", 6, IMU_PERIOD, entries)
 
 
 def add_imu_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     """The 1 kHz IMU ``imu_rates``, ``imu_euler``, ``imu_attitude`` of a rigid-body state
-    port; returns their ports."""
-    out = {}
+    port; returns their ports. One noise source (6: rates, angles) feeds them."""
     imu = builder.AddNamedSystem("imu_sample", ZeroOrderHold(IMU_PERIOD, 18))
     builder.Connect(state_port, imu.get_input_port())
     rates = builder.AddNamedSystem("imu_rates_select", MatrixGain(selector([9, 10, 11])))
     builder.Connect(imu.get_output_port(), rates.get_input_port())
-    out["imu_rates"] = add_noise(builder, "imu_rates", rates.get_output_port(), 3,
-                                 IMU_PERIOD, profile.noise("imu_rates"))
     imu_euler = builder.AddNamedSystem("imu_euler_angles", EulerFromState())
     builder.Connect(imu.get_output_port(), imu_euler.get_input_port(0))
     attitude = builder.AddNamedSystem("imu_attitude_select", MatrixGain(selector(range(9))))
     builder.Connect(imu.get_output_port(), attitude.get_input_port())
-    angle_noise = profile.noise("imu_euler")
-    if angle_noise is None:
-        out["imu_euler"] = imu_euler.get_output_port(0)
-        out["imu_attitude"] = attitude.get_output_port()
-    else:
-        n = noise_source(builder, "imu_angle", 3, IMU_PERIOD, angle_noise)
-        adder = builder.AddNamedSystem("imu_euler_noisy", Adder(2, 3))
-        builder.Connect(imu_euler.get_output_port(0), adder.get_input_port(0))
-        builder.Connect(n, adder.get_input_port(1))
-        out["imu_euler"] = adder.get_output_port()
-        rot = builder.AddNamedSystem("imu_attitude_noisy", RotationNoise())
-        builder.Connect(attitude.get_output_port(), rot.get_input_port(0))
-        builder.Connect(n, rot.get_input_port(1))
-        out["imu_attitude"] = rot.get_output_port(0)
-    return out
+    entries = _imu_noise_entries(profile)
+    if entries is None:
+        return {"imu_rates": rates.get_output_port(), "imu_euler": imu_euler.get_output_port(0),
+                "imu_attitude": attitude.get_output_port()}
+    noise = noise_source(builder, "imu", 6, IMU_PERIOD, entries)
+    rate_noise, angle_noise = _split(builder, "imu_noise", noise, [3, 3])
+    rot = builder.AddNamedSystem("imu_attitude_noisy", RotationNoise())
+    builder.Connect(attitude.get_output_port(), rot.get_input_port(0))
+    builder.Connect(angle_noise, rot.get_input_port(1))
+    return {"imu_rates": _noisy(builder, "imu_rates", rates.get_output_port(), rate_noise, 3),
+            "imu_euler": _noisy(builder, "imu_euler", imu_euler.get_output_port(0),
+                                angle_noise, 3),
+            "imu_attitude": rot.get_output_port(0)}
 
 
 def add_motor_sensors(builder, motor_speeds_port, params, profile: NoiseProfile) -> dict:

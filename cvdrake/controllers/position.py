@@ -71,7 +71,8 @@ def _heading_jets(mode, fixed, v, a, j, rate_terms):
     direction of the horizontal part of the velocity v (derivatives a, j; dropped without
     rate terms). Below 1 mm/s of horizontal speed the direction of travel is undefined and
     the fixed vector is used."""
-    if mode == "fixed" or value_of(v[0] * v[0] + v[1] * v[1]) < 1e-6:
+    symbolic = is_symbolic(v)
+    if mode == "fixed" or (not symbolic and value_of(v[0] * v[0] + v[1] * v[1]) < 1e-6):
         return fixed
     if rate_terms:
         vel = [Jet(v[i], a[i], j[i]) for i in range(2)]
@@ -79,7 +80,13 @@ def _heading_jets(mode, fixed, v, a, j, rate_terms):
         vel = [Jet(v[i], 0.0 * a[i], 0.0 * a[i]) for i in range(2)]
     n = sqrt(vel[0] * vel[0] + vel[1] * vel[1])
     u = [vel[0] / n, vel[1] / n]
-    return np.array([u[1], -u[0], 0.0 * u[0]], dtype=object)  # u x e3
+    moving = [u[1], -u[0], 0.0 * u[0]]  # u x e3
+    if not symbolic:
+        return np.array(moving, dtype=object)
+    slow = v[0] * v[0] + v[1] * v[1] < 1e-6
+    return np.array([Jet(if_then_else(slow, f, m.v), if_then_else(slow, 0.0, m.d1),
+                         if_then_else(slow, 0.0, m.d2)) for f, m in zip(fixed, moving)],
+                    dtype=object)
 
 
 def _attitude_from_jets(T_jet, v_d):

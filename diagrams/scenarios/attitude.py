@@ -27,6 +27,7 @@ turn at 2.5 rad/s (50 rad: 7.96 revolutions of the reference in 20 s).
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import asdict
 from typing import NamedTuple
 
@@ -116,7 +117,7 @@ def body_rate_bound(vehicle_or_plant) -> Bound:
 
     def value(root_context):
         x = port.Eval(vehicle_or_plant.GetMyContextFromRoot(root_context))
-        return float(np.linalg.norm(np.asarray(x)[9:12]))
+        return math.sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11])  # at every log sample
 
     return Bound("body rate", "rad/s", MAX_BODY_RATE, value)
 

@@ -35,6 +35,7 @@ diverged; one whose errors after `settle_time` exceed `metric_limits` ends as di
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 
@@ -115,29 +116,35 @@ def _check_trajectory_keys(config, defaults):
                               f"{kind!r} (its keys: {', '.join(used)})")
 
 
-def _port_value(port, root_context):
-    return np.asarray(port.Eval(port.get_system().GetMyContextFromRoot(root_context)))
+def _port_reader(port):
+    """fn(root_context) -> the port's value (the bounds run at every log sample: cheap)."""
+    system = port.get_system()
+    return lambda root_context: port.Eval(system.GetMyContextFromRoot(root_context))
 
 
 def cascade_bounds(build):
     """The divergence bounds of a built cascade: the position (or path) error beyond
     POSITION_BOUND_FACTOR times the trajectory's size, body rates beyond BODY_RATE_BOUND."""
-    state = build.cascade.state_port
+    state = _port_reader(build.cascade.state_port)
     if build.path is None:
-        traj = build.cascade.trajectory.get_output_port(0)
+        traj = _port_reader(build.cascade.trajectory.GetOutputPort("trajectory"))
 
         def error(ctx):
-            return float(np.linalg.norm(_port_value(state, ctx)[12:15]
-                                        - _port_value(traj, ctx)[0:3]))
+            x, p = state(ctx), traj(ctx)
+            return math.sqrt((x[12] - p[0]) ** 2 + (x[13] - p[1]) ** 2 + (x[14] - p[2]) ** 2)
     else:
-        errors = build.cascade.outer.GetOutputPort("path_errors")
+        errors = _port_reader(build.cascade.outer.GetOutputPort("path_errors"))
 
         def error(ctx):
-            e = _port_value(errors, ctx)
-            return float(np.hypot(e[0], e[2]))
+            e = errors(ctx)
+            return math.hypot(e[0], e[2])
+
+    def body_rate(ctx):
+        x = state(ctx)
+        return math.sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11])
+
     return (Bound("position error", "m", POSITION_BOUND_FACTOR * build.size, error),
-            Bound("body rate", "rad/s", BODY_RATE_BOUND,
-                  lambda ctx: float(np.linalg.norm(_port_value(state, ctx)[9:12]))))
+            Bound("body rate", "rad/s", BODY_RATE_BOUND, body_rate))
 
 
 def cascade_position_errors(series, path=None):
