@@ -11,7 +11,8 @@ formulas are the one source of truth. This module turns them into code:
   ones by name), every one compiled by `numba.njit`. The module is written to the kernel
   cache (`kernel_cache_dir()`) under a name made from a hash of its source, so numba's
   on-disk cache of the compiled machine code is found again by the next process and a
-  changed formula never meets a stale kernel. With `NUMBA_DISABLE_JIT=1` the same module
+  changed formula never meets a stale kernel; the translated functions are cached too,
+  keyed by the formulas' printed text. With `NUMBA_DISABLE_JIT=1` the same module
   runs as plain Python (slowly).
 
 Each distinct subexpression is emitted once, but the walk itself follows the formulas as
@@ -183,6 +184,7 @@ def kernel_cache_dir() -> Path:
 
 _HEADER = "import math\n\nimport numpy as np\nfrom numba import njit\n\n"
 _LOADED = {}
+_SOURCES = {}
 
 
 def kernel_module(name: str, functions=(), glue=(), constants=None):
@@ -198,8 +200,8 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
     for key, value in sorted((constants or {}).items()):
         parts.append(f"{key} = {_literal(value)}\n")
     for fname, expressions, variables in functions:
-        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n" + function_source(fname, expressions,
-                                                                  variables))
+        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n"
+                     + _cached_source(fname, expressions, variables))
     for fn in glue:
         source = textwrap.dedent(inspect.getsource(fn))
         if fn.__code__.co_freevars:
@@ -224,6 +226,36 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
     spec.loader.exec_module(module)
     _LOADED[module_name] = module
     return module
+
+
+def _text(e) -> str:
+    if isinstance(e, Expression):
+        return e.to_string()
+    return Expression(e).to_string() if isinstance(e, Variable) else repr(float(e))
+
+
+def _cached_source(name, expressions, variables) -> str:
+    """`function_source` through a cache on disk keyed by the formulas' text (Drake prints
+    every constant to round-trip precision): translating large formulas walks them as
+    trees, printing them is C++ and tens of times faster."""
+    flat = np.asarray(expressions, dtype=object).ravel()
+    text = "\x00".join([name, *(v.get_name() for v in variables)]
+                        + [_text(e) for e in flat])
+    key = hashlib.sha256(text.encode()).hexdigest()[:32]
+    if key in _SOURCES:
+        return _SOURCES[key]
+    path = kernel_cache_dir() / "formulas" / f"{key}.txt"
+    if path.exists():
+        source = path.read_text()
+    else:
+        source = function_source(name, flat, variables)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as handle:
+            handle.write(source)
+        os.replace(tmp, path)
+    _SOURCES[key] = source
+    return source
 
 
 def _literal(value) -> str:
