@@ -11,13 +11,12 @@ formulas are the one source of truth. This module turns them into code:
   ones by name), every one compiled by `numba.njit`. The module is written to the kernel
   cache (`kernel_cache_dir()`) under a name made from a hash of its source, so numba's
   on-disk cache of the compiled machine code is found again by the next process and a
-  changed formula never meets a stale kernel; the translated functions are cached too,
-  keyed by the formulas' printed text. With `NUMBA_DISABLE_JIT=1` the same module
+  changed formula never meets a stale kernel. With `NUMBA_DISABLE_JIT=1` the same module
   runs as plain Python (slowly).
 
-Each distinct subexpression is emitted once, but the walk itself follows the formulas as
-trees (pydrake exposes no node identity), so formulas that share deep subtrees many times
-over cost time exponential in that depth to translate (not to run).
+The walk is linear in the number of distinct nodes: pydrake shares nodes (a formula built
+from Jets shares its subexpressions many times over, its tree can be 1e6 times its graph),
+and a node met before is recognised by `EqualTo`, immediate for the same node.
 """
 
 from __future__ import annotations
@@ -66,6 +65,7 @@ class ExpressionWriter:
         self.library = library
         self.lines = []
         self._by_code = {}
+        self._seen = {}
 
     def _emit(self, code):
         name = self._by_code.get(code)
@@ -82,17 +82,28 @@ class ExpressionWriter:
         return f"np.{name}"
 
     def value(self, e) -> str:
-        if isinstance(e, Formula):
-            return self._formula(e)
         if isinstance(e, Variable):
             e = Expression(e)
-        if not isinstance(e, Expression):
+        if not isinstance(e, (Expression, Formula)):
             return _number(e)
-        return self._expression(e)
-
-    def _expression(self, e) -> str:
         kind = e.get_kind()
         _, args = e.Unapply()
+        # a node met before (pydrake shares them) is found by EqualTo, which is immediate
+        # for the same node: the walk is linear in the number of distinct nodes
+        key = (kind, len(args), tuple(a.get_kind() if isinstance(a, (Expression, Formula))
+                                      else None for a in args))
+        bucket = self._seen.setdefault(key, [])
+        for known, name in bucket:
+            if known.EqualTo(e):
+                return name
+        if isinstance(e, Formula):
+            name = self._formula(e, kind, args)
+        else:
+            name = self._expression(e, kind, args)
+        bucket.append((e, name))
+        return name
+
+    def _expression(self, e, kind, args) -> str:
         if kind == ExpressionKind.Constant:
             return _number(args[0])
         if kind == ExpressionKind.Var:
@@ -121,13 +132,11 @@ class ExpressionWriter:
             return self._emit(f"({then} if {cond} else {other})")
         raise ValueError(f"kernel: cannot translate {kind.name} ({e})")
 
-    def _formula(self, f) -> str:
-        kind = f.get_kind()
+    def _formula(self, f, kind, args) -> str:
         if kind == FormulaKind.True_:
             return "True"
         if kind == FormulaKind.False_:
             return "False"
-        _, args = f.Unapply()
         if kind in _COMPARE:
             return self._emit(f"({self.value(args[0])} {_COMPARE[kind]} "
                               f"{self.value(args[1])})")
@@ -184,7 +193,6 @@ def kernel_cache_dir() -> Path:
 
 _HEADER = "import math\n\nimport numpy as np\nfrom numba import njit\n\n"
 _LOADED = {}
-_SOURCES = {}
 
 
 def kernel_module(name: str, functions=(), glue=(), constants=None):
@@ -201,7 +209,7 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
         parts.append(f"{key} = {_literal(value)}\n")
     for fname, expressions, variables in functions:
         parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n"
-                     + _cached_source(fname, expressions, variables))
+                     + function_source(fname, expressions, variables))
     for fn in glue:
         source = textwrap.dedent(inspect.getsource(fn))
         if fn.__code__.co_freevars:
@@ -226,36 +234,6 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
     spec.loader.exec_module(module)
     _LOADED[module_name] = module
     return module
-
-
-def _text(e) -> str:
-    if isinstance(e, Expression):
-        return e.to_string()
-    return Expression(e).to_string() if isinstance(e, Variable) else repr(float(e))
-
-
-def _cached_source(name, expressions, variables) -> str:
-    """`function_source` through a cache on disk keyed by the formulas' text (Drake prints
-    every constant to round-trip precision): translating large formulas walks them as
-    trees, printing them is C++ and tens of times faster."""
-    flat = np.asarray(expressions, dtype=object).ravel()
-    text = "\x00".join([name, *(v.get_name() for v in variables)]
-                        + [_text(e) for e in flat])
-    key = hashlib.sha256(text.encode()).hexdigest()[:32]
-    if key in _SOURCES:
-        return _SOURCES[key]
-    path = kernel_cache_dir() / "formulas" / f"{key}.txt"
-    if path.exists():
-        source = path.read_text()
-    else:
-        source = function_source(name, flat, variables)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as handle:
-            handle.write(source)
-        os.replace(tmp, path)
-    _SOURCES[key] = source
-    return source
 
 
 def _literal(value) -> str:

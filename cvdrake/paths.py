@@ -24,10 +24,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from pydrake.symbolic import Expression, Jacobian, Variable
+from pydrake.symbolic import Expression, Jacobian, Variable, if_then_else
 
 from cvdrake.compiled import compile_expressions
-from cvdrake.scalar import atan2, cos, sin, sqrt, value_of
+from cvdrake.scalar import Jet, atan2, cos, is_symbolic, sin, sqrt, value_of
 
 __all__ = ["Path", "PathCoordinate", "TangentialOutput", "make_path", "PATH_KINDS"]
 
@@ -169,6 +169,9 @@ class Path:
         n = sqrt(g1[0] * g1[0] + g1[1] * g1[1])
         t = (g1[1] / n, -g1[0] / n)
         dot = g2[0] * t[0] + g2[1] * t[1]
+        if is_symbolic(dot):
+            value = dot.v if isinstance(dot, Jet) else dot
+            return dot * if_then_else(value >= 0, 1.0, -1.0)
         return dot if value_of(dot) >= 0 else -dot
 
     def check_point(self, x: float, y: float, name: str = "position"):

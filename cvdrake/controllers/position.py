@@ -342,7 +342,8 @@ def PathFollowingController_(T):
         def command_at(self, position, velocity):
             """(u_t [N], R_d, Omega_d, Omega_d', T) for one measurement (plain function)."""
             p, v = np.asarray(position), np.asarray(velocity)
-            self.path.check_point(value_of(p[0]), value_of(p[1]))
+            if not is_symbolic(p):  # (a compiled form sees a singular point as non-finite)
+                self.path.check_point(value_of(p[0]), value_of(p[1]))
             a, _ = self.acceleration(p, v)
             g_e3 = np.array([0.0, 0.0, self.body.g])
             if self.omega_terms:
@@ -368,7 +369,11 @@ def PathFollowingController_(T):
             _, g1, _, _, g2, _ = self.path.functions(pj[0], pj[1])
             n = sqrt(g1[0] * g1[0] + g1[1] * g1[1])
             t = [g1[1] / n, -g1[0] / n]
-            if value_of(g2[0] * t[0] + g2[1] * t[1]) < 0:
+            along = g2[0] * t[0] + g2[1] * t[1]
+            if is_symbolic(along):
+                sign = if_then_else(along.v < 0, -1.0, 1.0)
+                t = [t[0] * sign, t[1] * sign]
+            elif value_of(along) < 0:
                 t = [-t[0], -t[1]]
             return np.array([t[1], -t[0], 0.0 * t[0]], dtype=object)
 
