@@ -231,7 +231,7 @@ def test_rotation_vectors_too_long_to_mean_a_rotation_are_refused(a, axis):
 
 
 @FAST
-@given(st.floats(0.0, 1e9), axes)
+@given(st.floats(0.0, 0.999999e9), axes)  # |a axis| may round up past 1e9 at the bound
 def test_long_rotation_vectors_wrap_like_the_oracle(a, axis):
     tolerance = 1e-14 + 4e-16 * a  # the float spacing of a
     assert np.abs(so3.exp(a * axis) - Rotation.from_rotvec(a * axis).as_matrix()).max() \

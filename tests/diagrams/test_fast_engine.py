@@ -58,6 +58,13 @@ def test_cascade_tracking_at_3_3_m_s_agrees_on_both_engines():
     _assert_equivalent(fast, ref)
 
 
+@pytest.mark.parametrize("name", ["cascade-tracking-satellite", "cascade-tracking-tailsitter",
+                                  "cascade-reposition-underwater"])
+def test_cascades_of_the_other_vehicles_agree_on_both_engines(name):
+    fast, ref = _both(name, {"settle_time": 2.0}, 4.0)
+    _assert_equivalent(fast, ref)
+
+
 def test_path_following_cascade_agrees_on_both_engines():
     fast, ref = _both("cascade-pathfollow-circle", {"settle_time": 2.0}, 5.0)
     _assert_equivalent(fast, ref)
