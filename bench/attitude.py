@@ -52,7 +52,8 @@ def main():
     for scenario, law in (("attitude-flips", "6.19"), ("local-flips", "6.23"),
                           ("attitude-flips", "exact")):
         for plant in ("python", "compiled"):
-            r = diagrams.run(scenario, {"attitude.law": law, "plant": plant},
+            r = diagrams.run(scenario, {"attitude.law": law, "plant": plant,
+                                        "engine": "reference"},
                              duration=args.duration, progress=False)
             print(f"{scenario}, controller {law:5s}, vehicle core {plant:8s}: realtime "
                   f"factor {r.realtime_factor:5.2f}  (final Lambda "

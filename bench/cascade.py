@@ -1,6 +1,6 @@
-"""Speed of the cascade: realtime factor of `cascade-tracking-circle` at 3.3 m/s (Table 4.1
-noise, motors, 1 kHz inner / 100 Hz outer loop), Python and compiled vehicle core, and where
-the time goes.
+"""Speed of the cascade on the reference engine: realtime factor of `cascade-tracking-circle`
+at 3.3 m/s (Table 4.1 noise, motors, 1 kHz inner / 100 Hz outer loop), Python and compiled
+vehicle core, and where the time goes (`bench/speed.py` compares both engines).
 
 Run: `python bench/cascade.py [--duration S]`. Prints its figures and exits 0. "C++" is the
 time spent inside Drake's simulator itself (integrator, C++ systems and the compiled core's
@@ -20,14 +20,16 @@ def main():
     args = parser.parse_args()
     overrides = {"trajectory.speed": 3.3}
     for plant in ("python", "compiled"):
-        result = diagrams.run("cascade-tracking-circle", {**overrides, "plant": plant},
+        result = diagrams.run("cascade-tracking-circle",
+                              {**overrides, "plant": plant, "engine": "reference"},
                               duration=args.duration, progress=False)
         print(f"cascade-tracking-circle 3.3 m/s, vehicle core {plant:8s}: realtime factor "
               f"{result.realtime_factor:6.2f}  (position rms "
               f"{result.metrics['position_rms_error']:.2e} m)")
     profiler = cProfile.Profile()
     profiler.enable()
-    diagrams.run("cascade-tracking-circle", {**overrides, "plant": "compiled"},
+    diagrams.run("cascade-tracking-circle",
+                 {**overrides, "plant": "compiled", "engine": "reference"},
                  duration=args.duration, progress=False)
     profiler.disable()
     stats = pstats.Stats(profiler)
