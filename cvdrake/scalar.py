@@ -10,7 +10,7 @@ numbers, on `AutoDiffXd` (first derivatives), on `symbolic.Expression` (formulas
 import numpy as np
 import pydrake.math as _dm
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.symbolic import Expression, Formula, Variable
+from pydrake.symbolic import Expression, Formula, Variable, if_then_else
 
 __all__ = [
     "Jet",
@@ -24,6 +24,8 @@ __all__ = [
     "cos",
     "sqrt",
     "atan2",
+    "select",
+    "value_part",
 ]
 
 
@@ -148,6 +150,24 @@ def atan2(y, x):
     if isinstance(y, Jet) or isinstance(x, Jet):
         return Jet.atan2(y, x)
     return _dm.atan2(y, x)
+
+
+def select(condition, a, b):
+    """`if_then_else(condition, a, b)` for Expressions, entry by entry for Jets (a
+    symbolic `condition`, a Formula on values)."""
+    if isinstance(a, Jet) or isinstance(b, Jet):
+        a = a if isinstance(a, Jet) else Jet(a, 0.0 * a, 0.0 * a)
+        b = b if isinstance(b, Jet) else Jet(b, 0.0 * b, 0.0 * b)
+        return Jet(select(condition, a.v, b.v), select(condition, a.d1, b.d1),
+                   select(condition, a.d2, b.d2))
+    return if_then_else(condition, a, b)
+
+
+def value_part(x):
+    """The value of a Jet (recursively), `x` itself otherwise (any scalar type)."""
+    while isinstance(x, Jet):
+        x = x.v
+    return x
 
 
 def is_symbolic(*xs) -> bool:

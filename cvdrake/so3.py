@@ -27,9 +27,10 @@ analyses, and checking it would cost every derivative evaluation).
 import math
 
 import numpy as np
-from pydrake.symbolic import if_then_else, logical_and
+from pydrake.symbolic import logical_and
 
-from cvdrake.scalar import as_matrix3, as_vector, atan2, cos, dot, is_symbolic, sin, sqrt, value_of
+from cvdrake.scalar import (as_matrix3, as_vector, atan2, cos, dot, is_symbolic, select, sin,
+                            sqrt, value_of, value_part)
 
 __all__ = [
     "hat",
@@ -95,7 +96,7 @@ def _poly(coeffs, x):
 def _coefficient(t2, series, closed):
     """series(t2) for small t2 = angle^2, closed(angle) otherwise, scalar-generically."""
     if is_symbolic(t2):
-        return if_then_else(t2 < _SERIES_T2, _poly(series, t2), closed(sqrt(t2)))
+        return select(value_part(t2) < _SERIES_T2, _poly(series, t2), closed(sqrt(t2)))
     if value_of(t2) < _SERIES_T2:
         return _poly(series, t2)
     return closed(sqrt(t2))
@@ -141,9 +142,9 @@ def log(R):
     s2 = dot(w, w)
     asin_s_over_s = [1.0, 1 / 6, 3 / 40, 5 / 112, 35 / 1152]
     if is_symbolic(R):
-        near_zero = logical_and(s2 < 1e-6, c > 0)
+        near_zero = logical_and(value_part(s2) < 1e-6, value_part(c) > 0)
         s = sqrt(s2)
-        factor = if_then_else(near_zero, _poly(asin_s_over_s, s2), atan2(s, c) / s)
+        factor = select(near_zero, _poly(asin_s_over_s, s2), atan2(s, c) / s)
         return w * factor
     cv, s2v = value_of(c), value_of(s2)
     if cv > 0:

@@ -348,7 +348,7 @@ class InnerLoopKernel(LeafSystem):
         functions.append(("measure", rot.outputs["R_measured"], rot.variables))
         try:
             law = symbolic_form(controller)
-        except ValueError:
+        except (TypeError, ValueError, RuntimeError):
             raise FastEngineUnavailable(
                 f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
                 f"for the fast engine") from None

@@ -36,6 +36,7 @@ import sys
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression
 from pydrake.math import inv
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -179,7 +180,7 @@ class _AttitudeControllerBase:
         return cross(Omega, self.J @ Omega) + self.J @ u
 
 
-@TemplateSystem.define("ExactCRController_", T_list=[float, AutoDiffXd],
+@TemplateSystem.define("ExactCRController_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def ExactCRController_(T):
     class Impl(LeafSystem_[T], _AttitudeControllerBase):

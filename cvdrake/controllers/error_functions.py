@@ -25,7 +25,7 @@ from typing import Callable
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from cvdrake.scalar import Jet, value_of
+from cvdrake.scalar import Jet, is_symbolic, value_of
 from cvdrake.so3 import exp, hat, log, vee
 
 __all__ = ["ErrorFunction", "FlowDerivatives", "EXAMPLES", "error_function",
@@ -106,7 +106,7 @@ class ErrorFunction:
             e[i] = 1.0 + zero
             cols.append(_coeffs(self._along(R, R_d, e, None), "d1"))
         A = np.column_stack(cols)
-        if np.any(np.asarray(value_of(u_d)) != 0):
+        if is_symbolic(u_d) or np.any(np.asarray(value_of(u_d)) != 0):
             B_ud = _coeffs(self._along(R, R_d, None, u_d), "d1")
         else:
             B_ud = np.array([zero, zero, zero])

@@ -75,12 +75,35 @@ def test_demo_recovery_and_position_rms_agree_on_both_engines():
     _assert_equivalent(fast, ref, ["recovery_time", "position_rms_error", "altitude_loss"])
 
 
-def test_a_law_without_a_symbolic_form_runs_on_the_reference_engine_and_says_so():
-    result = diagrams.run("attitude-stabilization", {"attitude.law": "exact"}, duration=4.0,
-                          progress=False)
+def test_the_exact_law_with_another_error_function_agrees_on_both_engines():
+    fast, ref = _both("attitude-sinusoid", {"attitude.law": "exact",
+                                            "attitude.error_function": "9",
+                                            "noise.profile": "table-4.1"}, 5.0)
+    _assert_equivalent(fast, ref)
+
+
+def test_what_the_fast_engine_cannot_run_runs_on_the_reference_engine_and_says_so():
+    result = diagrams.run("attitude-stabilization", {"attitude.rate_hz": 500.0},
+                          duration=6.0, progress=False)
     assert result.engine == "reference"
-    assert "no symbolic form" in result.engine_note
+    assert "IMU rate" in result.engine_note and "reference engine" in result.engine_note
     assert result.summary()["engine_note"] == result.engine_note
+
+
+def test_a_law_without_a_symbolic_form_is_refused_by_the_fast_engine():
+    from cvdrake.controllers.attitude import ExactCRController
+    from cvdrake.diagrams.fast import FastEngineUnavailable, SampledInnerLoop
+    from cvdrake.diagrams.vehicles import make_vehicle
+    from cvdrake.references import constant
+
+    def numeric_only(R, R_d):  # floats only: no symbolic form
+        E = np.asarray(R_d, dtype=float).T @ np.asarray(R, dtype=float)
+        return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+
+    vehicle = make_vehicle("satellite")
+    law = ExactCRController(numeric_only, J=vehicle.body)
+    with pytest.raises(FastEngineUnavailable, match="no symbolic form"):
+        SampledInnerLoop(vehicle, law, reference=constant())
 
 
 def test_a_loop_that_blows_up_inside_a_block_is_reported_as_diverged():
