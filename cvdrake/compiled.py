@@ -9,7 +9,7 @@ The Python original stays the reference for analysis; tests check that both agre
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.symbolic import Expression, MakeVectorVariable, Variable
@@ -26,32 +26,47 @@ class SymbolicForm:
     """A system's formulas: `time` (Variable), `state` (its state variables), `inputs`
     (one variable per input entry, ports in order, concatenated), `derivatives` (the
     continuous state's derivatives, or a discrete system's update) and `outputs` (port
-    name -> formulas); `variables` is `[time, *state, *inputs]`, the argument order of
-    the generated code."""
+    name -> formulas); `parameters` the variables that stand for the lifted attributes
+    (their values in `parameter_values`, flattened in the order asked); `variables` is
+    `[time, *state, *inputs, *parameters]`, the argument order of the generated code."""
 
     time: Variable
     state: np.ndarray
     inputs: np.ndarray
     derivatives: np.ndarray
     outputs: dict
+    parameters: np.ndarray = field(default_factory=lambda: np.array([], dtype=object))
+    parameter_values: np.ndarray = field(default_factory=lambda: np.array([]))
 
     @property
     def variables(self) -> list:
-        return [self.time, *self.state, *self.inputs]
+        return [self.time, *self.state, *self.inputs, *self.parameters]
 
 
-def symbolic_form(system) -> SymbolicForm:
+def symbolic_form(system, lift=()) -> SymbolicForm:
     """The SymbolicForm of `system` (a System_[Expression] or one that converts with
     `ToSymbolic`), with its parameters at their defaults; ValueError if it does not
     support Expression. Its `state` is the continuous state, or for a system with one
     discrete state group and a unique periodic discrete update, that group, and then
-    `derivatives` holds the update's new values (`EvalUniquePeriodicDiscreteUpdate`)."""
+    `derivatives` holds the update's new values (`EvalUniquePeriodicDiscreteUpdate`).
+    `lift`: names of numeric attributes of the system (arrays or numbers, e.g. a law's gains
+    "K1", "K2") that stay variables in the formulas instead of being folded in as numbers,
+    so one generated function serves every value."""
     if not isinstance(system, System_[Expression]):
         try:
             system = system.ToSymbolic()
         except RuntimeError as err:
             raise ValueError(f"{system.get_name()!r} does not support symbolic Expression "
                              f"({err})") from None
+    names, values = [], []
+    for attribute in lift:
+        value = np.asarray(getattr(system, attribute), dtype=float)
+        symbols = np.array([Variable(f"{attribute}[{i}]") for i in range(value.size)],
+                           dtype=object)
+        setattr(system, attribute, symbols.reshape(value.shape) if value.shape else
+                symbols[0])
+        names.extend(symbols)
+        values.extend(value.ravel())
     ctx = system.CreateDefaultContext()
     discrete = ctx.num_discrete_state_groups()
     if ctx.num_abstract_states() or discrete > 1 or (discrete and
@@ -82,7 +97,7 @@ def symbolic_form(system) -> SymbolicForm:
         system.get_output_port(j).Eval(ctx), dtype=object)
         for j in range(system.num_output_ports())}
     return SymbolicForm(t, np.asarray(x, dtype=object), u, np.asarray(f, dtype=object),
-                        outputs)
+                        outputs, np.array(names, dtype=object), np.array(values, dtype=float))
 
 
 def compile_system(system, *, name=None):

@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
-__all__ = ["function_source", "kernel_module", "kernel_cache_dir", "ExpressionWriter"]
+__all__ = ["function_source", "kernel_module", "kernel_cache_dir", "glue_sources",
+           "ExpressionWriter"]
 
 _FUNCTIONS = {
     ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
@@ -200,7 +201,8 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
 
     `functions`: (function name, expressions, variables) triples for `function_source`;
     `glue`: plain Python functions (numba-compatible, module-level, no closures) copied by
-    source, which may call the generated functions and each other by name; `constants`:
+    source, or their sources from `glue_sources`, which may call the generated functions
+    and each other by name; `constants`:
     name -> float, int or float array, module globals the functions read (frozen into the
     compiled code). Returns the imported module; the same source in the same process
     returns the same module."""
@@ -210,13 +212,8 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
     for fname, expressions, variables in functions:
         parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n"
                      + function_source(fname, expressions, variables))
-    for fn in glue:
-        source = textwrap.dedent(inspect.getsource(fn))
-        if fn.__code__.co_freevars:
-            raise ValueError(f"kernel_module: {fn.__name__} is a closure; glue must be a "
-                             f"module-level function")
-        lines = [line for line in source.splitlines() if not line.startswith("@")]
-        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n" + "\n".join(lines) + "\n")
+    for source in glue if all(isinstance(g, str) for g in glue) else glue_sources(glue):
+        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n" + source + "\n")
     source = "".join(parts)
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     module_name = f"cvdrake_kernel_{name}_{digest}"
@@ -234,6 +231,21 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
     spec.loader.exec_module(module)
     _LOADED[module_name] = module
     return module
+
+
+def glue_sources(functions) -> tuple:
+    """The source of each plain Python function in `functions` (module-level, no
+    closures), without decorators: call it when their module is imported, so the kernels
+    are built from the code that was imported even if the file changes later."""
+    out = []
+    for fn in functions:
+        if fn.__code__.co_freevars:
+            raise ValueError(f"kernel_module: {fn.__name__} is a closure; glue must be a "
+                             f"module-level function")
+        source = textwrap.dedent(inspect.getsource(fn))
+        out.append("\n".join(line for line in source.splitlines()
+                             if not line.startswith("@")))
+    return tuple(out)
 
 
 def _literal(value) -> str:

@@ -44,7 +44,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import Demultiplexer
 
 from cvdrake.compiled import symbolic_form
-from cvdrake.kernels import kernel_module
+from cvdrake.kernels import glue_sources, kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
 
@@ -54,6 +54,8 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "Compil
 ENGINES = ("fast", "reference")
 _RECORD = 43  # one sample's holds: imu (18), reference (15), command (4), noise (6)
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
+_GAINS = ("K1", "K2")  # a law's gains, kernel inputs rather than compiled-in numbers
+_OUTER_GAINS = ("k_x", "k_v")
 
 
 class FastEngineUnavailable(ValueError):
@@ -69,7 +71,8 @@ class FastEngineUnavailable(ValueError):
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (_RECORD each),
 #         command kept for the first sample of the next block (18), health (NaN once a
 #         sample came out non-finite: the samples after it hold the last finite one),
-#         the command after this block's outer update (18, with a fused outer loop)].
+#         the command after this block's outer update (18, with a fused outer loop),
+#         the gains (NP_LAW of the law, NP_OUTER of a fused outer loop)].
 # A fused outer loop adds outer_update([t, command (18), position, velocity (6),
 # trajectory (15)]) -> command (18) and trajectory([t]) -> 15.
 
@@ -98,16 +101,17 @@ def rk4(t, x, w, h):
     return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def controller(t, record):
+def controller(t, record, P):
     m = np.empty(13)
     m[0] = t
     m[1:10] = record[0:9]
     m[10:13] = record[40:43]
-    z = np.empty(28)
+    z = np.empty(28 + NP_LAW)
     z[0] = t
     z[1:10] = measure(m)
     z[10:13] = record[9:12] + record[37:40]
     z[13:28] = record[18:33]
+    z[28:] = P[0:NP_LAW]
     return law(z)
 
 
@@ -128,9 +132,9 @@ def block_noise(block, k):
     return np.zeros(6)
 
 
-def sample_update(t, x, previous, noise, command):
+def sample_update(t, x, previous, noise, command, P):
     record = np.empty(43)
-    c = controller(t, previous)
+    c = controller(t, previous, P)
     record[33] = command[0] if HAS_OUTER_LOOP else THRUST
     record[34:37] = c[0:3]
     w = core_input(t, record[33:37])
@@ -150,19 +154,21 @@ def keep(s, command):
     return out
 
 
-def outer_command(t, previous, measured):
-    z = np.empty(40)
+def outer_command(t, previous, measured, P):
+    z = np.empty(40 + NP_OUTER)
     z[0] = t
     z[1:19] = previous
     z[19:25] = measured
     tz = np.empty(1)
     tz[0] = t
     z[25:40] = trajectory(tz)
+    z[40:] = P[NP_LAW:NP_LAW + NP_OUTER]
     return outer_update(z)
 
 
 def block_step(j, s, block, command, ips_noise):
     out = s.copy()
+    P = s[PARAMETERS:]
     out[0] = j * NB * PERIOD
     xs, records, kept = 1, 1 + (NB + 1) * NC, 1 + (NB + 1) * NC + NB * 43
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
@@ -173,14 +179,14 @@ def block_step(j, s, block, command, ips_noise):
         # of 10 ms j (the state then, plus the noise drawn then)
         ips = core_state(core_point(out[0], x, np.zeros(NW)))
         command = outer_command(OUTER_OFFSET + j * NB * PERIOD, s[kept:kept + 18],
-                                ips[12:18] + ips_noise[0:6])
+                                ips[12:18] + ips_noise[0:6], P)
         out[kept + 19:kept + 37] = command
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         # sample 10 j takes the command held before the outer loop's update
         noise = block_noise(block, k)
         record, x_next = sample_update(t, x, previous, noise, s[kept:kept + 18] if k == 0
-                                       else command)
+                                       else command, P)
         if not np.all(np.isfinite(x_next)):
             # the loop blew up: hold the last finite samples (the monitor's bounds see
             # them) and mark the state non-finite (the monitor stops the run)
@@ -199,6 +205,7 @@ def block_step(j, s, block, command, ips_noise):
 
 def prime(t, s, block, command, ips_noise):
     out = s.copy()
+    P = s[PARAMETERS:]
     xs, records, kept = 1, 1 + (NB + 1) * NC, 1 + (NB + 1) * NC + NB * 43
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     out[0] = t - NB * PERIOD
@@ -207,13 +214,13 @@ def prime(t, s, block, command, ips_noise):
     if FUSED_OUTER_LOOP:
         # the holds start from the command for the true start state (`set_initial_command`);
         # the outer loop's initialisation update then takes the first IPS measurement
-        command = outer_command(t, np.zeros(18), record[12:18])
-        first = outer_command(t, command, record[12:18] + ips_noise[0:6])
+        command = outer_command(t, np.zeros(18), record[12:18], P)
+        first = outer_command(t, command, record[12:18] + ips_noise[0:6], P)
         out[kept:kept + 18] = first
         out[kept + 19:kept + 37] = first
     record[18:33] = sampled_reference(t, command)
     record[37:43] = block_noise(block, 0)
-    c = controller(t, record)
+    c = controller(t, record, P)
     record[33] = command[0] if HAS_OUTER_LOOP else THRUST
     record[34:37] = c[0:3]
     for k in range(NB):
@@ -269,7 +276,7 @@ def observables_at(t, s):
     out[0:18] = state_at(t, s)
     out[18:22] = record[33:37]
     out[22:25] = record[34:37]
-    out[25] = controller(t, record)[3]
+    out[25] = controller(t, record, s[PARAMETERS:])[3]
     k = 26
     if not HAS_OUTER_LOOP:
         out[k:k + 15] = reference_at(t)
@@ -294,6 +301,7 @@ def outputs_at(t, s):
 _GLUE = (core_input, core_point, rk4, controller, sampled_reference, block_noise,
          sample_update, keep, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at,
          record_at, observables_at, reference_at, outputs_at)
+_GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 
 
 def _first_outputs(form, names):
@@ -347,7 +355,7 @@ class InnerLoopKernel(LeafSystem):
         rot = symbolic_form(RotationNoise())
         functions.append(("measure", rot.outputs["R_measured"], rot.variables))
         try:
-            law = symbolic_form(controller)
+            law = symbolic_form(controller, lift=_GAINS)
         except (TypeError, ValueError, RuntimeError):
             raise FastEngineUnavailable(
                 f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
@@ -357,6 +365,7 @@ class InnerLoopKernel(LeafSystem):
         has_outer = reference is None
         fused = outer is not None
         outer_offset = 0.0
+        outer_parameters = np.zeros(0)
         if fused:
             events = outer.GetUniquePeriodicDiscreteUpdateAttribute()
             outer_offset = events.offset_sec()
@@ -365,13 +374,14 @@ class InnerLoopKernel(LeafSystem):
                 raise FastEngineUnavailable("the fast engine fuses an outer loop at "
                                             f"{1 / (self.block * self.period):g} Hz only")
             try:
-                update = symbolic_form(outer)
+                update = symbolic_form(outer, lift=_OUTER_GAINS)
                 traj = symbolic_form(trajectory)
             except (TypeError, ValueError, RuntimeError) as err:
                 raise FastEngineUnavailable(
                     f"the outer loop {type(outer).__name__.split('_')[0]} has no symbolic "
                     f"form for the fast engine ({str(err).splitlines()[0]})") from None
             functions.append(("outer_update", update.derivatives, update.variables))
+            outer_parameters = update.parameter_values
             functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
             self.outer_body = outer.body
         if has_outer:
@@ -387,18 +397,25 @@ class InnerLoopKernel(LeafSystem):
         # ms) take two, which keeps the demo within 1e-8 m of the reference over 15 s
         self.substeps = 2 if vehicle.motors is not None and vehicle.motors.dynamic else 1
         observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + (49 if fused else 0)
+        # the gains are numbers the kernel reads from its state: one compiled kernel serves
+        # every value of them
+        self.parameters = np.concatenate([law.parameter_values, outer_parameters])
+        self._parameters_at = 1 + (self.block + 1) * nc + self.block * _RECORD + 37
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
-                     "NOBSERVED": observed,
+                     "NOBSERVED": observed, "PARAMETERS": self._parameters_at,
+                     "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
                      "SUBSTEPS": self.substeps,
                      "THRUST": float(thrust), "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,
                      "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
         self.kernels = kernel_module(f"inner_loop_{vehicle.vehicle_name.replace('-', '_')}",
-                                     functions, _GLUE, constants)
+                                     functions, _GLUE_SOURCES, constants)
         self.fused = fused
-        self._size = 1 + (self.block + 1) * nc + self.block * _RECORD + 37
-        self._state_index = self.DeclareDiscreteState(BasicVector(np.zeros(self._size)))
+        self._size = self._parameters_at + len(self.parameters)
+        default = np.zeros(self._size)
+        default[self._parameters_at:] = self.parameters
+        self._state_index = self.DeclareDiscreteState(BasicVector(default))
         self.noise_port = self.DeclareVectorInputPort("noise", 6 * self.block) \
             if noise_samples is not None else None
         self.command_port = self.DeclareVectorInputPort("command", 18) \
@@ -462,6 +479,7 @@ class InnerLoopKernel(LeafSystem):
         s = np.zeros(self._size)
         nc, nb = self._nc, self.block
         s[1 + nb * nc:1 + (nb + 1) * nc] = self.vehicle.core_state(x0)
+        s[self._parameters_at:] = self.parameters
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
 
     def prime_samples(self, root_context):
