@@ -107,6 +107,8 @@ class ExpressionWriter:
     def _expression(self, e, kind, args) -> str:
         if kind == ExpressionKind.Constant:
             return _number(args[0])
+        if kind == ExpressionKind.NaN:
+            return "math.nan"
         if kind == ExpressionKind.Var:
             k = self.index.get(args[0].get_id())
             if k is None:
@@ -172,24 +174,38 @@ def function_source(name: str, expressions, variables, library: str = "np") -> s
 
 def kernel_cache_dir() -> Path:
     """Where kernels and their compiled code live: `$CVDRAKE_KERNEL_CACHE`, else
-    `$XDG_CACHE_HOME/cvdrake/kernels` (default `~/.cache/cvdrake/kernels`); falls back to
-    a directory in the system's temporary folder when the home cache is not writable."""
+    `$XDG_CACHE_HOME/cvdrake/kernels` (default `~/.cache/cvdrake/kernels`), else (no home,
+    or not writable) a directory of this user's own in the system's temporary folder."""
     explicit = os.environ.get("CVDRAKE_KERNEL_CACHE")
     if explicit:
-        candidates = [Path(explicit)]
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-        candidates = [Path(base) / "cvdrake" / "kernels",
-                      Path(tempfile.gettempdir()) / f"cvdrake-kernels-{os.getuid()}"]
-    for path in candidates:
+        path = Path(explicit)
         try:
             path.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            continue
+        except OSError as err:
+            raise OSError(f"CVDRAKE_KERNEL_CACHE={explicit}: {err.strerror}") from None
+        if not os.access(path, os.W_OK):
+            raise OSError(f"CVDRAKE_KERNEL_CACHE={explicit} is not writable")
+        return path
+    try:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        path = base / "cvdrake" / "kernels"
+        path.mkdir(parents=True, exist_ok=True)
         if os.access(path, os.W_OK):
             return path
-    raise OSError(f"no writable directory for the kernel cache among "
-                  f"{', '.join(str(p) for p in candidates)} (set CVDRAKE_KERNEL_CACHE)")
+    except (OSError, RuntimeError):  # no home directory, or not writable
+        pass
+    # the kernels are code: only a directory this user owns and only this user can write
+    path = Path(tempfile.gettempdir()) / f"cvdrake-kernels-{os.getuid()}"
+    try:
+        path.mkdir(mode=0o700, exist_ok=True)
+        info = path.stat()
+    except OSError as err:
+        raise OSError(f"no writable directory for the kernel cache ({err}); set "
+                      "CVDRAKE_KERNEL_CACHE") from None
+    if info.st_uid != os.getuid() or info.st_mode & 0o022:
+        raise OSError(f"{path} belongs to another user or others can write to it; set "
+                      "CVDRAKE_KERNEL_CACHE")
+    return path
 
 
 _HEADER = "import math\n\nimport numpy as np\nfrom numba import njit\n\n"
@@ -222,9 +238,14 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
     path = kernel_cache_dir() / f"{module_name}.py"
     if not path.exists() or path.read_text() != source:
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as handle:
-            handle.write(source)
-        os.replace(tmp, path)
+        try:
+            with os.fdopen(fd, "w") as handle:
+                handle.write(source)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[module_name] = module

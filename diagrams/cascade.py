@@ -48,7 +48,12 @@ from cvdrake.references import (
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
-from cvdrake.diagrams.fast import FastEngineUnavailable, FastOuterLoop, add_fast_inner_loop
+from cvdrake.diagrams.fast import (
+    FastEngineUnavailable,
+    FastOuterLoop,
+    add_fast_inner_loop,
+    check_log_period,
+)
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import (
@@ -81,7 +86,7 @@ _TRAJ = [f"{q}{a}" for q in ("p", "v", "a", "j", "s") for a in "xyz"]
 @dataclass
 class Cascade:
     """The parts of a cascade: vehicle block, outer and inner controllers, trajectory source
-    (None for path following)."""
+    (None for path following), and on the fast engine a note on what does not run fast."""
 
     vehicle: object
     outer: object
@@ -89,6 +94,7 @@ class Cascade:
     trajectory: object
     state_port: object
     torque_port: object
+    engine_note: str | None = None
 
     def set_state(self, root_context, x0):
         """Set the vehicle's rigid-body state (18), motors at hover, and the outer loop's
@@ -138,12 +144,15 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
 def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0, K2=20.0,
                      error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
                      heading=(0.0, -1.0, 0.0), heading_mode="fixed") -> Cascade:
-    """`add_cascade` on the fast engine: the same outer loop (a Python system at 100 Hz)
-    over `cvdrake.diagrams.fast.SampledInnerLoop` for the VehicleDiagram `vehicle` (not
-    added itself), with the noise profile `noise`. The Cascade's `vehicle` is that inner
-    loop. FastEngineUnavailable where the fast engine cannot run the inner law."""
+    """`add_cascade` on the fast engine: `cvdrake.diagrams.fast.SampledInnerLoop` for the
+    VehicleDiagram `vehicle` (not added itself) with the noise profile `noise`; the
+    tracking outer loop fused into it, else the outer loop compiled on its own
+    (`FastOuterLoop`), else the reference's Python outer loop, the Cascade's `engine_note`
+    saying why. The Cascade's `vehicle` is the inner loop. FastEngineUnavailable (with
+    nothing added to `builder`) where the fast engine cannot run the inner loop."""
     inner = make_attitude_controller(law, J=vehicle.body, K1=K1, K2=K2,
                                      error_function=error_function)
+    notes = []
     if isinstance(reference, TrajectorySpec):
         controller = PositionTrackingController(
             vehicle.body, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
@@ -154,23 +163,30 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
                                           trajectory=trajectory)
             return Cascade(loop, loop, inner, loop, loop.GetOutputPort("state"),
                            loop.GetOutputPort("torque"))
-        except FastEngineUnavailable:
-            pass
-        outer = builder.AddNamedSystem("position_controller", FastOuterLoop(
-            controller, trajectory))
-        traj = outer  # its output "trajectory"
+        except FastEngineUnavailable as err:
+            notes.append(f"outer loop not fused: {err}")
+        try:
+            outer = builder.AddNamedSystem("position_controller",
+                                           FastOuterLoop(controller, trajectory))
+            traj = outer  # its output "trajectory"
+        except FastEngineUnavailable as err:
+            notes.append(f"outer loop in Python: {err}")
+            traj = builder.AddNamedSystem("trajectory", trajectory)
+            outer = builder.AddNamedSystem("position_controller", controller)
+            builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
     else:
         traj = None
         try:
             outer = builder.AddNamedSystem("path_controller", FastOuterLoop(reference))
-        except FastEngineUnavailable:  # the reference's Python outer loop, at 100 Hz
+        except FastEngineUnavailable as err:
+            notes.append(f"outer loop in Python: {err}")
             outer = builder.AddNamedSystem("path_controller", reference)
     loop, ips = add_fast_inner_loop(builder, vehicle, inner, noise,
                                     command=outer.GetOutputPort("command"))
     builder.Connect(ips["ips_position"], outer.GetInputPort("position"))
     builder.Connect(ips["ips_velocity"], outer.GetInputPort("velocity"))
     return Cascade(loop, outer, inner, traj, loop.GetOutputPort("state"),
-                   loop.GetOutputPort("torque"))
+                   loop.GetOutputPort("torque"), "; ".join(notes) or None)
 
 
 def trajectory_from_table(table: dict):
@@ -281,6 +297,11 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
     engine, note = config.get("engine", "reference"), None
     cascade = None
     if engine == "fast":
+        try:
+            check_log_period(config["log_period"])
+        except FastEngineUnavailable as err:
+            engine, note = "reference", f"{err}; running the reference engine"
+    if engine == "fast":
         builder = DiagramBuilder()
         try:
             cascade = add_fast_cascade(builder, outer, vehicle, noise, law=a["law"],
@@ -290,6 +311,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
                                        heading=heading, heading_mode=o["heading_mode"])
         except FastEngineUnavailable as err:
             engine, note = "reference", f"{err}; running the reference engine"
+        else:
+            note = cascade.engine_note
     if cascade is None:
         builder = DiagramBuilder()
         cascade = add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],

@@ -48,14 +48,19 @@ from cvdrake.kernels import glue_sources, kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
 
-__all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "CompiledDiscreteSystem", "FastOuterLoop",
-           "FastEngineUnavailable", "ENGINES"]
+__all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
+           "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
 _RECORD = 43  # one sample's holds: imu (18), reference (15), command (4), noise (6)
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
 _GAINS = ("K1", "K2")  # a law's gains, kernel inputs rather than compiled-in numbers
 _OUTER_GAINS = ("k_x", "k_v")
+
+
+def _first_line(err) -> str:
+    text = str(err).strip().splitlines()
+    return (text[0] if text else type(err).__name__)[:160]
 
 
 class FastEngineUnavailable(ValueError):
@@ -317,7 +322,8 @@ class InnerLoopKernel(LeafSystem):
     on the input ``command``, or, with `outer` (a tracking outer loop of
     `cvdrake.controllers.position`, 100 Hz) and `trajectory` (its PositionTrajectory), the
     outer loop runs inside too (fused), reading the IPS sample (the state plus the input
-    ``ips_noise`` (9)); `noise_samples`: samples per noise block (None: no noise).
+    ``ips_noise`` (9), with `ips_noise`, default: when the IMU has noise);
+    `noise_samples`: samples per noise block (None: no noise).
 
     Input ports: ``noise`` (6 n: n samples of IMU rate noise [rad/s] (3) and angle noise
     [rad] (3)) with noise; ``command`` (18) or ``ips_noise`` (9) as above.
@@ -327,8 +333,10 @@ class InnerLoopKernel(LeafSystem):
 
     def __init__(self, vehicle, controller, *, reference: ReferenceSpec | None = None,
                  thrust: float = 0.0, noise_samples: int | None = None,
-                 period: float = IMU_PERIOD, block: int = 10, outer=None, trajectory=None):
+                 period: float = IMU_PERIOD, block: int = 10, outer=None, trajectory=None,
+                 ips_noise: bool | None = None):
         LeafSystem.__init__(self)
+        ips_noise = noise_samples is not None if ips_noise is None else bool(ips_noise)
         if not np.isclose(period, IMU_PERIOD, rtol=0, atol=1e-12):
             raise FastEngineUnavailable(
                 f"the fast engine runs the inner loop at the IMU rate ({1 / IMU_PERIOD:g} Hz), "
@@ -356,10 +364,10 @@ class InnerLoopKernel(LeafSystem):
         functions.append(("measure", rot.outputs["R_measured"], rot.variables))
         try:
             law = symbolic_form(controller, lift=_GAINS)
-        except (TypeError, ValueError, RuntimeError):
+        except (TypeError, ValueError, RuntimeError) as err:
             raise FastEngineUnavailable(
                 f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
-                f"for the fast engine") from None
+                f"for the fast engine ({_first_line(err)})") from None
         functions.append(("law", _first_outputs(law, ["torque", "lyapunov", "attitude_error",
                                                       "f", "f_dot"]), law.variables))
         has_outer = reference is None
@@ -370,20 +378,26 @@ class InnerLoopKernel(LeafSystem):
             events = outer.GetUniquePeriodicDiscreteUpdateAttribute()
             outer_offset = events.offset_sec()
             if not (np.isclose(events.period_sec(), self.block * self.period, rtol=1e-12)
-                    and 0 <= outer_offset < 0.5 * self.period):
-                raise FastEngineUnavailable("the fast engine fuses an outer loop at "
-                                            f"{1 / (self.block * self.period):g} Hz only")
-            try:
-                update = symbolic_form(outer, lift=_OUTER_GAINS)
-                traj = symbolic_form(trajectory)
-            except (TypeError, ValueError, RuntimeError) as err:
+                    and 0 < outer_offset < 0.5 * self.period):
                 raise FastEngineUnavailable(
-                    f"the outer loop {type(outer).__name__.split('_')[0]} has no symbolic "
-                    f"form for the fast engine ({str(err).splitlines()[0]})") from None
+                    f"the fast engine fuses an outer loop updating at "
+                    f"{1 / (self.block * self.period):g} Hz, between 0 and "
+                    f"{0.5 * self.period * 1e3:g} ms after the IPS sample")
+            for part, system, lift in (("outer loop", outer, _OUTER_GAINS),
+                                       ("trajectory", trajectory, ())):
+                try:
+                    form = symbolic_form(system, lift=lift)
+                except (TypeError, ValueError, RuntimeError) as err:
+                    raise FastEngineUnavailable(
+                        f"the {part} {type(system).__name__.split('_')[0]} has no symbolic "
+                        f"form for the fast engine ({_first_line(err)})") from None
+                if part == "outer loop":
+                    update = form
+                else:
+                    traj = form
             functions.append(("outer_update", update.derivatives, update.variables))
             outer_parameters = update.parameter_values
             functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
-            self.outer_body = outer.body
         if has_outer:
             from pydrake.symbolic import MakeVectorVariable, Variable
 
@@ -409,19 +423,25 @@ class InnerLoopKernel(LeafSystem):
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,
                      "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
-        self.kernels = kernel_module(f"inner_loop_{vehicle.vehicle_name.replace('-', '_')}",
-                                     functions, _GLUE_SOURCES, constants)
+        try:
+            self.kernels = kernel_module(
+                f"inner_loop_{vehicle.vehicle_name.replace('-', '_')}", functions,
+                _GLUE_SOURCES, constants)
+        except (OSError, RuntimeError, ValueError) as err:
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+                                        ) from None
         self.fused = fused
         self._size = self._parameters_at + len(self.parameters)
         default = np.zeros(self._size)
         default[self._parameters_at:] = self.parameters
         self._state_index = self.DeclareDiscreteState(BasicVector(default))
+        self._warm_up(default)
         self.noise_port = self.DeclareVectorInputPort("noise", 6 * self.block) \
             if noise_samples is not None else None
         self.command_port = self.DeclareVectorInputPort("command", 18) \
             if has_outer and not fused else None
         self.ips_noise_port = self.DeclareVectorInputPort("ips_noise", 9) \
-            if fused and noise_samples is not None else None
+            if fused and ips_noise else None
         self._no_noise = np.zeros(6 * self.block)
         self._no_command = np.zeros(18)
         self._no_ips_noise = np.zeros(9)
@@ -445,6 +465,19 @@ class InnerLoopKernel(LeafSystem):
             "observables", sum(size for _, size in self.layout), self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
         self.set_name("fast inner loop")
+
+    def _warm_up(self, default):
+        """Compile (or load from the cache) every kernel entry point now, with the argument
+        types of the simulation (the state arrives read-only), so a run's simulation time
+        holds no compilation."""
+        state = default.copy()
+        state.setflags(write=False)
+        noise, command, ips = np.zeros(6 * self.block), np.zeros(18), np.zeros(9)
+        with np.errstate(all="ignore"):
+            self.kernels.prime(0.0, default.copy(), noise, command, ips)
+            self.kernels.block_step(0, state, noise, command, ips)
+            self.kernels.keep(state, command)
+            self.kernels.observables_at(0.0, state)
 
     # --- inputs and state -------------------------------------------------------------
     def _inputs(self, context):
@@ -538,32 +571,50 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
                         thrust=0.0, command=None, outer=None, trajectory=None,
                         period=IMU_PERIOD):
     """Add a `SampledInnerLoop` for `vehicle` (a VehicleDiagram, which itself is not
-    added) with the IMU's noise sources and, with an outer loop, the 100 Hz IPS sensors,
-    in the reference engine's order; returns (loop, IPS ports by name, empty without an
-    outer loop). `reference` (a ReferenceSpec)
-    and `thrust` [N], or `command`: the output port of an outer loop's held command."""
-    from cvdrake.diagrams.sensors import add_imu_noise_blocks, add_ips_sensors, noise_source
+    added) with the IMU's noise sources and the IPS noise or sensors its outer loop reads,
+    in the reference engine's order; returns (loop, IPS sensor ports by name: only with an
+    outer loop on the input ``command``). `reference` (a ReferenceSpec) and `thrust` [N];
+    or `command`, the output port of an outer loop's held command; or `outer` and
+    `trajectory`, a tracking outer loop fused into the kernel. FastEngineUnavailable
+    (before anything is added to `builder`) where the fast engine cannot run it."""
+    from cvdrake.diagrams.sensors import (
+        NOISE_BLOCK_PERIOD,
+        add_imu_noise_blocks,
+        add_ips_sensors,
+        noise_source,
+    )
+    from cvdrake.sensors import IPS_PERIOD
 
-    # the IMU's sources draw their seeds first, as in the vehicle block; the IPS sensors
-    # (and their sources) only where an outer loop reads them
-    noise_port, n = add_imu_noise_blocks(builder, profile)
+    noisy = profile.noise("imu_rates") is not None
     loop = SampledInnerLoop(vehicle, controller, reference=reference, thrust=thrust,
-                            noise_samples=None if noise_port is None else n, period=period,
-                            outer=outer, trajectory=trajectory)
+                            noise_samples=round(NOISE_BLOCK_PERIOD / IMU_PERIOD) if noisy
+                            else None, period=period, outer=outer, trajectory=trajectory,
+                            ips_noise=profile.noise("ips_position") is not None)
+    # the IMU's sources draw their seeds first, as in the vehicle block, then the IPS's
+    noise_port, _ = add_imu_noise_blocks(builder, profile)
     builder.AddNamedSystem("inner_loop", loop)
     if noise_port is not None:
         builder.Connect(noise_port, loop.GetInputPort("noise"))
     ips = {}
     if outer is not None:
-        if noise_port is not None:
+        if profile.noise("ips_position") is not None:
             entries = [profile.noise(c) for c in ("ips_position", "ips_velocity",
                                                   "ips_euler") for _ in range(3)]
-            builder.Connect(noise_source(builder, "ips", 9, 0.01, entries),
+            builder.Connect(noise_source(builder, "ips", 9, IPS_PERIOD, entries),
                             loop.GetInputPort("ips_noise"))
     elif command is not None:
         builder.Connect(command, loop.GetInputPort("command"))
         ips = add_ips_sensors(builder, loop.GetOutputPort("state"), profile)
     return loop, ips
+
+
+def check_log_period(log_period: float):
+    """FastEngineUnavailable unless `log_period` is a whole number of inner samples: the
+    fast engine's outputs are the reference's at the sample times only."""
+    ratio = log_period / IMU_PERIOD
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise FastEngineUnavailable(f"the fast engine logs at multiples of "
+                                    f"{IMU_PERIOD * 1e3:g} ms, not every {log_period:g} s")
 
 
 class CompiledDiscreteSystem(LeafSystem):
@@ -700,11 +751,18 @@ class FastOuterLoop(CompiledDiscreteSystem):
             CompiledDiscreteSystem.__init__(
                 self, outer, sources={"trajectory": trajectory} if trajectory is not None
                 else None, initialization_update=True, name=outer.get_name())
-        except (TypeError, RuntimeError) as err:
+        except (TypeError, ValueError, RuntimeError, OSError) as err:
+            if isinstance(err, FastEngineUnavailable):
+                raise
             raise FastEngineUnavailable(
                 f"the outer loop {type(outer).__name__.split('_')[0]} has no symbolic form "
-                f"for the fast engine ({str(err).splitlines()[0]})") from None
+                f"for the fast engine ({_first_line(err)})") from None
         self.body = outer.body
+        if not (np.isclose(self.period, 10 * IMU_PERIOD, rtol=1e-12)
+                and 0 < self.offset < 0.5 * IMU_PERIOD):
+            raise FastEngineUnavailable(
+                f"the fast engine reads an outer loop updating every {10 * IMU_PERIOD:g} s "
+                f"within {0.5 * IMU_PERIOD * 1e3:g} ms of the IPS sample")
 
     def set_initial_command(self, context, position, velocity):
         """As the outer loop's: the held command for the measurement (`position` [m],

@@ -233,7 +233,8 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
             stop = err.time if err.time is not None else _last_time(series)
             result = _result(name, seed, config, {}, stop, wall, series, out,
                              status=err.status, reason=err.reason, stop_time=err.time,
-                             simulation_wall_time_s=clock.seconds)
+                             simulation_wall_time_s=clock.seconds, engine=err.engine,
+                             engine_note=err.engine_note)
             if out is not None:
                 _write(result, None, out, plots)
             err.result = result

@@ -132,8 +132,9 @@ class SimulationError(RuntimeError):
 
     Attributes: `status` ("stopped" | "diverged"), `time` (simulated s, None when the
     verdict came after the run), `reason` (one line, without the time), `series` (the
-    logged series up to the stop, when there are any) and, from `cvdrake.diagrams.run`,
-    `result` (the `RunResult` of what ran). `str(err)` reads "stopped at t = 0.31 s: ...".
+    logged series up to the stop, when there are any), `engine` and `engine_note` (set by
+    the scenario that ran) and, from `cvdrake.diagrams.run`, `result` (the `RunResult` of
+    what ran). `str(err)` reads "stopped at t = 0.31 s: ...".
     """
 
     def __init__(self, reason: str, *, status: str = "stopped", time: float | None = None,
@@ -143,6 +144,7 @@ class SimulationError(RuntimeError):
         self.time = time
         self.series = series
         self.result = None
+        self.engine = self.engine_note = None
         when = f" at t = {time:.6g} s" if time is not None else ""
         super().__init__(f"{status}{when}: {reason}")
 

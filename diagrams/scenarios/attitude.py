@@ -44,7 +44,12 @@ from cvdrake.so3 import exp
 from cvdrake.vehicles import vehicle_names
 from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
 from cvdrake.diagrams.config import ConfigError, as_matrix
-from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable, add_fast_inner_loop
+from cvdrake.diagrams.fast import (
+    ENGINES,
+    FastEngineUnavailable,
+    add_fast_inner_loop,
+    check_log_period,
+)
 from cvdrake.diagrams.metrics import (
     attitude_errors,
     euler_degrees,
@@ -55,7 +60,12 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
-from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, IntegratorSettings, simulate
+from cvdrake.diagrams.simulation import (
+    SAMPLED_LOOP_INTEGRATOR,
+    IntegratorSettings,
+    SimulationError,
+    simulate,
+)
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import (
     body_follows_vehicle,
@@ -218,6 +228,7 @@ def _build(config, law=None, label=""):
     engine, note = config["engine"], None
     if engine == "fast":
         try:
+            check_log_period(config["log_period"])
             loop, _ = add_fast_inner_loop(builder, vehicle, controller, noise,
                                           reference=reference, thrust=thrust,
                                           period=1.0 / a["rate_hz"])
@@ -253,10 +264,14 @@ def _build(config, law=None, label=""):
 
 def _run(config, *, law=None, label="", seed=0, progress=None):
     built = _build(config, law=law, label=label)
-    series = simulate(built.diagram, built.logs, config["duration"],
-                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                      initialize=built.initialize, label=label, progress=progress,
-                      bounds=(body_rate_bound(built.plant),))
+    try:
+        series = simulate(built.diagram, built.logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=built.initialize, label=label, progress=progress,
+                          bounds=(body_rate_bound(built.plant),))
+    except SimulationError as err:
+        err.engine, err.engine_note = built.engine, built.engine_note
+        raise
     return built, series
 
 

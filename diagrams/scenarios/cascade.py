@@ -64,7 +64,7 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
-from cvdrake.diagrams.simulation import IntegratorSettings, simulate
+from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, simulate
 
 __all__ = ["cascade_metrics", "cascade_position_errors", "cascade_bounds"]
 
@@ -282,10 +282,14 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
     except ValueError as err:
         raise ConfigError(f"config key 'trajectory': {err}") from None
     build = build_cascade(config, trajectory=reference, label=name)
-    series = simulate(build.diagram, build.logs, config["duration"],
-                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                      initialize=build.initialize, label=name, progress=progress,
-                      bounds=cascade_bounds(build))
+    try:
+        series = simulate(build.diagram, build.logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=build.initialize, label=name, progress=progress,
+                          bounds=cascade_bounds(build))
+    except SimulationError as err:
+        err.engine, err.engine_note = build.engine, build.engine_note
+        raise
     vehicle = build.vehicle
     metrics, err, lam = cascade_metrics(series, vehicle, config["settle_time"], build.path)
     if recovery_metrics:

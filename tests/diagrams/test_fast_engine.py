@@ -23,9 +23,13 @@ def _both(name, overrides, duration, seed=3):
     runs = {}
     for engine in ("fast", "reference"):
         extra = {"integrator.accuracy": 1e-10} if engine == "reference" else {}
-        runs[engine] = diagrams.run(name, {**overrides, **extra, "engine": engine},
-                                    duration=duration, seed=seed, progress=False)
+        try:
+            runs[engine] = diagrams.run(name, {**overrides, **extra, "engine": engine},
+                                        duration=duration, seed=seed, progress=False)
+        except RunDiverged as err:  # a run too short to converge: the same verdict on both
+            runs[engine] = err.result
         assert runs[engine].engine == engine
+    assert runs["fast"].status == runs["reference"].status
     return runs["fast"], runs["reference"]
 
 
@@ -111,3 +115,47 @@ def test_a_loop_that_blows_up_inside_a_block_is_reported_as_diverged():
     with pytest.raises(RunDiverged, match="body rate"):
         diagrams.run("attitude-stabilization", {"attitude.K1": 1e6, "attitude.K2": 1e4,
                                                 "engine": "fast"}, progress=False)
+
+
+def test_logs_every_millisecond_agree_between_the_blocks():
+    fast, ref = _both("attitude-flips", {"noise.profile": "table-4.1", "log_period": 0.001},
+                      0.5)
+    _assert_equivalent(fast, ref, [])  # (too short to converge: both say "diverged")
+    gap = np.abs(fast.series["torque"].data - ref.series["torque"].data).max()
+    assert gap <= 1e-8, gap  # the held torque, sample by sample inside each 10 ms block
+
+
+def test_a_log_period_off_the_sample_grid_runs_on_the_reference_engine_and_says_so():
+    with pytest.raises(RunDiverged) as err:  # too short to converge; the verdict is apart
+        diagrams.run("attitude-flips", {"log_period": 0.0015}, duration=0.3, progress=False)
+    assert err.value.result.engine == "reference"
+    assert "multiples of 1 ms" in err.value.result.engine_note
+
+
+def test_a_run_stopped_early_still_says_which_engine_ran():
+    with pytest.raises(RunDiverged) as err:
+        diagrams.run("attitude-stabilization", {"attitude.K1": 1e6, "attitude.K2": 1e4,
+                                                "attitude.rate_hz": 500.0}, progress=False)
+    assert err.value.result.engine == "reference"
+    assert "IMU rate" in err.value.result.engine_note
+
+
+def test_an_outer_loop_that_cannot_be_fused_runs_compiled_on_its_own(monkeypatch):
+    from cvdrake.diagrams import fast
+
+    original = fast.InnerLoopKernel.__init__
+
+    def refuse_fusion(self, *args, outer=None, **kwargs):
+        if outer is not None:
+            raise fast.FastEngineUnavailable("fusion refused for the test")
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(fast.InnerLoopKernel, "__init__", refuse_fusion)
+    overrides = {"trajectory.speed": 3.3, "settle_time": 1.0}
+    split = diagrams.run("cascade-tracking-circle", overrides, duration=2.0, progress=False)
+    monkeypatch.undo()
+    fused = diagrams.run("cascade-tracking-circle", overrides, duration=2.0, progress=False)
+    assert split.engine == "fast" and "outer loop not fused" in split.engine_note
+    assert fused.engine_note is None
+    a, b = split.series["state"].data, fused.series["state"].data
+    assert np.abs(a - b).max() <= STATE_TOLERANCE
