@@ -268,8 +268,8 @@ def prime_sample_holds(diagram, root_context):
     """Load every ZeroOrderHold of `diagram` (nested ones too) with its input's value at the
     current state, so a sampled signal holds its first sample from t = 0 on instead of
     Drake's default zero (the periodic update at t = 0 then takes the same value). Systems
-    with holds of their own (a `prime_samples(root_context)` method, the fast engine's
-    inner loop) are primed the same way, after the ZeroOrderHolds."""
+    with holds of their own (a `prime_samples(root_context)` method: the fast engine's
+    inner loop, noise samplers) are primed the same way, in diagram order, twice over."""
     holds = list(_sample_holds(diagram))
     for _ in range(2):  # a hold fed by another hold needs the second pass
         for hold in holds:

@@ -64,6 +64,7 @@ def _defaults(duration, path, pose):
     return {
         "duration": duration,
         "log_period": 0.01,
+        "engine": "reference",
         "path": path,
         "speed": 0.3,
         "initial": {"pose": list(pose), "steering_deg": 0.0},
@@ -80,7 +81,7 @@ def _defaults(duration, path, pose):
 
 
 _CHOICES = {"estimator": ["ekf", "none"], "noise.profile": ["none", "table-4.1"],
-            "path.kind": list(PATH_KINDS)}
+            "path.kind": list(PATH_KINDS), "engine": ["fast", "reference"]}
 _RANGES = {
     "speed": (0.01, 2.0),
     "path.radius": (0.1, 1e3), "path.center": (-1e3, 1e3), "path.direction": (-1e3, 1e3),
@@ -348,7 +349,11 @@ def _six_runs(config, defaults, *, seed=0, progress=None, name="car-six-runs"):
 
 def _register(name, summary, defaults, simulate_fn):
     def run(config, *, seed=0, progress=None):
-        return simulate_fn(config, defaults, seed=seed, progress=progress, name=name)
+        output = simulate_fn(config, defaults, seed=seed, progress=progress, name=name)
+        if config["engine"] == "fast":
+            output.engine_note = ("the car scenarios have no fast engine yet; running the "
+                                  "reference engine")
+        return output
 
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, metric_limits=_LIMITS

@@ -159,3 +159,9 @@ def test_an_outer_loop_that_cannot_be_fused_runs_compiled_on_its_own(monkeypatch
     assert fused.engine_note is None
     a, b = split.series["state"].data, fused.series["state"].data
     assert np.abs(a - b).max() <= STATE_TOLERANCE
+
+
+def test_the_car_asked_for_the_fast_engine_says_it_runs_the_reference():
+    result = diagrams.run("car-circle", {"engine": "fast"}, duration=6.0, progress=False)
+    assert result.engine == "reference"
+    assert "no fast engine yet" in result.engine_note
