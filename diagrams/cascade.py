@@ -145,8 +145,8 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
                      error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
                      heading=(0.0, -1.0, 0.0), heading_mode="fixed") -> Cascade:
     """`add_cascade` on the fast engine: `cvdrake.diagrams.fast.SampledInnerLoop` for the
-    VehicleDiagram `vehicle` (not added itself) with the noise profile `noise`; the
-    tracking outer loop fused into it, else the outer loop compiled on its own
+    VehicleDiagram `vehicle` (not added itself) with the noise profile `noise`; the outer
+    loop fused into it, else compiled on its own
     (`FastOuterLoop`), else the reference's Python outer loop, the Cascade's `engine_note`
     saying why. The Cascade's `vehicle` is the inner loop. FastEngineUnavailable (with
     nothing added to `builder`) where the fast engine cannot run the inner loop."""
@@ -176,6 +176,12 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
             builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
     else:
         traj = None
+        try:  # the outer loop inside the inner loop's kernel
+            loop, _ = add_fast_inner_loop(builder, vehicle, inner, noise, outer=reference)
+            return Cascade(loop, loop, inner, None, loop.GetOutputPort("state"),
+                           loop.GetOutputPort("torque"))
+        except FastEngineUnavailable as err:
+            notes.append(f"outer loop not fused: {err}")
         try:
             outer = builder.AddNamedSystem("path_controller", FastOuterLoop(reference))
         except FastEngineUnavailable as err:

@@ -76,10 +76,12 @@ class FastEngineUnavailable(ValueError):
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (_RECORD each),
 #         command kept for the first sample of the next block (18), health (NaN once a
 #         sample came out non-finite: the samples after it hold the last finite one),
-#         the command after this block's outer update (18, with a fused outer loop),
+#         the command after this block's outer update and the IPS measurement it used
+#         (18 + 6, with a fused outer loop),
 #         the gains (NP_LAW of the law, NP_OUTER of a fused outer loop)].
 # A fused outer loop adds outer_update([t, command (18), position, velocity (6),
-# trajectory (15)]) -> command (18) and trajectory([t]) -> 15.
+# trajectory (NT = 15, tracking; 0, path following), gains]) -> command (18),
+# trajectory([t]) -> 15 (tracking) and path_errors(same point) -> 3 (path following).
 
 def core_input(t, command):
     if ALLOCATION_OUTSIDE_CORE:
@@ -159,16 +161,21 @@ def keep(s, command):
     return out
 
 
-def outer_command(t, previous, measured, P):
-    z = np.empty(40 + NP_OUTER)
+def outer_point(t, command, measured, P):
+    z = np.empty(25 + NT + NP_OUTER)
     z[0] = t
-    z[1:19] = previous
+    z[1:19] = command
     z[19:25] = measured
-    tz = np.empty(1)
-    tz[0] = t
-    z[25:40] = trajectory(tz)
-    z[40:] = P[NP_LAW:NP_LAW + NP_OUTER]
-    return outer_update(z)
+    if NT:
+        tz = np.empty(1)
+        tz[0] = t
+        z[25:25 + NT] = trajectory(tz)
+    z[25 + NT:] = P[NP_LAW:NP_LAW + NP_OUTER]
+    return z
+
+
+def outer_command(t, previous, measured, P):
+    return outer_update(outer_point(t, previous, measured, P))
 
 
 def block_step(j, s, block, command, ips_noise):
@@ -182,10 +189,11 @@ def block_step(j, s, block, command, ips_noise):
     if FUSED_OUTER_LOOP:
         # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample
         # of 10 ms j (the state then, plus the noise drawn then)
-        ips = core_state(core_point(out[0], x, np.zeros(NW)))
+        measured = core_state(core_point(out[0], x, np.zeros(NW)))[12:18] + ips_noise[0:6]
         command = outer_command(OUTER_OFFSET + j * NB * PERIOD, s[kept:kept + 18],
-                                ips[12:18] + ips_noise[0:6], P)
+                                measured, P)
         out[kept + 19:kept + 37] = command
+        out[kept + 37:kept + 43] = measured
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         # sample 10 j takes the command held before the outer loop's update
@@ -220,9 +228,11 @@ def prime(t, s, block, command, ips_noise):
         # the holds start from the command for the true start state (`set_initial_command`);
         # the outer loop's initialisation update then takes the first IPS measurement
         command = outer_command(t, np.zeros(18), record[12:18], P)
-        first = outer_command(t, command, record[12:18] + ips_noise[0:6], P)
+        measured = record[12:18] + ips_noise[0:6]
+        first = outer_command(t, command, measured, P)
         out[kept:kept + 18] = first
         out[kept + 19:kept + 37] = first
+        out[kept + 37:kept + 43] = measured
     record[18:33] = sampled_reference(t, command)
     record[37:43] = block_noise(block, 0)
     c = controller(t, record, P)
@@ -260,7 +270,7 @@ def command_at(t, s):
 
 
 def outer_outputs_at(t, s):
-    out = np.empty(49)
+    out = np.empty(NOUTER)
     c = command_at(t, s)
     out[0:18] = c
     out[18] = c[0]
@@ -268,9 +278,12 @@ def outer_outputs_at(t, s):
     z[0] = t
     z[1:19] = c
     out[19:34] = carried(z)
-    tz = np.empty(1)
-    tz[0] = t
-    out[34:49] = trajectory(tz)
+    k = 1 + (NB + 1) * NC + NB * 43
+    point = outer_point(t, c, s[k + 37:k + 43], s[PARAMETERS:])
+    if NT:
+        out[34:34 + NT] = point[25:25 + NT]
+    if PATH_ERRORS:
+        out[34 + NT:37 + NT] = path_errors(point)
     return out
 
 
@@ -289,7 +302,7 @@ def observables_at(t, s):
     out[k:k + core.size] = core
     k += core.size
     if FUSED_OUTER_LOOP:
-        out[k:k + 49] = outer_outputs_at(t, s)
+        out[k:k + NOUTER] = outer_outputs_at(t, s)
     return out
 
 
@@ -304,7 +317,7 @@ def outputs_at(t, s):
 
 
 _GLUE = (core_input, core_point, rk4, controller, sampled_reference, block_noise,
-         sample_update, keep, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at,
+         sample_update, keep, outer_point, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at,
          record_at, observables_at, reference_at, outputs_at)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 
@@ -319,9 +332,10 @@ class InnerLoopKernel(LeafSystem):
     and body are used; the block itself is not added); `controller`: a law system of
     `cvdrake.controllers` (ports R, Omega, reference); `reference`: a ReferenceSpec (own
     attitude reference, with `thrust` [N]) or None: an outer loop's held command arrives
-    on the input ``command``, or, with `outer` (a tracking outer loop of
-    `cvdrake.controllers.position`, 100 Hz) and `trajectory` (its PositionTrajectory), the
-    outer loop runs inside too (fused), reading the IPS sample (the state plus the input
+    on the input ``command``, or, with `outer` (an outer loop of
+    `cvdrake.controllers.position`, 100 Hz) and for tracking `trajectory` (its
+    PositionTrajectory), the outer loop runs inside too (fused), reading the IPS sample
+    (the state plus the input
     ``ips_noise`` (9), with `ips_noise`, default: when the IMU has noise);
     `noise_samples`: samples per noise block (None: no noise).
 
@@ -383,21 +397,27 @@ class InnerLoopKernel(LeafSystem):
                     f"the fast engine fuses an outer loop updating at "
                     f"{1 / (self.block * self.period):g} Hz, between 0 and "
                     f"{0.5 * self.period * 1e3:g} ms after the IPS sample")
-            for part, system, lift in (("outer loop", outer, _OUTER_GAINS),
-                                       ("trajectory", trajectory, ())):
+            parts = [("outer loop", outer, tuple(n for n in _OUTER_GAINS
+                                                 if hasattr(outer, n)))]
+            if trajectory is not None:
+                parts.append(("trajectory", trajectory, ()))
+            forms = {}
+            for part, system, lift in parts:
                 try:
-                    form = symbolic_form(system, lift=lift)
+                    forms[part] = symbolic_form(system, lift=lift)
                 except (TypeError, ValueError, RuntimeError) as err:
                     raise FastEngineUnavailable(
                         f"the {part} {type(system).__name__.split('_')[0]} has no symbolic "
                         f"form for the fast engine ({_first_line(err)})") from None
-                if part == "outer loop":
-                    update = form
-                else:
-                    traj = form
+            update = forms["outer loop"]
             functions.append(("outer_update", update.derivatives, update.variables))
             outer_parameters = update.parameter_values
-            functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
+            if trajectory is not None:
+                traj = forms["trajectory"]
+                functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
+            if "path_errors" in update.outputs:
+                functions.append(("path_errors", update.outputs["path_errors"],
+                                  update.variables))
         if has_outer:
             from pydrake.symbolic import MakeVectorVariable, Variable
 
@@ -410,14 +430,18 @@ class InnerLoopKernel(LeafSystem):
         # RK4 steps per sample: one for the rigid body; motors (time constants of tens of
         # ms) take two, which keeps the demo within 1e-8 m of the reference over 15 s
         self.substeps = 2 if vehicle.motors is not None and vehicle.motors.dynamic else 1
-        observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + (49 if fused else 0)
+        trajectory_size = 15 if trajectory is not None else 0
+        path_errors = fused and any(name == "path_errors" for name, *_ in functions)
+        outer_size = (34 + trajectory_size + (3 if path_errors else 0)) if fused else 0
+        observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + outer_size
         # the gains are numbers the kernel reads from its state: one compiled kernel serves
         # every value of them
         self.parameters = np.concatenate([law.parameter_values, outer_parameters])
-        self._parameters_at = 1 + (self.block + 1) * nc + self.block * _RECORD + 37
+        self._parameters_at = 1 + (self.block + 1) * nc + self.block * _RECORD + 43
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
+                     "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "SUBSTEPS": self.substeps,
                      "THRUST": float(thrust), "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
@@ -459,8 +483,11 @@ class InnerLoopKernel(LeafSystem):
         self.layout += [(name if name != "state" else "core_state", size)
                         for name, size in zip(self._out_names, self._out_sizes)]
         if fused:
-            self.layout += [("command", 18), ("thrust", 1), ("attitude_reference", 15),
-                            ("trajectory", 15)]
+            self.layout += [("command", 18), ("thrust", 1), ("attitude_reference", 15)]
+            if trajectory_size:
+                self.layout.append(("trajectory", trajectory_size))
+            if path_errors:
+                self.layout.append(("path_errors", 3))
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", sum(size for _, size in self.layout), self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
@@ -535,8 +562,9 @@ class SampledInnerLoop(Diagram):
     on the held samples), ``reference`` (15, own reference only), the core's outputs
     ``thrust_torque_achieved`` (4), ``vehicle_input`` (n) and with rotor motors ``pwm``,
     ``rotor_forces``, ``motor_speeds`` (4 each), and with a fused outer loop ``command``
-    (18), ``thrust`` (1), ``attitude_reference`` (15), ``trajectory`` (15). Inputs as the
-    kernel's. Exact at the sample times."""
+    (18), ``thrust`` (1), ``attitude_reference`` (15) and ``trajectory`` (15, tracking) or
+    ``path_errors`` (3, path following). Inputs as the kernel's. Exact at the sample
+    times."""
 
     def __init__(self, vehicle, controller, **kwargs):
         Diagram.__init__(self)
@@ -574,8 +602,8 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     added) with the IMU's noise sources and the IPS noise or sensors its outer loop reads,
     in the reference engine's order; returns (loop, IPS sensor ports by name: only with an
     outer loop on the input ``command``). `reference` (a ReferenceSpec) and `thrust` [N];
-    or `command`, the output port of an outer loop's held command; or `outer` and
-    `trajectory`, a tracking outer loop fused into the kernel. FastEngineUnavailable
+    or `command`, the output port of an outer loop's held command; or `outer` (and its
+    `trajectory` when tracking), an outer loop fused into the kernel. FastEngineUnavailable
     (before anything is added to `builder`) where the fast engine cannot run it."""
     from cvdrake.diagrams.sensors import (
         NOISE_BLOCK_PERIOD,
