@@ -101,11 +101,23 @@ def core_point(t, x, w):
 
 
 def rk4(t, x, w, h):
-    k1 = core_rhs(core_point(t, x, w))
-    k2 = core_rhs(core_point(t + 0.5 * h, x + (0.5 * h) * k1, w))
-    k3 = core_rhs(core_point(t + 0.5 * h, x + (0.5 * h) * k2, w))
-    k4 = core_rhs(core_point(t + h, x + h * k3, w))
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    z = core_point(t, x, w)  # one point, its time and state overwritten per stage
+    k1 = core_rhs(z)
+    z[0] = t + 0.5 * h
+    for i in range(NC):
+        z[1 + i] = x[i] + (0.5 * h) * k1[i]
+    k2 = core_rhs(z)
+    for i in range(NC):
+        z[1 + i] = x[i] + (0.5 * h) * k2[i]
+    k3 = core_rhs(z)
+    z[0] = t + h
+    for i in range(NC):
+        z[1 + i] = x[i] + h * k3[i]
+    k4 = core_rhs(z)
+    out = np.empty(NC)
+    for i in range(NC):
+        out[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return out
 
 
 def controller(t, record, P):
