@@ -71,7 +71,7 @@ class FastEngineUnavailable(ValueError):
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
 # Generated: core_rhs(z), core_state(z), core_outputs(z) with z = [t, x (NC), w (NW)];
 # allocate([t, u_rb (4)]) -> w; measure([t, R (9), n (3)]) -> R_measured (9);
-# law([t, R (9), Omega (3), reference (15)]) -> [tau (3), V, Lambda, f (3), f_dot (3)];
+# law([t, R (9), Omega (3), reference (15), gains]) -> [tau (3), V];
 # reference([t]) -> 15 (own reference) or carried([t, command (18)]) -> 15 (outer loop).
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (_RECORD each),
 #         command kept for the first sample of the next block (18), health (NaN once a
@@ -394,8 +394,7 @@ class InnerLoopKernel(LeafSystem):
             raise FastEngineUnavailable(
                 f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
                 f"for the fast engine ({_first_line(err)})") from None
-        functions.append(("law", _first_outputs(law, ["torque", "lyapunov", "attitude_error",
-                                                      "f", "f_dot"]), law.variables))
+        functions.append(("law", _first_outputs(law, ["torque", "lyapunov"]), law.variables))
         has_outer = reference is None
         fused = outer is not None
         outer_offset = 0.0
