@@ -152,7 +152,7 @@ def block_noise(block, k):
 
 
 def sample_update(t, x, previous, noise, command, P):
-    record = np.empty(43)
+    record = np.empty(RECORD)
     c = controller(t, previous, P)
     record[33] = command[0] if HAS_OUTER_LOOP else THRUST
     record[34:37] = c[0:3]
@@ -168,8 +168,7 @@ def sample_update(t, x, previous, noise, command, P):
 
 def keep(s, command):
     out = s.copy()
-    k = 1 + (NB + 1) * NC + NB * 43
-    out[k:k + 18] = command
+    out[KEPT:KEPT + 18] = command
     return out
 
 
@@ -194,9 +193,9 @@ def block_step(j, s, block, command, ips_noise):
     out = s.copy()
     P = s[PARAMETERS:]
     out[0] = j * NB * PERIOD
-    xs, records, kept = 1, 1 + (NB + 1) * NC, 1 + (NB + 1) * NC + NB * 43
+    xs, records, kept = 1, RECORDS, KEPT
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
-    previous = s[records + (NB - 1) * 43:records + NB * 43].copy()
+    previous = s[records + (NB - 1) * RECORD:records + NB * RECORD].copy()
     out[xs:xs + NC] = x
     if FUSED_OUTER_LOOP:
         # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample
@@ -216,12 +215,12 @@ def block_step(j, s, block, command, ips_noise):
             # the loop blew up: hold the last finite samples (the monitor's bounds see
             # them) and mark the state non-finite (the monitor stops the run)
             for rest in range(k, NB):
-                out[records + rest * 43:records + (rest + 1) * 43] = previous
+                out[records + rest * RECORD:records + (rest + 1) * RECORD] = previous
                 out[xs + (rest + 1) * NC:xs + (rest + 2) * NC] = x
             out[kept + 18] = np.nan
             return out
         x = x_next
-        out[records + k * 43:records + (k + 1) * 43] = record
+        out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + (k + 1) * NC:xs + (k + 2) * NC] = x
         previous = record
     out[kept:kept + 18] = command  # still held at the first sample of the next block
@@ -231,10 +230,10 @@ def block_step(j, s, block, command, ips_noise):
 def prime(t, s, block, command, ips_noise):
     out = s.copy()
     P = s[PARAMETERS:]
-    xs, records, kept = 1, 1 + (NB + 1) * NC, 1 + (NB + 1) * NC + NB * 43
+    xs, records, kept = 1, RECORDS, KEPT
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     out[0] = t - NB * PERIOD
-    record = np.empty(43)
+    record = np.empty(RECORD)
     record[0:18] = core_state(core_point(t, x, np.zeros(NW)))
     if FUSED_OUTER_LOOP:
         # the holds start from the command for the true start state (`set_initial_command`);
@@ -251,7 +250,7 @@ def prime(t, s, block, command, ips_noise):
     record[33] = command[0] if HAS_OUTER_LOOP else THRUST
     record[34:37] = c[0:3]
     for k in range(NB):
-        out[records + k * 43:records + (k + 1) * 43] = record
+        out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + k * NC:xs + (k + 1) * NC] = x
     return out
 
@@ -270,15 +269,14 @@ def state_at(t, s):
 
 
 def record_at(t, s):
-    k = 1 + (NB + 1) * NC + hold_index(t, s) * 43
-    return s[k:k + 43].copy()
+    k = RECORDS + hold_index(t, s) * RECORD
+    return s[k:k + RECORD].copy()
 
 
 def command_at(t, s):
-    k = 1 + (NB + 1) * NC + NB * 43
     if t > s[0] + OUTER_OFFSET:
-        return s[k + 19:k + 37].copy()
-    return s[k:k + 18].copy()
+        return s[KEPT + 19:KEPT + 37].copy()
+    return s[KEPT:KEPT + 18].copy()
 
 
 def outer_outputs_at(t, s):
@@ -290,8 +288,7 @@ def outer_outputs_at(t, s):
     z[0] = t
     z[1:19] = c
     out[19:34] = carried(z)
-    k = 1 + (NB + 1) * NC + NB * 43
-    point = outer_point(t, c, s[k + 37:k + 43], s[PARAMETERS:])
+    point = outer_point(t, c, s[KEPT + 37:KEPT + 43], s[PARAMETERS:])
     if NT:
         out[34:34 + NT] = point[25:25 + NT]
     if PATH_ERRORS:
@@ -339,8 +336,9 @@ def _first_outputs(form, names):
 
 
 class InnerLoopKernel(LeafSystem):
-    """A vehicle block with its class-C_R inner loop at `period` s, float-only (module
-    doc). `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation
+    """A vehicle block with its class-C_R inner loop at `period` s (module doc); float-only:
+    its kernels are compiled for floats, analysis uses the reference systems it is made
+    from. `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation
     and body are used; the block itself is not added); `controller`: a law system of
     `cvdrake.controllers` (ports R, Omega, reference); `reference`: a ReferenceSpec (own
     attitude reference, with `thrust` [N]) or None: an outer loop's held command arrives
@@ -448,9 +446,12 @@ class InnerLoopKernel(LeafSystem):
         # the gains are numbers the kernel reads from its state: one compiled kernel serves
         # every value of them
         self.parameters = np.concatenate([law.parameter_values, outer_parameters])
-        self._parameters_at = 1 + (self.block + 1) * nc + self.block * _RECORD + 43
+        records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
+        kept = records + self.block * _RECORD
+        self._parameters_at = kept + 43
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
-                     "NOBSERVED": observed, "PARAMETERS": self._parameters_at,
+                     "NOBSERVED": observed, "RECORD": _RECORD, "RECORDS": records,
+                     "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "SUBSTEPS": self.substeps,
@@ -657,7 +658,8 @@ def check_log_period(log_period: float):
 
 
 class CompiledDiscreteSystem(LeafSystem):
-    """The float-only twin of a scalar-generic LeafSystem with one discrete state group
+    """The float-only twin (compiled for floats; the original serves analysis) of a
+    scalar-generic LeafSystem with one discrete state group
     updated by a unique periodic event (and, with `initialization_update`, the same update
     at initialisation): the same input ports, state, events and vector output ports, each
     evaluated by a numba kernel generated from the system's symbolic form.
