@@ -111,7 +111,8 @@ class NoiseBlockSampler(LeafSystem):
     of n `period` up to t_m (Drake's random sources draw before the discrete updates of
     the same instant).
 
-    Input ``block`` (n * size); output ``sample`` (size), held. Float only."""
+    Input ``block`` (n * size); output ``sample`` (size), held. Float only: it holds
+    random draws, and a diagram with noise sources converts to no other scalar type."""
 
     def __init__(self, size: int, n: int, period: float):
         LeafSystem.__init__(self)
@@ -140,10 +141,7 @@ def add_noise(builder, name, port, size, period, noise):
     """`port` plus `noise_source(...)`, or `port` itself when `noise` is None."""
     if noise is None:
         return port
-    adder = builder.AddNamedSystem(f"{name}_noisy", Adder(2, size))
-    builder.Connect(port, adder.get_input_port(0))
-    builder.Connect(noise_source(builder, name, size, period, noise), adder.get_input_port(1))
-    return adder.get_output_port()
+    return _noisy(builder, name, port, noise_source(builder, name, size, period, noise), size)
 
 
 def add_rigid_body_sensors(builder, state_port, profile: NoiseProfile) -> dict:
