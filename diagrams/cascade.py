@@ -303,13 +303,9 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
     engine, note = config.get("engine", "reference"), None
     cascade = None
     if engine == "fast":
-        try:
-            check_log_period(config["log_period"])
-        except FastEngineUnavailable as err:
-            engine, note = "reference", f"{err}; running the reference engine"
-    if engine == "fast":
         builder = DiagramBuilder()
         try:
+            check_log_period(config["log_period"])
             cascade = add_fast_cascade(builder, outer, vehicle, noise, law=a["law"],
                                        K1=a["K1"], K2=a["K2"],
                                        error_function=a["error_function"], k_x=o["k_x"],
