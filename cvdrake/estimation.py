@@ -107,6 +107,9 @@ class ExtendedKalmanFilter(LeafSystem):
     turns the NIS test off); `state_periods` ({index: T}: the model is T-periodic in that
     state, whose estimate is kept in [-T/2, T/2)); `state_names` (n, for messages).
 
+    Attributes `model` (the model system as given) and `measurement` (fn(x) -> p values)
+    are what the filter computes with, for other engines of the same filter.
+
     Float only (a plain LeafSystem): the filter differentiates its model internally with
     AutoDiffXd; a Diagram holding it is simulated, not linearised through it.
     """
@@ -117,6 +120,7 @@ class ExtendedKalmanFilter(LeafSystem):
         super().__init__()
         if model.num_input_ports() != 1:
             raise ValueError("ExtendedKalmanFilter: the model needs exactly one input port")
+        self.model = model
         try:
             core = compile_system(model)
         except ValueError:  # no symbolic form: evaluate the system itself
@@ -128,14 +132,14 @@ class ExtendedKalmanFilter(LeafSystem):
         if self.n == 0:
             raise ValueError("ExtendedKalmanFilter: the model has no continuous state")
         if callable(measurement):
-            self._h = measurement
+            self.measurement = measurement
             self.p = len(np.atleast_1d(measurement(np.zeros(self.n))))
         else:
             C = np.atleast_2d(np.asarray(measurement, float))
             if C.shape[1] != self.n:
                 raise ValueError(f"ExtendedKalmanFilter: measurement matrix must have {self.n} "
                                  f"columns, got shape {C.shape}")
-            self._h = lambda x, C=C: C @ x
+            self.measurement = lambda x, C=C: C @ x
             self.p = C.shape[0]
         if not (period > 0 and 0 <= offset < period):
             raise ValueError("ExtendedKalmanFilter: need period > 0 and 0 <= offset < period")
@@ -239,7 +243,7 @@ class ExtendedKalmanFilter(LeafSystem):
         x_pred, F = self.predict(x, u)
         P_pred = F @ P @ F.T + self.Q
         z = InitializeAutoDiff(x_pred).reshape(-1)
-        hz = np.atleast_1d(self._h(z))
+        hz = np.atleast_1d(self.measurement(z))
         y_pred = np.array([float(e.value()) for e in hz])
         H = np.array([e.derivatives() if e.derivatives().size else np.zeros(self.n)
                       for e in hz]).reshape(self.p, self.n)
@@ -288,6 +292,11 @@ class ExtendedKalmanFilter(LeafSystem):
                               "measurements contradict the model")
         return beyond
 
+    @staticmethod
+    def diverged(t, reason):
+        """The EKFDiverged error of an update at time `t` [s] that failed for `reason`."""
+        return EKFDiverged(f"EKF diverged at t = {t:.6g} s: {reason}")
+
     def _update(self, context, discrete_state):
         s = context.get_discrete_state_vector().CopyToVector()
         n = self.n
@@ -297,10 +306,9 @@ class ExtendedKalmanFilter(LeafSystem):
             x, P, nu, nis = self.step(x, P, self.get_input_port(0).Eval(context),
                                       self.get_input_port(1).Eval(context))
         except np.linalg.LinAlgError as err:
-            raise EKFDiverged(f"EKF diverged at t = {t:.6g} s: the innovation covariance is "
-                              f"singular ({err})") from None
+            raise self.diverged(t, f"the innovation covariance is singular ({err})") from None
         except ValueError as err:
-            raise EKFDiverged(f"EKF diverged at t = {t:.6g} s: {err}") from None
+            raise self.diverged(t, str(err)) from None
         beyond = self.check(x, P, nis, int(s[-1]), t)
         discrete_state.get_mutable_vector().SetFromVector(
             np.concatenate([x, P.reshape(-1), nu, [nis, beyond]]))

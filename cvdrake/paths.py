@@ -20,6 +20,7 @@ scenarios), refusing unknown kinds with the list of known ones (`PATH_KINDS`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -65,19 +66,22 @@ class Path:
     graph over y1: then the tangential function is the arc length at that parameter, which
     agrees with the closest point's on the curve and keeps the formulas small); `name`;
     `planar` (optional closed forms of the §7.2 outer loop, see `functions`; the thesis'
-    paths have them); `kind` (what the path is: "circle", "line", "sinusoid" or "curve").
+    paths have them); `kind` (what the path is: "circle", "line", "sinusoid" or "curve");
+    `distance(y1, y2)` (optional closed form of the signed distance of a planar path, for
+    floats).
     Construction checks regularity, `s o sigma = 0` and rank(ds) = n - 1 on 200 points of
     the domain and refuses the path with a one-line reason otherwise.
     """
 
     def __init__(self, sigma, s, *, domain, closed=False, tangential=None, parameter=None,
-                 name="path", planar=None, kind="curve"):
+                 name="path", planar=None, kind="curve", distance=None):
         lo, hi = (float(d) for d in domain)
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
             raise ValueError(f"{name}: domain must be a finite interval (lo < hi), got {domain}")
         self.name, self.domain, self.closed = name, (lo, hi), bool(closed)
         self.kind = str(kind)
         self._planar = planar
+        self._distance_fn = distance
         lam = Variable("lambda")
         sig = np.array([_expr(e) for e in np.atleast_1d(sigma(lam))])
         self.dim = len(sig)
@@ -143,7 +147,10 @@ class Path:
         return lam
 
     def distance(self, y):
-        """Distance [m] from y to the curve, signed by s_1 in the plane."""
+        """Distance [m] from y to the curve, signed by s_1 in the plane (the closed form
+        where the path has one)."""
+        if self._distance_fn is not None:
+            return float(self._distance_fn(y[0], y[1]))
         y = np.asarray(y, float)
         d = float(np.linalg.norm(y - self._curve([self.closest_parameter(y)])[0]))
         return d if self.dim == 3 or self.s(y)[0] >= 0 else -d
@@ -284,7 +291,8 @@ class Path:
                               else sqrt((y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2) - r],
                    domain=(0.0, 2 * np.pi * r), closed=True,
                    tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
-                   name=f"circle (r = {r:g})", planar=_circle_functions(r, c), kind="circle")
+                   name=f"circle (r = {r:g})", planar=_circle_functions(r, c), kind="circle",
+                   distance=lambda y1, y2: math.hypot(y1 - c[0], y2 - c[1]) - r)
         path.radius, path.center = r, c
         return path
 
@@ -302,7 +310,8 @@ class Path:
                    lambda y: [d[0] * (y[1] - p[1]) - d[1] * (y[0] - p[0])],
                    domain=domain, tangential=lambda y: d[0] * (y[0] - p[0])
                    + d[1] * (y[1] - p[1]) - domain[0], name="line",
-                   planar=_line_functions(p, d), kind="line")
+                   planar=_line_functions(p, d), kind="line",
+                   distance=lambda y1, y2: d[0] * (y2 - p[1]) - d[1] * (y1 - p[0]))
         path.point, path.direction = p, d
         return path
 

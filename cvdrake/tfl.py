@@ -240,7 +240,8 @@ class TransverseFeedbackLinearization:
     Attributes: `relative_degree` (per output), `D` (m, m) and `b` (m) formulas
     (`y_j^(r_j) = b_j + D_j w`), `chains` (per output the formulas y_j, L_f y_j, ...,
     L_f^(r_j - 1) y_j), `internal_dimension` (n - sum r: the dimension of the internal
-    dynamics), `variables` (state then coordinate symbols).
+    dynamics), `variables` (state then coordinate symbols), `formulas` (what `evaluate`
+    computes, in `variables`: the chains flattened, then b, then D row-major).
     """
 
     def __init__(self, form: ControlAffineForm, output_map, outputs, *, at,
@@ -304,8 +305,8 @@ class TransverseFeedbackLinearization:
             raise ValueError("TransverseFeedbackLinearization: relative degrees sum to more "
                              f"than the state dimension {n}")
         flat = [e for chain in self.chains for e in chain]
-        self._all = compile_expressions(
-            np.concatenate([flat, self.b, self.D.reshape(-1)]), self.variables, name="tfl")
+        self.formulas = np.concatenate([flat, self.b, self.D.reshape(-1)])
+        self._all = compile_expressions(self.formulas, self.variables, name="tfl")
         self._sizes = (len(flat), m)
         smallest = np.linalg.svd(self.decoupling_matrix(at), compute_uv=False).min()
         if not smallest > SINGULAR_TOLERANCE:
@@ -354,24 +355,28 @@ class TransverseFeedbackLinearization:
         at the design point `at` (or D or b not finite); the message names the condition."""
         _, b, D = self.evaluate(x)
         det = float(np.linalg.det(D)) if np.all(np.isfinite(D)) else float("nan")
-        if not (abs(det) > SINGULAR_RATIO * self.det_scale and np.all(np.isfinite(b))):
+        self.check_decoupling(det, bool(np.all(np.isfinite(b))), t=t)
+        return np.linalg.solve(D, np.asarray(v, float) - b)
+
+    def check_decoupling(self, det, b_finite=True, *, t=None):
+        """ValueError naming the condition where D counts as singular along a run: |det D|
+        = |`det`| below SINGULAR_RATIO times its value at the design point, or b not
+        finite (`b_finite` False)."""
+        if not (abs(det) > SINGULAR_RATIO * self.det_scale and b_finite):
             when = "" if t is None else f" at t = {t:.6g} s"
             raise ValueError(f"decoupling matrix singular{when} (|det D| = {abs(det):.2g}, "
                              f"{abs(det) / self.det_scale:.2g} of its value at the design "
                              "point)" + (f": {self.singular_hint}" if self.singular_hint
                                          else ""))
-        return np.linalg.solve(D, np.asarray(v, float) - b)
 
 
 def constant_speed_reference(speed, order, start=0.0):
     """Reference for a tangential chain of length `order`: position `start + speed t`,
-    speed `speed`, higher derivatives 0 (returns fn(t) -> order + 1 values)."""
+    speed `speed`, higher derivatives 0 (returns fn(t) -> order + 1 values; a symbolic t
+    gives formulas)."""
     def ref(t):
-        out = np.zeros(order + 1)
-        out[0] = start + speed * t
-        if order >= 1:
-            out[1] = speed
-        return out
+        out = [start + speed * t] + [speed] * min(order, 1) + [0.0] * (order - 1)
+        return np.array(out, dtype=float if isinstance(t, (int, float)) else object)
     return ref
 
 

@@ -31,6 +31,8 @@ from cvdrake.estimation import ExtendedKalmanFilter
 from cvdrake.params import CarParams
 from cvdrake.paths import Path
 from cvdrake.sensors import IPS_PERIOD, NoiseProfile, PlanarMarker
+from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
+from cvdrake.diagrams.fast_car import SampledCarLoop
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.sensors import noise_source
 
@@ -51,7 +53,9 @@ _STEERING_ESTIMATE_LIMIT_DEG = 85.0
 
 @dataclass
 class CarLoop:
-    """The built loop: the Diagram, its parts and how to start it."""
+    """The built loop: the Diagram, its parts and how to start it. On the fast engine
+    `truth` is the `SampledCarLoop` (its ``state`` port the true state) and `controller`,
+    `ekf` are the reference systems it runs (not in the Diagram)."""
 
     diagram: object
     truth: object
@@ -59,74 +63,132 @@ class CarLoop:
     ekf: object | None
     path: Path
     speed: float
+    engine: str = "reference"
 
     def set_state(self, context, pose, steering=0.0):
         """Start the truth at `pose` = (x1, x2, x3), the given steering, nominal speed; the
         EKF at the same pose with zero steering."""
         x0 = np.array([pose[0], pose[1], pose[2], steering, 0.0, 0.0])
+        est = x0.copy()
+        est[3] = 0.0
+        if self.engine == "fast":
+            self.truth.set_state(context, x0, est if self.ekf is not None else None)
+            return
         self.truth.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
         if self.ekf is not None:
-            est = x0.copy()
-            est[3] = 0.0
             self.ekf.set_initial(self.ekf.GetMyMutableContextFromRoot(context), est)
+
+
+def _ekf(params, speed, noise, substeps):
+    """The EKF of the module doc and the IPS noise channels it expects (None without
+    noise)."""
+    channels = [noise.noise("ips_position")] * 2 + [noise.noise("ips_euler")]
+    if noise.enabled:
+        r = np.array([c.sigma for c in channels]) ** 2
+    else:
+        r = np.array([1e-5, 1e-5, np.radians(0.01)]) ** 2
+        channels = None
+    P0 = np.diag([*r, np.radians(10.0) ** 2, 1e-4, 1e-4])
+    Q = np.diag([1e-9, 1e-9, 1e-8, 1e-6, 1e-7, 1e-5])
+    steering = np.radians(_STEERING_ESTIMATE_LIMIT_DEG)
+    ekf = ExtendedKalmanFilter(
+        car_model(params, speed), lambda x: x[:3], period=IPS_PERIOD, Q=Q, R=np.diag(r),
+        x0=np.zeros(6), P0=P0, angles=(2,), substeps=substeps, offset=_EKF_OFFSET,
+        nis_window=_NIS_WINDOW, state_bounds={3: (-steering, steering)},
+        state_periods={3: np.pi}, state_names=_EKF_STATE_NAMES)
+    return ekf, channels
 
 
 def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
                    linkage_error_deg=0.0, limit_steering=True, noise: NoiseProfile = None,
                    estimator=True, period=IPS_PERIOD, gains=None, substeps=2,
-                   ips_marker_offset=(0.0, 0.0), log_period=0.01):
-    """The loop of the module doc; returns (CarLoop, Logs)."""
+                   ips_marker_offset=(0.0, 0.0), log_period=0.01, engine="reference"):
+    """The loop of the module doc; returns (CarLoop, Logs). `engine`: "reference" (the
+    systems above in a Diagram) or "fast" (`cvdrake.diagrams.fast_car.SampledCarLoop`;
+    FastEngineUnavailable where it cannot run the configuration)."""
     params = CarParams() if params is None else params
     noise = NoiseProfile() if noise is None else noise
+    if estimator and not period:
+        raise ValueError("car loop: the EKF needs a sampled controller (period > 0)")
+    if engine not in ENGINES:
+        raise ValueError(f"car loop: engine must be one of {', '.join(ENGINES)}, got "
+                         f"{engine!r}")
+    controller = car_path_following(
+        path, params=params, speed=speed, gains=gains,
+        period=period if period else None, offset=_CONTROL_OFFSET if period else 0.0)
+    ekf, channels = _ekf(params, speed, noise, substeps) if estimator else (None, None)
+    linkage = np.radians(linkage_error_deg)
+    if engine == "fast":
+        return _build_fast(path, speed, params, linkage, limit_steering, controller, ekf,
+                           channels, ips_marker_offset, log_period)
     builder = DiagramBuilder()
     truth = builder.AddNamedSystem("car", car_model(
-        params, speed, linkage_error=np.radians(linkage_error_deg),
-        limit_steering=limit_steering))
-    controller = builder.AddNamedSystem("path_following", car_path_following(
-        path, params=params, speed=speed, gains=gains,
-        period=period if period else None, offset=_CONTROL_OFFSET if period else 0.0))
+        params, speed, linkage_error=linkage, limit_steering=limit_steering))
+    builder.AddNamedSystem("path_following", controller)
     builder.Connect(controller.GetOutputPort("input"), truth.get_input_port(0))
     logs = Logs()
-    ekf = None
     if estimator:
-        if not period:
-            raise ValueError("car loop: the EKF needs a sampled controller (period > 0)")
         pick = builder.AddNamedSystem("ips_marker", PlanarMarker(6, ips_marker_offset))
         builder.Connect(truth.GetOutputPort("state"), pick.get_input_port())
         hold = builder.AddNamedSystem("ips_sample", ZeroOrderHold(IPS_PERIOD, 3))
         builder.Connect(pick.get_output_port(), hold.get_input_port())
         measured = hold.get_output_port()
-        channels = [noise.noise("ips_position")] * 2 + [noise.noise("ips_euler")]
-        if noise.enabled:
+        if channels is not None:
             adder = builder.AddNamedSystem("ips_noisy", Adder(2, 3))
             builder.Connect(hold.get_output_port(), adder.get_input_port(0))
             builder.Connect(noise_source(builder, "ips", 3, IPS_PERIOD, channels),
                             adder.get_input_port(1))
             measured = adder.get_output_port()
-            r = np.array([c.sigma for c in channels]) ** 2
-        else:
-            r = np.array([1e-5, 1e-5, np.radians(0.01)]) ** 2
-        P0 = np.diag([*r, np.radians(10.0) ** 2, 1e-4, 1e-4])
-        Q = np.diag([1e-9, 1e-9, 1e-8, 1e-6, 1e-7, 1e-5])
-        steering = np.radians(_STEERING_ESTIMATE_LIMIT_DEG)
-        ekf = builder.AddNamedSystem("ekf", ExtendedKalmanFilter(
-            car_model(params, speed), lambda x: x[:3], period=IPS_PERIOD, Q=Q, R=np.diag(r),
-            x0=np.zeros(6), P0=P0, angles=(2,), substeps=substeps, offset=_EKF_OFFSET,
-            nis_window=_NIS_WINDOW, state_bounds={3: (-steering, steering)},
-            state_periods={3: np.pi}, state_names=_EKF_STATE_NAMES))
+        builder.AddNamedSystem("ekf", ekf)
         builder.Connect(controller.GetOutputPort("input"), ekf.GetInputPort("u"))
         builder.Connect(measured, ekf.GetInputPort("y"))
         builder.Connect(ekf.GetOutputPort("estimate"), controller.GetInputPort("state"))
-        logs.add(builder, "estimate", ekf.GetOutputPort("estimate"), CAR_STATE_NAMES,
-                 log_period)
-        logs.add(builder, "measurement", measured, ["y1", "y2", "y3"], log_period)
-        logs.add(builder, "nis", ekf.GetOutputPort("nis"), ["nis"], log_period)
+        _log_estimation(builder, logs, ekf.GetOutputPort("estimate"), measured,
+                        ekf.GetOutputPort("nis"), log_period)
     else:
         builder.Connect(truth.GetOutputPort("state"), controller.GetInputPort("state"))
-    logs.add(builder, "state", truth.GetOutputPort("state"), CAR_STATE_NAMES, log_period)
-    logs.add(builder, "transformed", controller.GetOutputPort("transformed"),
-             ["eta1", "eta2", "eta3", "xi1", "xi2", "xi3"], log_period)
-    logs.add(builder, "input", controller.GetOutputPort("input"), ["u1", "u2"], log_period)
+    _log_loop(builder, logs, truth.GetOutputPort("state"), controller, log_period)
     diagram = builder.Build()
     diagram.set_name("car path following")
     return CarLoop(diagram, truth, controller, ekf, path, speed), logs
+
+
+def _build_fast(path, speed, params, linkage, limit_steering, controller, ekf, channels,
+                marker_offset, log_period):
+    if abs(log_period / IPS_PERIOD - round(log_period / IPS_PERIOD)) > 1e-9 or \
+            log_period < IPS_PERIOD - 1e-12:
+        raise FastEngineUnavailable(f"the car's fast engine logs at multiples of "
+                                    f"{IPS_PERIOD * 1e3:g} ms, not every {log_period:g} s")
+    loop = SampledCarLoop(
+        car_model(params, speed, linkage_error=linkage), controller, ekf=ekf,
+        marker=PlanarMarker(6, marker_offset),
+        steering_limit=np.radians(params.max_steering_deg) if limit_steering else None,
+        noise=channels is not None)
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("car_loop", loop)
+    if channels is not None:
+        builder.Connect(noise_source(builder, "ips", 3, IPS_PERIOD, channels),
+                        loop.GetInputPort("ips_noise"))
+    logs = Logs()
+    if ekf is not None:
+        _log_estimation(builder, logs, loop.GetOutputPort("estimate"),
+                        loop.GetOutputPort("measurement"), loop.GetOutputPort("nis"),
+                        log_period)
+    _log_loop(builder, logs, loop.GetOutputPort("state"), loop, log_period)
+    diagram = builder.Build()
+    diagram.set_name("car path following (fast engine)")
+    return CarLoop(diagram, loop, controller, ekf, path, speed, engine="fast"), logs
+
+
+def _log_estimation(builder, logs, estimate, measurement, nis, log_period):
+    logs.add(builder, "estimate", estimate, CAR_STATE_NAMES, log_period)
+    logs.add(builder, "measurement", measurement, ["y1", "y2", "y3"], log_period)
+    logs.add(builder, "nis", nis, ["nis"], log_period)
+
+
+def _log_loop(builder, logs, state, law, log_period):
+    """The true state and the law's outputs (`law`: the controller or the fast loop)."""
+    logs.add(builder, "state", state, CAR_STATE_NAMES, log_period)
+    logs.add(builder, "transformed", law.GetOutputPort("transformed"),
+             ["eta1", "eta2", "eta3", "xi1", "xi2", "xi3"], log_period)
+    logs.add(builder, "input", law.GetOutputPort("input"), ["u1", "u2"], log_period)

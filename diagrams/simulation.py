@@ -234,7 +234,9 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
         if status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
             advance_with_progress(simulator, duration, label=label, progress=progress)
     except (ValueError, RuntimeError, ArithmeticError) as err:
-        raise SimulationError(_first_line(err), time=context.get_time(),
+        # a system that runs several instants in one event names the one that failed
+        raise SimulationError(_first_line(err), time=getattr(err, "event_time",
+                                                                 context.get_time()),
                               series=logs.collect(context)) from err
     finally:
         clock = _CLOCK.get()

@@ -1,5 +1,6 @@
 """The kinematic car-like robot (3.1)."""
 
+import math
 import sys
 
 import numpy as np
@@ -10,11 +11,19 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cvdrake.params import CarParams
 from cvdrake.scalar import is_symbolic, value_of
 
-__all__ = ["CarPlant", "CarPlant_", "CAR_STATE_SIZE"]
+__all__ = ["CarPlant", "CarPlant_", "CAR_STATE_SIZE", "STEERING_COS_LIMIT", "check_steering"]
 
 CAR_STATE_SIZE = 4
 # Steering angles with |cos x4| below this stop the run (tan x4 is unbounded at 90 deg).
-_STEERING_COS_LIMIT = 1e-6
+STEERING_COS_LIMIT = 1e-6
+
+
+def check_steering(steering, t):
+    """ValueError where the steering angle `steering` [rad] at time `t` [s] has |cos| below
+    `STEERING_COS_LIMIT`: at 90 deg, where tan x4 is unbounded."""
+    if abs(math.cos(steering)) < STEERING_COS_LIMIT:
+        raise ValueError(f"CarPlant: steering angle x4 = {math.degrees(steering):.4f} deg at "
+                         f"t = {t:.6g} s reached 90 deg (tan x4 unbounded)")
 
 
 @TemplateSystem.define("CarPlant_", scope=sys.modules[__name__])
@@ -60,11 +69,8 @@ def CarPlant_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            if not is_symbolic(x[3]) and abs(value_of(cos(x[3]))) < _STEERING_COS_LIMIT:
-                raise ValueError(
-                    f"CarPlant: steering angle x4 = {np.degrees(value_of(x[3])):.4f} deg at "
-                    f"t = {value_of(context.get_time()):.6g} s reached 90 deg (tan x4 unbounded)"
-                )
+            if not is_symbolic(x[3]):
+                check_steering(value_of(x[3]), value_of(context.get_time()))
             u = self.input_port.Eval(context)
             derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
 

@@ -44,10 +44,16 @@ from cvdrake.paths import PATH_KINDS, make_path
 from cvdrake.sensors import IPS_PERIOD, NoiseProfile
 from cvdrake.diagrams.car import CAR_STATE_NAMES, build_car_loop
 from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
-from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, IntegratorSettings, simulate
+from cvdrake.diagrams.simulation import (
+    SAMPLED_LOOP_INTEGRATOR,
+    IntegratorSettings,
+    SimulationError,
+    simulate,
+)
 
 __all__ = ["TABLE_3_2_POSES", "car_metrics", "estimation_errors", "path_errors"]
 
@@ -64,7 +70,7 @@ def _defaults(duration, path, pose):
     return {
         "duration": duration,
         "log_period": 0.01,
-        "engine": "reference",
+        "engine": "fast",
         "path": path,
         "speed": 0.3,
         "initial": {"pose": list(pose), "steering_deg": 0.0},
@@ -81,7 +87,7 @@ def _defaults(duration, path, pose):
 
 
 _CHOICES = {"estimator": ["ekf", "none"], "noise.profile": ["none", "table-4.1"],
-            "path.kind": list(PATH_KINDS), "engine": ["fast", "reference"]}
+            "path.kind": list(PATH_KINDS), "engine": list(ENGINES)}
 _RANGES = {
     "speed": (0.01, 2.0),
     "path.radius": (0.1, 1e3), "path.center": (-1e3, 1e3), "path.direction": (-1e3, 1e3),
@@ -152,26 +158,43 @@ def _bounds(loop, path, speed):
                   lambda ctx: abs(speed + state(ctx)[4])))
 
 
-def _simulate_one(config, path, pose, *, seed, progress, label):
+def _build(config, path):
+    """(CarLoop, Logs, the engine that runs, why not the one asked for or None)."""
     c = config["controller"]
     if config["estimator"] == "ekf" and abs(config["log_period"] - IPS_PERIOD) > 1e-12:
         raise ConfigError(f"config key 'log_period': with the EKF it must be the IPS period "
                           f"{IPS_PERIOD} s, got {config['log_period']}")
-    loop, logs = build_car_loop(
-        path, speed=config["speed"], linkage_error_deg=config["linkage_error_deg"],
+    options = dict(
+        speed=config["speed"], linkage_error_deg=config["linkage_error_deg"],
         limit_steering=config["steering_limit"],
         noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
         estimator=config["estimator"] == "ekf", period=c["period"],
         gains={"transversal": c["k_transversal"], "tangential": c["k_tangential"]},
         substeps=config["ekf"]["substeps"], ips_marker_offset=config["ips_marker_offset"],
         log_period=config["log_period"])
+    if config["engine"] == "fast":
+        try:
+            return (*build_car_loop(path, engine="fast", **options), "fast", None)
+        except FastEngineUnavailable as err:
+            note = f"{err}; running the reference engine"
+            return (*build_car_loop(path, **options), "reference", note)
+    return (*build_car_loop(path, **options), "reference", None)
+
+
+def _simulate_one(config, path, pose, *, seed, progress, label):
+    """(CarLoop, series, engine, engine note) of one run from `pose`."""
+    loop, logs, engine, note = _build(config, path)
     steering = np.radians(config["initial"]["steering_deg"])
-    series = simulate(loop.diagram, logs, config["duration"],
-                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                      initialize=lambda ctx: loop.set_state(ctx, pose, steering),
-                      label=label, progress=progress,
-                      bounds=_bounds(loop, path, config["speed"]))
-    return loop, series
+    try:
+        series = simulate(loop.diagram, logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=lambda ctx: loop.set_state(ctx, pose, steering),
+                          label=label, progress=progress,
+                          bounds=_bounds(loop, path, config["speed"]))
+    except SimulationError as err:
+        err.engine, err.engine_note = engine, note
+        raise
+    return loop, series, engine, note
 
 
 def path_errors(series, path):
@@ -300,8 +323,8 @@ def _estimation_figure(title):
 
 def _run_single(config, defaults, *, seed=0, progress=None, name=""):
     path = _path(config, defaults)
-    loop, series = _simulate_one(config, path, config["initial"]["pose"], seed=seed,
-                                 progress=progress, label=name)
+    loop, series, engine, note = _simulate_one(config, path, config["initial"]["pose"],
+                                               seed=seed, progress=progress, label=name)
     metrics, e = car_metrics(series, path, config["speed"])
     figures = {"path": _path_figure(f"{name}: {path.name}", path, [(series, e)]),
                "chains": _chains_figure(f"{name}: transformed states", config["speed"], path),
@@ -309,7 +332,8 @@ def _run_single(config, defaults, *, seed=0, progress=None, name=""):
     if "estimate" in series:
         figures["estimation"] = _estimation_figure(f"{name}: EKF estimation errors")
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
-                          sim_time_s=config["duration"], figures=figures)
+                          sim_time_s=config["duration"], figures=figures, engine=engine,
+                          engine_note=note)
 
 
 def _six_runs(config, defaults, *, seed=0, progress=None, name="car-six-runs"):
@@ -318,8 +342,9 @@ def _six_runs(config, defaults, *, seed=0, progress=None, name="car-six-runs"):
     diagram = None
     for k, pose in enumerate(TABLE_3_2_POSES):
         cfg = copy.deepcopy(config)
-        loop, series = _simulate_one(cfg, path, pose, seed=seed + k, progress=progress,
-                                     label=f"car-six-runs (run {k + 1})")
+        loop, series, engine, note = _simulate_one(cfg, path, pose, seed=seed + k,
+                                                   progress=progress,
+                                                   label=f"car-six-runs (run {k + 1})")
         diagram = loop.diagram
         m, e = car_metrics(series, path, config["speed"])
         runs.append((series, e))
@@ -344,16 +369,13 @@ def _six_runs(config, defaults, *, seed=0, progress=None, name="car-six-runs"):
                "path_errors": _error_figure("car-six-runs: path errors", runs)}
     return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
                           sim_time_s=len(TABLE_3_2_POSES) * config["duration"],
-                          figures=figures, tables={"table_3_2": "\n".join(lines)})
+                          figures=figures, tables={"table_3_2": "\n".join(lines)},
+                          engine=engine, engine_note=note)
 
 
 def _register(name, summary, defaults, simulate_fn):
     def run(config, *, seed=0, progress=None):
-        output = simulate_fn(config, defaults, seed=seed, progress=progress, name=name)
-        if config["engine"] == "fast":
-            output.engine_note = ("the car scenarios have no fast engine yet; running the "
-                                  "reference engine")
-        return output
+        return simulate_fn(config, defaults, seed=seed, progress=progress, name=name)
 
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, metric_limits=_LIMITS

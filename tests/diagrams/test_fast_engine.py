@@ -14,15 +14,16 @@ import pytest
 
 from cvdrake import diagrams
 from cvdrake.diagrams.metrics import rotations
-from cvdrake.diagrams.simulation import RunDiverged
+from cvdrake.diagrams.simulation import RunDiverged, SimulationError
 
 STATE_TOLERANCE = 1e-8  # rad (rotation), m (position)
 
 
-def _both(name, overrides, duration, seed=3):
+def _both(name, overrides, duration, seed=3, reference=None):
     runs = {}
     for engine in ("fast", "reference"):
-        extra = {"integrator.accuracy": 1e-10} if engine == "reference" else {}
+        extra = (reference or {"integrator.accuracy": 1e-10}) if engine == "reference" \
+            else {}
         try:
             runs[engine] = diagrams.run(name, {**overrides, **extra, "engine": engine},
                                         duration=duration, seed=seed, progress=False)
@@ -161,7 +162,64 @@ def test_an_outer_loop_that_cannot_be_fused_runs_compiled_on_its_own(monkeypatch
     assert np.abs(a - b).max() <= STATE_TOLERANCE
 
 
-def test_the_car_asked_for_the_fast_engine_says_it_runs_the_reference():
-    result = diagrams.run("car-circle", {"engine": "fast"}, duration=6.0, progress=False)
+# The car: the reference's error control resolves the steering stop (a kink of x4, which
+# stops at 27 deg in every run from Table 3.2's poses) only to ~1e-8 at accuracy 1e-10, so
+# the car's reference runs at 1e-12; the fast engine splits its RK4 step where x4 reaches
+# the stop. Measured over 5 s: 3e-9 m, 3e-9 rad (1e-10 m with no stop reached).
+CAR_REFERENCE = {"integrator.accuracy": 1e-12}
+
+
+def _assert_car_equivalent(fast, ref):
+    a, b = fast.series["state"], ref.series["state"]
+    assert np.array_equal(a.t, b.t)
+    gap = np.abs(a.data[:, :4] - b.data[:, :4]).max()  # x1, x2 [m], x3, x4 [rad]
+    assert 0.0 < gap <= STATE_TOLERANCE, gap
+    for key in fast.metrics:
+        assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=5e-6, abs=1e-12), key
+
+
+def test_the_car_with_ips_noise_and_the_ekf_agrees_on_both_engines():
+    fast, ref = _both("car-circle", {}, 5.0, reference=CAR_REFERENCE)
+    _assert_car_equivalent(fast, ref)
+    assert fast.metrics["max_steering_deg"] == pytest.approx(27.0)  # the stop was reached
+    for channel in ("estimate", "measurement", "nis"):
+        assert np.array_equal(fast.series[channel].t, ref.series[channel].t)
+    gap = np.abs(fast.series["estimate"].data[:, :3] - ref.series["estimate"].data[:, :3])
+    assert gap.max() <= STATE_TOLERANCE
+
+
+def test_the_car_on_a_path_without_a_closed_form_closest_point_agrees_on_both_engines():
+    fast, ref = _both("car-sinusoid", {}, 5.0, reference=CAR_REFERENCE)
+    _assert_car_equivalent(fast, ref)
+
+
+def test_the_car_fed_the_true_state_agrees_on_both_engines():
+    fast, ref = _both("car-circle", {"estimator": "none"}, 5.0, reference=CAR_REFERENCE)
+    _assert_car_equivalent(fast, ref)
+
+
+def test_an_ekf_that_diverges_stops_both_engines_with_the_same_message_and_time():
+    # without the steering stop the first commands swing the steering past 85 deg
+    messages = {}
+    for engine in ("fast", "reference"):
+        with pytest.raises(SimulationError) as err:
+            diagrams.run("car-circle", {"steering_limit": False, "engine": engine},
+                         duration=1.0, progress=False)
+        assert err.value.engine == engine
+        messages[engine] = str(err.value)
+    assert "EKF diverged at t = 0.0201 s" in messages["fast"]
+    assert messages["fast"] == messages["reference"]
+
+
+@pytest.mark.parametrize("overrides, why", [
+    ({"estimator": "none", "controller.period": 0.0}, "not continuous feedback"),
+    ({"estimator": "none", "log_period": 0.005}, "multiples of 10 ms"),
+])
+def test_a_car_loop_the_fast_engine_cannot_run_runs_on_the_reference_and_says_so(overrides,
+                                                                                   why):
+    try:
+        result = diagrams.run("car-circle", overrides, duration=1.0, progress=False)
+    except RunDiverged as err:  # 1 s is too short to converge; the engine is the point
+        result = err.result
     assert result.engine == "reference"
-    assert "no fast engine yet" in result.engine_note
+    assert why in result.engine_note and "reference engine" in result.engine_note

@@ -1,0 +1,531 @@
+"""The fast engine of the car's path-following loop (`cvdrake.diagrams.car`): IPS sample,
+EKF, path-following law and the car between samples in one float-only LeafSystem whose
+update runs numba kernels generated from the reference systems' formulas.
+
+The reference loop, at t_k = k T (T = 10 ms):
+
+    t_k            the IPS hold samples the marker's pose of the true state x(t_k), plus the
+                   noise drawn at t_k: y_k
+    t_k + 0.1 ms   the EKF updates with y_k and the command w_{k-1} held over the period
+    t_k + 0.2 ms   the law computes w_k from the estimate (without an estimator: from the
+                   true state x(t_k + 0.2 ms)) and holds it to t_{k+1} + 0.2 ms
+    between        the extended car (6 states) integrates under the held command.
+
+`SampledCarLoop` does all of it in one event at the law's instant t_k + 0.2 ms and carries
+the car from t_k to t_{k+1} by classical RK4 steps (one over the 0.2 ms before the new
+command, `substeps` after it). The steering stop of the reference plant (`limit_steering`:
+x4 stays at +-max_steering_deg while the steering rate pushes outwards) is resolved
+exactly: the steering rate is the held input w2, so x4 moves linearly and a step splits
+where it reaches the stop. The state keeps x(t_{k+1}), the command, the EKF's estimate and
+y_k, so every output at a sample time t_k (where Drake logs, before that instant's updates)
+is the reference's there.
+
+Formulas: the car (extended, without the stop) and the marker from their symbolic forms;
+the EKF's model f with df/dx and its measurement h with dh/dx by Drake's symbolic
+differentiation; the law's chains, b and D (`TransverseFeedbackLinearization.formulas`) and
+its references. Path coordinates without a closed form (closest point, arc length) are
+computed by the path itself, between the two kernel calls of an event. The guards are the
+reference systems' own (`ExtendedKalmanFilter.check`, `TransverseFeedbackLinearization.
+check_decoupling`, `cvdrake.plants.car.check_steering`), so a run stops with the same
+message at the same instant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable, Variable
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer
+
+from cvdrake.compiled import symbolic_form
+from cvdrake.kernels import glue_sources, kernel_module
+from cvdrake.plants.car import check_steering
+from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line
+
+__all__ = ["CarLoopKernel", "SampledCarLoop"]
+
+_STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended car
+
+
+# --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
+# Generated: truth_rhs([t, x (NX), w (M)]) -> NX; marker([t, x (NX)]) -> NP;
+# ekf_rate([t, x (NE), u (M)]) -> [f (NE), df/dx (NE * NE)]; ekf_h([x (NE)]) -> [h (NP),
+# dh/dx (NP * NE)]; tfl_all([x (NX), coordinates (NZ)]) -> [chains (TOTAL), b (M), D (M * M)];
+# references([t]) -> per output r_j + 1 values.
+# State (offsets X, W, ... below): x at the next sample time, the held command w, the
+# transformed coordinates, v, the EKF's estimate, covariance (row-major), innovation, NIS,
+# the measurement y, then (not shown) the NIS count, the state at the law's instant, the
+# EKF's solve and the law's det D as the guards read them, whether b is finite, the gains.
+
+def matmul(A, B):
+    C = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[i, k] * B[k, j]
+            C[i, j] = acc
+    return C
+
+
+def lu_solve(A, B):
+    """(X, det A) with A X = B (Gaussian elimination, partial pivoting); det 0 where a pivot
+    vanishes (X is then meaningless)."""
+    n, k = A.shape[0], B.shape[1]
+    M_ = A.copy()
+    X = B.copy()
+    det = 1.0
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M_[r, c]) > abs(M_[p, c]):
+                p = r
+        if p != c:
+            det = -det
+            for j in range(n):
+                tmp = M_[c, j]
+                M_[c, j] = M_[p, j]
+                M_[p, j] = tmp
+            for j in range(k):
+                tmp = X[c, j]
+                X[c, j] = X[p, j]
+                X[p, j] = tmp
+        pivot = M_[c, c]
+        det *= pivot
+        if pivot == 0.0:
+            return X, 0.0
+        for r in range(c + 1, n):
+            f = M_[r, c] / pivot
+            for j in range(c, n):
+                M_[r, j] -= f * M_[c, j]
+            for j in range(k):
+                X[r, j] -= f * X[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(k):
+            acc = X[c, j]
+            for q in range(c + 1, n):
+                acc -= M_[c, q] * X[q, j]
+            X[c, j] = acc / M_[c, c]
+    return X, det
+
+
+def truth_rk4(t, x, w, h):
+    z = np.empty(1 + NX + M)
+    z[0] = t
+    z[1:1 + NX] = x
+    z[1 + NX:] = w
+    k1 = truth_rhs(z)
+    z[0] = t + 0.5 * h
+    z[1:1 + NX] = x + (0.5 * h) * k1
+    k2 = truth_rhs(z)
+    z[1:1 + NX] = x + (0.5 * h) * k2
+    k3 = truth_rhs(z)
+    z[0] = t + h
+    z[1:1 + NX] = x + h * k3
+    k4 = truth_rhs(z)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def truth_step(t, x, w, h):
+    if not STEERING_STOP:
+        return truth_rk4(t, x, w, h)
+    rate = w[STEERING_INPUT]
+    if rate == 0.0:
+        return truth_rk4(t, x, w, h)
+    side = 1.0 if rate > 0.0 else -1.0
+    held = w.copy()
+    held[STEERING_INPUT] = 0.0
+    if x[STEERING_STATE] * side >= STEERING_LIMIT:  # at the stop, pushing outwards
+        return truth_rk4(t, x, held, h)
+    hit = (side * STEERING_LIMIT - x[STEERING_STATE]) / rate
+    if hit >= h:
+        return truth_rk4(t, x, w, h)
+    y = truth_rk4(t, x, w, hit)
+    y[STEERING_STATE] = side * STEERING_LIMIT
+    return truth_rk4(t + hit, y, held, h - hit)
+
+
+def truth_advance(t, x, w, span, steps):
+    h = span / steps
+    for i in range(steps):
+        x = truth_step(t + i * h, x, w, h)
+    return x
+
+
+def ekf_predict(x, u):
+    """(phi(x, u), F): RK4 on the state and on the variational equation (the exact
+    derivative of the RK4 map), as `ExtendedKalmanFilter.predict`."""
+    z = np.empty(1 + NE + M)
+    z[0] = 0.0
+    z[1 + NE:] = u
+    Phi = np.eye(NE)
+    h = EKF_PERIOD / EKF_SUBSTEPS
+    for _ in range(EKF_SUBSTEPS):
+        z[1:1 + NE] = x
+        r = ekf_rate(z)
+        f1, A1 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+        z[1:1 + NE] = x + (0.5 * h) * f1
+        r = ekf_rate(z)
+        f2, A2 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+        z[1:1 + NE] = x + (0.5 * h) * f2
+        r = ekf_rate(z)
+        f3, A3 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+        z[1:1 + NE] = x + h * f3
+        r = ekf_rate(z)
+        f4, A4 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+        K1 = matmul(A1, Phi)
+        K2 = matmul(A2, Phi + (0.5 * h) * K1)
+        K3 = matmul(A3, Phi + (0.5 * h) * K2)
+        K4 = matmul(A4, Phi + h * K3)
+        x = x + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+        Phi = Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+    return x, Phi
+
+
+def ekf_step(x, P, u, y):
+    """(x, P, innovation, NIS, det S): one update of `ExtendedKalmanFilter.step`."""
+    x_pred, F = ekf_predict(x, u)
+    P_pred = matmul(matmul(F, P), F.T.copy()) + EKF_Q
+    hz = ekf_h(x_pred)
+    H = hz[NP:].copy().reshape((NP, NE))
+    nu = y - hz[:NP]
+    for i in range(NP):
+        if EKF_ANGLES[i] > 0.0:
+            nu[i] = (nu[i] + np.pi) % (2.0 * np.pi) - np.pi
+    HP = matmul(H, P_pred)
+    S = matmul(HP, H.T.copy()) + EKF_R
+    Kt, det = lu_solve(S, HP)  # K^T = S^-1 H P-
+    if det == 0.0:
+        return x_pred, P_pred, nu, 0.0, 0.0
+    K = Kt.T.copy()
+    x_new = x_pred + matmul(K, nu.reshape((NP, 1)))[:, 0]
+    for i in range(NE):
+        T = EKF_STATE_PERIODS[i]
+        if T > 0.0:
+            x_new[i] = (x_new[i] + 0.5 * T) % T - 0.5 * T
+    A = np.eye(NE) - matmul(K, H)
+    P_new = matmul(matmul(A, P_pred), A.T.copy()) + matmul(matmul(K, EKF_R), Kt)
+    Snu, _ = lu_solve(S, nu.reshape((NP, 1)))
+    nis = 0.0
+    for i in range(NP):
+        nis += nu[i] * Snu[i, 0]
+    return x_new, 0.5 * (P_new + P_new.T), nu, nis, det
+
+
+def estimate(t, s, noise):
+    """The event's first half: the car to the law's instant, the IPS sample and the EKF
+    update (the guards then read their results from the returned state)."""
+    out = s.copy()
+    tk = t - OFFSET
+    x = s[X:X + NX].copy()
+    w = s[W:W + M].copy()
+    out[XC:XC + NX] = truth_advance(tk, x, w, OFFSET, 1)
+    if HAS_EKF:
+        zm = np.empty(1 + NX)
+        zm[0] = tk
+        zm[1:] = x
+        y = marker(zm) + noise
+        P = s[COV:COV + NE * NE].copy().reshape((NE, NE))
+        xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), P, w, y)
+        out[EST:EST + NE] = xn
+        out[COV:COV + NE * NE] = Pn.reshape(NE * NE)
+        out[INN:INN + NP] = nu
+        out[NIS] = nis
+        out[MEAS:MEAS + NP] = y
+        out[SOLVE] = det
+    return out
+
+
+def control(t, s, coordinates):
+    """The event's second half: the law's command at t from the estimate (or the state at
+    the law's instant), then the car to the next sample time under it."""
+    out = s.copy()
+    z = np.empty(NX + NZ)
+    z[:NX] = s[EST:EST + NE] if HAS_EKF else s[XC:XC + NX]
+    z[NX:] = coordinates
+    values = tfl_all(z)
+    tt = np.empty(1)
+    tt[0] = t
+    refs = references(tt)
+    v = np.empty(M)
+    k, r0 = 0, 0
+    for j in range(M):
+        r = int(RELATIVE_DEGREE[j])
+        acc = refs[r0 + r]
+        for i in range(r):
+            e = values[k + i] - refs[r0 + i]
+            if i == 0 and OUTPUT_PERIODS[j] > 0.0:
+                e = (e + 0.5 * OUTPUT_PERIODS[j]) % OUTPUT_PERIODS[j] - 0.5 * OUTPUT_PERIODS[j]
+            acc -= s[GAINS + k + i] * e
+        v[j] = acc
+        k += r
+        r0 += r + 1
+    D = values[TOTAL + M:].copy().reshape((M, M))
+    rhs = np.empty((M, 1))
+    for j in range(M):
+        rhs[j, 0] = v[j] - values[TOTAL + j]
+    solution, det = lu_solve(D, rhs)
+    out[DET] = det if np.all(np.isfinite(D)) else np.nan
+    out[B_FINITE] = 1.0 if np.all(np.isfinite(values[TOTAL:TOTAL + M])) else 0.0
+    w = solution[:, 0].copy()
+    out[W:W + M] = w
+    out[TR:TR + TOTAL] = values[:TOTAL]
+    out[AUX:AUX + M] = v
+    out[X:X + NX] = truth_advance(t, s[XC:XC + NX].copy(), w, PERIOD - OFFSET, SUBSTEPS)
+    return out
+
+
+def prime(t, s, noise):
+    """The measurement a log at t = 0 sees: the IPS hold primed with the pose of x(0)."""
+    out = s.copy()
+    if HAS_EKF:
+        zm = np.empty(1 + NX)
+        zm[0] = t
+        zm[1:] = s[X:X + NX]
+        out[MEAS:MEAS + NP] = marker(zm) + noise
+    return out
+
+
+_GLUE = (matmul, lu_solve, truth_rk4, truth_step, truth_advance, ekf_predict, ekf_step,
+         estimate, control, prime)
+_GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
+
+
+def _form(part, system, **kwargs):
+    try:
+        return symbolic_form(system, **kwargs)
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise FastEngineUnavailable(f"the {part} has no symbolic form for the fast engine "
+                                    f"({_first_line(err)})") from None
+
+
+class CarLoopKernel(LeafSystem):
+    """The car's sampled loop (module doc); float-only (analysis uses the reference systems
+    it is made from).
+
+    Arguments: `truth` (the extended car without the steering stop: one input w (M), NX
+    continuous states, an output ``state``), `controller` (a sampled `TFLController` on the
+    estimate or the true state), `ekf` (an `ExtendedKalmanFilter` at the law's period,
+    updating before it, or None), `marker` (what the IPS sees of the state, e.g.
+    `PlanarMarker`; with `ekf`), `steering_limit` [rad] (the stop, or None), `noise`
+    (whether the input ``ips_noise`` (NP) is added to the IPS sample), `substeps` (RK4 steps
+    after the new command).
+
+    Input port ``ips_noise`` (NP) with `noise`. Output port ``observables``: `layout`
+    ((name, size) pairs: state, input, transformed, auxiliary, estimate, covariance,
+    innovation, nis, measurement).
+    """
+
+    def __init__(self, truth, controller, *, ekf=None, marker=None, steering_limit=None,
+                 noise=False, substeps=10):
+        LeafSystem.__init__(self)
+        if controller.period is None:
+            raise FastEngineUnavailable("the fast engine runs a sampled law (controller."
+                                        "period > 0), not continuous feedback")
+        events = controller.GetUniquePeriodicDiscreteUpdateAttribute()
+        period, offset = events.period_sec(), events.offset_sec()
+        self.controller, self.tfl, self.ekf = controller, controller.tfl, ekf
+        self.period, self.offset = float(period), float(offset)
+        if ekf is not None:
+            ekf_events = ekf.GetUniquePeriodicDiscreteUpdateAttribute()
+            if not (np.isclose(ekf_events.period_sec(), period, rtol=1e-12)
+                    and ekf_events.offset_sec() < offset):
+                raise FastEngineUnavailable("the fast engine runs the EKF at the law's period, "
+                                            "before the law")
+            self._ekf_offset = ekf_events.offset_sec()
+        car = _form("car", truth)
+        nx, m = len(car.state), len(car.inputs)
+        if m != len(self.tfl.relative_degree) or nx != len(self.tfl.form.x):
+            raise ValueError("CarLoopKernel: the car and the law differ in their sizes")
+        if steering_limit is not None and not car.derivatives[_STEERING_STATE].EqualTo(
+                Expression(car.inputs[_STEERING_INPUT])):
+            raise FastEngineUnavailable("the fast engine's steering stop needs x4' = w2")
+        functions = [("truth_rhs", car.derivatives, car.variables)]
+        gains = np.concatenate(controller.gains)
+        total = len(gains)
+        t = Variable("t")
+        refs = []
+        for ref, r, output in zip(controller.references, self.tfl.relative_degree,
+                                  self.tfl.outputs):
+            try:
+                values = np.zeros(r + 1, dtype=object) if ref is None else \
+                    np.asarray(ref(t), dtype=object)
+                refs.extend(Expression(e) if not isinstance(e, Expression) else e
+                            for e in values)
+            except (TypeError, ValueError, RuntimeError) as err:
+                raise FastEngineUnavailable(f"the reference of the output {output.name!r} has "
+                                            f"no symbolic form ({_first_line(err)})") from None
+        functions += [("references", np.array(refs, dtype=object), [t]),
+                      ("tfl_all", self.tfl.formulas, self.tfl.variables)]
+        nz = len(self.tfl.coordinates)
+        ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
+        if ekf is not None:
+            if ekf.m != m:
+                raise ValueError("CarLoopKernel: the EKF's input is not the law's command")
+            model = _form("EKF's model", ekf.model)
+            f = model.derivatives
+            functions.append(("ekf_rate", np.concatenate([f, Jacobian(f, model.state).ravel()]),
+                              model.variables))
+            xs = MakeVectorVariable(ne, "xhat")
+            try:
+                h = np.array([Expression(e) if not isinstance(e, Expression) else e
+                              for e in np.atleast_1d(ekf.measurement(xs))])
+            except (TypeError, ValueError, RuntimeError) as err:
+                raise FastEngineUnavailable(f"the EKF's measurement has no symbolic form "
+                                            f"({_first_line(err)})") from None
+            functions.append(("ekf_h", np.concatenate([h, Jacobian(h, xs).ravel()]), list(xs)))
+            pose = _form("IPS marker", marker)
+            functions.append(("marker", pose.outputs["pose"], [pose.time, *pose.inputs]))
+        layout = [("state", nx), ("input", m), ("transformed", total), ("auxiliary", m),
+                  ("estimate", ne), ("covariance", ne * ne), ("innovation", p), ("nis", 1),
+                  ("measurement", p)]
+        at, offsets = 0, {}
+        for name, size in layout + [("beyond", 1), ("at_law", nx), ("solve", 1), ("det", 1),
+                                    ("b_finite", 1), ("gains", total)]:
+            offsets[name] = at
+            at += size
+        self.layout, self._offsets, self._size = layout, offsets, at
+        self._observed = offsets["beyond"]
+        ekf_constants = {}
+        if ekf is not None:
+            ekf_constants = {
+                "EKF_PERIOD": ekf.period, "EKF_SUBSTEPS": ekf.substeps, "EKF_Q": ekf.Q,
+                "EKF_R": ekf.R, "EKF_ANGLES": np.isin(np.arange(p), ekf.angles).astype(float),
+                "EKF_STATE_PERIODS": np.array([ekf.state_periods.get(i, 0.0)
+                                               for i in range(ne)])}
+        constants = {
+            "NX": nx, "M": m, "NE": ne, "NP": p, "NZ": nz, "TOTAL": total,
+            "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
+            "HAS_EKF": ekf is not None, "STEERING_STOP": steering_limit is not None,
+            "STEERING_LIMIT": float(steering_limit or 0.0), "STEERING_STATE": _STEERING_STATE,
+            "STEERING_INPUT": _STEERING_INPUT,
+            "RELATIVE_DEGREE": np.array(self.tfl.relative_degree, float),
+            "OUTPUT_PERIODS": np.array([per or 0.0 for per in controller.periods], float),
+            "X": offsets["state"], "W": offsets["input"], "TR": offsets["transformed"],
+            "AUX": offsets["auxiliary"], "EST": offsets["estimate"],
+            "COV": offsets["covariance"], "INN": offsets["innovation"], "NIS": offsets["nis"],
+            "MEAS": offsets["measurement"], "XC": offsets["at_law"], "SOLVE": offsets["solve"],
+            "DET": offsets["det"], "B_FINITE": offsets["b_finite"], "GAINS": offsets["gains"],
+            **ekf_constants}
+        try:
+            self.kernels = kernel_module("car_loop", functions, _GLUE_SOURCES, constants)
+        except (OSError, RuntimeError, ValueError) as err:
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+                                        ) from None
+        self._gains = gains
+        self._nz = nz
+        default = np.zeros(self._size)
+        default[offsets["gains"]:] = gains
+        self._state_index = self.DeclareDiscreteState(BasicVector(default))
+        self.noise_port = self.DeclareVectorInputPort("ips_noise", p) if noise else None
+        self._no_noise = np.zeros(p)
+        self._warm_up(default)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
+        self.observables_port = self.DeclareVectorOutputPort(
+            "observables", self._observed, self._calc_observables,
+            prerequisites_of_calc={self.all_state_ticket()})
+        self.set_name("fast car loop")
+
+    def _warm_up(self, default):
+        """Compile (or load) every kernel entry point now, with the simulation's argument
+        types (the state arrives read-only)."""
+        state = default.copy()
+        state.setflags(write=False)
+        with np.errstate(all="ignore"):
+            self.kernels.prime(0.0, state, self._no_noise)
+            s1 = self.kernels.estimate(self.offset, state, self._no_noise)
+            self.kernels.control(self.offset, s1, np.zeros(self._nz))
+
+    def _state(self, context):
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _noise(self, context):
+        return self.noise_port.Eval(context) if self.noise_port is not None \
+            else self._no_noise
+
+    def _update(self, context, discrete_state):
+        t = context.get_time()
+        o = self._offsets
+        s = self.kernels.estimate(t, self._state(context), self._noise(context))
+        if self.ekf is not None:
+            t_ekf = t - self.offset + self._ekf_offset
+            ne = self.ekf.n
+            x = s[o["estimate"]:o["estimate"] + ne]
+            P = s[o["covariance"]:o["covariance"] + ne * ne].reshape(ne, ne)
+            try:
+                if s[o["solve"]] == 0.0:
+                    raise self.ekf.diverged(t_ekf, "the innovation covariance is singular")
+                if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+                    raise self.ekf.diverged(t_ekf, "the estimate became non-finite")
+                s[o["beyond"]] = self.ekf.check(x, P, float(s[o["nis"]]),
+                                                int(s[o["beyond"]]), t_ekf)
+            except ValueError as err:
+                err.event_time = t_ekf  # the reference's EKF fails at its own instant
+                raise
+            law_input = x
+        else:
+            law_input = s[o["at_law"]:o["at_law"] + len(self.tfl.form.x)]
+        coordinates = self.tfl.with_coordinates(law_input)[len(law_input):] if self._nz \
+            else self._no_coordinates
+        s = self.kernels.control(t, s, coordinates)
+        self.tfl.check_decoupling(float(s[o["det"]]), bool(s[o["b_finite"]]), t=t)
+        check_steering(float(s[o["at_law"] + _STEERING_STATE]), t)
+        t_next = t - self.offset + self.period
+        try:
+            check_steering(float(s[o["state"] + _STEERING_STATE]), t_next)
+        except ValueError as err:
+            err.event_time = t_next
+            raise
+        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+
+    _no_coordinates = np.zeros(0)
+
+    def set_state(self, root_context, x0, estimate0=None):
+        """Start the car at the extended state `x0`, the EKF (if any) at `estimate0` with
+        its P0, the command at zero (as the reference law's held state)."""
+        o = self._offsets
+        s = np.zeros(self._size)
+        s[o["state"]:o["state"] + len(x0)] = x0
+        if self.ekf is not None:
+            ne = self.ekf.n
+            s[o["estimate"]:o["estimate"] + ne] = estimate0
+            s[o["covariance"]:o["covariance"] + ne * ne] = self.ekf.P0.reshape(-1)
+        s[o["gains"]:] = self._gains
+        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
+
+    def prime_samples(self, root_context):
+        """Hold the IPS sample of the current state, like
+        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
+        ctx = self.GetMyMutableContextFromRoot(root_context)
+        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
+            ctx.get_time(), self._state(ctx).copy(), self._noise(ctx)))
+
+    def _calc_observables(self, context, output):
+        output.SetFromVector(self._state(context)[:self._observed])
+
+
+class SampledCarLoop(Diagram):
+    """The fast engine's car loop (module doc): a `CarLoopKernel` (same arguments) and the
+    split of its observables into output ports ``state`` (NX), ``input`` (w, M),
+    ``transformed``, ``auxiliary`` (the law's held outputs), ``estimate``, ``covariance``,
+    ``innovation``, ``nis`` (the EKF's) and ``measurement`` (the IPS sample). Exact at the
+    sample times."""
+
+    def __init__(self, truth, controller, **kwargs):
+        Diagram.__init__(self)
+        builder = DiagramBuilder()
+        self.kernel = builder.AddNamedSystem("kernel", CarLoopKernel(truth, controller,
+                                                                     **kwargs))
+        split = builder.AddNamedSystem("observables", Demultiplexer(
+            [size for _, size in self.kernel.layout]))
+        builder.Connect(self.kernel.observables_port, split.get_input_port(0))
+        for i, (name, _) in enumerate(self.kernel.layout):
+            builder.ExportOutput(split.get_output_port(i), name)
+        if self.kernel.noise_port is not None:
+            builder.ExportInput(self.kernel.noise_port, "ips_noise")
+        builder.BuildInto(self)
+        self.set_name("fast car loop")
+
+    def set_state(self, root_context, x0, estimate0=None):
+        """As `CarLoopKernel.set_state`."""
+        self.kernel.set_state(root_context, x0, estimate0)
