@@ -40,6 +40,19 @@ def test_closest_point_and_arc_length_of_the_thesis_paths():
     assert line.distance([1.0 - 0.8, 1.0 + 0.6]) == pytest.approx(1.0, abs=1e-12)
 
 
+@pytest.mark.parametrize("path", [Path.circle(1.3, center=(0.5, -0.2)),
+                                  Path.circle(0.7, implicit="quadratic"),
+                                  Path.line((1.0, 1.0), (3.0, 4.0))],
+                         ids=["circle", "quadratic-circle", "line"])
+def test_closed_form_distances_are_the_closest_points_distances(path):
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        y = rng.uniform(-3.0, 3.0, 2)
+        c = path.sigma(path.closest_parameter(y))[0]
+        signed = np.linalg.norm(y - c) * np.sign(path.s(y)[0])
+        assert path.distance(y) == pytest.approx(signed, abs=1e-12)
+
+
 def test_irregular_or_inconsistent_paths_are_refused_with_the_reason():
     with pytest.raises(ValueError, match="not regular"):
         Path(lambda l: [l ** 3, l ** 2], lambda y: [y[1] ** 3 - y[0] ** 2], domain=(-1, 1.3),

@@ -75,18 +75,20 @@ _RUN = """
 import numpy as np
 from cvdrake import diagrams
 from cvdrake.diagrams.simulation import RunDiverged
-try:  # too short to converge: the result comes with the verdict
-    r = diagrams.run("attitude-flips", {"noise.profile": "table-4.1"}, duration=0.3,
-                     progress=False)
-except RunDiverged as err:
-    r = err.result
-assert r.engine == "fast"
-np.save(r"%s", r.series["state"].data)
+states = []
+for name, overrides in (("attitude-flips", {"noise.profile": "table-4.1"}), ("car-circle", {})):
+    try:  # too short to converge: the result comes with the verdict
+        r = diagrams.run(name, overrides, duration=0.3, progress=False)
+    except RunDiverged as err:
+        r = err.result
+    assert r.engine == "fast", name
+    states.append(r.series["state"].data.ravel())
+np.save(r"%s", np.concatenate(states))
 """
 
 
 def test_the_fast_engine_runs_without_jit_and_gives_the_same_states(tmp_path):
-    outs = {}
+    outs = {}  # the attitude loop and the car loop, each kernel as Python and compiled
     for jit in ("0", "1"):
         path = tmp_path / f"state_{jit}.npy"
         env = dict(os.environ, NUMBA_DISABLE_JIT=jit)
