@@ -5,7 +5,8 @@ start-up time of a cached command-line run.
 Run: `python bench/speed.py [--repeats 3] [--quick]`. Prints its figures and exits 0; no
 timing is asserted. `--quick` runs a fifth of every duration, once.
 
-The baseline runs in this process and has no Python callback: `pydrake.examples`'
+The baseline runs in this process, before the families and again before each of them (the
+ratios use the median of all its runs), and has no Python callback: `pydrake.examples`'
 QuadrotorPlant stabilised at hover by StabilizingLQRController, the command held at 1 kHz
 by a ZeroOrderHold, Drake's RK3 integrator in fixed 1 ms steps, released 0.1 m and 3 deg of
 roll off hover; its time is that of AdvanceTo alone. A scenario's factor is its
@@ -17,7 +18,7 @@ Cascade scenarios score their errors after `settle_time`; a default beyond half 
 family's duration is brought to that half.
 
 Start-up: the wall time of `python -m cvdrake_cli run attitude-flips --duration 0.01 ...`
-in a subprocess, each run into a fresh output directory, after one uncounted run that warms
+(and of `run car-circle --duration 0.1 ...`) in a subprocess, each run into a fresh output directory, after one uncounted run that warms
 the caches; and that of `python -c "import cvdrake.diagrams"`.
 """
 
@@ -50,12 +51,16 @@ FAMILIES = [
      {"trajectory.speed": 3.3}, 10.0),
     ("demo", "demo", {}, 10.0),
     ("car-circle", "car-circle", {}, 20.0),
+    ("car-sinusoid", "car-sinusoid", {}, 20.0),
 ]
 BASELINE_DURATION_S = 20.0
 CONTROL_PERIOD_S = 1e-3
 # 0.01 s of attitude-flips started on its reference (so that it ends "ok"), ten samples
 CLI_RUN = ["run", "attitude-flips", "--duration", "0.01", "--set", "log_period=0.001",
            "--set", "initial.rotvec=[0,0,0]", "--set", "initial.omega=[2.5,0,0]", "--no-plots"]
+# 0.1 s of car-circle started on the circle (ten IPS samples, ends "ok")
+CAR_CLI_RUN = ["run", "car-circle", "--duration", "0.1", "--set",
+               "initial.pose=[1.3,0,1.5707963267948966]", "--no-plots"]
 
 
 def cpp_baseline_factor(duration: float) -> float:
@@ -145,21 +150,28 @@ def main():
         parser.error("--repeats must be at least 1")
     repeats, scale = (1, 0.2) if args.quick else (args.repeats, 1.0)
 
-    baseline = statistics.median(cpp_baseline_factor(BASELINE_DURATION_S * scale)
-                                 for _ in range(repeats))
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"C++ baseline (Drake QuadrotorPlant + LQR, 1 kHz hold, RK3 fixed 1 ms): realtime "
-          f"factor {baseline:.0f}; load average {load} on {os.cpu_count()} CPUs")
-
-    header = ("family", "reference x", "fast x", "fast / C++", "reference / C++")
-    rows = []
+    # the baseline runs before every family too, so a machine that slows down or speeds up
+    # during the run moves both sides of the ratios
+    baselines = [cpp_baseline_factor(BASELINE_DURATION_S * scale) for _ in range(repeats)]
+    factors = []
     for label, name, overrides, duration in FAMILIES:
+        baselines.append(cpp_baseline_factor(BASELINE_DURATION_S * scale))
         duration *= scale
         fitted = run_overrides(name, overrides, duration)
-        factor = {engine: engine_factor(name, fitted, engine, duration, repeats)
-                  for engine in ENGINES}
-        rows.append((f"{label} ({duration:g} s)", cell(factor["reference"]), cell(factor["fast"]),
-                     ratio(factor["fast"], baseline), ratio(factor["reference"], baseline)))
+        factors.append((f"{label} ({duration:g} s)",
+                        {engine: engine_factor(name, fitted, engine, duration, repeats)
+                         for engine in ENGINES}))
+    baseline = statistics.median(baselines)
+    print(f"C++ baseline (Drake QuadrotorPlant + LQR, 1 kHz hold, RK3 fixed 1 ms): realtime "
+          f"factor {baseline:.0f} (median of {len(baselines)} runs through the benchmark, "
+          f"{min(baselines):.0f}-{max(baselines):.0f}); load average {load} on "
+          f"{os.cpu_count()} CPUs at the start")
+
+    header = ("family", "reference x", "fast x", "fast / C++", "reference / C++")
+    rows = [(label, cell(factor["reference"]), cell(factor["fast"]),
+             ratio(factor["fast"], baseline), ratio(factor["reference"], baseline))
+            for label, factor in factors]
     widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
     for row in (header, *rows):
         print(" | ".join(text.ljust(width) for text, width in zip(row, widths)).rstrip())
@@ -167,6 +179,10 @@ def main():
     cli = median_wall([sys.executable, "-m", "cvdrake_cli", *CLI_RUN], repeats, fresh_out=True)
     print(f"CLI start-up of a cached run: {cli:.2f} s (import, build, kernel load; 0.01 s "
           f"simulated)")
+    car = median_wall([sys.executable, "-m", "cvdrake_cli", *CAR_CLI_RUN], repeats,
+                      fresh_out=True)
+    print(f"CLI start-up of a cached car run: {car:.2f} s (the law's derivation included; "
+          f"0.1 s simulated)")
     imported = median_wall([sys.executable, "-c", "import cvdrake.diagrams"], repeats)
     print(f"import cvdrake.diagrams alone: {imported:.3f} s")
 

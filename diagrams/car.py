@@ -16,6 +16,10 @@ controller reads the true extended state (continuously with `period=None`).
 The EKF stops the run when its estimate diverges (a steering estimate beyond 85 deg, where
 the model's tan x4 is near its pole; the NIS beyond its bound for 2 s; a covariance that is
 not finite or positive definite); the controller where D is singular (v + x5 = 0).
+
+Two engines build the same loop (`build_car_loop(..., engine=)`): "reference", the systems
+above wired in a Diagram, and "fast", all of them in one `SampledCarLoop`
+(`cvdrake.diagrams.fast_car`), equal at the sample times.
 """
 
 from __future__ import annotations

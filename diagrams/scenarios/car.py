@@ -25,6 +25,10 @@ diverged when its steady-state path error exceeds 0.1 m. The controller stops th
 its decoupling matrix is singular (v + x5 = 0: the car stops), the EKF where its estimate
 diverges (NIS or covariance, `cvdrake.estimation`).
 
+`engine` ("fast", the default, or "reference"; `cvdrake.diagrams.car`): the fast engine runs
+the sampled loops (with or without the EKF); continuous feedback (`controller.period=0`)
+and a `log_period` off the 10 ms grid run on the reference engine, and the run says so.
+
 Metrics: `steady_state_path_error` (m, lim sup |e| taken as the largest |e| over the last
 30 % of the run; e the signed distance to the path, for the circle sqrt(x1^2 + x2^2) - r),
 `speed_error_rms` (m/s, v - v_ref over the same stretch), `estimation_error_rms_<x>` (per
