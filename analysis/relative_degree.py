@@ -27,16 +27,13 @@ from pydrake.systems.primitives import LinearSystem, MatrixGain
 from cvdrake.compiled import compile_expressions
 from cvdrake.controllers.car import car_model, on_path_state
 from cvdrake.params import CarParams, QuadrotorParams, RigidBodyParams
-from cvdrake.paths import Path
+from cvdrake.paths import SPLINE_COEFFICIENTS, Path
 from cvdrake.plants import EulerRigidBodyPlant
 from cvdrake.scalar import atan2, cos, sin
 from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
 
 __all__ = ["car", "car_tfl", "cv_tfl", "cv_extended", "failed_rotor", "xy_outer_loop", "SPLINE_COEFFICIENTS"]
 
-# ERRATA 8: the spline of §4.5, s1 = y2 - (a4 y1^4 + ... + a0); the thesis gives no a_i:
-# these make a gentle S-bend over 0 <= y1 <= 10, at the height of s2 = y3 - 3.
-SPLINE_COEFFICIENTS = (0.0, 0.6, -0.09, 0.0035, 0.0)  # a0, a1, a2, a3, a4
 
 
 def _ratio_stats(computed, printed):
@@ -82,20 +79,9 @@ def _cv_form(body):
 
 def _cv_path(name):
     if name == "circle":
-        r, z0 = 1.0, -1.0
-        return Path(lambda l: [r * cos(l / r), r * sin(l / r), z0 + 0.0 * l],
-                    lambda y: [y[0] ** 2 + y[1] ** 2 - r * r, y[2] - z0],
-                    domain=(0.0, 2 * np.pi * r), closed=True,
-                    tangential=lambda y: r * atan2(y[1], y[0]), name="circle (r = 1, z = -1)")
+        return Path.level_circle(1.0, (0.0, 0.0, -1.0))
     if name == "spline":
-        a = SPLINE_COEFFICIENTS
-
-        def poly(q):
-            return a[0] + q * (a[1] + q * (a[2] + q * (a[3] + q * a[4])))
-
-        return Path(lambda l: [l, poly(l), 3.0 + 0.0 * l], lambda y: [y[1] - poly(y[0]),
-                                                                       y[2] - 3.0],
-                    domain=(0.0, 10.0), parameter=lambda y: y[0], name="spline of §4.5")
+        return Path.spline(SPLINE_COEFFICIENTS, 3.0, (0.0, 10.0))
     raise ValueError(f"unknown path {name!r}; available: circle, spline")
 
 

@@ -30,7 +30,8 @@ from pydrake.symbolic import Expression, Jacobian, Variable, if_then_else
 from cvdrake.compiled import compile_expressions
 from cvdrake.scalar import Jet, atan2, cos, is_symbolic, sin, sqrt, value_of
 
-__all__ = ["Path", "PathCoordinate", "TangentialOutput", "make_path", "PATH_KINDS"]
+__all__ = ["Path", "PathCoordinate", "TangentialOutput", "make_path", "PATH_KINDS",
+           "SPLINE_COEFFICIENTS"]
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,13 @@ class Path:
         self._curve = compile_expressions(np.vstack([sig, d1, d2]), [lam], name="curve")
         self._s = compile_expressions(s_expr, list(y), name="s")
         self._ds = compile_expressions(Jacobian(s_expr, y), list(y), name="ds")
-        self._speed = compile_expressions([sqrt(d1 @ d1)], [lam], name="speed")
+        # the 16-point Gauss-Legendre rule of the arc length over [a, b] as one formula
+        a, b = Variable("a"), Variable("b")
+        mid, half = 0.5 * (a + b), 0.5 * (b - a)
+        speed = sqrt(d1 @ d1)
+        self._gauss = compile_expressions(
+            [half * sum(float(w) * speed.Substitute({lam: mid + half * float(q)})
+                        for q, w in zip(_GL_NODES, _GL_WEIGHTS))], [a, b], name="segment")
         self._grid = np.linspace(*self.domain, 401)
         self._grid_pts = np.array([self._curve([g])[0] for g in self._grid])
         self._grid_arc = np.concatenate([[0.0], np.cumsum(
@@ -125,9 +132,7 @@ class Path:
         return float(self._grid_arc[k] + self._segment(self._grid[k], lam))
 
     def _segment(self, a, b):
-        mid, half = 0.5 * (a + b), 0.5 * (b - a)
-        return half * sum(w * self._speed([mid + half * q])[0]
-                          for q, w in zip(_GL_NODES, _GL_WEIGHTS))
+        return float(self._gauss([a, b])[0])
 
     def closest_parameter(self, y):
         """varpi(y) of (4.15): the parameter of the closest point of the curve (the nearest
@@ -333,7 +338,56 @@ class Path:
         return path
 
 
+    @classmethod
+    def level_circle(cls, radius=1.0, center=(0.0, 0.0, -10.0)):
+        """Circle of `radius` [m] about `center` in the horizontal plane z = center[2] (z
+        down: -10 is 10 m up), by arc length (counter-clockwise seen from above z), s =
+        (|(y1, y2) - c|^2 - r^2, y3 - c3) (the thesis' x1^2 + x2^2 - 1: polynomial, so its
+        fourth Lie derivatives stay small, where the distance's square root makes them
+        explode), tangential r atan2 (the closest point in closed form). The circle of
+        §4.6."""
+        r, c = float(radius), np.asarray(center, float)
+        if not (np.isfinite(r) and r > 0):
+            raise ValueError(f"level circle path: radius must be > 0, got {radius}")
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"level circle path: center must be a finite 3-vector, got "
+                             f"{center!r}")
+        path = cls(lambda l: [c[0] + r * cos(l / r), c[1] + r * sin(l / r), c[2] + 0.0 * l],
+                   lambda y: [(y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2 - r * r, y[2] - c[2]],
+                   domain=(0.0, 2 * np.pi * r), closed=True,
+                   tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
+                   name=f"level circle (r = {r:g}, z = {c[2]:g})", kind="level-circle")
+        path.radius, path.center = r, c
+        return path
+
+    @classmethod
+    def spline(cls, coefficients, height=3.0, domain=(0.0, 10.0)):
+        """The space curve (lambda, p(lambda), height) with p(q) = a0 + a1 q + ... + a4 q^4
+        (`coefficients` = (a0, ..., a4)), s = (y2 - p(y1), y3 - height) (§4.5, ERRATA 8);
+        the tangential function is the arc length at the parameter lambda = y1."""
+        a = np.asarray(coefficients, float)
+        if a.shape != (5,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"spline path: need five finite coefficients a0..a4, got "
+                             f"{coefficients!r}")
+        z = float(height)
+        if not np.isfinite(z):
+            raise ValueError(f"spline path: height must be finite, got {height}")
+
+        def poly(q):
+            return a[0] + q * (a[1] + q * (a[2] + q * (a[3] + q * a[4])))
+
+        path = cls(lambda l: [l, poly(l), z + 0.0 * l], lambda y: [y[1] - poly(y[0]), y[2] - z],
+                   domain=domain, parameter=lambda y: y[0],
+                   name=f"spline (degree {int(np.max(np.nonzero(a)[0], initial=0))}, z = {z:g})",
+                   kind="spline")
+        path.coefficients, path.height = a, z
+        return path
+
+
 PATH_KINDS = ("circle", "line", "sinusoid")
+# ERRATA 8: the spline of §4.5, s1 = y2 - (a4 y1^4 + ... + a0); the thesis gives no a_i:
+# these make a gentle S-bend over 0 <= y1 <= 10, at the height of s2 = y3 - 3.
+SPLINE_COEFFICIENTS = (0.0, 0.6, -0.09, 0.0035, 0.0)  # a0, a1, a2, a3, a4
 
 
 def make_path(kind, *, radius=1.0, center=(0.0, 0.0), point=(0.0, 0.0), direction=(1.0, 0.0),

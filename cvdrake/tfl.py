@@ -34,6 +34,7 @@ from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, 
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.compiled import compile_expressions
+from cvdrake.kernels import kernel_module
 from cvdrake.paths import TangentialOutput
 from cvdrake.signals import Concatenate
 
@@ -315,6 +316,20 @@ class TransverseFeedbackLinearization:
                              + (f"; singular where {singular_hint}" if singular_hint else ""))
         self.det_scale = abs(float(np.linalg.det(self.decoupling_matrix(at))))
 
+    def compile_kernel(self) -> bool:
+        """Evaluate the formulas through a numba kernel (`cvdrake.kernels`: compiled once per
+        formula set, cached on disk) instead of generated Python code: about 200 times
+        faster for chapter 4's formulas, at a first compilation of seconds. Returns whether
+        it could (with an unusable kernel cache the Python code stays)."""
+        try:
+            fn = kernel_module("tfl", [("tfl_all", self.formulas, self.variables)]).tfl_all
+            with np.errstate(all="ignore"):
+                fn(np.zeros(len(self.variables)))  # compile (or load) now
+        except (OSError, RuntimeError, ValueError):
+            return False
+        self._all = lambda values: fn(np.asarray(values, dtype=float))
+        return True
+
     def with_coordinates(self, x):
         """(x, z(x)): the state with the path coordinates' values appended."""
         x = np.asarray(x, float)
@@ -354,6 +369,10 @@ class TransverseFeedbackLinearization:
         before inverting, where D is singular: |det D| below SINGULAR_RATIO times its value
         at the design point `at` (or D or b not finite); the message names the condition."""
         _, b, D = self.evaluate(x)
+        return self.linearising_input(b, D, v, t=t)
+
+    def linearising_input(self, b, D, v, *, t=None):
+        """w = D^-1 (-b + v) for b, D already evaluated (`evaluate`), checked as `feedback`."""
         det = float(np.linalg.det(D)) if np.all(np.isfinite(D)) else float("nan")
         self.check_decoupling(det, bool(np.all(np.isfinite(b))), t=t)
         return np.linalg.solve(D, np.asarray(v, float) - b)
@@ -390,7 +409,9 @@ class TFLController(LeafSystem):
     `gains`: per output the r_j gains (k_1 on y_j, ..., k_r on y_j^(r-1)); `references`:
     per output None (regulate to 0) or fn(t) -> r_j + 1 values (the reference and its
     derivatives, the last one the feedforward); `periods`: per output None, or the length
-    of a closed path (errors of that output are wrapped into half a period).
+    of a closed path (errors of that output are wrapped into half a period); `guard`:
+    fn(x, t) raising ValueError with one line where the state is outside the law's domain
+    (e.g. a chart's singularity), checked before every evaluation.
 
     Float only (a plain LeafSystem, not a TemplateSystem): it evaluates the engine's formulas
     through generated float code; for symbolic or AutoDiffXd work use the engine's formulas
@@ -398,9 +419,10 @@ class TFLController(LeafSystem):
     """
 
     def __init__(self, tfl: TransverseFeedbackLinearization, gains, references=None, *,
-                 periods=None, period=None, offset=0.0):
+                 periods=None, period=None, offset=0.0, guard=None):
         super().__init__()
         self.tfl = tfl
+        self.guard = guard
         m = len(tfl.relative_degree)
         self.gains = [np.asarray(g, float) for g in gains]
         for g, r, o in zip(self.gains, tfl.relative_degree, tfl.outputs):
@@ -447,7 +469,9 @@ class TFLController(LeafSystem):
 
     def control(self, x, t):
         """(w, transformed coordinates, v) at state x and time t (plain function)."""
-        chains, _, _ = self.tfl.evaluate(x)
+        if self.guard is not None:
+            self.guard(x, t)
+        chains, b, D = self.tfl.evaluate(x)
         v = []
         for chain, k, ref, per in zip(chains, self.gains, self.references, self.periods):
             r = len(chain)
@@ -457,7 +481,7 @@ class TFLController(LeafSystem):
                 err[0] = (err[0] + 0.5 * per) % per - 0.5 * per
             v.append(target[r] - k @ err)
         v = np.array(v)
-        return self.tfl.feedback(x, v, t=t), np.concatenate(chains), v
+        return self.tfl.linearising_input(b, D, v, t=t), np.concatenate(chains), v
 
     def _law(self, context):
         x = self.get_input_port(0).Eval(context)

@@ -62,12 +62,13 @@ def _value(rng, default, choices) -> str:
 
 
 def fuzz_cases(n: int = CASES, seed: int = SEED) -> list[tuple[str, tuple[str, ...]]]:
-    """n deterministic (scenario, --set assignments) cases, round-robin over the scenarios."""
+    """n deterministic (scenario, --set assignments) cases, round-robin over the scenarios
+    (cases 0, 4, 8, ... too, so the tested quarter covers every scenario)."""
     rng = random.Random(seed)
     names = scenario_names()
     cases = []
     for i in range(n):
-        name = names[i % len(names)]
+        name = names[(i // 4 + i % 4) % len(names)]  # every 4th case walks all the names
         scenario = get_scenario(name)
         flat = flatten(scenario.defaults)
         keys = sorted(k for k in flat if k != "duration")

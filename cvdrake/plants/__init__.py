@@ -5,6 +5,8 @@ from cvdrake.plants.euler_rigid_body import (
     EULER_STATE_SIZE,
     EulerRigidBodyPlant,
     EulerRigidBodyPlant_,
+    EulerStateFromRigidBody,
+    EulerStateFromRigidBody_,
     euler_state_from_rigid_body,
 )
 from cvdrake.plants.rigid_body import (
@@ -21,6 +23,8 @@ __all__ = [
     "RigidBodyPlant_",
     "EulerRigidBodyPlant",
     "EulerRigidBodyPlant_",
+    "EulerStateFromRigidBody",
+    "EulerStateFromRigidBody_",
     "CarPlant",
     "CarPlant_",
     "RIGID_BODY_STATE_SIZE",

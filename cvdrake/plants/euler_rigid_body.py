@@ -30,6 +30,8 @@ __all__ = [
     "EulerRigidBodyPlant_",
     "EULER_STATE_SIZE",
     "euler_state_from_rigid_body",
+    "EulerStateFromRigidBody",
+    "EulerStateFromRigidBody_",
 ]
 
 EULER_STATE_SIZE = 12
@@ -110,3 +112,30 @@ def EulerRigidBodyPlant_(T):
 
 
 EulerRigidBodyPlant = EulerRigidBodyPlant_[None]
+
+
+@TemplateSystem.define("EulerStateFromRigidBody_", scope=sys.modules[__name__])
+def EulerStateFromRigidBody_(T):
+    class Impl(LeafSystem_[T]):
+        """The Euler-chart state of a rigid body: `euler_state_from_rigid_body`.
+
+        Input port ``state`` (18, `RigidBodyPlant`'s). Output port ``euler_state`` (12):
+        (Phi = (phi, theta, psi) [rad] z-y-x, Omega [rad/s], chi [m], chi' [m/s]).
+        """
+
+        def _construct(self, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.DeclareVectorInputPort("state", 18)
+            self.DeclareVectorOutputPort("euler_state", EULER_STATE_SIZE, self._calc,
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter)
+
+        def _calc(self, context, output):
+            output.SetFromVector(euler_state_from_rigid_body(self.get_input_port(0).Eval(context)))
+
+    return Impl
+
+
+EulerStateFromRigidBody = EulerStateFromRigidBody_[None]

@@ -2,7 +2,7 @@
 
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.scenario import Scenario, registered
-from cvdrake.diagrams.scenarios import attitude, car, cascade, rigid_body, vehicles  # noqa: F401
+from cvdrake.diagrams.scenarios import attitude, car, cascade, cv, rigid_body, vehicles  # noqa: F401
 
 __all__ = ["get_scenario", "scenario_names"]
 

@@ -1,0 +1,180 @@
+"""Path following for the C_V class of vehicles (chapter 4): the Euler model (4.5) with the
+thrust behind two integrators (the dynamic extension (4.12), giving (4.13)), the virtual
+outputs (4.16) and the feedback (4.23) with the linear auxiliary laws (4.25)-(4.27), all
+derived by the engine of `cvdrake.tfl` from the model and the path.
+
+Extended state (14): (phi, theta, psi [rad] z-y-x, Omega [rad/s] body, chi [m] and chi'
+[m/s] inertial, z down, x13 = zeta1 = u_t [N], x14 = zeta2 = u_t' [N/s]); inputs
+w = (u_d = u_t'' [N/s^2], tau [N m]). Virtual outputs, the rows of D in this order:
+alpha1, alpha2 (s o h: the path's implicit form at the position), pi1 (the arc length at
+the closest point, or the path's closed form of it) and pi2 = psi: relative degree
+{4, 4, 4, 2}, no internal dynamics.
+
+Auxiliary laws, with positive gains (`v = ref^(r) - sum_i k_i (y^(i-1) - ref^(i-1))`, the
+thesis' k_i < 0 with the opposite sign): (4.25) regulates the two xi chains to 0; (4.26)
+makes eta1 follow a path reference (`speed_profile` with k1 = 0, `path_point`,
+`acceleration_profile` with k1 = k2 = 0); (4.27) makes eta2 = psi follow a yaw reference
+(`yaw_reference`). The law stops the run where it is singular: det D is proportional to
+x13^2 cos(phi) / cos(theta) (ERRATA 22), so it vanishes with the thrust x13 or at roll
++-90 deg, and the z-y-x chart is singular at theta = +-90 deg (the law refuses pitch beyond
+`PITCH_LIMIT_DEG`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cvdrake.params import RigidBodyParams
+from cvdrake.paths import Path
+from cvdrake.plants import EulerRigidBodyPlant
+from cvdrake.tfl import (
+    ControlAffineForm,
+    TFLController,
+    TransverseFeedbackLinearization,
+    VirtualOutput,
+    extend,
+)
+
+__all__ = ["CV_GAINS", "PITCH_LIMIT_DEG", "cv_model", "cv_path_following", "on_path_state",
+           "speed_profile", "path_point", "acceleration_profile", "yaw_reference",
+           "check_pitch"]
+
+# The thesis gives no gains. (s + 10)^4 on each xi chain: an acceleration error delta of the
+# model (the 1 % mass error of §4.5 is delta = 0.01 g) enters where xi_12' = xi_13 + delta
+# and leaves a steady path error k3 delta / k1 = 6 delta / 10^2 = 5.9 mm; (s + 4)^3 on the
+# speed error (k1 = 0) and (s + 4)^2 on the yaw error.
+CV_GAINS = {"transversal": (1e4, 4e3, 600.0, 40.0), "tangential": (0.0, 64.0, 48.0, 12.0),
+            "yaw": (16.0, 8.0)}
+EXTENSION = [2, 0, 0, 0]  # the thrust through two integrators, the torques direct
+# The law refuses |theta| beyond this [deg]: near 90 deg the chart (4.2) is singular and the
+# feedback's sec(theta) terms grow without bound.
+PITCH_LIMIT_DEG = 85.0
+
+
+def cv_model(body: RigidBodyParams | None = None):
+    """The extended Euler model (4.13): `EulerRigidBodyPlant(body)` behind the dynamic
+    extension (4.12); input w (4), state (14) as in the module doc."""
+    return extend(EulerRigidBodyPlant(body), EXTENSION, name="C_V vehicle (extended, 4.13)")
+
+
+def on_path_state(path: Path, lam: float, body: RigidBodyParams | None = None,
+                  speed: float = 0.0):
+    """The extended state at `path`'s point `lam`: level, no rotation rate, moving along the
+    tangent at `speed` [m/s], hovering thrust m g (zeta2 = 0)."""
+    body = RigidBodyParams() if body is None else body
+    c, c1, _ = path.sigma(lam)
+    x = np.zeros(14)
+    x[6:9], x[9:12], x[12] = c, speed * c1 / np.linalg.norm(c1), body.m * body.g
+    return x
+
+
+def check_pitch(x, t=None):
+    """ValueError where the pitch x[1] is beyond PITCH_LIMIT_DEG (the Euler chart's
+    singularity at +-90 deg)."""
+    theta = float(x[1])
+    if not abs(theta) <= np.radians(PITCH_LIMIT_DEG):
+        when = "" if t is None else f" at t = {t:.6g} s"
+        raise ValueError(f"pitch theta = {np.degrees(theta):.4g} deg{when}: beyond "
+                         f"{PITCH_LIMIT_DEG:g} deg, near the z-y-x chart's singularity at "
+                         "+-90 deg, where the chapter-4 law is undefined")
+
+
+def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=None,
+                      path_reference=None, yaw=None, period: float | None = None,
+                      offset: float = 0.0, at=None):
+    """The chapter-4 controller for the space curve `path`: a `TFLController` with input
+    ``state`` (14, the extended state) and output ``input`` (w, 4); its `.tfl` holds the
+    derivation (relative degree, D, T). `body`: the controller's model (it may differ from
+    the vehicle's); `gains`: {"transversal": 4, "tangential": 4, "yaw": 2} (CV_GAINS);
+    `path_reference`: fn(t) -> 5 values for eta1 (default `speed_profile([(0, 1)])`);
+    `yaw`: fn(t) -> 3 values for psi (default `yaw_reference(0)`); `period` [s] and
+    `offset` as for TFLController; `at`: the design point (default: on the path at the
+    middle of its domain, hovering, moving along it at 1 m/s)."""
+    body = RigidBodyParams() if body is None else body
+    if path.dim != 3:
+        raise ValueError(f"cv_path_following: the C_V vehicles need a space curve, got the "
+                         f"planar {path.name}")
+    gains = {**CV_GAINS, **(gains or {})}
+    form = ControlAffineForm.from_system(cv_model(body))
+    h = form.x[6:9]
+    s = path.transversal_outputs(h)
+    lam0 = 0.5 * (path.domain[0] + path.domain[1])
+    tfl = TransverseFeedbackLinearization(
+        form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
+                  VirtualOutput.of("pi1", path.tangential_output(h)),
+                  VirtualOutput("pi2", form.x[2])],
+        at=on_path_state(path, lam0, body, 1.0) if at is None else at,
+        singular_hint="x13 = 0 (no thrust) or phi = +-90 deg: det D is proportional to "
+                      "x13^2 cos(phi) / cos(theta)")
+    tfl.compile_kernel()
+    length = path.arclength(path.domain[1]) if path.closed else None
+    return TFLController(
+        tfl, [gains["transversal"], gains["transversal"], gains["tangential"], gains["yaw"]],
+        [None, None, path_reference or speed_profile([(0.0, 1.0)]),
+         yaw or yaw_reference(0.0)],
+        periods=[None, None, length, 2.0 * np.pi], period=period, offset=offset,
+        guard=check_pitch)
+
+
+def _segments(segments, name):
+    pts = [(float(t), float(v)) for t, v in segments]
+    if not pts or pts[0][0] != 0.0 or any(b[0] <= a[0] for a, b in zip(pts, pts[1:])) or \
+            not np.all(np.isfinite(pts)):
+        raise ValueError(f"{name}: need [(0, value), (t1, value), ...] with increasing "
+                         f"finite times, got {segments!r}")
+    return np.array(pts)
+
+
+def speed_profile(segments, start=0.0):
+    """Reference for eta1 (order 4) at piecewise-constant speeds: `segments` =
+    [(0, v0), (t1, v1), ...] [s, m/s], v_k from t_k on; the position is `start` plus the
+    integral of the speed (used only with k1 > 0), the higher derivatives 0 (the steps are
+    not smoothed). §4.5: [(0, 1), (20, 0), (40, -1)]."""
+    pts = _segments(segments, "speed_profile")
+    times, speeds = pts[:, 0], pts[:, 1]
+    positions = start + np.concatenate([[0.0], np.cumsum(np.diff(times) * speeds[:-1])])
+
+    def ref(t):
+        k = int(np.searchsorted(times, t, side="right")) - 1
+        k = max(k, 0)
+        return np.array([positions[k] + speeds[k] * (t - times[k]), speeds[k], 0.0, 0.0, 0.0])
+
+    return ref
+
+
+def acceleration_profile(segments, start=0.0, speed=0.0):
+    """Reference for eta1 at piecewise-constant accelerations `segments` = [(0, a0), (t1,
+    a1), ...] [s, m/s^2] (with k1 = k2 = 0), from `start` [m] at `speed` [m/s]."""
+    pts = _segments(segments, "acceleration_profile")
+    times, accels = pts[:, 0], pts[:, 1]
+    dt = np.diff(times)
+    speeds = speed + np.concatenate([[0.0], np.cumsum(dt * accels[:-1])])
+    positions = start + np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt
+                                                         + 0.5 * accels[:-1] * dt ** 2)])
+
+    def ref(t):
+        k = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+        d = t - times[k]
+        return np.array([positions[k] + speeds[k] * d + 0.5 * accels[k] * d * d,
+                         speeds[k] + accels[k] * d, accels[k], 0.0, 0.0])
+
+    return ref
+
+
+def path_point(value):
+    """Reference for eta1: stop at the arc length `value` [m] (point stabilisation, k1 > 0)."""
+    value = float(value)
+    return lambda t: np.array([value, 0.0, 0.0, 0.0, 0.0])
+
+
+def yaw_reference(kind=0.0, amplitude=1.0, frequency=1.0):
+    """Reference for eta2 = psi (order 2): a constant angle `kind` [rad], "sine" (amplitude
+    [rad] sin(frequency [rad/s] t), §4.5 uses sin t), or any fn(t) -> (psi, psi', psi'')."""
+    if callable(kind):
+        return kind
+    if kind == "sine":
+        a, w = float(amplitude), float(frequency)
+        return lambda t: np.array([a * np.sin(w * t), a * w * np.cos(w * t),
+                                   -a * w * w * np.sin(w * t)])
+    psi = float(kind)
+    return lambda t: np.array([psi, 0.0, 0.0])

@@ -1,0 +1,288 @@
+"""Chapter-4 experiments: path following for the C_V class by dynamic extension and
+transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
+
+* `cv-spline-profiles` (§4.5): the rigid body of §4.5 (m = 4.493 kg, J = diag(0.177, 0.177,
+  0.344)) on the spline (lambda, p(lambda), 3) (ERRATA 8: `cvdrake.paths.SPLINE_COEFFICIENTS`;
+  z down, so the path lies 3 m below the origin's plane) at the speed profile 1 m/s for
+  20 s, stopped for 20 s, -1 m/s after, the yaw following sin t, 60 s, with the model
+  error of §4.5: the controller's model has J 10 % and m 1 % larger than the body's.
+
+The truth is the rigid body on SO(3), the controller's model the Euler chart (4.13)
+(`cvdrake.diagrams.cv`); the law samples the true state at `controller.period` (0:
+continuous) and keeps the thrust and its rate in its own integrators.
+
+Keys: `path` (`coefficients` a0..a4, `height` [m], `domain` of lambda; the run must stay
+inside it), `speed_profile` (`times` [s] from 0, `speeds` [m/s]: speed k from time k on),
+`yaw` (`kind` "sine" or "constant", `amplitude` [rad] (the constant for "constant"),
+`frequency` [rad/s]), `model_error` (`mass_scale`, `inertia_scale` per axis: the
+controller's model is the body with these factors; 1 is the exact model), `initial`
+(`position` [m], `euler_deg` [deg], `velocity` [m/s]; at rest in attitude, with the
+thrust that holds the altitude), `controller` (`period` [s], gains `k_transversal` (4),
+`k_tangential` (4, k1 = 0 for a speed profile), `k_yaw` (2); `cvdrake.controllers.cv`),
+`settle_time` [s] (the transient the path metrics leave out).
+
+Metrics: `path_error_max` (m, the largest distance to the path after `settle_time`),
+`speed_error_max_<k>` (m/s, |eta12 - speed k| over segment k from 3 s into it to its end),
+`stop_drift` (m, the arc length moved in the stopped segments from 3 s into them to their
+end), `yaw_error_rms` (rad, after `settle_time`), `det_D_start` (the decoupling
+determinant of the controller's model at the start, ERRATA 22) and `relative_degree_sum`
+(14: {4, 4, 4, 2}, no internal dynamics). The table `derivation` lists the relative degree
+and det D. A run stops where the law is singular (thrust 0, pitch beyond 85 deg), diverges
+when the body gets farther than 10 m from the path or faster than 20 m/s, and ends as
+diverged when `path_error_max` exceeds 0.1 m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+
+from cvdrake.controllers.cv import CV_GAINS, cv_path_following, speed_profile, yaw_reference
+from cvdrake.params import RigidBodyParams
+from cvdrake.paths import SPLINE_COEFFICIENTS, Path
+from cvdrake.plants import rigid_body_state
+from cvdrake.so3 import euler_to_rotation
+from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
+from cvdrake.diagrams.fast import ENGINES
+from cvdrake.diagrams.monitor import Bound
+from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.simulation import (
+    SAMPLED_LOOP_INTEGRATOR,
+    IntegratorSettings,
+    SimulationError,
+    simulate,
+)
+
+__all__ = ["path_distances", "profile_metrics"]
+
+_SETTLE_IN_SEGMENT = 3.0  # s: the speed metrics start this long into each segment
+_LIMITS = {"path_error_max": 0.1}
+
+
+def _defaults():
+    return {
+        "duration": 60.0,
+        "log_period": 0.01,
+        "engine": "reference",
+        "path": {"coefficients": list(SPLINE_COEFFICIENTS), "height": 3.0,
+                 "domain": [-5.0, 25.0]},
+        "speed_profile": {"times": [0.0, 20.0, 40.0], "speeds": [1.0, 0.0, -1.0]},
+        "yaw": {"kind": "sine", "amplitude": 1.0, "frequency": 1.0},
+        "model_error": {"mass_scale": 1.01, "inertia_scale": [1.1, 1.1, 1.1]},
+        "initial": {"position": [0.0, -0.5, 2.5], "euler_deg": [0.0, 0.0, 0.0],
+                    "velocity": [0.0, 0.0, 0.0]},
+        "controller": {"period": 0.001, "k_transversal": list(CV_GAINS["transversal"]),
+                       "k_tangential": list(CV_GAINS["tangential"]),
+                       "k_yaw": list(CV_GAINS["yaw"])},
+        "settle_time": 10.0,
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+    }
+
+
+_CHOICES = {"engine": list(ENGINES), "yaw.kind": ["sine", "constant"]}
+_RANGES = {
+    "path.coefficients": (-1e3, 1e3), "path.height": (-1e4, 1e4), "path.domain": (-1e4, 1e4),
+    "speed_profile.times": (0.0, 1e6), "speed_profile.speeds": (-20.0, 20.0),
+    "yaw.amplitude": (-np.pi, np.pi), "yaw.frequency": (0.0, 100.0),
+    "model_error.mass_scale": (0.5, 2.0), "model_error.inertia_scale": (0.5, 2.0),
+    "initial.position": (-1e4, 1e4), "initial.euler_deg": (-80.0, 80.0),
+    "initial.velocity": (-20.0, 20.0),
+    "controller.period": (0.0, 0.1), "controller.k_transversal": (0.0, 1e8),
+    "controller.k_tangential": (0.0, 1e8), "controller.k_yaw": (0.0, 1e8),
+    "settle_time": (0.0, 1e6),
+}
+
+
+def _path(config):
+    p = config["path"]
+    if not p["domain"][0] < p["domain"][1]:
+        raise ConfigError(f"config key 'path.domain': need lo < hi, got {p['domain']}")
+    try:
+        return Path.spline(p["coefficients"], p["height"], p["domain"])
+    except ValueError as err:
+        raise ConfigError(f"config key 'path': {err}") from None
+
+
+def _profile(config):
+    times, speeds = config["speed_profile"]["times"], config["speed_profile"]["speeds"]
+    if len(times) != len(speeds) or times[0] != 0.0 or any(
+            b <= a for a, b in zip(times, times[1:])):
+        raise ConfigError("config key 'speed_profile': need as many times as speeds, "
+                          f"increasing from 0, got times {times}")
+    return list(zip(times, speeds))
+
+
+def _yaw(config):
+    y = config["yaw"]
+    if y["kind"] == "constant":
+        return yaw_reference(y["amplitude"])
+    return yaw_reference("sine", y["amplitude"], y["frequency"])
+
+
+def path_distances(series, path):
+    """Distance [m] of the body to the path per logged sample."""
+    pos = series["state"].data[:, 12:15]
+    return np.array([abs(path.distance(p)) for p in pos])
+
+
+def profile_metrics(series, profile, settle_time, yaw):
+    """The speed, stop and yaw metrics of the module doc."""
+    tr = series["transformed"]
+    t, eta11, eta12 = tr.t, tr["eta11"], tr["eta12"]
+    m = {}
+    bounds = [b for b, _ in profile[1:]] + [t[-1] + 1e-9]
+    drift = 0.0
+    for k, ((start, speed), end) in enumerate(zip(profile, bounds)):
+        seg = (t >= start + _SETTLE_IN_SEGMENT) & (t < end)
+        if not seg.any():
+            continue
+        m[f"speed_error_max_{k + 1}"] = float(np.max(np.abs(eta12[seg] - speed)))
+        if speed == 0.0:
+            drift = max(drift, float(np.ptp(eta11[seg])))
+    m["stop_drift"] = drift
+    late = t >= settle_time
+    psi = series["extended"]["psi"]
+    ref = np.array([yaw(tt)[0] for tt in t])
+    err = (psi - ref + np.pi) % (2 * np.pi) - np.pi
+    m["yaw_error_rms"] = float(np.sqrt(np.mean(err[late] ** 2))) if late.any() else float("nan")
+    return m
+
+
+def _bounds(loop, path):
+    port = loop.truth.GetOutputPort("state")
+
+    def state(ctx):
+        return np.asarray(port.Eval(loop.truth.GetMyContextFromRoot(ctx)))
+
+    return (Bound("distance to the path", "m", 10.0,
+                  lambda ctx: abs(path.distance(state(ctx)[12:15]))),
+            Bound("speed", "m/s", 20.0, lambda ctx: float(np.linalg.norm(state(ctx)[15:18]))))
+
+
+def _path_figure(title, path, series):
+    def make(_series):
+        import matplotlib.pyplot as plt
+
+        pts = path.points(600)
+        pos = series["state"].data[:, 12:15]
+        fig = plt.figure(figsize=(9, 6))
+        ax = fig.add_subplot(projection="3d")
+        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color="g", lw=2, label="desired path")
+        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="r", lw=1.2, label="rigid body")
+        ax.scatter(*pos[0], color="k", s=30, label="start")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m] (down)")
+        ax.invert_zaxis()
+        ax.legend(fontsize=8)
+        ax.set_title(title)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _profiles_figure(title, profile, yaw):
+    def make(series):
+        tr, ext = series["transformed"], series["extended"]
+        t = tr.t
+        times = np.array([p[0] for p in profile])
+        ref = np.array([profile[max(int(np.searchsorted(times, tt, side="right")) - 1, 0)][1]
+                        for tt in t])
+        fig, ax = stacked_axes(2, title)
+        ax[0].plot(t, tr["eta12"], "r", label="speed along the path eta12")
+        ax[0].plot(t, ref, "g--", label="reference")
+        ax[0].set_ylabel("speed [m/s]")
+        ax[0].legend(loc="upper right", fontsize=8)
+        ax[1].plot(t, ext["psi"], "r", label="yaw psi")
+        ax[1].plot(t, [yaw(tt)[0] for tt in t], "g--", label="reference")
+        ax[1].set_ylabel("yaw [rad]")
+        ax[1].legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _error_figure(title, distances, settle_time):
+    def make(series):
+        t = series["state"].t
+        late = t >= settle_time
+        fig, ax = stacked_axes(2, title, sharex=False)
+        ax[0].semilogy(t, np.maximum(distances, 1e-12))
+        ax[0].set_ylabel("distance to the path [m]")
+        ax[1].plot(t[late], 1000 * distances[late])
+        ax[1].set_ylabel(f"after {settle_time:g} s [mm]")
+        ax[1].set_xlabel("time [s]")
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
+    path = _path(config)
+    profile = _profile(config)
+    yaw = _yaw(config)
+    body = RigidBodyParams()
+    e = config["model_error"]
+    model = RigidBodyParams(m=body.m * e["mass_scale"],
+                            J=np.diag(np.diag(body.J) * np.asarray(e["inertia_scale"])),
+                            g=body.g)
+    c = config["controller"]
+    controller = cv_path_following(
+        path, body=model, gains={"transversal": c["k_transversal"],
+                                 "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
+        path_reference=speed_profile(profile), yaw=yaw, period=c["period"] or None)
+    loop, logs = build_cv_loop(path, controller, body=body, log_period=config["log_period"])
+    ini = config["initial"]
+    euler = np.radians(ini["euler_deg"])
+    x0 = rigid_body_state(R=euler_to_rotation(euler), chi=np.asarray(ini["position"], float),
+                          v=np.asarray(ini["velocity"], float))
+    thrust = hover_thrust(body, euler)
+    start = np.concatenate([euler, np.zeros(3), ini["position"], ini["velocity"], [thrust, 0.0]])
+    tfl = controller.tfl
+    det_start = float(np.linalg.det(tfl.decoupling_matrix(start)))
+    engine_note = ("chapter 4 has no fast engine yet; running the reference engine"
+                   if config["engine"] == "fast" else None)
+    try:
+        series = simulate(loop.diagram, logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=name,
+                          progress=progress, bounds=_bounds(loop, path))
+    except SimulationError as err:
+        err.engine, err.engine_note = "reference", engine_note
+        raise
+    distances = path_distances(series, path)
+    late = series["state"].t >= config["settle_time"]
+    metrics = {"path_error_max": float(distances[late].max()) if late.any() else float("nan")}
+    metrics.update(profile_metrics(series, profile, config["settle_time"], yaw))
+    metrics["det_D_start"] = det_start
+    metrics["relative_degree_sum"] = float(sum(tfl.relative_degree))
+    table = "\n".join([
+        f"path: {path.name}",
+        f"virtual outputs: {', '.join(o.name for o in tfl.outputs)}",
+        f"relative degree: {tfl.relative_degree} (sum {sum(tfl.relative_degree)} of "
+        f"{len(tfl.form.x)} states; internal dynamics of dimension {tfl.internal_dimension})",
+        f"det D at the start state: {det_start:.6g} (the controller's model; proportional to "
+        "x13^2 cos(phi) / cos(theta), no l^2: ERRATA 22)"])
+    figures = {"path": _path_figure(f"{name}: {path.name} (cf. Figure 4.1)", path, series),
+               "profiles": _profiles_figure(f"{name}: speed and yaw (cf. Figure 4.2)",
+                                            profile, yaw),
+               "path_error": _error_figure(f"{name}: distance to the path", distances,
+                                           config["settle_time"])}
+    return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
+                          sim_time_s=config["duration"], figures=figures,
+                          tables={"derivation": table}, engine="reference",
+                          engine_note=engine_note)
+
+
+register(Scenario(
+    name="cv-spline-profiles",
+    summary="§4.5: the rigid body on a spline at 1 / 0 / -1 m/s, yaw sin t, 10 % / 1 % "
+            "model error (controller (4.23))",
+    defaults=_defaults(), simulate=_run_spline, choices=_CHOICES, ranges=_RANGES,
+    metric_limits=_LIMITS))

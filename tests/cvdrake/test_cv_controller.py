@@ -1,0 +1,93 @@
+"""The chapter-4 controller (`cvdrake.controllers.cv`): its derivation, its guards and its
+references."""
+
+import numpy as np
+import pytest
+
+from cvdrake.compiled import compile_expressions
+from cvdrake.controllers.cv import (
+    acceleration_profile,
+    cv_path_following,
+    on_path_state,
+    path_point,
+    speed_profile,
+    yaw_reference,
+)
+from cvdrake.paths import Path
+
+
+@pytest.fixture(scope="module")
+def circle_law():
+    path = Path.level_circle(1.0, (0.0, 0.0, -10.0))
+    return path, cv_path_following(path, period=0.001)
+
+
+def test_the_level_circle_gives_relative_degree_4_4_4_2_and_no_internal_dynamics(circle_law):
+    _, law = circle_law
+    assert law.tfl.relative_degree == [4, 4, 4, 2]
+    assert law.tfl.internal_dimension == 0
+
+
+def test_the_kernel_evaluates_the_same_formulas_as_the_generated_python(circle_law):
+    path, law = circle_law
+    tfl = law.tfl
+    python = compile_expressions(tfl.formulas, tfl.variables)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        x = on_path_state(path, rng.uniform(0, 6), speed=1.0) + rng.normal(scale=0.1, size=14)
+        z = tfl.with_coordinates(x)
+        np.testing.assert_allclose(tfl._all(z), python(z), rtol=1e-12, atol=1e-9)
+
+
+def test_on_the_path_at_the_reference_speed_the_law_holds_the_chains_at_zero(circle_law):
+    path, law = circle_law
+    x = on_path_state(path, 1.0, speed=1.0)
+    x[12] = np.hypot(4.493 * 9.8, 4.493 * 1.0)  # thrust for 1 m/s on the unit circle
+    w, eta, v = law.control(x, 0.0)
+    assert np.abs(eta[0:2]).max() < 1e-12 and np.abs(eta[4:6]).max() < 1e-12  # alpha = 0
+
+
+def test_pitch_near_the_chart_singularity_stops_the_law_with_one_line(circle_law):
+    path, law = circle_law
+    x = on_path_state(path, 1.0, speed=1.0)
+    x[1] = np.radians(88.0)
+    with pytest.raises(ValueError, match=r"pitch theta = 88 deg at t = 2\.5 s.*singularity"):
+        law.control(x, 2.5)
+
+
+def test_zero_thrust_makes_the_decoupling_matrix_singular_and_says_why(circle_law):
+    path, law = circle_law
+    x = on_path_state(path, 1.0, speed=1.0)
+    x[12] = 0.0
+    with pytest.raises(ValueError, match="decoupling matrix singular at t = 1 s.*x13 = 0"):
+        law.control(x, 1.0)
+
+
+def test_a_planar_path_is_refused():
+    with pytest.raises(ValueError, match="space curve"):
+        cv_path_following(Path.circle(1.0))
+
+
+def test_references_integrate_their_profiles():
+    ref = speed_profile([(0.0, 1.0), (2.0, 0.0), (4.0, -0.5)], start=1.0)
+    np.testing.assert_allclose(ref(1.0), [2.0, 1.0, 0, 0, 0])
+    np.testing.assert_allclose(ref(3.0), [3.0, 0.0, 0, 0, 0])
+    np.testing.assert_allclose(ref(6.0), [2.0, -0.5, 0, 0, 0])
+    acc = acceleration_profile([(0.0, 1.0), (2.0, -1.0)], speed=0.5)
+    np.testing.assert_allclose(acc(2.0), [0.5 * 2 + 2.0, 2.5, -1.0, 0, 0])
+    np.testing.assert_allclose(acc(3.0), [3.0 + 2.5 - 0.5, 1.5, -1.0, 0, 0])
+    np.testing.assert_allclose(path_point(2.5)(7.0), [2.5, 0, 0, 0, 0])
+    sine = yaw_reference("sine", 0.5, 2.0)
+    np.testing.assert_allclose(sine(0.3), [0.5 * np.sin(0.6), np.cos(0.6), -2 * np.sin(0.6)])
+    with pytest.raises(ValueError, match="increasing"):
+        speed_profile([(0.0, 1.0), (0.0, 2.0)])
+
+
+def test_the_space_paths_are_checked_and_measured():
+    circle = Path.level_circle(2.0, (1.0, 0.0, -3.0))
+    assert circle.arclength(circle.domain[1]) == pytest.approx(4 * np.pi, rel=1e-12)
+    assert circle.distance([1.0, 3.0, -3.0]) == pytest.approx(1.0, abs=1e-9)
+    spline = Path.spline([0.0, 1.0, 0.0, 0.0, 0.0], 3.0, (0.0, 4.0))  # the line y = x
+    assert spline.arclength(2.0) == pytest.approx(2.0 * np.sqrt(2.0), rel=1e-12)
+    with pytest.raises(ValueError, match="five finite coefficients"):
+        Path.spline([1.0, 2.0], 3.0)

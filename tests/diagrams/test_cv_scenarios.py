@@ -1,0 +1,63 @@
+"""Chapter 4's scenarios: the claims of §4.5 with numbers, on short versions of the runs."""
+
+import numpy as np
+import pytest
+
+from cvdrake import diagrams
+from cvdrake.diagrams.simulation import RunDiverged
+from cvdrake.paths import SPLINE_COEFFICIENTS
+
+# a 12 s profile: 1 m/s, stopped from 4 s, -1 m/s from 8 s (the 20 s segments of §4.5 cut)
+SHORT_PROFILE = {"speed_profile.times": [0.0, 4.0, 8.0],
+                 "speed_profile.speeds": [1.0, 0.0, -1.0], "settle_time": 5.0}
+
+
+def test_with_an_exact_model_the_body_stays_on_the_spline_to_a_micrometre():
+    result = diagrams.run("cv-spline-profiles", {
+        **SHORT_PROFILE, "model_error.mass_scale": 1.0,
+        "model_error.inertia_scale": [1.0, 1.0, 1.0]}, duration=12.0, progress=False)
+    assert result.status == "ok"
+    assert result.metrics["path_error_max"] <= 1e-6  # measured 3e-9 (1 kHz law, SO(3) truth)
+    assert result.metrics["stop_drift"] <= 1e-3
+    assert result.metrics["yaw_error_rms"] <= 1e-3
+
+
+def test_with_the_model_error_of_section_4_5_the_claims_hold_within_a_centimetre():
+    result = diagrams.run("cv-spline-profiles", SHORT_PROFILE, duration=12.0,
+                          progress=False)
+    m = result.metrics
+    assert result.status == "ok" and result.engine == "reference"
+    # the 1 % mass error is a constant acceleration error delta = 0.01 g: k3 delta / k1
+    # = 600 * 0.098 / 1e4 = 5.9 mm of steady path error
+    assert 3e-3 <= m["path_error_max"] <= 1e-2
+    assert m["stop_drift"] <= 1e-2
+    for k in (1, 2, 3):  # within 5 % of the 1 m/s segments, 3 s into each segment
+        assert m[f"speed_error_max_{k}"] <= 0.05
+    assert m["relative_degree_sum"] == 14.0
+
+
+def test_the_start_determinant_is_the_closed_form_of_4_19_without_l_squared():
+    try:
+        result = diagrams.run("cv-spline-profiles", {"settle_time": 0.3}, duration=0.5,
+                              progress=False)
+    except RunDiverged as err:  # 0.5 s: still 0.5 m off the path
+        result = err.result
+    m, J = 4.493 * 1.01, np.array([0.177, 0.177, 0.344]) * 1.1  # the controller's model
+    x13 = 4.493 * 9.8  # hover thrust of the true body, level
+    y1 = 0.0
+    a = SPLINE_COEFFICIENTS
+    slope = a[1] + 2 * a[2] * y1 + 3 * a[3] * y1 ** 2 + 4 * a[4] * y1 ** 3
+    # <d alpha1, d alpha2 x d pi1>, pi1 the arc length at lambda = y1
+    triple = np.dot([-slope, 1.0, 0.0], np.cross([0.0, 0.0, 1.0],
+                                                 [np.sqrt(1 + slope ** 2), 0.0, 0.0]))
+    closed = -x13 ** 2 / (np.prod(J) * m ** 3) * triple
+    assert result.metrics["det_D_start"] == pytest.approx(closed, rel=1e-9)
+
+
+def test_the_fast_engine_asked_for_says_chapter_4_runs_on_the_reference():
+    try:
+        result = diagrams.run("cv-spline-profiles", {"engine": "fast", "settle_time": 0.1},
+                              duration=0.2, progress=False)
+    except RunDiverged as err:
+        result = err.result
+    assert result.engine == "reference" and "no fast engine" in result.engine_note
