@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pydrake.symbolic import Variable
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, SymbolicVectorSystem
 
 from cvdrake.plants import RIGID_BODY_STATE_NAMES, RigidBodyPlant, rigid_body_state
