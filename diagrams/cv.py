@@ -1,11 +1,16 @@
 """The chapter-4 loop as one Diagram: a C_V vehicle following a space curve under the
 path-following controller (4.23) (`cvdrake.controllers.cv`).
 
-    truth: RigidBodyPlant (SO(3), the vehicle's true body)
-      -> the extended state's measured part (Phi, Omega, chi, chi') of the true state
-         (`EulerStateFromRigidBody`)
+    truth: RigidBodyPlant (SO(3), the true body; §4.5) or a vehicle block
+           (`cvdrake.diagrams.vehicles`: allocation, actuators, input map, rigid body)
+      -> the measured (Phi, Omega, chi, chi'): with `measurement="state"` the true state
+         through the Euler chart (`EulerStateFromRigidBody`); with "sensors" (vehicle
+         blocks) the IMU's angles and rates (1 kHz) and the IPS's position and velocity
+         (100 Hz), with the block's noise
       -> law (4.23) sampled every `period` s (continuous with `period=None`), reading
-         zeta = (u_t, u_t') from the controller's own integrators
+         zeta = (u_t, u_t') from the controller's own integrators (`augmented=
+         "integrators"`) or from the thrust sensor (`"thrust-sensor"`: thrust from the
+         measured motor speeds and its backward difference, §4.6.3)
       -> w = (u_d, tau) held -> the integrators (4.12): zeta1'' = u_d -> (u_t = zeta1, tau)
       -> truth.
 
@@ -20,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Multiplexer
 
 from cvdrake.compiled import compile_system
 from cvdrake.params import RigidBodyParams
@@ -29,8 +35,10 @@ from cvdrake.signals import Concatenate
 from cvdrake.tfl import DynamicExtension
 from cvdrake.controllers.cv import EXTENSION
 from cvdrake.diagrams.timeseries import Logs
+from cvdrake.diagrams.vehicles import VehicleDiagram
 
-__all__ = ["CVLoop", "build_cv_loop", "hover_thrust", "EXTENDED_STATE_NAMES", "TRANSFORMED_NAMES"]
+__all__ = ["CVLoop", "build_cv_loop", "hover_thrust", "MEASUREMENTS", "AUGMENTED",
+           "EXTENDED_STATE_NAMES", "TRANSFORMED_NAMES"]
 
 EXTENDED_STATE_NAMES = ["phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz",
                         "zeta1", "zeta2"]
@@ -49,33 +57,63 @@ class CVLoop:
     path: Path
 
     def set_state(self, context, x_rb, thrust, thrust_rate=0.0):
-        """Start the truth at the rigid-body state `x_rb` (18) and the controller's
-        integrators at the thrust `thrust` [N] and its rate [N/s]."""
-        self.truth.GetMyMutableContextFromRoot(context).SetContinuousState(x_rb)
+        """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the
+        steady state of the thrust) and the controller's integrators at the thrust
+        `thrust` [N] and its rate [N/s]."""
+        if isinstance(self.truth, VehicleDiagram):
+            self.truth.set_state(context, x_rb, np.array([thrust, 0.0, 0.0, 0.0]))
+        else:
+            self.truth.GetMyMutableContextFromRoot(context).SetContinuousState(x_rb)
         self.extension.GetMyMutableContextFromRoot(context).SetContinuousState(
             [thrust, thrust_rate])
 
 
+MEASUREMENTS = ("state", "sensors")
+AUGMENTED = ("integrators", "thrust-sensor")
+
+
 def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None,
-                  log_period=0.01):
-    """The loop of the module doc around `controller` (`cv_path_following(path, ...)`),
-    the truth a rigid body of `body` (default: the §4.5 body); returns (CVLoop, Logs).
-    Logs: ``state`` (18, the truth), ``extended`` (14, the law's input), ``transformed``
-    (14: xi1, xi2, eta1, eta2 chains), ``w`` (4) and ``thrust_torque`` (4)."""
+                  vehicle: VehicleDiagram | None = None, measurement="state",
+                  augmented="integrators", log_period=0.01):
+    """The loop of the module doc around `controller` (`cv_path_following(path, ...)`):
+    the truth `vehicle` (a VehicleDiagram), else a rigid body of `body` (default: the §4.5
+    body); `measurement` in MEASUREMENTS, `augmented` in AUGMENTED (module doc). Returns
+    (CVLoop, Logs). Logs: ``state`` (18, the truth), ``extended`` (14, the law's input),
+    ``transformed`` (14: xi1, xi2, eta1, eta2 chains), ``w`` (4), ``thrust_torque`` (4,
+    the command) and with rotor motors ``pwm`` (4)."""
+    if measurement not in MEASUREMENTS or augmented not in AUGMENTED:
+        raise ValueError(f"build_cv_loop: measurement must be one of {MEASUREMENTS} and "
+                         f"augmented one of {AUGMENTED}, got {measurement!r}, {augmented!r}")
+    if vehicle is None and (measurement != "state" or augmented != "integrators"):
+        raise ValueError("build_cv_loop: sensors and the thrust sensor need a vehicle block")
+    if augmented == "thrust-sensor" and vehicle.motors is None:
+        raise ValueError(f"build_cv_loop: the {vehicle.vehicle_name} has no motor speed "
+                         "sensors for the thrust")
     builder = DiagramBuilder()
-    # the continuous parts evaluated in C++ (their symbolic forms): the integrator calls
-    # them several times per sample
-    truth = builder.AddNamedSystem("rigid_body", compile_system(RigidBodyPlant(body)))
-    chart = builder.AddNamedSystem("euler_state", EulerStateFromRigidBody())
-    builder.Connect(truth.GetOutputPort("state"), chart.get_input_port())
+    if vehicle is None:
+        # the continuous parts evaluated in C++ (their symbolic forms): the integrator calls
+        # them several times per sample
+        truth = builder.AddNamedSystem("rigid_body", compile_system(RigidBodyPlant(body)))
+    else:
+        truth = builder.AddNamedSystem("vehicle", vehicle)
+    if measurement == "state":
+        chart = builder.AddNamedSystem("euler_state", EulerStateFromRigidBody())
+        builder.Connect(truth.GetOutputPort("state"), chart.get_input_port())
+        measured = chart.get_output_port()
+    else:
+        mux = builder.AddNamedSystem("measured_state", Multiplexer([3, 3, 3, 3]))
+        for i, port in enumerate(("imu_euler", "imu_rates", "ips_position", "ips_velocity")):
+            builder.Connect(truth.GetOutputPort(port), mux.get_input_port(i))
+        measured = mux.get_output_port(0)
     builder.AddNamedSystem("path_following", controller)
     extension = builder.AddNamedSystem("thrust_integrators",
                                        compile_system(DynamicExtension(EXTENSION)))
     builder.Connect(controller.GetOutputPort("input"), extension.get_input_port(0))
     builder.Connect(extension.GetOutputPort("u"), truth.GetInputPort("thrust_torque"))
     state = builder.AddNamedSystem("extended_state", Concatenate([12, 2]))
-    builder.Connect(chart.get_output_port(), state.get_input_port(0))
-    builder.Connect(extension.GetOutputPort("zeta"), state.get_input_port(1))
+    builder.Connect(measured, state.get_input_port(0))
+    builder.Connect(extension.GetOutputPort("zeta") if augmented == "integrators"
+                    else truth.GetOutputPort("thrust_sensor"), state.get_input_port(1))
     builder.Connect(state.get_output_port(0), controller.GetInputPort("state"))
     logs = Logs()
     logs.add(builder, "state", truth.GetOutputPort("state"), RIGID_BODY_STATE_NAMES,
@@ -87,6 +125,9 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
                                                                "tau_r"], log_period)
     logs.add(builder, "thrust_torque", extension.GetOutputPort("u"),
              ["u_t", "tau_x", "tau_y", "tau_z"], log_period)
+    if vehicle is not None and vehicle.motors is not None:
+        logs.add(builder, "pwm", truth.GetOutputPort("pwm"), ["pwm1", "pwm2", "pwm3", "pwm4"],
+                 log_period)
     diagram = builder.Build()
     diagram.set_name("C_V path following (chapter 4)")
     return CVLoop(diagram, truth, controller, extension, path), logs

@@ -7,6 +7,14 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   20 s, stopped for 20 s, -1 m/s after, the yaw following sin t, 60 s, with the model
   error of §4.5: the controller's model has J 10 % and m 1 % larger than the body's.
 
+* `cv-quadrotor-circle` (§4.6): the quadrotor block (pwm map (2.9), first-order motors,
+  pwm cap 160) on the unit circle 10 m up at 1 m/s, its states from the IMU (angles, rates,
+  1 kHz) and the IPS (position, velocity, 100 Hz): `--set noise.profile=none` (§4.6.1, the
+  default) or `table-4.1` (§4.6.2), and `--set augmented_noise=true` (§4.6.3: the law reads
+  zeta from the thrust sensor, thrust from the measured motor speeds and its backward
+  difference, instead of its own integrators). `--set measurement=state` feeds the true
+  state instead of the sensors.
+
 The truth is the rigid body on SO(3), the controller's model the Euler chart (4.13)
 (`cvdrake.diagrams.cv`); the law samples the true state at `controller.period` (0:
 continuous) and keeps the thrust and its rate in its own integrators.
@@ -27,9 +35,14 @@ Metrics: `path_error_max` (m, the largest distance to the path after `settle_tim
 end), `yaw_error_rms` (rad, after `settle_time`), `det_D_start` (the decoupling
 determinant of the controller's model at the start, ERRATA 22) and `relative_degree_sum`
 (14: {4, 4, 4, 2}, no internal dynamics). The table `derivation` lists the relative degree
-and det D. A run stops where the law is singular (thrust 0, pitch beyond 85 deg), diverges
-when the body gets farther than 10 m from the path or faster than 20 m/s, and ends as
-diverged when `path_error_max` exceeds 0.1 m.
+and det D. `cv-quadrotor-circle` reports `path_error_rms` and `path_error_max` (m, after
+`settle_time`), `xi_rms` (the eight transversal coordinates xi_ji as the law computes
+them, RMS over them and over the samples after `settle_time`), `pwm_saturation_fraction`,
+`pwm_std` (the pwm's standard deviation about its 0.1 s moving mean, mean over the rotors)
+and `zeta2_noise_std` (N/s, the same for the zeta2 the law reads). A run stops where the
+law is singular (thrust 0, pitch beyond 85 deg), diverges when the body gets farther than
+10 m from the path or faster than 20 m/s, and ends as diverged when `path_error_max`
+exceeds 0.1 m.
 """
 
 from __future__ import annotations
@@ -56,7 +69,7 @@ from cvdrake.diagrams.simulation import (
     simulate,
 )
 
-__all__ = ["path_distances", "profile_metrics"]
+__all__ = ["path_distances", "profile_metrics", "quadrotor_metrics"]
 
 _SETTLE_IN_SEGMENT = 3.0  # s: the speed metrics start this long into each segment
 _LIMITS = {"path_error_max": 0.1}
@@ -286,3 +299,194 @@ register(Scenario(
             "model error (controller (4.23))",
     defaults=_defaults(), simulate=_run_spline, choices=_CHOICES, ranges=_RANGES,
     metric_limits=_LIMITS))
+
+
+# §4.6: gentler than CV_GAINS (no model error to reject; the IPS holds position for 10 ms):
+# (s + 5)^4 on xi, (s + 3)^3 on the speed error, (s + 3)^2 on the yaw error
+_QUADROTOR_GAINS = {"transversal": [625.0, 500.0, 150.0, 20.0],
+                    "tangential": [0.0, 27.0, 27.0, 9.0], "yaw": [9.0, 6.0]}
+
+
+def _quadrotor_defaults():
+    return {
+        "duration": 30.0,
+        "log_period": 0.01,
+        "engine": "reference",
+        "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0]},
+        "speed": 1.0,
+        "yaw": 0.0,
+        "noise": {"profile": "none", "scale": 1.0},
+        "augmented_noise": False,
+        "measurement": "sensors",
+        "initial": {"position": [1.3, 0.0, -9.8]},
+        "controller": {"period": 0.001, "k_transversal": _QUADROTOR_GAINS["transversal"],
+                       "k_tangential": _QUADROTOR_GAINS["tangential"],
+                       "k_yaw": _QUADROTOR_GAINS["yaw"]},
+        "settle_time": 10.0,
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+    }
+
+
+_QUADROTOR_CHOICES = {"engine": list(ENGINES), "noise.profile": ["none", "table-4.1"],
+                      "measurement": ["sensors", "state"]}
+_QUADROTOR_RANGES = {
+    "path.radius": (0.1, 1e3), "path.center": (-1e4, 1e4), "speed": (-10.0, 10.0),
+    "yaw": (-np.pi, np.pi), "noise.scale": (0.0, 1e3), "initial.position": (-1e4, 1e4),
+    "controller.period": (1e-4, 0.1), "controller.k_transversal": (0.0, 1e8),
+    "controller.k_tangential": (0.0, 1e8), "controller.k_yaw": (0.0, 1e8),
+    "settle_time": (0.0, 1e6),
+}
+
+
+def _detrended_std(t, values, window=0.1):
+    """Standard deviation [per column, then their mean] of `values` about their moving mean
+    over `window` s: the noise on a slowly varying signal."""
+    values = np.atleast_2d(np.asarray(values, float).T).T
+    n = max(1, int(round(window / np.median(np.diff(t))))) if len(t) > 1 else 1
+    kernel = np.ones(n) / n
+    out = []
+    for column in values.T:
+        smooth = np.convolve(column, kernel, mode="same")
+        inner = slice(n, len(column) - n) if len(column) > 2 * n + 1 else slice(None)
+        out.append(float(np.std((column - smooth)[inner])))
+    return float(np.mean(out))
+
+
+def quadrotor_metrics(series, path, vehicle, settle_time):
+    """The metrics of `cv-quadrotor-circle` (module doc) and the distances per sample."""
+    from cvdrake.diagrams.metrics import saturation_fraction
+
+    d = path_distances(series, path)
+    t = series["state"].t
+    late = t >= settle_time
+    tr = series["transformed"]
+    xi = tr.data[:, 0:8]
+    _, lower, upper, active = vehicle.actuator_limits()
+    pwm = series["pwm"]
+    m = {"path_error_rms": float(np.sqrt(np.mean(d[late] ** 2))),
+         "path_error_max": float(d[late].max()),
+         "xi_rms": float(np.sqrt(np.mean(xi[late] ** 2))),
+         "pwm_saturation_fraction": saturation_fraction(pwm.data, lower, upper, active),
+         "pwm_std": _detrended_std(pwm.t[late], pwm.data[late]),
+         "zeta2_noise_std": _detrended_std(t[late], series["extended"]["zeta2"][late])}
+    return m, d
+
+
+def _quadrotor_path_figure(title, path, distances, settle_time):
+    def make(series):
+        import matplotlib.pyplot as plt
+
+        pts = path.points(400)
+        pos = series["state"].data[:, 12:15]
+        t = series["state"].t
+        fig = plt.figure(figsize=(12, 5))
+        ax = fig.add_subplot(1, 2, 1, projection="3d")
+        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "g", lw=2, label="desired path")
+        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], "r", lw=1, label="quadrotor")
+        ax.scatter(*pos[0], color="k", s=30, label="start")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m] (down)")
+        ax.invert_zaxis()
+        ax.legend(fontsize=8)
+        ax2 = fig.add_subplot(1, 2, 2)
+        late = t >= settle_time
+        ax2.plot(t[late], 1000 * distances[late], "r")
+        ax2.set_xlabel("time [s]")
+        ax2.set_ylabel(f"distance to the path after {settle_time:g} s [mm]")
+        ax2.grid(True, alpha=0.3)
+        fig.suptitle(title)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _xi_figure(title):
+    def make(series):
+        tr = series["transformed"]
+        fig, ax = stacked_axes(2, title)
+        for j, a in ((1, ax[0]), (2, ax[1])):
+            for i in range(1, 5):
+                a.plot(tr.t, tr[f"xi{j}{i}"], lw=1, label=f"xi{j}{i}")
+            a.set_ylabel(f"xi{j}")
+            a.legend(loc="upper right", fontsize=8, ncol=4)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _augmented_figure(title):
+    def make(series):
+        ext, pwm = series["extended"], series["pwm"]
+        fig, ax = stacked_axes(3, title)
+        ax[0].plot(ext.t, ext["zeta1"], "b")
+        ax[0].set_ylabel("zeta1 = thrust [N]")
+        ax[1].plot(ext.t, ext["zeta2"], "b", lw=0.8)
+        ax[1].set_ylabel("zeta2 [N/s]")
+        for k in range(4):
+            ax[2].plot(pwm.t, pwm.data[:, k], lw=0.8, label=f"rotor {k + 1}")
+        ax[2].set_ylabel("pwm")
+        ax[2].legend(loc="upper right", fontsize=8, ncol=4)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle"):
+    from cvdrake.diagrams.vehicles import make_vehicle
+    from cvdrake.sensors import NoiseProfile
+
+    p = config["path"]
+    try:
+        path = Path.level_circle(p["radius"], p["center"])
+    except ValueError as err:
+        raise ConfigError(f"config key 'path': {err}") from None
+    noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
+    vehicle = make_vehicle("quadrotor", noise=noise, compiled=True)
+    body = vehicle.body
+    c = config["controller"]
+    controller = cv_path_following(
+        path, body=body, gains={"transversal": c["k_transversal"],
+                                "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
+        path_reference=speed_profile([(0.0, config["speed"])]),
+        yaw=yaw_reference(config["yaw"]), period=c["period"])
+    loop, logs = build_cv_loop(
+        path, controller, vehicle=vehicle, measurement=config["measurement"],
+        augmented="thrust-sensor" if config["augmented_noise"] else "integrators",
+        log_period=config["log_period"])
+    x0 = rigid_body_state(chi=np.asarray(config["initial"]["position"], float))
+    thrust = hover_thrust(body, [0.0, 0.0])
+    engine_note = ("chapter 4 has no fast engine yet; running the reference engine"
+                   if config["engine"] == "fast" else None)
+    try:
+        series = simulate(loop.diagram, logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=name,
+                          progress=progress, bounds=_bounds(loop, path))
+    except SimulationError as err:
+        err.engine, err.engine_note = "reference", engine_note
+        raise
+    metrics, distances = quadrotor_metrics(series, path, vehicle, config["settle_time"])
+    case, figs = (("no noise", (3, 4, 5)) if noise.name == "none" else
+                  ("sensor noise, noisy zeta", (9, 10, 11)) if config["augmented_noise"] else
+                  ("sensor noise", (6, 7, 8)))
+    figures = {"path": _quadrotor_path_figure(f"{name}, {case}: path (cf. Figure 4.{figs[0]})",
+                                              path, distances, config["settle_time"]),
+               "transformed": _xi_figure(f"{name}, {case}: transformed states (cf. Figure "
+                                         f"4.{figs[1]})"),
+               "augmented": _augmented_figure(f"{name}, {case}: zeta and pwm (cf. Figure "
+                                              f"4.{figs[2]})")}
+    return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
+                          sim_time_s=config["duration"], figures=figures, engine="reference",
+                          engine_note=engine_note)
+
+
+register(Scenario(
+    name="cv-quadrotor-circle",
+    summary="§4.6: the quadrotor block (pwm map, motors, cap 160) on the unit circle 10 m "
+            "up under (4.23); sensor noise and noisy augmented states on request",
+    defaults=_quadrotor_defaults(), simulate=_run_quadrotor, choices=_QUADROTOR_CHOICES,
+    ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS))

@@ -61,3 +61,31 @@ def test_the_fast_engine_asked_for_says_chapter_4_runs_on_the_reference():
     except RunDiverged as err:
         result = err.result
     assert result.engine == "reference" and "no fast engine" in result.engine_note
+
+
+QUADROTOR_SHORT = {"settle_time": 6.0}
+
+
+def _quadrotor(overrides):
+    return diagrams.run("cv-quadrotor-circle", {**QUADROTOR_SHORT, **overrides},
+                        duration=12.0, progress=False)
+
+
+def test_the_noise_free_quadrotor_follows_the_circle_precisely():
+    on_sensors = _quadrotor({})  # IMU at 1 kHz, IPS at 100 Hz, the motors' lag, pwm map
+    assert on_sensors.status == "ok"
+    assert on_sensors.metrics["path_error_max"] <= 1e-3  # measured 0.29 mm
+    assert on_sensors.metrics["pwm_saturation_fraction"] < 0.01
+    ideal = _quadrotor({"measurement": "state"})  # the true state at the law's 1 kHz
+    assert ideal.metrics["path_error_max"] <= 1e-6  # measured 3.5e-8 m
+
+
+def test_sensor_noise_degrades_the_path_and_noisy_augmented_states_the_signals():
+    noisy = _quadrotor({"noise.profile": "table-4.1"})
+    augmented = _quadrotor({"noise.profile": "table-4.1", "augmented_noise": True})
+    assert noisy.metrics["path_error_rms"] <= 2e-2  # measured 0.7 mm
+    assert augmented.status == "ok"
+    # what the thesis shows (Figures 4.9-4.11): zeta2 from a backward difference of the
+    # measured thrust is far noisier, and so are the xi the law computes and the pwm
+    for metric, factor in (("zeta2_noise_std", 1e3), ("xi_rms", 10.0), ("pwm_std", 1.1)):
+        assert augmented.metrics[metric] > factor * noisy.metrics[metric], metric
