@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cvdrake import diagrams
-from cvdrake.diagrams.simulation import RunDiverged
+from cvdrake.diagrams.simulation import RunDiverged, SimulationError
 from cvdrake.paths import SPLINE_COEFFICIENTS
 
 # a 12 s profile: 1 m/s, stopped from 4 s, -1 m/s from 8 s (the 20 s segments of §4.5 cut)
@@ -89,3 +89,12 @@ def test_sensor_noise_degrades_the_path_and_noisy_augmented_states_the_signals()
     # measured thrust is far noisier, and so are the xi the law computes and the pwm
     for metric, factor in (("zeta2_noise_std", 1e3), ("xi_rms", 10.0), ("pwm_std", 1.1)):
         assert augmented.metrics[metric] > factor * noisy.metrics[metric], metric
+
+
+def test_with_stiffer_gains_noisy_augmented_states_make_the_loop_lose_its_attitude():
+    stiff = {"noise.profile": "table-4.1", "controller.k_transversal": [4096.0, 2048.0, 384.0,
+                                                                        32.0]}  # (s + 8)^4
+    assert _quadrotor(stiff).metrics["path_error_rms"] <= 1e-3
+    with pytest.raises(SimulationError) as err:  # measured: 10 m off the path at 2.4 s
+        _quadrotor({**stiff, "augmented_noise": True})
+    assert err.value.time < 4.0
