@@ -80,7 +80,8 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
     body); `measurement` in MEASUREMENTS, `augmented` in AUGMENTED (module doc). Returns
     (CVLoop, Logs). Logs: ``state`` (18, the truth), ``extended`` (14, the law's input),
     ``transformed`` (14: xi1, xi2, eta1, eta2 chains), ``w`` (4), ``thrust_torque`` (4,
-    the command) and with rotor motors ``pwm`` (4)."""
+    the command) and with a vehicle block its actuator port (``pwm`` with rotor motors, else
+    ``vehicle_input``; `VehicleDiagram.actuator_limits`)."""
     if measurement not in MEASUREMENTS or augmented not in AUGMENTED:
         raise ValueError(f"build_cv_loop: measurement must be one of {MEASUREMENTS} and "
                          f"augmented one of {AUGMENTED}, got {measurement!r}, {augmented!r}")
@@ -125,9 +126,11 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
                                                                "tau_r"], log_period)
     logs.add(builder, "thrust_torque", extension.GetOutputPort("u"),
              ["u_t", "tau_x", "tau_y", "tau_z"], log_period)
-    if vehicle is not None and vehicle.motors is not None:
-        logs.add(builder, "pwm", truth.GetOutputPort("pwm"), ["pwm1", "pwm2", "pwm3", "pwm4"],
-                 log_period)
+    if vehicle is not None:  # what saturates: the pwm, or the vehicle's own inputs
+        port = vehicle.actuator_limits()[0]
+        size = truth.GetOutputPort(port).size()
+        logs.add(builder, port, truth.GetOutputPort(port),
+                 [f"{port}{k + 1}" for k in range(size)], log_period)
     diagram = builder.Build()
     diagram.set_name("C_V path following (chapter 4)")
     return CVLoop(diagram, truth, controller, extension, path), logs

@@ -15,6 +15,13 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   difference, instead of its own integrators). `--set measurement=state` feeds the true
   state instead of the sensors.
 
+* `cv-other-vehicles`: the spline of §4.5 with the yaw sin t, flown by every registered
+  C_V vehicle block with all its rotors (the thesis: any vehicle of the class follows any
+  admissible curve), each with its own body as the controller's model, fed its true state;
+  a vehicle whose input map does not reach all of (u_t, tau) (rank below 4 at hover, e.g.
+  the underwater vehicle's tau_z = 0) still flies, and the table `vehicles` says in one
+  line what it cannot do.
+
 The truth is the rigid body on SO(3), the controller's model the Euler chart (4.13)
 (`cvdrake.diagrams.cv`); the law samples the true state at `controller.period` (0:
 continuous) and keeps the thrust and its rate in its own integrators.
@@ -42,7 +49,9 @@ them, RMS over them and over the samples after `settle_time`), `pwm_saturation_f
 and `zeta2_noise_std` (N/s, the same for the zeta2 the law reads). A run stops where the
 law is singular (thrust 0, pitch beyond 85 deg), diverges when the body gets farther than
 10 m from the path or faster than 20 m/s, and ends as diverged when `path_error_max`
-exceeds 0.1 m.
+exceeds 0.1 m. `cv-other-vehicles` reports per vehicle `<vehicle>_path_error_max`,
+`<vehicle>_yaw_error_rms`, `<vehicle>_saturation_fraction` and `<vehicle>_input_rank`; a
+vehicle's run that stops is a line of the table and no metrics.
 """
 
 from __future__ import annotations
@@ -69,7 +78,7 @@ from cvdrake.diagrams.simulation import (
     simulate,
 )
 
-__all__ = ["path_distances", "profile_metrics", "quadrotor_metrics"]
+__all__ = ["path_distances", "profile_metrics", "quadrotor_metrics", "input_rank"]
 
 _SETTLE_IN_SEGMENT = 3.0  # s: the speed metrics start this long into each segment
 _LIMITS = {"path_error_max": 0.1}
@@ -362,7 +371,7 @@ def quadrotor_metrics(series, path, vehicle, settle_time):
     tr = series["transformed"]
     xi = tr.data[:, 0:8]
     _, lower, upper, active = vehicle.actuator_limits()
-    pwm = series["pwm"]
+    pwm = series["pwm"]  # the quadrotor's actuator port
     m = {"path_error_rms": float(np.sqrt(np.mean(d[late] ** 2))),
          "path_error_max": float(d[late].max()),
          "xi_rms": float(np.sqrt(np.mean(xi[late] ** 2))),
@@ -490,3 +499,133 @@ register(Scenario(
             "up under (4.23); sensor noise and noisy augmented states on request",
     defaults=_quadrotor_defaults(), simulate=_run_quadrotor, choices=_QUADROTOR_CHOICES,
     ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS))
+
+
+def input_rank(model, body) -> int:
+    """The rank of the input map's Jacobian d(u_t, tau)/du at the hover allocation (central
+    differences): 4 where the vehicle's inputs reach every direction of (u_t, tau)."""
+    x = rigid_body_state() if model.needs_state else None
+    u0 = np.asarray(model.allocate(np.array([body.m * body.g, 0.0, 0.0, 0.0]), x), float)
+    h = 1e-6 * max(1.0, float(np.max(np.abs(u0))))
+    columns = [(np.asarray(model.map(u0 + e, x), float) - np.asarray(model.map(u0 - e, x),
+                                                                      float)) / (2 * h)
+               for e in h * np.eye(len(u0))]
+    return int(np.linalg.matrix_rank(np.column_stack(columns), tol=1e-6))
+
+
+def _other_defaults():
+    d = _defaults()
+    # the gains of the quadrotor's scenario: with (s + 10)^4 the quadrotor, started 0.2 m off
+    # the path, asks for so little thrust that its pwm floor and det D's x13^2 stop it
+    d["controller"].update({"k_transversal": _QUADROTOR_GAINS["transversal"],
+                            "k_tangential": _QUADROTOR_GAINS["tangential"],
+                            "k_yaw": _QUADROTOR_GAINS["yaw"]})
+    d.update({"duration": 30.0, "settle_time": 5.0,
+              "speed_profile": {"times": [0.0, 10.0, 20.0], "speeds": [1.0, 0.0, -1.0]},
+              "initial": {"position": [0.0, -0.2, 2.8], "euler_deg": [0.0, 0.0, 0.0],
+                          "velocity": [0.0, 0.0, 0.0]}})
+    del d["model_error"]
+    return d
+
+
+def _other_vehicles():
+    from cvdrake.vehicles import vehicle_names, vehicle_spec
+
+    return [n for n in vehicle_names() if vehicle_spec(n).build(None).failed_rotor is None]
+
+
+def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
+    from cvdrake.diagrams.metrics import saturation_fraction
+    from cvdrake.diagrams.vehicles import make_vehicle
+
+    path = _path(config)
+    profile = _profile(config)
+    yaw = _yaw(config)
+    c = config["controller"]
+    gains = {"transversal": c["k_transversal"], "tangential": c["k_tangential"],
+             "yaw": c["k_yaw"]}
+    ini = config["initial"]
+    euler = np.radians(ini["euler_deg"])
+    x0 = rigid_body_state(R=euler_to_rotation(euler), chi=np.asarray(ini["position"], float),
+                          v=np.asarray(ini["velocity"], float))
+    metrics, lines, runs, diagram = {}, [f"path: {path.name}; yaw sin t; true state fed back"], \
+        {}, None
+    for vehicle_name in _other_vehicles():
+        vehicle = make_vehicle(vehicle_name, compiled=True)
+        body, model = vehicle.body, vehicle.model
+        rank = input_rank(model, body)
+        controller = cv_path_following(path, body=body, gains=gains,
+                                       path_reference=speed_profile(profile), yaw=yaw,
+                                       period=c["period"] or None)
+        loop, logs = build_cv_loop(path, controller, vehicle=vehicle,
+                                   log_period=config["log_period"])
+        diagram = loop.diagram
+        thrust = hover_thrust(body, euler)
+        reach = "" if rank == 4 else (f"; its input map reaches rank {rank} of (u_t, tau) "
+                                      f"({model.reachable}): the law's commands in the "
+                                      "missing direction are not produced")
+        try:
+            series = simulate(loop.diagram, logs, config["duration"],
+                              settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                              initialize=lambda ctx: loop.set_state(ctx, x0, thrust),
+                              label=f"{name} ({vehicle_name})", progress=progress,
+                              bounds=_bounds(loop, path))
+        except SimulationError as err:
+            lines.append(f"{vehicle_name}: {err}{reach}")
+            continue
+        d = path_distances(series, path)
+        late = series["state"].t >= config["settle_time"]
+        port, lower, upper, active = vehicle.actuator_limits()
+        yaw_rms = profile_metrics(series, profile, config["settle_time"], yaw)["yaw_error_rms"]
+        m = {"path_error_max": float(d[late].max()), "yaw_error_rms": yaw_rms,
+             "saturation_fraction": saturation_fraction(series[port].data, lower, upper,
+                                                        active),
+             "input_rank": float(rank)}
+        for key, value in m.items():
+            metrics[f"{vehicle_name}_{key}"] = value
+        lines.append(f"{vehicle_name}: path error after {config['settle_time']:g} s "
+                     f"{m['path_error_max']:.3g} m, yaw error RMS {yaw_rms:.3g} rad, "
+                     f"{100 * m['saturation_fraction']:.3g} % of samples saturated{reach}")
+        runs[vehicle_name] = (series, d)
+    figures = {"paths": _vehicles_figure(f"{name}: distance to the path", runs,
+                                         config["settle_time"])}
+    return ScenarioOutput(diagram=diagram, series={f"{v}_{k}": ts for v, (ser, _) in
+                                                   runs.items() for k, ts in ser.items()},
+                          metrics=metrics, sim_time_s=len(_other_vehicles()) *
+                          config["duration"], figures=figures,
+                          tables={"vehicles": "\n".join(lines)}, engine="reference",
+                          engine_note=("chapter 4 has no fast engine yet; running the "
+                                       "reference engine" if config["engine"] == "fast"
+                                       else None))
+
+
+def _vehicles_figure(title, runs, settle_time):
+    def make(_series):
+        fig, ax = stacked_axes(2, title, sharex=False)
+        for vehicle_name, (series, d) in runs.items():
+            t = series["state"].t
+            ax[0].semilogy(t, np.maximum(d, 1e-12), lw=1, label=vehicle_name)
+            psi = series["extended"]["psi"]
+            ax[1].plot(t, psi, lw=1, label=vehicle_name)
+        if runs:
+            t = next(iter(runs.values()))[0]["state"].t
+            ax[1].plot(t, np.sin(t), "k--", lw=1, label="reference sin t")
+        ax[0].set_ylabel("distance to the path [m]")
+        ax[1].set_ylabel("yaw [rad]")
+        ax[1].set_xlabel("time [s]")
+        for a in ax:
+            a.legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+register(Scenario(
+    name="cv-other-vehicles",
+    summary="the spline of §4.5 flown by every C_V vehicle block under (4.23); one line per "
+            "vehicle on what its input map cannot do",
+    defaults=_other_defaults(), simulate=_run_others,
+    choices=_CHOICES, ranges={k: v for k, v in _RANGES.items()
+                              if not k.startswith("model_error")},
+    metric_limits={f"{v}_path_error_max": 0.1 for v in _other_vehicles()}))

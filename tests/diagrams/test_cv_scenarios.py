@@ -98,3 +98,17 @@ def test_with_stiffer_gains_noisy_augmented_states_make_the_loop_lose_its_attitu
     with pytest.raises(SimulationError) as err:  # measured: 10 m off the path at 2.4 s
         _quadrotor({**stiff, "augmented_noise": True})
     assert err.value.time < 4.0
+
+
+def test_every_c_v_vehicle_follows_the_spline_and_the_underwater_one_says_what_it_cannot():
+    result = diagrams.run("cv-other-vehicles", {
+        "speed_profile.times": [0.0, 3.0, 6.0], "settle_time": 5.0}, duration=8.0,
+        progress=False)
+    m = result.metrics
+    for vehicle in ("satellite", "tailsitter", "underwater"):
+        assert m[f"{vehicle}_path_error_max"] <= 1e-4, vehicle  # measured 4e-7 - 3e-6 m
+    assert m["quadrotor_path_error_max"] <= 1e-3  # the motors' lag and pwm map
+    assert m["satellite_yaw_error_rms"] <= 1e-3
+    assert m["underwater_input_rank"] == 3.0 and m["underwater_yaw_error_rms"] > 0.3
+    line = next(x for x in result.tables["vehicles"].splitlines() if x.startswith("underwater"))
+    assert "rank 3" in line and "no yaw torque" in line
