@@ -22,6 +22,13 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   the underwater vehicle's tau_z = 0) still flies, and the table `vehicles` says in one
   line what it cannot do.
 
+* `cv-vs-cascade-noise`: chapter 4's controller against chapter 7's cascade (the
+  path-following outer loop of §7.2 over (6.19), `cascade-pathfollow-circle`) on the same
+  circle at the same speed from the same start, same seed, Table 4.1 noise: the thesis'
+  reason for chapters 6-7 (§4.6.3, Remark 4.6.1, §8.1). Chapter 4 flies twice, on its own
+  integrators and on noisy augmented states; the metrics are each run's path error and
+  their ratios to the cascade's, whatever they show.
+
 The truth is the rigid body on SO(3), the controller's model the Euler chart (4.13)
 (`cvdrake.diagrams.cv`); the law samples the true state at `controller.period` (0:
 continuous) and keeps the thrust and its rate in its own integrators.
@@ -51,11 +58,16 @@ law is singular (thrust 0, pitch beyond 85 deg), diverges when the body gets far
 10 m from the path or faster than 20 m/s, and ends as diverged when `path_error_max`
 exceeds 0.1 m. `cv-other-vehicles` reports per vehicle `<vehicle>_path_error_max`,
 `<vehicle>_yaw_error_rms`, `<vehicle>_saturation_fraction` and `<vehicle>_input_rank`; a
-vehicle's run that stops is a line of the table and no metrics.
+vehicle's run that stops is a line of the table and no metrics. `cv-vs-cascade-noise`
+reports `<run>_path_error_rms` and `<run>_path_error_max` (m, after `settle_time`) for the
+runs `cascade`, `cv` and `cv_augmented`, `<run>_height_offset` (m, the mean of z - z_path
+after `settle_time`, positive below the path), and `cv_to_cascade`,
+`cv_augmented_to_cascade` (ratios of the RMS errors).
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict
 
 import numpy as np
@@ -629,3 +641,98 @@ register(Scenario(
     choices=_CHOICES, ranges={k: v for k, v in _RANGES.items()
                               if not k.startswith("model_error")},
     metric_limits={f"{v}_path_error_max": 0.1 for v in _other_vehicles()}))
+
+
+def _versus_defaults():
+    return {
+        "duration": 20.0,
+        "log_period": 0.01,
+        "engine": "fast",
+        "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0]},
+        "speed": 1.0,
+        "noise": {"profile": "table-4.1", "scale": 1.0},
+        "initial": {"position": [1.1, 0.0, -10.0]},
+        "settle_time": 10.0,
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+    }
+
+
+def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
+    from cvdrake.diagrams.config import resolve_config
+    from cvdrake.diagrams.scenario import registered
+
+    p, noise = config["path"], config["noise"]
+    cascade = registered()["cascade-pathfollow-circle"]
+    overrides = {"duration": config["duration"], "log_period": config["log_period"],
+                 "settle_time": config["settle_time"], "engine": config["engine"],
+                 "noise": dict(noise), "integrator": dict(config["integrator"]),
+                 "trajectory": {"kind": "circle", "radius": p["radius"],
+                                "center": list(p["center"]), "speed": config["speed"]},
+                 "initial": {"position": list(config["initial"]["position"])}}
+    cascade_config = resolve_config(cascade.defaults, overrides, cascade.choices,
+                                    ranges=cascade.ranges, matrix_keys=cascade.matrix_keys)
+    outputs = {"cascade": cascade.simulate(cascade_config, seed=seed, progress=progress)}
+    for run, augmented in (("cv", False), ("cv_augmented", True)):
+        cfg = copy.deepcopy(_quadrotor_defaults())
+        cfg.update({"duration": config["duration"], "log_period": config["log_period"],
+                    "settle_time": config["settle_time"], "speed": config["speed"],
+                    "noise": dict(noise), "augmented_noise": augmented,
+                    "integrator": dict(config["integrator"])})
+        cfg["path"] = {"radius": p["radius"], "center": list(p["center"])}
+        cfg["initial"] = {"position": list(config["initial"]["position"])}
+        outputs[run] = _run_quadrotor(cfg, seed=seed, progress=progress,
+                                      name=f"{name} ({run})")
+    path = Path.level_circle(p["radius"], p["center"])
+    metrics, distances = {}, {}
+    for run, out in outputs.items():
+        d = path_distances(out.series, path)
+        late = out.series["state"].t >= config["settle_time"]
+        distances[run] = (out.series["state"].t, d)
+        metrics[f"{run}_path_error_rms"] = float(np.sqrt(np.mean(d[late] ** 2)))
+        metrics[f"{run}_path_error_max"] = float(d[late].max())
+        metrics[f"{run}_height_offset"] = float(np.mean(
+            out.series["state"]["z"][late] - p["center"][2]))
+    for run in ("cv", "cv_augmented"):
+        metrics[f"{run}_to_cascade"] = (metrics[f"{run}_path_error_rms"]
+                                        / metrics["cascade_path_error_rms"])
+    notes = [f"{run}: {out.engine_note}" for run, out in outputs.items() if out.engine_note]
+    engines = {out.engine for out in outputs.values()}
+    return ScenarioOutput(
+        diagram=outputs["cv"].diagram,
+        series={f"{run}_{k}": ts for run, out in outputs.items() for k, ts in out.series.items()},
+        metrics=metrics, sim_time_s=3 * config["duration"],
+        figures={"path_errors": _versus_figure(f"{name}: distance to the path, Table 4.1 "
+                                               "noise", distances, config["settle_time"])},
+        engine=engines.pop() if len(engines) == 1 else "mixed",
+        engine_note="; ".join(notes) or None)
+
+
+def _versus_figure(title, distances, settle_time):
+    labels = {"cascade": "cascade (ch. 7: §7.2 over (6.19))",
+              "cv": "chapter 4 (4.23), own integrators",
+              "cv_augmented": "chapter 4 (4.23), noisy augmented states"}
+
+    def make(_series):
+        fig, ax = stacked_axes(1, title)
+        for run, (t, d) in distances.items():
+            late = t >= settle_time
+            ax[0].plot(t[late], 1000 * d[late], lw=1, label=labels[run])
+        ax[0].set_ylabel(f"distance to the path after {settle_time:g} s [mm]")
+        ax[0].legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+register(Scenario(
+    name="cv-vs-cascade-noise",
+    summary="chapter 4's controller (4.23) against chapter 7's cascade on the same circle, "
+            "speed, start and seed under Table 4.1 noise, with and without noisy zeta",
+    defaults=_versus_defaults(), simulate=_run_versus,
+    choices={"engine": list(ENGINES), "noise.profile": ["none", "table-4.1"]},
+    ranges={"path.radius": (0.1, 1e3), "path.center": (-1e4, 1e4), "speed": (0.0, 10.0),
+            "noise.scale": (0.0, 1e3), "initial.position": (-1e4, 1e4),
+            "settle_time": (0.0, 1e6)},
+    metric_limits={f"{run}_path_error_max": 0.1 for run in ("cascade", "cv",
+                                                            "cv_augmented")}))

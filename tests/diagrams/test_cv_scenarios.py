@@ -112,3 +112,16 @@ def test_every_c_v_vehicle_follows_the_spline_and_the_underwater_one_says_what_i
     assert m["underwater_input_rank"] == 3.0 and m["underwater_yaw_error_rms"] > 0.3
     line = next(x for x in result.tables["vehicles"].splitlines() if x.startswith("underwater"))
     assert "rank 3" in line and "no yaw torque" in line
+
+
+def test_chapter_4_against_the_cascade_under_table_4_1_noise():
+    result = diagrams.run("cv-vs-cascade-noise", {"settle_time": 6.0}, duration=12.0,
+                          progress=False)
+    m = result.metrics
+    for run in ("cascade", "cv", "cv_augmented"):
+        assert 0.0 < m[f"{run}_path_error_rms"] <= m[f"{run}_path_error_max"] <= 2e-2, run
+    assert m["cv_to_cascade"] == pytest.approx(m["cv_path_error_rms"]
+                                               / m["cascade_path_error_rms"])
+    # what the numbers show (20 s: 0.12): with these gains chapter 4's law keeps the path
+    # better than the cascade under Table 4.1 noise, on its own integrators or not
+    assert m["cv_to_cascade"] < 0.5 and m["cv_augmented_to_cascade"] < 0.5
