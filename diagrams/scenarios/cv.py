@@ -13,7 +13,7 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   default) or `table-4.1` (§4.6.2), and `--set augmented_noise=true` (§4.6.3: the law reads
   zeta from the thrust sensor, thrust from the measured motor speeds and its backward
   difference, instead of its own integrators). `--set measurement=state` feeds the true
-  state instead of the sensors.
+  state instead of the sensors; `model_error` as for the spline (exact by default).
 
 * `cv-other-vehicles`: the spline of §4.5 with the yaw sin t, flown by every registered
   C_V vehicle block with all its rotors (the thesis: any vehicle of the class follows any
@@ -68,6 +68,7 @@ after `settle_time`, positive below the path), and `cv_to_cascade`,
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import asdict
 
 import numpy as np
@@ -154,6 +155,16 @@ def _yaw(config):
     if y["kind"] == "constant":
         return yaw_reference(y["amplitude"])
     return yaw_reference("sine", y["amplitude"], y["frequency"])
+
+
+def _model(body, error):
+    """The controller's model: `body` with the mass and the principal inertias scaled by
+    the `model_error` table's factors (its drag and gravity kept)."""
+    J = np.asarray(body.J, float)
+    scale = np.asarray(error["inertia_scale"], float)
+    return dataclasses.replace(body, m=body.m * error["mass_scale"],
+                               J=np.diag(scale) @ J if np.allclose(J, np.diag(np.diag(J)))
+                               else np.sqrt(np.diag(scale)) @ J @ np.sqrt(np.diag(scale)))
 
 
 def path_distances(series, path):
@@ -262,13 +273,9 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
     profile = _profile(config)
     yaw = _yaw(config)
     body = RigidBodyParams()
-    e = config["model_error"]
-    model = RigidBodyParams(m=body.m * e["mass_scale"],
-                            J=np.diag(np.diag(body.J) * np.asarray(e["inertia_scale"])),
-                            g=body.g)
     c = config["controller"]
     controller = cv_path_following(
-        path, body=model, gains={"transversal": c["k_transversal"],
+        path, body=_model(body, config["model_error"]), gains={"transversal": c["k_transversal"],
                                  "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile(profile), yaw=yaw, period=c["period"] or None)
     loop, logs = build_cv_loop(path, controller, body=body, log_period=config["log_period"])
@@ -339,6 +346,7 @@ def _quadrotor_defaults():
         "noise": {"profile": "none", "scale": 1.0},
         "augmented_noise": False,
         "measurement": "sensors",
+        "model_error": {"mass_scale": 1.0, "inertia_scale": [1.0, 1.0, 1.0]},
         "initial": {"position": [1.3, 0.0, -9.8]},
         "controller": {"period": 0.001, "k_transversal": _QUADROTOR_GAINS["transversal"],
                        "k_tangential": _QUADROTOR_GAINS["tangential"],
@@ -353,6 +361,7 @@ _QUADROTOR_CHOICES = {"engine": list(ENGINES), "noise.profile": ["none", "table-
 _QUADROTOR_RANGES = {
     "path.radius": (0.1, 1e3), "path.center": (-1e4, 1e4), "speed": (-10.0, 10.0),
     "yaw": (-np.pi, np.pi), "noise.scale": (0.0, 1e3), "initial.position": (-1e4, 1e4),
+    "model_error.mass_scale": (0.5, 2.0), "model_error.inertia_scale": (0.5, 2.0),
     "controller.period": (1e-4, 0.1), "controller.k_transversal": (0.0, 1e8),
     "controller.k_tangential": (0.0, 1e8), "controller.k_yaw": (0.0, 1e8),
     "settle_time": (0.0, 1e6),
@@ -470,7 +479,8 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
     body = vehicle.body
     c = config["controller"]
     controller = cv_path_following(
-        path, body=body, gains={"transversal": c["k_transversal"],
+        path, body=_model(body, config["model_error"]),
+        gains={"transversal": c["k_transversal"],
                                 "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile([(0.0, config["speed"])]),
         yaw=yaw_reference(config["yaw"]), period=c["period"])

@@ -125,3 +125,25 @@ def test_chapter_4_against_the_cascade_under_table_4_1_noise():
     # what the numbers show (20 s: 0.12): with these gains chapter 4's law keeps the path
     # better than the cascade under Table 4.1 noise, on its own integrators or not
     assert m["cv_to_cascade"] < 0.5 and m["cv_augmented_to_cascade"] < 0.5
+
+
+def test_a_path_point_reference_stops_the_body_at_that_arc_length():
+    from cvdrake.controllers.cv import cv_path_following, path_point
+    from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
+    from cvdrake.diagrams.simulation import simulate
+    from cvdrake.params import RigidBodyParams
+    from cvdrake.paths import Path
+    from cvdrake.plants import rigid_body_state
+
+    path = Path.spline(SPLINE_COEFFICIENTS, 3.0, (-5.0, 25.0))
+    law = cv_path_following(path, path_reference=path_point(3.0), period=0.001,
+                            gains={"tangential": (16.0, 32.0, 24.0, 8.0)})  # (s + 2)^4
+    loop, logs = build_cv_loop(path, law)
+    body = RigidBodyParams()
+    series = simulate(loop.diagram, logs, 10.0, initialize=lambda ctx: loop.set_state(
+        ctx, rigid_body_state(chi=np.array([0.0, -0.1, 3.0])), hover_thrust(body, [0, 0])),
+        progress=False)
+    tr = series["transformed"]
+    assert tr["eta11"][-1] == pytest.approx(3.0, abs=1e-3)  # (4.26) with k1 > 0
+    assert abs(tr["eta12"][-1]) < 1e-3
+    assert abs(path.distance(series["state"].data[-1, 12:15])) < 1e-6

@@ -1,0 +1,49 @@
+"""Cost of chapter 4's controller (4.23): deriving it (Lie derivatives, relative degree,
+D; the numba kernel loaded from its cache, or compiled on a first run), one evaluation of
+its formulas (the kernel, and the generated Python it replaces), one call of the whole law
+(coordinates, guard, formulas, auxiliary laws, D^-1), and the realtime factors of the
+chapter-4 scenarios (reference engine).
+
+Run: `python bench/cv.py`. Prints its figures and exits 0.
+"""
+
+import time
+
+import numpy as np
+
+from cvdrake import diagrams
+from cvdrake.compiled import compile_expressions
+from cvdrake.controllers.cv import cv_path_following, on_path_state
+from cvdrake.paths import SPLINE_COEFFICIENTS, Path
+
+
+def per_call(fn, n=2000):
+    fn()
+    start = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - start) / n
+
+
+def main():
+    for path in (Path.spline(SPLINE_COEFFICIENTS, 3.0, (-5.0, 25.0)),
+                 Path.level_circle(1.0, (0.0, 0.0, -10.0))):
+        start = time.perf_counter()
+        law = cv_path_following(path, period=0.001)
+        derive = time.perf_counter() - start
+        tfl = law.tfl
+        x = on_path_state(path, 1.0, speed=1.0) + 0.01
+        z = tfl.with_coordinates(x)
+        python = compile_expressions(tfl.formulas, tfl.variables)
+        print(f"{path.name:32s} derivation and kernel load {derive:5.1f} s; formulas: kernel "
+              f"{1e6 * per_call(lambda: tfl._all(z)):6.1f} us, Python "
+              f"{1e6 * per_call(lambda: python(z), 200):6.0f} us; whole law "
+              f"{1e6 * per_call(lambda: law.control(x, 1.0)):6.0f} us per call")
+    for name in ("cv-spline-profiles", "cv-quadrotor-circle"):
+        result = diagrams.run(name, progress=False)
+        print(f"{name}: realtime factor {result.simulation_realtime_factor:.1f} (simulation "
+              f"alone; {result.realtime_factor:.1f} with the build)")
+
+
+if __name__ == "__main__":
+    main()
