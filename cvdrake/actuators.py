@@ -113,6 +113,8 @@ def QuadrotorActuators_(T):
                 [alive[i] * self.params.rotor_force(speeds[i] / k) for i in range(4)]))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if not self.dynamic:  # static motors: no state (Drake still asks a Diagram's leaves)
+                return
             speeds = context.get_continuous_state_vector().CopyToVector()
             target = self._pwm(context) * self.params.motor_speed_per_pwm
             derivatives.get_mutable_vector().SetFromVector(

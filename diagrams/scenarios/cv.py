@@ -13,7 +13,8 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   default) or `table-4.1` (§4.6.2), and `--set augmented_noise=true` (§4.6.3: the law reads
   zeta from the thrust sensor, thrust from the measured motor speeds and its backward
   difference, instead of its own integrators). `--set measurement=state` feeds the true
-  state instead of the sensors; `model_error` as for the spline (exact by default).
+  state instead of the sensors; `model_error` as for the spline (exact by default);
+  `motor_time_constant` [s] (0.02; 0: static motors).
 
 * `cv-other-vehicles`: the spline of §4.5 with the yaw sin t, flown by every registered
   C_V vehicle block with all its rotors (the thesis: any vehicle of the class follows any
@@ -347,6 +348,7 @@ def _quadrotor_defaults():
         "augmented_noise": False,
         "measurement": "sensors",
         "model_error": {"mass_scale": 1.0, "inertia_scale": [1.0, 1.0, 1.0]},
+        "motor_time_constant": 0.02,
         "initial": {"position": [1.3, 0.0, -9.8]},
         "controller": {"period": 0.001, "k_transversal": _QUADROTOR_GAINS["transversal"],
                        "k_tangential": _QUADROTOR_GAINS["tangential"],
@@ -362,7 +364,7 @@ _QUADROTOR_RANGES = {
     "path.radius": (0.1, 1e3), "path.center": (-1e4, 1e4), "speed": (-10.0, 10.0),
     "yaw": (-np.pi, np.pi), "noise.scale": (0.0, 1e3), "initial.position": (-1e4, 1e4),
     "model_error.mass_scale": (0.5, 2.0), "model_error.inertia_scale": (0.5, 2.0),
-    "controller.period": (1e-4, 0.1), "controller.k_transversal": (0.0, 1e8),
+    "motor_time_constant": (0.0, 1.0), "controller.period": (1e-4, 0.1), "controller.k_transversal": (0.0, 1e8),
     "controller.k_tangential": (0.0, 1e8), "controller.k_yaw": (0.0, 1e8),
     "settle_time": (0.0, 1e6),
 }
@@ -467,6 +469,7 @@ def _augmented_figure(title):
 
 def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle"):
     from cvdrake.diagrams.vehicles import make_vehicle
+    from cvdrake.params import QuadrotorParams
     from cvdrake.sensors import NoiseProfile
 
     p = config["path"]
@@ -475,7 +478,9 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
     except ValueError as err:
         raise ConfigError(f"config key 'path': {err}") from None
     noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
-    vehicle = make_vehicle("quadrotor", noise=noise, compiled=True)
+    params = dataclasses.replace(QuadrotorParams(),
+                                 motor_time_constant=config["motor_time_constant"])
+    vehicle = make_vehicle("quadrotor", params, noise=noise, compiled=True)
     body = vehicle.body
     c = config["controller"]
     controller = cv_path_following(

@@ -91,6 +91,15 @@ def test_sensor_noise_degrades_the_path_and_noisy_augmented_states_the_signals()
         assert augmented.metrics[metric] > factor * noisy.metrics[metric], metric
 
 
+def test_with_static_motors_noisy_augmented_states_enlarge_the_path_error():
+    # with 20 ms motors the measured thrust also tells the law the motors' lag, which its
+    # integrators do not know, and the path error does not grow; without the lag it does
+    static = {"noise.profile": "table-4.1", "motor_time_constant": 0.0}
+    own = _quadrotor(static)
+    augmented = _quadrotor({**static, "augmented_noise": True})
+    assert augmented.metrics["path_error_rms"] > 1.1 * own.metrics["path_error_rms"]
+
+
 def test_with_stiffer_gains_noisy_augmented_states_make_the_loop_lose_its_attitude():
     stiff = {"noise.profile": "table-4.1", "controller.k_transversal": [4096.0, 2048.0, 384.0,
                                                                         32.0]}  # (s + 8)^4
