@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
@@ -5,6 +7,7 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, Sine
 
 from cvdrake import diagrams
 from cvdrake import so3
+from cvdrake.params import QuadrotorParams
 from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.sensors import NoiseProfile
 from cvdrake.diagrams.simulation import simulate
@@ -60,6 +63,8 @@ def test_noise_free_vehicle_blocks_convert_to_autodiff(name, compiled):
 
 @pytest.mark.parametrize("name,kwargs", [
     ("quadrotor", {"failed_rotor": 3, "failure_time": 0.7}),
+    ("quadrotor", {"params": dataclasses.replace(QuadrotorParams(),
+                                                 motor_time_constant=0.0)}),  # static motors
     ("underwater", {}),
     ("tailsitter", {"free_stream": True}),
     ("satellite", {}),
