@@ -1,5 +1,6 @@
-"""Cost of chapter 4's controller (4.23): deriving it (Lie derivatives, relative degree,
-D; the numba kernel loaded from its cache, or compiled on a first run), one evaluation of
+"""Cost of chapter 4's controller (4.23): building it (from the derivation and kernel kept
+on disk, or deriving and compiling them on a first run), the symbolic derivation itself
+(Lie derivatives, relative degree, D), one evaluation of
 its formulas (the kernel, and the generated Python it replaces), one call of the whole law
 (coordinates, guard, formulas, auxiliary laws, D^-1), and the realtime factors of the
 chapter-4 scenarios (reference engine).
@@ -30,12 +31,16 @@ def main():
                  Path.level_circle(1.0, (0.0, 0.0, -10.0))):
         start = time.perf_counter()
         law = cv_path_following(path, period=0.001)
-        derive = time.perf_counter() - start
+        build = time.perf_counter() - start
         tfl = law.tfl
+        start = time.perf_counter()
+        tfl._derive()  # what a first run pays (a run with the derivation on disk skips it)
+        derive = time.perf_counter() - start
         x = on_path_state(path, 1.0, speed=1.0) + 0.01
         z = tfl.with_coordinates(x)
         python = compile_expressions(tfl.formulas, tfl.variables)
-        print(f"{path.name:32s} derivation and kernel load {derive:5.1f} s; formulas: kernel "
+        print(f"{path.name:32s} law built {build:5.2f} s (derivation {derive:4.1f} s when "
+              f"not on disk); formulas: kernel "
               f"{1e6 * per_call(lambda: tfl._all(z)):6.1f} us, Python "
               f"{1e6 * per_call(lambda: python(z), 200):6.0f} us; whole law "
               f"{1e6 * per_call(lambda: law.control(x, 1.0)):6.0f} us per call")

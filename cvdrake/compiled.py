@@ -18,7 +18,8 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVecto
 
 from cvdrake.kernels import function_source
 
-__all__ = ["compile_system", "compile_expressions", "symbolic_form", "SymbolicForm"]
+__all__ = ["compile_system", "compile_expressions", "function_from_source", "symbolic_form",
+           "SymbolicForm"]
 
 
 @dataclass(frozen=True)
@@ -175,10 +176,17 @@ def compile_expressions(expressions, variables, *, name="compiled"):
     is not in `variables` or an operation it cannot translate.
     """
     exprs = np.asarray(expressions, dtype=object)
-    source = function_source(name, exprs, variables, library="math")
+    return function_from_source(function_source(name, exprs, variables, library="math"),
+                                name, exprs.shape)
+
+
+def function_from_source(source, name, shape):
+    """The plain Python function `fn(values) -> float ndarray of shape` defined as `name`
+    in `source` (`cvdrake.kernels.function_source` output, "math" library): what
+    `compile_expressions` returns, from a source kept earlier."""
     namespace = {"math": math, "np": np}
     exec(compile(source, f"<{name}>", "exec"), namespace)
-    fn, shape = namespace[name], exprs.shape
+    fn = namespace[name]
 
     def evaluate(values):
         return fn(np.asarray(values, dtype=float)).reshape(shape)

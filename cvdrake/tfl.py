@@ -12,7 +12,10 @@ The method, once for any control-affine plant `x' = f(x) + G(x) u`:
    `cvdrake.paths.Path`), computes the Lie derivatives, the vector relative degree, the
    decoupling matrix D(x), the map T(x) to the chains (eta, xi) and the feedback
    `w = D^-1 (-L_f^r y + v)`, which turns every output into a chain of integrators
-   `y_j^(r_j) = v_j`. Tangential functions without a closed form enter through
+   `y_j^(r_j) = v_j`. The derivation is kept on disk (the relative degree and the
+   generated code of its formulas, by the hash of what it starts from): a rerun starts
+   from it and derives the symbolic formulas only when they are asked for.
+   Tangential functions without a closed form enter through
    coordinates z(y) (the closest-point parameter, the arc length) whose differentials are
    known: their rates `dz/dy . y'` extend the vector fields, so the derivation stays exact.
 4. `TFLController` closes linear loops on the chains (`v_j = ref_j^(r_j) - sum_i k_ji
@@ -25,7 +28,11 @@ condition (for the car: `v + x5 = 0`, the car stops) instead of dividing by zero
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import sys
+import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,8 +40,8 @@ from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable, Variable
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.compiled import compile_expressions
-from cvdrake.kernels import kernel_module
+from cvdrake.compiled import compile_expressions, function_from_source
+from cvdrake.kernels import function_source, kernel_cache_dir, kernel_module
 from cvdrake.paths import TangentialOutput
 from cvdrake.signals import Concatenate
 
@@ -52,6 +59,43 @@ SINGULAR_RATIO = 1e-4
 
 def _expr(e):
     return e if isinstance(e, Expression) else Expression(e)
+
+
+# Derivations kept on disk (`kernel_cache_dir()/tfl`, one JSON file per derivation, named
+# by the hash of the vector fields, output map, virtual outputs, variables, `at` and the
+# order searched): the relative degree and the generated code of the formulas. A rerun
+# starts from them in milliseconds; the symbolic formulas are derived again only when asked
+# for. Bump the version when the derivation or the generated code changes.
+_DERIVATION_VERSION = 1
+
+
+def _derivation_path(key):
+    path = kernel_cache_dir() / "tfl"
+    path.mkdir(exist_ok=True)
+    return path / f"{key}.json"
+
+
+def _load_derivation(key):
+    """The record kept for `key`, or None (none kept, unreadable, or no usable cache)."""
+    try:
+        record = json.loads(_derivation_path(key).read_text())
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(record, dict) and {"relative_degree", "python", "kernel"} <= set(record)):
+        return None
+    return record
+
+
+def _store_derivation(key, record):
+    """Keep `record` for `key` (atomically; silently not where the cache is unusable)."""
+    try:
+        path = _derivation_path(key)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as handle:
+            json.dump(record, handle)
+        os.replace(tmp, path)
+    except OSError:
+        pass
 
 
 def _is_zero(e):
@@ -279,36 +323,28 @@ class TransverseFeedbackLinearization:
             raise ValueError(f"TransverseFeedbackLinearization: `at` must have {n} entries")
         probes = [at] + [at + 1e-2 * (1 + np.abs(at)) * np.random.default_rng(k).normal(size=n)
                          for k in range(8)]
-        probe_values = [self.with_coordinates(p) for p in probes]
-        max_order = max_order or n + len(coords)
-        self.relative_degree, self.chains, D, b = [], [], [], []
-        for o in self.outputs:
-            L = _expr(o.expr)
-            chain = []
-            for order in range(1, max_order + 1):
-                chain.append(L)
-                grad = Jacobian(np.array([L]), self.variables)[0]
-                row = grad @ self.GG
-                if not self._vanishes(row, probe_values):
-                    self.relative_degree.append(order)
-                    D.append(row)
-                    b.append(grad @ self.F)
-                    break
-                L = grad @ self.F
-            else:
-                raise ValueError(f"virtual output {o.name!r}: no input appears in its first "
-                                 f"{max_order} derivatives (no relative degree at `at`)")
-            self.chains.append(chain)
-        self.D = np.array(D)
-        self.b = np.array(b)
+        self._probe_values = [self.with_coordinates(p) for p in probes]
+        self._max_order = max_order or n + len(coords)
+        self._derived = False
+        # the derivation's results, kept on disk by the formulas it starts from (module doc)
+        key = self._cache_key(h, at)
+        record = _load_derivation(key)
+        if record is None:
+            self._derive()
+            flat = self.formulas
+            record = {"relative_degree": list(self.relative_degree),
+                      "python": function_source("tfl", flat, self.variables, library="math"),
+                      "kernel": function_source("tfl_all", flat, self.variables)}
+            _store_derivation(key, record)
+        self.relative_degree = [int(r) for r in record["relative_degree"]]
+        self._sources = record
         self.internal_dimension = n - sum(self.relative_degree)
         if self.internal_dimension < 0:
             raise ValueError("TransverseFeedbackLinearization: relative degrees sum to more "
                              f"than the state dimension {n}")
-        flat = [e for chain in self.chains for e in chain]
-        self.formulas = np.concatenate([flat, self.b, self.D.reshape(-1)])
-        self._all = compile_expressions(self.formulas, self.variables, name="tfl")
-        self._sizes = (len(flat), m)
+        total = sum(self.relative_degree)
+        self._all = function_from_source(record["python"], "tfl", (total + m + m * m,))
+        self._sizes = (total, m)
         smallest = np.linalg.svd(self.decoupling_matrix(at), compute_uv=False).min()
         if not smallest > SINGULAR_TOLERANCE:
             raise ValueError(f"the decoupling matrix is singular at `at` (smallest singular "
@@ -316,13 +352,74 @@ class TransverseFeedbackLinearization:
                              + (f"; singular where {singular_hint}" if singular_hint else ""))
         self.det_scale = abs(float(np.linalg.det(self.decoupling_matrix(at))))
 
+    def _cache_key(self, h, at):
+        text = json.dumps({
+            "version": _DERIVATION_VERSION,
+            "F": [str(e) for e in self.F], "G": [[str(e) for e in row] for row in self.GG],
+            "h": [str(e) for e in h], "outputs": [str(_expr(o.expr)) for o in self.outputs],
+            "variables": [v.get_name() for v in self.variables],
+            "at": [repr(float(v)) for v in at], "max_order": self._max_order})
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+    def _derive(self):
+        """The Lie derivatives up to the relative degree: `chains`, `D`, `b`, `formulas`
+        (symbolic; done at construction, or on first use when the derivation was on disk)."""
+        if self._derived:
+            return
+        relative_degree, chains, D, b = [], [], [], []
+        for o in self.outputs:
+            L = _expr(o.expr)
+            chain = []
+            for order in range(1, self._max_order + 1):
+                chain.append(L)
+                grad = Jacobian(np.array([L]), self.variables)[0]
+                row = grad @ self.GG
+                if not self._vanishes(row, self._probe_values):
+                    relative_degree.append(order)
+                    D.append(row)
+                    b.append(grad @ self.F)
+                    break
+                L = grad @ self.F
+            else:
+                raise ValueError(f"virtual output {o.name!r}: no input appears in its first "
+                                 f"{self._max_order} derivatives (no relative degree at `at`)")
+            chains.append(chain)
+        if getattr(self, "relative_degree", relative_degree) != relative_degree:
+            raise RuntimeError("TransverseFeedbackLinearization: the derivation kept on disk "
+                               "disagrees with the one just done")
+        self.relative_degree = relative_degree
+        self._chains, self._D, self._b = chains, np.array(D), np.array(b)
+        flat = [e for chain in chains for e in chain]
+        self._formulas = np.concatenate([flat, self._b, self._D.reshape(-1)])
+        self._derived = True
+
+    @property
+    def chains(self):
+        self._derive()
+        return self._chains
+
+    @property
+    def D(self):
+        self._derive()
+        return self._D
+
+    @property
+    def b(self):
+        self._derive()
+        return self._b
+
+    @property
+    def formulas(self):
+        self._derive()
+        return self._formulas
+
     def compile_kernel(self) -> bool:
         """Evaluate the formulas through a numba kernel (`cvdrake.kernels`: compiled once per
         formula set, cached on disk) instead of generated Python code: about 200 times
         faster for chapter 4's formulas, at a first compilation of seconds. Returns whether
         it could (with an unusable kernel cache the Python code stays)."""
         try:
-            fn = kernel_module("tfl", [("tfl_all", self.formulas, self.variables)]).tfl_all
+            fn = kernel_module("tfl", glue=[self._sources["kernel"]]).tfl_all
             with np.errstate(all="ignore"):
                 fn(np.zeros(len(self.variables)))  # compile (or load) now
         except (OSError, RuntimeError, ValueError):

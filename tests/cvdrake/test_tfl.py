@@ -192,3 +192,34 @@ def test_a_nearly_stopped_car_is_refused_before_inverting_relative_to_the_design
             with pytest.raises(ValueError, match=r"^decoupling matrix singular at t = 1\.5 s "
                                                  r"\(\|det D\| = .*v \+ x5 = 0, the car stops"):
                 ctrl.control(x, 1.5)
+
+
+def test_a_derivation_is_kept_on_disk_and_a_rerun_starts_from_it(tmp_path, monkeypatch):
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
+    path = Path.sinusoid(0.8, 1.0)
+    first = car_path_following(path, speed=0.3)
+    kept = list((tmp_path / "tfl").glob("*.json"))
+    assert len(kept) == 1
+    again = car_path_following(path, speed=0.3)
+    assert not again.tfl._derived  # from disk: nothing symbolic derived yet
+    x = on_path_state(path, 1.0) + np.array([0.05, -0.03, 0.1, 0.02, 0.01, 0.0])
+    assert again.tfl.relative_degree == first.tfl.relative_degree == [3, 3]
+    np.testing.assert_array_equal(again.control(x, 0.5)[0], first.control(x, 0.5)[0])
+    # the formulas are derived on demand, and they are the ones kept
+    D = compile_expressions(again.tfl.D, again.tfl.variables)
+    np.testing.assert_allclose(D(again.tfl.with_coordinates(x)), first.tfl.decoupling_matrix(x),
+                               rtol=1e-12)
+    kept[0].write_text("{not json")  # a damaged record is derived again and replaced
+    third = car_path_following(path, speed=0.3)
+    assert third.tfl._derived and "relative_degree" in kept[0].read_text()
+
+
+def test_without_a_usable_cache_the_derivation_still_runs(monkeypatch):
+    import cvdrake.tfl as tfl
+
+    def unusable():
+        raise OSError("no cache here")
+
+    monkeypatch.setattr(tfl, "kernel_cache_dir", unusable)
+    law = car_path_following(Path.circle(1.3), speed=0.3)
+    assert law.tfl.relative_degree == [3, 3] and law.tfl._derived

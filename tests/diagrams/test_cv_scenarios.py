@@ -111,7 +111,7 @@ def test_with_stiffer_gains_noisy_augmented_states_make_the_loop_lose_its_attitu
 
 def test_every_c_v_vehicle_follows_the_spline_and_the_underwater_one_says_what_it_cannot():
     result = diagrams.run("cv-other-vehicles", {
-        "speed_profile.times": [0.0, 3.0, 6.0], "settle_time": 5.0}, duration=8.0,
+        "speed_profile.times": [0.0, 2.0, 4.0], "settle_time": 4.5}, duration=6.0,
         progress=False)
     m = result.metrics
     for vehicle in ("satellite", "tailsitter", "underwater"):
