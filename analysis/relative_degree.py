@@ -26,6 +26,7 @@ from pydrake.systems.primitives import LinearSystem, MatrixGain
 
 from cvdrake.compiled import compile_expressions
 from cvdrake.controllers.car import car_model, on_path_state
+from cvdrake.controllers.cv import cv_model
 from cvdrake.params import CarParams, QuadrotorParams, RigidBodyParams
 from cvdrake.paths import SPLINE_COEFFICIENTS, Path
 from cvdrake.plants import EulerRigidBodyPlant
@@ -33,7 +34,6 @@ from cvdrake.scalar import atan2, cos, sin
 from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
 
 __all__ = ["car", "car_tfl", "cv_tfl", "cv_extended", "failed_rotor", "xy_outer_loop", "SPLINE_COEFFICIENTS"]
-
 
 
 def _ratio_stats(computed, printed):
@@ -74,7 +74,7 @@ def car(samples=8, seed=0):
 
 
 def _cv_form(body):
-    return ControlAffineForm.from_system(extend(EulerRigidBodyPlant(body), [2, 0, 0, 0]))
+    return ControlAffineForm.from_system(cv_model(body))
 
 
 def _cv_path(name):

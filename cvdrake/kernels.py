@@ -237,21 +237,27 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
         return _LOADED[module_name]
     path = kernel_cache_dir() / f"{module_name}.py"
     if not path.exists() or path.read_text() != source:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as handle:
-                handle.write(source)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        write_atomically(path, source)
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[module_name] = module
     spec.loader.exec_module(module)
     _LOADED[module_name] = module
     return module
+
+
+def write_atomically(path: Path, text: str):
+    """Write `text` to `path` through a temporary file in the same directory, so a reader
+    never sees a half-written file; the temporary file is removed if anything fails."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 def glue_sources(functions) -> tuple:

@@ -68,8 +68,8 @@ class Path:
     agrees with the closest point's on the curve and keeps the formulas small); `name`;
     `planar` (optional closed forms of the §7.2 outer loop, see `functions`; the thesis'
     paths have them); `kind` (what the path is: "circle", "line", "sinusoid" or "curve");
-    `distance(y1, y2)` (optional closed form of the signed distance of a planar path, for
-    floats).
+    `distance(y)` (optional closed form of the distance for a float point y, signed by s_1
+    for a planar path).
     Construction checks regularity, `s o sigma = 0` and rank(ds) = n - 1 on 200 points of
     the domain and refuses the path with a one-line reason otherwise.
     """
@@ -155,7 +155,7 @@ class Path:
         """Distance [m] from y to the curve, signed by s_1 in the plane (the closed form
         where the path has one)."""
         if self._distance_fn is not None:
-            return float(self._distance_fn(y[0], y[1]))
+            return float(self._distance_fn(np.asarray(y, float)))
         y = np.asarray(y, float)
         d = float(np.linalg.norm(y - self._curve([self.closest_parameter(y)])[0]))
         return d if self.dim == 3 or self.s(y)[0] >= 0 else -d
@@ -297,7 +297,7 @@ class Path:
                    domain=(0.0, 2 * np.pi * r), closed=True,
                    tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
                    name=f"circle (r = {r:g})", planar=_circle_functions(r, c), kind="circle",
-                   distance=lambda y1, y2: math.hypot(y1 - c[0], y2 - c[1]) - r)
+                   distance=lambda y: math.hypot(y[0] - c[0], y[1] - c[1]) - r)
         path.radius, path.center = r, c
         return path
 
@@ -316,7 +316,7 @@ class Path:
                    domain=domain, tangential=lambda y: d[0] * (y[0] - p[0])
                    + d[1] * (y[1] - p[1]) - domain[0], name="line",
                    planar=_line_functions(p, d), kind="line",
-                   distance=lambda y1, y2: d[0] * (y2 - p[1]) - d[1] * (y1 - p[0]))
+                   distance=lambda y: d[0] * (y[1] - p[1]) - d[1] * (y[0] - p[0]))
         path.point, path.direction = p, d
         return path
 
@@ -337,7 +337,6 @@ class Path:
         path.amplitude, path.wavenumber, path.center = a, b, c
         return path
 
-
     @classmethod
     def level_circle(cls, radius=1.0, center=(0.0, 0.0, -10.0)):
         """Circle of `radius` [m] about `center` in the horizontal plane z = center[2] (z
@@ -356,7 +355,9 @@ class Path:
                    lambda y: [(y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2 - r * r, y[2] - c[2]],
                    domain=(0.0, 2 * np.pi * r), closed=True,
                    tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
-                   name=f"level circle (r = {r:g}, z = {c[2]:g})", kind="level-circle")
+                   name=f"level circle (r = {r:g}, z = {c[2]:g})", kind="level-circle",
+                   distance=lambda y: math.hypot(math.hypot(y[0] - c[0], y[1] - c[1]) - r,
+                                                 y[2] - c[2]))
         path.radius, path.center = r, c
         return path
 

@@ -30,18 +30,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
+import pathlib
 import sys
-import tempfile
 from dataclasses import dataclass
+from importlib import metadata
 
 import numpy as np
 from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable, Variable
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cvdrake import kernels as _kernels
 from cvdrake.compiled import compile_expressions, function_from_source
-from cvdrake.kernels import function_source, kernel_cache_dir, kernel_module
+from cvdrake.kernels import function_source, kernel_cache_dir, kernel_module, write_atomically
 from cvdrake.paths import TangentialOutput
 from cvdrake.signals import Concatenate
 
@@ -87,15 +88,25 @@ def _load_derivation(key):
 
 
 def _store_derivation(key, record):
-    """Keep `record` for `key` (atomically; silently not where the cache is unusable)."""
+    """Keep `record` for `key` (atomically; not at all where the cache is unusable)."""
     try:
-        path = _derivation_path(key)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as handle:
-            json.dump(record, handle)
-        os.replace(tmp, path)
+        write_atomically(_derivation_path(key), json.dumps(record))
     except OSError:
         pass
+
+
+def _generator_digest() -> str:
+    """A digest of what turns formulas into code (this module, `cvdrake.kernels`, Drake's
+    version): a change to any of them makes every kept derivation stale."""
+    try:
+        drake = metadata.version("drake")
+    except metadata.PackageNotFoundError:
+        drake = "unknown"
+    code = b"".join(pathlib.Path(f).read_bytes() for f in (__file__, _kernels.__file__))
+    return hashlib.sha256(code + drake.encode()).hexdigest()[:16]
+
+
+_GENERATOR = _generator_digest()
 
 
 def _is_zero(e):
@@ -286,7 +297,10 @@ class TransverseFeedbackLinearization:
     (`y_j^(r_j) = b_j + D_j w`), `chains` (per output the formulas y_j, L_f y_j, ...,
     L_f^(r_j - 1) y_j), `internal_dimension` (n - sum r: the dimension of the internal
     dynamics), `variables` (state then coordinate symbols), `formulas` (what `evaluate`
-    computes, in `variables`: the chains flattened, then b, then D row-major).
+    computes, in `variables`: the chains flattened, then b, then D row-major),
+    `kernel_source` (those formulas as the source of a numba-ready function `tfl_all(x)`).
+    `D`, `b`, `chains` and `formulas` are derived on first use when the derivation came
+    from disk.
     """
 
     def __init__(self, form: ControlAffineForm, output_map, outputs, *, at,
@@ -329,22 +343,23 @@ class TransverseFeedbackLinearization:
         # the derivation's results, kept on disk by the formulas it starts from (module doc)
         key = self._cache_key(h, at)
         record = _load_derivation(key)
+        if record is not None:
+            try:
+                self._use(record, n, m)
+            except (TypeError, ValueError, SyntaxError, IndexError, KeyError):
+                record = None  # a damaged record: derived again below, and replaced
         if record is None:
             self._derive()
             flat = self.formulas
             record = {"relative_degree": list(self.relative_degree),
                       "python": function_source("tfl", flat, self.variables, library="math"),
                       "kernel": function_source("tfl_all", flat, self.variables)}
+            self._use(record, n, m)
             _store_derivation(key, record)
-        self.relative_degree = [int(r) for r in record["relative_degree"]]
-        self._sources = record
         self.internal_dimension = n - sum(self.relative_degree)
         if self.internal_dimension < 0:
             raise ValueError("TransverseFeedbackLinearization: relative degrees sum to more "
                              f"than the state dimension {n}")
-        total = sum(self.relative_degree)
-        self._all = function_from_source(record["python"], "tfl", (total + m + m * m,))
-        self._sizes = (total, m)
         smallest = np.linalg.svd(self.decoupling_matrix(at), compute_uv=False).min()
         if not smallest > SINGULAR_TOLERANCE:
             raise ValueError(f"the decoupling matrix is singular at `at` (smallest singular "
@@ -352,9 +367,21 @@ class TransverseFeedbackLinearization:
                              + (f"; singular where {singular_hint}" if singular_hint else ""))
         self.det_scale = abs(float(np.linalg.det(self.decoupling_matrix(at))))
 
+    def _use(self, record, n, m):
+        """Take the relative degree and the evaluators from a derivation record."""
+        relative_degree = [int(r) for r in record["relative_degree"]]
+        if len(relative_degree) != m or not all(1 <= r <= n + len(self.coordinates)
+                                                for r in relative_degree):
+            raise ValueError("a derivation record with another shape")
+        total = sum(relative_degree)
+        fn = function_from_source(record["python"], "tfl", (total + m + m * m,))
+        fn(self._probe_values[0])  # the right number of inputs and outputs
+        self.relative_degree, self._all, self._sizes = relative_degree, fn, (total, m)
+        self.kernel_source = str(record["kernel"])
+
     def _cache_key(self, h, at):
         text = json.dumps({
-            "version": _DERIVATION_VERSION,
+            "version": _DERIVATION_VERSION, "generator": _GENERATOR,
             "F": [str(e) for e in self.F], "G": [[str(e) for e in row] for row in self.GG],
             "h": [str(e) for e in h], "outputs": [str(_expr(o.expr)) for o in self.outputs],
             "variables": [v.get_name() for v in self.variables],
@@ -419,7 +446,7 @@ class TransverseFeedbackLinearization:
         faster for chapter 4's formulas, at a first compilation of seconds. Returns whether
         it could (with an unusable kernel cache the Python code stays)."""
         try:
-            fn = kernel_module("tfl", glue=[self._sources["kernel"]]).tfl_all
+            fn = kernel_module("tfl", glue=[self.kernel_source]).tfl_all
             with np.errstate(all="ignore"):
                 fn(np.zeros(len(self.variables)))  # compile (or load) now
         except (OSError, RuntimeError, ValueError):

@@ -19,7 +19,8 @@ not finite or positive definite); the controller where D is singular (v + x5 = 0
 
 Two engines build the same loop (`build_car_loop(..., engine=)`): "reference", the systems
 above wired in a Diagram, and "fast", all of them in one `SampledCarLoop`
-(`cvdrake.diagrams.fast_car`), equal at the sample times.
+(`cvdrake.diagrams.fast_car`), which agrees with it at the sample times to the accuracy of
+its RK4 steps.
 """
 
 from __future__ import annotations

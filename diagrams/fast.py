@@ -470,8 +470,14 @@ class InnerLoopKernel(LeafSystem):
         self._size = self._parameters_at + len(self.parameters)
         default = np.zeros(self._size)
         default[self._parameters_at:] = self.parameters
+        from numba.core.errors import NumbaError  # numba is loaded with the first kernel
+
+        try:
+            self._warm_up(default)
+        except NumbaError as err:
+            raise FastEngineUnavailable(f"a kernel of the fast engine does not compile "
+                                        f"({_first_line(err)})") from None
         self._state_index = self.DeclareDiscreteState(BasicVector(default))
-        self._warm_up(default)
         self.noise_port = self.DeclareVectorInputPort("noise", 6 * self.block) \
             if noise_samples is not None else None
         self.command_port = self.DeclareVectorInputPort("command", 18) \

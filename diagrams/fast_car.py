@@ -355,13 +355,15 @@ class CarLoopKernel(LeafSystem):
             except (TypeError, ValueError, RuntimeError) as err:
                 raise FastEngineUnavailable(f"the reference of the output {output.name!r} has "
                                             f"no symbolic form ({_first_line(err)})") from None
-        functions += [("references", np.array(refs, dtype=object), [t]),
-                      ("tfl_all", self.tfl.formulas, self.tfl.variables)]
+        functions.append(("references", np.array(refs, dtype=object), [t]))
         nz = len(self.tfl.coordinates)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
         if ekf is not None:
-            if ekf.m != m:
-                raise ValueError("CarLoopKernel: the EKF's input is not the law's command")
+            if ekf.m != m or ekf.n != nx:
+                raise ValueError("CarLoopKernel: the EKF's input must be the law's command and "
+                                 "its state the law's state")
+            if marker is None:
+                raise ValueError("CarLoopKernel: an EKF needs the `marker` the IPS sees")
             model = _form("EKF's model", ekf.model)
             f = model.derivatives
             functions.append(("ekf_rate", np.concatenate([f, Jacobian(f, model.state).ravel()]),
@@ -407,19 +409,22 @@ class CarLoopKernel(LeafSystem):
             "MEAS": offsets["measurement"], "XC": offsets["at_law"], "SOLVE": offsets["solve"],
             "DET": offsets["det"], "B_FINITE": offsets["b_finite"], "GAINS": offsets["gains"],
             **ekf_constants}
-        try:
-            self.kernels = kernel_module("car_loop", functions, _GLUE_SOURCES, constants)
-        except (OSError, RuntimeError, ValueError) as err:
-            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
-                                        ) from None
         self._gains = gains
         self._nz = nz
+        self._no_noise = np.zeros(p)
         default = np.zeros(self._size)
         default[offsets["gains"]:] = gains
+        from numba.core.errors import NumbaError  # numba is loaded with the first kernel
+
+        try:
+            self.kernels = kernel_module(
+                "car_loop", functions, _GLUE_SOURCES + (self.tfl.kernel_source,), constants)
+            self._warm_up(default)
+        except (OSError, RuntimeError, ValueError, NumbaError) as err:
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+                                        ) from None
         self._state_index = self.DeclareDiscreteState(BasicVector(default))
         self.noise_port = self.DeclareVectorInputPort("ips_noise", p) if noise else None
-        self._no_noise = np.zeros(p)
-        self._warm_up(default)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", self._observed, self._calc_observables,
@@ -432,7 +437,7 @@ class CarLoopKernel(LeafSystem):
         state = default.copy()
         state.setflags(write=False)
         with np.errstate(all="ignore"):
-            self.kernels.prime(0.0, state, self._no_noise)
+            self.kernels.prime(0.0, default.copy(), self._no_noise)  # as prime_samples calls it
             s1 = self.kernels.estimate(self.offset, state, self._no_noise)
             self.kernels.control(self.offset, s1, np.zeros(self._nz))
 
@@ -465,9 +470,17 @@ class CarLoopKernel(LeafSystem):
             law_input = x
         else:
             law_input = s[o["at_law"]:o["at_law"] + len(self.tfl.form.x)]
+        if self.controller.guard is not None:
+            self.controller.guard(law_input, t)
         coordinates = self.tfl.with_coordinates(law_input)[len(law_input):] if self._nz \
             else self._no_coordinates
         s = self.kernels.control(t, s, coordinates)
+        nx = len(self.tfl.form.x)
+        for name, when in (("at_law", t), ("state", t - self.offset + self.period)):
+            if not np.all(np.isfinite(s[o[name]:o[name] + nx])):
+                error = ValueError(f"the car's state became non-finite at t = {when:.6g} s")
+                error.event_time = when
+                raise error
         self.tfl.check_decoupling(float(s[o["det"]]), bool(s[o["b_finite"]]), t=t)
         check_steering(float(s[o["at_law"] + _STEERING_STATE]), t)
         t_next = t - self.offset + self.period
@@ -508,8 +521,9 @@ class SampledCarLoop(Diagram):
     """The fast engine's car loop (module doc): a `CarLoopKernel` (same arguments) and the
     split of its observables into output ports ``state`` (NX), ``input`` (w, M),
     ``transformed``, ``auxiliary`` (the law's held outputs), ``estimate``, ``covariance``,
-    ``innovation``, ``nis`` (the EKF's) and ``measurement`` (the IPS sample). Exact at the
-    sample times."""
+    ``innovation``, ``nis`` (the EKF's; zeros without an EKF) and ``measurement`` (the IPS
+    sample; zeros without an EKF). At the sample times it shows what the reference does, to
+    the accuracy of its RK4 steps."""
 
     def __init__(self, truth, controller, **kwargs):
         Diagram.__init__(self)

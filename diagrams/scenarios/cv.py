@@ -159,13 +159,12 @@ def _yaw(config):
 
 
 def _model(body, error):
-    """The controller's model: `body` with the mass and the principal inertias scaled by
-    the `model_error` table's factors (its drag and gravity kept)."""
-    J = np.asarray(body.J, float)
-    scale = np.asarray(error["inertia_scale"], float)
+    """The controller's model: `body` with the mass times `mass_scale` and the inertia
+    S^1/2 J S^1/2, S = diag(`inertia_scale`) (for a diagonal J: each axis times its factor);
+    drag and gravity kept."""
+    root = np.diag(np.sqrt(np.asarray(error["inertia_scale"], float)))
     return dataclasses.replace(body, m=body.m * error["mass_scale"],
-                               J=np.diag(scale) @ J if np.allclose(J, np.diag(np.diag(J)))
-                               else np.sqrt(np.diag(scale)) @ J @ np.sqrt(np.diag(scale)))
+                               J=root @ np.asarray(body.J, float) @ root)
 
 
 def path_distances(series, path):
@@ -692,7 +691,7 @@ def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
         cfg.update({"duration": config["duration"], "log_period": config["log_period"],
                     "settle_time": config["settle_time"], "speed": config["speed"],
                     "noise": dict(noise), "augmented_noise": augmented,
-                    "integrator": dict(config["integrator"])})
+                    "integrator": dict(config["integrator"]), "engine": config["engine"]})
         cfg["path"] = {"radius": p["radius"], "center": list(p["center"])}
         cfg["initial"] = {"position": list(config["initial"]["position"])}
         outputs[run] = _run_quadrotor(cfg, seed=seed, progress=progress,

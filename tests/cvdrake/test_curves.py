@@ -42,14 +42,15 @@ def test_closest_point_and_arc_length_of_the_thesis_paths():
 
 @pytest.mark.parametrize("path", [Path.circle(1.3, center=(0.5, -0.2)),
                                   Path.circle(0.7, implicit="quadratic"),
-                                  Path.line((1.0, 1.0), (3.0, 4.0))],
-                         ids=["circle", "quadratic-circle", "line"])
+                                  Path.line((1.0, 1.0), (3.0, 4.0)),
+                                  Path.level_circle(1.5, (0.5, 0.0, -2.0))],
+                         ids=["circle", "quadratic-circle", "line", "level-circle"])
 def test_closed_form_distances_are_the_closest_points_distances(path):
     rng = np.random.default_rng(1)
     for _ in range(20):
-        y = rng.uniform(-3.0, 3.0, 2)
+        y = rng.uniform(-3.0, 3.0, path.dim)
         c = path.sigma(path.closest_parameter(y))[0]
-        signed = np.linalg.norm(y - c) * np.sign(path.s(y)[0])
+        signed = np.linalg.norm(y - c) * (np.sign(path.s(y)[0]) if path.dim == 2 else 1.0)
         assert path.distance(y) == pytest.approx(signed, abs=1e-12)
 
 

@@ -223,3 +223,23 @@ def test_a_car_loop_the_fast_engine_cannot_run_runs_on_the_reference_and_says_so
         result = err.result
     assert result.engine == "reference"
     assert why in result.engine_note and "reference engine" in result.engine_note
+
+
+def test_the_fast_car_loop_checks_the_law_s_guard_like_the_reference():
+    from cvdrake.diagrams.car import build_car_loop
+    from cvdrake.diagrams.simulation import simulate
+    from cvdrake.paths import Path
+
+    def refuse(x, t):
+        if t > 0.02:
+            raise ValueError(f"guard: refused at t = {t:.6g} s")
+
+    messages = []
+    for engine in ("fast", "reference"):
+        loop, logs = build_car_loop(Path.circle(1.3), engine=engine)
+        loop.controller.guard = refuse
+        with pytest.raises(SimulationError) as err:
+            simulate(loop.diagram, logs, 0.1, progress=False,
+                     initialize=lambda ctx, loop=loop: loop.set_state(ctx, (1.3, 0.0, 1.6)))
+        messages.append(str(err.value))
+    assert messages[0] == messages[1] and "refused at t = 0.0202 s" in messages[0]
