@@ -103,7 +103,9 @@ def symbolic_form(system, lift=()) -> SymbolicForm:
 
 def compile_system(system, *, name=None):
     """Return a C++-evaluated system with the same ports (names, sizes, order) and state
-    layout as `system`, which must be continuous-time or stateless and support Expression.
+    layout as `system`, which must be continuous-time and support Expression. (A stateless
+    system is refused: Drake's `SymbolicVectorSystem` without state aborts the process when
+    a Diagram around it computes its time derivatives.)
 
     Parameters are frozen at their default values. The compiled system's default state is
     zero (Drake's `SymbolicVectorSystem` has no other), so set the initial state explicitly.
@@ -118,8 +120,12 @@ def compile_system(system, *, name=None):
                          f"symbolic Expression ({err})") from None
     ctx = sym.CreateDefaultContext()
     if ctx.num_discrete_state_groups() or ctx.num_abstract_states():
-        raise ValueError("compile_system: only continuous-time or stateless systems can be "
-                         "compiled (found discrete or abstract state)")
+        raise ValueError("compile_system: only continuous-time systems can be compiled "
+                         "(found discrete or abstract state)")
+    if ctx.num_continuous_states() == 0:
+        raise ValueError(f"compile_system: {label!r} has no state; Drake's "
+                         "SymbolicVectorSystem needs one (evaluate a stateless system "
+                         "directly, or through compile_expressions)")
     for port in [sym.get_input_port(i) for i in range(sym.num_input_ports())] + [
         sym.get_output_port(i) for i in range(sym.num_output_ports())
     ]:

@@ -84,5 +84,12 @@ def test_discrete_systems_are_refused():
     zoh = builder.AddSystem(ZeroOrderHold(0.01, 2))
     src = builder.AddSystem(ConstantVectorSource([1.0, 2.0]))
     builder.Connect(src.get_output_port(), zoh.get_input_port())
-    with pytest.raises(ValueError, match="only continuous-time or stateless"):
+    with pytest.raises(ValueError, match="only continuous-time systems"):
         compile_system(builder.Build())
+
+
+def test_stateless_systems_are_refused_before_drake_would_abort():
+    from cvdrake.sensors import PlanarMarker
+
+    with pytest.raises(ValueError, match="has no state"):
+        compile_system(PlanarMarker(6))
