@@ -6,8 +6,6 @@ EKF update, the fast engine's kernels per 10 ms event, and the realtime factor o
 Run: `python bench/car.py`. Prints its figures and exits 0.
 """
 
-import time
-
 import numpy as np
 
 from cvdrake import diagrams
@@ -17,13 +15,7 @@ from cvdrake.estimation import ExtendedKalmanFilter
 from cvdrake.paths import Path
 from cvdrake.sensors import NoiseProfile
 
-
-def per_call(fn, n=2000):
-    fn()
-    start = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - start) / n
+from timing import per_call  # bench/timing.py
 
 
 def main():

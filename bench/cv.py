@@ -10,20 +10,12 @@ Run: `python bench/cv.py`. Prints its figures and exits 0.
 
 import time
 
-import numpy as np
-
 from cvdrake import diagrams
 from cvdrake.compiled import compile_expressions
 from cvdrake.controllers.cv import cv_path_following, on_path_state
 from cvdrake.paths import SPLINE_COEFFICIENTS, Path
 
-
-def per_call(fn, n=2000):
-    fn()
-    start = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - start) / n
+from timing import per_call  # bench/timing.py
 
 
 def main():

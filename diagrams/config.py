@@ -37,6 +37,7 @@ __all__ = [
     "MAX_NUMBER",
     "MAX_TEXT",
     "brief",
+    "first_line",
     "flatten",
     "resolve_config",
     "check_declarations",
@@ -65,6 +66,13 @@ def brief(value, limit: int = 60) -> str:
     if len(text) > 4 * limit or len(escaped) > limit:
         escaped = escaped[: max(limit - 3, 1)] + "..."
     return escaped
+
+
+def first_line(err: BaseException, limit: int = 300) -> str:
+    """The first non-blank line of an error's message as `brief` text of at most `limit`
+    characters (the error's type name for an empty message)."""
+    lines = [line for line in str(err).strip().splitlines() if line.strip()]
+    return brief(lines[0].strip(), limit) if lines else type(err).__name__
 
 
 def flatten(config: dict, prefix: str = "") -> dict:

@@ -47,8 +47,10 @@ from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
+from cvdrake.diagrams.config import first_line
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
+           "export_observables",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
@@ -59,8 +61,8 @@ _OUTER_GAINS = ("k_x", "k_v")
 
 
 def _first_line(err) -> str:
-    text = str(err).strip().splitlines()
-    return (text[0] if text else type(err).__name__)[:160]
+    """An error's first line for a one-line engine note."""
+    return first_line(err, 160)
 
 
 class FastEngineUnavailable(ValueError):
@@ -573,6 +575,21 @@ class InnerLoopKernel(LeafSystem):
                                                          self._state(context)))
 
 
+def export_observables(builder, kernel, hidden=()):
+    """Split a fast kernel's one ``observables`` port (laid out as `kernel.layout`: (name,
+    size) pairs) into output ports of `builder`'s Diagram named after its entries (those in
+    `hidden` left out), and export every input port of the kernel under its own name."""
+    split = builder.AddNamedSystem("observables", Demultiplexer(
+        [size for _, size in kernel.layout]))
+    builder.Connect(kernel.observables_port, split.get_input_port(0))
+    for i, (name, _) in enumerate(kernel.layout):
+        if name not in hidden:
+            builder.ExportOutput(split.get_output_port(i), name)
+    for i in range(kernel.num_input_ports()):
+        port = kernel.get_input_port(i)
+        builder.ExportInput(port, port.get_name())
+
+
 class SampledInnerLoop(Diagram):
     """The fast engine's inner loop (module doc): an `InnerLoopKernel` (same arguments) and
     the split of its observables into named output ports: ``state`` (18),
@@ -589,15 +606,7 @@ class SampledInnerLoop(Diagram):
         builder = DiagramBuilder()
         self.kernel = builder.AddNamedSystem("kernel", InnerLoopKernel(vehicle, controller,
                                                                        **kwargs))
-        split = builder.AddNamedSystem("observables", Demultiplexer(
-            [size for _, size in self.kernel.layout]))
-        builder.Connect(self.kernel.observables_port, split.get_input_port(0))
-        for i, (name, _) in enumerate(self.kernel.layout):
-            if name != "core_state":
-                builder.ExportOutput(split.get_output_port(i), name)
-        for i in range(self.kernel.num_input_ports()):
-            port = self.kernel.get_input_port(i)
-            builder.ExportInput(port, port.get_name())
+        export_observables(builder, self.kernel, hidden=("core_state",))
         builder.BuildInto(self)
         self.set_name("fast inner loop")
         self.vehicle, self.body, self.kernels = vehicle, vehicle.body, self.kernel.kernels

@@ -35,12 +35,11 @@ from __future__ import annotations
 import numpy as np
 from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable, Variable
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer
 
 from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module
 from cvdrake.plants.car import check_steering
-from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line
+from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line, export_observables
 
 __all__ = ["CarLoopKernel", "SampledCarLoop"]
 
@@ -530,13 +529,7 @@ class SampledCarLoop(Diagram):
         builder = DiagramBuilder()
         self.kernel = builder.AddNamedSystem("kernel", CarLoopKernel(truth, controller,
                                                                      **kwargs))
-        split = builder.AddNamedSystem("observables", Demultiplexer(
-            [size for _, size in self.kernel.layout]))
-        builder.Connect(self.kernel.observables_port, split.get_input_port(0))
-        for i, (name, _) in enumerate(self.kernel.layout):
-            builder.ExportOutput(split.get_output_port(i), name)
-        if self.kernel.noise_port is not None:
-            builder.ExportInput(self.kernel.noise_port, "ips_noise")
+        export_observables(builder, self.kernel)
         builder.BuildInto(self)
         self.set_name("fast car loop")
 

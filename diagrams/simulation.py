@@ -25,7 +25,7 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator, Simula
 from pydrake.systems.framework import Diagram
 from pydrake.systems.primitives import ZeroOrderHold
 
-from cvdrake.diagrams.config import ConfigError, brief
+from cvdrake.diagrams.config import ConfigError, brief, first_line
 from cvdrake.diagrams.monitor import RunMonitor
 
 __all__ = [
@@ -172,11 +172,6 @@ def check_seed(seed) -> int:
     return int(seed)
 
 
-def _first_line(err: BaseException) -> str:
-    lines = [line for line in str(err).strip().splitlines() if line.strip()]
-    return brief(lines[0].strip(), 300) if lines else type(err).__name__
-
-
 class SimulationClock:
     """Wall time [s] spent advancing simulators (`Initialize` and `AdvanceTo`, not building
     or scoring) while it is active (`simulation_clock()`)."""
@@ -235,7 +230,7 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
             advance_with_progress(simulator, duration, label=label, progress=progress)
     except (ValueError, RuntimeError, ArithmeticError) as err:
         # a system that runs several instants in one event names the one that failed
-        raise SimulationError(_first_line(err), time=getattr(err, "event_time",
+        raise SimulationError(first_line(err), time=getattr(err, "event_time",
                                                                  context.get_time()),
                               series=logs.collect(context)) from err
     finally:

@@ -268,6 +268,25 @@ def _error_figure(title, distances, settle_time):
     return make
 
 
+def _engine_note(config):
+    """Why a run asked for the fast engine runs the reference one (None if not asked)."""
+    return ("chapter 4 has no fast engine yet; running the reference engine"
+            if config["engine"] == "fast" else None)
+
+
+def _fly(loop, logs, path, config, x0, thrust, *, seed, progress, label):
+    """Simulate a chapter-4 loop from the rigid-body state `x0` with the law's integrators
+    at `thrust`; a run that stops says which engine ran."""
+    try:
+        return simulate(loop.diagram, logs, config["duration"],
+                        settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                        initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=label,
+                        progress=progress, bounds=_bounds(loop, path))
+    except SimulationError as err:
+        err.engine, err.engine_note = "reference", _engine_note(config)
+        raise
+
+
 def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
     path = _path(config)
     profile = _profile(config)
@@ -287,16 +306,8 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
     start = np.concatenate([euler, np.zeros(3), ini["position"], ini["velocity"], [thrust, 0.0]])
     tfl = controller.tfl
     det_start = float(np.linalg.det(tfl.decoupling_matrix(start)))
-    engine_note = ("chapter 4 has no fast engine yet; running the reference engine"
-                   if config["engine"] == "fast" else None)
-    try:
-        series = simulate(loop.diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=name,
-                          progress=progress, bounds=_bounds(loop, path))
-    except SimulationError as err:
-        err.engine, err.engine_note = "reference", engine_note
-        raise
+    series = _fly(loop, logs, path, config, x0, thrust, seed=seed, progress=progress,
+                  label=name)
     distances = path_distances(series, path)
     late = series["state"].t >= config["settle_time"]
     metrics = {"path_error_max": float(distances[late].max()) if late.any() else float("nan")}
@@ -318,7 +329,7 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures,
                           tables={"derivation": table}, engine="reference",
-                          engine_note=engine_note)
+                          engine_note=_engine_note(config))
 
 
 register(Scenario(
@@ -494,16 +505,8 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
         log_period=config["log_period"])
     x0 = rigid_body_state(chi=np.asarray(config["initial"]["position"], float))
     thrust = hover_thrust(body, [0.0, 0.0])
-    engine_note = ("chapter 4 has no fast engine yet; running the reference engine"
-                   if config["engine"] == "fast" else None)
-    try:
-        series = simulate(loop.diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=name,
-                          progress=progress, bounds=_bounds(loop, path))
-    except SimulationError as err:
-        err.engine, err.engine_note = "reference", engine_note
-        raise
+    series = _fly(loop, logs, path, config, x0, thrust, seed=seed, progress=progress,
+                  label=name)
     metrics, distances = quadrotor_metrics(series, path, vehicle, config["settle_time"])
     case, figs = (("no noise", (3, 4, 5)) if noise.name == "none" else
                   ("sensor noise, noisy zeta", (9, 10, 11)) if config["augmented_noise"] else
@@ -516,7 +519,7 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
                                               f"4.{figs[2]})")}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine="reference",
-                          engine_note=engine_note)
+                          engine_note=_engine_note(config))
 
 
 register(Scenario(
@@ -591,11 +594,8 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                                       f"({model.reachable}): the law's commands in the "
                                       "missing direction are not produced")
         try:
-            series = simulate(loop.diagram, logs, config["duration"],
-                              settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                              initialize=lambda ctx: loop.set_state(ctx, x0, thrust),
-                              label=f"{name} ({vehicle_name})", progress=progress,
-                              bounds=_bounds(loop, path))
+            series = _fly(loop, logs, path, config, x0, thrust, seed=seed, progress=progress,
+                          label=f"{name} ({vehicle_name})")
         except SimulationError as err:
             lines.append(f"{vehicle_name}: {err}{reach}")
             continue
@@ -620,9 +620,7 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                           metrics=metrics, sim_time_s=len(_other_vehicles()) *
                           config["duration"], figures=figures,
                           tables={"vehicles": "\n".join(lines)}, engine="reference",
-                          engine_note=("chapter 4 has no fast engine yet; running the "
-                                       "reference engine" if config["engine"] == "fast"
-                                       else None))
+                          engine_note=_engine_note(config))
 
 
 def _vehicles_figure(title, runs, settle_time):
