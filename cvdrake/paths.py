@@ -28,10 +28,11 @@ import numpy as np
 from pydrake.symbolic import Expression, Jacobian, Variable, if_then_else
 
 from cvdrake.compiled import compile_expressions
+from cvdrake.kernels import glue_sources
 from cvdrake.scalar import Jet, atan2, cos, is_symbolic, sin, sqrt, value_of
 
-__all__ = ["Path", "PathCoordinate", "TangentialOutput", "make_path", "PATH_KINDS",
-           "SPLINE_COEFFICIENTS"]
+__all__ = ["Path", "PathCoordinate", "TangentialOutput", "CoordinateKernel", "make_path",
+           "PATH_KINDS", "SPLINE_COEFFICIENTS"]
 
 
 @dataclass(frozen=True)
@@ -46,11 +47,38 @@ class PathCoordinate:
 
 
 @dataclass(frozen=True)
+class CoordinateKernel:
+    """How a numba kernel computes path coordinates without Python: `functions` ((name,
+    formulas, variables) for `cvdrake.kernels.kernel_module`), `glue` (sources) and
+    `constants` defining `path_coordinates(y)` -> the coordinates' values at the float
+    point y, the numbers `PathCoordinate.value` gives."""
+
+    functions: tuple
+    glue: tuple
+    constants: dict
+
+
+@dataclass(frozen=True)
 class TangentialOutput:
-    """The tangential function as a formula `expr` in y and the `coordinates`' symbols."""
+    """The tangential function as a formula `expr` in y and the `coordinates`' symbols;
+    `kernel`: a CoordinateKernel for the coordinates, where the path has one."""
 
     expr: object
     coordinates: tuple = ()
+    kernel: CoordinateKernel | None = None
+
+
+def path_coordinates(y):
+    """Kernel glue (`Path.tangential_output`): the arc length at the parameter map's value,
+    as `Path.arclength` computes it (the table, then the Gauss-Legendre rule)."""
+    lam = path_parameter(y)[0]
+    k = min(max(int(np.searchsorted(PATH_GRID, lam)) - 1, 0), PATH_GRID.size - 2)
+    ab = np.empty(2)
+    ab[0] = PATH_GRID[k]
+    ab[1] = lam
+    out = np.empty(1)
+    out[0] = PATH_GRID_ARC[k] + path_segment(ab)[0]
+    return out
 
 
 class Path:
@@ -106,9 +134,10 @@ class Path:
         a, b = Variable("a"), Variable("b")
         mid, half = 0.5 * (a + b), 0.5 * (b - a)
         speed = sqrt(d1 @ d1)
-        self._gauss = compile_expressions(
-            [half * sum(float(w) * speed.Substitute({lam: mid + half * float(q)})
-                        for q, w in zip(_GL_NODES, _GL_WEIGHTS))], [a, b], name="segment")
+        self._segment_formula = (np.array([half * sum(
+            float(w) * speed.Substitute({lam: mid + half * float(q)})
+            for q, w in zip(_GL_NODES, _GL_WEIGHTS))]), [a, b])
+        self._gauss = compile_expressions(*self._segment_formula, name="segment")
         self._grid = np.linspace(*self.domain, 401)
         self._grid_pts = np.array([self._curve([g])[0] for g in self._grid])
         self._grid_arc = np.concatenate([[0.0], np.cumsum(
@@ -225,8 +254,13 @@ class Path:
                 sub = {v: _expr(e) for v, e in zip(self._y, yy)}
                 return np.array([g.Substitute(sub) for g in own])
 
+            kernel = CoordinateKernel(
+                (("path_parameter", np.array([lam_y]), list(self._y)),
+                 ("path_segment", *self._segment_formula)),
+                glue_sources([path_coordinates]),
+                {"PATH_GRID": self._grid, "PATH_GRID_ARC": self._grid_arc})
             return TangentialOutput(arc, (PathCoordinate(
-                arc, lambda yv, known: self.arclength(float(lam_fn(yv)[0])), darc),))
+                arc, lambda yv, known: self.arclength(float(lam_fn(yv)[0])), darc),), kernel)
         lam, arc = Variable("varpi"), Variable("arclength")
         sig = np.array([_expr(e) for e in np.atleast_1d(self._sigma_fn(lam))])
         d1 = np.array([e.Differentiate(lam) for e in sig])

@@ -43,13 +43,17 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cvdrake import kernels as _kernels
 from cvdrake.compiled import compile_expressions, function_from_source
 from cvdrake.kernels import function_source, kernel_cache_dir, kernel_module, write_atomically
-from cvdrake.paths import TangentialOutput
+from cvdrake.paths import CoordinateKernel, TangentialOutput
 from cvdrake.signals import Concatenate
 
 __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend",
            "VirtualOutput", "TransverseFeedbackLinearization", "TFLController",
            "constant_speed_reference"]
 
+
+# the kernel glue of `coordinate_kernel`
+_NO_COORDINATES = "def tfl_coordinates(x):\n    return np.empty(0)\n"
+_PATH_COORDINATES = "def tfl_coordinates(x):\n    return path_coordinates(output_map(x))\n"
 
 # D counts as singular at `at` where its smallest singular value is below this (in D's own
 # units), and along a run where |det D| falls below SINGULAR_RATIO times |det D(at)| (its
@@ -269,16 +273,18 @@ def extend(plant, chains, offsets=None, *, name=None):
 @dataclass(frozen=True)
 class VirtualOutput:
     """One virtual output: a `name` and its formula `expr` in the state and the symbols of
-    `coordinates` (PathCoordinate, in order), or a `TangentialOutput`."""
+    `coordinates` (PathCoordinate, in order), or a `TangentialOutput`; `kernel`: the
+    coordinates' CoordinateKernel, where they have one."""
 
     name: str
     expr: object
     coordinates: tuple = ()
+    kernel: CoordinateKernel | None = None
 
     @classmethod
     def of(cls, name, value):
         if isinstance(value, TangentialOutput):
-            return cls(name, value.expr, tuple(value.coordinates))
+            return cls(name, value.expr, tuple(value.coordinates), value.kernel)
         return cls(name, value)
 
 
@@ -314,6 +320,7 @@ class TransverseFeedbackLinearization:
                              f"outputs for {m} inputs; the decoupling matrix must be square")
         self.singular_hint = singular_hint
         h = np.array([_expr(e) for e in output_map])
+        self._output_map = h
         self._h = compile_expressions(h, list(form.x), name="output_map")
         coords = []
         for o in self.outputs:
@@ -453,6 +460,22 @@ class TransverseFeedbackLinearization:
             return False
         self._all = lambda values: fn(np.asarray(values, dtype=float))
         return True
+
+    def coordinate_kernel(self) -> CoordinateKernel | None:
+        """How a numba kernel computes the coordinates z(x) without Python: a
+        CoordinateKernel defining `tfl_coordinates(x)` -> z (the values `with_coordinates`
+        appends), or None where a coordinate has no kernel form (e.g. a closest point found
+        by Newton's method)."""
+        if not self.coordinates:
+            return CoordinateKernel((), (_NO_COORDINATES,), {})
+        owners = [o for o in self.outputs if o.coordinates]
+        if len(owners) != 1 or owners[0].kernel is None or \
+                len(owners[0].coordinates) != len(self.coordinates):
+            return None
+        own = owners[0].kernel
+        return CoordinateKernel(
+            (("output_map", self._output_map, list(self.form.x)), *own.functions),
+            (*own.glue, _PATH_COORDINATES), dict(own.constants))
 
     def with_coordinates(self, x):
         """(x, z(x)): the state with the path coordinates' values appended."""

@@ -33,13 +33,14 @@ message at the same instant.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable, Variable
+from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
 from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module
 from cvdrake.plants.car import check_steering
 from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line, export_observables
+from cvdrake.diagrams.fast_law import law_kernel
 
 __all__ = ["CarLoopKernel", "SampledCarLoop"]
 
@@ -49,64 +50,11 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
 # Generated: truth_rhs([t, x (NX), w (M)]) -> NX; marker([t, x (NX)]) -> NP;
 # ekf_rate([t, x (NE), u (M)]) -> [f (NE), df/dx (NE * NE)]; ekf_h([x (NE)]) -> [h (NP),
-# dh/dx (NP * NE)]; tfl_all([x (NX), coordinates (NZ)]) -> [chains (TOTAL), b (M), D (M * M)];
-# references([t]) -> per output r_j + 1 values.
+# dh/dx (NP * NE)]; the law's tfl_command, matmul and lu_solve (`cvdrake.diagrams.fast_law`).
 # State (offsets X, W, ... below): x at the next sample time, the held command w, the
 # transformed coordinates, v, the EKF's estimate, covariance (row-major), innovation, NIS,
 # the measurement y, then (not shown) the NIS count, the state at the law's instant, the
 # EKF's solve and the law's det D as the guards read them, whether b is finite, the gains.
-
-def matmul(A, B):
-    C = np.zeros((A.shape[0], B.shape[1]))
-    for i in range(A.shape[0]):
-        for j in range(B.shape[1]):
-            acc = 0.0
-            for k in range(A.shape[1]):
-                acc += A[i, k] * B[k, j]
-            C[i, j] = acc
-    return C
-
-
-def lu_solve(A, B):
-    """(X, det A) with A X = B (Gaussian elimination, partial pivoting); det 0 where a pivot
-    vanishes (X is then meaningless)."""
-    n, k = A.shape[0], B.shape[1]
-    M_ = A.copy()
-    X = B.copy()
-    det = 1.0
-    for c in range(n):
-        p = c
-        for r in range(c + 1, n):
-            if abs(M_[r, c]) > abs(M_[p, c]):
-                p = r
-        if p != c:
-            det = -det
-            for j in range(n):
-                tmp = M_[c, j]
-                M_[c, j] = M_[p, j]
-                M_[p, j] = tmp
-            for j in range(k):
-                tmp = X[c, j]
-                X[c, j] = X[p, j]
-                X[p, j] = tmp
-        pivot = M_[c, c]
-        det *= pivot
-        if pivot == 0.0:
-            return X, 0.0
-        for r in range(c + 1, n):
-            f = M_[r, c] / pivot
-            for j in range(c, n):
-                M_[r, j] -= f * M_[c, j]
-            for j in range(k):
-                X[r, j] -= f * X[c, j]
-    for c in range(n - 1, -1, -1):
-        for j in range(k):
-            acc = X[c, j]
-            for q in range(c + 1, n):
-                acc -= M_[c, q] * X[q, j]
-            X[c, j] = acc / M_[c, c]
-    return X, det
-
 
 def truth_rk4(t, x, w, h):
     z = np.empty(1 + NX + M)
@@ -242,33 +190,11 @@ def control(t, s, coordinates):
     z = np.empty(NX + NZ)
     z[:NX] = s[EST:EST + NE] if HAS_EKF else s[XC:XC + NX]
     z[NX:] = coordinates
-    values = tfl_all(z)
-    tt = np.empty(1)
-    tt[0] = t
-    refs = references(tt)
-    v = np.empty(M)
-    k, r0 = 0, 0
-    for j in range(M):
-        r = int(RELATIVE_DEGREE[j])
-        acc = refs[r0 + r]
-        for i in range(r):
-            e = values[k + i] - refs[r0 + i]
-            if i == 0 and OUTPUT_PERIODS[j] > 0.0:
-                e = (e + 0.5 * OUTPUT_PERIODS[j]) % OUTPUT_PERIODS[j] - 0.5 * OUTPUT_PERIODS[j]
-            acc -= s[GAINS + k + i] * e
-        v[j] = acc
-        k += r
-        r0 += r + 1
-    D = values[TOTAL + M:].copy().reshape((M, M))
-    rhs = np.empty((M, 1))
-    for j in range(M):
-        rhs[j, 0] = v[j] - values[TOTAL + j]
-    solution, det = lu_solve(D, rhs)
-    out[DET] = det if np.all(np.isfinite(D)) else np.nan
-    out[B_FINITE] = 1.0 if np.all(np.isfinite(values[TOTAL:TOTAL + M])) else 0.0
-    w = solution[:, 0].copy()
+    w, chains, v, det, b_finite = tfl_command(t, z, s[GAINS:GAINS + TOTAL])
+    out[DET] = det
+    out[B_FINITE] = 1.0 if b_finite else 0.0
     out[W:W + M] = w
-    out[TR:TR + TOTAL] = values[:TOTAL]
+    out[TR:TR + TOTAL] = chains
     out[AUX:AUX + M] = v
     out[X:X + NX] = truth_advance(t, s[XC:XC + NX].copy(), w, PERIOD - OFFSET, SUBSTEPS)
     return out
@@ -285,7 +211,7 @@ def prime(t, s, noise):
     return out
 
 
-_GLUE = (matmul, lu_solve, truth_rk4, truth_step, truth_advance, ekf_predict, ekf_step,
+_GLUE = (truth_rk4, truth_step, truth_advance, ekf_predict, ekf_step,
          estimate, control, prime)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 
@@ -342,19 +268,8 @@ class CarLoopKernel(LeafSystem):
         functions = [("truth_rhs", car.derivatives, car.variables)]
         gains = np.concatenate(controller.gains)
         total = len(gains)
-        t = Variable("t")
-        refs = []
-        for ref, r, output in zip(controller.references, self.tfl.relative_degree,
-                                  self.tfl.outputs):
-            try:
-                values = np.zeros(r + 1, dtype=object) if ref is None else \
-                    np.asarray(ref(t), dtype=object)
-                refs.extend(Expression(e) if not isinstance(e, Expression) else e
-                            for e in values)
-            except (TypeError, ValueError, RuntimeError) as err:
-                raise FastEngineUnavailable(f"the reference of the output {output.name!r} has "
-                                            f"no symbolic form ({_first_line(err)})") from None
-        functions.append(("references", np.array(refs, dtype=object), [t]))
+        law_functions, law_glue, law_constants = law_kernel(controller)
+        functions += law_functions
         nz = len(self.tfl.coordinates)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
         if ekf is not None:
@@ -399,9 +314,7 @@ class CarLoopKernel(LeafSystem):
             "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
             "HAS_EKF": ekf is not None, "STEERING_STOP": steering_limit is not None,
             "STEERING_LIMIT": float(steering_limit or 0.0), "STEERING_STATE": _STEERING_STATE,
-            "STEERING_INPUT": _STEERING_INPUT,
-            "RELATIVE_DEGREE": np.array(self.tfl.relative_degree, float),
-            "OUTPUT_PERIODS": np.array([per or 0.0 for per in controller.periods], float),
+            "STEERING_INPUT": _STEERING_INPUT, **law_constants,
             "X": offsets["state"], "W": offsets["input"], "TR": offsets["transformed"],
             "AUX": offsets["auxiliary"], "EST": offsets["estimate"],
             "COV": offsets["covariance"], "INN": offsets["innovation"], "NIS": offsets["nis"],
@@ -417,7 +330,7 @@ class CarLoopKernel(LeafSystem):
 
         try:
             self.kernels = kernel_module(
-                "car_loop", functions, _GLUE_SOURCES + (self.tfl.kernel_source,), constants)
+                "car_loop", functions, law_glue + _GLUE_SOURCES, constants)
             self._warm_up(default)
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"

@@ -125,26 +125,42 @@ def _segments(segments, name):
     return np.array(pts)
 
 
+def _piecewise(times, pieces, t):
+    """pieces(k, t) on [times[k], times[k + 1]) (the first piece also before times[0]): for
+    a float t the values, for a symbolic t formulas (`if_then_else` over the pieces, so a
+    kernel generated from them switches where the float version does)."""
+    if isinstance(t, (int, float, np.floating, np.integer)):
+        k = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+        return np.array(pieces(k, t), dtype=float)
+    from pydrake.symbolic import if_then_else
+
+    value = list(pieces(0, t))
+    for k in range(1, len(times)):
+        later = t >= float(times[k])
+        value = [if_then_else(later, new, old) for new, old in zip(pieces(k, t), value)]
+    return np.array(value, dtype=object)
+
+
 def speed_profile(segments, start=0.0):
     """Reference for eta1 (order 4) at piecewise-constant speeds: `segments` =
     [(0, v0), (t1, v1), ...] [s, m/s], v_k from t_k on; the position is `start` plus the
     integral of the speed (used only with k1 > 0), the higher derivatives 0 (the steps are
-    not smoothed). §4.5: [(0, 1), (20, 0), (40, -1)]."""
+    not smoothed). §4.5: [(0, 1), (20, 0), (40, -1)]. A symbolic t gives formulas."""
     pts = _segments(segments, "speed_profile")
     times, speeds = pts[:, 0], pts[:, 1]
     positions = start + np.concatenate([[0.0], np.cumsum(np.diff(times) * speeds[:-1])])
 
-    def ref(t):
-        k = int(np.searchsorted(times, t, side="right")) - 1
-        k = max(k, 0)
-        return np.array([positions[k] + speeds[k] * (t - times[k]), speeds[k], 0.0, 0.0, 0.0])
+    def piece(k, t):
+        return (positions[k] + speeds[k] * (t - times[k]), speeds[k] + 0.0 * t, 0.0 * t,
+                0.0 * t, 0.0 * t)
 
-    return ref
+    return lambda t: _piecewise(times, piece, t)
 
 
 def acceleration_profile(segments, start=0.0, speed=0.0):
     """Reference for eta1 at piecewise-constant accelerations `segments` = [(0, a0), (t1,
-    a1), ...] [s, m/s^2] (with k1 = k2 = 0), from `start` [m] at `speed` [m/s]."""
+    a1), ...] [s, m/s^2] (with k1 = k2 = 0), from `start` [m] at `speed` [m/s]. A symbolic
+    t gives formulas."""
     pts = _segments(segments, "acceleration_profile")
     times, accels = pts[:, 0], pts[:, 1]
     dt = np.diff(times)
@@ -152,13 +168,12 @@ def acceleration_profile(segments, start=0.0, speed=0.0):
     positions = start + np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt
                                                          + 0.5 * accels[:-1] * dt ** 2)])
 
-    def ref(t):
-        k = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+    def piece(k, t):
         d = t - times[k]
-        return np.array([positions[k] + speeds[k] * d + 0.5 * accels[k] * d * d,
-                         speeds[k] + accels[k] * d, accels[k], 0.0, 0.0])
+        return (positions[k] + speeds[k] * d + 0.5 * accels[k] * d * d,
+                speeds[k] + accels[k] * d, accels[k] + 0.0 * t, 0.0 * t, 0.0 * t)
 
-    return ref
+    return lambda t: _piecewise(times, piece, t)
 
 
 def path_point(value):

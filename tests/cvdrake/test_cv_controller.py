@@ -3,6 +3,7 @@ references."""
 
 import numpy as np
 import pytest
+from pydrake.symbolic import Variable
 
 from cvdrake.compiled import compile_expressions
 from cvdrake.controllers.cv import (
@@ -91,3 +92,37 @@ def test_the_space_paths_are_checked_and_measured():
     assert spline.arclength(2.0) == pytest.approx(2.0 * np.sqrt(2.0), rel=1e-12)
     with pytest.raises(ValueError, match="five finite coefficients"):
         Path.spline([1.0, 2.0], 3.0)
+
+
+def test_the_path_coordinates_have_a_kernel_form_that_gives_the_same_numbers():
+    from cvdrake.kernels import kernel_module
+    from cvdrake.paths import SPLINE_COEFFICIENTS, make_path
+
+    spline = Path.spline(SPLINE_COEFFICIENTS, 3.0, (-5.0, 25.0))
+    tfl = cv_path_following(spline, period=0.001).tfl
+    part = tfl.coordinate_kernel()
+    kernel = kernel_module("coordinates_test", list(part.functions), part.glue,
+                           part.constants)
+    rng = np.random.default_rng(3)
+    for _ in range(50):  # across the table's intervals, off the path
+        x = on_path_state(spline, rng.uniform(-5.0, 25.0), speed=1.0)
+        x[6:9] += rng.normal(scale=0.3, size=3)
+        np.testing.assert_allclose(kernel.tfl_coordinates(x), tfl.with_coordinates(x)[14:],
+                                   rtol=1e-14, atol=1e-13)
+    circle = cv_path_following(Path.level_circle(1.0, (0.0, 0.0, -10.0)), period=0.001).tfl
+    assert circle.coordinate_kernel().functions == ()  # a closed form: no coordinates
+    sinusoid = make_path("sinusoid", domain=(0.0, 20.0))  # its closest point: Newton's
+    y = np.array([Variable(f"y{k}") for k in range(2)])
+    assert sinusoid.tangential_output(y).kernel is None
+
+
+def test_the_profiles_give_formulas_that_switch_where_the_numbers_do():
+    from pydrake.symbolic import Evaluate
+
+    t = Variable("t")
+    for ref in (speed_profile([(0.0, 1.0), (2.0, 0.0), (4.0, -0.5)], start=1.0),
+                acceleration_profile([(0.0, 1.0), (2.0, -1.0)], speed=0.5)):
+        formulas = ref(t)
+        for value in (-1.0, 0.0, 1.3, 2.0, 2.0 - 1e-12, 3.9, 4.0, 7.5):
+            got = np.array([Evaluate(np.array([e]), {t: value})[0, 0] for e in formulas])
+            np.testing.assert_allclose(got, ref(value), rtol=1e-14, atol=1e-14)
