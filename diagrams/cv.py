@@ -17,6 +17,11 @@ path-following controller (4.23) (`cvdrake.controllers.cv`).
 The truth is the SO(3) model, the law's model the Euler chart (4.13): two independent
 routes, which agree wherever the chart does (`tests/cvdrake/test_plants.py`). The law's
 model may carry other parameters than the truth (the model error of §4.5).
+
+Two engines build the same loop (`build_cv_loop(..., engine=)`): "reference", the systems
+above in a Diagram, and "fast" (`cvdrake.diagrams.fast_cv.SampledCVLoop`: the law at 1 kHz,
+the truth, the integrators and the sensors in one float-only system, its noise from the
+same seeded sources), equal at the sample times to the accuracy of its RK4 steps.
 """
 
 from __future__ import annotations
@@ -34,6 +39,10 @@ from cvdrake.plants import EulerStateFromRigidBody, RigidBodyPlant, RIGID_BODY_S
 from cvdrake.signals import Concatenate
 from cvdrake.tfl import DynamicExtension
 from cvdrake.controllers.cv import EXTENSION
+from cvdrake.sensors import IPS_PERIOD, MOTOR_SPEED_PERIOD
+from cvdrake.diagrams.fast import ENGINES, check_log_period
+from cvdrake.diagrams.fast_cv import SampledCVLoop
+from cvdrake.diagrams.sensors import add_imu_noise_blocks, noise_block, noise_source
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import VehicleDiagram
 
@@ -48,18 +57,24 @@ TRANSFORMED_NAMES = ["xi11", "xi12", "xi13", "xi14", "xi21", "xi22", "xi23", "xi
 
 @dataclass
 class CVLoop:
-    """The built loop: the Diagram, its parts and how to start it."""
+    """The built loop: the Diagram, its parts and how to start it. On the fast engine
+    `truth` is the `SampledCVLoop` (its ``state`` port the true state), `controller` the
+    reference law it runs (not in the Diagram) and `extension` None."""
 
     diagram: object
     truth: object
     controller: object
     extension: object
     path: Path
+    engine: str = "reference"
 
     def set_state(self, context, x_rb, thrust, thrust_rate=0.0):
         """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the
         steady state of the thrust) and the controller's integrators at the thrust
         `thrust` [N] and its rate [N/s]."""
+        if self.engine == "fast":
+            self.truth.set_state(context, x_rb, thrust, thrust_rate)
+            return
         if isinstance(self.truth, VehicleDiagram):
             self.truth.set_state(context, x_rb, np.array([thrust, 0.0, 0.0, 0.0]))
         else:
@@ -74,14 +89,18 @@ AUGMENTED = ("integrators", "thrust-sensor")
 
 def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None,
                   vehicle: VehicleDiagram | None = None, measurement="state",
-                  augmented="integrators", log_period=0.01):
+                  augmented="integrators", log_period=0.01, engine="reference"):
     """The loop of the module doc around `controller` (`cv_path_following(path, ...)`):
     the truth `vehicle` (a VehicleDiagram), else a rigid body of `body` (default: the §4.5
     body); `measurement` in MEASUREMENTS, `augmented` in AUGMENTED (module doc). Returns
     (CVLoop, Logs). Logs: ``state`` (18, the truth), ``extended`` (14, the law's input),
     ``transformed`` (14: xi1, xi2, eta1, eta2 chains), ``w`` (4), ``thrust_torque`` (4,
     the command) and with a vehicle block its actuator port (``pwm`` with rotor motors, else
-    ``vehicle_input``; `VehicleDiagram.actuator_limits`)."""
+    ``vehicle_input``; `VehicleDiagram.actuator_limits`). `engine`: "reference" or "fast"
+    (module doc; FastEngineUnavailable where it cannot run the configuration)."""
+    if engine not in ENGINES:
+        raise ValueError(f"build_cv_loop: engine must be one of {', '.join(ENGINES)}, got "
+                         f"{engine!r}")
     if measurement not in MEASUREMENTS or augmented not in AUGMENTED:
         raise ValueError(f"build_cv_loop: measurement must be one of {MEASUREMENTS} and "
                          f"augmented one of {AUGMENTED}, got {measurement!r}, {augmented!r}")
@@ -90,6 +109,9 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
     if augmented == "thrust-sensor" and vehicle.motors is None:
         raise ValueError(f"build_cv_loop: the {vehicle.vehicle_name} has no motor speed "
                          "sensors for the thrust")
+    if engine == "fast":
+        return _build_fast(path, controller, body, vehicle, measurement, augmented,
+                           log_period)
     builder = DiagramBuilder()
     if vehicle is None:
         # the continuous parts evaluated in C++ (their symbolic forms): the integrator calls
@@ -107,8 +129,12 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
             builder.Connect(truth.GetOutputPort(port), mux.get_input_port(i))
         measured = mux.get_output_port(0)
     builder.AddNamedSystem("path_following", controller)
-    extension = builder.AddNamedSystem("thrust_integrators",
-                                       compile_system(DynamicExtension(EXTENSION)))
+    # compiled for a sampled law; a continuous law reads zeta directly, and the compiled
+    # system reports zeta as depending on w (its one output carries the torques through)
+    integrators = DynamicExtension(EXTENSION)
+    extension = builder.AddNamedSystem("thrust_integrators", integrators if
+                                       controller.period is None else
+                                       compile_system(integrators))
     builder.Connect(controller.GetOutputPort("input"), extension.get_input_port(0))
     builder.Connect(extension.GetOutputPort("u"), truth.GetInputPort("thrust_torque"))
     state = builder.AddNamedSystem("extended_state", Concatenate([12, 2]))
@@ -116,24 +142,70 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
     builder.Connect(extension.GetOutputPort("zeta") if augmented == "integrators"
                     else truth.GetOutputPort("thrust_sensor"), state.get_input_port(1))
     builder.Connect(state.get_output_port(0), controller.GetInputPort("state"))
+    logs = _logs(builder, truth, state.get_output_port(0), controller,
+                 extension.GetOutputPort("u"), vehicle, log_period)
+    diagram = builder.Build()
+    diagram.set_name("C_V path following (chapter 4)")
+    return CVLoop(diagram, truth, controller, extension, path), logs
+
+
+def _logs(builder, truth, extended, law, thrust_torque, vehicle, log_period):
+    """The Logs of `build_cv_loop` from the truth's ports, the law's input `extended`, the
+    law's (or the fast loop's) ports and the command `thrust_torque`."""
     logs = Logs()
     logs.add(builder, "state", truth.GetOutputPort("state"), RIGID_BODY_STATE_NAMES,
              log_period)
-    logs.add(builder, "extended", state.get_output_port(0), EXTENDED_STATE_NAMES, log_period)
-    logs.add(builder, "transformed", controller.GetOutputPort("transformed"),
-             TRANSFORMED_NAMES, log_period)
-    logs.add(builder, "w", controller.GetOutputPort("input"), ["u_d", "tau_p", "tau_q",
-                                                               "tau_r"], log_period)
-    logs.add(builder, "thrust_torque", extension.GetOutputPort("u"),
-             ["u_t", "tau_x", "tau_y", "tau_z"], log_period)
+    logs.add(builder, "extended", extended, EXTENDED_STATE_NAMES, log_period)
+    logs.add(builder, "transformed", law.GetOutputPort("transformed"), TRANSFORMED_NAMES,
+             log_period)
+    logs.add(builder, "w", law.GetOutputPort("input"), ["u_d", "tau_p", "tau_q", "tau_r"],
+             log_period)
+    logs.add(builder, "thrust_torque", thrust_torque, ["u_t", "tau_x", "tau_y", "tau_z"],
+             log_period)
     if vehicle is not None:  # what saturates: the pwm, or the vehicle's own inputs
         port = vehicle.actuator_limits()[0]
         size = truth.GetOutputPort(port).size()
         logs.add(builder, port, truth.GetOutputPort(port),
                  [f"{port}{k + 1}" for k in range(size)], log_period)
+    return logs
+
+
+def _build_fast(path, controller, body, vehicle, measurement, augmented, log_period):
+    """The fast engine's loop (module doc), its noise sources created in the vehicle
+    block's order (IMU, IPS, motor speeds) so a seed draws the same noise."""
+    check_log_period(log_period)
+    truth = vehicle if vehicle is not None else RigidBodyPlant(body)
+    noise = {}
+    profile = vehicle.noise if vehicle is not None else None
+    if profile is not None:
+        noise = {"imu_noise": profile.noise("imu_rates") is not None,
+                 "ips_noise": profile.noise("ips_position") is not None,
+                 "motor_noise": vehicle.motors is not None and
+                 profile.noise("motor_speeds") is not None}
+    used = {"imu_noise": measurement == "sensors", "ips_noise": measurement == "sensors",
+            "motor_noise": augmented == "thrust-sensor"}
+    loop = SampledCVLoop(truth, controller, measurement=measurement, augmented=augmented,
+                         noise={name for name, made in noise.items() if made and used[name]})
+    builder = DiagramBuilder()
+    sources = {}
+    if noise.get("imu_noise"):
+        sources["imu_noise"] = add_imu_noise_blocks(builder, profile)[0]
+    if noise.get("ips_noise"):
+        entries = [profile.noise(c) for c in ("ips_position", "ips_velocity", "ips_euler")
+                   for _ in range(3)]
+        sources["ips_noise"] = noise_source(builder, "ips", 9, IPS_PERIOD, entries)
+    if noise.get("motor_noise"):
+        sources["motor_noise"] = noise_block(builder, "motor_speeds", 4, MOTOR_SPEED_PERIOD,
+                                             profile.noise("motor_speeds"))[0]
+    builder.AddNamedSystem("cv_loop", loop)
+    for name, port in sources.items():
+        if used[name]:
+            builder.Connect(port, loop.GetInputPort(name))
+    logs = _logs(builder, loop, loop.GetOutputPort("extended"), loop,
+                 loop.GetOutputPort("thrust_torque"), vehicle, log_period)
     diagram = builder.Build()
-    diagram.set_name("C_V path following (chapter 4)")
-    return CVLoop(diagram, truth, controller, extension, path), logs
+    diagram.set_name("C_V path following (chapter 4, fast engine)")
+    return CVLoop(diagram, loop, controller, None, path, engine="fast"), logs
 
 
 def hover_thrust(body: RigidBodyParams, euler) -> float:

@@ -114,13 +114,15 @@ class VehicleDiagram(Diagram):
 
     Attributes: `vehicle_name`, `model` (the VehicleModel of its allocation), `body`
     (RigidBodyParams), `plant` (the RigidBodyPlant), `motors` (QuadrotorActuators or None),
-    `compiled` (whether the continuous core runs as a C++-evaluated system), `mixer`.
+    `compiled` (whether the continuous core runs as a C++-evaluated system), `mixer`,
+    `noise` (its sensors' NoiseProfile).
     """
 
     def __init__(self, name, params=None, *, noise=None, failed_rotor=None, failure_time=0.0,
                  compiled=False, mixer="priority", **options):
         Diagram.__init__(self)
         profile = noise or NoiseProfile()
+        self.noise = profile
         if mixer not in MIXERS:
             raise ValueError(f"vehicle mixer must be one of {', '.join(MIXERS)}, got {mixer!r}")
         self.mixer = mixer

@@ -34,6 +34,11 @@ The truth is the rigid body on SO(3), the controller's model the Euler chart (4.
 (`cvdrake.diagrams.cv`); the law samples the true state at `controller.period` (0:
 continuous) and keeps the thrust and its rate in its own integrators.
 
+`engine` ("fast", the default, or "reference"; `cvdrake.diagrams.cv`): the fast engine
+runs the law at 1 kHz from t = 0 (`controller.period` = 0.001) and logs on the 1 ms grid;
+another period (0: continuous feedback) or log period runs on the reference engine, and
+the run says so in one line.
+
 Keys: `path` (`coefficients` a0..a4, `height` [m], `domain` of lambda; the run must stay
 inside it), `speed_profile` (`times` [s] from 0, `speeds` [m/s]: speed k from time k on),
 `yaw` (`kind` "sine" or "constant", `amplitude` [rad] (the constant for "constant"),
@@ -81,7 +86,7 @@ from cvdrake.plants import rigid_body_state
 from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
-from cvdrake.diagrams.fast import ENGINES
+from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
@@ -102,7 +107,7 @@ def _defaults():
     return {
         "duration": 60.0,
         "log_period": 0.01,
-        "engine": "reference",
+        "engine": "fast",
         "path": {"coefficients": list(SPLINE_COEFFICIENTS), "height": 3.0,
                  "domain": [-5.0, 25.0]},
         "speed_profile": {"times": [0.0, 20.0, 40.0], "speeds": [1.0, 0.0, -1.0]},
@@ -268,23 +273,34 @@ def _error_figure(title, distances, settle_time):
     return make
 
 
-def _engine_note(config):
-    """Why a run asked for the fast engine runs the reference one (None if not asked)."""
-    return ("chapter 4 has no fast engine yet; running the reference engine"
-            if config["engine"] == "fast" else None)
+def _build(config, path, controller, **options):
+    """(CVLoop, Logs, the engine that runs, why not the one asked for or None): the loop on
+    `config["engine"]`, falling back to the reference engine where the fast one cannot run
+    the configuration."""
+    options["log_period"] = config["log_period"]
+    if config["engine"] == "fast":
+        try:
+            return (*build_cv_loop(path, controller, engine="fast", **options), "fast", None)
+        except FastEngineUnavailable as err:
+            note = f"{err}; running the reference engine"
+            return (*build_cv_loop(path, controller, **options), "reference", note)
+    return (*build_cv_loop(path, controller, **options), "reference", None)
 
 
-def _fly(loop, logs, path, config, x0, thrust, *, seed, progress, label):
-    """Simulate a chapter-4 loop from the rigid-body state `x0` with the law's integrators
-    at `thrust`; a run that stops says which engine ran."""
+def _fly(config, path, controller, x0, thrust, *, seed, progress, label, **options):
+    """Build (`_build`) and simulate a chapter-4 loop from the rigid-body state `x0` with
+    the law's integrators at `thrust`: (CVLoop, series, engine, engine note); a run that
+    stops says which engine ran."""
+    loop, logs, engine, note = _build(config, path, controller, **options)
     try:
-        return simulate(loop.diagram, logs, config["duration"],
-                        settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                        initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=label,
-                        progress=progress, bounds=_bounds(loop, path))
+        series = simulate(loop.diagram, logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=label,
+                          progress=progress, bounds=_bounds(loop, path))
     except SimulationError as err:
-        err.engine, err.engine_note = "reference", _engine_note(config)
+        err.engine, err.engine_note = engine, note
         raise
+    return loop, series, engine, note
 
 
 def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
@@ -297,7 +313,6 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
         path, body=_model(body, config["model_error"]), gains={"transversal": c["k_transversal"],
                                  "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile(profile), yaw=yaw, period=c["period"] or None)
-    loop, logs = build_cv_loop(path, controller, body=body, log_period=config["log_period"])
     ini = config["initial"]
     euler = np.radians(ini["euler_deg"])
     x0 = rigid_body_state(R=euler_to_rotation(euler), chi=np.asarray(ini["position"], float),
@@ -306,8 +321,8 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
     start = np.concatenate([euler, np.zeros(3), ini["position"], ini["velocity"], [thrust, 0.0]])
     tfl = controller.tfl
     det_start = float(np.linalg.det(tfl.decoupling_matrix(start)))
-    series = _fly(loop, logs, path, config, x0, thrust, seed=seed, progress=progress,
-                  label=name)
+    loop, series, engine, note = _fly(config, path, controller, x0, thrust, seed=seed,
+                                      progress=progress, label=name, body=body)
     distances = path_distances(series, path)
     late = series["state"].t >= config["settle_time"]
     metrics = {"path_error_max": float(distances[late].max()) if late.any() else float("nan")}
@@ -328,8 +343,7 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
                                            config["settle_time"])}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures,
-                          tables={"derivation": table}, engine="reference",
-                          engine_note=_engine_note(config))
+                          tables={"derivation": table}, engine=engine, engine_note=note)
 
 
 register(Scenario(
@@ -350,7 +364,7 @@ def _quadrotor_defaults():
     return {
         "duration": 30.0,
         "log_period": 0.01,
-        "engine": "reference",
+        "engine": "fast",
         "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0]},
         "speed": 1.0,
         "yaw": 0.0,
@@ -499,14 +513,12 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
                                 "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile([(0.0, config["speed"])]),
         yaw=yaw_reference(config["yaw"]), period=c["period"])
-    loop, logs = build_cv_loop(
-        path, controller, vehicle=vehicle, measurement=config["measurement"],
-        augmented="thrust-sensor" if config["augmented_noise"] else "integrators",
-        log_period=config["log_period"])
     x0 = rigid_body_state(chi=np.asarray(config["initial"]["position"], float))
     thrust = hover_thrust(body, [0.0, 0.0])
-    series = _fly(loop, logs, path, config, x0, thrust, seed=seed, progress=progress,
-                  label=name)
+    loop, series, engine, note = _fly(
+        config, path, controller, x0, thrust, seed=seed, progress=progress, label=name,
+        vehicle=vehicle, measurement=config["measurement"],
+        augmented="thrust-sensor" if config["augmented_noise"] else "integrators")
     metrics, distances = quadrotor_metrics(series, path, vehicle, config["settle_time"])
     case, figs = (("no noise", (3, 4, 5)) if noise.name == "none" else
                   ("sensor noise, noisy zeta", (9, 10, 11)) if config["augmented_noise"] else
@@ -518,8 +530,8 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
                "augmented": _augmented_figure(f"{name}, {case}: zeta and pwm (cf. Figure "
                                               f"4.{figs[2]})")}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
-                          sim_time_s=config["duration"], figures=figures, engine="reference",
-                          engine_note=_engine_note(config))
+                          sim_time_s=config["duration"], figures=figures, engine=engine,
+                          engine_note=note)
 
 
 register(Scenario(
@@ -579,6 +591,7 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                           v=np.asarray(ini["velocity"], float))
     metrics, lines, runs, diagram = {}, [f"path: {path.name}; yaw sin t; true state fed back"], \
         {}, None
+    engines, notes = set(), []
     for vehicle_name in _other_vehicles():
         vehicle = make_vehicle(vehicle_name, compiled=True)
         body, model = vehicle.body, vehicle.model
@@ -586,19 +599,25 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
         controller = cv_path_following(path, body=body, gains=gains,
                                        path_reference=speed_profile(profile), yaw=yaw,
                                        period=c["period"] or None)
-        loop, logs = build_cv_loop(path, controller, vehicle=vehicle,
-                                   log_period=config["log_period"])
-        diagram = loop.diagram
         thrust = hover_thrust(body, euler)
         reach = "" if rank == 4 else (f"; its input map reaches rank {rank} of (u_t, tau) "
                                       f"({model.reachable}): the law's commands in the "
                                       "missing direction are not produced")
         try:
-            series = _fly(loop, logs, path, config, x0, thrust, seed=seed, progress=progress,
-                          label=f"{name} ({vehicle_name})")
+            loop, series, engine, note = _fly(config, path, controller, x0, thrust, seed=seed,
+                                              progress=progress,
+                                              label=f"{name} ({vehicle_name})",
+                                              vehicle=vehicle)
         except SimulationError as err:
             lines.append(f"{vehicle_name}: {err}{reach}")
+            engines.add(err.engine)
+            if err.engine_note:
+                notes.append(f"{vehicle_name}: {err.engine_note}")
             continue
+        diagram = loop.diagram
+        engines.add(engine)
+        if note:
+            notes.append(f"{vehicle_name}: {note}")
         d = path_distances(series, path)
         late = series["state"].t >= config["settle_time"]
         port, lower, upper, active = vehicle.actuator_limits()
@@ -619,8 +638,9 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                                                    runs.items() for k, ts in ser.items()},
                           metrics=metrics, sim_time_s=len(_other_vehicles()) *
                           config["duration"], figures=figures,
-                          tables={"vehicles": "\n".join(lines)}, engine="reference",
-                          engine_note=_engine_note(config))
+                          tables={"vehicles": "\n".join(lines)},
+                          engine=engines.pop() if len(engines) == 1 else "mixed",
+                          engine_note="; ".join(notes) or None)
 
 
 def _vehicles_figure(title, runs, settle_time):

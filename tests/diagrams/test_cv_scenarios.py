@@ -26,7 +26,7 @@ def test_with_the_model_error_of_section_4_5_the_claims_hold_within_a_centimetre
     result = diagrams.run("cv-spline-profiles", SHORT_PROFILE, duration=12.0,
                           progress=False)
     m = result.metrics
-    assert result.status == "ok" and result.engine == "reference"
+    assert result.status == "ok" and result.engine == "fast"
     # the 1 % mass error is a constant acceleration error delta = 0.01 g: k3 delta / k1
     # = 600 * 0.098 / 1e4 = 5.9 mm of steady path error
     assert 3e-3 <= m["path_error_max"] <= 1e-2
@@ -52,15 +52,6 @@ def test_the_start_determinant_is_the_closed_form_of_4_19_without_l_squared():
                                                  [np.sqrt(1 + slope ** 2), 0.0, 0.0]))
     closed = -x13 ** 2 / (np.prod(J) * m ** 3) * triple
     assert result.metrics["det_D_start"] == pytest.approx(closed, rel=1e-9)
-
-
-def test_the_fast_engine_asked_for_says_chapter_4_runs_on_the_reference():
-    try:
-        result = diagrams.run("cv-spline-profiles", {"engine": "fast", "settle_time": 0.1},
-                              duration=0.2, progress=False)
-    except RunDiverged as err:
-        result = err.result
-    assert result.engine == "reference" and "no fast engine" in result.engine_note
 
 
 QUADROTOR_SHORT = {"settle_time": 6.0}

@@ -34,8 +34,8 @@ def _both(name, overrides, duration, seed=3, reference=None):
     return runs["fast"], runs["reference"]
 
 
-def _assert_equivalent(fast, ref, metrics=None):
-    a, b = fast.series["state"], ref.series["state"]
+def _assert_equivalent(fast, ref, metrics=None, state="state"):
+    a, b = fast.series[state], ref.series[state]
     assert np.array_equal(a.t, b.t)
     Ra, Rb = rotations(a), rotations(b)
     rotation_gap = max(np.linalg.norm(Ra[k].T @ Rb[k] - np.eye(3)) for k in range(len(Ra)))
@@ -243,3 +243,83 @@ def test_the_fast_car_loop_checks_the_law_s_guard_like_the_reference():
                      initialize=lambda ctx, loop=loop: loop.set_state(ctx, (1.3, 0.0, 1.6)))
         messages.append(str(err.value))
     assert messages[0] == messages[1] and "refused at t = 0.0202 s" in messages[0]
+
+
+# Chapter 4: the law at 1 kHz with the truth, the thrust integrators and the sensors in one
+# kernel. Measured over 5 s against the reference at 1e-10: 3e-10 rad, 1e-10 m (the same
+# against the reference at 1e-12: the gap is the fast engine's RK4 error in the first
+# transient); zeta2, the thrust sensor's backward difference, amplifies the thrust's 1e-10
+# by 1 / (1 ms) to 4e-7 N/s.
+def test_chapter_4_with_sensor_noise_and_noisy_augmented_states_agrees_on_both_engines():
+    fast, ref = _both("cv-quadrotor-circle", {"noise.profile": "table-4.1",
+                                              "augmented_noise": True, "settle_time": 2.0}, 5.0)
+    _assert_equivalent(fast, ref)
+    for channel in ("extended", "transformed", "w", "thrust_torque", "pwm"):
+        a, b = fast.series[channel], ref.series[channel]
+        assert np.array_equal(a.t, b.t)
+        scale = np.maximum(1.0, np.abs(b.data).max(axis=0))
+        assert (np.abs(a.data - b.data) / scale).max() <= 1e-6, channel
+
+
+def test_chapter_4_on_the_rigid_body_with_model_error_agrees_on_both_engines():
+    fast, ref = _both("cv-spline-profiles", {"speed_profile.times": [0.0, 2.0, 4.0],
+                                             "settle_time": 2.0}, 5.0)
+    _assert_equivalent(fast, ref)
+
+
+def test_chapter_4_on_every_vehicle_block_agrees_on_both_engines():
+    fast, ref = _both("cv-other-vehicles", {"speed_profile.times": [0.0, 2.0, 4.0],
+                                            "settle_time": 2.0}, 5.0)
+    for vehicle in ("satellite", "quadrotor", "underwater", "tailsitter"):
+        _assert_equivalent(fast, ref, [k for k in fast.metrics if k.startswith(vehicle)],
+                           state=f"{vehicle}_state")
+
+
+@pytest.mark.parametrize("overrides, why", [
+    ({"controller.period": 0.0}, "not continuous feedback"),
+    ({"controller.period": 0.002}, "at the IMU's instants"),
+    ({"log_period": 0.0015}, "multiples of 1 ms"),
+])
+def test_a_chapter_4_loop_the_fast_engine_cannot_run_runs_on_the_reference_and_says_so(
+        overrides, why):
+    try:
+        result = diagrams.run("cv-spline-profiles", {**overrides, "settle_time": 0.1},
+                              duration=0.2, progress=False)
+    except RunDiverged as err:  # 0.2 s is too short to converge; the engine is the point
+        result = err.result
+    assert result.engine == "reference"
+    assert why in result.engine_note and "reference engine" in result.engine_note
+
+
+def _chapter_4_stop(engine, guard=None, thrust=None):
+    """The message of a chapter-4 loop that stops: its law's guard replaced by `guard`, or
+    started at the thrust `thrust` [N]."""
+    from cvdrake.controllers.cv import cv_path_following
+    from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
+    from cvdrake.diagrams.simulation import simulate
+    from cvdrake.params import RigidBodyParams
+    from cvdrake.paths import Path
+    from cvdrake.plants import rigid_body_state
+
+    path = Path.level_circle(1.0, (0.0, 0.0, -10.0))
+    loop, logs = build_cv_loop(path, cv_path_following(path, period=0.001), engine=engine)
+    if guard is not None:
+        loop.controller.guard = guard
+    x0 = rigid_body_state(chi=np.array([1.2, 0.0, -10.0]))
+    start = hover_thrust(RigidBodyParams(), [0.0, 0.0]) if thrust is None else thrust
+    with pytest.raises(SimulationError) as err:
+        simulate(loop.diagram, logs, 0.1, progress=False,
+                 initialize=lambda ctx: loop.set_state(ctx, x0, start))
+    return str(err.value)
+
+
+def test_the_fast_chapter_4_loop_checks_the_law_s_guard_and_decoupling_like_the_reference():
+    def refuse(x, t):
+        if t > 0.0234:
+            raise ValueError(f"guard: refused at t = {t:.6g} s")
+
+    guarded = [_chapter_4_stop(engine, guard=refuse) for engine in ("fast", "reference")]
+    assert guarded[0] == guarded[1] and "refused at t = 0.024 s" in guarded[0]
+    singular = [_chapter_4_stop(engine, thrust=0.0) for engine in ("fast", "reference")]
+    assert singular[0] == singular[1]
+    assert "decoupling matrix singular at t = 0 s" in singular[0]

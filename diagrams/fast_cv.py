@@ -1,0 +1,492 @@
+"""The fast engine of chapter 4's loop (`cvdrake.diagrams.cv`): the path-following law
+(4.23), the thrust integrators, the truth and its sensors in one float-only LeafSystem
+whose update runs numba kernels generated from the reference systems' formulas.
+
+The reference loop at every law sample t_m = m T (T = 1 ms; Drake's random sources draw
+before the discrete updates of an instant, the holds update together):
+
+    the law       reads the holds as they were before t_m: the IMU's angles and rates of
+                  x(t_{m-1}) plus the noise sample of m - 1 (its primed sample at m = 0),
+                  the IPS's position and velocity of x at the last multiple of 10 ms before
+                  t_m plus the IPS noise drawn at the last multiple up to t_m, and zeta: the
+                  integrators' (zeta1, zeta2)(t_m), or the thrust sensor's hold (thrust of
+                  the measured motor speeds of m - 1) and the backward difference of its
+                  two samples before (zero until it has two); or, measured by state, the
+                  Euler chart of x(t_m); it holds w_m = (u_d, tau) to t_{m+1}
+    the holds     take their samples of x(t_m) (the IPS every 10 ms), the noise of m
+    between       the truth (vehicle core or rigid body) and the integrators zeta1'' = u_d
+                  integrate with u_t = zeta1 and tau held.
+
+`SampledCVLoop` does the ten samples of one 10 ms period in one event at 10 ms j + 0.5 ms
+(the noise of the period drawn at 10 ms j, as the reference's blocks are, read then) and
+integrates by classical RK4 steps (`substeps` per sample). The state keeps the period's
+start time, the truth and zeta at its 11 sample times and the holds after each sample's
+update, so every output at a sample time (where Drake logs, before that instant's
+updates) is the reference's there. The law's guards are the reference's own functions
+(the controller's `guard`, `check_decoupling`), checked sample by sample on what the
+kernel computed, so a run stops with the same message at the same instant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+
+from cvdrake.compiled import symbolic_form
+from cvdrake.kernels import glue_sources, kernel_module
+from cvdrake.plants import EulerStateFromRigidBody
+from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
+from cvdrake.tfl import SINGULAR_RATIO
+from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line, export_observables
+from cvdrake.diagrams.fast_law import law_kernel
+
+__all__ = ["CVLoopKernel", "SampledCVLoop"]
+
+_BLOCK = 10  # samples per event: one IPS period, one noise block
+_NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
+
+
+# --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
+# Generated: core_rhs / core_state / core_outputs([t, x (NC), u (NW)]); allocate([t, u_rb
+# (4)]) -> NW (an allocation outside the core); chart([t, state (18)]) -> 12 (Euler chart);
+# imu_euler([t, state (18)]) -> 3; thrust_of_speeds([t, speeds (4)]) -> 1; the law's
+# tfl_command and tfl_coordinates (`cvdrake.diagrams.fast_law`, `TFL.coordinate_kernel`).
+# x = (core state (NC), zeta1, zeta2). State: [T0, x at T0 + k T (k = 0..NB, NX each), NB
+# records (REC each: the holds after sample k's update), the gains (TOTAL)].
+# Record: w (M), chains (TOTAL), v (M), IMU angles and rates as shown (6), IPS position and
+# velocity sampled (6), IPS noise (6), thrust hold (1), the difference's two samples and
+# its count (3), the law's input (NL), det D, whether b is finite.
+
+def core_input(t, u_rb):
+    if ALLOCATION_OUTSIDE_CORE:
+        a = np.empty(5)
+        a[0] = t
+        a[1:5] = u_rb
+        return allocate(a)
+    return u_rb.copy()
+
+
+def core_point(t, x, u_rb):
+    w = core_input(t, u_rb)
+    z = np.empty(1 + NC + NW)
+    z[0] = t
+    z[1:1 + NC] = x[0:NC]
+    z[1 + NC:] = w
+    return z
+
+
+def thrust_torque(x, w):
+    u = np.empty(4)
+    u[0] = x[NC]
+    u[1:4] = w[1:4]
+    return u
+
+
+def rhs(t, x, w):
+    d = np.empty(NX)
+    d[0:NC] = core_rhs(core_point(t, x, thrust_torque(x, w)))
+    d[NC] = x[NC + 1]
+    d[NC + 1] = w[0]
+    return d
+
+
+def rk4(t, x, w, h):
+    k1 = rhs(t, x, w)
+    k2 = rhs(t + 0.5 * h, x + (0.5 * h) * k1, w)
+    k3 = rhs(t + 0.5 * h, x + (0.5 * h) * k2, w)
+    k4 = rhs(t + h, x + h * k3, w)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def with_time(t, v):
+    z = np.empty(1 + v.size)
+    z[0] = t
+    z[1:] = v
+    return z
+
+
+def thrust_rate(record):
+    if record[R_DIFF + 2] >= 2.0:
+        return (record[R_DIFF] - record[R_DIFF + 1]) / PERIOD
+    return 0.0
+
+
+def law_state(t, x, previous, ips_noise):
+    z = np.empty(NL)
+    if SENSORS:
+        z[0:6] = previous[R_IMU:R_IMU + 6]
+        z[6:12] = previous[R_IPS:R_IPS + 6] + ips_noise
+    else:
+        z[0:12] = chart(with_time(t, core_state(core_point(t, x, thrust_torque(
+            x, previous[R_W:R_W + M])))))
+    if THRUST_SENSOR:
+        z[12] = previous[R_THRUST]
+        z[13] = thrust_rate(previous)
+    else:
+        z[12:14] = x[NC:NC + 2]
+    return z
+
+
+def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first):
+    """The holds' new samples at t (into `record`), from the input held before t."""
+    point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M]))
+    if SENSORS:
+        s = core_state(point)
+        record[R_IMU:R_IMU + 3] = imu_euler(with_time(t, s)) + imu_noise[3:6]
+        record[R_IMU + 3:R_IMU + 6] = s[9:12] + imu_noise[0:3]
+        if first:
+            record[R_IPS:R_IPS + 6] = s[12:18]
+            record[R_IPSN:R_IPSN + 6] = ips_noise
+        else:
+            record[R_IPS:R_IPS + 12] = previous[R_IPS:R_IPS + 12]
+    if THRUST_SENSOR:
+        speeds = core_outputs(point)[MOTOR_SPEEDS:MOTOR_SPEEDS + 4] + motor_noise
+        record[R_THRUST] = thrust_of_speeds(with_time(t, speeds))[0]
+        record[R_DIFF] = previous[R_THRUST]
+        record[R_DIFF + 1] = previous[R_DIFF]
+        record[R_DIFF + 2] = previous[R_DIFF + 2] + 1.0
+
+
+def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, gains):
+    record = np.zeros(REC)
+    zl = law_state(t, x, previous, ips_noise)
+    z = np.empty(NL + NZ)
+    z[0:NL] = zl
+    z[NL:] = tfl_coordinates(zl)
+    w, chains, v, det, b_finite = tfl_command(t, z, gains)
+    record[R_W:R_W + M] = w
+    record[R_CH:R_CH + TOTAL] = chains
+    record[R_V:R_V + M] = v
+    record[R_LAW:R_LAW + NL] = zl
+    record[R_DET] = det
+    record[R_BF] = 1.0 if b_finite else 0.0
+    sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first)
+    h = PERIOD / SUBSTEPS
+    for i in range(SUBSTEPS):
+        x = rk4(t + i * h, x, w, h)
+    return record, x
+
+
+def block_step(j, s, imu_block, ips_noise, motor_block):
+    out = s.copy()
+    gains = s[GAINS:GAINS + TOTAL].copy()
+    out[0] = j * NB * PERIOD
+    x = s[XS + NB * NX:XS + (NB + 1) * NX].copy()
+    previous = s[RECS + (NB - 1) * REC:RECS + NB * REC].copy()
+    out[XS:XS + NX] = x
+    for k in range(NB):
+        t = (j * NB + k) * PERIOD
+        record, x = sample_update(t, x, previous, imu_block[6 * k:6 * k + 6], ips_noise[0:6],
+                                  motor_block[4 * k:4 * k + 4], k == 0, gains)
+        out[RECS + k * REC:RECS + (k + 1) * REC] = record
+        out[XS + (k + 1) * NX:XS + (k + 2) * NX] = x
+        previous = record
+    return out
+
+
+def prime(t, s, imu_block, ips_noise, motor_block):
+    """The holds primed at t with the samples of the current state (the law's held
+    output at zero, as the reference's discrete state starts)."""
+    out = s.copy()
+    x = s[XS + NB * NX:XS + (NB + 1) * NX].copy()
+    out[0] = t - NB * PERIOD
+    blank = np.zeros(REC)
+    record = np.zeros(REC)
+    record[R_BF] = 1.0
+    sample_holds(t, x, record, blank, imu_block[0:6], ips_noise[0:6], motor_block[0:4], True)
+    record[R_DIFF:R_DIFF + 3] = 0.0  # the difference has no sample yet
+    for k in range(NB):
+        out[RECS + k * REC:RECS + (k + 1) * REC] = record
+        out[XS + k * NX:XS + (k + 1) * NX] = x
+    return out
+
+
+def sample_index(t, s):
+    return min(NB, max(0, int(round((t - s[0]) / PERIOD))))
+
+
+def hold_index(t, s):
+    return min(NB - 1, max(0, int(np.ceil((t - s[0]) / PERIOD - 1e-6)) - 1))
+
+
+def observables_at(t, s):
+    m = sample_index(t, s)
+    x = s[XS + m * NX:XS + (m + 1) * NX].copy()
+    k = RECS + hold_index(t, s) * REC
+    record = s[k:k + REC].copy()
+    out = np.empty(NOBSERVED)
+    u = thrust_torque(x, record[R_W:R_W + M])
+    point = core_point(t, x, u)
+    state = core_state(point)
+    out[0:18] = state
+    if SENSORS:
+        out[18:24] = record[R_IMU:R_IMU + 6]
+        out[24:30] = record[R_IPS:R_IPS + 6] + record[R_IPSN:R_IPSN + 6]
+    else:
+        out[18:30] = chart(with_time(t, state))
+    if THRUST_SENSOR:
+        out[30] = record[R_THRUST]
+        out[31] = thrust_rate(record)
+    else:
+        out[30:32] = x[NC:NC + 2]
+    out[32:32 + TOTAL] = record[R_CH:R_CH + TOTAL]
+    out[32 + TOTAL:36 + TOTAL] = record[R_W:R_W + M]
+    out[36 + TOTAL:40 + TOTAL] = record[R_V:R_V + M]
+    out[40 + TOTAL:44 + TOTAL] = u
+    out[44 + TOTAL:] = core_outputs(point)[0:NOBSERVED - 44 - TOTAL]
+    return out
+
+
+_GLUE = (core_input, core_point, thrust_torque, rhs, rk4, with_time, thrust_rate, law_state,
+         sample_holds, sample_update, block_step, prime, sample_index, hold_index,
+         observables_at)
+_GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
+
+
+def _form(part, system):
+    try:
+        return symbolic_form(system)
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise FastEngineUnavailable(f"the {part} has no symbolic form for the fast engine "
+                                    f"({_first_line(err)})") from None
+
+
+class CVLoopKernel(LeafSystem):
+    """Chapter 4's sampled loop (module doc); float-only (analysis uses the reference
+    systems it is made from).
+
+    Arguments: `truth`, a `VehicleDiagram` (its core, allocation and sensors' models are
+    used; the block itself is not added) or a `RigidBodyPlant`; `controller`, the chapter-4
+    `TFLController` sampled at 1 kHz at offset 0; `measurement` ("state" or "sensors") and
+    `augmented` ("integrators" or "thrust-sensor") as for `build_cv_loop`; `noise`: which
+    of the inputs ``imu_noise`` (60: ten samples of rate (3) and angle (3) noise),
+    ``ips_noise`` (9) and ``motor_noise`` (40: ten samples of 4) to declare (a set of
+    those names); `substeps`: RK4 steps per sample (default 2 with motor dynamics, else 1).
+
+    Output port ``observables``: `layout` ((name, size) pairs): ``state`` (18),
+    ``extended`` (14, what the law reads), ``transformed``, ``input`` (w), ``auxiliary``
+    (v), ``thrust_torque`` (4: zeta1 and the held torques), then the vehicle core's
+    outputs but its state.
+    """
+
+    def __init__(self, truth, controller, *, measurement="state", augmented="integrators",
+                 noise=frozenset(), substeps=None):
+        LeafSystem.__init__(self)
+        from cvdrake.diagrams.vehicles import VehicleDiagram
+
+        if controller.period is None:
+            raise FastEngineUnavailable("the fast engine runs a sampled law (controller."
+                                        "period > 0), not continuous feedback")
+        events = controller.GetUniquePeriodicDiscreteUpdateAttribute()
+        if not (np.isclose(events.period_sec(), IMU_PERIOD, rtol=1e-12, atol=0.0)
+                and events.offset_sec() == 0.0):
+            raise FastEngineUnavailable(
+                f"the fast engine runs the chapter-4 law at the IMU's instants (every "
+                f"{IMU_PERIOD * 1e3:g} ms from 0), not every {events.period_sec():g} s at "
+                f"offset {events.offset_sec():g} s")
+        vehicle = truth if isinstance(truth, VehicleDiagram) else None
+        sensors, thrust_sensor = measurement == "sensors", augmented == "thrust-sensor"
+        if (sensors or thrust_sensor) and vehicle is None:
+            raise ValueError("CVLoopKernel: sensors and the thrust sensor need a vehicle block")
+        if thrust_sensor and vehicle.motors is None:
+            raise ValueError("CVLoopKernel: the thrust sensor needs rotor motors")
+        self.controller, self.tfl, self.vehicle = controller, controller.tfl, vehicle
+        self.period, self.block = IMU_PERIOD, _BLOCK
+        core = _form("truth", vehicle._core if vehicle is not None else truth)
+        nc, nw = len(core.state), len(core.inputs)
+        out_names = [n for n in core.outputs if n != "state"]
+        functions = [("core_rhs", core.derivatives, core.variables),
+                     ("core_state", core.outputs["state"], core.variables),
+                     ("core_outputs", np.concatenate(
+                         [core.outputs[n] for n in out_names] or [[Expression(0.0)]]),
+                      core.variables)]
+        outside = vehicle is not None and vehicle.model.allocation_outside_core
+        if outside:
+            alloc = _form("allocation", vehicle._allocator())
+            if len(alloc.inputs) != 4:
+                raise FastEngineUnavailable("the fast engine's allocation reads the command "
+                                            "only, not the state")
+            functions.append(("allocate", alloc.outputs["vehicle_input"], alloc.variables))
+        elif nw != 4:
+            raise ValueError(f"CVLoopKernel: the truth takes (u_t, tau), not {nw} inputs")
+        chart = _form("Euler chart", EulerStateFromRigidBody())
+        functions.append(("chart", chart.outputs["euler_state"], chart.variables))
+        euler = _form("IMU's angles", EulerFromState())
+        functions.append(("imu_euler", euler.outputs["euler"], euler.variables))
+        motor_speeds = 0
+        if thrust_sensor:
+            thrust = _form("thrust sensor", ThrustFromMotorSpeeds(vehicle.model.params))
+            functions.append(("thrust_of_speeds", thrust.outputs["thrust"], thrust.variables))
+            motor_speeds = sum(len(core.outputs[n]) for n in
+                               out_names[:out_names.index("motor_speeds")])
+        coordinates = self.tfl.coordinate_kernel()
+        if coordinates is None:
+            raise FastEngineUnavailable("the path's coordinates have no kernel form (a "
+                                        "closest point found numerically)")
+        functions += list(coordinates.functions)
+        law_functions, law_glue, law_constants = law_kernel(controller)
+        functions += law_functions
+        m, total = law_constants["M"], law_constants["TOTAL"]
+        if m != 4 or len(self.tfl.form.x) != _NL:
+            raise ValueError("CVLoopKernel: the law must take the extended state (14) and "
+                             "give w (4)")
+        record = {}
+        at = 0
+        for name, size in (("R_W", m), ("R_CH", total), ("R_V", m), ("R_IMU", 6),
+                           ("R_IPS", 6), ("R_IPSN", 6), ("R_THRUST", 1), ("R_DIFF", 3),
+                           ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1)):
+            record[name] = at
+            at += size
+        rec = at
+        nx = nc + 2
+        records = 1 + (_BLOCK + 1) * nx
+        gains_at = records + _BLOCK * rec
+        self._offsets = {"XS": 1, "RECS": records, "GAINS": gains_at, "REC": rec,
+                         "NX": nx, **record}
+        if substeps is None:
+            substeps = 2 if vehicle is not None and vehicle.motors is not None and \
+                vehicle.motors.dynamic else 1
+        self.substeps = int(substeps)
+        core_sizes = [len(core.outputs[n]) for n in out_names]
+        self.layout = [("state", 18), ("extended", _NL), ("transformed", total),
+                       ("input", m), ("auxiliary", m), ("thrust_torque", 4)]
+        self.layout += list(zip(out_names, core_sizes))
+        observed = sum(size for _, size in self.layout)
+        constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK,
+                     "PERIOD": self.period, "SUBSTEPS": self.substeps, "REC": rec,
+                     "XS": 1, "RECS": records, "GAINS": gains_at, "NOBSERVED": observed,
+                     "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
+                     "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
+                     "MOTOR_SPEEDS": motor_speeds, **record, **law_constants,
+                     **coordinates.constants}
+        self._gains = np.concatenate(controller.gains)
+        self._size = gains_at + total
+        self._threshold = SINGULAR_RATIO * self.tfl.det_scale
+        default = np.zeros(self._size)
+        default[gains_at:] = self._gains
+        self._zeros = {"imu_noise": np.zeros(6 * _BLOCK), "ips_noise": np.zeros(9),
+                       "motor_noise": np.zeros(4 * _BLOCK)}
+        from numba.core.errors import NumbaError  # numba is loaded with the first kernel
+
+        name = "cv_loop" if vehicle is None else f"cv_loop_{vehicle.vehicle_name}"
+        try:
+            self.kernels = kernel_module(name.replace("-", "_"), functions,
+                                         law_glue + coordinates.glue + _GLUE_SOURCES, constants)
+            self._warm_up(default)
+        except (OSError, RuntimeError, ValueError, NumbaError) as err:
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+                                        ) from None
+        self._state_index = self.DeclareDiscreteState(BasicVector(default))
+        unknown = set(noise) - set(self._zeros)
+        if unknown:
+            raise ValueError(f"CVLoopKernel: no noise input {sorted(unknown)}")
+        self._ports = {name: self.DeclareVectorInputPort(name, self._zeros[name].size)
+                       for name in ("imu_noise", "ips_noise", "motor_noise") if name in noise}
+        self._offset = 0.5 * self.period
+        self.DeclarePeriodicDiscreteUpdateEvent(_BLOCK * self.period, self._offset,
+                                                self._update)
+        self.observables_port = self.DeclareVectorOutputPort(
+            "observables", observed, self._calc_observables,
+            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        self.set_name("fast C_V loop")
+
+    def _warm_up(self, default):
+        """Compile (or load) every kernel entry point now, with the simulation's argument
+        types (the state arrives read-only)."""
+        state = default.copy()
+        state.setflags(write=False)
+        z = self._zeros
+        with np.errstate(all="ignore"):
+            self.kernels.prime(0.0, default.copy(), z["imu_noise"], z["ips_noise"],
+                               z["motor_noise"])
+            self.kernels.block_step(0, state, z["imu_noise"], z["ips_noise"], z["motor_noise"])
+            self.kernels.observables_at(0.0, state)
+
+    def _state(self, context):
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _inputs(self, context):
+        return tuple(self._ports[name].Eval(context) if name in self._ports else zeros
+                     for name, zeros in self._zeros.items())
+
+    def _update(self, context, discrete_state):
+        j = int(round((context.get_time() - self._offset) / (_BLOCK * self.period)))
+        s = self.kernels.block_step(j, self._state(context), *self._inputs(context))
+        self._check(j, s)
+        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+
+    def _check(self, j, s):
+        """The reference law's checks, sample by sample: its guard, then the decoupling
+        matrix; then the truth's state finite. A failure names its sample's instant."""
+        o = self._offsets
+        records = s[o["RECS"]:o["RECS"] + _BLOCK * o["REC"]].reshape(_BLOCK, o["REC"])
+        det, b_finite = records[:, o["R_DET"]], records[:, o["R_BF"]] > 0.5
+        singular = ~((np.abs(det) > self._threshold) & b_finite)
+        last = int(np.argmax(singular)) if singular.any() else _BLOCK - 1
+        guard = self.controller.guard
+        for k in range(last + 1):
+            t = (j * _BLOCK + k) * self.period
+            try:
+                if guard is not None:
+                    guard(records[k, o["R_LAW"]:o["R_LAW"] + _NL], t)
+                if singular[k]:
+                    self.tfl.check_decoupling(float(det[k]), bool(b_finite[k]), t=t)
+            except ValueError as err:
+                err.event_time = t  # the reference's law fails at its own sample
+                raise
+        nx = o["NX"]
+        xs = s[o["XS"]:o["XS"] + (_BLOCK + 1) * nx].reshape(_BLOCK + 1, nx)
+        finite = np.all(np.isfinite(xs), axis=1)
+        if not finite.all():
+            t = (j * _BLOCK + int(np.argmin(finite))) * self.period
+            error = ValueError(f"the vehicle's state became non-finite at t = {t:.6g} s")
+            error.event_time = t
+            raise error
+
+    def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):
+        """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the
+        steady state of the thrust) and the integrators at `thrust` [N] and its rate
+        `thrust_rate` [N/s]; `prime_samples` then fills the holds."""
+        o = self._offsets
+        core = self.vehicle.core_state(x_rb, np.array([thrust, 0.0, 0.0, 0.0])) \
+            if self.vehicle is not None else np.asarray(x_rb, float)
+        s = np.zeros(self._size)
+        start = o["XS"] + _BLOCK * o["NX"]
+        s[start:start + o["NX"]] = np.concatenate([core, [thrust, thrust_rate]])
+        s[o["GAINS"]:] = self._gains
+        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
+
+    def prime_samples(self, root_context):
+        """Load the holds with their samples of the current state, like
+        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
+        ctx = self.GetMyMutableContextFromRoot(root_context)
+        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
+            ctx.get_time(), self._state(ctx).copy(), *self._inputs(ctx)))
+
+    def _calc_observables(self, context, output):
+        output.SetFromVector(self.kernels.observables_at(context.get_time(),
+                                                         self._state(context)))
+
+
+class SampledCVLoop(Diagram):
+    """The fast engine's chapter-4 loop (module doc): a `CVLoopKernel` (same arguments) and
+    the split of its observables into output ports ``state`` (18), ``extended`` (14),
+    ``transformed``, ``input`` (w, 4), ``auxiliary`` (v, 4), ``thrust_torque`` (4) and
+    the vehicle core's outputs (``thrust_torque_achieved``, ``vehicle_input``, with rotor
+    motors ``pwm``, ``rotor_forces``, ``motor_speeds``). Inputs as the kernel's. Exact at
+    the sample times, to the accuracy of its RK4 steps."""
+
+    def __init__(self, truth, controller, **kwargs):
+        Diagram.__init__(self)
+        builder = DiagramBuilder()
+        self.kernel = builder.AddNamedSystem("kernel", CVLoopKernel(truth, controller,
+                                                                    **kwargs))
+        export_observables(builder, self.kernel)
+        builder.BuildInto(self)
+        self.set_name("fast C_V loop")
+        self.vehicle, self.substeps = self.kernel.vehicle, self.kernel.substeps
+
+    def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):
+        """As `CVLoopKernel.set_state`."""
+        self.kernel.set_state(root_context, x_rb, thrust, thrust_rate)
