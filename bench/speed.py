@@ -52,6 +52,9 @@ FAMILIES = [
     ("demo", "demo", {}, 10.0),
     ("car-circle", "car-circle", {}, 20.0),
     ("car-sinusoid", "car-sinusoid", {}, 20.0),
+    ("cv-spline-profiles", "cv-spline-profiles", {}, 20.0),
+    ("cv-quadrotor-circle, noise, noisy zeta", "cv-quadrotor-circle",
+     {"noise.profile": "table-4.1", "augmented_noise": True}, 20.0),
 ]
 BASELINE_DURATION_S = 20.0
 CONTROL_PERIOD_S = 1e-3

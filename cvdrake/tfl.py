@@ -558,7 +558,9 @@ class TFLController(LeafSystem):
     derivatives, the last one the feedforward); `periods`: per output None, or the length
     of a closed path (errors of that output are wrapped into half a period); `guard`:
     fn(x, t) raising ValueError with one line where the state is outside the law's domain
-    (e.g. a chart's singularity), checked before every evaluation.
+    (e.g. a chart's singularity), checked before every evaluation; a guard whose domain is a
+    box may say so in its attribute `bounds` ({state index: (lo, hi)}: it raises exactly
+    where some x[i] is not in [lo, hi], NaN included), so a kernel can check it.
 
     Float only (a plain LeafSystem, not a TemplateSystem): it evaluates the engine's formulas
     through generated float code; for symbolic or AutoDiffXd work use the engine's formulas

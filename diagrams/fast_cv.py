@@ -53,7 +53,8 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 # imu_euler([t, state (18)]) -> 3; thrust_of_speeds([t, speeds (4)]) -> 1; the law's
 # tfl_command and tfl_coordinates (`cvdrake.diagrams.fast_law`, `TFL.coordinate_kernel`).
 # x = (core state (NC), zeta1, zeta2). State: [T0, x at T0 + k T (k = 0..NB, NX each), NB
-# records (REC each: the holds after sample k's update), the gains (TOTAL)].
+# records (REC each: the holds after sample k's update), the first sample whose checks
+# fail (NB: none), the gains (TOTAL)].
 # Record: w (M), chains (TOTAL), v (M), IMU angles and rates as shown (6), IPS position and
 # velocity sampled (6), IPS noise (6), thrust hold (1), the difference's two samples and
 # its count (3), the law's input (NL), det D, whether b is finite.
@@ -168,10 +169,23 @@ def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, gain
     return record, x
 
 
+def sample_fails(record, x_next):
+    """Whether the law's checks fail at this sample (its guard's bounds, det D, b) or the
+    state after it is not finite."""
+    if not (abs(record[R_DET]) > SINGULAR_DET and record[R_BF] > 0.5):
+        return True
+    for i in range(NG):
+        v = record[R_LAW + int(GUARD_INDEX[i])]
+        if not (GUARD_LO[i] <= v <= GUARD_HI[i]):
+            return True
+    return not np.all(np.isfinite(x_next))
+
+
 def block_step(j, s, imu_block, ips_noise, motor_block):
     out = s.copy()
     gains = s[GAINS:GAINS + TOTAL].copy()
     out[0] = j * NB * PERIOD
+    out[FIRST] = NB
     x = s[XS + NB * NX:XS + (NB + 1) * NX].copy()
     previous = s[RECS + (NB - 1) * REC:RECS + NB * REC].copy()
     out[XS:XS + NX] = x
@@ -181,6 +195,8 @@ def block_step(j, s, imu_block, ips_noise, motor_block):
                                   motor_block[4 * k:4 * k + 4], k == 0, gains)
         out[RECS + k * REC:RECS + (k + 1) * REC] = record
         out[XS + (k + 1) * NX:XS + (k + 2) * NX] = x
+        if out[FIRST] == NB and sample_fails(record, x):
+            out[FIRST] = k
         previous = record
     return out
 
@@ -239,7 +255,7 @@ def observables_at(t, s):
 
 
 _GLUE = (core_input, core_point, thrust_torque, rhs, rk4, with_time, thrust_rate, law_state,
-         sample_holds, sample_update, block_step, prime, sample_index, hold_index,
+         sample_holds, sample_update, sample_fails, block_step, prime, sample_index, hold_index,
          observables_at)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 
@@ -341,9 +357,19 @@ class CVLoopKernel(LeafSystem):
         rec = at
         nx = nc + 2
         records = 1 + (_BLOCK + 1) * nx
-        gains_at = records + _BLOCK * rec
-        self._offsets = {"XS": 1, "RECS": records, "GAINS": gains_at, "REC": rec,
-                         "NX": nx, **record}
+        first = records + _BLOCK * rec
+        gains_at = first + 1
+        self._offsets = {"XS": 1, "RECS": records, "FIRST": first, "GAINS": gains_at,
+                         "REC": rec, "NX": nx, **record}
+        # a guard with bounds is checked in the kernel, any other one (or one set later)
+        # sample by sample here
+        bounds = getattr(controller.guard, "bounds", None)
+        self._kernel_guard = controller.guard if bounds is not None else None
+        bounds = sorted((bounds or {}).items())
+        guards = {"NG": len(bounds),
+                  "GUARD_INDEX": np.array([i for i, _ in bounds] or [0], float),
+                  "GUARD_LO": np.array([lo for _, (lo, _) in bounds] or [0.0], float),
+                  "GUARD_HI": np.array([hi for _, (_, hi) in bounds] or [0.0], float)}
         if substeps is None:
             substeps = 2 if vehicle is not None and vehicle.motors is not None and \
                 vehicle.motors.dynamic else 1
@@ -355,14 +381,15 @@ class CVLoopKernel(LeafSystem):
         observed = sum(size for _, size in self.layout)
         constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK,
                      "PERIOD": self.period, "SUBSTEPS": self.substeps, "REC": rec,
-                     "XS": 1, "RECS": records, "GAINS": gains_at, "NOBSERVED": observed,
+                     "XS": 1, "RECS": records, "FIRST": first, "GAINS": gains_at,
+                     "NOBSERVED": observed,
+                     "SINGULAR_DET": SINGULAR_RATIO * self.tfl.det_scale,
                      "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
                      "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
-                     "MOTOR_SPEEDS": motor_speeds, **record, **law_constants,
+                     "MOTOR_SPEEDS": motor_speeds, **record, **guards, **law_constants,
                      **coordinates.constants}
         self._gains = np.concatenate(controller.gains)
         self._size = gains_at + total
-        self._threshold = SINGULAR_RATIO * self.tfl.det_scale
         default = np.zeros(self._size)
         default[gains_at:] = self._gains
         self._zeros = {"imu_noise": np.zeros(6 * _BLOCK), "ips_noise": np.zeros(9),
@@ -417,32 +444,41 @@ class CVLoopKernel(LeafSystem):
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     def _check(self, j, s):
-        """The reference law's checks, sample by sample: its guard, then the decoupling
-        matrix; then the truth's state finite. A failure names its sample's instant."""
+        """The reference law's checks at the first sample the kernel flagged (its guard,
+        then the decoupling matrix), then the state after it finite; a guard without bounds
+        sample by sample up to there. A failure names its sample's instant."""
         o = self._offsets
-        records = s[o["RECS"]:o["RECS"] + _BLOCK * o["REC"]].reshape(_BLOCK, o["REC"])
-        det, b_finite = records[:, o["R_DET"]], records[:, o["R_BF"]] > 0.5
-        singular = ~((np.abs(det) > self._threshold) & b_finite)
-        last = int(np.argmax(singular)) if singular.any() else _BLOCK - 1
+        first = int(s[o["FIRST"]])
         guard = self.controller.guard
-        for k in range(last + 1):
+        in_kernel = guard is self._kernel_guard
+        if in_kernel and first == _BLOCK:
+            return
+        for k in range(min(first + 1, _BLOCK)):
             t = (j * _BLOCK + k) * self.period
+            record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
             try:
-                if guard is not None:
-                    guard(records[k, o["R_LAW"]:o["R_LAW"] + _NL], t)
-                if singular[k]:
-                    self.tfl.check_decoupling(float(det[k]), bool(b_finite[k]), t=t)
+                if guard is not None and (k == first or not in_kernel):
+                    guard(record[o["R_LAW"]:o["R_LAW"] + _NL], t)
+                if k == first:
+                    det, b_finite = float(record[o["R_DET"]]), bool(record[o["R_BF"]] > 0.5)
+                    if not (abs(det) > SINGULAR_RATIO * self.tfl.det_scale and b_finite):
+                        self.tfl.check_decoupling(det, b_finite, t=t)
             except ValueError as err:
                 err.event_time = t  # the reference's law fails at its own sample
                 raise
-        nx = o["NX"]
-        xs = s[o["XS"]:o["XS"] + (_BLOCK + 1) * nx].reshape(_BLOCK + 1, nx)
-        finite = np.all(np.isfinite(xs), axis=1)
-        if not finite.all():
-            t = (j * _BLOCK + int(np.argmin(finite))) * self.period
+        if first == _BLOCK:
+            return
+        t = (j * _BLOCK + first + 1) * self.period
+        at = o["XS"] + (first + 1) * o["NX"]
+        if not np.all(np.isfinite(s[at:at + o["NX"]])):
             error = ValueError(f"the vehicle's state became non-finite at t = {t:.6g} s")
             error.event_time = t
             raise error
+        if not in_kernel:
+            return  # the kernel's bounds were a guard's that has been replaced since
+        raise RuntimeError(f"the fast engine stopped the sample at t = {t - self.period:.6g} "
+                           "s that the law's own checks pass: its guard's bounds disagree "
+                           "with the guard")
 
     def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):
         """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the

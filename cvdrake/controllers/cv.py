@@ -70,13 +70,16 @@ def on_path_state(path: Path, lam: float, body: RigidBodyParams | None = None,
 
 def check_pitch(x, t=None):
     """ValueError where the pitch x[1] is beyond PITCH_LIMIT_DEG (the Euler chart's
-    singularity at +-90 deg)."""
+    singularity at +-90 deg); its `bounds` say the same for a kernel (`TFLController`)."""
     theta = float(x[1])
     if not abs(theta) <= np.radians(PITCH_LIMIT_DEG):
         when = "" if t is None else f" at t = {t:.6g} s"
         raise ValueError(f"pitch theta = {np.degrees(theta):.4g} deg{when}: beyond "
                          f"{PITCH_LIMIT_DEG:g} deg, near the z-y-x chart's singularity at "
                          "+-90 deg, where the chapter-4 law is undefined")
+
+
+check_pitch.bounds = {1: (-np.radians(PITCH_LIMIT_DEG), np.radians(PITCH_LIMIT_DEG))}
 
 
 def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=None,

@@ -126,3 +126,20 @@ def test_the_profiles_give_formulas_that_switch_where_the_numbers_do():
         for value in (-1.0, 0.0, 1.3, 2.0, 2.0 - 1e-12, 3.9, 4.0, 7.5):
             got = np.array([Evaluate(np.array([e]), {t: value})[0, 0] for e in formulas])
             np.testing.assert_allclose(got, ref(value), rtol=1e-14, atol=1e-14)
+
+
+def test_the_pitch_guard_raises_exactly_outside_its_bounds():
+    from cvdrake.controllers.cv import check_pitch
+
+    (index, (lo, hi)), = check_pitch.bounds.items()
+    limit = np.radians(85.0)
+    for theta in (0.0, lo, hi, np.nextafter(hi, 1.0), np.nextafter(lo, -1.0), -limit, limit,
+                  1.0, -1.0, 1.6, np.nan, np.inf, -np.inf):
+        x = np.zeros(14)
+        x[index] = theta
+        inside = lo <= theta <= hi
+        if inside:
+            check_pitch(x, 0.0)
+        else:
+            with pytest.raises(ValueError, match="pitch"):
+                check_pitch(x, 0.0)

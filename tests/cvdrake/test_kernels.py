@@ -76,7 +76,9 @@ import numpy as np
 from cvdrake import diagrams
 from cvdrake.diagrams.simulation import RunDiverged
 states = []
-for name, overrides in (("attitude-flips", {"noise.profile": "table-4.1"}), ("car-circle", {})):
+for name, overrides in (("attitude-flips", {"noise.profile": "table-4.1"}), ("car-circle", {}),
+                        ("cv-quadrotor-circle", {"noise.profile": "table-4.1",
+                                                 "augmented_noise": True, "settle_time": 0.1})):
     try:  # too short to converge: the result comes with the verdict
         r = diagrams.run(name, overrides, duration=0.3, progress=False)
     except RunDiverged as err:
@@ -88,7 +90,7 @@ np.save(r"%s", np.concatenate(states))
 
 
 def test_the_fast_engine_runs_without_jit_and_gives_the_same_states(tmp_path):
-    outs = {}  # the attitude loop and the car loop, each kernel as Python and compiled
+    outs = {}  # the attitude, car and chapter-4 loops, each kernel as Python and compiled
     for jit in ("0", "1"):
         path = tmp_path / f"state_{jit}.npy"
         env = dict(os.environ, NUMBA_DISABLE_JIT=jit)

@@ -291,9 +291,9 @@ def test_a_chapter_4_loop_the_fast_engine_cannot_run_runs_on_the_reference_and_s
     assert why in result.engine_note and "reference engine" in result.engine_note
 
 
-def _chapter_4_stop(engine, guard=None, thrust=None):
+def _chapter_4_stop(engine, guard=None, thrust=None, pitch_deg=0.0):
     """The message of a chapter-4 loop that stops: its law's guard replaced by `guard`, or
-    started at the thrust `thrust` [N]."""
+    started at the thrust `thrust` [N] or the pitch `pitch_deg`."""
     from cvdrake.controllers.cv import cv_path_following
     from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
     from cvdrake.diagrams.simulation import simulate
@@ -305,7 +305,10 @@ def _chapter_4_stop(engine, guard=None, thrust=None):
     loop, logs = build_cv_loop(path, cv_path_following(path, period=0.001), engine=engine)
     if guard is not None:
         loop.controller.guard = guard
-    x0 = rigid_body_state(chi=np.array([1.2, 0.0, -10.0]))
+    from cvdrake.so3 import euler_to_rotation
+
+    x0 = rigid_body_state(R=euler_to_rotation([0.0, np.radians(pitch_deg), 0.0]),
+                          chi=np.array([1.2, 0.0, -10.0]))
     start = hover_thrust(RigidBodyParams(), [0.0, 0.0]) if thrust is None else thrust
     with pytest.raises(SimulationError) as err:
         simulate(loop.diagram, logs, 0.1, progress=False,
@@ -323,3 +326,5 @@ def test_the_fast_chapter_4_loop_checks_the_law_s_guard_and_decoupling_like_the_
     singular = [_chapter_4_stop(engine, thrust=0.0) for engine in ("fast", "reference")]
     assert singular[0] == singular[1]
     assert "decoupling matrix singular at t = 0 s" in singular[0]
+    pitched = [_chapter_4_stop(engine, pitch_deg=86.0) for engine in ("fast", "reference")]
+    assert pitched[0] == pitched[1] and "pitch theta = 86 deg at t = 0 s" in pitched[0]
