@@ -6,13 +6,14 @@ formulas are the one source of truth. This module turns them into code:
 * `function_source(name, expressions, variables)`: the source of `def name(x)` returning
   the formulas at `x` (a float array ordered like `variables`) as a flat float array,
   over `math`, with every shared subexpression computed once;
-* `kernel_module(name, functions, glue=(), constants={})`: a module holding those
-  functions and the Python functions `glue` (their own source, which calls the generated
-  ones by name), every one compiled by `numba.njit`. The module is written to the kernel
-  cache (`kernel_cache_dir()`) under a name made from a hash of its source, so numba's
-  on-disk cache of the compiled machine code is found again by the next process and a
-  changed formula never meets a stale kernel. With `NUMBA_DISABLE_JIT=1` the same module
-  runs as plain Python (slowly).
+* `kernel_module(name, functions, glue=(), constants={}, imports={})`: a module holding
+  those functions and the Python functions `glue` (their own source, which calls the
+  generated ones by name), every one compiled by `numba.njit`. Each module is written to
+  the kernel cache (`kernel_cache_dir()`) under a name made from a hash of its source, so
+  numba's on-disk cache of the compiled machine code is found again by the next process
+  and a changed formula never meets a stale kernel; each generated function sits in a
+  module of its own, so kernels that share a formula share its compiled code. With
+  `NUMBA_DISABLE_JIT=1` the same modules run as plain Python (slowly).
 
 The walk is linear in the number of distinct nodes: pydrake shares nodes (a formula built
 from Jets shares its subexpressions many times over, its tree can be 1e6 times its graph),
@@ -212,7 +213,7 @@ _HEADER = "import math\n\nimport numpy as np\nfrom numba import njit\n\n"
 _LOADED = {}
 
 
-def kernel_module(name: str, functions=(), glue=(), constants=None):
+def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None):
     """A module of numba-compiled functions (module doc).
 
     `functions`: (function name, expressions, variables) triples for `function_source`;
@@ -220,17 +221,36 @@ def kernel_module(name: str, functions=(), glue=(), constants=None):
     source, or their sources from `glue_sources`, which may call the generated functions
     and each other by name; `constants`:
     name -> float, int or float array, module globals the functions read (frozen into the
-    compiled code). Returns the imported module; the same source in the same process
-    returns the same module."""
+    compiled code); `imports`: function name -> a module made by `kernel_module` that
+    holds it, called from this one as compiled there (a large formula is compiled once,
+    not once per module that calls it). Returns the imported module; the same source in
+    the same process returns the same module."""
+    imports = dict(imports or {})
+    for fname, module in imports.items():
+        if _LOADED.get(module.__name__) is not module or not hasattr(module, fname):
+            raise ValueError(f"kernel_module: {fname} must come from a module made by "
+                             "kernel_module in this process")
+    # each generated function in a module of its own, named by its source: a formula that
+    # several kernels share (a vehicle's dynamics, say) is compiled once for all of them
+    for fname, expressions, variables in functions:
+        imports[fname] = _module(f"f_{fname}", _HEADER + _JIT + function_source(
+            fname, expressions, variables))
     parts = [_HEADER]
+    for fname, module in sorted(imports.items()):
+        parts.append(f"from {module.__name__} import {fname}\n")
     for key, value in sorted((constants or {}).items()):
         parts.append(f"{key} = {_literal(value)}\n")
-    for fname, expressions, variables in functions:
-        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n"
-                     + function_source(fname, expressions, variables))
     for source in glue if all(isinstance(g, str) for g in glue) else glue_sources(glue):
-        parts.append("\n\n@njit(cache=True, error_model=\"numpy\")\n" + source + "\n")
-    source = "".join(parts)
+        parts.append(_JIT + source + "\n")
+    return _module(name, "".join(parts))
+
+
+_JIT = "\n\n@njit(cache=True, error_model=\"numpy\")\n"
+
+
+def _module(name: str, source: str):
+    """The module of `source`, written to the kernel cache under a name made from `name`
+    and a hash of the source, and imported (once per process)."""
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     module_name = f"cvdrake_kernel_{name}_{digest}"
     if module_name in _LOADED:

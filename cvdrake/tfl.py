@@ -304,7 +304,8 @@ class TransverseFeedbackLinearization:
     L_f^(r_j - 1) y_j), `internal_dimension` (n - sum r: the dimension of the internal
     dynamics), `variables` (state then coordinate symbols), `formulas` (what `evaluate`
     computes, in `variables`: the chains flattened, then b, then D row-major),
-    `kernel_source` (those formulas as the source of a numba-ready function `tfl_all(x)`).
+    `kernel_source` (those formulas as the source of a numba-ready function `tfl_all(x)`),
+    `kernel` (the module holding it compiled, after `compile_kernel`; else None).
     `D`, `b`, `chains` and `formulas` are derived on first use when the derivation came
     from disk.
     """
@@ -385,6 +386,7 @@ class TransverseFeedbackLinearization:
         fn(self._probe_values[0])  # the right number of inputs and outputs
         self.relative_degree, self._all, self._sizes = relative_degree, fn, (total, m)
         self.kernel_source = str(record["kernel"])
+        self.kernel = None  # the compiled module, once `compile_kernel` made it
 
     def _cache_key(self, h, at):
         text = json.dumps({
@@ -453,12 +455,14 @@ class TransverseFeedbackLinearization:
         faster for chapter 4's formulas, at a first compilation of seconds. Returns whether
         it could (with an unusable kernel cache the Python code stays)."""
         try:
-            fn = kernel_module("tfl", glue=[self.kernel_source]).tfl_all
+            module = kernel_module("tfl", glue=[self.kernel_source])
+            fn = module.tfl_all
             with np.errstate(all="ignore"):
                 fn(np.zeros(len(self.variables)))  # compile (or load) now
         except (OSError, RuntimeError, ValueError):
             return False
         self._all = lambda values: fn(np.asarray(values, dtype=float))
+        self.kernel = module
         return True
 
     def coordinate_kernel(self) -> CoordinateKernel | None:

@@ -268,7 +268,7 @@ class CarLoopKernel(LeafSystem):
         functions = [("truth_rhs", car.derivatives, car.variables)]
         gains = np.concatenate(controller.gains)
         total = len(gains)
-        law_functions, law_glue, law_constants = law_kernel(controller)
+        law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
         functions += law_functions
         nz = len(self.tfl.coordinates)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
@@ -330,7 +330,7 @@ class CarLoopKernel(LeafSystem):
 
         try:
             self.kernels = kernel_module(
-                "car_loop", functions, law_glue + _GLUE_SOURCES, constants)
+                "car_loop", functions, law_glue + _GLUE_SOURCES, constants, law_imports)
             self._warm_up(default)
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"

@@ -341,7 +341,7 @@ class CVLoopKernel(LeafSystem):
             raise FastEngineUnavailable("the path's coordinates have no kernel form (a "
                                         "closest point found numerically)")
         functions += list(coordinates.functions)
-        law_functions, law_glue, law_constants = law_kernel(controller)
+        law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
         functions += law_functions
         m, total = law_constants["M"], law_constants["TOTAL"]
         if m != 4 or len(self.tfl.form.x) != _NL:
@@ -399,7 +399,8 @@ class CVLoopKernel(LeafSystem):
         name = "cv_loop" if vehicle is None else f"cv_loop_{vehicle.vehicle_name}"
         try:
             self.kernels = kernel_module(name.replace("-", "_"), functions,
-                                         law_glue + coordinates.glue + _GLUE_SOURCES, constants)
+                                         law_glue + coordinates.glue + _GLUE_SOURCES, constants,
+                                         law_imports)
             self._warm_up(default)
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"

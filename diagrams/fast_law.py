@@ -111,10 +111,12 @@ _GLUE_SOURCES = glue_sources((matmul, lu_solve, tfl_command))
 
 
 def law_kernel(controller):
-    """(functions, glue, constants) for `cvdrake.kernels.kernel_module`: the law of the
-    `TFLController` `controller` as the module doc says (`tfl_command`, with `matmul` and
-    `lu_solve`); constants M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS. FastEngineUnavailable
-    where a reference has no symbolic form."""
+    """(functions, glue, constants, imports) for `cvdrake.kernels.kernel_module`: the law
+    of the `TFLController` `controller` as the module doc says (`tfl_command`, with `matmul`
+    and `lu_solve`); constants M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS; `tfl_all` imported
+    from the engine's compiled kernel (`TransverseFeedbackLinearization.compile_kernel`), or
+    its source in the glue where there is none. FastEngineUnavailable where a reference has
+    no symbolic form."""
     tfl = controller.tfl
     t = Variable("t")
     refs = []
@@ -130,4 +132,6 @@ def law_kernel(controller):
     constants = {"M": len(tfl.relative_degree), "TOTAL": sum(tfl.relative_degree),
                  "RELATIVE_DEGREE": np.array(tfl.relative_degree, float),
                  "OUTPUT_PERIODS": np.array([per or 0.0 for per in controller.periods], float)}
-    return functions, _GLUE_SOURCES + (tfl.kernel_source,), constants
+    if tfl.kernel is not None:
+        return functions, _GLUE_SOURCES, constants, {"tfl_all": tfl.kernel}
+    return functions, _GLUE_SOURCES + (tfl.kernel_source,), constants, {}
