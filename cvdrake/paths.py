@@ -68,17 +68,61 @@ class TangentialOutput:
     kernel: CoordinateKernel | None = None
 
 
-def path_coordinates(y):
-    """Kernel glue (`Path.tangential_output`): the arc length at the parameter map's value,
-    as `Path.arclength` computes it (the table, then the Gauss-Legendre rule)."""
-    lam = path_parameter(y)[0]
+def arclength_at(lam):
+    """Kernel glue: `Path.arclength` (the table, then the Gauss-Legendre rule)."""
     k = min(max(int(np.searchsorted(PATH_GRID, lam)) - 1, 0), PATH_GRID.size - 2)
     ab = np.empty(2)
     ab[0] = PATH_GRID[k]
     ab[1] = lam
+    return PATH_GRID_ARC[k] + path_segment(ab)[0]
+
+
+def arclength_at_parameter(y):
+    """Kernel glue: the arc length at the parameter map's value."""
     out = np.empty(1)
-    out[0] = PATH_GRID_ARC[k] + path_segment(ab)[0]
+    out[0] = arclength_at(path_parameter(y)[0])
     return out
+
+
+def closest_point_coordinates(y):
+    """Kernel glue: (varpi(y), the arc length there), as `Path.closest_parameter` finds it
+    (the nearest grid point, then Newton on <sigma - y, sigma'> = 0)."""
+    best, nearest = 0, np.inf
+    for i in range(PATH_GRID.size):
+        d = 0.0
+        for k in range(PATH_DIM):
+            e = PATH_GRID_PTS[i, k] - y[k]
+            d += e * e
+        if d < nearest:
+            best, nearest = i, d
+    lam = PATH_GRID[best]
+    z = np.empty(1)
+    for _ in range(30):
+        z[0] = lam
+        c = path_curve(z)
+        g, curvature, speed2 = 0.0, 0.0, 0.0
+        for k in range(PATH_DIM):
+            r = c[k] - y[k]
+            g += r * c[PATH_DIM + k]
+            speed2 += c[PATH_DIM + k] * c[PATH_DIM + k]
+            curvature += r * c[2 * PATH_DIM + k]
+        dg = speed2 + curvature
+        step = g / dg if dg > 0 else g / speed2
+        lam -= step
+        if abs(step) < 1e-13:
+            break
+    if PATH_CLOSED:
+        lam = PATH_LO + (lam - PATH_LO) % (PATH_HI - PATH_LO)
+    out = np.empty(2)
+    out[0] = lam
+    out[1] = arclength_at(lam)
+    return out
+
+
+_GLUE_PARAMETER = glue_sources([arclength_at, arclength_at_parameter]) + (
+    "def path_coordinates(y):\n    return arclength_at_parameter(y)\n",)
+_GLUE_CLOSEST = glue_sources([arclength_at, closest_point_coordinates]) + (
+    "def path_coordinates(y):\n    return closest_point_coordinates(y)\n",)
 
 
 class Path:
@@ -127,6 +171,7 @@ class Path:
         self._parameter_fn = parameter
         d1 = np.array([e.Differentiate(lam) for e in sig])
         d2 = np.array([e.Differentiate(lam) for e in d1])
+        self._d1, self._d2 = d1, d2
         self._curve = compile_expressions(np.vstack([sig, d1, d2]), [lam], name="curve")
         self._s = compile_expressions(s_expr, list(y), name="s")
         self._ds = compile_expressions(Jacobian(s_expr, y), list(y), name="ds")
@@ -168,10 +213,17 @@ class Path:
         of 401 points of the domain, then Newton on <sigma - y, sigma'> = 0)."""
         y = np.asarray(y, float)
         lam = float(self._grid[np.argmin(np.sum((self._grid_pts - y) ** 2, axis=1))])
-        for _ in range(30):
-            c, c1, c2 = self._curve([lam])
-            g, dg = (c - y) @ c1, c1 @ c1 + (c - y) @ c2
-            step = g / dg if dg > 0 else g / (c1 @ c1)
+        point, n = y.tolist(), self.dim
+        for _ in range(30):  # on floats, summed in the order the kernel form sums them
+            c = self._curve([lam]).ravel().tolist()
+            g = curvature = speed2 = 0.0
+            for k in range(n):
+                r = c[k] - point[k]
+                g += r * c[n + k]
+                speed2 += c[n + k] * c[n + k]
+                curvature += r * c[2 * n + k]
+            dg = speed2 + curvature
+            step = g / dg if dg > 0 else g / speed2
             lam -= step
             if abs(step) < 1e-13:
                 break
@@ -257,8 +309,7 @@ class Path:
             kernel = CoordinateKernel(
                 (("path_parameter", np.array([lam_y]), list(self._y)),
                  ("path_segment", *self._segment_formula)),
-                glue_sources([path_coordinates]),
-                {"PATH_GRID": self._grid, "PATH_GRID_ARC": self._grid_arc})
+                _GLUE_PARAMETER, {"PATH_GRID": self._grid, "PATH_GRID_ARC": self._grid_arc})
             return TangentialOutput(arc, (PathCoordinate(
                 arc, lambda yv, known: self.arclength(float(lam_fn(yv)[0])), darc),), kernel)
         lam, arc = Variable("varpi"), Variable("arclength")
@@ -273,9 +324,16 @@ class Path:
         def darc(yy):
             return sqrt(d1 @ d1) * dlam(yy)
 
+        kernel = CoordinateKernel(
+            (("path_curve", np.concatenate([self._sig, self._d1, self._d2]), [self._lam]),
+             ("path_segment", *self._segment_formula)),
+            _GLUE_CLOSEST,
+            {"PATH_GRID": self._grid, "PATH_GRID_ARC": self._grid_arc,
+             "PATH_GRID_PTS": self._grid_pts, "PATH_DIM": self.dim,
+             "PATH_CLOSED": self.closed, "PATH_LO": self.domain[0], "PATH_HI": self.domain[1]})
         return TangentialOutput(arc, (
             PathCoordinate(lam, lambda yv, known: self.closest_parameter(yv), dlam),
-            PathCoordinate(arc, lambda yv, known: self.arclength(known[0]), darc)))
+            PathCoordinate(arc, lambda yv, known: self.arclength(known[0]), darc)), kernel)
 
     # construction checks ------------------------------------------------------------------
     def _check(self):

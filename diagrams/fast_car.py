@@ -23,8 +23,9 @@ is the reference's there.
 Formulas: the car (extended, without the stop) and the marker from their symbolic forms;
 the EKF's model f with df/dx and its measurement h with dh/dx by Drake's symbolic
 differentiation; the law's chains, b and D (`TransverseFeedbackLinearization.formulas`) and
-its references. Path coordinates without a closed form (closest point, arc length) are
-computed by the path itself, between the two kernel calls of an event. The guards are the
+its references; the path coordinates (closest point, arc length) by the path's kernel form
+(`Path.tangential_output`), or, for a path without one, by the path itself between the two
+kernel calls of an event. The guards are the
 reference systems' own (`ExtendedKalmanFilter.check`, `TransverseFeedbackLinearization.
 check_decoupling`, `cvdrake.plants.car.check_steering`), so a run stops with the same
 message at the same instant.
@@ -38,6 +39,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 
 from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module
+from cvdrake.paths import CoordinateKernel
 from cvdrake.plants.car import check_steering
 from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line, export_observables
 from cvdrake.diagrams.fast_law import law_kernel
@@ -189,7 +191,7 @@ def control(t, s, coordinates):
     out = s.copy()
     z = np.empty(NX + NZ)
     z[:NX] = s[EST:EST + NE] if HAS_EKF else s[XC:XC + NX]
-    z[NX:] = coordinates
+    z[NX:] = tfl_coordinates(z[:NX]) if KERNEL_COORDINATES else coordinates
     w, chains, v, det, b_finite = tfl_command(t, z, s[GAINS:GAINS + TOTAL])
     out[DET] = det
     out[B_FINITE] = 1.0 if b_finite else 0.0
@@ -214,6 +216,7 @@ def prime(t, s, noise):
 _GLUE = (truth_rk4, truth_step, truth_advance, ekf_predict, ekf_step,
          estimate, control, prime)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
+_NO_KERNEL_COORDINATES = "def tfl_coordinates(x):\n    return np.empty(0)\n"
 
 
 def _form(part, system, **kwargs):
@@ -271,6 +274,11 @@ class CarLoopKernel(LeafSystem):
         law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
         functions += law_functions
         nz = len(self.tfl.coordinates)
+        coordinates = self.tfl.coordinate_kernel()
+        self._kernel_coordinates = coordinates is not None
+        if coordinates is None:  # computed in Python and handed to the kernel
+            coordinates = CoordinateKernel((), (_NO_KERNEL_COORDINATES,), {})
+        functions += list(coordinates.functions)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
         if ekf is not None:
             if ekf.m != m or ekf.n != nx:
@@ -311,6 +319,7 @@ class CarLoopKernel(LeafSystem):
                                                for i in range(ne)])}
         constants = {
             "NX": nx, "M": m, "NE": ne, "NP": p, "NZ": nz, "TOTAL": total,
+            "KERNEL_COORDINATES": self._kernel_coordinates, **coordinates.constants,
             "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
             "HAS_EKF": ekf is not None, "STEERING_STOP": steering_limit is not None,
             "STEERING_LIMIT": float(steering_limit or 0.0), "STEERING_STATE": _STEERING_STATE,
@@ -330,7 +339,8 @@ class CarLoopKernel(LeafSystem):
 
         try:
             self.kernels = kernel_module(
-                "car_loop", functions, law_glue + _GLUE_SOURCES, constants, law_imports)
+                "car_loop", functions, law_glue + coordinates.glue + _GLUE_SOURCES, constants,
+                law_imports)
             self._warm_up(default)
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
@@ -384,8 +394,8 @@ class CarLoopKernel(LeafSystem):
             law_input = s[o["at_law"]:o["at_law"] + len(self.tfl.form.x)]
         if self.controller.guard is not None:
             self.controller.guard(law_input, t)
-        coordinates = self.tfl.with_coordinates(law_input)[len(law_input):] if self._nz \
-            else self._no_coordinates
+        coordinates = self._no_coordinates if self._kernel_coordinates else \
+            self.tfl.with_coordinates(law_input)[len(law_input):]
         s = self.kernels.control(t, s, coordinates)
         nx = len(self.tfl.form.x)
         for name, when in (("at_law", t), ("state", t - self.offset + self.period)):

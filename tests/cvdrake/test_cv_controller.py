@@ -95,6 +95,7 @@ def test_the_space_paths_are_checked_and_measured():
 
 
 def test_the_path_coordinates_have_a_kernel_form_that_gives_the_same_numbers():
+    # the arc length at a parameter map (the spline), the closest point (the sinusoid)
     from cvdrake.kernels import kernel_module
     from cvdrake.paths import SPLINE_COEFFICIENTS, make_path
 
@@ -113,7 +114,12 @@ def test_the_path_coordinates_have_a_kernel_form_that_gives_the_same_numbers():
     assert circle.coordinate_kernel().functions == ()  # a closed form: no coordinates
     sinusoid = make_path("sinusoid", domain=(0.0, 20.0))  # its closest point: Newton's
     y = np.array([Variable(f"y{k}") for k in range(2)])
-    assert sinusoid.tangential_output(y).kernel is None
+    part = sinusoid.tangential_output(y).kernel
+    kernel = kernel_module("closest_test", list(part.functions), part.glue, part.constants)
+    for point in rng.uniform([0.0, -1.5], [20.0, 1.5], size=(50, 2)):
+        lam = sinusoid.closest_parameter(point)
+        np.testing.assert_allclose(kernel.path_coordinates(point),
+                                   [lam, sinusoid.arclength(lam)], rtol=1e-13, atol=1e-12)
 
 
 def test_the_profiles_give_formulas_that_switch_where_the_numbers_do():
