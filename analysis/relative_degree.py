@@ -21,17 +21,16 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.symbolic import Jacobian
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LinearSystem, MatrixGain
+from pydrake.systems.primitives import LinearSystem
 
 from cvdrake.compiled import compile_expressions
 from cvdrake.controllers.car import car_model, on_path_state
 from cvdrake.controllers.cv import cv_model
+from cvdrake.controllers.fault_tolerant import ft_body, ft_model
 from cvdrake.params import CarParams, QuadrotorParams, RigidBodyParams
 from cvdrake.paths import SPLINE_COEFFICIENTS, Path
-from cvdrake.plants import EulerRigidBodyPlant
 from cvdrake.scalar import atan2, cos, sin
-from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
+from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput
 
 __all__ = ["car", "car_tfl", "cv_tfl", "cv_extended", "failed_rotor", "xy_outer_loop", "SPLINE_COEFFICIENTS"]
 
@@ -158,20 +157,8 @@ def cv_extended(path_name="circle", samples=6, seed=0, body=None):
 
 
 def _failed_rotor_form(quad):
-    b = quad.body
-    body = RigidBodyParams(m=b.m, J=b.J, g=b.g, k_t=0.2, k_r=0.01)
-    l, d = quad.l, quad.d
-    # (u_t, tau_q, tau_r) -> (u_t, tau_p, tau_q, tau_r), tau_p = (l/2)(u_t - tau_r/d)
-    M = np.array([[1.0, 0.0, 0.0], [l / 2, 0.0, -l / (2 * d)], [0.0, 1.0, 0.0],
-                  [0.0, 0.0, 1.0]])
-    builder = DiagramBuilder()
-    mix = builder.AddNamedSystem("tau_p", MatrixGain(M))
-    plant = builder.AddNamedSystem("euler", EulerRigidBodyPlant(body))
-    builder.Connect(mix.get_output_port(), plant.get_input_port())
-    builder.ExportInput(mix.get_input_port(), "u")
-    builder.ExportOutput(plant.get_output_port(), "state")
-    inner = builder.Build()
-    return ControlAffineForm.from_system(extend(inner, [2, 0, 0])), body
+    body = ft_body(quad)
+    return ControlAffineForm.from_system(ft_model(quad, body)), body
 
 
 def failed_rotor(samples=6, seed=0, quad=None):

@@ -469,12 +469,22 @@ class Path:
         def poly(q):
             return a[0] + q * (a[1] + q * (a[2] + q * (a[3] + q * a[4])))
 
-        path = cls(lambda l: [l, poly(l), z + 0.0 * l], lambda y: [y[1] - poly(y[0]), y[2] - z],
-                   domain=domain, parameter=lambda y: y[0],
-                   name=f"spline (degree {int(np.max(np.nonzero(a)[0], initial=0))}, z = {z:g})",
-                   kind="spline")
+        path = cls.graph(poly, lambda q: z + 0.0 * q, domain,
+                         name=f"spline (degree {int(np.max(np.nonzero(a)[0], initial=0))}, "
+                              f"z = {z:g})", kind="spline")
         path.coefficients, path.height = a, z
         return path
+
+    @classmethod
+    def graph(cls, y_of, z_of, domain, *, name="graph", kind="curve"):
+        """The space curve (lambda, y_of(lambda), z_of(lambda)) over `domain`, s = (y2 -
+        y_of(y1), y3 - z_of(y1)); the tangential function is the arc length at the
+        parameter lambda = y1. `y_of`, `z_of` written with `cvdrake.scalar` functions (they
+        take symbolic input). §5.7: `Path.graph(cos, lambda q: sin(q) + 3, ...)`
+        (ERRATA 9)."""
+        return cls(lambda q: [q, y_of(q), z_of(q)],
+                   lambda y: [y[1] - y_of(y[0]), y[2] - z_of(y[0])],
+                   domain=domain, parameter=lambda y: y[0], name=name, kind=kind)
 
 
 PATH_KINDS = ("circle", "line", "sinusoid")

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Multiplexer
+from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 from cvdrake.compiled import compile_system
 from cvdrake.params import RigidBodyParams
@@ -47,10 +47,11 @@ from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import VehicleDiagram
 
 __all__ = ["CVLoop", "build_cv_loop", "hover_thrust", "MEASUREMENTS", "AUGMENTED",
-           "EXTENDED_STATE_NAMES", "TRANSFORMED_NAMES"]
+           "EXTENDED_STATE_NAMES", "TRANSFORMED_NAMES", "W_NAMES"]
 
 EXTENDED_STATE_NAMES = ["phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz",
                         "zeta1", "zeta2"]
+W_NAMES = ["u_d", "tau_p", "tau_q", "tau_r"]
 TRANSFORMED_NAMES = ["xi11", "xi12", "xi13", "xi14", "xi21", "xi22", "xi23", "xi24",
                      "eta11", "eta12", "eta13", "eta14", "eta21", "eta22"]
 
@@ -89,15 +90,22 @@ AUGMENTED = ("integrators", "thrust-sensor")
 
 def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None,
                   vehicle: VehicleDiagram | None = None, measurement="state",
-                  augmented="integrators", log_period=0.01, engine="reference"):
+                  augmented="integrators", log_period=0.01, engine="reference",
+                  input_map=None, names=None, substeps=None):
     """The loop of the module doc around `controller` (`cv_path_following(path, ...)`):
     the truth `vehicle` (a VehicleDiagram), else a rigid body of `body` (default: the §4.5
     body); `measurement` in MEASUREMENTS, `augmented` in AUGMENTED (module doc). Returns
     (CVLoop, Logs). Logs: ``state`` (18, the truth), ``extended`` (14, the law's input),
     ``transformed`` (14: xi1, xi2, eta1, eta2 chains), ``w`` (4), ``thrust_torque`` (4,
     the command) and with a vehicle block its actuator port (``pwm`` with rotor motors, else
-    ``vehicle_input``; `VehicleDiagram.actuator_limits`). `engine`: "reference" or "fast"
-    (module doc; FastEngineUnavailable where it cannot run the configuration)."""
+    ``vehicle_input``; `VehicleDiagram.actuator_limits`) and with rotor motors
+    ``rotor_forces`` (4) [N]. `engine`: "reference" or "fast"
+    (module doc; FastEngineUnavailable where it cannot run the configuration).
+    `input_map` (4, m): the truth's (u_t, tau) from the law's m inputs after the
+    integrators (u_t, then the torques it commands; default the identity, chapter 5:
+    `cvdrake.controllers.fault_tolerant.ft_input_map`); `names`: (transformed, w) column
+    names of the logs (default chapter 4's); `substeps`: the fast engine's RK4 steps per
+    1 ms sample (`CVLoopKernel`; default 2 with motor dynamics, else 1)."""
     if engine not in ENGINES:
         raise ValueError(f"build_cv_loop: engine must be one of {', '.join(ENGINES)}, got "
                          f"{engine!r}")
@@ -109,9 +117,15 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
     if augmented == "thrust-sensor" and vehicle.motors is None:
         raise ValueError(f"build_cv_loop: the {vehicle.vehicle_name} has no motor speed "
                          "sensors for the thrust")
+    m = len(controller.tfl.relative_degree)
+    input_map = np.eye(4) if input_map is None else np.asarray(input_map, float)
+    if input_map.shape != (4, m):
+        raise ValueError(f"build_cv_loop: input_map must be (4, {m}) for a law of {m} "
+                         f"inputs, got {input_map.shape}")
+    names = (TRANSFORMED_NAMES, W_NAMES) if names is None else names
     if engine == "fast":
         return _build_fast(path, controller, body, vehicle, measurement, augmented,
-                           log_period)
+                           log_period, input_map, names, substeps)
     builder = DiagramBuilder()
     if vehicle is None:
         # the continuous parts evaluated in C++ (their symbolic forms): the integrator calls
@@ -131,35 +145,40 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
     builder.AddNamedSystem("path_following", controller)
     # compiled for a sampled law; a continuous law reads zeta directly, and the compiled
     # system reports zeta as depending on w (its one output carries the torques through)
-    integrators = DynamicExtension(EXTENSION)
+    integrators = DynamicExtension([EXTENSION[0]] + [0] * (m - 1))
     extension = builder.AddNamedSystem("thrust_integrators", integrators if
                                        controller.period is None else
                                        compile_system(integrators))
     builder.Connect(controller.GetOutputPort("input"), extension.get_input_port(0))
-    builder.Connect(extension.GetOutputPort("u"), truth.GetInputPort("thrust_torque"))
+    command = extension.GetOutputPort("u")
+    if not np.array_equal(input_map, np.eye(4)):
+        to_truth = builder.AddNamedSystem("input_map", MatrixGain(input_map))
+        builder.Connect(command, to_truth.get_input_port())
+        command = to_truth.get_output_port()
+    builder.Connect(command, truth.GetInputPort("thrust_torque"))
     state = builder.AddNamedSystem("extended_state", Concatenate([12, 2]))
     builder.Connect(measured, state.get_input_port(0))
     builder.Connect(extension.GetOutputPort("zeta") if augmented == "integrators"
                     else truth.GetOutputPort("thrust_sensor"), state.get_input_port(1))
     builder.Connect(state.get_output_port(0), controller.GetInputPort("state"))
-    logs = _logs(builder, truth, state.get_output_port(0), controller,
-                 extension.GetOutputPort("u"), vehicle, log_period)
+    logs = _logs(builder, truth, state.get_output_port(0), controller, command, vehicle,
+                 names, log_period)
     diagram = builder.Build()
     diagram.set_name("C_V path following (chapter 4)")
     return CVLoop(diagram, truth, controller, extension, path), logs
 
 
-def _logs(builder, truth, extended, law, thrust_torque, vehicle, log_period):
+def _logs(builder, truth, extended, law, thrust_torque, vehicle, names, log_period):
     """The Logs of `build_cv_loop` from the truth's ports, the law's input `extended`, the
-    law's (or the fast loop's) ports and the command `thrust_torque`."""
+    law's (or the fast loop's) ports and the command `thrust_torque`, with the column
+    `names` (transformed, w)."""
     logs = Logs()
     logs.add(builder, "state", truth.GetOutputPort("state"), RIGID_BODY_STATE_NAMES,
              log_period)
     logs.add(builder, "extended", extended, EXTENDED_STATE_NAMES, log_period)
-    logs.add(builder, "transformed", law.GetOutputPort("transformed"), TRANSFORMED_NAMES,
+    logs.add(builder, "transformed", law.GetOutputPort("transformed"), list(names[0]),
              log_period)
-    logs.add(builder, "w", law.GetOutputPort("input"), ["u_d", "tau_p", "tau_q", "tau_r"],
-             log_period)
+    logs.add(builder, "w", law.GetOutputPort("input"), list(names[1]), log_period)
     logs.add(builder, "thrust_torque", thrust_torque, ["u_t", "tau_x", "tau_y", "tau_z"],
              log_period)
     if vehicle is not None:  # what saturates: the pwm, or the vehicle's own inputs
@@ -167,10 +186,14 @@ def _logs(builder, truth, extended, law, thrust_torque, vehicle, log_period):
         size = truth.GetOutputPort(port).size()
         logs.add(builder, port, truth.GetOutputPort(port),
                  [f"{port}{k + 1}" for k in range(size)], log_period)
+        if vehicle.motors is not None:
+            logs.add(builder, "rotor_forces", truth.GetOutputPort("rotor_forces"),
+                     ["f1", "f2", "f3", "f4"], log_period)
     return logs
 
 
-def _build_fast(path, controller, body, vehicle, measurement, augmented, log_period):
+def _build_fast(path, controller, body, vehicle, measurement, augmented, log_period,
+                input_map, names, substeps):
     """The fast engine's loop (module doc), its noise sources created in the vehicle
     block's order (IMU, IPS, motor speeds) so a seed draws the same noise."""
     check_log_period(log_period)
@@ -185,7 +208,8 @@ def _build_fast(path, controller, body, vehicle, measurement, augmented, log_per
     used = {"imu_noise": measurement == "sensors", "ips_noise": measurement == "sensors",
             "motor_noise": augmented == "thrust-sensor"}
     loop = SampledCVLoop(truth, controller, measurement=measurement, augmented=augmented,
-                         noise={name for name, made in noise.items() if made and used[name]})
+                         noise={name for name, made in noise.items() if made and used[name]},
+                         input_map=input_map, substeps=substeps)
     builder = DiagramBuilder()
     sources = {}
     if noise.get("imu_noise"):
@@ -202,7 +226,7 @@ def _build_fast(path, controller, body, vehicle, measurement, augmented, log_per
         if used[name]:
             builder.Connect(port, loop.GetInputPort(name))
     logs = _logs(builder, loop, loop.GetOutputPort("extended"), loop,
-                 loop.GetOutputPort("thrust_torque"), vehicle, log_period)
+                 loop.GetOutputPort("thrust_torque"), vehicle, names, log_period)
     diagram = builder.Build()
     diagram.set_name("C_V path following (chapter 4, fast engine)")
     return CVLoop(diagram, loop, controller, None, path, engine="fast"), logs

@@ -78,9 +78,11 @@ def core_point(t, x, u_rb):
 
 
 def thrust_torque(x, w):
-    u = np.empty(4)
-    u[0] = x[NC]
-    u[1:4] = w[1:4]
+    u = np.zeros(4)
+    for i in range(4):
+        u[i] = INPUT_MAP[i, 0] * x[NC]
+        for j in range(1, M):
+            u[i] += INPUT_MAP[i, j] * w[j]
     return u
 
 
@@ -246,11 +248,12 @@ def observables_at(t, s):
         out[31] = thrust_rate(record)
     else:
         out[30:32] = x[NC:NC + 2]
-    out[32:32 + TOTAL] = record[R_CH:R_CH + TOTAL]
-    out[32 + TOTAL:36 + TOTAL] = record[R_W:R_W + M]
-    out[36 + TOTAL:40 + TOTAL] = record[R_V:R_V + M]
-    out[40 + TOTAL:44 + TOTAL] = u
-    out[44 + TOTAL:] = core_outputs(point)[0:NOBSERVED - 44 - TOTAL]
+    k = 32 + TOTAL
+    out[32:k] = record[R_CH:R_CH + TOTAL]
+    out[k:k + M] = record[R_W:R_W + M]
+    out[k + M:k + 2 * M] = record[R_V:R_V + M]
+    out[k + 2 * M:k + 2 * M + 4] = u
+    out[k + 2 * M + 4:] = core_outputs(point)[0:NOBSERVED - k - 2 * M - 4]
     return out
 
 
@@ -275,19 +278,20 @@ class CVLoopKernel(LeafSystem):
     Arguments: `truth`, a `VehicleDiagram` (its core, allocation and sensors' models are
     used; the block itself is not added) or a `RigidBodyPlant`; `controller`, the chapter-4
     `TFLController` sampled at 1 kHz at offset 0; `measurement` ("state" or "sensors") and
-    `augmented` ("integrators" or "thrust-sensor") as for `build_cv_loop`; `noise`: which
+    `augmented` ("integrators" or "thrust-sensor") and `input_map` (4, m: the truth's
+    (u_t, tau) from zeta1 and the law's torques) as for `build_cv_loop`; `noise`: which
     of the inputs ``imu_noise`` (60: ten samples of rate (3) and angle (3) noise),
     ``ips_noise`` (9) and ``motor_noise`` (40: ten samples of 4) to declare (a set of
     those names); `substeps`: RK4 steps per sample (default 2 with motor dynamics, else 1).
 
     Output port ``observables``: `layout` ((name, size) pairs): ``state`` (18),
     ``extended`` (14, what the law reads), ``transformed``, ``input`` (w), ``auxiliary``
-    (v), ``thrust_torque`` (4: zeta1 and the held torques), then the vehicle core's
-    outputs but its state.
+    (v), ``thrust_torque`` (4: the input map of zeta1 and the held torques), then the
+    vehicle core's outputs but its state.
     """
 
     def __init__(self, truth, controller, *, measurement="state", augmented="integrators",
-                 noise=frozenset(), substeps=None):
+                 noise=frozenset(), substeps=None, input_map=None):
         LeafSystem.__init__(self)
         from cvdrake.diagrams.vehicles import VehicleDiagram
 
@@ -344,9 +348,10 @@ class CVLoopKernel(LeafSystem):
         law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
         functions += law_functions
         m, total = law_constants["M"], law_constants["TOTAL"]
-        if m != 4 or len(self.tfl.form.x) != _NL:
-            raise ValueError("CVLoopKernel: the law must take the extended state (14) and "
-                             "give w (4)")
+        input_map = np.eye(4) if input_map is None else np.asarray(input_map, float)
+        if len(self.tfl.form.x) != _NL or input_map.shape != (4, m):
+            raise ValueError(f"CVLoopKernel: the law must take the extended state (14), and "
+                             f"the input map be (4, {m}) for its {m} inputs")
         record = {}
         at = 0
         for name, size in (("R_W", m), ("R_CH", total), ("R_V", m), ("R_IMU", 6),
@@ -386,7 +391,8 @@ class CVLoopKernel(LeafSystem):
                      "SINGULAR_DET": SINGULAR_RATIO * self.tfl.det_scale,
                      "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
                      "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
-                     "MOTOR_SPEEDS": motor_speeds, **record, **guards, **law_constants,
+                     "MOTOR_SPEEDS": motor_speeds, "INPUT_MAP": input_map,
+                     **record, **guards, **law_constants,
                      **coordinates.constants}
         self._gains = np.concatenate(controller.gains)
         self._size = gains_at + total

@@ -2,7 +2,15 @@
 
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.scenario import Scenario, registered
-from cvdrake.diagrams.scenarios import attitude, car, cascade, cv, rigid_body, vehicles  # noqa: F401
+from cvdrake.diagrams.scenarios import (  # noqa: F401
+    attitude,
+    car,
+    cascade,
+    cv,
+    fault_tolerant,
+    rigid_body,
+    vehicles,
+)
 
 __all__ = ["get_scenario", "scenario_names"]
 

@@ -328,3 +328,8 @@ def test_the_fast_chapter_4_loop_checks_the_law_s_guard_and_decoupling_like_the_
     assert "decoupling matrix singular at t = 0 s" in singular[0]
     pitched = [_chapter_4_stop(engine, pitch_deg=86.0) for engine in ("fast", "reference")]
     assert pitched[0] == pitched[1] and "pitch theta = 86 deg at t = 0 s" in pitched[0]
+
+
+def test_chapter_5_on_three_rotors_agrees_on_both_engines():
+    fast, ref = _both("fault-tolerant-path", {"settle_time": 3.0}, 5.0)
+    _assert_equivalent(fast, ref)

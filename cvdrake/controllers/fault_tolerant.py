@@ -1,0 +1,141 @@
+"""Fault-tolerant path following of a quadrotor with one failed rotor (chapter 5): the Euler
+model (4.5) with the drag of (5.2), the failed rotor's input map and the thrust behind two
+integrators (5.4), the virtual outputs (5.6) (alpha1, alpha2 = s o h, pi the arc length
+along the path) and the feedback (5.11) with the linear laws of chapter 4, all derived by
+the engine of `cvdrake.tfl`.
+
+Extended state (14): as chapter 4's (`cvdrake.controllers.cv`: Euler angles, body rates,
+position, velocity, zeta1 = u_t [N], zeta2 = u_t' [N/s]); inputs w = (u_d = u_t'' [N/s^2],
+tau_q, tau_r [N m]). With rotor 2 off the forces of rotors 1, 3, 4 meet u_t, tau_q and
+tau_r exactly and the roll torque follows: tau_p = (l/2)(u_t - tau_r / d) (ERRATA 6; the
+map is the vehicle model's own, `cvdrake.vehicles.FailedRotorQuadrotor` with the free axis
+tau_x). Relative degree {4, 4, 4}, two internal states: mu1 = psi (the yaw, which the law
+gives up) and mu2 = x4 / J_z + l x6 / (2 J_x d) (ERRATA 7: the printed (5.8) is not in the
+annihilator of the input vector fields). The yaw rate stays bounded by the rotational drag
+(Lemma 5.6.1): with tau_p = tau_q = 0 the body rates settle at (0, 0, tau_r / k_r), and
+tau_p = 0 needs tau_r = d u_t, so a level hover spins at `steady_yaw_rate` = d m g / k_r.
+
+The thesis takes k_t and k_r from the rotor-drag models it cites without printing them;
+`FT_DRAG` holds the values used here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
+
+from cvdrake.params import QuadrotorParams, RigidBodyParams
+from cvdrake.paths import Path
+from cvdrake.plants import EulerRigidBodyPlant
+from cvdrake.tfl import (
+    ControlAffineForm,
+    TFLController,
+    TransverseFeedbackLinearization,
+    VirtualOutput,
+    extend,
+)
+from cvdrake.controllers.cv import check_pitch, on_path_state, speed_profile
+
+__all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "FT_INPUTS", "ft_body", "ft_input_map",
+           "ft_model", "fault_tolerant_path_following", "internal_states", "steady_yaw_rate"]
+
+# Linear drag of (5.2), the thesis' values unprinted: k_t = 0.2 N s/m (rotor drag of a
+# Pelican-class quadrotor at a few m/s: 0.1-0.3 N per m/s), k_r = 0.01 N m s/rad (a spin
+# of ~26 rad/s holds the yaw torque d m g of a 1.65 kg vehicle on three rotors, the order
+# measured for quadrotors that lost a propeller).
+FT_DRAG = {"k_t": 0.2, "k_r": 0.01}
+FAILED_ROTOR = 2  # the thesis' case (§5.2)
+FT_INPUTS = ("u_t", "tau_q", "tau_r")  # after the integrators; tau_p follows them
+EXTENSION = [2, 0, 0]
+# (s + 5)^4 on each xi chain, (s + 3)^3 on the speed error along the path (k1 = 0)
+FT_GAINS = {"transversal": (625.0, 500.0, 150.0, 20.0), "tangential": (0.0, 27.0, 27.0, 9.0)}
+
+
+def ft_body(quad: QuadrotorParams | None = None, **drag) -> RigidBodyParams:
+    """The quadrotor's rigid body with the drag of (5.2) (`FT_DRAG`, or `k_t`, `k_r`)."""
+    quad = QuadrotorParams() if quad is None else quad
+    return dataclasses.replace(quad.body, **{**FT_DRAG, **drag})
+
+
+def ft_input_map(quad: QuadrotorParams | None = None) -> np.ndarray:
+    """(4, 3): U_RB = (u_t, tau_p, tau_q, tau_r) from (u_t, tau_q, tau_r) with rotor
+    `FAILED_ROTOR` off: the working rotors' forces that meet u_t, tau_q, tau_r, through the
+    quadrotor's N_Q (2.8); its tau_p row is (l/2, 0, -l/(2 d)) (ERRATA 6)."""
+    from cvdrake.vehicles import vehicle_spec
+
+    model = vehicle_spec("quadrotor-3rotor").build(quad or QuadrotorParams(),
+                                                   failed=FAILED_ROTOR, free_axis="tau_x")
+    M = model.N @ model.sub_inv
+    M[np.abs(M) < 1e-12] = 0.0  # rounding of the inverse: the zeros are exact
+    return M
+
+
+def ft_model(quad: QuadrotorParams | None = None, body: RigidBodyParams | None = None):
+    """The extended model (5.4): `EulerRigidBodyPlant(body)` (default `ft_body(quad)`)
+    behind `ft_input_map(quad)` and the dynamic extension of u_t; input w (3), state (14)."""
+    quad = QuadrotorParams() if quad is None else quad
+    body = ft_body(quad) if body is None else body
+    builder = DiagramBuilder()
+    mix = builder.AddNamedSystem("failed_rotor_map", MatrixGain(ft_input_map(quad)))
+    plant = builder.AddNamedSystem("euler", EulerRigidBodyPlant(body))
+    builder.Connect(mix.get_output_port(), plant.get_input_port())
+    builder.ExportInput(mix.get_input_port(), "u")
+    builder.ExportOutput(plant.get_output_port(), "state")
+    inner = builder.Build()
+    inner.set_name("quadrotor, rotor 2 off (5.2)")
+    return extend(inner, EXTENSION, name="quadrotor, rotor 2 off (extended, 5.4)")
+
+
+def fault_tolerant_path_following(path: Path, *, quad: QuadrotorParams | None = None,
+                                  body: RigidBodyParams | None = None, gains=None,
+                                  path_reference=None, period: float | None = None,
+                                  offset: float = 0.0, at=None):
+    """The chapter-5 controller for the space curve `path`: a `TFLController` with input
+    ``state`` (14) and output ``input`` (w = (u_d, tau_q, tau_r)); its `.tfl` holds the
+    derivation. `quad`: the quadrotor (l, d of its input map); `body`: the controller's
+    model of the rigid body (default `ft_body(quad)`); `gains`: {"transversal": 4,
+    "tangential": 4} (FT_GAINS); `path_reference`: fn(t) -> 5 values for pi (default 0.3
+    m/s, §5.7); `period`, `offset` as for TFLController; `at`: the design point (default on
+    the path at the middle of its domain, hovering, moving along it at 0.3 m/s)."""
+    quad = QuadrotorParams() if quad is None else quad
+    body = ft_body(quad) if body is None else body
+    if path.dim != 3:
+        raise ValueError(f"fault_tolerant_path_following: needs a space curve, got the "
+                         f"planar {path.name}")
+    gains = {**FT_GAINS, **(gains or {})}
+    form = ControlAffineForm.from_system(ft_model(quad, body))
+    h = form.x[6:9]
+    s = path.transversal_outputs(h)
+    lam0 = 0.5 * (path.domain[0] + path.domain[1])
+    tfl = TransverseFeedbackLinearization(
+        form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
+                  VirtualOutput.of("pi", path.tangential_output(h))],
+        at=on_path_state(path, lam0, body, 0.3) if at is None else at,
+        singular_hint="x13 = 0 (no thrust) or phi = +-90 deg: det(dT/dx) (5.9) is "
+                      "proportional to x13^4 cos(phi)")
+    tfl.compile_kernel()
+    length = path.arclength(path.domain[1]) if path.closed else None
+    return TFLController(
+        tfl, [gains["transversal"], gains["transversal"], gains["tangential"]],
+        [None, None, path_reference or speed_profile([(0.0, 0.3)])],
+        periods=[None, None, length], period=period, offset=offset, guard=check_pitch)
+
+
+def internal_states(x, quad: QuadrotorParams | None = None, body=None):
+    """(mu1, mu2) of extended states `x` (..., 14): the yaw psi [rad] and x4 / J_z +
+    l x6 / (2 J_x d) (ERRATA 7)."""
+    quad = QuadrotorParams() if quad is None else quad
+    J = np.asarray((body or quad.body).J, float)
+    x = np.asarray(x, float)
+    return np.stack([x[..., 2], x[..., 3] / J[2, 2] + quad.l * x[..., 5]
+                     / (2.0 * J[0, 0] * quad.d)], axis=-1)
+
+
+def steady_yaw_rate(quad: QuadrotorParams | None = None, body=None) -> float:
+    """The yaw rate [rad/s] of a level hover on three rotors (module doc): d m g / k_r."""
+    quad = QuadrotorParams() if quad is None else quad
+    body = ft_body(quad) if body is None else body
+    return quad.d * body.m * body.g / body.k_r

@@ -1,0 +1,277 @@
+"""Chapter-5 experiments: path following on three rotors (controller (5.11),
+`cvdrake.controllers.fault_tolerant`).
+
+* `fault-tolerant-path` (§5.7): the quadrotor with rotor 2 off on the curve (lambda,
+  cos lambda, sin lambda + 3) (ERRATA 9; z down: the curve lies 2-4 m below the origin's
+  plane) at 0.3 m/s from the printed start (0, 0.9, 0), 3 m above the curve. `actuators`:
+  "ideal" (the default: the rigid body with the drag of (5.2) driven through the failed
+  rotor's input map, no rotor limits, the thesis' setting) or "rotors" (the
+  `quadrotor-3rotor` block: allocation on the three working rotors, pwm map (2.9) capped at
+  160, 20 ms motors; its states from the IMU and the IPS with `measurement=sensors`).
+  `mass` [kg] is the vehicle's (the controller's model too; default the project's
+  quadrotor, 1.65 kg). On three rotors a level hover puts m g / 2 on each rotor beside the
+  failed one and asks the opposite one for nothing: at 1.65 kg those two sit at the cap of
+  8.09 N, and the idle rotor, which the law drives both ways about 0 N, cannot go below the
+  offset a = 0.52 N of the pwm map (2.9): an unmodelled roll torque l a that the law, exact
+  only for its model, does not reject. On the rotor block the run stops where the law
+  meets its chart's or its decoupling matrix's singularity, and says so.
+
+Keys: `path.domain` (of lambda; the run must stay inside it), `speed` [m/s], `initial`
+(`position` [m]; level, at rest, hover thrust), `actuators`, `mass`, `drag` (`k_t` [N s/m],
+`k_r` [N m s/rad]; `FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with
+`measurement=sensors`), `measurement` ("state" or "sensors", the rotors only),
+`controller` (`period` [s], 0: continuous; gains `k_transversal` (4), `k_tangential` (4,
+k1 = 0)), `settle_time` [s], `engine` (as chapter 4's: `cvdrake.diagrams.scenarios.cv`).
+
+Metrics (after `settle_time` unless said): `path_error_max` (m), `speed_error_rms` (m/s,
+eta2 against the speed), `yaw_rate_max` (rad/s, |psi'| over the whole run),
+`yaw_rate_final` (the mean of psi' over the last second), `yaw_rate_predicted` (the level
+hover's d m g / k_r, Lemma 5.6.1), `mu2_max` (|mu2|, ERRATA 7), `rotor_force_min`,
+`rotor_force_max` (N, the three working rotors after `settle_time`; "ideal": the forces
+the allocation asks for), `rotor_force_peak` (N, the largest |force| over the whole run:
+the transient's demand), `rotor_saturation_fraction` (rotors only). A run stops where
+the law is singular (thrust 0, pitch beyond 85 deg), diverges farther than 10 m from the
+path or faster than 20 m/s, and ends as diverged when `path_error_max` exceeds 0.1 m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict
+
+import numpy as np
+
+from cvdrake.controllers.cv import speed_profile
+from cvdrake.controllers.fault_tolerant import (
+    FAILED_ROTOR,
+    FT_DRAG,
+    FT_GAINS,
+    fault_tolerant_path_following,
+    ft_body,
+    ft_input_map,
+    internal_states,
+    steady_yaw_rate,
+)
+from cvdrake.params import QuadrotorParams
+from cvdrake.paths import Path
+from cvdrake.plants import rigid_body_state
+from cvdrake.scalar import cos, sin
+from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.cv import hover_thrust
+from cvdrake.diagrams.fast import ENGINES
+from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenarios.cv import _fly, path_distances
+from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
+
+__all__ = ["FT_TRANSFORMED_NAMES", "FT_W_NAMES", "yaw_rates", "working_rotor_forces"]
+
+FT_TRANSFORMED_NAMES = ([f"xi1{i}" for i in range(1, 5)] + [f"xi2{i}" for i in range(1, 5)]
+                        + [f"eta{i}" for i in range(1, 5)])
+FT_W_NAMES = ["u_d", "tau_q", "tau_r"]
+_LIMITS = {"path_error_max": 0.1}
+# the fast engine's RK4 steps per 1 ms sample: the transient from 3 m off asks some 350 N
+# of the rotors, and one step per sample leaves 1e-7 rad against the reference, four 4e-10
+_SUBSTEPS = 4
+
+
+def _defaults():
+    return {
+        "duration": 60.0,
+        "log_period": 0.01,
+        "engine": "fast",
+        "path": {"domain": [-5.0, 30.0]},
+        "speed": 0.3,
+        "initial": {"position": [0.0, 0.9, 0.0]},
+        "actuators": "ideal",
+        "mass": 1.65,
+        "drag": dict(FT_DRAG),
+        "noise": {"profile": "none", "scale": 1.0},
+        "measurement": "state",
+        "controller": {"period": 0.001, "k_transversal": list(FT_GAINS["transversal"]),
+                       "k_tangential": list(FT_GAINS["tangential"])},
+        "settle_time": 20.0,
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+    }
+
+
+_CHOICES = {"engine": list(ENGINES), "actuators": ["ideal", "rotors"],
+            "noise.profile": ["none", "table-4.1"], "measurement": ["state", "sensors"]}
+_RANGES = {
+    "path.domain": (-1e4, 1e4), "speed": (-5.0, 5.0), "initial.position": (-1e4, 1e4),
+    "mass": (0.2, 20.0), "drag.k_t": (0.0, 100.0), "drag.k_r": (1e-4, 10.0),
+    "noise.scale": (0.0, 1e3), "controller.period": (0.0, 0.1),
+    "controller.k_transversal": (0.0, 1e8), "controller.k_tangential": (0.0, 1e8),
+    "settle_time": (0.0, 1e6),
+}
+
+
+def yaw_rates(series):
+    """psi' [rad/s] per logged sample from the extended state's angles and rates (the
+    z-y-x kinematics: sec(theta) (q sin(phi) + r cos(phi)))."""
+    e = series["extended"]
+    return (e["q"] * np.sin(e["phi"]) + e["r"] * np.cos(e["phi"])) / np.cos(e["theta"])
+
+
+def working_rotor_forces(series, quad):
+    """(N, 3) forces [N] the working rotors are asked for: the allocation of the logged
+    (u_t, tau_q, tau_r) (the ideal truth has no rotors of its own)."""
+    from cvdrake.vehicles import vehicle_spec
+
+    model = vehicle_spec("quadrotor-3rotor").build(quad, failed=FAILED_ROTOR,
+                                                   free_axis="tau_x")
+    u = series["thrust_torque"].data
+    return np.array([model.allocate(row) for row in u])
+
+
+def _path(config):
+    lo, hi = config["path"]["domain"]
+    if not lo < hi:
+        raise ConfigError(f"config key 'path.domain': need lo < hi, got {[lo, hi]}")
+    return Path.graph(cos, lambda q: sin(q) + 3.0, (lo, hi),
+                      name="§5.7: (lambda, cos lambda, sin lambda + 3)")
+
+
+def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
+    from cvdrake.sensors import NoiseProfile
+    from cvdrake.diagrams.vehicles import make_vehicle
+
+    path = _path(config)
+    quad = QuadrotorParams()
+    quad = dataclasses.replace(quad, body=dataclasses.replace(quad.body, m=config["mass"]))
+    body = ft_body(quad, **config["drag"])
+    quad = dataclasses.replace(quad, body=body)
+    rotors = config["actuators"] == "rotors"
+    if config["measurement"] == "sensors" and not rotors:
+        raise ConfigError("config key 'measurement': the sensors are the rotor block's; "
+                          "set actuators=rotors")
+    c = config["controller"]
+    controller = fault_tolerant_path_following(
+        path, quad=quad, body=body,
+        gains={"transversal": c["k_transversal"], "tangential": c["k_tangential"]},
+        path_reference=speed_profile([(0.0, config["speed"])]), period=c["period"] or None)
+    options = {"input_map": ft_input_map(quad), "names": (FT_TRANSFORMED_NAMES, FT_W_NAMES),
+               "substeps": _SUBSTEPS}
+    if rotors:
+        noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
+        options["vehicle"] = make_vehicle("quadrotor-3rotor", quad, noise=noise, compiled=True,
+                                          failed=FAILED_ROTOR, free_axis="tau_x")
+        options["measurement"] = config["measurement"]
+    else:
+        options["body"] = body
+    x0 = rigid_body_state(chi=np.asarray(config["initial"]["position"], float))
+    loop, series, engine, note = _fly(config, path, controller, x0,
+                                      hover_thrust(body, [0.0, 0.0]), seed=seed,
+                                      progress=progress, label=name, **options)
+    metrics = _metrics(series, path, quad, body, config, rotors)
+    figures = {"path": _path_figure(f"{name}: the path on three rotors (cf. Figure 5.1)", path,
+                                    series),
+               "speed": _speed_figure(f"{name}: speed along the path (cf. Figure 5.2)",
+                                      config["speed"]),
+               "yaw_rate": _yaw_figure(f"{name}: yaw rate mu1' and mu2 (cf. Figure 5.3)",
+                                       quad, metrics["yaw_rate_predicted"])}
+    return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
+                          sim_time_s=config["duration"], figures=figures, engine=engine,
+                          engine_note=note)
+
+
+def _metrics(series, path, quad, body, config, rotors):
+    from cvdrake.diagrams.metrics import saturation_fraction
+
+    t = series["state"].t
+    late = t >= config["settle_time"]
+    d = path_distances(series, path)
+    speed = series["transformed"]["eta2"]
+    rate = yaw_rates(series)
+    mu = internal_states(series["extended"].data, quad, body)
+    last = t >= t[-1] - 1.0
+    if rotors:
+        working = [i for i in range(4) if i != FAILED_ROTOR - 1]
+        forces = series["rotor_forces"].data[:, working]
+        pwm = series["pwm"].data
+        cap = quad.pwm_cap
+        active = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
+        saturation = {"rotor_saturation_fraction": saturation_fraction(
+            pwm, np.zeros(4), np.full(4, cap), active)}
+    else:
+        forces, saturation = working_rotor_forces(series, quad), {}
+    m = {"path_error_max": float(d[late].max()) if late.any() else float("nan"),
+         "speed_error_rms": float(np.sqrt(np.mean((speed[late] - config["speed"]) ** 2)))
+         if late.any() else float("nan"),
+         "yaw_rate_max": float(np.max(np.abs(rate))),
+         "yaw_rate_final": float(np.mean(rate[last])),
+         "yaw_rate_predicted": steady_yaw_rate(quad, body),
+         "mu2_max": float(np.max(np.abs(mu[:, 1])))}
+    m["rotor_force_min"] = float(forces[late].min()) if late.any() else float("nan")
+    m["rotor_force_max"] = float(forces[late].max()) if late.any() else float("nan")
+    m["rotor_force_peak"] = float(np.abs(forces).max())
+    m.update(saturation)
+    return m
+
+
+def _path_figure(title, path, series):
+    def make(_series):
+        import matplotlib.pyplot as plt
+
+        pts = path.points(600)
+        pos = series["state"].data[:, 12:15]
+        lo, hi = pos[:, 0].min() - 0.5, pos[:, 0].max() + 0.5
+        keep = (pts[:, 0] >= lo) & (pts[:, 0] <= hi)
+        fig = plt.figure(figsize=(9, 6))
+        ax = fig.add_subplot(projection="3d")
+        ax.plot(*pts[keep].T, "g--", lw=2, label="desired path")
+        ax.plot(*pos.T, "r", lw=1.5, label="quadrotor, rotor 2 off")
+        ax.scatter(*pos[0], color="k", s=40, label="start")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m] (down)")
+        ax.invert_zaxis()
+        ax.legend(fontsize=8)
+        ax.set_title(title)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _speed_figure(title, speed):
+    def make(series):
+        tr = series["transformed"]
+        fig, ax = stacked_axes(1, title)
+        ax[0].plot(tr.t, tr["eta2"], "r", label="speed along the path eta2")
+        ax[0].axhline(speed, color="g", ls="--", label=f"desired {speed:g} m/s")
+        ax[0].set_ylabel("speed [m/s]")
+        ax[0].set_xlabel("time [s]")
+        ax[0].legend(loc="lower right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _yaw_figure(title, quad, predicted):
+    def make(series):
+        t = series["state"].t
+        rate = yaw_rates(series)
+        mu = internal_states(series["extended"].data, quad, quad.body)
+        fig, ax = stacked_axes(2, title)
+        ax[0].plot(t, rate, "r", label="yaw rate mu1' = psi'")
+        ax[0].axhline(predicted, color="k", ls=":", label=f"d m g / k_r = {predicted:.3g}")
+        ax[0].set_ylabel("psi' [rad/s]")
+        ax[0].legend(loc="lower right", fontsize=8)
+        ax[1].plot(t, mu[:, 1], "b", label="mu2 = x4 / Jz + l x6 / (2 Jx d)")
+        ax[1].set_ylabel("mu2 [1/(kg m^2 s)]")
+        ax[1].set_xlabel("time [s]")
+        ax[1].legend(loc="lower right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+register(Scenario(
+    name="fault-tolerant-path",
+    summary="§5.7: the quadrotor with rotor 2 off follows (l, cos l, sin l + 3) at 0.3 m/s "
+            "under (5.11), spinning at a bounded yaw rate",
+    defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
+    metric_limits=_LIMITS))
