@@ -55,6 +55,7 @@ FAMILIES = [
     ("cv-spline-profiles", "cv-spline-profiles", {}, 20.0),
     ("cv-quadrotor-circle, noise, noisy zeta", "cv-quadrotor-circle",
      {"noise.profile": "table-4.1", "augmented_noise": True}, 20.0),
+    ("fault-tolerant-path", "fault-tolerant-path", {}, 20.0),
 ]
 BASELINE_DURATION_S = 20.0
 CONTROL_PERIOD_S = 1e-3
