@@ -22,9 +22,10 @@ before the discrete updates of an instant, the holds update together):
 integrates by classical RK4 steps (`substeps` per sample). The state keeps the period's
 start time, the truth and zeta at its 11 sample times and the holds after each sample's
 update, so every output at a sample time (where Drake logs, before that instant's
-updates) is the reference's there. The law's guards are the reference's own functions
-(the controller's `guard`, `check_decoupling`), checked sample by sample on what the
-kernel computed, so a run stops with the same message at the same instant.
+updates) is the reference's there. The kernel checks every sample against the law's guard
+(its `bounds`), det D and a finite state; at a sample that fails, the reference's own
+functions (the controller's `guard`, `check_decoupling`) raise, so a run stops with the same
+message at the same instant.
 """
 
 from __future__ import annotations
@@ -80,9 +81,9 @@ def core_point(t, x, u_rb):
 def thrust_torque(x, w):
     u = np.zeros(4)
     for i in range(4):
-        u[i] = INPUT_MAP[i, 0] * x[NC]
-        for j in range(1, M):
-            u[i] += INPUT_MAP[i, j] * w[j]
+        for j in range(M):
+            if INPUT_MAP[i, j] != 0.0:  # the identity adds no 0 * w: the reference has no map
+                u[i] += INPUT_MAP[i, j] * (x[NC] if j == 0 else w[j])
     return u
 
 
@@ -451,41 +452,39 @@ class CVLoopKernel(LeafSystem):
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     def _check(self, j, s):
-        """The reference law's checks at the first sample the kernel flagged (its guard,
-        then the decoupling matrix), then the state after it finite; a guard without bounds
-        sample by sample up to there. A failure names its sample's instant."""
+        """The reference law's checks, in its order (the guard, then the decoupling matrix,
+        then the state after the sample finite), at the first sample the kernel flagged;
+        with a guard other than the one whose bounds the kernel holds (set after the
+        build), at every sample. A failure names its sample's instant."""
         o = self._offsets
         first = int(s[o["FIRST"]])
         guard = self.controller.guard
         in_kernel = guard is self._kernel_guard
         if in_kernel and first == _BLOCK:
             return
-        for k in range(min(first + 1, _BLOCK)):
+        for k in range(first, first + 1) if in_kernel else range(_BLOCK):
             t = (j * _BLOCK + k) * self.period
             record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
             try:
-                if guard is not None and (k == first or not in_kernel):
+                if guard is not None:
                     guard(record[o["R_LAW"]:o["R_LAW"] + _NL], t)
-                if k == first:
-                    det, b_finite = float(record[o["R_DET"]]), bool(record[o["R_BF"]] > 0.5)
-                    if not (abs(det) > SINGULAR_RATIO * self.tfl.det_scale and b_finite):
-                        self.tfl.check_decoupling(det, b_finite, t=t)
+                det, b_finite = float(record[o["R_DET"]]), bool(record[o["R_BF"]] > 0.5)
+                if not (abs(det) > SINGULAR_RATIO * self.tfl.det_scale and b_finite):
+                    self.tfl.check_decoupling(det, b_finite, t=t)
             except ValueError as err:
                 err.event_time = t  # the reference's law fails at its own sample
                 raise
-        if first == _BLOCK:
-            return
-        t = (j * _BLOCK + first + 1) * self.period
-        at = o["XS"] + (first + 1) * o["NX"]
-        if not np.all(np.isfinite(s[at:at + o["NX"]])):
-            error = ValueError(f"the vehicle's state became non-finite at t = {t:.6g} s")
-            error.event_time = t
-            raise error
-        if not in_kernel:
-            return  # the kernel's bounds were a guard's that has been replaced since
-        raise RuntimeError(f"the fast engine stopped the sample at t = {t - self.period:.6g} "
-                           "s that the law's own checks pass: its guard's bounds disagree "
-                           "with the guard")
+            at = o["XS"] + (k + 1) * o["NX"]
+            if not np.all(np.isfinite(s[at:at + o["NX"]])):
+                t += self.period
+                error = ValueError(f"the vehicle's state became non-finite at t = {t:.6g} s")
+                error.event_time = t
+                raise error
+        if in_kernel:
+            t = (j * _BLOCK + first) * self.period
+            raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that the "
+                               "law's own checks pass: its guard's bounds disagree with the "
+                               "guard")
 
     def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):
         """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the
@@ -515,7 +514,7 @@ class CVLoopKernel(LeafSystem):
 class SampledCVLoop(Diagram):
     """The fast engine's chapter-4 loop (module doc): a `CVLoopKernel` (same arguments) and
     the split of its observables into output ports ``state`` (18), ``extended`` (14),
-    ``transformed``, ``input`` (w, 4), ``auxiliary`` (v, 4), ``thrust_torque`` (4) and
+    ``transformed``, ``input`` (w, m), ``auxiliary`` (v, m), ``thrust_torque`` (4) and
     the vehicle core's outputs (``thrust_torque_achieved``, ``vehicle_input``, with rotor
     motors ``pwm``, ``rotor_forces``, ``motor_speeds``). Inputs as the kernel's. Exact at
     the sample times, to the accuracy of its RK4 steps."""

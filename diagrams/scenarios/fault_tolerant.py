@@ -26,10 +26,11 @@ k1 = 0)), `settle_time` [s], `engine` (as chapter 4's: `cvdrake.diagrams.scenari
 Metrics (after `settle_time` unless said): `path_error_max` (m), `speed_error_rms` (m/s,
 eta2 against the speed), `yaw_rate_max` (rad/s, |psi'| over the whole run),
 `yaw_rate_final` (the mean of psi' over the last second), `yaw_rate_predicted` (the level
-hover's d m g / k_r, Lemma 5.6.1), `mu2_max` (|mu2|, ERRATA 7), `rotor_force_min`,
+hover's d m g / k_r, Lemma 5.6.1), `mu2_max` (|mu2| over the whole run, ERRATA 7),
+`rotor_force_min`,
 `rotor_force_max` (N, the three working rotors after `settle_time`; "ideal": the forces
 the allocation asks for), `rotor_force_peak` (N, the largest |force| over the whole run:
-the transient's demand), `rotor_saturation_fraction` (rotors only). A run stops where
+the transient's demand), `rotor_saturation_fraction` (rotors only, the whole run). A run stops where
 the law is singular (thrust 0, pitch beyond 85 deg), diverges farther than 10 m from the
 path or faster than 20 m/s, and ends as diverged when `path_error_max` exceeds 0.1 m.
 """

@@ -52,13 +52,30 @@ def test_mu2_annihilates_every_input_vector_field():
 
 
 def test_the_steady_spin_is_the_yaw_torque_of_a_level_hover_over_the_rotational_drag():
+    # Lemma 5.6.1 on the project's own model: the Euler plant with the drag of (5.2)
+    # driven through the failed rotor's map by a level hover's inputs (u_t = m g, tau_q =
+    # 0, tau_r = d u_t: tau_p = 0) settles at the body rates (0, 0, d m g / k_r)
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
+
+    from cvdrake.plants import EulerRigidBodyPlant
+
     body = ft_body(QUAD)
-    assert steady_yaw_rate(QUAD) == pytest.approx(QUAD.d * body.m * body.g / body.k_r)
-    # Lemma 5.6.1 with the inputs of a level hover (tau_p = tau_q = 0, tau_r = d u_t): the
-    # body rates (5.17) settle at (0, 0, d m g / k_r) from anywhere
-    J, k = np.diag(body.J), body.k_r
-    tau = np.array([0.0, 0.0, QUAD.d * body.m * body.g])
-    w = np.array([3.0, -2.0, -10.0])
-    for _ in range(200000):  # 200 s of explicit Euler at 1 ms
-        w = w + 1e-3 * ((np.cross(J * w, w) - k * w + tau) / J)
-    np.testing.assert_allclose(w, [0.0, 0.0, steady_yaw_rate(QUAD)], atol=1e-6)
+    u_t = body.m * body.g
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource([u_t, 0.0, QUAD.d * u_t]))
+    mix = builder.AddSystem(MatrixGain(ft_input_map(QUAD)))
+    plant = builder.AddSystem(EulerRigidBodyPlant(body))
+    builder.Connect(source.get_output_port(), mix.get_input_port())
+    builder.Connect(mix.get_output_port(), plant.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    x0 = np.zeros(12)
+    x0[3:6] = [3.0, -2.0, -10.0]  # tumbling
+    plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()).SetContinuousState(x0)
+    simulator.AdvanceTo(120.0)  # 20 time constants J_z / k_r
+    rates = plant.GetMyContextFromRoot(simulator.get_context()).get_continuous_state_vector(
+        ).CopyToVector()[3:6]
+    np.testing.assert_allclose(rates, [0.0, 0.0, steady_yaw_rate(QUAD)], atol=1e-4)
+    assert steady_yaw_rate(QUAD) == pytest.approx(QUAD.d * u_t / body.k_r)

@@ -137,8 +137,12 @@ def test_euler_round_trip_away_from_gimbal_lock(phi, theta, psi):
     oracle = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
     assert np.abs(R - oracle).max() < 1e-14
     e = so3.rotation_to_euler(R)
-    assert np.allclose(e, [phi, theta, psi], atol=1e-9)
-    assert np.allclose(e[::-1], Rotation.from_matrix(R).as_euler("ZYX"), atol=1e-9)
+
+    def gap(a, b):  # angles equal modulo 2 pi (+-pi are one roll angle)
+        return np.abs((np.asarray(a) - np.asarray(b) + np.pi) % (2 * np.pi) - np.pi).max()
+
+    assert gap(e, [phi, theta, psi]) <= 1e-9
+    assert gap(e[::-1], Rotation.from_matrix(R).as_euler("ZYX")) <= 1e-9
 
 
 @FAST

@@ -254,7 +254,13 @@ def test_chapter_4_with_sensor_noise_and_noisy_augmented_states_agrees_on_both_e
     fast, ref = _both("cv-quadrotor-circle", {"noise.profile": "table-4.1",
                                               "augmented_noise": True, "settle_time": 2.0}, 5.0)
     _assert_equivalent(fast, ref)
-    for channel in ("extended", "transformed", "w", "thrust_torque", "pwm"):
+    _assert_channels_agree(fast, ref, ("extended", "transformed", "w", "thrust_torque", "pwm"))
+
+
+def _assert_channels_agree(fast, ref, channels):
+    """Every column of the logged `channels` within 1e-6 of the reference's, relative to
+    its largest value (at least 1)."""
+    for channel in channels:
         a, b = fast.series[channel], ref.series[channel]
         assert np.array_equal(a.t, b.t)
         scale = np.maximum(1.0, np.abs(b.data).max(axis=0))
@@ -333,3 +339,30 @@ def test_the_fast_chapter_4_loop_checks_the_law_s_guard_and_decoupling_like_the_
 def test_chapter_5_on_three_rotors_agrees_on_both_engines():
     fast, ref = _both("fault-tolerant-path", {"settle_time": 3.0}, 5.0)
     _assert_equivalent(fast, ref)
+    _assert_channels_agree(fast, ref, ("extended", "transformed", "w", "thrust_torque"))
+
+
+def test_a_looser_guard_set_after_the_build_lets_both_engines_fly_the_same():
+    # the kernel holds the pitch bounds of the law's guard at the build; a guard that lets
+    # everything pass, set later, must make the fast engine check every sample in Python
+    from cvdrake.controllers.cv import cv_path_following
+    from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
+    from cvdrake.diagrams.simulation import simulate
+    from cvdrake.params import RigidBodyParams
+    from cvdrake.paths import Path
+    from cvdrake.plants import rigid_body_state
+    from cvdrake.so3 import euler_to_rotation
+
+    path = Path.level_circle(1.0, (0.0, 0.0, -10.0))
+    x0 = rigid_body_state(R=euler_to_rotation([0.0, np.radians(86.0), 0.0]),
+                          chi=np.array([1.0, 0.0, -10.0]))
+    states = []
+    for engine in ("fast", "reference"):
+        loop, logs = build_cv_loop(path, cv_path_following(path, period=0.001),
+                                   engine=engine)
+        loop.controller.guard = lambda x, t: None
+        series = simulate(loop.diagram, logs, 0.05, progress=False,
+                          initialize=lambda ctx, loop=loop: loop.set_state(
+                              ctx, x0, hover_thrust(RigidBodyParams(), [0.0, 1.4])))
+        states.append(series["state"].data)
+    assert np.abs(states[0] - states[1]).max() <= STATE_TOLERANCE

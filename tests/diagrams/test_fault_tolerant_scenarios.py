@@ -29,9 +29,15 @@ def test_with_continuous_feedback_the_path_error_is_below_a_micrometre():
     assert result.metrics["path_error_max"] <= 1e-6  # measured 1e-8 m
 
 
-def test_on_the_rotor_block_the_idle_rotor_s_offset_stops_the_run_with_one_line():
-    with pytest.raises(SimulationError) as err:
-        diagrams.run("fault-tolerant-path", {"actuators": "rotors", "settle_time": 1.0},
-                     duration=5.0, progress=False)
-    message = str(err.value)
-    assert "\n" not in message and ("pitch" in message or "decoupling" in message)
+def test_on_the_rotor_block_the_idle_rotor_s_offset_stops_both_engines_with_one_line():
+    messages = {}
+    for engine in ("fast", "reference"):
+        with pytest.raises(SimulationError) as err:
+            diagrams.run("fault-tolerant-path", {"actuators": "rotors", "settle_time": 1.0,
+                                                 "engine": engine}, duration=5.0,
+                         progress=False)
+        assert err.value.engine == engine
+        messages[engine] = str(err.value)
+    assert "\n" not in messages["fast"]
+    assert "pitch" in messages["fast"] or "decoupling" in messages["fast"]
+    assert messages["fast"] == messages["reference"]  # the 3-input allocation on both
