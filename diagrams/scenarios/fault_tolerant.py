@@ -23,7 +23,8 @@ Keys: `path.domain` (of lambda; the run must stay inside it), `speed` [m/s], `in
 `controller` (`period` [s], 0: continuous; gains `k_transversal` (4), `k_tangential` (4,
 k1 = 0)), `settle_time` [s], `engine` (as chapter 4's: `cvdrake.diagrams.scenarios.cv`).
 
-Metrics (after `settle_time` unless said): `path_error_max` (m), `speed_error_rms` (m/s,
+The logs carry the channel ``internal`` (mu1 = psi, mu2, the yaw rate psi'). Metrics
+(after `settle_time` unless said): `path_error_max` (m), `speed_error_rms` (m/s,
 eta2 against the speed), `yaw_rate_max` (rad/s, |psi'| over the whole run),
 `yaw_rate_final` (the mean of psi' over the last second), `yaw_rate_predicted` (the level
 hover's d m g / k_r, Lemma 5.6.1), `mu2_max` (|mu2| over the whole run, ERRATA 7),
@@ -65,7 +66,8 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scenarios.cv import _fly, path_distances
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 
-__all__ = ["FT_TRANSFORMED_NAMES", "FT_W_NAMES", "yaw_rates", "working_rotor_forces"]
+__all__ = ["FT_TRANSFORMED_NAMES", "FT_W_NAMES", "yaw_rates", "internal_series",
+           "working_rotor_forces"]
 
 FT_TRANSFORMED_NAMES = ([f"xi1{i}" for i in range(1, 5)] + [f"xi2{i}" for i in range(1, 5)]
                         + [f"eta{i}" for i in range(1, 5)])
@@ -112,6 +114,16 @@ def yaw_rates(series):
     z-y-x kinematics: sec(theta) (q sin(phi) + r cos(phi)))."""
     e = series["extended"]
     return (e["q"] * np.sin(e["phi"]) + e["r"] * np.cos(e["phi"])) / np.cos(e["theta"])
+
+
+def internal_series(series, quad, body):
+    """The internal dynamics as a logged channel: mu1 = psi [rad], mu2 (ERRATA 7) and the
+    yaw rate mu1' = psi' [rad/s], per sample of the extended state."""
+    from cvdrake.diagrams.timeseries import Series
+
+    e = series["extended"]
+    mu = internal_states(e.data, quad, body)
+    return Series(e.t, np.column_stack([mu, yaw_rates(series)]), ["mu1", "mu2", "yaw_rate"])
 
 
 def working_rotor_forces(series, quad):
@@ -164,13 +176,14 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
     loop, series, engine, note = _fly(config, path, controller, x0,
                                       hover_thrust(body, [0.0, 0.0]), seed=seed,
                                       progress=progress, label=name, **options)
+    series["internal"] = internal_series(series, quad, body)
     metrics = _metrics(series, path, quad, body, config, rotors)
     figures = {"path": _path_figure(f"{name}: the path on three rotors (cf. Figure 5.1)", path,
                                     series),
                "speed": _speed_figure(f"{name}: speed along the path (cf. Figure 5.2)",
                                       config["speed"]),
                "yaw_rate": _yaw_figure(f"{name}: yaw rate mu1' and mu2 (cf. Figure 5.3)",
-                                       quad, metrics["yaw_rate_predicted"])}
+                                       metrics["yaw_rate_predicted"])}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=engine,
                           engine_note=note)
@@ -183,8 +196,8 @@ def _metrics(series, path, quad, body, config, rotors):
     late = t >= config["settle_time"]
     d = path_distances(series, path)
     speed = series["transformed"]["eta2"]
-    rate = yaw_rates(series)
-    mu = internal_states(series["extended"].data, quad, body)
+    internal = series["internal"]
+    rate, mu2 = internal["yaw_rate"], internal["mu2"]
     last = t >= t[-1] - 1.0
     if rotors:
         working = [i for i in range(4) if i != FAILED_ROTOR - 1]
@@ -202,7 +215,7 @@ def _metrics(series, path, quad, body, config, rotors):
          "yaw_rate_max": float(np.max(np.abs(rate))),
          "yaw_rate_final": float(np.mean(rate[last])),
          "yaw_rate_predicted": steady_yaw_rate(quad, body),
-         "mu2_max": float(np.max(np.abs(mu[:, 1])))}
+         "mu2_max": float(np.max(np.abs(mu2)))}
     m["rotor_force_min"] = float(forces[late].min()) if late.any() else float("nan")
     m["rotor_force_max"] = float(forces[late].max()) if late.any() else float("nan")
     m["rotor_force_peak"] = float(np.abs(forces).max())
@@ -250,17 +263,16 @@ def _speed_figure(title, speed):
     return make
 
 
-def _yaw_figure(title, quad, predicted):
+def _yaw_figure(title, predicted):
     def make(series):
-        t = series["state"].t
-        rate = yaw_rates(series)
-        mu = internal_states(series["extended"].data, quad, quad.body)
+        internal = series["internal"]
+        t = internal.t
         fig, ax = stacked_axes(2, title)
-        ax[0].plot(t, rate, "r", label="yaw rate mu1' = psi'")
+        ax[0].plot(t, internal["yaw_rate"], "r", label="yaw rate mu1' = psi'")
         ax[0].axhline(predicted, color="k", ls=":", label=f"d m g / k_r = {predicted:.3g}")
         ax[0].set_ylabel("psi' [rad/s]")
         ax[0].legend(loc="lower right", fontsize=8)
-        ax[1].plot(t, mu[:, 1], "b", label="mu2 = x4 / Jz + l x6 / (2 Jx d)")
+        ax[1].plot(t, internal["mu2"], "b", label="mu2 = x4 / Jz + l x6 / (2 Jx d)")
         ax[1].set_ylabel("mu2 [1/(kg m^2 s)]")
         ax[1].set_xlabel("time [s]")
         ax[1].legend(loc="lower right", fontsize=8)

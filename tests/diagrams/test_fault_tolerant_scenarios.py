@@ -20,6 +20,10 @@ def test_on_three_rotors_the_quadrotor_follows_the_path_at_its_speed_and_spins_b
     # the rotors beside the failed one carry m g / 2 each; the opposite one idles about 0 N
     assert -0.05 <= m["rotor_force_min"] and m["rotor_force_max"] <= 8.2
     assert m["rotor_force_peak"] > 100.0  # the transient from 3 m off asks far beyond a rotor
+    internal = result.series["internal"]  # the internal dynamics, logged
+    assert internal.columns == ["mu1", "mu2", "yaw_rate"]
+    final = internal["yaw_rate"][-1]
+    assert final == pytest.approx(m["yaw_rate_predicted"], rel=0.03)
 
 
 def test_with_continuous_feedback_the_path_error_is_below_a_micrometre():
