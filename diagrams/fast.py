@@ -50,7 +50,7 @@ from cvdrake.sensors import IMU_PERIOD, RotationNoise
 from cvdrake.diagrams.config import first_line
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
-           "export_observables",
+           "export_observables", "fast_symbolic_form",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
@@ -68,6 +68,16 @@ def _first_line(err) -> str:
 class FastEngineUnavailable(ValueError):
     """The fast engine cannot run this configuration (the message says why); the
     reference engine can."""
+
+
+def fast_symbolic_form(part, system, **kwargs):
+    """`symbolic_form(system, **kwargs)`, or FastEngineUnavailable naming the `part` of
+    the loop that has none."""
+    try:
+        return symbolic_form(system, **kwargs)
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise FastEngineUnavailable(f"the {part} has no symbolic form for the fast engine "
+                                    f"({_first_line(err)})") from None
 
 
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------

@@ -37,11 +37,15 @@ import numpy as np
 from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
-from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module
 from cvdrake.paths import CoordinateKernel
 from cvdrake.plants.car import check_steering
-from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line, export_observables
+from cvdrake.diagrams.fast import (
+    FastEngineUnavailable,
+    _first_line,
+    export_observables,
+    fast_symbolic_form,
+)
 from cvdrake.diagrams.fast_law import law_kernel
 
 __all__ = ["CarLoopKernel", "SampledCarLoop"]
@@ -219,13 +223,6 @@ _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code import
 _NO_KERNEL_COORDINATES = "def tfl_coordinates(x):\n    return np.empty(0)\n"
 
 
-def _form(part, system, **kwargs):
-    try:
-        return symbolic_form(system, **kwargs)
-    except (TypeError, ValueError, RuntimeError) as err:
-        raise FastEngineUnavailable(f"the {part} has no symbolic form for the fast engine "
-                                    f"({_first_line(err)})") from None
-
 
 class CarLoopKernel(LeafSystem):
     """The car's sampled loop (module doc); float-only (analysis uses the reference systems
@@ -261,7 +258,7 @@ class CarLoopKernel(LeafSystem):
                 raise FastEngineUnavailable("the fast engine runs the EKF at the law's period, "
                                             "before the law")
             self._ekf_offset = ekf_events.offset_sec()
-        car = _form("car", truth)
+        car = fast_symbolic_form("car", truth)
         nx, m = len(car.state), len(car.inputs)
         if m != len(self.tfl.relative_degree) or nx != len(self.tfl.form.x):
             raise ValueError("CarLoopKernel: the car and the law differ in their sizes")
@@ -286,7 +283,7 @@ class CarLoopKernel(LeafSystem):
                                  "its state the law's state")
             if marker is None:
                 raise ValueError("CarLoopKernel: an EKF needs the `marker` the IPS sees")
-            model = _form("EKF's model", ekf.model)
+            model = fast_symbolic_form("EKF's model", ekf.model)
             f = model.derivatives
             functions.append(("ekf_rate", np.concatenate([f, Jacobian(f, model.state).ravel()]),
                               model.variables))
@@ -298,7 +295,7 @@ class CarLoopKernel(LeafSystem):
                 raise FastEngineUnavailable(f"the EKF's measurement has no symbolic form "
                                             f"({_first_line(err)})") from None
             functions.append(("ekf_h", np.concatenate([h, Jacobian(h, xs).ravel()]), list(xs)))
-            pose = _form("IPS marker", marker)
+            pose = fast_symbolic_form("IPS marker", marker)
             functions.append(("marker", pose.outputs["pose"], [pose.time, *pose.inputs]))
         layout = [("state", nx), ("input", m), ("transformed", total), ("auxiliary", m),
                   ("estimate", ne), ("covariance", ne * ne), ("innovation", p), ("nis", 1),

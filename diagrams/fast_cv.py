@@ -34,12 +34,18 @@ import numpy as np
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
-from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module
 from cvdrake.plants import EulerStateFromRigidBody
 from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
 from cvdrake.tfl import SINGULAR_RATIO
-from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line, export_observables
+from cvdrake.diagrams.fast import (
+    FastEngineUnavailable,
+    _first_line,
+    export_observables,
+    fast_symbolic_form,
+    hold_index,  # kernel glue shared with the inner loop's: the same block layout of times
+    sample_index,
+)
 from cvdrake.diagrams.fast_law import law_kernel
 
 __all__ = ["CVLoopKernel", "SampledCVLoop"]
@@ -221,14 +227,6 @@ def prime(t, s, imu_block, ips_noise, motor_block):
     return out
 
 
-def sample_index(t, s):
-    return min(NB, max(0, int(round((t - s[0]) / PERIOD))))
-
-
-def hold_index(t, s):
-    return min(NB - 1, max(0, int(np.ceil((t - s[0]) / PERIOD - 1e-6)) - 1))
-
-
 def observables_at(t, s):
     m = sample_index(t, s)
     x = s[XS + m * NX:XS + (m + 1) * NX].copy()
@@ -263,13 +261,6 @@ _GLUE = (core_input, core_point, thrust_torque, rhs, rk4, with_time, thrust_rate
          observables_at)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 
-
-def _form(part, system):
-    try:
-        return symbolic_form(system)
-    except (TypeError, ValueError, RuntimeError) as err:
-        raise FastEngineUnavailable(f"the {part} has no symbolic form for the fast engine "
-                                    f"({_first_line(err)})") from None
 
 
 class CVLoopKernel(LeafSystem):
@@ -314,7 +305,7 @@ class CVLoopKernel(LeafSystem):
             raise ValueError("CVLoopKernel: the thrust sensor needs rotor motors")
         self.controller, self.tfl, self.vehicle = controller, controller.tfl, vehicle
         self.period, self.block = IMU_PERIOD, _BLOCK
-        core = _form("truth", vehicle._core if vehicle is not None else truth)
+        core = fast_symbolic_form("truth", vehicle._core if vehicle is not None else truth)
         nc, nw = len(core.state), len(core.inputs)
         out_names = [n for n in core.outputs if n != "state"]
         functions = [("core_rhs", core.derivatives, core.variables),
@@ -324,20 +315,20 @@ class CVLoopKernel(LeafSystem):
                       core.variables)]
         outside = vehicle is not None and vehicle.model.allocation_outside_core
         if outside:
-            alloc = _form("allocation", vehicle._allocator())
+            alloc = fast_symbolic_form("allocation", vehicle._allocator())
             if len(alloc.inputs) != 4:
                 raise FastEngineUnavailable("the fast engine's allocation reads the command "
                                             "only, not the state")
             functions.append(("allocate", alloc.outputs["vehicle_input"], alloc.variables))
         elif nw != 4:
             raise ValueError(f"CVLoopKernel: the truth takes (u_t, tau), not {nw} inputs")
-        chart = _form("Euler chart", EulerStateFromRigidBody())
+        chart = fast_symbolic_form("Euler chart", EulerStateFromRigidBody())
         functions.append(("chart", chart.outputs["euler_state"], chart.variables))
-        euler = _form("IMU's angles", EulerFromState())
+        euler = fast_symbolic_form("IMU's angles", EulerFromState())
         functions.append(("imu_euler", euler.outputs["euler"], euler.variables))
         motor_speeds = 0
         if thrust_sensor:
-            thrust = _form("thrust sensor", ThrustFromMotorSpeeds(vehicle.model.params))
+            thrust = fast_symbolic_form("thrust sensor", ThrustFromMotorSpeeds(vehicle.model.params))
             functions.append(("thrust_of_speeds", thrust.outputs["thrust"], thrust.variables))
             motor_speeds = sum(len(core.outputs[n]) for n in
                                out_names[:out_names.index("motor_speeds")])

@@ -88,7 +88,7 @@ from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
 from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
@@ -217,17 +217,9 @@ def _path_figure(title, path, series):
         import matplotlib.pyplot as plt
 
         pts = path.points(600)
-        pos = series["state"].data[:, 12:15]
         fig = plt.figure(figsize=(9, 6))
         ax = fig.add_subplot(projection="3d")
-        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color="g", lw=2, label="desired path")
-        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="r", lw=1.2, label="rigid body")
-        ax.scatter(*pos[0], color="k", s=30, label="start")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m] (down)")
-        ax.invert_zaxis()
-        ax.legend(fontsize=8)
+        plot_space_path(ax, pts, series["state"].data[:, 12:15], "rigid body")
         ax.set_title(title)
         fig.tight_layout()
         return fig
@@ -433,18 +425,10 @@ def _quadrotor_path_figure(title, path, distances, settle_time):
         import matplotlib.pyplot as plt
 
         pts = path.points(400)
-        pos = series["state"].data[:, 12:15]
         t = series["state"].t
         fig = plt.figure(figsize=(12, 5))
         ax = fig.add_subplot(1, 2, 1, projection="3d")
-        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "g", lw=2, label="desired path")
-        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], "r", lw=1, label="quadrotor")
-        ax.scatter(*pos[0], color="k", s=30, label="start")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m] (down)")
-        ax.invert_zaxis()
-        ax.legend(fontsize=8)
+        plot_space_path(ax, pts, series["state"].data[:, 12:15], "quadrotor")
         ax2 = fig.add_subplot(1, 2, 2)
         late = t >= settle_time
         ax2.plot(t[late], 1000 * distances[late], "r")

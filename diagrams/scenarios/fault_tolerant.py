@@ -61,7 +61,7 @@ from cvdrake.scalar import cos, sin
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import hover_thrust
 from cvdrake.diagrams.fast import ENGINES
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scenarios.cv import _fly, path_distances
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
@@ -233,14 +233,7 @@ def _path_figure(title, path, series):
         keep = (pts[:, 0] >= lo) & (pts[:, 0] <= hi)
         fig = plt.figure(figsize=(9, 6))
         ax = fig.add_subplot(projection="3d")
-        ax.plot(*pts[keep].T, "g--", lw=2, label="desired path")
-        ax.plot(*pos.T, "r", lw=1.5, label="quadrotor, rotor 2 off")
-        ax.scatter(*pos[0], color="k", s=40, label="start")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m] (down)")
-        ax.invert_zaxis()
-        ax.legend(fontsize=8)
+        plot_space_path(ax, pts[keep], pos, "quadrotor, rotor 2 off", desired_fmt="g--")
         ax.set_title(title)
         fig.tight_layout()
         return fig
