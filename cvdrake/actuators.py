@@ -23,11 +23,12 @@ def QuadrotorActuators_(T):
         """Four motors of a quadrotor.
 
         Input port ``rotor_force_command`` (4) [N]. Output ports ``rotor_forces`` (4) [N,
-        produced], ``motor_speeds`` (4) [rad/s], ``pwm`` (4) [the saturated command, 0 ..
+        produced], ``motor_speeds`` (4) [rad/s], ``pwm`` (4) [the saturated command, pwm_floor ..
         pwm_cap]. Continuous state: the motor speeds (4) when the motor time constant is
         positive; with 0 the motors are static (speed = commanded, no state).
 
-        pwm = clip(pwm_for_force(f_cmd), 0, pwm_cap) (inverse (2.9)); speed command
+        pwm = clip(pwm_for_force(f_cmd), pwm_floor, pwm_cap) (inverse (2.9); the floor 0,
+        or -pwm_cap for reversible rotors); speed command
         k pwm (k = motor_speed_per_pwm); tau_m speed' = k pwm - speed; force
         f = a + b (speed / k)^2 (2.9). Keyword ``failed_rotor`` (1..4 or None) and
         ``failure_time`` [s]: from that time on the rotor gives no force, its command is 0
@@ -71,7 +72,8 @@ def QuadrotorActuators_(T):
 
         def speed_for_force(self, force: float) -> float:
             """Steady motor speed [rad/s] that gives `force` [N] (inside the pwm range)."""
-            pwm = float(np.clip(self.params.pwm_for_force(force), 0.0, self.params.pwm_cap))
+            params = self.params
+            pwm = float(np.clip(params.pwm_for_force(force), params.pwm_floor, params.pwm_cap))
             return pwm * self.params.motor_speed_per_pwm
 
         def _alive(self, t):
@@ -90,9 +92,9 @@ def QuadrotorActuators_(T):
         def _pwm(self, context):
             f_cmd = self.command_port.Eval(context)
             alive = self._alive(context.get_time())
-            cap = self.params.pwm_cap
-            return np.array([alive[i] * smin(smax(self.params.pwm_for_force(f_cmd[i]), 0.0), cap)
-                             for i in range(4)])
+            cap, floor = self.params.pwm_cap, self.params.pwm_floor
+            return np.array([alive[i] * smin(smax(self.params.pwm_for_force(f_cmd[i]), floor),
+                                             cap) for i in range(4)])
 
         def _speeds(self, context):
             if self.dynamic:

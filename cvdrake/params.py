@@ -117,7 +117,12 @@ class QuadrotorParams:
       ratio `d = 0.016 m` (yaw torque per newton of rotor thrust, typical of 10-inch props);
     * first-order motor time constant 0.02 s (§2.3.2 calls the motors "fast enough");
     * motor speed proportional to pwm, 4.2 rad/s per pwm unit (about 8000 rpm at 200), so
-      (2.9) reads `f = a + b (omega / 4.2)^2` in terms of the hall-sensor speed `omega`.
+      (2.9) reads `f = a + b (omega / 4.2)^2` in terms of the hall-sensor speed `omega`;
+    * `reversible=True`: bidirectional ESCs with symmetric propellers, the rotors running
+      both ways: pwm in [-cap, cap] and `f = c pwm |pwm|` with `c = f(cap) / cap^2` (a
+      rotor through zero speed gives no force, so (2.9)'s offset goes; the same force at
+      the cap). The fault-tolerant law of chapter 5 needs it (`cvdrake.controllers.
+      fault_tolerant`).
     """
 
     body: RigidBodyParams = field(
@@ -133,6 +138,7 @@ class QuadrotorParams:
     pwm_cap: float = 160.0
     motor_time_constant: float = 0.02
     motor_speed_per_pwm: float = 4.2
+    reversible: bool = False
 
     def __post_init__(self):
         if not isinstance(self.body, RigidBodyParams):
@@ -141,6 +147,9 @@ class QuadrotorParams:
                      "motor_speed_per_pwm"):
             _positive(self, name)
         _non_negative(self, "motor_time_constant")
+        if not isinstance(self.reversible, (bool, np.bool_)):
+            raise ValueError(f"QuadrotorParams.reversible must be true or false, got "
+                             f"{self.reversible!r}")
         if self.pwm_cap > self.pwm_max:
             raise ValueError(
                 f"QuadrotorParams.pwm_cap ({self.pwm_cap}) exceeds pwm_max ({self.pwm_max})"
@@ -152,19 +161,34 @@ class QuadrotorParams:
                 f"{self.pwm_cap} gives only {self.max_rotor_force():.3f} N"
             )
 
+    @property
+    def pwm_floor(self) -> float:
+        """The smallest pwm command: 0, or -pwm_cap for reversible rotors."""
+        return -self.pwm_cap if self.reversible else 0.0
+
+    def _reversible_gain_kgf(self) -> float:
+        return (self.pwm_offset_kgf + self.pwm_gain_kgf * self.pwm_cap ** 2) / self.pwm_cap ** 2
+
     def rotor_force(self, pwm):
-        """Rotor force (N) of (2.9) at a pwm value (scalar-generic)."""
+        """Rotor force (N) of (2.9) at a pwm value (scalar-generic); reversible rotors:
+        c pwm |pwm| (class doc)."""
+        if self.reversible:
+            return KGF_IN_N * self._reversible_gain_kgf() * pwm * abs(pwm)
         return KGF_IN_N * (self.pwm_offset_kgf + self.pwm_gain_kgf * pwm * pwm)
 
     def pwm_for_force(self, force):
         """Inverse of (2.9): the pwm value giving `force` (N), scalar-generic; forces below
-        `rotor_force(0)` map to (almost) 0 (clipped inside the square root)."""
+        `rotor_force(0)` map to (almost) 0 (clipped inside the square root). Reversible
+        rotors: the signed inverse of c pwm |pwm|."""
+        if self.reversible:
+            c = KGF_IN_N * self._reversible_gain_kgf()
+            return sqrt(smax(force / c, 1e-24)) - sqrt(smax(-force / c, 1e-24))
         q = (force / KGF_IN_N - self.pwm_offset_kgf) / self.pwm_gain_kgf
         return sqrt(smax(q, 1e-12))
 
     def min_rotor_force(self) -> float:
-        """Smallest force (N) of a running rotor, at pwm 0."""
-        return self.rotor_force(0.0)
+        """Smallest force (N) of a running rotor: at pwm 0 (at -cap when reversible)."""
+        return self.rotor_force(self.pwm_floor)
 
     def max_rotor_force(self) -> float:
         """Largest rotor force (N), at the pwm cap."""

@@ -233,12 +233,12 @@ class VehicleDiagram(Diagram):
     def actuator_limits(self):
         """Where the actuators saturate: (port name, lower, upper, active) for
         `cvdrake.diagrams.metrics.saturation_fraction`. With rotor motors the pwm commands
-        in [0, pwm_cap] (a failed rotor inactive); otherwise the vehicle inputs in the
+        in [pwm_floor, pwm_cap] (a failed rotor inactive); otherwise the vehicle inputs in the
         model's limits."""
         if self.motors is not None:
-            cap = self.motors.params.pwm_cap
+            params = self.motors.params
             active = np.array([self.motors.failed_rotor != i + 1 for i in range(4)])
-            return "pwm", np.zeros(4), np.full(4, cap), active
+            return "pwm", np.full(4, params.pwm_floor), np.full(4, params.pwm_cap), active
         return "vehicle_input", self.model.lower, self.model.upper, None
 
     def set_state(self, root_context, x0, thrust_torque=None):

@@ -165,7 +165,7 @@ class Quadrotor(VehicleModel):
     name = "quadrotor"
     params_class = QuadrotorParams
     actuator_chain = ("allocation with attitude-priority mixer (U_RB -> rotor forces)",
-                      "pwm map, inverse of (2.9), saturated to [0, pwm_cap]",
+                      "pwm map, inverse of (2.9), saturated to [pwm_floor, pwm_cap]",
                       "first-order motors (speed)", "rotor forces (2.9)", "N_Q (2.8)")
     reachable = ("all of U_RB = R^4 while every rotor force stays between its pwm-0 and "
                  "pwm-cap values")
@@ -232,7 +232,7 @@ class FailedRotorQuadrotor(VehicleModel):
     name = "quadrotor-3rotor"
     params_class = QuadrotorParams
     actuator_chain = ("allocation on the three working rotors (u_t and two torques exact)",
-                      "pwm map, inverse of (2.9), saturated to [0, pwm_cap]",
+                      "pwm map, inverse of (2.9), saturated to [pwm_floor, pwm_cap]",
                       "first-order motors (speed)", "rotor forces (2.9)",
                       "N_Q (2.8) with the failed rotor's force 0")
     reachable = ("a 3-dimensional subspace: row_failed(N_Q^-1) U_RB = 0; the free axis "

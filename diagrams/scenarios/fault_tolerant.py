@@ -6,18 +6,25 @@
   plane) at 0.3 m/s from the printed start (0, 0.9, 0), 3 m above the curve. `actuators`:
   "ideal" (the default: the rigid body with the drag of (5.2) driven through the failed
   rotor's input map, no rotor limits, the thesis' setting) or "rotors" (the
-  `quadrotor-3rotor` block: allocation on the three working rotors, pwm map (2.9) capped at
-  160, 20 ms motors; its states from the IMU and the IPS with `measurement=sensors`).
-  `mass` [kg] is the vehicle's (the controller's model too; default the project's
-  quadrotor, 1.65 kg). On three rotors a level hover puts m g / 2 on each rotor beside the
-  failed one and asks the opposite one for nothing: at 1.65 kg those two sit at the cap of
-  8.09 N, and the idle rotor, which the law drives both ways about 0 N, cannot go below the
-  offset a = 0.52 N of the pwm map (2.9): an unmodelled roll torque l a that the law, exact
-  only for its model, does not reject. On the rotor block the run stops where the law
-  meets its chart's or its decoupling matrix's singularity, and says so.
+  `quadrotor-3rotor` block: allocation on the three working rotors, pwm map capped at 160,
+  first-order motors; its states from the IMU and the IPS with `measurement=sensors`).
+
+What the law asks of the rotors (measured, README): the two beside the failed one carry
+m g / 2 each, so the vehicle flies at 1.2 kg (the project's quadrotor without its 0.45 kg
+payload: 5.9 N of the 8.09 N cap; at 1.65 kg they would sit at the cap). The opposite one
+holds the roll torque l f4, which the exact law keeps at 0 on average and drives both ways
+about it (some +-7 mN on the path, -0.6 N in the transient from 5 cm off): the law needs a
+reversible rotor (`rotors.reversible`, `cvdrake.params.QuadrotorParams`); on one-way rotors
+it loses the roll axis and the run stops. The spin at ~19 rad/s also turns a motor lag
+into a phase error of the torques: the loop holds with motors of 7.5 ms (5 ms by
+default, a speed-controlled ESC) and diverges from 10 ms on (the project's quadrotor has
+20 ms). The transient from the printed start asks some 350 N of the rotors: on the rotor
+block start within centimetres of the path (`initial.position`).
 
 Keys: `path.domain` (of lambda; the run must stay inside it), `speed` [m/s], `initial`
-(`position` [m]; level, at rest, hover thrust), `actuators`, `mass`, `drag` (`k_t` [N s/m],
+(`position` [m]; level, at rest, hover thrust; `spin`: "rest" or "steady", spinning at
+d m g / k_r already), `actuators`, `rotors` (`reversible`, `motor_time_constant` [s]; the
+rotor block's), `mass` [kg] (the vehicle's and the controller's model's), `drag` (`k_t` [N s/m],
 `k_r` [N m s/rad]; `FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with
 `measurement=sensors`), `measurement` ("state" or "sensors", the rotors only),
 `controller` (`period` [s], 0: continuous; gains `k_transversal` (4), `k_tangential` (4,
@@ -29,9 +36,10 @@ eta2 against the speed), `yaw_rate_max` (rad/s, |psi'| over the whole run),
 `yaw_rate_final` (the mean of psi' over the last second), `yaw_rate_predicted` (the level
 hover's d m g / k_r, Lemma 5.6.1), `mu2_max` (|mu2| over the whole run, ERRATA 7),
 `rotor_force_min`,
-`rotor_force_max` (N, the three working rotors after `settle_time`; "ideal": the forces
-the allocation asks for), `rotor_force_peak` (N, the largest |force| over the whole run:
-the transient's demand), `rotor_saturation_fraction` (rotors only, the whole run). A run stops where
+`rotor_force_max` (N, the two rotors beside the failed one after `settle_time`; "ideal":
+the forces the allocation asks for), `opposite_rotor_force_min`, `..._max` (N, the rotor
+opposite it), `rotor_force_peak` (N, the largest |force| over the whole run: the
+transient's demand), `rotor_saturation_fraction` (rotors only, the whole run). A run stops where
 the law is singular (thrust 0, pitch beyond 85 deg), diverges farther than 10 m from the
 path or faster than 20 m/s, and ends as diverged when `path_error_max` exceeds 0.1 m.
 """
@@ -85,9 +93,10 @@ def _defaults():
         "engine": "fast",
         "path": {"domain": [-5.0, 30.0]},
         "speed": 0.3,
-        "initial": {"position": [0.0, 0.9, 0.0]},
+        "initial": {"position": [0.0, 0.9, 0.0], "spin": "rest"},
         "actuators": "ideal",
-        "mass": 1.65,
+        "rotors": {"reversible": True, "motor_time_constant": 0.005},
+        "mass": 1.2,
         "drag": dict(FT_DRAG),
         "noise": {"profile": "none", "scale": 1.0},
         "measurement": "state",
@@ -99,10 +108,11 @@ def _defaults():
 
 
 _CHOICES = {"engine": list(ENGINES), "actuators": ["ideal", "rotors"],
-            "noise.profile": ["none", "table-4.1"], "measurement": ["state", "sensors"]}
+            "noise.profile": ["none", "table-4.1"], "measurement": ["state", "sensors"],
+            "initial.spin": ["rest", "steady"]}
 _RANGES = {
     "path.domain": (-1e4, 1e4), "speed": (-5.0, 5.0), "initial.position": (-1e4, 1e4),
-    "mass": (0.2, 20.0), "drag.k_t": (0.0, 100.0), "drag.k_r": (1e-4, 10.0),
+    "mass": (0.2, 20.0), "rotors.motor_time_constant": (0.0, 1.0), "drag.k_t": (0.0, 100.0), "drag.k_r": (1e-4, 10.0),
     "noise.scale": (0.0, 1e3), "controller.period": (0.0, 0.1),
     "controller.k_transversal": (0.0, 1e8), "controller.k_tangential": (0.0, 1e8),
     "settle_time": (0.0, 1e6),
@@ -151,7 +161,8 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
 
     path = _path(config)
     quad = QuadrotorParams()
-    quad = dataclasses.replace(quad, body=dataclasses.replace(quad.body, m=config["mass"]))
+    quad = dataclasses.replace(quad, body=dataclasses.replace(quad.body, m=config["mass"]),
+                               **config["rotors"])
     body = ft_body(quad, **config["drag"])
     quad = dataclasses.replace(quad, body=body)
     rotors = config["actuators"] == "rotors"
@@ -172,7 +183,9 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
         options["measurement"] = config["measurement"]
     else:
         options["body"] = body
-    x0 = rigid_body_state(chi=np.asarray(config["initial"]["position"], float))
+    spin = steady_yaw_rate(quad, body) if config["initial"]["spin"] == "steady" else 0.0
+    x0 = rigid_body_state(Omega=[0.0, 0.0, spin],
+                          chi=np.asarray(config["initial"]["position"], float))
     loop, series, engine, note = _fly(config, path, controller, x0,
                                       hover_thrust(body, [0.0, 0.0]), seed=seed,
                                       progress=progress, label=name, **options)
@@ -199,16 +212,18 @@ def _metrics(series, path, quad, body, config, rotors):
     internal = series["internal"]
     rate, mu2 = internal["yaw_rate"], internal["mu2"]
     last = t >= t[-1] - 1.0
+    beside = [i for i in range(4) if i % 2 != (FAILED_ROTOR - 1) % 2]
+    opposite = (FAILED_ROTOR + 1) % 4
     if rotors:
-        working = [i for i in range(4) if i != FAILED_ROTOR - 1]
-        forces = series["rotor_forces"].data[:, working]
-        pwm = series["pwm"].data
-        cap = quad.pwm_cap
+        forces = series["rotor_forces"].data
         active = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
         saturation = {"rotor_saturation_fraction": saturation_fraction(
-            pwm, np.zeros(4), np.full(4, cap), active)}
+            series["pwm"].data, np.full(4, quad.pwm_floor), np.full(4, quad.pwm_cap), active)}
     else:
-        forces, saturation = working_rotor_forces(series, quad), {}
+        working = [i for i in range(4) if i != FAILED_ROTOR - 1]
+        forces = np.zeros((len(t), 4))
+        forces[:, working] = working_rotor_forces(series, quad)
+        saturation = {}
     m = {"path_error_max": float(d[late].max()) if late.any() else float("nan"),
          "speed_error_rms": float(np.sqrt(np.mean((speed[late] - config["speed"]) ** 2)))
          if late.any() else float("nan"),
@@ -216,8 +231,10 @@ def _metrics(series, path, quad, body, config, rotors):
          "yaw_rate_final": float(np.mean(rate[last])),
          "yaw_rate_predicted": steady_yaw_rate(quad, body),
          "mu2_max": float(np.max(np.abs(mu2)))}
-    m["rotor_force_min"] = float(forces[late].min()) if late.any() else float("nan")
-    m["rotor_force_max"] = float(forces[late].max()) if late.any() else float("nan")
+    for name, columns in (("rotor_force", beside), ("opposite_rotor_force", [opposite])):
+        late_forces = forces[late][:, columns]
+        m[f"{name}_min"] = float(late_forces.min()) if late.any() else float("nan")
+        m[f"{name}_max"] = float(late_forces.max()) if late.any() else float("nan")
     m["rotor_force_peak"] = float(np.abs(forces).max())
     m.update(saturation)
     return m

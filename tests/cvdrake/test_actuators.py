@@ -18,6 +18,29 @@ def test_pwm_map_2_9_and_its_inverse():
     assert Q.pwm_for_force(0.0) < 1e-5  # below the pwm-0 force: pwm 0
 
 
+def test_reversible_rotors_run_both_ways_through_zero_with_the_same_cap():
+    R = QuadrotorParams(reversible=True)
+    assert R.pwm_floor == -R.pwm_cap and Q.pwm_floor == 0.0
+    assert R.max_rotor_force() == pytest.approx(Q.max_rotor_force(), rel=1e-14)
+    assert R.min_rotor_force() == -R.max_rotor_force()
+    assert R.rotor_force(0.0) == 0.0
+    for force in np.linspace(-8.0, 8.0, 33):
+        assert R.rotor_force(R.pwm_for_force(force)) == pytest.approx(force, abs=1e-12)
+        assert R.pwm_for_force(-force) == -R.pwm_for_force(force)
+    x = Variable("x")  # the symbolic forms (the compiled cores) agree with the floats
+    for value in (-5.0, -1e-3, 0.0, 2.0):
+        env = {x: value}
+        assert R.pwm_for_force(x).Evaluate(env) == pytest.approx(R.pwm_for_force(value))
+        assert R.rotor_force(x).Evaluate(env) == pytest.approx(R.rotor_force(value))
+    act = QuadrotorActuators(QuadrotorParams(reversible=True, motor_time_constant=0.0))
+    ctx = act.CreateDefaultContext()
+    act.get_input_port(0).FixValue(ctx, [-0.3, -20.0, 0.0, 3.0])
+    forces = act.GetOutputPort("rotor_forces").Eval(ctx)
+    assert forces == pytest.approx([-0.3, -R.max_rotor_force(), 0.0, 3.0], abs=1e-12)
+    with pytest.raises(ValueError, match="reversible"):
+        QuadrotorParams(reversible="yes")
+
+
 def _actuators_at(command, *, tau=None, **kw):
     params = Q if tau is None else QuadrotorParams(motor_time_constant=tau)
     act = QuadrotorActuators(params, **kw)

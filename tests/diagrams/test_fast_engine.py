@@ -342,6 +342,19 @@ def test_chapter_5_on_three_rotors_agrees_on_both_engines():
     _assert_channels_agree(fast, ref, ("extended", "transformed", "w", "thrust_torque"))
 
 
+def test_chapter_5_on_reversible_rotors_with_sensor_noise_agrees_on_both_engines():
+    fast, ref = _both("fault-tolerant-path", {
+        "actuators": "rotors", "initial.position": [0.0, 0.95, 3.0], "settle_time": 2.0,
+        "noise.profile": "table-4.1", "measurement": "sensors"}, 3.0)
+    # the opposite rotor's force about 0 N: agreed to 1e-6 N, not to 5 digits of itself
+    near_zero = ["opposite_rotor_force_min", "opposite_rotor_force_max"]
+    _assert_equivalent(fast, ref, [k for k in fast.metrics if k not in near_zero])
+    for key in near_zero:
+        assert fast.metrics[key] == pytest.approx(ref.metrics[key], abs=1e-6), key
+    _assert_channels_agree(fast, ref, ("extended", "transformed", "w", "thrust_torque", "pwm",
+                                       "rotor_forces"))
+
+
 def test_a_looser_guard_set_after_the_build_lets_both_engines_fly_the_same():
     # the kernel holds the pitch bounds of the law's guard at the build; a guard that lets
     # everything pass, set later, must make the fast engine check every sample in Python
