@@ -31,8 +31,9 @@ def QuadrotorActuators_(T):
         or -pwm_cap for reversible rotors); speed command
         k pwm (k = motor_speed_per_pwm); tau_m speed' = k pwm - speed; force
         f = a + b (speed / k)^2 (2.9). Keyword ``failed_rotor`` (1..4 or None) and
-        ``failure_time`` [s]: from that time on the rotor gives no force, its command is 0
-        and its speed decays.
+        ``failure_time`` [s]: from that time on the rotor gives no force and its speed
+        decays to 0 (its motor ignores the command; the ``pwm`` port still shows what it
+        is sent, which a fault detector compares the measured speed against).
         """
 
         def _construct(self, params=None, *, failed_rotor=None, failure_time=0.0,
@@ -91,15 +92,19 @@ def QuadrotorActuators_(T):
 
         def _pwm(self, context):
             f_cmd = self.command_port.Eval(context)
-            alive = self._alive(context.get_time())
             cap, floor = self.params.pwm_cap, self.params.pwm_floor
-            return np.array([alive[i] * smin(smax(self.params.pwm_for_force(f_cmd[i]), floor),
-                                             cap) for i in range(4)])
+            return np.array([smin(smax(self.params.pwm_for_force(f_cmd[i]), floor), cap)
+                             for i in range(4)])
+
+        def _speed_targets(self, context):
+            """The speeds the motors run to: k pwm, 0 for a failed one [rad/s]."""
+            alive = self._alive(context.get_time())
+            return np.array(alive) * self._pwm(context) * self.params.motor_speed_per_pwm
 
         def _speeds(self, context):
             if self.dynamic:
                 return context.get_continuous_state_vector().CopyToVector()
-            return self._pwm(context) * self.params.motor_speed_per_pwm
+            return self._speed_targets(context)
 
         def _calc_pwm(self, context, output):
             output.SetFromVector(self._pwm(context))
@@ -118,7 +123,7 @@ def QuadrotorActuators_(T):
             if not self.dynamic:  # static motors: no state (Drake still asks a Diagram's leaves)
                 return
             speeds = context.get_continuous_state_vector().CopyToVector()
-            target = self._pwm(context) * self.params.motor_speed_per_pwm
+            target = self._speed_targets(context)
             derivatives.get_mutable_vector().SetFromVector(
                 (target - speeds) / self.params.motor_time_constant)
 

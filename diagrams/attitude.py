@@ -73,11 +73,13 @@ def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> Attit
 def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
                       body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
                       control_period: float = IMU_PERIOD, thrust=0.0,
-                      compiled: bool = True) -> AttitudeLoop:
+                      compiled: bool = True, command_in=None) -> AttitudeLoop:
     """Close the loop of `controller` around `vehicle` (a name of `cvdrake.diagrams.vehicles`, a
     VehicleDiagram, or None for the bare rigid body `body` in continuous time), inside
     `builder`. `reference`: a ReferenceSpec, or an output port giving the 15-vector
-    (an outer loop's ``attitude_reference``); `thrust`: newtons, or an output port (1)."""
+    (an outer loop's ``attitude_reference``); `thrust`: newtons, or an output port (1).
+    `command_in`: the input port (4) the command (u_t, tau) goes to (default the
+    vehicle's ``thrust_torque``; e.g. a supervisor's that may hand over to another law)."""
     controller = builder.AddNamedSystem("attitude_controller", controller)
     if isinstance(reference, ReferenceSpec):
         ref = builder.AddNamedSystem("reference", AttitudeReference(reference))
@@ -93,7 +95,7 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
             builder.Connect(state, sel.get_input_port())
             builder.Connect(sel.get_output_port(), controller.GetInputPort(name))
         torque = controller.GetOutputPort("torque")
-        command_in = plant.get_input_port()
+        default_in = plant.get_input_port()
         loop_plant = plant
     else:
         if isinstance(vehicle, str):
@@ -116,7 +118,7 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
                                                  ZeroOrderHold(control_period, 1))
             builder.Connect(thrust, thrust_hold.get_input_port())
             thrust = thrust_hold.get_output_port()
-        command_in = vehicle.GetInputPort("thrust_torque")
+        default_in = vehicle.GetInputPort("thrust_torque")
         state = vehicle.GetOutputPort("state")
         loop_plant = vehicle
     if isinstance(thrust, (int, float)):
@@ -125,5 +127,6 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
     mux = builder.AddNamedSystem("thrust_torque", Concatenate([1, 3]))
     builder.Connect(thrust, mux.get_input_port(0))
     builder.Connect(torque, mux.get_input_port(1))
-    builder.Connect(mux.get_output_port(0), command_in)
+    builder.Connect(mux.get_output_port(0), command_in if command_in is not None
+                    else default_in)
     return AttitudeLoop(controller, ref, loop_plant, state, torque)

@@ -111,13 +111,15 @@ class Cascade:
 def add_cascade(builder, reference, *, vehicle="quadrotor",
                 noise: NoiseProfile | None = None, law="6.19", K1=100.0, K2=20.0,
                 error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
-                heading=(0.0, -1.0, 0.0), heading_mode="fixed", compiled=True) -> Cascade:
+                heading=(0.0, -1.0, 0.0), heading_mode="fixed", compiled=True,
+                command_in=None) -> Cascade:
     """Add the cascade around `vehicle` (a name or a VehicleDiagram). `reference`: a
     TrajectorySpec (tracking outer loop (7.5) with gains `k_x`, `k_v`), or a
     PathFollowingController (the path-following outer loop of §7.2, already configured).
     The inner loop: class-C_R `law` with `error_function`, gains `K1`, `K2` (number,
     3-vector or SPD 3 x 3). `heading` (v_d), `heading_mode`, `omega_terms`: see
-    `cvdrake.controllers.position`."""
+    `cvdrake.controllers.position`. `command_in`: where the command (u_t, tau) goes
+    (`add_attitude_loop`; default the vehicle)."""
     if isinstance(vehicle, str):
         vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
     if isinstance(reference, TrajectorySpec):
@@ -135,7 +137,8 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
     inner = make_attitude_controller(law, J=vehicle.body, K1=K1, K2=K2,
                                      error_function=error_function)
     loop = add_attitude_loop(builder, inner, outer.GetOutputPort("attitude_reference"),
-                             vehicle=vehicle, thrust=outer.GetOutputPort("thrust"))
+                             vehicle=vehicle, thrust=outer.GetOutputPort("thrust"),
+                             command_in=command_in)
     builder.Connect(vehicle.GetOutputPort("ips_position"), outer.GetInputPort("position"))
     builder.Connect(vehicle.GetOutputPort("ips_velocity"), outer.GetInputPort("velocity"))
     return Cascade(vehicle, outer, loop.controller, traj, loop.state_port, loop.torque_port)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
 from cvdrake.params import QuadrotorParams, RigidBodyParams
@@ -39,8 +39,10 @@ from cvdrake.tfl import (
 )
 from cvdrake.controllers.cv import check_pitch, on_path_state, speed_profile
 
-__all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "FT_INPUTS", "ft_body", "ft_input_map",
-           "ft_model", "fault_tolerant_path_following", "internal_states", "steady_yaw_rate"]
+__all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "FT_INPUTS", "FT_TRANSFORMED_NAMES",
+           "FT_W_NAMES", "FaultTolerantSwitch", "ft_body",
+           "ft_input_map", "ft_model", "fault_tolerant_path_following", "internal_states",
+           "steady_yaw_rate"]
 
 # Linear drag of (5.2), the thesis' values unprinted: k_t = 0.2 N s/m (rotor drag of a
 # Pelican-class quadrotor at a few m/s: 0.1-0.3 N per m/s), k_r = 0.01 N m s/rad (a spin
@@ -49,6 +51,10 @@ __all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "FT_INPUTS", "ft_body", "ft_in
 FT_DRAG = {"k_t": 0.2, "k_r": 0.01}
 FAILED_ROTOR = 2  # the thesis' case (§5.2)
 FT_INPUTS = ("u_t", "tau_q", "tau_r")  # after the integrators; tau_p follows them
+# the law's logged channels: its chain coordinates and its inputs w
+FT_TRANSFORMED_NAMES = ([f"xi1{i}" for i in range(1, 5)] + [f"xi2{i}" for i in range(1, 5)]
+                        + [f"eta{i}" for i in range(1, 5)])
+FT_W_NAMES = ("u_d", "tau_q", "tau_r")
 EXTENSION = [2, 0, 0]
 # (s + 5)^4 on each xi chain, (s + 3)^3 on the speed error along the path (k1 = 0)
 FT_GAINS = {"transversal": (625.0, 500.0, 150.0, 20.0), "tangential": (0.0, 27.0, 27.0, 9.0)}
@@ -139,3 +145,103 @@ def steady_yaw_rate(quad: QuadrotorParams | None = None, body=None) -> float:
     quad = QuadrotorParams() if quad is None else quad
     body = ft_body(quad) if body is None else body
     return quad.d * body.m * body.g / body.k_r
+
+
+class FaultTolerantSwitch(LeafSystem):
+    """Hands the vehicle from a nominal controller to the chapter-5 law once a detector
+    reports rotor `FAILED_ROTOR` failed, and carries that law's thrust integrators (5.4),
+    sampled like a flight computer: every `period` s it integrates them exactly over the
+    sample with the law's held u_d and sends a command held until the next.
+
+    Input ports ``nominal`` (4): the nominal controller's U_RB = (u_t [N], tau [N m]);
+    ``fault_tolerant`` (3): the chapter-5 law's w = (u_d [N/s^2], tau_q, tau_r [N m]),
+    held between samples; ``failed_rotor`` (1): 0, or the rotor a detector reports. Output
+    ports ``thrust_torque`` (4): the nominal U_RB before the switch, after it
+    `input_map` (u_t = zeta1 at the last sample, tau_q, tau_r); ``zeta`` (2): (u_t [N],
+    u_t' [N/s]) for the law's extended state, the integrators' value at the current time
+    (so the law's sample reads them at its own instant); ``mode`` (1): 0 nominal, 1 fault
+    tolerant; ``switched_at`` (1): the switch's time [s], -1 before. Discrete state (zeta1,
+    zeta2, their time, mode, switch time). Before the
+    switch zeta follows the nominal thrust (rate 0); at the first sample with a report the
+    switch starts the law from there. A report of another rotor stops the run (ValueError,
+    one line): the law is derived for rotor `FAILED_ROTOR` only."""
+
+    def __init__(self, input_map, *, period=0.001, thrust=0.0):
+        LeafSystem.__init__(self)
+        self.input_map = np.asarray(input_map, float)
+        if self.input_map.shape != (4, 3):
+            raise ValueError(f"FaultTolerantSwitch: input_map must be (4, 3), got "
+                             f"{self.input_map.shape}")
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"FaultTolerantSwitch: period must be > 0 s, got {period}")
+        self.period = float(period)
+        self.nominal_port = self.DeclareVectorInputPort("nominal", 4)
+        self.law_port = self.DeclareVectorInputPort("fault_tolerant", 3)
+        self.report_port = self.DeclareVectorInputPort("failed_rotor", 1)
+        self._state = self.DeclareDiscreteState(BasicVector([float(thrust), 0.0, 0.0, 0.0,
+                                                              -1.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        state = {self.discrete_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "thrust_torque", 4, self._calc_command, prerequisites_of_calc=state | {
+                self.input_port_ticket(self.nominal_port.get_index()),
+                self.input_port_ticket(self.law_port.get_index())})
+        self.DeclareVectorOutputPort(
+            "zeta", 2, self._calc_zeta, prerequisites_of_calc=state | {
+                self.time_ticket(), self.input_port_ticket(self.law_port.get_index())})
+        self.DeclareVectorOutputPort("mode", 1, self._calc_mode, prerequisites_of_calc=state)
+        self.DeclareVectorOutputPort("switched_at", 1, self._calc_switched,
+                                     prerequisites_of_calc=state)
+
+    def set_thrust(self, context, thrust):
+        """Start in nominal mode with zeta at the thrust `thrust` [N] (rate 0)."""
+        context.SetDiscreteState(self._state, [float(thrust), 0.0, context.get_time(), 0.0,
+                                               -1.0])
+
+    def switch_time(self, context) -> float:
+        """The time [s] of the switch, -1 before it."""
+        return float(context.get_discrete_state(self._state).get_value()[4])
+
+    def _zeta_at(self, context, x):
+        """The integrators at the context's time from the sample at x[2] under the held
+        u_d (x itself before the switch)."""
+        if x[3] == 0.0:
+            return x[0:2]
+        dt = context.get_time() - x[2]
+        u_d = self.law_port.Eval(context)[0]
+        return np.array([x[0] + x[1] * dt + 0.5 * u_d * dt * dt, x[1] + u_d * dt])
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).CopyToVector()
+        t = context.get_time()
+        if x[3] != 0.0:
+            x[0:2] = self._zeta_at(context, x)
+        else:
+            x[0:2] = [self.nominal_port.Eval(context)[0], 0.0]
+            rotor = int(round(self.report_port.Eval(context)[0]))
+            if rotor != 0:
+                if rotor != FAILED_ROTOR:
+                    raise ValueError(f"rotor {rotor} reported failed at t = {t:.6g} s: the "
+                                     f"fault-tolerant law is derived for rotor "
+                                     f"{FAILED_ROTOR} only")
+                x[3], x[4] = 1.0, t
+        x[2] = t
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _calc_command(self, context, output):
+        x = context.get_discrete_state(self._state).get_value()
+        if x[3] == 0.0:
+            output.SetFromVector(self.nominal_port.Eval(context))
+            return
+        w = self.law_port.Eval(context)
+        output.SetFromVector(self.input_map @ np.array([x[0], w[1], w[2]]))
+
+    def _calc_zeta(self, context, output):
+        x = context.get_discrete_state(self._state).CopyToVector()
+        output.SetFromVector(self._zeta_at(context, x))
+
+    def _calc_mode(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[3])
+
+    def _calc_switched(self, context, output):
+        output.SetAtIndex(0, self.switch_time(context))

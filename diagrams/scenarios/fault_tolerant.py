@@ -56,6 +56,8 @@ from cvdrake.controllers.fault_tolerant import (
     FAILED_ROTOR,
     FT_DRAG,
     FT_GAINS,
+    FT_TRANSFORMED_NAMES,
+    FT_W_NAMES,
     fault_tolerant_path_following,
     ft_body,
     ft_input_map,
@@ -74,12 +76,8 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scenarios.cv import _fly, path_distances
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 
-__all__ = ["FT_TRANSFORMED_NAMES", "FT_W_NAMES", "yaw_rates", "internal_series",
-           "working_rotor_forces"]
+__all__ = ["yaw_rates", "internal_series", "working_rotor_forces"]
 
-FT_TRANSFORMED_NAMES = ([f"xi1{i}" for i in range(1, 5)] + [f"xi2{i}" for i in range(1, 5)]
-                        + [f"eta{i}" for i in range(1, 5)])
-FT_W_NAMES = ["u_d", "tau_q", "tau_r"]
 _LIMITS = {"path_error_max": 0.1}
 # the fast engine's RK4 steps per 1 ms sample: the transient from 3 m off asks some 350 N
 # of the rotors, and one step per sample leaves 1e-7 rad against the reference, four 4e-10
@@ -174,7 +172,8 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
         path, quad=quad, body=body,
         gains={"transversal": c["k_transversal"], "tangential": c["k_tangential"]},
         path_reference=speed_profile([(0.0, config["speed"])]), period=c["period"] or None)
-    options = {"input_map": ft_input_map(quad), "names": (FT_TRANSFORMED_NAMES, FT_W_NAMES),
+    options = {"input_map": ft_input_map(quad),
+               "names": (FT_TRANSFORMED_NAMES, list(FT_W_NAMES)),
                "substeps": _SUBSTEPS}
     if rotors:
         noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])

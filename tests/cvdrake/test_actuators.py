@@ -88,7 +88,8 @@ def test_rotor_failure_event_drops_that_force_to_zero_at_its_time():
     sim.AdvanceTo(0.6)
     f = act.GetOutputPort("rotor_forces").Eval(ctx)
     assert f[2] == 0.0 and np.allclose(f[[0, 1, 3]], Q.hover_rotor_force())
-    assert act.GetOutputPort("pwm").Eval(ctx)[2] == 0.0
+    # the command still goes out (what a detector compares the speed against)
+    assert act.GetOutputPort("pwm").Eval(ctx)[2] == pytest.approx(Q.hover_pwm())
     speeds = act.GetOutputPort("motor_speeds").Eval(ctx)
     expected = act.hover_speed() * np.exp(-0.1 / Q.motor_time_constant)
     assert speeds[2] == pytest.approx(expected, rel=1e-5)

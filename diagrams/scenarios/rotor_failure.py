@@ -1,0 +1,297 @@
+"""A rotor failing in flight (beyond the thesis; `cvdrake.diagrams.fault_recovery`).
+
+* `rotor-failure-in-flight`: the quadrotor follows the sinusoid y = a cos(b x) at the height
+  z = `path.height` (z down) at `speed` under chapter 7's cascade (§7.2 path following, the
+  class-C_R inner loop) on four rotors. At `failure.time` rotor 2 stops (its force 0, its
+  motor running down with the motor time constant). `RotorFailureDetector` compares each
+  motor's measured speed with a model of it driven by the pwm sent, declares the rotor
+  whose residual stays beyond `detector.threshold` for `detector.persistence` samples,
+  and `detector.latency` s later `FaultTolerantSwitch` hands the vehicle to the chapter-5
+  law (5.11) on the same curve at the same speed: the yaw gives way and the vehicle flies
+  on, spinning, on three rotors.
+
+The vehicle is chapter 5's (`fault-tolerant-path`): the project's quadrotor at 1.2 kg with
+reversible rotors and 5 ms motors (what the chapter-5 law needs of them), with the drag of
+(5.2) that the cascade does not model. Sensors with Table 4.1 noise by default.
+
+Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down), `speed`
+[m/s], `initial.position` [m] (level, at rest), `vehicle` (`mass` [kg], `reversible`,
+`motor_time_constant` [s]), `drag` (`k_t`, `k_r`), `failure.time` [s], `detector`
+(`threshold` [rad/s], `persistence` [samples], `latency` [s]), `noise` (`profile`,
+`scale`), `recovery_radius` [m].
+
+Metrics: `detection_delay` (s, failure to declaration), `switch_delay` (s, failure to the
+chapter-5 law in command), `max_deviation_after_failure` (m, the largest distance to the
+path from the failure on), `altitude_loss` (m, the most the vehicle sinks below the path's
+height from the failure on), `recovery_time` (s, from the switch until the distance stays
+within `recovery_radius`; the rest of the run when it never does),
+`path_error_rms_after_recovery` (m, 5 s after the switch to the end),
+`speed_error_rms_after_recovery` (m/s, the chapter-5 law's speed along the path against
+`speed`, same window), `path_error_rms_before_failure` (m, the cascade's, the 2 s before
+the failure), `yaw_rate_max` (rad/s, |psi'| from the failure on), `yaw_rate_final` (the
+mean psi' over the last second), `rotor_force_max` (N, from the failure on),
+`opposite_rotor_force_min` (N, rotor 4's, 5 s after the switch on). A run ends as diverged
+where `max_deviation_after_failure` exceeds 0.5 m (the tube) or `recovery_time` 5 s; it
+stops where the vehicle gets 2 m from the path, where a law meets its singularity, or
+where the failure is never detected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict
+
+import numpy as np
+
+from cvdrake.controllers.fault_tolerant import FAILED_ROTOR, FT_DRAG, ft_body, steady_yaw_rate
+from cvdrake.params import QuadrotorParams
+from cvdrake.paths import Path
+from cvdrake.plants import rigid_body_state
+from cvdrake.sensors import NoiseProfile
+from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop, sinusoid_in_space
+from cvdrake.diagrams.monitor import Bound
+from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
+from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenarios.fault_tolerant import yaw_rates
+from cvdrake.diagrams.simulation import (
+    SAMPLED_LOOP_INTEGRATOR,
+    IntegratorSettings,
+    SimulationError,
+    simulate,
+)
+
+TUBE = 0.5  # m: the run must stay this close to the path after the failure
+RECOVERY_LIMIT = 5.0  # s: ... and be back within recovery_radius this soon after the switch
+ABORT_DISTANCE = 2.0  # m: farther than this the vehicle has not recovered; the run stops
+_WINDOW = 5.0  # s after the switch: the "after recovery" window starts
+_LIMITS = {"max_deviation_after_failure": TUBE, "recovery_time": RECOVERY_LIMIT}
+
+
+def _defaults():
+    return {
+        "duration": 15.0,
+        "log_period": 0.01,
+        "path": {"amplitude": 1.0, "wavenumber": 0.5, "height": -3.0},
+        "speed": 0.5,
+        "initial": {"position": [0.0, 1.0, -3.0]},
+        "vehicle": {"mass": 1.2, "reversible": True, "motor_time_constant": 0.005},
+        "drag": dict(FT_DRAG),
+        "failure": {"time": 5.0},
+        "detector": {"threshold": 30.0, "persistence": 2, "latency": 0.0},
+        "noise": {"profile": "table-4.1", "scale": 1.0},
+        "recovery_radius": 0.05,
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+    }
+
+
+_CHOICES = {"noise.profile": ["none", "table-4.1"]}
+_RANGES = {
+    "path.amplitude": (0.0, 100.0), "path.wavenumber": (0.0, 10.0),
+    "path.height": (-1e4, 1e4), "speed": (0.0, 5.0), "initial.position": (-1e4, 1e4),
+    "vehicle.mass": (0.2, 20.0), "vehicle.motor_time_constant": (1e-4, 1.0),
+    "drag.k_t": (0.0, 100.0), "drag.k_r": (1e-4, 10.0), "failure.time": (0.0, 1e6),
+    "detector.threshold": (1e-3, 1e4), "detector.persistence": (1, 1000),
+    "detector.latency": (0.0, 10.0), "noise.scale": (0.0, 1e3),
+    "recovery_radius": (1e-6, 10.0),
+}
+
+
+def _quadrotor(config) -> QuadrotorParams:
+    v = config["vehicle"]
+    quad = QuadrotorParams(reversible=v["reversible"],
+                           motor_time_constant=v["motor_time_constant"])
+    body = ft_body(quad, **config["drag"])
+    return dataclasses.replace(quad, body=dataclasses.replace(body, m=v["mass"]))
+
+
+def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
+    t_f, duration = config["failure"]["time"], config["duration"]
+    if not 0.0 < t_f <= duration - _WINDOW - 1.0:
+        raise ConfigError(f"config key 'failure.time': must lie in (0, duration - "
+                          f"{_WINDOW + 1.0:g}] s so that the run shows the recovery, got "
+                          f"{t_f:g} with duration {duration:g}")
+    quad = _quadrotor(config)
+    p = config["path"]
+    start = np.asarray(config["initial"]["position"], float)
+    x_end = start[0] + 2.0 * config["speed"] * duration + 5.0
+    domain = (start[0] - 5.0, x_end)
+    path = Path.sinusoid(p["amplitude"], p["wavenumber"], domain=domain)
+    space = sinusoid_in_space(p["amplitude"], p["wavenumber"], p["height"], domain)
+    loop, logs = build_fault_recovery_loop(
+        path, p["height"], config["speed"], quad, space_path=space,
+        noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
+        failure_time=t_f, detector=dict(config["detector"]), log_period=config["log_period"])
+    vehicle_port = loop.vehicle.GetOutputPort("state")
+
+    def distance(ctx):
+        x = vehicle_port.Eval(loop.vehicle.GetMyContextFromRoot(ctx))
+        return abs(space.distance(np.asarray(x)[12:15]))
+
+    bounds = (Bound("distance to the path", "m", ABORT_DISTANCE, distance),)
+    x0 = rigid_body_state(chi=start)
+    series = simulate(loop.diagram, logs, duration,
+                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                      initialize=lambda ctx: loop.set_state(ctx, x0), label=name,
+                      progress=progress, bounds=bounds)
+    declared = float(series["declared_at"].data[-1, 0])
+    switched = float(series["switched_at"].data[-1, 0])
+    if declared < 0.0 or switched < 0.0:
+        raise SimulationError(f"rotor {FAILED_ROTOR} failed at t = {t_f:g} s and the detector "
+                              "did not report it by the end of the run", time=duration,
+                              series=series)
+    from cvdrake.diagrams.timeseries import Series
+
+    state = series["state"]
+    series["path_distance"] = Series(state.t, np.array(
+        [[abs(space.distance(p))] for p in state.data[:, 12:15]]), ["distance"])
+    metrics = _metrics(series, quad, config, declared, switched)
+    marks = {"failure": t_f, "switch": switched}
+    figures = {
+        "path": _path_figure(f"{name}: the path, rotor {FAILED_ROTOR} failing at "
+                             f"{t_f:g} s", space, marks),
+        "deviation": _deviation_figure(f"{name}: distance to the path", marks,
+                                       config["recovery_radius"]),
+        "rotors": _rotor_figure(f"{name}: rotors around the failure", marks),
+        "yaw_rate": _yaw_figure(f"{name}: the spin on three rotors", marks,
+                                steady_yaw_rate(quad, quad.body)),
+    }
+    return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
+                          sim_time_s=duration, figures=figures)
+
+
+def _metrics(series, quad, config, declared, switched):
+    t_f = config["failure"]["time"]
+    t = series["state"].t
+    d = series["path_distance"]["distance"]
+    after = t >= t_f
+    window = t >= switched + _WINDOW
+    before = (t >= t_f - 2.0) & (t < t_f)
+    radius = config["recovery_radius"]
+    outside = np.nonzero((t >= switched) & (d > radius))[0]
+    recovered = t[outside[-1] + 1] if len(outside) and outside[-1] + 1 < len(t) else (
+        switched if not len(outside) else None)
+    rate = yaw_rates(series)
+    eta2 = series["transformed"]["eta2"]
+    forces = series["rotor_forces"].data
+    opposite = (FAILED_ROTOR + 1) % 4
+    return {
+        "detection_delay": declared - t_f,
+        "switch_delay": switched - t_f,
+        "max_deviation_after_failure": float(d[after].max()),
+        "altitude_loss": float(max(0.0, (series["state"].data[after, 14]
+                                         - config["path"]["height"]).max())),
+        "recovery_time": float((recovered if recovered is not None else t[-1]) - switched),
+        "path_error_rms_after_recovery": float(np.sqrt(np.mean(d[window] ** 2))),
+        "speed_error_rms_after_recovery": float(np.sqrt(np.mean(
+            (eta2[window] - config["speed"]) ** 2))),
+        "path_error_rms_before_failure": float(np.sqrt(np.mean(d[before] ** 2)))
+        if before.any() else 0.0,
+        "yaw_rate_max": float(np.abs(rate[after]).max()),
+        "yaw_rate_final": float(np.mean(rate[t >= t[-1] - 1.0])),
+        "rotor_force_max": float(forces[after].max()),
+        "opposite_rotor_force_min": float(forces[window, opposite].min()),
+    }
+
+
+def _mark(ax, marks):
+    ax.axvline(marks["failure"], color="k", ls="--", lw=0.8, label="rotor fails")
+    ax.axvline(marks["switch"], color="m", ls=":", lw=1.0, label="chapter-5 law takes over")
+
+
+def _path_figure(title, space, marks):
+    def make(series):
+        state = series["state"]
+        pos = state.data[:, 12:15]
+        pts = space.points(800)
+        keep = (pts[:, 0] >= pos[:, 0].min() - 0.5) & (pts[:, 0] <= pos[:, 0].max() + 0.5)
+        fig, ax = stacked_axes(2, title, height_per_axis=2.8)
+        for k, (col, label) in enumerate(((1, "y [m]"), (2, "z [m] (down)"))):
+            ax[k].plot(pts[keep, 0], pts[keep, col], "g--", lw=2, label="desired path")
+            ax[k].plot(pos[:, 0], pos[:, col], "r", lw=1.2, label="quadrotor")
+            ax[k].scatter(pos[0, 0], pos[0, col], color="k", s=30, label="start")
+            for key, color in (("failure", "k"), ("switch", "m")):
+                j = min(np.searchsorted(state.t, marks[key]), len(state.t) - 1)
+                ax[k].scatter(pos[j, 0], pos[j, col], color=color, marker="x", s=60,
+                              label=f"{key} at {marks[key]:.3f} s")
+            ax[k].set_ylabel(label)
+        ax[0].set_title("seen from above", fontsize=9)
+        ax[1].set_title("seen from the side (height to scale: 0.1 m at least)", fontsize=9)
+        z = pos[:, 2]
+        mid, half = 0.5 * (z.min() + z.max()), max(0.05, 0.6 * (z.max() - z.min()))
+        ax[1].set_ylim(mid + half, mid - half)  # z down: up is up
+        ax[1].set_xlabel("x [m]")
+        ax[0].legend(loc="lower left", fontsize=7, ncol=2)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _deviation_figure(title, marks, radius):
+    def make(series):
+        state = series["state"]
+        fig, ax = stacked_axes(2, title)
+        d = series["path_distance"]["distance"]
+        ax[0].semilogy(state.t, np.maximum(d, 1e-7), "r", label="distance to the path")
+        ax[0].axhline(TUBE, color="k", lw=0.8, label=f"tube {TUBE:g} m")
+        ax[0].axhline(radius, color="g", ls="--", lw=0.8, label=f"recovered: {radius:g} m")
+        _mark(ax[0], marks)
+        ax[0].set_ylabel("distance [m]")
+        ax[0].legend(loc="lower right", fontsize=7)
+        z = state.data[:, 14]
+        ax[1].plot(state.t, z, "b", label="z (down)")
+        _mark(ax[1], marks)
+        ax[1].set_ylabel("z [m]")
+        ax[1].set_xlabel("time [s]")
+        ax[1].invert_yaxis()
+        ax[1].legend(loc="lower right", fontsize=7)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _rotor_figure(title, marks):
+    def make(series):
+        fig, ax = stacked_axes(3, title)
+        lo, hi = marks["failure"] - 0.2, marks["switch"] + 1.0
+        for k, (channel, unit) in enumerate((("rotor_forces", "force [N]"),
+                                             ("motor_speeds", "speed [rad/s]"),
+                                             ("residuals", "residual [rad/s]"))):
+            s = series[channel]
+            keep = (s.t >= lo) & (s.t <= hi)
+            for i in range(4):
+                ax[k].plot(s.t[keep], s.data[keep, i], label=f"rotor {i + 1}")
+            _mark(ax[k], marks)
+            ax[k].set_ylabel(unit)
+        ax[0].legend(loc="upper right", fontsize=7, ncol=3)
+        ax[2].set_xlabel("time [s]")
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+def _yaw_figure(title, marks, predicted):
+    def make(series):
+        fig, ax = stacked_axes(1, title)
+        t = series["state"].t
+        ax[0].plot(t, yaw_rates(series), "r", label="yaw rate psi'")
+        ax[0].axhline(predicted, color="k", ls=":", label=f"d m g / k_r = {predicted:.3g}")
+        _mark(ax[0], marks)
+        ax[0].set_ylabel("psi' [rad/s]")
+        ax[0].set_xlabel("time [s]")
+        ax[0].legend(loc="lower right", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
+register(Scenario(
+    name="rotor-failure-in-flight",
+    summary="beyond the thesis: a rotor fails while the cascade flies a path; a detector "
+            "notices it from the motor speeds and the chapter-5 law flies on, on three rotors",
+    defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
+    metric_limits=_LIMITS))
