@@ -15,7 +15,9 @@ Only the first failure is reported (latched).
 
 At an update instant Drake hands every discrete system the values from before that
 instant's updates: the measured speed of the last sample and the command held since then,
-which is what the model above needs (the residual is that of the previous sample).
+which is what the model above needs (the residual is that of the previous sample). The
+model starts at the second sample from the speeds measured at the first (before the
+first, the command held is not the one the motors ran on).
 """
 
 from __future__ import annotations
@@ -80,17 +82,22 @@ class RotorFailureDetector(LeafSystem):
                                      prerequisites_of_calc={self.all_state_ticket()})
 
     def _residuals(self, x, context):
-        if x[_STARTED] == 0.0:
+        if x[_STARTED] < 2.0:
             return np.zeros(4)
         return x[_SPEEDS:_SPEEDS + 4] - self.speed_port.Eval(context)
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).CopyToVector()
         measured = self.speed_port.Eval(context)
-        if x[_STARTED] == 0.0:  # the first sample starts the model at the measured speeds
+        if x[_STARTED] < 2.0:
+            # the command held before the first sample is not the one the motors ran on:
+            # the model starts at the second sample, from the speeds measured at the first
+            x[_STARTED] += 1.0
             x[_SPEEDS:_SPEEDS + 4] = measured
-            x[_STARTED] = 1.0
-        if x[_ROTOR] == 0.0:
+            if x[_STARTED] < 2.0:
+                discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+                return
+        elif x[_ROTOR] == 0.0:
             out = np.abs(x[_SPEEDS:_SPEEDS + 4] - measured) > self.threshold
             x[_COUNTS:_COUNTS + 4] = np.where(out, x[_COUNTS:_COUNTS + 4] + 1.0, 0.0)
             counts = x[_COUNTS:_COUNTS + 4]

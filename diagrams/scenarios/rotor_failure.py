@@ -20,8 +20,9 @@ Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down), `s
 (`threshold` [rad/s], `persistence` [samples], `latency` [s]), `noise` (`profile`,
 `scale`), `recovery_radius` [m].
 
-Metrics: `detection_delay` (s, failure to declaration), `switch_delay` (s, failure to the
-chapter-5 law in command), `max_deviation_after_failure` (m, the largest distance to the
+Metrics: `detection_delay` (s, failure to declaration), `residual_max_before_failure`
+(rad/s, the detector's largest residual before it: the margin to a false alarm),
+`switch_delay` (s, failure to the chapter-5 law in command), `max_deviation_after_failure` (m, the largest distance to the
 path from the failure on), `altitude_loss` (m, the most the vehicle sinks below the path's
 height from the failure on), `recovery_time` (s, from the switch until the distance stays
 within `recovery_radius`; the rest of the run when it never does),
@@ -177,6 +178,7 @@ def _metrics(series, quad, config, declared, switched):
     opposite = (FAILED_ROTOR + 1) % 4
     return {
         "detection_delay": declared - t_f,
+        "residual_max_before_failure": float(np.abs(series["residuals"].data[~after]).max()),
         "switch_delay": switched - t_f,
         "max_deviation_after_failure": float(d[after].max()),
         "altitude_loss": float(max(0.0, (series["state"].data[after, 14]

@@ -1,0 +1,57 @@
+"""rotor-failure-in-flight: the claims with numbers, three seeds of the ten the README's
+study runs (`python bench/rotor_failure.py`), on the shortest run the scenario allows (the
+failure at 5 s, 6 s after it)."""
+
+import pytest
+
+from cvdrake import diagrams
+from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.simulation import RunDiverged
+
+DURATION = 11.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_rotor_failing_in_flight_is_caught_and_the_vehicle_flies_on_along_the_path(seed):
+    result = diagrams.run("rotor-failure-in-flight", {}, duration=DURATION, seed=seed,
+                          progress=False)
+    m = result.metrics
+    assert result.status == "ok"
+    assert m["detection_delay"] <= 0.005  # measured 3 ms: two samples beyond 30 rad/s
+    assert m["residual_max_before_failure"] <= 15.0  # the noise's bound is 6 rad/s
+    assert m["max_deviation_after_failure"] <= 0.05  # the tube is 0.5 m; measured 1.5 cm
+    assert m["recovery_time"] <= 5.0  # back within 5 cm (never left it: 0 s)
+    assert m["path_error_rms_after_recovery"] <= 3e-3  # measured 0.7 mm
+    assert m["speed_error_rms_after_recovery"] <= 0.03  # of 0.5 m/s; measured 8 mm/s
+    assert m["altitude_loss"] <= 0.05  # measured 1.5 cm
+    assert m["rotor_force_max"] <= 8.09  # the cap
+    forces, mode = result.series["rotor_forces"], result.series["mode"]
+    assert (forces.data[forces.t >= 5.0, 1] == 0.0).all()
+    assert (mode.data[mode.t < 5.0, 0] == 0.0).all() and (mode.data[mode.t > 5.01, 0] == 1.0).all()
+    # the yaw gives way and spins up towards d m g / k_r = 18.8 rad/s, no further
+    rate = m["yaw_rate_final"]
+    assert 8.0 < rate < m["yaw_rate_max"] <= 18.8 * 1.05
+
+
+def test_a_failure_caught_too_late_leaves_the_tube_and_the_run_says_so():
+    with pytest.raises(RunDiverged) as err:
+        diagrams.run("rotor-failure-in-flight", {"detector.latency": 0.3}, duration=DURATION,
+                     progress=False)
+    message = str(err.value)
+    assert "\n" not in message
+    assert "max_deviation_after_failure" in message and "exceeds its limit 0.5" in message
+    assert err.value.result.metrics["max_deviation_after_failure"] > 1.0  # measured 1.5 m
+
+
+def test_a_failure_never_caught_ends_the_run_two_metres_off_the_path():
+    with pytest.raises(RunDiverged) as err:
+        diagrams.run("rotor-failure-in-flight", {"detector.threshold": 5000.0},
+                     duration=DURATION, progress=False)
+    assert "distance to the path" in str(err.value) and "beyond its bound 2 m" in str(err.value)
+    assert 5.0 < err.value.time < 7.0  # measured 5.69 s
+
+
+def test_a_failure_time_that_leaves_no_recovery_to_show_is_refused():
+    with pytest.raises(ConfigError, match="failure.time"):
+        diagrams.run("rotor-failure-in-flight", {"failure.time": 9.0}, duration=DURATION,
+                     progress=False)
