@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["seed_study"]
+__all__ = ["seed_study", "distance_figure", "WORST_IS_LARGEST", "SCENARIO"]
 
 SCENARIO = "rotor-failure-in-flight"
 # the metrics whose worst case is the largest over the seeds (the rest: reported per seed)
@@ -47,17 +47,20 @@ def seed_study(seeds=range(10), overrides=None, duration=15.0):
 
 
 def distance_figure(study, title):
-    """Every seed's distance to the path against time (log scale), the tube and the 5 cm
-    of recovery marked."""
+    """Every seed's distance to the path against time (log scale), the tube and the
+    scenario's recovery radius marked."""
     import matplotlib.pyplot as plt
 
+    from cvdrake.diagrams.scenarios import get_scenario
     from cvdrake.diagrams.scenarios.rotor_failure import TUBE
+
+    radius = get_scenario(SCENARIO).defaults["recovery_radius"]
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for seed, (t, d) in study["distances"].items():
         ax.semilogy(t, np.maximum(d, 1e-7), lw=0.8, label=f"seed {seed}")
     ax.axhline(TUBE, color="k", lw=0.8, label=f"tube {TUBE:g} m")
-    ax.axhline(0.05, color="g", ls="--", lw=0.8, label="recovered: 0.05 m")
+    ax.axhline(radius, color="g", ls="--", lw=0.8, label=f"recovered: {radius:g} m")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("distance to the path [m]")
     ax.set_title(title)

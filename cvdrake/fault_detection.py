@@ -30,9 +30,10 @@ from cvdrake.sensors import MOTOR_SPEED_PERIOD
 
 __all__ = ["RotorFailureDetector"]
 
-# discrete state layout: model speeds (4), counts (4), started, declared rotor, declared at
-_SPEEDS, _COUNTS, _STARTED, _ROTOR, _DECLARED = 0, 4, 8, 9, 10
-_NSTATE = 11
+# discrete state layout: model speeds (4), counts (4), started, declared rotor, declared at,
+# the largest |residual| outside the run of samples that declared, that of the current run
+_SPEEDS, _COUNTS, _STARTED, _ROTOR, _DECLARED, _PEAK, _PENDING = 0, 4, 8, 9, 10, 11, 12
+_NSTATE = 13
 
 
 class RotorFailureDetector(LeafSystem):
@@ -41,7 +42,9 @@ class RotorFailureDetector(LeafSystem):
     Input ports ``pwm`` (4, the commands sent to the motors) and ``motor_speeds`` (4,
     measured [rad/s]). Output ports ``failed_rotor`` (1): 0 while no failure is reported,
     then the rotor's number 1..4; ``residuals`` (4) [rad/s]; ``declared_at`` (1): the time
-    [s] the failure was declared (before `latency`), -1 before. Keywords `threshold`
+    [s] the failure was declared (before `latency`), -1 before; ``residual_peak`` (1): the
+    largest |residual| [rad/s] of every sample but the run of samples that declared (the
+    margin to a false alarm, against `threshold`). Keywords `threshold`
     [rad/s] (> 0), `persistence` (samples, >= 1), `latency` [s] (>= 0), `period` [s]."""
 
     def __init__(self, params: QuadrotorParams, *, threshold=30.0, persistence=2,
@@ -80,6 +83,8 @@ class RotorFailureDetector(LeafSystem):
                                                             self.all_input_ports_ticket()})
         self.DeclareVectorOutputPort("declared_at", 1, self._calc_declared,
                                      prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclareVectorOutputPort("residual_peak", 1, self._calc_peak,
+                                     prerequisites_of_calc={self.all_state_ticket()})
 
     def _residuals(self, x, context):
         if x[_STARTED] < 2.0:
@@ -98,12 +103,18 @@ class RotorFailureDetector(LeafSystem):
                 discrete_state.get_mutable_vector(self._state).SetFromVector(x)
                 return
         elif x[_ROTOR] == 0.0:
-            out = np.abs(x[_SPEEDS:_SPEEDS + 4] - measured) > self.threshold
+            residual = np.abs(x[_SPEEDS:_SPEEDS + 4] - measured)
+            out = residual > self.threshold
             x[_COUNTS:_COUNTS + 4] = np.where(out, x[_COUNTS:_COUNTS + 4] + 1.0, 0.0)
             counts = x[_COUNTS:_COUNTS + 4]
             if counts.max() >= self.persistence:
                 x[_ROTOR] = float(np.argmax(counts) + 1)
                 x[_DECLARED] = context.get_time()
+            elif counts.max() > 0:  # a run of samples beyond the threshold, not yet declared
+                x[_PENDING] = max(x[_PENDING], float(residual.max()))
+            else:  # a run that ended without declaring was a near false alarm
+                x[_PEAK] = max(x[_PEAK], x[_PENDING], float(residual.max()))
+                x[_PENDING] = 0.0
         target = self.pwm_port.Eval(context) * self.params.motor_speed_per_pwm
         x[_SPEEDS:_SPEEDS + 4] = self._a * x[_SPEEDS:_SPEEDS + 4] + (1.0 - self._a) * target
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
@@ -119,3 +130,6 @@ class RotorFailureDetector(LeafSystem):
 
     def _calc_declared(self, context, output):
         output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[_DECLARED])
+
+    def _calc_peak(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[_PEAK])

@@ -18,12 +18,15 @@ and for the analyses alike:
 * `position`: the outer loop: `type` ("tracking": (7.5) on the trajectory; "pathfollow":
   §7.2 on the trajectory's path, a circle, line or sinusoid, at its speed from t = 0),
   `k_x`, `k_v` (tracking; number, diagonal or 3 x 3), `omega_terms`, `heading_mode`;
-* `body`: `m` [kg], `J` [kg m^2], `g`, `k_t`, `k_r`: the body flown (its defaults are the
-  chosen vehicle's own body);
+* `body`: `m` [kg], `J` [kg m^2], `g`, `k_t`, `k_r`: the body (its defaults are the
+  chosen vehicle's own body); `plant_scale`: `m`, `J` (3): factors on the mass and the
+  inertia's axes of the body flown (J -> S J S, S = diag(sqrt(J factors))), the
+  controllers keeping `body` (the model error of §4.5; 1 = none);
 * `engine` ("fast" | "reference", `cvdrake.diagrams.fast`), `vehicle`, `plant`
   ("compiled" | "python", the reference engine's vehicle core), `mixer`, `noise.profile`,
   `noise.scale`,
-  `initial.position` [m], `initial.rotvec` [rad] (about the start heading), `log_period`.
+  `initial.position` [m], `initial.rotvec` [rad] (about the start heading),
+  `initial.omega` [rad/s] (body rates), `log_period`.
 """
 
 from __future__ import annotations
@@ -112,20 +115,22 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
                 noise: NoiseProfile | None = None, law="6.19", K1=100.0, K2=20.0,
                 error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
                 heading=(0.0, -1.0, 0.0), heading_mode="fixed", compiled=True,
-                command_in=None) -> Cascade:
+                command_in=None, model=None) -> Cascade:
     """Add the cascade around `vehicle` (a name or a VehicleDiagram). `reference`: a
     TrajectorySpec (tracking outer loop (7.5) with gains `k_x`, `k_v`), or a
     PathFollowingController (the path-following outer loop of §7.2, already configured).
     The inner loop: class-C_R `law` with `error_function`, gains `K1`, `K2` (number,
     3-vector or SPD 3 x 3). `heading` (v_d), `heading_mode`, `omega_terms`: see
     `cvdrake.controllers.position`. `command_in`: where the command (u_t, tau) goes
-    (`add_attitude_loop`; default the vehicle)."""
+    (`add_attitude_loop`; default the vehicle). `model`: the RigidBodyParams the
+    controllers assume (default the vehicle's body)."""
     if isinstance(vehicle, str):
         vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
+    model = vehicle.body if model is None else model
     if isinstance(reference, TrajectorySpec):
         traj = builder.AddNamedSystem("trajectory", PositionTrajectory(reference))
         outer = builder.AddNamedSystem("position_controller", PositionTrackingController(
-            vehicle.body, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
+            model, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
             omega_terms=omega_terms))
         builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
     elif isinstance(reference, PathFollowingController):
@@ -134,7 +139,7 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
     else:
         raise ValueError("add_cascade: reference must be a TrajectorySpec or a "
                          f"PathFollowingController, got {type(reference).__name__}")
-    inner = make_attitude_controller(law, J=vehicle.body, K1=K1, K2=K2,
+    inner = make_attitude_controller(law, J=model, K1=K1, K2=K2,
                                      error_function=error_function)
     loop = add_attitude_loop(builder, inner, outer.GetOutputPort("attitude_reference"),
                              vehicle=vehicle, thrust=outer.GetOutputPort("thrust"),
@@ -146,19 +151,21 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
 
 def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0, K2=20.0,
                      error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
-                     heading=(0.0, -1.0, 0.0), heading_mode="fixed") -> Cascade:
+                     heading=(0.0, -1.0, 0.0), heading_mode="fixed", model=None) -> Cascade:
     """`add_cascade` on the fast engine: `cvdrake.diagrams.fast.SampledInnerLoop` for the
     VehicleDiagram `vehicle` (not added itself) with the noise profile `noise`; the outer
     loop fused into it, else compiled on its own
     (`FastOuterLoop`), else the reference's Python outer loop, the Cascade's `engine_note`
     saying why. The Cascade's `vehicle` is the inner loop. FastEngineUnavailable (with
-    nothing added to `builder`) where the fast engine cannot run the inner loop."""
-    inner = make_attitude_controller(law, J=vehicle.body, K1=K1, K2=K2,
+    nothing added to `builder`) where the fast engine cannot run the inner loop. `model`:
+    as for `add_cascade`."""
+    model = vehicle.body if model is None else model
+    inner = make_attitude_controller(law, J=model, K1=K1, K2=K2,
                                      error_function=error_function)
     notes = []
     if isinstance(reference, TrajectorySpec):
         controller = PositionTrackingController(
-            vehicle.body, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
+            model, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
             omega_terms=omega_terms)
         trajectory = PositionTrajectory(reference)
         try:  # the outer loop inside the inner loop's kernel
@@ -284,8 +291,11 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         raise ValueError("a sinusoid trajectory is a path: it needs position.type = "
                          "'pathfollow'")
     noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
+    nominal = body_from_table(config["body"])
+    model = _rigid_body(config["vehicle"], nominal)
     vehicle = make_vehicle(config["vehicle"],
-                           vehicle_params(config["vehicle"], body_from_table(config["body"])),
+                           vehicle_params(config["vehicle"],
+                                          _scaled_body(nominal, config["plant_scale"])),
                            noise=noise, compiled=config["plant"] == "compiled",
                            mixer=config["mixer"])
     duration = config.get("duration")
@@ -295,7 +305,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         lam = path.closest_parameter(np.asarray(config["initial"]["position"][:2], float))
         tangent = path.sigma(lam)[1]
         heading = np.array([tangent[1], -tangent[0], 0.0]) / np.linalg.norm(tangent)
-        outer = PathFollowingController(path, speed=speed, height_z=height, body=vehicle.body,
+        outer = PathFollowingController(path, speed=speed, height_z=height, body=model,
                                         heading=heading, heading_mode=o["heading_mode"],
                                         omega_terms=o["omega_terms"])
         size = max(1.0, float(np.ptp(path.points(200), axis=0).max()))
@@ -313,7 +323,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
                                        K1=a["K1"], K2=a["K2"],
                                        error_function=a["error_function"], k_x=o["k_x"],
                                        k_v=o["k_v"], omega_terms=o["omega_terms"],
-                                       heading=heading, heading_mode=o["heading_mode"])
+                                       heading=heading, heading_mode=o["heading_mode"],
+                                       model=model)
         except FastEngineUnavailable as err:
             engine, note = "reference", f"{err}; running the reference engine"
         else:
@@ -323,7 +334,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         cascade = add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],
                               K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
                               k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
-                              heading_mode=o["heading_mode"])
+                              heading_mode=o["heading_mode"], model=model)
     logs = Logs()
     period = config["log_period"]
     logs.add(builder, "state", cascade.state_port, RIGID_BODY_STATE_NAMES, period)
@@ -349,9 +360,24 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
     # start with the heading the outer loop asks for: v_d = (sin psi, -cos psi, 0)
     yaw = np.arctan2(heading[0], -heading[1])
     R0 = exp([0.0, 0.0, yaw]) @ exp(config["initial"]["rotvec"])
-    x0 = rigid_body_state(R=R0, chi=config["initial"]["position"])
+    x0 = rigid_body_state(R=R0, Omega=config["initial"]["omega"],
+                          chi=config["initial"]["position"])
     return CascadeBuild(diagram, cascade, logs, lambda ctx: cascade.set_state(ctx, x0),
                         reference, path, x0, float(size), engine, note, vehicle)
+
+
+def _rigid_body(vehicle: str, body: dict):
+    """The RigidBodyParams of vehicle `vehicle` with the `body` fields (`body_from_table`)."""
+    from cvdrake.params import RigidBodyParams
+
+    params = vehicle_params(vehicle, body)
+    return params if isinstance(params, RigidBodyParams) else params.body
+
+
+def _scaled_body(body: dict, scale: dict) -> dict:
+    """`body` fields with the mass and the inertia's axes scaled (`plant_scale`)."""
+    s = np.diag(np.sqrt(np.asarray(scale["J"], float)))
+    return {**body, "m": body["m"] * scale["m"], "J": s @ np.asarray(body["J"], float) @ s}
 
 
 def trajectory_table(kind="circle", **values):
@@ -370,7 +396,7 @@ def trajectory_table(kind="circle", **values):
 def cascade_defaults(duration, vehicle="quadrotor", **extra):
     """The default config of a cascade (the tables of the module doc) flying `vehicle` on
     the unit circle from 0.1 m off it, with `extra` replacing whole entries (tables or
-    values)."""
+    values; an `initial` table replaces the entries it names)."""
     d = {
         "duration": duration,
         "log_period": 0.01,
@@ -385,8 +411,12 @@ def cascade_defaults(duration, vehicle="quadrotor", **extra):
         "position": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
                      "heading_mode": "velocity"},
         "trajectory": trajectory_table(),
-        "initial": {"position": [1.1, 0.0, -1.0], "rotvec": [0.0, 0.0, 0.0]},
+        "initial": {"position": [1.1, 0.0, -1.0], "rotvec": [0.0, 0.0, 0.0],
+                    "omega": [0.0, 0.0, 0.0]},
+        "plant_scale": {"m": 1.0, "J": [1.0, 1.0, 1.0]},
         "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
     }
+    extra = dict(extra)
+    d["initial"].update(extra.pop("initial", {}))
     d.update(extra)
     return d

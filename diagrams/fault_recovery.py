@@ -41,7 +41,10 @@ from cvdrake.diagrams.cv import EXTENDED_STATE_NAMES
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import make_vehicle
 
-__all__ = ["FaultRecoveryLoop", "build_fault_recovery_loop", "sinusoid_in_space"]
+__all__ = ["FaultRecoveryLoop", "build_fault_recovery_loop", "sinusoid_in_space",
+           "LAW_PERIOD"]
+
+LAW_PERIOD = 0.001  # s: the chapter-5 law's and the switch's samples (the IMU's rate)
 
 
 def sinusoid_in_space(amplitude, wavenumber, height, domain, center=(0.0, 0.0)) -> Path:
@@ -69,12 +72,9 @@ class FaultRecoveryLoop:
     space_path: Path
 
     def set_state(self, root_context, x0):
-        """Start the vehicle at the rigid-body state `x0` (18; motors at hover), the
-        cascade's held command at it and the switch in nominal mode at the hover thrust."""
+        """Start the vehicle at the rigid-body state `x0` (18; motors at hover) and the
+        cascade's held command at it (the switch starts in nominal mode)."""
         self.cascade.set_state(root_context, x0)
-        body = self.vehicle.body
-        self.switch.set_thrust(self.switch.GetMyMutableContextFromRoot(root_context),
-                               body.m * body.g)
 
 
 def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
@@ -87,15 +87,18 @@ def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
     `detector`: keywords of `RotorFailureDetector`; `cascade`: keywords of `add_cascade`
     (gains). Returns (FaultRecoveryLoop, Logs). Logs: ``state`` (18), ``rotor_forces``,
     ``pwm``, ``motor_speeds`` (measured), ``residuals`` (4, the detector's), ``mode`` (1),
-    ``declared_at`` (1, the detector's), ``switched_at`` (1, the switch's; -1 before),
+    ``declared_at`` (1, the detector's), ``residual_peak`` (1, the detector's),
+    ``switched_at`` (1, the switch's; -1 before),
     ``thrust_torque`` (4, the vehicle's command), ``extended`` (14, the chapter-5 law's
     input), ``transformed`` (12, its chain coordinates)."""
     builder = DiagramBuilder()
     vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
                            failure_time=failure_time, compiled=True)
-    input_map = ft_input_map(quad)
+    law = fault_tolerant_path_following(
+        space_path, quad=quad, body=quad.body, path_reference=speed_profile([(0.0, speed)]),
+        period=LAW_PERIOD)
     switch = builder.AddNamedSystem("fault_tolerant_switch", FaultTolerantSwitch(
-        input_map, thrust=quad.body.m * quad.body.g))
+        ft_input_map(quad), period=law.period))
     lam = path.closest_parameter(np.zeros(2))
     tangent = path.sigma(lam)[1]
     heading = np.array([tangent[1], -tangent[0], 0.0]) / np.linalg.norm(tangent)
@@ -105,9 +108,7 @@ def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
                         heading_mode="velocity", command_in=switch.GetInputPort("nominal"),
                         **(cascade or {}))
     builder.Connect(switch.GetOutputPort("thrust_torque"), vehicle.GetInputPort("thrust_torque"))
-    law = builder.AddNamedSystem("fault_tolerant_law", fault_tolerant_path_following(
-        space_path, quad=quad, body=quad.body, path_reference=speed_profile([(0.0, speed)]),
-        period=0.001))
+    builder.AddNamedSystem("fault_tolerant_law", law)
     measured = builder.AddNamedSystem("measured_state", Multiplexer([3, 3, 3, 3]))
     for i, port in enumerate(("imu_euler", "imu_rates", "ips_position", "ips_velocity")):
         builder.Connect(vehicle.GetOutputPort(port), measured.get_input_port(i))
@@ -132,6 +133,8 @@ def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
                  log_period)
     logs.add(builder, "mode", switch.GetOutputPort("mode"), ["mode"], log_period)
     logs.add(builder, "declared_at", watch.GetOutputPort("declared_at"), ["t"], log_period)
+    logs.add(builder, "residual_peak", watch.GetOutputPort("residual_peak"), ["r"],
+             log_period)
     logs.add(builder, "switched_at", switch.GetOutputPort("switched_at"), ["t"], log_period)
     logs.add(builder, "thrust_torque", switch.GetOutputPort("thrust_torque"),
              ["u_t", "tau_x", "tau_y", "tau_z"], log_period)

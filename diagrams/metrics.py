@@ -6,6 +6,7 @@ All functions take plain arrays (one row per logged sample) and return arrays or
 * `attitude_errors(R, R_d)`: Lambda = ||I - R_d^T R||_F per sample (`cvdrake.so3.distance`);
 * `euler_degrees(R)`: z-y-x Euler angles [deg] per sample;
 * `tilt_degrees(R)`: angle [deg] of the body axis b3 = R e3 from the vertical e3;
+* `yaw_rates(R, Omega)`: the rate [rad/s] of the z-y-x yaw angle psi per sample;
 * `position_errors(chi, chi_d)`: chi - chi_d per sample [m];
 * `at_limit(inputs, lower, upper, active=None)` and `saturation_fraction(...)`: which
   samples have an (active) actuator at one of its limits, and their share;
@@ -22,7 +23,8 @@ import numpy as np
 
 from cvdrake.so3 import log, rotation_to_euler
 
-__all__ = ["rotations", "attitude_errors", "euler_degrees", "tilt_degrees", "position_errors",
+__all__ = ["rotations", "attitude_errors", "euler_degrees", "tilt_degrees", "yaw_rates",
+           "position_errors",
            "at_limit", "saturation_fraction", "revolutions", "axis_flips", "settling_time",
            "SATURATION_TOLERANCE"]
 
@@ -52,6 +54,14 @@ def attitude_errors(R, R_d) -> np.ndarray:
 def euler_degrees(R) -> np.ndarray:
     """z-y-x Euler angles (phi, theta, psi) [deg] per sample of an (N, 3, 3) rotation log."""
     return np.degrees(np.array([rotation_to_euler(r) for r in _rotation_samples(R, "R")]))
+
+
+def yaw_rates(R, Omega) -> np.ndarray:
+    """psi' [rad/s] per sample of an (N, 3, 3) rotation log and its (N, 3) body rates: the
+    z-y-x kinematics sec(theta) (q sin(phi) + r cos(phi))."""
+    phi, theta, _ = np.radians(euler_degrees(R)).T
+    Omega = np.asarray(Omega, dtype=float)
+    return (Omega[:, 1] * np.sin(phi) + Omega[:, 2] * np.cos(phi)) / np.cos(theta)
 
 
 def tilt_degrees(R) -> np.ndarray:

@@ -39,17 +39,20 @@ from cvdrake.tfl import (
 )
 from cvdrake.controllers.cv import check_pitch, on_path_state, speed_profile
 
-__all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "FT_INPUTS", "FT_TRANSFORMED_NAMES",
+__all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "BESIDE_FAILED", "OPPOSITE_FAILED",
+           "FT_INPUTS", "FT_TRANSFORMED_NAMES",
            "FT_W_NAMES", "FaultTolerantSwitch", "ft_body",
            "ft_input_map", "ft_model", "fault_tolerant_path_following", "internal_states",
            "steady_yaw_rate"]
 
 # Linear drag of (5.2), the thesis' values unprinted: k_t = 0.2 N s/m (rotor drag of a
 # Pelican-class quadrotor at a few m/s: 0.1-0.3 N per m/s), k_r = 0.01 N m s/rad (a spin
-# of ~26 rad/s holds the yaw torque d m g of a 1.65 kg vehicle on three rotors, the order
+# of ~19 rad/s holds the yaw torque d m g of a 1.2 kg vehicle on three rotors, the order
 # measured for quadrotors that lost a propeller).
 FT_DRAG = {"k_t": 0.2, "k_r": 0.01}
 FAILED_ROTOR = 2  # the thesis' case (§5.2)
+BESIDE_FAILED = (1, 3)  # the rotors on the other arm: m g / 2 each in a level hover
+OPPOSITE_FAILED = 4  # on the failed rotor's arm: it holds the roll torque l f4
 FT_INPUTS = ("u_t", "tau_q", "tau_r")  # after the integrators; tau_p follows them
 # the law's logged channels: its chain coordinates and its inputs w
 FT_TRANSFORMED_NAMES = ([f"xi1{i}" for i in range(1, 5)] + [f"xi2{i}" for i in range(1, 5)]
@@ -131,7 +134,8 @@ def fault_tolerant_path_following(path: Path, *, quad: QuadrotorParams | None = 
 
 
 def internal_states(x, quad: QuadrotorParams | None = None, body=None):
-    """(mu1, mu2) of extended states `x` (..., 14): the yaw psi [rad] and x4 / J_z +
+    """(mu1, mu2) of extended states `x` (..., 14, or their first six: angles and body
+    rates): the yaw psi [rad] and x4 / J_z +
     l x6 / (2 J_x d) (ERRATA 7)."""
     quad = QuadrotorParams() if quad is None else quad
     J = np.asarray((body or quad.body).J, float)
@@ -159,14 +163,15 @@ class FaultTolerantSwitch(LeafSystem):
     ports ``thrust_torque`` (4): the nominal U_RB before the switch, after it
     `input_map` (u_t = zeta1 at the last sample, tau_q, tau_r); ``zeta`` (2): (u_t [N],
     u_t' [N/s]) for the law's extended state, the integrators' value at the current time
-    (so the law's sample reads them at its own instant); ``mode`` (1): 0 nominal, 1 fault
+    (so the law's sample reads them at its own instant; before the switch the nominal
+    thrust and 0, the values the switch starts them from); ``mode`` (1): 0 nominal, 1 fault
     tolerant; ``switched_at`` (1): the switch's time [s], -1 before. Discrete state (zeta1,
     zeta2, their time, mode, switch time). Before the
     switch zeta follows the nominal thrust (rate 0); at the first sample with a report the
     switch starts the law from there. A report of another rotor stops the run (ValueError,
     one line): the law is derived for rotor `FAILED_ROTOR` only."""
 
-    def __init__(self, input_map, *, period=0.001, thrust=0.0):
+    def __init__(self, input_map, *, period=0.001):
         LeafSystem.__init__(self)
         self.input_map = np.asarray(input_map, float)
         if self.input_map.shape != (4, 3):
@@ -178,8 +183,7 @@ class FaultTolerantSwitch(LeafSystem):
         self.nominal_port = self.DeclareVectorInputPort("nominal", 4)
         self.law_port = self.DeclareVectorInputPort("fault_tolerant", 3)
         self.report_port = self.DeclareVectorInputPort("failed_rotor", 1)
-        self._state = self.DeclareDiscreteState(BasicVector([float(thrust), 0.0, 0.0, 0.0,
-                                                              -1.0]))
+        self._state = self.DeclareDiscreteState(BasicVector([0.0, 0.0, 0.0, 0.0, -1.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         state = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort(
@@ -188,15 +192,11 @@ class FaultTolerantSwitch(LeafSystem):
                 self.input_port_ticket(self.law_port.get_index())})
         self.DeclareVectorOutputPort(
             "zeta", 2, self._calc_zeta, prerequisites_of_calc=state | {
-                self.time_ticket(), self.input_port_ticket(self.law_port.get_index())})
+                self.time_ticket(), self.input_port_ticket(self.law_port.get_index()),
+                self.input_port_ticket(self.nominal_port.get_index())})
         self.DeclareVectorOutputPort("mode", 1, self._calc_mode, prerequisites_of_calc=state)
         self.DeclareVectorOutputPort("switched_at", 1, self._calc_switched,
                                      prerequisites_of_calc=state)
-
-    def set_thrust(self, context, thrust):
-        """Start in nominal mode with zeta at the thrust `thrust` [N] (rate 0)."""
-        context.SetDiscreteState(self._state, [float(thrust), 0.0, context.get_time(), 0.0,
-                                               -1.0])
 
     def switch_time(self, context) -> float:
         """The time [s] of the switch, -1 before it."""
@@ -204,9 +204,9 @@ class FaultTolerantSwitch(LeafSystem):
 
     def _zeta_at(self, context, x):
         """The integrators at the context's time from the sample at x[2] under the held
-        u_d (x itself before the switch)."""
+        u_d (before the switch: the nominal thrust, rate 0)."""
         if x[3] == 0.0:
-            return x[0:2]
+            return np.array([self.nominal_port.Eval(context)[0], 0.0])
         dt = context.get_time() - x[2]
         u_d = self.law_port.Eval(context)[0]
         return np.array([x[0] + x[1] * dt + 0.5 * u_d * dt * dt, x[1] + u_d * dt])
@@ -214,10 +214,8 @@ class FaultTolerantSwitch(LeafSystem):
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).CopyToVector()
         t = context.get_time()
-        if x[3] != 0.0:
-            x[0:2] = self._zeta_at(context, x)
-        else:
-            x[0:2] = [self.nominal_port.Eval(context)[0], 0.0]
+        x[0:2] = self._zeta_at(context, x)
+        if x[3] == 0.0:
             rotor = int(round(self.report_port.Eval(context)[0]))
             if rotor != 0:
                 if rotor != FAILED_ROTOR:

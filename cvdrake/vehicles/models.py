@@ -159,16 +159,16 @@ def quadrotor_matrix(l: float, d: float) -> np.ndarray:
 class Quadrotor(VehicleModel):
     """Quadrotor (§2.3.2): U_Q = rotor forces (f1..f4) [N], U_RB = N_Q U_Q (2.8), allocation
     N_Q^-1 (`allocate`), or with attitude priority inside the limits (`mix`). Limits: the
-    forces of pwm 0 and of the pwm cap (the actuator chain enforces them through the pwm
-    saturation)."""
+    forces of the pwm floor (0, or -cap for reversible rotors) and of the pwm cap (the
+    actuator chain enforces them through the pwm saturation)."""
 
     name = "quadrotor"
     params_class = QuadrotorParams
     actuator_chain = ("allocation with attitude-priority mixer (U_RB -> rotor forces)",
                       "pwm map, inverse of (2.9), saturated to [pwm_floor, pwm_cap]",
                       "first-order motors (speed)", "rotor forces (2.9)", "N_Q (2.8)")
-    reachable = ("all of U_RB = R^4 while every rotor force stays between its pwm-0 and "
-                 "pwm-cap values")
+    reachable = ("all of U_RB = R^4 while every rotor force stays between its pwm-floor "
+                 "and pwm-cap values")
     hover_notes = "Pelican-like quadrotor through pwm map, motors and saturation"
     input_names = ("f1", "f2", "f3", "f4")
     input_units = ("N", "N", "N", "N")

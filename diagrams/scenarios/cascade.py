@@ -101,6 +101,8 @@ _RANGES = {
     "trajectory.speed": (0.0, 20.0), "trajectory.phase": (-1e3, 1e3),
     "trajectory.ramp_time": (0.0, 1e4), "trajectory.hold_time": (0.0, 1e4),
     "initial.position": (-1e4, 1e4), "initial.rotvec": (-10.0, 10.0),
+    "initial.omega": (-100.0, 100.0), "plant_scale.m": (0.1, 10.0),
+    "plant_scale.J": (0.1, 10.0),
 }
 # a run whose errors after settle_time exceed these did not converge
 _LIMITS = {"position_max_error": 0.5, "attitude_error_rms": 0.3}

@@ -53,7 +53,9 @@ import numpy as np
 
 from cvdrake.controllers.cv import speed_profile
 from cvdrake.controllers.fault_tolerant import (
+    BESIDE_FAILED,
     FAILED_ROTOR,
+    OPPOSITE_FAILED,
     FT_DRAG,
     FT_GAINS,
     FT_TRANSFORMED_NAMES,
@@ -76,7 +78,7 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scenarios.cv import _fly, path_distances
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 
-__all__ = ["yaw_rates", "internal_series", "working_rotor_forces"]
+__all__ = ["internal_series", "working_rotor_forces"]
 
 _LIMITS = {"path_error_max": 0.1}
 # the fast engine's RK4 steps per 1 ms sample: the transient from 3 m off asks some 350 N
@@ -117,21 +119,19 @@ _RANGES = {
 }
 
 
-def yaw_rates(series):
-    """psi' [rad/s] per logged sample from the extended state's angles and rates (the
-    z-y-x kinematics: sec(theta) (q sin(phi) + r cos(phi)))."""
-    e = series["extended"]
-    return (e["q"] * np.sin(e["phi"]) + e["r"] * np.cos(e["phi"])) / np.cos(e["theta"])
-
-
 def internal_series(series, quad, body):
     """The internal dynamics as a logged channel: mu1 = psi [rad], mu2 (ERRATA 7) and the
-    yaw rate mu1' = psi' [rad/s], per sample of the extended state."""
+    yaw rate mu1' = psi' [rad/s], per sample of the true state (not the measured one the
+    law reads)."""
+    from cvdrake.diagrams.metrics import euler_degrees, rotations, yaw_rates
     from cvdrake.diagrams.timeseries import Series
 
-    e = series["extended"]
-    mu = internal_states(e.data, quad, body)
-    return Series(e.t, np.column_stack([mu, yaw_rates(series)]), ["mu1", "mu2", "yaw_rate"])
+    state = series["state"]
+    R, Omega = rotations(state), state.data[:, 9:12]
+    angles_rates = np.column_stack([np.radians(euler_degrees(R)), Omega])
+    mu = internal_states(angles_rates, quad, body)
+    return Series(state.t, np.column_stack([mu, yaw_rates(R, Omega)]),
+                  ["mu1", "mu2", "yaw_rate"])
 
 
 def working_rotor_forces(series, quad):
@@ -211,8 +211,8 @@ def _metrics(series, path, quad, body, config, rotors):
     internal = series["internal"]
     rate, mu2 = internal["yaw_rate"], internal["mu2"]
     last = t >= t[-1] - 1.0
-    beside = [i for i in range(4) if i % 2 != (FAILED_ROTOR - 1) % 2]
-    opposite = (FAILED_ROTOR + 1) % 4
+    beside = [k - 1 for k in BESIDE_FAILED]
+    opposite = OPPOSITE_FAILED - 1
     if rotors:
         forces = series["rotor_forces"].data
         active = np.array([i != FAILED_ROTOR - 1 for i in range(4)])

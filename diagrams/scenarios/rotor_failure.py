@@ -15,26 +15,30 @@ reversible rotors and 5 ms motors (what the chapter-5 law needs of them), with t
 (5.2) that the cascade does not model. Sensors with Table 4.1 noise by default.
 
 Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down), `speed`
-[m/s], `initial.position` [m] (level, at rest), `vehicle` (`mass` [kg], `reversible`,
-`motor_time_constant` [s]), `drag` (`k_t`, `k_r`), `failure.time` [s], `detector`
+[m/s], `initial.position` [m] (level, at rest), `mass` [kg], `rotors` (`reversible`,
+`motor_time_constant` [s], > 0: the detector models the motors), `drag` (`k_t`, `k_r`), `failure.time` [s], `detector`
 (`threshold` [rad/s], `persistence` [samples], `latency` [s]), `noise` (`profile`,
 `scale`), `recovery_radius` [m].
 
 Metrics: `detection_delay` (s, failure to declaration), `residual_max_before_failure`
-(rad/s, the detector's largest residual before it: the margin to a false alarm),
+(rad/s, the detector's largest residual of any sample before it declared: the margin to
+a false alarm),
 `switch_delay` (s, failure to the chapter-5 law in command), `max_deviation_after_failure` (m, the largest distance to the
 path from the failure on), `altitude_loss` (m, the most the vehicle sinks below the path's
 height from the failure on), `recovery_time` (s, from the switch until the distance stays
-within `recovery_radius`; the rest of the run when it never does),
+within `recovery_radius`, 0 if it never left),
 `path_error_rms_after_recovery` (m, 5 s after the switch to the end),
 `speed_error_rms_after_recovery` (m/s, the chapter-5 law's speed along the path against
 `speed`, same window), `path_error_rms_before_failure` (m, the cascade's, the 2 s before
-the failure), `yaw_rate_max` (rad/s, |psi'| from the failure on), `yaw_rate_final` (the
+the failure), `yaw_rate_max` (rad/s, |psi'| of the true state from the failure on), `yaw_rate_final` (the
 mean psi' over the last second), `rotor_force_max` (N, from the failure on),
-`opposite_rotor_force_min` (N, rotor 4's, 5 s after the switch on). A run ends as diverged
-where `max_deviation_after_failure` exceeds 0.5 m (the tube) or `recovery_time` 5 s; it
-stops where the vehicle gets 2 m from the path, where a law meets its singularity, or
-where the failure is never detected.
+`opposite_rotor_force_min` (N, rotor 4's, 5 s after the switch on). The series gain the
+channels ``path_distance`` and ``yaw_rate``. A run ends as diverged where
+`max_deviation_after_failure` exceeds 0.5 m (the tube), `recovery_time` 5 s, or the vehicle
+is not back within `recovery_radius` by the end; it stops where the vehicle gets 2 m from
+the path, where a law meets its singularity, where the failure is never detected, where
+the detector declares a failure before it happens (a false alarm), or where the switch
+leaves less than 5 s of the run to measure the recovery.
 """
 
 from __future__ import annotations
@@ -44,7 +48,13 @@ from dataclasses import asdict
 
 import numpy as np
 
-from cvdrake.controllers.fault_tolerant import FAILED_ROTOR, FT_DRAG, ft_body, steady_yaw_rate
+from cvdrake.controllers.fault_tolerant import (
+    FAILED_ROTOR,
+    FT_DRAG,
+    OPPOSITE_FAILED,
+    ft_body,
+    steady_yaw_rate,
+)
 from cvdrake.params import QuadrotorParams
 from cvdrake.paths import Path
 from cvdrake.plants import rigid_body_state
@@ -52,12 +62,13 @@ from cvdrake.sensors import NoiseProfile
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop, sinusoid_in_space
 from cvdrake.diagrams.monitor import Bound
-from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
+from cvdrake.diagrams.metrics import rotations, settling_time, yaw_rates
+from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
-from cvdrake.diagrams.scenarios.fault_tolerant import yaw_rates
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
+    RunDiverged,
     SimulationError,
     simulate,
 )
@@ -76,7 +87,8 @@ def _defaults():
         "path": {"amplitude": 1.0, "wavenumber": 0.5, "height": -3.0},
         "speed": 0.5,
         "initial": {"position": [0.0, 1.0, -3.0]},
-        "vehicle": {"mass": 1.2, "reversible": True, "motor_time_constant": 0.005},
+        "mass": 1.2,
+        "rotors": {"reversible": True, "motor_time_constant": 0.005},
         "drag": dict(FT_DRAG),
         "failure": {"time": 5.0},
         "detector": {"threshold": 30.0, "persistence": 2, "latency": 0.0},
@@ -90,7 +102,7 @@ _CHOICES = {"noise.profile": ["none", "table-4.1"]}
 _RANGES = {
     "path.amplitude": (0.0, 100.0), "path.wavenumber": (0.0, 10.0),
     "path.height": (-1e4, 1e4), "speed": (0.0, 5.0), "initial.position": (-1e4, 1e4),
-    "vehicle.mass": (0.2, 20.0), "vehicle.motor_time_constant": (1e-4, 1.0),
+    "mass": (0.2, 20.0), "rotors.motor_time_constant": (1e-4, 1.0),
     "drag.k_t": (0.0, 100.0), "drag.k_r": (1e-4, 10.0), "failure.time": (0.0, 1e6),
     "detector.threshold": (1e-3, 1e4), "detector.persistence": (1, 1000),
     "detector.latency": (0.0, 10.0), "noise.scale": (0.0, 1e3),
@@ -99,11 +111,9 @@ _RANGES = {
 
 
 def _quadrotor(config) -> QuadrotorParams:
-    v = config["vehicle"]
-    quad = QuadrotorParams(reversible=v["reversible"],
-                           motor_time_constant=v["motor_time_constant"])
+    quad = QuadrotorParams(**config["rotors"])
     body = ft_body(quad, **config["drag"])
-    return dataclasses.replace(quad, body=dataclasses.replace(body, m=v["mass"]))
+    return dataclasses.replace(quad, body=dataclasses.replace(body, m=config["mass"]))
 
 
 def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
@@ -137,16 +147,39 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
                       progress=progress, bounds=bounds)
     declared = float(series["declared_at"].data[-1, 0])
     switched = float(series["switched_at"].data[-1, 0])
+    end = float(series["state"].t[-1])
     if declared < 0.0 or switched < 0.0:
         raise SimulationError(f"rotor {FAILED_ROTOR} failed at t = {t_f:g} s and the detector "
-                              "did not report it by the end of the run", time=duration,
+                              "did not report it by the end of the run", time=end,
                               series=series)
+    if declared < t_f:
+        raise SimulationError(f"false alarm: the detector declared rotor {FAILED_ROTOR} "
+                              f"failed at t = {declared:.6g} s, before it failed at {t_f:g} "
+                              f"s (its residuals peaked at {_peak(series):.3g} rad/s against "
+                              f"the threshold {config['detector']['threshold']:g})",
+                              time=declared, series=series)
+    if switched + _WINDOW >= end:
+        raise SimulationError(f"the chapter-5 law took over at t = {switched:.6g} s, less "
+                              f"than {_WINDOW:g} s before the end at {end:g} s: no recovery "
+                              "to measure (a longer run or a shorter detector latency)",
+                              time=end, series=series)
     from cvdrake.diagrams.timeseries import Series
 
     state = series["state"]
     series["path_distance"] = Series(state.t, np.array(
         [[abs(space.distance(p))] for p in state.data[:, 12:15]]), ["distance"])
-    metrics = _metrics(series, quad, config, declared, switched)
+    series["yaw_rate"] = Series(state.t, yaw_rates(rotations(state), state.data[:, 9:12])
+                                [:, None], ["psi_dot"])
+    after = state.t >= switched
+    distance = series["path_distance"]["distance"][after]
+    back = settling_time(state.t[after], distance, config["recovery_radius"])
+    if back is not None and not (distance >= config["recovery_radius"]).any():
+        back = switched  # it never left
+    if back is None:
+        raise RunDiverged(f"not back within {config['recovery_radius']:g} m of the path by "
+                          f"the end of the run (the chapter-5 law in command from t = "
+                          f"{switched:.6g} s)", time=end, series=series)
+    metrics = _metrics(series, config, declared, switched, back)
     marks = {"failure": t_f, "switch": switched}
     figures = {
         "path": _path_figure(f"{name}: the path, rotor {FAILED_ROTOR} failing at "
@@ -161,29 +194,29 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
                           sim_time_s=duration, figures=figures)
 
 
-def _metrics(series, quad, config, declared, switched):
+def _peak(series):
+    return float(series["residual_peak"].data[-1, 0])
+
+
+def _metrics(series, config, declared, switched, back):
     t_f = config["failure"]["time"]
-    t = series["state"].t
+    state = series["state"]
+    t = state.t
     d = series["path_distance"]["distance"]
     after = t >= t_f
     window = t >= switched + _WINDOW
     before = (t >= t_f - 2.0) & (t < t_f)
-    radius = config["recovery_radius"]
-    outside = np.nonzero((t >= switched) & (d > radius))[0]
-    recovered = t[outside[-1] + 1] if len(outside) and outside[-1] + 1 < len(t) else (
-        switched if not len(outside) else None)
-    rate = yaw_rates(series)
+    rate = series["yaw_rate"]["psi_dot"]
     eta2 = series["transformed"]["eta2"]
     forces = series["rotor_forces"].data
-    opposite = (FAILED_ROTOR + 1) % 4
     return {
         "detection_delay": declared - t_f,
-        "residual_max_before_failure": float(np.abs(series["residuals"].data[~after]).max()),
+        "residual_max_before_failure": _peak(series),
         "switch_delay": switched - t_f,
         "max_deviation_after_failure": float(d[after].max()),
         "altitude_loss": float(max(0.0, (series["state"].data[after, 14]
                                          - config["path"]["height"]).max())),
-        "recovery_time": float((recovered if recovered is not None else t[-1]) - switched),
+        "recovery_time": float(back - switched),
         "path_error_rms_after_recovery": float(np.sqrt(np.mean(d[window] ** 2))),
         "speed_error_rms_after_recovery": float(np.sqrt(np.mean(
             (eta2[window] - config["speed"]) ** 2))),
@@ -192,7 +225,7 @@ def _metrics(series, quad, config, declared, switched):
         "yaw_rate_max": float(np.abs(rate[after]).max()),
         "yaw_rate_final": float(np.mean(rate[t >= t[-1] - 1.0])),
         "rotor_force_max": float(forces[after].max()),
-        "opposite_rotor_force_min": float(forces[window, opposite].min()),
+        "opposite_rotor_force_min": float(forces[window, OPPOSITE_FAILED - 1].min()),
     }
 
 
@@ -279,7 +312,7 @@ def _yaw_figure(title, marks, predicted):
     def make(series):
         fig, ax = stacked_axes(1, title)
         t = series["state"].t
-        ax[0].plot(t, yaw_rates(series), "r", label="yaw rate psi'")
+        ax[0].plot(t, series["yaw_rate"]["psi_dot"], "r", label="yaw rate psi'")
         ax[0].axhline(predicted, color="k", ls=":", label=f"d m g / k_r = {predicted:.3g}")
         _mark(ax[0], marks)
         ax[0].set_ylabel("psi' [rad/s]")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Sine, ZeroOrderHold
 
 from cvdrake.actuators import QuadrotorActuators
 from cvdrake.controllers.fault_tolerant import FaultTolerantSwitch, ft_input_map
@@ -16,15 +16,22 @@ Q = QuadrotorParams(reversible=True, motor_time_constant=0.005)
 
 
 def _detector_rig(command, failure_time, **options):
-    """Motors fed a constant command, rotor 2 failing at `failure_time`, their speeds
-    sampled at 1 kHz into a detector: (simulator, detector, its context)."""
+    """Motors fed `command` [N] plus a 0.5 N sinusoid at 20 rad/s, held every millisecond
+    like a flight computer's, rotor 2 failing at `failure_time`, their speeds sampled at
+    1 kHz (the sample starting at 0) into a detector: (simulator, detector, its context)."""
     builder = DiagramBuilder()
     source = builder.AddSystem(ConstantVectorSource(np.asarray(command, float)))
+    wave = builder.AddSystem(Sine(np.full(4, 0.5), np.full(4, 20.0), np.arange(4.0)))
+    total = builder.AddSystem(Adder(2, 4))
+    hold = builder.AddSystem(ZeroOrderHold(MOTOR_SPEED_PERIOD, 4))
     motors = builder.AddSystem(QuadrotorActuators(Q, failed_rotor=2,
                                                   failure_time=failure_time))
     sample = builder.AddSystem(ZeroOrderHold(MOTOR_SPEED_PERIOD, 4))
     detector = builder.AddSystem(RotorFailureDetector(Q, **options))
-    builder.Connect(source.get_output_port(), motors.get_input_port(0))
+    builder.Connect(source.get_output_port(), total.get_input_port(0))
+    builder.Connect(wave.get_output_port(0), total.get_input_port(1))
+    builder.Connect(total.get_output_port(), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), motors.get_input_port(0))
     builder.Connect(motors.GetOutputPort("motor_speeds"), sample.get_input_port())
     builder.Connect(motors.GetOutputPort("pwm"), detector.GetInputPort("pwm"))
     builder.Connect(sample.get_output_port(), detector.GetInputPort("motor_speeds"))
@@ -33,15 +40,18 @@ def _detector_rig(command, failure_time, **options):
     context = simulator.get_mutable_context()
     speeds = [motors.speed_for_force(f) for f in command]
     motors.GetMyMutableContextFromRoot(context).SetContinuousState(speeds)
-    sample.GetMyMutableContextFromRoot(context).SetDiscreteState(speeds)
+    hold.GetMyMutableContextFromRoot(context).SetDiscreteState(command)
     return simulator, detector, detector.GetMyContextFromRoot(context)
 
 
 def test_healthy_motors_leave_no_residual_and_a_stopped_one_is_declared_three_samples_on():
     command = [3.0, 2.5, 3.5, 2.0]
     simulator, detector, ctx = _detector_rig(command, failure_time=0.2)
-    simulator.AdvanceTo(0.2 - 1e-9)
-    assert np.abs(detector.GetOutputPort("residuals").Eval(ctx)).max() <= 1e-9
+    # the command changes every sample: a model one sample off would leave ~8 rad/s
+    for t in np.arange(0.0105, 0.2, 0.0113):
+        simulator.AdvanceTo(t)
+        assert np.abs(detector.GetOutputPort("residuals").Eval(ctx)).max() <= 1e-4
+    assert detector.GetOutputPort("residual_peak").Eval(ctx)[0] <= 1e-4
     assert detector.GetOutputPort("failed_rotor").Eval(ctx)[0] == 0.0
     simulator.AdvanceTo(0.25)
     # the sample at 0.201 s sees the first decay (18 % of the speed in 1 ms), the next one
@@ -73,7 +83,7 @@ def test_bad_detector_options_are_refused_by_name(options, fragment):
 
 def _switch_rig(report, w, nominal=(11.0, 0.1, -0.2, 0.05)):
     builder = DiagramBuilder()
-    switch = builder.AddSystem(FaultTolerantSwitch(ft_input_map(Q), thrust=nominal[0]))
+    switch = builder.AddSystem(FaultTolerantSwitch(ft_input_map(Q)))
     for port, value in (("nominal", nominal), ("fault_tolerant", w),
                         ("failed_rotor", [report])):
         source = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))

@@ -103,6 +103,37 @@ def test_body_keys_change_the_flown_vehicle():
     assert r.metrics["position_max_error"] < 1e-6
 
 
+def test_plant_scale_changes_the_body_flown_and_not_the_controllers_model():
+    from cvdrake.diagrams.cascade import build_cascade
+    from cvdrake.diagrams.runner import resolved_config
+
+    config = resolved_config("cascade-upside-down", {
+        "noise.profile": "none", "initial.rotvec": [0.0, 0.0, 0.0], "engine": "reference",
+        "plant_scale.m": 1.1, "plant_scale.J": [1.2, 0.9, 1.0], "settle_time": 0.5}, 1.0)
+    built = build_cascade(config)
+    assert built.vehicle.body.m == pytest.approx(1.65 * 1.1)
+    assert np.diag(built.vehicle.body.J) == pytest.approx([0.0347 * 1.2, 0.0347 * 0.9, 0.0605])
+    assert built.cascade.outer.body.m == 1.65  # the controllers keep the nominal body
+    # in flight: the outer loop asks for the nominal hover thrust, and the heavier plant
+    # sinks until its integral-free loop settles below the target
+    r = diagrams.run("cascade-upside-down", {"noise.profile": "none", "plant_scale.m": 1.1,
+                                             "initial.rotvec": [0.0, 0.0, 0.0],
+                                             "settle_time": 0.5}, duration=2.0)
+    assert r.series["thrust"]["u_t"][0] == pytest.approx(1.65 * 9.8, rel=1e-9)
+    assert r.series["state"]["z"][-1] > -1.0 + 0.1  # z down: 0.1 m or more below
+
+
+def test_initial_body_rates_start_the_cascade_spinning():
+    r = diagrams.run("cascade-upside-down", {"noise.profile": "none",
+                                             "initial.rotvec": [0.0, 0.0, 0.0],
+                                             "initial.omega": [2.0, -1.0, 0.5],
+                                             "settle_time": 2.0}, duration=3.0)
+    state = r.series["state"]
+    assert [state["Omega1"][0], state["Omega2"][0], state["Omega3"][0]] == \
+        pytest.approx([2.0, -1.0, 0.5])
+    assert r.metrics["recovered"] == 1.0 and r.metrics["position_max_error"] < 0.3  # 0.16 m
+
+
 def test_upside_down_recovery_without_negative_rotor_force():
     r = diagrams.run("cascade-upside-down", {"noise.profile": "none", "settle_time": 6.0},
                      duration=7.0)

@@ -1,12 +1,12 @@
 """rotor-failure-in-flight: the claims with numbers, three seeds of the ten the README's
-study runs (`python bench/rotor_failure.py`), on the shortest run the scenario allows (the
-failure at 5 s, 6 s after it)."""
+study runs (`cvdrake analyze rotor-failure-seeds`), on the shortest run the scenario
+allows (the failure at 5 s, 6 s after it)."""
 
 import pytest
 
 from cvdrake import diagrams
 from cvdrake.diagrams.config import ConfigError
-from cvdrake.diagrams.simulation import RunDiverged
+from cvdrake.diagrams.simulation import RunDiverged, SimulationError
 
 DURATION = 11.0
 
@@ -17,10 +17,12 @@ def test_a_rotor_failing_in_flight_is_caught_and_the_vehicle_flies_on_along_the_
                           progress=False)
     m = result.metrics
     assert result.status == "ok"
-    assert m["detection_delay"] <= 0.005  # measured 3 ms: two samples beyond 30 rad/s
-    assert m["residual_max_before_failure"] <= 15.0  # the noise's bound is 6 rad/s
-    assert m["max_deviation_after_failure"] <= 0.05  # the tube is 0.5 m; measured 1.5 cm
-    assert m["recovery_time"] <= 5.0  # back within 5 cm (never left it: 0 s)
+    assert 0.002 <= m["detection_delay"] <= 0.005  # measured 3 ms: two samples past 30 rad/s
+    # the sensor noise's bound (6 rad/s), twice at most where the model starts from a
+    # noisy sample
+    assert m["residual_max_before_failure"] <= 12.0
+    assert m["max_deviation_after_failure"] <= 0.03  # the tube is 0.5 m; measured 1.5 cm
+    assert m["recovery_time"] == 0.0  # never farther than 5 cm
     assert m["path_error_rms_after_recovery"] <= 3e-3  # measured 0.7 mm
     assert m["speed_error_rms_after_recovery"] <= 0.03  # of 0.5 m/s; measured 8 mm/s
     assert m["altitude_loss"] <= 0.05  # measured 1.5 cm
@@ -31,6 +33,14 @@ def test_a_rotor_failing_in_flight_is_caught_and_the_vehicle_flies_on_along_the_
     # the yaw gives way and spins up towards d m g / k_r = 18.8 rad/s, no further
     rate = m["yaw_rate_final"]
     assert 8.0 < rate < m["yaw_rate_max"] <= 18.8 * 1.05
+
+
+def test_a_failure_caught_0_1_s_late_drifts_farther_and_comes_back_within_5_cm():
+    m = diagrams.run("rotor-failure-in-flight", {"detector.latency": 0.1}, duration=DURATION,
+                     progress=False).metrics
+    assert m["switch_delay"] == pytest.approx(0.103, abs=1e-9)
+    assert 0.1 < m["max_deviation_after_failure"] < 0.5  # measured 14.6 cm
+    assert 0.5 < m["recovery_time"] < 2.0  # measured 1.06 s
 
 
 def test_a_failure_caught_too_late_leaves_the_tube_and_the_run_says_so():
@@ -49,6 +59,17 @@ def test_a_failure_never_caught_ends_the_run_two_metres_off_the_path():
                      duration=DURATION, progress=False)
     assert "distance to the path" in str(err.value) and "beyond its bound 2 m" in str(err.value)
     assert 5.0 < err.value.time < 7.0  # measured 5.69 s
+
+
+def test_a_false_alarm_before_the_failure_stops_the_run_with_one_line():
+    # a threshold below the motor-speed noise's bound (6 rad/s) trips on noise
+    with pytest.raises(SimulationError) as err:
+        diagrams.run("rotor-failure-in-flight", {"detector.threshold": 5.0}, duration=DURATION,
+                     seed=2, progress=False)
+    message = str(err.value)
+    assert "\n" not in message and "before it failed at 5 s" in message or \
+        "reported failed" in message  # the noise may trip another rotor first
+    assert err.value.time < 5.0
 
 
 def test_a_failure_time_that_leaves_no_recovery_to_show_is_refused():
