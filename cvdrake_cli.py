@@ -5,6 +5,9 @@
                      [--duration S] [--max-wall S] [--no-plots] [--print-config]
     cvdrake analyze NAME [--out DIR] [--no-plots]
     cvdrake analyze --list
+    cvdrake campaign NAME|FILE.toml --out DIR [--runs N] [--workers K] [--scheduler ADDR]
+                     [--seed S] [--resume] [--no-plots]
+    cvdrake campaign --list
 
 Exit status and messages (always one line on stderr, never a traceback):
 - 0: the run finished with status "ok";
@@ -73,6 +76,24 @@ def _parser() -> argparse.ArgumentParser:
     analyze.add_argument("--list", action="store_true", help="name the analyses")
     analyze.add_argument("--out", metavar="DIR", help="write result.json and figures here")
     analyze.add_argument("--no-plots", action="store_true", help="skip the figures")
+    campaign = sub.add_parser("campaign", help="many runs of a scenario on dask "
+                              "(Monte-Carlo, sweeps, seeds)")
+    campaign.add_argument("name", nargs="?", help="a built-in campaign (see `cvdrake "
+                          "campaign --list`) or a campaign FILE.toml")
+    campaign.add_argument("--list", action="store_true", help="name the built-in campaigns")
+    campaign.add_argument("--out", metavar="DIR", help="write runs.csv, summary.json and "
+                          "figures here")
+    campaign.add_argument("--runs", type=int, metavar="N", help="number of runs (default the "
+                          "campaign's)")
+    campaign.add_argument("--workers", type=int, metavar="K", help="local worker processes "
+                          "(default one per core)")
+    campaign.add_argument("--scheduler", metavar="ADDR", help="a running dask scheduler "
+                          "(tcp://HOST:PORT) instead of local workers")
+    campaign.add_argument("--seed", type=int, metavar="S", help="the campaign's seed "
+                          "(default the campaign's)")
+    campaign.add_argument("--resume", action="store_true", help="keep the runs already in "
+                          "DIR/runs.csv and run the rest")
+    campaign.add_argument("--no-plots", action="store_true", help="skip the figures")
     return parser
 
 
@@ -95,6 +116,41 @@ def _analyze(args) -> int:
     print(json.dumps(shown, indent=2))
     if args.out:
         print(f"results in {args.out}/ ({', '.join(result['files'] + ['result.json'])})")
+    return 0
+
+
+def _campaign(args) -> int:
+    from cvdrake.analysis.campaign import campaign_from_table, run_campaign
+    from cvdrake.analysis.campaigns import campaign_names, get_campaign, load_campaign
+    from cvdrake.diagrams.config import ConfigError
+
+    if args.list:
+        names = campaign_names()
+        width = max(len(n) for n in names)
+        for name in names:
+            c = get_campaign(name)
+            print(f"{name:<{width}}  {c.scenario}, {c.size} runs: {c.summary}")
+        return 0
+    if not args.name:
+        raise ConfigError("campaign needs a campaign name or FILE.toml, or --list")
+    campaign = load_campaign(args.name)
+    changes = {k: v for k, v in (("runs", args.runs), ("seed", args.seed)) if v is not None}
+    if changes:  # through the table, so the new values are checked like a file's
+        campaign = campaign_from_table({**campaign.as_table(), **changes})
+    result = run_campaign(campaign, out=args.out, workers=args.workers,
+                          scheduler=args.scheduler, resume=args.resume,
+                          plots=not args.no_plots)
+    s = result.summary
+    print(f"{campaign.name}: {s['runs']} runs of {campaign.scenario} in "
+          f"{s['wall_time_s']:.1f} s on {s['workers']} workers; "
+          + ", ".join(f"{n} {k}" for k, n in sorted(s["statuses"].items())))
+    width = max((len(k) for k in s["metrics"]), default=0)
+    for key, stats in s["metrics"].items():
+        print(f"  {key:<{width}}  median {stats['median']:.4g}  [q05 {stats['q05']:.4g}, "
+              f"q95 {stats['q95']:.4g}]  max {stats['max']:.4g}")
+    if args.out:
+        print(f"results in {args.out}/ (runs.csv, summary.json"
+              + "".join(f", {f}" for f in s.get("figures", [])) + ")")
     return 0
 
 
@@ -189,6 +245,8 @@ def _main(argv) -> int:
         return 0
     if args.command == "analyze":
         return _analyze(args)
+    if args.command == "campaign":
+        return _campaign(args)
     return _run(args)
 
 

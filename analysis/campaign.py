@@ -1,0 +1,614 @@
+"""Campaigns: many runs of one scenario, sampled or swept, on dask.distributed.
+
+A `Campaign` is a scenario, fixed config overrides (`base`), what varies and how many runs:
+
+* `vary`: dotted config key -> a distribution table,
+  `{distribution = "uniform", low, high}`, `"normal"` (`mean`, `std`), `"log-uniform"`
+  (`low`, `high` > 0), `"choice"` (`values`), `"rotation"` (a Haar-uniform rotation as a
+  rotation vector [rad]; `max_angle` keeps those within that angle), `"direction"` (a
+  uniform unit vector; `length` [default 1]), `"ball"` (uniform in the 3-ball of
+  `radius`); or `{scale = "uniform" | "normal" | "log-uniform", ...}`: the key's default
+  (number or list) times a factor drawn per entry (e.g. an inertia's diagonal per axis);
+* `grid`: dotted key -> list of values, swept as a Cartesian product (first key slowest);
+  with a grid, run k is grid point k mod G, and `runs` defaults to G;
+* `runs`, `seed` (the campaign's), `duration` [s] (default the scenario's).
+
+Run k's noise seed and sample are a pure function of (campaign seed, k) (NumPy's
+SeedSequence), so a campaign gives the same table whatever the number of workers, their
+order, or how often it was resumed.
+
+`run_campaign(campaign, out=DIR, workers=K, scheduler=ADDR, resume=...)` runs it on a
+LocalCluster of K single-threaded worker processes (default one per core) or on the
+scheduler at ADDR, in batches of runs; a worker that dies has its batch run elsewhere, a
+run that fails is a row with its status and reason. Files (atomic, `summary.json` last):
+
+    runs.csv       one row per run: index, seed, every varied value (a list as key[i]),
+                   status, reason, every metric (the same campaign gives the same file,
+                   whatever ran it)
+    timings.csv    index, wall_time_s of each run
+    summary.json   the campaign, per metric count / mean / std / min / quantiles / max
+                   over the finished runs, success fraction, throughput, versions
+    *.png          histograms of each metric, each metric against each varied value, and
+                   for a rotation key the outcome against the rotation angle
+
+`--resume` (resume=True) reads `runs.csv` and runs only what it lacks; the table is
+rewritten after every batch, so a killed client loses at most the batches in flight.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Campaign", "CampaignResult", "campaign_from_table", "sample_run",
+           "run_campaign", "read_table", "DISTRIBUTIONS"]
+
+DISTRIBUTIONS = ("uniform", "normal", "log-uniform", "choice", "rotation", "direction",
+                 "ball")
+SCALES = ("uniform", "normal", "log-uniform")
+_COLUMNS = ("index", "seed", "status", "reason")
+_RUN_WALL_S = 600.0  # one run's wall budget inside a campaign
+
+
+def _error(message):
+    from cvdrake.diagrams.config import ConfigError
+
+    return ConfigError(message)
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """What a campaign runs (module doc). `base`, `vary`, `grid` use dotted config keys."""
+
+    name: str
+    scenario: str
+    runs: int | None = None
+    seed: int = 0
+    duration: float | None = None
+    base: dict = field(default_factory=dict)
+    vary: dict = field(default_factory=dict)
+    grid: dict = field(default_factory=dict)
+    summary: str = ""
+
+    @property
+    def grid_size(self) -> int:
+        return int(np.prod([len(v) for v in self.grid.values()])) if self.grid else 1
+
+    @property
+    def size(self) -> int:
+        """The number of runs."""
+        return int(self.runs) if self.runs is not None else self.grid_size
+
+    def as_table(self) -> dict:
+        """The campaign as a plain table (TOML/JSON), `campaign_from_table`'s inverse."""
+        table = {"name": self.name, "scenario": self.scenario, "runs": self.size,
+                 "seed": self.seed, "base": dict(self.base), "vary": dict(self.vary),
+                 "grid": dict(self.grid), "summary": self.summary}
+        if self.duration is not None:
+            table["duration"] = self.duration
+        return table
+
+
+def campaign_from_table(table: dict, *, name: str | None = None) -> Campaign:
+    """A Campaign from a table (a TOML file's content); ConfigError (one line) for an
+    unknown field, a bad distribution, a bad count or seed."""
+    known = {"name", "scenario", "runs", "seed", "duration", "base", "vary", "grid",
+             "summary"}
+    extra = sorted(set(table) - known)
+    if extra:
+        raise _error(f"campaign: unknown field {', '.join(extra)} (fields: "
+                     f"{', '.join(sorted(known))})")
+    if "scenario" not in table:
+        raise _error("campaign: needs a 'scenario'")
+    from cvdrake.diagrams.runner import check_run_seed
+    from cvdrake.diagrams.scenarios import get_scenario
+
+    get_scenario(table["scenario"])
+    seed = check_run_seed(table.get("seed", 0))
+    runs = table.get("runs")
+    if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int)
+                             or not 1 <= runs <= 10**7):
+        raise _error(f"campaign: runs must be a whole number in [1, 1e7], got {runs!r}")
+    duration = table.get("duration")
+    if duration is not None and (isinstance(duration, bool) or
+                                 not isinstance(duration, (int, float))):
+        raise _error(f"campaign: duration must be a number of seconds, got {duration!r}")
+    grid = {}
+    for key, values in dict(table.get("grid", {})).items():
+        if not isinstance(values, list) or not values:
+            raise _error(f"campaign: grid '{key}' must be a non-empty list of values")
+        grid[key] = list(values)
+    vary = {}
+    for key, spec in dict(table.get("vary", {})).items():
+        _check_distribution(key, spec)
+        vary[key] = dict(spec)
+    overlap = sorted(set(grid) & set(vary) | set(grid) & set(table.get("base", {}))
+                     | set(vary) & set(table.get("base", {})))
+    if overlap:
+        raise _error(f"campaign: key {', '.join(overlap)} is given twice (base, vary, grid)")
+    return Campaign(name=name or table.get("name", "campaign"), scenario=table["scenario"],
+                    runs=runs, seed=seed, duration=None if duration is None else
+                    float(duration), base=dict(table.get("base", {})), vary=vary, grid=grid,
+                    summary=str(table.get("summary", "")))
+
+
+def _check_distribution(key, spec):
+    if not isinstance(spec, dict):
+        raise _error(f"campaign: vary '{key}' must be a table with 'distribution' or "
+                     "'scale'")
+    kind = spec.get("distribution", spec.get("scale"))
+    if ("distribution" in spec) == ("scale" in spec):
+        raise _error(f"campaign: vary '{key}' needs one of 'distribution' or 'scale'")
+    allowed = DISTRIBUTIONS if "distribution" in spec else SCALES
+    if kind not in allowed:
+        raise _error(f"campaign: vary '{key}': unknown {'distribution' if 'distribution' in spec else 'scale'} "
+                     f"{kind!r}; known: {', '.join(allowed)}")
+    need = {"uniform": ("low", "high"), "log-uniform": ("low", "high"),
+            "normal": ("mean", "std"), "choice": ("values",), "rotation": (),
+            "direction": (), "ball": ("radius",)}[kind]
+    missing = [n for n in need if n not in spec]
+    if missing:
+        raise _error(f"campaign: vary '{key}' ({kind}) needs {', '.join(missing)}")
+    numbers = [n for n in ("low", "high", "mean", "std", "radius", "max_angle", "length")
+               if n in spec]
+    for n in numbers:
+        value = spec[n]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not math.isfinite(value):
+            raise _error(f"campaign: vary '{key}': {n} must be a finite number, got {value!r}")
+    if kind in ("uniform", "log-uniform") and not spec["low"] <= spec["high"]:
+        raise _error(f"campaign: vary '{key}': need low <= high")
+    if kind == "log-uniform" and not spec["low"] > 0:
+        raise _error(f"campaign: vary '{key}': log-uniform needs low > 0")
+    if kind == "choice" and (not isinstance(spec["values"], list) or not spec["values"]):
+        raise _error(f"campaign: vary '{key}': values must be a non-empty list")
+    if spec.get("std", 0.0) < 0 or spec.get("radius", 0.0) < 0:
+        raise _error(f"campaign: vary '{key}': std and radius must be >= 0")
+
+
+def _get(config: dict, key: str):
+    value = config
+    for part in key.split("."):
+        value = value[part]
+    return value
+
+
+def _draw(rng, spec, default):
+    """One value of the distribution table `spec` (`default`: the key's base value)."""
+    if "scale" in spec:
+        shape = np.shape(default)
+        kind = spec["scale"]
+        if kind == "uniform":
+            factor = rng.uniform(spec["low"], spec["high"], size=shape)
+        elif kind == "normal":
+            factor = rng.normal(spec["mean"], spec["std"], size=shape)
+        else:
+            factor = np.exp(rng.uniform(math.log(spec["low"]), math.log(spec["high"]),
+                                        size=shape))
+        return (np.asarray(default, float) * factor).tolist()
+    kind = spec["distribution"]
+    if kind == "uniform":
+        return float(rng.uniform(spec["low"], spec["high"]))
+    if kind == "normal":
+        return float(rng.normal(spec["mean"], spec["std"]))
+    if kind == "log-uniform":
+        return float(math.exp(rng.uniform(math.log(spec["low"]), math.log(spec["high"]))))
+    if kind == "choice":
+        return spec["values"][int(rng.integers(len(spec["values"])))]
+    if kind == "direction":
+        v = rng.normal(size=3)
+        return (float(spec.get("length", 1.0)) * v / np.linalg.norm(v)).tolist()
+    if kind == "ball":
+        v = rng.normal(size=3)
+        r = spec["radius"] * rng.uniform() ** (1.0 / 3.0)
+        return (r * v / np.linalg.norm(v)).tolist()
+    # rotation: a Haar-uniform unit quaternion, as a rotation vector (angle in [0, pi])
+    limit = float(spec.get("max_angle", math.pi))
+    while True:
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        if q[0] < 0:
+            q = -q
+        angle = 2.0 * math.atan2(np.linalg.norm(q[1:]), q[0])
+        if angle <= limit + 1e-15:
+            break
+    axis = q[1:] / max(np.linalg.norm(q[1:]), 1e-300)
+    return (angle * axis).tolist()
+
+
+def _generator(campaign_seed: int, k: int, stream: int):
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([campaign_seed, k,
+                                                                       stream])))
+
+
+def sample_run(campaign: Campaign, k: int, defaults: dict | None = None):
+    """(noise seed, overrides) of run `k`: a pure function of (campaign.seed, k). The
+    overrides are `base`, the grid point and the drawn values (dotted keys); `defaults`:
+    the resolved base config (for `scale` draws; resolved here when omitted)."""
+    from cvdrake.diagrams.runner import RUN_SEED_MAX, resolved_config
+
+    if not 0 <= k < campaign.size:
+        raise _error(f"campaign {campaign.name}: run {k} outside 0..{campaign.size - 1}")
+    if defaults is None:
+        defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
+    overrides = dict(campaign.base)
+    if campaign.grid:
+        point = k % campaign.grid_size
+        sizes = [len(v) for v in campaign.grid.values()]
+        for key, i in zip(campaign.grid, np.unravel_index(point, sizes)):
+            overrides[key] = campaign.grid[key][int(i)]
+    rng = _generator(campaign.seed, k, 1)
+    for key in sorted(campaign.vary):
+        spec = campaign.vary[key]
+        default = None
+        if "scale" in spec:
+            try:
+                default = _get(defaults, key)
+            except (KeyError, TypeError):
+                raise _error(f"campaign: vary '{key}': scenario {campaign.scenario} has no "
+                             f"config value '{key}' to scale") from None
+        overrides[key] = _draw(rng, spec, default)
+    seed = int(_generator(campaign.seed, k, 0).integers(0, RUN_SEED_MAX + 1))
+    return seed, overrides
+
+
+def _varied_columns(campaign, overrides) -> dict:
+    """The varied values of a run as flat columns (a list as key[i])."""
+    row = {}
+    for key in list(campaign.grid) + sorted(campaign.vary):
+        value = overrides[key]
+        if isinstance(value, list):
+            for i, v in enumerate(np.ravel(np.asarray(value, dtype=object))):
+                row[f"{key}[{i}]"] = v
+        else:
+            row[key] = value
+    return row
+
+
+def _run_batch(table: dict, indices: list) -> list:
+    """Worker task: the rows of runs `indices` of the campaign `table` (plain data, so a
+    task pickles small)."""
+    from cvdrake import diagrams
+    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.diagrams.runner import resolved_config
+    from cvdrake.diagrams.simulation import SimulationError
+
+    campaign = campaign_from_table(table)
+    defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
+    rows = []
+    for k in indices:
+        seed, overrides = sample_run(campaign, k, defaults)
+        row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides)}
+        start = time.perf_counter()
+        metrics, status, reason = {}, "ok", ""
+        try:
+            with open(os.devnull, "w") as sink, contextlib.redirect_stderr(sink):
+                result = diagrams.run(campaign.scenario, overrides, seed=seed,
+                                      duration=campaign.duration, plots=False,
+                                      progress=False, max_wall=_RUN_WALL_S)
+            metrics = result.metrics
+        except SimulationError as err:
+            status, reason = err.status, err.reason
+            if getattr(err, "result", None) is not None:
+                status, metrics = err.result.status, err.result.metrics
+        except ConfigError as err:
+            status, reason = "refused", str(err)
+        row.update(status=status, reason=reason, wall_time_s=time.perf_counter() - start)
+        row.update({f"metric.{name}": value for name, value in metrics.items()})
+        rows.append(row)
+    return rows
+
+
+@dataclass
+class CampaignResult:
+    """A campaign's outcome: its `rows` (one dict per run, by index), `summary` (the
+    content of summary.json) and the `out` directory (or None)."""
+
+    campaign: Campaign
+    rows: list
+    summary: dict
+    out: str | None = None
+
+    def column(self, name: str) -> np.ndarray:
+        """A column as floats (NaN where a run has no value), by run index."""
+        return np.array([_as_float(r.get(name)) for r in self.rows])
+
+    @property
+    def metrics(self) -> list:
+        return sorted({k[len("metric."):] for r in self.rows for k in r
+                       if k.startswith("metric.")})
+
+
+def _as_float(value):
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _csv_text(rows: list, columns=None) -> str:
+    """runs.csv (every column but the wall times), or the given `columns` only."""
+    if columns is None:
+        columns = list(_COLUMNS)
+        for row in rows:
+            columns += [k for k in row if k not in columns and k != "wall_time_s"]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n",
+                            extrasaction="ignore")
+    writer.writeheader()
+    for row in sorted(rows, key=lambda r: r["index"]):
+        writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+    return buffer.getvalue()
+
+
+def read_table(path: str) -> list:
+    """The rows of a campaign's runs.csv (numbers back as int/float, exactly)."""
+    with open(path, newline="") as f:
+        rows = []
+        for raw in csv.DictReader(f):
+            row = {}
+            for key, text in raw.items():
+                if text == "" and key not in ("reason", "status"):
+                    continue
+                row[key] = _parse_cell(key, text)
+            rows.append(row)
+    return rows
+
+
+def _parse_cell(key, text):
+    if key in ("status", "reason"):
+        return text
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _summary(campaign, rows, wall, workers, executed) -> dict:
+    from cvdrake.diagrams.runner import versions
+
+    finished = [r for r in rows if r["status"] in ("ok", "diverged")]
+    metrics = {}
+    names = sorted({k for r in finished for k in r if k.startswith("metric.")})
+    for name in names:
+        values = np.array([r[name] for r in finished if name in r], float)
+        values = values[np.isfinite(values)]
+        if not len(values):
+            continue
+        q = np.quantile(values, [0.05, 0.25, 0.5, 0.75, 0.95])
+        metrics[name[len("metric."):]] = {
+            "count": int(len(values)), "mean": float(values.mean()),
+            "std": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
+            "min": float(values.min()), "q05": float(q[0]), "q25": float(q[1]),
+            "median": float(q[2]), "q75": float(q[3]), "q95": float(q[4]),
+            "max": float(values.max())}
+    statuses = {}
+    for r in rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    return {"campaign": campaign.as_table(), "runs": len(rows), "statuses": statuses,
+            "success_fraction": statuses.get("ok", 0) / len(rows) if rows else 0.0,
+            "metrics": metrics, "executed": executed, "wall_time_s": wall,
+            "workers": workers, "runs_per_second": executed / wall if wall > 0 else None,
+            "versions": versions()}
+
+
+class _Progress:
+    def __init__(self, name, total, done, enabled):
+        self.name, self.total, self.done, self.failed = name, total, done, 0
+        self.enabled, self.start, self.started_at = enabled, time.perf_counter(), done
+
+    def update(self, rows):
+        self.done += len(rows)
+        self.failed += sum(r["status"] != "ok" for r in rows)
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        rate = (self.done - self.started_at) / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        sys.stderr.write(f"\r{self.name}  {self.done}/{self.total} runs, {self.failed} "
+                         f"failed, {rate:.1f} runs/s, ETA {eta:.0f} s ")
+        sys.stderr.flush()
+        if self.done >= self.total:
+            sys.stderr.write("\n")
+
+
+def _client(workers, scheduler):
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        return Client(scheduler, timeout="30s"), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=50)
+    return Client(cluster), cluster
+
+
+def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | None = None,
+                 scheduler: str | None = None, resume: bool = False, progress=None,
+                 batch: int | None = None, plots: bool = True) -> CampaignResult:
+    """Run `campaign` (module doc) and return its result; with `out`, write its files.
+    `workers`: LocalCluster worker processes (default one per core); `scheduler`: the
+    address of a running dask scheduler instead; `resume`: keep the rows of `out`'s
+    runs.csv and run the rest; `batch`: runs per task (default: about four tasks per
+    worker, at most 50 runs); `progress`: a progress line on stderr (default: when stderr
+    is a terminal)."""
+    from cvdrake.diagrams.results import output_directory, write_json, write_text
+    from cvdrake.diagrams.runner import resolved_config
+
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 1 <= workers <= 1024):
+        raise _error(f"campaign: workers must be a whole number in [1, 1024], got {workers!r}")
+    if resume and out is None:
+        raise _error("campaign: resume needs an output directory")
+    defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
+    # a bad key or value stops here, before any worker starts
+    resolved_config(campaign.scenario, sample_run(campaign, 0, defaults)[1], campaign.duration)
+    progress = sys.stderr.isatty() if progress is None else progress
+    with contextlib.ExitStack() as stack:
+        done = {}
+        if out is not None:
+            table_path = os.path.join(out, "runs.csv")
+            if resume and os.path.exists(table_path):
+                done = {r["index"]: r for r in read_table(table_path)}
+                timings = os.path.join(out, "timings.csv")
+                if os.path.exists(timings):
+                    for r in read_table(timings):
+                        if r["index"] in done:
+                            done[r["index"]]["wall_time_s"] = r["wall_time_s"]
+            stack.enter_context(output_directory(out))
+        todo = [k for k in range(campaign.size) if k not in done]
+        rows = dict(done)
+        start = time.perf_counter()
+        meter = _Progress(campaign.name, campaign.size, len(done), progress)
+        n_workers = 0
+        if todo:
+            client, cluster = _client(workers, scheduler)
+            stack.callback(client.close)
+            if cluster is not None:
+                stack.callback(cluster.close)
+            n_workers = max(1, len(client.scheduler_info()["workers"]))
+            size = batch or max(1, min(50, math.ceil(len(todo) / (4 * n_workers))))
+            table = campaign.as_table()
+            futures = [client.submit(_run_batch, table, todo[i:i + size], pure=False,
+                                     retries=2) for i in range(0, len(todo), size)]
+            from distributed import as_completed
+
+            for future in as_completed(futures):
+                new = future.result()
+                for row in new:
+                    rows[row["index"]] = row
+                meter.update(new)
+                if out is not None:
+                    write_text(table_path, _csv_text(list(rows.values())))
+        wall = time.perf_counter() - start
+        ordered = [rows[k] for k in sorted(rows)]
+        summary = _summary(campaign, ordered, wall, n_workers, len(todo))
+        if out is not None:
+            write_text(table_path, _csv_text(ordered))
+            timed = [r for r in ordered if "wall_time_s" in r]
+            write_text(os.path.join(out, "timings.csv"),
+                       _csv_text(timed, ["index", "wall_time_s"]))
+            result = CampaignResult(campaign, ordered, summary, out)
+            if plots:
+                summary["figures"] = _write_figures(result, out)
+            write_json(os.path.join(out, "summary.json"), summary)
+            return result
+    return CampaignResult(campaign, ordered, summary, None)
+
+
+def _write_figures(result: CampaignResult, out: str) -> list:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from cvdrake.diagrams.results import save_figure
+
+    files = []
+    metrics = result.metrics
+    ok = np.array([r["status"] == "ok" for r in result.rows])
+    if metrics:
+        n = len(metrics)
+        cols = min(3, n)
+        rows = math.ceil(n / cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+        for ax, name in zip(axes.ravel(), metrics):
+            values = result.column(f"metric.{name}")
+            values = values[np.isfinite(values)]
+            ax.hist(values, bins=min(30, max(5, len(values) // 5)), color="tab:blue")
+            ax.set_title(name, fontsize=8)
+            ax.tick_params(labelsize=7)
+        for ax in axes.ravel()[n:]:
+            ax.axis("off")
+        fig.suptitle(f"{result.campaign.name}: {len(result.rows)} runs, {ok.sum()} ok")
+        fig.tight_layout()
+        save_figure(fig, os.path.join(out, "histograms.png"))
+        plt.close(fig)
+        files.append("histograms.png")
+    varied = [c for c in result.rows[0] if c not in _COLUMNS + ("wall_time_s",)
+              and not c.startswith("metric.")] \
+        if result.rows else []
+    for column in varied:
+        x = result.column(column)
+        if not np.isfinite(x).any() or not metrics:
+            continue
+        shown = metrics[:6]
+        fig, axes = plt.subplots(len(shown), 1, figsize=(7, 2.0 * len(shown) + 0.8),
+                                 sharex=True, squeeze=False)
+        for ax, name in zip(axes[:, 0], shown):
+            y = result.column(f"metric.{name}")
+            ax.plot(x[ok], y[ok], ".", ms=3, label="ok")
+            if (~ok).any():
+                ax.plot(x[~ok], y[~ok], "x", color="tab:red", ms=4, label="not ok")
+            ax.set_ylabel(name, fontsize=7)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+        axes[-1, 0].set_xlabel(column)
+        axes[0, 0].legend(fontsize=7)
+        fig.suptitle(f"{result.campaign.name}: metrics against {column}")
+        fig.tight_layout()
+        stem = "vs_" + "".join(c if c.isalnum() else "_" for c in column).strip("_")
+        save_figure(fig, os.path.join(out, f"{stem}.png"))
+        plt.close(fig)
+        files.append(f"{stem}.png")
+    grid = result.campaign.grid
+    if len(grid) == 2 and metrics:
+        (kx, xs), (ky, ys) = grid.items()
+        shown = metrics[:6]
+        cols = min(3, len(shown))
+        nrows = math.ceil(len(shown) / cols)
+        fig, axes = plt.subplots(nrows, cols, figsize=(4.4 * cols, 3.4 * nrows),
+                                 squeeze=False)
+        index = np.array([r["index"] for r in result.rows]) % result.campaign.grid_size
+        for ax, name in zip(axes.ravel(), shown):
+            values = result.column(f"metric.{name}")
+            image = np.full((len(ys), len(xs)), np.nan)
+            for i in range(len(xs)):
+                for j in range(len(ys)):
+                    cell = values[index == i * len(ys) + j]
+                    cell = cell[np.isfinite(cell)]
+                    image[j, i] = np.median(cell) if len(cell) else np.nan
+            shown_image = ax.imshow(image, origin="lower", aspect="auto", cmap="viridis")
+            ax.set_xticks(range(len(xs)), [f"{x:g}" if isinstance(x, (int, float)) else
+                                           str(x) for x in xs], fontsize=7)
+            ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, (int, float)) else
+                                           str(y) for y in ys], fontsize=7)
+            ax.set_xlabel(kx, fontsize=8)
+            ax.set_ylabel(ky, fontsize=8)
+            ax.set_title(f"{name} (median)", fontsize=8)
+            fig.colorbar(shown_image, ax=ax)
+        for ax in axes.ravel()[len(shown):]:
+            ax.axis("off")
+        fig.suptitle(f"{result.campaign.name}: {kx} x {ky}")
+        fig.tight_layout()
+        save_figure(fig, os.path.join(out, "grid_map.png"))
+        plt.close(fig)
+        files.append("grid_map.png")
+    for key, spec in result.campaign.vary.items():
+        if spec.get("distribution") != "rotation":
+            continue
+        angle = np.degrees(np.linalg.norm(np.stack(
+            [result.column(f"{key}[{i}]") for i in range(3)], axis=1), axis=1))
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        ax.plot(angle[ok], np.ones(ok.sum()), "|", color="tab:green", ms=20, label="ok")
+        ax.plot(angle[~ok], np.zeros((~ok).sum()), "|", color="tab:red", ms=20,
+                label="not ok")
+        ax.set_yticks([0, 1], ["not ok", "ok"])
+        ax.set_ylim(-0.5, 1.5)
+        ax.set_xlabel(f"rotation angle of {key} [deg]")
+        ax.set_title(f"{result.campaign.name}: outcome against the initial rotation")
+        fig.tight_layout()
+        save_figure(fig, os.path.join(out, "success_map.png"))
+        plt.close(fig)
+        files.append("success_map.png")
+    return files

@@ -1,0 +1,209 @@
+"""Campaigns: sampling as a pure function of (campaign seed, k), refused specs, and the same
+table from one worker, two workers, a loopback cluster of `dask worker` processes, a
+cluster that loses a worker, and a resume after the client was killed."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from cvdrake.analysis.campaign import campaign_from_table, read_table, run_campaign, sample_run
+from cvdrake.diagrams.config import ConfigError
+
+
+def _small(runs=8, **extra):
+    """Attitude stabilization from random attitudes, 2 s each (about 0.05 s of wall)."""
+    return campaign_from_table({
+        "name": "small", "scenario": "attitude-stabilization", "runs": runs, "seed": 11,
+        "duration": 2.0, "vary": {"initial.rotvec": {"distribution": "rotation",
+                                                      "max_angle": 3.0}},
+        "base": {"noise.profile": "table-4.1"}, **extra})
+
+
+def test_a_run_s_sample_and_seed_depend_only_on_the_campaign_seed_and_its_index():
+    c = _small()
+    assert sample_run(c, 3) == sample_run(c, 3)
+    assert sample_run(c, 3) != sample_run(c, 4)
+    other = campaign_from_table({**c.as_table(), "seed": 12})
+    assert sample_run(other, 3) != sample_run(c, 3)
+    seed, overrides = sample_run(c, 5)
+    assert overrides["noise.profile"] == "table-4.1"
+    assert np.linalg.norm(overrides["initial.rotvec"]) <= 3.0
+
+
+def test_the_distributions_draw_what_they_say():
+    c = campaign_from_table({
+        "scenario": "attitude-stabilization", "runs": 4000,
+        "vary": {"initial.rotvec": {"distribution": "rotation"},
+                 "initial.omega": {"distribution": "ball", "radius": 2.0},
+                 "body.J": {"scale": "uniform", "low": 0.9, "high": 1.1},
+                 "body.m": {"distribution": "log-uniform", "low": 1.0, "high": 100.0},
+                 "attitude.law": {"distribution": "choice", "values": ["6.19", "6.23"]}}})
+    draws = [sample_run(c, k)[1] for k in range(4000)]
+    angle = np.array([np.linalg.norm(d["initial.rotvec"]) for d in draws])
+    # Haar measure: the angle has density (1 - cos a) / pi on [0, pi], mean pi/2 + 2/pi
+    assert angle.max() <= np.pi and angle.mean() == pytest.approx(np.pi / 2 + 2 / np.pi,
+                                                                  abs=0.03)
+    radius = np.array([np.linalg.norm(d["initial.omega"]) for d in draws])
+    assert radius.max() <= 2.0 and np.mean(radius ** 3) == pytest.approx(4.0, rel=0.05)
+    J = np.array([d["body.J"] for d in draws]) / np.array([0.177, 0.177, 0.344])
+    assert J.min() >= 0.9 and J.max() <= 1.1 and np.std(J[:, 0] - J[:, 1]) > 0.05
+    m = np.log10([d["body.m"] for d in draws])
+    assert m.min() >= 0.0 and m.max() <= 2.0 and np.mean(m) == pytest.approx(1.0, abs=0.05)
+    assert {d["attitude.law"] for d in draws} == {"6.19", "6.23"}
+
+
+@pytest.mark.parametrize("table, fragment", [
+    ({"scenario": "nope"}, "unknown scenario 'nope'"),
+    ({"scenario": "demo", "color": 1}, "unknown field color"),
+    ({"scenario": "demo", "runs": 0}, "runs must be a whole number"),
+    ({"scenario": "demo", "seed": -1}, "seed must be an integer"),
+    ({"scenario": "demo", "vary": {"a": {"distribution": "cauchy"}}}, "unknown distribution"),
+    ({"scenario": "demo", "vary": {"a": {"distribution": "uniform", "low": 1.0}}}, "needs high"),
+    ({"scenario": "demo", "vary": {"a": {"distribution": "uniform", "low": 2.0,
+                                         "high": 1.0}}}, "low <= high"),
+    ({"scenario": "demo", "vary": {"a": {"distribution": "normal", "mean": 0.0,
+                                         "std": float("nan")}}}, "finite number"),
+    ({"scenario": "demo", "grid": {"a": []}}, "non-empty list"),
+    ({"scenario": "demo", "grid": {"a": [1]}, "base": {"a": 2}}, "given twice"),
+])
+def test_a_bad_campaign_is_refused_with_one_line(table, fragment):
+    with pytest.raises(ConfigError, match=fragment) as err:
+        campaign_from_table(table)
+    assert "\n" not in str(err.value)
+
+
+def test_a_key_the_scenario_does_not_have_is_refused_before_any_worker_starts():
+    c = _small(vary={"initial.spin": {"distribution": "uniform", "low": 0.0, "high": 1.0}})
+    with pytest.raises(ConfigError, match="initial.spin"):
+        run_campaign(c, workers=1)
+
+
+def test_one_and_two_workers_give_the_same_table_and_a_resume_completes_a_cut_table(tmp_path):
+    c = _small()
+    one, two = tmp_path / "one", tmp_path / "two"
+    a = run_campaign(c, out=str(one), workers=1, plots=False)
+    b = run_campaign(c, out=str(two), workers=2, batch=1)
+    table = (one / "runs.csv").read_text()
+    assert table == (two / "runs.csv").read_text()
+    assert a.summary["statuses"] == b.summary["statuses"] and a.summary["runs"] == 8
+    assert b.summary["workers"] == 2
+    assert {"histograms.png", "success_map.png"} <= set(os.listdir(two))
+    summary = json.loads((two / "summary.json").read_text())
+    assert summary["metrics"]["final_attitude_error"]["count"] == 8  # diverged ones too
+    lines = table.splitlines()
+    (two / "runs.csv").write_text("\n".join(lines[:4]) + "\n")  # runs 0-2 kept
+    resumed = run_campaign(c, out=str(two), workers=1, resume=True, plots=False)
+    assert resumed.summary["executed"] == 5
+    assert (two / "runs.csv").read_text() == table
+
+
+def test_a_run_that_fails_is_a_row_with_its_status_not_a_lost_campaign(tmp_path):
+    # body rates of 1273 rad/s cross the scenario's 1000 rad/s bound at once
+    c = _small(runs=12, vary={"initial.omega": {"distribution": "choice", "values": [
+        [0.0, 0.0, 0.0], [900.0, 900.0, 0.0]]}})
+    result = run_campaign(c, out=str(tmp_path), workers=1, plots=False)
+    rows = read_table(str(tmp_path / "runs.csv"))
+    assert len(rows) == 12
+    spun = {r["index"] for r in rows if r["initial.omega[0]"] == 900.0}
+    failed = [r for r in rows if r["status"] != "ok"]
+    assert spun and {r["index"] for r in failed} >= spun
+    assert all("body rate" in r["reason"] for r in failed if r["index"] in spun)
+    assert result.summary["success_fraction"] == sum(r["status"] == "ok" for r in rows) / 12
+
+
+def _start_cluster(tmp_path, workers=2):
+    scheduler_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    processes = [subprocess.Popen(
+        [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+         "--no-dashboard", "--scheduler-file", str(scheduler_file)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)]
+    deadline = time.time() + 60
+    while not scheduler_file.exists() and time.time() < deadline:
+        time.sleep(0.1)
+    address = json.loads(scheduler_file.read_text())["address"]
+    for _ in range(workers):
+        processes.append(subprocess.Popen(
+            [sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
+             "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env))
+    from distributed import Client
+
+    with Client(address, timeout="60s") as client:
+        client.wait_for_workers(workers, timeout=120)
+    return address, processes
+
+
+def _stop(processes):
+    for p in processes:
+        if p.poll() is None:
+            p.kill()
+        p.wait(timeout=30)
+
+
+def test_a_loopback_cluster_gives_the_local_table_bit_for_bit_and_loses_no_run_of_a_dead_worker(
+        tmp_path):
+    c = _small(runs=24)
+    local = run_campaign(c, out=str(tmp_path / "local"), workers=2, plots=False)
+    address, processes = _start_cluster(tmp_path)
+    try:
+        remote = tmp_path / "remote"
+        run_campaign(c, out=str(remote), scheduler=address, plots=False)
+        assert (remote / "runs.csv").read_text() == (tmp_path / "local" / "runs.csv").read_text()
+        # again, killing one worker as soon as the first batch is in
+        killed = tmp_path / "killed"
+
+        def kill_when_started():
+            while not (killed / "runs.csv").exists():
+                time.sleep(0.01)
+            processes[1].send_signal(signal.SIGKILL)
+
+        killer = threading.Thread(target=kill_when_started, daemon=True)
+        killer.start()
+        result = run_campaign(c, out=str(killed), scheduler=address, batch=2, plots=False)
+        killer.join(timeout=60)
+        assert processes[1].poll() is not None  # it died mid-campaign
+        assert result.summary["statuses"] == local.summary["statuses"]
+        assert result.summary["runs"] == 24
+        assert (killed / "runs.csv").read_text() == (tmp_path / "local" / "runs.csv").read_text()
+    finally:
+        _stop(processes)
+
+
+def test_a_resume_after_the_client_was_killed_runs_only_what_the_table_lacks(tmp_path):
+    spec = tmp_path / "small.toml"
+    spec.write_text('scenario = "attitude-stabilization"\nruns = 60\nseed = 11\n'
+                    'duration = 2.0\n[vary."initial.rotvec"]\ndistribution = "rotation"\n'
+                    'max_angle = 3.0\n')
+    out = tmp_path / "out"
+    client = subprocess.Popen([sys.executable, "-m", "cvdrake_cli", "campaign", str(spec),
+                               "--out", str(out), "--workers", "1", "--no-plots"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and client.poll() is None:
+            table = out / "runs.csv"
+            if table.exists() and len(table.read_text().splitlines()) > 5:
+                break
+            time.sleep(0.05)
+    finally:
+        os.killpg(client.pid, signal.SIGKILL)  # the client and its workers
+        client.wait(timeout=30)
+    kept = len(read_table(str(out / "runs.csv")))
+    assert 0 < kept < 60  # killed mid-campaign, the table whole
+    from cvdrake.analysis.campaigns import load_campaign
+
+    campaign = load_campaign(str(spec))
+    resumed = run_campaign(campaign, out=str(out), workers=1, resume=True, plots=False)
+    assert resumed.summary["executed"] == 60 - kept
+    fresh = run_campaign(campaign, out=str(tmp_path / "fresh"), workers=1, plots=False)
+    assert (out / "runs.csv").read_text() == (tmp_path / "fresh" / "runs.csv").read_text()
+    assert fresh.summary["runs"] == 60
