@@ -506,6 +506,12 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
     return CampaignResult(campaign, ordered, summary, None)
 
 
+def _norms(result: CampaignResult, key: str) -> np.ndarray:
+    """The Euclidean norm per run of a varied 3-vector key (its columns key[0..2])."""
+    return np.linalg.norm(np.stack([result.column(f"{key}[{i}]") for i in range(3)],
+                                   axis=1), axis=1)
+
+
 def _write_figures(result: CampaignResult, out: str) -> list:
     import matplotlib
 
@@ -594,19 +600,28 @@ def _write_figures(result: CampaignResult, out: str) -> list:
         save_figure(fig, os.path.join(out, "grid_map.png"))
         plt.close(fig)
         files.append("grid_map.png")
+    vectors = [k for k, spec in result.campaign.vary.items()
+               if spec.get("distribution") in ("ball", "direction")]
     for key, spec in result.campaign.vary.items():
         if spec.get("distribution") != "rotation":
             continue
-        angle = np.degrees(np.linalg.norm(np.stack(
-            [result.column(f"{key}[{i}]") for i in range(3)], axis=1), axis=1))
-        fig, ax = plt.subplots(figsize=(7, 3.2))
-        ax.plot(angle[ok], np.ones(ok.sum()), "|", color="tab:green", ms=20, label="ok")
-        ax.plot(angle[~ok], np.zeros((~ok).sum()), "|", color="tab:red", ms=20,
-                label="not ok")
-        ax.set_yticks([0, 1], ["not ok", "ok"])
-        ax.set_ylim(-0.5, 1.5)
+        angle = np.degrees(_norms(result, key))
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        if vectors:  # the outcome over (angle, size of the other varied vector)
+            other = _norms(result, vectors[0])
+            ax.plot(angle[ok], other[ok], "o", color="tab:green", ms=3, label="ok")
+            ax.plot(angle[~ok], other[~ok], "x", color="tab:red", ms=4, label="not ok")
+            ax.set_ylabel(f"|{vectors[0]}|")
+        else:
+            ax.plot(angle[ok], np.ones(ok.sum()), "|", color="tab:green", ms=20, label="ok")
+            ax.plot(angle[~ok], np.zeros((~ok).sum()), "|", color="tab:red", ms=20,
+                    label="not ok")
+            ax.set_yticks([0, 1], ["not ok", "ok"])
+            ax.set_ylim(-0.5, 1.5)
         ax.set_xlabel(f"rotation angle of {key} [deg]")
-        ax.set_title(f"{result.campaign.name}: outcome against the initial rotation")
+        ax.set_title(f"{result.campaign.name}: {ok.sum()} of {len(ok)} runs ok")
+        ax.legend(fontsize=8, loc="upper left")
+        ax.grid(alpha=0.3)
         fig.tight_layout()
         save_figure(fig, os.path.join(out, "success_map.png"))
         plt.close(fig)

@@ -10,7 +10,6 @@ its figures; `run_analysis(name, out=DIR)` writes the figures as PNG and `result
 | `region-of-attraction-6.23` | (6.23) from rest at sampled attitudes: converged or not, against Lambda < 2 |
 | `relative-degree` | car (3.7), C_V model (4.13)/(4.16) on a circle and the spline, failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20) |
 | `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep (about 2.5 min) |
-| `rotor-failure-seeds` | `rotor-failure-in-flight` over 10 seeds: caught, inside the 0.5 m tube, back within 5 cm within 5 s; the worst of each metric (about 3.5 min) |
 """
 
 from __future__ import annotations
@@ -350,17 +349,3 @@ def _cascade_hover():
 
     return result, {"cascade_eigenvalues": eigen_map, "bandwidth_sweep": sweep_figure}
 
-
-@_register("rotor-failure-seeds", "rotor-failure-in-flight over seeds 0-9 (Table 4.1 noise, "
-           "rotor 2 failing at 5 s): every run's metrics, the worst over the seeds, and "
-           "whether every run stayed in the 0.5 m tube and recovered within 5 s")
-def _rotor_failure_seeds():
-    from cvdrake.analysis.fault_recovery import distance_figure, seed_study
-
-    study = seed_study(range(10))
-    result = {key: study[key] for key in ("runs", "worst", "all_ok")}
-
-    def figure():
-        return distance_figure(study, "rotor 2 failing at 5 s, 10 seeds: distance to the path")
-
-    return result, {"distances": figure}

@@ -207,3 +207,38 @@ def test_a_resume_after_the_client_was_killed_runs_only_what_the_table_lacks(tmp
     fresh = run_campaign(campaign, out=str(tmp_path / "fresh"), workers=1, plots=False)
     assert (out / "runs.csv").read_text() == (tmp_path / "fresh" / "runs.csv").read_text()
     assert fresh.summary["runs"] == 60
+
+
+def test_the_readme_s_campaign_file_and_every_built_in_campaign_are_valid(tmp_path):
+    import pathlib
+    import re
+
+    from cvdrake.analysis.campaigns import campaign_names, get_campaign
+    from cvdrake.diagrams.runner import resolved_config
+
+    readme = (pathlib.Path(__file__).parents[2] / "README.md").read_text()
+    (block,) = re.findall(r"```toml\n(.*?)\n```", readme, flags=re.S)
+    (tmp_path / "c.toml").write_text(block)
+    from cvdrake.analysis.campaigns import load_campaign
+
+    campaign = load_campaign(str(tmp_path / "c.toml"))
+    assert campaign.size == 200 and campaign.scenario == "cascade-tracking-circle"
+    for c in [campaign] + [get_campaign(name) for name in campaign_names()]:
+        for k in (0, c.size - 1):  # the first and the last run resolve to a valid config
+            resolved_config(c.scenario, sample_run(c, k)[1], c.duration)
+
+
+def test_the_campaign_command_lists_refuses_in_one_line_and_runs(tmp_path, capsys):
+    from cvdrake_cli import main
+
+    assert main(["campaign", "--list"]) == 0
+    assert "cascade-region-of-attraction" in capsys.readouterr().out
+    assert main(["campaign", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown campaign 'nope'" in err
+    assert main(["campaign", "attitude-gain-sweep", "--runs", "0"]) == 2
+    assert "runs must be a whole number" in capsys.readouterr().err
+    assert main(["campaign", "attitude-gain-sweep", "--runs", "4", "--workers", "1",
+                 "--out", str(tmp_path), "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "4 runs of attitude-stabilization" in out and (tmp_path / "runs.csv").exists()

@@ -1,6 +1,6 @@
-"""rotor-failure-in-flight: the claims with numbers, three seeds of the ten the README's
-study runs (`cvdrake analyze rotor-failure-seeds`), on the shortest run the scenario
-allows (the failure at 5 s, 6 s after it)."""
+"""rotor-failure-in-flight: the claims with numbers on three noise seeds (the campaign
+`cvdrake campaign rotor-failure-seeds` runs ten), on the shortest run the scenario allows
+(the failure at 5 s, 6 s after it)."""
 
 import pytest
 
