@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["Campaign", "CampaignResult", "campaign_from_table", "sample_run",
-           "run_campaign", "read_table", "DISTRIBUTIONS"]
+           "run_campaign", "read_table", "map_tasks", "DISTRIBUTIONS"]
 
 DISTRIBUTIONS = ("uniform", "normal", "log-uniform", "choice", "rotation", "direction",
                  "ball")
@@ -429,8 +429,23 @@ def _client(workers, scheduler):
         return Client(scheduler, timeout="30s"), None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=50)
+                           dashboard_address="127.0.0.1:0", silence_logs=50)
     return Client(cluster), cluster
+
+
+def map_tasks(fn, batches, *, workers: int | None = None, scheduler: str | None = None):
+    """[fn(batch) for batch in batches] computed on dask as `run_campaign` runs (a
+    LocalCluster of `workers` processes, or the scheduler at `scheduler`; a task of a dead
+    worker is run elsewhere), in the order of `batches`. `fn` must be importable by the
+    workers (a module-level function)."""
+    client, cluster = _client(workers, scheduler)
+    try:
+        futures = [client.submit(fn, batch, pure=False, retries=2) for batch in batches]
+        return client.gather(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | None = None,

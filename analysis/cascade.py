@@ -21,7 +21,8 @@ import numpy as np
 from cvdrake.analysis.linearize import period_map
 from cvdrake.controllers.position import OUTER_PERIOD
 
-__all__ = ["hover_cascade", "cascade_spectrum", "simulate_offset", "bandwidth_sweep"]
+__all__ = ["hover_cascade", "cascade_spectrum", "simulate_offset", "bandwidth_sweep",
+           "HoverEquilibrium", "hover_equilibrium", "cascade_lyapunov"]
 
 
 
@@ -81,6 +82,181 @@ def cascade_spectrum(w_o, w_i=10.0, omega_terms=True):
             "spectral_radius": float(np.max(np.abs(mu))), "stable": bool(np.max(np.abs(mu)) < 1),
             "states": len(keep), "deadbeat_modes": int(len(mu) - len(live)),
             "slowest": s[:6], "continuous_equivalents": s}
+
+
+class HoverEquilibrium:
+    """The hover cascade at its equilibrium on a period boundary, in the reduced
+    coordinates of its period map: `diagram`, `context` (at time `t0`), the full state
+    `x_star` (continuous, then the discrete groups), `A` (the period map on the `keep`
+    coordinates), `labels`, and the maps between a reduced perturbation z and a full state
+    (`state_of(z)`, `reduced_of(x)`). Every rotation in the state (the body's and the
+    samples the loop holds of it and of R_d) is perturbed as R* exp(hat(delta)); states
+    that only carry the time (a clock, or the time of a loop's last sample, which moves at
+    the equilibrium) are left out."""
+
+    def __init__(self, w_o=2.0, w_i=10.0, omega_terms=True):
+        from cvdrake.diagrams.simulation import (SAMPLED_LOOP_INTEGRATOR, make_simulator,
+                                                 prime_sample_holds)
+
+        diagram, _, init = hover_cascade(w_o, w_i, omega_terms=omega_terms)
+        sim = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
+        ctx = sim.get_mutable_context()
+        init(ctx)
+        prime_sample_holds(diagram, ctx)
+        sim.Initialize()
+        sim.AdvanceTo(0.5)  # as cascade_spectrum: motors and holds at hover, on a boundary
+        self.diagram, self.context, self.t0 = diagram, ctx, ctx.get_time()
+        self._sizes = [ctx.get_continuous_state().size()] + [
+            ctx.get_discrete_state(i).size() for i in range(ctx.num_discrete_state_groups())]
+        self.x_star = self._full(ctx)
+        self.offsets = _rotation_blocks(self.x_star)
+        lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=self.offsets)
+        drift = np.abs(self._advance(self.x_star) - self.x_star)
+        moving = {j for j in range(len(lin.A))
+                  if not lin.names[j].startswith("delta")
+                  and drift[int(np.argmax(np.abs(lin.basis[:, j])))] > 1e-9}
+        self.keep = [j for j in range(len(lin.A)) if j not in _clocks(lin.A)
+                     and j not in moving]
+        self.A = lin.A[np.ix_(self.keep, self.keep)]
+        self.labels = [lin.names[j] for j in self.keep]
+        basis = lin.basis[:, self.keep]
+        self._blocks = {}  # rotation offset -> the reduced indices of its delta
+        self._index = {}  # reduced index -> full index, the other coordinates
+        for j, name in enumerate(self.labels):
+            if name.startswith("delta"):
+                offset = int(np.argmax(np.abs(basis[:, j]) > 0))
+                block = min(o for o in self.offsets if o <= offset < o + 9) \
+                    if any(o <= offset < o + 9 for o in self.offsets) else offset
+                self._blocks.setdefault(block, []).append(j)
+            else:
+                self._index[j] = int(np.argmax(np.abs(basis[:, j])))
+
+    @staticmethod
+    def _full(ctx):
+        return np.concatenate([ctx.get_continuous_state_vector().CopyToVector()] + [
+            ctx.get_discrete_state(i).CopyToVector()
+            for i in range(ctx.num_discrete_state_groups())])
+
+    def state_of(self, z):
+        """The full state at the reduced perturbation `z` of x_star."""
+        from cvdrake.so3 import exp
+
+        z = np.asarray(z, float)
+        x = self.x_star.copy()
+        for o, js in self._blocks.items():
+            x[o:o + 9] = (x[o:o + 9].reshape(3, 3) @ exp(z[js])).reshape(9)
+        for j, i in self._index.items():
+            x[i] += z[j]
+        return x
+
+    def reduced_of(self, x):
+        """The reduced perturbation of the full state `x` from x_star."""
+        from cvdrake.so3 import log
+
+        z = np.zeros(len(self.keep))
+        for o, js in self._blocks.items():
+            z[js] = log(self.x_star[o:o + 9].reshape(3, 3).T @ x[o:o + 9].reshape(3, 3))
+        for j, i in self._index.items():
+            z[j] = x[i] - self.x_star[i]
+        return z
+
+    def _advance(self, x):
+        from pydrake.systems.analysis import Simulator
+
+        ctx = self.diagram.CreateDefaultContext()
+        ctx.SetTimeStateAndParametersFrom(self.context)
+        ctx.SetContinuousState(x[:self._sizes[0]])
+        k = self._sizes[0]
+        for i, size in enumerate(self._sizes[1:]):
+            ctx.SetDiscreteState(i, x[k:k + size])
+            k += size
+        sim = Simulator(self.diagram, ctx)
+        sim.Initialize()
+        sim.AdvanceTo(self.t0 + OUTER_PERIOD)
+        return self._full(sim.get_context())
+
+    def step(self, z):
+        """The reduced state one outer period after starting at `z` (the nonlinear sampled
+        cascade, float)."""
+        return self.reduced_of(self._advance(self.state_of(z)))
+
+
+def _rotation_blocks(x):
+    """Where rotation matrices (9 entries, row-major) sit in a state vector, left to right."""
+    offsets, k = [], 0
+    while k <= len(x) - 9:
+        R = x[k:k + 9].reshape(3, 3)
+        if np.allclose(R.T @ R, np.eye(3), atol=1e-9) and abs(np.linalg.det(R) - 1) < 1e-9:
+            offsets.append(k)
+            k += 9
+        else:
+            k += 1
+    return tuple(offsets)
+
+
+def _lyapunov_batch(task):
+    """Worker task of `cascade_lyapunov`: V(z) and V(step(z)) - V(z) per sample."""
+    w_o, w_i, P, zs = task
+    eq = HoverEquilibrium(w_o, w_i)
+    out = []
+    for z in zs:
+        try:
+            z1 = eq.step(z)
+            out.append((float(z @ P @ z), float(z1 @ P @ z1 - z @ P @ z)))
+        except (RuntimeError, ValueError):  # a system refused the state: no decrease
+            out.append((float(z @ P @ z), float("inf")))
+    return out
+
+
+def cascade_lyapunov(samples=10000, w_o=2.0, w_i=10.0, levels=(1e-6, 1e4), seed=0,
+                     workers=None, scheduler=None, batch=250):
+    """A quadratic Lyapunov function of the hover cascade and the largest sublevel set on
+    which sampled states decrease it: P from the
+    discrete Lyapunov equation A^T P A - P = -I of the period map A (reduced coordinates),
+    V(z) = z^T P z; `samples` states with V log-uniform in `levels`, each stepped one outer
+    period through the nonlinear sampled cascade (on dask: `map_tasks`), and c* = the
+    smallest V of a sample whose V did not decrease. Returns a dict (JSON-ready) with P's
+    extremes, c*, the counts, per reduced coordinate the largest perturbation inside
+    {V <= c*} (sqrt(c* (P^-1)_jj), `extent`) and those of the body's attitude [deg], body
+    rates, position and velocity (`certified_extent`), and the samples' V and dV."""
+    from pydrake.math import RealDiscreteLyapunovEquation
+
+    from cvdrake.analysis.campaign import map_tasks
+
+    eq = HoverEquilibrium(w_o, w_i)
+    n = len(eq.keep)
+    P = RealDiscreteLyapunovEquation(eq.A, np.eye(n))
+    P = 0.5 * (P + P.T)
+    rng = np.random.default_rng(seed)
+    L = np.linalg.cholesky(P)  # z^T P z = |L^T z|^2
+    u = rng.normal(size=(samples, n))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    c = np.exp(rng.uniform(np.log(levels[0]), np.log(levels[1]), samples))
+    zs = np.linalg.solve(L.T, (u * np.sqrt(c)[:, None]).T).T
+    tasks = [(w_o, w_i, P, zs[i:i + batch]) for i in range(0, samples, batch)]
+    results = [r for chunk in map_tasks(_lyapunov_batch, tasks, workers=workers,
+                                        scheduler=scheduler) for r in chunk]
+    V = np.array([r[0] for r in results])
+    dV = np.array([r[1] for r in results])
+    bad = ~(dV < 0.0)
+    c_star = float(V[bad].min()) if bad.any() else float(V.max())
+    Pinv = np.linalg.inv(P)
+    extent = {name: float(np.sqrt(c_star * Pinv[j, j])) for j, name in enumerate(eq.labels)}
+    # the body's coordinates in the continuous state: R (0-8), Omega, chi, v, motor speeds
+    body = {"attitude_deg": ["delta1@x0", "delta2@x0", "delta3@x0"],
+            "body_rate_rad_s": ["x9", "x10", "x11"], "position_m": ["x12", "x13", "x14"],
+            "velocity_m_s": ["x15", "x16", "x17"]}
+    physical = {key: max(extent[name] for name in names) for key, names in body.items()}
+    physical["attitude_deg"] = float(np.degrees(physical["attitude_deg"]))
+    return {"states": n, "samples": int(samples), "levels": list(map(float, levels)),
+            "certified_extent": physical,
+            "P_eigenvalues": [float(np.linalg.eigvalsh(P).min()),
+                              float(np.linalg.eigvalsh(P).max())],
+            "spectral_radius": float(np.max(np.abs(np.linalg.eigvals(eq.A)))),
+            "c_star": c_star, "certified_by_all_samples": not bad.any(),
+            "samples_inside": int(np.sum(V <= c_star)),
+            "violations": int(bad.sum()), "extent": extent,
+            "V": V.tolist(), "dV": dV.tolist()}
 
 
 def _rotation_offset(x):

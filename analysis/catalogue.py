@@ -10,6 +10,7 @@ its figures; `run_analysis(name, out=DIR)` writes the figures as PNG and `result
 | `region-of-attraction-6.23` | (6.23) from rest at sampled attitudes: converged or not, against Lambda < 2 |
 | `relative-degree` | car (3.7), C_V model (4.13)/(4.16) on a circle and the spline, failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20) |
 | `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep (about 2.5 min) |
+| `lyapunov-cascade` | the hover cascade: V = z^T P z from the discrete Lyapunov equation of its period map, V's decrease over one period on 10^4 sampled states of the nonlinear loop (on dask), the largest sublevel set without a violation, against the simulated region of attraction (about 1 min) |
 """
 
 from __future__ import annotations
@@ -349,3 +350,36 @@ def _cascade_hover():
 
     return result, {"cascade_eigenvalues": eigen_map, "bandwidth_sweep": sweep_figure}
 
+
+
+@_register("lyapunov-cascade", "the hover cascade: V = z^T P z (A^T P A - P = -I of its period "
+           "map), its decrease over one period on 10^4 sampled states, the largest sublevel "
+           "set without a violation, against the simulated region of attraction")
+def _lyapunov_cascade():
+    from cvdrake.analysis.cascade import cascade_lyapunov
+
+    report = cascade_lyapunov(10000)
+    V, dV = np.array(report.pop("V")), np.array(report.pop("dV"))
+    report.pop("extent")
+    # the campaign cascade-region-of-attraction: every start within 60 deg (and body rates up
+    # to 3 rad/s) came back
+    report["simulated_attitude_deg"] = 60.0
+    report["simulated_over_certified"] = 60.0 / report["certified_extent"]["attitude_deg"]
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        down = dV < 0
+        ax.loglog(V[down], -dV[down], ".", ms=2, color="tab:green", label="V decreases")
+        ax.loglog(V[~down], np.where(np.isfinite(dV[~down]), dV[~down], V[~down]), "x",
+                  ms=3, color="tab:red", label="V does not decrease")
+        ax.axvline(report["c_star"], color="k", ls="--", label=f"c* = {report['c_star']:.3g}")
+        ax.set_xlabel("V(z) = z^T P z")
+        ax.set_ylabel("|V(z+) - V(z)| over one 10 ms period")
+        ax.set_title(f"hover cascade: {report['samples']} sampled states, "
+                     f"{report['violations']} without decrease")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        return fig
+
+    return report, {"lyapunov_cascade": figure}

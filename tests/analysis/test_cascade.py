@@ -48,3 +48,35 @@ def test_cascade_at_hover_is_stable_and_is_lost_below_three():
     # and in simulation: the same two points, from 0.2 m off the hover point
     assert simulate_offset(2.0) < 1e-6
     assert simulate_offset(10.0 / 2.0) > 0.05
+
+
+def test_the_hover_equilibrium_s_coordinates_round_trip_and_its_step_is_the_period_map():
+    from cvdrake.analysis.cascade import HoverEquilibrium
+
+    eq = HoverEquilibrium()
+    n = len(eq.keep)
+    assert len(eq.offsets) == 5  # the body's R and four held samples of R or R_d
+    rng = np.random.default_rng(1)
+    z = rng.normal(size=n) * 1e-3
+    assert np.abs(eq.reduced_of(eq.state_of(z)) - z).max() < 1e-12
+    assert np.abs(eq.step(np.zeros(n))).max() < 1e-9  # an equilibrium, clocks left out
+    z = rng.normal(size=n) * 1e-6
+    linear = eq.A @ z
+    assert np.abs(eq.step(z) - linear).max() <= 1e-4 * np.abs(linear).max()
+
+
+def test_the_sampled_lyapunov_check_certifies_a_set_inside_the_simulated_region():
+    from cvdrake.analysis.cascade import cascade_lyapunov
+
+    report = cascade_lyapunov(samples=200, workers=1, batch=100)
+    V, dV = np.array(report["V"]), np.array(report["dV"])
+    c = report["c_star"]
+    assert 1e-4 < c < 10.0  # measured 0.0097 on 10^4 samples
+    assert (dV[V < c] < 0).all() and not (dV[V >= c] < 0).all()
+    assert report["violations"] == int(np.sum(~(dV < 0)))
+    # near the equilibrium V decreases as the linear map says (dV = -|z|^2)
+    small = V < 1e-5
+    assert small.any() and (dV[small] < 0).all()
+    # inside what simulations recover from (every start within 60 deg): far inside
+    extent = report["certified_extent"]
+    assert 0.0 < extent["attitude_deg"] < 60.0 and 0.0 < extent["position_m"] < 1.0
