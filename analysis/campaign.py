@@ -617,26 +617,38 @@ def _write_figures(result: CampaignResult, out: str) -> list:
         files.append("grid_map.png")
     vectors = [k for k, spec in result.campaign.vary.items()
                if spec.get("distribution") in ("ball", "direction")]
+    grid = result.campaign.grid
+    panels = [(None, np.ones(len(ok), bool))]
+    if len(grid) == 1 and len(next(iter(grid.values()))) <= 4:  # one panel per grid value
+        (gkey, gvalues), = grid.items()
+        point = np.array([r["index"] for r in result.rows]) % len(gvalues)
+        panels = [(f"{gkey} = {v}", point == i) for i, v in enumerate(gvalues)]
     for key, spec in result.campaign.vary.items():
         if spec.get("distribution") != "rotation":
             continue
         angle = np.degrees(_norms(result, key))
-        fig, ax = plt.subplots(figsize=(7, 4.2))
-        if vectors:  # the outcome over (angle, size of the other varied vector)
-            other = _norms(result, vectors[0])
-            ax.plot(angle[ok], other[ok], "o", color="tab:green", ms=3, label="ok")
-            ax.plot(angle[~ok], other[~ok], "x", color="tab:red", ms=4, label="not ok")
-            ax.set_ylabel(f"|{vectors[0]}|")
-        else:
-            ax.plot(angle[ok], np.ones(ok.sum()), "|", color="tab:green", ms=20, label="ok")
-            ax.plot(angle[~ok], np.zeros((~ok).sum()), "|", color="tab:red", ms=20,
-                    label="not ok")
-            ax.set_yticks([0, 1], ["not ok", "ok"])
-            ax.set_ylim(-0.5, 1.5)
-        ax.set_xlabel(f"rotation angle of {key} [deg]")
-        ax.set_title(f"{result.campaign.name}: {ok.sum()} of {len(ok)} runs ok")
-        ax.legend(fontsize=8, loc="upper left")
-        ax.grid(alpha=0.3)
+        other = _norms(result, vectors[0]) if vectors else None
+        fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2),
+                                 squeeze=False, sharey=True)
+        for ax, (title, mine) in zip(axes[0], panels):
+            good, poor = mine & ok, mine & ~ok
+            if other is not None:  # the outcome over (angle, size of the other vector)
+                ax.plot(angle[good], other[good], "o", color="tab:green", ms=3, label="ok")
+                ax.plot(angle[poor], other[poor], "x", color="tab:red", ms=4, label="not ok")
+                ax.set_ylabel(f"|{vectors[0]}|")
+            else:
+                ax.plot(angle[good], np.ones(good.sum()), "|", color="tab:green", ms=20,
+                        label="ok")
+                ax.plot(angle[poor], np.zeros(poor.sum()), "|", color="tab:red", ms=20,
+                        label="not ok")
+                ax.set_yticks([0, 1], ["not ok", "ok"])
+                ax.set_ylim(-0.5, 1.5)
+            ax.set_xlabel(f"rotation angle of {key} [deg]")
+            ax.set_title(f"{title + ': ' if title else ''}{good.sum()} of {mine.sum()} runs ok",
+                         fontsize=9)
+            ax.legend(fontsize=8, loc="upper left")
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"{result.campaign.name}: outcome against the initial rotation")
         fig.tight_layout()
         save_figure(fig, os.path.join(out, "success_map.png"))
         plt.close(fig)

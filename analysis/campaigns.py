@@ -4,7 +4,7 @@ campaigns from TOML files.
 | name | what it runs |
 |---|---|
 | `robustness-model-error` | the 3.3 m/s cascade circle, J scaled by U(0.9, 1.1) per axis and m by U(0.99, 1.01) in the plant (the controllers keep the nominal body), Table 4.1 noise, 200 runs (reference engine: the fast engine compiles its kernels per body) |
-| `cascade-region-of-attraction` | the hover cascade from Haar-random attitudes and body rates in a 3 rad/s ball, 500 runs: recovered or not, altitude loss, recovery time |
+| `cascade-region-of-attraction` | the hover cascade from Haar-random attitudes and body rates in a 3 rad/s ball, with and without the Omega_d terms, 500 runs each: recovered or not, altitude loss, recovery time |
 | `demo-seeds` | the demo over 100 noise seeds |
 | `attitude-gain-sweep` | (6.19) from 179 deg on a K1 x K2 grid: settling time and peak torque |
 | `rotor-failure-seeds` | `rotor-failure-in-flight` over 10 noise seeds |
@@ -27,10 +27,11 @@ _BUILT_IN = {
         "vary": {"plant_scale.J": {"scale": "uniform", "low": 0.9, "high": 1.1},
                  "plant_scale.m": {"scale": "uniform", "low": 0.99, "high": 1.01}}},
     "cascade-region-of-attraction": {
-        "scenario": "cascade-upside-down", "runs": 500, "duration": 10.0,
-        "summary": "the hover cascade from Haar-random attitudes and body rates up to 3 rad/s "
-                   "(§8.2.2, numerically)",
+        "scenario": "cascade-upside-down", "runs": 1000, "duration": 10.0,
+        "summary": "the hover cascade from Haar-random attitudes and body rates up to 3 rad/s, "
+                   "with and without the Omega_d terms (§8.2.2, numerically)",
         "base": {"settle_time": 8.0},
+        "grid": {"position.omega_terms": [True, False]},
         "vary": {"initial.rotvec": {"distribution": "rotation"},
                  "initial.omega": {"distribution": "ball", "radius": 3.0}}},
     "demo-seeds": {

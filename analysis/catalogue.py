@@ -361,10 +361,6 @@ def _lyapunov_cascade():
     report = cascade_lyapunov(10000)
     V, dV = np.array(report.pop("V")), np.array(report.pop("dV"))
     report.pop("extent")
-    # the campaign cascade-region-of-attraction: every start within 60 deg (and body rates up
-    # to 3 rad/s) came back
-    report["simulated_attitude_deg"] = 60.0
-    report["simulated_over_certified"] = 60.0 / report["certified_extent"]["attitude_deg"]
 
     def figure():
         fig, ax = plt.subplots(figsize=(8, 4.5))

@@ -126,9 +126,13 @@ def _start_cluster(tmp_path, workers=2):
          "--no-dashboard", "--scheduler-file", str(scheduler_file)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)]
     deadline = time.time() + 60
-    while not scheduler_file.exists() and time.time() < deadline:
-        time.sleep(0.1)
-    address = json.loads(scheduler_file.read_text())["address"]
+    address = None
+    while address is None and time.time() < deadline:  # the file may be half-written
+        try:
+            address = json.loads(scheduler_file.read_text())["address"]
+        except (FileNotFoundError, ValueError, KeyError):
+            time.sleep(0.1)
+    assert address, "the dask scheduler did not start"
     for _ in range(workers):
         processes.append(subprocess.Popen(
             [sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
