@@ -5,7 +5,7 @@
                      [--duration S] [--max-wall S] [--no-plots] [--print-config]
     cvdrake analyze NAME [--out DIR] [--no-plots]
     cvdrake analyze --list
-    cvdrake campaign NAME|FILE.toml --out DIR [--runs N] [--workers K] [--scheduler ADDR]
+    cvdrake campaign NAME|FILE.toml [--out DIR] [--runs N] [--workers K | --scheduler ADDR]
                      [--seed S] [--resume] [--no-plots]
     cvdrake campaign --list
 
@@ -16,7 +16,8 @@ Exit status and messages (always one line on stderr, never a traceback):
   (status, reason) are written. An unexpected internal failure also exits 1, with
   `cvdrake: internal error: TYPE: message`;
 - 2: bad input (command line, config, seed, output directory): `cvdrake: error: ...`;
-- 130: interrupted (Ctrl-C); no partial or temporary file is left.
+- 130: interrupted (Ctrl-C); no partial or temporary file is left (a campaign keeps its
+  runs.csv of the runs done, for `--resume`).
 
 `--max-wall S` bounds the wall-clock time of a run (default 1800 s). Set the environment
 variable CVDRAKE_DEBUG=1 to get the full traceback of an internal error instead.
@@ -141,8 +142,9 @@ def _campaign(args) -> int:
                           scheduler=args.scheduler, resume=args.resume,
                           plots=not args.no_plots)
     s = result.summary
-    print(f"{campaign.name}: {s['runs']} runs of {campaign.scenario} in "
-          f"{s['wall_time_s']:.1f} s on {s['workers']} workers; "
+    where = f"on {s['workers']} workers" if s["workers"] else "(all of them done before)"
+    print(f"{campaign.name}: {s['runs']} runs of {campaign.scenario}, {s['executed']} run "
+          f"now in {s['wall_time_s']:.1f} s {where}; "
           + ", ".join(f"{n} {k}" for k, n in sorted(s["statuses"].items())))
     width = max((len(k) for k in s["metrics"]), default=0)
     for key, stats in s["metrics"].items():

@@ -26,13 +26,16 @@ run that fails is a row with its status and reason. Files (atomic, `summary.json
                    status, reason, every metric (the same campaign gives the same file,
                    whatever ran it)
     timings.csv    index, wall_time_s of each run
+    campaign.json  the campaign (but its size), for --resume
     summary.json   the campaign, per metric count / mean / std / min / quantiles / max
                    over the finished runs, success fraction, throughput, versions
     *.png          histograms of each metric, each metric against each varied value, and
                    for a rotation key the outcome against the rotation angle
 
-`--resume` (resume=True) reads `runs.csv` and runs only what it lacks; the table is
-rewritten after every batch, so a killed client loses at most the batches in flight.
+`--resume` (resume=True) reads `runs.csv` and runs only what it lacks (`campaign.json`
+says which campaign a directory holds: a resume of another one is refused); the tables
+are rewritten after every batch, so a killed client loses at most the batches in flight.
+A new campaign into a directory removes the previous one's files first.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import json
 import math
 import os
 import sys
@@ -108,6 +112,14 @@ def campaign_from_table(table: dict, *, name: str | None = None) -> Campaign:
                      f"{', '.join(sorted(known))})")
     if "scenario" not in table:
         raise _error("campaign: needs a 'scenario'")
+    for field_name in ("base", "vary", "grid"):
+        if not isinstance(table.get(field_name, {}), dict):
+            raise _error(f"campaign: '{field_name}' must be a table (key = value), got "
+                         f"{type(table[field_name]).__name__}")
+    for field_name in ("name", "scenario", "summary"):
+        if field_name in table and not isinstance(table[field_name], str):
+            raise _error(f"campaign: '{field_name}' must be a string, got "
+                         f"{table[field_name]!r}")
     from cvdrake.diagrams.runner import check_run_seed
     from cvdrake.diagrams.scenarios import get_scenario
 
@@ -154,9 +166,14 @@ def _check_distribution(key, spec):
     need = {"uniform": ("low", "high"), "log-uniform": ("low", "high"),
             "normal": ("mean", "std"), "choice": ("values",), "rotation": (),
             "direction": (), "ball": ("radius",)}[kind]
+    optional = {"rotation": ("max_angle",), "direction": ("length",)}.get(kind, ())
     missing = [n for n in need if n not in spec]
     if missing:
         raise _error(f"campaign: vary '{key}' ({kind}) needs {', '.join(missing)}")
+    unknown = sorted(set(spec) - set(need) - set(optional) - {"distribution", "scale"})
+    if unknown:
+        raise _error(f"campaign: vary '{key}' ({kind}): unknown field {', '.join(unknown)} "
+                     f"(fields: {', '.join(need + optional)})")
     numbers = [n for n in ("low", "high", "mean", "std", "radius", "max_angle", "length")
                if n in spec]
     for n in numbers:
@@ -172,6 +189,9 @@ def _check_distribution(key, spec):
         raise _error(f"campaign: vary '{key}': values must be a non-empty list")
     if spec.get("std", 0.0) < 0 or spec.get("radius", 0.0) < 0:
         raise _error(f"campaign: vary '{key}': std and radius must be >= 0")
+    if "max_angle" in spec and not 0.0 < spec["max_angle"] <= math.pi:
+        raise _error(f"campaign: vary '{key}': max_angle must lie in (0, pi] rad, got "
+                     f"{spec['max_angle']!r}")
 
 
 def _get(config: dict, key: str):
@@ -184,7 +204,9 @@ def _get(config: dict, key: str):
 def _draw(rng, spec, default):
     """One value of the distribution table `spec` (`default`: the key's base value)."""
     if "scale" in spec:
-        shape = np.shape(default)
+        value = np.asarray(default, float)
+        matrix = value.shape == (3, 3)  # an inertia or a gain matrix: S M S per axis
+        shape = (3,) if matrix else value.shape
         kind = spec["scale"]
         if kind == "uniform":
             factor = rng.uniform(spec["low"], spec["high"], size=shape)
@@ -193,7 +215,10 @@ def _draw(rng, spec, default):
         else:
             factor = np.exp(rng.uniform(math.log(spec["low"]), math.log(spec["high"]),
                                         size=shape))
-        return (np.asarray(default, float) * factor).tolist()
+        if matrix:
+            S = np.diag(np.sqrt(factor))
+            return (S @ value @ S).tolist()
+        return (value * factor).tolist()
     kind = spec["distribution"]
     if kind == "uniform":
         return float(rng.uniform(spec["low"], spec["high"]))
@@ -210,17 +235,21 @@ def _draw(rng, spec, default):
         v = rng.normal(size=3)
         r = spec["radius"] * rng.uniform() ** (1.0 / 3.0)
         return (r * v / np.linalg.norm(v)).tolist()
-    # rotation: a Haar-uniform unit quaternion, as a rotation vector (angle in [0, pi])
+    # rotation: Haar-uniform, i.e. a uniform axis and an angle of density (1 - cos a) / pi
+    # on [0, pi] (CDF (a - sin a) / pi), drawn by inverting the CDF up to max_angle
     limit = float(spec.get("max_angle", math.pi))
-    while True:
-        q = rng.normal(size=4)
-        q /= np.linalg.norm(q)
-        if q[0] < 0:
-            q = -q
-        angle = 2.0 * math.atan2(np.linalg.norm(q[1:]), q[0])
-        if angle <= limit + 1e-15:
+    target = rng.uniform(0.0, limit - math.sin(limit))
+    angle = min(limit, (6.0 * target) ** (1.0 / 3.0))  # a - sin a ~ a^3 / 6 near 0
+    for _ in range(60):  # Newton on a - sin a = target, monotone on [0, pi]
+        slope = 1.0 - math.cos(angle)
+        if slope < 1e-300:
             break
-    axis = q[1:] / max(np.linalg.norm(q[1:]), 1e-300)
+        step = (angle - math.sin(angle) - target) / slope
+        angle = min(limit, max(0.0, angle - step))
+        if abs(step) < 1e-15:
+            break
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
     return (angle * axis).tolist()
 
 
@@ -301,6 +330,10 @@ def _run_batch(table: dict, indices: list) -> list:
                 status, metrics = err.result.status, err.result.metrics
         except ConfigError as err:
             status, reason = "refused", str(err)
+        except Exception as err:  # noqa: BLE001 - a run's own failure is its row, not the campaign's
+            from cvdrake.diagrams.config import first_line
+
+            status, reason = "error", f"{type(err).__name__}: {first_line(err)}"
         row.update(status=status, reason=reason, wall_time_s=time.perf_counter() - start)
         row.update({f"metric.{name}": value for name, value in metrics.items()})
         rows.append(row)
@@ -329,7 +362,7 @@ class CampaignResult:
 
 def _as_float(value):
     try:
-        return float(value)
+        return float(value)  # bools count as 0 / 1
     except (TypeError, ValueError):
         return float("nan")
 
@@ -345,33 +378,57 @@ def _csv_text(rows: list, columns=None) -> str:
                             extrasaction="ignore")
     writer.writeheader()
     for row in sorted(rows, key=lambda r: r["index"]):
-        writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+        writer.writerow({k: v if k in ("status", "reason") else _cell(v)
+                         for k, v in row.items()})
     return buffer.getvalue()
 
 
-def read_table(path: str) -> list:
-    """The rows of a campaign's runs.csv (numbers back as int/float, exactly)."""
+def _cell(value) -> str:
+    """A value as runs.csv writes it, so that `read_table` gives it back exactly: floats by
+    repr, true/false, integers, and strings or lists as JSON."""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return json.dumps(value)
+
+
+def read_table(path: str, columns=_COLUMNS) -> list:
+    """The rows of a campaign's runs.csv (or timings.csv, `columns` its own), every value
+    back as it was written (`_cell`); ConfigError for a file that is not such a table."""
     with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in columns if c not in (reader.fieldnames or [])]
+        if missing:
+            raise _error(f"campaign: {path} is not a campaign table (no column "
+                         f"{', '.join(missing)})")
         rows = []
-        for raw in csv.DictReader(f):
-            row = {}
-            for key, text in raw.items():
-                if text == "" and key not in ("reason", "status"):
-                    continue
-                row[key] = _parse_cell(key, text)
-            rows.append(row)
+        try:
+            for raw in reader:
+                row = {}
+                for key, text in raw.items():
+                    if key is None or (text == "" and key not in ("reason", "status")):
+                        continue
+                    row[key] = _parse_cell(key, text)
+                rows.append(row)
+        except ValueError as err:
+            raise _error(f"campaign: {path} line {reader.line_num}: {err}") from None
     return rows
 
 
 def _parse_cell(key, text):
     if key in ("status", "reason"):
         return text
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
+    if text in ("true", "false"):
+        return text == "true"
+    if text[:1] in ('"', "[", "{"):
+        return json.loads(text)
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
 
 
 def _summary(campaign, rows, wall, workers, executed) -> dict:
@@ -398,7 +455,8 @@ def _summary(campaign, rows, wall, workers, executed) -> dict:
     return {"campaign": campaign.as_table(), "runs": len(rows), "statuses": statuses,
             "success_fraction": statuses.get("ok", 0) / len(rows) if rows else 0.0,
             "metrics": metrics, "executed": executed, "wall_time_s": wall,
-            "workers": workers, "runs_per_second": executed / wall if wall > 0 else None,
+            "workers": workers,
+            "runs_per_second": executed / wall if wall > 0 and executed else None,
             "versions": versions()}
 
 
@@ -463,6 +521,8 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or not 1 <= workers <= 1024):
         raise _error(f"campaign: workers must be a whole number in [1, 1024], got {workers!r}")
+    if workers is not None and scheduler is not None:
+        raise _error("campaign: give either workers (a local cluster) or a scheduler, not both")
     if resume and out is None:
         raise _error("campaign: resume needs an output directory")
     defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
@@ -472,20 +532,24 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
     with contextlib.ExitStack() as stack:
         done = {}
         if out is not None:
-            table_path = os.path.join(out, "runs.csv")
-            if resume and os.path.exists(table_path):
-                done = {r["index"]: r for r in read_table(table_path)}
-                timings = os.path.join(out, "timings.csv")
-                if os.path.exists(timings):
-                    for r in read_table(timings):
-                        if r["index"] in done:
-                            done[r["index"]]["wall_time_s"] = r["wall_time_s"]
             stack.enter_context(output_directory(out))
+            done = _previous_rows(campaign, out) if resume else {}
+            if not resume:
+                _remove_previous(out)
+            write_json(os.path.join(out, "campaign.json"), _identity(campaign))
         todo = [k for k in range(campaign.size) if k not in done]
         rows = dict(done)
         start = time.perf_counter()
         meter = _Progress(campaign.name, campaign.size, len(done), progress)
         n_workers = 0
+
+        def save():
+            ordered = [rows[k] for k in sorted(rows)]
+            write_text(os.path.join(out, "runs.csv"), _csv_text(ordered))
+            timed = [r for r in ordered if "wall_time_s" in r]
+            write_text(os.path.join(out, "timings.csv"),
+                       _csv_text(timed, ["index", "wall_time_s"]))
+
         if todo:
             client, cluster = _client(workers, scheduler)
             stack.callback(client.close)
@@ -504,21 +568,69 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
                     rows[row["index"]] = row
                 meter.update(new)
                 if out is not None:
-                    write_text(table_path, _csv_text(list(rows.values())))
+                    save()
         wall = time.perf_counter() - start
         ordered = [rows[k] for k in sorted(rows)]
-        summary = _summary(campaign, ordered, wall, n_workers, len(todo))
+        summary = _summary(campaign, ordered, wall, n_workers or None, len(todo))
         if out is not None:
-            write_text(table_path, _csv_text(ordered))
-            timed = [r for r in ordered if "wall_time_s" in r]
-            write_text(os.path.join(out, "timings.csv"),
-                       _csv_text(timed, ["index", "wall_time_s"]))
+            save()
             result = CampaignResult(campaign, ordered, summary, out)
             if plots:
                 summary["figures"] = _write_figures(result, out)
             write_json(os.path.join(out, "summary.json"), summary)
             return result
     return CampaignResult(campaign, ordered, summary, None)
+
+
+_FILES = ("runs.csv", "timings.csv", "summary.json", "campaign.json")
+
+
+def _identity(campaign: Campaign) -> dict:
+    """What a resume must share with the run it continues: the campaign but its size."""
+    table = campaign.as_table()
+    table.pop("runs")
+    return table
+
+
+def _previous_rows(campaign: Campaign, out: str) -> dict:
+    """The rows of `out`'s runs.csv (with their timings) for a resume: ConfigError if they
+    belong to another campaign; rows beyond the campaign's size are dropped."""
+    table = os.path.join(out, "runs.csv")
+    if not os.path.exists(table):
+        return {}
+    shown = f"'{out}'"
+    try:
+        with open(os.path.join(out, "campaign.json")) as f:
+            previous = json.load(f)
+    except (OSError, ValueError):
+        raise _error(f"campaign: cannot resume in {shown}: it has a runs.csv but no readable "
+                     "campaign.json") from None
+    if previous != json.loads(json.dumps(_identity(campaign))):
+        raise _error(f"campaign: cannot resume in {shown}: it holds another campaign "
+                     f"({previous.get('name')!r} of {previous.get('scenario')!r}); choose "
+                     "another --out or run without --resume")
+    rows = {r["index"]: r for r in read_table(table) if r["index"] < campaign.size}
+    timings = os.path.join(out, "timings.csv")
+    if os.path.exists(timings):
+        for r in read_table(timings, columns=("index", "wall_time_s")):
+            if r["index"] in rows:
+                rows[r["index"]]["wall_time_s"] = r["wall_time_s"]
+    return rows
+
+
+def _remove_previous(out: str):
+    """A new campaign in `out` first removes the files of the one before it."""
+    listed = []
+    try:
+        with open(os.path.join(out, "summary.json")) as f:
+            listed = list(json.load(f).get("figures", []))
+    except (OSError, ValueError, AttributeError):
+        pass
+    for name in list(_FILES) + [os.path.basename(f) for f in listed]:
+        try:
+            os.remove(os.path.join(out, name))
+        except FileNotFoundError:
+            pass
 
 
 def _norms(result: CampaignResult, key: str) -> np.ndarray:

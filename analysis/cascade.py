@@ -22,7 +22,7 @@ from cvdrake.analysis.linearize import period_map
 from cvdrake.controllers.position import OUTER_PERIOD
 
 __all__ = ["hover_cascade", "cascade_spectrum", "simulate_offset", "bandwidth_sweep",
-           "HoverEquilibrium", "hover_equilibrium", "cascade_lyapunov"]
+           "HoverEquilibrium", "cascade_lyapunov"]
 
 
 
@@ -215,10 +215,12 @@ def cascade_lyapunov(samples=10000, w_o=2.0, w_i=10.0, levels=(1e-6, 1e4), seed=
     discrete Lyapunov equation A^T P A - P = -I of the period map A (reduced coordinates),
     V(z) = z^T P z; `samples` states with V log-uniform in `levels`, each stepped one outer
     period through the nonlinear sampled cascade (on dask: `map_tasks`), and c* = the
-    smallest V of a sample whose V did not decrease. Returns a dict (JSON-ready) with P's
-    extremes, c*, the counts, per reduced coordinate the largest perturbation inside
-    {V <= c*} (sqrt(c* (P^-1)_jj), `extent`) and those of the body's attitude [deg], body
-    rates, position and velocity (`certified_extent`), and the samples' V and dV."""
+    smallest V of a sample whose V did not decrease (a sampled check, not a proof). Returns
+    a dict (JSON-ready) with P's extremes, c*, the counts, per reduced coordinate the
+    largest value inside {V <= c*} (sqrt(c* (P^-1)_jj), `extent`: reached together with
+    other coordinates), and for the body's attitude [deg], body rates, position and
+    velocity that bounding box and the largest perturbation of that coordinate alone
+    (sqrt(c* / P_jj)) (`sampled_extent`), and the samples' V and dV."""
     from pydrake.math import RealDiscreteLyapunovEquation
 
     from cvdrake.analysis.campaign import map_tasks
@@ -242,14 +244,18 @@ def cascade_lyapunov(samples=10000, w_o=2.0, w_i=10.0, levels=(1e-6, 1e4), seed=
     c_star = float(V[bad].min()) if bad.any() else float(V.max())
     Pinv = np.linalg.inv(P)
     extent = {name: float(np.sqrt(c_star * Pinv[j, j])) for j, name in enumerate(eq.labels)}
+    alone = {name: float(np.sqrt(c_star / P[j, j])) for j, name in enumerate(eq.labels)}
     # the body's coordinates in the continuous state: R (0-8), Omega, chi, v, motor speeds
     body = {"attitude_deg": ["delta1@x0", "delta2@x0", "delta3@x0"],
             "body_rate_rad_s": ["x9", "x10", "x11"], "position_m": ["x12", "x13", "x14"],
             "velocity_m_s": ["x15", "x16", "x17"]}
-    physical = {key: max(extent[name] for name in names) for key, names in body.items()}
-    physical["attitude_deg"] = float(np.degrees(physical["attitude_deg"]))
+    physical = {}
+    for kind, within in (("bounding_box", extent), ("alone", alone)):
+        physical[kind] = {key: max(within[name] for name in names)
+                          for key, names in body.items()}
+        physical[kind]["attitude_deg"] = float(np.degrees(physical[kind]["attitude_deg"]))
     return {"states": n, "samples": int(samples), "levels": list(map(float, levels)),
-            "certified_extent": physical,
+            "sampled_extent": physical,
             "P_eigenvalues": [float(np.linalg.eigvalsh(P).min()),
                               float(np.linalg.eigvalsh(P).max())],
             "spectral_radius": float(np.max(np.abs(np.linalg.eigvals(eq.A)))),

@@ -10,7 +10,7 @@ its figures; `run_analysis(name, out=DIR)` writes the figures as PNG and `result
 | `region-of-attraction-6.23` | (6.23) from rest at sampled attitudes: converged or not, against Lambda < 2 |
 | `relative-degree` | car (3.7), C_V model (4.13)/(4.16) on a circle and the spline, failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20) |
 | `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep (about 2.5 min) |
-| `lyapunov-cascade` | the hover cascade: V = z^T P z from the discrete Lyapunov equation of its period map, V's decrease over one period on 10^4 sampled states of the nonlinear loop (on dask), the largest sublevel set without a violation, against the simulated region of attraction (about 1 min) |
+| `lyapunov-cascade` | the hover cascade: V = z^T P z from the discrete Lyapunov equation of its period map, V's decrease over one period on 10^4 sampled states of the nonlinear loop (on dask), the largest sublevel set without a violation and its extent (about 1 min) |
 """
 
 from __future__ import annotations
@@ -354,7 +354,7 @@ def _cascade_hover():
 
 @_register("lyapunov-cascade", "the hover cascade: V = z^T P z (A^T P A - P = -I of its period "
            "map), its decrease over one period on 10^4 sampled states, the largest sublevel "
-           "set without a violation, against the simulated region of attraction")
+           "set without a violation and its extent")
 def _lyapunov_cascade():
     from cvdrake.analysis.cascade import cascade_lyapunov
 

@@ -72,11 +72,80 @@ def test_the_distributions_draw_what_they_say():
                                          "std": float("nan")}}}, "finite number"),
     ({"scenario": "demo", "grid": {"a": []}}, "non-empty list"),
     ({"scenario": "demo", "grid": {"a": [1]}, "base": {"a": 2}}, "given twice"),
+    ({"scenario": "demo", "vary": {"a": {"distribution": "rotation", "max_angle": 0.0}}},
+     "max_angle must lie in"),
+    ({"scenario": "demo", "vary": {"a": {"distribution": "uniform", "low": 0.0, "high": 1.0,
+                                         "hihg": 2.0}}}, "unknown field hihg"),
+    ({"scenario": "demo", "base": 3}, "'base' must be a table"),
+    ({"scenario": "demo", "vary": [1]}, "'vary' must be a table"),
+    ({"scenario": "demo", "name": 5}, "'name' must be a string"),
 ])
 def test_a_bad_campaign_is_refused_with_one_line(table, fragment):
     with pytest.raises(ConfigError, match=fragment) as err:
         campaign_from_table(table)
     assert "\n" not in str(err.value)
+
+
+def test_a_scale_on_a_matrix_scales_its_axes_and_keeps_it_symmetric():
+    from cvdrake.analysis.campaign import _draw
+
+    J = np.array([[0.2, 0.05, 0.0], [0.05, 0.2, 0.0], [0.0, 0.0, 0.3]])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        scaled = np.array(_draw(rng, {"scale": "uniform", "low": 0.5, "high": 2.0}, J))
+        assert np.allclose(scaled, scaled.T)  # S J S, S = diag(sqrt(f))
+        factors = np.diag(scaled) / np.diag(J)
+        assert 0.5 <= factors.min() and factors.max() <= 2.0
+        assert scaled[0, 1] == pytest.approx(0.05 * np.sqrt(factors[0] * factors[1]))
+
+
+def test_every_value_comes_back_from_the_table_as_it_was_written(tmp_path):
+    from cvdrake.analysis.campaign import _csv_text
+
+    rows = [{"index": 0, "seed": 7, "status": "ok", "reason": "", "flag": True,
+             "law": "6.19", "code": "007", "x": 0.1, "n": 3, "v": [1.0, 2.5]},
+            {"index": 1, "seed": 8, "status": "diverged", "reason": "a, \"quoted\" reason",
+             "flag": False, "law": "6.23", "code": "1e3", "x": 1e-300, "n": -1,
+             "v": [0.0, -1.0]}]
+    path = tmp_path / "runs.csv"
+    path.write_text(_csv_text(rows))
+    assert read_table(str(path)) == rows
+    assert _csv_text(read_table(str(path))) == path.read_text()
+    (tmp_path / "foreign.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ConfigError, match="not a campaign table"):
+        read_table(str(tmp_path / "foreign.csv"))
+
+
+def test_a_run_that_raises_something_unexpected_is_a_row_with_its_error(monkeypatch):
+    from cvdrake import diagrams
+    from cvdrake.analysis.campaign import _run_batch
+
+    real = diagrams.run
+
+    def flaky(name, overrides, **kw):
+        if kw["seed"] == sample_run(_small(), 2)[0]:
+            raise RuntimeError("a bug in a system")
+        return real(name, overrides, **kw)
+
+    monkeypatch.setattr(diagrams, "run", flaky)
+    rows = _run_batch(_small().as_table(), [1, 2, 3])
+    assert [r["status"] != "error" for r in rows] == [True, False, True]
+    assert rows[1]["reason"] == "RuntimeError: a bug in a system"
+
+
+def test_a_resume_of_another_campaign_is_refused(tmp_path):
+    run_campaign(_small(runs=2), out=str(tmp_path), workers=1, plots=False)
+    other = campaign_from_table({**_small(runs=4).as_table(), "seed": 12})
+    with pytest.raises(ConfigError, match="holds another campaign"):
+        run_campaign(other, out=str(tmp_path), workers=1, resume=True)
+    more = run_campaign(_small(runs=3), out=str(tmp_path), workers=1, resume=True,
+                        plots=False)
+    assert more.summary["executed"] == 1 and more.summary["runs"] == 3
+    fewer = run_campaign(_small(runs=1), out=str(tmp_path), workers=1, resume=True,
+                         plots=False)
+    assert fewer.summary["executed"] == 0 and fewer.summary["runs"] == 1
+    with pytest.raises(ConfigError, match="either workers"):
+        run_campaign(_small(), workers=1, scheduler="tcp://127.0.0.1:1")
 
 
 def test_a_key_the_scenario_does_not_have_is_refused_before_any_worker_starts():
@@ -164,16 +233,19 @@ def test_a_loopback_cluster_gives_the_local_table_bit_for_bit_and_loses_no_run_o
         # again, killing one worker as soon as the first batch is in
         killed = tmp_path / "killed"
 
+        at_kill = []
+
         def kill_when_started():
             while not (killed / "runs.csv").exists():
                 time.sleep(0.01)
             processes[1].send_signal(signal.SIGKILL)
+            at_kill.append(len(read_table(str(killed / "runs.csv"))))
 
         killer = threading.Thread(target=kill_when_started, daemon=True)
         killer.start()
         result = run_campaign(c, out=str(killed), scheduler=address, batch=2, plots=False)
         killer.join(timeout=60)
-        assert processes[1].poll() is not None  # it died mid-campaign
+        assert processes[1].poll() is not None and at_kill[0] < 24  # it died mid-campaign
         assert result.summary["statuses"] == local.summary["statuses"]
         assert result.summary["runs"] == 24
         assert (killed / "runs.csv").read_text() == (tmp_path / "local" / "runs.csv").read_text()

@@ -78,5 +78,6 @@ def test_the_sampled_lyapunov_check_certifies_a_set_inside_the_simulated_region(
     small = V < 1e-5
     assert small.any() and (dV[small] < 0).all()
     # inside what simulations recover from (every start within 60 deg): far inside
-    extent = report["certified_extent"]
-    assert 0.0 < extent["attitude_deg"] < 60.0 and 0.0 < extent["position_m"] < 1.0
+    box, alone = report["sampled_extent"]["bounding_box"], report["sampled_extent"]["alone"]
+    assert 0.0 < alone["attitude_deg"] <= box["attitude_deg"] < 60.0
+    assert 0.0 < alone["position_m"] <= box["position_m"] < 1.0

@@ -107,13 +107,18 @@ def test_plant_scale_changes_the_body_flown_and_not_the_controllers_model():
     from cvdrake.diagrams.cascade import build_cascade
     from cvdrake.diagrams.runner import resolved_config
 
-    config = resolved_config("cascade-upside-down", {
-        "noise.profile": "none", "initial.rotvec": [0.0, 0.0, 0.0], "engine": "reference",
-        "plant_scale.m": 1.1, "plant_scale.J": [1.2, 0.9, 1.0], "settle_time": 0.5}, 1.0)
-    built = build_cascade(config)
-    assert built.vehicle.body.m == pytest.approx(1.65 * 1.1)
-    assert np.diag(built.vehicle.body.J) == pytest.approx([0.0347 * 1.2, 0.0347 * 0.9, 0.0605])
-    assert built.cascade.outer.body.m == 1.65  # the controllers keep the nominal body
+    for engine in ("reference", "fast"):
+        config = resolved_config("cascade-upside-down", {
+            "noise.profile": "none", "initial.rotvec": [0.0, 0.0, 0.0], "engine": engine,
+            "plant_scale.m": 1.1, "plant_scale.J": [1.2, 0.9, 1.0], "settle_time": 0.5}, 1.0)
+        built = build_cascade(config)
+        assert built.vehicle.body.m == pytest.approx(1.65 * 1.1)
+        assert np.diag(built.vehicle.body.J) == pytest.approx([0.0347 * 1.2, 0.0347 * 0.9,
+                                                               0.0605])
+        # the controllers keep the nominal body: the inner law's J, the outer loop's m
+        assert np.diag(built.cascade.inner.J) == pytest.approx([0.0347, 0.0347, 0.0605])
+        if engine == "reference":
+            assert built.cascade.outer.body.m == 1.65
     # in flight: the outer loop asks for the nominal hover thrust, and the heavier plant
     # sinks until its integral-free loop settles below the target
     r = diagrams.run("cascade-upside-down", {"noise.profile": "none", "plant_scale.m": 1.1,
