@@ -13,7 +13,7 @@ Bad values raise `ValueError` naming the field.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from pydrake.math import max as smax
@@ -98,6 +98,13 @@ class RigidBodyParams:
     def as_dict(self) -> dict:
         """Plain-Python form (for configs and JSON)."""
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+    def scaled(self, mass: float = 1.0, inertia=(1.0, 1.0, 1.0)) -> "RigidBodyParams":
+        """This body with the mass times `mass` and the inertia S J S, S = diag(sqrt(
+        `inertia`)) (each axis of a diagonal J times its factor); drag and gravity kept: the
+        model error of §4.5."""
+        root = np.diag(np.sqrt(np.asarray(inertia, float)))
+        return replace(self, m=self.m * mass, J=root @ np.asarray(self.J, float) @ root)
 
 
 @dataclass(frozen=True)

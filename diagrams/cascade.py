@@ -20,8 +20,8 @@ and for the analyses alike:
   `k_x`, `k_v` (tracking; number, diagonal or 3 x 3), `omega_terms`, `heading_mode`;
 * `body`: `m` [kg], `J` [kg m^2], `g`, `k_t`, `k_r`: the body (its defaults are the
   chosen vehicle's own body); `plant_scale`: `m`, `J` (3): factors on the mass and the
-  inertia's axes of the body flown (J -> S J S, S = diag(sqrt(J factors))), the
-  controllers keeping `body` (the model error of §4.5; 1 = none);
+  inertia's axes of the body flown (`RigidBodyParams.scaled`), the controllers keeping
+  `body` (the model error of §4.5; 1 = none);
 * `engine` ("fast" | "reference", `cvdrake.diagrams.fast`), `vehicle`, `plant`
   ("compiled" | "python", the reference engine's vehicle core), `mixer`, `noise.profile`,
   `noise.scale`,
@@ -31,6 +31,7 @@ and for the analyses alike:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -291,11 +292,12 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         raise ValueError("a sinusoid trajectory is a path: it needs position.type = "
                          "'pathfollow'")
     noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
-    nominal = body_from_table(config["body"])
-    model = _rigid_body(config["vehicle"], nominal)
+    params = vehicle_params(config["vehicle"], body_from_table(config["body"]))
+    model = _rigid_body(params)
+    scale = config["plant_scale"]
+    flown = model.scaled(scale["m"], scale["J"])
     vehicle = make_vehicle(config["vehicle"],
-                           vehicle_params(config["vehicle"],
-                                          _scaled_body(nominal, config["plant_scale"])),
+                           flown if params is model else dataclasses.replace(params, body=flown),
                            noise=noise, compiled=config["plant"] == "compiled",
                            mixer=config["mixer"])
     duration = config.get("duration")
@@ -366,18 +368,11 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
                         reference, path, x0, float(size), engine, note, vehicle)
 
 
-def _rigid_body(vehicle: str, body: dict):
-    """The RigidBodyParams of vehicle `vehicle` with the `body` fields (`body_from_table`)."""
+def _rigid_body(params):
+    """The rigid body of a vehicle's parameter set (itself for the satellite)."""
     from cvdrake.params import RigidBodyParams
 
-    params = vehicle_params(vehicle, body)
     return params if isinstance(params, RigidBodyParams) else params.body
-
-
-def _scaled_body(body: dict, scale: dict) -> dict:
-    """`body` fields with the mass and the inertia's axes scaled (`plant_scale`)."""
-    s = np.diag(np.sqrt(np.asarray(scale["J"], float)))
-    return {**body, "m": body["m"] * scale["m"], "J": s @ np.asarray(body["J"], float) @ s}
 
 
 def trajectory_table(kind="circle", **values):

@@ -164,12 +164,8 @@ def _yaw(config):
 
 
 def _model(body, error):
-    """The controller's model: `body` with the mass times `mass_scale` and the inertia
-    S^1/2 J S^1/2, S = diag(`inertia_scale`) (for a diagonal J: each axis times its factor);
-    drag and gravity kept."""
-    root = np.diag(np.sqrt(np.asarray(error["inertia_scale"], float)))
-    return dataclasses.replace(body, m=body.m * error["mass_scale"],
-                               J=root @ np.asarray(body.J, float) @ root)
+    """The controller's model: `body` scaled by `model_error` (`RigidBodyParams.scaled`)."""
+    return body.scaled(error["mass_scale"], error["inertia_scale"])
 
 
 def path_distances(series, path):

@@ -284,3 +284,15 @@ def test_thesis_parameter_sets():
     assert q.rotor_force(q.hover_pwm()) == pytest.approx(q.hover_rotor_force())
     car = CarParams()
     assert car.max_steering_deg == 27.0
+
+
+def test_a_scaled_body_scales_the_mass_and_each_inertia_axis_and_stays_symmetric():
+    from cvdrake.params import RigidBodyParams
+
+    body = RigidBodyParams(J=np.array([[0.2, 0.05, 0.0], [0.05, 0.2, 0.0], [0.0, 0.0, 0.3]]))
+    scaled = body.scaled(1.1, [1.2, 0.9, 1.0])
+    J = np.asarray(scaled.J)
+    assert scaled.m == pytest.approx(body.m * 1.1) and scaled.g == body.g
+    assert np.diag(J) == pytest.approx([0.2 * 1.2, 0.2 * 0.9, 0.3])
+    assert J[0, 1] == J[1, 0] == pytest.approx(0.05 * np.sqrt(1.2 * 0.9))
+    assert np.array_equal(np.asarray(body.scaled().J), body.J) and body.scaled().m == body.m
