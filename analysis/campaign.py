@@ -20,7 +20,9 @@ order, or how often it was resumed.
 `run_campaign(campaign, out=DIR, workers=K, scheduler=ADDR, resume=...)` runs it on a
 LocalCluster of K single-threaded worker processes (default one per core) or on the
 scheduler at ADDR, in batches of runs; a worker that dies has its batch run elsewhere, a
-run that fails is a row with its status and reason. Files (atomic, `summary.json` last):
+run that fails is a row with its status and reason: "stopped" or "diverged" (the run's
+own), "refused" (the scenario refused the sampled values, e.g. an inertia that is not
+physical), "error" (anything else a run raised). Files (atomic, `summary.json` last):
 
     runs.csv       one row per run: index, seed, every varied value (a list as key[i]),
                    status, reason, every metric (the same campaign gives the same file,
@@ -306,7 +308,7 @@ def _run_batch(table: dict, indices: list) -> list:
     """Worker task: the rows of runs `indices` of the campaign `table` (plain data, so a
     task pickles small)."""
     from cvdrake import diagrams
-    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.diagrams.config import ConfigError, first_line
     from cvdrake.diagrams.runner import resolved_config
     from cvdrake.diagrams.simulation import SimulationError
 
@@ -328,11 +330,9 @@ def _run_batch(table: dict, indices: list) -> list:
             status, reason = err.status, err.reason
             if getattr(err, "result", None) is not None:
                 status, metrics = err.result.status, err.result.metrics
-        except ConfigError as err:
-            status, reason = "refused", str(err)
+        except (ConfigError, ValueError) as err:  # the scenario refused the sampled values
+            status, reason = "refused", first_line(err)
         except Exception as err:  # noqa: BLE001 - a run's own failure is its row, not the campaign's
-            from cvdrake.diagrams.config import first_line
-
             status, reason = "error", f"{type(err).__name__}: {first_line(err)}"
         row.update(status=status, reason=reason, wall_time_s=time.perf_counter() - start)
         row.update({f"metric.{name}": value for name, value in metrics.items()})

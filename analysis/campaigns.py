@@ -23,7 +23,7 @@ _BUILT_IN = {
         "scenario": "cascade-tracking-circle", "runs": 200, "duration": 10.0,
         "summary": "the 3.3 m/s circle with 10 % inertia and 1 % mass error in the plant "
                    "(§4.5's), Table 4.1 noise",
-        "base": {"engine": "reference", "settle_time": 5.0},
+        "base": {"engine": "reference", "settle_time": 5.0, "trajectory.speed": 3.3},
         "vary": {"plant_scale.J": {"scale": "uniform", "low": 0.9, "high": 1.1},
                  "plant_scale.m": {"scale": "uniform", "low": 0.99, "high": 1.01}}},
     "cascade-region-of-attraction": {
