@@ -152,15 +152,34 @@ def check_body_rate_drag(*, J=None, k_r=0.05, samples=10000, max_rate=20.0, seed
     return report
 
 
-def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, body=None):
+def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, body=None,
+                         workers=None, scheduler=None, batch=10):
     """(6.23) regulated to R_d = I from rest at sampled attitudes over 0 < Lambda < 2 sqrt 2
     (without the band |Lambda - 2| < 0.01 around the law's singular set, where the torque
     is unbounded and a run is only stiffness): per sample (Lambda(0), converged), by
-    simulating the continuous loop in 0.5 s chunks.
+    simulating the continuous loop in 0.5 s chunks, `batch` samples per task on dask
+    (`cvdrake.analysis.campaign.map_tasks`: `workers` local processes or a `scheduler`).
     Converged: Lambda < 1e-4 by `duration`; not converged: otherwise, including runs that
     reach the law's singular set (|Lambda - 2| < 1e-3, where its torque is unbounded) or
     blow up (|Omega| > 100 rad/s), or turn stiff near the singular set (more than 50000
     steps, or a step below 1e-7 s); a monitor and the integrator end those runs at once."""
+    from cvdrake.analysis.campaign import map_tasks
+
+    body = RigidBodyParams() if body is None else body
+    rng = np.random.default_rng(seed)
+    lam0 = rng.uniform(0.05, 2 * np.sqrt(2) * 0.995 - 0.02, samples)
+    lam0 = np.where(lam0 > 1.99, lam0 + 0.02, lam0)  # skip [1.99, 2.01]
+    starts = []
+    for lam in lam0:
+        axis = rng.normal(size=3)
+        starts.append((float(lam), axis / np.linalg.norm(axis)))
+    tasks = [(K1, K2, duration, body, starts[i:i + batch]) for i in range(0, samples, batch)]
+    return [r for chunk in map_tasks(_roa_batch, tasks, workers=workers, scheduler=scheduler)
+            for r in chunk]
+
+
+def _roa_batch(task):
+    """Worker task of `region_of_attraction`: (Lambda(0), converged) per start."""
     from pydrake.systems.framework import EventStatus
 
     from cvdrake.diagrams.attitude import build_attitude_loop
@@ -168,14 +187,9 @@ def region_of_attraction(*, K1=9.0, K2=6.0, samples=200, duration=8.0, seed=0, b
     from cvdrake.plants import rigid_body_state
     from cvdrake.references import constant
 
-    body = RigidBodyParams() if body is None else body
-    rng = np.random.default_rng(seed)
-    lam0 = rng.uniform(0.05, 2 * np.sqrt(2) * 0.995 - 0.02, samples)
-    lam0 = np.where(lam0 > 1.99, lam0 + 0.02, lam0)  # skip [1.99, 2.01]
+    K1, K2, duration, body, starts = task
     result = []
-    for lam in lam0:
-        axis = rng.normal(size=3)
-        axis /= np.linalg.norm(axis)
+    for lam, axis in starts:
         angle = float(np.arccos(1.0 - lam ** 2 / 4.0))
         loop = build_attitude_loop(LocalController(J=body.J, K1=K1, K2=K2), constant(),
                                    vehicle=None, body=body)
