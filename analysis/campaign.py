@@ -480,15 +480,23 @@ class _Progress:
             sys.stderr.write("\n")
 
 
-def _client(workers, scheduler):
+_RETRIES = 2  # a task whose worker died is run again elsewhere this often
+
+
+@contextlib.contextmanager
+def _dask_client(workers, scheduler):
+    """A dask Client of the scheduler at `scheduler`, or of a LocalCluster of `workers`
+    single-threaded processes (default one per core); both closed on leaving."""
     from distributed import Client, LocalCluster
 
-    if scheduler is not None:
-        return Client(scheduler, timeout="30s"), None
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=50)
-    return Client(cluster), cluster
+    with contextlib.ExitStack() as stack:
+        if scheduler is not None:
+            yield stack.enter_context(Client(scheduler, timeout="30s"))
+            return
+        cluster = stack.enter_context(LocalCluster(
+            n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+            dashboard_address="127.0.0.1:0", silence_logs=50))
+        yield stack.enter_context(Client(cluster))
 
 
 def map_tasks(fn, batches, *, workers: int | None = None, scheduler: str | None = None):
@@ -496,14 +504,9 @@ def map_tasks(fn, batches, *, workers: int | None = None, scheduler: str | None 
     LocalCluster of `workers` processes, or the scheduler at `scheduler`; a task of a dead
     worker is run elsewhere), in the order of `batches`. `fn` must be importable by the
     workers (a module-level function)."""
-    client, cluster = _client(workers, scheduler)
-    try:
-        futures = [client.submit(fn, batch, pure=False, retries=2) for batch in batches]
+    with _dask_client(workers, scheduler) as client:
+        futures = [client.submit(fn, batch, pure=False, retries=_RETRIES) for batch in batches]
         return client.gather(futures)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | None = None,
@@ -551,15 +554,12 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
                        _csv_text(timed, ["index", "wall_time_s"]))
 
         if todo:
-            client, cluster = _client(workers, scheduler)
-            stack.callback(client.close)
-            if cluster is not None:
-                stack.callback(cluster.close)
+            client = stack.enter_context(_dask_client(workers, scheduler))
             n_workers = max(1, len(client.scheduler_info()["workers"]))
             size = batch or max(1, min(50, math.ceil(len(todo) / (4 * n_workers))))
             table = campaign.as_table()
             futures = [client.submit(_run_batch, table, todo[i:i + size], pure=False,
-                                     retries=2) for i in range(0, len(todo), size)]
+                                     retries=_RETRIES) for i in range(0, len(todo), size)]
             from distributed import as_completed
 
             for future in as_completed(futures):

@@ -56,21 +56,27 @@ def _clocks(Phi):
     return out
 
 
-def cascade_spectrum(w_o, w_i=10.0, omega_terms=True):
-    """Eigenvalues of the hover cascade's period map (module doc): a dict with the
-    spectral radius, the continuous-time equivalents of the non-zero ones, and the drift
-    of the state over the period (0 at an exact equilibrium, clocks aside)."""
+def _settled_hover(w_o, w_i, omega_terms):
+    """(diagram, context) of the hover cascade after 0.5 s: motors and holds at their
+    hover values, on a period boundary."""
     from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, make_simulator, prime_sample_holds
 
-    diagram, cascade, init = hover_cascade(w_o, w_i, omega_terms=omega_terms)
+    diagram, _, init = hover_cascade(w_o, w_i, omega_terms=omega_terms)
     sim = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
     ctx = sim.get_mutable_context()
     init(ctx)
     prime_sample_holds(diagram, ctx)
     sim.Initialize()
-    sim.AdvanceTo(0.5)  # motors and holds at their hover values, on a period boundary
-    xc = ctx.get_continuous_state_vector().CopyToVector()
-    R_at = _rotation_offset(xc)
+    sim.AdvanceTo(0.5)
+    return diagram, ctx
+
+
+def cascade_spectrum(w_o, w_i=10.0, omega_terms=True):
+    """Eigenvalues of the hover cascade's period map (module doc): a dict with the
+    spectral radius, the continuous-time equivalents of the non-zero ones, and the drift
+    of the state over the period (0 at an exact equilibrium, clocks aside)."""
+    diagram, ctx = _settled_hover(w_o, w_i, omega_terms)
+    R_at = _rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())[0]
     lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=(R_at,))
     keep = [i for i in range(len(lin.A)) if i not in _clocks(lin.A)]
     A = lin.A[np.ix_(keep, keep)]
@@ -95,16 +101,7 @@ class HoverEquilibrium:
     the equilibrium) are left out."""
 
     def __init__(self, w_o=2.0, w_i=10.0, omega_terms=True):
-        from cvdrake.diagrams.simulation import (SAMPLED_LOOP_INTEGRATOR, make_simulator,
-                                                 prime_sample_holds)
-
-        diagram, _, init = hover_cascade(w_o, w_i, omega_terms=omega_terms)
-        sim = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
-        ctx = sim.get_mutable_context()
-        init(ctx)
-        prime_sample_holds(diagram, ctx)
-        sim.Initialize()
-        sim.AdvanceTo(0.5)  # as cascade_spectrum: motors and holds at hover, on a boundary
+        diagram, ctx = _settled_hover(w_o, w_i, omega_terms)
         self.diagram, self.context, self.t0 = diagram, ctx, ctx.get_time()
         self._sizes = [ctx.get_continuous_state().size()] + [
             ctx.get_discrete_state(i).size() for i in range(ctx.num_discrete_state_groups())]
@@ -182,7 +179,8 @@ class HoverEquilibrium:
 
 
 def _rotation_blocks(x):
-    """Where rotation matrices (9 entries, row-major) sit in a state vector, left to right."""
+    """Where rotation matrices (9 entries, row-major) sit in a state vector, left to right;
+    ValueError where there is none."""
     offsets, k = [], 0
     while k <= len(x) - 9:
         R = x[k:k + 9].reshape(3, 3)
@@ -191,6 +189,8 @@ def _rotation_blocks(x):
             k += 9
         else:
             k += 1
+    if not offsets:
+        raise ValueError("no rotation matrix found in the cascade's state")
     return tuple(offsets)
 
 
@@ -263,15 +263,6 @@ def cascade_lyapunov(samples=10000, w_o=2.0, w_i=10.0, levels=(1e-6, 1e4), seed=
             "samples_inside": int(np.sum(V <= c_star)),
             "violations": int(bad.sum()), "extent": extent,
             "V": V.tolist(), "dV": dV.tolist()}
-
-
-def _rotation_offset(x):
-    """Where the body's R (identity at hover, yaw aside) sits in a continuous state."""
-    for k in range(len(x) - 8):
-        R = x[k:k + 9].reshape(3, 3)
-        if np.allclose(R.T @ R, np.eye(3), atol=1e-9) and abs(R[2, 2] - 1.0) < 1e-6:
-            return k
-    raise ValueError("no rotation matrix found in the cascade's continuous state")
 
 
 def simulate_offset(w_o, w_i=10.0, offset=(0.2, 0.0, 0.0), duration=12.0, omega_terms=True):

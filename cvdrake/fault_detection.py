@@ -45,7 +45,9 @@ class RotorFailureDetector(LeafSystem):
     [s] the failure was declared (before `latency`), -1 before; ``residual_peak`` (1): the
     largest |residual| [rad/s] of every sample but the run of samples that declared (the
     margin to a false alarm, against `threshold`). Keywords `threshold`
-    [rad/s] (> 0), `persistence` (samples, >= 1), `latency` [s] (>= 0), `period` [s]."""
+    [rad/s] (> 0), `persistence` (samples, >= 1), `latency` [s] (>= 0), `period` [s].
+    Float only (a plain LeafSystem): it counts and latches a discrete decision, which has
+    no derivative to take."""
 
     def __init__(self, params: QuadrotorParams, *, threshold=30.0, persistence=2,
                  latency=0.0, period=MOTOR_SPEED_PERIOD):

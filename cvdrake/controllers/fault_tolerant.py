@@ -169,7 +169,8 @@ class FaultTolerantSwitch(LeafSystem):
     zeta2, their time, mode, switch time). Before the
     switch zeta follows the nominal thrust (rate 0); at the first sample with a report the
     switch starts the law from there. A report of another rotor stops the run (ValueError,
-    one line): the law is derived for rotor `FAILED_ROTOR` only."""
+    one line): the law is derived for rotor `FAILED_ROTOR` only. Float only (a plain
+    LeafSystem): a mode switch has no derivative; each law is linearised on its own."""
 
     def __init__(self, input_map, *, period=0.001):
         LeafSystem.__init__(self)

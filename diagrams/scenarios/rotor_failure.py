@@ -65,6 +65,7 @@ from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.metrics import rotations, settling_time, yaw_rates
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenarios.cv import path_distances
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
@@ -166,8 +167,8 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
     from cvdrake.diagrams.timeseries import Series
 
     state = series["state"]
-    series["path_distance"] = Series(state.t, np.array(
-        [[abs(space.distance(p))] for p in state.data[:, 12:15]]), ["distance"])
+    series["path_distance"] = Series(state.t, path_distances(series, space)[:, None],
+                                     ["distance"])
     series["yaw_rate"] = Series(state.t, yaw_rates(rotations(state), state.data[:, 9:12])
                                 [:, None], ["psi_dot"])
     after = state.t >= switched
