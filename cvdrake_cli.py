@@ -8,6 +8,7 @@
     cvdrake campaign NAME|FILE.toml [--out DIR] [--runs N] [--workers K | --scheduler ADDR]
                      [--seed S] [--resume] [--no-plots]
     cvdrake campaign --list
+    cvdrake replay DIR [--open] [--port P] [--screenshot FILE.png] [--at S]
 
 Exit status and messages (always one line on stderr, never a traceback):
 - 0: the run finished with status "ok";
@@ -95,7 +96,63 @@ def _parser() -> argparse.ArgumentParser:
     campaign.add_argument("--resume", action="store_true", help="keep the runs already in "
                           "DIR/runs.csv and run the rest")
     campaign.add_argument("--no-plots", action="store_true", help="skip the figures")
+    replay = sub.add_parser("replay", help="write a run's 3-D replay (replay.html) again from "
+                            "its log.npz, show it in a browser, or take its picture")
+    replay.add_argument("dir", metavar="DIR", help="a run's output directory (cvdrake run "
+                        "--out DIR)")
+    replay.add_argument("--open", action="store_true", help="serve DIR on a loopback port "
+                        "and print the page's URL (Ctrl-C stops)")
+    replay.add_argument("--port", type=int, default=0, metavar="P",
+                        help="the loopback port for --open (default: a free one)")
+    replay.add_argument("--screenshot", metavar="FILE.png", help="a picture of the replay "
+                        "in headless Chromium")
+    replay.add_argument("--at", type=float, metavar="S", default=None,
+                        help="the replay's instant [s] the screenshot shows (default 1 s in)")
     return parser
+
+
+def _replay(args) -> int:
+    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.diagrams.runner import replay_run
+
+    if not 0 <= args.port <= 65535:
+        raise ConfigError(f"--port must be in [0, 65535], got {args.port}")
+    info = replay_run(args.dir)
+    page = os.path.join(args.dir, "replay.html")
+    print(f"{page}: {info['frames']} frames at {info['fps']:.4g} per second, "
+          f"{info['bytes'] / 1e6:.2f} MB")
+    if args.screenshot:
+        from cvdrake.diagrams.browser import BrowserError, capture_replay
+
+        if args.at is not None and not args.at >= 0:
+            raise ConfigError(f"--at must be a time >= 0 s, got {args.at}")
+        try:
+            shot = capture_replay(page, args.screenshot, at=args.at)
+        except BrowserError as err:
+            raise ConfigError(f"screenshot: {err}") from None
+        print(f"{args.screenshot}: the replay at t = {shot.time:.3g} s")
+    if args.open:
+        _serve(args.dir, args.port)
+    return 0
+
+
+def _serve(directory: str, port: int):
+    """Serve `directory` on 127.0.0.1 until Ctrl-C."""
+    import functools
+    import http.server
+
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+    handler = functools.partial(Quiet, directory=directory)
+    with http.server.ThreadingHTTPServer(("127.0.0.1", port), handler) as server:
+        print(f"serving http://127.0.0.1:{server.server_address[1]}/replay.html "
+              "(Ctrl-C stops)", flush=True)
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            print("stopped serving")
 
 
 def _analyze(args) -> int:
@@ -249,6 +306,8 @@ def _main(argv) -> int:
         return _analyze(args)
     if args.command == "campaign":
         return _campaign(args)
+    if args.command == "replay":
+        return _replay(args)
     return _run(args)
 
 

@@ -25,10 +25,14 @@ holds one complete result):
                    wall_time_s, realtime_factor (the whole run), simulation_wall_time_s and
                    simulation_realtime_factor (the simulators alone), engine ("fast" or
                    "reference") and engine_note (why not the one asked for), versions,
-                   files
+                   files, replay (frames, fps, bytes of replay.html, or null)
     log.npz        time series (see `cvdrake.diagrams.timeseries`); for a stopped or
                    diverged run, the samples up to the stop
-    *.png          the scenario's figures (finished runs only)
+    replay.html    the 3-D replay of the run (`cvdrake.diagrams.replay`; also for a stopped or
+                   diverged run, up to its stop), unless the config says `replay = false`;
+                   `cvdrake replay DIR` (`replay_run`) writes it again from log.npz
+    *.png          the scenario's figures (finished runs only), with `path3d.png` for a
+                   scenario that tracks or follows a reference in space
     *.txt          the scenario's tables (e.g. the per-run table of `car-six-runs`)
     diagram.dot / diagram.png (/ diagram.svg)   the Diagram that ran (finished runs only)
 
@@ -40,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import json
 import math
 import os
 import platform
@@ -67,10 +72,11 @@ from cvdrake.diagrams.simulation import (
     SimulationError,
     simulation_clock,
 )
-from cvdrake.diagrams.timeseries import save_log
+from cvdrake.diagrams.timeseries import load_log, save_log
 
-__all__ = ["RunResult", "run", "resolved_config", "check_run_settings", "check_run_seed",
-           "versions", "MIN_SAMPLES", "MAX_SAMPLES", "RUN_SEED_MAX", "SEED_SPAN"]
+__all__ = ["RunResult", "run", "replay_run", "run_scene", "resolved_config",
+           "check_run_settings", "check_run_seed", "versions", "MIN_SAMPLES", "MAX_SAMPLES",
+           "RUN_SEED_MAX", "SEED_SPAN"]
 
 MIN_SAMPLES = 10
 MAX_SAMPLES = 10**7
@@ -103,6 +109,7 @@ class RunResult:
     tables: dict = field(default_factory=dict)
     out_dir: str | None = None
     files: list = field(default_factory=list)
+    replay: dict | None = None
 
     @property
     def simulation_realtime_factor(self) -> float | None:
@@ -130,6 +137,7 @@ class RunResult:
             "engine_note": self.engine_note,
             "versions": self.versions,
             "files": self.files,
+            "replay": self.replay,
         }
 
 
@@ -309,6 +317,31 @@ def _exceeded(metrics: dict, limits: dict) -> str | None:
     return f"{key} = {value:.4g} exceeds its limit {limit:g}{more}"
 
 
+def run_scene(name: str, config: dict, series: dict):
+    """The Scene of a run of scenario `name` (its `scene` function over the config and the
+    series, titled with the name), or None if the scenario has none or nothing was logged."""
+    scenario = get_scenario(name)
+    if scenario.scene is None or not series:
+        return None
+    scene = scenario.scene(config, series)
+    scene.title = name
+    return scene
+
+
+def _status_line(status: str, reason: str | None, stop_time: float | None) -> str:
+    if status == "ok":
+        return "status: ok"
+    at = f" at t = {stop_time:.4g} s" if stop_time is not None else ""
+    return f"status: {status}{at}: {reason}"
+
+
+def _write_replay(scene, out: str, note: str) -> dict:
+    from cvdrake.diagrams.replay import write_replay
+
+    info = write_replay(scene, os.path.join(out, "replay.html"), note=note)
+    return {"frames": info.frames, "fps": info.fps, "bytes": info.bytes}
+
+
 def _write(result: RunResult, output, out: str, plots: bool):
     """Write the result's files into the locked directory `out` (see the module doc);
     `output` (the ScenarioOutput) is None for a run that stopped."""
@@ -320,10 +353,20 @@ def _write(result: RunResult, output, out: str, plots: bool):
     for stem, text in result.tables.items():
         write_text(os.path.join(out, stem + ".txt"), text)
         files.append(stem + ".txt")
+    scene = run_scene(result.scenario, result.config, result.series)
+    if scene is not None and result.config.get("replay", True):
+        result.replay = _write_replay(scene, out, _status_line(result.status, result.reason,
+                                                               result.stop_time))
+        files.append("replay.html")
     if plots and output is not None:
         for stem, make_figure in output.figures.items():
             save_figure(make_figure(result.series), os.path.join(out, stem + ".png"))
             files.append(stem + ".png")
+        if scene is not None and scene.references:
+            from cvdrake.diagrams.scene import path3d_figure
+
+            save_figure(path3d_figure(scene), os.path.join(out, "path3d.png"))
+            files.append("path3d.png")
         from cvdrake.diagrams.picture import write_diagram_pictures
 
         written = write_diagram_pictures(output.diagram, os.path.join(out, "diagram"),
@@ -331,3 +374,32 @@ def _write(result: RunResult, output, out: str, plots: bool):
         files.extend(os.path.basename(path) for path in written)
     result.files = files
     write_json(os.path.join(out, "summary.json"), result.summary())
+
+
+def replay_run(out: str) -> dict:
+    """Write `out/replay.html` again from the run's `summary.json` and `log.npz` (the
+    scenario's scene over the logged series) and list it in the summary; returns the
+    summary's `replay` entry (frames, fps, bytes). ConfigError for a directory that holds
+    no complete run result."""
+    shown = brief(str(out))
+    summary_path, log_path = os.path.join(out, "summary.json"), os.path.join(out, "log.npz")
+    if not os.path.isfile(summary_path):
+        raise ConfigError(f"'{shown}' holds no run result (no summary.json)")
+    with output_directory(out):
+        try:
+            with open(summary_path) as fh:
+                summary = json.load(fh)
+            name, config = summary["scenario"], summary["config"]
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise ConfigError(f"'{shown}/summary.json' is not a run summary: {err}") from None
+        if "log.npz" not in summary.get("files", []) or not os.path.isfile(log_path):
+            raise ConfigError(f"'{shown}' holds no log.npz: the run logged nothing to replay")
+        scene = run_scene(name, config, load_log(log_path))
+        if scene is None:
+            raise ConfigError(f"scenario '{name}' draws no scene to replay")
+        summary["replay"] = _write_replay(scene, out, _status_line(
+            summary.get("status", "ok"), summary.get("reason"), summary.get("stop_time")))
+        if "replay.html" not in summary["files"]:
+            summary["files"].append("replay.html")
+        write_json(summary_path, summary)
+    return summary["replay"]

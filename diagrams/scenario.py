@@ -14,14 +14,17 @@ config parser and the runner what a valid config and a successful run are:
 - `metric_limits`: metric name -> largest value of a run that converged; a finished run
   beyond it has status "diverged";
 - `dependent_defaults(defaults, config) -> defaults`: defaults that follow a choice the
-  user made (the body of the chosen vehicle); the overrides are applied to what it returns.
+  user made (the body of the chosen vehicle); the overrides are applied to what it returns;
+- `scene(config, series) -> Scene`: the run in space (`cvdrake.diagrams.scene`), for its
+  3-D replay and its `path3d.png`; a scenario with one takes the config key `replay`
+  (default true: write `replay.html`).
 
 `register` refuses declarations that name no config value or that the defaults break.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from cvdrake.diagrams.config import check_declarations
@@ -60,6 +63,7 @@ class Scenario:
     matrix_keys: dict = field(default_factory=dict)
     metric_limits: dict = field(default_factory=dict)
     dependent_defaults: Callable[[dict, dict], dict] | None = None
+    scene: Callable[[dict, dict], object] | None = None
 
 
 _REGISTRY: dict[str, Scenario] = {}
@@ -72,6 +76,10 @@ def register(scenario: Scenario) -> Scenario:
     for key in ("duration", "integrator"):
         if key not in scenario.defaults:
             raise ValueError(f"scenario {scenario.name!r}: defaults lack '{key}'")
+    if scenario.scene is not None:
+        if "replay" in scenario.defaults:
+            raise ValueError(f"scenario {scenario.name!r}: 'replay' is the runner's key")
+        scenario = replace(scenario, defaults={**scenario.defaults, "replay": True})
     check_declarations(scenario.name, scenario.defaults, scenario.choices, scenario.ranges,
                        scenario.matrix_keys)
     for metric, limit in scenario.metric_limits.items():

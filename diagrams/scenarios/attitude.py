@@ -58,6 +58,7 @@ from cvdrake.diagrams.metrics import (
     settling_time,
 )
 from cvdrake.diagrams.monitor import Bound
+from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.simulation import (
@@ -330,6 +331,22 @@ def _det_figure(series):
     return fig
 
 
+def _scene(config, series, runs=(("", "state", "reference"),)):
+    """The attitude runs in space: each body drawn still (its position is not the point),
+    side by side when there are several, R_d as the faint frame."""
+    kind, failed = vehicle_kind(config["vehicle"])
+    bodies = [rigid_body_body(series, state, kind, label or config["vehicle"],
+                              reference=reference, pinned=True, failed_rotor=failed,
+                              display_offset=(0.0, 1.4 * (k - (len(runs) - 1) / 2), 0.0))
+              for k, (label, state, reference) in enumerate(runs)]
+    return Scene(bodies)
+
+
+def _exact_vs_printed_scene(config, series):
+    return _scene(config, series, (("exact law", "exact_state", "exact_reference"),
+                                   ("(6.19)", "printed_state", "printed_reference")))
+
+
 def _scenario(name, summary, defaults, *, local=False, tracking=False):
     def run(config, *, seed=0, progress=None):
         built, series = _run(config, label=name, seed=seed, progress=progress)
@@ -346,7 +363,7 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits={limit: CONVERGED_LAMBDA},
-                      dependent_defaults=body_follows_vehicle))
+                      dependent_defaults=body_follows_vehicle, scene=_scene))
 
 
 _scenario("attitude-stabilization",
@@ -430,4 +447,5 @@ register(Scenario(
     dependent_defaults=body_follows_vehicle,
     metric_limits={"exact_steady_state_attitude_error_max": CONVERGED_LAMBDA,
                    "printed_steady_state_attitude_error_max": CONVERGED_LAMBDA},
+    scene=_exact_vs_printed_scene,
 ))

@@ -52,6 +52,7 @@ from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scene import Scene, car_body, curve_of_path
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
@@ -377,15 +378,28 @@ def _six_runs(config, defaults, *, seed=0, progress=None, name="car-six-runs"):
                           engine=engine, engine_note=note)
 
 
+def _scene(defaults, runs):
+    def scene(config, series):
+        linkage = float(np.radians(config["linkage_error_deg"]))
+        bodies = [car_body(series, f"{prefix}state", label, wheelbase=CarParams().l,
+                           linkage_error=linkage) for prefix, label in runs]
+        return Scene(bodies, [curve_of_path(_path(config, defaults))], planar=True)
+
+    return scene
+
+
 def _register(name, summary, defaults, simulate_fn):
     def run(config, *, seed=0, progress=None):
         return simulate_fn(config, defaults, seed=seed, progress=progress, name=name)
+
+    runs = (("", "car"),) if simulate_fn is _run_single else \
+        tuple((f"run{k + 1}_", f"run {k + 1}") for k in range(len(TABLE_3_2_POSES)))
 
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, metric_limits=_LIMITS
                       if simulate_fn is _run_single else
                       {f"run{k + 1}_steady_state_path_error": v for k in range(6)
-                       for v in _LIMITS.values()}))
+                       for v in _LIMITS.values()}, scene=_scene(defaults, runs)))
 
 
 _register("car-circle",

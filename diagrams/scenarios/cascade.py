@@ -47,6 +47,7 @@ from cvdrake.diagrams.cascade import (
     TRAJECTORY_TABLE_KINDS,
     build_cascade,
     cascade_defaults,
+    path_from_trajectory,
     trajectory_from_table,
     trajectory_table,
 )
@@ -64,6 +65,13 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scene import (
+    Scene,
+    curve_of_path,
+    rigid_body_body,
+    trajectory_curve,
+    vehicle_kind,
+)
 from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, simulate
 
 __all__ = ["cascade_metrics", "cascade_position_errors", "cascade_bounds"]
@@ -316,6 +324,28 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
                           engine=build.engine, engine_note=build.engine_note), build
 
 
+def _scene(config, series, runs=(("", ""),)):
+    """The flights in space: per (label, channel prefix) the vehicle with its R_d; the
+    tracking reference as logged (moving), the followed path from the config."""
+    kind, failed = vehicle_kind(config["vehicle"])
+    bodies, references = [], []
+    for label, prefix in runs:
+        bodies.append(rigid_body_body(series, f"{prefix}state", kind, label or config["vehicle"],
+                                      reference=f"{prefix}attitude_reference",
+                                      failed_rotor=failed))
+        if f"{prefix}trajectory" in series:
+            references.append(trajectory_curve(series, f"{prefix}trajectory"))
+        elif f"{prefix}path_errors" in series:
+            path, height, _ = path_from_trajectory(trajectory_from_table(config["trajectory"]))
+            references.append(curve_of_path(path, height=height))
+    return Scene(bodies, references)
+
+
+def _compare_scene(config, series):
+    return _scene(config, series, (("tracking (7.5)", "tracking_"),
+                                   ("path following", "pathfollow_")))
+
+
 def _register(name, summary, defaults, *, recovery_metrics=False):
     def run(config, *, seed=0, progress=None):
         return _flight(name, config, defaults, seed=seed, progress=progress,
@@ -323,7 +353,8 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
 
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
-                      metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle))
+                      metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
+                      scene=_scene))
 
 
 _UPSIDE_DOWN = {"position": [0.0, 0.0, -1.0], "rotvec": [float(np.radians(178.0)), 0.0, 0.0]}
@@ -439,4 +470,5 @@ register(Scenario(
     matrix_keys=_MATRIX_KEYS,
     metric_limits={f"{kind}_{k}": v for kind in ("tracking", "pathfollow")
                    for k, v in _LIMITS.items()},
+    scene=_compare_scene,
 ))

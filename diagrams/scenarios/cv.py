@@ -90,6 +90,13 @@ from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scene import (
+    Scene,
+    curve_of_path,
+    inertia_box,
+    rigid_body_body,
+    vehicle_kind,
+)
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
@@ -334,12 +341,18 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
                           tables={"derivation": table}, engine=engine, engine_note=note)
 
 
+def _spline_scene(config, series):
+    return Scene([rigid_body_body(series, "state", "rigid-body", "rigid body (§4.5)",
+                                  half_extents=inertia_box(RigidBodyParams().J))],
+                 [curve_of_path(_path(config))])
+
+
 register(Scenario(
     name="cv-spline-profiles",
     summary="§4.5: the rigid body on a spline at 1 / 0 / -1 m/s, yaw sin t, 10 % / 1 % "
             "model error (controller (4.23))",
     defaults=_defaults(), simulate=_run_spline, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS))
+    metric_limits=_LIMITS, scene=_spline_scene))
 
 
 # §4.6: gentler than CV_GAINS (no model error to reject; the IPS holds position for 10 ms):
@@ -514,12 +527,22 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
                           engine_note=note)
 
 
+def _level_circle(config):
+    p = config["path"]
+    return Path.level_circle(p["radius"], p["center"])
+
+
+def _quadrotor_scene(config, series):
+    return Scene([rigid_body_body(series, "state", "quadrotor", "quadrotor")],
+                 [curve_of_path(_level_circle(config))])
+
+
 register(Scenario(
     name="cv-quadrotor-circle",
     summary="§4.6: the quadrotor block (pwm map, motors, cap 160) on the unit circle 10 m "
             "up under (4.23); sensor noise and noisy augmented states on request",
     defaults=_quadrotor_defaults(), simulate=_run_quadrotor, choices=_QUADROTOR_CHOICES,
-    ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS))
+    ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS, scene=_quadrotor_scene))
 
 
 def input_rank(model, body) -> int:
@@ -645,6 +668,15 @@ def _vehicles_figure(title, runs, settle_time):
     return make
 
 
+def _others_scene(config, series):
+    bodies = []
+    for vehicle in _other_vehicles():
+        kind, failed = vehicle_kind(vehicle)
+        bodies.append(rigid_body_body(series, f"{vehicle}_state", kind, vehicle,
+                                      failed_rotor=failed))
+    return Scene(bodies, [curve_of_path(_path(config))])
+
+
 register(Scenario(
     name="cv-other-vehicles",
     summary="the spline of §4.5 flown by every C_V vehicle block under (4.23); one line per "
@@ -652,7 +684,8 @@ register(Scenario(
     defaults=_other_defaults(), simulate=_run_others,
     choices=_CHOICES, ranges={k: v for k, v in _RANGES.items()
                               if not k.startswith("model_error")},
-    metric_limits={f"{v}_path_error_max": 0.1 for v in _other_vehicles()}))
+    metric_limits={f"{v}_path_error_max": 0.1 for v in _other_vehicles()},
+    scene=_others_scene))
 
 
 def _versus_defaults():
@@ -737,6 +770,14 @@ def _versus_figure(title, distances, settle_time):
     return make
 
 
+def _versus_scene(config, series):
+    labels = (("cascade", "cascade (ch. 7)"), ("cv", "(4.23)"),
+              ("cv_augmented", "(4.23), noisy augmented states"))
+    bodies = [rigid_body_body(series, f"{run}_state", "quadrotor", label,
+                              reference=f"{run}_attitude_reference") for run, label in labels]
+    return Scene(bodies, [curve_of_path(_level_circle(config))])
+
+
 register(Scenario(
     name="cv-vs-cascade-noise",
     summary="chapter 4's controller (4.23) against chapter 7's cascade on the same circle, "
@@ -747,4 +788,5 @@ register(Scenario(
             "noise.scale": (0.0, 1e3), "initial.position": (-1e4, 1e4),
             "settle_time": (0.0, 1e6)},
     metric_limits={f"{run}_path_error_max": 0.1 for run in ("cascade", "cv",
-                                                            "cv_augmented")}))
+                                                            "cv_augmented")},
+    scene=_versus_scene))

@@ -75,6 +75,7 @@ from cvdrake.diagrams.cv import hover_thrust
 from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.scenarios.cv import _fly, path_distances
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 
@@ -291,9 +292,14 @@ def _yaw_figure(title, predicted):
     return make
 
 
+def _scene(config, series):
+    return Scene([rigid_body_body(series, "state", "quadrotor", "quadrotor",
+                                  failed_rotor=FAILED_ROTOR)], [curve_of_path(_path(config))])
+
+
 register(Scenario(
     name="fault-tolerant-path",
     summary="§5.7: the quadrotor with rotor 2 off follows (l, cos l, sin l + 3) at 0.3 m/s "
             "under (5.11), spinning at a bounded yaw rate",
     defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS))
+    metric_limits=_LIMITS, scene=_scene))

@@ -32,6 +32,7 @@ from cvdrake.diagrams.vehicles import body_from_table, body_table
 from cvdrake.diagrams.metrics import axis_flips
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scene import Scene, inertia_box, rigid_body_body
 from cvdrake.diagrams.scenarios.attitude import MAX_BODY_RATE, body_rate_bound
 from cvdrake.diagrams.simulation import IntegratorSettings, simulate
 from cvdrake.diagrams.timeseries import Logs
@@ -122,6 +123,14 @@ def _flip_figure(J):
     return make
 
 
+def _scene(config, series):
+    """The free body in space, drawn still at the origin (it falls freely: its attitude is
+    the point) as the box of its inertia's proportions."""
+    J = RigidBodyParams(**body_from_table(config["body"])).J
+    return Scene([rigid_body_body(series, "state", "rigid-body", "free rigid body",
+                                  pinned=True, half_extents=inertia_box(J))])
+
+
 def _simulate_free_body(config, *, seed=0, progress=None, label=""):
     if not np.any(np.asarray(config["initial"]["omega"], dtype=float)):
         raise ConfigError("config key 'initial.omega': [0, 0, 0] leaves the free body at rest, "
@@ -191,6 +200,7 @@ register(Scenario(
     choices={"plant": ["python", "compiled"]},
     ranges=_RANGES,
     matrix_keys={"body.J": 3},
+    scene=_scene,
 ))
 
 register(Scenario(
@@ -203,4 +213,5 @@ register(Scenario(
     choices={"plant": ["python", "compiled"]},
     ranges=_RANGES,
     matrix_keys={"body.J": 3},
+    scene=_scene,
 ))

@@ -65,6 +65,7 @@ from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.metrics import rotations, settling_time, yaw_rates
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.scenarios.cv import path_distances
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
@@ -117,6 +118,23 @@ def _quadrotor(config) -> QuadrotorParams:
     return dataclasses.replace(quad, body=dataclasses.replace(body, m=config["mass"]))
 
 
+def _paths(config):
+    """(the planar sinusoid the law follows, the same curve in space at its height), over a
+    domain from 5 m behind the start to past twice the distance the run can fly."""
+    p = config["path"]
+    start = np.asarray(config["initial"]["position"], float)
+    domain = (start[0] - 5.0, start[0] + 2.0 * config["speed"] * config["duration"] + 5.0)
+    return (Path.sinusoid(p["amplitude"], p["wavenumber"], domain=domain),
+            sinusoid_in_space(p["amplitude"], p["wavenumber"], p["height"], domain))
+
+
+def _scene(config, series):
+    return Scene([rigid_body_body(series, "state", "quadrotor", "quadrotor",
+                                  failed_rotor=FAILED_ROTOR,
+                                  failed_from=config["failure"]["time"])],
+                 [curve_of_path(_paths(config)[1])])
+
+
 def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
     t_f, duration = config["failure"]["time"], config["duration"]
     if not 0.0 < t_f <= duration - _WINDOW - 1.0:
@@ -126,10 +144,7 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
     quad = _quadrotor(config)
     p = config["path"]
     start = np.asarray(config["initial"]["position"], float)
-    x_end = start[0] + 2.0 * config["speed"] * duration + 5.0
-    domain = (start[0] - 5.0, x_end)
-    path = Path.sinusoid(p["amplitude"], p["wavenumber"], domain=domain)
-    space = sinusoid_in_space(p["amplitude"], p["wavenumber"], p["height"], domain)
+    path, space = _paths(config)
     loop, logs = build_fault_recovery_loop(
         path, p["height"], config["speed"], quad, space_path=space,
         noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
@@ -330,4 +345,4 @@ register(Scenario(
     summary="beyond the thesis: a rotor fails while the cascade flies a path; a detector "
             "notices it from the motor speeds and the chapter-5 law flies on, on three rotors",
     defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS))
+    metric_limits=_LIMITS, scene=_scene))

@@ -34,6 +34,7 @@ from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.metrics import rotations, saturation_fraction, tilt_degrees
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.sensors import SENSOR_COLUMNS, SENSOR_PERIODS
 from cvdrake.diagrams.simulation import IntegratorSettings, simulate
@@ -198,6 +199,15 @@ def _hover_scenario(name):
     return run
 
 
+def _hover_scene(name):
+    def scene(config, series):
+        vehicle = config.get("vehicle", name)
+        kind, failed = vehicle_kind(vehicle)
+        return Scene([rigid_body_body(series, "state", kind, vehicle, failed_rotor=failed)])
+
+    return scene
+
+
 for _name in vehicle_names():
     register(Scenario(
         name=f"vehicle-hover-{_name}",
@@ -207,6 +217,7 @@ for _name in vehicle_names():
         choices={"noise.profile": ["none", "table-4.1"], "plant": ["python", "compiled"]},
         ranges=_RANGES,
         matrix_keys={"body.J": 3},
+        scene=_hover_scene(_name),
     ))
 
 
@@ -332,4 +343,5 @@ register(Scenario(
              "vehicle": list(vehicle_names())},
     ranges=_RANGES,
     matrix_keys={"body.J": 3},
+    scene=_hover_scene("quadrotor"),
 ))

@@ -207,10 +207,10 @@ def test_a_run_past_its_wall_budget_reports_stopped_and_writes_what_ran(tmp_path
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "stopped" and summary["reason"] == e.reason
     assert summary["metrics"] == {} and 0 <= summary["stop_time"] < 30.0
-    assert summary["files"] == ["log.npz"]
+    assert summary["files"] == ["log.npz", "replay.html"]  # what ran, replayed
     log = load_log(str(out / "log.npz"))
     assert log["state"].t[-1] <= summary["stop_time"]
-    assert sorted(os.listdir(out)) == ["log.npz", "summary.json"]
+    assert sorted(os.listdir(out)) == ["log.npz", "replay.html", "summary.json"]
 
 
 @pytest.fixture
@@ -298,4 +298,4 @@ def test_two_concurrent_runs_into_one_directory_never_mix_their_files(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     log = load_log(str(out / "log.npz"))
     assert log["state"].t[-1] == pytest.approx(summary["config"]["duration"])
-    assert sorted(os.listdir(out)) == ["log.npz", "summary.json"]
+    assert sorted(os.listdir(out)) == ["log.npz", "replay.html", "summary.json"]

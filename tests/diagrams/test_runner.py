@@ -108,7 +108,7 @@ def test_a_rerun_replaces_the_files_of_the_previous_result(tmp_path):
     diagrams.run("rigid-body-tumble", duration=0.5, out=str(out), plots=False)
     summary = json.loads((out / "summary.json").read_text())
     assert sorted(os.listdir(out)) == sorted(summary["files"] + ["summary.json"])
-    assert summary["files"] == ["log.npz"]
+    assert summary["files"] == ["log.npz", "replay.html"]  # the replay is not a figure
 
 
 def test_an_interrupted_write_leaves_no_temporary_file(tmp_path):

@@ -1,0 +1,53 @@
+"""The demo's replay in a real browser: `cvdrake run demo --out D` writes D/replay.html,
+which headless Chromium opens from file:// with nothing fetched from elsewhere, and which
+shows the quadrotor (the pixels in its projected box change when it is hidden; far from it
+they do not). Skipped, with the reason, where no Chromium is installed."""
+
+import urllib.parse
+
+import pytest
+
+from cvdrake.diagrams.browser import capture_replay, find_chromium
+from cvdrake_cli import main
+
+pytestmark = pytest.mark.skipif(
+    find_chromium() is None,
+    reason="no Chromium on this machine (Debian: apt-get install chromium; or set "
+           "CVDRAKE_CHROMIUM): the replay's browser check needs one")
+
+
+def test_the_demo_replay_opens_offline_and_shows_the_quadrotor(tmp_path):
+    out = tmp_path / "demo"
+    assert main(["run", "demo", "--out", str(out), "--no-plots"]) == 0
+    page = out / "replay.html"
+    shot = capture_replay(str(page), str(tmp_path / "replay.png"), at=1.0)
+    assert shot.time == pytest.approx(1.0)
+    # nothing but the page itself and its inline data
+    schemes = {urllib.parse.urlsplit(u).scheme for u in shot.requests}
+    assert schemes <= {"file", "data", "blob"}, shot.requests
+    assert {u for u in shot.requests if u.startswith("file:")} == {page.as_uri()}
+    # the quadrotor is on the screen and drawn: a good share of its box changes when hidden
+    (vehicle,) = shot.boxes
+    x0, y0, x1, y1 = shot.boxes[vehicle]
+    assert 0 <= x0 < x1 <= shot.width and 0 <= y0 < y1 <= shot.height
+    assert (x1 - x0) * (y1 - y0) >= 100  # at least 10 x 10 pixels
+    assert shot.changed[vehicle] >= 0.05
+    assert (tmp_path / "replay.png").stat().st_size > 10_000
+
+
+def test_the_check_sees_a_vehicle_that_is_not_drawn(tmp_path):
+    """The negative control: with the vehicle's materials made fully transparent, hiding it
+    changes nothing in its box, so a page that did not draw it would fail the check above."""
+    from cvdrake import diagrams
+
+    out = tmp_path / "hover"
+    diagrams.run("vehicle-hover-satellite", duration=1.0, out=str(out), plots=False)
+    page = str(out / "replay.html")
+    transparent = ("viewer.scene_tree.find(['cvdrake', 'body0', 'vehicle']).object.traverse("
+                   "o => { if (o.material) { o.material.transparent = true; "
+                   "o.material.opacity = 0; } }); viewer.set_dirty();")
+    seen = capture_replay(page, str(tmp_path / "seen.png"), at=0.5)
+    unseen = capture_replay(page, str(tmp_path / "unseen.png"), at=0.5, script=transparent)
+    (vehicle,) = seen.boxes
+    assert seen.changed[vehicle] >= 0.05
+    assert unseen.changed[vehicle] < 0.01
