@@ -6,7 +6,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ["stacked_axes", "plot_rate_errors", "plot_space_path"]
+__all__ = ["stacked_axes", "plot_rate_errors"]
 
 
 def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: float = 2.2,
@@ -30,16 +30,3 @@ def plot_rate_errors(ax, state, reference):
         ax.plot(state.t, rate_err[:, k], label=f"Omega{k + 1} - Omega_d{k + 1}")
     ax.set_ylabel("body-rate error [rad/s]")
     ax.legend(loc="upper right", fontsize=8)
-
-
-def plot_space_path(ax, desired, flown, label, *, desired_fmt="g"):
-    """On the 3-D axes `ax`: the `desired` path's points (N, 3) and the `flown` positions
-    (M, 3) [m] (the vehicle `label`), its start as a dot, z down."""
-    ax.plot(*desired.T, desired_fmt, lw=2, label="desired path")
-    ax.plot(*flown.T, "r", lw=1.2, label=label)
-    ax.scatter(*flown[0], color="k", s=30, label="start")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m] (down)")
-    ax.invert_zaxis()
-    ax.legend(fontsize=8)

@@ -237,14 +237,17 @@ def _orthonormal(R):
     return u @ np.diag([1.0, 1.0, d]) @ vt
 
 
-def _bounds(scene: Scene):
-    """(low, high) corners [m] of what is drawn, in Meshcat's frame."""
-    pts = [_to_meshcat(c.points, scene.planar) for c in scene.references]
+def _bounds(scene: Scene, *, framed: bool = False):
+    """(low, high) corners [m] of what is drawn, in Meshcat's frame; `framed`: what the
+    camera frames, the vehicles and the references near them (a long path is not shrunk to
+    a line with the vehicle lost on it)."""
+    shown = []
     for b in scene.bodies:
-        shown = _to_meshcat(b.shown_position(), scene.planar)
+        p = _to_meshcat(b.shown_position(), scene.planar)
         r = vehicle_half_extent(b.kind, b.size)
-        pts += [shown - r, shown + r]
-    pts = np.vstack(pts)
+        shown += [p - r, p + r]
+    references = scene.near_references() if framed else [c.points for c in scene.references]
+    pts = np.vstack(shown + [_to_meshcat(p, scene.planar) for p in references if len(p)])
     return pts.min(axis=0), pts.max(axis=0)
 
 
@@ -260,8 +263,14 @@ def _legend(scene: Scene, note: str | None) -> str:
         rows.append('<div><span style="background:#1fa21f">&nbsp;&nbsp;&nbsp;</span> '
                     + html_text.escape(", ".join(c.label for c in scene.references))
                     + "</div>")
-    rows.append("<div>body axes b1 red, b2 green, b3 blue; faint: desired attitude R_d; "
-                "thin line: the flown trail</div>")
+    keys = ["body axes b1 red, b2 green, b3 blue"]
+    if any(b.desired_rotation is not None for b in scene.bodies):
+        keys.append("faint: the desired attitude R_d")
+    if any(not b.pinned for b in scene.bodies):
+        keys.append("thin line: the flown trail")
+    else:
+        keys.append("drawn in place: the attitude is the point")
+    rows.append(f"<div>{'; '.join(keys)}</div>")
     if not scene.planar:
         rows.append("<div>drawn z up: height is -z of the project's z-down frame</div>")
     if note:
@@ -269,7 +278,7 @@ def _legend(scene: Scene, note: str | None) -> str:
     return ('<div id="cvdrake-legend" style="position:fixed;left:8px;bottom:8px;'
             'background:rgba(255,255,255,0.85);padding:6px 9px;font:12px sans-serif;'
             'border-radius:4px;max-width:46vw">'
-            f'<div style="font-weight:bold">{html_text.escape(scene.title)}</div>'
+            f'<div style="font-weight:bold">{html_text.escape(scene.heading)}</div>'
             + "".join(rows) + "</div>")
 
 
@@ -403,7 +412,7 @@ def _place_all(meshcat, scene, t, at):
 def _camera(scene: Scene):
     """(camera position, target) in Meshcat's frame: the middle of what is drawn, seen from
     the south-west and above, far enough for all of it to fit in the default 75 deg view."""
-    low, high = _bounds(scene)
+    low, high = _bounds(scene, framed=True)
     target = (low + high) / 2
     radius = max(float(np.linalg.norm(high - low)) / 2, 0.5)
     distance = 1.05 * radius / math.sin(math.radians(_FOV_DEG) / 2)

@@ -76,16 +76,28 @@ class Curve:
 @dataclass
 class Scene:
     """A run in space: its bodies, its references, whether it is planar (see the module
-    doc) and its `title` (the runner gives the scenario's name)."""
+    doc), its `title` (the runner gives the scenario's name) and a `caption` (what it
+    shows, the thesis' figure it redraws)."""
 
     bodies: list
     references: list = field(default_factory=list)
     planar: bool = False
     title: str = ""
+    caption: str = ""
 
     @property
-    def duration(self) -> float:
-        return max((float(b.t[-1]) for b in self.bodies if len(b.t)), default=0.0)
+    def heading(self) -> str:
+        return f"{self.title}: {self.caption}" if self.caption else self.title
+
+    def near_references(self, reach: float = 0.0) -> list:
+        """Each reference's points (M, 3) within the box of what the bodies are drawn at,
+        grown by max(1 m, half its size) plus `reach` [m]: the part of a long path that the
+        run comes near (all of it if no body moves)."""
+        shown = np.vstack([b.shown_position() for b in self.bodies])
+        low, high = shown.min(axis=0) - reach, shown.max(axis=0) + reach
+        grow = max(1.0, 0.5 * float(np.max(high - low)))
+        return [c.points[np.all((c.points >= low - grow) & (c.points <= high + grow), axis=1)]
+                for c in self.references]
 
 
 def vehicle_kind(vehicle: str) -> tuple[str, int | None]:
@@ -165,8 +177,9 @@ def _height(points: np.ndarray, planar: bool) -> np.ndarray:
 
 
 def path3d_figure(scene: Scene):
-    """The 3-D path figure (after Figures 4.1, 4.3, 5.1 and §7.3): each reference, each
-    body's flown curve with its start dot, z as height, equal axes. Returns a Figure."""
+    """The 3-D path figure (after Figures 4.1, 4.3, 5.1 and §7.3): each reference (the part
+    the run comes near), each moving body's flown curve with its start dot, z as height,
+    equal axes. Returns a Figure."""
     import matplotlib.pyplot as plt
 
     from cvdrake.diagrams import plotting  # noqa: F401  (the Agg backend)
@@ -174,11 +187,13 @@ def path3d_figure(scene: Scene):
     fig = plt.figure(figsize=(8.5, 6.5))
     ax = fig.add_subplot(projection="3d")
     everything = []
-    for curve, color in zip(scene.references, ("g", "c", "y")):
-        h = _height(curve.points, scene.planar)
-        ax.plot(curve.points[:, 0], curve.points[:, 1], h, color, lw=2.2, ls="--",
-                label=curve.label)
-        everything.append(np.column_stack([curve.points[:, :2], h]))
+    near = scene.near_references()
+    for curve, points, color in zip(scene.references, near, ("g", "c", "y")):
+        if not len(points):
+            continue
+        h = _height(points, scene.planar)
+        ax.plot(points[:, 0], points[:, 1], h, color, lw=2.2, ls="--", label=curve.label)
+        everything.append(np.column_stack([points[:, :2], h]))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, body in enumerate(b for b in scene.bodies if not b.pinned):
         p = body.position
@@ -198,7 +213,7 @@ def path3d_figure(scene: Scene):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("height [m]" if scene.planar else "height -z [m]")
-    ax.set_title(scene.title)
+    ax.set_title(scene.heading)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     return fig

@@ -201,14 +201,10 @@ def _path_figure(title, path):
 
         s = series["state"]
         if "trajectory" in series:
-            tr = series["trajectory"]
-            px, py, pz = tr["px"], tr["py"], tr["pz"]
+            px, py = series["trajectory"]["px"], series["trajectory"]["py"]
         else:
-            pts = path.points(600)
-            px, py = pts[:, 0], pts[:, 1]
-            pz = s["z"][0] - series["path_errors"]["f_z"][0] + 0.0 * px
-        fig = plt.figure(figsize=(12, 5))
-        ax = fig.add_subplot(1, 2, 1)
+            px, py = path.points(600).T
+        fig, ax = plt.subplots(figsize=(6.5, 6))
         ax.plot(px, py, "g", lw=2, label="desired")
         ax.plot(s["x"], s["y"], "r", lw=1, label="actual")
         ax.plot(s["x"][0], s["y"][0], "ro")
@@ -216,13 +212,7 @@ def _path_figure(title, path):
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.legend()
-        ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-        ax3.plot(px, py, -pz, "g", lw=2)
-        ax3.plot(s["x"], s["y"], -s["z"], "r", lw=1)
-        ax3.set_xlabel("x [m]")
-        ax3.set_ylabel("y [m]")
-        ax3.set_zlabel("height -z [m]")
-        fig.suptitle(title)
+        ax.set_title(title)
         fig.tight_layout()
         return fig
 
@@ -315,7 +305,8 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
         metrics["min_rotor_force"] = float(series["rotor_forces"].data.min()) \
             if "rotor_forces" in series else 0.0
     figures = {"overview": _overview_figure(f"{name}: errors, tilt and speed", build.path),
-               "path": _path_figure(f"{name}: path", build.path),
+               "path": _path_figure(f"{name}: path seen from above (in 3-D: path3d.png)",
+                                    build.path),
                "errors": _errors_figure(f"{name}: translational and attitude errors",
                                         build.path),
                "attitude": _euler_figure(f"{name}: desired and actual attitude")}
@@ -338,7 +329,11 @@ def _scene(config, series, runs=(("", ""),)):
         elif f"{prefix}path_errors" in series:
             path, height, _ = path_from_trajectory(trajectory_from_table(config["trajectory"]))
             references.append(curve_of_path(path, height=height))
-    return Scene(bodies, references)
+    caption = ""
+    if len(runs) == 1 and kind == "quadrotor" and config["trajectory"]["kind"] == "circle":
+        caption = ("the path (cf. Figures 7.8, 7.11)" if "path_errors" in series else
+                   "the trajectory (cf. Figures 7.2b, 7.5)")
+    return Scene(bodies, references, caption=caption)
 
 
 def _compare_scene(config, series):

@@ -88,7 +88,7 @@ from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
 from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
-from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
+from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import (
     Scene,
@@ -215,21 +215,6 @@ def _bounds(loop, path):
             Bound("speed", "m/s", 20.0, lambda ctx: float(np.linalg.norm(state(ctx)[15:18]))))
 
 
-def _path_figure(title, path, series):
-    def make(_series):
-        import matplotlib.pyplot as plt
-
-        pts = path.points(600)
-        fig = plt.figure(figsize=(9, 6))
-        ax = fig.add_subplot(projection="3d")
-        plot_space_path(ax, pts, series["state"].data[:, 12:15], "rigid body")
-        ax.set_title(title)
-        fig.tight_layout()
-        return fig
-
-    return make
-
-
 def _profiles_figure(title, profile, yaw):
     def make(series):
         tr, ext = series["transformed"], series["extended"]
@@ -331,8 +316,7 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
         f"{len(tfl.form.x)} states; internal dynamics of dimension {tfl.internal_dimension})",
         f"det D at the start state: {det_start:.6g} (the controller's model; proportional to "
         "x13^2 cos(phi) / cos(theta), no l^2: ERRATA 22)"])
-    figures = {"path": _path_figure(f"{name}: {path.name} (cf. Figure 4.1)", path, series),
-               "profiles": _profiles_figure(f"{name}: speed and yaw (cf. Figure 4.2)",
+    figures = {"profiles": _profiles_figure(f"{name}: speed and yaw (cf. Figure 4.2)",
                                             profile, yaw),
                "path_error": _error_figure(f"{name}: distance to the path", distances,
                                            config["settle_time"])}
@@ -344,7 +328,7 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
 def _spline_scene(config, series):
     return Scene([rigid_body_body(series, "state", "rigid-body", "rigid body (§4.5)",
                                   half_extents=inertia_box(RigidBodyParams().J))],
-                 [curve_of_path(_path(config))])
+                 [curve_of_path(_path(config))], caption="the spline (cf. Figure 4.1)")
 
 
 register(Scenario(
@@ -429,28 +413,6 @@ def quadrotor_metrics(series, path, vehicle, settle_time):
     return m, d
 
 
-def _quadrotor_path_figure(title, path, distances, settle_time):
-    def make(series):
-        import matplotlib.pyplot as plt
-
-        pts = path.points(400)
-        t = series["state"].t
-        fig = plt.figure(figsize=(12, 5))
-        ax = fig.add_subplot(1, 2, 1, projection="3d")
-        plot_space_path(ax, pts, series["state"].data[:, 12:15], "quadrotor")
-        ax2 = fig.add_subplot(1, 2, 2)
-        late = t >= settle_time
-        ax2.plot(t[late], 1000 * distances[late], "r")
-        ax2.set_xlabel("time [s]")
-        ax2.set_ylabel(f"distance to the path after {settle_time:g} s [mm]")
-        ax2.grid(True, alpha=0.3)
-        fig.suptitle(title)
-        fig.tight_layout()
-        return fig
-
-    return make
-
-
 def _xi_figure(title):
     def make(series):
         tr = series["transformed"]
@@ -484,6 +446,16 @@ def _augmented_figure(title):
     return make
 
 
+def _quadrotor_case(config):
+    """(the noise case, the numbers of the thesis' figures of path, transformed and
+    augmented states) of a `cv-quadrotor-circle` config."""
+    if config["noise"]["profile"] == "none":
+        return "no noise", (3, 4, 5)
+    if config["augmented_noise"]:
+        return "sensor noise, noisy zeta", (9, 10, 11)
+    return "sensor noise", (6, 7, 8)
+
+
 def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle"):
     from cvdrake.diagrams.vehicles import make_vehicle
     from cvdrake.params import QuadrotorParams
@@ -513,11 +485,9 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
         vehicle=vehicle, measurement=config["measurement"],
         augmented="thrust-sensor" if config["augmented_noise"] else "integrators")
     metrics, distances = quadrotor_metrics(series, path, vehicle, config["settle_time"])
-    case, figs = (("no noise", (3, 4, 5)) if noise.name == "none" else
-                  ("sensor noise, noisy zeta", (9, 10, 11)) if config["augmented_noise"] else
-                  ("sensor noise", (6, 7, 8)))
-    figures = {"path": _quadrotor_path_figure(f"{name}, {case}: path (cf. Figure 4.{figs[0]})",
-                                              path, distances, config["settle_time"]),
+    case, figs = _quadrotor_case(config)
+    figures = {"path_error": _error_figure(f"{name}, {case}: distance to the path", distances,
+                                           config["settle_time"]),
                "transformed": _xi_figure(f"{name}, {case}: transformed states (cf. Figure "
                                          f"4.{figs[1]})"),
                "augmented": _augmented_figure(f"{name}, {case}: zeta and pwm (cf. Figure "
@@ -533,8 +503,10 @@ def _level_circle(config):
 
 
 def _quadrotor_scene(config, series):
+    case, figs = _quadrotor_case(config)
     return Scene([rigid_body_body(series, "state", "quadrotor", "quadrotor")],
-                 [curve_of_path(_level_circle(config))])
+                 [curve_of_path(_level_circle(config))],
+                 caption=f"{case}, the path (cf. Figure 4.{figs[0]})")
 
 
 register(Scenario(

@@ -73,7 +73,7 @@ from cvdrake.scalar import cos, sin
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import hover_thrust
 from cvdrake.diagrams.fast import ENGINES
-from cvdrake.diagrams.plotting import plot_space_path, stacked_axes
+from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.scenarios.cv import _fly, path_distances
@@ -191,9 +191,7 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
                                       progress=progress, label=name, **options)
     series["internal"] = internal_series(series, quad, body)
     metrics = _metrics(series, path, quad, body, config, rotors)
-    figures = {"path": _path_figure(f"{name}: the path on three rotors (cf. Figure 5.1)", path,
-                                    series),
-               "speed": _speed_figure(f"{name}: speed along the path (cf. Figure 5.2)",
+    figures = {"speed": _speed_figure(f"{name}: speed along the path (cf. Figure 5.2)",
                                       config["speed"]),
                "yaw_rate": _yaw_figure(f"{name}: yaw rate mu1' and mu2 (cf. Figure 5.3)",
                                        metrics["yaw_rate_predicted"])}
@@ -240,24 +238,6 @@ def _metrics(series, path, quad, body, config, rotors):
     return m
 
 
-def _path_figure(title, path, series):
-    def make(_series):
-        import matplotlib.pyplot as plt
-
-        pts = path.points(600)
-        pos = series["state"].data[:, 12:15]
-        lo, hi = pos[:, 0].min() - 0.5, pos[:, 0].max() + 0.5
-        keep = (pts[:, 0] >= lo) & (pts[:, 0] <= hi)
-        fig = plt.figure(figsize=(9, 6))
-        ax = fig.add_subplot(projection="3d")
-        plot_space_path(ax, pts[keep], pos, "quadrotor, rotor 2 off", desired_fmt="g--")
-        ax.set_title(title)
-        fig.tight_layout()
-        return fig
-
-    return make
-
-
 def _speed_figure(title, speed):
     def make(series):
         tr = series["transformed"]
@@ -294,7 +274,8 @@ def _yaw_figure(title, predicted):
 
 def _scene(config, series):
     return Scene([rigid_body_body(series, "state", "quadrotor", "quadrotor",
-                                  failed_rotor=FAILED_ROTOR)], [curve_of_path(_path(config))])
+                                  failed_rotor=FAILED_ROTOR)], [curve_of_path(_path(config))],
+                 caption="the path on three rotors (cf. Figure 5.1)")
 
 
 register(Scenario(
