@@ -70,11 +70,15 @@ class Chromium:
                 "--disable-sync", "--disable-extensions", "--remote-debugging-pipe",
                 f"--user-data-dir={self.profile}", f"--window-size={width},{height}",
                 "about:blank"]
-        try:
-            self.process = subprocess.Popen(args, preexec_fn=wire, close_fds=False,
-                                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+        try:  # preexec runs before the child closes every fd but 3 and 4
+            self.process = subprocess.Popen(args, preexec_fn=wire, close_fds=True,
+                                            pass_fds=(3, 4), stdin=subprocess.DEVNULL,
+                                            stdout=subprocess.DEVNULL,
                                             stderr=subprocess.DEVNULL)
         except OSError as err:
+            for fd in (to_browser[1], from_browser[0]):
+                os.close(fd)
+            shutil.rmtree(self.profile, ignore_errors=True)
             raise BrowserError(f"cannot start {executable}: {err}") from None
         finally:
             os.close(to_browser[0])
@@ -126,8 +130,8 @@ class Chromium:
                                                 "awaitPromise": True}, session)
         if "exceptionDetails" in result:
             detail = result["exceptionDetails"]
-            text = detail.get("exception", {}).get("description") or detail.get("text")
-            raise BrowserError(f"page script failed: {text}")
+            text = detail.get("exception", {}).get("description") or detail.get("text") or ""
+            raise BrowserError(f"page script failed: {text.strip().splitlines()[0]}")
         return result["result"].get("value")
 
     def close(self):
@@ -154,7 +158,7 @@ class Capture:
     [pixels], the instant `time` [s] shown, per vehicle (Meshcat path) its screen `boxes`
     (x0, y0, x1, y1 in pixels, clipped to the screen) and `changed` (the fraction of the
     box's pixels that differ once the vehicle is hidden), and every URL the page
-    `requests`ed."""
+    `requests`ed. `time` is the longest clip's (every clip lasts the whole replay)."""
 
     png: str
     width: int
@@ -243,7 +247,7 @@ def capture_replay(page: str, png: str, *, at: float | None = None, width: int =
         shown = chromium.evaluate(
             "(() => { const a = viewer.animator; a.pause();"
             + ("" if at is None else f" a.seek({float(at)});")
-            + " viewer.set_dirty(); return a.actions.length ? a.actions[0].time : 0; })()",
+            + " viewer.set_dirty(); return Math.max(0, ...a.actions.map(x => x.time)); })()",
             session)
         if script:
             chromium.evaluate(f"(() => {{ {script} }})()", session)

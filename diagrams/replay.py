@@ -31,7 +31,6 @@ import html as html_text
 import logging
 import math
 import os
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,9 +163,11 @@ def _underwater(meshcat, path, color, body):
     _part(meshcat, f"{path}/nose", Sphere(0.03), (1.0, 0.85, 0.1, 1.0), (0.0, 0.0, -0.37))
     _part(meshcat, f"{path}/propeller", Cylinder(0.05, 0.01), (0.3, 0.3, 0.3, 1.0),
           (0.0, 0.0, 0.42))
-    _part(meshcat, f"{path}/rudder", Box(0.005, 0.16, 0.07), (0.9, 0.45, 0.1, 1.0),
+    # the rudder turns the flow along b2 (tau_x): a plate in the b1-b3 plane; the stern
+    # planes along b1 (tau_y): a plate in the b2-b3 plane
+    _part(meshcat, f"{path}/rudder", Box(0.16, 0.005, 0.07), (0.9, 0.45, 0.1, 1.0),
           (0.0, 0.0, 0.32))
-    _part(meshcat, f"{path}/stern_planes", Box(0.16, 0.005, 0.07), (0.9, 0.45, 0.1, 1.0),
+    _part(meshcat, f"{path}/stern_planes", Box(0.005, 0.16, 0.07), (0.9, 0.45, 0.1, 1.0),
           (0.0, 0.0, 0.32))
 
 
@@ -198,22 +199,18 @@ _DRAW = {"quadrotor": _quadrotor, "satellite": _satellite, "tailsitter": _tailsi
 
 
 # ---------------------------------------------------------------- the page
-@contextmanager
 def _quiet_meshcat():
-    """A Meshcat on a free loopback port, without its start-up log line."""
+    """A Meshcat on a free loopback port (the page never connects to it), without its
+    start-up log line."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
     logger = logging.getLogger("drake")
     level = logger.level
     logger.setLevel(logging.WARNING)
     try:
-        meshcat = Meshcat(MeshcatParams(host="localhost", show_stats_plot=False))
+        return Meshcat(MeshcatParams(host="localhost", port=0, show_stats_plot=False))
     finally:
         logger.setLevel(level)
-    try:
-        yield meshcat
-    finally:
-        del meshcat
 
 
 def _to_meshcat(points: np.ndarray, planar: bool) -> np.ndarray:
@@ -248,7 +245,7 @@ def _bounds(scene: Scene, *, framed: bool = False):
         shown += [p - r, p + r]
     references = scene.near_references() if framed else [c.points for c in scene.references]
     pts = np.vstack(shown + [_to_meshcat(p, scene.planar) for p in references if len(p)])
-    return pts.min(axis=0), pts.max(axis=0)
+    return np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
 
 
 def _legend(scene: Scene, note: str | None) -> str:
@@ -296,38 +293,37 @@ def replay_html(scene: Scene, *, note: str | None = None) -> tuple[str, int, flo
     planar = scene.planar
     low, high = _bounds(scene)
     ground = 0.0 if planar else min(0.0, float(low[2]) - 0.05)
-    with _quiet_meshcat() as meshcat:
-        meshcat.SetProperty("/Axes", "visible", False)
-        meshcat.SetTransform("/Grid", RigidTransform([0.0, 0.0, ground + 0.001]))
-        span = float(np.max(high[:2] - low[:2])) + 2.0
-        centre = (low + high) / 2
-        _part(meshcat, "/cvdrake/ground", Box(span, span, 0.002), (0.86, 0.88, 0.84, 1.0),
-              (centre[0], centre[1], ground - 0.001))
-        world = "/cvdrake/world_frame"
-        _triad(meshcat, world, 0.3, radius=0.006)
-        if not planar:
-            meshcat.SetTransform(world, RigidTransform(RollPitchYaw(math.pi, 0.0, 0.0),
-                                                       [0.0, 0.0, 0.0]))
-        for i, curve in enumerate(scene.references):
-            pts = _to_meshcat(curve.points, planar)
-            meshcat.SetLine(f"/cvdrake/reference{i}", pts.T, 3.0, Rgba(0.12, 0.64, 0.12, 1.0))
-            if curve.t is not None:
-                meshcat.SetObject(f"/cvdrake/reference{i}_now", Sphere(0.03),
-                                  Rgba(0.12, 0.64, 0.12, 0.9))
-        trails = []
-        for k, body in enumerate(scene.bodies):
-            color = _BODY_COLORS[k % len(_BODY_COLORS)]
-            root = f"/cvdrake/body{k}"
-            _DRAW[body.kind](meshcat, f"{root}/vehicle", color, body)
-            r = vehicle_half_extent(body.kind, body.size)
-            _triad(meshcat, f"{root}/vehicle/axes", 0.9 * r, radius=0.008)
-            if body.desired_rotation is not None:
-                _triad(meshcat, f"{root}/desired", 1.2 * r, opacity=0.3, radius=0.012)
-            if not body.pinned:
-                trails.append(_add_trail(meshcat, f"{root}/trail", body, color, planar))
-        animation = _record(meshcat, scene, times, fps, trails)
-        page = meshcat.StaticHtml()
-        del animation
+    meshcat = _quiet_meshcat()
+    meshcat.SetProperty("/Axes", "visible", False)
+    meshcat.SetTransform("/Grid", RigidTransform([0.0, 0.0, ground + 0.001]))
+    span = float(np.max(high[:2] - low[:2])) + 2.0
+    centre = (low + high) / 2
+    _part(meshcat, "/cvdrake/ground", Box(span, span, 0.002), (0.86, 0.88, 0.84, 1.0),
+          (centre[0], centre[1], ground - 0.001))
+    world = "/cvdrake/world_frame"
+    _triad(meshcat, world, 0.3, radius=0.006)
+    if not planar:
+        meshcat.SetTransform(world, RigidTransform(RollPitchYaw(math.pi, 0.0, 0.0),
+                                                   [0.0, 0.0, 0.0]))
+    for i, curve in enumerate(scene.references):
+        pts = _to_meshcat(curve.points, planar)
+        meshcat.SetLine(f"/cvdrake/reference{i}", pts.T, 3.0, Rgba(0.12, 0.64, 0.12, 1.0))
+        if curve.t is not None:
+            meshcat.SetObject(f"/cvdrake/reference{i}_now", Sphere(0.03),
+                              Rgba(0.12, 0.64, 0.12, 0.9))
+    trails = []
+    for k, body in enumerate(scene.bodies):
+        color = _BODY_COLORS[k % len(_BODY_COLORS)]
+        root = f"/cvdrake/body{k}"
+        _DRAW[body.kind](meshcat, f"{root}/vehicle", color, body)
+        r = vehicle_half_extent(body.kind, body.size)
+        _triad(meshcat, f"{root}/vehicle/axes", 0.9 * r, radius=0.008)
+        if body.desired_rotation is not None:
+            _triad(meshcat, f"{root}/desired", 1.2 * r, opacity=0.3, radius=0.012)
+        if not body.pinned:
+            trails.append(_add_trail(meshcat, f"{root}/trail", body, color, planar))
+    _record(meshcat, scene, times, fps, trails)
+    page = meshcat.StaticHtml()
     return page.replace("</body>", _legend(scene, note) + "\n</body>", 1), len(times), fps
 
 
@@ -355,8 +351,8 @@ def _record(meshcat, scene, times, fps, trails):
     for k, t in enumerate(times):
         at = (k + 0.25) / fps  # inside frame k whether Meshcat rounds or floors
         _place_all(meshcat, scene, float(t), at)
-        for piece, first in appear:
-            if k == 0 or k == first:
+        for piece, first in appear:  # a clip loops on its own length: key the last frame
+            if k in (0, first, len(times) - 1):
                 meshcat.SetProperty(piece, "visible", bool(k >= first), at)
     meshcat.StopRecording()
     animation = meshcat.get_mutable_recording()
@@ -365,7 +361,6 @@ def _record(meshcat, scene, times, fps, trails):
     animation.set_repetitions(LOOPS)
     meshcat.PublishRecording()
     _place_all(meshcat, scene, float(times[0]), None)  # the scene before playing: frame 0
-    return animation
 
 
 def _sample(t_body, t):

@@ -25,7 +25,8 @@ holds one complete result):
                    wall_time_s, realtime_factor (the whole run), simulation_wall_time_s and
                    simulation_realtime_factor (the simulators alone), engine ("fast" or
                    "reference") and engine_note (why not the one asked for), versions,
-                   files, replay (frames, fps, bytes of replay.html, or null)
+                   files, replay (frames, fps, bytes of replay.html; null without one;
+                   {"error": ...} if drawing it failed)
     log.npz        time series (see `cvdrake.diagrams.timeseries`); for a stopped or
                    diverged run, the samples up to the stop
     replay.html    the 3-D replay of the run (`cvdrake.diagrams.replay`; also for a stopped or
@@ -324,7 +325,8 @@ def run_scene(name: str, config: dict, series: dict):
     if scenario.scene is None or not series:
         return None
     scene = scenario.scene(config, series)
-    scene.title = name
+    if scene is not None:
+        scene.title = name
     return scene
 
 
@@ -353,11 +355,15 @@ def _write(result: RunResult, output, out: str, plots: bool):
     for stem, text in result.tables.items():
         write_text(os.path.join(out, stem + ".txt"), text)
         files.append(stem + ".txt")
-    scene = run_scene(result.scenario, result.config, result.series)
-    if scene is not None and result.config.get("replay", True):
-        result.replay = _write_replay(scene, out, _status_line(result.status, result.reason,
-                                                               result.stop_time))
-        files.append("replay.html")
+    try:
+        scene = run_scene(result.scenario, result.config, result.series)
+        if scene is not None and result.config.get("replay", True):
+            result.replay = _write_replay(scene, out, _status_line(
+                result.status, result.reason, result.stop_time))
+            files.append("replay.html")
+    except Exception as err:  # a replay that fails costs the replay, never the result
+        scene = None
+        result.replay = {"error": f"{type(err).__name__}: {brief(str(err))}"}
     if plots and output is not None:
         for stem, make_figure in output.figures.items():
             save_figure(make_figure(result.series), os.path.join(out, stem + ".png"))

@@ -15,9 +15,10 @@ config parser and the runner what a valid config and a successful run are:
   beyond it has status "diverged";
 - `dependent_defaults(defaults, config) -> defaults`: defaults that follow a choice the
   user made (the body of the chosen vehicle); the overrides are applied to what it returns;
-- `scene(config, series) -> Scene`: the run in space (`cvdrake.diagrams.scene`), for its
-  3-D replay and its `path3d.png`; a scenario with one takes the config key `replay`
-  (default true: write `replay.html`).
+- `scene(config, series) -> Scene | None`: the run in space (`cvdrake.diagrams.scene`),
+  for its 3-D replay and its `path3d.png` (None when the series hold no body: a run that
+  stopped before logging one); a scenario with one takes the config key `replay` (default
+  true: write `replay.html`).
 
 `register` refuses declarations that name no config value or that the defaults break.
 """

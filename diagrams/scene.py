@@ -89,15 +89,20 @@ class Scene:
     def heading(self) -> str:
         return f"{self.title}: {self.caption}" if self.caption else self.title
 
-    def near_references(self, reach: float = 0.0) -> list:
-        """Each reference's points (M, 3) within the box of what the bodies are drawn at,
-        grown by max(1 m, half its size) plus `reach` [m]: the part of a long path that the
-        run comes near (all of it if no body moves)."""
+    def near_references(self) -> list:
+        """Each reference's points (M, 3) within the box of where the bodies are drawn,
+        grown by max(1 m, half its size): the part of a long path the run comes near, with
+        a NaN row wherever it leaves the box (no chord is drawn across a gap)."""
         shown = np.vstack([b.shown_position() for b in self.bodies])
-        low, high = shown.min(axis=0) - reach, shown.max(axis=0) + reach
+        low, high = shown.min(axis=0), shown.max(axis=0)
         grow = max(1.0, 0.5 * float(np.max(high - low)))
-        return [c.points[np.all((c.points >= low - grow) & (c.points <= high + grow), axis=1)]
-                for c in self.references]
+        out = []
+        for curve in self.references:
+            inside = np.all((curve.points >= low - grow) & (curve.points <= high + grow), axis=1)
+            pts = np.where(inside[:, None], curve.points, np.nan)
+            keep = inside | np.concatenate([[False], inside[:-1]])  # one NaN after each piece
+            out.append(pts[keep] if inside.any() else np.empty((0, 3)))
+        return out
 
 
 def vehicle_kind(vehicle: str) -> tuple[str, int | None]:
@@ -193,7 +198,7 @@ def path3d_figure(scene: Scene):
             continue
         h = _height(points, scene.planar)
         ax.plot(points[:, 0], points[:, 1], h, color, lw=2.2, ls="--", label=curve.label)
-        everything.append(np.column_stack([points[:, :2], h]))
+        everything.append(np.column_stack([points[:, :2], h])[~np.isnan(h)])
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, body in enumerate(b for b in scene.bodies if not b.pinned):
         p = body.position

@@ -338,8 +338,8 @@ def _scene(config, series, runs=(("", "state", "reference"),)):
     bodies = [rigid_body_body(series, state, kind, label or config["vehicle"],
                               reference=reference, pinned=True, failed_rotor=failed,
                               display_offset=(0.0, 1.4 * (k - (len(runs) - 1) / 2), 0.0))
-              for k, (label, state, reference) in enumerate(runs)]
-    return Scene(bodies)
+              for k, (label, state, reference) in enumerate(runs) if state in series]
+    return Scene(bodies) if bodies else None  # a run that stopped early logged none
 
 
 def _exact_vs_printed_scene(config, series):

@@ -382,8 +382,10 @@ def _scene(defaults, runs):
     def scene(config, series):
         linkage = float(np.radians(config["linkage_error_deg"]))
         bodies = [car_body(series, f"{prefix}state", label, wheelbase=CarParams().l,
-                           linkage_error=linkage) for prefix, label in runs]
-        return Scene(bodies, [curve_of_path(_path(config, defaults))], planar=True)
+                           linkage_error=linkage) for prefix, label in runs
+                  if f"{prefix}state" in series]
+        return Scene(bodies, [curve_of_path(_path(config, defaults))], planar=True) \
+            if bodies else None
 
     return scene
 

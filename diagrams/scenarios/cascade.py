@@ -321,6 +321,8 @@ def _scene(config, series, runs=(("", ""),)):
     kind, failed = vehicle_kind(config["vehicle"])
     bodies, references = [], []
     for label, prefix in runs:
+        if f"{prefix}state" not in series:  # a run that stopped before this one
+            continue
         bodies.append(rigid_body_body(series, f"{prefix}state", kind, label or config["vehicle"],
                                       reference=f"{prefix}attitude_reference",
                                       failed_rotor=failed))
@@ -333,7 +335,7 @@ def _scene(config, series, runs=(("", ""),)):
     if len(runs) == 1 and kind == "quadrotor" and config["trajectory"]["kind"] == "circle":
         caption = ("the path (cf. Figures 7.8, 7.11)" if "path_errors" in series else
                    "the trajectory (cf. Figures 7.2b, 7.5)")
-    return Scene(bodies, references, caption=caption)
+    return Scene(bodies, references, caption=caption) if bodies else None
 
 
 def _compare_scene(config, series):

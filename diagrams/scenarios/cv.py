@@ -642,11 +642,11 @@ def _vehicles_figure(title, runs, settle_time):
 
 def _others_scene(config, series):
     bodies = []
-    for vehicle in _other_vehicles():
+    for vehicle in (v for v in _other_vehicles() if f"{v}_state" in series):
         kind, failed = vehicle_kind(vehicle)
         bodies.append(rigid_body_body(series, f"{vehicle}_state", kind, vehicle,
                                       failed_rotor=failed))
-    return Scene(bodies, [curve_of_path(_path(config))])
+    return Scene(bodies, [curve_of_path(_path(config))]) if bodies else None
 
 
 register(Scenario(
@@ -746,8 +746,9 @@ def _versus_scene(config, series):
     labels = (("cascade", "cascade (ch. 7)"), ("cv", "(4.23)"),
               ("cv_augmented", "(4.23), noisy augmented states"))
     bodies = [rigid_body_body(series, f"{run}_state", "quadrotor", label,
-                              reference=f"{run}_attitude_reference") for run, label in labels]
-    return Scene(bodies, [curve_of_path(_level_circle(config))])
+                              reference=f"{run}_attitude_reference") for run, label in labels
+              if f"{run}_state" in series]
+    return Scene(bodies, [curve_of_path(_level_circle(config))]) if bodies else None
 
 
 register(Scenario(

@@ -125,6 +125,11 @@ def test_every_scenario_family_writes_a_replay_with_its_frames(tmp_path, name, o
     assert len(drawn) == vehicles
     for path in drawn:
         assert tracks[path][".position"] == frames and tracks[path][".quaternion"] == frames
+    # every clip lasts the whole replay (Meshcat loops each clip on its own length)
+    (animation,) = [c for c in page_commands(page) if c["type"] == "set_animation"]
+    ends = {max(k["time"] for k in t["keys"]) for a in animation["animations"]
+            for t in a["clip"]["tracks"]}
+    assert ends == {frames - 1}
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["replay"] == result.replay
     if result.status == "ok":
@@ -149,6 +154,49 @@ def test_a_failed_rotor_is_drawn_red_from_its_failure_on(tmp_path):
     assert result.replay["frames"] == 51
 
 
+def test_a_rotor_failing_mid_run_turns_red_at_its_frame_and_the_trail_grows():
+    t = np.linspace(0.0, 1.0, 101)
+    body = Body("quadrotor", "q", t, np.column_stack([t, 0 * t, -1 + 0 * t]),
+                np.tile(np.eye(3), (101, 1, 1)), failed_rotor=2, failed_from=0.5)
+    from cvdrake.diagrams.replay import replay_html
+
+    page, frames, fps = replay_html(Scene([body]))
+    assert (frames, fps) == (51, pytest.approx(50.0))
+    import tempfile
+
+    with tempfile.NamedTemporaryFile("w", suffix=".html", delete=False) as fh:
+        fh.write(page)
+    (animation,) = [c for c in page_commands(fh.name) if c["type"] == "set_animation"]
+    tracks = {(a["path"], t["name"]): t["keys"] for a in animation["animations"]
+              for t in a["clip"]["tracks"]}
+    healthy = tracks[("/cvdrake/body0/vehicle/rotor2", ".visible")]
+    failed = tracks[("/cvdrake/body0/vehicle/rotor2_failed", ".visible")]
+    assert [k["time"] for k in healthy if not k["value"]][0] == 25  # t = 0.5 s at 50 fps
+    assert [k["time"] for k in failed if k["value"]][0] == 25
+    assert all(k["value"] for k in healthy if k["time"] < 25)
+    # each trail piece: hidden from frame 0, shown from the frame it is flown, to the end
+    pieces = sorted((p for p, _ in tracks if "/trail/" in p),
+                    key=lambda p: int(p.rsplit("/", 1)[1]))
+    firsts = [min(k["time"] for k in tracks[(p, ".visible")] if k["value"]) for p in pieces]
+    assert firsts == sorted(firsts) and firsts[-1] == 50
+    assert all(tracks[(p, ".visible")][-1]["value"] for p in pieces)
+
+
+def test_near_references_cut_a_long_path_without_a_chord():
+    t = np.linspace(0.0, 1.0, 11)
+    body = Body("quadrotor", "q", t, np.zeros((11, 3)), np.tile(np.eye(3), (11, 1, 1)))
+    x = np.linspace(-10.0, 10.0, 201)
+    curve = np.column_stack([x, np.sin(x), 0 * x])  # leaves the box on both sides
+    (near,) = Scene([body], [type("C", (), {"points": curve})()]).near_references()
+    finite = near[~np.isnan(near[:, 0])]
+    assert np.all(np.abs(finite[:, 0]) <= 1.0 + 1e-12) and len(finite) == 21
+    u = np.cos(np.linspace(0, 2 * np.pi, 200)) * 5.0  # a path in and out twice: two pieces
+    (twice,) = Scene([body], [type("C", (), {"points": np.column_stack(
+        [u, 0 * u, 0 * u])})()]).near_references()
+    gaps = np.isnan(twice[:, 0])
+    assert gaps.sum() == 2 and not gaps[0] and gaps[-1]  # two pieces, each ended by NaN
+
+
 def test_replay_false_writes_none_and_cvdrake_replay_writes_it_again(tmp_path):
     result = diagrams.run("free-body-flips", {"replay": False}, duration=2.0,
                           out=str(tmp_path))
@@ -160,6 +208,15 @@ def test_replay_false_writes_none_and_cvdrake_replay_writes_it_again(tmp_path):
     # the next run into the directory removes it with the rest of the old result
     diagrams.run("free-body-flips", {"replay": False}, duration=2.0, out=str(tmp_path))
     assert not (tmp_path / "replay.html").exists()
+
+
+def test_a_multi_run_scenario_stopped_early_keeps_its_result(tmp_path):
+    with pytest.raises(SimulationError) as info:
+        diagrams.run("attitude-exact-vs-printed", out=str(tmp_path), max_wall=0.05)
+    result = info.value.result
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == result.status == "stopped"
+    assert summary["replay"] is None or summary["replay"]["frames"] >= 1
 
 
 def test_cvdrake_replay_refuses_a_directory_without_a_run(tmp_path):
@@ -193,4 +250,4 @@ def test_path3d_figure_shows_the_reference_and_the_flown_curve(tmp_path):
     assert set(lines) == {"desired path", "q (flown)"}
     x, y, z = lines["q (flown)"].get_data_3d()
     assert np.allclose(z, 1 + t)  # height = -z
-    assert ax.get_box_aspect() is not None
+    assert np.allclose(ax.get_box_aspect(), ax.get_box_aspect()[0])  # equal axes

@@ -49,5 +49,6 @@ def test_the_check_sees_a_vehicle_that_is_not_drawn(tmp_path):
     seen = capture_replay(page, str(tmp_path / "seen.png"), at=0.5)
     unseen = capture_replay(page, str(tmp_path / "unseen.png"), at=0.5, script=transparent)
     (vehicle,) = seen.boxes
+    assert seen.time == pytest.approx(0.5) and unseen.time == pytest.approx(0.5)
     assert seen.changed[vehicle] >= 0.05
     assert unseen.changed[vehicle] < 0.01
