@@ -156,7 +156,12 @@ def _serve(directory: str, port: int):
 
 
 def _analyze(args) -> int:
-    from cvdrake.analysis.catalogue import analysis_names, get_analysis, run_analysis
+    from cvdrake.analysis.catalogue import (
+        analysis_names,
+        get_analysis,
+        headline_rows,
+        run_analysis,
+    )
     from cvdrake.diagrams.config import ConfigError
 
     if args.list:
@@ -167,13 +172,18 @@ def _analyze(args) -> int:
         return 0
     if not args.name:
         raise ConfigError("analyze needs an analysis name or --list")
-    result = run_analysis(args.name, out=args.out, plots=not args.no_plots)
-    import json
-
-    shown = {k: v for k, v in result.items() if k not in ("files",)}
-    print(json.dumps(shown, indent=2))
+    result = run_analysis(args.name, out=args.out, plots=not args.no_plots,
+                          progress=lambda line: print(line, file=sys.stderr, flush=True))
+    rows = headline_rows(result)
+    print(f"{args.name}: computed in {result['wall_time_s']:.1f} s")
+    width = max((len(k) for k, _ in rows), default=0)
+    for key, value in rows:
+        print(f"  {key:<{width}}  {value}")
     if args.out:
-        print(f"results in {args.out}/ ({', '.join(result['files'] + ['result.json'])})")
+        print(f"results in {args.out}/ ({', '.join(result['files'] + ['result.json'])}; "
+              "the full result in result.json)")
+    else:
+        print("(--out DIR writes the full result to DIR/result.json, with the figures)")
     return 0
 
 

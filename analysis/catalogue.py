@@ -34,7 +34,11 @@ from cvdrake.diagrams.results import (  # noqa: E402
     write_json,
 )
 
-__all__ = ["Analysis", "analysis_names", "get_analysis", "run_analysis"]
+__all__ = ["Analysis", "analysis_names", "get_analysis", "run_analysis", "headline_rows",
+           "HEARTBEAT_S"]
+
+HEARTBEAT_S = 5.0
+"""A running analysis says it is still at work this often (s) when asked for progress."""
 
 
 @dataclass(frozen=True)
@@ -87,16 +91,69 @@ def _plain(value):
     return value
 
 
-def run_analysis(name, out=None, plots=True):
+def headline_rows(result: dict, limit: int = 20) -> list:
+    """(dotted key, shown value) of a result's headline numbers: every number, flag and
+    short string, a list of at most four numbers inline, a longer list as its length; at
+    most `limit` rows (the last one says how many more there are)."""
+    rows = []
+
+    def walk(value, key):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                if k not in ("analysis", "files", "wall_time_s"):
+                    walk(v, f"{key}.{k}" if key else k)
+        elif isinstance(value, list):
+            if len(value) <= 4 and all(isinstance(v, (int, float)) for v in value):
+                rows.append((key, "[" + ", ".join(f"{v:.4g}" for v in value) + "]"))
+            else:
+                rows.append((key, f"({len(value)} entries)"))
+        elif isinstance(value, bool) or value is None:
+            rows.append((key, str(value).lower()))
+        elif isinstance(value, (int, float)):
+            rows.append((key, f"{value:.4g}"))
+        else:
+            text = str(value)
+            rows.append((key, text if len(text) <= 60 else text[:57] + "..."))
+
+    walk(result, "")
+    if len(rows) > limit:
+        rows = rows[:limit - 1] + [("...", f"{len(rows) - limit + 1} more in result.json")]
+    return rows
+
+
+@contextlib.contextmanager
+def _heartbeat(name, say):
+    """Call `say(line)` every HEARTBEAT_S seconds while the block runs."""
+    import threading
+
+    done = threading.Event()
+    start = time.perf_counter()
+
+    def beat():
+        while not done.wait(HEARTBEAT_S):
+            say(f"{name}: running, {time.perf_counter() - start:.0f} s")
+
+    thread = threading.Thread(target=beat, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        done.set()
+        thread.join()
+
+
+def run_analysis(name, out=None, plots=True, progress=None):
     """Compute analysis `name`; with `out`, write its figures and `result.json` there (the
-    directory is checked and locked before the computation starts). Returns the result
-    dict (with `wall_time_s` and, with `out`, `files`)."""
+    directory is checked and locked before the computation starts); with `progress` (a
+    function of one line), say every HEARTBEAT_S seconds that it is still running. Returns
+    the result dict (with `wall_time_s` and, with `out`, `files`)."""
     analysis = get_analysis(name)
     with contextlib.ExitStack() as stack:
         if out is not None:
             stack.enter_context(output_directory(out))
         start = time.perf_counter()
-        result, figures = analysis.compute()
+        with _heartbeat(name, progress) if progress else contextlib.nullcontext():
+            result, figures = analysis.compute()
         result = _plain(result)
         result["analysis"] = name
         result["wall_time_s"] = time.perf_counter() - start

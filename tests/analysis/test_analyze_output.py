@@ -1,0 +1,49 @@
+"""`cvdrake analyze` talks like `run`: a short table of the headline numbers on the
+terminal, the full JSON only in --out, and a heartbeat while a long analysis runs."""
+
+import json
+import time
+
+import pytest
+
+import cvdrake.analysis.catalogue as catalogue
+from cvdrake.analysis.catalogue import headline_rows, run_analysis
+from cvdrake_cli import main
+
+
+def test_attitude_eigenvalues_prints_at_most_25_lines(tmp_path, capsys):
+    assert main(["analyze", "attitude-eigenvalues"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert 3 <= len(out) <= 25
+    assert out[0].startswith("attitude-eigenvalues: computed in")
+    assert any("laws.6.19.max_error_to_designed" in line for line in out)
+    assert not any(line.strip().startswith("{") for line in out)  # no raw JSON
+    assert main(["analyze", "attitude-eigenvalues", "--out", str(tmp_path)]) == 0
+    assert len(capsys.readouterr().out.splitlines()) <= 25
+    full = json.loads((tmp_path / "result.json").read_text())
+    assert len(full["laws"]["6.19"]["eigenvalues"]) == 6  # everything is in the file
+
+
+def test_headline_rows_show_scalars_and_short_lists_and_stop_at_the_limit():
+    rows = dict(headline_rows({"a": 1.234567, "b": {"c": [1, 2]}, "d": list(range(9)),
+                               "e": True, "analysis": "x", "wall_time_s": 3.0}))
+    assert rows == {"a": "1.235", "b.c": "[1, 2]", "d": "(9 entries)", "e": "true"}
+    many = headline_rows({f"k{i}": float(i) for i in range(40)}, limit=20)
+    assert len(many) == 20 and many[-1] == ("...", "21 more in result.json")
+
+
+def test_a_long_analysis_says_it_is_still_running(monkeypatch):
+    monkeypatch.setattr(catalogue, "HEARTBEAT_S", 0.05)
+    monkeypatch.setitem(catalogue._REGISTRY, "slow-toy", catalogue.Analysis(
+        "slow-toy", "sleeps", lambda: (time.sleep(0.3) or {"x": 1.0}, {})))
+    lines = []
+    result = run_analysis("slow-toy", progress=lines.append)
+    assert result["x"] == 1.0
+    assert len(lines) >= 3 and all(line.startswith("slow-toy: running, ") for line in lines)
+
+
+@pytest.mark.parametrize("argv", [["analyze"], ["analyze", "nope"]])
+def test_bad_analyze_input_is_one_line(argv, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("cvdrake: error:")
