@@ -106,6 +106,7 @@ def sample_attitude_states(n, *, max_lambda=2 * np.sqrt(2) * 0.999, max_rate=2.0
     return out
 
 
+# implements: (6.14) (6.15) -- printed V, its exact dV/dt, ERRATA 15
 def _printed_v_and_rate(ctrl, R, W, R_d, W_d, u_d):
     """(V, dV/dt) of the printed V (6.14) = 1/2 |e_Omega|^2 + 1/2 |K1 log E|^2 along (6.19)."""
     u = ctrl.law(R, W, R_d, W_d, u_d)[0]  # the closed loop's Omega'
@@ -134,6 +135,7 @@ def check_attitude_candidate(name, *, K1=9.0, K2=6.0, samples=10000, tolerance=1
     return LyapunovReport(name, samples, Vd, V, lam, tolerance)
 
 
+# implements: (5.14) (5.16) -- Lemma 5.6.1
 def check_body_rate_drag(*, J=None, k_r=0.05, samples=10000, max_rate=20.0, seed=0,
                          tolerance=1e-12):
     """Lemma 5.6.1: dV/dt of V = sum J_i x_i^2 along (5.14) (rotor drag k_r [N m s])."""

@@ -40,6 +40,7 @@ def _ratio_stats(computed, printed):
     return {"min": float(r.min()), "max": float(r.max())}
 
 
+# implements: (3.5) (3.6)
 def car_tfl(params=None):
     """The engine for the car (3.5) with output (3.6) on the unit circle (nominal 0.3 m/s)."""
     params = CarParams() if params is None else params
@@ -52,6 +53,7 @@ def car_tfl(params=None):
         at=on_path_state(path, 1.0, params))
 
 
+# implements: (3.7)
 def car(samples=8, seed=0):
     """Relative degree and det D of the car on the unit circle (module doc)."""
     params = CarParams()
@@ -115,6 +117,7 @@ def _triple(path, chi, s_grad):
     return float(g[0] @ np.cross(g[1], t))
 
 
+# implements: (4.13) (4.16)
 def cv_tfl(path_name="circle", body=None):
     """(engine, path, a state on the path) for (4.13) with output (4.16)."""
     body = RigidBodyParams() if body is None else body
@@ -130,6 +133,7 @@ def cv_tfl(path_name="circle", body=None):
     return tfl, path, at
 
 
+# implements: (4.19) -- without l^2, ERRATA 22
 def cv_extended(path_name="circle", samples=6, seed=0, body=None):
     """Relative degree and det D of (4.13) with output (4.16) (module doc)."""
     body = RigidBodyParams() if body is None else body
@@ -161,6 +165,7 @@ def _failed_rotor_form(quad):
     return ControlAffineForm.from_system(ft_model(quad, body)), body
 
 
+# implements: (5.4) (5.6) (5.8) (5.9) -- ERRATA 6, 7, 9
 def failed_rotor(samples=6, seed=0, quad=None):
     """(5.4) with output (5.6): relative degree, annihilator of (5.8), det(dT/dx) vs (5.9)."""
     quad = QuadrotorParams() if quad is None else quad
@@ -224,6 +229,7 @@ def failed_rotor(samples=6, seed=0, quad=None):
                        "vanishes exactly where (5.9) does: C1 = 0"}
 
 
+# implements: (7.18)-(7.20)
 def xy_outer_loop(u_t=16.17, m=1.65, samples=8, seed=0, radius=1.3):
     """(7.18) with the §7.2 outer loop's circle functions: {2, 2} and det D vs (7.20)."""
     A = np.block([[np.zeros((2, 2)), np.eye(2)], [np.zeros((2, 4))]])

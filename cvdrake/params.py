@@ -176,6 +176,7 @@ class QuadrotorParams:
     def _reversible_gain_kgf(self) -> float:
         return (self.pwm_offset_kgf + self.pwm_gain_kgf * self.pwm_cap ** 2) / self.pwm_cap ** 2
 
+    # implements: (2.9) -- read in kgf, ERRATA 17
     def rotor_force(self, pwm):
         """Rotor force (N) of (2.9) at a pwm value (scalar-generic); reversible rotors:
         c pwm |pwm| (class doc)."""
@@ -183,6 +184,7 @@ class QuadrotorParams:
             return KGF_IN_N * self._reversible_gain_kgf() * pwm * abs(pwm)
         return KGF_IN_N * (self.pwm_offset_kgf + self.pwm_gain_kgf * pwm * pwm)
 
+    # implements: (2.9) -- its inverse
     def pwm_for_force(self, force):
         """Inverse of (2.9): the pwm value giving `force` (N), scalar-generic; forces below
         `rotor_force(0)` map to (almost) 0 (clipped inside the square root). Reversible

@@ -208,6 +208,7 @@ class Path:
     def _segment(self, a, b):
         return float(self._gauss([a, b])[0])
 
+    # implements: (4.15) -- varpi
     def closest_parameter(self, y):
         """varpi(y) of (4.15): the parameter of the closest point of the curve (the nearest
         of 401 points of the domain, then Newton on <sigma - y, sigma'> = 0)."""

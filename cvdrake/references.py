@@ -107,6 +107,7 @@ def from_function(fn: Callable) -> ReferenceSpec:
     return ReferenceSpec("function", np.eye(3), function=fn)
 
 
+# implements: (6.4)
 def reference_at(spec: ReferenceSpec, t):
     """(R_d (3x3), Omega_d (3), u_d (3)) of `spec` at time t (scalar-generic)."""
     zero = 0.0 * t

@@ -191,6 +191,7 @@ def right_jacobian_inv(phi):
     return np.eye(3) + 0.5 * K + d * (K @ K)
 
 
+# implements: (2.5)
 def adj(R, X):
     """Adjoint map (2.5): `R X R^T` for a skew 3x3 `X`, or `R x` for a 3-vector `x`.
 
@@ -205,6 +206,7 @@ def adj(R, X):
     raise ValueError(f"adj: X must be a 3-vector or a 3x3 skew matrix, got shape {X.shape}")
 
 
+# implements: (6.5) -- Lambda
 def distance(R1, R2):
     """The thesis' Lambda: `||I - R1^T R2||_F` (0 for equal rotations, 2 sqrt 2 at pi).
 
@@ -337,6 +339,7 @@ def rot_z(a):
     return np.array([[c, -s, z], [s, c, z], [z, z, o]])
 
 
+# implements: (4.4) -- z-y-x, ERRATA 3, 4, 5
 def euler_to_rotation(euler):
     """`R = Rz(psi) Ry(theta) Rx(phi)` from `euler = (phi, theta, psi)` (rad), as in (4.4)
     with ERRATA 4-5 applied (`R[2,2] = cos(theta) cos(phi)`)."""
@@ -372,6 +375,7 @@ def rotation_to_euler(R):
     return np.array([atan2(R[2, 1], R[2, 2]), theta, atan2(R[1, 0], R[0, 0])])
 
 
+# implements: (4.1) (4.2)
 def euler_rate_map(euler):
     """M(Phi) of (4.2): `Phi' = M(Phi) Omega` for z-y-x angles and body rates Omega.
 

@@ -181,6 +181,7 @@ class ControlAffineForm:
         return cls(x, f, G)
 
 
+# implements: (3.4) (4.12) -- chains of integrators before the inputs
 @TemplateSystem.define("DynamicExtension_", scope=sys.modules[__name__])
 def DynamicExtension_(T):
     class Impl(LeafSystem_[T]):
@@ -397,6 +398,7 @@ class TransverseFeedbackLinearization:
             "at": [repr(float(v)) for v in at], "max_order": self._max_order})
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
+    # implements: (3.9) -- b and D of y^(r) = b + D w
     def _derive(self):
         """The Lie derivatives up to the relative degree: `chains`, `D`, `b`, `formulas`
         (symbolic; done at construction, or on first use when the derivation was on disk)."""
@@ -508,6 +510,7 @@ class TransverseFeedbackLinearization:
             i += r
         return chains, b, D
 
+    # implements: (3.8) -- T(x)
     def transform(self, x):
         """T(x): the transformed coordinates, output after output (3.8)."""
         return np.concatenate(self.evaluate(x)[0])
@@ -515,6 +518,7 @@ class TransverseFeedbackLinearization:
     def decoupling_matrix(self, x):
         return self.evaluate(x)[2]
 
+    # implements: (3.10) (3.11) (4.23) (5.11) -- w = D^-1 (-b + v)
     def feedback(self, x, v, *, t=None):
         """w = D^-1 (-b + v) at state x for auxiliary inputs v (m). ValueError, checked
         before inverting, where D is singular: |det D| below SINGULAR_RATIO times its value
@@ -522,6 +526,7 @@ class TransverseFeedbackLinearization:
         _, b, D = self.evaluate(x)
         return self.linearising_input(b, D, v, t=t)
 
+    # implements: (3.10) (4.23) (5.11) -- w = D^-1 (-b + v)
     def linearising_input(self, b, D, v, *, t=None):
         """w = D^-1 (-b + v) for b, D already evaluated (`evaluate`), checked as `feedback`."""
         det = float(np.linalg.det(D)) if np.all(np.isfinite(D)) else float("nan")
@@ -620,6 +625,7 @@ class TFLController(LeafSystem):
         w, eta, v = self._law(context)
         state.get_mutable_vector().SetFromVector(np.concatenate([w, eta, v]))
 
+    # implements: (3.12) (3.13) (4.25)-(4.27) -- gains positive, signs flipped
     def control(self, x, t):
         """(w, transformed coordinates, v) at state x and time t (plain function)."""
         if self.guard is not None:

@@ -46,6 +46,7 @@ def _symbolic_derivatives(plant, n):
     return x, u, sym.EvalTimeDerivatives(ctx).CopyToVector()
 
 
+# checks: (2.7) (7.2) (7.3) (7.4) (7.7) (7.8) -- z down, ERRATA 1
 def test_01_frame_is_z_down_with_thrust_along_minus_R_e3():
     p = RigidBodyParams()
     x, u, f = _symbolic_derivatives(RigidBodyPlant(p), 18)
@@ -64,6 +65,7 @@ def test_01_frame_is_z_down_with_thrust_along_minus_R_e3():
         == pytest.approx(-p.g)
 
 
+# checks: (2.7) (4.5) -- one thrust input, ERRATA 2
 def test_02_u_t_u_f_and_tau_f_are_one_total_thrust_input():
     p = RigidBodyParams(k_t=0.2)
     rb, eu = RigidBodyPlant(p), EulerRigidBodyPlant(p)
@@ -79,6 +81,7 @@ def test_02_u_t_u_f_and_tau_f_are_one_total_thrust_input():
         assert np.allclose(d_rb, -so3.euler_to_rotation(Phi)[:, 2] / p.m, atol=1e-15)
 
 
+# checks: (4.5) -- x, y rows, ERRATA 23
 def test_23_euler_model_translational_rows_follow_2_7_not_the_printed_signs():
     p = RigidBodyParams()
     x, u, f = _symbolic_derivatives(EulerRigidBodyPlant(p), 12)
@@ -97,6 +100,7 @@ def test_23_euler_model_translational_rows_follow_2_7_not_the_printed_signs():
 
 # --- 3, 4, 5: the z-y-x chart ---------------------------------------------------------
 
+# checks: (4.4)
 def test_03_04_05_zyx_chart_rx_row_and_r33():
     phi, theta, psi = Variable("phi"), Variable("theta"), Variable("psi")
     R = so3.euler_to_rotation(np.array([phi, theta, psi], dtype=object))
@@ -119,6 +123,7 @@ def test_03_04_05_zyx_chart_rx_row_and_r33():
 
 # --- 6, 7: the failed rotor -----------------------------------------------------------
 
+# checks: (2.6) (5.1) (5.2) -- ERRATA 6
 def test_06_failed_rotor_roll_torque_and_the_gyroscopic_term():
     from cvdrake.vehicles.models import quadrotor_matrix
 
@@ -177,6 +182,7 @@ def test_09_the_implicit_form_of_5_7_vanishes_on_the_curve():
 
 # --- 10: the tailsitter's right flap ---------------------------------------------------
 
+# checks: (2.11) (2.14) -- ERRATA 10
 def test_10_the_right_flap_moves_the_torques_and_the_map_is_invertible():
     from cvdrake.vehicles.models import Tailsitter
 
@@ -195,6 +201,7 @@ def test_10_the_right_flap_moves_the_torques_and_the_map_is_invertible():
 
 # --- 11, 12: the outer loops -----------------------------------------------------------
 
+# checks: (7.8) -- ERRATA 11
 def test_11_desired_attitude_columns_normalised_b1d_and_the_heading_condition():
     from cvdrake.controllers.position import extract_thrust_attitude
 
@@ -261,6 +268,7 @@ def test_16_det_D_is_4_cos_theta_one_plus_cos_theta():
 
 # --- 17, 18: the quadrotor's numbers --------------------------------------------------
 
+# checks: (2.9) -- ERRATA 17
 def test_17_the_printed_pwm_map_cannot_hover_4_493_kg_and_the_chosen_set_can():
     q = QuadrotorParams()
     kgf = q.rotor_force(200.0) / 9.80665, q.rotor_force(160.0) / 9.80665

@@ -180,6 +180,7 @@ class _AttitudeControllerBase:
         return cross(Omega, self.J @ Omega) + self.J @ u
 
 
+# implements: (6.12) -- exact derivatives of f, ERRATA 13, 15
 @TemplateSystem.define("ExactCRController_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def ExactCRController_(T):
@@ -218,6 +219,7 @@ def ExactCRController_(T):
     return Impl
 
 
+# implements: (6.19) -- as printed; it linearises e_Omega, ERRATA 14
 @TemplateSystem.define("AlmostGlobalController_", scope=sys.modules[__name__])
 def AlmostGlobalController_(T):
     class Impl(LeafSystem_[T], _AttitudeControllerBase):
@@ -262,6 +264,7 @@ def AlmostGlobalController_(T):
     return Impl
 
 
+# implements: (6.10) (6.23) -- minus sign before K1 f restored, ERRATA 16
 @TemplateSystem.define("LocalController_", scope=sys.modules[__name__])
 def LocalController_(T):
     class Impl(LeafSystem_[T], _AttitudeControllerBase):

@@ -33,6 +33,7 @@ TABLE_3_1 = {"transversal": (30.0, 20.0, 10.0), "tangential": (0.0, 30.0, 20.0)}
 EXTENSION = ([2, 0], "speed through two integrators, steering rate direct")
 
 
+# implements: (3.4) (3.5)
 def car_model(params: CarParams | None = None, nominal_speed: float = 0.3, **plant_options):
     """The extended car (3.5): CarPlant behind the dynamic extension (3.4), input w (2),
     state (6). `plant_options` go to CarPlant (linkage_error, limit_steering)."""
@@ -50,6 +51,7 @@ def on_path_state(path: Path, lam: float, params: CarParams | None = None):
                      0.0, 0.0])
 
 
+# implements: (3.6)-(3.13) -- Table 3.1 gains
 def car_path_following(path: Path, *, params: CarParams | None = None, speed: float = 0.3,
                        gains=None, period: float | None = None, offset: float = 0.0):
     """The chapter-3 controller for `path` at `speed` [m/s] along it (the nominal speed of

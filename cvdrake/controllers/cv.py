@@ -51,6 +51,7 @@ EXTENSION = [2, 0, 0, 0]  # the thrust through two integrators, the torques dire
 PITCH_LIMIT_DEG = 85.0
 
 
+# implements: (4.12) (4.13)
 def cv_model(body: RigidBodyParams | None = None):
     """The extended Euler model (4.13): `EulerRigidBodyPlant(body)` behind the dynamic
     extension (4.12); input w (4), state (14) as in the module doc."""
@@ -82,6 +83,7 @@ def check_pitch(x, t=None):
 check_pitch.bounds = {1: (-np.radians(PITCH_LIMIT_DEG), np.radians(PITCH_LIMIT_DEG))}
 
 
+# implements: (4.16) (4.23) (4.25)-(4.27)
 def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=None,
                       path_reference=None, yaw=None, period: float | None = None,
                       offset: float = 0.0, at=None):

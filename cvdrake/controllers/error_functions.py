@@ -85,6 +85,7 @@ class ErrorFunction:
         """f along s -> (R exp(s hat xi), R_d exp(s hat xi_d)) as Jets in s (None: fixed)."""
         return self(_flow_jets(R, xi), _flow_jets(R_d, xi_d))
 
+    # implements: (6.11) -- exact derivatives, ERRATA 13
     def flow_derivatives(self, R, R_d, Omega, Omega_d, u_d) -> FlowDerivatives:
         """Exact f, f', A, B u_d and c at (R, R_d, Omega, Omega_d, u_d)."""
         zero = 0.0 * Omega[0]

@@ -69,6 +69,7 @@ def ft_body(quad: QuadrotorParams | None = None, **drag) -> RigidBodyParams:
     return dataclasses.replace(quad.body, **{**FT_DRAG, **drag})
 
 
+# implements: (5.1) (5.2) -- the tau_p row, ERRATA 6
 def ft_input_map(quad: QuadrotorParams | None = None) -> np.ndarray:
     """(4, 3): U_RB = (u_t, tau_p, tau_q, tau_r) from (u_t, tau_q, tau_r) with rotor
     `FAILED_ROTOR` off: the working rotors' forces that meet u_t, tau_q, tau_r, through the
@@ -82,6 +83,7 @@ def ft_input_map(quad: QuadrotorParams | None = None) -> np.ndarray:
     return M
 
 
+# implements: (5.2) (5.4)
 def ft_model(quad: QuadrotorParams | None = None, body: RigidBodyParams | None = None):
     """The extended model (5.4): `EulerRigidBodyPlant(body)` (default `ft_body(quad)`)
     behind `ft_input_map(quad)` and the dynamic extension of u_t; input w (3), state (14)."""
@@ -98,6 +100,7 @@ def ft_model(quad: QuadrotorParams | None = None, body: RigidBodyParams | None =
     return extend(inner, EXTENSION, name="quadrotor, rotor 2 off (extended, 5.4)")
 
 
+# implements: (5.6) (5.11)
 def fault_tolerant_path_following(path: Path, *, quad: QuadrotorParams | None = None,
                                   body: RigidBodyParams | None = None, gains=None,
                                   path_reference=None, period: float | None = None,
@@ -133,6 +136,7 @@ def fault_tolerant_path_following(path: Path, *, quad: QuadrotorParams | None = 
         periods=[None, None, length], period=period, offset=offset, guard=check_pitch)
 
 
+# implements: (5.8) -- corrected mu2, ERRATA 7
 def internal_states(x, quad: QuadrotorParams | None = None, body=None):
     """(mu1, mu2) of extended states `x` (..., 14, or their first six: angles and body
     rates): the yaw psi [rad] and x4 / J_z +

@@ -47,6 +47,7 @@ OUTER_PERIOD = 0.01  # s, the positioning system's rate
 _STATE = 18  # [u_t, R_d (9), Omega_d (3), Omega_d' (3), t_k, valid]
 
 
+# implements: (7.3) (7.7) (7.8) -- z down, ERRATA 1, 11
 def extract_thrust_attitude(T, v_d):
     """(u_t / m, R_d) from the thrust acceleration `T` (3) and heading vector `v_d` (3),
     (7.7)-(7.8) with ERRATA 11; scalar-generic (float, AutoDiffXd, Jet). ValueError where
@@ -231,6 +232,7 @@ def PositionTrackingController_(T):
                                    self.velocity_port.Eval(context),
                                    self.trajectory_port.Eval(context))
 
+        # implements: (7.1)-(7.8) -- z down, ERRATA 1, 11
         def command_at(self, position, velocity, trajectory):
             """(u_t [N], R_d, Omega_d, Omega_d', T) for one measurement (plain function)."""
             traj = np.asarray(trajectory)
@@ -317,6 +319,7 @@ def PathFollowingController_(T):
                             omega_terms=other.omega_terms, period=other.period,
                             offset=other.offset, converter=converter)
 
+        # implements: (7.12)-(7.17) (7.19) -- z down, ERRATA 12
         def acceleration(self, p, v):
             """Commanded acceleration (3) and the path errors at position p, velocity v."""
             a1, g1, h1, _, g2, h2 = self.path.functions(p[0], p[1])
@@ -339,6 +342,7 @@ def PathFollowingController_(T):
             return self.command_at(self.position_port.Eval(context),
                                    self.velocity_port.Eval(context))
 
+        # implements: (7.9)-(7.11) (7.14) -- z-down rows, ERRATA 1, 12
         def command_at(self, position, velocity):
             """(u_t [N], R_d, Omega_d, Omega_d', T) for one measurement (plain function)."""
             p, v = np.asarray(position), np.asarray(velocity)

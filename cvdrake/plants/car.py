@@ -26,6 +26,7 @@ def check_steering(steering, t):
                          f"t = {t:.6g} s reached 90 deg (tan x4 unbounded)")
 
 
+# implements: (3.1)
 @TemplateSystem.define("CarPlant_", scope=sys.modules[__name__])
 def CarPlant_(T):
     class Impl(LeafSystem_[T]):

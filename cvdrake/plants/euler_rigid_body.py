@@ -44,6 +44,7 @@ def euler_state_from_rigid_body(x_rb):
     return np.concatenate([rotation_to_euler(R), Omega, chi, v])
 
 
+# implements: (4.3) (4.5) -- x, y rows signed as in 2.7, ERRATA 23; drag of 5.2
 @TemplateSystem.define("EulerRigidBodyPlant_", scope=sys.modules[__name__])
 def EulerRigidBodyPlant_(T):
     class Impl(LeafSystem_[T]):

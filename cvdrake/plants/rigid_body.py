@@ -62,6 +62,7 @@ def split_rigid_body_state(x):
     return x[0:9].reshape(3, 3), x[9:12], x[12:15], x[15:18]
 
 
+# implements: (2.3) (2.6) (2.7) (5.2) -- z down, ERRATA 1; of 5.2 only the drag terms
 @TemplateSystem.define("RigidBodyPlant_", scope=sys.modules[__name__])
 def RigidBodyPlant_(T):
     class Impl(LeafSystem_[T]):

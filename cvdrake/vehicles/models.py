@@ -150,6 +150,7 @@ class Satellite(VehicleModel):
         return as_vector(u_rb, 4, "thrust_torque")
 
 
+# implements: (2.8) -- N_Q
 def quadrotor_matrix(l: float, d: float) -> np.ndarray:
     """N_Q of (2.8): U_RB = N_Q (f1, f2, f3, f4)."""
     return np.array([[1.0, 1.0, 1.0, 1.0], [0.0, -l, 0.0, l], [-l, 0.0, l, 0.0],
@@ -217,6 +218,7 @@ class Quadrotor(VehicleModel):
 _AXES = {"tau_x": 1, "tau_y": 2, "tau_z": 3}
 
 
+# implements: (5.1) -- N_Q without rotor 2, ERRATA 6
 class FailedRotorQuadrotor(VehicleModel):
     """Quadrotor with rotor `failed` (1..4) off (5.1): three inputs, the forces of the
     working rotors, and U_RB = N_3 U with N_3 the columns of N_Q that remain.
@@ -401,6 +403,7 @@ class Tailsitter(VehicleModel):
         vb = _body_velocity(x)
         return vb[1] * vb[1] + smax(vb[2], 0.0) ** 2
 
+    # implements: (2.10)-(2.14) -- right flap uses delta_r, ERRATA 10
     def map(self, u, x=None):
         p = self.params
         f_r, f_l, d_r, d_l = as_vector(u, 4, "tailsitter input")

@@ -18,6 +18,7 @@ def test_tangent_basis_spans_the_right_perturbations():
     assert np.allclose(E[:, :3] @ d, step, atol=1e-11)
 
 
+# checks: (2.6)
 def test_free_rigid_body_in_tangent_coordinates():
     """A free body spinning about a principal axis: the SO(3)-reduced linearisation has
     the Euler-equation eigenvalues and no trace of the restoring term's -k directions."""
@@ -37,6 +38,7 @@ def test_free_rigid_body_in_tangent_coordinates():
     assert np.all(np.abs(np.linalg.eigvals(lin.A).real) < 1e-9)  # no -k_orth modes
 
 
+# checks: (6.12) (6.19) (6.23)
 @pytest.mark.parametrize("law", ["exact", "6.19", "6.23"])
 def test_attitude_loop_eigenvalues_are_the_designed_roots(law):
     K1, K2 = np.diag([9.0, 16.0, 4.0]), np.diag([6.0, 5.0, 3.0])

@@ -17,6 +17,7 @@ def test_samples_respect_the_region():
     assert max(np.linalg.norm(W) for _, W, *_ in states) <= 2.0
 
 
+# checks: (6.12) (6.19)
 def test_exact_law_and_scalar_6_19_have_no_violation_on_10_4_states():
     for name in ("exact", "6.19"):
         rep = check_attitude_candidate(name, K1=9.0, K2=6.0,
@@ -24,6 +25,7 @@ def test_exact_law_and_scalar_6_19_have_no_violation_on_10_4_states():
         assert rep.violations.size == 0 and rep.max_v_dot < 0
 
 
+# checks: (6.14) (6.15) -- the printed V fails, ERRATA 15
 def test_anisotropic_gains_and_the_printed_v_fail_where_the_report_says():
     aniso = check_attitude_candidate("6.19", K1=np.diag([4.0, 9.0, 25.0]), samples=2000)
     printed = check_attitude_candidate("6.19-printed", K1=9.0, samples=2000)
@@ -33,11 +35,13 @@ def test_anisotropic_gains_and_the_printed_v_fail_where_the_report_says():
     assert aniso.summary()["min_lambda_of_violation"] > 0.5
 
 
+# checks: (5.14) (5.16)
 def test_lemma_5_6_1_holds_with_the_proof_s_rate():
     rep = check_body_rate_drag(samples=10000)
     assert rep.violations.size == 0 and rep.bound_error < 1e-9
 
 
+# checks: (6.23)
 def test_region_of_attraction_of_6_23_matches_lambda_below_2():
     runs = region_of_attraction(samples=24, seed=1)
     for lam, converged in runs:

@@ -9,6 +9,7 @@ from cvdrake.diagrams.simulation import make_simulator
 Q = QuadrotorParams()
 
 
+# checks: (2.9)
 def test_pwm_map_2_9_and_its_inverse():
     for pwm in np.linspace(1.0, 200.0, 50):
         f = Q.rotor_force(pwm)

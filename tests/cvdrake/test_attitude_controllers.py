@@ -70,6 +70,7 @@ def linear_solution(f0, fd0, t):
     return np.array([expm(M * ti) @ z0 for ti in t])
 
 
+# checks: (6.12)
 @pytest.mark.parametrize("name,reference", [
     ("6.4.2", flips([1.0, 0.5, 0.0], 1.5, R0=so3.exp([0.0, 0.2, 0.0]))),
     ("6.4.3", flips([1.0, 0.5, 0.0], 1.5, R0=so3.exp([0.0, 0.2, 0.0]))),
@@ -88,6 +89,7 @@ def test_exact_law_makes_the_error_dynamics_linear(name, reference):
     assert np.abs(expected[:, 3:] - fd.data).max() <= 1e-6
 
 
+# checks: (6.12)
 def test_exact_law_with_a_user_defined_error_function():
     def tilted(R, R_d):  # 2 log(R_d^T R), as a skew matrix
         return so3.hat(2.0 * so3.log(R_d.T @ R))
@@ -100,6 +102,7 @@ def test_exact_law_with_a_user_defined_error_function():
     assert np.abs(expected[:, :3] - f.data).max() <= 1e-6
 
 
+# checks: (6.10) (6.23)
 def test_local_closed_form_equals_the_exact_law_with_the_same_f():
     exact = ExactCRController("6.4.3", J=BODY, K1=K1, K2=K2)
     local = LocalController(J=BODY, K1=K1, K2=K2)
@@ -126,6 +129,7 @@ def _e_omega_rate(controller, R, Omega, R_d, Omega_d, u_d):
     return np.array([x.d1 for x in e])
 
 
+# checks: (6.19) -- ERRATA 14
 def test_almost_global_closed_form_linearises_the_rate_error_exactly():
     ctrl = AlmostGlobalController(J=BODY, K1=K1, K2=K2)
     worst = 0.0
@@ -141,6 +145,7 @@ def test_almost_global_closed_form_linearises_the_rate_error_exactly():
     assert worst <= 1e-9
 
 
+# checks: (6.11) -- ERRATA 13
 def test_printed_derivative_of_log_is_not_the_true_one_errata_13():
     ef = EXAMPLES["6.4.2"]
     R_d, R = so3.exp([0.1, 0.2, 0.3]), so3.exp([1.2, -0.4, 0.5])
@@ -153,6 +158,7 @@ def test_printed_derivative_of_log_is_not_the_true_one_errata_13():
     assert np.abs(d.f_dot - printed).max() > 1e-2
 
 
+# checks: (6.12) (6.19) (6.23)
 @pytest.mark.parametrize("make,angle", [
     (lambda: ExactCRController("6.4.3", J=BODY, K1=K1, K2=K2), 0.6),
     (lambda: LocalController(J=BODY, K1=K1, K2=K2), 0.6),
@@ -201,6 +207,7 @@ def test_user_error_functions_are_validated():
     assert isinstance(error_function(lambda R, R_d: so3.log(R_d.T @ R)), ErrorFunction)
 
 
+# checks: (6.4)
 def test_references_give_the_exosystem_derivatives():
     for spec in [sinusoid([1, 0, 0], np.radians(170), 0.5), flips([0, 1, 1], 2.5),
                  from_function(lambda t: so3.exp(np.array([0.3 * t, 0.2 * t * t, 0.0])))]:

@@ -17,6 +17,7 @@ def _dense_closest(path, y, n=200001):
     return fine[np.argmin(np.sum((pts - y) ** 2, axis=1))]
 
 
+# checks: (4.15)
 def test_closest_point_and_arc_length_of_the_thesis_paths():
     circle = Path.circle(1.3, center=(0.5, -0.2))
     y = np.array([2.0, 1.0])

@@ -20,6 +20,7 @@ from cvdrake.tfl import ControlAffineForm
 QUAD = QuadrotorParams()
 
 
+# checks: (5.1) (5.2) -- ERRATA 6
 def test_the_input_map_meets_thrust_and_two_torques_and_its_roll_row_is_errata_6():
     M = ft_input_map(QUAD)
     np.testing.assert_allclose(M[[0, 2, 3]], np.eye(3), atol=1e-12)
@@ -33,6 +34,7 @@ def test_the_section_5_7_path_gives_relative_degree_4_4_4_and_two_internal_state
     assert law.tfl.internal_dimension == 2
 
 
+# checks: (5.8) -- ERRATA 7
 def test_mu2_annihilates_every_input_vector_field():
     # ERRATA 7: d(mu2) g_i = 0, by central differences of `internal_states` at random states
     form = ControlAffineForm.from_system(ft_model(QUAD))
@@ -51,6 +53,7 @@ def test_mu2_annihilates_every_input_vector_field():
         assert np.abs(grad @ g).max() <= 1e-8 * (np.abs(grad) @ np.abs(g)).max()
 
 
+# checks: (5.2)
 def test_the_steady_spin_is_the_yaw_torque_of_a_level_hover_over_the_rotational_drag():
     # Lemma 5.6.1 on the project's own model: the Euler plant with the drag of (5.2)
     # driven through the failed rotor's map by a level hover's inputs (u_t = m g, tau_q =

@@ -35,6 +35,7 @@ def test_rotation_stays_on_so3_after_60_s_of_tumbling_at_10_rad_s():
     assert so3.orthogonality_error(R) <= 1e-9
 
 
+# checks: (2.3) (2.6)
 def test_torque_free_body_conserves_energy_and_spatial_momentum():
     J = TUMBLE_BODY.J
     Omega0 = np.array([3.0, 9.0, 2.0])
@@ -46,6 +47,7 @@ def test_torque_free_body_conserves_energy_and_spatial_momentum():
     assert np.linalg.norm(h - h0) / np.linalg.norm(h0) <= 1e-8
 
 
+# checks: (2.6)
 def test_torque_free_axisymmetric_body_matches_the_closed_form():
     # J = diag(a, a, c): Omega3 is constant and (Omega1, Omega2) rotates at
     # lambda = (c - a) / a * Omega3.
@@ -58,6 +60,7 @@ def test_torque_free_axisymmetric_body_matches_the_closed_form():
     assert np.allclose(Omega, expected, atol=1e-8)
 
 
+# checks: (2.7)
 def test_free_fall_and_constant_thrust_have_closed_forms():
     p = RigidBodyParams()
     plant = RigidBodyPlant(p)
@@ -74,6 +77,7 @@ def test_free_fall_and_constant_thrust_have_closed_forms():
     assert np.allclose(chi, [2.0, 0, 0] + 0.5 * 4.0 * a, atol=1e-9)
 
 
+# checks: (5.2) -- the drag terms
 def test_drag_terms_of_5_2():
     p = RigidBodyParams(k_t=0.5, k_r=0.2)
     plant = RigidBodyPlant(p)
@@ -96,6 +100,7 @@ def test_hover_is_an_equilibrium(plant_type):
     assert np.abs(plant.EvalTimeDerivatives(context).CopyToVector()).max() < 1e-14
 
 
+# checks: (2.3) (2.6) (2.7)
 def test_linearization_at_hover_gives_the_expected_A_and_B():
     p = RigidBodyParams()
     plant = RigidBodyPlant(p)
@@ -150,6 +155,7 @@ def _drive(plant, x0, duration, torque_amplitude=0.05):
     return samples
 
 
+# checks: (4.3) (4.5)
 def test_euler_model_agrees_with_the_so3_model_away_from_the_singularity():
     p = RigidBodyParams(J=np.array([[0.177, 0.01, 0.0], [0.01, 0.2, -0.005],
                                     [0.0, -0.005, 0.344]]), k_t=0.1, k_r=0.02)
@@ -181,6 +187,7 @@ def test_euler_model_stops_with_a_clear_error_at_the_singularity():
     assert np.all(np.isfinite(context.get_continuous_state_vector().CopyToVector()))
 
 
+# checks: (3.1)
 def test_car_follows_a_circle_of_radius_l_over_tan_steering():
     car = CarPlant(CarParams(l=0.2))
     simulator = make_simulator(car)
@@ -196,6 +203,7 @@ def test_car_follows_a_circle_of_radius_l_over_tan_steering():
                        atol=1e-9)
 
 
+# checks: (3.1)
 def test_car_steering_rate_integrates():
     car = CarPlant()
     context = car.CreateDefaultContext()

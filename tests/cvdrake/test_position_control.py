@@ -10,6 +10,7 @@ from cvdrake.vehicles import Quadrotor
 Q = QuadrotorParams()
 
 
+# checks: (7.3) (7.7) (7.8)
 def test_extraction_inverts_the_thrust_acceleration_in_the_z_down_frame():
     rng = np.random.default_rng(2)
     for _ in range(100):
@@ -23,6 +24,7 @@ def test_extraction_inverts_the_thrust_acceleration_in_the_z_down_frame():
     assert n == pytest.approx(9.8) and np.allclose(R_d, np.eye(3))  # hover, yaw 0
 
 
+# checks: (7.1) (7.6) -- T', T'' along the error dynamics
 @pytest.mark.parametrize("heading_mode", ["fixed", "velocity"])
 def test_omega_d_and_its_rate_are_the_derivatives_of_the_extracted_attitude(heading_mode):
     ctrl = PositionTrackingController(Q.body, heading_mode=heading_mode,
@@ -98,6 +100,7 @@ def test_priority_mixer_keeps_torques_and_gives_way_on_thrust():
             assert np.allclose(f, quad.allocate(u_rb))  # feasible: the plain allocation
 
 
+# checks: (7.15) (7.16) (7.19)
 def test_path_following_law_gives_the_designed_transversal_and_tangential_dynamics():
     from cvdrake.controllers.position import PathFollowingController
     from cvdrake.paths import Path
@@ -118,6 +121,7 @@ def test_path_following_law_gives_the_designed_transversal_and_tangential_dynami
         assert a[2] == pytest.approx(-ctrl.k_z[0] * (-0.2) - ctrl.k_z[1] * 0.1)  # f_z = -0.2
 
 
+# checks: (7.20)
 def test_path_following_refuses_the_singular_point_of_its_decoupling_matrix():
     from cvdrake.controllers.position import PathFollowingController
     from cvdrake.paths import Path

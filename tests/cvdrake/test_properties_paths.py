@@ -42,6 +42,7 @@ def _away_from_the_focal_set(path, y):
     return True
 
 
+# checks: (4.15)
 @SETTINGS
 @given(paths(), point, st.floats(0.0, 1.0))
 def test_the_closest_point_is_a_local_minimiser_of_the_distance(path, y, where):

@@ -97,6 +97,7 @@ def test_angle_is_the_norm_of_the_logarithm(phi):
 
 # --- distance (the thesis' Lambda) ----------------------------------------------------
 
+# checks: (6.5)
 @FAST
 @given(seeds, rotvecs())
 def test_distance_is_two_sqrt_one_minus_cos_of_the_relative_angle(seed, phi):
@@ -129,6 +130,7 @@ def test_hat_is_the_cross_product_and_vee_inverts_it(w, v, seed):
 
 # --- Euler angles ---------------------------------------------------------------------
 
+# checks: (4.4)
 @FAST
 @given(st.floats(-np.pi + 1e-9, np.pi), st.floats(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3),
        st.floats(-np.pi + 1e-9, np.pi))

@@ -55,6 +55,7 @@ def test_hat_is_cross_product_and_vee_inverts_it():
         assert np.allclose(so3.hat(w), -so3.hat(w).T)
 
 
+# checks: (2.5)
 def test_adjoint_maps_body_to_spatial_rates():
     for R in Rotation.random(50, random_state=RNG).as_matrix():
         w = RNG.normal(size=3)
@@ -192,6 +193,7 @@ def test_exp_and_log_evaluate_symbolically():
 
 # --- distance, projection -------------------------------------------------------------
 
+# checks: (6.5)
 def test_distance_is_the_thesis_lambda():
     for a in np.linspace(0, np.pi, 13):
         R = so3.exp([0.0, a, 0.0])
@@ -295,6 +297,7 @@ def test_euler_round_trips_and_gimbal_lock_convention():
         assert np.allclose(so3.euler_to_rotation(e), R, atol=1e-15)
 
 
+# checks: (4.4)
 def test_errata_4_and_5_rotation_entries():
     phi, theta, psi = 0.3, -0.5, 1.2
     R = so3.euler_to_rotation([phi, theta, psi])
@@ -303,6 +306,7 @@ def test_errata_4_and_5_rotation_entries():
     assert R[2, 2] == pytest.approx(np.cos(theta) * np.cos(phi))
 
 
+# checks: (4.1) (4.2)
 def test_rate_map_is_the_derivative_of_the_euler_chart():
     for _ in range(50):
         e = RNG.uniform([-3, -1.4, -3], [3, 1.4, 3])

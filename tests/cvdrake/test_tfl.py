@@ -37,6 +37,7 @@ def test_compiled_expressions_equal_drake_evaluation():
         compile_expressions([a + Variable("c")], [a])
 
 
+# checks: (3.1) (3.4) (3.5)
 def test_control_affine_form_of_the_extended_car_is_3_5():
     form = ControlAffineForm.from_system(car_model(P, 0.3))
     fg = compile_expressions(np.concatenate([form.f, form.G.reshape(-1)]), list(form.x))
@@ -55,6 +56,7 @@ def test_control_affine_form_of_the_extended_car_is_3_5():
         ControlAffineForm.from_system(square)
 
 
+# checks: (3.4) (4.12)
 def test_dynamic_extension_integrates_its_chains():
     ext = DynamicExtension([2, 0], [0.3, 0.1])
     ctx = ext.CreateDefaultContext()
@@ -64,6 +66,7 @@ def test_dynamic_extension_integrates_its_chains():
     assert np.allclose(ext.EvalTimeDerivatives(ctx).CopyToVector(), [-0.5, 4.0])
 
 
+# checks: (3.6) (3.7)
 def test_relative_degree_and_decoupling_determinant_are_3_7():
     """Unit circle with the thesis' outputs (3.6): pi = atan(x2/x1), alpha = x1^2+x2^2-1."""
     form = ControlAffineForm.from_system(car_model(P, 0.3))
@@ -102,6 +105,7 @@ def _closed_loop(controller, model, x0, duration, period=0.05, max_step=0.01):
             chains.FindLog(ctx).data().T)
 
 
+# checks: (3.8)-(3.13)
 def test_along_trajectories_xi_is_the_designed_linear_system():
     path = Path.circle(1.3)
     ctrl = car_path_following(path, speed=0.3)
@@ -119,6 +123,7 @@ def test_along_trajectories_xi_is_the_designed_linear_system():
     assert np.max(np.abs(chains[:, 1] - 0.3 - pred[:, 0])) <= 1e-6
 
 
+# checks: (3.11) (3.12) (3.13) -- path invariance, speed profile
 @pytest.mark.parametrize("path", [Path.circle(1.3), Path.sinusoid(0.8, 1.0, domain=(-2, 30))],
                          ids=["circle", "sinusoid"])
 def test_started_on_the_path_the_car_stays_on_it(path):

@@ -72,6 +72,7 @@ def test_autodiff_jacobian_of_each_map_matches_finite_differences(key):
         assert np.allclose(Jx, fdx, atol=1e-5 * max(1.0, np.abs(fdx).max()))
 
 
+# checks: (2.8)
 def test_quadrotor_matrix_is_2_8_and_invertible():
     N = quadrotor_matrix(0.21, 0.016)
     assert N.tolist() == [[1, 1, 1, 1], [0, -0.21, 0, 0.21], [-0.21, 0, 0.21, 0],
@@ -79,6 +80,7 @@ def test_quadrotor_matrix_is_2_8_and_invertible():
     assert abs(np.linalg.det(N)) > 1e-6
 
 
+# checks: (5.1) -- ERRATA 6
 def test_failed_rotor_2_is_5_1_and_its_reachable_set():
     q = QuadrotorParams()
     l, d = q.l, q.d

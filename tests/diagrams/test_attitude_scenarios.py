@@ -95,6 +95,7 @@ def test_a_run_too_short_to_converge_is_not_reported_as_converged():
         diagrams.run("attitude-stabilization", duration=1.0)
 
 
+# checks: (6.23) -- det D, ERRATA 16
 def test_det_D_is_figure_6_2_from_the_controller_s_input_matrix():
     for a in np.linspace(0, 2 * np.pi, 37):
         assert det_D(a) == pytest.approx(4 * np.cos(a) * (1 + np.cos(a)), abs=1e-12)

@@ -11,6 +11,7 @@ IDEAL = {"estimator": "none", "controller.period": 0.0, "linkage_error_deg": 0.0
          "noise.profile": "none"}
 
 
+# checks: (3.12) (3.13)
 def test_ideal_loop_converges_to_the_circle_exactly():
     r = diagrams.run("car-circle", IDEAL, duration=40.0)
     assert r.metrics["steady_state_path_error"] <= 1e-6

@@ -7,6 +7,7 @@ from cvdrake.diagrams.metrics import attitude_errors, rotations
 from cvdrake.diagrams.simulation import RunDiverged
 
 
+# checks: (7.5) (7.8) -- commanded tilt atan of v^2 / r g
 @pytest.mark.parametrize("speed,max_rms,tilt", [(1.2, 0.01, (6.0, 12.0)),
                                                  (3.3, 0.03, (40.0, 55.0))])
 def test_tracking_circle_with_table_4_1_noise(speed, max_rms, tilt):

@@ -12,6 +12,7 @@ SHORT_PROFILE = {"speed_profile.times": [0.0, 4.0, 8.0],
                  "speed_profile.speeds": [1.0, 0.0, -1.0], "settle_time": 5.0}
 
 
+# checks: (4.23) (4.25)-(4.27)
 def test_with_an_exact_model_the_body_stays_on_the_spline_to_a_micrometre():
     result = diagrams.run("cv-spline-profiles", {
         **SHORT_PROFILE, "model_error.mass_scale": 1.0,
@@ -36,6 +37,7 @@ def test_with_the_model_error_of_section_4_5_the_claims_hold_within_a_centimetre
     assert m["relative_degree_sum"] == 14.0
 
 
+# checks: (4.19) -- ERRATA 22
 def test_the_start_determinant_is_the_closed_form_of_4_19_without_l_squared():
     try:
         result = diagrams.run("cv-spline-profiles", {"settle_time": 0.3}, duration=0.5,
@@ -62,6 +64,7 @@ def _quadrotor(overrides):
                         duration=12.0, progress=False)
 
 
+# checks: (4.23)
 def test_the_noise_free_quadrotor_follows_the_circle_precisely():
     on_sensors = _quadrotor({})  # IMU at 1 kHz, IPS at 100 Hz, the motors' lag, pwm map
     assert on_sensors.status == "ok"
@@ -127,6 +130,7 @@ def test_chapter_4_against_the_cascade_under_table_4_1_noise():
     assert m["cv_to_cascade"] < 0.5 and m["cv_augmented_to_cascade"] < 0.5
 
 
+# checks: (4.26)
 def test_a_path_point_reference_stops_the_body_at_that_arc_length():
     from cvdrake.controllers.cv import cv_path_following, path_point
     from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
