@@ -1,0 +1,58 @@
+"""Render the committed pictures of the scenario pages: every registered scenario run with
+its defaults (seed 0), its headline figure copied to docs/scenarios/NAME.png and what the
+run gave (status, metrics, engine, the command) to docs/scenarios/NAME.json.
+
+    python docs/render_scenarios.py [NAME ...]
+
+The docs build does not run scenarios; it reads these files (each page says so and names
+the command). A scenario without its rendering fails tests/test_docs.py.
+"""
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+
+from cvdrake import diagrams
+from cvdrake.diagrams.runner import run_scene
+from cvdrake.diagrams.simulation import SimulationError
+
+HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "scenarios")
+
+
+def headline(files, planar):
+    """The figure a page shows: path3d.png where there is one (not for the car, whose
+    plane its own path figure shows), else the first figure."""
+    pngs = [f for f in files if f.endswith(".png") and not f.startswith("diagram")]
+    if "path3d.png" in pngs and not planar:
+        return "path3d.png"
+    pngs = [f for f in pngs if f != "path3d.png"]
+    return pngs[0] if pngs else None
+
+
+def render(name):
+    with tempfile.TemporaryDirectory() as out:
+        try:
+            result = diagrams.run(name, {"replay": False}, out=out)
+        except SimulationError as err:
+            result = err.result
+        scene = run_scene(name, result.config, result.series)
+        figure = headline(result.files, scene is not None and scene.planar)
+        if figure:
+            shutil.copyfile(os.path.join(out, figure), os.path.join(HERE, f"{name}.png"))
+        record = {"scenario": name, "command": f"cvdrake run {name} --out DIR",
+                  "status": result.status, "reason": result.reason,
+                  "figure": figure, "engine": result.engine,
+                  "sim_time_s": result.sim_time_s, "wall_time_s": round(result.wall_time_s, 1),
+                  "metrics": result.metrics, "files": result.files}
+        with open(os.path.join(HERE, f"{name}.json"), "w") as fh:
+            json.dump(record, fh, indent=1)
+            fh.write("\n")
+        print(f"{name}: {result.status}, {figure}, {result.wall_time_s:.1f} s", flush=True)
+
+
+if __name__ == "__main__":
+    os.makedirs(HERE, exist_ok=True)
+    for scenario in sys.argv[1:] or diagrams.scenario_names():
+        render(scenario)

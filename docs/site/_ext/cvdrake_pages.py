@@ -1,0 +1,433 @@
+"""Sphinx extension: the pages generated from the project itself, written into
+`generated/` of the docs source before Sphinx reads it (so they cannot drift from the code):
+
+- `generated/scenarios/NAME.rst`: per registered scenario, what it reproduces, the command,
+  its config keys (default, unit, allowed values, meaning: `cvdrake.diagrams.glossary`), its
+  metrics (definition, unit, the value of the committed rendering), and its figure, all
+  from the scenario registry and `docs/scenarios/NAME.{png,json}` (rendered by
+  `docs/render_scenarios.py`, not at build time);
+- `generated/analyses/NAME.rst`: per analysis, from its registry entry and
+  `docs/analyses/NAME.{png,json}` (`docs/render_analyses.py`);
+- `generated/equations.rst`: the equation index, from the `# implements: (n.m)` markers in
+  the library and the `# checks: (n.m)` markers in the tests (`equation_markers`);
+- `generated/checks.rst`: the source of every marked test;
+- `generated/api/*.rst`: per module, its docstring and every public (and every marked)
+  function and class with its signature and docstring, shown as written.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import json
+import os
+import re
+import shutil
+from dataclasses import dataclass
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
+LIBRARY = {"cvdrake": "cvdrake", "diagrams": "cvdrake.diagrams", "analysis": "cvdrake.analysis"}
+_MARK = re.compile(r"^\s*# (implements|checks): (.*)$")
+_EQ = re.compile(r"\((\d+)\.(\d+)\)(?:-\((\d+)\.(\d+)\))?")
+
+
+# ------------------------------------------------------------------ equation markers
+@dataclass(frozen=True)
+class Marker:
+    """One marker: the `kind` ("implements" or "checks"), the equations it names, the
+    file (relative to the repository), the line of the marked statement, the qualified
+    name of the function or class it marks, the module it lives in, and its note."""
+
+    kind: str
+    equations: tuple
+    path: str
+    line: int
+    name: str
+    module: str
+    note: str
+
+
+def parse_equations(text: str) -> tuple:
+    """Equation numbers "n.m" named by a marker's text: (6.19), (7.1)-(7.8), ..."""
+    found = []
+    for m in _EQ.finditer(text.split(" -- ")[0]):
+        a, b = int(m.group(1)), int(m.group(2))
+        if m.group(3):
+            if int(m.group(3)) != a or int(m.group(4)) < b:
+                raise ValueError(f"bad equation range in marker: {text!r}")
+            found += [f"{a}.{k}" for k in range(b, int(m.group(4)) + 1)]
+        else:
+            found.append(f"{a}.{b}")
+    return tuple(found)
+
+
+def _statements(tree):
+    """(first line incl. decorators, qualified name, node) of every def and class."""
+    out = []
+
+    def walk(node, prefix):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                first = min([child.lineno] + [d.lineno for d in child.decorator_list])
+                out.append((first, prefix + child.name, child))
+                walk(child, prefix + child.name + ".")
+    walk(tree, "")
+    return sorted(out, key=lambda s: s[0])
+
+
+def _module_of(rel: str) -> str:
+    parts = rel[:-3].split(os.sep)
+    if parts[0] in LIBRARY:
+        parts = LIBRARY[parts[0]].split(".") + parts[1:]
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def equation_markers(root: str = ROOT) -> list:
+    """Every marker in the library (implements) and the tests (checks). ValueError for a
+    marker that marks no def or class on the next line (decorators aside), or a checks
+    marker not on a test function."""
+    markers = []
+    folders = [("implements", d) for d in LIBRARY] + [("checks", "tests")]
+    for kind, folder in folders:
+        for dirpath, _, names in os.walk(os.path.join(root, folder)):
+            for fname in sorted(names):
+                if not fname.endswith(".py"):
+                    continue
+                path = os.path.join(dirpath, fname)
+                rel = os.path.relpath(path, root)
+                lines = open(path, encoding="utf-8").read().splitlines()
+                marks = [(i + 1, _MARK.match(line)) for i, line in enumerate(lines)]
+                marks = [(n, m) for n, m in marks if m]
+                if not marks:
+                    continue
+                statements = _statements(ast.parse("\n".join(lines)))
+                for number, m in marks:
+                    if m.group(1) != kind:
+                        raise ValueError(f"{rel}:{number}: a '{m.group(1)}' marker belongs "
+                                         f"in {'the tests' if kind == 'implements' else 'the library'}")
+                    after = [s for s in statements if s[0] > number]
+                    nxt = number + 1
+                    while nxt <= len(lines) and lines[nxt - 1].strip().startswith("#"):
+                        nxt += 1
+                    if not after or after[0][0] != nxt:
+                        raise ValueError(f"{rel}:{number}: the marker is not directly above "
+                                         "a def or class")
+                    first, name, node = after[0]
+                    if kind == "checks" and not name.split(".")[-1].startswith("test"):
+                        raise ValueError(f"{rel}:{number}: a checks marker on {name}, not a "
+                                         "test")
+                    text = m.group(2)
+                    note = text.split(" -- ", 1)[1].strip() if " -- " in text else ""
+                    markers.append(Marker(kind, parse_equations(text), rel, node.lineno,
+                                          name, _module_of(rel), note))
+    return markers
+
+
+# ------------------------------------------------------------------ reST helpers
+def _title(text: str, ch: str = "=") -> str:
+    return f"{text}\n{ch * max(len(text), 3)}\n"
+
+
+def _literal(value) -> str:
+    text = json.dumps(value) if not isinstance(value, str) else value
+    text = text.replace("`", "'")
+    return f"``{text}``" if text else "(empty)"
+
+
+def _text(value: str) -> str:
+    """Plain text safe inside reST (markup characters escaped)."""
+    return re.sub(r"([\\*`|_<>\[\]])", r"\\\1", str(value))
+
+
+def _block(text: str, language: str = "text") -> str:
+    body = "\n".join("   " + line if line.strip() else "" for line in
+                     inspect.cleandoc(text or "(no docstring)").splitlines())
+    return f".. code-block:: {language}\n\n{body}\n"
+
+
+def _table(header, rows, widths=None) -> str:
+    out = [".. list-table::", "   :header-rows: 1"]
+    if widths:
+        out.append("   :widths: " + " ".join(str(w) for w in widths))
+    out.append("")
+    for row in [header] + rows:
+        out.append("   * - " + (row[0] or " "))
+        out += ["     - " + (cell or " ") for cell in row[1:]]
+    return "\n".join(out) + "\n"
+
+
+def _label(kind: str, name: str) -> str:
+    return f"{kind}-" + re.sub(r"[^a-z0-9_]+", "-", name.lower()).strip("-")
+
+
+def _documented_name(module_name: str, qual: str) -> str:
+    """The name a marked object is documented under: a scalar-type template `X_`
+    (TemplateSystem) under its default instantiation `X`."""
+    top, _, rest = qual.partition(".")
+    if top.endswith("_"):
+        module = importlib.import_module(module_name)
+        if hasattr(module, top[:-1]):
+            return top[:-1] + ("." + rest if rest else "")
+    return qual
+
+
+def _write(path: str, text: str):
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    if os.path.exists(path) and open(path, encoding="utf-8").read() == text:
+        return
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+
+
+# ------------------------------------------------------------------ scenarios
+def _flat(d: dict, prefix: str = ""):
+    for key, value in d.items():
+        if isinstance(value, dict) and value and key != "vehicle_params":
+            yield from _flat(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def _allowed(key, scenario) -> str:
+    if key in scenario.choices:
+        return ", ".join(_literal(c) for c in scenario.choices[key])
+    if key in scenario.ranges:
+        lo, hi = scenario.ranges[key]
+        return f"[{lo:g}, {hi:g}]"
+    return ""
+
+
+def _reproduces(summary: str) -> str:
+    refs = re.findall(r"§[\d.]*\d|Figures? [\d.]+(?:[-–, ]+[\d.]+)*|Table [\d.]+", summary)
+    if summary.startswith("beyond the thesis"):
+        return "beyond the thesis"
+    return ", ".join(dict.fromkeys(refs)) or "no section: a check of the project's own"
+
+
+def scenario_page(name: str, scenario, rendering: dict | None, figure: str | None) -> str:
+    from cvdrake.diagrams.glossary import key_doc, metric_doc
+
+    out = [f".. _{_label('scenario', name)}:\n", _title(name), _text(scenario.summary) + "\n",
+           f"**In the thesis:** {_text(_reproduces(scenario.summary))}\n",
+           f"**Command:** ``cvdrake run {name} --out DIR`` (writes summary.json, log.npz, "
+           "replay.html and the figures)\n"]
+    rows = []
+    for key, default in _flat(scenario.defaults):
+        unit, meaning = key_doc(key)
+        rows.append([f"``{key}``", _literal(default), _text(unit), _allowed(key, scenario),
+                     _text(meaning)])
+    out += [_title("Config keys", "-"),
+            "Override any key with ``--set key=value`` (TOML syntax) or ``--config FILE.toml``; "
+            "``--print-config`` prints them all.\n",
+            _table(["key", "default", "unit", "allowed", "meaning"], rows, [22, 18, 8, 16, 36])]
+    if scenario.metric_limits:
+        limits = ", ".join(f"``{k}`` <= {v:g}" for k, v in scenario.metric_limits.items())
+        out.append(f"A finished run is ``diverged`` beyond these limits: {limits}.\n")
+    out.append(_title("Metrics", "-"))
+    if rendering is None:
+        out.append("No rendering committed (``python docs/render_scenarios.py "
+                   f"{name}``).\n")
+    else:
+        rows = []
+        for metric, value in rendering["metrics"].items():
+            unit, meaning = metric_doc(metric, name)
+            rows.append([f"``{metric}``", f"{value:.4g}", _text(unit), _text(meaning)])
+        out.append(f"The values are those of the committed rendering: ``{rendering['command']}``"
+                   f" with the defaults and seed 0 ({rendering['engine']} engine, "
+                   f"status ``{rendering['status']}``, {rendering['wall_time_s']:g} s of wall "
+                   "time), made by ``docs/render_scenarios.py``, not at docs-build time.\n")
+        out.append(_table(["metric", "rendering", "unit", "definition"], rows, [30, 12, 8, 50]))
+    if figure:
+        out += [_title("Figure", "-"),
+                f"``{rendering['figure']}`` of the rendering (committed as "
+                f"``docs/scenarios/{name}.png``).\n",
+                f".. image:: ../figures/{figure}\n   :width: 90%\n"]
+    return "\n".join(out)
+
+
+def analysis_page(name: str, analysis, rendering: dict | None, figure: str | None) -> str:
+    out = [f".. _{_label('analysis', name)}:\n", _title(name), _text(analysis.summary) + "\n",
+           f"**Command:** ``cvdrake analyze {name} [--out DIR]`` (prints the headline numbers; "
+           "``--out`` writes result.json and the figures)\n",
+           _title("What it computes", "-"),
+           _block(analysis.compute.__doc__ or analysis.summary)]
+    if rendering is not None:
+        out += [_title("Headline numbers", "-"),
+                f"From the committed rendering (``docs/render_analyses.py``, not at "
+                f"docs-build time; {rendering['wall_time_s']:g} s of wall time):\n",
+                _table(["result key", "value"], [[f"``{k}``", _text(v)] for k, v in
+                                                 rendering["headline"]], [50, 50])]
+    if figure:
+        out += [_title("Figure", "-"), f".. image:: ../figures/{figure}\n   :width: 90%\n"]
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------ equations and API
+def _eq_key(eq: str):
+    a, b = eq.split(".")
+    return int(a), int(b)
+
+
+def equations_page(markers: list) -> str:
+    implements, checks = {}, {}
+    for m in markers:
+        for eq in m.equations:
+            (implements if m.kind == "implements" else checks).setdefault(eq, []).append(m)
+    rows = []
+    for eq in sorted(set(implements) | set(checks), key=_eq_key):
+        code = "; ".join(f":ref:`{m.module}.{_documented_name(m.module, m.name)} "
+                         f"<{_label('api', m.module + '.' + _documented_name(m.module, m.name))}>`"
+                         f" (``{m.path}:{m.line}``)" + (f" {_text(m.note)}" if m.note else "")
+                         for m in implements.get(eq, [])) or "not marked"
+        tests = "; ".join(f":ref:`{m.name} <{_label('check', m.path + '-' + m.name)}>` "
+                          f"(``{m.path}``)" for m in checks.get(eq, [])) or "no marked test"
+        rows.append([f"({eq})", code, tests])
+    return "\n".join([".. _equations:\n", _title("Equation index"),
+                      "Every thesis equation the project implements, by number: the function or "
+                      "class that implements it (in the project's frame, z down, with the "
+                      "corrections of ERRATA.md where they apply) and the tests that check it. "
+                      "Generated from the ``# implements: (n.m)`` comments above the code and "
+                      "the ``# checks: (n.m)`` comments above the tests, so it stays true.\n",
+                      _table(["equation", "implemented by", "checked by"], rows, [10, 50, 40])])
+
+
+def checks_page(markers: list) -> str:
+    out = [_title("The tests behind the equation index")]
+    for m in (m for m in markers if m.kind == "checks"):
+        source = open(os.path.join(ROOT, m.path), encoding="utf-8").read()
+        node = next(s[2] for s in _statements(ast.parse(source)) if s[1] == m.name)
+        out += [f".. _{_label('check', m.path + '-' + m.name)}:\n",
+                _title(f"{m.path}::{m.name}", "-"),
+                "Checks " + ", ".join(f"({e})" for e in m.equations) + ".\n",
+                _block(ast.get_source_segment(source, node), "python")]
+    return "\n".join(out)
+
+
+def _modules():
+    names = []
+    for folder, package in LIBRARY.items():
+        for dirpath, _, files in os.walk(os.path.join(ROOT, folder)):
+            for fname in sorted(files):
+                if fname.endswith(".py") and not fname.startswith("_") or fname == "__init__.py":
+                    rel = os.path.relpath(os.path.join(dirpath, fname), ROOT)
+                    names.append(_module_of(rel))
+    return sorted(set(names))
+
+
+def _public(module) -> list:
+    names = getattr(module, "__all__", None)
+    if names is None:
+        names = [n for n, v in vars(module).items() if not n.startswith("_") and
+                 (inspect.isfunction(v) or inspect.isclass(v)) and
+                 getattr(v, "__module__", None) == module.__name__]
+    return list(names)
+
+
+def _signature(obj) -> str:
+    try:
+        return " ".join(str(inspect.signature(obj)).split())
+    except (TypeError, ValueError):
+        return "(...)"
+
+
+def _member(obj, qual: str):
+    for part in qual.split("."):
+        obj = getattr(obj, part, None)
+    return obj
+
+
+def api_page(module_name: str, marked: dict) -> str:
+    module = importlib.import_module(module_name)
+    out, labels = [_title(module_name), _block(module.__doc__)], set()
+
+    def entry(qual, obj, level, suffix=""):
+        labels.add(qual)
+        sig = "" if inspect.isclass(obj) or obj is None else _signature(obj)
+        out.extend([f".. _{_label('api', module_name + '.' + qual)}:\n",
+                    _title(_text(qual + sig + suffix), level),
+                    _block(inspect.getdoc(obj) if obj is not None else "")])
+
+    mine = list(dict.fromkeys(_documented_name(module_name, q)
+                              for q in marked.get(module_name, [])))
+    public = _public(module)
+    for name in dict.fromkeys(n for n in public if not (n.endswith("_") and n[:-1] in public)):
+        obj = getattr(module, name, None)
+        if obj is None or not (inspect.isclass(obj) or callable(obj)):
+            continue
+        entry(name, obj, "-")
+        for qual in (q for q in mine if q.startswith(name + ".")):
+            entry(qual, _member(module, qual), "^")
+    for qual in mine:  # marked, not public: shown too, for the equation index
+        if qual not in labels:
+            entry(qual, _member(module, qual), "-", " (internal)")
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------ the build step
+def generate(srcdir: str):
+    """Write every generated page under `srcdir/generated` (and its figures)."""
+    from cvdrake.analysis.catalogue import analysis_names, get_analysis
+    from cvdrake.diagrams.scenarios import registered
+
+    gen = os.path.join(srcdir, "generated")
+    figures = os.path.join(gen, "figures")
+    os.makedirs(figures, exist_ok=True)
+
+    def rendering(kind, name):
+        base = os.path.join(ROOT, "docs", kind, name)
+        record = json.load(open(base + ".json")) if os.path.exists(base + ".json") else None
+        figure = None
+        if os.path.exists(base + ".png"):
+            figure = f"{kind}-{name}.png"
+            shutil.copyfile(base + ".png", os.path.join(figures, figure))
+        return record, figure
+
+    scenarios = registered()
+    for name, scenario in scenarios.items():
+        _write(os.path.join(gen, "scenarios", f"{name}.rst"),
+               scenario_page(name, scenario, *rendering("scenarios", name)))
+    _write(os.path.join(gen, "scenarios", "index.rst"), "\n".join([
+        _title("Scenarios"),
+        "Every named experiment (``cvdrake list``), with its config keys, metrics and figure.\n",
+        _table(["scenario", "what it shows"],
+               [[f":ref:`{n} <{_label('scenario', n)}>`", _text(s.summary)]
+                for n, s in scenarios.items()], [30, 70]),
+        ".. toctree::\n   :hidden:\n\n" + "\n".join(f"   {n}" for n in scenarios)]))
+    names = analysis_names()
+    for name in names:
+        _write(os.path.join(gen, "analyses", f"{name}.rst"),
+               analysis_page(name, get_analysis(name), *rendering("analyses", name)))
+    _write(os.path.join(gen, "analyses", "index.rst"), "\n".join([
+        _title("Analyses"),
+        "The named analyses (``cvdrake analyze --list``).\n",
+        _table(["analysis", "what it checks"],
+               [[f":ref:`{n} <{_label('analysis', n)}>`", _text(get_analysis(n).summary)]
+                for n in names], [30, 70]),
+        ".. toctree::\n   :hidden:\n\n" + "\n".join(f"   {n}" for n in names)]))
+    markers = equation_markers()
+    _write(os.path.join(gen, "equations.rst"), equations_page(markers))
+    _write(os.path.join(gen, "checks.rst"), checks_page(markers))
+    marked = {}
+    for m in markers:
+        if m.kind == "implements":
+            marked.setdefault(m.module, []).append(m.name)
+    modules = _modules()
+    for module_name in modules:
+        _write(os.path.join(gen, "api", f"{module_name}.rst"), api_page(module_name, marked))
+    _write(os.path.join(gen, "api", "index.rst"), "\n".join([
+        _title("API reference"),
+        "Every module of the three layers (``cvdrake``, ``cvdrake.diagrams``, "
+        "``cvdrake.analysis``), from its docstrings as written.\n",
+        ".. toctree::\n   :maxdepth: 1\n\n" + "\n".join(f"   {m}" for m in modules)]))
+
+
+def _on_builder_inited(app):
+    generate(app.srcdir)
+
+
+def setup(app):
+    app.connect("builder-inited", _on_builder_inited)
+    return {"version": "1", "parallel_read_safe": True}

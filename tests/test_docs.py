@@ -1,0 +1,158 @@
+"""The documentation cannot rot: the site builds from a fresh tree with zero warnings, every
+scenario and analysis has its page and its committed rendering, every config key and metric
+its definition, the equation index its code and tests, and the examples and how-to
+snippets run."""
+
+import importlib.util
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cvdrake.analysis.catalogue import analysis_names
+from cvdrake.diagrams.glossary import key_doc, metric_doc
+from cvdrake.diagrams.scenarios import registered
+
+ROOT = Path(__file__).resolve().parents[1]
+SITE = ROOT / "docs" / "site"
+REQUIRED = (["2.7", "2.8", "3.1"] + [f"3.{k}" for k in range(8, 14)]
+            + ["4.13", "4.23", "5.2", "6.12", "6.19", "6.23"] + [f"7.{k}" for k in range(1, 9)])
+
+
+def _pages():
+    spec = importlib.util.spec_from_file_location("cvdrake_pages", SITE / "_ext" /
+                                                  "cvdrake_pages.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("cvdrake_pages", module)  # its dataclasses look themselves up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_site_builds_with_zero_warnings(tmp_path):
+    out = tmp_path / "html"
+    done = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-E", "-q",
+                           "-b", "html", str(SITE), str(out), "-d", str(tmp_path / "trees")],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stderr.strip() == "", done.stderr[-3000:]
+    for name in registered():
+        page = (out / "generated" / "scenarios" / f"{name}.html").read_text()
+        assert "Config keys" in page and "Metrics" in page, name
+    for name in analysis_names():
+        assert (out / "generated" / "analyses" / f"{name}.html").exists(), name
+    index = (out / "generated" / "equations.html").read_text()
+    for eq in REQUIRED:
+        row = re.search(rf"<td><p>\({re.escape(eq)}\)</p></td>(.*?)</tr>", index, re.S)
+        assert row, eq
+        links = re.findall(r'href="([^"]+)"', row.group(1))
+        assert any("api/" in link for link in links), eq        # to the code
+        assert any("checks.html" in link for link in links), eq  # to a test
+    assert (out / "examples.html").exists() and (out / "method.html").exists()
+
+
+def _flat(d, prefix=""):
+    for key, value in d.items():
+        if isinstance(value, dict) and value and key != "vehicle_params":
+            yield from _flat(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}"
+
+
+def test_every_config_key_and_rendered_metric_has_a_definition():
+    for name, scenario in registered().items():
+        for key in _flat(scenario.defaults):
+            unit, meaning = key_doc(key)
+            assert meaning, (name, key)
+    for name in registered():
+        rendering = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
+        assert rendering["scenario"] == name
+        for metric in rendering["metrics"]:
+            assert metric_doc(metric, name)[1], (name, metric)
+    with pytest.raises(KeyError):
+        metric_doc("no_such_metric")
+    # a scenario that defines a metric its own way gets its own definition
+    assert "from the failure on" in metric_doc("yaw_rate_max", "rotor-failure-in-flight")[1]
+    assert "over the run" in metric_doc("yaw_rate_max", "fault-tolerant-path")[1]
+
+
+def test_every_scenario_and_analysis_has_its_committed_rendering():
+    for name in registered():
+        rendering = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
+        assert rendering["status"] == "ok", name
+        assert (ROOT / "docs" / "scenarios" / f"{name}.png").stat().st_size > 5000, name
+    for name in analysis_names():
+        rendering = json.loads((ROOT / "docs" / "analyses" / f"{name}.json").read_text())
+        assert rendering["analysis"] == name and rendering["headline"], name
+
+
+def test_the_equation_markers_mark_code_and_tests():
+    pages = _pages()
+    markers = pages.equation_markers()
+    implements = {eq for m in markers if m.kind == "implements" for eq in m.equations}
+    checks = {eq for m in markers if m.kind == "checks" for eq in m.equations}
+    assert set(REQUIRED) <= implements and set(REQUIRED) <= checks
+    assert pages.parse_equations("(7.1)-(7.3) (6.19) -- note (9.9)") == \
+        ("7.1", "7.2", "7.3", "6.19")
+    for m in markers:  # each marks an object that exists where it says
+        source = (ROOT / m.path).read_text().splitlines()
+        assert re.match(rf"\s*(async )?(def|class) {m.name.split('.')[-1]}\b",
+                        source[m.line - 1]), m
+
+
+def test_a_marker_that_marks_nothing_is_refused(tmp_path):
+    pages = _pages()
+    (tmp_path / "cvdrake").mkdir()
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "cvdrake" / "x.py").write_text("# implements: (1.1)\nA = 1\n")
+    with pytest.raises(ValueError, match="not directly above a def or class"):
+        pages.equation_markers(str(tmp_path))
+    (tmp_path / "cvdrake" / "x.py").write_text("# implements: (1.1)\ndef f():\n    pass\n")
+    (tmp_path / "tests" / "t.py").write_text("# checks: (1.1)\ndef helper():\n    pass\n")
+    with pytest.raises(ValueError, match="not a test"):
+        pages.equation_markers(str(tmp_path))
+
+
+def _example(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "docs" / "examples" /
+                                                  f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_example_build_a_diagram(tmp_path):
+    assert _example("build_a_diagram").main(str(tmp_path)) < 1e-5
+    assert (tmp_path / "lambda.png").stat().st_size > 5000
+
+
+def test_example_swap_a_controller():
+    rows, final = _example("swap_a_controller").main()
+    assert all(settle < 4.0 for settle, _ in rows.values()) and final < 1e-6
+
+
+def test_example_plot_a_result(tmp_path):
+    rms = _example("plot_a_result").main(str(tmp_path))
+    assert rms["none"] < rms["table-4.1"] < 0.02
+    assert (tmp_path / "position_error.png").exists()
+
+
+def test_the_how_to_snippets_run():
+    from cvdrake.controllers import law_names, unregister_law
+    from cvdrake.vehicles import unregister_vehicle, vehicle_names
+
+    text = (SITE / "howto.rst").read_text()
+    blocks = re.findall(r"\.\. code-block:: python\n\n((?:   .*\n|\n)+)", text)
+    assert len(blocks) == 2
+    try:
+        for block in blocks:
+            exec(compile("\n".join(line[3:] for line in block.splitlines()), "howto.rst",
+                         "exec"), {})
+        assert "four-thrusters" in vehicle_names() and "6.19-damped" in law_names()
+    finally:
+        for name, names, drop in (("four-thrusters", vehicle_names, unregister_vehicle),
+                                  ("6.19-damped", law_names, unregister_law)):
+            if name in names():
+                drop(name)
