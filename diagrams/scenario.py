@@ -18,7 +18,8 @@ config parser and the runner what a valid config and a successful run are:
 - `scene(config, series) -> Scene | None`: the run in space (`cvdrake.diagrams.scene`),
   for its 3-D replay and its `path3d.png` (None when the series hold no body: a run that
   stopped before logging one); a scenario with one takes the config key `replay` (default
-  true: write `replay.html`).
+  true: write `replay.html`);
+- `thesis`: what it reproduces (sections, figures, tables), or that it goes beyond.
 
 `register` refuses declarations that name no config value or that the defaults break.
 """
@@ -65,6 +66,7 @@ class Scenario:
     metric_limits: dict = field(default_factory=dict)
     dependent_defaults: Callable[[dict, dict], dict] | None = None
     scene: Callable[[dict, dict], object] | None = None
+    thesis: str = ""
 
 
 _REGISTRY: dict[str, Scenario] = {}

@@ -63,6 +63,7 @@ def _flat(d, prefix=""):
 
 def test_every_config_key_and_rendered_metric_has_a_definition():
     for name, scenario in registered().items():
+        assert scenario.thesis, f"{name}: no thesis reference"
         for key in _flat(scenario.defaults):
             unit, meaning = key_doc(key)
             assert meaning, (name, key)

@@ -347,6 +347,16 @@ def _exact_vs_printed_scene(config, series):
                                    ("(6.19)", "printed_state", "printed_reference")))
 
 
+_THESIS = {
+    "attitude-stabilization": "§6.5.1, Figures 6.3-6.5",
+    "attitude-sinusoid": "§6.5.2, Figures 6.6-6.8",
+    "attitude-flips": "§6.5.3, Figures 6.9-6.11",
+    "local-stabilization": "§6.6.1, Figure 6.12",
+    "local-flips": "§6.6.2, Figures 6.13-6.14",
+    "attitude-exact-vs-printed": "§6.4.1 against Example 6.4.2 and (6.19): ERRATA 14",
+}
+
+
 def _scenario(name, summary, defaults, *, local=False, tracking=False):
     def run(config, *, seed=0, progress=None):
         built, series = _run(config, label=name, seed=seed, progress=progress)
@@ -363,7 +373,8 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits={limit: CONVERGED_LAMBDA},
-                      dependent_defaults=body_follows_vehicle, scene=_scene))
+                      dependent_defaults=body_follows_vehicle, scene=_scene,
+                      thesis=_THESIS[name]))
 
 
 _scenario("attitude-stabilization",
@@ -448,4 +459,5 @@ register(Scenario(
     metric_limits={"exact_steady_state_attitude_error_max": CONVERGED_LAMBDA,
                    "printed_steady_state_attitude_error_max": CONVERGED_LAMBDA},
     scene=_exact_vs_printed_scene,
+    thesis=_THESIS["attitude-exact-vs-printed"],
 ))

@@ -390,6 +390,13 @@ def _scene(defaults, runs):
     return scene
 
 
+_THESIS = {
+    "car-circle": "§3.3.2, Figures 3.5-3.6",
+    "car-sinusoid": "§3.3.2, Figures 3.7-3.8",
+    "car-six-runs": "§3.3.2, Table 3.2, Figures 3.9-3.10",
+}
+
+
 def _register(name, summary, defaults, simulate_fn):
     def run(config, *, seed=0, progress=None):
         return simulate_fn(config, defaults, seed=seed, progress=progress, name=name)
@@ -401,7 +408,8 @@ def _register(name, summary, defaults, simulate_fn):
                       choices=_CHOICES, ranges=_RANGES, metric_limits=_LIMITS
                       if simulate_fn is _run_single else
                       {f"run{k + 1}_steady_state_path_error": v for k in range(6)
-                       for v in _LIMITS.values()}, scene=_scene(defaults, runs)))
+                       for v in _LIMITS.values()}, scene=_scene(defaults, runs),
+                      thesis=_THESIS[name]))
 
 
 _register("car-circle",

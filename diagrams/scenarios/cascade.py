@@ -343,6 +343,21 @@ def _compare_scene(config, series):
                                    ("path following", "pathfollow_")))
 
 
+_THESIS = {
+    "cascade-tracking-circle": "§7.3.1, Figures 7.2-7.7",
+    "cascade-pathfollow-circle": "§7.3.2, Figures 7.8-7.13",
+    "cascade-compare-outer-loops": "§7.3.2: the two outer loops of §7.1 and §7.2 compared",
+    "cascade-upside-down": "beyond the thesis: chapter 7's cascade from 178 deg",
+    "demo": "beyond the thesis: chapter 7's cascade from 178 deg, then §7.3.1 at 3.3 m/s",
+    "cascade-tracking-satellite": "beyond the thesis: chapter 7's cascade on the satellite "
+                                  "of §2.3.1",
+    "cascade-tracking-tailsitter": "beyond the thesis: chapter 7's cascade on the tailsitter "
+                                   "of §2.3.4",
+    "cascade-reposition-underwater": "beyond the thesis: chapter 7's cascade on the "
+                                     "underwater vehicle of §2.3.3",
+}
+
+
 def _register(name, summary, defaults, *, recovery_metrics=False):
     def run(config, *, seed=0, progress=None):
         return _flight(name, config, defaults, seed=seed, progress=progress,
@@ -351,7 +366,7 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
-                      scene=_scene))
+                      scene=_scene, thesis=_THESIS[name]))
 
 
 _UPSIDE_DOWN = {"position": [0.0, 0.0, -1.0], "rotvec": [float(np.radians(178.0)), 0.0, 0.0]}
@@ -468,4 +483,5 @@ register(Scenario(
     metric_limits={f"{kind}_{k}": v for kind in ("tracking", "pathfollow")
                    for k, v in _LIMITS.items()},
     scene=_compare_scene,
+    thesis=_THESIS["cascade-compare-outer-loops"],
 ))

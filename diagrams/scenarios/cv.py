@@ -336,7 +336,7 @@ register(Scenario(
     summary="§4.5: the rigid body on a spline at 1 / 0 / -1 m/s, yaw sin t, 10 % / 1 % "
             "model error (controller (4.23))",
     defaults=_defaults(), simulate=_run_spline, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS, scene=_spline_scene))
+    metric_limits=_LIMITS, scene=_spline_scene, thesis="§4.5, Figures 4.1-4.2"))
 
 
 # §4.6: gentler than CV_GAINS (no model error to reject; the IPS holds position for 10 ms):
@@ -514,7 +514,8 @@ register(Scenario(
     summary="§4.6: the quadrotor block (pwm map, motors, cap 160) on the unit circle 10 m "
             "up under (4.23); sensor noise and noisy augmented states on request",
     defaults=_quadrotor_defaults(), simulate=_run_quadrotor, choices=_QUADROTOR_CHOICES,
-    ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS, scene=_quadrotor_scene))
+    ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS, scene=_quadrotor_scene,
+    thesis="§4.6, Figures 4.3-4.11"))
 
 
 def input_rank(model, body) -> int:
@@ -657,7 +658,8 @@ register(Scenario(
     choices=_CHOICES, ranges={k: v for k, v in _RANGES.items()
                               if not k.startswith("model_error")},
     metric_limits={f"{v}_path_error_max": 0.1 for v in _other_vehicles()},
-    scene=_others_scene))
+    scene=_others_scene,
+    thesis="beyond the thesis: §4.5's path for every vehicle of §2.3"))
 
 
 def _versus_defaults():
@@ -762,4 +764,5 @@ register(Scenario(
             "settle_time": (0.0, 1e6)},
     metric_limits={f"{run}_path_error_max": 0.1 for run in ("cascade", "cv",
                                                             "cv_augmented")},
-    scene=_versus_scene))
+    scene=_versus_scene,
+    thesis="beyond the thesis: §4.6 against §7.3.2 under the same noise"))

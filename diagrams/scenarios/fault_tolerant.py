@@ -283,4 +283,4 @@ register(Scenario(
     summary="§5.7: the quadrotor with rotor 2 off follows (l, cos l, sin l + 3) at 0.3 m/s "
             "under (5.11), spinning at a bounded yaw rate",
     defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS, scene=_scene))
+    metric_limits=_LIMITS, scene=_scene, thesis="§5.7, Figures 5.1-5.3"))

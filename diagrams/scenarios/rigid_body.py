@@ -201,6 +201,7 @@ register(Scenario(
     ranges=_RANGES,
     matrix_keys={"body.J": 3},
     scene=_scene,
+    thesis="§2.2: the model (2.3), (2.6) checked by its invariants",
 ))
 
 register(Scenario(
@@ -214,4 +215,5 @@ register(Scenario(
     ranges=_RANGES,
     matrix_keys={"body.J": 3},
     scene=_scene,
+    thesis="§2.2: the model (2.3), (2.6) checked by its invariants",
 ))

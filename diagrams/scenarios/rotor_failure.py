@@ -345,4 +345,5 @@ register(Scenario(
     summary="beyond the thesis: a rotor fails while the cascade flies a path; a detector "
             "notices it from the motor speeds and the chapter-5 law flies on, on three rotors",
     defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS, scene=_scene))
+    metric_limits=_LIMITS, scene=_scene,
+    thesis="beyond the thesis: chapter 7's cascade handing over to chapter 5's law"))

@@ -208,6 +208,12 @@ def _hover_scene(name):
     return scene
 
 
+_HOVER_THESIS = {"satellite": "§2.3.1: the satellite's input map",
+                 "quadrotor": "§2.3.2: N_Q (2.8), the pwm map (2.9)",
+                 "quadrotor-3rotor": "§5.2: the failed-rotor input map (5.1)",
+                 "underwater": "§2.3.3: the underwater vehicle's input map",
+                 "tailsitter": "§2.3.4: the tailsitter's input map (2.11)-(2.14)"}
+
 for _name in vehicle_names():
     register(Scenario(
         name=f"vehicle-hover-{_name}",
@@ -218,6 +224,7 @@ for _name in vehicle_names():
         ranges=_RANGES,
         matrix_keys={"body.J": 3},
         scene=_hover_scene(_name),
+        thesis=_HOVER_THESIS.get(_name, "§2.3: the input map of a registered vehicle"),
     ))
 
 
@@ -344,4 +351,5 @@ register(Scenario(
     ranges=_RANGES,
     matrix_keys={"body.J": 3},
     scene=_hover_scene("quadrotor"),
+    thesis="Table 4.1",
 ))

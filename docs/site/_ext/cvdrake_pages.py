@@ -200,18 +200,11 @@ def _allowed(key, scenario) -> str:
     return ""
 
 
-def _reproduces(summary: str) -> str:
-    refs = re.findall(r"§[\d.]*\d|Figures? [\d.]+(?:[-–, ]+[\d.]+)*|Table [\d.]+", summary)
-    if summary.startswith("beyond the thesis"):
-        return "beyond the thesis"
-    return ", ".join(dict.fromkeys(refs)) or "no section: a check of the project's own"
-
-
 def scenario_page(name: str, scenario, rendering: dict | None, figure: str | None) -> str:
     from cvdrake.diagrams.glossary import key_doc, metric_doc
 
     out = [f".. _{_label('scenario', name)}:\n", _title(name), _text(scenario.summary) + "\n",
-           f"**In the thesis:** {_text(_reproduces(scenario.summary))}\n",
+           f"**Reproduces:** {_text(scenario.thesis)}\n",
            f"**Command:** ``cvdrake run {name} --out DIR`` (writes summary.json, log.npz, "
            "replay.html and the figures)\n"]
     rows = []
