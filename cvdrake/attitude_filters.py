@@ -1,0 +1,203 @@
+"""Geometric attitude filters on SO(3) with gyro-bias estimation (beyond the thesis, §8.2.4:
+the controllers closed on an estimate instead of the raw measurements).
+
+Both filters read, every `period` (the IMU's 1 ms), the gyro rates `omega_m = Omega + b + n`
+(`imu_rates`, rad/s, with an unknown slowly drifting bias b) and a measured attitude
+`R_m = R exp(hat(n_a))` (`imu_attitude`), and estimate (R_hat, b_hat):
+
+* `ComplementaryFilter` (Mahony-type, on SO(3)): with the innovation
+  `e = vee(P_a(R_hat^T R_m))` (P_a the skew part),
+      R_hat+ = R_hat exp(hat((omega_m - b_hat + k_P e) h)),   b_hat+ = b_hat - k_I e h;
+  `k_P` [1/s] sets the attitude bandwidth, `k_I` [1/s^2] the bias's.
+* `MultiplicativeEKF` (error-state EKF on SO(3) x R^3): the error `R = R_hat exp(hat(theta))`,
+  `b = b_hat + db`; propagation `R_hat+ = R_hat exp(hat((omega_m - b_hat) h))` with
+  `F = [[exp(-hat(w h)), -h I], [0, I]]`, `Q = diag((sigma_w h)^2 I, sigma_b^2 h I)`; the
+  update with `r = log(R_hat^T R_m)`, `H = [I 0]`, `R = sigma_a^2 I` (Joseph form), the
+  correction applied multiplicatively and the covariance carried through the reset.
+
+Timing: the state holds the estimate after the previous sample; the output is the estimate
+after the current one, computed from the current inputs (direct feedthrough), so a loop
+closed on the filter sees the measurement of the same instant as one closed on the raw
+IMU (no extra sample of delay). Every estimate is brought back onto SO(3) by one Newton
+step of the polar decomposition, `R (3 I - R^T R) / 2`, so ||R_hat^T R_hat - I|| stays at
+rounding level (tested below 1e-12 over 1.2 10^4 steps).
+
+Float-only systems. Ports (both): inputs ``imu_rates`` (3) [rad/s], ``imu_attitude`` (9, row-major); outputs
+``attitude`` (9), ``rates`` (3: omega_m - b_hat) [rad/s], ``bias`` (3) [rad/s]; the MEKF
+also ``attitude_sigma`` (3) [rad], the standard deviations of theta.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from cvdrake.so3 import exp, hat, log, vee
+
+__all__ = ["ComplementaryFilter", "MultiplicativeEKF", "FILTER_KINDS", "make_attitude_filter",
+           "renormalize"]
+
+FILTER_KINDS = ("complementary", "mekf")
+
+
+def renormalize(R: np.ndarray) -> np.ndarray:
+    """One Newton step of the polar decomposition, `R (3 I - R^T R) / 2`: a matrix within
+    eps of SO(3) is brought to within eps^2."""
+    return R @ (3.0 * np.eye(3) - R.T @ R) / 2.0
+
+
+class _AttitudeFilter(LeafSystem):
+    """The ports, the state layout [R_hat (9), b_hat (3), omega_m of the last sample (3),
+    started (1: 0 until the first sample), extra] and the sampling shared by the filters."""
+
+    def __init__(self, period: float, extra: int, R0=None, b0=None):
+        super().__init__()
+        if not (isinstance(period, (int, float)) and 0 < period < float("inf")):
+            raise ValueError(f"attitude filter: period must be a positive number of seconds, "
+                             f"got {period!r}")
+        self.period = float(period)
+        R0 = np.eye(3) if R0 is None else np.asarray(R0, float).reshape(3, 3)
+        b0 = np.zeros(3) if b0 is None else np.asarray(b0, float).reshape(3)
+        self.rates_in = self.DeclareVectorInputPort("imu_rates", 3)
+        self.attitude_in = self.DeclareVectorInputPort("imu_attitude", 9)
+        initial = np.concatenate([R0.ravel(), b0, np.zeros(4), self._initial_extra()])
+        assert initial.size == 16 + extra
+        self._state = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareVectorOutputPort("attitude", 9, self._attitude)
+        self.DeclareVectorOutputPort("rates", 3, self._rates)
+        self.DeclareVectorOutputPort("bias", 3, self._bias)
+        self._last_key = None
+
+    def _initial_extra(self):
+        return np.zeros(0)
+
+    def _inputs(self, context):
+        omega = np.asarray(self.rates_in.Eval(context), float)
+        R_m = np.asarray(self.attitude_in.Eval(context), float).reshape(3, 3)
+        return omega, R_m
+
+    def _posterior(self, context):
+        """The state after the current sample, from the stored one and the inputs."""
+        x = context.get_discrete_state(self._state).get_value()
+        omega, R_m = self._inputs(context)
+        key = (context.get_time(), x.tobytes(), omega.tobytes(), R_m.tobytes())
+        if key != self._last_key:
+            R, b, omega_prev, extra = x[:9].reshape(3, 3), x[9:12], x[12:15], x[16:]
+            R, b, extra = self._step(R, b, omega_prev, extra, R_m, first=x[15] == 0.0)
+            self._last_value = np.concatenate([renormalize(R).ravel(), b, omega, [1.0], extra])
+            self._last_key = key
+        return self._last_value
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._posterior(context))
+
+    def _attitude(self, context, output: BasicVector):
+        output.SetFromVector(self._posterior(context)[:9])
+
+    def _rates(self, context, output: BasicVector):
+        x = self._posterior(context)
+        output.SetFromVector(x[12:15] - x[9:12])
+
+    def _bias(self, context, output: BasicVector):
+        output.SetFromVector(self._posterior(context)[9:12])
+
+
+class ComplementaryFilter(_AttitudeFilter):
+    """The complementary filter on SO(3) with bias estimation (module doc). Gains `k_P`
+    [1/s] and `k_I` [1/s^2]: the defaults suit Table 4.1's sensors, whose attitude is far
+    better than the integrated gyro (the steady Kalman gain of the MEKF is about 0.1 per
+    1 ms sample, so k_P = 100; the bias settles in about k_P / k_I = 3 s); `period` [s];
+    initial `R0`, `b0` [rad/s]."""
+
+    def __init__(self, *, k_P: float = 100.0, k_I: float = 30.0, period: float = 0.001,
+                 R0=None, b0=None):
+        for name, value in (("k_P", k_P), ("k_I", k_I)):
+            if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
+                raise ValueError(f"ComplementaryFilter: {name} must be a number >= 0, got "
+                                 f"{value!r}")
+        if k_P * period >= 1.0:
+            raise ValueError(f"ComplementaryFilter: k_P * period = {k_P * period:g} must be "
+                             "below 1 (the correction would overshoot in one sample)")
+        self.k_P, self.k_I = float(k_P), float(k_I)
+        super().__init__(period, 0, R0, b0)
+        self.set_name("complementary_filter")
+
+    def _step(self, R, b, omega_prev, extra, R_m, first):
+        h = self.period
+        if first:  # the first sample: start from the measurement
+            return R_m.copy(), b, extra
+        R = R @ exp((omega_prev - b) * h)  # propagate with the last sample's rates
+        e = vee(R.T @ R_m)  # the skew part's vector
+        return R @ exp(self.k_P * h * e), b - self.k_I * h * e, extra
+
+
+class MultiplicativeEKF(_AttitudeFilter):
+    """The multiplicative EKF on SO(3) x R^3 (module doc). Noise: `gyro_sigma` [rad/s] per
+    sample, `bias_walk` [rad/s/sqrt(s)], `attitude_sigma` [rad] per sample; initial
+    standard deviations `sigma0_attitude` [rad] and `sigma0_bias` [rad/s]. Extra output
+    ``attitude_sigma`` (3) [rad]."""
+
+    def __init__(self, *, gyro_sigma: float, attitude_sigma: float, bias_walk: float = 1e-4,
+                 sigma0_attitude: float = 0.1, sigma0_bias: float = 0.05,
+                 period: float = 0.001, R0=None, b0=None):
+        for name, value in (("gyro_sigma", gyro_sigma), ("attitude_sigma", attitude_sigma),
+                            ("bias_walk", bias_walk), ("sigma0_attitude", sigma0_attitude),
+                            ("sigma0_bias", sigma0_bias)):
+            if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
+                raise ValueError(f"MultiplicativeEKF: {name} must be a positive number, got "
+                                 f"{value!r}")
+        self.gyro_sigma, self.attitude_sigma = float(gyro_sigma), float(attitude_sigma)
+        self.bias_walk = float(bias_walk)
+        self._P0 = np.diag([sigma0_attitude ** 2] * 3 + [sigma0_bias ** 2] * 3)
+        super().__init__(period, 36, R0, b0)
+        self.DeclareVectorOutputPort("attitude_sigma", 3, self._sigma)
+        self.set_name("mekf")
+
+    def _initial_extra(self):
+        return self._P0.ravel()
+
+    def _step(self, R, b, omega_prev, extra, R_m, first):
+        h = self.period
+        P = extra.reshape(6, 6)
+        if first:  # the first sample: start from the measurement with its uncertainty
+            P = P.copy()
+            P[:3, :] = P[:, :3] = 0.0
+            P[:3, :3] = np.eye(3) * self.attitude_sigma ** 2
+            return R_m.copy(), b, P.ravel()
+        w = omega_prev - b
+        R = R @ exp(w * h)
+        F = np.eye(6)
+        F[:3, :3] = exp(-w * h)
+        F[:3, 3:] = -h * np.eye(3)
+        Q = np.diag([(self.gyro_sigma * h) ** 2] * 3 + [self.bias_walk ** 2 * h] * 3)
+        P = F @ P @ F.T + Q
+        r = log(R.T @ R_m)
+        S = P[:3, :3] + np.eye(3) * self.attitude_sigma ** 2
+        K = np.linalg.solve(S, P[:3, :]).T  # P H^T S^-1, S symmetric
+        dx = K @ r
+        IKH = np.eye(6)
+        IKH[:, :3] -= K
+        P = IKH @ P @ IKH.T + self.attitude_sigma ** 2 * (K @ K.T)
+        G = np.eye(6)  # the reset theta -> theta - dtheta, to first order
+        G[:3, :3] = np.eye(3) - 0.5 * hat(dx[:3])
+        P = G @ P @ G.T
+        return R @ exp(dx[:3]), b + dx[3:], (0.5 * (P + P.T)).ravel()
+
+    def _sigma(self, context, output: BasicVector):
+        P = self._posterior(context)[16:].reshape(6, 6)
+        output.SetFromVector(np.sqrt(np.maximum(np.diag(P)[:3], 0.0)))
+
+
+def make_attitude_filter(kind: str, *, gyro_sigma: float, attitude_sigma: float,
+                         bias_walk: float, period: float, **gains):
+    """The filter `kind` (FILTER_KINDS) for the given sensor noise (per-sample standard
+    deviations [rad/s], [rad]; bias random walk [rad/s/sqrt(s)]); `gains` override the
+    complementary filter's k_P, k_I. ValueError for an unknown kind."""
+    if kind == "complementary":
+        return ComplementaryFilter(period=period, **gains)
+    if kind == "mekf":
+        return MultiplicativeEKF(gyro_sigma=max(gyro_sigma, 1e-6),
+                                 attitude_sigma=max(attitude_sigma, 1e-7),
+                                 bias_walk=max(bias_walk, 1e-7), period=period)
+    raise ValueError(f"unknown attitude filter {kind!r}; known: {', '.join(FILTER_KINDS)}")

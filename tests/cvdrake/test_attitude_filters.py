@@ -1,0 +1,132 @@
+"""The attitude filters on SO(3): they stay on SO(3), find a drifting gyro bias, average
+the attitude noise (the MEKF to a third of the raw error under Table 4.1's noise), add no
+sample of delay, and refuse bad parameters."""
+
+import numpy as np
+import pytest
+
+from cvdrake.attitude_filters import (
+    ComplementaryFilter,
+    MultiplicativeEKF,
+    make_attitude_filter,
+    renormalize,
+)
+from cvdrake.so3 import exp, log, orthogonality_error
+
+H = 1e-3
+GYRO_SIGMA, ATTITUDE_SIGMA = 0.02, np.radians(0.01)  # Table 4.1: body rates, IMU angles
+BIAS0, WALK = np.array([0.01, -0.02, 0.015]), 1e-4
+
+
+def measurements(n, seed=0, bias0=BIAS0, walk=WALK):
+    """A tumbling body's true attitudes and the IMU's gyro (biased, noisy) and attitude."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * H
+    omega = np.column_stack([0.5 * np.sin(t), 0.3 * np.cos(2 * t), 0.2 + 0 * t])
+    R = [np.eye(3)]
+    for k in range(n - 1):
+        R.append(R[-1] @ exp(0.5 * (omega[k] + omega[k + 1]) * H))
+    bias = bias0 + np.cumsum(rng.normal(0.0, walk * np.sqrt(H), (n, 3)), axis=0)
+    gyro = omega + bias + rng.normal(0.0, GYRO_SIGMA, (n, 3))
+    R_m = [Rk @ exp(rng.normal(0.0, ATTITUDE_SIGMA, 3)) for Rk in R]
+    return t, np.array(R), bias, gyro, np.array(R_m)
+
+
+def run(filt, gyro, R_m):
+    context = filt.CreateDefaultContext()
+    R_hat, b_hat = [], []
+    for k in range(len(gyro)):
+        context.SetTime(k * H)
+        filt.rates_in.FixValue(context, gyro[k])
+        filt.attitude_in.FixValue(context, R_m[k].ravel())
+        R_hat.append(np.array(filt.GetOutputPort("attitude").Eval(context)).reshape(3, 3))
+        b_hat.append(np.array(filt.GetOutputPort("bias").Eval(context)))
+        update = filt.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(update.get_vector().get_value())
+    return np.array(R_hat), np.array(b_hat)
+
+
+def errors(R, R_hat):
+    return np.array([np.linalg.norm(log(a.T @ b)) for a, b in zip(R, R_hat)])
+
+
+FILTERS = {"complementary": lambda: ComplementaryFilter(),
+           "mekf": lambda: MultiplicativeEKF(gyro_sigma=GYRO_SIGMA,
+                                             attitude_sigma=ATTITUDE_SIGMA, bias_walk=WALK)}
+
+
+@pytest.fixture(scope="module")
+def data():
+    return measurements(12000)
+
+
+@pytest.mark.parametrize("kind", sorted(FILTERS))
+def test_the_filter_stays_on_so3_finds_the_bias_and_averages_the_noise(kind, data):
+    t, R, bias, gyro, R_m = data
+    R_hat, b_hat = run(FILTERS[kind](), gyro, R_m)
+    assert max(orthogonality_error(x) for x in R_hat) < 1e-12
+    assert all(np.linalg.det(x) > 0 for x in R_hat[::500])
+    late = t >= 8.0
+    assert np.abs(b_hat[-1] - bias[-1]).max() < 2e-3  # 0.1 deg/s, from a 1.1 deg/s bias
+    raw = np.sqrt(np.mean(errors(R, R_m)[late] ** 2))
+    est = np.sqrt(np.mean(errors(R, R_hat)[late] ** 2))
+    assert est <= 0.5 * raw, (est, raw)  # about a third for both with these gains
+
+
+def test_the_mekf_covariance_tells_its_error(data):
+    t, R, bias, gyro, R_m = data
+    filt = FILTERS["mekf"]()
+    context = filt.CreateDefaultContext()
+    sigmas, errs = [], []
+    for k in range(6000):
+        context.SetTime(k * H)
+        filt.rates_in.FixValue(context, gyro[k])
+        filt.attitude_in.FixValue(context, R_m[k].ravel())
+        R_hat = np.array(filt.GetOutputPort("attitude").Eval(context)).reshape(3, 3)
+        sigmas.append(np.array(filt.GetOutputPort("attitude_sigma").Eval(context)))
+        errs.append(log(R[k].T @ R_hat))
+        context.SetDiscreteState(filt.EvalUniquePeriodicDiscreteUpdate(context)
+                                 .get_vector().get_value())
+    late = slice(3000, None)
+    ratio = np.std(np.array(errs)[late], axis=0) / np.mean(np.array(sigmas)[late], axis=0)
+    assert np.all((0.7 < ratio) & (ratio < 1.4)), ratio  # consistent, per axis
+
+
+def test_the_estimate_of_a_sample_uses_that_sample():
+    """Direct feedthrough: changing the current measurement changes the current output (a
+    loop on the filter sees the same instant as a loop on the raw IMU)."""
+    for make in FILTERS.values():
+        filt = make()
+        context = filt.CreateDefaultContext()
+        filt.rates_in.FixValue(context, np.zeros(3))
+        filt.attitude_in.FixValue(context, np.eye(3).ravel())
+        context.SetDiscreteState(filt.EvalUniquePeriodicDiscreteUpdate(context)
+                                 .get_vector().get_value())
+        context.SetTime(H)
+        before = np.array(filt.GetOutputPort("attitude").Eval(context))
+        filt.attitude_in.FixValue(context, exp([0.01, 0.0, 0.0]).ravel())
+        after = np.array(filt.GetOutputPort("attitude").Eval(context))
+        assert np.abs(after - before).max() > 1e-4
+        assert filt.HasDirectFeedthrough(filt.attitude_in.get_index(),
+                                         filt.GetOutputPort("attitude").get_index())
+
+
+def test_renormalize_brings_a_drifted_rotation_back():
+    R = exp([0.3, -0.2, 0.9]) + 1e-7 * np.arange(9).reshape(3, 3)
+    before = orthogonality_error(R)
+    assert before > 1e-7
+    assert orthogonality_error(renormalize(R)) < 10 * before ** 2  # quadratic: 1e-6 -> 1e-11
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda: ComplementaryFilter(k_P=-1.0), "k_P must be a number >= 0"),
+    (lambda: ComplementaryFilter(k_P=2000.0), "k_P \\* period"),
+    (lambda: MultiplicativeEKF(gyro_sigma=0.0, attitude_sigma=1e-4), "gyro_sigma"),
+    (lambda: ComplementaryFilter(period=0.0), "period must be a positive number"),
+    (lambda: make_attitude_filter("kalman", gyro_sigma=0.02, attitude_sigma=1e-4,
+                                  bias_walk=1e-4, period=1e-3), "unknown attitude filter"),
+])
+def test_bad_parameters_are_refused_in_one_line(make, match):
+    with pytest.raises(ValueError, match=match) as info:
+        make()
+    assert "\n" not in str(info.value)
