@@ -80,10 +80,16 @@ _PROFILES = ("none", "table-4.1")
 
 @dataclass(frozen=True)
 class NoiseProfile:
-    """A named noise level: `none`, or `table-4.1` with every sigma and bound times `scale`."""
+    """A named noise level: `none`, or `table-4.1` with every sigma and bound times `scale`;
+    and a gyro bias (beyond Table 4.1, off by default): `gyro_bias` [rad/s] at t = 0 on
+    each axis, drifting as a random walk of density `gyro_bias_walk` [rad/s/sqrt(s)] (a
+    MEMS gyro: about 0.01 rad/s and 1e-4 rad/s/sqrt(s)). The bias is added to the IMU's
+    body rates whatever the profile."""
 
     name: str = "none"
     scale: float = 1.0
+    gyro_bias: tuple = (0.0, 0.0, 0.0)
+    gyro_bias_walk: float = 0.0
 
     def __post_init__(self):
         if self.name not in _PROFILES:
@@ -91,6 +97,24 @@ class NoiseProfile:
                              f"got {self.name!r}")
         if not (np.isfinite(self.scale) and self.scale >= 0):
             raise ValueError(f"noise scale must be a finite number >= 0, got {self.scale}")
+        bias = np.asarray(self.gyro_bias, dtype=float)
+        if bias.shape != (3,) or not np.all(np.isfinite(bias)):
+            raise ValueError(f"gyro bias must be 3 finite numbers [rad/s], got {self.gyro_bias}")
+        object.__setattr__(self, "gyro_bias", tuple(float(b) for b in bias))
+        if not (np.isfinite(self.gyro_bias_walk) and self.gyro_bias_walk >= 0):
+            raise ValueError(f"gyro bias walk must be a finite number >= 0 [rad/s/sqrt(s)], "
+                             f"got {self.gyro_bias_walk}")
+
+    @classmethod
+    def from_table(cls, table: dict) -> "NoiseProfile":
+        """The profile of a config's `noise` table (`profile`, `scale`, and optionally
+        `gyro_bias`, `gyro_bias_walk`)."""
+        return cls(table["profile"], table["scale"], tuple(table.get("gyro_bias", (0, 0, 0))),
+                   float(table.get("gyro_bias_walk", 0.0)))
+
+    @property
+    def has_gyro_bias(self) -> bool:
+        return any(self.gyro_bias) or self.gyro_bias_walk > 0
 
     @property
     def enabled(self) -> bool:

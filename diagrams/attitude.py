@@ -19,6 +19,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, ZeroOrderHold
 
+from cvdrake.attitude_filters import FILTER_KINDS, make_attitude_filter
 from cvdrake.controllers.laws import attitude_law
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants import RigidBodyPlant
@@ -29,7 +30,7 @@ from cvdrake.diagrams.sensors import selector
 from cvdrake.diagrams.vehicles import make_vehicle
 
 __all__ = ["make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
-           "build_attitude_loop"]
+           "build_attitude_loop", "ESTIMATORS", "estimator_from_config", "reference_engine_reason", "noise_table", "FILTER_TABLE", "ESTIMATOR_RANGES", "add_estimate_logs"]
 
 
 def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4.2"):
@@ -42,8 +43,8 @@ def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4
 @dataclass
 class AttitudeLoop:
     """The parts of an attitude loop: controller, reference (None when fed by a port), plant
-    or vehicle block, and the true state and applied torque ports (`diagram` is set once
-    built)."""
+    or vehicle block, the true state and applied torque ports, the attitude filter between
+    the IMU and the controller (None: the raw IMU) (`diagram` is set once built)."""
 
     controller: object
     reference: object
@@ -51,6 +52,7 @@ class AttitudeLoop:
     state_port: object
     torque_port: object
     diagram: object = None
+    estimator: object = None
 
     def set_state(self, root_context, x0):
         """Set the rigid-body state (18) of the loop."""
@@ -59,6 +61,64 @@ class AttitudeLoop:
                 np.asarray(x0, dtype=float))
         else:
             self.plant_or_vehicle.set_state(root_context, x0)
+
+
+ESTIMATORS = ("none",) + FILTER_KINDS + ("truth",)
+"""The values of a scenario's `estimator` key: the raw IMU, an attitude filter, or the true
+attitude and rates at the IMU's instants (the loop as if its sensors were perfect)."""
+
+
+def estimator_from_config(config: dict, noise: NoiseProfile):
+    """The attitude filter a scenario's `estimator` key asks for (None for "none"), tuned to
+    the IMU's noise under `noise` and its gyro-bias walk; the complementary filter takes
+    its gains from the `filter` table (`k_P` [1/s], `k_I` [1/s^2])."""
+    kind = config.get("estimator", "none")
+    if kind in ("none", "truth"):
+        return None if kind == "none" else "truth"
+    rates, angles = noise.noise("imu_rates"), noise.noise("imu_euler")
+    gains = dict(config.get("filter", {})) if kind == "complementary" else {}
+    return make_attitude_filter(kind, gyro_sigma=rates.sigma if rates else 1e-4,
+                                attitude_sigma=angles.sigma if angles else 1e-5,
+                                bias_walk=noise.gyro_bias_walk, period=IMU_PERIOD, **gains)
+
+
+def reference_engine_reason(config: dict, noise: NoiseProfile) -> str | None:
+    """Why a config runs on the reference engine only (an attitude filter or a gyro bias:
+    the fast engine's kernels model neither), or None."""
+    if config.get("estimator", "none") != "none":
+        return (f"the estimator {config['estimator']!r} runs on the reference engine only")
+    if noise.has_gyro_bias:
+        return "the gyro bias is modelled on the reference engine only"
+    return None
+
+
+def noise_table(profile: str = "table-4.1") -> dict:
+    """A fresh `noise` table of the attitude and cascade scenarios
+    (`NoiseProfile.from_table`): the profile, its scale, no gyro bias."""
+    return {"profile": profile, "scale": 1.0, "gyro_bias": [0.0, 0.0, 0.0],
+            "gyro_bias_walk": 0.0}
+FILTER_TABLE = {"k_P": 100.0, "k_I": 30.0}
+"""The `filter` table: the complementary filter's gains."""
+ESTIMATOR_RANGES = {"noise.gyro_bias": (-1.0, 1.0), "noise.gyro_bias_walk": (0.0, 1.0),
+                    "filter.k_P": (0.0, 900.0), "filter.k_I": (0.0, 1e5)}
+
+
+def add_estimate_logs(builder, logs, estimator, vehicle, period):
+    """Log channels ``estimate`` (the filter's R_hat (9) and b_hat (3)), ``imu_attitude``
+    (9, the raw measurement it filters) and ``imu_truth`` (9: the true attitude at the
+    IMU's sampling instants, held like the IMU, so that the three belong to one instant;
+    the logged state is the one of the log's instant, up to an IMU period later)."""
+    truth = builder.AddNamedSystem("imu_truth", ZeroOrderHold(IMU_PERIOD, 18))
+    builder.Connect(vehicle.GetOutputPort("state"), truth.get_input_port())
+    truth_R = builder.AddNamedSystem("imu_truth_attitude", MatrixGain(selector(range(9))))
+    builder.Connect(truth.get_output_port(), truth_R.get_input_port())
+    both = builder.AddNamedSystem("estimate", Concatenate([9, 3]))
+    builder.Connect(estimator.GetOutputPort("attitude"), both.get_input_port(0))
+    builder.Connect(estimator.GetOutputPort("bias"), both.get_input_port(1))
+    rows = [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
+    logs.add(builder, "estimate", both.get_output_port(0), rows + ["b1", "b2", "b3"], period)
+    logs.add(builder, "imu_attitude", vehicle.GetOutputPort("imu_attitude"), rows, period)
+    logs.add(builder, "imu_truth", truth_R.get_output_port(), rows, period)
 
 
 def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> AttitudeLoop:
@@ -73,13 +133,17 @@ def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> Attit
 def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
                       body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
                       control_period: float = IMU_PERIOD, thrust=0.0,
-                      compiled: bool = True, command_in=None) -> AttitudeLoop:
+                      compiled: bool = True, command_in=None, estimator=None) -> AttitudeLoop:
     """Close the loop of `controller` around `vehicle` (a name of `cvdrake.diagrams.vehicles`, a
     VehicleDiagram, or None for the bare rigid body `body` in continuous time), inside
     `builder`. `reference`: a ReferenceSpec, or an output port giving the 15-vector
     (an outer loop's ``attitude_reference``); `thrust`: newtons, or an output port (1).
     `command_in`: the input port (4) the command (u_t, tau) goes to (default the
-    vehicle's ``thrust_torque``; e.g. a supervisor's that may hand over to another law)."""
+    vehicle's ``thrust_torque``; e.g. a supervisor's that may hand over to another law).
+    `estimator`: an attitude filter (`cvdrake.attitude_filters`: inputs ``imu_rates``,
+    ``imu_attitude``, outputs ``attitude``, ``rates``) the controller reads instead of the
+    raw IMU, or "truth": the true R and Omega sampled at the IMU's instants (a vehicle block
+    only)."""
     controller = builder.AddNamedSystem("attitude_controller", controller)
     if isinstance(reference, ReferenceSpec):
         ref = builder.AddNamedSystem("reference", AttitudeReference(reference))
@@ -87,6 +151,9 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
     else:
         ref, ref_port = None, reference
     if vehicle is None:
+        if estimator is not None:
+            raise ValueError("add_attitude_loop: an attitude filter needs a vehicle block's "
+                             "IMU (vehicle=None closes the loop on the true state)")
         builder.Connect(ref_port, controller.GetInputPort("reference"))
         plant = builder.AddNamedSystem("rigid_body", RigidBodyPlant(body or RigidBodyParams()))
         state = plant.get_output_port()
@@ -107,8 +174,24 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
                                           ZeroOrderHold(IMU_PERIOD, ref_port.size()))
         builder.Connect(ref_port, ref_hold.get_input_port())
         builder.Connect(ref_hold.get_output_port(), controller.GetInputPort("reference"))
-        builder.Connect(vehicle.GetOutputPort("imu_attitude"), controller.GetInputPort("R"))
-        builder.Connect(vehicle.GetOutputPort("imu_rates"), controller.GetInputPort("Omega"))
+        attitude, rates = vehicle.GetOutputPort("imu_attitude"), vehicle.GetOutputPort("imu_rates")
+        if isinstance(estimator, str) and estimator == "truth":
+            truth = builder.AddNamedSystem("true_imu", ZeroOrderHold(IMU_PERIOD, 18))
+            builder.Connect(vehicle.GetOutputPort("state"), truth.get_input_port())
+            picks = {}
+            for name, rows in (("R", range(9)), ("Omega", range(9, 12))):
+                picks[name] = builder.AddNamedSystem(f"true_imu_{name}",
+                                                     MatrixGain(selector(rows)))
+                builder.Connect(truth.get_output_port(), picks[name].get_input_port())
+            attitude, rates = picks["R"].get_output_port(), picks["Omega"].get_output_port()
+            estimator = None
+        elif estimator is not None:
+            estimator = builder.AddNamedSystem("attitude_filter", estimator)
+            builder.Connect(attitude, estimator.GetInputPort("imu_attitude"))
+            builder.Connect(rates, estimator.GetInputPort("imu_rates"))
+            attitude, rates = estimator.GetOutputPort("attitude"), estimator.GetOutputPort("rates")
+        builder.Connect(attitude, controller.GetInputPort("R"))
+        builder.Connect(rates, controller.GetInputPort("Omega"))
         hold = builder.AddNamedSystem("torque_hold", ZeroOrderHold(control_period, 3))
         builder.Connect(controller.GetOutputPort("torque"), hold.get_input_port())
         torque = hold.get_output_port()
@@ -129,4 +212,4 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
     builder.Connect(torque, mux.get_input_port(1))
     builder.Connect(mux.get_output_port(0), command_in if command_in is not None
                     else default_in)
-    return AttitudeLoop(controller, ref, loop_plant, state, torque)
+    return AttitudeLoop(controller, ref, loop_plant, state, torque, estimator=estimator)

@@ -51,7 +51,15 @@ from cvdrake.references import (
 )
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
-from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
+from cvdrake.diagrams.attitude import (
+    FILTER_TABLE,
+    add_attitude_loop,
+    add_estimate_logs,
+    estimator_from_config,
+    make_attitude_controller,
+    noise_table,
+    reference_engine_reason,
+)
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
     FastOuterLoop,
@@ -99,6 +107,7 @@ class Cascade:
     state_port: object
     torque_port: object
     engine_note: str | None = None
+    estimator: object = None
 
     def set_state(self, root_context, x0):
         """Set the vehicle's rigid-body state (18), motors at hover, and the outer loop's
@@ -116,7 +125,7 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
                 noise: NoiseProfile | None = None, law="6.19", K1=100.0, K2=20.0,
                 error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
                 heading=(0.0, -1.0, 0.0), heading_mode="fixed", compiled=True,
-                command_in=None, model=None) -> Cascade:
+                command_in=None, model=None, estimator=None) -> Cascade:
     """Add the cascade around `vehicle` (a name or a VehicleDiagram). `reference`: a
     TrajectorySpec (tracking outer loop (7.5) with gains `k_x`, `k_v`), or a
     PathFollowingController (the path-following outer loop of §7.2, already configured).
@@ -124,7 +133,8 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
     3-vector or SPD 3 x 3). `heading` (v_d), `heading_mode`, `omega_terms`: see
     `cvdrake.controllers.position`. `command_in`: where the command (u_t, tau) goes
     (`add_attitude_loop`; default the vehicle). `model`: the RigidBodyParams the
-    controllers assume (default the vehicle's body)."""
+    controllers assume (default the vehicle's body). `estimator`: an attitude filter for the
+    inner loop (`add_attitude_loop`)."""
     if isinstance(vehicle, str):
         vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
     model = vehicle.body if model is None else model
@@ -144,10 +154,11 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
                                      error_function=error_function)
     loop = add_attitude_loop(builder, inner, outer.GetOutputPort("attitude_reference"),
                              vehicle=vehicle, thrust=outer.GetOutputPort("thrust"),
-                             command_in=command_in)
+                             command_in=command_in, estimator=estimator)
     builder.Connect(vehicle.GetOutputPort("ips_position"), outer.GetInputPort("position"))
     builder.Connect(vehicle.GetOutputPort("ips_velocity"), outer.GetInputPort("velocity"))
-    return Cascade(vehicle, outer, loop.controller, traj, loop.state_port, loop.torque_port)
+    return Cascade(vehicle, outer, loop.controller, traj, loop.state_port, loop.torque_port,
+                   estimator=loop.estimator)
 
 
 def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0, K2=20.0,
@@ -291,7 +302,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
     if isinstance(reference, tuple) and not pathfollow:
         raise ValueError("a sinusoid trajectory is a path: it needs position.type = "
                          "'pathfollow'")
-    noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
+    noise = NoiseProfile.from_table(config["noise"])
+    estimator = estimator_from_config(config, noise)
     params = vehicle_params(config["vehicle"], body_from_table(config["body"]))
     model = _rigid_body(params)
     scale = config["plant_scale"]
@@ -321,6 +333,9 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         builder = DiagramBuilder()
         try:
             check_log_period(config["log_period"])
+            reason = reference_engine_reason(config, noise)
+            if reason:
+                raise FastEngineUnavailable(reason)
             cascade = add_fast_cascade(builder, outer, vehicle, noise, law=a["law"],
                                        K1=a["K1"], K2=a["K2"],
                                        error_function=a["error_function"], k_x=o["k_x"],
@@ -336,7 +351,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         cascade = add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],
                               K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
                               k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
-                              heading_mode=o["heading_mode"], model=model)
+                              heading_mode=o["heading_mode"], model=model,
+                              estimator=estimator)
     logs = Logs()
     period = config["log_period"]
     logs.add(builder, "state", cascade.state_port, RIGID_BODY_STATE_NAMES, period)
@@ -357,6 +373,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
     else:
         logs.add(builder, "vehicle_input", block.GetOutputPort("vehicle_input"),
                  list(vehicle.model.input_names), period)
+    if cascade.estimator is not None:
+        add_estimate_logs(builder, logs, cascade.estimator, vehicle, period)
     diagram = builder.Build()
     diagram.set_name(label)
     # start with the heading the outer loop asks for: v_d = (sin psi, -cos psi, 0)
@@ -400,7 +418,9 @@ def cascade_defaults(duration, vehicle="quadrotor", **extra):
         "engine": "fast",
         "plant": "compiled",
         "mixer": "priority",
-        "noise": {"profile": "table-4.1", "scale": 1.0},
+        "noise": noise_table("table-4.1"),
+        "estimator": "none",
+        "filter": dict(FILTER_TABLE),
         "body": body_table(own_body(vehicle)),
         "attitude": {"law": "6.19", "error_function": "6.4.2", "K1": 100.0, "K2": 20.0},
         "position": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,

@@ -26,7 +26,7 @@ from cvdrake.so3 import log, rotation_to_euler
 __all__ = ["rotations", "attitude_errors", "euler_degrees", "tilt_degrees", "yaw_rates",
            "position_errors",
            "at_limit", "saturation_fraction", "revolutions", "axis_flips", "settling_time",
-           "SATURATION_TOLERANCE"]
+           "estimation_metrics", "estimate_angles", "SATURATION_TOLERANCE"]
 
 SATURATION_TOLERANCE = 1e-6  # share of an actuator's range that counts as "at the limit"
 
@@ -154,3 +154,25 @@ def settling_time(t, signal, threshold: float):
     if above[-1] == len(t) - 1:
         return None
     return float(t[above[-1] + 1])
+
+
+def estimation_metrics(series, late) -> dict:
+    """`estimation_error_rms` and `measurement_error_rms` (rad): the RMS angle of the
+    attitude filter's estimate (channel ``estimate``, R_hat first) and of the raw IMU
+    attitude (channel ``imu_attitude``) from the true attitude of the same IMU sample
+    (``imu_truth``), over the samples `late` (a boolean mask); {} without an estimate."""
+    if "estimate" not in series:
+        return {}
+    return {key: float(np.sqrt(np.mean(estimate_angles(series, channel)[late] ** 2)))
+            for key, channel in (("estimation_error_rms", "estimate"),
+                                 ("measurement_error_rms", "imu_attitude"))}
+
+
+def estimate_angles(series, channel: str = "estimate") -> np.ndarray:
+    """|log(R_true^T R)| [rad] per sample of an attitude channel (the filter's ``estimate``
+    or the raw ``imu_attitude``) against ``imu_truth``, the true attitude of the same IMU
+    sample."""
+    from cvdrake.so3 import log
+
+    truth, other = rotations(series["imu_truth"]), rotations(series[channel])
+    return np.array([np.linalg.norm(log(a.T @ b)) for a, b in zip(truth, other)])

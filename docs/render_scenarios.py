@@ -21,10 +21,13 @@ from cvdrake.diagrams.simulation import SimulationError
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "scenarios")
 
 
-def headline(files, planar):
-    """The figure a page shows: path3d.png where there is one (not for the car, whose
-    plane its own path figure shows), else the first figure."""
+def headline(name, files, planar):
+    """The figure a page shows: the one named after the scenario, else path3d.png where
+    there is one (not for the car, whose plane its own path figure shows), else the
+    first figure."""
     pngs = [f for f in files if f.endswith(".png") and not f.startswith("diagram")]
+    if name.replace("-", "_") + ".png" in pngs:
+        return name.replace("-", "_") + ".png"
     if "path3d.png" in pngs and not planar:
         return "path3d.png"
     pngs = [f for f in pngs if f != "path3d.png"]
@@ -38,7 +41,7 @@ def render(name):
         except SimulationError as err:
             result = err.result
         scene = run_scene(name, result.config, result.series)
-        figure = headline(result.files, scene is not None and scene.planar)
+        figure = headline(name, result.files, scene is not None and scene.planar)
         if figure:
             shutil.copyfile(os.path.join(out, figure), os.path.join(HERE, f"{name}.png"))
         record = {"scenario": name, "command": f"cvdrake run {name} --out DIR",

@@ -8,6 +8,7 @@ from cvdrake.diagrams.scenarios import (  # noqa: F401
     cascade,
     cv,
     fault_tolerant,
+    filters,
     rigid_body,
     rotor_failure,
     vehicles,

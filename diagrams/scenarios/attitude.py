@@ -42,7 +42,17 @@ from cvdrake.references import constant, flips, reference_at, sinusoid
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from cvdrake.vehicles import vehicle_names
-from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
+from cvdrake.diagrams.attitude import (
+    ESTIMATOR_RANGES,
+    ESTIMATORS,
+    FILTER_TABLE,
+    add_attitude_loop,
+    add_estimate_logs,
+    estimator_from_config,
+    make_attitude_controller,
+    noise_table,
+    reference_engine_reason,
+)
 from cvdrake.diagrams.config import ConfigError, as_matrix
 from cvdrake.diagrams.fast import (
     ENGINES,
@@ -52,6 +62,7 @@ from cvdrake.diagrams.fast import (
 )
 from cvdrake.diagrams.metrics import (
     attitude_errors,
+    estimation_metrics,
     euler_degrees,
     revolutions,
     rotations,
@@ -141,7 +152,9 @@ def _defaults(*, duration, law="6.19", rotvec, reference):
         "engine": "fast",
         "plant": "compiled",
         "thrust_fraction": 1.0,
-        "noise": {"profile": "none", "scale": 1.0},
+        "noise": noise_table("none"),
+        "estimator": "none",
+        "filter": dict(FILTER_TABLE),
         "body": body_table(own_body("satellite")),
         "attitude": {"law": law, "error_function": "6.4.2", "K1": 9.0, "K2": 6.0,
                      "rate_hz": 1000.0},
@@ -157,6 +170,7 @@ _CHOICES = {
     "engine": list(ENGINES),
     "plant": ["python", "compiled"],
     "noise.profile": ["none", "table-4.1"],
+    "estimator": list(ESTIMATORS),
     "attitude.law": list(law_names()),
     "attitude.error_function": list(EXAMPLES),
     "reference.kind": ["constant", "sinusoid", "flips"],
@@ -165,6 +179,7 @@ _INF = float("inf")
 _RANGES = {
     "thrust_fraction": (0.0, 10.0),
     "noise.scale": (0.0, 1e3),
+    **ESTIMATOR_RANGES,
     "attitude.rate_hz": (1.0, 1e5),
     "attitude.K1": (1e-12, 1e12),  # eigenvalues
     "attitude.K2": (1e-12, 1e12),
@@ -216,8 +231,9 @@ class _Built(NamedTuple):
 
 def _build(config, law=None, label=""):
     a = config["attitude"]
-    noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
+    noise = NoiseProfile.from_table(config["noise"])
     vehicle = _make_vehicle(config, noise)
+    estimator = estimator_from_config(config, noise)
     controller = make_attitude_controller(law or a["law"], J=vehicle.body,
                                           K1=as_matrix(a["K1"], 3, "attitude.K1"),
                                           K2=as_matrix(a["K2"], 3, "attitude.K2"),
@@ -230,6 +246,9 @@ def _build(config, law=None, label=""):
     if engine == "fast":
         try:
             check_log_period(config["log_period"])
+            reason = reference_engine_reason(config, noise)
+            if reason:
+                raise FastEngineUnavailable(reason)
             loop, _ = add_fast_inner_loop(builder, vehicle, controller, noise,
                                           reference=reference, thrust=thrust,
                                           period=1.0 / a["rate_hz"])
@@ -243,7 +262,8 @@ def _build(config, law=None, label=""):
                                           loop.GetOutputPort("lyapunov"), loop)
     else:
         ref_loop = add_attitude_loop(builder, controller, reference, vehicle=vehicle,
-                                     control_period=1.0 / a["rate_hz"], thrust=thrust)
+                                     control_period=1.0 / a["rate_hz"], thrust=thrust,
+                                     estimator=estimator)
         ref_port = ref_loop.reference.get_output_port(0)
         state, torque, lyapunov, plant = (ref_loop.state_port, ref_loop.torque_port,
                                           controller.GetOutputPort("lyapunov"),
@@ -255,6 +275,8 @@ def _build(config, law=None, label=""):
     logs.add(builder, "reference", ref_port, _REF_COLUMNS, period)
     logs.add(builder, "torque", torque, ["tau_x", "tau_y", "tau_z"], period)
     logs.add(builder, "lyapunov", lyapunov, ["V"], period)
+    if engine != "fast" and ref_loop.estimator is not None:
+        add_estimate_logs(builder, logs, ref_loop.estimator, vehicle, period)
     diagram = builder.Build()
     diagram.set_name(label)
     x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
@@ -366,7 +388,10 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
             figures["det_D"] = _det_figure
         return ScenarioOutput(diagram=built.diagram, series=series, engine=built.engine,
                               engine_note=built.engine_note,
-                              metrics=attitude_metrics(series, config["duration"]),
+                              metrics={**attitude_metrics(series, config["duration"]),
+                                       **estimation_metrics(
+                                           series, series["state"].t
+                                           >= 0.8 * series["state"].t[-1])},
                               sim_time_s=config["duration"], figures=figures)
 
     limit = "steady_state_attitude_error_max" if tracking else "final_attitude_error"

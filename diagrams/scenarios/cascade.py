@@ -51,12 +51,14 @@ from cvdrake.diagrams.cascade import (
     trajectory_from_table,
     trajectory_table,
 )
+from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.vehicles import body_follows_vehicle
 from cvdrake.diagrams.metrics import (
     at_limit,
     attitude_errors,
+    estimation_metrics,
     euler_degrees,
     position_errors,
     rotations,
@@ -86,6 +88,7 @@ _CHOICES = {
     "engine": list(ENGINES),
     "plant": ["python", "compiled"],
     "mixer": ["priority", "clip"],
+    "estimator": list(ESTIMATORS),
     "noise.profile": ["none", "table-4.1"],
     "attitude.law": list(law_names()),
     "attitude.error_function": list(EXAMPLES),
@@ -98,6 +101,7 @@ _MATRIX_KEYS = {"attitude.K1": 3, "attitude.K2": 3, "position.k_x": 3, "position
 _RANGES = {
     "settle_time": (0.0, _INF),
     "noise.scale": (0.0, 1e3),
+    **ESTIMATOR_RANGES,
     "attitude.K1": (1e-6, 1e8), "attitude.K2": (1e-6, 1e8),
     "position.k_x": (1e-6, 1e6), "position.k_v": (1e-6, 1e6),
     "body.m": (1e-3, 1e4), "body.J": (1e-6, 1e4), "body.g": (0.0, 1e3),
@@ -292,6 +296,7 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
         raise
     vehicle = build.vehicle
     metrics, err, lam = cascade_metrics(series, vehicle, config["settle_time"], build.path)
+    metrics.update(estimation_metrics(series, series["state"].t >= config["settle_time"]))
     if recovery_metrics:
         z = series["state"]["z"]
         t = series["state"].t

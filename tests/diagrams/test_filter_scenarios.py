@@ -1,0 +1,84 @@
+"""The attitude filters in the loop: the gyro bias of the sensor model, `estimator` on the
+attitude and cascade scenarios (raw IMU, complementary filter, MEKF, truth), and the
+short version of `filter-vs-raw`."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from cvdrake import diagrams
+from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.sensors import GyroBias
+from cvdrake.diagrams.vehicles import make_vehicle
+from cvdrake.plants import rigid_body_state
+from cvdrake.sensors import NoiseProfile
+
+BIAS = [0.01, -0.02, 0.015]  # rad/s: about 1 deg/s, a MEMS gyro
+NOISY = {"noise.profile": "table-4.1", "noise.gyro_bias": BIAS, "noise.gyro_bias_walk": 1e-4}
+
+
+def test_the_gyro_reads_the_true_rates_plus_the_bias():
+    builder = DiagramBuilder()
+    vehicle = builder.AddSystem(make_vehicle("satellite", noise=NoiseProfile(
+        "none", gyro_bias=tuple(BIAS))))
+    builder.ExportInput(vehicle.GetInputPort("thrust_torque"))
+    rates = LogVectorOutput(vehicle.GetOutputPort("imu_rates"), builder, 0.01)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.get_input_port(0).FixValue(context, [0.0, 0.0, 0.0, 0.0])
+    vehicle.set_state(context, rigid_body_state())  # at rest: the gyro reads the bias alone
+    simulator.AdvanceTo(0.5)
+    data = rates.FindLog(context).data().T
+    assert np.allclose(data, BIAS, atol=1e-12)
+
+
+def test_the_bias_walks_with_its_density():
+    """Each 1 ms step adds walk sqrt(h) w: with w held at 1 the bias grows by exactly that."""
+    bias = GyroBias(np.array(BIAS), 1e-2, 1e-3)
+    context = bias.CreateDefaultContext()
+    bias.white.FixValue(context, np.ones(3))
+    for _ in range(100):
+        context.SetDiscreteState(bias.EvalUniquePeriodicDiscreteUpdate(context)
+                                 .get_vector().get_value())
+    assert np.allclose(bias.get_output_port(0).Eval(context),
+                       np.array(BIAS) + 100 * 1e-2 * np.sqrt(1e-3), atol=1e-15)
+
+
+def test_the_truth_estimator_reads_what_a_noise_free_imu_reads():
+    a = diagrams.run("attitude-stabilization", {"estimator": "truth", **NOISY}, duration=3.0)
+    b = diagrams.run("attitude-stabilization", {"engine": "reference"}, duration=3.0)
+    assert a.engine == b.engine == "reference"
+    assert np.abs(a.series["state"].data - b.series["state"].data).max() < 1e-12
+
+
+def test_a_filter_removes_the_bias_the_raw_loop_cannot():
+    runs = {e: diagrams.run("attitude-stabilization", {"estimator": e, **NOISY}, duration=8.0)
+            for e in ("none", "mekf", "complementary")}
+    assert "runs on the reference engine only" in runs["mekf"].engine_note
+    raw = runs["none"].metrics["steady_state_attitude_error"]
+    for e in ("mekf", "complementary"):
+        m = runs[e].metrics
+        assert m["estimation_error_rms"] <= 0.5 * m["measurement_error_rms"], e
+        assert m["steady_state_attitude_error"] < 0.2 * raw, e
+    assert raw > 0.02  # the biased rates hold the raw loop off by more than 0.02 in Lambda
+
+
+def test_filter_vs_raw_short(tmp_path):
+    r = diagrams.run("filter-vs-raw", {"duration": 13.0, "settle_time": 12.0,
+                                       "flips_duration": 3.0}, out=str(tmp_path))
+    m = r.metrics
+    for e in ("complementary", "mekf"):
+        assert m[f"demo_{e}_estimation_error_rms"] <= 0.5 * m[f"demo_{e}_measurement_error_rms"]
+        assert m[f"demo_{e}_recovery_time"] <= 10.0
+        assert m[f"demo_{e}_position_rms_error"] < 0.5 * m["demo_none_position_rms_error"]
+    assert m["demo_truth_position_rms_error"] < m["demo_mekf_position_rms_error"]
+    assert m["demo_none_recovery_time"] == 13.0  # the raw loop never settles: the bias
+    assert (tmp_path / "filter_vs_raw.png").exists() and "replay.html" in r.files
+
+
+def test_an_unknown_estimator_is_refused_in_one_line():
+    with pytest.raises(ConfigError, match="estimator"):
+        diagrams.run("cascade-tracking-circle", {"estimator": "kalman"}, duration=1.0)
