@@ -43,17 +43,21 @@ HEARTBEAT_S = 5.0
 
 @dataclass(frozen=True)
 class Analysis:
+    """A named analysis: `compute() -> (result dict, {stem: fn() -> Figure})`, a one-line
+    `summary` and what of the thesis it checks (`thesis`)."""
+
     name: str
     summary: str
-    compute: Callable[[], tuple]  # -> (result dict, {stem: fn() -> Figure})
+    compute: Callable[[], tuple]
+    thesis: str = ""
 
 
 _REGISTRY: dict[str, Analysis] = {}
 
 
-def _register(name, summary):
+def _register(name, summary, thesis=""):
     def wrap(fn):
-        _REGISTRY[name] = Analysis(name, summary, fn)
+        _REGISTRY[name] = Analysis(name, summary, fn, thesis)
         return fn
     return wrap
 
@@ -175,8 +179,14 @@ _GAINS = {"K1": [9.0, 16.0, 4.0], "K2": [6.0, 5.0, 3.0]}
 
 
 @_register("attitude-eigenvalues", "exact C_R, (6.19), (6.23) linearised at R = R_d: "
-           "eigenvalues against the roots of s^2 + k2 s + k1 per axis")
+           "eigenvalues against the roots of s^2 + k2 s + k1 per axis",
+           thesis="Theorem 6.4.5 and (6.12): the designed error dynamics f'' + K2 f' + K1 f = 0")
 def _attitude_eigenvalues():
+    """Linearise the closed attitude loop of each law (the exact C_R law with Example 6.4.2,
+    (6.19), (6.23)) at R = R_d, Omega = Omega_d by AutoDiffXd on the tangent space of SO(3),
+    K1 = diag(9, 16, 4), K2 = diag(6, 5, 3). Result per law: the eigenvalues [1/s] (re, im),
+    the modes and `max_error_to_designed` [1/s], the largest distance to the roots of
+    s^2 + k2 s + k1 per axis (`designed_roots`)."""
     from cvdrake.analysis.attitude import attitude_eigenvalues, designed_roots
     from cvdrake.analysis.linearize import modes
 
@@ -210,8 +220,14 @@ def _attitude_eigenvalues():
 
 
 @_register("lyapunov-attitude", "dV/dt on 10^4 sampled states: exact law, (6.19) with scalar "
-           "and anisotropic K1, the printed V (6.14)")
+           "and anisotropic K1, the printed V (6.14)",
+           thesis='Theorem 6.4.5, (6.14)-(6.15): ERRATA 15')
 def _lyapunov_attitude():
+    """dV/dt evaluated exactly (second-order jets in time through the law and V) on 10^4
+    states sampled uniformly on SO(3) within Lambda < 2 sqrt 2, body and reference rates in
+    balls: the exact law's V, (6.19)'s V with scalar and with anisotropic K1, and the printed
+    V (6.14). Result per candidate: the fraction of states where dV/dt > 0, the largest
+    dV/dt [1/s] and the smallest Lambda of a violation."""
     from cvdrake.analysis.lyapunov import check_attitude_candidate
 
     cases = {"exact (V = 1/2|f'|^2 + 1/2 f'K1 f)": ("exact", 9.0),
@@ -257,8 +273,12 @@ def _lyapunov_attitude():
 
 
 @_register("lyapunov-body-rates", "Lemma 5.6.1: V = sum J_i x_i^2 along the body rates with "
-           "rotor drag (5.14)")
+           "rotor drag (5.14)",
+           thesis='Lemma 5.6.1')
 def _lyapunov_body_rates():
+    """Lemma 5.6.1 on 10^4 sampled body rates: dV/dt of V = sum J_i x_i^2 along the body-rate
+    dynamics with rotor drag (5.14), against -2 k_r |x|^2 (the largest difference, in the
+    units of dV/dt, kg m^2 rad^2/s^3)."""
     from cvdrake.analysis.lyapunov import check_body_rate_drag
 
     rep = check_body_rate_drag()
@@ -276,8 +296,12 @@ def _lyapunov_body_rates():
 
 
 @_register("region-of-attraction-6.23", "(6.23) from rest at 300 sampled attitudes: converged "
-           "or not, against the claimed Lambda < 2")
+           "or not, against the claimed Lambda < 2",
+           thesis='§6.6, Example 6.4.3: the claimed region of attraction Lambda < 2')
 def _roa():
+    """(6.23) from rest at 300 attitudes sampled on SO(3) (none within 0.01 of the singular set
+    Lambda = 2), each run until it converges or fails, on the campaigns' dask engine: the
+    verdicts, the largest converging and the smallest failing Lambda."""
     from cvdrake.analysis.lyapunov import region_of_attraction
 
     runs = region_of_attraction(samples=300)
@@ -306,8 +330,13 @@ def _roa():
 
 
 @_register("relative-degree", "relative degrees and decoupling determinants: car (3.7), "
-           "C_V (4.13)/(4.16), failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20)")
+           "C_V (4.13)/(4.16), failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20)",
+           thesis='(3.7), Lemma 4.4.3 and (4.19), (5.4)-(5.9), (7.19)-(7.20)')
 def _relative_degree():
+    """The vector relative degree, the decoupling determinant det D and the internal dynamics
+    of the thesis' models by the symbolic engine of chapter 3: the car (3.7), the C_V model
+    (4.13) with the outputs (4.16) on a circle and on the spline of §4.5, the failed-rotor
+    quadrotor (5.4)-(5.9), and the x-y outer loop (7.19)-(7.20)."""
     from cvdrake.analysis import relative_degree as rd
 
     result = {"car": rd.car(), "cv_circle": rd.cv_extended("circle"),
@@ -352,8 +381,14 @@ def _relative_degree():
 
 
 @_register("cascade-hover", "the quadrotor cascade at hover: period-map eigenvalues, time "
-           "scales, and the outer-loop bandwidth sweep (with and without Omega_d terms)")
+           "scales, and the outer-loop bandwidth sweep (with and without Omega_d terms)",
+           thesis='§7 and §8.2.2: the inner loop "three to five times faster" than the outer')
 def _cascade_hover():
+    """The quadrotor cascade (motors, (6.19) at 1 kHz, the outer loop at 100 Hz) at hover,
+    linearised as its 10 ms period map on AutoDiffXd: the multipliers and their continuous
+    equivalents log(mu) / T [1/s], the slowest time scales of the loops [s] and their ratio,
+    and the sweep of the outer bandwidth against the inner (with and without the Omega_d
+    terms): where stability is lost, where convergence is fastest."""
     from cvdrake.analysis.cascade import bandwidth_sweep, cascade_spectrum
 
     nominal = cascade_spectrum(2.0, 10.0)  # the scenarios' gains: k_x = k_v = 4, k1 = 100
@@ -411,8 +446,13 @@ def _cascade_hover():
 
 @_register("lyapunov-cascade", "the hover cascade: V = z^T P z (A^T P A - P = -I of its period "
            "map), its decrease over one period on 10^4 sampled states, the largest sublevel "
-           "set without a violation and its extent")
+           "set without a violation and its extent",
+           thesis='§8.2.2: the stability of the cascade system')
 def _lyapunov_cascade():
+    """V = z^T P z on the hover cascade's 70 reduced states, P from A^T P A - P = -I of its
+    10 ms period map, stepped once through the nonlinear sampled loop from 10^4 states (on
+    dask): c*, the largest V below which V decreases on every sample, the samples that do
+    not decrease, and the extent of {V <= c*} in attitude [deg] and position [m]."""
     from cvdrake.analysis.cascade import cascade_lyapunov
 
     report = cascade_lyapunov(10000)

@@ -2,16 +2,17 @@
 definitions (the docs' scenario pages read them; `tests/test_docs.py` checks that every key
 of every registered scenario and every metric of the rendered runs has an entry).
 
-`key_doc(dotted_key)` and `metric_doc(name)` give (unit, meaning); a metric's name may
-carry a run prefix (`exact_`, `printed_`, `run<k>_`, `tracking_`, `pathfollow_`, a vehicle
-name, `cascade_`, `cv_`, `cv_augmented_`) that names which of a scenario's runs it measures.
+`key_doc(dotted_key)` and `metric_doc(name, scenario)` give (unit, meaning); a metric's
+name may carry a run prefix (`exact_`, `printed_`, `run<k>_`, `tracking_`, `pathfollow_`, a
+vehicle's name, `cascade_`, `cv_`, `cv_augmented_`, `demo_<estimator>_`,
+`flips_<estimator>_`: `run_prefix()`) that names which of a scenario's runs it measures.
 """
 
 from __future__ import annotations
 
 import re
 
-__all__ = ["CONFIG_KEYS", "METRICS", "SCENARIO_METRICS", "RUN_PREFIX", "key_doc",
+__all__ = ["CONFIG_KEYS", "METRICS", "SCENARIO_METRICS", "run_prefix", "key_doc",
            "metric_doc"]
 
 _LAMBDA = "Lambda = ||I - R_d^T R||_F"
@@ -32,6 +33,14 @@ CONFIG_KEYS = {
     "noise.profile": ("", "sensor noise: none, or table-4.1 (every source of Table 4.1 at "
                           "its own rate)"),
     "noise.scale": ("", "multiplies every noise standard deviation and bound"),
+    "noise.gyro_bias": ("rad/s", "the gyro's bias at t = 0 per axis (beyond Table 4.1)"),
+    "noise.gyro_bias_walk": ("rad/s/sqrt(s)", "density of the gyro bias's random walk"),
+    "estimator": ("", "what the attitude law reads: none (the raw IMU), complementary or "
+                      "mekf (an attitude filter on SO(3) with bias estimation), truth (the "
+                      "true attitude and rates at the IMU's instants)"),
+    "filter.k_P": ("1/s", "the complementary filter's attitude gain"),
+    "filter.k_I": ("1/s^2", "the complementary filter's bias gain"),
+    "flips_duration": ("s", "simulated time of the flips runs"),
     "vehicle": ("", "the vehicle block (`cvdrake.vehicles.vehicle_names()`)"),
     "body.m": ("kg", "mass"),
     "body.J": ("kg m^2", "inertia (a number, a diagonal or a 3 x 3 matrix)"),
@@ -60,7 +69,7 @@ CONFIG_KEYS = {
     "reference.kind": ("", "attitude reference: constant, sinusoid or flips"),
     "reference.axis": ("", "axis of the reference's rotation"),
     "reference.amplitude_deg": ("deg", "amplitude of the sinusoid reference"),
-    "reference.frequency": ("Hz", "frequency of the sinusoid reference"),
+    "reference.frequency": ("rad/s", "angular frequency of the sinusoid reference"),
     "reference.rate": ("rad/s", "rate of the flips reference"),
     # cascade (chapter 7)
     "mixer": ("", "priority (attitude first inside the rotor limits) or clip"),
@@ -131,8 +140,17 @@ CONFIG_KEYS = {
     "recovery_radius": ("m", "back within this distance of the path counts as recovered"),
 }
 
-RUN_PREFIX = re.compile(r"^(exact_|printed_|run\d+_|tracking_|pathfollow_|satellite_|"
-                        r"quadrotor_|underwater_|tailsitter_|cv_augmented_|cascade_|cv_)")
+_RUNS = (r"(demo|flips)_(none|complementary|mekf|truth)_", r"exact_", r"printed_", r"run\d+_",
+         r"tracking_", r"pathfollow_", r"cv_augmented_", r"cascade_", r"cv_")
+
+
+def run_prefix() -> re.Pattern:
+    """The prefixes that name one of a scenario's runs, the registered vehicles' names
+    (`cv-other-vehicles`) among them."""
+    from cvdrake.vehicles import vehicle_names
+
+    vehicles = [re.escape(v) + "_" for v in sorted(vehicle_names(), key=len, reverse=True)]
+    return re.compile("^(" + "|".join(list(_RUNS) + vehicles) + ")")
 
 _CHANNEL = r"(ips_position|ips_velocity|ips_euler|imu_euler|imu_rates)"
 
@@ -159,21 +177,29 @@ METRICS = [
     (r"position_max_error", "m", "largest position (or path) error after settle_time"),
     (r"attitude_error_rms", "", "RMS Lambda(R, R_d) after settle_time"),
     (r"max_tilt_command_deg", "deg", "largest commanded tilt after settle_time"),
-    (r"thrust_saturation_fraction", "", "fraction of samples with a thrust or rotor limit "
-                                        "active"),
+    (r"thrust_saturation_fraction", "", "fraction of samples with an actuator at a limit "
+                                        "(any rotor force, or any of the vehicle's inputs)"),
     (r"altitude_loss", "m", "largest drop below the start height"),
     (r"recovery_time", "s", "from when on Lambda < 0.01 and the position error < 5 cm "
                            "(the duration if never)"),
     (r"recovered", "", "1 if the vehicle recovered before the end, else 0"),
     (r"min_rotor_force", "N", "least rotor force"),
     (r"attitude_error_ratio", "", "path following's attitude-error RMS over tracking's"),
+    # attitude filters
+    (r"estimation_error_rms", "rad", "RMS angle of the filter's estimate from the true "
+                                     "attitude of the same IMU sample"),
+    (r"measurement_error_rms", "rad", "the same for the raw IMU attitude"),
     # car (chapter 3)
     (r"steady_state_path_error", "m", "largest distance to the path over the last 30 %"),
     (r"(mean|std|max)_steady_state_path_error", "m", "over the six runs of Table 3.2"),
     (r"speed_error_rms", "m/s", "RMS error of the speed along the path (the car: over the "
                                 "last 30 %; else after settle_time)"),
     (r"max_steering_deg", "deg", "largest |steering angle|"),
-    (r"estimation_error_rms_x\d", "m or rad", "RMS error of the EKF's estimate of state k"),
+    (r"estimation_error_rms_x[12]", "m", "RMS error of the EKF's estimate of the position "
+                                         "x1 or x2"),
+    (r"estimation_error_rms_x[34]", "rad", "RMS error of its heading x3 or steering x4"),
+    (r"estimation_error_rms_x5", "m/s", "RMS error of its speed offset x5 = zeta1"),
+    (r"estimation_error_rms_x6", "m/s^2", "RMS error of its x6 = zeta2"),
     # chapters 4-5
     (r"path_error_rms", "m", "RMS distance to the path after settle_time"),
     (r"path_error_max", "m", "largest distance to the path after settle_time"),
@@ -187,7 +213,8 @@ METRICS = [
     (r"zeta2_noise_std", "N/s", "the same for the thrust rate zeta2 the law reads"),
     (r"speed_error_max_\d+", "m/s", "largest |eta12 - speed k| over segment k of the speed "
                                     "profile, from 3 s into it to its end"),
-    (r"stop_drift", "m", "arc length moved in the stopped segments, from 3 s into them"),
+    (r"stop_drift", "m", "largest peak-to-peak range of the arc length eta11 over a "
+                         "stopped segment, from 3 s into it"),
     (r"yaw_error_rms", "rad", "RMS yaw error after settle_time"),
     (r"det_D_start", "", "determinant of the decoupling matrix D at the start state"),
     (r"relative_degree_sum", "", "sum of the relative degrees of the virtual outputs"),
@@ -208,8 +235,6 @@ METRICS = [
     (r"switch_delay", "s", "from the failure to the switch to the three-rotor law"),
     (r"residual_max_before_failure", "rad/s", "largest motor-speed residual before it"),
     (r"max_deviation_after_failure", "m", "largest distance to the path after it"),
-    (r"path_error_rms_after_recovery", "m", "RMS distance to the path once recovered"),
-    (r"speed_error_rms_after_recovery", "m/s", "RMS speed error once recovered"),
     (r"path_error_rms_before_failure", "m", "RMS distance to the path over the 2 s before "
                                             "the failure"),
     # vehicles and sensors
@@ -235,6 +260,9 @@ SCENARIO_METRICS = {
         (r"rotor_force_max", "N", "largest rotor force from the failure on"),
         (r"opposite_rotor_force_min", "N", "rotor 4's least force, from 5 s after the switch "
                                            "on"),
+        (r"path_error_rms_after_recovery", "m", "RMS distance to the path from 5 s after the "
+                                                "switch to the end"),
+        (r"speed_error_rms_after_recovery", "m/s", "RMS speed error over the same window"),
     ],
 }
 _METRICS = [(re.compile(p + "$"), unit, meaning) for p, unit, meaning in METRICS]
@@ -253,7 +281,7 @@ def key_doc(key: str) -> tuple[str, str]:
 def metric_doc(name: str, scenario: str | None = None) -> tuple[str, str]:
     """(unit, meaning) of a metric, its run prefix removed (as `scenario` defines it where
     that differs); KeyError if it has none."""
-    base = RUN_PREFIX.sub("", name)
+    base = run_prefix().sub("", name, count=1)
     for pattern, unit, meaning in _SCENARIO_METRICS.get(scenario, []) + _METRICS:
         if pattern.match(base):
             return unit, meaning

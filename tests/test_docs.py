@@ -3,6 +3,7 @@ scenario and analysis has its page and its committed rendering, every config key
 its definition, the equation index its code and tests, and the examples and how-to
 snippets run."""
 
+import ast
 import importlib.util
 import json
 import re
@@ -38,9 +39,16 @@ def test_the_site_builds_with_zero_warnings(tmp_path):
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stderr.strip() == "", done.stderr[-3000:]
-    for name in registered():
-        page = (out / "generated" / "scenarios" / f"{name}.html").read_text()
-        assert "Config keys" in page and "Metrics" in page, name
+    generated = SITE / "generated"
+    for name, scenario in registered().items():
+        assert (out / "generated" / "scenarios" / f"{name}.html").exists(), name
+        page = (generated / "scenarios" / f"{name}.rst").read_text()
+        for key in _flat(scenario.defaults):  # every key in the table, with its default
+            assert f"* - ``{key}``" in page, (name, key)
+        rendering = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
+        for metric in rendering["metrics"]:
+            assert f"* - ``{metric}``" in page, (name, metric)
+        assert scenario.thesis in page.replace("\\", "")
     for name in analysis_names():
         assert (out / "generated" / "analyses" / f"{name}.html").exists(), name
     index = (out / "generated" / "equations.html").read_text()
@@ -51,6 +59,17 @@ def test_the_site_builds_with_zero_warnings(tmp_path):
         assert any("api/" in link for link in links), eq        # to the code
         assert any("checks.html" in link for link in links), eq  # to a test
     assert (out / "examples.html").exists() and (out / "method.html").exists()
+    # every marked object's API entry has its docstring, not an empty placeholder
+    pages = _pages()
+    for m in pages.equation_markers():
+        if m.kind != "implements":
+            continue
+        name = pages._documented_name(m.module, m.name)
+        api = (generated / "api" / f"{m.module}.rst").read_text()
+        label = pages._label("api", f"{m.module}.{name}")
+        entry = api.split(f".. _{label}:", 1)
+        assert len(entry) == 2, (m.module, name)
+        assert "(no docstring)" not in entry[1].split(".. _api-", 1)[0], (m.module, name)
 
 
 def _flat(d, prefix=""):
@@ -97,10 +116,20 @@ def test_the_equation_markers_mark_code_and_tests():
     assert set(REQUIRED) <= implements and set(REQUIRED) <= checks
     assert pages.parse_equations("(7.1)-(7.3) (6.19) -- note (9.9)") == \
         ("7.1", "7.2", "7.3", "6.19")
-    for m in markers:  # each marks an object that exists where it says
+    with pytest.raises(ValueError, match="not a list of equations"):
+        pages.parse_equations("(6.4a)")
+    for m in markers:  # each sits right above the def or class it names
         source = (ROOT / m.path).read_text().splitlines()
         assert re.match(rf"\s*(async )?(def|class) {m.name.split('.')[-1]}\b",
                         source[m.line - 1]), m
+        first = next(f for f, name, _ in pages._statements(ast.parse("\n".join(source)))
+                     if name == m.name)  # the def's first line, decorators included
+        above = first - 2
+        while f"# {m.kind}:" not in source[above] and source[above].lstrip().startswith("#"):
+            above -= 1  # other comments may sit between the marker and the def
+        comment = source[above]
+        assert f"# {m.kind}:" in comment, (m, comment)
+        assert pages.parse_equations(comment.split(":", 1)[1]) == m.equations, m
 
 
 def test_a_marker_that_marks_nothing_is_refused(tmp_path):

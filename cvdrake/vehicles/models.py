@@ -405,6 +405,8 @@ class Tailsitter(VehicleModel):
 
     # implements: (2.10)-(2.14) -- right flap uses delta_r, ERRATA 10
     def map(self, u, x=None):
+        """U_RB = (u_t, tau) of the input (f_r, f_l [N], delta_r, delta_l [rad]) by
+        (2.11)-(2.14) (the class doc), at the state `x` with free stream."""
         p = self.params
         f_r, f_l, d_r, d_l = as_vector(u, 4, "tailsitter input")
         c = p.slipstream_gain()

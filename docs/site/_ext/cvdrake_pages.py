@@ -49,9 +49,15 @@ class Marker:
 
 
 def parse_equations(text: str) -> tuple:
-    """Equation numbers "n.m" named by a marker's text: (6.19), (7.1)-(7.8), ..."""
+    """Equation numbers "n.m" named by a marker's text: (6.19), (7.1)-(7.8), ...; ValueError
+    for anything else before the " -- " note."""
+    head = text.split(" -- ")[0]
+    rest = _EQ.sub("", head).strip()
+    if rest or not _EQ.search(head):
+        raise ValueError(f"marker {text!r}: not a list of equations like (6.19) or "
+                         "(7.1)-(7.8)")
     found = []
-    for m in _EQ.finditer(text.split(" -- ")[0]):
+    for m in _EQ.finditer(head):
         a, b = int(m.group(1)), int(m.group(2))
         if m.group(3):
             if int(m.group(3)) != a or int(m.group(4)) < b:
@@ -92,7 +98,8 @@ def equation_markers(root: str = ROOT) -> list:
     markers = []
     folders = [("implements", d) for d in LIBRARY] + [("checks", "tests")]
     for kind, folder in folders:
-        for dirpath, _, names in os.walk(os.path.join(root, folder)):
+        for dirpath, dirs, names in os.walk(os.path.join(root, folder)):
+            dirs.sort()
             for fname in sorted(names):
                 if not fname.endswith(".py"):
                     continue
@@ -160,7 +167,10 @@ def _table(header, rows, widths=None) -> str:
 
 
 def _label(kind: str, name: str) -> str:
-    return f"{kind}-" + re.sub(r"[^a-z0-9_]+", "-", name.lower()).strip("-")
+    """A reference label (Sphinx folds case: a capital becomes "-c-" so that `Exp` and `exp`
+    differ)."""
+    name = re.sub(r"[A-Z]", lambda m: f"-{m.group(0).lower()}-", name)
+    return f"{kind}-" + re.sub(r"[^a-z0-9_]+", "-", name).strip("-")
 
 
 def _documented_name(module_name: str, qual: str) -> str:
@@ -170,14 +180,16 @@ def _documented_name(module_name: str, qual: str) -> str:
     if top.endswith("_"):
         module = importlib.import_module(module_name)
         if hasattr(module, top[:-1]):
+            if rest.startswith("Impl."):  # a method of the template's class
+                rest = rest[len("Impl."):]
+            elif rest == "Impl":
+                rest = ""
             return top[:-1] + ("." + rest if rest else "")
     return qual
 
 
 def _write(path: str, text: str):
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    if os.path.exists(path) and open(path, encoding="utf-8").read() == text:
-        return
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
 
@@ -235,14 +247,15 @@ def scenario_page(name: str, scenario, rendering: dict | None, figure: str | Non
         out.append(_table(["metric", "rendering", "unit", "definition"], rows, [30, 12, 8, 50]))
     if figure:
         out += [_title("Figure", "-"),
-                f"``{rendering['figure']}`` of the rendering (committed as "
-                f"``docs/scenarios/{name}.png``).\n",
+                f"``{rendering['figure']}`` of the committed rendering "
+                f"(``docs/scenarios/{name}.png``), not made at docs-build time.\n",
                 f".. image:: ../figures/{figure}\n   :width: 90%\n"]
     return "\n".join(out)
 
 
 def analysis_page(name: str, analysis, rendering: dict | None, figure: str | None) -> str:
     out = [f".. _{_label('analysis', name)}:\n", _title(name), _text(analysis.summary) + "\n",
+           f"**Checks in the thesis:** {_text(analysis.thesis)}\n",
            f"**Command:** ``cvdrake analyze {name} [--out DIR]`` (prints the headline numbers; "
            "``--out`` writes result.json and the figures)\n",
            _title("What it computes", "-"),
@@ -250,11 +263,15 @@ def analysis_page(name: str, analysis, rendering: dict | None, figure: str | Non
     if rendering is not None:
         out += [_title("Headline numbers", "-"),
                 f"From the committed rendering (``docs/render_analyses.py``, not at "
-                f"docs-build time; {rendering['wall_time_s']:g} s of wall time):\n",
+                f"docs-build time; {rendering['wall_time_s']:g} s of wall time); the keys "
+                "are those of result.json, their units in the description above:\n",
                 _table(["result key", "value"], [[f"``{k}``", _text(v)] for k, v in
                                                  rendering["headline"]], [50, 50])]
     if figure:
-        out += [_title("Figure", "-"), f".. image:: ../figures/{figure}\n   :width: 90%\n"]
+        out += [_title("Figure", "-"),
+                f"``{rendering['figure']}`` of the committed rendering "
+                f"(``docs/analyses/{name}.png``), not made at docs-build time.\n",
+                f".. image:: ../figures/{figure}\n   :width: 90%\n"]
     return "\n".join(out)
 
 
@@ -302,7 +319,8 @@ def checks_page(markers: list) -> str:
 def _modules():
     names = []
     for folder, package in LIBRARY.items():
-        for dirpath, _, files in os.walk(os.path.join(ROOT, folder)):
+        for dirpath, dirs, files in os.walk(os.path.join(ROOT, folder)):
+            dirs.sort()
             for fname in sorted(files):
                 if fname.endswith(".py") and not fname.startswith("_") or fname == "__init__.py":
                     rel = os.path.relpath(os.path.join(dirpath, fname), ROOT)
@@ -332,16 +350,38 @@ def _member(obj, qual: str):
     return obj
 
 
+def _methods(cls) -> list:
+    """(name, function) of the public methods and properties a class defines itself."""
+    out = []
+    for name, value in vars(cls).items():
+        if name.startswith("_"):
+            continue
+        if isinstance(value, (staticmethod, classmethod)):
+            value = value.__func__
+        if inspect.isfunction(value) or isinstance(value, property):
+            out.append((name, value))
+    return out
+
+
 def api_page(module_name: str, marked: dict) -> str:
     module = importlib.import_module(module_name)
     out, labels = [_title(module_name), _block(module.__doc__)], set()
 
     def entry(qual, obj, level, suffix=""):
+        if obj is None:
+            raise ValueError(f"{module_name}.{qual}: marked, but no such object")
         labels.add(qual)
-        sig = "" if inspect.isclass(obj) or obj is None else _signature(obj)
+        if isinstance(obj, property):
+            sig, doc = " (property)", inspect.getdoc(obj)
+        elif inspect.isclass(obj):
+            init = obj.__dict__.get("__init__")
+            sig = _signature(init).replace("(self, ", "(").replace("(self)", "()") \
+                if inspect.isfunction(init) else ""
+            doc = inspect.getdoc(obj)
+        else:
+            sig, doc = _signature(obj), inspect.getdoc(obj)
         out.extend([f".. _{_label('api', module_name + '.' + qual)}:\n",
-                    _title(_text(qual + sig + suffix), level),
-                    _block(inspect.getdoc(obj) if obj is not None else "")])
+                    _title(_text(qual + sig + suffix), level), _block(doc)])
 
     mine = list(dict.fromkeys(_documented_name(module_name, q)
                               for q in marked.get(module_name, [])))
@@ -351,7 +391,10 @@ def api_page(module_name: str, marked: dict) -> str:
         if obj is None or not (inspect.isclass(obj) or callable(obj)):
             continue
         entry(name, obj, "-")
-        for qual in (q for q in mine if q.startswith(name + ".")):
+        if inspect.isclass(obj):
+            for method, value in _methods(obj):
+                entry(f"{name}.{method}", value, "^")
+        for qual in (q for q in mine if q.startswith(name + ".") and q not in labels):
             entry(qual, _member(module, qual), "^")
     for qual in mine:  # marked, not public: shown too, for the equation index
         if qual not in labels:
@@ -366,6 +409,7 @@ def generate(srcdir: str):
     from cvdrake.diagrams.scenarios import registered
 
     gen = os.path.join(srcdir, "generated")
+    shutil.rmtree(gen, ignore_errors=True)  # nothing of a removed scenario stays behind
     figures = os.path.join(gen, "figures")
     os.makedirs(figures, exist_ok=True)
 
@@ -373,15 +417,19 @@ def generate(srcdir: str):
         base = os.path.join(ROOT, "docs", kind, name)
         record = json.load(open(base + ".json")) if os.path.exists(base + ".json") else None
         figure = None
-        if os.path.exists(base + ".png"):
+        if os.path.exists(base + ".png") and record is not None:
             figure = f"{kind}-{name}.png"
             shutil.copyfile(base + ".png", os.path.join(figures, figure))
         return record, figure
 
     scenarios = registered()
     for name, scenario in scenarios.items():
-        _write(os.path.join(gen, "scenarios", f"{name}.rst"),
-               scenario_page(name, scenario, *rendering("scenarios", name)))
+        try:
+            page = scenario_page(name, scenario, *rendering("scenarios", name))
+        except KeyError as err:
+            raise ValueError(f"scenario {name!r}: {err.args[0]!r} has no entry in "
+                             "cvdrake.diagrams.glossary (add its unit and meaning)") from None
+        _write(os.path.join(gen, "scenarios", f"{name}.rst"), page)
     _write(os.path.join(gen, "scenarios", "index.rst"), "\n".join([
         _title("Scenarios"),
         "Every named experiment (``cvdrake list``), with its config keys, metrics and figure.\n",
