@@ -15,10 +15,13 @@ Both filters read, every `period` (the IMU's 1 ms), the gyro rates `omega_m = Om
   update with `r = log(R_hat^T R_m)`, `H = [I 0]`, `R = sigma_a^2 I` (Joseph form), the
   correction applied multiplicatively and the covariance carried through the reset.
 
-Timing: the state holds the estimate after the previous sample; the output is the estimate
-after the current one, computed from the current inputs (direct feedthrough), so a loop
-closed on the filter sees the measurement of the same instant as one closed on the raw
-IMU (no extra sample of delay). Every estimate is brought back onto SO(3) by one Newton
+Timing (Drake's sampling: an update at t_k reads its inputs before the IMU's hold takes
+sample k, so it sees sample k - 1): the state holds the estimate after the previous
+sample; the output is the estimate after the sample the input shows, computed from it
+(direct feedthrough), and the update at t_k stores exactly what the output showed on
+(t_{k-1}, t_k) (the one at t = 0 stores nothing: the input shows sample 0 until t_1). A
+loop closed on the filter thus sees the measurement of the same instant as one closed on
+the raw IMU (no extra sample of delay). Every estimate is brought back onto SO(3) by one Newton
 step of the polar decomposition, `R (3 I - R^T R) / 2`, so ||R_hat^T R_hat - I|| stays at
 rounding level (tested below 1e-12 over 1.2 10^4 steps).
 
@@ -90,6 +93,13 @@ class _AttitudeFilter(LeafSystem):
         return self._last_value
 
     def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).get_value()
+        if x[15] == 0.0 and context.get_time() < 0.5 * self.period:
+            # at t = 0 the input already shows sample 0 and shows it until the next
+            # instant, whose update (reading it then) stores its estimate: storing it now
+            # too would apply sample 0 twice
+            discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+            return
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._posterior(context))
 
     def _attitude(self, context, output: BasicVector):
@@ -116,6 +126,9 @@ class ComplementaryFilter(_AttitudeFilter):
             if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
                 raise ValueError(f"ComplementaryFilter: {name} must be a number >= 0, got "
                                  f"{value!r}")
+        if k_I > 0 and k_P <= 0:
+            raise ValueError("ComplementaryFilter: k_I > 0 needs k_P > 0 (without the attitude "
+                             "correction the bias loop oscillates and never settles)")
         if k_P * period >= 1.0:
             raise ValueError(f"ComplementaryFilter: k_P * period = {k_P * period:g} must be "
                              "below 1 (the correction would overshoot in one sample)")

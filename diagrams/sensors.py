@@ -207,7 +207,7 @@ def add_imu_noise_blocks(builder, profile: NoiseProfile):
 
 
 class GyroBias(LeafSystem):
-    """The gyro's bias b [rad/s] (3): b(0) = `initial`, then every `period` s
+    """The gyro's bias b [rad/s] (3): `initial` at t = 0, then at every IMU instant
     b += walk sqrt(period) w with w the input ``white`` (3, unit Gaussian): a random walk of
     density `walk` [rad/s/sqrt(s)]. Output ``bias`` (3), held. Float only."""
 
@@ -216,7 +216,7 @@ class GyroBias(LeafSystem):
         self.step = float(walk) * np.sqrt(float(period))
         self.white = self.DeclareVectorInputPort("white", 3)
         state = self.DeclareDiscreteState(np.asarray(initial, dtype=float))
-        self.DeclarePeriodicDiscreteUpdateEvent(float(period), float(period), self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(float(period), 0.0, self._update)
         self.DeclareStateOutputPort("bias", state)
 
     def _update(self, context, discrete_state):
@@ -224,8 +224,10 @@ class GyroBias(LeafSystem):
         discrete_state.set_value(b + self.step * np.asarray(self.white.Eval(context)))
 
 
-def _add_gyro_bias(builder, rates_port, profile: NoiseProfile):
-    """`rates_port` plus the profile's gyro bias (`GyroBias`, its own random source)."""
+def add_gyro_bias(builder, rates_port, profile: NoiseProfile):
+    """`rates_port` plus the profile's gyro bias (`GyroBias`, its own random source: add it
+    after every other noise source of a diagram, so that setting a bias leaves their draws
+    as they were)."""
     bias = builder.AddNamedSystem("gyro_bias", GyroBias(profile.gyro_bias,
                                                         profile.gyro_bias_walk, IMU_PERIOD))
     white = builder.AddNamedSystem("gyro_bias_random", RandomSource(
@@ -236,8 +238,8 @@ def _add_gyro_bias(builder, rates_port, profile: NoiseProfile):
 
 def add_imu_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     """The 1 kHz IMU ``imu_rates``, ``imu_euler``, ``imu_attitude`` of a rigid-body state
-    port; returns their ports. One noise source (6: rates, angles) feeds them; a profile's
-    gyro bias (`GyroBias`) is added to the rates."""
+    port; returns their ports. One noise source (6: rates, angles) feeds them (a profile's
+    gyro bias is added by `add_gyro_bias`)."""
     imu = builder.AddNamedSystem("imu_sample", ZeroOrderHold(IMU_PERIOD, 18))
     builder.Connect(state_port, imu.get_input_port())
     rates = builder.AddNamedSystem("imu_rates_select", MatrixGain(selector([9, 10, 11])))
@@ -248,19 +250,14 @@ def add_imu_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     builder.Connect(imu.get_output_port(), attitude.get_input_port())
     entries = _imu_noise_entries(profile)
     if entries is None:
-        rate_port = rates.get_output_port()
-        return {"imu_rates": _add_gyro_bias(builder, rate_port, profile)
-                if profile.has_gyro_bias else rate_port,
-                "imu_euler": imu_euler.get_output_port(0),
+        return {"imu_rates": rates.get_output_port(), "imu_euler": imu_euler.get_output_port(0),
                 "imu_attitude": attitude.get_output_port()}
     noise = noise_source(builder, "imu", 6, IMU_PERIOD, entries)
     rate_noise, angle_noise = _split(builder, "imu_noise", noise, [3, 3])
     rot = builder.AddNamedSystem("imu_attitude_noisy", RotationNoise())
     builder.Connect(attitude.get_output_port(), rot.get_input_port(0))
     builder.Connect(angle_noise, rot.get_input_port(1))
-    noisy_rates = _noisy(builder, "imu_rates", rates.get_output_port(), rate_noise, 3)
-    return {"imu_rates": _add_gyro_bias(builder, noisy_rates, profile)
-            if profile.has_gyro_bias else noisy_rates,
+    return {"imu_rates": _noisy(builder, "imu_rates", rates.get_output_port(), rate_noise, 3),
             "imu_euler": _noisy(builder, "imu_euler", imu_euler.get_output_port(0),
                                 angle_noise, 3),
             "imu_attitude": rot.get_output_port(0)}

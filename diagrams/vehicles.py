@@ -36,7 +36,11 @@ from cvdrake.compiled import compile_system
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.sensors import NoiseProfile
 from cvdrake.vehicles import AllocatorSystem, InputMapSystem, vehicle_spec
-from cvdrake.diagrams.sensors import add_motor_sensors, add_rigid_body_sensors
+from cvdrake.diagrams.sensors import (
+    add_gyro_bias,
+    add_motor_sensors,
+    add_rigid_body_sensors,
+)
 
 __all__ = ["VehicleDiagram", "make_vehicle", "vehicle_params", "own_body", "body_table",
            "body_from_table", "body_follows_vehicle"]
@@ -162,15 +166,18 @@ class VehicleDiagram(Diagram):
         builder.Connect(core.GetOutputPort("thrust_torque_achieved"), error.get_input_port(0))
         builder.Connect(negate.get_output_port(), error.get_input_port(1))
         builder.ExportOutput(error.get_output_port(), "thrust_torque_error")
-        # the random sources draw their seeds in this order: IMU, IPS, motor speeds
+        # the random sources draw their seeds in this order: IMU, IPS, motor speeds, and
+        # last the gyro bias (so that setting one leaves the others' draws as they were)
         sensors = add_rigid_body_sensors(builder, core.GetOutputPort("state"), profile)
+        motor_sensors = {} if self.motors is None else add_motor_sensors(
+            builder, core.GetOutputPort("motor_speeds"), model.params, profile)
+        if profile.has_gyro_bias:
+            sensors["imu_rates"] = add_gyro_bias(builder, sensors["imu_rates"], profile)
         for sensor, port in sensors.items():
             builder.ExportOutput(port, sensor)
         if self.motors is not None:
             builder.ExportOutput(core.GetOutputPort("pwm"), "pwm")
             builder.ExportOutput(core.GetOutputPort("rotor_forces"), "rotor_forces")
-            motor_sensors = add_motor_sensors(builder, core.GetOutputPort("motor_speeds"),
-                                              model.params, profile)
             for sensor, port in motor_sensors.items():
                 builder.ExportOutput(port, sensor)
         builder.BuildInto(self)

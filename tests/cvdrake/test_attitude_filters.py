@@ -32,17 +32,26 @@ def measurements(n, seed=0, bias0=BIAS0, walk=WALK):
     return t, np.array(R), bias, gyro, np.array(R_m)
 
 
+def step(filt, context, k, gyro, R_m):
+    """Sample k as Drake runs it: the update at t_k reads the hold's previous sample (k - 1;
+    sample 0 at t = 0), then the hold shows sample k."""
+    context.SetTime(k * H)
+    j = max(k - 1, 0)
+    filt.rates_in.FixValue(context, gyro[j])
+    filt.attitude_in.FixValue(context, R_m[j].ravel())
+    context.SetDiscreteState(filt.EvalUniquePeriodicDiscreteUpdate(context)
+                             .get_vector().get_value())
+    filt.rates_in.FixValue(context, gyro[k])
+    filt.attitude_in.FixValue(context, R_m[k].ravel())
+
+
 def run(filt, gyro, R_m):
     context = filt.CreateDefaultContext()
     R_hat, b_hat = [], []
     for k in range(len(gyro)):
-        context.SetTime(k * H)
-        filt.rates_in.FixValue(context, gyro[k])
-        filt.attitude_in.FixValue(context, R_m[k].ravel())
+        step(filt, context, k, gyro, R_m)
         R_hat.append(np.array(filt.GetOutputPort("attitude").Eval(context)).reshape(3, 3))
         b_hat.append(np.array(filt.GetOutputPort("bias").Eval(context)))
-        update = filt.EvalUniquePeriodicDiscreteUpdate(context)
-        context.SetDiscreteState(update.get_vector().get_value())
     return np.array(R_hat), np.array(b_hat)
 
 
@@ -79,14 +88,10 @@ def test_the_mekf_covariance_tells_its_error(data):
     context = filt.CreateDefaultContext()
     sigmas, errs = [], []
     for k in range(6000):
-        context.SetTime(k * H)
-        filt.rates_in.FixValue(context, gyro[k])
-        filt.attitude_in.FixValue(context, R_m[k].ravel())
+        step(filt, context, k, gyro, R_m)
         R_hat = np.array(filt.GetOutputPort("attitude").Eval(context)).reshape(3, 3)
         sigmas.append(np.array(filt.GetOutputPort("attitude_sigma").Eval(context)))
         errs.append(log(R[k].T @ R_hat))
-        context.SetDiscreteState(filt.EvalUniquePeriodicDiscreteUpdate(context)
-                                 .get_vector().get_value())
     late = slice(3000, None)
     ratio = np.std(np.array(errs)[late], axis=0) / np.mean(np.array(sigmas)[late], axis=0)
     assert np.all((0.7 < ratio) & (ratio < 1.4)), ratio  # consistent, per axis
@@ -107,8 +112,6 @@ def test_the_estimate_of_a_sample_uses_that_sample():
         filt.attitude_in.FixValue(context, exp([0.01, 0.0, 0.0]).ravel())
         after = np.array(filt.GetOutputPort("attitude").Eval(context))
         assert np.abs(after - before).max() > 1e-4
-        assert filt.HasDirectFeedthrough(filt.attitude_in.get_index(),
-                                         filt.GetOutputPort("attitude").get_index())
 
 
 def test_renormalize_brings_a_drifted_rotation_back():
@@ -123,6 +126,7 @@ def test_renormalize_brings_a_drifted_rotation_back():
     (lambda: ComplementaryFilter(k_P=2000.0), "k_P \\* period"),
     (lambda: MultiplicativeEKF(gyro_sigma=0.0, attitude_sigma=1e-4), "gyro_sigma"),
     (lambda: ComplementaryFilter(period=0.0), "period must be a positive number"),
+    (lambda: ComplementaryFilter(k_P=0.0, k_I=1.0), "k_I > 0 needs k_P > 0"),
     (lambda: make_attitude_filter("kalman", gyro_sigma=0.02, attitude_sigma=1e-4,
                                   bias_walk=1e-4, period=1e-3), "unknown attitude filter"),
 ])

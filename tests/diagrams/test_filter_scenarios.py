@@ -47,6 +47,44 @@ def test_the_bias_walks_with_its_density():
                        np.array(BIAS) + 100 * 1e-2 * np.sqrt(1e-3), atol=1e-15)
 
 
+@pytest.mark.parametrize("estimator", ["complementary", "mekf"])
+def test_in_the_loop_the_estimate_follows_an_exact_imu_from_the_first_sample(estimator):
+    """An exact IMU on a body turning at a constant 2.5 rad/s (the flips reference it
+    already follows: no torque): the estimate equals the measurement from t = 0 on, so no
+    sample is applied twice and none skipped (one sample too many would be 2.5 mrad)."""
+    from cvdrake.diagrams.metrics import estimate_angles
+
+    r = diagrams.run("attitude-flips", {"estimator": estimator, "initial.rotvec": [0, 0, 0],
+                                        "initial.omega": [2.5, 0.0, 0.0],
+                                        "log_period": 0.001}, duration=0.5)
+    assert len(r.series["estimate"].t) == 501
+    assert estimate_angles(r.series, "imu_attitude").max() < 1e-12  # the IMU is exact
+    assert estimate_angles(r.series).max() < 1e-9
+
+
+def test_a_gyro_bias_leaves_the_other_noise_sources_draws_as_they_were():
+    from pydrake.common import RandomGenerator
+
+    def ips(profile):
+        builder = DiagramBuilder()
+        vehicle = builder.AddSystem(make_vehicle("quadrotor", noise=profile))
+        builder.ExportInput(vehicle.GetInputPort("thrust_torque"))
+        log = LogVectorOutput(vehicle.GetOutputPort("ips_position"), builder, 0.01)
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        diagram.SetRandomContext(context, RandomGenerator(3))
+        diagram.get_input_port(0).FixValue(context, [1.65 * 9.8, 0.0, 0.0, 0.0])
+        vehicle.set_state(context, rigid_body_state(chi=[0.0, 0.0, -1.0]))
+        simulator.AdvanceTo(0.1)
+        return log.FindLog(context).data()
+
+    plain = ips(NoiseProfile("table-4.1"))
+    biased = ips(NoiseProfile("table-4.1", gyro_bias=tuple(BIAS)))
+    assert np.abs(plain - biased).max() < 1e-6  # the same IPS noise (the motion barely
+    # differs in 0.1 s with a 1 deg/s bias: well below the 10 um noise)
+
+
 def test_the_truth_estimator_reads_what_a_noise_free_imu_reads():
     a = diagrams.run("attitude-stabilization", {"estimator": "truth", **NOISY}, duration=3.0)
     b = diagrams.run("attitude-stabilization", {"engine": "reference"}, duration=3.0)
