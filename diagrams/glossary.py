@@ -41,6 +41,11 @@ CONFIG_KEYS = {
     "filter.k_P": ("1/s", "the complementary filter's attitude gain"),
     "filter.k_I": ("1/s^2", "the complementary filter's bias gain"),
     "flips_duration": ("s", "simulated time of the flips runs"),
+    "fro.function": ("", "the example of F_R,Omega (§8.2.1, 1 to 5) whose g = vee(f) the law "
+                         "drives to 0 by g' = -K g"),
+    "fro.K": ("1/s", "the rate of g' = -K g"),
+    "fro.a": ("", "the constant a of example 4"),
+    "fro.rate_hz": ("Hz", "rate of the sampled law"),
     "vehicle": ("", "the vehicle block (`cvdrake.vehicles.vehicle_names()`)"),
     "body.m": ("kg", "mass"),
     "body.J": ("kg m^2", "inertia (a number, a diagonal or a 3 x 3 matrix)"),
@@ -185,6 +190,7 @@ METRICS = [
     (r"recovered", "", "1 if the vehicle recovered before the end, else 0"),
     (r"min_rotor_force", "N", "least rotor force"),
     (r"attitude_error_ratio", "", "path following's attitude-error RMS over tracking's"),
+    (r"g_final", "", "|g| = |vee(f)| of the F_R,Omega function at the end"),
     # attitude filters
     (r"estimation_error_rms", "rad", "RMS angle of the filter's estimate from the true "
                                      "attitude of the same IMU sample"),

@@ -144,6 +144,11 @@ class FROmegaController(LeafSystem):
         W_dot = np.linalg.solve(B, -self.K @ g - A)
         return self.J @ W_dot + np.cross(W, self.J @ W), g, det
 
+    def check_start(self, R, R_d, Omega=np.zeros(3), Omega_d=np.zeros(3)):
+        """ValueError (one line) if the start is where A2 fails (dg/dOmega singular)."""
+        self.law(np.asarray(R, float), np.asarray(Omega, float), np.asarray(R_d, float),
+                 np.asarray(Omega_d, float), np.zeros(3))
+
     def _evaluate(self, context):
         R = np.asarray(self.R_port.Eval(context), float).reshape(3, 3)
         W = np.asarray(self.Omega_port.Eval(context), float)

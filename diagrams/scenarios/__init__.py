@@ -9,6 +9,7 @@ from cvdrake.diagrams.scenarios import (  # noqa: F401
     cv,
     fault_tolerant,
     filters,
+    fro,
     rigid_body,
     rotor_failure,
     vehicles,

@@ -1,0 +1,33 @@
+"""The F_{R,Omega} controller on chapter 6's starts: fro-stabilization from 179.94 deg and
+fro-flips, on the vehicle block's IMU at 1 kHz; example 5 stops where A2 fails."""
+
+import numpy as np
+import pytest
+
+from cvdrake import diagrams
+from cvdrake.diagrams.simulation import SimulationError
+
+
+def test_fro_stabilization_recovers_from_179_94_deg_on_g_zero():
+    r = diagrams.run("fro-stabilization")
+    m = r.metrics
+    assert m["initial_attitude_error"] > 2.8 and m["final_attitude_error"] < 1e-3
+    assert m["g_final"] < 1e-6  # on g = 0, up to what the 1 kHz sampling leaves
+    assert m["max_torque"] < 3.0  # softer than (6.19)'s 5 N m from the same start
+    g = r.series["g"]  # g' = -K g is exact in continuous time (tests/cvdrake); sampled at
+    late = g.t >= 4.0  # 1 kHz a residual proportional to the attitude error remains
+    assert np.abs(g.data[late]).max() < 1e-4
+
+
+def test_fro_flips_track_the_flips():
+    r = diagrams.run("fro-flips", duration=6.0)
+    assert r.metrics["steady_state_attitude_error_max"] < 1e-3  # 4.8-6 s (20 s: below 1e-6)
+    assert r.metrics["revolutions"] > 2.0
+
+
+def test_example_five_stops_where_its_differential_vanishes():
+    with pytest.raises(SimulationError) as info:
+        diagrams.run("fro-stabilization", {"fro.function": "5"})
+    err = info.value
+    assert err.status == "stopped" and "A2 fails here" in err.reason
+    assert "\n" not in err.reason and err.result.stop_time < 10.0
