@@ -342,6 +342,26 @@ def test_every_item_has_every_field(field):
     assert not lacking
 
 
+def test_24_on_g_zero_the_corrected_transport_gives_d_log_E_equal_minus_log_E():
+    from cvdrake.controllers.velocity_errors import fro_function
+
+    R_d = so3.exp([0.1, 0.2, -0.3])
+    R = R_d @ so3.exp([0.8, -0.4, 0.3])
+    W_d = np.array([0.5, -1.0, 0.7])
+    E = R_d.T @ R
+
+    def log_rate(W):
+        h = 1e-6
+        logs = [so3.log((R_d @ so3.exp(W_d * t)).T @ (R @ so3.exp(W * t))) for t in (h, -h)]
+        return (logs[0] - logs[1]) / (2 * h)
+
+    corrected = E.T @ W_d - so3.log(E)  # g = 0 for the project's example 2
+    printed = E @ W_d - so3.log(E)
+    assert np.allclose(fro_function("2")(R, R_d, corrected, W_d, 1.0), 0.0, atol=1e-14)
+    assert np.abs(log_rate(corrected) + so3.log(E)).max() < 1e-8
+    assert np.abs(log_rate(printed) + so3.log(E)).max() > 0.5  # the printed one is not
+
+
 def test_every_test_an_item_names_exists():
     missing = []
     for n, body in _items().items():

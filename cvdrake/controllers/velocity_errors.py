@@ -4,13 +4,15 @@ controller) and a first controller of it.
 A function f(R, R_d, Omega, Omega_d) -> so(3) of positions and velocities belongs to
 F_{R,Omega} where (A1) it is C^1 and (A2) its differential with respect to Omega is
 non-singular near (I, I, 0, 0). The five examples of §8.2.1, as vectors g = vee(f), with
-E = R_d^T R and Adj_X(hat(w)) = X hat(w) X^T = hat(X w) (as printed):
+E = R_d^T R and Adj_X(hat(w)) = X hat(w) X^T = hat(X w); in 2, 3 and 5 the desired rate
+is carried into the body frame by Adj_{R^T R_d}, i.e. E^T Omega_d (ERRATA 24: the printed
+Adj_{R_d^T R} leaves the reduced dynamics below off their first-order form):
 
     1: g = Omega_d - Omega + log(R^T R_d)
-    2: g = Omega - E Omega_d + log(E)
-    3: g = Omega - E Omega_d + vee(E - E^T)
+    2: g = Omega - E^T Omega_d + log(E)
+    3: g = Omega - E^T Omega_d + vee(E - E^T)
     4: g = Omega - Omega_d + a vee(E - E^T)        (a = `a`, 1 by default)
-    5: g = trace(I - R^T R_d) (Omega - E Omega_d + log(E))
+    5: g = trace(I - R^T R_d) (Omega - E^T Omega_d + log(E))
 
 The controller of relative degree one (`FROmegaController`): along R' = R hat(Omega),
 R_d' = R_d hat(Omega_d), Omega_d' = u_d,
@@ -23,8 +25,9 @@ and the torque makes g' = -K g exactly:
 
 with A and B from one forward pass of AutoDiffXd (4 directions: time along the flow and
 the three of Omega). On g = 0 the attitude obeys a first-order system (`reduced_rates`):
-Omega = Omega(R, R_d, Omega_d) solved from g = 0, e.g. for (2) Omega = E Omega_d - log E,
-so that log E decays as e^-t (the exact ODE d/dt log E = -log E where Omega_d = 0).
+Omega = Omega(R, R_d, Omega_d) solved from g = 0, e.g. for (2) Omega = E^T Omega_d - log E:
+the body rate of E is then -log E, so d/dt log E = -log E exactly and log E decays as e^-t
+for any reference.
 
 `check_A2(name)` samples the neighbourhood and reports where det B vanishes: (5) fails A2
 at the identity itself (B = trace(I - R^T R_d) I = 0 at R = R_d).
@@ -54,12 +57,12 @@ def _g1(R, R_d, W, W_d, a):
 
 def _g2(R, R_d, W, W_d, a):
     E = _E(R, R_d)
-    return W - E @ W_d + log(E)
+    return W - E.T @ W_d + log(E)
 
 
 def _g3(R, R_d, W, W_d, a):
     E = _E(R, R_d)
-    return W - E @ W_d + vee(E - E.T)
+    return W - E.T @ W_d + vee(E - E.T)
 
 
 def _g4(R, R_d, W, W_d, a):
@@ -70,7 +73,7 @@ def _g4(R, R_d, W, W_d, a):
 def _g5(R, R_d, W, W_d, a):
     E = _E(R, R_d)
     trace = 3.0 - (R.T @ R_d).trace()
-    return trace * (W - E @ W_d + log(E))
+    return trace * (W - E.T @ W_d + log(E))
 
 
 FRO_EXAMPLES = {"1": _g1, "2": _g2, "3": _g3, "4": _g4, "5": _g5}
