@@ -44,7 +44,6 @@ finished but exceeds a metric limit keeps its metrics, with status "diverged".
 from __future__ import annotations
 
 import contextlib
-import copy
 import json
 import math
 import os
@@ -55,7 +54,7 @@ from importlib import metadata
 
 import numpy as np
 
-from cvdrake.diagrams.config import ConfigError, brief, resolve_config
+from cvdrake.diagrams.config import ConfigError, brief
 from cvdrake.diagrams.monitor import DEFAULT_WALL_BUDGET_S, check_wall_budget, wall_budget
 from cvdrake.diagrams.results import (
     atomic_write,
@@ -202,12 +201,7 @@ def resolved_config(name: str, overrides: dict | None = None,
     overrides = dict(overrides or {})
     if duration is not None:
         overrides["duration"] = _check_seconds("duration", duration, 0.0, MAX_DURATION_S)
-    config = resolve_config(scenario.defaults, overrides, scenario.choices,
-                            ranges=scenario.ranges, matrix_keys=scenario.matrix_keys)
-    if scenario.dependent_defaults is not None:  # defaults that follow a choice, then again
-        defaults = scenario.dependent_defaults(copy.deepcopy(scenario.defaults), config)
-        config = resolve_config(defaults, overrides, scenario.choices,
-                                ranges=scenario.ranges, matrix_keys=scenario.matrix_keys)
+    config = scenario.resolve(overrides)
     check_run_settings(config)
     return config
 

@@ -26,10 +26,11 @@ config parser and the runner what a valid config and a successful run are:
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from cvdrake.diagrams.config import check_declarations
+from cvdrake.diagrams.config import check_declarations, resolve_config
 
 __all__ = ["Scenario", "ScenarioOutput", "register", "registered"]
 
@@ -67,6 +68,17 @@ class Scenario:
     dependent_defaults: Callable[[dict, dict], dict] | None = None
     scene: Callable[[dict, dict], object] | None = None
     thesis: str = ""
+
+    def resolve(self, overrides: dict) -> dict:
+        """The defaults with `overrides` (nested or dotted keys), validated against the
+        declarations (ConfigError); the defaults that follow a choice are applied first."""
+        config = resolve_config(self.defaults, overrides, self.choices, ranges=self.ranges,
+                                matrix_keys=self.matrix_keys)
+        if self.dependent_defaults is not None:  # defaults that follow a choice, then again
+            defaults = self.dependent_defaults(copy.deepcopy(self.defaults), config)
+            config = resolve_config(defaults, overrides, self.choices, ranges=self.ranges,
+                                    matrix_keys=self.matrix_keys)
+        return config
 
 
 _REGISTRY: dict[str, Scenario] = {}

@@ -25,7 +25,6 @@ from dataclasses import asdict
 import numpy as np
 
 from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS, FILTER_TABLE
-from cvdrake.diagrams.config import resolve_config
 from cvdrake.diagrams.metrics import attitude_errors, estimate_angles, rotations
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register, registered
@@ -66,13 +65,7 @@ def _configs(config):
                 ("flips", "attitude-flips", {"duration": config["flips_duration"],
                                              "vehicle": "quadrotor"})):
             scenario = registered()[name]
-            overrides = {**common, **extra, "estimator": estimator}
-            cfg = resolve_config(scenario.defaults, overrides, scenario.choices,
-                                 ranges=scenario.ranges, matrix_keys=scenario.matrix_keys)
-            if scenario.dependent_defaults is not None:
-                defaults = scenario.dependent_defaults(copy.deepcopy(scenario.defaults), cfg)
-                cfg = resolve_config(defaults, overrides, scenario.choices,
-                                     ranges=scenario.ranges, matrix_keys=scenario.matrix_keys)
+            cfg = scenario.resolve({**common, **extra, "estimator": estimator})
             runs.append((run, estimator, scenario, cfg))
     return runs
 
