@@ -229,15 +229,28 @@ class _Built(NamedTuple):
     engine_note: str | None
 
 
-def _build(config, law=None, label=""):
+def _registered_law(config, law=None):
+    """`make_law(vehicle) -> (controller, rate [Hz])` of the config's `attitude` table (or
+    of the registered `law` with its gains)."""
     a = config["attitude"]
+
+    def make_law(vehicle):
+        return make_attitude_controller(law or a["law"], J=vehicle.body,
+                                        K1=as_matrix(a["K1"], 3, "attitude.K1"),
+                                        K2=as_matrix(a["K2"], 3, "attitude.K2"),
+                                        error_function=a["error_function"]), a["rate_hz"]
+
+    return make_law
+
+
+def _build(config, make_law, label="", extra_logs=None):
+    """The logged attitude loop of `config` around its vehicle block, its law from
+    `make_law(vehicle) -> (controller, rate [Hz])`; `extra_logs(builder, logs, controller,
+    period)` adds a law's own channels."""
     noise = NoiseProfile.from_table(config["noise"])
     vehicle = _make_vehicle(config, noise)
     estimator = estimator_from_config(config, noise)
-    controller = make_attitude_controller(law or a["law"], J=vehicle.body,
-                                          K1=as_matrix(a["K1"], 3, "attitude.K1"),
-                                          K2=as_matrix(a["K2"], 3, "attitude.K2"),
-                                          error_function=a["error_function"])
+    controller, rate_hz = make_law(vehicle)
     builder = DiagramBuilder()
     body = vehicle.body
     reference = _reference(config["reference"])
@@ -251,7 +264,7 @@ def _build(config, law=None, label=""):
                 raise FastEngineUnavailable(reason)
             loop, _ = add_fast_inner_loop(builder, vehicle, controller, noise,
                                           reference=reference, thrust=thrust,
-                                          period=1.0 / a["rate_hz"])
+                                          period=1.0 / rate_hz)
         except FastEngineUnavailable as err:
             engine, note = "reference", f"{err}; running the reference engine"
             builder = DiagramBuilder()
@@ -262,7 +275,7 @@ def _build(config, law=None, label=""):
                                           loop.GetOutputPort("lyapunov"), loop)
     else:
         ref_loop = add_attitude_loop(builder, controller, reference, vehicle=vehicle,
-                                     control_period=1.0 / a["rate_hz"], thrust=thrust,
+                                     control_period=1.0 / rate_hz, thrust=thrust,
                                      estimator=estimator)
         ref_port = ref_loop.reference.get_output_port(0)
         state, torque, lyapunov, plant = (ref_loop.state_port, ref_loop.torque_port,
@@ -277,6 +290,8 @@ def _build(config, law=None, label=""):
     logs.add(builder, "lyapunov", lyapunov, ["V"], period)
     if engine != "fast" and ref_loop.estimator is not None:
         add_estimate_logs(builder, logs, ref_loop.estimator, vehicle, period)
+    if extra_logs is not None:
+        extra_logs(builder, logs, controller, period)
     diagram = builder.Build()
     diagram.set_name(label)
     x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
@@ -285,8 +300,11 @@ def _build(config, law=None, label=""):
     return _Built(diagram, plant, logs, lambda ctx: loop.set_state(ctx, x0), engine, note)
 
 
-def _run(config, *, law=None, label="", seed=0, progress=None):
-    built = _build(config, law=law, label=label)
+def _run(config, *, law=None, label="", seed=0, progress=None, make_law=None,
+         extra_logs=None):
+    """Build and simulate (`_build`; the law `make_law`, default the `attitude` table's or
+    `law`): (the _Built, the series)."""
+    built = _build(config, make_law or _registered_law(config, law), label, extra_logs)
     try:
         series = simulate(built.diagram, built.logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,

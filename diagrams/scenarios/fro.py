@@ -17,31 +17,20 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
 
 from cvdrake.controllers.velocity_errors import FRO_EXAMPLES, FROmegaController
-from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
-from cvdrake.references import reference_at
-from cvdrake.sensors import NoiseProfile
-from cvdrake.so3 import exp
-from cvdrake.diagrams.attitude import add_attitude_loop, add_estimate_logs, estimator_from_config
 from cvdrake.diagrams.metrics import estimation_metrics
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register, registered
 from cvdrake.diagrams.scenarios.attitude import (
     _CHOICES,
     _RANGES,
-    _REF_COLUMNS,
     CONVERGED_LAMBDA,
     _attitude_figure,
     _euler_figure,
-    _make_vehicle,
-    _reference,
     _scene,
     attitude_metrics,
-    body_rate_bound,
 )
-from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, simulate
-from cvdrake.diagrams.timeseries import Logs
+from cvdrake.diagrams.scenarios.attitude import _run as _run_attitude_loop
 from cvdrake.diagrams.vehicles import body_follows_vehicle
 
 
@@ -56,47 +45,25 @@ def _defaults(base: str, function: str):
 
 def _run(config, *, seed=0, progress=None, name=""):
     p = config["fro"]
-    noise = NoiseProfile.from_table(config["noise"])
-    vehicle = _make_vehicle(config, noise)
-    body = vehicle.body
-    controller = FROmegaController(p["function"], J=body.J, K=p["K"], a=p["a"])
-    reference = _reference(config["reference"])
-    builder = DiagramBuilder()
-    loop = add_attitude_loop(builder, controller, reference, vehicle=vehicle,
-                             control_period=1.0 / p["rate_hz"],
-                             thrust=config["thrust_fraction"] * body.m * body.g,
-                             estimator=estimator_from_config(config, noise))
-    logs = Logs()
-    period = config["log_period"]
-    logs.add(builder, "state", loop.state_port, RIGID_BODY_STATE_NAMES, period)
-    logs.add(builder, "reference", loop.reference.get_output_port(0), _REF_COLUMNS,
-             period)
-    logs.add(builder, "torque", loop.torque_port, ["tau_x", "tau_y", "tau_z"], period)
-    logs.add(builder, "lyapunov", controller.GetOutputPort("lyapunov"), ["V"], period)
-    logs.add(builder, "g", controller.GetOutputPort("f"), ["g1", "g2", "g3"], period)
-    if loop.estimator is not None:
-        add_estimate_logs(builder, logs, loop.estimator, vehicle, period)
-    diagram = builder.Build()
-    diagram.set_name(name)
-    x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
-    try:
-        controller.check_start(x0[:9].reshape(3, 3), reference_at(reference, 0.0)[0])
-        series = simulate(diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: loop.set_state(ctx, x0), label=name,
-                          progress=progress, bounds=(body_rate_bound(vehicle),))
-    except SimulationError as err:
-        err.engine = "reference"
-        raise
+
+    def make_law(vehicle):
+        return (FROmegaController(p["function"], J=vehicle.body.J, K=p["K"], a=p["a"]),
+                p["rate_hz"])
+
+    def log_g(builder, logs, controller, period):
+        logs.add(builder, "g", controller.GetOutputPort("f"), ["g1", "g2", "g3"], period)
+
+    built, series = _run_attitude_loop(config, label=name, seed=seed, progress=progress,
+                                       make_law=make_law, extra_logs=log_g)
     t = series["state"].t
     metrics = {**attitude_metrics(series, config["duration"]),
                "g_final": float(np.linalg.norm(series["g"].data[-1])),
                **estimation_metrics(series, t >= 0.8 * t[-1])}
     figures = {"attitude_error": _attitude_figure(f"{name}: attitude and rate errors"),
                "euler_torques": _euler_figure(f"{name}: Euler angles and torques")}
-    return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
-                          sim_time_s=config["duration"], figures=figures, engine="reference",
-                          engine_note=None)
+    return ScenarioOutput(diagram=built.diagram, series=series, metrics=metrics,
+                          sim_time_s=config["duration"], figures=figures, engine=built.engine,
+                          engine_note=built.engine_note)
 
 
 def _register(name, summary, base, function, thesis):
