@@ -25,7 +25,9 @@ the raw IMU (no extra sample of delay). Every estimate is brought back onto SO(3
 step of the polar decomposition, `R (3 I - R^T R) / 2`, so ||R_hat^T R_hat - I|| stays at
 rounding level (tested below 1e-12 over 1.2 10^4 steps).
 
-Float-only systems. Ports (both): inputs ``imu_rates`` (3) [rad/s], ``imu_attitude`` (9, row-major); outputs
+Float-only systems (plain LeafSystems): they read random measurements, which no diagram
+converts to another scalar type, and the MEKF solves its gain with numpy; linearising a
+loop with a filter needs a scalar-generic form of them. Ports (both): inputs ``imu_rates`` (3) [rad/s], ``imu_attitude`` (9, row-major); outputs
 ``attitude`` (9), ``rates`` (3: omega_m - b_hat) [rad/s], ``bias`` (3) [rad/s]; the MEKF
 also ``attitude_sigma`` (3) [rad], the standard deviations of theta.
 """

@@ -209,7 +209,9 @@ def add_imu_noise_blocks(builder, profile: NoiseProfile):
 class GyroBias(LeafSystem):
     """The gyro's bias b [rad/s] (3): `initial` at t = 0, then at every IMU instant
     b += walk sqrt(period) w with w the input ``white`` (3, unit Gaussian): a random walk of
-    density `walk` [rad/s/sqrt(s)]. Output ``bias`` (3), held. Float only."""
+    density `walk` [rad/s/sqrt(s)]. Output ``bias`` (3), held. Float only: like
+    `NoiseBlockSampler` it holds random draws, and a diagram with noise sources converts to
+    no other scalar type."""
 
     def __init__(self, initial, walk: float, period: float):
         LeafSystem.__init__(self)

@@ -114,8 +114,10 @@ class FROmegaController(LeafSystem):
 
     Input ports ``R`` (9), ``Omega`` (3) [rad/s], ``reference`` (15: R_d, Omega_d, u_d);
     output ports ``torque`` (3) [N m], ``f`` (3: g), ``attitude_error`` (1: Lambda),
-    ``lyapunov`` (1: |g|^2 / 2), ``det_B`` (1). Float only; a state where |det B| falls
-    below `min_det` raises ValueError naming it (A2 fails there)."""
+    ``lyapunov`` (1: |g|^2 / 2), ``det_B`` (1). Float only (a plain LeafSystem): every
+    evaluation already runs an AutoDiffXd pass for A and B, so an AutoDiffXd version would
+    need nested derivatives. A state where |det B| falls below `min_det` raises ValueError
+    naming it (A2 fails there)."""
 
     def __init__(self, function, *, J, K=5.0, a: float = 1.0, min_det: float = 1e-9):
         super().__init__()

@@ -212,6 +212,16 @@ def _allowed(key, scenario) -> str:
     return ""
 
 
+def _figure_section(kind: str, name: str, rendering: dict | None, figure: str | None) -> list:
+    """The page's figure: the committed rendering's (`docs/KIND/NAME.png`), if any."""
+    if not figure:
+        return []
+    return [_title("Figure", "-"),
+            f"``{rendering['figure']}`` of the committed rendering "
+            f"(``docs/{kind}/{name}.png``), not made at docs-build time.\n",
+            f".. image:: ../figures/{figure}\n   :width: 90%\n"]
+
+
 def scenario_page(name: str, scenario, rendering: dict | None, figure: str | None) -> str:
     from cvdrake.diagrams.glossary import key_doc, metric_doc
 
@@ -245,11 +255,7 @@ def scenario_page(name: str, scenario, rendering: dict | None, figure: str | Non
                    f"status ``{rendering['status']}``, {rendering['wall_time_s']:g} s of wall "
                    "time), made by ``docs/render_scenarios.py``, not at docs-build time.\n")
         out.append(_table(["metric", "rendering", "unit", "definition"], rows, [30, 12, 8, 50]))
-    if figure:
-        out += [_title("Figure", "-"),
-                f"``{rendering['figure']}`` of the committed rendering "
-                f"(``docs/scenarios/{name}.png``), not made at docs-build time.\n",
-                f".. image:: ../figures/{figure}\n   :width: 90%\n"]
+    out += _figure_section("scenarios", name, rendering, figure)
     return "\n".join(out)
 
 
@@ -267,11 +273,7 @@ def analysis_page(name: str, analysis, rendering: dict | None, figure: str | Non
                 "are those of result.json, their units in the description above:\n",
                 _table(["result key", "value"], [[f"``{k}``", _text(v)] for k, v in
                                                  rendering["headline"]], [50, 50])]
-    if figure:
-        out += [_title("Figure", "-"),
-                f"``{rendering['figure']}`` of the committed rendering "
-                f"(``docs/analyses/{name}.png``), not made at docs-build time.\n",
-                f".. image:: ../figures/{figure}\n   :width: 90%\n"]
+    out += _figure_section("analyses", name, rendering, figure)
     return "\n".join(out)
 
 
