@@ -15,6 +15,14 @@ Both filters read, every `period` (the IMU's 1 ms), the gyro rates `omega_m = Om
   update with `r = log(R_hat^T R_m)`, `H = [I 0]`, `R = sigma_a^2 I` (Joseph form), the
   correction applied multiplicatively and the covariance carried through the reset.
 
+Error dynamics of the complementary filter (noise-free, at rest, per axis; theta the
+attitude error before a sample, beta = b_hat - b):
+    theta+ = (1 - k_P h)(theta + h beta),   beta+ = beta - k_I h (theta + h beta),
+whose eigenvalues solve z^2 - (2 - k_P h - k_I h^2) z + (1 - k_P h) = 0 (`error_modes`):
+stable iff 0 < k_P h < 2 and 0 < k_I h^2 < 4 - 2 k_P h. These dynamics do not depend on
+the vehicle's motion, so a loop closed on the filter has, linearised, its truth-fed
+eigenvalues plus these (a triangular map).
+
 Timing (Drake's sampling: an update at t_k reads its inputs before the IMU's hold takes
 sample k, so it sees sample k - 1): the state holds the estimate after the previous
 sample; the output is the estimate after the sample the input shows, computed from it
@@ -25,22 +33,29 @@ the raw IMU (no extra sample of delay). Every estimate is brought back onto SO(3
 step of the polar decomposition, `R (3 I - R^T R) / 2`, so ||R_hat^T R_hat - I|| stays at
 rounding level (tested below 1e-12 over 1.2 10^4 steps).
 
-Float-only systems (plain LeafSystems): they read random measurements, which no diagram
-converts to another scalar type, and the MEKF solves its gain with numpy; linearising a
-loop with a filter needs a scalar-generic form of them. Ports (both): inputs ``imu_rates`` (3) [rad/s], ``imu_attitude`` (9, row-major); outputs
-``attitude`` (9), ``rates`` (3: omega_m - b_hat) [rad/s], ``bias`` (3) [rad/s]; the MEKF
-also ``attitude_sigma`` (3) [rad], the standard deviations of theta.
+Scalar types: float and AutoDiffXd (`ToAutoDiffXd()`), so a loop with a filter can be
+linearised (`cvdrake.analysis.cascade`). Ports (both): inputs ``imu_rates`` (3) [rad/s],
+``imu_attitude`` (9, row-major); outputs ``attitude`` (9), ``rates`` (3: omega_m - b_hat)
+[rad/s], ``bias`` (3) [rad/s]; the MEKF also ``attitude_sigma`` (3) [rad], the standard
+deviations of theta.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+import sys
 
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.math import inv
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cvdrake.scalar import sqrt, value_of
 from cvdrake.so3 import exp, hat, log, vee
 
-__all__ = ["ComplementaryFilter", "MultiplicativeEKF", "FILTER_KINDS", "make_attitude_filter",
-           "renormalize"]
+__all__ = ["ComplementaryFilter", "ComplementaryFilter_", "MultiplicativeEKF",
+           "MultiplicativeEKF_", "FILTER_KINDS", "make_attitude_filter", "renormalize",
+           "error_modes"]
 
 FILTER_KINDS = ("complementary", "mekf")
 
@@ -51,21 +66,29 @@ def renormalize(R: np.ndarray) -> np.ndarray:
     return R @ (3.0 * np.eye(3) - R.T @ R) / 2.0
 
 
-class _AttitudeFilter(LeafSystem):
-    """The ports, the state layout [R_hat (9), b_hat (3), omega_m of the last sample (3),
-    started (1: 0 until the first sample), extra] and the sampling shared by the filters."""
+def error_modes(k_P: float, k_I: float, period: float) -> np.ndarray:
+    """The two eigenvalues (per axis, per sample) of the complementary filter's error
+    dynamics (module doc)."""
+    h = float(period)
+    return np.roots([1.0, -(2.0 - k_P * h - k_I * h * h), 1.0 - k_P * h]).astype(complex)
 
-    def __init__(self, period: float, extra: int, R0=None, b0=None):
-        super().__init__()
+
+class _AttitudeFilterBase:
+    """The ports, the state layout [R_hat (9), b_hat (3), omega_m of the last sample (3),
+    started (1: 0 until the first sample), extra] and the sampling shared by the filters
+    (a mixin for LeafSystem_[T])."""
+
+    def _declare(self, period: float, extra: int, R0=None, b0=None):
         if not (isinstance(period, (int, float)) and 0 < period < float("inf")):
             raise ValueError(f"attitude filter: period must be a positive number of seconds, "
                              f"got {period!r}")
         self.period = float(period)
-        R0 = np.eye(3) if R0 is None else np.asarray(R0, float).reshape(3, 3)
-        b0 = np.zeros(3) if b0 is None else np.asarray(b0, float).reshape(3)
+        self.R0 = np.eye(3) if R0 is None else np.asarray(R0, float).reshape(3, 3)
+        self.b0 = np.zeros(3) if b0 is None else np.asarray(b0, float).reshape(3)
         self.rates_in = self.DeclareVectorInputPort("imu_rates", 3)
         self.attitude_in = self.DeclareVectorInputPort("imu_attitude", 9)
-        initial = np.concatenate([R0.ravel(), b0, np.zeros(4), self._initial_extra()])
+        initial = np.concatenate([self.R0.ravel(), self.b0, np.zeros(4),
+                                  self._initial_extra()])
         assert initial.size == 16 + extra
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
@@ -77,26 +100,29 @@ class _AttitudeFilter(LeafSystem):
     def _initial_extra(self):
         return np.zeros(0)
 
-    def _inputs(self, context):
-        omega = np.asarray(self.rates_in.Eval(context), float)
-        R_m = np.asarray(self.attitude_in.Eval(context), float).reshape(3, 3)
-        return omega, R_m
-
     def _posterior(self, context):
-        """The state after the current sample, from the stored one and the inputs."""
-        x = context.get_discrete_state(self._state).get_value()
-        omega, R_m = self._inputs(context)
-        key = (context.get_time(), x.tobytes(), omega.tobytes(), R_m.tobytes())
-        if key != self._last_key:
-            R, b, omega_prev, extra = x[:9].reshape(3, 3), x[9:12], x[12:15], x[16:]
-            R, b, extra = self._step(R, b, omega_prev, extra, R_m, first=x[15] == 0.0)
-            self._last_value = np.concatenate([renormalize(R).ravel(), b, omega, [1.0], extra])
-            self._last_key = key
-        return self._last_value
+        """The state after the current sample, from the stored one and the inputs (on
+        float, kept for the next call at the same time, state and inputs)."""
+        x = context.get_discrete_state(self._state).CopyToVector()
+        omega = self.rates_in.Eval(context)
+        R_m = self.attitude_in.Eval(context).reshape(3, 3)
+        key = None
+        if x.dtype == float:
+            key = (context.get_time(), x.tobytes(), omega.tobytes(), R_m.tobytes())
+            if key == self._last_key:
+                return self._last_value
+        R, b, omega_prev, extra = x[:9].reshape(3, 3), x[9:12], x[12:15], x[16:]
+        R, b, extra = self._step(R, b, omega_prev, extra, R_m,
+                                 first=value_of(x[15]) == 0.0)
+        value = np.concatenate([renormalize(R).ravel(), b, omega, [1.0 + 0.0 * x[15]],
+                                extra])
+        if key is not None:
+            self._last_key, self._last_value = key, value
+        return value
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).get_value()
-        if x[15] == 0.0 and context.get_time() < 0.5 * self.period:
+        x = context.get_discrete_state(self._state).CopyToVector()
+        if value_of(x[15]) == 0.0 and context.get_time() < 0.5 * self.period:
             # at t = 0 the input already shows sample 0 and shows it until the next
             # instant, whose update (reading it then) stores its estimate: storing it now
             # too would apply sample 0 twice
@@ -104,104 +130,142 @@ class _AttitudeFilter(LeafSystem):
             return
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._posterior(context))
 
-    def _attitude(self, context, output: BasicVector):
+    def _attitude(self, context, output):
         output.SetFromVector(self._posterior(context)[:9])
 
-    def _rates(self, context, output: BasicVector):
+    def _rates(self, context, output):
         x = self._posterior(context)
         output.SetFromVector(x[12:15] - x[9:12])
 
-    def _bias(self, context, output: BasicVector):
+    def _bias(self, context, output):
         output.SetFromVector(self._posterior(context)[9:12])
 
 
-class ComplementaryFilter(_AttitudeFilter):
-    """The complementary filter on SO(3) with bias estimation (module doc). Gains `k_P`
-    [1/s] and `k_I` [1/s^2]: the defaults suit Table 4.1's sensors, whose attitude is far
-    better than the integrated gyro (the steady Kalman gain of the MEKF is about 0.1 per
-    1 ms sample, so k_P = 100; the bias settles in about k_P / k_I = 3 s); `period` [s];
-    initial `R0`, `b0` [rad/s]."""
+@TemplateSystem.define("ComplementaryFilter_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
+def ComplementaryFilter_(T):
+    class Impl(LeafSystem_[T], _AttitudeFilterBase):
+        """The complementary filter on SO(3) with bias estimation (module doc). Gains `k_P`
+        [1/s] and `k_I` [1/s^2]: the defaults suit Table 4.1's sensors, whose attitude is
+        far better than the integrated gyro (the steady Kalman gain of the MEKF is about
+        0.1 per 1 ms sample, so k_P = 100; the bias settles in about k_P / k_I = 3 s);
+        `period` [s]; initial `R0`, `b0` [rad/s]. Gains whose error dynamics are unstable
+        (`error_modes` outside the unit circle) are refused unless `allow_unstable` (for a
+        stability sweep)."""
 
-    def __init__(self, *, k_P: float = 100.0, k_I: float = 30.0, period: float = 0.001,
-                 R0=None, b0=None):
-        for name, value in (("k_P", k_P), ("k_I", k_I)):
-            if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
-                raise ValueError(f"ComplementaryFilter: {name} must be a number >= 0, got "
-                                 f"{value!r}")
-        if k_I > 0 and k_P <= 0:
-            raise ValueError("ComplementaryFilter: k_I > 0 needs k_P > 0 (without the attitude "
-                             "correction the bias loop oscillates and never settles)")
-        if k_P * period >= 1.0:
-            raise ValueError(f"ComplementaryFilter: k_P * period = {k_P * period:g} must be "
-                             "below 1 (the correction would overshoot in one sample)")
-        self.k_P, self.k_I = float(k_P), float(k_I)
-        super().__init__(period, 0, R0, b0)
-        self.set_name("complementary_filter")
+        def _construct(self, *, k_P: float = 100.0, k_I: float = 30.0,
+                       period: float = 0.001, R0=None, b0=None, allow_unstable=False,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            for name, value in (("k_P", k_P), ("k_I", k_I)):
+                if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
+                    raise ValueError(f"ComplementaryFilter: {name} must be a number >= 0, "
+                                     f"got {value!r}")
+            if k_I > 0 and k_P <= 0:
+                raise ValueError("ComplementaryFilter: k_I > 0 needs k_P > 0 (without the "
+                                 "attitude correction the bias loop oscillates and never "
+                                 "settles)")
+            if isinstance(period, (int, float)) and period > 0:
+                radius = float(np.max(np.abs(error_modes(k_P, k_I, period))))
+                if radius > 1.0 + 1e-12 and not allow_unstable:
+                    raise ValueError(
+                        f"ComplementaryFilter: k_P = {k_P:g}, k_I = {k_I:g} at a period of "
+                        f"{period:g} s make its error dynamics unstable (spectral radius "
+                        f"{radius:.4g}; stable needs k_P h < 2 and k_I h^2 < 4 - 2 k_P h)")
+            self.k_P, self.k_I, self.allow_unstable = float(k_P), float(k_I), allow_unstable
+            self._declare(period, 0, R0, b0)
+            self.set_name("complementary_filter")
 
-    def _step(self, R, b, omega_prev, extra, R_m, first):
-        h = self.period
-        if first:  # the first sample: start from the measurement
-            return R_m.copy(), b, extra
-        R = R @ exp((omega_prev - b) * h)  # propagate with the last sample's rates
-        e = vee(R.T @ R_m)  # the skew part's vector
-        return R @ exp(self.k_P * h * e), b - self.k_I * h * e, extra
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, k_P=other.k_P, k_I=other.k_I, period=other.period,
+                            R0=other.R0, b0=other.b0, allow_unstable=other.allow_unstable,
+                            converter=converter)
+
+        def _step(self, R, b, omega_prev, extra, R_m, first):
+            h = self.period
+            if first:  # the first sample: start from the measurement
+                return R_m.copy(), b, extra
+            R = R @ exp((omega_prev - b) * h)  # propagate with the last sample's rates
+            e = vee(R.T @ R_m)  # the skew part's vector
+            return R @ exp(self.k_P * h * e), b - self.k_I * h * e, extra
+
+    return Impl
 
 
-class MultiplicativeEKF(_AttitudeFilter):
-    """The multiplicative EKF on SO(3) x R^3 (module doc). Noise: `gyro_sigma` [rad/s] per
-    sample, `bias_walk` [rad/s/sqrt(s)], `attitude_sigma` [rad] per sample; initial
-    standard deviations `sigma0_attitude` [rad] and `sigma0_bias` [rad/s]. Extra output
-    ``attitude_sigma`` (3) [rad]."""
+@TemplateSystem.define("MultiplicativeEKF_", T_list=[float, AutoDiffXd],
+                       scope=sys.modules[__name__])
+def MultiplicativeEKF_(T):
+    class Impl(LeafSystem_[T], _AttitudeFilterBase):
+        """The multiplicative EKF on SO(3) x R^3 (module doc). Noise: `gyro_sigma` [rad/s]
+        per sample, `bias_walk` [rad/s/sqrt(s)], `attitude_sigma` [rad] per sample;
+        initial standard deviations `sigma0_attitude` [rad] and `sigma0_bias` [rad/s].
+        Extra output ``attitude_sigma`` (3) [rad]."""
 
-    def __init__(self, *, gyro_sigma: float, attitude_sigma: float, bias_walk: float = 1e-4,
-                 sigma0_attitude: float = 0.1, sigma0_bias: float = 0.05,
-                 period: float = 0.001, R0=None, b0=None):
-        for name, value in (("gyro_sigma", gyro_sigma), ("attitude_sigma", attitude_sigma),
-                            ("bias_walk", bias_walk), ("sigma0_attitude", sigma0_attitude),
-                            ("sigma0_bias", sigma0_bias)):
-            if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
-                raise ValueError(f"MultiplicativeEKF: {name} must be a positive number, got "
-                                 f"{value!r}")
-        self.gyro_sigma, self.attitude_sigma = float(gyro_sigma), float(attitude_sigma)
-        self.bias_walk = float(bias_walk)
-        self._P0 = np.diag([sigma0_attitude ** 2] * 3 + [sigma0_bias ** 2] * 3)
-        super().__init__(period, 36, R0, b0)
-        self.DeclareVectorOutputPort("attitude_sigma", 3, self._sigma)
-        self.set_name("mekf")
+        def _construct(self, *, gyro_sigma: float, attitude_sigma: float,
+                       bias_walk: float = 1e-4, sigma0_attitude: float = 0.1,
+                       sigma0_bias: float = 0.05, period: float = 0.001, R0=None, b0=None,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            for name, value in (("gyro_sigma", gyro_sigma), ("attitude_sigma", attitude_sigma),
+                                ("bias_walk", bias_walk), ("sigma0_attitude", sigma0_attitude),
+                                ("sigma0_bias", sigma0_bias)):
+                if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
+                    raise ValueError(f"MultiplicativeEKF: {name} must be a positive number, "
+                                     f"got {value!r}")
+            self.gyro_sigma, self.attitude_sigma = float(gyro_sigma), float(attitude_sigma)
+            self.bias_walk = float(bias_walk)
+            self.sigma0 = (float(sigma0_attitude), float(sigma0_bias))
+            self._declare(period, 36, R0, b0)
+            self.DeclareVectorOutputPort("attitude_sigma", 3, self._sigma)
+            self.set_name("mekf")
 
-    def _initial_extra(self):
-        return self._P0.ravel()
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, gyro_sigma=other.gyro_sigma,
+                            attitude_sigma=other.attitude_sigma, bias_walk=other.bias_walk,
+                            sigma0_attitude=other.sigma0[0], sigma0_bias=other.sigma0[1],
+                            period=other.period, R0=other.R0, b0=other.b0,
+                            converter=converter)
 
-    def _step(self, R, b, omega_prev, extra, R_m, first):
-        h = self.period
-        P = extra.reshape(6, 6)
-        if first:  # the first sample: start from the measurement with its uncertainty
-            P = P.copy()
-            P[:3, :] = P[:, :3] = 0.0
-            P[:3, :3] = np.eye(3) * self.attitude_sigma ** 2
-            return R_m.copy(), b, P.ravel()
-        w = omega_prev - b
-        R = R @ exp(w * h)
-        F = np.eye(6)
-        F[:3, :3] = exp(-w * h)
-        F[:3, 3:] = -h * np.eye(3)
-        Q = np.diag([(self.gyro_sigma * h) ** 2] * 3 + [self.bias_walk ** 2 * h] * 3)
-        P = F @ P @ F.T + Q
-        r = log(R.T @ R_m)
-        S = P[:3, :3] + np.eye(3) * self.attitude_sigma ** 2
-        K = np.linalg.solve(S, P[:3, :]).T  # P H^T S^-1, S symmetric
-        dx = K @ r
-        IKH = np.eye(6)
-        IKH[:, :3] -= K
-        P = IKH @ P @ IKH.T + self.attitude_sigma ** 2 * (K @ K.T)
-        G = np.eye(6)  # the reset theta -> theta - dtheta, to first order
-        G[:3, :3] = np.eye(3) - 0.5 * hat(dx[:3])
-        P = G @ P @ G.T
-        return R @ exp(dx[:3]), b + dx[3:], (0.5 * (P + P.T)).ravel()
+        def _initial_extra(self):
+            return np.diag([self.sigma0[0] ** 2] * 3 + [self.sigma0[1] ** 2] * 3).ravel()
 
-    def _sigma(self, context, output: BasicVector):
-        P = self._posterior(context)[16:].reshape(6, 6)
-        output.SetFromVector(np.sqrt(np.maximum(np.diag(P)[:3], 0.0)))
+        def _step(self, R, b, omega_prev, extra, R_m, first):
+            h = self.period
+            P = extra.reshape(6, 6)
+            if first:  # the first sample: start from the measurement with its uncertainty
+                P = P.copy()
+                P[:3, :] = P[:, :3] = 0.0
+                P[:3, :3] = np.eye(3) * self.attitude_sigma ** 2
+                return R_m.copy(), b, P.ravel()
+            w = omega_prev - b
+            R = R @ exp(w * h)
+            F = np.eye(6) + 0.0 * P
+            F[:3, :3] = exp(-w * h)
+            F[:3, 3:] = -h * np.eye(3)
+            Q = np.diag([(self.gyro_sigma * h) ** 2] * 3 + [self.bias_walk ** 2 * h] * 3)
+            P = F @ P @ F.T + Q
+            r = log(R.T @ R_m)
+            S = P[:3, :3] + np.eye(3) * self.attitude_sigma ** 2
+            K = (inv(S) @ P[:3, :]).T  # P H^T S^-1, S and P symmetric
+            dx = K @ r
+            IKH = np.eye(6) + 0.0 * K[0, 0]
+            IKH[:, :3] -= K
+            P = IKH @ P @ IKH.T + self.attitude_sigma ** 2 * (K @ K.T)
+            G = np.eye(6) + 0.0 * dx[0]  # the reset theta -> theta - dtheta, to first order
+            G[:3, :3] = np.eye(3) - 0.5 * hat(dx[:3])
+            P = G @ P @ G.T
+            return R @ exp(dx[:3]), b + dx[3:], (0.5 * (P + P.T)).ravel()
+
+        def _sigma(self, context, output):
+            P = self._posterior(context)[16:].reshape(6, 6)
+            output.SetFromVector(np.array([sqrt(P[i, i]) if value_of(P[i, i]) > 0
+                                           else 0.0 * P[i, i] for i in range(3)]))
+
+    return Impl
+
+
+ComplementaryFilter = ComplementaryFilter_[None]
+MultiplicativeEKF = MultiplicativeEKF_[None]
 
 
 def make_attitude_filter(kind: str, *, gyro_sigma: float, attitude_sigma: float,

@@ -8,6 +8,7 @@ import pytest
 from cvdrake.attitude_filters import (
     ComplementaryFilter,
     MultiplicativeEKF,
+    error_modes,
     make_attitude_filter,
     renormalize,
 )
@@ -114,6 +115,64 @@ def test_the_estimate_of_a_sample_uses_that_sample():
         assert np.abs(after - before).max() > 1e-4
 
 
+def test_the_closed_form_error_modes_are_the_filters_own():
+    """The complementary filter's error dynamics (module doc), from AutoDiffXd through one
+    sample of the filter itself: the Jacobian of (theta, beta) after a sample with respect
+    to them before has the eigenvalues `error_modes` gives, on the stable side and beyond
+    the boundary (built with allow_unstable)."""
+    from pydrake.autodiffutils import AutoDiffXd
+
+    for k_P, k_I in ((100.0, 30.0), (1500.0, 5e5), (100.0, 3.9e6)):
+        filt = ComplementaryFilter(k_P=k_P, k_I=k_I, allow_unstable=True).ToAutoDiffXd()
+        context = filt.CreateDefaultContext()
+        seed = [AutoDiffXd(0.0, np.eye(6)[i]) for i in range(6)]
+        theta, beta = np.array(seed[:3]), np.array(seed[3:])
+        # started, at rest: R_hat = exp(-theta) against R_m = I, b_hat = beta (b = 0)
+        x = np.concatenate([exp(-theta).ravel(), beta, np.zeros(3), [1.0]])
+        context.SetDiscreteState(np.array([e if isinstance(e, AutoDiffXd) else AutoDiffXd(e)
+                                           for e in x]))
+        context.SetTime(H)
+        filt.rates_in.FixValue(context, np.array([AutoDiffXd(0.0)] * 3))
+        filt.attitude_in.FixValue(context, np.array([AutoDiffXd(v) for v in np.eye(3).ravel()]))
+        out = filt.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+        R_hat = out[:9].reshape(3, 3)
+        theta1 = -vee_of(R_hat)
+        jac = np.array([[e.derivatives()[j] for j in range(6)]
+                        for e in list(theta1) + list(out[9:12])])
+        got = np.sort_complex(np.linalg.eigvals(jac).astype(complex))
+        want = np.sort_complex(np.repeat(error_modes(k_P, k_I, H), 3))
+        assert np.allclose(got, want, atol=1e-9), (k_P, k_I, got, want)
+
+
+def vee_of(R):
+    return np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) * 0.5
+
+
+def test_the_filters_run_on_autodiff_as_on_float(data):
+    """ToAutoDiffXd: the same estimates, sample for sample."""
+    from pydrake.autodiffutils import AutoDiffXd, ExtractValue
+
+    t, R, bias, gyro, R_m = data
+    for make in FILTERS.values():
+        filt = make()
+        ad = filt.ToAutoDiffXd()
+        cf, ca = filt.CreateDefaultContext(), ad.CreateDefaultContext()
+        for k in range(40):
+            step(filt, cf, k, gyro, R_m)
+            ca.SetTime(k * H)
+            j = max(k - 1, 0)
+            ad.get_input_port(0).FixValue(ca, np.array([AutoDiffXd(v) for v in gyro[j]]))
+            ad.get_input_port(1).FixValue(ca, np.array([AutoDiffXd(v) for v in R_m[j].ravel()]))
+            ca.SetDiscreteState(ad.EvalUniquePeriodicDiscreteUpdate(ca).get_vector()
+                                .CopyToVector())
+            ad.get_input_port(0).FixValue(ca, np.array([AutoDiffXd(v) for v in gyro[k]]))
+            ad.get_input_port(1).FixValue(ca, np.array([AutoDiffXd(v) for v in R_m[k].ravel()]))
+        for port in ("attitude", "bias", "rates"):
+            a = np.array(filt.GetOutputPort(port).Eval(cf))
+            b = ExtractValue(ad.GetOutputPort(port).Eval(ca)).reshape(-1)
+            assert np.allclose(a, b, atol=1e-14, rtol=0), port
+
+
 def test_renormalize_brings_a_drifted_rotation_back():
     R = exp([0.3, -0.2, 0.9]) + 1e-7 * np.arange(9).reshape(3, 3)
     before = orthogonality_error(R)
@@ -123,7 +182,8 @@ def test_renormalize_brings_a_drifted_rotation_back():
 
 @pytest.mark.parametrize("make,match", [
     (lambda: ComplementaryFilter(k_P=-1.0), "k_P must be a number >= 0"),
-    (lambda: ComplementaryFilter(k_P=2000.0), "k_P \\* period"),
+    (lambda: ComplementaryFilter(k_P=2000.0), "error dynamics unstable .spectral radius 1"),
+    (lambda: ComplementaryFilter(k_P=100.0, k_I=3.9e6), "stable needs k_P h < 2"),
     (lambda: MultiplicativeEKF(gyro_sigma=0.0, attitude_sigma=1e-4), "gyro_sigma"),
     (lambda: ComplementaryFilter(period=0.0), "period must be a positive number"),
     (lambda: ComplementaryFilter(k_P=0.0, k_I=1.0), "k_I > 0 needs k_P > 0"),
