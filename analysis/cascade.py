@@ -12,6 +12,14 @@ Gains: inner `k1 = w_i^2`, `k2 = 2 w_i` (critically damped, w_i = 10 rad/s by de
 outer `k_x = w_o^2`, `k_v = 2 w_o`. The sweep lowers the time-scale ratio w_i / w_o and
 checks each point twice: the spectral radius of the period map, and a 12 s simulation
 from 0.2 m off the hover point (diverged, or the final error).
+
+With an attitude filter between the IMU and the inner loop (`estimator`: "complementary" or
+"mekf", tuned for Table 4.1's sensors and the gyro-bias walk of `filter-vs-raw`, 1e-4
+rad/s/sqrt(s); the run itself noise-free): `filter_spectra` compares the period maps with
+and without a filter, and `filter_gain_sweep` raises the complementary filter's gains to
+where the cascade loses stability. The filter's error does not depend on the vehicle's
+motion (`cvdrake.attitude_filters`), so the map is triangular: its eigenvalues are the
+filter-free cascade's plus the filter's own, per period `error_modes ** 10`.
 """
 
 from __future__ import annotations
@@ -22,14 +30,46 @@ from cvdrake.analysis.linearize import period_map
 from cvdrake.controllers.position import OUTER_PERIOD
 
 __all__ = ["hover_cascade", "cascade_spectrum", "simulate_offset", "bandwidth_sweep",
-           "HoverEquilibrium", "cascade_lyapunov"]
+           "HoverEquilibrium", "cascade_lyapunov", "hover_filter", "filter_spectra",
+           "filter_gain_sweep", "FILTER_WALK", "SWEEP_POINTS", "SWEEP_BIAS_ERROR"]
+
+FILTER_WALK = 1e-4
+"""The gyro-bias walk [rad/s/sqrt(s)] the analysed filters are tuned for (`filter-vs-raw`'s)."""
+
+
+def hover_filter(kind, k_P=None, k_I=None, b0=None):
+    """The attitude filter `kind` ("none": None; "complementary" with gains `k_P`, `k_I`,
+    default the scenarios', unstable ones allowed; "mekf", started at its steady
+    covariance so that its gain is the stationary one) tuned as in the module doc, with
+    the initial bias estimate `b0` [rad/s] (default 0, the true bias of these runs)."""
+    from cvdrake.attitude_filters import ComplementaryFilter
+    from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
+    from cvdrake.sensors import IMU_PERIOD, NoiseProfile
+
+    if kind == "none":
+        return None
+    if kind == "complementary":
+        return ComplementaryFilter(k_P=FILTER_TABLE["k_P"] if k_P is None else k_P,
+                                   k_I=FILTER_TABLE["k_I"] if k_I is None else k_I,
+                                   period=IMU_PERIOD, allow_unstable=True, b0=b0)
+    from cvdrake.attitude_filters import MultiplicativeEKF, steady_covariance
+
+    if kind != "mekf":
+        raise ValueError(f"unknown attitude filter {kind!r}; known: none, complementary, mekf")
+    noise = NoiseProfile.from_table(noise_table())
+    sigmas = (noise.noise("imu_rates").sigma, noise.noise("imu_euler").sigma, FILTER_WALK)
+    return MultiplicativeEKF(gyro_sigma=sigmas[0], attitude_sigma=sigmas[1],
+                             bias_walk=sigmas[2], period=IMU_PERIOD,
+                             initial_covariance=steady_covariance(*sigmas, IMU_PERIOD)[0],
+                             b0=b0)
 
 
 
-def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True):
+def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True, estimator=None):
     """(diagram, cascade, initialize) of the noise-free hover cascade with the gains of the
     module doc, started `offset` [m] from its hover point; `omega_terms`: the outer loop
-    passes Omega_d, Omega_d' to the inner loop."""
+    passes Omega_d, Omega_d' to the inner loop; `estimator`: an attitude filter system
+    (`hover_filter`) or None."""
     from cvdrake.diagrams.cascade import build_cascade, cascade_defaults, trajectory_table
 
     target = np.array([0.0, 0.0, -1.0])
@@ -41,7 +81,7 @@ def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True):
     cfg["engine"] = "reference"  # the period map is taken on the scalar-generic diagram
     cfg["attitude"].update(K1=w_i ** 2, K2=2.0 * w_i)
     cfg["position"].update(k_x=w_o ** 2, k_v=2.0 * w_o, omega_terms=bool(omega_terms))
-    build = build_cascade(cfg, label="hover cascade")
+    build = build_cascade(cfg, label="hover cascade", estimator=estimator)
     return build.diagram, build.cascade, build.initialize
 
 
@@ -56,12 +96,12 @@ def _clocks(Phi):
     return out
 
 
-def _settled_hover(w_o, w_i, omega_terms):
+def _settled_hover(w_o, w_i, omega_terms, estimator=None):
     """(diagram, context) of the hover cascade after 0.5 s: motors and holds at their
     hover values, on a period boundary."""
     from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, make_simulator, prime_sample_holds
 
-    diagram, _, init = hover_cascade(w_o, w_i, omega_terms=omega_terms)
+    diagram, _, init = hover_cascade(w_o, w_i, omega_terms=omega_terms, estimator=estimator)
     sim = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
     ctx = sim.get_mutable_context()
     init(ctx)
@@ -71,11 +111,12 @@ def _settled_hover(w_o, w_i, omega_terms):
     return diagram, ctx
 
 
-def cascade_spectrum(w_o, w_i=10.0, omega_terms=True):
-    """Eigenvalues of the hover cascade's period map (module doc): a dict with the
-    spectral radius, the continuous-time equivalents of the non-zero ones, and the drift
-    of the state over the period (0 at an exact equilibrium, clocks aside)."""
-    diagram, ctx = _settled_hover(w_o, w_i, omega_terms)
+def cascade_spectrum(w_o, w_i=10.0, omega_terms=True, estimator=None):
+    """Eigenvalues of the hover cascade's period map (module doc), with the attitude filter
+    `estimator` (None: the raw IMU): a dict with the spectral radius, the eigenvalues
+    (`mu`), the continuous-time equivalents of the non-zero ones, and the count of states
+    and of deadbeat modes."""
+    diagram, ctx = _settled_hover(w_o, w_i, omega_terms, estimator)
     R_at = _rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())[0]
     lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=(R_at,))
     keep = [i for i in range(len(lin.A)) if i not in _clocks(lin.A)]
@@ -87,7 +128,7 @@ def cascade_spectrum(w_o, w_i=10.0, omega_terms=True):
     return {"w_o": float(w_o), "w_i": float(w_i), "ratio": float(w_i / w_o),
             "spectral_radius": float(np.max(np.abs(mu))), "stable": bool(np.max(np.abs(mu)) < 1),
             "states": len(keep), "deadbeat_modes": int(len(mu) - len(live)),
-            "slowest": s[:6], "continuous_equivalents": s}
+            "slowest": s[:6], "continuous_equivalents": s, "mu": mu}
 
 
 class HoverEquilibrium:
@@ -265,12 +306,13 @@ def cascade_lyapunov(samples=10000, w_o=2.0, w_i=10.0, levels=(1e-6, 1e4), seed=
             "V": V.tolist(), "dV": dV.tolist()}
 
 
-def simulate_offset(w_o, w_i=10.0, offset=(0.2, 0.0, 0.0), duration=12.0, omega_terms=True):
-    """Final position error [m] after `duration` s from `offset`, inf if the run diverges
-    or a system stops it."""
+def simulate_offset(w_o, w_i=10.0, offset=(0.2, 0.0, 0.0), duration=12.0, omega_terms=True,
+                    estimator=None):
+    """Final position error [m] after `duration` s from `offset` (with the attitude filter
+    `estimator`, or None), inf if the run diverges or a system stops it."""
     from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, make_simulator, prime_sample_holds
 
-    diagram, cascade, init = hover_cascade(w_o, w_i, offset, omega_terms)
+    diagram, cascade, init = hover_cascade(w_o, w_i, offset, omega_terms, estimator)
     sim = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
     ctx = sim.get_mutable_context()
     init(ctx)
@@ -299,3 +341,103 @@ def bandwidth_sweep(ratios=(10, 7, 5, 4, 3.5, 3.2, 3, 2.8, 2.5, 2, 1.5, 1.0), w_
         points.append(point)
     lost = [p["ratio"] for p in points if not p["stable"]]
     return points, (max(lost) if lost else None)
+
+
+def _split(mu, base):
+    """(the live eigenvalues of `mu` nearest to each of `base`, the others): a greedy
+    matching, largest |base| first."""
+    rest = list(mu[np.abs(mu) > 1e-9])
+    matched = []
+    for b in sorted(base, key=lambda z: -abs(z)):
+        i = int(np.argmin(np.abs(np.array(rest) - b)))
+        matched.append((b, rest.pop(i)))
+    return matched, np.array(rest, complex)
+
+
+def _predicted_modes(kind, k_P=None, k_I=None):
+    """The filter's own error eigenvalues per outer period, in closed form (complementary:
+    `error_modes`; MEKF: its steady Riccati solution), one pair per axis."""
+    from cvdrake.attitude_filters import error_modes, steady_covariance
+    from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
+    from cvdrake.sensors import IMU_PERIOD, NoiseProfile
+
+    steps = round(OUTER_PERIOD / IMU_PERIOD)
+    if kind == "complementary":
+        modes = error_modes(FILTER_TABLE["k_P"] if k_P is None else k_P,
+                            FILTER_TABLE["k_I"] if k_I is None else k_I, IMU_PERIOD)
+    else:
+        noise = NoiseProfile.from_table(noise_table())
+        modes = steady_covariance(noise.noise("imu_rates").sigma, noise.noise("imu_euler").sigma,
+                                  FILTER_WALK, IMU_PERIOD)[2]
+    return np.repeat(modes.astype(complex) ** steps, 3)
+
+
+def filter_spectra(w_o=2.0, w_i=10.0):
+    """The hover cascade's period map without a filter and with each (module doc). Per
+    filter: the spectral radius; `shift`, the largest move of a filter-free eigenvalue;
+    `filter_modes`, the filter's own eigenvalues found in the map (per period) and
+    `prediction_error`, their largest distance to the closed form; the continuous-time
+    rates [1/s] of its attitude and bias modes against the inner (w_i) and outer (w_o)
+    loops' (`time_scales`: the attitude mode's rate over w_i, w_o over the bias mode's
+    rate); `slowest`, the cascade's slowest continuous equivalents."""
+    spectra = {"none": cascade_spectrum(w_o, w_i)}
+    base = spectra["none"]["mu"][np.abs(spectra["none"]["mu"]) > 1e-9]
+    out = {"none": {"spectral_radius": spectra["none"]["spectral_radius"],
+                    "states": spectra["none"]["states"],
+                    "slowest": spectra["none"]["slowest"][:4].tolist()}}
+    for kind in ("complementary", "mekf"):
+        spec = cascade_spectrum(w_o, w_i, estimator=hover_filter(kind))
+        matched, rest = _split(spec["mu"], base)
+        predicted = _predicted_modes(kind)
+        found = _split(rest, predicted)[0]
+        rates = np.log(predicted.astype(complex)).real / OUTER_PERIOD
+        attitude_rate, bias_rate = float(-rates.min()), float(-rates.max())
+        out[kind] = {
+            "spectral_radius": spec["spectral_radius"], "states": spec["states"],
+            "shift": float(max(abs(a - b) for a, b in matched)),
+            "filter_modes": sorted({float(f"{abs(z):.6g}") for _, z in found}),
+            "prediction_error": float(max(abs(a - b) for a, b in found)),
+            "attitude_mode_rate": attitude_rate, "bias_mode_rate": bias_rate,
+            "time_scales": {"attitude_mode_over_inner": attitude_rate / w_i,
+                            "outer_over_bias_mode": w_o / bias_rate},
+            "slowest": spec["slowest"][:4].tolist()}
+    return out
+
+
+SWEEP_BIAS_ERROR = (0.01, -0.02, 0.015)
+"""The initial error [rad/s] of the bias estimate in the sweep's runs (`filter-vs-raw`'s bias),
+so that the filter's own modes are excited."""
+
+SWEEP_POINTS = ((100.0, 30.0), (1000.0, 30.0), (1900.0, 30.0), (1990.0, 30.0),
+                (2010.0, 30.0), (100.0, 1e5), (100.0, 1e6), (100.0, 3.7e6), (100.0, 3.9e6))
+"""The (k_P [1/s], k_I [1/s^2]) of `filter_gain_sweep`: along k_P, then along k_I, across
+the closed-form boundary (k_P h = 2 - k_I h^2 / 2 and k_I h^2 = 4 - 2 k_P h)."""
+
+
+def filter_gain_sweep(points=SWEEP_POINTS, w_o=2.0, w_i=10.0, simulate=True, duration=3.0):
+    """Per complementary-filter gain pair: the hover cascade's spectral radius, the one
+    predicted (the filter-free radius or the closed-form filter modes', the larger), the
+    closed-form boundary through the point (k_P at its k_I, k_I at its k_P) and, with
+    `simulate`, the final error [m] of a `duration` s run from 0.2 m off hover with the
+    bias estimate off by SWEEP_BIAS_ERROR (inf when it diverges)."""
+    from cvdrake.attitude_filters import error_modes
+    from cvdrake.sensors import IMU_PERIOD
+
+    h = IMU_PERIOD
+    steps = round(OUTER_PERIOD / h)
+    free = cascade_spectrum(w_o, w_i)["spectral_radius"]
+    out = []
+    for k_P, k_I in points:
+        spec = cascade_spectrum(w_o, w_i, estimator=hover_filter("complementary", k_P, k_I))
+        own = float(np.max(np.abs(error_modes(k_P, k_I, h))) ** steps)
+        point = {"k_P": float(k_P), "k_I": float(k_I),
+                 "spectral_radius": spec["spectral_radius"], "stable": spec["stable"],
+                 "predicted_radius": max(free, own),
+                 "boundary_k_P": 2.0 / h - k_I * h / 2.0,
+                 "boundary_k_I": (4.0 - 2.0 * k_P * h) / h ** 2}
+        if simulate:
+            point["final_error_m"] = simulate_offset(
+                w_o, w_i, duration=duration,
+                estimator=hover_filter("complementary", k_P, k_I, b0=SWEEP_BIAS_ERROR))
+        out.append(point)
+    return out

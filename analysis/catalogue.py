@@ -10,6 +10,8 @@ its figures; `run_analysis(name, out=DIR)` writes the figures as PNG and `result
 | `region-of-attraction-6.23` | (6.23) from rest at sampled attitudes: converged or not, against Lambda < 2 |
 | `relative-degree` | car (3.7), C_V model (4.13)/(4.16) on a circle and the spline, failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20) |
 | `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep (about 2.5 min) |
+| `lyapunov-fro` | the F_R,Omega controller g' = -K g, examples 1-5: V = alpha abs(g)^2 / 2 + abs(log E)^2 / 2 along the loop on 2000 tracking states each, the law's exactness through the plant, the reduced dynamics' dV_r/dt on g = 0 against its closed form, where V fails (about 10 s) |
+| `cascade-filters` | the hover cascade closed on each attitude filter: its period map against the filter-free one and the filter's closed-form modes, time scales, and the complementary filter's gains swept to where the cascade is lost (about 20 s) |
 | `lyapunov-cascade` | the hover cascade: V = z^T P z from the discrete Lyapunov equation of its period map, V's decrease over one period on 10^4 sampled states of the nonlinear loop (on dask), the largest sublevel set without a violation and its extent (about 1 min) |
 """
 
@@ -442,6 +444,122 @@ def _cascade_hover():
 
     return result, {"cascade_eigenvalues": eigen_map, "bandwidth_sweep": sweep_figure}
 
+
+@_register("lyapunov-fro", "the F_R,Omega controller g' = -K g (examples 1-5): a sampled "
+           "Lyapunov check of alpha |g|^2 / 2 + |log E|^2 / 2 and of the reduced dynamics on g = 0",
+           thesis="beyond the thesis (§8.2.1): the family F_R,Omega and a first controller")
+def _lyapunov_fro():
+    """For each F_R,Omega example (K = 5 1/s, alpha = 1 / K), on 2000 tracking states (angles
+    up to 177 deg, body rates up to 2 rad/s, reference rates and accelerations up to 1):
+    dV/dt of V = alpha |g|^2 / 2 + |log E|^2 / 2 along the closed loop (time jets through
+    the plant), the violations and the smallest angle [deg] where one occurs, the largest
+    |g' + K g| (the law is exact through the plant), and the largest error of dV_r/dt on
+    g = 0 against the closed form (-theta^2 for 1, 2, 5; -2 theta sin theta for 3, 4)."""
+    from cvdrake.analysis.lyapunov import check_fro
+
+    reports = {name: check_fro(name, samples=2000) for name in "12345"}
+    traces = {name: {k: np.array(r.pop(k)) for k in ("angle_deg", "V", "v_dot")}
+              for name, r in reports.items()}
+    result = {f"example {name}": r for name, r in reports.items()}
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(8, 4.8))
+        for name, t in traces.items():
+            rate = t["v_dot"] / np.maximum(t["V"], 1e-300)
+            ax.plot(t["angle_deg"], rate, ".", ms=2, label=f"example {name}: "
+                    f"{reports[name]['violations']} violations")
+            bad = t["v_dot"] > 1e-9 * (1 + np.abs(t["V"]))
+            ax.plot(t["angle_deg"][bad], rate[bad], "kx", ms=5)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.axvline(np.degrees(2.7859), color="r", ls="--", lw=0.8,
+                   label="8 sin(theta) = theta (159.6 deg)")
+        ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_xlabel("attitude error angle theta [deg]")
+        ax.set_ylabel("(dV/dt) / V [1/s]  (x: V does not decrease)")
+        ax.set_title("F_R,Omega controllers: V = |g|^2 / (2K) + |log E|^2 / 2 along the loop")
+        ax.legend(fontsize=7, loc="lower left")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        return fig
+
+    return result, {"lyapunov_fro": figure}
+
+
+@_register("cascade-filters", "the hover cascade closed on an attitude filter: period-map "
+           "eigenvalues against the filter-free ones and the filter's closed form, time scales, "
+           "and the complementary filter's gain sweep",
+           thesis="beyond the thesis (§8.2.4): the controllers with a geometric filter")
+def _cascade_filters():
+    """The hover cascade of `cascade-hover` (k_x = k_v = 4, k1 = 100, k2 = 20) with the
+    complementary filter (k_P = 100 1/s, k_I = 30 1/s^2) or the MEKF (Table 4.1 sensors,
+    bias walk 1e-4 rad/s/sqrt(s), at its steady gain) between the IMU and the inner loop,
+    linearised as its 10 ms period map: how far the filter-free eigenvalues move, the
+    filter's own modes against their closed form (per period), their rates [1/s] against
+    the loops'; and the complementary filter's (k_P, k_I) swept across the closed-form
+    boundary of its error dynamics, each point checked by its spectral radius and by a 3 s
+    run from 0.2 m off hover with the bias estimate off by (0.01, -0.02, 0.015) rad/s."""
+    from cvdrake.analysis.cascade import filter_gain_sweep, filter_spectra
+
+    spectra = filter_spectra()
+    sweep = filter_gain_sweep()
+    lost = [p for p in sweep if not p["stable"]]
+    result = {"spectra": spectra, "sweep": sweep,
+              "unstable_points": [[p["k_P"], p["k_I"]] for p in lost],
+              "largest_radius_error": max(abs(p["spectral_radius"] - p["predicted_radius"])
+                                          for p in sweep)}
+
+    def eigen_map():
+        from cvdrake.analysis.cascade import cascade_spectrum, hover_filter
+
+        kinds = (("none", "x", "no filter"), ("complementary", "+", "complementary"),
+                 ("mekf", "1", "MEKF"))
+        spectra_s = {kind: cascade_spectrum(2.0, 10.0, estimator=hover_filter(kind))
+                     ["continuous_equivalents"] for kind, _, _ in kinds}
+        fig, ax = plt.subplots(figsize=(7, 5))
+        inset = ax.inset_axes([0.08, 0.55, 0.35, 0.35])
+        for kind, marker, label in kinds:
+            s = spectra_s[kind]
+            ax.plot(s.real, s.imag, marker, ms=9, label=label)
+            inset.plot(s.real, s.imag, marker, ms=8)
+        ax.axvline(0, color="k", lw=0.5)
+        ax.set_xlim(-130, 5)
+        ax.set_xlabel("Re [1/s]")
+        ax.set_ylabel("Im [rad/s]")
+        ax.set_title("hover cascade with an attitude filter: log(mu) / T")
+        ax.legend(fontsize=8, loc="upper right")
+        ax.grid(alpha=0.3)
+        inset.set_xlim(-3, 0.1)
+        inset.set_ylim(-1.5, 1.5)
+        inset.set_title("slowest modes (bias estimation near 0)", fontsize=8)
+        inset.grid(alpha=0.3)
+        return fig
+
+    def sweep_figure():
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4.2))
+        for a, fixed, value, free, label in (
+                (ax[0], "k_I", 30.0, "k_P", "k_P [1/s] at k_I = 30 1/s^2"),
+                (ax[1], "k_P", 100.0, "k_I", "k_I [1/s^2] at k_P = 100 1/s")):
+            line = [p for p in sweep if p[fixed] == value]
+            x = [p[free] for p in line]
+            rate = [np.log(p["spectral_radius"]) / 0.01 for p in line]
+            a.plot(x, rate, "o", label="period map (AutoDiffXd)")
+            a.plot(x, [np.log(p["predicted_radius"]) / 0.01 for p in line], "k+", ms=12,
+                   label="closed form (filter modes)")
+            edge = line[0]["boundary_" + free]
+            a.axvline(edge, color="r", ls="--", label=f"boundary {free} = {edge:.4g}")
+            a.axhline(0.0, color="k", lw=0.5)
+            a.set_xscale("log")
+            a.set_yscale("symlog", linthresh=0.01)
+            a.set_xlabel(label)
+            a.grid(alpha=0.3, which="both")
+            a.legend(fontsize=8, loc="upper left")
+        ax[0].set_ylabel("slowest mode's growth rate ln(rho) / T [1/s]\n(rho: spectral radius, "
+                         "T = 10 ms; > 0: lost)")
+        fig.suptitle("complementary filter gains: where the hover cascade is lost")
+        fig.tight_layout()
+        return fig
+
+    return result, {"filter_eigenvalues": eigen_map, "filter_gain_sweep": sweep_figure}
 
 
 @_register("lyapunov-cascade", "the hover cascade: V = z^T P z (A^T P A - P = -I of its period "

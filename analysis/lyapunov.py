@@ -18,6 +18,15 @@ with its own V (the controller's `lyapunov_rate`), and the printed one:
 * `6.19-printed`: (6.19) with the printed V (6.14) = 1/2 |g|^2 + 1/2 |K1 f|^2, g the
   printed (6.13) (= e_Omega, by the false Proposition 6.3.8).
 * `lemma-5.6.1`: the body rates with rotor drag (5.14), V = sum J_i x_i^2 (5.16).
+
+Beyond the thesis, `check_fro(name)` for the F_{R,Omega} controller g' = -K g
+(`cvdrake.controllers.velocity_errors`), V = alpha |g|^2 / 2 + |log E|^2 / 2: along the loop
+dV/dt = -alpha g^T K g + phi . (Omega - E^T Omega_d) with phi = log E, and on g = 0 the
+second term is the reduced dynamics' dV_r/dt for any reference (`REDUCED_RATE`):
+-|phi|^2 for examples 1, 2, 5 and -2 theta sin(theta) (theta = |phi|) for 3, 4 (whose
+reduced flow stops at theta = pi). Off g = 0 the cross term phi . g is dominated where
+4 alpha k w(theta) > theta^2 (w the reduced rate's magnitude): everywhere for 1 and 2 with
+alpha k = 1, up to 159.6 deg (8 sin theta > theta) for 3 and 4.
 """
 
 from __future__ import annotations
@@ -32,7 +41,8 @@ from cvdrake.params import RigidBodyParams
 from cvdrake.so3 import distance, exp, log
 
 __all__ = ["LyapunovReport", "sample_attitude_states", "check_attitude_candidate",
-           "check_body_rate_drag", "region_of_attraction", "candidates"]
+           "check_body_rate_drag", "region_of_attraction", "candidates", "check_fro",
+           "REDUCED_RATE"]
 
 _PRINTED = "6.19-printed"  # (6.19) with the printed V (6.14)
 
@@ -231,3 +241,77 @@ def _roa_batch(task):
                 converged = False
         result.append((float(lam), converged))
     return result
+
+
+REDUCED_RATE = {"1": lambda th: -th ** 2, "2": lambda th: -th ** 2,
+                "3": lambda th: -2.0 * th * np.sin(th), "4": lambda th: -2.0 * th * np.sin(th),
+                "5": lambda th: -th ** 2}
+"""dV_r/dt of V_r = |log E|^2 / 2 on g = 0, per F_{R,Omega} example, as a function of the
+angle theta of E (module doc)."""
+
+
+def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=None,
+              **sampling):
+    """The sampled Lyapunov check of the F_{R,Omega} controller of example `name` (module
+    doc) on `samples` states of `sample_attitude_states` (tracking references by default),
+    with V = alpha |g|^2 / 2 + |log E|^2 / 2 (alpha = 1 / K by default). Every quantity
+    is a time `Jet` along R' = R hat(Omega), Omega' = J^-1 (tau - Omega x J Omega) with the
+    controller's torque. Returns a dict: the LyapunovReport summary of dV/dt, the largest
+    |g' + K g| (the law's exactness through the plant, relative to 1 + |g|), the largest
+    error of dV_r/dt on g = 0 (Omega solved from g = 0) against `REDUCED_RATE`, the
+    smallest angle [deg] of a violation, and the samples where A2 fails (skipped)."""
+    from cvdrake.controllers.velocity_errors import FROmegaController, fro_function
+
+    body = RigidBodyParams() if body is None else body
+    law = FROmegaController(name, J=body.J, K=K)
+    g_of = fro_function(name)
+    alpha = 1.0 / K if alpha is None else float(alpha)
+    J, Jinv = np.array(body.J), np.linalg.inv(np.array(body.J))
+    states = sample_attitude_states(samples, **sampling)
+    V, Vd, lam, angles = [], [], [], []
+    exact, reduced, singular = 0.0, 0.0, 0
+    for R, W, R_d, W_d, u_d in states:
+        try:
+            tau, g, _ = law.law(R, W, R_d, W_d, u_d)
+        except ValueError:  # A2 fails at this state
+            singular += 1
+            continue
+        accel = Jinv @ (tau - np.cross(W, J @ W))
+        Rj, Rdj, Wj, Wdj = closed_loop_jets(R, W, R_d, W_d, u_d, accel)
+        gj = g_of(Rj, Rdj, Wj, Wdj, 1.0)
+        phi = log(Rdj.T @ Rj)
+        Vj = 0.5 * alpha * (gj @ gj) + 0.5 * (phi @ phi)
+        g_dot = np.array([e.d1 for e in gj], float)
+        exact = max(exact, float(np.abs(g_dot + law.K @ g).max() / (1.0 + np.abs(g).max())))
+        V.append(float(Vj.v))
+        Vd.append(float(Vj.d1))
+        lam.append(float(distance(R_d, R)))
+        # on g = 0: g is affine in Omega for every example, so one Newton step solves it
+        W0 = np.zeros(3)
+        W_star = np.linalg.solve(_omega_jacobian(g_of, R, R_d, W0, W_d),
+                                 -g_of(R, R_d, W0, W_d, 1.0))
+        Rj, Rdj, Wj, Wdj = closed_loop_jets(R, W_star, R_d, W_d, u_d, np.zeros(3))
+        phi = log(Rdj.T @ Rj)
+        Vr = 0.5 * (phi @ phi)
+        theta = float(np.linalg.norm(log(R_d.T @ R)))
+        angles.append(theta)
+        reduced = max(reduced, abs(float(Vr.d1) - float(REDUCED_RATE[str(name)](theta))))
+    report = LyapunovReport(f"fro-{name}", len(V), np.array(Vd), np.array(V),
+                            np.array(lam), tolerance)
+    bad = report.violations
+    return {**report.summary(), "function": str(name), "alpha": alpha, "K": float(K),
+            "angle_deg": np.degrees(angles).tolist(), "V": report.V.tolist(),
+            "v_dot": report.v_dot.tolist(),
+            "exactness_error": exact, "reduced_rate_error": reduced,
+            "min_angle_of_violation_deg":
+                float(np.degrees(np.array(angles)[bad].min())) if bad.size else None,
+            "a2_fails": singular}
+
+
+def _omega_jacobian(g_of, R, R_d, W, W_d):
+    """dg/dOmega at one state (central differences are exact: g is affine in Omega)."""
+    cols = []
+    for i in range(3):
+        e = np.eye(3)[i]
+        cols.append(0.5 * (g_of(R, R_d, W + e, W_d, 1.0) - g_of(R, R_d, W - e, W_d, 1.0)))
+    return np.array(cols).T

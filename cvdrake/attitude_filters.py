@@ -7,21 +7,29 @@ Both filters read, every `period` (the IMU's 1 ms), the gyro rates `omega_m = Om
 
 * `ComplementaryFilter` (Mahony-type, on SO(3)): with the innovation
   `e = vee(P_a(R_hat^T R_m))` (P_a the skew part),
-      R_hat+ = R_hat exp(hat((omega_m - b_hat + k_P e) h)),   b_hat+ = b_hat - k_I e h;
+      R_hat+ = R_hat exp(hat((w - b_hat) h)) exp(hat(k_P e h)),   b_hat+ = b_hat - k_I e h,
+  e taken after the propagation;
   `k_P` [1/s] sets the attitude bandwidth, `k_I` [1/s^2] the bias's.
 * `MultiplicativeEKF` (error-state EKF on SO(3) x R^3): the error `R = R_hat exp(hat(theta))`,
-  `b = b_hat + db`; propagation `R_hat+ = R_hat exp(hat((omega_m - b_hat) h))` with
+  `b = b_hat + db`; propagation `R_hat+ = R_hat exp(hat((w - b_hat) h))` with
   `F = [[exp(-hat(w h)), -h I], [0, I]]`, `Q = diag((sigma_w h)^2 I, sigma_b^2 h I)`; the
   update with `r = log(R_hat^T R_m)`, `H = [I 0]`, `R = sigma_a^2 I` (Joseph form), the
   correction applied multiplicatively and the covariance carried through the reset.
+
+Both propagate over a sample with the mean of its two gyro samples, `w = (omega_m,k-1 +
+omega_m,k) / 2` (the trapezoidal rule). With the last sample's rate alone (the rectangle
+rule) the filter's error would depend on the body's angular acceleration (by h^2 Omega' / 2
+per sample): the one path from the vehicle's motion into the error, which in the hover
+cascade moves the filter-free eigenvalues by 2.8e-4 (against 1.2e-6 with the mean).
 
 Error dynamics of the complementary filter (noise-free, at rest, per axis; theta the
 attitude error before a sample, beta = b_hat - b):
     theta+ = (1 - k_P h)(theta + h beta),   beta+ = beta - k_I h (theta + h beta),
 whose eigenvalues solve z^2 - (2 - k_P h - k_I h^2) z + (1 - k_P h) = 0 (`error_modes`):
-stable iff 0 < k_P h < 2 and 0 < k_I h^2 < 4 - 2 k_P h. These dynamics do not depend on
-the vehicle's motion, so a loop closed on the filter has, linearised, its truth-fed
-eigenvalues plus these (a triangular map).
+stable iff 0 < k_P h < 2 and 0 < k_I h^2 < 4 - 2 k_P h. To first order these dynamics do
+not depend on the vehicle's motion (up to the trapezoidal rule's error, h^3 Omega'' / 12),
+so a loop closed on the filter has, linearised, its truth-fed eigenvalues plus these (a
+triangular map).
 
 Timing (Drake's sampling: an update at t_k reads its inputs before the IMU's hold takes
 sample k, so it sees sample k - 1): the state holds the estimate after the previous
@@ -55,7 +63,7 @@ from cvdrake.so3 import exp, hat, log, vee
 
 __all__ = ["ComplementaryFilter", "ComplementaryFilter_", "MultiplicativeEKF",
            "MultiplicativeEKF_", "FILTER_KINDS", "make_attitude_filter", "renormalize",
-           "error_modes"]
+           "error_modes", "steady_covariance"]
 
 FILTER_KINDS = ("complementary", "mekf")
 
@@ -71,6 +79,24 @@ def error_modes(k_P: float, k_I: float, period: float) -> np.ndarray:
     dynamics (module doc)."""
     h = float(period)
     return np.roots([1.0, -(2.0 - k_P * h - k_I * h * h), 1.0 - k_P * h]).astype(complex)
+
+
+def steady_covariance(gyro_sigma: float, attitude_sigma: float, bias_walk: float,
+                      period: float):
+    """(P, K, modes) of the MEKF at rest in its steady state: the covariance (6 x 6) of
+    (theta, db) after a sample, the Kalman gain (6 x 3) and the two per-axis eigenvalues
+    of its error dynamics per sample, (I - K H) F; from the discrete algebraic Riccati
+    equation of one axis (F = [[1, -h], [0, 1]], H = [1, 0])."""
+    from pydrake.math import DiscreteAlgebraicRiccatiEquation
+
+    h = float(period)
+    F, H = np.array([[1.0, -h], [0.0, 1.0]]), np.array([[1.0, 0.0]])
+    Q = np.diag([(gyro_sigma * h) ** 2, bias_walk ** 2 * h])
+    prior = DiscreteAlgebraicRiccatiEquation(F.T, H.T, Q, np.array([[attitude_sigma ** 2]]))
+    k = prior @ H.T / (H @ prior @ H.T + attitude_sigma ** 2)
+    post = (np.eye(2) - k @ H) @ prior
+    modes = np.linalg.eigvals((np.eye(2) - k @ H) @ F).astype(complex)
+    return np.kron(0.5 * (post + post.T), np.eye(3)), np.kron(k, np.eye(3)), modes
 
 
 class _AttitudeFilterBase:
@@ -112,7 +138,7 @@ class _AttitudeFilterBase:
             if key == self._last_key:
                 return self._last_value
         R, b, omega_prev, extra = x[:9].reshape(3, 3), x[9:12], x[12:15], x[16:]
-        R, b, extra = self._step(R, b, omega_prev, extra, R_m,
+        R, b, extra = self._step(R, b, omega_prev, omega, extra, R_m,
                                  first=value_of(x[15]) == 0.0)
         value = np.concatenate([renormalize(R).ravel(), b, omega, [1.0 + 0.0 * x[15]],
                                 extra])
@@ -181,11 +207,11 @@ def ComplementaryFilter_(T):
                             R0=other.R0, b0=other.b0, allow_unstable=other.allow_unstable,
                             converter=converter)
 
-        def _step(self, R, b, omega_prev, extra, R_m, first):
+        def _step(self, R, b, omega_prev, omega, extra, R_m, first):
             h = self.period
             if first:  # the first sample: start from the measurement
                 return R_m.copy(), b, extra
-            R = R @ exp((omega_prev - b) * h)  # propagate with the last sample's rates
+            R = R @ exp((0.5 * (omega_prev + omega) - b) * h)  # propagate (module doc)
             e = vee(R.T @ R_m)  # the skew part's vector
             return R @ exp(self.k_P * h * e), b - self.k_I * h * e, extra
 
@@ -198,13 +224,15 @@ def MultiplicativeEKF_(T):
     class Impl(LeafSystem_[T], _AttitudeFilterBase):
         """The multiplicative EKF on SO(3) x R^3 (module doc). Noise: `gyro_sigma` [rad/s]
         per sample, `bias_walk` [rad/s/sqrt(s)], `attitude_sigma` [rad] per sample;
-        initial standard deviations `sigma0_attitude` [rad] and `sigma0_bias` [rad/s].
+        initial standard deviations `sigma0_attitude` [rad] and `sigma0_bias` [rad/s], or
+        the whole `initial_covariance` (6 x 6, e.g. `steady_covariance(...)[0]`: then kept
+        at the first sample, which otherwise resets the attitude's to attitude_sigma^2).
         Extra output ``attitude_sigma`` (3) [rad]."""
 
         def _construct(self, *, gyro_sigma: float, attitude_sigma: float,
                        bias_walk: float = 1e-4, sigma0_attitude: float = 0.1,
-                       sigma0_bias: float = 0.05, period: float = 0.001, R0=None, b0=None,
-                       converter=None):
+                       sigma0_bias: float = 0.05, initial_covariance=None,
+                       period: float = 0.001, R0=None, b0=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             for name, value in (("gyro_sigma", gyro_sigma), ("attitude_sigma", attitude_sigma),
                                 ("bias_walk", bias_walk), ("sigma0_attitude", sigma0_attitude),
@@ -215,6 +243,14 @@ def MultiplicativeEKF_(T):
             self.gyro_sigma, self.attitude_sigma = float(gyro_sigma), float(attitude_sigma)
             self.bias_walk = float(bias_walk)
             self.sigma0 = (float(sigma0_attitude), float(sigma0_bias))
+            self.initial_covariance = None
+            if initial_covariance is not None:
+                P0 = np.asarray(initial_covariance, float)
+                if P0.shape != (6, 6) or not np.allclose(P0, P0.T) or \
+                        np.linalg.eigvalsh(P0).min() <= 0:
+                    raise ValueError("MultiplicativeEKF: initial_covariance must be a symmetric "
+                                     f"positive definite 6 x 6 matrix, got shape {P0.shape}")
+                self.initial_covariance = P0
             self._declare(period, 36, R0, b0)
             self.DeclareVectorOutputPort("attitude_sigma", 3, self._sigma)
             self.set_name("mekf")
@@ -223,21 +259,25 @@ def MultiplicativeEKF_(T):
             Impl._construct(self, gyro_sigma=other.gyro_sigma,
                             attitude_sigma=other.attitude_sigma, bias_walk=other.bias_walk,
                             sigma0_attitude=other.sigma0[0], sigma0_bias=other.sigma0[1],
-                            period=other.period, R0=other.R0, b0=other.b0,
+                            initial_covariance=other.initial_covariance, period=other.period, R0=other.R0, b0=other.b0,
                             converter=converter)
 
         def _initial_extra(self):
+            if self.initial_covariance is not None:
+                return self.initial_covariance.ravel()
             return np.diag([self.sigma0[0] ** 2] * 3 + [self.sigma0[1] ** 2] * 3).ravel()
 
-        def _step(self, R, b, omega_prev, extra, R_m, first):
+        def _step(self, R, b, omega_prev, omega, extra, R_m, first):
             h = self.period
             P = extra.reshape(6, 6)
+            if first and self.initial_covariance is not None:
+                return R_m.copy(), b, extra
             if first:  # the first sample: start from the measurement with its uncertainty
                 P = P.copy()
                 P[:3, :] = P[:, :3] = 0.0
                 P[:3, :3] = np.eye(3) * self.attitude_sigma ** 2
                 return R_m.copy(), b, P.ravel()
-            w = omega_prev - b
+            w = 0.5 * (omega_prev + omega) - b
             R = R @ exp(w * h)
             F = np.eye(6) + 0.0 * P
             F[:3, :3] = exp(-w * h)

@@ -281,7 +281,8 @@ class CascadeBuild:
     vehicle: object = None
 
 
-def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> CascadeBuild:
+def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
+                  estimator=None) -> CascadeBuild:
     """The logged cascade Diagram of a cascade scenario `config` (module doc).
     `trajectory`: a reference used instead of the config's `trajectory` table (a
     TrajectorySpec, e.g. `cvdrake.references.trajectory_function(fn)` for a trajectory from
@@ -290,7 +291,9 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
     `initial.position` with the heading the outer loop asks for at t = 0, turned by
     `initial.rotvec`. Logs: `state`, `trajectory` (tracking) or `path_errors` (path
     following), `attitude_reference`, `thrust`, `torque`, and `rotor_forces` (quadrotors)
-    or `vehicle_input`."""
+    or `vehicle_input`. `estimator`: an attitude filter (system) used instead of the one the
+    config's `estimator` key makes (e.g. one tuned for other noise than the run's; the
+    reference engine)."""
     from cvdrake.references import trajectory_size
 
     reference = trajectory_from_table(config["trajectory"]) if trajectory is None \
@@ -303,7 +306,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade") -> C
         raise ValueError("a sinusoid trajectory is a path: it needs position.type = "
                          "'pathfollow'")
     noise = NoiseProfile.from_table(config["noise"])
-    estimator = estimator_from_config(config, noise)
+    if estimator is None:
+        estimator = estimator_from_config(config, noise)
     params = vehicle_params(config["vehicle"], body_from_table(config["body"]))
     model = _rigid_body(params)
     scale = config["plant_scale"]

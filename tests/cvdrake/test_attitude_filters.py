@@ -11,6 +11,7 @@ from cvdrake.attitude_filters import (
     error_modes,
     make_attitude_filter,
     renormalize,
+    steady_covariance,
 )
 from cvdrake.so3 import exp, log, orthogonality_error
 
@@ -142,6 +143,29 @@ def test_the_closed_form_error_modes_are_the_filters_own():
         got = np.sort_complex(np.linalg.eigvals(jac).astype(complex))
         want = np.sort_complex(np.repeat(error_modes(k_P, k_I, H), 3))
         assert np.allclose(got, want, atol=1e-9), (k_P, k_I, got, want)
+
+
+def test_the_mekf_started_at_its_riccati_covariance_stays_there():
+    """`steady_covariance` (Drake's DARE on one axis) is a fixed point of the filter's own
+    covariance recursion at rest, and an initial covariance that is not SPD is refused."""
+    P0, K, modes = steady_covariance(GYRO_SIGMA, ATTITUDE_SIGMA, WALK, H)
+    filt = MultiplicativeEKF(gyro_sigma=GYRO_SIGMA, attitude_sigma=ATTITUDE_SIGMA,
+                             bias_walk=WALK, initial_covariance=P0)
+    n = 200
+    P = last_covariance(filt, np.zeros((n, 3)), np.array([np.eye(3)] * n))
+    assert np.abs(P - P0).max() < 1e-9 * np.abs(P0).max()
+    assert np.all(np.abs(modes) < 1) and K[0, 0] == pytest.approx(0.108, abs=1e-3)
+    with pytest.raises(ValueError, match="symmetric positive definite 6 x 6"):
+        MultiplicativeEKF(gyro_sigma=GYRO_SIGMA, attitude_sigma=ATTITUDE_SIGMA,
+                          initial_covariance=-P0)
+
+
+def last_covariance(filt, gyro, R_m):
+    """The MEKF's stored covariance (6 x 6) after the samples."""
+    context = filt.CreateDefaultContext()
+    for k in range(len(gyro)):
+        step(filt, context, k, gyro, R_m)
+    return np.array(context.get_discrete_state(0).get_value()[16:]).reshape(6, 6)
 
 
 def vee_of(R):
