@@ -35,9 +35,12 @@ CONFIG_KEYS = {
     "noise.scale": ("", "multiplies every noise standard deviation and bound"),
     "noise.gyro_bias": ("rad/s", "the gyro's bias at t = 0 per axis (beyond Table 4.1)"),
     "noise.gyro_bias_walk": ("rad/s/sqrt(s)", "density of the gyro bias's random walk"),
-    "estimator": ("", "what the attitude law reads: none (the raw IMU), complementary or "
-                      "mekf (an attitude filter on SO(3) with bias estimation), truth (the "
-                      "true attitude and rates at the IMU's instants)"),
+    "estimator": ("", "what the law reads. Attitude and cascade scenarios: none (the raw "
+                      "IMU), complementary or mekf (an attitude filter on SO(3) with bias "
+                      "estimation), truth (the true attitude and rates at the IMU's "
+                      "instants). Car scenarios: ekf (the EKF's estimate) or none (the true "
+                      "state)"),
+    "seeds": ("", "noise seeds per law: runs use seed, seed + 1, ..."),
     "filter.k_P": ("1/s", "the complementary filter's attitude gain"),
     "filter.k_I": ("1/s^2", "the complementary filter's bias gain"),
     "flips_duration": ("s", "simulated time of the flips runs"),
@@ -113,7 +116,6 @@ CONFIG_KEYS = {
                                      "order first)"),
     "controller.k_tangential": ("", "tangential gains"),
     "controller.k_yaw": ("", "yaw gains"),
-    "estimator": ("", "the car's state estimate: ekf, or none (the true state)"),
     "ekf.substeps": ("", "EKF prediction substeps per IPS sample"),
     "linkage_error_deg": ("deg", "the car's wheels stand this far off the steering command "
                                  "(§3.3.1)"),
@@ -257,6 +259,21 @@ METRICS = [
 ]
 # metrics a scenario defines its own way (scenario -> entries, looked up first)
 SCENARIO_METRICS = {
+    "fro-noise": [
+        (r"(fro|6\.19)_steady_state_attitude_error_mean", "",
+         "the law's mean Lambda over the last 20 % of a run, averaged over the seeds"),
+        (r"(fro|6\.19)_steady_state_attitude_error_sd", "",
+         "its standard deviation over the seeds"),
+        (r"(fro|6\.19)_torque_rms_steady_mean", "N m",
+         "RMS |torque| over the last 20 % (the noise passed to the actuators), averaged over "
+         "the seeds"),
+        (r"(fro|6\.19)_torque_rms_steady_sd", "N m", "its standard deviation over the seeds"),
+        (r"(fro|6\.19)_settling_time_mean", "s", "settling time (Lambda below 0.01 for good), "
+                                                  "averaged over the seeds"),
+        (r"(fro|6\.19)_max_torque_mean", "N m", "largest |torque|, averaged over the seeds"),
+        (r"lambda_ratio", "", "the F_R,Omega law's mean steady Lambda over (6.19)'s"),
+        (r"torque_ratio", "", "the F_R,Omega law's mean steady torque RMS over (6.19)'s"),
+    ],
     "rotor-failure-in-flight": [
         (r"recovery_time", "s", "from the switch until the distance to the path stays within "
                                 "recovery_radius (0 if it never left)"),

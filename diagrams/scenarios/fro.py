@@ -10,6 +10,16 @@ for g = vee(f) of example `fro.function` ("1".."5"), closed on the vehicle block
 engine. Metrics: those of the attitude scenarios (`attitude_metrics`) and `g_final` (|g| at
 the end). A state where the example's dg/dOmega is singular (A2 fails: example 5 at
 R = R_d) stops the run with one line.
+
+`fro-noise` compares the noise sensitivity of the law with (6.19) (`attitude.K1`, `K2`) on
+the start of `fro-stabilization`: `seeds` runs of each under the `noise` table (Table 4.1
+by default) with the same seeds (seed, seed + 1, ...), both on the reference engine, for
+20 s (the last 20 % lies after both transients: at 16 s the law's e^-t tail is below 1e-6).
+Metrics per law L (`fro`, `6.19`), mean and standard deviation over the seeds:
+`L_steady_state_attitude_error_mean|_sd`, `L_torque_rms_steady_mean|_sd` (the torque's RMS
+over the last 20 %, N m: the noise the law passes to the actuators, the steady torque being
+0), `L_settling_time_mean`, `L_max_torque_mean`; and `lambda_ratio`, `torque_ratio` (fro over
+(6.19), of the means).
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ from cvdrake.diagrams.scenarios.attitude import (
     _euler_figure,
     _scene,
     attitude_metrics,
+    lambda_series,
 )
 from cvdrake.diagrams.scenarios.attitude import _run as _run_attitude_loop
 from cvdrake.diagrams.vehicles import body_follows_vehicle
@@ -85,6 +96,109 @@ def _register(name, summary, base, function, thesis):
                       thesis=thesis))
 
 
+def _noise_defaults():
+    d = copy.deepcopy(registered()["fro-stabilization"].defaults)
+    base = registered()["attitude-stabilization"].defaults
+    d["noise"]["profile"] = "table-4.1"
+    d["attitude"] = {k: base["attitude"][k] for k in ("K1", "K2")}
+    d["seeds"] = 6
+    d["duration"] = 20.0  # the steady window (the last 20 %) after both transients
+    d["replay"] = False
+    return d
+
+
+NOISE_LAWS = ("fro", "6.19")
+"""The runs of `fro-noise`: the F_R,Omega law and (6.19)."""
+_NOISE_METRICS = ("steady_state_attitude_error", "torque_rms_steady", "settling_time",
+                  "max_torque")
+
+
+def _noise_configs(config):
+    """(law, scenario, its resolved config) of `fro-noise`'s two runs."""
+    common = {k: copy.deepcopy(config[k]) for k in
+              ("duration", "log_period", "noise", "body", "initial", "integrator", "vehicle",
+               "estimator", "filter", "thrust_fraction")}
+    common.update(engine="reference", replay=False)
+    fro = registered()["fro-stabilization"]
+    base = registered()["attitude-stabilization"]
+    return [("fro", fro, fro.resolve({**common, "fro": dict(config["fro"])})),
+            ("6.19", base, base.resolve({**common, "attitude": {
+                "law": "6.19", "K1": config["attitude"]["K1"],
+                "K2": config["attitude"]["K2"]}}))]
+
+
+def _simulate_noise(config, *, seed=0, progress=None):
+    runs = _noise_configs(config)
+    per = {law: {k: [] for k in _NOISE_METRICS} for law in NOISE_LAWS}
+    lam = {law: [] for law in NOISE_LAWS}
+    series, last = {}, None
+    for k in range(int(config["seeds"])):
+        for law, scenario, cfg in runs:
+            out = scenario.simulate(cfg, seed=seed + k, progress=progress)
+            t, torque = out.series["torque"].t, out.series["torque"].data
+            tail = t >= 0.8 * t[-1]
+            values = {**out.metrics, "torque_rms_steady":
+                      float(np.sqrt(np.mean(np.sum(torque[tail] ** 2, axis=1))))}
+            for key in _NOISE_METRICS:
+                per[law][key].append(values[key])
+            lam[law].append((out.series["state"].t, lambda_series(out.series)))
+            if k == 0:
+                series.update({f"{law}_{name}": v for name, v in out.series.items()})
+            last = out
+    metrics = {}
+    for law in NOISE_LAWS:
+        for key in _NOISE_METRICS[:2]:
+            metrics[f"{law}_{key}_mean"] = float(np.mean(per[law][key]))
+            metrics[f"{law}_{key}_sd"] = float(np.std(per[law][key]))
+        for key in _NOISE_METRICS[2:]:
+            metrics[f"{law}_{key}_mean"] = float(np.mean(per[law][key]))
+    metrics["lambda_ratio"] = (metrics["fro_steady_state_attitude_error_mean"]
+                               / metrics["6.19_steady_state_attitude_error_mean"])
+    metrics["torque_ratio"] = (metrics["fro_torque_rms_steady_mean"]
+                               / metrics["6.19_torque_rms_steady_mean"])
+    n = int(config["seeds"])
+    return ScenarioOutput(
+        diagram=last.diagram, series=series, metrics=metrics,
+        sim_time_s=2 * n * config["duration"],
+        figures={"fro_noise": _noise_figure(lam, per, config)}, engine="reference",
+        engine_note="the F_R,Omega law runs on the reference engine; (6.19) with it, for "
+                    "the same noise draws")
+
+
+def _noise_figure(lam, per, config):
+    def make(_series):
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+        colors = {"fro": "tab:purple", "6.19": "tab:blue"}
+        labels = {"fro": f"F_R,Omega example {config['fro']['function']} (K = "
+                         f"{config['fro']['K']:g})",
+                  "6.19": f"(6.19) (K1 = {config['attitude']['K1']:g}, "
+                          f"K2 = {config['attitude']['K2']:g})"}
+        for law in NOISE_LAWS:
+            for i, (t, y) in enumerate(lam[law]):
+                ax[0].semilogy(t, np.maximum(y, 1e-9), color=colors[law], lw=0.7, alpha=0.7,
+                               label=labels[law] if i == 0 else None)
+            x = per[law]["steady_state_attitude_error"]
+            y = per[law]["torque_rms_steady"]
+            ax[1].plot(x, y, "o", color=colors[law], label=labels[law])
+        ax[0].set_xlabel("t [s]")
+        ax[0].set_ylabel("Lambda(R, R_d)")
+        ax[0].set_title(f"from 179.94 deg, {len(lam['fro'])} noise seeds each")
+        ax[1].set_xlabel("steady Lambda (mean over the last 20 %)")
+        ax[1].set_ylabel("steady torque RMS [N m]")
+        ax[1].set_title("per seed: attitude error against actuator noise")
+        for a in ax:
+            a.grid(alpha=0.3, which="both")
+            a.legend(fontsize=8)
+        fig.suptitle(f"noise sensitivity under {config['noise']['profile']} noise "
+                     f"(x {config['noise']['scale']:g}), same seeds")
+        fig.tight_layout()
+        return fig
+
+    return make
+
+
 _register("fro-stabilization",
           "beyond the thesis (§8.2.1): g' = -K g for an F_R,Omega function (example 2), "
           "the satellite upright from 179.94 deg", "attitude-stabilization", "2",
@@ -93,3 +207,21 @@ _register("fro-flips",
           "beyond the thesis (§8.2.1): g' = -K g for an F_R,Omega function (example 3), "
           "flips at 2.5 rad/s from 90 deg of pitch", "attitude-flips", "3",
           "beyond the thesis: §8.2.1's family on the flips of §6.5.3")
+
+
+def _register_noise():
+    fro = registered()["fro-stabilization"]
+    register(Scenario(
+        name="fro-noise",
+        summary="beyond the thesis (§8.2.1): the F_R,Omega law and (6.19) from 179.94 deg over "
+                "noise seeds (Table 4.1): steady attitude error and torque noise",
+        defaults=_noise_defaults(), simulate=_simulate_noise,
+        choices=dict(fro.choices),
+        ranges={**fro.ranges, "seeds": (1, 1000), "attitude.K1": (1e-6, 1e6),
+                "attitude.K2": (1e-6, 1e6)},
+        matrix_keys={"body.J": 3}, dependent_defaults=body_follows_vehicle,
+        thesis="beyond the thesis: §8.2.1's law against (6.19) on the start of §6.5.1, "
+               "under noise"))
+
+
+_register_noise()

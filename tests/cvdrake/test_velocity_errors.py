@@ -86,3 +86,25 @@ def test_the_fifth_function_cannot_be_inverted_at_the_identity():
     assert "\n" not in str(info.value)
     with pytest.raises(ValueError, match="unknown F_R,Omega function"):
         FROmegaController("6", J=np.eye(3))
+
+
+def test_near_the_identity_example_two_is_a_linear_law_with_roots_minus_one_and_minus_K():
+    """g = Omega + log E and g' = -K g give phi'' + (K + 1) phi' + K phi = 0 to first order:
+    the closed loop's Jacobian at (I, 0) (central differences of the law through the
+    plant) has eigenvalues -1 and -K on each axis, against (6.19)'s roots of
+    s^2 + K2 s + K1; the rate gain K + 1 = 6 equals (6.19)'s K2 = 6 (`fro-noise`)."""
+    body = RigidBodyParams()
+    J = np.array(body.J)
+    controller = FROmegaController("2", J=J, K=5.0)
+
+    def field(z):
+        phi, W = z[:3], z[3:]
+        R = so3.exp(phi)
+        tau = controller.law(R, W, np.eye(3), np.zeros(3), np.zeros(3))[0]
+        return np.concatenate([so3.right_jacobian_inv(phi) @ W,
+                               np.linalg.solve(J, tau - np.cross(W, J @ W))])
+
+    h = 1e-6
+    A = np.array([(field(h * e) - field(-h * e)) / (2 * h) for e in np.eye(6)]).T
+    ev = np.sort(np.linalg.eigvals(A).real)
+    assert ev == pytest.approx([-5.0] * 3 + [-1.0] * 3, abs=1e-6)
