@@ -344,9 +344,13 @@ def bandwidth_sweep(ratios=(10, 7, 5, 4, 3.5, 3.2, 3, 2.8, 2.5, 2, 1.5, 1.0), w_
 
 
 def _split(mu, base):
-    """(the live eigenvalues of `mu` nearest to each of `base`, the others): a greedy
-    matching, largest |base| first."""
+    """(pairs (b, the live eigenvalue of `mu` matched to b) for each b of `base`, the
+    others): a greedy matching, largest |b| first (it can only overstate a distance).
+    ValueError if `mu` has fewer live eigenvalues than `base` has entries."""
     rest = list(mu[np.abs(mu) > 1e-9])
+    if len(rest) < len(base):
+        raise ValueError(f"the period map has {len(rest)} non-zero eigenvalues, fewer than "
+                         f"the {len(base)} to match")
     matched = []
     for b in sorted(base, key=lambda z: -abs(z)):
         i = int(np.argmin(np.abs(np.array(rest) - b)))
@@ -356,7 +360,8 @@ def _split(mu, base):
 
 def _predicted_modes(kind, k_P=None, k_I=None):
     """The filter's own error eigenvalues per outer period, in closed form (complementary:
-    `error_modes`; MEKF: its steady Riccati solution), one pair per axis."""
+    `error_modes`; MEKF: its steady Riccati solution), one pair per axis, those below 1e-9
+    (deadbeat in the map) left out."""
     from cvdrake.attitude_filters import error_modes, steady_covariance
     from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
     from cvdrake.sensors import IMU_PERIOD, NoiseProfile
@@ -369,7 +374,8 @@ def _predicted_modes(kind, k_P=None, k_I=None):
         noise = NoiseProfile.from_table(noise_table())
         modes = steady_covariance(noise.noise("imu_rates").sigma, noise.noise("imu_euler").sigma,
                                   FILTER_WALK, IMU_PERIOD)[2]
-    return np.repeat(modes.astype(complex) ** steps, 3)
+    per_period = np.repeat(modes.astype(complex) ** steps, 3)
+    return per_period[np.abs(per_period) > 1e-9]  # the others are deadbeat in the map
 
 
 def filter_spectra(w_o=2.0, w_i=10.0):
@@ -395,7 +401,7 @@ def filter_spectra(w_o=2.0, w_i=10.0):
         out[kind] = {
             "spectral_radius": spec["spectral_radius"], "states": spec["states"],
             "shift": float(max(abs(a - b) for a, b in matched)),
-            "filter_modes": sorted({float(f"{abs(z):.6g}") for _, z in found}),
+            "filter_modes": sorted(float(abs(z)) for _, z in found),
             "prediction_error": float(max(abs(a - b) for a, b in found)),
             "attitude_mode_rate": attitude_rate, "bias_mode_rate": bias_rate,
             "time_scales": {"attitude_mode_over_inner": attitude_rate / w_i,
@@ -416,8 +422,10 @@ the closed-form boundary (k_P h = 2 - k_I h^2 / 2 and k_I h^2 = 4 - 2 k_P h)."""
 
 def filter_gain_sweep(points=SWEEP_POINTS, w_o=2.0, w_i=10.0, simulate=True, duration=3.0):
     """Per complementary-filter gain pair: the hover cascade's spectral radius, the one
-    predicted (the filter-free radius or the closed-form filter modes', the larger), the
-    closed-form boundary through the point (k_P at its k_I, k_I at its k_P) and, with
+    predicted (the filter-free radius or the closed-form filter modes', the larger),
+    `mode_error` (the filter's own eigenvalues found in the map against the closed form,
+    relative to max(1, |mu|)), the closed-form boundary through the point (k_P at its k_I,
+    k_I at its k_P) and, with
     `simulate`, the final error [m] of a `duration` s run from 0.2 m off hover with the
     bias estimate off by SWEEP_BIAS_ERROR (inf when it diverges)."""
     from cvdrake.attitude_filters import error_modes
@@ -425,14 +433,21 @@ def filter_gain_sweep(points=SWEEP_POINTS, w_o=2.0, w_i=10.0, simulate=True, dur
 
     h = IMU_PERIOD
     steps = round(OUTER_PERIOD / h)
-    free = cascade_spectrum(w_o, w_i)["spectral_radius"]
+    free = cascade_spectrum(w_o, w_i)
+    base = free["mu"][np.abs(free["mu"]) > 1e-9]
     out = []
-    for k_P, k_I in points:
+    for point in points:
+        if len(point) != 2 or not all(isinstance(v, (int, float)) for v in point):
+            raise ValueError(f"filter_gain_sweep: each point must be (k_P, k_I), got {point!r}")
+        k_P, k_I = point
         spec = cascade_spectrum(w_o, w_i, estimator=hover_filter("complementary", k_P, k_I))
         own = float(np.max(np.abs(error_modes(k_P, k_I, h))) ** steps)
+        found = _split(_split(spec["mu"], base)[1], _predicted_modes("complementary", k_P,
+                                                                     k_I))[0]
         point = {"k_P": float(k_P), "k_I": float(k_I),
                  "spectral_radius": spec["spectral_radius"], "stable": spec["stable"],
-                 "predicted_radius": max(free, own),
+                 "predicted_radius": max(free["spectral_radius"], own),
+                 "mode_error": float(max(abs(a - b) / max(1.0, abs(a)) for a, b in found)),
                  "boundary_k_P": 2.0 / h - k_I * h / 2.0,
                  "boundary_k_I": (4.0 - 2.0 * k_P * h) / h ** 2}
         if simulate:

@@ -10,7 +10,7 @@ its figures; `run_analysis(name, out=DIR)` writes the figures as PNG and `result
 | `region-of-attraction-6.23` | (6.23) from rest at sampled attitudes: converged or not, against Lambda < 2 |
 | `relative-degree` | car (3.7), C_V model (4.13)/(4.16) on a circle and the spline, failed rotor (5.4)-(5.9), x-y outer loop (7.19)-(7.20) |
 | `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep (about 2.5 min) |
-| `lyapunov-fro` | the F_R,Omega controller g' = -K g, examples 1-5: V = alpha abs(g)^2 / 2 + abs(log E)^2 / 2 along the loop on 2000 tracking states each, the law's exactness through the plant, the reduced dynamics' dV_r/dt on g = 0 against its closed form, where V fails (about 10 s) |
+| `lyapunov-fro` | the F_R,Omega controller g' = -K g, examples 1-5: V = alpha abs(g)^2 / 2 + abs(log E)^2 / 2 along the loop on 2000 tracking states each, g' = -K g by time jets, the reduced dynamics' dV_r/dt on g = 0 against its closed form, where V fails (about 10 s) |
 | `cascade-filters` | the hover cascade closed on each attitude filter: its period map against the filter-free one and the filter's closed-form modes, time scales, and the complementary filter's gains swept to where the cascade is lost (about 20 s) |
 | `lyapunov-cascade` | the hover cascade: V = z^T P z from the discrete Lyapunov equation of its period map, V's decrease over one period on 10^4 sampled states of the nonlinear loop (on dask), the largest sublevel set without a violation and its extent (about 1 min) |
 """
@@ -450,10 +450,10 @@ def _cascade_hover():
            thesis="beyond the thesis (§8.2.1): the family F_R,Omega and a first controller")
 def _lyapunov_fro():
     """For each F_R,Omega example (K = 5 1/s, alpha = 1 / K), on 2000 tracking states (angles
-    up to 177 deg, body rates up to 2 rad/s, reference rates and accelerations up to 1):
+    up to 175 deg, body rates up to 2 rad/s, reference rates and accelerations up to 1):
     dV/dt of V = alpha |g|^2 / 2 + |log E|^2 / 2 along the closed loop (time jets through
     the plant), the violations and the smallest angle [deg] where one occurs, the largest
-    |g' + K g| (the law is exact through the plant), and the largest error of dV_r/dt on
+    |g' + K g| by the jets (against the controller's own AutoDiffXd), and the largest error of dV_r/dt on
     g = 0 against the closed form (-theta^2 for 1, 2, 5; -2 theta sin theta for 3, 4)."""
     from cvdrake.analysis.lyapunov import check_fro
 

@@ -256,15 +256,24 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
     doc) on `samples` states of `sample_attitude_states` (tracking references by default),
     with V = alpha |g|^2 / 2 + |log E|^2 / 2 (alpha = 1 / K by default). Every quantity
     is a time `Jet` along R' = R hat(Omega), Omega' = J^-1 (tau - Omega x J Omega) with the
-    controller's torque. Returns a dict: the LyapunovReport summary of dV/dt, the largest
-    |g' + K g| (the law's exactness through the plant, relative to 1 + |g|), the largest
+    controller's torque. `K` [1/s] and `alpha` are positive numbers. Returns a dict: the
+    LyapunovReport summary of dV/dt, the largest |g' + K g| relative to 1 + |g| (g' from
+    the jets, a differentiation independent of the controller's AutoDiffXd), the largest
     error of dV_r/dt on g = 0 (Omega solved from g = 0) against `REDUCED_RATE`, the
     smallest angle [deg] of a violation, and the samples where A2 fails (skipped)."""
     from cvdrake.controllers.velocity_errors import FROmegaController, fro_function
 
+    g_of = fro_function(name)
+    name = str(name)
+    for label, value in (("K", K), ("alpha", 1.0 if alpha is None else alpha)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not 0 < value < float("inf"):
+            raise ValueError(f"check_fro: {label} must be a positive number (V needs a "
+                             f"decaying g), got {value!r}")
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ValueError(f"check_fro: samples must be a positive integer, got {samples!r}")
     body = RigidBodyParams() if body is None else body
     law = FROmegaController(name, J=body.J, K=K)
-    g_of = fro_function(name)
     alpha = 1.0 / K if alpha is None else float(alpha)
     J, Jinv = np.array(body.J), np.linalg.inv(np.array(body.J))
     states = sample_attitude_states(samples, **sampling)
@@ -295,11 +304,14 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
         Vr = 0.5 * (phi @ phi)
         theta = float(np.linalg.norm(log(R_d.T @ R)))
         angles.append(theta)
-        reduced = max(reduced, abs(float(Vr.d1) - float(REDUCED_RATE[str(name)](theta))))
+        reduced = max(reduced, abs(float(Vr.d1) - float(REDUCED_RATE[name](theta))))
+    if not V:
+        raise ValueError(f"check_fro: A2 fails at every one of the {samples} sampled states "
+                         f"of example {name}")
     report = LyapunovReport(f"fro-{name}", len(V), np.array(Vd), np.array(V),
                             np.array(lam), tolerance)
     bad = report.violations
-    return {**report.summary(), "function": str(name), "alpha": alpha, "K": float(K),
+    return {**report.summary(), "function": name, "alpha": alpha, "K": float(K),
             "angle_deg": np.degrees(angles).tolist(), "V": report.V.tolist(),
             "v_dot": report.v_dot.tolist(),
             "exactness_error": exact, "reduced_rate_error": reduced,

@@ -50,6 +50,7 @@ deviations of theta.
 
 from __future__ import annotations
 
+import numbers
 import sys
 
 import numpy as np
@@ -74,10 +75,22 @@ def renormalize(R: np.ndarray) -> np.ndarray:
     return R @ (3.0 * np.eye(3) - R.T @ R) / 2.0
 
 
+def _number(value, name: str, where: str, *, positive: bool = False) -> float:
+    """`value` as a float if it is a finite real number (>= 0, or > 0 with `positive`),
+    else a one-line ValueError naming it."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and \
+        np.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        kind = "a positive number" if positive else "a number >= 0"
+        raise ValueError(f"{where}: {name} must be {kind}, got {value!r}")
+    return float(value)
+
+
 def error_modes(k_P: float, k_I: float, period: float) -> np.ndarray:
     """The two eigenvalues (per axis, per sample) of the complementary filter's error
-    dynamics (module doc)."""
-    h = float(period)
+    dynamics (module doc); gains >= 0, `period` [s] > 0."""
+    k_P, k_I = _number(k_P, "k_P", "error_modes"), _number(k_I, "k_I", "error_modes")
+    h = _number(period, "period", "error_modes", positive=True)
     return np.roots([1.0, -(2.0 - k_P * h - k_I * h * h), 1.0 - k_P * h]).astype(complex)
 
 
@@ -89,7 +102,10 @@ def steady_covariance(gyro_sigma: float, attitude_sigma: float, bias_walk: float
     equation of one axis (F = [[1, -h], [0, 1]], H = [1, 0])."""
     from pydrake.math import DiscreteAlgebraicRiccatiEquation
 
-    h = float(period)
+    gyro_sigma, attitude_sigma, bias_walk, h = (
+        _number(v, name, "steady_covariance", positive=True) for v, name in (
+            (gyro_sigma, "gyro_sigma"), (attitude_sigma, "attitude_sigma"),
+            (bias_walk, "bias_walk"), (period, "period")))
     F, H = np.array([[1.0, -h], [0.0, 1.0]]), np.array([[1.0, 0.0]])
     Q = np.diag([(gyro_sigma * h) ** 2, bias_walk ** 2 * h])
     prior = DiscreteAlgebraicRiccatiEquation(F.T, H.T, Q, np.array([[attitude_sigma ** 2]]))
@@ -99,16 +115,34 @@ def steady_covariance(gyro_sigma: float, attitude_sigma: float, bias_walk: float
     return np.kron(0.5 * (post + post.T), np.eye(3)), np.kron(k, np.eye(3)), modes
 
 
+def _covariance(P0) -> np.ndarray:
+    """`P0` as a symmetric positive definite 6 x 6 float matrix, else a one-line ValueError
+    saying what it is not."""
+    try:
+        P = np.array(P0, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("MultiplicativeEKF: initial_covariance must be a 6 x 6 matrix of "
+                         f"numbers, got {type(P0).__name__}") from None
+    if P.shape != (6, 6):
+        raise ValueError(f"MultiplicativeEKF: initial_covariance must be 6 x 6, got shape "
+                         f"{P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise ValueError("MultiplicativeEKF: initial_covariance has a non-finite entry")
+    if not np.allclose(P, P.T, rtol=1e-12, atol=0.0):
+        raise ValueError("MultiplicativeEKF: initial_covariance is not symmetric")
+    if np.linalg.eigvalsh(P).min() <= 0:
+        raise ValueError("MultiplicativeEKF: initial_covariance is not positive definite "
+                         f"(smallest eigenvalue {np.linalg.eigvalsh(P).min():.3g})")
+    return P
+
+
 class _AttitudeFilterBase:
     """The ports, the state layout [R_hat (9), b_hat (3), omega_m of the last sample (3),
     started (1: 0 until the first sample), extra] and the sampling shared by the filters
     (a mixin for LeafSystem_[T])."""
 
     def _declare(self, period: float, extra: int, R0=None, b0=None):
-        if not (isinstance(period, (int, float)) and 0 < period < float("inf")):
-            raise ValueError(f"attitude filter: period must be a positive number of seconds, "
-                             f"got {period!r}")
-        self.period = float(period)
+        self.period = _number(period, "period", "attitude filter", positive=True)
         self.R0 = np.eye(3) if R0 is None else np.asarray(R0, float).reshape(3, 3)
         self.b0 = np.zeros(3) if b0 is None else np.asarray(b0, float).reshape(3)
         self.rates_in = self.DeclareVectorInputPort("imu_rates", 3)
@@ -183,21 +217,19 @@ def ComplementaryFilter_(T):
                        period: float = 0.001, R0=None, b0=None, allow_unstable=False,
                        converter=None):
             LeafSystem_[T].__init__(self, converter)
-            for name, value in (("k_P", k_P), ("k_I", k_I)):
-                if not (isinstance(value, (int, float)) and 0 <= value < float("inf")):
-                    raise ValueError(f"ComplementaryFilter: {name} must be a number >= 0, "
-                                     f"got {value!r}")
+            k_P = _number(k_P, "k_P", "ComplementaryFilter")
+            k_I = _number(k_I, "k_I", "ComplementaryFilter")
             if k_I > 0 and k_P <= 0:
                 raise ValueError("ComplementaryFilter: k_I > 0 needs k_P > 0 (without the "
                                  "attitude correction the bias loop oscillates and never "
                                  "settles)")
-            if isinstance(period, (int, float)) and period > 0:
-                radius = float(np.max(np.abs(error_modes(k_P, k_I, period))))
-                if radius > 1.0 + 1e-12 and not allow_unstable:
-                    raise ValueError(
-                        f"ComplementaryFilter: k_P = {k_P:g}, k_I = {k_I:g} at a period of "
-                        f"{period:g} s make its error dynamics unstable (spectral radius "
-                        f"{radius:.4g}; stable needs k_P h < 2 and k_I h^2 < 4 - 2 k_P h)")
+            period = _number(period, "period", "attitude filter", positive=True)
+            radius = float(np.max(np.abs(error_modes(k_P, k_I, period))))
+            if radius > 1.0 + 1e-12 and not allow_unstable:
+                raise ValueError(
+                    f"ComplementaryFilter: k_P = {k_P:g}, k_I = {k_I:g} at a period of "
+                    f"{period:g} s make its error dynamics unstable (spectral radius "
+                    f"{radius:.4g}; stable needs k_P h < 2 and k_I h^2 < 4 - 2 k_P h)")
             self.k_P, self.k_I, self.allow_unstable = float(k_P), float(k_I), allow_unstable
             self._declare(period, 0, R0, b0)
             self.set_name("complementary_filter")
@@ -234,23 +266,16 @@ def MultiplicativeEKF_(T):
                        sigma0_bias: float = 0.05, initial_covariance=None,
                        period: float = 0.001, R0=None, b0=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            for name, value in (("gyro_sigma", gyro_sigma), ("attitude_sigma", attitude_sigma),
-                                ("bias_walk", bias_walk), ("sigma0_attitude", sigma0_attitude),
-                                ("sigma0_bias", sigma0_bias)):
-                if not (isinstance(value, (int, float)) and 0 < value < float("inf")):
-                    raise ValueError(f"MultiplicativeEKF: {name} must be a positive number, "
-                                     f"got {value!r}")
-            self.gyro_sigma, self.attitude_sigma = float(gyro_sigma), float(attitude_sigma)
-            self.bias_walk = float(bias_walk)
-            self.sigma0 = (float(sigma0_attitude), float(sigma0_bias))
+            where = "MultiplicativeEKF"
+            self.gyro_sigma = _number(gyro_sigma, "gyro_sigma", where, positive=True)
+            self.attitude_sigma = _number(attitude_sigma, "attitude_sigma", where,
+                                          positive=True)
+            self.bias_walk = _number(bias_walk, "bias_walk", where, positive=True)
+            self.sigma0 = (_number(sigma0_attitude, "sigma0_attitude", where, positive=True),
+                           _number(sigma0_bias, "sigma0_bias", where, positive=True))
             self.initial_covariance = None
             if initial_covariance is not None:
-                P0 = np.asarray(initial_covariance, float)
-                if P0.shape != (6, 6) or not np.allclose(P0, P0.T) or \
-                        np.linalg.eigvalsh(P0).min() <= 0:
-                    raise ValueError("MultiplicativeEKF: initial_covariance must be a symmetric "
-                                     f"positive definite 6 x 6 matrix, got shape {P0.shape}")
-                self.initial_covariance = P0
+                self.initial_covariance = _covariance(initial_covariance)
             self._declare(period, 36, R0, b0)
             self.DeclareVectorOutputPort("attitude_sigma", 3, self._sigma)
             self.set_name("mekf")

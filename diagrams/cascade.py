@@ -306,7 +306,8 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         raise ValueError("a sinusoid trajectory is a path: it needs position.type = "
                          "'pathfollow'")
     noise = NoiseProfile.from_table(config["noise"])
-    if estimator is None:
+    given = estimator is not None
+    if not given:
         estimator = estimator_from_config(config, noise)
     params = vehicle_params(config["vehicle"], body_from_table(config["body"]))
     model = _rigid_body(params)
@@ -337,7 +338,9 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         builder = DiagramBuilder()
         try:
             check_log_period(config["log_period"])
-            reason = reference_engine_reason(config, noise)
+            reason = reference_engine_reason(config, noise) or (
+                "the attitude filter given runs on the reference engine only" if given
+                else None)
             if reason:
                 raise FastEngineUnavailable(reason)
             cascade = add_fast_cascade(builder, outer, vehicle, noise, law=a["law"],

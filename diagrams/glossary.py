@@ -268,9 +268,11 @@ SCENARIO_METRICS = {
          "RMS |torque| over the last 20 % (the noise passed to the actuators), averaged over "
          "the seeds"),
         (r"(fro|6\.19)_torque_rms_steady_sd", "N m", "its standard deviation over the seeds"),
-        (r"(fro|6\.19)_settling_time_mean", "s", "settling time (Lambda below 0.01 for good), "
-                                                  "averaged over the seeds"),
+        (r"(fro|6\.19)_settling_time_mean", "s", "settling time (Lambda below 0.01 for good; "
+                                                  "the duration if never), averaged over the "
+                                                  "seeds"),
         (r"(fro|6\.19)_max_torque_mean", "N m", "largest |torque|, averaged over the seeds"),
+        (r"(fro|6\.19)_settled_fraction", "", "the fraction of the seeds whose run settled"),
         (r"lambda_ratio", "", "the F_R,Omega law's mean steady Lambda over (6.19)'s"),
         (r"torque_ratio", "", "the F_R,Omega law's mean steady torque RMS over (6.19)'s"),
     ],

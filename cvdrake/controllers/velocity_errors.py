@@ -121,7 +121,7 @@ class FROmegaController(LeafSystem):
 
     def __init__(self, function, *, J, K=5.0, a: float = 1.0, min_det: float = 1e-9):
         super().__init__()
-        self.g = fro_function(function) if isinstance(function, str) else function
+        self.g = function if callable(function) else fro_function(function)
         J = getattr(J, "J", J)
         self.J = np.asarray(J, float).reshape(3, 3)
         self.K = np.eye(3) * float(K) if np.isscalar(K) else np.asarray(K, float)

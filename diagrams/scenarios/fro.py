@@ -18,8 +18,10 @@ by default) with the same seeds (seed, seed + 1, ...), both on the reference eng
 Metrics per law L (`fro`, `6.19`), mean and standard deviation over the seeds:
 `L_steady_state_attitude_error_mean|_sd`, `L_torque_rms_steady_mean|_sd` (the torque's RMS
 over the last 20 %, N m: the noise the law passes to the actuators, the steady torque being
-0), `L_settling_time_mean`, `L_max_torque_mean`; and `lambda_ratio`, `torque_ratio` (fro over
-(6.19), of the means).
+0), `L_settling_time_mean` (a run that never settles counts its duration),
+`L_settled_fraction`, `L_max_torque_mean`; and `lambda_ratio`, `torque_ratio` (fro over
+(6.19), of the means). Both laws hold their torque at `fro.rate_hz`; the scenario's diagram
+is the F_R,Omega loop's.
 """
 
 from __future__ import annotations
@@ -110,7 +112,7 @@ def _noise_defaults():
 NOISE_LAWS = ("fro", "6.19")
 """The runs of `fro-noise`: the F_R,Omega law and (6.19)."""
 _NOISE_METRICS = ("steady_state_attitude_error", "torque_rms_steady", "settling_time",
-                  "max_torque")
+                  "max_torque", "settled")
 
 
 def _noise_configs(config):
@@ -124,14 +126,14 @@ def _noise_configs(config):
     return [("fro", fro, fro.resolve({**common, "fro": dict(config["fro"])})),
             ("6.19", base, base.resolve({**common, "attitude": {
                 "law": "6.19", "K1": config["attitude"]["K1"],
-                "K2": config["attitude"]["K2"]}}))]
+                "K2": config["attitude"]["K2"], "rate_hz": config["fro"]["rate_hz"]}}))]
 
 
 def _simulate_noise(config, *, seed=0, progress=None):
     runs = _noise_configs(config)
     per = {law: {k: [] for k in _NOISE_METRICS} for law in NOISE_LAWS}
     lam = {law: [] for law in NOISE_LAWS}
-    series, last = {}, None
+    series, diagram = {}, None
     for k in range(int(config["seeds"])):
         for law, scenario, cfg in runs:
             out = scenario.simulate(cfg, seed=seed + k, progress=progress)
@@ -144,21 +146,22 @@ def _simulate_noise(config, *, seed=0, progress=None):
             lam[law].append((out.series["state"].t, lambda_series(out.series)))
             if k == 0:
                 series.update({f"{law}_{name}": v for name, v in out.series.items()})
-            last = out
+                diagram = diagram or out.diagram  # the F_R,Omega loop's
     metrics = {}
     for law in NOISE_LAWS:
         for key in _NOISE_METRICS[:2]:
             metrics[f"{law}_{key}_mean"] = float(np.mean(per[law][key]))
             metrics[f"{law}_{key}_sd"] = float(np.std(per[law][key]))
-        for key in _NOISE_METRICS[2:]:
+        for key in _NOISE_METRICS[2:4]:
             metrics[f"{law}_{key}_mean"] = float(np.mean(per[law][key]))
+        metrics[f"{law}_settled_fraction"] = float(np.mean(per[law]["settled"]))
     metrics["lambda_ratio"] = (metrics["fro_steady_state_attitude_error_mean"]
                                / metrics["6.19_steady_state_attitude_error_mean"])
     metrics["torque_ratio"] = (metrics["fro_torque_rms_steady_mean"]
                                / metrics["6.19_torque_rms_steady_mean"])
     n = int(config["seeds"])
     return ScenarioOutput(
-        diagram=last.diagram, series=series, metrics=metrics,
+        diagram=diagram, series=series, metrics=metrics,
         sim_time_s=2 * n * config["duration"],
         figures={"fro_noise": _noise_figure(lam, per, config)}, engine="reference",
         engine_note="the F_R,Omega law runs on the reference engine; (6.19) with it, for "

@@ -36,11 +36,11 @@ def test_a_filter_keeps_the_cascade_eigenvalues_and_adds_its_closed_form_modes(s
     c = spectra["complementary"]
     assert c["bias_mode_rate"] == pytest.approx(0.3, rel=0.01)
     z = error_modes(100.0, 30.0, 1e-3) ** 10
-    assert sorted(c["filter_modes"]) == pytest.approx(sorted(np.abs(z)), abs=1e-5)
+    assert c["filter_modes"] == pytest.approx(sorted(np.repeat(np.abs(z), 3)), abs=1e-5)
 
 
 def test_the_rectangle_rule_would_couple_the_vehicle_into_the_filter(monkeypatch):
-    """Propagating with the last sample's rate alone moves the filter-free eigenvalues by
+    """Propagating with the previous sample's rate alone moves the filter-free eigenvalues by
     about 2.8e-4, two orders above the trapezoidal rule's (the module doc's claim)."""
     import cvdrake.attitude_filters as filters
 
@@ -66,6 +66,9 @@ def test_the_gain_sweep_loses_the_cascade_at_the_closed_form_boundary():
         # to 1e-8 where stable; 0.4 % at k_I = 3.9e6, where the mode grows 16-fold a period
         assert p["spectral_radius"] == pytest.approx(p["predicted_radius"],
                                                      rel=1e-6 if p["stable"] else 1e-2)
+        # the filter's own modes, also where the filter-free radius is the larger: 4e-6
+        # with real modes (k_I = 30), 3e-3 where they ring at the sampling rate (k_I 3.7e6)
+        assert p["mode_error"] < (1e-5 if p["k_I"] == 30.0 else 1e-2), p
         inside = p["k_P"] < p["boundary_k_P"] and p["k_I"] < p["boundary_k_I"]
         assert inside == p["stable"]
         if p["stable"]:

@@ -155,9 +155,11 @@ def test_the_mekf_started_at_its_riccati_covariance_stays_there():
     P = last_covariance(filt, np.zeros((n, 3)), np.array([np.eye(3)] * n))
     assert np.abs(P - P0).max() < 1e-9 * np.abs(P0).max()
     assert np.all(np.abs(modes) < 1) and K[0, 0] == pytest.approx(0.108, abs=1e-3)
-    with pytest.raises(ValueError, match="symmetric positive definite 6 x 6"):
-        MultiplicativeEKF(gyro_sigma=GYRO_SIGMA, attitude_sigma=ATTITUDE_SIGMA,
-                          initial_covariance=-P0)
+    for bad, match in ((-P0, "not positive definite"), (P0[:3, :3], "must be 6 x 6"),
+                       ("P", "6 x 6 matrix of numbers"), (P0 + np.triu(P0, 1), "not symmetric")):
+        with pytest.raises(ValueError, match=match):
+            MultiplicativeEKF(gyro_sigma=GYRO_SIGMA, attitude_sigma=ATTITUDE_SIGMA,
+                              initial_covariance=bad)
 
 
 def last_covariance(filt, gyro, R_m):
@@ -211,6 +213,10 @@ def test_renormalize_brings_a_drifted_rotation_back():
     (lambda: MultiplicativeEKF(gyro_sigma=0.0, attitude_sigma=1e-4), "gyro_sigma"),
     (lambda: ComplementaryFilter(period=0.0), "period must be a positive number"),
     (lambda: ComplementaryFilter(k_P=0.0, k_I=1.0), "k_I > 0 needs k_P > 0"),
+    (lambda: ComplementaryFilter(k_P=True), "k_P must be a number >= 0, got True"),
+    (lambda: error_modes(100.0, 30.0, 0.0), "error_modes: period must be a positive"),
+    (lambda: steady_covariance(0.02, 0.0, 1e-4, 1e-3), "attitude_sigma must be a positive"),
+    (lambda: steady_covariance(0.02, 1e-4, 1e-4, -1e-3), "period must be a positive"),
     (lambda: make_attitude_filter("kalman", gyro_sigma=0.02, attitude_sigma=1e-4,
                                   bias_walk=1e-4, period=1e-3), "unknown attitude filter"),
 ])

@@ -120,3 +120,17 @@ def test_filter_vs_raw_short(tmp_path):
 def test_an_unknown_estimator_is_refused_in_one_line():
     with pytest.raises(ConfigError, match="estimator"):
         diagrams.run("cascade-tracking-circle", {"estimator": "kalman"}, duration=1.0)
+
+
+def test_a_filter_given_to_build_cascade_runs_on_the_reference_engine():
+    """The fast engine models no filter: a filter passed in (not through the config's
+    `estimator` key) falls back to the reference engine with a note, never dropped."""
+    from cvdrake.attitude_filters import ComplementaryFilter
+    from cvdrake.diagrams.cascade import build_cascade, cascade_defaults
+
+    config = cascade_defaults(1.0)
+    assert config["engine"] == "fast"
+    build = build_cascade(config, estimator=ComplementaryFilter())
+    assert build.engine == "reference" and "attitude filter given" in build.engine_note
+    names = [s.get_name() for s in build.diagram.GetSystems()]
+    assert "attitude_filter" in names

@@ -41,6 +41,7 @@ def test_fro_noise_compares_the_laws_over_the_same_seeds():
     assert m["torque_ratio"] == pytest.approx(1.0, abs=0.02)  # 0.9999 over 6 seeds, 20 s
     assert 1.1 < m["lambda_ratio"] < 2.0  # 1.36 over 6 seeds
     assert 5e-4 < m["6.19_steady_state_attitude_error_mean"] < 2e-3
+    assert m["fro_settled_fraction"] == m["6.19_settled_fraction"] == 1.0
     assert m["fro_settling_time_mean"] == pytest.approx(6.35, abs=0.2)
     assert m["6.19_settling_time_mean"] == pytest.approx(2.8, abs=0.2)
     assert m["fro_max_torque_mean"] < 3.0 < m["6.19_max_torque_mean"]
@@ -52,3 +53,5 @@ def test_fro_noise_refuses_a_fractional_seed_count():
     assert "\n" not in str(info.value)
     with pytest.raises(ValueError, match="seeds"):
         diagrams.run("fro-noise", {"seeds": 0})
+    with pytest.raises(ValueError, match="seeds run k with seed \\+ k"):  # seeds <= 1000
+        diagrams.run("fro-noise", {"seeds": 3}, seed=2**32 - 2)
