@@ -5,7 +5,9 @@ run gave (status, metrics, engine, the command) to docs/scenarios/NAME.json.
     python docs/render_scenarios.py [NAME ...]
 
 The docs build does not run scenarios; it reads these files (each page says so and names
-the command). A scenario without its rendering fails tests/test_docs.py.
+the command). A scenario without its rendering, or whose rendering was made with other
+defaults than the scenario has now (the record keeps the resolved config), fails
+tests/test_docs.py.
 """
 
 import json
@@ -48,7 +50,8 @@ def render(name):
                   "status": result.status, "reason": result.reason,
                   "figure": figure, "engine": result.engine,
                   "sim_time_s": result.sim_time_s, "wall_time_s": round(result.wall_time_s, 1),
-                  "metrics": result.metrics, "files": result.files}
+                  "metrics": result.metrics, "files": result.files,
+                  "config": result.config}
         with open(os.path.join(HERE, f"{name}.json"), "w") as fh:
             json.dump(record, fh, indent=1)
             fh.write("\n")

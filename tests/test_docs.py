@@ -108,6 +108,30 @@ def test_every_scenario_and_analysis_has_its_committed_rendering():
         assert rendering["analysis"] == name and rendering["headline"], name
 
 
+def _differences(old, new, where=""):
+    """The dotted keys at which two JSON values differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        return [d for k in sorted(set(old) | set(new))
+                for d in _differences(old.get(k), new.get(k), f"{where}{k}.")]
+    return [] if old == new else [where.rstrip(".")]
+
+
+def test_every_scenario_rendering_was_made_with_the_defaults_it_has_now():
+    """A default changed since the rendering (its resolved config is in the record) makes
+    the page show numbers the scenario no longer gives."""
+    from cvdrake.diagrams.runner import resolved_config
+
+    stale = {}
+    for name in registered():
+        rendering = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
+        now = json.loads(json.dumps(resolved_config(name, {"replay": False})))
+        keys = _differences(rendering.get("config"), now)
+        if keys:
+            stale[name] = keys[:3]
+    assert not stale, ("renderings made with other defaults (python docs/render_scenarios.py "
+                       f"NAME): {stale}")
+
+
 def test_the_equation_markers_mark_code_and_tests():
     pages = _pages()
     markers = pages.equation_markers()
