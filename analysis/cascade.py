@@ -33,6 +33,18 @@ __all__ = ["hover_cascade", "cascade_spectrum", "simulate_offset", "bandwidth_sw
            "HoverEquilibrium", "cascade_lyapunov", "hover_filter", "filter_spectra",
            "filter_gain_sweep", "FILTER_WALK", "SWEEP_POINTS", "SWEEP_BIAS_ERROR"]
 
+def _positive(where, **values):
+    """Each value as a float if it is a positive finite number, else a one-line ValueError
+    naming it."""
+    out = []
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not 0 < value < float("inf"):
+            raise ValueError(f"{where}: {name} must be a positive number, got {value!r}")
+        out.append(float(value))
+    return out
+
+
 FILTER_WALK = 1e-4
 """The gyro-bias walk [rad/s/sqrt(s)] the analysed filters are tuned for (`filter-vs-raw`'s)."""
 
@@ -46,6 +58,9 @@ def hover_filter(kind, k_P=None, k_I=None, b0=None):
     from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
     from cvdrake.sensors import IMU_PERIOD, NoiseProfile
 
+    if kind in ("none", "mekf") and (k_P is not None or k_I is not None):
+        raise ValueError(f"hover_filter: k_P and k_I are the complementary filter's gains, "
+                         f"not the {kind!r} estimator's")
     if kind == "none":
         return None
     if kind == "complementary":
@@ -312,6 +327,7 @@ def simulate_offset(w_o, w_i=10.0, offset=(0.2, 0.0, 0.0), duration=12.0, omega_
     `estimator`, or None), inf if the run diverges or a system stops it."""
     from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, make_simulator, prime_sample_holds
 
+    _positive("simulate_offset", w_o=w_o, w_i=w_i, duration=duration)
     diagram, cascade, init = hover_cascade(w_o, w_i, offset, omega_terms, estimator)
     sim = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
     ctx = sim.get_mutable_context()
@@ -386,6 +402,7 @@ def filter_spectra(w_o=2.0, w_i=10.0):
     rates [1/s] of its attitude and bias modes against the inner (w_i) and outer (w_o)
     loops' (`time_scales`: the attitude mode's rate over w_i, w_o over the bias mode's
     rate); `slowest`, the cascade's slowest continuous equivalents."""
+    w_o, w_i = _positive("filter_spectra", w_o=w_o, w_i=w_i)
     spectra = {"none": cascade_spectrum(w_o, w_i)}
     base = spectra["none"]["mu"][np.abs(spectra["none"]["mu"]) > 1e-9]
     out = {"none": {"spectral_radius": spectra["none"]["spectral_radius"],
@@ -431,6 +448,11 @@ def filter_gain_sweep(points=SWEEP_POINTS, w_o=2.0, w_i=10.0, simulate=True, dur
     from cvdrake.attitude_filters import error_modes
     from cvdrake.sensors import IMU_PERIOD
 
+    w_o, w_i, duration = _positive("filter_gain_sweep", w_o=w_o, w_i=w_i, duration=duration)
+    points = list(points) if isinstance(points, (list, tuple)) else None
+    if not points or not all(isinstance(p, (list, tuple)) for p in points):
+        raise ValueError("filter_gain_sweep: points must be a non-empty list of (k_P, k_I) "
+                         "pairs")
     h = IMU_PERIOD
     steps = round(OUTER_PERIOD / h)
     free = cascade_spectrum(w_o, w_i)

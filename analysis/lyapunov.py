@@ -272,7 +272,13 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
                              f"decaying g), got {value!r}")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ValueError(f"check_fro: samples must be a positive integer, got {samples!r}")
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) or \
+            not 0 <= tolerance < float("inf"):
+        raise ValueError(f"check_fro: tolerance must be a number >= 0, got {tolerance!r}")
     body = RigidBodyParams() if body is None else body
+    if not isinstance(body, RigidBodyParams):
+        raise ValueError(f"check_fro: body must be a RigidBodyParams, got "
+                         f"{type(body).__name__}")
     law = FROmegaController(name, J=body.J, K=K)
     alpha = 1.0 / K if alpha is None else float(alpha)
     J, Jinv = np.array(body.J), np.linalg.inv(np.array(body.J))

@@ -59,8 +59,8 @@ from pydrake.math import inv
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.scalar import sqrt, value_of
-from cvdrake.so3 import exp, hat, log, vee
+from cvdrake.scalar import as_vector, sqrt, value_of
+from cvdrake.so3 import check_rotation, exp, hat, log, vee
 
 __all__ = ["ComplementaryFilter", "ComplementaryFilter_", "MultiplicativeEKF",
            "MultiplicativeEKF_", "FILTER_KINDS", "make_attitude_filter", "renormalize",
@@ -102,10 +102,15 @@ def steady_covariance(gyro_sigma: float, attitude_sigma: float, bias_walk: float
     equation of one axis (F = [[1, -h], [0, 1]], H = [1, 0])."""
     from pydrake.math import DiscreteAlgebraicRiccatiEquation
 
-    gyro_sigma, attitude_sigma, bias_walk, h = (
+    gyro_sigma, attitude_sigma, h = (
         _number(v, name, "steady_covariance", positive=True) for v, name in (
             (gyro_sigma, "gyro_sigma"), (attitude_sigma, "attitude_sigma"),
-            (bias_walk, "bias_walk"), (period, "period")))
+            (period, "period")))
+    if isinstance(bias_walk, (int, float)) and not isinstance(bias_walk, bool) and \
+            bias_walk == 0:
+        raise ValueError("steady_covariance: bias_walk must be positive (a constant bias is "
+                         "learnt for ever: its variance has no steady state)")
+    bias_walk = _number(bias_walk, "bias_walk", "steady_covariance", positive=True)
     F, H = np.array([[1.0, -h], [0.0, 1.0]]), np.array([[1.0, 0.0]])
     Q = np.diag([(gyro_sigma * h) ** 2, bias_walk ** 2 * h])
     prior = DiscreteAlgebraicRiccatiEquation(F.T, H.T, Q, np.array([[attitude_sigma ** 2]]))
@@ -143,8 +148,12 @@ class _AttitudeFilterBase:
 
     def _declare(self, period: float, extra: int, R0=None, b0=None):
         self.period = _number(period, "period", "attitude filter", positive=True)
-        self.R0 = np.eye(3) if R0 is None else np.asarray(R0, float).reshape(3, 3)
-        self.b0 = np.zeros(3) if b0 is None else np.asarray(b0, float).reshape(3)
+        self.R0 = np.eye(3) if R0 is None else \
+            np.array(check_rotation(R0, "attitude filter: R0"), dtype=float)
+        self.b0 = np.zeros(3) if b0 is None else \
+            np.asarray(as_vector(b0, 3, "attitude filter: b0"), dtype=float)
+        if not np.all(np.isfinite(self.b0)):
+            raise ValueError(f"attitude filter: b0 must be finite, got {self.b0.tolist()}")
         self.rates_in = self.DeclareVectorInputPort("imu_rates", 3)
         self.attitude_in = self.DeclareVectorInputPort("imu_attitude", 9)
         initial = np.concatenate([self.R0.ravel(), self.b0, np.zeros(4),
@@ -255,7 +264,8 @@ def ComplementaryFilter_(T):
 def MultiplicativeEKF_(T):
     class Impl(LeafSystem_[T], _AttitudeFilterBase):
         """The multiplicative EKF on SO(3) x R^3 (module doc). Noise: `gyro_sigma` [rad/s]
-        per sample, `bias_walk` [rad/s/sqrt(s)], `attitude_sigma` [rad] per sample;
+        per sample, `bias_walk` [rad/s/sqrt(s)] (0: a constant bias), `attitude_sigma`
+        [rad] per sample;
         initial standard deviations `sigma0_attitude` [rad] and `sigma0_bias` [rad/s], or
         the whole `initial_covariance` (6 x 6, e.g. `steady_covariance(...)[0]`: then kept
         at the first sample, which otherwise resets the attitude's to attitude_sigma^2).
@@ -270,7 +280,7 @@ def MultiplicativeEKF_(T):
             self.gyro_sigma = _number(gyro_sigma, "gyro_sigma", where, positive=True)
             self.attitude_sigma = _number(attitude_sigma, "attitude_sigma", where,
                                           positive=True)
-            self.bias_walk = _number(bias_walk, "bias_walk", where, positive=True)
+            self.bias_walk = _number(bias_walk, "bias_walk", where)  # 0: a constant bias
             self.sigma0 = (_number(sigma0_attitude, "sigma0_attitude", where, positive=True),
                            _number(sigma0_bias, "sigma0_bias", where, positive=True))
             self.initial_covariance = None

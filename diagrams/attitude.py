@@ -100,7 +100,7 @@ def noise_table(profile: str = "table-4.1") -> dict:
 FILTER_TABLE = {"k_P": 100.0, "k_I": 30.0}
 """The `filter` table: the complementary filter's gains."""
 ESTIMATOR_RANGES = {"noise.gyro_bias": (-1.0, 1.0), "noise.gyro_bias_walk": (0.0, 1.0),
-                    "filter.k_P": (0.0, 900.0), "filter.k_I": (0.0, 1e5)}
+                    "filter.k_P": (0.0, 2000.0), "filter.k_I": (0.0, 4e6)}
 
 
 def add_estimate_logs(builder, logs, estimator, vehicle, period):

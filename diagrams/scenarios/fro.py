@@ -20,8 +20,9 @@ Metrics per law L (`fro`, `6.19`), mean and standard deviation over the seeds:
 over the last 20 %, N m: the noise the law passes to the actuators, the steady torque being
 0), `L_settling_time_mean` (a run that never settles counts its duration),
 `L_settled_fraction`, `L_max_torque_mean`; and `lambda_ratio`, `torque_ratio` (fro over
-(6.19), of the means). Both laws hold their torque at `fro.rate_hz`; the scenario's diagram
-is the F_R,Omega loop's.
+(6.19), of the means). Both laws hold their torque at `fro.rate_hz` and follow the same
+`reference`; the scenario's diagram and its logged series (`fro_*`, `6.19_*`) are those of
+the first seed's runs.
 """
 
 from __future__ import annotations
@@ -105,7 +106,7 @@ def _noise_defaults():
     d["attitude"] = {k: base["attitude"][k] for k in ("K1", "K2")}
     d["seeds"] = 6
     d["duration"] = 20.0  # the steady window (the last 20 %) after both transients
-    d["replay"] = False
+    d.pop("replay", None)  # several runs: no replay
     return d
 
 
@@ -116,10 +117,10 @@ _NOISE_METRICS = ("steady_state_attitude_error", "torque_rms_steady", "settling_
 
 
 def _noise_configs(config):
-    """(law, scenario, its resolved config) of `fro-noise`'s two runs."""
+    """(law, scenario, its resolved config) of `fro-noise`'s two runs per seed."""
     common = {k: copy.deepcopy(config[k]) for k in
-              ("duration", "log_period", "noise", "body", "initial", "integrator", "vehicle",
-               "estimator", "filter", "thrust_fraction")}
+              ("duration", "log_period", "noise", "body", "initial", "reference", "integrator",
+               "vehicle", "estimator", "filter", "thrust_fraction")}
     common.update(engine="reference", replay=False)
     fro = registered()["fro-stabilization"]
     base = registered()["attitude-stabilization"]
@@ -134,9 +135,18 @@ def _simulate_noise(config, *, seed=0, progress=None):
     per = {law: {k: [] for k in _NOISE_METRICS} for law in NOISE_LAWS}
     lam = {law: [] for law in NOISE_LAWS}
     series, diagram = {}, None
-    for k in range(int(config["seeds"])):
-        for law, scenario, cfg in runs:
-            out = scenario.simulate(cfg, seed=seed + k, progress=progress)
+    n = int(config["seeds"])
+    for k in range(n):
+        for law, _, cfg in runs:
+            label = f"fro-noise, {law}, seed {k + 1}/{n}"
+            if law == "fro":
+                out = _run(cfg, seed=seed + k, progress=progress, name=label)
+            else:
+                built, run_series = _run_attitude_loop(cfg, label=label, seed=seed + k,
+                                                       progress=progress)
+                out = ScenarioOutput(diagram=built.diagram, series=run_series,
+                                     metrics=attitude_metrics(run_series, cfg["duration"]),
+                                     sim_time_s=cfg["duration"])
             t, torque = out.series["torque"].t, out.series["torque"].data
             tail = t >= 0.8 * t[-1]
             values = {**out.metrics, "torque_rms_steady":
@@ -159,7 +169,6 @@ def _simulate_noise(config, *, seed=0, progress=None):
                                / metrics["6.19_steady_state_attitude_error_mean"])
     metrics["torque_ratio"] = (metrics["fro_torque_rms_steady_mean"]
                                / metrics["6.19_torque_rms_steady_mean"])
-    n = int(config["seeds"])
     return ScenarioOutput(
         diagram=diagram, series=series, metrics=metrics,
         sim_time_s=2 * n * config["duration"],

@@ -75,3 +75,16 @@ def test_the_gain_sweep_loses_the_cascade_at_the_closed_form_boundary():
             assert p["final_error_m"] < 0.1, p  # from 0.2 m in 3 s, bias estimate off
         else:
             assert p["final_error_m"] > 1.0, p  # 9 m and 35 m: diverging
+
+
+@pytest.mark.parametrize("call,match", [
+    (lambda: filter_gain_sweep([(100.0, 30.0)], duration=-1.0), "duration must be a positive"),
+    (lambda: filter_gain_sweep((100.0, 30.0)), "a non-empty list of .k_P, k_I. pairs"),
+    (lambda: filter_gain_sweep([(1.0, 2.0, 3.0)], simulate=False), "each point must be"),
+    (lambda: hover_filter("mekf", k_P=100.0), "the complementary filter's gains"),
+    (lambda: hover_filter("kalman"), "unknown attitude filter"),
+])
+def test_bad_arguments_are_refused_in_one_line(call, match):
+    with pytest.raises(ValueError, match=match) as info:
+        call()
+    assert "\n" not in str(info.value)

@@ -38,3 +38,14 @@ def test_a_smaller_weight_on_g_loses_examples_1_and_2():
     """Negative control: with alpha K = 1/20 < 1/4 the cross term phi . g wins somewhere."""
     for name in "12":
         assert check_fro(name, samples=600, alpha=0.01)["violations"] > 0
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"K": -1.0}, "K must be a positive number"), ({"alpha": 0.0}, "alpha must be"),
+    ({"samples": 0}, "samples must be a positive integer"),
+    ({"tolerance": -1.0}, "tolerance must be"), ({"body": "quad"}, "RigidBodyParams"),
+])
+def test_bad_arguments_are_refused_in_one_line(kwargs, match):
+    with pytest.raises(ValueError, match=match) as info:
+        check_fro("2", **kwargs)
+    assert "\n" not in str(info.value)
