@@ -445,37 +445,54 @@ def _cascade_hover():
     return result, {"cascade_eigenvalues": eigen_map, "bandwidth_sweep": sweep_figure}
 
 
+_CROSS_TERM_LIMIT = 2.785902114  # rad: the root of 8 sin(theta) = theta in (pi/2, pi)
+
+
 @_register("lyapunov-fro", "the F_R,Omega controller g' = -K g (examples 1-5): a sampled "
            "Lyapunov check of alpha |g|^2 / 2 + |log E|^2 / 2 and of the reduced dynamics on g = 0",
            thesis="beyond the thesis (§8.2.1): the family F_R,Omega and a first controller")
 def _lyapunov_fro():
     """For each F_R,Omega example (K = 5 1/s, alpha = 1 / K), on 2000 tracking states (angles
     up to 175 deg, body rates up to 2 rad/s, reference rates and accelerations up to 1):
-    dV/dt of V = alpha |g|^2 / 2 + |log E|^2 / 2 along the closed loop (time jets through
-    the plant), the violations and the smallest angle [deg] where one occurs, the largest
-    |g' + K g| by the jets (against the controller's own AutoDiffXd), and the largest error of dV_r/dt on
-    g = 0 against the closed form (-theta^2 for 1, 2, 5; -2 theta sin theta for 3, 4)."""
+    dV/dt of V = alpha |g|^2 / 2 + |log E|^2 / 2 along the closed loop, by time jets through
+    the plant. Result keys: per example, `violations` (samples where dV/dt > 1e-9 (1 + V))
+    and `first_violation_deg` (the smallest angle of one, none without); `exactness_error`,
+    the largest |g' + K g| / (1 + |g|) over all (g' from the jets, a differentiation
+    independent of the controller's AutoDiffXd); `reduced_rate_error`, the largest error of
+    dV_r/dt on g = 0 against the closed form (-theta^2 for 1, 2, 5; -2 theta sin theta for
+    3, 4); `cross_term_limit_deg`, where 8 sin theta = theta (beyond it the cross term can
+    win for 3 and 4); then `examples`, each example's full report (`max_v_dot`: the
+    largest dV/dt itself, not over V as in the figure; `a2_fails`: samples skipped where
+    A2 fails)."""
     from cvdrake.analysis.lyapunov import check_fro
 
     reports = {name: check_fro(name, samples=2000) for name in "12345"}
     traces = {name: {k: np.array(r.pop(k)) for k in ("angle_deg", "V", "v_dot")}
               for name, r in reports.items()}
-    result = {f"example {name}": r for name, r in reports.items()}
+    result = {
+        "violations": {f"example {n}": r["violations"] for n, r in reports.items()},
+        "first_violation_deg": {f"example {n}": r["min_angle_of_violation_deg"]
+                                for n, r in reports.items()},
+        "exactness_error": max(r["exactness_error"] for r in reports.values()),
+        "reduced_rate_error": max(r["reduced_rate_error"] for r in reports.values()),
+        "cross_term_limit_deg": float(np.degrees(_CROSS_TERM_LIMIT)),
+        "examples": {f"example {n}": r for n, r in reports.items()}}
 
     def figure():
         fig, ax = plt.subplots(figsize=(8, 4.8))
         for name, t in traces.items():
             rate = t["v_dot"] / np.maximum(t["V"], 1e-300)
-            ax.plot(t["angle_deg"], rate, ".", ms=2, label=f"example {name}: "
-                    f"{reports[name]['violations']} violations")
+            (dots,) = ax.plot(t["angle_deg"], rate, ".", ms=2, label=f"example {name}: "
+                              f"{reports[name]['violations']} violations (x)")
             bad = t["v_dot"] > 1e-9 * (1 + np.abs(t["V"]))
-            ax.plot(t["angle_deg"][bad], rate[bad], "kx", ms=5)
+            ax.plot(t["angle_deg"][bad], rate[bad], "x", ms=6, mew=1.5,
+                    color=dots.get_color())
         ax.axhline(0.0, color="k", lw=0.5)
-        ax.axvline(np.degrees(2.7859), color="r", ls="--", lw=0.8,
-                   label="8 sin(theta) = theta (159.6 deg)")
+        ax.axvline(np.degrees(_CROSS_TERM_LIMIT), color="r", ls="--", lw=0.8,
+                   label=f"8 sin(theta) = theta ({np.degrees(_CROSS_TERM_LIMIT):.1f} deg)")
         ax.set_yscale("symlog", linthresh=0.1)
         ax.set_xlabel("attitude error angle theta [deg]")
-        ax.set_ylabel("(dV/dt) / V [1/s]  (x: V does not decrease)")
+        ax.set_ylabel("(dV/dt) / V [1/s]  (x: V does not decrease, in its example's colour)")
         ax.set_title("F_R,Omega controllers: V = |g|^2 / (2K) + |log E|^2 / 2 along the loop")
         ax.legend(fontsize=7, loc="lower left")
         ax.grid(alpha=0.3)
@@ -493,20 +510,40 @@ def _cascade_filters():
     """The hover cascade of `cascade-hover` (k_x = k_v = 4, k1 = 100, k2 = 20) with the
     complementary filter (k_P = 100 1/s, k_I = 30 1/s^2) or the MEKF (Table 4.1 sensors,
     bias walk 1e-4 rad/s/sqrt(s), at its steady gain) between the IMU and the inner loop,
-    linearised as its 10 ms period map: how far the filter-free eigenvalues move, the
-    filter's own modes against their closed form (per period), their rates [1/s] against
-    the loops'; and the complementary filter's (k_P, k_I) swept across the closed-form
-    boundary of its error dynamics, each point checked by its spectral radius and by a 3 s
-    run from 0.2 m off hover with the bias estimate off by (0.01, -0.02, 0.015) rad/s."""
+    linearised as its 10 ms period map; and the complementary filter's (k_P, k_I) swept
+    across the closed-form boundary of its error dynamics, each point checked by its
+    spectral radius and by a 3 s run from 0.2 m off hover with the bias estimate off by
+    (0.01, -0.02, 0.015) rad/s. Result keys, per estimator (none, complementary, mekf):
+    `spectral_radius` of the map; `eigenvalue_shift`, the largest move of a filter-free
+    eigenvalue (|delta mu|); `filter_mode_error`, the largest distance of the filter's own
+    eigenvalues in the map to the closed form (`error_modes`, or the MEKF's Riccati gain);
+    `attitude_mode_rate`, `bias_mode_rate` [1/s], the filter modes' rates -ln|mu| / T. The
+    sweep: `unstable_points` (k_P, k_I), `boundary_k_P` [1/s] at k_I = 30 and
+    `boundary_k_I` [1/s^2] at k_P = 100 (closed form), `largest_mode_error` over the
+    stable points (relative to max(1, |mu|)), `final_error_m` of the runs (stable,
+    unstable: the largest and the smallest); then `spectra` and `sweep`, every number per
+    estimator and per point (`sweep[i].predicted_radius`: the larger of the filter-free
+    radius and the closed-form filter modes')."""
     from cvdrake.analysis.cascade import filter_gain_sweep, filter_spectra
 
     spectra = filter_spectra()
     sweep = filter_gain_sweep()
+    stable = [p for p in sweep if p["stable"]]
     lost = [p for p in sweep if not p["stable"]]
-    result = {"spectra": spectra, "sweep": sweep,
-              "unstable_points": [[p["k_P"], p["k_I"]] for p in lost],
-              "largest_radius_error": max(abs(p["spectral_radius"] - p["predicted_radius"])
-                                          for p in sweep)}
+    filters = ("complementary", "mekf")
+    result = {
+        "spectral_radius": {k: spectra[k]["spectral_radius"] for k in spectra},
+        "eigenvalue_shift": {k: spectra[k]["shift"] for k in filters},
+        "filter_mode_error": {k: spectra[k]["prediction_error"] for k in filters},
+        "attitude_mode_rate": {k: spectra[k]["attitude_mode_rate"] for k in filters},
+        "bias_mode_rate": {k: spectra[k]["bias_mode_rate"] for k in filters},
+        "unstable_points": "; ".join(f"({p['k_P']:g}, {p['k_I']:g})" for p in lost),
+        "boundary_k_P": next(p["boundary_k_P"] for p in sweep if p["k_I"] == 30.0),
+        "boundary_k_I": next(p["boundary_k_I"] for p in sweep if p["k_P"] == 100.0),
+        "largest_mode_error": max(p["mode_error"] for p in stable),
+        "final_error_m": {"stable_largest": max(p["final_error_m"] for p in stable),
+                          "unstable_smallest": min(p["final_error_m"] for p in lost)},
+        "spectra": spectra, "sweep": sweep}
 
     def eigen_map():
         from cvdrake.analysis.cascade import cascade_spectrum, hover_filter
@@ -544,12 +581,13 @@ def _cascade_filters():
             rate = [np.log(p["spectral_radius"]) / 0.01 for p in line]
             a.plot(x, rate, "o", label="period map (AutoDiffXd)")
             a.plot(x, [np.log(p["predicted_radius"]) / 0.01 for p in line], "k+", ms=12,
-                   label="closed form (filter modes)")
+                   label="closed form: the filter-free radius or\nthe filter's modes, the larger")
             edge = line[0]["boundary_" + free]
             a.axvline(edge, color="r", ls="--", label=f"boundary {free} = {edge:.4g}")
             a.axhline(0.0, color="k", lw=0.5)
             a.set_xscale("log")
             a.set_yscale("symlog", linthresh=0.01)
+            a.set_ylim(top=3.0 * max(max(rate), 0.01))  # the unstable points inside
             a.set_xlabel(label)
             a.grid(alpha=0.3, which="both")
             a.legend(fontsize=8, loc="upper left")

@@ -1,6 +1,7 @@
 """Render the committed pictures of the analysis pages: every registered analysis run once,
-its first figure copied to docs/analyses/NAME.png and its headline numbers (with the
-command and the wall time) to docs/analyses/NAME.json.
+its first figure copied to docs/analyses/NAME.png, any further one to
+docs/analyses/NAME.STEM.png, and its headline numbers (with the command and the wall time)
+to docs/analyses/NAME.json.
 
     python docs/render_analyses.py [NAME ...]
 
@@ -21,11 +22,14 @@ HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "analyses")
 def render(name):
     with tempfile.TemporaryDirectory() as out:
         result = run_analysis(name, out=out)
-        figure = result["files"][0] if result["files"] else None
-        if figure:
-            shutil.copyfile(os.path.join(out, figure), os.path.join(HERE, f"{name}.png"))
+        pngs = [f for f in result["files"] if f.endswith(".png")]
+        figure = pngs[0] if pngs else None
+        for i, png in enumerate(pngs):
+            target = f"{name}.png" if i == 0 else f"{name}.{os.path.splitext(png)[0]}.png"
+            shutil.copyfile(os.path.join(out, png), os.path.join(HERE, target))
         record = {"analysis": name, "command": f"cvdrake analyze {name} --out DIR",
-                  "figure": figure, "files": result["files"] + ["result.json"],
+                  "figure": figure, "more_figures": pngs[1:],
+                  "files": result["files"] + ["result.json"],
                   "wall_time_s": round(result["wall_time_s"], 1),
                   "headline": headline_rows(result)}
         with open(os.path.join(HERE, f"{name}.json"), "w") as fh:

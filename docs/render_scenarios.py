@@ -18,6 +18,7 @@ import tempfile
 
 from cvdrake import diagrams
 from cvdrake.diagrams.runner import run_scene
+from cvdrake.diagrams.scenarios import registered
 from cvdrake.diagrams.simulation import SimulationError
 
 HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "scenarios")
@@ -36,10 +37,15 @@ def headline(name, files, planar):
     return pngs[0] if pngs else None
 
 
+def render_overrides(name):
+    """What a rendering sets: no replay (the pages show figures), for a scenario that has one."""
+    return {"replay": False} if "replay" in registered()[name].defaults else {}
+
+
 def render(name):
     with tempfile.TemporaryDirectory() as out:
         try:
-            result = diagrams.run(name, {"replay": False}, out=out)
+            result = diagrams.run(name, render_overrides(name), out=out)
         except SimulationError as err:
             result = err.result
         scene = run_scene(name, result.config, result.series)

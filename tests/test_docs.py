@@ -124,7 +124,9 @@ def test_every_scenario_rendering_was_made_with_the_defaults_it_has_now():
     stale = {}
     for name in registered():
         rendering = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
-        now = json.loads(json.dumps(resolved_config(name, {"replay": False})))
+        scenario = registered()[name]
+        overrides = {"replay": False} if "replay" in scenario.defaults else {}
+        now = json.loads(json.dumps(resolved_config(name, overrides)))
         keys = _differences(rendering.get("config"), now)
         if keys:
             stale[name] = keys[:3]

@@ -212,23 +212,29 @@ def _allowed(key, scenario) -> str:
     return ""
 
 
-def _figure_section(kind: str, name: str, rendering: dict | None, figure: str | None) -> list:
-    """The page's figure: the committed rendering's (`docs/KIND/NAME.png`), if any."""
-    if not figure:
+def _figure_section(kind: str, name: str, figures: list) -> list:
+    """The page's figures: the committed rendering's (`docs/KIND/NAME.png`, then
+    `docs/KIND/NAME.STEM.png` for an analysis's further figures), as (the run's file name,
+    the copy in the build) pairs."""
+    if not figures:
         return []
-    return [_title("Figure", "-"),
-            f"``{rendering['figure']}`` of the committed rendering "
-            f"(``docs/{kind}/{name}.png``), not made at docs-build time.\n",
-            f".. image:: ../figures/{figure}\n   :width: 90%\n"]
+    out = [_title("Figures" if len(figures) > 1 else "Figure", "-")]
+    for shown, copy in figures:
+        source = copy.split("-", 1)[1]
+        out += [f"``{shown}`` of the committed rendering (``docs/{kind}/{source}``), not made "
+                "at docs-build time.\n",
+                f".. image:: ../figures/{copy}\n   :width: 90%\n"]
+    return out
 
 
-def scenario_page(name: str, scenario, rendering: dict | None, figure: str | None) -> str:
+def scenario_page(name: str, scenario, rendering: dict | None, figures: list) -> str:
     from cvdrake.diagrams.glossary import key_doc, metric_doc
 
     out = [f".. _{_label('scenario', name)}:\n", _title(name), _text(scenario.summary) + "\n",
            f"**Reproduces:** {_text(scenario.thesis)}\n",
            f"**Command:** ``cvdrake run {name} --out DIR`` (writes summary.json, log.npz, "
-           "replay.html and the figures)\n"]
+           + ("replay.html " if scenario.scene is not None else "")
+           + "and the figures)\n"]
     rows = []
     for key, default in _flat(scenario.defaults):
         unit, meaning = key_doc(key)
@@ -255,11 +261,11 @@ def scenario_page(name: str, scenario, rendering: dict | None, figure: str | Non
                    f"status ``{rendering['status']}``, {rendering['wall_time_s']:g} s of wall "
                    "time), made by ``docs/render_scenarios.py``, not at docs-build time.\n")
         out.append(_table(["metric", "rendering", "unit", "definition"], rows, [30, 12, 8, 50]))
-    out += _figure_section("scenarios", name, rendering, figure)
+    out += _figure_section("scenarios", name, figures)
     return "\n".join(out)
 
 
-def analysis_page(name: str, analysis, rendering: dict | None, figure: str | None) -> str:
+def analysis_page(name: str, analysis, rendering: dict | None, figures: list) -> str:
     out = [f".. _{_label('analysis', name)}:\n", _title(name), _text(analysis.summary) + "\n",
            f"**Checks in the thesis:** {_text(analysis.thesis)}\n",
            f"**Command:** ``cvdrake analyze {name} [--out DIR]`` (prints the headline numbers; "
@@ -273,7 +279,7 @@ def analysis_page(name: str, analysis, rendering: dict | None, figure: str | Non
                 "are those of result.json, their units in the description above:\n",
                 _table(["result key", "value"], [[f"``{k}``", _text(v)] for k, v in
                                                  rendering["headline"]], [50, 50])]
-    out += _figure_section("analyses", name, rendering, figure)
+    out += _figure_section("analyses", name, figures)
     return "\n".join(out)
 
 
@@ -418,11 +424,18 @@ def generate(srcdir: str):
     def rendering(kind, name):
         base = os.path.join(ROOT, "docs", kind, name)
         record = json.load(open(base + ".json")) if os.path.exists(base + ".json") else None
-        figure = None
+        shown = []
         if os.path.exists(base + ".png") and record is not None:
-            figure = f"{kind}-{name}.png"
-            shutil.copyfile(base + ".png", os.path.join(figures, figure))
-        return record, figure
+            shown.append((record["figure"], f"{name}.png"))
+            for extra in record.get("more_figures", []):
+                shown.append((extra, f"{name}.{os.path.splitext(extra)[0]}.png"))
+        copies = []
+        for run_name, committed in shown:
+            copy = f"{kind}-{committed}"
+            shutil.copyfile(os.path.join(ROOT, "docs", kind, committed),
+                            os.path.join(figures, copy))
+            copies.append((run_name, copy))
+        return record, copies
 
     scenarios = registered()
     for name, scenario in scenarios.items():
