@@ -41,8 +41,10 @@ the raw IMU (no extra sample of delay). Every estimate is brought back onto SO(3
 step of the polar decomposition, `R (3 I - R^T R) / 2`, so ||R_hat^T R_hat - I|| stays at
 rounding level (tested below 1e-12 over 1.2 10^4 steps).
 
-Scalar types: float and AutoDiffXd (`ToAutoDiffXd()`), so a loop with a filter can be
-linearised (`cvdrake.analysis.cascade`). Ports (both): inputs ``imu_rates`` (3) [rad/s],
+Scalar types: float, AutoDiffXd (`ToAutoDiffXd()`: a loop with a filter can be linearised,
+`cvdrake.analysis.cascade`) and Expression (its symbolic form, which the fast engine
+compiles). An extra output ``posterior`` (the whole state after the current sample) serves
+the fast engine. Ports (both): inputs ``imu_rates`` (3) [rad/s],
 ``imu_attitude`` (9, row-major); outputs ``attitude`` (9), ``rates`` (3: omega_m - b_hat)
 [rad/s], ``bias`` (3) [rad/s]; the MEKF also ``attitude_sigma`` (3) [rad], the standard
 deviations of theta.
@@ -56,10 +58,11 @@ import sys
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.math import inv
+from pydrake.symbolic import Expression, logical_and
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.scalar import as_vector, sqrt, value_of
+from cvdrake.scalar import as_vector, is_symbolic, select, sqrt, value_of
 from cvdrake.so3 import check_rotation, exp, hat, log, vee
 
 __all__ = ["ComplementaryFilter", "ComplementaryFilter_", "MultiplicativeEKF",
@@ -161,9 +164,14 @@ class _AttitudeFilterBase:
         assert initial.size == 16 + extra
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
-        self.DeclareVectorOutputPort("attitude", 9, self._attitude)
-        self.DeclareVectorOutputPort("rates", 3, self._rates)
-        self.DeclareVectorOutputPort("bias", 3, self._bias)
+        # the outputs depend on the state and both inputs only: declared, so that Drake
+        # does not find the feedthrough by inspecting the (large) symbolic form
+        self._depends = {self.xd_ticket(), self.input_port_ticket(self.rates_in.get_index()),
+                         self.input_port_ticket(self.attitude_in.get_index())}
+        for name, size, calc in (("attitude", 9, self._attitude), ("rates", 3, self._rates),
+                                 ("bias", 3, self._bias),
+                                 ("posterior", initial.size, self._posterior_output)):
+            self.DeclareVectorOutputPort(name, size, calc, prerequisites_of_calc=self._depends)
         self._last_key = None
 
     def _initial_extra(self):
@@ -181,16 +189,28 @@ class _AttitudeFilterBase:
             if key == self._last_key:
                 return self._last_value
         R, b, omega_prev, extra = x[:9].reshape(3, 3), x[9:12], x[12:15], x[16:]
-        R, b, extra = self._step(R, b, omega_prev, omega, extra, R_m,
-                                 first=value_of(x[15]) == 0.0)
-        value = np.concatenate([renormalize(R).ravel(), b, omega, [1.0 + 0.0 * x[15]],
-                                extra])
+        if is_symbolic(x):  # both branches, chosen by the started flag
+            started = [np.concatenate([renormalize(Ri).ravel(), bi, ei]) for Ri, bi, ei in (
+                self._step(R, b, omega_prev, omega, extra, R_m, first=f)
+                for f in (True, False))]
+            chosen = [select(x[15] == 0.0, a, c) for a, c in zip(*started)]
+            value = np.concatenate([chosen[:12], omega, [1.0 + 0.0 * x[15]], chosen[12:]])
+        else:
+            R, b, extra = self._step(R, b, omega_prev, omega, extra, R_m,
+                                     first=value_of(x[15]) == 0.0)
+            value = np.concatenate([renormalize(R).ravel(), b, omega, [1.0 + 0.0 * x[15]],
+                                    extra])
         if key is not None:
             self._last_key, self._last_value = key, value
         return value
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).CopyToVector()
+        if is_symbolic(x):
+            at_start = logical_and(x[15] == 0.0, context.get_time() < 0.5 * self.period)
+            discrete_state.get_mutable_vector(self._state).SetFromVector(np.array(
+                [select(at_start, a, c) for a, c in zip(x, self._posterior(context))]))
+            return
         if value_of(x[15]) == 0.0 and context.get_time() < 0.5 * self.period:
             # at t = 0 the input already shows sample 0 and shows it until the next
             # instant, whose update (reading it then) stores its estimate: storing it now
@@ -198,6 +218,9 @@ class _AttitudeFilterBase:
             discrete_state.get_mutable_vector(self._state).SetFromVector(x)
             return
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._posterior(context))
+
+    def _posterior_output(self, context, output):
+        output.SetFromVector(self._posterior(context))
 
     def _attitude(self, context, output):
         output.SetFromVector(self._posterior(context)[:9])
@@ -210,7 +233,7 @@ class _AttitudeFilterBase:
         output.SetFromVector(self._posterior(context)[9:12])
 
 
-@TemplateSystem.define("ComplementaryFilter_", T_list=[float, AutoDiffXd],
+@TemplateSystem.define("ComplementaryFilter_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def ComplementaryFilter_(T):
     class Impl(LeafSystem_[T], _AttitudeFilterBase):
@@ -259,7 +282,7 @@ def ComplementaryFilter_(T):
     return Impl
 
 
-@TemplateSystem.define("MultiplicativeEKF_", T_list=[float, AutoDiffXd],
+@TemplateSystem.define("MultiplicativeEKF_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def MultiplicativeEKF_(T):
     class Impl(LeafSystem_[T], _AttitudeFilterBase):
@@ -287,7 +310,8 @@ def MultiplicativeEKF_(T):
             if initial_covariance is not None:
                 self.initial_covariance = _covariance(initial_covariance)
             self._declare(period, 36, R0, b0)
-            self.DeclareVectorOutputPort("attitude_sigma", 3, self._sigma)
+            self.DeclareVectorOutputPort("attitude_sigma", 3, self._sigma,
+                                         prerequisites_of_calc=self._depends)
             self.set_name("mekf")
 
         def _construct_copy(self, other, converter=None):
@@ -333,6 +357,9 @@ def MultiplicativeEKF_(T):
 
         def _sigma(self, context, output):
             P = self._posterior(context)[16:].reshape(6, 6)
+            if is_symbolic(P):
+                output.SetFromVector(np.array([sqrt(P[i, i]) for i in range(3)]))
+                return
             output.SetFromVector(np.array([sqrt(P[i, i]) if value_of(P[i, i]) > 0
                                            else 0.0 * P[i, i] for i in range(3)]))
 

@@ -228,3 +228,32 @@ def test_bad_parameters_are_refused_in_one_line(make, match):
     with pytest.raises(ValueError, match=match) as info:
         make()
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("kind", sorted(FILTERS))
+def test_the_symbolic_form_is_the_filter(kind):
+    """On Expression (what the fast engine compiles): the update and the posterior, at
+    t = 0 and later, before and after the first sample, equal the float filter's."""
+    from cvdrake.compiled import compile_expressions, symbolic_form
+
+    filt = FILTERS[kind]()
+    form = symbolic_form(filt)
+    posterior = compile_expressions(form.outputs["posterior"], form.variables)
+    update = compile_expressions(form.derivatives, form.variables)
+    context = filt.CreateDefaultContext()
+    rng = np.random.default_rng(1)
+    x = context.get_discrete_state(0).get_value().copy()
+    for started in (0.0, 1.0):
+        x[:9], x[9:12] = exp(rng.normal(0.0, 0.1, 3)).ravel(), rng.normal(0.0, 0.01, 3)
+        x[12:15], x[15] = rng.normal(0.0, 0.3, 3), started
+        omega, R_m = rng.normal(0.0, 0.3, 3), exp(rng.normal(0.0, 0.1, 3)).ravel()
+        for t in (0.0, 5 * H):
+            context.SetTime(t)
+            context.SetDiscreteState(x)
+            filt.rates_in.FixValue(context, omega)
+            filt.attitude_in.FixValue(context, R_m)
+            z = np.concatenate([[t], x, omega, R_m])
+            want = np.array(filt.GetOutputPort("posterior").Eval(context))
+            assert np.abs(posterior(z) - want).max() < 1e-15
+            want = filt.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value()
+            assert np.abs(update(z) - want).max() < 1e-15
