@@ -49,14 +49,31 @@ FILTER_WALK = 1e-4
 """The gyro-bias walk [rad/s/sqrt(s)] the analysed filters are tuned for (`filter-vs-raw`'s)."""
 
 
+def _complementary_gains(k_P, k_I):
+    """(k_P, k_I), each defaulting to the scenarios' `filter` table."""
+    from cvdrake.diagrams.attitude import FILTER_TABLE
+
+    return (FILTER_TABLE["k_P"] if k_P is None else k_P,
+            FILTER_TABLE["k_I"] if k_I is None else k_I)
+
+
+def _mekf_tuning():
+    """The analysed MEKF's (gyro_sigma [rad/s], attitude_sigma [rad], bias_walk
+    [rad/s/sqrt(s)]): Table 4.1's sensors and FILTER_WALK."""
+    from cvdrake.diagrams.attitude import noise_table
+    from cvdrake.sensors import NoiseProfile
+
+    noise = NoiseProfile.from_table(noise_table())
+    return noise.noise("imu_rates").sigma, noise.noise("imu_euler").sigma, FILTER_WALK
+
+
 def hover_filter(kind, k_P=None, k_I=None, b0=None):
     """The attitude filter `kind` ("none": None; "complementary" with gains `k_P`, `k_I`,
     default the scenarios', unstable ones allowed; "mekf", started at its steady
     covariance so that its gain is the stationary one) tuned as in the module doc, with
     the initial bias estimate `b0` [rad/s] (default 0, the true bias of these runs)."""
     from cvdrake.attitude_filters import ComplementaryFilter
-    from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
-    from cvdrake.sensors import IMU_PERIOD, NoiseProfile
+    from cvdrake.sensors import IMU_PERIOD
 
     if kind in ("none", "mekf") and (k_P is not None or k_I is not None):
         raise ValueError(f"hover_filter: k_P and k_I are the complementary filter's gains, "
@@ -64,15 +81,14 @@ def hover_filter(kind, k_P=None, k_I=None, b0=None):
     if kind == "none":
         return None
     if kind == "complementary":
-        return ComplementaryFilter(k_P=FILTER_TABLE["k_P"] if k_P is None else k_P,
-                                   k_I=FILTER_TABLE["k_I"] if k_I is None else k_I,
-                                   period=IMU_PERIOD, allow_unstable=True, b0=b0)
+        k_P, k_I = _complementary_gains(k_P, k_I)
+        return ComplementaryFilter(k_P=k_P, k_I=k_I, period=IMU_PERIOD, allow_unstable=True,
+                                   b0=b0)
     from cvdrake.attitude_filters import MultiplicativeEKF, steady_covariance
 
     if kind != "mekf":
         raise ValueError(f"unknown attitude filter {kind!r}; known: none, complementary, mekf")
-    noise = NoiseProfile.from_table(noise_table())
-    sigmas = (noise.noise("imu_rates").sigma, noise.noise("imu_euler").sigma, FILTER_WALK)
+    sigmas = _mekf_tuning()
     return MultiplicativeEKF(gyro_sigma=sigmas[0], attitude_sigma=sigmas[1],
                              bias_walk=sigmas[2], period=IMU_PERIOD,
                              initial_covariance=steady_covariance(*sigmas, IMU_PERIOD)[0],
@@ -379,19 +395,23 @@ def _predicted_modes(kind, k_P=None, k_I=None):
     `error_modes`; MEKF: its steady Riccati solution), one pair per axis, those below 1e-9
     (deadbeat in the map) left out."""
     from cvdrake.attitude_filters import error_modes, steady_covariance
-    from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
-    from cvdrake.sensors import IMU_PERIOD, NoiseProfile
+    from cvdrake.sensors import IMU_PERIOD
 
     steps = round(OUTER_PERIOD / IMU_PERIOD)
     if kind == "complementary":
-        modes = error_modes(FILTER_TABLE["k_P"] if k_P is None else k_P,
-                            FILTER_TABLE["k_I"] if k_I is None else k_I, IMU_PERIOD)
+        modes = error_modes(*_complementary_gains(k_P, k_I), IMU_PERIOD)
     else:
-        noise = NoiseProfile.from_table(noise_table())
-        modes = steady_covariance(noise.noise("imu_rates").sigma, noise.noise("imu_euler").sigma,
-                                  FILTER_WALK, IMU_PERIOD)[2]
+        modes = steady_covariance(*_mekf_tuning(), IMU_PERIOD)[2]
     per_period = np.repeat(modes.astype(complex) ** steps, 3)
     return per_period[np.abs(per_period) > 1e-9]  # the others are deadbeat in the map
+
+
+def _own_modes(mu, base, predicted):
+    """The eigenvalues `mu` of a cascade with a filter split against the filter-free ones
+    `base` and the filter's closed-form modes `predicted`: (pairs (b, matched), pairs
+    (predicted, found))."""
+    matched, rest = _split(mu, base)
+    return matched, _split(rest, predicted)[0]
 
 
 def filter_spectra(w_o=2.0, w_i=10.0):
@@ -401,18 +421,19 @@ def filter_spectra(w_o=2.0, w_i=10.0):
     `prediction_error`, their largest distance to the closed form; the continuous-time
     rates [1/s] of its attitude and bias modes against the inner (w_i) and outer (w_o)
     loops' (`time_scales`: the attitude mode's rate over w_i, w_o over the bias mode's
-    rate); `slowest`, the cascade's slowest continuous equivalents."""
+    rate); `slowest`, the cascade's slowest continuous equivalents; every estimator's
+    `continuous_equivalents` (an array, for plots)."""
     w_o, w_i = _positive("filter_spectra", w_o=w_o, w_i=w_i)
     spectra = {"none": cascade_spectrum(w_o, w_i)}
     base = spectra["none"]["mu"][np.abs(spectra["none"]["mu"]) > 1e-9]
     out = {"none": {"spectral_radius": spectra["none"]["spectral_radius"],
                     "states": spectra["none"]["states"],
-                    "slowest": spectra["none"]["slowest"][:4].tolist()}}
+                    "slowest": spectra["none"]["slowest"][:4].tolist(),
+                    "continuous_equivalents": spectra["none"]["continuous_equivalents"]}}
     for kind in ("complementary", "mekf"):
         spec = cascade_spectrum(w_o, w_i, estimator=hover_filter(kind))
-        matched, rest = _split(spec["mu"], base)
         predicted = _predicted_modes(kind)
-        found = _split(rest, predicted)[0]
+        matched, found = _own_modes(spec["mu"], base, predicted)
         rates = np.log(predicted.astype(complex)).real / OUTER_PERIOD
         attitude_rate, bias_rate = float(-rates.min()), float(-rates.max())
         out[kind] = {
@@ -423,7 +444,8 @@ def filter_spectra(w_o=2.0, w_i=10.0):
             "attitude_mode_rate": attitude_rate, "bias_mode_rate": bias_rate,
             "time_scales": {"attitude_mode_over_inner": attitude_rate / w_i,
                             "outer_over_bias_mode": w_o / bias_rate},
-            "slowest": spec["slowest"][:4].tolist()}
+            "slowest": spec["slowest"][:4].tolist(),
+            "continuous_equivalents": spec["continuous_equivalents"]}
     return out
 
 
@@ -445,7 +467,6 @@ def filter_gain_sweep(points=SWEEP_POINTS, w_o=2.0, w_i=10.0, simulate=True, dur
     k_I at its k_P) and, with
     `simulate`, the final error [m] of a `duration` s run from 0.2 m off hover with the
     bias estimate off by SWEEP_BIAS_ERROR (inf when it diverges)."""
-    from cvdrake.attitude_filters import error_modes
     from cvdrake.sensors import IMU_PERIOD
 
     w_o, w_i, duration = _positive("filter_gain_sweep", w_o=w_o, w_i=w_i, duration=duration)
@@ -454,7 +475,6 @@ def filter_gain_sweep(points=SWEEP_POINTS, w_o=2.0, w_i=10.0, simulate=True, dur
         raise ValueError("filter_gain_sweep: points must be a non-empty list of (k_P, k_I) "
                          "pairs")
     h = IMU_PERIOD
-    steps = round(OUTER_PERIOD / h)
     free = cascade_spectrum(w_o, w_i)
     base = free["mu"][np.abs(free["mu"]) > 1e-9]
     out = []
@@ -463,9 +483,9 @@ def filter_gain_sweep(points=SWEEP_POINTS, w_o=2.0, w_i=10.0, simulate=True, dur
             raise ValueError(f"filter_gain_sweep: each point must be (k_P, k_I), got {point!r}")
         k_P, k_I = point
         spec = cascade_spectrum(w_o, w_i, estimator=hover_filter("complementary", k_P, k_I))
-        own = float(np.max(np.abs(error_modes(k_P, k_I, h))) ** steps)
-        found = _split(_split(spec["mu"], base)[1], _predicted_modes("complementary", k_P,
-                                                                     k_I))[0]
+        predicted = _predicted_modes("complementary", k_P, k_I)
+        own = float(np.max(np.abs(predicted), initial=0.0))
+        found = _own_modes(spec["mu"], base, predicted)[1]
         point = {"k_P": float(k_P), "k_I": float(k_I),
                  "spectral_radius": spec["spectral_radius"], "stable": spec["stable"],
                  "predicted_radius": max(free["spectral_radius"], own),

@@ -527,6 +527,7 @@ def _cascade_filters():
     from cvdrake.analysis.cascade import filter_gain_sweep, filter_spectra
 
     spectra = filter_spectra()
+    equivalents = {k: spectra[k].pop("continuous_equivalents") for k in spectra}
     sweep = filter_gain_sweep()
     stable = [p for p in sweep if p["stable"]]
     lost = [p for p in sweep if not p["stable"]]
@@ -546,16 +547,12 @@ def _cascade_filters():
         "spectra": spectra, "sweep": sweep}
 
     def eigen_map():
-        from cvdrake.analysis.cascade import cascade_spectrum, hover_filter
-
         kinds = (("none", "x", "no filter"), ("complementary", "+", "complementary"),
                  ("mekf", "1", "MEKF"))
-        spectra_s = {kind: cascade_spectrum(2.0, 10.0, estimator=hover_filter(kind))
-                     ["continuous_equivalents"] for kind, _, _ in kinds}
         fig, ax = plt.subplots(figsize=(7, 5))
         inset = ax.inset_axes([0.08, 0.55, 0.35, 0.35])
         for kind, marker, label in kinds:
-            s = spectra_s[kind]
+            s = equivalents[kind]
             ax.plot(s.real, s.imag, marker, ms=9, label=label)
             inset.plot(s.real, s.imag, marker, ms=8)
         ax.axvline(0, color="k", lw=0.5)

@@ -261,7 +261,11 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
     the jets, a differentiation independent of the controller's AutoDiffXd), the largest
     error of dV_r/dt on g = 0 (Omega solved from g = 0) against `REDUCED_RATE`, the
     smallest angle [deg] of a violation, and the samples where A2 fails (skipped)."""
-    from cvdrake.controllers.velocity_errors import FROmegaController, fro_function
+    from cvdrake.controllers.velocity_errors import (
+        FROmegaController,
+        flow_derivatives,
+        fro_function,
+    )
 
     g_of = fro_function(name)
     name = str(name)
@@ -302,9 +306,8 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
         Vd.append(float(Vj.d1))
         lam.append(float(distance(R_d, R)))
         # on g = 0: g is affine in Omega for every example, so one Newton step solves it
-        W0 = np.zeros(3)
-        W_star = np.linalg.solve(_omega_jacobian(g_of, R, R_d, W0, W_d),
-                                 -g_of(R, R_d, W0, W_d, 1.0))
+        g0, _, B = flow_derivatives(g_of, R, R_d, np.zeros(3), W_d, u_d)
+        W_star = np.linalg.solve(B, -g0)
         Rj, Rdj, Wj, Wdj = closed_loop_jets(R, W_star, R_d, W_d, u_d, np.zeros(3))
         phi = log(Rdj.T @ Rj)
         Vr = 0.5 * (phi @ phi)
@@ -324,12 +327,3 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
             "min_angle_of_violation_deg":
                 float(np.degrees(np.array(angles)[bad].min())) if bad.size else None,
             "a2_fails": singular}
-
-
-def _omega_jacobian(g_of, R, R_d, W, W_d):
-    """dg/dOmega at one state (central differences are exact: g is affine in Omega)."""
-    cols = []
-    for i in range(3):
-        e = np.eye(3)[i]
-        cols.append(0.5 * (g_of(R, R_d, W + e, W_d, 1.0) - g_of(R, R_d, W - e, W_d, 1.0)))
-    return np.array(cols).T

@@ -117,15 +117,15 @@ _NOISE_METRICS = ("steady_state_attitude_error", "torque_rms_steady", "settling_
 
 
 def _noise_configs(config):
-    """(law, scenario, its resolved config) of `fro-noise`'s two runs per seed."""
+    """(law, its resolved config) of `fro-noise`'s two runs per seed."""
     common = {k: copy.deepcopy(config[k]) for k in
               ("duration", "log_period", "noise", "body", "initial", "reference", "integrator",
                "vehicle", "estimator", "filter", "thrust_fraction")}
     common.update(engine="reference", replay=False)
     fro = registered()["fro-stabilization"]
     base = registered()["attitude-stabilization"]
-    return [("fro", fro, fro.resolve({**common, "fro": dict(config["fro"])})),
-            ("6.19", base, base.resolve({**common, "attitude": {
+    return [("fro", fro.resolve({**common, "fro": dict(config["fro"])})),
+            ("6.19", base.resolve({**common, "attitude": {
                 "law": "6.19", "K1": config["attitude"]["K1"],
                 "K2": config["attitude"]["K2"], "rate_hz": config["fro"]["rate_hz"]}}))]
 
@@ -137,7 +137,7 @@ def _simulate_noise(config, *, seed=0, progress=None):
     series, diagram = {}, None
     n = int(config["seeds"])
     for k in range(n):
-        for law, _, cfg in runs:
+        for law, cfg in runs:
             label = f"fro-noise, {law}, seed {k + 1}/{n}"
             if law == "fro":
                 out = _run(cfg, seed=seed + k, progress=progress, name=label)
