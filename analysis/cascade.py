@@ -28,21 +28,16 @@ import numpy as np
 
 from cvdrake.analysis.linearize import period_map
 from cvdrake.controllers.position import OUTER_PERIOD
+from cvdrake.scalar import checked_number
 
 __all__ = ["hover_cascade", "cascade_spectrum", "simulate_offset", "bandwidth_sweep",
            "HoverEquilibrium", "cascade_lyapunov", "hover_filter", "filter_spectra",
            "filter_gain_sweep", "FILTER_WALK", "SWEEP_POINTS", "SWEEP_BIAS_ERROR"]
 
 def _positive(where, **values):
-    """Each value as a float if it is a positive finite number, else a one-line ValueError
-    naming it."""
-    out = []
-    for name, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not 0 < value < float("inf"):
-            raise ValueError(f"{where}: {name} must be a positive number, got {value!r}")
-        out.append(float(value))
-    return out
+    """Each value as a float if it is a positive finite number (`checked_number`)."""
+    return [checked_number(value, name, where, positive=True)
+            for name, value in values.items()]
 
 
 FILTER_WALK = 1e-4

@@ -38,6 +38,7 @@ import numpy as np
 from cvdrake.controllers import attitude_law, closed_loop_jets, law_names
 from cvdrake.controllers.attitude import LocalController
 from cvdrake.params import RigidBodyParams
+from cvdrake.scalar import checked_number
 from cvdrake.so3 import distance, exp, log
 
 __all__ = ["LyapunovReport", "sample_attitude_states", "check_attitude_candidate",
@@ -270,15 +271,10 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
     g_of = fro_function(name)
     name = str(name)
     for label, value in (("K", K), ("alpha", 1.0 if alpha is None else alpha)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not 0 < value < float("inf"):
-            raise ValueError(f"check_fro: {label} must be a positive number (V needs a "
-                             f"decaying g), got {value!r}")
+        checked_number(value, label, "check_fro", positive=True, why="V needs a decaying g")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ValueError(f"check_fro: samples must be a positive integer, got {samples!r}")
-    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) or \
-            not 0 <= tolerance < float("inf"):
-        raise ValueError(f"check_fro: tolerance must be a number >= 0, got {tolerance!r}")
+    checked_number(tolerance, "tolerance", "check_fro")
     body = RigidBodyParams() if body is None else body
     if not isinstance(body, RigidBodyParams):
         raise ValueError(f"check_fro: body must be a RigidBodyParams, got "

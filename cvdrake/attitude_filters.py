@@ -52,7 +52,6 @@ deviations of theta.
 
 from __future__ import annotations
 
-import numbers
 import sys
 
 import numpy as np
@@ -62,7 +61,7 @@ from pydrake.symbolic import Expression, logical_and
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.scalar import as_vector, is_symbolic, select, sqrt, value_of
+from cvdrake.scalar import as_vector, checked_number, is_symbolic, select, sqrt, value_of
 from cvdrake.so3 import check_rotation, exp, hat, log, vee
 
 __all__ = ["ComplementaryFilter", "ComplementaryFilter_", "MultiplicativeEKF",
@@ -78,22 +77,12 @@ def renormalize(R: np.ndarray) -> np.ndarray:
     return R @ (3.0 * np.eye(3) - R.T @ R) / 2.0
 
 
-def _number(value, name: str, where: str, *, positive: bool = False) -> float:
-    """`value` as a float if it is a finite real number (>= 0, or > 0 with `positive`),
-    else a one-line ValueError naming it."""
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and \
-        np.isfinite(value) and (value > 0 if positive else value >= 0)
-    if not ok:
-        kind = "a positive number" if positive else "a number >= 0"
-        raise ValueError(f"{where}: {name} must be {kind}, got {value!r}")
-    return float(value)
-
-
 def error_modes(k_P: float, k_I: float, period: float) -> np.ndarray:
     """The two eigenvalues (per axis, per sample) of the complementary filter's error
     dynamics (module doc); gains >= 0, `period` [s] > 0."""
-    k_P, k_I = _number(k_P, "k_P", "error_modes"), _number(k_I, "k_I", "error_modes")
-    h = _number(period, "period", "error_modes", positive=True)
+    k_P = checked_number(k_P, "k_P", "error_modes")
+    k_I = checked_number(k_I, "k_I", "error_modes")
+    h = checked_number(period, "period", "error_modes", positive=True)
     return np.roots([1.0, -(2.0 - k_P * h - k_I * h * h), 1.0 - k_P * h]).astype(complex)
 
 
@@ -106,14 +95,14 @@ def steady_covariance(gyro_sigma: float, attitude_sigma: float, bias_walk: float
     from pydrake.math import DiscreteAlgebraicRiccatiEquation
 
     gyro_sigma, attitude_sigma, h = (
-        _number(v, name, "steady_covariance", positive=True) for v, name in (
+        checked_number(v, name, "steady_covariance", positive=True) for v, name in (
             (gyro_sigma, "gyro_sigma"), (attitude_sigma, "attitude_sigma"),
             (period, "period")))
     if isinstance(bias_walk, (int, float)) and not isinstance(bias_walk, bool) and \
             bias_walk == 0:
         raise ValueError("steady_covariance: bias_walk must be positive (a constant bias is "
                          "learnt for ever: its variance has no steady state)")
-    bias_walk = _number(bias_walk, "bias_walk", "steady_covariance", positive=True)
+    bias_walk = checked_number(bias_walk, "bias_walk", "steady_covariance", positive=True)
     F, H = np.array([[1.0, -h], [0.0, 1.0]]), np.array([[1.0, 0.0]])
     Q = np.diag([(gyro_sigma * h) ** 2, bias_walk ** 2 * h])
     prior = DiscreteAlgebraicRiccatiEquation(F.T, H.T, Q, np.array([[attitude_sigma ** 2]]))
@@ -150,7 +139,7 @@ class _AttitudeFilterBase:
     (a mixin for LeafSystem_[T])."""
 
     def _declare(self, period: float, extra: int, R0=None, b0=None):
-        self.period = _number(period, "period", "attitude filter", positive=True)
+        self.period = checked_number(period, "period", "attitude filter", positive=True)
         self.R0 = np.eye(3) if R0 is None else \
             np.array(check_rotation(R0, "attitude filter: R0"), dtype=float)
         self.b0 = np.zeros(3) if b0 is None else \
@@ -249,13 +238,13 @@ def ComplementaryFilter_(T):
                        period: float = 0.001, R0=None, b0=None, allow_unstable=False,
                        converter=None):
             LeafSystem_[T].__init__(self, converter)
-            k_P = _number(k_P, "k_P", "ComplementaryFilter")
-            k_I = _number(k_I, "k_I", "ComplementaryFilter")
+            k_P = checked_number(k_P, "k_P", "ComplementaryFilter")
+            k_I = checked_number(k_I, "k_I", "ComplementaryFilter")
             if k_I > 0 and k_P <= 0:
                 raise ValueError("ComplementaryFilter: k_I > 0 needs k_P > 0 (without the "
                                  "attitude correction the bias loop oscillates and never "
                                  "settles)")
-            period = _number(period, "period", "attitude filter", positive=True)
+            period = checked_number(period, "period", "attitude filter", positive=True)
             radius = float(np.max(np.abs(error_modes(k_P, k_I, period))))
             if radius > 1.0 + 1e-12 and not allow_unstable:
                 raise ValueError(
@@ -300,12 +289,12 @@ def MultiplicativeEKF_(T):
                        period: float = 0.001, R0=None, b0=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             where = "MultiplicativeEKF"
-            self.gyro_sigma = _number(gyro_sigma, "gyro_sigma", where, positive=True)
-            self.attitude_sigma = _number(attitude_sigma, "attitude_sigma", where,
+            self.gyro_sigma = checked_number(gyro_sigma, "gyro_sigma", where, positive=True)
+            self.attitude_sigma = checked_number(attitude_sigma, "attitude_sigma", where,
                                           positive=True)
-            self.bias_walk = _number(bias_walk, "bias_walk", where)  # 0: a constant bias
-            self.sigma0 = (_number(sigma0_attitude, "sigma0_attitude", where, positive=True),
-                           _number(sigma0_bias, "sigma0_bias", where, positive=True))
+            self.bias_walk = checked_number(bias_walk, "bias_walk", where)  # 0: a constant bias
+            self.sigma0 = (checked_number(sigma0_attitude, "sigma0_attitude", where, positive=True),
+                           checked_number(sigma0_bias, "sigma0_bias", where, positive=True))
             self.initial_covariance = None
             if initial_covariance is not None:
                 self.initial_covariance = _covariance(initial_covariance)
@@ -318,7 +307,8 @@ def MultiplicativeEKF_(T):
             Impl._construct(self, gyro_sigma=other.gyro_sigma,
                             attitude_sigma=other.attitude_sigma, bias_walk=other.bias_walk,
                             sigma0_attitude=other.sigma0[0], sigma0_bias=other.sigma0[1],
-                            initial_covariance=other.initial_covariance, period=other.period, R0=other.R0, b0=other.b0,
+                            initial_covariance=other.initial_covariance,
+                            period=other.period, R0=other.R0, b0=other.b0,
                             converter=converter)
 
         def _initial_extra(self):

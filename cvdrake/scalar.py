@@ -7,6 +7,8 @@ numbers, on `AutoDiffXd` (first derivatives), on `symbolic.Expression` (formulas
 """
 
 
+import numbers
+
 import numpy as np
 import pydrake.math as _dm
 from pydrake.autodiffutils import AutoDiffXd
@@ -18,6 +20,7 @@ __all__ = [
     "value_of",
     "as_vector",
     "as_matrix3",
+    "checked_number",
     "cross",
     "dot",
     "sin",
@@ -223,6 +226,19 @@ def _numeric_array(x, name: str, what: str):
         raise ValueError(f"{name}: expected {what} of numbers, got {type(x).__name__} "
                          f"{str(x)[:60]!r}") from None
     return arr
+
+
+def checked_number(value, name: str, where: str, *, positive: bool = False,
+                   why: str = "") -> float:
+    """`value` as a float if it is a finite real number (>= 0, or > 0 with `positive`),
+    else a one-line ValueError: "`where`: `name` must be ... (`why`), got ..."."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and \
+        np.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        kind = "a positive number" if positive else "a number >= 0"
+        reason = f" ({why})" if why else ""
+        raise ValueError(f"{where}: {name} must be {kind}{reason}, got {value!r}")
+    return float(value)
 
 
 def as_vector(x, n: int, name: str):
