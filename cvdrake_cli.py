@@ -11,14 +11,19 @@
     cvdrake replay DIR [--open] [--port P] [--screenshot FILE.png] [--at S]
 
 Exit status and messages (always one line on stderr, never a traceback):
-- 0: the run finished with status "ok";
+- 0: the run finished with status "ok", or "unsettled" (a metric limit missed by a run
+  shorter than the scenario's settling horizon), then with the line
+  `cvdrake: warning: NAME unsettled: ...`;
 - 1: the run stopped or diverged: `cvdrake: NAME stopped at t = 0.31 s: ...` or
   `cvdrake: NAME diverged ...`; with `--out` its log.npz (what ran) and summary.json
   (status, reason) are written. An unexpected internal failure also exits 1, with
   `cvdrake: internal error: TYPE: message`;
-- 2: bad input (command line, config, seed, output directory): `cvdrake: error: ...`;
-- 130: interrupted (Ctrl-C); no partial or temporary file is left (a campaign keeps its
-  runs.csv of the runs done, for `--resume`).
+- 2: bad input (command line, config, seed, output directory), refused before the run
+  starts: `cvdrake: error: ...`; a failure once a simulation has started is the run's
+  (status "stopped", exit 1), never bad input;
+- 130: interrupted (Ctrl-C), 143: terminated (SIGTERM), with the same cleanup: no partial
+  or temporary file is left (a campaign keeps its runs.csv of the runs done, for
+  `--resume`).
 
 `--max-wall S` bounds the wall-clock time of a run (default 1800 s). Set the environment
 variable CVDRAKE_DEBUG=1 to get the full traceback of an internal error instead.
@@ -29,7 +34,9 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 import sys
+import threading
 
 __all__ = ["main"]
 
@@ -259,6 +266,8 @@ def _run(args) -> int:
         print(text.rstrip("\n"))
     if args.out:
         print(f"results in {args.out}/ ({', '.join(result.files + ['summary.json'])})")
+    if result.status == "unsettled":
+        _say(f"warning: {result.scenario} unsettled: {_one_line(result.reason)}")
     return 0
 
 
@@ -274,11 +283,24 @@ def _say(message: str):
     print(f"cvdrake: {message}", file=sys.stderr)
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so it cleans up as for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def main(argv=None) -> int:
     """Run the command line `argv` (default `sys.argv[1:]`); returns the exit status."""
     debug = os.environ.get("CVDRAKE_DEBUG", "") not in ("", "0")
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
     try:
         return _main(argv)
+    except _Terminated:
+        _say("terminated")
+        return 143
     except KeyboardInterrupt:
         _say("interrupted")
         return 130
@@ -286,20 +308,29 @@ def main(argv=None) -> int:
         _say(f"error: {_one_line(err)}")
         return 2
     except Exception as err:
-        from cvdrake.diagrams.config import ConfigError
+        from cvdrake.diagrams.config import ConfigError, brief
+        from cvdrake.diagrams.results import ENVIRONMENT_ERRNOS
         from cvdrake.diagrams.simulation import SimulationError
 
         if isinstance(err, SimulationError):
             name = err.result.scenario if err.result is not None else "run"
             _say(f"{name} {_one_line(err)}")
             return 1
+        if isinstance(err, OSError) and err.errno in ENVIRONMENT_ERRNOS and not debug:
+            where = f" ({brief(str(err.filename), 160)})" if err.filename else ""
+            _say(f"{os.strerror(err.errno).lower()}{where}: the results are incomplete")
+            return 1
         if isinstance(err, ConfigError) or (isinstance(err, (ValueError, OSError)) and not debug):
             _say(f"error: {_one_line(err) or type(err).__name__}")
             return 2
         if debug:
             raise
-        _say(f"internal error: {type(err).__name__}: {_one_line(err)}")
+        _say(f"internal error: {type(err).__name__}: {_one_line(err)} (rerun with "
+             "CVDRAKE_DEBUG=1 for the traceback)")
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _main(argv) -> int:

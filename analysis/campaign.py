@@ -20,8 +20,8 @@ order, or how often it was resumed.
 `run_campaign(campaign, out=DIR, workers=K, scheduler=ADDR, resume=...)` runs it on a
 LocalCluster of K single-threaded worker processes (default one per core) or on the
 scheduler at ADDR, in batches of runs; a worker that dies has its batch run elsewhere, a
-run that fails is a row with its status and reason: "stopped" or "diverged" (the run's
-own), "refused" (the scenario refused the sampled values, e.g. an inertia that is not
+run that fails is a row with its status and reason: "unsettled", "stopped" or "diverged"
+(the run's own), "refused" (the scenario refused the sampled values, e.g. an inertia that is not
 physical), "error" (anything else a run raised). Files (atomic, `summary.json` last):
 
     runs.csv       one row per run: index, seed, every varied value (a list as key[i]),
@@ -55,7 +55,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["Campaign", "CampaignResult", "campaign_from_table", "sample_run",
-           "run_campaign", "read_table", "map_tasks", "DISTRIBUTIONS"]
+           "check_values", "run_campaign", "read_table", "map_tasks", "DISTRIBUTIONS",
+           "PILOT_RUNS", "DAY_S"]
 
 DISTRIBUTIONS = ("uniform", "normal", "log-uniform", "choice", "rotation", "direction",
                  "ball")
@@ -196,6 +197,90 @@ def _check_distribution(key, spec):
                      f"{spec['max_angle']!r}")
 
 
+_NORMAL_REACH = 6.0  # a normal's support, checked as mean +- 6 std (2e-9 of its mass beyond)
+
+
+def _extremes(spec, default):
+    """(value, where) pairs at the edges of the support of the distribution table `spec`
+    (`default`: the key's base value, for a scale): what `check_values` sends through the
+    scenario's checks. A normal reaches mean +- 6 std; a vector or matrix scale every
+    combination of its per-axis extremes."""
+    import itertools
+
+    def edges(s):
+        if "low" in s:
+            return [(s["low"], "low"), (s["high"], "high")]
+        reach = _NORMAL_REACH * s["std"]
+        return [(s["mean"] - reach, "mean - 6 std"), (s["mean"] + reach, "mean + 6 std")]
+
+    if "scale" in spec:
+        value = np.asarray(default, float)
+        matrix = value.shape == (3, 3)
+        out = []
+        axes = 3 if matrix or value.shape == (3,) else 1
+        for combo in itertools.product(edges(spec), repeat=axes):
+            factor = np.array([f for f, _ in combo])
+            where = "factor " + ", ".join(w for _, w in combo)
+            if matrix and np.any(factor <= 0):
+                out.append((factor.tolist(), where + " (a matrix needs factors > 0)"))
+                continue
+            if matrix:
+                S = np.diag(np.sqrt(factor))
+                out.append(((S @ value @ S).tolist(), where))
+            else:
+                out.append(((value * (factor if axes == 3 else factor[0])).tolist(), where))
+        return out
+    kind = spec["distribution"]
+    if kind in ("uniform", "log-uniform", "normal"):
+        return [(float(v), w) for v, w in edges(spec)]
+    if kind == "choice":
+        return [(v, f"values[{i}]") for i, v in enumerate(spec["values"])]
+    reach = {"direction": float(spec.get("length", 1.0)), "ball": float(spec.get("radius", 0)),
+             "rotation": float(spec.get("max_angle", math.pi))}[kind]
+    return [((sign * reach * np.eye(3)[i]).tolist(), f"{'+-'[sign < 0]}{reach:g} along axis "
+             f"{i}") for i in range(3) for sign in (1.0, -1.0)]
+
+
+def check_values(campaign: Campaign, defaults: dict):
+    """Before any run: every grid value and the edges of every distribution's support
+    (`_extremes`) pass the scenario's own checks of range, type and shape, each with the
+    other keys at their base values; ConfigError (one line) naming the key, the value and
+    where it comes from otherwise. `defaults`: the resolved base config."""
+    from cvdrake.diagrams.config import ConfigError, brief, first_line
+    from cvdrake.diagrams.runner import resolved_config
+
+    def check(key, value, what):
+        try:
+            resolved_config(campaign.scenario, {**campaign.base, key: value},
+                            campaign.duration)
+        except ConfigError as err:
+            raise _error(f"campaign: {what} gives {key} = {brief(value, 40)}, which the "
+                         f"scenario refuses: {first_line(err, 160)}") from None
+
+    for key, values in campaign.grid.items():
+        for i, value in enumerate(values):
+            check(key, value, f"grid '{key}' value {i}")
+    for key in sorted(campaign.vary):
+        spec = campaign.vary[key]
+        default = None
+        if "scale" in spec:
+            try:
+                default = _get(defaults, key)
+            except (KeyError, TypeError):
+                raise _error(f"campaign: vary '{key}': scenario {campaign.scenario} has no "
+                             f"config value '{key}' to scale") from None
+            try:
+                numbers = np.asarray(default, float)
+            except (TypeError, ValueError):
+                numbers = None
+            if numbers is None or numbers.dtype != float or isinstance(default, bool):
+                raise _error(f"campaign: vary '{key}' (scale): its value {brief(default, 40)} "
+                             "is not a number (or list of numbers) to scale")
+        kind = spec.get("distribution", spec.get("scale"))
+        for value, where in _extremes(spec, default):
+            check(key, value, f"vary '{key}' ({kind}) at its {where}")
+
+
 def _get(config: dict, key: str):
     value = config
     for part in key.split("."):
@@ -325,7 +410,7 @@ def _run_batch(table: dict, indices: list) -> list:
                 result = diagrams.run(campaign.scenario, overrides, seed=seed,
                                       duration=campaign.duration, plots=False,
                                       progress=False, max_wall=_RUN_WALL_S)
-            metrics = result.metrics
+            metrics, status, reason = result.metrics, result.status, result.reason or ""
         except SimulationError as err:
             status, reason = err.status, err.reason
             if getattr(err, "result", None) is not None:
@@ -423,18 +508,22 @@ def _parse_cell(key, text):
         return text
     if text in ("true", "false"):
         return text == "true"
-    if text[:1] in ('"', "[", "{"):
-        return json.loads(text)
     try:
-        return int(text)
+        if text[:1] in ('"', "[", "{"):
+            return json.loads(text)
+        try:
+            return int(text)
+        except ValueError:
+            return float(text)
     except ValueError:
-        return float(text)
+        raise ValueError(f"column '{key}': {text[:40]!r} is not a value runs.csv writes (a "
+                         "number, true/false or JSON)") from None
 
 
 def _summary(campaign, rows, wall, workers, executed) -> dict:
     from cvdrake.diagrams.runner import versions
 
-    finished = [r for r in rows if r["status"] in ("ok", "diverged")]
+    finished = [r for r in rows if r["status"] in ("ok", "unsettled", "diverged")]
     metrics = {}
     names = sorted({k for r in finished for k in r if k.startswith("metric.")})
     for name in names:
@@ -483,6 +572,13 @@ class _Progress:
 _RETRIES = 2  # a task whose worker died is run again elsewhere this often
 
 
+_CONNECT_S = 5.0  # s: how long a scheduler may take to answer
+PILOT_RUNS = 1000
+"""A campaign with this many runs to do or more times its first one before starting the
+rest; if they would take longer than `DAY_S` on its workers it needs `yes=True`."""
+DAY_S = 86400.0
+
+
 @contextlib.contextmanager
 def _dask_client(workers, scheduler):
     """A dask Client of the scheduler at `scheduler`, or of a LocalCluster of `workers`
@@ -491,7 +587,12 @@ def _dask_client(workers, scheduler):
 
     with contextlib.ExitStack() as stack:
         if scheduler is not None:
-            yield stack.enter_context(Client(scheduler, timeout="30s"))
+            try:
+                client = stack.enter_context(Client(scheduler, timeout=f"{_CONNECT_S}s"))
+            except (OSError, TimeoutError) as err:
+                raise _error(f"campaign: no dask scheduler answers at '{scheduler}' within "
+                             f"{_CONNECT_S:g} s ({type(err).__name__})") from None
+            yield client
             return
         cluster = stack.enter_context(LocalCluster(
             n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
@@ -511,13 +612,15 @@ def map_tasks(fn, batches, *, workers: int | None = None, scheduler: str | None 
 
 def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | None = None,
                  scheduler: str | None = None, resume: bool = False, progress=None,
-                 batch: int | None = None, plots: bool = True) -> CampaignResult:
+                 batch: int | None = None, plots: bool = True,
+                 yes: bool = False) -> CampaignResult:
     """Run `campaign` (module doc) and return its result; with `out`, write its files.
     `workers`: LocalCluster worker processes (default one per core); `scheduler`: the
     address of a running dask scheduler instead; `resume`: keep the rows of `out`'s
     runs.csv and run the rest; `batch`: runs per task (default: about four tasks per
     worker, at most 50 runs); `progress`: a progress line on stderr (default: when stderr
-    is a terminal)."""
+    is a terminal); `yes`: start a campaign its first run says takes more than a day
+    (`PILOT_RUNS`)."""
     from cvdrake.diagrams.results import output_directory, write_json, write_text
     from cvdrake.diagrams.runner import resolved_config
 
@@ -530,12 +633,13 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
         raise _error("campaign: resume needs an output directory")
     defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
     # a bad key or value stops here, before any worker starts
+    check_values(campaign, defaults)
     resolved_config(campaign.scenario, sample_run(campaign, 0, defaults)[1], campaign.duration)
     progress = sys.stderr.isatty() if progress is None else progress
     with contextlib.ExitStack() as stack:
         done = {}
         if out is not None:
-            stack.enter_context(output_directory(out))
+            stack.enter_context(output_directory(out, "campaign"))
             done = _previous_rows(campaign, out) if resume else {}
             if not resume:
                 _remove_previous(out)
@@ -556,6 +660,18 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
         if todo:
             client = stack.enter_context(_dask_client(workers, scheduler))
             n_workers = max(1, len(client.scheduler_info()["workers"]))
+            if len(todo) >= PILOT_RUNS:
+                pilot = time.perf_counter()
+                first = _run_batch(campaign.as_table(), todo[:1])
+                took = time.perf_counter() - pilot
+                estimate = took * len(todo) / n_workers
+                if estimate > DAY_S and not yes:
+                    raise _error(f"campaign: {len(todo)} runs take about "
+                                 f"{estimate / 3600:.0f} h on {n_workers} workers (the first "
+                                 f"took {took:.1f} s); pass --yes to start it")
+                rows[todo[0]] = first[0]
+                meter.update(first)
+                todo = todo[1:]
             size = batch or max(1, min(50, math.ceil(len(todo) / (4 * n_workers))))
             table = campaign.as_table()
             futures = [client.submit(_run_batch, table, todo[i:i + size], pure=False,
@@ -571,7 +687,7 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
                     save()
         wall = time.perf_counter() - start
         ordered = [rows[k] for k in sorted(rows)]
-        summary = _summary(campaign, ordered, wall, n_workers or None, len(todo))
+        summary = _summary(campaign, ordered, wall, n_workers or None, len(rows) - len(done))
         if out is not None:
             save()
             result = CampaignResult(campaign, ordered, summary, out)

@@ -53,12 +53,12 @@ def campaign_names() -> list:
 
 
 def get_campaign(name: str) -> Campaign:
-    """The built-in campaign `name`; ConfigError listing them otherwise."""
+    """The built-in campaign `name`; ConfigError naming the closest ones otherwise."""
     if name not in _BUILT_IN:
-        from cvdrake.diagrams.config import ConfigError
+        from cvdrake.diagrams.config import unknown_name
 
-        raise ConfigError(f"unknown campaign '{name}'; built in: "
-                          f"{', '.join(campaign_names())} (or a FILE.toml)")
+        raise unknown_name("campaign", name, campaign_names(),
+                           "cvdrake campaign --list; or a FILE.toml")
     return campaign_from_table({"name": name, **_BUILT_IN[name]})
 
 

@@ -69,13 +69,13 @@ def analysis_names():
 
 
 def get_analysis(name):
-    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.diagrams.config import unknown_name
 
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise ConfigError(f"unknown analysis '{name}'; available: "
-                          f"{', '.join(analysis_names())}") from None
+        raise unknown_name("analysis", name, analysis_names(),
+                           "cvdrake analyze --list") from None
 
 
 def _plain(value):
@@ -156,7 +156,7 @@ def run_analysis(name, out=None, plots=True, progress=None):
     analysis = get_analysis(name)
     with contextlib.ExitStack() as stack:
         if out is not None:
-            stack.enter_context(output_directory(out))
+            stack.enter_context(output_directory(out, "analysis"))
         start = time.perf_counter()
         with _heartbeat(name, progress) if progress else contextlib.nullcontext():
             result, figures = analysis.compute()

@@ -3,18 +3,28 @@
 The process model is the system itself: its state is carried over one sample period under
 the held input by fixed-step RK4 (`substeps` per period), and the exact Jacobian F of that
 discrete map comes with it (RK4 on the variational equation, stage Jacobians by
-AutoDiffXd). A model that supports symbolic Expression is evaluated through its compiled
+AutoDiffXd). A state driven by one input alone (x_i' = u_j, a servo's position, say) may
+have a stop, [lo, hi], that the true system holds it in (`stops`): under the held input
+x_i moves linearly, so an RK4 step splits exactly where it reaches its stop, and from there
+runs with u_j = 0 (likewise from the start of a step at the stop, pushing outwards). At
+the split, F takes the jump of the flow's derivative (its saltation matrix): Phi+ = Phi- -
+(f- - f+) (e_i^T Phi-) / u_j, with f-, f+ the rates before and after; for x_i' = u_j alone
+it zeroes row i, since a state at its stop no longer depends on where it started. A model that supports symbolic Expression is evaluated through its compiled
 form (`cvdrake.compiled`), which is the same function at a third of the cost. The
 measurement function `h(x)` (or a matrix C) is differentiated the same way. Q is the
 covariance of the process noise added per period, R that of one measurement.
 
 Update at each sample `k` (the measurement y_k of the state at t_k, the input u_{k-1} held
 over the period before it):
-    x- = phi(x_{k-1}, u_{k-1}),  P- = F P F^T + Q
+    x- = phi(x_{k-1}, u_{k-1}),  P- = F P F^T + Q   (k > 0; at k = 0, x- = x0, P- = P0)
     nu = y_k - h(x-) (wrapped into (-pi, pi] where marked as an angle),  S = H P- H^T + R
     K = P- H^T S^-1,  x = x- + K nu,  P = (I - K H) P- (I - K H)^T + K R K^T (Joseph form)
     (x_i wrapped into [-T_i/2, T_i/2) for states the model is T_i-periodic in, `state_periods`)
     NIS = nu^T S^-1 nu (chi-square with p degrees of freedom when the filter is consistent).
+The initial estimate (x0, P0) is of the state at the first sample, so the first update is a
+correction only: no period has passed before it. (Predicting over one would move the
+estimate a period ahead of its measurement, and a filter trusting a precise sensor would
+explain that gap with a wrong velocity.)
 
 Divergence guard: the filter stops the run (ValueError, one line "EKF diverged at t = ...:
 ...") when the NIS stays above its chi-square bound (`nis_probability`, 99.9 % by default)
@@ -105,7 +115,9 @@ class ExtendedKalmanFilter(LeafSystem):
     `nis_probability`, `nis_window` (updates), `covariance_bound` and `state_bounds`
     ({index: (lo, hi)}, the ranges estimates must stay in) (module doc; a `nis_window` of 0
     turns the NIS test off); `state_periods` ({index: T}: the model is T-periodic in that
-    state, whose estimate is kept in [-T/2, T/2)); `state_names` (n, for messages).
+    state, whose estimate is kept in [-T/2, T/2)); `stops` ({state index i: (input index
+    j, lo, hi)}: x_i' = u_j and the true system holds x_i in [lo, hi], module doc);
+    `state_names` (n, for messages).
 
     Attributes `model` (the model system as given) and `measurement` (fn(x) -> p values)
     are what the filter computes with, for other engines of the same filter.
@@ -116,7 +128,7 @@ class ExtendedKalmanFilter(LeafSystem):
 
     def __init__(self, model, measurement, *, period, Q, R, x0, P0, angles=(), substeps=4,
                  offset=0.0, nis_probability=0.999, nis_window=10, covariance_bound=None,
-                 state_bounds=None, state_periods=None, state_names=None):
+                 state_bounds=None, state_periods=None, stops=None, state_names=None):
         super().__init__()
         if model.num_input_ports() != 1:
             raise ValueError("ExtendedKalmanFilter: the model needs exactly one input port")
@@ -127,6 +139,7 @@ class ExtendedKalmanFilter(LeafSystem):
             core = model
         self._model = core.ToAutoDiffXd()
         self._ctx = self._model.CreateDefaultContext()
+        self._fixed_input = None  # the input fixed on self._ctx
         self.n = self._ctx.num_continuous_states()
         self.m = self._model.get_input_port(0).size()
         if self.n == 0:
@@ -181,13 +194,15 @@ class ExtendedKalmanFilter(LeafSystem):
             if not lo <= x0[i] <= hi:
                 raise ValueError(f"ExtendedKalmanFilter: x0[{i}] = {x0[i]} is outside its "
                                  f"state_bounds {(lo, hi)}")
+        self.stops = self._check_stops(stops or {})
         self.DeclareVectorInputPort("u", self.m)
         self.DeclareVectorInputPort("y", self.p)
         n, p = self.n, self.p
         self._layout = {"estimate": (0, n), "covariance": (n, n * n),
                         "innovation": (n + n * n, p), "nis": (n + n * n + p, 1)}
         # the state ends with the count of consecutive updates whose NIS was beyond its bound
-        self.DeclareDiscreteState(np.concatenate([x0, P0.reshape(-1), np.zeros(p + 2)]))
+        # and whether the first update (a correction only) has been made
+        self.DeclareDiscreteState(np.concatenate([x0, P0.reshape(-1), np.zeros(p + 3)]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
         for name, (lo, size) in self._layout.items():
             self.DeclareVectorOutputPort(name, size, self._output(lo, size),
@@ -204,44 +219,111 @@ class ExtendedKalmanFilter(LeafSystem):
         (sub)context."""
         P0 = self.P0 if P0 is None else P0
         state = np.concatenate([np.asarray(x0, float), _spd(P0, self.n, "P0").reshape(-1),
-                                np.zeros(self.p + 2)])
+                                np.zeros(self.p + 3)])
         context.get_mutable_discrete_state_vector().SetFromVector(state)
+
+    def _check_stops(self, stops):
+        """{i: (j, lo, hi)} checked: indices in range, lo < hi, x0_i inside, and x_i' = u_j
+        (the gradient of x_i' at x0, in x and u, is that of u_j)."""
+        out = {}
+        for i, spec in stops.items():
+            i = int(i)
+            j, lo, hi = int(spec[0]), float(spec[1]), float(spec[2])
+            if not (0 <= i < self.n and 0 <= j < self.m and lo < hi):
+                raise ValueError(f"ExtendedKalmanFilter: stops[{i}] must name a state (0.."
+                                 f"{self.n - 1}), an input (0..{self.m - 1}) and lo < hi, got "
+                                 f"{tuple(spec)}")
+            if not lo <= self.x0[i] <= hi:
+                raise ValueError(f"ExtendedKalmanFilter: x0[{i}] = {self.x0[i]} is outside its "
+                                 f"stop [{lo}, {hi}]")
+            ctx = self._model.CreateDefaultContext()
+            xu = InitializeAutoDiff(np.concatenate([self.x0, np.zeros(self.m)])).reshape(-1)
+            ctx.SetContinuousState(xu[:self.n])
+            self._model.get_input_port(0).FixValue(ctx, xu[self.n:])
+            rate = self._model.EvalTimeDerivatives(ctx).CopyToVector()[i]
+            expected = np.zeros(self.n + self.m)
+            expected[self.n + j] = 1.0
+            if not np.allclose(rate.derivatives(), expected, atol=1e-12):
+                raise ValueError(f"ExtendedKalmanFilter: stops[{i}] needs the model's "
+                                 f"x{i}' = u{j}, a rate set by that input alone")
+            out[i] = (j, lo, hi)
+        return out
 
     # the filter as plain functions ------------------------------------------------------------
     def predict(self, x, u):
         """(phi(x, u), F): the state one period later under the held input and its Jacobian.
 
         RK4 on the state and, with the stage Jacobians A = df/dx from AutoDiffXd, on the
-        variational equation Phi' = A Phi: the exact derivative of the RK4 map."""
-        n = self.n
-        u_ad = np.array([AutoDiffXd(float(v), np.zeros(n)) for v in np.asarray(u, float)])
-        self._model.get_input_port(0).FixValue(self._ctx, u_ad)
-        z, Phi = np.asarray(x, float).copy(), np.eye(n)
+        variational equation Phi' = A Phi: the exact derivative of the RK4 map; steps split
+        at the `stops` (module doc)."""
+        z, Phi = np.asarray(x, float).copy(), np.eye(self.n)
+        u = np.asarray(u, float)
         h = self.period / self.substeps
         for _ in range(self.substeps):
-            f1, A1 = self._rate(z)
-            f2, A2 = self._rate(z + 0.5 * h * f1)
-            f3, A3 = self._rate(z + 0.5 * h * f2)
-            f4, A4 = self._rate(z + h * f3)
-            K1 = A1 @ Phi
-            K2 = A2 @ (Phi + 0.5 * h * K1)
-            K3 = A3 @ (Phi + 0.5 * h * K2)
-            K4 = A4 @ (Phi + h * K3)
-            z = z + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
-            Phi = Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+            z, Phi = self._advance(z, Phi, u, h)
         return z, Phi
 
-    def _rate(self, z):
-        """f and df/dx at the state z (one AutoDiffXd evaluation of the model)."""
+    def _advance(self, z, Phi, u, h):
+        """One RK4 step of length h under the held input u, split where a stopped state
+        reaches its stop (module doc)."""
+        u, left = u.copy(), h
+        while True:
+            first, hit = left, None
+            for i, (j, lo, hi) in self.stops.items():
+                if u[j] == 0.0:
+                    continue
+                bound = hi if u[j] > 0.0 else lo
+                if (z[i] - bound) * u[j] >= 0.0:  # at its stop, pushing outwards
+                    u[j] = 0.0
+                    continue
+                reach = (bound - z[i]) / u[j]
+                if reach < first:
+                    first, hit = reach, (i, j, bound)
+            z, Phi = self._rk4(z, Phi, u, first)
+            if hit is None:
+                return z, Phi
+            i, j, bound = hit
+            z[i] = bound
+            held = u.copy()
+            held[j] = 0.0
+            jump = self._rate(z, u)[0] - self._rate(z, held)[0]
+            Phi = Phi - np.outer(jump, Phi[i]) / u[j]
+            u, left = held, left - first
+
+    def _rk4(self, z, Phi, u, h):
+        """One classical RK4 step of length h of the state z and of the variational
+        equation from Phi, under the held input u."""
+        f1, A1 = self._rate(z, u)
+        f2, A2 = self._rate(z + 0.5 * h * f1, u)
+        f3, A3 = self._rate(z + 0.5 * h * f2, u)
+        f4, A4 = self._rate(z + h * f3, u)
+        K1 = A1 @ Phi
+        K2 = A2 @ (Phi + 0.5 * h * K1)
+        K3 = A3 @ (Phi + 0.5 * h * K2)
+        K4 = A4 @ (Phi + h * K3)
+        return (z + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4),
+                Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4))
+
+    def _rate(self, z, u):
+        """f and df/dx at the state z under the input u (one AutoDiffXd evaluation of the
+        model)."""
+        if self._fixed_input is None or not np.array_equal(self._fixed_input, u):
+            self._fixed_input = np.array(u, float)
+            self._model.get_input_port(0).FixValue(
+                self._ctx, np.array([AutoDiffXd(float(v), np.zeros(self.n)) for v in u]))
         self._ctx.SetContinuousState(InitializeAutoDiff(z).reshape(-1))
         d = self._model.EvalTimeDerivatives(self._ctx).CopyToVector()
         return ExtractValue(d).reshape(-1), ExtractGradient(d).reshape(self.n, self.n)
 
-    def step(self, x, P, u, y):
+    def step(self, x, P, u, y, predict=True):
         """One filter update: (x, P, innovation, NIS) from the previous estimate (x, P),
-        the input u held over the period and the new measurement y."""
-        x_pred, F = self.predict(x, u)
-        P_pred = F @ P @ F.T + self.Q
+        the input u held over the period and the new measurement y; with `predict` False
+        (the first update) a correction of (x, P) by y alone."""
+        if predict:
+            x_pred, F = self.predict(x, u)
+            P_pred = F @ P @ F.T + self.Q
+        else:
+            x_pred, P_pred = np.asarray(x, float).copy(), np.asarray(P, float)
         z = InitializeAutoDiff(x_pred).reshape(-1)
         hz = np.atleast_1d(self.measurement(z))
         y_pred = np.array([float(e.value()) for e in hz])
@@ -304,11 +386,12 @@ class ExtendedKalmanFilter(LeafSystem):
         t = context.get_time()
         try:
             x, P, nu, nis = self.step(x, P, self.get_input_port(0).Eval(context),
-                                      self.get_input_port(1).Eval(context))
+                                      self.get_input_port(1).Eval(context),
+                                      predict=bool(s[-1]))
         except np.linalg.LinAlgError as err:
             raise self.diverged(t, f"the innovation covariance is singular ({err})") from None
         except ValueError as err:
             raise self.diverged(t, str(err)) from None
-        beyond = self.check(x, P, nis, int(s[-1]), t)
+        beyond = self.check(x, P, nis, int(s[-2]), t)
         discrete_state.get_mutable_vector().SetFromVector(
-            np.concatenate([x, P.reshape(-1), nu, [nis, beyond]]))
+            np.concatenate([x, P.reshape(-1), nu, [nis, beyond, 1.0]]))

@@ -36,7 +36,7 @@ import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
 __all__ = ["function_source", "kernel_module", "kernel_cache_dir", "glue_sources",
-           "ExpressionWriter"]
+           "first_calls", "ExpressionWriter"]
 
 _FUNCTIONS = {
     ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
@@ -264,6 +264,35 @@ def _module(name: str, source: str):
     spec.loader.exec_module(module)
     _LOADED[module_name] = module
     return module
+
+
+def first_calls(call):
+    """`call()`: a kernel's first calls, which compile it or load numba's cached machine
+    code of it. Where an entry of that cache cannot be read (cut short or corrupted: numba
+    fails in reading it), numba's cache of every kernel of this process is removed and
+    `call()` runs once more, compiling them afresh."""
+    try:
+        return call()
+    except Exception as err:  # noqa: BLE001 - only numba's cache reader's failures are retried
+        if not _raised_by_numba_cache(err):
+            raise
+    for module_name in list(_LOADED):
+        for path in (kernel_cache_dir() / "__pycache__").glob(f"{module_name}.*.nb[ic]"):
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                pass
+    return call()
+
+
+def _raised_by_numba_cache(err: BaseException) -> bool:
+    tb = err.__traceback__
+    while tb is not None:
+        name = tb.tb_frame.f_code.co_filename.replace(os.sep, "/")
+        if name.endswith("numba/core/caching.py"):
+            return True
+        tb = tb.tb_next
+    return False
 
 
 def write_atomically(path: Path, text: str):

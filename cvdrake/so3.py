@@ -27,7 +27,7 @@ analyses, and checking it would cost every derivative evaluation).
 import math
 
 import numpy as np
-from pydrake.symbolic import logical_and
+from pydrake.symbolic import Expression, logical_and
 
 from cvdrake.scalar import (as_matrix3, as_vector, atan2, cos, dot, is_symbolic, select, sin,
                             sqrt, value_of, value_part)
@@ -96,7 +96,12 @@ def _poly(coeffs, x):
 def _coefficient(t2, series, closed):
     """series(t2) for small t2 = angle^2, closed(angle) otherwise, scalar-generically."""
     if is_symbolic(t2):
-        return select(value_part(t2) < _SERIES_T2, _poly(series, t2), closed(sqrt(t2)))
+        part = value_part(t2)
+        if isinstance(part, Expression) and not part.GetVariables().size():
+            # a constant angle (a zero amplitude, say): its branch alone, as for floats;
+            # the closed form of a constant 0 would divide 0 by 0 symbolically
+            return _poly(series, t2) if part.Evaluate() < _SERIES_T2 else closed(sqrt(t2))
+        return select(part < _SERIES_T2, _poly(series, t2), closed(sqrt(t2)))
     if value_of(t2) < _SERIES_T2:
         return _poly(series, t2)
     return closed(sqrt(t2))

@@ -42,7 +42,13 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake import kernels as _kernels
 from cvdrake.compiled import compile_expressions, function_from_source
-from cvdrake.kernels import function_source, kernel_cache_dir, kernel_module, write_atomically
+from cvdrake.kernels import (
+    first_calls,
+    function_source,
+    kernel_cache_dir,
+    kernel_module,
+    write_atomically,
+)
 from cvdrake.paths import CoordinateKernel, TangentialOutput
 from cvdrake.signals import Concatenate
 
@@ -460,7 +466,7 @@ class TransverseFeedbackLinearization:
             module = kernel_module("tfl", glue=[self.kernel_source])
             fn = module.tfl_all
             with np.errstate(all="ignore"):
-                fn(np.zeros(len(self.variables)))  # compile (or load) now
+                first_calls(lambda: fn(np.zeros(len(self.variables))))  # compile or load now
         except (OSError, RuntimeError, ValueError):
             return False
         self._all = lambda values: fn(np.asarray(values, dtype=float))

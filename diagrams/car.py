@@ -3,19 +3,27 @@
     truth: CarPlant (linkage error, steering stop) behind the dynamic extension (3.4)
       -> IPS: the marker's pose (x1, x2, x3 with an optional mounting offset the EKF does
          not know) sampled at 100 Hz with clipped Gaussian noise
-      -> EKF (`cvdrake.estimation`) on the extended model (6 states), at +0.1 ms
+      -> EKF (`cvdrake.estimation`) on the extended model with the linkage error as a
+         state (7 states), at +0.1 ms
+      -> the law's state: the estimate with the wheels' angle x4 + b for x4
       -> path-following controller (`cvdrake.controllers.car`), sampled at +0.2 ms
       -> w held -> the extension's integrators -> (v, omega) -> truth.
 
 The EKF predicts each period with the command that is held when it updates; the command
 changes 0.2 ms into the period, so the first 2 % of each period ran on the previous one
 (a small model error, left in: a real control computer has the same skew).
-The estimate of the steering angle x4 absorbs the linkage error: the EKF's model knows no
-linkage, so it estimates the wheels' angle the model needs. Without an estimator the
+The EKF's model is the car's: the servo angle x4 with its stop at +-max_steering_deg
+(`ExtendedKalmanFilter` stops: a command that pushes the servo past it moves it no
+further), the wheels at x4 + b, b the linkage error, an unknown constant the filter
+learns. Away from the stop only the wheels' angle x4 + b shows in the measured motion;
+at the stop x4 is known and b with it. (A model with the wheels' angle alone cannot hold
+the stop: the wheels stop at max_steering_deg + b, at an angle it does not know. Without
+the stop, every saturated command would carry the estimate past it.) The controller is
+fed the estimate with x4 + b for x4: its model has no linkage. Without an estimator the
 controller reads the true extended state (continuously with `period=None`).
-The EKF stops the run when its estimate diverges (a steering estimate beyond 85 deg, where
-the model's tan x4 is near its pole; the NIS beyond its bound for 2 s; a covariance that is
-not finite or positive definite); the controller where D is singular (v + x5 = 0).
+The EKF stops the run when its estimate diverges (a servo estimate beyond 85 deg or a
+linkage estimate beyond 45 deg; the NIS beyond its bound for 2 s; a covariance that is not
+finite or positive definite); the controller where D is singular (v + x5 = 0).
 
 Two engines build the same loop (`build_car_loop(..., engine=)`): "reference", the systems
 above wired in a Diagram, and "fast", all of them in one `SampledCarLoop`
@@ -29,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ZeroOrderHold
+from pydrake.systems.primitives import Adder, MatrixGain, ZeroOrderHold
 
 from cvdrake.controllers.car import car_model, car_path_following
 from cvdrake.estimation import ExtendedKalmanFilter
@@ -41,19 +49,27 @@ from cvdrake.diagrams.fast_car import SampledCarLoop
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.sensors import noise_source
 
-__all__ = ["CarLoop", "build_car_loop", "CAR_STATE_NAMES"]
+__all__ = ["CarLoop", "build_car_loop", "CAR_STATE_NAMES", "ESTIMATE_NAMES", "ESTIMATE_TO_LAW"]
 
 CAR_STATE_NAMES = ["x1", "x2", "x3", "x4", "x5", "x6"]
+ESTIMATE_NAMES = ["x1", "x2", "x3", "x4", "linkage", "x5", "x6"]
+"""The EKF's state: the extended car's with the linkage error b [rad] after the servo x4."""
 _EKF_STATE_NAMES = ["x1", "x2", "x3 (heading, rad)", "x4 (steering, rad)",
-                    "x5 (speed offset, m/s)", "x6"]
+                    "the linkage error (rad)", "x5 (speed offset, m/s)", "x6"]
+# the law's state from the estimate: the wheels' angle x4 + b for x4
+ESTIMATE_TO_LAW = np.zeros((6, 7))
+ESTIMATE_TO_LAW[[0, 1, 2, 3, 4, 5], [0, 1, 2, 3, 5, 6]] = 1.0
+ESTIMATE_TO_LAW[3, 4] = 1.0
 _EKF_OFFSET, _CONTROL_OFFSET = 1e-4, 2e-4
-# The EKF's divergence guard (cvdrake.estimation): the unmodelled linkage error keeps the NIS
-# above its 99.9 % bound for up to ~1.4 s while the steering estimate absorbs it, so the NIS
-# must stay beyond it for 2 s (200 updates) to count. The model sees the steering angle x4
-# only through tan x4: it is pi-periodic in x4 (the estimate is kept in [-90, 90) deg) and
-# singular at 90 deg, so a steering estimate beyond 85 deg stops the run.
+# The EKF's divergence guard (cvdrake.estimation): the NIS must stay beyond its 99.9 % bound
+# for 2 s (200 updates) to count, the time the filter takes to learn a linkage error at the
+# stop. The model is singular where the wheels reach 90 deg: a servo estimate beyond 85 deg
+# or a linkage estimate beyond 45 deg (as CarPlant's) stops the run.
 _NIS_WINDOW = 200
 _STEERING_ESTIMATE_LIMIT_DEG = 85.0
+_LINKAGE_ESTIMATE_LIMIT_DEG = 45.0
+# the prior of the linkage error [deg]: the thesis' robot allows up to 7 deg
+_LINKAGE_PRIOR_SIGMA_DEG = 10.0
 
 
 @dataclass
@@ -72,10 +88,9 @@ class CarLoop:
 
     def set_state(self, context, pose, steering=0.0):
         """Start the truth at `pose` = (x1, x2, x3), the given steering, nominal speed; the
-        EKF at the same pose with zero steering."""
+        EKF at the same pose with zero steering and zero linkage error."""
         x0 = np.array([pose[0], pose[1], pose[2], steering, 0.0, 0.0])
-        est = x0.copy()
-        est[3] = 0.0
+        est = np.array([pose[0], pose[1], pose[2], 0.0, 0.0, 0.0, 0.0])
         if self.engine == "fast":
             self.truth.set_state(context, x0, est if self.ekf is not None else None)
             return
@@ -84,23 +99,27 @@ class CarLoop:
             self.ekf.set_initial(self.ekf.GetMyMutableContextFromRoot(context), est)
 
 
-def _ekf(params, speed, noise, substeps):
+def _ekf(params, speed, noise, substeps, limit_steering):
     """The EKF of the module doc and the IPS noise channels it expects (None without
-    noise)."""
+    noise). Its prior on the servo angle is uniform over the servo's travel."""
     channels = [noise.noise("ips_position")] * 2 + [noise.noise("ips_euler")]
     if noise.enabled:
         r = np.array([c.sigma for c in channels]) ** 2
     else:
         r = np.array([1e-5, 1e-5, np.radians(0.01)]) ** 2
         channels = None
-    P0 = np.diag([*r, np.radians(10.0) ** 2, 1e-4, 1e-4])
-    Q = np.diag([1e-9, 1e-9, 1e-8, 1e-6, 1e-7, 1e-5])
+    stop = np.radians(params.max_steering_deg)
+    P0 = np.diag([*r, stop ** 2 / 3.0, np.radians(_LINKAGE_PRIOR_SIGMA_DEG) ** 2, 1e-4, 1e-4])
+    Q = np.diag([1e-9, 1e-9, 1e-8, 1e-6, 1e-12, 1e-7, 1e-5])
     steering = np.radians(_STEERING_ESTIMATE_LIMIT_DEG)
+    linkage = np.radians(_LINKAGE_ESTIMATE_LIMIT_DEG)
     ekf = ExtendedKalmanFilter(
-        car_model(params, speed), lambda x: x[:3], period=IPS_PERIOD, Q=Q, R=np.diag(r),
-        x0=np.zeros(6), P0=P0, angles=(2,), substeps=substeps, offset=_EKF_OFFSET,
-        nis_window=_NIS_WINDOW, state_bounds={3: (-steering, steering)},
-        state_periods={3: np.pi}, state_names=_EKF_STATE_NAMES)
+        car_model(params, speed, linkage_state=True), lambda x: x[:3], period=IPS_PERIOD, Q=Q,
+        R=np.diag(r), x0=np.zeros(7), P0=P0, angles=(2,), substeps=substeps,
+        offset=_EKF_OFFSET, nis_window=_NIS_WINDOW,
+        state_bounds={3: (-steering, steering), 4: (-linkage, linkage)},
+        stops={3: (1, -stop, stop)} if limit_steering else None,
+        state_names=_EKF_STATE_NAMES)
     return ekf, channels
 
 
@@ -121,7 +140,8 @@ def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
     controller = car_path_following(
         path, params=params, speed=speed, gains=gains,
         period=period if period else None, offset=_CONTROL_OFFSET if period else 0.0)
-    ekf, channels = _ekf(params, speed, noise, substeps) if estimator else (None, None)
+    ekf, channels = (_ekf(params, speed, noise, substeps, limit_steering) if estimator
+                     else (None, None))
     linkage = np.radians(linkage_error_deg)
     if engine == "fast":
         return _build_fast(path, speed, params, linkage, limit_steering, controller, ekf,
@@ -147,7 +167,9 @@ def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
         builder.AddNamedSystem("ekf", ekf)
         builder.Connect(controller.GetOutputPort("input"), ekf.GetInputPort("u"))
         builder.Connect(measured, ekf.GetInputPort("y"))
-        builder.Connect(ekf.GetOutputPort("estimate"), controller.GetInputPort("state"))
+        law_state = builder.AddNamedSystem("wheels_angle", MatrixGain(ESTIMATE_TO_LAW))
+        builder.Connect(ekf.GetOutputPort("estimate"), law_state.get_input_port())
+        builder.Connect(law_state.get_output_port(), controller.GetInputPort("state"))
         _log_estimation(builder, logs, ekf.GetOutputPort("estimate"), measured,
                         ekf.GetOutputPort("nis"), log_period)
     else:
@@ -166,6 +188,7 @@ def _build_fast(path, speed, params, linkage, limit_steering, controller, ekf, c
                                     f"{IPS_PERIOD * 1e3:g} ms, not every {log_period:g} s")
     loop = SampledCarLoop(
         car_model(params, speed, linkage_error=linkage), controller, ekf=ekf,
+        estimate_to_law=ESTIMATE_TO_LAW if ekf is not None else None,
         marker=PlanarMarker(6, marker_offset),
         steering_limit=np.radians(params.max_steering_deg) if limit_steering else None,
         noise=channels is not None)
@@ -186,7 +209,7 @@ def _build_fast(path, speed, params, linkage, limit_steering, controller, ekf, c
 
 
 def _log_estimation(builder, logs, estimate, measurement, nis, log_period):
-    logs.add(builder, "estimate", estimate, CAR_STATE_NAMES, log_period)
+    logs.add(builder, "estimate", estimate, ESTIMATE_NAMES, log_period)
     logs.add(builder, "measurement", measurement, ["y1", "y2", "y3"], log_period)
     logs.add(builder, "nis", nis, ["nis"], log_period)
 

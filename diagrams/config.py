@@ -38,6 +38,7 @@ __all__ = [
     "MAX_TEXT",
     "brief",
     "first_line",
+    "unknown_name",
     "flatten",
     "resolve_config",
     "check_declarations",
@@ -73,6 +74,26 @@ def first_line(err: BaseException, limit: int = 300) -> str:
     characters (the error's type name for an empty message)."""
     lines = [line for line in str(err).strip().splitlines() if line.strip()]
     return brief(lines[0].strip(), limit) if lines else type(err).__name__
+
+
+def unknown_name(kind: str, name, known, where: str) -> ConfigError:
+    """The one-line error (at most ~200 characters) for a `name` that is not among the
+    `known` ones of its `kind` ("config key", "scenario", ...): the closest matches and
+    `where` the whole list is, e.g. "unknown scenario 'dmeo'; did you mean 'demo'? (the
+    full list: cvdrake list)"."""
+    import difflib
+
+    text = str(name)
+    known = sorted(str(k) for k in known)
+    close = difflib.get_close_matches(text, known, n=3, cutoff=0.6)
+    if not close and "." in text:  # a misspelt last part of a dotted key
+        head, _, tail = text.rpartition(".")
+        close = [k for k in difflib.get_close_matches(
+            tail, [k.rpartition(".")[2] for k in known if k.startswith(head + ".")], n=3,
+            cutoff=0.5)]
+        close = [f"{head}.{k}" for k in close]
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    return ConfigError(f"unknown {kind} '{brief(text, 50)}'{hint} (the full list: {where})")
 
 
 def flatten(config: dict, prefix: str = "") -> dict:
@@ -232,7 +253,7 @@ def _check_key(key: str, valid: dict, tables: set):
         inside = sorted(k for k in valid if k.startswith(key + "."))
         raise ConfigError(f"config key '{key}' is a table, not a value; its keys: "
                           f"{', '.join(inside)}")
-    raise ConfigError(f"unknown config key '{brief(key)}'; valid keys: {', '.join(sorted(valid))}")
+    raise unknown_name("config key", key, valid, "--print-config")
 
 
 def _tables(defaults: dict, prefix: str = "") -> set:

@@ -7,7 +7,7 @@ hold (u_t, tau) the controller's output on the previous samples, and the noise h
 next sample; between samples the vehicle's continuous core (allocation, motors, input
 map, rigid body) integrates with the command held. `SampledInnerLoop` is the same system
 with the core integrated by classical Runge-Kutta steps (RK4; one per sample, two with
-motor dynamics), and the ten
+motor dynamics, more where the body turns by more than 0.05 rad in one), and the ten
 samples of one 10 ms outer period computed in one event:
 
     at t = 0                keep the outer loop's command as sample 0 sees it (after the
@@ -44,7 +44,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import Demultiplexer
 
 from cvdrake.compiled import symbolic_form
-from cvdrake.kernels import glue_sources, kernel_module
+from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
 from cvdrake.diagrams.config import first_line
@@ -56,6 +56,9 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
 ENGINES = ("fast", "reference")
 _RECORD = 43  # one sample's holds: imu (18), reference (15), command (4), noise (6)
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
+MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
+MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
+# run monitor's check of the attitude stops a run whose rotation the steps lose
 _GAINS = ("K1", "K2")  # a law's gains, kernel inputs rather than compiled-in numbers
 _OUTER_GAINS = ("k_x", "k_v")
 
@@ -172,10 +175,21 @@ def sample_update(t, x, previous, noise, command, P):
     record[0:18] = core_state(core_point(t, x, w))
     record[18:33] = sampled_reference(t, command)
     record[37:43] = noise
-    h = PERIOD / SUBSTEPS
-    for i in range(SUBSTEPS):
+    steps = rotation_substeps(record[9:12])
+    h = PERIOD / steps
+    for i in range(steps):
         x = rk4(t + i * h, x, w, h)
     return record, x
+
+
+def rotation_substeps(omega):
+    """RK4 steps over one sample: SUBSTEPS, more where the body would turn by more than
+    MAX_TURN rad in one of them (RK4's error on a rotation grows with the fifth power of
+    the turn per step), at most MAX_SUBSTEPS."""
+    rate = math.sqrt(omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2])
+    if not rate * PERIOD < MAX_TURN * MAX_SUBSTEPS:
+        return MAX_SUBSTEPS
+    return max(SUBSTEPS, int(math.ceil(rate * PERIOD / MAX_TURN)))
 
 
 def keep(s, command):
@@ -337,7 +351,7 @@ def outputs_at(t, s):
     return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w))
 
 
-_GLUE = (core_input, core_point, rk4, controller, sampled_reference, block_noise,
+_GLUE = (core_input, core_point, rk4, rotation_substeps, controller, sampled_reference, block_noise,
          sample_update, keep, outer_point, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at,
          record_at, observables_at, reference_at, outputs_at)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
@@ -466,7 +480,8 @@ class InnerLoopKernel(LeafSystem):
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
-                     "SUBSTEPS": self.substeps,
+                     "SUBSTEPS": self.substeps, "MAX_TURN": MAX_TURN_PER_STEP,
+                     "MAX_SUBSTEPS": MAX_SUBSTEPS,
                      "THRUST": float(thrust), "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,
@@ -530,11 +545,15 @@ class InnerLoopKernel(LeafSystem):
         state = default.copy()
         state.setflags(write=False)
         noise, command, ips = np.zeros(6 * self.block), np.zeros(18), np.zeros(9)
-        with np.errstate(all="ignore"):
-            self.kernels.prime(0.0, default.copy(), noise, command, ips)
-            self.kernels.block_step(0, state, noise, command, ips)
-            self.kernels.keep(state, command)
-            self.kernels.observables_at(0.0, state)
+
+        def calls():
+            with np.errstate(all="ignore"):
+                self.kernels.prime(0.0, default.copy(), noise, command, ips)
+                self.kernels.block_step(0, state, noise, command, ips)
+                self.kernels.keep(state, command)
+                self.kernels.observables_at(0.0, state)
+
+        first_calls(calls)
 
     # --- inputs and state -------------------------------------------------------------
     def _inputs(self, context):

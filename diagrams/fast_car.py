@@ -37,7 +37,7 @@ import numpy as np
 from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
-from cvdrake.kernels import glue_sources, kernel_module
+from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.paths import CoordinateKernel
 from cvdrake.plants.car import check_steering
 from cvdrake.diagrams.fast import (
@@ -59,7 +59,8 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 # dh/dx (NP * NE)]; the law's tfl_command, matmul and lu_solve (`cvdrake.diagrams.fast_law`).
 # State (offsets X, W, ... below): x at the next sample time, the held command w, the
 # transformed coordinates, v, the EKF's estimate, covariance (row-major), innovation, NIS,
-# the measurement y, then (not shown) the NIS count, the state at the law's instant, the
+# the measurement y, then (not shown) the NIS count, whether the EKF's first update (a
+# correction only) is made, the state at the law's instant, the
 # EKF's solve and the law's det D as the guards read them, whether b is finite, the gains.
 
 def truth_rk4(t, x, w, h):
@@ -105,40 +106,86 @@ def truth_advance(t, x, w, span, steps):
     return x
 
 
-def ekf_predict(x, u):
-    """(phi(x, u), F): RK4 on the state and on the variational equation (the exact
-    derivative of the RK4 map), as `ExtendedKalmanFilter.predict`."""
+def ekf_rk4(x, Phi, u, h):
+    """One RK4 step of the state and of the variational equation, as
+    `ExtendedKalmanFilter._rk4`."""
     z = np.empty(1 + NE + M)
     z[0] = 0.0
     z[1 + NE:] = u
+    z[1:1 + NE] = x
+    r = ekf_rate(z)
+    f1, A1 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+    z[1:1 + NE] = x + (0.5 * h) * f1
+    r = ekf_rate(z)
+    f2, A2 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+    z[1:1 + NE] = x + (0.5 * h) * f2
+    r = ekf_rate(z)
+    f3, A3 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+    z[1:1 + NE] = x + h * f3
+    r = ekf_rate(z)
+    f4, A4 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
+    K1 = matmul(A1, Phi)
+    K2 = matmul(A2, Phi + (0.5 * h) * K1)
+    K3 = matmul(A3, Phi + (0.5 * h) * K2)
+    K4 = matmul(A4, Phi + h * K3)
+    return (x + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4),
+            Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4))
+
+
+def ekf_model_rate(x, u):
+    z = np.empty(1 + NE + M)
+    z[0] = 0.0
+    z[1:1 + NE] = x
+    z[1 + NE:] = u
+    return ekf_rate(z)[:NE].copy()
+
+
+def ekf_advance(x, Phi, u, h):
+    """One RK4 step split at the stops, as `ExtendedKalmanFilter._advance`."""
+    u = u.copy()
+    left = h
+    while True:
+        first, i_hit, j_hit, bound_hit = left, -1, -1, 0.0
+        for k in range(EKF_STOP_STATE.shape[0]):
+            i, j = int(EKF_STOP_STATE[k]), int(EKF_STOP_INPUT[k])
+            if u[j] == 0.0:
+                continue
+            bound = EKF_STOP_HI[k] if u[j] > 0.0 else EKF_STOP_LO[k]
+            if (x[i] - bound) * u[j] >= 0.0:  # at its stop, pushing outwards
+                u[j] = 0.0
+                continue
+            reach = (bound - x[i]) / u[j]
+            if reach < first:
+                first, i_hit, j_hit, bound_hit = reach, i, j, bound
+        x, Phi = ekf_rk4(x, Phi, u, first)
+        if i_hit < 0:
+            return x, Phi
+        x[i_hit] = bound_hit
+        held = u.copy()
+        held[j_hit] = 0.0
+        jump = ekf_model_rate(x, u) - ekf_model_rate(x, held)
+        Phi = Phi - np.outer(jump, Phi[i_hit].copy()) / u[j_hit]
+        u = held
+        left = left - first
+
+
+def ekf_predict(x, u):
+    """(phi(x, u), F): RK4 on the state and on the variational equation (the exact
+    derivative of the RK4 map), as `ExtendedKalmanFilter.predict`."""
     Phi = np.eye(NE)
     h = EKF_PERIOD / EKF_SUBSTEPS
     for _ in range(EKF_SUBSTEPS):
-        z[1:1 + NE] = x
-        r = ekf_rate(z)
-        f1, A1 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-        z[1:1 + NE] = x + (0.5 * h) * f1
-        r = ekf_rate(z)
-        f2, A2 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-        z[1:1 + NE] = x + (0.5 * h) * f2
-        r = ekf_rate(z)
-        f3, A3 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-        z[1:1 + NE] = x + h * f3
-        r = ekf_rate(z)
-        f4, A4 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-        K1 = matmul(A1, Phi)
-        K2 = matmul(A2, Phi + (0.5 * h) * K1)
-        K3 = matmul(A3, Phi + (0.5 * h) * K2)
-        K4 = matmul(A4, Phi + h * K3)
-        x = x + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
-        Phi = Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+        x, Phi = ekf_advance(x, Phi, u, h)
     return x, Phi
 
 
-def ekf_step(x, P, u, y):
+def ekf_step(x, P, u, y, predict):
     """(x, P, innovation, NIS, det S): one update of `ExtendedKalmanFilter.step`."""
-    x_pred, F = ekf_predict(x, u)
-    P_pred = matmul(matmul(F, P), F.T.copy()) + EKF_Q
+    if predict:
+        x_pred, F = ekf_predict(x, u)
+        P_pred = matmul(matmul(F, P), F.T.copy()) + EKF_Q
+    else:  # the first update: a correction only
+        x_pred, P_pred = x.copy(), P.copy()
     hz = ekf_h(x_pred)
     H = hz[NP:].copy().reshape((NP, NE))
     nu = y - hz[:NP]
@@ -179,7 +226,8 @@ def estimate(t, s, noise):
         zm[1:] = x
         y = marker(zm) + noise
         P = s[COV:COV + NE * NE].copy().reshape((NE, NE))
-        xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), P, w, y)
+        xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), P, w, y, s[STARTED] > 0.0)
+        out[STARTED] = 1.0
         out[EST:EST + NE] = xn
         out[COV:COV + NE * NE] = Pn.reshape(NE * NE)
         out[INN:INN + NP] = nu
@@ -194,7 +242,10 @@ def control(t, s, coordinates):
     the law's instant), then the car to the next sample time under it."""
     out = s.copy()
     z = np.empty(NX + NZ)
-    z[:NX] = s[EST:EST + NE] if HAS_EKF else s[XC:XC + NX]
+    if HAS_EKF:
+        z[:NX] = matmul(ESTIMATE_TO_LAW, s[EST:EST + NE].copy().reshape((NE, 1)))[:, 0]
+    else:
+        z[:NX] = s[XC:XC + NX]
     z[NX:] = tfl_coordinates(z[:NX]) if KERNEL_COORDINATES else coordinates
     w, chains, v, det, b_finite = tfl_command(t, z, s[GAINS:GAINS + TOTAL])
     out[DET] = det
@@ -217,7 +268,8 @@ def prime(t, s, noise):
     return out
 
 
-_GLUE = (truth_rk4, truth_step, truth_advance, ekf_predict, ekf_step,
+_GLUE = (truth_rk4, truth_step, truth_advance, ekf_rk4, ekf_model_rate, ekf_advance,
+         ekf_predict, ekf_step,
          estimate, control, prime)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 _NO_KERNEL_COORDINATES = "def tfl_coordinates(x):\n    return np.empty(0)\n"
@@ -232,7 +284,8 @@ class CarLoopKernel(LeafSystem):
     continuous states, an output ``state``), `controller` (a sampled `TFLController` on the
     estimate or the true state), `ekf` (an `ExtendedKalmanFilter` at the law's period,
     updating before it, or None), `marker` (what the IPS sees of the state, e.g.
-    `PlanarMarker`; with `ekf`), `steering_limit` [rad] (the stop, or None), `noise`
+    `PlanarMarker`; with `ekf`), `estimate_to_law` (NX x NE: the law's state from the EKF's
+    estimate; None: the same state), `steering_limit` [rad] (the stop, or None), `noise`
     (whether the input ``ips_noise`` (NP) is added to the IPS sample), `substeps` (RK4 steps
     after the new command).
 
@@ -241,8 +294,8 @@ class CarLoopKernel(LeafSystem):
     innovation, nis, measurement).
     """
 
-    def __init__(self, truth, controller, *, ekf=None, marker=None, steering_limit=None,
-                 noise=False, substeps=10):
+    def __init__(self, truth, controller, *, ekf=None, marker=None, estimate_to_law=None,
+                 steering_limit=None, noise=False, substeps=10):
         LeafSystem.__init__(self)
         if controller.period is None:
             raise FastEngineUnavailable("the fast engine runs a sampled law (controller."
@@ -278,9 +331,13 @@ class CarLoopKernel(LeafSystem):
         functions += list(coordinates.functions)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
         if ekf is not None:
-            if ekf.m != m or ekf.n != nx:
+            to_law = np.eye(nx) if estimate_to_law is None else np.asarray(estimate_to_law,
+                                                                            float)
+            if ekf.m != m or to_law.shape != (nx, ekf.n):
                 raise ValueError("CarLoopKernel: the EKF's input must be the law's command and "
-                                 "its state the law's state")
+                                 f"estimate_to_law must map its state to the law's ({nx} x "
+                                 f"{ekf.n})")
+            self._to_law = to_law
             if marker is None:
                 raise ValueError("CarLoopKernel: an EKF needs the `marker` the IPS sees")
             model = fast_symbolic_form("EKF's model", ekf.model)
@@ -301,8 +358,9 @@ class CarLoopKernel(LeafSystem):
                   ("estimate", ne), ("covariance", ne * ne), ("innovation", p), ("nis", 1),
                   ("measurement", p)]
         at, offsets = 0, {}
-        for name, size in layout + [("beyond", 1), ("at_law", nx), ("solve", 1), ("det", 1),
-                                    ("b_finite", 1), ("gains", total)]:
+        for name, size in layout + [("beyond", 1), ("started", 1), ("at_law", nx),
+                                    ("solve", 1), ("det", 1), ("b_finite", 1),
+                                    ("gains", total)]:
             offsets[name] = at
             at += size
         self.layout, self._offsets, self._size = layout, offsets, at
@@ -311,9 +369,14 @@ class CarLoopKernel(LeafSystem):
         if ekf is not None:
             ekf_constants = {
                 "EKF_PERIOD": ekf.period, "EKF_SUBSTEPS": ekf.substeps, "EKF_Q": ekf.Q,
-                "EKF_R": ekf.R, "EKF_ANGLES": np.isin(np.arange(p), ekf.angles).astype(float),
+                "EKF_R": ekf.R, "ESTIMATE_TO_LAW": self._to_law,
+                "EKF_ANGLES": np.isin(np.arange(p), ekf.angles).astype(float),
                 "EKF_STATE_PERIODS": np.array([ekf.state_periods.get(i, 0.0)
                                                for i in range(ne)])}
+            stops = np.array([[i, j, lo, hi] for i, (j, lo, hi) in sorted(ekf.stops.items())],
+                             float).reshape(-1, 4)
+            ekf_constants.update({"EKF_STOP_STATE": stops[:, 0], "EKF_STOP_INPUT": stops[:, 1],
+                                  "EKF_STOP_LO": stops[:, 2], "EKF_STOP_HI": stops[:, 3]})
         constants = {
             "NX": nx, "M": m, "NE": ne, "NP": p, "NZ": nz, "TOTAL": total,
             "KERNEL_COORDINATES": self._kernel_coordinates, **coordinates.constants,
@@ -326,6 +389,7 @@ class CarLoopKernel(LeafSystem):
             "COV": offsets["covariance"], "INN": offsets["innovation"], "NIS": offsets["nis"],
             "MEAS": offsets["measurement"], "XC": offsets["at_law"], "SOLVE": offsets["solve"],
             "DET": offsets["det"], "B_FINITE": offsets["b_finite"], "GAINS": offsets["gains"],
+            "STARTED": offsets["started"],
             **ekf_constants}
         self._gains = gains
         self._nz = nz
@@ -355,10 +419,14 @@ class CarLoopKernel(LeafSystem):
         types (the state arrives read-only)."""
         state = default.copy()
         state.setflags(write=False)
-        with np.errstate(all="ignore"):
-            self.kernels.prime(0.0, default.copy(), self._no_noise)  # as prime_samples calls it
-            s1 = self.kernels.estimate(self.offset, state, self._no_noise)
-            self.kernels.control(self.offset, s1, np.zeros(self._nz))
+
+        def calls():
+            with np.errstate(all="ignore"):
+                self.kernels.prime(0.0, default.copy(), self._no_noise)  # as prime_samples
+                s1 = self.kernels.estimate(self.offset, state, self._no_noise)
+                self.kernels.control(self.offset, s1, np.zeros(self._nz))
+
+        first_calls(calls)
 
     def _state(self, context):
         return context.get_discrete_state(self._state_index).get_value()
@@ -386,7 +454,7 @@ class CarLoopKernel(LeafSystem):
             except ValueError as err:
                 err.event_time = t_ekf  # the reference's EKF fails at its own instant
                 raise
-            law_input = x
+            law_input = self._to_law @ x
         else:
             law_input = s[o["at_law"]:o["at_law"] + len(self.tfl.form.x)]
         if self.controller.guard is not None:

@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
-from cvdrake.kernels import glue_sources, kernel_module
+from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.plants import EulerStateFromRigidBody
 from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
 from cvdrake.tfl import SINGULAR_RATIO
@@ -423,11 +423,16 @@ class CVLoopKernel(LeafSystem):
         state = default.copy()
         state.setflags(write=False)
         z = self._zeros
-        with np.errstate(all="ignore"):
-            self.kernels.prime(0.0, default.copy(), z["imu_noise"], z["ips_noise"],
-                               z["motor_noise"])
-            self.kernels.block_step(0, state, z["imu_noise"], z["ips_noise"], z["motor_noise"])
-            self.kernels.observables_at(0.0, state)
+
+        def calls():
+            with np.errstate(all="ignore"):
+                self.kernels.prime(0.0, default.copy(), z["imu_noise"], z["ips_noise"],
+                                   z["motor_noise"])
+                self.kernels.block_step(0, state, z["imu_noise"], z["ips_noise"],
+                                        z["motor_noise"])
+                self.kernels.observables_at(0.0, state)
+
+        first_calls(calls)
 
     def _state(self, context):
         return context.get_discrete_state(self._state_index).get_value()

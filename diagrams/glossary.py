@@ -205,7 +205,9 @@ METRICS = [
     (r"max_steering_deg", "deg", "largest |steering angle|"),
     (r"estimation_error_rms_x[12]", "m", "RMS error of the EKF's estimate of the position "
                                          "x1 or x2"),
-    (r"estimation_error_rms_x[34]", "rad", "RMS error of its heading x3 or steering x4"),
+    (r"estimation_error_rms_x[34]", "rad", "RMS error of its heading x3 or servo angle x4"),
+    (r"estimation_error_rms_linkage", "rad", "RMS error of its estimate of the linkage "
+                                             "error (the wheels' angle less the servo's)"),
     (r"estimation_error_rms_x5", "m/s", "RMS error of its speed offset x5 = zeta1"),
     (r"estimation_error_rms_x6", "m/s^2", "RMS error of its x6 = zeta2"),
     # chapters 4-5

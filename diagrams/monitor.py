@@ -9,12 +9,20 @@ it costs a time read and two comparisons. Every `check_period` seconds of simula
 - every 8th check, every sample logged since and every continuous and discrete state entry
   is finite (else status "stopped", naming the first non-finite logged sample if there is
   one, else the system whose state it is): each sample is checked, within 8 log periods;
+  and every logged attitude (nine columns R11 ... R33) is a rotation to within
+  `cvdrake.so3.DRIFT_TOL` (||R^T R - I||_F; else "stopped": the integration lost the
+  rotation), at the log samples, so both engines check the same instants;
 - the wall-clock budget of the innermost `wall_budget(seconds)` is not used up ("stopped");
+- the run makes progress: `STALL_WINDOW_S` (60) seconds of wall time that advance the
+  simulated time by less than `STALL_FLOOR` (1e-3) times as much stop the run ("stopped",
+  "integrator stalled", with the last step's length): an integrator crawling through a
+  stiff or near-singular stretch gets a verdict in minutes, not at the wall budget;
 - the steps have not collapsed: `COLLAPSE_STEPS` or more steps that together advanced
   simulated time by less than `COLLAPSE_SPAN` (1e-9 s) stop the run ("stopped").
 
 The first failed check ends the run at that step; `RunMonitor.stop` then says why;
-`simulate` also checks the whole logs once the run ends.
+`simulate` also checks the samples logged since the last check once the run ends
+(`RunMonitor.check_logs`).
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.framework import Diagram, EventStatus
 
+from cvdrake.so3 import DRIFT_TOL
 from cvdrake.diagrams.config import ConfigError, brief
 
 __all__ = [
@@ -42,6 +51,8 @@ __all__ = [
     "MAX_WALL_BUDGET_S",
     "COLLAPSE_STEPS",
     "COLLAPSE_SPAN",
+    "STALL_WINDOW_S",
+    "STALL_FLOOR",
 ]
 
 DEFAULT_WALL_BUDGET_S = 1800.0
@@ -49,6 +60,8 @@ DEFAULT_WALL_BUDGET_S = 1800.0
 MAX_WALL_BUDGET_S = 1e6
 COLLAPSE_STEPS = 256
 COLLAPSE_SPAN = 1e-9
+STALL_WINDOW_S = 60.0
+STALL_FLOOR = 1e-3  # simulated s per wall s; the slowest engine runs at ~0.05 or more
 _SINKS_EVERY = 8  # full checks between two checks of the newly logged samples
 _SUM = np.add.reduce
 _NOTHING = EventStatus.DidNothing()
@@ -122,6 +135,20 @@ def _leaf_systems(diagram):
             yield system
 
 
+_ROTATION_COLUMNS = [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
+
+
+def _rotation_starts(columns) -> list[int]:
+    """Where a run of the nine columns R11 ... R33 (a logged attitude) starts."""
+    return [k for k in range(len(columns) - 8) if list(columns[k:k + 9]) == _ROTATION_COLUMNS]
+
+
+def _orthogonality_defects(rows) -> np.ndarray:
+    """||R^T R - I||_F per column of `rows` (9, N: R row-major)."""
+    R = rows.T.reshape(-1, 3, 3)
+    return np.linalg.norm(np.einsum("nji,njk->nik", R, R) - np.eye(3), axis=(1, 2))
+
+
 def _first_bad(values) -> tuple[int, float]:
     k = int(np.argmax(~np.isfinite(values)))
     return k, float(values[k])
@@ -135,6 +162,7 @@ class RunMonitor:
         self.diagram = diagram
         self.check_period = float(check_period)
         self.channels = [(name, sink, list(columns), 0) for name, sink, columns in channels]
+        self._rotations = {name: _rotation_starts(columns) for name, _, columns in channels}
         self.bounds = tuple(bounds)
         self.stop: Stop | None = None
         budget = _BUDGET.get()
@@ -143,6 +171,9 @@ class RunMonitor:
         self._checks = 0
         self._next_check = -math.inf
         self._window = (-math.inf, 0)  # (time, calls) when the time last moved on
+        self._progress = (time.monotonic(), None)  # (wall, simulated time) of the window
+        self._last_t = None  # the simulated time of the previous step
+        self._step = 0.0  # the last step's length when last checked
 
     def install(self, simulator):
         simulator.set_monitor(self)
@@ -150,8 +181,10 @@ class RunMonitor:
     def __call__(self, context):
         self._calls += 1
         t = context.get_time()
+        last, self._last_t = self._last_t, t
         if t < self._next_check and self._calls % COLLAPSE_STEPS:
             return _NOTHING
+        self._step = t - last if last is not None else 0.0
         # a hair early, so the checks fall on the log samples (whose outputs are cached)
         self._next_check = t + self.check_period * (1.0 - 1e-9)
         try:
@@ -184,17 +217,21 @@ class RunMonitor:
         screens for non-finite entries (a NaN or an infinity makes the sum non-finite);
         only a suspect array is searched entry by entry."""
         t = context.get_time()
-        if self._deadline is not None and time.monotonic() > self._deadline:
+        now = time.monotonic()
+        if self._deadline is not None and now > self._deadline:
             return Stop("stopped", t, f"wall-clock budget of {self._budget:g} s used up")
+        stall = self._stalled(t, now)
+        if stall is not None:
+            return stall
         self._checks += 1
         if self._checks % _SINKS_EVERY == 1:
-            stop = self._check_logs(context) or self._check_states(context)
+            stop = self.check_logs(context) or self._check_states(context)
             if stop is not None:
                 return stop
         for bound in self.bounds:
             value = float(bound.value(context))
             if not math.isfinite(value):
-                return (self._check_logs(context) or self._check_states(context)
+                return (self.check_logs(context) or self._check_states(context)
                         or Stop("stopped", t, f"{bound.name} is not finite ({value})"))
             if value > bound.limit:
                 unit = f" {bound.unit}" if bound.unit else ""
@@ -208,17 +245,33 @@ class RunMonitor:
         t = context.get_time()
         xc = context.get_continuous_state_vector().CopyToVector()
         if not math.isfinite(_SUM(xc)) and not np.all(np.isfinite(xc)):
-            return self._check_logs(context) or Stop("stopped", t,
+            return self.check_logs(context) or Stop("stopped", t,
                                                      self._bad_state(context, "continuous"))
         discrete = context.get_discrete_state()
         for i in range(discrete.num_groups()):
             xd = discrete.value(i)
             if not math.isfinite(_SUM(xd, axis=None)) and not np.all(np.isfinite(xd)):
-                return self._check_logs(context) or Stop("stopped", t,
+                return self.check_logs(context) or Stop("stopped", t,
                                                          self._bad_state(context, "discrete"))
         return None
 
-    def _check_logs(self, context) -> Stop | None:
+    def _stalled(self, t, now) -> Stop | None:
+        """A Stop if the last STALL_WINDOW_S of wall time advanced the simulated time by less
+        than STALL_FLOOR times as much (module doc)."""
+        wall0, t0 = self._progress
+        if t0 is None:
+            self._progress = (now, t)
+            return None
+        if now - wall0 < STALL_WINDOW_S:
+            return None
+        self._progress = (now, t)
+        if t - t0 < STALL_FLOOR * (now - wall0):
+            return Stop("stopped", t, f"integrator stalled: {t - t0:.3g} s simulated in "
+                                      f"{now - wall0:.0f} s of wall time (last step "
+                                      f"{self._step:.3g} s)")
+        return None
+
+    def check_logs(self, context) -> Stop | None:
         """The samples logged since the last look: a Stop at the first non-finite one."""
         for i, (name, sink, columns, seen) in enumerate(self.channels):
             log = sink.FindLog(context)
@@ -231,6 +284,15 @@ class RunMonitor:
                     when = float(log.sample_times()[seen + k])
                     return Stop("stopped", when, f"signal '{name}.{columns[col]}' became "
                                                  f"non-finite ({value})")
+                for start in self._rotations[name]:
+                    defects = _orthogonality_defects(fresh[start:start + 9])
+                    if np.max(defects) > DRIFT_TOL:
+                        k = int(np.argmax(defects > DRIFT_TOL))
+                        when = float(log.sample_times()[seen + k])
+                        return Stop("stopped", when, f"the attitude '{name}.R' left SO(3) "
+                                                     f"(||R^T R - I|| = {defects[k]:.3g}, "
+                                                     f"beyond {DRIFT_TOL:g}): the "
+                                                     "integration lost the rotation")
                 self.channels[i] = (name, sink, columns, n)
         return None
 

@@ -9,6 +9,12 @@ file is removed. `output_directory(DIR)` creates DIR and holds an exclusive lock
 refused at once with a ConfigError instead of mixing its files with the first one's. The
 lock file is removed when the lock is released, and DIR too if the block created it and
 left it empty (a run that failed before writing).
+
+A directory holds the results of one kind of writer (`KINDS`: a run, a campaign or an
+analysis), recorded in `DIR/.cvdrake-kind` when it is first written; a writer of another
+kind is refused in one line (a directory from before the record is recognised by its files:
+`runs.csv` a campaign's, `result.json` an analysis', `summary.json` a run's). Holding the
+lock, the writer also removes the temporary files a killed writer left (`.tmp-*`).
 """
 
 from __future__ import annotations
@@ -23,9 +29,15 @@ from contextlib import contextmanager
 from cvdrake.diagrams.config import ConfigError, brief
 
 __all__ = ["atomic_write", "write_text", "write_json", "save_figure", "output_directory",
-           "remove_listed_files", "LOCK_NAME"]
+           "remove_listed_files", "LOCK_NAME", "KIND_NAME", "KINDS", "ENVIRONMENT_ERRNOS"]
 
 LOCK_NAME = ".lock"
+KIND_NAME = ".cvdrake-kind"
+KINDS = {"run": "a run's", "campaign": "a campaign's", "analysis": "an analysis'"}
+_TMP_PREFIX = ".tmp-"
+ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS})
+"""Errors of the machine, not of the input: a full disk, a quota, an I/O error, a
+read-only file system. Writing a result never swallows them."""
 
 
 def _umask() -> int:
@@ -52,7 +64,7 @@ def atomic_write(path: str, write):
     `path` (readable as the umask allows); the temporary file never survives a failure."""
     directory = os.path.dirname(os.path.abspath(path))
     suffix = os.path.splitext(path)[1]
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=directory)
+    fd, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=suffix, dir=directory)
     try:
         os.close(fd)
         write(tmp)
@@ -115,10 +127,46 @@ def remove_listed_files(directory: str, listing: str):
         pass
 
 
+def _kind_of(path: str) -> str | None:
+    """The kind of writer whose results `path` holds (module doc), None for none."""
+    try:
+        with open(os.path.join(path, KIND_NAME)) as fh:
+            kind = fh.read().strip()
+        if kind in KINDS:
+            return kind
+    except OSError:
+        pass
+    for name, kind in (("runs.csv", "campaign"), ("result.json", "analysis"),
+                       ("summary.json", "run")):
+        if os.path.isfile(os.path.join(path, name)):
+            return kind
+    return None
+
+
+def _claim(path: str, kind: str, shown: str):
+    """Record `kind` as the writer of `path`, or ConfigError if it holds another kind's
+    results; remove the temporary files a killed writer left."""
+    found = _kind_of(path)
+    if found is not None and found != kind:
+        raise ConfigError(f"output directory '{shown}' holds {KINDS[found]} results, not "
+                          f"{KINDS[kind]}; choose another --out")
+    if found is None:
+        write_text(os.path.join(path, KIND_NAME), kind)
+    for name in os.listdir(path):
+        if name.startswith(_TMP_PREFIX):
+            try:
+                os.remove(os.path.join(path, name))
+            except OSError:
+                pass
+
+
 @contextmanager
-def output_directory(path: str):
-    """Create directory `path` if needed and hold its lock for the block (see the module
-    doc); ConfigError if `path` is not a usable directory or another run holds the lock."""
+def output_directory(path: str, kind: str = "run"):
+    """Create directory `path` if needed and hold its lock for the block, as the writer
+    of `kind` (a key of `KINDS`; see the module doc); ConfigError if `path` is not a usable
+    directory, holds another kind's results, or another writer holds the lock."""
+    if kind not in KINDS:
+        raise ValueError(f"output_directory: kind must be one of {', '.join(KINDS)}")
     shown = brief(str(path))
     if os.path.exists(path) and not os.path.isdir(path):
         raise ConfigError(f"output directory '{shown}' exists and is not a directory")
@@ -135,6 +183,13 @@ def output_directory(path: str):
         _remove_if_empty(path, created)
         raise
     try:
+        _claim(path, kind, shown)
+    except BaseException:
+        os.remove(lock)
+        os.close(fd)
+        _remove_if_empty(path, created)
+        raise
+    try:
         yield path
     finally:
         try:
@@ -146,9 +201,12 @@ def output_directory(path: str):
 
 
 def _remove_if_empty(path: str, created: bool):
-    """A directory this run created and left empty (it failed before writing) goes."""
+    """A directory this run created and left empty (it failed before writing: nothing but
+    the record of its kind) goes."""
     if created:
         try:
+            if os.listdir(path) == [KIND_NAME]:
+                os.remove(os.path.join(path, KIND_NAME))
             os.rmdir(path)
         except OSError:
             pass

@@ -8,13 +8,15 @@ duration / 10] (from `MIN_SAMPLES` to `MAX_SAMPLES` samples per channel), `settl
 the seed must lie in [0, `RUN_SEED_MAX`] and the wall-clock budget `max_wall` in
 (0, 1e6] s.
 
-A run ends with a status: "ok"; "stopped" (the run monitor or a system stopped it: a
-non-finite state or signal, a singularity, a step collapse, the wall-clock budget, or a
-metric that came out non-finite); "diverged" (a scenario `Bound` was exceeded during the
-run, or a finished run's metric exceeds its `Scenario.metric_limits`). Only "ok" returns:
-otherwise `run` raises `SimulationError` (`RunDiverged` for "diverged") whose `result` is
-the `RunResult` of what ran, after writing its files, so that no caller takes it for a
-success.
+A run ends with a status (`STATUSES`): "ok"; "unsettled" (it finished, but a metric misses
+its `Scenario.metric_limits` in a run shorter than the scenario's settling horizon: too
+short to judge); "stopped" (the run monitor or a system stopped it: a non-finite state or
+signal, a singularity, a step collapse, the wall-clock budget, or a metric that came out
+non-finite); "diverged" (a scenario `Bound` was exceeded during the run, or a finished run
+at least as long as the settling horizon misses a metric limit). "ok" and "unsettled"
+return (the latter with its `reason`); otherwise `run` raises `SimulationError`
+(`RunDiverged` for "diverged") whose `result` is the `RunResult` of what ran, after
+writing its files, so that no caller takes it for a success.
 
 Output directory layout (written through `cvdrake.diagrams.results`: locked while a run
 writes, every file atomic; the previous result's `summary.json` and the files it lists
@@ -38,7 +40,8 @@ holds one complete result):
     diagram.dot / diagram.png (/ diagram.svg)   the Diagram that ran (finished runs only)
 
 A stopped or diverged-during-the-run result has no metrics (`metrics` is empty); a run that
-finished but exceeds a metric limit keeps its metrics, with status "diverged".
+finished but exceeds a metric limit keeps its metrics, with status "diverged" or
+"unsettled".
 """
 
 from __future__ import annotations
@@ -54,9 +57,10 @@ from importlib import metadata
 
 import numpy as np
 
-from cvdrake.diagrams.config import ConfigError, brief
+from cvdrake.diagrams.config import ConfigError, brief, first_line
 from cvdrake.diagrams.monitor import DEFAULT_WALL_BUDGET_S, check_wall_budget, wall_budget
 from cvdrake.diagrams.results import (
+    ENVIRONMENT_ERRNOS,
     atomic_write,
     output_directory,
     remove_listed_files,
@@ -72,11 +76,23 @@ from cvdrake.diagrams.simulation import (
     SimulationError,
     simulation_clock,
 )
-from cvdrake.diagrams.timeseries import load_log, save_log
+from cvdrake.diagrams.timeseries import finite_part, load_log, save_log
 
 __all__ = ["RunResult", "run", "replay_run", "run_scene", "resolved_config",
            "check_run_settings", "check_run_seed", "versions", "MIN_SAMPLES", "MAX_SAMPLES",
-           "RUN_SEED_MAX", "SEED_SPAN"]
+           "RUN_SEED_MAX", "SEED_SPAN", "STATUSES"]
+
+STATUSES = {
+    "ok": (0, "finished inside every bound, every metric within its limit"),
+    "unsettled": (0, "finished inside every bound, but a metric misses its limit in a run "
+                     "shorter than the scenario's settling horizon: too short to judge "
+                     "(one warning line)"),
+    "diverged": (1, "a scenario bound crossed during the run, or a metric beyond its limit "
+                    "after a run at least as long as the settling horizon"),
+    "stopped": (1, "a non-finite state or signal, a system's singularity, an EKF "
+                   "divergence, a stalled integrator or the wall-clock budget ended the run"),
+}
+"""Status of a run -> (the command's exit status, when a run gets it)."""
 
 MIN_SAMPLES = 10
 MAX_SAMPLES = 10**7
@@ -88,8 +104,8 @@ RUN_SEED_MAX = SEED_MAX + 1 - SEED_SPAN
 @dataclass
 class RunResult:
     """A run: everything `summary.json` holds, the series, and the files written.
-    `status` is "ok", "stopped" or "diverged"; `reason` (one line) and `stop_time`
-    (simulated s, None if the run reached its end) say why a run is not "ok"."""
+    `status` is one of `STATUSES`; `reason` (one line) and `stop_time` (simulated s,
+    None if the run reached its end) say why a run is not "ok"."""
 
     scenario: str
     seed: int
@@ -229,7 +245,8 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
             # signal and metric is refused by the monitor or below
             with wall_budget(max_wall), np.errstate(divide="ignore", invalid="ignore",
                                                     over="ignore"), simulation_clock() as clock:
-                output = scenario.simulate(config, seed=seed, progress=progress)
+                output = _after_start(clock, scenario.simulate, config, seed=seed,
+                                      progress=progress)
         except SimulationError as err:
             wall = time.perf_counter() - start
             series = err.series or {}
@@ -255,7 +272,12 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
             error = SimulationError(stopped, series=output.series)
         else:
             exceeded = _exceeded(metrics, scenario.metric_limits)
-            if exceeded:
+            duration, horizon = float(config["duration"]), scenario.horizon(config)
+            if exceeded and duration < horizon:
+                result.status = "unsettled"
+                result.reason = (f"{exceeded} after {duration:g} s, shorter than the "
+                                 f"{horizon:g} s the scenario needs to settle")
+            elif exceeded:
                 result.status, result.reason = "diverged", exceeded
                 error = RunDiverged(exceeded, series=output.series)
         if out is not None:
@@ -264,6 +286,22 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
         error.result = result
         raise error
     return result
+
+
+def _after_start(clock, simulate, config, **kwargs):
+    """`simulate(config, **kwargs)`, where a ValueError, ArithmeticError or RuntimeError
+    raised once a simulation has started (`clock.started`) is the run's failure: a
+    `SimulationError` (status "stopped") with its cause, never bad input. Before that,
+    errors pass unchanged: the input checks of building a loop."""
+    try:
+        return simulate(config, **kwargs)
+    except (SimulationError, ConfigError):
+        raise
+    except (ValueError, ArithmeticError, RuntimeError) as err:
+        if not clock.started:
+            raise
+        raise SimulationError(f"{type(err).__name__} after the run started: "
+                              f"{first_line(err)}") from err
 
 
 def _last_time(series: dict) -> float:
@@ -314,9 +352,11 @@ def _exceeded(metrics: dict, limits: dict) -> str | None:
 
 def run_scene(name: str, config: dict, series: dict):
     """The Scene of a run of scenario `name` (its `scene` function over the config and the
-    series, titled with the name), or None if the scenario has none or nothing was logged."""
+    series up to their first non-finite sample, titled with the name), or None if the
+    scenario has none or nothing finite was logged."""
     scenario = get_scenario(name)
-    if scenario.scene is None or not series:
+    series = finite_part(series)  # a stopped run replays up to its last finite sample
+    if scenario.scene is None or not series or not any(len(s.t) for s in series.values()):
         return None
     scene = scenario.scene(config, series)
     if scene is not None:
@@ -340,7 +380,19 @@ def _write_replay(scene, out: str, note: str) -> dict:
 
 def _write(result: RunResult, output, out: str, plots: bool):
     """Write the result's files into the locked directory `out` (see the module doc);
-    `output` (the ScenarioOutput) is None for a run that stopped."""
+    `output` (the ScenarioOutput) is None for a run that stopped. A failure to write is
+    never bad input: an OSError passes as it is (a full disk says so), anything else
+    becomes a RuntimeError naming the writing."""
+    try:
+        _write_files(result, output, out, plots)
+    except (OSError, KeyboardInterrupt):
+        raise
+    except Exception as err:
+        raise RuntimeError(f"writing the results into '{brief(out)}' failed: "
+                           f"{type(err).__name__}: {first_line(err)}") from err
+
+
+def _write_files(result: RunResult, output, out: str, plots: bool):
     remove_listed_files(out, "summary.json")
     files = []
     if result.series:
@@ -356,6 +408,8 @@ def _write(result: RunResult, output, out: str, plots: bool):
                 result.status, result.reason, result.stop_time))
             files.append("replay.html")
     except Exception as err:  # a replay that fails costs the replay, never the result
+        if isinstance(err, OSError) and err.errno in ENVIRONMENT_ERRNOS:
+            raise  # a full disk costs the result too: it is reported, not swallowed
         scene = None
         result.replay = {"error": f"{type(err).__name__}: {brief(str(err))}"}
     if plots and output is not None:

@@ -12,7 +12,12 @@ config parser and the runner what a valid config and a successful run are:
 - `matrix_keys`: dotted key -> n, for gains and inertias given as a number, a diagonal or a
   full n x n matrix (read with `cvdrake.diagrams.config.as_matrix`);
 - `metric_limits`: metric name -> largest value of a run that converged; a finished run
-  beyond it has status "diverged";
+  beyond it has status "diverged", or "unsettled" if it was shorter than the scenario's
+  `settling_horizon`;
+- `settling_horizon`: the shortest run [s] whose end-of-run metrics the limits judge: a
+  number or a function of the config; if not declared, the config's `settle_time` where
+  it has one (its metrics are taken after it), else the default duration. A run shorter
+  than it that misses a limit has not had the time to settle;
 - `dependent_defaults(defaults, config) -> defaults`: defaults that follow a choice the
   user made (the body of the chosen vehicle); the overrides are applied to what it returns;
 - `scene(config, series) -> Scene | None`: the run in space (`cvdrake.diagrams.scene`),
@@ -65,9 +70,18 @@ class Scenario:
     ranges: dict = field(default_factory=dict)
     matrix_keys: dict = field(default_factory=dict)
     metric_limits: dict = field(default_factory=dict)
+    settling_horizon: float | Callable[[dict], float] | None = None
     dependent_defaults: Callable[[dict, dict], dict] | None = None
     scene: Callable[[dict, dict], object] | None = None
     thesis: str = ""
+
+    def horizon(self, config: dict) -> float:
+        """The settling horizon [s] of a run with the resolved `config` (module doc)."""
+        if callable(self.settling_horizon):
+            return float(self.settling_horizon(config))
+        if self.settling_horizon is not None:
+            return float(self.settling_horizon)
+        return float(config.get("settle_time", self.defaults["duration"]))
 
     def resolve(self, overrides: dict) -> dict:
         """The defaults with `overrides` (nested or dotted keys), validated against the
@@ -97,6 +111,11 @@ def register(scenario: Scenario) -> Scenario:
         scenario = replace(scenario, defaults={**scenario.defaults, "replay": True})
     check_declarations(scenario.name, scenario.defaults, scenario.choices, scenario.ranges,
                        scenario.matrix_keys)
+    horizon = scenario.settling_horizon
+    if horizon is not None and not callable(horizon) and not (
+            isinstance(horizon, (int, float)) and horizon > 0):
+        raise ValueError(f"scenario {scenario.name!r}: settling_horizon must be a positive "
+                         f"number of seconds, got {horizon!r}")
     for metric, limit in scenario.metric_limits.items():
         if not (isinstance(limit, (int, float)) and limit == limit):
             raise ValueError(f"scenario {scenario.name!r}: metric_limits['{metric}'] must be "

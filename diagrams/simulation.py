@@ -174,10 +174,12 @@ def check_seed(seed) -> int:
 
 class SimulationClock:
     """Wall time [s] spent advancing simulators (`Initialize` and `AdvanceTo`, not building
-    or scoring) while it is active (`simulation_clock()`)."""
+    or scoring) while it is active (`simulation_clock()`), and whether a simulation has
+    started (`started`: from then on a failure is the run's, not its input's)."""
 
     def __init__(self):
         self.seconds = 0.0
+        self.started = False
 
 
 _CLOCK = contextvars.ContextVar("simulation_clock", default=None)
@@ -224,6 +226,9 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
         initialize(context)
     prime_sample_holds(diagram, context)
     start = time.perf_counter()
+    clock = _CLOCK.get()
+    if clock is not None:
+        clock.started = True
     try:
         status = simulator.Initialize()
         if status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
@@ -234,22 +239,14 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
                                                                  context.get_time()),
                               series=logs.collect(context)) from err
     finally:
-        clock = _CLOCK.get()
         if clock is not None:
             clock.seconds += time.perf_counter() - start
     series = logs.collect(context)
-    stop = monitor.stop
+    stop = monitor.stop or monitor.check_logs(context)  # the samples since the last check
     if stop is not None:
         if stop.status == "diverged":
             raise RunDiverged(stop.reason, time=stop.time, series=series)
         raise SimulationError(stop.reason, time=stop.time, series=series)
-    for name, s in series.items():
-        bad = ~np.all(np.isfinite(s.data), axis=1)
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            col = s.columns[int(np.argmax(~np.isfinite(s.data[k])))]
-            raise SimulationError(f"signal '{name}.{col}' became non-finite",
-                                  time=float(s.t[k]), series=series)
     return series
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.primitives import LogVectorOutput
 
-__all__ = ["Series", "Logs", "save_log", "load_log"]
+__all__ = ["Series", "Logs", "save_log", "load_log", "finite_part"]
 
 
 @dataclass
@@ -86,10 +86,37 @@ def save_log(path: str, series: dict[str, Series]):
 
 
 def load_log(path: str) -> dict[str, Series]:
-    """Read a `log.npz` written by `save_log`."""
-    with np.load(path) as npz:
-        names = sorted({k.rsplit(".", 1)[0] for k in npz.files})
-        return {
-            n: Series(npz[f"{n}.t"], npz[f"{n}.data"], [str(c) for c in npz[f"{n}.columns"]])
-            for n in names
-        }
+    """Read a `log.npz` written by `save_log`; ConfigError (one line) for a file that is
+    not one (cut short, corrupted, or another kind of file): it is never unpickled."""
+    import zipfile
+
+    from cvdrake.diagrams.config import ConfigError, brief, first_line
+
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            names = sorted({k.rsplit(".", 1)[0] for k in npz.files})
+            out = {n: Series(np.asarray(npz[f"{n}.t"], float), np.asarray(npz[f"{n}.data"],
+                                                                         float),
+                             [str(c) for c in npz[f"{n}.columns"]]) for n in names}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, AttributeError) as err:
+        raise ConfigError(f"'{brief(str(path))}' is not a log.npz of a run (cut short or "
+                          f"corrupted: {type(err).__name__}: {first_line(err, 80)})") from None
+    for n, s in out.items():
+        if s.data.ndim != 2 or len(s.t) != len(s.data) or s.data.shape[1] != len(s.columns):
+            raise ConfigError(f"'{brief(str(path))}' is not a log.npz of a run (channel "
+                              f"'{brief(n)}' has inconsistent shapes)")
+    return out
+
+
+def finite_part(series: dict[str, Series]) -> dict[str, Series]:
+    """The channels up to (not including) the first instant at which any of them holds a
+    non-finite sample: what a stopped run logged before it went wrong."""
+    first = np.inf
+    for s in series.values():
+        bad = ~np.all(np.isfinite(s.data), axis=1) if s.data.size else np.zeros(0, bool)
+        if np.any(bad):
+            first = min(first, float(s.t[int(np.argmax(bad))]))
+    if first == np.inf:
+        return series
+    return {n: Series(s.t[s.t < first], s.data[s.t < first], s.columns)
+            for n, s in series.items()}

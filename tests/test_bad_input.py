@@ -42,7 +42,7 @@ def refused(capsys, argv, fragment, status=2):
     (["frobnicate"], "invalid choice: 'frobnicate'"),                          # unknown command
     (["run"], "the following arguments are required: name"),                   # no scenario
     (["run", "rigid-body-tumble", "--frob"], "unrecognized arguments: --frob"),  # unknown option
-    (["run", "nope"], "unknown scenario 'nope'; available: "),                  # unknown scenario
+    (["run", "nope"], "unknown scenario 'nope' (the full list: cvdrake list)"),   # unknown scenario
     (["analyze", "nope"], "unknown analysis 'nope'"),                          # unknown analysis
     (["analyze"], "analyze needs an analysis name or --list"),                 # analyze, no name
 ], ids=["no-command", "unknown-command", "no-scenario", "unknown-option", "unknown-scenario",
@@ -106,7 +106,8 @@ def test_wall_budgets_that_are_not_usable(capsys, value):
 # --- config values -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("scenario,assignment,fragment", [
-    ("free-body-flips", "body.mass=1", "unknown config key 'body.mass'; valid keys:"),
+    ("free-body-flips", "body.mass=1",
+     "unknown config key 'body.mass'; did you mean 'body.m'"),
     ("free-body-flips", "initial.omega=[1, 2]", "config key 'initial.omega': expected list of 3"),
     ("free-body-flips", "body.m=heavy", "config key 'body.m': expected number"),
     ("free-body-flips", "body.m=1979-05-27", "config key 'body.m': expected number"),
@@ -220,8 +221,25 @@ def test_an_integrator_step_collapse_stops_in_one_line(capsys):
     assert line.startswith("cvdrake: rigid-body-tumble stopped at t = ")
 
 
-def test_a_shortened_run_that_has_not_converged_says_diverged(capsys):
-    line = refused(capsys, ["run", "attitude-stabilization", "--duration", "0.5"],
+@pytest.mark.parametrize("argv", [["run", "attitude-stabilization", "--duration", "1"],
+                                  ["run", "car-circle", "--duration", "2"]])
+def test_a_run_too_short_to_settle_is_unsettled_with_a_warning_not_diverged(capsys, argv,
+                                                                              tmp_path):
+    code = main([*argv, "--out", str(tmp_path), "--no-plots"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    lines = [ln for ln in captured.err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith(f"cvdrake: warning: {argv[1]} unsettled: ")
+    assert "exceeds its limit" in lines[0] and "the scenario needs to settle" in lines[0]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "unsettled" and summary["metrics"]
+    assert summary["reason"] in lines[0]
+
+
+def test_a_run_long_enough_to_settle_that_misses_its_limit_is_diverged(capsys):
+    # (6.19) with a tenth of its gains has not settled after the scenario's 10 s
+    line = refused(capsys, ["run", "attitude-stabilization", "--set", "attitude.K1=0.3",
+                            "--set", "attitude.K2=0.1", "--no-plots"],
                    "exceeds its limit", status=1)
     assert line.startswith("cvdrake: attitude-stabilization diverged: final_attitude_error = ")
 
@@ -234,7 +252,8 @@ def test_an_unexpected_failure_is_one_line_unless_debugging(monkeypatch, capsys)
 
     monkeypatch.setattr(runner, "run", broken)
     refused(capsys, ["run", "rigid-body-tumble"],
-            "cvdrake: internal error: ZeroDivisionError: float division by zero", status=1)
+            "cvdrake: internal error: ZeroDivisionError: float division by zero (rerun with "
+            "CVDRAKE_DEBUG=1 for the traceback)", status=1)
     monkeypatch.setenv("CVDRAKE_DEBUG", "1")
     with pytest.raises(ZeroDivisionError):
         main(["run", "rigid-body-tumble"])
@@ -277,3 +296,17 @@ def test_the_installed_command_gives_one_line(args, status, fragment):
     line = _one_line(proc.stderr, "cvdrake: error: " if status == 2 else "cvdrake: ")
     assert proc.returncode == status and fragment in line, line
     assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (["run", "dmeo"], "did you mean 'demo'? (the full list: cvdrake list)"),
+    (["run", "demo", "--set", "body.mas=2"], "did you mean 'body.m'"),
+    (["run", "car-circle", "--set", "controller.k_transverse=[1,2,3]"],
+     "did you mean 'controller.k_transversal'"),
+    (["run", "demo", "--set", "zzzzzz=1"], "'zzzzzz' (the full list: --print-config)"),
+    (["analyze", "attitude-eigenvalue"], "did you mean 'attitude-eigenvalues'?"),
+    (["campaign", "demo-seed"], "did you mean 'demo-seeds'?"),
+])
+def test_an_unknown_name_gets_its_closest_matches_in_a_short_line(capsys, argv, hint):
+    line = refused(capsys, argv, hint)
+    assert len(line) <= 200, line

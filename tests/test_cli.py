@@ -44,7 +44,8 @@ def test_config_file_and_set_combine(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,fragment", [
     (["run", "nope"], "unknown scenario 'nope'"),
-    (["run", "free-body-flips", "--set", "body.mass=1"], "unknown config key 'body.mass'; valid keys:"),
+    (["run", "free-body-flips", "--set", "body.mass=1"],
+     "unknown config key 'body.mass'; did you mean 'body.m'"),
     (["run", "free-body-flips", "--set", "initial.omega=[1, 2]"], "config key 'initial.omega'"),
     (["run", "free-body-flips", "--set", "body.m=-1"], "config key 'body.m': -1.0 is outside its range"),
     (["run", "free-body-flips", "--set", "body.J=[[1,0,0],[0,1,0],[0,0,5]]"], "triangle inequality"),

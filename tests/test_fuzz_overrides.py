@@ -4,7 +4,8 @@ length, tables, dates, escape sequences, perturbed defaults). 200 cases are gene
 deterministically; 50 of them run under a 0.2 s `--duration` and a 60 s wall budget.
 
 Every run ends with status 0, 1 or 2, never a traceback nor an internal error, one line on
-stderr when it fails, and a `summary.json` (when written) with a status and no NaN/inf."""
+stderr when it fails or is unsettled, and a `summary.json` (when written) with a status and
+no NaN/inf."""
 
 import json
 import random
@@ -110,12 +111,15 @@ def test_a_fuzzed_override_never_breaks_the_command(index, tmp_path, capsys):
     if status:
         assert len(lines) == 1 and lines[0].startswith("cvdrake: "), err[:2000]
         assert lines[0].startswith("cvdrake: error: ") == (status == 2), lines[0]
+    elif lines:  # a run too short to settle says so in one warning line
+        assert len(lines) == 1 and lines[0].startswith(f"cvdrake: warning: {name} unsettled: ")
     summary_path = out / "summary.json"
     if summary_path.exists():
         assert status in (0, 1), err
         summary = json.loads(summary_path.read_text(), parse_constant=_no_constants)
-        assert summary["status"] == "ok" if status == 0 else summary["status"] in ("stopped",
-                                                                                   "diverged")
+        assert summary["status"] in (("ok", "unsettled") if status == 0 else
+                                     ("stopped", "diverged"))
+        assert (summary["status"] == "unsettled") == bool(lines and status == 0)
         assert (summary["reason"] is None) == (summary["status"] == "ok")
     else:
         assert status == 2, (status, err)

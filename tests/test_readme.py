@@ -102,3 +102,11 @@ def test_readme_numbers_match_a_fresh_run(run_key):
                 f"README does not show {printed} before its check of {name} {metric}"
             value = result.metrics[metric] / scale
             assert _rounds_to(value, printed), f"{name} {metric}: README {printed}, run {value:.6g}"
+
+
+def test_the_readme_s_table_of_statuses_is_the_runner_s():
+    from cvdrake.diagrams.runner import STATUSES
+
+    rows = re.findall(r"^\| `(\w+)` \| (\d) \| ", (ROOT / "README.md").read_text(), flags=re.M)
+    assert {name: int(code) for name, code in rows} == \
+        {name: code for name, (code, _) in STATUSES.items()}

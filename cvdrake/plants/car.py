@@ -40,11 +40,13 @@ def CarPlant_(T):
         ``linkage_error`` [rad]: the wheels stand at x4 + linkage_error (an error of the
         steering linkage that a controller's model does not know, §3.3.1);
         ``limit_steering``: hold x4 inside +-max_steering_deg (the servo's travel; floats
-        only). With the defaults the model is (3.1) exactly.
+        only); ``linkage_state``: the linkage error is a fifth state b (constant, b' = 0;
+        ``state`` then has 5 entries, the wheels stand at x4 + b), for an estimator that
+        learns it. With the defaults the model is (3.1) exactly.
         """
 
         def _construct(self, params=None, *, linkage_error=0.0, limit_steering=False,
-                       converter=None):
+                       linkage_state=False, converter=None):
             LeafSystem_[T].__init__(self, converter)
             params = CarParams() if params is None else params
             if not isinstance(params, CarParams):
@@ -55,15 +57,20 @@ def CarPlant_(T):
             self.params = params
             self.linkage_error = float(linkage_error)
             self.limit_steering = bool(limit_steering)
-            self.DeclareContinuousState(BasicVector_[T](np.zeros(CAR_STATE_SIZE)))
+            self.linkage_state = bool(linkage_state)
+            if self.linkage_state and self.linkage_error:
+                raise ValueError("CarPlant: a linkage_state replaces the constant linkage_error")
+            size = CAR_STATE_SIZE + self.linkage_state
+            self.DeclareContinuousState(BasicVector_[T](np.zeros(size)))
             self.input_port = self.DeclareVectorInputPort("speed_steering_rate", 2)
             self.state_port = self.DeclareVectorOutputPort(
-                "state", CAR_STATE_SIZE, self._copy_state,
+                "state", size, self._copy_state,
                 prerequisites_of_calc={self.all_state_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, linkage_error=other.linkage_error,
-                            limit_steering=other.limit_steering, converter=converter)
+                            limit_steering=other.limit_steering,
+                            linkage_state=other.linkage_state, converter=converter)
 
         def _copy_state(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
@@ -76,7 +83,8 @@ def CarPlant_(T):
             derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
 
         def dynamics(self, x, u):
-            """State derivative for state `x` (4) and input `u` = (v, omega) (2)."""
+            """State derivative for state `x` (4, or 5 with the linkage state) and input
+            `u` = (v, omega) (2)."""
             v, omega = u[0], u[1]
             if self.limit_steering:
                 if is_symbolic(x[3], omega):
@@ -85,10 +93,12 @@ def CarPlant_(T):
                 limit = np.radians(self.params.max_steering_deg)
                 if value_of(x[3]) * np.sign(value_of(omega)) >= limit:
                     omega = 0.0 * omega  # at the stop, pushing outwards
-            wheels = x[3] + self.linkage_error if self.linkage_error else x[3]
-            return np.array(
-                [v * cos(x[2]), v * sin(x[2]), v * tan(wheels) / self.params.l, omega]
-            )
+            if self.linkage_state:
+                wheels = x[3] + x[4]
+            else:
+                wheels = x[3] + self.linkage_error if self.linkage_error else x[3]
+            rates = [v * cos(x[2]), v * sin(x[2]), v * tan(wheels) / self.params.l, omega]
+            return np.array(rates + [0.0 * omega] if self.linkage_state else rates)
 
     return Impl
 

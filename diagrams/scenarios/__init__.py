@@ -1,6 +1,6 @@
 """The named scenarios: importing this package registers them all."""
 
-from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.config import unknown_name
 from cvdrake.diagrams.scenario import Scenario, registered
 from cvdrake.diagrams.scenarios import (  # noqa: F401
     attitude,
@@ -24,11 +24,9 @@ def scenario_names() -> list[str]:
 
 
 def get_scenario(name: str) -> Scenario:
-    """The scenario called `name`; ConfigError listing the available ones otherwise."""
+    """The scenario called `name`; ConfigError naming the closest ones otherwise."""
     scenarios = registered()
     try:
         return scenarios[name]
     except KeyError:
-        raise ConfigError(
-            f"unknown scenario '{name}'; available: {', '.join(sorted(scenarios))}"
-        ) from None
+        raise unknown_name("scenario", name, scenarios, "cvdrake list") from None

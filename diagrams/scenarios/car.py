@@ -10,7 +10,8 @@ The IPS measures (x1, x2, x3) at 100 Hz; its noise is Table 4.1's positioning no
 `noise.scale` (100 by default: 1 mm and 0.5 deg, a ground robot tracked over WiFi rather
 than the quadrotor of chapter 4). The plant's wheels stand `linkage_error_deg` off the
 steering angle (7 deg, the most the Chameleon's linkage permits) and stop at +-27 deg;
-the controller and the EKF know neither. `ips_marker_offset` (forward, left) [m] moves the
+the controller knows neither, the EKF knows the stop and learns the linkage error
+(`cvdrake.diagrams.car`). `ips_marker_offset` (forward, left) [m] moves the
 IPS marker off the rear axle, the calibration error §3.3.2 names as the main error source.
 `--set estimator=none --set controller.period=0 --set linkage_error_deg=0` is the ideal
 loop: continuous feedback of the true state.
@@ -32,8 +33,8 @@ and a `log_period` off the 10 ms grid run on the reference engine, and the run s
 Metrics: `steady_state_path_error` (m, lim sup |e| taken as the largest |e| over the last
 30 % of the run; e the signed distance to the path, for the circle sqrt(x1^2 + x2^2) - r),
 `speed_error_rms` (m/s, v - v_ref over the same stretch), `estimation_error_rms_<x>` (per
-state, same stretch; x4's equals the linkage error: the EKF estimates the wheels' angle its
-model needs), `max_steering_deg`.
+state, same stretch, x4 the servo angle; `_linkage` that of the estimate of the linkage
+error, rad), `max_steering_deg`.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ import numpy as np
 from cvdrake.params import CarParams
 from cvdrake.paths import PATH_KINDS, make_path
 from cvdrake.sensors import IPS_PERIOD, NoiseProfile
-from cvdrake.diagrams.car import CAR_STATE_NAMES, build_car_loop
+from cvdrake.diagrams.car import ESTIMATE_NAMES, build_car_loop
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
@@ -208,8 +209,9 @@ def path_errors(series, path):
     return np.array([path.distance(p) for p in zip(s["x1"], s["x2"])])
 
 
-def car_metrics(series, path, speed):
-    """The metrics of the module doc, and the path error per sample."""
+def car_metrics(series, path, speed, linkage):
+    """The metrics of the module doc, and the path error per sample; `linkage`: the true
+    linkage error [rad]."""
     s = series["state"]
     e = path_errors(series, path)
     late = s.t >= (1.0 - _LATE) * s.t[-1]
@@ -218,23 +220,24 @@ def car_metrics(series, path, speed):
          "speed_error_rms": float(np.sqrt(np.mean((v[late] - speed) ** 2))),
          "max_steering_deg": float(np.degrees(np.max(np.abs(s["x4"]))))}
     if "estimate" in series:
-        err = estimation_errors(series)
-        for k, name in enumerate(CAR_STATE_NAMES):
+        err = estimation_errors(series, linkage)
+        for k, name in enumerate(ESTIMATE_NAMES):
             m[f"estimation_error_rms_{name}"] = float(np.sqrt(np.mean(err[late, k] ** 2)))
     return m, e
 
 
-def estimation_errors(series):
-    """x_hat - x per logged sample (N, 6), heading wrapped (and the steering modulo pi, the
-    period of the EKF's model in it). The estimate of x(t_k) is
-    published 0.1 ms after t_k, so the sample logged at t_k+1 is compared with the truth
-    logged at t_k (the log period is the IPS period); the first row is the initial guess."""
+def estimation_errors(series, linkage):
+    """x_hat - x per logged sample (N, 7: the EKF's state, `cvdrake.diagrams.car.
+    ESTIMATE_NAMES`, the linkage estimate's error against the true `linkage` [rad]),
+    heading wrapped. The estimate of x(t_k) is published 0.1 ms after t_k, so the sample
+    logged at t_k+1 is compared with the truth logged at t_k (the log period is the IPS
+    period); the first row is the initial guess."""
     s, est = series["state"].data, series["estimate"].data
-    err = np.empty_like(s)
-    err[0] = est[0] - s[0]
-    err[1:] = est[1:] - s[:-1]
+    truth = np.column_stack([s[:, :4], np.full(len(s), float(linkage)), s[:, 4:]])
+    err = np.empty_like(est)
+    err[0] = est[0] - truth[0]
+    err[1:] = est[1:] - truth[:-1]
     err[:, 2] = (err[:, 2] + np.pi) % (2 * np.pi) - np.pi
-    err[:, 3] = (err[:, 3] + 0.5 * np.pi) % np.pi - 0.5 * np.pi  # the model's x4 is mod pi
     return err
 
 
@@ -304,19 +307,20 @@ def _error_figure(title, runs):
     return make
 
 
-def _estimation_figure(title):
+def _estimation_figure(title, linkage):
     def make(series):
         s = series["state"]
-        err = estimation_errors(series)
+        err = estimation_errors(series, linkage)
         fig, ax = stacked_axes(3, title)
         ax[0].plot(s.t, 1000 * err[:, 0], label="x1")
         ax[0].plot(s.t, 1000 * err[:, 1], label="x2")
         ax[0].set_ylabel("position [mm]")
         ax[1].plot(s.t, np.degrees(err[:, 2]), label="x3 heading")
         ax[1].plot(s.t, np.degrees(err[:, 3]), label="x4 steering")
+        ax[1].plot(s.t, np.degrees(err[:, 4]), label="linkage")
         ax[1].set_ylabel("angle [deg]")
-        ax[2].plot(s.t, err[:, 4], label="x5 [m/s]")
-        ax[2].plot(s.t, err[:, 5], label="x6 [m/s^2]")
+        ax[2].plot(s.t, err[:, 5], label="x5 [m/s]")
+        ax[2].plot(s.t, err[:, 6], label="x6 [m/s^2]")
         ax[2].set_ylabel("extension states")
         for a in ax:
             a.legend(loc="upper right", fontsize=8)
@@ -330,12 +334,13 @@ def _run_single(config, defaults, *, seed=0, progress=None, name=""):
     path = _path(config, defaults)
     loop, series, engine, note = _simulate_one(config, path, config["initial"]["pose"],
                                                seed=seed, progress=progress, label=name)
-    metrics, e = car_metrics(series, path, config["speed"])
+    linkage = np.radians(config["linkage_error_deg"])
+    metrics, e = car_metrics(series, path, config["speed"], linkage)
     figures = {"path": _path_figure(f"{name}: {path.name}", path, [(series, e)]),
                "chains": _chains_figure(f"{name}: transformed states", config["speed"], path),
                "path_error": _error_figure(f"{name}: path error", [(series, e)])}
     if "estimate" in series:
-        figures["estimation"] = _estimation_figure(f"{name}: EKF estimation errors")
+        figures["estimation"] = _estimation_figure(f"{name}: EKF estimation errors", linkage)
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=engine,
                           engine_note=note)
@@ -351,7 +356,8 @@ def _six_runs(config, defaults, *, seed=0, progress=None, name="car-six-runs"):
                                                    progress=progress,
                                                    label=f"car-six-runs (run {k + 1})")
         diagram = loop.diagram
-        m, e = car_metrics(series, path, config["speed"])
+        m, e = car_metrics(series, path, config["speed"],
+                           np.radians(config["linkage_error_deg"]))
         runs.append((series, e))
         for key, value in m.items():
             metrics[f"run{k + 1}_{key}"] = value

@@ -346,4 +346,6 @@ register(Scenario(
             "notices it from the motor speeds and the chapter-5 law flies on, on three rotors",
     defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
     metric_limits=_LIMITS, scene=_scene,
+    # the limits judge the recovery: the failure plus the recovery_time limit
+    settling_horizon=lambda config: config["failure"]["time"] + _LIMITS["recovery_time"],
     thesis="beyond the thesis: chapter 7's cascade handing over to chapter 5's law"))

@@ -318,3 +318,56 @@ def test_the_campaign_command_lists_refuses_in_one_line_and_runs(tmp_path, capsy
                  "--out", str(tmp_path), "--no-plots"]) == 0
     out = capsys.readouterr().out
     assert "4 runs of attitude-stabilization" in out and (tmp_path / "runs.csv").exists()
+
+
+@pytest.mark.parametrize("spec, fragment", [
+    ({"grid": {"body.m": [1.0, -1.0]}},
+     "grid 'body.m' value 1 gives body.m = -1.0, which the scenario refuses: config key "
+     "'body.m'"),
+    ({"vary": {"body.m": {"distribution": "normal", "mean": 1.0, "std": 0.5}}},
+     "vary 'body.m' (normal) at its mean - 6 std gives body.m = -2.0"),
+    ({"vary": {"body.m": {"distribution": "uniform", "low": 1.0, "high": 1e9}}},
+     "vary 'body.m' (uniform) at its high gives body.m = 1000000000.0"),
+    ({"vary": {"body.J": {"scale": "uniform", "low": -1.0, "high": 2.0}}},
+     "vary 'body.J' (uniform) at its factor low"),
+    ({"vary": {"plant": {"scale": "uniform", "low": 0.5, "high": 2.0}}},
+     "vary 'plant' (scale): its value python is not a number"),
+    ({"vary": {"plant": {"distribution": "choice", "values": ["compiled", "pyton"]}}},
+     "vary 'plant' (choice) at its values[1] gives plant = pyton"),
+])
+def test_every_grid_value_and_the_support_of_every_distribution_are_checked_before_a_run(
+        spec, fragment, monkeypatch):
+    import cvdrake.analysis.campaign as campaign_module
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("a run started")
+
+    monkeypatch.setattr(campaign_module, "_dask_client", no_run)
+    c = campaign_from_table({"name": "spec", "scenario": "rigid-body-tumble", "runs": 4,
+                             "duration": 0.5, **spec})
+    with pytest.raises(ConfigError) as err:
+        run_campaign(c, workers=1)
+    assert fragment in str(err.value) and "\n" not in str(err.value)
+
+
+def test_an_unreachable_scheduler_is_refused_within_seconds():
+    start = time.monotonic()
+    with pytest.raises(ConfigError, match=r"no dask scheduler answers at 'tcp://127\.0\.0\.1:9' "
+                                          r"within 5 s"):
+        run_campaign(_small(runs=2), scheduler="tcp://127.0.0.1:9")
+    assert time.monotonic() - start < 15.0
+
+
+def test_a_campaign_its_first_run_says_takes_more_than_a_day_needs_yes(monkeypatch, tmp_path):
+    import cvdrake.analysis.campaign as campaign_module
+
+    plain = run_campaign(_small(runs=4), workers=1, out=str(tmp_path / "c"), plots=False)
+    monkeypatch.setattr(campaign_module, "PILOT_RUNS", 3)
+    monkeypatch.setattr(campaign_module, "DAY_S", 1e-3)  # any campaign is "long" now
+    with pytest.raises(ConfigError, match=r"campaign: 4 runs take about .* h on 1 workers "
+                                          r"\(the first took .* s\); pass --yes to start it"):
+        run_campaign(_small(runs=4), workers=1, out=str(tmp_path / "a"))
+    result = run_campaign(_small(runs=4), workers=1, yes=True, out=str(tmp_path / "b"),
+                          plots=False)
+    assert [r["seed"] for r in result.rows] == [r["seed"] for r in plain.rows]
+    assert (tmp_path / "b" / "runs.csv").read_text() == (tmp_path / "c" / "runs.csv").read_text()

@@ -127,3 +127,101 @@ def test_a_filter_fed_measurements_of_another_motion_is_stopped_in_the_simulatio
     with pytest.raises(ValueError, match=r"^EKF diverged at t = 0\.\d+ s: NIS above 16\.3"):
         sim.AdvanceTo(1.0)
     assert sim.get_context().get_time() < 0.2
+
+
+def test_the_first_update_corrects_the_initial_estimate_without_a_prediction():
+    """x0 describes the state at the first sample: measured there, the estimate stays put
+    (a prediction over a period that has not passed would move it 3 mm ahead and a filter
+    trusting a 10 um sensor would read that as a stopped car)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    x0 = np.array([1.0, 2.0, 0.4, 0.0, 0.0, 0.0])
+    builder = DiagramBuilder()
+    model = extend(CarPlant(), [2, 0], [0.3, 0.0])
+    ekf = builder.AddSystem(ExtendedKalmanFilter(
+        model, lambda x: x[:3], period=0.01, Q=np.eye(6) * 1e-9, R=np.eye(3) * 1e-10, x0=x0,
+        P0=np.diag([1e-10, 1e-10, 1e-10, 1e-2, 1e-4, 1e-4]), angles=(2,), offset=1e-4))
+    u = builder.AddSystem(ConstantVectorSource([0.0, 0.0]))
+    y = builder.AddSystem(ConstantVectorSource(x0[:3]))  # the pose at the first sample
+    builder.Connect(u.get_output_port(), ekf.GetInputPort("u"))
+    builder.Connect(y.get_output_port(), ekf.GetInputPort("y"))
+    sim = Simulator(builder.Build())
+    sim.AdvanceTo(0.005)  # after the first update only
+    ctx = ekf.GetMyContextFromRoot(sim.get_context())
+    assert np.allclose(ekf.GetOutputPort("estimate").Eval(ctx), x0, atol=1e-15)
+    assert ekf.GetOutputPort("nis").Eval(ctx)[0] == 0.0
+    assert np.array_equal(ekf.GetOutputPort("innovation").Eval(ctx), np.zeros(3))
+    sim.AdvanceTo(0.015)  # the second update predicts 3 mm along the heading first
+    gap = -ekf.GetOutputPort("innovation").Eval(ctx)[:2]
+    assert np.allclose(gap, 0.003 * np.array([np.cos(0.4), np.sin(0.4)]), rtol=1e-6)
+
+
+def _stopped_car_filter(limit=0.4, substeps=3):
+    model = extend(CarPlant(), [2, 0], [0.3, 0.0])
+    return ExtendedKalmanFilter(model, lambda x: x[:3], period=0.01, Q=np.eye(6) * 1e-8,
+                                R=np.eye(3) * 1e-6, x0=np.zeros(6), P0=np.eye(6) * 1e-4,
+                                angles=(2,), substeps=substeps,
+                                stops={3: (1, -limit, limit)})
+
+
+def _stopped_truth(x, u, limit, span, steps=4000):
+    """The car with its steering stop integrated finely (small RK4 steps with the stop as
+    the reference plant has it: no steering rate outwards at the stop)."""
+    plant = extend(CarPlant(limit_steering=True, params=None), [2, 0], [0.3, 0.0])
+    ctx = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(ctx, u)
+
+    def f(z):
+        z = z.copy()
+        z[3] = np.clip(z[3], -limit, limit)
+        ctx.SetContinuousState(z)
+        return plant.EvalTimeDerivatives(ctx).CopyToVector()
+
+    h, z = span / steps, np.asarray(x, float).copy()
+    for _ in range(steps):
+        k1 = f(z)
+        k2 = f(z + 0.5 * h * k1)
+        k3 = f(z + 0.5 * h * k2)
+        k4 = f(z + h * k3)
+        z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        z[3] = np.clip(z[3], -limit, limit)
+    return z
+
+
+@pytest.mark.parametrize("x4, rate", [(0.1, 100.0), (-0.2, -7.0), (0.4, 5.0), (0.4, -5.0),
+                                      (0.0, 1e4), (0.3, 0.5)])
+def test_a_prediction_splits_at_the_steering_stop_and_its_jacobian_is_exact(x4, rate):
+    """The split steps agree with a fine integration of the stopped car (the stop reached
+    mid-step, already at it pushing outwards or inwards, or not reached), and F with
+    central differences of the prediction (the saltation matrix where the stop is hit)."""
+    from cvdrake.params import CarParams
+
+    limit = np.radians(CarParams().max_steering_deg)
+    ekf = _stopped_car_filter(limit)
+    x = np.array([0.3, -0.2, 0.7, min(x4, limit), 0.05, -0.3])
+    u = np.array([0.8, rate])
+    z, F = ekf.predict(x, u)
+    assert abs(z[3]) <= limit + 1e-15
+    assert np.allclose(z, _stopped_truth(x, u, limit, ekf.period), atol=2e-7)
+    eps = 1e-7
+    numeric = np.column_stack([(ekf.predict(x + eps * e, u)[0] - ekf.predict(x - eps * e, u)[0])
+                               / (2 * eps) for e in np.eye(6)])
+    if abs(abs(x[3]) - limit) > 1e-6 or rate * np.sign(x[3]) < 0:  # away from the kink
+        assert np.allclose(F, numeric, atol=1e-6), np.abs(F - numeric).max()
+    reached = abs(z[3]) == limit
+    assert (np.abs(F[3]).max() == 0.0) == reached  # at the stop x4 forgets where it began
+
+
+def test_stops_are_checked_by_name():
+    model = extend(CarPlant(), [2, 0], [0.3, 0.0])
+    base = dict(period=0.01, Q=np.eye(6) * 1e-8, R=np.eye(3) * 1e-6, x0=np.zeros(6),
+                P0=np.eye(6) * 1e-4)
+    with pytest.raises(ValueError, match=r"stops\[2\] needs the model's x2' = u1"):
+        ExtendedKalmanFilter(model, lambda x: x[:3], stops={2: (1, -1.0, 1.0)}, **base)
+    with pytest.raises(ValueError, match=r"stops\[3\] must name a state .* and lo < hi"):
+        ExtendedKalmanFilter(model, lambda x: x[:3], stops={3: (1, 1.0, -1.0)}, **base)
+    with pytest.raises(ValueError, match=r"x0\[3\] = 0.5 is outside its stop"):
+        ExtendedKalmanFilter(model, lambda x: x[:3], stops={3: (1, -0.4, 0.4)},
+                             **{**base, "x0": np.array([0, 0, 0, 0.5, 0, 0])})

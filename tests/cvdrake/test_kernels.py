@@ -98,3 +98,34 @@ def test_the_fast_engine_runs_without_jit_and_gives_the_same_states(tmp_path):
                        timeout=600)
         outs[jit] = np.load(path)
     np.testing.assert_allclose(outs["1"], outs["0"], rtol=0, atol=1e-12)
+
+
+_CORRUPTIBLE = """
+import sys
+import numpy as np
+from cvdrake.kernels import first_calls, kernel_module
+
+def twice(x):
+    return 2.0 * x
+
+module = kernel_module("corruptible", glue=[twice])
+print(first_calls(lambda: module.twice(np.ones(3)))[0])
+"""
+
+
+def test_a_corrupted_entry_of_numbas_cache_is_rebuilt_not_an_error(tmp_path):
+    env = {**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)}
+    script = tmp_path / "corruptible.py"
+    script.write_text(_CORRUPTIBLE)
+
+    def run():
+        return subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
+                              text=True, timeout=300)
+
+    assert run().stdout.strip() == "2.0"  # compiled and cached
+    entries = list((tmp_path / "__pycache__").glob("cvdrake_kernel_corruptible_*.nb[ic]"))
+    assert entries
+    for path in entries:
+        path.write_bytes(b"\x35 not a pickle")
+    again = run()
+    assert again.returncode == 0 and again.stdout.strip() == "2.0", again.stderr[-2000:]

@@ -91,8 +91,9 @@ def test_a_sampled_loop_made_unstable_by_its_gains_is_stopped_as_diverged():
 
 
 def test_a_run_too_short_to_converge_is_not_reported_as_converged():
-    with pytest.raises(RunDiverged, match="final_attitude_error"):
-        diagrams.run("attitude-stabilization", duration=1.0)
+    r = diagrams.run("attitude-stabilization", duration=1.0)
+    assert r.status == "unsettled" and r.reason.startswith("final_attitude_error = ")
+    assert "shorter than the 10 s the scenario needs to settle" in r.reason
 
 
 # checks: (6.23) -- det D, ERRATA 16

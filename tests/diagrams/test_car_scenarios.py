@@ -24,8 +24,9 @@ def test_circle_through_ips_noise_ekf_and_linkage_error():
     assert r.config["linkage_error_deg"] == 7.0 and r.config["estimator"] == "ekf"
     assert m["steady_state_path_error"] <= 0.02 and m["speed_error_rms"] <= 0.01
     assert m["estimation_error_rms_x1"] < 1e-3  # below the IPS noise of 1 mm
-    # the EKF's steering estimate absorbs the linkage error it does not model
-    assert m["estimation_error_rms_x4"] == pytest.approx(np.radians(7.0), abs=np.radians(1.0))
+    # the EKF learns the 7 deg linkage error at the steering stop and keeps the servo angle
+    assert m["estimation_error_rms_linkage"] < np.radians(0.2)
+    assert m["estimation_error_rms_x4"] < np.radians(0.5)
 
 
 def test_sinusoid_through_ips_noise_ekf_and_linkage_error():
@@ -63,17 +64,18 @@ def test_the_marker_pose_is_the_rear_axle_moved_in_the_body_frame():
 
 
 OFF_COMFORT = {"initial.pose": [0.5, -0.4, 2.0]}
+EXACT = {"noise.profile": "none", "linkage_error_deg": 0.0}
 
 
-@pytest.mark.parametrize("overrides", [{}, {"linkage_error_deg": 0.0},
-                                       {"noise.profile": "none"}])
-def test_off_its_comfort_zone_the_ekf_says_its_estimate_diverged(overrides):
-    """From (0.5, -0.4), heading 2 rad, the car stops (v + x5 -> 0) with its wheels at the
-    stop; the EKF, which knows no stop, drives its steering estimate to the pole of tan x4."""
-    with pytest.raises(SimulationError, match=r"EKF diverged at t = 0\.\d+ s: the estimate of "
-                                              r"x4 \(steering, rad\) left its range") as err:
-        diagrams.run("car-circle", {**OFF_COMFORT, **overrides}, duration=1.0)
-    assert err.value.status == "stopped" and "\n" not in str(err.value)
+@pytest.mark.parametrize("overrides, limit", [({}, 0.01), ({"noise.profile": "none"}, 0.01),
+                                              (EXACT, 1e-6)])
+def test_off_its_comfort_zone_the_ekf_loop_still_converges(overrides, limit):
+    """From (0.5, -0.4), heading 2 rad, the servo hits its stop at once; the EKF, which
+    knows the stop (and learns the linkage error there), keeps its estimate and the loop
+    converges."""
+    r = diagrams.run("car-circle", {**OFF_COMFORT, **overrides}, duration=40.0)
+    assert r.status == "ok" and r.metrics["steady_state_path_error"] < limit
+    assert r.metrics["max_steering_deg"] == pytest.approx(27.0)
 
 
 def test_off_its_comfort_zone_the_ideal_loop_names_the_singular_decoupling_matrix():
@@ -90,9 +92,13 @@ def test_wrong_sign_gains_end_as_diverged(gains):
     assert err.value.result.status == "diverged" and err.value.result.metrics == {}
 
 
-def test_a_path_error_above_the_limit_is_diverged_not_ok():
+def test_a_path_error_above_the_limit_is_unsettled_in_a_short_run_diverged_in_a_full_one():
+    short = diagrams.run("car-circle", duration=3.0)  # still on its way to the circle
+    assert short.status == "unsettled" and "shorter than the 60 s" in short.reason
+    assert short.metrics["steady_state_path_error"] > 0.1
     with pytest.raises(RunDiverged, match=r"steady_state_path_error = .* exceeds its limit 0\.1"):
-        diagrams.run("car-circle", duration=3.0)  # still on its way to the circle
+        # the IPS marker 15 cm beside the axle: the car follows the path 15 cm off
+        diagrams.run("car-circle", {"ips_marker_offset": [0.0, 0.15]})
 
 
 @pytest.mark.parametrize("overrides,message", [

@@ -127,10 +127,11 @@ def test_logs_every_millisecond_agree_between_the_blocks():
 
 
 def test_a_log_period_off_the_sample_grid_runs_on_the_reference_engine_and_says_so():
-    with pytest.raises(RunDiverged) as err:  # too short to converge; the verdict is apart
-        diagrams.run("attitude-flips", {"log_period": 0.0015}, duration=0.3, progress=False)
-    assert err.value.result.engine == "reference"
-    assert "multiples of 1 ms" in err.value.result.engine_note
+    result = diagrams.run("attitude-flips", {"log_period": 0.0015}, duration=0.3,
+                          progress=False)
+    assert result.status == "unsettled"  # too short to converge; the verdict is apart
+    assert result.engine == "reference"
+    assert "multiples of 1 ms" in result.engine_note
 
 
 def test_a_run_stopped_early_still_says_which_engine_ran():

@@ -210,7 +210,8 @@ def test_a_run_past_its_wall_budget_reports_stopped_and_writes_what_ran(tmp_path
     assert summary["files"] == ["log.npz", "replay.html"]  # what ran, replayed
     log = load_log(str(out / "log.npz"))
     assert log["state"].t[-1] <= summary["stop_time"]
-    assert sorted(os.listdir(out)) == ["log.npz", "replay.html", "summary.json"]
+    assert sorted(os.listdir(out)) == [".cvdrake-kind", "log.npz", "replay.html",
+                                       "summary.json"]
 
 
 @pytest.fixture
@@ -278,7 +279,7 @@ def test_a_second_run_into_a_locked_directory_is_refused_at_once(tmp_path, capsy
         err = capsys.readouterr().err
         assert err.startswith("cvdrake: error: output directory") and "in use by another run" in err
         assert err.count("\n") == 1
-        assert os.listdir(out) == [".lock"]
+        assert sorted(os.listdir(out)) == [".cvdrake-kind", ".lock"]
     assert not out.exists()  # the lock goes with its holder, and the empty directory it made
 
 
@@ -298,4 +299,5 @@ def test_two_concurrent_runs_into_one_directory_never_mix_their_files(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     log = load_log(str(out / "log.npz"))
     assert log["state"].t[-1] == pytest.approx(summary["config"]["duration"])
-    assert sorted(os.listdir(out)) == ["log.npz", "replay.html", "summary.json"]
+    assert sorted(os.listdir(out)) == [".cvdrake-kind", "log.npz", "replay.html",
+                                       "summary.json"]

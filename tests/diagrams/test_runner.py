@@ -60,7 +60,8 @@ def test_same_seed_same_log():
 
 
 def test_bad_inputs_are_refused_before_running(tmp_path):
-    with pytest.raises(ConfigError, match="unknown scenario 'nope'; available: .*demo"):
+    with pytest.raises(ConfigError,
+                       match=r"unknown scenario 'nope' \(the full list: cvdrake list\)"):
         diagrams.run("nope")
     with pytest.raises(ConfigError, match="duration"):
         diagrams.run("free-body-flips", duration=-1.0)
@@ -107,7 +108,7 @@ def test_a_rerun_replaces_the_files_of_the_previous_result(tmp_path):
     assert (out / "drift.png").exists()
     diagrams.run("rigid-body-tumble", duration=0.5, out=str(out), plots=False)
     summary = json.loads((out / "summary.json").read_text())
-    assert sorted(os.listdir(out)) == sorted(summary["files"] + ["summary.json"])
+    assert sorted(os.listdir(out)) == sorted(summary["files"] + ["summary.json", ".cvdrake-kind"])
     assert summary["files"] == ["log.npz", "replay.html"]  # the replay is not a figure
 
 

@@ -11,6 +11,7 @@
 - `generated/equations.rst`: the equation index, from the `# implements: (n.m)` markers in
   the library and the `# checks: (n.m)` markers in the tests (`equation_markers`);
 - `generated/checks.rst`: the source of every marked test;
+- `generated/statuses.rst`: the table of run statuses, included by the how-to page;
 - `generated/api/*.rst`: per module, its docstring and every public (and every marked)
   function and class with its signature and docstring, shown as written.
 """
@@ -246,7 +247,10 @@ def scenario_page(name: str, scenario, rendering: dict | None, figures: list) ->
             _table(["key", "default", "unit", "allowed", "meaning"], rows, [22, 18, 8, 16, 36])]
     if scenario.metric_limits:
         limits = ", ".join(f"``{k}`` <= {v:g}" for k, v in scenario.metric_limits.items())
-        out.append(f"A finished run is ``diverged`` beyond these limits: {limits}.\n")
+        out.append(f"A finished run is ``diverged`` beyond these limits: {limits}; a run "
+                   f"shorter than the settling horizon, {scenario.horizon(scenario.defaults):g}"
+                   " s at the defaults, is "
+                   "``unsettled`` instead (see :ref:`run-statuses`).\n")
     out.append(_title("Metrics", "-"))
     if rendering is None:
         out.append("No rendering committed (``python docs/render_scenarios.py "
@@ -410,6 +414,15 @@ def api_page(module_name: str, marked: dict) -> str:
     return "\n".join(out)
 
 
+def statuses_table() -> str:
+    """The table of run statuses (`cvdrake.diagrams.runner.STATUSES`)."""
+    from cvdrake.diagrams.runner import STATUSES
+
+    return _table(["status", "exit", "when"],
+                  [[f"``{name}``", str(code), _text(when)]
+                   for name, (code, when) in STATUSES.items()], [12, 6, 82])
+
+
 # ------------------------------------------------------------------ the build step
 def generate(srcdir: str):
     """Write every generated page under `srcdir/generated` (and its figures)."""
@@ -463,6 +476,7 @@ def generate(srcdir: str):
                [[f":ref:`{n} <{_label('analysis', n)}>`", _text(get_analysis(n).summary)]
                 for n in names], [30, 70]),
         ".. toctree::\n   :hidden:\n\n" + "\n".join(f"   {n}" for n in names)]))
+    _write(os.path.join(gen, "statuses.rst"), statuses_table())
     markers = equation_markers()
     _write(os.path.join(gen, "equations.rst"), equations_page(markers))
     _write(os.path.join(gen, "checks.rst"), checks_page(markers))
