@@ -18,6 +18,9 @@ config parser and the runner what a valid config and a successful run are:
   number or a function of the config; if not declared, the config's `settle_time` where
   it has one (its metrics are taken after it), else the default duration. A run shorter
   than it that misses a limit has not had the time to settle;
+- `check(config)`: the checks of a resolved config that need more than a key's own
+  declaration and no built loop (a key the chosen kind does not read, a path the car cannot
+  turn): ConfigError, so that a campaign can check its values before any run;
 - `dependent_defaults(defaults, config) -> defaults`: defaults that follow a choice the
   user made (the body of the chosen vehicle); the overrides are applied to what it returns;
 - `scene(config, series) -> Scene | None`: the run in space (`cvdrake.diagrams.scene`),
@@ -71,6 +74,7 @@ class Scenario:
     matrix_keys: dict = field(default_factory=dict)
     metric_limits: dict = field(default_factory=dict)
     settling_horizon: float | Callable[[dict], float] | None = None
+    check: Callable[[dict], object] | None = None
     dependent_defaults: Callable[[dict, dict], dict] | None = None
     scene: Callable[[dict, dict], object] | None = None
     thesis: str = ""
@@ -92,6 +96,8 @@ class Scenario:
             defaults = self.dependent_defaults(copy.deepcopy(self.defaults), config)
             config = resolve_config(defaults, overrides, self.choices, ranges=self.ranges,
                                     matrix_keys=self.matrix_keys)
+        if self.check is not None:
+            self.check(config)
         return config
 
 

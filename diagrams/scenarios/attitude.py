@@ -208,16 +208,21 @@ def _reference(cfg):
     return flips(cfg["axis"], cfg["rate"])
 
 
-def _make_vehicle(config, noise):
-    """The vehicle block of `config["vehicle"]` flying `config["body"]`; ValueError naming
+def _vehicle_params(config):
+    """The parameters of `config["vehicle"]` flying `config["body"]`; ConfigError naming
     the keys when the body does not suit the vehicle."""
     name = config["vehicle"]
     try:
-        params = vehicle_params(name, body_from_table(config["body"]))
+        return vehicle_params(name, body_from_table(config["body"]))
     except ValueError as err:
         raise ConfigError(f"vehicle '{name}' cannot fly body.m = {config['body']['m']:g} kg: "
-                         f"{err} (set body.m and body.J for it)") from None
-    return make_vehicle(name, params, noise=noise, compiled=config["plant"] == "compiled")
+                          f"{err} (set body.m and body.J for it)") from None
+
+
+def _make_vehicle(config, noise):
+    """The vehicle block of `config["vehicle"]` flying `config["body"]` (`_vehicle_params`)."""
+    return make_vehicle(config["vehicle"], _vehicle_params(config), noise=noise,
+                        compiled=config["plant"] == "compiled")
 
 
 class _Built(NamedTuple):
@@ -416,8 +421,8 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits={limit: CONVERGED_LAMBDA},
-                      dependent_defaults=body_follows_vehicle, scene=_scene,
-                      thesis=_THESIS[name]))
+                      dependent_defaults=body_follows_vehicle, check=_vehicle_params,
+                      scene=_scene, thesis=_THESIS[name]))
 
 
 _scenario("attitude-stabilization",

@@ -415,7 +415,7 @@ def _register(name, summary, defaults, simulate_fn):
                       if simulate_fn is _run_single else
                       {f"run{k + 1}_steady_state_path_error": v for k in range(6)
                        for v in _LIMITS.values()}, scene=_scene(defaults, runs),
-                      thesis=_THESIS[name]))
+                      check=lambda config: _path(config, defaults), thesis=_THESIS[name]))
 
 
 _register("car-circle",

@@ -371,6 +371,7 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
+                      check=lambda config: _check_trajectory_keys(config, defaults),
                       scene=_scene, thesis=_THESIS[name]))
 
 
