@@ -262,23 +262,33 @@ def check_values(campaign: Campaign, defaults: dict):
             check(key, value, f"grid '{key}' value {i}")
     for key in sorted(campaign.vary):
         spec = campaign.vary[key]
-        default = None
-        if "scale" in spec:
-            try:
-                default = _get(defaults, key)
-            except (KeyError, TypeError):
-                raise _error(f"campaign: vary '{key}': scenario {campaign.scenario} has no "
-                             f"config value '{key}' to scale") from None
-            try:
-                numbers = np.asarray(default, float)
-            except (TypeError, ValueError):
-                numbers = None
-            if numbers is None or numbers.dtype != float or isinstance(default, bool):
-                raise _error(f"campaign: vary '{key}' (scale): its value {brief(default, 40)} "
-                             "is not a number (or list of numbers) to scale")
+        default = _scaled_default(campaign, key, defaults)
         kind = spec.get("distribution", spec.get("scale"))
         for value, where in _extremes(spec, default):
             check(key, value, f"vary '{key}' ({kind}) at its {where}")
+
+
+def _scaled_default(campaign: Campaign, key: str, defaults: dict):
+    """The base value a `scale` on `key` multiplies (None for a distribution), from the
+    resolved base config `defaults`; ConfigError if the scenario has no such value or it is
+    not a number (or list of numbers)."""
+    if "scale" not in campaign.vary[key]:
+        return None
+    from cvdrake.diagrams.config import brief
+
+    try:
+        default = _get(defaults, key)
+    except (KeyError, TypeError):
+        raise _error(f"campaign: vary '{key}': scenario {campaign.scenario} has no "
+                     f"config value '{key}' to scale") from None
+    try:
+        numbers = np.asarray(default, float)
+    except (TypeError, ValueError):
+        numbers = None
+    if numbers is None or isinstance(default, bool):
+        raise _error(f"campaign: vary '{key}' (scale): its value {brief(default, 40)} "
+                     "is not a number (or list of numbers) to scale")
+    return default
 
 
 def _get(config: dict, key: str):
@@ -363,15 +373,8 @@ def sample_run(campaign: Campaign, k: int, defaults: dict | None = None):
             overrides[key] = campaign.grid[key][int(i)]
     rng = _generator(campaign.seed, k, 1)
     for key in sorted(campaign.vary):
-        spec = campaign.vary[key]
-        default = None
-        if "scale" in spec:
-            try:
-                default = _get(defaults, key)
-            except (KeyError, TypeError):
-                raise _error(f"campaign: vary '{key}': scenario {campaign.scenario} has no "
-                             f"config value '{key}' to scale") from None
-        overrides[key] = _draw(rng, spec, default)
+        overrides[key] = _draw(rng, campaign.vary[key],
+                               _scaled_default(campaign, key, defaults))
     seed = int(_generator(campaign.seed, k, 0).integers(0, RUN_SEED_MAX + 1))
     return seed, overrides
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from cvdrake.so3 import log, rotation_to_euler
 
-__all__ = ["rotations", "attitude_errors", "euler_degrees", "tilt_degrees", "yaw_rates",
+__all__ = ["rotations", "attitude_errors", "orthogonality_errors", "euler_degrees", "tilt_degrees", "yaw_rates",
            "position_errors",
            "at_limit", "saturation_fraction", "revolutions", "axis_flips", "settling_time",
            "estimation_metrics", "estimate_angles", "SATURATION_TOLERANCE"]
@@ -49,6 +49,13 @@ def attitude_errors(R, R_d) -> np.ndarray:
     R)`) per sample of two (N, 3, 3) rotation logs; 0 for equal rotations, 2 sqrt 2 at pi."""
     R, R_d = _rotation_samples(R, "R"), _rotation_samples(R_d, "R_d")
     return np.linalg.norm(np.eye(3) - np.einsum("nji,njk->nik", R_d, R), axis=(1, 2))
+
+
+def orthogonality_errors(R) -> np.ndarray:
+    """||R^T R - I||_F per sample of an (N, 3, 3) rotation log (`cvdrake.so3.
+    orthogonality_error` of each); 0 exactly on O(3)."""
+    R = _rotation_samples(R, "R")
+    return np.linalg.norm(np.einsum("nji,njk->nik", R, R) - np.eye(3), axis=(1, 2))
 
 
 def euler_degrees(R) -> np.ndarray:

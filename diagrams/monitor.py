@@ -39,6 +39,7 @@ from pydrake.systems.framework import Diagram, EventStatus
 
 from cvdrake.so3 import DRIFT_TOL
 from cvdrake.diagrams.config import ConfigError, brief
+from cvdrake.diagrams.metrics import orthogonality_errors
 
 __all__ = [
     "Bound",
@@ -141,12 +142,6 @@ _ROTATION_COLUMNS = [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
 def _rotation_starts(columns) -> list[int]:
     """Where a run of the nine columns R11 ... R33 (a logged attitude) starts."""
     return [k for k in range(len(columns) - 8) if list(columns[k:k + 9]) == _ROTATION_COLUMNS]
-
-
-def _orthogonality_defects(rows) -> np.ndarray:
-    """||R^T R - I||_F per column of `rows` (9, N: R row-major)."""
-    R = rows.T.reshape(-1, 3, 3)
-    return np.linalg.norm(np.einsum("nji,njk->nik", R, R) - np.eye(3), axis=(1, 2))
 
 
 def _first_bad(values) -> tuple[int, float]:
@@ -285,7 +280,8 @@ class RunMonitor:
                     return Stop("stopped", when, f"signal '{name}.{columns[col]}' became "
                                                  f"non-finite ({value})")
                 for start in self._rotations[name]:
-                    defects = _orthogonality_defects(fresh[start:start + 9])
+                    R = fresh[start:start + 9].T.reshape(-1, 3, 3)
+                    defects = orthogonality_errors(R)
                     if np.max(defects) > DRIFT_TOL:
                         k = int(np.argmax(defects > DRIFT_TOL))
                         when = float(log.sample_times()[seen + k])

@@ -184,12 +184,6 @@ def output_directory(path: str, kind: str = "run"):
         raise
     try:
         _claim(path, kind, shown)
-    except BaseException:
-        os.remove(lock)
-        os.close(fd)
-        _remove_if_empty(path, created)
-        raise
-    try:
         yield path
     finally:
         try:

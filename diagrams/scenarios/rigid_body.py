@@ -29,7 +29,7 @@ from cvdrake.plants import RIGID_BODY_STATE_NAMES, RigidBodyPlant, rigid_body_st
 from cvdrake.so3 import exp
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.vehicles import body_from_table, body_table
-from cvdrake.diagrams.metrics import axis_flips
+from cvdrake.diagrams.metrics import axis_flips, orthogonality_errors
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, inertia_box, rigid_body_body
@@ -62,7 +62,7 @@ def _unpack(series, J):
     Omega = s.data[:, 9:12]
     energy = 0.5 * np.einsum("ni,ij,nj->n", Omega, J, Omega)
     momentum = np.einsum("nij,jk,nk->ni", R, J, Omega)  # spatial: R J Omega
-    ortho = np.linalg.norm(np.einsum("nji,njk->nik", R, R) - np.eye(3), axis=(1, 2))
+    ortho = orthogonality_errors(R)
     return s.t, R, Omega, energy, momentum, ortho
 
 
