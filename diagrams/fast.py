@@ -48,9 +48,10 @@ from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
 from cvdrake.diagrams.config import first_line
+from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
-           "export_observables", "fast_symbolic_form",
+           "export_observables", "fast_symbolic_form", "fine_trace", "FINE_STEPS", "REFINE",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
@@ -66,6 +67,33 @@ _OUTER_GAINS = ("k_x", "k_v")
 def _first_line(err) -> str:
     """An error's first line for a one-line engine note."""
     return first_line(err, 160)
+
+
+REFINE = 16  # a sample's RK4 steps that come out non-finite are retried 16 and 256 times
+# as many before the sample counts as blown up
+FINE_STEPS = 1000  # RK4 steps over a sample that blew up (`fine_trace`)
+
+
+def fine_trace(step, t: float, x, span: float, steps: int = FINE_STEPS) -> list:
+    """(t, x) pairs [s, state] from (t, x) over `span` s by `step(t, x, h)` -> x(t + h):
+    `steps` equal steps, one that comes out non-finite retried at half its length (down to
+    span * 1e-12); ends at the last finite state, after 4 `steps` at most. What a
+    sample that blew up passed through on its way (`cvdrake.diagrams.monitor.BlowUp`)."""
+    x = np.array(x, dtype=float)
+    trace = [(float(t), x)]
+    end, h, floor = t + span, span / steps, span * 1e-12
+    while t < end - floor and len(trace) <= 4 * steps:
+        dt = min(h, end - t)
+        with np.errstate(over="ignore", invalid="ignore"):  # the overflow it looks for
+            y = np.asarray(step(t, x, dt), dtype=float)
+        if np.all(np.isfinite(y)):
+            t, x = t + dt, y
+            trace.append((float(t), x))
+        elif h > floor:
+            h *= 0.5
+        else:
+            break
+    return trace
 
 
 class FastEngineUnavailable(ValueError):
@@ -89,8 +117,8 @@ def fast_symbolic_form(part, system, **kwargs):
 # law([t, R (9), Omega (3), reference (15), gains]) -> [tau (3), V];
 # reference([t]) -> 15 (own reference) or carried([t, command (18)]) -> 15 (outer loop).
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (_RECORD each),
-#         command kept for the first sample of the next block (18), health (NaN once a
-#         sample came out non-finite: the samples after it hold the last finite one),
+#         command kept for the first sample of the next block (18), the sample whose
+#         state came out non-finite (NB: none; the samples after it hold its state),
 #         the command after this block's outer update and the IPS measurement it used
 #         (18 + 6, with a fused outer loop),
 #         the gains (NP_LAW of the law, NP_OUTER of a fused outer loop)].
@@ -175,11 +203,21 @@ def sample_update(t, x, previous, noise, command, P):
     record[0:18] = core_state(core_point(t, x, w))
     record[18:33] = sampled_reference(t, command)
     record[37:43] = noise
-    steps = rotation_substeps(record[9:12])
-    h = PERIOD / steps
-    for i in range(steps):
-        x = rk4(t + i * h, x, w, h)
-    return record, x
+    return record, advance(t, x, w, rotation_substeps(record[9:12]))
+
+
+def advance(t, x, w, steps):
+    """x one sample on by `steps` RK4 steps; where they come out non-finite (steps too
+    long for a stiff stretch), by REFINE times as many, twice over."""
+    for attempt in range(3):
+        h = PERIOD / steps
+        y = x.copy()
+        for i in range(steps):
+            y = rk4(t + i * h, y, w, h)
+        if np.all(np.isfinite(y)):
+            return y
+        steps *= REFINE
+    return y
 
 
 def rotation_substeps(omega):
@@ -238,18 +276,18 @@ def block_step(j, s, block, command, ips_noise):
         record, x_next = sample_update(t, x, previous, noise, s[kept:kept + 18] if k == 0
                                        else command, P)
         if not np.all(np.isfinite(x_next)):
-            # the loop blew up: hold the last finite samples (the monitor's bounds see
-            # them) and mark the state non-finite (the monitor stops the run)
+            # the loop blew up: keep sample k's record, hold its state and name it
             for rest in range(k, NB):
-                out[records + rest * RECORD:records + (rest + 1) * RECORD] = previous
+                out[records + rest * RECORD:records + (rest + 1) * RECORD] = record
                 out[xs + (rest + 1) * NC:xs + (rest + 2) * NC] = x
-            out[kept + 18] = np.nan
+            out[kept + 18] = k
             return out
         x = x_next
         out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + (k + 1) * NC:xs + (k + 2) * NC] = x
         previous = record
     out[kept:kept + 18] = command  # still held at the first sample of the next block
+    out[kept + 18] = NB
     return out
 
 
@@ -351,9 +389,10 @@ def outputs_at(t, s):
     return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w))
 
 
-_GLUE = (core_input, core_point, rk4, rotation_substeps, controller, sampled_reference, block_noise,
-         sample_update, keep, outer_point, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at,
-         record_at, observables_at, reference_at, outputs_at)
+_GLUE = (core_input, core_point, rk4, rotation_substeps, controller, sampled_reference,
+         block_noise, sample_update, advance, keep, outer_point, outer_command, block_step,
+         prime, command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
+         observables_at, reference_at, outputs_at)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 
 
@@ -474,14 +513,14 @@ class InnerLoopKernel(LeafSystem):
         self.parameters = np.concatenate([law.parameter_values, outer_parameters])
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * _RECORD
-        self._parameters_at = kept + 43
+        self._records, self._kept, self._parameters_at = records, kept, kept + 43
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": _RECORD, "RECORDS": records,
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "SUBSTEPS": self.substeps, "MAX_TURN": MAX_TURN_PER_STEP,
-                     "MAX_SUBSTEPS": MAX_SUBSTEPS,
+                     "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
                      "THRUST": float(thrust), "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,
@@ -578,9 +617,37 @@ class InnerLoopKernel(LeafSystem):
     def _block(self, context, discrete_state):
         noise, command = self._inputs(context)
         j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
-        discrete_state.get_mutable_vector(self._state_index).set_value(
-            self.kernels.block_step(j, self._state(context), noise, command,
-                                    self._ips_noise(context)))
+        s = self.kernels.block_step(j, self._state(context), noise, command,
+                                    self._ips_noise(context))
+        failed = s[self._kept + 18]
+        if failed < self.block:
+            raise self._blow_up(s, j, int(failed))
+        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+
+    def _blow_up(self, s, j, k) -> BlowUp:
+        """Sample k of block j came out non-finite: a BlowUp whose trace holds the block's
+        samples up to k and sample k re-integrated finely under its held command, each
+        shown as the state of all of `s`'s sample times."""
+        nc, nb = self._nc, self.block
+        states = [s[1 + m * nc:1 + (m + 1) * nc].copy() for m in range(k + 1)]
+        record = s[self._records + k * _RECORD:self._records + (k + 1) * _RECORD]
+        t = (j * nb + k) * self.period
+        w = self.kernels.core_input(t, record[33:37].copy())
+
+        def show(root_context, t_shown, x_shown):
+            shown = s.copy()
+            for m in range(nb + 1):
+                shown[1 + m * nc:1 + (m + 1) * nc] = x_shown
+            root_context.SetTime(t_shown)
+            self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+                self._state_index, shown)
+
+        trace = [((j * nb + m) * self.period, x) for m, x in enumerate(states[:-1])]
+        trace += fine_trace(lambda t, x, h: self.kernels.rk4(t, x, w, h), t, states[-1],
+                            self.period)
+        end = t + self.period
+        return BlowUp(f"the vehicle's state became non-finite at t = {end:.6g} s", time=end,
+                      trace=trace, show=show)
 
     def set_state(self, root_context, x0):
         """Start the rigid body at `x0` (18) with the motors (if any) at hover, as

@@ -45,8 +45,11 @@ from cvdrake.diagrams.fast import (
     _first_line,
     export_observables,
     fast_symbolic_form,
+    fine_trace,
+    REFINE,
 )
 from cvdrake.diagrams.fast_law import law_kernel
+from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["CarLoopKernel", "SampledCarLoop"]
 
@@ -100,10 +103,17 @@ def truth_step(t, x, w, h):
 
 
 def truth_advance(t, x, w, span, steps):
-    h = span / steps
-    for i in range(steps):
-        x = truth_step(t + i * h, x, w, h)
-    return x
+    """x over `span` s by `steps` steps; where they come out non-finite (steps too long
+    for a stiff stretch), by REFINE times as many, twice over."""
+    for attempt in range(3):
+        h = span / steps
+        y = x.copy()
+        for i in range(steps):
+            y = truth_step(t + i * h, y, w, h)
+        if np.all(np.isfinite(y)):
+            return y
+        steps *= REFINE
+    return y
 
 
 def ekf_rk4(x, Phi, u, h):
@@ -364,6 +374,7 @@ class CarLoopKernel(LeafSystem):
             offsets[name] = at
             at += size
         self.layout, self._offsets, self._size = layout, offsets, at
+        self._inputs_size = m
         self._observed = offsets["beyond"]
         ekf_constants = {}
         if ekf is not None:
@@ -381,6 +392,7 @@ class CarLoopKernel(LeafSystem):
             "NX": nx, "M": m, "NE": ne, "NP": p, "NZ": nz, "TOTAL": total,
             "KERNEL_COORDINATES": self._kernel_coordinates, **coordinates.constants,
             "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
+            "REFINE": REFINE,
             "HAS_EKF": ekf is not None, "STEERING_STOP": steering_limit is not None,
             "STEERING_LIMIT": float(steering_limit or 0.0), "STEERING_STATE": _STEERING_STATE,
             "STEERING_INPUT": _STEERING_INPUT, **law_constants,
@@ -461,13 +473,16 @@ class CarLoopKernel(LeafSystem):
             self.controller.guard(law_input, t)
         coordinates = self._no_coordinates if self._kernel_coordinates else \
             self.tfl.with_coordinates(law_input)[len(law_input):]
+        held = s[o["input"]:o["input"] + self._inputs_size].copy()
         s = self.kernels.control(t, s, coordinates)
         nx = len(self.tfl.form.x)
-        for name, when in (("at_law", t), ("state", t - self.offset + self.period)):
-            if not np.all(np.isfinite(s[o[name]:o[name] + nx])):
-                error = ValueError(f"the car's state became non-finite at t = {when:.6g} s")
-                error.event_time = when
-                raise error
+        t_k = t - self.offset
+        if not np.all(np.isfinite(s[o["at_law"]:o["at_law"] + nx])):
+            raise self._blow_up(s, t_k, self.offset, self._state(context)[o["state"]:][:nx],
+                                held)
+        if not np.all(np.isfinite(s[o["state"]:o["state"] + nx])):
+            raise self._blow_up(s, t, self.period - self.offset, s[o["at_law"]:][:nx],
+                                s[o["input"]:o["input"] + self._inputs_size])
         self.tfl.check_decoupling(float(s[o["det"]]), bool(s[o["b_finite"]]), t=t)
         check_steering(float(s[o["at_law"] + _STEERING_STATE]), t)
         t_next = t - self.offset + self.period
@@ -479,6 +494,26 @@ class CarLoopKernel(LeafSystem):
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     _no_coordinates = np.zeros(0)
+
+    def _blow_up(self, s, t, span, x, w) -> BlowUp:
+        """The car from `x` at t [s] over `span` s under the held `w` came out non-finite:
+        a BlowUp whose trace is that stretch re-integrated finely, each point shown as the
+        state of `s`."""
+        o, nx = self._offsets, len(x)
+        w = np.array(w)
+
+        def show(root_context, t_shown, x_shown):
+            shown = s.copy()
+            shown[o["state"]:o["state"] + nx] = x_shown
+            root_context.SetTime(t_shown)
+            self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+                self._state_index, shown)
+
+        trace = fine_trace(lambda t, x, h: self.kernels.truth_step(t, x, w, h), t,
+                           np.array(x), span)
+        end = t + span
+        return BlowUp(f"the car's state became non-finite at t = {end:.6g} s", time=end,
+                      trace=trace, show=show)
 
     def set_state(self, root_context, x0, estimate0=None):
         """Start the car at the extended state `x0`, the EKF (if any) at `estimate0` with

@@ -43,10 +43,13 @@ from cvdrake.diagrams.fast import (
     _first_line,
     export_observables,
     fast_symbolic_form,
+    fine_trace,
+    REFINE,
     hold_index,  # kernel glue shared with the inner loop's: the same block layout of times
     sample_index,
 )
 from cvdrake.diagrams.fast_law import law_kernel
+from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["CVLoopKernel", "SampledCVLoop"]
 
@@ -172,10 +175,22 @@ def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, gain
     record[R_DET] = det
     record[R_BF] = 1.0 if b_finite else 0.0
     sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first)
-    h = PERIOD / SUBSTEPS
-    for i in range(SUBSTEPS):
-        x = rk4(t + i * h, x, w, h)
-    return record, x
+    return record, advance(t, x, w)
+
+
+def advance(t, x, w):
+    """x one sample on by SUBSTEPS RK4 steps; where they come out non-finite (a step too
+    long for a stiff stretch), by REFINE times as many, twice over."""
+    steps = SUBSTEPS
+    for attempt in range(3):
+        h = PERIOD / steps
+        y = x.copy()
+        for i in range(steps):
+            y = rk4(t + i * h, y, w, h)
+        if np.all(np.isfinite(y)):
+            return y
+        steps *= REFINE
+    return y
 
 
 def sample_fails(record, x_next):
@@ -257,8 +272,8 @@ def observables_at(t, s):
 
 
 _GLUE = (core_input, core_point, thrust_torque, rhs, rk4, with_time, thrust_rate, law_state,
-         sample_holds, sample_update, sample_fails, block_step, prime, sample_index, hold_index,
-         observables_at)
+         sample_holds, sample_update, advance, sample_fails, block_step, prime, sample_index,
+         hold_index, observables_at)
 _GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
 
 
@@ -356,6 +371,7 @@ class CVLoopKernel(LeafSystem):
         records = 1 + (_BLOCK + 1) * nx
         first = records + _BLOCK * rec
         gains_at = first + 1
+        self._inputs_size = m
         self._offsets = {"XS": 1, "RECS": records, "FIRST": first, "GAINS": gains_at,
                          "REC": rec, "NX": nx, **record}
         # a guard with bounds is checked in the kernel, any other one (or one set later)
@@ -377,7 +393,8 @@ class CVLoopKernel(LeafSystem):
         self.layout += list(zip(out_names, core_sizes))
         observed = sum(size for _, size in self.layout)
         constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK,
-                     "PERIOD": self.period, "SUBSTEPS": self.substeps, "REC": rec,
+                     "PERIOD": self.period, "SUBSTEPS": self.substeps, "REFINE": REFINE,
+                     "REC": rec,
                      "XS": 1, "RECS": records, "FIRST": first, "GAINS": gains_at,
                      "NOBSERVED": observed,
                      "SINGULAR_DET": SINGULAR_RATIO * self.tfl.det_scale,
@@ -472,15 +489,38 @@ class CVLoopKernel(LeafSystem):
                 raise
             at = o["XS"] + (k + 1) * o["NX"]
             if not np.all(np.isfinite(s[at:at + o["NX"]])):
-                t += self.period
-                error = ValueError(f"the vehicle's state became non-finite at t = {t:.6g} s")
-                error.event_time = t
-                raise error
+                raise self._blow_up(s, j, k)
         if in_kernel:
             t = (j * _BLOCK + first) * self.period
             raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that the "
                                "law's own checks pass: its guard's bounds disagree with the "
                                "guard")
+
+    def _blow_up(self, s, j, k) -> BlowUp:
+        """Sample k of block j came out non-finite: a BlowUp whose trace holds the block's
+        samples up to k and sample k re-integrated finely under its held input, each shown
+        as the state of all of `s`'s sample times."""
+        o = self._offsets
+        states = [s[o["XS"] + m * o["NX"]:o["XS"] + (m + 1) * o["NX"]].copy()
+                  for m in range(k + 1)]
+        record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
+        w = record[o["R_W"]:o["R_W"] + self._inputs_size].copy()
+        t = (j * _BLOCK + k) * self.period
+
+        def show(root_context, t_shown, x_shown):
+            shown = s.copy()
+            for m in range(_BLOCK + 1):
+                shown[o["XS"] + m * o["NX"]:o["XS"] + (m + 1) * o["NX"]] = x_shown
+            root_context.SetTime(t_shown)
+            self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+                self._state_index, shown)
+
+        trace = [((j * _BLOCK + m) * self.period, x) for m, x in enumerate(states[:-1])]
+        trace += fine_trace(lambda t, x, h: self.kernels.rk4(t, x, w, h), t, states[-1],
+                            self.period)
+        end = t + self.period
+        return BlowUp(f"the vehicle's state became non-finite at t = {end:.6g} s", time=end,
+                      trace=trace, show=show)
 
     def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):
         """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the

@@ -23,6 +23,14 @@ it costs a time read and two comparisons. Every `check_period` seconds of simula
 The first failed check ends the run at that step; `RunMonitor.stop` then says why;
 `simulate` also checks the samples logged since the last check once the run ends
 (`RunMonitor.check_logs`).
+
+A system that integrates many instants in one event (the fast engine's kernels) cannot
+stop between them: when its state becomes non-finite inside one of its steps it raises
+`BlowUp` with a fine re-integration of that step, and `RunMonitor.bounds_along` checks the
+bounds on it, so a state that grew through a bound on its way to infinity ends "diverged"
+there, as the reference engine's step-by-step checks see it. Any other exception that ends
+a run (a system's refusal, the integrator giving up) is a divergence too if a bound is
+exceeded at the state it left (`RunMonitor.beyond_bounds`).
 """
 
 from __future__ import annotations
@@ -43,6 +51,7 @@ from cvdrake.diagrams.metrics import orthogonality_errors
 
 __all__ = [
     "Bound",
+    "BlowUp",
     "Stop",
     "RunMonitor",
     "wall_budget",
@@ -85,6 +94,20 @@ class Bound:
                              f"{self.limit!r}")
 
 
+class BlowUp(ValueError):
+    """A sampled system's state became non-finite inside one of its integration steps.
+    `trace`: (t [s], x) pairs of a fine re-integration of that step up to its last finite
+    point; `show(root_context, t, x)` puts one of them into the context (time and the
+    system's state) so the run's bounds read it. `event_time` [s] is when the state was
+    found non-finite."""
+
+    def __init__(self, message: str, *, time: float, trace, show):
+        super().__init__(message)
+        self.event_time = float(time)
+        self.trace = list(trace)
+        self.show = show
+
+
 @dataclass(frozen=True)
 class Stop:
     """Why a run ended early: status "stopped" | "diverged", the simulated time (s) and a
@@ -93,6 +116,12 @@ class Stop:
     status: str
     time: float
     reason: str
+
+
+def _beyond(bound: Bound, value: float, t: float) -> Stop:
+    unit = f" {bound.unit}" if bound.unit else ""
+    return Stop("diverged", t, f"{bound.name} {value:.4g}{unit} beyond its bound "
+                               f"{bound.limit:g}{unit}")
 
 
 def check_wall_budget(seconds) -> float:
@@ -229,9 +258,34 @@ class RunMonitor:
                 return (self.check_logs(context) or self._check_states(context)
                         or Stop("stopped", t, f"{bound.name} is not finite ({value})"))
             if value > bound.limit:
-                unit = f" {bound.unit}" if bound.unit else ""
-                return Stop("diverged", t, f"{bound.name} {value:.4g}{unit} beyond its bound "
-                                           f"{bound.limit:g}{unit}")
+                return _beyond(bound, value, t)
+        return None
+
+    def beyond_bounds(self, context) -> Stop | None:
+        """A "diverged" Stop for the first bound exceeded at the context's point, else None
+        (a bound that cannot be read there holds no verdict): the verdict on a run a system
+        or the integrator ended with an exception, whose state may have crossed a bound
+        since the last check."""
+        for bound in self.bounds:
+            try:
+                value = float(bound.value(context))
+            except (ValueError, RuntimeError, ArithmeticError):
+                continue
+            if math.isfinite(value) and value > bound.limit:
+                return _beyond(bound, value, context.get_time())
+        return None
+
+    def bounds_along(self, context, blow_up: BlowUp) -> Stop | None:
+        """`beyond_bounds` at each point of `blow_up.trace` in turn: the first crossing, or
+        None if the state stays within every bound up to its last finite point. Leaves
+        `context` at the last point it looked at (the run is over)."""
+        if not self.bounds:
+            return None
+        for t, x in blow_up.trace:
+            blow_up.show(context, t, x)
+            stop = self.beyond_bounds(context)
+            if stop is not None:
+                return stop
         return None
 
     def _check_states(self, context) -> Stop | None:

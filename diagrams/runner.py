@@ -4,7 +4,9 @@ Before anything runs, `run` refuses (ConfigError) a bad config (see
 `cvdrake.diagrams.config`) and every combination that leaves too few (or too many)
 samples: `duration` must lie in (0, 1e6] s, `log_period` in [duration / 1e7,
 duration / 10] (from `MIN_SAMPLES` to `MAX_SAMPLES` samples per channel), `settle_time` in
-[0, duration - 10 log_period] (the metrics after it see at least `MIN_SAMPLES` samples);
+[0, duration - 10 log_period] (the metrics after it see at least `MIN_SAMPLES` samples;
+a default `settle_time` that a shorter `duration` leaves no room for moves to that end, so
+`--duration` alone makes a short run, "unsettled" if it misses a limit);
 the seed must lie in [0, `RUN_SEED_MAX`] and the wall-clock budget `max_wall` in
 (0, 1e6] s.
 
@@ -191,7 +193,7 @@ def check_run_settings(config: dict):
                               f"got {brief(period)}")
     settle = config.get("settle_time")
     if settle is not None:
-        most = duration - MIN_SAMPLES * (period or duration / MIN_SAMPLES / 10)
+        most = _latest_settle_time(config)
         if isinstance(settle, bool) or not isinstance(settle, (int, float)) or \
                 not (0 <= settle <= most + 1e-9 * duration):
             raise ConfigError(f"config key 'settle_time': must be in [0, {max(most, 0.0):g}] s "
@@ -218,8 +220,19 @@ def resolved_config(name: str, overrides: dict | None = None,
     if duration is not None:
         overrides["duration"] = _check_seconds("duration", duration, 0.0, MAX_DURATION_S)
     config = scenario.resolve(overrides)
+    if "settle_time" in config and "settle_time" not in overrides:
+        check_run_settings({**config, "settle_time": None})  # duration and log period first
+        config["settle_time"] = min(config["settle_time"], _latest_settle_time(config))
     check_run_settings(config)
     return config
+
+
+def _latest_settle_time(config: dict) -> float:
+    """The latest `settle_time` [s] that leaves MIN_SAMPLES log samples after it (not
+    below 0: `check_run_settings` refuses the config then)."""
+    duration = float(config["duration"])
+    period = config.get("log_period") or duration / MIN_SAMPLES / 10
+    return max(0.0, duration - MIN_SAMPLES * period)
 
 
 def run(name: str, overrides: dict | None = None, *, seed: int = 0,

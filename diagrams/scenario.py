@@ -15,9 +15,10 @@ config parser and the runner what a valid config and a successful run are:
   beyond it has status "diverged", or "unsettled" if it was shorter than the scenario's
   `settling_horizon`;
 - `settling_horizon`: the shortest run [s] whose end-of-run metrics the limits judge: a
-  number or a function of the config; if not declared, the config's `settle_time` where
-  it has one (its metrics are taken after it), else the default duration. A run shorter
-  than it that misses a limit has not had the time to settle;
+  number or a function of the config; if not declared, the `settle_time` where the
+  scenario has one (its metrics are taken after it: the larger of the config's and the
+  default), else the default duration. A run shorter than it that misses a limit has not
+  had the time to settle;
 - `check(config)`: the checks of a resolved config that need more than a key's own
   declaration and no built loop (a key the chosen kind does not read, a path the car cannot
   turn): ConfigError, so that a campaign can check its values before any run;
@@ -85,7 +86,10 @@ class Scenario:
             return float(self.settling_horizon(config))
         if self.settling_horizon is not None:
             return float(self.settling_horizon)
-        return float(config.get("settle_time", self.defaults["duration"]))
+        if "settle_time" in self.defaults:
+            return max(float(config.get("settle_time", 0.0)),
+                       float(self.defaults["settle_time"]))
+        return float(self.defaults["duration"])
 
     def resolve(self, overrides: dict) -> dict:
         """The defaults with `overrides` (nested or dotted keys), validated against the

@@ -26,7 +26,7 @@ from pydrake.systems.framework import Diagram
 from pydrake.systems.primitives import ZeroOrderHold
 
 from cvdrake.diagrams.config import ConfigError, brief, first_line
-from cvdrake.diagrams.monitor import RunMonitor
+from cvdrake.diagrams.monitor import BlowUp, RunMonitor
 
 __all__ = [
     "IntegratorSettings",
@@ -234,10 +234,15 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
         if status.reason() != SimulatorStatus.ReturnReason.kReachedTerminationCondition:
             advance_with_progress(simulator, duration, label=label, progress=progress)
     except (ValueError, RuntimeError, ArithmeticError) as err:
+        series = logs.collect(context)
+        stop = (monitor.bounds_along(context, err) if isinstance(err, BlowUp)
+                else monitor.beyond_bounds(context))
+        if stop is not None:
+            raise RunDiverged(stop.reason, time=stop.time, series=series) from err
         # a system that runs several instants in one event names the one that failed
         raise SimulationError(first_line(err), time=getattr(err, "event_time",
                                                                  context.get_time()),
-                              series=logs.collect(context)) from err
+                              series=series) from err
     finally:
         if clock is not None:
             clock.seconds += time.perf_counter() - start

@@ -72,7 +72,8 @@ def test_durations_and_log_periods(capsys, argv, fragment):
 
 
 @pytest.mark.parametrize("argv,fragment", [
-    (["--duration", "4"], "config key 'settle_time': must be in [0, 3.9] s"),      # 8 s > 4 s
+    (["--duration", "4", "--set", "settle_time=8"],
+     "config key 'settle_time': must be in [0, 3.9] s"),
     (["--set", "settle_time=-5"], "config key 'settle_time'"),
     (["--duration", "9", "--set", "settle_time=8.95"], "at least 10 samples"),
 ], ids=["settle-after-the-end", "settle-negative", "settle-too-late"])
@@ -222,9 +223,12 @@ def test_an_integrator_step_collapse_stops_in_one_line(capsys):
 
 
 @pytest.mark.parametrize("argv", [["run", "attitude-stabilization", "--duration", "1"],
-                                  ["run", "car-circle", "--duration", "2"]])
+                                  ["run", "car-circle", "--duration", "2"],
+                                  ["run", "fault-tolerant-path", "--duration", "1"]])
 def test_a_run_too_short_to_settle_is_unsettled_with_a_warning_not_diverged(capsys, argv,
                                                                               tmp_path):
+    """`--duration` alone: a default settle_time the run has no room for (20 s for the
+    fault-tolerant path) moves to its end, and a missed limit is 'unsettled'."""
     code = main([*argv, "--out", str(tmp_path), "--no-plots"])
     captured = capsys.readouterr()
     assert code == 0, captured.err

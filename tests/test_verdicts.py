@@ -94,11 +94,9 @@ def test_a_run_that_crawls_is_stopped_as_stalled(monkeypatch):
     crawler = builder.AddNamedSystem("crawler", _Crawler())
     logs = Logs()
     logs.add(builder, "count", crawler.get_output_port(), ["n"], period=0.01)
-    start = time.monotonic()
     with pytest.raises(SimulationError) as err:
-        simulate(builder.Build(), logs, 10.0)
-    assert time.monotonic() - start < 5.0
-    assert err.value.status == "stopped"
+        simulate(builder.Build(), logs, 10.0)  # 10^7 steps of 2 ms each without the guard
+    assert err.value.status == "stopped" and err.value.time < 0.01
     assert err.value.reason.startswith("integrator stalled: ")
     assert "s of wall time (last step 1e-06 s)" in err.value.reason
 
@@ -202,3 +200,54 @@ def test_a_corrupted_log_is_refused_in_one_line_without_unpickling_advice(tmp_pa
     line = _one_line(capsys)
     assert "is not a log.npz of a run (cut short or corrupted" in line
     assert "pickle" not in line
+
+
+# --- a loop that blows up between two checks ------------------------------------------------
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_a_loop_that_blows_up_within_one_sample_is_diverged_on_both_engines(engine):
+    """Gains 1e4 on the three-rotor law: the sampled loop blows up within 8 ms. The fast
+    engine's block of ten samples finds its state non-finite (after steps 16 and 256 times
+    shorter), and the bounds, checked on the block's samples and a fine re-integration of
+    the last one, see the speed pass its bound on the way, as the reference's checks do."""
+    with pytest.raises(SimulationError) as err:
+        diagrams.run("fault-tolerant-path", {"controller.k_transversal": [1e4] * 4,
+                                             "engine": engine}, duration=0.5, plots=False)
+    e = err.value
+    assert e.status == "diverged" and e.engine == engine and e.time < 0.01
+    assert e.reason.startswith("speed ") and e.reason.endswith(" m/s beyond its bound 20 m/s")
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_an_attitude_law_that_blows_up_is_diverged_on_both_engines(engine):
+    with pytest.raises(SimulationError) as err:
+        diagrams.run("attitude-stabilization", {"attitude.K2": 1e12, "engine": engine},
+                     duration=0.5, plots=False)
+    e = err.value
+    assert e.status == "diverged" and e.engine == engine and e.time < 0.01
+    assert e.reason.startswith("body rate ") and "beyond its bound 1000 rad/s" in e.reason
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_a_car_state_that_overflows_in_one_step_is_diverged_on_both_engines(engine):
+    """An acceleration of 1e300 m/s^2: the fast engine's step overflows, the reference's
+    integrator gives up below its minimum step; both see the car beyond its bound there."""
+    from cvdrake.diagrams.car import build_car_loop
+    from cvdrake.diagrams.scenarios.car import _bounds
+    from cvdrake.paths import Path
+
+    path = Path.circle(1.3)
+    loop, logs = build_car_loop(path, engine=engine, estimator=False)
+    x0 = np.array([1.3, 0.0, 1.6, 0.0, 0.0, 1e300])
+
+    def initialize(context):
+        if engine == "fast":
+            loop.truth.set_state(context, x0)
+        else:
+            loop.truth.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
+
+    with pytest.raises(SimulationError) as err:
+        simulate(loop.diagram, logs, 1.0, initialize=initialize, bounds=_bounds(loop, path, 0.3))
+    e = err.value
+    assert e.status == "diverged" and e.time <= 0.01
+    assert e.reason.startswith("distance to the path ") and "beyond its bound 23 m" in e.reason

@@ -350,12 +350,23 @@ def test_every_grid_value_and_the_support_of_every_distribution_are_checked_befo
     assert fragment in str(err.value) and "\n" not in str(err.value)
 
 
-def test_an_unreachable_scheduler_is_refused_within_seconds():
-    start = time.monotonic()
+def test_an_unreachable_scheduler_is_refused_within_seconds(monkeypatch):
+    """The client waits the stated 5 s for the scheduler (its timeout), then the campaign
+    is refused in one line naming the address."""
+    import distributed
+
+    timeouts = []
+
+    class Client(distributed.Client):
+        def __init__(self, *args, **kwargs):
+            timeouts.append(kwargs.get("timeout"))
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(distributed, "Client", Client)
     with pytest.raises(ConfigError, match=r"no dask scheduler answers at 'tcp://127\.0\.0\.1:9' "
                                           r"within 5 s"):
         run_campaign(_small(runs=2), scheduler="tcp://127.0.0.1:9")
-    assert time.monotonic() - start < 15.0
+    assert timeouts == ["5.0s"]
 
 
 def test_a_campaign_its_first_run_says_takes_more_than_a_day_needs_yes(monkeypatch, tmp_path):

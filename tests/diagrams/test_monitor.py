@@ -18,8 +18,10 @@ from cvdrake.plants import RIGID_BODY_STATE_NAMES, RigidBodyPlant, rigid_body_st
 from cvdrake.diagrams import scenario as scenario_registry
 from cvdrake.diagrams import run
 from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.fast import fine_trace
 from cvdrake.diagrams.monitor import (
     COLLAPSE_STEPS,
+    BlowUp,
     Bound,
     check_wall_budget,
     remaining_wall_time,
@@ -301,3 +303,86 @@ def test_two_concurrent_runs_into_one_directory_never_mix_their_files(tmp_path):
     assert log["state"].t[-1] == pytest.approx(summary["config"]["duration"])
     assert sorted(os.listdir(out)) == [".cvdrake-kind", "log.npz", "replay.html",
                                        "summary.json"]
+
+
+# --- a state that blows up inside one event ------------------------------------------------
+
+def _rk4_square(t, x, h):
+    """One RK4 step of x' = x^2 (x = 1 / (1 - t) from x(0) = 1: infinite at t = 1)."""
+    f = lambda x: x * x  # noqa: E731
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def test_a_fine_trace_follows_a_blow_up_to_its_last_finite_point():
+    trace = fine_trace(_rk4_square, 0.0, np.array([1.0]), 2.0, steps=100)
+    times = np.array([t for t, _ in trace])
+    values = np.array([x[0] for _, x in trace])
+    assert np.all(np.diff(times) > 0) and np.all(np.isfinite(values))
+    assert times[-1] > 0.99 and values.max() > 1e3  # up to the pole at t = 1
+    on_time = times < 0.8  # where the solution is smooth, RK4 (h = 0.02) follows it
+    assert np.allclose(values[on_time], 1.0 / (1.0 - times[on_time]), rtol=1e-4)
+    assert len(trace) <= 4 * 100 + 1
+
+
+def test_a_fine_trace_of_a_finite_stretch_reaches_its_end():
+    trace = fine_trace(lambda t, x, h: x * np.exp(-h), 1.0, np.array([2.0]), 0.5, steps=50)
+    assert len(trace) == 51 and trace[-1][0] == pytest.approx(1.5)
+    assert trace[-1][1][0] == pytest.approx(2.0 * np.exp(-0.5))
+
+
+class _OneBigStep(LeafSystem):
+    """x' = x^2 from x(0) = 1 in one event at t = 0.5 that finds the state non-finite
+    (as a fast kernel's too long step would) and raises BlowUp with a fine trace."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareDiscreteState(1)
+        self.DeclareVectorOutputPort("x", 1, lambda c, o: o.SetFromVector(
+            c.get_discrete_state_vector().value()))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0, 0.5, self._step)
+
+    def _step(self, context, discrete):
+        def show(root_context, t, x):
+            root_context.SetTime(t)
+            self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(x)
+
+        raise BlowUp("the state became non-finite at t = 1.5 s", time=1.5,
+                     trace=fine_trace(_rk4_square, 0.0, np.array([1.0]), 1.5), show=show)
+
+
+def _blow_up_run(limit):
+    builder = DiagramBuilder()
+    system = builder.AddNamedSystem("big step", _OneBigStep())
+    logs = Logs()
+    logs.add(builder, "x", system.get_output_port(), ["x"], period=0.1)
+    diagram = builder.Build()
+
+    def initialize(context):
+        system.GetMyMutableContextFromRoot(context).SetDiscreteState([1.0])
+
+    def value(context):
+        return system.GetMyContextFromRoot(context).get_discrete_state_vector()[0]
+
+    with pytest.raises(SimulationError) as err:
+        simulate(diagram, logs, 3.0, initialize=initialize, bounds=[Bound("x", "m", limit,
+                                                                           value)])
+    return err.value
+
+
+def test_a_blow_up_that_passes_a_bound_on_its_way_is_diverged_where_it_passes():
+    e = _blow_up_run(10.0)
+    # x = 1 / (1 - t) passes 10 at t = 0.9; the trace's points are 1.5 ms apart
+    assert isinstance(e, RunDiverged) and e.status == "diverged"
+    assert 0.9 <= e.time < 0.9 + 0.0016
+    assert e.reason.startswith("x 10.") and e.reason.endswith(" m beyond its bound 10 m")
+    assert e.series["x"].t[-1] == 0.5  # the samples logged before the event are kept
+
+
+def test_a_blow_up_within_every_bound_is_stopped_with_its_own_message():
+    e = _blow_up_run(1e300)
+    assert not isinstance(e, RunDiverged) and e.status == "stopped" and e.time == 1.5
+    assert e.reason == "the state became non-finite at t = 1.5 s"
