@@ -251,3 +251,16 @@ def test_a_car_state_that_overflows_in_one_step_is_diverged_on_both_engines(engi
     e = err.value
     assert e.status == "diverged" and e.time <= 0.01
     assert e.reason.startswith("distance to the path ") and "beyond its bound 23 m" in e.reason
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_a_chapter_4_body_spun_up_by_huge_gains_is_diverged_at_once_on_both_engines(engine):
+    """Yaw gains 1e8: the body spins up past 1000 rad/s within milliseconds. Both engines
+    stop there with the body-rate bound, instead of the reference integrator crawling
+    through the spin (it used to stall for a minute) while the fast one runs on."""
+    with pytest.raises(SimulationError) as err:
+        diagrams.run("cv-spline-profiles", {"controller.k_yaw": [1e8, 1e8], "engine": engine,
+                                            "settle_time": 0.0}, duration=0.5, plots=False)
+    e = err.value
+    assert e.status == "diverged" and e.engine == engine and e.time < 0.05
+    assert e.reason.startswith("body rate ") and "beyond its bound 1000 rad/s" in e.reason

@@ -67,6 +67,7 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenarios.attitude import MAX_BODY_RATE
 from cvdrake.diagrams.scene import (
     Scene,
     curve_of_path,
@@ -78,7 +79,6 @@ from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, sim
 
 __all__ = ["cascade_metrics", "cascade_position_errors", "cascade_bounds"]
 
-BODY_RATE_BOUND = 1e3  # rad/s: beyond it a run counts as diverged
 POSITION_BOUND_FACTOR = 10.0  # position error bound: this times the trajectory's size [m]
 _INF = float("inf")
 
@@ -138,7 +138,7 @@ def _port_reader(port):
 
 def cascade_bounds(build):
     """The divergence bounds of a built cascade: the position (or path) error beyond
-    POSITION_BOUND_FACTOR times the trajectory's size, body rates beyond BODY_RATE_BOUND."""
+    POSITION_BOUND_FACTOR times the trajectory's size, body rates beyond MAX_BODY_RATE."""
     state = _port_reader(build.cascade.state_port)
     if build.path is None:
         traj = _port_reader(build.cascade.trajectory.GetOutputPort("trajectory"))
@@ -158,7 +158,7 @@ def cascade_bounds(build):
         return math.sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11])
 
     return (Bound("position error", "m", POSITION_BOUND_FACTOR * build.size, error),
-            Bound("body rate", "rad/s", BODY_RATE_BOUND, body_rate))
+            Bound("body rate", "rad/s", MAX_BODY_RATE, body_rate))
 
 
 def cascade_position_errors(series, path=None):

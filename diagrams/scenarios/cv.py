@@ -90,6 +90,7 @@ from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.scene import (
     Scene,
     curve_of_path,
@@ -212,7 +213,8 @@ def _bounds(loop, path):
 
     return (Bound("distance to the path", "m", 10.0,
                   lambda ctx: abs(path.distance(state(ctx)[12:15]))),
-            Bound("speed", "m/s", 20.0, lambda ctx: float(np.linalg.norm(state(ctx)[15:18]))))
+            Bound("speed", "m/s", 20.0, lambda ctx: float(np.linalg.norm(state(ctx)[15:18]))),
+            body_rate_bound(loop.truth))
 
 
 def _profiles_figure(title, profile, yaw):
