@@ -89,8 +89,9 @@ STATUSES = {
     "unsettled": (0, "finished inside every bound, but a metric misses its limit in a run "
                      "shorter than the scenario's settling horizon: too short to judge "
                      "(one warning line)"),
-    "diverged": (1, "a scenario bound crossed during the run, or a metric beyond its limit "
-                    "after a run at least as long as the settling horizon"),
+    "diverged": (1, "a scenario bound crossed during the run (also where a blow-up or a "
+                    "failing integrator left the state), or a metric beyond its limit after "
+                    "a run at least as long as the settling horizon"),
     "stopped": (1, "a non-finite state or signal, a system's singularity, an EKF "
                    "divergence, a stalled integrator or the wall-clock budget ended the run"),
 }

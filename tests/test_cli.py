@@ -80,16 +80,19 @@ def test_console_script_runs_a_scenario(tmp_path):
 
 
 def test_console_script_says_when_a_shortened_demo_has_not_converged(tmp_path):
-    """One second of the demo cannot meet its metric limits: status 1, one line, the
-    metrics kept in summary.json beside the verdict."""
+    """One second of the demo cannot meet its metric limits, even judged after 0.5 s: it
+    is shorter than the 12 s the scenario needs to settle, so 'unsettled' (exit 0) with one
+    warning line, the metrics kept in summary.json beside the verdict."""
     proc = subprocess.run([_console_script(), "run", "demo", "--duration", "1", "--set",
                            "settle_time=0.5", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 1, proc.stderr
-    assert proc.stderr.startswith("cvdrake: demo diverged: ") and proc.stderr.count("\n") == 1
-    assert "exceeds its limit" in proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    warnings = [ln for ln in proc.stderr.splitlines() if ln.startswith("cvdrake: ")]
+    assert warnings == [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(warnings) == 1 and warnings[0].startswith("cvdrake: warning: demo unsettled: ")
+    assert "exceeds its limit" in warnings[0] and "the 12 s the scenario needs" in warnings[0]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["status"] == "diverged" and "exceeds its limit" in summary["reason"]
+    assert summary["status"] == "unsettled" and "exceeds its limit" in summary["reason"]
     assert "recovery_time" in summary["metrics"]
     assert (tmp_path / "overview.png").exists()
 

@@ -209,13 +209,13 @@ def test_a_loop_that_blows_up_within_one_sample_is_diverged_on_both_engines(engi
     """Gains 1e4 on the three-rotor law: the sampled loop blows up within 8 ms. The fast
     engine's block of ten samples finds its state non-finite (after steps 16 and 256 times
     shorter), and the bounds, checked on the block's samples and a fine re-integration of
-    the last one, see the speed pass its bound on the way, as the reference's checks do."""
+    the last one, see the body pass a bound on the way, as the reference's checks do."""
     with pytest.raises(SimulationError) as err:
         diagrams.run("fault-tolerant-path", {"controller.k_transversal": [1e4] * 4,
                                              "engine": engine}, duration=0.5, plots=False)
     e = err.value
     assert e.status == "diverged" and e.engine == engine and e.time < 0.01
-    assert e.reason.startswith("speed ") and e.reason.endswith(" m/s beyond its bound 20 m/s")
+    assert e.reason.startswith("body rate ") and "rad/s beyond its bound 1000 rad/s" in e.reason
 
 
 @pytest.mark.parametrize("engine", ["fast", "reference"])
