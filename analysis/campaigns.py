@@ -3,7 +3,7 @@ campaigns from TOML files.
 
 | name | what it runs |
 |---|---|
-| `robustness-model-error` | the 3.3 m/s cascade circle, J scaled by U(0.9, 1.1) per axis and m by U(0.99, 1.01) in the plant (the controllers keep the nominal body), Table 4.1 noise, 200 runs (reference engine: the fast engine compiles its kernels per body) |
+| `robustness-model-error` | the 3.3 m/s cascade circle, J scaled by U(0.9, 1.1) per axis and m by U(0.99, 1.01) in the plant (the controllers keep the nominal body), Table 4.1 noise, 200 runs (fast engine: the body is data of its one compiled kernel) |
 | `cascade-region-of-attraction` | the hover cascade from Haar-random attitudes and body rates in a 3 rad/s ball, with and without the Omega_d terms, 500 runs each: recovered or not, altitude loss, recovery time |
 | `demo-seeds` | the demo over 100 noise seeds |
 | `attitude-gain-sweep` | (6.19) from 179 deg on a K1 x K2 grid: settling time and peak torque |
@@ -23,7 +23,7 @@ _BUILT_IN = {
         "scenario": "cascade-tracking-circle", "runs": 200, "duration": 10.0,
         "summary": "the 3.3 m/s circle with 10 % inertia and 1 % mass error in the plant "
                    "(§4.5's), Table 4.1 noise",
-        "base": {"engine": "reference", "settle_time": 5.0, "trajectory.speed": 3.3},
+        "base": {"settle_time": 5.0, "trajectory.speed": 3.3},
         "vary": {"plant_scale.J": {"scale": "uniform", "low": 0.9, "high": 1.1},
                  "plant_scale.m": {"scale": "uniform", "low": 0.99, "high": 1.01}}},
     "cascade-region-of-attraction": {

@@ -44,15 +44,20 @@ class SymbolicForm:
         return [self.time, *self.state, *self.inputs, *self.parameters]
 
 
-def symbolic_form(system, lift=()) -> SymbolicForm:
+def symbolic_form(system, lift=(), *, parameters: bool = False) -> SymbolicForm:
     """The SymbolicForm of `system` (a System_[Expression] or one that converts with
-    `ToSymbolic`), with its parameters at their defaults; ValueError if it does not
-    support Expression. Its `state` is the continuous state, or for a system with one
-    discrete state group and a unique periodic discrete update, that group, and then
-    `derivatives` holds the update's new values (`EvalUniquePeriodicDiscreteUpdate`).
-    `lift`: names of numeric attributes of the system (arrays or numbers, e.g. a law's gains
-    "K1", "K2") that stay variables in the formulas instead of being folded in as numbers,
-    so one generated function serves every value."""
+    `ToSymbolic`); ValueError if it does not support Expression. Its `state` is the
+    continuous state, or for a system with one discrete state group and a unique periodic
+    discrete update, that group, and then `derivatives` holds the update's new values
+    (`EvalUniquePeriodicDiscreteUpdate`).
+
+    Numbers that stay variables in the formulas instead of being folded in, so that one
+    generated function serves every value (`parameters`, their defaults in
+    `parameter_values`, in this order): `lift`, names of numeric attributes of the system
+    (arrays or numbers, e.g. a law's gains "K1", "K2"); then, with `parameters`, every
+    numeric parameter of its Context (a Diagram's: those of all its systems, in Drake's
+    order), named "p<group>[<index>]". Without `parameters` they are folded in at their
+    defaults."""
     if not isinstance(system, System_[Expression]):
         try:
             system = system.ToSymbolic()
@@ -69,6 +74,14 @@ def symbolic_form(system, lift=()) -> SymbolicForm:
         names.extend(symbols)
         values.extend(value.ravel())
     ctx = system.CreateDefaultContext()
+    if parameters:
+        for group in range(ctx.num_numeric_parameter_groups()):
+            value = ctx.get_numeric_parameter(group).CopyToVector()
+            symbols = [Variable(f"p{group}[{i}]") for i in range(len(value))]
+            values.extend(_constant(e) for e in value)
+            names.extend(symbols)
+            ctx.get_mutable_numeric_parameter(group).SetFromVector(
+                np.array(symbols, dtype=object))
     discrete = ctx.num_discrete_state_groups()
     if ctx.num_abstract_states() or discrete > 1 or (discrete and
                                                      ctx.num_continuous_states()):
@@ -166,6 +179,11 @@ def compile_system(system, *, name=None):
     diagram = builder.Build()
     diagram.set_name(label)
     return diagram
+
+
+def _constant(e) -> float:
+    """The number a default parameter entry (an Expression without variables) holds."""
+    return float(e.Evaluate()) if isinstance(e, Expression) else float(e)
 
 
 def _expression(e):

@@ -36,7 +36,7 @@ import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
 __all__ = ["function_source", "kernel_module", "kernel_cache_dir", "glue_sources",
-           "first_calls", "ExpressionWriter"]
+           "first_calls", "loaded_kernels", "ExpressionWriter"]
 
 _FUNCTIONS = {
     ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
@@ -264,6 +264,12 @@ def _module(name: str, source: str):
     spec.loader.exec_module(module)
     _LOADED[module_name] = module
     return module
+
+
+def loaded_kernels() -> frozenset:
+    """The names of the kernel modules this process has made (each a source of its own:
+    a name not seen before is code to compile, or to load from numba's cache)."""
+    return frozenset(_LOADED)
 
 
 def first_calls(call):

@@ -60,8 +60,8 @@ _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
-_GAINS = ("K1", "K2")  # a law's gains, kernel inputs rather than compiled-in numbers
-_OUTER_GAINS = ("k_x", "k_v")
+_GAINS = ("K1", "K2", "J")  # a law's numbers, kernel inputs rather than compiled-in ones
+_OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g")
 
 
 def _first_line(err) -> str:
@@ -121,7 +121,10 @@ def fast_symbolic_form(part, system, **kwargs):
 #         state came out non-finite (NB: none; the samples after it hold its state),
 #         the command after this block's outer update and the IPS measurement it used
 #         (18 + 6, with a fused outer loop),
-#         the gains (NP_LAW of the law, NP_OUTER of a fused outer loop)].
+#         the parameters P: the gains (NP_LAW of the law, NP_OUTER of a fused outer
+#         loop), the core's numeric parameters (NP_CORE, at CORE_AT) and the held
+#         thrust of a loop without an outer loop (1, at THRUST_AT)].
+# The generated core functions take [t, x (NC), w (NW), the core's parameters].
 # A fused outer loop adds outer_update([t, command (18), position, velocity (6),
 # trajectory (NT = 15, tracking; 0, path following), gains]) -> command (18),
 # trajectory([t]) -> 15 (tracking) and path_errors(same point) -> 3 (path following).
@@ -135,16 +138,17 @@ def core_input(t, command):
     return command.copy()
 
 
-def core_point(t, x, w):
-    z = np.empty(1 + NC + NW)
+def core_point(t, x, w, P):
+    z = np.empty(1 + NC + NW + NP_CORE)
     z[0] = t
     z[1:1 + NC] = x
-    z[1 + NC:] = w
+    z[1 + NC:1 + NC + NW] = w
+    z[1 + NC + NW:] = P[CORE_AT:CORE_AT + NP_CORE]
     return z
 
 
-def rk4(t, x, w, h):
-    z = core_point(t, x, w)  # one point, its time and state overwritten per stage
+def rk4(t, x, w, h, P):
+    z = core_point(t, x, w, P)  # one point, its time and state overwritten per stage
     k1 = core_rhs(z)
     z[0] = t + 0.5 * h
     for i in range(NC):
@@ -197,23 +201,23 @@ def block_noise(block, k):
 def sample_update(t, x, previous, noise, command, P):
     record = np.empty(RECORD)
     c = controller(t, previous, P)
-    record[33] = command[0] if HAS_OUTER_LOOP else THRUST
+    record[33] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[34:37] = c[0:3]
     w = core_input(t, record[33:37])
-    record[0:18] = core_state(core_point(t, x, w))
+    record[0:18] = core_state(core_point(t, x, w, P))
     record[18:33] = sampled_reference(t, command)
     record[37:43] = noise
-    return record, advance(t, x, w, rotation_substeps(record[9:12]))
+    return record, advance(t, x, w, rotation_substeps(record[9:12]), P)
 
 
-def advance(t, x, w, steps):
+def advance(t, x, w, steps, P):
     """x one sample on by `steps` RK4 steps; where they come out non-finite (steps too
     long for a stiff stretch), by REFINE times as many, twice over."""
     for attempt in range(3):
         h = PERIOD / steps
         y = x.copy()
         for i in range(steps):
-            y = rk4(t + i * h, y, w, h)
+            y = rk4(t + i * h, y, w, h, P)
         if np.all(np.isfinite(y)):
             return y
         steps *= REFINE
@@ -264,7 +268,7 @@ def block_step(j, s, block, command, ips_noise):
     if FUSED_OUTER_LOOP:
         # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample
         # of 10 ms j (the state then, plus the noise drawn then)
-        measured = core_state(core_point(out[0], x, np.zeros(NW)))[12:18] + ips_noise[0:6]
+        measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
         command = outer_command(OUTER_OFFSET + j * NB * PERIOD, s[kept:kept + 18],
                                 measured, P)
         out[kept + 19:kept + 37] = command
@@ -298,7 +302,7 @@ def prime(t, s, block, command, ips_noise):
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     out[0] = t - NB * PERIOD
     record = np.empty(RECORD)
-    record[0:18] = core_state(core_point(t, x, np.zeros(NW)))
+    record[0:18] = core_state(core_point(t, x, np.zeros(NW), P))
     if FUSED_OUTER_LOOP:
         # the holds start from the command for the true start state (`set_initial_command`);
         # the outer loop's initialisation update then takes the first IPS measurement
@@ -311,7 +315,7 @@ def prime(t, s, block, command, ips_noise):
     record[18:33] = sampled_reference(t, command)
     record[37:43] = block_noise(block, 0)
     c = controller(t, record, P)
-    record[33] = command[0] if HAS_OUTER_LOOP else THRUST
+    record[33] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[34:37] = c[0:3]
     for k in range(NB):
         out[records + k * RECORD:records + (k + 1) * RECORD] = record
@@ -329,7 +333,8 @@ def hold_index(t, s):
 
 def state_at(t, s):
     m = sample_index(t, s)
-    return core_state(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], np.zeros(NW)))
+    return core_state(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], np.zeros(NW),
+                                 s[PARAMETERS:]))
 
 
 def record_at(t, s):
@@ -386,7 +391,7 @@ def reference_at(t):
 def outputs_at(t, s):
     m = sample_index(t, s)
     w = core_input(t, record_at(t, s)[33:37])
-    return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w))
+    return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w, s[PARAMETERS:]))
 
 
 _GLUE = (core_input, core_point, rk4, rotation_substeps, controller, sampled_reference,
@@ -438,7 +443,7 @@ class InnerLoopKernel(LeafSystem):
         self.controller = controller
         self.period = float(period)
         self.block = int(block)
-        core = symbolic_form(vehicle._core)
+        core = symbolic_form(vehicle._core, parameters=True)
         self._out_names = list(core.outputs)
         self._out_sizes = [len(core.outputs[n]) for n in self._out_names]
         nc, nw = len(core.state), len(core.inputs)
@@ -452,7 +457,8 @@ class InnerLoopKernel(LeafSystem):
         rot = symbolic_form(RotationNoise())
         functions.append(("measure", rot.outputs["R_measured"], rot.variables))
         try:
-            law = symbolic_form(controller, lift=_GAINS)
+            law = symbolic_form(controller, lift=tuple(n for n in _GAINS
+                                                       if hasattr(controller, n)))
         except (TypeError, ValueError, RuntimeError) as err:
             raise FastEngineUnavailable(
                 f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
@@ -510,7 +516,8 @@ class InnerLoopKernel(LeafSystem):
         observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + outer_size
         # the gains are numbers the kernel reads from its state: one compiled kernel serves
         # every value of them
-        self.parameters = np.concatenate([law.parameter_values, outer_parameters])
+        self.parameters = np.concatenate([law.parameter_values, outer_parameters,
+                                          core.parameter_values, [float(thrust)]])
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * _RECORD
         self._records, self._kept, self._parameters_at = records, kept, kept + 43
@@ -518,10 +525,13 @@ class InnerLoopKernel(LeafSystem):
                      "NOBSERVED": observed, "RECORD": _RECORD, "RECORDS": records,
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
+                     "NP_CORE": len(core.parameter_values),
+                     "CORE_AT": len(law.parameter_values) + len(outer_parameters),
+                     "THRUST_AT": len(self.parameters) - 1,
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "SUBSTEPS": self.substeps, "MAX_TURN": MAX_TURN_PER_STEP,
                      "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
-                     "THRUST": float(thrust), "HAS_OUTER_LOOP": has_outer,
+                     "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,
                      "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
@@ -643,7 +653,8 @@ class InnerLoopKernel(LeafSystem):
                 self._state_index, shown)
 
         trace = [((j * nb + m) * self.period, x) for m, x in enumerate(states[:-1])]
-        trace += fine_trace(lambda t, x, h: self.kernels.rk4(t, x, w, h), t, states[-1],
+        P = s[self._parameters_at:].copy()
+        trace += fine_trace(lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, states[-1],
                             self.period)
         end = t + self.period
         return BlowUp(f"the vehicle's state became non-finite at t = {end:.6g} s", time=end,

@@ -122,6 +122,7 @@ class _OuterLoop:
 
     def _declare_outer(self, body, heading, heading_mode, omega_terms, period, offset):
         self.body = RigidBodyParams() if body is None else body
+        self.m, self.g = self.body.m, self.body.g  # what the laws read (numbers to lift)
         self.heading = np.asarray(heading, dtype=float)
         if self.heading.shape != (3,) or np.linalg.norm(self.heading) < 1e-9:
             raise ValueError(f"{type(self).__name__.split('_')[0]}: heading must be a "
@@ -239,7 +240,7 @@ def PositionTrackingController_(T):
             chi_d, v_d, a_d, j_d, s_d = (traj[3 * k:3 * k + 3] for k in range(5))
             e_x = np.asarray(position) - chi_d
             e_v = np.asarray(velocity) - v_d
-            g_e3 = np.array([0.0, 0.0, self.body.g])
+            g_e3 = np.array([0.0, 0.0, self.g])
             T_cmd = -g_e3 + a_d - self.k_x @ e_x - self.k_v @ e_v
             if self.omega_terms:
                 a = -self.k_x @ e_x - self.k_v @ e_v
@@ -251,7 +252,7 @@ def PositionTrackingController_(T):
             heading = _heading_jets(self.heading_mode, self.heading, v_d, a_d, j_d,
                                     self.omega_terms)
             n, R_d, Omega_d, Omega_d_dot = _attitude_from_jets(T_jet, heading)
-            return self.body.m * n, R_d, Omega_d, Omega_d_dot, T_cmd
+            return self.m * n, R_d, Omega_d, Omega_d_dot, T_cmd
 
     return Impl
 
@@ -349,7 +350,7 @@ def PathFollowingController_(T):
             if not is_symbolic(p):  # (a compiled form sees a singular point as non-finite)
                 self.path.check_point(value_of(p[0]), value_of(p[1]))
             a, _ = self.acceleration(p, v)
-            g_e3 = np.array([0.0, 0.0, self.body.g])
+            g_e3 = np.array([0.0, 0.0, self.g])
             if self.omega_terms:
                 # along the ideal closed loop p' = v, v' = a: pass 1 gives a', pass 2 a''
                 a1 = self._flow(p, v, a, np.zeros(3) * a[0], "d1")
@@ -361,7 +362,7 @@ def PathFollowingController_(T):
             heading = self.heading if self.heading_mode == "fixed" else \
                 self._tangent_heading(p, v, a)
             n, R_d, Omega_d, Omega_d_dot = _attitude_from_jets(T_jet, heading)
-            return self.body.m * n, R_d, Omega_d, Omega_d_dot, a - g_e3
+            return self.m * n, R_d, Omega_d, Omega_d_dot, a - g_e3
 
         def _tangent_heading(self, p, v, a):
             """v_d = t x e3 with t the path's unit tangent (direction of travel) at the

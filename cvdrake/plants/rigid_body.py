@@ -10,6 +10,10 @@ Frame: inertial z down, gravity `+g e3`, thrust `u_t` along `-R e3` (ERRATA 1):
 The term with `k_orth` vanishes on SO(3) and pulls a drifting `R` back to it
 (`d/dt (R^T R - I) = -k_orth (R^T R - I) + rotation terms`), so numerical drift stays at
 the integrator's local error level instead of growing.
+
+The body's numbers (m, J, g, k_t, k_r) are a numeric parameter of the system
+(`RIGID_BODY_PARAMETER_NAMES`), read from the Context: a changed body is a changed
+Context, not a new system, and the fast engine's kernels take them as data.
 """
 
 import sys
@@ -27,6 +31,8 @@ __all__ = [
     "RigidBodyPlant_",
     "RIGID_BODY_STATE_SIZE",
     "RIGID_BODY_STATE_NAMES",
+    "RIGID_BODY_PARAMETER_NAMES",
+    "rigid_body_parameters",
     "rigid_body_state",
     "split_rigid_body_state",
 ]
@@ -36,7 +42,27 @@ RIGID_BODY_STATE_NAMES = (
     [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
     + ["Omega1", "Omega2", "Omega3", "x", "y", "z", "vx", "vy", "vz"]
 )
+RIGID_BODY_PARAMETER_NAMES = (["m"] + [f"J{i}{j}" for i in range(1, 4) for j in range(1, 4)]
+                              + ["g", "k_t", "k_r"])
 DEFAULT_ORTHOGONALITY_GAIN = 10.0  # 1/s
+
+
+def rigid_body_parameters(params: RigidBodyParams) -> np.ndarray:
+    """The plant's parameter vector of `params`: [m [kg], J row-major [kg m^2] (9),
+    g [m/s^2], k_t [N s/m], k_r [N m s/rad]] (`RIGID_BODY_PARAMETER_NAMES`)."""
+    return np.concatenate([[params.m], np.asarray(params.J, float).reshape(9),
+                           [params.g, params.k_t, params.k_r]])
+
+
+def _inverse3(J):
+    """The inverse of a 3x3 matrix by its adjugate, for any scalar type."""
+    a, b, c = J[0]
+    d, e, f = J[1]
+    g, h, i = J[2]
+    cof = np.array([[e * i - f * h, c * h - b * i, b * f - c * e],
+                    [f * g - d * i, a * i - c * g, c * d - a * f],
+                    [d * h - e * g, b * g - a * h, a * e - b * d]])
+    return cof / (a * cof[0, 0] + b * cof[1, 0] + c * cof[2, 0])
 
 
 def rigid_body_state(R=np.eye(3), Omega=np.zeros(3), chi=np.zeros(3), v=np.zeros(3)):
@@ -72,9 +98,10 @@ def RigidBodyPlant_(T):
         Output port ``state`` (18): [R row-major (9), Omega [rad/s] (3), chi [m] (3),
         v [m/s] (3)], R body-to-inertial, chi and v inertial (z down).
         Continuous state: the same 18 numbers.
+        Numeric parameter 0: the body (`rigid_body_parameters`; `set_body` writes one).
 
-        Keyword arguments: ``params`` (RigidBodyParams, default §4.5), ``orthogonality_gain``
-        (k_orth >= 0, 1/s, pulls R back to SO(3)).
+        Keyword arguments: ``params`` (RigidBodyParams, default §4.5: the parameter's
+        default), ``orthogonality_gain`` (k_orth >= 0, 1/s, pulls R back to SO(3)).
         """
 
         def _construct(self, params=None, *, orthogonality_gain=DEFAULT_ORTHOGONALITY_GAIN,
@@ -89,8 +116,9 @@ def RigidBodyPlant_(T):
                 )
             self.params = params
             self.orthogonality_gain = float(orthogonality_gain)
-            self._J = np.array(params.J)
-            self._J_inv = np.linalg.inv(self._J)
+            self._default_body = rigid_body_parameters(params)
+            self._body_index = self.DeclareNumericParameter(
+                BasicVector_[T](self._default_body))
             self.DeclareContinuousState(BasicVector_[T](rigid_body_state()))
             self.input_port = self.DeclareVectorInputPort("thrust_torque", 4)
             self.state_port = self.DeclareVectorOutputPort(
@@ -104,22 +132,33 @@ def RigidBodyPlant_(T):
         def _copy_state(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
+        def set_body(self, context, params: RigidBodyParams):
+            """Write the body `params` into this plant's `context` (its own or, through
+            `GetMyMutableContextFromRoot`, the root's)."""
+            if not isinstance(params, RigidBodyParams):
+                raise ValueError("RigidBodyPlant.set_body: params must be a RigidBodyParams")
+            context.get_mutable_numeric_parameter(self._body_index).SetFromVector(
+                rigid_body_parameters(params))
+
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
             u = self.input_port.Eval(context)
-            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
+            body = context.get_numeric_parameter(self._body_index).CopyToVector()
+            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u, body))
 
-        def dynamics(self, x, u):
-            """State derivative for state `x` (18) and input `u` = (u_t, tau) (4)."""
-            p = self.params
+        def dynamics(self, x, u, body=None):
+            """State derivative for state `x` (18) and input `u` = (u_t, tau) (4) of the
+            body `body` (a parameter vector; default: this plant's default)."""
+            body = self._default_body if body is None else body
+            m, J, g, k_t, k_r = body[0], np.reshape(body[1:10], (3, 3)), body[10], \
+                body[11], body[12]
             R = x[0:9].reshape(3, 3)
             Omega, v = x[9:12], x[15:18]
             u_t, tau = u[0], u[1:4]
             E = R.T @ R - np.eye(3)
             R_dot = R @ hat(Omega) - (0.5 * self.orthogonality_gain) * (R @ E)
-            J_Omega = self._J @ Omega
-            Omega_dot = self._J_inv @ (tau - cross(Omega, J_Omega) - p.k_r * Omega)
-            v_dot = np.array([0.0, 0.0, p.g]) - (u_t / p.m) * R[:, 2] - (p.k_t / p.m) * v
+            Omega_dot = _inverse3(J) @ (tau - cross(Omega, J @ Omega) - k_r * Omega)
+            v_dot = np.array([0.0, 0.0, g]) - (u_t / m) * R[:, 2] - (k_t / m) * v
             return np.concatenate([R_dot.reshape(9), Omega_dot, v, v_dot])
 
     return Impl

@@ -380,3 +380,31 @@ def test_a_looser_guard_set_after_the_build_lets_both_engines_fly_the_same():
                               ctx, x0, hover_thrust(RigidBodyParams(), [0.0, 1.4])))
         states.append(series["state"].data)
     assert np.abs(states[0] - states[1]).max() <= STATE_TOLERANCE
+
+
+# Numbers are data: the body (a numeric parameter of RigidBodyPlant, lifted into the
+# kernel's parameter vector), the law's inertia and gains and the outer loop's mass,
+# gravity and gains reach the compiled kernel as values, so a changed number compiles
+# nothing.
+_CHANGED_NUMBERS = {"body.m": 1.8, "body.J": [0.033, 0.031, 0.06], "body.g": 9.7,
+                    "body.k_t": 0.05, "attitude.K1": [8.0, 15.0, 5.0],
+                    "position.k_x": 5.0, "position.k_v": 3.5}
+
+
+def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
+    from cvdrake.kernels import loaded_kernels
+
+    first = diagrams.run("cascade-tracking-circle", {"engine": "fast", "settle_time": 0.0},
+                         duration=0.5, progress=False)
+    before = loaded_kernels()
+    changed = diagrams.run("cascade-tracking-circle", {**_CHANGED_NUMBERS, "engine": "fast",
+                                                       "settle_time": 0.0},
+                           duration=0.5, progress=False)
+    assert loaded_kernels() == before  # no new kernel source: nothing to compile
+    assert changed.engine == "fast"
+    assert changed.metrics["position_max_error"] != first.metrics["position_max_error"]
+
+
+def test_the_fast_engine_flies_a_changed_body_like_the_reference():
+    fast, ref = _both("cascade-tracking-circle", {**_CHANGED_NUMBERS, "settle_time": 1.0}, 2.0)
+    _assert_equivalent(fast, ref)
