@@ -10,10 +10,12 @@ from cvdrake.plants.euler_rigid_body import (
     euler_state_from_rigid_body,
 )
 from cvdrake.plants.rigid_body import (
+    RIGID_BODY_PARAMETER_NAMES,
     RIGID_BODY_STATE_NAMES,
     RIGID_BODY_STATE_SIZE,
     RigidBodyPlant,
     RigidBodyPlant_,
+    rigid_body_parameters,
     rigid_body_state,
     split_rigid_body_state,
 )
@@ -29,8 +31,10 @@ __all__ = [
     "CarPlant_",
     "RIGID_BODY_STATE_SIZE",
     "RIGID_BODY_STATE_NAMES",
+    "RIGID_BODY_PARAMETER_NAMES",
     "EULER_STATE_SIZE",
     "CAR_STATE_SIZE",
+    "rigid_body_parameters",
     "rigid_body_state",
     "split_rigid_body_state",
     "euler_state_from_rigid_body",

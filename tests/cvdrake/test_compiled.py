@@ -93,3 +93,23 @@ def test_stateless_systems_are_refused_before_drake_would_abort():
 
     with pytest.raises(ValueError, match="has no state"):
         compile_system(PlanarMarker(6))
+
+
+def test_a_symbolic_form_keeps_numeric_parameters_as_variables_on_request():
+    from pydrake.symbolic import Evaluate
+
+    from cvdrake.compiled import symbolic_form
+    from cvdrake.plants import rigid_body_parameters
+
+    body = RigidBodyParams(m=2.0, J=[0.1, 0.2, 0.3], k_t=0.3)
+    plant = RigidBodyPlant(body)
+    folded, lifted = symbolic_form(plant), symbolic_form(plant, parameters=True)
+    assert len(folded.parameters) == 0
+    assert [v.get_name() for v in lifted.parameters] == [f"p0[{i}]" for i in range(13)]
+    assert np.array_equal(lifted.parameter_values, rigid_body_parameters(body))
+    x = rigid_body_state(Omega=[0.1, 0.2, 0.3], v=[1.0, 0.0, -1.0])
+    u = np.array([15.0, 0.1, 0.0, -0.1])
+    other = rigid_body_parameters(RigidBodyParams(m=3.0, J=[0.2, 0.2, 0.4], k_t=0.1))
+    env = dict(zip(lifted.variables, [0.0, *x, *u, *other]))
+    value = np.array([Evaluate([e], env)[0, 0] for e in lifted.derivatives])
+    assert np.allclose(value, plant.dynamics(x, u, other), rtol=1e-13, atol=1e-13)

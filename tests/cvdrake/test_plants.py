@@ -304,3 +304,69 @@ def test_a_scaled_body_scales_the_mass_and_each_inertia_axis_and_stays_symmetric
     assert np.diag(J) == pytest.approx([0.2 * 1.2, 0.2 * 0.9, 0.3])
     assert J[0, 1] == J[1, 0] == pytest.approx(0.05 * np.sqrt(1.2 * 0.9))
     assert np.array_equal(np.asarray(body.scaled().J), body.J) and body.scaled().m == body.m
+
+
+# --- the body as a numeric parameter ----------------------------------------------------------
+
+def _body_case():
+    p = RigidBodyParams(m=1.7, J=np.diag([0.03, 0.04, 0.06]), g=9.81, k_t=0.2, k_r=0.01)
+    R = so3.exp(np.array([0.3, -0.2, 0.5]))
+    x = rigid_body_state(R=R, Omega=[0.4, -1.1, 0.7], chi=[1.0, 2.0, -3.0], v=[0.5, -0.2, 1.0])
+    return p, x, np.array([20.0, 0.1, -0.05, 0.02])
+
+
+def test_the_body_lives_in_the_context_and_a_changed_one_changes_the_dynamics():
+    from cvdrake.plants import rigid_body_parameters
+
+    p, x, u = _body_case()
+    plant = RigidBodyPlant()
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState(x)
+    plant.get_input_port(0).FixValue(context, u)
+    plant.set_body(context, p)
+    assert np.array_equal(context.get_numeric_parameter(0).CopyToVector(),
+                          rigid_body_parameters(p))
+    xdot = plant.EvalTimeDerivatives(context).CopyToVector()
+    assert np.allclose(xdot, RigidBodyPlant(p).dynamics(x, u), rtol=1e-14, atol=1e-14)
+    assert not np.allclose(xdot, plant.dynamics(x, u))  # the default body is another one
+    with pytest.raises(ValueError, match="must be a RigidBodyParams"):
+        plant.set_body(context, {"m": 1.0})
+
+
+def test_derivatives_with_respect_to_the_body_by_autodiff_match_closed_form_and_differences():
+    """d(x')/d(m, J11, k_t) with the parameter seeded in an AutoDiffXd Context: against the
+    closed form of v' = g e3 - (u_t R e3 + k_t v) / m (d/dm = (u_t R e3 + k_t v) / m^2,
+    d/dk_t = -v / m) and against central differences of the float plant."""
+    from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff, ExtractGradient
+
+    from cvdrake.plants import (RIGID_BODY_PARAMETER_NAMES, RigidBodyPlant_,
+                                rigid_body_parameters)
+
+    p, x, u = _body_case()
+    seeds = [RIGID_BODY_PARAMETER_NAMES.index(n) for n in ("m", "J11", "k_t")]
+    base = rigid_body_parameters(p)
+    plant = RigidBodyPlant_[AutoDiffXd](p)
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState(x.astype(object) * AutoDiffXd(1.0))
+    plant.get_input_port(0).FixValue(context, u.astype(object) * AutoDiffXd(1.0))
+    seeded = InitializeAutoDiff(base[seeds])[:, 0]
+    theta = np.array([AutoDiffXd(v) for v in base], dtype=object)
+    theta[seeds] = seeded
+    context.get_mutable_numeric_parameter(0).SetFromVector(theta)
+    gradient = ExtractGradient(plant.EvalTimeDerivatives(context).CopyToVector())  # (18, 3)
+
+    R, v, m = x[0:9].reshape(3, 3), x[15:18], p.m
+    assert np.allclose(gradient[15:18, 0], (u[0] * R[:, 2] + p.k_t * v) / m ** 2, rtol=1e-12)
+    assert np.allclose(gradient[15:18, 2], -v / m, rtol=1e-12)
+
+    float_plant = RigidBodyPlant()
+    for column, index in enumerate(seeds):
+        h = 1e-6 * max(1.0, abs(base[index]))
+        up, down = base.copy(), base.copy()
+        up[index] += h
+        down[index] -= h
+        difference = (float_plant.dynamics(x, u, up)
+                      - float_plant.dynamics(x, u, down)) / (2 * h)
+        assert np.allclose(gradient[:, column], difference, rtol=1e-6, atol=1e-8), \
+            RIGID_BODY_PARAMETER_NAMES[index]
+    assert np.abs(gradient[9:12, 1]).max() > 1e-3  # J11 moves the body rates' derivative
