@@ -13,7 +13,10 @@ formulas are the one source of truth. This module turns them into code:
   numba's on-disk cache of the compiled machine code is found again by the next process
   and a changed formula never meets a stale kernel; each generated function sits in a
   module of its own, so kernels that share a formula share its compiled code. With
-  `NUMBA_DISABLE_JIT=1` the same modules run as plain Python (slowly).
+  `NUMBA_DISABLE_JIT=1` the same modules run as plain Python (slowly). The cache is
+  bounded (`CVDRAKE_KERNEL_CACHE_MB`, default 512): a process that adds to it first
+  removes the modules used least recently beyond the bound (`prune_cache`), never one used
+  in the last hour.
 
 The walk is linear in the number of distinct nodes: pydrake shares nodes (a formula built
 from Jets shares its subexpressions many times over, its tree can be 1e6 times its graph),
@@ -30,13 +33,15 @@ import os
 import sys
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
 __all__ = ["function_source", "kernel_module", "kernel_cache_dir", "glue_sources",
-           "first_calls", "loaded_kernels", "ExpressionWriter"]
+           "first_calls", "loaded_kernels", "prune_cache", "cache_limit_bytes",
+           "CACHE_LIMIT_MB", "ExpressionWriter"]
 
 _FUNCTIONS = {
     ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
@@ -209,6 +214,72 @@ def kernel_cache_dir() -> Path:
     return path
 
 
+CACHE_LIMIT_MB = 512.0
+"""Default bound of the kernel cache (`CVDRAKE_KERNEL_CACHE_MB` sets another): past it, the
+kernels used least recently go (`prune_cache`), so the cache holds the structures in use."""
+_IN_USE_S = 3600.0  # a kernel used this recently may be loading in another process: kept
+_PRUNED = []  # whether this process has pruned its cache (once per process)
+
+
+def cache_limit_bytes() -> float:
+    """The kernel cache's bound in bytes (`CVDRAKE_KERNEL_CACHE_MB`, default
+    CACHE_LIMIT_MB); ValueError naming the variable for a value that is not a number >= 0."""
+    text = os.environ.get("CVDRAKE_KERNEL_CACHE_MB")
+    if text is None:
+        return CACHE_LIMIT_MB * 1e6
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value >= 0):
+        raise ValueError(f"CVDRAKE_KERNEL_CACHE_MB must be a number of megabytes >= 0, got "
+                         f"{text!r}")
+    return value * 1e6
+
+
+def prune_cache(directory: Path, limit: float, keep=frozenset(), now: float | None = None):
+    """Remove the kernel modules of `directory` used least recently (each load touches the
+    module's `.used` marker; its source keeps its time, which numba's cache checks) with
+    their compiled code (`__pycache__/<module>.*`) until the cache is at most `limit`
+    bytes, sparing the modules named in `keep` and those used in the last hour. Returns
+    the names removed."""
+    now = time.time() if now is None else now
+    compiled = directory / "__pycache__"
+    sizes = {}
+    for path in directory.glob("cvdrake_kernel_*.py"):
+        marker = path.with_suffix(".used")
+        try:
+            info = path.stat()
+            used = marker.stat().st_mtime if marker.exists() else info.st_mtime
+        except OSError:
+            continue  # removed by another process meanwhile
+        sizes[path.stem] = [used, info.st_size, [path, marker]]
+    if compiled.is_dir():
+        for path in compiled.iterdir():
+            entry = sizes.get(path.name.split(".", 1)[0])
+            if entry is not None:
+                try:
+                    entry[1] += path.stat().st_size
+                except OSError:
+                    continue
+                entry[2].append(path)
+    total = sum(size for _, size, _ in sizes.values())
+    removed = []
+    for name, (used, size, paths) in sorted(sizes.items(), key=lambda item: item[1][0]):
+        if total <= limit:
+            break
+        if name in keep or now - used < _IN_USE_S:
+            continue
+        for path in paths:
+            try:
+                path.unlink()
+            except OSError:  # gone already (another process pruned it, or no marker)
+                pass
+        total -= size
+        removed.append(name)
+    return removed
+
+
 _HEADER = "import math\n\nimport numpy as np\nfrom numba import njit\n\n"
 _LOADED = {}
 
@@ -255,15 +326,35 @@ def _module(name: str, source: str):
     module_name = f"cvdrake_kernel_{name}_{digest}"
     if module_name in _LOADED:
         return _LOADED[module_name]
-    path = kernel_cache_dir() / f"{module_name}.py"
-    if not path.exists() or path.read_text() != source:
+    directory = kernel_cache_dir()
+    path = directory / f"{module_name}.py"
+    try:
+        path.with_suffix(".used").touch()  # first: a prune in another process spares it
+    except OSError:
+        pass  # a read-only cache still serves; it is only never pruned by use
+    if _stored(path) != source:
         write_atomically(path, source)
+        if not _PRUNED:  # the cache grew: bound it, once per process
+            _PRUNED.append(True)
+            prune_cache(directory, cache_limit_bytes(), keep=frozenset(_LOADED) | {module_name})
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[module_name] = module
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except FileNotFoundError:  # pruned by another process just now: write it again
+        write_atomically(path, source)
+        spec.loader.exec_module(module)
     _LOADED[module_name] = module
     return module
+
+
+def _stored(path: Path) -> str | None:
+    """The source stored at `path`, None if there is none."""
+    try:
+        return path.read_text()
+    except FileNotFoundError:
+        return None
 
 
 def loaded_kernels() -> frozenset:

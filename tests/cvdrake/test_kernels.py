@@ -129,3 +129,64 @@ def test_a_corrupted_entry_of_numbas_cache_is_rebuilt_not_an_error(tmp_path):
         path.write_bytes(b"\x35 not a pickle")
     again = run()
     assert again.returncode == 0 and again.stdout.strip() == "2.0", again.stderr[-2000:]
+
+
+# --- the bounded cache ------------------------------------------------------------------------
+
+def _fake_module(directory, name, size, used_hours_ago, now):
+    """A kernel module of `size` bytes (source and compiled code) last used that long ago."""
+    (directory / "__pycache__").mkdir(exist_ok=True)
+    source = directory / f"cvdrake_kernel_{name}.py"
+    source.write_text("x" * (size // 2))
+    (directory / "__pycache__" / f"cvdrake_kernel_{name}.f-3.py311.nbc").write_bytes(
+        b"x" * (size - size // 2))
+    marker = source.with_suffix(".used")
+    marker.touch()
+    os.utime(marker, (now - 3600 * used_hours_ago,) * 2)
+    return source
+
+
+def test_the_cache_loses_its_least_recently_used_kernels_beyond_its_bound(tmp_path):
+    import time
+
+    from cvdrake.kernels import prune_cache
+
+    now = time.time()
+    for name, hours in (("a_old", 30), ("b_older", 40), ("c_kept", 50), ("d_recent", 0.5),
+                        ("e_newer", 2)):
+        _fake_module(tmp_path, name, 1000, hours, now)
+    removed = prune_cache(tmp_path, limit=3000, keep={"cvdrake_kernel_c_kept"}, now=now)
+    # 5000 bytes: the oldest two (not the kept one, never one used within the hour) go
+    assert removed == ["cvdrake_kernel_b_older", "cvdrake_kernel_a_old"]
+    left = sorted(p.name for p in tmp_path.rglob("*") if p.is_file())
+    assert not any("old" in name for name in left)
+    assert sum("c_kept" in n for n in left) == 3 and sum("d_recent" in n for n in left) == 3
+    assert prune_cache(tmp_path, limit=10 ** 9, now=now) == []  # within its bound: kept
+
+
+def test_a_process_that_adds_a_kernel_bounds_the_cache_first(tmp_path, monkeypatch):
+    import time
+
+    from cvdrake import kernels
+
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE_MB", "0.001")  # 1000 bytes
+    monkeypatch.setattr(kernels, "_PRUNED", [])
+    stale = _fake_module(tmp_path, "stale_0", 5000, 48, time.time())
+    variables, exprs = _formulas()
+    module = kernel_module("bounded_test", [("f", exprs, variables)], constants={"C": 7.0})
+    assert module.C == 7.0 and not stale.exists()
+    made = list(tmp_path.glob("cvdrake_kernel_bounded_test_*.py"))
+    assert len(made) == 1 and made[0].with_suffix(".used").exists()
+
+
+@pytest.mark.parametrize("value", ["-1", "lots", "nan"])
+def test_a_cache_bound_that_is_not_a_size_is_named(monkeypatch, value):
+    from cvdrake.kernels import cache_limit_bytes
+
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE_MB", value)
+    with pytest.raises(ValueError, match="CVDRAKE_KERNEL_CACHE_MB must be a number of "
+                                         "megabytes >= 0"):
+        cache_limit_bytes()
+    monkeypatch.delenv("CVDRAKE_KERNEL_CACHE_MB")
+    assert cache_limit_bytes() == 512e6
