@@ -17,6 +17,11 @@ the `engine` key; a run that stopped or diverged shows its status instead of a n
 Cascade scenarios score their errors after `settle_time`; a default beyond half of the
 family's duration is brought to that half.
 
+Changed numbers: per family, a 0.5 s fast run after its benchmark runs with numbers a
+user varies (`CHANGED_NUMBERS`: the body, a model error, gains), with the count of kernel
+modules it made that the process had not loaded (each one code to compile; 0 expected)
+and its wall time.
+
 Start-up: the wall time of `python -m cvdrake_cli run attitude-flips --duration 0.01 ...`
 (and of `run car-circle --duration 0.1 ...`) in a subprocess, each run into a fresh output directory, after one uncounted run that warms
 the caches; and that of `python -c "import cvdrake.diagrams"`.
@@ -58,6 +63,18 @@ FAMILIES = [
     ("fault-tolerant-path", "fault-tolerant-path", {}, 20.0),
 ]
 BASELINE_DURATION_S = 20.0
+CHANGED_NUMBERS = {
+    "attitude-flips": {"body.J": [0.02, 0.025, 0.03], "attitude.K1": [30.0, 30.0, 30.0]},
+    "cascade-tracking-circle": {"body.m": 1.71, "plant_scale.J": [1.05, 0.95, 1.0],
+                                "position.k_x": 5.0},
+    "cascade-pathfollow-circle": {"body.m": 1.71, "position.k_x": 5.0},
+    "demo": {"body.m": 1.71, "body.k_t": 0.05},
+    "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0]},
+    "car-sinusoid": {"controller.k_transversal": [25.0, 20.0, 10.0]},
+    "cv-spline-profiles": {"model_error.mass_scale": 1.05},
+    "cv-quadrotor-circle": {"model_error.mass_scale": 1.05},
+    "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0]},
+}
 CONTROL_PERIOD_S = 1e-3
 # 0.01 s of attitude-flips started on its reference (so that it ends "ok"), ten samples
 CLI_RUN = ["run", "attitude-flips", "--duration", "0.01", "--set", "log_period=0.001",
@@ -134,6 +151,21 @@ def median_wall(command: list[str], repeats: int, *, fresh_out: bool = False) ->
     return statistics.median(times[1:])
 
 
+def changed_numbers_compiles(name: str, overrides: dict) -> tuple[int, float] | str:
+    """(kernel modules made that this process had not loaded, wall time [s]) of a 0.5 s
+    fast run of `name` with `overrides` and CHANGED_NUMBERS[name]; its status if it fails."""
+    from cvdrake.kernels import loaded_kernels
+
+    before = loaded_kernels()
+    start = time.perf_counter()
+    try:
+        diagrams.run(name, {**run_overrides(name, overrides, 0.5), **CHANGED_NUMBERS[name],
+                            "engine": "fast"}, duration=0.5, progress=False)
+    except SimulationError as err:
+        return err.status
+    return len(loaded_kernels() - before), time.perf_counter() - start
+
+
 def cell(value: float | str) -> str:
     return value if isinstance(value, str) else f"{value:.2f}"
 
@@ -179,6 +211,13 @@ def main():
     widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
     for row in (header, *rows):
         print(" | ".join(text.ljust(width) for text, width in zip(row, widths)).rstrip())
+
+    print("changed numbers (a 0.5 s fast run after the family's runs): kernels compiled, "
+          "wall time")
+    for label, name, overrides, _ in FAMILIES:
+        outcome = changed_numbers_compiles(name, overrides)
+        text = outcome if isinstance(outcome, str) else f"{outcome[0]} ({outcome[1]:.1f} s)"
+        print(f"  {label}: {', '.join(CHANGED_NUMBERS[name])}: {text}")
 
     cli = median_wall([sys.executable, "-m", "cvdrake_cli", *CLI_RUN], repeats, fresh_out=True)
     print(f"CLI start-up of a cached run: {cli:.2f} s (import, build, kernel load; 0.01 s "
