@@ -1,5 +1,6 @@
 """Generated straight-line code against pydrake's own evaluation of the same formulas."""
 
+import json
 import os
 import subprocess
 import sys
@@ -190,3 +191,39 @@ def test_a_cache_bound_that_is_not_a_size_is_named(monkeypatch, value):
         cache_limit_bytes()
     monkeypatch.delenv("CVDRAKE_KERNEL_CACHE_MB")
     assert cache_limit_bytes() == 512e6
+
+
+_RACER = """
+import json
+
+import numpy as np
+from pydrake.symbolic import Variable, sin
+from cvdrake.kernels import first_calls, kernel_module
+
+x, y = Variable("x"), Variable("y")
+
+def scaled(v):
+    return 3.0 * f(v)
+
+module = kernel_module("racer", [("f", np.array([sin(x) * y, x + y]), [x, y])], glue=[scaled])
+print(json.dumps(first_calls(lambda: module.scaled(np.array([0.5, 2.0]))).tolist()))
+"""
+
+
+def test_two_processes_compiling_the_same_kernel_into_a_fresh_cache_both_succeed(tmp_path):
+    """Both write the same module (atomically) and compile into one numba cache at once;
+    each gets the right numbers, and a third process finds one module and loads it."""
+    env = {**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path / "cache")}
+    script = tmp_path / "racer.py"
+    script.write_text(_RACER)
+    racers = [subprocess.Popen([sys.executable, str(script)], env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [racer.communicate(timeout=300) for racer in racers]
+    expected = [3.0 * np.sin(0.5) * 2.0, 3.0 * 2.5]
+    for racer, (out, err) in zip(racers, outputs):
+        assert racer.returncode == 0, err[-2000:]
+        assert np.allclose(json.loads(out), expected, rtol=1e-15)
+    assert len(list((tmp_path / "cache").glob("cvdrake_kernel_racer_*.py"))) == 1
+    third = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
+                           text=True, timeout=300)
+    assert third.returncode == 0 and np.allclose(json.loads(third.stdout), expected)
