@@ -51,7 +51,8 @@ from cvdrake.diagrams.config import first_line
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
-           "export_observables", "fast_symbolic_form", "fine_trace", "FINE_STEPS", "REFINE",
+           "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
+           "FINE_STEPS", "REFINE",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
@@ -94,6 +95,26 @@ def fine_trace(step, t: float, x, span: float, steps: int = FINE_STEPS) -> list:
         else:
             break
     return trace
+
+
+def kernel_blow_up(kernel, state_index, s, slots, samples, step, t, span, whose) -> BlowUp:
+    """The BlowUp of a fast kernel (a LeafSystem whose discrete state `state_index` came
+    out as `s`) whose state from the last of `samples` ((t, x) pairs, the samples before
+    it first) at t over `span` s came out non-finite: the trace is `samples` and that
+    stretch re-integrated finely by `step(t, x, h)`; a point is shown as the time and `s`
+    with its x in every slice of `slots` (where the state's samples sit). `whose`: "the
+    vehicle's", "the car's", for the message."""
+    def show(root_context, t_shown, x_shown):
+        shown = s.copy()
+        for slot in slots:
+            shown[slot] = x_shown
+        root_context.SetTime(t_shown)
+        kernel.GetMyMutableContextFromRoot(root_context).SetDiscreteState(state_index, shown)
+
+    trace = list(samples[:-1]) + fine_trace(step, t, samples[-1][1], span)
+    end = t + span
+    return BlowUp(f"{whose} state became non-finite at t = {end:.6g} s", time=end,
+                  trace=trace, show=show)
 
 
 class FastEngineUnavailable(ValueError):
@@ -635,30 +656,18 @@ class InnerLoopKernel(LeafSystem):
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     def _blow_up(self, s, j, k) -> BlowUp:
-        """Sample k of block j came out non-finite: a BlowUp whose trace holds the block's
-        samples up to k and sample k re-integrated finely under its held command, each
-        shown as the state of all of `s`'s sample times."""
+        """Sample k of block j came out non-finite (`kernel_blow_up`: the block's samples
+        up to k, then sample k re-integrated finely under its held command)."""
         nc, nb = self._nc, self.block
-        states = [s[1 + m * nc:1 + (m + 1) * nc].copy() for m in range(k + 1)]
+        slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(nb + 1)]
+        samples = [((j * nb + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         record = s[self._records + k * _RECORD:self._records + (k + 1) * _RECORD]
-        t = (j * nb + k) * self.period
+        t = samples[-1][0]
         w = self.kernels.core_input(t, record[33:37].copy())
-
-        def show(root_context, t_shown, x_shown):
-            shown = s.copy()
-            for m in range(nb + 1):
-                shown[1 + m * nc:1 + (m + 1) * nc] = x_shown
-            root_context.SetTime(t_shown)
-            self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
-                self._state_index, shown)
-
-        trace = [((j * nb + m) * self.period, x) for m, x in enumerate(states[:-1])]
         P = s[self._parameters_at:].copy()
-        trace += fine_trace(lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, states[-1],
-                            self.period)
-        end = t + self.period
-        return BlowUp(f"the vehicle's state became non-finite at t = {end:.6g} s", time=end,
-                      trace=trace, show=show)
+        return kernel_blow_up(self, self._state_index, s, slots, samples,
+                              lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, self.period,
+                              "the vehicle's")
 
     def set_state(self, root_context, x0):
         """Start the rigid body at `x0` (18) with the motors (if any) at hover, as

@@ -45,7 +45,7 @@ from cvdrake.diagrams.fast import (
     _first_line,
     export_observables,
     fast_symbolic_form,
-    fine_trace,
+    kernel_blow_up,
     REFINE,
 )
 from cvdrake.diagrams.fast_law import law_kernel
@@ -496,24 +496,14 @@ class CarLoopKernel(LeafSystem):
     _no_coordinates = np.zeros(0)
 
     def _blow_up(self, s, t, span, x, w) -> BlowUp:
-        """The car from `x` at t [s] over `span` s under the held `w` came out non-finite:
-        a BlowUp whose trace is that stretch re-integrated finely, each point shown as the
-        state of `s`."""
-        o, nx = self._offsets, len(x)
+        """The car from `x` at t [s] over `span` s under the held `w` came out non-finite
+        (`kernel_blow_up`: that stretch re-integrated finely)."""
         w = np.array(w)
-
-        def show(root_context, t_shown, x_shown):
-            shown = s.copy()
-            shown[o["state"]:o["state"] + nx] = x_shown
-            root_context.SetTime(t_shown)
-            self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
-                self._state_index, shown)
-
-        trace = fine_trace(lambda t, x, h: self.kernels.truth_step(t, x, w, h), t,
-                           np.array(x), span)
-        end = t + span
-        return BlowUp(f"the car's state became non-finite at t = {end:.6g} s", time=end,
-                      trace=trace, show=show)
+        return kernel_blow_up(self, self._state_index, s,
+                              [slice(self._offsets["state"], self._offsets["state"] + len(x))],
+                              [(t, np.array(x))],
+                              lambda t, x, h: self.kernels.truth_step(t, x, w, h), t, span,
+                              "the car's")
 
     def set_state(self, root_context, x0, estimate0=None):
         """Start the car at the extended state `x0`, the EKF (if any) at `estimate0` with

@@ -43,7 +43,7 @@ from cvdrake.diagrams.fast import (
     _first_line,
     export_observables,
     fast_symbolic_form,
-    fine_trace,
+    kernel_blow_up,
     REFINE,
     hold_index,  # kernel glue shared with the inner loop's: the same block layout of times
     sample_index,
@@ -497,30 +497,17 @@ class CVLoopKernel(LeafSystem):
                                "guard")
 
     def _blow_up(self, s, j, k) -> BlowUp:
-        """Sample k of block j came out non-finite: a BlowUp whose trace holds the block's
-        samples up to k and sample k re-integrated finely under its held input, each shown
-        as the state of all of `s`'s sample times."""
+        """Sample k of block j came out non-finite (`kernel_blow_up`: the block's samples
+        up to k, then sample k re-integrated finely under its held input)."""
         o = self._offsets
-        states = [s[o["XS"] + m * o["NX"]:o["XS"] + (m + 1) * o["NX"]].copy()
-                  for m in range(k + 1)]
+        slots = [slice(o["XS"] + m * o["NX"], o["XS"] + (m + 1) * o["NX"])
+                 for m in range(_BLOCK + 1)]
+        samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
         w = record[o["R_W"]:o["R_W"] + self._inputs_size].copy()
-        t = (j * _BLOCK + k) * self.period
-
-        def show(root_context, t_shown, x_shown):
-            shown = s.copy()
-            for m in range(_BLOCK + 1):
-                shown[o["XS"] + m * o["NX"]:o["XS"] + (m + 1) * o["NX"]] = x_shown
-            root_context.SetTime(t_shown)
-            self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
-                self._state_index, shown)
-
-        trace = [((j * _BLOCK + m) * self.period, x) for m, x in enumerate(states[:-1])]
-        trace += fine_trace(lambda t, x, h: self.kernels.rk4(t, x, w, h), t, states[-1],
-                            self.period)
-        end = t + self.period
-        return BlowUp(f"the vehicle's state became non-finite at t = {end:.6g} s", time=end,
-                      trace=trace, show=show)
+        return kernel_blow_up(self, self._state_index, s, slots, samples,
+                              lambda t, x, h: self.kernels.rk4(t, x, w, h), samples[-1][0],
+                              self.period, "the vehicle's")
 
     def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):
         """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the
