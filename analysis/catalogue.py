@@ -58,10 +58,10 @@ _REGISTRY: dict[str, Analysis] = {}
 
 
 def _register(name, summary, thesis=""):
-    def wrap(fn):
+    def add(fn):
         _REGISTRY[name] = Analysis(name, summary, fn, thesis)
         return fn
-    return wrap
+    return add
 
 
 def analysis_names():

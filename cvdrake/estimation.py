@@ -42,6 +42,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.systems.framework import LeafSystem
 
 from cvdrake.compiled import compile_system
+from cvdrake.sampled import bind
 
 __all__ = ["ExtendedKalmanFilter", "EKFDiverged", "chi_square_quantile"]
 
@@ -195,6 +196,7 @@ class ExtendedKalmanFilter(LeafSystem):
                 raise ValueError(f"ExtendedKalmanFilter: x0[{i}] = {x0[i]} is outside its "
                                  f"state_bounds {(lo, hi)}")
         self.stops = self._check_stops(stops or {})
+        self._bind()
         self.DeclareVectorInputPort("u", self.m)
         self.DeclareVectorInputPort("y", self.p)
         n, p = self.n, self.p
@@ -249,60 +251,28 @@ class ExtendedKalmanFilter(LeafSystem):
             out[i] = (j, lo, hi)
         return out
 
-    # the filter as plain functions ------------------------------------------------------------
+    # the filter as plain functions: `cvdrake.sampled`'s, bound to this model -----------------
+    def _bind(self):
+        """The shared EKF algorithms (`cvdrake.sampled`) with this filter's slots: the model's
+        rate and Jacobian by AutoDiffXd, the measurement's by AutoDiffXd, numpy's product."""
+        self._stop_rows = np.array([[i, j, lo, hi] for i, (j, lo, hi) in
+                                    sorted(self.stops.items())], float).reshape(-1, 4)
+        periods = np.array([self.state_periods.get(i, 0.0) for i in range(self.n)])
+        self._algorithms = bind(
+            ("ekf_predict", "ekf_step"), model_rate=self._rate,
+            measurement_jacobian=self._measurement_jacobian, matmul=np.matmul,
+            NE=self.n, NP=self.p, EKF_PERIOD=self.period, EKF_SUBSTEPS=self.substeps,
+            EKF_ANGLES=np.isin(np.arange(self.p), self.angles).astype(float),
+            EKF_STATE_PERIODS=periods)
+
     def predict(self, x, u):
         """(phi(x, u), F): the state one period later under the held input and its Jacobian.
 
         RK4 on the state and, with the stage Jacobians A = df/dx from AutoDiffXd, on the
         variational equation Phi' = A Phi: the exact derivative of the RK4 map; steps split
-        at the `stops` (module doc)."""
-        z, Phi = np.asarray(x, float).copy(), np.eye(self.n)
-        u = np.asarray(u, float)
-        h = self.period / self.substeps
-        for _ in range(self.substeps):
-            z, Phi = self._advance(z, Phi, u, h)
-        return z, Phi
-
-    def _advance(self, z, Phi, u, h):
-        """One RK4 step of length h under the held input u, split where a stopped state
-        reaches its stop (module doc)."""
-        u, left = u.copy(), h
-        while True:
-            first, hit = left, None
-            for i, (j, lo, hi) in self.stops.items():
-                if u[j] == 0.0:
-                    continue
-                bound = hi if u[j] > 0.0 else lo
-                if (z[i] - bound) * u[j] >= 0.0:  # at its stop, pushing outwards
-                    u[j] = 0.0
-                    continue
-                reach = (bound - z[i]) / u[j]
-                if reach < first:
-                    first, hit = reach, (i, j, bound)
-            z, Phi = self._rk4(z, Phi, u, first)
-            if hit is None:
-                return z, Phi
-            i, j, bound = hit
-            z[i] = bound
-            held = u.copy()
-            held[j] = 0.0
-            jump = self._rate(z, u)[0] - self._rate(z, held)[0]
-            Phi = Phi - np.outer(jump, Phi[i]) / u[j]
-            u, left = held, left - first
-
-    def _rk4(self, z, Phi, u, h):
-        """One classical RK4 step of length h of the state z and of the variational
-        equation from Phi, under the held input u."""
-        f1, A1 = self._rate(z, u)
-        f2, A2 = self._rate(z + 0.5 * h * f1, u)
-        f3, A3 = self._rate(z + 0.5 * h * f2, u)
-        f4, A4 = self._rate(z + h * f3, u)
-        K1 = A1 @ Phi
-        K2 = A2 @ (Phi + 0.5 * h * K1)
-        K3 = A3 @ (Phi + 0.5 * h * K2)
-        K4 = A4 @ (Phi + h * K3)
-        return (z + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4),
-                Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4))
+        at the `stops` (module doc; `cvdrake.sampled.ekf_predict`)."""
+        return self._algorithms.ekf_predict(np.array(x, float), np.asarray(u, float),
+                                            self._stop_rows)
 
     def _rate(self, z, u):
         """f and df/dx at the state z under the input u (one AutoDiffXd evaluation of the
@@ -315,34 +285,27 @@ class ExtendedKalmanFilter(LeafSystem):
         d = self._model.EvalTimeDerivatives(self._ctx).CopyToVector()
         return ExtractValue(d).reshape(-1), ExtractGradient(d).reshape(self.n, self.n)
 
+    def _measurement_jacobian(self, x):
+        """h and dh/dx at the state x (the measurement on AutoDiffXd)."""
+        hz = np.atleast_1d(self.measurement(InitializeAutoDiff(x).reshape(-1)))
+        value = np.array([float(e.value()) for e in hz])
+        H = np.array([e.derivatives() if e.derivatives().size else np.zeros(self.n)
+                      for e in hz]).reshape(self.p, self.n)
+        return value, H
+
     def step(self, x, P, u, y, predict=True):
         """One filter update: (x, P, innovation, NIS) from the previous estimate (x, P),
         the input u held over the period and the new measurement y; with `predict` False
-        (the first update) a correction of (x, P) by y alone."""
-        if predict:
-            x_pred, F = self.predict(x, u)
-            P_pred = F @ P @ F.T + self.Q
-        else:
-            x_pred, P_pred = np.asarray(x, float).copy(), np.asarray(P, float)
-        z = InitializeAutoDiff(x_pred).reshape(-1)
-        hz = np.atleast_1d(self.measurement(z))
-        y_pred = np.array([float(e.value()) for e in hz])
-        H = np.array([e.derivatives() if e.derivatives().size else np.zeros(self.n)
-                      for e in hz]).reshape(self.p, self.n)
-        nu = np.asarray(y, float) - y_pred
-        for i in self.angles:
-            nu[i] = (nu[i] + np.pi) % (2.0 * np.pi) - np.pi
-        S = H @ P_pred @ H.T + self.R
-        K = np.linalg.solve(S, H @ P_pred).T
-        x_new = x_pred + K @ nu
-        for i, T in self.state_periods.items():
-            x_new[i] = (x_new[i] + 0.5 * T) % T - 0.5 * T
-        A = np.eye(self.n) - K @ H
-        P_new = A @ P_pred @ A.T + K @ self.R @ K.T
-        nis = float(nu @ np.linalg.solve(S, nu))
+        (the first update) a correction of (x, P) by y alone (`cvdrake.sampled.ekf_step`).
+        ValueError where the innovation covariance is singular or the estimate not finite."""
+        x_new, P_new, nu, nis, det = self._algorithms.ekf_step(
+            np.array(x, float), np.array(P, float), np.asarray(u, float),
+            np.asarray(y, float), bool(predict), self.Q, self.R, self._stop_rows)
+        if det == 0.0:
+            raise ValueError("the innovation covariance is singular")
         if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):
             raise ValueError("the estimate became non-finite")
-        return x_new, 0.5 * (P_new + P_new.T), nu, nis
+        return x_new, P_new, nu, float(nis)
 
     def check(self, x, P, nis, beyond, t=None):
         """The divergence guard (module doc) after an update to the estimate x with
@@ -388,8 +351,6 @@ class ExtendedKalmanFilter(LeafSystem):
             x, P, nu, nis = self.step(x, P, self.get_input_port(0).Eval(context),
                                       self.get_input_port(1).Eval(context),
                                       predict=bool(s[-1]))
-        except np.linalg.LinAlgError as err:
-            raise self.diverged(t, f"the innovation covariance is singular ({err})") from None
         except ValueError as err:
             raise self.diverged(t, str(err)) from None
         beyond = self.check(x, P, nis, int(s[-2]), t)

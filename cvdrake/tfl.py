@@ -50,6 +50,7 @@ from cvdrake.kernels import (
     write_atomically,
 )
 from cvdrake.paths import CoordinateKernel, TangentialOutput
+from cvdrake.sampled import bind
 from cvdrake.signals import Concatenate
 
 __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend",
@@ -620,6 +621,7 @@ class TFLController(LeafSystem):
                 self.DeclareVectorOutputPort(
                     name, size, self._held(lo, size), prerequisites_of_calc=deps)
         self._memo = (None, None)
+        self._algorithms = None  # `cvdrake.sampled`'s law, bound on first use
 
     def _held(self, lo, size):
         def calc(context, output):
@@ -633,20 +635,29 @@ class TFLController(LeafSystem):
 
     # implements: (3.12) (3.13) (4.25)-(4.27) -- gains positive, signs flipped
     def control(self, x, t):
-        """(w, transformed coordinates, v) at state x and time t (plain function)."""
+        """(w, transformed coordinates, v) at state x and time t (plain function): the guard,
+        then `cvdrake.sampled.tfl_command` (the fast engine's algorithm too), then the
+        decoupling check."""
         if self.guard is not None:
             self.guard(x, t)
-        chains, b, D = self.tfl.evaluate(x)
-        v = []
-        for chain, k, ref, per in zip(chains, self.gains, self.references, self.periods):
-            r = len(chain)
-            target = np.zeros(r + 1) if ref is None else np.asarray(ref(t), float)
-            err = chain - target[:r]
-            if per is not None:
-                err[0] = (err[0] + 0.5 * per) % per - 0.5 * per
-            v.append(target[r] - k @ err)
-        v = np.array(v)
-        return self.tfl.linearising_input(b, D, v, t=t), np.concatenate(chains), v
+        if self._algorithms is None:
+            tfl = self.tfl
+            self._algorithms = bind(
+                ("tfl_command",), tfl_all=lambda z: tfl._all(z), references=self._targets,
+                M=len(tfl.relative_degree), TOTAL=sum(tfl.relative_degree),
+                RELATIVE_DEGREE=np.array(tfl.relative_degree, float),
+                OUTPUT_PERIODS=np.array([per or 0.0 for per in self.periods], float))
+        w, chains, v, det, b_finite = self._algorithms.tfl_command(
+            float(t), self.tfl.with_coordinates(x), np.concatenate(self.gains))
+        self.tfl.check_decoupling(det, b_finite, t=t)
+        return w, chains, v
+
+    def _targets(self, tt):
+        """The references at time tt[0], output after output (r_j + 1 values each: zeros
+        for None)."""
+        return np.concatenate([np.zeros(r + 1) if ref is None else
+                               np.asarray(ref(float(tt[0])), float)
+                               for ref, r in zip(self.references, self.tfl.relative_degree)])
 
     def _law(self, context):
         x = self.get_input_port(0).Eval(context)

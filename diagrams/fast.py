@@ -46,13 +46,14 @@ from pydrake.systems.primitives import Demultiplexer
 from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
+from cvdrake.sampled import REFINE, SOURCES
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
 from cvdrake.diagrams.config import first_line
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
            "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
-           "FINE_STEPS", "REFINE",
+           "FINE_STEPS",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
@@ -70,8 +71,6 @@ def _first_line(err) -> str:
     return first_line(err, 160)
 
 
-REFINE = 16  # a sample's RK4 steps that come out non-finite are retried 16 and 256 times
-# as many before the sample counts as blown up
 FINE_STEPS = 1000  # RK4 steps over a sample that blew up (`fine_trace`)
 
 
@@ -168,24 +167,12 @@ def core_point(t, x, w, P):
     return z
 
 
-def rk4(t, x, w, h, P):
-    z = core_point(t, x, w, P)  # one point, its time and state overwritten per stage
-    k1 = core_rhs(z)
-    z[0] = t + 0.5 * h
-    for i in range(NC):
-        z[1 + i] = x[i] + (0.5 * h) * k1[i]
-    k2 = core_rhs(z)
-    for i in range(NC):
-        z[1 + i] = x[i] + (0.5 * h) * k2[i]
-    k3 = core_rhs(z)
-    z[0] = t + h
-    for i in range(NC):
-        z[1 + i] = x[i] + h * k3[i]
-    k4 = core_rhs(z)
-    out = np.empty(NC)
-    for i in range(NC):
-        out[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return out
+def rate(t, x, w, P):
+    return core_rhs(core_point(t, x, w, P))
+
+
+def substep(t, x, w, h, P):
+    return rk4(t, x, w, h, P)
 
 
 def controller(t, record, P):
@@ -228,21 +215,7 @@ def sample_update(t, x, previous, noise, command, P):
     record[0:18] = core_state(core_point(t, x, w, P))
     record[18:33] = sampled_reference(t, command)
     record[37:43] = noise
-    return record, advance(t, x, w, rotation_substeps(record[9:12]), P)
-
-
-def advance(t, x, w, steps, P):
-    """x one sample on by `steps` RK4 steps; where they come out non-finite (steps too
-    long for a stiff stretch), by REFINE times as many, twice over."""
-    for attempt in range(3):
-        h = PERIOD / steps
-        y = x.copy()
-        for i in range(steps):
-            y = rk4(t + i * h, y, w, h, P)
-        if np.all(np.isfinite(y)):
-            return y
-        steps *= REFINE
-    return y
+    return record, advance(t, x, w, PERIOD, rotation_substeps(record[9:12]), P)
 
 
 def rotation_substeps(omega):
@@ -415,11 +388,13 @@ def outputs_at(t, s):
     return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w, s[PARAMETERS:]))
 
 
-_GLUE = (core_input, core_point, rk4, rotation_substeps, controller, sampled_reference,
-         block_noise, sample_update, advance, keep, outer_point, outer_command, block_step,
+_GLUE = (core_input, core_point, rate, substep, rotation_substeps, controller,
+         sampled_reference, block_noise, sample_update, keep, outer_point, outer_command,
+         block_step,
          prime, command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
          observables_at, reference_at, outputs_at)
-_GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
+# read now: the kernels run the code imported
+_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
 
 
 def _first_outputs(form, names):

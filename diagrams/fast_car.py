@@ -40,13 +40,13 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.paths import CoordinateKernel
 from cvdrake.plants.car import check_steering
+from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
     _first_line,
     export_observables,
     fast_symbolic_form,
     kernel_blow_up,
-    REFINE,
 )
 from cvdrake.diagrams.fast_law import law_kernel
 from cvdrake.diagrams.monitor import BlowUp
@@ -59,167 +59,44 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
 # Generated: truth_rhs([t, x (NX), w (M)]) -> NX; marker([t, x (NX)]) -> NP;
 # ekf_rate([t, x (NE), u (M)]) -> [f (NE), df/dx (NE * NE)]; ekf_h([x (NE)]) -> [h (NP),
-# dh/dx (NP * NE)]; the law's tfl_command, matmul and lu_solve (`cvdrake.diagrams.fast_law`).
-# State (offsets X, W, ... below): x at the next sample time, the held command w, the
-# transformed coordinates, v, the EKF's estimate, covariance (row-major), innovation, NIS,
-# the measurement y, then (not shown) the NIS count, whether the EKF's first update (a
-# correction only) is made, the state at the law's instant, the
-# EKF's solve and the law's det D as the guards read them, whether b is finite, the gains.
+# dh/dx (NP * NE)]; the law's `tfl_command` with `matmul`, `lu_solve` (`fast_law`). The
+# algorithms are `cvdrake.sampled`'s (`advance`, `stopped_step`, `ekf_step`), the
+# reference's own; the slots they read are bound here. State (offsets X, W, ... below): x
+# at the next sample time, the held command w, the transformed coordinates, v, the EKF's
+# estimate, covariance (row-major), innovation, NIS, the measurement y, then (not shown)
+# the NIS count, whether the EKF's first update (a correction only) is made, the state at
+# the law's instant, the EKF's solve and the law's det D as the guards read them, whether
+# b is finite, and the parameters: the gains (TOTAL), the EKF's Q (NE * NE) and R (NP *
+# NP), its stops (NES rows) and the car's (NTS rows) (rows: state, input, lo, hi).
 
-def truth_rk4(t, x, w, h):
+def rate(t, x, w, P):
     z = np.empty(1 + NX + M)
     z[0] = t
     z[1:1 + NX] = x
     z[1 + NX:] = w
-    k1 = truth_rhs(z)
-    z[0] = t + 0.5 * h
-    z[1:1 + NX] = x + (0.5 * h) * k1
-    k2 = truth_rhs(z)
-    z[1:1 + NX] = x + (0.5 * h) * k2
-    k3 = truth_rhs(z)
-    z[0] = t + h
-    z[1:1 + NX] = x + h * k3
-    k4 = truth_rhs(z)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return truth_rhs(z)
 
 
-def truth_step(t, x, w, h):
-    if not STEERING_STOP:
-        return truth_rk4(t, x, w, h)
-    rate = w[STEERING_INPUT]
-    if rate == 0.0:
-        return truth_rk4(t, x, w, h)
-    side = 1.0 if rate > 0.0 else -1.0
-    held = w.copy()
-    held[STEERING_INPUT] = 0.0
-    if x[STEERING_STATE] * side >= STEERING_LIMIT:  # at the stop, pushing outwards
-        return truth_rk4(t, x, held, h)
-    hit = (side * STEERING_LIMIT - x[STEERING_STATE]) / rate
-    if hit >= h:
-        return truth_rk4(t, x, w, h)
-    y = truth_rk4(t, x, w, hit)
-    y[STEERING_STATE] = side * STEERING_LIMIT
-    return truth_rk4(t + hit, y, held, h - hit)
+def truth_stops(P):
+    return P[TRUTH_STOPS:TRUTH_STOPS + 4 * NTS].copy().reshape((NTS, 4))
 
 
-def truth_advance(t, x, w, span, steps):
-    """x over `span` s by `steps` steps; where they come out non-finite (steps too long
-    for a stiff stretch), by REFINE times as many, twice over."""
-    for attempt in range(3):
-        h = span / steps
-        y = x.copy()
-        for i in range(steps):
-            y = truth_step(t + i * h, y, w, h)
-        if np.all(np.isfinite(y)):
-            return y
-        steps *= REFINE
-    return y
+def substep(t, x, w, h, P):
+    return stopped_step(t, x, w, h, P, truth_stops(P))
 
 
-def ekf_rk4(x, Phi, u, h):
-    """One RK4 step of the state and of the variational equation, as
-    `ExtendedKalmanFilter._rk4`."""
-    z = np.empty(1 + NE + M)
-    z[0] = 0.0
-    z[1 + NE:] = u
-    z[1:1 + NE] = x
-    r = ekf_rate(z)
-    f1, A1 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-    z[1:1 + NE] = x + (0.5 * h) * f1
-    r = ekf_rate(z)
-    f2, A2 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-    z[1:1 + NE] = x + (0.5 * h) * f2
-    r = ekf_rate(z)
-    f3, A3 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-    z[1:1 + NE] = x + h * f3
-    r = ekf_rate(z)
-    f4, A4 = r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
-    K1 = matmul(A1, Phi)
-    K2 = matmul(A2, Phi + (0.5 * h) * K1)
-    K3 = matmul(A3, Phi + (0.5 * h) * K2)
-    K4 = matmul(A4, Phi + h * K3)
-    return (x + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4),
-            Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4))
-
-
-def ekf_model_rate(x, u):
+def model_rate(x, u):
     z = np.empty(1 + NE + M)
     z[0] = 0.0
     z[1:1 + NE] = x
     z[1 + NE:] = u
-    return ekf_rate(z)[:NE].copy()
+    r = ekf_rate(z)
+    return r[:NE].copy(), r[NE:].copy().reshape((NE, NE))
 
 
-def ekf_advance(x, Phi, u, h):
-    """One RK4 step split at the stops, as `ExtendedKalmanFilter._advance`."""
-    u = u.copy()
-    left = h
-    while True:
-        first, i_hit, j_hit, bound_hit = left, -1, -1, 0.0
-        for k in range(EKF_STOP_STATE.shape[0]):
-            i, j = int(EKF_STOP_STATE[k]), int(EKF_STOP_INPUT[k])
-            if u[j] == 0.0:
-                continue
-            bound = EKF_STOP_HI[k] if u[j] > 0.0 else EKF_STOP_LO[k]
-            if (x[i] - bound) * u[j] >= 0.0:  # at its stop, pushing outwards
-                u[j] = 0.0
-                continue
-            reach = (bound - x[i]) / u[j]
-            if reach < first:
-                first, i_hit, j_hit, bound_hit = reach, i, j, bound
-        x, Phi = ekf_rk4(x, Phi, u, first)
-        if i_hit < 0:
-            return x, Phi
-        x[i_hit] = bound_hit
-        held = u.copy()
-        held[j_hit] = 0.0
-        jump = ekf_model_rate(x, u) - ekf_model_rate(x, held)
-        Phi = Phi - np.outer(jump, Phi[i_hit].copy()) / u[j_hit]
-        u = held
-        left = left - first
-
-
-def ekf_predict(x, u):
-    """(phi(x, u), F): RK4 on the state and on the variational equation (the exact
-    derivative of the RK4 map), as `ExtendedKalmanFilter.predict`."""
-    Phi = np.eye(NE)
-    h = EKF_PERIOD / EKF_SUBSTEPS
-    for _ in range(EKF_SUBSTEPS):
-        x, Phi = ekf_advance(x, Phi, u, h)
-    return x, Phi
-
-
-def ekf_step(x, P, u, y, predict):
-    """(x, P, innovation, NIS, det S): one update of `ExtendedKalmanFilter.step`."""
-    if predict:
-        x_pred, F = ekf_predict(x, u)
-        P_pred = matmul(matmul(F, P), F.T.copy()) + EKF_Q
-    else:  # the first update: a correction only
-        x_pred, P_pred = x.copy(), P.copy()
-    hz = ekf_h(x_pred)
-    H = hz[NP:].copy().reshape((NP, NE))
-    nu = y - hz[:NP]
-    for i in range(NP):
-        if EKF_ANGLES[i] > 0.0:
-            nu[i] = (nu[i] + np.pi) % (2.0 * np.pi) - np.pi
-    HP = matmul(H, P_pred)
-    S = matmul(HP, H.T.copy()) + EKF_R
-    Kt, det = lu_solve(S, HP)  # K^T = S^-1 H P-
-    if det == 0.0:
-        return x_pred, P_pred, nu, 0.0, 0.0
-    K = Kt.T.copy()
-    x_new = x_pred + matmul(K, nu.reshape((NP, 1)))[:, 0]
-    for i in range(NE):
-        T = EKF_STATE_PERIODS[i]
-        if T > 0.0:
-            x_new[i] = (x_new[i] + 0.5 * T) % T - 0.5 * T
-    A = np.eye(NE) - matmul(K, H)
-    P_new = matmul(matmul(A, P_pred), A.T.copy()) + matmul(matmul(K, EKF_R), Kt)
-    Snu, _ = lu_solve(S, nu.reshape((NP, 1)))
-    nis = 0.0
-    for i in range(NP):
-        nis += nu[i] * Snu[i, 0]
-    return x_new, 0.5 * (P_new + P_new.T), nu, nis, det
+def measurement_jacobian(x):
+    hz = ekf_h(x)
+    return hz[:NP].copy(), hz[NP:].copy().reshape((NP, NE))
 
 
 def estimate(t, s, noise):
@@ -229,14 +106,19 @@ def estimate(t, s, noise):
     tk = t - OFFSET
     x = s[X:X + NX].copy()
     w = s[W:W + M].copy()
-    out[XC:XC + NX] = truth_advance(tk, x, w, OFFSET, 1)
+    P = s[PARAMETERS:]
+    out[XC:XC + NX] = advance(tk, x, w, OFFSET, 1, P)
     if HAS_EKF:
         zm = np.empty(1 + NX)
         zm[0] = tk
         zm[1:] = x
         y = marker(zm) + noise
-        P = s[COV:COV + NE * NE].copy().reshape((NE, NE))
-        xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), P, w, y, s[STARTED] > 0.0)
+        cov = s[COV:COV + NE * NE].copy().reshape((NE, NE))
+        Q = P[EKF_Q:EKF_Q + NE * NE].copy().reshape((NE, NE))
+        R = P[EKF_R:EKF_R + NP * NP].copy().reshape((NP, NP))
+        stops = P[EKF_STOPS:EKF_STOPS + 4 * NES].copy().reshape((NES, 4))
+        xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), cov, w, y, s[STARTED] > 0.0,
+                                        Q, R, stops)
         out[STARTED] = 1.0
         out[EST:EST + NE] = xn
         out[COV:COV + NE * NE] = Pn.reshape(NE * NE)
@@ -257,13 +139,14 @@ def control(t, s, coordinates):
     else:
         z[:NX] = s[XC:XC + NX]
     z[NX:] = tfl_coordinates(z[:NX]) if KERNEL_COORDINATES else coordinates
-    w, chains, v, det, b_finite = tfl_command(t, z, s[GAINS:GAINS + TOTAL])
+    P = s[PARAMETERS:]
+    w, chains, v, det, b_finite = tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
     out[DET] = det
     out[B_FINITE] = 1.0 if b_finite else 0.0
     out[W:W + M] = w
     out[TR:TR + TOTAL] = chains
     out[AUX:AUX + M] = v
-    out[X:X + NX] = truth_advance(t, s[XC:XC + NX].copy(), w, PERIOD - OFFSET, SUBSTEPS)
+    out[X:X + NX] = advance(t, s[XC:XC + NX].copy(), w, PERIOD - OFFSET, SUBSTEPS, P)
     return out
 
 
@@ -278,10 +161,12 @@ def prime(t, s, noise):
     return out
 
 
-_GLUE = (truth_rk4, truth_step, truth_advance, ekf_rk4, ekf_model_rate, ekf_advance,
-         ekf_predict, ekf_step,
-         estimate, control, prime)
-_GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
+_GLUE = (rate, truth_stops, substep, model_rate, measurement_jacobian, estimate, control,
+         prime)
+# read now: the kernels run the code imported
+_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
+    "rk4", "advance", "next_stop", "stopped_step", "variational_rk4", "ekf_advance",
+    "ekf_predict", "ekf_step"))
 _NO_KERNEL_COORDINATES = "def tfl_coordinates(x):\n    return np.empty(0)\n"
 
 
@@ -367,47 +252,55 @@ class CarLoopKernel(LeafSystem):
         layout = [("state", nx), ("input", m), ("transformed", total), ("auxiliary", m),
                   ("estimate", ne), ("covariance", ne * ne), ("innovation", p), ("nis", 1),
                   ("measurement", p)]
-        at, offsets = 0, {}
-        for name, size in layout + [("beyond", 1), ("started", 1), ("at_law", nx),
-                                    ("solve", 1), ("det", 1), ("b_finite", 1),
-                                    ("gains", total)]:
-            offsets[name] = at
-            at += size
-        self.layout, self._offsets, self._size = layout, offsets, at
+        ekf_stops = np.array([[i, j, lo, hi] for i, (j, lo, hi) in
+                              sorted(ekf.stops.items())], float).reshape(-1, 4) \
+            if ekf is not None else np.zeros((0, 4))
+        car_stops = np.array([[_STEERING_STATE, _STEERING_INPUT, -steering_limit,
+                               steering_limit]], float) if steering_limit is not None \
+            else np.zeros((0, 4))
+        # the numbers a user sets, data of the kernel rather than compiled in
+        with_ekf = ekf is not None
+        self._parameters = Layout([("gains", total), ("ekf_q", ne * ne if with_ekf else 0),
+                                   ("ekf_r", p * p if with_ekf else 0),
+                                   ("ekf_stops", ekf_stops.size),
+                                   ("truth_stops", car_stops.size)])
+        self._parameter_values = np.concatenate([
+            gains, *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
+            ekf_stops.ravel(), car_stops.ravel()])
+        record = Layout(layout + [("beyond", 1), ("started", 1), ("at_law", nx),
+                                  ("solve", 1), ("det", 1), ("b_finite", 1),
+                                  ("parameters", self._parameters.size())])
+        offsets = {name: record.offset(name) for name, _ in record.fields}
+        self.layout, self._offsets, self._size = layout, offsets, record.size()
         self._inputs_size = m
         self._observed = offsets["beyond"]
         ekf_constants = {}
         if ekf is not None:
             ekf_constants = {
-                "EKF_PERIOD": ekf.period, "EKF_SUBSTEPS": ekf.substeps, "EKF_Q": ekf.Q,
-                "EKF_R": ekf.R, "ESTIMATE_TO_LAW": self._to_law,
+                "EKF_PERIOD": ekf.period, "EKF_SUBSTEPS": ekf.substeps,
+                "ESTIMATE_TO_LAW": self._to_law,
                 "EKF_ANGLES": np.isin(np.arange(p), ekf.angles).astype(float),
                 "EKF_STATE_PERIODS": np.array([ekf.state_periods.get(i, 0.0)
                                                for i in range(ne)])}
-            stops = np.array([[i, j, lo, hi] for i, (j, lo, hi) in sorted(ekf.stops.items())],
-                             float).reshape(-1, 4)
-            ekf_constants.update({"EKF_STOP_STATE": stops[:, 0], "EKF_STOP_INPUT": stops[:, 1],
-                                  "EKF_STOP_LO": stops[:, 2], "EKF_STOP_HI": stops[:, 3]})
         constants = {
             "NX": nx, "M": m, "NE": ne, "NP": p, "NZ": nz, "TOTAL": total,
             "KERNEL_COORDINATES": self._kernel_coordinates, **coordinates.constants,
             "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
-            "REFINE": REFINE,
-            "HAS_EKF": ekf is not None, "STEERING_STOP": steering_limit is not None,
-            "STEERING_LIMIT": float(steering_limit or 0.0), "STEERING_STATE": _STEERING_STATE,
-            "STEERING_INPUT": _STEERING_INPUT, **law_constants,
-            "X": offsets["state"], "W": offsets["input"], "TR": offsets["transformed"],
-            "AUX": offsets["auxiliary"], "EST": offsets["estimate"],
-            "COV": offsets["covariance"], "INN": offsets["innovation"], "NIS": offsets["nis"],
-            "MEAS": offsets["measurement"], "XC": offsets["at_law"], "SOLVE": offsets["solve"],
-            "DET": offsets["det"], "B_FINITE": offsets["b_finite"], "GAINS": offsets["gains"],
-            "STARTED": offsets["started"],
+            "REFINE": REFINE, "HAS_EKF": ekf is not None, **law_constants,
+            "NES": len(ekf_stops), "NTS": len(car_stops),
+            **self._parameters.constants({"gains": "P_GAINS", "ekf_q": "EKF_Q",
+                                          "ekf_r": "EKF_R", "ekf_stops": "EKF_STOPS",
+                                          "truth_stops": "TRUTH_STOPS"}),
+            **record.constants({
+                "state": "X", "input": "W", "transformed": "TR", "auxiliary": "AUX",
+                "estimate": "EST", "covariance": "COV", "innovation": "INN", "nis": "NIS",
+                "measurement": "MEAS", "at_law": "XC", "solve": "SOLVE", "det": "DET",
+                "b_finite": "B_FINITE", "parameters": "PARAMETERS", "started": "STARTED"}),
             **ekf_constants}
-        self._gains = gains
         self._nz = nz
         self._no_noise = np.zeros(p)
         default = np.zeros(self._size)
-        default[offsets["gains"]:] = gains
+        default[offsets["parameters"]:] = self._parameter_values
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         try:
@@ -499,10 +392,11 @@ class CarLoopKernel(LeafSystem):
         """The car from `x` at t [s] over `span` s under the held `w` came out non-finite
         (`kernel_blow_up`: that stretch re-integrated finely)."""
         w = np.array(w)
+        P = s[self._offsets["parameters"]:].copy()
         return kernel_blow_up(self, self._state_index, s,
                               [slice(self._offsets["state"], self._offsets["state"] + len(x))],
                               [(t, np.array(x))],
-                              lambda t, x, h: self.kernels.truth_step(t, x, w, h), t, span,
+                              lambda t, x, h: self.kernels.substep(t, x, w, h, P), t, span,
                               "the car's")
 
     def set_state(self, root_context, x0, estimate0=None):
@@ -515,7 +409,7 @@ class CarLoopKernel(LeafSystem):
             ne = self.ekf.n
             s[o["estimate"]:o["estimate"] + ne] = estimate0
             s[o["covariance"]:o["covariance"] + ne * ne] = self.ekf.P0.reshape(-1)
-        s[o["gains"]:] = self._gains
+        s[o["parameters"]:] = self._parameter_values
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
 
     def prime_samples(self, root_context):

@@ -37,6 +37,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.plants import EulerStateFromRigidBody
 from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
+from cvdrake.sampled import REFINE, SOURCES
 from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
@@ -44,7 +45,6 @@ from cvdrake.diagrams.fast import (
     export_observables,
     fast_symbolic_form,
     kernel_blow_up,
-    REFINE,
     hold_index,  # kernel glue shared with the inner loop's: the same block layout of times
     sample_index,
 )
@@ -96,7 +96,7 @@ def thrust_torque(x, w):
     return u
 
 
-def rhs(t, x, w):
+def rate(t, x, w, P):
     d = np.empty(NX)
     d[0:NC] = core_rhs(core_point(t, x, thrust_torque(x, w)))
     d[NC] = x[NC + 1]
@@ -104,12 +104,8 @@ def rhs(t, x, w):
     return d
 
 
-def rk4(t, x, w, h):
-    k1 = rhs(t, x, w)
-    k2 = rhs(t + 0.5 * h, x + (0.5 * h) * k1, w)
-    k3 = rhs(t + 0.5 * h, x + (0.5 * h) * k2, w)
-    k4 = rhs(t + h, x + h * k3, w)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+def substep(t, x, w, h, P):
+    return rk4(t, x, w, h, P)
 
 
 def with_time(t, v):
@@ -120,9 +116,7 @@ def with_time(t, v):
 
 
 def thrust_rate(record):
-    if record[R_DIFF + 2] >= 2.0:
-        return (record[R_DIFF] - record[R_DIFF + 1]) / PERIOD
-    return 0.0
+    return backward_difference(record[R_DIFF], record[R_DIFF + 1], record[R_DIFF + 2], PERIOD)
 
 
 def law_state(t, x, previous, ips_noise):
@@ -175,22 +169,7 @@ def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, gain
     record[R_DET] = det
     record[R_BF] = 1.0 if b_finite else 0.0
     sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first)
-    return record, advance(t, x, w)
-
-
-def advance(t, x, w):
-    """x one sample on by SUBSTEPS RK4 steps; where they come out non-finite (a step too
-    long for a stiff stretch), by REFINE times as many, twice over."""
-    steps = SUBSTEPS
-    for attempt in range(3):
-        h = PERIOD / steps
-        y = x.copy()
-        for i in range(steps):
-            y = rk4(t + i * h, y, w, h)
-        if np.all(np.isfinite(y)):
-            return y
-        steps *= REFINE
-    return y
+    return record, advance(t, x, w, PERIOD, SUBSTEPS, gains)
 
 
 def sample_fails(record, x_next):
@@ -271,10 +250,12 @@ def observables_at(t, s):
     return out
 
 
-_GLUE = (core_input, core_point, thrust_torque, rhs, rk4, with_time, thrust_rate, law_state,
-         sample_holds, sample_update, advance, sample_fails, block_step, prime, sample_index,
+_GLUE = (core_input, core_point, thrust_torque, rate, substep, with_time, thrust_rate,
+         law_state, sample_holds, sample_update, sample_fails, block_step, prime, sample_index,
          hold_index, observables_at)
-_GLUE_SOURCES = glue_sources(_GLUE)  # read now: the kernels run the code imported
+# read now: the kernels run the code imported
+_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
+                                                                  "backward_difference"))
 
 
 
@@ -505,8 +486,10 @@ class CVLoopKernel(LeafSystem):
         samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
         w = record[o["R_W"]:o["R_W"] + self._inputs_size].copy()
+        gains = s[o["GAINS"]:].copy()
         return kernel_blow_up(self, self._state_index, s, slots, samples,
-                              lambda t, x, h: self.kernels.rk4(t, x, w, h), samples[-1][0],
+                              lambda t, x, h: self.kernels.rk4(t, x, w, h, gains),
+                              samples[-1][0],
                               self.period, "the vehicle's")
 
     def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):

@@ -46,6 +46,7 @@ import numpy as np
 
 from cvdrake.params import CarParams
 from cvdrake.paths import PATH_KINDS, make_path
+from cvdrake.sampled import wrap
 from cvdrake.sensors import IPS_PERIOD, NoiseProfile
 from cvdrake.diagrams.car import ESTIMATE_NAMES, build_car_loop
 from cvdrake.diagrams.config import ConfigError
@@ -237,7 +238,7 @@ def estimation_errors(series, linkage):
     err = np.empty_like(est)
     err[0] = est[0] - truth[0]
     err[1:] = est[1:] - truth[:-1]
-    err[:, 2] = (err[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    err[:, 2] = wrap(err[:, 2], 2 * np.pi)
     return err
 
 

@@ -83,6 +83,7 @@ from cvdrake.controllers.cv import CV_GAINS, cv_path_following, speed_profile, y
 from cvdrake.params import RigidBodyParams
 from cvdrake.paths import SPLINE_COEFFICIENTS, Path
 from cvdrake.plants import rigid_body_state
+from cvdrake.sampled import wrap
 from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
@@ -200,7 +201,7 @@ def profile_metrics(series, profile, settle_time, yaw):
     late = t >= settle_time
     psi = series["extended"]["psi"]
     ref = np.array([yaw(tt)[0] for tt in t])
-    err = (psi - ref + np.pi) % (2 * np.pi) - np.pi
+    err = wrap(psi - ref, 2 * np.pi)
     m["yaw_error_rms"] = float(np.sqrt(np.mean(err[late] ** 2))) if late.any() else float("nan")
     return m
 

@@ -1,0 +1,366 @@
+"""The sampled-data algorithms of both engines, each written once.
+
+Every function here is plain numba-compatible Python over named slots: functions and
+constants it reads as globals, which each engine binds. The fast engine compiles these
+sources into its kernels (`cvdrake.kernels.kernel_module`, glue `SOURCES`), where the
+slots are the generated formulas and the kernel's constants; the reference engine runs
+the same sources bound to its systems' own callables (`bind`). What a user can set (gains,
+noise covariances, stops) is an argument, never a slot, so a kernel takes it as data.
+
+Algorithms and the slots each reads:
+
+* `matmul(A, B)`, `lu_solve(A, B)` -> (X, det A): A X = B by Gaussian elimination with
+  partial pivoting (det 0 where a pivot vanishes); `wrap(value, period)`: into
+  [-period/2, period/2).
+* `rk4(t, x, w, h, P)`: one classical Runge-Kutta step of x' = rate(t, x, w, P) under the
+  held input w and the parameters P. Slot `rate`.
+* `advance(t, x, w, span, steps, P)`: x over `span` s by `steps` calls of
+  `substep(t, x, w, h, P)`; where they come out non-finite (steps too long for a stiff
+  stretch), by REFINE times as many, twice over. Slots `substep`, REFINE.
+* `next_stop(x, u, left, stops)`, `stopped_step(t, x, w, h, P, stops)`: a state driven by
+  one input alone (x_i' = u_j) that the system holds in [lo, hi] (`stops`: rows (i, j, lo,
+  hi)) moves linearly under a held input, so a step splits exactly where it reaches its
+  stop and runs on with u_j = 0 (likewise from a stop, pushing outwards). Slot `rk4`'s.
+* `variational_rk4(x, Phi, u, h)`, `ekf_advance`, `ekf_predict`, `ekf_step`: the extended
+  Kalman filter of `cvdrake.estimation` (RK4 on the state and on the variational equation,
+  the saltation at a stop, Joseph form, wraps, NIS). Slots `model_rate(x, u)` -> (f,
+  df/dx), `measurement_jacobian(x)` -> (h, dh/dx), NE, NP, EKF_PERIOD, EKF_SUBSTEPS,
+  EKF_ANGLES (NP: 1 where the measurement is an angle), EKF_STATE_PERIODS (NE: a state's
+  period, 0 for none).
+* `tfl_command(t, z, gains)`: the transverse-feedback-linearising law of
+  `cvdrake.tfl.TFLController`: the linear loops on the chains and the solve of
+  D w = v - b. Slots `tfl_all(z)` -> [chains (TOTAL), b (M), D (M * M)], `references([t])`
+  -> per output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS (0 for an open
+  path).
+* `backward_difference(latest, before, count, period)`: the rate of a sampled signal from
+  its last two samples, 0 until there are two (Drake's `DiscreteDerivative` with its
+  initial transient suppressed).
+
+`Layout` is the one record layout type (field -> slice) of the kernels' states.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+
+__all__ = ["matmul", "lu_solve", "wrap", "rk4", "advance", "next_stop", "stopped_step",
+           "variational_rk4", "ekf_advance", "ekf_predict", "ekf_step", "tfl_command",
+           "backward_difference", "ALGORITHMS", "SOURCES", "bind", "Layout", "REFINE"]
+
+REFINE = 16  # a span's steps that come out non-finite are retried 16 and 256 times as many
+
+
+def matmul(A, B):
+    C = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[i, k] * B[k, j]
+            C[i, j] = acc
+    return C
+
+
+def lu_solve(A, B):
+    """(X, det A) with A X = B (Gaussian elimination, partial pivoting); det 0 where a pivot
+    vanishes (X is then meaningless)."""
+    n, k = A.shape[0], B.shape[1]
+    M_ = A.copy()
+    X = B.copy()
+    det = 1.0
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M_[r, c]) > abs(M_[p, c]):
+                p = r
+        if p != c:
+            det = -det
+            for j in range(n):
+                tmp = M_[c, j]
+                M_[c, j] = M_[p, j]
+                M_[p, j] = tmp
+            for j in range(k):
+                tmp = X[c, j]
+                X[c, j] = X[p, j]
+                X[p, j] = tmp
+        pivot = M_[c, c]
+        det *= pivot
+        if pivot == 0.0:
+            return X, 0.0
+        for r in range(c + 1, n):
+            f = M_[r, c] / pivot
+            for j in range(c, n):
+                M_[r, j] -= f * M_[c, j]
+            for j in range(k):
+                X[r, j] -= f * X[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(k):
+            acc = X[c, j]
+            for q in range(c + 1, n):
+                acc -= M_[c, q] * X[q, j]
+            X[c, j] = acc / M_[c, c]
+    return X, det
+
+
+def wrap(value, period):
+    """`value` wrapped into [-period/2, period/2)."""
+    return (value + 0.5 * period) % period - 0.5 * period
+
+
+def rk4(t, x, w, h, P):
+    """x(t + h) by one classical RK4 step of x' = rate(t, x, w, P), w held."""
+    n = x.shape[0]
+    y = np.empty(n)
+    k1 = rate(t, x, w, P)
+    for i in range(n):
+        y[i] = x[i] + (0.5 * h) * k1[i]
+    k2 = rate(t + 0.5 * h, y, w, P)
+    for i in range(n):
+        y[i] = x[i] + (0.5 * h) * k2[i]
+    k3 = rate(t + 0.5 * h, y, w, P)
+    for i in range(n):
+        y[i] = x[i] + h * k3[i]
+    k4 = rate(t + h, y, w, P)
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return out
+
+
+def advance(t, x, w, span, steps, P):
+    """x over `span` s by `steps` substeps; where they come out non-finite (steps too long
+    for a stiff stretch), by REFINE times as many, twice over."""
+    y = x.copy()
+    for attempt in range(3):
+        h = span / steps
+        y = x.copy()
+        for i in range(steps):
+            y = substep(t + i * h, y, w, h, P)
+        if np.all(np.isfinite(y)):
+            return y
+        steps *= REFINE
+    return y
+
+
+def next_stop(x, u, left, stops):
+    """(the time within `left` s at which the first stop is reached (`left`: none), its row
+    in `stops` (-1: none), the bound it reaches); an input pushing its state outwards at
+    its stop is set to 0 in `u`."""
+    first, hit, bound_hit = left, -1, 0.0
+    for k in range(stops.shape[0]):
+        i, j = int(stops[k, 0]), int(stops[k, 1])
+        if u[j] == 0.0:
+            continue
+        bound = stops[k, 3] if u[j] > 0.0 else stops[k, 2]
+        if (x[i] - bound) * u[j] >= 0.0:  # at its stop, pushing outwards
+            u[j] = 0.0
+            continue
+        reach = (bound - x[i]) / u[j]
+        if reach < first:
+            first, hit, bound_hit = reach, k, bound
+    return first, hit, bound_hit
+
+
+def stopped_step(t, x, w, h, P, stops):
+    """x(t + h) by RK4 under the held w, split where a state reaches its stop."""
+    u = w.copy()
+    y = x.copy()
+    left = h
+    while True:
+        first, hit, bound = next_stop(y, u, left, stops)
+        y = rk4(t + (h - left), y, u, first, P)
+        if hit < 0:
+            return y
+        y[int(stops[hit, 0])] = bound
+        u[int(stops[hit, 1])] = 0.0
+        left = left - first
+
+
+def variational_rk4(x, Phi, u, h):
+    """One RK4 step of the state x and of the variational equation Phi' = (df/dx) Phi
+    (the exact derivative of the RK4 map) under the held input u."""
+    f1, A1 = model_rate(x, u)
+    f2, A2 = model_rate(x + (0.5 * h) * f1, u)
+    f3, A3 = model_rate(x + (0.5 * h) * f2, u)
+    f4, A4 = model_rate(x + h * f3, u)
+    K1 = matmul(A1, Phi)
+    K2 = matmul(A2, Phi + (0.5 * h) * K1)
+    K3 = matmul(A3, Phi + (0.5 * h) * K2)
+    K4 = matmul(A4, Phi + h * K3)
+    return (x + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4),
+            Phi + (h / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4))
+
+
+def ekf_advance(x, Phi, u, h, stops):
+    """One RK4 step of (x, Phi) split at the stops; at a split Phi takes the jump of the
+    flow's derivative (the saltation matrix): Phi - (f- - f+) (e_i^T Phi) / u_j."""
+    u = u.copy()
+    left = h
+    while True:
+        first, hit, bound = next_stop(x, u, left, stops)
+        x, Phi = variational_rk4(x, Phi, u, first)
+        if hit < 0:
+            return x, Phi
+        i, j = int(stops[hit, 0]), int(stops[hit, 1])
+        x[i] = bound
+        held = u.copy()
+        held[j] = 0.0
+        jump = model_rate(x, u)[0] - model_rate(x, held)[0]
+        Phi = Phi - np.outer(jump, Phi[i].copy()) / u[j]
+        u = held
+        left = left - first
+
+
+def ekf_predict(x, u, stops):
+    """(phi(x, u), F): the state one period EKF_PERIOD later under the held input, by
+    EKF_SUBSTEPS split RK4 steps, and the Jacobian of that map."""
+    Phi = np.eye(NE)
+    h = EKF_PERIOD / EKF_SUBSTEPS
+    for _ in range(EKF_SUBSTEPS):
+        x, Phi = ekf_advance(x, Phi, u, h, stops)
+    return x, Phi
+
+
+def ekf_step(x, P, u, y, predict, Q, R, stops):
+    """(x, P, innovation, NIS, det S): one filter update from the previous estimate (x, P),
+    the input u held over the period and the measurement y; with `predict` False (the
+    first update) a correction of (x, P) by y alone. Q: process noise per period (NE x
+    NE), R: measurement noise (NP x NP). det S 0: the innovation covariance is singular
+    (nothing else is meaningful)."""
+    if predict:
+        x_pred, F = ekf_predict(x.copy(), u, stops)
+        P_pred = matmul(matmul(F, P), F.T.copy()) + Q
+    else:
+        x_pred, P_pred = x.copy(), P.copy()
+    y_pred, H = measurement_jacobian(x_pred)
+    nu = y - y_pred
+    for i in range(NP):
+        if EKF_ANGLES[i] > 0.0:
+            nu[i] = wrap(nu[i], 2.0 * np.pi)
+    HP = matmul(H, P_pred)
+    S = matmul(HP, H.T.copy()) + R
+    Kt, det = lu_solve(S, HP)  # K^T = S^-1 H P-
+    if det == 0.0:
+        return x_pred, P_pred, nu, 0.0, 0.0
+    K = Kt.T.copy()
+    x_new = x_pred + matmul(K, nu.reshape((NP, 1)))[:, 0]
+    for i in range(NE):
+        if EKF_STATE_PERIODS[i] > 0.0:
+            x_new[i] = wrap(x_new[i], EKF_STATE_PERIODS[i])
+    A = np.eye(NE) - matmul(K, H)
+    P_new = matmul(matmul(A, P_pred), A.T.copy()) + matmul(matmul(K, R), Kt)
+    Snu, _ = lu_solve(S, nu.reshape((NP, 1)))
+    nis = 0.0
+    for i in range(NP):
+        nis += nu[i] * Snu[i, 0]
+    return x_new, 0.5 * (P_new + P_new.T), nu, nis, det
+
+
+def tfl_command(t, z, gains):
+    """(w, chains, v, det D (NaN where D is not finite), whether b is finite) of the law at
+    time t for z = (state, path coordinates) and the gains (TOTAL, output after output):
+    v_j = y_j^(r_j)_ref - sum_i k_ji (y_j^(i) - y_j^(i)_ref) (the error of a closed path's
+    output wrapped into half its period), w = D^-1 (v - b)."""
+    values = tfl_all(z)
+    tt = np.empty(1)
+    tt[0] = t
+    refs = references(tt)
+    v = np.empty(M)
+    k, r0 = 0, 0
+    for j in range(M):
+        r = int(RELATIVE_DEGREE[j])
+        acc = refs[r0 + r]
+        for i in range(r):
+            e = values[k + i] - refs[r0 + i]
+            if i == 0 and OUTPUT_PERIODS[j] > 0.0:
+                e = wrap(e, OUTPUT_PERIODS[j])
+            acc -= gains[k + i] * e
+        v[j] = acc
+        k += r
+        r0 += r + 1
+    D = values[TOTAL + M:].copy().reshape((M, M))
+    rhs = np.empty((M, 1))
+    for j in range(M):
+        rhs[j, 0] = v[j] - values[TOTAL + j]
+    solution, det = lu_solve(D, rhs)
+    if not np.all(np.isfinite(D)):
+        det = np.nan
+    b_finite = bool(np.all(np.isfinite(values[TOTAL:TOTAL + M])))
+    return solution[:, 0].copy(), values[:TOTAL].copy(), v, det, b_finite
+
+
+def backward_difference(latest, before, count, period):
+    """(latest - before) / period where `count` >= 2 samples have been taken, else 0."""
+    if count >= 2.0:
+        return (latest - before) / period
+    return 0.0
+
+
+ALGORITHMS = (matmul, lu_solve, wrap, rk4, advance, next_stop, stopped_step, variational_rk4,
+              ekf_advance, ekf_predict, ekf_step, tfl_command, backward_difference)
+
+
+def _sources(functions) -> tuple:
+    import inspect
+    import textwrap
+
+    return tuple(textwrap.dedent(inspect.getsource(fn)) for fn in functions)
+
+
+SOURCES = dict(zip((fn.__name__ for fn in ALGORITHMS), _sources(ALGORITHMS)))
+"""name -> source, read at import (the kernels are built from the code imported)."""
+
+
+def bind(names, **slots) -> types.SimpleNamespace:
+    """The algorithms `names` (with those they call) as plain Python functions whose slots
+    are `slots` (functions and constants, module doc): the reference engine's binding.
+    REFINE and the shared helpers are there unless given."""
+    namespace = {"np": np, "math": math, "REFINE": REFINE}
+    namespace.update(slots)
+    for name, source in SOURCES.items():
+        if name not in slots:
+            exec(compile(source, f"<cvdrake.sampled.{name}>", "exec"), namespace)
+    unknown = set(names) - set(SOURCES)
+    if unknown:
+        raise ValueError(f"bind: no algorithm {sorted(unknown)}")
+    return types.SimpleNamespace(**{name: namespace[name] for name in names})
+
+
+class Layout:
+    """A record layout: named fields, each a slice of one flat float vector, in order.
+
+    `Layout([(name, size), ...], start=0)`; `layout[name]` the field's slice, `offset(name)`
+    its first index, `size(name)` its length, `size()` the whole record's, `fields` the
+    (name, size) pairs, `constants(names)` {NAME: offset} for a kernel's globals."""
+
+    def __init__(self, fields, start: int = 0):
+        self.fields = [(str(name), int(size)) for name, size in fields]
+        self._slices, at = {}, int(start)
+        for name, size in self.fields:
+            if size < 0 or name in self._slices:
+                raise ValueError(f"Layout: field {name!r} repeated or of negative size")
+            self._slices[name] = slice(at, at + size)
+            at += size
+        self.start, self.end = int(start), at
+
+    def __getitem__(self, name) -> slice:
+        return self._slices[name]
+
+    def __contains__(self, name) -> bool:
+        return name in self._slices
+
+    def offset(self, name) -> int:
+        return self._slices[name].start
+
+    def size(self, name=None) -> int:
+        if name is None:
+            return self.end - self.start
+        s = self._slices[name]
+        return s.stop - s.start
+
+    def constants(self, names: dict) -> dict:
+        """{constant name: offset} for the fields `names` ({field: constant name})."""
+        return {constant: self.offset(field) for field, constant in names.items()}
