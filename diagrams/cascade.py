@@ -65,6 +65,7 @@ from cvdrake.diagrams.fast import (
     FastOuterLoop,
     add_fast_inner_loop,
     check_log_period,
+    on_engine,
 )
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.timeseries import Logs
@@ -332,34 +333,31 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         heading = initial_heading(reference)
         outer = reference
         size = trajectory_size(reference, duration)
-    engine, note = config.get("engine", "reference"), None
-    cascade = None
-    if engine == "fast":
+    builder = None
+
+    def fast():
+        nonlocal builder
         builder = DiagramBuilder()
-        try:
-            check_log_period(config["log_period"])
-            reason = reference_engine_reason(config, noise) or (
-                "the attitude filter given runs on the reference engine only" if given
-                else None)
-            if reason:
-                raise FastEngineUnavailable(reason)
-            cascade = add_fast_cascade(builder, outer, vehicle, noise, law=a["law"],
-                                       K1=a["K1"], K2=a["K2"],
-                                       error_function=a["error_function"], k_x=o["k_x"],
-                                       k_v=o["k_v"], omega_terms=o["omega_terms"],
-                                       heading=heading, heading_mode=o["heading_mode"],
-                                       model=model)
-        except FastEngineUnavailable as err:
-            engine, note = "reference", f"{err}; running the reference engine"
-        else:
-            note = cascade.engine_note
-    if cascade is None:
+        check_log_period(config["log_period"])
+        reason = reference_engine_reason(config, noise) or (
+            "the attitude filter given runs on the reference engine only" if given else None)
+        if reason:
+            raise FastEngineUnavailable(reason)
+        return add_fast_cascade(builder, outer, vehicle, noise, law=a["law"], K1=a["K1"],
+                                K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
+                                k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
+                                heading_mode=o["heading_mode"], model=model)
+
+    def reference():
+        nonlocal builder
         builder = DiagramBuilder()
-        cascade = add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],
-                              K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
-                              k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
-                              heading_mode=o["heading_mode"], model=model,
-                              estimator=estimator)
+        return add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],
+                           K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
+                           k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
+                           heading_mode=o["heading_mode"], model=model, estimator=estimator)
+
+    cascade, engine, note = on_engine(config.get("engine", "reference"), fast, reference)
+    note = note or cascade.engine_note
     logs = Logs()
     period = config["log_period"]
     logs.add(builder, "state", cascade.state_port, RIGID_BODY_STATE_NAMES, period)

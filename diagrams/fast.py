@@ -52,6 +52,7 @@ from cvdrake.diagrams.config import first_line
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
+           "on_engine",
            "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
            "FINE_STEPS",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
@@ -752,6 +753,21 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
         builder.Connect(command, loop.GetInputPort("command"))
         ips = add_ips_sensors(builder, loop.GetOutputPort("state"), profile)
     return loop, ips
+
+
+def on_engine(engine: str, fast, reference):
+    """(what was built, the engine that runs, why not the one asked for or None): `fast()`
+    where `engine` is "fast", and where it raises FastEngineUnavailable `reference()` with
+    the one-line note "<why>; running the reference engine"; `reference()` where `engine`
+    is "reference". The one place an engine is chosen and a fallback noted."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine == "fast":
+        try:
+            return fast(), "fast", None
+        except FastEngineUnavailable as err:
+            return reference(), "reference", f"{err}; running the reference engine"
+    return reference(), "reference", None
 
 
 def check_log_period(log_period: float):

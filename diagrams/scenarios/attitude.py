@@ -59,6 +59,7 @@ from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
     add_fast_inner_loop,
     check_log_period,
+    on_engine,
 )
 from cvdrake.diagrams.metrics import (
     attitude_errors,
@@ -260,33 +261,34 @@ def _build(config, make_law, label="", extra_logs=None):
     body = vehicle.body
     reference = _reference(config["reference"])
     thrust = config["thrust_fraction"] * body.m * body.g
-    engine, note = config["engine"], None
-    if engine == "fast":
-        try:
-            check_log_period(config["log_period"])
-            reason = reference_engine_reason(config, noise)
-            if reason:
-                raise FastEngineUnavailable(reason)
-            loop, _ = add_fast_inner_loop(builder, vehicle, controller, noise,
-                                          reference=reference, thrust=thrust,
-                                          period=1.0 / rate_hz)
-        except FastEngineUnavailable as err:
-            engine, note = "reference", f"{err}; running the reference engine"
-            builder = DiagramBuilder()
+
+    def fast():
+        check_log_period(config["log_period"])
+        reason = reference_engine_reason(config, noise)
+        if reason:
+            raise FastEngineUnavailable(reason)
+        return add_fast_inner_loop(builder, vehicle, controller, noise, reference=reference,
+                                   thrust=thrust, period=1.0 / rate_hz)[0]
+
+    def reference_engine():
+        nonlocal builder
+        builder = DiagramBuilder()  # whatever the fast engine had added is dropped
+        return add_attitude_loop(builder, controller, reference, vehicle=vehicle,
+                                 control_period=1.0 / rate_hz, thrust=thrust,
+                                 estimator=estimator)
+
+    loop, engine, note = on_engine(config["engine"], fast, reference_engine)
     if engine == "fast":
         ref_port = loop.GetOutputPort("reference")
         state, torque, lyapunov, plant = (loop.GetOutputPort("state"),
                                           loop.GetOutputPort("torque"),
                                           loop.GetOutputPort("lyapunov"), loop)
     else:
-        ref_loop = add_attitude_loop(builder, controller, reference, vehicle=vehicle,
-                                     control_period=1.0 / rate_hz, thrust=thrust,
-                                     estimator=estimator)
+        ref_loop = loop
         ref_port = ref_loop.reference.get_output_port(0)
         state, torque, lyapunov, plant = (ref_loop.state_port, ref_loop.torque_port,
                                           controller.GetOutputPort("lyapunov"),
                                           ref_loop.plant_or_vehicle)
-        loop = ref_loop
     logs = Logs()
     period = config["log_period"]
     logs.add(builder, "state", state, RIGID_BODY_STATE_NAMES, period)
