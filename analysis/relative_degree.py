@@ -204,7 +204,7 @@ def failed_rotor(samples=6, seed=0, quad=None):
     computed, printed = [], []
     for _ in range(samples):
         xs = _random_on_path(rng, path, at, body.m * body.g, (1.0, 9.0))
-        full = tfl.with_coordinates(xs)
+        full = tfl.point(xs)
         J_full = dT_fn(full)
         dz_dy = gz_fn(full)  # (n_coords, 3)
         J = J_full[:, :14].copy()

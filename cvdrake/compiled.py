@@ -19,7 +19,7 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVecto
 from cvdrake.kernels import function_source
 
 __all__ = ["compile_system", "compile_expressions", "function_from_source", "symbolic_form",
-           "SymbolicForm"]
+           "lift_numeric_parameters", "SymbolicForm"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,21 @@ class SymbolicForm:
     @property
     def variables(self) -> list:
         return [self.time, *self.state, *self.inputs, *self.parameters]
+
+
+def lift_numeric_parameters(context) -> tuple:
+    """(variables, their default values): every numeric parameter of the symbolic `context`
+    (a Diagram's: those of all its systems, in Drake's order) replaced in it by a variable
+    named "p<group>[<index>]"."""
+    names, values = [], []
+    for group in range(context.num_numeric_parameter_groups()):
+        value = context.get_numeric_parameter(group).CopyToVector()
+        symbols = [Variable(f"p{group}[{i}]") for i in range(len(value))]
+        values.extend(_constant(e) for e in value)
+        names.extend(symbols)
+        context.get_mutable_numeric_parameter(group).SetFromVector(
+            np.array(symbols, dtype=object))
+    return names, values
 
 
 def symbolic_form(system, lift=(), *, parameters: bool = False) -> SymbolicForm:
@@ -75,13 +90,9 @@ def symbolic_form(system, lift=(), *, parameters: bool = False) -> SymbolicForm:
         values.extend(value.ravel())
     ctx = system.CreateDefaultContext()
     if parameters:
-        for group in range(ctx.num_numeric_parameter_groups()):
-            value = ctx.get_numeric_parameter(group).CopyToVector()
-            symbols = [Variable(f"p{group}[{i}]") for i in range(len(value))]
-            values.extend(_constant(e) for e in value)
-            names.extend(symbols)
-            ctx.get_mutable_numeric_parameter(group).SetFromVector(
-                np.array(symbols, dtype=object))
+        symbols, defaults = lift_numeric_parameters(ctx)
+        names.extend(symbols)
+        values.extend(defaults)
     discrete = ctx.num_discrete_state_groups()
     if ctx.num_abstract_states() or discrete > 1 or (discrete and
                                                      ctx.num_continuous_states()):

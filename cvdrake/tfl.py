@@ -32,7 +32,7 @@ import hashlib
 import json
 import pathlib
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 
 import numpy as np
@@ -41,7 +41,8 @@ from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, 
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake import kernels as _kernels
-from cvdrake.compiled import compile_expressions, function_from_source
+from cvdrake.compiled import (compile_expressions, function_from_source,
+                              lift_numeric_parameters)
 from cvdrake.kernels import (
     first_calls,
     function_source,
@@ -78,7 +79,7 @@ def _expr(e):
 # order searched): the relative degree and the generated code of the formulas. A rerun
 # starts from them in milliseconds; the symbolic formulas are derived again only when asked
 # for. Bump the version when the derivation or the generated code changes.
-_DERIVATION_VERSION = 1
+_DERIVATION_VERSION = 2
 
 
 def _derivation_path(key):
@@ -139,16 +140,23 @@ def _drop_zero(e, variables):
 
 @dataclass
 class ControlAffineForm:
-    """x' = f(x) + G(x) u as formulas: `x` (n Variables), `f` (n), `G` (n, m)."""
+    """x' = f(x, p) + G(x, p) u as formulas: `x` (n Variables), `f` (n), `G` (n, m); `p`
+    the variables standing for the system's numeric parameters (none unless lifted) and
+    `p_values` their values."""
 
     x: np.ndarray
     f: np.ndarray
     G: np.ndarray
+    p: np.ndarray = field(default_factory=lambda: np.array([], dtype=object))
+    p_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
-    def from_system(cls, system, *, name="x"):
+    def from_system(cls, system, *, name="x", parameters: bool = False):
         """Read f and G from `system` (one vector input port, continuous state, supporting
-        Expression), with state variables `x1..xn`. ValueError if not input-affine."""
+        Expression), with state variables `x1..xn`; with `parameters` its numeric
+        parameters (`cvdrake.compiled.lift_numeric_parameters`) stay variables `p`, so one
+        derivation and one compiled law serve every value of them. ValueError if not
+        input-affine."""
         if system.num_input_ports() != 1:
             raise ValueError(f"ControlAffineForm: {system.get_name()!r} must have exactly one "
                              f"input port, has {system.num_input_ports()}")
@@ -161,6 +169,8 @@ class ControlAffineForm:
         n = ctx.num_continuous_states()
         if n == 0 or ctx.num_discrete_state_groups():
             raise ValueError("ControlAffineForm: the system needs continuous state only")
+        p, p_values = lift_numeric_parameters(ctx) if parameters else ([], [])
+        p, p_values = np.array(p, dtype=object), np.array(p_values, float)
         x = np.array([Variable(f"{name}{k + 1}") for k in range(n)])
         m = sym.get_input_port(0).size()
         u = MakeVectorVariable(m, "u")
@@ -168,24 +178,23 @@ class ControlAffineForm:
         sym.get_input_port(0).FixValue(ctx, u)
         xdot = np.array([_expr(e) for e in sym.EvalTimeDerivatives(ctx).CopyToVector()])
         f = np.array([e.Substitute({ui: 0.0 for ui in u}) for e in xdot])
-        G = Jacobian(xdot, u)
-        # affine: G free of u, and x' = f + G u at random states and inputs
-        u_ids = {ui.get_id() for ui in u}
-        if any(v.get_id() in u_ids for e in G.reshape(-1) for v in e.GetVariables()):
-            raise ValueError(f"ControlAffineForm: {system.get_name()!r} is not affine in "
-                             "its input")
-        G = np.array([[_drop_zero(e, x) for e in row] for row in G])
-        full = compile_expressions(xdot, list(x) + list(u), name="xdot")
-        fg = compile_expressions(np.concatenate([f, G.reshape(-1)]), list(x), name="fg")
+        # dx'/du at u = 0 (the derivative may keep u in terms that vanish identically, such
+        # as u 0 / J's determinant); affine: x' = f + G u at random states and inputs
+        zero = {ui: 0.0 for ui in u}
+        G = np.array([[_drop_zero(e.Substitute(zero), list(x) + list(p)) for e in row]
+                      for row in Jacobian(xdot, u)])
+        full = compile_expressions(xdot, list(x) + list(u) + list(p), name="xdot")
+        fg = compile_expressions(np.concatenate([f, G.reshape(-1)]), list(x) + list(p),
+                                 name="fg")
         rng = np.random.default_rng(0)
         for _ in range(5):
             xs, us = rng.uniform(-1, 1, n), rng.uniform(-2, 2, m)
-            v = fg(xs)
-            if not np.allclose(full(np.concatenate([xs, us])), v[:n] + v[n:].reshape(n, m) @ us,
-                               rtol=1e-9, atol=1e-9):
+            v = fg(np.concatenate([xs, p_values]))
+            if not np.allclose(full(np.concatenate([xs, us, p_values])),
+                               v[:n] + v[n:].reshape(n, m) @ us, rtol=1e-9, atol=1e-9):
                 raise ValueError(f"ControlAffineForm: {system.get_name()!r} is not affine in "
                                  "its input")
-        return cls(x, f, G)
+        return cls(x, f, G, p, p_values)
 
 
 # implements: (3.4) (4.12) -- chains of integrators before the inputs
@@ -337,7 +346,9 @@ class TransverseFeedbackLinearization:
                 if all(c.symbol.get_id() != k.symbol.get_id() for k in coords):
                     coords.append(c)
         self.coordinates = coords
-        self.variables = list(form.x) + [c.symbol for c in coords]
+        # the model's numeric parameters last: the formulas take their values as data
+        self.variables = list(form.x) + [c.symbol for c in coords] + list(form.p)
+        self.parameter_values = np.asarray(form.p_values, float)
         # vector fields on (x, z): z' = dz/dy . (dh/dx) x'
         dh = Jacobian(h, form.x)
         hf, hG = dh @ form.f, dh @ form.G
@@ -353,11 +364,11 @@ class TransverseFeedbackLinearization:
             raise ValueError(f"TransverseFeedbackLinearization: `at` must have {n} entries")
         probes = [at] + [at + 1e-2 * (1 + np.abs(at)) * np.random.default_rng(k).normal(size=n)
                          for k in range(8)]
-        self._probe_values = [self.with_coordinates(p) for p in probes]
+        self._probe_values = [self.point(p) for p in probes]
         self._max_order = max_order or n + len(coords)
         self._derived = False
         # the derivation's results, kept on disk by the formulas it starts from (module doc)
-        key = self._cache_key(h, at)
+        key = self._cache_key(h)
         record = _load_derivation(key)
         if record is not None:
             try:
@@ -396,13 +407,17 @@ class TransverseFeedbackLinearization:
         self.kernel_source = str(record["kernel"])
         self.kernel = None  # the compiled module, once `compile_kernel` made it
 
-    def _cache_key(self, h, at):
+    def _cache_key(self, h):
+        """The derivation's key: the formulas it starts from, not the numbers of the point
+        `at` (nor the model's parameters, which are variables): a new design point or body
+        reuses it. A relative degree that would differ at the new `at` shows as a singular
+        D there, which the constructor refuses."""
         text = json.dumps({
             "version": _DERIVATION_VERSION, "generator": _GENERATOR,
             "F": [str(e) for e in self.F], "G": [[str(e) for e in row] for row in self.GG],
             "h": [str(e) for e in h], "outputs": [str(_expr(o.expr)) for o in self.outputs],
             "variables": [v.get_name() for v in self.variables],
-            "at": [repr(float(v)) for v in at], "max_order": self._max_order})
+            "max_order": self._max_order})
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
     # implements: (3.9) -- b and D of y^(r) = b + D w
@@ -417,7 +432,7 @@ class TransverseFeedbackLinearization:
             chain = []
             for order in range(1, self._max_order + 1):
                 chain.append(L)
-                grad = Jacobian(np.array([L]), self.variables)[0]
+                grad = Jacobian(np.array([L]), self.variables[:len(self.F)])[0]
                 row = grad @ self.GG
                 if not self._vanishes(row, self._probe_values):
                     relative_degree.append(order)
@@ -499,6 +514,11 @@ class TransverseFeedbackLinearization:
             known.append(float(c.value(y, known)))
         return np.concatenate([x, known])
 
+    def point(self, x):
+        """(x, z(x), p): the state, the path coordinates and the model's parameters
+        (`parameter_values`): the values of `variables`, where the formulas are evaluated."""
+        return np.concatenate([self.with_coordinates(x), self.parameter_values])
+
     def _vanishes(self, row, probe_values):
         if all(_is_zero(e) for e in row):
             return True
@@ -509,7 +529,7 @@ class TransverseFeedbackLinearization:
         """(chains, b, D) at state x: the per-output lists of y_j, ..., y_j^(r_j - 1)
         (the transformed coordinates (eta, xi) of (3.8)), then b (m) and D (m, m)."""
         k, m = self._sizes
-        v = self._all(self.with_coordinates(x))
+        v = self._all(self.point(x))
         flat, b, D = v[:k], v[k:k + m], v[k + m:].reshape(m, m)
         chains, i = [], 0
         for r in self.relative_degree:
@@ -648,7 +668,7 @@ class TFLController(LeafSystem):
                 RELATIVE_DEGREE=np.array(tfl.relative_degree, float),
                 OUTPUT_PERIODS=np.array([per or 0.0 for per in self.periods], float))
         w, chains, v, det, b_finite = self._algorithms.tfl_command(
-            float(t), self.tfl.with_coordinates(x), np.concatenate(self.gains))
+            float(t), self.tfl.point(x), np.concatenate(self.gains))
         self.tfl.check_decoupling(det, b_finite, t=t)
         return w, chains, v
 

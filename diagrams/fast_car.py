@@ -133,13 +133,14 @@ def control(t, s, coordinates):
     """The event's second half: the law's command at t from the estimate (or the state at
     the law's instant), then the car to the next sample time under it."""
     out = s.copy()
-    z = np.empty(NX + NZ)
+    P = s[PARAMETERS:]
+    z = np.empty(NX + NZ + NPL)
+    z[NX + NZ:] = P[P_LAW:P_LAW + NPL]
     if HAS_EKF:
         z[:NX] = matmul(ESTIMATE_TO_LAW, s[EST:EST + NE].copy().reshape((NE, 1)))[:, 0]
     else:
         z[:NX] = s[XC:XC + NX]
-    z[NX:] = tfl_coordinates(z[:NX]) if KERNEL_COORDINATES else coordinates
-    P = s[PARAMETERS:]
+    z[NX:NX + NZ] = tfl_coordinates(z[:NX]) if KERNEL_COORDINATES else coordinates
     w, chains, v, det, b_finite = tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
     out[DET] = det
     out[B_FINITE] = 1.0 if b_finite else 0.0
@@ -260,12 +261,15 @@ class CarLoopKernel(LeafSystem):
             else np.zeros((0, 4))
         # the numbers a user sets, data of the kernel rather than compiled in
         with_ekf = ekf is not None
-        self._parameters = Layout([("gains", total), ("ekf_q", ne * ne if with_ekf else 0),
+        self._parameters = Layout([("gains", total),
+                                   ("law", len(self.tfl.parameter_values)),
+                                   ("ekf_q", ne * ne if with_ekf else 0),
                                    ("ekf_r", p * p if with_ekf else 0),
                                    ("ekf_stops", ekf_stops.size),
                                    ("truth_stops", car_stops.size)])
         self._parameter_values = np.concatenate([
-            gains, *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
+            gains, self.tfl.parameter_values,
+            *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
             ekf_stops.ravel(), car_stops.ravel()])
         record = Layout(layout + [("beyond", 1), ("started", 1), ("at_law", nx),
                                   ("solve", 1), ("det", 1), ("b_finite", 1),
@@ -288,7 +292,8 @@ class CarLoopKernel(LeafSystem):
             "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
             "REFINE": REFINE, "HAS_EKF": ekf is not None, **law_constants,
             "NES": len(ekf_stops), "NTS": len(car_stops),
-            **self._parameters.constants({"gains": "P_GAINS", "ekf_q": "EKF_Q",
+            "NPL": len(self.tfl.parameter_values),
+            **self._parameters.constants({"gains": "P_GAINS", "law": "P_LAW", "ekf_q": "EKF_Q",
                                           "ekf_r": "EKF_R", "ekf_stops": "EKF_STOPS",
                                           "truth_stops": "TRUTH_STOPS"}),
             **record.constants({

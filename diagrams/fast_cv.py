@@ -37,7 +37,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.plants import EulerStateFromRigidBody
 from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
-from cvdrake.sampled import REFINE, SOURCES
+from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
@@ -58,13 +58,16 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 
 
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
-# Generated: core_rhs / core_state / core_outputs([t, x (NC), u (NW)]); allocate([t, u_rb
+# Generated: core_rhs / core_state / core_outputs([t, x (NC), u (NW), the core's numeric
+# parameters (NPC)]); allocate([t, u_rb
 # (4)]) -> NW (an allocation outside the core); chart([t, state (18)]) -> 12 (Euler chart);
 # imu_euler([t, state (18)]) -> 3; thrust_of_speeds([t, speeds (4)]) -> 1; the law's
 # tfl_command and tfl_coordinates (`cvdrake.diagrams.fast_law`, `TFL.coordinate_kernel`).
 # x = (core state (NC), zeta1, zeta2). State: [T0, x at T0 + k T (k = 0..NB, NX each), NB
 # records (REC each: the holds after sample k's update), the first sample whose checks
-# fail (NB: none), the gains (TOTAL)].
+# fail (NB: none), the parameters P (the gains (TOTAL) at P_GAINS, the law's model
+# parameters (NPL) at P_LAW, the smallest |det D| the law takes at P_SINGULAR, the truth's
+# core parameters (NPC) at P_CORE)].
 # Record: w (M), chains (TOTAL), v (M), IMU angles and rates as shown (6), IPS position and
 # velocity sampled (6), IPS noise (6), thrust hold (1), the difference's two samples and
 # its count (3), the law's input (NL), det D, whether b is finite.
@@ -78,12 +81,13 @@ def core_input(t, u_rb):
     return u_rb.copy()
 
 
-def core_point(t, x, u_rb):
+def core_point(t, x, u_rb, P):
     w = core_input(t, u_rb)
-    z = np.empty(1 + NC + NW)
+    z = np.empty(1 + NC + NW + NPC)
     z[0] = t
     z[1:1 + NC] = x[0:NC]
-    z[1 + NC:] = w
+    z[1 + NC:1 + NC + NW] = w
+    z[1 + NC + NW:] = P[P_CORE:P_CORE + NPC]
     return z
 
 
@@ -98,7 +102,7 @@ def thrust_torque(x, w):
 
 def rate(t, x, w, P):
     d = np.empty(NX)
-    d[0:NC] = core_rhs(core_point(t, x, thrust_torque(x, w)))
+    d[0:NC] = core_rhs(core_point(t, x, thrust_torque(x, w), P))
     d[NC] = x[NC + 1]
     d[NC + 1] = w[0]
     return d
@@ -119,14 +123,14 @@ def thrust_rate(record):
     return backward_difference(record[R_DIFF], record[R_DIFF + 1], record[R_DIFF + 2], PERIOD)
 
 
-def law_state(t, x, previous, ips_noise):
+def law_state(t, x, previous, ips_noise, P):
     z = np.empty(NL)
     if SENSORS:
         z[0:6] = previous[R_IMU:R_IMU + 6]
         z[6:12] = previous[R_IPS:R_IPS + 6] + ips_noise
     else:
         z[0:12] = chart(with_time(t, core_state(core_point(t, x, thrust_torque(
-            x, previous[R_W:R_W + M])))))
+            x, previous[R_W:R_W + M]), P))))
     if THRUST_SENSOR:
         z[12] = previous[R_THRUST]
         z[13] = thrust_rate(previous)
@@ -135,9 +139,9 @@ def law_state(t, x, previous, ips_noise):
     return z
 
 
-def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first):
+def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P):
     """The holds' new samples at t (into `record`), from the input held before t."""
-    point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M]))
+    point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M]), P)
     if SENSORS:
         s = core_state(point)
         record[R_IMU:R_IMU + 3] = imu_euler(with_time(t, s)) + imu_noise[3:6]
@@ -155,27 +159,28 @@ def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, firs
         record[R_DIFF + 2] = previous[R_DIFF + 2] + 1.0
 
 
-def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, gains):
+def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
     record = np.zeros(REC)
-    zl = law_state(t, x, previous, ips_noise)
-    z = np.empty(NL + NZ)
+    zl = law_state(t, x, previous, ips_noise, P)
+    z = np.empty(NL + NZ + NPL)
     z[0:NL] = zl
-    z[NL:] = tfl_coordinates(zl)
-    w, chains, v, det, b_finite = tfl_command(t, z, gains)
+    z[NL:NL + NZ] = tfl_coordinates(zl)
+    z[NL + NZ:] = P[P_LAW:P_LAW + NPL]
+    w, chains, v, det, b_finite = tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
     record[R_W:R_W + M] = w
     record[R_CH:R_CH + TOTAL] = chains
     record[R_V:R_V + M] = v
     record[R_LAW:R_LAW + NL] = zl
     record[R_DET] = det
     record[R_BF] = 1.0 if b_finite else 0.0
-    sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first)
-    return record, advance(t, x, w, PERIOD, SUBSTEPS, gains)
+    sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P)
+    return record, advance(t, x, w, PERIOD, SUBSTEPS, P)
 
 
-def sample_fails(record, x_next):
+def sample_fails(record, x_next, P):
     """Whether the law's checks fail at this sample (its guard's bounds, det D, b) or the
     state after it is not finite."""
-    if not (abs(record[R_DET]) > SINGULAR_DET and record[R_BF] > 0.5):
+    if not (abs(record[R_DET]) > P[P_SINGULAR] and record[R_BF] > 0.5):
         return True
     for i in range(NG):
         v = record[R_LAW + int(GUARD_INDEX[i])]
@@ -186,7 +191,7 @@ def sample_fails(record, x_next):
 
 def block_step(j, s, imu_block, ips_noise, motor_block):
     out = s.copy()
-    gains = s[GAINS:GAINS + TOTAL].copy()
+    P = s[PARAMETERS:].copy()
     out[0] = j * NB * PERIOD
     out[FIRST] = NB
     x = s[XS + NB * NX:XS + (NB + 1) * NX].copy()
@@ -195,10 +200,10 @@ def block_step(j, s, imu_block, ips_noise, motor_block):
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         record, x = sample_update(t, x, previous, imu_block[6 * k:6 * k + 6], ips_noise[0:6],
-                                  motor_block[4 * k:4 * k + 4], k == 0, gains)
+                                  motor_block[4 * k:4 * k + 4], k == 0, P)
         out[RECS + k * REC:RECS + (k + 1) * REC] = record
         out[XS + (k + 1) * NX:XS + (k + 2) * NX] = x
-        if out[FIRST] == NB and sample_fails(record, x):
+        if out[FIRST] == NB and sample_fails(record, x, P):
             out[FIRST] = k
         previous = record
     return out
@@ -213,7 +218,8 @@ def prime(t, s, imu_block, ips_noise, motor_block):
     blank = np.zeros(REC)
     record = np.zeros(REC)
     record[R_BF] = 1.0
-    sample_holds(t, x, record, blank, imu_block[0:6], ips_noise[0:6], motor_block[0:4], True)
+    sample_holds(t, x, record, blank, imu_block[0:6], ips_noise[0:6], motor_block[0:4], True,
+                 s[PARAMETERS:].copy())
     record[R_DIFF:R_DIFF + 3] = 0.0  # the difference has no sample yet
     for k in range(NB):
         out[RECS + k * REC:RECS + (k + 1) * REC] = record
@@ -228,7 +234,7 @@ def observables_at(t, s):
     record = s[k:k + REC].copy()
     out = np.empty(NOBSERVED)
     u = thrust_torque(x, record[R_W:R_W + M])
-    point = core_point(t, x, u)
+    point = core_point(t, x, u, s[PARAMETERS:].copy())
     state = core_state(point)
     out[0:18] = state
     if SENSORS:
@@ -301,7 +307,8 @@ class CVLoopKernel(LeafSystem):
             raise ValueError("CVLoopKernel: the thrust sensor needs rotor motors")
         self.controller, self.tfl, self.vehicle = controller, controller.tfl, vehicle
         self.period, self.block = IMU_PERIOD, _BLOCK
-        core = fast_symbolic_form("truth", vehicle._core if vehicle is not None else truth)
+        core = fast_symbolic_form("truth", vehicle._core if vehicle is not None else truth,
+                                  parameters=True)
         nc, nw = len(core.state), len(core.inputs)
         out_names = [n for n in core.outputs if n != "state"]
         functions = [("core_rhs", core.derivatives, core.variables),
@@ -340,20 +347,25 @@ class CVLoopKernel(LeafSystem):
         if len(self.tfl.form.x) != _NL or input_map.shape != (4, m):
             raise ValueError(f"CVLoopKernel: the law must take the extended state (14), and "
                              f"the input map be (4, {m}) for its {m} inputs")
-        record = {}
-        at = 0
-        for name, size in (("R_W", m), ("R_CH", total), ("R_V", m), ("R_IMU", 6),
-                           ("R_IPS", 6), ("R_IPSN", 6), ("R_THRUST", 1), ("R_DIFF", 3),
-                           ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1)):
-            record[name] = at
-            at += size
-        rec = at
+        sample = Layout([("R_W", m), ("R_CH", total), ("R_V", m), ("R_IMU", 6),
+                         ("R_IPS", 6), ("R_IPSN", 6), ("R_THRUST", 1), ("R_DIFF", 3),
+                         ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1)])
+        record = {name: sample.offset(name) for name, _ in sample.fields}
+        rec = sample.size()
         nx = nc + 2
-        records = 1 + (_BLOCK + 1) * nx
-        first = records + _BLOCK * rec
-        gains_at = first + 1
+        # the numbers a user sets, data of the kernel rather than compiled in
+        self._parameters = Layout([("P_GAINS", total),
+                                   ("P_LAW", len(self.tfl.parameter_values)),
+                                   ("P_SINGULAR", 1), ("P_CORE", len(core.parameter_values))])
+        self._parameter_values = np.concatenate([
+            np.concatenate(controller.gains), self.tfl.parameter_values,
+            [SINGULAR_RATIO * self.tfl.det_scale], core.parameter_values])
+        state = Layout([("T0", 1), ("XS", (_BLOCK + 1) * nx), ("RECS", _BLOCK * rec),
+                        ("FIRST", 1), ("PARAMETERS", self._parameters.size())])
+        records, first, parameters_at = (state.offset(n) for n in ("RECS", "FIRST",
+                                                                   "PARAMETERS"))
         self._inputs_size = m
-        self._offsets = {"XS": 1, "RECS": records, "FIRST": first, "GAINS": gains_at,
+        self._offsets = {"XS": 1, "RECS": records, "FIRST": first, "PARAMETERS": parameters_at,
                          "REC": rec, "NX": nx, **record}
         # a guard with bounds is checked in the kernel, any other one (or one set later)
         # sample by sample here
@@ -376,18 +388,19 @@ class CVLoopKernel(LeafSystem):
         constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK,
                      "PERIOD": self.period, "SUBSTEPS": self.substeps, "REFINE": REFINE,
                      "REC": rec,
-                     "XS": 1, "RECS": records, "FIRST": first, "GAINS": gains_at,
-                     "NOBSERVED": observed,
-                     "SINGULAR_DET": SINGULAR_RATIO * self.tfl.det_scale,
+                     "XS": 1, "RECS": records, "FIRST": first, "PARAMETERS": parameters_at,
+                     "NOBSERVED": observed, "NPC": len(core.parameter_values),
+                     "NPL": len(self.tfl.parameter_values),
+                     **{name: self._parameters.offset(name)
+                        for name, _ in self._parameters.fields},
                      "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
                      "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
                      "MOTOR_SPEEDS": motor_speeds, "INPUT_MAP": input_map,
                      **record, **guards, **law_constants,
                      **coordinates.constants}
-        self._gains = np.concatenate(controller.gains)
-        self._size = gains_at + total
+        self._size = state.size()
         default = np.zeros(self._size)
-        default[gains_at:] = self._gains
+        default[parameters_at:] = self._parameter_values
         self._zeros = {"imu_noise": np.zeros(6 * _BLOCK), "ips_noise": np.zeros(9),
                        "motor_noise": np.zeros(4 * _BLOCK)}
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
@@ -486,9 +499,9 @@ class CVLoopKernel(LeafSystem):
         samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
         w = record[o["R_W"]:o["R_W"] + self._inputs_size].copy()
-        gains = s[o["GAINS"]:].copy()
+        P = s[o["PARAMETERS"]:].copy()
         return kernel_blow_up(self, self._state_index, s, slots, samples,
-                              lambda t, x, h: self.kernels.rk4(t, x, w, h, gains),
+                              lambda t, x, h: self.kernels.rk4(t, x, w, h, P),
                               samples[-1][0],
                               self.period, "the vehicle's")
 
@@ -502,7 +515,7 @@ class CVLoopKernel(LeafSystem):
         s = np.zeros(self._size)
         start = o["XS"] + _BLOCK * o["NX"]
         s[start:start + o["NX"]] = np.concatenate([core, [thrust, thrust_rate]])
-        s[o["GAINS"]:] = self._gains
+        s[o["PARAMETERS"]:] = self._parameter_values
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
 
     def prime_samples(self, root_context):

@@ -100,7 +100,7 @@ def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=
         raise ValueError(f"cv_path_following: the C_V vehicles need a space curve, got the "
                          f"planar {path.name}")
     gains = {**CV_GAINS, **(gains or {})}
-    form = ControlAffineForm.from_system(cv_model(body))
+    form = ControlAffineForm.from_system(cv_model(body), parameters=True)
     h = form.x[6:9]
     s = path.transversal_outputs(h)
     lam0 = 0.5 * (path.domain[0] + path.domain[1])

@@ -118,7 +118,7 @@ def fault_tolerant_path_following(path: Path, *, quad: QuadrotorParams | None = 
         raise ValueError(f"fault_tolerant_path_following: needs a space curve, got the "
                          f"planar {path.name}")
     gains = {**FT_GAINS, **(gains or {})}
-    form = ControlAffineForm.from_system(ft_model(quad, body))
+    form = ControlAffineForm.from_system(ft_model(quad, body), parameters=True)
     h = form.x[6:9]
     s = path.transversal_outputs(h)
     lam0 = 0.5 * (path.domain[0] + path.domain[1])

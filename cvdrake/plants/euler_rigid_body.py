@@ -21,7 +21,8 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.params import RigidBodyParams
-from cvdrake.plants.rigid_body import split_rigid_body_state
+from cvdrake.plants.rigid_body import (inverse3, rigid_body_parameters,
+                                       split_rigid_body_state)
 from cvdrake.scalar import as_vector, cross, is_symbolic, value_of
 from cvdrake.so3 import euler_rate_map, euler_to_rotation, rotation_to_euler
 
@@ -70,8 +71,9 @@ def EulerRigidBodyPlant_(T):
                 )
             self.params = params
             self.singularity_cos = float(singularity_cos)
-            self._J = np.array(params.J)
-            self._J_inv = np.linalg.inv(self._J)
+            self._default_body = rigid_body_parameters(params)
+            self._body_index = self.DeclareNumericParameter(
+                BasicVector_[T](self._default_body))
             self.DeclareContinuousState(BasicVector_[T](np.zeros(EULER_STATE_SIZE)))
             self.input_port = self.DeclareVectorInputPort("thrust_torque", 4)
             self.state_port = self.DeclareVectorOutputPort(
@@ -95,18 +97,32 @@ def EulerRigidBodyPlant_(T):
                     "singularity (theta = +-90 deg); use RigidBodyPlant for such attitudes"
                 )
             u = self.input_port.Eval(context)
-            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
+            body = context.get_numeric_parameter(self._body_index).CopyToVector()
+            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u, body))
 
-        def dynamics(self, x, u):
-            """State derivative for state `x` (12) and input `u` = (u_t, tau) (4)."""
-            p = self.params
+        def set_body(self, context, params: RigidBodyParams):
+            """Write the body `params` into this plant's `context` (as
+            `RigidBodyPlant.set_body`)."""
+            if not isinstance(params, RigidBodyParams):
+                raise ValueError("EulerRigidBodyPlant.set_body: params must be a "
+                                 "RigidBodyParams")
+            context.get_mutable_numeric_parameter(self._body_index).SetFromVector(
+                rigid_body_parameters(params))
+
+        def dynamics(self, x, u, body=None):
+            """State derivative for state `x` (12) and input `u` = (u_t, tau) (4) of the
+            body `body` (a parameter vector, `RIGID_BODY_PARAMETER_NAMES`; default: this
+            plant's default)."""
+            body = self._default_body if body is None else body
+            m, J, g, k_t, k_r = body[0], np.reshape(body[1:10], (3, 3)), body[10], \
+                body[11], body[12]
             x = as_vector(x, EULER_STATE_SIZE, "Euler state")
             Phi, Omega, v = x[0:3], x[3:6], x[9:12]
             u_t, tau = u[0], u[1:4]
             Phi_dot = euler_rate_map(Phi) @ Omega
-            Omega_dot = self._J_inv @ (tau - cross(Omega, self._J @ Omega) - p.k_r * Omega)
+            Omega_dot = inverse3(J) @ (tau - cross(Omega, J @ Omega) - k_r * Omega)
             b3 = euler_to_rotation(Phi)[:, 2]
-            v_dot = np.array([0.0, 0.0, p.g]) - (u_t / p.m) * b3 - (p.k_t / p.m) * v
+            v_dot = np.array([0.0, 0.0, g]) - (u_t / m) * b3 - (k_t / m) * v
             return np.concatenate([Phi_dot, Omega_dot, v, v_dot])
 
     return Impl

@@ -33,6 +33,7 @@ __all__ = [
     "RIGID_BODY_STATE_NAMES",
     "RIGID_BODY_PARAMETER_NAMES",
     "rigid_body_parameters",
+    "inverse3",
     "rigid_body_state",
     "split_rigid_body_state",
 ]
@@ -54,7 +55,7 @@ def rigid_body_parameters(params: RigidBodyParams) -> np.ndarray:
                            [params.g, params.k_t, params.k_r]])
 
 
-def _inverse3(J):
+def inverse3(J):
     """The inverse of a 3x3 matrix by its adjugate, for any scalar type."""
     a, b, c = J[0]
     d, e, f = J[1]
@@ -157,7 +158,7 @@ def RigidBodyPlant_(T):
             u_t, tau = u[0], u[1:4]
             E = R.T @ R - np.eye(3)
             R_dot = R @ hat(Omega) - (0.5 * self.orthogonality_gain) * (R @ E)
-            Omega_dot = _inverse3(J) @ (tau - cross(Omega, J @ Omega) - k_r * Omega)
+            Omega_dot = inverse3(J) @ (tau - cross(Omega, J @ Omega) - k_r * Omega)
             v_dot = np.array([0.0, 0.0, g]) - (u_t / m) * R[:, 2] - (k_t / m) * v
             return np.concatenate([R_dot.reshape(9), Omega_dot, v, v_dot])
 

@@ -36,8 +36,38 @@ def test_the_kernel_evaluates_the_same_formulas_as_the_generated_python(circle_l
     rng = np.random.default_rng(2)
     for _ in range(5):
         x = on_path_state(path, rng.uniform(0, 6), speed=1.0) + rng.normal(scale=0.1, size=14)
-        z = tfl.with_coordinates(x)
+        z = tfl.point(x)
         np.testing.assert_allclose(tfl._all(z), python(z), rtol=1e-12, atol=1e-9)
+
+
+def test_another_body_reuses_the_derivation_and_its_compiled_law(circle_law):
+    """The model's numbers are variables of the formulas: another body derives nothing
+    and generates the same code, with its own parameter values; and the parametric form
+    at those values is the numeric form of that body (f, G at random states)."""
+    from cvdrake.controllers.cv import cv_model
+    from cvdrake.params import RigidBodyParams
+    from cvdrake.tfl import ControlAffineForm
+
+    path, law = circle_law
+    heavier = RigidBodyParams(m=5.2, J=np.diag([0.21, 0.19, 0.4]), k_t=0.1, k_r=0.02)
+    other = cv_path_following(path, body=heavier, period=0.001)
+    assert not other.tfl._derived and other.tfl.kernel_source == law.tfl.kernel_source
+    assert other.tfl.parameter_values[0] == 5.2 and law.tfl.parameter_values[0] == 4.493
+    para = ControlAffineForm.from_system(cv_model(heavier), parameters=True)
+    numeric = ControlAffineForm.from_system(cv_model(heavier))
+    assert len(para.p) == 13 and len(numeric.p) == 0
+    f_p = compile_expressions(np.concatenate([para.f, para.G.ravel()]),
+                              list(para.x) + list(para.p))
+    f_n = compile_expressions(np.concatenate([numeric.f, numeric.G.ravel()]),
+                              list(numeric.x))
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        x = rng.uniform(-1, 1, 14)
+        np.testing.assert_allclose(f_p(np.concatenate([x, para.p_values])), f_n(x),
+                                   rtol=1e-12, atol=1e-12)
+    # and the law of that body differs from the default's where the mass matters
+    x = on_path_state(path, 1.0, heavier, speed=1.0)
+    assert not np.allclose(other.control(x, 0.0)[0], law.control(x, 0.0)[0])
 
 
 def test_on_the_path_at_the_reference_speed_the_law_holds_the_chains_at_zero(circle_law):

@@ -333,6 +333,27 @@ def test_the_body_lives_in_the_context_and_a_changed_one_changes_the_dynamics():
         plant.set_body(context, {"m": 1.0})
 
 
+def test_the_euler_model_s_body_lives_in_its_context_too():
+    from cvdrake.plants import EulerRigidBodyPlant, euler_state_from_rigid_body
+
+    p, x, u = _body_case()
+    plant = EulerRigidBodyPlant()
+    context = plant.CreateDefaultContext()
+    xe = euler_state_from_rigid_body(x)
+    context.SetContinuousState(xe)
+    plant.get_input_port(0).FixValue(context, u)
+    plant.set_body(context, p)
+    xdot = plant.EvalTimeDerivatives(context).CopyToVector()
+    assert np.allclose(xdot, EulerRigidBodyPlant(p).dynamics(xe, u), rtol=1e-14, atol=1e-14)
+    assert not np.allclose(xdot, plant.dynamics(xe, u))
+    # and the rates agree with the SO(3) model of the same body (Omega', chi'')
+    so3 = RigidBodyPlant(p).dynamics(x, u)
+    assert np.allclose(xdot[3:6], so3[9:12], atol=1e-12)
+    assert np.allclose(xdot[9:12], so3[15:18], atol=1e-12)
+    with pytest.raises(ValueError, match="must be a RigidBodyParams"):
+        plant.set_body(context, {"m": 1.0})
+
+
 def test_derivatives_with_respect_to_the_body_by_autodiff_match_closed_form_and_differences():
     """d(x')/d(m, J11, k_t) with the parameter seeded in an AutoDiffXd Context: against the
     closed form of v' = g e3 - (u_t R e3 + k_t v) / m (d/dm = (u_t R e3 + k_t v) / m^2,

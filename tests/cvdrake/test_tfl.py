@@ -212,7 +212,7 @@ def test_a_derivation_is_kept_on_disk_and_a_rerun_starts_from_it(tmp_path, monke
     np.testing.assert_array_equal(again.control(x, 0.5)[0], first.control(x, 0.5)[0])
     # the formulas are derived on demand, and they are the ones kept
     D = compile_expressions(again.tfl.D, again.tfl.variables)
-    np.testing.assert_allclose(D(again.tfl.with_coordinates(x)), first.tfl.decoupling_matrix(x),
+    np.testing.assert_allclose(D(again.tfl.point(x)), first.tfl.decoupling_matrix(x),
                                rtol=1e-12)
     kept[0].write_text("{not json")  # a damaged record is derived again and replaced
     third = car_path_following(path, speed=0.3)
