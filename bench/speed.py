@@ -69,9 +69,10 @@ CHANGED_NUMBERS = {
                                 "position.k_x": 5.0},
     "cascade-pathfollow-circle": {"body.m": 1.71, "position.k_x": 5.0},
     "demo": {"body.m": 1.71, "body.k_t": 0.05},
-    "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0]},
+    "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0], "noise.scale": 50.0},
     "car-sinusoid": {"controller.k_transversal": [25.0, 20.0, 10.0]},
-    "cv-spline-profiles": {"model_error.mass_scale": 1.05},
+    "cv-spline-profiles": {"model_error.mass_scale": 1.05,
+                           "model_error.inertia_scale": [1.05, 1.0, 0.95]},
     "cv-quadrotor-circle": {"model_error.mass_scale": 1.05},
     "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0]},
 }

@@ -405,6 +405,30 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
     assert changed.metrics["position_max_error"] != first.metrics["position_max_error"]
 
 
+@pytest.mark.parametrize("name, changed, metric", [
+    ("cv-spline-profiles", {"model_error.mass_scale": 1.06,
+                            "model_error.inertia_scale": [1.05, 1.0, 0.95],
+                            "controller.k_yaw": [12.0, 7.0]}, "path_error_max"),
+    ("car-circle", {"noise.scale": 40.0, "controller.k_transversal": [25.0, 20.0, 10.0]},
+     "estimation_error_rms_x1"),
+])
+def test_chapter_4_s_model_and_the_car_s_noise_are_data_of_the_kernels(name, changed, metric):
+    """The controller's model in chapter 4 (a variable of the TFL formulas), the car's EKF
+    covariances (from the noise scale) and the gains: a new value compiles nothing, and the
+    fast run's metrics are the reference's."""
+    from cvdrake.kernels import loaded_kernels
+
+    base = {"engine": "fast"}
+    first = diagrams.run(name, base, duration=0.3, progress=False)
+    before = loaded_kernels()
+    fast = diagrams.run(name, {**base, **changed}, duration=0.3, progress=False)
+    assert loaded_kernels() == before and fast.engine == "fast"
+    assert fast.metrics[metric] != first.metrics[metric]
+    ref = diagrams.run(name, {**base, **changed, "engine": "reference",
+                              "integrator.accuracy": 1e-12}, duration=0.3, progress=False)
+    assert fast.metrics[metric] == pytest.approx(ref.metrics[metric], rel=1e-4)
+
+
 def test_the_fast_engine_flies_a_changed_body_like_the_reference():
     fast, ref = _both("cascade-tracking-circle", {**_CHANGED_NUMBERS, "settle_time": 1.0}, 2.0)
     _assert_equivalent(fast, ref)
