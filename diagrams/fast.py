@@ -46,7 +46,7 @@ from pydrake.systems.primitives import Demultiplexer
 from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import first_calls, glue_sources, kernel_module
 from cvdrake.references import AttitudeReference, ReferenceSpec
-from cvdrake.sampled import REFINE, SOURCES
+from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
 from cvdrake.diagrams.config import first_line
 from cvdrake.diagrams.monitor import BlowUp
@@ -58,7 +58,12 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
-_RECORD = 43  # one sample's holds: imu (18), reference (15), command (4), noise (6)
+# one sample's holds, and what a block keeps after its samples (command held for the next
+# block's first sample, the sample that blew up (NB: none), the command after the block's
+# outer update and the IPS measurement it used)
+_SAMPLE = Layout([("R_IMU", 18), ("R_REF", 15), ("R_CMD", 4), ("R_NOISE", 6)])
+_KEPT = Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18), ("K_MEASURED", 6)])
+_RECORD = _SAMPLE.size()
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
@@ -179,13 +184,13 @@ def substep(t, x, w, h, P):
 def controller(t, record, P):
     m = np.empty(13)
     m[0] = t
-    m[1:10] = record[0:9]
-    m[10:13] = record[40:43]
+    m[1:10] = record[R_IMU:R_IMU + 9]
+    m[10:13] = record[R_NOISE + 3:R_NOISE + 6]
     z = np.empty(28 + NP_LAW)
     z[0] = t
     z[1:10] = measure(m)
-    z[10:13] = record[9:12] + record[37:40]
-    z[13:28] = record[18:33]
+    z[10:13] = record[R_IMU + 9:R_IMU + 12] + record[R_NOISE:R_NOISE + 3]
+    z[13:28] = record[R_REF:R_REF + 15]
     z[28:] = P[0:NP_LAW]
     return law(z)
 
@@ -210,13 +215,13 @@ def block_noise(block, k):
 def sample_update(t, x, previous, noise, command, P):
     record = np.empty(RECORD)
     c = controller(t, previous, P)
-    record[33] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
-    record[34:37] = c[0:3]
-    w = core_input(t, record[33:37])
-    record[0:18] = core_state(core_point(t, x, w, P))
-    record[18:33] = sampled_reference(t, command)
-    record[37:43] = noise
-    return record, advance(t, x, w, PERIOD, rotation_substeps(record[9:12]), P)
+    record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
+    record[R_CMD + 1:R_CMD + 4] = c[0:3]
+    w = core_input(t, record[R_CMD:R_CMD + 4])
+    record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, w, P))
+    record[R_REF:R_REF + 15] = sampled_reference(t, command)
+    record[R_NOISE:R_NOISE + 6] = noise
+    return record, advance(t, x, w, PERIOD, rotation_substeps(record[R_IMU + 9:R_IMU + 12]), P)
 
 
 def rotation_substeps(omega):
@@ -231,7 +236,7 @@ def rotation_substeps(omega):
 
 def keep(s, command):
     out = s.copy()
-    out[KEPT:KEPT + 18] = command
+    out[KEPT + K_CMD:KEPT + K_CMD + 18] = command
     return out
 
 
@@ -264,29 +269,30 @@ def block_step(j, s, block, command, ips_noise):
         # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample
         # of 10 ms j (the state then, plus the noise drawn then)
         measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
-        command = outer_command(OUTER_OFFSET + j * NB * PERIOD, s[kept:kept + 18],
-                                measured, P)
-        out[kept + 19:kept + 37] = command
-        out[kept + 37:kept + 43] = measured
+        command = outer_command(OUTER_OFFSET + j * NB * PERIOD,
+                                s[kept + K_CMD:kept + K_CMD + 18], measured, P)
+        out[kept + K_UPDATED:kept + K_UPDATED + 18] = command
+        out[kept + K_MEASURED:kept + K_MEASURED + 6] = measured
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         # sample 10 j takes the command held before the outer loop's update
         noise = block_noise(block, k)
-        record, x_next = sample_update(t, x, previous, noise, s[kept:kept + 18] if k == 0
+        record, x_next = sample_update(t, x, previous, noise,
+                                       s[kept + K_CMD:kept + K_CMD + 18] if k == 0
                                        else command, P)
         if not np.all(np.isfinite(x_next)):
             # the loop blew up: keep sample k's record, hold its state and name it
             for rest in range(k, NB):
                 out[records + rest * RECORD:records + (rest + 1) * RECORD] = record
                 out[xs + (rest + 1) * NC:xs + (rest + 2) * NC] = x
-            out[kept + 18] = k
+            out[kept + K_FAILED] = k
             return out
         x = x_next
         out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + (k + 1) * NC:xs + (k + 2) * NC] = x
         previous = record
-    out[kept:kept + 18] = command  # still held at the first sample of the next block
-    out[kept + 18] = NB
+    out[kept + K_CMD:kept + K_CMD + 18] = command  # still held at the next block's first sample
+    out[kept + K_FAILED] = NB
     return out
 
 
@@ -297,21 +303,21 @@ def prime(t, s, block, command, ips_noise):
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     out[0] = t - NB * PERIOD
     record = np.empty(RECORD)
-    record[0:18] = core_state(core_point(t, x, np.zeros(NW), P))
+    record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, np.zeros(NW), P))
     if FUSED_OUTER_LOOP:
         # the holds start from the command for the true start state (`set_initial_command`);
         # the outer loop's initialisation update then takes the first IPS measurement
-        command = outer_command(t, np.zeros(18), record[12:18], P)
-        measured = record[12:18] + ips_noise[0:6]
+        command = outer_command(t, np.zeros(18), record[R_IMU + 12:R_IMU + 18], P)
+        measured = record[R_IMU + 12:R_IMU + 18] + ips_noise[0:6]
         first = outer_command(t, command, measured, P)
-        out[kept:kept + 18] = first
-        out[kept + 19:kept + 37] = first
-        out[kept + 37:kept + 43] = measured
-    record[18:33] = sampled_reference(t, command)
-    record[37:43] = block_noise(block, 0)
+        out[kept + K_CMD:kept + K_CMD + 18] = first
+        out[kept + K_UPDATED:kept + K_UPDATED + 18] = first
+        out[kept + K_MEASURED:kept + K_MEASURED + 6] = measured
+    record[R_REF:R_REF + 15] = sampled_reference(t, command)
+    record[R_NOISE:R_NOISE + 6] = block_noise(block, 0)
     c = controller(t, record, P)
-    record[33] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
-    record[34:37] = c[0:3]
+    record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
+    record[R_CMD + 1:R_CMD + 4] = c[0:3]
     for k in range(NB):
         out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + k * NC:xs + (k + 1) * NC] = x
@@ -339,8 +345,8 @@ def record_at(t, s):
 
 def command_at(t, s):
     if t > s[0] + OUTER_OFFSET:
-        return s[KEPT + 19:KEPT + 37].copy()
-    return s[KEPT:KEPT + 18].copy()
+        return s[KEPT + K_UPDATED:KEPT + K_UPDATED + 18].copy()
+    return s[KEPT + K_CMD:KEPT + K_CMD + 18].copy()
 
 
 def outer_outputs_at(t, s):
@@ -352,7 +358,7 @@ def outer_outputs_at(t, s):
     z[0] = t
     z[1:19] = c
     out[19:34] = carried(z)
-    point = outer_point(t, c, s[KEPT + 37:KEPT + 43], s[PARAMETERS:])
+    point = outer_point(t, c, s[KEPT + K_MEASURED:KEPT + K_MEASURED + 6], s[PARAMETERS:])
     if NT:
         out[34:34 + NT] = point[25:25 + NT]
     if PATH_ERRORS:
@@ -365,8 +371,8 @@ def observables_at(t, s):
     core = outputs_at(t, s)
     out = np.empty(NOBSERVED)
     out[0:18] = state_at(t, s)
-    out[18:22] = record[33:37]
-    out[22:25] = record[34:37]
+    out[18:22] = record[R_CMD:R_CMD + 4]
+    out[22:25] = record[R_CMD + 1:R_CMD + 4]
     out[25] = controller(t, record, s[PARAMETERS:])[3]
     k = 26
     if not HAS_OUTER_LOOP:
@@ -385,7 +391,7 @@ def reference_at(t):
 
 def outputs_at(t, s):
     m = sample_index(t, s)
-    w = core_input(t, record_at(t, s)[33:37])
+    w = core_input(t, record_at(t, s)[R_CMD:R_CMD + 4])
     return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w, s[PARAMETERS:]))
 
 
@@ -517,9 +523,12 @@ class InnerLoopKernel(LeafSystem):
                                           core.parameter_values, [float(thrust)]])
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * _RECORD
-        self._records, self._kept, self._parameters_at = records, kept, kept + 43
+        self._records, self._kept = records, kept
+        self._parameters_at = kept + _KEPT.size()
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": _RECORD, "RECORDS": records,
+                     **{name: _SAMPLE.offset(name) for name, _ in _SAMPLE.fields},
+                     **{name: _KEPT.offset(name) for name, _ in _KEPT.fields},
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
                      "NP_CORE": len(core.parameter_values),
@@ -626,7 +635,7 @@ class InnerLoopKernel(LeafSystem):
         j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
         s = self.kernels.block_step(j, self._state(context), noise, command,
                                     self._ips_noise(context))
-        failed = s[self._kept + 18]
+        failed = s[self._kept + _KEPT.offset("K_FAILED")]
         if failed < self.block:
             raise self._blow_up(s, j, int(failed))
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
@@ -639,7 +648,7 @@ class InnerLoopKernel(LeafSystem):
         samples = [((j * nb + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         record = s[self._records + k * _RECORD:self._records + (k + 1) * _RECORD]
         t = samples[-1][0]
-        w = self.kernels.core_input(t, record[33:37].copy())
+        w = self.kernels.core_input(t, record[_SAMPLE["R_CMD"]].copy())
         P = s[self._parameters_at:].copy()
         return kernel_blow_up(self, self._state_index, s, slots, samples,
                               lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, self.period,
