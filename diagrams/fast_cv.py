@@ -45,7 +45,8 @@ from cvdrake.diagrams.fast import (
     export_observables,
     fast_symbolic_form,
     kernel_blow_up,
-    hold_index,  # kernel glue shared with the inner loop's: the same block layout of times
+    core_input,  # kernel glue shared with the inner loop's: the allocation, the same block
+    hold_index,  # layout of times
     sample_index,
 )
 from cvdrake.diagrams.fast_law import law_kernel
@@ -71,15 +72,6 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 # Record: w (M), chains (TOTAL), v (M), IMU angles and rates as shown (6), IPS position and
 # velocity sampled (6), IPS noise (6), thrust hold (1), the difference's two samples and
 # its count (3), the law's input (NL), det D, whether b is finite.
-
-def core_input(t, u_rb):
-    if ALLOCATION_OUTSIDE_CORE:
-        a = np.empty(5)
-        a[0] = t
-        a[1:5] = u_rb
-        return allocate(a)
-    return u_rb.copy()
-
 
 def core_point(t, x, u_rb, P):
     w = core_input(t, u_rb)
