@@ -44,7 +44,7 @@ from cvdrake.estimation import ExtendedKalmanFilter
 from cvdrake.params import CarParams
 from cvdrake.paths import Path
 from cvdrake.sensors import IPS_PERIOD, NoiseProfile, PlanarMarker
-from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable
+from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable, on_engine
 from cvdrake.diagrams.fast_car import SampledCarLoop
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.sensors import noise_source
@@ -76,7 +76,8 @@ _LINKAGE_PRIOR_SIGMA_DEG = 10.0
 class CarLoop:
     """The built loop: the Diagram, its parts and how to start it. On the fast engine
     `truth` is the `SampledCarLoop` (its ``state`` port the true state) and `controller`,
-    `ekf` are the reference systems it runs (not in the Diagram)."""
+    `ekf` are the reference systems it runs (not in the Diagram). `engine`: the engine that
+    runs; `engine_note`: why not the one asked for (None: it is)."""
 
     diagram: object
     truth: object
@@ -85,6 +86,7 @@ class CarLoop:
     path: Path
     speed: float
     engine: str = "reference"
+    engine_note: str | None = None
 
     def set_state(self, context, pose, steering=0.0):
         """Start the truth at `pose` = (x1, x2, x3), the given steering, nominal speed; the
@@ -128,8 +130,9 @@ def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
                    estimator=True, period=IPS_PERIOD, gains=None, substeps=2,
                    ips_marker_offset=(0.0, 0.0), log_period=0.01, engine="reference"):
     """The loop of the module doc; returns (CarLoop, Logs). `engine`: "reference" (the
-    systems above in a Diagram) or "fast" (`cvdrake.diagrams.fast_car.SampledCarLoop`;
-    FastEngineUnavailable where it cannot run the configuration)."""
+    systems above in a Diagram) or "fast" (`cvdrake.diagrams.fast_car.SampledCarLoop`; the
+    reference where the fast one cannot run the configuration, the CarLoop's `engine_note`
+    saying why: `cvdrake.diagrams.fast.on_engine`)."""
     params = CarParams() if params is None else params
     noise = NoiseProfile() if noise is None else noise
     if estimator and not period:
@@ -143,9 +146,19 @@ def build_car_loop(path: Path, *, speed=0.3, params: CarParams | None = None,
     ekf, channels = (_ekf(params, speed, noise, substeps, limit_steering) if estimator
                      else (None, None))
     linkage = np.radians(linkage_error_deg)
-    if engine == "fast":
-        return _build_fast(path, speed, params, linkage, limit_steering, controller, ekf,
-                           channels, ips_marker_offset, log_period)
+    (loop, logs), _, loop_note = on_engine(
+        engine, lambda: _build_fast(path, speed, params, linkage, limit_steering, controller,
+                                    ekf, channels, ips_marker_offset, log_period),
+        lambda: _build_reference(path, speed, params, linkage, limit_steering, controller,
+                                 ekf, channels, ips_marker_offset, log_period))
+    loop.engine_note = loop_note
+    return loop, logs
+
+
+def _build_reference(path, speed, params, linkage, limit_steering, controller, ekf,
+                     channels, ips_marker_offset, log_period):
+    """The reference engine's loop (module doc)."""
+    estimator = ekf is not None
     builder = DiagramBuilder()
     truth = builder.AddNamedSystem("car", car_model(
         params, speed, linkage_error=linkage, limit_steering=limit_steering))

@@ -40,7 +40,7 @@ from cvdrake.signals import Concatenate
 from cvdrake.tfl import DynamicExtension
 from cvdrake.controllers.cv import EXTENSION
 from cvdrake.sensors import IPS_PERIOD, MOTOR_SPEED_PERIOD
-from cvdrake.diagrams.fast import ENGINES, check_log_period
+from cvdrake.diagrams.fast import ENGINES, check_log_period, on_engine
 from cvdrake.diagrams.fast_cv import SampledCVLoop
 from cvdrake.diagrams.sensors import add_imu_noise_blocks, noise_block, noise_source
 from cvdrake.diagrams.timeseries import Logs
@@ -68,6 +68,7 @@ class CVLoop:
     extension: object
     path: Path
     engine: str = "reference"
+    engine_note: str | None = None  # why not the engine asked for (None: it runs)
 
     def set_state(self, context, x_rb, thrust, thrust_rate=0.0):
         """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the
@@ -99,8 +100,9 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
     ``transformed`` (14: xi1, xi2, eta1, eta2 chains), ``w`` (4), ``thrust_torque`` (4,
     the command) and with a vehicle block its actuator port (``pwm`` with rotor motors, else
     ``vehicle_input``; `VehicleDiagram.actuator_limits`) and with rotor motors
-    ``rotor_forces`` (4) [N]. `engine`: "reference" or "fast"
-    (module doc; FastEngineUnavailable where it cannot run the configuration).
+    ``rotor_forces`` (4) [N]. `engine`: "reference" or "fast" (module doc; the reference
+    where the fast one cannot run the configuration, the CVLoop's `engine_note` saying why:
+    `cvdrake.diagrams.fast.on_engine`).
     `input_map` (4, m): the truth's (u_t, tau) from the law's m inputs after the
     integrators (u_t, then the torques it commands; default the identity, chapter 5:
     `cvdrake.controllers.fault_tolerant.ft_input_map`); `names`: (transformed, w) column
@@ -123,9 +125,19 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
         raise ValueError(f"build_cv_loop: input_map must be (4, {m}) for a law of {m} "
                          f"inputs, got {input_map.shape}")
     names = (TRANSFORMED_NAMES, W_NAMES) if names is None else names
-    if engine == "fast":
-        return _build_fast(path, controller, body, vehicle, measurement, augmented,
-                           log_period, input_map, names, substeps)
+    (loop, logs), _, loop_note = on_engine(
+        engine, lambda: _build_fast(path, controller, body, vehicle, measurement, augmented,
+                                    log_period, input_map, names, substeps),
+        lambda: _build_reference(path, controller, body, vehicle, measurement, augmented,
+                                 log_period, input_map, names))
+    loop.engine_note = loop_note
+    return loop, logs
+
+
+def _build_reference(path, controller, body, vehicle, measurement, augmented, log_period,
+                     input_map, names):
+    """The reference engine's loop (module doc)."""
+    m = len(controller.tfl.relative_degree)
     builder = DiagramBuilder()
     if vehicle is None:
         # the continuous parts evaluated in C++ (their symbolic forms): the integrator calls

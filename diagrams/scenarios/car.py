@@ -50,7 +50,7 @@ from cvdrake.sampled import wrap
 from cvdrake.sensors import IPS_PERIOD, NoiseProfile
 from cvdrake.diagrams.car import ESTIMATE_NAMES, build_car_loop
 from cvdrake.diagrams.config import ConfigError
-from cvdrake.diagrams.fast import ENGINES, on_engine
+from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
@@ -179,10 +179,8 @@ def _build(config, path):
         gains={"transversal": c["k_transversal"], "tangential": c["k_tangential"]},
         substeps=config["ekf"]["substeps"], ips_marker_offset=config["ips_marker_offset"],
         log_period=config["log_period"])
-    (loop, logs), engine, note = on_engine(
-        config["engine"], lambda: build_car_loop(path, engine="fast", **options),
-        lambda: build_car_loop(path, **options))
-    return loop, logs, engine, note
+    loop, logs = build_car_loop(path, engine=config["engine"], **options)
+    return loop, logs, loop.engine, loop.engine_note
 
 
 def _simulate_one(config, path, pose, *, seed, progress, label):

@@ -87,7 +87,7 @@ from cvdrake.sampled import wrap
 from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
-from cvdrake.diagrams.fast import ENGINES, on_engine
+from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
@@ -258,12 +258,10 @@ def _error_figure(title, distances, settle_time):
 
 def _build(config, path, controller, **options):
     """(CVLoop, Logs, the engine that runs, why not the one asked for or None): the loop on
-    `config["engine"]` (`on_engine`)."""
+    `config["engine"]` (`build_cv_loop` falls back where the fast engine cannot run it)."""
     options["log_period"] = config["log_period"]
-    (loop, logs), engine, note = on_engine(
-        config["engine"], lambda: build_cv_loop(path, controller, engine="fast", **options),
-        lambda: build_cv_loop(path, controller, **options))
-    return loop, logs, engine, note
+    loop, logs = build_cv_loop(path, controller, engine=config["engine"], **options)
+    return loop, logs, loop.engine, loop.engine_note
 
 
 def _fly(config, path, controller, x0, thrust, *, seed, progress, label, **options):

@@ -226,6 +226,27 @@ def test_a_car_loop_the_fast_engine_cannot_run_runs_on_the_reference_and_says_so
     assert why in result.engine_note and "reference engine" in result.engine_note
 
 
+def test_the_loop_builders_choose_the_engine_and_say_why_they_fell_back():
+    """`build_car_loop` and `build_cv_loop` asked for the fast engine build it where it can
+    run and the reference otherwise, with the one-line note."""
+    from cvdrake.controllers.cv import cv_path_following
+    from cvdrake.diagrams.car import build_car_loop
+    from cvdrake.diagrams.cv import build_cv_loop
+    from cvdrake.paths import Path
+
+    loop, _ = build_car_loop(Path.circle(1.3), estimator=False, engine="fast")
+    assert (loop.engine, loop.engine_note) == ("fast", None)
+    loop, _ = build_car_loop(Path.circle(1.3), estimator=False, engine="fast",
+                             log_period=0.005)
+    assert loop.engine == "reference" and "multiples of 10 ms" in loop.engine_note
+    assert loop.engine_note.endswith("; running the reference engine")
+    path = Path.level_circle(1.0, (0.0, 0.0, -10.0))
+    loop, _ = build_cv_loop(path, cv_path_following(path), engine="fast")  # continuous law
+    assert loop.engine == "reference" and "not continuous feedback" in loop.engine_note
+    with pytest.raises(ValueError, match="engine must be one of"):
+        build_cv_loop(path, cv_path_following(path), engine="numba")
+
+
 def test_the_fast_car_loop_checks_the_law_s_guard_like_the_reference():
     from cvdrake.diagrams.car import build_car_loop
     from cvdrake.diagrams.simulation import simulate
