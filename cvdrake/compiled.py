@@ -44,18 +44,27 @@ class SymbolicForm:
         return [self.time, *self.state, *self.inputs, *self.parameters]
 
 
-def lift_numeric_parameters(context) -> tuple:
+def lift_numeric_parameters(context, *, zeros_fixed: bool = False) -> tuple:
     """(variables, their default values): every numeric parameter of the symbolic `context`
     (a Diagram's: those of all its systems, in Drake's order) replaced in it by a variable
-    named "p<group>[<index>]"."""
+    named "p<group>[<index>]". With `zeros_fixed` an entry that is 0 stays the constant 0:
+    a term that is absent (an inertia's products about aligned axes, a drag of 0) is
+    structure, not a value, which keeps formulas built from the parameters as small as
+    the numeric ones (another zero pattern is another structure)."""
     names, values = [], []
     for group in range(context.num_numeric_parameter_groups()):
-        value = context.get_numeric_parameter(group).CopyToVector()
-        symbols = [Variable(f"p{group}[{i}]") for i in range(len(value))]
-        values.extend(_constant(e) for e in value)
-        names.extend(symbols)
+        value = [_constant(e) for e in context.get_numeric_parameter(group).CopyToVector()]
+        entries = []
+        for i, v in enumerate(value):
+            if zeros_fixed and v == 0.0:
+                entries.append(Expression(0.0))
+                continue
+            symbol = Variable(f"p{group}[{i}]")
+            names.append(symbol)
+            values.append(v)
+            entries.append(Expression(symbol))
         context.get_mutable_numeric_parameter(group).SetFromVector(
-            np.array(symbols, dtype=object))
+            np.array(entries, dtype=object))
     return names, values
 
 

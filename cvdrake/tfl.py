@@ -153,10 +153,10 @@ class ControlAffineForm:
     @classmethod
     def from_system(cls, system, *, name="x", parameters: bool = False):
         """Read f and G from `system` (one vector input port, continuous state, supporting
-        Expression), with state variables `x1..xn`; with `parameters` its numeric
-        parameters (`cvdrake.compiled.lift_numeric_parameters`) stay variables `p`, so one
-        derivation and one compiled law serve every value of them. ValueError if not
-        input-affine."""
+        Expression), with state variables `x1..xn`; with `parameters` its non-zero numeric
+        parameters (`cvdrake.compiled.lift_numeric_parameters`, zeros fixed: structure)
+        stay variables `p`, so one derivation and one compiled law serve every value of
+        them. ValueError if not input-affine."""
         if system.num_input_ports() != 1:
             raise ValueError(f"ControlAffineForm: {system.get_name()!r} must have exactly one "
                              f"input port, has {system.num_input_ports()}")
@@ -169,7 +169,8 @@ class ControlAffineForm:
         n = ctx.num_continuous_states()
         if n == 0 or ctx.num_discrete_state_groups():
             raise ValueError("ControlAffineForm: the system needs continuous state only")
-        p, p_values = lift_numeric_parameters(ctx) if parameters else ([], [])
+        p, p_values = lift_numeric_parameters(ctx, zeros_fixed=True) if parameters else \
+            ([], [])
         p, p_values = np.array(p, dtype=object), np.array(p_values, float)
         x = np.array([Variable(f"{name}{k + 1}") for k in range(n)])
         m = sym.get_input_port(0).size()

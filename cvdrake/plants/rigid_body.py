@@ -19,6 +19,8 @@ Context, not a new system, and the fast engine's kernels take them as data.
 import sys
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -55,8 +57,24 @@ def rigid_body_parameters(params: RigidBodyParams) -> np.ndarray:
                            [params.g, params.k_t, params.k_r]])
 
 
+def _exactly_zero(e) -> bool:
+    """Whether the scalar `e` is an exact 0 that carries nothing (a float 0, the constant
+    Expression 0, an AutoDiffXd 0 without derivatives)."""
+    if isinstance(e, Expression):
+        return e.EqualTo(Expression(0.0))
+    if isinstance(e, AutoDiffXd):
+        return e.value() == 0.0 and not np.any(e.derivatives())
+    return e == 0.0
+
+
 def inverse3(J):
-    """The inverse of a 3x3 matrix by its adjugate, for any scalar type."""
+    """The inverse of a 3x3 matrix by its adjugate, for any scalar type; of a diagonal one
+    (its products exactly zero) the reciprocals of its diagonal, which keeps symbolic
+    formulas of the body free of determinants that do not cancel."""
+    if all(_exactly_zero(J[i][j]) for i in range(3) for j in range(3) if i != j):
+        zero = J[0][1]
+        return np.array([[1.0 / J[0][0], zero, zero], [zero, 1.0 / J[1][1], zero],
+                         [zero, zero, 1.0 / J[2][2]]])
     a, b, c = J[0]
     d, e, f = J[1]
     g, h, i = J[2]

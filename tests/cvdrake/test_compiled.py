@@ -113,3 +113,39 @@ def test_a_symbolic_form_keeps_numeric_parameters_as_variables_on_request():
     env = dict(zip(lifted.variables, [0.0, *x, *u, *other]))
     value = np.array([Evaluate([e], env)[0, 0] for e in lifted.derivatives])
     assert np.allclose(value, plant.dynamics(x, u, other), rtol=1e-13, atol=1e-13)
+
+
+def test_lifted_parameters_keep_their_zeros_as_structure_on_request():
+    from cvdrake.compiled import lift_numeric_parameters
+    from cvdrake.plants import RigidBodyPlant
+
+    plant = RigidBodyPlant().ToSymbolic()
+    every = lift_numeric_parameters(plant.CreateDefaultContext())
+    context = plant.CreateDefaultContext()
+    nonzero = lift_numeric_parameters(context, zeros_fixed=True)
+    assert len(every[0]) == 13
+    assert nonzero[1] == [v for v in every[1] if v != 0.0]  # m, J11, J22, J33, g
+    lifted = context.get_numeric_parameter(0).CopyToVector()
+    assert lifted[2].EqualTo(0.0) and not lifted[1].EqualTo(0.0)  # J12 fixed, J11 a symbol
+
+
+def test_the_inverse_of_a_diagonal_inertia_is_its_reciprocals_for_every_scalar():
+    from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+
+    from cvdrake.plants.rigid_body import inverse3
+
+    J = np.diag([0.2, 0.3, 0.5])
+    assert np.array_equal(inverse3(J), np.diag([5.0, 1.0 / 0.3, 2.0]))
+    full = J + 0.01 * (np.ones((3, 3)) - np.eye(3))
+    assert np.allclose(inverse3(full) @ full, np.eye(3), atol=1e-14)
+    # with derivatives in every entry (d/dJ) the general formula: the derivative of the
+    # inverse, -J^-1 dJ J^-1, also in the products' directions
+    Ja = InitializeAutoDiff(J.reshape(9)).reshape(3, 3)
+    inv = inverse3(Ja)
+    grad = ExtractGradient(inv.reshape(9))  # d inv / d J (9 x 9)
+    for k in range(9):
+        dJ = np.zeros(9)
+        dJ[k] = 1.0
+        expected = -np.linalg.inv(J) @ dJ.reshape(3, 3) @ np.linalg.inv(J)
+        assert np.allclose(grad[:, k], expected.reshape(9), atol=1e-12)
+    assert isinstance(inv[0, 1], AutoDiffXd)

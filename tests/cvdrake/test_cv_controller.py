@@ -41,21 +41,23 @@ def test_the_kernel_evaluates_the_same_formulas_as_the_generated_python(circle_l
 
 
 def test_another_body_reuses_the_derivation_and_its_compiled_law(circle_law):
-    """The model's numbers are variables of the formulas: another body derives nothing
-    and generates the same code, with its own parameter values; and the parametric form
-    at those values is the numeric form of that body (f, G at random states)."""
+    """The model's numbers are variables of the formulas (its zeros, the inertia's
+    products and the drags of the §4.5 body, are structure): another body with the same
+    zeros derives nothing and generates the same code, with its own parameter values; and
+    the parametric form at those values is the numeric form of that body (f, G at random
+    states)."""
     from cvdrake.controllers.cv import cv_model
     from cvdrake.params import RigidBodyParams
     from cvdrake.tfl import ControlAffineForm
 
     path, law = circle_law
-    heavier = RigidBodyParams(m=5.2, J=np.diag([0.21, 0.19, 0.4]), k_t=0.1, k_r=0.02)
+    heavier = RigidBodyParams(m=5.2, J=np.diag([0.21, 0.19, 0.4]), g=9.81)
     other = cv_path_following(path, body=heavier, period=0.001)
     assert not other.tfl._derived and other.tfl.kernel_source == law.tfl.kernel_source
     assert other.tfl.parameter_values[0] == 5.2 and law.tfl.parameter_values[0] == 4.493
     para = ControlAffineForm.from_system(cv_model(heavier), parameters=True)
     numeric = ControlAffineForm.from_system(cv_model(heavier))
-    assert len(para.p) == 13 and len(numeric.p) == 0
+    assert len(para.p) == 5 and len(numeric.p) == 0  # m, J11, J22, J33, g
     f_p = compile_expressions(np.concatenate([para.f, para.G.ravel()]),
                               list(para.x) + list(para.p))
     f_n = compile_expressions(np.concatenate([numeric.f, numeric.G.ravel()]),
