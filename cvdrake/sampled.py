@@ -259,6 +259,7 @@ def ekf_step(x, P, u, y, predict, Q, R, stops):
     return x_new, 0.5 * (P_new + P_new.T), nu, nis, det
 
 
+# implements: (3.10) (3.11) (4.23) (5.11) -- w = D^-1 (-b + v)
 def tfl_command(t, z, gains):
     """(w, chains, v, det D (NaN where D is not finite), whether b is finite) of the law at
     time t for z = (state, path coordinates) and the gains (TOTAL, output after output):
@@ -334,7 +335,8 @@ class Layout:
 
     `Layout([(name, size), ...], start=0)`; `layout[name]` the field's slice, `offset(name)`
     its first index, `size(name)` its length, `size()` the whole record's, `fields` the
-    (name, size) pairs, `constants(names)` {NAME: offset} for a kernel's globals."""
+    (name, size) pairs, `offsets()` {field: offset}, `constants(names)` {NAME: offset} for
+    a kernel's globals."""
 
     def __init__(self, fields, start: int = 0):
         self.fields = [(str(name), int(size)) for name, size in fields]
@@ -360,6 +362,10 @@ class Layout:
             return self.end - self.start
         s = self._slices[name]
         return s.stop - s.start
+
+    def offsets(self) -> dict:
+        """{field: offset} for every field, in order."""
+        return {name: s.start for name, s in self._slices.items()}
 
     def constants(self, names: dict) -> dict:
         """{constant name: offset} for the fields `names` ({field: constant name})."""

@@ -546,21 +546,6 @@ class TransverseFeedbackLinearization:
     def decoupling_matrix(self, x):
         return self.evaluate(x)[2]
 
-    # implements: (3.10) (3.11) (4.23) (5.11) -- w = D^-1 (-b + v)
-    def feedback(self, x, v, *, t=None):
-        """w = D^-1 (-b + v) at state x for auxiliary inputs v (m). ValueError, checked
-        before inverting, where D is singular: |det D| below SINGULAR_RATIO times its value
-        at the design point `at` (or D or b not finite); the message names the condition."""
-        _, b, D = self.evaluate(x)
-        return self.linearising_input(b, D, v, t=t)
-
-    # implements: (3.10) (4.23) (5.11) -- w = D^-1 (-b + v)
-    def linearising_input(self, b, D, v, *, t=None):
-        """w = D^-1 (-b + v) for b, D already evaluated (`evaluate`), checked as `feedback`."""
-        det = float(np.linalg.det(D)) if np.all(np.isfinite(D)) else float("nan")
-        self.check_decoupling(det, bool(np.all(np.isfinite(b))), t=t)
-        return np.linalg.solve(D, np.asarray(v, float) - b)
-
     def check_decoupling(self, det, b_finite=True, *, t=None):
         """ValueError naming the condition where D counts as singular along a run: |det D|
         = |`det`| below SINGULAR_RATIO times its value at the design point, or b not
@@ -642,7 +627,12 @@ class TFLController(LeafSystem):
                 self.DeclareVectorOutputPort(
                     name, size, self._held(lo, size), prerequisites_of_calc=deps)
         self._memo = (None, None)
-        self._algorithms = None  # `cvdrake.sampled`'s law, bound on first use
+        # `cvdrake.sampled`'s law on the engine's formulas (read at each call: a compiled
+        # kernel may replace them) and this controller's references
+        self._algorithms = bind(
+            ("tfl_command",), tfl_all=lambda z: tfl._all(z), references=self._targets, M=m,
+            TOTAL=total, RELATIVE_DEGREE=np.array(tfl.relative_degree, float),
+            OUTPUT_PERIODS=np.array([per or 0.0 for per in self.periods], float))
 
     def _held(self, lo, size):
         def calc(context, output):
@@ -661,13 +651,6 @@ class TFLController(LeafSystem):
         decoupling check."""
         if self.guard is not None:
             self.guard(x, t)
-        if self._algorithms is None:
-            tfl = self.tfl
-            self._algorithms = bind(
-                ("tfl_command",), tfl_all=lambda z: tfl._all(z), references=self._targets,
-                M=len(tfl.relative_degree), TOTAL=sum(tfl.relative_degree),
-                RELATIVE_DEGREE=np.array(tfl.relative_degree, float),
-                OUTPUT_PERIODS=np.array([per or 0.0 for per in self.periods], float))
         w, chains, v, det, b_finite = self._algorithms.tfl_command(
             float(t), self.tfl.point(x), np.concatenate(self.gains))
         self.tfl.check_decoupling(det, b_finite, t=t)

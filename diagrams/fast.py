@@ -527,8 +527,7 @@ class InnerLoopKernel(LeafSystem):
         self._parameters_at = kept + _KEPT.size()
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": _RECORD, "RECORDS": records,
-                     **{name: _SAMPLE.offset(name) for name, _ in _SAMPLE.fields},
-                     **{name: _KEPT.offset(name) for name, _ in _KEPT.fields},
+                     **_SAMPLE.offsets(), **_KEPT.offsets(),
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
                      "NP_CORE": len(core.parameter_values),

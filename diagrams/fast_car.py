@@ -274,7 +274,7 @@ class CarLoopKernel(LeafSystem):
         record = Layout(layout + [("beyond", 1), ("started", 1), ("at_law", nx),
                                   ("solve", 1), ("det", 1), ("b_finite", 1),
                                   ("parameters", self._parameters.size())])
-        offsets = {name: record.offset(name) for name, _ in record.fields}
+        offsets = record.offsets()
         self.layout, self._offsets, self._size = layout, offsets, record.size()
         self._inputs_size = m
         self._observed = offsets["beyond"]

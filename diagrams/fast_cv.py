@@ -342,7 +342,7 @@ class CVLoopKernel(LeafSystem):
         sample = Layout([("R_W", m), ("R_CH", total), ("R_V", m), ("R_IMU", 6),
                          ("R_IPS", 6), ("R_IPSN", 6), ("R_THRUST", 1), ("R_DIFF", 3),
                          ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1)])
-        record = {name: sample.offset(name) for name, _ in sample.fields}
+        record = sample.offsets()
         rec = sample.size()
         nx = nc + 2
         # the numbers a user sets, data of the kernel rather than compiled in
@@ -383,8 +383,7 @@ class CVLoopKernel(LeafSystem):
                      "XS": 1, "RECS": records, "FIRST": first, "PARAMETERS": parameters_at,
                      "NOBSERVED": observed, "NPC": len(core.parameter_values),
                      "NPL": len(self.tfl.parameter_values),
-                     **{name: self._parameters.offset(name)
-                        for name, _ in self._parameters.fields},
+                     **self._parameters.offsets(),
                      "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
                      "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
                      "MOTOR_SPEEDS": motor_speeds, "INPUT_MAP": input_map,
