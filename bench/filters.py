@@ -1,7 +1,7 @@
-"""The attitude filters' cost: per sample (one update and the outputs it feeds, float) and
-the realtime factor of the demo and the flips closed on each estimator (reference engine,
-Table 4.1 noise plus `filter-vs-raw`'s gyro bias), against the raw IMU on the fast engine
-without a bias (the fast engine models neither a filter nor a bias).
+"""The attitude filters' cost: per sample on the reference engine (one update and the
+outputs it feeds, float) and the simulation's realtime factor of the demo and the flips
+closed on each estimator, Table 4.1 noise plus `filter-vs-raw`'s gyro bias, on both
+engines (the fast engine runs the filter inside its inner-loop kernel).
 
 Run: `python bench/filters.py [--duration S] [--samples N]`. Prints its figures, exits 0.
 """
@@ -46,16 +46,16 @@ def main():
     for scenario in ("demo", "attitude-flips"):
         extra = {"vehicle": "quadrotor"} if scenario == "attitude-flips" else \
             {"settle_time": 0.8 * args.duration}
-        fast = diagrams.run(scenario, {**extra, "noise.profile": "table-4.1"},
-                            duration=args.duration, progress=False)
-        line = [f"{scenario:15s} realtime factor: raw IMU, fast engine, no bias "
-                f"{fast.simulation_realtime_factor:6.1f}"]
-        for estimator in ("none", "complementary", "mekf", "truth"):
-            r = diagrams.run(scenario, {**extra, **BIAS, "estimator": estimator,
-                                        "engine": "reference"},
-                             duration=args.duration, progress=False)
-            line.append(f"{estimator} {r.simulation_realtime_factor:4.2f}")
-        print(line[0] + "; reference engine with the bias: " + ", ".join(line[1:]))
+        for engine in ("fast", "reference"):
+            line = []
+            for estimator in ("none", "complementary", "mekf", "truth"):
+                r = diagrams.run(scenario, {**extra, **BIAS, "estimator": estimator,
+                                            "engine": engine},
+                                 duration=args.duration, progress=False)
+                assert r.engine == engine, r.engine_note
+                line.append(f"{estimator} {r.simulation_realtime_factor:6.1f}")
+            print(f"{scenario:15s} {engine:9s} realtime factor with the bias: "
+                  + ", ".join(line))
 
 
 if __name__ == "__main__":

@@ -30,7 +30,8 @@ from cvdrake.diagrams.sensors import selector
 from cvdrake.diagrams.vehicles import make_vehicle
 
 __all__ = ["make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
-           "build_attitude_loop", "ESTIMATORS", "estimator_from_config", "reference_engine_reason", "noise_table", "FILTER_TABLE", "ESTIMATOR_RANGES", "add_estimate_logs"]
+           "build_attitude_loop", "ESTIMATORS", "estimator_from_config", "noise_table",
+           "FILTER_TABLE", "ESTIMATOR_RANGES", "ESTIMATE_COLUMNS", "estimate_ports", "add_estimate_logs"]
 
 
 def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4.2"):
@@ -82,16 +83,6 @@ def estimator_from_config(config: dict, noise: NoiseProfile):
                                 bias_walk=noise.gyro_bias_walk, period=IMU_PERIOD, **gains)
 
 
-def reference_engine_reason(config: dict, noise: NoiseProfile) -> str | None:
-    """Why a config runs on the reference engine only (an attitude filter or a gyro bias:
-    the fast engine's kernels model neither), or None."""
-    if config.get("estimator", "none") != "none":
-        return (f"the estimator {config['estimator']!r} runs on the reference engine only")
-    if noise.has_gyro_bias:
-        return "the gyro bias is modelled on the reference engine only"
-    return None
-
-
 def noise_table(profile: str = "table-4.1") -> dict:
     """A fresh `noise` table of the attitude and cascade scenarios
     (`NoiseProfile.from_table`): the profile, its scale, no gyro bias."""
@@ -103,11 +94,20 @@ ESTIMATOR_RANGES = {"noise.gyro_bias": (-1.0, 1.0), "noise.gyro_bias_walk": (0.0
                     "filter.k_P": (0.0, 2000.0), "filter.k_I": (0.0, 4e6)}
 
 
-def add_estimate_logs(builder, logs, estimator, vehicle, period):
-    """Log channels ``estimate`` (the filter's R_hat (9) and b_hat (3)), ``imu_attitude``
-    (9, the raw measurement it filters) and ``imu_truth`` (9: the true attitude at the
-    IMU's sampling instants, held like the IMU, so that the three belong to one instant;
-    the logged state is the one of the log's instant, up to an IMU period later)."""
+ESTIMATE_COLUMNS = {"estimate": [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
+                    + ["b1", "b2", "b3"],
+                    "imu_attitude": [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)],
+                    "imu_truth": [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]}
+"""The channels of a loop closed on an attitude filter: ``estimate`` (the filter's R_hat
+(9) and b_hat (3)), ``imu_attitude`` (9, the raw measurement it filters) and
+``imu_truth`` (9: the true attitude at the IMU's sampling instants, held like the IMU, so
+that the three belong to one instant; the logged state is the one of the log's instant,
+up to an IMU period later)."""
+
+
+def estimate_ports(builder, estimator, vehicle) -> dict:
+    """The ESTIMATE_COLUMNS channels' ports of a reference-engine loop with the attitude
+    filter `estimator` on the vehicle block `vehicle`."""
     truth = builder.AddNamedSystem("imu_truth", ZeroOrderHold(IMU_PERIOD, 18))
     builder.Connect(vehicle.GetOutputPort("state"), truth.get_input_port())
     truth_R = builder.AddNamedSystem("imu_truth_attitude", MatrixGain(selector(range(9))))
@@ -115,10 +115,16 @@ def add_estimate_logs(builder, logs, estimator, vehicle, period):
     both = builder.AddNamedSystem("estimate", Concatenate([9, 3]))
     builder.Connect(estimator.GetOutputPort("attitude"), both.get_input_port(0))
     builder.Connect(estimator.GetOutputPort("bias"), both.get_input_port(1))
-    rows = [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
-    logs.add(builder, "estimate", both.get_output_port(0), rows + ["b1", "b2", "b3"], period)
-    logs.add(builder, "imu_attitude", vehicle.GetOutputPort("imu_attitude"), rows, period)
-    logs.add(builder, "imu_truth", truth_R.get_output_port(), rows, period)
+    return {"estimate": both.get_output_port(0),
+            "imu_attitude": vehicle.GetOutputPort("imu_attitude"),
+            "imu_truth": truth_R.get_output_port()}
+
+
+def add_estimate_logs(builder, logs, ports: dict, period):
+    """Log the ESTIMATE_COLUMNS channels `ports` (name -> output port: `estimate_ports`, or
+    the fast engine's inner loop's ports of those names) every `period` s."""
+    for name, columns in ESTIMATE_COLUMNS.items():
+        logs.add(builder, name, ports[name], columns, period)
 
 
 def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> AttitudeLoop:

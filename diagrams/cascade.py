@@ -52,13 +52,14 @@ from cvdrake.references import (
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from cvdrake.diagrams.attitude import (
+    ESTIMATE_COLUMNS,
     FILTER_TABLE,
     add_attitude_loop,
     add_estimate_logs,
+    estimate_ports,
     estimator_from_config,
     make_attitude_controller,
     noise_table,
-    reference_engine_reason,
 )
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
@@ -164,14 +165,16 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
 
 def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0, K2=20.0,
                      error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
-                     heading=(0.0, -1.0, 0.0), heading_mode="fixed", model=None) -> Cascade:
+                     heading=(0.0, -1.0, 0.0), heading_mode="fixed", model=None,
+                     estimator=None) -> Cascade:
     """`add_cascade` on the fast engine: `cvdrake.diagrams.fast.SampledInnerLoop` for the
     VehicleDiagram `vehicle` (not added itself) with the noise profile `noise`; the outer
     loop fused into it, else compiled on its own
     (`FastOuterLoop`), else the reference's Python outer loop, the Cascade's `engine_note`
     saying why. The Cascade's `vehicle` is the inner loop. FastEngineUnavailable (with
-    nothing added to `builder`) where the fast engine cannot run the inner loop. `model`:
-    as for `add_cascade`."""
+    nothing added to `builder`) where the fast engine cannot run the inner loop. `model`,
+    `estimator`: as for `add_cascade` (the inner loop's ports ``estimate``,
+    ``imu_attitude``, ``imu_truth`` with a filter)."""
     model = vehicle.body if model is None else model
     inner = make_attitude_controller(law, J=model, K1=K1, K2=K2,
                                      error_function=error_function)
@@ -183,7 +186,7 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
         trajectory = PositionTrajectory(reference)
         try:  # the outer loop inside the inner loop's kernel
             loop, _ = add_fast_inner_loop(builder, vehicle, inner, noise, outer=controller,
-                                          trajectory=trajectory)
+                                          trajectory=trajectory, estimator=estimator)
             return Cascade(loop, loop, inner, loop, loop.GetOutputPort("state"),
                            loop.GetOutputPort("torque"))
         except FastEngineUnavailable as err:
@@ -200,7 +203,8 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
     else:
         traj = None
         try:  # the outer loop inside the inner loop's kernel
-            loop, _ = add_fast_inner_loop(builder, vehicle, inner, noise, outer=reference)
+            loop, _ = add_fast_inner_loop(builder, vehicle, inner, noise, outer=reference,
+                                          estimator=estimator)
             return Cascade(loop, loop, inner, None, loop.GetOutputPort("state"),
                            loop.GetOutputPort("torque"))
         except FastEngineUnavailable as err:
@@ -211,7 +215,7 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
             notes.append(f"outer loop in Python: {err}")
             outer = builder.AddNamedSystem("path_controller", reference)
     loop, ips = add_fast_inner_loop(builder, vehicle, inner, noise,
-                                    command=outer.GetOutputPort("command"))
+                                    command=outer.GetOutputPort("command"), estimator=estimator)
     builder.Connect(ips["ips_position"], outer.GetInputPort("position"))
     builder.Connect(ips["ips_velocity"], outer.GetInputPort("velocity"))
     return Cascade(loop, outer, inner, traj, loop.GetOutputPort("state"),
@@ -293,8 +297,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
     `initial.rotvec`. Logs: `state`, `trajectory` (tracking) or `path_errors` (path
     following), `attitude_reference`, `thrust`, `torque`, and `rotor_forces` (quadrotors)
     or `vehicle_input`. `estimator`: an attitude filter (system) used instead of the one the
-    config's `estimator` key makes (e.g. one tuned for other noise than the run's; the
-    reference engine)."""
+    config's `estimator` key makes (e.g. one tuned for other noise than the run's)."""
     from cvdrake.references import trajectory_size
 
     reference = trajectory_from_table(config["trajectory"]) if trajectory is None \
@@ -307,8 +310,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         raise ValueError("a sinusoid trajectory is a path: it needs position.type = "
                          "'pathfollow'")
     noise = NoiseProfile.from_table(config["noise"])
-    given = estimator is not None
-    if not given:
+    if estimator is None:
         estimator = estimator_from_config(config, noise)
     params = vehicle_params(config["vehicle"], body_from_table(config["body"]))
     model = _rigid_body(params)
@@ -339,14 +341,11 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         nonlocal builder
         builder = DiagramBuilder()
         check_log_period(config["log_period"])
-        reason = reference_engine_reason(config, noise) or (
-            "the attitude filter given runs on the reference engine only" if given else None)
-        if reason:
-            raise FastEngineUnavailable(reason)
         return add_fast_cascade(builder, outer, vehicle, noise, law=a["law"], K1=a["K1"],
                                 K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
                                 k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
-                                heading_mode=o["heading_mode"], model=model)
+                                heading_mode=o["heading_mode"], model=model,
+                                estimator=estimator)
 
     def reference():
         nonlocal builder
@@ -378,8 +377,12 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
     else:
         logs.add(builder, "vehicle_input", block.GetOutputPort("vehicle_input"),
                  list(vehicle.model.input_names), period)
-    if cascade.estimator is not None:
-        add_estimate_logs(builder, logs, cascade.estimator, vehicle, period)
+    if engine == "fast" and block.HasOutputPort("estimate"):
+        add_estimate_logs(builder, logs, {n: block.GetOutputPort(n) for n in ESTIMATE_COLUMNS},
+                          period)
+    elif engine != "fast" and cascade.estimator is not None:
+        add_estimate_logs(builder, logs, estimate_ports(builder, cascade.estimator, vehicle),
+                          period)
     diagram = builder.Build()
     diagram.set_name(label)
     # start with the heading the outer loop asks for: v_d = (sin psi, -cos psi, 0)

@@ -58,12 +58,20 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
 
 ENGINES = ("fast", "reference")
-# one sample's holds, and what a block keeps after its samples (command held for the next
-# block's first sample, the sample that blew up (NB: none), the command after the block's
-# outer update and the IPS measurement it used)
-_SAMPLE = Layout([("R_IMU", 18), ("R_REF", 15), ("R_CMD", 4), ("R_NOISE", 6)])
+# what a block keeps after its samples (command held for the next block's first sample,
+# the sample that blew up (NB: none), the command after the block's outer update and the
+# IPS measurement it used)
 _KEPT = Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18), ("K_MEASURED", 6)])
-_RECORD = _SAMPLE.size()
+
+
+def _sample_layout(filter_size: int) -> Layout:
+    """One sample's holds: the true state, the reference, the command, the IMU noise, the
+    gyro bias and the attitude filter's state (`filter_size`: 0 without a filter)."""
+    return Layout([("R_IMU", 18), ("R_REF", 15), ("R_CMD", 4), ("R_NOISE", 6),
+                   ("R_BIAS", 3), ("R_FILTER", filter_size)])
+
+
+_FILTER_GAINS = ("k_P", "k_I", "gyro_sigma", "attitude_sigma", "bias_walk")
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
@@ -142,14 +150,20 @@ def fast_symbolic_form(part, system, **kwargs):
 # allocate([t, u_rb (4)]) -> w; measure([t, R (9), n (3)]) -> R_measured (9);
 # law([t, R (9), Omega (3), reference (15), gains]) -> [tau (3), V];
 # reference([t]) -> 15 (own reference) or carried([t, command (18)]) -> 15 (outer loop).
-# State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (_RECORD each),
+# State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (RECORD each, the
+#         layout `_sample_layout`),
 #         command kept for the first sample of the next block (18), the sample whose
 #         state came out non-finite (NB: none; the samples after it hold its state),
 #         the command after this block's outer update and the IPS measurement it used
 #         (18 + 6, with a fused outer loop),
 #         the parameters P: the gains (NP_LAW of the law, NP_OUTER of a fused outer
-#         loop), the core's numeric parameters (NP_CORE, at CORE_AT) and the held
-#         thrust of a loop without an outer loop (1, at THRUST_AT)].
+#         loop), the core's numeric parameters (NP_CORE, at CORE_AT), the attitude
+#         filter's (NP_FILTER, at FILTER_AT), the gyro bias's walk per sample
+#         (walk sqrt(T), at BIAS_STEP_AT) and the held thrust of a loop without an outer
+#         loop (1, at THRUST_AT)].
+# With an attitude filter (ESTIMATOR 2), filter_posterior([t, its state (NF), the
+# measured rates (3), the measured attitude (9), its gains]) -> its state after the
+# sample.
 # The generated core functions take [t, x (NC), w (NW), the core's parameters].
 # A fused outer loop adds outer_update([t, command (18), position, velocity (6),
 # trajectory (NT = 15, tracking; 0, path following), gains]) -> command (18),
@@ -181,15 +195,53 @@ def substep(t, x, w, h, P):
     return rk4(t, x, w, h, P)
 
 
-def controller(t, record, P):
+def measured_imu(t, record, P):
+    """What the IMU reads at the sample of `record`: R_m (9) rotated by the angle noise,
+    the rates (3) plus their noise and the gyro bias."""
     m = np.empty(13)
     m[0] = t
     m[1:10] = record[R_IMU:R_IMU + 9]
     m[10:13] = record[R_NOISE + 3:R_NOISE + 6]
+    out = np.empty(12)
+    out[0:9] = measure(m)
+    out[9:12] = (record[R_IMU + 9:R_IMU + 12] + record[R_NOISE:R_NOISE + 3]
+                 + record[R_BIAS:R_BIAS + 3])
+    return out
+
+
+def posterior(t, record, P):
+    """The attitude filter's state after the sample of `record`, from the state it had
+    before (stored in the record)."""
+    z = np.empty(1 + NF + 12 + NP_FILTER)
+    z[0] = t
+    z[1:1 + NF] = record[R_FILTER:R_FILTER + NF]
+    imu = measured_imu(t, record, P)
+    z[1 + NF:4 + NF] = imu[9:12]
+    z[4 + NF:13 + NF] = imu[0:9]
+    z[13 + NF:] = P[FILTER_AT:FILTER_AT + NP_FILTER]
+    return filter_posterior(z)
+
+
+def law_input(t, record, P):
+    """(R (9), Omega (3)) the law reads at the sample of `record`: the IMU's reading, the
+    true state (ESTIMATOR 1) or the filter's estimate (ESTIMATOR 2: R_hat and the rates
+    less the estimated bias)."""
+    out = np.empty(12)
+    if ESTIMATOR == 1:
+        out[:] = record[R_IMU:R_IMU + 12]
+    elif ESTIMATOR == 2:
+        post = posterior(t, record, P)
+        out[0:9] = post[0:9]
+        out[9:12] = post[12:15] - post[9:12]
+    else:
+        out[:] = measured_imu(t, record, P)
+    return out
+
+
+def controller(t, record, P):
     z = np.empty(28 + NP_LAW)
     z[0] = t
-    z[1:10] = measure(m)
-    z[10:13] = record[R_IMU + 9:R_IMU + 12] + record[R_NOISE:R_NOISE + 3]
+    z[1:13] = law_input(t, record, P)
     z[13:28] = record[R_REF:R_REF + 15]
     z[28:] = P[0:NP_LAW]
     return law(z)
@@ -212,8 +264,21 @@ def block_noise(block, k):
     return np.zeros(6)
 
 
-def sample_update(t, x, previous, noise, command, P):
+def bias_white(block, k):
+    return block[3 * k:3 * k + 3].copy()
+
+
+def sample_update(t, x, previous, noise, white, command, P):
     record = np.empty(RECORD)
+    # the gyro bias walks at every sample after t = 0; the filter stores its estimate
+    # then (at t = 0 its input already shows sample 0, which the next sample reads)
+    later = t > 0.5 * PERIOD
+    record[R_BIAS:R_BIAS + 3] = previous[R_BIAS:R_BIAS + 3]
+    if later:
+        record[R_BIAS:R_BIAS + 3] += P[BIAS_STEP_AT] * white
+    if ESTIMATOR == 2:
+        record[R_FILTER:R_FILTER + NF] = posterior(t, previous, P) if later \
+            else previous[R_FILTER:R_FILTER + NF]
     c = controller(t, previous, P)
     record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
@@ -257,7 +322,7 @@ def outer_command(t, previous, measured, P):
     return outer_update(outer_point(t, previous, measured, P))
 
 
-def block_step(j, s, block, command, ips_noise):
+def block_step(j, s, block, bias_block, command, ips_noise):
     out = s.copy()
     P = s[PARAMETERS:]
     out[0] = j * NB * PERIOD
@@ -277,7 +342,7 @@ def block_step(j, s, block, command, ips_noise):
         t = (j * NB + k) * PERIOD
         # sample 10 j takes the command held before the outer loop's update
         noise = block_noise(block, k)
-        record, x_next = sample_update(t, x, previous, noise,
+        record, x_next = sample_update(t, x, previous, noise, bias_white(bias_block, k),
                                        s[kept + K_CMD:kept + K_CMD + 18] if k == 0
                                        else command, P)
         if not np.all(np.isfinite(x_next)):
@@ -302,7 +367,7 @@ def prime(t, s, block, command, ips_noise):
     xs, records, kept = 1, RECORDS, KEPT
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     out[0] = t - NB * PERIOD
-    record = np.empty(RECORD)
+    record = s[records + (NB - 1) * RECORD:records + NB * RECORD].copy()  # bias, filter
     record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, np.zeros(NW), P))
     if FUSED_OUTER_LOOP:
         # the holds start from the command for the true start state (`set_initial_command`);
@@ -382,6 +447,12 @@ def observables_at(t, s):
     k += core.size
     if FUSED_OUTER_LOOP:
         out[k:k + NOUTER] = outer_outputs_at(t, s)
+        k += NOUTER
+    if ESTIMATOR == 2:
+        post = posterior(t, record, s[PARAMETERS:])
+        out[k:k + 12] = post[0:12]
+        out[k + 12:k + 21] = measured_imu(t, record, s[PARAMETERS:])[0:9]
+        out[k + 21:k + 30] = record[R_IMU:R_IMU + 9]
     return out
 
 
@@ -395,10 +466,9 @@ def outputs_at(t, s):
     return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w, s[PARAMETERS:]))
 
 
-_GLUE = (core_input, core_point, rate, substep, rotation_substeps, controller,
-         sampled_reference, block_noise, sample_update, keep, outer_point, outer_command,
-         block_step,
-         prime, command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
+_GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
+         law_input, controller, sampled_reference, block_noise, bias_white, sample_update,
+         keep, outer_point, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
          observables_at, reference_at, outputs_at)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
@@ -420,10 +490,14 @@ class InnerLoopKernel(LeafSystem):
     PositionTrajectory), the outer loop runs inside too (fused), reading the IPS sample
     (the state plus the input
     ``ips_noise`` (9), with `ips_noise`, default: when the IMU has noise);
-    `noise_samples`: samples per noise block (None: no noise).
+    `noise_samples`: samples per noise block (None: no noise). `estimator`: what the law
+    reads instead of the IMU, an attitude filter of `cvdrake.attitude_filters` (at the
+    IMU's rate) or "truth" (the true R, Omega at the IMU's instants). `gyro_bias`:
+    (initial [rad/s] (3), walk [rad/s/sqrt(s)]) of a gyro bias (`GyroBias`), or None.
 
     Input ports: ``noise`` (6 n: n samples of IMU rate noise [rad/s] (3) and angle noise
-    [rad] (3)) with noise; ``command`` (18) or ``ips_noise`` (9) as above.
+    [rad] (3)) with noise; ``command`` (18) or ``ips_noise`` (9) as above;
+    ``gyro_bias_noise`` (3 n unit Gaussian samples of the bias's walk) with a bias.
     Output port ``observables``: everything it shows, laid out as `layout` ((name, size)
     pairs; see `SampledInnerLoop`).
     """
@@ -431,7 +505,7 @@ class InnerLoopKernel(LeafSystem):
     def __init__(self, vehicle, controller, *, reference: ReferenceSpec | None = None,
                  thrust: float = 0.0, noise_samples: int | None = None,
                  period: float = IMU_PERIOD, block: int = 10, outer=None, trajectory=None,
-                 ips_noise: bool | None = None):
+                 ips_noise: bool | None = None, estimator=None, gyro_bias=None):
         LeafSystem.__init__(self)
         ips_noise = noise_samples is not None if ips_noise is None else bool(ips_noise)
         if not np.isclose(period, IMU_PERIOD, rtol=0, atol=1e-12):
@@ -467,6 +541,29 @@ class InnerLoopKernel(LeafSystem):
                 f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
                 f"for the fast engine ({_first_line(err)})") from None
         functions.append(("law", _first_outputs(law, ["torque", "lyapunov"]), law.variables))
+        kind, filter_form, initial_filter = 0, None, np.zeros(0)
+        if isinstance(estimator, str):
+            if estimator != "truth":
+                raise ValueError(f"estimator must be an attitude filter or 'truth', got "
+                                 f"{estimator!r}")
+            kind = 1
+        elif estimator is not None:
+            if not np.isclose(estimator.period, self.period, rtol=1e-12, atol=0):
+                raise FastEngineUnavailable(f"the fast engine runs the attitude filter at "
+                                            f"the IMU rate, not every {estimator.period:g} s")
+            filter_form = fast_symbolic_form(
+                "attitude filter", estimator,
+                lift=tuple(n for n in _FILTER_GAINS if hasattr(estimator, n)))
+            functions.append(("filter_posterior", filter_form.outputs["posterior"],
+                              filter_form.variables))
+            initial_filter = estimator.CreateDefaultContext().get_discrete_state(0) \
+                .CopyToVector()
+            kind = 2
+        self.estimator = estimator
+        self._initial_filter = initial_filter
+        bias0, walk = (np.zeros(3), 0.0) if gyro_bias is None else gyro_bias
+        self._bias0 = np.array(bias0, dtype=float)
+        self._sample = _sample_layout(initial_filter.size)
         has_outer = reference is None
         fused = outer is not None
         outer_offset = 0.0
@@ -516,22 +613,33 @@ class InnerLoopKernel(LeafSystem):
         trajectory_size = 15 if trajectory is not None else 0
         path_errors = fused and any(name == "path_errors" for name, *_ in functions)
         outer_size = (34 + trajectory_size + (3 if path_errors else 0)) if fused else 0
-        observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + outer_size
+        estimate_size = 30 if kind == 2 else 0
+        observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + outer_size \
+            + estimate_size
         # the gains are numbers the kernel reads from its state: one compiled kernel serves
         # every value of them
+        filter_parameters = filter_form.parameter_values if filter_form is not None \
+            else np.zeros(0)
         self.parameters = np.concatenate([law.parameter_values, outer_parameters,
-                                          core.parameter_values, [float(thrust)]])
+                                          core.parameter_values, filter_parameters,
+                                          [float(walk) * math.sqrt(self.period)],
+                                          [float(thrust)]])
+        record = self._sample.size()
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
-        kept = records + self.block * _RECORD
+        kept = records + self.block * record
         self._records, self._kept = records, kept
         self._parameters_at = kept + _KEPT.size()
+        core_at = len(law.parameter_values) + len(outer_parameters)
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
-                     "NOBSERVED": observed, "RECORD": _RECORD, "RECORDS": records,
-                     **_SAMPLE.offsets(), **_KEPT.offsets(),
+                     "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
+                     **self._sample.offsets(), **_KEPT.offsets(),
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
-                     "NP_CORE": len(core.parameter_values),
-                     "CORE_AT": len(law.parameter_values) + len(outer_parameters),
+                     "NP_CORE": len(core.parameter_values), "CORE_AT": core_at,
+                     "ESTIMATOR": kind, "NF": initial_filter.size,
+                     "NP_FILTER": len(filter_parameters),
+                     "FILTER_AT": core_at + len(core.parameter_values),
+                     "BIAS_STEP_AT": len(self.parameters) - 2,
                      "THRUST_AT": len(self.parameters) - 1,
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "SUBSTEPS": self.substeps, "MAX_TURN": MAX_TURN_PER_STEP,
@@ -565,6 +673,9 @@ class InnerLoopKernel(LeafSystem):
             if has_outer and not fused else None
         self.ips_noise_port = self.DeclareVectorInputPort("ips_noise", 9) \
             if fused and ips_noise else None
+        self.bias_noise_port = self.DeclareVectorInputPort("gyro_bias_noise", 3 * self.block) \
+            if gyro_bias is not None else None
+        self._no_bias_noise = np.zeros(3 * self.block)
         self._no_noise = np.zeros(6 * self.block)
         self._no_command = np.zeros(18)
         self._no_ips_noise = np.zeros(9)
@@ -587,6 +698,8 @@ class InnerLoopKernel(LeafSystem):
                 self.layout.append(("trajectory", trajectory_size))
             if path_errors:
                 self.layout.append(("path_errors", 3))
+        if kind == 2:
+            self.layout += [("estimate", 12), ("imu_attitude", 9), ("imu_truth", 9)]
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", sum(size for _, size in self.layout), self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
@@ -599,11 +712,12 @@ class InnerLoopKernel(LeafSystem):
         state = default.copy()
         state.setflags(write=False)
         noise, command, ips = np.zeros(6 * self.block), np.zeros(18), np.zeros(9)
+        white = np.zeros(3 * self.block)
 
         def calls():
             with np.errstate(all="ignore"):
                 self.kernels.prime(0.0, default.copy(), noise, command, ips)
-                self.kernels.block_step(0, state, noise, command, ips)
+                self.kernels.block_step(0, state, noise, white, command, ips)
                 self.kernels.keep(state, command)
                 self.kernels.observables_at(0.0, state)
 
@@ -632,7 +746,9 @@ class InnerLoopKernel(LeafSystem):
     def _block(self, context, discrete_state):
         noise, command = self._inputs(context)
         j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
-        s = self.kernels.block_step(j, self._state(context), noise, command,
+        white = self.bias_noise_port.Eval(context) if self.bias_noise_port is not None \
+            else self._no_bias_noise
+        s = self.kernels.block_step(j, self._state(context), noise, white, command,
                                     self._ips_noise(context))
         failed = s[self._kept + _KEPT.offset("K_FAILED")]
         if failed < self.block:
@@ -645,9 +761,10 @@ class InnerLoopKernel(LeafSystem):
         nc, nb = self._nc, self.block
         slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(nb + 1)]
         samples = [((j * nb + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
-        record = s[self._records + k * _RECORD:self._records + (k + 1) * _RECORD]
+        size = self._sample.size()
+        record = s[self._records + k * size:self._records + (k + 1) * size]
         t = samples[-1][0]
-        w = self.kernels.core_input(t, record[_SAMPLE["R_CMD"]].copy())
+        w = self.kernels.core_input(t, record[self._sample["R_CMD"]].copy())
         P = s[self._parameters_at:].copy()
         return kernel_blow_up(self, self._state_index, s, slots, samples,
                               lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, self.period,
@@ -659,6 +776,12 @@ class InnerLoopKernel(LeafSystem):
         s = np.zeros(self._size)
         nc, nb = self._nc, self.block
         s[1 + nb * nc:1 + (nb + 1) * nc] = self.vehicle.core_state(x0)
+        # the sample before the first holds the initial gyro bias and filter state
+        last = self._records + (nb - 1) * self._sample.size()
+        s[last + self._sample.offset("R_BIAS"):last + self._sample.offset("R_BIAS") + 3] = \
+            self._bias0
+        s[last + self._sample.offset("R_FILTER"):last + self._sample.size()] = \
+            self._initial_filter
         s[self._parameters_at:] = self.parameters
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
 
@@ -724,18 +847,24 @@ class SampledInnerLoop(Diagram):
 
 def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None,
                         thrust=0.0, command=None, outer=None, trajectory=None,
-                        period=IMU_PERIOD):
+                        period=IMU_PERIOD, estimator=None):
     """Add a `SampledInnerLoop` for `vehicle` (a VehicleDiagram, which itself is not
-    added) with the IMU's noise sources and the IPS noise or sensors its outer loop reads,
-    in the reference engine's order; returns (loop, IPS sensor ports by name: only with an
-    outer loop on the input ``command``). `reference` (a ReferenceSpec) and `thrust` [N];
-    or `command`, the output port of an outer loop's held command; or `outer` (and its
-    `trajectory` when tracking), an outer loop fused into the kernel. FastEngineUnavailable
-    (before anything is added to `builder`) where the fast engine cannot run it."""
+    added) with the IMU's noise sources, the IPS noise or sensors its outer loop reads and
+    the gyro bias's walk, in the reference engine's order; returns (loop, IPS sensor ports
+    by name: only with an outer loop on the input ``command``). `reference` (a
+    ReferenceSpec) and `thrust` [N]; or `command`, the output port of an outer loop's held
+    command; or `outer` (and its `trajectory` when tracking), an outer loop fused into the
+    kernel. `estimator`: an attitude filter or "truth" (`InnerLoopKernel`).
+    FastEngineUnavailable (before anything is added to `builder`) where the fast engine
+    cannot run it."""
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import RandomSource
+
     from cvdrake.diagrams.sensors import (
         NOISE_BLOCK_PERIOD,
         add_imu_noise_blocks,
         add_ips_sensors,
+        gyro_bias_noise,
         noise_source,
     )
     from cvdrake.sensors import IPS_PERIOD
@@ -744,7 +873,10 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     loop = SampledInnerLoop(vehicle, controller, reference=reference, thrust=thrust,
                             noise_samples=round(NOISE_BLOCK_PERIOD / IMU_PERIOD) if noisy
                             else None, period=period, outer=outer, trajectory=trajectory,
-                            ips_noise=profile.noise("ips_position") is not None)
+                            ips_noise=profile.noise("ips_position") is not None,
+                            estimator=estimator,
+                            gyro_bias=(profile.gyro_bias, profile.gyro_bias_walk)
+                            if profile.has_gyro_bias else None)
     # the IMU's sources draw their seeds first, as in the vehicle block, then the IPS's
     noise_port, _ = add_imu_noise_blocks(builder, profile)
     builder.AddNamedSystem("inner_loop", loop)
@@ -760,6 +892,18 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     elif command is not None:
         builder.Connect(command, loop.GetInputPort("command"))
         ips = add_ips_sensors(builder, loop.GetOutputPort("state"), profile)
+    if profile.has_gyro_bias:
+        # the sources of the vehicle block's sensors that the loop does not read draw their
+        # seeds here in the vehicle block's order (drawing once), so the bias's draws match
+        unread = []
+        if outer is None and command is None and profile.noise("ips_position") is not None:
+            unread.append("ips_random")
+        if vehicle.motors is not None and profile.noise("motor_speeds") is not None:
+            unread.append("motor_speeds_random")
+        for name in unread:
+            builder.AddNamedSystem(name, RandomSource(RandomDistribution.kGaussian, 1, _ONCE))
+        white, _ = gyro_bias_noise(builder)
+        builder.Connect(white, loop.GetInputPort("gyro_bias_noise"))
     return loop, ips
 
 

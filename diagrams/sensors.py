@@ -40,12 +40,14 @@ from cvdrake.sensors import (
     EulerFromState,
     NoiseProfile,
     RotationNoise,
+    SensorNoise,
     ThrustFromMotorSpeeds,
 )
 
 __all__ = ["SENSOR_COLUMNS", "SENSOR_PERIODS", "selector", "noise_source", "add_noise",
            "add_rigid_body_sensors", "add_ips_sensors", "add_imu_sensors", "add_imu_noise_blocks",
-           "noise_block", "NoiseBlockSampler", "NOISE_BLOCK_PERIOD",
+           "noise_block", "NoiseBlockSampler", "NOISE_BLOCK_PERIOD", "GyroBias",
+           "gyro_bias_noise", "add_gyro_bias",
            "add_motor_sensors"]
 
 SENSOR_COLUMNS = {
@@ -207,34 +209,50 @@ def add_imu_noise_blocks(builder, profile: NoiseProfile):
 
 
 class GyroBias(LeafSystem):
-    """The gyro's bias b [rad/s] (3): `initial` at t = 0, then at every IMU instant
-    b += walk sqrt(period) w with w the input ``white`` (3, unit Gaussian): a random walk of
-    density `walk` [rad/s/sqrt(s)]. Output ``bias`` (3), held. Float only: like
-    `NoiseBlockSampler` it holds random draws, and a diagram with noise sources converts to
-    no other scalar type."""
+    """The gyro's bias b [rad/s] (3): `initial` at t = 0, then at every later IMU instant
+    t_m = m `period` b += walk sqrt(period) w_m, with w_m entry m mod n of the input
+    ``white`` (3 n: n unit Gaussian samples, the block drawn at the last multiple of n
+    periods up to t_m, `gyro_bias_noise`): a random walk of density `walk`
+    [rad/s/sqrt(s)]. Output ``bias`` (3), held. Float only: like `NoiseBlockSampler` it
+    holds random draws, and a diagram with noise sources converts to no other scalar
+    type."""
 
-    def __init__(self, initial, walk: float, period: float):
+    def __init__(self, initial, walk: float, period: float, n: int = 1):
         LeafSystem.__init__(self)
-        self.step = float(walk) * np.sqrt(float(period))
-        self.white = self.DeclareVectorInputPort("white", 3)
+        self.period, self.n = float(period), int(n)
+        self.step = float(walk) * np.sqrt(self.period)
+        self.white = self.DeclareVectorInputPort("white", 3 * self.n)
         state = self.DeclareDiscreteState(np.asarray(initial, dtype=float))
-        self.DeclarePeriodicDiscreteUpdateEvent(float(period), 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("bias", state)
 
     def _update(self, context, discrete_state):
         b = context.get_discrete_state(0).get_value()
-        discrete_state.set_value(b + self.step * np.asarray(self.white.Eval(context)))
+        m = int(round(context.get_time() / self.period))
+        if m == 0:  # the initial bias holds until the first sample after t = 0
+            discrete_state.set_value(b)
+            return
+        k = m % self.n
+        white = np.asarray(self.white.Eval(context))[3 * k:3 * k + 3]
+        discrete_state.set_value(b + self.step * white)
+
+
+_UNIT_WHITE = SensorNoise(1.0, np.inf, "1")
+
+
+def gyro_bias_noise(builder):
+    """The unit Gaussian draws of the gyro bias's walk, a block of n samples (3 each)
+    every n IMU periods (`noise_block`); returns (port, n). Add it after every other noise
+    source of a diagram, so that setting a bias leaves their draws as they were."""
+    return noise_block(builder, "gyro_bias", 3, IMU_PERIOD, _UNIT_WHITE)
 
 
 def add_gyro_bias(builder, rates_port, profile: NoiseProfile):
-    """`rates_port` plus the profile's gyro bias (`GyroBias`, its own random source: add it
-    after every other noise source of a diagram, so that setting a bias leaves their draws
-    as they were)."""
+    """`rates_port` plus the profile's gyro bias (`GyroBias` over `gyro_bias_noise`)."""
+    white, n = gyro_bias_noise(builder)
     bias = builder.AddNamedSystem("gyro_bias", GyroBias(profile.gyro_bias,
-                                                        profile.gyro_bias_walk, IMU_PERIOD))
-    white = builder.AddNamedSystem("gyro_bias_random", RandomSource(
-        RandomDistribution.kGaussian, 3, IMU_PERIOD))
-    builder.Connect(white.get_output_port(0), bias.white)
+                                                        profile.gyro_bias_walk, IMU_PERIOD, n))
+    builder.Connect(white, bias.white)
     return _noisy(builder, "imu_rates_biased", rates_port, bias.get_output_port(0), 3)
 
 

@@ -43,20 +43,20 @@ from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from cvdrake.vehicles import vehicle_names
 from cvdrake.diagrams.attitude import (
+    ESTIMATE_COLUMNS,
     ESTIMATOR_RANGES,
     ESTIMATORS,
     FILTER_TABLE,
     add_attitude_loop,
     add_estimate_logs,
+    estimate_ports,
     estimator_from_config,
     make_attitude_controller,
     noise_table,
-    reference_engine_reason,
 )
 from cvdrake.diagrams.config import ConfigError, as_matrix
 from cvdrake.diagrams.fast import (
     ENGINES,
-    FastEngineUnavailable,
     add_fast_inner_loop,
     check_log_period,
     on_engine,
@@ -264,11 +264,9 @@ def _build(config, make_law, label="", extra_logs=None):
 
     def fast():
         check_log_period(config["log_period"])
-        reason = reference_engine_reason(config, noise)
-        if reason:
-            raise FastEngineUnavailable(reason)
         return add_fast_inner_loop(builder, vehicle, controller, noise, reference=reference,
-                                   thrust=thrust, period=1.0 / rate_hz)[0]
+                                   thrust=thrust, period=1.0 / rate_hz,
+                                   estimator=estimator)[0]
 
     def reference_engine():
         nonlocal builder
@@ -295,8 +293,12 @@ def _build(config, make_law, label="", extra_logs=None):
     logs.add(builder, "reference", ref_port, _REF_COLUMNS, period)
     logs.add(builder, "torque", torque, ["tau_x", "tau_y", "tau_z"], period)
     logs.add(builder, "lyapunov", lyapunov, ["V"], period)
-    if engine != "fast" and ref_loop.estimator is not None:
-        add_estimate_logs(builder, logs, ref_loop.estimator, vehicle, period)
+    if engine == "fast" and loop.HasOutputPort("estimate"):
+        add_estimate_logs(builder, logs, {n: loop.GetOutputPort(n) for n in ESTIMATE_COLUMNS},
+                          period)
+    elif engine != "fast" and ref_loop.estimator is not None:
+        add_estimate_logs(builder, logs, estimate_ports(builder, ref_loop.estimator, vehicle),
+                          period)
     if extra_logs is not None:
         extra_logs(builder, logs, controller, period)
     diagram = builder.Build()

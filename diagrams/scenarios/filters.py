@@ -14,7 +14,7 @@ Metrics, per estimator E in none, complementary, mekf, truth: `demo_E_position_r
 (m), `demo_E_attitude_error_rms`, `demo_E_recovery_time` (s), `flips_E_steady_state_
 attitude_error` (Lambda over the last 20 %), and for the filters `demo_E_estimation_error_
 rms`, `flips_E_estimation_error_rms` with the raw `measurement_error_rms` beside them
-(rad). All runs are on the reference engine (the fast engine models no filter or bias).
+(rad). `engine`: "fast" (default) or "reference", for every run.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from dataclasses import asdict
 import numpy as np
 
 from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS, FILTER_TABLE
+from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.metrics import attitude_errors, estimate_angles, rotations
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register, registered
@@ -49,13 +50,14 @@ def _defaults():
                   "gyro_bias_walk": 1e-4},
         "filter": dict(FILTER_TABLE),
         "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+        "engine": "fast",
     }
 
 
 def _configs(config):
     """(run, estimator, scenario, its resolved config) of every run."""
     common = {"noise": copy.deepcopy(config["noise"]), "filter": dict(config["filter"]),
-              "log_period": config["log_period"], "engine": "reference", "replay": False,
+              "log_period": config["log_period"], "engine": config["engine"], "replay": False,
               "integrator": dict(config["integrator"])}
     runs = []
     for estimator in ESTIMATORS:
@@ -83,8 +85,9 @@ def _simulate(config, *, seed=0, progress=None):
         diagram=outputs[("demo", "mekf")].diagram, series=series, metrics=metrics,
         sim_time_s=len(ESTIMATORS) * (config["duration"] + config["flips_duration"]),
         figures={"filter_vs_raw": _figure(outputs, config["settle_time"])},
-        engine="reference",
-        engine_note="the attitude filters and the gyro bias run on the reference engine")
+        engine=outputs[("demo", "mekf")].engine,
+        engine_note="; ".join(sorted({o.engine_note for o in outputs.values()
+                                      if o.engine_note})) or None)
 
 
 def _figure(outputs, settle_time):
@@ -138,7 +141,7 @@ register(Scenario(
     summary="beyond the thesis: the demo and the flips under Table 4.1 noise and a gyro bias, "
             "closed on the raw IMU, the complementary filter, the MEKF and the truth",
     defaults=_defaults(), simulate=_simulate,
-    choices={"noise.profile": ["none", "table-4.1"]},
+    choices={"noise.profile": ["none", "table-4.1"], "engine": list(ENGINES)},
     ranges={"flips_duration": (1.0, 1e5), "settle_time": (0.0, 1e6), "noise.scale": (0.0, 1e3),
             **ESTIMATOR_RANGES},
     scene=_scene,

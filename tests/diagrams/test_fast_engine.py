@@ -87,6 +87,26 @@ def test_the_exact_law_with_another_error_function_agrees_on_both_engines():
     _assert_equivalent(fast, ref)
 
 
+GYRO_BIAS = {"noise.profile": "table-4.1", "noise.gyro_bias": [0.01, -0.02, 0.015],
+             "noise.gyro_bias_walk": 1e-3}
+
+
+@pytest.mark.parametrize("name, estimator, duration, extra", [
+    ("attitude-flips", "mekf", 1.0, {"vehicle": "quadrotor"}),
+    ("attitude-stabilization", "complementary", 1.0, {}),
+    ("demo", "complementary", 1.5, {"settle_time": 0.5}),
+    ("cascade-tracking-circle", "truth", 1.0, {"settle_time": 0.5}),
+    ("cascade-pathfollow-circle", "mekf", 1.0, {"settle_time": 0.5})])
+def test_a_loop_closed_on_an_estimator_with_a_walking_gyro_bias_agrees_on_both_engines(
+        name, estimator, duration, extra):
+    """The filter's state, the bias's walk (its own noise blocks, the unread sensors'
+    sources drawing their seeds in the vehicle block's order) and the estimate logs."""
+    fast, ref = _both(name, {**GYRO_BIAS, "estimator": estimator, **extra}, duration, seed=4)
+    _assert_equivalent(fast, ref)
+    if estimator != "truth":
+        _assert_channels_agree(fast, ref, ["estimate", "imu_attitude", "imu_truth"])
+
+
 def test_what_the_fast_engine_cannot_run_runs_on_the_reference_engine_and_says_so():
     result = diagrams.run("attitude-stabilization", {"attitude.rate_hz": 500.0},
                           duration=6.0, progress=False)

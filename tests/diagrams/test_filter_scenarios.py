@@ -36,15 +36,19 @@ def test_the_gyro_reads_the_true_rates_plus_the_bias():
 
 
 def test_the_bias_walks_with_its_density():
-    """Each 1 ms step adds walk sqrt(h) w: with w held at 1 the bias grows by exactly that."""
-    bias = GyroBias(np.array(BIAS), 1e-2, 1e-3)
+    """Each 1 ms step after t = 0 adds walk sqrt(h) w_m, w_m sample m mod n of the block:
+    with the block's samples 1, 2, ..., 10 (times a unit vector) the bias grows by walk
+    sqrt(h) times their sum, and the update at t = 0 adds nothing."""
+    bias = GyroBias(np.array(BIAS), 1e-2, 1e-3, n=10)
     context = bias.CreateDefaultContext()
-    bias.white.FixValue(context, np.ones(3))
-    for _ in range(100):
+    bias.white.FixValue(context, np.repeat(np.arange(10.0), 3))
+    for m in range(101):
+        context.SetTime(m * 1e-3)
         context.SetDiscreteState(bias.EvalUniquePeriodicDiscreteUpdate(context)
                                  .get_vector().get_value())
+    added = sum(m % 10 for m in range(1, 101))
     assert np.allclose(bias.get_output_port(0).Eval(context),
-                       np.array(BIAS) + 100 * 1e-2 * np.sqrt(1e-3), atol=1e-15)
+                       np.array(BIAS) + added * 1e-2 * np.sqrt(1e-3), atol=1e-15)
 
 
 @pytest.mark.parametrize("estimator", ["complementary", "mekf"])
@@ -87,15 +91,15 @@ def test_a_gyro_bias_leaves_the_other_noise_sources_draws_as_they_were():
 
 def test_the_truth_estimator_reads_what_a_noise_free_imu_reads():
     a = diagrams.run("attitude-stabilization", {"estimator": "truth", **NOISY}, duration=3.0)
-    b = diagrams.run("attitude-stabilization", {"engine": "reference"}, duration=3.0)
-    assert a.engine == b.engine == "reference"
+    b = diagrams.run("attitude-stabilization", {}, duration=3.0)
+    assert a.engine == b.engine == "fast"
     assert np.abs(a.series["state"].data - b.series["state"].data).max() < 1e-12
 
 
 def test_a_filter_removes_the_bias_the_raw_loop_cannot():
     runs = {e: diagrams.run("attitude-stabilization", {"estimator": e, **NOISY}, duration=8.0)
             for e in ("none", "mekf", "complementary")}
-    assert "runs on the reference engine only" in runs["mekf"].engine_note
+    assert all(r.engine == "fast" and r.engine_note is None for r in runs.values())
     raw = runs["none"].metrics["steady_state_attitude_error"]
     for e in ("mekf", "complementary"):
         m = runs[e].metrics
@@ -122,15 +126,19 @@ def test_an_unknown_estimator_is_refused_in_one_line():
         diagrams.run("cascade-tracking-circle", {"estimator": "kalman"}, duration=1.0)
 
 
-def test_a_filter_given_to_build_cascade_runs_on_the_reference_engine():
-    """The fast engine models no filter: a filter passed in (not through the config's
-    `estimator` key) falls back to the reference engine with a note, never dropped."""
+def test_a_filter_given_to_build_cascade_runs_in_the_fast_engine_s_kernel():
+    """A filter passed in (not through the config's `estimator` key) is the one the fast
+    inner loop runs, its estimate on the loop's ports; the reference engine wires it as a
+    system of its own."""
     from cvdrake.attitude_filters import ComplementaryFilter
     from cvdrake.diagrams.cascade import build_cascade, cascade_defaults
 
     config = cascade_defaults(1.0)
-    assert config["engine"] == "fast"
-    build = build_cascade(config, estimator=ComplementaryFilter())
-    assert build.engine == "reference" and "attitude filter given" in build.engine_note
+    given = ComplementaryFilter(k_P=80.0, k_I=20.0)
+    build = build_cascade(config, estimator=given)
+    assert build.engine == "fast" and build.engine_note is None
+    assert build.cascade.vehicle.kernel.estimator is given
+    assert {"estimate", "imu_attitude", "imu_truth"} <= {name for name, *_ in build.logs.channels()}
+    build = build_cascade({**config, "engine": "reference"}, estimator=given)
     names = [s.get_name() for s in build.diagram.GetSystems()]
-    assert "attitude_filter" in names
+    assert build.engine == "reference" and "attitude_filter" in names
