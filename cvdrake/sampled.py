@@ -46,6 +46,8 @@ import types
 
 import numpy as np
 
+from cvdrake.kernels import glue_sources
+
 __all__ = ["matmul", "lu_solve", "wrap", "rk4", "advance", "next_stop", "stopped_step",
            "variational_rk4", "ekf_advance", "ekf_predict", "ekf_step", "tfl_command",
            "backward_difference", "ALGORITHMS", "SOURCES", "bind", "Layout", "REFINE"]
@@ -304,14 +306,7 @@ ALGORITHMS = (matmul, lu_solve, wrap, rk4, advance, next_stop, stopped_step, var
               ekf_advance, ekf_predict, ekf_step, tfl_command, backward_difference)
 
 
-def _sources(functions) -> tuple:
-    import inspect
-    import textwrap
-
-    return tuple(textwrap.dedent(inspect.getsource(fn)) for fn in functions)
-
-
-SOURCES = dict(zip((fn.__name__ for fn in ALGORITHMS), _sources(ALGORITHMS)))
+SOURCES = dict(zip((fn.__name__ for fn in ALGORITHMS), glue_sources(ALGORITHMS)))
 """name -> source, read at import (the kernels are built from the code imported)."""
 
 

@@ -66,9 +66,10 @@ _KEPT = Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18), ("K_MEASURED"
 
 def _sample_layout(filter_size: int) -> Layout:
     """One sample's holds: the true state, the reference, the command, the IMU noise, the
-    gyro bias and the attitude filter's state (`filter_size`: 0 without a filter)."""
+    gyro bias, the attitude filter's state (`filter_size`: 0 without a filter) and det B
+    of the law that made the command (a law that shows it, `CHECK_DET`)."""
     return Layout([("R_IMU", 18), ("R_REF", 15), ("R_CMD", 4), ("R_NOISE", 6),
-                   ("R_BIAS", 3), ("R_FILTER", filter_size)])
+                   ("R_BIAS", 3), ("R_FILTER", filter_size), ("R_DET", 1)])
 
 
 _FILTER_GAINS = ("k_P", "k_I", "gyro_sigma", "attitude_sigma", "bias_walk")
@@ -76,7 +77,7 @@ _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
-_GAINS = ("K1", "K2", "J")  # a law's numbers, kernel inputs rather than compiled-in ones
+_GAINS = ("K1", "K2", "J", "K", "a")  # a law's numbers, kernel inputs, not compiled in
 _OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g")
 
 
@@ -158,9 +159,11 @@ def fast_symbolic_form(part, system, **kwargs):
 #         (18 + 6, with a fused outer loop),
 #         the parameters P: the gains (NP_LAW of the law, NP_OUTER of a fused outer
 #         loop), the core's numeric parameters (NP_CORE, at CORE_AT), the attitude
-#         filter's (NP_FILTER, at FILTER_AT), the gyro bias's walk per sample
-#         (walk sqrt(T), at BIAS_STEP_AT) and the held thrust of a loop without an outer
+#         filter's (NP_FILTER, at FILTER_AT), the law's least |det B| (MIN_DET_AT), the
+#         gyro bias's walk per sample (walk sqrt(T), at BIAS_STEP_AT) and the held thrust of a loop without an outer
 #         loop (1, at THRUST_AT)].
+# law(...) -> [tau (3), V, the law's SHOWN_OUTPUTS (NSHOWN), det B at DET_AT among them
+# where it shows it (CHECK_DET: a sample whose |det B| falls below P[MIN_DET_AT] stops)].
 # With an attitude filter (ESTIMATOR 2), filter_posterior([t, its state (NF), the
 # measured rates (3), the measured attitude (9), its gains]) -> its state after the
 # sample.
@@ -282,6 +285,7 @@ def sample_update(t, x, previous, noise, white, command, P):
     c = controller(t, previous, P)
     record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
+    record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
     w = core_input(t, record[R_CMD:R_CMD + 4])
     record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, w, P))
     record[R_REF:R_REF + 15] = sampled_reference(t, command)
@@ -345,8 +349,9 @@ def block_step(j, s, block, bias_block, command, ips_noise):
         record, x_next = sample_update(t, x, previous, noise, bias_white(bias_block, k),
                                        s[kept + K_CMD:kept + K_CMD + 18] if k == 0
                                        else command, P)
-        if not np.all(np.isfinite(x_next)):
-            # the loop blew up: keep sample k's record, hold its state and name it
+        if not (np.all(np.isfinite(x_next)) and abs(record[R_DET]) >= P[MIN_DET_AT]):
+            # the loop blew up, or its law met a state where it is singular: keep sample
+            # k's record, hold its state and name it
             for rest in range(k, NB):
                 out[records + rest * RECORD:records + (rest + 1) * RECORD] = record
                 out[xs + (rest + 1) * NC:xs + (rest + 2) * NC] = x
@@ -383,6 +388,7 @@ def prime(t, s, block, command, ips_noise):
     c = controller(t, record, P)
     record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
+    record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
     for k in range(NB):
         out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + k * NC:xs + (k + 1) * NC] = x
@@ -438,7 +444,8 @@ def observables_at(t, s):
     out[0:18] = state_at(t, s)
     out[18:22] = record[R_CMD:R_CMD + 4]
     out[22:25] = record[R_CMD + 1:R_CMD + 4]
-    out[25] = controller(t, record, s[PARAMETERS:])[3]
+    c = controller(t, record, s[PARAMETERS:])
+    out[25] = c[3]
     k = 26
     if not HAS_OUTER_LOOP:
         out[k:k + 15] = reference_at(t)
@@ -453,6 +460,8 @@ def observables_at(t, s):
         out[k:k + 12] = post[0:12]
         out[k + 12:k + 21] = measured_imu(t, record, s[PARAMETERS:])[0:9]
         out[k + 21:k + 30] = record[R_IMU:R_IMU + 9]
+        k += 30
+    out[k:k + NSHOWN] = c[4:4 + NSHOWN]
     return out
 
 
@@ -540,7 +549,12 @@ class InnerLoopKernel(LeafSystem):
             raise FastEngineUnavailable(
                 f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
                 f"for the fast engine ({_first_line(err)})") from None
-        functions.append(("law", _first_outputs(law, ["torque", "lyapunov"]), law.variables))
+        shown = tuple(getattr(controller, "SHOWN_OUTPUTS", ()))
+        functions.append(("law", _first_outputs(law, ["torque", "lyapunov", *shown]),
+                          law.variables))
+        shown_sizes = [len(law.outputs[n]) for n in shown]
+        check_det = "det_B" in shown
+        det_at = 4 + sum(shown_sizes[:shown.index("det_B")]) if check_det else 0
         kind, filter_form, initial_filter = 0, None, np.zeros(0)
         if isinstance(estimator, str):
             if estimator != "truth":
@@ -615,13 +629,14 @@ class InnerLoopKernel(LeafSystem):
         outer_size = (34 + trajectory_size + (3 if path_errors else 0)) if fused else 0
         estimate_size = 30 if kind == 2 else 0
         observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + outer_size \
-            + estimate_size
+            + estimate_size + sum(shown_sizes)
         # the gains are numbers the kernel reads from its state: one compiled kernel serves
         # every value of them
         filter_parameters = filter_form.parameter_values if filter_form is not None \
             else np.zeros(0)
         self.parameters = np.concatenate([law.parameter_values, outer_parameters,
                                           core.parameter_values, filter_parameters,
+                                          [float(getattr(controller, "min_det", 0.0))],
                                           [float(walk) * math.sqrt(self.period)],
                                           [float(thrust)]])
         record = self._sample.size()
@@ -639,7 +654,10 @@ class InnerLoopKernel(LeafSystem):
                      "ESTIMATOR": kind, "NF": initial_filter.size,
                      "NP_FILTER": len(filter_parameters),
                      "FILTER_AT": core_at + len(core.parameter_values),
+                     "MIN_DET_AT": len(self.parameters) - 3,
                      "BIAS_STEP_AT": len(self.parameters) - 2,
+                     "CHECK_DET": check_det, "DET_AT": det_at,
+                     "NSHOWN": sum(shown_sizes),
                      "THRUST_AT": len(self.parameters) - 1,
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "SUBSTEPS": self.substeps, "MAX_TURN": MAX_TURN_PER_STEP,
@@ -700,6 +718,9 @@ class InnerLoopKernel(LeafSystem):
                 self.layout.append(("path_errors", 3))
         if kind == 2:
             self.layout += [("estimate", 12), ("imu_attitude", 9), ("imu_truth", 9)]
+        self.layout += list(zip(shown, shown_sizes))
+        self._check_det = check_det
+        self._min_det_index = len(self.parameters) - 3
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", sum(size for _, size in self.layout), self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
@@ -752,8 +773,36 @@ class InnerLoopKernel(LeafSystem):
                                     self._ips_noise(context))
         failed = s[self._kept + _KEPT.offset("K_FAILED")]
         if failed < self.block:
+            self._check_law(self._state(context), s, j, int(failed))
             raise self._blow_up(s, j, int(failed))
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
+
+    def _record(self, s, k):
+        size = self._sample.size()
+        return s[self._records + k * size:self._records + (k + 1) * size]
+
+    def _check_law(self, before, s, j, k):
+        """Where sample k of block j stopped on the law's det B (`CHECK_DET`), the law's
+        own ValueError at that sample (its one line, at its instant), from the inputs it
+        read there (the record before: the previous block's last for k = 0)."""
+        if not self._check_det:
+            return
+        min_det = s[self._parameters_at + self._min_det_index]
+        if abs(self._record(s, k)[self._sample["R_DET"]][0]) >= min_det:
+            return
+        t = (j * self.block + k) * self.period
+        previous = (self._record(before, self.block - 1) if k == 0
+                    else self._record(s, k - 1)).copy()
+        read = self.kernels.law_input(t, previous, s[self._parameters_at:].copy())
+        ref = previous[self._sample["R_REF"]]
+        try:
+            self.controller.law(read[0:9].reshape(3, 3), read[9:12], ref[0:9].reshape(3, 3),
+                                ref[9:12], ref[12:15])
+        except ValueError as err:
+            err.event_time = t  # the reference's law fails at its own sample
+            raise
+        raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s on det B, "
+                           "which the law's own check passes")
 
     def _blow_up(self, s, j, k) -> BlowUp:
         """Sample k of block j came out non-finite (`kernel_blow_up`: the block's samples
@@ -761,8 +810,7 @@ class InnerLoopKernel(LeafSystem):
         nc, nb = self._nc, self.block
         slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(nb + 1)]
         samples = [((j * nb + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
-        size = self._sample.size()
-        record = s[self._records + k * size:self._records + (k + 1) * size]
+        record = self._record(s, k)
         t = samples[-1][0]
         w = self.kernels.core_input(t, record[self._sample["R_CMD"]].copy())
         P = s[self._parameters_at:].copy()
@@ -777,11 +825,9 @@ class InnerLoopKernel(LeafSystem):
         nc, nb = self._nc, self.block
         s[1 + nb * nc:1 + (nb + 1) * nc] = self.vehicle.core_state(x0)
         # the sample before the first holds the initial gyro bias and filter state
-        last = self._records + (nb - 1) * self._sample.size()
-        s[last + self._sample.offset("R_BIAS"):last + self._sample.offset("R_BIAS") + 3] = \
-            self._bias0
-        s[last + self._sample.offset("R_FILTER"):last + self._sample.size()] = \
-            self._initial_filter
+        last = s[self._records + (nb - 1) * self._sample.size():]  # a view
+        last[self._sample["R_BIAS"]] = self._bias0
+        last[self._sample["R_FILTER"]] = self._initial_filter
         s[self._parameters_at:] = self.parameters
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
 

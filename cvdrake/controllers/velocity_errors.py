@@ -23,8 +23,9 @@ and the torque makes g' = -K g exactly:
 
     Omega'* = B^-1 (-K g - A),   tau = J Omega'* + Omega x J Omega,
 
-with A and B from one forward pass of AutoDiffXd (4 directions: time along the flow and
-the three of Omega). On g = 0 the attitude obeys a first-order system (`reduced_rates`):
+with A and B from four forward passes of `Jet`s (time along the flow, then each direction
+of Omega), for any scalar type: float, AutoDiffXd and Expression (its symbolic form, which
+the fast engine compiles). On g = 0 the attitude obeys a first-order system (`reduced_rates`):
 Omega = Omega(R, R_d, Omega_d) solved from g = 0, e.g. for (2) Omega = E^T Omega_d - log E:
 the body rate of E is then -log E, so d/dt log E = -log E exactly and log E decays as e^-t
 for any reference.
@@ -37,14 +38,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.math import inv
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cvdrake.scalar import Jet, is_symbolic, value_of
 from cvdrake.so3 import distance, hat, log, vee
 
-__all__ = ["FRO_EXAMPLES", "fro_function", "FROmegaController", "check_A2", "A2Report",
-           "flow_derivatives"]
+__all__ = ["FRO_EXAMPLES", "fro_function", "FROmegaController", "FROmegaController_",
+           "check_A2", "A2Report", "flow_derivatives"]
 
 
 def _E(R, R_d):
@@ -89,81 +96,123 @@ def fro_function(name: str):
                          f"{', '.join(FRO_EXAMPLES)}") from None
 
 
+def _jets(X, dX):
+    """The Jets X + dX s (entry by entry, second derivative 0) of an array and its rate."""
+    X, dX = np.asarray(X, dtype=object), np.asarray(dX, dtype=object)
+    out = np.empty(X.shape, dtype=object)
+    for index in np.ndindex(X.shape):
+        out[index] = Jet(X[index], dX[index], 0.0 * dX[index])
+    return out
+
+
 def flow_derivatives(g, R, R_d, W, W_d, u_d, a=1.0):
-    """(g, A, B) at one float state: g, its rate A along the flow with Omega' = 0, and
-    B = dg/dOmega (3 x 3), from one AutoDiffXd pass (module doc)."""
-    def ad(value, grad):
-        return AutoDiffXd(float(value), np.asarray(grad, float))
+    """(g, A, B) at one state of any scalar type: g, its rate A along the flow with
+    Omega' = 0, and B = dg/dOmega (3 x 3), from four passes of Jets (module doc)."""
+    R, R_d = np.asarray(R), np.asarray(R_d)
+    W, W_d, u_d = np.asarray(W), np.asarray(W_d), np.asarray(u_d)
+    z33, z3 = 0.0 * R, 0.0 * W
+    flow = g(_jets(R, R @ hat(W)), _jets(R_d, R_d @ hat(W_d)), _jets(W, z3), _jets(W_d, u_d),
+             a)
+    value = np.array([e.v for e in flow])
+    A = np.array([e.d1 for e in flow])
+    B = np.empty((3, 3), dtype=value.dtype)
+    for k in range(3):
+        turned = g(_jets(R, z33), _jets(R_d, z33), _jets(W, z3 + np.eye(3)[k]), _jets(W_d, z3),
+                   a)
+        B[:, k] = [e.d1 for e in turned]
+    return value, A, B
 
-    R_dot, Rd_dot = R @ hat(W), R_d @ hat(W_d)
-    Rj = np.array([[ad(R[i, j], [R_dot[i, j], 0, 0, 0]) for j in range(3)] for i in range(3)])
-    Rdj = np.array([[ad(R_d[i, j], [Rd_dot[i, j], 0, 0, 0]) for j in range(3)]
-                    for i in range(3)])
-    Wj = np.array([ad(W[k], np.eye(4)[k + 1]) for k in range(3)])
-    Wdj = np.array([ad(W_d[k], [u_d[k], 0, 0, 0]) for k in range(3)])
-    out = g(Rj, Rdj, Wj, Wdj, a)
-    value = np.array([e.value() for e in out])
-    grads = np.array([e.derivatives() if e.derivatives().size else np.zeros(4) for e in out])
-    return value, grads[:, 0], grads[:, 1:4]
+
+def _det3(B):
+    return (B[0, 0] * (B[1, 1] * B[2, 2] - B[1, 2] * B[2, 1])
+            - B[0, 1] * (B[1, 0] * B[2, 2] - B[1, 2] * B[2, 0])
+            + B[0, 2] * (B[1, 0] * B[2, 1] - B[1, 1] * B[2, 0]))
 
 
-class FROmegaController(LeafSystem):
-    """The relative-degree-one controller of a function of F_{R,Omega} (module doc): the
-    torque that makes g' = -K g. Arguments: `function` ("1".."5" or g(R, R_d, W, W_d, a)),
-    `J` (3 x 3 or RigidBodyParams), `K` [1/s] (a number or 3 x 3), `a` (of example 4).
+@TemplateSystem.define("FROmegaController_", T_list=[float, AutoDiffXd, Expression],
+                       scope=sys.modules[__name__])
+def FROmegaController_(T):
+    class Impl(LeafSystem_[T]):
+        """The relative-degree-one controller of a function of F_{R,Omega} (module doc): the
+        torque that makes g' = -K g. Arguments: `function` ("1".."5" or
+        g(R, R_d, W, W_d, a)), `J` (3 x 3 or RigidBodyParams), `K` [1/s] (a number or
+        3 x 3), `a` (of example 4).
 
-    Input ports ``R`` (9), ``Omega`` (3) [rad/s], ``reference`` (15: R_d, Omega_d, u_d);
-    output ports ``torque`` (3) [N m], ``f`` (3: g), ``attitude_error`` (1: Lambda),
-    ``lyapunov`` (1: |g|^2 / 2), ``det_B`` (1). Float only (a plain LeafSystem): every
-    evaluation already runs an AutoDiffXd pass for A and B, so an AutoDiffXd version would
-    need nested derivatives. A state where |det B| falls below `min_det` raises ValueError
-    naming it (A2 fails there)."""
+        Input ports ``R`` (9), ``Omega`` (3) [rad/s], ``reference`` (15: R_d, Omega_d,
+        u_d); output ports ``torque`` (3) [N m], ``f`` (3: g), ``attitude_error`` (1:
+        Lambda), ``lyapunov`` (1: |g|^2 / 2), ``det_B`` (1). A float state where |det B|
+        falls below `min_det` raises ValueError naming it (A2 fails there); the symbolic
+        form shows det B (``det_B``) for an engine to check (`SHOWN_OUTPUTS`)."""
 
-    def __init__(self, function, *, J, K=5.0, a: float = 1.0, min_det: float = 1e-9):
-        super().__init__()
-        self.g = function if callable(function) else fro_function(function)
-        J = getattr(J, "J", J)
-        self.J = np.asarray(J, float).reshape(3, 3)
-        self.K = np.eye(3) * float(K) if np.isscalar(K) else np.asarray(K, float)
-        self.a, self.min_det = float(a), float(min_det)
-        self.R_port = self.DeclareVectorInputPort("R", 9)
-        self.Omega_port = self.DeclareVectorInputPort("Omega", 3)
-        self.reference_port = self.DeclareVectorInputPort("reference", 15)
-        self._memo = (None, None)
-        for name, size, index in (("torque", 3, 0), ("f", 3, 1), ("attitude_error", 1, 2),
-                                  ("lyapunov", 1, 3), ("det_B", 1, 4)):
-            self.DeclareVectorOutputPort(name, size, self._calc(index))
+        SHOWN_OUTPUTS = ("f", "det_B")
 
-    def _calc(self, index):
-        def calc(context, output: BasicVector):
-            output.SetFromVector(np.atleast_1d(self._evaluate(context)[index]))
-        return calc
+        def _construct(self, function, *, J, K=5.0, a: float = 1.0, min_det: float = 1e-9,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.function = function
+            self.g = function if callable(function) else fro_function(function)
+            J = getattr(J, "J", J)
+            self.J = np.asarray(J, float).reshape(3, 3)
+            self.K = np.eye(3) * float(K) if np.isscalar(K) else \
+                np.asarray(K, float).reshape(3, 3)
+            self.a, self.min_det = float(a), float(min_det)
+            self.R_port = self.DeclareVectorInputPort("R", 9)
+            self.Omega_port = self.DeclareVectorInputPort("Omega", 3)
+            self.reference_port = self.DeclareVectorInputPort("reference", 15)
+            self._memo = (None, None)
+            for name, size, index in (("torque", 3, 0), ("f", 3, 1),
+                                      ("attitude_error", 1, 2), ("lyapunov", 1, 3),
+                                      ("det_B", 1, 4)):
+                self.DeclareVectorOutputPort(name, size, self._calc(index),
+                                             prerequisites_of_calc={
+                                                 self.all_input_ports_ticket()})
 
-    def law(self, R, W, R_d, W_d, u_d):
-        """(torque, g, det B) at one state (float arrays)."""
-        g, A, B = flow_derivatives(self.g, R, R_d, W, W_d, u_d, self.a)
-        det = float(np.linalg.det(B))
-        if not abs(det) >= self.min_det:
-            raise ValueError(f"FROmegaController: dg/dOmega is singular (|det| = {abs(det):.2e})"
-                             f" at Lambda = {float(distance(R_d, R)):.4f}: A2 fails here")
-        W_dot = np.linalg.solve(B, -self.K @ g - A)
-        return self.J @ W_dot + np.cross(W, self.J @ W), g, det
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.function, J=other.J, K=other.K, a=other.a,
+                            min_det=other.min_det, converter=converter)
 
-    def check_start(self, R, R_d, Omega=np.zeros(3), Omega_d=np.zeros(3)):
-        """ValueError (one line) if the start is where A2 fails (dg/dOmega singular)."""
-        self.law(np.asarray(R, float), np.asarray(Omega, float), np.asarray(R_d, float),
-                 np.asarray(Omega_d, float), np.zeros(3))
+        def _calc(self, index):
+            def calc(context, output):
+                output.SetFromVector(np.atleast_1d(self._evaluate(context)[index]))
+            return calc
 
-    def _evaluate(self, context):
-        R = np.asarray(self.R_port.Eval(context), float).reshape(3, 3)
-        W = np.asarray(self.Omega_port.Eval(context), float)
-        ref = np.asarray(self.reference_port.Eval(context), float)
-        key = (R.tobytes(), W.tobytes(), ref.tobytes())
-        if self._memo[0] != key:
+        def law(self, R, W, R_d, W_d, u_d):
+            """(torque, g, det B) at one state (any scalar type; a float one where A2
+            fails raises ValueError)."""
+            g, A, B = flow_derivatives(self.g, R, R_d, W, W_d, u_d, self.a)
+            det = _det3(B)
+            if not is_symbolic(det) and not abs(value_of(det)) >= self.min_det:
+                raise ValueError(f"FROmegaController: dg/dOmega is singular (|det| = "
+                                 f"{abs(value_of(det)):.2e}) at Lambda = "
+                                 f"{float(value_of(distance(R_d, R))):.4f}: A2 fails here")
+            W_dot = inv(B) @ (-self.K @ g - A)
+            return self.J @ W_dot + hat(W) @ (self.J @ W), g, det
+
+        def check_start(self, R, R_d, Omega=np.zeros(3), Omega_d=np.zeros(3)):
+            """ValueError (one line) if the start is where A2 fails (dg/dOmega singular)."""
+            self.law(np.asarray(R, float), np.asarray(Omega, float), np.asarray(R_d, float),
+                     np.asarray(Omega_d, float), np.zeros(3))
+
+        def _evaluate(self, context):
+            R = np.asarray(self.R_port.Eval(context)).reshape(3, 3)
+            W = np.asarray(self.Omega_port.Eval(context))
+            ref = np.asarray(self.reference_port.Eval(context))
+            key = None
+            if R.dtype != object:  # float: evaluate once for all five outputs
+                key = (R.tobytes(), W.tobytes(), ref.tobytes())
+                if self._memo[0] == key:
+                    return self._memo[1]
             R_d, W_d, u_d = ref[:9].reshape(3, 3), ref[9:12], ref[12:15]
             torque, g, det = self.law(R, W, R_d, W_d, u_d)
-            self._memo = (key, (torque, g, distance(R_d, R), 0.5 * float(g @ g), det))
-        return self._memo[1]
+            result = (torque, g, distance(R_d, R), 0.5 * (g @ g), det)
+            if key is not None:
+                self._memo = (key, result)
+            return result
+
+    return Impl
+
+
+FROmegaController = FROmegaController_[None]
 
 
 @dataclass

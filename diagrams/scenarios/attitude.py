@@ -251,8 +251,9 @@ def _registered_law(config, law=None):
 
 def _build(config, make_law, label="", extra_logs=None):
     """The logged attitude loop of `config` around its vehicle block, its law from
-    `make_law(vehicle) -> (controller, rate [Hz])`; `extra_logs(builder, logs, controller,
-    period)` adds a law's own channels."""
+    `make_law(vehicle) -> (controller, rate [Hz])`; `extra_logs(builder, logs, law_port,
+    period)` adds a law's own channels, `law_port(name)` the port of the law's output
+    `name` (on the fast engine the inner loop's, for the law's `SHOWN_OUTPUTS`)."""
     noise = NoiseProfile.from_table(config["noise"])
     vehicle = _make_vehicle(config, noise)
     estimator = estimator_from_config(config, noise)
@@ -300,7 +301,8 @@ def _build(config, make_law, label="", extra_logs=None):
         add_estimate_logs(builder, logs, estimate_ports(builder, ref_loop.estimator, vehicle),
                           period)
     if extra_logs is not None:
-        extra_logs(builder, logs, controller, period)
+        extra_logs(builder, logs, (loop if engine == "fast" else controller).GetOutputPort,
+                   period)
     diagram = builder.Build()
     diagram.set_name(label)
     x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])

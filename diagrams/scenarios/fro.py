@@ -6,14 +6,13 @@
 The law `FROmegaController(fro.function, K = fro.K [1/s], a = fro.a)` makes g' = -K g exactly
 for g = vee(f) of example `fro.function` ("1".."5"), closed on the vehicle block's IMU at
 `fro.rate_hz` like the chapter-6 laws (the same keys otherwise: `vehicle`, `body`,
-`noise`, `estimator`, `initial`, `reference`, `thrust_fraction`). It runs on the reference
-engine. Metrics: those of the attitude scenarios (`attitude_metrics`) and `g_final` (|g| at
-the end). A state where the example's dg/dOmega is singular (A2 fails: example 5 at
+`noise`, `estimator`, `initial`, `reference`, `thrust_fraction`, `engine`). Metrics:
+those of the attitude scenarios (`attitude_metrics`) and `g_final` (|g| at the end). A state where the example's dg/dOmega is singular (A2 fails: example 5 at
 R = R_d) stops the run with one line.
 
 `fro-noise` compares the noise sensitivity of the law with (6.19) (`attitude.K1`, `K2`) on
 the start of `fro-stabilization`: `seeds` runs of each under the `noise` table (Table 4.1
-by default) with the same seeds (seed, seed + 1, ...), both on the reference engine, for
+by default) with the same seeds (seed, seed + 1, ...), both on the `engine` asked for, for
 20 s (the last 20 % lies after both transients: at 16 s the law's e^-t tail is below 1e-6).
 Metrics per law L (`fro`, `6.19`), mean and standard deviation over the seeds:
 `L_steady_state_attitude_error_mean|_sd`, `L_torque_rms_steady_mean|_sd` (the torque's RMS
@@ -52,7 +51,6 @@ def _defaults(base: str, function: str):
     d = copy.deepcopy(registered()[base].defaults)
     for key in ("attitude", "replay"):
         del d[key]
-    d["engine"] = "reference"
     d["fro"] = {"function": function, "K": 5.0, "a": 1.0, "rate_hz": 1000.0}
     return d
 
@@ -64,8 +62,8 @@ def _run(config, *, seed=0, progress=None, name=""):
         return (FROmegaController(p["function"], J=vehicle.body.J, K=p["K"], a=p["a"]),
                 p["rate_hz"])
 
-    def log_g(builder, logs, controller, period):
-        logs.add(builder, "g", controller.GetOutputPort("f"), ["g1", "g2", "g3"], period)
+    def log_g(builder, logs, law_port, period):
+        logs.add(builder, "g", law_port("f"), ["g1", "g2", "g3"], period)
 
     built, series = _run_attitude_loop(config, label=name, seed=seed, progress=progress,
                                        make_law=make_law, extra_logs=log_g)
@@ -85,7 +83,6 @@ def _register(name, summary, base, function, thesis):
         return _run(config, seed=seed, progress=progress, name=name)
 
     choices = {k: v for k, v in _CHOICES.items() if not k.startswith("attitude.")}
-    choices["engine"] = ["reference"]
     choices["fro.function"] = list(FRO_EXAMPLES)
     ranges = {k: v for k, v in _RANGES.items() if not k.startswith("attitude.")}
     ranges.update({"fro.K": (1e-6, 1e4), "fro.a": (-1e3, 1e3), "fro.rate_hz": (1.0, 1e5)})
@@ -121,7 +118,7 @@ def _noise_configs(config):
     common = {k: copy.deepcopy(config[k]) for k in
               ("duration", "log_period", "noise", "body", "initial", "reference", "integrator",
                "vehicle", "estimator", "filter", "thrust_fraction")}
-    common.update(engine="reference", replay=False)
+    common.update(engine=config["engine"], replay=False)
     fro = registered()["fro-stabilization"]
     base = registered()["attitude-stabilization"]
     return [("fro", fro.resolve({**common, "fro": dict(config["fro"])})),
@@ -135,6 +132,7 @@ def _simulate_noise(config, *, seed=0, progress=None):
     per = {law: {k: [] for k in _NOISE_METRICS} for law in NOISE_LAWS}
     lam = {law: [] for law in NOISE_LAWS}
     series, diagram = {}, None
+    engines, notes = set(), set()
     n = int(config["seeds"])
     for k in range(n):
         for law, cfg in runs:
@@ -146,7 +144,11 @@ def _simulate_noise(config, *, seed=0, progress=None):
                                                        progress=progress)
                 out = ScenarioOutput(diagram=built.diagram, series=run_series,
                                      metrics=attitude_metrics(run_series, cfg["duration"]),
-                                     sim_time_s=cfg["duration"])
+                                     sim_time_s=cfg["duration"], engine=built.engine,
+                                     engine_note=built.engine_note)
+            engines.add(out.engine)
+            if out.engine_note:
+                notes.add(out.engine_note)
             t, torque = out.series["torque"].t, out.series["torque"].data
             tail = t >= 0.8 * t[-1]
             values = {**out.metrics, "torque_rms_steady":
@@ -172,9 +174,8 @@ def _simulate_noise(config, *, seed=0, progress=None):
     return ScenarioOutput(
         diagram=diagram, series=series, metrics=metrics,
         sim_time_s=2 * n * config["duration"],
-        figures={"fro_noise": _noise_figure(lam, per, config)}, engine="reference",
-        engine_note="the F_R,Omega law runs on the reference engine; (6.19) with it, for "
-                    "the same noise draws")
+        figures={"fro_noise": _noise_figure(lam, per, config)}, engine="fast" if engines == {"fast"} else "reference",
+        engine_note="; ".join(sorted(notes)) or None)
 
 
 def _noise_figure(lam, per, config):

@@ -107,6 +107,34 @@ def test_a_loop_closed_on_an_estimator_with_a_walking_gyro_bias_agrees_on_both_e
         _assert_channels_agree(fast, ref, ["estimate", "imu_attitude", "imu_truth"])
 
 
+@pytest.mark.parametrize("name, extra", [
+    ("fro-flips", {"noise.profile": "table-4.1"}),
+    ("fro-stabilization", {"fro.function": "1", "fro.K": 4.0, "estimator": "mekf",
+                           **GYRO_BIAS})])
+def test_the_f_r_omega_law_agrees_on_both_engines(name, extra):
+    """The law's symbolic form (four Jet passes for A and B, its K, J and a as kernel data),
+    its g on the loop's port ``f``, on the IMU and on a filter."""
+    fast, ref = _both(name, extra, 2.0)
+    _assert_equivalent(fast, ref)
+    _assert_channels_agree(fast, ref, ["g", "torque"])
+
+
+def test_a_law_s_singular_state_stops_both_engines_with_the_same_line_at_the_same_time():
+    """Example 5 loses A2 on its way to R = R_d: the fast kernel stops the sample whose
+    |det B| falls below the law's bound and the law itself says why, as on the reference."""
+    stops = {}
+    for engine in ("fast", "reference"):
+        with pytest.raises(SimulationError) as info:
+            diagrams.run("fro-stabilization", {"fro.function": "5", "engine": engine},
+                         progress=False)
+        stops[engine] = info.value
+        assert stops[engine].result.engine == engine
+    fast, ref = stops["fast"], stops["reference"]
+    assert fast.status == ref.status == "stopped" and "A2 fails here" in fast.reason
+    assert fast.time == ref.time and 1.0 < fast.time < 10.0
+    assert fast.reason == ref.reason
+
+
 def test_what_the_fast_engine_cannot_run_runs_on_the_reference_engine_and_says_so():
     result = diagrams.run("attitude-stabilization", {"attitude.rate_hz": 500.0},
                           duration=6.0, progress=False)
