@@ -30,7 +30,7 @@ from cvdrake.analysis.linearize import period_map
 from cvdrake.controllers.position import OUTER_PERIOD
 from cvdrake.scalar import checked_number
 
-__all__ = ["hover_cascade", "cascade_spectrum", "simulate_offset", "bandwidth_sweep",
+__all__ = ["hover_cascade", "cascade_spectrum", "hover_mass_sensitivity", "simulate_offset", "bandwidth_sweep",
            "HoverEquilibrium", "cascade_lyapunov", "hover_filter", "filter_spectra",
            "filter_gain_sweep", "FILTER_WALK", "SWEEP_POINTS", "SWEEP_BIAS_ERROR"]
 
@@ -91,11 +91,14 @@ def hover_filter(kind, k_P=None, k_I=None, b0=None):
 
 
 
-def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True, estimator=None):
+def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True, estimator=None,
+                  plant="compiled"):
     """(diagram, cascade, initialize) of the noise-free hover cascade with the gains of the
     module doc, started `offset` [m] from its hover point; `omega_terms`: the outer loop
     passes Omega_d, Omega_d' to the inner loop; `estimator`: an attitude filter system
-    (`hover_filter`) or None."""
+    (`hover_filter`) or None; `plant`: "compiled" (the vehicle's continuous part in C++,
+    its numbers frozen) or "python" (the body a numeric parameter of its Context, for
+    derivatives with respect to it, `hover_mass_sensitivity`)."""
     from cvdrake.diagrams.cascade import build_cascade, cascade_defaults, trajectory_table
 
     target = np.array([0.0, 0.0, -1.0])
@@ -105,6 +108,7 @@ def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True, estim
                  "rotvec": [0.0, 0.0, 0.0]})
     cfg["noise"]["profile"] = "none"
     cfg["engine"] = "reference"  # the period map is taken on the scalar-generic diagram
+    cfg["plant"] = plant
     cfg["attitude"].update(K1=w_i ** 2, K2=2.0 * w_i)
     cfg["position"].update(k_x=w_o ** 2, k_v=2.0 * w_o, omega_terms=bool(omega_terms))
     build = build_cascade(cfg, label="hover cascade", estimator=estimator)
@@ -122,12 +126,13 @@ def _clocks(Phi):
     return out
 
 
-def _settled_hover(w_o, w_i, omega_terms, estimator=None):
+def _settled_hover(w_o, w_i, omega_terms, estimator=None, plant="compiled"):
     """(diagram, context) of the hover cascade after 0.5 s: motors and holds at their
     hover values, on a period boundary."""
     from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, make_simulator, prime_sample_holds
 
-    diagram, _, init = hover_cascade(w_o, w_i, omega_terms=omega_terms, estimator=estimator)
+    diagram, _, init = hover_cascade(w_o, w_i, omega_terms=omega_terms, estimator=estimator,
+                                     plant=plant)
     sim = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
     ctx = sim.get_mutable_context()
     init(ctx)
@@ -155,6 +160,26 @@ def cascade_spectrum(w_o, w_i=10.0, omega_terms=True, estimator=None):
             "spectral_radius": float(np.max(np.abs(mu))), "stable": bool(np.max(np.abs(mu)) < 1),
             "states": len(keep), "deadbeat_modes": int(len(mu) - len(live)),
             "slowest": s[:6], "continuous_equivalents": s, "mu": mu}
+
+
+def hover_mass_sensitivity(w_o=2.0, w_i=10.0, count=3):
+    """The hover cascade's (on the Python plant) period map's `count` slowest eigenvalues
+    and their derivatives with respect to the flown body's mass m [kg] (the controllers
+    keep their model's): how far the loop's time scales move per kg of unmodelled payload
+    (`eigenvalue_sensitivity`). A dict: `mu`, `dmu_dm` [1/kg], and for a check `diagram`,
+    `context`, `group` (the mass's numeric parameter group, entry 0), `linearization` and
+    its `so3_offsets`."""
+    from cvdrake.analysis.linearize import eigenvalue_sensitivity, parameter_group
+
+    diagram, ctx = _settled_hover(w_o, w_i, True, plant="python")
+    plant = diagram.GetSubsystemByName("vehicle").GetSubsystemByName("core") \
+        .GetSubsystemByName("rigid_body")
+    group = parameter_group(diagram, plant)
+    R_at = _rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())
+    lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=tuple(R_at))
+    mu, dmu = eigenvalue_sensitivity(diagram, ctx, OUTER_PERIOD, (group, 0), lin, count=count)
+    return {"mu": mu, "dmu_dm": dmu, "diagram": diagram, "context": ctx, "group": group,
+            "linearization": lin, "so3_offsets": tuple(R_at)}
 
 
 class HoverEquilibrium:

@@ -30,7 +30,8 @@ from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 
 from cvdrake.so3 import hat
 
-__all__ = ["Linearization", "tangent_basis", "linearize", "period_map", "modes"]
+__all__ = ["Linearization", "tangent_basis", "linearize", "period_map", "modes",
+           "eigenvalue_sensitivity", "parameter_group"]
 
 
 @dataclass
@@ -123,31 +124,41 @@ def linearize(system, context, *, so3_offsets=(), names=None, input_port=None,
     return Linearization(A, B, C, D, E, labels)
 
 
+def _state_of(context):
+    """The continuous state followed by the discrete state groups, one vector."""
+    return np.concatenate([context.get_continuous_state_vector().CopyToVector()] + [
+        context.get_discrete_state(i).CopyToVector()
+        for i in range(context.num_discrete_state_groups())])
+
+
+def _flow(ad, context, x0, period, parameter=None):
+    """The state (AutoDiffXd) after `period` s of the AutoDiffXd twin `ad` from `context`'s
+    time and parameters at the state `x0` (AutoDiffXd entries), with the numeric parameter
+    entry `parameter` = (group, index, its AutoDiffXd value) set in it."""
+    ctx = ad.CreateDefaultContext()
+    ctx.SetTimeStateAndParametersFrom(context)
+    if parameter is not None:
+        group, index, value = parameter
+        ctx.get_mutable_numeric_parameter(group).SetAtIndex(index, value)
+    k = context.get_continuous_state_vector().size()
+    ctx.SetContinuousState(x0[:k])
+    for i in range(context.num_discrete_state_groups()):
+        n = context.get_discrete_state(i).size()
+        ctx.SetDiscreteState(i, x0[k:k + n])
+        k += n
+    sim = Simulator_[AutoDiffXd](ad, ctx)
+    sim.Initialize()
+    sim.AdvanceTo(context.get_time() + period)
+    return _state_of(sim.get_context())
+
+
 def period_map(system, context, period, *, so3_offsets=(), names=None):
     """The discrete map over one `period` of a loop with continuous and discrete state
     (module doc), by simulating `system` on AutoDiffXd from `context`. The state is the
     continuous state followed by the discrete state groups."""
-    ad = system.ToAutoDiffXd()
-    ctx = ad.CreateDefaultContext()
-    ctx.SetTimeStateAndParametersFrom(context)
-    xc = context.get_continuous_state_vector().CopyToVector()
-    groups = [context.get_discrete_state(i).CopyToVector()
-              for i in range(context.num_discrete_state_groups())]
-    x0 = np.concatenate([xc] + groups)
+    x0 = _state_of(context)
     n = len(x0)
-    seeded = InitializeAutoDiff(x0).reshape(-1)
-    ctx.SetContinuousState(seeded[:len(xc)])
-    k = len(xc)
-    for i, g in enumerate(groups):
-        ctx.SetDiscreteState(i, seeded[k:k + len(g)])
-        k += len(g)
-    sim = Simulator_[AutoDiffXd](ad, ctx)
-    sim.Initialize()
-    sim.AdvanceTo(context.get_time() + period)
-    end = sim.get_context()
-    xs = [end.get_continuous_state_vector().CopyToVector()] + [
-        end.get_discrete_state(i).CopyToVector() for i in range(len(groups))]
-    x1 = np.concatenate(xs)
+    x1 = _flow(system.ToAutoDiffXd(), context, InitializeAutoDiff(x0).reshape(-1), period)
     Phi = np.array([e.derivatives() if e.derivatives().size else np.zeros(n)
                     for e in x1]).reshape(n, n)
     E, labels = tangent_basis(x0, so3_offsets, names)
@@ -157,3 +168,86 @@ def period_map(system, context, period, *, so3_offsets=(), names=None):
                          period=float(period),
                          extra={"drift": float(np.max(np.abs(ExtractValue(x1).reshape(-1)
                                                              - x0)))})
+
+
+def parameter_group(diagram, system) -> int:
+    """The number, among the numeric parameter groups of `diagram`'s root context, of the
+    first group of its subsystem `system` (at any depth): Drake numbers them leaf by leaf
+    in the order of the subsystems. ValueError if `system` is not inside `diagram`."""
+    from pydrake.systems.framework import Diagram
+
+    count = 0
+
+    def walk(parent):
+        nonlocal count
+        for child in parent.GetSystems():
+            if child is system:
+                return True
+            if isinstance(child, Diagram):
+                if walk(child):
+                    return True
+            else:
+                count += child.num_numeric_parameter_groups()
+        return False
+
+    if not walk(diagram):
+        raise ValueError(f"parameter_group: {system.get_name()!r} is not inside "
+                         f"{diagram.get_name()!r}")
+    return count
+
+
+def eigenvalue_sensitivity(system, context, period, parameter, lin=None, *, count=2,
+                           so3_offsets=(), step=1e-6):
+    """(mu, dmu/dp): the `count` eigenvalues of the period map (`period_map`, or `lin` if
+    given) of largest modulus below 1 - 1e-9 (a state that only keeps time sits at 1) and
+    their derivatives with respect to the numeric parameter entry `parameter` = (group,
+    index) of `context` (the root context's groups, in Drake's order; e.g. a body's mass):
+    dmu = w^T (dA/dp) v / (w^T v) with v, w mu's right and left eigenvectors (for a
+    repeated eigenvalue, the eigenvalues of that matrix on its eigenspace), and
+    (dA/dp) v from AutoDiffXd in p alone along a central difference of the state in the
+    direction E v (`step` relative to the state's scale): four simulations per eigenvalue,
+    a second derivative that AutoDiffXd's first order cannot give in one pass."""
+    group, index = parameter
+    if lin is None:
+        lin = period_map(system, context, period, so3_offsets=so3_offsets)
+    A, E = lin.A, lin.basis
+    mu, V = np.linalg.eig(A)
+    order = [i for i in np.argsort(-np.abs(mu)) if abs(mu[i]) < 1.0 - 1e-9][:count]
+    left_mu, W = np.linalg.eig(A.T)
+    ad = system.ToAutoDiffXd()
+    x0 = _state_of(context)
+    p = float(context.get_numeric_parameter(group).GetAtIndex(index))
+    seeded = (group, index, AutoDiffXd(p, np.ones(1)))
+    h = step * max(1.0, float(np.max(np.abs(x0))))
+    E_plus = np.linalg.pinv(E)
+
+    def dA_along(direction):  # (dA/dp) applied to a real reduced direction
+        sides = []
+        for sign in (1.0, -1.0):
+            x = np.array([AutoDiffXd(v, np.zeros(1)) for v in x0 + sign * h * (E @ direction)])
+            x1 = _flow(ad, context, x, period, seeded)
+            sides.append(np.array([e.derivatives()[0] if e.derivatives().size else 0.0
+                                   for e in x1]))
+        return E_plus @ ((sides[0] - sides[1]) / (2.0 * h))
+
+    values, rates, done = [], [], {}
+    for i in order:
+        # a repeated eigenvalue (a symmetry: two axes alike) has an eigenspace, not a
+        # vector: its derivatives are the eigenvalues of (W^T V)^-1 W^T (dA/dp) V there
+        tol = 1e-7 * max(1.0, abs(mu[i]))
+        right = [j for j in range(len(mu)) if abs(mu[j] - mu[i]) < tol]
+        key = right[0]
+        if key not in done:
+            left = [j for j in range(len(left_mu)) if abs(left_mu[j] - mu[i]) < tol]
+            if len(left) != len(right):
+                raise ValueError(f"eigenvalue_sensitivity: the eigenvalue {mu[i]:.6g} is "
+                                 "defective (fewer eigenvectors than its multiplicity)")
+            Vc, Wc = V[:, right], W[:, left]
+            dAV = np.column_stack([dA_along(v.real) + 1j * dA_along(v.imag)
+                                   if np.any(v.imag) else dA_along(v.real).astype(complex)
+                                   for v in Vc.T])
+            D = np.linalg.solve(Wc.T @ Vc, Wc.T @ dAV)
+            done[key] = list(np.sort_complex(np.linalg.eigvals(D)))
+        values.append(mu[i])
+        rates.append(complex(done[key].pop(0)))
+    return np.array(values), np.array(rates)

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from cvdrake.analysis.cascade import cascade_spectrum, hover_cascade, simulate_offset
 from cvdrake.analysis.linearize import period_map
@@ -81,3 +82,30 @@ def test_the_sampled_lyapunov_check_certifies_a_set_inside_the_simulated_region(
     box, alone = report["sampled_extent"]["bounding_box"], report["sampled_extent"]["alone"]
     assert 0.0 < alone["attitude_deg"] <= box["attitude_deg"] < 60.0
     assert 0.0 < alone["position_m"] <= box["position_m"] < 1.0
+
+
+def test_the_period_map_s_eigenvalues_move_with_the_mass_as_autodiff_says():
+    """d(mu)/dm of the hover cascade's slowest eigenvalues: AutoDiffXd in the mass (a
+    numeric parameter of the plant's Context) along central differences of the state,
+    against central differences in the mass of AutoDiffXd period maps (an independent
+    route). The two slowest are alike in x and y (a repeated eigenvalue)."""
+    from cvdrake.analysis.cascade import hover_mass_sensitivity
+    from cvdrake.analysis.linearize import period_map
+    from cvdrake.controllers.position import OUTER_PERIOD
+
+    s = hover_mass_sensitivity(count=3)
+    ctx, group = s["context"], s["group"]
+    m = ctx.get_numeric_parameter(group).GetAtIndex(0)
+    assert m == pytest.approx(1.65)  # the quadrotor's mass: the group found is the body's
+    h = 1e-4 * m
+    eigenvalues = []
+    for sign in (1.0, -1.0):
+        shifted = ctx.Clone()
+        shifted.get_mutable_numeric_parameter(group).SetAtIndex(0, m + sign * h)
+        eigenvalues.append(np.linalg.eigvals(period_map(
+            s["diagram"], shifted, OUTER_PERIOD, so3_offsets=s["so3_offsets"]).A))
+    for mu, dmu in zip(s["mu"], s["dmu_dm"]):
+        ends = [e[np.argmin(np.abs(e - mu))] for e in eigenvalues]
+        finite = (ends[0] - ends[1]) / (2.0 * h)
+        assert abs(dmu) > 1e-3  # the mass moves them
+        assert dmu == pytest.approx(finite, rel=1e-3, abs=1e-6)
