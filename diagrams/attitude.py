@@ -43,9 +43,11 @@ def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4
 
 @dataclass
 class AttitudeLoop:
-    """The parts of an attitude loop: controller, reference (None when fed by a port), plant
-    or vehicle block, the true state and applied torque ports, the attitude filter between
-    the IMU and the controller (None: the raw IMU) (`diagram` is set once built)."""
+    """The parts of an attitude loop: controller, reference (None when fed by a port or on
+    the fast engine), plant or vehicle block (the fast engine's `SampledInnerLoop`), the
+    true state and applied torque ports, the attitude filter between the IMU and the
+    controller (None: the raw IMU), the reference, V and estimate ports, the engine that
+    runs and why not the one asked for (`diagram` is set once built)."""
 
     controller: object
     reference: object
@@ -54,6 +56,20 @@ class AttitudeLoop:
     torque_port: object
     diagram: object = None
     estimator: object = None
+    reference_port: object = None  # the attitude reference (15) the law follows
+    lyapunov_port: object = None  # the law's V (1)
+    engine: str = "reference"
+    engine_note: str | None = None
+
+    def estimate_channels(self, builder) -> dict | None:
+        """The ESTIMATE_COLUMNS channels' ports of a loop closed on an attitude filter (None
+        without one): the fast kernel's own, or on the reference engine built into
+        `builder` from the filter and the vehicle block (`estimate_ports`, once)."""
+        if self.estimator is None:
+            return None
+        if self.plant_or_vehicle.HasOutputPort("estimate"):
+            return {n: self.plant_or_vehicle.GetOutputPort(n) for n in ESTIMATE_COLUMNS}
+        return estimate_ports(builder, self.estimator, self.plant_or_vehicle)
 
     def set_state(self, root_context, x0):
         """Set the rigid-body state (18) of the loop."""
@@ -139,7 +155,61 @@ def build_attitude_loop(controller, reference: ReferenceSpec, **kwargs) -> Attit
 def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
                       body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
                       control_period: float = IMU_PERIOD, thrust=0.0,
-                      compiled: bool = True, command_in=None, estimator=None) -> AttitudeLoop:
+                      compiled: bool = True, command_in=None, estimator=None,
+                      engine: str = "reference", log_period=None) -> AttitudeLoop:
+    """The loop of `_add_reference_loop` (same arguments) on the `engine` asked for:
+    "reference", or "fast": one `cvdrake.diagrams.fast.SampledInnerLoop` kernel for a
+    vehicle block with its own attitude reference (a ReferenceSpec), a thrust in newtons
+    and the vehicle's own command input, its outputs logged every `log_period` s (a
+    multiple of its samples, where they are exact; None: not checked); where the fast
+    engine cannot run the loop, the reference engine with the loop's `engine_note` saying
+    why (`on_engine`)."""
+    from cvdrake.diagrams.fast import (
+        FastEngineUnavailable,
+        add_fast_inner_loop,
+        check_log_period,
+        on_engine,
+    )
+
+    def fast():
+        if log_period is not None:
+            check_log_period(log_period)
+        if vehicle is None:
+            raise FastEngineUnavailable("the fast engine runs a vehicle block's sampled "
+                                        "loop, not the bare rigid body in continuous time")
+        if not (isinstance(reference, ReferenceSpec) and isinstance(thrust, (int, float))
+                and command_in is None):
+            raise FastEngineUnavailable("the fast engine runs a loop with its own attitude "
+                                        "reference, a constant thrust and the vehicle's own "
+                                        "command input")
+        block = make_vehicle(vehicle, noise=noise, compiled=compiled) \
+            if isinstance(vehicle, str) else vehicle
+        loop, _ = add_fast_inner_loop(builder, block, controller, block.noise,
+                                      reference=reference, thrust=float(thrust),
+                                      period=control_period, estimator=estimator)
+        return AttitudeLoop(controller, None, loop, loop.GetOutputPort("state"),
+                            loop.GetOutputPort("torque"),
+                            estimator=None if isinstance(estimator, str) else estimator,
+                            reference_port=loop.GetOutputPort("reference"),
+                            lyapunov_port=loop.GetOutputPort("lyapunov"))
+
+    def reference_engine():
+        return _add_reference_loop(builder, controller, reference, vehicle=vehicle, body=body,
+                                   noise=noise, control_period=control_period,
+                                   thrust=thrust, compiled=compiled, command_in=command_in,
+                                   estimator=estimator)
+
+    loop, chosen, note = on_engine(engine, fast, reference_engine)
+    loop.engine, loop.engine_note = chosen, note
+    return loop
+
+
+def _add_reference_loop(builder, controller, reference, *, vehicle="satellite",
+                        body: RigidBodyParams | None = None,
+                        noise: NoiseProfile | None = None,
+                        control_period: float = IMU_PERIOD, thrust=0.0,
+                        compiled: bool = True, command_in=None,
+                        estimator=None) -> AttitudeLoop:
     """Close the loop of `controller` around `vehicle` (a name of `cvdrake.diagrams.vehicles`, a
     VehicleDiagram, or None for the bare rigid body `body` in continuous time), inside
     `builder`. `reference`: a ReferenceSpec, or an output port giving the 15-vector
@@ -218,4 +288,6 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
     builder.Connect(torque, mux.get_input_port(1))
     builder.Connect(mux.get_output_port(0), command_in if command_in is not None
                     else default_in)
-    return AttitudeLoop(controller, ref, loop_plant, state, torque, estimator=estimator)
+    return AttitudeLoop(controller, ref, loop_plant, state, torque, estimator=estimator,
+                        reference_port=ref_port,
+                        lyapunov_port=controller.GetOutputPort("lyapunov"))

@@ -57,8 +57,11 @@ def fuzz_cases(n=CASES, seed=SEED):
 
 def _status(name, overrides, engine):
     config = {**overrides, "engine": engine}
-    if "settle_time" in get_scenario(name).defaults:
+    defaults = get_scenario(name).defaults
+    if "settle_time" in defaults:
         config["settle_time"] = 0.0
+    if "flips_duration" in defaults:  # a scenario of two runs: both short
+        config["flips_duration"] = DURATION
     try:
         r = diagrams.run(name, config, duration=DURATION, plots=False, progress=False,
                          max_wall=120.0)

@@ -43,24 +43,17 @@ from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
 from cvdrake.vehicles import vehicle_names
 from cvdrake.diagrams.attitude import (
-    ESTIMATE_COLUMNS,
     ESTIMATOR_RANGES,
     ESTIMATORS,
     FILTER_TABLE,
     add_attitude_loop,
     add_estimate_logs,
-    estimate_ports,
     estimator_from_config,
     make_attitude_controller,
     noise_table,
 )
 from cvdrake.diagrams.config import ConfigError, as_matrix
-from cvdrake.diagrams.fast import (
-    ENGINES,
-    add_fast_inner_loop,
-    check_log_period,
-    on_engine,
-)
+from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.metrics import (
     attitude_errors,
     estimation_metrics,
@@ -262,53 +255,30 @@ def _build(config, make_law, label="", extra_logs=None):
     body = vehicle.body
     reference = _reference(config["reference"])
     thrust = config["thrust_fraction"] * body.m * body.g
-
-    def fast():
-        check_log_period(config["log_period"])
-        return add_fast_inner_loop(builder, vehicle, controller, noise, reference=reference,
-                                   thrust=thrust, period=1.0 / rate_hz,
-                                   estimator=estimator)[0]
-
-    def reference_engine():
-        nonlocal builder
-        builder = DiagramBuilder()  # whatever the fast engine had added is dropped
-        return add_attitude_loop(builder, controller, reference, vehicle=vehicle,
-                                 control_period=1.0 / rate_hz, thrust=thrust,
-                                 estimator=estimator)
-
-    loop, engine, note = on_engine(config["engine"], fast, reference_engine)
-    if engine == "fast":
-        ref_port = loop.GetOutputPort("reference")
-        state, torque, lyapunov, plant = (loop.GetOutputPort("state"),
-                                          loop.GetOutputPort("torque"),
-                                          loop.GetOutputPort("lyapunov"), loop)
-    else:
-        ref_loop = loop
-        ref_port = ref_loop.reference.get_output_port(0)
-        state, torque, lyapunov, plant = (ref_loop.state_port, ref_loop.torque_port,
-                                          controller.GetOutputPort("lyapunov"),
-                                          ref_loop.plant_or_vehicle)
+    loop = add_attitude_loop(builder, controller, reference, vehicle=vehicle,
+                             control_period=1.0 / rate_hz, thrust=thrust,
+                             estimator=estimator, engine=config["engine"],
+                             log_period=config["log_period"])
+    engine, note = loop.engine, loop.engine_note
     logs = Logs()
     period = config["log_period"]
-    logs.add(builder, "state", state, RIGID_BODY_STATE_NAMES, period)
-    logs.add(builder, "reference", ref_port, _REF_COLUMNS, period)
-    logs.add(builder, "torque", torque, ["tau_x", "tau_y", "tau_z"], period)
-    logs.add(builder, "lyapunov", lyapunov, ["V"], period)
-    if engine == "fast" and loop.HasOutputPort("estimate"):
-        add_estimate_logs(builder, logs, {n: loop.GetOutputPort(n) for n in ESTIMATE_COLUMNS},
-                          period)
-    elif engine != "fast" and ref_loop.estimator is not None:
-        add_estimate_logs(builder, logs, estimate_ports(builder, ref_loop.estimator, vehicle),
-                          period)
+    logs.add(builder, "state", loop.state_port, RIGID_BODY_STATE_NAMES, period)
+    logs.add(builder, "reference", loop.reference_port, _REF_COLUMNS, period)
+    logs.add(builder, "torque", loop.torque_port, ["tau_x", "tau_y", "tau_z"], period)
+    logs.add(builder, "lyapunov", loop.lyapunov_port, ["V"], period)
+    estimates = loop.estimate_channels(builder)
+    if estimates is not None:
+        add_estimate_logs(builder, logs, estimates, period)
     if extra_logs is not None:
-        extra_logs(builder, logs, (loop if engine == "fast" else controller).GetOutputPort,
-                   period)
+        extra_logs(builder, logs, (loop.plant_or_vehicle if engine == "fast"
+                                   else controller).GetOutputPort, period)
     diagram = builder.Build()
     diagram.set_name(label)
     x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
     R_d0 = reference_at(reference, 0.0)[0]
     controller.check_start(x0[0:9].reshape(3, 3), R_d0)
-    return _Built(diagram, plant, logs, lambda ctx: loop.set_state(ctx, x0), engine, note)
+    return _Built(diagram, loop.plant_or_vehicle, logs, lambda ctx: loop.set_state(ctx, x0),
+                  engine, note)
 
 
 def _run(config, *, law=None, label="", seed=0, progress=None, make_law=None,

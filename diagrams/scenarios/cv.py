@@ -566,7 +566,10 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
         {}, None
     engines, notes = set(), []
     for vehicle_name in _other_vehicles():
-        vehicle = make_vehicle(vehicle_name, compiled=True)
+        # a continuous law (period 0) reads the state the law drives: the compiled core
+        # shows all its outputs as one vector fed through from its input, which Drake
+        # takes for an algebraic loop; the Python core shows the state as state
+        vehicle = make_vehicle(vehicle_name, compiled=c["period"] > 0)
         body, model = vehicle.body, vehicle.model
         rank = input_rank(model, body)
         controller = cv_path_following(path, body=body, gains=gains,

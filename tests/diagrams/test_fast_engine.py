@@ -295,6 +295,38 @@ def test_the_loop_builders_choose_the_engine_and_say_why_they_fell_back():
         build_cv_loop(path, cv_path_following(path), engine="numba")
 
 
+def test_a_continuous_law_on_the_vehicle_blocks_runs_on_the_reference_engine():
+    """controller.period = 0 on the other vehicles: the fast engine says why not, and the
+    reference closes the loop on each block's Python core (the compiled core's one output
+    vector would read as an algebraic loop)."""
+    r = diagrams.run("cv-other-vehicles", {"controller.period": 0.0}, duration=0.3,
+                     progress=False, plots=False)
+    assert r.engine == "reference" and "not continuous feedback" in r.engine_note
+    assert r.status in ("ok", "unsettled")
+
+
+def test_the_attitude_loop_builder_chooses_the_engine_and_says_why_it_fell_back():
+    from cvdrake.attitude_filters import ComplementaryFilter
+    from cvdrake.controllers import attitude_law
+    from cvdrake.diagrams.attitude import build_attitude_loop
+    from cvdrake.params import RigidBodyParams
+    from cvdrake.references import constant
+
+    def law():
+        return attitude_law("6.19", J=RigidBodyParams().J)
+
+    loop = build_attitude_loop(law(), constant(), vehicle="satellite", engine="fast",
+                               estimator=ComplementaryFilter())
+    assert (loop.engine, loop.engine_note) == ("fast", None)
+    assert loop.plant_or_vehicle.kernel.estimator is loop.estimator
+    loop = build_attitude_loop(law(), constant(), vehicle=None, body=RigidBodyParams(),
+                               engine="fast")
+    assert loop.engine == "reference" and "continuous time" in loop.engine_note
+    loop = build_attitude_loop(law(), constant(), vehicle="satellite", engine="fast",
+                               log_period=0.0015)
+    assert loop.engine == "reference" and "multiples of 1 ms" in loop.engine_note
+
+
 def test_the_fast_car_loop_checks_the_law_s_guard_like_the_reference():
     from cvdrake.diagrams.car import build_car_loop
     from cvdrake.diagrams.simulation import simulate
