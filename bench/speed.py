@@ -18,7 +18,8 @@ Cascade scenarios score their errors after `settle_time`; a default beyond half 
 family's duration is brought to that half.
 
 Changed numbers: per family, a 0.5 s fast run after its benchmark runs with numbers a
-user varies (`CHANGED_NUMBERS`: the body, a model error, gains), with the count of kernel
+user varies (`CHANGED_NUMBERS`: the body, a model error, gains, a trajectory's or a
+reference's numbers), with the count of kernel
 modules it made that the process had not loaded (each one code to compile; 0 expected)
 and its wall time.
 
@@ -64,9 +65,11 @@ FAMILIES = [
 ]
 BASELINE_DURATION_S = 20.0
 CHANGED_NUMBERS = {
-    "attitude-flips": {"body.J": [0.02, 0.025, 0.03], "attitude.K1": [30.0, 30.0, 30.0]},
+    "attitude-flips": {"body.J": [0.02, 0.025, 0.03], "attitude.K1": [30.0, 30.0, 30.0],
+                       "reference.rate": 2.0},
     "cascade-tracking-circle": {"body.m": 1.71, "plant_scale.J": [1.05, 0.95, 1.0],
-                                "position.k_x": 5.0},
+                                "position.k_x": 5.0, "trajectory.speed": 3.0,
+                                "trajectory.radius": 1.2},
     "cascade-pathfollow-circle": {"body.m": 1.71, "position.k_x": 5.0},
     "demo": {"body.m": 1.71, "body.k_t": 0.05},
     "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0], "noise.scale": 50.0},

@@ -31,13 +31,14 @@ the snap stays bounded); a speed of 0 is a hover at the start point.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 from pydrake.symbolic import if_then_else
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.scalar import Jet, as_vector, cos, is_symbolic, sin, value_of
@@ -47,7 +48,9 @@ __all__ = ["ReferenceSpec", "constant", "sinusoid", "flips", "from_function",
            "reference_at", "AttitudeReference", "AttitudeReference_", "REFERENCE_SIZE",
            "REFERENCE_KINDS", "TrajectorySpec", "TRAJECTORY_KINDS", "hover_at", "circle",
            "line", "figure_eight", "trajectory_function", "trajectory_at", "initial_heading",
-           "trajectory_size", "PositionTrajectory", "PositionTrajectory_", "TRAJECTORY_SIZE"]
+           "trajectory_size", "PositionTrajectory", "PositionTrajectory_", "TRAJECTORY_SIZE",
+           "trajectory_numbers", "with_numbers", "reference_numbers",
+           "with_reference_numbers"]
 
 REFERENCE_SIZE = 15
 REFERENCE_KINDS = ("constant", "sinusoid", "flips", "function")
@@ -133,25 +136,54 @@ def reference_at(spec: ReferenceSpec, t):
     raise ValueError(f"unknown reference kind {spec.kind!r}")
 
 
+def reference_numbers(spec: ReferenceSpec) -> np.ndarray:
+    """An attitude reference's numbers as one vector (15): R0 row-major (9), axis (3; 0
+    but for a sinusoid or flips), amplitude [rad], frequency [rad/s], rate [rad/s]
+    (`with_reference_numbers` reads them back)."""
+    axis = np.zeros(3) if spec.axis is None else np.asarray(spec.axis, float)
+    return np.concatenate([np.asarray(spec.R0, float).reshape(9), axis,
+                           [spec.amplitude, spec.frequency, spec.rate]])
+
+
+def with_reference_numbers(spec: ReferenceSpec, numbers) -> ReferenceSpec:
+    """`spec` with the numbers `numbers` (`reference_numbers`' layout, any scalar type);
+    its kind and function are its structure."""
+    n = list(numbers)
+    return dataclasses.replace(
+        spec, R0=np.array(n[0:9]).reshape(3, 3),
+        axis=None if spec.axis is None else np.array(n[9:12]), amplitude=n[12],
+        frequency=n[13], rate=n[14])
+
+
 @TemplateSystem.define("AttitudeReference_", scope=sys.modules[__name__])
 def AttitudeReference_(T):
     class Impl(LeafSystem_[T]):
         """Source of the exosystem (6.4). Output port ``reference`` (15):
-        [R_d row-major (9), Omega_d [rad/s] (3), u_d [rad/s^2] (3)]. No state."""
+        [R_d row-major (9), Omega_d [rad/s] (3), u_d [rad/s^2] (3)]. No state. Numeric
+        parameter 0: the reference's numbers (`reference_numbers`; a `function` reference
+        has none), read from the Context, so a compiled loop takes them as data."""
 
         def _construct(self, spec: ReferenceSpec, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(spec, ReferenceSpec):
                 raise ValueError("AttitudeReference: spec must be a ReferenceSpec")
             self.spec = spec
+            self._numbers = None if spec.kind == "function" else \
+                self.DeclareNumericParameter(BasicVector_[T](reference_numbers(spec)))
             self.DeclareVectorOutputPort("reference", REFERENCE_SIZE, self._calc,
-                                         prerequisites_of_calc={self.time_ticket()})
+                                         prerequisites_of_calc={
+                                             self.time_ticket(),
+                                             self.all_parameters_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.spec, converter=converter)
 
         def _calc(self, context, output):
-            R, Omega, u = reference_at(self.spec, context.get_time())
+            spec = self.spec
+            if self._numbers is not None:
+                spec = with_reference_numbers(
+                    spec, context.get_numeric_parameter(self._numbers).CopyToVector())
+            R, Omega, u = reference_at(spec, context.get_time())
             output.SetFromVector(np.concatenate([np.asarray(R).reshape(9),
                                                  as_vector(Omega, 3, "Omega_d"),
                                                  as_vector(u, 3, "u_d")]))
@@ -309,7 +341,7 @@ def _parameter_derivatives(spec, t):
     cruise = (spec.phase + w * (t - 0.5 * T), w + zero, zero, zero, zero)
     if is_symbolic(t):
         out = cruise
-        if T > 0:
+        if not (isinstance(T, (int, float)) and T == 0):  # a ramp (`with_numbers`)
             out = tuple(if_then_else(t < T, r, c) for r, c in zip(_ramp(spec.phase, w, T, t), out))
         return tuple(if_then_else(t < 0, h, o) for h, o in zip(held, out))
     if value_of(t) < 0:
@@ -416,25 +448,56 @@ def _gerono_lap():
 _GERONO_LAP = _gerono_lap()
 
 
+def trajectory_numbers(spec: TrajectorySpec) -> np.ndarray:
+    """A trajectory's numbers as one vector (12): center [m] (3), radius [m], speed
+    [m/s], phase [rad], ramp_time [s], hold_time [s], direction (3; 0 but for a line),
+    size [m] (`with_numbers` reads them back)."""
+    direction = np.zeros(3) if spec.direction is None else np.asarray(spec.direction, float)
+    return np.concatenate([np.asarray(spec.center, float),
+                           [spec.radius, spec.speed, spec.phase, spec.ramp_time,
+                            spec.hold_time], direction, [spec.size]])
+
+
+def with_numbers(spec: TrajectorySpec, numbers) -> TrajectorySpec:
+    """`spec` with the numbers `numbers` (`trajectory_numbers`' layout, any scalar type).
+    Its kind, its function and whether it ramps (ramp_time 0 or not) are its structure:
+    they stay `spec`'s."""
+    n = list(numbers)
+    return dataclasses.replace(
+        spec, center=np.array(n[0:3]), radius=n[3], speed=n[4], phase=n[5],
+        ramp_time=n[6] if spec.ramp_time > 0 else 0.0, hold_time=n[7],
+        direction=None if spec.direction is None else np.array(n[8:11]), size=n[11])
+
+
 @TemplateSystem.define("PositionTrajectory_", scope=sys.modules[__name__])
 def PositionTrajectory_(T):
     class Impl(LeafSystem_[T]):
-        """Source of a position reference. Output port ``trajectory`` (15):
-        [chi_d [m], chi_d' [m/s], chi_d'' [m/s^2], chi_d''' [m/s^3], chi_d'''' [m/s^4]]."""
+        """Source of a position reference. Output port ``trajectory`` (15): [chi_d [m],
+        its first four time derivatives [m/s, m/s^2, m/s^3, m/s^4]]. Numeric parameter
+        0: the trajectory's numbers (`trajectory_numbers`; a `function` trajectory has
+        none), read from the Context, so a compiled loop takes them as data."""
 
         def _construct(self, spec: TrajectorySpec, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(spec, TrajectorySpec):
                 raise ValueError("PositionTrajectory: spec must be a TrajectorySpec")
             self.spec = spec
+            self._numbers = None if spec.kind == "function" else \
+                self.DeclareNumericParameter(BasicVector_[T](trajectory_numbers(spec)))
             self.DeclareVectorOutputPort("trajectory", TRAJECTORY_SIZE, self._calc,
-                                         prerequisites_of_calc={self.time_ticket()})
+                                         prerequisites_of_calc={
+                                             self.time_ticket(),
+                                             self.all_parameters_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.spec, converter=converter)
 
         def _calc(self, context, output):
-            output.SetFromVector(trajectory_at(self.spec, context.get_time()))
+            spec = self.spec
+            if self._numbers is not None:
+                spec = with_numbers(spec, context.get_numeric_parameter(self._numbers)
+                                    .CopyToVector())
+            output.SetFromVector(trajectory_at(spec, context.get_time()))
 
     return Impl
 

@@ -78,7 +78,7 @@ MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
 _GAINS = ("K1", "K2", "J", "K", "a")  # a law's numbers, kernel inputs, not compiled in
-_OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g")
+_OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g", "heading")
 
 
 def _first_line(err) -> str:
@@ -150,7 +150,8 @@ def fast_symbolic_form(part, system, **kwargs):
 # Generated: core_rhs(z), core_state(z), core_outputs(z) with z = [t, x (NC), w (NW)];
 # allocate([t, u_rb (4)]) -> w; measure([t, R (9), n (3)]) -> R_measured (9);
 # law([t, R (9), Omega (3), reference (15), gains]) -> [tau (3), V];
-# reference([t]) -> 15 (own reference) or carried([t, command (18)]) -> 15 (outer loop).
+# reference([t, its numbers]) -> 15 (own reference) or carried([t, command (18)]) -> 15
+# (outer loop).
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (RECORD each, the
 #         layout `_sample_layout`),
 #         command kept for the first sample of the next block (18), the sample whose
@@ -158,7 +159,9 @@ def fast_symbolic_form(part, system, **kwargs):
 #         the command after this block's outer update and the IPS measurement it used
 #         (18 + 6, with a fused outer loop),
 #         the parameters P: the gains (NP_LAW of the law, NP_OUTER of a fused outer
-#         loop), the core's numeric parameters (NP_CORE, at CORE_AT), the attitude
+#         loop), the trajectory's numbers (NP_TRAJ, at TRAJ_AT), the own attitude
+#         reference's (NP_REF, at REF_AT), the core's numeric
+#         parameters (NP_CORE, at CORE_AT), the attitude
 #         filter's (NP_FILTER, at FILTER_AT), the law's least |det B| (MIN_DET_AT), the
 #         gyro bias's walk per sample (walk sqrt(T), at BIAS_STEP_AT) and the held thrust of a loop without an outer
 #         loop (1, at THRUST_AT)].
@@ -170,7 +173,8 @@ def fast_symbolic_form(part, system, **kwargs):
 # The generated core functions take [t, x (NC), w (NW), the core's parameters].
 # A fused outer loop adds outer_update([t, command (18), position, velocity (6),
 # trajectory (NT = 15, tracking; 0, path following), gains]) -> command (18),
-# trajectory([t]) -> 15 (tracking) and path_errors(same point) -> 3 (path following).
+# trajectory([t, its numbers]) -> 15 (tracking) and path_errors(same point) -> 3 (path
+# following).
 
 def core_input(t, command):
     if ALLOCATION_OUTSIDE_CORE:
@@ -250,14 +254,15 @@ def controller(t, record, P):
     return law(z)
 
 
-def sampled_reference(t, command):
+def sampled_reference(t, command, P):
     if HAS_OUTER_LOOP:
         z = np.empty(19)
         z[0] = t
         z[1:19] = command
         return carried(z)
-    z = np.empty(1)
+    z = np.empty(1 + NP_REF)
     z[0] = t
+    z[1:] = P[REF_AT:REF_AT + NP_REF]
     return reference(z)
 
 
@@ -288,7 +293,7 @@ def sample_update(t, x, previous, noise, white, command, P):
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
     w = core_input(t, record[R_CMD:R_CMD + 4])
     record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, w, P))
-    record[R_REF:R_REF + 15] = sampled_reference(t, command)
+    record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
     record[R_NOISE:R_NOISE + 6] = noise
     return record, advance(t, x, w, PERIOD, rotation_substeps(record[R_IMU + 9:R_IMU + 12]), P)
 
@@ -315,8 +320,9 @@ def outer_point(t, command, measured, P):
     z[1:19] = command
     z[19:25] = measured
     if NT:
-        tz = np.empty(1)
+        tz = np.empty(1 + NP_TRAJ)
         tz[0] = t
+        tz[1:] = P[TRAJ_AT:TRAJ_AT + NP_TRAJ]
         z[25:25 + NT] = trajectory(tz)
     z[25 + NT:] = P[NP_LAW:NP_LAW + NP_OUTER]
     return z
@@ -383,7 +389,7 @@ def prime(t, s, block, command, ips_noise):
         out[kept + K_CMD:kept + K_CMD + 18] = first
         out[kept + K_UPDATED:kept + K_UPDATED + 18] = first
         out[kept + K_MEASURED:kept + K_MEASURED + 6] = measured
-    record[R_REF:R_REF + 15] = sampled_reference(t, command)
+    record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
     record[R_NOISE:R_NOISE + 6] = block_noise(block, 0)
     c = controller(t, record, P)
     record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
@@ -448,7 +454,7 @@ def observables_at(t, s):
     out[25] = c[3]
     k = 26
     if not HAS_OUTER_LOOP:
-        out[k:k + 15] = reference_at(t)
+        out[k:k + 15] = reference_at(t, s[PARAMETERS:])
         k += 15
     out[k:k + core.size] = core
     k += core.size
@@ -465,8 +471,8 @@ def observables_at(t, s):
     return out
 
 
-def reference_at(t):
-    return sampled_reference(t, np.zeros(18))
+def reference_at(t, P):
+    return sampled_reference(t, np.zeros(18), P)
 
 
 def outputs_at(t, s):
@@ -581,7 +587,7 @@ class InnerLoopKernel(LeafSystem):
         has_outer = reference is None
         fused = outer is not None
         outer_offset = 0.0
-        outer_parameters = np.zeros(0)
+        outer_parameters = trajectory_parameters = reference_parameters = np.zeros(0)
         if fused:
             events = outer.GetUniquePeriodicDiscreteUpdateAttribute()
             outer_offset = events.offset_sec()
@@ -597,8 +603,9 @@ class InnerLoopKernel(LeafSystem):
                 parts.append(("trajectory", trajectory, ()))
             forms = {}
             for part, system, lift in parts:
-                try:
-                    forms[part] = symbolic_form(system, lift=lift)
+                try:  # the trajectory's numbers are its numeric parameter
+                    forms[part] = symbolic_form(system, lift=lift,
+                                                parameters=part == "trajectory")
                 except (TypeError, ValueError, RuntimeError) as err:
                     raise FastEngineUnavailable(
                         f"the {part} {type(system).__name__.split('_')[0]} has no symbolic "
@@ -609,6 +616,7 @@ class InnerLoopKernel(LeafSystem):
             if trajectory is not None:
                 traj = forms["trajectory"]
                 functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
+                trajectory_parameters = traj.parameter_values
             if "path_errors" in update.outputs:
                 functions.append(("path_errors", update.outputs["path_errors"],
                                   update.variables))
@@ -618,9 +626,10 @@ class InnerLoopKernel(LeafSystem):
             from cvdrake.controllers.position import carried_reference
             t, cmd = Variable("t"), MakeVectorVariable(18, "command")
             functions.append(("carried", carried_reference(cmd, t), [t, *cmd]))
-        else:
-            ref = symbolic_form(AttitudeReference(reference))
+        else:  # its numbers are its numeric parameter
+            ref = symbolic_form(AttitudeReference(reference), parameters=True)
             functions.append(("reference", ref.outputs["reference"], ref.variables))
+            reference_parameters = ref.parameter_values
         # RK4 steps per sample: one for the rigid body; motors (time constants of tens of
         # ms) take two, which keeps the demo within 1e-8 m of the reference over 15 s
         self.substeps = 2 if vehicle.motors is not None and vehicle.motors.dynamic else 1
@@ -635,6 +644,7 @@ class InnerLoopKernel(LeafSystem):
         filter_parameters = filter_form.parameter_values if filter_form is not None \
             else np.zeros(0)
         self.parameters = np.concatenate([law.parameter_values, outer_parameters,
+                                          trajectory_parameters, reference_parameters,
                                           core.parameter_values, filter_parameters,
                                           [float(getattr(controller, "min_det", 0.0))],
                                           [float(walk) * math.sqrt(self.period)],
@@ -644,13 +654,17 @@ class InnerLoopKernel(LeafSystem):
         kept = records + self.block * record
         self._records, self._kept = records, kept
         self._parameters_at = kept + _KEPT.size()
-        core_at = len(law.parameter_values) + len(outer_parameters)
+        traj_at = len(law.parameter_values) + len(outer_parameters)
+        ref_at = traj_at + len(trajectory_parameters)
+        core_at = ref_at + len(reference_parameters)
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
                      **self._sample.offsets(), **_KEPT.offsets(),
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
                      "NP_CORE": len(core.parameter_values), "CORE_AT": core_at,
+                     "NP_TRAJ": len(trajectory_parameters), "TRAJ_AT": traj_at,
+                     "NP_REF": len(reference_parameters), "REF_AT": ref_at,
                      "ESTIMATOR": kind, "NF": initial_filter.size,
                      "NP_FILTER": len(filter_parameters),
                      "FILTER_AT": core_at + len(core.parameter_values),

@@ -484,12 +484,15 @@ def test_a_looser_guard_set_after_the_build_lets_both_engines_fly_the_same():
 
 
 # Numbers are data: the body (a numeric parameter of RigidBodyPlant, lifted into the
-# kernel's parameter vector), the law's inertia and gains and the outer loop's mass,
-# gravity and gains reach the compiled kernel as values, so a changed number compiles
+# kernel's parameter vector), the law's inertia and gains, the outer loop's mass, gravity,
+# gains and heading and the trajectory's numbers (a numeric parameter of
+# PositionTrajectory) reach the compiled kernel as values, so a changed number compiles
 # nothing.
 _CHANGED_NUMBERS = {"body.m": 1.8, "body.J": [0.033, 0.031, 0.06], "body.g": 9.7,
                     "body.k_t": 0.05, "attitude.K1": [8.0, 15.0, 5.0],
-                    "position.k_x": 5.0, "position.k_v": 3.5}
+                    "position.k_x": 5.0, "position.k_v": 3.5, "trajectory.speed": 2.1,
+                    "trajectory.radius": 1.4, "trajectory.center": [0.1, 0.0, -1.2],
+                    "trajectory.phase": 0.3, "trajectory.ramp_time": 1.0}
 
 
 def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
@@ -506,20 +509,28 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
     assert changed.metrics["position_max_error"] != first.metrics["position_max_error"]
 
 
-@pytest.mark.parametrize("name, changed, metric", [
-    ("cv-spline-profiles", {"model_error.mass_scale": 1.06,
-                            "model_error.inertia_scale": [1.05, 1.0, 0.95],
-                            "controller.k_yaw": [12.0, 7.0]}, "path_error_max"),
-    ("car-circle", {"noise.scale": 40.0, "controller.k_transversal": [25.0, 20.0, 10.0]},
+@pytest.mark.parametrize("name, structure, changed, metric", [
+    ("cv-spline-profiles", {}, {"model_error.mass_scale": 1.06,
+                                "model_error.inertia_scale": [1.05, 1.0, 0.95],
+                                "controller.k_yaw": [12.0, 7.0]}, "path_error_max"),
+    ("car-circle", {}, {"noise.scale": 40.0, "controller.k_transversal": [25.0, 20.0, 10.0]},
      "estimation_error_rms_x1"),
+    ("attitude-flips", {"estimator": "complementary", "noise.profile": "table-4.1",
+                        "noise.gyro_bias": [0.01, 0.0, 0.0]},
+     {"reference.rate": 1.7, "reference.axis": [0.0, 1.0, 0.2], "filter.k_P": 80.0,
+      "noise.gyro_bias_walk": 1e-3}, "final_attitude_error"),
+    ("attitude-sinusoid", {}, {"reference.amplitude_deg": 30.0, "reference.frequency": 0.8},
+     "max_torque"),
 ])
-def test_chapter_4_s_model_and_the_car_s_noise_are_data_of_the_kernels(name, changed, metric):
+def test_models_noise_filters_and_references_are_data_of_the_kernels(name, structure, changed,
+                                                                     metric):
     """The controller's model in chapter 4 (a variable of the TFL formulas), the car's EKF
-    covariances (from the noise scale) and the gains: a new value compiles nothing, and the
-    fast run's metrics are the reference's."""
+    covariances (from the noise scale), an attitude reference's and a filter's numbers,
+    the bias's walk and the gains: a new value compiles nothing, and the fast run's
+    metrics are the reference's."""
     from cvdrake.kernels import loaded_kernels
 
-    base = {"engine": "fast"}
+    base = {"engine": "fast", **structure}
     first = diagrams.run(name, base, duration=0.3, progress=False)
     before = loaded_kernels()
     fast = diagrams.run(name, {**base, **changed}, duration=0.3, progress=False)
