@@ -71,6 +71,10 @@ __all__ = ["ComplementaryFilter", "ComplementaryFilter_", "MultiplicativeEKF",
 FILTER_KINDS = ("complementary", "mekf")
 
 
+def _expression(value) -> Expression:
+    return value if isinstance(value, Expression) else Expression(value)
+
+
 def renormalize(R: np.ndarray) -> np.ndarray:
     """One Newton step of the polar decomposition, `R (3 I - R^T R) / 2`: a matrix within
     eps of SO(3) is brought to within eps^2."""
@@ -176,6 +180,13 @@ class _AttitudeFilterBase:
         if x.dtype == float:
             key = (context.get_time(), x.tobytes(), omega.tobytes(), R_m.tobytes())
             if key == self._last_key:
+                return self._last_value
+        elif is_symbolic(x):  # the same formulas for every output port of one context
+            key = (context, np.concatenate([[context.get_time()], x, omega, R_m.ravel()]))
+            last = self._last_key
+            if last is not None and last[0] is context and len(last[1]) == len(key[1]) \
+                    and all(_expression(a).EqualTo(_expression(b))
+                            for a, b in zip(last[1], key[1])):
                 return self._last_value
         R, b, omega_prev, extra = x[:9].reshape(3, 3), x[9:12], x[12:15], x[16:]
         if is_symbolic(x):  # both branches, chosen by the started flag
