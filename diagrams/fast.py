@@ -163,8 +163,8 @@ def fast_symbolic_form(part, system, **kwargs):
 #         reference's (NP_REF, at REF_AT), the core's numeric
 #         parameters (NP_CORE, at CORE_AT), the attitude
 #         filter's (NP_FILTER, at FILTER_AT), the law's least |det B| (MIN_DET_AT), the
-#         gyro bias's walk per sample (walk sqrt(T), at BIAS_STEP_AT) and the held thrust of a loop without an outer
-#         loop (1, at THRUST_AT)].
+#         gyro bias's walk per sample (walk sqrt(T), at BIAS_STEP_AT) and the held
+#         thrust of a loop without an outer loop (1, at THRUST_AT)].
 # law(...) -> [tau (3), V, the law's SHOWN_OUTPUTS (NSHOWN), det B at DET_AT among them
 # where it shows it (CHECK_DET: a sample whose |det B| falls below P[MIN_DET_AT] stops)].
 # With an attitude filter (ESTIMATOR 2), filter_posterior([t, its state (NF), the
@@ -216,42 +216,50 @@ def measured_imu(t, record, P):
     return out
 
 
-def posterior(t, record, P):
-    """The attitude filter's state after the sample of `record`, from the state it had
-    before (stored in the record)."""
+def posterior(t, record, imu, P):
+    """The attitude filter's state after the sample of `record`, read by the IMU as `imu`
+    (`measured_imu`), from the state it had before (stored in the record)."""
     z = np.empty(1 + NF + 12 + NP_FILTER)
     z[0] = t
     z[1:1 + NF] = record[R_FILTER:R_FILTER + NF]
-    imu = measured_imu(t, record, P)
     z[1 + NF:4 + NF] = imu[9:12]
     z[4 + NF:13 + NF] = imu[0:9]
     z[13 + NF:] = P[FILTER_AT:FILTER_AT + NP_FILTER]
     return filter_posterior(z)
 
 
-def law_input(t, record, P):
-    """(R (9), Omega (3)) the law reads at the sample of `record`: the IMU's reading, the
-    true state (ESTIMATOR 1) or the filter's estimate (ESTIMATOR 2: R_hat and the rates
-    less the estimated bias)."""
+def estimate_read(post):
+    """(R (9), Omega (3)) a law reads off a filter's state: R_hat and the rates less the
+    estimated bias."""
     out = np.empty(12)
-    if ESTIMATOR == 1:
-        out[:] = record[R_IMU:R_IMU + 12]
-    elif ESTIMATOR == 2:
-        post = posterior(t, record, P)
-        out[0:9] = post[0:9]
-        out[9:12] = post[12:15] - post[9:12]
-    else:
-        out[:] = measured_imu(t, record, P)
+    out[0:9] = post[0:9]
+    out[9:12] = post[12:15] - post[9:12]
     return out
 
 
-def controller(t, record, P):
+def law_input(t, record, P):
+    """(R (9), Omega (3)) the law reads at the sample of `record`: the IMU's reading, the
+    true state (ESTIMATOR 1) or the filter's estimate (ESTIMATOR 2, `estimate_read`)."""
+    if ESTIMATOR == 1:
+        return record[R_IMU:R_IMU + 12].copy()
+    imu = measured_imu(t, record, P)
+    if ESTIMATOR == 2:
+        return estimate_read(posterior(t, record, imu, P))
+    return imu
+
+
+def law_at(t, read, record, P):
+    """The law's outputs at the sample of `record`, reading (R, Omega) = `read`."""
     z = np.empty(28 + NP_LAW)
     z[0] = t
-    z[1:13] = law_input(t, record, P)
+    z[1:13] = read
     z[13:28] = record[R_REF:R_REF + 15]
     z[28:] = P[0:NP_LAW]
     return law(z)
+
+
+def controller(t, record, P):
+    return law_at(t, law_input(t, record, P), record, P)
 
 
 def sampled_reference(t, command, P):
@@ -284,10 +292,12 @@ def sample_update(t, x, previous, noise, white, command, P):
     record[R_BIAS:R_BIAS + 3] = previous[R_BIAS:R_BIAS + 3]
     if later:
         record[R_BIAS:R_BIAS + 3] += P[BIAS_STEP_AT] * white
-    if ESTIMATOR == 2:
-        record[R_FILTER:R_FILTER + NF] = posterior(t, previous, P) if later \
-            else previous[R_FILTER:R_FILTER + NF]
-    c = controller(t, previous, P)
+    if ESTIMATOR == 2:  # the estimate the law reads is the state the filter stores
+        post = posterior(t, previous, measured_imu(t, previous, P), P)
+        record[R_FILTER:R_FILTER + NF] = post if later else previous[R_FILTER:R_FILTER + NF]
+        c = law_at(t, estimate_read(post), previous, P)
+    else:
+        c = controller(t, previous, P)
     record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
@@ -450,7 +460,13 @@ def observables_at(t, s):
     out[0:18] = state_at(t, s)
     out[18:22] = record[R_CMD:R_CMD + 4]
     out[22:25] = record[R_CMD + 1:R_CMD + 4]
-    c = controller(t, record, s[PARAMETERS:])
+    P = s[PARAMETERS:]
+    if ESTIMATOR == 2:  # the estimate, the reading it came from and the law's output on it
+        imu = measured_imu(t, record, P)
+        post = posterior(t, record, imu, P)
+        c = law_at(t, estimate_read(post), record, P)
+    else:
+        c = controller(t, record, P)
     out[25] = c[3]
     k = 26
     if not HAS_OUTER_LOOP:
@@ -462,9 +478,8 @@ def observables_at(t, s):
         out[k:k + NOUTER] = outer_outputs_at(t, s)
         k += NOUTER
     if ESTIMATOR == 2:
-        post = posterior(t, record, s[PARAMETERS:])
         out[k:k + 12] = post[0:12]
-        out[k + 12:k + 21] = measured_imu(t, record, s[PARAMETERS:])[0:9]
+        out[k + 12:k + 21] = imu[0:9]
         out[k + 21:k + 30] = record[R_IMU:R_IMU + 9]
         k += 30
     out[k:k + NSHOWN] = c[4:4 + NSHOWN]
@@ -482,8 +497,9 @@ def outputs_at(t, s):
 
 
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
-         law_input, controller, sampled_reference, block_noise, bias_white, sample_update,
-         keep, outer_point, outer_command, block_step, prime, command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
+         estimate_read, law_input, law_at, controller, sampled_reference, block_noise,
+         bias_white, sample_update, keep, outer_point, outer_command, block_step, prime,
+         command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
          observables_at, reference_at, outputs_at)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
@@ -657,6 +673,7 @@ class InnerLoopKernel(LeafSystem):
         traj_at = len(law.parameter_values) + len(outer_parameters)
         ref_at = traj_at + len(trajectory_parameters)
         core_at = ref_at + len(reference_parameters)
+        self._min_det_index = len(self.parameters) - 3
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
                      **self._sample.offsets(), **_KEPT.offsets(),
@@ -668,7 +685,7 @@ class InnerLoopKernel(LeafSystem):
                      "ESTIMATOR": kind, "NF": initial_filter.size,
                      "NP_FILTER": len(filter_parameters),
                      "FILTER_AT": core_at + len(core.parameter_values),
-                     "MIN_DET_AT": len(self.parameters) - 3,
+                     "MIN_DET_AT": self._min_det_index,
                      "BIAS_STEP_AT": len(self.parameters) - 2,
                      "CHECK_DET": check_det, "DET_AT": det_at,
                      "NSHOWN": sum(shown_sizes),
@@ -734,7 +751,6 @@ class InnerLoopKernel(LeafSystem):
             self.layout += [("estimate", 12), ("imu_attitude", 9), ("imu_truth", 9)]
         self.layout += list(zip(shown, shown_sizes))
         self._check_det = check_det
-        self._min_det_index = len(self.parameters) - 3
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", sum(size for _, size in self.layout), self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
