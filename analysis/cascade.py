@@ -30,9 +30,10 @@ from cvdrake.analysis.linearize import period_map
 from cvdrake.controllers.position import OUTER_PERIOD
 from cvdrake.scalar import checked_number
 
-__all__ = ["hover_cascade", "cascade_spectrum", "hover_mass_sensitivity", "simulate_offset", "bandwidth_sweep",
-           "HoverEquilibrium", "cascade_lyapunov", "hover_filter", "filter_spectra",
-           "filter_gain_sweep", "FILTER_WALK", "SWEEP_POINTS", "SWEEP_BIAS_ERROR"]
+__all__ = ["hover_cascade", "cascade_spectrum", "hover_mass_sensitivity", "simulate_offset",
+           "bandwidth_sweep", "HoverEquilibrium", "cascade_lyapunov", "hover_filter",
+           "filter_spectra", "filter_gain_sweep", "FILTER_WALK", "SWEEP_POINTS",
+           "SWEEP_BIAS_ERROR"]
 
 def _positive(where, **values):
     """Each value as a float if it is a positive finite number (`checked_number`)."""

@@ -31,7 +31,8 @@ from cvdrake.diagrams.vehicles import make_vehicle
 
 __all__ = ["make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
            "build_attitude_loop", "ESTIMATORS", "estimator_from_config", "noise_table",
-           "FILTER_TABLE", "ESTIMATOR_RANGES", "ESTIMATE_COLUMNS", "estimate_ports", "add_estimate_logs"]
+           "FILTER_TABLE", "ESTIMATOR_RANGES", "ESTIMATE_COLUMNS", "estimate_ports",
+           "add_estimate_logs"]
 
 
 def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4.2"):

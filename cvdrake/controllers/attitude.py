@@ -42,7 +42,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.controllers.error_functions import error_function
-from cvdrake.controllers.laws import AttitudeLaw, register_law
+from cvdrake.controllers.laws import AttitudeLaw, evaluate_once, register_law
 from cvdrake.params import RigidBodyParams
 from cvdrake.references import REFERENCE_SIZE
 from cvdrake.scalar import Jet, cross, is_symbolic, value_of
@@ -134,21 +134,13 @@ class _AttitudeControllerBase:
         return calc
 
     def _evaluate(self, context):
-        R = np.asarray(self.R_port.Eval(context)).reshape(3, 3)
-        Omega = np.asarray(self.Omega_port.Eval(context))
-        ref = np.asarray(self.reference_port.Eval(context))
-        key = None
-        if R.dtype != object:  # float: evaluate once for all five outputs
-            key = (R.tobytes(), Omega.tobytes(), ref.tobytes())
-            if self._memo[0] == key:
-                return self._memo[1]
-        R_d, Omega_d, u_d = ref[0:9].reshape(3, 3), ref[9:12], ref[12:15]
-        u, V, f, f_dot = self.law(R, Omega, R_d, Omega_d, u_d)
-        torque = cross(Omega, self.J @ Omega) + self.J @ u
-        result = (torque, V, distance(R_d, R), f, f_dot)
-        if key is not None:
-            self._memo = (key, result)
-        return result
+        """(torque, V, Lambda, f, f') at the inputs, once for all five outputs."""
+        def compute(R, Omega, R_d, Omega_d, u_d):
+            u, V, f, f_dot = self.law(R, Omega, R_d, Omega_d, u_d)
+            torque = cross(Omega, self.J @ Omega) + self.J @ u
+            return torque, V, distance(R_d, R), f, f_dot
+
+        return evaluate_once(self, context, compute)
 
     def check_start(self, R, R_d, min_det: float = 1e-3):
         """ValueError if the law's input matrix is (nearly) singular at (R, R_d): a start

@@ -21,10 +21,31 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 from cvdrake.registry import Registry
 
 __all__ = ["AttitudeLaw", "register_law", "unregister_law", "law_names", "law_spec",
-           "attitude_law"]
+           "attitude_law", "evaluate_once"]
+
+
+def evaluate_once(system, context, compute):
+    """`compute(R (3 x 3), Omega, R_d, Omega_d, u_d)` at the inputs of an attitude law
+    `system` (its ports ``R``, ``Omega``, ``reference``: `R_port`, `Omega_port`,
+    `reference_port`); for float inputs kept in `system._memo`, so that all the outputs
+    of one evaluation share it."""
+    R = np.asarray(system.R_port.Eval(context)).reshape(3, 3)
+    Omega = np.asarray(system.Omega_port.Eval(context))
+    ref = np.asarray(system.reference_port.Eval(context))
+    key = None
+    if R.dtype != object:
+        key = (R.tobytes(), Omega.tobytes(), ref.tobytes())
+        if system._memo[0] == key:
+            return system._memo[1]
+    result = compute(R, Omega, ref[0:9].reshape(3, 3), ref[9:12], ref[12:15])
+    if key is not None:
+        system._memo = (key, result)
+    return result
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,7 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cvdrake.controllers.laws import evaluate_once
 from cvdrake.scalar import Jet, is_symbolic, value_of
 from cvdrake.so3 import distance, hat, log, vee
 
@@ -194,20 +195,12 @@ def FROmegaController_(T):
                      np.asarray(Omega_d, float), np.zeros(3))
 
         def _evaluate(self, context):
-            R = np.asarray(self.R_port.Eval(context)).reshape(3, 3)
-            W = np.asarray(self.Omega_port.Eval(context))
-            ref = np.asarray(self.reference_port.Eval(context))
-            key = None
-            if R.dtype != object:  # float: evaluate once for all five outputs
-                key = (R.tobytes(), W.tobytes(), ref.tobytes())
-                if self._memo[0] == key:
-                    return self._memo[1]
-            R_d, W_d, u_d = ref[:9].reshape(3, 3), ref[9:12], ref[12:15]
-            torque, g, det = self.law(R, W, R_d, W_d, u_d)
-            result = (torque, g, distance(R_d, R), 0.5 * (g @ g), det)
-            if key is not None:
-                self._memo = (key, result)
-            return result
+            """(torque, g, Lambda, V, det B) at the inputs, once for all five outputs."""
+            def compute(R, W, R_d, W_d, u_d):
+                torque, g, det = self.law(R, W, R_d, W_d, u_d)
+                return torque, g, distance(R_d, R), 0.5 * (g @ g), det
+
+            return evaluate_once(self, context, compute)
 
     return Impl
 
