@@ -26,14 +26,16 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from cvdrake.params import QuadrotorParams
+from cvdrake.sampled import detector_report, detector_residuals, detector_step
 from cvdrake.sensors import MOTOR_SPEED_PERIOD
 
-__all__ = ["RotorFailureDetector"]
+__all__ = ["RotorFailureDetector", "DETECTOR_STATE_SIZE"]
 
-# discrete state layout: model speeds (4), counts (4), started, declared rotor, declared at,
-# the largest |residual| outside the run of samples that declared, that of the current run
-_SPEEDS, _COUNTS, _STARTED, _ROTOR, _DECLARED, _PEAK, _PENDING = 0, 4, 8, 9, 10, 11, 12
-_NSTATE = 13
+# discrete state (`cvdrake.sampled.detector_step`): model speeds (4), counts (4), started,
+# declared rotor, declared at, the largest |residual| outside the run of samples that
+# declared, that of the current run
+_DECLARED, _PEAK = 10, 11
+DETECTOR_STATE_SIZE = 13
 
 
 class RotorFailureDetector(LeafSystem):
@@ -70,10 +72,10 @@ class RotorFailureDetector(LeafSystem):
         self.params = params
         self.threshold, self.persistence = float(threshold), int(persistence)
         self.latency, self.period = float(latency), float(period)
-        self._a = float(np.exp(-period / params.motor_time_constant))
+        self.model_step = float(np.exp(-period / params.motor_time_constant))  # a above
         self.pwm_port = self.DeclareVectorInputPort("pwm", 4)
         self.speed_port = self.DeclareVectorInputPort("motor_speeds", 4)
-        initial = np.zeros(_NSTATE)
+        initial = np.zeros(DETECTOR_STATE_SIZE)
         initial[_DECLARED] = -1.0
         self._state = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -88,47 +90,20 @@ class RotorFailureDetector(LeafSystem):
         self.DeclareVectorOutputPort("residual_peak", 1, self._calc_peak,
                                      prerequisites_of_calc={self.all_state_ticket()})
 
-    def _residuals(self, x, context):
-        if x[_STARTED] < 2.0:
-            return np.zeros(4)
-        return x[_SPEEDS:_SPEEDS + 4] - self.speed_port.Eval(context)
-
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).CopyToVector()
-        measured = self.speed_port.Eval(context)
-        if x[_STARTED] < 2.0:
-            # the command held before the first sample is not the one the motors ran on:
-            # the model starts at the second sample, from the speeds measured at the first
-            x[_STARTED] += 1.0
-            x[_SPEEDS:_SPEEDS + 4] = measured
-            if x[_STARTED] < 2.0:
-                discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-                return
-        elif x[_ROTOR] == 0.0:
-            residual = np.abs(x[_SPEEDS:_SPEEDS + 4] - measured)
-            out = residual > self.threshold
-            x[_COUNTS:_COUNTS + 4] = np.where(out, x[_COUNTS:_COUNTS + 4] + 1.0, 0.0)
-            counts = x[_COUNTS:_COUNTS + 4]
-            if counts.max() >= self.persistence:
-                x[_ROTOR] = float(np.argmax(counts) + 1)
-                x[_DECLARED] = context.get_time()
-            elif counts.max() > 0:  # a run of samples beyond the threshold, not yet declared
-                x[_PENDING] = max(x[_PENDING], float(residual.max()))
-            else:  # a run that ended without declaring was a near false alarm
-                x[_PEAK] = max(x[_PEAK], x[_PENDING], float(residual.max()))
-                x[_PENDING] = 0.0
+        x = context.get_discrete_state(self._state).get_value()
         target = self.pwm_port.Eval(context) * self.params.motor_speed_per_pwm
-        x[_SPEEDS:_SPEEDS + 4] = self._a * x[_SPEEDS:_SPEEDS + 4] + (1.0 - self._a) * target
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(detector_step(
+            x, self.speed_port.Eval(context), target, context.get_time(), self.threshold,
+            self.persistence, self.model_step))
 
     def _calc_failed(self, context, output):
-        x = context.get_discrete_state(self._state).get_value()
-        reported = x[_ROTOR] != 0.0 and context.get_time() >= x[_DECLARED] + self.latency
-        output.SetAtIndex(0, x[_ROTOR] if reported else 0.0)
+        output.SetAtIndex(0, detector_report(context.get_discrete_state(self._state)
+                                             .get_value(), context.get_time(), self.latency))
 
     def _calc_residuals(self, context, output):
-        x = context.get_discrete_state(self._state).CopyToVector()
-        output.SetFromVector(self._residuals(x, context))
+        output.SetFromVector(detector_residuals(
+            context.get_discrete_state(self._state).get_value(), self.speed_port.Eval(context)))
 
     def _calc_declared(self, context, output):
         output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[_DECLARED])

@@ -35,6 +35,12 @@ Algorithms and the slots each reads:
 * `backward_difference(latest, before, count, period)`: the rate of a sampled signal from
   its last two samples, 0 until there are two (Drake's `DiscreteDerivative` with its
   initial transient suppressed).
+* `detector_step`, `detector_report`, `detector_residuals`: the rotor-failure detector of
+  `cvdrake.fault_detection` (its motor model, persistence count, latched declaration,
+  latency and false-alarm margin) over its state vector.
+* `switch_zeta`, `switch_step`, `switch_command`: the supervisor of
+  `cvdrake.controllers.fault_tolerant.FaultTolerantSwitch` (the chapter-5 law's thrust
+  integrators carried exactly over a sample, the mode, the command it sends).
 
 `Layout` is the one record layout type (field -> slice) of the kernels' states.
 """
@@ -50,7 +56,9 @@ from cvdrake.kernels import glue_sources
 
 __all__ = ["matmul", "lu_solve", "wrap", "rk4", "advance", "next_stop", "stopped_step",
            "variational_rk4", "ekf_advance", "ekf_predict", "ekf_step", "tfl_command",
-           "backward_difference", "ALGORITHMS", "SOURCES", "bind", "Layout", "REFINE"]
+           "backward_difference", "detector_step", "detector_report", "detector_residuals",
+           "switch_zeta", "switch_step", "switch_command", "ALGORITHMS", "SOURCES", "bind",
+           "Layout", "REFINE"]
 
 REFINE = 16  # a span's steps that come out non-finite are retried 16 and 256 times as many
 
@@ -302,8 +310,103 @@ def backward_difference(latest, before, count, period):
     return 0.0
 
 
+# the detector's state (`cvdrake.fault_detection`): model speeds (4), counts (4), samples
+# started (1), declared rotor (1), declared at (1), the largest |residual| outside the run
+# that declared (1), that of the current run (1)
+def detector_step(x, measured, target, t, threshold, persistence, a):
+    """The rotor-failure detector's state after its sample at t: `measured` the speeds
+    [rad/s] (4) of the last sample, `target` the steady speeds (4) of the pwm held since;
+    |residual| beyond `threshold` for `persistence` samples declares (latched); the model
+    speeds then step by a = exp(-T / tau_m)."""
+    y = x.copy()
+    if y[8] < 2.0:
+        # the command held before the first sample is not the one the motors ran on: the
+        # model starts at the second sample, from the speeds measured at the first
+        y[8] += 1.0
+        for i in range(4):
+            y[i] = measured[i]
+        if y[8] < 2.0:
+            return y
+    elif y[9] == 0.0:
+        largest, most, worst = 0.0, 0.0, 0
+        for i in range(4):
+            r = abs(x[i] - measured[i])
+            if r > largest:
+                largest = r
+            y[4 + i] = y[4 + i] + 1.0 if r > threshold else 0.0
+            if y[4 + i] > most:
+                most, worst = y[4 + i], i
+        if most >= persistence:
+            y[9] = worst + 1.0
+            y[10] = t
+        elif most > 0.0:  # a run of samples beyond the threshold, not yet declared
+            y[12] = max(y[12], largest)
+        else:  # a run that ended without declaring was a near false alarm
+            y[11] = max(y[11], y[12], largest)
+            y[12] = 0.0
+    for i in range(4):
+        y[i] = a * y[i] + (1.0 - a) * target[i]
+    return y
+
+
+def detector_report(x, t, latency):
+    """The rotor the detector reports at t (0: none): the declared one, `latency` s on."""
+    if x[9] != 0.0 and t >= x[10] + latency:
+        return x[9]
+    return 0.0
+
+
+def detector_residuals(x, measured):
+    """Model speeds less the `measured` ones (4) [rad/s], 0 before the model starts."""
+    r = np.zeros(4)
+    if x[8] >= 2.0:
+        for i in range(4):
+            r[i] = x[i] - measured[i]
+    return r
+
+
+# the switch's state (`cvdrake.controllers.fault_tolerant.FaultTolerantSwitch`): zeta1,
+# zeta2, their time, mode (0 nominal, 1 fault tolerant), the switch's time (-1 before)
+def switch_zeta(x, nominal_thrust, u_d, t):
+    """(zeta1 [N], zeta2 [N/s]) at t from the sample at x[2] under the held u_d [N/s^2];
+    before the switch the nominal thrust and 0."""
+    z = np.empty(2)
+    if x[3] == 0.0:
+        z[0] = nominal_thrust
+        z[1] = 0.0
+        return z
+    dt = t - x[2]
+    z[0] = x[0] + x[1] * dt + 0.5 * u_d * dt * dt
+    z[1] = x[1] + u_d * dt
+    return z
+
+
+def switch_step(x, nominal_thrust, u_d, rotor, t):
+    """The switch's state after its sample at t, `rotor` the detector's report (0: none)."""
+    y = x.copy()
+    y[0:2] = switch_zeta(x, nominal_thrust, u_d, t)
+    if y[3] == 0.0 and rotor != 0.0:
+        y[3] = 1.0
+        y[4] = t
+    y[2] = t
+    return y
+
+
+def switch_command(x, nominal, w, input_map):
+    """(u_t [N], tau [N m]) the switch sends: `nominal` (4) before it, after it
+    `input_map` (4, 3) of (zeta1 at its last sample, the law's torques w[1], w[2])."""
+    if x[3] == 0.0:
+        return nominal.copy()
+    out = np.zeros(4)
+    for i in range(4):
+        out[i] = input_map[i, 0] * x[0] + input_map[i, 1] * w[1] + input_map[i, 2] * w[2]
+    return out
+
+
 ALGORITHMS = (matmul, lu_solve, wrap, rk4, advance, next_stop, stopped_step, variational_rk4,
-              ekf_advance, ekf_predict, ekf_step, tfl_command, backward_difference)
+              ekf_advance, ekf_predict, ekf_step, tfl_command, backward_difference,
+              detector_step, detector_report, detector_residuals, switch_zeta, switch_step,
+              switch_command)
 
 
 SOURCES = dict(zip((fn.__name__ for fn in ALGORITHMS), glue_sources(ALGORITHMS)))

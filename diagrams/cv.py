@@ -107,7 +107,7 @@ def build_cv_loop(path: Path, controller, *, body: RigidBodyParams | None = None
     integrators (u_t, then the torques it commands; default the identity, chapter 5:
     `cvdrake.controllers.fault_tolerant.ft_input_map`); `names`: (transformed, w) column
     names of the logs (default chapter 4's); `substeps`: the fast engine's RK4 steps per
-    1 ms sample (`CVLoopKernel`; default 2 with motor dynamics, else 1)."""
+    1 ms sample (`CVLoopKernel`; default `cvdrake.diagrams.fast.sample_substeps`)."""
     if engine not in ENGINES:
         raise ValueError(f"build_cv_loop: engine must be one of {', '.join(ENGINES)}, got "
                          f"{engine!r}")

@@ -55,7 +55,8 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "on_engine",
            "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
            "FINE_STEPS",
-           "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES"]
+           "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
+           "sample_substeps", "vehicle_functions", "law_function", "fused_outer_functions"]
 
 ENGINES = ("fast", "reference")
 # what a block keeps after its samples (command held for the next block's first sample,
@@ -509,6 +510,89 @@ def _first_outputs(form, names):
     return np.concatenate([form.outputs[n] for n in names])
 
 
+MOTOR_STEP_RATIO = 0.025  # an RK4 step of a motor's dynamics: this many time constants
+
+
+def sample_substeps(vehicle, period: float) -> int:
+    """RK4 steps per sample of `period` s: one for the rigid body; with motor dynamics
+    steps of `MOTOR_STEP_RATIO` time constants at most, two at least (the demo's 20 ms
+    motors take two, which keeps it within 1e-8 m of the reference over 15 s; chapter
+    5's 5 ms ones eight)."""
+    motors = vehicle.motors if vehicle is not None else None
+    if motors is None or not motors.dynamic:
+        return 1
+    tau = motors.params.motor_time_constant
+    return max(2, int(math.ceil(period / (MOTOR_STEP_RATIO * tau) - 1e-9)))
+
+
+def vehicle_functions(vehicle):
+    """(the core's symbolic form, the kernel functions of a vehicle block): ``core_rhs``,
+    ``core_state``, ``core_outputs`` of the core (its numbers a numeric parameter),
+    ``allocate`` where the allocation is outside the core, ``measure`` (the IMU's rotation
+    noise)."""
+    core = symbolic_form(vehicle._core, parameters=True)
+    functions = [("core_rhs", core.derivatives, core.variables),
+                 ("core_state", core.outputs["state"], core.variables),
+                 ("core_outputs", _first_outputs(core, list(core.outputs)), core.variables)]
+    if vehicle.model.allocation_outside_core:
+        alloc = symbolic_form(vehicle._allocator())
+        functions.append(("allocate", alloc.outputs["vehicle_input"], alloc.variables))
+    rot = symbolic_form(RotationNoise())
+    functions.append(("measure", rot.outputs["R_measured"], rot.variables))
+    return core, functions
+
+
+def law_function(controller):
+    """(the law's symbolic form, its kernel function ``law`` (torque, lyapunov, then its
+    `SHOWN_OUTPUTS`), those names, their sizes) for a class-C_R law or F_R,Omega, its
+    gains `_GAINS` lifted to parameters. FastEngineUnavailable where it has no form."""
+    try:
+        law = symbolic_form(controller, lift=tuple(n for n in _GAINS if hasattr(controller, n)))
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise FastEngineUnavailable(
+            f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
+            f"for the fast engine ({_first_line(err)})") from None
+    shown = tuple(getattr(controller, "SHOWN_OUTPUTS", ()))
+    entry = ("law", _first_outputs(law, ["torque", "lyapunov", *shown]), law.variables)
+    return law, entry, shown, [len(law.outputs[n]) for n in shown]
+
+
+def fused_outer_functions(outer, trajectory, outer_period, period):
+    """(kernel functions, update offset [s], outer-loop numbers, trajectory numbers) of an
+    outer loop fused into a kernel: ``outer_update`` (gains `_OUTER_GAINS` lifted),
+    ``trajectory`` (tracking: `trajectory` a PositionTrajectory, its numbers a parameter),
+    ``path_errors`` (path following). FastEngineUnavailable unless it updates every
+    `outer_period` s within half an inner `period` after the IPS sample."""
+    events = outer.GetUniquePeriodicDiscreteUpdateAttribute()
+    offset = events.offset_sec()
+    if not (np.isclose(events.period_sec(), outer_period, rtol=1e-12)
+            and 0 < offset < 0.5 * period):
+        raise FastEngineUnavailable(
+            f"the fast engine fuses an outer loop updating at {1 / outer_period:g} Hz, "
+            f"between 0 and {0.5 * period * 1e3:g} ms after the IPS sample")
+    parts = [("outer loop", outer, tuple(n for n in _OUTER_GAINS if hasattr(outer, n)))]
+    if trajectory is not None:
+        parts.append(("trajectory", trajectory, ()))
+    forms = {}
+    for part, system, lift in parts:
+        try:  # the trajectory's numbers are its numeric parameter
+            forms[part] = symbolic_form(system, lift=lift, parameters=part == "trajectory")
+        except (TypeError, ValueError, RuntimeError) as err:
+            raise FastEngineUnavailable(
+                f"the {part} {type(system).__name__.split('_')[0]} has no symbolic "
+                f"form for the fast engine ({_first_line(err)})") from None
+    update = forms["outer loop"]
+    functions = [("outer_update", update.derivatives, update.variables)]
+    trajectory_parameters = np.zeros(0)
+    if trajectory is not None:
+        traj = forms["trajectory"]
+        functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
+        trajectory_parameters = traj.parameter_values
+    if "path_errors" in update.outputs:
+        functions.append(("path_errors", update.outputs["path_errors"], update.variables))
+    return functions, float(offset), update.parameter_values, trajectory_parameters
+
+
 class InnerLoopKernel(LeafSystem):
     """A vehicle block with its class-C_R inner loop at `period` s (module doc); float-only:
     its kernels are compiled for floats, analysis uses the reference systems it is made
@@ -551,30 +635,13 @@ class InnerLoopKernel(LeafSystem):
         self.controller = controller
         self.period = float(period)
         self.block = int(block)
-        core = symbolic_form(vehicle._core, parameters=True)
+        core, functions = vehicle_functions(vehicle)
         self._out_names = list(core.outputs)
         self._out_sizes = [len(core.outputs[n]) for n in self._out_names]
         nc, nw = len(core.state), len(core.inputs)
         self._nc = nc
-        functions = [("core_rhs", core.derivatives, core.variables),
-                     ("core_state", core.outputs["state"], core.variables),
-                     ("core_outputs", _first_outputs(core, self._out_names), core.variables)]
-        if vehicle.model.allocation_outside_core:
-            alloc = symbolic_form(vehicle._allocator())
-            functions.append(("allocate", alloc.outputs["vehicle_input"], alloc.variables))
-        rot = symbolic_form(RotationNoise())
-        functions.append(("measure", rot.outputs["R_measured"], rot.variables))
-        try:
-            law = symbolic_form(controller, lift=tuple(n for n in _GAINS
-                                                       if hasattr(controller, n)))
-        except (TypeError, ValueError, RuntimeError) as err:
-            raise FastEngineUnavailable(
-                f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
-                f"for the fast engine ({_first_line(err)})") from None
-        shown = tuple(getattr(controller, "SHOWN_OUTPUTS", ()))
-        functions.append(("law", _first_outputs(law, ["torque", "lyapunov", *shown]),
-                          law.variables))
-        shown_sizes = [len(law.outputs[n]) for n in shown]
+        law, law_entry, shown, shown_sizes = law_function(controller)
+        functions.append(law_entry)
         check_det = "det_B" in shown
         det_at = 4 + sum(shown_sizes[:shown.index("det_B")]) if check_det else 0
         kind, filter_form, initial_filter = 0, None, np.zeros(0)
@@ -605,37 +672,10 @@ class InnerLoopKernel(LeafSystem):
         outer_offset = 0.0
         outer_parameters = trajectory_parameters = reference_parameters = np.zeros(0)
         if fused:
-            events = outer.GetUniquePeriodicDiscreteUpdateAttribute()
-            outer_offset = events.offset_sec()
-            if not (np.isclose(events.period_sec(), self.block * self.period, rtol=1e-12)
-                    and 0 < outer_offset < 0.5 * self.period):
-                raise FastEngineUnavailable(
-                    f"the fast engine fuses an outer loop updating at "
-                    f"{1 / (self.block * self.period):g} Hz, between 0 and "
-                    f"{0.5 * self.period * 1e3:g} ms after the IPS sample")
-            parts = [("outer loop", outer, tuple(n for n in _OUTER_GAINS
-                                                 if hasattr(outer, n)))]
-            if trajectory is not None:
-                parts.append(("trajectory", trajectory, ()))
-            forms = {}
-            for part, system, lift in parts:
-                try:  # the trajectory's numbers are its numeric parameter
-                    forms[part] = symbolic_form(system, lift=lift,
-                                                parameters=part == "trajectory")
-                except (TypeError, ValueError, RuntimeError) as err:
-                    raise FastEngineUnavailable(
-                        f"the {part} {type(system).__name__.split('_')[0]} has no symbolic "
-                        f"form for the fast engine ({_first_line(err)})") from None
-            update = forms["outer loop"]
-            functions.append(("outer_update", update.derivatives, update.variables))
-            outer_parameters = update.parameter_values
-            if trajectory is not None:
-                traj = forms["trajectory"]
-                functions.append(("trajectory", traj.outputs["trajectory"], traj.variables))
-                trajectory_parameters = traj.parameter_values
-            if "path_errors" in update.outputs:
-                functions.append(("path_errors", update.outputs["path_errors"],
-                                  update.variables))
+            outer_functions, outer_offset, outer_parameters, trajectory_parameters = \
+                fused_outer_functions(outer, trajectory, self.block * self.period,
+                                      self.period)
+            functions += outer_functions
         if has_outer:
             from pydrake.symbolic import MakeVectorVariable, Variable
 
@@ -646,9 +686,7 @@ class InnerLoopKernel(LeafSystem):
             ref = symbolic_form(AttitudeReference(reference), parameters=True)
             functions.append(("reference", ref.outputs["reference"], ref.variables))
             reference_parameters = ref.parameter_values
-        # RK4 steps per sample: one for the rigid body; motors (time constants of tens of
-        # ms) take two, which keeps the demo within 1e-8 m of the reference over 15 s
-        self.substeps = 2 if vehicle.motors is not None and vehicle.motors.dynamic else 1
+        self.substeps = sample_substeps(vehicle, self.period)
         trajectory_size = 15 if trajectory is not None else 0
         path_errors = fused and any(name == "path_errors" for name, *_ in functions)
         outer_size = (34 + trajectory_size + (3 if path_errors else 0)) if fused else 0

@@ -45,6 +45,7 @@ from cvdrake.diagrams.fast import (
     export_observables,
     fast_symbolic_form,
     kernel_blow_up,
+    sample_substeps,
     core_input,  # kernel glue shared with the inner loop's: the allocation, the same block
     hold_index,  # layout of times
     sample_index,
@@ -52,7 +53,7 @@ from cvdrake.diagrams.fast import (
 from cvdrake.diagrams.fast_law import law_kernel
 from cvdrake.diagrams.monitor import BlowUp
 
-__all__ = ["CVLoopKernel", "SampledCVLoop"]
+__all__ = ["CVLoopKernel", "SampledCVLoop", "check_law_sample", "guard_constants"]
 
 _BLOCK = 10  # samples per event: one IPS period, one noise block
 _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
@@ -151,14 +152,20 @@ def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, firs
         record[R_DIFF + 2] = previous[R_DIFF + 2] + 1.0
 
 
-def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
-    record = np.zeros(REC)
-    zl = law_state(t, x, previous, ips_noise, P)
+def tfl_law(t, zl, P):
+    """The law's (w, chains, v, det D, whether b is finite) at its sample t, reading the
+    extended state `zl` (NL), its gains and model parameters from P."""
     z = np.empty(NL + NZ + NPL)
     z[0:NL] = zl
     z[NL:NL + NZ] = tfl_coordinates(zl)
     z[NL + NZ:] = P[P_LAW:P_LAW + NPL]
-    w, chains, v, det, b_finite = tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
+    return tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
+
+
+def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
+    record = np.zeros(REC)
+    zl = law_state(t, x, previous, ips_noise, P)
+    w, chains, v, det, b_finite = tfl_law(t, zl, P)
     record[R_W:R_W + M] = w
     record[R_CH:R_CH + TOTAL] = chains
     record[R_V:R_V + M] = v
@@ -249,12 +256,38 @@ def observables_at(t, s):
 
 
 _GLUE = (core_input, core_point, thrust_torque, rate, substep, with_time, thrust_rate,
-         law_state, sample_holds, sample_update, sample_fails, block_step, prime, sample_index,
+         law_state, sample_holds, tfl_law, sample_update, sample_fails, block_step, prime, sample_index,
          hold_index, observables_at)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
                                                                   "backward_difference"))
 
+
+
+def check_law_sample(controller, record, offsets, t):
+    """The `TFLController` `controller`'s own checks (its guard, then the decoupling
+    matrix) at its sample t on a kernel `record` (fields R_LAW, R_DET, R_BF at `offsets`):
+    the reference's ValueError, at that instant, where one fails."""
+    o = offsets
+    try:
+        if controller.guard is not None:
+            controller.guard(record[o["R_LAW"]:o["R_LAW"] + _NL], t)
+        det, b_finite = float(record[o["R_DET"]]), bool(record[o["R_BF"]] > 0.5)
+        if not (abs(det) > SINGULAR_RATIO * controller.tfl.det_scale and b_finite):
+            controller.tfl.check_decoupling(det, b_finite, t=t)
+    except ValueError as err:
+        err.event_time = t  # the reference's law fails at its own sample
+        raise
+
+
+def guard_constants(controller) -> dict:
+    """The kernel's copy of a `TFLController`'s guard bounds (NG, GUARD_INDEX, GUARD_LO,
+    GUARD_HI: `sample_fails`); none for a guard without `bounds` (checked in Python)."""
+    bounds = sorted((getattr(controller.guard, "bounds", None) or {}).items())
+    return {"NG": len(bounds),
+            "GUARD_INDEX": np.array([i for i, _ in bounds] or [0], float),
+            "GUARD_LO": np.array([lo for _, (lo, _) in bounds] or [0.0], float),
+            "GUARD_HI": np.array([hi for _, (_, hi) in bounds] or [0.0], float)}
 
 
 class CVLoopKernel(LeafSystem):
@@ -268,7 +301,7 @@ class CVLoopKernel(LeafSystem):
     (u_t, tau) from zeta1 and the law's torques) as for `build_cv_loop`; `noise`: which
     of the inputs ``imu_noise`` (60: ten samples of rate (3) and angle (3) noise),
     ``ips_noise`` (9) and ``motor_noise`` (40: ten samples of 4) to declare (a set of
-    those names); `substeps`: RK4 steps per sample (default 2 with motor dynamics, else 1).
+    those names); `substeps`: RK4 steps per sample (default `sample_substeps`).
 
     Output port ``observables``: `layout` ((name, size) pairs): ``state`` (18),
     ``extended`` (14, what the law reads), ``transformed``, ``input`` (w), ``auxiliary``
@@ -363,14 +396,9 @@ class CVLoopKernel(LeafSystem):
         # sample by sample here
         bounds = getattr(controller.guard, "bounds", None)
         self._kernel_guard = controller.guard if bounds is not None else None
-        bounds = sorted((bounds or {}).items())
-        guards = {"NG": len(bounds),
-                  "GUARD_INDEX": np.array([i for i, _ in bounds] or [0], float),
-                  "GUARD_LO": np.array([lo for _, (lo, _) in bounds] or [0.0], float),
-                  "GUARD_HI": np.array([hi for _, (_, hi) in bounds] or [0.0], float)}
+        guards = guard_constants(controller)
         if substeps is None:
-            substeps = 2 if vehicle is not None and vehicle.motors is not None and \
-                vehicle.motors.dynamic else 1
+            substeps = sample_substeps(vehicle, self.period)
         self.substeps = int(substeps)
         core_sizes = [len(core.outputs[n]) for n in out_names]
         self.layout = [("state", 18), ("extended", _NL), ("transformed", total),
@@ -462,16 +490,8 @@ class CVLoopKernel(LeafSystem):
             return
         for k in range(first, first + 1) if in_kernel else range(_BLOCK):
             t = (j * _BLOCK + k) * self.period
-            record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
-            try:
-                if guard is not None:
-                    guard(record[o["R_LAW"]:o["R_LAW"] + _NL], t)
-                det, b_finite = float(record[o["R_DET"]]), bool(record[o["R_BF"]] > 0.5)
-                if not (abs(det) > SINGULAR_RATIO * self.tfl.det_scale and b_finite):
-                    self.tfl.check_decoupling(det, b_finite, t=t)
-            except ValueError as err:
-                err.event_time = t  # the reference's law fails at its own sample
-                raise
+            check_law_sample(self.controller, s[o["RECS"] + k * o["REC"]:
+                                                o["RECS"] + (k + 1) * o["REC"]], o, t)
             at = o["XS"] + (k + 1) * o["NX"]
             if not np.all(np.isfinite(s[at:at + o["NX"]])):
                 raise self._blow_up(s, j, k)

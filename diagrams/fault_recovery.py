@@ -12,6 +12,11 @@ supervisor hands the vehicle to the chapter-5 law, which follows the same path o
 The switch (`FaultTolerantSwitch`) carries the chapter-5 law's thrust integrators and
 starts them at the nominal thrust when it switches; both laws run throughout (the one not
 in command is computed and ignored).
+
+`engine`: "reference" (the Diagram above) or "fast" (`cvdrake.diagrams.fast_recovery`:
+the same loop in one kernel, its noise drawn from the same sources in the same order; the
+reference where the fast engine cannot run the configuration, with the loop's
+`engine_note` saying why).
 """
 
 from __future__ import annotations
@@ -36,8 +41,13 @@ from cvdrake.paths import Path
 from cvdrake.plants import RIGID_BODY_STATE_NAMES
 from cvdrake.scalar import cos
 from cvdrake.signals import Concatenate
+from cvdrake.sensors import IPS_PERIOD, MOTOR_SPEED_PERIOD
+from cvdrake.diagrams.attitude import make_attitude_controller
 from cvdrake.diagrams.cascade import add_cascade
 from cvdrake.diagrams.cv import EXTENDED_STATE_NAMES
+from cvdrake.diagrams.fast import FastEngineUnavailable, check_log_period, on_engine
+from cvdrake.diagrams.fast_recovery import SampledFaultRecovery
+from cvdrake.diagrams.sensors import add_imu_noise_blocks, noise_block, noise_source
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import make_vehicle
 
@@ -60,7 +70,11 @@ def sinusoid_in_space(amplitude, wavenumber, height, domain, center=(0.0, 0.0)) 
 @dataclass
 class FaultRecoveryLoop:
     """The built loop: its Diagram, the vehicle block, the cascade, the chapter-5 law, the
-    detector, the switch, the planar path (cascade) and the space curve (chapter-5 law)."""
+    detector, the switch, the planar path (cascade) and the space curve (chapter-5 law),
+    the engine that runs it and why not the one asked for (None: it runs). On the fast
+    engine `vehicle` is the `SampledFaultRecovery` (its ``state`` port the true state),
+    `cascade` and `switch` None, `law` and `detector` the reference systems it runs (not
+    in the Diagram)."""
 
     diagram: object
     vehicle: object
@@ -70,16 +84,22 @@ class FaultRecoveryLoop:
     switch: object
     path: Path
     space_path: Path
+    engine: str = "reference"
+    engine_note: str | None = None
 
     def set_state(self, root_context, x0):
         """Start the vehicle at the rigid-body state `x0` (18; motors at hover) and the
         cascade's held command at it (the switch starts in nominal mode)."""
+        if self.engine == "fast":
+            self.vehicle.set_state(root_context, x0)
+            return
         self.cascade.set_state(root_context, x0)
 
 
 def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
                               space_path: Path, noise=None, failure_time: float,
-                              detector=None, cascade=None, log_period=0.01):
+                              detector=None, cascade=None, log_period=0.01,
+                              engine="reference"):
     """The loop of the module doc on the planar `path` at the height `height` [m] (z down)
     and `speed` [m/s], `space_path` the same curve in space (`sinusoid_in_space`), for
     the quadrotor `quad` (QuadrotorParams; reversible rotors for the chapter-5 law) with
@@ -90,20 +110,101 @@ def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
     ``declared_at`` (1, the detector's), ``residual_peak`` (1, the detector's),
     ``switched_at`` (1, the switch's; -1 before),
     ``thrust_torque`` (4, the vehicle's command), ``extended`` (14, the chapter-5 law's
-    input), ``transformed`` (12, its chain coordinates)."""
-    builder = DiagramBuilder()
-    vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
-                           failure_time=failure_time, compiled=True)
+    input), ``transformed`` (12, its chain coordinates). `engine`: module doc."""
+    (loop, logs), running, note = on_engine(
+        engine, lambda: _build_fast(path, height, speed, quad, space_path, noise, failure_time,
+                                    detector, cascade, log_period),
+        lambda: _build_reference(path, height, speed, quad, space_path, noise, failure_time,
+                                 detector, cascade, log_period))
+    loop.engine, loop.engine_note = running, note
+    return loop, logs
+
+
+def _parts(path, height, speed, quad, space_path, detector):
+    """(the chapter-5 law, the detector, the path-following outer loop, its heading)."""
     law = fault_tolerant_path_following(
         space_path, quad=quad, body=quad.body, path_reference=speed_profile([(0.0, speed)]),
         period=LAW_PERIOD)
-    switch = builder.AddNamedSystem("fault_tolerant_switch", FaultTolerantSwitch(
-        ft_input_map(quad), period=law.period))
     lam = path.closest_parameter(np.zeros(2))
     tangent = path.sigma(lam)[1]
     heading = np.array([tangent[1], -tangent[0], 0.0]) / np.linalg.norm(tangent)
     outer = PathFollowingController(path, speed=speed, height_z=height, body=quad.body,
                                     heading=heading, heading_mode="velocity")
+    return law, RotorFailureDetector(quad, **(detector or {})), outer, heading
+
+
+_FAST_CASCADE_KEYS = ("law", "K1", "K2", "error_function")
+
+
+def _build_fast(path, height, speed, quad, space_path, noise, failure_time, detector, cascade,
+                log_period):
+    """The fast engine's loop (module doc), its noise sources created in the vehicle
+    block's order (IMU, IPS, motor speeds) so a seed draws the same noise."""
+    check_log_period(log_period)
+    other = sorted(set(cascade or {}) - set(_FAST_CASCADE_KEYS))
+    if other:
+        raise FastEngineUnavailable(f"the fast engine's recovery loop takes the cascade's "
+                                    f"{', '.join(_FAST_CASCADE_KEYS)}, not {', '.join(other)}")
+    vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
+                           failure_time=failure_time)
+    law, watch, outer, _ = _parts(path, height, speed, quad, space_path, detector)
+    options = {"law": "6.19", "K1": 100.0, "K2": 20.0, "error_function": "6.4.2",
+               **(cascade or {})}
+    inner = make_attitude_controller(options["law"], J=quad.body, K1=options["K1"],
+                                     K2=options["K2"], error_function=options["error_function"])
+    profile = vehicle.noise
+    builder = DiagramBuilder()
+    sources = {}
+    if profile.noise("imu_rates") is not None:
+        sources["noise"] = add_imu_noise_blocks(builder, profile)[0]
+    if profile.noise("ips_position") is not None:
+        entries = [profile.noise(c) for c in ("ips_position", "ips_velocity", "ips_euler")
+                   for _ in range(3)]
+        sources["ips_noise"] = noise_source(builder, "ips", 9, IPS_PERIOD, entries)
+    if profile.noise("motor_speeds") is not None:
+        sources["motor_noise"] = noise_block(builder, "motor_speeds", 4, MOTOR_SPEED_PERIOD,
+                                             profile.noise("motor_speeds"))[0]
+    loop = builder.AddNamedSystem("recovery_loop", SampledFaultRecovery(
+        vehicle, inner, outer, law, watch, ft_input_map(quad), noise=set(sources)))
+    for name, port in sources.items():
+        builder.Connect(port, loop.GetInputPort(name))
+    logs = _logs(builder, {name: loop.GetOutputPort(name) for name in _LOGGED}, log_period)
+    diagram = builder.Build()
+    diagram.set_name("rotor failure in flight: cascade -> detector -> chapter-5 law "
+                     "(fast engine)")
+    return FaultRecoveryLoop(diagram, loop, None, law, watch, None, path, space_path,
+                             engine="fast"), logs
+
+
+_LOGGED = ("state", "rotor_forces", "pwm", "motor_speeds", "residuals", "mode",
+           "declared_at", "residual_peak", "switched_at", "thrust_torque", "extended",
+           "transformed")
+
+
+def _logs(builder, ports, log_period) -> Logs:
+    """The Logs of `build_fault_recovery_loop` from the ports `_LOGGED` by name."""
+    logs = Logs()
+    rotors = {name: [f"{prefix}{k}" for k in range(1, 5)] for name, prefix in
+              (("rotor_forces", "f"), ("pwm", "pwm"), ("motor_speeds", "w"),
+               ("residuals", "r"))}
+    names = {"state": RIGID_BODY_STATE_NAMES, **rotors, "mode": ["mode"],
+             "declared_at": ["t"], "residual_peak": ["r"], "switched_at": ["t"],
+             "thrust_torque": ["u_t", "tau_x", "tau_y", "tau_z"],
+             "extended": EXTENDED_STATE_NAMES, "transformed": FT_TRANSFORMED_NAMES}
+    for name in _LOGGED:
+        logs.add(builder, name, ports[name], list(names[name]), log_period)
+    return logs
+
+
+def _build_reference(path, height, speed, quad, space_path, noise, failure_time, detector,
+                     cascade, log_period):
+    """The reference engine's loop (module doc)."""
+    builder = DiagramBuilder()
+    vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
+                           failure_time=failure_time, compiled=True)
+    law, watch, outer, heading = _parts(path, height, speed, quad, space_path, detector)
+    switch = builder.AddNamedSystem("fault_tolerant_switch", FaultTolerantSwitch(
+        ft_input_map(quad), period=law.period))
     parts = add_cascade(builder, outer, vehicle=vehicle, heading=heading,
                         heading_mode="velocity", command_in=switch.GetInputPort("nominal"),
                         **(cascade or {}))
@@ -117,31 +218,19 @@ def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
     builder.Connect(switch.GetOutputPort("zeta"), extended.get_input_port(1))
     builder.Connect(extended.get_output_port(0), law.GetInputPort("state"))
     builder.Connect(law.GetOutputPort("input"), switch.GetInputPort("fault_tolerant"))
-    watch = builder.AddNamedSystem("rotor_failure_detector",
-                                   RotorFailureDetector(quad, **(detector or {})))
+    builder.AddNamedSystem("rotor_failure_detector", watch)
     builder.Connect(vehicle.GetOutputPort("pwm"), watch.GetInputPort("pwm"))
     builder.Connect(vehicle.GetOutputPort("motor_speeds"), watch.GetInputPort("motor_speeds"))
     builder.Connect(watch.GetOutputPort("failed_rotor"), switch.GetInputPort("failed_rotor"))
-    logs = Logs()
-    rotors = [f"{name}{k}" for name in ("f", "pwm", "w", "r") for k in range(1, 5)]
-    logs.add(builder, "state", vehicle.GetOutputPort("state"), RIGID_BODY_STATE_NAMES,
-             log_period)
-    for i, (channel, system, port) in enumerate((
-            ("rotor_forces", vehicle, "rotor_forces"), ("pwm", vehicle, "pwm"),
-            ("motor_speeds", vehicle, "motor_speeds"), ("residuals", watch, "residuals"))):
-        logs.add(builder, channel, system.GetOutputPort(port), rotors[4 * i:4 * i + 4],
-                 log_period)
-    logs.add(builder, "mode", switch.GetOutputPort("mode"), ["mode"], log_period)
-    logs.add(builder, "declared_at", watch.GetOutputPort("declared_at"), ["t"], log_period)
-    logs.add(builder, "residual_peak", watch.GetOutputPort("residual_peak"), ["r"],
-             log_period)
-    logs.add(builder, "switched_at", switch.GetOutputPort("switched_at"), ["t"], log_period)
-    logs.add(builder, "thrust_torque", switch.GetOutputPort("thrust_torque"),
-             ["u_t", "tau_x", "tau_y", "tau_z"], log_period)
-    logs.add(builder, "extended", extended.get_output_port(0), EXTENDED_STATE_NAMES,
-             log_period)
-    logs.add(builder, "transformed", law.GetOutputPort("transformed"), FT_TRANSFORMED_NAMES,
-             log_period)
+    ports = {name: vehicle.GetOutputPort(name) for name in
+             ("state", "rotor_forces", "pwm", "motor_speeds")}
+    ports.update({name: watch.GetOutputPort(name) for name in
+                  ("residuals", "declared_at", "residual_peak")})
+    ports.update({name: switch.GetOutputPort(name) for name in
+                  ("mode", "switched_at", "thrust_torque")})
+    ports["extended"] = extended.get_output_port(0)
+    ports["transformed"] = law.GetOutputPort("transformed")
+    logs = _logs(builder, ports, log_period)
     diagram = builder.Build()
     diagram.set_name("rotor failure in flight: cascade -> detector -> chapter-5 law")
     return FaultRecoveryLoop(diagram, vehicle, parts, law, watch, switch, path,

@@ -30,6 +30,7 @@ from pydrake.systems.primitives import MatrixGain
 from cvdrake.params import QuadrotorParams, RigidBodyParams
 from cvdrake.paths import Path
 from cvdrake.plants import EulerRigidBodyPlant
+from cvdrake.sampled import switch_command, switch_step, switch_zeta
 from cvdrake.tfl import (
     ControlAffineForm,
     TFLController,
@@ -41,7 +42,7 @@ from cvdrake.controllers.cv import check_pitch, on_path_state, speed_profile
 
 __all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "BESIDE_FAILED", "OPPOSITE_FAILED",
            "FT_INPUTS", "FT_TRANSFORMED_NAMES",
-           "FT_W_NAMES", "FaultTolerantSwitch", "ft_body",
+           "FT_W_NAMES", "FaultTolerantSwitch", "check_reported_rotor", "ft_body",
            "ft_input_map", "ft_model", "fault_tolerant_path_following", "internal_states",
            "steady_yaw_rate"]
 
@@ -155,6 +156,14 @@ def steady_yaw_rate(quad: QuadrotorParams | None = None, body=None) -> float:
     return quad.d * body.m * body.g / body.k_r
 
 
+def check_reported_rotor(rotor: float, t: float):
+    """ValueError (one line) where a detector reports a rotor (1..4, 0: none) other than
+    `FAILED_ROTOR` at t [s]: the chapter-5 law is derived for that one only."""
+    if rotor != 0.0 and rotor != FAILED_ROTOR:
+        raise ValueError(f"rotor {int(rotor)} reported failed at t = {t:.6g} s: the "
+                         f"fault-tolerant law is derived for rotor {FAILED_ROTOR} only")
+
+
 class FaultTolerantSwitch(LeafSystem):
     """Hands the vehicle from a nominal controller to the chapter-5 law once a detector
     reports rotor `FAILED_ROTOR` failed, and carries that law's thrust integrators (5.4),
@@ -208,40 +217,31 @@ class FaultTolerantSwitch(LeafSystem):
         return float(context.get_discrete_state(self._state).get_value()[4])
 
     def _zeta_at(self, context, x):
-        """The integrators at the context's time from the sample at x[2] under the held
-        u_d (before the switch: the nominal thrust, rate 0)."""
-        if x[3] == 0.0:
-            return np.array([self.nominal_port.Eval(context)[0], 0.0])
-        dt = context.get_time() - x[2]
-        u_d = self.law_port.Eval(context)[0]
-        return np.array([x[0] + x[1] * dt + 0.5 * u_d * dt * dt, x[1] + u_d * dt])
+        """The integrators at the context's time (`cvdrake.sampled.switch_zeta`)."""
+        return switch_zeta(x, self.nominal_port.Eval(context)[0],
+                           self.law_port.Eval(context)[0], context.get_time())
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).CopyToVector()
+        x = context.get_discrete_state(self._state).get_value()
         t = context.get_time()
-        x[0:2] = self._zeta_at(context, x)
+        rotor = 0.0
         if x[3] == 0.0:
-            rotor = int(round(self.report_port.Eval(context)[0]))
-            if rotor != 0:
-                if rotor != FAILED_ROTOR:
-                    raise ValueError(f"rotor {rotor} reported failed at t = {t:.6g} s: the "
-                                     f"fault-tolerant law is derived for rotor "
-                                     f"{FAILED_ROTOR} only")
-                x[3], x[4] = 1.0, t
-        x[2] = t
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+            rotor = float(round(self.report_port.Eval(context)[0]))
+            check_reported_rotor(rotor, t)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(switch_step(
+            x, self.nominal_port.Eval(context)[0], self.law_port.Eval(context)[0], rotor, t))
 
     def _calc_command(self, context, output):
         x = context.get_discrete_state(self._state).get_value()
-        if x[3] == 0.0:
+        if x[3] == 0.0:  # the law's held output is not read before the switch
             output.SetFromVector(self.nominal_port.Eval(context))
             return
-        w = self.law_port.Eval(context)
-        output.SetFromVector(self.input_map @ np.array([x[0], w[1], w[2]]))
+        output.SetFromVector(switch_command(x, self.nominal_port.Eval(context),
+                                            self.law_port.Eval(context), self.input_map))
 
     def _calc_zeta(self, context, output):
-        x = context.get_discrete_state(self._state).CopyToVector()
-        output.SetFromVector(self._zeta_at(context, x))
+        output.SetFromVector(self._zeta_at(context, context.get_discrete_state(self._state)
+                                           .get_value()))
 
     def _calc_mode(self, context, output):
         output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[3])

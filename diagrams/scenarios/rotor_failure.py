@@ -60,6 +60,7 @@ from cvdrake.paths import Path
 from cvdrake.plants import rigid_body_state
 from cvdrake.sensors import NoiseProfile
 from cvdrake.diagrams.config import ConfigError
+from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop, sinusoid_in_space
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.metrics import rotations, settling_time, yaw_rates
@@ -97,10 +98,11 @@ def _defaults():
         "noise": {"profile": "table-4.1", "scale": 1.0},
         "recovery_radius": 0.05,
         "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+        "engine": "fast",
     }
 
 
-_CHOICES = {"noise.profile": ["none", "table-4.1"]}
+_CHOICES = {"noise.profile": ["none", "table-4.1"], "engine": list(ENGINES)}
 _RANGES = {
     "path.amplitude": (0.0, 100.0), "path.wavenumber": (0.0, 10.0),
     "path.height": (-1e4, 1e4), "speed": (0.0, 5.0), "initial.position": (-1e4, 1e4),
@@ -148,7 +150,8 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
     loop, logs = build_fault_recovery_loop(
         path, p["height"], config["speed"], quad, space_path=space,
         noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
-        failure_time=t_f, detector=dict(config["detector"]), log_period=config["log_period"])
+        failure_time=t_f, detector=dict(config["detector"]), log_period=config["log_period"],
+        engine=config["engine"])
     vehicle_port = loop.vehicle.GetOutputPort("state")
 
     def distance(ctx):
@@ -157,10 +160,20 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
 
     bounds = (Bound("distance to the path", "m", ABORT_DISTANCE, distance),)
     x0 = rigid_body_state(chi=start)
-    series = simulate(loop.diagram, logs, duration,
-                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                      initialize=lambda ctx: loop.set_state(ctx, x0), label=name,
-                      progress=progress, bounds=bounds)
+    try:
+        series = simulate(loop.diagram, logs, duration,
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=lambda ctx: loop.set_state(ctx, x0), label=name,
+                          progress=progress, bounds=bounds)
+        return _score(config, name, quad, space, loop, series)
+    except SimulationError as err:  # a run that stops says which engine ran
+        err.engine, err.engine_note = loop.engine, loop.engine_note
+        raise
+
+
+def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
+    """Check the run's verdicts (module doc) and score it."""
+    t_f = config["failure"]["time"]
     declared = float(series["declared_at"].data[-1, 0])
     switched = float(series["switched_at"].data[-1, 0])
     end = float(series["state"].t[-1])
@@ -207,7 +220,8 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
                                 steady_yaw_rate(quad, quad.body)),
     }
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
-                          sim_time_s=duration, figures=figures)
+                          sim_time_s=config["duration"], figures=figures, engine=loop.engine,
+                          engine_note=loop.engine_note)
 
 
 def _peak(series):
