@@ -477,7 +477,11 @@ class FaultRecoveryKernel(LeafSystem):
         rotor reported, the chapter-5 law's own checks, or the state not finite."""
         t = (j * _BLOCK + k) * self.period
         record = self._record(s, k)
-        check_reported_rotor(float(record[self._sample["R_WRONG"]][0]), t)
+        try:
+            check_reported_rotor(float(record[self._sample["R_WRONG"]][0]), t)
+        except ValueError as err:
+            err.event_time = t  # the reference's switch fails at its own sample
+            raise
         fast_cv.check_law_sample(self.law, record, self._sample.offsets(), t)
         at = 1 + (k + 1) * self._nc
         if not np.all(np.isfinite(s[at:at + self._nc])):

@@ -18,7 +18,8 @@ Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down), `s
 [m/s], `initial.position` [m] (level, at rest), `mass` [kg], `rotors` (`reversible`,
 `motor_time_constant` [s], > 0: the detector models the motors), `drag` (`k_t`, `k_r`), `failure.time` [s], `detector`
 (`threshold` [rad/s], `persistence` [samples], `latency` [s]), `noise` (`profile`,
-`scale`), `recovery_radius` [m].
+`scale`), `recovery_radius` [m], `engine` ("fast", the default, or "reference";
+`cvdrake.diagrams.fault_recovery`).
 
 Metrics: `detection_delay` (s, failure to declaration), `residual_max_before_failure`
 (rad/s, the detector's largest residual of any sample before it declared: the margin to

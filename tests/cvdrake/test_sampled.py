@@ -255,6 +255,70 @@ def test_backward_difference_is_drakes_discrete_derivative(alg):
         assert ours == pytest.approx(system.get_output_port().Eval(context)[0], abs=1e-9)
 
 
+def test_detector_step_runs_the_motor_model_counts_and_latches(alg):
+    """Healthy motors measured exactly: the model is the first-order motor sampled exactly
+    (speed - target = a^n (start - target)) and no residual counts; one motor 50 rad/s
+    slow for two samples declares it at the second (persistence 2), latched, reported
+    `latency` later; a shorter run beyond the threshold only raises the peak."""
+    a, threshold, persistence, latency = 0.8, 30.0, 2.0, 0.004
+    x = np.zeros(13)
+    x[10] = -1.0
+    target = np.array([400.0, 410.0, 420.0, 430.0])
+    speeds = np.array([300.0, 300.0, 300.0, 300.0])
+    x = alg.detector_step(x, speeds, target, 0.0, threshold, persistence, a)
+    assert x[8] == 1.0 and np.array_equal(x[0:4], speeds)  # the model starts next sample
+    x = alg.detector_step(x, speeds, target, 0.001, threshold, persistence, a)
+    true = target + a * (speeds - target)  # the motors' speeds at the next sample
+    assert np.allclose(x[0:4], true, rtol=0, atol=1e-12)
+    for n in range(2, 6):
+        assert np.array_equal(alg.detector_residuals(x, true), np.zeros(4))
+        x = alg.detector_step(x, true, target, 0.001 * n, threshold, persistence, a)
+        true = target + a * (true - target)
+        assert np.allclose(x[0:4], true, atol=1e-9) and x[9] == 0.0
+    slow = true.copy()
+    slow[1] -= 40.0  # one sample beyond the threshold, then back: a near false alarm
+    x = alg.detector_step(x, slow, target, 0.006, threshold, persistence, a)
+    assert x[5] == 1.0 and x[12] == pytest.approx(40.0) and x[9] == 0.0
+    true = target + a * (true - target)
+    x = alg.detector_step(x, true, target, 0.007, threshold, persistence, a)
+    assert x[5] == 0.0 and x[11] == pytest.approx(40.0) and x[12] == 0.0
+    # the model predicts the next sample: no residual where the motor runs as modelled
+    assert alg.detector_residuals(x, target + a * (true - target)) == pytest.approx(
+        np.zeros(4), abs=1e-9)
+    for n in (8, 9):
+        true = target + a * (true - target)
+        slow = true.copy()
+        slow[1] -= 50.0
+        x = alg.detector_step(x, slow, target, 0.001 * n, threshold, persistence, a)
+    assert x[9] == 2.0 and x[10] == 0.001 * 9  # declared at the second sample beyond
+    assert alg.detector_report(x, 0.012, latency) == 0.0
+    assert alg.detector_report(x, 0.0135, latency) == 2.0
+    x = alg.detector_step(x, true - 100.0, target, 0.010, threshold, persistence, a)
+    assert x[9] == 2.0 and x[10] == 0.001 * 9  # latched
+
+
+def test_switch_carries_the_integrators_exactly_and_sends_the_input_map(alg):
+    """Before a report: zeta = (nominal thrust, 0) and the nominal command; from the
+    report on, zeta1'' = u_d integrated exactly under the held u_d (a quadratic), the
+    command the input map of (zeta1 at the last sample, the law's torques)."""
+    x = np.array([0.0, 0.0, 0.0, 0.0, -1.0])
+    nominal = np.array([11.0, 0.1, -0.2, 0.3])
+    w = np.array([2.0, 0.05, -0.07])
+    input_map = np.array([[1.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    assert np.array_equal(alg.switch_zeta(x, 11.0, 2.0, 0.001), [11.0, 0.0])
+    x = alg.switch_step(x, 11.0, 2.0, 0.0, 0.001)
+    assert x[3] == 0.0 and np.array_equal(alg.switch_command(x, nominal, w, input_map), nominal)
+    x = alg.switch_step(x, 11.0, 2.0, 2.0, 0.002)
+    assert x[3] == 1.0 and x[4] == 0.002 and np.array_equal(x[0:2], [11.0, 0.0])
+    for k in range(3, 8):
+        x = alg.switch_step(x, 99.0, 2.0, 0.0, 0.001 * k)
+        dt = 0.001 * (k - 2)
+        assert x[0] == pytest.approx(11.0 + dt * dt, abs=1e-13) and x[1] == pytest.approx(
+            2.0 * dt, abs=1e-13) and x[4] == 0.002
+    command = alg.switch_command(x, nominal, w, input_map)
+    assert np.allclose(command, input_map @ np.array([x[0], w[1], w[2]]), atol=1e-15)
+
+
 def test_layout_names_slices_in_order():
     layout = Layout([("a", 2), ("b", 0), ("c", 3)], start=1)
     assert layout["a"] == slice(1, 3) and layout["c"] == slice(3, 6)

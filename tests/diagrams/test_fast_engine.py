@@ -1,7 +1,8 @@
 """The fast engine against the reference engine: same scenario, same seed, same noise.
 
 Tolerance: the fast engine integrates the vehicle's core between two 1 ms samples with
-fixed classical RK4 steps (one; two with motor dynamics), the reference engine with RK5
+fixed classical RK4 steps (one; with motor dynamics steps of 1/40 of the motors' time
+constant, two at least: `sample_substeps`), the reference engine with RK5
 under error control, here at accuracy 1e-10. Over 5 s the states agree to ~2e-10 rad and
 ~1e-9 m (measured; the 15 s demo with one step per sample reached 3e-8 m, hence two with
 motors), so 1e-8 holds with a margin while any wiring error (a sample of delay, a noise
@@ -543,4 +544,78 @@ def test_models_noise_filters_and_references_are_data_of_the_kernels(name, struc
 
 def test_the_fast_engine_flies_a_changed_body_like_the_reference():
     fast, ref = _both("cascade-tracking-circle", {**_CHANGED_NUMBERS, "settle_time": 1.0}, 2.0)
+    _assert_equivalent(fast, ref)
+
+
+def _recovery_runs(duration, failure_time, seed=0, **detector):
+    """A rotor failing in flight (`build_fault_recovery_loop`, the scenario's vehicle and
+    path, Table 4.1 noise) on both engines: {engine: series, or the SimulationError}."""
+    from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop
+    from cvdrake.diagrams.scenarios import rotor_failure
+    from cvdrake.diagrams.simulation import IntegratorSettings, simulate
+    from cvdrake.plants import rigid_body_state
+    from cvdrake.sensors import NoiseProfile
+
+    config = rotor_failure._defaults()
+    config["duration"] = duration
+    quad = rotor_failure._quadrotor(config)
+    path, space = rotor_failure._paths(config)
+    x0 = rigid_body_state(chi=np.array(config["initial"]["position"], float))
+    runs = {}
+    for engine in ("fast", "reference"):
+        loop, logs = build_fault_recovery_loop(
+            path, config["path"]["height"], config["speed"], quad, space_path=space,
+            noise=NoiseProfile("table-4.1"), failure_time=failure_time,
+            detector={**config["detector"], **detector}, engine=engine)
+        assert loop.engine == engine
+        try:
+            runs[engine] = simulate(loop.diagram, logs, duration, seed=seed, progress=False,
+                                    settings=IntegratorSettings(accuracy=1e-10),
+                                    initialize=lambda ctx: loop.set_state(ctx, x0))
+        except SimulationError as err:
+            runs[engine] = err
+    return runs
+
+
+def test_a_rotor_failing_in_flight_agrees_on_both_engines_through_detection_and_switch():
+    """The failure at 0.5 s, caught 3 ms later: states to 1e-8, every logged channel to
+    1e-6 of its scale, the detector's and the switch's decisions to the sample."""
+    runs = _recovery_runs(1.0, 0.5)
+    fast, ref = runs["fast"], runs["reference"]
+    a, b = fast["state"], ref["state"]
+    assert np.array_equal(a.t, b.t)
+    Ra, Rb = rotations(a), rotations(b)
+    assert max(np.linalg.norm(Ra[k].T @ Rb[k] - np.eye(3)) for k in range(len(Ra))) \
+        <= STATE_TOLERANCE
+    assert np.abs(a.data[:, 12:15] - b.data[:, 12:15]).max() <= STATE_TOLERANCE
+    for channel in ("mode", "switched_at", "declared_at"):
+        assert np.array_equal(fast[channel].data, ref[channel].data), channel
+    assert fast["declared_at"].data[-1, 0] == pytest.approx(0.503, abs=1e-12)
+    assert fast["switched_at"].data[-1, 0] == pytest.approx(0.504, abs=1e-12)
+    for channel in ("thrust_torque", "rotor_forces", "pwm", "motor_speeds", "residuals",
+                    "residual_peak", "extended", "transformed"):
+        x, y = fast[channel].data, ref[channel].data
+        scale = np.maximum(1.0, np.abs(y).max(axis=0))
+        assert (np.abs(x - y) / scale).max() <= 1e-6, channel
+
+
+def test_a_false_alarm_stops_both_engines_alike():
+    """A threshold below the motor-speed noise's bound trips on noise before the failure:
+    another rotor than the one the law is for stops both runs with the same line at the
+    same sample, or both declare the same rotor at the same instant."""
+    runs = _recovery_runs(0.3, 0.25, seed=2, threshold=2.0)
+    fast, ref = runs["fast"], runs["reference"]
+    if isinstance(ref, SimulationError):
+        assert isinstance(fast, SimulationError)
+        assert str(fast) == str(ref) and "reported failed" in str(ref)
+        assert fast.time == ref.time < 0.25
+    else:
+        assert np.array_equal(fast["declared_at"].data, ref["declared_at"].data)
+        assert 0.0 <= ref["declared_at"].data[-1, 0] < 0.25
+
+
+def test_rotor_failure_in_flight_scores_alike_on_both_engines():
+    fast, ref = _both("rotor-failure-in-flight", {"failure.time": 0.5}, 6.5,
+                      reference={"integrator.accuracy": 1e-8})
+    assert fast.status == "ok"
     _assert_equivalent(fast, ref)
