@@ -62,7 +62,10 @@ FAMILIES = [
     ("cv-quadrotor-circle, noise, noisy zeta", "cv-quadrotor-circle",
      {"noise.profile": "table-4.1", "augmented_noise": True}, 20.0),
     ("fault-tolerant-path", "fault-tolerant-path", {}, 20.0),
+    ("rotor-failure-in-flight", "rotor-failure-in-flight", {}, 15.0),
 ]
+# a family whose scenario needs a longer run than asked (the failure 6 s before its end)
+MIN_DURATION = {"rotor-failure-in-flight": 6.5}
 BASELINE_DURATION_S = 20.0
 CHANGED_NUMBERS = {
     "attitude-flips": {"body.J": [0.02, 0.025, 0.03], "attitude.K1": [30.0, 30.0, 30.0],
@@ -78,6 +81,8 @@ CHANGED_NUMBERS = {
                            "model_error.inertia_scale": [1.05, 1.0, 0.95]},
     "cv-quadrotor-circle": {"model_error.mass_scale": 1.05},
     "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0]},
+    "rotor-failure-in-flight": {"mass": 1.25, "drag.k_r": 0.012,
+                                "detector.threshold": 35.0, "detector.latency": 0.002},
 }
 CONTROL_PERIOD_S = 1e-3
 # 0.01 s of attitude-flips started on its reference (so that it ends "ok"), ten samples
@@ -112,11 +117,17 @@ def cpp_baseline_factor(duration: float) -> float:
 
 
 def run_overrides(name: str, overrides: dict, duration: float) -> dict:
-    """`overrides` with a default `settle_time` beyond half of `duration` brought to it."""
-    default_settle = diagrams.get_scenario(name).defaults.get("settle_time")
-    if default_settle is None or "settle_time" in overrides or default_settle <= duration / 2:
-        return dict(overrides)
-    return {**overrides, "settle_time": duration / 2}
+    """`overrides` with a default `settle_time` beyond half of `duration` brought to it, and
+    a rotor failure 6 s before the end where the default is later."""
+    defaults = diagrams.get_scenario(name).defaults
+    out = dict(overrides)
+    default_settle = defaults.get("settle_time")
+    if default_settle is not None and "settle_time" not in out and default_settle > duration / 2:
+        out["settle_time"] = duration / 2
+    failure = defaults.get("failure", {}).get("time")
+    if failure is not None and "failure.time" not in out and failure > duration - 6.0:
+        out["failure.time"] = duration - 6.0
+    return out
 
 
 def engine_factor(name: str, overrides: dict, engine: str, duration: float,
@@ -157,14 +168,17 @@ def median_wall(command: list[str], repeats: int, *, fresh_out: bool = False) ->
 
 def changed_numbers_compiles(name: str, overrides: dict) -> tuple[int, float] | str:
     """(kernel modules made that this process had not loaded, wall time [s]) of a 0.5 s
-    fast run of `name` with `overrides` and CHANGED_NUMBERS[name]; its status if it fails."""
+    fast run (`MIN_DURATION` where longer) of `name` with `overrides` and
+    CHANGED_NUMBERS[name]; its status if it fails."""
     from cvdrake.kernels import loaded_kernels
 
     before = loaded_kernels()
     start = time.perf_counter()
+    duration = max(0.5, MIN_DURATION.get(name, 0.0))
     try:
-        diagrams.run(name, {**run_overrides(name, overrides, 0.5), **CHANGED_NUMBERS[name],
-                            "engine": "fast"}, duration=0.5, progress=False)
+        diagrams.run(name, {**run_overrides(name, overrides, duration),
+                            **CHANGED_NUMBERS[name], "engine": "fast"}, duration=duration,
+                     progress=False)
     except SimulationError as err:
         return err.status
     return len(loaded_kernels() - before), time.perf_counter() - start
@@ -197,7 +211,7 @@ def main():
     factors = []
     for label, name, overrides, duration in FAMILIES:
         baselines.append(cpp_baseline_factor(BASELINE_DURATION_S * scale))
-        duration *= scale
+        duration = max(duration * scale, MIN_DURATION.get(name, 0.0))
         fitted = run_overrides(name, overrides, duration)
         factors.append((f"{label} ({duration:g} s)",
                         {engine: engine_factor(name, fitted, engine, duration, repeats)
