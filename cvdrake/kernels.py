@@ -40,7 +40,7 @@ import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
 __all__ = ["function_source", "kernel_module", "kernel_cache_dir", "glue_sources",
-           "first_calls", "loaded_kernels", "prune_cache", "cache_limit_bytes",
+           "first_calls", "warm_up", "loaded_kernels", "prune_cache", "cache_limit_bytes",
            "CACHE_LIMIT_MB", "ExpressionWriter"]
 
 _FUNCTIONS = {
@@ -303,9 +303,12 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
                              "kernel_module in this process")
     # each generated function in a module of its own, named by its source: a formula that
     # several kernels share (a vehicle's dynamics, say) is compiled once for all of them
+    formulas = []
     for fname, expressions, variables in functions:
         imports[fname] = _module(f"f_{fname}", _HEADER + _JIT + function_source(
             fname, expressions, variables))
+        formulas.append((imports[fname], fname, len(variables)))
+    _compile_formulas(formulas)
     parts = [_HEADER]
     for fname, module in sorted(imports.items()):
         parts.append(f"from {module.__name__} import {fname}\n")
@@ -314,6 +317,73 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
     for source in glue if all(isinstance(g, str) for g in glue) else glue_sources(glue):
         parts.append(_JIT + source + "\n")
     return _module(name, "".join(parts))
+
+
+def _compile_formulas(formulas):
+    """Compile (or load) the generated functions `formulas`, (module, function name,
+    input size) triples, now. They share nothing, so where numba's cache holds none of
+    them yet and the machine has a second core, a helper process compiles about half of
+    them (by their source's length) into the same cache while this one compiles the
+    rest, and this one then loads the helper's; a helper that fails or cannot start costs
+    only the time of compiling them here."""
+    from numba.core import config
+
+    cached = kernel_cache_dir() / "__pycache__"
+    todo = [(m, f, n) for m, f, n in formulas
+            if not any(cached.glob(f"{m.__name__}.{f}-*.nbi"))]
+    helper = None
+    if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
+        # the longest first, each to the side with less so far
+        todo.sort(key=lambda item: -len(inspect.getsource(item[0])))
+        mine, theirs, loads = [], [], [0, 0]
+        for item in todo:
+            side = 0 if loads[0] <= loads[1] else 1
+            (mine, theirs)[side].append(item)
+            loads[side] += len(inspect.getsource(item[0]))
+        helper = _start_helper(theirs)
+        todo = mine if helper is not None else todo
+    with np.errstate(all="ignore"):
+        first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n in todo])
+        if helper is not None:
+            _finish(helper)
+            first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n in theirs])
+
+
+# the helper: import each module from the cache directory and call its function once
+_HELPER = """
+import importlib, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+with np.errstate(all="ignore"):
+    for item in sys.argv[2:]:
+        module_name, name, size = item.split(":")
+        getattr(importlib.import_module(module_name), name)(np.zeros(int(size)))
+"""
+_HELPER_TIMEOUT_S = 600.0
+
+
+def _start_helper(formulas):
+    """A process compiling `formulas` (as `_compile_formulas`), or None where none starts."""
+    import subprocess
+
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-c", _HELPER, str(kernel_cache_dir()),
+             *(f"{m.__name__}:{f}:{n}" for m, f, n in formulas)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def _finish(helper):
+    """Wait for the helper; one past `_HELPER_TIMEOUT_S` is killed."""
+    import subprocess
+
+    try:
+        helper.wait(timeout=_HELPER_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        helper.kill()
+        helper.wait()
 
 
 _JIT = "\n\n@njit(cache=True, error_model=\"numpy\")\n"
@@ -380,6 +450,21 @@ def first_calls(call):
             except FileNotFoundError:
                 pass
     return call()
+
+
+def warm_up(module, calls):
+    """Compile (or load from the cache) the entry points of the kernel `module` by their
+    first calls (`first_calls`): `calls`, (function name, arguments) pairs with the
+    simulation's argument types, so a run's simulation time holds no compilation. Give
+    every entry point its state with the same flags (read-only, as a Context hands it):
+    the functions they share are then compiled once, for one signature."""
+
+    def run():
+        with np.errstate(all="ignore"):
+            for name, args in calls:
+                getattr(module, name)(*args)
+
+    first_calls(run)
 
 
 def _raised_by_numba_cache(err: BaseException) -> bool:

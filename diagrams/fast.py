@@ -44,7 +44,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import Demultiplexer
 
 from cvdrake.compiled import symbolic_form
-from cvdrake.kernels import first_calls, glue_sources, kernel_module
+from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.sensors import IMU_PERIOD, RotationNoise
@@ -356,7 +356,7 @@ def block_step(j, s, block, bias_block, command, ips_noise):
         # of 10 ms j (the state then, plus the noise drawn then)
         measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
         command = outer_command(OUTER_OFFSET + j * NB * PERIOD,
-                                s[kept + K_CMD:kept + K_CMD + 18], measured, P)
+                                s[kept + K_CMD:kept + K_CMD + 18].copy(), measured, P)
         out[kept + K_UPDATED:kept + K_UPDATED + 18] = command
         out[kept + K_MEASURED:kept + K_MEASURED + 6] = measured
     for k in range(NB):
@@ -364,7 +364,7 @@ def block_step(j, s, block, bias_block, command, ips_noise):
         # sample 10 j takes the command held before the outer loop's update
         noise = block_noise(block, k)
         record, x_next = sample_update(t, x, previous, noise, bias_white(bias_block, k),
-                                       s[kept + K_CMD:kept + K_CMD + 18] if k == 0
+                                       s[kept + K_CMD:kept + K_CMD + 18].copy() if k == 0
                                        else command, P)
         if not (np.all(np.isfinite(x_next)) and abs(record[R_DET]) >= P[MIN_DET_AT]):
             # the loop blew up, or its law met a state where it is singular: keep sample
@@ -422,7 +422,7 @@ def hold_index(t, s):
 
 def state_at(t, s):
     m = sample_index(t, s)
-    return core_state(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], np.zeros(NW),
+    return core_state(core_point(t, s[1 + m * NC:1 + (m + 1) * NC].copy(), np.zeros(NW),
                                  s[PARAMETERS:]))
 
 
@@ -446,7 +446,8 @@ def outer_outputs_at(t, s):
     z[0] = t
     z[1:19] = c
     out[19:34] = carried(z)
-    point = outer_point(t, c, s[KEPT + K_MEASURED:KEPT + K_MEASURED + 6], s[PARAMETERS:])
+    point = outer_point(t, c, s[KEPT + K_MEASURED:KEPT + K_MEASURED + 6].copy(),
+                        s[PARAMETERS:])
     if NT:
         out[34:34 + NT] = point[25:25 + NT]
     if PATH_ERRORS:
@@ -494,7 +495,8 @@ def reference_at(t, P):
 def outputs_at(t, s):
     m = sample_index(t, s)
     w = core_input(t, record_at(t, s)[R_CMD:R_CMD + 4])
-    return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC], w, s[PARAMETERS:]))
+    return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC].copy(), w,
+                                   s[PARAMETERS:]))
 
 
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
@@ -803,14 +805,10 @@ class InnerLoopKernel(LeafSystem):
         noise, command, ips = np.zeros(6 * self.block), np.zeros(18), np.zeros(9)
         white = np.zeros(3 * self.block)
 
-        def calls():
-            with np.errstate(all="ignore"):
-                self.kernels.prime(0.0, default.copy(), noise, command, ips)
-                self.kernels.block_step(0, state, noise, white, command, ips)
-                self.kernels.keep(state, command)
-                self.kernels.observables_at(0.0, state)
-
-        first_calls(calls)
+        warm_up(self.kernels, [("prime", (0.0, state, noise, command, ips)),
+                               ("block_step", (0, state, noise, white, command, ips)),
+                               ("keep", (state, command)),
+                               ("observables_at", (0.0, state))])
 
     # --- inputs and state -------------------------------------------------------------
     def _inputs(self, context):
@@ -905,7 +903,7 @@ class InnerLoopKernel(LeafSystem):
         ctx = self.GetMyMutableContextFromRoot(root_context)
         noise, command = self._inputs(ctx)
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx).copy(), noise, command, self._ips_noise(ctx)))
+            ctx.get_time(), self._state(ctx), noise, command, self._ips_noise(ctx)))
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self.kernels.observables_at(context.get_time(),

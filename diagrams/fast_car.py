@@ -37,7 +37,7 @@ import numpy as np
 from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
-from cvdrake.kernels import first_calls, glue_sources, kernel_module
+from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.paths import CoordinateKernel
 from cvdrake.plants.car import check_steering
 from cvdrake.sampled import REFINE, SOURCES, Layout
@@ -330,13 +330,10 @@ class CarLoopKernel(LeafSystem):
         state = default.copy()
         state.setflags(write=False)
 
-        def calls():
-            with np.errstate(all="ignore"):
-                self.kernels.prime(0.0, default.copy(), self._no_noise)  # as prime_samples
-                s1 = self.kernels.estimate(self.offset, state, self._no_noise)
-                self.kernels.control(self.offset, s1, np.zeros(self._nz))
-
-        first_calls(calls)
+        # as prime_samples; then as an update (control takes estimate's writable result)
+        warm_up(self.kernels, [("prime", (0.0, state, self._no_noise)),
+                               ("estimate", (self.offset, state, self._no_noise)),
+                               ("control", (self.offset, default.copy(), np.zeros(self._nz)))])
 
     def _state(self, context):
         return context.get_discrete_state(self._state_index).get_value()
@@ -422,7 +419,7 @@ class CarLoopKernel(LeafSystem):
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx).copy(), self._noise(ctx)))
+            ctx.get_time(), self._state(ctx), self._noise(ctx)))
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self._state(context)[:self._observed])

@@ -34,7 +34,7 @@ import numpy as np
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
-from cvdrake.kernels import first_calls, glue_sources, kernel_module
+from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.plants import EulerStateFromRigidBody
 from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
 from cvdrake.sampled import REFINE, SOURCES, Layout
@@ -454,15 +454,10 @@ class CVLoopKernel(LeafSystem):
         state.setflags(write=False)
         z = self._zeros
 
-        def calls():
-            with np.errstate(all="ignore"):
-                self.kernels.prime(0.0, default.copy(), z["imu_noise"], z["ips_noise"],
-                                   z["motor_noise"])
-                self.kernels.block_step(0, state, z["imu_noise"], z["ips_noise"],
-                                        z["motor_noise"])
-                self.kernels.observables_at(0.0, state)
-
-        first_calls(calls)
+        noise = (z["imu_noise"], z["ips_noise"], z["motor_noise"])
+        warm_up(self.kernels, [("prime", (0.0, state, *noise)),
+                               ("block_step", (0, state, *noise)),
+                               ("observables_at", (0.0, state))])
 
     def _state(self, context):
         return context.get_discrete_state(self._state_index).get_value()
@@ -534,7 +529,7 @@ class CVLoopKernel(LeafSystem):
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx).copy(), *self._inputs(ctx)))
+            ctx.get_time(), self._state(ctx), *self._inputs(ctx)))
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self.kernels.observables_at(context.get_time(),

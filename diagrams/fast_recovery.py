@@ -38,7 +38,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 
 from cvdrake.controllers.fault_tolerant import FAILED_ROTOR, check_reported_rotor
 from cvdrake.fault_detection import DETECTOR_STATE_SIZE
-from cvdrake.kernels import first_calls, glue_sources, kernel_module
+from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.sensors import IMU_PERIOD, MOTOR_SPEED_PERIOD, EulerFromState
 from cvdrake.tfl import SINGULAR_RATIO
@@ -176,16 +176,16 @@ def block_step(j, s, block, motor_block, ips_noise):
     # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample of
     # 10 ms j (the state then, plus the noise drawn then)
     measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
-    command = outer_command(OUTER_OFFSET + j * NB * PERIOD, s[KEPT + K_CMD:KEPT + K_CMD + 18],
-                            measured, P)
+    command = outer_command(OUTER_OFFSET + j * NB * PERIOD,
+                            s[KEPT + K_CMD:KEPT + K_CMD + 18].copy(), measured, P)
     out[KEPT + K_UPDATED:KEPT + K_UPDATED + 18] = command
     out[KEPT + K_MEASURED:KEPT + K_MEASURED + 6] = measured
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         record, x_next = recovery_sample(
             t, x, previous, block_noise(block, k), motor_noise(motor_block, k),
-            ips_noise[0:6], s[KEPT + K_CMD:KEPT + K_CMD + 18] if k == 0 else command, k == 0,
-            P)
+            ips_noise[0:6], s[KEPT + K_CMD:KEPT + K_CMD + 18].copy() if k == 0 else command,
+            k == 0, P)
         if record[R_WRONG] != 0.0 or sample_fails(record, x_next, P):
             # keep sample k's record, hold its state and name it
             for rest in range(k, NB):
@@ -443,15 +443,10 @@ class FaultRecoveryKernel(LeafSystem):
         types (the state arrives read-only)."""
         state = default.copy()
         state.setflags(write=False)
-        z = [np.zeros(6 * _BLOCK), np.zeros(4 * _BLOCK), np.zeros(9)]
-
-        def calls():
-            with np.errstate(all="ignore"):
-                self.kernels.prime(0.0, default.copy(), *z)
-                self.kernels.block_step(0, state, *z)
-                self.kernels.observables_at(0.0, state)
-
-        first_calls(calls)
+        z = (np.zeros(6 * _BLOCK), np.zeros(4 * _BLOCK), np.zeros(9))
+        warm_up(self.kernels, [("prime", (0.0, state, *z)),
+                               ("block_step", (0, state, *z)),
+                               ("observables_at", (0.0, state))])
 
     def _state(self, context):
         return context.get_discrete_state(self._state_index).get_value()
@@ -521,7 +516,7 @@ class FaultRecoveryKernel(LeafSystem):
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx).copy(), *self._inputs(ctx)))
+            ctx.get_time(), self._state(ctx), *self._inputs(ctx)))
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self.kernels.observables_at(context.get_time(),
