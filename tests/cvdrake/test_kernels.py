@@ -227,3 +227,61 @@ def test_two_processes_compiling_the_same_kernel_into_a_fresh_cache_both_succeed
     third = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
                            text=True, timeout=300)
     assert third.returncode == 0 and np.allclose(json.loads(third.stdout), expected)
+
+
+_FORMULAS = """
+import json
+import numpy as np
+from pydrake.symbolic import Variable, sin, cos
+from numba.core import event
+from cvdrake.kernels import kernel_module
+
+x, y = Variable("x"), Variable("y")
+compiled = []
+
+class Count(event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__name__)
+    def on_end(self, ev):
+        pass
+
+event.register("numba:compile", Count())
+functions = [(f"f{k}", np.array([sin(x) * (k + 1) + cos(y) ** (k + 2), x * y + k]), [x, y])
+             for k in range(4)]
+
+def use(z):
+    return f0(z) + f1(z) + f2(z) + f3(z)
+
+module = kernel_module("formulas", functions, glue=[use])
+out = module.use(np.array([0.3, -0.7]))
+print(json.dumps({"out": out.tolist(), "here": sorted(set(compiled) - {"use"})}))
+"""
+
+
+def test_the_formulas_of_a_kernel_compile_on_two_cores_each_once(tmp_path):
+    """A fresh cache: this process compiles some of the four formulas, a helper the
+    others into the same cache; none is compiled twice and the glue gets them all right.
+    The next process compiles none of them."""
+    import json
+
+    env = {**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)}
+    script = tmp_path / "formulas.py"
+    script.write_text(_FORMULAS)
+
+    def run():
+        done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
+                              text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    first = run()
+    a, b = 0.3, -0.7
+    expected = sum(np.array([np.sin(a) * (k + 1) + np.cos(b) ** (k + 2), a * b + k])
+                   for k in range(4))
+    np.testing.assert_allclose(first["out"], expected, rtol=1e-14)
+    if (os.cpu_count() or 1) > 1:  # a helper took its share: not all compiled here
+        assert 0 < len(first["here"]) < 4, first["here"]
+    for k in range(4):  # every formula in the cache
+        assert list(tmp_path.glob(f"__pycache__/cvdrake_kernel_f_f{k}_*.f{k}-*.nbi"))
+    again = run()
+    assert again["here"] == [] and again["out"] == first["out"]
