@@ -56,7 +56,8 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
            "FINE_STEPS",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
-           "sample_substeps", "vehicle_functions", "law_function", "fused_outer_functions"]
+           "sample_substeps", "vehicle_functions", "law_function", "fused_outer_functions",
+           "BlockKernel"]
 
 ENGINES = ("fast", "reference")
 # what a block keeps after its samples (command held for the next block's first sample,
@@ -343,6 +344,18 @@ def outer_command(t, previous, measured, P):
     return outer_update(outer_point(t, previous, measured, P))
 
 
+def block_outer_update(j, s, out, x, ips_noise, P):
+    """The fused outer loop's update of block j, between samples 10 j and 10 j + 1, from
+    the IPS sample of 10 ms j (x then, plus the noise drawn then): the new command (kept in
+    `out` with the measurement it used)."""
+    measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
+    command = outer_command(OUTER_OFFSET + j * NB * PERIOD,
+                            s[KEPT + K_CMD:KEPT + K_CMD + 18].copy(), measured, P)
+    out[KEPT + K_UPDATED:KEPT + K_UPDATED + 18] = command
+    out[KEPT + K_MEASURED:KEPT + K_MEASURED + 6] = measured
+    return command
+
+
 def block_step(j, s, block, bias_block, command, ips_noise):
     out = s.copy()
     P = s[PARAMETERS:]
@@ -352,13 +365,7 @@ def block_step(j, s, block, bias_block, command, ips_noise):
     previous = s[records + (NB - 1) * RECORD:records + NB * RECORD].copy()
     out[xs:xs + NC] = x
     if FUSED_OUTER_LOOP:
-        # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample
-        # of 10 ms j (the state then, plus the noise drawn then)
-        measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
-        command = outer_command(OUTER_OFFSET + j * NB * PERIOD,
-                                s[kept + K_CMD:kept + K_CMD + 18].copy(), measured, P)
-        out[kept + K_UPDATED:kept + K_UPDATED + 18] = command
-        out[kept + K_MEASURED:kept + K_MEASURED + 6] = measured
+        command = block_outer_update(j, s, out, x, ips_noise, P)
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         # sample 10 j takes the command held before the outer loop's update
@@ -383,23 +390,29 @@ def block_step(j, s, block, bias_block, command, ips_noise):
     return out
 
 
+def prime_outer_loop(t, out, state, ips_noise, P):
+    """The fused outer loop primed at t on the true `state` (18): the holds start from the
+    command for it (`set_initial_command`), which this returns; the loop's initialisation
+    update then takes the first IPS measurement (kept in `out`, with its command)."""
+    command = outer_command(t, np.zeros(18), state[12:18].copy(), P)
+    measured = state[12:18] + ips_noise[0:6]
+    first = outer_command(t, command, measured, P)
+    out[KEPT + K_CMD:KEPT + K_CMD + 18] = first
+    out[KEPT + K_UPDATED:KEPT + K_UPDATED + 18] = first
+    out[KEPT + K_MEASURED:KEPT + K_MEASURED + 6] = measured
+    return command
+
+
 def prime(t, s, block, command, ips_noise):
     out = s.copy()
     P = s[PARAMETERS:]
-    xs, records, kept = 1, RECORDS, KEPT
+    xs, records = 1, RECORDS
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     out[0] = t - NB * PERIOD
     record = s[records + (NB - 1) * RECORD:records + NB * RECORD].copy()  # bias, filter
     record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, np.zeros(NW), P))
     if FUSED_OUTER_LOOP:
-        # the holds start from the command for the true start state (`set_initial_command`);
-        # the outer loop's initialisation update then takes the first IPS measurement
-        command = outer_command(t, np.zeros(18), record[R_IMU + 12:R_IMU + 18], P)
-        measured = record[R_IMU + 12:R_IMU + 18] + ips_noise[0:6]
-        first = outer_command(t, command, measured, P)
-        out[kept + K_CMD:kept + K_CMD + 18] = first
-        out[kept + K_UPDATED:kept + K_UPDATED + 18] = first
-        out[kept + K_MEASURED:kept + K_MEASURED + 6] = measured
+        command = prime_outer_loop(t, out, record[R_IMU:R_IMU + 18], ips_noise, P)
     record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
     record[R_NOISE:R_NOISE + 6] = block_noise(block, 0)
     c = controller(t, record, P)
@@ -501,7 +514,8 @@ def outputs_at(t, s):
 
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
          estimate_read, law_input, law_at, controller, sampled_reference, block_noise,
-         bias_white, sample_update, keep, outer_point, outer_command, block_step, prime,
+         bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
+         block_step, prime_outer_loop, prime,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
          observables_at, reference_at, outputs_at)
 # read now: the kernels run the code imported
@@ -904,6 +918,70 @@ class InnerLoopKernel(LeafSystem):
         noise, command = self._inputs(ctx)
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
             ctx.get_time(), self._state(ctx), noise, command, self._ips_noise(ctx)))
+
+    def _calc_observables(self, context, output):
+        output.SetFromVector(self.kernels.observables_at(context.get_time(),
+                                                         self._state(context)))
+
+
+class BlockKernel(LeafSystem):
+    """What the kernels that run one block of samples per event share (`CVLoopKernel`,
+    `FaultRecoveryKernel`): the kernel's float state, noise inputs by name (declared where
+    a source draws them, zeros otherwise), an update every `block` samples of `period` s
+    half a sample after the block's start that runs the kernel's `block_step(j, s,
+    *noise)` and hands the result to the subclass's `_check(j, s)` (which raises where a
+    sample failed), `prime_samples` by the kernel's `prime(t, s, *noise)`, and one output
+    port ``observables`` from its `observables_at(t, s)`. A subclass sets `kernels`,
+    `period` and `block`, then calls `_declare_block_kernel`."""
+
+    def _declare_block_kernel(self, name, default, noise_sizes: dict, noise, observed: int):
+        """Declare the state (`default`), the noise inputs of `noise_sizes` (name -> size,
+        in the kernel's argument order) that are in `noise`, the update and the output
+        (`observed` entries); `name` the system's."""
+        unknown = set(noise) - set(noise_sizes)
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: no noise input {sorted(unknown)}")
+        self._state_index = self.DeclareDiscreteState(BasicVector(default))
+        self._zeros = {n: np.zeros(size) for n, size in noise_sizes.items()}
+        self._ports = {n: self.DeclareVectorInputPort(n, size)
+                       for n, size in noise_sizes.items() if n in noise}
+        self._offset = 0.5 * self.period
+        self.DeclarePeriodicDiscreteUpdateEvent(self.block * self.period, self._offset,
+                                                self._update)
+        self.observables_port = self.DeclareVectorOutputPort(
+            "observables", observed, self._calc_observables,
+            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        self.set_name(name)
+
+    @staticmethod
+    def _warm_up_calls(default, noise_sizes: dict) -> list:
+        """The kernel's first calls (`cvdrake.kernels.warm_up`) with the simulation's
+        argument types: the state read-only, as a Context hands it; zero noise."""
+        state = default.copy()
+        state.setflags(write=False)
+        zeros = tuple(np.zeros(size) for size in noise_sizes.values())
+        return [("prime", (0.0, state, *zeros)), ("block_step", (0, state, *zeros)),
+                ("observables_at", (0.0, state))]
+
+    def _state(self, context):
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _inputs(self, context):
+        return tuple(self._ports[name].Eval(context) if name in self._ports else zeros
+                     for name, zeros in self._zeros.items())
+
+    def _update(self, context, discrete_state):
+        j = int(round((context.get_time() - self._offset) / (self.block * self.period)))
+        s = self.kernels.block_step(j, self._state(context), *self._inputs(context))
+        self._check(j, s)
+        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+
+    def prime_samples(self, root_context):
+        """Load the holds with their samples of the current state, like
+        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
+        ctx = self.GetMyMutableContextFromRoot(root_context)
+        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
+            ctx.get_time(), self._state(ctx), *self._inputs(ctx)))
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self.kernels.observables_at(context.get_time(),

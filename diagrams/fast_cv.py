@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.symbolic import Expression
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.plants import EulerStateFromRigidBody
@@ -40,6 +40,7 @@ from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
 from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
+    BlockKernel,
     FastEngineUnavailable,
     _first_line,
     export_observables,
@@ -50,7 +51,7 @@ from cvdrake.diagrams.fast import (
     hold_index,  # layout of times
     sample_index,
 )
-from cvdrake.diagrams.fast_law import law_kernel
+from cvdrake.diagrams.fast_law import coordinate_kernel, law_kernel
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["CVLoopKernel", "SampledCVLoop", "check_law_sample", "guard_constants"]
@@ -162,9 +163,9 @@ def tfl_law(t, zl, P):
     return tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
 
 
-def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
-    record = np.zeros(REC)
-    zl = law_state(t, x, previous, ips_noise, P)
+def law_sample(t, zl, record, P):
+    """The law's sample at t on the extended state `zl`, written into `record` (its w,
+    chains, v, input, det D, whether b is finite); returns w."""
     w, chains, v, det, b_finite = tfl_law(t, zl, P)
     record[R_W:R_W + M] = w
     record[R_CH:R_CH + TOTAL] = chains
@@ -172,6 +173,12 @@ def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
     record[R_LAW:R_LAW + NL] = zl
     record[R_DET] = det
     record[R_BF] = 1.0 if b_finite else 0.0
+    return w
+
+
+def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
+    record = np.zeros(REC)
+    w = law_sample(t, law_state(t, x, previous, ips_noise, P), record, P)
     sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P)
     return record, advance(t, x, w, PERIOD, SUBSTEPS, P)
 
@@ -256,7 +263,7 @@ def observables_at(t, s):
 
 
 _GLUE = (core_input, core_point, thrust_torque, rate, substep, with_time, thrust_rate,
-         law_state, sample_holds, tfl_law, sample_update, sample_fails, block_step, prime, sample_index,
+         law_state, sample_holds, tfl_law, law_sample, sample_update, sample_fails, block_step, prime, sample_index,
          hold_index, observables_at)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
@@ -290,7 +297,7 @@ def guard_constants(controller) -> dict:
             "GUARD_HI": np.array([hi for _, (_, hi) in bounds] or [0.0], float)}
 
 
-class CVLoopKernel(LeafSystem):
+class CVLoopKernel(BlockKernel):
     """Chapter 4's sampled loop (module doc); float-only (analysis uses the reference
     systems it is made from).
 
@@ -360,10 +367,7 @@ class CVLoopKernel(LeafSystem):
             functions.append(("thrust_of_speeds", thrust.outputs["thrust"], thrust.variables))
             motor_speeds = sum(len(core.outputs[n]) for n in
                                out_names[:out_names.index("motor_speeds")])
-        coordinates = self.tfl.coordinate_kernel()
-        if coordinates is None:
-            raise FastEngineUnavailable("the path's coordinates have no kernel form (a "
-                                        "closest point found numerically)")
+        coordinates = coordinate_kernel(self.tfl)
         functions += list(coordinates.functions)
         law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
         functions += law_functions
@@ -420,8 +424,7 @@ class CVLoopKernel(LeafSystem):
         self._size = state.size()
         default = np.zeros(self._size)
         default[parameters_at:] = self._parameter_values
-        self._zeros = {"imu_noise": np.zeros(6 * _BLOCK), "ips_noise": np.zeros(9),
-                       "motor_noise": np.zeros(4 * _BLOCK)}
+        noise_sizes = {"imu_noise": 6 * _BLOCK, "ips_noise": 9, "motor_noise": 4 * _BLOCK}
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         name = "cv_loop" if vehicle is None else f"cv_loop_{vehicle.vehicle_name}"
@@ -429,48 +432,11 @@ class CVLoopKernel(LeafSystem):
             self.kernels = kernel_module(name.replace("-", "_"), functions,
                                          law_glue + coordinates.glue + _GLUE_SOURCES, constants,
                                          law_imports)
-            self._warm_up(default)
+            warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None
-        self._state_index = self.DeclareDiscreteState(BasicVector(default))
-        unknown = set(noise) - set(self._zeros)
-        if unknown:
-            raise ValueError(f"CVLoopKernel: no noise input {sorted(unknown)}")
-        self._ports = {name: self.DeclareVectorInputPort(name, self._zeros[name].size)
-                       for name in ("imu_noise", "ips_noise", "motor_noise") if name in noise}
-        self._offset = 0.5 * self.period
-        self.DeclarePeriodicDiscreteUpdateEvent(_BLOCK * self.period, self._offset,
-                                                self._update)
-        self.observables_port = self.DeclareVectorOutputPort(
-            "observables", observed, self._calc_observables,
-            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-        self.set_name("fast C_V loop")
-
-    def _warm_up(self, default):
-        """Compile (or load) every kernel entry point now, with the simulation's argument
-        types (the state arrives read-only)."""
-        state = default.copy()
-        state.setflags(write=False)
-        z = self._zeros
-
-        noise = (z["imu_noise"], z["ips_noise"], z["motor_noise"])
-        warm_up(self.kernels, [("prime", (0.0, state, *noise)),
-                               ("block_step", (0, state, *noise)),
-                               ("observables_at", (0.0, state))])
-
-    def _state(self, context):
-        return context.get_discrete_state(self._state_index).get_value()
-
-    def _inputs(self, context):
-        return tuple(self._ports[name].Eval(context) if name in self._ports else zeros
-                     for name, zeros in self._zeros.items())
-
-    def _update(self, context, discrete_state):
-        j = int(round((context.get_time() - self._offset) / (_BLOCK * self.period)))
-        s = self.kernels.block_step(j, self._state(context), *self._inputs(context))
-        self._check(j, s)
-        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+        self._declare_block_kernel("fast C_V loop", default, noise_sizes, noise, observed)
 
     def _check(self, j, s):
         """The reference law's checks, in its order (the guard, then the decoupling matrix,
@@ -523,17 +489,6 @@ class CVLoopKernel(LeafSystem):
         s[start:start + o["NX"]] = np.concatenate([core, [thrust, thrust_rate]])
         s[o["PARAMETERS"]:] = self._parameter_values
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
-
-    def prime_samples(self, root_context):
-        """Load the holds with their samples of the current state, like
-        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
-        ctx = self.GetMyMutableContextFromRoot(root_context)
-        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx), *self._inputs(ctx)))
-
-    def _calc_observables(self, context, output):
-        output.SetFromVector(self.kernels.observables_at(context.get_time(),
-                                                         self._state(context)))
 
 
 class SampledCVLoop(Diagram):

@@ -16,13 +16,24 @@ from pydrake.symbolic import Expression, Variable
 from cvdrake.sampled import SOURCES
 from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line
 
-__all__ = ["law_kernel"]
+__all__ = ["law_kernel", "coordinate_kernel"]
 
 
 # The law's algorithm is `cvdrake.sampled.tfl_command` (with `matmul`, `lu_solve`, `wrap`),
 # the reference's own; its slots here: tfl_all([x, coordinates]) -> [chains (TOTAL), b (M),
 # D (M * M)], generated; references([t]) -> per output r_j + 1 values, generated.
 _GLUE_SOURCES = tuple(SOURCES[n] for n in ("matmul", "lu_solve", "wrap", "tfl_command"))
+
+
+def coordinate_kernel(tfl):
+    """The `CoordinateKernel` of the TFL engine `tfl`'s path coordinates
+    (`TransverseFeedbackLinearization.coordinate_kernel`); FastEngineUnavailable where a
+    coordinate has none (a closest point found numerically)."""
+    coordinates = tfl.coordinate_kernel()
+    if coordinates is None:
+        raise FastEngineUnavailable("the path's coordinates have no kernel form (a "
+                                    "closest point found numerically)")
+    return coordinates
 
 
 def law_kernel(controller):

@@ -34,7 +34,7 @@ that sample's instant.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from cvdrake.controllers.fault_tolerant import FAILED_ROTOR, check_reported_rotor
 from cvdrake.fault_detection import DETECTOR_STATE_SIZE
@@ -45,6 +45,7 @@ from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams import fast, fast_cv
 from cvdrake.diagrams.fast import (
     MAX_SUBSTEPS,
+    BlockKernel,
     MAX_TURN_PER_STEP,
     FastEngineUnavailable,
     _first_line,
@@ -56,7 +57,7 @@ from cvdrake.diagrams.fast import (
     sample_substeps,
     vehicle_functions,
 )
-from cvdrake.diagrams.fast_law import law_kernel
+from cvdrake.diagrams.fast_law import coordinate_kernel, law_kernel
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["FaultRecoveryKernel", "SampledFaultRecovery"]
@@ -65,6 +66,8 @@ _BLOCK = 10  # samples per event: one IPS period, one noise block
 _NL = 14  # the chapter-5 law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 _SWITCH_STATE = 5  # zeta1, zeta2, their time, mode, switch time
 _KEPT = Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18), ("K_MEASURED", 6)])
+# the noise inputs in the kernel's argument order, by size
+_NOISE_SIZES = {"noise": 6 * _BLOCK, "motor_noise": 4 * _BLOCK, "ips_noise": 9}
 _DETECTOR_NUMBERS = ("THRESHOLD_AT", "PERSISTENCE_AT", "LATENCY_AT", "MODEL_STEP_AT",
                      "SPEED_PER_PWM_AT")
 
@@ -126,14 +129,7 @@ def recovery_sample(t, x, previous, noise, speed_noise, ips_noise, command, firs
     c = controller(t, previous, P)  # the cascade's inner law: the nominal command
     record[R_CMD] = command[0]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
-    zl = extended_state(t, previous, ips_noise, P)
-    w, chains, v, det, b_finite = tfl_law(t, zl, P)
-    record[R_W:R_W + M] = w
-    record[R_CH:R_CH + TOTAL] = chains
-    record[R_V:R_V + M] = v
-    record[R_LAW:R_LAW + NL] = zl
-    record[R_DET] = det
-    record[R_BF] = 1.0 if b_finite else 0.0
+    w = law_sample(t, extended_state(t, previous, ips_noise, P), record, P)
     switch = previous[R_SWITCH:R_SWITCH + 5]
     rotor = 0.0
     if switch[3] == 0.0:
@@ -173,13 +169,7 @@ def block_step(j, s, block, motor_block, ips_noise):
     x = s[1 + NB * NC:1 + (NB + 1) * NC].copy()
     previous = s[RECORDS + (NB - 1) * RECORD:RECORDS + NB * RECORD].copy()
     out[1:1 + NC] = x
-    # the outer loop updates between samples 10 j and 10 j + 1, from the IPS sample of
-    # 10 ms j (the state then, plus the noise drawn then)
-    measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
-    command = outer_command(OUTER_OFFSET + j * NB * PERIOD,
-                            s[KEPT + K_CMD:KEPT + K_CMD + 18].copy(), measured, P)
-    out[KEPT + K_UPDATED:KEPT + K_UPDATED + 18] = command
-    out[KEPT + K_MEASURED:KEPT + K_MEASURED + 6] = measured
+    command = block_outer_update(j, s, out, x, ips_noise, P)
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         record, x_next = recovery_sample(
@@ -213,14 +203,7 @@ def prime(t, s, block, motor_block, ips_noise):
     record = s[RECORDS + (NB - 1) * RECORD:RECORDS + NB * RECORD].copy()
     state = core_state(core_point(t, x, np.zeros(NW), P))
     record[R_IMU:R_IMU + 18] = state
-    # the holds start from the command for the true start state; the outer loop's
-    # initialisation update then takes the first IPS measurement
-    command = outer_command(t, np.zeros(18), state[12:18], P)
-    measured = state[12:18] + ips_noise[0:6]
-    updated = outer_command(t, command, measured, P)
-    out[KEPT + K_CMD:KEPT + K_CMD + 18] = updated
-    out[KEPT + K_UPDATED:KEPT + K_UPDATED + 18] = updated
-    out[KEPT + K_MEASURED:KEPT + K_MEASURED + 6] = measured
+    command = prime_outer_loop(t, out, state, ips_noise, P)
     record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
     record[R_NOISE:R_NOISE + 6] = block_noise(block, 0)
     c = controller(t, record, P)
@@ -272,14 +255,15 @@ _GLUE_SOURCES = (glue_sources((
     fast.core_input, fast.core_point, fast.substep, fast.rotation_substeps,
     fast.measured_imu, fast.posterior, fast.estimate_read, fast.law_input, fast.law_at,
     fast.controller, fast.sampled_reference, fast.block_noise, fast.outer_point,
-    fast.outer_command, fast.sample_index, fast.hold_index, fast_cv.tfl_law,
-    fast_cv.sample_fails)) + glue_sources(_GLUE)
+    fast.outer_command, fast.block_outer_update, fast.prime_outer_loop, fast.sample_index,
+    fast.hold_index,
+    fast_cv.tfl_law, fast_cv.law_sample, fast_cv.sample_fails)) + glue_sources(_GLUE)
     + tuple(SOURCES[n] for n in ("rk4", "advance", "detector_step", "detector_report",
                                  "detector_residuals", "switch_zeta", "switch_step",
                                  "switch_command")))
 
 
-class FaultRecoveryKernel(LeafSystem):
+class FaultRecoveryKernel(BlockKernel):
     """The loop of `cvdrake.diagrams.fault_recovery` on the fast engine (module doc);
     float-only (analysis uses the reference systems it is made from).
 
@@ -342,10 +326,7 @@ class FaultRecoveryKernel(LeafSystem):
         euler = fast_symbolic_form("IMU's angles", EulerFromState())
         functions.append(("imu_euler", euler.outputs["euler"], euler.variables))
         tfl = law.tfl
-        coordinates = tfl.coordinate_kernel()
-        if coordinates is None:
-            raise FastEngineUnavailable("the path's coordinates have no kernel form (a "
-                                        "closest point found numerically)")
+        coordinates = coordinate_kernel(tfl)
         functions += list(coordinates.functions)
         law_functions, law_glue, law_constants, law_imports = law_kernel(law)
         functions += law_functions
@@ -380,10 +361,6 @@ class FaultRecoveryKernel(LeafSystem):
         self._kept = self._records + _BLOCK * record
         self._parameters_at = self._kept + _KEPT.size()
         self._size = self._parameters_at + self._parameters.size()
-        self._noise_sizes = {"noise": 6 * _BLOCK, "motor_noise": 4 * _BLOCK, "ips_noise": 9}
-        unknown = set(noise) - set(self._noise_sizes)
-        if unknown:
-            raise ValueError(f"FaultRecoveryKernel: no noise input {sorted(unknown)}")
         total_observed = 42 + _NL + total + m + 4
         self.layout = [("state", 18), ("thrust_torque", 4), ("pwm", 4), ("rotor_forces", 4),
                        ("motor_speeds", 4), ("residuals", 4), ("mode", 1),
@@ -411,7 +388,8 @@ class FaultRecoveryKernel(LeafSystem):
             **{name: p[name] for name in ("P_GAINS", "P_LAW", "P_SINGULAR",
                                           *_DETECTOR_NUMBERS)},
             **fast_cv.guard_constants(law), **law_constants, **coordinates.constants,
-            "FAILURE_TIME": vehicle.motors.failure_time, "ND": DETECTOR_STATE_SIZE, "FAILED": float(FAILED_ROTOR), "INPUT_MAP": input_map,
+            "FAILURE_TIME": vehicle.motors.failure_time, "ND": DETECTOR_STATE_SIZE,
+            "FAILED": float(FAILED_ROTOR), "INPUT_MAP": input_map,
             "PWM": int(where["pwm"]), "FORCES": int(where["rotor_forces"]),
             "SPEEDS": int(where["motor_speeds"])}
         default = np.zeros(self._size)
@@ -422,46 +400,17 @@ class FaultRecoveryKernel(LeafSystem):
             self.kernels = kernel_module("fault_recovery", functions,
                                          law_glue + coordinates.glue + _GLUE_SOURCES,
                                          constants, law_imports)
-            self._warm_up(default)
+            warm_up(self.kernels, self._warm_up_calls(default, _NOISE_SIZES))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None
-        self._state_index = self.DeclareDiscreteState(BasicVector(default))
-        self._ports = {name: self.DeclareVectorInputPort(name, size)
-                       for name, size in self._noise_sizes.items() if name in noise}
-        self._zeros = {name: np.zeros(size) for name, size in self._noise_sizes.items()}
-        self._offset = 0.5 * self.period
-        self.DeclarePeriodicDiscreteUpdateEvent(_BLOCK * self.period, self._offset,
-                                                self._update)
-        self.observables_port = self.DeclareVectorOutputPort(
-            "observables", total_observed, self._calc_observables,
-            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-        self.set_name("fast recovery loop")
+        self._declare_block_kernel("fast recovery loop", default, _NOISE_SIZES, noise,
+                                   total_observed)
 
-    def _warm_up(self, default):
-        """Compile (or load) every kernel entry point now, with the simulation's argument
-        types (the state arrives read-only)."""
-        state = default.copy()
-        state.setflags(write=False)
-        z = (np.zeros(6 * _BLOCK), np.zeros(4 * _BLOCK), np.zeros(9))
-        warm_up(self.kernels, [("prime", (0.0, state, *z)),
-                               ("block_step", (0, state, *z)),
-                               ("observables_at", (0.0, state))])
-
-    def _state(self, context):
-        return context.get_discrete_state(self._state_index).get_value()
-
-    def _inputs(self, context):
-        return tuple(self._ports[name].Eval(context) if name in self._ports
-                     else self._zeros[name] for name in ("noise", "motor_noise", "ips_noise"))
-
-    def _update(self, context, discrete_state):
-        j = int(round((context.get_time() - self._offset) / (_BLOCK * self.period)))
-        s = self.kernels.block_step(j, self._state(context), *self._inputs(context))
+    def _check(self, j, s):
         failed = int(s[self._kept + _KEPT.offset("K_FAILED")])
         if failed < _BLOCK:
             self._raise_at(s, j, failed)
-        discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     def _record(self, s, k):
         size = self._sample.size()
@@ -510,17 +459,6 @@ class FaultRecoveryKernel(LeafSystem):
         last[self._sample["R_SWITCH"]] = [0.0, 0.0, 0.0, 0.0, -1.0]
         s[self._parameters_at:] = self.parameters
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
-
-    def prime_samples(self, root_context):
-        """Load the holds with their samples of the current state, like
-        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
-        ctx = self.GetMyMutableContextFromRoot(root_context)
-        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx), *self._inputs(ctx)))
-
-    def _calc_observables(self, context, output):
-        output.SetFromVector(self.kernels.observables_at(context.get_time(),
-                                                         self._state(context)))
 
 
 class SampledFaultRecovery(Diagram):
