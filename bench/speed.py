@@ -81,7 +81,7 @@ CHANGED_NUMBERS = {
                            "model_error.inertia_scale": [1.05, 1.0, 0.95]},
     "cv-quadrotor-circle": {"model_error.mass_scale": 1.05},
     "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0]},
-    "rotor-failure-in-flight": {"mass": 1.25, "drag.k_r": 0.012,
+    "rotor-failure-in-flight": {"mass": 1.25, "drag.k_r": 0.012, "failure.time": 0.45,
                                 "detector.threshold": 35.0, "detector.latency": 0.002},
 }
 CONTROL_PERIOD_S = 1e-3

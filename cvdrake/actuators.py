@@ -33,7 +33,10 @@ def QuadrotorActuators_(T):
         f = a + b (speed / k)^2 (2.9). Keyword ``failed_rotor`` (1..4 or None) and
         ``failure_time`` [s]: from that time on the rotor gives no force and its speed
         decays to 0 (its motor ignores the command; the ``pwm`` port still shows what it
-        is sent, which a fault detector compares the measured speed against).
+        is sent, which a fault detector compares the measured speed against). A failure
+        time > 0 is a numeric parameter (1: the time; `failure_time_index` its group), so
+        a compiled form serves every such time; a rotor failed from the start (0) is
+        structure.
         """
 
         def _construct(self, params=None, *, failed_rotor=None, failure_time=0.0,
@@ -52,6 +55,8 @@ def QuadrotorActuators_(T):
             self.failed_rotor = failed_rotor
             self.failure_time = float(failure_time)
             self.command_port = self.DeclareVectorInputPort("rotor_force_command", 4)
+            self.failure_time_index = self.DeclareNumericParameter(
+                BasicVector_[T]([self.failure_time])) if self.switches_off() else None
             self.dynamic = params.motor_time_constant > 0
             if self.dynamic:
                 self.DeclareContinuousState(BasicVector_[T](np.full(4, self.hover_speed())))
@@ -77,17 +82,24 @@ def QuadrotorActuators_(T):
             pwm = float(np.clip(params.pwm_for_force(force), params.pwm_floor, params.pwm_cap))
             return pwm * self.params.motor_speed_per_pwm
 
-        def _alive(self, t):
+        def switches_off(self) -> bool:
+            """Whether a rotor fails during the run (at `failure_time` > 0)."""
+            return self.failed_rotor is not None and self.failure_time > 0
+
+        def _alive(self, context):
             """Per-rotor factor: 1 while the rotor works, 0 once it has failed."""
+            t = context.get_time()
             alive = [1.0 + 0.0 * t for _ in range(4)]
             if self.failed_rotor is not None:
                 i = self.failed_rotor - 1
-                if self.failure_time <= 0:  # failed from the start: no switch at all
+                if not self.switches_off():  # failed from the start: no switch at all
                     alive[i] = 0.0 * t
-                elif is_symbolic(t):
-                    alive[i] = if_then_else(t >= self.failure_time, 0.0, 1.0)
+                    return alive
+                when = context.get_numeric_parameter(self.failure_time_index)[0]
+                if is_symbolic(t) or is_symbolic(when):
+                    alive[i] = if_then_else(t >= when, 0.0, 1.0)
                 else:
-                    alive[i] = 0.0 * t if value_of(t) >= self.failure_time else 1.0 + 0.0 * t
+                    alive[i] = 0.0 * t if value_of(t) >= value_of(when) else 1.0 + 0.0 * t
             return alive
 
         def _pwm(self, context):
@@ -98,7 +110,7 @@ def QuadrotorActuators_(T):
 
         def _speed_targets(self, context):
             """The speeds the motors run to: k pwm, 0 for a failed one [rad/s]."""
-            alive = self._alive(context.get_time())
+            alive = self._alive(context)
             return np.array(alive) * self._pwm(context) * self.params.motor_speed_per_pwm
 
         def _speeds(self, context):
@@ -114,7 +126,7 @@ def QuadrotorActuators_(T):
 
         def _calc_forces(self, context, output):
             speeds = self._speeds(context)
-            alive = self._alive(context.get_time())
+            alive = self._alive(context)
             k = self.params.motor_speed_per_pwm
             output.SetFromVector(np.array(
                 [alive[i] * self.params.rotor_force(speeds[i] / k) for i in range(4)]))

@@ -84,7 +84,7 @@ _DETECTOR_NUMBERS = ("THRESHOLD_AT", "PERSISTENCE_AT", "LATENCY_AT", "MODEL_STEP
 
 def rate(t, x, w, P):
     """The core's rate under the held input w[1:], its switches in time (the rotor failing
-    at FAILURE_TIME) as they are at w[0], the start of the stretch being integrated: a
+    at P[P_FAILURE]) as they are at w[0], the start of the stretch being integrated: a
     failure at a sample instant acts from that instant on and not at the last stage of
     the step before it (where the reference's error-controlled steps resolve it)."""
     return core_rhs(core_point(w[0], x, w[1:], P))
@@ -92,15 +92,16 @@ def rate(t, x, w, P):
 
 def advance_sample(t, x, w, steps, P):
     """x(t + PERIOD) under the core input w held from x(t) by `steps` RK4 steps, split at
-    FAILURE_TIME where it falls inside the sample."""
+    the failure time P[P_FAILURE] where it falls inside the sample."""
     held = np.empty(1 + w.size)
     held[0] = t
     held[1:] = w
-    if t < FAILURE_TIME < t + PERIOD:
-        span = FAILURE_TIME - t
+    failure = P[P_FAILURE]
+    if t < failure < t + PERIOD:
+        span = failure - t
         x = advance(t, x, held, span, steps, P)
-        held[0] = FAILURE_TIME
-        return advance(FAILURE_TIME, x, held, PERIOD - span, steps, P)
+        held[0] = failure
+        return advance(failure, x, held, PERIOD - span, steps, P)
     return advance(t, x, held, PERIOD, steps, P)
 
 
@@ -344,18 +345,18 @@ class FaultRecoveryKernel(BlockKernel):
         record = self._sample.size()
         # the numbers a user sets, data of the kernel: the inner law's, the outer loop's,
         # the core's, the chapter-5 law's gains and model, its singularity bound, the
-        # detector's
+        # detector's, the failure time (the core's too, where its steps split)
         self._parameters = Layout([
             ("P_INNER", len(inner_form.parameter_values)),
             ("P_OUTER", len(outer_parameters)), ("P_CORE", len(core.parameter_values)),
             ("P_GAINS", total), ("P_LAW", len(tfl.parameter_values)), ("P_SINGULAR", 1),
-            *((name, 1) for name in _DETECTOR_NUMBERS)])
+            *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1)])
         self.parameters = np.concatenate([
             inner_form.parameter_values, outer_parameters, core.parameter_values,
             np.concatenate(law.gains), tfl.parameter_values,
             [SINGULAR_RATIO * tfl.det_scale],
             [detector.threshold, detector.persistence, detector.latency, detector.model_step,
-             detector.params.motor_speed_per_pwm]])
+             detector.params.motor_speed_per_pwm], [vehicle.motors.failure_time]])
         p = self._parameters.offsets()
         self._records = 1 + (_BLOCK + 1) * nc
         self._kept = self._records + _BLOCK * record
@@ -385,10 +386,10 @@ class FaultRecoveryKernel(BlockKernel):
             "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
             # the chapter-5 law's (`cvdrake.diagrams.fast_cv`) and the detector's
             "NZ": len(tfl.coordinates), "NPL": len(tfl.parameter_values),
-            **{name: p[name] for name in ("P_GAINS", "P_LAW", "P_SINGULAR",
+            **{name: p[name] for name in ("P_GAINS", "P_LAW", "P_SINGULAR", "P_FAILURE",
                                           *_DETECTOR_NUMBERS)},
             **fast_cv.guard_constants(law), **law_constants, **coordinates.constants,
-            "FAILURE_TIME": vehicle.motors.failure_time, "ND": DETECTOR_STATE_SIZE,
+            "ND": DETECTOR_STATE_SIZE,
             "FAILED": float(FAILED_ROTOR), "INPUT_MAP": input_map,
             "PWM": int(where["pwm"]), "FORCES": int(where["rotor_forces"]),
             "SPEEDS": int(where["motor_speeds"])}

@@ -121,12 +121,21 @@ def _quadrotor(config) -> QuadrotorParams:
     return dataclasses.replace(quad, body=dataclasses.replace(body, m=config["mass"]))
 
 
+_DOMAIN_STEP = 25.0  # m: the paths' domain ends on multiples of it (`_paths`)
+
+
 def _paths(config):
     """(the planar sinusoid the law follows, the same curve in space at its height), over a
-    domain from 5 m behind the start to past twice the distance the run can fly."""
+    domain from 5 m behind the start to past twice the distance the run can fly, its ends
+    rounded out to multiples of `_DOMAIN_STEP`: the domain is structure of the fast
+    engine's kernel (its arc-length table), so runs of other durations and starts nearby
+    share one compiled kernel."""
     p = config["path"]
     start = np.asarray(config["initial"]["position"], float)
-    domain = (start[0] - 5.0, start[0] + 2.0 * config["speed"] * config["duration"] + 5.0)
+    low = start[0] - 5.0
+    high = start[0] + 2.0 * config["speed"] * config["duration"] + 5.0
+    domain = (_DOMAIN_STEP * np.floor(low / _DOMAIN_STEP),
+              _DOMAIN_STEP * np.ceil(high / _DOMAIN_STEP))
     return (Path.sinusoid(p["amplitude"], p["wavenumber"], domain=domain),
             sinusoid_in_space(p["amplitude"], p["wavenumber"], p["height"], domain))
 

@@ -577,10 +577,13 @@ def _recovery_runs(duration, failure_time, seed=0, **detector):
     return runs
 
 
-def test_a_rotor_failing_in_flight_agrees_on_both_engines_through_detection_and_switch():
-    """The failure at 0.5 s, caught 3 ms later: states to 1e-8, every logged channel to
-    1e-6 of its scale, the detector's and the switch's decisions to the sample."""
-    runs = _recovery_runs(1.0, 0.5)
+@pytest.mark.parametrize("failure_time", [0.5, 0.5005])
+def test_a_rotor_failing_in_flight_agrees_on_both_engines_through_detection_and_switch(
+        failure_time):
+    """The failure at a sample instant (0.5 s) or inside a sample (where the fast engine
+    splits its RK4 steps), caught 3 ms later: states to 1e-8, every logged channel to 1e-6
+    of its scale, the detector's and the switch's decisions to the sample."""
+    runs = _recovery_runs(1.0, failure_time)
     fast, ref = runs["fast"], runs["reference"]
     a, b = fast["state"], ref["state"]
     assert np.array_equal(a.t, b.t)
@@ -619,3 +622,23 @@ def test_rotor_failure_in_flight_scores_alike_on_both_engines():
                       reference={"integrator.accuracy": 1e-8})
     assert fast.status == "ok"
     _assert_equivalent(fast, ref)
+
+
+def test_a_rotor_failure_with_other_numbers_and_duration_compiles_nothing():
+    """The failure time, the vehicle's mass and drag, the detector's threshold and latency
+    are data of the recovery kernel, and the paths' domain is rounded out, so a nearby
+    duration shares the kernel too."""
+    from cvdrake.kernels import loaded_kernels
+
+    first = diagrams.run("rotor-failure-in-flight", {"failure.time": 1.0}, duration=7.0,
+                         progress=False)
+    before = loaded_kernels()
+    changed = diagrams.run("rotor-failure-in-flight", {
+        "failure.time": 1.2345, "mass": 1.25, "drag.k_r": 0.012, "detector.threshold": 35.0,
+        "detector.latency": 0.002}, duration=7.5, progress=False)
+    assert loaded_kernels() == before and changed.engine == "fast"
+    assert changed.status == first.status == "ok"
+    # the failure inside the sample from 1.234 s, declared at 1.237 s (two samples past the
+    # threshold), the switch at the first sample 2 ms (the latency) after that
+    assert changed.metrics["detection_delay"] == pytest.approx(1.237 - 1.2345, abs=1e-9)
+    assert changed.metrics["switch_delay"] == pytest.approx(1.239 - 1.2345, abs=1e-9)
