@@ -305,9 +305,9 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
     # several kernels share (a vehicle's dynamics, say) is compiled once for all of them
     formulas = []
     for fname, expressions, variables in functions:
-        imports[fname] = _module(f"f_{fname}", _HEADER + _JIT + function_source(
-            fname, expressions, variables))
-        formulas.append((imports[fname], fname, len(variables)))
+        source = function_source(fname, expressions, variables)
+        imports[fname] = _module(f"f_{fname}", _HEADER + _JIT + source)
+        formulas.append((imports[fname], fname, len(variables), len(source)))
     _compile_formulas(formulas)
     parts = [_HEADER]
     for fname, module in sorted(imports.items()):
@@ -321,7 +321,7 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
 
 def _compile_formulas(formulas):
     """Compile (or load) the generated functions `formulas`, (module, function name,
-    input size) triples, now. They share nothing, so where numba's cache holds none of
+    input size, source length) tuples, now. They share nothing, so where numba's cache holds none of
     them yet and the machine has a second core, a helper process compiles about half of
     them (by their source's length) into the same cache while this one compiles the
     rest, and this one then loads the helper's; a helper that fails or cannot start costs
@@ -329,24 +329,24 @@ def _compile_formulas(formulas):
     from numba.core import config
 
     cached = kernel_cache_dir() / "__pycache__"
-    todo = [(m, f, n) for m, f, n in formulas
-            if not any(cached.glob(f"{m.__name__}.{f}-*.nbi"))]
+    todo = [item for item in formulas
+            if not any(cached.glob(f"{item[0].__name__}.{item[1]}-*.nbi"))]
     helper = None
     if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
         # the longest first, each to the side with less so far
-        todo.sort(key=lambda item: -len(inspect.getsource(item[0])))
+        todo.sort(key=lambda item: -item[3])
         mine, theirs, loads = [], [], [0, 0]
         for item in todo:
             side = 0 if loads[0] <= loads[1] else 1
             (mine, theirs)[side].append(item)
-            loads[side] += len(inspect.getsource(item[0]))
+            loads[side] += item[3]
         helper = _start_helper(theirs)
         todo = mine if helper is not None else todo
     with np.errstate(all="ignore"):
-        first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n in todo])
+        first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n, _ in todo])
         if helper is not None:
             _finish(helper)
-            first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n in theirs])
+            first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n, _ in theirs])
 
 
 # the helper: import each module from the cache directory and call its function once
@@ -369,7 +369,7 @@ def _start_helper(formulas):
     try:
         return subprocess.Popen(
             [sys.executable, "-c", _HELPER, str(kernel_cache_dir()),
-             *(f"{m.__name__}:{f}:{n}" for m, f, n in formulas)],
+             *(f"{m.__name__}:{f}:{n}" for m, f, n, _ in formulas)],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None

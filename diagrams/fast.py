@@ -932,7 +932,9 @@ class BlockKernel(LeafSystem):
     *noise)` and hands the result to the subclass's `_check(j, s)` (which raises where a
     sample failed), `prime_samples` by the kernel's `prime(t, s, *noise)`, and one output
     port ``observables`` from its `observables_at(t, s)`. A subclass sets `kernels`,
-    `period` and `block`, then calls `_declare_block_kernel`."""
+    `period` and `block`, then calls `_declare_block_kernel`. A plain (float-only)
+    LeafSystem: its kernels are compiled for floats; analysis, AutoDiffXd and symbolic
+    forms use the reference systems a kernel is made from."""
 
     def _declare_block_kernel(self, name, default, noise_sizes: dict, noise, observed: int):
         """Declare the state (`default`), the noise inputs of `noise_sizes` (name -> size,

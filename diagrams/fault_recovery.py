@@ -21,6 +21,7 @@ reference where the fast engine cannot run the configuration, with the loop's
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,6 +135,10 @@ def _parts(path, height, speed, quad, space_path, detector):
 
 
 _FAST_CASCADE_KEYS = ("law", "K1", "K2", "error_function")
+# the inner law's defaults: `add_cascade`'s own
+_INNER_DEFAULTS = {name: p.default for name, p in
+                   inspect.signature(add_cascade).parameters.items()
+                   if name in _FAST_CASCADE_KEYS}
 
 
 def _build_fast(path, height, speed, quad, space_path, noise, failure_time, detector, cascade,
@@ -148,8 +153,7 @@ def _build_fast(path, height, speed, quad, space_path, noise, failure_time, dete
     vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
                            failure_time=failure_time)
     law, watch, outer, _ = _parts(path, height, speed, quad, space_path, detector)
-    options = {"law": "6.19", "K1": 100.0, "K2": 20.0, "error_function": "6.4.2",
-               **(cascade or {})}
+    options = {**_INNER_DEFAULTS, **(cascade or {})}
     inner = make_attitude_controller(options["law"], J=quad.body, K1=options["K1"],
                                      K2=options["K2"], error_function=options["error_function"])
     profile = vehicle.noise
