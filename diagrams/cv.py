@@ -39,10 +39,9 @@ from cvdrake.plants import EulerStateFromRigidBody, RigidBodyPlant, RIGID_BODY_S
 from cvdrake.signals import Concatenate
 from cvdrake.tfl import DynamicExtension
 from cvdrake.controllers.cv import EXTENSION
-from cvdrake.sensors import IPS_PERIOD, MOTOR_SPEED_PERIOD
 from cvdrake.diagrams.fast import ENGINES, check_log_period, on_engine
 from cvdrake.diagrams.fast_cv import SampledCVLoop
-from cvdrake.diagrams.sensors import add_imu_noise_blocks, noise_block, noise_source
+from cvdrake.diagrams.sensors import add_vehicle_noise_sources
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import VehicleDiagram
 
@@ -210,29 +209,17 @@ def _build_fast(path, controller, body, vehicle, measurement, augmented, log_per
     block's order (IMU, IPS, motor speeds) so a seed draws the same noise."""
     check_log_period(log_period)
     truth = vehicle if vehicle is not None else RigidBodyPlant(body)
-    noise = {}
-    profile = vehicle.noise if vehicle is not None else None
-    if profile is not None:
-        noise = {"imu_noise": profile.noise("imu_rates") is not None,
-                 "ips_noise": profile.noise("ips_position") is not None,
-                 "motor_noise": vehicle.motors is not None and
-                 profile.noise("motor_speeds") is not None}
+    builder = DiagramBuilder()
+    # every source the vehicle block has draws its seed, whether the loop reads it or not
+    sources = {} if vehicle is None else {
+        f"{'motor' if name == 'motor_speeds' else name}_noise": port
+        for name, port in add_vehicle_noise_sources(builder, vehicle.noise,
+                                                    vehicle.motors is not None).items()}
     used = {"imu_noise": measurement == "sensors", "ips_noise": measurement == "sensors",
             "motor_noise": augmented == "thrust-sensor"}
     loop = SampledCVLoop(truth, controller, measurement=measurement, augmented=augmented,
-                         noise={name for name, made in noise.items() if made and used[name]},
+                         noise={name for name in sources if used[name]},
                          input_map=input_map, substeps=substeps)
-    builder = DiagramBuilder()
-    sources = {}
-    if noise.get("imu_noise"):
-        sources["imu_noise"] = add_imu_noise_blocks(builder, profile)[0]
-    if noise.get("ips_noise"):
-        entries = [profile.noise(c) for c in ("ips_position", "ips_velocity", "ips_euler")
-                   for _ in range(3)]
-        sources["ips_noise"] = noise_source(builder, "ips", 9, IPS_PERIOD, entries)
-    if noise.get("motor_noise"):
-        sources["motor_noise"] = noise_block(builder, "motor_speeds", 4, MOTOR_SPEED_PERIOD,
-                                             profile.noise("motor_speeds"))[0]
     builder.AddNamedSystem("cv_loop", loop)
     for name, port in sources.items():
         if used[name]:

@@ -1055,11 +1055,10 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     from cvdrake.diagrams.sensors import (
         NOISE_BLOCK_PERIOD,
         add_imu_noise_blocks,
+        add_ips_noise,
         add_ips_sensors,
         gyro_bias_noise,
-        noise_source,
     )
-    from cvdrake.sensors import IPS_PERIOD
 
     noisy = profile.noise("imu_rates") is not None
     loop = SampledInnerLoop(vehicle, controller, reference=reference, thrust=thrust,
@@ -1076,11 +1075,9 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
         builder.Connect(noise_port, loop.GetInputPort("noise"))
     ips = {}
     if outer is not None:
-        if profile.noise("ips_position") is not None:
-            entries = [profile.noise(c) for c in ("ips_position", "ips_velocity",
-                                                  "ips_euler") for _ in range(3)]
-            builder.Connect(noise_source(builder, "ips", 9, IPS_PERIOD, entries),
-                            loop.GetInputPort("ips_noise"))
+        ips_noise = add_ips_noise(builder, profile)
+        if ips_noise is not None:
+            builder.Connect(ips_noise, loop.GetInputPort("ips_noise"))
     elif command is not None:
         builder.Connect(command, loop.GetInputPort("command"))
         ips = add_ips_sensors(builder, loop.GetOutputPort("state"), profile)

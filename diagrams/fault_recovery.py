@@ -42,13 +42,12 @@ from cvdrake.paths import Path
 from cvdrake.plants import RIGID_BODY_STATE_NAMES
 from cvdrake.scalar import cos
 from cvdrake.signals import Concatenate
-from cvdrake.sensors import IPS_PERIOD, MOTOR_SPEED_PERIOD
 from cvdrake.diagrams.attitude import make_attitude_controller
 from cvdrake.diagrams.cascade import add_cascade
 from cvdrake.diagrams.cv import EXTENDED_STATE_NAMES
 from cvdrake.diagrams.fast import FastEngineUnavailable, check_log_period, on_engine
 from cvdrake.diagrams.fast_recovery import SampledFaultRecovery
-from cvdrake.diagrams.sensors import add_imu_noise_blocks, noise_block, noise_source
+from cvdrake.diagrams.sensors import add_vehicle_noise_sources
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import make_vehicle
 
@@ -156,18 +155,10 @@ def _build_fast(path, height, speed, quad, space_path, noise, failure_time, dete
     options = {**_INNER_DEFAULTS, **(cascade or {})}
     inner = make_attitude_controller(options["law"], J=quad.body, K1=options["K1"],
                                      K2=options["K2"], error_function=options["error_function"])
-    profile = vehicle.noise
     builder = DiagramBuilder()
-    sources = {}
-    if profile.noise("imu_rates") is not None:
-        sources["noise"] = add_imu_noise_blocks(builder, profile)[0]
-    if profile.noise("ips_position") is not None:
-        entries = [profile.noise(c) for c in ("ips_position", "ips_velocity", "ips_euler")
-                   for _ in range(3)]
-        sources["ips_noise"] = noise_source(builder, "ips", 9, IPS_PERIOD, entries)
-    if profile.noise("motor_speeds") is not None:
-        sources["motor_noise"] = noise_block(builder, "motor_speeds", 4, MOTOR_SPEED_PERIOD,
-                                             profile.noise("motor_speeds"))[0]
+    inputs = {"imu": "noise", "ips": "ips_noise", "motor_speeds": "motor_noise"}
+    sources = {inputs[name]: port for name, port in
+               add_vehicle_noise_sources(builder, vehicle.noise, motors=True).items()}
     loop = builder.AddNamedSystem("recovery_loop", SampledFaultRecovery(
         vehicle, inner, outer, law, watch, ft_input_map(quad), noise=set(sources)))
     for name, port in sources.items():

@@ -168,6 +168,30 @@ def _noisy(builder, name, port, noise_port, size):
     return adder.get_output_port()
 
 
+def add_ips_noise(builder, profile: NoiseProfile):
+    """The IPS's noise source (9 entries: position, velocity, angles; one draw per IPS
+    sample), its port; None where the profile has no IPS noise."""
+    if profile.noise("ips_position") is None:
+        return None
+    entries = [profile.noise(c) for c in ("ips_position", "ips_velocity", "ips_euler")
+               for _ in range(3)]
+    return noise_source(builder, "ips", 9, IPS_PERIOD, entries)
+
+
+def add_vehicle_noise_sources(builder, profile: NoiseProfile, motors: bool) -> dict:
+    """The noise sources of a vehicle block's sensors for a fast kernel that samples the
+    sensors itself, created in the block's order (IMU, IPS, motor speeds: a seed draws the
+    same noise): {"imu": IMU noise blocks, "ips": IPS noise, "motor_speeds": motor-speed
+    noise blocks} for those the profile has (`motors`: whether the vehicle has rotor
+    motors)."""
+    sources = {"imu": add_imu_noise_blocks(builder, profile)[0],
+               "ips": add_ips_noise(builder, profile)}
+    if motors and profile.noise("motor_speeds") is not None:
+        sources["motor_speeds"] = noise_block(builder, "motor_speeds", 4, MOTOR_SPEED_PERIOD,
+                                              profile.noise("motor_speeds"))[0]
+    return {name: port for name, port in sources.items() if port is not None}
+
+
 def add_ips_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     """The 100 Hz motion-capture sensors ``ips_position``, ``ips_velocity``, ``ips_euler``
     of a rigid-body state port; returns their ports. Their noise comes from one source
@@ -182,11 +206,10 @@ def add_ips_sensors(builder, state_port, profile: NoiseProfile) -> dict:
     ips_euler = builder.AddNamedSystem("ips_euler_angles", EulerFromState())
     builder.Connect(ips.get_output_port(), ips_euler.get_input_port(0))
     out["ips_euler"] = ips_euler.get_output_port(0)
-    channels = ("ips_position", "ips_velocity", "ips_euler")
-    if profile.noise("ips_position") is None:
+    noise = add_ips_noise(builder, profile)
+    if noise is None:
         return out
-    entries = [profile.noise(c) for c in channels for _ in range(3)]
-    noise = noise_source(builder, "ips", 9, IPS_PERIOD, entries)
+    channels = ("ips_position", "ips_velocity", "ips_euler")
     for channel, part in zip(channels, _split(builder, "ips_noise", noise, [3, 3, 3])):
         out[channel] = _noisy(builder, channel, out[channel], part, 3)
     return out
