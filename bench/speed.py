@@ -18,10 +18,10 @@ Cascade scenarios score their errors after `settle_time`; a default beyond half 
 family's duration is brought to that half.
 
 Changed numbers: per family, a 0.5 s fast run after its benchmark runs with numbers a
-user varies (`CHANGED_NUMBERS`: the body, a model error, gains, a trajectory's or a
-reference's numbers), with the count of kernel
-modules it made that the process had not loaded (each one code to compile; 0 expected)
-and its wall time.
+user varies (`CHANGED_NUMBERS`: the body, the vehicle's own numbers, a model error,
+gains, a trajectory's or a reference's numbers), with the count of kernel modules it
+made that the process had not loaded (each one code to compile; 0 expected) and its wall
+time.
 
 Start-up: the wall time of `python -m cvdrake_cli run attitude-flips --duration 0.01 ...`
 (and of `run car-circle --duration 0.1 ...`) in a subprocess, each run into a fresh output directory, after one uncounted run that warms
@@ -73,8 +73,11 @@ CHANGED_NUMBERS = {
     "cascade-tracking-circle": {"body.m": 1.71, "plant_scale.J": [1.05, 0.95, 1.0],
                                 "position.k_x": 5.0, "trajectory.speed": 3.0,
                                 "trajectory.radius": 1.2},
-    "cascade-pathfollow-circle": {"body.m": 1.71, "position.k_x": 5.0},
-    "demo": {"body.m": 1.71, "body.k_t": 0.05},
+    "cascade-pathfollow-circle": {"body.m": 1.71, "position.k_x": 5.0,
+                                  "trajectory.radius": 1.2, "trajectory.speed": 3.0},
+    "demo": {"body.m": 1.71, "body.k_t": 0.05, "vehicle_params.quadrotor.l": 0.23,
+             "vehicle_params.quadrotor.pwm_cap": 170.0,
+             "vehicle_params.quadrotor.motor_time_constant": 0.015},
     "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0], "noise.scale": 50.0},
     "car-sinusoid": {"controller.k_transversal": [25.0, 20.0, 10.0]},
     "cv-spline-profiles": {"model_error.mass_scale": 1.05,
@@ -82,7 +85,8 @@ CHANGED_NUMBERS = {
     "cv-quadrotor-circle": {"model_error.mass_scale": 1.05},
     "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0]},
     "rotor-failure-in-flight": {"mass": 1.25, "drag.k_r": 0.012, "failure.time": 0.45,
-                                "detector.threshold": 35.0, "detector.latency": 0.002},
+                                "detector.threshold": 35.0, "detector.latency": 0.002,
+                                "rotors.motor_time_constant": 0.004},
 }
 CONTROL_PERIOD_S = 1e-3
 # 0.01 s of attitude-flips started on its reference (so that it ends "ok"), ten samples

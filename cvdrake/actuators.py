@@ -11,7 +11,7 @@ from pydrake.symbolic import if_then_else
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.params import QuadrotorParams
+from cvdrake.params import QuadrotorParams, declare_numbers, numbers_in
 from cvdrake.scalar import is_symbolic, value_of
 
 __all__ = ["QuadrotorActuators", "QuadrotorActuators_"]
@@ -36,7 +36,9 @@ def QuadrotorActuators_(T):
         is sent, which a fault detector compares the measured speed against). A failure
         time > 0 is a numeric parameter (1: the time; `failure_time_index` its group), so
         a compiled form serves every such time; a rotor failed from the start (0) is
-        structure.
+        structure. So are the numbers of `params` (`numbers_index`: pwm map, cap, motor
+        speed per pwm and time constant); whether the motors have dynamics (a time
+        constant > 0) and reversible rotors are structure.
         """
 
         def _construct(self, params=None, *, failed_rotor=None, failure_time=0.0,
@@ -55,6 +57,7 @@ def QuadrotorActuators_(T):
             self.failed_rotor = failed_rotor
             self.failure_time = float(failure_time)
             self.command_port = self.DeclareVectorInputPort("rotor_force_command", 4)
+            self.numbers_index = declare_numbers(self, T, params)
             self.failure_time_index = self.DeclareNumericParameter(
                 BasicVector_[T]([self.failure_time])) if self.switches_off() else None
             self.dynamic = params.motor_time_constant > 0
@@ -102,16 +105,22 @@ def QuadrotorActuators_(T):
                     alive[i] = 0.0 * t if value_of(t) >= value_of(when) else 1.0 + 0.0 * t
             return alive
 
+        def _params(self, context):
+            """The parameter set on the numbers the `context` holds."""
+            return numbers_in(context, self.numbers_index, self.params)
+
         def _pwm(self, context):
             f_cmd = self.command_port.Eval(context)
-            cap, floor = self.params.pwm_cap, self.params.pwm_floor
-            return np.array([smin(smax(self.params.pwm_for_force(f_cmd[i]), floor), cap)
+            params = self._params(context)
+            cap, floor = params.pwm_cap, params.pwm_floor
+            return np.array([smin(smax(params.pwm_for_force(f_cmd[i]), floor), cap)
                              for i in range(4)])
 
         def _speed_targets(self, context):
             """The speeds the motors run to: k pwm, 0 for a failed one [rad/s]."""
             alive = self._alive(context)
-            return np.array(alive) * self._pwm(context) * self.params.motor_speed_per_pwm
+            return (np.array(alive) * self._pwm(context)
+                    * self._params(context).motor_speed_per_pwm)
 
         def _speeds(self, context):
             if self.dynamic:
@@ -127,9 +136,10 @@ def QuadrotorActuators_(T):
         def _calc_forces(self, context, output):
             speeds = self._speeds(context)
             alive = self._alive(context)
-            k = self.params.motor_speed_per_pwm
+            params = self._params(context)
+            k = params.motor_speed_per_pwm
             output.SetFromVector(np.array(
-                [alive[i] * self.params.rotor_force(speeds[i] / k) for i in range(4)]))
+                [alive[i] * params.rotor_force(speeds[i] / k) for i in range(4)]))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if not self.dynamic:  # static motors: no state (Drake still asks a Diagram's leaves)
@@ -137,7 +147,7 @@ def QuadrotorActuators_(T):
             speeds = context.get_continuous_state_vector().CopyToVector()
             target = self._speed_targets(context)
             derivatives.get_mutable_vector().SetFromVector(
-                (target - speeds) / self.params.motor_time_constant)
+                (target - speeds) / self._params(context).motor_time_constant)
 
     return Impl
 

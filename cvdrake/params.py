@@ -16,8 +16,11 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.math import max as smax
 from pydrake.math import sqrt
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import BasicVector_
 
 __all__ = [
     "RigidBodyParams",
@@ -26,6 +29,9 @@ __all__ = [
     "TailsitterParams",
     "CarParams",
     "KGF_IN_N",
+    "VehicleNumbers",
+    "declare_numbers",
+    "numbers_in",
 ]
 
 KGF_IN_N = 9.80665  # one kilogram-force in newtons
@@ -76,6 +82,77 @@ def _inertia(obj, name: str):
     object.__setattr__(obj, name, J)
 
 
+class VehicleNumbers:
+    """The numbers of a vehicle's parameter set (its float fields, the body's aside: those
+    are the rigid body's own) as one vector, the numeric parameter of the systems that use
+    them (`cvdrake.vehicles.systems`, `cvdrake.actuators`), so one symbolic form serves
+    every value."""
+
+    @classmethod
+    def number_names(cls) -> tuple:
+        """The float fields, in `numbers`' order."""
+        return tuple(f.name for f in fields(cls) if f.type in ("float", float))
+
+    def numbers(self) -> np.ndarray:
+        """The float fields as a vector (`number_names`' order)."""
+        return np.array([getattr(self, n) for n in self.number_names()], dtype=float)
+
+    def with_numbers(self, values):
+        """This set with its numbers replaced by `values` (`numbers`' layout, any scalar
+        type: AutoDiffXd, Expression): a view for scalar-generic formulas, not validated
+        (the float set it comes from was)."""
+        names = self.number_names()
+        if len(values) != len(names):
+            raise ValueError(f"{type(self).__name__}.with_numbers: {len(names)} numbers "
+                             f"({', '.join(names)}), got {len(values)}")
+        view = object.__new__(type(self))
+        for f in fields(self):
+            object.__setattr__(view, f.name, getattr(self, f.name))
+        for name, value in zip(names, values):
+            object.__setattr__(view, name, value)
+        return view
+
+
+def declare_numbers(system, T, params) -> int | None:
+    """Declare the numbers of `params` (a VehicleNumbers set) as a numeric parameter of
+    `system` (a LeafSystem_[T]): its index, None for a set without them."""
+    if not isinstance(params, VehicleNumbers):
+        return None
+    return system.DeclareNumericParameter(BasicVector_[T](params.numbers()))
+
+
+def numbers_in(context, index, params):
+    """`params` with the numbers the `context` holds in its numeric parameter `index`
+    (`declare_numbers`; None: `params` as it is): `params` itself while they are its own,
+    a view (`with_numbers`) otherwise, of floats where they carry no variables or
+    derivatives."""
+    if index is None:
+        return params
+    values = context.get_numeric_parameter(index).CopyToVector()
+    plain = _float_values(values) if values.dtype == object else values
+    if plain is None:
+        return params.with_numbers(values)
+    return params if np.array_equal(plain, params.numbers()) else params.with_numbers(plain)
+
+
+def _float_values(values):
+    """`values` (AutoDiffXd or Expression entries) as floats where none has a variable or
+    a derivative, else None."""
+    out = np.empty(len(values))
+    for i, v in enumerate(values):
+        if isinstance(v, Expression):
+            if not v.GetVariables().empty():
+                return None
+            out[i] = v.Evaluate()
+        elif isinstance(v, AutoDiffXd):
+            if np.any(v.derivatives()):
+                return None
+            out[i] = v.value()
+        else:
+            out[i] = float(v)
+    return out
+
+
 @dataclass(frozen=True)
 class RigidBodyParams:
     """Mass `m` (kg), inertia `J` (kg m^2, body frame, symmetric positive definite; a
@@ -97,7 +174,7 @@ class RigidBodyParams:
 
     def as_dict(self) -> dict:
         """Plain-Python form (for configs and JSON)."""
-        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+        return {f.name: _as_plain(getattr(self, f.name)) for f in fields(self)}
 
     def scaled(self, mass: float = 1.0, inertia=(1.0, 1.0, 1.0)) -> "RigidBodyParams":
         """This body with the mass times `mass` and the inertia S J S, S = diag(sqrt(
@@ -108,7 +185,7 @@ class RigidBodyParams:
 
 
 @dataclass(frozen=True)
-class QuadrotorParams:
+class QuadrotorParams(VehicleNumbers):
     """A Pelican-like quadrotor, rotors in the plus layout of (2.8).
 
     Choices the thesis leaves open or gets inconsistent (ERRATA 17-18), stated here:
@@ -213,7 +290,7 @@ class QuadrotorParams:
 
 
 @dataclass(frozen=True)
-class UnderwaterParams:
+class UnderwaterParams(VehicleNumbers):
     """An underwater vehicle (§2.3.3) with its long axis along b3 (thrust `u_t`, propeller
     at the tail) and a rudder (`tau_x`) and stern plane (`tau_y`); no yaw torque (ERRATA 20).
 
@@ -251,7 +328,7 @@ class UnderwaterParams:
 
 
 @dataclass(frozen=True)
-class TailsitterParams:
+class TailsitterParams(VehicleNumbers):
     """A flying-wing tailsitter (§2.3.4): two rotors (forces f_r, f_l along b3) and two
     flaps in their slipstream (angles delta_r, delta_l), model (2.10)-(2.14) with ERRATA 10.
 
@@ -305,7 +382,7 @@ class TailsitterParams:
 
 
 @dataclass(frozen=True)
-class CarParams:
+class CarParams(VehicleNumbers):
     """The Chameleon R100 car-like robot (§3.3.1): wheelbase `l` (m) and steering limit
     (deg). The thesis gives the 30 cm chassis but not the wheelbase: 0.2 m is chosen."""
 
@@ -321,5 +398,5 @@ class CarParams:
             )
 
 
-def _plain(v):
+def _as_plain(v):
     return v.tolist() if isinstance(v, np.ndarray) else v

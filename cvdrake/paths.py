@@ -138,8 +138,9 @@ class Path:
     `parameter(y)` (optional closed form of a parameter map near the curve, e.g. y1 for a
     graph over y1: then the tangential function is the arc length at that parameter, which
     agrees with the closest point's on the curve and keeps the formulas small); `name`;
-    `planar` (optional closed forms of the §7.2 outer loop, see `functions`; the thesis'
-    paths have them); `kind` (what the path is: "circle", "line", "sinusoid" or "curve");
+    `planar` (optional closed forms of the §7.2 outer loop, see `functions`, as (their
+    factory `make(numbers)` -> fn(x, y), the path's numbers); the thesis' paths have
+    them); `kind` (what the path is: "circle", "line", "sinusoid" or "curve");
     `distance(y)` (optional closed form of the distance for a float point y, signed by s_1
     for a planar path).
     Construction checks regularity, `s o sigma = 0` and rank(ds) = n - 1 on 200 points of
@@ -153,7 +154,9 @@ class Path:
             raise ValueError(f"{name}: domain must be a finite interval (lo < hi), got {domain}")
         self.name, self.domain, self.closed = name, (lo, hi), bool(closed)
         self.kind = str(kind)
-        self._planar = planar
+        self._planar_of, self.closed_form_numbers = planar if planar is not None \
+            else (None, np.zeros(0))
+        self._planar = None if planar is None else self._planar_of(self.closed_form_numbers)
         self._distance_fn = distance
         lam = Variable("lambda")
         sig = np.array([_expr(e) for e in np.atleast_1d(sigma(lam))])
@@ -248,18 +251,24 @@ class Path:
         """Whether `functions` is available (planar paths built by circle, line, sinusoid)."""
         return self._planar is not None
 
-    def functions(self, x, y):
+    def functions(self, x, y, numbers=None):
         """(alpha1, grad1, hess1, alpha2, grad2, hess2) at (x, y) (module doc), scalar-generic;
-        grads (2,), hessians (2, 2) as nested tuples. ValueError for a path without them."""
+        grads (2,), hessians (2, 2) as nested tuples; with `numbers` (any scalar type) in
+        place of its `closed_form_numbers` (the circle's radius and centre, the line's point
+        and unit direction, the sinusoid's amplitude, wavenumber and centre). ValueError
+        for a path without them."""
         if self._planar is None:
             raise ValueError(f"{self.name}: no closed-form transversal and tangential functions "
                              "(build the path with Path.circle, Path.line or Path.sinusoid)")
-        return self._planar(x, y)
+        if numbers is None:
+            return self._planar(x, y)
+        return self._planar_of(numbers)(x, y)
 
-    def tangent_gain(self, x, y):
+    def tangent_gain(self, x, y, numbers=None):
         """grad(alpha2) . t at (x, y), t the unit tangent (grad alpha1 turned by -pi/2) with
-        the sign that makes alpha2 grow: the rate of alpha2 per metre travelled."""
-        _, g1, _, _, g2, _ = self.functions(x, y)
+        the sign that makes alpha2 grow: the rate of alpha2 per metre travelled (`numbers`
+        as in `functions`)."""
+        _, g1, _, _, g2, _ = self.functions(x, y, numbers)
         n = sqrt(g1[0] * g1[0] + g1[1] * g1[1])
         t = (g1[1] / n, -g1[0] / n)
         dot = g2[0] * t[0] + g2[1] * t[1]
@@ -389,7 +398,8 @@ class Path:
                               else sqrt((y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2) - r],
                    domain=(0.0, 2 * np.pi * r), closed=True,
                    tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
-                   name=f"circle (r = {r:g})", planar=_circle_functions(r, c), kind="circle",
+                   name=f"circle (r = {r:g})", planar=(_circle_functions, np.array([r, *c])),
+                   kind="circle",
                    distance=lambda y: math.hypot(y[0] - c[0], y[1] - c[1]) - r)
         path.radius, path.center = r, c
         return path
@@ -408,7 +418,7 @@ class Path:
                    lambda y: [d[0] * (y[1] - p[1]) - d[1] * (y[0] - p[0])],
                    domain=domain, tangential=lambda y: d[0] * (y[0] - p[0])
                    + d[1] * (y[1] - p[1]) - domain[0], name="line",
-                   planar=_line_functions(p, d), kind="line",
+                   planar=(_line_functions, np.array([*p, *d])), kind="line",
                    distance=lambda y: d[0] * (y[1] - p[1]) - d[1] * (y[0] - p[0]))
         path.point, path.direction = p, d
         return path
@@ -426,7 +436,7 @@ class Path:
         path = cls(lambda l: [c[0] + l, c[1] + a * cos(b * l)],
                    lambda y: [y[1] - c[1] - a * cos(b * (y[0] - c[0]))],
                    domain=domain, name=f"sinusoid ({a:g} cos {b:g} lambda)",
-                   planar=_sinusoid_functions(a, b, c), kind="sinusoid")
+                   planar=(_sinusoid_functions, np.array([a, b, *c])), kind="sinusoid")
         path.amplitude, path.wavenumber, path.center = a, b, c
         return path
 
@@ -511,7 +521,9 @@ def make_path(kind, *, radius=1.0, center=(0.0, 0.0), point=(0.0, 0.0), directio
     raise ValueError(f"unknown path kind {kind!r}; known kinds: {', '.join(PATH_KINDS)}")
 
 
-def _circle_functions(r, c):
+def _circle_functions(numbers):
+    r, c = numbers[0], numbers[1:3]
+
     def functions(x, y):
         zero = 0.0 * x
         dx, dy = x - c[0], y - c[1]
@@ -528,7 +540,8 @@ def _circle_functions(r, c):
     return functions
 
 
-def _line_functions(p, d):
+def _line_functions(numbers):
+    p, d = numbers[0:2], numbers[2:4]
     n = (-d[1], d[0])
 
     def functions(x, y):
@@ -540,7 +553,9 @@ def _line_functions(p, d):
     return functions
 
 
-def _sinusoid_functions(a, b, c):
+def _sinusoid_functions(numbers):
+    a, b, c = numbers[0], numbers[1], numbers[2:4]
+
     def functions(x, y):
         zero = 0.0 * x
         z2 = ((zero, zero), (zero, zero))

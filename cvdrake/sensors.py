@@ -29,7 +29,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from pydrake.math import cos, sin
 
-from cvdrake.params import QuadrotorParams
+from cvdrake.params import QuadrotorParams, declare_numbers, numbers_in
 from cvdrake.so3 import exp, rotation_to_euler
 
 __all__ = [
@@ -222,12 +222,14 @@ def ThrustFromMotorSpeeds_(T):
         """Total thrust from measured motor speeds: `sum_i a + b (omega_i / k)^2` ((2.9)).
 
         Input port ``motor_speeds`` (4) [rad/s]. Output port ``thrust`` (1) [N].
-        (A stopped rotor reads the fit's offset `a`, as (2.9) does at pwm 0.)
+        (A stopped rotor reads the fit's offset `a`, as (2.9) does at pwm 0.) Numeric
+        parameter `numbers_index`: the numbers of `params` (`cvdrake.params.VehicleNumbers`).
         """
 
         def _construct(self, params=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.params = QuadrotorParams() if params is None else params
+            self.numbers_index = declare_numbers(self, T, self.params)
             self.DeclareVectorInputPort("motor_speeds", 4)
             self.DeclareVectorOutputPort("thrust", 1, self._calc,
                                          prerequisites_of_calc={self.all_input_ports_ticket()})
@@ -237,8 +239,9 @@ def ThrustFromMotorSpeeds_(T):
 
         def _calc(self, context, output):
             w = self.get_input_port(0).Eval(context)
-            k = self.params.motor_speed_per_pwm
-            output.SetFromVector([sum(self.params.rotor_force(w[i] / k) for i in range(4))])
+            params = numbers_in(context, self.numbers_index, self.params)
+            k = params.motor_speed_per_pwm
+            output.SetFromVector([sum(params.rotor_force(w[i] / k) for i in range(4))])
 
     return Impl
 

@@ -22,6 +22,10 @@ and for the analyses alike:
   chosen vehicle's own body); `plant_scale`: `m`, `J` (3): factors on the mass and the
   inertia's axes of the body flown (`RigidBodyParams.scaled`), the controllers keeping
   `body` (the model error of §4.5; 1 = none);
+* `vehicle_params.<name>.<field>`: the own parameters of each vehicle (its parameter
+  class's fields, e.g. the quadrotor's arm `l`, drag ratio `d`, pwm map, `pwm_cap` and
+  `motor_time_constant`; validated by that class), of which `vehicle`'s are flown; numbers
+  of the fast engine's kernel, so another value compiles nothing;
 * `engine` ("fast" | "reference", `cvdrake.diagrams.fast`), `vehicle`, `plant`
   ("compiled" | "python", the reference engine's vehicle core), `mixer`, `noise.profile`,
   `noise.scale`,
@@ -71,11 +75,11 @@ from cvdrake.diagrams.fast import (
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import (
-    body_from_table,
     body_table,
+    config_vehicle_params,
     make_vehicle,
     own_body,
-    vehicle_params,
+    own_params_tables,
 )
 
 __all__ = ["Cascade", "CascadeBuild", "add_cascade", "add_fast_cascade", "build_cascade",
@@ -312,7 +316,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
     noise = NoiseProfile.from_table(config["noise"])
     if estimator is None:
         estimator = estimator_from_config(config, noise)
-    params = vehicle_params(config["vehicle"], body_from_table(config["body"]))
+    params = config_vehicle_params(config)
     model = _rigid_body(params)
     scale = config["plant_scale"]
     flown = model.scaled(scale["m"], scale["J"])
@@ -430,6 +434,7 @@ def cascade_defaults(duration, vehicle="quadrotor", **extra):
         "estimator": "none",
         "filter": dict(FILTER_TABLE),
         "body": body_table(own_body(vehicle)),
+        "vehicle_params": own_params_tables(),
         "attitude": {"law": "6.19", "error_function": "6.4.2", "K1": 100.0, "K2": 20.0},
         "position": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
                      "heading_mode": "velocity"},

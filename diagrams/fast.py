@@ -56,7 +56,8 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
            "FINE_STEPS",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
-           "sample_substeps", "vehicle_functions", "law_function", "fused_outer_functions",
+           "sample_substeps", "allocation_function", "vehicle_functions", "law_function",
+           "fused_outer_functions",
            "BlockKernel"]
 
 ENGINES = ("fast", "reference")
@@ -80,7 +81,10 @@ MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
 _GAINS = ("K1", "K2", "J", "K", "a")  # a law's numbers, kernel inputs, not compiled in
-_OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g", "heading")
+# an outer loop's numbers, kernel inputs: gains, mass, gravity, heading, and in path
+# following the speed, height and the path's closed-form numbers
+_OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g", "heading", "speed", "height_z",
+                "path_numbers")
 
 
 def _first_line(err) -> str:
@@ -150,7 +154,8 @@ def fast_symbolic_form(part, system, **kwargs):
 
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
 # Generated: core_rhs(z), core_state(z), core_outputs(z) with z = [t, x (NC), w (NW)];
-# allocate([t, u_rb (4)]) -> w; measure([t, R (9), n (3)]) -> R_measured (9);
+# allocate([t, u_rb (4), its numbers (NP_ALLOC, at ALLOC_AT)]) -> w;
+# measure([t, R (9), n (3)]) -> R_measured (9);
 # law([t, R (9), Omega (3), reference (15), gains]) -> [tau (3), V];
 # reference([t, its numbers]) -> 15 (own reference) or carried([t, command (18)]) -> 15
 # (outer loop).
@@ -164,9 +169,10 @@ def fast_symbolic_form(part, system, **kwargs):
 #         loop), the trajectory's numbers (NP_TRAJ, at TRAJ_AT), the own attitude
 #         reference's (NP_REF, at REF_AT), the core's numeric
 #         parameters (NP_CORE, at CORE_AT), the attitude
-#         filter's (NP_FILTER, at FILTER_AT), the law's least |det B| (MIN_DET_AT), the
-#         gyro bias's walk per sample (walk sqrt(T), at BIAS_STEP_AT) and the held
-#         thrust of a loop without an outer loop (1, at THRUST_AT)].
+#         filter's (NP_FILTER, at FILTER_AT), the allocation's (NP_ALLOC, at ALLOC_AT),
+#         the law's least |det B| (MIN_DET_AT), the gyro bias's walk per sample (walk
+#         sqrt(T), at BIAS_STEP_AT), the held thrust of a loop without an outer loop (1,
+#         at THRUST_AT) and the RK4 steps per sample (at SUBSTEPS_AT, `sample_substeps`)].
 # law(...) -> [tau (3), V, the law's SHOWN_OUTPUTS (NSHOWN), det B at DET_AT among them
 # where it shows it (CHECK_DET: a sample whose |det B| falls below P[MIN_DET_AT] stops)].
 # With an attitude filter (ESTIMATOR 2), filter_posterior([t, its state (NF), the
@@ -178,11 +184,12 @@ def fast_symbolic_form(part, system, **kwargs):
 # trajectory([t, its numbers]) -> 15 (tracking) and path_errors(same point) -> 3 (path
 # following).
 
-def core_input(t, command):
+def core_input(t, command, P):
     if ALLOCATION_OUTSIDE_CORE:
-        a = np.empty(5)
+        a = np.empty(5 + NP_ALLOC)
         a[0] = t
         a[1:5] = command
+        a[5:] = P[ALLOC_AT:ALLOC_AT + NP_ALLOC]
         return allocate(a)
     return command.copy()
 
@@ -303,21 +310,22 @@ def sample_update(t, x, previous, noise, white, command, P):
     record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
-    w = core_input(t, record[R_CMD:R_CMD + 4])
+    w = core_input(t, record[R_CMD:R_CMD + 4], P)
     record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, w, P))
     record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
     record[R_NOISE:R_NOISE + 6] = noise
-    return record, advance(t, x, w, PERIOD, rotation_substeps(record[R_IMU + 9:R_IMU + 12]), P)
+    return record, advance(t, x, w, PERIOD, rotation_substeps(record[R_IMU + 9:R_IMU + 12], P),
+                           P)
 
 
-def rotation_substeps(omega):
-    """RK4 steps over one sample: SUBSTEPS, more where the body would turn by more than
-    MAX_TURN rad in one of them (RK4's error on a rotation grows with the fifth power of
-    the turn per step), at most MAX_SUBSTEPS."""
+def rotation_substeps(omega, P):
+    """RK4 steps over one sample: P[SUBSTEPS_AT], more where the body would turn by more
+    than MAX_TURN rad in one of them (RK4's error on a rotation grows with the fifth power
+    of the turn per step), at most MAX_SUBSTEPS."""
     rate = math.sqrt(omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2])
     if not rate * PERIOD < MAX_TURN * MAX_SUBSTEPS:
         return MAX_SUBSTEPS
-    return max(SUBSTEPS, int(math.ceil(rate * PERIOD / MAX_TURN)))
+    return max(int(P[SUBSTEPS_AT]), int(math.ceil(rate * PERIOD / MAX_TURN)))
 
 
 def keep(s, command):
@@ -507,7 +515,7 @@ def reference_at(t, P):
 
 def outputs_at(t, s):
     m = sample_index(t, s)
-    w = core_input(t, record_at(t, s)[R_CMD:R_CMD + 4])
+    w = core_input(t, record_at(t, s)[R_CMD:R_CMD + 4], s[PARAMETERS:])
     return core_outputs(core_point(t, s[1 + m * NC:1 + (m + 1) * NC].copy(), w,
                                    s[PARAMETERS:]))
 
@@ -541,21 +549,35 @@ def sample_substeps(vehicle, period: float) -> int:
     return max(2, int(math.ceil(period / (MOTOR_STEP_RATIO * tau) - 1e-9)))
 
 
+def allocation_function(vehicle):
+    """(``allocate``, the kernel function of a vehicle's allocation outside its core, its
+    numbers (the model's, a numeric parameter)); (None, no numbers) where the allocation
+    is inside the core. FastEngineUnavailable where it reads the state."""
+    if not vehicle.model.allocation_outside_core:
+        return None, np.zeros(0)
+    alloc = fast_symbolic_form("allocation", vehicle._allocator(), parameters=True)
+    if len(alloc.inputs) != 4:
+        raise FastEngineUnavailable("the fast engine's allocation reads the command only, "
+                                    "not the state")
+    return (("allocate", alloc.outputs["vehicle_input"], alloc.variables),
+            np.asarray(alloc.parameter_values, dtype=float))
+
+
 def vehicle_functions(vehicle):
-    """(the core's symbolic form, the kernel functions of a vehicle block): ``core_rhs``,
-    ``core_state``, ``core_outputs`` of the core (its numbers a numeric parameter),
-    ``allocate`` where the allocation is outside the core, ``measure`` (the IMU's rotation
-    noise)."""
+    """(the core's symbolic form, the kernel functions of a vehicle block, the
+    allocation's numbers): ``core_rhs``, ``core_state``, ``core_outputs`` of the core (its
+    numbers a numeric parameter), ``allocate`` where the allocation is outside the core
+    (`allocation_function`), ``measure`` (the IMU's rotation noise)."""
     core = symbolic_form(vehicle._core, parameters=True)
     functions = [("core_rhs", core.derivatives, core.variables),
                  ("core_state", core.outputs["state"], core.variables),
                  ("core_outputs", _first_outputs(core, list(core.outputs)), core.variables)]
-    if vehicle.model.allocation_outside_core:
-        alloc = symbolic_form(vehicle._allocator())
-        functions.append(("allocate", alloc.outputs["vehicle_input"], alloc.variables))
+    allocate, allocation_numbers = allocation_function(vehicle)
+    if allocate is not None:
+        functions.append(allocate)
     rot = symbolic_form(RotationNoise())
     functions.append(("measure", rot.outputs["R_measured"], rot.variables))
-    return core, functions
+    return core, functions, allocation_numbers
 
 
 def law_function(controller):
@@ -651,7 +673,7 @@ class InnerLoopKernel(LeafSystem):
         self.controller = controller
         self.period = float(period)
         self.block = int(block)
-        core, functions = vehicle_functions(vehicle)
+        core, functions, allocation_numbers = vehicle_functions(vehicle)
         self._out_names = list(core.outputs)
         self._out_sizes = [len(core.outputs[n]) for n in self._out_names]
         nc, nw = len(core.state), len(core.inputs)
@@ -716,9 +738,10 @@ class InnerLoopKernel(LeafSystem):
         self.parameters = np.concatenate([law.parameter_values, outer_parameters,
                                           trajectory_parameters, reference_parameters,
                                           core.parameter_values, filter_parameters,
+                                          allocation_numbers,
                                           [float(getattr(controller, "min_det", 0.0))],
                                           [float(walk) * math.sqrt(self.period)],
-                                          [float(thrust)]])
+                                          [float(thrust)], [self.substeps]])
         record = self._sample.size()
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * record
@@ -727,7 +750,8 @@ class InnerLoopKernel(LeafSystem):
         traj_at = len(law.parameter_values) + len(outer_parameters)
         ref_at = traj_at + len(trajectory_parameters)
         core_at = ref_at + len(reference_parameters)
-        self._min_det_index = len(self.parameters) - 3
+        self._min_det_index = len(self.parameters) - 4
+        filter_at = core_at + len(core.parameter_values)
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
                      **self._sample.offsets(), **_KEPT.offsets(),
@@ -738,14 +762,16 @@ class InnerLoopKernel(LeafSystem):
                      "NP_REF": len(reference_parameters), "REF_AT": ref_at,
                      "ESTIMATOR": kind, "NF": initial_filter.size,
                      "NP_FILTER": len(filter_parameters),
-                     "FILTER_AT": core_at + len(core.parameter_values),
+                     "FILTER_AT": filter_at, "NP_ALLOC": len(allocation_numbers),
+                     "ALLOC_AT": filter_at + len(filter_parameters),
                      "MIN_DET_AT": self._min_det_index,
-                     "BIAS_STEP_AT": len(self.parameters) - 2,
+                     "BIAS_STEP_AT": len(self.parameters) - 3,
                      "CHECK_DET": check_det, "DET_AT": det_at,
                      "NSHOWN": sum(shown_sizes),
-                     "THRUST_AT": len(self.parameters) - 1,
+                     "THRUST_AT": len(self.parameters) - 2,
+                     "SUBSTEPS_AT": len(self.parameters) - 1,
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
-                     "SUBSTEPS": self.substeps, "MAX_TURN": MAX_TURN_PER_STEP,
+                     "MAX_TURN": MAX_TURN_PER_STEP,
                      "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
                      "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
@@ -892,8 +918,8 @@ class InnerLoopKernel(LeafSystem):
         samples = [((j * nb + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         record = self._record(s, k)
         t = samples[-1][0]
-        w = self.kernels.core_input(t, record[self._sample["R_CMD"]].copy())
         P = s[self._parameters_at:].copy()
+        w = self.kernels.core_input(t, record[self._sample["R_CMD"]].copy(), P)
         return kernel_blow_up(self, self._state_index, s, slots, samples,
                               lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, self.period,
                               "the vehicle's")

@@ -42,6 +42,7 @@ from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     BlockKernel,
     FastEngineUnavailable,
+    allocation_function,
     _first_line,
     export_observables,
     fast_symbolic_form,
@@ -62,21 +63,23 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
 # Generated: core_rhs / core_state / core_outputs([t, x (NC), u (NW), the core's numeric
-# parameters (NPC)]); allocate([t, u_rb
-# (4)]) -> NW (an allocation outside the core); chart([t, state (18)]) -> 12 (Euler chart);
-# imu_euler([t, state (18)]) -> 3; thrust_of_speeds([t, speeds (4)]) -> 1; the law's
+# parameters (NPC)]); allocate([t, u_rb (4), its numbers (NP_ALLOC)]) -> NW (an
+# allocation outside the core); chart([t, state (18)]) -> 12 (Euler chart);
+# imu_euler([t, state (18)]) -> 3; thrust_of_speeds([t, speeds (4), the pwm map's numbers
+# (NP_THRUST)]) -> 1; the law's
 # tfl_command and tfl_coordinates (`cvdrake.diagrams.fast_law`, `TFL.coordinate_kernel`).
 # x = (core state (NC), zeta1, zeta2). State: [T0, x at T0 + k T (k = 0..NB, NX each), NB
 # records (REC each: the holds after sample k's update), the first sample whose checks
 # fail (NB: none), the parameters P (the gains (TOTAL) at P_GAINS, the law's model
 # parameters (NPL) at P_LAW, the smallest |det D| the law takes at P_SINGULAR, the truth's
-# core parameters (NPC) at P_CORE)].
+# core parameters (NPC) at P_CORE, the allocation's numbers at P_ALLOC (= ALLOC_AT), the
+# thrust sensor's at P_THRUST, the RK4 steps per sample at P_SUBSTEPS)].
 # Record: w (M), chains (TOTAL), v (M), IMU angles and rates as shown (6), IPS position and
 # velocity sampled (6), IPS noise (6), thrust hold (1), the difference's two samples and
 # its count (3), the law's input (NL), det D, whether b is finite.
 
 def core_point(t, x, u_rb, P):
-    w = core_input(t, u_rb)
+    w = core_input(t, u_rb, P)
     z = np.empty(1 + NC + NW + NPC)
     z[0] = t
     z[1:1 + NC] = x[0:NC]
@@ -147,7 +150,11 @@ def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, firs
             record[R_IPS:R_IPS + 12] = previous[R_IPS:R_IPS + 12]
     if THRUST_SENSOR:
         speeds = core_outputs(point)[MOTOR_SPEEDS:MOTOR_SPEEDS + 4] + motor_noise
-        record[R_THRUST] = thrust_of_speeds(with_time(t, speeds))[0]
+        z = np.empty(5 + NP_THRUST)
+        z[0] = t
+        z[1:5] = speeds
+        z[5:] = P[P_THRUST:P_THRUST + NP_THRUST]
+        record[R_THRUST] = thrust_of_speeds(z)[0]
         record[R_DIFF] = previous[R_THRUST]
         record[R_DIFF + 1] = previous[R_DIFF]
         record[R_DIFF + 2] = previous[R_DIFF + 2] + 1.0
@@ -180,7 +187,7 @@ def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
     record = np.zeros(REC)
     w = law_sample(t, law_state(t, x, previous, ips_noise, P), record, P)
     sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P)
-    return record, advance(t, x, w, PERIOD, SUBSTEPS, P)
+    return record, advance(t, x, w, PERIOD, int(P[P_SUBSTEPS]), P)
 
 
 def sample_fails(record, x_next, P):
@@ -349,12 +356,10 @@ class CVLoopKernel(BlockKernel):
                          [core.outputs[n] for n in out_names] or [[Expression(0.0)]]),
                       core.variables)]
         outside = vehicle is not None and vehicle.model.allocation_outside_core
+        allocation_numbers = thrust_numbers = np.zeros(0)
         if outside:
-            alloc = fast_symbolic_form("allocation", vehicle._allocator())
-            if len(alloc.inputs) != 4:
-                raise FastEngineUnavailable("the fast engine's allocation reads the command "
-                                            "only, not the state")
-            functions.append(("allocate", alloc.outputs["vehicle_input"], alloc.variables))
+            allocate, allocation_numbers = allocation_function(vehicle)
+            functions.append(allocate)
         elif nw != 4:
             raise ValueError(f"CVLoopKernel: the truth takes (u_t, tau), not {nw} inputs")
         chart = fast_symbolic_form("Euler chart", EulerStateFromRigidBody())
@@ -363,8 +368,11 @@ class CVLoopKernel(BlockKernel):
         functions.append(("imu_euler", euler.outputs["euler"], euler.variables))
         motor_speeds = 0
         if thrust_sensor:
-            thrust = fast_symbolic_form("thrust sensor", ThrustFromMotorSpeeds(vehicle.model.params))
+            thrust = fast_symbolic_form("thrust sensor",
+                                        ThrustFromMotorSpeeds(vehicle.model.params),
+                                        parameters=True)
             functions.append(("thrust_of_speeds", thrust.outputs["thrust"], thrust.variables))
+            thrust_numbers = np.asarray(thrust.parameter_values, dtype=float)
             motor_speeds = sum(len(core.outputs[n]) for n in
                                out_names[:out_names.index("motor_speeds")])
         coordinates = coordinate_kernel(self.tfl)
@@ -383,12 +391,18 @@ class CVLoopKernel(BlockKernel):
         rec = sample.size()
         nx = nc + 2
         # the numbers a user sets, data of the kernel rather than compiled in
+        if substeps is None:
+            substeps = sample_substeps(vehicle, self.period)
+        self.substeps = int(substeps)
         self._parameters = Layout([("P_GAINS", total),
                                    ("P_LAW", len(self.tfl.parameter_values)),
-                                   ("P_SINGULAR", 1), ("P_CORE", len(core.parameter_values))])
+                                   ("P_SINGULAR", 1), ("P_CORE", len(core.parameter_values)),
+                                   ("P_ALLOC", len(allocation_numbers)),
+                                   ("P_THRUST", len(thrust_numbers)), ("P_SUBSTEPS", 1)])
         self._parameter_values = np.concatenate([
             np.concatenate(controller.gains), self.tfl.parameter_values,
-            [SINGULAR_RATIO * self.tfl.det_scale], core.parameter_values])
+            [SINGULAR_RATIO * self.tfl.det_scale], core.parameter_values,
+            allocation_numbers, thrust_numbers, [self.substeps]])
         state = Layout([("T0", 1), ("XS", (_BLOCK + 1) * nx), ("RECS", _BLOCK * rec),
                         ("FIRST", 1), ("PARAMETERS", self._parameters.size())])
         records, first, parameters_at = (state.offset(n) for n in ("RECS", "FIRST",
@@ -401,21 +415,19 @@ class CVLoopKernel(BlockKernel):
         bounds = getattr(controller.guard, "bounds", None)
         self._kernel_guard = controller.guard if bounds is not None else None
         guards = guard_constants(controller)
-        if substeps is None:
-            substeps = sample_substeps(vehicle, self.period)
-        self.substeps = int(substeps)
         core_sizes = [len(core.outputs[n]) for n in out_names]
         self.layout = [("state", 18), ("extended", _NL), ("transformed", total),
                        ("input", m), ("auxiliary", m), ("thrust_torque", 4)]
         self.layout += list(zip(out_names, core_sizes))
         observed = sum(size for _, size in self.layout)
         constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK,
-                     "PERIOD": self.period, "SUBSTEPS": self.substeps, "REFINE": REFINE,
+                     "PERIOD": self.period, "REFINE": REFINE,
                      "REC": rec,
                      "XS": 1, "RECS": records, "FIRST": first, "PARAMETERS": parameters_at,
                      "NOBSERVED": observed, "NPC": len(core.parameter_values),
                      "NPL": len(self.tfl.parameter_values),
-                     **self._parameters.offsets(),
+                     "NP_ALLOC": len(allocation_numbers), "NP_THRUST": len(thrust_numbers),
+                     **self._parameters.offsets(), "ALLOC_AT": self._parameters.offset("P_ALLOC"),
                      "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
                      "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
                      "MOTOR_SPEEDS": motor_speeds, "INPUT_MAP": input_map,

@@ -141,7 +141,7 @@ def recovery_sample(t, x, previous, noise, speed_noise, ips_noise, command, firs
                                                 t)
     # the vehicle's outputs before this instant's updates: under the command held since
     # the last sample
-    held = core_point(t, x, core_input(t, previous[R_U:R_U + 4]), P)
+    held = core_point(t, x, core_input(t, previous[R_U:R_U + 4], P), P)
     outputs = core_outputs(held)
     record[R_DETECTOR:R_DETECTOR + ND] = detector_step(
         previous[R_DETECTOR:R_DETECTOR + ND], previous[R_SPEEDS:R_SPEEDS + 4],
@@ -159,8 +159,8 @@ def recovery_sample(t, x, previous, noise, speed_noise, ips_noise, command, firs
         record[R_IPSN:R_IPSN + 6] = ips_noise
     else:
         record[R_IPS:R_IPS + 12] = previous[R_IPS:R_IPS + 12]
-    return record, advance_sample(t, x, core_input(t, record[R_U:R_U + 4]),
-                                  rotation_substeps(state[9:12]), P)
+    return record, advance_sample(t, x, core_input(t, record[R_U:R_U + 4], P),
+                                  rotation_substeps(state[9:12], P), P)
 
 
 def block_step(j, s, block, motor_block, ips_noise):
@@ -211,7 +211,7 @@ def prime(t, s, block, motor_block, ips_noise):
     record[R_CMD] = command[0]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_U:R_U + 4] = record[R_CMD:R_CMD + 4]
-    outputs = core_outputs(core_point(t, x, core_input(t, record[R_U:R_U + 4]), P))
+    outputs = core_outputs(core_point(t, x, core_input(t, record[R_U:R_U + 4], P), P))
     record[R_SPEEDS:R_SPEEDS + 4] = outputs[SPEEDS:SPEEDS + 4] + motor_noise(motor_block, 0)
     record[R_IPS:R_IPS + 6] = state[12:18]
     record[R_IPSN:R_IPSN + 6] = ips_noise[0:6]
@@ -228,7 +228,7 @@ def observables_at(t, s):
     k = RECORDS + hold_index(t, s) * RECORD
     record = s[k:k + RECORD].copy()
     P = s[PARAMETERS:]
-    point = core_point(t, x, core_input(t, record[R_U:R_U + 4]), P)
+    point = core_point(t, x, core_input(t, record[R_U:R_U + 4], P), P)
     outputs = core_outputs(point)
     out = np.empty(NOBSERVED)
     out[0:18] = core_state(point)
@@ -305,7 +305,7 @@ class FaultRecoveryKernel(BlockKernel):
         self.vehicle, self.inner, self.outer, self.law, self.detector = (
             vehicle, inner, outer, law, detector)
         self.period, self.block = IMU_PERIOD, _BLOCK
-        core, functions = vehicle_functions(vehicle)
+        core, functions, allocation_numbers = vehicle_functions(vehicle)
         out_names = list(core.outputs)
         at = np.cumsum([0] + [len(core.outputs[n]) for n in out_names])
         where = dict(zip(out_names, at[:-1]))
@@ -345,18 +345,22 @@ class FaultRecoveryKernel(BlockKernel):
         record = self._sample.size()
         # the numbers a user sets, data of the kernel: the inner law's, the outer loop's,
         # the core's, the chapter-5 law's gains and model, its singularity bound, the
-        # detector's, the failure time (the core's too, where its steps split)
+        # detector's, the failure time (the core's too, where its steps split), the
+        # allocation's, the RK4 steps per sample
         self._parameters = Layout([
             ("P_INNER", len(inner_form.parameter_values)),
             ("P_OUTER", len(outer_parameters)), ("P_CORE", len(core.parameter_values)),
             ("P_GAINS", total), ("P_LAW", len(tfl.parameter_values)), ("P_SINGULAR", 1),
-            *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1)])
+            *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1),
+            ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1)])
+        self.substeps = sample_substeps(vehicle, self.period)
         self.parameters = np.concatenate([
             inner_form.parameter_values, outer_parameters, core.parameter_values,
             np.concatenate(law.gains), tfl.parameter_values,
             [SINGULAR_RATIO * tfl.det_scale],
             [detector.threshold, detector.persistence, detector.latency, detector.model_step,
-             detector.params.motor_speed_per_pwm], [vehicle.motors.failure_time]])
+             detector.params.motor_speed_per_pwm], [vehicle.motors.failure_time],
+            allocation_numbers, [self.substeps]])
         p = self._parameters.offsets()
         self._records = 1 + (_BLOCK + 1) * nc
         self._kept = self._records + _BLOCK * record
@@ -368,7 +372,6 @@ class FaultRecoveryKernel(BlockKernel):
                        ("switched_at", 1), ("declared_at", 1), ("residual_peak", 1),
                        ("extended", _NL), ("transformed", total), ("input", m),
                        ("nominal", 4)]
-        self.substeps = sample_substeps(vehicle, self.period)
         constants = {
             "NC": nc, "NW": nw, "NB": _BLOCK, "PERIOD": self.period, "NL": _NL,
             "RECORD": record, "RECORDS": self._records, "KEPT": self._kept,
@@ -382,7 +385,8 @@ class FaultRecoveryKernel(BlockKernel):
             "HAS_OUTER_LOOP": True, "OUTER_OFFSET": outer_offset,
             "HAS_NOISE": "noise" in noise, "HAS_MOTOR_NOISE": "motor_noise" in noise,
             "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core),
-            "SUBSTEPS": self.substeps, "MAX_TURN": MAX_TURN_PER_STEP,
+            "NP_ALLOC": len(allocation_numbers), "ALLOC_AT": p["P_ALLOC"],
+            "SUBSTEPS_AT": p["P_SUBSTEPS"], "MAX_TURN": MAX_TURN_PER_STEP,
             "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
             # the chapter-5 law's (`cvdrake.diagrams.fast_cv`) and the detector's
             "NZ": len(tfl.coordinates), "NPL": len(tfl.parameter_values),
@@ -441,9 +445,9 @@ class FaultRecoveryKernel(BlockKernel):
         slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(_BLOCK + 1)]
         samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         t = samples[-1][0]
-        w = np.concatenate([[t], self.kernels.core_input(
-            t, self._record(s, k)[self._sample["R_U"]].copy())])
         P = s[self._parameters_at:].copy()
+        w = np.concatenate([[t], self.kernels.core_input(
+            t, self._record(s, k)[self._sample["R_U"]].copy(), P)])
         return kernel_blow_up(self, self._state_index, s, slots, samples,
                               lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, self.period,
                               "the vehicle's")

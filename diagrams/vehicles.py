@@ -43,7 +43,8 @@ from cvdrake.diagrams.sensors import (
 )
 
 __all__ = ["VehicleDiagram", "make_vehicle", "vehicle_params", "own_body", "body_table",
-           "body_from_table", "body_follows_vehicle"]
+           "body_from_table", "body_follows_vehicle", "own_params", "own_params_tables",
+           "config_vehicle_params"]
 
 MIXERS = ("priority", "clip")
 
@@ -75,6 +76,44 @@ def vehicle_params(name: str, body: dict | None = None, own: dict | None = None)
         return dataclasses.replace(default, **body, **own)
     rigid = dataclasses.replace(default.body, **body)
     return dataclasses.replace(default, body=rigid, **own)
+
+
+def own_params(name: str) -> dict:
+    """Vehicle `name`'s own parameters (its parameter class's fields but the body) at their
+    defaults, plain: a scenario's ``vehicle_params.<name>`` table."""
+    import dataclasses
+
+    from cvdrake.params import RigidBodyParams
+
+    params = vehicle_spec(name).params_class()
+    if isinstance(params, RigidBodyParams):  # the body is all there is
+        return {}
+    return {f.name: getattr(params, f.name) for f in dataclasses.fields(params)
+            if f.name != "body"}
+
+
+def own_params_tables() -> dict:
+    """A scenario's ``vehicle_params`` table: `own_params` of every registered vehicle
+    that has some, by name (the one `vehicle` chooses is flown)."""
+    from cvdrake.vehicles import vehicle_names
+
+    return {name: own for name in vehicle_names() if (own := own_params(name))}
+
+
+def config_vehicle_params(config: dict):
+    """The parameter set of `config["vehicle"]`: the body `config["body"]` and its own
+    parameters `config["vehicle_params"][vehicle]` where the config has them
+    (`vehicle_params`); ConfigError naming the keys when they do not suit the vehicle."""
+    from cvdrake.diagrams.config import ConfigError
+
+    name = config["vehicle"]
+    try:
+        return vehicle_params(name, body_from_table(config["body"]),
+                              config.get("vehicle_params", {}).get(name, {}))
+    except ValueError as err:
+        raise ConfigError(f"vehicle '{name}' cannot fly body.m = {config['body']['m']:g} kg "
+                          f"with its vehicle_params.{name}: {err} (set body.m and body.J, or "
+                          f"vehicle_params.{name}, for it)") from None
 
 
 def own_body(name: str):

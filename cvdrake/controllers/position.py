@@ -304,6 +304,9 @@ def PathFollowingController_(T):
             if not k_s > 0:
                 raise ValueError(f"PathFollowingController: k_s must be > 0, got {k_s}")
             self.speed, self.height_z = float(speed), float(height_z)
+            # the path's numbers as an attribute the formulas read (a compiled form lifts
+            # them to variables, so one serves every circle, line or sinusoid)
+            self.path_numbers = np.array(self.path.closed_form_numbers, dtype=float)
             self.k_t, self.k_s, self.k_z = tuple(map(float, k_t)), float(k_s), \
                 tuple(map(float, k_z))
             self._declare_outer(body, heading, heading_mode, omega_terms, period, offset)
@@ -323,13 +326,13 @@ def PathFollowingController_(T):
         # implements: (7.12)-(7.17) (7.19) -- z down, ERRATA 12
         def acceleration(self, p, v):
             """Commanded acceleration (3) and the path errors at position p, velocity v."""
-            a1, g1, h1, _, g2, h2 = self.path.functions(p[0], p[1])
+            a1, g1, h1, _, g2, h2 = self.path.functions(p[0], p[1], self.path_numbers)
             vx, vy = v[0], v[1]
             a1_dot = g1[0] * vx + g1[1] * vy
             a2_dot = g2[0] * vx + g2[1] * vy
             q1 = vx * (h1[0][0] * vx + h1[0][1] * vy) + vy * (h1[1][0] * vx + h1[1][1] * vy)
             q2 = vx * (h2[0][0] * vx + h2[0][1] * vy) + vy * (h2[1][0] * vx + h2[1][1] * vy)
-            target = self.speed * self.path.tangent_gain(p[0], p[1])
+            target = self.speed * self.path.tangent_gain(p[0], p[1], self.path_numbers)
             w1 = -self.k_t[0] * a1 - self.k_t[1] * a1_dot - q1
             w2 = -self.k_s * (a2_dot - target) - q2
             det = g1[0] * g2[1] - g1[1] * g2[0]
@@ -371,7 +374,7 @@ def PathFollowingController_(T):
                 pj = [Jet(p[0], v[0], a[0]), Jet(p[1], v[1], a[1])]
             else:
                 pj = [Jet(p[0], 0.0 * v[0], 0.0 * v[0]), Jet(p[1], 0.0 * v[1], 0.0 * v[1])]
-            _, g1, _, _, g2, _ = self.path.functions(pj[0], pj[1])
+            _, g1, _, _, g2, _ = self.path.functions(pj[0], pj[1], self.path_numbers)
             n = sqrt(g1[0] * g1[0] + g1[1] * g1[1])
             t = [g1[1] / n, -g1[0] / n]
             along = g2[0] * t[0] + g2[1] * t[1]

@@ -11,6 +11,7 @@ from cvdrake.vehicles.models import (
     Underwater,
     VehicleModel,
     quadrotor_matrix,
+    quadrotor_matrix_inverse,
 )
 from cvdrake.vehicles.registry import (
     VehicleSpec,
@@ -36,6 +37,7 @@ __all__ = [
     "Underwater",
     "Tailsitter",
     "quadrotor_matrix",
+    "quadrotor_matrix_inverse",
     "InputMapSystem",
     "InputMapSystem_",
     "AllocatorSystem",

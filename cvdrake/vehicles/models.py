@@ -8,7 +8,10 @@ Expression):
 * `allocate(u_rb, x)`: the inverse, U_RB -> `u` (exact where U_RB is reachable, no clipping);
 * `clip(u)`: `u` held inside the actuator limits `lower`, `upper`;
 * `allocation(u_rb, x)`: float only, the clipped inputs with the U_RB they really produce
-  and a list of what was infeasible (an `AllocationResult`), so nothing is hidden.
+  and a list of what was infeasible (an `AllocationResult`), so nothing is hidden;
+* `with_params(params)`: the same model on another parameter set, whose numbers may be of
+  any scalar type (`cvdrake.params.VehicleNumbers.with_numbers`): the systems built on a
+  model take its numbers from their Context.
 
 Which U_RB each vehicle reaches (stated per class and tested):
 satellite and quadrotor all of R^4 (inside the actuator limits); the quadrotor with a failed
@@ -18,6 +21,7 @@ R^4 while both rotors push (f > 0) and the flaps stay inside their limits.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +41,7 @@ __all__ = [
     "Underwater",
     "Tailsitter",
     "quadrotor_matrix",
+    "quadrotor_matrix_inverse",
 ]
 
 
@@ -80,6 +85,12 @@ class VehicleModel:
     failed_rotor = None
     body: RigidBodyParams
     params: object
+    options: dict = {}  # the constructor's keywords after `params`
+
+    def with_params(self, params) -> "VehicleModel":
+        """This model on the parameter set `params` (`params_class`; its numbers of any
+        scalar type), its options kept."""
+        return type(self)(params, **self.options)
 
     @property
     def priority_mixer(self) -> bool:
@@ -92,7 +103,7 @@ class VehicleModel:
     def clip(self, u):
         """`u` held inside [lower, upper] (scalar-generic)."""
         return np.array([smin(smax(u[i], self.lower[i]), self.upper[i])
-                         if np.isfinite(self.lower[i]) or np.isfinite(self.upper[i]) else u[i]
+                         if _limit(self.lower[i]) or _limit(self.upper[i]) else u[i]
                          for i in range(self.num_inputs)])
 
     def unreachable(self, u_rb, x=None) -> list:
@@ -119,6 +130,26 @@ class VehicleModel:
         return AllocationResult(inputs, achieved, not violations, tuple(violations))
 
 
+def _limit(bound) -> bool:
+    """Whether an actuator bound limits: a finite number, or a parameter's formula."""
+    return not isinstance(bound, float) or math.isfinite(bound)
+
+
+def _degrees(angle):
+    """`angle` [deg] in rad, scalar-generic."""
+    return angle * (math.pi / 180.0)
+
+
+def _inverse3(A) -> np.ndarray:
+    """The inverse of the 3x3 `A` by its adjugate (scalar-generic)."""
+    a = [[A[i][j] for j in range(3)] for i in range(3)]
+    cof = np.array([[a[(i + 1) % 3][(j + 1) % 3] * a[(i + 2) % 3][(j + 2) % 3]
+                     - a[(i + 1) % 3][(j + 2) % 3] * a[(i + 2) % 3][(j + 1) % 3]
+                     for j in range(3)] for i in range(3)])
+    det = sum(a[0][j] * cof[0][j] for j in range(3))
+    return cof.T / det
+
+
 def _show(value, unit) -> str:
     if unit == "rad":
         return f"{np.degrees(value):.4g} deg"
@@ -140,6 +171,7 @@ class Satellite(VehicleModel):
                  max_torque=np.inf):
         self.body = body or RigidBodyParams()
         self.params = self.body
+        self.options = {"max_thrust": max_thrust, "max_torque": max_torque}
         self.lower = np.array([0.0, -max_torque, -max_torque, -max_torque])
         self.upper = np.array([max_thrust, max_torque, max_torque, max_torque])
 
@@ -155,6 +187,12 @@ def quadrotor_matrix(l: float, d: float) -> np.ndarray:
     """N_Q of (2.8): U_RB = N_Q (f1, f2, f3, f4)."""
     return np.array([[1.0, 1.0, 1.0, 1.0], [0.0, -l, 0.0, l], [-l, 0.0, l, 0.0],
                      [d, -d, d, -d]])
+
+
+def quadrotor_matrix_inverse(l, d) -> np.ndarray:
+    """N_Q^-1 in closed form (scalar-generic): f_i = u_t / 4 -+ tau / (2 l) +- tau_z / (4 d)."""
+    a, b, c = 0.25, 0.5 / l, 0.25 / d
+    return np.array([[a, 0.0, -b, c], [a, -b, 0.0, -c], [a, 0.0, b, c], [a, b, 0.0, -c]])
 
 
 class Quadrotor(VehicleModel):
@@ -180,7 +218,7 @@ class Quadrotor(VehicleModel):
         self.params = params or QuadrotorParams()
         self.body = self.params.body
         self.N = quadrotor_matrix(self.params.l, self.params.d)
-        self.N_inv = np.linalg.inv(self.N)
+        self.N_inv = quadrotor_matrix_inverse(self.params.l, self.params.d)
         self.lower = np.full(4, self.params.min_rotor_force())
         self.upper = np.full(4, self.params.max_rotor_force())
 
@@ -207,7 +245,7 @@ class Quadrotor(VehicleModel):
         u_rb = as_vector(u_rb, 4, "thrust_torque")
         zero = 0.0 * u_rb[0]
         f_tau = self.N_inv @ np.array([zero, u_rb[1], u_rb[2], u_rb[3]])
-        lo, hi = float(self.lower[0]), float(self.upper[0])
+        lo, hi = self.lower[0], self.upper[0]
         top = smax(smax(f_tau[0], f_tau[1]), smax(f_tau[2], f_tau[3]))
         bottom = smin(smin(f_tau[0], f_tau[1]), smin(f_tau[2], f_tau[3]))
         k = smin(1.0 + zero, (hi - lo) / smax(top - bottom, 1e-12))
@@ -253,21 +291,23 @@ class FailedRotorQuadrotor(VehicleModel):
                              f"{', '.join(_AXES)}, got {free_axis!r}")
         self.params = params or QuadrotorParams()
         self.body = self.params.body
+        self.options = {"failed": failed, "free_axis": free_axis}
         self.failed = failed
         self.failed_rotor = failed
         self.free_axis = free_axis
         self.working = [i for i in range(4) if i != failed - 1]
         self.input_names = tuple(f"f{i + 1}" for i in self.working)
-        N = quadrotor_matrix(self.params.l, self.params.d)
-        self.N = N[:, self.working]
-        self.reachability_row = np.linalg.inv(N)[failed - 1]
+        l, d = self.params.l, self.params.d
+        self.N = quadrotor_matrix(l, d)[:, self.working]
+        self.reachability_row = quadrotor_matrix_inverse(l, d)[failed - 1]
         self.rows = [r for r in range(4) if r != _AXES[free_axis]]
         sub = self.N[self.rows]
-        if abs(np.linalg.det(sub)) < 1e-12:
+        # which axis can be free is structure: the numbers (l, d > 0) do not change it
+        if sub.dtype != object and abs(np.linalg.det(sub)) < 1e-12:
             raise ValueError(
                 f"FailedRotorQuadrotor: with rotor {failed} failed, {free_axis} cannot be the "
                 f"free axis (the other three components do not determine the forces)")
-        self.sub_inv = np.linalg.inv(sub)
+        self.sub_inv = _inverse3(sub)
         self.lower = np.full(3, self.params.min_rotor_force())
         self.upper = np.full(3, self.params.max_rotor_force())
 
@@ -324,7 +364,7 @@ class Underwater(VehicleModel):
     def __init__(self, params: UnderwaterParams | None = None):
         self.params = params or UnderwaterParams()
         self.body = self.params.body
-        fin = np.radians(self.params.max_fin_deg)
+        fin = _degrees(self.params.max_fin_deg)
         self.lower = np.array([0.0, -fin, -fin])
         self.upper = np.array([self.params.max_thrust, fin, fin])
 
@@ -391,8 +431,9 @@ class Tailsitter(VehicleModel):
         self.params = params or TailsitterParams()
         self.body = self.params.body
         self.free_stream = bool(free_stream)
+        self.options = {"free_stream": self.free_stream}
         self.needs_state = self.free_stream
-        flap = np.radians(self.params.max_flap_deg)
+        flap = _degrees(self.params.max_flap_deg)
         self.lower = np.array([0.0, 0.0, -flap, -flap])
         self.upper = np.array([self.params.max_rotor_force, self.params.max_rotor_force,
                                flap, flap])

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cvdrake.params import declare_numbers, numbers_in
 from cvdrake.plants.rigid_body import RIGID_BODY_STATE_SIZE
 from cvdrake.vehicles.models import VehicleModel
 
@@ -17,6 +18,12 @@ def _check_model(model, who):
         raise ValueError(f"{who}: model must be a VehicleModel, got {type(model).__name__}")
 
 
+def _model_in(system, context):
+    """The system's model on the numbers its Context holds (its own while they are)."""
+    params = numbers_in(context, system.numbers_index, system.model.params)
+    return system.model if params is system.model.params else system.model.with_params(params)
+
+
 @TemplateSystem.define("InputMapSystem_", scope=sys.modules[__name__])
 def InputMapSystem_(T):
     class Impl(LeafSystem_[T]):
@@ -25,12 +32,15 @@ def InputMapSystem_(T):
         Input ports: ``vehicle_input`` (model.num_inputs, units of the model's inputs) and,
         for models whose map depends on the speed, ``state`` (18, rigid body state).
         Output port ``thrust_torque`` (4): U_RB = (u_t [N], tau [N m]). Stateless.
+        Numeric parameter `numbers_index`: the numbers of the model's parameter set
+        (`cvdrake.params.VehicleNumbers`; none for the satellite).
         """
 
         def _construct(self, model, converter=None):
             LeafSystem_[T].__init__(self, converter)
             _check_model(model, "InputMapSystem")
             self.model = model
+            self.numbers_index = declare_numbers(self, T, model.params)
             self.input_port = self.DeclareVectorInputPort("vehicle_input", model.num_inputs)
             self.state_port = (self.DeclareVectorInputPort("state", RIGID_BODY_STATE_SIZE)
                                if model.needs_state else None)
@@ -43,7 +53,7 @@ def InputMapSystem_(T):
         def _calc(self, context, output):
             u = self.input_port.Eval(context)
             x = self.state_port.Eval(context) if self.state_port is not None else None
-            output.SetFromVector(np.asarray(self.model.map(u, x)))
+            output.SetFromVector(np.asarray(_model_in(self, context).map(u, x)))
 
     return Impl
 
@@ -57,7 +67,7 @@ def AllocatorSystem_(T):
         (18). Output port ``vehicle_input`` (model.num_inputs): the exact allocation, held
         inside the actuator limits when ``clip`` (keyword, default True); with
         ``priority=True`` (models that have `mix`, the quadrotor) the attitude-priority mix
-        instead. Stateless.
+        instead. Stateless. Numeric parameter `numbers_index` as `InputMapSystem`'s.
         """
 
         def _construct(self, model, *, clip=True, priority=False, converter=None):
@@ -66,6 +76,7 @@ def AllocatorSystem_(T):
             if priority and not model.priority_mixer:
                 raise ValueError(f"AllocatorSystem: {model.name} has no priority mix")
             self.model = model
+            self.numbers_index = declare_numbers(self, T, model.params)
             self.clip = bool(clip)
             self.priority = bool(priority)
             self.command_port = self.DeclareVectorInputPort("thrust_torque_command", 4)
@@ -81,11 +92,12 @@ def AllocatorSystem_(T):
         def _calc(self, context, output):
             u_rb = self.command_port.Eval(context)
             x = self.state_port.Eval(context) if self.state_port is not None else None
+            model = _model_in(self, context)
             if self.priority:
-                output.SetFromVector(np.asarray(self.model.mix(u_rb, x)))
+                output.SetFromVector(np.asarray(model.mix(u_rb, x)))
                 return
-            u = self.model.allocate(u_rb, x)
-            output.SetFromVector(np.asarray(self.model.clip(u) if self.clip else u))
+            u = model.allocate(u_rb, x)
+            output.SetFromVector(np.asarray(model.clip(u) if self.clip else u))
 
     return Impl
 

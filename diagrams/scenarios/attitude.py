@@ -7,8 +7,10 @@ vehicle block (`vehicle`, default the satellite) that reads the IMU (1 kHz, `noi
 none or table-4.1, `noise.scale`) and holds its torque at `attitude.rate_hz`. The body
 flown is `body` (m [kg], J [kg m^2] as a number, diagonal or 3x3; g, k_t, k_r) whatever the
 vehicle; another vehicle than the satellite needs a body its actuators can carry (the
-quadrotor's own: m = 1.65, J = [0.0347, 0.0347, 0.0605]). Thrust is `thrust_fraction`
-times the weight.
+quadrotor's own: m = 1.65, J = [0.0347, 0.0347, 0.0605]); its own parameters are
+`vehicle_params.<vehicle>.<field>` (the fields of its parameter class, e.g. the
+quadrotor's arm `l` or `motor_time_constant`). Thrust is `thrust_fraction` times the
+weight.
 
 Metrics: `initial_attitude_error`, `final_attitude_error` (Lambda of the true attitude),
 `settling_time` (s, first time after which Lambda stays below 0.01; the duration if it never
@@ -75,11 +77,11 @@ from cvdrake.diagrams.simulation import (
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import (
     body_follows_vehicle,
-    body_from_table,
     body_table,
+    config_vehicle_params,
     make_vehicle,
     own_body,
-    vehicle_params,
+    own_params_tables,
 )
 
 __all__ = ["attitude_metrics", "lambda_series", "det_D", "body_rate_bound",
@@ -150,6 +152,7 @@ def _defaults(*, duration, law="6.19", rotvec, reference):
         "estimator": "none",
         "filter": dict(FILTER_TABLE),
         "body": body_table(own_body("satellite")),
+        "vehicle_params": own_params_tables(),
         "attitude": {"law": law, "error_function": "6.4.2", "K1": 9.0, "K2": 6.0,
                      "rate_hz": 1000.0},
         "initial": {"rotvec": [float(v) for v in rotvec], "omega": [0.0, 0.0, 0.0]},
@@ -202,20 +205,10 @@ def _reference(cfg):
     return flips(cfg["axis"], cfg["rate"])
 
 
-def _vehicle_params(config):
-    """The parameters of `config["vehicle"]` flying `config["body"]`; ConfigError naming
-    the keys when the body does not suit the vehicle."""
-    name = config["vehicle"]
-    try:
-        return vehicle_params(name, body_from_table(config["body"]))
-    except ValueError as err:
-        raise ConfigError(f"vehicle '{name}' cannot fly body.m = {config['body']['m']:g} kg: "
-                          f"{err} (set body.m and body.J for it)") from None
-
-
 def _make_vehicle(config, noise):
-    """The vehicle block of `config["vehicle"]` flying `config["body"]` (`_vehicle_params`)."""
-    return make_vehicle(config["vehicle"], _vehicle_params(config), noise=noise,
+    """The vehicle block of `config["vehicle"]` flying `config["body"]` with its
+    `vehicle_params` (`config_vehicle_params`)."""
+    return make_vehicle(config["vehicle"], config_vehicle_params(config), noise=noise,
                         compiled=config["plant"] == "compiled")
 
 
@@ -397,7 +390,7 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits={limit: CONVERGED_LAMBDA},
-                      dependent_defaults=body_follows_vehicle, check=_vehicle_params,
+                      dependent_defaults=body_follows_vehicle, check=config_vehicle_params,
                       scene=_scene, thesis=_THESIS[name]))
 
 

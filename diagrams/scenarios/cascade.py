@@ -54,7 +54,7 @@ from cvdrake.diagrams.cascade import (
 from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.fast import ENGINES
-from cvdrake.diagrams.vehicles import body_follows_vehicle
+from cvdrake.diagrams.vehicles import body_follows_vehicle, config_vehicle_params
 from cvdrake.diagrams.metrics import (
     at_limit,
     attitude_errors,
@@ -120,8 +120,10 @@ _RANGES = {
 _LIMITS = {"position_max_error": 0.5, "attitude_error_rms": 0.3}
 
 
-def _check_trajectory_keys(config, defaults):
-    """ConfigError for a changed `trajectory` key that the chosen kind does not read."""
+def _check(config, defaults):
+    """ConfigError for a changed `trajectory` key that the chosen kind does not read, or
+    vehicle parameters that do not suit the vehicle."""
+    config_vehicle_params(config)
     table, kind = config["trajectory"], config["trajectory"]["kind"]
     used = TRAJECTORY_KEYS[kind]
     for key, value in table.items():
@@ -280,7 +282,7 @@ def _overview_figure(title, path):
 
 def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
     """Build, run and measure one cascade flight: (ScenarioOutput, CascadeBuild)."""
-    _check_trajectory_keys(config, defaults)
+    _check(config, defaults)
     try:
         reference = trajectory_from_table(config["trajectory"])
     except ValueError as err:
@@ -371,7 +373,7 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
-                      check=lambda config: _check_trajectory_keys(config, defaults),
+                      check=lambda config: _check(config, defaults),
                       scene=_scene, thesis=_THESIS[name]))
 
 

@@ -39,7 +39,13 @@ from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.sensors import SENSOR_COLUMNS, SENSOR_PERIODS
 from cvdrake.diagrams.simulation import IntegratorSettings, simulate
 from cvdrake.diagrams.timeseries import Logs
-from cvdrake.diagrams.vehicles import body_from_table, body_table, make_vehicle, vehicle_params
+from cvdrake.diagrams.vehicles import (
+    body_from_table,
+    body_table,
+    make_vehicle,
+    own_params,
+    vehicle_params,
+)
 
 __all__ = ["hover_defaults"]
 
@@ -49,17 +55,6 @@ _INF = float("inf")
 _RANGES = {"noise.scale": (0.0, 1e3), "body.m": (1e-6, 1e6), "body.J": (1e-9, 1e6),
            "body.g": (0.0, 1e3), "body.k_t": (0.0, 1e6), "body.k_r": (0.0, 1e6),
            "initial.position": (-1e6, 1e6), "log_period": (1e-4, _INF)}
-
-
-def _own_params(name) -> dict:
-    """The vehicle's own parameters (its parameter class's fields but the body), plain."""
-    import dataclasses
-
-    params = vehicle_spec(name).params_class()
-    if isinstance(params, RigidBodyParams):  # the body is all there is
-        return {}
-    return {f.name: getattr(params, f.name) for f in dataclasses.fields(params)
-            if f.name != "body" and not isinstance(getattr(params, f.name), RigidBodyParams)}
 
 
 def hover_defaults(name: str, duration: float = 5.0) -> dict:
@@ -75,7 +70,7 @@ def hover_defaults(name: str, duration: float = 5.0) -> dict:
         "initial": {"position": [0.0, 0.0, -1.0]},
         "integrator": asdict(IntegratorSettings()),
     }
-    own = _own_params(name)
+    own = own_params(name)
     if own:
         d["vehicle_params"] = {name: own}
     return d

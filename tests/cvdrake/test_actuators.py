@@ -114,3 +114,41 @@ def test_actuators_convert_to_autodiff_and_symbolic():
     sym.get_input_port(0).FixValue(ctx, MakeVectorVariable(4, "f"))
     assert len(sym.EvalTimeDerivatives(ctx).CopyToVector()) == 4
     assert len(sym.GetOutputPort("rotor_forces").Eval(ctx)) == 4
+
+
+@pytest.mark.parametrize("reversible", [False, True])
+def test_the_actuators_and_thrust_sensor_take_their_numbers_from_the_context(reversible):
+    """The pwm map, cap, motor speed per pwm and time constant are a numeric parameter: set
+    in the Context, the outputs and motor rates are those of actuators built on them."""
+    import dataclasses
+
+    from cvdrake.sensors import ThrustFromMotorSpeeds
+
+    base = QuadrotorParams(reversible=reversible)
+    other = dataclasses.replace(base, pwm_offset_kgf=0.06, pwm_gain_kgf=3.3e-5,
+                                pwm_cap=150.0, motor_time_constant=0.03,
+                                motor_speed_per_pwm=4.6)
+    command, speeds = [3.0, 9.5, 4.2, 0.1], [400.0, 410.0, 380.0, 395.0]
+    results = []
+    for system, numbers in ((QuadrotorActuators(other), None),
+                            (QuadrotorActuators(base), other.numbers())):
+        ctx = system.CreateDefaultContext()
+        if numbers is not None:
+            ctx.get_mutable_numeric_parameter(system.numbers_index).SetFromVector(numbers)
+        ctx.SetContinuousState(speeds)
+        system.get_input_port(0).FixValue(ctx, command)
+        rates = system.EvalTimeDerivatives(ctx).CopyToVector()
+        results.append([system.GetOutputPort(n).Eval(ctx) for n in
+                        ("pwm", "motor_speeds", "rotor_forces")] + [rates])
+    for got, expected in zip(results[1], results[0]):
+        assert np.allclose(got, expected, rtol=1e-13, atol=1e-12)
+    assert results[0][0].max() == 150.0  # the cap of the numbers set
+    thrusts = []
+    for sensor, numbers in ((ThrustFromMotorSpeeds(other), None),
+                            (ThrustFromMotorSpeeds(base), other.numbers())):
+        ctx = sensor.CreateDefaultContext()
+        if numbers is not None:
+            ctx.get_mutable_numeric_parameter(sensor.numbers_index).SetFromVector(numbers)
+        sensor.get_input_port(0).FixValue(ctx, speeds)
+        thrusts.append(sensor.get_output_port(0).Eval(ctx)[0])
+    assert thrusts[1] == pytest.approx(thrusts[0], rel=1e-14)

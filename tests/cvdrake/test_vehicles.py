@@ -15,6 +15,7 @@ from cvdrake.vehicles import (
     Tailsitter,
     Underwater,
     quadrotor_matrix,
+    quadrotor_matrix_inverse,
 )
 
 RNG = np.random.default_rng(11)
@@ -78,6 +79,8 @@ def test_quadrotor_matrix_is_2_8_and_invertible():
     assert N.tolist() == [[1, 1, 1, 1], [0, -0.21, 0, 0.21], [-0.21, 0, 0.21, 0],
                           [0.016, -0.016, 0.016, -0.016]]
     assert abs(np.linalg.det(N)) > 1e-6
+    assert np.allclose(quadrotor_matrix_inverse(0.21, 0.016), np.linalg.inv(N), rtol=1e-14,
+                       atol=1e-12)
 
 
 # checks: (5.1) -- ERRATA 6
@@ -158,3 +161,87 @@ def test_map_and_allocator_systems_match_the_functions_and_convert(key):
         if model.needs_state:
             sym.GetInputPort("state").FixValue(s_ctx, x)
         assert len(sym.get_output_port(0).Eval(s_ctx)) == len(expected)
+
+
+# The numbers of a vehicle's parameter set are a numeric parameter of the systems built on
+# it: another value in the Context gives what a system built on that value gives.
+_OTHER_NUMBERS = {
+    "quadrotor": dict(l=0.25, d=0.02, pwm_offset_kgf=0.06, pwm_gain_kgf=3.2e-5, pwm_cap=170.0,
+                      motor_speed_per_pwm=4.5),
+    "quadrotor-3rotor": dict(l=0.18, d=0.012),
+    "quadrotor-3rotor-tau_x": dict(l=0.18, d=0.012),
+    "underwater": dict(rho=1000.0, lift_slope=2.5, rudder_arm=0.35, max_fin_deg=20.0),
+    "tailsitter": dict(rho=1.2, l=0.1, kappa=0.012, k_y=-1e-4, p_x=2e-4, max_flap_deg=25.0),
+    "tailsitter-free-stream": dict(prop_disk_area=0.015, k_z=4e-5, p_z=1.2e-4),
+}
+
+
+@pytest.mark.parametrize("key", _OTHER_NUMBERS)
+def test_a_models_numbers_in_the_context_act_like_a_model_built_on_them(key):
+    import dataclasses
+
+    model, x = MODELS[key]
+    other = model.with_params(dataclasses.replace(model.params, **_OTHER_NUMBERS[key]))
+    u = random_feasible_inputs(other, 1)[0]
+    for cls, inp in ((InputMapSystem, u), (AllocatorSystem, other.map(u, x))):
+        reference, system = cls(other), cls(model)
+        outputs = []
+        for sys_, numbers in ((reference, None), (system, other.params.numbers()),
+                              (system, None)):
+            ctx = sys_.CreateDefaultContext()
+            if numbers is not None:
+                ctx.get_mutable_numeric_parameter(sys_.numbers_index).SetFromVector(numbers)
+            sys_.get_input_port(0).FixValue(ctx, inp)
+            if model.needs_state:
+                sys_.GetInputPort("state").FixValue(ctx, x)
+            outputs.append(sys_.get_output_port(0).Eval(ctx))
+        assert np.allclose(outputs[1], outputs[0], rtol=1e-12, atol=1e-12), cls.__name__
+        assert not np.allclose(outputs[2], outputs[0], rtol=1e-6, atol=0), cls.__name__
+
+
+def test_the_quadrotors_torque_has_the_arm_as_a_variable_and_its_derivative():
+    """tau_x = l (f4 - f2) of (2.8): the symbolic form keeps l a variable, AutoDiffXd on
+    the numeric parameter gives d tau_x / d l = f4 - f2."""
+    from pydrake.autodiffutils import AutoDiffXd
+    from pydrake.symbolic import Variable
+
+    from cvdrake.compiled import symbolic_form
+
+    model = Quadrotor()
+    f = np.array([4.0, 3.5, 4.2, 4.6])
+    form = symbolic_form(InputMapSystem(model), parameters=True)
+    names = QuadrotorParams.number_names()
+    arm = form.parameters[names.index("l")]
+    assert isinstance(arm, Variable)
+    tau_x = form.outputs["thrust_torque"][1]
+    assert arm in tau_x.GetVariables()
+    system = InputMapSystem(model).ToAutoDiffXd()
+    ctx = system.CreateDefaultContext()
+    numbers = model.params.numbers()
+    seeded = [AutoDiffXd(v, [1.0 if n == "l" else 0.0]) for n, v in zip(names, numbers)]
+    ctx.get_mutable_numeric_parameter(system.numbers_index).SetFromVector(seeded)
+    system.get_input_port(0).FixValue(ctx, [AutoDiffXd(v, [0.0]) for v in f])
+    out = system.get_output_port(0).Eval(ctx)
+    assert out[1].value() == pytest.approx(0.21 * (f[3] - f[1]), rel=1e-14)
+    assert out[1].derivatives()[0] == pytest.approx(f[3] - f[1], rel=1e-14)
+
+
+def test_numbers_round_trip_and_a_parameter_set_of_its_own_numbers_is_itself():
+    from pydrake.systems.framework import LeafSystem
+
+    from cvdrake.params import CarParams, UnderwaterParams, declare_numbers, numbers_in
+
+    for params in (QuadrotorParams(), UnderwaterParams(), TailsitterParams(), CarParams()):
+        numbers = params.numbers()
+        assert len(numbers) == len(params.number_names()) > 0
+        doubled = params.with_numbers(2.0 * numbers)
+        assert np.array_equal(doubled.numbers(), 2.0 * numbers)
+        assert doubled.numbers() is not params.numbers()
+        system = LeafSystem()
+        index = declare_numbers(system, float, params)
+        ctx = system.CreateDefaultContext()
+        assert numbers_in(ctx, index, params) is params
+        ctx.get_mutable_numeric_parameter(index).SetFromVector(2.0 * numbers)
+        assert np.array_equal(numbers_in(ctx, index, params).numbers(), 2.0 * numbers)
+    with pytest.raises(ValueError, match="QuadrotorParams.with_numbers: 8 numbers"):
+        QuadrotorParams().with_numbers([1.0])

@@ -487,13 +487,19 @@ def test_a_looser_guard_set_after_the_build_lets_both_engines_fly_the_same():
 # Numbers are data: the body (a numeric parameter of RigidBodyPlant, lifted into the
 # kernel's parameter vector), the law's inertia and gains, the outer loop's mass, gravity,
 # gains and heading and the trajectory's numbers (a numeric parameter of
-# PositionTrajectory) reach the compiled kernel as values, so a changed number compiles
-# nothing.
+# PositionTrajectory) and the quadrotor's own numbers (arm, drag ratio, pwm map and cap,
+# motor time constant: numeric parameters of its allocation, motors and input map; the
+# motors' RK4 steps per sample, 3 here for 2 by default, data too) reach the compiled
+# kernel as values, so a changed number compiles nothing.
+_QUAD = "vehicle_params.quadrotor."
 _CHANGED_NUMBERS = {"body.m": 1.8, "body.J": [0.033, 0.031, 0.06], "body.g": 9.7,
                     "body.k_t": 0.05, "attitude.K1": [8.0, 15.0, 5.0],
                     "position.k_x": 5.0, "position.k_v": 3.5, "trajectory.speed": 2.1,
                     "trajectory.radius": 1.4, "trajectory.center": [0.1, 0.0, -1.2],
-                    "trajectory.phase": 0.3, "trajectory.ramp_time": 1.0}
+                    "trajectory.phase": 0.3, "trajectory.ramp_time": 1.0,
+                    _QUAD + "l": 0.23, _QUAD + "d": 0.018, _QUAD + "pwm_offset_kgf": 0.05,
+                    _QUAD + "pwm_gain_kgf": 3.2e-5, _QUAD + "pwm_cap": 170.0,
+                    _QUAD + "motor_speed_per_pwm": 4.4, _QUAD + "motor_time_constant": 0.015}
 
 
 def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
@@ -522,13 +528,20 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
       "noise.gyro_bias_walk": 1e-3}, "final_attitude_error"),
     ("attitude-sinusoid", {}, {"reference.amplitude_deg": 30.0, "reference.frequency": 0.8},
      "max_torque"),
+    ("cascade-pathfollow-circle", {"settle_time": 0.0},
+     {"trajectory.radius": 1.3, "trajectory.center": [0.2, -0.1, -1.2],
+      "trajectory.speed": 1.5}, "position_max_error"),
+    ("cascade-pathfollow-circle", {"settle_time": 0.0, "trajectory.kind": "sinusoid"},
+     {"trajectory.amplitude": 0.6, "trajectory.wavenumber": 1.2, "trajectory.center":
+      [0.1, 0.2, -1.1]}, "position_max_error"),
 ])
 def test_models_noise_filters_and_references_are_data_of_the_kernels(name, structure, changed,
                                                                      metric):
     """The controller's model in chapter 4 (a variable of the TFL formulas), the car's EKF
     covariances (from the noise scale), an attitude reference's and a filter's numbers,
-    the bias's walk and the gains: a new value compiles nothing, and the fast run's
-    metrics are the reference's."""
+    the bias's walk, the gains, and the path, speed and height the outer loop of §7.2
+    follows: a new value compiles nothing, and the fast run's metrics are the
+    reference's."""
     from cvdrake.kernels import loaded_kernels
 
     base = {"engine": "fast", **structure}
@@ -625,9 +638,10 @@ def test_rotor_failure_in_flight_scores_alike_on_both_engines():
 
 
 def test_a_rotor_failure_with_other_numbers_and_duration_compiles_nothing():
-    """The failure time, the vehicle's mass and drag, the detector's threshold and latency
-    are data of the recovery kernel, and the paths' domain is rounded out, so a nearby
-    duration shares the kernel too."""
+    """The failure time, the vehicle's mass, drag and motor time constant (10 RK4 steps
+    per sample for 8), the detector's threshold and latency are data of the recovery
+    kernel, and the paths' domain is rounded out, so a nearby duration shares the kernel
+    too."""
     from cvdrake.kernels import loaded_kernels
 
     first = diagrams.run("rotor-failure-in-flight", {"failure.time": 1.0}, duration=7.0,
@@ -635,7 +649,8 @@ def test_a_rotor_failure_with_other_numbers_and_duration_compiles_nothing():
     before = loaded_kernels()
     changed = diagrams.run("rotor-failure-in-flight", {
         "failure.time": 1.2345, "mass": 1.25, "drag.k_r": 0.012, "detector.threshold": 35.0,
-        "detector.latency": 0.002}, duration=7.5, progress=False)
+        "detector.latency": 0.002, "rotors.motor_time_constant": 0.004}, duration=7.5,
+        progress=False)
     assert loaded_kernels() == before and changed.engine == "fast"
     assert changed.status == first.status == "ok"
     # the failure inside the sample from 1.234 s, declared at 1.237 s (two samples past the
