@@ -328,9 +328,13 @@ def _compile_formulas(formulas):
     only the time of compiling them here."""
     from numba.core import config
 
-    cached = kernel_cache_dir() / "__pycache__"
+    try:  # one listing of numba's cache (a glob per formula scans it each time)
+        cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
+                  if n.endswith(".nbi")]
+    except FileNotFoundError:
+        cached = []
     todo = [item for item in formulas
-            if not any(cached.glob(f"{item[0].__name__}.{item[1]}-*.nbi"))]
+            if not any(n.startswith(f"{item[0].__name__}.{item[1]}-") for n in cached)]
     helper = None
     if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
         # the longest first, each to the side with less so far

@@ -154,6 +154,7 @@ class Path:
             raise ValueError(f"{name}: domain must be a finite interval (lo < hi), got {domain}")
         self.name, self.domain, self.closed = name, (lo, hi), bool(closed)
         self.kind = str(kind)
+        self._track = None  # compiled on the first `distance_check`
         self._planar_of, self.closed_form_numbers = planar if planar is not None \
             else (None, np.zeros(0))
         self._planar = None if planar is None else self._planar_of(self.closed_form_numbers)
@@ -217,8 +218,17 @@ class Path:
         of 401 points of the domain, then Newton on <sigma - y, sigma'> = 0)."""
         y = np.asarray(y, float)
         lam = float(self._grid[np.argmin(np.sum((self._grid_pts - y) ** 2, axis=1))])
-        point, n = y.tolist(), self.dim
-        for _ in range(30):  # on floats, summed in the order the kernel form sums them
+        lam = self._newton(y.tolist(), lam, 30)
+        if self.closed:
+            lo, hi = self.domain
+            lam = lo + (lam - lo) % (hi - lo)
+        return lam
+
+    def _newton(self, point, lam, iterations):
+        """`lam` after at most `iterations` Newton steps on <sigma - point, sigma'> = 0
+        (fewer once a step is below 1e-13)."""
+        n = self.dim
+        for _ in range(iterations):  # on floats, summed in the order the kernel form sums
             c = self._curve([lam]).ravel().tolist()
             g = curvature = speed2 = 0.0
             for k in range(n):
@@ -231,10 +241,38 @@ class Path:
             lam -= step
             if abs(step) < 1e-13:
                 break
-        if self.closed:
-            lo, hi = self.domain
-            lam = lo + (lam - lo) % (hi - lo)
         return lam
+
+    def distance_check(self, limit: float):
+        """fn(y) -> float for a divergence bound of `limit` [m] on |distance(y)|: the
+        distance itself where it exceeds `limit`; below it, the distance to the curve's
+        point one Gauss-Newton step on from the one the last call found, an upper bound
+        that needs no search. The verdict (above `limit` or not) is the distance's, at one
+        evaluation of a generated formula per call while the body stays near the curve.
+        One per run: it keeps the last parameter."""
+        if self._distance_fn is not None:
+            return lambda y: abs(self.distance(y))
+        if self._track is None:
+            # (lambda', |y - sigma(lambda')|) with lambda' = lambda - <sigma - y, sigma'> /
+            # |sigma'|^2: any lambda' gives a point of the curve, so an upper bound
+            y = np.array([Variable(f"y{k + 1}") for k in range(self.dim)])
+            gap = self._sig - y
+            step = self._lam - (gap @ self._d1) / (self._d1 @ self._d1)
+            moved = np.array([e.Substitute({self._lam: step}) for e in gap])
+            self._track = compile_expressions(np.array([step, sqrt(moved @ moved)]),
+                                              [self._lam, *y], name="track")
+        track, last = self._track, [None]
+
+        def check(y):
+            y = np.asarray(y, float)
+            if last[0] is not None:
+                lam, upper = track(np.concatenate([[last[0]], y]))
+                if upper <= limit:
+                    last[0] = float(lam)
+                    return float(upper)
+            last[0] = self.closest_parameter(y)
+            return abs(self.distance(y))
+        return check
 
     def distance(self, y):
         """Distance [m] from y to the curve, signed by s_1 in the plane (the closed form

@@ -159,8 +159,9 @@ def _bounds(loop, path, speed):
     def state(ctx):
         return np.asarray(port.Eval(loop.truth.GetMyContextFromRoot(ctx)))
 
-    return (Bound("distance to the path", "m", 10.0 + 10.0 * _path_size(path),
-                  lambda ctx: abs(path.distance(state(ctx)[:2]))),
+    limit = 10.0 + 10.0 * _path_size(path)
+    within = path.distance_check(limit)
+    return (Bound("distance to the path", "m", limit, lambda ctx: within(state(ctx)[:2])),
             Bound("speed", "m/s", 10.0 * abs(speed) + 1.0,
                   lambda ctx: abs(speed + state(ctx)[4])))
 

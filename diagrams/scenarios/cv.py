@@ -212,8 +212,8 @@ def _bounds(loop, path):
     def state(ctx):
         return np.asarray(port.Eval(loop.truth.GetMyContextFromRoot(ctx)))
 
-    return (Bound("distance to the path", "m", 10.0,
-                  lambda ctx: abs(path.distance(state(ctx)[12:15]))),
+    within = path.distance_check(10.0)
+    return (Bound("distance to the path", "m", 10.0, lambda ctx: within(state(ctx)[12:15])),
             Bound("speed", "m/s", 20.0, lambda ctx: float(np.linalg.norm(state(ctx)[15:18]))),
             body_rate_bound(loop.truth))
 

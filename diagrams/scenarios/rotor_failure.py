@@ -163,10 +163,11 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
         failure_time=t_f, detector=dict(config["detector"]), log_period=config["log_period"],
         engine=config["engine"])
     vehicle_port = loop.vehicle.GetOutputPort("state")
+    within = space.distance_check(ABORT_DISTANCE)
 
     def distance(ctx):
         x = vehicle_port.Eval(loop.vehicle.GetMyContextFromRoot(ctx))
-        return abs(space.distance(np.asarray(x)[12:15]))
+        return within(np.asarray(x)[12:15])
 
     bounds = (Bound("distance to the path", "m", ABORT_DISTANCE, distance),)
     x0 = rigid_body_state(chi=start)

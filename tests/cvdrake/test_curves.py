@@ -99,3 +99,29 @@ def test_the_implicit_tangential_coordinates_have_the_right_differential():
            - path.arclength(path.closest_parameter(y - h * e))) / (2 * h) for e in np.eye(2)]
     assert np.allclose(grad, fd, atol=1e-6)
     assert Evaluate([out.expr], {arc_c.symbol: 2.5})[0, 0] == 2.5
+
+
+@pytest.mark.parametrize("path", [Path.sinusoid(0.8, 1.0),
+                                  Path.spline((0.0, 0.6, -0.09, 0.0035, 0.0), 3.0, (-5.0, 25.0))],
+                         ids=["sinusoid", "spline in space"])
+def test_a_distance_check_gives_the_distances_verdict_and_an_upper_bound_below_it(path):
+    """Along a wandering flight near and far from the curve (jumps included), the
+    check is never below the distance, equals it above the limit, and says "beyond" exactly
+    where the distance does."""
+    rng = np.random.default_rng(4)
+    limit = 0.5
+    check = path.distance_check(limit)
+    lam = np.linspace(path.domain[0] + 1.0, path.domain[1] - 1.0, 400)
+    offsets = 0.4 * np.sin(lam[:, None] * [1.0, 0.7, 0.3][:path.dim]) \
+        + rng.normal(0.0, 0.05, (len(lam), path.dim))
+    offsets[150:160] += 1.5  # a stretch beyond the limit, and back
+    beyond = 0
+    for k, l in enumerate(lam[::-1] if path.dim == 3 else lam):
+        y = path.sigma(l)[0] + offsets[k]
+        exact, value = abs(path.distance(y)), check(y)
+        assert value >= exact - 1e-12
+        assert (value > limit) == (exact > limit)
+        if exact > limit:
+            beyond += 1
+            assert value == pytest.approx(exact, abs=1e-12)
+    assert 10 <= beyond < len(lam)
