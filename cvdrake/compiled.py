@@ -18,7 +18,8 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVecto
 
 from cvdrake.kernels import function_source
 
-__all__ = ["compile_system", "compile_expressions", "function_from_source", "symbolic_form",
+__all__ = ["compile_system", "compile_expressions", "compile_batch", "function_from_source",
+           "symbolic_form",
            "lift_numeric_parameters", "SymbolicForm"]
 
 
@@ -222,6 +223,22 @@ def compile_expressions(expressions, variables, *, name="compiled"):
     exprs = np.asarray(expressions, dtype=object)
     return function_from_source(function_source(name, exprs, variables, library="math"),
                                 name, exprs.shape)
+
+
+def compile_batch(expressions, variables, *, name="batch"):
+    """`fn(values) -> (len(expressions), N)`: the flat `expressions` at N points at once,
+    `values` (len(variables), N) a row per variable; numpy's functions, so a last digit
+    can differ from `compile_expressions`' (which uses `math`'s)."""
+    exprs = np.asarray(expressions, dtype=object).ravel()
+    namespace = {"math": math, "np": np}
+    source = function_source(name, exprs, variables, library="np", batch=True)
+    exec(compile(source, f"<{name}>", "exec"), namespace)
+    fn = namespace[name]
+
+    def evaluate(values):
+        return fn(np.asarray(values, dtype=float))
+
+    return evaluate
 
 
 def function_from_source(source, name, shape):

@@ -164,16 +164,20 @@ def _number(value) -> str:
     return "math.nan" if math.isnan(v) else ("math.inf" if v > 0 else "(-math.inf)")
 
 
-def function_source(name: str, expressions, variables, library: str = "np") -> str:
+def function_source(name: str, expressions, variables, library: str = "np", *,
+                    batch: bool = False) -> str:
     """Source of `def name(x)`: the `expressions` (any shape, flattened row-major) at the
     input `x` (a float64 array) ordered like `variables`, returned as a float64 array.
     `library`: "np" (numpy's functions: IEEE results where an untaken branch divides by
     zero or leaves a function's domain; numba compiles them to the same code) or "math"
-    (faster in plain Python, for formulas that stay in their domain)."""
+    (faster in plain Python, for formulas that stay in their domain). `batch` (plain
+    Python, "np"): `x` may hold a row of values per variable, the result a row per
+    expression."""
     flat = np.asarray(expressions, dtype=object).ravel()
     writer = ExpressionWriter(variables, library)
     outputs = [writer.value(e) for e in flat]
-    body = writer.lines + [f"    out = np.empty({len(outputs)})"]
+    size = f"({len(outputs)},) + np.shape(x[0])" if batch else f"{len(outputs)}"
+    body = writer.lines + [f"    out = np.empty({size})"]
     body += [f"    out[{k}] = {value}" for k, value in enumerate(outputs)]
     return f"def {name}(x):\n" + "\n".join(body) + "\n    return out\n"
 

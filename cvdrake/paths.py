@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 from pydrake.symbolic import Expression, Jacobian, Variable, if_then_else
 
-from cvdrake.compiled import compile_expressions
+from cvdrake.compiled import compile_batch, compile_expressions
 from cvdrake.kernels import glue_sources
 from cvdrake.scalar import Jet, atan2, cos, is_symbolic, sin, sqrt, value_of
 
@@ -155,6 +155,7 @@ class Path:
         self.name, self.domain, self.closed = name, (lo, hi), bool(closed)
         self.kind = str(kind)
         self._track = None  # compiled on the first `distance_check`
+        self._batch = None  # compiled on the first `distances`
         self._planar_of, self.closed_form_numbers = planar if planar is not None \
             else (None, np.zeros(0))
         self._planar = None if planar is None else self._planar_of(self.closed_form_numbers)
@@ -178,6 +179,7 @@ class Path:
         self._d1, self._d2 = d1, d2
         self._curve = compile_expressions(np.vstack([sig, d1, d2]), [lam], name="curve")
         self._s = compile_expressions(s_expr, list(y), name="s")
+        self._s_expr = s_expr
         self._ds = compile_expressions(Jacobian(s_expr, y), list(y), name="ds")
         # the 16-point Gauss-Legendre rule of the arc length over [a, b] as one formula
         a, b = Variable("a"), Variable("b")
@@ -242,6 +244,47 @@ class Path:
             if abs(step) < 1e-13:
                 break
         return lam
+
+    def distances(self, points) -> np.ndarray:
+        """`distance` of each row of `points` (N, n) [m] in one pass: the nearest of the
+        401 grid points, then the same Newton steps for all rows at once (numpy's
+        functions, so a last digit can differ from `distance`'s). For scoring a run."""
+        points = np.asarray(points, float).reshape(-1, self.dim)
+        if self._distance_fn is not None:
+            return np.array([float(self._distance_fn(y)) for y in points])
+        if self._batch is None:
+            self._batch = (compile_batch(np.vstack([self._sig, self._d1, self._d2]),
+                                         [self._lam], name="curves"),
+                           compile_batch(self._s_expr, list(self._y), name="s_rows"))
+        curves, s_rows = self._batch
+        lam = np.empty(len(points))
+        for start in range(0, len(points), 512):  # (512, 401, n) at a time
+            chunk = points[start:start + 512]
+            near = np.sum((self._grid_pts[None, :, :] - chunk[:, None, :]) ** 2, axis=2)
+            lam[start:start + 512] = self._grid[np.argmin(near, axis=1)]
+        n, active = self.dim, np.arange(len(points))
+        for _ in range(30):  # `_newton`'s steps, row by row
+            if not active.size:
+                break
+            c, y = curves(lam[active][None, :]), points[active].T
+            g = curvature = speed2 = 0.0
+            for k in range(n):
+                r = c[k] - y[k]
+                g = g + r * c[n + k]
+                speed2 = speed2 + c[n + k] * c[n + k]
+                curvature = curvature + r * c[2 * n + k]
+            dg = speed2 + curvature
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = np.where(dg > 0, g / dg, g / speed2)
+            lam[active] -= step
+            active = active[~(np.abs(step) < 1e-13)]
+        if self.closed:
+            lo, hi = self.domain
+            lam = lo + (lam - lo) % (hi - lo)
+        d = np.sqrt(np.sum((points.T - curves(lam[None, :])[:n]) ** 2, axis=0))
+        if self.dim == 3:
+            return d
+        return np.where(s_rows(points.T)[0] >= 0, d, -d)
 
     def distance_check(self, limit: float):
         """fn(y) -> float for a divergence bound of `limit` [m] on |distance(y)|: the

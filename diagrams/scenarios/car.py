@@ -203,7 +203,7 @@ def _simulate_one(config, path, pose, *, seed, progress, label):
 def path_errors(series, path):
     """Signed distance [m] of the rear axle to the path, per logged sample."""
     s = series["state"]
-    return np.array([path.distance(p) for p in zip(s["x1"], s["x2"])])
+    return path.distances(np.column_stack([s["x1"], s["x2"]]))
 
 
 def car_metrics(series, path, speed, linkage):

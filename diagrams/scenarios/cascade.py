@@ -168,7 +168,7 @@ def cascade_position_errors(series, path=None):
     distance to the path in the plane, 0 and the height error f_z."""
     chi = series["state"].data[:, 12:15]
     if path is not None:
-        d = np.array([path.distance(p) for p in chi[:, :2]])
+        d = path.distances(chi[:, :2])
         return np.column_stack([d, np.zeros(len(d)), series["path_errors"]["f_z"]])
     return position_errors(chi, series["trajectory"].data[:, 0:3])
 

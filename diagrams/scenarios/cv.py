@@ -180,7 +180,7 @@ def _model(body, error):
 def path_distances(series, path):
     """Distance [m] of the body to the path per logged sample."""
     pos = series["state"].data[:, 12:15]
-    return np.array([abs(path.distance(p)) for p in pos])
+    return np.abs(path.distances(pos))
 
 
 def profile_metrics(series, profile, settle_time, yaw):

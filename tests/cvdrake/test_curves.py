@@ -125,3 +125,16 @@ def test_a_distance_check_gives_the_distances_verdict_and_an_upper_bound_below_i
             beyond += 1
             assert value == pytest.approx(exact, abs=1e-12)
     assert 10 <= beyond < len(lam)
+
+
+@pytest.mark.parametrize("path", [Path.sinusoid(0.8, 1.0, center=(0.3, -0.2)),
+                                  Path.spline((0.0, 0.6, -0.09, 0.0035, 0.0), 3.0, (-5.0, 25.0)),
+                                  Path.circle(1.3, center=(0.5, -0.2))],
+                         ids=["sinusoid", "spline in space", "circle"])
+def test_the_distances_of_many_points_are_each_points_distance(path):
+    rng = np.random.default_rng(7)
+    lam = rng.uniform(*path.domain, 700)
+    points = np.array([path.sigma(l)[0] for l in lam]) + rng.normal(0.0, 0.4, (700, path.dim))
+    one_by_one = np.array([path.distance(y) for y in points])
+    assert np.allclose(path.distances(points), one_by_one, rtol=0, atol=1e-12)
+    assert (path.distances(points) < 0).any() == (path.dim == 2)  # signed in the plane
