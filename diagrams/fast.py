@@ -8,7 +8,9 @@ next sample; between samples the vehicle's continuous core (allocation, motors, 
 map, rigid body) integrates with the command held. `SampledInnerLoop` is the same system
 with the core integrated by classical Runge-Kutta steps (RK4; one per sample, two with
 motor dynamics, more where the body turns by more than 0.05 rad in one), and the ten
-samples of one 10 ms outer period computed in one event:
+samples of one 10 ms outer period computed in one event (a loop that reads no noise
+block, no outer loop and no bias walk computes `QUIET_BLOCK` samples per event the same
+way):
 
     at t = 0                keep the outer loop's command as sample 0 sees it (after the
                             outer loop's initialisation)
@@ -77,6 +79,7 @@ def _sample_layout(filter_size: int) -> Layout:
 
 _FILTER_GAINS = ("k_P", "k_I", "gyro_sigma", "attitude_sigma", "bias_walk")
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
+QUIET_BLOCK = 100  # samples per event of an inner loop that reads no noise block
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
@@ -1087,9 +1090,14 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     )
 
     noisy = profile.noise("imu_rates") is not None
+    noise_block = round(NOISE_BLOCK_PERIOD / IMU_PERIOD)
+    # a loop that reads no noise block, no outer loop's command and no bias walk computes
+    # QUIET_BLOCK samples per event: the same samples, a tenth of the Drake events
+    quiet = not noisy and reference is not None and not profile.has_gyro_bias
     loop = SampledInnerLoop(vehicle, controller, reference=reference, thrust=thrust,
-                            noise_samples=round(NOISE_BLOCK_PERIOD / IMU_PERIOD) if noisy
-                            else None, period=period, outer=outer, trajectory=trajectory,
+                            noise_samples=noise_block if noisy else None,
+                            block=QUIET_BLOCK if quiet else noise_block,
+                            period=period, outer=outer, trajectory=trajectory,
                             ips_noise=profile.noise("ips_position") is not None,
                             estimator=estimator,
                             gyro_bias=(profile.gyro_bias, profile.gyro_bias_walk)

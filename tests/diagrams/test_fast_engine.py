@@ -167,6 +167,20 @@ def test_a_loop_that_blows_up_inside_a_block_is_reported_as_diverged():
                                                 "engine": "fast"}, progress=False)
 
 
+@pytest.mark.parametrize("name, extra", [
+    ("attitude-flips", {"log_period": 0.001}),
+    ("attitude-stabilization", {"estimator": "complementary", "vehicle": "quadrotor"})])
+def test_a_noise_free_attitude_loop_computes_a_tenth_of_a_second_per_event_alike(name,
+                                                                                  extra):
+    """Without a noise block, an outer loop or a bias walk to read, a block holds
+    `QUIET_BLOCK` samples (the builder's test checks that); every logged sample inside it
+    (each millisecond here) is the reference's."""
+    fast, ref = _both(name, extra, 1.5)
+    _assert_equivalent(fast, ref)
+    gap = np.abs(fast.series["torque"].data - ref.series["torque"].data).max()
+    assert gap <= 1e-8, gap
+
+
 def test_logs_every_millisecond_agree_between_the_blocks():
     fast, ref = _both("attitude-flips", {"noise.profile": "table-4.1", "log_period": 0.001},
                       0.5)
@@ -310,8 +324,10 @@ def test_the_attitude_loop_builder_chooses_the_engine_and_says_why_it_fell_back(
     from cvdrake.attitude_filters import ComplementaryFilter
     from cvdrake.controllers import attitude_law
     from cvdrake.diagrams.attitude import build_attitude_loop
+    from cvdrake.diagrams.fast import QUIET_BLOCK
     from cvdrake.params import RigidBodyParams
     from cvdrake.references import constant
+    from cvdrake.sensors import NoiseProfile
 
     def law():
         return attitude_law("6.19", J=RigidBodyParams().J)
@@ -320,6 +336,10 @@ def test_the_attitude_loop_builder_chooses_the_engine_and_says_why_it_fell_back(
                                estimator=ComplementaryFilter())
     assert (loop.engine, loop.engine_note) == ("fast", None)
     assert loop.plant_or_vehicle.kernel.estimator is loop.estimator
+    assert loop.plant_or_vehicle.kernel.block == QUIET_BLOCK  # no noise to read: 100 ms
+    noisy = build_attitude_loop(law(), constant(), vehicle="satellite", engine="fast",
+                                noise=NoiseProfile("table-4.1"))
+    assert noisy.plant_or_vehicle.kernel.block == 10  # one noise block per event
     loop = build_attitude_loop(law(), constant(), vehicle=None, body=RigidBodyParams(),
                                engine="fast")
     assert loop.engine == "reference" and "continuous time" in loop.engine_note
