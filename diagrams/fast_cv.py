@@ -73,7 +73,8 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 # fail (NB: none), the parameters P (the gains (TOTAL) at P_GAINS, the law's model
 # parameters (NPL) at P_LAW, the smallest |det D| the law takes at P_SINGULAR, the truth's
 # core parameters (NPC) at P_CORE, the allocation's numbers at P_ALLOC (= ALLOC_AT), the
-# thrust sensor's at P_THRUST, the RK4 steps per sample at P_SUBSTEPS)].
+# thrust sensor's at P_THRUST, the RK4 steps per sample at P_SUBSTEPS, the input map
+# (4, M, row-major; its zeros INPUT_PATTERN are structure) at P_INPUT_MAP)].
 # Record: w (M), chains (TOTAL), v (M), IMU angles and rates as shown (6), IPS position and
 # velocity sampled (6), IPS noise (6), thrust hold (1), the difference's two samples and
 # its count (3), the law's input (NL), det D, whether b is finite.
@@ -88,18 +89,18 @@ def core_point(t, x, u_rb, P):
     return z
 
 
-def thrust_torque(x, w):
+def thrust_torque(x, w, P):
     u = np.zeros(4)
     for i in range(4):
         for j in range(M):
-            if INPUT_MAP[i, j] != 0.0:  # the identity adds no 0 * w: the reference has no map
-                u[i] += INPUT_MAP[i, j] * (x[NC] if j == 0 else w[j])
+            if INPUT_PATTERN[i, j]:  # the identity adds no 0 * w: the reference has no map
+                u[i] += P[P_INPUT_MAP + i * M + j] * (x[NC] if j == 0 else w[j])
     return u
 
 
 def rate(t, x, w, P):
     d = np.empty(NX)
-    d[0:NC] = core_rhs(core_point(t, x, thrust_torque(x, w), P))
+    d[0:NC] = core_rhs(core_point(t, x, thrust_torque(x, w, P), P))
     d[NC] = x[NC + 1]
     d[NC + 1] = w[0]
     return d
@@ -127,7 +128,7 @@ def law_state(t, x, previous, ips_noise, P):
         z[6:12] = previous[R_IPS:R_IPS + 6] + ips_noise
     else:
         z[0:12] = chart(with_time(t, core_state(core_point(t, x, thrust_torque(
-            x, previous[R_W:R_W + M]), P))))
+            x, previous[R_W:R_W + M], P), P))))
     if THRUST_SENSOR:
         z[12] = previous[R_THRUST]
         z[13] = thrust_rate(previous)
@@ -138,7 +139,7 @@ def law_state(t, x, previous, ips_noise, P):
 
 def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P):
     """The holds' new samples at t (into `record`), from the input held before t."""
-    point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M]), P)
+    point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M], P), P)
     if SENSORS:
         s = core_state(point)
         record[R_IMU:R_IMU + 3] = imu_euler(with_time(t, s)) + imu_noise[3:6]
@@ -246,8 +247,9 @@ def observables_at(t, s):
     k = RECS + hold_index(t, s) * REC
     record = s[k:k + REC].copy()
     out = np.empty(NOBSERVED)
-    u = thrust_torque(x, record[R_W:R_W + M])
-    point = core_point(t, x, u, s[PARAMETERS:].copy())
+    P = s[PARAMETERS:].copy()
+    u = thrust_torque(x, record[R_W:R_W + M], P)
+    point = core_point(t, x, u, P)
     state = core_state(point)
     out[0:18] = state
     if SENSORS:
@@ -398,11 +400,12 @@ class CVLoopKernel(BlockKernel):
                                    ("P_LAW", len(self.tfl.parameter_values)),
                                    ("P_SINGULAR", 1), ("P_CORE", len(core.parameter_values)),
                                    ("P_ALLOC", len(allocation_numbers)),
-                                   ("P_THRUST", len(thrust_numbers)), ("P_SUBSTEPS", 1)])
+                                   ("P_THRUST", len(thrust_numbers)), ("P_SUBSTEPS", 1),
+                                   ("P_INPUT_MAP", 4 * m)])
         self._parameter_values = np.concatenate([
             np.concatenate(controller.gains), self.tfl.parameter_values,
             [SINGULAR_RATIO * self.tfl.det_scale], core.parameter_values,
-            allocation_numbers, thrust_numbers, [self.substeps]])
+            allocation_numbers, thrust_numbers, [self.substeps], input_map.ravel()])
         state = Layout([("T0", 1), ("XS", (_BLOCK + 1) * nx), ("RECS", _BLOCK * rec),
                         ("FIRST", 1), ("PARAMETERS", self._parameters.size())])
         records, first, parameters_at = (state.offset(n) for n in ("RECS", "FIRST",
@@ -430,7 +433,7 @@ class CVLoopKernel(BlockKernel):
                      **self._parameters.offsets(), "ALLOC_AT": self._parameters.offset("P_ALLOC"),
                      "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
                      "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
-                     "MOTOR_SPEEDS": motor_speeds, "INPUT_MAP": input_map,
+                     "MOTOR_SPEEDS": motor_speeds, "INPUT_PATTERN": input_map != 0.0,
                      **record, **guards, **law_constants,
                      **coordinates.constants}
         self._size = state.size()

@@ -148,7 +148,8 @@ def recovery_sample(t, x, previous, noise, speed_noise, ips_noise, command, firs
         outputs[PWM:PWM + 4] * P[SPEED_PER_PWM_AT], t, P[THRESHOLD_AT], P[PERSISTENCE_AT],
         P[MODEL_STEP_AT])
     record[R_U:R_U + 4] = switch_command(record[R_SWITCH:R_SWITCH + 5],
-                                         record[R_CMD:R_CMD + 4], w, INPUT_MAP)
+                                         record[R_CMD:R_CMD + 4], w,
+                                         P[P_INPUT_MAP:P_INPUT_MAP + 12].reshape(4, 3))
     state = core_state(held)
     record[R_IMU:R_IMU + 18] = state
     record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
@@ -346,13 +347,13 @@ class FaultRecoveryKernel(BlockKernel):
         # the numbers a user sets, data of the kernel: the inner law's, the outer loop's,
         # the core's, the chapter-5 law's gains and model, its singularity bound, the
         # detector's, the failure time (the core's too, where its steps split), the
-        # allocation's, the RK4 steps per sample
+        # allocation's, the RK4 steps per sample, the switch's input map (4, 3)
         self._parameters = Layout([
             ("P_INNER", len(inner_form.parameter_values)),
             ("P_OUTER", len(outer_parameters)), ("P_CORE", len(core.parameter_values)),
             ("P_GAINS", total), ("P_LAW", len(tfl.parameter_values)), ("P_SINGULAR", 1),
             *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1),
-            ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1)])
+            ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1), ("P_INPUT_MAP", 12)])
         self.substeps = sample_substeps(vehicle, self.period)
         self.parameters = np.concatenate([
             inner_form.parameter_values, outer_parameters, core.parameter_values,
@@ -360,7 +361,7 @@ class FaultRecoveryKernel(BlockKernel):
             [SINGULAR_RATIO * tfl.det_scale],
             [detector.threshold, detector.persistence, detector.latency, detector.model_step,
              detector.params.motor_speed_per_pwm], [vehicle.motors.failure_time],
-            allocation_numbers, [self.substeps]])
+            allocation_numbers, [self.substeps], input_map.ravel()])
         p = self._parameters.offsets()
         self._records = 1 + (_BLOCK + 1) * nc
         self._kept = self._records + _BLOCK * record
@@ -394,7 +395,7 @@ class FaultRecoveryKernel(BlockKernel):
                                           *_DETECTOR_NUMBERS)},
             **fast_cv.guard_constants(law), **law_constants, **coordinates.constants,
             "ND": DETECTOR_STATE_SIZE,
-            "FAILED": float(FAILED_ROTOR), "INPUT_MAP": input_map,
+            "FAILED": float(FAILED_ROTOR), "P_INPUT_MAP": p["P_INPUT_MAP"],
             "PWM": int(where["pwm"]), "FORCES": int(where["rotor_forces"]),
             "SPEEDS": int(where["motor_speeds"])}
         default = np.zeros(self._size)

@@ -8,8 +8,9 @@ Extended state (14): as chapter 4's (`cvdrake.controllers.cv`: Euler angles, bod
 position, velocity, zeta1 = u_t [N], zeta2 = u_t' [N/s]); inputs w = (u_d = u_t'' [N/s^2],
 tau_q, tau_r [N m]). With rotor 2 off the forces of rotors 1, 3, 4 meet u_t, tau_q and
 tau_r exactly and the roll torque follows: tau_p = (l/2)(u_t - tau_r / d) (ERRATA 6; the
-map is the vehicle model's own, `cvdrake.vehicles.FailedRotorQuadrotor` with the free axis
-tau_x). Relative degree {4, 4, 4}, two internal states: mu1 = psi (the yaw, which the law
+vehicle model's map, `cvdrake.vehicles.FailedRotorQuadrotor` with the free axis tau_x, in
+closed form: `failed_rotor_map`, whose l and d are a numeric parameter of
+`FailedRotorInputMap`, so one derivation serves every arm and drag ratio). Relative degree {4, 4, 4}, two internal states: mu1 = psi (the yaw, which the law
 gives up) and mu2 = x4 / J_z + l x6 / (2 J_x d) (ERRATA 7: the printed (5.8) is not in the
 annihilator of the input vector fields). The yaw rate stays bounded by the rotational drag
 (Lemma 5.6.1): with tau_p = tau_q = 0 the body rates settle at (0, 0, tau_r / k_r), and
@@ -22,10 +23,12 @@ The thesis takes k_t and k_r from the rotor-drag models it cites without printin
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.framework import BasicVector, BasicVector_, DiagramBuilder, LeafSystem, \
+    LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.params import QuadrotorParams, RigidBodyParams
 from cvdrake.paths import Path
@@ -43,8 +46,8 @@ from cvdrake.controllers.cv import check_pitch, on_path_state, speed_profile
 __all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "BESIDE_FAILED", "OPPOSITE_FAILED",
            "FT_INPUTS", "FT_TRANSFORMED_NAMES",
            "FT_W_NAMES", "FaultTolerantSwitch", "check_reported_rotor", "ft_body",
-           "ft_input_map", "ft_model", "fault_tolerant_path_following", "internal_states",
-           "steady_yaw_rate"]
+           "ft_input_map", "failed_rotor_map", "FailedRotorInputMap", "FailedRotorInputMap_",
+           "ft_model", "fault_tolerant_path_following", "internal_states", "steady_yaw_rate"]
 
 # Linear drag of (5.2), the thesis' values unprinted: k_t = 0.2 N s/m (rotor drag of a
 # Pelican-class quadrotor at a few m/s: 0.1-0.3 N per m/s), k_r = 0.01 N m s/rad (a spin
@@ -71,27 +74,61 @@ def ft_body(quad: QuadrotorParams | None = None, **drag) -> RigidBodyParams:
 
 
 # implements: (5.1) (5.2) -- the tau_p row, ERRATA 6
-def ft_input_map(quad: QuadrotorParams | None = None) -> np.ndarray:
-    """(4, 3): U_RB = (u_t, tau_p, tau_q, tau_r) from (u_t, tau_q, tau_r) with rotor
-    `FAILED_ROTOR` off: the working rotors' forces that meet u_t, tau_q, tau_r, through the
-    quadrotor's N_Q (2.8); its tau_p row is (l/2, 0, -l/(2 d)) (ERRATA 6)."""
-    from cvdrake.vehicles import vehicle_spec
+# implements: (5.1) -- tau_p of ERRATA 6
+def failed_rotor_map(l, d) -> np.ndarray:
+    """(4, 3) U_RB = (u_t, tau_p, tau_q, tau_r) from (u_t, tau_q, tau_r) with rotor
+    `FAILED_ROTOR` off, for the arm `l` [m] and drag ratio `d` [m] (scalar-generic): the
+    working rotors' forces that meet u_t, tau_q, tau_r, through the quadrotor's N_Q (2.8),
+    give tau_p = (l/2)(u_t - tau_r / d) (ERRATA 6); its zeros are structure."""
+    zero, one = 0.0 * l, 1.0 + 0.0 * l
+    return np.array([[one, zero, zero], [0.5 * l, zero, -0.5 * l / d],
+                     [zero, one, zero], [zero, zero, one]])
 
-    model = vehicle_spec("quadrotor-3rotor").build(quad or QuadrotorParams(),
-                                                   failed=FAILED_ROTOR, free_axis="tau_x")
-    M = model.N @ model.sub_inv
-    M[np.abs(M) < 1e-12] = 0.0  # rounding of the inverse: the zeros are exact
-    return M
+
+def ft_input_map(quad: QuadrotorParams | None = None) -> np.ndarray:
+    """`failed_rotor_map` of the quadrotor `quad` (default QuadrotorParams()), floats."""
+    quad = QuadrotorParams() if quad is None else quad
+    return np.asarray(failed_rotor_map(quad.l, quad.d), dtype=float)
+
+
+@TemplateSystem.define("FailedRotorInputMap_", scope=sys.modules[__name__])
+def FailedRotorInputMap_(T):
+    class Impl(LeafSystem_[T]):
+        """`failed_rotor_map` as a system: input port ``u`` (3) = (u_t [N], tau_q, tau_r
+        [N m]), output port ``thrust_torque`` (4) = U_RB. Numeric parameter
+        `numbers_index`: (l, d) [m] of `quad` (a QuadrotorParams)."""
+
+        def _construct(self, quad=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.quad = QuadrotorParams() if quad is None else quad
+            self.numbers_index = self.DeclareNumericParameter(
+                BasicVector_[T]([self.quad.l, self.quad.d]))
+            self.input_port = self.DeclareVectorInputPort("u", 3)
+            self.DeclareVectorOutputPort("thrust_torque", 4, self._calc,
+                                         prerequisites_of_calc={self.all_sources_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.quad, converter=converter)
+
+        def _calc(self, context, output):
+            l, d = context.get_numeric_parameter(self.numbers_index).CopyToVector()
+            output.SetFromVector(failed_rotor_map(l, d) @ self.input_port.Eval(context))
+
+    return Impl
+
+
+FailedRotorInputMap = FailedRotorInputMap_[None]
 
 
 # implements: (5.2) (5.4)
 def ft_model(quad: QuadrotorParams | None = None, body: RigidBodyParams | None = None):
     """The extended model (5.4): `EulerRigidBodyPlant(body)` (default `ft_body(quad)`)
-    behind `ft_input_map(quad)` and the dynamic extension of u_t; input w (3), state (14)."""
+    behind `FailedRotorInputMap(quad)` and the dynamic extension of u_t; input w (3),
+    state (14)."""
     quad = QuadrotorParams() if quad is None else quad
     body = ft_body(quad) if body is None else body
     builder = DiagramBuilder()
-    mix = builder.AddNamedSystem("failed_rotor_map", MatrixGain(ft_input_map(quad)))
+    mix = builder.AddNamedSystem("failed_rotor_map", FailedRotorInputMap(quad))
     plant = builder.AddNamedSystem("euler", EulerRigidBodyPlant(body))
     builder.Connect(mix.get_output_port(), plant.get_input_port())
     builder.ExportInput(mix.get_input_port(), "u")

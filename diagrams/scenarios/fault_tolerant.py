@@ -23,8 +23,10 @@ block start within centimetres of the path (`initial.position`).
 
 Keys: `path.domain` (of lambda; the run must stay inside it), `speed` [m/s], `initial`
 (`position` [m]; level, at rest, hover thrust; `spin`: "rest" or "steady", spinning at
-d m g / k_r already), `actuators`, `rotors` (`reversible`, `motor_time_constant` [s]; the
-rotor block's), `mass` [kg] (the vehicle's and the controller's model's), `drag` (`k_t` [N s/m],
+d m g / k_r already), `actuators`, `rotors` (the quadrotor's own numbers, `ROTORS_TABLE`:
+`l`, `d` [m] (also the law's input map), the pwm map, `pwm_cap`, `motor_speed_per_pwm`,
+`reversible`, `motor_time_constant` [s]; the rotor block's; kernel data, so another value
+compiles nothing), `mass` [kg] (the vehicle's and the controller's model's), `drag` (`k_t` [N s/m],
 `k_r` [N m s/rad]; `FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with
 `measurement=sensors`), `measurement` ("state" or "sensors", the rotors only),
 `controller` (`period` [s], 0: continuous; gains `k_transversal` (4), `k_tangential` (4,
@@ -78,13 +80,33 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.scenarios.cv import _fly, path_distances
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
+from cvdrake.diagrams.vehicles import own_params
 
-__all__ = ["internal_series", "working_rotor_forces"]
+__all__ = ["internal_series", "working_rotor_forces", "ROTORS_TABLE", "config_quadrotor"]
 
 _LIMITS = {"path_error_max": 0.1}
 # the fast engine's RK4 steps per 1 ms sample: the transient from 3 m off asks some 350 N
 # of the rotors, and one step per sample leaves 1e-7 rad against the reference, four 4e-10
 _SUBSTEPS = 4
+
+
+# the quadrotor's own numbers (`cvdrake.params.QuadrotorParams`: arm, drag ratio, pwm map,
+# cap, motor speed per pwm), with reversible rotors and 5 ms motors: what the chapter-5
+# law asks of them
+ROTORS_TABLE = {**own_params("quadrotor"), "reversible": True, "motor_time_constant": 0.005}
+
+
+def config_quadrotor(config) -> QuadrotorParams:
+    """The quadrotor of a chapter-5 config: `rotors` (its own numbers), `mass` [kg] and
+    `drag` (`ft_body`); ConfigError naming the table where they do not make a
+    quadrotor."""
+    default = QuadrotorParams()
+    body = ft_body(default, **config["drag"])
+    try:
+        return dataclasses.replace(default, body=dataclasses.replace(body, m=config["mass"]),
+                                   **config["rotors"])
+    except ValueError as err:
+        raise ConfigError(f"config keys 'rotors', 'mass': {err}") from None
 
 
 def _defaults():
@@ -96,7 +118,7 @@ def _defaults():
         "speed": 0.3,
         "initial": {"position": [0.0, 0.9, 0.0], "spin": "rest"},
         "actuators": "ideal",
-        "rotors": {"reversible": True, "motor_time_constant": 0.005},
+        "rotors": dict(ROTORS_TABLE),
         "mass": 1.2,
         "drag": dict(FT_DRAG),
         "noise": {"profile": "none", "scale": 1.0},
@@ -159,11 +181,8 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
     from cvdrake.diagrams.vehicles import make_vehicle
 
     path = _path(config)
-    quad = QuadrotorParams()
-    quad = dataclasses.replace(quad, body=dataclasses.replace(quad.body, m=config["mass"]),
-                               **config["rotors"])
-    body = ft_body(quad, **config["drag"])
-    quad = dataclasses.replace(quad, body=body)
+    quad = config_quadrotor(config)
+    body = quad.body
     rotors = config["actuators"] == "rotors"
     if config["measurement"] == "sensors" and not rotors:
         raise ConfigError("config key 'measurement': the sensors are the rotor block's; "

@@ -15,8 +15,9 @@ reversible rotors and 5 ms motors (what the chapter-5 law needs of them), with t
 (5.2) that the cascade does not model. Sensors with Table 4.1 noise by default.
 
 Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down), `speed`
-[m/s], `initial.position` [m] (level, at rest), `mass` [kg], `rotors` (`reversible`,
-`motor_time_constant` [s], > 0: the detector models the motors), `drag` (`k_t`, `k_r`), `failure.time` [s], `detector`
+[m/s], `initial.position` [m] (level, at rest), `mass` [kg], `rotors` (the quadrotor's own
+numbers as chapter 5's, `ROTORS_TABLE`; `motor_time_constant` [s] > 0: the detector models
+the motors), `drag` (`k_t`, `k_r`), `failure.time` [s], `detector`
 (`threshold` [rad/s], `persistence` [samples], `latency` [s]), `noise` (`profile`,
 `scale`), `recovery_radius` [m], `engine` ("fast", the default, or "reference";
 `cvdrake.diagrams.fault_recovery`).
@@ -44,7 +45,6 @@ leaves less than 5 s of the run to measure the recovery.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import asdict
 
 import numpy as np
@@ -53,10 +53,8 @@ from cvdrake.controllers.fault_tolerant import (
     FAILED_ROTOR,
     FT_DRAG,
     OPPOSITE_FAILED,
-    ft_body,
     steady_yaw_rate,
 )
-from cvdrake.params import QuadrotorParams
 from cvdrake.paths import Path
 from cvdrake.plants import rigid_body_state
 from cvdrake.sensors import NoiseProfile
@@ -69,6 +67,7 @@ from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.scenarios.cv import path_distances
+from cvdrake.diagrams.scenarios.fault_tolerant import ROTORS_TABLE, config_quadrotor
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
@@ -92,7 +91,7 @@ def _defaults():
         "speed": 0.5,
         "initial": {"position": [0.0, 1.0, -3.0]},
         "mass": 1.2,
-        "rotors": {"reversible": True, "motor_time_constant": 0.005},
+        "rotors": dict(ROTORS_TABLE),
         "drag": dict(FT_DRAG),
         "failure": {"time": 5.0},
         "detector": {"threshold": 30.0, "persistence": 2, "latency": 0.0},
@@ -113,12 +112,6 @@ _RANGES = {
     "detector.latency": (0.0, 10.0), "noise.scale": (0.0, 1e3),
     "recovery_radius": (1e-6, 10.0),
 }
-
-
-def _quadrotor(config) -> QuadrotorParams:
-    quad = QuadrotorParams(**config["rotors"])
-    body = ft_body(quad, **config["drag"])
-    return dataclasses.replace(quad, body=dataclasses.replace(body, m=config["mass"]))
 
 
 _DOMAIN_STEP = 25.0  # m: the paths' domain ends on multiples of it (`_paths`)
@@ -153,7 +146,7 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
         raise ConfigError(f"config key 'failure.time': must lie in (0, duration - "
                           f"{_WINDOW + 1.0:g}] s so that the run shows the recovery, got "
                           f"{t_f:g} with duration {duration:g}")
-    quad = _quadrotor(config)
+    quad = config_quadrotor(config)
     p = config["path"]
     start = np.asarray(config["initial"]["position"], float)
     path, space = _paths(config)

@@ -27,6 +27,36 @@ def test_the_input_map_meets_thrust_and_two_torques_and_its_roll_row_is_errata_6
     np.testing.assert_allclose(M[1], [QUAD.l / 2, 0.0, -QUAD.l / (2 * QUAD.d)], rtol=1e-12)
 
 
+@pytest.mark.parametrize("l, d", [(0.21, 0.016), (0.3, 0.02), (0.12, 0.011)])
+def test_the_closed_form_input_map_is_the_vehicle_models_and_a_parameter_of_its_system(l, d):
+    """`failed_rotor_map` against the working rotors' forces of N_Q (2.8) that meet u_t,
+    tau_q, tau_r (`FailedRotorQuadrotor` with the free axis tau_x); its system's (l, d) in
+    the Context, and variables in its symbolic form."""
+    import dataclasses
+
+    from pydrake.symbolic import Variable
+
+    from cvdrake.compiled import symbolic_form
+    from cvdrake.controllers.fault_tolerant import FailedRotorInputMap, failed_rotor_map
+    from cvdrake.vehicles import FailedRotorQuadrotor
+
+    quad = dataclasses.replace(QUAD, l=l, d=d)
+    model = FailedRotorQuadrotor(quad, failed=2, free_axis="tau_x")
+    np.testing.assert_allclose(failed_rotor_map(l, d), model.N @ model.sub_inv, rtol=1e-12,
+                               atol=1e-12)
+    system = FailedRotorInputMap(QUAD)
+    ctx = system.CreateDefaultContext()
+    ctx.get_mutable_numeric_parameter(system.numbers_index).SetFromVector([l, d])
+    u = np.array([14.0, 0.3, -0.2])
+    system.get_input_port(0).FixValue(ctx, u)
+    np.testing.assert_allclose(system.get_output_port(0).Eval(ctx), ft_input_map(quad) @ u,
+                               rtol=1e-14)
+    form = symbolic_form(system, parameters=True)
+    assert all(isinstance(p, Variable) for p in form.parameters) and len(form.parameters) == 2
+    used = form.outputs["thrust_torque"][1].GetVariables()
+    assert all(used.include(p) for p in form.parameters)
+
+
 def test_the_section_5_7_path_gives_relative_degree_4_4_4_and_two_internal_states():
     path = Path.graph(cos, lambda q: sin(q) + 3.0, (-5.0, 30.0))
     law = fault_tolerant_path_following(path, period=0.001)

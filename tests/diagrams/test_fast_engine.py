@@ -551,6 +551,10 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
     ("cascade-pathfollow-circle", {"settle_time": 0.0},
      {"trajectory.radius": 1.3, "trajectory.center": [0.2, -0.1, -1.2],
       "trajectory.speed": 1.5}, "position_max_error"),
+    ("fault-tolerant-path", {}, {"rotors.l": 0.23, "rotors.d": 0.018}, "path_error_max"),
+    ("fault-tolerant-path", {"actuators": "rotors", "initial.position": [0.0, 0.95, 3.0]},
+     {"rotors.l": 0.19, "rotors.d": 0.014, "rotors.pwm_cap": 170.0,
+      "rotors.motor_speed_per_pwm": 4.4}, "rotor_force_max"),
     ("cascade-pathfollow-circle", {"settle_time": 0.0, "trajectory.kind": "sinusoid"},
      {"trajectory.amplitude": 0.6, "trajectory.wavenumber": 1.2, "trajectory.center":
       [0.1, 0.2, -1.1]}, "position_max_error"),
@@ -559,9 +563,10 @@ def test_models_noise_filters_and_references_are_data_of_the_kernels(name, struc
                                                                      metric):
     """The controller's model in chapter 4 (a variable of the TFL formulas), the car's EKF
     covariances (from the noise scale), an attitude reference's and a filter's numbers,
-    the bias's walk, the gains, and the path, speed and height the outer loop of §7.2
-    follows: a new value compiles nothing, and the fast run's metrics are the
-    reference's."""
+    the bias's walk, the gains, the path, speed and height the outer loop of §7.2
+    follows, and chapter 5's arm and drag ratio (the law's input map and the rotor
+    block's) and pwm numbers: a new value compiles nothing, and the fast run's metrics
+    are the reference's."""
     from cvdrake.kernels import loaded_kernels
 
     base = {"engine": "fast", **structure}
@@ -585,13 +590,14 @@ def _recovery_runs(duration, failure_time, seed=0, **detector):
     path, Table 4.1 noise) on both engines: {engine: series, or the SimulationError}."""
     from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop
     from cvdrake.diagrams.scenarios import rotor_failure
+    from cvdrake.diagrams.scenarios.fault_tolerant import config_quadrotor
     from cvdrake.diagrams.simulation import IntegratorSettings, simulate
     from cvdrake.plants import rigid_body_state
     from cvdrake.sensors import NoiseProfile
 
     config = rotor_failure._defaults()
     config["duration"] = duration
-    quad = rotor_failure._quadrotor(config)
+    quad = config_quadrotor(config)
     path, space = rotor_failure._paths(config)
     x0 = rigid_body_state(chi=np.array(config["initial"]["position"], float))
     runs = {}
