@@ -83,10 +83,11 @@ CHANGED_NUMBERS = {
     "cv-spline-profiles": {"model_error.mass_scale": 1.05,
                            "model_error.inertia_scale": [1.05, 1.0, 0.95]},
     "cv-quadrotor-circle": {"model_error.mass_scale": 1.05},
-    "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0]},
+    "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0],
+                            "rotors.l": 0.23, "rotors.d": 0.018},
     "rotor-failure-in-flight": {"mass": 1.25, "drag.k_r": 0.012, "failure.time": 0.45,
                                 "detector.threshold": 35.0, "detector.latency": 0.002,
-                                "rotors.motor_time_constant": 0.004},
+                                "rotors.motor_time_constant": 0.004, "rotors.l": 0.22},
 }
 CONTROL_PERIOD_S = 1e-3
 # 0.01 s of attitude-flips started on its reference (so that it ends "ok"), ten samples
