@@ -74,7 +74,6 @@ def ft_body(quad: QuadrotorParams | None = None, **drag) -> RigidBodyParams:
 
 
 # implements: (5.1) (5.2) -- the tau_p row, ERRATA 6
-# implements: (5.1) -- tau_p of ERRATA 6
 def failed_rotor_map(l, d) -> np.ndarray:
     """(4, 3) U_RB = (u_t, tau_p, tau_q, tau_r) from (u_t, tau_q, tau_r) with rotor
     `FAILED_ROTOR` off, for the arm `l` [m] and drag ratio `d` [m] (scalar-generic): the
