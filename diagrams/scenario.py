@@ -41,7 +41,7 @@ from typing import Callable
 
 from cvdrake.diagrams.config import check_declarations, resolve_config
 
-__all__ = ["Scenario", "ScenarioOutput", "register", "registered"]
+__all__ = ["Scenario", "ScenarioOutput", "register", "registered", "engine_of_runs"]
 
 
 @dataclass
@@ -50,7 +50,7 @@ class ScenarioOutput:
     (name -> float), the simulated time (s), its figures (file stem -> function of the
     series returning a matplotlib Figure), its tables (file stem -> plain text), the
     engine that ran ("fast" or "reference") and, when that is not the engine asked for,
-    the one-line reason."""
+    the one-line reason (a scenario of several runs: `engine_of_runs`)."""
 
     diagram: object
     series: dict
@@ -60,6 +60,20 @@ class ScenarioOutput:
     tables: dict = field(default_factory=dict)
     engine: str = "reference"
     engine_note: str | None = None
+
+
+def engine_of_runs(runs) -> dict:
+    """`ScenarioOutput`'s `engine` and `engine_note` for a scenario made of several runs,
+    `runs` (label, engine, note) triples: the engine they all ran on ("mixed" where they
+    differ) and the distinct notes, each after the label of its first run, joined."""
+    engines, notes, seen = set(), [], set()
+    for label, engine, note in runs:
+        engines.add(engine)
+        if note and note not in seen:
+            seen.add(note)
+            notes.append(f"{label}: {note}")
+    return {"engine": engines.pop() if len(engines) == 1 else "mixed",
+            "engine_note": "; ".join(notes) or None}
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ from cvdrake.diagrams.attitude import (
     make_attitude_controller,
     noise_table,
 )
-from cvdrake.diagrams.config import ConfigError, as_matrix
+from cvdrake.diagrams.config import as_matrix
 from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.metrics import (
     attitude_errors,
@@ -67,7 +67,7 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
-from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
@@ -453,11 +453,9 @@ def _exact_vs_printed(config, *, seed=0, progress=None):
         fig.tight_layout()
         return fig
 
-    notes = [runs[law][0].engine_note for law in runs if runs[law][0].engine_note]
-    engines = {runs[law][0].engine for law in runs}
     return ScenarioOutput(diagram=runs["exact"][0].diagram, series=series, metrics=metrics,
-                          engine=engines.pop() if len(engines) == 1 else "mixed",
-                          engine_note="; ".join(notes) or None,
+                          **engine_of_runs((law, built.engine, built.engine_note)
+                                           for law, (built, *_) in runs.items()),
                           sim_time_s=2 * config["duration"], figures={"exact_vs_printed": figure})
 
 

@@ -66,7 +66,7 @@ from cvdrake.diagrams.metrics import (
 )
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
-from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
 from cvdrake.diagrams.scenarios.attitude import MAX_BODY_RATE
 from cvdrake.diagrams.scene import (
     Scene,
@@ -472,7 +472,9 @@ def _compare(config, *, seed=0, progress=None):
 
     return ScenarioOutput(diagram=outputs["tracking"][0].diagram, series=series,
                           metrics=metrics, sim_time_s=2 * config["duration"],
-                          figures={"compare_outer_loops": figure})
+                          figures={"compare_outer_loops": figure},
+                          **engine_of_runs((kind, out.engine, out.engine_note)
+                                           for kind, (out, _) in outputs.items()))
 
 
 _COMPARE_DEFAULTS = _compare_defaults()

@@ -90,7 +90,7 @@ from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
 from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
-from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
+from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
 from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.scene import (
     Scene,
@@ -564,7 +564,7 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                           v=np.asarray(ini["velocity"], float))
     metrics, lines, runs, diagram = {}, [f"path: {path.name}; yaw sin t; true state fed back"], \
         {}, None
-    engines, notes = set(), []
+    engines = []  # (vehicle, engine, note) of each run
     for vehicle_name in _other_vehicles():
         # a continuous law (period 0) reads the state the law drives: the compiled core
         # shows all its outputs as one vector fed through from its input, which Drake
@@ -586,14 +586,10 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                                               vehicle=vehicle)
         except SimulationError as err:
             lines.append(f"{vehicle_name}: {err}{reach}")
-            engines.add(err.engine)
-            if err.engine_note:
-                notes.append(f"{vehicle_name}: {err.engine_note}")
+            engines.append((vehicle_name, err.engine, err.engine_note))
             continue
         diagram = loop.diagram
-        engines.add(engine)
-        if note:
-            notes.append(f"{vehicle_name}: {note}")
+        engines.append((vehicle_name, engine, note))
         d = path_distances(series, path)
         late = series["state"].t >= config["settle_time"]
         port, lower, upper, active = vehicle.actuator_limits()
@@ -614,9 +610,7 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                                                    runs.items() for k, ts in ser.items()},
                           metrics=metrics, sim_time_s=len(_other_vehicles()) *
                           config["duration"], figures=figures,
-                          tables={"vehicles": "\n".join(lines)},
-                          engine=engines.pop() if len(engines) == 1 else "mixed",
-                          engine_note="; ".join(notes) or None)
+                          tables={"vehicles": "\n".join(lines)}, **engine_of_runs(engines))
 
 
 def _vehicles_figure(title, runs, settle_time):
@@ -714,16 +708,13 @@ def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
     for run in ("cv", "cv_augmented"):
         metrics[f"{run}_to_cascade"] = (metrics[f"{run}_path_error_rms"]
                                         / metrics["cascade_path_error_rms"])
-    notes = [f"{run}: {out.engine_note}" for run, out in outputs.items() if out.engine_note]
-    engines = {out.engine for out in outputs.values()}
     return ScenarioOutput(
         diagram=outputs["cv"].diagram,
         series={f"{run}_{k}": ts for run, out in outputs.items() for k, ts in out.series.items()},
         metrics=metrics, sim_time_s=3 * config["duration"],
         figures={"path_errors": _versus_figure(f"{name}: distance to the path, Table 4.1 "
                                                "noise", distances, config["settle_time"])},
-        engine=engines.pop() if len(engines) == 1 else "mixed",
-        engine_note="; ".join(notes) or None)
+        **engine_of_runs((run, out.engine, out.engine_note) for run, out in outputs.items()))
 
 
 def _versus_figure(title, distances, settle_time):

@@ -28,7 +28,13 @@ from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS, FILTER_TABLE
 from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.metrics import attitude_errors, estimate_angles, rotations
 from cvdrake.diagrams.plotting import stacked_axes
-from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register, registered
+from cvdrake.diagrams.scenario import (
+    Scenario,
+    ScenarioOutput,
+    engine_of_runs,
+    register,
+    registered,
+)
 from cvdrake.diagrams.scene import Scene, rigid_body_body, trajectory_curve
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 
@@ -85,9 +91,8 @@ def _simulate(config, *, seed=0, progress=None):
         diagram=outputs[("demo", "mekf")].diagram, series=series, metrics=metrics,
         sim_time_s=len(ESTIMATORS) * (config["duration"] + config["flips_duration"]),
         figures={"filter_vs_raw": _figure(outputs, config["settle_time"])},
-        engine=outputs[("demo", "mekf")].engine,
-        engine_note="; ".join(sorted({o.engine_note for o in outputs.values()
-                                      if o.engine_note})) or None)
+        **engine_of_runs((f"{run}, {estimator}", out.engine, out.engine_note)
+                         for (run, estimator), out in outputs.items()))
 
 
 def _figure(outputs, settle_time):

@@ -32,7 +32,13 @@ import numpy as np
 
 from cvdrake.controllers.velocity_errors import FRO_EXAMPLES, FROmegaController
 from cvdrake.diagrams.metrics import estimation_metrics
-from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register, registered
+from cvdrake.diagrams.scenario import (
+    Scenario,
+    ScenarioOutput,
+    engine_of_runs,
+    register,
+    registered,
+)
 from cvdrake.diagrams.scenarios.attitude import (
     _CHOICES,
     _RANGES,
@@ -132,7 +138,7 @@ def _simulate_noise(config, *, seed=0, progress=None):
     per = {law: {k: [] for k in _NOISE_METRICS} for law in NOISE_LAWS}
     lam = {law: [] for law in NOISE_LAWS}
     series, diagram = {}, None
-    engines, notes = set(), set()
+    engines = []  # (run, engine, note) of each run
     n = int(config["seeds"])
     for k in range(n):
         for law, cfg in runs:
@@ -146,9 +152,7 @@ def _simulate_noise(config, *, seed=0, progress=None):
                                      metrics=attitude_metrics(run_series, cfg["duration"]),
                                      sim_time_s=cfg["duration"], engine=built.engine,
                                      engine_note=built.engine_note)
-            engines.add(out.engine)
-            if out.engine_note:
-                notes.add(out.engine_note)
+            engines.append((label, out.engine, out.engine_note))
             t, torque = out.series["torque"].t, out.series["torque"].data
             tail = t >= 0.8 * t[-1]
             values = {**out.metrics, "torque_rms_steady":
@@ -174,8 +178,7 @@ def _simulate_noise(config, *, seed=0, progress=None):
     return ScenarioOutput(
         diagram=diagram, series=series, metrics=metrics,
         sim_time_s=2 * n * config["duration"],
-        figures={"fro_noise": _noise_figure(lam, per, config)}, engine="fast" if engines == {"fast"} else "reference",
-        engine_note="; ".join(sorted(notes)) or None)
+        figures={"fro_noise": _noise_figure(lam, per, config)}, **engine_of_runs(engines))
 
 
 def _noise_figure(lam, per, config):

@@ -149,3 +149,16 @@ def test_the_body_defaults_follow_the_chosen_vehicle():
         cfg = resolved_config(name, {"vehicle": "satellite", "body.m": 2.0})
         assert cfg["body"]["m"] == 2.0
         assert np.allclose(cfg["body"]["J"], np.diag(own_body("satellite").J))
+
+
+def test_a_scenario_of_several_runs_says_the_engine_they_ran_on_and_why_not():
+    from cvdrake.diagrams.scenario import engine_of_runs
+
+    assert engine_of_runs([("a", "fast", None), ("b", "fast", None)]) == \
+        {"engine": "fast", "engine_note": None}
+    mixed = engine_of_runs([("exact", "fast", None), ("6.19", "reference", "no form"),
+                            ("again", "reference", "no form")])
+    assert mixed == {"engine": "mixed", "engine_note": "6.19: no form"}
+    compare = diagrams.run("cascade-compare-outer-loops", {"settle_time": 0.2}, duration=0.5,
+                           progress=False, plots=False)
+    assert compare.engine == "fast" and compare.engine_note is None
