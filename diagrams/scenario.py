@@ -65,15 +65,15 @@ class ScenarioOutput:
 def engine_of_runs(runs) -> dict:
     """`ScenarioOutput`'s `engine` and `engine_note` for a scenario made of several runs,
     `runs` (label, engine, note) triples: the engine they all ran on ("mixed" where they
-    differ) and the distinct notes, each after the label of its first run, joined."""
-    engines, notes, seen = set(), [], set()
+    differ) and each distinct note after the labels of the runs it is of, joined."""
+    engines, labels = set(), {}
     for label, engine, note in runs:
         engines.add(engine)
-        if note and note not in seen:
-            seen.add(note)
-            notes.append(f"{label}: {note}")
+        if note:
+            labels.setdefault(note, []).append(label)
     return {"engine": engines.pop() if len(engines) == 1 else "mixed",
-            "engine_note": "; ".join(notes) or None}
+            "engine_note": "; ".join(f"{', '.join(who)}: {note}"
+                                     for note, who in labels.items()) or None}
 
 
 @dataclass(frozen=True)

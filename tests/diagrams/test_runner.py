@@ -158,7 +158,7 @@ def test_a_scenario_of_several_runs_says_the_engine_they_ran_on_and_why_not():
         {"engine": "fast", "engine_note": None}
     mixed = engine_of_runs([("exact", "fast", None), ("6.19", "reference", "no form"),
                             ("again", "reference", "no form")])
-    assert mixed == {"engine": "mixed", "engine_note": "6.19: no form"}
+    assert mixed == {"engine": "mixed", "engine_note": "6.19, again: no form"}
     compare = diagrams.run("cascade-compare-outer-loops", {"settle_time": 0.2}, duration=0.5,
                            progress=False, plots=False)
     assert compare.engine == "fast" and compare.engine_note is None
