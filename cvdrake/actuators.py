@@ -109,34 +109,32 @@ def QuadrotorActuators_(T):
             """The parameter set on the numbers the `context` holds."""
             return numbers_in(context, self.numbers_index, self.params)
 
-        def _pwm(self, context):
+        def _pwm(self, context, params):
             f_cmd = self.command_port.Eval(context)
-            params = self._params(context)
             cap, floor = params.pwm_cap, params.pwm_floor
             return np.array([smin(smax(params.pwm_for_force(f_cmd[i]), floor), cap)
                              for i in range(4)])
 
-        def _speed_targets(self, context):
+        def _speed_targets(self, context, params):
             """The speeds the motors run to: k pwm, 0 for a failed one [rad/s]."""
             alive = self._alive(context)
-            return (np.array(alive) * self._pwm(context)
-                    * self._params(context).motor_speed_per_pwm)
+            return np.array(alive) * self._pwm(context, params) * params.motor_speed_per_pwm
 
-        def _speeds(self, context):
+        def _speeds(self, context, params):
             if self.dynamic:
                 return context.get_continuous_state_vector().CopyToVector()
-            return self._speed_targets(context)
+            return self._speed_targets(context, params)
 
         def _calc_pwm(self, context, output):
-            output.SetFromVector(self._pwm(context))
+            output.SetFromVector(self._pwm(context, self._params(context)))
 
         def _calc_speeds(self, context, output):
-            output.SetFromVector(self._speeds(context))
+            output.SetFromVector(self._speeds(context, self._params(context)))
 
         def _calc_forces(self, context, output):
-            speeds = self._speeds(context)
-            alive = self._alive(context)
             params = self._params(context)
+            speeds = self._speeds(context, params)
+            alive = self._alive(context)
             k = params.motor_speed_per_pwm
             output.SetFromVector(np.array(
                 [alive[i] * params.rotor_force(speeds[i] / k) for i in range(4)]))
@@ -144,10 +142,11 @@ def QuadrotorActuators_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             if not self.dynamic:  # static motors: no state (Drake still asks a Diagram's leaves)
                 return
+            params = self._params(context)
             speeds = context.get_continuous_state_vector().CopyToVector()
-            target = self._speed_targets(context)
+            target = self._speed_targets(context, params)
             derivatives.get_mutable_vector().SetFromVector(
-                (target - speeds) / self._params(context).motor_time_constant)
+                (target - speeds) / params.motor_time_constant)
 
     return Impl
 

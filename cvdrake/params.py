@@ -91,11 +91,25 @@ class VehicleNumbers:
     @classmethod
     def number_names(cls) -> tuple:
         """The float fields, in `numbers`' order."""
-        return tuple(f.name for f in fields(cls) if f.type in ("float", float))
+        names = _NUMBER_NAMES.get(cls)
+        if names is None:
+            names = _NUMBER_NAMES[cls] = tuple(f.name for f in fields(cls)
+                                               if f.type in ("float", float))
+        return names
 
     def numbers(self) -> np.ndarray:
         """The float fields as a vector (`number_names`' order)."""
         return np.array([getattr(self, n) for n in self.number_names()], dtype=float)
+
+    def _own_numbers(self) -> np.ndarray:
+        """`numbers()`, computed once per set (read-only): what `numbers_in` compares a
+        Context's values with at every evaluation."""
+        own = self.__dict__.get("_numbers")
+        if own is None:
+            own = self.numbers()
+            own.setflags(write=False)
+            object.__setattr__(self, "_numbers", own)
+        return own
 
     def with_numbers(self, values):
         """This set with its numbers replaced by `values` (`numbers`' layout, any scalar
@@ -113,6 +127,9 @@ class VehicleNumbers:
         return view
 
 
+_NUMBER_NAMES: dict = {}  # VehicleNumbers subclass -> its `number_names`
+
+
 def declare_numbers(system, T, params) -> int | None:
     """Declare the numbers of `params` (a VehicleNumbers set) as a numeric parameter of
     `system` (a LeafSystem_[T]): its index, None for a set without them."""
@@ -128,11 +145,16 @@ def numbers_in(context, index, params):
     derivatives."""
     if index is None:
         return params
-    values = context.get_numeric_parameter(index).CopyToVector()
-    plain = _float_values(values) if values.dtype == object else values
+    vector = context.get_numeric_parameter(index)
+    if isinstance(vector, BasicVector_[float]):  # a view: nothing copied per evaluation
+        plain = values = vector.get_value()
+    else:
+        values = vector.CopyToVector()
+        plain = _float_values(values)
     if plain is None:
         return params.with_numbers(values)
-    return params if np.array_equal(plain, params.numbers()) else params.with_numbers(plain)
+    return params if (plain == params._own_numbers()).all() else \
+        params.with_numbers(np.array(plain, dtype=float))
 
 
 def _float_values(values):
