@@ -230,21 +230,14 @@ def compile_batch(expressions, variables, *, name="batch"):
     `values` (len(variables), N) a row per variable; numpy's functions, so a last digit
     can differ from `compile_expressions`' (which uses `math`'s)."""
     exprs = np.asarray(expressions, dtype=object).ravel()
-    namespace = {"math": math, "np": np}
-    source = function_source(name, exprs, variables, library="np", batch=True)
-    exec(compile(source, f"<{name}>", "exec"), namespace)
-    fn = namespace[name]
-
-    def evaluate(values):
-        return fn(np.asarray(values, dtype=float))
-
-    return evaluate
+    return function_from_source(function_source(name, exprs, variables, batch=True), name,
+                                (len(exprs), -1))
 
 
 def function_from_source(source, name, shape):
     """The plain Python function `fn(values) -> float ndarray of shape` defined as `name`
-    in `source` (`cvdrake.kernels.function_source` output, "math" library): what
-    `compile_expressions` returns, from a source kept earlier."""
+    in `source` (`cvdrake.kernels.function_source` output): what `compile_expressions`
+    (and `compile_batch`) return, from a source kept earlier."""
     namespace = {"math": math, "np": np}
     exec(compile(source, f"<{name}>", "exec"), namespace)
     fn = namespace[name]
