@@ -313,8 +313,8 @@ class Path:
                 if upper <= limit:
                     last[0] = float(lam)
                     return float(upper)
-            last[0] = self.closest_parameter(y)
-            return abs(self.distance(y))
+            last[0] = self.closest_parameter(y)  # `distance` without the sign
+            return float(np.linalg.norm(y - self._curve([last[0]])[0]))
         return check
 
     def distance(self, y):
