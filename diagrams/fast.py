@@ -738,41 +738,33 @@ class InnerLoopKernel(LeafSystem):
         # every value of them
         filter_parameters = filter_form.parameter_values if filter_form is not None \
             else np.zeros(0)
-        self.parameters = np.concatenate([law.parameter_values, outer_parameters,
-                                          trajectory_parameters, reference_parameters,
-                                          core.parameter_values, filter_parameters,
-                                          allocation_numbers,
-                                          [float(getattr(controller, "min_det", 0.0))],
-                                          [float(walk) * math.sqrt(self.period)],
-                                          [float(thrust)], [self.substeps]])
+        groups = [("LAW", law.parameter_values), ("OUTER", outer_parameters),
+                  ("TRAJ", trajectory_parameters), ("REF", reference_parameters),
+                  ("CORE", core.parameter_values), ("FILTER", filter_parameters),
+                  ("ALLOC", allocation_numbers),
+                  ("MIN_DET", [float(getattr(controller, "min_det", 0.0))]),
+                  ("BIAS_STEP", [float(walk) * math.sqrt(self.period)]),
+                  ("THRUST", [float(thrust)]), ("SUBSTEPS", [self.substeps])]
+        parameters = Layout([(name, len(values)) for name, values in groups])
+        self.parameters = np.concatenate([np.asarray(values, float) for _, values in groups])
         record = self._sample.size()
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * record
         self._records, self._kept = records, kept
         self._parameters_at = kept + _KEPT.size()
-        traj_at = len(law.parameter_values) + len(outer_parameters)
-        ref_at = traj_at + len(trajectory_parameters)
-        core_at = ref_at + len(reference_parameters)
-        self._min_det_index = len(self.parameters) - 4
-        filter_at = core_at + len(core.parameter_values)
+        self._min_det_index = parameters.offset("MIN_DET")
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
                      **self._sample.offsets(), **_KEPT.offsets(),
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
-                     "NP_LAW": len(law.parameter_values), "NP_OUTER": len(outer_parameters),
-                     "NP_CORE": len(core.parameter_values), "CORE_AT": core_at,
-                     "NP_TRAJ": len(trajectory_parameters), "TRAJ_AT": traj_at,
-                     "NP_REF": len(reference_parameters), "REF_AT": ref_at,
+                     # each group of P at <NAME>_AT (the law's and the outer loop's the
+                     # glue reads from their sizes), its size NP_<NAME> where it varies
+                     **{f"{name}_AT": at for name, at in parameters.offsets().items()
+                        if name not in ("LAW", "OUTER")},
+                     **{f"NP_{name}": parameters.size(name) for name, _ in groups[:7]},
                      "ESTIMATOR": kind, "NF": initial_filter.size,
-                     "NP_FILTER": len(filter_parameters),
-                     "FILTER_AT": filter_at, "NP_ALLOC": len(allocation_numbers),
-                     "ALLOC_AT": filter_at + len(filter_parameters),
-                     "MIN_DET_AT": self._min_det_index,
-                     "BIAS_STEP_AT": len(self.parameters) - 3,
                      "CHECK_DET": check_det, "DET_AT": det_at,
                      "NSHOWN": sum(shown_sizes),
-                     "THRUST_AT": len(self.parameters) - 2,
-                     "SUBSTEPS_AT": len(self.parameters) - 1,
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "MAX_TURN": MAX_TURN_PER_STEP,
                      "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
