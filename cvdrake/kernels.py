@@ -325,11 +325,11 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
 
 def _compile_formulas(formulas):
     """Compile (or load) the generated functions `formulas`, (module, function name,
-    input size, source length) tuples, now. They share nothing, so where numba's cache holds none of
-    them yet and the machine has a second core, a helper process compiles about half of
-    them (by their source's length) into the same cache while this one compiles the
-    rest, and this one then loads the helper's; a helper that fails or cannot start costs
-    only the time of compiling them here."""
+    input size, source length) tuples, now. They share nothing, so where numba's cache
+    holds none of them yet and the machine has a second core, a helper process compiles
+    about half of them (by their source's length) into the same cache while this one
+    compiles the rest, and this one then loads the helper's; a helper that fails or cannot
+    start costs only the time of compiling them here."""
     from numba.core import config
 
     try:  # one listing of numba's cache (a glob per formula scans it each time)

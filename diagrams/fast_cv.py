@@ -272,8 +272,8 @@ def observables_at(t, s):
 
 
 _GLUE = (core_input, core_point, thrust_torque, rate, substep, with_time, thrust_rate,
-         law_state, sample_holds, tfl_law, law_sample, sample_update, sample_fails, block_step, prime, sample_index,
-         hold_index, observables_at)
+         law_state, sample_holds, tfl_law, law_sample, sample_update, sample_fails, block_step,
+         prime, sample_index, hold_index, observables_at)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
                                                                   "backward_difference"))

@@ -10,9 +10,10 @@ tau_q, tau_r [N m]). With rotor 2 off the forces of rotors 1, 3, 4 meet u_t, tau
 tau_r exactly and the roll torque follows: tau_p = (l/2)(u_t - tau_r / d) (ERRATA 6; the
 vehicle model's map, `cvdrake.vehicles.FailedRotorQuadrotor` with the free axis tau_x, in
 closed form: `failed_rotor_map`, whose l and d are a numeric parameter of
-`FailedRotorInputMap`, so one derivation serves every arm and drag ratio). Relative degree {4, 4, 4}, two internal states: mu1 = psi (the yaw, which the law
-gives up) and mu2 = x4 / J_z + l x6 / (2 J_x d) (ERRATA 7: the printed (5.8) is not in the
-annihilator of the input vector fields). The yaw rate stays bounded by the rotational drag
+`FailedRotorInputMap`, so one derivation serves every arm and drag ratio). Relative
+degree {4, 4, 4}, two internal states: mu1 = psi (the yaw, which the law gives up) and
+mu2 = x4 / J_z + l x6 / (2 J_x d) (ERRATA 7: the printed (5.8) is not in the annihilator
+of the input vector fields). The yaw rate stays bounded by the rotational drag
 (Lemma 5.6.1): with tau_p = tau_q = 0 the body rates settle at (0, 0, tau_r / k_r), and
 tau_p = 0 needs tau_r = d u_t, so a level hover spins at `steady_yaw_rate` = d m g / k_r.
 
