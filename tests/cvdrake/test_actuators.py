@@ -132,9 +132,7 @@ def test_the_actuators_and_thrust_sensor_take_their_numbers_from_the_context(rev
     results = []
     for system, numbers in ((QuadrotorActuators(other), None),
                             (QuadrotorActuators(base), other.numbers())):
-        ctx = system.CreateDefaultContext()
-        if numbers is not None:
-            ctx.get_mutable_numeric_parameter(system.numbers_index).SetFromVector(numbers)
+        ctx = _context_with(system, numbers)
         ctx.SetContinuousState(speeds)
         system.get_input_port(0).FixValue(ctx, command)
         rates = system.EvalTimeDerivatives(ctx).CopyToVector()
@@ -146,9 +144,15 @@ def test_the_actuators_and_thrust_sensor_take_their_numbers_from_the_context(rev
     thrusts = []
     for sensor, numbers in ((ThrustFromMotorSpeeds(other), None),
                             (ThrustFromMotorSpeeds(base), other.numbers())):
-        ctx = sensor.CreateDefaultContext()
-        if numbers is not None:
-            ctx.get_mutable_numeric_parameter(sensor.numbers_index).SetFromVector(numbers)
+        ctx = _context_with(sensor, numbers)
         sensor.get_input_port(0).FixValue(ctx, speeds)
         thrusts.append(sensor.get_output_port(0).Eval(ctx)[0])
     assert thrusts[1] == pytest.approx(thrusts[0], rel=1e-14)
+
+
+def _context_with(system, numbers):
+    """A default Context of `system` with its vehicle numbers `numbers` (None: its own)."""
+    ctx = system.CreateDefaultContext()
+    if numbers is not None:
+        ctx.get_mutable_numeric_parameter(system.numbers_index).SetFromVector(numbers)
+    return ctx
