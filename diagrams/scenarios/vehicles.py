@@ -30,7 +30,6 @@ from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.sensors import TABLE_4_1, NoiseProfile
 from cvdrake.so3 import rotation_to_euler
 from cvdrake.vehicles import vehicle_names, vehicle_spec
-from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.metrics import rotations, saturation_fraction, tilt_degrees
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
@@ -39,13 +38,7 @@ from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.sensors import SENSOR_COLUMNS, SENSOR_PERIODS
 from cvdrake.diagrams.simulation import IntegratorSettings, simulate
 from cvdrake.diagrams.timeseries import Logs
-from cvdrake.diagrams.vehicles import (
-    body_from_table,
-    body_table,
-    make_vehicle,
-    own_params,
-    vehicle_params,
-)
+from cvdrake.diagrams.vehicles import body_table, config_vehicle_params, make_vehicle, own_params
 
 __all__ = ["hover_defaults"]
 
@@ -78,12 +71,7 @@ def hover_defaults(name: str, duration: float = 5.0) -> dict:
 
 def _build_hover(name, config, extra_logs=()):
     noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
-    body = body_from_table(config["body"])
-    own = config.get("vehicle_params", {}).get(name, {})
-    try:
-        params = vehicle_params(name, body, own)
-    except ValueError as err:
-        raise ConfigError(f"vehicle '{name}' with this body and parameters: {err}") from None
+    params = config_vehicle_params({**config, "vehicle": name})
     vehicle = make_vehicle(name, params, noise=noise, compiled=config["plant"] == "compiled")
     builder = DiagramBuilder()
     builder.AddNamedSystem("vehicle", vehicle)
