@@ -26,8 +26,8 @@ Keys: `path.domain` (of lambda; the run must stay inside it), `speed` [m/s], `in
 d m g / k_r already), `actuators`, `rotors` (the quadrotor's own numbers, `ROTORS_TABLE`:
 `l`, `d` [m] (also the law's input map), the pwm map, `pwm_cap`, `motor_speed_per_pwm`,
 `reversible`, `motor_time_constant` [s]; the rotor block's; kernel data, so another value
-compiles nothing), `mass` [kg] (the vehicle's and the controller's model's), `drag` (`k_t` [N s/m],
-`k_r` [N m s/rad]; `FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with
+compiles nothing), `mass` [kg] (the vehicle's and the controller's model's), `drag`
+(`k_t` [N s/m], `k_r` [N m s/rad]; `FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with
 `measurement=sensors`), `measurement` ("state" or "sensors", the rotors only),
 `controller` (`period` [s], 0: continuous; gains `k_transversal` (4), `k_tangential` (4,
 k1 = 0)), `settle_time` [s], `engine` (as chapter 4's: `cvdrake.diagrams.scenarios.cv`).
