@@ -27,10 +27,11 @@ Algorithms and the slots each reads:
   df/dx), `measurement_jacobian(x)` -> (h, dh/dx), NE, NP, EKF_PERIOD, EKF_SUBSTEPS,
   EKF_ANGLES (NP: 1 where the measurement is an angle), EKF_STATE_PERIODS (NE: a state's
   period, 0 for none).
-* `tfl_command(t, z, gains)`: the transverse-feedback-linearising law of
+* `tfl_command(t, z, numbers)`: the transverse-feedback-linearising law of
   `cvdrake.tfl.TFLController`: the linear loops on the chains and the solve of
-  D w = v - b. Slots `tfl_all(z)` -> [chains (TOTAL), b (M), D (M * M)], `references([t])`
-  -> per output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS (0 for an open
+  D w = v - b (`numbers`: the gains, then the references' numbers). Slots `tfl_all(z)` ->
+  [chains (TOTAL), b (M), D (M * M)], `references([t, the references' numbers])` -> per
+  output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS (0 for an open
   path).
 * `backward_difference(latest, before, count, period)`: the rate of a sampled signal from
   its last two samples, 0 until there are two (Drake's `DiscreteDerivative` with its
@@ -270,15 +271,18 @@ def ekf_step(x, P, u, y, predict, Q, R, stops):
 
 
 # implements: (3.10) (3.11) (4.23) (5.11) -- w = D^-1 (-b + v)
-def tfl_command(t, z, gains):
+def tfl_command(t, z, numbers):
     """(w, chains, v, det D (NaN where D is not finite), whether b is finite) of the law at
-    time t for z = (state, path coordinates) and the gains (TOTAL, output after output):
-    v_j = y_j^(r_j)_ref - sum_i k_ji (y_j^(i) - y_j^(i)_ref) (the error of a closed path's
-    output wrapped into half its period), w = D^-1 (v - b)."""
+    time t for z = (state, path coordinates, the formulas' parameters) and `numbers`: the
+    gains (TOTAL, output after output), then the references' numbers: v_j = y_j^(r_j)_ref -
+    sum_i k_ji (y_j^(i) - y_j^(i)_ref) (the error of a closed path's output wrapped into
+    half its period), w = D^-1 (v - b)."""
     values = tfl_all(z)
-    tt = np.empty(1)
+    tt = np.empty(1 + numbers.size - TOTAL)
     tt[0] = t
+    tt[1:] = numbers[TOTAL:]
     refs = references(tt)
+    gains = numbers[:TOTAL]
     v = np.empty(M)
     k, r0 = 0, 0
     for j in range(M):

@@ -56,7 +56,7 @@ from cvdrake.signals import Concatenate
 
 __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend",
            "VirtualOutput", "TransverseFeedbackLinearization", "TFLController",
-           "constant_speed_reference"]
+           "Reference", "constant_speed_reference"]
 
 
 # the kernel glue of `coordinate_kernel`
@@ -558,14 +558,36 @@ class TransverseFeedbackLinearization:
                                          else ""))
 
 
+@dataclass(eq=False)
+class Reference:
+    """A reference for one output of a `TFLController` whose numbers are data: `of(t,
+    numbers)` -> the reference and its r_j derivatives (r_j + 1 values), written for any
+    scalar type (float t and numbers, or symbolic ones: a kernel takes the numbers as an
+    input, so another speed or profile compiles nothing); `numbers` its float values.
+    Calling it gives `of(t, numbers)`."""
+
+    of: object
+    numbers: np.ndarray
+
+    def __post_init__(self):
+        self.numbers = np.asarray(self.numbers, float).reshape(-1)
+
+    def __call__(self, t):
+        values = self.of(t, self.numbers)
+        return np.array(values, dtype=float if isinstance(t, (int, float)) else object)
+
+
+def _constant_speed(order):
+    def of(t, numbers):
+        start, speed = numbers[0], numbers[1]
+        return [start + speed * t] + [speed] * min(order, 1) + [0.0] * (order - 1)
+    return of
+
+
 def constant_speed_reference(speed, order, start=0.0):
     """Reference for a tangential chain of length `order`: position `start + speed t`,
-    speed `speed`, higher derivatives 0 (returns fn(t) -> order + 1 values; a symbolic t
-    gives formulas)."""
-    def ref(t):
-        out = [start + speed * t] + [speed] * min(order, 1) + [0.0] * (order - 1)
-        return np.array(out, dtype=float if isinstance(t, (int, float)) else object)
-    return ref
+    speed `speed`, higher derivatives 0 (a `Reference`, numbers (start, speed))."""
+    return Reference(_constant_speed(order), [start, speed])
 
 
 class TFLController(LeafSystem):
@@ -576,8 +598,9 @@ class TFLController(LeafSystem):
     ``auxiliary`` (m): v. With `period` [s] the law is sampled (held between samples, at
     `offset`); with `period=None` it is evaluated continuously.
     `gains`: per output the r_j gains (k_1 on y_j, ..., k_r on y_j^(r-1)); `references`:
-    per output None (regulate to 0) or fn(t) -> r_j + 1 values (the reference and its
-    derivatives, the last one the feedforward); `periods`: per output None, or the length
+    per output None (regulate to 0), a `Reference` (its numbers data of a kernel) or fn(t)
+    -> r_j + 1 values (the reference and its derivatives, the last one the feedforward;
+    a kernel compiles in the numbers of such a function); `periods`: per output None, or the length
     of a closed path (errors of that output are wrapped into half a period); `guard`:
     fn(x, t) raising ValueError with one line where the state is outside the law's domain
     (e.g. a chart's singularity), checked before every evaluation; a guard whose domain is a
@@ -652,16 +675,31 @@ class TFLController(LeafSystem):
         if self.guard is not None:
             self.guard(x, t)
         w, chains, v, det, b_finite = self._algorithms.tfl_command(
-            float(t), self.tfl.point(x), np.concatenate(self.gains))
+            float(t), self.tfl.point(x), self.command_numbers)
         self.tfl.check_decoupling(det, b_finite, t=t)
         return w, chains, v
 
+    @property
+    def command_numbers(self) -> np.ndarray:
+        """What `cvdrake.sampled.tfl_command` takes besides t and z: the gains, output after
+        output, then the numbers of the references that are `Reference`s, in order."""
+        return np.concatenate([*self.gains, *(ref.numbers for ref in self.references
+                                              if isinstance(ref, Reference))])
+
     def _targets(self, tt):
-        """The references at time tt[0], output after output (r_j + 1 values each: zeros
-        for None)."""
-        return np.concatenate([np.zeros(r + 1) if ref is None else
-                               np.asarray(ref(float(tt[0])), float)
-                               for ref, r in zip(self.references, self.tfl.relative_degree)])
+        """The references at time tt[0] with their numbers tt[1:] (`command_numbers`' part
+        after the gains), output after output (r_j + 1 values each: zeros for None)."""
+        t, values, k = float(tt[0]), [], 1
+        for ref, r in zip(self.references, self.tfl.relative_degree):
+            if ref is None:
+                values.append(np.zeros(r + 1))
+            elif isinstance(ref, Reference):
+                numbers = tt[k:k + ref.numbers.size]
+                k += ref.numbers.size
+                values.append(np.asarray(ref.of(t, numbers), float))
+            else:
+                values.append(np.asarray(ref(t), float))
+        return np.concatenate(values)
 
     def _law(self, context):
         x = self.get_input_port(0).Eval(context)

@@ -66,7 +66,7 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 # estimate, covariance (row-major), innovation, NIS, the measurement y, then (not shown)
 # the NIS count, whether the EKF's first update (a correction only) is made, the state at
 # the law's instant, the EKF's solve and the law's det D as the guards read them, whether
-# b is finite, and the parameters: the gains (TOTAL), the EKF's Q (NE * NE) and R (NP *
+# b is finite, and the parameters: the law's gains and its references' numbers (NCOMMAND), the EKF's Q (NE * NE) and R (NP *
 # NP), its stops (NES rows) and the car's (NTS rows) (rows: state, input, lo, hi).
 
 def rate(t, x, w, P):
@@ -141,7 +141,7 @@ def control(t, s, coordinates):
     else:
         z[:NX] = s[XC:XC + NX]
     z[NX:NX + NZ] = tfl_coordinates(z[:NX]) if KERNEL_COORDINATES else coordinates
-    w, chains, v, det, b_finite = tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
+    w, chains, v, det, b_finite = tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy())
     out[DET] = det
     out[B_FINITE] = 1.0 if b_finite else 0.0
     out[W:W + M] = w
@@ -215,9 +215,8 @@ class CarLoopKernel(LeafSystem):
                 Expression(car.inputs[_STEERING_INPUT])):
             raise FastEngineUnavailable("the fast engine's steering stop needs x4' = w2")
         functions = [("truth_rhs", car.derivatives, car.variables)]
-        gains = np.concatenate(controller.gains)
-        total = len(gains)
         law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
+        total = law_constants["TOTAL"]
         functions += law_functions
         nz = len(self.tfl.coordinates)
         coordinates = self.tfl.coordinate_kernel()
@@ -261,14 +260,14 @@ class CarLoopKernel(LeafSystem):
             else np.zeros((0, 4))
         # the numbers a user sets, data of the kernel rather than compiled in
         with_ekf = ekf is not None
-        self._parameters = Layout([("gains", total),
+        self._parameters = Layout([("command", law_constants["NCOMMAND"]),
                                    ("law", len(self.tfl.parameter_values)),
                                    ("ekf_q", ne * ne if with_ekf else 0),
                                    ("ekf_r", p * p if with_ekf else 0),
                                    ("ekf_stops", ekf_stops.size),
                                    ("truth_stops", car_stops.size)])
         self._parameter_values = np.concatenate([
-            gains, self.tfl.parameter_values,
+            controller.command_numbers, self.tfl.parameter_values,
             *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
             ekf_stops.ravel(), car_stops.ravel()])
         record = Layout(layout + [("beyond", 1), ("started", 1), ("at_law", nx),
@@ -293,7 +292,7 @@ class CarLoopKernel(LeafSystem):
             "REFINE": REFINE, "HAS_EKF": ekf is not None, **law_constants,
             "NES": len(ekf_stops), "NTS": len(car_stops),
             "NPL": len(self.tfl.parameter_values),
-            **self._parameters.constants({"gains": "P_GAINS", "law": "P_LAW", "ekf_q": "EKF_Q",
+            **self._parameters.constants({"command": "P_COMMAND", "law": "P_LAW", "ekf_q": "EKF_Q",
                                           "ekf_r": "EKF_R", "ekf_stops": "EKF_STOPS",
                                           "truth_stops": "TRUTH_STOPS"}),
             **record.constants({

@@ -70,7 +70,8 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 # tfl_command and tfl_coordinates (`cvdrake.diagrams.fast_law`, `TFL.coordinate_kernel`).
 # x = (core state (NC), zeta1, zeta2). State: [T0, x at T0 + k T (k = 0..NB, NX each), NB
 # records (REC each: the holds after sample k's update), the first sample whose checks
-# fail (NB: none), the parameters P (the gains (TOTAL) at P_GAINS, the law's model
+# fail (NB: none), the parameters P (the law's gains and
+# its references' numbers (NCOMMAND) at P_COMMAND, the law's model
 # parameters (NPL) at P_LAW, the smallest |det D| the law takes at P_SINGULAR, the truth's
 # core parameters (NPC) at P_CORE, the allocation's numbers at P_ALLOC (= ALLOC_AT), the
 # thrust sensor's at P_THRUST, the RK4 steps per sample at P_SUBSTEPS, the input map
@@ -168,7 +169,7 @@ def tfl_law(t, zl, P):
     z[0:NL] = zl
     z[NL:NL + NZ] = tfl_coordinates(zl)
     z[NL + NZ:] = P[P_LAW:P_LAW + NPL]
-    return tfl_command(t, z, P[P_GAINS:P_GAINS + TOTAL].copy())
+    return tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy())
 
 
 def law_sample(t, zl, record, P):
@@ -396,14 +397,14 @@ class CVLoopKernel(BlockKernel):
         if substeps is None:
             substeps = sample_substeps(vehicle, self.period)
         self.substeps = int(substeps)
-        self._parameters = Layout([("P_GAINS", total),
+        self._parameters = Layout([("P_COMMAND", law_constants["NCOMMAND"]),
                                    ("P_LAW", len(self.tfl.parameter_values)),
                                    ("P_SINGULAR", 1), ("P_CORE", len(core.parameter_values)),
                                    ("P_ALLOC", len(allocation_numbers)),
                                    ("P_THRUST", len(thrust_numbers)), ("P_SUBSTEPS", 1),
                                    ("P_INPUT_MAP", 4 * m)])
         self._parameter_values = np.concatenate([
-            np.concatenate(controller.gains), self.tfl.parameter_values,
+            controller.command_numbers, self.tfl.parameter_values,
             [SINGULAR_RATIO * self.tfl.det_scale], core.parameter_values,
             allocation_numbers, thrust_numbers, [self.substeps], input_map.ravel()])
         state = Layout([("T0", 1), ("XS", (_BLOCK + 1) * nx), ("RECS", _BLOCK * rec),

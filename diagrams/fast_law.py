@@ -14,6 +14,7 @@ import numpy as np
 from pydrake.symbolic import Expression, Variable
 
 from cvdrake.sampled import SOURCES
+from cvdrake.tfl import Reference
 from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line
 
 __all__ = ["law_kernel", "coordinate_kernel"]
@@ -21,7 +22,8 @@ __all__ = ["law_kernel", "coordinate_kernel"]
 
 # The law's algorithm is `cvdrake.sampled.tfl_command` (with `matmul`, `lu_solve`, `wrap`),
 # the reference's own; its slots here: tfl_all([x, coordinates]) -> [chains (TOTAL), b (M),
-# D (M * M)], generated; references([t]) -> per output r_j + 1 values, generated.
+# D (M * M)], generated; references([t, the references' numbers]) -> per output r_j + 1
+# values, generated.
 _GLUE_SOURCES = tuple(SOURCES[n] for n in ("matmul", "lu_solve", "wrap", "tfl_command"))
 
 
@@ -39,25 +41,34 @@ def coordinate_kernel(tfl):
 def law_kernel(controller):
     """(functions, glue, constants, imports) for `cvdrake.kernels.kernel_module`: the law
     of the `TFLController` `controller` as the module doc says (`tfl_command`, with `matmul`
-    and `lu_solve`); constants M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS; `tfl_all` imported
-    from the engine's compiled kernel (`TransverseFeedbackLinearization.compile_kernel`), or
-    its source in the glue where there is none. FastEngineUnavailable where a reference has
+    and `lu_solve`); constants M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS, NCOMMAND (the
+    size of its numbers, `controller.command_numbers`, data of the kernel); `tfl_all`
+    imported from the engine's compiled kernel (`TransverseFeedbackLinearization.
+    compile_kernel`), or its source in the glue where there is none. FastEngineUnavailable where a reference has
     no symbolic form."""
     tfl = controller.tfl
     t = Variable("t")
-    refs = []
-    for ref, r, output in zip(controller.references, tfl.relative_degree, tfl.outputs):
+    refs, numbers = [], []
+    for j, (ref, r, output) in enumerate(zip(controller.references, tfl.relative_degree,
+                                             tfl.outputs)):
         try:
-            values = np.zeros(r + 1, dtype=object) if ref is None else \
-                np.asarray(ref(t), dtype=object)
+            if isinstance(ref, Reference):
+                own = [Variable(f"reference{j + 1}_{k + 1}") for k in range(ref.numbers.size)]
+                numbers += own
+                values = np.asarray(ref.of(t, np.array(own, dtype=object)), dtype=object)
+            else:
+                values = np.zeros(r + 1, dtype=object) if ref is None else \
+                    np.asarray(ref(t), dtype=object)
             refs.extend(e if isinstance(e, Expression) else Expression(e) for e in values)
         except (TypeError, ValueError, RuntimeError) as err:
             raise FastEngineUnavailable(f"the reference of the output {output.name!r} has no "
                                         f"symbolic form ({_first_line(err)})") from None
-    functions = [("references", np.array(refs, dtype=object), [t])]
+    # the references' numbers: inputs of the formulas, after t (`tfl_command`'s numbers)
+    functions = [("references", np.array(refs, dtype=object), [t, *numbers])]
     constants = {"M": len(tfl.relative_degree), "TOTAL": sum(tfl.relative_degree),
                  "RELATIVE_DEGREE": np.array(tfl.relative_degree, float),
-                 "OUTPUT_PERIODS": np.array([per or 0.0 for per in controller.periods], float)}
+                 "OUTPUT_PERIODS": np.array([per or 0.0 for per in controller.periods], float),
+                 "NCOMMAND": len(controller.command_numbers)}
     if tfl.kernel is not None:
         return functions, _GLUE_SOURCES, constants, {"tfl_all": tfl.kernel}
     return functions, _GLUE_SOURCES + (tfl.kernel_source,), constants, {}

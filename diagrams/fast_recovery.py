@@ -351,13 +351,13 @@ class FaultRecoveryKernel(BlockKernel):
         self._parameters = Layout([
             ("P_INNER", len(inner_form.parameter_values)),
             ("P_OUTER", len(outer_parameters)), ("P_CORE", len(core.parameter_values)),
-            ("P_GAINS", total), ("P_LAW", len(tfl.parameter_values)), ("P_SINGULAR", 1),
+            ("P_COMMAND", law_constants["NCOMMAND"]), ("P_LAW", len(tfl.parameter_values)), ("P_SINGULAR", 1),
             *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1),
             ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1), ("P_INPUT_MAP", 12)])
         self.substeps = sample_substeps(vehicle, self.period)
         self.parameters = np.concatenate([
             inner_form.parameter_values, outer_parameters, core.parameter_values,
-            np.concatenate(law.gains), tfl.parameter_values,
+            law.command_numbers, tfl.parameter_values,
             [SINGULAR_RATIO * tfl.det_scale],
             [detector.threshold, detector.persistence, detector.latency, detector.model_step,
              detector.params.motor_speed_per_pwm], [vehicle.motors.failure_time],
@@ -382,7 +382,7 @@ class FaultRecoveryKernel(BlockKernel):
             "NP_LAW": len(inner_form.parameter_values), "NP_OUTER": len(outer_parameters),
             "NP_CORE": len(core.parameter_values), "CORE_AT": p["P_CORE"],
             "NP_TRAJ": 0, "TRAJ_AT": p["P_CORE"], "NP_REF": 0, "REF_AT": p["P_CORE"],
-            "NT": 0, "ESTIMATOR": 0, "NF": 0, "NP_FILTER": 0, "FILTER_AT": p["P_GAINS"],
+            "NT": 0, "ESTIMATOR": 0, "NF": 0, "NP_FILTER": 0, "FILTER_AT": p["P_COMMAND"],
             "HAS_OUTER_LOOP": True, "OUTER_OFFSET": outer_offset,
             "HAS_NOISE": "noise" in noise, "HAS_MOTOR_NOISE": "motor_noise" in noise,
             "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core),
@@ -391,7 +391,7 @@ class FaultRecoveryKernel(BlockKernel):
             "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
             # the chapter-5 law's (`cvdrake.diagrams.fast_cv`) and the detector's
             "NZ": len(tfl.coordinates), "NPL": len(tfl.parameter_values),
-            **{name: p[name] for name in ("P_GAINS", "P_LAW", "P_SINGULAR", "P_FAILURE",
+            **{name: p[name] for name in ("P_COMMAND", "P_LAW", "P_SINGULAR", "P_FAILURE",
                                           *_DETECTOR_NUMBERS)},
             **fast_cv.guard_constants(law), **law_constants, **coordinates.constants,
             "ND": DETECTOR_STATE_SIZE,

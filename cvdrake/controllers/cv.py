@@ -27,8 +27,10 @@ import numpy as np
 from cvdrake.params import RigidBodyParams
 from cvdrake.paths import Path
 from cvdrake.plants import EulerRigidBodyPlant
+from cvdrake.scalar import cos, sin
 from cvdrake.tfl import (
     ControlAffineForm,
+    Reference,
     TFLController,
     TransverseFeedbackLinearization,
     VirtualOutput,
@@ -132,69 +134,102 @@ def _segments(segments, name):
 
 def _piecewise(times, pieces, t):
     """pieces(k, t) on [times[k], times[k + 1]) (the first piece also before times[0]): for
-    a float t the values, for a symbolic t formulas (`if_then_else` over the pieces, so a
-    kernel generated from them switches where the float version does)."""
-    if isinstance(t, (int, float, np.floating, np.integer)):
-        k = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+    a float t the values, for a symbolic t (or symbolic `times`) formulas (`if_then_else`
+    over the pieces, so a kernel generated from them switches where the float version
+    does)."""
+    if isinstance(t, (int, float, np.floating, np.integer)) and \
+            all(isinstance(v, (float, np.floating)) for v in times):
+        k = max(int(np.searchsorted(np.asarray(times, float), t, side="right")) - 1, 0)
         return np.array(pieces(k, t), dtype=float)
     from pydrake.symbolic import if_then_else
 
     value = list(pieces(0, t))
     for k in range(1, len(times)):
-        later = t >= float(times[k])
+        later = t >= times[k]
         value = [if_then_else(later, new, old) for new, old in zip(pieces(k, t), value)]
     return np.array(value, dtype=object)
+
+
+def _speed_pieces(count):
+    """`Reference.of` of `speed_profile` with `count` segments: numbers (t_0..t_{n-1},
+    v_0..v_{n-1}, start)."""
+    def of(t, numbers):
+        times, speeds, start = numbers[:count], numbers[count:2 * count], numbers[2 * count]
+        positions = [start]
+        for k in range(count - 1):
+            positions.append(positions[-1] + (times[k + 1] - times[k]) * speeds[k])
+
+        def piece(k, tt):
+            return (positions[k] + speeds[k] * (tt - times[k]), speeds[k] + 0.0 * tt,
+                    0.0 * tt, 0.0 * tt, 0.0 * tt)
+
+        return _piecewise(times, piece, t)
+    return of
 
 
 def speed_profile(segments, start=0.0):
     """Reference for eta1 (order 4) at piecewise-constant speeds: `segments` =
     [(0, v0), (t1, v1), ...] [s, m/s], v_k from t_k on; the position is `start` plus the
     integral of the speed (used only with k1 > 0), the higher derivatives 0 (the steps are
-    not smoothed). §4.5: [(0, 1), (20, 0), (40, -1)]. A symbolic t gives formulas."""
+    not smoothed). §4.5: [(0, 1), (20, 0), (40, -1)]. A `Reference` (its numbers: the
+    times, the speeds, `start`)."""
     pts = _segments(segments, "speed_profile")
-    times, speeds = pts[:, 0], pts[:, 1]
-    positions = start + np.concatenate([[0.0], np.cumsum(np.diff(times) * speeds[:-1])])
+    return Reference(_speed_pieces(len(pts)), [*pts[:, 0], *pts[:, 1], start])
 
-    def piece(k, t):
-        return (positions[k] + speeds[k] * (t - times[k]), speeds[k] + 0.0 * t, 0.0 * t,
-                0.0 * t, 0.0 * t)
 
-    return lambda t: _piecewise(times, piece, t)
+def _acceleration_pieces(count):
+    """`Reference.of` of `acceleration_profile` with `count` segments: numbers (t_0..,
+    a_0.., start, speed)."""
+    def of(t, numbers):
+        times, accels = numbers[:count], numbers[count:2 * count]
+        speeds, positions = [numbers[2 * count + 1]], [numbers[2 * count]]
+        for k in range(count - 1):
+            dt = times[k + 1] - times[k]
+            positions.append(positions[-1] + speeds[-1] * dt + 0.5 * accels[k] * dt ** 2)
+            speeds.append(speeds[-1] + dt * accels[k])
+
+        def piece(k, tt):
+            d = tt - times[k]
+            return (positions[k] + speeds[k] * d + 0.5 * accels[k] * d * d,
+                    speeds[k] + accels[k] * d, accels[k] + 0.0 * tt, 0.0 * tt, 0.0 * tt)
+
+        return _piecewise(times, piece, t)
+    return of
 
 
 def acceleration_profile(segments, start=0.0, speed=0.0):
     """Reference for eta1 at piecewise-constant accelerations `segments` = [(0, a0), (t1,
-    a1), ...] [s, m/s^2] (with k1 = k2 = 0), from `start` [m] at `speed` [m/s]. A symbolic
-    t gives formulas."""
+    a1), ...] [s, m/s^2] (with k1 = k2 = 0), from `start` [m] at `speed` [m/s]. A
+    `Reference` (its numbers: the times, the accelerations, `start`, `speed`)."""
     pts = _segments(segments, "acceleration_profile")
-    times, accels = pts[:, 0], pts[:, 1]
-    dt = np.diff(times)
-    speeds = speed + np.concatenate([[0.0], np.cumsum(dt * accels[:-1])])
-    positions = start + np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt
-                                                         + 0.5 * accels[:-1] * dt ** 2)])
+    return Reference(_acceleration_pieces(len(pts)), [*pts[:, 0], *pts[:, 1], start, speed])
 
-    def piece(k, t):
-        d = t - times[k]
-        return (positions[k] + speeds[k] * d + 0.5 * accels[k] * d * d,
-                speeds[k] + accels[k] * d, accels[k] + 0.0 * t, 0.0 * t, 0.0 * t)
 
-    return lambda t: _piecewise(times, piece, t)
+def _point(t, numbers):
+    return [numbers[0], 0.0, 0.0, 0.0, 0.0]
 
 
 def path_point(value):
-    """Reference for eta1: stop at the arc length `value` [m] (point stabilisation, k1 > 0)."""
-    value = float(value)
-    return lambda t: np.array([value, 0.0, 0.0, 0.0, 0.0])
+    """Reference for eta1: stop at the arc length `value` [m] (point stabilisation, k1 >
+    0); a `Reference` (its number: `value`)."""
+    return Reference(_point, [float(value)])
+
+
+def _constant_yaw(t, numbers):
+    return [numbers[0], 0.0, 0.0]
+
+
+def _sine_yaw(t, numbers):
+    a, w = numbers[0], numbers[1]
+    return [a * sin(w * t), a * w * cos(w * t), -a * w * w * sin(w * t)]
 
 
 def yaw_reference(kind=0.0, amplitude=1.0, frequency=1.0):
     """Reference for eta2 = psi (order 2): a constant angle `kind` [rad], "sine" (amplitude
-    [rad] sin(frequency [rad/s] t), §4.5 uses sin t), or any fn(t) -> (psi, psi', psi'')."""
+    [rad] sin(frequency [rad/s] t), §4.5 uses sin t), each a `Reference` (its numbers: the
+    angle; amplitude and frequency), or any fn(t) -> (psi, psi', psi'')."""
     if callable(kind):
         return kind
     if kind == "sine":
-        a, w = float(amplitude), float(frequency)
-        return lambda t: np.array([a * np.sin(w * t), a * w * np.cos(w * t),
-                                   -a * w * w * np.sin(w * t)])
-    psi = float(kind)
-    return lambda t: np.array([psi, 0.0, 0.0])
+        return Reference(_sine_yaw, [float(amplitude), float(frequency)])
+    return Reference(_constant_yaw, [float(kind)])
