@@ -21,7 +21,7 @@ scenarios), refusing unknown kinds with the list of known ones (`PATH_KINDS`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -50,12 +50,16 @@ class PathCoordinate:
 class CoordinateKernel:
     """How a numba kernel computes path coordinates without Python: `functions` ((name,
     formulas, variables) for `cvdrake.kernels.kernel_module`), `glue` (sources) and
-    `constants` defining `path_coordinates(y)` -> the coordinates' values at the float
-    point y, the numbers `PathCoordinate.value` gives."""
+    `constants` (structure: sizes, whether the curve is closed) defining
+    `path_coordinates(y, data)` -> the coordinates' values at the float point y, the
+    numbers `PathCoordinate.value` gives; `data`: the float vector it reads (the path's
+    numbers, its grid and arc-length table, its grid's points and domain), an input of
+    the kernel, so another path of the same kind compiles nothing."""
 
     functions: tuple
     glue: tuple
     constants: dict
+    data: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -68,35 +72,43 @@ class TangentialOutput:
     kernel: CoordinateKernel | None = None
 
 
-def arclength_at(lam):
-    """Kernel glue: `Path.arclength` (the table, then the Gauss-Legendre rule)."""
-    k = min(max(int(np.searchsorted(PATH_GRID, lam)) - 1, 0), PATH_GRID.size - 2)
-    ab = np.empty(2)
-    ab[0] = PATH_GRID[k]
+def arclength_at(lam, data):
+    """Kernel glue: `Path.arclength` (the table, then the Gauss-Legendre rule) on the path's
+    data (`CoordinateKernel.data`)."""
+    grid = data[PATH_NQ:PATH_NQ + PATH_NG]
+    k = min(max(int(np.searchsorted(grid, lam)) - 1, 0), PATH_NG - 2)
+    ab = np.empty(2 + PATH_NQ)
+    ab[0] = grid[k]
     ab[1] = lam
-    return PATH_GRID_ARC[k] + path_segment(ab)[0]
+    ab[2:] = data[:PATH_NQ]
+    return data[PATH_NQ + PATH_NG + k] + path_segment(ab)[0]
 
 
-def arclength_at_parameter(y):
+def arclength_at_parameter(y, data):
     """Kernel glue: the arc length at the parameter map's value."""
+    z = np.empty(PATH_DIM + PATH_NQ)
+    z[:PATH_DIM] = y
+    z[PATH_DIM:] = data[:PATH_NQ]
     out = np.empty(1)
-    out[0] = arclength_at(path_parameter(y)[0])
+    out[0] = arclength_at(path_parameter(z)[0], data)
     return out
 
 
-def closest_point_coordinates(y):
+def closest_point_coordinates(y, data):
     """Kernel glue: (varpi(y), the arc length there), as `Path.closest_parameter` finds it
     (the nearest grid point, then Newton on <sigma - y, sigma'> = 0)."""
+    at = PATH_NQ + 2 * PATH_NG  # the grid's points, then the domain (lo, hi)
     best, nearest = 0, np.inf
-    for i in range(PATH_GRID.size):
+    for i in range(PATH_NG):
         d = 0.0
         for k in range(PATH_DIM):
-            e = PATH_GRID_PTS[i, k] - y[k]
+            e = data[at + i * PATH_DIM + k] - y[k]
             d += e * e
         if d < nearest:
             best, nearest = i, d
-    lam = PATH_GRID[best]
-    z = np.empty(1)
+    lam = data[PATH_NQ + best]
+    z = np.empty(1 + PATH_NQ)
+    z[1:] = data[:PATH_NQ]
     for _ in range(30):
         z[0] = lam
         c = path_curve(z)
@@ -112,17 +124,19 @@ def closest_point_coordinates(y):
         if abs(step) < 1e-13:
             break
     if PATH_CLOSED:
-        lam = PATH_LO + (lam - PATH_LO) % (PATH_HI - PATH_LO)
+        lo, hi = data[at + PATH_NG * PATH_DIM], data[at + PATH_NG * PATH_DIM + 1]
+        lam = lo + (lam - lo) % (hi - lo)
     out = np.empty(2)
     out[0] = lam
-    out[1] = arclength_at(lam)
+    out[1] = arclength_at(lam, data)
     return out
 
 
 _GLUE_PARAMETER = glue_sources([arclength_at, arclength_at_parameter]) + (
-    "def path_coordinates(y):\n    return arclength_at_parameter(y)\n",)
+    "def path_coordinates(y, data):\n    return arclength_at_parameter(y, data)\n",)
 _GLUE_CLOSEST = glue_sources([arclength_at, closest_point_coordinates]) + (
-    "def path_coordinates(y):\n    return closest_point_coordinates(y)\n",)
+    "def path_coordinates(y, data):\n    return closest_point_coordinates(y, data)\n",)
+_GRID_POINTS = 401  # the grid of the closest-point search and of the arc-length table
 
 
 class Path:
@@ -138,9 +152,12 @@ class Path:
     `parameter(y)` (optional closed form of a parameter map near the curve, e.g. y1 for a
     graph over y1: then the tangential function is the arc length at that parameter, which
     agrees with the closest point's on the curve and keeps the formulas small); `name`;
-    `planar` (optional closed forms of the §7.2 outer loop, see `functions`, as (their
-    factory `make(numbers)` -> fn(x, y), the path's numbers); the thesis' paths have
-    them); `kind` (what the path is: "circle", "line", "sinusoid" or "curve");
+    `numbers` (optional: the path's numbers, a float vector; then `sigma`, `s`,
+    `tangential` and `parameter` take them as a second argument, and the formulas for
+    the engine may keep them as variables, `number_variables`, whose values a kernel takes
+    as data); `planar` (optional closed forms of the §7.2 outer loop, see `functions`: their
+    factory `make(numbers)` -> fn(x, y) over the path's `numbers`; the thesis' planar paths
+    have them); `kind` (what the path is: "circle", "line", "sinusoid" or "curve");
     `distance(y)` (optional closed form of the distance for a float point y, signed by s_1
     for a planar path).
     Construction checks regularity, `s o sigma = 0` and rank(ds) = n - 1 on 200 points of
@@ -148,7 +165,7 @@ class Path:
     """
 
     def __init__(self, sigma, s, *, domain, closed=False, tangential=None, parameter=None,
-                 name="path", planar=None, kind="curve", distance=None):
+                 name="path", numbers=None, planar=None, kind="curve", distance=None):
         lo, hi = (float(d) for d in domain)
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
             raise ValueError(f"{name}: domain must be a finite interval (lo < hi), got {domain}")
@@ -156,24 +173,30 @@ class Path:
         self.kind = str(kind)
         self._track = None  # compiled on the first `distance_check`
         self._batch = None  # compiled on the first `distances`
-        self._planar_of, self.closed_form_numbers = planar if planar is not None \
-            else (None, np.zeros(0))
-        self._planar = None if planar is None else self._planar_of(self.closed_form_numbers)
+        if numbers is None:  # the functions of one argument: a path without numbers
+            numbers = ()
+            sigma, s, tangential, parameter = (
+                None if fn is None else (lambda arg, q, fn=fn: fn(arg))
+                for fn in (sigma, s, tangential, parameter))
+        self.numbers = np.asarray(numbers, float).reshape(-1)
+        self.number_variables = np.array([Variable(f"path{k + 1}")
+                                          for k in range(self.numbers.size)], dtype=object)
+        self._sigma_of, self._s_of = sigma, s
+        self._tangential_of, self._parameter_of = tangential, parameter
+        self._planar_of = planar
+        self._planar = None if planar is None else planar(self.numbers)
         self._distance_fn = distance
         lam = Variable("lambda")
-        sig = np.array([_expr(e) for e in np.atleast_1d(sigma(lam))])
+        sig = np.array([_expr(e) for e in np.atleast_1d(sigma(lam, self.numbers))])
         self.dim = len(sig)
         if self.dim not in (2, 3):
             raise ValueError(f"{name}: sigma must map into R^2 or R^3, got {self.dim} entries")
         y = np.array([Variable(f"y{k + 1}") for k in range(self.dim)])
-        s_expr = np.array([_expr(e) for e in np.atleast_1d(s(y))])
+        s_expr = np.array([_expr(e) for e in np.atleast_1d(s(y, self.numbers))])
         if len(s_expr) != self.dim - 1:
             raise ValueError(f"{name}: s must have {self.dim - 1} entries for a curve in "
                              f"R^{self.dim}, got {len(s_expr)}")
-        self._sigma_fn, self._s_fn = sigma, s
         self._lam, self._sig, self._y = lam, sig, y
-        self._tangential_fn = tangential
-        self._parameter_fn = parameter
         d1 = np.array([e.Differentiate(lam) for e in sig])
         d2 = np.array([e.Differentiate(lam) for e in d1])
         self._d1, self._d2 = d1, d2
@@ -181,19 +204,29 @@ class Path:
         self._s = compile_expressions(s_expr, list(y), name="s")
         self._s_expr = s_expr
         self._ds = compile_expressions(Jacobian(s_expr, y), list(y), name="ds")
+        # the curve with its numbers as variables: the kernel forms' formulas
+        q = list(self.number_variables)
+        sig_q = self._curve_of(lam, self.number_variables)
+        d1_q = np.array([e.Differentiate(lam) for e in sig_q])
+        self._curve_formula = (np.concatenate([sig_q, d1_q, np.array(
+            [e.Differentiate(lam) for e in d1_q])]), [lam, *q])
         # the 16-point Gauss-Legendre rule of the arc length over [a, b] as one formula
         a, b = Variable("a"), Variable("b")
         mid, half = 0.5 * (a + b), 0.5 * (b - a)
-        speed = sqrt(d1 @ d1)
+        speed = sqrt(d1_q @ d1_q)
         self._segment_formula = (np.array([half * sum(
-            float(w) * speed.Substitute({lam: mid + half * float(q)})
-            for q, w in zip(_GL_NODES, _GL_WEIGHTS))]), [a, b])
+            float(w) * speed.Substitute({lam: mid + half * float(node)})
+            for node, w in zip(_GL_NODES, _GL_WEIGHTS))]), [a, b, *q])
         self._gauss = compile_expressions(*self._segment_formula, name="segment")
-        self._grid = np.linspace(*self.domain, 401)
+        self._grid = np.linspace(*self.domain, _GRID_POINTS)
         self._grid_pts = np.array([self._curve([g])[0] for g in self._grid])
         self._grid_arc = np.concatenate([[0.0], np.cumsum(
             [self._segment(a, b) for a, b in zip(self._grid[:-1], self._grid[1:])])])
         self._check()
+
+    def _curve_of(self, lam, numbers):
+        """sigma(lam) as formulas, with `numbers` (floats or variables) for the path's."""
+        return np.array([_expr(e) for e in np.atleast_1d(self._sigma_of(lam, numbers))])
 
     # numeric functions ------------------------------------------------------------------
     def sigma(self, lam):
@@ -212,7 +245,7 @@ class Path:
         return float(self._grid_arc[k] + self._segment(self._grid[k], lam))
 
     def _segment(self, a, b):
-        return float(self._gauss([a, b])[0])
+        return float(self._gauss([a, b, *self.numbers])[0])
 
     # implements: (4.15) -- varpi
     def closest_parameter(self, y):
@@ -335,9 +368,9 @@ class Path:
     def functions(self, x, y, numbers=None):
         """(alpha1, grad1, hess1, alpha2, grad2, hess2) at (x, y) (module doc), scalar-generic;
         grads (2,), hessians (2, 2) as nested tuples; with `numbers` (any scalar type) in
-        place of its `closed_form_numbers` (the circle's radius and centre, the line's point
-        and unit direction, the sinusoid's amplitude, wavenumber and centre). ValueError
-        for a path without them."""
+        place of the path's `numbers` (the circle's radius and centre, the line's point,
+        unit direction and domain start, the sinusoid's amplitude, wavenumber and centre).
+        ValueError for a path without them."""
         if self._planar is None:
             raise ValueError(f"{self.name}: no closed-form transversal and tangential functions "
                              "(build the path with Path.circle, Path.line or Path.sinusoid)")
@@ -373,23 +406,31 @@ class Path:
         return np.array([self.sigma(lam)[0] for lam in np.linspace(*self.domain, count)])
 
     # formulas for the engine ----------------------------------------------------------------
-    def transversal_outputs(self, y):
-        """s(y) for symbolic y: the transversal virtual outputs alpha = s o h."""
-        return np.array([_expr(e) for e in np.atleast_1d(self._s_fn(np.asarray(y)))])
+    def transversal_outputs(self, y, numbers=None):
+        """s(y) for symbolic y: the transversal virtual outputs alpha = s o h; with
+        `numbers` (e.g. `number_variables`) in place of the path's."""
+        numbers = self.numbers if numbers is None else numbers
+        return np.array([_expr(e) for e in np.atleast_1d(self._s_of(np.asarray(y), numbers))])
 
-    def tangential_output(self, y) -> TangentialOutput:
+    def tangential_output(self, y, numbers=None) -> TangentialOutput:
         """The arc length at the closest point for symbolic y: the closed form if the path
         has one, else through the coordinates lambda = varpi(y) (gradient
         sigma'^T / (|sigma'|^2 - <y - sigma, sigma''>), by differentiating
-        <sigma(lambda) - y, sigma'(lambda)> = 0) and S = arclength(lambda)."""
+        <sigma(lambda) - y, sigma'(lambda)> = 0) and S = arclength(lambda); with `numbers`
+        (e.g. `number_variables`) in place of the path's in the formulas. The coordinates'
+        kernel form takes the path's numbers as data either way."""
         y = np.asarray(y)
-        if self._tangential_fn is not None:
-            return TangentialOutput(_expr(self._tangential_fn(y)))
-        if self._parameter_fn is not None:
+        numbers = self.numbers if numbers is None else numbers
+        if self._tangential_of is not None:
+            return TangentialOutput(_expr(self._tangential_of(y, numbers)))
+        q = self.number_variables
+        if self._parameter_of is not None:
             arc = Variable("arclength")
-            lam_y = _expr(self._parameter_fn(self._y))  # in the path's own y1..yn
-            lam_fn = compile_expressions([lam_y], list(self._y), name="parameter")
-            speed = sqrt(sum(_expr(e).Differentiate(self._lam) ** 2 for e in self._sig))
+            lam_y = _expr(self._parameter_of(self._y, numbers))  # in the path's own y1..yn
+            lam_fn = compile_expressions([_expr(self._parameter_of(self._y, self.numbers))],
+                                         list(self._y), name="parameter")
+            speed = sqrt(sum(e.Differentiate(self._lam) ** 2
+                             for e in self._curve_of(self._lam, numbers)))
             own = [speed.Substitute({self._lam: lam_y}) * lam_y.Differentiate(v)
                    for v in self._y]
 
@@ -398,13 +439,14 @@ class Path:
                 return np.array([g.Substitute(sub) for g in own])
 
             kernel = CoordinateKernel(
-                (("path_parameter", np.array([lam_y]), list(self._y)),
-                 ("path_segment", *self._segment_formula)),
-                _GLUE_PARAMETER, {"PATH_GRID": self._grid, "PATH_GRID_ARC": self._grid_arc})
+                (("path_parameter", np.array([_expr(self._parameter_of(self._y, q))]),
+                  [*self._y, *q]), ("path_segment", *self._segment_formula)),
+                _GLUE_PARAMETER, self._kernel_constants(),
+                np.concatenate([self.numbers, self._grid, self._grid_arc]))
             return TangentialOutput(arc, (PathCoordinate(
                 arc, lambda yv, known: self.arclength(float(lam_fn(yv)[0])), darc),), kernel)
         lam, arc = Variable("varpi"), Variable("arclength")
-        sig = np.array([_expr(e) for e in np.atleast_1d(self._sigma_fn(lam))])
+        sig = self._curve_of(lam, numbers)
         d1 = np.array([e.Differentiate(lam) for e in sig])
         d2 = np.array([e.Differentiate(lam) for e in d1])
 
@@ -416,15 +458,18 @@ class Path:
             return sqrt(d1 @ d1) * dlam(yy)
 
         kernel = CoordinateKernel(
-            (("path_curve", np.concatenate([self._sig, self._d1, self._d2]), [self._lam]),
-             ("path_segment", *self._segment_formula)),
-            _GLUE_CLOSEST,
-            {"PATH_GRID": self._grid, "PATH_GRID_ARC": self._grid_arc,
-             "PATH_GRID_PTS": self._grid_pts, "PATH_DIM": self.dim,
-             "PATH_CLOSED": self.closed, "PATH_LO": self.domain[0], "PATH_HI": self.domain[1]})
+            (("path_curve", *self._curve_formula), ("path_segment", *self._segment_formula)),
+            _GLUE_CLOSEST, self._kernel_constants(),
+            np.concatenate([self.numbers, self._grid, self._grid_arc, self._grid_pts.ravel(),
+                            self.domain]))
         return TangentialOutput(arc, (
             PathCoordinate(lam, lambda yv, known: self.closest_parameter(yv), dlam),
             PathCoordinate(arc, lambda yv, known: self.arclength(known[0]), darc)), kernel)
+
+    def _kernel_constants(self) -> dict:
+        """The structure the coordinates' kernel glue reads (`CoordinateKernel.constants`)."""
+        return {"PATH_NQ": self.numbers.size, "PATH_NG": _GRID_POINTS, "PATH_DIM": self.dim,
+                "PATH_CLOSED": self.closed}
 
     # construction checks ------------------------------------------------------------------
     def _check(self):
@@ -474,12 +519,16 @@ class Path:
             raise ValueError(f"circle path: radius must be > 0, got {radius}")
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise ValueError(f"circle path: center must be a finite 2-vector, got {center!r}")
-        path = cls(lambda l: [c[0] + r * cos(l / r), c[1] + r * sin(l / r)],
-                   lambda y: [(y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2 - r * r if quadratic
-                              else sqrt((y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2) - r],
+
+        def s(y, q):
+            dx, dy = y[0] - q[1], y[1] - q[2]
+            return [dx ** 2 + dy ** 2 - q[0] * q[0] if quadratic
+                    else sqrt(dx ** 2 + dy ** 2) - q[0]]
+
+        path = cls(lambda l, q: [q[1] + q[0] * cos(l / q[0]), q[2] + q[0] * sin(l / q[0])], s,
                    domain=(0.0, 2 * np.pi * r), closed=True,
-                   tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
-                   name=f"circle (r = {r:g})", planar=(_circle_functions, np.array([r, *c])),
+                   tangential=lambda y, q: q[0] * atan2(y[1] - q[2], y[0] - q[1]),
+                   name=f"circle (r = {r:g})", numbers=[r, *c], planar=_circle_functions,
                    kind="circle",
                    distance=lambda y: math.hypot(y[0] - c[0], y[1] - c[1]) - r)
         path.radius, path.center = r, c
@@ -487,7 +536,8 @@ class Path:
 
     @classmethod
     def line(cls, point=(0.0, 0.0), direction=(1.0, 0.0), domain=(-10.0, 10.0)):
-        """Straight line through `point` along `direction` in the plane, by arc length."""
+        """Straight line through `point` along `direction` in the plane, by arc length from
+        the start of `domain` (numbers: the point, the unit direction, the domain's start)."""
         p, d = np.asarray(point, float), np.asarray(direction, float)
         if p.shape != (2,) or not np.all(np.isfinite(p)):
             raise ValueError(f"line path: point must be a finite 2-vector, got {point!r}")
@@ -495,11 +545,11 @@ class Path:
             raise ValueError(f"line path: direction must be a non-zero 2-vector, got "
                              f"{direction!r}")
         d = d / np.linalg.norm(d)
-        path = cls(lambda l: [p[0] + l * d[0], p[1] + l * d[1]],
-                   lambda y: [d[0] * (y[1] - p[1]) - d[1] * (y[0] - p[0])],
-                   domain=domain, tangential=lambda y: d[0] * (y[0] - p[0])
-                   + d[1] * (y[1] - p[1]) - domain[0], name="line",
-                   planar=(_line_functions, np.array([*p, *d])), kind="line",
+        path = cls(lambda l, q: [q[0] + l * q[2], q[1] + l * q[3]],
+                   lambda y, q: [q[2] * (y[1] - q[1]) - q[3] * (y[0] - q[0])],
+                   domain=domain, tangential=lambda y, q: q[2] * (y[0] - q[0])
+                   + q[3] * (y[1] - q[1]) - q[4], name="line",
+                   numbers=[*p, *d, float(domain[0])], planar=_line_functions, kind="line",
                    distance=lambda y: d[0] * (y[1] - p[1]) - d[1] * (y[0] - p[0]))
         path.point, path.direction = p, d
         return path
@@ -507,17 +557,17 @@ class Path:
     @classmethod
     def sinusoid(cls, amplitude=0.8, wavenumber=1.0, domain=(-2.0, 12.0), center=(0.0, 0.0)):
         """(c1 + lambda, c2 + a cos(b lambda)), s = y2 - c2 - a cos(b (y1 - c1)) (§3.3.2: a =
-        0.8, b = 1, c = 0); the closest point has no closed form."""
+        0.8, b = 1, c = 0); the closest point has no closed form. Numbers: a, b, c."""
         a, b = float(amplitude), float(wavenumber)
         c = np.asarray(center, float)
         if not (np.isfinite(a) and np.isfinite(b)):
             raise ValueError("sinusoid path: amplitude and wavenumber must be finite")
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise ValueError(f"sinusoid path: center must be a finite 2-vector, got {center!r}")
-        path = cls(lambda l: [c[0] + l, c[1] + a * cos(b * l)],
-                   lambda y: [y[1] - c[1] - a * cos(b * (y[0] - c[0]))],
+        path = cls(lambda l, q: [q[2] + l, q[3] + q[0] * cos(q[1] * l)],
+                   lambda y, q: [y[1] - q[3] - q[0] * cos(q[1] * (y[0] - q[2]))],
                    domain=domain, name=f"sinusoid ({a:g} cos {b:g} lambda)",
-                   planar=(_sinusoid_functions, np.array([a, b, *c])), kind="sinusoid")
+                   numbers=[a, b, *c], planar=_sinusoid_functions, kind="sinusoid")
         path.amplitude, path.wavenumber, path.center = a, b, c
         return path
 
@@ -528,18 +578,21 @@ class Path:
         (|(y1, y2) - c|^2 - r^2, y3 - c3) (the thesis' x1^2 + x2^2 - 1: polynomial, so its
         fourth Lie derivatives stay small, where the distance's square root makes them
         explode), tangential r atan2 (the closest point in closed form). The circle of
-        §4.6."""
+        §4.6. Numbers: r, c."""
         r, c = float(radius), np.asarray(center, float)
         if not (np.isfinite(r) and r > 0):
             raise ValueError(f"level circle path: radius must be > 0, got {radius}")
         if c.shape != (3,) or not np.all(np.isfinite(c)):
             raise ValueError(f"level circle path: center must be a finite 3-vector, got "
                              f"{center!r}")
-        path = cls(lambda l: [c[0] + r * cos(l / r), c[1] + r * sin(l / r), c[2] + 0.0 * l],
-                   lambda y: [(y[0] - c[0]) ** 2 + (y[1] - c[1]) ** 2 - r * r, y[2] - c[2]],
+        path = cls(lambda l, q: [q[1] + q[0] * cos(l / q[0]), q[2] + q[0] * sin(l / q[0]),
+                                 q[3] + 0.0 * l],
+                   lambda y, q: [(y[0] - q[1]) ** 2 + (y[1] - q[2]) ** 2 - q[0] * q[0],
+                                 y[2] - q[3]],
                    domain=(0.0, 2 * np.pi * r), closed=True,
-                   tangential=lambda y: r * atan2(y[1] - c[1], y[0] - c[0]),
-                   name=f"level circle (r = {r:g}, z = {c[2]:g})", kind="level-circle",
+                   tangential=lambda y, q: q[0] * atan2(y[1] - q[2], y[0] - q[1]),
+                   name=f"level circle (r = {r:g}, z = {c[2]:g})", numbers=[r, *c],
+                   kind="level-circle",
                    distance=lambda y: math.hypot(math.hypot(y[0] - c[0], y[1] - c[1]) - r,
                                                  y[2] - c[2]))
         path.radius, path.center = r, c
@@ -549,7 +602,8 @@ class Path:
     def spline(cls, coefficients, height=3.0, domain=(0.0, 10.0)):
         """The space curve (lambda, p(lambda), height) with p(q) = a0 + a1 q + ... + a4 q^4
         (`coefficients` = (a0, ..., a4)), s = (y2 - p(y1), y3 - height) (§4.5, ERRATA 8);
-        the tangential function is the arc length at the parameter lambda = y1."""
+        the tangential function is the arc length at the parameter lambda = y1. Numbers:
+        a0..a4, height."""
         a = np.asarray(coefficients, float)
         if a.shape != (5,) or not np.all(np.isfinite(a)):
             raise ValueError(f"spline path: need five finite coefficients a0..a4, got "
@@ -558,25 +612,30 @@ class Path:
         if not np.isfinite(z):
             raise ValueError(f"spline path: height must be finite, got {height}")
 
-        def poly(q):
-            return a[0] + q * (a[1] + q * (a[2] + q * (a[3] + q * a[4])))
+        def poly(v, n):
+            return n[0] + v * (n[1] + v * (n[2] + v * (n[3] + v * n[4])))
 
-        path = cls.graph(poly, lambda q: z + 0.0 * q, domain,
+        path = cls.graph(poly, lambda v, n: n[5] + 0.0 * v, domain,
                          name=f"spline (degree {int(np.max(np.nonzero(a)[0], initial=0))}, "
-                              f"z = {z:g})", kind="spline")
+                              f"z = {z:g})", kind="spline", numbers=[*a, z])
         path.coefficients, path.height = a, z
         return path
 
     @classmethod
-    def graph(cls, y_of, z_of, domain, *, name="graph", kind="curve"):
+    def graph(cls, y_of, z_of, domain, *, name="graph", kind="curve", numbers=None):
         """The space curve (lambda, y_of(lambda), z_of(lambda)) over `domain`, s = (y2 -
         y_of(y1), y3 - z_of(y1)); the tangential function is the arc length at the
         parameter lambda = y1. `y_of`, `z_of` written with `cvdrake.scalar` functions (they
-        take symbolic input). §5.7: `Path.graph(cos, lambda q: sin(q) + 3, ...)`
-        (ERRATA 9)."""
-        return cls(lambda q: [q, y_of(q), z_of(q)],
-                   lambda y: [y[1] - y_of(y[0]), y[2] - z_of(y[0])],
-                   domain=domain, parameter=lambda y: y[0], name=name, kind=kind)
+        take symbolic input); with `numbers`, they take them as a second argument (see
+        `Path`). §5.7: `Path.graph(cos, lambda q: sin(q) + 3, ...)` (ERRATA 9)."""
+        if numbers is None:
+            return cls(lambda q: [q, y_of(q), z_of(q)],
+                       lambda y: [y[1] - y_of(y[0]), y[2] - z_of(y[0])],
+                       domain=domain, parameter=lambda y: y[0], name=name, kind=kind)
+        return cls(lambda q, n: [q, y_of(q, n), z_of(q, n)],
+                   lambda y, n: [y[1] - y_of(y[0], n), y[2] - z_of(y[0], n)],
+                   domain=domain, parameter=lambda y, n: y[0], name=name, kind=kind,
+                   numbers=numbers)
 
 
 PATH_KINDS = ("circle", "line", "sinusoid")

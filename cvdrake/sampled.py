@@ -29,10 +29,9 @@ Algorithms and the slots each reads:
   period, 0 for none).
 * `tfl_command(t, z, numbers)`: the transverse-feedback-linearising law of
   `cvdrake.tfl.TFLController`: the linear loops on the chains and the solve of
-  D w = v - b (`numbers`: the gains, then the references' numbers). Slots `tfl_all(z)` ->
-  [chains (TOTAL), b (M), D (M * M)], `references([t, the references' numbers])` -> per
-  output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS (0 for an open
-  path).
+  D w = v - b (`numbers`: the gains, the outputs' periods, the references' numbers).
+  Slots `tfl_all(z)` -> [chains (TOTAL), b (M), D (M * M)], `references([t, the
+  references' numbers])` -> per output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE.
 * `backward_difference(latest, before, count, period)`: the rate of a sampled signal from
   its last two samples, 0 until there are two (Drake's `DiscreteDerivative` with its
   initial transient suppressed).
@@ -274,15 +273,17 @@ def ekf_step(x, P, u, y, predict, Q, R, stops):
 def tfl_command(t, z, numbers):
     """(w, chains, v, det D (NaN where D is not finite), whether b is finite) of the law at
     time t for z = (state, path coordinates, the formulas' parameters) and `numbers`: the
-    gains (TOTAL, output after output), then the references' numbers: v_j = y_j^(r_j)_ref -
-    sum_i k_ji (y_j^(i) - y_j^(i)_ref) (the error of a closed path's output wrapped into
-    half its period), w = D^-1 (v - b)."""
+    gains (TOTAL, output after output), the outputs' periods (M, 0 for none), then the
+    references' numbers: v_j = y_j^(r_j)_ref - sum_i k_ji (y_j^(i) - y_j^(i)_ref) (the
+    error of an output with a period, a closed path's, wrapped into half of it), w = D^-1
+    (v - b)."""
     values = tfl_all(z)
-    tt = np.empty(1 + numbers.size - TOTAL)
+    tt = np.empty(1 + numbers.size - TOTAL - M)
     tt[0] = t
-    tt[1:] = numbers[TOTAL:]
+    tt[1:] = numbers[TOTAL + M:]
     refs = references(tt)
     gains = numbers[:TOTAL]
+    periods = numbers[TOTAL:TOTAL + M]
     v = np.empty(M)
     k, r0 = 0, 0
     for j in range(M):
@@ -290,8 +291,8 @@ def tfl_command(t, z, numbers):
         acc = refs[r0 + r]
         for i in range(r):
             e = values[k + i] - refs[r0 + i]
-            if i == 0 and OUTPUT_PERIODS[j] > 0.0:
-                e = wrap(e, OUTPUT_PERIODS[j])
+            if i == 0 and periods[j] > 0.0:
+                e = wrap(e, periods[j])
             acc -= gains[k + i] * e
         v[j] = acc
         k += r

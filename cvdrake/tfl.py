@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from importlib import metadata
 
 import numpy as np
-from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable, Variable
+from pydrake.symbolic import Expression, ExpressionKind, Jacobian, MakeVectorVariable, Variable
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -60,8 +60,9 @@ __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend
 
 
 # the kernel glue of `coordinate_kernel`
-_NO_COORDINATES = "def tfl_coordinates(x):\n    return np.empty(0)\n"
-_PATH_COORDINATES = "def tfl_coordinates(x):\n    return path_coordinates(output_map(x))\n"
+_NO_COORDINATES = "def tfl_coordinates(x, data):\n    return np.empty(0)\n"
+_PATH_COORDINATES = ("def tfl_coordinates(x, data):\n"
+                     "    return path_coordinates(output_map(x), data)\n")
 
 # D counts as singular at `at` where its smallest singular value is below this (in D's own
 # units), and along a run where |det D| falls below SINGULAR_RATIO times |det D(at)| (its
@@ -123,6 +124,22 @@ _GENERATOR = _generator_digest()
 
 def _is_zero(e):
     return _expr(e).Expand().EqualTo(Expression(0.0))
+
+
+def _constant_factor(e, moving):
+    """(c, y) with e = c y, c the product of the factors of `e` (a product) that hold none
+    of the `moving` variables; (1, e) where there is none."""
+    if e.get_kind() != ExpressionKind.Mul:
+        return Expression(1.0), e
+    ids = {v.get_id() for v in moving}
+    constant, rest = Expression(1.0), Expression(1.0)
+    for factor in e.Unapply()[1]:
+        factor = _expr(factor)
+        if any(v.get_id() in ids for v in factor.GetVariables()):
+            rest = rest * factor
+        else:
+            constant = constant * factor
+    return constant, rest
 
 
 def _drop_zero(e, variables):
@@ -315,7 +332,11 @@ class TransverseFeedbackLinearization:
     `at`: a state where the relative degree is computed (on the path, away from the
     singular set); a Lie derivative counts as zero there if it vanishes identically or
     at `at` and 8 states around it. `singular_hint`: how the singular set reads for this
-    plant (used in the error message).
+    plant (used in the error message). `numbers`: (variables, values) that the outputs'
+    formulas are written in besides the state, e.g. a path's `number_variables` and
+    `numbers`; like the model's parameters they stay variables of the formulas, whose
+    values are data (`parameter_values`), so one derivation and one kernel serve every
+    path of a kind.
 
     Attributes: `relative_degree` (per output), `D` (m, m) and `b` (m) formulas
     (`y_j^(r_j) = b_j + D_j w`), `chains` (per output the formulas y_j, L_f y_j, ...,
@@ -329,7 +350,7 @@ class TransverseFeedbackLinearization:
     """
 
     def __init__(self, form: ControlAffineForm, output_map, outputs, *, at,
-                 singular_hint="", max_order=None):
+                 singular_hint="", max_order=None, numbers=None):
         self.form = form
         self.outputs = [o if isinstance(o, VirtualOutput) else VirtualOutput.of(*o)
                         for o in outputs]
@@ -347,9 +368,15 @@ class TransverseFeedbackLinearization:
                 if all(c.symbol.get_id() != k.symbol.get_id() for k in coords):
                     coords.append(c)
         self.coordinates = coords
-        # the model's numeric parameters last: the formulas take their values as data
-        self.variables = list(form.x) + [c.symbol for c in coords] + list(form.p)
-        self.parameter_values = np.asarray(form.p_values, float)
+        # the model's numeric parameters and the outputs' numbers last: the formulas take
+        # their values as data
+        own, own_values = ((), ()) if numbers is None else numbers
+        if len(own) != len(own_values):
+            raise ValueError(f"TransverseFeedbackLinearization: {len(own)} number variables "
+                             f"for {len(own_values)} values")
+        self.variables = list(form.x) + [c.symbol for c in coords] + list(form.p) + list(own)
+        self.parameter_values = np.concatenate([np.asarray(form.p_values, float),
+                                                np.asarray(own_values, float)])
         # vector fields on (x, z): z' = dz/dy . (dh/dx) x'
         dh = Jacobian(h, form.x)
         hf, hG = dh @ form.f, dh @ form.G
@@ -428,17 +455,21 @@ class TransverseFeedbackLinearization:
         if self._derived:
             return
         relative_degree, chains, D, b = [], [], [], []
+        moving = self.variables[:len(self.F)]
         for o in self.outputs:
-            L = _expr(o.expr)
+            # a factor constant in time (a path's radius as a variable, say) is kept out of
+            # the derivatives: L_f^k (c y) = c L_f^k y, far smaller formulas than the
+            # product rule's once c is a variable
+            scale, L = _constant_factor(_expr(o.expr), moving)
             chain = []
             for order in range(1, self._max_order + 1):
-                chain.append(L)
-                grad = Jacobian(np.array([L]), self.variables[:len(self.F)])[0]
+                chain.append(scale * L)
+                grad = Jacobian(np.array([L]), moving)[0]
                 row = grad @ self.GG
                 if not self._vanishes(row, self._probe_values):
                     relative_degree.append(order)
-                    D.append(row)
-                    b.append(grad @ self.F)
+                    D.append(scale * row)
+                    b.append(scale * (grad @ self.F))
                     break
                 L = grad @ self.F
             else:
@@ -492,9 +523,9 @@ class TransverseFeedbackLinearization:
 
     def coordinate_kernel(self) -> CoordinateKernel | None:
         """How a numba kernel computes the coordinates z(x) without Python: a
-        CoordinateKernel defining `tfl_coordinates(x)` -> z (the values `with_coordinates`
-        appends), or None where a coordinate has no kernel form (e.g. a closest point found
-        by Newton's method)."""
+        CoordinateKernel defining `tfl_coordinates(x, data)` -> z (the values
+        `with_coordinates` appends; `data` its `data`), or None where a coordinate has no
+        kernel form (e.g. a closest point found by Newton's method)."""
         if not self.coordinates:
             return CoordinateKernel((), (_NO_COORDINATES,), {})
         owners = [o for o in self.outputs if o.coordinates]
@@ -504,7 +535,7 @@ class TransverseFeedbackLinearization:
         own = owners[0].kernel
         return CoordinateKernel(
             (("output_map", self._output_map, list(self.form.x)), *own.functions),
-            (*own.glue, _PATH_COORDINATES), dict(own.constants))
+            (*own.glue, _PATH_COORDINATES), dict(own.constants), own.data)
 
     def with_coordinates(self, x):
         """(x, z(x)): the state with the path coordinates' values appended."""
@@ -654,8 +685,7 @@ class TFLController(LeafSystem):
         # kernel may replace them) and this controller's references
         self._algorithms = bind(
             ("tfl_command",), tfl_all=lambda z: tfl._all(z), references=self._targets, M=m,
-            TOTAL=total, RELATIVE_DEGREE=np.array(tfl.relative_degree, float),
-            OUTPUT_PERIODS=np.array([per or 0.0 for per in self.periods], float))
+            TOTAL=total, RELATIVE_DEGREE=np.array(tfl.relative_degree, float))
 
     def _held(self, lo, size):
         def calc(context, output):
@@ -682,13 +712,15 @@ class TFLController(LeafSystem):
     @property
     def command_numbers(self) -> np.ndarray:
         """What `cvdrake.sampled.tfl_command` takes besides t and z: the gains, output after
-        output, then the numbers of the references that are `Reference`s, in order."""
-        return np.concatenate([*self.gains, *(ref.numbers for ref in self.references
-                                              if isinstance(ref, Reference))])
+        output, the outputs' periods (0 for none), then the numbers of the references that
+        are `Reference`s, in order."""
+        return np.concatenate([*self.gains, [per or 0.0 for per in self.periods],
+                               *(ref.numbers for ref in self.references
+                                 if isinstance(ref, Reference))])
 
     def _targets(self, tt):
-        """The references at time tt[0] with their numbers tt[1:] (`command_numbers`' part
-        after the gains), output after output (r_j + 1 values each: zeros for None)."""
+        """The references at time tt[0] with their numbers tt[1:] (`command_numbers`' last
+        part), output after output (r_j + 1 values each: zeros for None)."""
         t, values, k = float(tt[0]), [], 1
         for ref, r in zip(self.references, self.tfl.relative_degree):
             if ref is None:

@@ -140,7 +140,8 @@ def control(t, s, coordinates):
         z[:NX] = matmul(ESTIMATE_TO_LAW, s[EST:EST + NE].copy().reshape((NE, 1)))[:, 0]
     else:
         z[:NX] = s[XC:XC + NX]
-    z[NX:NX + NZ] = tfl_coordinates(z[:NX]) if KERNEL_COORDINATES else coordinates
+    z[NX:NX + NZ] = tfl_coordinates(z[:NX], P[P_PATH:P_PATH + NPATH]) \
+        if KERNEL_COORDINATES else coordinates
     w, chains, v, det, b_finite = tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy())
     out[DET] = det
     out[B_FINITE] = 1.0 if b_finite else 0.0
@@ -168,7 +169,7 @@ _GLUE = (rate, truth_stops, substep, model_rate, measurement_jacobian, estimate,
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
     "rk4", "advance", "next_stop", "stopped_step", "variational_rk4", "ekf_advance",
     "ekf_predict", "ekf_step"))
-_NO_KERNEL_COORDINATES = "def tfl_coordinates(x):\n    return np.empty(0)\n"
+_NO_KERNEL_COORDINATES = "def tfl_coordinates(x, data):\n    return np.empty(0)\n"
 
 
 
@@ -265,11 +266,12 @@ class CarLoopKernel(LeafSystem):
                                    ("ekf_q", ne * ne if with_ekf else 0),
                                    ("ekf_r", p * p if with_ekf else 0),
                                    ("ekf_stops", ekf_stops.size),
-                                   ("truth_stops", car_stops.size)])
+                                   ("truth_stops", car_stops.size),
+                                   ("path", len(coordinates.data))])
         self._parameter_values = np.concatenate([
             controller.command_numbers, self.tfl.parameter_values,
             *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
-            ekf_stops.ravel(), car_stops.ravel()])
+            ekf_stops.ravel(), car_stops.ravel(), coordinates.data])
         record = Layout(layout + [("beyond", 1), ("started", 1), ("at_law", nx),
                                   ("solve", 1), ("det", 1), ("b_finite", 1),
                                   ("parameters", self._parameters.size())])
@@ -294,7 +296,8 @@ class CarLoopKernel(LeafSystem):
             "NPL": len(self.tfl.parameter_values),
             **self._parameters.constants({"command": "P_COMMAND", "law": "P_LAW", "ekf_q": "EKF_Q",
                                           "ekf_r": "EKF_R", "ekf_stops": "EKF_STOPS",
-                                          "truth_stops": "TRUTH_STOPS"}),
+                                          "truth_stops": "TRUTH_STOPS", "path": "P_PATH"}),
+            "NPATH": len(coordinates.data),
             **record.constants({
                 "state": "X", "input": "W", "transformed": "TR", "auxiliary": "AUX",
                 "estimate": "EST", "covariance": "COV", "innovation": "INN", "nis": "NIS",

@@ -75,7 +75,8 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 # parameters (NPL) at P_LAW, the smallest |det D| the law takes at P_SINGULAR, the truth's
 # core parameters (NPC) at P_CORE, the allocation's numbers at P_ALLOC (= ALLOC_AT), the
 # thrust sensor's at P_THRUST, the RK4 steps per sample at P_SUBSTEPS, the input map
-# (4, M, row-major; its zeros INPUT_PATTERN are structure) at P_INPUT_MAP)].
+# (4, M, row-major; its zeros INPUT_PATTERN are structure) at P_INPUT_MAP, the path
+# coordinates' data (NPATH, `CoordinateKernel.data`) at P_PATH)].
 # Record: w (M), chains (TOTAL), v (M), IMU angles and rates as shown (6), IPS position and
 # velocity sampled (6), IPS noise (6), thrust hold (1), the difference's two samples and
 # its count (3), the law's input (NL), det D, whether b is finite.
@@ -167,7 +168,7 @@ def tfl_law(t, zl, P):
     extended state `zl` (NL), its gains and model parameters from P."""
     z = np.empty(NL + NZ + NPL)
     z[0:NL] = zl
-    z[NL:NL + NZ] = tfl_coordinates(zl)
+    z[NL:NL + NZ] = tfl_coordinates(zl, P[P_PATH:P_PATH + NPATH])
     z[NL + NZ:] = P[P_LAW:P_LAW + NPL]
     return tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy())
 
@@ -402,11 +403,13 @@ class CVLoopKernel(BlockKernel):
                                    ("P_SINGULAR", 1), ("P_CORE", len(core.parameter_values)),
                                    ("P_ALLOC", len(allocation_numbers)),
                                    ("P_THRUST", len(thrust_numbers)), ("P_SUBSTEPS", 1),
-                                   ("P_INPUT_MAP", 4 * m)])
+                                   ("P_INPUT_MAP", 4 * m),
+                                   ("P_PATH", len(coordinates.data))])
         self._parameter_values = np.concatenate([
             controller.command_numbers, self.tfl.parameter_values,
             [SINGULAR_RATIO * self.tfl.det_scale], core.parameter_values,
-            allocation_numbers, thrust_numbers, [self.substeps], input_map.ravel()])
+            allocation_numbers, thrust_numbers, [self.substeps], input_map.ravel(),
+            coordinates.data])
         state = Layout([("T0", 1), ("XS", (_BLOCK + 1) * nx), ("RECS", _BLOCK * rec),
                         ("FIRST", 1), ("PARAMETERS", self._parameters.size())])
         records, first, parameters_at = (state.offset(n) for n in ("RECS", "FIRST",
@@ -432,7 +435,8 @@ class CVLoopKernel(BlockKernel):
                      "NPL": len(self.tfl.parameter_values),
                      "NP_ALLOC": len(allocation_numbers), "NP_THRUST": len(thrust_numbers),
                      **self._parameters.offsets(), "ALLOC_AT": self._parameters.offset("P_ALLOC"),
-                     "NZ": len(self.tfl.coordinates), "SENSORS": sensors,
+                     "NZ": len(self.tfl.coordinates), "NPATH": len(coordinates.data),
+                     "SENSORS": sensors,
                      "THRUST_SENSOR": thrust_sensor, "ALLOCATION_OUTSIDE_CORE": outside,
                      "MOTOR_SPEEDS": motor_speeds, "INPUT_PATTERN": input_map != 0.0,
                      **record, **guards, **law_constants,

@@ -41,7 +41,7 @@ def coordinate_kernel(tfl):
 def law_kernel(controller):
     """(functions, glue, constants, imports) for `cvdrake.kernels.kernel_module`: the law
     of the `TFLController` `controller` as the module doc says (`tfl_command`, with `matmul`
-    and `lu_solve`); constants M, TOTAL, RELATIVE_DEGREE, OUTPUT_PERIODS, NCOMMAND (the
+    and `lu_solve`); constants M, TOTAL, RELATIVE_DEGREE, NCOMMAND (the
     size of its numbers, `controller.command_numbers`, data of the kernel); `tfl_all`
     imported from the engine's compiled kernel (`TransverseFeedbackLinearization.
     compile_kernel`), or its source in the glue where there is none. FastEngineUnavailable where a reference has
@@ -67,7 +67,6 @@ def law_kernel(controller):
     functions = [("references", np.array(refs, dtype=object), [t, *numbers])]
     constants = {"M": len(tfl.relative_degree), "TOTAL": sum(tfl.relative_degree),
                  "RELATIVE_DEGREE": np.array(tfl.relative_degree, float),
-                 "OUTPUT_PERIODS": np.array([per or 0.0 for per in controller.periods], float),
                  "NCOMMAND": len(controller.command_numbers)}
     if tfl.kernel is not None:
         return functions, _GLUE_SOURCES, constants, {"tfl_all": tfl.kernel}

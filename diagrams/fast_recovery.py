@@ -347,13 +347,15 @@ class FaultRecoveryKernel(BlockKernel):
         # the numbers a user sets, data of the kernel: the inner law's, the outer loop's,
         # the core's, the chapter-5 law's gains and model, its singularity bound, the
         # detector's, the failure time (the core's too, where its steps split), the
-        # allocation's, the RK4 steps per sample, the switch's input map (4, 3)
+        # allocation's, the RK4 steps per sample, the switch's input map (4, 3), the path
+        # coordinates' data
         self._parameters = Layout([
             ("P_INNER", len(inner_form.parameter_values)),
             ("P_OUTER", len(outer_parameters)), ("P_CORE", len(core.parameter_values)),
             ("P_COMMAND", law_constants["NCOMMAND"]), ("P_LAW", len(tfl.parameter_values)), ("P_SINGULAR", 1),
             *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1),
-            ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1), ("P_INPUT_MAP", 12)])
+            ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1), ("P_INPUT_MAP", 12),
+            ("P_PATH", len(coordinates.data))])
         self.substeps = sample_substeps(vehicle, self.period)
         self.parameters = np.concatenate([
             inner_form.parameter_values, outer_parameters, core.parameter_values,
@@ -361,7 +363,7 @@ class FaultRecoveryKernel(BlockKernel):
             [SINGULAR_RATIO * tfl.det_scale],
             [detector.threshold, detector.persistence, detector.latency, detector.model_step,
              detector.params.motor_speed_per_pwm], [vehicle.motors.failure_time],
-            allocation_numbers, [self.substeps], input_map.ravel()])
+            allocation_numbers, [self.substeps], input_map.ravel(), coordinates.data])
         p = self._parameters.offsets()
         self._records = 1 + (_BLOCK + 1) * nc
         self._kept = self._records + _BLOCK * record
@@ -391,6 +393,7 @@ class FaultRecoveryKernel(BlockKernel):
             "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
             # the chapter-5 law's (`cvdrake.diagrams.fast_cv`) and the detector's
             "NZ": len(tfl.coordinates), "NPL": len(tfl.parameter_values),
+            "NPATH": len(coordinates.data), "P_PATH": p["P_PATH"],
             **{name: p[name] for name in ("P_COMMAND", "P_LAW", "P_SINGULAR", "P_FAILURE",
                                           *_DETECTOR_NUMBERS)},
             **fast_cv.guard_constants(law), **law_constants, **coordinates.constants,

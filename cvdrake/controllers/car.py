@@ -65,12 +65,12 @@ def car_path_following(path: Path, *, params: CarParams | None = None, speed: fl
                          f"v = 0), got {speed}")
     gains = TABLE_3_1 if gains is None else gains
     form = ControlAffineForm.from_system(car_model(params, speed))
-    h = form.x[:2]
+    h, q = form.x[:2], path.number_variables
     lam0 = 0.5 * (path.domain[0] + path.domain[1])
     tfl = TransverseFeedbackLinearization(
-        form, h, [VirtualOutput.of("pi", path.tangential_output(h)),
-                  VirtualOutput("alpha", path.transversal_outputs(h)[0])],
-        at=on_path_state(path, lam0, params),
+        form, h, [VirtualOutput.of("pi", path.tangential_output(h, q)),
+                  VirtualOutput("alpha", path.transversal_outputs(h, q)[0])],
+        at=on_path_state(path, lam0, params), numbers=(q, path.numbers),
         singular_hint="v + x5 = 0, the car stops (D needs a non-zero speed)")
     period_length = path.arclength(path.domain[1]) if path.closed else None
     return TFLController(

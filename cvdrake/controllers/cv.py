@@ -103,14 +103,15 @@ def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=
                          f"planar {path.name}")
     gains = {**CV_GAINS, **(gains or {})}
     form = ControlAffineForm.from_system(cv_model(body), parameters=True)
-    h = form.x[6:9]
-    s = path.transversal_outputs(h)
+    h, q = form.x[6:9], path.number_variables
+    s = path.transversal_outputs(h, q)
     lam0 = 0.5 * (path.domain[0] + path.domain[1])
     tfl = TransverseFeedbackLinearization(
         form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
-                  VirtualOutput.of("pi1", path.tangential_output(h)),
+                  VirtualOutput.of("pi1", path.tangential_output(h, q)),
                   VirtualOutput("pi2", form.x[2])],
         at=on_path_state(path, lam0, body, 1.0) if at is None else at,
+        numbers=(q, path.numbers),
         singular_hint="x13 = 0 (no thrust) or phi = +-90 deg: det D is proportional to "
                       "x13^2 cos(phi) / cos(theta)")
     tfl.compile_kernel()

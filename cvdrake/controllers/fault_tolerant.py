@@ -157,13 +157,14 @@ def fault_tolerant_path_following(path: Path, *, quad: QuadrotorParams | None = 
                          f"planar {path.name}")
     gains = {**FT_GAINS, **(gains or {})}
     form = ControlAffineForm.from_system(ft_model(quad, body), parameters=True)
-    h = form.x[6:9]
-    s = path.transversal_outputs(h)
+    h, q = form.x[6:9], path.number_variables
+    s = path.transversal_outputs(h, q)
     lam0 = 0.5 * (path.domain[0] + path.domain[1])
     tfl = TransverseFeedbackLinearization(
         form, h, [VirtualOutput("alpha1", s[0]), VirtualOutput("alpha2", s[1]),
-                  VirtualOutput.of("pi", path.tangential_output(h))],
+                  VirtualOutput.of("pi", path.tangential_output(h, q))],
         at=on_path_state(path, lam0, body, 0.3) if at is None else at,
+        numbers=(q, path.numbers),
         singular_hint="x13 = 0 (no thrust) or phi = +-90 deg: det(dT/dx) (5.9) is "
                       "proportional to x13^4 cos(phi)")
     tfl.compile_kernel()

@@ -306,7 +306,7 @@ def PathFollowingController_(T):
             self.speed, self.height_z = float(speed), float(height_z)
             # the path's numbers as an attribute the formulas read (a compiled form lifts
             # them to variables, so one serves every circle, line or sinusoid)
-            self.path_numbers = np.array(self.path.closed_form_numbers, dtype=float)
+            self.path_numbers = np.array(self.path.numbers, dtype=float)
             self.k_t, self.k_s, self.k_z = tuple(map(float, k_t)), float(k_s), \
                 tuple(map(float, k_z))
             self._declare_outer(body, heading, heading_mode, omega_terms, period, offset)

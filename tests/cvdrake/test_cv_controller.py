@@ -127,31 +127,45 @@ def test_the_space_paths_are_checked_and_measured():
 
 
 def test_the_path_coordinates_have_a_kernel_form_that_gives_the_same_numbers():
-    # the arc length at a parameter map (the spline), the closest point (the sinusoid)
-    from cvdrake.kernels import kernel_module
+    # the arc length at a parameter map (the spline), the closest point (the sinusoid);
+    # the path's numbers are the kernel's data: one module serves another path of the kind
+    from cvdrake.kernels import kernel_module, loaded_kernels
     from cvdrake.paths import SPLINE_COEFFICIENTS, make_path
 
-    spline = Path.spline(SPLINE_COEFFICIENTS, 3.0, (-5.0, 25.0))
-    tfl = cv_path_following(spline, period=0.001).tfl
-    part = tfl.coordinate_kernel()
-    kernel = kernel_module("coordinates_test", list(part.functions), part.glue,
-                           part.constants)
     rng = np.random.default_rng(3)
-    for _ in range(50):  # across the table's intervals, off the path
-        x = on_path_state(spline, rng.uniform(-5.0, 25.0), speed=1.0)
-        x[6:9] += rng.normal(scale=0.3, size=3)
-        np.testing.assert_allclose(kernel.tfl_coordinates(x), tfl.with_coordinates(x)[14:],
-                                   rtol=1e-14, atol=1e-13)
+    for i, (coefficients, height, domain) in enumerate((
+            (SPLINE_COEFFICIENTS, 3.0, (-5.0, 25.0)),
+            ((0.1, 0.5, -0.08, 0.003, 1e-5), 2.5, (-4.0, 20.0)))):
+        spline = Path.spline(coefficients, height, domain)
+        tfl = cv_path_following(spline, period=0.001).tfl
+        part = tfl.coordinate_kernel()
+        before = loaded_kernels()
+        kernel = kernel_module("coordinates_test", list(part.functions), part.glue,
+                               part.constants)
+        if i:
+            assert loaded_kernels() == before  # the second spline: the same module
+        for _ in range(50):  # across the table's intervals, off the path
+            x = on_path_state(spline, rng.uniform(*domain), speed=1.0)
+            x[6:9] += rng.normal(scale=0.3, size=3)
+            np.testing.assert_allclose(kernel.tfl_coordinates(x, part.data),
+                                       tfl.with_coordinates(x)[14:], rtol=1e-14, atol=1e-13)
     circle = cv_path_following(Path.level_circle(1.0, (0.0, 0.0, -10.0)), period=0.001).tfl
     assert circle.coordinate_kernel().functions == ()  # a closed form: no coordinates
-    sinusoid = make_path("sinusoid", domain=(0.0, 20.0))  # its closest point: Newton's
     y = np.array([Variable(f"y{k}") for k in range(2)])
-    part = sinusoid.tangential_output(y).kernel
-    kernel = kernel_module("closest_test", list(part.functions), part.glue, part.constants)
-    for point in rng.uniform([0.0, -1.5], [20.0, 1.5], size=(50, 2)):
-        lam = sinusoid.closest_parameter(point)
-        np.testing.assert_allclose(kernel.path_coordinates(point),
-                                   [lam, sinusoid.arclength(lam)], rtol=1e-13, atol=1e-12)
+    for i, (amplitude, wavenumber, center) in enumerate(((0.8, 1.0, (0.0, 0.0)),
+                                                         (0.5, 1.7, (0.3, -0.2)))):
+        sinusoid = make_path("sinusoid", amplitude=amplitude, wavenumber=wavenumber,
+                             center=center, domain=(0.0, 20.0))  # its closest point: Newton's
+        part = sinusoid.tangential_output(y).kernel
+        before = loaded_kernels()
+        kernel = kernel_module("closest_test", list(part.functions), part.glue,
+                               part.constants)
+        if i:
+            assert loaded_kernels() == before
+        for point in rng.uniform([0.0, -1.5], [20.0, 1.5], size=(50, 2)):
+            lam = sinusoid.closest_parameter(point)
+            np.testing.assert_allclose(kernel.path_coordinates(point, part.data),
+                                       [lam, sinusoid.arclength(lam)], rtol=1e-13, atol=1e-12)
 
 
 def test_the_profiles_give_formulas_that_switch_where_the_numbers_do():

@@ -53,8 +53,8 @@ def tfl_all(z):
 
 def references(tt):
     out = np.zeros(5)
-    out[0] = 0.5 * tt[0]
-    out[1] = 0.5
+    out[0] = tt[1] * tt[0]
+    out[1] = tt[1]
     out[3] = 1.0
     return out
 '''
@@ -64,8 +64,7 @@ CONSTANTS = {"A_": A, "B_": B, "C_": C, "NE": 3, "NP": 2, "EKF_PERIOD": 0.01,
              "EKF_SUBSTEPS": 2, "EKF_ANGLES": np.array([0.0, 1.0]),
              "EKF_STATE_PERIODS": np.array([0.0, 0.0, 0.0]), "REFINE": sampled.REFINE,
              # the law: two outputs of relative degree 2 and 1
-             "M": 2, "TOTAL": 3, "RELATIVE_DEGREE": np.array([2.0, 1.0]),
-             "OUTPUT_PERIODS": np.array([4.0, 0.0])}
+             "M": 2, "TOTAL": 3, "RELATIVE_DEGREE": np.array([2.0, 1.0])}
 
 
 def _python_binding():
@@ -222,21 +221,22 @@ def test_ekf_predict_through_a_stop_has_the_derivative_of_its_map(alg):
 
 def test_tfl_command_closes_the_loops_and_solves(alg):
     """tfl_all(z) = z: chains (y1, y1', y2) = z[:3], b = z[3:5], D = z[5:9]; references
-    (0.5 t, 0.5, 0 | 1, 0) at t = 2; output 1 on a closed path of length 4."""
+    (c t, c, 0 | 1, 0) at t = 2 with their number c = 0.5; output 1 on a closed path of
+    length 4 (its period, a number too)."""
     D = np.array([[2.0, 0.5], [-1.0, 3.0]])
     b = np.array([0.2, -0.4])
     chains = np.array([5.2, 0.3, 0.7])  # y1 = 5.2: 4.2 past its reference, wrapped to 0.2
-    gains = np.array([4.0, 2.5, 1.5])
+    numbers = np.array([4.0, 2.5, 1.5, 4.0, 0.0, 0.5])  # the gains, the periods, c
     z = np.concatenate([chains, b, D.ravel()])
-    w, eta, v, det, b_finite = alg.tfl_command(2.0, z, gains)
+    w, eta, v, det, b_finite = alg.tfl_command(2.0, z, numbers)
     v_expected = np.array([0.0 - 4.0 * 0.2 - 2.5 * (0.3 - 0.5), 0.0 - 1.5 * (0.7 - 1.0)])
     assert np.allclose(v, v_expected, atol=1e-14)
     assert np.allclose(w, np.linalg.solve(D, v_expected - b), atol=1e-14)
     assert np.array_equal(eta, chains) and det == pytest.approx(np.linalg.det(D)) and b_finite
     z[3] = np.inf
-    assert not alg.tfl_command(2.0, z, gains)[4]
+    assert not alg.tfl_command(2.0, z, numbers)[4]
     z[3], z[5] = 0.2, np.nan
-    assert np.isnan(alg.tfl_command(2.0, z, gains)[3])
+    assert np.isnan(alg.tfl_command(2.0, z, numbers)[3])
 
 
 def test_backward_difference_is_drakes_discrete_derivative(alg):
