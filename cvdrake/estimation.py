@@ -261,7 +261,7 @@ class ExtendedKalmanFilter(LeafSystem):
         self._algorithms = bind(
             ("ekf_predict", "ekf_step"), model_rate=self._rate,
             measurement_jacobian=self._measurement_jacobian, matmul=np.matmul,
-            NE=self.n, NP=self.p, EKF_PERIOD=self.period, EKF_SUBSTEPS=self.substeps,
+            NE=self.n, NP=self.p, EKF_PERIOD=self.period,
             EKF_ANGLES=np.isin(np.arange(self.p), self.angles).astype(float),
             EKF_STATE_PERIODS=periods)
 
@@ -272,7 +272,7 @@ class ExtendedKalmanFilter(LeafSystem):
         variational equation Phi' = A Phi: the exact derivative of the RK4 map; steps split
         at the `stops` (module doc; `cvdrake.sampled.ekf_predict`)."""
         return self._algorithms.ekf_predict(np.array(x, float), np.asarray(u, float),
-                                            self._stop_rows)
+                                            self._stop_rows, self.substeps)
 
     def _rate(self, z, u):
         """f and df/dx at the state z under the input u (one AutoDiffXd evaluation of the
@@ -300,7 +300,8 @@ class ExtendedKalmanFilter(LeafSystem):
         ValueError where the innovation covariance is singular or the estimate not finite."""
         x_new, P_new, nu, nis, det = self._algorithms.ekf_step(
             np.array(x, float), np.array(P, float), np.asarray(u, float),
-            np.asarray(y, float), bool(predict), self.Q, self.R, self._stop_rows)
+            np.asarray(y, float), bool(predict), self.Q, self.R, self._stop_rows,
+            self.substeps)
         if det == 0.0:
             raise ValueError("the innovation covariance is singular")
         if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(P_new))):

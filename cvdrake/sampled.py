@@ -23,10 +23,10 @@ Algorithms and the slots each reads:
   stop and runs on with u_j = 0 (likewise from a stop, pushing outwards). Slot `rk4`'s.
 * `variational_rk4(x, Phi, u, h)`, `ekf_advance`, `ekf_predict`, `ekf_step`: the extended
   Kalman filter of `cvdrake.estimation` (RK4 on the state and on the variational equation,
-  the saltation at a stop, Joseph form, wraps, NIS). Slots `model_rate(x, u)` -> (f,
-  df/dx), `measurement_jacobian(x)` -> (h, dh/dx), NE, NP, EKF_PERIOD, EKF_SUBSTEPS,
-  EKF_ANGLES (NP: 1 where the measurement is an angle), EKF_STATE_PERIODS (NE: a state's
-  period, 0 for none).
+  the saltation at a stop, Joseph form, wraps, NIS; the RK4 steps per period an
+  argument). Slots `model_rate(x, u)` -> (f, df/dx), `measurement_jacobian(x)` -> (h,
+  dh/dx), NE, NP, EKF_PERIOD, EKF_ANGLES (NP: 1 where the measurement is an angle),
+  EKF_STATE_PERIODS (NE: a state's period, 0 for none).
 * `tfl_command(t, z, numbers)`: the transverse-feedback-linearising law of
   `cvdrake.tfl.TFLController`: the linear loops on the chains and the solve of
   D w = v - b (`numbers`: the gains, the outputs' periods, the references' numbers).
@@ -224,24 +224,24 @@ def ekf_advance(x, Phi, u, h, stops):
         left = left - first
 
 
-def ekf_predict(x, u, stops):
+def ekf_predict(x, u, stops, substeps):
     """(phi(x, u), F): the state one period EKF_PERIOD later under the held input, by
-    EKF_SUBSTEPS split RK4 steps, and the Jacobian of that map."""
+    `substeps` split RK4 steps, and the Jacobian of that map."""
     Phi = np.eye(NE)
-    h = EKF_PERIOD / EKF_SUBSTEPS
-    for _ in range(EKF_SUBSTEPS):
+    h = EKF_PERIOD / substeps
+    for _ in range(int(substeps)):
         x, Phi = ekf_advance(x, Phi, u, h, stops)
     return x, Phi
 
 
-def ekf_step(x, P, u, y, predict, Q, R, stops):
+def ekf_step(x, P, u, y, predict, Q, R, stops, substeps):
     """(x, P, innovation, NIS, det S): one filter update from the previous estimate (x, P),
     the input u held over the period and the measurement y; with `predict` False (the
     first update) a correction of (x, P) by y alone. Q: process noise per period (NE x
-    NE), R: measurement noise (NP x NP). det S 0: the innovation covariance is singular
-    (nothing else is meaningful)."""
+    NE), R: measurement noise (NP x NP), `substeps`: RK4 steps per period. det S 0: the
+    innovation covariance is singular (nothing else is meaningful)."""
     if predict:
-        x_pred, F = ekf_predict(x.copy(), u, stops)
+        x_pred, F = ekf_predict(x.copy(), u, stops, substeps)
         P_pred = matmul(matmul(F, P), F.T.copy()) + Q
     else:
         x_pred, P_pred = x.copy(), P.copy()

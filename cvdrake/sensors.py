@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import sys
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from pydrake.math import cos, sin
@@ -160,7 +160,8 @@ def PlanarMarker_(T):
         §3.3.2 when non-zero).
 
         Input port ``state`` (>= 3: x1, x2 [m], x3 [rad], ...). Output port ``pose`` (3):
-        (x1 + a cos x3 - b sin x3, x2 + a sin x3 + b cos x3, x3).
+        (x1 + a cos x3 - b sin x3, x2 + a sin x3 + b cos x3, x3). Numeric parameter: the
+        offset (a, b) (set in a Context, it replaces `offset`).
         """
 
         def _construct(self, size, offset=(0.0, 0.0), converter=None):
@@ -172,15 +173,16 @@ def PlanarMarker_(T):
                 raise ValueError(f"PlanarMarker: need a state of size >= 3 and a finite "
                                  f"(forward, left) offset, got {size}, {offset!r}")
             self.DeclareVectorInputPort("state", self.size)
-            self.DeclareVectorOutputPort("pose", 3, self._calc,
-                                         prerequisites_of_calc={self.all_input_ports_ticket()})
+            self._offset_index = self.DeclareNumericParameter(BasicVector_[T](self.offset))
+            self.DeclareVectorOutputPort("pose", 3, self._calc, prerequisites_of_calc={
+                self.all_input_ports_ticket(), self.all_parameters_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.size, other.offset, converter=converter)
 
         def _calc(self, context, output):
             x = self.get_input_port(0).Eval(context)
-            a, b = self.offset
+            a, b = context.get_numeric_parameter(self._offset_index).CopyToVector()
             c, s = cos(x[2]), sin(x[2])
             output.SetFromVector([x[0] + a * c - b * s, x[1] + a * s + b * c, x[2]])
 

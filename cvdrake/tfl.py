@@ -224,7 +224,8 @@ def DynamicExtension_(T):
         Input port ``w`` (m): the new inputs. Output ports ``u`` (m): the plant's inputs,
         `offset_i + zeta_i1` (or `offset_i + w_i` for a chain of length 0), and ``zeta``
         (sum of the chain lengths): the integrator states, chain after chain.
-        Arguments: ``chains`` (length per input), ``offsets`` (per input, default 0).
+        Arguments: ``chains`` (length per input), ``offsets`` (per input, default 0; a
+        numeric parameter, so a Context may set others).
         """
 
         def _construct(self, chains, offsets=None, converter=None):
@@ -241,7 +242,8 @@ def DynamicExtension_(T):
             if size:
                 self.DeclareContinuousState(BasicVector_[T](np.zeros(size)))
             self.DeclareVectorInputPort("w", m)
-            feeds = {self.all_state_ticket()}
+            self._offsets_index = self.DeclareNumericParameter(BasicVector_[T](self.offsets))
+            feeds = {self.all_state_ticket(), self.all_parameters_ticket()}
             if 0 in self.chains:
                 feeds.add(self.all_input_ports_ticket())
             self.DeclareVectorOutputPort("u", m, self._calc_u, prerequisites_of_calc=feeds)
@@ -259,7 +261,8 @@ def DynamicExtension_(T):
         def _calc_u(self, context, output):
             z = self._zeta(context)
             w = self.get_input_port(0).Eval(context) if 0 in self.chains else None
-            u = [self.offsets[i] + (z[self._start[i]] if k else w[i])
+            offsets = context.get_numeric_parameter(self._offsets_index).CopyToVector()
+            u = [offsets[i] + (z[self._start[i]] if k else w[i])
                  for i, k in enumerate(self.chains)]
             output.SetFromVector(np.array(u))
 

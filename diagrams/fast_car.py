@@ -70,10 +70,11 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 # NP), its stops (NES rows) and the car's (NTS rows) (rows: state, input, lo, hi).
 
 def rate(t, x, w, P):
-    z = np.empty(1 + NX + M)
+    z = np.empty(1 + NX + M + NPT)
     z[0] = t
     z[1:1 + NX] = x
-    z[1 + NX:] = w
+    z[1 + NX:1 + NX + M] = w
+    z[1 + NX + M:] = P[P_TRUTH:P_TRUTH + NPT]
     return truth_rhs(z)
 
 
@@ -86,7 +87,8 @@ def substep(t, x, w, h, P):
 
 
 def model_rate(x, u):
-    z = np.empty(1 + NE + M)
+    # u: the held command (M), then the EKF model's numbers (NPE), held with it
+    z = np.empty(1 + NE + M + NPE)
     z[0] = 0.0
     z[1:1 + NE] = x
     z[1 + NE:] = u
@@ -109,16 +111,16 @@ def estimate(t, s, noise):
     P = s[PARAMETERS:]
     out[XC:XC + NX] = advance(tk, x, w, OFFSET, 1, P)
     if HAS_EKF:
-        zm = np.empty(1 + NX)
-        zm[0] = tk
-        zm[1:] = x
-        y = marker(zm) + noise
+        y = marker(marker_point(tk, x, P)) + noise
         cov = s[COV:COV + NE * NE].copy().reshape((NE, NE))
         Q = P[EKF_Q:EKF_Q + NE * NE].copy().reshape((NE, NE))
         R = P[EKF_R:EKF_R + NP * NP].copy().reshape((NP, NP))
         stops = P[EKF_STOPS:EKF_STOPS + 4 * NES].copy().reshape((NES, 4))
-        xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), cov, w, y, s[STARTED] > 0.0,
-                                        Q, R, stops)
+        u = np.empty(M + NPE)  # the command with the model's numbers (`model_rate`)
+        u[:M] = w
+        u[M:] = P[P_EKF_MODEL:P_EKF_MODEL + NPE]
+        xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), cov, u, y, s[STARTED] > 0.0,
+                                        Q, R, stops, P[EKF_SUBSTEPS])
         out[STARTED] = 1.0
         out[EST:EST + NE] = xn
         out[COV:COV + NE * NE] = Pn.reshape(NE * NE)
@@ -156,15 +158,21 @@ def prime(t, s, noise):
     """The measurement a log at t = 0 sees: the IPS hold primed with the pose of x(0)."""
     out = s.copy()
     if HAS_EKF:
-        zm = np.empty(1 + NX)
-        zm[0] = t
-        zm[1:] = s[X:X + NX]
-        out[MEAS:MEAS + NP] = marker(zm) + noise
+        out[MEAS:MEAS + NP] = marker(marker_point(t, s[X:X + NX].copy(), s[PARAMETERS:])) + \
+            noise
     return out
 
 
+def marker_point(t, x, P):
+    z = np.empty(1 + NX + NPM)
+    z[0] = t
+    z[1:1 + NX] = x
+    z[1 + NX:] = P[P_MARKER:P_MARKER + NPM]
+    return z
+
+
 _GLUE = (rate, truth_stops, substep, model_rate, measurement_jacobian, estimate, control,
-         prime)
+         prime, marker_point)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
     "rk4", "advance", "next_stop", "stopped_step", "variational_rk4", "ekf_advance",
@@ -208,12 +216,13 @@ class CarLoopKernel(LeafSystem):
                 raise FastEngineUnavailable("the fast engine runs the EKF at the law's period, "
                                             "before the law")
             self._ekf_offset = ekf_events.offset_sec()
-        car = fast_symbolic_form("car", truth)
+        car = fast_symbolic_form("car", truth, parameters=True)
         nx, m = len(car.state), len(car.inputs)
         if m != len(self.tfl.relative_degree) or nx != len(self.tfl.form.x):
             raise ValueError("CarLoopKernel: the car and the law differ in their sizes")
-        if steering_limit is not None and not car.derivatives[_STEERING_STATE].EqualTo(
-                Expression(car.inputs[_STEERING_INPUT])):
+        at_values = dict(zip(car.parameters, car.parameter_values))  # the stop's rate as built
+        if steering_limit is not None and not car.derivatives[_STEERING_STATE].Substitute(
+                at_values).EqualTo(Expression(car.inputs[_STEERING_INPUT])):
             raise FastEngineUnavailable("the fast engine's steering stop needs x4' = w2")
         functions = [("truth_rhs", car.derivatives, car.variables)]
         law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
@@ -226,6 +235,7 @@ class CarLoopKernel(LeafSystem):
             coordinates = CoordinateKernel((), (_NO_KERNEL_COORDINATES,), {})
         functions += list(coordinates.functions)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
+        model_numbers = marker_numbers = np.zeros(0)
         if ekf is not None:
             to_law = np.eye(nx) if estimate_to_law is None else np.asarray(estimate_to_law,
                                                                             float)
@@ -236,10 +246,11 @@ class CarLoopKernel(LeafSystem):
             self._to_law = to_law
             if marker is None:
                 raise ValueError("CarLoopKernel: an EKF needs the `marker` the IPS sees")
-            model = fast_symbolic_form("EKF's model", ekf.model)
+            model = fast_symbolic_form("EKF's model", ekf.model, parameters=True)
             f = model.derivatives
             functions.append(("ekf_rate", np.concatenate([f, Jacobian(f, model.state).ravel()]),
                               model.variables))
+            model_numbers = model.parameter_values
             xs = MakeVectorVariable(ne, "xhat")
             try:
                 h = np.array([Expression(e) if not isinstance(e, Expression) else e
@@ -248,8 +259,10 @@ class CarLoopKernel(LeafSystem):
                 raise FastEngineUnavailable(f"the EKF's measurement has no symbolic form "
                                             f"({_first_line(err)})") from None
             functions.append(("ekf_h", np.concatenate([h, Jacobian(h, xs).ravel()]), list(xs)))
-            pose = fast_symbolic_form("IPS marker", marker)
-            functions.append(("marker", pose.outputs["pose"], [pose.time, *pose.inputs]))
+            pose = fast_symbolic_form("IPS marker", marker, parameters=True)
+            functions.append(("marker", pose.outputs["pose"],
+                              [pose.time, *pose.inputs, *pose.parameters]))
+            marker_numbers = pose.parameter_values
         layout = [("state", nx), ("input", m), ("transformed", total), ("auxiliary", m),
                   ("estimate", ne), ("covariance", ne * ne), ("innovation", p), ("nis", 1),
                   ("measurement", p)]
@@ -266,12 +279,18 @@ class CarLoopKernel(LeafSystem):
                                    ("ekf_q", ne * ne if with_ekf else 0),
                                    ("ekf_r", p * p if with_ekf else 0),
                                    ("ekf_stops", ekf_stops.size),
+                                   ("ekf_substeps", 1),
                                    ("truth_stops", car_stops.size),
-                                   ("path", len(coordinates.data))])
+                                   ("path", len(coordinates.data)),
+                                   ("truth", len(car.parameter_values)),
+                                   ("ekf_model", len(model_numbers)),
+                                   ("marker", len(marker_numbers))])
         self._parameter_values = np.concatenate([
             controller.command_numbers, self.tfl.parameter_values,
             *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
-            ekf_stops.ravel(), car_stops.ravel(), coordinates.data])
+            ekf_stops.ravel(), [ekf.substeps if ekf is not None else 0],
+            car_stops.ravel(), coordinates.data, car.parameter_values,
+            model_numbers, marker_numbers])
         record = Layout(layout + [("beyond", 1), ("started", 1), ("at_law", nx),
                                   ("solve", 1), ("det", 1), ("b_finite", 1),
                                   ("parameters", self._parameters.size())])
@@ -282,7 +301,7 @@ class CarLoopKernel(LeafSystem):
         ekf_constants = {}
         if ekf is not None:
             ekf_constants = {
-                "EKF_PERIOD": ekf.period, "EKF_SUBSTEPS": ekf.substeps,
+                "EKF_PERIOD": ekf.period,
                 "ESTIMATE_TO_LAW": self._to_law,
                 "EKF_ANGLES": np.isin(np.arange(p), ekf.angles).astype(float),
                 "EKF_STATE_PERIODS": np.array([ekf.state_periods.get(i, 0.0)
@@ -296,8 +315,12 @@ class CarLoopKernel(LeafSystem):
             "NPL": len(self.tfl.parameter_values),
             **self._parameters.constants({"command": "P_COMMAND", "law": "P_LAW", "ekf_q": "EKF_Q",
                                           "ekf_r": "EKF_R", "ekf_stops": "EKF_STOPS",
-                                          "truth_stops": "TRUTH_STOPS", "path": "P_PATH"}),
-            "NPATH": len(coordinates.data),
+                                          "ekf_substeps": "EKF_SUBSTEPS",
+                                          "truth_stops": "TRUTH_STOPS", "path": "P_PATH",
+                                          "truth": "P_TRUTH", "ekf_model": "P_EKF_MODEL",
+                                          "marker": "P_MARKER"}),
+            "NPATH": len(coordinates.data), "NPT": len(car.parameter_values),
+            "NPE": len(model_numbers), "NPM": len(marker_numbers),
             **record.constants({
                 "state": "X", "input": "W", "transformed": "TR", "auxiliary": "AUX",
                 "estimate": "EST", "covariance": "COV", "innovation": "INN", "nis": "NIS",

@@ -64,7 +64,7 @@ def car_path_following(path: Path, *, params: CarParams | None = None, speed: fl
         raise ValueError(f"car_path_following: speed must be non-zero (D is singular at "
                          f"v = 0), got {speed}")
     gains = TABLE_3_1 if gains is None else gains
-    form = ControlAffineForm.from_system(car_model(params, speed))
+    form = ControlAffineForm.from_system(car_model(params, speed), parameters=True)
     h, q = form.x[:2], path.number_variables
     lam0 = 0.5 * (path.domain[0] + path.domain[1])
     tfl = TransverseFeedbackLinearization(

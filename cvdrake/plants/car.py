@@ -8,7 +8,7 @@ from pydrake.math import cos, sin, tan
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.params import CarParams
+from cvdrake.params import CarParams, declare_numbers, numbers_in
 from cvdrake.scalar import is_symbolic, value_of
 
 __all__ = ["CarPlant", "CarPlant_", "CAR_STATE_SIZE", "STEERING_COS_LIMIT", "check_steering"]
@@ -42,7 +42,9 @@ def CarPlant_(T):
         ``limit_steering``: hold x4 inside +-max_steering_deg (the servo's travel; floats
         only); ``linkage_state``: the linkage error is a fifth state b (constant, b' = 0;
         ``state`` then has 5 entries, the wheels stand at x4 + b), for an estimator that
-        learns it. With the defaults the model is (3.1) exactly.
+        learns it. With the defaults the model is (3.1) exactly. Numeric parameters: the
+        CarParams numbers (`declare_numbers`) and the linkage error (set in a Context, they
+        replace `params` and `linkage_error`).
         """
 
         def _construct(self, params=None, *, linkage_error=0.0, limit_steering=False,
@@ -62,6 +64,9 @@ def CarPlant_(T):
                 raise ValueError("CarPlant: a linkage_state replaces the constant linkage_error")
             size = CAR_STATE_SIZE + self.linkage_state
             self.DeclareContinuousState(BasicVector_[T](np.zeros(size)))
+            self._numbers = declare_numbers(self, T, params)
+            self._linkage = self.DeclareNumericParameter(
+                BasicVector_[T](np.array([self.linkage_error])))
             self.input_port = self.DeclareVectorInputPort("speed_steering_rate", 2)
             self.state_port = self.DeclareVectorOutputPort(
                 "state", size, self._copy_state,
@@ -80,24 +85,28 @@ def CarPlant_(T):
             if not is_symbolic(x[3]):
                 check_steering(value_of(x[3]), value_of(context.get_time()))
             u = self.input_port.Eval(context)
-            derivatives.get_mutable_vector().SetFromVector(self.dynamics(x, u))
+            derivatives.get_mutable_vector().SetFromVector(self.dynamics(
+                x, u, numbers_in(context, self._numbers, self.params),
+                context.get_numeric_parameter(self._linkage).GetAtIndex(0)))
 
-        def dynamics(self, x, u):
+        def dynamics(self, x, u, params=None, linkage_error=None):
             """State derivative for state `x` (4, or 5 with the linkage state) and input
-            `u` = (v, omega) (2)."""
+            `u` = (v, omega) (2); `params` and `linkage_error` default to the system's."""
+            params = self.params if params is None else params
+            linkage_error = self.linkage_error if linkage_error is None else linkage_error
             v, omega = u[0], u[1]
             if self.limit_steering:
                 if is_symbolic(x[3], omega):
                     raise ValueError("CarPlant: the steering stop has no symbolic form "
                                      "(limit_steering=True runs on float and AutoDiffXd)")
-                limit = np.radians(self.params.max_steering_deg)
+                limit = np.radians(value_of(params.max_steering_deg))
                 if value_of(x[3]) * np.sign(value_of(omega)) >= limit:
                     omega = 0.0 * omega  # at the stop, pushing outwards
             if self.linkage_state:
                 wheels = x[3] + x[4]
             else:
-                wheels = x[3] + self.linkage_error if self.linkage_error else x[3]
-            rates = [v * cos(x[2]), v * sin(x[2]), v * tan(wheels) / self.params.l, omega]
+                wheels = x[3] + linkage_error
+            rates = [v * cos(x[2]), v * sin(x[2]), v * tan(wheels) / params.l, omega]
             return np.array(rates + [0.0 * omega] if self.linkage_state else rates)
 
     return Impl

@@ -61,7 +61,7 @@ def references(tt):
 SLOT_NAMES = ("rate", "lin", "substep", "model_rate", "measurement_jacobian", "tfl_all",
               "references")
 CONSTANTS = {"A_": A, "B_": B, "C_": C, "NE": 3, "NP": 2, "EKF_PERIOD": 0.01,
-             "EKF_SUBSTEPS": 2, "EKF_ANGLES": np.array([0.0, 1.0]),
+             "EKF_ANGLES": np.array([0.0, 1.0]),
              "EKF_STATE_PERIODS": np.array([0.0, 0.0, 0.0]), "REFINE": sampled.REFINE,
              # the law: two outputs of relative degree 2 and 1
              "M": 2, "TOTAL": 3, "RELATIVE_DEGREE": np.array([2.0, 1.0])}
@@ -191,13 +191,13 @@ def test_ekf_step_is_the_kalman_filter_of_the_rk4_discretisation(alg):
     nu = y - C @ xp
     nu[1] -= 2 * np.pi
     x_expected, P_expected = xp + K @ nu, (np.eye(3) - K @ C) @ Pp
-    xn, Pn, innovation, nis, det = alg.ekf_step(x, P, u, y, True, Q, R, np.zeros((0, 4)))
+    xn, Pn, innovation, nis, det = alg.ekf_step(x, P, u, y, True, Q, R, np.zeros((0, 4)), 2)
     assert np.allclose(xn, x_expected, atol=1e-12) and np.allclose(Pn, P_expected, atol=1e-12)
     assert np.allclose(innovation, nu, atol=1e-12)
     assert nis == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-10)
     assert det == pytest.approx(np.linalg.det(S), rel=1e-10)
     # the first update: a correction only
-    xn, Pn, *_ = alg.ekf_step(x, P, u, y, False, Q, R, np.zeros((0, 4)))
+    xn, Pn, *_ = alg.ekf_step(x, P, u, y, False, Q, R, np.zeros((0, 4)), 2)
     S0 = C @ P @ C.T + R
     K0 = P @ C.T @ np.linalg.inv(S0)
     nu0 = y - C @ x
@@ -210,11 +210,12 @@ def test_ekf_predict_through_a_stop_has_the_derivative_of_its_map(alg):
     the derivative of the predicted state (central differences)."""
     stops = np.array([[2.0, 1.0, -0.12, 0.12]])
     x, u = np.array([0.1, -0.2, 0.1]), np.array([0.0, 3.0])
-    z, F = alg.ekf_predict(x.copy(), u, stops)
+    z, F = alg.ekf_predict(x.copy(), u, stops, 2)
     assert z[2] == pytest.approx(0.12)
     eps = 1e-6
     numeric = np.column_stack([
-        (alg.ekf_predict(x + eps * e, u, stops)[0] - alg.ekf_predict(x - eps * e, u, stops)[0])
+        (alg.ekf_predict(x + eps * e, u, stops, 2)[0]
+         - alg.ekf_predict(x - eps * e, u, stops, 2)[0])
         / (2 * eps) for e in np.eye(3)])
     assert np.allclose(F, numeric, atol=1e-6)
 

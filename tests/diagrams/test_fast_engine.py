@@ -558,15 +558,29 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
     ("cascade-pathfollow-circle", {"settle_time": 0.0, "trajectory.kind": "sinusoid"},
      {"trajectory.amplitude": 0.6, "trajectory.wavenumber": 1.2, "trajectory.center":
       [0.1, 0.2, -1.1]}, "position_max_error"),
+    ("car-circle", {}, {"path.radius": 1.5, "path.center": [0.2, 0.1], "speed": 0.35,
+                        "linkage_error_deg": 5.0, "ips_marker_offset": [0.01, 0.0],
+                        "ekf.substeps": 3}, "estimation_error_rms_x1"),
+    ("car-sinusoid", {}, {"path.amplitude": 0.6, "path.wavenumber": 1.2},
+     "estimation_error_rms_x2"),
+    ("cv-quadrotor-circle", {"settle_time": 0.0},
+     {"path.radius": 1.2, "path.center": [0.1, 0.0, -10.0], "speed": 0.8, "yaw": 0.2},
+     "path_error_max"),
+    ("cv-spline-profiles", {}, {"path.coefficients": [0.1, 0.5, -0.08, 0.003, 0.0],
+                                "path.height": 2.5, "speed_profile.speeds": [0.8, 0.0, -1.0],
+                                "yaw.amplitude": 0.5}, "yaw_error_rms"),
+    ("fault-tolerant-path", {}, {"speed": 0.25, "path.domain": [-4.0, 28.0]},
+     "path_error_max"),
 ])
 def test_models_noise_filters_and_references_are_data_of_the_kernels(name, structure, changed,
                                                                      metric):
     """The controller's model in chapter 4 (a variable of the TFL formulas), the car's EKF
     covariances (from the noise scale), an attitude reference's and a filter's numbers,
     the bias's walk, the gains, the path, speed and height the outer loop of §7.2
-    follows, and chapter 5's arm and drag ratio (the law's input map and the rotor
-    block's) and pwm numbers: a new value compiles nothing, and the fast run's metrics
-    are the reference's."""
+    follows, chapter 5's arm and drag ratio (the law's input map and the rotor block's)
+    and pwm numbers, and in chapters 3-5 the path's numbers and domain, the references'
+    (speed, speed profile, yaw), the car's linkage error, marker offset and EKF steps: a
+    new value compiles nothing, and the fast run's metrics are the reference's."""
     from cvdrake.kernels import loaded_kernels
 
     base = {"engine": "fast", **structure}
