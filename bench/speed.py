@@ -19,7 +19,8 @@ family's duration is brought to that half.
 
 Changed numbers: per family, a 0.5 s fast run after its benchmark runs with numbers a
 user varies (`CHANGED_NUMBERS`: the body, the vehicle's own numbers, a model error,
-gains, a trajectory's or a reference's numbers), with the count of kernel modules it
+gains, a trajectory's, a path's or a reference's numbers, the car's linkage error and
+marker offset, the EKF's steps), with the count of kernel modules it
 made that the process had not loaded (each one code to compile; 0 expected) and its wall
 time.
 
@@ -78,13 +79,22 @@ CHANGED_NUMBERS = {
     "demo": {"body.m": 1.71, "body.k_t": 0.05, "vehicle_params.quadrotor.l": 0.23,
              "vehicle_params.quadrotor.pwm_cap": 170.0,
              "vehicle_params.quadrotor.motor_time_constant": 0.015},
-    "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0], "noise.scale": 50.0},
-    "car-sinusoid": {"controller.k_transversal": [25.0, 20.0, 10.0]},
+    "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0], "noise.scale": 50.0,
+                   "path.radius": 1.5, "path.center": [0.2, 0.1], "speed": 0.35,
+                   "linkage_error_deg": 5.0, "ips_marker_offset": [0.01, 0.0],
+                   "ekf.substeps": 3},
+    "car-sinusoid": {"controller.k_transversal": [25.0, 20.0, 10.0], "path.amplitude": 0.6,
+                     "path.wavenumber": 1.2},
     "cv-spline-profiles": {"model_error.mass_scale": 1.05,
-                           "model_error.inertia_scale": [1.05, 1.0, 0.95]},
-    "cv-quadrotor-circle": {"model_error.mass_scale": 1.05},
+                           "model_error.inertia_scale": [1.05, 1.0, 0.95],
+                           "path.coefficients": [0.1, 0.5, -0.08, 0.003, 0.0],
+                           "path.height": 2.5, "speed_profile.speeds": [0.8, 0.0, -1.0],
+                           "yaw.amplitude": 0.5},
+    "cv-quadrotor-circle": {"model_error.mass_scale": 1.05, "path.radius": 1.2,
+                            "path.center": [0.1, 0.0, -10.0], "speed": 0.8, "yaw": 0.2},
     "fault-tolerant-path": {"controller.k_transversal": [9.0, 20.0, 15.0, 5.0],
-                            "rotors.l": 0.23, "rotors.d": 0.018},
+                            "rotors.l": 0.23, "rotors.d": 0.018, "speed": 0.25,
+                            "path.domain": [-4.0, 28.0]},
     "rotor-failure-in-flight": {"mass": 1.25, "drag.k_r": 0.012, "failure.time": 0.45,
                                 "detector.threshold": 35.0, "detector.latency": 0.002,
                                 "rotors.motor_time_constant": 0.004, "rotors.l": 0.22},

@@ -57,17 +57,21 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 
 
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
-# Generated: truth_rhs([t, x (NX), w (M)]) -> NX; marker([t, x (NX)]) -> NP;
-# ekf_rate([t, x (NE), u (M)]) -> [f (NE), df/dx (NE * NE)]; ekf_h([x (NE)]) -> [h (NP),
-# dh/dx (NP * NE)]; the law's `tfl_command` with `matmul`, `lu_solve` (`fast_law`). The
-# algorithms are `cvdrake.sampled`'s (`advance`, `stopped_step`, `ekf_step`), the
-# reference's own; the slots they read are bound here. State (offsets X, W, ... below): x
-# at the next sample time, the held command w, the transformed coordinates, v, the EKF's
-# estimate, covariance (row-major), innovation, NIS, the measurement y, then (not shown)
-# the NIS count, whether the EKF's first update (a correction only) is made, the state at
-# the law's instant, the EKF's solve and the law's det D as the guards read them, whether
-# b is finite, and the parameters: the law's gains and its references' numbers (NCOMMAND), the EKF's Q (NE * NE) and R (NP *
-# NP), its stops (NES rows) and the car's (NTS rows) (rows: state, input, lo, hi).
+# Generated: truth_rhs([t, x (NX), w (M), its numeric parameters (NPT)]) -> NX; marker([t,
+# x (NX), its offset (NPM)]) -> NP; ekf_rate([t, x (NE), u (M), the model's numeric
+# parameters (NPE)]) -> [f (NE), df/dx (NE * NE)]; ekf_h([x (NE)]) -> [h (NP), dh/dx (NP *
+# NE)]; the law's `tfl_command` with `matmul`, `lu_solve` (`fast_law`). The algorithms are
+# `cvdrake.sampled`'s (`advance`, `stopped_step`, `ekf_step`), the reference's own; the
+# slots they read are bound here. State (offsets X, W, ... below): x at the next sample
+# time, the held command w, the transformed coordinates, v, the EKF's estimate,
+# covariance (row-major), innovation, NIS, the measurement y, then (not shown) the NIS
+# count, whether the EKF's first update (a correction only) is made, the state at the
+# law's instant, the EKF's solve and the law's det D as the guards read them, whether b is
+# finite, and the parameters: the law's gains, periods and references' numbers
+# (NCOMMAND), the law's formulas' parameters (NPL: the model's, the path's), the EKF's Q
+# (NE * NE) and R (NP * NP), its stops (NES rows), its RK4 steps per period, the car's
+# stops (NTS rows) (rows: state, input, lo, hi), the path coordinates' data (NPATH), the
+# truth's, the EKF model's and the marker's numeric parameters.
 
 def rate(t, x, w, P):
     z = np.empty(1 + NX + M + NPT)

@@ -70,10 +70,10 @@ _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 # tfl_command and tfl_coordinates (`cvdrake.diagrams.fast_law`, `TFL.coordinate_kernel`).
 # x = (core state (NC), zeta1, zeta2). State: [T0, x at T0 + k T (k = 0..NB, NX each), NB
 # records (REC each: the holds after sample k's update), the first sample whose checks
-# fail (NB: none), the parameters P (the law's gains and
-# its references' numbers (NCOMMAND) at P_COMMAND, the law's model
-# parameters (NPL) at P_LAW, the smallest |det D| the law takes at P_SINGULAR, the truth's
-# core parameters (NPC) at P_CORE, the allocation's numbers at P_ALLOC (= ALLOC_AT), the
+# fail (NB: none), the parameters P (the law's gains, periods and references' numbers
+# (NCOMMAND) at P_COMMAND, its formulas' parameters (NPL: the model's, the path's) at
+# P_LAW, the smallest |det D| the law takes at P_SINGULAR, the truth's core parameters
+# (NPC) at P_CORE, the allocation's numbers at P_ALLOC (= ALLOC_AT), the
 # thrust sensor's at P_THRUST, the RK4 steps per sample at P_SUBSTEPS, the input map
 # (4, M, row-major; its zeros INPUT_PATTERN are structure) at P_INPUT_MAP, the path
 # coordinates' data (NPATH, `CoordinateKernel.data`) at P_PATH)].
