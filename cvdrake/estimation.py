@@ -42,7 +42,8 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.systems.framework import LeafSystem
 
 from cvdrake.compiled import compile_system
-from cvdrake.sampled import bind
+from cvdrake.sampled import (EKF_NOT_FINITE, EKF_NOT_POSITIVE, EKF_OK, EKF_OUT_OF_RANGE,
+                             EKF_VARIANCE, bind)
 
 __all__ = ["ExtendedKalmanFilter", "EKFDiverged", "chi_square_quantile"]
 
@@ -259,7 +260,7 @@ class ExtendedKalmanFilter(LeafSystem):
                                     sorted(self.stops.items())], float).reshape(-1, 4)
         periods = np.array([self.state_periods.get(i, 0.0) for i in range(self.n)])
         self._algorithms = bind(
-            ("ekf_predict", "ekf_step"), model_rate=self._rate,
+            ("ekf_predict", "ekf_step", "ekf_verdict"), model_rate=self._rate,
             measurement_jacobian=self._measurement_jacobian, matmul=np.matmul,
             NE=self.n, NP=self.p, EKF_PERIOD=self.period,
             EKF_ANGLES=np.isin(np.arange(self.p), self.angles).astype(float),
@@ -313,30 +314,43 @@ class ExtendedKalmanFilter(LeafSystem):
         covariance P and the given NIS; `beyond`: the count of consecutive NIS values above
         the bound before it. Returns the new count; raises EKFDiverged with a one-line
         reason."""
-        when = "" if t is None else f" at t = {t:.6g} s"
-        for i, (lo, hi) in self.state_bounds.items():
-            if not lo <= x[i] <= hi:
-                raise EKFDiverged(f"EKF diverged{when}: the estimate of {self.state_names[i]} "
-                                  f"left its range [{lo:.4g}, {hi:.4g}]: {x[i]:.4g}")
-        if not (np.all(np.isfinite(P)) and np.isfinite(nis)):
-            raise EKFDiverged(f"EKF diverged{when}: the covariance or the NIS is not finite")
-        try:
-            np.linalg.cholesky(P)
-        except np.linalg.LinAlgError:
-            raise EKFDiverged(f"EKF diverged{when}: the covariance is not positive definite "
-                              f"(smallest eigenvalue {np.linalg.eigvalsh(P)[0]:.3g})") from None
-        worst = int(np.argmax(np.diag(P)))
-        if P[worst, worst] > self.covariance_bound:
-            raise EKFDiverged(f"EKF diverged{when}: the variance of {self.state_names[worst]} is "
-                              f"{P[worst, worst]:.3g}, beyond its bound "
-                              f"{self.covariance_bound:.3g}")
-        beyond = beyond + 1 if nis > self.nis_bound else 0
-        if self.nis_window and beyond >= self.nis_window:
-            raise EKFDiverged(f"EKF diverged{when}: NIS above {self.nis_bound:.3g} (chi-square, "
-                              f"{self.p} dof, {100 * self.nis_probability:g} %) for "
-                              f"{beyond} consecutive updates (last {nis:.3g}): the "
-                              "measurements contradict the model")
+        verdict, index, beyond = self._algorithms.ekf_verdict(
+            np.asarray(x, float), np.asarray(P, float), float(nis), int(beyond),
+            self.range_rows, self.covariance_bound, self.nis_bound, self.nis_window)
+        self.raise_verdict(verdict, index, x, P, nis, beyond, t)
         return beyond
+
+    @property
+    def range_rows(self) -> np.ndarray:
+        """`state_bounds` as rows (state, lo, hi), in order: `cvdrake.sampled.ekf_verdict`'s
+        `ranges`."""
+        return np.array([[i, lo, hi] for i, (lo, hi) in self.state_bounds.items()],
+                        float).reshape(-1, 3)
+
+    def raise_verdict(self, verdict, index, x, P, nis, beyond, t=None):
+        """EKFDiverged with the one-line reason of `cvdrake.sampled.ekf_verdict`'s
+        (verdict, index) after the update to (x, P) with its NIS and count `beyond`; nothing
+        for EKF_OK."""
+        if verdict == EKF_OK:
+            return
+        when = "" if t is None else f" at t = {t:.6g} s"
+        if verdict == EKF_OUT_OF_RANGE:
+            i, (lo, hi) = list(self.state_bounds.items())[index]
+            reason = (f"the estimate of {self.state_names[i]} left its range "
+                      f"[{lo:.4g}, {hi:.4g}]: {x[i]:.4g}")
+        elif verdict == EKF_NOT_FINITE:
+            reason = "the covariance or the NIS is not finite"
+        elif verdict == EKF_NOT_POSITIVE:
+            reason = ("the covariance is not positive definite (smallest eigenvalue "
+                      f"{np.linalg.eigvalsh(P)[0]:.3g})")
+        elif verdict == EKF_VARIANCE:
+            reason = (f"the variance of {self.state_names[index]} is {P[index, index]:.3g}, "
+                      f"beyond its bound {self.covariance_bound:.3g}")
+        else:
+            reason = (f"NIS above {self.nis_bound:.3g} (chi-square, {self.p} dof, "
+                      f"{100 * self.nis_probability:g} %) for {beyond} consecutive updates "
+                      f"(last {nis:.3g}): the measurements contradict the model")
+        raise EKFDiverged(f"EKF diverged{when}: {reason}")
 
     @staticmethod
     def diverged(t, reason):

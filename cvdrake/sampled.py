@@ -26,7 +26,8 @@ Algorithms and the slots each reads:
   the saltation at a stop, Joseph form, wraps, NIS; the RK4 steps per period an
   argument). Slots `model_rate(x, u)` -> (f, df/dx), `measurement_jacobian(x)` -> (h,
   dh/dx), NE, NP, EKF_PERIOD, EKF_ANGLES (NP: 1 where the measurement is an angle),
-  EKF_STATE_PERIODS (NE: a state's period, 0 for none).
+  EKF_STATE_PERIODS (NE: a state's period, 0 for none). `ekf_verdict` (with
+  `positive_definite`): its divergence guard, slots EKF_OK ... EKF_NIS (the verdicts).
 * `tfl_command(t, z, numbers)`: the transverse-feedback-linearising law of
   `cvdrake.tfl.TFLController`: the linear loops on the chains and the solve of
   D w = v - b (`numbers`: the gains, the outputs' periods, the references' numbers).
@@ -55,7 +56,9 @@ import numpy as np
 from cvdrake.kernels import glue_sources
 
 __all__ = ["matmul", "lu_solve", "wrap", "rk4", "advance", "next_stop", "stopped_step",
-           "variational_rk4", "ekf_advance", "ekf_predict", "ekf_step", "tfl_command",
+           "variational_rk4", "ekf_advance", "ekf_predict", "ekf_step", "positive_definite",
+           "ekf_verdict", "EKF_OK", "EKF_OUT_OF_RANGE", "EKF_NOT_FINITE", "EKF_NOT_POSITIVE",
+           "EKF_VARIANCE", "EKF_NIS", "EKF_VERDICTS", "tfl_command",
            "backward_difference", "detector_step", "detector_report", "detector_residuals",
            "switch_zeta", "switch_step", "switch_command", "ALGORITHMS", "SOURCES", "bind",
            "Layout", "REFINE"]
@@ -269,6 +272,61 @@ def ekf_step(x, P, u, y, predict, Q, R, stops, substeps):
     return x_new, 0.5 * (P_new + P_new.T), nu, nis, det
 
 
+def positive_definite(A):
+    """Whether the symmetric A (its lower triangle read) is positive definite: Cholesky's
+    factorisation runs through with positive pivots."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return True
+
+
+# EKF verdicts: what `ekf_verdict` found (`cvdrake.estimation.ExtendedKalmanFilter.check`
+# words them)
+EKF_OK, EKF_OUT_OF_RANGE, EKF_NOT_FINITE, EKF_NOT_POSITIVE, EKF_VARIANCE, EKF_NIS = range(6)
+EKF_VERDICTS = {"EKF_OK": EKF_OK, "EKF_OUT_OF_RANGE": EKF_OUT_OF_RANGE,
+                "EKF_NOT_FINITE": EKF_NOT_FINITE, "EKF_NOT_POSITIVE": EKF_NOT_POSITIVE,
+                "EKF_VARIANCE": EKF_VARIANCE, "EKF_NIS": EKF_NIS}  # a kernel's constants
+
+
+def ekf_verdict(x, P, nis, beyond, ranges, covariance_bound, nis_bound, nis_window):
+    """(verdict, index, beyond): the divergence guard after an update to the estimate x
+    with covariance P and NIS `nis`, checked in this order: x[i] outside a row (i, lo, hi)
+    of `ranges` (EKF_OUT_OF_RANGE, index: the row), P or the NIS not finite, P not positive
+    definite, the largest variance (index: its state) above `covariance_bound`, the NIS
+    above `nis_bound` for `nis_window` (> 0) consecutive updates; EKF_OK else. `beyond`:
+    the count of consecutive NIS values above the bound, before and after this update."""
+    for r in range(ranges.shape[0]):
+        v = x[int(ranges[r, 0])]
+        if not (ranges[r, 1] <= v <= ranges[r, 2]):
+            return EKF_OUT_OF_RANGE, r, beyond
+    if not (np.all(np.isfinite(P)) and math.isfinite(nis)):
+        return EKF_NOT_FINITE, 0, beyond
+    if not positive_definite(P):
+        return EKF_NOT_POSITIVE, 0, beyond
+    worst = 0
+    for i in range(P.shape[0]):
+        if P[i, i] > P[worst, worst]:
+            worst = i
+    if P[worst, worst] > covariance_bound:
+        return EKF_VARIANCE, worst, beyond
+    beyond = beyond + 1 if nis > nis_bound else 0
+    if nis_window > 0 and beyond >= nis_window:
+        return EKF_NIS, 0, beyond
+    return EKF_OK, 0, beyond
+
+
 # implements: (3.10) (3.11) (4.23) (5.11) -- w = D^-1 (-b + v)
 def tfl_command(t, z, numbers):
     """(w, chains, v, det D (NaN where D is not finite), whether b is finite) of the law at
@@ -409,7 +467,8 @@ def switch_command(x, nominal, w, input_map):
 
 
 ALGORITHMS = (matmul, lu_solve, wrap, rk4, advance, next_stop, stopped_step, variational_rk4,
-              ekf_advance, ekf_predict, ekf_step, tfl_command, backward_difference,
+              ekf_advance, ekf_predict, ekf_step, positive_definite, ekf_verdict,
+              tfl_command, backward_difference,
               detector_step, detector_report, detector_residuals, switch_zeta, switch_step,
               switch_command)
 
@@ -421,8 +480,8 @@ SOURCES = dict(zip((fn.__name__ for fn in ALGORITHMS), glue_sources(ALGORITHMS))
 def bind(names, **slots) -> types.SimpleNamespace:
     """The algorithms `names` (with those they call) as plain Python functions whose slots
     are `slots` (functions and constants, module doc): the reference engine's binding.
-    REFINE and the shared helpers are there unless given."""
-    namespace = {"np": np, "math": math, "REFINE": REFINE}
+    REFINE, the EKF verdicts and the shared helpers are there unless given."""
+    namespace = {"np": np, "math": math, "REFINE": REFINE, **EKF_VERDICTS}
     namespace.update(slots)
     for name, source in SOURCES.items():
         if name not in slots:

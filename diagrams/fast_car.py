@@ -40,7 +40,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.paths import CoordinateKernel
 from cvdrake.plants.car import check_steering
-from cvdrake.sampled import REFINE, SOURCES, Layout
+from cvdrake.sampled import EKF_VERDICTS, REFINE, SOURCES, Layout
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
     _first_line,
@@ -65,11 +65,14 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 # slots they read are bound here. State (offsets X, W, ... below): x at the next sample
 # time, the held command w, the transformed coordinates, v, the EKF's estimate,
 # covariance (row-major), innovation, NIS, the measurement y, then (not shown) the NIS
-# count, whether the EKF's first update (a correction only) is made, the state at the
+# count, the EKF guard's verdict and its index (`ekf_verdict`, worded by
+# `ExtendedKalmanFilter.raise_verdict`), whether the EKF's first update (a correction
+# only) is made, the state at the
 # law's instant, the EKF's solve and the law's det D as the guards read them, whether b is
 # finite, and the parameters: the law's gains, periods and references' numbers
 # (NCOMMAND), the law's formulas' parameters (NPL: the model's, the path's), the EKF's Q
-# (NE * NE) and R (NP * NP), its stops (NES rows), its RK4 steps per period, the car's
+# (NE * NE) and R (NP * NP), its stops (NES rows), its RK4 steps per period, its guard's
+# state ranges (NER rows: state, lo, hi) and bounds (covariance, NIS, NIS window), the car's
 # stops (NTS rows) (rows: state, input, lo, hi), the path coordinates' data (NPATH), the
 # truth's, the EKF model's and the marker's numeric parameters.
 
@@ -132,6 +135,15 @@ def estimate(t, s, noise):
         out[NIS] = nis
         out[MEAS:MEAS + NP] = y
         out[SOLVE] = det
+        out[VERDICT] = EKF_OK
+        if det != 0.0 and np.all(np.isfinite(xn)) and np.all(np.isfinite(Pn)):
+            ranges = P[EKF_RANGES:EKF_RANGES + 3 * NER].copy().reshape((NER, 3))
+            verdict, index, beyond = ekf_verdict(
+                xn, Pn, nis, s[BEYOND], ranges, P[EKF_GUARD], P[EKF_GUARD + 1],
+                P[EKF_GUARD + 2])
+            out[VERDICT] = verdict
+            out[VERDICT_INDEX] = index
+            out[BEYOND] = beyond
     return out
 
 
@@ -180,7 +192,7 @@ _GLUE = (rate, truth_stops, substep, model_rate, measurement_jacobian, estimate,
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
     "rk4", "advance", "next_stop", "stopped_step", "variational_rk4", "ekf_advance",
-    "ekf_predict", "ekf_step"))
+    "ekf_predict", "ekf_step", "positive_definite", "ekf_verdict"))
 _NO_KERNEL_COORDINATES = "def tfl_coordinates(x, data):\n    return np.empty(0)\n"
 
 
@@ -278,12 +290,15 @@ class CarLoopKernel(LeafSystem):
             else np.zeros((0, 4))
         # the numbers a user sets, data of the kernel rather than compiled in
         with_ekf = ekf is not None
+        ekf_ranges = ekf.range_rows if with_ekf else np.zeros((0, 3))
         self._parameters = Layout([("command", law_constants["NCOMMAND"]),
                                    ("law", len(self.tfl.parameter_values)),
                                    ("ekf_q", ne * ne if with_ekf else 0),
                                    ("ekf_r", p * p if with_ekf else 0),
                                    ("ekf_stops", ekf_stops.size),
                                    ("ekf_substeps", 1),
+                                   ("ekf_ranges", ekf_ranges.size),
+                                   ("ekf_guard", 3 if with_ekf else 0),
                                    ("truth_stops", car_stops.size),
                                    ("path", len(coordinates.data)),
                                    ("truth", len(car.parameter_values)),
@@ -292,10 +307,12 @@ class CarLoopKernel(LeafSystem):
         self._parameter_values = np.concatenate([
             controller.command_numbers, self.tfl.parameter_values,
             *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
-            ekf_stops.ravel(), [ekf.substeps if ekf is not None else 0],
+            ekf_stops.ravel(), [ekf.substeps if ekf is not None else 0], ekf_ranges.ravel(),
+            [ekf.covariance_bound, ekf.nis_bound, ekf.nis_window] if with_ekf else [],
             car_stops.ravel(), coordinates.data, car.parameter_values,
             model_numbers, marker_numbers])
-        record = Layout(layout + [("beyond", 1), ("started", 1), ("at_law", nx),
+        record = Layout(layout + [("beyond", 1), ("verdict", 1), ("verdict_index", 1),
+                                  ("started", 1), ("at_law", nx),
                                   ("solve", 1), ("det", 1), ("b_finite", 1),
                                   ("parameters", self._parameters.size())])
         offsets = record.offsets()
@@ -315,11 +332,13 @@ class CarLoopKernel(LeafSystem):
             "KERNEL_COORDINATES": self._kernel_coordinates, **coordinates.constants,
             "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
             "REFINE": REFINE, "HAS_EKF": ekf is not None, **law_constants,
-            "NES": len(ekf_stops), "NTS": len(car_stops),
+            "NES": len(ekf_stops), "NTS": len(car_stops), "NER": len(ekf_ranges),
+            **EKF_VERDICTS,
             "NPL": len(self.tfl.parameter_values),
             **self._parameters.constants({"command": "P_COMMAND", "law": "P_LAW", "ekf_q": "EKF_Q",
                                           "ekf_r": "EKF_R", "ekf_stops": "EKF_STOPS",
                                           "ekf_substeps": "EKF_SUBSTEPS",
+                                          "ekf_ranges": "EKF_RANGES", "ekf_guard": "EKF_GUARD",
                                           "truth_stops": "TRUTH_STOPS", "path": "P_PATH",
                                           "truth": "P_TRUTH", "ekf_model": "P_EKF_MODEL",
                                           "marker": "P_MARKER"}),
@@ -329,7 +348,8 @@ class CarLoopKernel(LeafSystem):
                 "state": "X", "input": "W", "transformed": "TR", "auxiliary": "AUX",
                 "estimate": "EST", "covariance": "COV", "innovation": "INN", "nis": "NIS",
                 "measurement": "MEAS", "at_law": "XC", "solve": "SOLVE", "det": "DET",
-                "b_finite": "B_FINITE", "parameters": "PARAMETERS", "started": "STARTED"}),
+                "b_finite": "B_FINITE", "parameters": "PARAMETERS", "started": "STARTED",
+                "beyond": "BEYOND", "verdict": "VERDICT", "verdict_index": "VERDICT_INDEX"}),
             **ekf_constants}
         self._nz = nz
         self._no_noise = np.zeros(p)
@@ -385,8 +405,8 @@ class CarLoopKernel(LeafSystem):
                     raise self.ekf.diverged(t_ekf, "the innovation covariance is singular")
                 if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
                     raise self.ekf.diverged(t_ekf, "the estimate became non-finite")
-                s[o["beyond"]] = self.ekf.check(x, P, float(s[o["nis"]]),
-                                                int(s[o["beyond"]]), t_ekf)
+                self.ekf.raise_verdict(int(s[o["verdict"]]), int(s[o["verdict_index"]]), x, P,
+                                       float(s[o["nis"]]), int(s[o["beyond"]]), t_ekf)
             except ValueError as err:
                 err.event_time = t_ekf  # the reference's EKF fails at its own instant
                 raise

@@ -64,7 +64,8 @@ CONSTANTS = {"A_": A, "B_": B, "C_": C, "NE": 3, "NP": 2, "EKF_PERIOD": 0.01,
              "EKF_ANGLES": np.array([0.0, 1.0]),
              "EKF_STATE_PERIODS": np.array([0.0, 0.0, 0.0]), "REFINE": sampled.REFINE,
              # the law: two outputs of relative degree 2 and 1
-             "M": 2, "TOTAL": 3, "RELATIVE_DEGREE": np.array([2.0, 1.0])}
+             "M": 2, "TOTAL": 3, "RELATIVE_DEGREE": np.array([2.0, 1.0]),
+             **sampled.EKF_VERDICTS}
 
 
 def _python_binding():
@@ -353,3 +354,34 @@ def test_each_algorithm_is_defined_in_one_place():
             offenders += [f"{path.relative_to(root)}: def {m}" for m in definition.findall(text)]
             offenders += [f"{path.relative_to(root)}: a wrap" for _ in by_hand.findall(text)]
     assert not offenders, offenders
+
+
+def test_ekf_verdict_checks_ranges_finiteness_definiteness_variance_and_nis_in_order(alg):
+    """positive_definite agrees with numpy's Cholesky; each guard of the EKF fires alone,
+    the earlier one first, and the NIS count runs and resets."""
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        A = rng.normal(size=(4, 4))
+        S = A @ A.T + rng.uniform(-1.0, 1.0) * np.eye(4)
+        try:
+            np.linalg.cholesky(S)
+            expected = True
+        except np.linalg.LinAlgError:
+            expected = False
+        assert alg.positive_definite(S) == expected
+    x, P = np.array([0.1, 0.2, 0.3]), np.diag([1.0, 2.0, 0.5])
+    ranges = np.array([[1.0, -1.0, 1.0]])
+    ok = sampled.EKF_OK
+
+    def verdict(x, P, nis=1.0, beyond=0, bound=10.0, window=3):
+        return tuple(alg.ekf_verdict(x, P, nis, beyond, ranges, bound, 5.0, window))
+
+    assert verdict(x, P) == (ok, 0, 0)
+    assert verdict(np.array([0.1, 1.5, np.nan]), P * np.nan) == (sampled.EKF_OUT_OF_RANGE, 0, 0)
+    assert verdict(x, P * np.nan)[0] == sampled.EKF_NOT_FINITE
+    assert verdict(x, np.diag([1.0, -2.0, 0.5]))[0] == sampled.EKF_NOT_POSITIVE
+    assert verdict(x, P, bound=1.5)[:2] == (sampled.EKF_VARIANCE, 1)
+    assert verdict(x, P, nis=6.0, beyond=1) == (ok, 0, 2)
+    assert verdict(x, P, nis=6.0, beyond=2) == (sampled.EKF_NIS, 0, 3)
+    assert verdict(x, P, nis=4.0, beyond=2) == (ok, 0, 0)
+    assert verdict(x, P, nis=6.0, beyond=7, window=0) == (ok, 0, 8)  # no window: no test
