@@ -44,8 +44,8 @@ def law_kernel(controller):
     and `lu_solve`); constants M, TOTAL, RELATIVE_DEGREE, NCOMMAND (the
     size of its numbers, `controller.command_numbers`, data of the kernel); `tfl_all`
     imported from the engine's compiled kernel (`TransverseFeedbackLinearization.
-    compile_kernel`), or its source in the glue where there is none. FastEngineUnavailable where a reference has
-    no symbolic form."""
+    compile_kernel`), or its source in the glue where there is none.
+    FastEngineUnavailable where a reference has no symbolic form."""
     tfl = controller.tfl
     t = Variable("t")
     refs, numbers = [], []

@@ -352,7 +352,8 @@ class FaultRecoveryKernel(BlockKernel):
         self._parameters = Layout([
             ("P_INNER", len(inner_form.parameter_values)),
             ("P_OUTER", len(outer_parameters)), ("P_CORE", len(core.parameter_values)),
-            ("P_COMMAND", law_constants["NCOMMAND"]), ("P_LAW", len(tfl.parameter_values)), ("P_SINGULAR", 1),
+            ("P_COMMAND", law_constants["NCOMMAND"]), ("P_LAW", len(tfl.parameter_values)),
+            ("P_SINGULAR", 1),
             *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1),
             ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1), ("P_INPUT_MAP", 12),
             ("P_PATH", len(coordinates.data))])
