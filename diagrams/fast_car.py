@@ -39,8 +39,9 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.paths import CoordinateKernel
-from cvdrake.plants.car import check_steering
+from cvdrake.plants.car import STEERING_COS_LIMIT, check_steering
 from cvdrake.sampled import EKF_VERDICTS, REFINE, SOURCES, Layout
+from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
     _first_line,
@@ -136,6 +137,7 @@ def estimate(t, s, noise):
         out[MEAS:MEAS + NP] = y
         out[SOLVE] = det
         out[VERDICT] = EKF_OK
+        out[CLEAR] = 0.0  # nothing for the guards to say (set below, and by `control`)
         if det != 0.0 and np.all(np.isfinite(xn)) and np.all(np.isfinite(Pn)):
             ranges = P[EKF_RANGES:EKF_RANGES + 3 * NER].copy().reshape((NER, 3))
             verdict, index, beyond = ekf_verdict(
@@ -144,6 +146,7 @@ def estimate(t, s, noise):
             out[VERDICT] = verdict
             out[VERDICT_INDEX] = index
             out[BEYOND] = beyond
+            out[CLEAR] = 1.0 if verdict == EKF_OK else 0.0
     return out
 
 
@@ -167,6 +170,13 @@ def control(t, s, coordinates):
     out[TR:TR + TOTAL] = chains
     out[AUX:AUX + M] = v
     out[X:X + NX] = advance(t, s[XC:XC + NX].copy(), w, PERIOD - OFFSET, SUBSTEPS, P)
+    # whether none of the reference's checks of this half would fail: both states finite,
+    # D regular (`check_decoupling`), the steering off 90 deg (`check_steering`) in both
+    out[CLEAR] = 1.0 if (np.all(np.isfinite(out[XC:XC + NX])) and
+                         np.all(np.isfinite(out[X:X + NX])) and
+                         abs(det) > P[P_SINGULAR] and b_finite and
+                         abs(math.cos(out[XC + STEERING])) >= STEERING_COS_LIMIT and
+                         abs(math.cos(out[X + STEERING])) >= STEERING_COS_LIMIT) else 0.0
     return out
 
 
@@ -303,15 +313,16 @@ class CarLoopKernel(LeafSystem):
                                    ("path", len(coordinates.data)),
                                    ("truth", len(car.parameter_values)),
                                    ("ekf_model", len(model_numbers)),
-                                   ("marker", len(marker_numbers))])
+                                   ("marker", len(marker_numbers)), ("singular", 1)])
         self._parameter_values = np.concatenate([
             controller.command_numbers, self.tfl.parameter_values,
             *((ekf.Q.ravel(), ekf.R.ravel()) if ekf is not None else ()),
             ekf_stops.ravel(), [ekf.substeps if ekf is not None else 0], ekf_ranges.ravel(),
             [ekf.covariance_bound, ekf.nis_bound, ekf.nis_window] if with_ekf else [],
             car_stops.ravel(), coordinates.data, car.parameter_values,
-            model_numbers, marker_numbers])
+            model_numbers, marker_numbers, [SINGULAR_RATIO * self.tfl.det_scale]])
         record = Layout(layout + [("beyond", 1), ("verdict", 1), ("verdict_index", 1),
+                                  ("clear", 1),
                                   ("started", 1), ("at_law", nx),
                                   ("solve", 1), ("det", 1), ("b_finite", 1),
                                   ("parameters", self._parameters.size())])
@@ -341,7 +352,8 @@ class CarLoopKernel(LeafSystem):
                                           "ekf_ranges": "EKF_RANGES", "ekf_guard": "EKF_GUARD",
                                           "truth_stops": "TRUTH_STOPS", "path": "P_PATH",
                                           "truth": "P_TRUTH", "ekf_model": "P_EKF_MODEL",
-                                          "marker": "P_MARKER"}),
+                                          "marker": "P_MARKER", "singular": "P_SINGULAR"}),
+            "STEERING": _STEERING_STATE, "STEERING_COS_LIMIT": STEERING_COS_LIMIT,
             "NPATH": len(coordinates.data), "NPT": len(car.parameter_values),
             "NPE": len(model_numbers), "NPM": len(marker_numbers),
             **record.constants({
@@ -349,7 +361,8 @@ class CarLoopKernel(LeafSystem):
                 "estimate": "EST", "covariance": "COV", "innovation": "INN", "nis": "NIS",
                 "measurement": "MEAS", "at_law": "XC", "solve": "SOLVE", "det": "DET",
                 "b_finite": "B_FINITE", "parameters": "PARAMETERS", "started": "STARTED",
-                "beyond": "BEYOND", "verdict": "VERDICT", "verdict_index": "VERDICT_INDEX"}),
+                "beyond": "BEYOND", "verdict": "VERDICT", "verdict_index": "VERDICT_INDEX",
+                "clear": "CLEAR"}),
             **ekf_constants}
         self._nz = nz
         self._no_noise = np.zeros(p)
@@ -399,17 +412,8 @@ class CarLoopKernel(LeafSystem):
             t_ekf = t - self.offset + self._ekf_offset
             ne = self.ekf.n
             x = s[o["estimate"]:o["estimate"] + ne]
-            P = s[o["covariance"]:o["covariance"] + ne * ne].reshape(ne, ne)
-            try:
-                if s[o["solve"]] == 0.0:
-                    raise self.ekf.diverged(t_ekf, "the innovation covariance is singular")
-                if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
-                    raise self.ekf.diverged(t_ekf, "the estimate became non-finite")
-                self.ekf.raise_verdict(int(s[o["verdict"]]), int(s[o["verdict_index"]]), x, P,
-                                       float(s[o["nis"]]), int(s[o["beyond"]]), t_ekf)
-            except ValueError as err:
-                err.event_time = t_ekf  # the reference's EKF fails at its own instant
-                raise
+            if not s[o["clear"]]:  # a guard fails: the reference's words for it
+                self._ekf_failure(s, x, t_ekf)
             law_input = self._to_law @ x
         else:
             law_input = s[o["at_law"]:o["at_law"] + len(self.tfl.form.x)]
@@ -419,6 +423,31 @@ class CarLoopKernel(LeafSystem):
             self.tfl.with_coordinates(law_input)[len(law_input):]
         held = s[o["input"]:o["input"] + self._inputs_size].copy()
         s = self.kernels.control(t, s, coordinates)
+        if not s[o["clear"]]:  # a check fails: the reference's, in its order
+            self._control_failure(context, s, t, held)
+        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+
+    def _ekf_failure(self, s, x, t_ekf):
+        """The EKF's check that failed after its update at `t_ekf`, raised as the reference
+        raises it (singular innovation covariance, a non-finite estimate, the guard)."""
+        o, ne = self._offsets, self.ekf.n
+        P = s[o["covariance"]:o["covariance"] + ne * ne].reshape(ne, ne)
+        try:
+            if s[o["solve"]] == 0.0:
+                raise self.ekf.diverged(t_ekf, "the innovation covariance is singular")
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+                raise self.ekf.diverged(t_ekf, "the estimate became non-finite")
+            self.ekf.raise_verdict(int(s[o["verdict"]]), int(s[o["verdict_index"]]), x, P,
+                                   float(s[o["nis"]]), int(s[o["beyond"]]), t_ekf)
+        except ValueError as err:
+            err.event_time = t_ekf  # the reference's EKF fails at its own instant
+            raise
+
+    def _control_failure(self, context, s, t, held):
+        """The check of the event's second half that the kernel flagged, raised as the
+        reference raises it: a blow-up before or after the law's instant, a singular D,
+        the steering at 90 deg."""
+        o = self._offsets
         nx = len(self.tfl.form.x)
         t_k = t - self.offset
         if not np.all(np.isfinite(s[o["at_law"]:o["at_law"] + nx])):
@@ -435,7 +464,6 @@ class CarLoopKernel(LeafSystem):
         except ValueError as err:
             err.event_time = t_next
             raise
-        discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     _no_coordinates = np.zeros(0)
 
