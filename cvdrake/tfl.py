@@ -56,11 +56,12 @@ from cvdrake.signals import Concatenate
 
 __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend",
            "VirtualOutput", "TransverseFeedbackLinearization", "TFLController",
-           "Reference", "constant_speed_reference"]
+           "Reference", "constant_speed_reference", "NO_COORDINATES"]
 
 
-# the kernel glue of `coordinate_kernel`
-_NO_COORDINATES = "def tfl_coordinates(x, data):\n    return np.empty(0)\n"
+# the kernel glue of `coordinate_kernel`; NO_COORDINATES: the kernel form of no coordinates
+NO_COORDINATES = CoordinateKernel(
+    (), ("def tfl_coordinates(x, data):\n    return np.empty(0)\n",), {})
 _PATH_COORDINATES = ("def tfl_coordinates(x, data):\n"
                      "    return path_coordinates(output_map(x), data)\n")
 
@@ -530,7 +531,7 @@ class TransverseFeedbackLinearization:
         `with_coordinates` appends; `data` its `data`), or None where a coordinate has no
         kernel form (e.g. a closest point found by Newton's method)."""
         if not self.coordinates:
-            return CoordinateKernel((), (_NO_COORDINATES,), {})
+            return NO_COORDINATES
         owners = [o for o in self.outputs if o.coordinates]
         if len(owners) != 1 or owners[0].kernel is None or \
                 len(owners[0].coordinates) != len(self.coordinates):

@@ -38,10 +38,9 @@ from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
-from cvdrake.paths import CoordinateKernel
 from cvdrake.plants.car import STEERING_COS_LIMIT, check_steering
 from cvdrake.sampled import EKF_VERDICTS, REFINE, SOURCES, Layout
-from cvdrake.tfl import SINGULAR_RATIO
+from cvdrake.tfl import NO_COORDINATES, SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
     _first_line,
@@ -67,10 +66,10 @@ _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended ca
 # time, the held command w, the transformed coordinates, v, the EKF's estimate,
 # covariance (row-major), innovation, NIS, the measurement y, then (not shown) the NIS
 # count, the EKF guard's verdict and its index (`ekf_verdict`, worded by
-# `ExtendedKalmanFilter.raise_verdict`), whether the EKF's first update (a correction
-# only) is made, the state at the
-# law's instant, the EKF's solve and the law's det D as the guards read them, whether b is
-# finite, and the parameters: the law's gains, periods and references' numbers
+# `ExtendedKalmanFilter.raise_verdict`), whether none of the event's checks fails, whether
+# the EKF's first update (a correction only) is made, the state at the law's instant, the
+# EKF's solve and the law's det D as the guards read them, whether b is finite, and the
+# parameters: the law's gains, periods and references' numbers
 # (NCOMMAND), the law's formulas' parameters (NPL: the model's, the path's), the EKF's Q
 # (NE * NE) and R (NP * NP), its stops (NES rows), its RK4 steps per period, its guard's
 # state ranges (NER rows: state, lo, hi) and bounds (covariance, NIS, NIS window), the car's
@@ -203,7 +202,6 @@ _GLUE = (rate, truth_stops, substep, model_rate, measurement_jacobian, estimate,
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
     "rk4", "advance", "next_stop", "stopped_step", "variational_rk4", "ekf_advance",
     "ekf_predict", "ekf_step", "positive_definite", "ekf_verdict"))
-_NO_KERNEL_COORDINATES = "def tfl_coordinates(x, data):\n    return np.empty(0)\n"
 
 
 
@@ -258,7 +256,7 @@ class CarLoopKernel(LeafSystem):
         coordinates = self.tfl.coordinate_kernel()
         self._kernel_coordinates = coordinates is not None
         if coordinates is None:  # computed in Python and handed to the kernel
-            coordinates = CoordinateKernel((), (_NO_KERNEL_COORDINATES,), {})
+            coordinates = NO_COORDINATES
         functions += list(coordinates.functions)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
         model_numbers = marker_numbers = np.zeros(0)
