@@ -258,6 +258,9 @@ class ExtendedKalmanFilter(LeafSystem):
         rate and Jacobian by AutoDiffXd, the measurement's by AutoDiffXd, numpy's product."""
         self._stop_rows = np.array([[i, j, lo, hi] for i, (j, lo, hi) in
                                     sorted(self.stops.items())], float).reshape(-1, 4)
+        # `state_bounds` as rows (state, lo, hi), in order: `ekf_verdict`'s `ranges`
+        self.range_rows = np.array([[i, lo, hi] for i, (lo, hi) in self.state_bounds.items()],
+                                   float).reshape(-1, 3)
         periods = np.array([self.state_periods.get(i, 0.0) for i in range(self.n)])
         self._algorithms = bind(
             ("ekf_predict", "ekf_step", "ekf_verdict"), model_rate=self._rate,
@@ -320,13 +323,6 @@ class ExtendedKalmanFilter(LeafSystem):
         self.raise_verdict(verdict, index, x, P, nis, beyond, t)
         return beyond
 
-    @property
-    def range_rows(self) -> np.ndarray:
-        """`state_bounds` as rows (state, lo, hi), in order: `cvdrake.sampled.ekf_verdict`'s
-        `ranges`."""
-        return np.array([[i, lo, hi] for i, (lo, hi) in self.state_bounds.items()],
-                        float).reshape(-1, 3)
-
     def raise_verdict(self, verdict, index, x, P, nis, beyond, t=None):
         """EKFDiverged with the one-line reason of `cvdrake.sampled.ekf_verdict`'s
         (verdict, index) after the update to (x, P) with its NIS and count `beyond`; nothing
@@ -335,7 +331,8 @@ class ExtendedKalmanFilter(LeafSystem):
             return
         when = "" if t is None else f" at t = {t:.6g} s"
         if verdict == EKF_OUT_OF_RANGE:
-            i, (lo, hi) = list(self.state_bounds.items())[index]
+            i, lo, hi = self.range_rows[index]
+            i = int(i)
             reason = (f"the estimate of {self.state_names[i]} left its range "
                       f"[{lo:.4g}, {hi:.4g}]: {x[i]:.4g}")
         elif verdict == EKF_NOT_FINITE:
