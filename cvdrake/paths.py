@@ -628,10 +628,9 @@ class Path:
         parameter lambda = y1. `y_of`, `z_of` written with `cvdrake.scalar` functions (they
         take symbolic input); with `numbers`, they take them as a second argument (see
         `Path`). §5.7: `Path.graph(cos, lambda q: sin(q) + 3, ...)` (ERRATA 9)."""
-        if numbers is None:
-            return cls(lambda q: [q, y_of(q), z_of(q)],
-                       lambda y: [y[1] - y_of(y[0]), y[2] - z_of(y[0])],
-                       domain=domain, parameter=lambda y: y[0], name=name, kind=kind)
+        if numbers is None:  # functions of lambda alone: a graph without numbers
+            y_alone, z_alone = y_of, z_of
+            y_of, z_of, numbers = (lambda q, n: y_alone(q)), (lambda q, n: z_alone(q)), ()
         return cls(lambda q, n: [q, y_of(q, n), z_of(q, n)],
                    lambda y, n: [y[1] - y_of(y[0], n), y[2] - z_of(y[0], n)],
                    domain=domain, parameter=lambda y, n: y[0], name=name, kind=kind,
