@@ -60,7 +60,7 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
            "sample_substeps", "allocation_function", "vehicle_functions", "law_function",
            "fused_outer_functions",
-           "BlockKernel"]
+           "BlockKernel", "KernelLog", "KernelLogSink", "KernelLogging"]
 
 ENGINES = ("fast", "reference")
 # what a block keeps after its samples (command held for the next block's first sample,
@@ -138,6 +138,115 @@ def kernel_blow_up(kernel, state_index, s, slots, samples, step, t, span, whose)
     end = t + span
     return BlowUp(f"{whose} state became non-finite at t = {end:.6g} s", time=end,
                   trace=trace, show=show)
+
+
+class KernelLog:
+    """A fast kernel's log of its observables: rows at the multiples of each period a
+    channel asks for (`channel`), computed by `rows_at(times, s)` ((k, n): one column per
+    time) from the kernel state `s` that holds those instants, as the kernel moves on
+    (`until`). The instants and values of a Drake LogVectorOutput of the same port at the
+    same period, without a Drake event of its own; `cvdrake.diagrams.timeseries.Logs`
+    logs a kernel's ports with it. One simulation at a time: `reset` at its start."""
+
+    def __init__(self, rows_at):
+        self._rows_at = rows_at
+        self._logs = {}  # period -> [count, times (capacity), rows (k, capacity)]
+        self._done = -math.inf  # the time up to which every period is logged
+
+    def channel(self, start: int, size: int, period: float, state_of) -> "KernelLogSink":
+        """A sink of entries start ... start + size - 1 every `period` s; `state_of(root
+        context)` -> (time, the kernel's state) for a look at the log mid-run."""
+        self._logs.setdefault(float(period), [0, np.zeros(0), None])
+        return KernelLogSink(self, float(period), slice(start, start + size), state_of)
+
+    def reset(self):
+        for entry in self._logs.values():
+            entry[0] = 0
+        self._done = -math.inf
+
+    def until(self, t: float, s):
+        """Log every instant up to `t` (included) from `s`, the state that holds the
+        instants since the last call."""
+        if t <= self._done:
+            return
+        self._done = t
+        for period, entry in self._logs.items():
+            count = entry[0]
+            last = int(math.floor(t / period))
+            while last * period > t:
+                last -= 1
+            if last < count:
+                continue
+            times = np.arange(count, last + 1) * period
+            rows = self._rows_at(times, s)
+            if entry[2] is None or entry[1].size < last + 1:
+                capacity = max(2 * entry[1].size, last + 1, 64)
+                grown_t, grown = np.zeros(capacity), np.zeros((rows.shape[0], capacity))
+                grown_t[:count] = entry[1][:count]
+                if entry[2] is not None:
+                    grown[:, :count] = entry[2][:, :count]
+                entry[1], entry[2] = grown_t, grown
+            entry[1][count:last + 1] = times
+            entry[2][:, count:last + 1] = rows
+            entry[0] = last + 1
+
+    def rows(self, period: float):
+        """(times (n,), rows (k, n)) logged every `period` s so far (views)."""
+        count, times, rows = self._logs[period]
+        if rows is None:
+            return times[:0], np.zeros((0, 0))
+        return times[:count], rows[:, :count]
+
+
+class KernelLogSink:
+    """One channel of a `KernelLog`, with the part of a Drake LogVectorOutput's interface
+    a run reads: `FindLog(root_context)` -> the log up to the context's time, with
+    `num_samples()`, `sample_times()` (n,) and `data()` (size, n)."""
+
+    def __init__(self, log: KernelLog, period: float, entries: slice, state_of):
+        self._log, self._period, self._entries, self._state_of = log, period, entries, state_of
+
+    def FindLog(self, root_context):
+        self._log.until(*self._state_of(root_context))
+        return self
+
+    def num_samples(self) -> int:
+        return self._log.rows(self._period)[0].size
+
+    def sample_times(self):
+        return self._log.rows(self._period)[0]
+
+    def data(self):
+        rows = self._log.rows(self._period)[1]
+        return rows[self._entries] if rows.size else np.zeros((self._entries.stop
+                                                               - self._entries.start, 0))
+
+
+class KernelLogging:
+    """What a fast kernel (a LeafSystem with `_state_index`, its observables on the output
+    `observables_port`) needs to log its own ports (`KernelLog`): it calls
+    `_declare_kernel_log(rows_at)` once built, `_log_until(t, s)` at each update before it
+    moves its state on (with the state it leaves), and `_log_reset()` where a run starts."""
+
+    def _declare_kernel_log(self, rows_at):
+        self._kernel_log = KernelLog(rows_at)
+
+    def log_channel(self, port_index: int, start: int, size: int, period: float):
+        """A `KernelLogSink` of entries start ... start + size - 1 of the output
+        `port_index` every `period` s, or None for a port that is not the observables."""
+        if port_index != self.observables_port.get_index():
+            return None
+
+        def state_of(root_context):
+            ctx = self.GetMyContextFromRoot(root_context)
+            return ctx.get_time(), ctx.get_discrete_state(self._state_index).get_value()
+        return self._kernel_log.channel(start, size, period, state_of)
+
+    def _log_until(self, t: float, s):
+        self._kernel_log.until(t, s)
+
+    def _log_reset(self):
+        self._kernel_log.reset()
 
 
 class FastEngineUnavailable(ValueError):
@@ -516,6 +625,17 @@ def reference_at(t, P):
     return sampled_reference(t, np.zeros(18), P)
 
 
+def observables_at_times(times, s):
+    """`observables_at` at each of `times` (n >= 1), as the columns of one array: a
+    kernel's log rows (`KernelLog`)."""
+    first = observables_at(times[0], s)
+    out = np.empty((first.size, times.size))
+    out[:, 0] = first
+    for i in range(1, times.size):
+        out[:, i] = observables_at(times[i], s)
+    return out
+
+
 def outputs_at(t, s):
     m = sample_index(t, s)
     w = core_input(t, record_at(t, s)[R_CMD:R_CMD + 4], s[PARAMETERS:])
@@ -528,7 +648,7 @@ _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
          block_step, prime_outer_loop, prime,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
-         observables_at, reference_at, outputs_at)
+         observables_at, reference_at, outputs_at, observables_at_times)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
 
@@ -634,7 +754,7 @@ def fused_outer_functions(outer, trajectory, outer_period, period):
     return functions, float(offset), update.parameter_values, trajectory_parameters
 
 
-class InnerLoopKernel(LeafSystem):
+class InnerLoopKernel(KernelLogging, LeafSystem):
     """A vehicle block with its class-C_R inner loop at `period` s (module doc); float-only:
     its kernels are compiled for floats, analysis uses the reference systems it is made
     from. `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation
@@ -829,6 +949,7 @@ class InnerLoopKernel(LeafSystem):
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", sum(size for _, size in self.layout), self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        self._declare_kernel_log(self.kernels.observables_at_times)
         self.set_name("fast inner loop")
 
     def _warm_up(self, default):
@@ -843,7 +964,8 @@ class InnerLoopKernel(LeafSystem):
         warm_up(self.kernels, [("prime", (0.0, state, noise, command, ips)),
                                ("block_step", (0, state, noise, white, command, ips)),
                                ("keep", (state, command)),
-                               ("observables_at", (0.0, state))])
+                               ("observables_at", (0.0, state)),
+                               ("observables_at_times", (np.zeros(1), state))])
 
     # --- inputs and state -------------------------------------------------------------
     def _inputs(self, context):
@@ -858,6 +980,7 @@ class InnerLoopKernel(LeafSystem):
 
     def _keep(self, context, discrete_state):
         _, command = self._inputs(context)
+        self._log_until(context.get_time(), self._state(context))
         discrete_state.get_mutable_vector(self._state_index).set_value(
             self.kernels.keep(self._state(context), command))
 
@@ -870,10 +993,13 @@ class InnerLoopKernel(LeafSystem):
         j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
         white = self.bias_noise_port.Eval(context) if self.bias_noise_port is not None \
             else self._no_bias_noise
+        self._log_until(context.get_time(), self._state(context))
         s = self.kernels.block_step(j, self._state(context), noise, white, command,
                                     self._ips_noise(context))
         failed = s[self._kept + _KEPT.offset("K_FAILED")]
         if failed < self.block:
+            # the block's samples before the one that failed are the reference's
+            self._log_until((j * self.block + failed) * self.period, s)
             self._check_law(self._state(context), s, j, int(failed))
             raise self._blow_up(s, j, int(failed))
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
@@ -937,6 +1063,7 @@ class InnerLoopKernel(LeafSystem):
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
         noise, command = self._inputs(ctx)
+        self._log_reset()
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
             ctx.get_time(), self._state(ctx), noise, command, self._ips_noise(ctx)))
 
@@ -945,7 +1072,7 @@ class InnerLoopKernel(LeafSystem):
                                                          self._state(context)))
 
 
-class BlockKernel(LeafSystem):
+class BlockKernel(KernelLogging, LeafSystem):
     """What the kernels that run one block of samples per event share (`CVLoopKernel`,
     `FaultRecoveryKernel`): the kernel's float state, noise inputs by name (declared where
     a source draws them, zeros otherwise), an update every `block` samples of `period` s
@@ -974,6 +1101,7 @@ class BlockKernel(LeafSystem):
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", observed, self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        self._declare_kernel_log(self.kernels.observables_at_times)
         self.set_name(name)
 
     @staticmethod
@@ -984,7 +1112,8 @@ class BlockKernel(LeafSystem):
         state.setflags(write=False)
         zeros = tuple(np.zeros(size) for size in noise_sizes.values())
         return [("prime", (0.0, state, *zeros)), ("block_step", (0, state, *zeros)),
-                ("observables_at", (0.0, state))]
+                ("observables_at", (0.0, state)),
+                ("observables_at_times", (np.zeros(1), state))]
 
     def _state(self, context):
         return context.get_discrete_state(self._state_index).get_value()
@@ -995,6 +1124,7 @@ class BlockKernel(LeafSystem):
 
     def _update(self, context, discrete_state):
         j = int(round((context.get_time() - self._offset) / (self.block * self.period)))
+        self._log_until(context.get_time(), self._state(context))
         s = self.kernels.block_step(j, self._state(context), *self._inputs(context))
         self._check(j, s)
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
@@ -1003,6 +1133,7 @@ class BlockKernel(LeafSystem):
         """Load the holds with their samples of the current state, like
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
+        self._log_reset()
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
             ctx.get_time(), self._state(ctx), *self._inputs(ctx)))
 

@@ -43,6 +43,7 @@ from cvdrake.sampled import EKF_VERDICTS, REFINE, SOURCES, Layout
 from cvdrake.tfl import NO_COORDINATES, SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
+    KernelLogging,
     _first_line,
     export_observables,
     fast_symbolic_form,
@@ -205,7 +206,7 @@ _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
 
 
 
-class CarLoopKernel(LeafSystem):
+class CarLoopKernel(KernelLogging, LeafSystem):
     """The car's sampled loop (module doc); float-only (analysis uses the reference systems
     it is made from).
 
@@ -382,6 +383,7 @@ class CarLoopKernel(LeafSystem):
         self.observables_port = self.DeclareVectorOutputPort(
             "observables", self._observed, self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket()})
+        self._declare_kernel_log(self._log_rows)
         self.set_name("fast car loop")
 
     def _warm_up(self, default):
@@ -402,9 +404,15 @@ class CarLoopKernel(LeafSystem):
         return self.noise_port.Eval(context) if self.noise_port is not None \
             else self._no_noise
 
+    def _log_rows(self, times, s):
+        """The log's rows at `times` (`KernelLog`): the observables, which the state holds
+        from one update to the next."""
+        return np.repeat(s[:self._observed, None], times.size, axis=1)
+
     def _update(self, context, discrete_state):
         t = context.get_time()
         o = self._offsets
+        self._log_until(t, self._state(context))
         s = self.kernels.estimate(t, self._state(context), self._noise(context))
         if self.ekf is not None:
             t_ekf = t - self.offset + self._ekf_offset
@@ -493,6 +501,7 @@ class CarLoopKernel(LeafSystem):
         """Hold the IPS sample of the current state, like
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
+        self._log_reset()
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
             ctx.get_time(), self._state(ctx), self._noise(ctx)))
 

@@ -50,6 +50,7 @@ from cvdrake.diagrams.fast import (
     sample_substeps,
     core_input,  # kernel glue shared with the inner loop's: the allocation, the same block
     hold_index,  # layout of times
+    observables_at_times,  # log rows
     sample_index,
 )
 from cvdrake.diagrams.fast_law import coordinate_kernel, law_kernel
@@ -275,7 +276,7 @@ def observables_at(t, s):
 
 _GLUE = (core_input, core_point, thrust_torque, rate, substep, with_time, thrust_rate,
          law_state, sample_holds, tfl_law, law_sample, sample_update, sample_fails, block_step,
-         prime, sample_index, hold_index, observables_at)
+         prime, sample_index, hold_index, observables_at, observables_at_times)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
                                                                   "backward_difference"))

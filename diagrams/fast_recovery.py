@@ -54,6 +54,7 @@ from cvdrake.diagrams.fast import (
     fused_outer_functions,
     kernel_blow_up,
     law_function,
+    observables_at_times,
     sample_substeps,
     vehicle_functions,
 )
@@ -251,7 +252,8 @@ def observables_at(t, s):
     return out
 
 
-_GLUE = (rate, advance_sample, motor_noise, extended_state, recovery_sample, block_step, prime, observables_at)
+_GLUE = (rate, advance_sample, motor_noise, extended_state, recovery_sample, block_step, prime,
+         observables_at, observables_at_times)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = (glue_sources((
     fast.core_input, fast.core_point, fast.substep, fast.rotation_substeps,

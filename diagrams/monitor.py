@@ -5,7 +5,8 @@ Installed with `Simulator.set_monitor`, it is called after every integrator step
 it costs a time read and two comparisons. Every `check_period` seconds of simulated time
 (the log period) and every `COLLAPSE_STEPS` (256) steps it checks that
 
-- each scenario `Bound` holds (else status "diverged");
+- each scenario `Bound` holds at every sample its channels logged since and at the step
+  (else status "diverged", at the first point beyond it);
 - every 8th check, every sample logged since and every continuous and discrete state entry
   is finite (else status "stopped", naming the first non-finite logged sample if there is
   one, else the system whose state it is): each sample is checked, within 8 log periods;
@@ -79,14 +80,17 @@ _NOTHING = EventStatus.DidNothing()
 
 @dataclass(frozen=True)
 class Bound:
-    """A divergence bound a scenario declares: `value(root_context)` (in `unit`) above
-    `limit` stops the run with status "diverged", e.g. "position error 12.3 m beyond its
-    bound 10 m". Checked at the log rate at least."""
+    """A divergence bound a scenario declares: its value (in `unit`) above `limit` stops
+    the run with status "diverged", e.g. "position error 12.3 m beyond its bound 10 m".
+    `value(*rows)` -> (N,): the values at N instants from the rows (N, k) of each of the
+    run's log `channels` (names, default the state) there. Checked at every logged sample,
+    so both engines check the same instants."""
 
     name: str
     unit: str
     limit: float
-    value: Callable[[object], float]
+    value: Callable[..., np.ndarray]
+    channels: tuple = ("state",)
 
     def __post_init__(self):
         if not (isinstance(self.limit, (int, float)) and math.isfinite(self.limit)):
@@ -179,15 +183,24 @@ def _first_bad(values) -> tuple[int, float]:
 
 
 class RunMonitor:
-    """The monitor `simulate` installs (see the module doc). `channels` are
-    (name, LogVectorOutput sink, column names) of the run's logs; `bounds` its `Bound`s."""
+    """The monitor `simulate` installs (see the module doc). `channels` are (name, logger
+    sink, column names, the port it logs) of the run's logs (`Logs.channels`); `bounds`
+    its `Bound`s, on those channels."""
 
     def __init__(self, diagram, *, check_period: float, channels=(), bounds=()):
         self.diagram = diagram
         self.check_period = float(check_period)
-        self.channels = [(name, sink, list(columns), 0) for name, sink, columns in channels]
-        self._rotations = {name: _rotation_starts(columns) for name, _, columns in channels}
+        self.channels = [(name, sink, list(columns), 0) for name, sink, columns, _ in channels]
+        self._rotations = {name: _rotation_starts(columns) for name, _, columns, _ in channels}
+        self._sinks = {name: sink for name, sink, _, _ in channels}
+        self._ports = {name: port for name, _, _, port in channels}
         self.bounds = tuple(bounds)
+        for bound in self.bounds:
+            missing = [c for c in bound.channels if c not in self._sinks]
+            if missing:
+                raise ValueError(f"Bound {bound.name!r} reads the log channels {missing}, "
+                                 f"which the run does not log")
+        self._bounds_seen = [0] * len(self.bounds)  # samples each bound has checked
         self.stop: Stop | None = None
         budget = _BUDGET.get()
         self._deadline, self._budget = budget if budget is not None else (None, None)
@@ -211,13 +224,25 @@ class RunMonitor:
         self._step = t - last if last is not None else 0.0
         # a hair early, so the checks fall on the log samples (whose outputs are cached)
         self._next_check = t + self.check_period * (1.0 - 1e-9)
-        try:
-            stop = self._collapse(t) or self.check(context)
-        except Exception as err:  # a bound that cannot be evaluated stops the run, named
-            text = str(err).strip().splitlines()
-            stop = Stop("stopped", t, f"run monitor: {type(err).__name__}: "
-                                      f"{brief(text[0] if text else '', 120)}")
+        stop = self._guarded(t, lambda: self._collapse(t) or self.check(context))
         return self._end(stop) if stop is not None else _NOTHING
+
+    @staticmethod
+    def _guarded(t, check) -> Stop | None:
+        """`check()`; a check that raises (a bound that cannot be evaluated) is a Stop
+        naming the error."""
+        try:
+            return check()
+        except Exception as err:
+            text = str(err).strip().splitlines()
+            return Stop("stopped", t, f"run monitor: {type(err).__name__}: "
+                                      f"{brief(text[0] if text else '', 120)}")
+
+    def final_check(self, context) -> Stop | None:
+        """Once the run has ended: why it stopped early, else the samples logged since
+        the last check (finite, rotations, bounds)."""
+        return self.stop or self._guarded(context.get_time(), lambda: self.check_logs(context)
+                                          or self.check_bounds(context))
 
     def _collapse(self, t) -> Stop | None:
         """A step collapse: COLLAPSE_STEPS or more steps since the time last moved on by
@@ -252,14 +277,41 @@ class RunMonitor:
             stop = self.check_logs(context) or self._check_states(context)
             if stop is not None:
                 return stop
-        for bound in self.bounds:
-            value = float(bound.value(context))
-            if not math.isfinite(value):
-                return (self.check_logs(context) or self._check_states(context)
-                        or Stop("stopped", t, f"{bound.name} is not finite ({value})"))
-            if value > bound.limit:
+        return self.check_bounds(context)
+
+    def check_bounds(self, context) -> Stop | None:
+        """Every bound at the samples of its channels logged since it last looked, then at
+        the context's point (a step between two samples): a Stop at the first point beyond
+        it (or where it is not finite), else None."""
+        for i, bound in enumerate(self.bounds):
+            logs = [self._sinks[name].FindLog(context) for name in bound.channels]
+            seen, n = self._bounds_seen[i], min(log.num_samples() for log in logs)
+            times, values = np.zeros(0), np.zeros(0)
+            if n > seen:
+                times = np.asarray(logs[0].sample_times())[seen:n]
+                values = np.asarray(bound.value(*(np.asarray(log.data())[:, seen:n].T
+                                                  for log in logs)), float).reshape(-1)
+                self._bounds_seen[i] = n
+            times = np.append(times, context.get_time())
+            values = np.append(values, self._value_at(bound, context))
+            beyond = ~(values <= bound.limit)
+            if np.any(beyond):
+                k = int(np.argmax(beyond))
+                t, value = float(times[k]), float(values[k])
+                if not math.isfinite(value):
+                    return (self.check_logs(context) or self._check_states(context)
+                            or Stop("stopped", t, f"{bound.name} is not finite ({value})"))
                 return _beyond(bound, value, t)
         return None
+
+    def _value_at(self, bound: Bound, context) -> float:
+        """`bound`'s value at the context's point, from its channels' ports there."""
+        rows = []
+        for name in bound.channels:
+            port = self._ports[name]
+            rows.append(np.asarray(port.Eval(port.get_system().GetMyContextFromRoot(context)),
+                                   float)[None, :])
+        return float(np.asarray(bound.value(*rows), float).reshape(-1)[0])
 
     def beyond_bounds(self, context) -> Stop | None:
         """A "diverged" Stop for the first bound exceeded at the context's point, else None
@@ -268,7 +320,7 @@ class RunMonitor:
         since the last check."""
         for bound in self.bounds:
             try:
-                value = float(bound.value(context))
+                value = self._value_at(bound, context)
             except (ValueError, RuntimeError, ArithmeticError):
                 continue
             if math.isfinite(value) and value > bound.limit:

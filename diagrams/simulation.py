@@ -247,7 +247,7 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
         if clock is not None:
             clock.seconds += time.perf_counter() - start
     series = logs.collect(context)
-    stop = monitor.stop or monitor.check_logs(context)  # the samples since the last check
+    stop = monitor.final_check(context)
     if stop is not None:
         if stop.status == "diverged":
             raise RunDiverged(stop.reason, time=stop.time, series=series)

@@ -9,7 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.framework import Diagram
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
 
 __all__ = ["Series", "Logs", "save_log", "load_log", "finite_part"]
 
@@ -33,8 +34,32 @@ class Series:
         return np.column_stack([self[c] for c in columns])
 
 
+def passed_on(port):
+    """(leaf system, its output port index, first entry, size) of the leaf system's output
+    whose entries `port` shows unchanged, through Diagram exports and Demultiplexer
+    outputs; None where a port on the way computes them otherwise."""
+    system, index, start, size = port.get_system(), port.get_index(), 0, port.size()
+    parents = []  # the Diagrams around `system`, innermost last
+    while True:
+        if isinstance(system, Diagram):
+            parents.append(system)
+            system, index = system.get_output_port_locator(index)
+            continue
+        if not (isinstance(system, Demultiplexer) and parents):
+            return system, int(index), start, size
+        start += sum(system.get_output_port(i).size() for i in range(int(index)))
+        source = [out for (sink, i), out in parents[-1].connection_map().items()
+                  if sink is system and int(i) == 0]
+        if not source:  # its input comes from outside the innermost Diagram
+            return None
+        system, index = source[0]
+
+
 class Logs:
-    """Adds Drake loggers for named ports while a Diagram is built; collects them after."""
+    """Adds loggers for named ports while a Diagram is built; collects them after. A port
+    that passes on a fast kernel's observables (`passed_on`; a system with
+    `log_channel(port index, start, size, period)`) is logged by the kernel itself, at the
+    same instants as a Drake logger would log it; any other by Drake's LogVectorOutput."""
 
     def __init__(self):
         self._sinks: dict[str, tuple] = {}
@@ -52,24 +77,31 @@ class Logs:
                                        and 0 < period < float("inf")):
             raise ValueError(f"log channel {name!r}: period must be a positive number of "
                              f"seconds or None, got {period!r}")
-        sink = LogVectorOutput(port, builder, publish_period=period or 0.0)
-        sink.set_name(f"log_{name}")
-        self._sinks[name] = (sink, columns, period)
+        source = passed_on(port) if period else None
+        sink = None
+        if source is not None and hasattr(source[0], "log_channel"):
+            sink = source[0].log_channel(*source[1:], period)
+        if sink is None:
+            sink = LogVectorOutput(port, builder, publish_period=period or 0.0)
+            sink.set_name(f"log_{name}")
+        self._sinks[name] = (sink, columns, period, port)
         return sink
 
     def channels(self) -> list[tuple]:
-        """(name, Drake logger sink, column names) of every channel."""
-        return [(name, sink, columns) for name, (sink, columns, _) in self._sinks.items()]
+        """(name, logger sink (its `FindLog(root_context)` gives the log), column names, the
+        port it logs) of every channel."""
+        return [(name, sink, columns, port)
+                for name, (sink, columns, _, port) in self._sinks.items()]
 
     def min_period(self) -> float | None:
         """The shortest logging period (s), None if every channel logs at every step."""
-        periods = [p for _, _, p in self._sinks.values() if p]
+        periods = [p for _, _, p, _ in self._sinks.values() if p]
         return min(periods) if periods else None
 
     def collect(self, root_context) -> dict[str, Series]:
         """The logged series of a finished simulation."""
         out = {}
-        for name, (sink, columns, _) in self._sinks.items():
+        for name, (sink, columns, _, _) in self._sinks.items():
             log = sink.FindLog(root_context)
             out[name] = Series(np.array(log.sample_times()), np.array(log.data()).T, columns)
         return out

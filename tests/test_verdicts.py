@@ -247,7 +247,7 @@ def test_a_car_state_that_overflows_in_one_step_is_diverged_on_both_engines(engi
             loop.truth.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
 
     with pytest.raises(SimulationError) as err:
-        simulate(loop.diagram, logs, 1.0, initialize=initialize, bounds=_bounds(loop, path, 0.3))
+        simulate(loop.diagram, logs, 1.0, initialize=initialize, bounds=_bounds(path, 0.3))
     e = err.value
     assert e.status == "diverged" and e.time <= 0.01
     assert e.reason.startswith("distance to the path ") and "beyond its bound 23 m" in e.reason

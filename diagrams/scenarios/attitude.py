@@ -29,7 +29,6 @@ turn at 2.5 rad/s (50 rad: 7.96 revolutions of the reference in 20 s).
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import asdict
 from typing import NamedTuple
 
@@ -126,18 +125,11 @@ def attitude_metrics(series, duration: float) -> dict:
     }
 
 
-def body_rate_bound(vehicle_or_plant) -> Bound:
-    """The divergence bound |Omega| <= MAX_BODY_RATE on the true state of a vehicle block
-    (or a RigidBodyPlant) inside the root diagram."""
-    system = vehicle_or_plant
-    port = system.GetOutputPort("state") if system.HasOutputPort("state") \
-        else system.get_output_port(0)
-
-    def value(root_context):
-        x = port.Eval(vehicle_or_plant.GetMyContextFromRoot(root_context))
-        return math.sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11])  # at every log sample
-
-    return Bound("body rate", "rad/s", MAX_BODY_RATE, value)
+def body_rate_bound() -> Bound:
+    """The divergence bound |Omega| <= MAX_BODY_RATE on the logged rigid-body state (the
+    channel "state", `RIGID_BODY_STATE_NAMES`)."""
+    return Bound("body rate", "rad/s", MAX_BODY_RATE,
+                 lambda x: np.linalg.norm(x[:, 9:12], axis=1))
 
 
 def _defaults(*, duration, law="6.19", rotvec, reference):
@@ -283,7 +275,7 @@ def _run(config, *, law=None, label="", seed=0, progress=None, make_law=None,
         series = simulate(built.diagram, built.logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
                           initialize=built.initialize, label=label, progress=progress,
-                          bounds=(body_rate_bound(built.plant),))
+                          bounds=(body_rate_bound(),))
     except SimulationError as err:
         err.engine, err.engine_note = built.engine, built.engine_note
         raise

@@ -153,17 +153,14 @@ def _path_size(path):
                abs(float(getattr(path, "amplitude", 0.0))))
 
 
-def _bounds(loop, path, speed):
-    port = loop.truth.GetOutputPort("state")
-
-    def state(ctx):
-        return np.asarray(port.Eval(loop.truth.GetMyContextFromRoot(ctx)))
-
+def _bounds(path, speed):
+    """The distance to `path` beyond 10 m plus 10 path sizes, the speed beyond 10 times
+    the nominal `speed` plus 1 m/s, on the logged car state."""
     limit = 10.0 + 10.0 * _path_size(path)
     within = path.distance_check(limit)
-    return (Bound("distance to the path", "m", limit, lambda ctx: within(state(ctx)[:2])),
-            Bound("speed", "m/s", 10.0 * abs(speed) + 1.0,
-                  lambda ctx: abs(speed + state(ctx)[4])))
+    return (Bound("distance to the path", "m", limit,
+                  lambda x: np.array([within(point) for point in x[:, :2]])),
+            Bound("speed", "m/s", 10.0 * abs(speed) + 1.0, lambda x: np.abs(speed + x[:, 4])))
 
 
 def _build(config, path):
@@ -193,7 +190,7 @@ def _simulate_one(config, path, pose, *, seed, progress, label):
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
                           initialize=lambda ctx: loop.set_state(ctx, pose, steering),
                           label=label, progress=progress,
-                          bounds=_bounds(loop, path, config["speed"]))
+                          bounds=_bounds(path, config["speed"]))
     except SimulationError as err:
         err.engine, err.engine_note = engine, note
         raise

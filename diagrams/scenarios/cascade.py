@@ -35,7 +35,6 @@ diverged; one whose errors after `settle_time` exceed `metric_limits` ends as di
 from __future__ import annotations
 
 import copy
-import math
 
 import numpy as np
 
@@ -67,7 +66,7 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
-from cvdrake.diagrams.scenarios.attitude import MAX_BODY_RATE
+from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.scene import (
     Scene,
     curve_of_path,
@@ -132,35 +131,18 @@ def _check(config, defaults):
                               f"{kind!r} (its keys: {', '.join(used)})")
 
 
-def _port_reader(port):
-    """fn(root_context) -> the port's value (the bounds run at every log sample: cheap)."""
-    system = port.get_system()
-    return lambda root_context: port.Eval(system.GetMyContextFromRoot(root_context))
-
-
 def cascade_bounds(build):
     """The divergence bounds of a built cascade: the position (or path) error beyond
     POSITION_BOUND_FACTOR times the trajectory's size, body rates beyond MAX_BODY_RATE."""
-    state = _port_reader(build.cascade.state_port)
+    limit = POSITION_BOUND_FACTOR * build.size
     if build.path is None:
-        traj = _port_reader(build.cascade.trajectory.GetOutputPort("trajectory"))
-
-        def error(ctx):
-            x, p = state(ctx), traj(ctx)
-            return math.sqrt((x[12] - p[0]) ** 2 + (x[13] - p[1]) ** 2 + (x[14] - p[2]) ** 2)
+        position = Bound("position error", "m", limit,
+                         lambda x, p: np.linalg.norm(x[:, 12:15] - p[:, 0:3], axis=1),
+                         channels=("state", "trajectory"))
     else:
-        errors = _port_reader(build.cascade.outer.GetOutputPort("path_errors"))
-
-        def error(ctx):
-            e = errors(ctx)
-            return math.hypot(e[0], e[2])
-
-    def body_rate(ctx):
-        x = state(ctx)
-        return math.sqrt(x[9] * x[9] + x[10] * x[10] + x[11] * x[11])
-
-    return (Bound("position error", "m", POSITION_BOUND_FACTOR * build.size, error),
-            Bound("body rate", "rad/s", MAX_BODY_RATE, body_rate))
+        position = Bound("position error", "m", limit, lambda e: np.hypot(e[:, 0], e[:, 2]),
+                         channels=("path_errors",))
+    return position, body_rate_bound()
 
 
 def cascade_position_errors(series, path=None):

@@ -206,16 +206,14 @@ def profile_metrics(series, profile, settle_time, yaw):
     return m
 
 
-def _bounds(loop, path):
-    port = loop.truth.GetOutputPort("state")
-
-    def state(ctx):
-        return np.asarray(port.Eval(loop.truth.GetMyContextFromRoot(ctx)))
-
+def _bounds(path):
+    """The distance to `path` beyond 10 m, the speed beyond 20 m/s and the body rate bound,
+    on the logged state."""
     within = path.distance_check(10.0)
-    return (Bound("distance to the path", "m", 10.0, lambda ctx: within(state(ctx)[12:15])),
-            Bound("speed", "m/s", 20.0, lambda ctx: float(np.linalg.norm(state(ctx)[15:18]))),
-            body_rate_bound(loop.truth))
+    return (Bound("distance to the path", "m", 10.0,
+                  lambda x: np.array([within(point) for point in x[:, 12:15]])),
+            Bound("speed", "m/s", 20.0, lambda x: np.linalg.norm(x[:, 15:18], axis=1)),
+            body_rate_bound())
 
 
 def _profiles_figure(title, profile, yaw):
@@ -273,7 +271,7 @@ def _fly(config, path, controller, x0, thrust, *, seed, progress, label, **optio
         series = simulate(loop.diagram, logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
                           initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=label,
-                          progress=progress, bounds=_bounds(loop, path))
+                          progress=progress, bounds=_bounds(path))
     except SimulationError as err:
         err.engine, err.engine_note = engine, note
         raise

@@ -159,7 +159,7 @@ def _simulate_free_body(config, *, seed=0, progress=None, label=""):
     series = simulate(diagram, logs, config["duration"],
                       settings=IntegratorSettings(**config["integrator"]), seed=seed,
                       initialize=initialize, label=label, progress=progress,
-                      bounds=(body_rate_bound(plant),))
+                      bounds=(body_rate_bound(),))
     return diagram, series, params.J
 
 

@@ -155,14 +155,9 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
         noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
         failure_time=t_f, detector=dict(config["detector"]), log_period=config["log_period"],
         engine=config["engine"])
-    vehicle_port = loop.vehicle.GetOutputPort("state")
     within = space.distance_check(ABORT_DISTANCE)
-
-    def distance(ctx):
-        x = vehicle_port.Eval(loop.vehicle.GetMyContextFromRoot(ctx))
-        return within(np.asarray(x)[12:15])
-
-    bounds = (Bound("distance to the path", "m", ABORT_DISTANCE, distance),)
+    bounds = (Bound("distance to the path", "m", ABORT_DISTANCE,
+                    lambda x: np.array([within(point) for point in x[:, 12:15]])),)
     x0 = rigid_body_state(chi=start)
     try:
         series = simulate(loop.diagram, logs, duration,

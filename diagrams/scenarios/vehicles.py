@@ -163,7 +163,7 @@ def _hover_scenario(name):
         series = simulate(diagram, logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
                           initialize=initialize, label=f"vehicle-hover-{name}",
-                          progress=progress, bounds=(body_rate_bound(vehicle),))
+                          progress=progress, bounds=(body_rate_bound(),))
         s = series["state"]
         chi = s.block("x", "y", "z")
         port, lower, upper, active = vehicle.actuator_limits()
@@ -295,7 +295,7 @@ def _sensors_table(config, *, seed=0, progress=None):
     series = simulate(diagram, logs, config["duration"],
                       settings=IntegratorSettings(**config["integrator"]), seed=seed,
                       initialize=initialize, label="sensors-table-4.1", progress=progress,
-                      bounds=(body_rate_bound(vehicle),))
+                      bounds=(body_rate_bound(),))
     errors = _sensor_errors(series)
     scale = config["noise"]["scale"]
     metrics = {}

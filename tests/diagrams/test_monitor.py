@@ -68,8 +68,8 @@ def _growth(rate=1.0):
     def initialize(context):
         system.GetMyMutableContextFromRoot(context).SetContinuousState([1.0])
 
-    def value(context):
-        return system.GetMyContextFromRoot(context).get_continuous_state_vector()[0]
+    def value(x):  # the bound's value at each logged sample of the channel "x"
+        return x[:, 0]
 
     return diagram, logs, initialize, value
 
@@ -105,12 +105,13 @@ def test_a_state_that_becomes_infinite_is_named_and_the_samples_before_it_kept()
 
 def test_an_exceeded_bound_is_a_divergence_named_with_its_value_and_time():
     diagram, logs, initialize, value = _growth()
-    bound = Bound("position error", "m", 10.0, value)
+    bound = Bound("position error", "m", 10.0, value, channels=("x",))
     with pytest.raises(RunDiverged) as err:
         simulate(diagram, logs, 5.0, initialize=initialize, bounds=[bound])
     e = err.value
-    # e^t passes 10 at t = ln 10 = 2.3026; the bound is checked at the 10 ms log rate
-    assert e.status == "diverged" and np.log(10.0) <= e.time <= np.log(10.0) + 0.011
+    # e^t passes 10 at t = ln 10 = 2.3026; the bound is checked at the 10 ms log samples:
+    # the first beyond it is 2.31 s
+    assert e.status == "diverged" and e.time == pytest.approx(2.31, abs=1e-9)
     assert e.reason.startswith("position error 10.")
     assert e.reason.endswith(" m beyond its bound 10 m")
     assert str(e).startswith("diverged at t = 2.3")
@@ -119,19 +120,25 @@ def test_an_exceeded_bound_is_a_divergence_named_with_its_value_and_time():
 def test_a_bound_that_holds_changes_nothing():
     diagram, logs, initialize, value = _growth(rate=-1.0)
     series = simulate(diagram, logs, 2.0, initialize=initialize,
-                      bounds=[Bound("x", "", 1.5, value)])
+                      bounds=[Bound("x", "", 1.5, value, channels=("x",))])
     assert series["x"].data[-1, 0] == pytest.approx(np.exp(-2.0), rel=1e-6)
 
 
 def test_a_bound_that_cannot_be_evaluated_stops_the_run_and_says_so():
     diagram, logs, initialize, _ = _growth()
 
-    def broken(context):
-        raise KeyError("no port")
+    def broken(x):
+        raise KeyError("no column")
 
     with pytest.raises(SimulationError, match="run monitor: KeyError"):
         simulate(diagram, logs, 1.0, initialize=initialize,
-                 bounds=[Bound("x", "m", 1.0, broken)])
+                 bounds=[Bound("x", "m", 1.0, broken, channels=("x",))])
+
+
+def test_a_bound_on_a_channel_the_run_does_not_log_is_refused_by_name():
+    diagram, logs, initialize, value = _growth()
+    with pytest.raises(ValueError, match=r"Bound 'x' reads the log channels \['state'\]"):
+        simulate(diagram, logs, 1.0, initialize=initialize, bounds=[Bound("x", "m", 1.0, value)])
 
 
 def test_a_bound_needs_a_finite_limit():
@@ -223,7 +230,7 @@ def toy_scenario(monkeypatch):
 
     def simulate_toy(config, *, seed=0, progress=None):
         diagram, logs, initialize, value = _growth(config["rate"])
-        bounds = [Bound("x", "", config["bound"], value)] if config["bound"] > 0 else []
+        bounds = [Bound("x", "", config["bound"], value, channels=("x",))] if config["bound"] > 0 else []
         series = simulate(diagram, logs, config["duration"], seed=seed, initialize=initialize,
                           bounds=bounds, progress=progress)
         final = series["x"].data[-1, 0]
@@ -364,12 +371,9 @@ def _blow_up_run(limit):
     def initialize(context):
         system.GetMyMutableContextFromRoot(context).SetDiscreteState([1.0])
 
-    def value(context):
-        return system.GetMyContextFromRoot(context).get_discrete_state_vector()[0]
-
     with pytest.raises(SimulationError) as err:
-        simulate(diagram, logs, 3.0, initialize=initialize, bounds=[Bound("x", "m", limit,
-                                                                           value)])
+        simulate(diagram, logs, 3.0, initialize=initialize,
+                 bounds=[Bound("x", "m", limit, lambda x: x[:, 0], channels=("x",))])
     return err.value
 
 
