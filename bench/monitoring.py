@@ -1,8 +1,9 @@
 """What two choices of the fast engine's runs are worth, each against its alternative in the
 same process, alternated so that a busy machine weighs on both alike:
 
-- the events of a noise-free inner loop: `QUIET_BLOCK` (100) samples per Drake event
-  against the 10 of a loop that reads noise blocks (`attitude-flips`, no noise);
+- the events of an inner loop: `BLOCK` (100) samples per Drake event against 10 (one
+  outer-loop period; `attitude-flips` without noise, `cascade-tracking-circle` with Table
+  4.1 noise and its fused outer loop);
 - the run monitor's distance-to-the-path bound: `Path.distance_check` (an upper bound that
   tracks the curve, the exact distance only beyond the limit) against the exact closest
   point searched at every log sample (`fault-tolerant-path`, `cv-spline-profiles`,
@@ -49,7 +50,7 @@ def compare(name, variants, duration, rounds):
 
 def _blocks(size):
     def setup():
-        fast.QUIET_BLOCK = size
+        fast.BLOCK = size
     return setup
 
 
@@ -65,9 +66,10 @@ def main():
     parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
     parser.add_argument("--rounds", type=int, default=3, help="alternations per comparison")
     args = parser.parse_args()
-    quiet = fast.QUIET_BLOCK
-    studies = [("attitude-flips", [(f"{quiet} samples per event", _blocks(quiet)),
-                                   ("10 samples per event", _blocks(10))])]
+    block = fast.BLOCK
+    studies = [(name, [(f"{block} samples per event", _blocks(block)),
+                       ("10 samples per event", _blocks(10))])
+               for name in ("attitude-flips", "cascade-tracking-circle")]
     for name in ("fault-tolerant-path", "cv-spline-profiles", "car-sinusoid"):
         studies.append((name, [("tracked distance bound", _distance_check(_TRACKING_CHECK)),
                                ("exact distance per check", _distance_check(_exact_check))]))
@@ -79,7 +81,7 @@ def main():
                              for label, f in factors.items())
             print(f"{name} ({args.duration:g} s, fast engine): {line}")
     finally:
-        fast.QUIET_BLOCK, Path.distance_check = quiet, _TRACKING_CHECK
+        fast.BLOCK, Path.distance_check = block, _TRACKING_CHECK
 
 
 if __name__ == "__main__":

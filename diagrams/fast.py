@@ -7,27 +7,31 @@ hold (u_t, tau) the controller's output on the previous samples, and the noise h
 next sample; between samples the vehicle's continuous core (allocation, motors, input
 map, rigid body) integrates with the command held. `SampledInnerLoop` is the same system
 with the core integrated by classical Runge-Kutta steps (RK4; one per sample, two with
-motor dynamics, more where the body turns by more than 0.05 rad in one), and the ten
-samples of one 10 ms outer period computed in one event (a loop that reads no noise
-block, no outer loop and no bias walk computes `QUIET_BLOCK` samples per event the same
-way):
+motor dynamics, more where the body turns by more than 0.05 rad in one), and `BLOCK`
+(100) samples computed in one event, the outer loop (100 Hz, fused into the kernel)
+updated inside it every ten (a loop whose outer loop's command arrives on the input
+computes one outer period, ten samples, per event):
 
     at t = 0                keep the outer loop's command as sample 0 sees it (after the
-                            outer loop's initialisation)
-    at t = 10 ms j + 0.5 ms for m = 10 j ... 10 j + 9 (t_m = m T):
+                            outer loop's initialisation; an outer loop on the input)
+    at t = NB T j + T / 2   for m = NB j ... NB j + NB - 1 (t_m = m T, NB samples):
+                              (every tenth m: the outer loop's update from the IPS sample
+                              of x(t_m), or the input's command)
                               command_m <- (u_t, law(imu_{m-1} (+) noise_{m-1}, ref_{m-1}))
                               imu_m <- state(x(t_m)), ref_m <- reference(t_m)
                               x(t_{m+1}) <- RK4 over [t_m, t_{m+1}] with command_m held
 
-The half-sample offset puts the block after the outer loop's update (at 0.1 ms), so samples
-10 j + 1 ... 10 j + 9 find their command on the input; sample 10 j sees the command of
-the update before, which the previous block keeps. Drake's random sources draw (an
-unrestricted update) before the discrete updates of the same instant, so all ten samples
-take their noise from the block drawn at 10 ms j (`cvdrake.diagrams.sensors.noise_block`),
-sample 10 j + k its entry k. The state keeps
-the block's start time, x at its 11 sample times and the holds of its 10 samples, so every
-output at a sample time t_m (where Drake logs, before that instant's updates) is what the
-reference shows there: the true state x(t_m), the holds of sample m - 1.
+The outer loop updates 0.1 ms after its IPS sample, so the sample of an outer update takes
+the command of the update before and the nine after it the new one; the half-sample offset
+puts the block after an input command's update. Drake's random sources draw (an
+unrestricted update) before the discrete updates of the same instant, so all samples of
+a block take their noise from the block drawn at its start
+(`cvdrake.diagrams.sensors.noise_block`, in blocks as long as the kernel's: a seed draws
+the same samples in any blocks), sample NB j + k its entry k. The state keeps the
+block's start time, x at its NB + 1 sample times, the holds of its NB samples and each
+outer update's command and measurement, so every output at a sample time t_m (where Drake
+logs, before that instant's updates) is what the reference shows there: the true state
+x(t_m), the holds of sample m - 1. The kernel logs its own ports there (`KernelLog`).
 
 Every formula (core dynamics and outputs, allocation, IMU rotation noise, law, attitude
 reference, an outer loop's carried reference) comes from the reference systems' symbolic
@@ -49,7 +53,7 @@ from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sampled import REFINE, SOURCES, Layout
-from cvdrake.sensors import IMU_PERIOD, RotationNoise
+from cvdrake.sensors import IMU_PERIOD, IPS_PERIOD, RotationNoise
 from cvdrake.diagrams.config import first_line
 from cvdrake.diagrams.monitor import BlowUp
 
@@ -63,10 +67,14 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "BlockKernel", "KernelLog", "KernelLogSink", "KernelLogging"]
 
 ENGINES = ("fast", "reference")
-# what a block keeps after its samples (command held for the next block's first sample,
-# the sample that blew up (NB: none), the command after the block's outer update and the
-# IPS measurement it used)
-_KEPT = Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18), ("K_MEASURED", 6)])
+
+
+def kept_layout(updates: int) -> Layout:
+    """What a block keeps after its samples: the command held for the next block's first
+    sample, the sample that blew up (NB: none), and for each of its `updates` outer-loop
+    updates the command after it and the IPS measurement it used."""
+    return Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18 * updates),
+                   ("K_MEASURED", 6 * updates)])
 
 
 def _sample_layout(filter_size: int) -> Layout:
@@ -79,7 +87,7 @@ def _sample_layout(filter_size: int) -> Layout:
 
 _FILTER_GAINS = ("k_P", "k_I", "gyro_sigma", "attitude_sigma", "bias_walk")
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
-QUIET_BLOCK = 100  # samples per event of an inner loop that reads no noise block
+BLOCK = 100  # samples per event of an inner loop whose outer loop (if any) runs inside
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
@@ -201,7 +209,11 @@ class KernelLog:
 class KernelLogSink:
     """One channel of a `KernelLog`, with the part of a Drake LogVectorOutput's interface
     a run reads: `FindLog(root_context)` -> the log up to the context's time, with
-    `num_samples()`, `sample_times()` (n,) and `data()` (size, n)."""
+    `num_samples()`, `sample_times()` (n,) and `data()` (size, n). `samples_only`: the
+    kernel's outputs are exact at the sample times only (the run monitor looks at the
+    logged samples, not between them)."""
+
+    samples_only = True
 
     def __init__(self, log: KernelLog, period: float, entries: slice, state_of):
         self._log, self._period, self._entries, self._state_of = log, period, entries, state_of
@@ -464,15 +476,16 @@ def outer_command(t, previous, measured, P):
     return outer_update(outer_point(t, previous, measured, P))
 
 
-def block_outer_update(j, s, out, x, ips_noise, P):
-    """The fused outer loop's update of block j, between samples 10 j and 10 j + 1, from
-    the IPS sample of 10 ms j (x then, plus the noise drawn then): the new command (kept in
-    `out` with the measurement it used)."""
-    measured = core_state(core_point(out[0], x, np.zeros(NW), P))[12:18] + ips_noise[0:6]
-    command = outer_command(OUTER_OFFSET + j * NB * PERIOD,
-                            s[KEPT + K_CMD:KEPT + K_CMD + 18].copy(), measured, P)
-    out[KEPT + K_UPDATED:KEPT + K_UPDATED + 18] = command
-    out[KEPT + K_MEASURED:KEPT + K_MEASURED + 6] = measured
+def block_outer_update(t, i, previous, out, x, ips_noise, P):
+    """The fused outer loop's update i of a block, between the samples at t and t + T,
+    from the IPS sample at t (x then, plus the noise drawn then: entries 9 i ... 9 i + 5 of
+    `ips_noise`) and the `previous` command: the new command (kept in `out` with the
+    measurement it used)."""
+    measured = core_state(core_point(t, x, np.zeros(NW), P))[12:18] \
+        + ips_noise[9 * i:9 * i + 6]
+    command = outer_command(t + OUTER_OFFSET, previous, measured, P)
+    out[KEPT + K_UPDATED + 18 * i:KEPT + K_UPDATED + 18 * i + 18] = command
+    out[KEPT + K_MEASURED + 6 * i:KEPT + K_MEASURED + 6 * i + 6] = measured
     return command
 
 
@@ -484,15 +497,18 @@ def block_step(j, s, block, bias_block, command, ips_noise):
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     previous = s[records + (NB - 1) * RECORD:records + NB * RECORD].copy()
     out[xs:xs + NC] = x
-    if FUSED_OUTER_LOOP:
-        command = block_outer_update(j, s, out, x, ips_noise, P)
+    current = s[kept + K_CMD:kept + K_CMD + 18].copy()
     for k in range(NB):
         t = (j * NB + k) * PERIOD
-        # sample 10 j takes the command held before the outer loop's update
+        # the sample of an outer update (every NO samples) takes the command held before
+        # it; the samples after it the new one (the input's, without a fused outer loop)
+        used = current
+        if k % NO == 0:
+            current = block_outer_update(t, k // NO, current, out, x, ips_noise, P) \
+                if FUSED_OUTER_LOOP else command
         noise = block_noise(block, k)
         record, x_next = sample_update(t, x, previous, noise, bias_white(bias_block, k),
-                                       s[kept + K_CMD:kept + K_CMD + 18].copy() if k == 0
-                                       else command, P)
+                                       used, P)
         if not (np.all(np.isfinite(x_next)) and abs(record[R_DET]) >= P[MIN_DET_AT]):
             # the loop blew up, or its law met a state where it is singular: keep sample
             # k's record, hold its state and name it
@@ -505,7 +521,7 @@ def block_step(j, s, block, bias_block, command, ips_noise):
         out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + (k + 1) * NC:xs + (k + 2) * NC] = x
         previous = record
-    out[kept + K_CMD:kept + K_CMD + 18] = command  # still held at the next block's first sample
+    out[kept + K_CMD:kept + K_CMD + 18] = current  # still held at the next block's first sample
     out[kept + K_FAILED] = NB
     return out
 
@@ -513,13 +529,15 @@ def block_step(j, s, block, bias_block, command, ips_noise):
 def prime_outer_loop(t, out, state, ips_noise, P):
     """The fused outer loop primed at t on the true `state` (18): the holds start from the
     command for it (`set_initial_command`), which this returns; the loop's initialisation
-    update then takes the first IPS measurement (kept in `out`, with its command)."""
+    update then takes the first IPS measurement (kept in `out`, with its command, as the
+    last update of the block before t)."""
     command = outer_command(t, np.zeros(18), state[12:18].copy(), P)
     measured = state[12:18] + ips_noise[0:6]
     first = outer_command(t, command, measured, P)
     out[KEPT + K_CMD:KEPT + K_CMD + 18] = first
-    out[KEPT + K_UPDATED:KEPT + K_UPDATED + 18] = first
-    out[KEPT + K_MEASURED:KEPT + K_MEASURED + 6] = measured
+    last = NU - 1
+    out[KEPT + K_UPDATED + 18 * last:KEPT + K_UPDATED + 18 * last + 18] = first
+    out[KEPT + K_MEASURED + 6 * last:KEPT + K_MEASURED + 6 * last + 6] = measured
     return command
 
 
@@ -564,9 +582,15 @@ def record_at(t, s):
     return s[k:k + RECORD].copy()
 
 
+def outer_index(t, s):
+    """The block's last outer update at or before t (-1: none yet)."""
+    return min(NU - 1, int(math.floor((t - s[0] - OUTER_OFFSET) / (NO * PERIOD))))
+
+
 def command_at(t, s):
-    if t > s[0] + OUTER_OFFSET:
-        return s[KEPT + K_UPDATED:KEPT + K_UPDATED + 18].copy()
+    i = outer_index(t, s)
+    if i >= 0:
+        return s[KEPT + K_UPDATED + 18 * i:KEPT + K_UPDATED + 18 * i + 18].copy()
     return s[KEPT + K_CMD:KEPT + K_CMD + 18].copy()
 
 
@@ -579,7 +603,8 @@ def outer_outputs_at(t, s):
     z[0] = t
     z[1:19] = c
     out[19:34] = carried(z)
-    point = outer_point(t, c, s[KEPT + K_MEASURED:KEPT + K_MEASURED + 6].copy(),
+    i = max(0, outer_index(t, s))
+    point = outer_point(t, c, s[KEPT + K_MEASURED + 6 * i:KEPT + K_MEASURED + 6 * i + 6].copy(),
                         s[PARAMETERS:])
     if NT:
         out[34:34 + NT] = point[25:25 + NT]
@@ -646,7 +671,7 @@ def outputs_at(t, s):
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
          estimate_read, law_input, law_at, controller, sampled_reference, block_noise,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
-         block_step, prime_outer_loop, prime,
+         block_step, prime_outer_loop, prime, outer_index,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
          observables_at, reference_at, outputs_at, observables_at_times)
 # read now: the kernels run the code imported
@@ -780,7 +805,7 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
 
     def __init__(self, vehicle, controller, *, reference: ReferenceSpec | None = None,
                  thrust: float = 0.0, noise_samples: int | None = None,
-                 period: float = IMU_PERIOD, block: int = 10, outer=None, trajectory=None,
+                 period: float = IMU_PERIOD, block: int = BLOCK, outer=None, trajectory=None,
                  ips_noise: bool | None = None, estimator=None, gyro_bias=None):
         LeafSystem.__init__(self)
         ips_noise = noise_samples is not None if ips_noise is None else bool(ips_noise)
@@ -796,6 +821,16 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         self.controller = controller
         self.period = float(period)
         self.block = int(block)
+        # samples per outer-loop period (the IPS's); a block holds whole ones, one only
+        # where the outer loop's command arrives on the input
+        self.outer_samples = round(IPS_PERIOD / self.period)
+        if self.block % self.outer_samples or (reference is None and outer is None
+                                               and self.block != self.outer_samples):
+            raise ValueError(f"InnerLoopKernel: a block of {self.block} samples does not hold "
+                             f"whole outer-loop periods of {self.outer_samples}")
+        updates = self.block // self.outer_samples
+        kept_fields = kept_layout(updates)
+        self._kept_fields = kept_fields
         core, functions, allocation_numbers = vehicle_functions(vehicle)
         self._out_names = list(core.outputs)
         self._out_sizes = [len(core.outputs[n]) for n in self._out_names]
@@ -834,8 +869,7 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         outer_parameters = trajectory_parameters = reference_parameters = np.zeros(0)
         if fused:
             outer_functions, outer_offset, outer_parameters, trajectory_parameters = \
-                fused_outer_functions(outer, trajectory, self.block * self.period,
-                                      self.period)
+                fused_outer_functions(outer, trajectory, IPS_PERIOD, self.period)
             functions += outer_functions
         if has_outer:
             from pydrake.symbolic import MakeVectorVariable, Variable
@@ -871,11 +905,22 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * record
         self._records, self._kept = records, kept
-        self._parameters_at = kept + _KEPT.size()
+        # after the kept fields, the noise draws the last block read (`_shifted`): the
+        # kernel passes them on untouched
+        carried = (6 * self.block if noise_samples is not None else 0,
+                   3 * self.block if gyro_bias is not None else 0,
+                   9 * updates if fused and ips_noise else 0)
+        per_draw = (6 * self.outer_samples, 3 * self.outer_samples, 9)
+        self._carries, at = [], kept + kept_fields.size()
+        for size, step in zip(carried, per_draw):
+            self._carries.append((slice(at, at + size), step))
+            at += size
+        self._parameters_at = at
         self._min_det_index = parameters.offset("MIN_DET")
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
-                     **self._sample.offsets(), **_KEPT.offsets(),
+                     **self._sample.offsets(), **kept_fields.offsets(),
+                     "NO": self.outer_samples, "NU": updates,
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      # each group of P at <NAME>_AT (the law's and the outer loop's the
                      # glue reads from their sizes), its size NP_<NAME> where it varies
@@ -915,20 +960,20 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
             if noise_samples is not None else None
         self.command_port = self.DeclareVectorInputPort("command", 18) \
             if has_outer and not fused else None
-        self.ips_noise_port = self.DeclareVectorInputPort("ips_noise", 9) \
+        self.ips_noise_port = self.DeclareVectorInputPort("ips_noise", 9 * updates) \
             if fused and ips_noise else None
         self.bias_noise_port = self.DeclareVectorInputPort("gyro_bias_noise", 3 * self.block) \
             if gyro_bias is not None else None
         self._no_bias_noise = np.zeros(3 * self.block)
         self._no_noise = np.zeros(6 * self.block)
         self._no_command = np.zeros(18)
-        self._no_ips_noise = np.zeros(9)
-        outer_period = self.block * self.period
+        self._no_ips_noise = np.zeros(9 * updates)
         if not fused:
             # what sample 0 sees (after the outer loop's initialisation); each block keeps
             # it for the next one
             self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, 0.0, self._keep)
-        self.DeclarePeriodicDiscreteUpdateEvent(outer_period, 0.5 * self.period, self._block)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.block * self.period, 0.5 * self.period,
+                                                self._block)
         # everything it shows, in one port (one callback per instant; the Diagram around it
         # splits it into the named ports)
         self.layout = [("state", 18), ("thrust_torque", 4), ("torque", 3), ("lyapunov", 1)]
@@ -958,7 +1003,8 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         holds no compilation."""
         state = default.copy()
         state.setflags(write=False)
-        noise, command, ips = np.zeros(6 * self.block), np.zeros(18), np.zeros(9)
+        noise, command = np.zeros(6 * self.block), np.zeros(18)
+        ips = np.zeros(9 * (self.block // self.outer_samples))
         white = np.zeros(3 * self.block)
 
         warm_up(self.kernels, [("prime", (0.0, state, noise, command, ips)),
@@ -988,20 +1034,48 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         return self.ips_noise_port.Eval(context) if self.ips_noise_port is not None \
             else self._no_ips_noise
 
-    def _block(self, context, discrete_state):
-        noise, command = self._inputs(context)
-        j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
+    def _noise_draws(self, context):
+        """(IMU noise block, gyro bias white noise, IPS noise) as the inputs show them."""
+        noise, _ = self._inputs(context)
         white = self.bias_noise_port.Eval(context) if self.bias_noise_port is not None \
             else self._no_bias_noise
-        self._log_until(context.get_time(), self._state(context))
-        s = self.kernels.block_step(j, self._state(context), noise, white, command,
-                                    self._ips_noise(context))
-        failed = s[self._kept + _KEPT.offset("K_FAILED")]
+        return noise, white, self._ips_noise(context)
+
+    def _shifted(self, s, draws):
+        """The noise samples of the block from the draws the inputs show now: the
+        reference's sample m reads its source's draw made at its own block's start (every
+        10 ms), the entries one draw on from those of a source drawing `block` samples at
+        a time; so a block reads the last block's draws (kept in `s`) from one reference
+        draw on, then the first reference draw of the current ones. The same seed draws
+        the same samples as in the reference's blocks."""
+        out = []
+        for (kept, step), now in zip(self._carries, draws):
+            if kept.stop == kept.start or now.size == step:
+                out.append(now)
+            else:
+                out.append(np.concatenate((s[kept][step:], now[:step])))
+        return out
+
+    def _keep_draws(self, s, draws):
+        for (kept, _), now in zip(self._carries, draws):
+            if kept.stop > kept.start:
+                s[kept] = now
+
+    def _block(self, context, discrete_state):
+        _, command = self._inputs(context)
+        j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
+        before = self._state(context)
+        self._log_until(context.get_time(), before)
+        draws = self._noise_draws(context)
+        noise, white, ips = self._shifted(before, draws)
+        s = self.kernels.block_step(j, before, noise, white, command, ips)
+        failed = s[self._kept + self._kept_fields.offset("K_FAILED")]
         if failed < self.block:
             # the block's samples before the one that failed are the reference's
             self._log_until((j * self.block + failed) * self.period, s)
             self._check_law(self._state(context), s, j, int(failed))
             raise self._blow_up(s, j, int(failed))
+        self._keep_draws(s, draws)
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     def _record(self, s, k):
@@ -1062,10 +1136,12 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         """Load the holds with their values at the current state, like
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
-        noise, command = self._inputs(ctx)
+        _, command = self._inputs(ctx)
         self._log_reset()
-        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx), noise, command, self._ips_noise(ctx)))
+        draws = self._noise_draws(ctx)  # the sources' first draws (`_shifted`)
+        s = self.kernels.prime(ctx.get_time(), self._state(ctx), draws[0], command, draws[2])
+        self._keep_draws(s, draws)
+        ctx.SetDiscreteState(self._state_index, s)
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self.kernels.observables_at(context.get_time(),
@@ -1205,7 +1281,6 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     from pydrake.systems.primitives import RandomSource
 
     from cvdrake.diagrams.sensors import (
-        NOISE_BLOCK_PERIOD,
         add_imu_noise_blocks,
         add_ips_noise,
         add_ips_sensors,
@@ -1213,26 +1288,24 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     )
 
     noisy = profile.noise("imu_rates") is not None
-    noise_block = round(NOISE_BLOCK_PERIOD / IMU_PERIOD)
-    # a loop that reads no noise block, no outer loop's command and no bias walk computes
-    # QUIET_BLOCK samples per event: the same samples, a tenth of the Drake events
-    quiet = not noisy and reference is not None and not profile.has_gyro_bias
+    # BLOCK samples per event, one outer-loop period where the outer loop's command
+    # arrives on the input (the outer loop reads the state between the blocks)
+    block = round(IPS_PERIOD / IMU_PERIOD) if command is not None else BLOCK
     loop = SampledInnerLoop(vehicle, controller, reference=reference, thrust=thrust,
-                            noise_samples=noise_block if noisy else None,
-                            block=QUIET_BLOCK if quiet else noise_block,
+                            noise_samples=block if noisy else None, block=block,
                             period=period, outer=outer, trajectory=trajectory,
                             ips_noise=profile.noise("ips_position") is not None,
                             estimator=estimator,
                             gyro_bias=(profile.gyro_bias, profile.gyro_bias_walk)
                             if profile.has_gyro_bias else None)
     # the IMU's sources draw their seeds first, as in the vehicle block, then the IPS's
-    noise_port, _ = add_imu_noise_blocks(builder, profile)
+    noise_port, _ = add_imu_noise_blocks(builder, profile, block * IMU_PERIOD)
     builder.AddNamedSystem("inner_loop", loop)
     if noise_port is not None:
         builder.Connect(noise_port, loop.GetInputPort("noise"))
     ips = {}
     if outer is not None:
-        ips_noise = add_ips_noise(builder, profile)
+        ips_noise = add_ips_noise(builder, profile, loop.kernel.block // loop.kernel.outer_samples)
         if ips_noise is not None:
             builder.Connect(ips_noise, loop.GetInputPort("ips_noise"))
     elif command is not None:
@@ -1248,7 +1321,7 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
             unread.append("motor_speeds_random")
         for name in unread:
             builder.AddNamedSystem(name, RandomSource(RandomDistribution.kGaussian, 1, _ONCE))
-        white, _ = gyro_bias_noise(builder)
+        white, _ = gyro_bias_noise(builder, block * IMU_PERIOD)
         builder.Connect(white, loop.GetInputPort("gyro_bias_noise"))
     return loop, ips
 

@@ -66,7 +66,7 @@ __all__ = ["FaultRecoveryKernel", "SampledFaultRecovery"]
 _BLOCK = 10  # samples per event: one IPS period, one noise block
 _NL = 14  # the chapter-5 law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 _SWITCH_STATE = 5  # zeta1, zeta2, their time, mode, switch time
-_KEPT = Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18), ("K_MEASURED", 6)])
+_KEPT = fast.kept_layout(1)  # one outer update per block
 # the noise inputs in the kernel's argument order, by size
 _NOISE_SIZES = {"noise": 6 * _BLOCK, "motor_noise": 4 * _BLOCK, "ips_noise": 9}
 _DETECTOR_NUMBERS = ("THRESHOLD_AT", "PERSISTENCE_AT", "LATENCY_AT", "MODEL_STEP_AT",
@@ -172,7 +172,8 @@ def block_step(j, s, block, motor_block, ips_noise):
     x = s[1 + NB * NC:1 + (NB + 1) * NC].copy()
     previous = s[RECORDS + (NB - 1) * RECORD:RECORDS + NB * RECORD].copy()
     out[1:1 + NC] = x
-    command = block_outer_update(j, s, out, x, ips_noise, P)
+    command = block_outer_update(j * NB * PERIOD, 0, s[KEPT + K_CMD:KEPT + K_CMD + 18].copy(),
+                                 out, x, ips_noise, P)
     for k in range(NB):
         t = (j * NB + k) * PERIOD
         record, x_next = recovery_sample(
@@ -379,7 +380,7 @@ class FaultRecoveryKernel(BlockKernel):
                        ("extended", _NL), ("transformed", total), ("input", m),
                        ("nominal", 4)]
         constants = {
-            "NC": nc, "NW": nw, "NB": _BLOCK, "PERIOD": self.period, "NL": _NL,
+            "NC": nc, "NW": nw, "NB": _BLOCK, "NU": 1, "PERIOD": self.period, "NL": _NL,
             "RECORD": record, "RECORDS": self._records, "KEPT": self._kept,
             "PARAMETERS": self._parameters_at, "NOBSERVED": total_observed,
             **self._sample.offsets(), **_KEPT.offsets(),

@@ -281,8 +281,9 @@ class RunMonitor:
 
     def check_bounds(self, context) -> Stop | None:
         """Every bound at the samples of its channels logged since it last looked, then at
-        the context's point (a step between two samples): a Stop at the first point beyond
-        it (or where it is not finite), else None."""
+        the context's point (a step between two samples; not for channels whose sinks are
+        `samples_only`, exact at their samples only: a fast kernel's): a Stop at the first
+        point beyond it (or where it is not finite), else None."""
         for i, bound in enumerate(self.bounds):
             logs = [self._sinks[name].FindLog(context) for name in bound.channels]
             seen, n = self._bounds_seen[i], min(log.num_samples() for log in logs)
@@ -292,8 +293,9 @@ class RunMonitor:
                 values = np.asarray(bound.value(*(np.asarray(log.data())[:, seen:n].T
                                                   for log in logs)), float).reshape(-1)
                 self._bounds_seen[i] = n
-            times = np.append(times, context.get_time())
-            values = np.append(values, self._value_at(bound, context))
+            if not all(getattr(self._sinks[c], "samples_only", False) for c in bound.channels):
+                times = np.append(times, context.get_time())
+                values = np.append(values, self._value_at(bound, context))
             beyond = ~(values <= bound.limit)
             if np.any(beyond):
                 k = int(np.argmax(beyond))

@@ -77,13 +77,14 @@ def selector(indices, n=18):
     return S
 
 
-def noise_block(builder, name, size, period, noise):
+def noise_block(builder, name, size, period, noise, block_period=NOISE_BLOCK_PERIOD):
     """Clipped Gaussian noise of `noise.sigma` (a SensorNoise, or one per entry) for a
     channel of `size` entries sampled every `period` s, drawn `n` samples at a time every
-    `n * period` s (n = NOISE_BLOCK_PERIOD / period, 1 for slow channels). Returns
-    (port of the block (n * size: sample 0, sample 1, ...), n)."""
+    `n * period` s (n = `block_period` / period, 1 for slow channels; a fast kernel asks
+    for longer blocks: a seed draws the same samples in any blocks). Returns (port of the
+    block (n * size: sample 0, sample 1, ...), n)."""
     entries = list(noise) if isinstance(noise, (list, tuple)) else [noise] * size
-    n = max(1, int(round(NOISE_BLOCK_PERIOD / period)))
+    n = max(1, int(round(block_period / period)))
     sigma = np.tile([e.sigma for e in entries], n)
     bound = np.tile([e.bound for e in entries], n)
     source = builder.AddNamedSystem(
@@ -168,13 +169,16 @@ def _noisy(builder, name, port, noise_port, size):
     return adder.get_output_port()
 
 
-def add_ips_noise(builder, profile: NoiseProfile):
+def add_ips_noise(builder, profile: NoiseProfile, samples: int = 1):
     """The IPS's noise source (9 entries: position, velocity, angles; one draw per IPS
-    sample), its port; None where the profile has no IPS noise."""
+    sample), its port, `samples` IPS samples at a time (a `noise_block` for a fast
+    kernel); None where the profile has no IPS noise."""
     if profile.noise("ips_position") is None:
         return None
     entries = [profile.noise(c) for c in ("ips_position", "ips_velocity", "ips_euler")
                for _ in range(3)]
+    if samples > 1:
+        return noise_block(builder, "ips", 9, IPS_PERIOD, entries, samples * IPS_PERIOD)[0]
     return noise_source(builder, "ips", 9, IPS_PERIOD, entries)
 
 
@@ -220,15 +224,15 @@ def _imu_noise_entries(profile):
     return None if rates is None else [rates] * 3 + [angles] * 3
 
 
-def add_imu_noise_blocks(builder, profile: NoiseProfile):
+def add_imu_noise_blocks(builder, profile: NoiseProfile, block_period=NOISE_BLOCK_PERIOD):
     """The IMU's noise blocks as one port: n samples of 6 (body-rate noise [rad/s] (3),
-    angle noise [rad] (3)), from the same source (name, block size n) as
+    angle noise [rad] (3)) every `block_period` s, from the same source as
     `add_imu_sensors`; returns (port, n), or (None, n) without noise. A seed gives the same
     draws as in a vehicle block, where the IMU's source comes first."""
     entries = _imu_noise_entries(profile)
     if entries is None:
-        return None, max(1, int(round(NOISE_BLOCK_PERIOD / IMU_PERIOD)))
-    return noise_block(builder, "imu", 6, IMU_PERIOD, entries)
+        return None, max(1, int(round(block_period / IMU_PERIOD)))
+    return noise_block(builder, "imu", 6, IMU_PERIOD, entries, block_period)
 
 
 class GyroBias(LeafSystem):
@@ -263,11 +267,12 @@ class GyroBias(LeafSystem):
 _UNIT_WHITE = SensorNoise(1.0, np.inf, "1")
 
 
-def gyro_bias_noise(builder):
+def gyro_bias_noise(builder, block_period=NOISE_BLOCK_PERIOD):
     """The unit Gaussian draws of the gyro bias's walk, a block of n samples (3 each)
-    every n IMU periods (`noise_block`); returns (port, n). Add it after every other noise
-    source of a diagram, so that setting a bias leaves their draws as they were."""
-    return noise_block(builder, "gyro_bias", 3, IMU_PERIOD, _UNIT_WHITE)
+    every n IMU periods (`block_period` s, `noise_block`); returns (port, n). Add it after
+    every other noise source of a diagram, so that setting a bias leaves their draws as
+    they were."""
+    return noise_block(builder, "gyro_bias", 3, IMU_PERIOD, _UNIT_WHITE, block_period)
 
 
 def add_gyro_bias(builder, rates_port, profile: NoiseProfile):

@@ -64,6 +64,28 @@ def test_cascade_tracking_at_3_3_m_s_agrees_on_both_engines():
     _assert_equivalent(fast, ref)
 
 
+def test_the_fast_cascade_logs_in_its_kernel_at_the_loggers_instants():
+    """Every channel of a fast cascade (noise, fused outer loop, 100 samples per event)
+    is logged by its kernel, not by a Drake logger, at every sample the reference's
+    logger takes (each millisecond here), with the same values: the outer loop's command
+    and the torque held sample by sample through its ten updates per block."""
+    from cvdrake.diagrams.cascade import build_cascade
+    from cvdrake.diagrams.fast import KernelLogSink
+    from cvdrake.diagrams.runner import resolved_config
+
+    build = build_cascade(resolved_config("cascade-tracking-circle", {"log_period": 0.001}))
+    assert build.engine == "fast"
+    assert all(isinstance(sink, KernelLogSink) for _, sink, _, _ in build.logs.channels())
+    fast, ref = _both("cascade-tracking-circle", {"log_period": 0.001, "settle_time": 0.1},
+                      0.35)
+    _assert_equivalent(fast, ref, [])
+    for name in ("torque", "thrust", "attitude_reference", "trajectory"):
+        a, b = fast.series[name], ref.series[name]
+        assert np.array_equal(a.t, b.t) and len(a.t) >= 350
+        gap = np.abs(a.data - b.data).max()
+        assert gap <= 1e-8, (name, gap)
+
+
 @pytest.mark.parametrize("name", ["cascade-tracking-satellite", "cascade-tracking-tailsitter",
                                   "cascade-reposition-underwater"])
 def test_cascades_of_the_other_vehicles_agree_on_both_engines(name):
@@ -172,9 +194,8 @@ def test_a_loop_that_blows_up_inside_a_block_is_reported_as_diverged():
     ("attitude-stabilization", {"estimator": "complementary", "vehicle": "quadrotor"})])
 def test_a_noise_free_attitude_loop_computes_a_tenth_of_a_second_per_event_alike(name,
                                                                                   extra):
-    """Without a noise block, an outer loop or a bias walk to read, a block holds
-    `QUIET_BLOCK` samples (the builder's test checks that); every logged sample inside it
-    (each millisecond here) is the reference's."""
+    """A block holds `BLOCK` samples (the builder's test checks that); every logged sample
+    inside it (each millisecond here) is the reference's."""
     fast, ref = _both(name, extra, 1.5)
     _assert_equivalent(fast, ref)
     gap = np.abs(fast.series["torque"].data - ref.series["torque"].data).max()
@@ -186,7 +207,7 @@ def test_logs_every_millisecond_agree_between_the_blocks():
                       0.5)
     _assert_equivalent(fast, ref, [])  # (too short to converge: both say "diverged")
     gap = np.abs(fast.series["torque"].data - ref.series["torque"].data).max()
-    assert gap <= 1e-8, gap  # the held torque, sample by sample inside each 10 ms block
+    assert gap <= 1e-8, gap  # the held torque, sample by sample inside each 100 ms block
 
 
 def test_a_log_period_off_the_sample_grid_runs_on_the_reference_engine_and_says_so():
@@ -324,7 +345,7 @@ def test_the_attitude_loop_builder_chooses_the_engine_and_says_why_it_fell_back(
     from cvdrake.attitude_filters import ComplementaryFilter
     from cvdrake.controllers import attitude_law
     from cvdrake.diagrams.attitude import build_attitude_loop
-    from cvdrake.diagrams.fast import QUIET_BLOCK
+    from cvdrake.diagrams.fast import BLOCK
     from cvdrake.params import RigidBodyParams
     from cvdrake.references import constant
     from cvdrake.sensors import NoiseProfile
@@ -336,10 +357,10 @@ def test_the_attitude_loop_builder_chooses_the_engine_and_says_why_it_fell_back(
                                estimator=ComplementaryFilter())
     assert (loop.engine, loop.engine_note) == ("fast", None)
     assert loop.plant_or_vehicle.kernel.estimator is loop.estimator
-    assert loop.plant_or_vehicle.kernel.block == QUIET_BLOCK  # no noise to read: 100 ms
+    assert loop.plant_or_vehicle.kernel.block == BLOCK  # 100 ms per event
     noisy = build_attitude_loop(law(), constant(), vehicle="satellite", engine="fast",
                                 noise=NoiseProfile("table-4.1"))
-    assert noisy.plant_or_vehicle.kernel.block == 10  # one noise block per event
+    assert noisy.plant_or_vehicle.kernel.block == BLOCK  # noise blocks of its own length
     loop = build_attitude_loop(law(), constant(), vehicle=None, body=RigidBodyParams(),
                                engine="fast")
     assert loop.engine == "reference" and "continuous time" in loop.engine_note
