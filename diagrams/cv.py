@@ -36,10 +36,11 @@ from cvdrake.compiled import compile_system
 from cvdrake.params import RigidBodyParams
 from cvdrake.paths import Path
 from cvdrake.plants import EulerStateFromRigidBody, RigidBodyPlant, RIGID_BODY_STATE_NAMES
+from cvdrake.sensors import IMU_PERIOD
 from cvdrake.signals import Concatenate
 from cvdrake.tfl import DynamicExtension
 from cvdrake.controllers.cv import EXTENSION
-from cvdrake.diagrams.fast import ENGINES, check_log_period, on_engine
+from cvdrake.diagrams.fast import BLOCK, ENGINES, check_log_period, on_engine
 from cvdrake.diagrams.fast_cv import SampledCVLoop
 from cvdrake.diagrams.sensors import add_vehicle_noise_sources
 from cvdrake.diagrams.timeseries import Logs
@@ -214,7 +215,8 @@ def _build_fast(path, controller, body, vehicle, measurement, augmented, log_per
     sources = {} if vehicle is None else {
         f"{'motor' if name == 'motor_speeds' else name}_noise": port
         for name, port in add_vehicle_noise_sources(builder, vehicle.noise,
-                                                    vehicle.motors is not None).items()}
+                                                    vehicle.motors is not None,
+                                                    BLOCK * IMU_PERIOD).items()}
     used = {"imu_noise": measurement == "sensors", "ips_noise": measurement == "sensors",
             "motor_noise": augmented == "thrust-sensor"}
     loop = SampledCVLoop(truth, controller, measurement=measurement, augmented=augmented,

@@ -64,7 +64,8 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
            "sample_substeps", "allocation_function", "vehicle_functions", "law_function",
            "fused_outer_functions",
-           "BlockKernel", "KernelLog", "KernelLogSink", "KernelLogging"]
+           "BlockKernel", "KernelLog", "KernelLogSink", "KernelLogging", "NoiseDraws",
+           "BLOCK"]
 
 ENGINES = ("fast", "reference")
 
@@ -259,6 +260,53 @@ class KernelLogging:
 
     def _log_reset(self):
         self._kernel_log.reset()
+
+
+class NoiseDraws:
+    """What a fast kernel needs whose noise inputs come in blocks longer than the
+    reference's draws (one per 10 ms): the reference's sample m reads the draw its source
+    made at the start of its own 10 ms, the entries one draw on from those of a source that
+    draws a kernel's block at a time. So a block reads the draws the inputs showed at the
+    last block from one reference draw on, then the first reference draw of the current
+    ones (`_shifted`); the same seed gives the reference's samples. The last draws are a
+    discrete state of their own, declared by `_declare_noise_draws`."""
+
+    def _declare_noise_draws(self, steps):
+        """`steps`: (entries per block, entries per reference draw) of each noise input, in
+        the kernel's order (0 entries: not read)."""
+        self._draw_slices, at = [], 0
+        for size, step in steps:
+            self._draw_slices.append((slice(at, at + size), step))
+            at += size
+        self._draws_index = self.DeclareDiscreteState(BasicVector(np.zeros(at))) \
+            if at else None
+
+    def _shifted(self, context, draws) -> list:
+        """The samples of the block from the `draws` the inputs show now."""
+        if self._draws_index is None:
+            return list(draws)
+        last = context.get_discrete_state(self._draws_index).get_value()
+        return [now if kept.stop == kept.start or now.size == step
+                else np.concatenate((last[kept][step:], now[:step]))
+                for (kept, step), now in zip(self._draw_slices, draws)]
+
+    def _draws_vector(self, draws):
+        out = np.empty(self._draw_slices[-1][0].stop)
+        for (kept, _), now in zip(self._draw_slices, draws):
+            if kept.stop > kept.start:
+                out[kept] = now
+        return out
+
+    def _keep_draws(self, discrete_state, draws):
+        """Keep the `draws` the inputs show for the next block."""
+        if self._draws_index is not None:
+            discrete_state.get_mutable_vector(self._draws_index).set_value(
+                self._draws_vector(draws))
+
+    def _prime_draws(self, context, draws):
+        """Keep the sources' first `draws` (what the holds are primed with)."""
+        if self._draws_index is not None:
+            context.SetDiscreteState(self._draws_index, self._draws_vector(draws))
 
 
 class FastEngineUnavailable(ValueError):
@@ -779,7 +827,7 @@ def fused_outer_functions(outer, trajectory, outer_period, period):
     return functions, float(offset), update.parameter_values, trajectory_parameters
 
 
-class InnerLoopKernel(KernelLogging, LeafSystem):
+class InnerLoopKernel(KernelLogging, NoiseDraws, LeafSystem):
     """A vehicle block with its class-C_R inner loop at `period` s (module doc); float-only:
     its kernels are compiled for floats, analysis uses the reference systems it is made
     from. `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation
@@ -905,17 +953,7 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * record
         self._records, self._kept = records, kept
-        # after the kept fields, the noise draws the last block read (`_shifted`): the
-        # kernel passes them on untouched
-        carried = (6 * self.block if noise_samples is not None else 0,
-                   3 * self.block if gyro_bias is not None else 0,
-                   9 * updates if fused and ips_noise else 0)
-        per_draw = (6 * self.outer_samples, 3 * self.outer_samples, 9)
-        self._carries, at = [], kept + kept_fields.size()
-        for size, step in zip(carried, per_draw):
-            self._carries.append((slice(at, at + size), step))
-            at += size
-        self._parameters_at = at
+        self._parameters_at = kept + kept_fields.size()
         self._min_det_index = parameters.offset("MIN_DET")
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
@@ -956,6 +994,10 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
             raise FastEngineUnavailable(f"a kernel of the fast engine does not compile "
                                         f"({_first_line(err)})") from None
         self._state_index = self.DeclareDiscreteState(BasicVector(default))
+        self._declare_noise_draws([
+            (6 * self.block if noise_samples is not None else 0, 6 * self.outer_samples),
+            (3 * self.block if gyro_bias is not None else 0, 3 * self.outer_samples),
+            (9 * updates if fused and ips_noise else 0, 9)])
         self.noise_port = self.DeclareVectorInputPort("noise", 6 * self.block) \
             if noise_samples is not None else None
         self.command_port = self.DeclareVectorInputPort("command", 18) \
@@ -1041,33 +1083,13 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
             else self._no_bias_noise
         return noise, white, self._ips_noise(context)
 
-    def _shifted(self, s, draws):
-        """The noise samples of the block from the draws the inputs show now: the
-        reference's sample m reads its source's draw made at its own block's start (every
-        10 ms), the entries one draw on from those of a source drawing `block` samples at
-        a time; so a block reads the last block's draws (kept in `s`) from one reference
-        draw on, then the first reference draw of the current ones. The same seed draws
-        the same samples as in the reference's blocks."""
-        out = []
-        for (kept, step), now in zip(self._carries, draws):
-            if kept.stop == kept.start or now.size == step:
-                out.append(now)
-            else:
-                out.append(np.concatenate((s[kept][step:], now[:step])))
-        return out
-
-    def _keep_draws(self, s, draws):
-        for (kept, _), now in zip(self._carries, draws):
-            if kept.stop > kept.start:
-                s[kept] = now
-
     def _block(self, context, discrete_state):
         _, command = self._inputs(context)
         j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
         before = self._state(context)
         self._log_until(context.get_time(), before)
         draws = self._noise_draws(context)
-        noise, white, ips = self._shifted(before, draws)
+        noise, white, ips = self._shifted(context, draws)
         s = self.kernels.block_step(j, before, noise, white, command, ips)
         failed = s[self._kept + self._kept_fields.offset("K_FAILED")]
         if failed < self.block:
@@ -1075,7 +1097,7 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
             self._log_until((j * self.block + failed) * self.period, s)
             self._check_law(self._state(context), s, j, int(failed))
             raise self._blow_up(s, j, int(failed))
-        self._keep_draws(s, draws)
+        self._keep_draws(discrete_state, draws)
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     def _record(self, s, k):
@@ -1139,16 +1161,16 @@ class InnerLoopKernel(KernelLogging, LeafSystem):
         _, command = self._inputs(ctx)
         self._log_reset()
         draws = self._noise_draws(ctx)  # the sources' first draws (`_shifted`)
-        s = self.kernels.prime(ctx.get_time(), self._state(ctx), draws[0], command, draws[2])
-        self._keep_draws(s, draws)
-        ctx.SetDiscreteState(self._state_index, s)
+        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
+            ctx.get_time(), self._state(ctx), draws[0], command, draws[2]))
+        self._prime_draws(ctx, draws)
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self.kernels.observables_at(context.get_time(),
                                                          self._state(context)))
 
 
-class BlockKernel(KernelLogging, LeafSystem):
+class BlockKernel(KernelLogging, NoiseDraws, LeafSystem):
     """What the kernels that run one block of samples per event share (`CVLoopKernel`,
     `FaultRecoveryKernel`): the kernel's float state, noise inputs by name (declared where
     a source draws them, zeros otherwise), an update every `block` samples of `period` s
@@ -1161,13 +1183,17 @@ class BlockKernel(KernelLogging, LeafSystem):
     forms use the reference systems a kernel is made from."""
 
     def _declare_block_kernel(self, name, default, noise_sizes: dict, noise, observed: int):
-        """Declare the state (`default`), the noise inputs of `noise_sizes` (name -> size,
-        in the kernel's argument order) that are in `noise`, the update and the output
-        (`observed` entries); `name` the system's."""
+        """Declare the state (`default`), the noise inputs of `noise_sizes` (name -> (size
+        per block, entries per reference draw, `NoiseDraws`), in the kernel's argument
+        order) that are in `noise`, the update and the output (`observed` entries); `name`
+        the system's."""
         unknown = set(noise) - set(noise_sizes)
         if unknown:
             raise ValueError(f"{type(self).__name__}: no noise input {sorted(unknown)}")
         self._state_index = self.DeclareDiscreteState(BasicVector(default))
+        self._declare_noise_draws([(size if n in noise else 0, step)
+                                   for n, (size, step) in noise_sizes.items()])
+        noise_sizes = {n: size for n, (size, _) in noise_sizes.items()}
         self._zeros = {n: np.zeros(size) for n, size in noise_sizes.items()}
         self._ports = {n: self.DeclareVectorInputPort(n, size)
                        for n, size in noise_sizes.items() if n in noise}
@@ -1186,7 +1212,7 @@ class BlockKernel(KernelLogging, LeafSystem):
         argument types: the state read-only, as a Context hands it; zero noise."""
         state = default.copy()
         state.setflags(write=False)
-        zeros = tuple(np.zeros(size) for size in noise_sizes.values())
+        zeros = tuple(np.zeros(size) for size, _ in noise_sizes.values())
         return [("prime", (0.0, state, *zeros)), ("block_step", (0, state, *zeros)),
                 ("observables_at", (0.0, state)),
                 ("observables_at_times", (np.zeros(1), state))]
@@ -1201,8 +1227,10 @@ class BlockKernel(KernelLogging, LeafSystem):
     def _update(self, context, discrete_state):
         j = int(round((context.get_time() - self._offset) / (self.block * self.period)))
         self._log_until(context.get_time(), self._state(context))
-        s = self.kernels.block_step(j, self._state(context), *self._inputs(context))
+        draws = self._inputs(context)
+        s = self.kernels.block_step(j, self._state(context), *self._shifted(context, draws))
         self._check(j, s)
+        self._keep_draws(discrete_state, draws)
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
 
     def prime_samples(self, root_context):
@@ -1210,8 +1238,10 @@ class BlockKernel(KernelLogging, LeafSystem):
         `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
         ctx = self.GetMyMutableContextFromRoot(root_context)
         self._log_reset()
+        draws = self._inputs(ctx)
         ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx), *self._inputs(ctx)))
+            ctx.get_time(), self._state(ctx), *draws))
+        self._prime_draws(ctx, draws)
 
     def _calc_observables(self, context, output):
         output.SetFromVector(self.kernels.observables_at(context.get_time(),

@@ -36,7 +36,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.plants import EulerStateFromRigidBody
-from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
+from cvdrake.sensors import IMU_PERIOD, IPS_PERIOD, EulerFromState, ThrustFromMotorSpeeds
 from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
@@ -52,13 +52,15 @@ from cvdrake.diagrams.fast import (
     hold_index,  # layout of times
     observables_at_times,  # log rows
     sample_index,
+    BLOCK,
 )
 from cvdrake.diagrams.fast_law import coordinate_kernel, law_kernel
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["CVLoopKernel", "SampledCVLoop", "check_law_sample", "guard_constants"]
 
-_BLOCK = 10  # samples per event: one IPS period, one noise block
+_BLOCK = BLOCK  # samples per event
+_IPS_SAMPLES = round(IPS_PERIOD / IMU_PERIOD)  # samples per IPS sample
 _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 
 
@@ -216,8 +218,10 @@ def block_step(j, s, imu_block, ips_noise, motor_block):
     out[XS:XS + NX] = x
     for k in range(NB):
         t = (j * NB + k) * PERIOD
-        record, x = sample_update(t, x, previous, imu_block[6 * k:6 * k + 6], ips_noise[0:6],
-                                  motor_block[4 * k:4 * k + 4], k == 0, P)
+        i = 9 * (k // NO)  # the IPS sample of the last 10 ms and its noise
+        record, x = sample_update(t, x, previous, imu_block[6 * k:6 * k + 6],
+                                  ips_noise[i:i + 6], motor_block[4 * k:4 * k + 4], k % NO == 0,
+                                  P)
         out[RECS + k * REC:RECS + (k + 1) * REC] = record
         out[XS + (k + 1) * NX:XS + (k + 2) * NX] = x
         if out[FIRST] == NB and sample_fails(record, x, P):
@@ -428,7 +432,7 @@ class CVLoopKernel(BlockKernel):
                        ("input", m), ("auxiliary", m), ("thrust_torque", 4)]
         self.layout += list(zip(out_names, core_sizes))
         observed = sum(size for _, size in self.layout)
-        constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK,
+        constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK, "NO": _IPS_SAMPLES,
                      "PERIOD": self.period, "REFINE": REFINE,
                      "REC": rec,
                      "XS": 1, "RECS": records, "FIRST": first, "PARAMETERS": parameters_at,
@@ -445,7 +449,10 @@ class CVLoopKernel(BlockKernel):
         self._size = state.size()
         default = np.zeros(self._size)
         default[parameters_at:] = self._parameter_values
-        noise_sizes = {"imu_noise": 6 * _BLOCK, "ips_noise": 9, "motor_noise": 4 * _BLOCK}
+        # (entries per block, per reference draw of 10 ms)
+        noise_sizes = {"imu_noise": (6 * _BLOCK, 6 * _IPS_SAMPLES),
+                       "ips_noise": (9 * (_BLOCK // _IPS_SAMPLES), 9),
+                       "motor_noise": (4 * _BLOCK, 4 * _IPS_SAMPLES)}
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         name = "cv_loop" if vehicle is None else f"cv_loop_{vehicle.vehicle_name}"

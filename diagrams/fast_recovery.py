@@ -40,7 +40,7 @@ from cvdrake.controllers.fault_tolerant import FAILED_ROTOR, check_reported_roto
 from cvdrake.fault_detection import DETECTOR_STATE_SIZE
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.sampled import REFINE, SOURCES, Layout
-from cvdrake.sensors import IMU_PERIOD, MOTOR_SPEED_PERIOD, EulerFromState
+from cvdrake.sensors import IMU_PERIOD, IPS_PERIOD, MOTOR_SPEED_PERIOD, EulerFromState
 from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams import fast, fast_cv
 from cvdrake.diagrams.fast import (
@@ -63,12 +63,16 @@ from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["FaultRecoveryKernel", "SampledFaultRecovery"]
 
-_BLOCK = 10  # samples per event: one IPS period, one noise block
+_BLOCK = fast.BLOCK  # samples per event
+_IPS_SAMPLES = round(IPS_PERIOD / IMU_PERIOD)  # samples per IPS sample, outer update
 _NL = 14  # the chapter-5 law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 _SWITCH_STATE = 5  # zeta1, zeta2, their time, mode, switch time
-_KEPT = fast.kept_layout(1)  # one outer update per block
+_KEPT = fast.kept_layout(_BLOCK // _IPS_SAMPLES)
 # the noise inputs in the kernel's argument order, by size
-_NOISE_SIZES = {"noise": 6 * _BLOCK, "motor_noise": 4 * _BLOCK, "ips_noise": 9}
+# (entries per block, per reference draw of 10 ms)
+_NOISE_SIZES = {"noise": (6 * _BLOCK, 6 * _IPS_SAMPLES),
+                "motor_noise": (4 * _BLOCK, 4 * _IPS_SAMPLES),
+                "ips_noise": (9 * (_BLOCK // _IPS_SAMPLES), 9)}
 _DETECTOR_NUMBERS = ("THRESHOLD_AT", "PERSISTENCE_AT", "LATENCY_AT", "MODEL_STEP_AT",
                      "SPEED_PER_PWM_AT")
 
@@ -172,14 +176,18 @@ def block_step(j, s, block, motor_block, ips_noise):
     x = s[1 + NB * NC:1 + (NB + 1) * NC].copy()
     previous = s[RECORDS + (NB - 1) * RECORD:RECORDS + NB * RECORD].copy()
     out[1:1 + NC] = x
-    command = block_outer_update(j * NB * PERIOD, 0, s[KEPT + K_CMD:KEPT + K_CMD + 18].copy(),
-                                 out, x, ips_noise, P)
+    command = s[KEPT + K_CMD:KEPT + K_CMD + 18].copy()
     for k in range(NB):
         t = (j * NB + k) * PERIOD
+        # every NO samples the outer loop's update from the IPS sample; that sample takes
+        # the command held before it
+        used = command
+        if k % NO == 0:
+            command = block_outer_update(t, k // NO, command, out, x, ips_noise, P)
+        i = 9 * (k // NO)
         record, x_next = recovery_sample(
             t, x, previous, block_noise(block, k), motor_noise(motor_block, k),
-            ips_noise[0:6], s[KEPT + K_CMD:KEPT + K_CMD + 18].copy() if k == 0 else command,
-            k == 0, P)
+            ips_noise[i:i + 6], used, k % NO == 0, P)
         if record[R_WRONG] != 0.0 or sample_fails(record, x_next, P):
             # keep sample k's record, hold its state and name it
             for rest in range(k, NB):
@@ -321,7 +329,7 @@ class FaultRecoveryKernel(BlockKernel):
                                         "inner law")
         functions.append(entry)
         outer_functions, outer_offset, outer_parameters, _ = fused_outer_functions(
-            outer, None, _BLOCK * self.period, self.period)
+            outer, None, IPS_PERIOD, self.period)
         functions += outer_functions
         from pydrake.symbolic import MakeVectorVariable, Variable
 
@@ -380,7 +388,8 @@ class FaultRecoveryKernel(BlockKernel):
                        ("extended", _NL), ("transformed", total), ("input", m),
                        ("nominal", 4)]
         constants = {
-            "NC": nc, "NW": nw, "NB": _BLOCK, "NU": 1, "PERIOD": self.period, "NL": _NL,
+            "NC": nc, "NW": nw, "NB": _BLOCK, "NO": _IPS_SAMPLES,
+            "NU": _BLOCK // _IPS_SAMPLES, "PERIOD": self.period, "NL": _NL,
             "RECORD": record, "RECORDS": self._records, "KEPT": self._kept,
             "PARAMETERS": self._parameters_at, "NOBSERVED": total_observed,
             **self._sample.offsets(), **_KEPT.offsets(),

@@ -41,11 +41,12 @@ from cvdrake.fault_detection import RotorFailureDetector
 from cvdrake.paths import Path
 from cvdrake.plants import RIGID_BODY_STATE_NAMES
 from cvdrake.scalar import cos
+from cvdrake.sensors import IMU_PERIOD
 from cvdrake.signals import Concatenate
 from cvdrake.diagrams.attitude import make_attitude_controller
 from cvdrake.diagrams.cascade import add_cascade
 from cvdrake.diagrams.cv import EXTENDED_STATE_NAMES
-from cvdrake.diagrams.fast import FastEngineUnavailable, check_log_period, on_engine
+from cvdrake.diagrams.fast import BLOCK, FastEngineUnavailable, check_log_period, on_engine
 from cvdrake.diagrams.fast_recovery import SampledFaultRecovery
 from cvdrake.diagrams.sensors import add_vehicle_noise_sources
 from cvdrake.diagrams.timeseries import Logs
@@ -158,7 +159,8 @@ def _build_fast(path, height, speed, quad, space_path, noise, failure_time, dete
     builder = DiagramBuilder()
     inputs = {"imu": "noise", "ips": "ips_noise", "motor_speeds": "motor_noise"}
     sources = {inputs[name]: port for name, port in
-               add_vehicle_noise_sources(builder, vehicle.noise, motors=True).items()}
+               add_vehicle_noise_sources(builder, vehicle.noise, motors=True,
+                                         block_period=BLOCK * IMU_PERIOD).items()}
     loop = builder.AddNamedSystem("recovery_loop", SampledFaultRecovery(
         vehicle, inner, outer, law, watch, ft_input_map(quad), noise=set(sources)))
     for name, port in sources.items():

@@ -182,17 +182,18 @@ def add_ips_noise(builder, profile: NoiseProfile, samples: int = 1):
     return noise_source(builder, "ips", 9, IPS_PERIOD, entries)
 
 
-def add_vehicle_noise_sources(builder, profile: NoiseProfile, motors: bool) -> dict:
+def add_vehicle_noise_sources(builder, profile: NoiseProfile, motors: bool,
+                              block_period=NOISE_BLOCK_PERIOD) -> dict:
     """The noise sources of a vehicle block's sensors for a fast kernel that samples the
     sensors itself, created in the block's order (IMU, IPS, motor speeds: a seed draws the
-    same noise): {"imu": IMU noise blocks, "ips": IPS noise, "motor_speeds": motor-speed
-    noise blocks} for those the profile has (`motors`: whether the vehicle has rotor
-    motors)."""
-    sources = {"imu": add_imu_noise_blocks(builder, profile)[0],
-               "ips": add_ips_noise(builder, profile)}
+    same noise), each drawing `block_period` s of samples at a time: {"imu": IMU noise
+    blocks, "ips": IPS noise, "motor_speeds": motor-speed noise blocks} for those the
+    profile has (`motors`: whether the vehicle has rotor motors)."""
+    sources = {"imu": add_imu_noise_blocks(builder, profile, block_period)[0],
+               "ips": add_ips_noise(builder, profile, round(block_period / IPS_PERIOD))}
     if motors and profile.noise("motor_speeds") is not None:
         sources["motor_speeds"] = noise_block(builder, "motor_speeds", 4, MOTOR_SPEED_PERIOD,
-                                              profile.noise("motor_speeds"))[0]
+                                              profile.noise("motor_speeds"), block_period)[0]
     return {name: port for name, port in sources.items() if port is not None}
 
 

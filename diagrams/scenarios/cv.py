@@ -379,6 +379,7 @@ def _detrended_std(t, values, window=0.1):
     over `window` s: the noise on a slowly varying signal."""
     values = np.atleast_2d(np.asarray(values, float).T).T
     n = max(1, int(round(window / np.median(np.diff(t))))) if len(t) > 1 else 1
+    n = min(n, max(1, len(t)))  # a run shorter than the window: its mean
     kernel = np.ones(n) / n
     out = []
     for column in values.T:
