@@ -64,7 +64,7 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
            "sample_substeps", "allocation_function", "vehicle_functions", "law_function",
            "fused_outer_functions",
-           "BlockKernel", "KernelLog", "KernelLogSink", "KernelLogging", "NoiseDraws",
+           "BlockKernel", "KernelLog", "KernelLogSink", "KernelRun", "NoiseDraws",
            "BLOCK"]
 
 ENGINES = ("fast", "reference")
@@ -235,14 +235,29 @@ class KernelLogSink:
                                                                - self._entries.start, 0))
 
 
-class KernelLogging:
+class KernelRun:
     """What a fast kernel (a LeafSystem with `_state_index`, its observables on the output
-    `observables_port`) needs to log its own ports (`KernelLog`): it calls
-    `_declare_kernel_log(rows_at)` once built, `_log_until(t, s)` at each update before it
-    moves its state on (with the state it leaves), and `_log_reset()` where a run starts."""
+    `observables_port`, `block` samples of `period` s per event) keeps of the run it is
+    in: the log of its own ports (`KernelLog`; it calls `_declare_kernel_log(rows_at)`
+    once built, `_log_until(t, s)` at each update before it moves its state on (with the
+    state it leaves), and `_log_reset()` where a run starts) and the run's end
+    (`set_run_end`, from `cvdrake.diagrams.simulation.simulate`): a block computes the
+    samples before it only (`_samples_in`), so nothing after the end (a blow-up the
+    reference never reaches) is computed or reported."""
+
+    _run_end = math.inf
 
     def _declare_kernel_log(self, rows_at):
         self._kernel_log = KernelLog(rows_at)
+
+    def set_run_end(self, t_end: float):
+        """The run ends at `t_end` [s] (inf: no end set)."""
+        self._run_end = float(t_end)
+
+    def _samples_in(self, j: int) -> int:
+        """How many samples of block j start before the run's end."""
+        left = (self._run_end - j * self.block * self.period) / self.period
+        return self.block if left >= self.block else max(0, int(math.ceil(left - 1e-9)))
 
     def log_channel(self, port_index: int, start: int, size: int, period: float):
         """A `KernelLogSink` of entries start ... start + size - 1 of the output
@@ -537,7 +552,7 @@ def block_outer_update(t, i, previous, out, x, ips_noise, P):
     return command
 
 
-def block_step(j, s, block, bias_block, command, ips_noise):
+def block_step(j, count, s, block, bias_block, command, ips_noise):
     out = s.copy()
     P = s[PARAMETERS:]
     out[0] = j * NB * PERIOD
@@ -546,7 +561,7 @@ def block_step(j, s, block, bias_block, command, ips_noise):
     previous = s[records + (NB - 1) * RECORD:records + NB * RECORD].copy()
     out[xs:xs + NC] = x
     current = s[kept + K_CMD:kept + K_CMD + 18].copy()
-    for k in range(NB):
+    for k in range(count):  # the block's samples up to the run's end
         t = (j * NB + k) * PERIOD
         # the sample of an outer update (every NO samples) takes the command held before
         # it; the samples after it the new one (the input's, without a fused outer loop)
@@ -827,7 +842,7 @@ def fused_outer_functions(outer, trajectory, outer_period, period):
     return functions, float(offset), update.parameter_values, trajectory_parameters
 
 
-class InnerLoopKernel(KernelLogging, NoiseDraws, LeafSystem):
+class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
     """A vehicle block with its class-C_R inner loop at `period` s (module doc); float-only:
     its kernels are compiled for floats, analysis uses the reference systems it is made
     from. `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation
@@ -1050,7 +1065,8 @@ class InnerLoopKernel(KernelLogging, NoiseDraws, LeafSystem):
         white = np.zeros(3 * self.block)
 
         warm_up(self.kernels, [("prime", (0.0, state, noise, command, ips)),
-                               ("block_step", (0, state, noise, white, command, ips)),
+                               ("block_step", (0, self.block, state, noise, white, command,
+                                               ips)),
                                ("keep", (state, command)),
                                ("observables_at", (0.0, state)),
                                ("observables_at_times", (np.zeros(1), state))])
@@ -1090,7 +1106,7 @@ class InnerLoopKernel(KernelLogging, NoiseDraws, LeafSystem):
         self._log_until(context.get_time(), before)
         draws = self._noise_draws(context)
         noise, white, ips = self._shifted(context, draws)
-        s = self.kernels.block_step(j, before, noise, white, command, ips)
+        s = self.kernels.block_step(j, self._samples_in(j), before, noise, white, command, ips)
         failed = s[self._kept + self._kept_fields.offset("K_FAILED")]
         if failed < self.block:
             # the block's samples before the one that failed are the reference's
@@ -1170,7 +1186,7 @@ class InnerLoopKernel(KernelLogging, NoiseDraws, LeafSystem):
                                                          self._state(context)))
 
 
-class BlockKernel(KernelLogging, NoiseDraws, LeafSystem):
+class BlockKernel(KernelRun, NoiseDraws, LeafSystem):
     """What the kernels that run one block of samples per event share (`CVLoopKernel`,
     `FaultRecoveryKernel`): the kernel's float state, noise inputs by name (declared where
     a source draws them, zeros otherwise), an update every `block` samples of `period` s
@@ -1213,7 +1229,8 @@ class BlockKernel(KernelLogging, NoiseDraws, LeafSystem):
         state = default.copy()
         state.setflags(write=False)
         zeros = tuple(np.zeros(size) for size, _ in noise_sizes.values())
-        return [("prime", (0.0, state, *zeros)), ("block_step", (0, state, *zeros)),
+        return [("prime", (0.0, state, *zeros)),
+                ("block_step", (0, 0, state, *zeros)),
                 ("observables_at", (0.0, state)),
                 ("observables_at_times", (np.zeros(1), state))]
 
@@ -1228,7 +1245,8 @@ class BlockKernel(KernelLogging, NoiseDraws, LeafSystem):
         j = int(round((context.get_time() - self._offset) / (self.block * self.period)))
         self._log_until(context.get_time(), self._state(context))
         draws = self._inputs(context)
-        s = self.kernels.block_step(j, self._state(context), *self._shifted(context, draws))
+        s = self.kernels.block_step(j, self._samples_in(j), self._state(context),
+                                    *self._shifted(context, draws))
         self._check(j, s)
         self._keep_draws(discrete_state, draws)
         discrete_state.get_mutable_vector(self._state_index).set_value(s)

@@ -43,7 +43,7 @@ from cvdrake.sampled import EKF_VERDICTS, REFINE, SOURCES, Layout
 from cvdrake.tfl import NO_COORDINATES, SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
-    KernelLogging,
+    KernelRun,
     _first_line,
     export_observables,
     fast_symbolic_form,
@@ -206,7 +206,7 @@ _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
 
 
 
-class CarLoopKernel(KernelLogging, LeafSystem):
+class CarLoopKernel(KernelRun, LeafSystem):
     """The car's sampled loop (module doc); float-only (analysis uses the reference systems
     it is made from).
 

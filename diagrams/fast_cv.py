@@ -17,12 +17,13 @@ before the discrete updates of an instant, the holds update together):
     between       the truth (vehicle core or rigid body) and the integrators zeta1'' = u_d
                   integrate with u_t = zeta1 and tau held.
 
-`SampledCVLoop` does the ten samples of one 10 ms period in one event at 10 ms j + 0.5 ms
-(the noise of the period drawn at 10 ms j, as the reference's blocks are, read then) and
-integrates by classical RK4 steps (`substeps` per sample). The state keeps the period's
-start time, the truth and zeta at its 11 sample times and the holds after each sample's
-update, so every output at a sample time (where Drake logs, before that instant's
-updates) is the reference's there. The kernel checks every sample against the law's guard
+`SampledCVLoop` does the 100 samples of 100 ms (ten IPS samples) in one event at
+100 ms j + 0.5 ms (the noise drawn in blocks of 100 ms, the reference's samples:
+`cvdrake.diagrams.fast.NoiseDraws`) and integrates by classical RK4 steps (`substeps` per
+sample). The state keeps the block's start time, the truth and zeta at its 101 sample
+times and the holds after each sample's update, so every output at a sample time (where
+Drake logs, before that instant's updates) is the reference's there; the kernel logs its
+own ports there (`cvdrake.diagrams.fast.KernelLog`). The kernel checks every sample against the law's guard
 (its `bounds`), det D and a finite state; at a sample that fails, the reference's own
 functions (the controller's `guard`, `check_decoupling`) raise, so a run stops with the same
 message at the same instant.
@@ -208,7 +209,7 @@ def sample_fails(record, x_next, P):
     return not np.all(np.isfinite(x_next))
 
 
-def block_step(j, s, imu_block, ips_noise, motor_block):
+def block_step(j, count, s, imu_block, ips_noise, motor_block):
     out = s.copy()
     P = s[PARAMETERS:].copy()
     out[0] = j * NB * PERIOD
@@ -216,7 +217,7 @@ def block_step(j, s, imu_block, ips_noise, motor_block):
     x = s[XS + NB * NX:XS + (NB + 1) * NX].copy()
     previous = s[RECS + (NB - 1) * REC:RECS + NB * REC].copy()
     out[XS:XS + NX] = x
-    for k in range(NB):
+    for k in range(count):  # the block's samples up to the run's end
         t = (j * NB + k) * PERIOD
         i = 9 * (k // NO)  # the IPS sample of the last 10 ms and its noise
         record, x = sample_update(t, x, previous, imu_block[6 * k:6 * k + 6],
@@ -479,13 +480,18 @@ class CVLoopKernel(BlockKernel):
             return
         for k in range(first, first + 1) if in_kernel else range(_BLOCK):
             t = (j * _BLOCK + k) * self.period
-            check_law_sample(self.controller, s[o["RECS"] + k * o["REC"]:
-                                                o["RECS"] + (k + 1) * o["REC"]], o, t)
-            at = o["XS"] + (k + 1) * o["NX"]
-            if not np.all(np.isfinite(s[at:at + o["NX"]])):
-                raise self._blow_up(s, j, k)
+            try:
+                check_law_sample(self.controller, s[o["RECS"] + k * o["REC"]:
+                                                    o["RECS"] + (k + 1) * o["REC"]], o, t)
+                at = o["XS"] + (k + 1) * o["NX"]
+                if not np.all(np.isfinite(s[at:at + o["NX"]])):
+                    raise self._blow_up(s, j, k)
+            except (ValueError, RuntimeError):
+                self._log_until(t, s)  # the block's samples up to this one are the reference's
+                raise
         if in_kernel:
             t = (j * _BLOCK + first) * self.period
+            self._log_until(t, s)
             raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that the "
                                "law's own checks pass: its guard's bounds disagree with the "
                                "guard")

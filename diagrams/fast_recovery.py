@@ -21,10 +21,10 @@ discrete updates of an instant, every system reads the values from before them):
     the holds       take their samples of x(t_m) (the IPS every 10 ms), the noise of m
     the outer loop  updates at 10 ms j + 0.1 ms from the IPS sample of 10 ms j.
 
-`SampledFaultRecovery` does the ten samples of one 10 ms period in one event at 10 ms j +
-0.5 ms, integrating the vehicle core by RK4 steps (as `cvdrake.diagrams.fast`). The state
-keeps the period's start time, x at its 11 sample times, the holds after each sample, the
-outer loop's commands, and the numbers a user sets (gains, the detector's threshold,
+`SampledFaultRecovery` does the 100 samples of 100 ms (ten outer updates) in one event at
+100 ms j + 0.5 ms, integrating the vehicle core by RK4 steps (as `cvdrake.diagrams.fast`,
+its noise and logs as there). The state keeps the block's start time, x at its 101 sample
+times, the holds after each sample, the outer loop's commands, and the numbers a user sets (gains, the detector's threshold,
 persistence and latency, the vehicle's parameters), so one compiled kernel serves every
 value of them. A sample where the chapter-5 law's checks fail, another rotor is
 reported, or the state leaves the finite stops the run with the reference's own error at
@@ -169,7 +169,7 @@ def recovery_sample(t, x, previous, noise, speed_noise, ips_noise, command, firs
                                   rotation_substeps(state[9:12], P), P)
 
 
-def block_step(j, s, block, motor_block, ips_noise):
+def block_step(j, count, s, block, motor_block, ips_noise):
     out = s.copy()
     P = s[PARAMETERS:]
     out[0] = j * NB * PERIOD
@@ -177,7 +177,7 @@ def block_step(j, s, block, motor_block, ips_noise):
     previous = s[RECORDS + (NB - 1) * RECORD:RECORDS + NB * RECORD].copy()
     out[1:1 + NC] = x
     command = s[KEPT + K_CMD:KEPT + K_CMD + 18].copy()
-    for k in range(NB):
+    for k in range(count):  # the block's samples up to the run's end
         t = (j * NB + k) * PERIOD
         # every NO samples the outer loop's update from the IPS sample; that sample takes
         # the command held before it
@@ -442,6 +442,7 @@ class FaultRecoveryKernel(BlockKernel):
         """The reference's error at sample k of block j, which the kernel stopped: another
         rotor reported, the chapter-5 law's own checks, or the state not finite."""
         t = (j * _BLOCK + k) * self.period
+        self._log_until(t, s)  # the block's samples up to this one are the reference's
         record = self._record(s, k)
         try:
             check_reported_rotor(float(record[self._sample["R_WRONG"]][0]), t)

@@ -224,6 +224,9 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
     diagram.SetRandomContext(context, RandomGenerator(seed))
     if initialize is not None:
         initialize(context)
+    for system in _leaves(diagram):  # a fast kernel computes no sample after the end
+        if hasattr(system, "set_run_end"):
+            system.set_run_end(duration)
     prime_sample_holds(diagram, context)
     start = time.perf_counter()
     clock = _CLOCK.get()
@@ -253,6 +256,14 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
             raise RunDiverged(stop.reason, time=stop.time, series=series)
         raise SimulationError(stop.reason, time=stop.time, series=series)
     return series
+
+
+def _leaves(diagram):
+    for system in diagram.GetSystems():
+        if isinstance(system, Diagram):
+            yield from _leaves(system)
+        else:
+            yield system
 
 
 def _sample_holds(diagram):

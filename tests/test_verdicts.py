@@ -264,3 +264,21 @@ def test_a_chapter_4_body_spun_up_by_huge_gains_is_diverged_at_once_on_both_engi
     e = err.value
     assert e.status == "diverged" and e.engine == engine and e.time < 0.05
     assert e.reason.startswith("body rate ") and "beyond its bound 1000 rad/s" in e.reason
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_a_run_that_ends_before_its_blow_up_ends_as_the_reference_does(engine):
+    """K2 = 1500 on the satellite: the sampled rate loop is unstable and passes the body
+    rate bound at t = 0.054 s. A 50 ms run ends before that on both engines, although the
+    fast engine's block holds 100 ms: it computes no sample after the run's end."""
+    run = diagrams.run("attitude-stabilization", {"attitude.K2": 1500.0, "engine": engine,
+                                                  "log_period": 0.001}, duration=0.05,
+                       plots=False)
+    assert run.status == "unsettled" and run.engine == engine
+    assert run.series["state"].t[-1] == pytest.approx(0.05)
+    assert np.linalg.norm(run.series["state"].data[-1, 9:12]) < 1000.0
+    with pytest.raises(SimulationError) as err:
+        diagrams.run("attitude-stabilization", {"attitude.K2": 1500.0, "engine": engine,
+                                                "log_period": 0.001}, duration=0.07,
+                     plots=False)
+    assert err.value.status == "diverged" and err.value.time == pytest.approx(0.054)
