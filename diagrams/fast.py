@@ -173,6 +173,11 @@ class KernelLog:
             entry[0] = 0
         self._done = -math.inf
 
+    @property
+    def logged_until(self) -> float:
+        """The time [s] up to which every instant is logged."""
+        return self._done
+
     def until(self, t: float, s):
         """Log every instant up to `t` (included) from `s`, the state that holds the
         instants since the last call."""
@@ -220,7 +225,8 @@ class KernelLogSink:
         self._log, self._period, self._entries, self._state_of = log, period, entries, state_of
 
     def FindLog(self, root_context):
-        self._log.until(*self._state_of(root_context))
+        if root_context.get_time() > self._log.logged_until:
+            self._log.until(*self._state_of(root_context))
         return self
 
     def num_samples(self) -> int:

@@ -23,10 +23,10 @@ before the discrete updates of an instant, the holds update together):
 sample). The state keeps the block's start time, the truth and zeta at its 101 sample
 times and the holds after each sample's update, so every output at a sample time (where
 Drake logs, before that instant's updates) is the reference's there; the kernel logs its
-own ports there (`cvdrake.diagrams.fast.KernelLog`). The kernel checks every sample against the law's guard
-(its `bounds`), det D and a finite state; at a sample that fails, the reference's own
-functions (the controller's `guard`, `check_decoupling`) raise, so a run stops with the same
-message at the same instant.
+own ports there (`cvdrake.diagrams.fast.KernelLog`). The kernel checks every sample
+against the law's guard (its `bounds`), det D and a finite state; at a sample that
+fails, the reference's own functions (the controller's `guard`, `check_decoupling`)
+raise, so a run stops with the same message at the same instant.
 """
 
 from __future__ import annotations

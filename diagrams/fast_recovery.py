@@ -24,9 +24,9 @@ discrete updates of an instant, every system reads the values from before them):
 `SampledFaultRecovery` does the 100 samples of 100 ms (ten outer updates) in one event at
 100 ms j + 0.5 ms, integrating the vehicle core by RK4 steps (as `cvdrake.diagrams.fast`,
 its noise and logs as there). The state keeps the block's start time, x at its 101 sample
-times, the holds after each sample, the outer loop's commands, and the numbers a user sets (gains, the detector's threshold,
-persistence and latency, the vehicle's parameters), so one compiled kernel serves every
-value of them. A sample where the chapter-5 law's checks fail, another rotor is
+times, the holds after each sample, the outer loop's commands, and the numbers a user
+sets (gains, the detector's threshold, persistence and latency, the vehicle's
+parameters), so one compiled kernel serves every value of them. A sample where the chapter-5 law's checks fail, another rotor is
 reported, or the state leaves the finite stops the run with the reference's own error at
 that sample's instant.
 """

@@ -230,7 +230,8 @@ def toy_scenario(monkeypatch):
 
     def simulate_toy(config, *, seed=0, progress=None):
         diagram, logs, initialize, value = _growth(config["rate"])
-        bounds = [Bound("x", "", config["bound"], value, channels=("x",))] if config["bound"] > 0 else []
+        bounds = [Bound("x", "", config["bound"], value, channels=("x",))] \
+            if config["bound"] > 0 else []
         series = simulate(diagram, logs, config["duration"], seed=seed, initialize=initialize,
                           bounds=bounds, progress=progress)
         final = series["x"].data[-1, 0]
