@@ -396,8 +396,12 @@ def core_point(t, x, w, P):
     return z
 
 
-def rate(t, x, w, P):
-    return core_rhs(core_point(t, x, w, P))
+def rate(t, x, z, P):
+    """x' at (t, x) under the held input: `z` is the sample's `core_point`, whose t and x
+    each call overwrites (its held input and the core's numbers stay)."""
+    z[0] = t
+    z[1:1 + NC] = x
+    return core_rhs(z)
 
 
 def substep(t, x, w, h, P):
@@ -503,11 +507,12 @@ def sample_update(t, x, previous, noise, white, command, P):
     record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
-    w = core_input(t, record[R_CMD:R_CMD + 4], P)
-    record[R_IMU:R_IMU + 18] = core_state(core_point(t, x, w, P))
+    z = core_point(t, x, core_input(t, record[R_CMD:R_CMD + 4], P), P)
+    record[R_IMU:R_IMU + 18] = core_state(z)
     record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
     record[R_NOISE:R_NOISE + 6] = noise
-    return record, advance(t, x, w, PERIOD, rotation_substeps(record[R_IMU + 9:R_IMU + 12], P),
+    # the RK4 steps' held input is the sample's core point (`rate`)
+    return record, advance(t, x, z, PERIOD, rotation_substeps(record[R_IMU + 9:R_IMU + 12], P),
                            P)
 
 
@@ -1159,8 +1164,9 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         t = samples[-1][0]
         P = s[self._parameters_at:].copy()
         w = self.kernels.core_input(t, record[self._sample["R_CMD"]].copy(), P)
+        z = self.kernels.core_point(t, samples[-1][1], w, P)  # held by the steps (`rate`)
         return kernel_blow_up(self, self._state_index, s, slots, samples,
-                              lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, self.period,
+                              lambda t, x, h: self.kernels.rk4(t, x, z, h, P), t, self.period,
                               "the vehicle's")
 
     def set_state(self, root_context, x0):

@@ -5,14 +5,16 @@ Installed with `Simulator.set_monitor`, it is called after every integrator step
 it costs a time read and two comparisons. Every `check_period` seconds of simulated time
 (the log period) and every `COLLAPSE_STEPS` (256) steps it checks that
 
-- each scenario `Bound` holds at every sample its channels logged since and at the step
-  (else status "diverged", at the first point beyond it);
-- every 8th check, every sample logged since and every continuous and discrete state entry
-  is finite (else status "stopped", naming the first non-finite logged sample if there is
-  one, else the system whose state it is): each sample is checked, within 8 log periods;
-  and every logged attitude (nine columns R11 ... R33) is a rotation to within
+- each scenario `Bound` holds at the step (else status "diverged"; not on a fast
+  kernel's logs, exact at their samples only);
+- every 8th check, at every sample logged since (each sample is checked, within 8 log
+  periods, at the same instants on both engines): every `Bound` holds (else "diverged"),
+  every sample is finite (else "stopped", naming the first non-finite one) and every
+  logged attitude (nine columns R11 ... R33) is a rotation to within
   `cvdrake.so3.DRIFT_TOL` (||R^T R - I||_F; else "stopped": the integration lost the
-  rotation), at the log samples, so both engines check the same instants;
+  rotation), the first of them found in time ending the run at its sample; and every
+  continuous and discrete state entry is finite (else "stopped", naming the system whose
+  state it is);
 - the wall-clock budget of the innermost `wall_budget(seconds)` is not used up ("stopped");
 - the run makes progress: `STALL_WINDOW_S` (60) seconds of wall time that advance the
   simulated time by less than `STALL_FLOOR` (1e-3) times as much stop the run ("stopped",
@@ -240,9 +242,9 @@ class RunMonitor:
 
     def final_check(self, context) -> Stop | None:
         """Once the run has ended: why it stopped early, else the samples logged since
-        the last check (finite, rotations, bounds)."""
-        return self.stop or self._guarded(context.get_time(), lambda: self.check_logs(context)
-                                          or self.check_bounds(context))
+        the last check (finite, rotations, bounds) and the bounds at the end."""
+        return self.stop or self._guarded(context.get_time(), lambda: self.check_samples(context)
+                                          or self._bounds_between(context))
 
     def _collapse(self, t) -> Stop | None:
         """A step collapse: COLLAPSE_STEPS or more steps since the time last moved on by
@@ -274,35 +276,53 @@ class RunMonitor:
             return stall
         self._checks += 1
         if self._checks % _SINKS_EVERY == 1:
-            stop = self.check_logs(context) or self._check_states(context)
+            stop = self.check_samples(context) or self._check_states(context)
             if stop is not None:
                 return stop
-        return self.check_bounds(context)
+        return self._bounds_between(context)
 
-    def check_bounds(self, context) -> Stop | None:
-        """Every bound at the samples of its channels logged since it last looked, then at
-        the context's point (a step between two samples; not for channels whose sinks are
-        `samples_only`, exact at their samples only: a fast kernel's): a Stop at the first
-        point beyond it (or where it is not finite), else None."""
+    def check_samples(self, context) -> Stop | None:
+        """The samples logged since the last look: the first of them where a bound is
+        crossed, a signal is not finite or an attitude left SO(3) (`check_logs`), as a
+        Stop at its instant; else None."""
+        stops = [stop for stop in (self.check_logs(context), self._bounds_on_samples(context))
+                 if stop is not None]
+        return min(stops, key=lambda stop: stop.time) if stops else None
+
+    def _bounds_on_samples(self, context) -> Stop | None:
+        """Every bound at the samples of its channels logged since it last looked."""
+        first = None
         for i, bound in enumerate(self.bounds):
             logs = [self._sinks[name].FindLog(context) for name in bound.channels]
             seen, n = self._bounds_seen[i], min(log.num_samples() for log in logs)
-            times, values = np.zeros(0), np.zeros(0)
-            if n > seen:
-                times = np.asarray(logs[0].sample_times())[seen:n]
-                values = np.asarray(bound.value(*(np.asarray(log.data())[:, seen:n].T
-                                                  for log in logs)), float).reshape(-1)
-                self._bounds_seen[i] = n
-            if not all(getattr(self._sinks[c], "samples_only", False) for c in bound.channels):
-                times = np.append(times, context.get_time())
-                values = np.append(values, self._value_at(bound, context))
+            if n <= seen:
+                continue
+            values = np.asarray(bound.value(*(np.asarray(log.data())[:, seen:n].T
+                                              for log in logs)), float).reshape(-1)
+            self._bounds_seen[i] = n
             beyond = ~(values <= bound.limit)
             if np.any(beyond):
                 k = int(np.argmax(beyond))
-                t, value = float(times[k]), float(values[k])
-                if not math.isfinite(value):
-                    return (self.check_logs(context) or self._check_states(context)
-                            or Stop("stopped", t, f"{bound.name} is not finite ({value})"))
+                t, value = float(logs[0].sample_times()[seen + k]), float(values[k])
+                stop = _beyond(bound, value, t) if math.isfinite(value) else \
+                    Stop("stopped", t, f"{bound.name} is not finite ({value})")
+                if first is None or stop.time < first.time:
+                    first = stop
+        return first
+
+    def _bounds_between(self, context) -> Stop | None:
+        """The bounds at the context's point, a step between two logged samples (not those
+        on channels whose sinks are `samples_only`, exact at their samples only: a fast
+        kernel's)."""
+        t = context.get_time()
+        for bound in self.bounds:
+            if all(getattr(self._sinks[c], "samples_only", False) for c in bound.channels):
+                continue
+            value = self._value_at(bound, context)
+            if not math.isfinite(value):
+                return (self.check_logs(context) or self._check_states(context)
+                        or Stop("stopped", t, f"{bound.name} is not finite ({value})"))
+            if value > bound.limit:
                 return _beyond(bound, value, t)
         return None
 

@@ -27,6 +27,7 @@ from pydrake.systems.primitives import ZeroOrderHold
 
 from cvdrake.diagrams.config import ConfigError, brief, first_line
 from cvdrake.diagrams.monitor import BlowUp, RunMonitor
+from cvdrake.diagrams.timeseries import up_to
 
 __all__ = [
     "IntegratorSettings",
@@ -252,8 +253,8 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
     series = logs.collect(context)
     stop = monitor.final_check(context)
     if stop is not None:
-        if stop.status == "diverged":
-            raise RunDiverged(stop.reason, time=stop.time, series=series)
+        if stop.status == "diverged":  # what was logged up to the crossing
+            raise RunDiverged(stop.reason, time=stop.time, series=up_to(series, stop.time))
         raise SimulationError(stop.reason, time=stop.time, series=series)
     return series
 

@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
 
-__all__ = ["Series", "Logs", "save_log", "load_log", "finite_part"]
+__all__ = ["Series", "Logs", "save_log", "load_log", "finite_part", "up_to", "passed_on"]
 
 
 @dataclass
@@ -152,3 +152,8 @@ def finite_part(series: dict[str, Series]) -> dict[str, Series]:
         return series
     return {n: Series(s.t[s.t < first], s.data[s.t < first], s.columns)
             for n, s in series.items()}
+
+
+def up_to(series: dict[str, Series], t: float) -> dict[str, Series]:
+    """The channels' samples at instants up to `t` [s] (included)."""
+    return {n: Series(s.t[s.t <= t], s.data[s.t <= t], s.columns) for n, s in series.items()}
