@@ -112,6 +112,9 @@ def test_an_exceeded_bound_is_a_divergence_named_with_its_value_and_time():
     # e^t passes 10 at t = ln 10 = 2.3026; the bound is checked at the 10 ms log samples:
     # the first beyond it is 2.31 s
     assert e.status == "diverged" and e.time == pytest.approx(2.31, abs=1e-9)
+    # checked with the other sample checks, up to 8 log periods later; the series it
+    # carries ends at the crossing
+    assert e.series["x"].t[-1] == pytest.approx(2.31, abs=1e-9)
     assert e.reason.startswith("position error 10.")
     assert e.reason.endswith(" m beyond its bound 10 m")
     assert str(e).startswith("diverged at t = 2.3")
