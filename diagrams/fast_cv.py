@@ -478,7 +478,7 @@ class CVLoopKernel(BlockKernel):
         in_kernel = guard is self._kernel_guard
         if in_kernel and first == _BLOCK:
             return
-        for k in range(first, first + 1) if in_kernel else range(_BLOCK):
+        for k in range(first, first + 1) if in_kernel else range(self._samples_in(j)):
             t = (j * _BLOCK + k) * self.period
             try:
                 check_law_sample(self.controller, s[o["RECS"] + k * o["REC"]:
