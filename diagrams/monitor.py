@@ -57,6 +57,7 @@ __all__ = [
     "BlowUp",
     "Stop",
     "RunMonitor",
+    "leaf_systems",
     "wall_budget",
     "remaining_wall_time",
     "check_wall_budget",
@@ -163,10 +164,11 @@ def remaining_wall_time() -> float | None:
     return None if budget is None else budget[0] - time.monotonic()
 
 
-def _leaf_systems(diagram):
+def leaf_systems(diagram):
+    """Every leaf system of `diagram`, those of its nested Diagrams too."""
     for system in diagram.GetSystems():
         if isinstance(system, Diagram):
-            yield from _leaf_systems(system)
+            yield from leaf_systems(system)
         else:
             yield system
 
@@ -422,7 +424,7 @@ class RunMonitor:
 
     def _bad_state(self, context, kind: str) -> str:
         """Which system's state is non-finite, and the first bad entry."""
-        for system in _leaf_systems(self.diagram):
+        for system in leaf_systems(self.diagram):
             sub = system.GetMyContextFromRoot(context)
             if kind == "continuous":
                 groups = [sub.get_continuous_state_vector().CopyToVector()]

@@ -26,7 +26,7 @@ from pydrake.systems.framework import Diagram
 from pydrake.systems.primitives import ZeroOrderHold
 
 from cvdrake.diagrams.config import ConfigError, brief, first_line
-from cvdrake.diagrams.monitor import BlowUp, RunMonitor
+from cvdrake.diagrams.monitor import BlowUp, RunMonitor, leaf_systems
 from cvdrake.diagrams.timeseries import up_to
 
 __all__ = [
@@ -225,7 +225,7 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
     diagram.SetRandomContext(context, RandomGenerator(seed))
     if initialize is not None:
         initialize(context)
-    for system in _leaves(diagram):  # a fast kernel computes no sample after the end
+    for system in leaf_systems(diagram):  # a fast kernel computes no sample after the end
         if hasattr(system, "set_run_end"):
             system.set_run_end(duration)
     prime_sample_holds(diagram, context)
@@ -257,14 +257,6 @@ def simulate(diagram, logs, duration: float, *, settings: IntegratorSettings | N
             raise RunDiverged(stop.reason, time=stop.time, series=up_to(series, stop.time))
         raise SimulationError(stop.reason, time=stop.time, series=series)
     return series
-
-
-def _leaves(diagram):
-    for system in diagram.GetSystems():
-        if isinstance(system, Diagram):
-            yield from _leaves(system)
-        else:
-            yield system
 
 
 def _sample_holds(diagram):
