@@ -65,7 +65,7 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "sample_substeps", "allocation_function", "vehicle_functions", "law_function",
            "fused_outer_functions",
            "BlockKernel", "KernelLog", "KernelLogSink", "KernelRun", "NoiseDraws",
-           "BLOCK"]
+           "BLOCK", "IPS_SAMPLES"]
 
 ENGINES = ("fast", "reference")
 
@@ -89,6 +89,8 @@ def _sample_layout(filter_size: int) -> Layout:
 _FILTER_GAINS = ("k_P", "k_I", "gyro_sigma", "attitude_sigma", "bias_walk")
 _ONCE = 1e12  # s: the period of an event that happens at t = 0 only
 BLOCK = 100  # samples per event of an inner loop whose outer loop (if any) runs inside
+IPS_SAMPLES = round(IPS_PERIOD / IMU_PERIOD)  # samples per IPS sample: an outer-loop
+# update, a reference noise draw
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
@@ -895,14 +897,13 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         self.controller = controller
         self.period = float(period)
         self.block = int(block)
-        # samples per outer-loop period (the IPS's); a block holds whole ones, one only
-        # where the outer loop's command arrives on the input
-        self.outer_samples = round(IPS_PERIOD / self.period)
-        if self.block % self.outer_samples or (reference is None and outer is None
-                                               and self.block != self.outer_samples):
+        # a block holds whole outer-loop periods, one only where the outer loop's command
+        # arrives on the input
+        if self.block % IPS_SAMPLES or (reference is None and outer is None
+                                        and self.block != IPS_SAMPLES):
             raise ValueError(f"InnerLoopKernel: a block of {self.block} samples does not hold "
-                             f"whole outer-loop periods of {self.outer_samples}")
-        updates = self.block // self.outer_samples
+                             f"whole outer-loop periods of {IPS_SAMPLES}")
+        updates = self.block // IPS_SAMPLES
         kept_fields = kept_layout(updates)
         self._kept_fields = kept_fields
         core, functions, allocation_numbers = vehicle_functions(vehicle)
@@ -984,7 +985,7 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
                      "NOBSERVED": observed, "RECORD": record, "RECORDS": records,
                      **self._sample.offsets(), **kept_fields.offsets(),
-                     "NO": self.outer_samples, "NU": updates,
+                     "NO": IPS_SAMPLES, "NU": updates,
                      "KEPT": kept, "PARAMETERS": self._parameters_at,
                      # each group of P at <NAME>_AT (the law's and the outer loop's the
                      # glue reads from their sizes), its size NP_<NAME> where it varies
@@ -1021,8 +1022,8 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
                                         f"({_first_line(err)})") from None
         self._state_index = self.DeclareDiscreteState(BasicVector(default))
         self._declare_noise_draws([
-            (6 * self.block if noise_samples is not None else 0, 6 * self.outer_samples),
-            (3 * self.block if gyro_bias is not None else 0, 3 * self.outer_samples),
+            (6 * self.block if noise_samples is not None else 0, 6 * IPS_SAMPLES),
+            (3 * self.block if gyro_bias is not None else 0, 3 * IPS_SAMPLES),
             (9 * updates if fused and ips_noise else 0, 9)])
         self.noise_port = self.DeclareVectorInputPort("noise", 6 * self.block) \
             if noise_samples is not None else None
@@ -1072,7 +1073,7 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         state = default.copy()
         state.setflags(write=False)
         noise, command = np.zeros(6 * self.block), np.zeros(18)
-        ips = np.zeros(9 * (self.block // self.outer_samples))
+        ips = np.zeros(9 * (self.block // IPS_SAMPLES))
         white = np.zeros(3 * self.block)
 
         warm_up(self.kernels, [("prime", (0.0, state, noise, command, ips)),
@@ -1122,7 +1123,7 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         if failed < self.block:
             # the block's samples before the one that failed are the reference's
             self._log_until((j * self.block + failed) * self.period, s)
-            self._check_law(self._state(context), s, j, int(failed))
+            self._check_law(before, s, j, int(failed))
             raise self._blow_up(s, j, int(failed))
         self._keep_draws(discrete_state, draws)
         discrete_state.get_mutable_vector(self._state_index).set_value(s)
@@ -1350,7 +1351,7 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
     noisy = profile.noise("imu_rates") is not None
     # BLOCK samples per event, one outer-loop period where the outer loop's command
     # arrives on the input (the outer loop reads the state between the blocks)
-    block = round(IPS_PERIOD / IMU_PERIOD) if command is not None else BLOCK
+    block = IPS_SAMPLES if command is not None else BLOCK
     loop = SampledInnerLoop(vehicle, controller, reference=reference, thrust=thrust,
                             noise_samples=block if noisy else None, block=block,
                             period=period, outer=outer, trajectory=trajectory,
@@ -1365,7 +1366,7 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
         builder.Connect(noise_port, loop.GetInputPort("noise"))
     ips = {}
     if outer is not None:
-        ips_noise = add_ips_noise(builder, profile, loop.kernel.block // loop.kernel.outer_samples)
+        ips_noise = add_ips_noise(builder, profile, block * IMU_PERIOD)
         if ips_noise is not None:
             builder.Connect(ips_noise, loop.GetInputPort("ips_noise"))
     elif command is not None:

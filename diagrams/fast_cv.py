@@ -37,7 +37,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.plants import EulerStateFromRigidBody
-from cvdrake.sensors import IMU_PERIOD, IPS_PERIOD, EulerFromState, ThrustFromMotorSpeeds
+from cvdrake.sensors import IMU_PERIOD, EulerFromState, ThrustFromMotorSpeeds
 from cvdrake.sampled import REFINE, SOURCES, Layout
 from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
@@ -54,6 +54,7 @@ from cvdrake.diagrams.fast import (
     observables_at_times,  # log rows
     sample_index,
     BLOCK,
+    IPS_SAMPLES,
 )
 from cvdrake.diagrams.fast_law import coordinate_kernel, law_kernel
 from cvdrake.diagrams.monitor import BlowUp
@@ -61,7 +62,6 @@ from cvdrake.diagrams.monitor import BlowUp
 __all__ = ["CVLoopKernel", "SampledCVLoop", "check_law_sample", "guard_constants"]
 
 _BLOCK = BLOCK  # samples per event
-_IPS_SAMPLES = round(IPS_PERIOD / IMU_PERIOD)  # samples per IPS sample
 _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 
 
@@ -433,7 +433,8 @@ class CVLoopKernel(BlockKernel):
                        ("input", m), ("auxiliary", m), ("thrust_torque", 4)]
         self.layout += list(zip(out_names, core_sizes))
         observed = sum(size for _, size in self.layout)
-        constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK, "NO": _IPS_SAMPLES,
+        constants = {"NC": nc, "NW": nw, "NX": nx, "NL": _NL, "NB": _BLOCK,
+                     "NO": IPS_SAMPLES,
                      "PERIOD": self.period, "REFINE": REFINE,
                      "REC": rec,
                      "XS": 1, "RECS": records, "FIRST": first, "PARAMETERS": parameters_at,
@@ -451,9 +452,9 @@ class CVLoopKernel(BlockKernel):
         default = np.zeros(self._size)
         default[parameters_at:] = self._parameter_values
         # (entries per block, per reference draw of 10 ms)
-        noise_sizes = {"imu_noise": (6 * _BLOCK, 6 * _IPS_SAMPLES),
-                       "ips_noise": (9 * (_BLOCK // _IPS_SAMPLES), 9),
-                       "motor_noise": (4 * _BLOCK, 4 * _IPS_SAMPLES)}
+        noise_sizes = {"imu_noise": (6 * _BLOCK, 6 * IPS_SAMPLES),
+                       "ips_noise": (9 * (_BLOCK // IPS_SAMPLES), 9),
+                       "motor_noise": (4 * _BLOCK, 4 * IPS_SAMPLES)}
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         name = "cv_loop" if vehicle is None else f"cv_loop_{vehicle.vehicle_name}"

@@ -26,9 +26,9 @@ discrete updates of an instant, every system reads the values from before them):
 its noise and logs as there). The state keeps the block's start time, x at its 101 sample
 times, the holds after each sample, the outer loop's commands, and the numbers a user
 sets (gains, the detector's threshold, persistence and latency, the vehicle's
-parameters), so one compiled kernel serves every value of them. A sample where the chapter-5 law's checks fail, another rotor is
-reported, or the state leaves the finite stops the run with the reference's own error at
-that sample's instant.
+parameters), so one compiled kernel serves every value of them. A sample where the
+chapter-5 law's checks fail, another rotor is reported, or the state leaves the finite
+stops the run with the reference's own error at that sample's instant.
 """
 
 from __future__ import annotations
@@ -64,15 +64,14 @@ from cvdrake.diagrams.monitor import BlowUp
 __all__ = ["FaultRecoveryKernel", "SampledFaultRecovery"]
 
 _BLOCK = fast.BLOCK  # samples per event
-_IPS_SAMPLES = round(IPS_PERIOD / IMU_PERIOD)  # samples per IPS sample, outer update
 _NL = 14  # the chapter-5 law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 _SWITCH_STATE = 5  # zeta1, zeta2, their time, mode, switch time
-_KEPT = fast.kept_layout(_BLOCK // _IPS_SAMPLES)
+_KEPT = fast.kept_layout(_BLOCK // fast.IPS_SAMPLES)
 # the noise inputs in the kernel's argument order, by size
 # (entries per block, per reference draw of 10 ms)
-_NOISE_SIZES = {"noise": (6 * _BLOCK, 6 * _IPS_SAMPLES),
-                "motor_noise": (4 * _BLOCK, 4 * _IPS_SAMPLES),
-                "ips_noise": (9 * (_BLOCK // _IPS_SAMPLES), 9)}
+_NOISE_SIZES = {"noise": (6 * _BLOCK, 6 * fast.IPS_SAMPLES),
+                "motor_noise": (4 * _BLOCK, 4 * fast.IPS_SAMPLES),
+                "ips_noise": (9 * (_BLOCK // fast.IPS_SAMPLES), 9)}
 _DETECTOR_NUMBERS = ("THRESHOLD_AT", "PERSISTENCE_AT", "LATENCY_AT", "MODEL_STEP_AT",
                      "SPEED_PER_PWM_AT")
 
@@ -388,8 +387,8 @@ class FaultRecoveryKernel(BlockKernel):
                        ("extended", _NL), ("transformed", total), ("input", m),
                        ("nominal", 4)]
         constants = {
-            "NC": nc, "NW": nw, "NB": _BLOCK, "NO": _IPS_SAMPLES,
-            "NU": _BLOCK // _IPS_SAMPLES, "PERIOD": self.period, "NL": _NL,
+            "NC": nc, "NW": nw, "NB": _BLOCK, "NO": fast.IPS_SAMPLES,
+            "NU": _BLOCK // fast.IPS_SAMPLES, "PERIOD": self.period, "NL": _NL,
             "RECORD": record, "RECORDS": self._records, "KEPT": self._kept,
             "PARAMETERS": self._parameters_at, "NOBSERVED": total_observed,
             **self._sample.offsets(), **_KEPT.offsets(),

@@ -205,6 +205,10 @@ class RunMonitor:
                 raise ValueError(f"Bound {bound.name!r} reads the log channels {missing}, "
                                  f"which the run does not log")
         self._bounds_seen = [0] * len(self.bounds)  # samples each bound has checked
+        # the bounds also checked at the step: those on a channel that is exact between
+        # its samples (not `samples_only`, as a fast kernel's)
+        self._between = [bound for bound in self.bounds if not all(
+            getattr(self._sinks[c], "samples_only", False) for c in bound.channels)]
         self.stop: Stop | None = None
         budget = _BUDGET.get()
         self._deadline, self._budget = budget if budget is not None else (None, None)
@@ -313,13 +317,10 @@ class RunMonitor:
         return first
 
     def _bounds_between(self, context) -> Stop | None:
-        """The bounds at the context's point, a step between two logged samples (not those
-        on channels whose sinks are `samples_only`, exact at their samples only: a fast
-        kernel's)."""
+        """The bounds at the context's point, a step between two logged samples (those on
+        channels exact between their samples)."""
         t = context.get_time()
-        for bound in self.bounds:
-            if all(getattr(self._sinks[c], "samples_only", False) for c in bound.channels):
-                continue
+        for bound in self._between:
             value = self._value_at(bound, context)
             if not math.isfinite(value):
                 return (self.check_logs(context) or self._check_states(context)

@@ -169,17 +169,15 @@ def _noisy(builder, name, port, noise_port, size):
     return adder.get_output_port()
 
 
-def add_ips_noise(builder, profile: NoiseProfile, samples: int = 1):
-    """The IPS's noise source (9 entries: position, velocity, angles; one draw per IPS
-    sample), its port, `samples` IPS samples at a time (a `noise_block` for a fast
-    kernel); None where the profile has no IPS noise."""
+def add_ips_noise(builder, profile: NoiseProfile, block_period=IPS_PERIOD):
+    """The IPS's noise source (9 entries: position, velocity, angles per IPS sample), its
+    port, drawing `block_period` s of samples at a time (`noise_block`; one IPS sample by
+    default, longer blocks for a fast kernel); None where the profile has no IPS noise."""
     if profile.noise("ips_position") is None:
         return None
     entries = [profile.noise(c) for c in ("ips_position", "ips_velocity", "ips_euler")
                for _ in range(3)]
-    if samples > 1:
-        return noise_block(builder, "ips", 9, IPS_PERIOD, entries, samples * IPS_PERIOD)[0]
-    return noise_source(builder, "ips", 9, IPS_PERIOD, entries)
+    return noise_block(builder, "ips", 9, IPS_PERIOD, entries, block_period)[0]
 
 
 def add_vehicle_noise_sources(builder, profile: NoiseProfile, motors: bool,
@@ -190,7 +188,7 @@ def add_vehicle_noise_sources(builder, profile: NoiseProfile, motors: bool,
     blocks, "ips": IPS noise, "motor_speeds": motor-speed noise blocks} for those the
     profile has (`motors`: whether the vehicle has rotor motors)."""
     sources = {"imu": add_imu_noise_blocks(builder, profile, block_period)[0],
-               "ips": add_ips_noise(builder, profile, round(block_period / IPS_PERIOD))}
+               "ips": add_ips_noise(builder, profile, block_period)}
     if motors and profile.noise("motor_speeds") is not None:
         sources["motor_speeds"] = noise_block(builder, "motor_speeds", 4, MOTOR_SPEED_PERIOD,
                                               profile.noise("motor_speeds"), block_period)[0]
