@@ -47,7 +47,7 @@ from cvdrake.sensors import IPS_PERIOD, NoiseProfile, PlanarMarker
 from cvdrake.diagrams.fast import ENGINES, FastEngineUnavailable, on_engine
 from cvdrake.diagrams.fast_car import SampledCarLoop
 from cvdrake.diagrams.timeseries import Logs
-from cvdrake.diagrams.sensors import noise_source
+from cvdrake.diagrams.sensors import noise_block, noise_source
 
 __all__ = ["CarLoop", "build_car_loop", "CAR_STATE_NAMES", "ESTIMATE_NAMES", "ESTIMATE_TO_LAW"]
 
@@ -207,8 +207,10 @@ def _build_fast(path, speed, params, linkage, limit_steering, controller, ekf, c
         noise=channels is not None)
     builder = DiagramBuilder()
     builder.AddNamedSystem("car_loop", loop)
-    if channels is not None:
-        builder.Connect(noise_source(builder, "ips", 3, IPS_PERIOD, channels),
+    if channels is not None:  # the kernel's blocks of samples, the reference's draws
+        kernel = loop.kernel
+        builder.Connect(noise_block(builder, "ips", 3, IPS_PERIOD, channels,
+                                    kernel.block * kernel.period)[0],
                         loop.GetInputPort("ips_noise"))
     logs = Logs()
     if ekf is not None:

@@ -11,66 +11,80 @@ The reference loop, at t_k = k T (T = 10 ms):
                    true state x(t_k + 0.2 ms)) and holds it to t_{k+1} + 0.2 ms
     between        the extended car (6 states) integrates under the held command.
 
-`SampledCarLoop` does all of it in one event at the law's instant t_k + 0.2 ms and carries
-the car from t_k to t_{k+1} by classical RK4 steps (one over the 0.2 ms before the new
-command, `substeps` after it). The steering stop of the reference plant (`limit_steering`:
-x4 stays at +-max_steering_deg while the steering rate pushes outwards) is resolved
-exactly: the steering rate is the held input w2, so x4 moves linearly and a step splits
-where it reaches the stop. The state keeps x(t_{k+1}), the command, the EKF's estimate and
-y_k, so every output at a sample time t_k (where Drake logs, before that instant's updates)
-is the reference's there.
+`SampledCarLoop` does the ten samples of 100 ms in one event (at 100 ms j + 5 ms; the noise
+drawn in blocks of 100 ms, the reference's samples: `cvdrake.diagrams.fast.NoiseDraws`),
+each sample as the reference at its law's instant t_k + 0.2 ms, and carries the car from
+t_k to t_{k+1} by classical RK4 steps (one over the 0.2 ms before the new command,
+`substeps` after it). The steering stop of the reference plant (`limit_steering`: x4
+stays at +-max_steering_deg while the steering rate pushes outwards) is resolved exactly:
+the steering rate is the held input w2, so x4 moves linearly and a step splits where it
+reaches the stop. The state keeps the block's start time, the sample in progress (x at
+the next sample time, the command, the EKF's estimate, y_k, what the checks read) and the
+observables after each of the block's samples, so every output at a sample time t_k
+(where Drake logs, before that instant's updates) is the reference's there; the kernel
+logs its own ports there (`cvdrake.diagrams.fast.KernelLog`).
 
 Formulas: the car (extended, without the stop) and the marker from their symbolic forms;
 the EKF's model f with df/dx and its measurement h with dh/dx by Drake's symbolic
 differentiation; the law's chains, b and D (`TransverseFeedbackLinearization.formulas`) and
 its references; the path coordinates (closest point, arc length) by the path's kernel form
-(`Path.tangential_output`), or, for a path without one, by the path itself between the two
-kernel calls of an event. The guards are the
-reference systems' own (`ExtendedKalmanFilter.check`, `TransverseFeedbackLinearization.
-check_decoupling`, `cvdrake.plants.car.check_steering`), so a run stops with the same
-message at the same instant.
+(`Path.tangential_output`). The kernel stops a block at the first sample whose checks
+fail; the guards that raise are the reference systems' own (`ExtendedKalmanFilter.check`,
+the law's guard, `TransverseFeedbackLinearization.check_decoupling`,
+`cvdrake.plants.car.check_steering`), so a run stops with the same message at the same
+instant.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.plants.car import STEERING_COS_LIMIT, check_steering
 from cvdrake.sampled import EKF_VERDICTS, REFINE, SOURCES, Layout
-from cvdrake.tfl import NO_COORDINATES, SINGULAR_RATIO
+from cvdrake.sensors import IMU_PERIOD, IPS_PERIOD
+from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
+    BlockKernel,
     FastEngineUnavailable,
-    KernelRun,
     _first_line,
     export_observables,
     fast_symbolic_form,
     kernel_blow_up,
+    hold_index,  # kernel glue shared with the other block kernels: the record a time reads,
+    observables_at_times,  # log rows
+    BLOCK,
 )
-from cvdrake.diagrams.fast_law import law_kernel
+from cvdrake.diagrams.fast_law import coordinate_kernel, guard_constants, law_kernel
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["CarLoopKernel", "SampledCarLoop"]
 
 _STEERING_STATE, _STEERING_INPUT = 3, 1  # x4 and its rate w2 in the extended car
+_BLOCK = max(1, round(BLOCK * IMU_PERIOD / IPS_PERIOD))  # samples per event: as long as the
+# other kernels' blocks
 
 
 # --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
 # Generated: truth_rhs([t, x (NX), w (M), its numeric parameters (NPT)]) -> NX; marker([t,
 # x (NX), its offset (NPM)]) -> NP; ekf_rate([t, x (NE), u (M), the model's numeric
 # parameters (NPE)]) -> [f (NE), df/dx (NE * NE)]; ekf_h([x (NE)]) -> [h (NP), dh/dx (NP *
-# NE)]; the law's `tfl_command` with `matmul`, `lu_solve` (`fast_law`). The algorithms are
-# `cvdrake.sampled`'s (`advance`, `stopped_step`, `ekf_step`), the reference's own; the
-# slots they read are bound here. State (offsets X, W, ... below): x at the next sample
-# time, the held command w, the transformed coordinates, v, the EKF's estimate,
-# covariance (row-major), innovation, NIS, the measurement y, then (not shown) the NIS
-# count, the EKF guard's verdict and its index (`ekf_verdict`, worded by
-# `ExtendedKalmanFilter.raise_verdict`), whether none of the event's checks fails, whether
-# the EKF's first update (a correction only) is made, the state at the law's instant, the
-# EKF's solve and the law's det D as the guards read them, whether b is finite, and the
-# parameters: the law's gains, periods and references' numbers
+# NE)]; the law's `tfl_command` with `matmul`, `lu_solve` (`fast_law`) and its
+# `tfl_coordinates`. The algorithms are `cvdrake.sampled`'s (`advance`, `stopped_step`,
+# `ekf_step`), the reference's own; the slots they read are bound here. State (offsets
+# T0, X, W, ... below): the block's start time, then the sample in progress: x at the next
+# sample time, the held command w, the transformed coordinates, v, the EKF's estimate,
+# covariance (row-major), innovation, NIS, the measurement y (the observables, OBSERVED
+# entries from OBS), the law's input, then (not shown) the NIS count, the EKF guard's
+# verdict and its index (`ekf_verdict`, worded by `ExtendedKalmanFilter.raise_verdict`),
+# whether none of the sample's checks fails, which half failed (1: the EKF's, 2: the
+# law's), whether the EKF's first update (a correction only) is made, the state at the
+# law's instant, the state and command at the sample's start, the EKF's solve and the
+# law's det D as the guards read them, whether b is finite, the first sample of the block
+# whose checks fail (NB: none), NB records (REC: the observables and the law's input after
+# each sample), and the parameters: the law's gains, periods and references' numbers
 # (NCOMMAND), the law's formulas' parameters (NPL: the model's, the path's), the EKF's Q
 # (NE * NE) and R (NP * NP), its stops (NES rows), its RK4 steps per period, its guard's
 # state ranges (NER rows: state, lo, hi) and bounds (covariance, NIS, NIS window), the car's
@@ -110,14 +124,17 @@ def measurement_jacobian(x):
 
 
 def estimate(t, s, noise):
-    """The event's first half: the car to the law's instant, the IPS sample and the EKF
-    update (the guards then read their results from the returned state)."""
-    out = s.copy()
+    """The sample's first half, in `s`: the car to the law's instant t, the IPS sample and
+    the EKF update (the guards then read their results from `s`)."""
     tk = t - OFFSET
     x = s[X:X + NX].copy()
     w = s[W:W + M].copy()
     P = s[PARAMETERS:]
-    out[XC:XC + NX] = advance(tk, x, w, OFFSET, 1, P)
+    s[BEFORE:BEFORE + NX] = x
+    s[HELD:HELD + M] = w
+    s[XC:XC + NX] = advance(tk, x, w, OFFSET, 1, P)
+    s[CLEAR] = 1.0
+    s[FAILED] = 0.0
     if HAS_EKF:
         y = marker(marker_point(tk, x, P)) + noise
         cov = s[COV:COV + NE * NE].copy().reshape((NE, NE))
@@ -129,31 +146,31 @@ def estimate(t, s, noise):
         u[M:] = P[P_EKF_MODEL:P_EKF_MODEL + NPE]
         xn, Pn, nu, nis, det = ekf_step(s[EST:EST + NE].copy(), cov, u, y, s[STARTED] > 0.0,
                                         Q, R, stops, P[EKF_SUBSTEPS])
-        out[STARTED] = 1.0
-        out[EST:EST + NE] = xn
-        out[COV:COV + NE * NE] = Pn.reshape(NE * NE)
-        out[INN:INN + NP] = nu
-        out[NIS] = nis
-        out[MEAS:MEAS + NP] = y
-        out[SOLVE] = det
-        out[VERDICT] = EKF_OK
-        out[CLEAR] = 0.0  # nothing for the guards to say (set below, and by `control`)
+        s[STARTED] = 1.0
+        s[EST:EST + NE] = xn
+        s[COV:COV + NE * NE] = Pn.reshape(NE * NE)
+        s[INN:INN + NP] = nu
+        s[NIS] = nis
+        s[MEAS:MEAS + NP] = y
+        s[SOLVE] = det
+        s[VERDICT] = EKF_OK
+        s[CLEAR] = 0.0
         if det != 0.0 and np.all(np.isfinite(xn)) and np.all(np.isfinite(Pn)):
             ranges = P[EKF_RANGES:EKF_RANGES + 3 * NER].copy().reshape((NER, 3))
             verdict, index, beyond = ekf_verdict(
                 xn, Pn, nis, s[BEYOND], ranges, P[EKF_GUARD], P[EKF_GUARD + 1],
                 P[EKF_GUARD + 2])
-            out[VERDICT] = verdict
-            out[VERDICT_INDEX] = index
-            out[BEYOND] = beyond
-            out[CLEAR] = 1.0 if verdict == EKF_OK else 0.0
-    return out
+            s[VERDICT] = verdict
+            s[VERDICT_INDEX] = index
+            s[BEYOND] = beyond
+            s[CLEAR] = 1.0 if verdict == EKF_OK else 0.0
+        if s[CLEAR] == 0.0:
+            s[FAILED] = 1.0
 
 
-def control(t, s, coordinates):
-    """The event's second half: the law's command at t from the estimate (or the state at
-    the law's instant), then the car to the next sample time under it."""
-    out = s.copy()
+def control(t, s):
+    """The sample's second half, in `s`: the law's command at t from the estimate (or the
+    state at the law's instant), then the car to the next sample time under it."""
     P = s[PARAMETERS:]
     z = np.empty(NX + NZ + NPL)
     z[NX + NZ:] = P[P_LAW:P_LAW + NPL]
@@ -161,32 +178,64 @@ def control(t, s, coordinates):
         z[:NX] = matmul(ESTIMATE_TO_LAW, s[EST:EST + NE].copy().reshape((NE, 1)))[:, 0]
     else:
         z[:NX] = s[XC:XC + NX]
-    z[NX:NX + NZ] = tfl_coordinates(z[:NX], P[P_PATH:P_PATH + NPATH]) \
-        if KERNEL_COORDINATES else coordinates
+    s[LAW_INPUT:LAW_INPUT + NX] = z[:NX]
+    s[FAILED] = 2.0
+    s[CLEAR] = 0.0
+    for i in range(NG):  # the guard's bounds (`guard_constants`), checked first
+        if not (GUARD_LO[i] <= z[int(GUARD_INDEX[i])] <= GUARD_HI[i]):
+            return
+    z[NX:NX + NZ] = tfl_coordinates(z[:NX], P[P_PATH:P_PATH + NPATH])
     w, chains, v, det, b_finite = tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy())
-    out[DET] = det
-    out[B_FINITE] = 1.0 if b_finite else 0.0
-    out[W:W + M] = w
-    out[TR:TR + TOTAL] = chains
-    out[AUX:AUX + M] = v
-    out[X:X + NX] = advance(t, s[XC:XC + NX].copy(), w, PERIOD - OFFSET, SUBSTEPS, P)
+    s[DET] = det
+    s[B_FINITE] = 1.0 if b_finite else 0.0
+    s[W:W + M] = w
+    s[TR:TR + TOTAL] = chains
+    s[AUX:AUX + M] = v
+    s[X:X + NX] = advance(t, s[XC:XC + NX].copy(), w, PERIOD - OFFSET, SUBSTEPS, P)
     # whether none of the reference's checks of this half would fail: both states finite,
     # D regular (`check_decoupling`), the steering off 90 deg (`check_steering`) in both
-    out[CLEAR] = 1.0 if (np.all(np.isfinite(out[XC:XC + NX])) and
-                         np.all(np.isfinite(out[X:X + NX])) and
-                         abs(det) > P[P_SINGULAR] and b_finite and
-                         abs(math.cos(out[XC + STEERING])) >= STEERING_COS_LIMIT and
-                         abs(math.cos(out[X + STEERING])) >= STEERING_COS_LIMIT) else 0.0
+    if (np.all(np.isfinite(s[XC:XC + NX])) and np.all(np.isfinite(s[X:X + NX])) and
+            abs(det) > P[P_SINGULAR] and b_finite and
+            abs(math.cos(s[XC + STEERING])) >= STEERING_COS_LIMIT and
+            abs(math.cos(s[X + STEERING])) >= STEERING_COS_LIMIT):
+        s[CLEAR] = 1.0
+        s[FAILED] = 0.0
+
+
+def block_step(j, count, s, noise):
+    """Block j's first `count` samples, each at its law's instant; stops at the first
+    whose checks fail (FIRST), the state then that sample's as its checks left it."""
+    out = s.copy()
+    out[T0] = j * NB * PERIOD
+    out[FIRST] = NB
+    for k in range(count):
+        t = (j * NB + k) * PERIOD + OFFSET
+        estimate(t, out, noise[NP * k:NP * k + NP])
+        if out[CLEAR] > 0.0:
+            control(t, out)
+        if out[CLEAR] == 0.0:
+            out[FIRST] = k
+            return out
+        out[RECS + k * REC:RECS + (k + 1) * REC] = out[OBS:OBS + REC]
     return out
 
 
 def prime(t, s, noise):
-    """The measurement a log at t = 0 sees: the IPS hold primed with the pose of x(0)."""
+    """The records a log at t = 0 sees: the state as set, the IPS hold primed with the
+    pose of x(0)."""
     out = s.copy()
     if HAS_EKF:
         out[MEAS:MEAS + NP] = marker(marker_point(t, s[X:X + NX].copy(), s[PARAMETERS:])) + \
-            noise
+            noise[0:NP]
+    out[T0] = t - NB * PERIOD
+    for k in range(NB):
+        out[RECS + k * REC:RECS + (k + 1) * REC] = out[OBS:OBS + REC]
     return out
+
+
+def observables_at(t, s):
+    k = RECS + hold_index(t, s) * REC
+    return s[k:k + OBSERVED].copy()
 
 
 def marker_point(t, x, P):
@@ -198,15 +247,14 @@ def marker_point(t, x, P):
 
 
 _GLUE = (rate, truth_stops, substep, model_rate, measurement_jacobian, estimate, control,
-         prime, marker_point)
+         block_step, prime, observables_at, marker_point, hold_index, observables_at_times)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in (
     "rk4", "advance", "next_stop", "stopped_step", "variational_rk4", "ekf_advance",
     "ekf_predict", "ekf_step", "positive_definite", "ekf_verdict"))
 
 
-
-class CarLoopKernel(KernelRun, LeafSystem):
+class CarLoopKernel(BlockKernel):
     """The car's sampled loop (module doc); float-only (analysis uses the reference systems
     it is made from).
 
@@ -216,12 +264,12 @@ class CarLoopKernel(KernelRun, LeafSystem):
     updating before it, or None), `marker` (what the IPS sees of the state, e.g.
     `PlanarMarker`; with `ekf`), `estimate_to_law` (NX x NE: the law's state from the EKF's
     estimate; None: the same state), `steering_limit` [rad] (the stop, or None), `noise`
-    (whether the input ``ips_noise`` (NP) is added to the IPS sample), `substeps` (RK4 steps
-    after the new command).
+    (whether the input ``ips_noise`` (NB x NP: the block's samples) is added to the IPS
+    samples), `substeps` (RK4 steps after the new command).
 
-    Input port ``ips_noise`` (NP) with `noise`. Output port ``observables``: `layout`
-    ((name, size) pairs: state, input, transformed, auxiliary, estimate, covariance,
-    innovation, nis, measurement).
+    Input port ``ips_noise`` with `noise`. Output port ``observables``: `layout` ((name,
+    size) pairs: state, input, transformed, auxiliary, estimate, covariance, innovation,
+    nis, measurement).
     """
 
     def __init__(self, truth, controller, *, ekf=None, marker=None, estimate_to_law=None,
@@ -232,8 +280,11 @@ class CarLoopKernel(KernelRun, LeafSystem):
                                         "period > 0), not continuous feedback")
         events = controller.GetUniquePeriodicDiscreteUpdateAttribute()
         period, offset = events.period_sec(), events.offset_sec()
+        if not 0.0 < offset < period:
+            raise FastEngineUnavailable("the fast engine runs the car's law after its sample "
+                                        "instant, within its period")
         self.controller, self.tfl, self.ekf = controller, controller.tfl, ekf
-        self.period, self.offset = float(period), float(offset)
+        self.period, self.law_offset, self.block = float(period), float(offset), _BLOCK
         if ekf is not None:
             ekf_events = ekf.GetUniquePeriodicDiscreteUpdateAttribute()
             if not (np.isclose(ekf_events.period_sec(), period, rtol=1e-12)
@@ -254,10 +305,7 @@ class CarLoopKernel(KernelRun, LeafSystem):
         total = law_constants["TOTAL"]
         functions += law_functions
         nz = len(self.tfl.coordinates)
-        coordinates = self.tfl.coordinate_kernel()
-        self._kernel_coordinates = coordinates is not None
-        if coordinates is None:  # computed in Python and handed to the kernel
-            coordinates = NO_COORDINATES
+        coordinates = coordinate_kernel(self.tfl)
         functions += list(coordinates.functions)
         ne, p = (ekf.n, ekf.p) if ekf is not None else (nx, 3)
         model_numbers = marker_numbers = np.zeros(0)
@@ -320,15 +368,20 @@ class CarLoopKernel(KernelRun, LeafSystem):
             [ekf.covariance_bound, ekf.nis_bound, ekf.nis_window] if with_ekf else [],
             car_stops.ravel(), coordinates.data, car.parameter_values,
             model_numbers, marker_numbers, [SINGULAR_RATIO * self.tfl.det_scale]])
-        record = Layout(layout + [("beyond", 1), ("verdict", 1), ("verdict_index", 1),
-                                  ("clear", 1),
-                                  ("started", 1), ("at_law", nx),
-                                  ("solve", 1), ("det", 1), ("b_finite", 1),
-                                  ("parameters", self._parameters.size())])
+        observed = sum(size for _, size in layout)
+        rec = observed + nx
+        record = Layout([("t0", 1)] + layout + [
+            ("law_input", nx), ("beyond", 1), ("verdict", 1), ("verdict_index", 1),
+            ("clear", 1), ("failed", 1), ("started", 1), ("at_law", nx), ("before", nx),
+            ("held", m), ("solve", 1), ("det", 1), ("b_finite", 1), ("first", 1),
+            ("records", _BLOCK * rec), ("parameters", self._parameters.size())])
         offsets = record.offsets()
-        self.layout, self._offsets, self._size = layout, offsets, record.size()
+        self.layout, self._offsets, self._size, self._rec = layout, offsets, record.size(), rec
         self._inputs_size = m
-        self._observed = offsets["beyond"]
+        # a guard with bounds is checked in the kernel, any other one (or one set later)
+        # sample by sample here
+        self._kernel_guard = controller.guard if getattr(controller.guard, "bounds", None) \
+            is not None else None
         ekf_constants = {}
         if ekf is not None:
             ekf_constants = {
@@ -338,10 +391,11 @@ class CarLoopKernel(KernelRun, LeafSystem):
                 "EKF_STATE_PERIODS": np.array([ekf.state_periods.get(i, 0.0)
                                                for i in range(ne)])}
         constants = {
-            "NX": nx, "M": m, "NE": ne, "NP": p, "NZ": nz, "TOTAL": total,
-            "KERNEL_COORDINATES": self._kernel_coordinates, **coordinates.constants,
-            "PERIOD": self.period, "OFFSET": self.offset, "SUBSTEPS": int(substeps),
+            "NX": nx, "M": m, "NE": ne, "NP": p, "NZ": nz, "TOTAL": total, "NB": _BLOCK,
+            "REC": rec, "OBSERVED": observed, **coordinates.constants,
+            "PERIOD": self.period, "OFFSET": self.law_offset, "SUBSTEPS": int(substeps),
             "REFINE": REFINE, "HAS_EKF": ekf is not None, **law_constants,
+            **guard_constants(controller),
             "NES": len(ekf_stops), "NTS": len(car_stops), "NER": len(ekf_ranges),
             **EKF_VERDICTS,
             "NPL": len(self.tfl.parameter_values),
@@ -356,137 +410,126 @@ class CarLoopKernel(KernelRun, LeafSystem):
             "NPATH": len(coordinates.data), "NPT": len(car.parameter_values),
             "NPE": len(model_numbers), "NPM": len(marker_numbers),
             **record.constants({
-                "state": "X", "input": "W", "transformed": "TR", "auxiliary": "AUX",
-                "estimate": "EST", "covariance": "COV", "innovation": "INN", "nis": "NIS",
-                "measurement": "MEAS", "at_law": "XC", "solve": "SOLVE", "det": "DET",
-                "b_finite": "B_FINITE", "parameters": "PARAMETERS", "started": "STARTED",
+                "t0": "T0", "state": "X", "input": "W", "transformed": "TR",
+                "auxiliary": "AUX", "estimate": "EST", "covariance": "COV",
+                "innovation": "INN", "nis": "NIS", "measurement": "MEAS",
+                "law_input": "LAW_INPUT", "at_law": "XC", "before": "BEFORE", "held": "HELD",
+                "solve": "SOLVE", "det": "DET", "b_finite": "B_FINITE", "first": "FIRST",
+                "records": "RECS", "parameters": "PARAMETERS", "started": "STARTED",
                 "beyond": "BEYOND", "verdict": "VERDICT", "verdict_index": "VERDICT_INDEX",
-                "clear": "CLEAR"}),
-            **ekf_constants}
-        self._nz = nz
-        self._no_noise = np.zeros(p)
+                "clear": "CLEAR", "failed": "FAILED"}),
+            "OBS": offsets["state"], **ekf_constants}
         default = np.zeros(self._size)
         default[offsets["parameters"]:] = self._parameter_values
+        noise_sizes = {"ips_noise": (_BLOCK * p, p)}  # (entries per block, per draw)
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         try:
             self.kernels = kernel_module(
                 "car_loop", functions, law_glue + coordinates.glue + _GLUE_SOURCES, constants,
                 law_imports)
-            self._warm_up(default)
+            warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None
-        self._state_index = self.DeclareDiscreteState(BasicVector(default))
-        self.noise_port = self.DeclareVectorInputPort("ips_noise", p) if noise else None
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
-        self.observables_port = self.DeclareVectorOutputPort(
-            "observables", self._observed, self._calc_observables,
-            prerequisites_of_calc={self.all_state_ticket()})
-        self._declare_kernel_log(self._log_rows)
-        self.set_name("fast car loop")
+        self._declare_block_kernel("fast car loop", default, noise_sizes,
+                                   {"ips_noise"} if noise else set(), observed)
 
-    def _warm_up(self, default):
-        """Compile (or load) every kernel entry point now, with the simulation's argument
-        types (the state arrives read-only)."""
-        state = default.copy()
-        state.setflags(write=False)
+    def _law_time(self, j, k) -> float:
+        """The law's instant [s] of sample k of block j."""
+        return (j * _BLOCK + k) * self.period + self.law_offset
 
-        # as prime_samples; then as an update (control takes estimate's writable result)
-        warm_up(self.kernels, [("prime", (0.0, state, self._no_noise)),
-                               ("estimate", (self.offset, state, self._no_noise)),
-                               ("control", (self.offset, default.copy(), np.zeros(self._nz)))])
-
-    def _state(self, context):
-        return context.get_discrete_state(self._state_index).get_value()
-
-    def _noise(self, context):
-        return self.noise_port.Eval(context) if self.noise_port is not None \
-            else self._no_noise
-
-    def _log_rows(self, times, s):
-        """The log's rows at `times` (`KernelLog`): the observables, which the state holds
-        from one update to the next."""
-        return np.repeat(s[:self._observed, None], times.size, axis=1)
-
-    def _update(self, context, discrete_state):
-        t = context.get_time()
+    def _check(self, j, s):
+        """The reference's checks, in its order, at the first sample the kernel flagged (the
+        EKF's, then the law's guard, the decoupling matrix, the steering); a guard other
+        than the one whose bounds the kernel holds (set after the build) at every sample
+        before it. A failure names its sample's instant."""
         o = self._offsets
-        self._log_until(t, self._state(context))
-        s = self.kernels.estimate(t, self._state(context), self._noise(context))
-        if self.ekf is not None:
-            t_ekf = t - self.offset + self._ekf_offset
-            ne = self.ekf.n
-            x = s[o["estimate"]:o["estimate"] + ne]
-            if not s[o["clear"]]:  # a guard fails: the reference's words for it
-                self._ekf_failure(s, x, t_ekf)
-            law_input = self._to_law @ x
+        first = int(s[o["first"]])
+        guard = self.controller.guard
+        passed = first if first < _BLOCK else self._samples_in(j)
+        if guard is not self._kernel_guard:
+            for k in range(passed):
+                at = o["records"] + k * self._rec + self._rec - len(self.tfl.form.x)
+                t = self._law_time(j, k)
+                self._raise_at(t, s, guard, s[at:o["records"] + (k + 1) * self._rec], t)
+        if first == _BLOCK:
+            return
+        t = self._law_time(j, first)
+        if s[o["failed"]] == 1.0:
+            t_ekf = t - self.law_offset + self._ekf_offset
+            self._raise_at(t_ekf, s, self._ekf_failure, s, t_ekf)
         else:
-            law_input = s[o["at_law"]:o["at_law"] + len(self.tfl.form.x)]
-        if self.controller.guard is not None:
-            self.controller.guard(law_input, t)
-        coordinates = self._no_coordinates if self._kernel_coordinates else \
-            self.tfl.with_coordinates(law_input)[len(law_input):]
-        held = s[o["input"]:o["input"] + self._inputs_size].copy()
-        s = self.kernels.control(t, s, coordinates)
-        if not s[o["clear"]]:  # a check fails: the reference's, in its order
-            self._control_failure(context, s, t, held)
-        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+            law_input = s[o["law_input"]:o["law_input"] + len(self.tfl.form.x)].copy()
+            if guard is not None:
+                self._raise_at(t, s, guard, law_input, t)
+            self._raise_at(t, s, self._control_failure, s, t)
+        self._log_until(t, s)
+        raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that the "
+                           "reference's checks pass: the law's guard's bounds disagree with "
+                           "the guard")
 
-    def _ekf_failure(self, s, x, t_ekf):
-        """The EKF's check that failed after its update at `t_ekf`, raised as the reference
-        raises it (singular innovation covariance, a non-finite estimate, the guard)."""
-        o, ne = self._offsets, self.ekf.n
-        P = s[o["covariance"]:o["covariance"] + ne * ne].reshape(ne, ne)
+    def _raise_at(self, t, s, check, *args):
+        """`check(*args)`; a failure is the reference's at its instant t [s], the log kept
+        up to it (the block's samples before it are the reference's)."""
         try:
-            if s[o["solve"]] == 0.0:
-                raise self.ekf.diverged(t_ekf, "the innovation covariance is singular")
-            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
-                raise self.ekf.diverged(t_ekf, "the estimate became non-finite")
-            self.ekf.raise_verdict(int(s[o["verdict"]]), int(s[o["verdict_index"]]), x, P,
-                                   float(s[o["nis"]]), int(s[o["beyond"]]), t_ekf)
-        except ValueError as err:
-            err.event_time = t_ekf  # the reference's EKF fails at its own instant
+            check(*args)
+        except (ValueError, RuntimeError) as err:
+            err.event_time = t
+            self._log_until(t, s)
             raise
 
-    def _control_failure(self, context, s, t, held):
-        """The check of the event's second half that the kernel flagged, raised as the
-        reference raises it: a blow-up before or after the law's instant, a singular D,
-        the steering at 90 deg."""
+    def _ekf_failure(self, s, t_ekf):
+        """The EKF's check that failed after its update at `t_ekf` [s] (singular innovation
+        covariance, a non-finite estimate, the guard), raised as the reference raises it."""
+        o, ne = self._offsets, self.ekf.n
+        x = s[o["estimate"]:o["estimate"] + ne]
+        P = s[o["covariance"]:o["covariance"] + ne * ne].reshape(ne, ne)
+        if s[o["solve"]] == 0.0:
+            raise self.ekf.diverged(t_ekf, "the innovation covariance is singular")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+            raise self.ekf.diverged(t_ekf, "the estimate became non-finite")
+        self.ekf.raise_verdict(int(s[o["verdict"]]), int(s[o["verdict_index"]]), x, P,
+                               float(s[o["nis"]]), int(s[o["beyond"]]), t_ekf)
+
+    def _control_failure(self, s, t):
+        """The check of the sample's second half at the law's instant t [s] that the kernel
+        flagged, raised as the reference raises it: a blow-up before or after the law's
+        instant, a singular D, the steering at 90 deg."""
         o = self._offsets
         nx = len(self.tfl.form.x)
-        t_k = t - self.offset
+        t_k = t - self.law_offset
         if not np.all(np.isfinite(s[o["at_law"]:o["at_law"] + nx])):
-            raise self._blow_up(s, t_k, self.offset, self._state(context)[o["state"]:][:nx],
-                                held)
+            raise self._blow_up(s, t_k, self.law_offset, s[o["before"]:][:nx],
+                                s[o["held"]:][:self._inputs_size])
         if not np.all(np.isfinite(s[o["state"]:o["state"] + nx])):
-            raise self._blow_up(s, t, self.period - self.offset, s[o["at_law"]:][:nx],
-                                s[o["input"]:o["input"] + self._inputs_size])
+            raise self._blow_up(s, t, self.period - self.law_offset, s[o["at_law"]:][:nx],
+                                s[o["input"]:][:self._inputs_size])
         self.tfl.check_decoupling(float(s[o["det"]]), bool(s[o["b_finite"]]), t=t)
         check_steering(float(s[o["at_law"] + _STEERING_STATE]), t)
-        t_next = t - self.offset + self.period
+        t_next = t_k + self.period
         try:
             check_steering(float(s[o["state"] + _STEERING_STATE]), t_next)
         except ValueError as err:
             err.event_time = t_next
             raise
 
-    _no_coordinates = np.zeros(0)
-
     def _blow_up(self, s, t, span, x, w) -> BlowUp:
         """The car from `x` at t [s] over `span` s under the held `w` came out non-finite
         (`kernel_blow_up`: that stretch re-integrated finely)."""
-        w = np.array(w)
-        P = s[self._offsets["parameters"]:].copy()
-        return kernel_blow_up(self, self._state_index, s,
-                              [slice(self._offsets["state"], self._offsets["state"] + len(x))],
-                              [(t, np.array(x))],
+        o, nx = self._offsets, len(x)
+        w, P = np.array(w), s[o["parameters"]:].copy()
+        slots = [slice(o["state"], o["state"] + nx)] + [
+            slice(o["records"] + k * self._rec, o["records"] + k * self._rec + nx)
+            for k in range(_BLOCK)]  # the state shown, at any time of the block
+        return kernel_blow_up(self, self._state_index, s, slots, [(t, np.array(x))],
                               lambda t, x, h: self.kernels.substep(t, x, w, h, P), t, span,
                               "the car's")
 
     def set_state(self, root_context, x0, estimate0=None):
         """Start the car at the extended state `x0`, the EKF (if any) at `estimate0` with
-        its P0, the command at zero (as the reference law's held state)."""
+        its P0, the command at zero (as the reference law's held state); `prime_samples`
+        then fills the records."""
         o = self._offsets
         s = np.zeros(self._size)
         s[o["state"]:o["state"] + len(x0)] = x0
@@ -496,17 +539,6 @@ class CarLoopKernel(KernelRun, LeafSystem):
             s[o["covariance"]:o["covariance"] + ne * ne] = self.ekf.P0.reshape(-1)
         s[o["parameters"]:] = self._parameter_values
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
-
-    def prime_samples(self, root_context):
-        """Hold the IPS sample of the current state, like
-        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
-        ctx = self.GetMyMutableContextFromRoot(root_context)
-        self._log_reset()
-        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx), self._noise(ctx)))
-
-    def _calc_observables(self, context, output):
-        output.SetFromVector(self._state(context)[:self._observed])
 
 
 class SampledCarLoop(Diagram):

@@ -56,10 +56,10 @@ from cvdrake.diagrams.fast import (
     BLOCK,
     IPS_SAMPLES,
 )
-from cvdrake.diagrams.fast_law import coordinate_kernel, law_kernel
+from cvdrake.diagrams.fast_law import coordinate_kernel, guard_constants, law_kernel
 from cvdrake.diagrams.monitor import BlowUp
 
-__all__ = ["CVLoopKernel", "SampledCVLoop", "check_law_sample", "guard_constants"]
+__all__ = ["CVLoopKernel", "SampledCVLoop", "check_law_sample"]
 
 _BLOCK = BLOCK  # samples per event
 _NL = 14  # the law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
@@ -302,16 +302,6 @@ def check_law_sample(controller, record, offsets, t):
     except ValueError as err:
         err.event_time = t  # the reference's law fails at its own sample
         raise
-
-
-def guard_constants(controller) -> dict:
-    """The kernel's copy of a `TFLController`'s guard bounds (NG, GUARD_INDEX, GUARD_LO,
-    GUARD_HI: `sample_fails`); none for a guard without `bounds` (checked in Python)."""
-    bounds = sorted((getattr(controller.guard, "bounds", None) or {}).items())
-    return {"NG": len(bounds),
-            "GUARD_INDEX": np.array([i for i, _ in bounds] or [0], float),
-            "GUARD_LO": np.array([lo for _, (lo, _) in bounds] or [0.0], float),
-            "GUARD_HI": np.array([hi for _, (_, hi) in bounds] or [0.0], float)}
 
 
 class CVLoopKernel(BlockKernel):

@@ -17,7 +17,7 @@ from cvdrake.sampled import SOURCES
 from cvdrake.tfl import Reference
 from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line
 
-__all__ = ["law_kernel", "coordinate_kernel"]
+__all__ = ["law_kernel", "coordinate_kernel", "guard_constants"]
 
 
 # The law's algorithm is `cvdrake.sampled.tfl_command` (with `matmul`, `lu_solve`, `wrap`),
@@ -71,3 +71,14 @@ def law_kernel(controller):
     if tfl.kernel is not None:
         return functions, _GLUE_SOURCES, constants, {"tfl_all": tfl.kernel}
     return functions, _GLUE_SOURCES + (tfl.kernel_source,), constants, {}
+
+
+def guard_constants(controller) -> dict:
+    """The kernel's copy of a `TFLController`'s guard bounds (NG, GUARD_INDEX, GUARD_LO,
+    GUARD_HI: the entries of the law's input and their ranges, checked before the law
+    computes); none for a guard without `bounds` (checked in Python)."""
+    bounds = sorted((getattr(controller.guard, "bounds", None) or {}).items())
+    return {"NG": len(bounds),
+            "GUARD_INDEX": np.array([i for i, _ in bounds] or [0], float),
+            "GUARD_LO": np.array([lo for _, (lo, _) in bounds] or [0.0], float),
+            "GUARD_HI": np.array([hi for _, (_, hi) in bounds] or [0.0], float)}

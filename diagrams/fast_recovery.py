@@ -58,7 +58,7 @@ from cvdrake.diagrams.fast import (
     sample_substeps,
     vehicle_functions,
 )
-from cvdrake.diagrams.fast_law import coordinate_kernel, law_kernel
+from cvdrake.diagrams.fast_law import coordinate_kernel, guard_constants, law_kernel
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["FaultRecoveryKernel", "SampledFaultRecovery"]
@@ -408,7 +408,7 @@ class FaultRecoveryKernel(BlockKernel):
             "NPATH": len(coordinates.data), "P_PATH": p["P_PATH"],
             **{name: p[name] for name in ("P_COMMAND", "P_LAW", "P_SINGULAR", "P_FAILURE",
                                           *_DETECTOR_NUMBERS)},
-            **fast_cv.guard_constants(law), **law_constants, **coordinates.constants,
+            **guard_constants(law), **law_constants, **coordinates.constants,
             "ND": DETECTOR_STATE_SIZE,
             "FAILED": float(FAILED_ROTOR), "P_INPUT_MAP": p["P_INPUT_MAP"],
             "PWM": int(where["pwm"]), "FORCES": int(where["rotor_forces"]),
