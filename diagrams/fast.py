@@ -758,14 +758,14 @@ def _first_outputs(form, names):
     return np.concatenate([form.outputs[n] for n in names])
 
 
-MOTOR_STEP_RATIO = 0.025  # an RK4 step of a motor's dynamics: this many time constants
+MOTOR_STEP_RATIO = 1 / 30  # an RK4 step of a motor's dynamics: this many time constants
 
 
 def sample_substeps(vehicle, period: float) -> int:
     """RK4 steps per sample of `period` s: one for the rigid body; with motor dynamics
     steps of `MOTOR_STEP_RATIO` time constants at most, two at least (the demo's 20 ms
     motors take two, which keeps it within 1e-8 m of the reference over 15 s; chapter
-    5's 5 ms ones eight)."""
+    5's 5 ms ones six)."""
     motors = vehicle.motors if vehicle is not None else None
     if motors is None or not motors.dynamic:
         return 1

@@ -86,27 +86,28 @@ _DETECTOR_NUMBERS = ("THRESHOLD_AT", "PERSISTENCE_AT", "LATENCY_AT", "MODEL_STEP
 # (R_DETECTOR), the switch's (R_SWITCH), a rotor reported other than FAILED_ROTOR
 # (R_WRONG, 0: none). State: [T0, x at T0 + k T (k = 0..NB), NB records, KEPT, P].
 
-def rate(t, x, w, P):
-    """The core's rate under the held input w[1:], its switches in time (the rotor failing
-    at P[P_FAILURE]) as they are at w[0], the start of the stretch being integrated: a
-    failure at a sample instant acts from that instant on and not at the last stage of
-    the step before it (where the reference's error-controlled steps resolve it)."""
-    return core_rhs(core_point(w[0], x, w[1:], P))
+def rate(t, x, z, P):
+    """The core's rate at x: `z` is the stretch's `core_point` (the held input, the core's
+    numbers), whose x each call overwrites and whose time stays the start of the stretch
+    being integrated, so the core's switches in time (the rotor failing at P[P_FAILURE])
+    are as they are there: a failure at a sample instant acts from that instant on and
+    not at the last stage of the step before it (where the reference's error-controlled
+    steps resolve it)."""
+    z[1:1 + NC] = x
+    return core_rhs(z)
 
 
 def advance_sample(t, x, w, steps, P):
     """x(t + PERIOD) under the core input w held from x(t) by `steps` RK4 steps, split at
     the failure time P[P_FAILURE] where it falls inside the sample."""
-    held = np.empty(1 + w.size)
-    held[0] = t
-    held[1:] = w
+    z = core_point(t, x, w, P)
     failure = P[P_FAILURE]
     if t < failure < t + PERIOD:
         span = failure - t
-        x = advance(t, x, held, span, steps, P)
-        held[0] = failure
-        return advance(failure, x, held, PERIOD - span, steps, P)
-    return advance(t, x, held, PERIOD, steps, P)
+        x = advance(t, x, z, span, steps, P)
+        z[0] = failure
+        return advance(failure, x, z, PERIOD - span, steps, P)
+    return advance(t, x, z, PERIOD, steps, P)
 
 
 def motor_noise(block, k):
@@ -463,10 +464,10 @@ class FaultRecoveryKernel(BlockKernel):
         samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         t = samples[-1][0]
         P = s[self._parameters_at:].copy()
-        w = np.concatenate([[t], self.kernels.core_input(
-            t, self._record(s, k)[self._sample["R_U"]].copy(), P)])
+        z = self.kernels.core_point(t, samples[-1][1], self.kernels.core_input(
+            t, self._record(s, k)[self._sample["R_U"]].copy(), P), P)  # held (`rate`)
         return kernel_blow_up(self, self._state_index, s, slots, samples,
-                              lambda t, x, h: self.kernels.rk4(t, x, w, h, P), t, self.period,
+                              lambda t, x, h: self.kernels.rk4(t, x, z, h, P), t, self.period,
                               "the vehicle's")
 
     def set_state(self, root_context, x0):

@@ -1,7 +1,7 @@
 """The fast engine against the reference engine: same scenario, same seed, same noise.
 
 Tolerance: the fast engine integrates the vehicle's core between two 1 ms samples with
-fixed classical RK4 steps (one; with motor dynamics steps of 1/40 of the motors' time
+fixed classical RK4 steps (one; with motor dynamics steps of 1/30 of the motors' time
 constant, two at least: `sample_substeps`), the reference engine with RK5
 under error control, here at accuracy 1e-10. Over 5 s the states agree to ~2e-10 rad and
 ~1e-9 m (measured; the 15 s demo with one step per sample reached 3e-8 m, hence two with
@@ -540,7 +540,7 @@ _CHANGED_NUMBERS = {"body.m": 1.8, "body.J": [0.033, 0.031, 0.06], "body.g": 9.7
                     "trajectory.phase": 0.3, "trajectory.ramp_time": 1.0,
                     _QUAD + "l": 0.23, _QUAD + "d": 0.018, _QUAD + "pwm_offset_kgf": 0.05,
                     _QUAD + "pwm_gain_kgf": 3.2e-5, _QUAD + "pwm_cap": 170.0,
-                    _QUAD + "motor_speed_per_pwm": 4.4, _QUAD + "motor_time_constant": 0.015}
+                    _QUAD + "motor_speed_per_pwm": 4.4, _QUAD + "motor_time_constant": 0.012}
 
 
 def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
@@ -699,8 +699,8 @@ def test_rotor_failure_in_flight_scores_alike_on_both_engines():
 
 
 def test_a_rotor_failure_with_other_numbers_and_duration_compiles_nothing():
-    """The failure time, the vehicle's mass, drag and motor time constant (10 RK4 steps
-    per sample for 8), the detector's threshold and latency are data of the recovery
+    """The failure time, the vehicle's mass, drag and motor time constant (8 RK4 steps
+    per sample for 6), the detector's threshold and latency are data of the recovery
     kernel, and the paths' domain is rounded out, so a nearby duration shares the kernel
     too."""
     from cvdrake.kernels import loaded_kernels
