@@ -43,19 +43,23 @@ __all__ = ["function_source", "kernel_module", "kernel_cache_dir", "glue_sources
            "first_calls", "warm_up", "loaded_kernels", "prune_cache", "cache_limit_bytes",
            "CACHE_LIMIT_MB", "ExpressionWriter"]
 
-_FUNCTIONS = {
-    ExpressionKind.Sin: "sin", ExpressionKind.Cos: "cos", ExpressionKind.Tan: "tan",
-    ExpressionKind.Asin: "arcsin", ExpressionKind.Acos: "arccos",
-    ExpressionKind.Atan: "arctan", ExpressionKind.Sinh: "sinh", ExpressionKind.Cosh: "cosh",
-    ExpressionKind.Tanh: "tanh", ExpressionKind.Exp: "exp", ExpressionKind.Log: "log",
-    ExpressionKind.Sqrt: "sqrt", ExpressionKind.Abs: "abs", ExpressionKind.Ceil: "ceil",
-    ExpressionKind.Floor: "floor",
-}
+# the kinds as ints: comparing and hashing pybind's enums costs a microsecond each, and a
+# formula's walk does it for every node
+_E, _F = ExpressionKind, FormulaKind
+_FUNCTIONS = {int(k): name for k, name in (
+    (_E.Sin, "sin"), (_E.Cos, "cos"), (_E.Tan, "tan"), (_E.Asin, "arcsin"),
+    (_E.Acos, "arccos"), (_E.Atan, "arctan"), (_E.Sinh, "sinh"), (_E.Cosh, "cosh"),
+    (_E.Tanh, "tanh"), (_E.Exp, "exp"), (_E.Log, "log"), (_E.Sqrt, "sqrt"), (_E.Abs, "abs"),
+    (_E.Ceil, "ceil"), (_E.Floor, "floor"))}
 _MATH_NAMES = {"arcsin": "asin", "arccos": "acos", "arctan": "atan", "abs": "fabs"}
-_BINARY = {ExpressionKind.Div: "({} / {})", ExpressionKind.Min: "min({}, {})",
-           ExpressionKind.Max: "max({}, {})"}
-_COMPARE = {FormulaKind.Eq: "==", FormulaKind.Neq: "!=", FormulaKind.Gt: ">",
-            FormulaKind.Geq: ">=", FormulaKind.Lt: "<", FormulaKind.Leq: "<="}
+_BINARY = {int(_E.Div): "({} / {})", int(_E.Min): "min({}, {})", int(_E.Max): "max({}, {})"}
+_CONSTANT, _VAR, _NAN, _ADD, _MUL, _POW, _ATAN2, _IF = (int(k) for k in (
+    _E.Constant, _E.Var, _E.NaN, _E.Add, _E.Mul, _E.Pow, _E.Atan2, _E.IfThenElse))
+_LEAVES = frozenset((_CONSTANT, _VAR, _NAN))
+_COMPARE = {int(k): op for k, op in ((_F.Eq, "=="), (_F.Neq, "!="), (_F.Gt, ">"),
+                                     (_F.Geq, ">="), (_F.Lt, "<"), (_F.Leq, "<="))}
+_TRUE, _FALSE, _AND, _OR, _NOT = (int(k) for k in (_F.True_, _F.False_, _F.And, _F.Or,
+                                                   _F.Not))
 
 
 class ExpressionWriter:
@@ -93,17 +97,20 @@ class ExpressionWriter:
             e = Expression(e)
         if not isinstance(e, (Expression, Formula)):
             return _number(e)
-        kind = e.get_kind()
+        kind = int(e.get_kind())
         _, args = e.Unapply()
+        formula = isinstance(e, Formula)
+        if not formula and kind in _LEAVES:  # named by what they hold: nothing to look up
+            return self._expression(e, kind, args)
         # a node met before (pydrake shares them) is found by EqualTo, which is immediate
         # for the same node: the walk is linear in the number of distinct nodes
-        key = (kind, len(args), tuple(a.get_kind() if isinstance(a, (Expression, Formula))
-                                      else None for a in args))
+        key = (formula, kind, len(args), tuple(
+            int(a.get_kind()) if isinstance(a, (Expression, Formula)) else -1 for a in args))
         bucket = self._seen.setdefault(key, [])
         for known, name in bucket:
             if known.EqualTo(e):
                 return name
-        if isinstance(e, Formula):
+        if formula:
             name = self._formula(e, kind, args)
         else:
             name = self._expression(e, kind, args)
@@ -111,50 +118,50 @@ class ExpressionWriter:
         return name
 
     def _expression(self, e, kind, args) -> str:
-        if kind == ExpressionKind.Constant:
+        if kind == _CONSTANT:
             return _number(args[0])
-        if kind == ExpressionKind.NaN:
-            return "math.nan"
-        if kind == ExpressionKind.Var:
+        if kind == _VAR:
             k = self.index.get(args[0].get_id())
             if k is None:
                 raise ValueError(f"kernel: variable {args[0]} is not among the inputs "
                                  f"{', '.join(str(v) for v in self.variables)}")
             return f"x[{k}]"
-        if kind in (ExpressionKind.Add, ExpressionKind.Mul):
-            op = " + " if kind == ExpressionKind.Add else " * "
+        if kind == _NAN:
+            return "math.nan"
+        if kind == _ADD or kind == _MUL:
+            op = " + " if kind == _ADD else " * "
             return self._emit("(" + op.join(self.value(a) for a in args) + ")")
         if kind in _FUNCTIONS:
             return self._emit(f"{self._function(_FUNCTIONS[kind])}({self.value(args[0])})")
-        if kind == ExpressionKind.Pow:
+        if kind == _POW:
             return self._emit(f"{self._function('power')}({self.value(args[0])}, "
                               f"{self.value(args[1])})")
-        if kind == ExpressionKind.Atan2:
+        if kind == _ATAN2:
             return self._emit(f"{self._function('arctan2')}({self.value(args[0])}, "
                               f"{self.value(args[1])})")
         if kind in _BINARY:
             return self._emit(_BINARY[kind].format(self.value(args[0]), self.value(args[1])))
-        if kind == ExpressionKind.IfThenElse:
+        if kind == _IF:
             # both branches are computed (they share most of their terms); with numpy
             # scalars the one not taken may overflow or divide by zero harmlessly
             cond, then, other = (self.value(a) for a in args)
             return self._emit(f"({then} if {cond} else {other})")
-        raise ValueError(f"kernel: cannot translate {kind.name} ({e})")
+        raise ValueError(f"kernel: cannot translate {e.get_kind().name} ({e})")
 
     def _formula(self, f, kind, args) -> str:
-        if kind == FormulaKind.True_:
+        if kind == _TRUE:
             return "True"
-        if kind == FormulaKind.False_:
+        if kind == _FALSE:
             return "False"
         if kind in _COMPARE:
             return self._emit(f"({self.value(args[0])} {_COMPARE[kind]} "
                               f"{self.value(args[1])})")
-        if kind in (FormulaKind.And, FormulaKind.Or):
-            op = " and " if kind == FormulaKind.And else " or "
+        if kind == _AND or kind == _OR:
+            op = " and " if kind == _AND else " or "
             return self._emit("(" + op.join(self.value(a) for a in args) + ")")
-        if kind == FormulaKind.Not:
+        if kind == _NOT:
             return self._emit(f"(not {self.value(args[0])})")
-        raise ValueError(f"kernel: cannot translate the formula {kind.name} ({f})")
+        raise ValueError(f"kernel: cannot translate the formula {f.get_kind().name} ({f})")
 
 
 def _number(value) -> str:

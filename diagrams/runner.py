@@ -161,14 +161,19 @@ class RunResult:
 
 
 def versions() -> dict:
-    """Versions of Python and of the packages a result depends on."""
-    out = {"python": platform.python_version()}
-    for pkg in ("cvdrake", "drake", "numpy", "matplotlib"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
+    """Versions of Python and of the packages a result depends on (read once per
+    process: installed packages do not change under a running one)."""
+    if not _VERSIONS:
+        _VERSIONS["python"] = platform.python_version()
+        for pkg in ("cvdrake", "drake", "numpy", "matplotlib"):
+            try:
+                _VERSIONS[pkg] = metadata.version(pkg)
+            except metadata.PackageNotFoundError:
+                _VERSIONS[pkg] = "not installed"
+    return dict(_VERSIONS)
+
+
+_VERSIONS = {}
 
 
 def _check_seconds(what: str, value, low_open: float, high: float) -> float:
