@@ -339,6 +339,9 @@ def _compile_formulas(formulas):
     start costs only the time of compiling them here."""
     from numba.core import config
 
+    formulas = [item for item in formulas if (item[0].__name__, item[1]) not in _READY]
+    if not formulas:  # all compiled or loaded by this process before
+        return
     try:  # one listing of numba's cache (a glob per formula scans it each time)
         cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
                   if n.endswith(".nbi")]
@@ -362,6 +365,10 @@ def _compile_formulas(formulas):
         if helper is not None:
             _finish(helper)
             first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n, _ in theirs])
+    _READY.update((m.__name__, f) for m, f, _, _ in formulas)
+
+
+_READY = set()  # (module, function) of the generated functions compiled or loaded here
 
 
 # the helper: import each module from the cache directory and call its function once
