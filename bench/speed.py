@@ -2,8 +2,9 @@
 the "fast" and the "reference" engine, next to Drake's own quadrotor under LQR, and the
 start-up time of a cached command-line run.
 
-Run: `python bench/speed.py [--repeats 3] [--quick]`. Prints its figures and exits 0; no
-timing is asserted. `--quick` runs a fifth of every duration, once.
+Run: `python bench/speed.py [--repeats 3] [--quick] [--cold]`. Prints its figures and exits
+0; no timing is asserted. `--quick` runs a fifth of every duration, once; `--cold` adds the
+first runs below (about a minute per family).
 
 The baseline runs in this process, before the families and again before each of them (the
 ratios use the median of all its runs), and has no Python callback: `pydrake.examples`'
@@ -12,8 +13,9 @@ by a ZeroOrderHold, Drake's RK3 integrator in fixed 1 ms steps, released 0.1 m a
 roll off hover; its time is that of AdvanceTo alone. A scenario's factor is its
 `RunResult.simulation_realtime_factor` (simulated time over the wall time of its
 simulators alone, as for the baseline; building, kernel loading and scoring are in the
-start-up time below). A fast run that fell back to the reference engine is marked "(ref)". Every figure is the median of the repeats. "n/a": the scenario refuses
-the `engine` key; a run that stopped or diverged shows its status instead of a number.
+start-up time below). A fast run that fell back to the reference engine is marked
+"(ref)". Every figure is the median of the repeats. "n/a": the scenario refuses the
+`engine` key; a run that stopped or diverged shows its status instead of a number.
 Cascade scenarios score their errors after `settle_time`; a default beyond half of the
 family's duration is brought to that half.
 
@@ -24,9 +26,14 @@ marker offset, the EKF's steps), with the count of kernel modules it
 made that the process had not loaded (each one code to compile; 0 expected) and its wall
 time.
 
+First runs (`--cold`): per family, the wall time of a first fast run (0.5 s simulated, no
+plots) in a subprocess with an empty kernel cache of its own (`CVDRAKE_KERNEL_CACHE`), as
+after an install, and the count of kernel modules it compiled.
+
 Start-up: the wall time of `python -m cvdrake_cli run attitude-flips --duration 0.01 ...`
-(and of `run car-circle --duration 0.1 ...`) in a subprocess, each run into a fresh output directory, after one uncounted run that warms
-the caches; and that of `python -c "import cvdrake.diagrams"`.
+(and of `run car-circle --duration 0.1 ...`) in a subprocess, each run into a fresh output
+directory, after one uncounted run that warms the caches; and that of
+`python -c "import cvdrake.diagrams"`.
 """
 
 import argparse
@@ -78,7 +85,7 @@ CHANGED_NUMBERS = {
                                   "trajectory.radius": 1.2, "trajectory.speed": 3.0},
     "demo": {"body.m": 1.71, "body.k_t": 0.05, "vehicle_params.quadrotor.l": 0.23,
              "vehicle_params.quadrotor.pwm_cap": 170.0,
-             "vehicle_params.quadrotor.motor_time_constant": 0.015},
+             "vehicle_params.quadrotor.motor_time_constant": 0.012},
     "car-circle": {"controller.k_transversal": [25.0, 20.0, 10.0], "noise.scale": 50.0,
                    "path.radius": 1.5, "path.center": [0.2, 0.1], "speed": 0.35,
                    "linkage_error_deg": 5.0, "ips_marker_offset": [0.01, 0.0],
@@ -199,6 +206,28 @@ def changed_numbers_compiles(name: str, overrides: dict) -> tuple[int, float] | 
     return len(loaded_kernels() - before), time.perf_counter() - start
 
 
+def cold_first_run(name: str, overrides: dict) -> tuple[int, float] | str:
+    """(kernel modules compiled, wall time [s]) of a first 0.5 s fast run (`MIN_DURATION`
+    where longer) of `name` with `overrides` from the command line, in an empty kernel
+    cache of its own; the error's last line if it fails."""
+    import json
+
+    duration = max(0.5, MIN_DURATION.get(name, 0.0))
+    fitted = {**run_overrides(name, overrides, duration), "engine": "fast"}
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
+        args = [sys.executable, "-m", "cvdrake_cli", "run", name, "--duration",
+                str(duration), "--no-plots", "--out", str(Path(out) / "out")]
+        for key, value in fitted.items():
+            args += ["--set", f"{key}={json.dumps(value)}"]
+        start = time.perf_counter()
+        done = subprocess.run(args, capture_output=True, text=True,
+                              env={**os.environ, "CVDRAKE_KERNEL_CACHE": cache})
+        wall = time.perf_counter() - start
+        if done.returncode != 0:
+            return (done.stderr.strip().splitlines() or ["exited"])[-1]
+        return len(list(Path(cache).glob("cvdrake_kernel_*.py"))), wall
+
+
 def cell(value: float | str) -> str:
     return value if isinstance(value, str) else f"{value:.2f}"
 
@@ -214,6 +243,8 @@ def main():
                         help="runs per figure (default 3; --quick: 1)")
     parser.add_argument("--quick", action="store_true",
                         help="a fifth of every duration, one repeat")
+    parser.add_argument("--cold", action="store_true",
+                        help="also time each family's first run in an empty kernel cache")
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error("--repeats must be at least 1")
@@ -251,6 +282,15 @@ def main():
         outcome = changed_numbers_compiles(name, overrides)
         text = outcome if isinstance(outcome, str) else f"{outcome[0]} ({outcome[1]:.1f} s)"
         print(f"  {label}: {', '.join(CHANGED_NUMBERS[name])}: {text}")
+
+    if args.cold:
+        print("first runs in an empty kernel cache (0.5 s fast, no plots): kernels "
+              "compiled, wall time")
+        for label, name, overrides, _ in FAMILIES:
+            outcome = cold_first_run(name, overrides)
+            text = outcome if isinstance(outcome, str) else \
+                f"{outcome[0]} ({outcome[1]:.1f} s)"
+            print(f"  {label}: {text}")
 
     cli = median_wall([sys.executable, "-m", "cvdrake_cli", *CLI_RUN], repeats, fresh_out=True)
     print(f"CLI start-up of a cached run: {cli:.2f} s (import, build, kernel load; 0.01 s "

@@ -64,7 +64,7 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
            "sample_substeps", "allocation_function", "vehicle_functions", "law_function",
            "fused_outer_functions",
-           "BlockKernel", "KernelLog", "KernelLogSink", "KernelRun", "NoiseDraws",
+           "BlockKernel", "block_inputs", "KernelLog", "KernelLogSink", "KernelRun", "NoiseDraws",
            "BLOCK", "IPS_SAMPLES"]
 
 ENGINES = ("fast", "reference")
@@ -76,6 +76,27 @@ def kept_layout(updates: int) -> Layout:
     updates the command after it and the IPS measurement it used."""
     return Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18 * updates),
                    ("K_MEASURED", 6 * updates)])
+
+
+# a noise a block kernel reads: (entries per draw, whether drawn per 1 ms sample (else per
+# IPS sample)); a reference source draws every IPS_PERIOD
+_NOISES = {"imu": (6, True), "gyro_bias": (3, True), "motor_speeds": (4, True),
+           "ips": (9, False)}
+
+
+def block_inputs(block: int, inputs: dict) -> dict:
+    """{port: (size per block, entries per reference draw)} (`BlockKernel`) of a kernel of
+    `block` 1 kHz samples per event whose `inputs` ({port: a noise of `_NOISES`, or the
+    size of an input read as it is}, in its argument order) are these."""
+    out = {}
+    for port, what in inputs.items():
+        if isinstance(what, int):
+            out[port] = (what, what)
+            continue
+        entries, per_sample = _NOISES[what]
+        draws = block if per_sample else block // IPS_SAMPLES
+        out[port] = (entries * draws, entries * (IPS_SAMPLES if per_sample else 1))
+    return out
 
 
 def _sample_layout(filter_size: int) -> Layout:
@@ -617,7 +638,9 @@ def prime_outer_loop(t, out, state, ips_noise, P):
     return command
 
 
-def prime(t, s, block, command, ips_noise):
+def prime(t, s, block, bias_block, command, ips_noise):
+    """The holds primed at t with the samples of the current state (the inputs as
+    `block_step` takes them; the gyro bias's walk starts with the first sample)."""
     out = s.copy()
     P = s[PARAMETERS:]
     xs, records = 1, RECORDS
@@ -855,7 +878,92 @@ def fused_outer_functions(outer, trajectory, outer_period, period):
     return functions, float(offset), update.parameter_values, trajectory_parameters
 
 
-class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
+class BlockKernel(KernelRun, NoiseDraws, LeafSystem):
+    """What the kernels that run one block of samples per event share (`InnerLoopKernel`,
+    `CVLoopKernel`, `FaultRecoveryKernel`, `CarLoopKernel`): the kernel's float state,
+    inputs by name (noise, declared where a source draws it, zeros otherwise; or a command
+    read as it is), an update every `block` samples of `period` s half a sample after the
+    block's start that runs the kernel's `block_step(j, count, s, *inputs)` and hands the
+    state before and after it to the subclass's `_check(j, before, s)` (which raises where
+    a sample failed), `prime_samples` by the kernel's `prime(t, s, *inputs)`, and one
+    output port ``observables`` from its `observables_at(t, s)`. A subclass sets
+    `kernels`, `period` and `block`, then calls `_declare_block_kernel`. A plain
+    (float-only) LeafSystem: its kernels are compiled for floats; analysis, AutoDiffXd and
+    symbolic forms use the reference systems a kernel is made from."""
+
+    def _declare_block_kernel(self, name, default, inputs: dict, used, observed: int):
+        """Declare the state (`default`), the inputs of `inputs` (name -> (size per block,
+        entries per reference draw, `NoiseDraws`; the same two: an input read as it is),
+        in the kernel's argument order) that are in `used`, the update and the output
+        (`observed` entries); `name` the system's."""
+        unknown = set(used) - set(inputs)
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: no input {sorted(unknown)}")
+        self._state_index = self.DeclareDiscreteState(BasicVector(default))
+        self._declare_noise_draws([(size if n in used and size != step else 0, step)
+                                   for n, (size, step) in inputs.items()])
+        sizes = {n: size for n, (size, _) in inputs.items()}
+        self._zeros = {n: np.zeros(size) for n, size in sizes.items()}
+        self._ports = {n: self.DeclareVectorInputPort(n, size)
+                       for n, size in sizes.items() if n in used}
+        self._offset = 0.5 * self.period
+        self.DeclarePeriodicDiscreteUpdateEvent(self.block * self.period, self._offset,
+                                                self._update)
+        self.observables_port = self.DeclareVectorOutputPort(
+            "observables", observed, self._calc_observables,
+            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        self._declare_kernel_log(self.kernels.observables_at_times)
+        self.set_name(name)
+
+    @staticmethod
+    def _warm_up_calls(default, inputs: dict) -> list:
+        """The kernel's first calls (`cvdrake.kernels.warm_up`) with the simulation's
+        argument types: the state read-only, as a Context hands it; zero inputs."""
+        state = default.copy()
+        state.setflags(write=False)
+        zeros = tuple(np.zeros(size) for size, _ in inputs.values())
+        return [("prime", (0.0, state, *zeros)),
+                ("block_step", (0, 0, state, *zeros)),
+                ("observables_at", (0.0, state)),
+                ("observables_at_times", (np.zeros(1), state))]
+
+    def _state(self, context):
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _input(self, context, name):
+        port = self._ports.get(name)
+        return port.Eval(context) if port is not None else self._zeros[name]
+
+    def _inputs(self, context):
+        return tuple(self._input(context, name) for name in self._zeros)
+
+    def _update(self, context, discrete_state):
+        j = int(round((context.get_time() - self._offset) / (self.block * self.period)))
+        before = self._state(context)
+        self._log_until(context.get_time(), before)
+        draws = self._inputs(context)
+        s = self.kernels.block_step(j, self._samples_in(j), before,
+                                    *self._shifted(context, draws))
+        self._check(j, before, s)
+        self._keep_draws(discrete_state, draws)
+        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+
+    def prime_samples(self, root_context):
+        """Load the holds with their samples of the current state, like
+        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
+        ctx = self.GetMyMutableContextFromRoot(root_context)
+        self._log_reset()
+        draws = self._inputs(ctx)
+        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
+            ctx.get_time(), self._state(ctx), *draws))
+        self._prime_draws(ctx, draws)
+
+    def _calc_observables(self, context, output):
+        output.SetFromVector(self.kernels.observables_at(context.get_time(),
+                                                         self._state(context)))
+
+
+class InnerLoopKernel(BlockKernel):
     """A vehicle block with its class-C_R inner loop at `period` s (module doc); float-only:
     its kernels are compiled for floats, analysis uses the reference systems it is made
     from. `vehicle`: a `cvdrake.diagrams.vehicles.VehicleDiagram` (its core, allocation
@@ -1020,29 +1128,6 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         except NumbaError as err:
             raise FastEngineUnavailable(f"a kernel of the fast engine does not compile "
                                         f"({_first_line(err)})") from None
-        self._state_index = self.DeclareDiscreteState(BasicVector(default))
-        self._declare_noise_draws([
-            (6 * self.block if noise_samples is not None else 0, 6 * IPS_SAMPLES),
-            (3 * self.block if gyro_bias is not None else 0, 3 * IPS_SAMPLES),
-            (9 * updates if fused and ips_noise else 0, 9)])
-        self.noise_port = self.DeclareVectorInputPort("noise", 6 * self.block) \
-            if noise_samples is not None else None
-        self.command_port = self.DeclareVectorInputPort("command", 18) \
-            if has_outer and not fused else None
-        self.ips_noise_port = self.DeclareVectorInputPort("ips_noise", 9 * updates) \
-            if fused and ips_noise else None
-        self.bias_noise_port = self.DeclareVectorInputPort("gyro_bias_noise", 3 * self.block) \
-            if gyro_bias is not None else None
-        self._no_bias_noise = np.zeros(3 * self.block)
-        self._no_noise = np.zeros(6 * self.block)
-        self._no_command = np.zeros(18)
-        self._no_ips_noise = np.zeros(9 * updates)
-        if not fused:
-            # what sample 0 sees (after the outer loop's initialisation); each block keeps
-            # it for the next one
-            self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, 0.0, self._keep)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.block * self.period, 0.5 * self.period,
-                                                self._block)
         # everything it shows, in one port (one callback per instant; the Diagram around it
         # splits it into the named ports)
         self.layout = [("state", 18), ("thrust_torque", 4), ("torque", 3), ("lyapunov", 1)]
@@ -1060,11 +1145,22 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
             self.layout += [("estimate", 12), ("imu_attitude", 9), ("imu_truth", 9)]
         self.layout += list(zip(shown, shown_sizes))
         self._check_det = check_det
-        self.observables_port = self.DeclareVectorOutputPort(
-            "observables", sum(size for _, size in self.layout), self._calc_observables,
-            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-        self._declare_kernel_log(self.kernels.observables_at_times)
-        self.set_name("fast inner loop")
+        self._declare_block_kernel("fast inner loop", default, self._inputs_of(), {
+            name for name, used in (("noise", noise_samples is not None),
+                                    ("gyro_bias_noise", gyro_bias is not None),
+                                    ("command", has_outer and not fused),
+                                    ("ips_noise", fused and ips_noise)) if used},
+            sum(size for _, size in self.layout))
+        if not fused:
+            # what sample 0 sees (after the outer loop's initialisation); each block keeps
+            # it for the next one
+            self.DeclarePeriodicDiscreteUpdateEvent(_ONCE, 0.0, self._keep)
+
+    def _inputs_of(self) -> dict:
+        """The kernel's inputs in its argument order (`BlockKernel`): IMU noise, the gyro
+        bias's walk, the outer loop's held command (read as it is), IPS noise."""
+        return block_inputs(self.block, {"noise": "imu", "gyro_bias_noise": "gyro_bias",
+                                         "command": 18, "ips_noise": "ips"})
 
     def _warm_up(self, default):
         """Compile (or load from the cache) every kernel entry point now, with the argument
@@ -1072,61 +1168,23 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         holds no compilation."""
         state = default.copy()
         state.setflags(write=False)
-        noise, command = np.zeros(6 * self.block), np.zeros(18)
-        ips = np.zeros(9 * (self.block // IPS_SAMPLES))
-        white = np.zeros(3 * self.block)
-
-        warm_up(self.kernels, [("prime", (0.0, state, noise, command, ips)),
-                               ("block_step", (0, self.block, state, noise, white, command,
-                                               ips)),
-                               ("keep", (state, command)),
-                               ("observables_at", (0.0, state)),
-                               ("observables_at_times", (np.zeros(1), state))])
-
-    # --- inputs and state -------------------------------------------------------------
-    def _inputs(self, context):
-        noise = self.noise_port.Eval(context) if self.noise_port is not None \
-            else self._no_noise
-        command = self.command_port.Eval(context) if self.command_port is not None \
-            else self._no_command
-        return noise, command
-
-    def _state(self, context):
-        return context.get_discrete_state(self._state_index).get_value()
+        warm_up(self.kernels, self._warm_up_calls(default, self._inputs_of()) + [
+            ("keep", (state, np.zeros(18)))])
 
     def _keep(self, context, discrete_state):
-        _, command = self._inputs(context)
         self._log_until(context.get_time(), self._state(context))
         discrete_state.get_mutable_vector(self._state_index).set_value(
-            self.kernels.keep(self._state(context), command))
+            self.kernels.keep(self._state(context), self._input(context, "command")))
 
-    def _ips_noise(self, context):
-        return self.ips_noise_port.Eval(context) if self.ips_noise_port is not None \
-            else self._no_ips_noise
-
-    def _noise_draws(self, context):
-        """(IMU noise block, gyro bias white noise, IPS noise) as the inputs show them."""
-        noise, _ = self._inputs(context)
-        white = self.bias_noise_port.Eval(context) if self.bias_noise_port is not None \
-            else self._no_bias_noise
-        return noise, white, self._ips_noise(context)
-
-    def _block(self, context, discrete_state):
-        _, command = self._inputs(context)
-        j = int(round((context.get_time() - 0.5 * self.period) / (self.block * self.period)))
-        before = self._state(context)
-        self._log_until(context.get_time(), before)
-        draws = self._noise_draws(context)
-        noise, white, ips = self._shifted(context, draws)
-        s = self.kernels.block_step(j, self._samples_in(j), before, noise, white, command, ips)
-        failed = s[self._kept + self._kept_fields.offset("K_FAILED")]
+    def _check(self, j, before, s):
+        """Where a sample of block j stopped (`K_FAILED`): the law's own error at its det B
+        (`_check_law`), else the blow-up, the block's samples before it logged."""
+        failed = int(s[self._kept + self._kept_fields.offset("K_FAILED")])
         if failed < self.block:
             # the block's samples before the one that failed are the reference's
             self._log_until((j * self.block + failed) * self.period, s)
-            self._check_law(before, s, j, int(failed))
-            raise self._blow_up(s, j, int(failed))
-        self._keep_draws(discrete_state, draws)
-        discrete_state.get_mutable_vector(self._state_index).set_value(s)
+            self._check_law(before, s, j, failed)
+            raise self._blow_up(s, j, failed)
 
     def _record(self, s, k):
         size = self._sample.size()
@@ -1182,101 +1240,6 @@ class InnerLoopKernel(KernelRun, NoiseDraws, LeafSystem):
         last[self._sample["R_FILTER"]] = self._initial_filter
         s[self._parameters_at:] = self.parameters
         self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
-
-    def prime_samples(self, root_context):
-        """Load the holds with their values at the current state, like
-        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
-        ctx = self.GetMyMutableContextFromRoot(root_context)
-        _, command = self._inputs(ctx)
-        self._log_reset()
-        draws = self._noise_draws(ctx)  # the sources' first draws (`_shifted`)
-        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx), draws[0], command, draws[2]))
-        self._prime_draws(ctx, draws)
-
-    def _calc_observables(self, context, output):
-        output.SetFromVector(self.kernels.observables_at(context.get_time(),
-                                                         self._state(context)))
-
-
-class BlockKernel(KernelRun, NoiseDraws, LeafSystem):
-    """What the kernels that run one block of samples per event share (`CVLoopKernel`,
-    `FaultRecoveryKernel`): the kernel's float state, noise inputs by name (declared where
-    a source draws them, zeros otherwise), an update every `block` samples of `period` s
-    half a sample after the block's start that runs the kernel's `block_step(j, s,
-    *noise)` and hands the result to the subclass's `_check(j, s)` (which raises where a
-    sample failed), `prime_samples` by the kernel's `prime(t, s, *noise)`, and one output
-    port ``observables`` from its `observables_at(t, s)`. A subclass sets `kernels`,
-    `period` and `block`, then calls `_declare_block_kernel`. A plain (float-only)
-    LeafSystem: its kernels are compiled for floats; analysis, AutoDiffXd and symbolic
-    forms use the reference systems a kernel is made from."""
-
-    def _declare_block_kernel(self, name, default, noise_sizes: dict, noise, observed: int):
-        """Declare the state (`default`), the noise inputs of `noise_sizes` (name -> (size
-        per block, entries per reference draw, `NoiseDraws`), in the kernel's argument
-        order) that are in `noise`, the update and the output (`observed` entries); `name`
-        the system's."""
-        unknown = set(noise) - set(noise_sizes)
-        if unknown:
-            raise ValueError(f"{type(self).__name__}: no noise input {sorted(unknown)}")
-        self._state_index = self.DeclareDiscreteState(BasicVector(default))
-        self._declare_noise_draws([(size if n in noise else 0, step)
-                                   for n, (size, step) in noise_sizes.items()])
-        noise_sizes = {n: size for n, (size, _) in noise_sizes.items()}
-        self._zeros = {n: np.zeros(size) for n, size in noise_sizes.items()}
-        self._ports = {n: self.DeclareVectorInputPort(n, size)
-                       for n, size in noise_sizes.items() if n in noise}
-        self._offset = 0.5 * self.period
-        self.DeclarePeriodicDiscreteUpdateEvent(self.block * self.period, self._offset,
-                                                self._update)
-        self.observables_port = self.DeclareVectorOutputPort(
-            "observables", observed, self._calc_observables,
-            prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-        self._declare_kernel_log(self.kernels.observables_at_times)
-        self.set_name(name)
-
-    @staticmethod
-    def _warm_up_calls(default, noise_sizes: dict) -> list:
-        """The kernel's first calls (`cvdrake.kernels.warm_up`) with the simulation's
-        argument types: the state read-only, as a Context hands it; zero noise."""
-        state = default.copy()
-        state.setflags(write=False)
-        zeros = tuple(np.zeros(size) for size, _ in noise_sizes.values())
-        return [("prime", (0.0, state, *zeros)),
-                ("block_step", (0, 0, state, *zeros)),
-                ("observables_at", (0.0, state)),
-                ("observables_at_times", (np.zeros(1), state))]
-
-    def _state(self, context):
-        return context.get_discrete_state(self._state_index).get_value()
-
-    def _inputs(self, context):
-        return tuple(self._ports[name].Eval(context) if name in self._ports else zeros
-                     for name, zeros in self._zeros.items())
-
-    def _update(self, context, discrete_state):
-        j = int(round((context.get_time() - self._offset) / (self.block * self.period)))
-        self._log_until(context.get_time(), self._state(context))
-        draws = self._inputs(context)
-        s = self.kernels.block_step(j, self._samples_in(j), self._state(context),
-                                    *self._shifted(context, draws))
-        self._check(j, s)
-        self._keep_draws(discrete_state, draws)
-        discrete_state.get_mutable_vector(self._state_index).set_value(s)
-
-    def prime_samples(self, root_context):
-        """Load the holds with their samples of the current state, like
-        `cvdrake.diagrams.simulation.prime_sample_holds` does for ZeroOrderHolds."""
-        ctx = self.GetMyMutableContextFromRoot(root_context)
-        self._log_reset()
-        draws = self._inputs(ctx)
-        ctx.SetDiscreteState(self._state_index, self.kernels.prime(
-            ctx.get_time(), self._state(ctx), *draws))
-        self._prime_draws(ctx, draws)
-
-    def _calc_observables(self, context, output):
-        output.SetFromVector(self.kernels.observables_at(context.get_time(),
-                                                         self._state(context)))
 
 
 def export_observables(builder, kernel, hidden=()):

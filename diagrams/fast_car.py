@@ -439,7 +439,7 @@ class CarLoopKernel(BlockKernel):
         """The law's instant [s] of sample k of block j."""
         return (j * _BLOCK + k) * self.period + self.law_offset
 
-    def _check(self, j, s):
+    def _check(self, j, before, s):
         """The reference's checks, in its order, at the first sample the kernel flagged (the
         EKF's, then the law's guard, the decoupling matrix, the steering); a guard other
         than the one whose bounds the kernel holds (set after the build) at every sample

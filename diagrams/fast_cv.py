@@ -43,6 +43,7 @@ from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     BlockKernel,
     FastEngineUnavailable,
+    block_inputs,
     allocation_function,
     _first_line,
     export_observables,
@@ -441,10 +442,8 @@ class CVLoopKernel(BlockKernel):
         self._size = state.size()
         default = np.zeros(self._size)
         default[parameters_at:] = self._parameter_values
-        # (entries per block, per reference draw of 10 ms)
-        noise_sizes = {"imu_noise": (6 * _BLOCK, 6 * IPS_SAMPLES),
-                       "ips_noise": (9 * (_BLOCK // IPS_SAMPLES), 9),
-                       "motor_noise": (4 * _BLOCK, 4 * IPS_SAMPLES)}
+        noise_sizes = block_inputs(_BLOCK, {"imu_noise": "imu", "ips_noise": "ips",
+                                            "motor_noise": "motor_speeds"})
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         name = "cv_loop" if vehicle is None else f"cv_loop_{vehicle.vehicle_name}"
@@ -458,7 +457,7 @@ class CVLoopKernel(BlockKernel):
                                         ) from None
         self._declare_block_kernel("fast C_V loop", default, noise_sizes, noise, observed)
 
-    def _check(self, j, s):
+    def _check(self, j, before, s):
         """The reference law's checks, in its order (the guard, then the decoupling matrix,
         then the state after the sample finite), at the first sample the kernel flagged;
         with a guard other than the one whose bounds the kernel holds (set after the

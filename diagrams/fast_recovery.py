@@ -67,11 +67,9 @@ _BLOCK = fast.BLOCK  # samples per event
 _NL = 14  # the chapter-5 law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
 _SWITCH_STATE = 5  # zeta1, zeta2, their time, mode, switch time
 _KEPT = fast.kept_layout(_BLOCK // fast.IPS_SAMPLES)
-# the noise inputs in the kernel's argument order, by size
-# (entries per block, per reference draw of 10 ms)
-_NOISE_SIZES = {"noise": (6 * _BLOCK, 6 * fast.IPS_SAMPLES),
-                "motor_noise": (4 * _BLOCK, 4 * fast.IPS_SAMPLES),
-                "ips_noise": (9 * (_BLOCK // fast.IPS_SAMPLES), 9)}
+# the noise inputs in the kernel's argument order
+_NOISE_SIZES = fast.block_inputs(_BLOCK, {"noise": "imu", "motor_noise": "motor_speeds",
+                                          "ips_noise": "ips"})
 _DETECTOR_NUMBERS = ("THRESHOLD_AT", "PERSISTENCE_AT", "LATENCY_AT", "MODEL_STEP_AT",
                      "SPEED_PER_PWM_AT")
 
@@ -429,7 +427,7 @@ class FaultRecoveryKernel(BlockKernel):
         self._declare_block_kernel("fast recovery loop", default, _NOISE_SIZES, noise,
                                    total_observed)
 
-    def _check(self, j, s):
+    def _check(self, j, before, s):
         failed = int(s[self._kept + _KEPT.offset("K_FAILED")])
         if failed < _BLOCK:
             self._raise_at(s, j, failed)
