@@ -33,7 +33,8 @@ after an install, and the count of kernel modules it compiled.
 Start-up: the wall time of `python -m cvdrake_cli run attitude-flips --duration 0.01 ...`
 (and of `run car-circle --duration 0.1 ...`) in a subprocess, each run into a fresh output
 directory, after one uncounted run that warms the caches; and that of
-`python -c "import cvdrake.diagrams"`.
+`python -c "from cvdrake.diagrams import run"` (the package loads its modules on first
+use).
 """
 
 import argparse
@@ -299,8 +300,9 @@ def main():
                       fresh_out=True)
     print(f"CLI start-up of a cached car run: {car:.2f} s (the law's derivation included; "
           f"0.1 s simulated)")
-    imported = median_wall([sys.executable, "-c", "import cvdrake.diagrams"], repeats)
-    print(f"import cvdrake.diagrams alone: {imported:.3f} s")
+    imported = median_wall([sys.executable, "-c", "from cvdrake.diagrams import run"],
+                           repeats)
+    print(f"import of cvdrake.diagrams.run alone: {imported:.3f} s")
 
 
 if __name__ == "__main__":
