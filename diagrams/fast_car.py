@@ -57,7 +57,8 @@ from cvdrake.diagrams.fast import (
     observables_at_times,  # log rows
     BLOCK,
 )
-from cvdrake.diagrams.fast_law import coordinate_kernel, guard_constants, law_kernel
+from cvdrake.diagrams.fast_law import (coordinate_kernel, guard_constants, guard_disagreement,
+                                       kernel_guard, law_kernel)
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["CarLoopKernel", "SampledCarLoop"]
@@ -380,8 +381,7 @@ class CarLoopKernel(BlockKernel):
         self._inputs_size = m
         # a guard with bounds is checked in the kernel, any other one (or one set later)
         # sample by sample here
-        self._kernel_guard = controller.guard if getattr(controller.guard, "bounds", None) \
-            is not None else None
+        self._kernel_guard = kernel_guard(controller)
         ekf_constants = {}
         if ekf is not None:
             ekf_constants = {
@@ -465,9 +465,7 @@ class CarLoopKernel(BlockKernel):
                 self._raise_at(t, s, guard, law_input, t)
             self._raise_at(t, s, self._control_failure, s, t)
         self._log_until(t, s)
-        raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that the "
-                           "reference's checks pass: the law's guard's bounds disagree with "
-                           "the guard")
+        raise guard_disagreement(t)
 
     def _raise_at(self, t, s, check, *args):
         """`check(*args)`; a failure is the reference's at its instant t [s], the log kept

@@ -57,7 +57,8 @@ from cvdrake.diagrams.fast import (
     BLOCK,
     IPS_SAMPLES,
 )
-from cvdrake.diagrams.fast_law import coordinate_kernel, guard_constants, law_kernel
+from cvdrake.diagrams.fast_law import (coordinate_kernel, guard_constants, guard_disagreement,
+                                       kernel_guard, law_kernel)
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["CVLoopKernel", "SampledCVLoop", "check_law_sample"]
@@ -416,8 +417,7 @@ class CVLoopKernel(BlockKernel):
                          "REC": rec, "NX": nx, **record}
         # a guard with bounds is checked in the kernel, any other one (or one set later)
         # sample by sample here
-        bounds = getattr(controller.guard, "bounds", None)
-        self._kernel_guard = controller.guard if bounds is not None else None
+        self._kernel_guard = kernel_guard(controller)
         guards = guard_constants(controller)
         core_sizes = [len(core.outputs[n]) for n in out_names]
         self.layout = [("state", 18), ("extended", _NL), ("transformed", total),
@@ -482,9 +482,7 @@ class CVLoopKernel(BlockKernel):
         if in_kernel:
             t = (j * _BLOCK + first) * self.period
             self._log_until(t, s)
-            raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that the "
-                               "law's own checks pass: its guard's bounds disagree with the "
-                               "guard")
+            raise guard_disagreement(t)
 
     def _blow_up(self, s, j, k) -> BlowUp:
         """Sample k of block j came out non-finite (`kernel_blow_up`: the block's samples

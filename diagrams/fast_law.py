@@ -17,7 +17,8 @@ from cvdrake.sampled import SOURCES
 from cvdrake.tfl import Reference
 from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line
 
-__all__ = ["law_kernel", "coordinate_kernel", "guard_constants"]
+__all__ = ["law_kernel", "coordinate_kernel", "guard_constants", "kernel_guard",
+           "guard_disagreement"]
 
 
 # The law's algorithm is `cvdrake.sampled.tfl_command` (with `matmul`, `lu_solve`, `wrap`),
@@ -82,3 +83,18 @@ def guard_constants(controller) -> dict:
             "GUARD_INDEX": np.array([i for i, _ in bounds] or [0], float),
             "GUARD_LO": np.array([lo for _, (lo, _) in bounds] or [0.0], float),
             "GUARD_HI": np.array([hi for _, (_, hi) in bounds] or [0.0], float)}
+
+
+def kernel_guard(controller):
+    """The guard whose bounds a kernel holds (`guard_constants`): the `TFLController`'s
+    where it has `bounds`, else None (any other guard, or one set after the build, is
+    checked in Python sample by sample)."""
+    guard = controller.guard
+    return guard if getattr(guard, "bounds", None) is not None else None
+
+
+def guard_disagreement(t: float, law: str = "the law's") -> RuntimeError:
+    """The error of a sample at t [s] that a kernel stopped and whose reference checks
+    (`law`'s own) pass: the guard's bounds the kernel holds disagree with the guard."""
+    return RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that {law} own "
+                        "checks pass: its guard's bounds disagree with the guard")

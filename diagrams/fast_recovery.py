@@ -58,7 +58,8 @@ from cvdrake.diagrams.fast import (
     sample_substeps,
     vehicle_functions,
 )
-from cvdrake.diagrams.fast_law import coordinate_kernel, guard_constants, law_kernel
+from cvdrake.diagrams.fast_law import (coordinate_kernel, guard_constants, guard_disagreement,
+                                       law_kernel)
 from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["FaultRecoveryKernel", "SampledFaultRecovery"]
@@ -451,9 +452,7 @@ class FaultRecoveryKernel(BlockKernel):
         at = 1 + (k + 1) * self._nc
         if not np.all(np.isfinite(s[at:at + self._nc])):
             raise self._blow_up(s, j, k)
-        raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s that the "
-                           "chapter-5 law's own checks pass: its guard's bounds disagree "
-                           "with the guard")
+        raise guard_disagreement(t, "the chapter-5 law's")
 
     def _blow_up(self, s, j, k) -> BlowUp:
         """Sample k of block j came out non-finite (`kernel_blow_up`)."""
