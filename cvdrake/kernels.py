@@ -25,6 +25,9 @@ and a node met before is recognised by `EqualTo`, immediate for the same node.
 
 from __future__ import annotations
 
+import ast
+import builtins
+import functools
 import hashlib
 import importlib.util
 import inspect
@@ -295,7 +298,8 @@ _HEADER = "import math\n\nimport numpy as np\nfrom numba import njit\n\n"
 _LOADED = {}
 
 
-def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None):
+def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None, *,
+                  specialise: bool = True):
     """A module of numba-compiled functions (module doc).
 
     `functions`: (function name, expressions, variables) triples for `function_source`;
@@ -306,7 +310,14 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
     compiled code); `imports`: function name -> a module made by `kernel_module` that
     holds it, called from this one as compiled there (a large formula is compiled once,
     not once per module that calls it). Returns the imported module; the same source in
-    the same process returns the same module."""
+    the same process returns the same module.
+
+    `specialise=False`: the glue is compiled once for every structure (`SharedGlue`): the
+    generated functions and the constants are its arguments, not its globals, so another
+    formula or another layout compiles only the formulas not met before. Returns the
+    glue bound to them (`BoundGlue`)."""
+    if not specialise:
+        return _bound_glue(name, functions, glue, constants or {}, imports or {})
     imports = dict(imports or {})
     for fname, module in imports.items():
         if _LOADED.get(module.__name__) is not module or not hasattr(module, fname):
@@ -414,10 +425,28 @@ _JIT = "\n\n@njit(cache=True, error_model=\"numpy\")\n"
 def _module(name: str, source: str):
     """The module of `source`, written to the kernel cache under a name made from `name`
     and a hash of the source, and imported (once per process)."""
-    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-    module_name = f"cvdrake_kernel_{name}_{digest}"
+    module_name = _write_module(name, source)
     if module_name in _LOADED:
         return _LOADED[module_name]
+    path = kernel_cache_dir() / f"{module_name}.py"
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except FileNotFoundError:  # pruned by another process just now: write it again
+        write_atomically(path, source)
+        spec.loader.exec_module(module)
+    _LOADED[module_name] = module
+    return module
+
+
+def _write_module(name: str, source: str) -> str:
+    """The module name of `source` (`_module`), its file written to the kernel cache
+    where it is not there yet (not in this process: it was written then)."""
+    module_name = f"cvdrake_kernel_{name}_{hashlib.sha256(source.encode()).hexdigest()[:16]}"
+    if module_name in _LOADED:
+        return module_name
     directory = kernel_cache_dir()
     path = directory / f"{module_name}.py"
     try:
@@ -429,16 +458,7 @@ def _module(name: str, source: str):
         if not _PRUNED:  # the cache grew: bound it, once per process
             _PRUNED.append(True)
             prune_cache(directory, cache_limit_bytes(), keep=frozenset(_LOADED) | {module_name})
-    spec = importlib.util.spec_from_file_location(module_name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[module_name] = module
-    try:
-        spec.loader.exec_module(module)
-    except FileNotFoundError:  # pruned by another process just now: write it again
-        write_atomically(path, source)
-        spec.loader.exec_module(module)
-    _LOADED[module_name] = module
-    return module
+    return module_name
 
 
 def _stored(path: Path) -> str | None:
@@ -465,7 +485,8 @@ def first_calls(call):
     except Exception as err:  # noqa: BLE001 - only numba's cache reader's failures are retried
         if not _raised_by_numba_cache(err):
             raise
-    for module_name in list(_LOADED):
+    made = set(_LOADED) | {n for n in sys.modules if n.startswith("cvdrake_kernel_")}
+    for module_name in made:
         for path in (kernel_cache_dir() / "__pycache__").glob(f"{module_name}.*.nb[ic]"):
             try:
                 path.unlink()
@@ -511,6 +532,213 @@ def write_atomically(path: Path, text: str):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+FORMULA_SIGNATURE = "float64[::1](float64[::1])"
+"""The one signature of every generated function (a float vector in, a float vector out),
+so that a tuple of them is a tuple of one first-class function type."""
+_SHARED_JIT = f"\n\n@njit({FORMULA_SIGNATURE!r}, cache=True, error_model=\"numpy\")\n"
+_ARGS = ("F_", "I_", "X_")  # the shared glue's leading arguments: formulas, ints, floats
+
+
+class SharedGlue:
+    """Glue sources rewritten to take what they would read as globals as arguments: each
+    function gains the leading arguments (F_, I_, X_), the generated functions it calls
+    by name are F_[k] (a tuple of first-class functions, `FORMULA_SIGNATURE`), the
+    constants it reads are I_[k] (ints and flags) or X_[k] (floats), and its calls to the
+    other glue functions pass the three on. `formulas` and `constants` name the slots in
+    their order; the rewritten source depends only on the glue and on which constants
+    are floats, so every structure of a kernel family shares its compiled code."""
+
+    def __init__(self, sources, floats):
+        trees = [ast.parse(source) for source in sources]
+        glue = {node.name for tree in trees for node in tree.body
+                if isinstance(node, ast.FunctionDef)}
+        known = set(dir(builtins)) | glue | {"np", "math"}
+        called, read = set(), set()
+        for tree in trees:
+            for fn in tree.body:
+                local = _locals(fn)
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+                        if node.func.id not in known and node.func.id not in local:
+                            called.add(node.func.id)
+                    elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load):
+                        if node.id not in known and node.id not in local:
+                            read.add(node.id)
+        self.formulas = tuple(sorted(called))
+        read -= called
+        self.ints = tuple(sorted(n for n in read if n not in floats))
+        self.floats = tuple(sorted(n for n in read if n in floats))
+        slots = {**{n: ("F_", k) for k, n in enumerate(self.formulas)},
+                 **{n: ("I_", k) for k, n in enumerate(self.ints)},
+                 **{n: ("X_", k) for k, n in enumerate(self.floats)}}
+        for tree in trees:
+            for fn in tree.body:
+                _Rewrite(glue, slots, _locals(fn)).visit(fn)
+                fn.args.args[:0] = [ast.arg(a) for a in _ARGS]
+        self.sources = tuple(ast.unparse(tree) + "\n" for tree in trees)
+        self.glue = tuple(sorted(glue))
+
+    def arguments(self, formulas: dict, constants: dict):
+        """(F_, I_, X_) for the generated functions `formulas` (name -> function of
+        `FORMULA_SIGNATURE`; a slot the structure has no function for gets one that is
+        never called) and the `constants` (name -> number)."""
+        missing = [n for n in self.ints + self.floats if n not in constants]
+        if missing:
+            raise ValueError(f"kernel_module: the glue reads {', '.join(missing)}, which "
+                             "the constants lack")
+        absent = None
+        table = []
+        for n in self.formulas:
+            if n not in formulas:
+                absent = absent or _absent_formula()
+                table.append(absent)
+            else:
+                table.append(formulas[n])
+        ints = np.array([int(constants[n]) for n in self.ints], dtype=np.int64)
+        floats = np.array([float(constants[n]) for n in self.floats])
+        return tuple(table), ints, floats
+
+
+def _locals(fn) -> set:
+    """The names a glue function binds itself: its arguments and what it assigns."""
+    names = {a.arg for a in fn.args.args}
+    for node in ast.walk(fn):
+        if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            names.add(node.id)
+    return names
+
+
+class _Rewrite(ast.NodeTransformer):
+    """Rewrites one glue function (`SharedGlue`): calls of the other glue functions pass
+    (F_, I_, X_) on; a global it reads that has a slot becomes that slot."""
+
+    def __init__(self, glue, slots, local):
+        self.glue, self.slots, self.local = glue, slots, local
+
+    def visit_Call(self, node):
+        self.generic_visit(node)
+        if isinstance(node.func, ast.Name) and node.func.id in self.glue \
+                and node.func.id not in self.local:
+            node.args[:0] = [ast.Name(a, ast.Load()) for a in _ARGS]
+        return node
+
+    def visit_Name(self, node):
+        slot = self.slots.get(node.id)
+        if slot is None or node.id in self.local or not isinstance(node.ctx, ast.Load):
+            return node
+        return ast.copy_location(ast.Subscript(ast.Name(slot[0], ast.Load()),
+                                               ast.Constant(slot[1]), ast.Load()), node)
+
+
+class BoundGlue:
+    """A shared glue module bound to one structure: each glue function under its name
+    with the structure's (F_, I_, X_) given, each generated function under its own."""
+
+    def __init__(self, module, shared: SharedGlue, arguments, formulas: dict):
+        self.module = module
+        self.arguments = arguments
+        for n in shared.glue:
+            setattr(self, n, functools.partial(getattr(module, n), *arguments))
+        for n, fn in formulas.items():
+            setattr(self, n, fn)
+
+
+def _absent_formula():
+    """The function a structure without some generated function binds in its slot."""
+    source = "def absent(x):\n    return np.empty(0)\n"
+    return _module("f_absent", _HEADER + _SHARED_JIT + source).absent
+
+
+def _bound_glue(name, functions, glue, constants, imports):
+    if imports:
+        raise ValueError("kernel_module: shared glue takes its generated functions as "
+                         "`functions`")
+    import warnings
+
+    # numba's first-class functions (the formula slots) work as documented; it calls them
+    # experimental at every compile
+    warnings.filterwarnings("ignore", "First-class function type feature is experimental")
+    sources = glue if all(isinstance(g, str) for g in glue) else glue_sources(glue)
+    floats = {n for n, v in constants.items() if isinstance(v, (float, np.floating))}
+    for n, v in constants.items():
+        if not isinstance(v, (bool, int, float, np.integer, np.floating)):
+            raise ValueError(f"kernel_module: shared glue takes numbers as constants, not "
+                             f"{n} = {v!r}")
+        _literal(v)  # finite
+    shared = SharedGlue(sources, floats)
+    pending = []
+    for fname, expressions, variables in functions:
+        source = function_source(fname, expressions, variables)
+        pending.append((f"f_{fname}", _HEADER + _SHARED_JIT + source, fname, len(source)))
+    formulas = _compile_shared_formulas(pending)
+    module = _module(name, _HEADER + "".join(_JIT + s + "\n" for s in shared.sources))
+    return BoundGlue(module, shared, shared.arguments(formulas, constants), formulas)
+
+
+def _compile_shared_formulas(pending) -> dict:
+    """Import the generated modules `pending` ((module name, source, function name,
+    source length)); their functions compile at import (an explicit signature). Where
+    numba's cache holds none of several yet and a second core is there, a helper process
+    compiles about half of them (`_compile_formulas`). Returns function name ->
+    function."""
+    from numba.core import config
+
+    paths = {}
+    for module_name, source, fname, _ in pending:
+        paths[fname] = _write_module(module_name, source)
+    try:
+        cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
+                  if n.endswith(".nbi")]
+    except FileNotFoundError:
+        cached = []
+    todo = [item for item in pending if paths[item[2]] not in _LOADED
+            and not any(n.startswith(f"{paths[item[2]]}.{item[2]}-") for n in cached)]
+    theirs, helper = [], None
+    if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
+        todo.sort(key=lambda item: -item[3])
+        loads = [0, 0]
+        for item in todo:
+            side = 0 if loads[0] <= loads[1] else 1
+            if side:
+                theirs.append(item)
+            loads[side] += item[3]
+        helper = _start_import_helper([paths[item[2]] for item in theirs])
+        if helper is None:
+            theirs = []
+    later = {item[2] for item in theirs}
+    out = {}
+    with np.errstate(all="ignore"):
+        for module_name, source, fname, _ in pending:
+            if fname not in later:
+                out[fname] = getattr(first_calls(lambda: _module(module_name, source)), fname)
+        if helper is not None:
+            _finish(helper)
+            for module_name, source, fname, _ in theirs:
+                out[fname] = getattr(first_calls(lambda: _module(module_name, source)),
+                                     fname)
+    return out
+
+
+_IMPORT_HELPER = """
+import importlib, sys
+sys.path.insert(0, sys.argv[1])
+for module_name in sys.argv[2:]:
+    importlib.import_module(module_name)
+"""
+
+
+def _start_import_helper(module_names):
+    """A process importing (so compiling) the generated modules `module_names`."""
+    import subprocess
+
+    try:
+        return subprocess.Popen([sys.executable, "-c", _IMPORT_HELPER,
+                                 str(kernel_cache_dir()), *module_names],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
 
 
 def glue_sources(functions) -> tuple:

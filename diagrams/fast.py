@@ -1111,9 +1111,8 @@ class InnerLoopKernel(BlockKernel):
                      "HAS_NOISE": noise_samples is not None,
                      "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
         try:
-            self.kernels = kernel_module(
-                f"inner_loop_{vehicle.vehicle_name.replace('-', '_')}", functions,
-                _GLUE_SOURCES, constants)
+            self.kernels = kernel_module("inner_loop", functions, _GLUE_SOURCES, constants,
+                                         specialise=False)
         except (OSError, RuntimeError, ValueError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None

@@ -285,3 +285,53 @@ def test_the_formulas_of_a_kernel_compile_on_two_cores_each_once(tmp_path):
         assert list(tmp_path.glob(f"__pycache__/cvdrake_kernel_f_f{k}_*.f{k}-*.nbi"))
     again = run()
     assert again["here"] == [] and again["out"] == first["out"]
+
+
+# glue for the shared mode: `rate` is both a glue function and a local name of `scaled`
+def rate(x):
+    return SCALE * f(x)
+
+
+def scaled(x):
+    rate = 2.0
+    out = f(x) * rate
+    if USE_RATE:
+        out = out + rate_of(x)
+    return out
+
+
+def rate_of(x):
+    return rate(x) + OFFSET
+
+
+def test_shared_glue_is_compiled_once_for_every_formula_and_constant(tmp_path, monkeypatch):
+    """Two structures (another formula, other constants): the same glue module, whose
+    answers are the specialised module's; the second adds only its formula."""
+    from cvdrake.kernels import loaded_kernels
+
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
+    x, y = Variable("x"), Variable("y")
+    point = np.array([0.3, -0.7])
+    structures = [([sin(x) * y, x + y], {"SCALE": 3.0, "OFFSET": 0.5, "USE_RATE": 1}),
+                  ([cos(x), x * y, y], {"SCALE": -1.5, "OFFSET": 2.0, "USE_RATE": 0})]
+    made = []
+    for formula, constants in structures:
+        before = loaded_kernels()
+        shared = kernel_module("shared_test", [("f", formula, [x, y])],
+                               [rate, scaled, rate_of], constants, specialise=False)
+        made.append(loaded_kernels() - before)
+        plain = kernel_module("plain_test", [("f", formula, [x, y])],
+                              [rate, scaled, rate_of], constants)
+        for name in ("rate", "scaled", "rate_of"):
+            np.testing.assert_array_equal(getattr(shared, name)(point),
+                                          getattr(plain, name)(point))
+    assert any("shared_test" in m for m in made[0])
+    assert [m.split("_")[2] for m in made[1]] == ["f"]  # only the new formula's module
+
+
+def test_shared_glue_names_a_constant_it_reads_and_is_not_given(tmp_path, monkeypatch):
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
+    x = Variable("x")
+    with pytest.raises(ValueError, match="OFFSET, SCALE, USE_RATE.*constants lack"):
+        kernel_module("shared_test", [("f", [x], [x])], [rate, scaled, rate_of], {},
+                      specialise=False)
