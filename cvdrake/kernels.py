@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ast
 import builtins
+import copy
 import functools
 import hashlib
 import importlib.util
@@ -42,7 +43,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
-__all__ = ["function_source", "kernel_module", "kernel_cache_dir", "glue_sources",
+__all__ = ["function_source", "kernel_module", "formula_module", "SharedGlue", "BoundGlue",
+           "FORMULA_SIGNATURE", "kernel_cache_dir", "glue_sources",
            "first_calls", "warm_up", "loaded_kernels", "prune_cache", "cache_limit_bytes",
            "CACHE_LIMIT_MB", "ExpressionWriter"]
 
@@ -545,12 +547,15 @@ class SharedGlue:
     """Glue sources rewritten to take what they would read as globals as arguments: each
     function gains the leading arguments (F_, I_, X_), the generated functions it calls
     by name are F_[k] (a tuple of first-class functions, `FORMULA_SIGNATURE`), the
-    constants it reads are I_[k] (ints and flags) or X_[k] (floats), and its calls to the
-    other glue functions pass the three on. `formulas` and `constants` name the slots in
-    their order; the rewritten source depends only on the glue and on which constants
-    are floats, so every structure of a kernel family shares its compiled code."""
+    constants it reads are I_[k] (ints and flags), X_[k] (floats) or X_[I_[k]:I_[k + 1]]
+    (float arrays, after the floats; reshaped to I_[k + 2], ... where they have more than
+    one dimension: `arrays` name -> number of dimensions), and its calls to the other glue functions pass the
+    three on. `formulas`, `ints`, `floats` and `arrays` name the slots in their order;
+    the rewritten source depends only on the glue and on which constants are floats and
+    arrays, so every structure of a kernel family shares its compiled code."""
 
-    def __init__(self, sources, floats):
+    def __init__(self, sources, floats=frozenset(), arrays=None):
+        arrays = arrays or {}
         trees = [ast.parse(source) for source in sources]
         glue = {node.name for tree in trees for node in tree.body
                 if isinstance(node, ast.FunctionDef)}
@@ -568,11 +573,23 @@ class SharedGlue:
                             read.add(node.id)
         self.formulas = tuple(sorted(called))
         read -= called
-        self.ints = tuple(sorted(n for n in read if n not in floats))
-        self.floats = tuple(sorted(n for n in read if n in floats))
-        slots = {**{n: ("F_", k) for k, n in enumerate(self.formulas)},
-                 **{n: ("I_", k) for k, n in enumerate(self.ints)},
-                 **{n: ("X_", k) for k, n in enumerate(self.floats)}}
+        self.arrays = tuple(sorted(read & set(arrays)))
+        self.floats = tuple(sorted(read & set(floats) - set(arrays)))  # arrays: name -> ndim
+        self.ints = tuple(sorted(read - set(floats) - set(arrays)))
+        slots = {**{n: ast.Subscript(ast.Name("F_", ast.Load()), ast.Constant(k), ast.Load())
+                    for k, n in enumerate(self.formulas)},
+                 **{n: _slot("I_", k) for k, n in enumerate(self.ints)},
+                 **{n: _slot("X_", k) for k, n in enumerate(self.floats)}}
+        at = len(self.ints)
+        self.ndim = {n: int(arrays[n]) for n in self.arrays}
+        for n in self.arrays:  # its bounds in X_ and its shape are I_ after the ints
+            slot = ast.Subscript(ast.Name("X_", ast.Load()), ast.Slice(
+                _slot("I_", at), _slot("I_", at + 1)), ast.Load())
+            if self.ndim[n] != 1:
+                slot = ast.Call(ast.Attribute(slot, "reshape", ast.Load()), [ast.Tuple(
+                    [_slot("I_", at + 2 + d) for d in range(self.ndim[n])], ast.Load())], [])
+            slots[n] = slot
+            at += 2 + (self.ndim[n] if self.ndim[n] != 1 else 0)
         for tree in trees:
             for fn in tree.body:
                 _Rewrite(glue, slots, _locals(fn)).visit(fn)
@@ -583,22 +600,27 @@ class SharedGlue:
     def arguments(self, formulas: dict, constants: dict):
         """(F_, I_, X_) for the generated functions `formulas` (name -> function of
         `FORMULA_SIGNATURE`; a slot the structure has no function for gets one that is
-        never called) and the `constants` (name -> number)."""
-        missing = [n for n in self.ints + self.floats if n not in constants]
+        never called) and the `constants` (name -> number or float array)."""
+        missing = [n for n in self.ints + self.floats + self.arrays if n not in constants]
         if missing:
             raise ValueError(f"kernel_module: the glue reads {', '.join(missing)}, which "
                              "the constants lack")
-        absent = None
-        table = []
-        for n in self.formulas:
-            if n not in formulas:
-                absent = absent or _absent_formula()
-                table.append(absent)
-            else:
-                table.append(formulas[n])
-        ints = np.array([int(constants[n]) for n in self.ints], dtype=np.int64)
-        floats = np.array([float(constants[n]) for n in self.floats])
-        return tuple(table), ints, floats
+        table = [formulas[n] if n in formulas else _absent_formula() for n in self.formulas]
+        ints = [int(constants[n]) for n in self.ints]
+        floats = [float(constants[n]) for n in self.floats]
+        for n in self.arrays:
+            values = np.asarray(constants[n], dtype=float)
+            if values.ndim != self.ndim[n]:
+                raise ValueError(f"kernel_module: the constant {n} has {values.ndim} "
+                                 f"dimensions, the glue was made for {self.ndim[n]}")
+            ints += [len(floats), len(floats) + values.size]
+            ints += list(values.shape) if values.ndim != 1 else []
+            floats += values.ravel().tolist()
+        return tuple(table), np.array(ints, dtype=np.int64), np.array(floats)
+
+
+def _slot(name: str, k: int):
+    return ast.Subscript(ast.Name(name, ast.Load()), ast.Constant(k), ast.Load())
 
 
 def _locals(fn) -> set:
@@ -628,8 +650,7 @@ class _Rewrite(ast.NodeTransformer):
         slot = self.slots.get(node.id)
         if slot is None or node.id in self.local or not isinstance(node.ctx, ast.Load):
             return node
-        return ast.copy_location(ast.Subscript(ast.Name(slot[0], ast.Load()),
-                                               ast.Constant(slot[1]), ast.Load()), node)
+        return ast.copy_location(copy.deepcopy(slot), node)
 
 
 class BoundGlue:
@@ -645,6 +666,12 @@ class BoundGlue:
             setattr(self, n, fn)
 
 
+def formula_module(name: str, source: str):
+    """The module of the generated function `source` (`def f(x): ... return out`, numba
+    ready), compiled now with `FORMULA_SIGNATURE`: shared glue takes it from `imports`."""
+    return first_calls(lambda: _module(name, _HEADER + _SHARED_JIT + source))
+
+
 def _absent_formula():
     """The function a structure without some generated function binds in its slot."""
     source = "def absent(x):\n    return np.empty(0)\n"
@@ -652,9 +679,14 @@ def _absent_formula():
 
 
 def _bound_glue(name, functions, glue, constants, imports):
-    if imports:
-        raise ValueError("kernel_module: shared glue takes its generated functions as "
-                         "`functions`")
+    from numba.core import config
+
+    for fname, module in imports.items():
+        fn = getattr(module, fname, None) if _LOADED.get(module.__name__) is module else None
+        if fn is None or not (config.DISABLE_JIT or len(getattr(fn, "signatures", ())) == 1
+                              and not fn._can_compile):
+            raise ValueError(f"kernel_module: shared glue imports {fname} only from a module "
+                             "made by formula_module in this process")
     import warnings
 
     # numba's first-class functions (the formula slots) work as documented; it calls them
@@ -662,17 +694,17 @@ def _bound_glue(name, functions, glue, constants, imports):
     warnings.filterwarnings("ignore", "First-class function type feature is experimental")
     sources = glue if all(isinstance(g, str) for g in glue) else glue_sources(glue)
     floats = {n for n, v in constants.items() if isinstance(v, (float, np.floating))}
-    for n, v in constants.items():
-        if not isinstance(v, (bool, int, float, np.integer, np.floating)):
-            raise ValueError(f"kernel_module: shared glue takes numbers as constants, not "
-                             f"{n} = {v!r}")
+    arrays = {n: np.ndim(v) for n, v in constants.items()
+              if not isinstance(v, (bool, int, float, np.integer, np.floating))}
+    for v in constants.values():
         _literal(v)  # finite
-    shared = SharedGlue(sources, floats)
+    shared = SharedGlue(sources, floats, arrays)
     pending = []
     for fname, expressions, variables in functions:
         source = function_source(fname, expressions, variables)
         pending.append((f"f_{fname}", _HEADER + _SHARED_JIT + source, fname, len(source)))
-    formulas = _compile_shared_formulas(pending)
+    formulas = {**_compile_shared_formulas(pending),
+                **{fname: getattr(module, fname) for fname, module in imports.items()}}
     module = _module(name, _HEADER + "".join(_JIT + s + "\n" for s in shared.sources))
     return BoundGlue(module, shared, shared.arguments(formulas, constants), formulas)
 

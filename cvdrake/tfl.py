@@ -44,10 +44,9 @@ from cvdrake import kernels as _kernels
 from cvdrake.compiled import (compile_expressions, function_from_source,
                               lift_numeric_parameters)
 from cvdrake.kernels import (
-    first_calls,
+    formula_module,
     function_source,
     kernel_cache_dir,
-    kernel_module,
     write_atomically,
 )
 from cvdrake.paths import CoordinateKernel, TangentialOutput
@@ -515,13 +514,11 @@ class TransverseFeedbackLinearization:
         faster for chapter 4's formulas, at a first compilation of seconds. Returns whether
         it could (with an unusable kernel cache the Python code stays)."""
         try:
-            module = kernel_module("tfl", glue=[self.kernel_source])
+            module = formula_module("tfl", self.kernel_source)  # compiled or loaded now
             fn = module.tfl_all
-            with np.errstate(all="ignore"):
-                first_calls(lambda: fn(np.zeros(len(self.variables))))  # compile or load now
         except (OSError, RuntimeError, ValueError):
             return False
-        self._all = lambda values: fn(np.asarray(values, dtype=float))
+        self._all = lambda values: fn(np.ascontiguousarray(values, dtype=float))
         self.kernel = module
         return True
 

@@ -427,7 +427,7 @@ class CarLoopKernel(BlockKernel):
         try:
             self.kernels = kernel_module(
                 "car_loop", functions, law_glue + coordinates.glue + _GLUE_SOURCES, constants,
-                law_imports)
+                law_imports, specialise=False)
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"

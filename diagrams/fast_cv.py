@@ -446,11 +446,10 @@ class CVLoopKernel(BlockKernel):
                                             "motor_noise": "motor_speeds"})
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
-        name = "cv_loop" if vehicle is None else f"cv_loop_{vehicle.vehicle_name}"
         try:
-            self.kernels = kernel_module(name.replace("-", "_"), functions,
+            self.kernels = kernel_module("cv_loop", functions,
                                          law_glue + coordinates.glue + _GLUE_SOURCES, constants,
-                                         law_imports)
+                                         law_imports, specialise=False)
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
