@@ -16,7 +16,12 @@ formulas are the one source of truth. This module turns them into code:
   `NUMBA_DISABLE_JIT=1` the same modules run as plain Python (slowly). The cache is
   bounded (`CVDRAKE_KERNEL_CACHE_MB`, default 512): a process that adds to it first
   removes the modules used least recently beyond the bound (`prune_cache`), never one used
-  in the last hour.
+  in the last hour;
+* `kernel_module(..., specialise=False)`: shared glue (`SharedGlue`, `BoundGlue`), one
+  compiled module per kernel family rather than per structure: the glue takes the
+  generated functions (first-class functions of one signature, `FORMULA_SIGNATURE`) and
+  the constants as arguments, so a structure met for the first time compiles only its
+  new formulas (each in a module of its own, shared by every kernel that uses it).
 
 The walk is linear in the number of distinct nodes: pydrake shares nodes (a formula built
 from Jets shares its subexpressions many times over, its tree can be 1e6 times its graph),
@@ -27,7 +32,6 @@ from __future__ import annotations
 
 import ast
 import builtins
-import copy
 import functools
 import hashlib
 import importlib.util
@@ -301,7 +305,7 @@ _LOADED = {}
 
 
 def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None, *,
-                  specialise: bool = True):
+                  specialise: bool = True, structure=()):
     """A module of numba-compiled functions (module doc).
 
     `functions`: (function name, expressions, variables) triples for `function_source`;
@@ -316,10 +320,13 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
 
     `specialise=False`: the glue is compiled once for every structure (`SharedGlue`): the
     generated functions and the constants are its arguments, not its globals, so another
-    formula or another layout compiles only the formulas not met before. Returns the
-    glue bound to them (`BoundGlue`)."""
+    formula or another layout compiles only the formulas not met before; the constants
+    named in `structure` stay globals (a branch they select is compiled only where it is
+    taken: one module per combination of their values). Returns the glue bound to them
+    (`BoundGlue`)."""
     if not specialise:
-        return _bound_glue(name, functions, glue, constants or {}, imports or {})
+        return _bound_glue(name, functions, glue, constants or {}, imports or {},
+                           tuple(structure))
     imports = dict(imports or {})
     for fname, module in imports.items():
         if _LOADED.get(module.__name__) is not module or not hasattr(module, fname):
@@ -538,28 +545,30 @@ def write_atomically(path: Path, text: str):
 
 FORMULA_SIGNATURE = "float64[::1](float64[::1])"
 """The one signature of every generated function (a float vector in, a float vector out),
-so that a tuple of them is a tuple of one first-class function type."""
+so that shared glue calls any of them as one first-class function type."""
 _SHARED_JIT = f"\n\n@njit({FORMULA_SIGNATURE!r}, cache=True, error_model=\"numpy\")\n"
-_ARGS = ("F_", "I_", "X_")  # the shared glue's leading arguments: formulas, ints, floats
+_ARGS = ("I_", "X_")  # the shared glue's leading arguments: ints, floats
 
 
 class SharedGlue:
     """Glue sources rewritten to take what they would read as globals as arguments: each
-    function gains the leading arguments (F_, I_, X_), the generated functions it calls
-    by name are F_[k] (a tuple of first-class functions, `FORMULA_SIGNATURE`), the
-    constants it reads are I_[k] (ints and flags), X_[k] (floats) or X_[I_[k]:I_[k + 1]]
-    (float arrays, after the floats; reshaped to I_[k + 2], ... where they have more than
-    one dimension: `arrays` name -> number of dimensions), and its calls to the other glue functions pass the
-    three on. `formulas`, `ints`, `floats` and `arrays` name the slots in their order;
-    the rewritten source depends only on the glue and on which constants are floats and
-    arrays, so every structure of a kernel family shares its compiled code."""
+    function gains the leading arguments (I_, X_) and passes them on to the other glue
+    functions; on entry it binds each generated function it calls by name to
+    formula_at(I_[k]) (its machine code's address, `cvdrake.first_class`), each constant
+    it reads to I_[k] (ints and flags), X_[k] (floats) or X_[I_[k]:I_[k + 1]] (float
+    arrays, after the floats; reshaped to I_[k + 2], ... where they have more than one
+    dimension: `arrays`, name -> number of dimensions). `formulas`, `ints`, `floats` and
+    `arrays` name the slots in that order; the constants in `structure` stay globals.
+    The rewritten source depends only on the glue, on which constants are floats and
+    arrays and on the structure's, so every other structure of a kernel family shares
+    its compiled code."""
 
-    def __init__(self, sources, floats=frozenset(), arrays=None):
+    def __init__(self, sources, floats=frozenset(), arrays=None, structure=()):
         arrays = arrays or {}
         trees = [ast.parse(source) for source in sources]
         glue = {node.name for tree in trees for node in tree.body
                 if isinstance(node, ast.FunctionDef)}
-        known = set(dir(builtins)) | glue | {"np", "math"}
+        known = set(dir(builtins)) | glue | {"np", "math"} | set(structure)
         called, read = set(), set()
         for tree in trees:
             for fn in tree.body:
@@ -576,11 +585,12 @@ class SharedGlue:
         self.arrays = tuple(sorted(read & set(arrays)))
         self.floats = tuple(sorted(read & set(floats) - set(arrays)))  # arrays: name -> ndim
         self.ints = tuple(sorted(read - set(floats) - set(arrays)))
-        slots = {**{n: ast.Subscript(ast.Name("F_", ast.Load()), ast.Constant(k), ast.Load())
+        nf = len(self.formulas)
+        slots = {**{n: ast.Call(ast.Name("formula_at", ast.Load()), [_slot("I_", k)], [])
                     for k, n in enumerate(self.formulas)},
-                 **{n: _slot("I_", k) for k, n in enumerate(self.ints)},
+                 **{n: _slot("I_", nf + k) for k, n in enumerate(self.ints)},
                  **{n: _slot("X_", k) for k, n in enumerate(self.floats)}}
-        at = len(self.ints)
+        at = nf + len(self.ints)
         self.ndim = {n: int(arrays[n]) for n in self.arrays}
         for n in self.arrays:  # its bounds in X_ and its shape are I_ after the ints
             slot = ast.Subscript(ast.Name("X_", ast.Load()), ast.Slice(
@@ -592,21 +602,31 @@ class SharedGlue:
             at += 2 + (self.ndim[n] if self.ndim[n] != 1 else 0)
         for tree in trees:
             for fn in tree.body:
-                _Rewrite(glue, slots, _locals(fn)).visit(fn)
+                local = _locals(fn)
+                _Rewrite(glue, local).visit(fn)
+                # each slot it reads bound once, on entry (not an item read at every use)
+                used = sorted({node.id for node in ast.walk(fn) if isinstance(node, ast.Name)
+                               and node.id in slots and node.id not in local})
+                first = 1 if ast.get_docstring(fn) is not None else 0
+                fn.body[first:first] = [ast.Assign([ast.Name(n, ast.Store())], slots[n])
+                                        for n in used]
                 fn.args.args[:0] = [ast.arg(a) for a in _ARGS]
+                ast.fix_missing_locations(fn)
         self.sources = tuple(ast.unparse(tree) + "\n" for tree in trees)
         self.glue = tuple(sorted(glue))
 
     def arguments(self, formulas: dict, constants: dict):
-        """(F_, I_, X_) for the generated functions `formulas` (name -> function of
+        """(I_, X_) for the generated functions `formulas` (name -> function of
         `FORMULA_SIGNATURE`; a slot the structure has no function for gets one that is
         never called) and the `constants` (name -> number or float array)."""
         missing = [n for n in self.ints + self.floats + self.arrays if n not in constants]
         if missing:
             raise ValueError(f"kernel_module: the glue reads {', '.join(missing)}, which "
                              "the constants lack")
+        from cvdrake.first_class import address_of
+
         table = [formulas[n] if n in formulas else _absent_formula() for n in self.formulas]
-        ints = [int(constants[n]) for n in self.ints]
+        ints = [address_of(fn) for fn in table] + [int(constants[n]) for n in self.ints]
         floats = [float(constants[n]) for n in self.floats]
         for n in self.arrays:
             values = np.asarray(constants[n], dtype=float)
@@ -616,7 +636,7 @@ class SharedGlue:
             ints += [len(floats), len(floats) + values.size]
             ints += list(values.shape) if values.ndim != 1 else []
             floats += values.ravel().tolist()
-        return tuple(table), np.array(ints, dtype=np.int64), np.array(floats)
+        return np.array(ints, dtype=np.int64), np.array(floats)
 
 
 def _slot(name: str, k: int):
@@ -633,11 +653,11 @@ def _locals(fn) -> set:
 
 
 class _Rewrite(ast.NodeTransformer):
-    """Rewrites one glue function (`SharedGlue`): calls of the other glue functions pass
-    (F_, I_, X_) on; a global it reads that has a slot becomes that slot."""
+    """Rewrites one glue function (`SharedGlue`): its calls of the other glue functions
+    pass (I_, X_) on."""
 
-    def __init__(self, glue, slots, local):
-        self.glue, self.slots, self.local = glue, slots, local
+    def __init__(self, glue, local):
+        self.glue, self.local = glue, local
 
     def visit_Call(self, node):
         self.generic_visit(node)
@@ -646,20 +666,16 @@ class _Rewrite(ast.NodeTransformer):
             node.args[:0] = [ast.Name(a, ast.Load()) for a in _ARGS]
         return node
 
-    def visit_Name(self, node):
-        slot = self.slots.get(node.id)
-        if slot is None or node.id in self.local or not isinstance(node.ctx, ast.Load):
-            return node
-        return ast.copy_location(copy.deepcopy(slot), node)
-
 
 class BoundGlue:
     """A shared glue module bound to one structure: each glue function under its name
-    with the structure's (F_, I_, X_) given, each generated function under its own."""
+    with the structure's (I_, X_) given, each generated function under its own (held
+    here, so the machine code the addresses in I_ point to stays loaded)."""
 
     def __init__(self, module, shared: SharedGlue, arguments, formulas: dict):
         self.module = module
         self.arguments = arguments
+        self.formulas = formulas
         for n in shared.glue:
             setattr(self, n, functools.partial(getattr(module, n), *arguments))
         for n, fn in formulas.items():
@@ -678,7 +694,7 @@ def _absent_formula():
     return _module("f_absent", _HEADER + _SHARED_JIT + source).absent
 
 
-def _bound_glue(name, functions, glue, constants, imports):
+def _bound_glue(name, functions, glue, constants, imports, structure):
     from numba.core import config
 
     for fname, module in imports.items():
@@ -689,8 +705,8 @@ def _bound_glue(name, functions, glue, constants, imports):
                              "made by formula_module in this process")
     import warnings
 
-    # numba's first-class functions (the formula slots) work as documented; it calls them
-    # experimental at every compile
+    # numba's first-class functions (`cvdrake.first_class`) work as documented; it calls
+    # them experimental at every compile
     warnings.filterwarnings("ignore", "First-class function type feature is experimental")
     sources = glue if all(isinstance(g, str) for g in glue) else glue_sources(glue)
     floats = {n for n, v in constants.items() if isinstance(v, (float, np.floating))}
@@ -698,14 +714,20 @@ def _bound_glue(name, functions, glue, constants, imports):
               if not isinstance(v, (bool, int, float, np.integer, np.floating))}
     for v in constants.values():
         _literal(v)  # finite
-    shared = SharedGlue(sources, floats, arrays)
+    missing = [n for n in structure if n not in constants]
+    if missing:
+        raise ValueError(f"kernel_module: the structure names {', '.join(missing)}, which "
+                         "the constants lack")
+    shared = SharedGlue(sources, floats, arrays, structure)
     pending = []
     for fname, expressions, variables in functions:
         source = function_source(fname, expressions, variables)
         pending.append((f"f_{fname}", _HEADER + _SHARED_JIT + source, fname, len(source)))
     formulas = {**_compile_shared_formulas(pending),
                 **{fname: getattr(module, fname) for fname, module in imports.items()}}
-    module = _module(name, _HEADER + "".join(_JIT + s + "\n" for s in shared.sources))
+    fixed = "".join(f"{n} = {_literal(constants[n])}\n" for n in sorted(structure))
+    module = _module(name, _HEADER + "from cvdrake.first_class import formula_at\n" + fixed
+                     + "".join(_JIT + s + "\n" for s in shared.sources))
     return BoundGlue(module, shared, shared.arguments(formulas, constants), formulas)
 
 

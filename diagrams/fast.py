@@ -773,6 +773,9 @@ _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu,
          block_step, prime_outer_loop, prime, outer_index,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
          observables_at, reference_at, outputs_at, observables_at_times)
+# the constants that select the glue's larger branches, compiled in (`kernel_module`'s
+# `structure`): the estimator's and the fused outer loop's
+_STRUCTURE = ("ESTIMATOR", "FUSED_OUTER_LOOP")
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
 
@@ -1112,7 +1115,7 @@ class InnerLoopKernel(BlockKernel):
                      "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
         try:
             self.kernels = kernel_module("inner_loop", functions, _GLUE_SOURCES, constants,
-                                         specialise=False)
+                                         specialise=False, structure=_STRUCTURE)
         except (OSError, RuntimeError, ValueError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None

@@ -382,7 +382,10 @@ class CarLoopKernel(BlockKernel):
         # a guard with bounds is checked in the kernel, any other one (or one set later)
         # sample by sample here
         self._kernel_guard = kernel_guard(controller)
-        ekf_constants = {}
+        # without an EKF its numbers are never read (the glue is shared with the loops that
+        # have one, so they are there)
+        ekf_constants = {"EKF_PERIOD": 1.0, "ESTIMATE_TO_LAW": np.zeros((1, 1)),
+                         "EKF_ANGLES": np.zeros(1), "EKF_STATE_PERIODS": np.zeros(1)}
         if ekf is not None:
             ekf_constants = {
                 "EKF_PERIOD": ekf.period,
@@ -427,7 +430,7 @@ class CarLoopKernel(BlockKernel):
         try:
             self.kernels = kernel_module(
                 "car_loop", functions, law_glue + coordinates.glue + _GLUE_SOURCES, constants,
-                law_imports, specialise=False)
+                law_imports, specialise=False, structure=("HAS_EKF",))
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"

@@ -301,7 +301,7 @@ def scaled(x):
 
 
 def rate_of(x):
-    return rate(x) + OFFSET
+    return rate(x) + OFFSET + GAINS[0, 1] * WEIGHTS[1]
 
 
 def test_shared_glue_is_compiled_once_for_every_formula_and_constant(tmp_path, monkeypatch):
@@ -312,8 +312,10 @@ def test_shared_glue_is_compiled_once_for_every_formula_and_constant(tmp_path, m
     monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
     x, y = Variable("x"), Variable("y")
     point = np.array([0.3, -0.7])
-    structures = [([sin(x) * y, x + y], {"SCALE": 3.0, "OFFSET": 0.5, "USE_RATE": 1}),
-                  ([cos(x), x * y, y], {"SCALE": -1.5, "OFFSET": 2.0, "USE_RATE": 0})]
+    structures = [([sin(x) * y, x + y], {"SCALE": 3.0, "OFFSET": 0.5, "USE_RATE": 1,
+                                         "GAINS": np.eye(2) + 0.5, "WEIGHTS": [1.0, 2.0]}),
+                  ([cos(x), x * y, y], {"SCALE": -1.5, "OFFSET": 2.0, "USE_RATE": 0,
+                                        "GAINS": np.ones((3, 2)), "WEIGHTS": [4.0, -1.0, 3.0]})]
     made = []
     for formula, constants in structures:
         before = loaded_kernels()
@@ -327,11 +329,17 @@ def test_shared_glue_is_compiled_once_for_every_formula_and_constant(tmp_path, m
                                           getattr(plain, name)(point))
     assert any("shared_test" in m for m in made[0])
     assert [m.split("_")[2] for m in made[1]] == ["f"]  # only the new formula's module
+    # a constant of the structure is compiled in: another value, another module
+    before = loaded_kernels()
+    kernel_module("shared_test", [("f", structures[1][0], [x, y])], [rate, scaled, rate_of],
+                  {**structures[1][1], "USE_RATE": 1}, specialise=False,
+                  structure=("USE_RATE",))
+    assert [m.split("_")[2] for m in loaded_kernels() - before] == ["shared"]
 
 
 def test_shared_glue_names_a_constant_it_reads_and_is_not_given(tmp_path, monkeypatch):
     monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
     x = Variable("x")
-    with pytest.raises(ValueError, match="OFFSET, SCALE, USE_RATE.*constants lack"):
+    with pytest.raises(ValueError, match="GAINS, OFFSET, SCALE, USE_RATE, WEIGHTS.*constants lack"):
         kernel_module("shared_test", [("f", [x], [x])], [rate, scaled, rate_of], {},
                       specialise=False)
