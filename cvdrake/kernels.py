@@ -334,14 +334,9 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
                              "kernel_module in this process")
     # each generated function in a module of its own, named by its source: a formula that
     # several kernels share (a vehicle's dynamics, say) is compiled once for all of them
-    formulas = []
-    for fname, expressions, variables in functions:
-        source = function_source(fname, expressions, variables)
-        imports[fname] = _module(f"f_{fname}", _HEADER + _JIT + source)
-        formulas.append((imports[fname], fname, len(variables), len(source)))
-    _compile_formulas(formulas)
+    modules = _formula_modules(functions)
     parts = [_HEADER]
-    for fname, module in sorted(imports.items()):
+    for fname, module in sorted({**imports, **modules}.items()):
         parts.append(f"from {module.__name__} import {fname}\n")
     for key, value in sorted((constants or {}).items()):
         parts.append(f"{key} = {_literal(value)}\n")
@@ -350,71 +345,7 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
     return _module(name, "".join(parts))
 
 
-def _compile_formulas(formulas):
-    """Compile (or load) the generated functions `formulas`, (module, function name,
-    input size, source length) tuples, now. They share nothing, so where numba's cache
-    holds none of them yet and the machine has a second core, a helper process compiles
-    about half of them (by their source's length) into the same cache while this one
-    compiles the rest, and this one then loads the helper's; a helper that fails or cannot
-    start costs only the time of compiling them here."""
-    from numba.core import config
-
-    formulas = [item for item in formulas if (item[0].__name__, item[1]) not in _READY]
-    if not formulas:  # all compiled or loaded by this process before
-        return
-    try:  # one listing of numba's cache (a glob per formula scans it each time)
-        cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
-                  if n.endswith(".nbi")]
-    except FileNotFoundError:
-        cached = []
-    todo = [item for item in formulas
-            if not any(n.startswith(f"{item[0].__name__}.{item[1]}-") for n in cached)]
-    helper = None
-    if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
-        # the longest first, each to the side with less so far
-        todo.sort(key=lambda item: -item[3])
-        mine, theirs, loads = [], [], [0, 0]
-        for item in todo:
-            side = 0 if loads[0] <= loads[1] else 1
-            (mine, theirs)[side].append(item)
-            loads[side] += item[3]
-        helper = _start_helper(theirs)
-        todo = mine if helper is not None else todo
-    with np.errstate(all="ignore"):
-        first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n, _ in todo])
-        if helper is not None:
-            _finish(helper)
-            first_calls(lambda: [getattr(m, f)(np.zeros(n)) for m, f, n, _ in theirs])
-    _READY.update((m.__name__, f) for m, f, _, _ in formulas)
-
-
-_READY = set()  # (module, function) of the generated functions compiled or loaded here
-
-
-# the helper: import each module from the cache directory and call its function once
-_HELPER = """
-import importlib, sys
-import numpy as np
-sys.path.insert(0, sys.argv[1])
-with np.errstate(all="ignore"):
-    for item in sys.argv[2:]:
-        module_name, name, size = item.split(":")
-        getattr(importlib.import_module(module_name), name)(np.zeros(int(size)))
-"""
 _HELPER_TIMEOUT_S = 600.0
-
-
-def _start_helper(formulas):
-    """A process compiling `formulas` (as `_compile_formulas`), or None where none starts."""
-    import subprocess
-
-    try:
-        return subprocess.Popen(
-            [sys.executable, "-c", _HELPER, str(kernel_cache_dir()),
-             *(f"{m.__name__}:{f}:{n}" for m, f, n, _ in formulas)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    except OSError:
-        return None
 
 
 def _finish(helper):
@@ -719,63 +650,65 @@ def _bound_glue(name, functions, glue, constants, imports, structure):
         raise ValueError(f"kernel_module: the structure names {', '.join(missing)}, which "
                          "the constants lack")
     shared = SharedGlue(sources, floats, arrays, structure)
-    pending = []
-    for fname, expressions, variables in functions:
-        source = function_source(fname, expressions, variables)
-        pending.append((f"f_{fname}", _HEADER + _SHARED_JIT + source, fname, len(source)))
-    formulas = {**_compile_shared_formulas(pending),
-                **{fname: getattr(module, fname) for fname, module in imports.items()}}
+    formulas = {fname: getattr(module, fname)
+                for fname, module in {**imports, **_formula_modules(functions)}.items()}
     fixed = "".join(f"{n} = {_literal(constants[n])}\n" for n in sorted(structure))
     module = _module(name, _HEADER + "from cvdrake.first_class import formula_at\n" + fixed
                      + "".join(_JIT + s + "\n" for s in shared.sources))
     return BoundGlue(module, shared, shared.arguments(formulas, constants), formulas)
 
 
-def _compile_shared_formulas(pending) -> dict:
-    """Import the generated modules `pending` ((module name, source, function name,
-    source length)); their functions compile at import (an explicit signature). Where
-    numba's cache holds none of several yet and a second core is there, a helper process
-    compiles about half of them (`_compile_formulas`). Returns function name ->
-    function."""
+def _formula_modules(functions) -> dict:
+    """The modules of the generated functions `functions` ((name, expressions, variables)
+    triples), each of its own (named by its source: a formula that several kernels share,
+    a vehicle's dynamics say, is compiled once for all of them), compiled or loaded now
+    (an explicit signature, `FORMULA_SIGNATURE`: at import). They share nothing, so where
+    numba's cache holds none of several yet and the machine has a second core, a helper
+    process compiles about half of them (by their source's length) into the same cache
+    while this one compiles the rest, and this one then loads the helper's; a helper that
+    fails or cannot start costs only the time of compiling them here. Returns name ->
+    module."""
     from numba.core import config
 
-    paths = {}
-    for module_name, source, fname, _ in pending:
-        paths[fname] = _write_module(module_name, source)
-    try:
+    pending = []
+    for fname, expressions, variables in functions:
+        source = _HEADER + _SHARED_JIT + function_source(fname, expressions, variables)
+        pending.append((fname, source, _write_module(f"f_{fname}", source)))
+    try:  # one listing of numba's cache (a glob per formula scans it each time)
         cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
                   if n.endswith(".nbi")]
     except FileNotFoundError:
         cached = []
-    todo = [item for item in pending if paths[item[2]] not in _LOADED
-            and not any(n.startswith(f"{paths[item[2]]}.{item[2]}-") for n in cached)]
+    todo = [item for item in pending if item[2] not in _LOADED
+            and not any(n.startswith(f"{item[2]}.{item[0]}-") for n in cached)]
     theirs, helper = [], None
     if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
-        todo.sort(key=lambda item: -item[3])
+        # the longest first, each to the side with less so far
+        todo.sort(key=lambda item: -len(item[1]))
         loads = [0, 0]
         for item in todo:
             side = 0 if loads[0] <= loads[1] else 1
             if side:
                 theirs.append(item)
-            loads[side] += item[3]
-        helper = _start_import_helper([paths[item[2]] for item in theirs])
+            loads[side] += len(item[1])
+        helper = _start_helper([module_name for _, _, module_name in theirs])
         if helper is None:
             theirs = []
-    later = {item[2] for item in theirs}
+    later = {fname for fname, _, _ in theirs}
     out = {}
     with np.errstate(all="ignore"):
-        for module_name, source, fname, _ in pending:
+        for fname, source, _ in pending:
             if fname not in later:
-                out[fname] = getattr(first_calls(lambda: _module(module_name, source)), fname)
+                out[fname] = first_calls(lambda: _module(f"f_{fname}", source))
         if helper is not None:
             _finish(helper)
-            for module_name, source, fname, _ in theirs:
-                out[fname] = getattr(first_calls(lambda: _module(module_name, source)),
-                                     fname)
+            for fname, source, _ in theirs:
+                out[fname] = first_calls(lambda: _module(f"f_{fname}", source))
     return out
 
 
-_IMPORT_HELPER = """
+# the helper: import (so compile) each module from the cache directory
+_HELPER = """
 import importlib, sys
 sys.path.insert(0, sys.argv[1])
 for module_name in sys.argv[2:]:
@@ -783,12 +716,13 @@ for module_name in sys.argv[2:]:
 """
 
 
-def _start_import_helper(module_names):
-    """A process importing (so compiling) the generated modules `module_names`."""
+def _start_helper(module_names):
+    """A process importing (so compiling) the generated modules `module_names`
+    (`_formula_modules`), or None where none starts."""
     import subprocess
 
     try:
-        return subprocess.Popen([sys.executable, "-c", _IMPORT_HELPER,
+        return subprocess.Popen([sys.executable, "-c", _HELPER,
                                  str(kernel_cache_dir()), *module_names],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:

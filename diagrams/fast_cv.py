@@ -449,7 +449,7 @@ class CVLoopKernel(BlockKernel):
         try:
             self.kernels = kernel_module("cv_loop", functions,
                                          law_glue + coordinates.glue + _GLUE_SOURCES, constants,
-                                         law_imports, specialise=False)
+                                         law_imports)
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"

@@ -420,7 +420,7 @@ class FaultRecoveryKernel(BlockKernel):
         try:
             self.kernels = kernel_module("fault_recovery", functions,
                                          law_glue + coordinates.glue + _GLUE_SOURCES,
-                                         constants, law_imports, specialise=False)
+                                         constants, law_imports)
             warm_up(self.kernels, self._warm_up_calls(default, _NOISE_SIZES))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"

@@ -340,6 +340,7 @@ def test_shared_glue_is_compiled_once_for_every_formula_and_constant(tmp_path, m
 def test_shared_glue_names_a_constant_it_reads_and_is_not_given(tmp_path, monkeypatch):
     monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
     x = Variable("x")
-    with pytest.raises(ValueError, match="GAINS, OFFSET, SCALE, USE_RATE, WEIGHTS.*constants lack"):
+    with pytest.raises(ValueError,
+                       match="GAINS, OFFSET, SCALE, USE_RATE, WEIGHTS.*constants lack"):
         kernel_module("shared_test", [("f", [x], [x])], [rate, scaled, rate_of], {},
                       specialise=False)
