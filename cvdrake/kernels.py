@@ -19,9 +19,9 @@ formulas are the one source of truth. This module turns them into code:
   in the last hour;
 * `kernel_module(..., specialise=False)`: shared glue (`SharedGlue`, `BoundGlue`), one
   compiled module per kernel family rather than per structure: the glue takes the
-  generated functions (first-class functions of one signature, `FORMULA_SIGNATURE`) and
-  the constants as arguments, so a structure met for the first time compiles only its
-  new formulas (each in a module of its own, shared by every kernel that uses it).
+  generated functions (all of one signature, `FORMULA_SIGNATURE`, as the addresses of
+  their machine code: `cvdrake.first_class`) and the constants as arguments, so a
+  structure met for the first time compiles only its new formulas.
 
 The walk is linear in the number of distinct nodes: pydrake shares nodes (a formula built
 from Jets shares its subexpressions many times over, its tree can be 1e6 times its graph),
@@ -476,7 +476,7 @@ def write_atomically(path: Path, text: str):
 
 FORMULA_SIGNATURE = "float64[::1](float64[::1])"
 """The one signature of every generated function (a float vector in, a float vector out),
-so that shared glue calls any of them as one first-class function type."""
+compiled eagerly, so that shared glue calls any of them through its address."""
 _SHARED_JIT = f"\n\n@njit({FORMULA_SIGNATURE!r}, cache=True, error_model=\"numpy\")\n"
 _ARGS = ("I_", "X_")  # the shared glue's leading arguments: ints, floats
 
@@ -514,7 +514,7 @@ class SharedGlue:
         self.formulas = tuple(sorted(called))
         read -= called
         self.arrays = tuple(sorted(read & set(arrays)))
-        self.floats = tuple(sorted(read & set(floats) - set(arrays)))  # arrays: name -> ndim
+        self.floats = tuple(sorted(read & set(floats) - set(arrays)))
         self.ints = tuple(sorted(read - set(floats) - set(arrays)))
         nf = len(self.formulas)
         slots = {**{n: ast.Call(ast.Name("formula_at", ast.Load()), [_slot("I_", k)], [])

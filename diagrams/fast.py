@@ -368,7 +368,9 @@ def fast_symbolic_form(part, system, **kwargs):
                                     f"({_first_line(err)})") from None
 
 
-# --- kernel glue: numba-compatible, compiled together with the generated formulas ---------
+# --- kernel glue: numba-compatible; the inner loop compiles it once for every structure
+# (`cvdrake.kernels.SharedGlue`: the generated formulas and the constants below are its
+# data, but for `_STRUCTURE`), the chapter-4 and chapter-5 kernels into their own ---------
 # Generated: core_rhs(z), core_state(z), core_outputs(z) with z = [t, x (NC), w (NW)];
 # allocate([t, u_rb (4), its numbers (NP_ALLOC, at ALLOC_AT)]) -> w;
 # measure([t, R (9), n (3)]) -> R_measured (9);
