@@ -23,11 +23,15 @@ def address_of(fn) -> int:
     """The int `formula_at` turns back into the generated function `fn`."""
     if config.DISABLE_JIT:
         return _BY_KEY.setdefault(id(fn), (len(_BY_KEY) + 1, fn))[0]
-    from numba.experimental.function_type import _get_jit_address
-
-    address = _get_jit_address(fn, _SIGNATURE)
+    try:  # as numba finds a jitted function's address when it passes one as first-class
+        result = fn.get_compile_result(_SIGNATURE)
+        address = result.library.get_pointer_to_function(result.fndesc.llvm_func_name)
+    except (AttributeError, KeyError, TypeError) as err:
+        raise RuntimeError(f"no machine code of {getattr(fn, '__name__', fn)} for "
+                           f"{_SIGNATURE} in this numba ({err})") from None
     if not address:
-        raise ValueError(f"{fn} has no machine code for {_SIGNATURE}")
+        raise RuntimeError(f"no machine code of {getattr(fn, '__name__', fn)} for "
+                           f"{_SIGNATURE}")
     return address
 
 

@@ -344,3 +344,12 @@ def test_shared_glue_names_a_constant_it_reads_and_is_not_given(tmp_path, monkey
                        match="GAINS, OFFSET, SCALE, USE_RATE, WEIGHTS.*constants lack"):
         kernel_module("shared_test", [("f", [x], [x])], [rate, scaled, rate_of], {},
                       specialise=False)
+
+
+def test_a_function_without_machine_code_has_no_address_and_says_so():
+    from cvdrake.first_class import address_of
+
+    with pytest.raises(RuntimeError, match="no machine code of plain"):
+        def plain(x):
+            return x
+        address_of(plain)
