@@ -345,20 +345,6 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
     return _module(name, "".join(parts))
 
 
-_HELPER_TIMEOUT_S = 600.0
-
-
-def _finish(helper):
-    """Wait for the helper; one past `_HELPER_TIMEOUT_S` is killed."""
-    import subprocess
-
-    try:
-        helper.wait(timeout=_HELPER_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        helper.kill()
-        helper.wait()
-
-
 _JIT = "\n\n@njit(cache=True, error_model=\"numpy\")\n"
 
 
@@ -425,8 +411,8 @@ def first_calls(call):
     except Exception as err:  # noqa: BLE001 - only numba's cache reader's failures are retried
         if not _raised_by_numba_cache(err):
             raise
-    made = set(_LOADED) | {n for n in sys.modules if n.startswith("cvdrake_kernel_")}
-    for module_name in made:
+    # every kernel module imported, loaded or not (one that failed in numba's cache reader)
+    for module_name in [n for n in sys.modules if n.startswith("cvdrake_kernel_")]:
         for path in (kernel_cache_dir() / "__pycache__").glob(f"{module_name}.*.nb[ic]"):
             try:
                 path.unlink()
@@ -604,9 +590,6 @@ class BoundGlue:
     here, so the machine code the addresses in I_ point to stays loaded)."""
 
     def __init__(self, module, shared: SharedGlue, arguments, formulas: dict):
-        self.module = module
-        self.arguments = arguments
-        self.formulas = formulas
         for n in shared.glue:
             setattr(self, n, functools.partial(getattr(module, n), *arguments))
         for n, fn in formulas.items():
@@ -674,13 +657,15 @@ def _formula_modules(functions) -> dict:
     for fname, expressions, variables in functions:
         source = _HEADER + _SHARED_JIT + function_source(fname, expressions, variables)
         pending.append((fname, source, _write_module(f"f_{fname}", source)))
-    try:  # one listing of numba's cache (a glob per formula scans it each time)
-        cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
-                  if n.endswith(".nbi")]
-    except FileNotFoundError:
-        cached = []
-    todo = [item for item in pending if item[2] not in _LOADED
-            and not any(n.startswith(f"{item[2]}.{item[0]}-") for n in cached)]
+    todo = [item for item in pending if item[2] not in _LOADED]
+    if todo:  # one listing of numba's cache (a glob per formula scans it each time)
+        try:
+            cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
+                      if n.endswith(".nbi")]
+        except FileNotFoundError:
+            cached = []
+        todo = [item for item in todo
+                if not any(n.startswith(f"{item[2]}.{item[0]}-") for n in cached)]
     theirs, helper = [], None
     if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
         # the longest first, each to the side with less so far
@@ -727,6 +712,20 @@ def _start_helper(module_names):
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None
+
+
+_HELPER_TIMEOUT_S = 600.0
+
+
+def _finish(helper):
+    """Wait for the helper; one past `_HELPER_TIMEOUT_S` is killed."""
+    import subprocess
+
+    try:
+        helper.wait(timeout=_HELPER_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        helper.kill()
+        helper.wait()
 
 
 def glue_sources(functions) -> tuple:
