@@ -334,7 +334,7 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
                              "kernel_module in this process")
     # each generated function in a module of its own, named by its source: a formula that
     # several kernels share (a vehicle's dynamics, say) is compiled once for all of them
-    modules = _formula_modules(functions)
+    modules, _ = _formula_modules(functions)
     parts = [_HEADER]
     for fname, module in sorted({**imports, **modules}.items()):
         parts.append(f"from {module.__name__} import {fname}\n")
@@ -427,6 +427,9 @@ def warm_up(module, calls):
     simulation's argument types, so a run's simulation time holds no compilation. Give
     every entry point its state with the same flags (read-only, as a Context hands it):
     the functions they share are then compiled once, for one signature."""
+
+    if isinstance(module, BoundGlue):  # the glue first: a helper may compile formulas
+        module.compile(calls)
 
     def run():
         with np.errstate(all="ignore"):
@@ -533,17 +536,13 @@ class SharedGlue:
         self.glue = tuple(sorted(glue))
 
     def arguments(self, formulas: dict, constants: dict):
-        """(I_, X_) for the generated functions `formulas` (name -> function of
-        `FORMULA_SIGNATURE`; a slot the structure has no function for gets one that is
-        never called) and the `constants` (name -> number or float array)."""
+        """(I_, X_) for the generated functions `formulas` (`addresses`) and the
+        `constants` (name -> number or float array)."""
         missing = [n for n in self.ints + self.floats + self.arrays if n not in constants]
         if missing:
             raise ValueError(f"kernel_module: the glue reads {', '.join(missing)}, which "
                              "the constants lack")
-        from cvdrake.first_class import address_of
-
-        table = [formulas[n] if n in formulas else _absent_formula() for n in self.formulas]
-        ints = [address_of(fn) for fn in table] + [int(constants[n]) for n in self.ints]
+        ints = self.addresses(formulas) + [int(constants[n]) for n in self.ints]
         floats = [float(constants[n]) for n in self.floats]
         for n in self.arrays:
             values = np.asarray(constants[n], dtype=float)
@@ -554,6 +553,15 @@ class SharedGlue:
             ints += list(values.shape) if values.ndim != 1 else []
             floats += values.ravel().tolist()
         return np.array(ints, dtype=np.int64), np.array(floats)
+
+    def addresses(self, formulas: dict) -> list:
+        """The formula slots of I_: the address of each generated function in `formulas`
+        (name -> function of `FORMULA_SIGNATURE`); a slot the structure has no function
+        for gets one that is never called."""
+        from cvdrake.first_class import address_of
+
+        return [address_of(formulas[n] if n in formulas else _absent_formula())
+                for n in self.formulas]
 
 
 def _slot(name: str, k: int):
@@ -587,13 +595,47 @@ class _Rewrite(ast.NodeTransformer):
 class BoundGlue:
     """A shared glue module bound to one structure: each glue function under its name
     with the structure's (I_, X_) given, each generated function under its own (held
-    here, so the machine code the addresses in I_ point to stays loaded)."""
+    here, so the machine code the addresses in I_ point to stays loaded).
 
-    def __init__(self, module, shared: SharedGlue, arguments, formulas: dict):
-        for n in shared.glue:
-            setattr(self, n, functools.partial(getattr(module, n), *arguments))
-        for n, fn in formulas.items():
+    Where a helper process still compiles some of the generated functions (`pending`:
+    it waits for them and returns the rest), `warm_up` compiles the glue meanwhile; the
+    functions are bound on first use."""
+
+    def __init__(self, module, shared: SharedGlue, arguments, formulas: dict, pending=None):
+        self._module, self._shared, self._arguments = module, shared, arguments
+        self._formulas, self._pending = dict(formulas), pending
+        if pending is None:
+            self._bind()
+
+    def __getattr__(self, name):  # an attribute not bound yet: bind every one, once
+        if name.startswith("_") or self.__dict__.get("_pending") is None:
+            raise AttributeError(name)
+        self._formulas.update(self._pending())
+        self._pending = None
+        self._arguments[0][:len(self._shared.formulas)] = self._shared.addresses(
+            self._formulas)
+        self._bind()
+        return getattr(self, name)
+
+    def _bind(self):
+        for n in self._shared.glue:
+            setattr(self, n, functools.partial(getattr(self._module, n), *self._arguments))
+        for n, fn in self._formulas.items():
             setattr(self, n, fn)
+
+    def compile(self, calls):
+        """Compile (or load from numba's cache) the glue functions of `calls` ((name,
+        arguments) pairs) for their argument types, without calling them."""
+        from numba.core import config
+
+        if config.DISABLE_JIT:
+            return
+        import numba
+
+        for name, args in calls:
+            dispatcher = getattr(self._module, name)
+            signature = tuple(numba.typeof(a) for a in (*self._arguments, *args))
+            first_calls(lambda: dispatcher.compile(signature))
 
 
 def formula_module(name: str, source: str):
@@ -633,15 +675,24 @@ def _bound_glue(name, functions, glue, constants, imports, structure):
         raise ValueError(f"kernel_module: the structure names {', '.join(missing)}, which "
                          "the constants lack")
     shared = SharedGlue(sources, floats, arrays, structure)
-    formulas = {fname: getattr(module, fname)
-                for fname, module in {**imports, **_formula_modules(functions)}.items()}
     fixed = "".join(f"{n} = {_literal(constants[n])}\n" for n in sorted(structure))
-    module = _module(name, _HEADER + "from cvdrake.first_class import formula_at\n" + fixed
-                     + "".join(_JIT + s + "\n" for s in shared.sources))
-    return BoundGlue(module, shared, shared.arguments(formulas, constants), formulas)
+    source = (_HEADER + "from cvdrake.first_class import formula_at\n" + fixed
+              + "".join(_JIT + s + "\n" for s in shared.sources))
+    glue_name = _write_module(name, source)
+    # glue to compile: a helper compiles the formulas meanwhile (`BoundGlue`)
+    compile_glue = glue_name not in _LOADED and not any(
+        n.startswith(f"{glue_name}.") for n in _numba_indexes())
+    module = _module(name, source)
+    modules, pending = _formula_modules(functions, defer=compile_glue)
+    formulas = {fname: getattr(m, fname) for fname, m in {**imports, **modules}.items()}
+    arguments = shared.arguments(formulas, constants)
+    if pending is None:
+        return BoundGlue(module, shared, arguments, formulas)
+    return BoundGlue(module, shared, arguments, formulas,
+                     lambda: {f: getattr(m, f) for f, m in pending().items()})
 
 
-def _formula_modules(functions) -> dict:
+def _formula_modules(functions, defer: bool = False):
     """The modules of the generated functions `functions` ((name, expressions, variables)
     triples), each of its own (named by its source: a formula that several kernels share,
     a vehicle's dynamics say, is compiled once for all of them), compiled or loaded now
@@ -649,8 +700,11 @@ def _formula_modules(functions) -> dict:
     numba's cache holds none of several yet and the machine has a second core, a helper
     process compiles about half of them (by their source's length) into the same cache
     while this one compiles the rest, and this one then loads the helper's; a helper that
-    fails or cannot start costs only the time of compiling them here. Returns name ->
-    module."""
+    fails or cannot start costs only the time of compiling them here.
+
+    Returns (name -> module, None); with `defer` (this process has other code to compile
+    meanwhile) the helper takes every one not cached and the second item waits for it
+    and returns name -> module of those."""
     from numba.core import config
 
     pending = []
@@ -658,38 +712,50 @@ def _formula_modules(functions) -> dict:
         source = _HEADER + _SHARED_JIT + function_source(fname, expressions, variables)
         pending.append((fname, source, _write_module(f"f_{fname}", source)))
     todo = [item for item in pending if item[2] not in _LOADED]
-    if todo:  # one listing of numba's cache (a glob per formula scans it each time)
-        try:
-            cached = [n for n in os.listdir(kernel_cache_dir() / "__pycache__")
-                      if n.endswith(".nbi")]
-        except FileNotFoundError:
-            cached = []
+    if todo:
+        cached = _numba_indexes()
         todo = [item for item in todo
                 if not any(n.startswith(f"{item[2]}.{item[0]}-") for n in cached)]
     theirs, helper = [], None
-    if len(todo) > 1 and not config.DISABLE_JIT and (os.cpu_count() or 1) > 1:
+    if len(todo) > (0 if defer else 1) and not config.DISABLE_JIT \
+            and (os.cpu_count() or 1) > 1:
         # the longest first, each to the side with less so far
         todo.sort(key=lambda item: -len(item[1]))
         loads = [0, 0]
         for item in todo:
-            side = 0 if loads[0] <= loads[1] else 1
+            side = 1 if defer or loads[0] > loads[1] else 0
             if side:
                 theirs.append(item)
             loads[side] += len(item[1])
         helper = _start_helper([module_name for _, _, module_name in theirs])
         if helper is None:
             theirs = []
+
+    def load(items):
+        with np.errstate(all="ignore"):
+            return {fname: first_calls(lambda: _module(f"f_{fname}", source))
+                    for fname, source, _ in items}
+
+    def finish():
+        _finish(helper)
+        return load(theirs)
+
     later = {fname for fname, _, _ in theirs}
-    out = {}
-    with np.errstate(all="ignore"):
-        for fname, source, _ in pending:
-            if fname not in later:
-                out[fname] = first_calls(lambda: _module(f"f_{fname}", source))
-        if helper is not None:
-            _finish(helper)
-            for fname, source, _ in theirs:
-                out[fname] = first_calls(lambda: _module(f"f_{fname}", source))
-    return out
+    out = load([item for item in pending if item[0] not in later])
+    if helper is None:
+        return out, None
+    if defer:
+        return out, finish
+    return {**out, **finish()}, None
+
+
+def _numba_indexes() -> list:
+    """The index files in numba's cache of the kernels (one listing: a glob per module
+    scans the directory each time)."""
+    try:
+        return [n for n in os.listdir(kernel_cache_dir() / "__pycache__") if n.endswith(".nbi")]
+    except FileNotFoundError:
+        return []
 
 
 # the helper: import (so compile) each module from the cache directory

@@ -287,6 +287,63 @@ def test_the_formulas_of_a_kernel_compile_on_two_cores_each_once(tmp_path):
     assert again["here"] == [] and again["out"] == first["out"]
 
 
+_SHARED_FORMULAS = """
+import json
+import sys
+import numpy as np
+from pydrake.symbolic import Variable, sin, cos
+from numba.core import event
+from cvdrake.kernels import kernel_module, warm_up
+
+x, y = Variable("x"), Variable("y")
+compiled = []
+
+class Count(event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__name__)
+    def on_end(self, ev):
+        pass
+
+event.register("numba:compile", Count())
+functions = [(f"f{k}", np.array([sin(x) * (k + 1) + cos(y) ** (k + 2), x * y + k]), [x, y])
+             for k in range(2)]
+
+def use(z):
+    return f0(z) + SCALE * f1(z)
+
+module = kernel_module("shared_formulas", functions, [use], {"SCALE": 2.0},
+                       specialise=False)
+point = np.array([0.3, -0.7])
+if sys.argv[1] == "warm":
+    warm_up(module, [("use", (point,))])
+out = module.use(point)
+print(json.dumps({"out": out.tolist(), "here": sorted(set(compiled))}))
+"""
+
+
+@pytest.mark.parametrize("first", ["warm", "call"])
+def test_shared_glue_compiles_while_a_helper_compiles_its_formulas(tmp_path, first):
+    """A fresh cache: the glue (compiled by `warm_up` or by a first call) is compiled in
+    this process, every formula by the helper meanwhile; the answers are right."""
+    import json
+
+    script = tmp_path / "shared.py"
+    script.write_text(_SHARED_FORMULAS)
+    done = subprocess.run([sys.executable, str(script), first], capture_output=True,
+                          text=True, timeout=600,
+                          env={**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    a, b = 0.3, -0.7
+    expected = [np.sin(a) + np.cos(b) ** 2 + 2.0 * (2.0 * np.sin(a) + np.cos(b) ** 3),
+                a * b + 2.0 * (a * b + 1.0)]
+    np.testing.assert_allclose(result["out"], expected, rtol=1e-14)
+    if (os.cpu_count() or 1) > 1:  # no formula compiled here
+        assert "use" in result["here"] and not {"f0", "f1"} & set(result["here"])
+    for k in range(2):
+        assert list(tmp_path.glob(f"__pycache__/cvdrake_kernel_f_f{k}_*.f{k}-*.nbi"))
+
+
 # glue for the shared mode: `rate` is both a glue function and a local name of `scaled`
 def rate(x):
     return SCALE * f(x)
