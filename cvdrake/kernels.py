@@ -21,7 +21,12 @@ formulas are the one source of truth. This module turns them into code:
   compiled module per kernel family rather than per structure: the glue takes the
   generated functions (all of one signature, `FORMULA_SIGNATURE`, as the addresses of
   their machine code: `cvdrake.first_class`) and the constants as arguments, so a
-  structure met for the first time compiles only its new formulas.
+  structure met for the first time compiles only its new formulas; the glue compiles
+  while a helper process compiles those formulas.
+
+A glue function that another one calls is compiled a second time under the name of its
+callee twin (`cvdrake.callees`), to LLVM IR alone, and the glue calls the twin: numba then
+optimises and makes machine code of a chain of calls once, in the entry point.
 
 The walk is linear in the number of distinct nodes: pydrake shares nodes (a formula built
 from Jets shares its subexpressions many times over, its tree can be 1e6 times its graph),
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import ast
 import builtins
+import copy
 import functools
 import hashlib
 import importlib.util
@@ -340,12 +346,61 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
         parts.append(f"from {module.__name__} import {fname}\n")
     for key, value in sorted((constants or {}).items()):
         parts.append(f"{key} = {_literal(value)}\n")
-    for source in glue if all(isinstance(g, str) for g in glue) else glue_sources(glue):
-        parts.append(_JIT + source + "\n")
+    parts.append(_glue_text(glue if all(isinstance(g, str) for g in glue)
+                            else glue_sources(glue)))
     return _module(name, "".join(parts))
 
 
 _JIT = "\n\n@njit(cache=True, error_model=\"numpy\")\n"
+_CALLEE_JIT = "\n\n@njit(error_model=\"numpy\")\n"
+
+
+def _glue_text(sources) -> str:
+    """The module text of the glue `sources`, each function jitted; where numba takes
+    `cvdrake.callees`, with a callee twin of each glue function another one calls
+    (named with `callees.SUFFIX`, compiled where it is used), which the glue calls
+    instead, the functions under their own names staying for calls from Python."""
+    from numba.core import config
+
+    from cvdrake import callees
+
+    if config.DISABLE_JIT or not callees.install():
+        return "".join(_JIT + source + "\n" for source in sources)
+    trees = [ast.parse(source) for source in sources]
+    glue = {fn.name: fn for tree in trees for fn in tree.body
+            if isinstance(fn, ast.FunctionDef)}
+    called = set()
+    for fn in glue.values():
+        called |= _CalleeCalls(set(glue), _locals(fn)).visit_function(fn)
+    twins = []
+    for n in sorted(called):
+        twin = copy.deepcopy(glue[n])
+        twin.name = n + callees.SUFFIX
+        twins.append(twin)
+    return ("".join(_JIT + ast.unparse(tree) + "\n" for tree in trees)
+            + "".join(_CALLEE_JIT + ast.unparse(twin) + "\n" for twin in twins))
+
+
+class _CalleeCalls(ast.NodeTransformer):
+    """Points one glue function's calls of the other glue functions (not names it binds
+    itself) to their callee twins (`_glue_text`)."""
+
+    def __init__(self, glue, local):
+        self.glue, self.local, self.called = glue, local, set()
+
+    def visit_function(self, fn) -> set:
+        self.visit(fn)
+        return self.called
+
+    def visit_Call(self, node):
+        self.generic_visit(node)
+        if isinstance(node.func, ast.Name) and node.func.id in self.glue \
+                and node.func.id not in self.local:
+            from cvdrake.callees import SUFFIX
+
+            self.called.add(node.func.id)
+            node.func.id += SUFFIX
+        return node
 
 
 def _module(name: str, source: str):
@@ -677,7 +732,7 @@ def _bound_glue(name, functions, glue, constants, imports, structure):
     shared = SharedGlue(sources, floats, arrays, structure)
     fixed = "".join(f"{n} = {_literal(constants[n])}\n" for n in sorted(structure))
     source = (_HEADER + "from cvdrake.first_class import formula_at\n" + fixed
-              + "".join(_JIT + s + "\n" for s in shared.sources))
+              + _glue_text(shared.sources))
     glue_name = _write_module(name, source)
     # glue to compile: a helper compiles the formulas meanwhile (`BoundGlue`)
     compile_glue = glue_name not in _LOADED and not any(

@@ -410,3 +410,98 @@ def test_a_function_without_machine_code_has_no_address_and_says_so():
         def plain(x):
             return x
         address_of(plain)
+
+
+_CHAIN = """
+import json
+import sys
+import numpy as np
+from pydrake.symbolic import Variable, sin
+from numba.core import event
+from cvdrake.kernels import kernel_module
+
+x, y = Variable("x"), Variable("y")
+compiled = []
+
+class Count(event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__name__)
+    def on_end(self, ev):
+        pass
+
+event.register("numba:compile", Count())
+
+def inner(z):
+    return 2.0 * f(z)
+
+def middle(z):
+    out = np.empty(2)
+    for k in range(2):
+        out[k] = inner(z)[k] + z[k]
+    return out
+
+def outer(z):
+    return middle(z) - inner(z)
+
+module = kernel_module("chain", [("f", np.array([sin(x) * y, x + y]), [x, y])],
+                       [inner, middle, outer], specialise=sys.argv[1] == "specialised")
+point = np.array([0.3, -0.7])
+values = [module.outer(point).tolist()]
+outer_compiled = sorted(set(compiled))
+values.append(module.middle(point).tolist())  # a callee called from Python as well
+print(json.dumps({"values": values, "outer": outer_compiled}))
+"""
+
+
+@pytest.mark.parametrize("mode", ["specialised", "shared"])
+def test_glue_called_by_glue_compiles_into_its_callers_and_is_cached_with_them(tmp_path,
+                                                                              mode):
+    """A chain of glue functions: the callees compile as twins that numba turns into IR
+    only (`cvdrake.callees`); the entry point and a callee called from Python give the
+    plain answers; the next process loads the entry point from the cache, compiling
+    nothing of it."""
+    import json
+
+    script = tmp_path / "chain.py"
+    script.write_text(_CHAIN)
+
+    def run():
+        done = subprocess.run([sys.executable, str(script), mode], capture_output=True,
+                              text=True, timeout=600,
+                              env={**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)})
+        assert done.returncode == 0, done.stderr[-2000:]
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    a, b = 0.3, -0.7
+    f = np.array([np.sin(a) * b, a + b])
+    expected = [(2.0 * f + [a, b] - 2.0 * f).tolist(), (2.0 * f + [a, b]).tolist()]
+    first = run()
+    np.testing.assert_allclose(first["values"], expected, rtol=1e-15)
+    assert {"outer", "middle__callee", "inner__callee"} <= set(first["outer"])
+    assert not {"middle", "inner"} & set(first["outer"])  # compiled only as twins
+    again = run()
+    assert again["values"] == first["values"]
+    assert not {"outer", "middle__callee", "inner__callee"} & set(again["outer"])
+
+
+def twice(z):
+    return 2.0 * f(z)
+
+
+def use_twice(z):
+    return twice(z) + 1.0
+
+
+def test_a_callee_twin_has_no_machine_code_of_its_own(tmp_path, monkeypatch):
+    """Its callers hold its code; it would never run from Python (a null entry point)."""
+    from cvdrake import callees
+
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
+    if not callees.install():
+        pytest.skip("this numba's code library is not the one cvdrake.callees knows")
+    x = Variable("x")
+    module = kernel_module("twin_test", [("f", [x * x], [x])], [twice, use_twice])
+    assert module.use_twice(np.array([3.0]))[0] == 19.0
+    twin = module.twice__callee
+    (result,) = twin.overloads.values()
+    assert result.library.get_pointer_to_function(result.fndesc.llvm_func_name) == 0
