@@ -122,6 +122,9 @@ def _generator_digest() -> str:
 _GENERATOR = _generator_digest()
 
 
+_CLEARLY_NONZERO = 1e-6  # a value no formula that vanishes takes at a probe point
+
+
 def _is_zero(e):
     return _expr(e).Expand().EqualTo(Expression(0.0))
 
@@ -553,10 +556,17 @@ class TransverseFeedbackLinearization:
         return np.concatenate([self.with_coordinates(x), self.parameter_values])
 
     def _vanishes(self, row, probe_values):
-        if all(_is_zero(e) for e in row):
-            return True
+        """Whether the formulas `row` vanish: below 1e-10 at every probe point, or each
+        expanding to 0. A row clearly away from 0 at a probe (above 1e-6, finite) is not
+        expanded (Drake's expansion of a large formula takes up to minutes)."""
         fn = compile_expressions(row, self.variables, name="probe")
-        return max(np.max(np.abs(fn(p))) for p in probe_values) < 1e-10
+        values = np.array([np.max(np.abs(fn(p))) for p in probe_values])
+        if np.all(np.isfinite(values)):
+            if values.max() < 1e-10:
+                return True
+            if values.max() > _CLEARLY_NONZERO:
+                return False
+        return all(_is_zero(e) for e in row)
 
     def evaluate(self, x):
         """(chains, b, D) at state x: the per-output lists of y_j, ..., y_j^(r_j - 1)

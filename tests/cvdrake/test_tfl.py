@@ -228,3 +228,27 @@ def test_without_a_usable_cache_the_derivation_still_runs(monkeypatch):
     monkeypatch.setattr(tfl, "kernel_cache_dir", unusable)
     law = car_path_following(Path.circle(1.3), speed=0.3)
     assert law.tfl.relative_degree == [3, 3] and law.tfl._derived
+
+
+def test_a_row_vanishes_by_its_values_at_the_probes_and_expands_only_where_they_are_unclear(
+        monkeypatch):
+    """Below 1e-10 at every probe: vanishes; clearly away from 0 at one: does not, with
+    no expansion (which can take minutes on a large formula); in between, Drake's
+    expansion decides."""
+    import cvdrake.tfl as tfl_module
+    from pydrake.symbolic import cos as scos, sin as ssin
+
+    tfl = car_path_following(Path.circle(1.3), speed=0.3).tfl
+    x = tfl.variables[2]
+    expanded = []
+
+    def is_zero(e):
+        expanded.append(e)
+        return e.Expand().EqualTo(0.0)
+
+    monkeypatch.setattr(tfl_module, "_is_zero", is_zero)
+    probes = tfl._probe_values
+    assert tfl._vanishes([ssin(x) ** 2 + scos(x) ** 2 - 1.0], probes)  # unsimplified 0
+    assert not tfl._vanishes([5.0 + ssin(x)], probes) and expanded == []
+    assert not tfl._vanishes([1e-8 * (2.0 + ssin(x))], probes) and len(expanded) == 1
+    assert tfl._vanishes([1e-8 * (x - x)], probes)
