@@ -143,9 +143,17 @@ class ExpressionWriter:
             return f"x[{k}]"
         if kind == _NAN:
             return "math.nan"
-        if kind == _ADD or kind == _MUL:
-            op = " + " if kind == _ADD else " * "
-            return self._emit("(" + op.join(self.value(a) for a in args) + ")")
+        if kind == _ADD:
+            return self._emit("(" + " + ".join(self.value(a) for a in args) + ")")
+        if kind == _MUL:
+            # Drake's product c * f1 * f2 ... (left to right): a c of 1 or -1 written
+            # as no factor or a sign, the same numbers to the bit (a third less code to
+            # compile in the large laws)
+            factors = [self.value(a) for a in args]
+            sign = ""
+            if len(factors) > 1 and factors[0] in ("1.0", "-1.0"):
+                sign = "-" if factors.pop(0) == "-1.0" else ""
+            return self._emit("(" + sign + " * ".join(factors) + ")")
         if kind in _FUNCTIONS:
             return self._emit(f"{self._function(_FUNCTIONS[kind])}({self.value(args[0])})")
         if kind == _POW:

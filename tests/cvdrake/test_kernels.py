@@ -38,6 +38,28 @@ def test_generated_code_matches_expression_evaluate(library):
         np.testing.assert_allclose(namespace["f"](values), expected, rtol=1e-14, atol=1e-15)
 
 
+def test_products_with_a_unit_coefficient_are_written_without_it_and_equal_to_the_bit():
+    """Drake's c * f1 * f2 with c = 1 or -1 is written as the factors or their negative:
+    the same numbers as Expression.Evaluate to the bit (signed zeros, infinities)."""
+    x, y, z = Variable("x"), Variable("y"), Variable("z")
+    exprs = [x * y, -x * y, x * y * z, -(x * y * z), -x, 2.0 * x * y, -x * sin(y) + z]
+    source = function_source("f", exprs, [x, y, z])
+    assert "1.0 *" not in source
+    namespace = {"np": np, "math": __import__("math")}
+    exec(source, namespace)
+    rng = np.random.default_rng(3)
+    points = [rng.uniform(-2, 2, 3) for _ in range(20)]
+    points += [np.array([-0.0, 2.0, 1.0]), np.array([0.0, -3.0, -0.0]),
+               np.array([np.inf, -1.0, 2.0]), np.array([1e300, 1e300, -1e10])]
+    for values in points:
+        env = dict(zip([x, y, z], values))
+        with np.errstate(all="ignore"):
+            got = namespace["f"](values)
+        expected = np.array([e.Evaluate(env) for e in exprs])
+        np.testing.assert_array_equal(got, expected)
+        np.testing.assert_array_equal(np.signbit(got), np.signbit(expected))
+
+
 def test_an_untaken_branch_that_divides_by_zero_does_no_harm():
     x = Variable("x")
     expr = if_then_else(x > 0.0, 1.0 / x, 0.0 * x + 7.0)
