@@ -53,6 +53,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
+from cvdrake import callees
+
 __all__ = ["function_source", "kernel_module", "formula_module", "SharedGlue", "BoundGlue",
            "FORMULA_SIGNATURE", "kernel_cache_dir", "glue_sources",
            "first_calls", "warm_up", "loaded_kernels", "prune_cache", "cache_limit_bytes",
@@ -370,8 +372,6 @@ def _glue_text(sources) -> str:
     instead, the functions under their own names staying for calls from Python."""
     from numba.core import config
 
-    from cvdrake import callees
-
     if config.DISABLE_JIT or not callees.install():
         return "".join(_JIT + source + "\n" for source in sources)
     trees = [ast.parse(source) for source in sources]
@@ -404,10 +404,8 @@ class _CalleeCalls(ast.NodeTransformer):
         self.generic_visit(node)
         if isinstance(node.func, ast.Name) and node.func.id in self.glue \
                 and node.func.id not in self.local:
-            from cvdrake.callees import SUFFIX
-
             self.called.add(node.func.id)
-            node.func.id += SUFFIX
+            node.func.id += callees.SUFFIX
         return node
 
 
