@@ -251,65 +251,9 @@ def test_two_processes_compiling_the_same_kernel_into_a_fresh_cache_both_succeed
     assert third.returncode == 0 and np.allclose(json.loads(third.stdout), expected)
 
 
-_FORMULAS = """
-import json
-import numpy as np
-from pydrake.symbolic import Variable, sin, cos
-from numba.core import event
-from cvdrake.kernels import kernel_module
-
-x, y = Variable("x"), Variable("y")
-compiled = []
-
-class Count(event.Listener):
-    def on_start(self, ev):
-        compiled.append(ev.data["dispatcher"].py_func.__name__)
-    def on_end(self, ev):
-        pass
-
-event.register("numba:compile", Count())
-functions = [(f"f{k}", np.array([sin(x) * (k + 1) + cos(y) ** (k + 2), x * y + k]), [x, y])
-             for k in range(4)]
-
-def use(z):
-    return f0(z) + f1(z) + f2(z) + f3(z)
-
-module = kernel_module("formulas", functions, glue=[use])
-out = module.use(np.array([0.3, -0.7]))
-print(json.dumps({"out": out.tolist(), "here": sorted(set(compiled) - {"use"})}))
-"""
-
-
-def test_the_formulas_of_a_kernel_compile_on_two_cores_each_once(tmp_path):
-    """A fresh cache: this process compiles some of the four formulas, a helper the
-    others into the same cache; none is compiled twice and the glue gets them all right.
-    The next process compiles none of them."""
-    import json
-
-    env = {**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)}
-    script = tmp_path / "formulas.py"
-    script.write_text(_FORMULAS)
-
-    def run():
-        done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
-                              text=True, timeout=600)
-        assert done.returncode == 0, done.stderr[-2000:]
-        return json.loads(done.stdout.strip().splitlines()[-1])
-
-    first = run()
-    a, b = 0.3, -0.7
-    expected = sum(np.array([np.sin(a) * (k + 1) + np.cos(b) ** (k + 2), a * b + k])
-                   for k in range(4))
-    np.testing.assert_allclose(first["out"], expected, rtol=1e-14)
-    if (os.cpu_count() or 1) > 1:  # a helper took its share: not all compiled here
-        assert 0 < len(first["here"]) < 4, first["here"]
-    for k in range(4):  # every formula in the cache
-        assert list(tmp_path.glob(f"__pycache__/cvdrake_kernel_f_f{k}_*.f{k}-*.nbi"))
-    again = run()
-    assert again["here"] == [] and again["out"] == first["out"]
-
-
-_SHARED_FORMULAS = """
+# the start of a script run in a process of its own: `compiled` collects the names of
+# the functions numba compiles there
+_COUNTING = """
 import json
 import sys
 import numpy as np
@@ -327,6 +271,54 @@ class Count(event.Listener):
         pass
 
 event.register("numba:compile", Count())
+"""
+
+
+def _run_script(directory, text, *args) -> dict:
+    """The JSON last printed by the script `text` (after `_COUNTING`) run with `args` in
+    a process whose kernel cache is `directory`."""
+    import json
+
+    script = directory / "script.py"
+    script.write_text(_COUNTING + text)
+    done = subprocess.run([sys.executable, str(script), *args], capture_output=True,
+                          text=True, timeout=600,
+                          env={**os.environ, "CVDRAKE_KERNEL_CACHE": str(directory)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+_FORMULAS = """
+functions = [(f"f{k}", np.array([sin(x) * (k + 1) + cos(y) ** (k + 2), x * y + k]), [x, y])
+             for k in range(4)]
+
+def use(z):
+    return f0(z) + f1(z) + f2(z) + f3(z)
+
+module = kernel_module("formulas", functions, glue=[use])
+out = module.use(np.array([0.3, -0.7]))
+print(json.dumps({"out": out.tolist(), "here": sorted(set(compiled) - {"use"})}))
+"""
+
+
+def test_the_formulas_of_a_kernel_compile_on_two_cores_each_once(tmp_path):
+    """A fresh cache: this process compiles some of the four formulas, a helper the
+    others into the same cache; none is compiled twice and the glue gets them all right.
+    The next process compiles none of them."""
+    first = _run_script(tmp_path, _FORMULAS)
+    a, b = 0.3, -0.7
+    expected = sum(np.array([np.sin(a) * (k + 1) + np.cos(b) ** (k + 2), a * b + k])
+                   for k in range(4))
+    np.testing.assert_allclose(first["out"], expected, rtol=1e-14)
+    if (os.cpu_count() or 1) > 1:  # a helper took its share: not all compiled here
+        assert 0 < len(first["here"]) < 4, first["here"]
+    for k in range(4):  # every formula in the cache
+        assert list(tmp_path.glob(f"__pycache__/cvdrake_kernel_f_f{k}_*.f{k}-*.nbi"))
+    again = _run_script(tmp_path, _FORMULAS)
+    assert again["here"] == [] and again["out"] == first["out"]
+
+
+_SHARED_FORMULAS = """
 functions = [(f"f{k}", np.array([sin(x) * (k + 1) + cos(y) ** (k + 2), x * y + k]), [x, y])
              for k in range(2)]
 
@@ -347,15 +339,7 @@ print(json.dumps({"out": out.tolist(), "here": sorted(set(compiled))}))
 def test_shared_glue_compiles_while_a_helper_compiles_its_formulas(tmp_path, first):
     """A fresh cache: the glue (compiled by `warm_up` or by a first call) is compiled in
     this process, every formula by the helper meanwhile; the answers are right."""
-    import json
-
-    script = tmp_path / "shared.py"
-    script.write_text(_SHARED_FORMULAS)
-    done = subprocess.run([sys.executable, str(script), first], capture_output=True,
-                          text=True, timeout=600,
-                          env={**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)})
-    assert done.returncode == 0, done.stderr[-2000:]
-    result = json.loads(done.stdout.strip().splitlines()[-1])
+    result = _run_script(tmp_path, _SHARED_FORMULAS, first)
     a, b = 0.3, -0.7
     expected = [np.sin(a) + np.cos(b) ** 2 + 2.0 * (2.0 * np.sin(a) + np.cos(b) ** 3),
                 a * b + 2.0 * (a * b + 1.0)]
@@ -435,23 +419,6 @@ def test_a_function_without_machine_code_has_no_address_and_says_so():
 
 
 _CHAIN = """
-import json
-import sys
-import numpy as np
-from pydrake.symbolic import Variable, sin
-from numba.core import event
-from cvdrake.kernels import kernel_module
-
-x, y = Variable("x"), Variable("y")
-compiled = []
-
-class Count(event.Listener):
-    def on_start(self, ev):
-        compiled.append(ev.data["dispatcher"].py_func.__name__)
-    def on_end(self, ev):
-        pass
-
-event.register("numba:compile", Count())
 
 def inner(z):
     return 2.0 * f(z)
@@ -482,26 +449,14 @@ def test_glue_called_by_glue_compiles_into_its_callers_and_is_cached_with_them(t
     only (`cvdrake.callees`); the entry point and a callee called from Python give the
     plain answers; the next process loads the entry point from the cache, compiling
     nothing of it."""
-    import json
-
-    script = tmp_path / "chain.py"
-    script.write_text(_CHAIN)
-
-    def run():
-        done = subprocess.run([sys.executable, str(script), mode], capture_output=True,
-                              text=True, timeout=600,
-                              env={**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)})
-        assert done.returncode == 0, done.stderr[-2000:]
-        return json.loads(done.stdout.strip().splitlines()[-1])
-
     a, b = 0.3, -0.7
     f = np.array([np.sin(a) * b, a + b])
     expected = [(2.0 * f + [a, b] - 2.0 * f).tolist(), (2.0 * f + [a, b]).tolist()]
-    first = run()
+    first = _run_script(tmp_path, _CHAIN, mode)
     np.testing.assert_allclose(first["values"], expected, rtol=1e-15)
     assert {"outer", "middle__callee", "inner__callee"} <= set(first["outer"])
     assert not {"middle", "inner"} & set(first["outer"])  # compiled only as twins
-    again = run()
+    again = _run_script(tmp_path, _CHAIN, mode)
     assert again["values"] == first["values"]
     assert not {"outer", "middle__callee", "inner__callee"} & set(again["outer"])
 
