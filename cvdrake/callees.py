@@ -31,9 +31,9 @@ def install() -> bool:
 
     library, engine = codegen.JITCodeLibrary, codegen.JITCPUCodegen
     needed = [(library, "finalize"), (library, "get_pointer_to_function"),
-              (library, "_optimize_final_module"), (library, "_finalize_final_module"),
-              (library, "_finalize_dynamic_globals"), (library, "_verify_declare_only_symbols"),
-              (engine, "set_env")]
+              (library, "_ensure_finalized"), (library, "_optimize_final_module"),
+              (library, "_finalize_final_module"), (library, "_finalize_dynamic_globals"),
+              (library, "_verify_declare_only_symbols"), (engine, "set_env")]
     if not all(callable(getattr(cls, name, None)) for cls, name in needed):
         _INSTALLED.append(False)
         return False
