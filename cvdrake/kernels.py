@@ -379,7 +379,9 @@ def _glue_text(sources) -> str:
             if isinstance(fn, ast.FunctionDef)}
     called = set()
     for fn in glue.values():
-        called |= _CalleeCalls(set(glue), _locals(fn)).visit_function(fn)
+        for call in _glue_calls(fn, glue):
+            called.add(call.func.id)
+            call.func.id += callees.SUFFIX
     twins = []
     for n in sorted(called):
         twin = copy.deepcopy(glue[n])
@@ -387,26 +389,6 @@ def _glue_text(sources) -> str:
         twins.append(twin)
     return ("".join(_JIT + ast.unparse(tree) + "\n" for tree in trees)
             + "".join(_CALLEE_JIT + ast.unparse(twin) + "\n" for twin in twins))
-
-
-class _CalleeCalls(ast.NodeTransformer):
-    """Points one glue function's calls of the other glue functions (not names it binds
-    itself) to their callee twins (`_glue_text`)."""
-
-    def __init__(self, glue, local):
-        self.glue, self.local, self.called = glue, local, set()
-
-    def visit_function(self, fn) -> set:
-        self.visit(fn)
-        return self.called
-
-    def visit_Call(self, node):
-        self.generic_visit(node)
-        if isinstance(node.func, ast.Name) and node.func.id in self.glue \
-                and node.func.id not in self.local:
-            self.called.add(node.func.id)
-            node.func.id += callees.SUFFIX
-        return node
 
 
 def _module(name: str, source: str):
@@ -431,7 +413,7 @@ def _module(name: str, source: str):
 def _write_module(name: str, source: str) -> str:
     """The module name of `source` (`_module`), its file written to the kernel cache
     where it is not there yet (not in this process: it was written then)."""
-    module_name = f"cvdrake_kernel_{name}_{hashlib.sha256(source.encode()).hexdigest()[:16]}"
+    module_name = _module_name(name, source)
     if module_name in _LOADED:
         return module_name
     directory = kernel_cache_dir()
@@ -446,6 +428,10 @@ def _write_module(name: str, source: str) -> str:
             _PRUNED.append(True)
             prune_cache(directory, cache_limit_bytes(), keep=frozenset(_LOADED) | {module_name})
     return module_name
+
+
+def _module_name(name: str, source: str) -> str:
+    return f"cvdrake_kernel_{name}_{hashlib.sha256(source.encode()).hexdigest()[:16]}"
 
 
 def _stored(path: Path) -> str | None:
@@ -584,7 +570,8 @@ class SharedGlue:
         for tree in trees:
             for fn in tree.body:
                 local = _locals(fn)
-                _Rewrite(glue, local).visit(fn)
+                for call in _glue_calls(fn, glue):  # passing (I_, X_) on
+                    call.args[:0] = [ast.Name(a, ast.Load()) for a in _ARGS]
                 # each slot it reads bound once, on entry (not an item read at every use)
                 used = sorted({node.id for node in ast.walk(fn) if isinstance(node, ast.Name)
                                and node.id in slots and node.id not in local})
@@ -638,19 +625,13 @@ def _locals(fn) -> set:
     return names
 
 
-class _Rewrite(ast.NodeTransformer):
-    """Rewrites one glue function (`SharedGlue`): its calls of the other glue functions
-    pass (I_, X_) on."""
-
-    def __init__(self, glue, local):
-        self.glue, self.local = glue, local
-
-    def visit_Call(self, node):
-        self.generic_visit(node)
-        if isinstance(node.func, ast.Name) and node.func.id in self.glue \
-                and node.func.id not in self.local:
-            node.args[:0] = [ast.Name(a, ast.Load()) for a in _ARGS]
-        return node
+def _glue_calls(fn, glue) -> list:
+    """The calls in the glue function `fn` of the glue functions named in `glue` (not of
+    a name it binds itself)."""
+    local = _locals(fn)
+    return [node for node in ast.walk(fn) if isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name) and node.func.id in glue
+            and node.func.id not in local]
 
 
 class BoundGlue:
@@ -739,18 +720,20 @@ def _bound_glue(name, functions, glue, constants, imports, structure):
     fixed = "".join(f"{n} = {_literal(constants[n])}\n" for n in sorted(structure))
     source = (_HEADER + "from cvdrake.first_class import formula_at\n" + fixed
               + _glue_text(shared.sources))
-    glue_name = _write_module(name, source)
+    glue_name = _module_name(name, source)
     # glue to compile: a helper compiles the formulas meanwhile (`BoundGlue`)
     compile_glue = glue_name not in _LOADED and not any(
         n.startswith(f"{glue_name}.") for n in _numba_indexes())
     module = _module(name, source)
     modules, pending = _formula_modules(functions, defer=compile_glue)
-    formulas = {fname: getattr(m, fname) for fname, m in {**imports, **modules}.items()}
+
+    def functions_of(modules):
+        return {fname: getattr(m, fname) for fname, m in modules.items()}
+
+    formulas = functions_of({**imports, **modules})
     arguments = shared.arguments(formulas, constants)
-    if pending is None:
-        return BoundGlue(module, shared, arguments, formulas)
     return BoundGlue(module, shared, arguments, formulas,
-                     lambda: {f: getattr(m, f) for f, m in pending().items()})
+                     None if pending is None else lambda: functions_of(pending()))
 
 
 def _formula_modules(functions, defer: bool = False):
