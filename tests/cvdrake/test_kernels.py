@@ -277,8 +277,6 @@ event.register("numba:compile", Count())
 def _run_script(directory, text, *args) -> dict:
     """The JSON last printed by the script `text` (after `_COUNTING`) run with `args` in
     a process whose kernel cache is `directory`."""
-    import json
-
     script = directory / "script.py"
     script.write_text(_COUNTING + text)
     done = subprocess.run([sys.executable, str(script), *args], capture_output=True,
