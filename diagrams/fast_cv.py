@@ -97,18 +97,44 @@ def core_point(t, x, u_rb, P):
     return z
 
 
-def thrust_torque(x, w, P):
-    u = np.zeros(4)
+def input_map_into(u, at, x, w, P):
+    """u[at:at + 4] = the truth's (u_t, tau) of zeta1 (x[NC]) and the law's torques w[1:]
+    (the input map at P_INPUT_MAP)."""
     for i in range(4):
+        acc = 0.0
         for j in range(M):
             if INPUT_PATTERN[i, j]:  # the identity adds no 0 * w: the reference has no map
-                u[i] += P[P_INPUT_MAP + i * M + j] * (x[NC] if j == 0 else w[j])
+                acc += P[P_INPUT_MAP + i * M + j] * (x[NC] if j == 0 else w[j])
+        u[at + i] = acc
+
+
+def thrust_torque(x, w, P):
+    u = np.empty(4)
+    input_map_into(u, 0, x, w, P)
     return u
 
 
-def rate(t, x, w, P):
+def held_point(t, x, w, P):
+    """The RK4 steps' held argument over a sample under the law's w: the core point at
+    (t, x), then w (M), whose time, state and core input `rate` overwrites."""
+    z = np.empty(1 + NC + NW + NPC + M)
+    z[0:1 + NC + NW + NPC] = core_point(t, x, thrust_torque(x, w, P), P)
+    z[1 + NC + NW + NPC:] = w
+    return z
+
+
+def rate(t, x, z, P):
+    """x' at (t, x) under the law's w held in `z` (`held_point`): the core's input follows
+    zeta1 (x[NC]), zeta1'' = w[0]."""
+    w = z[1 + NC + NW + NPC:]
+    z[0] = t
+    z[1:1 + NC] = x[0:NC]
+    if ALLOCATION_OUTSIDE_CORE:
+        z[1 + NC:1 + NC + NW] = core_input(t, thrust_torque(x, w, P), P)
+    else:
+        input_map_into(z, 1 + NC, x, w, P)
     d = np.empty(NX)
-    d[0:NC] = core_rhs(core_point(t, x, thrust_torque(x, w, P), P))
+    d[0:NC] = core_rhs(z)
     d[NC] = x[NC + 1]
     d[NC + 1] = w[0]
     return d
@@ -196,7 +222,8 @@ def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
     record = np.zeros(REC)
     w = law_sample(t, law_state(t, x, previous, ips_noise, P), record, P)
     sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P)
-    return record, advance(t, x, w, PERIOD, int(P[P_SUBSTEPS]), P)
+    return record, advance(t, x, held_point(t, x, w, P), PERIOD, int(P[P_SUBSTEPS]),
+                           P)
 
 
 def sample_fails(record, x_next, P):
@@ -281,9 +308,9 @@ def observables_at(t, s):
     return out
 
 
-_GLUE = (core_input, core_point, thrust_torque, rate, substep, with_time, thrust_rate,
-         law_state, sample_holds, tfl_law, law_sample, sample_update, sample_fails, block_step,
-         prime, sample_index, hold_index, observables_at, observables_at_times)
+_GLUE = (core_input, core_point, input_map_into, thrust_torque, held_point, rate, substep,
+         with_time, thrust_rate, law_state, sample_holds, tfl_law, law_sample, sample_update,
+         sample_fails, block_step, prime, sample_index, hold_index, observables_at, observables_at_times)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
                                                                   "backward_difference"))
