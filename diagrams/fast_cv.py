@@ -520,8 +520,9 @@ class CVLoopKernel(BlockKernel):
         record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
         w = record[o["R_W"]:o["R_W"] + self._inputs_size].copy()
         P = s[o["PARAMETERS"]:].copy()
+        z = self.kernels.held_point(samples[-1][0], samples[-1][1], w, P)
         return kernel_blow_up(self, self._state_index, s, slots, samples,
-                              lambda t, x, h: self.kernels.rk4(t, x, w, h, P),
+                              lambda t, x, h: self.kernels.rk4(t, x, z, h, P),
                               samples[-1][0],
                               self.period, "the vehicle's")
 
