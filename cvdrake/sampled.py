@@ -355,7 +355,7 @@ def tfl_command(t, z, numbers):
         v[j] = acc
         k += r
         r0 += r + 1
-    D = values[TOTAL + M:].copy().reshape((M, M))
+    D = values[TOTAL + M:].reshape((M, M))  # lu_solve works on a copy
     rhs = np.empty((M, 1))
     for j in range(M):
         rhs[j, 0] = v[j] - values[TOTAL + j]

@@ -155,14 +155,16 @@ def thrust_rate(record):
     return backward_difference(record[R_DIFF], record[R_DIFF + 1], record[R_DIFF + 2], PERIOD)
 
 
-def law_state(t, x, previous, ips_noise, P):
+def law_state(t, x, point, previous, ips_noise, P):
+    """What the law reads at t: the holds' IMU and IPS samples (with the IPS noise), or
+    the Euler chart of the truth's `point` (its core point at (t, x) under the input held
+    before t); zeta from the thrust sensor or the integrators."""
     z = np.empty(NL)
     if SENSORS:
         z[0:6] = previous[R_IMU:R_IMU + 6]
         z[6:12] = previous[R_IPS:R_IPS + 6] + ips_noise
     else:
-        z[0:12] = chart(with_time(t, core_state(core_point(t, x, thrust_torque(
-            x, previous[R_W:R_W + M], P), P))))
+        z[0:12] = chart(with_time(t, core_state(point)))
     if THRUST_SENSOR:
         z[12] = previous[R_THRUST]
         z[13] = thrust_rate(previous)
@@ -171,9 +173,9 @@ def law_state(t, x, previous, ips_noise, P):
     return z
 
 
-def sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P):
-    """The holds' new samples at t (into `record`), from the input held before t."""
-    point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M], P), P)
+def sample_holds(t, point, record, previous, imu_noise, ips_noise, motor_noise, first, P):
+    """The holds' new samples at t (into `record`) of the truth's `point` (its core point
+    under the input held before t)."""
     if SENSORS:
         s = core_state(point)
         record[R_IMU:R_IMU + 3] = imu_euler(with_time(t, s)) + imu_noise[3:6]
@@ -220,8 +222,9 @@ def law_sample(t, zl, record, P):
 
 def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
     record = np.zeros(REC)
-    w = law_sample(t, law_state(t, x, previous, ips_noise, P), record, P)
-    sample_holds(t, x, record, previous, imu_noise, ips_noise, motor_noise, first, P)
+    point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M], P), P)
+    w = law_sample(t, law_state(t, x, point, previous, ips_noise, P), record, P)
+    sample_holds(t, point, record, previous, imu_noise, ips_noise, motor_noise, first, P)
     return record, advance(t, x, held_point(t, x, w, P), PERIOD, int(P[P_SUBSTEPS]),
                            P)
 
@@ -269,8 +272,9 @@ def prime(t, s, imu_block, ips_noise, motor_block):
     blank = np.zeros(REC)
     record = np.zeros(REC)
     record[R_BF] = 1.0
-    sample_holds(t, x, record, blank, imu_block[0:6], ips_noise[0:6], motor_block[0:4], True,
-                 s[PARAMETERS:].copy())
+    P = s[PARAMETERS:].copy()
+    sample_holds(t, core_point(t, x, thrust_torque(x, blank[R_W:R_W + M], P), P), record, blank,
+                 imu_block[0:6], ips_noise[0:6], motor_block[0:4], True, P)
     record[R_DIFF:R_DIFF + 3] = 0.0  # the difference has no sample yet
     for k in range(NB):
         out[RECS + k * REC:RECS + (k + 1) * REC] = record
