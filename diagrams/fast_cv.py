@@ -225,8 +225,8 @@ def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
     point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M], P), P)
     w = law_sample(t, law_state(t, x, point, previous, ips_noise, P), record, P)
     sample_holds(t, point, record, previous, imu_noise, ips_noise, motor_noise, first, P)
-    return record, advance(t, x, held_point(t, x, w, P), PERIOD, int(P[P_SUBSTEPS]),
-                           P)
+    held = held_point(t, x, w, P)  # the RK4 steps' (`rate`)
+    return record, advance(t, x, held, PERIOD, int(P[P_SUBSTEPS]), P)
 
 
 def sample_fails(record, x_next, P):
@@ -314,7 +314,8 @@ def observables_at(t, s):
 
 _GLUE = (core_input, core_point, input_map_into, thrust_torque, held_point, rate, substep,
          with_time, thrust_rate, law_state, sample_holds, tfl_law, law_sample, sample_update,
-         sample_fails, block_step, prime, sample_index, hold_index, observables_at, observables_at_times)
+         sample_fails, block_step, prime, sample_index, hold_index, observables_at,
+         observables_at_times)
 # read now: the kernels run the code imported
 _GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
                                                                   "backward_difference"))
