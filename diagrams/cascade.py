@@ -10,9 +10,9 @@ and for the analyses alike:
 
 * `trajectory`: `kind` (one of `cvdrake.references.TRAJECTORY_KINDS` but "function", or
   "sinusoid"), `center` [m] (the centre of a circle or figure eight, the start of a line or
-  sinusoid, the hover point), `radius` [m] (circle), `size` [m] (figure eight), `direction`
-  (line), `amplitude` [m], `wavenumber` [1/m] (sinusoid), `speed` [m/s], `phase` [rad],
-  `ramp_time`, `hold_time` [s] (see `cvdrake.references`);
+  sinusoid, the hover point), `radius` [m] (circle), `size` [m] (figure eight, 2 by
+  default), `direction` (line), `amplitude` [m], `wavenumber` [1/m] (sinusoid), `speed`
+  [m/s], `phase` [rad], `ramp_time`, `hold_time` [s] (see `cvdrake.references`);
 * `attitude`: the inner class-C_R law: `law`, `error_function`, `K1`, `K2` (number,
   diagonal or 3 x 3);
 * `position`: the outer loop: `type` ("tracking": (7.5) on the trajectory; "pathfollow":
@@ -407,8 +407,10 @@ def _rigid_body(params):
 
 def trajectory_table(kind="circle", **values):
     """A full `trajectory` config table (every key of every kind) for `kind`: the unit
-    circle at z = -1, 1.2 m/s after a 3 s ramp, with `values` replacing entries."""
-    table = {"kind": kind, "center": [0.0, 0.0, -1.0], "radius": 1.0, "size": 1.0,
+    circle at z = -1, 1.2 m/s after a 3 s ramp, with `values` replacing entries. The
+    figure eight is 2 m: the velocity heading turns through pi at each crossing, and in
+    1 m lobes at 1.2 m/s that asks more yaw than the quadrotor's rotor drag gives."""
+    table = {"kind": kind, "center": [0.0, 0.0, -1.0], "radius": 1.0, "size": 2.0,
              "direction": [1.0, 0.0, 0.0], "amplitude": 0.8, "wavenumber": 1.0,
              "speed": 1.2, "phase": 0.0, "ramp_time": 3.0, "hold_time": 0.0}
     unknown = set(values) - set(table)

@@ -63,6 +63,23 @@ def test_other_trajectories_from_the_config(overrides):
     assert np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)) > 0.5  # it moved
 
 
+@pytest.mark.parametrize("name,kind", [
+    ("cascade-tracking-circle", "hover"), ("cascade-tracking-circle", "circle"),
+    ("cascade-tracking-circle", "line"), ("cascade-tracking-circle", "figure-eight"),
+    ("cascade-pathfollow-circle", "circle"), ("cascade-pathfollow-circle", "line"),
+    ("cascade-pathfollow-circle", "sinusoid")])
+def test_every_documented_trajectory_kind_flies_at_its_defaults(name, kind):
+    """Each kind the scenarios document, with every other key at its default and the
+    scenario's own 20 s: within centimetres of it (the figure eight's 2 m lobes: its
+    velocity heading turns through pi at each crossing, which 1 m lobes at 1.2 m/s ask
+    faster than the rotors' drag can yaw)."""
+    r = diagrams.run(name, {"trajectory.kind": kind}, progress=False)
+    assert r.status == "ok", r.reason
+    assert r.metrics["position_rms_error"] < 0.015
+    assert r.metrics["position_max_error"] < 0.03
+    assert r.metrics["thrust_saturation_fraction"] < 0.01
+
+
 def test_trajectory_keys_that_the_kind_does_not_read_are_refused():
     with pytest.raises(ConfigError, match="'trajectory.radius' does not apply to "
                                           "trajectory.kind 'line'"):
