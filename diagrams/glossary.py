@@ -288,8 +288,8 @@ SCENARIO_METRICS = {
     "rotor-failure-in-flight": [
         (r"recovery_time", "s", "from the switch until the distance to the path stays within "
                                 "recovery_radius (0 if it never left)"),
-        (r"altitude_loss", "m", "the most the vehicle sinks below the path's height from the "
-                                "failure on"),
+        (r"altitude_loss", "m", "the most the vehicle sinks below its height at the failure, "
+                                "from the failure on"),
         (r"yaw_rate_max", "rad/s", "largest |psi'| of the true state from the failure on"),
         (r"rotor_force_max", "N", "largest rotor force from the failure on"),
         (r"opposite_rotor_force_min", "N", "rotor 4's least force, from 5 s after the switch "

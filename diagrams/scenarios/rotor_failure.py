@@ -26,8 +26,9 @@ Metrics: `detection_delay` (s, failure to declaration), `residual_max_before_fai
 (rad/s, the detector's largest residual of any sample before it declared: the margin to
 a false alarm),
 `switch_delay` (s, failure to the chapter-5 law in command), `max_deviation_after_failure` (m, the largest distance to the
-path from the failure on), `altitude_loss` (m, the most the vehicle sinks below the path's
-height from the failure on), `recovery_time` (s, from the switch until the distance stays
+path from the failure on), `altitude_loss` (m, the most the vehicle sinks below its
+height at the failure, from the failure on: the sag the cascade flew with before it is
+not counted), `recovery_time` (s, from the switch until the distance stays
 within `recovery_radius`, 0 if it never left),
 `path_error_rms_after_recovery` (m, 5 s after the switch to the end),
 `speed_error_rms_after_recovery` (m/s, the chapter-5 law's speed along the path against
@@ -243,8 +244,8 @@ def _metrics(series, config, declared, switched, back):
         "residual_max_before_failure": _peak(series),
         "switch_delay": switched - t_f,
         "max_deviation_after_failure": float(d[after].max()),
-        "altitude_loss": float(max(0.0, (series["state"].data[after, 14]
-                                         - config["path"]["height"]).max())),
+        "altitude_loss": float(max(0.0, (state.data[after, 14] - state.data[
+            np.searchsorted(t, t_f, side="right") - 1, 14]).max())),
         "recovery_time": float(back - switched),
         "path_error_rms_after_recovery": float(np.sqrt(np.mean(d[window] ** 2))),
         "speed_error_rms_after_recovery": float(np.sqrt(np.mean(

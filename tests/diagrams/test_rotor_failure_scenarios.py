@@ -25,7 +25,10 @@ def test_a_rotor_failing_in_flight_is_caught_and_the_vehicle_flies_on_along_the_
     assert m["recovery_time"] == 0.0  # never farther than 5 cm
     assert m["path_error_rms_after_recovery"] <= 3e-3  # measured 0.7 mm
     assert m["speed_error_rms_after_recovery"] <= 0.03  # of 0.5 m/s; measured 8 mm/s
-    assert m["altitude_loss"] <= 0.05  # measured 1.5 cm
+    # below its height at the failure (measured 5.4-6.0 mm), not the cascade's sag of about
+    # 1 cm before it, which the distance to the path holds
+    assert 0.003 <= m["altitude_loss"] <= 0.01
+    assert m["altitude_loss"] < m["max_deviation_after_failure"] - 0.005
     assert m["rotor_force_max"] <= 8.09  # the cap
     forces, mode = result.series["rotor_forces"], result.series["mode"]
     assert (forces.data[forces.t >= 5.0, 1] == 0.0).all()
