@@ -97,33 +97,52 @@ def _plain(value):
     return value
 
 
+INLINE_LIST = 8  # a list of at most this many numbers is shown in full
+
+
+def _number(value) -> str | None:
+    """A number as a headline shows it (4 digits; a complex one, which `result.json` holds
+    as {"re", "im"}, as a+bj); None for anything else."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return f"{value:.4g}"
+    if isinstance(value, dict) and set(value) == {"re", "im"}:
+        re_, im = float(value["re"]), float(value["im"])
+        return f"{re_:.4g}" if im == 0.0 else f"{re_:.4g}{im:+.4g}j"
+    return None
+
+
 def headline_rows(result: dict, limit: int = 20) -> list:
-    """(dotted key, shown value) of a result's headline numbers: every number, flag and
-    short string, a list of at most four numbers inline, a longer list as its length; at
-    most `limit` rows (the last one says how many more there are)."""
+    """(dotted key, shown value) of a result's headline numbers: every number (complex ones
+    as a+bj), flag and string in full, a list of at most `INLINE_LIST` numbers inline, a
+    longer list or one of lists as its size; at most `limit` rows (the last one says how
+    many more there are)."""
     rows = []
 
     def walk(value, key):
-        if isinstance(value, dict):
+        shown = _number(value)
+        if shown is not None:
+            rows.append((key, shown))
+        elif isinstance(value, dict):
             for k, v in value.items():
                 if k not in ("analysis", "files", "wall_time_s"):
                     walk(v, f"{key}.{k}" if key else k)
         elif isinstance(value, list):
-            if len(value) <= 4 and all(isinstance(v, (int, float)) for v in value):
-                rows.append((key, "[" + ", ".join(f"{v:.4g}" for v in value) + "]"))
+            numbers = [_number(v) for v in value]
+            if len(value) <= INLINE_LIST and None not in numbers:
+                rows.append((key, "[" + ", ".join(numbers) + "]"))
+            elif value and all(isinstance(v, list) for v in value):
+                rows.append((key, f"({len(value)} x {len(value[0])})"))
             else:
                 rows.append((key, f"({len(value)} entries)"))
-        elif isinstance(value, bool) or value is None:
-            rows.append((key, str(value).lower()))
-        elif isinstance(value, (int, float)):
-            rows.append((key, f"{value:.4g}"))
         else:
-            text = str(value)
-            rows.append((key, text if len(text) <= 60 else text[:57] + "..."))
+            rows.append((key, str(value).lower() if isinstance(value, bool) or value is None
+                         else str(value)))
 
     walk(result, "")
     if len(rows) > limit:
-        rows = rows[:limit - 1] + [("...", f"{len(rows) - limit + 1} more in result.json")]
+        rows = rows[:limit - 1] + [("...", f"{len(rows) - limit + 1} more")]
     return rows
 
 

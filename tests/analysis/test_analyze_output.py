@@ -17,6 +17,9 @@ def test_attitude_eigenvalues_prints_at_most_25_lines(tmp_path, capsys):
     assert 3 <= len(out) <= 25
     assert out[0].startswith("attitude-eigenvalues: computed in")
     assert any("laws.6.19.max_error_to_designed" in line for line in out)
+    # the eigenvalues themselves, not their count
+    eigenvalues = next(line for line in out if "laws.6.19.eigenvalues" in line)
+    assert "-2.5-3.122j" in eigenvalues and "entries" not in eigenvalues
     assert not any(line.strip().startswith("{") for line in out)  # no raw JSON
     assert main(["analyze", "attitude-eigenvalues", "--out", str(tmp_path)]) == 0
     assert len(capsys.readouterr().out.splitlines()) <= 25
@@ -25,11 +28,17 @@ def test_attitude_eigenvalues_prints_at_most_25_lines(tmp_path, capsys):
 
 
 def test_headline_rows_show_scalars_and_short_lists_and_stop_at_the_limit():
+    finding = "the exact law's closed loop has the designed roots to 1.5e-08 " * 2
     rows = dict(headline_rows({"a": 1.234567, "b": {"c": [1, 2]}, "d": list(range(9)),
-                               "e": True, "analysis": "x", "wall_time_s": 3.0}))
-    assert rows == {"a": "1.235", "b.c": "[1, 2]", "d": "(9 entries)", "e": "true"}
+                               "e": True, "analysis": "x", "wall_time_s": 3.0,
+                               "roots": [{"re": -3.0, "im": 4.0}, {"re": -3.0, "im": -4.0},
+                                         {"re": -2.5, "im": 0.0}],
+                               "modes": [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+                               "finding": finding}))
+    assert rows == {"a": "1.235", "b.c": "[1, 2]", "d": "(9 entries)", "e": "true",
+                    "roots": "[-3+4j, -3-4j, -2.5]", "modes": "(3 x 2)", "finding": finding}
     many = headline_rows({f"k{i}": float(i) for i in range(40)}, limit=20)
-    assert len(many) == 20 and many[-1] == ("...", "21 more in result.json")
+    assert len(many) == 20 and many[-1] == ("...", "21 more")
 
 
 def test_a_long_analysis_says_it_is_still_running(monkeypatch):
