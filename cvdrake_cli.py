@@ -223,7 +223,8 @@ def _campaign(args) -> int:
     width = max((len(k) for k in s["metrics"]), default=0)
     for key, stats in s["metrics"].items():
         print(f"  {key:<{width}}  median {stats['median']:.4g}  [q05 {stats['q05']:.4g}, "
-              f"q95 {stats['q95']:.4g}]  max {stats['max']:.4g}")
+              f"q95 {stats['q95']:.4g}]  max {stats['max']:.4g}"
+              f"{_unit(key, campaign.scenario)}")
     if args.out:
         print(f"results in {args.out}/ (runs.csv, summary.json"
               + "".join(f", {f}" for f in s.get("figures", [])) + ")")
@@ -253,14 +254,14 @@ def _run(args) -> int:
     result = run(args.name, overrides, seed=args.seed, duration=args.duration, out=args.out,
                  plots=not args.no_plots, progress=None, max_wall=args.max_wall)
     print(f"{result.scenario}: {result.sim_time_s:g} s simulated in {result.wall_time_s:.2f} s "
-          f"(realtime factor {result.realtime_factor or 0.0:.1f}; simulation alone "
-          f"{result.simulation_realtime_factor or 0.0:.1f}, {result.engine} engine), "
+          f"(realtime factor {result.realtime_factor or 0.0:.1f}x; simulation alone "
+          f"{result.simulation_realtime_factor or 0.0:.1f}x, {result.engine} engine), "
           f"seed {result.seed}")
     if result.engine_note:
         print(f"note: {result.engine_note}")
     width = max((len(k) for k in result.metrics), default=0)
     for key, value in result.metrics.items():
-        print(f"  {key:<{width}} = {value:.6g}")
+        print(f"  {key:<{width}} = {value:.6g}{_unit(key, result.scenario)}")
     for text in result.tables.values():
         print()
         print(text.rstrip("\n"))
@@ -269,6 +270,17 @@ def _run(args) -> int:
     if result.status == "unsettled":
         _say(f"warning: {result.scenario} unsettled: {_one_line(result.reason)}")
     return 0
+
+
+def _unit(metric: str, scenario: str) -> str:
+    """" <unit>" of a metric as the glossary gives it ("" where it has none or no unit)."""
+    from cvdrake.diagrams.glossary import metric_doc
+
+    try:
+        unit = metric_doc(metric, scenario)[0]
+    except KeyError:
+        return ""
+    return f" {unit}" if unit else ""
 
 
 def _one_line(text: str) -> str:

@@ -110,3 +110,19 @@ def test_analyze_lists_and_writes_json(tmp_path, capsys):
     assert (tmp_path / "eigenvalues.png").exists()
     assert main(["analyze", "nope"]) == 2
     assert "unknown analysis 'nope'" in capsys.readouterr().err
+
+
+def test_a_run_prints_each_metric_with_its_unit_and_the_factors_as_factors(capsys):
+    """The units are the glossary's (`metric_doc`); a metric without one prints bare."""
+    from cvdrake.diagrams.glossary import metric_doc
+
+    assert main(["run", "rotor-failure-in-flight", "--duration", "6.5", "--set",
+                 "failure.time=0.5", "--no-plots"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert "x; simulation alone " in out[0] and "x, fast engine" in out[0]
+    lines = {line.split("=")[0].strip(): line.split("=")[1].split()
+             for line in out[1:] if " = " in line}
+    assert lines["detection_delay"][1:] == ["s"] and lines["yaw_rate_max"][1:] == ["rad/s"]
+    for metric, shown in lines.items():
+        unit = metric_doc(metric, "rotor-failure-in-flight")[0]
+        assert shown[1:] == ([unit] if unit else []), metric
