@@ -1,5 +1,6 @@
 """The `cvdrake` command: list and run the named scenarios, and run the analyses.
 
+    cvdrake --version
     cvdrake list
     cvdrake run NAME [--out DIR] [--config FILE.toml] [--set key=value ...] [--seed N]
                      [--duration S] [--max-wall S] [--no-plots] [--print-config]
@@ -59,10 +60,13 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     from cvdrake.diagrams.monitor import DEFAULT_WALL_BUDGET_S
 
+    from cvdrake import __version__
+
     parser = _Parser(
         prog="cvdrake",
         description="Nonlinear and geometric controllers for rigid-body vehicles, on Drake.",
     )
+    parser.add_argument("--version", action="version", version=f"cvdrake {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="name the scenarios")
     run = sub.add_parser("run", help="run a scenario")

@@ -126,3 +126,11 @@ def test_a_run_prints_each_metric_with_its_unit_and_the_factors_as_factors(capsy
     for metric, shown in lines.items():
         unit = metric_doc(metric, "rotor-failure-in-flight")[0]
         assert shown[1:] == ([unit] if unit else []), metric
+
+
+def test_the_version_is_the_package_s():
+    from importlib.metadata import version
+
+    proc = subprocess.run([_console_script(), "--version"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"cvdrake {version('cvdrake')}"
