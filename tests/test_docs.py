@@ -39,6 +39,8 @@ def test_the_site_builds_with_zero_warnings(tmp_path):
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stderr.strip() == "", done.stderr[-3000:]
+    footer = re.search(r'<div class="footer">(.*?)\|', (out / "index.html").read_text(), re.S)
+    assert "the cvdrake developers" in footer.group(1)  # not a bare "(c)."
     generated = SITE / "generated"
     for name, scenario in registered().items():
         assert (out / "generated" / "scenarios" / f"{name}.html").exists(), name

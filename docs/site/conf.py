@@ -8,6 +8,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "_ext"))
 
 project = "cvdrake"
 author = "the cvdrake developers"
+copyright = f"2026, {author}"  # the footer's line (unset, it reads a bare "(c).")
 extensions = ["cvdrake_pages"]
 exclude_patterns = ["_build"]
 html_theme = "alabaster"
