@@ -58,9 +58,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from cvdrake.diagrams.monitor import DEFAULT_WALL_BUDGET_S
-
     from cvdrake import __version__
+    from cvdrake.diagrams.monitor import DEFAULT_WALL_BUDGET_S
 
     parser = _Parser(
         prog="cvdrake",

@@ -239,13 +239,14 @@ def _metrics(series, config, declared, switched, back):
     rate = series["yaw_rate"]["psi_dot"]
     eta2 = series["transformed"]["eta2"]
     forces = series["rotor_forces"].data
+    z = state.data[:, 14]  # down
+    z_at_failure = z[np.searchsorted(t, t_f, side="right") - 1]  # the last sample up to it
     return {
         "detection_delay": declared - t_f,
         "residual_max_before_failure": _peak(series),
         "switch_delay": switched - t_f,
         "max_deviation_after_failure": float(d[after].max()),
-        "altitude_loss": float(max(0.0, (state.data[after, 14] - state.data[
-            np.searchsorted(t, t_f, side="right") - 1, 14]).max())),
+        "altitude_loss": float(max(0.0, (z[after] - z_at_failure).max())),
         "recovery_time": float(back - switched),
         "path_error_rms_after_recovery": float(np.sqrt(np.mean(d[window] ** 2))),
         "speed_error_rms_after_recovery": float(np.sqrt(np.mean(
