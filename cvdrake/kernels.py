@@ -361,7 +361,7 @@ def kernel_module(name: str, functions=(), glue=(), constants=None, imports=None
     return _module(name, "".join(parts))
 
 
-_JIT = "\n\n@njit(cache=True, error_model=\"numpy\")\n"
+_JIT = "\n\n@njit(cache=True, nogil=True, error_model=\"numpy\")\n"
 _CALLEE_JIT = "\n\n@njit(error_model=\"numpy\")\n"
 
 

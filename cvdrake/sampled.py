@@ -33,6 +33,8 @@ Algorithms and the slots each reads:
   D w = v - b (`numbers`: the gains, the outputs' periods, the references' numbers).
   Slots `tfl_all(z)` -> [chains (TOTAL), b (M), D (M * M)], `references([t, the
   references' numbers])` -> per output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE.
+* `samples_in(end, j, block, period)`, `last_log_row(t, period)`: a kernel's schedule,
+  the samples of block j before a run's end and the last log row at t.
 * `backward_difference(latest, before, count, period)`: the rate of a sampled signal from
   its last two samples, 0 until there are two (Drake's `DiscreteDerivative` with its
   initial transient suppressed).
@@ -59,9 +61,9 @@ __all__ = ["matmul", "lu_solve", "wrap", "rk4", "advance", "next_stop", "stopped
            "variational_rk4", "ekf_advance", "ekf_predict", "ekf_step", "positive_definite",
            "ekf_verdict", "EKF_OK", "EKF_OUT_OF_RANGE", "EKF_NOT_FINITE", "EKF_NOT_POSITIVE",
            "EKF_VARIANCE", "EKF_NIS", "EKF_VERDICTS", "tfl_command",
-           "backward_difference", "detector_step", "detector_report", "detector_residuals",
-           "switch_zeta", "switch_step", "switch_command", "ALGORITHMS", "SOURCES", "bind",
-           "Layout", "REFINE"]
+           "samples_in", "last_log_row", "backward_difference", "detector_step",
+           "detector_report", "detector_residuals", "switch_zeta", "switch_step",
+           "switch_command", "ALGORITHMS", "SOURCES", "bind", "Layout", "REFINE"]
 
 REFINE = 16  # a span's steps that come out non-finite are retried 16 and 256 times as many
 
@@ -366,6 +368,24 @@ def tfl_command(t, z, numbers):
     return solution[:, 0].copy(), values[:TOTAL].copy(), v, det, b_finite
 
 
+def samples_in(end, j, block, period):
+    """How many of the `block` samples (of `period` s) of block j start before `end` s
+    (inf: no end): a fast kernel computes nothing after a run's end."""
+    left = (end - j * block * period) / period
+    if left >= block:
+        return block
+    return max(0, int(math.ceil(left - 1e-9)))
+
+
+def last_log_row(t, period):
+    """The index of the last multiple of `period` at or before t: the last row a log
+    every `period` s holds at t."""
+    last = int(math.floor(t / period))
+    while last * period > t:
+        last -= 1
+    return last
+
+
 def backward_difference(latest, before, count, period):
     """(latest - before) / period where `count` >= 2 samples have been taken, else 0."""
     if count >= 2.0:
@@ -468,7 +488,7 @@ def switch_command(x, nominal, w, input_map):
 
 ALGORITHMS = (matmul, lu_solve, wrap, rk4, advance, next_stop, stopped_step, variational_rk4,
               ekf_advance, ekf_predict, ekf_step, positive_definite, ekf_verdict,
-              tfl_command, backward_difference,
+              tfl_command, samples_in, last_log_row, backward_difference,
               detector_step, detector_report, detector_residuals, switch_zeta, switch_step,
               switch_command)
 

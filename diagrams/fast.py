@@ -52,7 +52,7 @@ from pydrake.systems.primitives import Demultiplexer
 from cvdrake.compiled import symbolic_form
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.references import AttitudeReference, ReferenceSpec
-from cvdrake.sampled import REFINE, SOURCES, Layout
+from cvdrake.sampled import REFINE, SOURCES, Layout, last_log_row, samples_in
 from cvdrake.sensors import IMU_PERIOD, IPS_PERIOD, RotationNoise
 from cvdrake.diagrams.config import first_line
 from cvdrake.diagrams.monitor import BlowUp
@@ -209,9 +209,7 @@ class KernelLog:
         self._done = t
         for period, entry in self._logs.items():
             count = entry[0]
-            last = int(math.floor(t / period))
-            while last * period > t:
-                last -= 1
+            last = last_log_row(t, period)
             if last < count:
                 continue
             times = np.arange(count, last + 1) * period
@@ -246,6 +244,11 @@ class KernelLogSink:
 
     def __init__(self, log: KernelLog, period: float, entries: slice, state_of):
         self._log, self._period, self._entries, self._state_of = log, period, entries, state_of
+
+    @property
+    def source(self) -> tuple:
+        """(the KernelLog, its period [s], the entries of the observables it logs)."""
+        return self._log, self._period, self._entries
 
     def FindLog(self, root_context):
         if root_context.get_time() > self._log.logged_until:
@@ -285,8 +288,7 @@ class KernelRun:
 
     def _samples_in(self, j: int) -> int:
         """How many samples of block j start before the run's end."""
-        left = (self._run_end - j * self.block * self.period) / self.period
-        return self.block if left >= self.block else max(0, int(math.ceil(left - 1e-9)))
+        return samples_in(self._run_end, j, self.block, self.period)
 
     def log_channel(self, port_index: int, start: int, size: int, period: float):
         """A `KernelLogSink` of entries start ... start + size - 1 of the output
@@ -762,6 +764,42 @@ def observables_at_times(times, s):
     return out
 
 
+def log_rows(t, s, period, log, count):
+    """`KernelLog.until` into the columns of `log`: the rows every `period` s from row
+    `count` up to t, from the state `s` that holds them; returns the rows logged."""
+    last = min(last_log_row(t, period), log.shape[1] - 1)
+    if last >= count:
+        log[:, count:last + 1] = observables_at_times(np.arange(count, last + 1) * period, s)
+        return last + 1
+    return count
+
+
+def run_blocks(s, end, imu, bias, ips, offsets, period, log):
+    """A run from its primed state `s` to `end` s without a simulator (`cvdrake.diagrams.
+    batch`): the blocks its events would compute (block j at t = (NB j + 1/2) T, its
+    samples before the end), block j reading entries j n + o ... (j + 1) n + o - 1 of
+    each input's stream (the `imu`, gyro `bias` and `ips` noise as the sources show it,
+    row 0 first; n its size per block, o its entry of `offsets`: `NoiseDraws`), logging
+    the observables every `period` s into the columns of `log` as the simulator's run
+    does (`KernelLog`). Returns (the state after the last block, the rows logged, the
+    block a sample failed in or -1)."""
+    count = 0
+    n_imu, n_bias, n_ips = 6 * NB, 3 * NB, 9 * NU
+    command = np.zeros(18)
+    j = 0
+    while (j * NB + 0.5) * PERIOD < end:
+        count = log_rows((j * NB + 0.5) * PERIOD, s, period, log, count)
+        s = block_step(j, samples_in(end, j, NB, PERIOD), s,
+                       imu[j * n_imu + offsets[0]:(j + 1) * n_imu + offsets[0]],
+                       bias[j * n_bias + offsets[1]:(j + 1) * n_bias + offsets[1]], command,
+                       ips[j * n_ips + offsets[2]:(j + 1) * n_ips + offsets[2]])
+        failed = int(s[KEPT + K_FAILED])
+        if failed < NB:
+            return s, log_rows((j * NB + failed) * PERIOD, s, period, log, count), j
+        j += 1
+    return s, log_rows(end, s, period, log, count), -1
+
+
 def outputs_at(t, s):
     m = sample_index(t, s)
     w = core_input(t, record_at(t, s)[R_CMD:R_CMD + 4], s[PARAMETERS:])
@@ -774,12 +812,14 @@ _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
          block_step, prime_outer_loop, prime, outer_index,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
-         observables_at, reference_at, outputs_at, observables_at_times)
+         observables_at, reference_at, outputs_at, observables_at_times, log_rows, run_blocks)
 # the constants that select the glue's larger branches, compiled in (`kernel_module`'s
 # `structure`): the estimator's and the fused outer loop's
 _STRUCTURE = ("ESTIMATOR", "FUSED_OUTER_LOOP")
 # read now: the kernels run the code imported
-_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
+_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
+                                                                   "samples_in",
+                                                                   "last_log_row"))
 
 
 def _first_outputs(form, names):
@@ -1235,6 +1275,11 @@ class InnerLoopKernel(BlockKernel):
     def set_state(self, root_context, x0):
         """Start the rigid body at `x0` (18) with the motors (if any) at hover, as
         `VehicleDiagram.set_state` does; `prime_samples` then fills the holds."""
+        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+            self._state_index, self.initial_state(x0))
+
+    def initial_state(self, x0):
+        """The kernel's state (`set_state`) with the rigid body at `x0` (18)."""
         s = np.zeros(self._size)
         nc, nb = self._nc, self.block
         s[1 + nb * nc:1 + (nb + 1) * nc] = self.vehicle.core_state(x0)
@@ -1243,7 +1288,7 @@ class InnerLoopKernel(BlockKernel):
         last[self._sample["R_BIAS"]] = self._bias0
         last[self._sample["R_FILTER"]] = self._initial_filter
         s[self._parameters_at:] = self.parameters
-        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
+        return s
 
 
 def export_observables(builder, kernel, hidden=()):

@@ -1,0 +1,239 @@
+"""Batched runs: many runs of one built fast-engine diagram in compiled code, each with its
+own noise seed and start, with no Drake simulation per run.
+
+`InnerLoopBatch(diagram, logs)` takes a built diagram whose only dynamics are one fast
+inner loop (`cvdrake.diagrams.fast.InnerLoopKernel`: the attitude loop, or the cascade
+with its outer loop fused into the kernel) and the noise blocks it reads
+(`cvdrake.diagrams.sensors.noise_block`: RandomSource, Gain, Saturation), and `logs` (its
+`Logs`, every channel one of the kernel's). `batch.run(seeds, starts, duration,
+threads=...)` returns one `BatchRun` per run: what `simulate(diagram, logs, duration,
+seed=seed, initialize=lambda c: kernel.set_state(c, x0))` logs, computed as the simulator
+would compute it:
+
+* each source's noise is drawn by `cvdrake.random_streams` from the seed that
+  `SetRandomContext` gives it (the diagram's sources in order; checked against Drake's own
+  draw once, where the batch is made), through its Gain and Saturation;
+* the kernel's state starts as `set_state` and `prime_samples` leave it (`initial_state`,
+  then `prime` on the sources' first draws, twice as `prime_sample_holds` does);
+* the kernel's `run_blocks` then computes the blocks the simulator's events compute, each
+  on its window of the noise (`NoiseDraws`), and logs the observables at the instants the
+  kernel's log would hold.
+
+The runs are independent: a thread pool of `threads` computes them (the compiled code
+releases the GIL), and run k's series are the same whatever the batch, its order or the
+number of threads. A run whose sample blew up or stopped on the law's singularity ends
+there (`BatchRun.failed`); the run monitor's checks (bounds, rotations, the wall clock)
+are not made here: `BatchRun.finite` says whether every logged value is finite, and a
+caller that needs a failed run's status and reason runs it on its own.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.framework import Diagram, InputPortIndex
+from pydrake.systems.primitives import Gain, RandomSource, Saturation, VectorLogSink
+
+from cvdrake.random_streams import gaussian_rows, noise_stream, source_seeds
+from cvdrake.sampled import last_log_row
+from cvdrake.diagrams.fast import InnerLoopKernel
+from cvdrake.diagrams.monitor import leaf_systems
+from cvdrake.diagrams.timeseries import Series
+
+__all__ = ["InnerLoopBatch", "BatchRun", "BatchUnavailable"]
+
+_CHECK_SEED = 20241224  # the seed whose first draws check the sources' seeds
+
+
+class BatchUnavailable(ValueError):
+    """The diagram holds more than a batch can run (the message says what); each of its
+    runs can still be simulated on its own."""
+
+
+@dataclass
+class BatchRun:
+    """One run of a batch: its `seed`, start `x0` (18), the logged `series` (channel ->
+    Series, as `Logs.collect` gives them) up to its end or to the sample that `failed`
+    (its time in `stop_time`), and whether every logged value is `finite`."""
+
+    seed: int
+    x0: np.ndarray
+    series: dict = field(repr=False)
+    failed: bool = False
+    stop_time: float | None = None
+    finite: bool = True
+
+
+def _parents(diagram, out=None) -> dict:
+    """id(system) -> the Diagram it sits in, for every system in `diagram`."""
+    out = {} if out is None else out
+    for system in diagram.GetSystems():
+        out[id(system)] = diagram
+        if isinstance(system, Diagram):
+            _parents(system, out)
+    return out
+
+
+def _feeding(parents, system, index):
+    """(system, output index) of the leaf whose output feeds input `index` of `system`,
+    through the exported inputs of the Diagrams around it; None where nothing does."""
+    while True:
+        parent = parents.get(id(system))
+        if parent is None:
+            return None
+        for (sink, port), (src, out) in parent.connection_map().items():
+            if sink is system and int(port) == index:
+                if isinstance(src, Diagram):
+                    raise BatchUnavailable(f"an input of '{system.get_name()}' comes out of "
+                                           f"the diagram '{src.get_name()}'")
+                return src, int(out)
+        exported = [i for i in range(parent.num_input_ports())
+                    if any(s is system and int(p) == index
+                           for s, p in parent.GetInputPortLocators(InputPortIndex(i)))]
+        if not exported:
+            return None
+        system, index = parent, exported[0]
+
+
+def _evaluated(system, value):
+    """The output of a one-input system at the input `value`."""
+    context = system.CreateDefaultContext()
+    system.get_input_port(0).FixValue(context, value)
+    return np.array(system.get_output_port(0).Eval(context), dtype=float)
+
+
+class InnerLoopBatch:
+    """Runs of one fast inner-loop diagram (module doc). BatchUnavailable where the
+    diagram holds another system with dynamics or a log of its own, or noise that is not a
+    `noise_block` the batch can draw."""
+
+    def __init__(self, diagram, logs):
+        leaves = list(leaf_systems(diagram))
+        kernels = [s for s in leaves if isinstance(s, InnerLoopKernel)]
+        if len(kernels) != 1:
+            raise BatchUnavailable(f"a batch runs one fast inner loop, the diagram has "
+                                   f"{len(kernels)}")
+        kernel = self.kernel = kernels[0]
+        self.diagram, self.logs = diagram, logs
+        sources = [s for s in leaves if isinstance(s, RandomSource)]
+        for s in leaves:
+            if s is kernel or isinstance(s, RandomSource):
+                continue
+            if isinstance(s, VectorLogSink) or s.num_continuous_states() or \
+                    s.num_discrete_state_groups() or s.num_abstract_states():
+                raise BatchUnavailable(f"'{s.get_name()}' has dynamics or a log of its own")
+        parents = _parents(diagram)
+        self._inputs = []  # per kernel input: (size per block, offset, source index, sigma, bound)
+        for name, (size, step) in kernel._inputs_of().items():
+            if name not in kernel._ports:
+                self._inputs.append((size, step, None, None, None))
+                continue
+            if name == "command":
+                raise BatchUnavailable("the inner loop's command comes from an outer loop "
+                                       "outside its kernel")
+            self._inputs.append((size, step, *self._noise_of(
+                parents, kernel, kernel._ports[name].get_index(), sources)))
+        self._sources = len(sources)
+        self._check_seeds(sources)
+        periods = set()
+        self._channels = []
+        for name, sink, columns, _ in logs.channels():
+            source = getattr(sink, "source", None)
+            if source is None or source[0] is not kernel._kernel_log:
+                raise BatchUnavailable(f"log channel '{name}' is not logged by the kernel")
+            periods.add(source[1])
+            self._channels.append((name, source[2], list(columns)))
+        if len(periods) != 1:
+            raise BatchUnavailable("a batch logs every channel at one period")
+        self.log_period = periods.pop()
+        self._observed = kernel.observables_port.size()
+
+    @staticmethod
+    def _noise_of(parents, kernel, index, sources):
+        """(index among `sources`, sigma, bound) of the noise block feeding input
+        `index` of the kernel."""
+        clip = _feeding(parents, kernel, index)
+        gain = _feeding(parents, clip[0], 0) if clip is not None else None
+        source = _feeding(parents, gain[0], 0) if gain is not None else None
+        if not (clip and isinstance(clip[0], Saturation) and isinstance(gain[0], Gain)
+                and source and isinstance(source[0], RandomSource)):
+            raise BatchUnavailable(f"input '{kernel.get_input_port(index).get_name()}' of the "
+                                   f"kernel is not fed by a noise block")
+        n = kernel.get_input_port(index).size()
+        sigma = _evaluated(gain[0], np.ones(n))
+        upper, lower = _evaluated(clip[0], np.full(n, np.inf)), \
+            _evaluated(clip[0], np.full(n, -np.inf))
+        if not np.array_equal(lower, -upper):
+            raise BatchUnavailable("a noise block's bounds are not symmetric")
+        at = next(k for k, s in enumerate(sources) if s is source[0])
+        return at, sigma, upper
+
+    def _check_seeds(self, sources):
+        """BatchUnavailable unless `SetRandomContext` seeds the sources the kernel reads
+        as `source_seeds` says (nothing else in the diagram draws from the generator
+        before them) and each draws a Gaussian row 0 as `gaussian_rows` does."""
+        context = self.diagram.CreateDefaultContext()
+        self.diagram.SetRandomContext(context, RandomGenerator(_CHECK_SEED))
+        seeds = source_seeds(_CHECK_SEED, len(sources))
+        for size, _, at, _, _ in self._inputs:
+            if at is None:
+                continue
+            source = sources[at]
+            drawn = source.get_output_port(0).Eval(source.GetMyContextFromRoot(context))
+            mine = gaussian_rows(seeds[at], size, 1)
+            if not np.array_equal(np.asarray(drawn), mine):
+                raise BatchUnavailable(f"the noise of '{source.get_name()}' is not a "
+                                       f"Gaussian stream the batch reproduces")
+
+    def _streams(self, seed: int, rows: int) -> list:
+        """Each kernel input's stream over `rows` draws: its noise as the sources show it
+        (zeros for an input the kernel does not read)."""
+        seeds = source_seeds(seed, self._sources)
+        return [np.zeros(size * rows) if at is None
+                else noise_stream(seeds[at], sigma, bound, rows)
+                for size, _, at, sigma, bound in self._inputs]
+
+    def run_one(self, seed: int, x0, duration: float) -> BatchRun:
+        """Run `seed` from `x0` (18) for `duration` s (module doc)."""
+        kernel, kernels = self.kernel, self.kernel.kernels
+        blocks = int(math.ceil(duration / (kernel.block * kernel.period))) + 1
+        streams = self._streams(int(seed), blocks + 2)
+        s = kernel.initial_state(np.asarray(x0, dtype=float))
+        first = [stream[:size] for stream, (size, *_) in zip(streams, self._inputs)]
+        for _ in range(2):  # as `prime_sample_holds` primes the holds
+            s = kernels.prime(0.0, s, *first)
+        offsets = np.array([step for _, step, *_ in self._inputs], dtype=np.int64)
+        log = np.zeros((self._observed, last_log_row(duration, self.log_period) + 1))
+        noise = [streams[0], streams[1], streams[3]]
+        s, count, failed = kernels.run_blocks(s, float(duration), *noise,
+                                              offsets[[0, 1, 3]], self.log_period, log)
+        times = np.arange(count) * self.log_period
+        series = {name: Series(times, log[entries, :count].T.copy(), columns)
+                  for name, entries, columns in self._channels}
+        stop = None
+        if failed >= 0:
+            failed_sample = int(s[kernel._kept + kernel._kept_fields.offset("K_FAILED")])
+            stop = (failed * kernel.block + failed_sample + 1) * kernel.period
+        return BatchRun(int(seed), np.asarray(x0, dtype=float), series, failed >= 0, stop,
+                        bool(np.all(np.isfinite(log[:, :count]))))
+
+    def run(self, seeds, starts, duration: float, *, threads: int | None = None) -> list:
+        """`run_one` for each seed and start (18 each; one start for all, or one per seed),
+        on `threads` threads (default: one per core); the runs in the seeds' order."""
+        import os
+
+        seeds = [int(s) for s in seeds]
+        starts = np.asarray(starts, dtype=float)
+        starts = np.broadcast_to(starts, (len(seeds), 18)) if starts.ndim == 1 else starts
+        if starts.shape != (len(seeds), 18):
+            raise ValueError(f"starts must be one state (18) or one per seed "
+                             f"({len(seeds)}, 18), got {starts.shape}")
+        threads = threads or os.cpu_count() or 1
+        if threads == 1 or len(seeds) == 1:
+            return [self.run_one(s, x0, duration) for s, x0 in zip(seeds, starts)]
+        with ThreadPoolExecutor(threads) as pool:
+            return list(pool.map(lambda a: self.run_one(*a, duration), zip(seeds, starts)))
