@@ -22,9 +22,10 @@ would compute it:
 The runs are independent: a thread pool of `threads` computes them (the compiled code
 releases the GIL), and run k's series are the same whatever the batch, its order or the
 number of threads. A run whose sample blew up or stopped on the law's singularity ends
-there (`BatchRun.failed`); the run monitor's checks (bounds, rotations, the wall clock)
-are not made here: `BatchRun.finite` says whether every logged value is finite, and a
-caller that needs a failed run's status and reason runs it on its own.
+there (`BatchRun.failed_at`), and the run monitor's checks of the logged samples (finite,
+on SO(3), inside the scenario's bounds: `logged_stop`) are made on each run once it ends;
+a run that is not `clean` has a status of its own, which a caller that needs it (its
+reason, the instant the monitor stops it) gets by running it on its own.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from pydrake.systems.primitives import Gain, RandomSource, Saturation, VectorLog
 from cvdrake.random_streams import gaussian_rows, noise_stream, source_seeds
 from cvdrake.sampled import last_log_row
 from cvdrake.diagrams.fast import InnerLoopKernel
-from cvdrake.diagrams.monitor import leaf_systems
+from cvdrake.diagrams.monitor import Stop, leaf_systems, logged_stop
 from cvdrake.diagrams.timeseries import Series
 
 __all__ = ["InnerLoopBatch", "BatchRun", "BatchUnavailable"]
@@ -58,14 +59,19 @@ class BatchUnavailable(ValueError):
 class BatchRun:
     """One run of a batch: its `seed`, start `x0` (18), the logged `series` (channel ->
     Series, as `Logs.collect` gives them) up to its end or to the sample that `failed`
-    (its time in `stop_time`), and whether every logged value is `finite`."""
+    (a blow-up or the law's singularity, at `failed_at` [s]), and what the run monitor's
+    checks of the logged samples find (`logged_stop`: a Stop, or None). `clean`: neither,
+    the run is the simulator's run as it is."""
 
     seed: int
     x0: np.ndarray
     series: dict = field(repr=False)
-    failed: bool = False
-    stop_time: float | None = None
-    finite: bool = True
+    failed_at: float | None = None
+    stop: Stop | None = None
+
+    @property
+    def clean(self) -> bool:
+        return self.failed_at is None and self.stop is None
 
 
 def _parents(diagram, out=None) -> dict:
@@ -197,8 +203,9 @@ class InnerLoopBatch:
                 else noise_stream(seeds[at], sigma, bound, rows)
                 for size, _, at, sigma, bound in self._inputs]
 
-    def run_one(self, seed: int, x0, duration: float) -> BatchRun:
-        """Run `seed` from `x0` (18) for `duration` s (module doc)."""
+    def run_one(self, seed: int, x0, duration: float, bounds=()) -> BatchRun:
+        """Run `seed` from `x0` (18) for `duration` s (module doc), its logged samples
+        checked as the run monitor checks them, with `bounds`."""
         kernel, kernels = self.kernel, self.kernel.kernels
         blocks = int(math.ceil(duration / (kernel.block * kernel.period))) + 1
         streams = self._streams(int(seed), blocks + 2)
@@ -214,16 +221,18 @@ class InnerLoopBatch:
         times = np.arange(count) * self.log_period
         series = {name: Series(times, log[entries, :count].T.copy(), columns)
                   for name, entries, columns in self._channels}
-        stop = None
+        failed_at = None
         if failed >= 0:
-            failed_sample = int(s[kernel._kept + kernel._kept_fields.offset("K_FAILED")])
-            stop = (failed * kernel.block + failed_sample + 1) * kernel.period
-        return BatchRun(int(seed), np.asarray(x0, dtype=float), series, failed >= 0, stop,
-                        bool(np.all(np.isfinite(log[:, :count]))))
+            sample = int(s[kernel._kept + kernel._kept_fields.offset("K_FAILED")])
+            failed_at = (failed * kernel.block + sample) * kernel.period
+        return BatchRun(int(seed), np.asarray(x0, dtype=float), series, failed_at,
+                        logged_stop(series, bounds))
 
-    def run(self, seeds, starts, duration: float, *, threads: int | None = None) -> list:
+    def run(self, seeds, starts, duration: float, *, bounds=(),
+            threads: int | None = None) -> list:
         """`run_one` for each seed and start (18 each; one start for all, or one per seed),
-        on `threads` threads (default: one per core); the runs in the seeds' order."""
+        on `threads` threads (default: one per core); the runs in the seeds' order.
+        `bounds`: the scenario's, checked on each run's logged samples."""
         import os
 
         seeds = [int(s) for s in seeds]
@@ -234,6 +243,7 @@ class InnerLoopBatch:
                              f"({len(seeds)}, 18), got {starts.shape}")
         threads = threads or os.cpu_count() or 1
         if threads == 1 or len(seeds) == 1:
-            return [self.run_one(s, x0, duration) for s, x0 in zip(seeds, starts)]
+            return [self.run_one(s, x0, duration, bounds) for s, x0 in zip(seeds, starts)]
         with ThreadPoolExecutor(threads) as pool:
-            return list(pool.map(lambda a: self.run_one(*a, duration), zip(seeds, starts)))
+            return list(pool.map(lambda a: self.run_one(*a, duration, bounds),
+                                 zip(seeds, starts)))

@@ -57,6 +57,7 @@ __all__ = [
     "BlowUp",
     "Stop",
     "RunMonitor",
+    "logged_stop",
     "leaf_systems",
     "wall_budget",
     "remaining_wall_time",
@@ -438,3 +439,36 @@ class RunMonitor:
                     return (f"{kind} state of '{system.get_name()}' became non-finite "
                             f"(entry {k} = {value})")
         return f"{kind} state became non-finite"
+
+
+class _LoggedSeries:
+    """A logged Series as a logger sink the monitor reads (`logged_stop`)."""
+
+    samples_only = True
+
+    def __init__(self, series):
+        self._series = series
+
+    def FindLog(self, context):
+        return self
+
+    def num_samples(self) -> int:
+        return len(self._series.t)
+
+    def sample_times(self):
+        return self._series.t
+
+    def data(self):
+        return self._series.data.T
+
+
+def logged_stop(series: dict, bounds=()) -> Stop | None:
+    """What the run monitor's checks of the logged samples find in a run's `series`
+    (channel -> Series) as a whole: a non-finite signal, an attitude off SO(3) or a crossed
+    `bounds` (the first of each kind; the earliest of those), as a Stop; None where it
+    finds nothing. A run logged without a simulator (`cvdrake.diagrams.batch`) is checked
+    with it."""
+    channels = [(name, _LoggedSeries(s), s.columns, None) for name, s in series.items()]
+    return RunMonitor(None, check_period=1.0, channels=channels,
+                      bounds=bounds).check_samples(None)
+
