@@ -392,40 +392,114 @@ def _varied_columns(campaign, overrides) -> dict:
     return row
 
 
-def _run_batch(table: dict, indices: list) -> list:
+def _run_batch(table: dict, indices: list, batched: bool = True) -> list:
     """Worker task: the rows of runs `indices` of the campaign `table` (plain data, so a
-    task pickles small)."""
-    from cvdrake import diagrams
-    from cvdrake.diagrams.config import ConfigError, first_line
+    task pickles small). With `batched`, the runs a scenario can run as a batch
+    (`_batched_rows`) run so, the others one by one."""
     from cvdrake.diagrams.runner import resolved_config
-    from cvdrake.diagrams.simulation import SimulationError
 
     campaign = campaign_from_table(table)
     defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
-    rows = []
-    for k in indices:
-        seed, overrides = sample_run(campaign, k, defaults)
-        row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides)}
-        start = time.perf_counter()
-        metrics, status, reason = {}, "ok", ""
+    runs = [(k, *sample_run(campaign, k, defaults)) for k in indices]
+    rows = _batched_rows(campaign, runs) if batched else {}
+    for k, seed, overrides in runs:
+        if k not in rows:
+            rows[k] = _single_row(campaign, k, seed, overrides)
+    return [rows[k] for k in indices]
+
+
+def _batched_rows(campaign: Campaign, runs: list) -> dict:
+    """index -> row of the `runs` ((index, seed, overrides)) that ran as batches: those
+    whose scenario has a batch plan (`Scenario.batched`), grouped by their config but the
+    plan's per-run keys, each group one batch (`cvdrake.diagrams.batch`). A run that is
+    not clean in its batch, and a config the plan refuses, is left to `_single_row`, so
+    every row is what the run alone gives."""
+    from cvdrake.diagrams.batch import BatchUnavailable
+    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.diagrams.runner import judged, resolved_config
+    from cvdrake.diagrams.scenarios import get_scenario
+
+    scenario = get_scenario(campaign.scenario)
+    if scenario.batched is None:
+        return {}
+    groups, plans = {}, {}
+    for k, seed, overrides in runs:
         try:
-            with open(os.devnull, "w") as sink, contextlib.redirect_stderr(sink):
-                result = diagrams.run(campaign.scenario, overrides, seed=seed,
-                                      duration=campaign.duration, plots=False,
-                                      progress=False, max_wall=_RUN_WALL_S)
-            metrics, status, reason = result.metrics, result.status, result.reason or ""
-        except SimulationError as err:
-            status, reason = err.status, err.reason
-            if getattr(err, "result", None) is not None:
-                status, metrics = err.result.status, err.result.metrics
-        except (ConfigError, ValueError) as err:  # the scenario refused the sampled values
-            status, reason = "refused", first_line(err)
-        except Exception as err:  # noqa: BLE001 - a run's own failure is its row, not the campaign's
-            status, reason = "error", f"{type(err).__name__}: {first_line(err)}"
-        row.update(status=status, reason=reason, wall_time_s=time.perf_counter() - start)
-        row.update({f"metric.{name}": value for name, value in metrics.items()})
-        rows.append(row)
+            config = resolved_config(campaign.scenario, overrides, campaign.duration)
+        except (ConfigError, ValueError):
+            continue  # refused: its row says why
+        key = None
+        for plan_key, plan in plans.items():
+            if _without(config, plan.per_run) == plan_key:
+                key = plan_key
+        if key is None:
+            try:
+                plan = scenario.batched(config)
+            except (BatchUnavailable, ConfigError, ValueError):
+                continue
+            key = _without(config, plan.per_run)
+            plans[key] = plan
+        groups.setdefault(key, []).append((k, seed, overrides, config))
+    rows = {}
+    for key, members in groups.items():
+        plan = plans[key]
+        start = time.perf_counter()
+        done = plan.batch.run([seed for _, seed, _, _ in members],
+                              [plan.start(config) for *_, config in members],
+                              float(members[0][3]["duration"]), bounds=plan.bounds, threads=1)
+        each = (time.perf_counter() - start) / len(members)
+        for (k, seed, overrides, config), run in zip(members, done):
+            if not run.clean:
+                continue
+            metrics, status, reason = judged(scenario, config, plan.measure(config,
+                                                                            run.series))
+            row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
+                   "status": status, "reason": reason or "", "wall_time_s": each}
+            row.update({f"metric.{name}": value for name, value in metrics.items()})
+            rows[k] = row
     return rows
+
+
+def _without(config: dict, keys) -> str:
+    """`config` without the dotted `keys`, as a canonical text (a batch's key)."""
+    import copy
+
+    config = copy.deepcopy(config)
+    for key in keys:
+        *path, last = key.split(".")
+        table = config
+        for part in path:
+            table = table[part]
+        table.pop(last)
+    return json.dumps(config, sort_keys=True)
+
+
+def _single_row(campaign: Campaign, k: int, seed: int, overrides: dict) -> dict:
+    """The row of run `k` run on its own (`cvdrake.diagrams.run`)."""
+    from cvdrake import diagrams
+    from cvdrake.diagrams.config import ConfigError, first_line
+    from cvdrake.diagrams.simulation import SimulationError
+
+    row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides)}
+    start = time.perf_counter()
+    metrics, status, reason = {}, "ok", ""
+    try:
+        with open(os.devnull, "w") as sink, contextlib.redirect_stderr(sink):
+            result = diagrams.run(campaign.scenario, overrides, seed=seed,
+                                  duration=campaign.duration, plots=False,
+                                  progress=False, max_wall=_RUN_WALL_S)
+        metrics, status, reason = result.metrics, result.status, result.reason or ""
+    except SimulationError as err:
+        status, reason = err.status, err.reason
+        if getattr(err, "result", None) is not None:
+            status, metrics = err.result.status, err.result.metrics
+    except (ConfigError, ValueError) as err:  # the scenario refused the sampled values
+        status, reason = "refused", first_line(err)
+    except Exception as err:  # noqa: BLE001 - a run's own failure is its row, not the campaign's
+        status, reason = "error", f"{type(err).__name__}: {first_line(err)}"
+    row.update(status=status, reason=reason, wall_time_s=time.perf_counter() - start)
+    row.update({f"metric.{name}": value for name, value in metrics.items()})
+    return row
 
 
 @dataclass
@@ -616,14 +690,15 @@ def map_tasks(fn, batches, *, workers: int | None = None, scheduler: str | None 
 def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | None = None,
                  scheduler: str | None = None, resume: bool = False, progress=None,
                  batch: int | None = None, plots: bool = True,
-                 yes: bool = False) -> CampaignResult:
+                 yes: bool = False, batched: bool = True) -> CampaignResult:
     """Run `campaign` (module doc) and return its result; with `out`, write its files.
     `workers`: LocalCluster worker processes (default one per core); `scheduler`: the
     address of a running dask scheduler instead; `resume`: keep the rows of `out`'s
     runs.csv and run the rest; `batch`: runs per task (default: about four tasks per
     worker, at most 50 runs); `progress`: a progress line on stderr (default: when stderr
     is a terminal); `yes`: start a campaign its first run says takes more than a day
-    (`PILOT_RUNS`)."""
+    (`PILOT_RUNS`); `batched`: run what the scenario can run as batches so
+    (`_batched_rows`: the same rows, faster), else every run on its own."""
     from cvdrake.diagrams.results import output_directory, write_json, write_text
     from cvdrake.diagrams.runner import resolved_config
 
@@ -665,7 +740,7 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
             n_workers = max(1, len(client.scheduler_info()["workers"]))
             if len(todo) >= PILOT_RUNS:
                 pilot = time.perf_counter()
-                first = _run_batch(campaign.as_table(), todo[:1])
+                first = _run_batch(campaign.as_table(), todo[:1], batched)
                 took = time.perf_counter() - pilot
                 estimate = took * len(todo) / n_workers
                 if estimate > DAY_S and not yes:
@@ -677,8 +752,9 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
                 todo = todo[1:]
             size = batch or max(1, min(50, math.ceil(len(todo) / (4 * n_workers))))
             table = campaign.as_table()
-            futures = [client.submit(_run_batch, table, todo[i:i + size], pure=False,
-                                     retries=_RETRIES) for i in range(0, len(todo), size)]
+            futures = [client.submit(_run_batch, table, todo[i:i + size], batched,
+                                     pure=False, retries=_RETRIES)
+                       for i in range(0, len(todo), size)]
             from distributed import as_completed
 
             for future in as_completed(futures):

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -45,7 +46,7 @@ from cvdrake.diagrams.fast import InnerLoopKernel
 from cvdrake.diagrams.monitor import Stop, leaf_systems, logged_stop
 from cvdrake.diagrams.timeseries import Series
 
-__all__ = ["InnerLoopBatch", "BatchRun", "BatchUnavailable"]
+__all__ = ["InnerLoopBatch", "BatchRun", "BatchPlan", "BatchUnavailable"]
 
 _CHECK_SEED = 20241224  # the seed whose first draws check the sources' seeds
 
@@ -72,6 +73,20 @@ class BatchRun:
     @property
     def clean(self) -> bool:
         return self.failed_at is None and self.stop is None
+
+
+@dataclass
+class BatchPlan:
+    """A scenario's runs of one config as a batch (`Scenario.batched`): the `batch`, the
+    scenario's `bounds`, the dotted config keys its runs may differ in (`per_run`: their
+    start), a run's start state from its config (`start(config)` -> (18,)) and its
+    metrics (`measure(config, series)` -> dict, the scenario's own)."""
+
+    batch: "InnerLoopBatch"
+    bounds: tuple
+    per_run: tuple
+    start: Callable
+    measure: Callable
 
 
 def _parents(diagram, out=None) -> dict:
@@ -219,7 +234,9 @@ class InnerLoopBatch:
         s, count, failed = kernels.run_blocks(s, float(duration), *noise,
                                               offsets[[0, 1, 3]], self.log_period, log)
         times = np.arange(count) * self.log_period
-        series = {name: Series(times, log[entries, :count].T.copy(), columns)
+        # laid out in memory as `Logs.collect` lays them out (a metric's sums then add
+        # in the same order)
+        series = {name: Series(times, np.array(log[entries, :count]).T, columns)
                   for name, entries, columns in self._channels}
         failed_at = None
         if failed >= 0:

@@ -83,7 +83,7 @@ from cvdrake.diagrams.vehicles import (
 )
 
 __all__ = ["Cascade", "CascadeBuild", "add_cascade", "add_fast_cascade", "build_cascade",
-           "cascade_defaults",
+           "cascade_defaults", "cascade_start",
            "trajectory_table", "trajectory_from_table", "path_from_trajectory",
            "TRAJECTORY_TABLE_KINDS", "TRAJECTORY_KEYS"]
 
@@ -274,8 +274,9 @@ class CascadeBuild:
     `initialize(root_context)` (the vehicle's start), the `reference` (TrajectorySpec for
     tracking), the followed `path` (Path, for path following, else None), the start state
     `x0` (18), the trajectory's length scale `size` [m] (for divergence bounds), the
-    `engine` that runs it and, when that is not the one asked for, the reason, and the
-    `vehicle` (its VehicleDiagram: model, motors, limits)."""
+    `engine` that runs it and, when that is not the one asked for, the reason, the
+    `vehicle` (its VehicleDiagram: model, motors, limits) and the outer loop's `heading`
+    (3, `cascade_start`)."""
 
     diagram: object
     cascade: Cascade
@@ -288,6 +289,7 @@ class CascadeBuild:
     engine: str = "reference"
     engine_note: str | None = None
     vehicle: object = None
+    heading: np.ndarray | None = None
 
 
 def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
@@ -389,13 +391,20 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
                           period)
     diagram = builder.Build()
     diagram.set_name(label)
-    # start with the heading the outer loop asks for: v_d = (sin psi, -cos psi, 0)
+    x0 = cascade_start(config, heading)
+    return CascadeBuild(diagram, cascade, logs, lambda ctx: cascade.set_state(ctx, x0),
+                        reference, path, x0, float(size), engine, note, vehicle,
+                        np.asarray(heading, dtype=float))
+
+
+def cascade_start(config: dict, heading) -> np.ndarray:
+    """The start state (18) of a cascade config: at `initial.position` with the outer
+    loop's `heading` (3; v_d = (sin psi, -cos psi, 0) gives the yaw psi), turned by
+    `initial.rotvec`, at `initial.omega`."""
     yaw = np.arctan2(heading[0], -heading[1])
     R0 = exp([0.0, 0.0, yaw]) @ exp(config["initial"]["rotvec"])
-    x0 = rigid_body_state(R=R0, Omega=config["initial"]["omega"],
-                          chi=config["initial"]["position"])
-    return CascadeBuild(diagram, cascade, logs, lambda ctx: cascade.set_state(ctx, x0),
-                        reference, path, x0, float(size), engine, note, vehicle)
+    return rigid_body_state(R=R0, Omega=config["initial"]["omega"],
+                            chi=config["initial"]["position"])
 
 
 def _rigid_body(params):

@@ -80,7 +80,7 @@ from cvdrake.diagrams.simulation import (
 )
 from cvdrake.diagrams.timeseries import finite_part, load_log, save_log
 
-__all__ = ["RunResult", "run", "replay_run", "run_scene", "resolved_config",
+__all__ = ["RunResult", "run", "replay_run", "run_scene", "resolved_config", "judged",
            "check_run_settings", "check_run_seed", "versions", "MIN_SAMPLES", "MAX_SAMPLES",
            "RUN_SEED_MAX", "SEED_SPAN", "STATUSES"]
 
@@ -279,26 +279,18 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
             err.result = result
             raise
         wall = time.perf_counter() - start
-        metrics, stopped = _finite_metrics(output.metrics)
-        result = _result(name, seed, config, {} if stopped else metrics,
+        metrics, status, reason = judged(scenario, config, output.metrics)
+        result = _result(name, seed, config, metrics,
                          float(output.sim_time_s), wall, output.series, out,
                          tables=dict(output.tables), engine=output.engine,
                          engine_note=output.engine_note,
-                         simulation_wall_time_s=clock.seconds)
+                         simulation_wall_time_s=clock.seconds, status=status, reason=reason)
         error = None
-        if stopped:
-            result.status, result.reason = "stopped", stopped
-            error = SimulationError(stopped, series=output.series)
-        else:
-            exceeded = _exceeded(metrics, scenario.metric_limits)
-            duration, horizon = float(config["duration"]), scenario.horizon(config)
-            if exceeded and duration < horizon:
-                result.status = "unsettled"
-                result.reason = (f"{exceeded} after {duration:g} s, shorter than the "
-                                 f"{horizon:g} s the scenario needs to settle")
-            elif exceeded:
-                result.status, result.reason = "diverged", exceeded
-                error = RunDiverged(exceeded, series=output.series)
+        if status == "stopped":
+            error = SimulationError(reason, series=output.series)
+        elif status == "diverged":
+            error = RunDiverged(reason, series=output.series)
+        stopped = status == "stopped"
         if out is not None:
             _write(result, None if stopped else output, out, plots)
     if error is not None:
@@ -342,6 +334,24 @@ def _result(name, seed, config, metrics, sim_time, wall, series, out, **extra) -
         out_dir=out,
         **extra,
     )
+
+
+def judged(scenario, config: dict, raw: dict) -> tuple[dict, str, str | None]:
+    """(metrics as floats, status, reason or None) of a finished run of `scenario` with the
+    resolved `config` whose scenario measured `raw` (module doc: "stopped" on a metric that
+    is not a finite number, with no metrics; "unsettled" or "diverged" on one beyond its
+    limit)."""
+    metrics, stopped = _finite_metrics(raw)
+    if stopped:
+        return {}, "stopped", stopped
+    exceeded = _exceeded(metrics, scenario.metric_limits)
+    duration, horizon = float(config["duration"]), scenario.horizon(config)
+    if exceeded and duration < horizon:
+        return metrics, "unsettled", (f"{exceeded} after {duration:g} s, shorter than the "
+                                      f"{horizon:g} s the scenario needs to settle")
+    if exceeded:
+        return metrics, "diverged", exceeded
+    return metrics, "ok", None
 
 
 def _finite_metrics(raw: dict) -> tuple[dict, str | None]:

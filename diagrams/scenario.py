@@ -28,7 +28,10 @@ config parser and the runner what a valid config and a successful run are:
   for its 3-D replay and its `path3d.png` (None when the series hold no body: a run that
   stopped before logging one); a scenario with one takes the config key `replay` (default
   true: write `replay.html`);
-- `thesis`: what it reproduces (sections, figures, tables), or that it goes beyond.
+- `thesis`: what it reproduces (sections, figures, tables), or that it goes beyond;
+- `batched(config) -> BatchPlan`: its runs of one config (but the keys the plan names)
+  as a batch (`cvdrake.diagrams.batch`), for campaigns; BatchUnavailable where that config
+  cannot run so.
 
 `register` refuses declarations that name no config value or that the defaults break.
 """
@@ -93,6 +96,7 @@ class Scenario:
     dependent_defaults: Callable[[dict, dict], dict] | None = None
     scene: Callable[[dict, dict], object] | None = None
     thesis: str = ""
+    batched: Callable[[dict], object] | None = None
 
     def horizon(self, config: dict) -> float:
         """The settling horizon [s] of a run with the resolved `config` (module doc)."""

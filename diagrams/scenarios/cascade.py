@@ -46,6 +46,7 @@ from cvdrake.diagrams.cascade import (
     TRAJECTORY_TABLE_KINDS,
     build_cascade,
     cascade_defaults,
+    cascade_start,
     path_from_trajectory,
     trajectory_from_table,
     trajectory_table,
@@ -262,14 +263,18 @@ def _overview_figure(title, path):
     return make
 
 
+def _trajectory(config):
+    """The reference of the config's `trajectory` table (ConfigError for a bad one)."""
+    try:
+        return trajectory_from_table(config["trajectory"])
+    except ValueError as err:
+        raise ConfigError(f"config key 'trajectory': {err}") from None
+
+
 def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
     """Build, run and measure one cascade flight: (ScenarioOutput, CascadeBuild)."""
     _check(config, defaults)
-    try:
-        reference = trajectory_from_table(config["trajectory"])
-    except ValueError as err:
-        raise ConfigError(f"config key 'trajectory': {err}") from None
-    build = build_cascade(config, trajectory=reference, label=name)
+    build = build_cascade(config, trajectory=_trajectory(config), label=name)
     try:
         series = simulate(build.diagram, build.logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
@@ -278,8 +283,22 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
     except SimulationError as err:
         err.engine, err.engine_note = build.engine, build.engine_note
         raise
-    vehicle = build.vehicle
-    metrics, err, lam = cascade_metrics(series, vehicle, config["settle_time"], build.path)
+    metrics = _measured(config, build, series, recovery_metrics)
+    figures = {"overview": _overview_figure(f"{name}: errors, tilt and speed", build.path),
+               "path": _path_figure(f"{name}: path seen from above (in 3-D: path3d.png)",
+                                    build.path),
+               "errors": _errors_figure(f"{name}: translational and attitude errors",
+                                        build.path),
+               "attitude": _euler_figure(f"{name}: desired and actual attitude")}
+    return ScenarioOutput(diagram=build.diagram, series=series, metrics=metrics,
+                          sim_time_s=config["duration"], figures=figures,
+                          engine=build.engine, engine_note=build.engine_note), build
+
+
+def _measured(config, build, series, recovery_metrics) -> dict:
+    """The metrics of a flight of `build` (a CascadeBuild) logged as `series`."""
+    metrics, err, lam = cascade_metrics(series, build.vehicle, config["settle_time"],
+                                        build.path)
     metrics.update(estimation_metrics(series, series["state"].t >= config["settle_time"]))
     if recovery_metrics:
         z = series["state"]["z"]
@@ -293,15 +312,23 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
         metrics["recovered"] = float(recovered)
         metrics["min_rotor_force"] = float(series["rotor_forces"].data.min()) \
             if "rotor_forces" in series else 0.0
-    figures = {"overview": _overview_figure(f"{name}: errors, tilt and speed", build.path),
-               "path": _path_figure(f"{name}: path seen from above (in 3-D: path3d.png)",
-                                    build.path),
-               "errors": _errors_figure(f"{name}: translational and attitude errors",
-                                        build.path),
-               "attitude": _euler_figure(f"{name}: desired and actual attitude")}
-    return ScenarioOutput(diagram=build.diagram, series=series, metrics=metrics,
-                          sim_time_s=config["duration"], figures=figures,
-                          engine=build.engine, engine_note=build.engine_note), build
+    return metrics
+
+
+def _batched(name, defaults, recovery_metrics):
+    """The scenario's runs as a batch (`cvdrake.diagrams.batch.BatchPlan`): those of one
+    config but their start's attitude and rates."""
+    def plan(config):
+        from cvdrake.diagrams.batch import BatchPlan, InnerLoopBatch
+
+        _check(config, defaults)
+        build = build_cascade(config, trajectory=_trajectory(config), label=name)
+        return BatchPlan(InnerLoopBatch(build.diagram, build.logs), cascade_bounds(build),
+                         ("initial.rotvec", "initial.omega"),
+                         lambda run: cascade_start(run, build.heading),
+                         lambda run, series: _measured(run, build, series, recovery_metrics))
+
+    return plan
 
 
 def _scene(config, series, runs=(("", ""),)):
@@ -356,7 +383,8 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
                       check=lambda config: _check(config, defaults),
-                      scene=_scene, thesis=_THESIS[name]))
+                      scene=_scene, thesis=_THESIS[name],
+                      batched=_batched(name, defaults, recovery_metrics)))
 
 
 _UPSIDE_DOWN = {"position": [0.0, 0.0, -1.0], "rotvec": [float(np.radians(178.0)), 0.0, 0.0]}

@@ -382,3 +382,25 @@ def test_a_campaign_its_first_run_says_takes_more_than_a_day_needs_yes(monkeypat
                           plots=False)
     assert [r["seed"] for r in result.rows] == [r["seed"] for r in plain.rows]
     assert (tmp_path / "b" / "runs.csv").read_text() == (tmp_path / "c" / "runs.csv").read_text()
+
+
+def test_a_batched_campaign_gives_the_rows_of_runs_alone():
+    """The cascade's runs of one config but their start's attitude run as one batch, one
+    batch per config; a run the monitor stops there (5 km off its trajectory) is run
+    alone for its status; every row is the row of the run alone (but its wall time)."""
+    from cvdrake.analysis.campaign import _run_batch
+
+    table = campaign_from_table({
+        "name": "batched", "scenario": "demo", "runs": 5, "seed": 2, "duration": 1.0,
+        "grid": {"initial.position": [[1.0, 0.0, -1.0], [5000.0, 0.0, -1.0]]},
+        "vary": {"initial.rotvec": {"distribution": "rotation", "max_angle": 0.5},
+                 "initial.omega": {"distribution": "ball", "radius": 3.0}}}).as_table()
+    batched, alone = (_run_batch(table, list(range(5)), batched=flag) for flag in (True, False))
+    for a, b in zip(batched, alone):
+        a, b = dict(a), dict(b)
+        assert a.pop("wall_time_s") > 0 and b.pop("wall_time_s") > 0
+        assert a == b and list(a) == list(b)
+    statuses = [r["status"] for r in batched]
+    assert statuses[1] == statuses[3] == "diverged" and "ok" in statuses[0::2]
+    assert "position error" in batched[1]["reason"]
+    assert len({r["metric.position_rms_error"] for r in batched[0::2]}) == 3
