@@ -149,22 +149,22 @@ class InnerLoopBatch:
                 raise BatchUnavailable(f"'{s.get_name()}' has dynamics or a log of its own")
         parents = _parents(diagram)
         self._inputs = []  # per kernel input: (size per block, offset, source index, sigma, bound)
-        for name, (size, step) in kernel._inputs_of().items():
-            if name not in kernel._ports:
+        for name, size, step, port in kernel.batch_inputs():
+            if port is None:
                 self._inputs.append((size, step, None, None, None))
                 continue
             if name == "command":
                 raise BatchUnavailable("the inner loop's command comes from an outer loop "
                                        "outside its kernel")
-            self._inputs.append((size, step, *self._noise_of(
-                parents, kernel, kernel._ports[name].get_index(), sources)))
+            self._inputs.append((size, step, *self._noise_of(parents, kernel,
+                                                             port.get_index(), sources)))
         self._sources = len(sources)
         self._check_seeds(sources)
         periods = set()
         self._channels = []
         for name, sink, columns, _ in logs.channels():
             source = getattr(sink, "source", None)
-            if source is None or source[0] is not kernel._kernel_log:
+            if source is None or not kernel.logs_into(source[0]):
                 raise BatchUnavailable(f"log channel '{name}' is not logged by the kernel")
             periods.add(source[1])
             self._channels.append((name, source[2], list(columns)))
@@ -240,8 +240,7 @@ class InnerLoopBatch:
                   for name, entries, columns in self._channels}
         failed_at = None
         if failed >= 0:
-            sample = int(s[kernel._kept + kernel._kept_fields.offset("K_FAILED")])
-            failed_at = (failed * kernel.block + sample) * kernel.period
+            failed_at = (failed * kernel.block + kernel.failed_sample(s)) * kernel.period
         return BatchRun(int(seed), np.asarray(x0, dtype=float), series, failed_at,
                         logged_stop(series, bounds))
 

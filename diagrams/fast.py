@@ -301,6 +301,10 @@ class KernelRun:
             return ctx.get_time(), ctx.get_discrete_state(self._state_index).get_value()
         return self._kernel_log.channel(start, size, period, state_of)
 
+    def logs_into(self, log: KernelLog) -> bool:
+        """Whether `log` is the kernel's own log."""
+        return log is self._kernel_log
+
     def _log_until(self, t: float, s):
         self._kernel_log.until(t, s)
 
@@ -1206,6 +1210,17 @@ class InnerLoopKernel(BlockKernel):
         return block_inputs(self.block, {"noise": "imu", "gyro_bias_noise": "gyro_bias",
                                          "command": 18, "ips_noise": "ips"})
 
+    def batch_inputs(self) -> list:
+        """(name, size per block, entries per reference draw, the input port or None where
+        the kernel reads zeros) of each input, in the kernel's argument order: what a batch
+        of runs (`cvdrake.diagrams.batch`) feeds `run_blocks`."""
+        return [(name, size, step, self._ports.get(name))
+                for name, (size, step) in self._inputs_of().items()]
+
+    def failed_sample(self, s) -> int:
+        """The sample of the block whose state is `s` that failed (`block`: none)."""
+        return int(s[self._kept + self._kept_fields.offset("K_FAILED")])
+
     def _warm_up(self, default):
         """Compile (or load from the cache) every kernel entry point now, with the argument
         types of the simulation (the state arrives read-only), so a run's simulation time
@@ -1223,7 +1238,7 @@ class InnerLoopKernel(BlockKernel):
     def _check(self, j, before, s):
         """Where a sample of block j stopped (`K_FAILED`): the law's own error at its det B
         (`_check_law`), else the blow-up, the block's samples before it logged."""
-        failed = int(s[self._kept + self._kept_fields.offset("K_FAILED")])
+        failed = self.failed_sample(s)
         if failed < self.block:
             # the block's samples before the one that failed are the reference's
             self._log_until((j * self.block + failed) * self.period, s)
