@@ -31,6 +31,7 @@ reason, the instant the monitor stops it) gets by running it on its own.
 from __future__ import annotations
 
 import math
+import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable
@@ -49,6 +50,7 @@ from cvdrake.diagrams.timeseries import Series
 __all__ = ["InnerLoopBatch", "BatchRun", "BatchPlan", "BatchUnavailable"]
 
 _CHECK_SEED = 20241224  # the seed whose first draws check the sources' seeds
+_STREAMS = ("noise", "gyro_bias_noise", "ips_noise")  # what `run_blocks` reads, in order
 
 
 class BatchUnavailable(ValueError):
@@ -148,16 +150,20 @@ class InnerLoopBatch:
                     s.num_discrete_state_groups() or s.num_abstract_states():
                 raise BatchUnavailable(f"'{s.get_name()}' has dynamics or a log of its own")
         parents = _parents(diagram)
-        self._inputs = []  # per kernel input: (size per block, offset, source index, sigma, bound)
+        # per kernel input, in its order: (name, size per block, source index, sigma,
+        # bound; None for an input the kernel reads as zeros)
+        self._inputs, steps = [], {}
         for name, size, step, port in kernel.batch_inputs():
+            steps[name] = step
             if port is None:
-                self._inputs.append((size, step, None, None, None))
+                self._inputs.append((name, size, None, None, None))
                 continue
             if name == "command":
                 raise BatchUnavailable("the inner loop's command comes from an outer loop "
                                        "outside its kernel")
-            self._inputs.append((size, step, *self._noise_of(parents, kernel,
+            self._inputs.append((name, size, *self._noise_of(parents, kernel,
                                                              port.get_index(), sources)))
+        self._offsets = np.array([steps[name] for name in _STREAMS], dtype=np.int64)
         self._sources = len(sources)
         self._check_seeds(sources)
         periods = set()
@@ -180,8 +186,9 @@ class InnerLoopBatch:
         clip = _feeding(parents, kernel, index)
         gain = _feeding(parents, clip[0], 0) if clip is not None else None
         source = _feeding(parents, gain[0], 0) if gain is not None else None
-        if not (clip and isinstance(clip[0], Saturation) and isinstance(gain[0], Gain)
-                and source and isinstance(source[0], RandomSource)):
+        if not (clip and isinstance(clip[0], Saturation) and gain
+                and isinstance(gain[0], Gain) and source
+                and isinstance(source[0], RandomSource)):
             raise BatchUnavailable(f"input '{kernel.get_input_port(index).get_name()}' of the "
                                    f"kernel is not fed by a noise block")
         n = kernel.get_input_port(index).size()
@@ -200,7 +207,7 @@ class InnerLoopBatch:
         context = self.diagram.CreateDefaultContext()
         self.diagram.SetRandomContext(context, RandomGenerator(_CHECK_SEED))
         seeds = source_seeds(_CHECK_SEED, len(sources))
-        for size, _, at, _, _ in self._inputs:
+        for _, size, at, _, _ in self._inputs:
             if at is None:
                 continue
             source = sources[at]
@@ -210,13 +217,13 @@ class InnerLoopBatch:
                 raise BatchUnavailable(f"the noise of '{source.get_name()}' is not a "
                                        f"Gaussian stream the batch reproduces")
 
-    def _streams(self, seed: int, rows: int) -> list:
-        """Each kernel input's stream over `rows` draws: its noise as the sources show it
-        (zeros for an input the kernel does not read)."""
+    def _streams(self, seed: int, rows: int) -> dict:
+        """name -> the stream over `rows` draws of each noise input `run_blocks` reads:
+        its noise as the sources show it (zeros for an input the kernel does not read)."""
         seeds = source_seeds(seed, self._sources)
-        return [np.zeros(size * rows) if at is None
+        return {name: np.zeros(size * rows) if at is None
                 else noise_stream(seeds[at], sigma, bound, rows)
-                for size, _, at, sigma, bound in self._inputs]
+                for name, size, at, sigma, bound in self._inputs if name in _STREAMS}
 
     def run_one(self, seed: int, x0, duration: float, bounds=()) -> BatchRun:
         """Run `seed` from `x0` (18) for `duration` s (module doc), its logged samples
@@ -225,14 +232,14 @@ class InnerLoopBatch:
         blocks = int(math.ceil(duration / (kernel.block * kernel.period))) + 1
         streams = self._streams(int(seed), blocks + 2)
         s = kernel.initial_state(np.asarray(x0, dtype=float))
-        first = [stream[:size] for stream, (size, *_) in zip(streams, self._inputs)]
+        first = [streams[name][:size] if name in streams else np.zeros(size)
+                 for name, size, *_ in self._inputs]  # row 0, what priming reads
         for _ in range(2):  # as `prime_sample_holds` primes the holds
             s = kernels.prime(0.0, s, *first)
-        offsets = np.array([step for _, step, *_ in self._inputs], dtype=np.int64)
         log = np.zeros((self._observed, last_log_row(duration, self.log_period) + 1))
-        noise = [streams[0], streams[1], streams[3]]
-        s, count, failed = kernels.run_blocks(s, float(duration), *noise,
-                                              offsets[[0, 1, 3]], self.log_period, log)
+        s, count, failed = kernels.run_blocks(s, float(duration),
+                                              *(streams[name] for name in _STREAMS),
+                                              self._offsets, self.log_period, log)
         times = np.arange(count) * self.log_period
         # laid out in memory as `Logs.collect` lays them out (a metric's sums then add
         # in the same order)
@@ -249,8 +256,6 @@ class InnerLoopBatch:
         """`run_one` for each seed and start (18 each; one start for all, or one per seed),
         on `threads` threads (default: one per core); the runs in the seeds' order.
         `bounds`: the scenario's, checked on each run's logged samples."""
-        import os
-
         seeds = [int(s) for s in seeds]
         starts = np.asarray(starts, dtype=float)
         starts = np.broadcast_to(starts, (len(seeds), 18)) if starts.ndim == 1 else starts
