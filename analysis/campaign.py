@@ -43,6 +43,7 @@ A new campaign into a directory removes the previous one's files first.
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import io
 import json
@@ -411,9 +412,9 @@ def _run_batch(table: dict, indices: list, batched: bool = True) -> list:
 def _batched_rows(campaign: Campaign, runs: list) -> dict:
     """index -> row of the `runs` ((index, seed, overrides)) that ran as batches: those
     whose scenario has a batch plan (`Scenario.batched`), grouped by their config but the
-    plan's per-run keys, each group one batch (`cvdrake.diagrams.batch`). A run that is
-    not clean in its batch, and a config the plan refuses, is left to `_single_row`, so
-    every row is what the run alone gives."""
+    scenario's `batch_keys`, each group one batch (`cvdrake.diagrams.batch`). A run that
+    is not clean in its batch, and a config the plan refuses (asked once per group), is
+    left to `_single_row`, so every row is what the run alone gives."""
     from cvdrake.diagrams.batch import BatchUnavailable
     from cvdrake.diagrams.config import ConfigError
     from cvdrake.diagrams.runner import judged, resolved_config
@@ -428,18 +429,14 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
             config = resolved_config(campaign.scenario, overrides, campaign.duration)
         except (ConfigError, ValueError):
             continue  # refused: its row says why
-        key = None
-        for plan_key, plan in plans.items():
-            if _without(config, plan.per_run) == plan_key:
-                key = plan_key
-        if key is None:
+        key = _without(config, scenario.batch_keys)
+        if key not in plans:
             try:
-                plan = scenario.batched(config)
+                plans[key] = scenario.batched(config)
             except (BatchUnavailable, ConfigError, ValueError):
-                continue
-            key = _without(config, plan.per_run)
-            plans[key] = plan
-        groups.setdefault(key, []).append((k, seed, overrides, config))
+                plans[key] = None
+        if plans[key] is not None:
+            groups.setdefault(key, []).append((k, seed, overrides, config))
     rows = {}
     for key, members in groups.items():
         plan = plans[key]
@@ -462,8 +459,6 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
 
 def _without(config: dict, keys) -> str:
     """`config` without the dotted `keys`, as a canonical text (a batch's key)."""
-    import copy
-
     config = copy.deepcopy(config)
     for key in keys:
         *path, last = key.split(".")

@@ -79,14 +79,13 @@ class BatchRun:
 
 @dataclass
 class BatchPlan:
-    """A scenario's runs of one config as a batch (`Scenario.batched`): the `batch`, the
-    scenario's `bounds`, the dotted config keys its runs may differ in (`per_run`: their
-    start), a run's start state from its config (`start(config)` -> (18,)) and its
-    metrics (`measure(config, series)` -> dict, the scenario's own)."""
+    """A scenario's runs of one config as a batch (`Scenario.batched`; they may differ in
+    the scenario's `batch_keys`, their start): the `batch`, the scenario's `bounds`, a
+    run's start state from its config (`start(config)` -> (18,)) and its metrics
+    (`measure(config, series)` -> dict, the scenario's own)."""
 
     batch: "InnerLoopBatch"
     bounds: tuple
-    per_run: tuple
     start: Callable
     measure: Callable
 

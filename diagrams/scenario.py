@@ -29,9 +29,9 @@ config parser and the runner what a valid config and a successful run are:
   stopped before logging one); a scenario with one takes the config key `replay` (default
   true: write `replay.html`);
 - `thesis`: what it reproduces (sections, figures, tables), or that it goes beyond;
-- `batched(config) -> BatchPlan`: its runs of one config (but the keys the plan names)
-  as a batch (`cvdrake.diagrams.batch`), for campaigns; BatchUnavailable where that config
-  cannot run so.
+- `batched(config) -> BatchPlan`, `batch_keys`: its runs of one config but the dotted
+  `batch_keys` (their start) as a batch (`cvdrake.diagrams.batch`), for campaigns;
+  BatchUnavailable where that config cannot run so.
 
 `register` refuses declarations that name no config value or that the defaults break.
 """
@@ -97,6 +97,7 @@ class Scenario:
     scene: Callable[[dict, dict], object] | None = None
     thesis: str = ""
     batched: Callable[[dict], object] | None = None
+    batch_keys: tuple = ()
 
     def horizon(self, config: dict) -> float:
         """The settling horizon [s] of a run with the resolved `config` (module doc)."""

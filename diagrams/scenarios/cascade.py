@@ -315,16 +315,18 @@ def _measured(config, build, series, recovery_metrics) -> dict:
     return metrics
 
 
+_BATCH_KEYS = ("initial.rotvec", "initial.omega")  # a batch's runs: the start's attitude, rates
+
+
 def _batched(name, defaults, recovery_metrics):
-    """The scenario's runs as a batch (`cvdrake.diagrams.batch.BatchPlan`): those of one
-    config but their start's attitude and rates."""
+    """The scenario's runs of one config but `_BATCH_KEYS` as a batch
+    (`cvdrake.diagrams.batch.BatchPlan`)."""
     def plan(config):
         from cvdrake.diagrams.batch import BatchPlan, InnerLoopBatch
 
         _check(config, defaults)
         build = build_cascade(config, trajectory=_trajectory(config), label=name)
         return BatchPlan(InnerLoopBatch(build.diagram, build.logs), cascade_bounds(build),
-                         ("initial.rotvec", "initial.omega"),
                          lambda run: cascade_start(run, build.heading),
                          lambda run, series: _measured(run, build, series, recovery_metrics))
 
@@ -384,7 +386,8 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
                       metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
                       check=lambda config: _check(config, defaults),
                       scene=_scene, thesis=_THESIS[name],
-                      batched=_batched(name, defaults, recovery_metrics)))
+                      batched=_batched(name, defaults, recovery_metrics),
+                      batch_keys=_BATCH_KEYS))
 
 
 _UPSIDE_DOWN = {"position": [0.0, 0.0, -1.0], "rotvec": [float(np.radians(178.0)), 0.0, 0.0]}
