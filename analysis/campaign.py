@@ -413,8 +413,8 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
     """index -> row of the `runs` ((index, seed, overrides)) that ran as batches: those
     whose scenario has a batch plan (`Scenario.batched`), grouped by their config but the
     scenario's `batch_keys`, each group one batch (`cvdrake.diagrams.batch`). A run that
-    is not clean in its batch, and a config the plan refuses (asked once per group), is
-    left to `_single_row`, so every row is what the run alone gives."""
+    is not clean in its batch, a start the plan refuses and a config it refuses (asked once
+    per group) are left to `_single_row`, so every row is what the run alone gives."""
     from cvdrake.diagrams.batch import BatchUnavailable
     from cvdrake.diagrams.config import ConfigError
     from cvdrake.diagrams.runner import judged, resolved_config
@@ -441,8 +441,17 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
     for key, members in groups.items():
         plan = plans[key]
         start = time.perf_counter()
+        starts = []
+        for member in members:
+            try:
+                starts.append(plan.start(member[3]))
+            except (ConfigError, ValueError):  # a start the scenario refuses: its row says why
+                starts.append(None)
+        members = [m for m, s in zip(members, starts) if s is not None]
+        if not members:
+            continue
         done = plan.batch.run([seed for _, seed, _, _ in members],
-                              [plan.start(config) for *_, config in members],
+                              [s for s in starts if s is not None],
                               float(members[0][3]["duration"]), bounds=plan.bounds, threads=1)
         each = (time.perf_counter() - start) / len(members)
         for (k, seed, overrides, config), run in zip(members, done):

@@ -1,6 +1,6 @@
 """Batched runs' throughput: vehicle-samples per second (1 kHz inner-loop samples) of
 `cascade-tracking-circle` (Table 4.1 noise on the IMU and the IPS, the priority mixer, the
-rotor motors, float64) run as a batch (`cvdrake.diagrams.batch.InnerLoopBatch`) on one
+rotor motors, float64) run as a batch (`cvdrake.diagrams.batch.KernelBatch`) on one
 and two threads, against the same runs one simulation at a time on the fast engine
 (`simulate`, one Drake Simulator per run, the diagram built once), in one process.
 
@@ -12,7 +12,7 @@ noise draws, the kernel, the logs at 100 Hz and the monitor's checks of them.
 import argparse
 import time
 
-from cvdrake.diagrams.batch import InnerLoopBatch
+from cvdrake.diagrams.batch import KernelBatch
 from cvdrake.diagrams.cascade import build_cascade
 from cvdrake.diagrams.runner import resolved_config
 from cvdrake.diagrams.scenarios.cascade import cascade_bounds
@@ -28,15 +28,16 @@ def main():
     build = build_cascade(config)
     bounds = cascade_bounds(build)
     start = time.perf_counter()
-    batch = InnerLoopBatch(build.diagram, build.logs)
-    batch.run([0, 1], build.x0, args.duration, bounds=bounds)  # compiles once, or loads
+    batch = KernelBatch(build.diagram, build.logs)
+    start = batch.kernel.initial_state(build.x0)
+    batch.run([0, 1], start, args.duration, bounds=bounds)  # compiles once, or loads
     print(f"batch set up and its kernel loaded in {time.perf_counter() - start:.1f} s")
     samples = args.runs * args.duration * 1000.0
     seeds = list(range(1, args.runs + 1))
     rates = {}
     for threads in (1, 2):
         start = time.perf_counter()
-        runs = batch.run(seeds, build.x0, args.duration, bounds=bounds, threads=threads)
+        runs = batch.run(seeds, start, args.duration, bounds=bounds, threads=threads)
         wall = time.perf_counter() - start
         rates[threads] = samples / wall
         clean = sum(run.clean for run in runs)

@@ -1,27 +1,27 @@
 """Batched runs: many runs of one built fast-engine diagram in compiled code, each with its
 own noise seed and start, with no Drake simulation per run.
 
-`InnerLoopBatch(diagram, logs)` takes a built diagram whose only dynamics are one fast
-inner loop (`cvdrake.diagrams.fast.InnerLoopKernel`: the attitude loop, or the cascade
-with its outer loop fused into the kernel) and the noise blocks it reads
-(`cvdrake.diagrams.sensors.noise_block`: RandomSource, Gain, Saturation), and `logs` (its
-`Logs`, every channel one of the kernel's). `batch.run(seeds, starts, duration,
-threads=...)` returns one `BatchRun` per run: what `simulate(diagram, logs, duration,
-seed=seed, initialize=lambda c: kernel.set_state(c, x0))` logs, computed as the simulator
-would compute it:
+`KernelBatch(diagram, logs)` takes a built diagram whose only dynamics are one fast
+kernel (`cvdrake.diagrams.fast.BlockKernel`: the attitude loop, the cascade with its outer
+loop fused into the kernel, the car's loop, chapter 4's and 5's loops) and the noise
+blocks it reads (`cvdrake.diagrams.sensors.noise_block`: RandomSource, Gain, Saturation),
+and `logs` (its `Logs`, every channel one of the kernel's). `batch.run(seeds, starts,
+duration, threads=...)` returns one `BatchRun` per run: what `simulate(diagram, logs,
+duration, seed=seed, initialize=...)` logs from the kernel state `start` (the kernel's
+`initial_state`, what its `set_state` sets), computed as the simulator would compute it:
 
 * each source's noise is drawn by `cvdrake.random_streams` from the seed that
   `SetRandomContext` gives it (the diagram's sources in order; checked against Drake's own
   draw once, where the batch is made), through its Gain and Saturation;
-* the kernel's state starts as `set_state` and `prime_samples` leave it (`initial_state`,
-  then `prime` on the sources' first draws, twice as `prime_sample_holds` does);
+* the kernel's state starts as `set_state` and `prime_samples` leave it (the start, then
+  `prime` on the sources' first draws, twice as `prime_sample_holds` does);
 * the kernel's `run_blocks` then computes the blocks the simulator's events compute, each
   on its window of the noise (`NoiseDraws`), and logs the observables at the instants the
   kernel's log would hold.
 
 The runs are independent: a thread pool of `threads` computes them (the compiled code
 releases the GIL), and run k's series are the same whatever the batch, its order or the
-number of threads. A run whose sample blew up or stopped on the law's singularity ends
+number of threads. A run whose sample blew up or stopped on a check of the kernel ends
 there (`BatchRun.failed_at`), and the run monitor's checks of the logged samples (finite,
 on SO(3), inside the scenario's bounds: `logged_stop`) are made on each run once it ends;
 a run that is not `clean` has a status of its own, which a caller that needs it (its
@@ -43,14 +43,13 @@ from pydrake.systems.primitives import Gain, RandomSource, Saturation, VectorLog
 
 from cvdrake.random_streams import gaussian_rows, noise_stream, source_seeds
 from cvdrake.sampled import last_log_row
-from cvdrake.diagrams.fast import InnerLoopKernel
+from cvdrake.diagrams.fast import BlockKernel
 from cvdrake.diagrams.monitor import Stop, leaf_systems, logged_stop
 from cvdrake.diagrams.timeseries import Series
 
-__all__ = ["InnerLoopBatch", "BatchRun", "BatchPlan", "BatchUnavailable"]
+__all__ = ["KernelBatch", "BatchRun", "BatchPlan", "BatchUnavailable"]
 
 _CHECK_SEED = 20241224  # the seed whose first draws check the sources' seeds
-_STREAMS = ("noise", "gyro_bias_noise", "ips_noise")  # what `run_blocks` reads, in order
 
 
 class BatchUnavailable(ValueError):
@@ -60,14 +59,13 @@ class BatchUnavailable(ValueError):
 
 @dataclass
 class BatchRun:
-    """One run of a batch: its `seed`, start `x0` (18), the logged `series` (channel ->
-    Series, as `Logs.collect` gives them) up to its end or to the sample that `failed`
-    (a blow-up or the law's singularity, at `failed_at` [s]), and what the run monitor's
-    checks of the logged samples find (`logged_stop`: a Stop, or None). `clean`: neither,
-    the run is the simulator's run as it is."""
+    """One run of a batch: its `seed`, the logged `series` (channel -> Series, as
+    `Logs.collect` gives them) up to its end or to the sample that `failed` (a blow-up or
+    a check of the kernel, at `failed_at` [s]), and what the run monitor's checks of the
+    logged samples find (`logged_stop`: a Stop, or None). `clean`: neither, the run is the
+    simulator's run as it is."""
 
     seed: int
-    x0: np.ndarray
     series: dict = field(repr=False)
     failed_at: float | None = None
     stop: Stop | None = None
@@ -81,10 +79,10 @@ class BatchRun:
 class BatchPlan:
     """A scenario's runs of one config as a batch (`Scenario.batched`; they may differ in
     the scenario's `batch_keys`, their start): the `batch`, the scenario's `bounds`, a
-    run's start state from its config (`start(config)` -> (18,)) and its metrics
+    run's start from its config (`start(config)` -> the kernel's state) and its metrics
     (`measure(config, series)` -> dict, the scenario's own)."""
 
-    batch: "InnerLoopBatch"
+    batch: "KernelBatch"
     bounds: tuple
     start: Callable
     measure: Callable
@@ -128,18 +126,22 @@ def _evaluated(system, value):
     return np.array(system.get_output_port(0).Eval(context), dtype=float)
 
 
-class InnerLoopBatch:
-    """Runs of one fast inner-loop diagram (module doc). BatchUnavailable where the
-    diagram holds another system with dynamics or a log of its own, or noise that is not a
-    `noise_block` the batch can draw."""
+class KernelBatch:
+    """Runs of one fast-kernel diagram (module doc). BatchUnavailable where the diagram
+    holds another system with dynamics or a log of its own, noise that is not a
+    `noise_block` the batch can draw, an input of the kernel from outside it, or a kernel
+    that checks its samples in Python (`BlockKernel.batch_refusal`)."""
 
     def __init__(self, diagram, logs):
         leaves = list(leaf_systems(diagram))
-        kernels = [s for s in leaves if isinstance(s, InnerLoopKernel)]
+        kernels = [s for s in leaves if isinstance(s, BlockKernel)]
         if len(kernels) != 1:
-            raise BatchUnavailable(f"a batch runs one fast inner loop, the diagram has "
+            raise BatchUnavailable(f"a batch runs one fast kernel, the diagram has "
                                    f"{len(kernels)}")
         kernel = self.kernel = kernels[0]
+        refusal = kernel.batch_refusal()
+        if refusal:
+            raise BatchUnavailable(f"'{kernel.get_name()}': {refusal}")
         self.diagram, self.logs = diagram, logs
         sources = [s for s in leaves if isinstance(s, RandomSource)]
         for s in leaves:
@@ -149,20 +151,17 @@ class InnerLoopBatch:
                     s.num_discrete_state_groups() or s.num_abstract_states():
                 raise BatchUnavailable(f"'{s.get_name()}' has dynamics or a log of its own")
         parents = _parents(diagram)
-        # per kernel input, in its order: (name, size per block, source index, sigma,
-        # bound; None for an input the kernel reads as zeros)
-        self._inputs, steps = [], {}
+        # per kernel input, in its order: (size per block, entries per reference draw,
+        # source index, sigma, bound; None for an input the kernel reads as zeros)
+        self._inputs = []
         for name, size, step, port in kernel.batch_inputs():
-            steps[name] = step
             if port is None:
-                self._inputs.append((name, size, None, None, None))
+                self._inputs.append((size, step, None, None, None))
                 continue
-            if name == "command":
-                raise BatchUnavailable("the inner loop's command comes from an outer loop "
-                                       "outside its kernel")
-            self._inputs.append((name, size, *self._noise_of(parents, kernel,
+            if size == step:  # read as it is, not drawn (`BlockKernel`)
+                raise BatchUnavailable(f"the kernel's input '{name}' comes from outside it")
+            self._inputs.append((size, step, *self._noise_of(parents, kernel,
                                                              port.get_index(), sources)))
-        self._offsets = np.array([steps[name] for name in _STREAMS], dtype=np.int64)
         self._sources = len(sources)
         self._check_seeds(sources)
         periods = set()
@@ -206,7 +205,7 @@ class InnerLoopBatch:
         context = self.diagram.CreateDefaultContext()
         self.diagram.SetRandomContext(context, RandomGenerator(_CHECK_SEED))
         seeds = source_seeds(_CHECK_SEED, len(sources))
-        for _, size, at, _, _ in self._inputs:
+        for size, _, at, _, _ in self._inputs:
             if at is None:
                 continue
             source = sources[at]
@@ -216,29 +215,35 @@ class InnerLoopBatch:
                 raise BatchUnavailable(f"the noise of '{source.get_name()}' is not a "
                                        f"Gaussian stream the batch reproduces")
 
-    def _streams(self, seed: int, rows: int) -> dict:
-        """name -> the stream over `rows` draws of each noise input `run_blocks` reads:
-        its noise as the sources show it (zeros for an input the kernel does not read)."""
+    def _noise(self, seed: int, blocks: int):
+        """(the inputs' first draws, what priming reads; the rows `run_blocks` reads: row j
+        block j's window of each input, `NoiseDraws`) of run `seed` over `blocks` blocks,
+        the noise as the sources show it, zeros for an input the kernel does not read."""
         seeds = source_seeds(seed, self._sources)
-        return {name: np.zeros(size * rows) if at is None
-                else noise_stream(seeds[at], sigma, bound, rows)
-                for name, size, at, sigma, bound in self._inputs if name in _STREAMS}
+        first, windows = [], []
+        for size, step, at, sigma, bound in self._inputs:
+            if at is None:
+                first.append(np.zeros(size))
+                windows.append(np.zeros((blocks, size)))
+                continue
+            stream = noise_stream(seeds[at], sigma, bound, blocks + 2)
+            first.append(stream[:size])
+            windows.append(stream[step:step + blocks * size].reshape(blocks, size))
+        return first, np.ascontiguousarray(np.hstack(windows))
 
-    def run_one(self, seed: int, x0, duration: float, bounds=()) -> BatchRun:
-        """Run `seed` from `x0` (18) for `duration` s (module doc), its logged samples
-        checked as the run monitor checks them, with `bounds`."""
+    def run_one(self, seed: int, start, duration: float, bounds=()) -> BatchRun:
+        """Run `seed` from the kernel state `start` (its `initial_state`) for `duration` s
+        (module doc), its logged samples checked as the run monitor checks them, with
+        `bounds`."""
         kernel, kernels = self.kernel, self.kernel.kernels
         blocks = int(math.ceil(duration / (kernel.block * kernel.period))) + 1
-        streams = self._streams(int(seed), blocks + 2)
-        s = kernel.initial_state(np.asarray(x0, dtype=float))
-        first = [streams[name][:size] if name in streams else np.zeros(size)
-                 for name, size, *_ in self._inputs]  # row 0, what priming reads
+        first, rows = self._noise(int(seed), blocks)
+        s = np.array(start, dtype=float)
         for _ in range(2):  # as `prime_sample_holds` primes the holds
             s = kernels.prime(0.0, s, *first)
         log = np.zeros((self._observed, last_log_row(duration, self.log_period) + 1))
-        s, count, failed = kernels.run_blocks(s, float(duration),
-                                              *(streams[name] for name in _STREAMS),
-                                              self._offsets, self.log_period, log)
+        s, count, failed = kernels.run_blocks(s, float(duration), rows, kernel.failed_index,
+                                              self.log_period, log)
         times = np.arange(count) * self.log_period
         # laid out in memory as `Logs.collect` lays them out (a metric's sums then add
         # in the same order)
@@ -247,20 +252,20 @@ class InnerLoopBatch:
         failed_at = None
         if failed >= 0:
             failed_at = (failed * kernel.block + kernel.failed_sample(s)) * kernel.period
-        return BatchRun(int(seed), np.asarray(x0, dtype=float), series, failed_at,
-                        logged_stop(series, bounds))
+        return BatchRun(int(seed), series, failed_at, logged_stop(series, bounds))
 
     def run(self, seeds, starts, duration: float, *, bounds=(),
             threads: int | None = None) -> list:
-        """`run_one` for each seed and start (18 each; one start for all, or one per seed),
-        on `threads` threads (default: one per core); the runs in the seeds' order.
+        """`run_one` for each seed and start (kernel states: one for all, or one per
+        seed), on `threads` threads (default: one per core); the runs in the seeds' order.
         `bounds`: the scenario's, checked on each run's logged samples."""
         seeds = [int(s) for s in seeds]
+        size = self.kernel.state_size
         starts = np.asarray(starts, dtype=float)
-        starts = np.broadcast_to(starts, (len(seeds), 18)) if starts.ndim == 1 else starts
-        if starts.shape != (len(seeds), 18):
-            raise ValueError(f"starts must be one state (18) or one per seed "
-                             f"({len(seeds)}, 18), got {starts.shape}")
+        starts = np.broadcast_to(starts, (len(seeds), size)) if starts.ndim == 1 else starts
+        if starts.shape != (len(seeds), size):
+            raise ValueError(f"starts must be one kernel state ({size}) or one per seed "
+                             f"({len(seeds)}, {size}), got {starts.shape}")
         threads = threads or os.cpu_count() or 1
         if threads == 1 or len(seeds) == 1:
             return [self.run_one(s, x0, duration, bounds) for s, x0 in zip(seeds, starts)]

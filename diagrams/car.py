@@ -91,14 +91,24 @@ class CarLoop:
     def set_state(self, context, pose, steering=0.0):
         """Start the truth at `pose` = (x1, x2, x3), the given steering, nominal speed; the
         EKF at the same pose with zero steering and zero linkage error."""
-        x0 = np.array([pose[0], pose[1], pose[2], steering, 0.0, 0.0])
-        est = np.array([pose[0], pose[1], pose[2], 0.0, 0.0, 0.0, 0.0])
+        x0, est = self._start(pose, steering)
         if self.engine == "fast":
-            self.truth.set_state(context, x0, est if self.ekf is not None else None)
+            self.truth.set_state(context, x0, est)
             return
         self.truth.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
         if self.ekf is not None:
             self.ekf.set_initial(self.ekf.GetMyMutableContextFromRoot(context), est)
+
+    def kernel_state(self, pose, steering=0.0):
+        """The fast kernel's state as `set_state` sets it (the start of a batched run,
+        `cvdrake.diagrams.batch`); fast engine only."""
+        return self.truth.kernel.initial_state(*self._start(pose, steering))
+
+    def _start(self, pose, steering):
+        """(the truth's extended state, the EKF's initial estimate or None)."""
+        x0 = np.array([pose[0], pose[1], pose[2], steering, 0.0, 0.0])
+        est = np.array([pose[0], pose[1], pose[2], 0.0, 0.0, 0.0, 0.0])
+        return x0, est if self.ekf is not None else None
 
 
 def _ekf(params, speed, noise, substeps, limit_steering):

@@ -84,6 +84,11 @@ class CVLoop:
         self.extension.GetMyMutableContextFromRoot(context).SetContinuousState(
             [thrust, thrust_rate])
 
+    def kernel_state(self, x_rb, thrust, thrust_rate=0.0):
+        """The fast kernel's state as `set_state` sets it (the start of a batched run,
+        `cvdrake.diagrams.batch`); fast engine only."""
+        return self.truth.kernel.initial_state(x_rb, thrust, thrust_rate)
+
 
 MEASUREMENTS = ("state", "sensors")
 AUGMENTED = ("integrators", "thrust-sensor")

@@ -778,30 +778,40 @@ def log_rows(t, s, period, log, count):
     return count
 
 
-def run_blocks(s, end, imu, bias, ips, offsets, period, log):
+def run_blocks(s, end, rows, failed_index, period, log):
     """A run from its primed state `s` to `end` s without a simulator (`cvdrake.diagrams.
     batch`): the blocks its events would compute (block j at t = (NB j + 1/2) T, its
-    samples before the end), block j reading entries j n + o ... (j + 1) n + o - 1 of
-    each input's stream (the `imu`, gyro `bias` and `ips` noise as the sources show it,
-    row 0 first; n its size per block, o its entry of `offsets`: `NoiseDraws`), logging
-    the observables every `period` s into the columns of `log` as the simulator's run
-    does (`KernelLog`). Returns (the state after the last block, the rows logged, the
-    block a sample failed in or -1)."""
+    samples before the end), block j reading row j of `rows` (its inputs' windows, in the
+    kernel's argument order: `block_row`), logging the observables every `period` s into
+    the columns of `log` as the simulator's run does (`KernelLog`). Entry `failed_index`
+    of the state is the sample of the block that failed (NB: none). Returns (the state
+    after the last block, the rows logged, the block a sample failed in or -1)."""
     count = 0
-    n_imu, n_bias, n_ips = 6 * NB, 3 * NB, 9 * NU
-    command = np.zeros(18)
     j = 0
     while (j * NB + 0.5) * PERIOD < end:
         count = log_rows((j * NB + 0.5) * PERIOD, s, period, log, count)
-        s = block_step(j, samples_in(end, j, NB, PERIOD), s,
-                       imu[j * n_imu + offsets[0]:(j + 1) * n_imu + offsets[0]],
-                       bias[j * n_bias + offsets[1]:(j + 1) * n_bias + offsets[1]], command,
-                       ips[j * n_ips + offsets[2]:(j + 1) * n_ips + offsets[2]])
-        failed = int(s[KEPT + K_FAILED])
+        s = block_row(j, samples_in(end, j, NB, PERIOD), s, rows[j])
+        failed = int(s[failed_index])
         if failed < NB:
             return s, log_rows((j * NB + failed) * PERIOD, s, period, log, count), j
         j += 1
     return s, log_rows(end, s, period, log, count), -1
+
+
+def block_row_source(inputs: int) -> str:
+    """The glue `block_row(j, count, s, row)` of a block kernel with `inputs` inputs:
+    `block_step` on the windows of `row` the constants ROW_1 ... ROW_{inputs-1} cut
+    (`row_cuts`), in the kernel's argument order."""
+    cuts = ["0", *(f"ROW_{i}" for i in range(1, inputs)), "row.size"]
+    windows = ", ".join(f"row[{a}:{b}]" for a, b in zip(cuts[:-1], cuts[1:]))
+    return f"def block_row(j, count, s, row):\n    return block_step(j, count, s, {windows})\n"
+
+
+def row_cuts(inputs: dict) -> dict:
+    """The constants of `block_row_source` for a kernel's `inputs` (`BlockKernel`: name ->
+    (size per block, entries per draw), in its argument order)."""
+    cuts = np.cumsum([size for size, _ in inputs.values()])[:-1]
+    return {f"ROW_{i + 1}": int(c) for i, c in enumerate(cuts)}
 
 
 def outputs_at(t, s):
@@ -816,14 +826,19 @@ _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
          block_step, prime_outer_loop, prime, outer_index,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
-         observables_at, reference_at, outputs_at, observables_at_times, log_rows, run_blocks)
+         observables_at, reference_at, outputs_at, observables_at_times)
 # the constants that select the glue's larger branches, compiled in (`kernel_module`'s
 # `structure`): the estimator's and the fused outer loop's
 _STRUCTURE = ("ESTIMATOR", "FUSED_OUTER_LOOP")
 # read now: the kernels run the code imported
-_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance",
-                                                                   "samples_in",
-                                                                   "last_log_row"))
+_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
+
+
+def batch_glue(inputs: dict) -> tuple:
+    """The glue a block kernel with `inputs` (`BlockKernel`) adds for batched runs
+    (`run_blocks`, its `block_row`, `log_rows`), its constants with `row_cuts`."""
+    return glue_sources((log_rows, run_blocks)) + (
+        block_row_source(len(inputs)), SOURCES["samples_in"], SOURCES["last_log_row"])
 
 
 def _first_outputs(form, names):
@@ -962,7 +977,26 @@ class BlockKernel(KernelRun, NoiseDraws, LeafSystem):
             "observables", observed, self._calc_observables,
             prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
         self._declare_kernel_log(self.kernels.observables_at_times)
+        self._input_sizes = inputs
+        self.state_size = default.size
         self.set_name(name)
+
+    def batch_inputs(self) -> list:
+        """(name, size per block, entries per reference draw, the input port or None where
+        the kernel reads zeros) of each input, in the kernel's argument order: what a batch
+        of runs (`cvdrake.diagrams.batch`) feeds `run_blocks`."""
+        return [(name, size, step, self._ports.get(name))
+                for name, (size, step) in self._input_sizes.items()]
+
+    def failed_sample(self, s) -> int:
+        """The sample of the block whose state is `s` that failed (`block`: none): its
+        entry `failed_index`, which a subclass sets."""
+        return int(s[self.failed_index])
+
+    def batch_refusal(self) -> str | None:
+        """Why a batch cannot run this kernel's runs (a check made in Python at every
+        sample), or None."""
+        return None
 
     @staticmethod
     def _warm_up_calls(default, inputs: dict) -> list:
@@ -1137,6 +1171,7 @@ class InnerLoopKernel(BlockKernel):
         records = 1 + (self.block + 1) * nc  # the layout of the state (glue comment above)
         kept = records + self.block * record
         self._records, self._kept = records, kept
+        self.failed_index = kept + kept_fields.offset("K_FAILED")
         self._parameters_at = kept + kept_fields.size()
         self._min_det_index = parameters.offset("MIN_DET")
         constants = {"NC": nc, "NW": nw, "NB": self.block, "PERIOD": self.period,
@@ -1158,10 +1193,12 @@ class InnerLoopKernel(BlockKernel):
                      "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,
-                     "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core)}
+                     "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core),
+                     **row_cuts(self._inputs_of())}
         try:
-            self.kernels = kernel_module("inner_loop", functions, _GLUE_SOURCES, constants,
-                                         specialise=False, structure=_STRUCTURE)
+            self.kernels = kernel_module("inner_loop", functions,
+                                         _GLUE_SOURCES + batch_glue(self._inputs_of()),
+                                         constants, specialise=False, structure=_STRUCTURE)
         except (OSError, RuntimeError, ValueError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None
@@ -1209,17 +1246,6 @@ class InnerLoopKernel(BlockKernel):
         bias's walk, the outer loop's held command (read as it is), IPS noise."""
         return block_inputs(self.block, {"noise": "imu", "gyro_bias_noise": "gyro_bias",
                                          "command": 18, "ips_noise": "ips"})
-
-    def batch_inputs(self) -> list:
-        """(name, size per block, entries per reference draw, the input port or None where
-        the kernel reads zeros) of each input, in the kernel's argument order: what a batch
-        of runs (`cvdrake.diagrams.batch`) feeds `run_blocks`."""
-        return [(name, size, step, self._ports.get(name))
-                for name, (size, step) in self._inputs_of().items()]
-
-    def failed_sample(self, s) -> int:
-        """The sample of the block whose state is `s` that failed (`block`: none)."""
-        return int(s[self._kept + self._kept_fields.offset("K_FAILED")])
 
     def _warm_up(self, default):
         """Compile (or load from the cache) every kernel entry point now, with the argument

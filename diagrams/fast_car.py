@@ -49,6 +49,8 @@ from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     BlockKernel,
     FastEngineUnavailable,
+    batch_glue,
+    row_cuts,
     _first_line,
     export_observables,
     fast_symbolic_form,
@@ -425,18 +427,26 @@ class CarLoopKernel(BlockKernel):
         default = np.zeros(self._size)
         default[offsets["parameters"]:] = self._parameter_values
         noise_sizes = {"ips_noise": (_BLOCK * p, p)}  # (entries per block, per draw)
+        constants.update(row_cuts(noise_sizes))
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         try:
             self.kernels = kernel_module(
-                "car_loop", functions, law_glue + coordinates.glue + _GLUE_SOURCES, constants,
-                law_imports, specialise=False, structure=("HAS_EKF",))
+                "car_loop", functions,
+                law_glue + coordinates.glue + _GLUE_SOURCES + batch_glue(noise_sizes),
+                constants, law_imports, specialise=False, structure=("HAS_EKF",))
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None
         self._declare_block_kernel("fast car loop", default, noise_sizes,
                                    {"ips_noise"} if noise else set(), observed)
+        self.failed_index = offsets["first"]
+
+    def batch_refusal(self) -> str | None:
+        if self.controller.guard is not self._kernel_guard:
+            return "the law's guard is checked in Python at every sample"
+        return None
 
     def _law_time(self, j, k) -> float:
         """The law's instant [s] of sample k of block j."""
@@ -531,6 +541,11 @@ class CarLoopKernel(BlockKernel):
         """Start the car at the extended state `x0`, the EKF (if any) at `estimate0` with
         its P0, the command at zero (as the reference law's held state); `prime_samples`
         then fills the records."""
+        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+            self._state_index, self.initial_state(x0, estimate0))
+
+    def initial_state(self, x0, estimate0=None):
+        """The kernel's state as `set_state` sets it."""
         o = self._offsets
         s = np.zeros(self._size)
         s[o["state"]:o["state"] + len(x0)] = x0
@@ -539,7 +554,7 @@ class CarLoopKernel(BlockKernel):
             s[o["estimate"]:o["estimate"] + ne] = estimate0
             s[o["covariance"]:o["covariance"] + ne * ne] = self.ekf.P0.reshape(-1)
         s[o["parameters"]:] = self._parameter_values
-        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
+        return s
 
 
 class SampledCarLoop(Diagram):

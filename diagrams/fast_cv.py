@@ -43,7 +43,9 @@ from cvdrake.tfl import SINGULAR_RATIO
 from cvdrake.diagrams.fast import (
     BlockKernel,
     FastEngineUnavailable,
+    batch_glue,
     block_inputs,
+    row_cuts,
     allocation_function,
     _first_line,
     export_observables,
@@ -476,17 +478,24 @@ class CVLoopKernel(BlockKernel):
         default[parameters_at:] = self._parameter_values
         noise_sizes = block_inputs(_BLOCK, {"imu_noise": "imu", "ips_noise": "ips",
                                             "motor_noise": "motor_speeds"})
+        constants.update(row_cuts(noise_sizes))
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         try:
             self.kernels = kernel_module("cv_loop", functions,
-                                         law_glue + coordinates.glue + _GLUE_SOURCES, constants,
-                                         law_imports)
+                                         law_glue + coordinates.glue + _GLUE_SOURCES +
+                                         batch_glue(noise_sizes), constants, law_imports)
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None
         self._declare_block_kernel("fast C_V loop", default, noise_sizes, noise, observed)
+        self.failed_index = first
+
+    def batch_refusal(self) -> str | None:
+        if self.controller.guard is not self._kernel_guard:
+            return "the law's guard is checked in Python at every sample"
+        return None
 
     def _check(self, j, before, s):
         """The reference law's checks, in its order (the guard, then the decoupling matrix,
@@ -535,6 +544,11 @@ class CVLoopKernel(BlockKernel):
         """Start the truth at the rigid-body state `x_rb` (18; a vehicle's motors at the
         steady state of the thrust) and the integrators at `thrust` [N] and its rate
         `thrust_rate` [N/s]; `prime_samples` then fills the holds."""
+        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+            self._state_index, self.initial_state(x_rb, thrust, thrust_rate))
+
+    def initial_state(self, x_rb, thrust, thrust_rate=0.0):
+        """The kernel's state as `set_state` sets it."""
         o = self._offsets
         core = self.vehicle.core_state(x_rb, np.array([thrust, 0.0, 0.0, 0.0])) \
             if self.vehicle is not None else np.asarray(x_rb, float)
@@ -542,7 +556,7 @@ class CVLoopKernel(BlockKernel):
         start = o["XS"] + _BLOCK * o["NX"]
         s[start:start + o["NX"]] = np.concatenate([core, [thrust, thrust_rate]])
         s[o["PARAMETERS"]:] = self._parameter_values
-        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
+        return s
 
 
 class SampledCVLoop(Diagram):

@@ -413,23 +413,25 @@ class FaultRecoveryKernel(BlockKernel):
             "FAILED": float(FAILED_ROTOR), "P_INPUT_MAP": p["P_INPUT_MAP"],
             "PWM": int(where["pwm"]), "FORCES": int(where["rotor_forces"]),
             "SPEEDS": int(where["motor_speeds"])}
+        constants.update(fast.row_cuts(_NOISE_SIZES))
         default = np.zeros(self._size)
         default[self._parameters_at:] = self.parameters
         from numba.core.errors import NumbaError  # numba is loaded with the first kernel
 
         try:
             self.kernels = kernel_module("fault_recovery", functions,
-                                         law_glue + coordinates.glue + _GLUE_SOURCES,
-                                         constants, law_imports)
+                                         law_glue + coordinates.glue + _GLUE_SOURCES +
+                                         fast.batch_glue(_NOISE_SIZES), constants, law_imports)
             warm_up(self.kernels, self._warm_up_calls(default, _NOISE_SIZES))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
             raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
                                         ) from None
         self._declare_block_kernel("fast recovery loop", default, _NOISE_SIZES, noise,
                                    total_observed)
+        self.failed_index = self._kept + _KEPT.offset("K_FAILED")
 
     def _check(self, j, before, s):
-        failed = int(s[self._kept + _KEPT.offset("K_FAILED")])
+        failed = self.failed_sample(s)
         if failed < _BLOCK:
             self._raise_at(s, j, failed)
 
@@ -470,6 +472,11 @@ class FaultRecoveryKernel(BlockKernel):
     def set_state(self, root_context, x0):
         """Start the rigid body at `x0` (18), the motors at hover, the detector and the
         switch at their initial states; `prime_samples` then fills the holds."""
+        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+            self._state_index, self.initial_state(x0))
+
+    def initial_state(self, x0):
+        """The kernel's state as `set_state` sets it."""
         s = np.zeros(self._size)
         nc = self._nc
         s[1 + _BLOCK * nc:1 + (_BLOCK + 1) * nc] = self.vehicle.core_state(x0)
@@ -478,7 +485,7 @@ class FaultRecoveryKernel(BlockKernel):
             .get_discrete_state(0).CopyToVector()
         last[self._sample["R_SWITCH"]] = [0.0, 0.0, 0.0, 0.0, -1.0]
         s[self._parameters_at:] = self.parameters
-        self.GetMyMutableContextFromRoot(root_context).SetDiscreteState(self._state_index, s)
+        return s
 
 
 class SampledFaultRecovery(Diagram):

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import asdict
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -208,7 +208,8 @@ class _Built(NamedTuple):
     diagram: object
     plant: object  # the system whose ``state`` output is the true state
     logs: Logs
-    initialize: object
+    loop: object  # the AttitudeLoop
+    start: Callable  # config -> its start x0 (18), checked against the law's domain
     engine: str
     engine_note: str | None
 
@@ -259,11 +260,15 @@ def _build(config, make_law, label="", extra_logs=None):
                                    else controller).GetOutputPort, period)
     diagram = builder.Build()
     diagram.set_name(label)
-    x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]), Omega=config["initial"]["omega"])
     R_d0 = reference_at(reference, 0.0)[0]
-    controller.check_start(x0[0:9].reshape(3, 3), R_d0)
-    return _Built(diagram, loop.plant_or_vehicle, logs, lambda ctx: loop.set_state(ctx, x0),
-                  engine, note)
+
+    def start(config):
+        x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]),
+                              Omega=config["initial"]["omega"])
+        controller.check_start(x0[0:9].reshape(3, 3), R_d0)
+        return x0
+
+    return _Built(diagram, loop.plant_or_vehicle, logs, loop, start, engine, note)
 
 
 def _run(config, *, law=None, label="", seed=0, progress=None, make_law=None,
@@ -271,10 +276,12 @@ def _run(config, *, law=None, label="", seed=0, progress=None, make_law=None,
     """Build and simulate (`_build`; the law `make_law`, default the `attitude` table's or
     `law`): (the _Built, the series)."""
     built = _build(config, make_law or _registered_law(config, law), label, extra_logs)
+    x0 = built.start(config)
     try:
         series = simulate(built.diagram, built.logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=built.initialize, label=label, progress=progress,
+                          initialize=lambda ctx: built.loop.set_state(ctx, x0), label=label,
+                          progress=progress,
                           bounds=(body_rate_bound(),))
     except SimulationError as err:
         err.engine, err.engine_note = built.engine, built.engine_note
@@ -363,6 +370,29 @@ _THESIS = {
 }
 
 
+def _measured(config, series) -> dict:
+    """A single run's metrics (module doc)."""
+    return {**attitude_metrics(series, config["duration"]),
+            **estimation_metrics(series, series["state"].t >= 0.8 * series["state"].t[-1])}
+
+
+def _batched(name):
+    """The scenario's runs of one config but their start (`_BATCH_KEYS`) as a batch
+    (`cvdrake.diagrams.batch.BatchPlan`)."""
+    def plan(config):
+        from cvdrake.diagrams.batch import BatchPlan, KernelBatch
+
+        built = _build(config, _registered_law(config), name)
+        batch = KernelBatch(built.diagram, built.logs)
+        return BatchPlan(batch, (body_rate_bound(),),
+                         lambda run: batch.kernel.initial_state(built.start(run)), _measured)
+
+    return plan
+
+
+_BATCH_KEYS = ("initial.rotvec", "initial.omega")
+
+
 def _scenario(name, summary, defaults, *, local=False, tracking=False):
     def run(config, *, seed=0, progress=None):
         built, series = _run(config, label=name, seed=seed, progress=progress)
@@ -371,11 +401,7 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
         if local:
             figures["det_D"] = _det_figure
         return ScenarioOutput(diagram=built.diagram, series=series, engine=built.engine,
-                              engine_note=built.engine_note,
-                              metrics={**attitude_metrics(series, config["duration"]),
-                                       **estimation_metrics(
-                                           series, series["state"].t
-                                           >= 0.8 * series["state"].t[-1])},
+                              engine_note=built.engine_note, metrics=_measured(config, series),
                               sim_time_s=config["duration"], figures=figures)
 
     limit = "steady_state_attitude_error_max" if tracking else "final_attitude_error"
@@ -383,7 +409,8 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
                       choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
                       metric_limits={limit: CONVERGED_LAMBDA},
                       dependent_defaults=body_follows_vehicle, check=config_vehicle_params,
-                      scene=_scene, thesis=_THESIS[name]))
+                      scene=_scene, thesis=_THESIS[name], batched=_batched(name),
+                      batch_keys=_BATCH_KEYS))
 
 
 _scenario("attitude-stabilization",

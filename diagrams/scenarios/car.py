@@ -397,6 +397,24 @@ _THESIS = {
 }
 
 
+def _batched(defaults):
+    """A single-run scenario's runs of one config but their `initial` table as a batch
+    (`cvdrake.diagrams.batch.BatchPlan`)."""
+    def plan(config):
+        from cvdrake.diagrams.batch import BatchPlan, KernelBatch
+
+        path = _path(config, defaults)
+        loop, logs, _, _ = _build(config, path)
+        linkage = np.radians(config["linkage_error_deg"])
+        return BatchPlan(KernelBatch(loop.diagram, logs), _bounds(path, config["speed"]),
+                         lambda run: loop.kernel_state(
+                             run["initial"]["pose"], np.radians(run["initial"]["steering_deg"])),
+                         lambda run, series: car_metrics(series, path, run["speed"],
+                                                         linkage)[0])
+
+    return plan
+
+
 def _register(name, summary, defaults, simulate_fn):
     def run(config, *, seed=0, progress=None):
         return simulate_fn(config, defaults, seed=seed, progress=progress, name=name)
@@ -409,7 +427,10 @@ def _register(name, summary, defaults, simulate_fn):
                       if simulate_fn is _run_single else
                       {f"run{k + 1}_steady_state_path_error": v for k in range(6)
                        for v in _LIMITS.values()}, scene=_scene(defaults, runs),
-                      check=lambda config: _path(config, defaults), thesis=_THESIS[name]))
+                      check=lambda config: _path(config, defaults), thesis=_THESIS[name],
+                      **({"batched": _batched(defaults),
+                          "batch_keys": ("initial.pose", "initial.steering_deg")}
+                         if simulate_fn is _run_single else {})))
 
 
 _register("car-circle",

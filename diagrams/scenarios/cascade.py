@@ -322,12 +322,14 @@ def _batched(name, defaults, recovery_metrics):
     """The scenario's runs of one config but `_BATCH_KEYS` as a batch
     (`cvdrake.diagrams.batch.BatchPlan`)."""
     def plan(config):
-        from cvdrake.diagrams.batch import BatchPlan, InnerLoopBatch
+        from cvdrake.diagrams.batch import BatchPlan, KernelBatch
 
         _check(config, defaults)
         build = build_cascade(config, trajectory=_trajectory(config), label=name)
-        return BatchPlan(InnerLoopBatch(build.diagram, build.logs), cascade_bounds(build),
-                         lambda run: cascade_start(run, build.heading),
+        batch = KernelBatch(build.diagram, build.logs)
+        return BatchPlan(batch, cascade_bounds(build),
+                         lambda run: batch.kernel.initial_state(cascade_start(run,
+                                                                              build.heading)),
                          lambda run, series: _measured(run, build, series, recovery_metrics))
 
     return plan

@@ -76,6 +76,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from dataclasses import asdict
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -278,46 +279,93 @@ def _fly(config, path, controller, x0, thrust, *, seed, progress, label, **optio
     return loop, series, engine, note
 
 
-def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
+class _Setup(NamedTuple):
+    """A scenario's loop before it is built: the `path`, the `controller`, `_build`'s
+    `options` and `start(config)` -> (the rigid-body state x0 (18), the law's thrust [N])."""
+
+    path: object
+    controller: object
+    options: dict
+    start: Callable
+
+
+def _spline_setup(config) -> _Setup:
     path = _path(config)
-    profile = _profile(config)
-    yaw = _yaw(config)
     body = RigidBodyParams()
     c = config["controller"]
     controller = cv_path_following(
         path, body=_model(body, config["model_error"]), gains={"transversal": c["k_transversal"],
                                  "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
-        path_reference=speed_profile(profile), yaw=yaw, period=c["period"] or None)
+        path_reference=speed_profile(_profile(config)), yaw=_yaw(config),
+        period=c["period"] or None)
+
+    def start(config):
+        ini = config["initial"]
+        euler = np.radians(ini["euler_deg"])
+        x0 = rigid_body_state(R=euler_to_rotation(euler), chi=np.asarray(ini["position"], float),
+                              v=np.asarray(ini["velocity"], float))
+        return x0, hover_thrust(body, euler)
+
+    return _Setup(path, controller, {"body": body}, start)
+
+
+def _det_start(config, setup) -> float:
+    """det D of the controller's model at the start of `config` (ERRATA 22)."""
     ini = config["initial"]
-    euler = np.radians(ini["euler_deg"])
-    x0 = rigid_body_state(R=euler_to_rotation(euler), chi=np.asarray(ini["position"], float),
-                          v=np.asarray(ini["velocity"], float))
-    thrust = hover_thrust(body, euler)
-    start = np.concatenate([euler, np.zeros(3), ini["position"], ini["velocity"], [thrust, 0.0]])
-    tfl = controller.tfl
-    det_start = float(np.linalg.det(tfl.decoupling_matrix(start)))
-    loop, series, engine, note = _fly(config, path, controller, x0, thrust, seed=seed,
-                                      progress=progress, label=name, body=body)
-    distances = path_distances(series, path)
+    start = np.concatenate([np.radians(ini["euler_deg"]), np.zeros(3), ini["position"],
+                            ini["velocity"], [setup.start(config)[1], 0.0]])
+    return float(np.linalg.det(setup.controller.tfl.decoupling_matrix(start)))
+
+
+def _spline_metrics(config, setup, series) -> dict:
+    distances = path_distances(series, setup.path)
     late = series["state"].t >= config["settle_time"]
     metrics = {"path_error_max": float(distances[late].max()) if late.any() else float("nan")}
-    metrics.update(profile_metrics(series, profile, config["settle_time"], yaw))
-    metrics["det_D_start"] = det_start
-    metrics["relative_degree_sum"] = float(sum(tfl.relative_degree))
+    metrics.update(profile_metrics(series, _profile(config), config["settle_time"],
+                                   _yaw(config)))
+    metrics["det_D_start"] = _det_start(config, setup)
+    metrics["relative_degree_sum"] = float(sum(setup.controller.tfl.relative_degree))
+    return metrics
+
+
+def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
+    setup = _spline_setup(config)
+    path, tfl = setup.path, setup.controller.tfl
+    x0, thrust = setup.start(config)
+    loop, series, engine, note = _fly(config, path, setup.controller, x0, thrust, seed=seed,
+                                      progress=progress, label=name, **setup.options)
+    distances = path_distances(series, path)
+    metrics = _spline_metrics(config, setup, series)
     table = "\n".join([
         f"path: {path.name}",
         f"virtual outputs: {', '.join(o.name for o in tfl.outputs)}",
         f"relative degree: {tfl.relative_degree} (sum {sum(tfl.relative_degree)} of "
         f"{len(tfl.form.x)} states; internal dynamics of dimension {tfl.internal_dimension})",
-        f"det D at the start state: {det_start:.6g} (the controller's model; proportional to "
-        "x13^2 cos(phi) / cos(theta), no l^2: ERRATA 22)"])
+        f"det D at the start state: {metrics['det_D_start']:.6g} (the controller's model; "
+        "proportional to x13^2 cos(phi) / cos(theta), no l^2: ERRATA 22)"])
     figures = {"profiles": _profiles_figure(f"{name}: speed and yaw (cf. Figure 4.2)",
-                                            profile, yaw),
+                                            _profile(config), _yaw(config)),
                "path_error": _error_figure(f"{name}: distance to the path", distances,
                                            config["settle_time"])}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures,
                           tables={"derivation": table}, engine=engine, engine_note=note)
+
+
+def _batched(setup_of, measure):
+    """The scenario's runs of one config but their `initial` table as a batch
+    (`cvdrake.diagrams.batch.BatchPlan`): `setup_of(config)` -> _Setup, `measure(config,
+    setup, series)` -> its metrics."""
+    def plan(config):
+        from cvdrake.diagrams.batch import BatchPlan, KernelBatch
+
+        setup = setup_of(config)
+        loop, logs, _, _ = _build(config, setup.path, setup.controller, **setup.options)
+        return BatchPlan(KernelBatch(loop.diagram, logs), _bounds(setup.path),
+                         lambda run: loop.kernel_state(*setup.start(run)),
+                         lambda run, series: measure(run, setup, series))
+
+    return plan
 
 
 def _spline_scene(config, series):
@@ -331,7 +379,9 @@ register(Scenario(
     summary="§4.5: the rigid body on a spline at 1 / 0 / -1 m/s, yaw sin t, 10 % / 1 % "
             "model error (controller (4.23))",
     defaults=_defaults(), simulate=_run_spline, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS, scene=_spline_scene, thesis="§4.5, Figures 4.1-4.2"))
+    metric_limits=_LIMITS, scene=_spline_scene, thesis="§4.5, Figures 4.1-4.2",
+    batched=_batched(_spline_setup, _spline_metrics),
+    batch_keys=("initial.position", "initial.euler_deg", "initial.velocity")))
 
 
 # §4.6: gentler than CV_GAINS (no model error to reject; the IPS holds position for 10 ms):
@@ -452,7 +502,7 @@ def _quadrotor_case(config):
     return "sensor noise", (6, 7, 8)
 
 
-def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle"):
+def _quadrotor_setup(config) -> _Setup:
     from cvdrake.diagrams.vehicles import make_vehicle
     from cvdrake.params import QuadrotorParams
     from cvdrake.sensors import NoiseProfile
@@ -474,12 +524,24 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
                                 "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile([(0.0, config["speed"])]),
         yaw=yaw_reference(config["yaw"]), period=c["period"])
-    x0 = rigid_body_state(chi=np.asarray(config["initial"]["position"], float))
-    thrust = hover_thrust(body, [0.0, 0.0])
-    loop, series, engine, note = _fly(
-        config, path, controller, x0, thrust, seed=seed, progress=progress, label=name,
-        vehicle=vehicle, measurement=config["measurement"],
-        augmented="thrust-sensor" if config["augmented_noise"] else "integrators")
+    options = {"vehicle": vehicle, "measurement": config["measurement"],
+               "augmented": "thrust-sensor" if config["augmented_noise"] else "integrators"}
+    return _Setup(path, controller, options, lambda config: (
+        rigid_body_state(chi=np.asarray(config["initial"]["position"], float)),
+        hover_thrust(body, [0.0, 0.0])))
+
+
+def _quadrotor_metrics(config, setup, series) -> dict:
+    return quadrotor_metrics(series, setup.path, setup.options["vehicle"],
+                             config["settle_time"])[0]
+
+
+def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle"):
+    setup = _quadrotor_setup(config)
+    path, vehicle = setup.path, setup.options["vehicle"]
+    x0, thrust = setup.start(config)
+    loop, series, engine, note = _fly(config, path, setup.controller, x0, thrust, seed=seed,
+                                      progress=progress, label=name, **setup.options)
     metrics, distances = quadrotor_metrics(series, path, vehicle, config["settle_time"])
     case, figs = _quadrotor_case(config)
     figures = {"path_error": _error_figure(f"{name}, {case}: distance to the path", distances,
@@ -511,7 +573,8 @@ register(Scenario(
             "up under (4.23); sensor noise and noisy augmented states on request",
     defaults=_quadrotor_defaults(), simulate=_run_quadrotor, choices=_QUADROTOR_CHOICES,
     ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS, scene=_quadrotor_scene,
-    thesis="§4.6, Figures 4.3-4.11"))
+    thesis="§4.6, Figures 4.3-4.11", batched=_batched(_quadrotor_setup, _quadrotor_metrics),
+    batch_keys=("initial.position",)))
 
 
 def input_rank(model, body) -> int:
