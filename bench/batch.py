@@ -29,15 +29,15 @@ def main():
     bounds = cascade_bounds(build)
     start = time.perf_counter()
     batch = KernelBatch(build.diagram, build.logs)
-    start = batch.kernel.initial_state(build.x0)
-    batch.run([0, 1], start, args.duration, bounds=bounds)  # compiles once, or loads
+    x0 = batch.kernel.initial_state(build.x0)
+    batch.run([0, 1], x0, args.duration, bounds=bounds)  # compiles once, or loads
     print(f"batch set up and its kernel loaded in {time.perf_counter() - start:.1f} s")
     samples = args.runs * args.duration * 1000.0
     seeds = list(range(1, args.runs + 1))
     rates = {}
     for threads in (1, 2):
         start = time.perf_counter()
-        runs = batch.run(seeds, start, args.duration, bounds=bounds, threads=threads)
+        runs = batch.run(seeds, x0, args.duration, bounds=bounds, threads=threads)
         wall = time.perf_counter() - start
         rates[threads] = samples / wall
         clean = sum(run.clean for run in runs)
