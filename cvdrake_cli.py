@@ -7,7 +7,7 @@
     cvdrake analyze NAME [--out DIR] [--no-plots]
     cvdrake analyze --list
     cvdrake campaign NAME|FILE.toml [--out DIR] [--runs N] [--workers K | --scheduler ADDR]
-                     [--seed S] [--resume] [--no-plots]
+                     [--seed S] [--resume] [--batch N] [--no-plots]
     cvdrake campaign --list
     cvdrake replay DIR [--open] [--port P] [--screenshot FILE.png] [--at S]
 
@@ -105,6 +105,9 @@ def _parser() -> argparse.ArgumentParser:
                           "(default the campaign's)")
     campaign.add_argument("--resume", action="store_true", help="keep the runs already in "
                           "DIR/runs.csv and run the rest")
+    campaign.add_argument("--batch", type=int, metavar="N", help="runs per task (default: "
+                          "about four tasks per worker, at most 50 runs, 1000 where the "
+                          "scenario runs batches)")
     campaign.add_argument("--no-plots", action="store_true", help="skip the figures")
     replay = sub.add_parser("replay", help="write a run's 3-D replay (replay.html) again from "
                             "its log.npz, show it in a browser, or take its picture")
@@ -217,7 +220,7 @@ def _campaign(args) -> int:
         campaign = campaign_from_table({**campaign.as_table(), **changes})
     result = run_campaign(campaign, out=args.out, workers=args.workers,
                           scheduler=args.scheduler, resume=args.resume,
-                          plots=not args.no_plots)
+                          batch=args.batch, plots=not args.no_plots)
     s = result.summary
     where = f"on {s['workers']} workers" if s["workers"] else "(all of them done before)"
     print(f"{campaign.name}: {s['runs']} runs of {campaign.scenario}, {s['executed']} run "

@@ -19,8 +19,10 @@ order, or how often it was resumed.
 
 `run_campaign(campaign, out=DIR, workers=K, scheduler=ADDR, resume=...)` runs it on a
 LocalCluster of K single-threaded worker processes (default one per core) or on the
-scheduler at ADDR, in batches of runs; a worker that dies has its batch run elsewhere, a
-run that fails is a row with its status and reason: "unsettled", "stopped" or "diverged"
+scheduler at ADDR, in tasks of runs (`batch` runs each; default about four per worker, at
+most 50, or 1000 where the scenario runs its runs as batches: `Scenario.batched`, the runs
+of one config in a task then one `cvdrake.diagrams.batch` batch); a worker that dies has
+its task run elsewhere, a run that fails is a row with its status and reason: "unsettled", "stopped" or "diverged"
 (the run's own), "refused" (the scenario refused the sampled values, e.g. an inertia that is not
 physical), "error" (anything else a run raised). Files (atomic, `summary.json` last):
 
@@ -36,7 +38,8 @@ physical), "error" (anything else a run raised). Files (atomic, `summary.json` l
 
 `--resume` (resume=True) reads `runs.csv` and runs only what it lacks (`campaign.json`
 says which campaign a directory holds: a resume of another one is refused); the tables
-are rewritten after every batch, so a killed client loses at most the batches in flight.
+are rewritten as tasks finish (after the first, then at most every 2 s, and at the end),
+so a killed client loses at most the tasks in flight and those of its last 2 s.
 A new campaign into a directory removes the previous one's files first.
 """
 
@@ -412,9 +415,11 @@ def _run_batch(table: dict, indices: list, batched: bool = True) -> list:
 def _batched_rows(campaign: Campaign, runs: list) -> dict:
     """index -> row of the `runs` ((index, seed, overrides)) that ran as batches: those
     whose scenario has a batch plan (`Scenario.batched`), grouped by their config but the
-    scenario's `batch_keys`, each group one batch (`cvdrake.diagrams.batch`). A run that
-    is not clean in its batch, a start the plan refuses and a config it refuses (asked once
-    per group) are left to `_single_row`, so every row is what the run alone gives."""
+    scenario's `batch_keys`, each group one batch (`cvdrake.diagrams.batch`). A run the
+    monitor stops in its batch is its row there (its status and reason, as the run alone
+    ends); one whose sample failed in the kernel, a start the plan refuses and a config it
+    refuses (asked once per group) are left to `_single_row`, so every row is what the
+    run alone gives."""
     from cvdrake.diagrams.batch import BatchUnavailable
     from cvdrake.diagrams.config import ConfigError
     from cvdrake.diagrams.runner import judged, resolved_config
@@ -455,10 +460,16 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
                               float(members[0][3]["duration"]), bounds=plan.bounds, threads=1)
         each = (time.perf_counter() - start) / len(members)
         for (k, seed, overrides, config), run in zip(members, done):
-            if not run.clean:
+            stop = run.stop
+            if stop is not None and run.failed_at is None or \
+                    stop is not None and stop.time < run.failed_at:
+                # the monitor stops the run alone there too, with no metrics
+                metrics, status, reason = {}, stop.status, stop.reason
+            elif run.clean:
+                metrics, status, reason = judged(scenario, config,
+                                                 plan.measure(config, run.series))
+            else:
                 continue
-            metrics, status, reason = judged(scenario, config, plan.measure(config,
-                                                                            run.series))
             row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
                    "status": status, "reason": reason or "", "wall_time_s": each}
             row.update({f"metric.{name}": value for name, value in metrics.items()})
@@ -651,6 +662,9 @@ class _Progress:
 
 
 _RETRIES = 2  # a task whose worker died is run again elsewhere this often
+_TASK_RUNS = 50  # runs per task at most, by default: one diagram built per run
+_BATCHED_TASK_RUNS = 1000  # the same where a scenario runs batches: one diagram per config
+_SAVE_EVERY_S = 2.0  # the tables are rewritten at most this often while tasks finish
 
 
 _CONNECT_S = 5.0  # s: how long a scheduler may take to answer
@@ -699,7 +713,7 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
     `workers`: LocalCluster worker processes (default one per core); `scheduler`: the
     address of a running dask scheduler instead; `resume`: keep the rows of `out`'s
     runs.csv and run the rest; `batch`: runs per task (default: about four tasks per
-    worker, at most 50 runs); `progress`: a progress line on stderr (default: when stderr
+    worker, at most 50 runs, 1000 where the scenario runs batches); `progress`: a progress line on stderr (default: when stderr
     is a terminal); `yes`: start a campaign its first run says takes more than a day
     (`PILOT_RUNS`); `batched`: run what the scenario can run as batches so
     (`_batched_rows`: the same rows, faster), else every run on its own."""
@@ -709,6 +723,10 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or not 1 <= workers <= 1024):
         raise _error(f"campaign: workers must be a whole number in [1, 1024], got {workers!r}")
+    if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int)
+                              or batch < 1):
+        raise _error(f"campaign: batch (runs per task) must be a whole number >= 1, got "
+                     f"{batch!r}")
     if workers is not None and scheduler is not None:
         raise _error("campaign: give either workers (a local cluster) or a scheduler, not both")
     if resume and out is None:
@@ -754,20 +772,26 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
                 rows[todo[0]] = first[0]
                 meter.update(first)
                 todo = todo[1:]
-            size = batch or max(1, min(50, math.ceil(len(todo) / (4 * n_workers))))
+            from cvdrake.diagrams.scenarios import get_scenario
+
+            most = _BATCHED_TASK_RUNS if batched and get_scenario(
+                campaign.scenario).batched is not None else _TASK_RUNS
+            size = batch or max(1, min(most, math.ceil(len(todo) / (4 * n_workers))))
             table = campaign.as_table()
             futures = [client.submit(_run_batch, table, todo[i:i + size], batched,
                                      pure=False, retries=_RETRIES)
                        for i in range(0, len(todo), size)]
             from distributed import as_completed
 
+            saved = -math.inf  # the first task's rows at once, then every _SAVE_EVERY_S
             for future in as_completed(futures):
                 new = future.result()
                 for row in new:
                     rows[row["index"]] = row
                 meter.update(new)
-                if out is not None:
+                if out is not None and time.perf_counter() - saved >= _SAVE_EVERY_S:
                     save()
+                    saved = time.perf_counter()
         wall = time.perf_counter() - start
         ordered = [rows[k] for k in sorted(rows)]
         summary = _summary(campaign, ordered, wall, n_workers or None, len(rows) - len(done))

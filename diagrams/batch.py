@@ -21,11 +21,12 @@ duration, seed=seed, initialize=...)` logs from the kernel state `start` (the ke
 
 The runs are independent: a thread pool of `threads` computes them (the compiled code
 releases the GIL), and run k's series are the same whatever the batch, its order or the
-number of threads. A run whose sample blew up or stopped on a check of the kernel ends
-there (`BatchRun.failed_at`), and the run monitor's checks of the logged samples (finite,
-on SO(3), inside the scenario's bounds: `logged_stop`) are made on each run once it ends;
-a run that is not `clean` has a status of its own, which a caller that needs it (its
-reason, the instant the monitor stops it) gets by running it on its own.
+number of threads. The run monitor's checks of the logged samples (finite, on SO(3),
+inside the scenario's bounds: `logged_stop`) are made every `CHECK_BLOCKS` blocks, and a
+run they stop ends there with the simulator's status, instant and reason
+(`BatchRun.stop`). A run whose sample blew up or stopped on a check of the kernel ends
+there too (`BatchRun.failed_at`); its reason is the reference system's own error, which a
+caller that needs it gets by running it on its own.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from cvdrake.diagrams.timeseries import Series
 __all__ = ["KernelBatch", "BatchRun", "BatchPlan", "BatchUnavailable"]
 
 _CHECK_SEED = 20241224  # the seed whose first draws check the sources' seeds
+CHECK_BLOCKS = 10  # a run's logged samples are checked after every this many blocks
 
 
 class BatchUnavailable(ValueError):
@@ -60,10 +62,11 @@ class BatchUnavailable(ValueError):
 @dataclass
 class BatchRun:
     """One run of a batch: its `seed`, the logged `series` (channel -> Series, as
-    `Logs.collect` gives them) up to its end or to the sample that `failed` (a blow-up or
-    a check of the kernel, at `failed_at` [s]), and what the run monitor's checks of the
-    logged samples find (`logged_stop`: a Stop, or None). `clean`: neither, the run is the
-    simulator's run as it is."""
+    `Logs.collect` gives them) up to its end, to the sample that `failed` (a blow-up or
+    a check of the kernel, at `failed_at` [s]) or a little beyond the first sample the
+    run monitor's checks stop (`stop`, the Stop they find: `logged_stop`; the simulator's
+    run stops with the same status, instant and reason). `clean`: neither, the run is
+    the simulator's run as it is."""
 
     seed: int
     series: dict = field(repr=False)
@@ -234,7 +237,8 @@ class KernelBatch:
     def run_one(self, seed: int, start, duration: float, bounds=()) -> BatchRun:
         """Run `seed` from the kernel state `start` (its `initial_state`) for `duration` s
         (module doc), its logged samples checked as the run monitor checks them, with
-        `bounds`."""
+        `bounds`, every `CHECK_BLOCKS` blocks: a run they stop ends there (its slot free
+        for the next), its series up to the last sample computed."""
         kernel, kernels = self.kernel, self.kernel.kernels
         blocks = int(math.ceil(duration / (kernel.block * kernel.period))) + 1
         first, rows = self._noise(int(seed), blocks)
@@ -242,17 +246,25 @@ class KernelBatch:
         for _ in range(2):  # as `prime_sample_holds` primes the holds
             s = kernels.prime(0.0, s, *first)
         log = np.zeros((self._observed, last_log_row(duration, self.log_period) + 1))
-        s, count, failed = kernels.run_blocks(s, float(duration), rows, kernel.failed_index,
-                                              self.log_period, log)
-        times = np.arange(count) * self.log_period
-        # laid out in memory as `Logs.collect` lays them out (a metric's sums then add
-        # in the same order)
-        series = {name: Series(times, np.array(log[entries, :count]).T, columns)
-                  for name, entries, columns in self._channels}
+        j, count, checked, failed, stop = 0, 0, 0, -1, None
+        while j >= 0 and stop is None:
+            s, count, failed, j = kernels.run_blocks(s, j, j + CHECK_BLOCKS, float(duration),
+                                                     rows, kernel.failed_index,
+                                                     self.log_period, log, count)
+            # the samples logged since the last look (the checks are sample by sample)
+            stop = logged_stop(self._series(log, checked, count), bounds)
+            checked = count
         failed_at = None
         if failed >= 0:
             failed_at = (failed * kernel.block + kernel.failed_sample(s)) * kernel.period
-        return BatchRun(int(seed), series, failed_at, logged_stop(series, bounds))
+        return BatchRun(int(seed), self._series(log, 0, count), failed_at, stop)
+
+    def _series(self, log, begin: int, end: int) -> dict:
+        """channel -> Series of the log's columns begin ... end - 1, laid out in memory as
+        `Logs.collect` lays them out (a metric's sums then add in the same order)."""
+        times = np.arange(begin, end) * self.log_period
+        return {name: Series(times, np.array(log[entries, begin:end]).T, columns)
+                for name, entries, columns in self._channels}
 
     def run(self, seeds, starts, duration: float, *, bounds=(),
             threads: int | None = None, reduce: Callable | None = None) -> list:

@@ -778,24 +778,28 @@ def log_rows(t, s, period, log, count):
     return count
 
 
-def run_blocks(s, end, rows, failed_index, period, log):
-    """A run from its primed state `s` to `end` s without a simulator (`cvdrake.diagrams.
-    batch`): the blocks its events would compute (block j at t = (NB j + 1/2) T, its
-    samples before the end), block j reading row j of `rows` (its inputs' windows, in the
-    kernel's argument order: `block_row`), logging the observables every `period` s into
-    the columns of `log` as the simulator's run does (`KernelLog`). Entry `failed_index`
-    of the state is the sample of the block that failed (NB: none). Returns (the state
-    after the last block, the rows logged, the block a sample failed in or -1)."""
-    count = 0
-    j = 0
-    while (j * NB + 0.5) * PERIOD < end:
+def run_blocks(s, j, last, end, rows, failed_index, period, log, count):
+    """Blocks j ... last - 1 of a run to `end` s without a simulator (`cvdrake.diagrams.
+    batch`), from the state `s` its events leave before block j (at j = 0: as primed):
+    the blocks its events would compute (block j at t = (NB j + 1/2) T, its samples
+    before the end), block j reading row j of `rows` (its inputs' windows, in the kernel's
+    argument order: `block_row`), logging the observables every `period` s into the
+    columns of `log` from column `count` on, as the simulator's run does (`KernelLog`).
+    Entry `failed_index` of the state is the sample of the block that failed (NB: none).
+    Returns (the state after the last block computed, the columns logged, the block a
+    sample failed in or -1, the next block or -1 where the run ended)."""
+    while j < last:
+        if not (j * NB + 0.5) * PERIOD < end:
+            break
         count = log_rows((j * NB + 0.5) * PERIOD, s, period, log, count)
         s = block_row(j, samples_in(end, j, NB, PERIOD), s, rows[j])
         failed = int(s[failed_index])
         if failed < NB:
-            return s, log_rows((j * NB + failed) * PERIOD, s, period, log, count), j
+            return s, log_rows((j * NB + failed) * PERIOD, s, period, log, count), j, -1
         j += 1
-    return s, log_rows(end, s, period, log, count), -1
+    if not (j * NB + 0.5) * PERIOD < end:
+        return s, log_rows(end, s, period, log, count), -1, -1
+    return s, count, -1, j
 
 
 def block_row_source(inputs: int) -> str:

@@ -128,7 +128,7 @@ def test_a_run_that_raises_something_unexpected_is_a_row_with_its_error(monkeypa
         return real(name, overrides, **kw)
 
     monkeypatch.setattr(diagrams, "run", flaky)
-    rows = _run_batch(_small().as_table(), [1, 2, 3])
+    rows = _run_batch(_small().as_table(), [1, 2, 3], batched=False)  # each run alone
     assert [r["status"] != "error" for r in rows] == [True, False, True]
     assert rows[1]["reason"] == "RuntimeError: a bug in a system"
 
@@ -314,8 +314,11 @@ def test_the_campaign_command_lists_refuses_in_one_line_and_runs(tmp_path, capsy
     assert err.count("\n") == 1 and "unknown campaign 'nope'" in err
     assert main(["campaign", "attitude-gain-sweep", "--runs", "0"]) == 2
     assert "runs must be a whole number" in capsys.readouterr().err
+    assert main(["campaign", "attitude-gain-sweep", "--batch", "0"]) == 2
+    assert "batch (runs per task) must be a whole number >= 1, got 0" in \
+        capsys.readouterr().err
     assert main(["campaign", "attitude-gain-sweep", "--runs", "4", "--workers", "1",
-                 "--out", str(tmp_path), "--no-plots"]) == 0
+                 "--batch", "3", "--out", str(tmp_path), "--no-plots"]) == 0
     out = capsys.readouterr().out
     assert "4 runs of attitude-stabilization" in out and (tmp_path / "runs.csv").exists()
 
@@ -386,8 +389,9 @@ def test_a_campaign_its_first_run_says_takes_more_than_a_day_needs_yes(monkeypat
 
 def test_a_batched_campaign_gives_the_rows_of_runs_alone():
     """The cascade's runs of one config but their start's attitude run as one batch, one
-    batch per config; a run the monitor stops there (5 km off its trajectory) is run
-    alone for its status; every row is the row of the run alone (but its wall time)."""
+    batch per config; a run the monitor stops there (5 km off its trajectory) ends in the
+    batch with the status and reason of the run alone; every row is the row of the run
+    alone (but its wall time)."""
     from cvdrake.analysis.campaign import _run_batch
 
     table = campaign_from_table({

@@ -6,7 +6,7 @@ with dynamics outside the kernel is refused."""
 import numpy as np
 import pytest
 
-from cvdrake.diagrams.batch import BatchUnavailable, KernelBatch
+from cvdrake.diagrams.batch import CHECK_BLOCKS, BatchUnavailable, KernelBatch
 from cvdrake.diagrams.cascade import build_cascade
 from cvdrake.diagrams.runner import resolved_config
 from cvdrake.diagrams.simulation import SimulationError, simulate
@@ -73,6 +73,9 @@ def test_a_run_the_monitor_stops_is_its_own_in_the_batch():
     assert (stop.status, stop.time, stop.reason) == (err.value.status, err.value.time,
                                                      err.value.reason)
     assert "left SO(3)" in stop.reason
+    # a stopped run ends in its batch within the blocks between two looks at its samples
+    long = batch.run_one(2, start(spinning), 5.0)
+    assert long.stop == stop and long.series["state"].t[-1] < CHECK_BLOCKS * 0.1
     alone = batch.run([1, 3], start(build.x0), DURATION)
     for run, other in zip((runs[0], runs[2]), alone):
         assert run.clean and _gap(run.series, other.series) == 0.0
