@@ -862,6 +862,23 @@ def _norms(result: CampaignResult, key: str) -> np.ndarray:
                                    axis=1), axis=1)
 
 
+_SCATTER_RUNS = 2000  # a success map of more runs than this shows cells, not points
+_CELL_RUNS = 40  # runs per cell of a success map, on average
+
+
+def _success_cells(x, y, ok):
+    """(x edges, y edges, fraction ok per cell; NaN where a cell has no run) of a success
+    map: square-ish cells over the runs' range, about `_CELL_RUNS` runs each."""
+    side = max(4, min(60, int(math.sqrt(len(x) / _CELL_RUNS))))
+    xs = np.linspace(np.min(x), np.max(x), side + 1)
+    ys = np.linspace(np.min(y), np.max(y), side + 1)
+    runs, _, _ = np.histogram2d(x, y, bins=(xs, ys))
+    good, _, _ = np.histogram2d(x[ok], y[ok], bins=(xs, ys))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fraction = np.where(runs > 0, good / runs, np.nan)
+    return xs, ys, fraction.T
+
+
 def _write_figures(result: CampaignResult, out: str) -> list:
     import matplotlib
 
@@ -967,7 +984,13 @@ def _write_figures(result: CampaignResult, out: str) -> list:
                                  squeeze=False, sharey=True)
         for ax, (title, mine) in zip(axes[0], panels):
             good, poor = mine & ok, mine & ~ok
-            if other is not None:  # the outcome over (angle, size of the other vector)
+            if other is not None and mine.sum() > _SCATTER_RUNS:
+                # the fraction ok per cell of (angle, size of the other vector)
+                cells = _success_cells(angle[mine], other[mine], ok[mine])
+                shown = ax.pcolormesh(*cells, cmap="RdYlGn", vmin=0.0, vmax=1.0)
+                fig.colorbar(shown, ax=ax, label="fraction of the runs ok")
+                ax.set_ylabel(f"|{vectors[0]}|")
+            elif other is not None:  # the outcome over (angle, size of the other vector)
                 ax.plot(angle[good], other[good], "o", color="tab:green", ms=3, label="ok")
                 ax.plot(angle[poor], other[poor], "x", color="tab:red", ms=4, label="not ok")
                 ax.set_ylabel(f"|{vectors[0]}|")
@@ -981,7 +1004,8 @@ def _write_figures(result: CampaignResult, out: str) -> list:
             ax.set_xlabel(f"rotation angle of {key} [deg]")
             ax.set_title(f"{title + ': ' if title else ''}{good.sum()} of {mine.sum()} runs ok",
                          fontsize=9)
-            ax.legend(fontsize=8, loc="upper left")
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=8, loc="upper left")
             ax.grid(alpha=0.3)
         fig.suptitle(f"{result.campaign.name}: outcome against the initial rotation")
         fig.tight_layout()

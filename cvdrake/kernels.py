@@ -692,6 +692,14 @@ def _absent_formula():
     return _module("f_absent", _HEADER + _SHARED_JIT + source).absent
 
 
+@functools.lru_cache(maxsize=64)
+def _shared_glue(sources, floats, arrays, structure):
+    """(SharedGlue, its module text): made once per process for each glue and layout of
+    constants (every build of a loop of one structure asks for the same)."""
+    shared = SharedGlue(sources, floats, dict(arrays), structure)
+    return shared, _glue_text(shared.sources)
+
+
 def _bound_glue(name, functions, glue, constants, imports, structure):
     from numba.core import config
 
@@ -716,10 +724,10 @@ def _bound_glue(name, functions, glue, constants, imports, structure):
     if missing:
         raise ValueError(f"kernel_module: the structure names {', '.join(missing)}, which "
                          "the constants lack")
-    shared = SharedGlue(sources, floats, arrays, structure)
+    shared, text = _shared_glue(tuple(sources), frozenset(floats),
+                                tuple(sorted(arrays.items())), tuple(structure))
     fixed = "".join(f"{n} = {_literal(constants[n])}\n" for n in sorted(structure))
-    source = (_HEADER + "from cvdrake.first_class import formula_at\n" + fixed
-              + _glue_text(shared.sources))
+    source = _HEADER + "from cvdrake.first_class import formula_at\n" + fixed + text
     glue_name = _module_name(name, source)
     # glue to compile: a helper compiles the formulas meanwhile (`BoundGlue`)
     compile_glue = glue_name not in _LOADED and not any(

@@ -276,6 +276,18 @@ def _check_one(key, value, default, choices, ranges, matrix_keys):
         _check_range(key, value, ranges[key])
 
 
+def plain_copy(value):
+    """A deep copy of a config (tables, lists and scalars; anything else as
+    `copy.deepcopy` copies it), much faster than `copy.deepcopy` on such data."""
+    if isinstance(value, dict):
+        return {k: plain_copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [plain_copy(v) for v in value]
+    if value is None or isinstance(value, (str, bool, int, float)):
+        return value
+    return copy.deepcopy(value)
+
+
 def resolve_config(defaults: dict, overrides: dict | None = None,
                    choices: dict | None = None, *, ranges: dict | None = None,
                    matrix_keys: dict | None = None) -> dict:
@@ -283,7 +295,7 @@ def resolve_config(defaults: dict, overrides: dict | None = None,
     doc says. `choices` maps dotted keys of string values to their allowed values, `ranges`
     dotted keys to inclusive (low, high) bounds, `matrix_keys` dotted keys to n."""
     choices, ranges, matrix_keys = choices or {}, ranges or {}, matrix_keys or {}
-    config = copy.deepcopy(defaults)
+    config = plain_copy(defaults)
     valid = flatten(defaults)
     tables = _tables(defaults)
     if not isinstance(overrides or {}, dict):

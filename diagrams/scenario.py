@@ -38,11 +38,10 @@ config parser and the runner what a valid config and a successful run are:
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from cvdrake.diagrams.config import check_declarations, resolve_config
+from cvdrake.diagrams.config import check_declarations, plain_copy, resolve_config
 
 __all__ = ["Scenario", "ScenarioOutput", "register", "registered", "engine_of_runs"]
 
@@ -116,7 +115,7 @@ class Scenario:
         config = resolve_config(self.defaults, overrides, self.choices, ranges=self.ranges,
                                 matrix_keys=self.matrix_keys)
         if self.dependent_defaults is not None:  # defaults that follow a choice, then again
-            defaults = self.dependent_defaults(copy.deepcopy(self.defaults), config)
+            defaults = self.dependent_defaults(plain_copy(self.defaults), config)
             config = resolve_config(defaults, overrides, self.choices, ranges=self.ranges,
                                     matrix_keys=self.matrix_keys)
         if self.check is not None:
