@@ -38,6 +38,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -149,8 +150,11 @@ def child(name: str, n: int, duration: float):
 
 
 def measure(name: str, n: int, duration: float) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--child", name, str(n),
-                          "--duration", str(duration)], capture_output=True, text=True)
+    # in a scratch directory: a peer may write logs where it runs (MuJoCo's MUJOCO_LOG.TXT)
+    with tempfile.TemporaryDirectory() as scratch:
+        out = subprocess.run([sys.executable, os.path.abspath(__file__), "--child", name,
+                              str(n), "--duration", str(duration)], capture_output=True,
+                             text=True, cwd=scratch)
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
     if out.returncode != 0 or not lines:
         tail = (out.stderr.strip().splitlines() or ["no output"])[-1]
