@@ -7,7 +7,7 @@
     cvdrake analyze NAME [--out DIR] [--no-plots]
     cvdrake analyze --list
     cvdrake campaign NAME|FILE.toml [--out DIR] [--runs N] [--workers K | --scheduler ADDR]
-                     [--seed S] [--resume] [--batch N] [--no-plots]
+                     [--seed S] [--resume] [--batch N] [--keep-logs K,...] [--no-plots]
     cvdrake campaign --list
     cvdrake replay DIR [--open] [--port P] [--screenshot FILE.png] [--at S]
 
@@ -108,6 +108,8 @@ def _parser() -> argparse.ArgumentParser:
     campaign.add_argument("--batch", type=int, metavar="N", help="runs per task (default: "
                           "about four tasks per worker, at most 50 runs, 1000 where the "
                           "scenario runs batches)")
+    campaign.add_argument("--keep-logs", metavar="K,...", help="write the runs K,... (their "
+                          "indices) again on their own into DIR/runs/K: log, replay, figures")
     campaign.add_argument("--no-plots", action="store_true", help="skip the figures")
     replay = sub.add_parser("replay", help="write a run's 3-D replay (replay.html) again from "
                             "its log.npz, show it in a browser, or take its picture")
@@ -200,6 +202,18 @@ def _analyze(args) -> int:
     return 0
 
 
+def _indices(text):
+    """The run indices of --keep-logs K,...; ConfigError on anything but whole numbers."""
+    from cvdrake.diagrams.config import ConfigError
+
+    if text is None:
+        return ()
+    try:
+        return tuple(int(k) for k in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--keep-logs takes run indices K,K,..., got {text!r}") from None
+
+
 def _campaign(args) -> int:
     from cvdrake.analysis.campaign import campaign_from_table, run_campaign
     from cvdrake.analysis.campaigns import campaign_names, get_campaign, load_campaign
@@ -220,7 +234,8 @@ def _campaign(args) -> int:
         campaign = campaign_from_table({**campaign.as_table(), **changes})
     result = run_campaign(campaign, out=args.out, workers=args.workers,
                           scheduler=args.scheduler, resume=args.resume,
-                          batch=args.batch, plots=not args.no_plots)
+                          batch=args.batch, plots=not args.no_plots,
+                          keep_logs=_indices(args.keep_logs))
     s = result.summary
     where = f"on {s['workers']} workers" if s["workers"] else "(all of them done before)"
     print(f"{campaign.name}: {s['runs']} runs of {campaign.scenario}, {s['executed']} run "
@@ -234,6 +249,8 @@ def _campaign(args) -> int:
     if args.out:
         print(f"results in {args.out}/ (runs.csv, summary.json"
               + "".join(f", {f}" for f in s.get("figures", [])) + ")")
+    if s.get("kept_runs"):
+        print("runs kept on their own: " + ", ".join(f"{args.out}/{d}/" for d in s["kept_runs"]))
     return 0
 
 

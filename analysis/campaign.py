@@ -22,9 +22,10 @@ LocalCluster of K single-threaded worker processes (default one per core) or on 
 scheduler at ADDR, in tasks of runs (`batch` runs each; default about four per worker, at
 most 50, or 1000 where the scenario runs its runs as batches: `Scenario.batched`, the runs
 of one config in a task then one `cvdrake.diagrams.batch` batch); a worker that dies has
-its task run elsewhere, a run that fails is a row with its status and reason: "unsettled", "stopped" or "diverged"
-(the run's own), "refused" (the scenario refused the sampled values, e.g. an inertia that is not
-physical), "error" (anything else a run raised). Files (atomic, `summary.json` last):
+its task run elsewhere, a run that fails is a row with its status and reason:
+"unsettled", "stopped" or "diverged" (the run's own), "refused" (the scenario refused the
+sampled values, e.g. an inertia that is not physical), "error" (anything else a run
+raised). Files (atomic, `summary.json` last):
 
     runs.csv       one row per run: index, seed, every varied value (a list as key[i]),
                    status, reason, every metric (the same campaign gives the same file,
@@ -52,6 +53,7 @@ import io
 import json
 import math
 import os
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -455,21 +457,26 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
         members = [m for m, s in zip(members, starts) if s is not None]
         if not members:
             continue
+        def verdict(i, run):
+            """(metrics, status, reason) of member i as the run alone ends; None: a sample
+            that failed in the kernel, which the run alone names."""
+            stop = run.stop
+            if stop is not None and (run.failed_at is None or stop.time < run.failed_at):
+                return {}, stop.status, stop.reason  # the monitor stops the run alone there
+            if run.clean:
+                config = members[i][3]
+                return judged(scenario, config, plan.measure(config, run.series))
+            return None
+
         done = plan.batch.run([seed for _, seed, _, _ in members],
                               [s for s in starts if s is not None],
-                              float(members[0][3]["duration"]), bounds=plan.bounds, threads=1)
+                              float(members[0][3]["duration"]), bounds=plan.bounds, threads=1,
+                              reduce=verdict)
         each = (time.perf_counter() - start) / len(members)
-        for (k, seed, overrides, config), run in zip(members, done):
-            stop = run.stop
-            if stop is not None and run.failed_at is None or \
-                    stop is not None and stop.time < run.failed_at:
-                # the monitor stops the run alone there too, with no metrics
-                metrics, status, reason = {}, stop.status, stop.reason
-            elif run.clean:
-                metrics, status, reason = judged(scenario, config,
-                                                 plan.measure(config, run.series))
-            else:
+        for (k, seed, overrides, _), judgement in zip(members, done):
+            if judgement is None:
                 continue
+            metrics, status, reason = judgement
             row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
                    "status": status, "reason": reason or "", "wall_time_s": each}
             row.update({f"metric.{name}": value for name, value in metrics.items()})
@@ -708,15 +715,19 @@ def map_tasks(fn, batches, *, workers: int | None = None, scheduler: str | None 
 def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | None = None,
                  scheduler: str | None = None, resume: bool = False, progress=None,
                  batch: int | None = None, plots: bool = True,
-                 yes: bool = False, batched: bool = True) -> CampaignResult:
+                 yes: bool = False, batched: bool = True,
+                 keep_logs=()) -> CampaignResult:
     """Run `campaign` (module doc) and return its result; with `out`, write its files.
     `workers`: LocalCluster worker processes (default one per core); `scheduler`: the
     address of a running dask scheduler instead; `resume`: keep the rows of `out`'s
     runs.csv and run the rest; `batch`: runs per task (default: about four tasks per
-    worker, at most 50 runs, 1000 where the scenario runs batches); `progress`: a progress line on stderr (default: when stderr
-    is a terminal); `yes`: start a campaign its first run says takes more than a day
+    worker, at most 50 runs, 1000 where the scenario runs batches); `progress`: a progress
+    line on stderr (default: when stderr is a terminal); `yes`: start a campaign its first run says takes more than a day
     (`PILOT_RUNS`); `batched`: run what the scenario can run as batches so
-    (`_batched_rows`: the same rows, faster), else every run on its own."""
+    (`_batched_rows`: the same rows, faster), else every run on its own; `keep_logs`: the
+    indices of runs whose own output directory (`cvdrake.diagrams.run`'s: log.npz,
+    replay.html, figures) to write into `out`/runs/<index> once the table is done (each
+    run again on its own, the same run as its row's)."""
     from cvdrake.diagrams.results import output_directory, write_json, write_text
     from cvdrake.diagrams.runner import resolved_config
 
@@ -731,6 +742,7 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
         raise _error("campaign: give either workers (a local cluster) or a scheduler, not both")
     if resume and out is None:
         raise _error("campaign: resume needs an output directory")
+    keep_logs = _kept_runs(campaign, keep_logs, out)
     defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
     # a bad key or value stops here, before any worker starts
     check_values(campaign, defaults)
@@ -800,6 +812,8 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
             result = CampaignResult(campaign, ordered, summary, out)
             if plots:
                 summary["figures"] = _write_figures(result, out)
+            if keep_logs:
+                summary["kept_runs"] = _write_kept_runs(campaign, keep_logs, out, plots)
             write_json(os.path.join(out, "summary.json"), summary)
             return result
     return CampaignResult(campaign, ordered, summary, None)
@@ -842,7 +856,8 @@ def _previous_rows(campaign: Campaign, out: str) -> dict:
 
 
 def _remove_previous(out: str):
-    """A new campaign in `out` first removes the files of the one before it."""
+    """A new campaign in `out` first removes the files of the one before it (and the run
+    directories it kept)."""
     listed = []
     try:
         with open(os.path.join(out, "summary.json")) as f:
@@ -854,6 +869,50 @@ def _remove_previous(out: str):
             os.remove(os.path.join(out, name))
         except FileNotFoundError:
             pass
+    shutil.rmtree(os.path.join(out, _KEPT_DIR), ignore_errors=True)
+
+
+_KEPT_DIR = "runs"  # out/runs/<index>: the output directories of the kept runs
+
+
+def _kept_runs(campaign: Campaign, keep_logs, out) -> list:
+    """The run indices of `keep_logs`, checked (ConfigError: not whole numbers in the
+    campaign's range, or no output directory to write them into)."""
+    keep = list(keep_logs or ())
+    if keep and out is None:
+        raise _error("campaign: keep_logs needs an output directory")
+    for k in keep:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or \
+                not 0 <= k < campaign.size:
+            raise _error(f"campaign: keep_logs names run {k!r}, not one of the campaign's "
+                         f"0 ... {campaign.size - 1}")
+    return sorted({int(k) for k in keep})
+
+
+def _write_kept_runs(campaign: Campaign, keep: list, out: str, plots: bool) -> list:
+    """Each kept run again on its own into out/runs/<index> (its run directory, whatever
+    its status); returns those directories, relative to `out`."""
+    from cvdrake import diagrams
+    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.diagrams.runner import resolved_config
+    from cvdrake.diagrams.simulation import SimulationError
+
+    defaults = resolved_config(campaign.scenario, campaign.base, campaign.duration)
+    written = []
+    for k in keep:
+        seed, overrides = sample_run(campaign, k, defaults)
+        where = os.path.join(_KEPT_DIR, str(k))
+        try:
+            with open(os.devnull, "w") as sink, contextlib.redirect_stderr(sink):
+                diagrams.run(campaign.scenario, overrides, seed=seed,
+                             duration=campaign.duration, out=os.path.join(out, where),
+                             plots=plots, progress=False, max_wall=_RUN_WALL_S)
+        except SimulationError:
+            pass  # a stopped or diverged run's directory holds what ran, up to its stop
+        except (ConfigError, ValueError):
+            continue  # a refused run: no directory (its row says why)
+        written.append(where)
+    return written
 
 
 def _norms(result: CampaignResult, key: str) -> np.ndarray:
@@ -864,18 +923,20 @@ def _norms(result: CampaignResult, key: str) -> np.ndarray:
 
 _SCATTER_RUNS = 2000  # a success map of more runs than this shows cells, not points
 _CELL_RUNS = 40  # runs per cell of a success map, on average
+_CELL_MIN_RUNS = 5  # a cell of fewer runs is left blank
 
 
 def _success_cells(x, y, ok):
-    """(x edges, y edges, fraction ok per cell; NaN where a cell has no run) of a success
-    map: square-ish cells over the runs' range, about `_CELL_RUNS` runs each."""
+    """(x edges, y edges, fraction ok per cell; NaN where a cell has fewer than
+    `_CELL_MIN_RUNS` runs) of a success map: as many cells along each axis, about
+    `_CELL_RUNS` runs each on average, over the runs' range."""
     side = max(4, min(60, int(math.sqrt(len(x) / _CELL_RUNS))))
     xs = np.linspace(np.min(x), np.max(x), side + 1)
     ys = np.linspace(np.min(y), np.max(y), side + 1)
     runs, _, _ = np.histogram2d(x, y, bins=(xs, ys))
     good, _, _ = np.histogram2d(x[ok], y[ok], bins=(xs, ys))
     with np.errstate(invalid="ignore", divide="ignore"):
-        fraction = np.where(runs > 0, good / runs, np.nan)
+        fraction = np.where(runs >= _CELL_MIN_RUNS, good / runs, np.nan)
     return xs, ys, fraction.T
 
 

@@ -135,7 +135,7 @@ def cvdrake(n: int, duration: float) -> dict:
     first = time.perf_counter() - start
     start = time.perf_counter()
     clean = batch.run(range(1, n + 1), x0, duration, bounds=bounds,
-                      reduce=lambda run: run.clean)
+                      reduce=lambda k, run: run.clean)
     wall = time.perf_counter() - start
     return {"rate": n * duration * 1000.0 / wall, "first_s": first, "vehicles": n,
             "clean": sum(clean)}

@@ -139,22 +139,27 @@ def rk4(t, x, w, h, P):
     for i in range(n):
         y[i] = x[i] + h * k3[i]
     k4 = rate(t + h, y, w, P)
-    out = np.empty(n)
-    for i in range(n):
-        out[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return out
+    for i in range(n):  # y is read no more: it takes the result
+        y[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return y
 
 
 def advance(t, x, w, span, steps, P):
-    """x over `span` s by `steps` substeps; where they come out non-finite (steps too long
-    for a stiff stretch), by REFINE times as many, twice over."""
-    y = x.copy()
+    """x over `span` s by `steps` (>= 1) substeps; where they come out non-finite (steps
+    too long for a stiff stretch), by REFINE times as many, twice over. A new array (the
+    substeps leave x as it is)."""
+    y = x
     for attempt in range(3):
         h = span / steps
-        y = x.copy()
+        y = x
         for i in range(steps):
             y = substep(t + i * h, y, w, h, P)
-        if np.all(np.isfinite(y)):
+        finite = True
+        for i in range(y.shape[0]):
+            if not math.isfinite(y[i]):
+                finite = False
+                break
+        if finite:
             return y
         steps *= REFINE
     return y

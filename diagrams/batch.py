@@ -270,10 +270,10 @@ class KernelBatch:
             threads: int | None = None, reduce: Callable | None = None) -> list:
         """`run_one` for each seed and start (kernel states: one for all, or one per
         seed), on `threads` threads (default: one per core); the runs in the seeds' order.
-        `bounds`: the scenario's, checked on each run's logged samples. `reduce(run)`:
-        what to keep of each run (e.g. its metrics), taken on its thread as it ends, its
-        logs then dropped (a batch of many runs keeps only what it is asked for); the
-        list then holds these."""
+        `bounds`: the scenario's, checked on each run's logged samples. `reduce(k, run)`:
+        what to keep of run k (e.g. its metrics), taken on its thread as it ends, its logs
+        then dropped (a batch of many runs keeps only what it is asked for); the list then
+        holds these."""
         seeds = [int(s) for s in seeds]
         size = self.kernel.state_size
         starts = np.asarray(starts, dtype=float)
@@ -283,11 +283,11 @@ class KernelBatch:
                              f"({len(seeds)}, {size}), got {starts.shape}")
         threads = threads or os.cpu_count() or 1
 
-        def one(seed, start):
-            run = self.run_one(seed, start, duration, bounds)
-            return run if reduce is None else reduce(run)
+        def one(k):
+            run = self.run_one(seeds[k], starts[k], duration, bounds)
+            return run if reduce is None else reduce(k, run)
 
         if threads == 1 or len(seeds) == 1:
-            return [one(s, x0) for s, x0 in zip(seeds, starts)]
+            return [one(k) for k in range(len(seeds))]
         with ThreadPoolExecutor(threads) as pool:
-            return list(pool.map(lambda a: one(*a), zip(seeds, starts)))
+            return list(pool.map(one, range(len(seeds))))

@@ -955,7 +955,10 @@ class BlockKernel(KernelRun, NoiseDraws, LeafSystem):
     state before and after it to the subclass's `_check(j, before, s)` (which raises where
     a sample failed), `prime_samples` by the kernel's `prime(t, s, *inputs)`, and one
     output port ``observables`` from its `observables_at(t, s)`. A subclass sets
-    `kernels`, `period` and `block`, then calls `_declare_block_kernel`. A plain
+    `kernels` (with `batch_glue`), `period` and `block`, then calls
+    `_declare_block_kernel`, and sets `failed_index` (the state's entry that holds the
+    sample of a block that failed); its `initial_state(...)` is the state its
+    `set_state(context, ...)` sets, a batched run's start (`cvdrake.diagrams.batch`). A plain
     (float-only) LeafSystem: its kernels are compiled for floats; analysis, AutoDiffXd and
     symbolic forms use the reference systems a kernel is made from."""
 

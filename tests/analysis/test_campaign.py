@@ -408,3 +408,21 @@ def test_a_batched_campaign_gives_the_rows_of_runs_alone():
     assert statuses[1] == statuses[3] == "diverged" and "ok" in statuses[0::2]
     assert "position error" in batched[1]["reason"]
     assert len({r["metric.position_rms_error"] for r in batched[0::2]}) == 3
+
+
+def test_the_kept_runs_are_written_on_their_own_as_their_rows_say(tmp_path):
+    c = _small(runs=3)
+    result = run_campaign(c, out=str(tmp_path), workers=1, plots=False, keep_logs=[2, 0])
+    assert result.summary["kept_runs"] == ["runs/0", "runs/2"]
+    for k in (0, 2):
+        kept = json.loads((tmp_path / "runs" / str(k) / "summary.json").read_text())
+        row = result.rows[k]
+        assert (kept["status"], kept["seed"]) == (row["status"], row["seed"])
+        assert kept["metrics"] and all(value == row[f"metric.{name}"]
+                                       for name, value in kept["metrics"].items())
+        assert (tmp_path / "runs" / str(k) / "log.npz").exists()
+    assert not (tmp_path / "runs" / "1").exists()
+    with pytest.raises(ConfigError, match="keep_logs names run 3, not one of the campaign's"):
+        run_campaign(c, out=str(tmp_path), workers=1, keep_logs=[3])
+    run_campaign(c, out=str(tmp_path), workers=1, plots=False)  # a new campaign there
+    assert not (tmp_path / "runs").exists()
