@@ -203,7 +203,7 @@ def test_the_how_to_snippets_run():
 
     text = (SITE / "howto.rst").read_text()
     blocks = re.findall(r"\.\. code-block:: python\n\n((?:   .*\n|\n)+)", text)
-    assert len(blocks) == 2
+    assert len(blocks) == 3  # a vehicle, a law, a batch of runs
     try:
         for block in blocks:
             exec(compile("\n".join(line[3:] for line in block.splitlines()), "howto.rst",
