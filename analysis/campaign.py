@@ -426,6 +426,7 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
     from cvdrake.diagrams.config import ConfigError
     from cvdrake.diagrams.runner import judged, resolved_config
     from cvdrake.diagrams.scenarios import get_scenario
+    from cvdrake.diagrams.simulation import SimulationError
 
     scenario = get_scenario(campaign.scenario)
     if scenario.batched is None:
@@ -465,7 +466,10 @@ def _batched_rows(campaign: Campaign, runs: list) -> dict:
                 return {}, stop.status, stop.reason  # the monitor stops the run alone there
             if run.clean:
                 config = members[i][3]
-                return judged(scenario, config, plan.measure(config, run.series))
+                try:
+                    return judged(scenario, config, plan.measure(config, run.series))
+                except SimulationError as err:  # the scenario's verdict on the run
+                    return {}, err.status, err.reason
             return None
 
         done = plan.batch.run([seed for _, seed, _, _ in members],

@@ -31,7 +31,8 @@ config parser and the runner what a valid config and a successful run are:
 - `thesis`: what it reproduces (sections, figures, tables), or that it goes beyond;
 - `batched(config) -> BatchPlan`, `batch_keys`: its runs of one config but the dotted
   `batch_keys` (their start) as a batch (`cvdrake.diagrams.batch`), for campaigns;
-  BatchUnavailable where that config cannot run so.
+  BatchUnavailable where that config cannot run so. The plan's `measure` raises a
+  verdict (SimulationError) as `simulate` does where a finished run is not a success.
 
 `register` refuses declarations that name no config value or that the defaults break.
 """

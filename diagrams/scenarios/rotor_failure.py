@@ -141,7 +141,8 @@ def _scene(config, series):
                  [curve_of_path(_paths(config)[1])])
 
 
-def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
+def _built(config):
+    """(quad, the space path, the built loop, its Logs, the run's bounds) of `config`."""
     t_f, duration = config["failure"]["time"], config["duration"]
     if not 0.0 < t_f <= duration - _WINDOW - 1.0:
         raise ConfigError(f"config key 'failure.time': must lie in (0, duration - "
@@ -149,7 +150,6 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
                           f"{t_f:g} with duration {duration:g}")
     quad = config_quadrotor(config)
     p = config["path"]
-    start = np.asarray(config["initial"]["position"], float)
     path, space = _paths(config)
     loop, logs = build_fault_recovery_loop(
         path, p["height"], config["speed"], quad, space_path=space,
@@ -159,9 +159,18 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
     within = space.distance_check(ABORT_DISTANCE)
     bounds = (Bound("distance to the path", "m", ABORT_DISTANCE,
                     lambda x: np.array([within(point) for point in x[:, 12:15]])),)
-    x0 = rigid_body_state(chi=start)
+    return quad, space, loop, logs, bounds
+
+
+def _start(config):
+    return rigid_body_state(chi=np.asarray(config["initial"]["position"], float))
+
+
+def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
+    quad, space, loop, logs, bounds = _built(config)
+    x0 = _start(config)
     try:
-        series = simulate(loop.diagram, logs, duration,
+        series = simulate(loop.diagram, logs, config["duration"],
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
                           initialize=lambda ctx: loop.set_state(ctx, x0), label=name,
                           progress=progress, bounds=bounds)
@@ -169,6 +178,20 @@ def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
     except SimulationError as err:  # a run that stops says which engine ran
         err.engine, err.engine_note = loop.engine, loop.engine_note
         raise
+
+
+def _batched(config):
+    """The scenario's runs of one config (their seeds) as a batch
+    (`cvdrake.diagrams.batch.BatchPlan`); a run's verdict that is not a success is raised
+    by its `measure` as `_score` raises it (the start sets the path's domain: no key of
+    the start is a batch key)."""
+    from cvdrake.diagrams.batch import BatchPlan, KernelBatch
+
+    quad, space, loop, logs, bounds = _built(config)
+    batch = KernelBatch(loop.diagram, logs)
+    return BatchPlan(batch, bounds, lambda run: batch.kernel.initial_state(_start(run)),
+                     lambda run, series: _score(run, "rotor-failure-in-flight", quad, space,
+                                                loop, series).metrics)
 
 
 def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
@@ -360,7 +383,7 @@ register(Scenario(
     summary="beyond the thesis: a rotor fails while the cascade flies a path; a detector "
             "notices it from the motor speeds and the chapter-5 law flies on, on three rotors",
     defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
-    metric_limits=_LIMITS, scene=_scene,
+    metric_limits=_LIMITS, scene=_scene, batched=_batched,
     # the limits judge the recovery: the failure plus the recovery_time limit
     settling_horizon=lambda config: config["failure"]["time"] + _LIMITS["recovery_time"],
     thesis="beyond the thesis: chapter 7's cascade handing over to chapter 5's law"))

@@ -426,3 +426,23 @@ def test_the_kept_runs_are_written_on_their_own_as_their_rows_say(tmp_path):
         run_campaign(c, out=str(tmp_path), workers=1, keep_logs=[3])
     run_campaign(c, out=str(tmp_path), workers=1, plots=False)  # a new campaign there
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("base", [{"failure.time": 1.0},
+                                  {"failure.time": 1.0, "detector.threshold": 1.0}],
+                         ids=["recovers", "false-alarm"])
+def test_a_batched_rotor_failure_campaign_gives_the_rows_of_runs_alone(base):
+    """rotor-failure-in-flight's seeds as one batch: a run that recovers and the verdicts
+    its scoring raises (a false alarm) are the rows of the runs alone."""
+    from cvdrake.analysis.campaign import _run_batch
+
+    table = campaign_from_table({"name": "rff", "scenario": "rotor-failure-in-flight",
+                                 "runs": 2, "seed": 4, "duration": 7.0,
+                                 "base": base}).as_table()
+    batched, alone = (_run_batch(table, [0, 1], batched=flag) for flag in (True, False))
+    for a, b in zip(batched, alone):
+        a, b = dict(a), dict(b)
+        a.pop("wall_time_s"), b.pop("wall_time_s")
+        assert a == b
+    statuses = {r["status"] for r in batched}
+    assert statuses == ({"ok"} if len(base) == 1 else {"stopped"})
