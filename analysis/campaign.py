@@ -726,8 +726,8 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
     address of a running dask scheduler instead; `resume`: keep the rows of `out`'s
     runs.csv and run the rest; `batch`: runs per task (default: about four tasks per
     worker, at most 50 runs, 1000 where the scenario runs batches); `progress`: a progress
-    line on stderr (default: when stderr is a terminal); `yes`: start a campaign its first run says takes more than a day
-    (`PILOT_RUNS`); `batched`: run what the scenario can run as batches so
+    line on stderr (default: when stderr is a terminal); `yes`: start a campaign its first
+    run says takes more than a day (`PILOT_RUNS`); `batched`: run what the scenario can run as batches so
     (`_batched_rows`: the same rows, faster), else every run on its own; `keep_logs`: the
     indices of runs whose own output directory (`cvdrake.diagrams.run`'s: log.npz,
     replay.html, figures) to write into `out`/runs/<index> once the table is done (each
@@ -824,6 +824,7 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
 
 
 _FILES = ("runs.csv", "timings.csv", "summary.json", "campaign.json")
+_KEPT_DIR = "runs"  # out/runs/<index>: the output directories of the kept runs (keep_logs)
 
 
 def _identity(campaign: Campaign) -> dict:
@@ -874,9 +875,6 @@ def _remove_previous(out: str):
         except FileNotFoundError:
             pass
     shutil.rmtree(os.path.join(out, _KEPT_DIR), ignore_errors=True)
-
-
-_KEPT_DIR = "runs"  # out/runs/<index>: the output directories of the kept runs
 
 
 def _kept_runs(campaign: Campaign, keep_logs, out) -> list:
