@@ -317,10 +317,15 @@ def test_the_campaign_command_lists_refuses_in_one_line_and_runs(tmp_path, capsy
     assert main(["campaign", "attitude-gain-sweep", "--batch", "0"]) == 2
     assert "batch (runs per task) must be a whole number >= 1, got 0" in \
         capsys.readouterr().err
+    assert main(["campaign", "attitude-gain-sweep", "--keep-logs", "1,x"]) == 2
+    assert "--keep-logs takes run indices K,K,..., got '1,x'" in capsys.readouterr().err
     assert main(["campaign", "attitude-gain-sweep", "--runs", "4", "--workers", "1",
-                 "--batch", "3", "--out", str(tmp_path), "--no-plots"]) == 0
+                 "--batch", "3", "--keep-logs", "1", "--out", str(tmp_path),
+                 "--no-plots"]) == 0
     out = capsys.readouterr().out
     assert "4 runs of attitude-stabilization" in out and (tmp_path / "runs.csv").exists()
+    assert f"runs kept on their own: {tmp_path}/runs/1/" in out
+    assert (tmp_path / "runs" / "1" / "log.npz").exists()
 
 
 @pytest.mark.parametrize("spec, fragment", [
