@@ -417,74 +417,85 @@ def _run_batch(table: dict, indices: list, batched: bool = True) -> list:
 def _batched_rows(campaign: Campaign, runs: list) -> dict:
     """index -> row of the `runs` ((index, seed, overrides)) that ran as batches: those
     whose scenario has a batch plan (`Scenario.batched`), grouped by their config but the
-    scenario's `batch_keys`, each group one batch (`cvdrake.diagrams.batch`). A run the
-    monitor stops in its batch is its row there (its status and reason, as the run alone
-    ends); one whose sample failed in the kernel, a start the plan refuses and a config it
-    refuses (asked once per group) are left to `_single_row`, so every row is what the
+    scenario's `batch_keys`, each group one batch (`cvdrake.diagrams.batch`), its plan
+    made when the group runs and dropped after it (a task holds one built diagram at a
+    time). A run the monitor stops in its batch is its row there (its status and reason,
+    as the run alone ends); one whose sample failed in the kernel, a start the plan
+    refuses and a config it refuses are left to `_single_row`, so every row is what the
     run alone gives."""
     from cvdrake.diagrams.batch import BatchUnavailable
     from cvdrake.diagrams.config import ConfigError
-    from cvdrake.diagrams.runner import judged, resolved_config
+    from cvdrake.diagrams.runner import resolved_config
     from cvdrake.diagrams.scenarios import get_scenario
-    from cvdrake.diagrams.simulation import SimulationError
 
     scenario = get_scenario(campaign.scenario)
     if scenario.batched is None:
         return {}
-    groups, plans = {}, {}
+    groups = {}
     for k, seed, overrides in runs:
         try:
             config = resolved_config(campaign.scenario, overrides, campaign.duration)
         except (ConfigError, ValueError):
             continue  # refused: its row says why
-        key = _without(config, scenario.batch_keys)
-        if key not in plans:
-            try:
-                plans[key] = scenario.batched(config)
-            except (BatchUnavailable, ConfigError, ValueError):
-                plans[key] = None
-        if plans[key] is not None:
-            groups.setdefault(key, []).append((k, seed, overrides, config))
+        groups.setdefault(_without(config, scenario.batch_keys), []).append(
+            (k, seed, overrides, config))
     rows = {}
-    for key, members in groups.items():
-        plan = plans[key]
+    for members in groups.values():
         start = time.perf_counter()
-        starts = []
-        for member in members:
-            try:
-                starts.append(plan.start(member[3]))
-            except (ConfigError, ValueError):  # a start the scenario refuses: its row says why
-                starts.append(None)
-        members = [m for m, s in zip(members, starts) if s is not None]
-        if not members:
-            continue
-        def verdict(i, run):
-            """(metrics, status, reason) of member i as the run alone ends; None: a sample
-            that failed in the kernel, which the run alone names."""
-            stop = run.stop
-            if stop is not None and (run.failed_at is None or stop.time < run.failed_at):
-                return {}, stop.status, stop.reason  # the monitor stops the run alone there
-            if run.clean:
-                config = members[i][3]
-                try:
-                    return judged(scenario, config, plan.measure(config, run.series))
-                except SimulationError as err:  # the scenario's verdict on the run
-                    return {}, err.status, err.reason
-            return None
+        try:
+            plan = scenario.batched(members[0][3])
+        except (BatchUnavailable, ConfigError, ValueError):
+            continue  # each run on its own
+        rows.update(_rows_of_batch(campaign, scenario, plan, members, start))
+    return rows
 
-        done = plan.batch.run([seed for _, seed, _, _ in members],
-                              [s for s in starts if s is not None],
-                              float(members[0][3]["duration"]), bounds=plan.bounds, threads=1,
-                              reduce=verdict)
-        each = (time.perf_counter() - start) / len(members)
-        for (k, seed, overrides, _), judgement in zip(members, done):
-            if judgement is None:
-                continue
-            metrics, status, reason = judgement
-            row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
-                   "status": status, "reason": reason or "", "wall_time_s": each}
-            row.update({f"metric.{name}": value for name, value in metrics.items()})
-            rows[k] = row
+
+def _rows_of_batch(campaign, scenario, plan, members, start) -> dict:
+    """index -> row of the `members` ((index, seed, overrides, config)) run as one batch
+    of `plan` (`_batched_rows`); `start`: when the group began [s, perf_counter], for
+    the runs' wall times."""
+    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.diagrams.runner import judged
+    from cvdrake.diagrams.simulation import SimulationError
+
+    starts = []
+    for member in members:
+        try:
+            starts.append(plan.start(member[3]))
+        except (ConfigError, ValueError):  # a start the scenario refuses: its row says why
+            starts.append(None)
+    members = [m for m, s in zip(members, starts) if s is not None]
+    if not members:
+        return {}
+
+    def verdict(i, run):
+        """(metrics, status, reason) of member i as the run alone ends; None: a sample that
+        failed in the kernel, which the run alone names."""
+        stop = run.stop
+        if stop is not None and (run.failed_at is None or stop.time < run.failed_at):
+            return {}, stop.status, stop.reason  # the monitor stops the run alone there
+        if run.clean:
+            config = members[i][3]
+            try:
+                return judged(scenario, config, plan.measure(config, run.series))
+            except SimulationError as err:  # the scenario's verdict on the run
+                return {}, err.status, err.reason
+        return None
+
+    done = plan.batch.run([seed for _, seed, _, _ in members],
+                          [s for s in starts if s is not None],
+                          float(members[0][3]["duration"]), bounds=plan.bounds, threads=1,
+                          reduce=verdict)
+    each = (time.perf_counter() - start) / len(members)
+    rows = {}
+    for (k, seed, overrides, _), judgement in zip(members, done):
+        if judgement is None:
+            continue
+        metrics, status, reason = judgement
+        row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
+               "status": status, "reason": reason or "", "wall_time_s": each}
+        row.update({f"metric.{name}": value for name, value in metrics.items()})
+        rows[k] = row
     return rows
 
 
