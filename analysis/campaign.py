@@ -458,13 +458,14 @@ def _rows_of_batch(campaign, scenario, plan, members, start) -> dict:
     from cvdrake.diagrams.runner import judged
     from cvdrake.diagrams.simulation import SimulationError
 
-    starts = []
+    started, starts = [], []
     for member in members:
         try:
             starts.append(plan.start(member[3]))
         except (ConfigError, ValueError):  # a start the scenario refuses: its row says why
-            starts.append(None)
-    members = [m for m, s in zip(members, starts) if s is not None]
+            continue
+        started.append(member)
+    members = started
     if not members:
         return {}
 
@@ -482,8 +483,7 @@ def _rows_of_batch(campaign, scenario, plan, members, start) -> dict:
                 return {}, err.status, err.reason
         return None
 
-    done = plan.batch.run([seed for _, seed, _, _ in members],
-                          [s for s in starts if s is not None],
+    done = plan.batch.run([seed for _, seed, _, _ in members], starts,
                           float(members[0][3]["duration"]), bounds=plan.bounds, threads=1,
                           reduce=verdict)
     each = (time.perf_counter() - start) / len(members)

@@ -22,7 +22,7 @@ duration, seed=seed, initialize=...)` logs from the kernel state `start` (the ke
 The runs are independent: a thread pool of `threads` computes them (the compiled code
 releases the GIL), and run k's series are the same whatever the batch, its order or the
 number of threads. The run monitor's checks of the logged samples (finite, on SO(3),
-inside the scenario's bounds: `logged_stop`) are made every `CHECK_BLOCKS` blocks, and a
+inside the scenario's bounds: `LoggedChecks`) are made every `CHECK_BLOCKS` blocks, and a
 run they stop ends there with the simulator's status, instant and reason
 (`BatchRun.stop`). A run whose sample blew up or stopped on a check of the kernel ends
 there too (`BatchRun.failed_at`); its reason is the reference system's own error, which a
@@ -45,7 +45,7 @@ from pydrake.systems.primitives import Gain, RandomSource, Saturation, VectorLog
 from cvdrake.random_streams import gaussian_rows, noise_stream, source_seeds
 from cvdrake.sampled import last_log_row
 from cvdrake.diagrams.fast import BlockKernel
-from cvdrake.diagrams.monitor import Stop, leaf_systems, logged_stop
+from cvdrake.diagrams.monitor import LoggedChecks, Stop, leaf_systems
 from cvdrake.diagrams.timeseries import Series
 
 __all__ = ["KernelBatch", "BatchRun", "BatchPlan", "BatchUnavailable"]
@@ -64,7 +64,7 @@ class BatchRun:
     """One run of a batch: its `seed`, the logged `series` (channel -> Series, as
     `Logs.collect` gives them) up to its end, to the sample that `failed` (a blow-up or
     a check of the kernel, at `failed_at` [s]) or a little beyond the first sample the
-    run monitor's checks stop (`stop`, the Stop they find: `logged_stop`; the simulator's
+    run monitor's checks stop (`stop`, the Stop they find: `LoggedChecks`; the simulator's
     run stops with the same status, instant and reason). `clean`: neither, the run is
     the simulator's run as it is."""
 
@@ -246,25 +246,24 @@ class KernelBatch:
         for _ in range(2):  # as `prime_sample_holds` primes the holds
             s = kernels.prime(0.0, s, *first)
         log = np.zeros((self._observed, last_log_row(duration, self.log_period) + 1))
-        j, count, checked, failed, stop = 0, 0, 0, -1, None
+        checks = LoggedChecks([(name, log[entries], columns)
+                               for name, entries, columns in self._channels], bounds,
+                              period=self.log_period)
+        j, count, failed, stop = 0, 0, -1, None
         while j >= 0 and stop is None:
             s, count, failed, j = kernels.run_blocks(s, j, j + CHECK_BLOCKS, float(duration),
                                                      rows, kernel.failed_index,
                                                      self.log_period, log, count)
-            # the samples logged since the last look (the checks are sample by sample)
-            stop = logged_stop(self._series(log, checked, count), bounds)
-            checked = count
+            stop = checks.look(count)
         failed_at = None
         if failed >= 0:
             failed_at = (failed * kernel.block + kernel.failed_sample(s)) * kernel.period
-        return BatchRun(int(seed), self._series(log, 0, count), failed_at, stop)
-
-    def _series(self, log, begin: int, end: int) -> dict:
-        """channel -> Series of the log's columns begin ... end - 1, laid out in memory as
-        `Logs.collect` lays them out (a metric's sums then add in the same order)."""
-        times = np.arange(begin, end) * self.log_period
-        return {name: Series(times, np.array(log[entries, begin:end]).T, columns)
-                for name, entries, columns in self._channels}
+        # laid out in memory as `Logs.collect` lays them out (a metric's sums then add in
+        # the same order)
+        times = np.arange(count) * self.log_period
+        series = {name: Series(times, np.array(log[entries, :count]).T, columns)
+                  for name, entries, columns in self._channels}
+        return BatchRun(int(seed), series, failed_at, stop)
 
     def run(self, seeds, starts, duration: float, *, bounds=(),
             threads: int | None = None, reduce: Callable | None = None) -> list:

@@ -57,7 +57,7 @@ __all__ = [
     "BlowUp",
     "Stop",
     "RunMonitor",
-    "logged_stop",
+    "LoggedChecks",
     "leaf_systems",
     "wall_budget",
     "remaining_wall_time",
@@ -441,34 +441,44 @@ class RunMonitor:
         return f"{kind} state became non-finite"
 
 
-class _LoggedSeries:
-    """A logged Series as a logger sink the monitor reads (`logged_stop`)."""
+class _GrowingLog:
+    """Rows of a log array (entries x samples) as a logger sink the monitor reads
+    (`LoggedChecks`): its first `count` samples, one every `period` s from t = 0."""
 
     samples_only = True
 
-    def __init__(self, series):
-        self._series = series
+    def __init__(self, rows, period: float):
+        self._rows, self._period, self.count = rows, period, 0
 
     def FindLog(self, context):
         return self
 
     def num_samples(self) -> int:
-        return len(self._series.t)
+        return self.count
 
     def sample_times(self):
-        return self._series.t
+        return np.arange(self.count) * self._period
 
     def data(self):
-        return self._series.data.T
+        return self._rows[:, :self.count]
 
 
-def logged_stop(series: dict, bounds=()) -> Stop | None:
-    """What the run monitor's checks of the logged samples find in a run's `series`
-    (channel -> Series) as a whole: a non-finite signal, an attitude off SO(3) or a crossed
-    `bounds` (the first of each kind; the earliest of those), as a Stop; None where it
-    finds nothing. A run logged without a simulator (`cvdrake.diagrams.batch`) is checked
-    with it."""
-    channels = [(name, _LoggedSeries(s), s.columns, None) for name, s in series.items()]
-    return RunMonitor(None, check_period=1.0, channels=channels,
-                      bounds=bounds).check_samples(None)
+class LoggedChecks:
+    """The run monitor's checks of the logged samples (a non-finite signal, an attitude
+    off SO(3), a crossed bound of `bounds`) of a run logged without a simulator
+    (`cvdrake.diagrams.batch`) into the columns of one array as it grows: `channels`
+    (name, its rows of that array (a view: entries x samples), columns), one sample every
+    `period` s. `look(count)` checks the samples logged since the last look, up to
+    `count`, and returns the first Stop there (the earliest of each kind's first), or
+    None: the Stop the simulator's monitor finds in the same samples."""
 
+    def __init__(self, channels, bounds=(), *, period: float):
+        self._sinks = [_GrowingLog(rows, period) for _, rows, _ in channels]
+        self._monitor = RunMonitor(None, check_period=1.0, bounds=bounds, channels=[
+            (name, sink, columns, None) for (name, _, columns), sink in zip(channels,
+                                                                            self._sinks)])
+
+    def look(self, count: int) -> Stop | None:
+        for sink in self._sinks:
+            sink.count = count
+        return self._monitor.check_samples(None)
