@@ -13,7 +13,10 @@ Algorithms and the slots each reads:
   partial pivoting (det 0 where a pivot vanishes); `wrap(value, period)`: into
   [-period/2, period/2).
 * `rk4(t, x, w, h, P)`: one classical Runge-Kutta step of x' = rate(t, x, w, P) under the
-  held input w and the parameters P. Slot `rate`.
+  held input w and the parameters P. Slot `rate`. `rk4_lagged(t, x, w, h, P)`: the
+  same step where NLAG entries from LAG_AT on are first-order lags towards held targets
+  (the motors), taken exactly (time constant P[LAG_TAU_AT]). Slots `rate`, NLAG, LAG_AT,
+  LAG_TAU_AT.
 * `advance(t, x, w, span, steps, P)`: x over `span` s by `steps` calls of
   `substep(t, x, w, h, P)`; where they come out non-finite (steps too long for a stiff
   stretch), by REFINE times as many, twice over. Slots `substep`, REFINE.
@@ -57,7 +60,8 @@ import numpy as np
 
 from cvdrake.kernels import glue_sources
 
-__all__ = ["matmul", "lu_solve", "wrap", "rk4", "advance", "next_stop", "stopped_step",
+__all__ = ["matmul", "lu_solve", "wrap", "rk4", "rk4_lagged", "advance", "next_stop",
+           "stopped_step",
            "variational_rk4", "ekf_advance", "ekf_predict", "ekf_step", "positive_definite",
            "ekf_verdict", "EKF_OK", "EKF_OUT_OF_RANGE", "EKF_NOT_FINITE", "EKF_NOT_POSITIVE",
            "EKF_VARIANCE", "EKF_NIS", "EKF_VERDICTS", "tfl_command",
@@ -141,6 +145,40 @@ def rk4(t, x, w, h, P):
     k4 = rate(t + h, y, w, P)
     for i in range(n):  # y is read no more: it takes the result
         y[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return y
+
+
+def rk4_lagged(t, x, w, h, P):
+    """x(t + h) by one RK4 step of x' = rate(t, x, w, P) whose entries LAG_AT ...
+    LAG_AT + NLAG - 1 are first-order lags tau y' = y_target - y with targets held over
+    the step (motor speeds under a held pwm; tau = P[LAG_TAU_AT] s): those take their exact
+    solution y(t + s) = y(t) + tau (1 - exp(-s / tau)) y'(t) at each stage and at the end,
+    the others RK4 on the rates there (fourth order in h whatever h / tau)."""
+    n = x.shape[0]
+    tau = P[LAG_TAU_AT]
+    half = -tau * math.expm1(-0.5 * h / tau)  # a lag's effective step to t + h/2, t + h
+    full = -tau * math.expm1(-h / tau)
+    y = np.empty(n)
+    k1 = rate(t, x, w, P)
+    for i in range(n):
+        y[i] = x[i] + (0.5 * h) * k1[i]
+    for i in range(LAG_AT, LAG_AT + NLAG):
+        y[i] = x[i] + half * k1[i]
+    k2 = rate(t + 0.5 * h, y, w, P)
+    for i in range(n):
+        y[i] = x[i] + (0.5 * h) * k2[i]
+    for i in range(LAG_AT, LAG_AT + NLAG):
+        y[i] = x[i] + half * k1[i]
+    k3 = rate(t + 0.5 * h, y, w, P)
+    for i in range(n):
+        y[i] = x[i] + h * k3[i]
+    for i in range(LAG_AT, LAG_AT + NLAG):
+        y[i] = x[i] + full * k1[i]
+    k4 = rate(t + h, y, w, P)
+    for i in range(n):  # y is read no more: it takes the result
+        y[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    for i in range(LAG_AT, LAG_AT + NLAG):
+        y[i] = x[i] + full * k1[i]
     return y
 
 
@@ -491,7 +529,8 @@ def switch_command(x, nominal, w, input_map):
     return out
 
 
-ALGORITHMS = (matmul, lu_solve, wrap, rk4, advance, next_stop, stopped_step, variational_rk4,
+ALGORITHMS = (matmul, lu_solve, wrap, rk4, rk4_lagged, advance, next_stop, stopped_step,
+              variational_rk4,
               ekf_advance, ekf_predict, ekf_step, positive_definite, ekf_verdict,
               tfl_command, samples_in, last_log_row, backward_difference,
               detector_step, detector_report, detector_residuals, switch_zeta, switch_step,

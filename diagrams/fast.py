@@ -62,7 +62,8 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
            "FINE_STEPS",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
-           "sample_substeps", "allocation_function", "vehicle_functions", "law_function",
+           "sample_substeps", "motor_lags", "allocation_function",
+           "vehicle_functions", "law_function",
            "fused_outer_functions",
            "BlockKernel", "block_inputs", "KernelLog", "KernelLogSink", "KernelRun", "NoiseDraws",
            "BLOCK", "IPS_SAMPLES"]
@@ -396,7 +397,9 @@ def fast_symbolic_form(part, system, **kwargs):
 #         filter's (NP_FILTER, at FILTER_AT), the allocation's (NP_ALLOC, at ALLOC_AT),
 #         the law's least |det B| (MIN_DET_AT), the gyro bias's walk per sample (walk
 #         sqrt(T), at BIAS_STEP_AT), the held thrust of a loop without an outer loop (1,
-#         at THRUST_AT) and the RK4 steps per sample (at SUBSTEPS_AT, `sample_substeps`)].
+#         at THRUST_AT), the RK4 steps per sample (at SUBSTEPS_AT) and the motors' time
+#         constant (at LAG_TAU_AT: their NLAG speeds, from LAG_AT on in x, are first-order
+#         lags `rk4_lagged` takes exactly)].
 # law(...) -> [tau (3), V, the law's SHOWN_OUTPUTS (NSHOWN), det B at DET_AT among them
 # where it shows it (CHECK_DET: a sample whose |det B| falls below P[MIN_DET_AT] stops)].
 # With an attitude filter (ESTIMATOR 2), filter_posterior([t, its state (NF), the
@@ -436,6 +439,8 @@ def rate(t, x, z, P):
 
 
 def substep(t, x, w, h, P):
+    if NLAG:  # the motors' lags exactly (their targets are held over a sample)
+        return rk4_lagged(t, x, w, h, P)
     return rk4(t, x, w, h, P)
 
 
@@ -835,7 +840,8 @@ _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu,
 # `structure`): the estimator's and the fused outer loop's
 _STRUCTURE = ("ESTIMATOR", "FUSED_OUTER_LOOP")
 # read now: the kernels run the code imported
-_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "advance"))
+_GLUE_SOURCES = glue_sources(_GLUE) + tuple(SOURCES[n] for n in ("rk4", "rk4_lagged",
+                                                                   "advance"))
 
 
 def batch_glue(inputs: dict) -> tuple:
@@ -853,15 +859,30 @@ MOTOR_STEP_RATIO = 1 / 30  # an RK4 step of a motor's dynamics: this many time c
 
 
 def sample_substeps(vehicle, period: float) -> int:
-    """RK4 steps per sample of `period` s: one for the rigid body; with motor dynamics
-    steps of `MOTOR_STEP_RATIO` time constants at most, two at least (the demo's 20 ms
-    motors take two, which keeps it within 1e-8 m of the reference over 15 s; chapter
-    5's 5 ms ones six)."""
+    """RK4 steps per sample of `period` s where the motors' targets move within a sample
+    (chapter 4's loop, its thrust following zeta1): one for the rigid body; with motor
+    dynamics steps of `MOTOR_STEP_RATIO` time constants at most, two at least (5 ms motors
+    take six). Loops that hold the motors' targets take the lags exactly (`motor_lags`)."""
     motors = vehicle.motors if vehicle is not None else None
     if motors is None or not motors.dynamic:
         return 1
     tau = motors.params.motor_time_constant
     return max(2, int(math.ceil(period / (MOTOR_STEP_RATIO * tau) - 1e-9)))
+
+
+# RK4 steps per sample where the motors' lags are taken exactly (`motor_lags`): the body
+# alone sets them (the 15 s demo within 3e-10 m of the reference at two, 9e-9 m at one)
+LAGGED_SUBSTEPS = 2
+
+
+def motor_lags(vehicle) -> tuple:
+    """(the kernel constants NLAG and LAG_AT, the time constant [s]) of a vehicle's motor
+    lags for `rk4_lagged` (`cvdrake.sampled`): their count and place in the core's state;
+    (0, 0, 0.0) without motor dynamics."""
+    at = vehicle.motor_state_offset() if vehicle is not None else None
+    if at is None:
+        return 0, 0, 0.0
+    return 4, at, float(vehicle.motors.params.motor_time_constant)
 
 
 def allocation_function(vehicle):
@@ -1154,7 +1175,8 @@ class InnerLoopKernel(BlockKernel):
             ref = symbolic_form(AttitudeReference(reference), parameters=True)
             functions.append(("reference", ref.outputs["reference"], ref.variables))
             reference_parameters = ref.parameter_values
-        self.substeps = sample_substeps(vehicle, self.period)
+        lags, lag_at, lag_tau = motor_lags(vehicle)
+        self.substeps = LAGGED_SUBSTEPS if lags else 1
         trajectory_size = 15 if trajectory is not None else 0
         path_errors = fused and any(name == "path_errors" for name, *_ in functions)
         outer_size = (34 + trajectory_size + (3 if path_errors else 0)) if fused else 0
@@ -1171,7 +1193,8 @@ class InnerLoopKernel(BlockKernel):
                   ("ALLOC", allocation_numbers),
                   ("MIN_DET", [float(getattr(controller, "min_det", 0.0))]),
                   ("BIAS_STEP", [float(walk) * math.sqrt(self.period)]),
-                  ("THRUST", [float(thrust)]), ("SUBSTEPS", [self.substeps])]
+                  ("THRUST", [float(thrust)]), ("SUBSTEPS", [self.substeps]),
+                  ("LAG_TAU", [lag_tau])]
         parameters = Layout([(name, len(values)) for name, values in groups])
         self.parameters = np.concatenate([np.asarray(values, float) for _, values in groups])
         record = self._sample.size()
@@ -1197,6 +1220,7 @@ class InnerLoopKernel(BlockKernel):
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
                      "MAX_TURN": MAX_TURN_PER_STEP,
                      "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
+                     "NLAG": lags, "LAG_AT": lag_at,
                      "HAS_OUTER_LOOP": has_outer,
                      "FUSED_OUTER_LOOP": fused, "OUTER_OFFSET": float(outer_offset),
                      "HAS_NOISE": noise_samples is not None,

@@ -54,8 +54,8 @@ from cvdrake.diagrams.fast import (
     fused_outer_functions,
     kernel_blow_up,
     law_function,
+    motor_lags,
     observables_at_times,
-    sample_substeps,
     vehicle_functions,
 )
 from cvdrake.diagrams.fast_law import (coordinate_kernel, guard_constants, guard_disagreement,
@@ -66,6 +66,10 @@ __all__ = ["FaultRecoveryKernel", "SampledFaultRecovery"]
 
 _BLOCK = fast.BLOCK  # samples per event
 _NL = 14  # the chapter-5 law's state: (Phi, Omega, chi, chi', zeta1, zeta2)
+# RK4 steps per sample, the motors' lags taken exactly (`motor_lags`): the body spinning at
+# ~15 rad/s after the switch sets them (a 6 s run within ~1e-7 m of the reference at
+# three, 1.4e-8 m at six; through the switch's first 0.5 s 2e-9 at three, 9e-9 at two)
+RECOVERY_SUBSTEPS = 3
 _SWITCH_STATE = 5  # zeta1, zeta2, their time, mode, switch time
 _KEPT = fast.kept_layout(_BLOCK // fast.IPS_SAMPLES)
 # the noise inputs in the kernel's argument order
@@ -270,9 +274,9 @@ _GLUE_SOURCES = (glue_sources((
     fast.outer_command, fast.block_outer_update, fast.prime_outer_loop, fast.sample_index,
     fast.hold_index,
     fast_cv.tfl_law, fast_cv.law_sample, fast_cv.sample_fails)) + glue_sources(_GLUE)
-    + tuple(SOURCES[n] for n in ("rk4", "advance", "detector_step", "detector_report",
-                                 "detector_residuals", "switch_zeta", "switch_step",
-                                 "switch_command")))
+    + tuple(SOURCES[n] for n in ("rk4", "rk4_lagged", "advance", "detector_step",
+                                 "detector_report", "detector_residuals", "switch_zeta",
+                                 "switch_step", "switch_command")))
 
 
 class FaultRecoveryKernel(BlockKernel):
@@ -365,16 +369,19 @@ class FaultRecoveryKernel(BlockKernel):
             ("P_COMMAND", law_constants["NCOMMAND"]), ("P_LAW", len(tfl.parameter_values)),
             ("P_SINGULAR", 1),
             *((name, 1) for name in _DETECTOR_NUMBERS), ("P_FAILURE", 1),
-            ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1), ("P_INPUT_MAP", 12),
+            ("P_ALLOC", len(allocation_numbers)), ("P_SUBSTEPS", 1), ("P_LAG_TAU", 1),
+            ("P_INPUT_MAP", 12),
             ("P_PATH", len(coordinates.data))])
-        self.substeps = sample_substeps(vehicle, self.period)
+        lags, lag_at, lag_tau = motor_lags(vehicle)
+        self.substeps = RECOVERY_SUBSTEPS if lags else 1
         self.parameters = np.concatenate([
             inner_form.parameter_values, outer_parameters, core.parameter_values,
             law.command_numbers, tfl.parameter_values,
             [SINGULAR_RATIO * tfl.det_scale],
             [detector.threshold, detector.persistence, detector.latency, detector.model_step,
              detector.params.motor_speed_per_pwm], [vehicle.motors.failure_time],
-            allocation_numbers, [self.substeps], input_map.ravel(), coordinates.data])
+            allocation_numbers, [self.substeps], [lag_tau], input_map.ravel(),
+            coordinates.data])
         p = self._parameters.offsets()
         self._records = 1 + (_BLOCK + 1) * nc
         self._kept = self._records + _BLOCK * record
@@ -402,6 +409,7 @@ class FaultRecoveryKernel(BlockKernel):
             "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core),
             "NP_ALLOC": len(allocation_numbers), "ALLOC_AT": p["P_ALLOC"],
             "SUBSTEPS_AT": p["P_SUBSTEPS"], "MAX_TURN": MAX_TURN_PER_STEP,
+            "NLAG": lags, "LAG_AT": lag_at, "LAG_TAU_AT": p["P_LAG_TAU"],
             "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
             # the chapter-5 law's (`cvdrake.diagrams.fast_cv`) and the detector's
             "NZ": len(tfl.coordinates), "NPL": len(tfl.parameter_values),

@@ -294,6 +294,21 @@ class VehicleDiagram(Diagram):
         self._core_in_diagram.GetMyMutableContextFromRoot(root_context).SetContinuousState(
             self.core_state(x0, thrust_torque))
 
+    def motor_state_offset(self) -> int | None:
+        """Where the motor speeds (4) sit in the core's continuous state (`core_state`);
+        None without motor dynamics."""
+        if self.motors is None or not self.motors.dynamic:
+            return None
+        core_ctx = self._core.CreateDefaultContext()
+        self._core.GetMutableSubsystemContext(self.motors, core_ctx).SetContinuousState(
+            np.arange(1.0, 5.0))
+        marked = core_ctx.get_continuous_state_vector().CopyToVector()
+        self._core.GetMutableSubsystemContext(self.motors, core_ctx).SetContinuousState(
+            np.arange(2.0, 6.0))
+        changed = np.flatnonzero(core_ctx.get_continuous_state_vector().CopyToVector()
+                                 != marked)
+        return int(changed[0])
+
     def core_state(self, x0, thrust_torque=None):
         """The continuous state of the core for the rigid-body state `x0` (18) with the
         motors (if dynamic) at the steady state of `thrust_torque` (default: hover)."""

@@ -18,6 +18,8 @@ B = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
 C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 SLOTS = '''
 def rate(t, x, w, P):
+    if x.shape[0] == 2:  # a lag (tau y' = w1 - y, tau = P[0]) driving x1' = y^2
+        return np.array([x[1] * x[1], (w[0] - x[1]) / P[0]])
     return lin(x, w)
 
 
@@ -65,6 +67,8 @@ CONSTANTS = {"A_": A, "B_": B, "C_": C, "NE": 3, "NP": 2, "EKF_PERIOD": 0.01,
              "EKF_STATE_PERIODS": np.array([0.0, 0.0, 0.0]), "REFINE": sampled.REFINE,
              # the law: two outputs of relative degree 2 and 1
              "M": 2, "TOTAL": 3, "RELATIVE_DEGREE": np.array([2.0, 1.0]),
+             # the lagged system: its lag, entry 1, and its time constant, P[0]
+             "NLAG": 1, "LAG_AT": 1, "LAG_TAU_AT": 0,
              **sampled.EKF_VERDICTS}
 
 
@@ -119,6 +123,29 @@ def test_rk4_is_the_fourth_order_taylor_step_of_a_linear_system(alg):
     T4 = sum(np.linalg.matrix_power(Mh, k) / np.prod(range(1, k + 1)) for k in range(5))
     expected = (T4 @ np.concatenate([x, w]))[:3]
     assert np.allclose(alg.rk4(0.0, x, w, h, np.zeros(0)), expected, atol=1e-15)
+
+
+def test_rk4_lagged_takes_the_lag_exactly_and_the_rest_to_fourth_order(alg):
+    """tau y' = u - y driving x' = y^2: y(t) = u + (y0 - u) exp(-t / tau) exactly at a
+    step of 5 tau (where plain RK4 on the lag grows by 13.7 per step), and x by Simpson's
+    rule on the exact y (error O(h^5): 32x less at half the step)."""
+    tau, u, y0, x0 = 0.01, 2.0, 5.0, 0.3
+    w, P = np.array([u]), np.array([tau])
+
+    def exact(h):
+        a = y0 - u
+        return np.array([x0 + u * u * h - 2 * u * a * tau * np.expm1(-h / tau)
+                         - a * a * tau / 2 * np.expm1(-2 * h / tau),
+                         u + a * np.exp(-h / tau)])
+
+    start = np.array([x0, y0])
+    h = 5 * tau
+    step = alg.rk4_lagged(0.0, start, w, h, P)
+    assert step[1] == pytest.approx(exact(h)[1], rel=1e-15)
+    assert abs(alg.rk4(0.0, start, w, h, P)[1] - u) > 10 * abs(y0 - u)
+    errors = [abs(alg.rk4_lagged(0.0, start, w, h, P)[0] - exact(h)[0])
+              for h in (tau / 8, tau / 16)]
+    assert 0.0 < errors[0] < 1e-6 and errors[0] / errors[1] == pytest.approx(32.0, rel=0.1)
 
 
 def test_advance_retries_a_span_whose_steps_overflow(alg):

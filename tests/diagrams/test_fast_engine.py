@@ -1,13 +1,15 @@
 """The fast engine against the reference engine: same scenario, same seed, same noise.
 
 Tolerance: the fast engine integrates the vehicle's core between two 1 ms samples with
-fixed classical RK4 steps (one; with motor dynamics steps of 1/30 of the motors' time
-constant, two at least: `sample_substeps`), the reference engine with RK5
-under error control, here at accuracy 1e-10. Over 5 s the states agree to ~2e-10 rad and
-~1e-9 m (measured; the 15 s demo with one step per sample reached 3e-8 m, hence two with
-motors), so 1e-8 holds with a margin while any wiring error (a sample of delay, a noise
-draw out of order, a wrong formula) shows up at 1e-4 or more. Metrics are compared to 5
-significant digits.
+fixed classical RK4 steps (one; with motor dynamics two, three through chapter 5's
+recovery, `SPIN_TOLERANCE` below, the motors' lags taken exactly: `rk4_lagged`; chapter
+4's loop, whose motor targets move within a sample, steps of 1/30 of their time
+constant: `sample_substeps`),
+the reference engine with RK5 under error control, here at accuracy 1e-10. Over 5 s the
+states agree to ~2e-10 rad and ~1e-9 m (measured; the 15 s demo to 3e-10 m, 9e-9 m with
+one step per sample), so 1e-8 holds with a margin while any wiring error (a sample of
+delay, a noise draw out of order, a wrong formula) shows up at 1e-4 or more. Metrics are
+compared to 5 significant digits.
 """
 
 import numpy as np
@@ -18,6 +20,10 @@ from cvdrake.diagrams.metrics import rotations
 from cvdrake.diagrams.simulation import RunDiverged, SimulationError
 
 STATE_TOLERANCE = 1e-8  # rad (rotation), m (position)
+# chapter 5's recovery spins the vehicle at ~15 rad/s about its thrust axis; three RK4 steps
+# per sample there keep its 6 s run within ~1e-7 (measured 2.5e-8 rad, 9.5e-8 m; six steps
+# reach 1.4e-8 m), far below the IPS noise and the verdicts' margins
+SPIN_TOLERANCE = 3e-7
 
 
 def _both(name, overrides, duration, seed=3, reference=None):
@@ -35,14 +41,14 @@ def _both(name, overrides, duration, seed=3, reference=None):
     return runs["fast"], runs["reference"]
 
 
-def _assert_equivalent(fast, ref, metrics=None, state="state"):
+def _assert_equivalent(fast, ref, metrics=None, state="state", tolerance=STATE_TOLERANCE):
     a, b = fast.series[state], ref.series[state]
     assert np.array_equal(a.t, b.t)
     Ra, Rb = rotations(a), rotations(b)
     rotation_gap = max(np.linalg.norm(Ra[k].T @ Rb[k] - np.eye(3)) for k in range(len(Ra)))
     position_gap = np.abs(a.data[:, 12:15] - b.data[:, 12:15]).max()
-    assert rotation_gap <= STATE_TOLERANCE, rotation_gap
-    assert position_gap <= STATE_TOLERANCE, position_gap
+    assert rotation_gap <= tolerance, rotation_gap
+    assert position_gap <= tolerance, position_gap
     assert rotation_gap > 0.0  # two engines really ran
     for key in metrics or fast.metrics:
         assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=5e-6, abs=1e-12), key
@@ -529,8 +535,8 @@ def test_a_looser_guard_set_after_the_build_lets_both_engines_fly_the_same():
 # kernel's parameter vector), the law's inertia and gains, the outer loop's mass, gravity,
 # gains and heading and the trajectory's numbers (a numeric parameter of
 # PositionTrajectory) and the quadrotor's own numbers (arm, drag ratio, pwm map and cap,
-# motor time constant: numeric parameters of its allocation, motors and input map; the
-# motors' RK4 steps per sample, 3 here for 2 by default, data too) reach the compiled
+# motor time constant: numeric parameters of its allocation, motors and input map, the
+# time constant also the motors' lag in the kernel's RK4 steps) reach the compiled
 # kernel as values, so a changed number compiles nothing.
 _QUAD = "vehicle_params.quadrotor."
 _CHANGED_NUMBERS = {"body.m": 1.8, "body.J": [0.033, 0.031, 0.06], "body.g": 9.7,
@@ -695,12 +701,12 @@ def test_rotor_failure_in_flight_scores_alike_on_both_engines():
     fast, ref = _both("rotor-failure-in-flight", {"failure.time": 0.5}, 6.5,
                       reference={"integrator.accuracy": 1e-8})
     assert fast.status == "ok"
-    _assert_equivalent(fast, ref)
+    _assert_equivalent(fast, ref, tolerance=SPIN_TOLERANCE)
 
 
 def test_a_rotor_failure_with_other_numbers_and_duration_compiles_nothing():
-    """The failure time, the vehicle's mass, drag and motor time constant (8 RK4 steps
-    per sample for 6), the detector's threshold and latency are data of the recovery
+    """The failure time, the vehicle's mass, drag and motor time constant (the motors'
+    lag in the RK4 steps), the detector's threshold and latency are data of the recovery
     kernel, and the paths' domain is rounded out, so a nearby duration shares the kernel
     too."""
     from cvdrake.kernels import loaded_kernels
