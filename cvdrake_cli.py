@@ -284,7 +284,11 @@ def _run(args) -> int:
         print(f"note: {result.engine_note}")
     width = max((len(k) for k in result.metrics), default=0)
     for key, value in result.metrics.items():
-        print(f"  {key:<{width}} = {value:.6g}{_unit(key, result.scenario)}")
+        note = result.notes.get(key)
+        print(f"  {key:<{width}} = {value:.6g}{_unit(key, result.scenario)}"
+              + (f" ({note})" if note else ""))
+    if result.feasible is not None:
+        print(f"  feasible: {'yes' if result.feasible else 'no'} ({result.feasibility})")
     for text in result.tables.values():
         print()
         print(text.rstrip("\n"))
@@ -378,13 +382,36 @@ def _main(argv) -> int:
         for name in names:
             print(f"{name:<{width}}  {get_scenario(name).summary}")
         return 0
-    if args.command == "analyze":
-        return _analyze(args)
-    if args.command == "campaign":
-        return _campaign(args)
     if args.command == "replay":
         return _replay(args)
-    return _run(args)
+    remove = _announce_compiling()
+    try:
+        if args.command == "analyze":
+            return _analyze(args)
+        if args.command == "campaign":
+            return _campaign(args)
+        return _run(args)
+    finally:
+        remove()
+
+
+COMPILING = ("compiling kernels for a configuration met for the first time (once: 15-45 s "
+             "per scenario family; later runs load them)")
+
+
+def _announce_compiling():
+    """Say `COMPILING` once, on stderr, when this process first compiles a kernel; returns
+    the function that stops listening."""
+    from cvdrake.kernels import on_compile
+
+    said = []
+
+    def say(module_name):
+        if not said:
+            said.append(module_name)
+            _say(COMPILING)
+
+    return on_compile(say)
 
 
 if __name__ == "__main__":

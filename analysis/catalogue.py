@@ -113,11 +113,18 @@ def _number(value) -> str | None:
     return None
 
 
+def _records(values) -> bool:
+    """Whether `values` are dicts with the same fields, each field a number."""
+    return all(isinstance(v, dict) and v.keys() == values[0].keys() and
+               all(_number(x) is not None for x in v.values()) for v in values)
+
+
 def headline_rows(result: dict, limit: int = 20) -> list:
     """(dotted key, shown value) of a result's headline numbers: every number (complex ones
-    as a+bj), flag and string in full, a list of at most `INLINE_LIST` numbers inline, a
-    longer list or one of lists as its size; at most `limit` rows (the last one says how
-    many more there are)."""
+    as a+bj), flag and string in full, a list of at most `INLINE_LIST` numbers inline, one
+    of at most as many records with the same fields (e.g. modes: eigenvalue, damping, time
+    constant) as one such list per field, a longer list or one of lists as its size; at
+    most `limit` rows (the last one says how many more there are)."""
     rows = []
 
     def walk(value, key):
@@ -132,6 +139,9 @@ def headline_rows(result: dict, limit: int = 20) -> list:
             numbers = [_number(v) for v in value]
             if len(value) <= INLINE_LIST and None not in numbers:
                 rows.append((key, "[" + ", ".join(numbers) + "]"))
+            elif 0 < len(value) <= INLINE_LIST and _records(value):
+                for field in value[0]:
+                    walk([v[field] for v in value], f"{key}.{field}")
             elif value and all(isinstance(v, list) for v in value):
                 rows.append((key, f"({len(value)} x {len(value[0])})"))
             else:

@@ -57,7 +57,8 @@ from cvdrake import callees
 
 __all__ = ["function_source", "kernel_module", "formula_module", "SharedGlue", "BoundGlue",
            "FORMULA_SIGNATURE", "kernel_cache_dir", "glue_sources",
-           "first_calls", "warm_up", "loaded_kernels", "prune_cache", "cache_limit_bytes",
+           "first_calls", "warm_up", "loaded_kernels", "on_compile", "prune_cache",
+           "cache_limit_bytes",
            "CACHE_LIMIT_MB", "ExpressionWriter"]
 
 # the kinds as ints: comparing and hashing pybind's enums costs a microsecond each, and a
@@ -391,12 +392,44 @@ def _glue_text(sources) -> str:
             + "".join(_CALLEE_JIT + ast.unparse(twin) + "\n" for twin in twins))
 
 
+_COMPILE_LISTENERS = []
+
+
+def on_compile(listener):
+    """Call `listener(module_name)` whenever this process is about to compile a kernel
+    module whose machine code numba's cache does not hold (a structure met for the first
+    time: seconds to a minute); returns the function that removes the listener."""
+    _COMPILE_LISTENERS.append(listener)
+    return lambda: _COMPILE_LISTENERS.remove(listener) if listener in _COMPILE_LISTENERS \
+        else None
+
+
+def _announce(module_names, cached=None):
+    """Tell the listeners (`on_compile`) of the modules of `module_names` that numba's
+    cache (its index files `cached`, default read now) holds no machine code of."""
+    from numba.core import config
+
+    if not _COMPILE_LISTENERS or config.DISABLE_JIT:
+        return
+    cached = _numba_indexes() if cached is None else cached
+    for module_name in module_names:
+        if module_name not in _ANNOUNCED and \
+                not any(n.startswith(f"{module_name}.") for n in cached):
+            _ANNOUNCED.add(module_name)
+            for listener in list(_COMPILE_LISTENERS):
+                listener(module_name)
+
+
+_ANNOUNCED = set()  # the modules the listeners have been told of
+
+
 def _module(name: str, source: str):
     """The module of `source`, written to the kernel cache under a name made from `name`
     and a hash of the source, and imported (once per process)."""
     module_name = _write_module(name, source)
     if module_name in _LOADED:
         return _LOADED[module_name]
+    _announce([module_name])
     path = kernel_cache_dir() / f"{module_name}.py"
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
@@ -768,6 +801,7 @@ def _formula_modules(functions, defer: bool = False):
         cached = _numba_indexes()
         todo = [item for item in todo
                 if not any(n.startswith(f"{item[2]}.{item[0]}-") for n in cached)]
+        _announce([module_name for _, _, module_name in todo], cached)
     theirs, helper = [], None
     if len(todo) > (0 if defer else 1) and not config.DISABLE_JIT \
             and (os.cpu_count() or 1) > 1:

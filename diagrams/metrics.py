@@ -10,6 +10,10 @@ All functions take plain arrays (one row per logged sample) and return arrays or
 * `position_errors(chi, chi_d)`: chi - chi_d per sample [m];
 * `at_limit(inputs, lower, upper, active=None)` and `saturation_fraction(...)`: which
   samples have an (active) actuator at one of its limits, and their share;
+* `Feasibility`, `demand_feasibility(demand, lower, upper, what, unit)` and
+  `limit_feasibility(share, what)`: whether a run's actuators can
+  do what its law asked (ideal actuators: its peak demand against the vehicle's limits;
+  saturating ones: how often they sat at a limit), with the one line saying why;
 * `revolutions(R)`: how many turns a sampled attitude has made (float);
 * `axis_flips(R, direction, axis)`: how often a body axis turned over relative to a
   direction (the intermediate-axis flips of a free body);
@@ -19,13 +23,16 @@ All functions take plain arrays (one row per logged sample) and return arrays or
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from cvdrake.so3 import log, rotation_to_euler
 
 __all__ = ["rotations", "attitude_errors", "orthogonality_errors", "euler_degrees", "tilt_degrees", "yaw_rates",
            "position_errors",
-           "at_limit", "saturation_fraction", "revolutions", "axis_flips", "settling_time",
+           "at_limit", "saturation_fraction", "Feasibility", "demand_feasibility",
+           "limit_feasibility", "revolutions", "axis_flips", "settling_time",
            "estimation_metrics", "estimate_angles", "SATURATION_TOLERANCE"]
 
 SATURATION_TOLERANCE = 1e-6  # share of an actuator's range that counts as "at the limit"
@@ -118,6 +125,44 @@ def saturation_fraction(inputs, lower, upper, active=None, *,
     (see `at_limit`)."""
     mask = at_limit(inputs, lower, upper, active, tolerance=tolerance)
     return float(np.mean(mask)) if mask.size else 0.0
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """Whether a run's actuators can do what its law asked (`feasible`) and the one line
+    saying why (`reason`, e.g. "rotor demand 355 N > cap 8.09 N")."""
+
+    feasible: bool
+    reason: str
+
+
+def demand_feasibility(demand, lower, upper, what: str, unit: str) -> Feasibility:
+    """Ideal actuators: whether the demand log (N, n) stays within [lower, upper] (per
+    entry or one for all), the peak beyond a limit in the reason where not (`what` names
+    an entry, e.g. "rotor", `unit` its unit)."""
+    u = np.atleast_2d(np.asarray(demand, dtype=float))
+    lower = np.broadcast_to(np.asarray(lower, dtype=float), u.shape[1:])
+    upper = np.broadcast_to(np.asarray(upper, dtype=float), u.shape[1:])
+    if not u.size:
+        return Feasibility(True, f"no {what} demand logged")
+    above, below = (u - upper).max(), (lower - u).max()
+    peak, low = u.max(), u.min()
+    if above <= 0.0 and below <= 0.0:
+        return Feasibility(True, f"{what} demand {low:.3g} .. {peak:.3g} {unit} within "
+                                 f"{lower.min():.3g} .. {upper.max():.3g} {unit}")
+    if above >= below:
+        cap = upper.ravel()[np.argmax((u - upper).max(axis=0))]
+        return Feasibility(False, f"{what} demand {peak:.3g} {unit} > cap {cap:.3g} {unit}")
+    floor = lower.ravel()[np.argmax((lower - u).max(axis=0))]
+    return Feasibility(False, f"{what} demand {low:.3g} {unit} < floor {floor:.3g} {unit}")
+
+
+def limit_feasibility(share: float, what: str = "actuators") -> Feasibility:
+    """Saturating actuators (they clip what they are sent): feasible, with the `share` of
+    samples an active one sat at a limit (`saturation_fraction`) in the reason."""
+    if share == 0.0:
+        return Feasibility(True, f"{what} never at a limit")
+    return Feasibility(True, f"{what} at a limit in {100 * share:.3g} % of samples")
 
 
 def revolutions(R) -> float:

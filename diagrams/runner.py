@@ -108,7 +108,10 @@ RUN_SEED_MAX = SEED_MAX + 1 - SEED_SPAN
 class RunResult:
     """A run: everything `summary.json` holds, the series, and the files written.
     `status` is one of `STATUSES`; `reason` (one line) and `stop_time` (simulated s,
-    None if the run reached its end) say why a run is not "ok"."""
+    None if the run reached its end) say why a run is not "ok". `feasible` (None where the
+    scenario has no actuator limits) says whether its actuators can do what the law asked,
+    `feasibility` the one line why (`cvdrake.diagrams.metrics.Feasibility`); `notes`
+    (metric -> a few words) what a metric's value means in this run."""
 
     scenario: str
     seed: int
@@ -124,6 +127,9 @@ class RunResult:
     engine: str | None = None
     engine_note: str | None = None
     simulation_wall_time_s: float | None = None
+    feasible: bool | None = None
+    feasibility: str | None = None
+    notes: dict = field(default_factory=dict)
     series: dict = field(repr=False, default_factory=dict)
     tables: dict = field(default_factory=dict)
     out_dir: str | None = None
@@ -154,6 +160,9 @@ class RunResult:
             "simulation_realtime_factor": self.simulation_realtime_factor,
             "engine": self.engine,
             "engine_note": self.engine_note,
+            "feasible": self.feasible,
+            "feasibility": self.feasibility,
+            "notes": self.notes,
             "versions": self.versions,
             "files": self.files,
             "replay": self.replay,
@@ -283,7 +292,8 @@ def run(name: str, overrides: dict | None = None, *, seed: int = 0,
         result = _result(name, seed, config, metrics,
                          float(output.sim_time_s), wall, output.series, out,
                          tables=dict(output.tables), engine=output.engine,
-                         engine_note=output.engine_note,
+                         engine_note=output.engine_note, **_feasibility(output),
+                         notes={k: str(v) for k, v in output.notes.items() if k in metrics},
                          simulation_wall_time_s=clock.seconds, status=status, reason=reason)
         error = None
         if status == "stopped":
@@ -318,6 +328,13 @@ def _after_start(clock, simulate, config, **kwargs):
 def _last_time(series: dict) -> float:
     ends = [float(s.t[-1]) for s in series.values() if len(s.t)]
     return max(ends) if ends else 0.0
+
+
+def _feasibility(output) -> dict:
+    """RunResult's `feasible` and `feasibility` from a ScenarioOutput's `feasibility`."""
+    found = output.feasibility
+    return {} if found is None else {"feasible": bool(found.feasible),
+                                     "feasibility": found.reason}
 
 
 def _result(name, seed, config, metrics, sim_time, wall, series, out, **extra) -> RunResult:

@@ -53,7 +53,10 @@ class ScenarioOutput:
     (name -> float), the simulated time (s), its figures (file stem -> function of the
     series returning a matplotlib Figure), its tables (file stem -> plain text), the
     engine that ran ("fast" or "reference") and, when that is not the engine asked for,
-    the one-line reason (a scenario of several runs: `engine_of_runs`)."""
+    the one-line reason (a scenario of several runs: `engine_of_runs`), and whether its
+    actuators can do what the law asked (`cvdrake.diagrams.metrics.Feasibility`; None
+    where it has no actuator limits), and `notes` (metric -> a few words on what its
+    value means in this run, e.g. "never left the 0.05 m tube" for a recovery time 0)."""
 
     diagram: object
     series: dict
@@ -63,6 +66,8 @@ class ScenarioOutput:
     tables: dict = field(default_factory=dict)
     engine: str = "reference"
     engine_note: str | None = None
+    feasibility: object = None
+    notes: dict = field(default_factory=dict)
 
 
 def engine_of_runs(runs) -> dict:

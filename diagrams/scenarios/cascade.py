@@ -60,6 +60,7 @@ from cvdrake.diagrams.metrics import (
     attitude_errors,
     estimation_metrics,
     euler_degrees,
+    limit_feasibility,
     position_errors,
     rotations,
     tilt_degrees,
@@ -292,7 +293,10 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
                "attitude": _euler_figure(f"{name}: desired and actual attitude")}
     return ScenarioOutput(diagram=build.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures,
-                          engine=build.engine, engine_note=build.engine_note), build
+                          engine=build.engine, engine_note=build.engine_note,
+                          feasibility=limit_feasibility(
+                              metrics["thrust_saturation_fraction"],
+                              "rotors" if "rotor_forces" in series else "actuators")), build
 
 
 def _measured(config, build, series, recovery_metrics) -> dict:

@@ -89,6 +89,7 @@ from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
 from cvdrake.diagrams.fast import ENGINES
+from cvdrake.diagrams.metrics import limit_feasibility
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
@@ -552,7 +553,8 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
                                               f"4.{figs[2]})")}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=engine,
-                          engine_note=note)
+                          engine_note=note, feasibility=limit_feasibility(
+                              metrics["pwm_saturation_fraction"], "rotors"))
 
 
 def _level_circle(config):

@@ -41,7 +41,10 @@ hover's d m g / k_r, Lemma 5.6.1), `mu2_max` (|mu2| over the whole run, ERRATA 7
 `rotor_force_max` (N, the two rotors beside the failed one after `settle_time`; "ideal":
 the forces the allocation asks for), `opposite_rotor_force_min`, `..._max` (N, the rotor
 opposite it), `rotor_force_peak` (N, the largest |force| over the whole run: the
-transient's demand), `rotor_saturation_fraction` (rotors only, the whole run). A run stops where
+transient's demand), `rotor_saturation_fraction` (rotors only, the whole run). The run's
+`feasible` compares the working rotors' demand with the forces of the pwm range ("ideal":
+the transient's peak is beyond the cap) or, on the rotor block, says how often their pwm sat
+at a limit (`cvdrake.diagrams.metrics.Feasibility`). A run stops where
 the law is singular (thrust 0, pitch beyond 85 deg), diverges farther than 10 m from the
 path or faster than 20 m/s, and ends as diverged when `path_error_max` exceeds 0.1 m.
 """
@@ -216,7 +219,18 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
                                        metrics["yaw_rate_predicted"])}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=engine,
-                          engine_note=note)
+                          engine_note=note, feasibility=_feasibility(series, quad, metrics))
+
+
+def _feasibility(series, quad, metrics):
+    """The rotor block: how often its pwm sat at a limit; ideal actuators: the working
+    rotors' demand against the forces the pwm range gives."""
+    from cvdrake.diagrams.metrics import demand_feasibility, limit_feasibility
+
+    if "rotor_saturation_fraction" in metrics:
+        return limit_feasibility(metrics["rotor_saturation_fraction"], "rotors")
+    return demand_feasibility(working_rotor_forces(series, quad), quad.min_rotor_force(),
+                              quad.max_rotor_force(), "rotor", "N")
 
 
 def _metrics(series, path, quad, body, config, rotors):

@@ -29,7 +29,7 @@ a false alarm),
 path from the failure on), `altitude_loss` (m, the most the vehicle sinks below its
 height at the failure, from the failure on: the sag the cascade flew with before it is
 not counted), `recovery_time` (s, from the switch until the distance stays
-within `recovery_radius`, 0 if it never left),
+within `recovery_radius`, 0 if it never left: the run's note says so),
 `path_error_rms_after_recovery` (m, 5 s after the switch to the end),
 `speed_error_rms_after_recovery` (m/s, the chapter-5 law's speed along the path against
 `speed`, same window), `path_error_rms_before_failure` (m, the cascade's, the 2 s before
@@ -63,7 +63,13 @@ from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop, sinusoid_in_space
 from cvdrake.diagrams.monitor import Bound
-from cvdrake.diagrams.metrics import rotations, settling_time, yaw_rates
+from cvdrake.diagrams.metrics import (
+    limit_feasibility,
+    rotations,
+    saturation_fraction,
+    settling_time,
+    yaw_rates,
+)
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
@@ -225,8 +231,9 @@ def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
     after = state.t >= switched
     distance = series["path_distance"]["distance"][after]
     back = settling_time(state.t[after], distance, config["recovery_radius"])
-    if back is not None and not (distance >= config["recovery_radius"]).any():
-        back = switched  # it never left
+    never_left = back is not None and not (distance >= config["recovery_radius"]).any()
+    if never_left:
+        back = switched
     if back is None:
         raise RunDiverged(f"not back within {config['recovery_radius']:g} m of the path by "
                           f"the end of the run (the chapter-5 law in command from t = "
@@ -242,9 +249,14 @@ def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
         "yaw_rate": _yaw_figure(f"{name}: the spin on three rotors", marks,
                                 steady_yaw_rate(quad, quad.body)),
     }
+    working = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
+    feasibility = limit_feasibility(saturation_fraction(
+        series["pwm"].data, quad.pwm_floor, quad.pwm_cap, working), "working rotors")
+    notes = {"recovery_time": f"never left the {config['recovery_radius']:g} m tube"} \
+        if never_left else {}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=loop.engine,
-                          engine_note=loop.engine_note)
+                          engine_note=loop.engine_note, feasibility=feasibility, notes=notes)
 
 
 def _peak(series):

@@ -30,7 +30,8 @@ from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.sensors import TABLE_4_1, NoiseProfile
 from cvdrake.so3 import rotation_to_euler
 from cvdrake.vehicles import vehicle_names, vehicle_spec
-from cvdrake.diagrams.metrics import rotations, saturation_fraction, tilt_degrees
+from cvdrake.diagrams.metrics import (limit_feasibility, rotations, saturation_fraction,
+                                      tilt_degrees)
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
@@ -177,7 +178,9 @@ def _hover_scenario(name):
         return ScenarioOutput(diagram=diagram, series=series, metrics=metrics,
                               sim_time_s=config["duration"],
                               figures={"actuators": _actuator_figure(name, vehicle),
-                                       "drift": _drift_figure(name)})
+                                       "drift": _drift_figure(name)},
+                              feasibility=limit_feasibility(
+                                  metrics["actuator_saturation_fraction"]))
 
     return run
 

@@ -20,6 +20,12 @@ def test_attitude_eigenvalues_prints_at_most_25_lines(tmp_path, capsys):
     # the eigenvalues themselves, not their count
     eigenvalues = next(line for line in out if "laws.6.19.eigenvalues" in line)
     assert "-2.5-3.122j" in eigenvalues and "entries" not in eigenvalues
+    # the modes as one list per field: damping 5/8 and time constant 0.4 s of -2.5+-3.122j
+    damping = next(line for line in out if "laws.6.19.modes.damping" in line)
+    assert "0.625, 0.625" in damping
+    constants = next(line for line in out if "laws.6.19.modes.time_constant_s" in line)
+    assert "0.4, 0.4" in constants
+    assert not any("entries" in line for line in out)
     assert not any(line.strip().startswith("{") for line in out)  # no raw JSON
     assert main(["analyze", "attitude-eigenvalues", "--out", str(tmp_path)]) == 0
     assert len(capsys.readouterr().out.splitlines()) <= 25
@@ -34,9 +40,14 @@ def test_headline_rows_show_scalars_and_short_lists_and_stop_at_the_limit():
                                "roots": [{"re": -3.0, "im": 4.0}, {"re": -3.0, "im": -4.0},
                                          {"re": -2.5, "im": 0.0}],
                                "modes": [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+                               "poles": [{"p": {"re": -1.0, "im": 2.0}, "zeta": 0.45},
+                                         {"p": {"re": -1.0, "im": -2.0}, "zeta": 0.45}],
+                               "mixed": [{"p": 1.0}, {"q": 2.0}],
                                "finding": finding}))
     assert rows == {"a": "1.235", "b.c": "[1, 2]", "d": "(9 entries)", "e": "true",
-                    "roots": "[-3+4j, -3-4j, -2.5]", "modes": "(3 x 2)", "finding": finding}
+                    "roots": "[-3+4j, -3-4j, -2.5]", "modes": "(3 x 2)",
+                    "poles.p": "[-1+2j, -1-2j]", "poles.zeta": "[0.45, 0.45]",
+                    "mixed": "(2 entries)", "finding": finding}
     many = headline_rows({f"k{i}": float(i) for i in range(40)}, limit=20)
     assert len(many) == 20 and many[-1] == ("...", "21 more")
 

@@ -154,6 +154,60 @@ def test_a_corrupted_entry_of_numbas_cache_is_rebuilt_not_an_error(tmp_path):
     assert again.returncode == 0 and again.stdout.strip() == "2.0", again.stderr[-2000:]
 
 
+_LISTENING = """
+import numpy as np
+from cvdrake.kernels import kernel_module, on_compile
+
+heard = []
+on_compile(heard.append)
+
+
+def thrice(x):
+    return 3.0 * x
+
+module = kernel_module("listened", glue=[thrice])
+module.thrice(np.ones(3))
+print(len(heard), heard[0].startswith("cvdrake_kernel_listened_") if heard else "-")
+"""
+
+
+def test_a_listener_hears_of_a_kernel_that_compiles_not_of_one_numba_cached(tmp_path):
+    """`on_compile` (the command line's "compiling kernels ..." line): a fresh cache
+    compiles the kernel and tells the listener once; the next process loads it, silently."""
+    env = {**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)}
+    script = tmp_path / "listening.py"
+    script.write_text(_LISTENING)
+
+    def run():
+        done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done.stdout.split()
+
+    assert run() == ["1", "True"]
+    assert run() == ["0", "-"]
+
+
+def test_the_command_line_says_once_that_it_compiles(tmp_path, monkeypatch, capsys):
+    import cvdrake_cli
+
+    monkeypatch.setenv("CVDRAKE_KERNEL_CACHE", str(tmp_path))
+
+    def four(x):
+        return 4.0 * x
+
+    def five(x):
+        return 5.0 * x
+
+    stop = cvdrake_cli._announce_compiling()
+    try:
+        for fn in (four, five):  # two kernels new to the cache: one line
+            getattr(kernel_module(f"said_{fn.__name__}", glue=[fn]), fn.__name__)(1.0)
+    finally:
+        stop()
+    assert capsys.readouterr().err == f"cvdrake: {cvdrake_cli.COMPILING}\n"
+
+
 # --- the bounded cache ------------------------------------------------------------------------
 
 def _fake_module(directory, name, size, used_hours_ago, now):

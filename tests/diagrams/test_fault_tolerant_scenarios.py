@@ -22,6 +22,10 @@ def test_on_three_rotors_the_quadrotor_follows_the_path_at_its_speed_and_spins_b
     assert 5.5 <= m["rotor_force_min"] and m["rotor_force_max"] <= 6.3
     assert -0.05 <= m["opposite_rotor_force_min"] < 0.0 < m["opposite_rotor_force_max"] <= 0.05
     assert m["rotor_force_peak"] > 100.0  # the transient from 3 m off asks far beyond a rotor
+    # which the run says: ideal actuators, not feasible on the quadrotor's reversible rotors
+    assert result.feasible is False
+    assert result.feasibility == f"rotor demand -{m['rotor_force_peak']:.3g} N < floor -8.09 N"
+    assert result.summary()["feasible"] is False
     internal = result.series["internal"]  # the internal dynamics, logged
     assert internal.columns == ["mu1", "mu2", "yaw_rate"]
     final = internal["yaw_rate"][-1]
@@ -48,6 +52,7 @@ def test_on_reversible_rotors_the_law_keeps_the_path_within_a_tenth_of_a_millime
     assert 0.0 < m["rotor_force_min"] and m["rotor_force_max"] <= 8.09
     assert -0.05 <= m["opposite_rotor_force_min"] < 0.0 < m["opposite_rotor_force_max"]
     assert m["rotor_saturation_fraction"] == 0.0
+    assert result.feasible is True and result.feasibility == "rotors never at a limit"
     forces = result.series["rotor_forces"].data
     assert (forces[:, 1] == 0.0).all()  # rotor 2 gives nothing
 

@@ -22,7 +22,9 @@ def test_a_rotor_failing_in_flight_is_caught_and_the_vehicle_flies_on_along_the_
     # noisy sample
     assert m["residual_max_before_failure"] <= 12.0
     assert m["max_deviation_after_failure"] <= 0.03  # the tube is 0.5 m; measured 1.5 cm
-    assert m["recovery_time"] == 0.0  # never farther than 5 cm
+    assert m["recovery_time"] == 0.0  # never farther than 5 cm, which the run says
+    assert result.notes == {"recovery_time": "never left the 0.05 m tube"}
+    assert result.feasible is True and result.feasibility.startswith("working rotors ")
     assert m["path_error_rms_after_recovery"] <= 3e-3  # measured 0.7 mm
     assert m["speed_error_rms_after_recovery"] <= 0.03  # of 0.5 m/s; measured 8 mm/s
     # below its height at the failure (measured 5.4-6.0 mm), not the cascade's sag of about
@@ -39,11 +41,13 @@ def test_a_rotor_failing_in_flight_is_caught_and_the_vehicle_flies_on_along_the_
 
 
 def test_a_failure_caught_0_1_s_late_drifts_farther_and_comes_back_within_5_cm():
-    m = diagrams.run("rotor-failure-in-flight", {"detector.latency": 0.1}, duration=DURATION,
-                     progress=False).metrics
+    result = diagrams.run("rotor-failure-in-flight", {"detector.latency": 0.1},
+                          duration=DURATION, progress=False)
+    m = result.metrics
     assert m["switch_delay"] == pytest.approx(0.103, abs=1e-9)
     assert 0.1 < m["max_deviation_after_failure"] < 0.5  # measured 14.6 cm
     assert 0.5 < m["recovery_time"] < 2.0  # measured 1.06 s
+    assert result.notes == {}  # it left the tube: the time means what it says
 
 
 def test_a_failure_caught_too_late_leaves_the_tube_and_the_run_says_so():
