@@ -295,6 +295,7 @@ def _exe():
     (["run", "rigid-body-tumble", "--set", "integrator.max_step=1e-12", "--duration", "1"], 1,
      "integrator step collapse"),
 ], ids=["duration-1e300", "400-digits", "escape", "seed-top", "step-collapse"])
+@pytest.mark.slow
 def test_the_installed_command_gives_one_line(args, status, fragment):
     proc = subprocess.run([_exe(), *args], capture_output=True, text=True, timeout=300)
     line = _one_line(proc.stderr, "cvdrake: error: " if status == 2 else "cvdrake: ")

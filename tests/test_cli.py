@@ -69,6 +69,7 @@ def _console_script():
     return exe
 
 
+@pytest.mark.slow
 def test_console_script_runs_a_scenario(tmp_path):
     proc = subprocess.run([_console_script(), "run", "rigid-body-tumble", "--duration", "1",
                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
@@ -79,6 +80,7 @@ def test_console_script_runs_a_scenario(tmp_path):
     assert (tmp_path / "drift.png").exists() and (tmp_path / "diagram.png").exists()
 
 
+@pytest.mark.slow
 def test_console_script_says_when_a_shortened_demo_has_not_converged(tmp_path):
     """One second of the demo cannot meet its metric limits, even judged after 0.5 s: it
     is shorter than the 12 s the scenario needs to settle, so 'unsettled' (exit 0) with one

@@ -32,6 +32,7 @@ def _pages():
     return module
 
 
+@pytest.mark.slow
 def test_the_site_builds_with_zero_warnings(tmp_path):
     out = tmp_path / "html"
     done = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-E", "-q",
@@ -191,6 +192,7 @@ def test_example_swap_a_controller():
     assert all(settle < 4.0 for settle, _ in rows.values()) and final < 1e-6
 
 
+@pytest.mark.slow
 def test_example_plot_a_result(tmp_path):
     rms = _example("plot_a_result").main(str(tmp_path))
     assert rms["none"] < rms["table-4.1"] < 0.02

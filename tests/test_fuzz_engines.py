@@ -79,6 +79,7 @@ def test_the_fuzz_set_is_deterministic_and_covers_every_scenario_both_engines_ru
 
 
 @pytest.mark.parametrize("index", range(0, RUN))
+@pytest.mark.slow
 def test_both_engines_give_the_same_verdict(index):
     name, overrides = fuzz_cases()[index]
     fast = _status(name, overrides, "fast")

@@ -92,6 +92,7 @@ def test_the_fuzz_set_is_deterministic_and_covers_every_scenario():
 
 
 @pytest.mark.parametrize("index", range(0, CASES, 4))
+@pytest.mark.slow
 def test_a_fuzzed_override_never_breaks_the_command(index, tmp_path, capsys):
     name, assignments = fuzz_cases()[index]
     out = tmp_path / "out"

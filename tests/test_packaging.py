@@ -8,6 +8,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 from cvdrake.diagrams.config import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,6 +38,7 @@ def test_editable_install_maps_the_layers():
     assert Path(cvdrake.analysis.__file__).parent == ROOT / "analysis"
 
 
+@pytest.mark.slow
 def test_wheel_holds_only_the_cvdrake_namespace(tmp_path):
     source = tmp_path / "source"  # a copy: building in the checkout would leave build/ there
     source.mkdir()

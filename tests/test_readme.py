@@ -20,11 +20,30 @@ def test_readme_has_exactly_two_commands_and_ci_runs_the_test_one_verbatim():
     assert tests.strip() in [line.strip() for line in ci_lines]
 
 
+@pytest.mark.slow
+def test_the_readme_s_test_counts_are_the_suite_s():
+    """The counts the README gives: the whole suite's and the quick loop's (`-m "not
+    slow"`), as pytest collects them."""
+    import subprocess
+    import sys
+
+    def collected(*args):
+        done = subprocess.run([sys.executable, "-m", "pytest", "--co", "-q", *args],
+                              cwd=ROOT, capture_output=True, text=True, timeout=300)
+        return int(re.search(r"(\d+)(?:/\d+)? tests? collected", done.stdout).group(1))
+
+    text = (ROOT / "README.md").read_text()
+    total, quick = collected(), collected("-m", "not slow")
+    assert f"test suite ({total} tests)" in text
+    assert f"runs {quick} of the {total} " in text.replace("\n", " ")
+
+
 def test_readme_picture_exists():
     for path in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (ROOT / "README.md").read_text()):
         assert (ROOT / path).is_file(), path
 
 
+@pytest.mark.slow
 def test_readme_python_examples_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the examples write results/ relative to the cwd
     blocks = re.findall(r"```python\n(.*?)\n```", (ROOT / "README.md").read_text(), flags=re.S)
@@ -86,6 +105,7 @@ _RUNS = _checks()
 
 
 @pytest.mark.parametrize("run_key", list(_RUNS), ids=[f"{k[0]}-{i}" for i, k in enumerate(_RUNS)])
+@pytest.mark.slow
 def test_readme_numbers_match_a_fresh_run(run_key):
     from cvdrake import diagrams
 

@@ -83,6 +83,7 @@ def toy_law():
     unregister_law("toy-damped")
 
 
+@pytest.mark.slow
 def test_a_toy_vehicle_and_a_toy_law_fly_with_registration_calls_only(toy_vehicle, toy_law):
     assert toy_vehicle in vehicle_names() and toy_law in law_names()
     vehicle = make_vehicle(toy_vehicle)

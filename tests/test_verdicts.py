@@ -133,6 +133,7 @@ def test_the_temporary_files_of_a_killed_run_go_with_the_next_run(tmp_path):
     assert not [n for n in os.listdir(out) if n.startswith(".tmp-")]
 
 
+@pytest.mark.slow
 def test_sigterm_cleans_up_like_ctrl_c_and_exits_143(tmp_path):
     exe = Path(sys.executable).parent / "cvdrake"
     if not exe.exists():

@@ -37,6 +37,7 @@ def test_a_run_s_sample_and_seed_depend_only_on_the_campaign_seed_and_its_index(
     assert np.linalg.norm(overrides["initial.rotvec"]) <= 3.0
 
 
+@pytest.mark.slow
 def test_the_distributions_draw_what_they_say():
     c = campaign_from_table({
         "scenario": "attitude-stabilization", "runs": 4000,
@@ -133,6 +134,7 @@ def test_a_run_that_raises_something_unexpected_is_a_row_with_its_error(monkeypa
     assert rows[1]["reason"] == "RuntimeError: a bug in a system"
 
 
+@pytest.mark.slow
 def test_a_resume_of_another_campaign_is_refused(tmp_path):
     run_campaign(_small(runs=2), out=str(tmp_path), workers=1, plots=False)
     other = campaign_from_table({**_small(runs=4).as_table(), "seed": 12})
@@ -154,6 +156,7 @@ def test_a_key_the_scenario_does_not_have_is_refused_before_any_worker_starts():
         run_campaign(c, workers=1)
 
 
+@pytest.mark.slow
 def test_one_and_two_workers_give_the_same_table_and_a_resume_completes_a_cut_table(tmp_path):
     c = _small()
     one, two = tmp_path / "one", tmp_path / "two"
@@ -173,6 +176,7 @@ def test_one_and_two_workers_give_the_same_table_and_a_resume_completes_a_cut_ta
     assert (two / "runs.csv").read_text() == table
 
 
+@pytest.mark.slow
 def test_a_run_that_fails_is_a_row_with_its_status_not_a_lost_campaign(tmp_path):
     # body rates of 1273 rad/s cross the scenario's 1000 rad/s bound at once
     c = _small(runs=12, vary={"initial.omega": {"distribution": "choice", "values": [
@@ -221,6 +225,7 @@ def _stop(processes):
         p.wait(timeout=30)
 
 
+@pytest.mark.slow
 def test_a_loopback_cluster_gives_the_local_table_bit_for_bit_and_loses_no_run_of_a_dead_worker(
         tmp_path):
     c = _small(runs=24)
@@ -253,6 +258,7 @@ def test_a_loopback_cluster_gives_the_local_table_bit_for_bit_and_loses_no_run_o
         _stop(processes)
 
 
+@pytest.mark.slow
 def test_a_resume_after_the_client_was_killed_runs_only_what_the_table_lacks(tmp_path):
     spec = tmp_path / "small.toml"
     spec.write_text('scenario = "attitude-stabilization"\nruns = 60\nseed = 11\n'
@@ -304,6 +310,7 @@ def test_the_readme_s_campaign_file_and_every_built_in_campaign_are_valid(tmp_pa
             resolved_config(c.scenario, sample_run(c, k)[1], c.duration)
 
 
+@pytest.mark.slow
 def test_the_campaign_command_lists_refuses_in_one_line_and_runs(tmp_path, capsys):
     from cvdrake_cli import main
 
@@ -358,6 +365,7 @@ def test_every_grid_value_and_the_support_of_every_distribution_are_checked_befo
     assert fragment in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_refused_within_seconds(monkeypatch):
     """The client waits the stated 5 s for the scheduler (its timeout), then the campaign
     is refused in one line naming the address."""
@@ -377,6 +385,7 @@ def test_an_unreachable_scheduler_is_refused_within_seconds(monkeypatch):
     assert timeouts == ["5.0s"]
 
 
+@pytest.mark.slow
 def test_a_campaign_its_first_run_says_takes_more_than_a_day_needs_yes(monkeypatch, tmp_path):
     import cvdrake.analysis.campaign as campaign_module
 
@@ -392,6 +401,7 @@ def test_a_campaign_its_first_run_says_takes_more_than_a_day_needs_yes(monkeypat
     assert (tmp_path / "b" / "runs.csv").read_text() == (tmp_path / "c" / "runs.csv").read_text()
 
 
+@pytest.mark.slow
 def test_a_batched_campaign_gives_the_rows_of_runs_alone():
     """The cascade's runs of one config but their start's attitude run as one batch, one
     batch per config; a run the monitor stops there (5 km off its trajectory) ends in the
@@ -415,6 +425,7 @@ def test_a_batched_campaign_gives_the_rows_of_runs_alone():
     assert len({r["metric.position_rms_error"] for r in batched[0::2]}) == 3
 
 
+@pytest.mark.slow
 def test_the_kept_runs_are_written_on_their_own_as_their_rows_say(tmp_path):
     c = _small(runs=3)
     result = run_campaign(c, out=str(tmp_path), workers=1, plots=False, keep_logs=[2, 0])
@@ -436,6 +447,7 @@ def test_the_kept_runs_are_written_on_their_own_as_their_rows_say(tmp_path):
 @pytest.mark.parametrize("base", [{"failure.time": 1.0},
                                   {"failure.time": 1.0, "detector.threshold": 1.0}],
                          ids=["recovers", "false-alarm"])
+@pytest.mark.slow
 def test_a_batched_rotor_failure_campaign_gives_the_rows_of_runs_alone(base):
     """rotor-failure-in-flight's seeds as one batch: a run that recovers and the verdicts
     its scoring raises (a false alarm) are the rows of the runs alone."""

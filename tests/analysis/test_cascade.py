@@ -42,6 +42,7 @@ def test_the_period_map_is_the_derivative_of_the_sampled_flow():
     assert np.allclose(full, fd, atol=1e-5 * np.max(np.abs(fd)))
 
 
+@pytest.mark.slow
 def test_cascade_at_hover_is_stable_and_is_lost_below_three():
     nominal = cascade_spectrum(2.0)
     assert nominal["stable"] and np.all(nominal["slowest"].real < 0)
@@ -66,6 +67,7 @@ def test_the_hover_equilibrium_s_coordinates_round_trip_and_its_step_is_the_peri
     assert np.abs(eq.step(z) - linear).max() <= 1e-4 * np.abs(linear).max()
 
 
+@pytest.mark.slow
 def test_the_sampled_lyapunov_check_certifies_a_set_inside_the_simulated_region():
     from cvdrake.analysis.cascade import cascade_lyapunov
 

@@ -58,6 +58,7 @@ def test_the_rectangle_rule_would_couple_the_vehicle_into_the_filter(monkeypatch
     assert 1e-4 < shift < 1e-3, shift
 
 
+@pytest.mark.slow
 def test_the_gain_sweep_loses_the_cascade_at_the_closed_form_boundary():
     points = filter_gain_sweep(((1990.0, 30.0), (2010.0, 30.0), (100.0, 3.7e6),
                                 (100.0, 3.9e6)))

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from cvdrake.analysis.lyapunov import (
     check_attitude_candidate,
@@ -18,6 +19,7 @@ def test_samples_respect_the_region():
 
 
 # checks: (6.12) (6.19)
+@pytest.mark.slow
 def test_exact_law_and_scalar_6_19_have_no_violation_on_10_4_states():
     for name in ("exact", "6.19"):
         rep = check_attitude_candidate(name, K1=9.0, K2=6.0,
@@ -42,6 +44,7 @@ def test_lemma_5_6_1_holds_with_the_proof_s_rate():
 
 
 # checks: (6.23)
+@pytest.mark.slow
 def test_region_of_attraction_of_6_23_matches_lambda_below_2():
     runs = region_of_attraction(samples=24, seed=1)
     for lam, converged in runs:

@@ -16,6 +16,7 @@ def reports():
 
 
 @pytest.mark.parametrize("name", list("12345"))
+@pytest.mark.slow
 def test_the_law_is_exact_and_the_reduced_dynamics_are_first_order(reports, name):
     r = reports[name]
     assert r["samples"] + r["a2_fails"] == 600
@@ -34,6 +35,7 @@ def test_where_the_composite_v_decreases(reports):
     assert five["violations"] > 0 and five["min_angle_of_violation_deg"] < 60.0
 
 
+@pytest.mark.slow
 def test_a_smaller_weight_on_g_loses_examples_1_and_2():
     """Negative control: with alpha K = 1/20 < 1/4 the cross term phi . g wins somewhere."""
     for name in "12":

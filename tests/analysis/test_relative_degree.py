@@ -13,6 +13,7 @@ def test_car_is_3_7_up_to_sign():
 
 # checks: (4.13) (4.16) (4.19) -- ERRATA 22
 @pytest.mark.parametrize("path", ["circle", "spline"])
+@pytest.mark.slow
 def test_cv_extended_model_has_relative_degree_4_4_4_2_and_4_19_without_l2(path):
     r = rd.cv_extended(path, samples=4)
     assert r["relative_degree"] == [4, 4, 4, 2] and r["internal_dimension"] == 0
@@ -22,6 +23,7 @@ def test_cv_extended_model_has_relative_degree_4_4_4_2_and_4_19_without_l2(path)
 
 
 # checks: (5.4) (5.6) (5.8) (5.9) -- ERRATA 7
+@pytest.mark.slow
 def test_failed_rotor_relative_degree_annihilator_and_5_9():
     r = rd.failed_rotor(samples=4)
     assert r["relative_degree"] == [4, 4, 4] and r["internal_dimension"] == 2

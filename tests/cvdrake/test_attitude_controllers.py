@@ -79,6 +79,7 @@ def linear_solution(f0, fd0, t):
     # log(R) - log(R_d) jumps where R_d passes a rotation by pi: keep R_d near identity
     ("9", sinusoid([0.0, 0.0, 1.0], 0.8, 1.0)),
 ])
+@pytest.mark.slow
 def test_exact_law_makes_the_error_dynamics_linear(name, reference):
     R0 = reference_at(reference, 0.0)[0] @ so3.exp([0.5, -0.3, 0.4])
     series = loop_with_logs(ExactCRController(name, J=BODY, K1=K1, K2=K2), reference, R0,
@@ -165,6 +166,7 @@ def test_printed_derivative_of_log_is_not_the_true_one_errata_13():
     (lambda: ExactCRController("6.4.2", J=BODY, K1=9.0, K2=6.0), 2.5),
     (lambda: AlmostGlobalController(J=BODY, K1=9.0, K2=6.0), 2.5),
 ], ids=["exact-6.4.3", "6.23", "exact-6.4.2", "6.19-scalar-gains"])
+@pytest.mark.slow
 def test_lyapunov_output_is_non_increasing_along_trajectories(make, angle):
     reference = flips([0.0, 1.0, 0.0], 1.0)
     R0 = so3.exp([angle, 0.2, 0.1])

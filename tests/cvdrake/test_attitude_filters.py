@@ -72,6 +72,7 @@ def data():
 
 
 @pytest.mark.parametrize("kind", sorted(FILTERS))
+@pytest.mark.slow
 def test_the_filter_stays_on_so3_finds_the_bias_and_averages_the_noise(kind, data):
     t, R, bias, gyro, R_m = data
     R_hat, b_hat = run(FILTERS[kind](), gyro, R_m)
@@ -84,6 +85,7 @@ def test_the_filter_stays_on_so3_finds_the_bias_and_averages_the_noise(kind, dat
     assert est <= 0.5 * raw, (est, raw)  # about a third for both with these gains
 
 
+@pytest.mark.slow
 def test_the_mekf_covariance_tells_its_error(data):
     t, R, bias, gyro, R_m = data
     filt = FILTERS["mekf"]()

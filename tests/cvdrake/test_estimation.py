@@ -34,6 +34,7 @@ def test_on_a_linear_system_it_is_the_kalman_filter():
         assert np.allclose(xe, x, atol=1e-9) and np.allclose(Pe, P, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_on_the_car_with_known_noise_the_average_nees_is_consistent():
     """Monte Carlo: truth through the same discrete model with noise of covariance Q and
     R; the NEES averaged over the runs stays inside its 95 % chi-square band."""

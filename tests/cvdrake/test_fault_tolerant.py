@@ -84,6 +84,7 @@ def test_mu2_annihilates_every_input_vector_field():
 
 
 # checks: (5.2)
+@pytest.mark.slow
 def test_the_steady_spin_is_the_yaw_torque_of_a_level_hover_over_the_rotational_drag():
     # Lemma 5.6.1 on the project's own model: the Euler plant with the drag of (5.2)
     # driven through the failed rotor's map by a level hover's inputs (u_t = m g, tau_q =

@@ -112,6 +112,7 @@ np.save(r"%s", np.concatenate(states))
 """
 
 
+@pytest.mark.slow
 def test_the_fast_engine_runs_without_jit_and_gives_the_same_states(tmp_path):
     outs = {}  # the attitude, car and chapter-4 loops, each kernel as Python and compiled
     for jit in ("0", "1"):
@@ -136,6 +137,7 @@ print(first_calls(lambda: module.twice(np.ones(3)))[0])
 """
 
 
+@pytest.mark.slow
 def test_a_corrupted_entry_of_numbas_cache_is_rebuilt_not_an_error(tmp_path):
     env = {**os.environ, "CVDRAKE_KERNEL_CACHE": str(tmp_path)}
     script = tmp_path / "corruptible.py"
@@ -171,6 +173,7 @@ print(len(heard), heard[0].startswith("cvdrake_kernel_listened_") if heard else 
 """
 
 
+@pytest.mark.slow
 def test_a_listener_hears_of_a_kernel_that_compiles_not_of_one_numba_cached(tmp_path):
     """`on_compile` (the command line's "compiling kernels ..." line): a fresh cache
     compiles the kernel and tells the listener once; the next process loads it, silently."""
@@ -286,6 +289,7 @@ print(json.dumps(first_calls(lambda: module.scaled(np.array([0.5, 2.0]))).tolist
 """
 
 
+@pytest.mark.slow
 def test_two_processes_compiling_the_same_kernel_into_a_fresh_cache_both_succeed(tmp_path):
     """Both write the same module (atomically) and compile into one numba cache at once;
     each gets the right numbers, and a third process finds one module and loads it."""
@@ -353,6 +357,7 @@ print(json.dumps({"out": out.tolist(), "here": sorted(set(compiled) - {"use"})})
 """
 
 
+@pytest.mark.slow
 def test_the_formulas_of_a_kernel_compile_on_two_cores_each_once(tmp_path):
     """A fresh cache: this process compiles some of the four formulas, a helper the
     others into the same cache; none is compiled twice and the glue gets them all right.
@@ -388,6 +393,7 @@ print(json.dumps({"out": out.tolist(), "here": sorted(set(compiled))}))
 
 
 @pytest.mark.parametrize("first", ["warm", "call"])
+@pytest.mark.slow
 def test_shared_glue_compiles_while_a_helper_compiles_its_formulas(tmp_path, first):
     """A fresh cache: the glue (compiled by `warm_up` or by a first call) is compiled in
     this process, every formula by the helper meanwhile; the answers are right."""
@@ -419,6 +425,7 @@ def rate_of(x):
     return rate(x) + OFFSET + GAINS[0, 1] * WEIGHTS[1]
 
 
+@pytest.mark.slow
 def test_shared_glue_is_compiled_once_for_every_formula_and_constant(tmp_path, monkeypatch):
     """Two structures (another formula, other constants): the same glue module, whose
     answers are the specialised module's; the second adds only its formula."""
@@ -495,6 +502,7 @@ print(json.dumps({"values": values, "outer": outer_compiled}))
 
 
 @pytest.mark.parametrize("mode", ["specialised", "shared"])
+@pytest.mark.slow
 def test_glue_called_by_glue_compiles_into_its_callers_and_is_cached_with_them(tmp_path,
                                                                               mode):
     """A chain of glue functions: the callees compile as twins that numba turns into IR

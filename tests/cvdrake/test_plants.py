@@ -29,6 +29,7 @@ def free_body_run(params, Omega0, duration, R0=np.eye(3)):
     return split_rigid_body_state(context.get_continuous_state_vector().CopyToVector())
 
 
+@pytest.mark.slow
 def test_rotation_stays_on_so3_after_60_s_of_tumbling_at_10_rad_s():
     Omega0 = np.array([3.0, 9.0, 2.0])  # |Omega| = 9.7 rad/s, all three axes excited
     R, _, _, _ = free_body_run(TUMBLE_BODY, Omega0, 60.0)
@@ -36,6 +37,7 @@ def test_rotation_stays_on_so3_after_60_s_of_tumbling_at_10_rad_s():
 
 
 # checks: (2.3) (2.6)
+@pytest.mark.slow
 def test_torque_free_body_conserves_energy_and_spatial_momentum():
     J = TUMBLE_BODY.J
     Omega0 = np.array([3.0, 9.0, 2.0])

@@ -126,6 +126,7 @@ def test_along_trajectories_xi_is_the_designed_linear_system():
 # checks: (3.11) (3.12) (3.13) -- path invariance, speed profile
 @pytest.mark.parametrize("path", [Path.circle(1.3), Path.sinusoid(0.8, 1.0, domain=(-2, 30))],
                          ids=["circle", "sinusoid"])
+@pytest.mark.slow
 def test_started_on_the_path_the_car_stays_on_it(path):
     ctrl = car_path_following(path, speed=0.3)
     x0 = on_path_state(path, 0.5, P)

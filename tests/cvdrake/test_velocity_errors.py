@@ -64,12 +64,14 @@ def _fly(name, reference, seconds=10.0, K=5.0):
 
 
 @pytest.mark.parametrize("name,reference", [("2", constant()), ("3", flips([1.0, 0, 0], 2.5))])
+@pytest.mark.slow
 def test_the_controller_makes_g_decay_exactly_and_recovers_from_179_94_deg(name, reference):
     t, g, lam, _ = _fly(name, reference)
     assert np.abs(g - g[0] * np.exp(-5.0 * t)[:, None]).max() <= 1e-8  # g' = -K g
     assert lam[0] > 2.8 and lam[-1] < 1e-3  # Lambda < 1e-3 within 10 s
 
 
+@pytest.mark.slow
 def test_on_g_zero_the_attitude_error_decays_as_exp_minus_t():
     """(2) with Omega_d = 0: on g = 0, Omega = -log E, so d/dt log E = -log E."""
     t, g, lam, state = _fly("2", constant())

@@ -38,6 +38,7 @@ def _gap(a: dict, b: dict) -> float:
     ("cascade-tracking-circle", None),  # Table 4.1 noise on the IMU and the IPS
     ("cascade-pathfollow-circle", FILTERED),  # the MEKF, a walking gyro bias
 ], ids=["tracking", "pathfollow-mekf-bias"])
+@pytest.mark.slow
 def test_run_k_of_a_batch_is_the_single_run(name, overrides):
     config = _config(name, overrides)
     build = build_cascade(config)
@@ -133,6 +134,7 @@ def _plan_runs(name, overrides, starts, seeds):
     ("attitude-flips", {"noise.profile": "table-4.1", "estimator": "mekf"},
      [{}, {"initial.omega": [1.0, -2.0, 0.5]}]),
 ], ids=["car-ekf", "chapter-4-noise", "attitude-mekf"])
+@pytest.mark.slow
 def test_run_k_of_every_family_is_the_single_run(name, overrides, starts):
     gaps, runs = _plan_runs(name, overrides, starts, [11, 4])
     assert all(run.clean for run in runs)

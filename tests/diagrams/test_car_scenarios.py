@@ -12,6 +12,7 @@ IDEAL = {"estimator": "none", "controller.period": 0.0, "linkage_error_deg": 0.0
 
 
 # checks: (3.12) (3.13)
+@pytest.mark.slow
 def test_ideal_loop_converges_to_the_circle_exactly():
     r = diagrams.run("car-circle", IDEAL, duration=40.0)
     assert r.metrics["steady_state_path_error"] <= 1e-6
@@ -35,6 +36,7 @@ def test_sinusoid_through_ips_noise_ekf_and_linkage_error():
     assert r.metrics["speed_error_rms"] <= 0.01
 
 
+@pytest.mark.slow
 def test_six_runs_of_table_3_2_give_a_table_and_centimetre_errors(tmp_path):
     r = diagrams.run("car-six-runs", duration=35.0, out=str(tmp_path), plots=False)
     errors = [r.metrics[f"run{k}_steady_state_path_error"] for k in range(1, 7)]

@@ -58,6 +58,7 @@ def _outcome(scenario, overrides, point, heading, steering, engine="fast", durat
 @pytest.mark.parametrize("noise", ["noisy", "exact"])
 @pytest.mark.parametrize("scenario, start", [("car-circle", _circle_start),
                                              ("car-sinusoid", _sinusoid_start)])
+@pytest.mark.slow
 def test_from_any_start_the_car_converges_or_names_the_singular_decoupling_matrix(
         scenario, start, noise):
     overrides = NOISY if noise == "noisy" else EXACT
@@ -78,6 +79,7 @@ def test_from_any_start_the_car_converges_or_names_the_singular_decoupling_matri
     ([0.3, 0.0], np.pi, 0.0),          # inside the circle, heading along the x1 axis
     ([2.3, 0.4], -np.pi / 4, -20.0),   # outside, servo turned against the path
 ])
+@pytest.mark.slow
 def test_the_reference_engine_agrees_from_starts_off_the_path(point, heading, steering):
     fast = _outcome("car-circle", NOISY, point, heading, steering, duration=15.0)
     ref = _outcome("car-circle", NOISY, point, heading, steering, engine="reference",

@@ -131,6 +131,7 @@ def test_chapter_4_against_the_cascade_under_table_4_1_noise():
 
 
 # checks: (4.26)
+@pytest.mark.slow
 def test_a_path_point_reference_stops_the_body_at_that_arc_length():
     from cvdrake.controllers.cv import cv_path_following, path_point
     from cvdrake.diagrams.cv import build_cv_loop, hover_thrust

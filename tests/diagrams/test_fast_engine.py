@@ -54,16 +54,19 @@ def _assert_equivalent(fast, ref, metrics=None, state="state", tolerance=STATE_T
         assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=5e-6, abs=1e-12), key
 
 
+@pytest.mark.slow
 def test_attitude_flips_with_table_4_1_noise_agree_on_both_engines():
     fast, ref = _both("attitude-flips", {"noise.profile": "table-4.1"}, 5.0)
     _assert_equivalent(fast, ref)
 
 
+@pytest.mark.slow
 def test_local_law_agrees_on_both_engines():
     fast, ref = _both("local-stabilization", {"noise.profile": "table-4.1"}, 5.0)
     _assert_equivalent(fast, ref)
 
 
+@pytest.mark.slow
 def test_cascade_tracking_at_3_3_m_s_agrees_on_both_engines():
     fast, ref = _both("cascade-tracking-circle", {"trajectory.speed": 3.3,
                                                   "settle_time": 2.0}, 5.0)
@@ -94,21 +97,25 @@ def test_the_fast_cascade_logs_in_its_kernel_at_the_loggers_instants():
 
 @pytest.mark.parametrize("name", ["cascade-tracking-satellite", "cascade-tracking-tailsitter",
                                   "cascade-reposition-underwater"])
+@pytest.mark.slow
 def test_cascades_of_the_other_vehicles_agree_on_both_engines(name):
     fast, ref = _both(name, {"settle_time": 2.0}, 4.0)
     _assert_equivalent(fast, ref)
 
 
+@pytest.mark.slow
 def test_path_following_cascade_agrees_on_both_engines():
     fast, ref = _both("cascade-pathfollow-circle", {"settle_time": 2.0}, 5.0)
     _assert_equivalent(fast, ref)
 
 
+@pytest.mark.slow
 def test_demo_recovery_and_position_rms_agree_on_both_engines():
     fast, ref = _both("demo", {}, None, seed=0)
     _assert_equivalent(fast, ref, ["recovery_time", "position_rms_error", "altitude_loss"])
 
 
+@pytest.mark.slow
 def test_the_exact_law_with_another_error_function_agrees_on_both_engines():
     fast, ref = _both("attitude-sinusoid", {"attitude.law": "exact",
                                             "attitude.error_function": "9",
@@ -126,6 +133,7 @@ GYRO_BIAS = {"noise.profile": "table-4.1", "noise.gyro_bias": [0.01, -0.02, 0.01
     ("demo", "complementary", 1.5, {"settle_time": 0.5}),
     ("cascade-tracking-circle", "truth", 1.0, {"settle_time": 0.5}),
     ("cascade-pathfollow-circle", "mekf", 1.0, {"settle_time": 0.5})])
+@pytest.mark.slow
 def test_a_loop_closed_on_an_estimator_with_a_walking_gyro_bias_agrees_on_both_engines(
         name, estimator, duration, extra):
     """The filter's state, the bias's walk (its own noise blocks, the unread sensors'
@@ -140,6 +148,7 @@ def test_a_loop_closed_on_an_estimator_with_a_walking_gyro_bias_agrees_on_both_e
     ("fro-flips", {"noise.profile": "table-4.1"}),
     ("fro-stabilization", {"fro.function": "1", "fro.K": 4.0, "estimator": "mekf",
                            **GYRO_BIAS})])
+@pytest.mark.slow
 def test_the_f_r_omega_law_agrees_on_both_engines(name, extra):
     """The law's symbolic form (four Jet passes for A and B, its K, J and a as kernel data),
     its g on the loop's port ``f``, on the IMU and on a filter."""
@@ -148,6 +157,7 @@ def test_the_f_r_omega_law_agrees_on_both_engines(name, extra):
     _assert_channels_agree(fast, ref, ["g", "torque"])
 
 
+@pytest.mark.slow
 def test_a_law_s_singular_state_stops_both_engines_with_the_same_line_at_the_same_time():
     """Example 5 loses A2 on its way to R = R_d: the fast kernel stops the sample whose
     |det B| falls below the law's bound and the law itself says why, as on the reference."""
@@ -164,6 +174,7 @@ def test_a_law_s_singular_state_stops_both_engines_with_the_same_line_at_the_sam
     assert fast.reason == ref.reason
 
 
+@pytest.mark.slow
 def test_what_the_fast_engine_cannot_run_runs_on_the_reference_engine_and_says_so():
     result = diagrams.run("attitude-stabilization", {"attitude.rate_hz": 500.0},
                           duration=6.0, progress=False)
@@ -269,6 +280,7 @@ def _assert_car_equivalent(fast, ref):
         assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=5e-6, abs=1e-12), key
 
 
+@pytest.mark.slow
 def test_the_car_with_ips_noise_and_the_ekf_agrees_on_both_engines():
     fast, ref = _both("car-circle", {}, 5.0, reference=CAR_REFERENCE)
     _assert_car_equivalent(fast, ref)
@@ -279,6 +291,7 @@ def test_the_car_with_ips_noise_and_the_ekf_agrees_on_both_engines():
     assert gap.max() <= STATE_TOLERANCE
 
 
+@pytest.mark.slow
 def test_the_car_on_a_path_without_a_closed_form_closest_point_agrees_on_both_engines():
     fast, ref = _both("car-sinusoid", {}, 5.0, reference=CAR_REFERENCE)
     _assert_car_equivalent(fast, ref)
@@ -337,6 +350,7 @@ def test_the_loop_builders_choose_the_engine_and_say_why_they_fell_back():
         build_cv_loop(path, cv_path_following(path), engine="numba")
 
 
+@pytest.mark.slow
 def test_a_continuous_law_on_the_vehicle_blocks_runs_on_the_reference_engine():
     """controller.period = 0 on the other vehicles: the fast engine says why not, and the
     reference closes the loop on each block's Python core (the compiled core's one output
@@ -400,6 +414,7 @@ def test_the_fast_car_loop_checks_the_law_s_guard_like_the_reference():
 # against the reference at 1e-12: the gap is the fast engine's RK4 error in the first
 # transient); zeta2, the thrust sensor's backward difference, amplifies the thrust's 1e-10
 # by 1 / (1 ms) to 4e-7 N/s.
+@pytest.mark.slow
 def test_chapter_4_with_sensor_noise_and_noisy_augmented_states_agrees_on_both_engines():
     fast, ref = _both("cv-quadrotor-circle", {"noise.profile": "table-4.1",
                                               "augmented_noise": True, "settle_time": 2.0}, 5.0)
@@ -417,12 +432,14 @@ def _assert_channels_agree(fast, ref, channels):
         assert (np.abs(a.data - b.data) / scale).max() <= 1e-6, channel
 
 
+@pytest.mark.slow
 def test_chapter_4_on_the_rigid_body_with_model_error_agrees_on_both_engines():
     fast, ref = _both("cv-spline-profiles", {"speed_profile.times": [0.0, 2.0, 4.0],
                                              "settle_time": 2.0}, 5.0)
     _assert_equivalent(fast, ref)
 
 
+@pytest.mark.slow
 def test_chapter_4_on_every_vehicle_block_agrees_on_both_engines():
     fast, ref = _both("cv-other-vehicles", {"speed_profile.times": [0.0, 2.0, 4.0],
                                             "settle_time": 2.0}, 5.0)
@@ -486,12 +503,14 @@ def test_the_fast_chapter_4_loop_checks_the_law_s_guard_and_decoupling_like_the_
     assert pitched[0] == pitched[1] and "pitch theta = 86 deg at t = 0 s" in pitched[0]
 
 
+@pytest.mark.slow
 def test_chapter_5_on_three_rotors_agrees_on_both_engines():
     fast, ref = _both("fault-tolerant-path", {"settle_time": 3.0}, 5.0)
     _assert_equivalent(fast, ref)
     _assert_channels_agree(fast, ref, ("extended", "transformed", "w", "thrust_torque"))
 
 
+@pytest.mark.slow
 def test_chapter_5_on_reversible_rotors_with_sensor_noise_agrees_on_both_engines():
     fast, ref = _both("fault-tolerant-path", {
         "actuators": "rotors", "initial.position": [0.0, 0.95, 3.0], "settle_time": 2.0,
@@ -599,6 +618,7 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
     ("fault-tolerant-path", {}, {"speed": 0.25, "path.domain": [-4.0, 28.0]},
      "path_error_max"),
 ])
+@pytest.mark.slow
 def test_models_noise_filters_and_references_are_data_of_the_kernels(name, structure, changed,
                                                                      metric):
     """The controller's model in chapter 4 (a variable of the TFL formulas), the car's EKF
@@ -621,6 +641,7 @@ def test_models_noise_filters_and_references_are_data_of_the_kernels(name, struc
     assert fast.metrics[metric] == pytest.approx(ref.metrics[metric], rel=1e-4)
 
 
+@pytest.mark.slow
 def test_the_fast_engine_flies_a_changed_body_like_the_reference():
     fast, ref = _both("cascade-tracking-circle", {**_CHANGED_NUMBERS, "settle_time": 1.0}, 2.0)
     _assert_equivalent(fast, ref)
@@ -658,6 +679,7 @@ def _recovery_runs(duration, failure_time, seed=0, **detector):
 
 
 @pytest.mark.parametrize("failure_time", [0.5, 0.5005])
+@pytest.mark.slow
 def test_a_rotor_failing_in_flight_agrees_on_both_engines_through_detection_and_switch(
         failure_time):
     """The failure at a sample instant (0.5 s) or inside a sample (where the fast engine
@@ -697,6 +719,7 @@ def test_a_false_alarm_stops_both_engines_alike():
         assert 0.0 <= ref["declared_at"].data[-1, 0] < 0.25
 
 
+@pytest.mark.slow
 def test_rotor_failure_in_flight_scores_alike_on_both_engines():
     fast, ref = _both("rotor-failure-in-flight", {"failure.time": 0.5}, 6.5,
                       reference={"integrator.accuracy": 1e-8})

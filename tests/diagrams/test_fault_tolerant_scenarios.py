@@ -33,6 +33,7 @@ def test_on_three_rotors_the_quadrotor_follows_the_path_at_its_speed_and_spins_b
 
 
 # checks: (5.11)
+@pytest.mark.slow
 def test_with_continuous_feedback_the_path_error_is_below_a_micrometre():
     result = diagrams.run("fault-tolerant-path", {"controller.period": 0.0, "settle_time": 8.0},
                           duration=10.0, progress=False)

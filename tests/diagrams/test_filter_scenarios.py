@@ -108,6 +108,7 @@ def test_a_filter_removes_the_bias_the_raw_loop_cannot():
     assert raw > 0.02  # the biased rates hold the raw loop off by more than 0.02 in Lambda
 
 
+@pytest.mark.slow
 def test_filter_vs_raw_short(tmp_path):
     r = diagrams.run("filter-vs-raw", {"duration": 13.0, "settle_time": 12.0,
                                        "flips_duration": 3.0}, out=str(tmp_path))

@@ -8,6 +8,7 @@ from cvdrake import diagrams
 from cvdrake.diagrams.simulation import SimulationError
 
 
+@pytest.mark.slow
 def test_fro_stabilization_recovers_from_179_94_deg_on_g_zero():
     r = diagrams.run("fro-stabilization")
     m = r.metrics
@@ -25,6 +26,7 @@ def test_fro_flips_track_the_flips():
     assert r.metrics["revolutions"] > 2.0
 
 
+@pytest.mark.slow
 def test_example_five_stops_where_its_differential_vanishes():
     with pytest.raises(SimulationError) as info:
         diagrams.run("fro-stabilization", {"fro.function": "5"})
@@ -33,6 +35,7 @@ def test_example_five_stops_where_its_differential_vanishes():
     assert "\n" not in err.reason and err.result.stop_time < 10.0
 
 
+@pytest.mark.slow
 def test_fro_noise_compares_the_laws_over_the_same_seeds():
     """Short version of `fro-noise` (2 seeds, 16 s): the same torque noise (both laws put
     the gain 6 on the rate), a larger steady attitude error for example 2, whose slow root

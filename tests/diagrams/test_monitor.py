@@ -296,6 +296,7 @@ def test_a_second_run_into_a_locked_directory_is_refused_at_once(tmp_path, capsy
     assert not out.exists()  # the lock goes with its holder, and the empty directory it made
 
 
+@pytest.mark.slow
 def test_two_concurrent_runs_into_one_directory_never_mix_their_files(tmp_path):
     exe = Path(sys.executable).parent / "cvdrake"
     if not exe.exists():

@@ -6,6 +6,7 @@ import math
 import sys
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -67,6 +68,7 @@ def _like(rng_value, default):
 
 @SETTINGS
 @given(configs, st.dictionaries(st.text(max_size=12), wild, max_size=4))
+@pytest.mark.slow
 def test_any_override_gives_a_config_or_a_config_error(defaults, overrides):
     try:
         config = resolve_config(defaults, overrides)
@@ -79,6 +81,7 @@ def test_any_override_gives_a_config_or_a_config_error(defaults, overrides):
 
 @SETTINGS
 @given(configs, st.data())
+@pytest.mark.slow
 def test_overrides_of_the_same_type_and_shape_are_applied_exactly(defaults, data):
     flat = flatten(defaults)
     keys = data.draw(st.lists(st.sampled_from(sorted(flat)), unique=True, min_size=1))

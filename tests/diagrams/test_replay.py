@@ -112,6 +112,7 @@ def _run(name, overrides, duration, out):
 
 @pytest.mark.parametrize("name,overrides,duration,vehicles,kinds,in_space", FAMILIES,
                          ids=[f[0] for f in FAMILIES])
+@pytest.mark.slow
 def test_every_scenario_family_writes_a_replay_with_its_frames(tmp_path, name, overrides,
                                                                duration, vehicles, kinds,
                                                                in_space):

@@ -16,6 +16,7 @@ pytestmark = pytest.mark.skipif(
            "CVDRAKE_CHROMIUM): the replay's browser check needs one")
 
 
+@pytest.mark.slow
 def test_the_demo_replay_opens_offline_and_shows_the_quadrotor(tmp_path):
     out = tmp_path / "demo"
     assert main(["run", "demo", "--out", str(out), "--no-plots"]) == 0
@@ -35,6 +36,7 @@ def test_the_demo_replay_opens_offline_and_shows_the_quadrotor(tmp_path):
     assert (tmp_path / "replay.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_the_check_sees_a_vehicle_that_is_not_drawn(tmp_path):
     """The negative control: with the vehicle's materials made fully transparent, hiding it
     changes nothing in its box, so a page that did not draw it would fail the check above."""

@@ -14,6 +14,7 @@ def test_scenarios_are_listed():
     assert {"demo", "free-body-flips", "rigid-body-tumble", "attitude-flips"} <= set(names)
 
 
+@pytest.mark.slow
 def test_tumble_run_writes_a_complete_result(tmp_path):
     out = tmp_path / "tumble"
     result = diagrams.run("rigid-body-tumble", {"initial.omega": [3.0, 9.0, 2.0]},

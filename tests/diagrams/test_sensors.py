@@ -47,6 +47,7 @@ def long_logs():
 
 
 @pytest.mark.parametrize("channel", list(TRUTH))
+@pytest.mark.slow
 def test_empirical_sigma_within_5_percent_and_bounds_respected(long_logs, channel):
     s = long_logs[channel]
     err = s.data - TRUTH[channel]

@@ -69,6 +69,7 @@ def test_noise_free_vehicle_blocks_convert_to_autodiff(name, compiled):
     ("tailsitter", {"free_stream": True}),
     ("satellite", {}),
 ])
+@pytest.mark.slow
 def test_compiled_core_agrees_with_python_along_a_driven_trajectory(name, kwargs):
     finals = []
     for compiled in (False, True):
@@ -157,6 +158,7 @@ def test_bad_vehicle_requests_are_refused():
         make_vehicle("underwater", free_stream=True)
 
 
+@pytest.mark.slow
 def test_sensors_scenario_matches_table_4_1_on_a_short_run():
     result = diagrams.run("sensors-table-4.1", duration=5.0, seed=4)
     m = result.metrics
