@@ -241,6 +241,9 @@ def _campaign(args) -> int:
     print(f"{campaign.name}: {s['runs']} runs of {campaign.scenario}, {s['executed']} run "
           f"now in {s['wall_time_s']:.1f} s {where}; "
           + ", ".join(f"{n} {k}" for k, n in sorted(s["statuses"].items())))
+    if s.get("feasible"):
+        yes, no = s["feasible"]["yes"], s["feasible"]["no"]
+        print(f"  feasible on the vehicle's actuators: {yes} of {yes + no} runs that say")
     width = max((len(k) for k in s["metrics"]), default=0)
     for key, stats in s["metrics"].items():
         print(f"  {key:<{width}}  median {stats['median']:.4g}  [q05 {stats['q05']:.4g}, "

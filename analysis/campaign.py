@@ -28,12 +28,14 @@ sampled values, e.g. an inertia that is not physical), "error" (anything else a 
 raised). Files (atomic, `summary.json` last):
 
     runs.csv       one row per run: index, seed, every varied value (a list as key[i]),
-                   status, reason, every metric (the same campaign gives the same file,
-                   whatever ran it)
+                   status, reason, `feasible` where the scenario says it (whether its
+                   actuators could do what the law asked), every metric (the same
+                   campaign gives the same file, whatever ran it)
     timings.csv    index, wall_time_s of each run
     campaign.json  the campaign (but its size), for --resume
     summary.json   the campaign, per metric count / mean / std / min / quantiles / max
-                   over the finished runs, success fraction, throughput, versions
+                   over the finished runs, success fraction, the runs feasible and not
+                   (`feasible`: yes, no; None where no run says), throughput, versions
     *.png          histograms of each metric, each metric against each varied value, and
                    for a rotation key the outcome against the rotation angle
 
@@ -470,17 +472,20 @@ def _rows_of_batch(campaign, scenario, plan, members, start) -> dict:
         return {}
 
     def verdict(i, run):
-        """(metrics, status, reason) of member i as the run alone ends; None: a sample that
-        failed in the kernel, which the run alone names."""
+        """(metrics, status, reason, feasible or None) of member i as the run alone ends;
+        None: a sample that failed in the kernel, which the run alone names."""
         stop = run.stop
         if stop is not None and (run.failed_at is None or stop.time < run.failed_at):
-            return {}, stop.status, stop.reason  # the monitor stops the run alone there
+            return {}, stop.status, stop.reason, None  # the monitor stops the run alone there
         if run.clean:
             config = members[i][3]
             try:
-                return judged(scenario, config, plan.measure(config, run.series))
+                raw = plan.measure(config, run.series)
             except SimulationError as err:  # the scenario's verdict on the run
-                return {}, err.status, err.reason
+                return {}, err.status, err.reason, None
+            feasible = None if plan.feasibility is None else \
+                plan.feasibility(run.series, raw).feasible
+            return (*judged(scenario, config, raw), feasible)
         return None
 
     done = plan.batch.run([seed for _, seed, _, _ in members], starts,
@@ -491,9 +496,11 @@ def _rows_of_batch(campaign, scenario, plan, members, start) -> dict:
     for (k, seed, overrides, _), judgement in zip(members, done):
         if judgement is None:
             continue
-        metrics, status, reason = judgement
+        metrics, status, reason, feasible = judgement
         row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
                "status": status, "reason": reason or "", "wall_time_s": each}
+        if feasible is not None:
+            row["feasible"] = bool(feasible)
         row.update({f"metric.{name}": value for name, value in metrics.items()})
         rows[k] = row
     return rows
@@ -519,22 +526,26 @@ def _single_row(campaign: Campaign, k: int, seed: int, overrides: dict) -> dict:
 
     row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides)}
     start = time.perf_counter()
-    metrics, status, reason = {}, "ok", ""
+    metrics, status, reason, feasible = {}, "ok", "", None
     try:
         with open(os.devnull, "w") as sink, contextlib.redirect_stderr(sink):
             result = diagrams.run(campaign.scenario, overrides, seed=seed,
                                   duration=campaign.duration, plots=False,
                                   progress=False, max_wall=_RUN_WALL_S)
         metrics, status, reason = result.metrics, result.status, result.reason or ""
+        feasible = result.feasible
     except SimulationError as err:
         status, reason = err.status, err.reason
         if getattr(err, "result", None) is not None:
             status, metrics = err.result.status, err.result.metrics
+            feasible = err.result.feasible
     except (ConfigError, ValueError) as err:  # the scenario refused the sampled values
         status, reason = "refused", first_line(err)
     except Exception as err:  # noqa: BLE001 - a run's own failure is its row, not the campaign's
         status, reason = "error", f"{type(err).__name__}: {first_line(err)}"
     row.update(status=status, reason=reason, wall_time_s=time.perf_counter() - start)
+    if feasible is not None:
+        row["feasible"] = bool(feasible)
     row.update({f"metric.{name}": value for name, value in metrics.items()})
     return row
 
@@ -655,9 +666,12 @@ def _summary(campaign, rows, wall, workers, executed) -> dict:
     statuses = {}
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    said = [r["feasible"] for r in rows if r.get("feasible") is not None]
+    feasible = {"yes": sum(said), "no": len(said) - sum(said)} if said else None
     return {"campaign": campaign.as_table(), "runs": len(rows), "statuses": statuses,
             "success_fraction": statuses.get("ok", 0) / len(rows) if rows else 0.0,
-            "metrics": metrics, "executed": executed, "wall_time_s": wall,
+            "feasible": feasible, "metrics": metrics, "executed": executed,
+            "wall_time_s": wall,
             "workers": workers,
             "runs_per_second": executed / wall if wall > 0 and executed else None,
             "versions": versions()}

@@ -82,13 +82,16 @@ class BatchRun:
 class BatchPlan:
     """A scenario's runs of one config as a batch (`Scenario.batched`; they may differ in
     the scenario's `batch_keys`, their start): the `batch`, the scenario's `bounds`, a
-    run's start from its config (`start(config)` -> the kernel's state) and its metrics
-    (`measure(config, series)` -> dict, the scenario's own)."""
+    run's start from its config (`start(config)` -> the kernel's state), its metrics
+    (`measure(config, series)` -> dict, the scenario's own) and, for a scenario whose runs
+    say it, whether its actuators could do what the law asked (`feasibility(series,
+    metrics)` -> `cvdrake.diagrams.metrics.Feasibility`, from what `measure` gave)."""
 
     batch: "KernelBatch"
     bounds: tuple
     start: Callable
     measure: Callable
+    feasibility: Callable | None = None
 
 
 def _parents(diagram, out=None) -> dict:

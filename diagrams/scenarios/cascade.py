@@ -294,9 +294,13 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
     return ScenarioOutput(diagram=build.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures,
                           engine=build.engine, engine_note=build.engine_note,
-                          feasibility=limit_feasibility(
-                              metrics["thrust_saturation_fraction"],
-                              "rotors" if "rotor_forces" in series else "actuators")), build
+                          feasibility=cascade_feasibility(series, metrics)), build
+
+
+def cascade_feasibility(series, metrics):
+    """The vehicle's actuators clip what they are sent: how often one sat at a limit."""
+    return limit_feasibility(metrics["thrust_saturation_fraction"],
+                             "rotors" if "rotor_forces" in series else "actuators")
 
 
 def _measured(config, build, series, recovery_metrics) -> dict:
@@ -334,7 +338,8 @@ def _batched(name, defaults, recovery_metrics):
         return BatchPlan(batch, cascade_bounds(build),
                          lambda run: batch.kernel.initial_state(cascade_start(run,
                                                                               build.heading)),
-                         lambda run, series: _measured(run, build, series, recovery_metrics))
+                         lambda run, series: _measured(run, build, series, recovery_metrics),
+                         cascade_feasibility)
 
     return plan
 

@@ -353,10 +353,10 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
                           tables={"derivation": table}, engine=engine, engine_note=note)
 
 
-def _batched(setup_of, measure):
+def _batched(setup_of, measure, feasibility=None):
     """The scenario's runs of one config but their `initial` table as a batch
     (`cvdrake.diagrams.batch.BatchPlan`): `setup_of(config)` -> _Setup, `measure(config,
-    setup, series)` -> its metrics."""
+    setup, series)` -> its metrics, `feasibility` the plan's."""
     def plan(config):
         from cvdrake.diagrams.batch import BatchPlan, KernelBatch
 
@@ -364,7 +364,7 @@ def _batched(setup_of, measure):
         loop, logs, _, _ = _build(config, setup.path, setup.controller, **setup.options)
         return BatchPlan(KernelBatch(loop.diagram, logs), _bounds(setup.path),
                          lambda run: loop.kernel_state(*setup.start(run)),
-                         lambda run, series: measure(run, setup, series))
+                         lambda run, series: measure(run, setup, series), feasibility)
 
     return plan
 
@@ -553,8 +553,13 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
                                               f"4.{figs[2]})")}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=engine,
-                          engine_note=note, feasibility=limit_feasibility(
-                              metrics["pwm_saturation_fraction"], "rotors"))
+                          engine_note=note,
+                          feasibility=_quadrotor_feasibility(series, metrics))
+
+
+def _quadrotor_feasibility(series, metrics):
+    """The quadrotor's pwm saturates: how often a rotor sat at a limit."""
+    return limit_feasibility(metrics["pwm_saturation_fraction"], "rotors")
 
 
 def _level_circle(config):
@@ -575,7 +580,8 @@ register(Scenario(
             "up under (4.23); sensor noise and noisy augmented states on request",
     defaults=_quadrotor_defaults(), simulate=_run_quadrotor, choices=_QUADROTOR_CHOICES,
     ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS, scene=_quadrotor_scene,
-    thesis="§4.6, Figures 4.3-4.11", batched=_batched(_quadrotor_setup, _quadrotor_metrics),
+    thesis="§4.6, Figures 4.3-4.11", batched=_batched(_quadrotor_setup, _quadrotor_metrics,
+                                                     _quadrotor_feasibility),
     batch_keys=("initial.position",)))
 
 

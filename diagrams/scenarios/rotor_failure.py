@@ -197,7 +197,8 @@ def _batched(config):
     batch = KernelBatch(loop.diagram, logs)
     return BatchPlan(batch, bounds, lambda run: batch.kernel.initial_state(_start(run)),
                      lambda run, series: _score(run, "rotor-failure-in-flight", quad, space,
-                                                loop, series).metrics)
+                                                loop, series).metrics,
+                     lambda series, metrics: _feasibility(series, quad))
 
 
 def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
@@ -249,14 +250,19 @@ def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
         "yaw_rate": _yaw_figure(f"{name}: the spin on three rotors", marks,
                                 steady_yaw_rate(quad, quad.body)),
     }
-    working = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
-    feasibility = limit_feasibility(saturation_fraction(
-        series["pwm"].data, quad.pwm_floor, quad.pwm_cap, working), "working rotors")
+    feasibility = _feasibility(series, quad)
     notes = {"recovery_time": f"never left the {config['recovery_radius']:g} m tube"} \
         if never_left else {}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=loop.engine,
                           engine_note=loop.engine_note, feasibility=feasibility, notes=notes)
+
+
+def _feasibility(series, quad):
+    """The working rotors' pwm saturates: how often one sat at a limit."""
+    working = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
+    return limit_feasibility(saturation_fraction(
+        series["pwm"].data, quad.pwm_floor, quad.pwm_cap, working), "working rotors")
 
 
 def _peak(series):

@@ -189,6 +189,21 @@ def test_a_run_that_fails_is_a_row_with_its_status_not_a_lost_campaign(tmp_path)
     assert spun and {r["index"] for r in failed} >= spun
     assert all("body rate" in r["reason"] for r in failed if r["index"] in spun)
     assert result.summary["success_fraction"] == sum(r["status"] == "ok" for r in rows) / 12
+    assert result.summary["feasible"] is None  # the satellite's attitude loop has no limits
+    assert not any("feasible" in r for r in rows)
+
+
+@pytest.mark.slow
+def test_the_runs_say_whether_their_actuators_could_fly_them(tmp_path):
+    """Chapter 5's ideal actuators: the transient from the printed start asks far beyond
+    the rotors, in runs.csv and in the summary's count."""
+    c = campaign_from_table({"name": "feasible", "scenario": "fault-tolerant-path",
+                             "runs": 2, "seed": 1, "duration": 2.0,
+                             "grid": {"speed": [0.3, 0.35]}})
+    result = run_campaign(c, out=str(tmp_path), workers=1, plots=False)
+    rows = read_table(str(tmp_path / "runs.csv"))
+    assert [r["feasible"] for r in rows] == [False, False]
+    assert result.summary["feasible"] == {"yes": 0, "no": 2}
 
 
 def _start_cluster(tmp_path, workers=2):
@@ -422,6 +437,9 @@ def test_a_batched_campaign_gives_the_rows_of_runs_alone():
     statuses = [r["status"] for r in batched]
     assert statuses[1] == statuses[3] == "diverged" and "ok" in statuses[0::2]
     assert "position error" in batched[1]["reason"]
+    # the rotors' saturation says a finished run is feasible, one the monitor stopped nothing
+    assert all(r["feasible"] is True for r in batched[0::2])
+    assert "feasible" not in batched[1] and "feasible" not in batched[3]
     assert len({r["metric.position_rms_error"] for r in batched[0::2]}) == 3
 
 
