@@ -42,11 +42,14 @@ from cvdrake.tfl import DynamicExtension
 from cvdrake.controllers.cv import EXTENSION
 from cvdrake.diagrams.fast import BLOCK, ENGINES, check_log_period, on_engine
 from cvdrake.diagrams.fast_cv import SampledCVLoop
+from cvdrake.diagrams.monitor import Bound, body_rate_bound
 from cvdrake.diagrams.sensors import add_vehicle_noise_sources
+from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, simulate
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import VehicleDiagram
 
-__all__ = ["CVLoop", "build_cv_loop", "hover_thrust", "MEASUREMENTS", "AUGMENTED",
+__all__ = ["CVLoop", "build_cv_loop", "fly_cv_loop", "cv_bounds", "hover_thrust",
+           "MEASUREMENTS", "AUGMENTED",
            "EXTENDED_STATE_NAMES", "TRANSFORMED_NAMES", "W_NAMES"]
 
 EXTENDED_STATE_NAMES = ["phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz",
@@ -242,3 +245,34 @@ def hover_thrust(body: RigidBodyParams, euler) -> float:
     """The thrust [N] that holds the altitude at the attitude `euler`: m g / (cos phi
     cos theta)."""
     return body.m * body.g / (np.cos(euler[0]) * np.cos(euler[1]))
+
+
+def cv_bounds(path: Path) -> tuple:
+    """The divergence bounds of a chapter-4 or -5 loop on its logged state: the distance to
+    `path` beyond 10 m, the speed beyond 20 m/s, the body rate."""
+    within = path.distance_check(10.0)
+    return (Bound("distance to the path", "m", 10.0,
+                  lambda x: np.array([within(point) for point in x[:, 12:15]])),
+            Bound("speed", "m/s", 20.0, lambda x: np.linalg.norm(x[:, 15:18], axis=1)),
+            body_rate_bound())
+
+
+def fly_cv_loop(config, path: Path, controller, x0, thrust, *, seed=0, progress=None,
+                label="", **options):
+    """Build (`build_cv_loop`, `options` its keywords) and simulate a chapter-4 or -5 loop
+    by a scenario's resolved `config` (its `duration`, `integrator`, `log_period`,
+    `engine`) from the rigid-body state `x0` (18) with the law's integrators at `thrust`
+    [N], within `cv_bounds`: (CVLoop, series, the engine that ran, why not the one asked
+    for or None); a run that stops says which engine ran (`err.engine`,
+    `err.engine_note`)."""
+    loop, logs = build_cv_loop(path, controller, engine=config["engine"],
+                               log_period=config["log_period"], **options)
+    try:
+        series = simulate(loop.diagram, logs, config["duration"],
+                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=label,
+                          progress=progress, bounds=cv_bounds(path))
+    except SimulationError as err:
+        err.engine, err.engine_note = loop.engine, loop.engine_note
+        raise
+    return loop, series, loop.engine, loop.engine_note

@@ -59,7 +59,7 @@ from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
            "on_engine",
-           "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
+           "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up", "note_line",
            "FINE_STEPS",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
            "sample_substeps", "motor_lags", "allocation_function",
@@ -123,7 +123,7 @@ _OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g", "heading", "speed",
                 "path_numbers")
 
 
-def _first_line(err) -> str:
+def note_line(err) -> str:
     """An error's first line for a one-line engine note."""
     return first_line(err, 160)
 
@@ -372,7 +372,7 @@ def fast_symbolic_form(part, system, **kwargs):
         return symbolic_form(system, **kwargs)
     except (TypeError, ValueError, RuntimeError) as err:
         raise FastEngineUnavailable(f"the {part} has no symbolic form for the fast engine "
-                                    f"({_first_line(err)})") from None
+                                    f"({note_line(err)})") from None
 
 
 # --- kernel glue: numba-compatible; the inner loop compiles it once for every structure
@@ -925,7 +925,7 @@ def law_function(controller):
     except (TypeError, ValueError, RuntimeError) as err:
         raise FastEngineUnavailable(
             f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "
-            f"for the fast engine ({_first_line(err)})") from None
+            f"for the fast engine ({note_line(err)})") from None
     shown = tuple(getattr(controller, "SHOWN_OUTPUTS", ()))
     entry = ("law", _first_outputs(law, ["torque", "lyapunov", *shown]), law.variables)
     return law, entry, shown, [len(law.outputs[n]) for n in shown]
@@ -954,7 +954,7 @@ def fused_outer_functions(outer, trajectory, outer_period, period):
         except (TypeError, ValueError, RuntimeError) as err:
             raise FastEngineUnavailable(
                 f"the {part} {type(system).__name__.split('_')[0]} has no symbolic "
-                f"form for the fast engine ({_first_line(err)})") from None
+                f"form for the fast engine ({note_line(err)})") from None
     update = forms["outer loop"]
     functions = [("outer_update", update.derivatives, update.variables)]
     trajectory_parameters = np.zeros(0)
@@ -1231,7 +1231,7 @@ class InnerLoopKernel(BlockKernel):
                                          _GLUE_SOURCES + batch_glue(self._inputs_of()),
                                          constants, specialise=False, structure=_STRUCTURE)
         except (OSError, RuntimeError, ValueError) as err:
-            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({note_line(err)})"
                                         ) from None
         self.fused = fused
         self._size = self._parameters_at + len(self.parameters)
@@ -1243,7 +1243,7 @@ class InnerLoopKernel(BlockKernel):
             self._warm_up(default)
         except NumbaError as err:
             raise FastEngineUnavailable(f"a kernel of the fast engine does not compile "
-                                        f"({_first_line(err)})") from None
+                                        f"({note_line(err)})") from None
         # everything it shows, in one port (one callback per instant; the Diagram around it
         # splits it into the named ports)
         self.layout = [("state", 18), ("thrust_torque", 4), ("torque", 3), ("lyapunov", 1)]
@@ -1635,7 +1635,7 @@ class FastOuterLoop(CompiledDiscreteSystem):
                 raise
             raise FastEngineUnavailable(
                 f"the outer loop {type(outer).__name__.split('_')[0]} has no symbolic form "
-                f"for the fast engine ({_first_line(err)})") from None
+                f"for the fast engine ({note_line(err)})") from None
         self.body = outer.body
         if not (np.isclose(self.period, 10 * IMU_PERIOD, rtol=1e-12)
                 and 0 < self.offset < 0.5 * IMU_PERIOD):

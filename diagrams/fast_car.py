@@ -51,7 +51,7 @@ from cvdrake.diagrams.fast import (
     FastEngineUnavailable,
     batch_glue,
     row_cuts,
-    _first_line,
+    note_line,
     export_observables,
     fast_symbolic_form,
     kernel_blow_up,
@@ -333,7 +333,7 @@ class CarLoopKernel(BlockKernel):
                               for e in np.atleast_1d(ekf.measurement(xs))])
             except (TypeError, ValueError, RuntimeError) as err:
                 raise FastEngineUnavailable(f"the EKF's measurement has no symbolic form "
-                                            f"({_first_line(err)})") from None
+                                            f"({note_line(err)})") from None
             functions.append(("ekf_h", np.concatenate([h, Jacobian(h, xs).ravel()]), list(xs)))
             pose = fast_symbolic_form("IPS marker", marker, parameters=True)
             functions.append(("marker", pose.outputs["pose"],
@@ -437,7 +437,7 @@ class CarLoopKernel(BlockKernel):
                 constants, law_imports, specialise=False, structure=("HAS_EKF",))
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
-            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({note_line(err)})"
                                         ) from None
         self._declare_block_kernel("fast car loop", default, noise_sizes,
                                    {"ips_noise"} if noise else set(), observed)

@@ -47,7 +47,7 @@ from cvdrake.diagrams.fast import (
     block_inputs,
     row_cuts,
     allocation_function,
-    _first_line,
+    note_line,
     export_observables,
     fast_symbolic_form,
     kernel_blow_up,
@@ -487,7 +487,7 @@ class CVLoopKernel(BlockKernel):
                                          batch_glue(noise_sizes), constants, law_imports)
             warm_up(self.kernels, self._warm_up_calls(default, noise_sizes))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
-            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({note_line(err)})"
                                         ) from None
         self._declare_block_kernel("fast C_V loop", default, noise_sizes, noise, observed)
         self.failed_index = first

@@ -15,7 +15,7 @@ from pydrake.symbolic import Expression, Variable
 
 from cvdrake.sampled import SOURCES
 from cvdrake.tfl import Reference
-from cvdrake.diagrams.fast import FastEngineUnavailable, _first_line
+from cvdrake.diagrams.fast import FastEngineUnavailable, note_line
 
 __all__ = ["law_kernel", "coordinate_kernel", "guard_constants", "kernel_guard",
            "guard_disagreement"]
@@ -63,7 +63,7 @@ def law_kernel(controller):
             refs.extend(e if isinstance(e, Expression) else Expression(e) for e in values)
         except (TypeError, ValueError, RuntimeError) as err:
             raise FastEngineUnavailable(f"the reference of the output {output.name!r} has no "
-                                        f"symbolic form ({_first_line(err)})") from None
+                                        f"symbolic form ({note_line(err)})") from None
     # the references' numbers: inputs of the formulas, after t (`tfl_command`'s numbers)
     functions = [("references", np.array(refs, dtype=object), [t, *numbers])]
     constants = {"M": len(tfl.relative_degree), "TOTAL": sum(tfl.relative_degree),

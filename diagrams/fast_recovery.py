@@ -48,7 +48,7 @@ from cvdrake.diagrams.fast import (
     BlockKernel,
     MAX_TURN_PER_STEP,
     FastEngineUnavailable,
-    _first_line,
+    note_line,
     export_observables,
     fast_symbolic_form,
     fused_outer_functions,
@@ -432,7 +432,7 @@ class FaultRecoveryKernel(BlockKernel):
                                          fast.batch_glue(_NOISE_SIZES), constants, law_imports)
             warm_up(self.kernels, self._warm_up_calls(default, _NOISE_SIZES))
         except (OSError, RuntimeError, ValueError, NumbaError) as err:
-            raise FastEngineUnavailable(f"no kernel for the fast engine ({_first_line(err)})"
+            raise FastEngineUnavailable(f"no kernel for the fast engine ({note_line(err)})"
                                         ) from None
         self._declare_block_kernel("fast recovery loop", default, _NOISE_SIZES, noise,
                                    total_observed)

@@ -8,6 +8,7 @@ All functions take plain arrays (one row per logged sample) and return arrays or
 * `tilt_degrees(R)`: angle [deg] of the body axis b3 = R e3 from the vertical e3;
 * `yaw_rates(R, Omega)`: the rate [rad/s] of the z-y-x yaw angle psi per sample;
 * `position_errors(chi, chi_d)`: chi - chi_d per sample [m];
+* `path_distances(chi, path)`: the distance [m] of each position to a path;
 * `at_limit(inputs, lower, upper, active=None)` and `saturation_fraction(...)`: which
   samples have an (active) actuator at one of its limits, and their share;
 * `Feasibility`, `demand_feasibility(demand, lower, upper, what, unit)` and
@@ -30,7 +31,7 @@ import numpy as np
 from cvdrake.so3 import log, rotation_to_euler
 
 __all__ = ["rotations", "attitude_errors", "orthogonality_errors", "euler_degrees", "tilt_degrees", "yaw_rates",
-           "position_errors",
+           "position_errors", "path_distances",
            "at_limit", "saturation_fraction", "Feasibility", "demand_feasibility",
            "limit_feasibility", "revolutions", "axis_flips", "settling_time",
            "estimation_metrics", "estimate_angles", "SATURATION_TOLERANCE"]
@@ -92,6 +93,11 @@ def position_errors(chi, chi_d) -> np.ndarray:
     if chi.shape != chi_d.shape or chi.ndim != 2 or chi.shape[1] != 3:
         raise ValueError(f"position logs must both be (N, 3), got {chi.shape} and {chi_d.shape}")
     return chi - chi_d
+
+
+def path_distances(chi, path) -> np.ndarray:
+    """Distance [m] of each position of `chi` (N, 3) to `path` (`cvdrake.paths.Path`)."""
+    return np.abs(path.distances(np.asarray(chi, dtype=float)))
 
 
 def at_limit(inputs, lower, upper, active=None, *, tolerance=SATURATION_TOLERANCE) -> np.ndarray:

@@ -54,6 +54,8 @@ from cvdrake.diagrams.metrics import orthogonality_errors
 
 __all__ = [
     "Bound",
+    "body_rate_bound",
+    "MAX_BODY_RATE",
     "BlowUp",
     "Stop",
     "RunMonitor",
@@ -100,6 +102,16 @@ class Bound:
         if not (isinstance(self.limit, (int, float)) and math.isfinite(self.limit)):
             raise ValueError(f"Bound {self.name!r}: limit must be a finite number, got "
                              f"{self.limit!r}")
+
+
+MAX_BODY_RATE = 1e3  # rad/s: beyond it a run has diverged
+
+
+def body_rate_bound() -> Bound:
+    """The divergence bound |Omega| <= MAX_BODY_RATE on the logged rigid-body state (the
+    channel "state", `RIGID_BODY_STATE_NAMES`)."""
+    return Bound("body rate", "rad/s", MAX_BODY_RATE,
+                 lambda x: np.linalg.norm(x[:, 9:12], axis=1))
 
 
 class BlowUp(ValueError):

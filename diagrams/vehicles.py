@@ -33,6 +33,7 @@ from pydrake.systems.primitives import Adder, Gain, MatrixGain, PassThrough
 
 from cvdrake.actuators import QuadrotorActuators
 from cvdrake.compiled import compile_system
+from cvdrake.params import QuadrotorParams
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.sensors import NoiseProfile
 from cvdrake.vehicles import AllocatorSystem, InputMapSystem, vehicle_spec
@@ -44,7 +45,7 @@ from cvdrake.diagrams.sensors import (
 
 __all__ = ["VehicleDiagram", "make_vehicle", "vehicle_params", "own_body", "body_table",
            "body_from_table", "body_follows_vehicle", "own_params", "own_params_tables",
-           "config_vehicle_params"]
+           "config_vehicle_params", "FAULT_TOLERANT_ROTORS", "fault_tolerant_quadrotor"]
 
 MIXERS = ("priority", "clip")
 
@@ -90,6 +91,31 @@ def own_params(name: str) -> dict:
         return {}
     return {f.name: getattr(params, f.name) for f in dataclasses.fields(params)
             if f.name != "body"}
+
+
+FAULT_TOLERANT_ROTORS = {**own_params("quadrotor"), "reversible": True,
+                         "motor_time_constant": 0.005}
+"""Chapter 5's rotors: the quadrotor's own numbers (`cvdrake.params.QuadrotorParams`: arm,
+drag ratio, pwm map, cap, motor speed per pwm) with reversible rotors and 5 ms motors,
+what the chapter-5 law asks of them (a scenario's `rotors` table)."""
+
+
+def fault_tolerant_quadrotor(config) -> QuadrotorParams:
+    """The quadrotor of a chapter-5 config: `rotors` (its own numbers), `mass` [kg] and
+    `drag` (`cvdrake.controllers.fault_tolerant.ft_body`); ConfigError naming the tables
+    where they do not make a quadrotor."""
+    import dataclasses
+
+    from cvdrake.controllers.fault_tolerant import ft_body
+    from cvdrake.diagrams.config import ConfigError
+
+    default = QuadrotorParams()
+    body = ft_body(default, **config["drag"])
+    try:
+        return dataclasses.replace(default, body=dataclasses.replace(body, m=config["mass"]),
+                                   **config["rotors"])
+    except ValueError as err:
+        raise ConfigError(f"config keys 'rotors', 'mass': {err}") from None
 
 
 def own_params_tables() -> dict:

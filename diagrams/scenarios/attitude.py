@@ -63,7 +63,7 @@ from cvdrake.diagrams.metrics import (
     rotations,
     settling_time,
 )
-from cvdrake.diagrams.monitor import Bound
+from cvdrake.diagrams.monitor import MAX_BODY_RATE, body_rate_bound
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
@@ -83,10 +83,9 @@ from cvdrake.diagrams.vehicles import (
     own_params_tables,
 )
 
-__all__ = ["attitude_metrics", "lambda_series", "det_D", "body_rate_bound",
-           "MAX_BODY_RATE", "SETTLED_LAMBDA", "CONVERGED_LAMBDA"]
+__all__ = ["attitude_metrics", "lambda_series", "det_D", "SETTLED_LAMBDA",
+           "CONVERGED_LAMBDA"]
 
-MAX_BODY_RATE = 1e3  # rad/s: beyond it a run has diverged
 SETTLED_LAMBDA = 0.01  # Lambda below which the attitude counts as settled
 CONVERGED_LAMBDA = 0.05  # largest final / steady-state Lambda of a converged run
 
@@ -123,13 +122,6 @@ def attitude_metrics(series, duration: float) -> dict:
         "steady_state_attitude_error": float(np.mean(tail)),
         "steady_state_attitude_error_max": float(np.max(tail)),
     }
-
-
-def body_rate_bound() -> Bound:
-    """The divergence bound |Omega| <= MAX_BODY_RATE on the logged rigid-body state (the
-    channel "state", `RIGID_BODY_STATE_NAMES`)."""
-    return Bound("body rate", "rad/s", MAX_BODY_RATE,
-                 lambda x: np.linalg.norm(x[:, 9:12], axis=1))
 
 
 def _defaults(*, duration, law="6.19", rotvec, reference):

@@ -65,10 +65,9 @@ from cvdrake.diagrams.metrics import (
     rotations,
     tilt_degrees,
 )
-from cvdrake.diagrams.monitor import Bound
+from cvdrake.diagrams.monitor import Bound, body_rate_bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
-from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.scene import (
     Scene,
     curve_of_path,

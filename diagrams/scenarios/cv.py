@@ -87,13 +87,11 @@ from cvdrake.plants import rigid_body_state
 from cvdrake.sampled import wrap
 from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.config import ConfigError
-from cvdrake.diagrams.cv import build_cv_loop, hover_thrust
+from cvdrake.diagrams.cv import build_cv_loop, cv_bounds, fly_cv_loop, hover_thrust
 from cvdrake.diagrams.fast import ENGINES
-from cvdrake.diagrams.metrics import limit_feasibility
-from cvdrake.diagrams.monitor import Bound
+from cvdrake.diagrams.metrics import limit_feasibility, path_distances
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
-from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.scene import (
     Scene,
     curve_of_path,
@@ -101,14 +99,9 @@ from cvdrake.diagrams.scene import (
     rigid_body_body,
     vehicle_kind,
 )
-from cvdrake.diagrams.simulation import (
-    SAMPLED_LOOP_INTEGRATOR,
-    IntegratorSettings,
-    SimulationError,
-    simulate,
-)
+from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, SimulationError
 
-__all__ = ["path_distances", "profile_metrics", "quadrotor_metrics", "input_rank"]
+__all__ = ["profile_metrics", "quadrotor_metrics", "input_rank"]
 
 _SETTLE_IN_SEGMENT = 3.0  # s: the speed metrics start this long into each segment
 _LIMITS = {"path_error_max": 0.1}
@@ -179,12 +172,6 @@ def _model(body, error):
     return body.scaled(error["mass_scale"], error["inertia_scale"])
 
 
-def path_distances(series, path):
-    """Distance [m] of the body to the path per logged sample."""
-    pos = series["state"].data[:, 12:15]
-    return np.abs(path.distances(pos))
-
-
 def profile_metrics(series, profile, settle_time, yaw):
     """The speed, stop and yaw metrics of the module doc."""
     tr = series["transformed"]
@@ -206,16 +193,6 @@ def profile_metrics(series, profile, settle_time, yaw):
     err = wrap(psi - ref, 2 * np.pi)
     m["yaw_error_rms"] = float(np.sqrt(np.mean(err[late] ** 2))) if late.any() else float("nan")
     return m
-
-
-def _bounds(path):
-    """The distance to `path` beyond 10 m, the speed beyond 20 m/s and the body rate bound,
-    on the logged state."""
-    within = path.distance_check(10.0)
-    return (Bound("distance to the path", "m", 10.0,
-                  lambda x: np.array([within(point) for point in x[:, 12:15]])),
-            Bound("speed", "m/s", 20.0, lambda x: np.linalg.norm(x[:, 15:18], axis=1)),
-            body_rate_bound())
 
 
 def _profiles_figure(title, profile, yaw):
@@ -257,27 +234,10 @@ def _error_figure(title, distances, settle_time):
 
 
 def _build(config, path, controller, **options):
-    """(CVLoop, Logs, the engine that runs, why not the one asked for or None): the loop on
-    `config["engine"]` (`build_cv_loop` falls back where the fast engine cannot run it)."""
-    options["log_period"] = config["log_period"]
-    loop, logs = build_cv_loop(path, controller, engine=config["engine"], **options)
-    return loop, logs, loop.engine, loop.engine_note
-
-
-def _fly(config, path, controller, x0, thrust, *, seed, progress, label, **options):
-    """Build (`_build`) and simulate a chapter-4 loop from the rigid-body state `x0` with
-    the law's integrators at `thrust`: (CVLoop, series, engine, engine note); a run that
-    stops says which engine ran."""
-    loop, logs, engine, note = _build(config, path, controller, **options)
-    try:
-        series = simulate(loop.diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=label,
-                          progress=progress, bounds=_bounds(path))
-    except SimulationError as err:
-        err.engine, err.engine_note = engine, note
-        raise
-    return loop, series, engine, note
+    """(CVLoop, Logs) of the loop on `config["engine"]` (`build_cv_loop` falls back where
+    the fast engine cannot run it)."""
+    return build_cv_loop(path, controller, engine=config["engine"],
+                         log_period=config["log_period"], **options)
 
 
 class _Setup(NamedTuple):
@@ -319,7 +279,7 @@ def _det_start(config, setup) -> float:
 
 
 def _spline_metrics(config, setup, series) -> dict:
-    distances = path_distances(series, setup.path)
+    distances = path_distances(series["state"].block("x", "y", "z"), setup.path)
     late = series["state"].t >= config["settle_time"]
     metrics = {"path_error_max": float(distances[late].max()) if late.any() else float("nan")}
     metrics.update(profile_metrics(series, _profile(config), config["settle_time"],
@@ -333,9 +293,9 @@ def _run_spline(config, *, seed=0, progress=None, name="cv-spline-profiles"):
     setup = _spline_setup(config)
     path, tfl = setup.path, setup.controller.tfl
     x0, thrust = setup.start(config)
-    loop, series, engine, note = _fly(config, path, setup.controller, x0, thrust, seed=seed,
+    loop, series, engine, note = fly_cv_loop(config, path, setup.controller, x0, thrust, seed=seed,
                                       progress=progress, label=name, **setup.options)
-    distances = path_distances(series, path)
+    distances = path_distances(series["state"].block("x", "y", "z"), path)
     metrics = _spline_metrics(config, setup, series)
     table = "\n".join([
         f"path: {path.name}",
@@ -361,8 +321,8 @@ def _batched(setup_of, measure, feasibility=None):
         from cvdrake.diagrams.batch import BatchPlan, KernelBatch
 
         setup = setup_of(config)
-        loop, logs, _, _ = _build(config, setup.path, setup.controller, **setup.options)
-        return BatchPlan(KernelBatch(loop.diagram, logs), _bounds(setup.path),
+        loop, logs = _build(config, setup.path, setup.controller, **setup.options)
+        return BatchPlan(KernelBatch(loop.diagram, logs), cv_bounds(setup.path),
                          lambda run: loop.kernel_state(*setup.start(run)),
                          lambda run, series: measure(run, setup, series), feasibility)
 
@@ -444,7 +404,7 @@ def quadrotor_metrics(series, path, vehicle, settle_time):
     """The metrics of `cv-quadrotor-circle` (module doc) and the distances per sample."""
     from cvdrake.diagrams.metrics import saturation_fraction
 
-    d = path_distances(series, path)
+    d = path_distances(series["state"].block("x", "y", "z"), path)
     t = series["state"].t
     late = t >= settle_time
     tr = series["transformed"]
@@ -541,7 +501,7 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
     setup = _quadrotor_setup(config)
     path, vehicle = setup.path, setup.options["vehicle"]
     x0, thrust = setup.start(config)
-    loop, series, engine, note = _fly(config, path, setup.controller, x0, thrust, seed=seed,
+    loop, series, engine, note = fly_cv_loop(config, path, setup.controller, x0, thrust, seed=seed,
                                       progress=progress, label=name, **setup.options)
     metrics, distances = quadrotor_metrics(series, path, vehicle, config["settle_time"])
     case, figs = _quadrotor_case(config)
@@ -650,17 +610,16 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
                                       f"({model.reachable}): the law's commands in the "
                                       "missing direction are not produced")
         try:
-            loop, series, engine, note = _fly(config, path, controller, x0, thrust, seed=seed,
-                                              progress=progress,
-                                              label=f"{name} ({vehicle_name})",
-                                              vehicle=vehicle)
+            loop, series, engine, note = fly_cv_loop(
+                config, path, controller, x0, thrust, seed=seed, progress=progress,
+                label=f"{name} ({vehicle_name})", vehicle=vehicle)
         except SimulationError as err:
             lines.append(f"{vehicle_name}: {err}{reach}")
             engines.append((vehicle_name, err.engine, err.engine_note))
             continue
         diagram = loop.diagram
         engines.append((vehicle_name, engine, note))
-        d = path_distances(series, path)
+        d = path_distances(series["state"].block("x", "y", "z"), path)
         late = series["state"].t >= config["settle_time"]
         port, lower, upper, active = vehicle.actuator_limits()
         yaw_rms = profile_metrics(series, profile, config["settle_time"], yaw)["yaw_error_rms"]
@@ -768,7 +727,7 @@ def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
     path = Path.level_circle(p["radius"], p["center"])
     metrics, distances = {}, {}
     for run, out in outputs.items():
-        d = path_distances(out.series, path)
+        d = path_distances(out.series["state"].block("x", "y", "z"), path)
         late = out.series["state"].t >= config["settle_time"]
         distances[run] = (out.series["state"].t, d)
         metrics[f"{run}_path_error_rms"] = float(np.sqrt(np.mean(d[late] ** 2)))

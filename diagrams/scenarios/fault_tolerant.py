@@ -22,15 +22,16 @@ default, a speed-controlled ESC) and diverges from 10 ms on (the project's quadr
 block start within centimetres of the path (`initial.position`).
 
 Keys: `path.domain` (of lambda; the run must stay inside it), `speed` [m/s], `initial`
-(`position` [m]; level, at rest, hover thrust; `spin`: "rest" or "steady", spinning at
-d m g / k_r already), `actuators`, `rotors` (the quadrotor's own numbers, `ROTORS_TABLE`:
-`l`, `d` [m] (also the law's input map), the pwm map, `pwm_cap`, `motor_speed_per_pwm`,
-`reversible`, `motor_time_constant` [s]; the rotor block's; kernel data, so another value
-compiles nothing), `mass` [kg] (the vehicle's and the controller's model's), `drag`
-(`k_t` [N s/m], `k_r` [N m s/rad]; `FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with
-`measurement=sensors`), `measurement` ("state" or "sensors", the rotors only),
-`controller` (`period` [s], 0: continuous; gains `k_transversal` (4), `k_tangential` (4,
-k1 = 0)), `settle_time` [s], `engine` (as chapter 4's: `cvdrake.diagrams.scenarios.cv`).
+(`position` [m]; level, at rest, hover thrust; `spin`: "rest" or "steady", spinning at d m
+g / k_r already), `actuators`, `rotors` (the quadrotor's own numbers,
+`cvdrake.diagrams.vehicles.FAULT_TOLERANT_ROTORS`: `l`, `d` [m] (also the law's input
+map), the pwm map, `pwm_cap`, `motor_speed_per_pwm`, `reversible`, `motor_time_constant`
+[s]; the rotor block's; kernel data, so another value compiles nothing), `mass` [kg] (the
+vehicle's and the controller's model's), `drag` (`k_t` [N s/m], `k_r` [N m s/rad];
+`FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with `measurement=sensors`),
+`measurement` ("state" or "sensors", the rotors only), `controller` (`period` [s], 0:
+continuous; gains `k_transversal` (4), `k_tangential` (4, k1 = 0)), `settle_time` [s],
+`engine` (as chapter 4's: `cvdrake.diagrams.scenarios.cv`).
 
 The logs carry the channel ``internal`` (mu1 = psi, mu2, the yaw rate psi'). Metrics
 (after `settle_time` unless said): `path_error_max` (m), `speed_error_rms` (m/s,
@@ -51,7 +52,6 @@ path or faster than 20 m/s, and ends as diverged when `path_error_max` exceeds 0
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import asdict
 
 import numpy as np
@@ -66,50 +66,29 @@ from cvdrake.controllers.fault_tolerant import (
     FT_TRANSFORMED_NAMES,
     FT_W_NAMES,
     fault_tolerant_path_following,
-    ft_body,
     ft_input_map,
     internal_states,
     steady_yaw_rate,
 )
-from cvdrake.params import QuadrotorParams
 from cvdrake.paths import Path
 from cvdrake.plants import rigid_body_state
 from cvdrake.scalar import cos, sin
 from cvdrake.diagrams.config import ConfigError
-from cvdrake.diagrams.cv import hover_thrust
+from cvdrake.diagrams.cv import fly_cv_loop, hover_thrust
 from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
-from cvdrake.diagrams.scenarios.cv import _fly, path_distances
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
-from cvdrake.diagrams.vehicles import own_params
+from cvdrake.diagrams.metrics import path_distances
+from cvdrake.diagrams.vehicles import FAULT_TOLERANT_ROTORS, fault_tolerant_quadrotor
 
-__all__ = ["internal_series", "working_rotor_forces", "ROTORS_TABLE", "config_quadrotor"]
+__all__ = ["internal_series", "working_rotor_forces"]
 
 _LIMITS = {"path_error_max": 0.1}
 # the fast engine's RK4 steps per 1 ms sample: the transient from 3 m off asks some 350 N
 # of the rotors, and one step per sample leaves 1e-7 rad against the reference, four 4e-10
 _SUBSTEPS = 4
-
-
-# the quadrotor's own numbers (`cvdrake.params.QuadrotorParams`: arm, drag ratio, pwm map,
-# cap, motor speed per pwm), with reversible rotors and 5 ms motors: what the chapter-5
-# law asks of them
-ROTORS_TABLE = {**own_params("quadrotor"), "reversible": True, "motor_time_constant": 0.005}
-
-
-def config_quadrotor(config) -> QuadrotorParams:
-    """The quadrotor of a chapter-5 config: `rotors` (its own numbers), `mass` [kg] and
-    `drag` (`ft_body`); ConfigError naming the table where they do not make a
-    quadrotor."""
-    default = QuadrotorParams()
-    body = ft_body(default, **config["drag"])
-    try:
-        return dataclasses.replace(default, body=dataclasses.replace(body, m=config["mass"]),
-                                   **config["rotors"])
-    except ValueError as err:
-        raise ConfigError(f"config keys 'rotors', 'mass': {err}") from None
 
 
 def _defaults():
@@ -121,7 +100,7 @@ def _defaults():
         "speed": 0.3,
         "initial": {"position": [0.0, 0.9, 0.0], "spin": "rest"},
         "actuators": "ideal",
-        "rotors": dict(ROTORS_TABLE),
+        "rotors": dict(FAULT_TOLERANT_ROTORS),
         "mass": 1.2,
         "drag": dict(FT_DRAG),
         "noise": {"profile": "none", "scale": 1.0},
@@ -184,7 +163,7 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
     from cvdrake.diagrams.vehicles import make_vehicle
 
     path = _path(config)
-    quad = config_quadrotor(config)
+    quad = fault_tolerant_quadrotor(config)
     body = quad.body
     rotors = config["actuators"] == "rotors"
     if config["measurement"] == "sensors" and not rotors:
@@ -208,7 +187,7 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
     spin = steady_yaw_rate(quad, body) if config["initial"]["spin"] == "steady" else 0.0
     x0 = rigid_body_state(Omega=[0.0, 0.0, spin],
                           chi=np.asarray(config["initial"]["position"], float))
-    loop, series, engine, note = _fly(config, path, controller, x0,
+    loop, series, engine, note = fly_cv_loop(config, path, controller, x0,
                                       hover_thrust(body, [0.0, 0.0]), seed=seed,
                                       progress=progress, label=name, **options)
     series["internal"] = internal_series(series, quad, body)
@@ -238,7 +217,7 @@ def _metrics(series, path, quad, body, config, rotors):
 
     t = series["state"].t
     late = t >= config["settle_time"]
-    d = path_distances(series, path)
+    d = path_distances(series["state"].block("x", "y", "z"), path)
     speed = series["transformed"]["eta2"]
     internal = series["internal"]
     rate, mu2 = internal["yaw_rate"], internal["mu2"]

@@ -30,10 +30,10 @@ from cvdrake.so3 import exp
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.vehicles import body_from_table, body_table
 from cvdrake.diagrams.metrics import axis_flips, orthogonality_errors
+from cvdrake.diagrams.monitor import MAX_BODY_RATE, body_rate_bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, inertia_box, rigid_body_body
-from cvdrake.diagrams.scenarios.attitude import MAX_BODY_RATE, body_rate_bound
 from cvdrake.diagrams.simulation import IntegratorSettings, simulate
 from cvdrake.diagrams.timeseries import Logs
 

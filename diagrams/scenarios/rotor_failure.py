@@ -16,32 +16,31 @@ reversible rotors and 5 ms motors (what the chapter-5 law needs of them), with t
 
 Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down), `speed`
 [m/s], `initial.position` [m] (level, at rest), `mass` [kg], `rotors` (the quadrotor's own
-numbers as chapter 5's, `ROTORS_TABLE`; `motor_time_constant` [s] > 0: the detector models
-the motors), `drag` (`k_t`, `k_r`), `failure.time` [s], `detector`
-(`threshold` [rad/s], `persistence` [samples], `latency` [s]), `noise` (`profile`,
-`scale`), `recovery_radius` [m], `engine` ("fast", the default, or "reference";
-`cvdrake.diagrams.fault_recovery`).
+numbers as chapter 5's, `cvdrake.diagrams.vehicles.FAULT_TOLERANT_ROTORS`;
+`motor_time_constant` [s] > 0: the detector models the motors), `drag` (`k_t`, `k_r`),
+`failure.time` [s], `detector` (`threshold` [rad/s], `persistence` [samples], `latency`
+[s]), `noise` (`profile`, `scale`), `recovery_radius` [m], `engine` ("fast", the default,
+or "reference"; `cvdrake.diagrams.fault_recovery`).
 
 Metrics: `detection_delay` (s, failure to declaration), `residual_max_before_failure`
-(rad/s, the detector's largest residual of any sample before it declared: the margin to
-a false alarm),
-`switch_delay` (s, failure to the chapter-5 law in command), `max_deviation_after_failure` (m, the largest distance to the
-path from the failure on), `altitude_loss` (m, the most the vehicle sinks below its
-height at the failure, from the failure on: the sag the cascade flew with before it is
-not counted), `recovery_time` (s, from the switch until the distance stays
-within `recovery_radius`, 0 if it never left: the run's note says so),
-`path_error_rms_after_recovery` (m, 5 s after the switch to the end),
+(rad/s, the detector's largest residual of any sample before it declared: the margin to a
+false alarm), `switch_delay` (s, failure to the chapter-5 law in command),
+`max_deviation_after_failure` (m, the largest distance to the path from the failure on),
+`altitude_loss` (m, the most the vehicle sinks below its height at the failure, from the
+failure on: the sag the cascade flew with before it is not counted), `recovery_time` (s,
+from the switch until the distance stays within `recovery_radius`, 0 if it never left: the
+run's note says so), `path_error_rms_after_recovery` (m, 5 s after the switch to the end),
 `speed_error_rms_after_recovery` (m/s, the chapter-5 law's speed along the path against
 `speed`, same window), `path_error_rms_before_failure` (m, the cascade's, the 2 s before
-the failure), `yaw_rate_max` (rad/s, |psi'| of the true state from the failure on), `yaw_rate_final` (the
-mean psi' over the last second), `rotor_force_max` (N, from the failure on),
-`opposite_rotor_force_min` (N, rotor 4's, 5 s after the switch on). The series gain the
-channels ``path_distance`` and ``yaw_rate``. A run ends as diverged where
-`max_deviation_after_failure` exceeds 0.5 m (the tube), `recovery_time` 5 s, or the vehicle
-is not back within `recovery_radius` by the end; it stops where the vehicle gets 2 m from
-the path, where a law meets its singularity, where the failure is never detected, where
-the detector declares a failure before it happens (a false alarm), or where the switch
-leaves less than 5 s of the run to measure the recovery.
+the failure), `yaw_rate_max` (rad/s, |psi'| of the true state from the failure on),
+`yaw_rate_final` (the mean psi' over the last second), `rotor_force_max` (N, from the
+failure on), `opposite_rotor_force_min` (N, rotor 4's, 5 s after the switch on). The
+series gain the channels ``path_distance`` and ``yaw_rate``. A run ends as diverged where
+`max_deviation_after_failure` exceeds 0.5 m (the tube), `recovery_time` 5 s, or the
+vehicle is not back within `recovery_radius` by the end; it stops where the vehicle gets 2
+m from the path, where a law meets its singularity, where the failure is never detected,
+where the detector declares a failure before it happens (a false alarm), or where the
+switch leaves less than 5 s of the run to measure the recovery.
 """
 
 from __future__ import annotations
@@ -65,6 +64,7 @@ from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop, sinusoid_
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.metrics import (
     limit_feasibility,
+    path_distances,
     rotations,
     saturation_fraction,
     settling_time,
@@ -73,8 +73,7 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
-from cvdrake.diagrams.scenarios.cv import path_distances
-from cvdrake.diagrams.scenarios.fault_tolerant import ROTORS_TABLE, config_quadrotor
+from cvdrake.diagrams.vehicles import FAULT_TOLERANT_ROTORS, fault_tolerant_quadrotor
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
@@ -98,7 +97,7 @@ def _defaults():
         "speed": 0.5,
         "initial": {"position": [0.0, 1.0, -3.0]},
         "mass": 1.2,
-        "rotors": dict(ROTORS_TABLE),
+        "rotors": dict(FAULT_TOLERANT_ROTORS),
         "drag": dict(FT_DRAG),
         "failure": {"time": 5.0},
         "detector": {"threshold": 30.0, "persistence": 2, "latency": 0.0},
@@ -154,7 +153,7 @@ def _built(config):
         raise ConfigError(f"config key 'failure.time': must lie in (0, duration - "
                           f"{_WINDOW + 1.0:g}] s so that the run shows the recovery, got "
                           f"{t_f:g} with duration {duration:g}")
-    quad = config_quadrotor(config)
+    quad = fault_tolerant_quadrotor(config)
     p = config["path"]
     path, space = _paths(config)
     loop, logs = build_fault_recovery_loop(
@@ -225,7 +224,8 @@ def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
     from cvdrake.diagrams.timeseries import Series
 
     state = series["state"]
-    series["path_distance"] = Series(state.t, path_distances(series, space)[:, None],
+    distances = path_distances(state.block("x", "y", "z"), space)
+    series["path_distance"] = Series(state.t, distances[:, None],
                                      ["distance"])
     series["yaw_rate"] = Series(state.t, yaw_rates(rotations(state), state.data[:, 9:12])
                                 [:, None], ["psi_dot"])

@@ -32,10 +32,10 @@ from cvdrake.so3 import rotation_to_euler
 from cvdrake.vehicles import vehicle_names, vehicle_spec
 from cvdrake.diagrams.metrics import (limit_feasibility, rotations, saturation_fraction,
                                       tilt_degrees)
+from cvdrake.diagrams.monitor import body_rate_bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
-from cvdrake.diagrams.scenarios.attitude import body_rate_bound
 from cvdrake.diagrams.sensors import SENSOR_COLUMNS, SENSOR_PERIODS
 from cvdrake.diagrams.simulation import IntegratorSettings, simulate
 from cvdrake.diagrams.timeseries import Logs

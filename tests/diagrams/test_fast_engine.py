@@ -652,14 +652,14 @@ def _recovery_runs(duration, failure_time, seed=0, **detector):
     path, Table 4.1 noise) on both engines: {engine: series, or the SimulationError}."""
     from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop
     from cvdrake.diagrams.scenarios import rotor_failure
-    from cvdrake.diagrams.scenarios.fault_tolerant import config_quadrotor
+    from cvdrake.diagrams.vehicles import fault_tolerant_quadrotor
     from cvdrake.diagrams.simulation import IntegratorSettings, simulate
     from cvdrake.plants import rigid_body_state
     from cvdrake.sensors import NoiseProfile
 
     config = rotor_failure._defaults()
     config["duration"] = duration
-    quad = config_quadrotor(config)
+    quad = fault_tolerant_quadrotor(config)
     path, space = rotor_failure._paths(config)
     x0 = rigid_body_state(chi=np.array(config["initial"]["position"], float))
     runs = {}
