@@ -7,7 +7,8 @@
     cvdrake analyze NAME [--out DIR] [--no-plots]
     cvdrake analyze --list
     cvdrake campaign NAME|FILE.toml [--out DIR] [--runs N] [--workers K | --scheduler ADDR]
-                     [--seed S] [--resume] [--batch N] [--keep-logs K,...] [--no-plots]
+                     [--seed S] [--resume] [--batch N] [--keep-logs K,...|worst:K]
+                     [--no-plots]
     cvdrake campaign --list
     cvdrake replay DIR [--open] [--port P] [--screenshot FILE.png] [--at S]
 
@@ -109,7 +110,9 @@ def _parser() -> argparse.ArgumentParser:
                           "about four tasks per worker, at most 50 runs, 1000 where the "
                           "scenario runs batches)")
     campaign.add_argument("--keep-logs", metavar="K,...", help="write the runs K,... (their "
-                          "indices) again on their own into DIR/runs/K: log, replay, figures")
+                          "indices; or worst:K[:METRIC], the K worst: not ok first, then the "
+                          "largest METRIC, default the scenario's first with a limit) again "
+                          "on their own into DIR/runs/K: log, replay, figures")
     campaign.add_argument("--no-plots", action="store_true", help="skip the figures")
     replay = sub.add_parser("replay", help="write a run's 3-D replay (replay.html) again from "
                             "its log.npz, show it in a browser, or take its picture")
@@ -203,15 +206,20 @@ def _analyze(args) -> int:
 
 
 def _indices(text):
-    """The run indices of --keep-logs K,...; ConfigError on anything but whole numbers."""
+    """The runs of --keep-logs: indices K,... or worst:K[:METRIC] (`WorstRuns`);
+    ConfigError on anything else."""
+    from cvdrake.analysis.campaign import WorstRuns
     from cvdrake.diagrams.config import ConfigError
 
     if text is None:
         return ()
+    if text.startswith("worst"):
+        return WorstRuns.parse(text)
     try:
         return tuple(int(k) for k in text.split(","))
     except ValueError:
-        raise ConfigError(f"--keep-logs takes run indices K,K,..., got {text!r}") from None
+        raise ConfigError(f"--keep-logs takes run indices K,K,... or worst:K[:METRIC], got "
+                          f"{text!r}") from None
 
 
 def _campaign(args) -> int:

@@ -64,7 +64,7 @@ import numpy as np
 
 __all__ = ["Campaign", "CampaignResult", "campaign_from_table", "sample_run",
            "check_values", "run_campaign", "read_table", "map_tasks", "DISTRIBUTIONS",
-           "PILOT_RUNS", "DAY_S"]
+           "PILOT_RUNS", "DAY_S", "WorstRuns"]
 
 DISTRIBUTIONS = ("uniform", "normal", "log-uniform", "choice", "rotation", "direction",
                  "ball")
@@ -756,7 +756,8 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
     (`_batched_rows`: the same rows, faster), else every run on its own; `keep_logs`: the
     indices of runs whose own output directory (`cvdrake.diagrams.run`'s: log.npz,
     replay.html, figures) to write into `out`/runs/<index> once the table is done (each
-    run again on its own, the same run as its row's)."""
+    run again on its own, the same run as its row's), or `WorstRuns` (the worst k of the
+    table, chosen when it is done)."""
     from cvdrake.diagrams.results import output_directory, write_json, write_text
     from cvdrake.diagrams.runner import resolved_config
 
@@ -841,6 +842,10 @@ def run_campaign(campaign: Campaign, *, out: str | None = None, workers: int | N
             result = CampaignResult(campaign, ordered, summary, out)
             if plots:
                 summary["figures"] = _write_figures(result, out)
+            if isinstance(keep_logs, WorstRuns):
+                from cvdrake.diagrams.scenarios import get_scenario
+
+                keep_logs = keep_logs.chosen(ordered, get_scenario(campaign.scenario))
             if keep_logs:
                 summary["kept_runs"] = _write_kept_runs(campaign, keep_logs, out, plots)
             write_json(os.path.join(out, "summary.json"), summary)
@@ -902,9 +907,70 @@ def _remove_previous(out: str):
     shutil.rmtree(os.path.join(out, _KEPT_DIR), ignore_errors=True)
 
 
-def _kept_runs(campaign: Campaign, keep_logs, out) -> list:
+@dataclass(frozen=True)
+class WorstRuns:
+    """`keep_logs` as the `count` worst runs of a campaign, chosen once its table is done:
+    those that did not end ok first (an error, stopped, diverged, unsettled; a refused run
+    has nothing to keep), then within each status the largest `metric` (default: the
+    scenario's first metric with a limit, `Scenario.metric_limits`), then the lower
+    index. `parse("worst:K[:METRIC]")` reads the command line's form."""
+
+    count: int
+    metric: str | None = None
+
+    _ORDER = ("error", "stopped", "diverged", "unsettled", "ok")
+
+    @classmethod
+    def parse(cls, text: str) -> "WorstRuns":
+        parts = text.split(":")
+        if len(parts) not in (2, 3) or parts[0] != "worst" or not parts[1].isdigit() \
+                or int(parts[1]) < 1 or (len(parts) == 3 and not parts[2]):
+            raise _error(f"--keep-logs takes run indices K,K,... or worst:K[:METRIC] (K >= 1), "
+                         f"got {text!r}")
+        return cls(int(parts[1]), parts[2] if len(parts) == 3 else None)
+
+    def checked(self, scenario) -> "WorstRuns":
+        """This spec with its metric resolved for `scenario` (ConfigError for a count
+        below 1, a metric the scenario does not report, or none to default to)."""
+        from cvdrake.diagrams.glossary import metric_doc
+
+        if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)) \
+                or self.count < 1:
+            raise _error(f"campaign: keep_logs keeps the worst K >= 1 runs, got {self.count!r}")
+        metric = self.metric or next(iter(scenario.metric_limits), None)
+        if metric is None:
+            raise _error(f"campaign: keep_logs worst:{self.count} needs a metric "
+                         f"(worst:{self.count}:METRIC): {scenario.name} has none with a limit")
+        try:
+            metric_doc(metric, scenario.name)
+        except KeyError:
+            raise _error(f"campaign: keep_logs ranks by {metric!r}, which {scenario.name} "
+                         "does not report") from None
+        return WorstRuns(int(self.count), metric)
+
+    def chosen(self, rows, scenario) -> list:
+        """The indices of the worst `count` of the table's `rows`, in index order."""
+        spec = self.checked(scenario)
+
+        def badness(row):
+            value = _as_float(row.get(f"metric.{spec.metric}"))
+            return (self._ORDER.index(row["status"]),
+                    -value if math.isfinite(value) else math.inf, row["index"])
+
+        ranked = sorted((r for r in rows if r["status"] in self._ORDER), key=badness)
+        return sorted(r["index"] for r in ranked[:spec.count])
+
+
+def _kept_runs(campaign: Campaign, keep_logs, out):
     """The run indices of `keep_logs`, checked (ConfigError: not whole numbers in the
-    campaign's range, or no output directory to write them into)."""
+    campaign's range, or no output directory to write them into), or its `WorstRuns`
+    checked for the scenario."""
+    if isinstance(keep_logs, WorstRuns):
+        from cvdrake.diagrams.scenarios import get_scenario
+
+        if out is None:
+            raise _error("campaign: keep_logs needs an output directory")
+        return keep_logs.checked(get_scenario(campaign.scenario))
     keep = list(keep_logs or ())
     if keep and out is None:
         raise _error("campaign: keep_logs needs an output directory")

@@ -53,6 +53,10 @@ def test_config_file_and_set_combine(tmp_path, capsys):
     (["run", "free-body-flips", "--set", "plant=fast"], "not one of"),
     (["run", "attitude-flips", "--set", "attitude.law=6.23"], "singular configuration"),
     (["run", "attitude-flips", "--set", "attitude.law=7.1"], "not one of"),
+    (["campaign", "demo-seeds", "--out", "/tmp/never", "--keep-logs", "worst:x"],
+     "--keep-logs takes run indices K,K,... or worst:K[:METRIC]"),
+    (["campaign", "demo-seeds", "--out", "/tmp/never", "--keep-logs", "worst:2:lap_time"],
+     "keep_logs ranks by 'lap_time'"),
 ])
 def test_bad_input_gives_one_line_and_exit_2(argv, fragment, capsys):
     assert main(argv) == 2

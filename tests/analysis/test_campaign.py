@@ -13,7 +13,13 @@ import time
 import numpy as np
 import pytest
 
-from cvdrake.analysis.campaign import campaign_from_table, read_table, run_campaign, sample_run
+from cvdrake.analysis.campaign import (
+    WorstRuns,
+    campaign_from_table,
+    read_table,
+    run_campaign,
+    sample_run,
+)
 from cvdrake.diagrams.config import ConfigError
 
 
@@ -204,6 +210,49 @@ def test_the_runs_say_whether_their_actuators_could_fly_them(tmp_path):
     rows = read_table(str(tmp_path / "runs.csv"))
     assert [r["feasible"] for r in rows] == [False, False]
     assert result.summary["feasible"] == {"yes": 0, "no": 2}
+
+
+@pytest.mark.slow
+def test_the_worst_runs_are_kept_failed_ones_first_then_the_largest_metric(tmp_path):
+    """keep_logs=WorstRuns(k): the diverged runs (every odd one spins beyond the body-rate
+    bound) before the unsettled and the ok ones, those by the largest final attitude error
+    (the scenario's metric with a limit), then by index."""
+    c = _small(runs=6, grid={"initial.omega": [[0.0, 0.0, 0.0], [900.0, 900.0, 0.0]]})
+    result = run_campaign(c, out=str(tmp_path), workers=1, plots=False,
+                          keep_logs=WorstRuns(1))
+    statuses = [r["status"] for r in result.rows]
+    assert statuses[1::2] == ["diverged"] * 3 and "diverged" not in statuses[0::2]
+    assert result.summary["kept_runs"] == ["runs/1"]  # no metrics: the lowest index first
+    rest = sorted(result.rows[0::2], key=lambda r: (r["status"] == "ok",
+                                                     -r["metric.final_attitude_error"]))
+    again = run_campaign(c, out=str(tmp_path / "again"), workers=1, plots=False,
+                         keep_logs=WorstRuns(4, "final_attitude_error"))
+    assert again.summary["kept_runs"] == [f"runs/{k}" for k in sorted([1, 3, 5,
+                                                                         rest[0]["index"]])]
+
+
+@pytest.mark.parametrize("text, spec", [("worst:3", WorstRuns(3)),
+                                        ("worst:2:max_torque", WorstRuns(2, "max_torque"))])
+def test_the_worst_runs_read_from_the_command_line(text, spec):
+    assert WorstRuns.parse(text) == spec
+
+
+@pytest.mark.parametrize("text", ["worst", "worst:0", "worst:x", "worst:2:", "worse:2"])
+def test_a_bad_worst_runs_spec_is_one_line(text):
+    with pytest.raises(ConfigError, match="--keep-logs takes run indices") as err:
+        WorstRuns.parse(text)
+    assert "\n" not in str(err.value)
+
+
+def test_the_worst_runs_rank_by_a_metric_the_scenario_reports():
+    from cvdrake.diagrams.scenarios import get_scenario
+
+    scenario = get_scenario("attitude-stabilization")
+    assert WorstRuns(2).checked(scenario).metric == "final_attitude_error"
+    with pytest.raises(ConfigError, match="'lap_time', which attitude-stabilization does not"):
+        WorstRuns(2, "lap_time").checked(scenario)
+    with pytest.raises(ConfigError, match="needs an output directory"):
+        run_campaign(_small(runs=2), keep_logs=WorstRuns(1))
 
 
 def _start_cluster(tmp_path, workers=2):
