@@ -389,7 +389,7 @@ def test_the_campaign_command_lists_refuses_in_one_line_and_runs(tmp_path, capsy
     assert "batch (runs per task) must be a whole number >= 1, got 0" in \
         capsys.readouterr().err
     assert main(["campaign", "attitude-gain-sweep", "--keep-logs", "1,x"]) == 2
-    assert "--keep-logs takes run indices K,K,..., got '1,x'" in capsys.readouterr().err
+    assert "--keep-logs takes run indices K,K,... or worst:K[:METRIC], got '1,x'" in capsys.readouterr().err
     assert main(["campaign", "attitude-gain-sweep", "--runs", "4", "--workers", "1",
                  "--batch", "3", "--keep-logs", "1", "--out", str(tmp_path),
                  "--no-plots"]) == 0
