@@ -39,17 +39,17 @@ from cvdrake.diagrams.scenario import (
     register,
     registered,
 )
-from cvdrake.diagrams.scenarios.attitude import (
-    _CHOICES,
-    _RANGES,
+from cvdrake.diagrams.attitude_runs import (
+    ATTITUDE_CHOICES,
+    ATTITUDE_RANGES,
     CONVERGED_LAMBDA,
-    _attitude_figure,
-    _euler_figure,
-    _scene,
+    attitude_figure,
     attitude_metrics,
+    attitude_scene,
+    euler_figure,
+    fly_attitude_loop,
     lambda_series,
 )
-from cvdrake.diagrams.scenarios.attitude import _run as _run_attitude_loop
 from cvdrake.diagrams.vehicles import body_follows_vehicle
 
 
@@ -71,14 +71,14 @@ def _run(config, *, seed=0, progress=None, name=""):
     def log_g(builder, logs, law_port, period):
         logs.add(builder, "g", law_port("f"), ["g1", "g2", "g3"], period)
 
-    built, series = _run_attitude_loop(config, label=name, seed=seed, progress=progress,
+    built, series = fly_attitude_loop(config, label=name, seed=seed, progress=progress,
                                        make_law=make_law, extra_logs=log_g)
     t = series["state"].t
     metrics = {**attitude_metrics(series, config["duration"]),
                "g_final": float(np.linalg.norm(series["g"].data[-1])),
                **estimation_metrics(series, t >= 0.8 * t[-1])}
-    figures = {"attitude_error": _attitude_figure(f"{name}: attitude and rate errors"),
-               "euler_torques": _euler_figure(f"{name}: Euler angles and torques")}
+    figures = {"attitude_error": attitude_figure(f"{name}: attitude and rate errors"),
+               "euler_torques": euler_figure(f"{name}: Euler angles and torques")}
     return ScenarioOutput(diagram=built.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=built.engine,
                           engine_note=built.engine_note)
@@ -88,9 +88,9 @@ def _register(name, summary, base, function, thesis):
     def run(config, *, seed=0, progress=None):
         return _run(config, seed=seed, progress=progress, name=name)
 
-    choices = {k: v for k, v in _CHOICES.items() if not k.startswith("attitude.")}
+    choices = {k: v for k, v in ATTITUDE_CHOICES.items() if not k.startswith("attitude.")}
     choices["fro.function"] = list(FRO_EXAMPLES)
-    ranges = {k: v for k, v in _RANGES.items() if not k.startswith("attitude.")}
+    ranges = {k: v for k, v in ATTITUDE_RANGES.items() if not k.startswith("attitude.")}
     ranges.update({"fro.K": (1e-6, 1e4), "fro.a": (-1e3, 1e3), "fro.rate_hz": (1.0, 1e5)})
     register(Scenario(name=name, summary=summary, defaults=_defaults(base, function),
                       simulate=run, choices=choices, ranges=ranges,
@@ -98,7 +98,7 @@ def _register(name, summary, base, function, thesis):
                       metric_limits={"final_attitude_error" if base == "attitude-stabilization"
                                      else "steady_state_attitude_error_max":
                                      CONVERGED_LAMBDA},
-                      dependent_defaults=body_follows_vehicle, scene=_scene,
+                      dependent_defaults=body_follows_vehicle, scene=attitude_scene,
                       thesis=thesis))
 
 
@@ -146,7 +146,7 @@ def _simulate_noise(config, *, seed=0, progress=None):
             if law == "fro":
                 out = _run(cfg, seed=seed + k, progress=progress, name=label)
             else:
-                built, run_series = _run_attitude_loop(cfg, label=label, seed=seed + k,
+                built, run_series = fly_attitude_loop(cfg, label=label, seed=seed + k,
                                                        progress=progress)
                 out = ScenarioOutput(diagram=built.diagram, series=run_series,
                                      metrics=attitude_metrics(run_series, cfg["duration"]),

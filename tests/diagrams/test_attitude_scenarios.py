@@ -39,7 +39,7 @@ def test_local_controller_converges_from_lambda_1_6_and_flips():
     assert r.metrics["initial_attitude_error"] == pytest.approx(1.6, abs=0.01)
     assert r.metrics["final_attitude_error"] < 1e-3
     r = diagrams.run("local-flips", {"reference.rate": 4.0}, duration=12.0)
-    from cvdrake.diagrams.scenarios.attitude import lambda_series
+    from cvdrake.diagrams.attitude_runs import lambda_series
 
     assert np.max(lambda_series(r.series)) < 2.0  # inside the local controller's domain
     assert r.metrics["revolutions"] >= 6 and r.metrics["final_attitude_error"] < 1e-3
