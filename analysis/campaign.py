@@ -492,18 +492,19 @@ def _rows_of_batch(campaign, scenario, plan, members, start) -> dict:
                           float(members[0][3]["duration"]), bounds=plan.bounds, threads=1,
                           reduce=verdict)
     each = (time.perf_counter() - start) / len(members)
-    rows = {}
-    for (k, seed, overrides, _), judgement in zip(members, done):
-        if judgement is None:
-            continue
-        metrics, status, reason, feasible = judgement
-        row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
-               "status": status, "reason": reason or "", "wall_time_s": each}
-        if feasible is not None:
-            row["feasible"] = bool(feasible)
-        row.update({f"metric.{name}": value for name, value in metrics.items()})
-        rows[k] = row
-    return rows
+    return {k: _row(campaign, k, seed, overrides, *judgement, each)
+            for (k, seed, overrides, _), judgement in zip(members, done)
+            if judgement is not None}
+
+
+def _row(campaign, k, seed, overrides, metrics, status, reason, feasible, wall) -> dict:
+    """A run's row, its columns in the order runs.csv writes them (batched or alone)."""
+    row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides),
+           "status": status, "reason": reason or "", "wall_time_s": wall}
+    if feasible is not None:
+        row["feasible"] = bool(feasible)
+    row.update({f"metric.{name}": value for name, value in metrics.items()})
+    return row
 
 
 def _without(config: dict, keys) -> str:
@@ -524,7 +525,6 @@ def _single_row(campaign: Campaign, k: int, seed: int, overrides: dict) -> dict:
     from cvdrake.diagrams.config import ConfigError, first_line
     from cvdrake.diagrams.simulation import SimulationError
 
-    row = {"index": k, "seed": seed, **_varied_columns(campaign, overrides)}
     start = time.perf_counter()
     metrics, status, reason, feasible = {}, "ok", "", None
     try:
@@ -543,11 +543,8 @@ def _single_row(campaign: Campaign, k: int, seed: int, overrides: dict) -> dict:
         status, reason = "refused", first_line(err)
     except Exception as err:  # noqa: BLE001 - a run's own failure is its row, not the campaign's
         status, reason = "error", f"{type(err).__name__}: {first_line(err)}"
-    row.update(status=status, reason=reason, wall_time_s=time.perf_counter() - start)
-    if feasible is not None:
-        row["feasible"] = bool(feasible)
-    row.update({f"metric.{name}": value for name, value in metrics.items()})
-    return row
+    return _row(campaign, k, seed, overrides, metrics, status, reason, feasible,
+                time.perf_counter() - start)
 
 
 @dataclass

@@ -45,7 +45,8 @@ from cvdrake.diagrams.sensors import (
 
 __all__ = ["VehicleDiagram", "make_vehicle", "vehicle_params", "own_body", "body_table",
            "body_from_table", "body_follows_vehicle", "own_params", "own_params_tables",
-           "config_vehicle_params", "FAULT_TOLERANT_ROTORS", "fault_tolerant_quadrotor"]
+           "config_vehicle_params", "FAULT_TOLERANT_ROTORS", "fault_tolerant_quadrotor",
+           "working_rotor_saturation"]
 
 MIXERS = ("priority", "clip")
 
@@ -116,6 +117,16 @@ def fault_tolerant_quadrotor(config) -> QuadrotorParams:
                                    **config["rotors"])
     except ValueError as err:
         raise ConfigError(f"config keys 'rotors', 'mass': {err}") from None
+
+
+def working_rotor_saturation(pwm, quad: QuadrotorParams) -> float:
+    """Share (0..1) of the samples of a chapter-5 quadrotor's pwm log (N, 4) with a working
+    rotor (not `cvdrake.controllers.fault_tolerant.FAILED_ROTOR`) at its pwm floor or cap."""
+    from cvdrake.controllers.fault_tolerant import FAILED_ROTOR
+    from cvdrake.diagrams.metrics import saturation_fraction
+
+    working = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
+    return saturation_fraction(pwm, quad.pwm_floor, quad.pwm_cap, working)
 
 
 def own_params_tables() -> dict:
@@ -325,15 +336,11 @@ class VehicleDiagram(Diagram):
         None without motor dynamics."""
         if self.motors is None or not self.motors.dynamic:
             return None
-        core_ctx = self._core.CreateDefaultContext()
+        core_ctx = self._core.CreateDefaultContext()  # finite but for the marked speeds
         self._core.GetMutableSubsystemContext(self.motors, core_ctx).SetContinuousState(
-            np.arange(1.0, 5.0))
-        marked = core_ctx.get_continuous_state_vector().CopyToVector()
-        self._core.GetMutableSubsystemContext(self.motors, core_ctx).SetContinuousState(
-            np.arange(2.0, 6.0))
-        changed = np.flatnonzero(core_ctx.get_continuous_state_vector().CopyToVector()
-                                 != marked)
-        return int(changed[0])
+            np.full(4, np.nan))
+        return int(np.flatnonzero(np.isnan(
+            core_ctx.get_continuous_state_vector().CopyToVector()))[0])
 
     def core_state(self, x0, thrust_torque=None):
         """The continuous state of the core for the rigid-body state `x0` (18) with the

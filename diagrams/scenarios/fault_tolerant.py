@@ -81,7 +81,11 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.metrics import path_distances
-from cvdrake.diagrams.vehicles import FAULT_TOLERANT_ROTORS, fault_tolerant_quadrotor
+from cvdrake.diagrams.vehicles import (
+    FAULT_TOLERANT_ROTORS,
+    fault_tolerant_quadrotor,
+    working_rotor_saturation,
+)
 
 __all__ = ["internal_series", "working_rotor_forces"]
 
@@ -213,8 +217,6 @@ def _feasibility(series, quad, metrics):
 
 
 def _metrics(series, path, quad, body, config, rotors):
-    from cvdrake.diagrams.metrics import saturation_fraction
-
     t = series["state"].t
     late = t >= config["settle_time"]
     d = path_distances(series["state"].block("x", "y", "z"), path)
@@ -226,9 +228,8 @@ def _metrics(series, path, quad, body, config, rotors):
     opposite = OPPOSITE_FAILED - 1
     if rotors:
         forces = series["rotor_forces"].data
-        active = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
-        saturation = {"rotor_saturation_fraction": saturation_fraction(
-            series["pwm"].data, np.full(4, quad.pwm_floor), np.full(4, quad.pwm_cap), active)}
+        saturation = {"rotor_saturation_fraction": working_rotor_saturation(
+            series["pwm"].data, quad)}
     else:
         working = [i for i in range(4) if i != FAILED_ROTOR - 1]
         forces = np.zeros((len(t), 4))

@@ -66,14 +66,17 @@ from cvdrake.diagrams.metrics import (
     limit_feasibility,
     path_distances,
     rotations,
-    saturation_fraction,
     settling_time,
     yaw_rates,
 )
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
-from cvdrake.diagrams.vehicles import FAULT_TOLERANT_ROTORS, fault_tolerant_quadrotor
+from cvdrake.diagrams.vehicles import (
+    FAULT_TOLERANT_ROTORS,
+    fault_tolerant_quadrotor,
+    working_rotor_saturation,
+)
 from cvdrake.diagrams.simulation import (
     SAMPLED_LOOP_INTEGRATOR,
     IntegratorSettings,
@@ -260,9 +263,8 @@ def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
 
 def _feasibility(series, quad):
     """The working rotors' pwm saturates: how often one sat at a limit."""
-    working = np.array([i != FAILED_ROTOR - 1 for i in range(4)])
-    return limit_feasibility(saturation_fraction(
-        series["pwm"].data, quad.pwm_floor, quad.pwm_cap, working), "working rotors")
+    return limit_feasibility(working_rotor_saturation(series["pwm"].data, quad),
+                             "working rotors")
 
 
 def _peak(series):
