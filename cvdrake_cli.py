@@ -256,7 +256,7 @@ def _campaign(args) -> int:
     for key, stats in s["metrics"].items():
         print(f"  {key:<{width}}  median {stats['median']:.4g}  [q05 {stats['q05']:.4g}, "
               f"q95 {stats['q95']:.4g}]  max {stats['max']:.4g}"
-              f"{_unit(key, campaign.scenario)}")
+              f"{_unit(key)}")
     if args.out:
         print(f"results in {args.out}/ (runs.csv, summary.json"
               + "".join(f", {f}" for f in s.get("figures", [])) + ")")
@@ -296,7 +296,7 @@ def _run(args) -> int:
     width = max((len(k) for k in result.metrics), default=0)
     for key, value in result.metrics.items():
         note = result.notes.get(key)
-        print(f"  {key:<{width}} = {value:.6g}{_unit(key, result.scenario)}"
+        print(f"  {key:<{width}} = {value:.6g}{_unit(key)}"
               + (f" ({note})" if note else ""))
     if result.feasible is not None:
         print(f"  feasible: {'yes' if result.feasible else 'no'} ({result.feasibility})")
@@ -310,12 +310,12 @@ def _run(args) -> int:
     return 0
 
 
-def _unit(metric: str, scenario: str) -> str:
+def _unit(metric: str) -> str:
     """" <unit>" of a metric as the glossary gives it ("" where it has none or no unit)."""
     from cvdrake.diagrams.glossary import metric_doc
 
     try:
-        unit = metric_doc(metric, scenario)[0]
+        unit = metric_doc(metric)[0]
     except KeyError:
         return ""
     return f" {unit}" if unit else ""

@@ -939,7 +939,7 @@ class WorstRuns:
             raise _error(f"campaign: keep_logs worst:{self.count} needs a metric "
                          f"(worst:{self.count}:METRIC): {scenario.name} has none with a limit")
         try:
-            metric_doc(metric, scenario.name)
+            metric_doc(metric)
         except KeyError:
             raise _error(f"campaign: keep_logs ranks by {metric!r}, which {scenario.name} "
                          "does not report") from None

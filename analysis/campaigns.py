@@ -24,8 +24,8 @@ _BUILT_IN = {
         "summary": "the 3.3 m/s circle with 10 % inertia and 1 % mass error in the plant "
                    "(§4.5's), Table 4.1 noise",
         "base": {"settle_time": 5.0, "trajectory.speed": 3.3},
-        "vary": {"plant_scale.J": {"scale": "uniform", "low": 0.9, "high": 1.1},
-                 "plant_scale.m": {"scale": "uniform", "low": 0.99, "high": 1.01}}},
+        "vary": {"model_error.inertia_scale": {"scale": "uniform", "low": 0.9, "high": 1.1},
+                 "model_error.mass_scale": {"scale": "uniform", "low": 0.99, "high": 1.01}}},
     "cascade-region-of-attraction": {
         "scenario": "cascade-upside-down", "runs": 1000, "duration": 10.0,
         "summary": "the hover cascade from Haar-random attitudes and body rates up to 3 rad/s, "

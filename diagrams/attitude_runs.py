@@ -1,8 +1,8 @@
 """The attitude family's runs from a config, shared by the chapter-6 scenarios
 (`cvdrake.diagrams.scenarios.attitude`) and the F_R,Omega ones (`...scenarios.fro`).
 
-* `ATTITUDE_CHOICES`, `ATTITUDE_RANGES`, `ATTITUDE_MATRIX_KEYS`: the family's config
-  declarations (`cvdrake.diagrams.scenario.Scenario`);
+* `ATTITUDE_CHOICES`, `ATTITUDE_RANGES`: the family's own config declarations (the shared
+  keys' are `cvdrake.diagrams.glossary`'s);
 * `build_attitude_run(config, make_law, label, extra_logs)` -> `AttitudeRun`: the logged
   class-C_R loop of a config around its vehicle block, with any law (`make_law(vehicle) ->
   (controller, rate [Hz])`; `registered_law(config)` the `attitude` table's);
@@ -20,13 +20,10 @@ from typing import Callable, NamedTuple
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from cvdrake.controllers import law_names
-from cvdrake.controllers.error_functions import EXAMPLES
 from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.references import constant, flips, reference_at, sinusoid
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
-from cvdrake.vehicles import vehicle_names
 from cvdrake.diagrams.attitude import (
     ESTIMATOR_RANGES,
     ESTIMATORS,
@@ -36,7 +33,6 @@ from cvdrake.diagrams.attitude import (
     make_attitude_controller,
 )
 from cvdrake.diagrams.config import as_matrix
-from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.metrics import (
     attitude_errors,
     euler_degrees,
@@ -51,7 +47,7 @@ from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, sim
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import config_vehicle_params, make_vehicle
 
-__all__ = ["ATTITUDE_CHOICES", "ATTITUDE_RANGES", "ATTITUDE_MATRIX_KEYS", "AttitudeRun",
+__all__ = ["ATTITUDE_CHOICES", "ATTITUDE_RANGES", "AttitudeRun",
            "registered_law", "build_attitude_run", "fly_attitude_loop", "lambda_series",
            "attitude_metrics", "attitude_figure", "euler_figure", "attitude_scene",
            "SETTLED_LAMBDA", "CONVERGED_LAMBDA"]
@@ -88,38 +84,8 @@ def attitude_metrics(series, duration: float) -> dict:
     }
 
 
-ATTITUDE_CHOICES = {
-    "vehicle": list(vehicle_names()),
-    "engine": list(ENGINES),
-    "plant": ["python", "compiled"],
-    "noise.profile": ["none", "table-4.1"],
-    "estimator": list(ESTIMATORS),
-    "attitude.law": list(law_names()),
-    "attitude.error_function": list(EXAMPLES),
-    "reference.kind": ["constant", "sinusoid", "flips"],
-}
-_INF = float("inf")
-ATTITUDE_RANGES = {
-    "thrust_fraction": (0.0, 10.0),
-    "noise.scale": (0.0, 1e3),
-    **ESTIMATOR_RANGES,
-    "attitude.rate_hz": (1.0, 1e5),
-    "attitude.K1": (1e-12, 1e12),  # eigenvalues
-    "attitude.K2": (1e-12, 1e12),
-    "body.m": (1e-6, 1e6),
-    "body.J": (1e-9, 1e6),
-    "body.g": (0.0, 1e3),
-    "body.k_t": (0.0, 1e6),
-    "body.k_r": (0.0, 1e6),
-    "initial.rotvec": (-1e3, 1e3),
-    "initial.omega": (-MAX_BODY_RATE, MAX_BODY_RATE),
-    "reference.axis": (-1e3, 1e3),
-    "reference.amplitude_deg": (0.0, 360.0),
-    "reference.frequency": (0.0, 1e3),
-    "reference.rate": (-1e3, 1e3),
-    "log_period": (1e-4, _INF),
-}
-ATTITUDE_MATRIX_KEYS = {"attitude.K1": 3, "attitude.K2": 3, "body.J": 3}
+ATTITUDE_CHOICES = {"estimator": list(ESTIMATORS)}
+ATTITUDE_RANGES = {**ESTIMATOR_RANGES, "initial.omega": (-MAX_BODY_RATE, MAX_BODY_RATE)}
 
 
 def _reference(cfg):

@@ -19,9 +19,10 @@ and for the analyses alike:
   §7.2 on the trajectory's path, a circle, line or sinusoid, at its speed from t = 0),
   `k_x`, `k_v` (tracking; number, diagonal or 3 x 3), `omega_terms`, `heading_mode`;
 * `body`: `m` [kg], `J` [kg m^2], `g`, `k_t`, `k_r`: the body (its defaults are the
-  chosen vehicle's own body); `plant_scale`: `m`, `J` (3): factors on the mass and the
-  inertia's axes of the body flown (`RigidBodyParams.scaled`), the controllers keeping
-  `body` (the model error of §4.5; 1 = none);
+  chosen vehicle's own body); `model_error`: `mass_scale`, `inertia_scale` (3): factors on
+  the mass and the inertia's axes of the side `applies_to` names ("plant" by default: the
+  body flown, the controllers keeping `body`; "controller": the controllers' model;
+  `cvdrake.diagrams.vehicles.model_error_bodies`, the model error of §4.5; 1 = none);
 * `vehicle_params.<name>.<field>`: the own parameters of each vehicle (its parameter
   class's fields, e.g. the quadrotor's arm `l`, drag ratio `d`, pwm map, `pwm_cap` and
   `motor_time_constant`; validated by that class), of which `vehicle`'s are flown; numbers
@@ -78,6 +79,8 @@ from cvdrake.diagrams.vehicles import (
     body_table,
     config_vehicle_params,
     make_vehicle,
+    model_error_bodies,
+    model_error_table,
     own_body,
     own_params_tables,
 )
@@ -319,11 +322,10 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
     if estimator is None:
         estimator = estimator_from_config(config, noise)
     params = config_vehicle_params(config)
-    model = _rigid_body(params)
-    scale = config["plant_scale"]
-    flown = model.scaled(scale["m"], scale["J"])
+    nominal = _rigid_body(params)
+    flown, model = model_error_bodies(nominal, config["model_error"])
     vehicle = make_vehicle(config["vehicle"],
-                           flown if params is model else dataclasses.replace(params, body=flown),
+                           flown if params is nominal else dataclasses.replace(params, body=flown),
                            noise=noise, compiled=config["plant"] == "compiled",
                            mixer=config["mixer"])
     duration = config.get("duration")
@@ -452,7 +454,7 @@ def cascade_defaults(duration, vehicle="quadrotor", **extra):
         "trajectory": trajectory_table(),
         "initial": {"position": [1.1, 0.0, -1.0], "rotvec": [0.0, 0.0, 0.0],
                     "omega": [0.0, 0.0, 0.0]},
-        "plant_scale": {"m": 1.0, "J": [1.0, 1.0, 1.0]},
+        "model_error": model_error_table("plant"),
         "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
     }
     extra = dict(extra)

@@ -5,7 +5,7 @@ A scenario declares its defaults; a user overrides any value by a dotted key
 checked against the default it replaces, and `ConfigError` (one line naming the key, the
 value shortened and escaped, and what was expected) refuses:
 
-- an unknown key, a value given for a table (`body = 1`) or a table for a value
+- an unknown key (a key of the previous release with its new name), a value given for a table (`body = 1`) or a table for a value
   (`duration.x = 1`);
 - a value of another type or shape than the default (a number for a list of 3, ...);
 - a non-integer for an integer default (a Python `int`), a non-finite number, and any
@@ -42,6 +42,7 @@ __all__ = [
     "flatten",
     "resolve_config",
     "check_declarations",
+    "choice_values",
     "as_matrix",
     "parse_assignment",
     "load_toml",
@@ -180,7 +181,16 @@ def _check_value(key: str, value, default):
     _check_integers(key, value, default)
 
 
+def choice_values(choices) -> tuple | None:
+    """The allowed strings of a key's `choices` declaration: a list, or a function returning
+    one (called now, so that a vehicle or law registered later is among them)."""
+    if choices is None:
+        return None
+    return tuple(choices() if callable(choices) else choices)
+
+
 def _check_text(key: str, value: str, choices):
+    choices = choice_values(choices)
     if choices is not None:
         if value not in choices:
             raise ConfigError(f"config key '{key}': '{brief(value)}' is not one of "
@@ -241,9 +251,11 @@ def _override_items(overrides: dict, prefix: str = ""):
             yield path, value
 
 
-def _check_key(key: str, valid: dict, tables: set):
+def _check_key(key: str, valid: dict, tables: set, renamed: dict):
     if key in valid:
         return
+    if renamed.get(key) in valid:
+        raise ConfigError(f"config key '{key}' was renamed to '{renamed[key]}'")
     parts = key.split(".")
     for i in range(1, len(parts)):
         head = ".".join(parts[:i])
@@ -290,10 +302,12 @@ def plain_copy(value):
 
 def resolve_config(defaults: dict, overrides: dict | None = None,
                    choices: dict | None = None, *, ranges: dict | None = None,
-                   matrix_keys: dict | None = None) -> dict:
+                   matrix_keys: dict | None = None, renamed: dict | None = None) -> dict:
     """Defaults with `overrides` applied (nested or dotted keys), validated as the module
-    doc says. `choices` maps dotted keys of string values to their allowed values, `ranges`
-    dotted keys to inclusive (low, high) bounds, `matrix_keys` dotted keys to n."""
+    doc says. `choices` maps dotted keys of string values to their allowed values (or a
+    function returning them, `choice_values`), `ranges` dotted keys to inclusive (low,
+    high) bounds, `matrix_keys` dotted keys to n, `renamed` old keys to their new names
+    (an old key is refused with its new name)."""
     choices, ranges, matrix_keys = choices or {}, ranges or {}, matrix_keys or {}
     config = plain_copy(defaults)
     valid = flatten(defaults)
@@ -302,7 +316,7 @@ def resolve_config(defaults: dict, overrides: dict | None = None,
         raise ConfigError(f"config overrides must be a table, got {brief(overrides)}")
     for key, value in _override_items(overrides or {}):
         key = str(key)
-        _check_key(key, valid, tables)
+        _check_key(key, valid, tables, renamed or {})
         value = _coerce_numbers(value, valid[key], key in matrix_keys)
         _check_one(key, value, valid[key], choices, ranges, matrix_keys)
         _set_path(config, key, value)

@@ -1,8 +1,14 @@
-"""What every scenario config key and metric means, with its unit: the one home of these
-definitions (the docs' scenario pages read them; `tests/test_docs.py` checks that every key
-of every registered scenario and every metric of the rendered runs has an entry).
+"""The config grammar and the metrics' meanings: the one home of both.
 
-`key_doc(dotted_key)` and `metric_doc(name, scenario)` give (unit, meaning); a metric's
+Every config key of every scenario is declared once here (`Key`: unit, meaning, range,
+choices, matrix size); `cvdrake.diagrams.scenario.register` refuses a scenario with a key
+that has no declaration and checks each key against it unless the scenario narrows it.
+The docs' scenario pages read the declarations, and `tests/test_docs.py` checks that every
+metric of the rendered runs has an entry. Keys of the previous release are refused with
+their new names (`RENAMED_KEYS`).
+
+`declaration(dotted_key)`, `key_doc(dotted_key)` and `metric_doc(name)` give a
+key's `Key`, its (unit, meaning) and a metric's (unit, meaning: one per name); a metric's
 name may carry a run prefix (`exact_`, `printed_`, `run<k>_`, `tracking_`, `pathfollow_`, a
 vehicle's name, `cascade_`, `cv_`, `cv_augmented_`, `demo_<estimator>_`,
 `flips_<estimator>_`: `run_prefix()`) that names which of a scenario's runs it measures.
@@ -11,147 +17,230 @@ vehicle's name, `cascade_`, `cv_`, `cv_augmented_`, `demo_<estimator>_`,
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
+from typing import Callable
 
-__all__ = ["CONFIG_KEYS", "METRICS", "SCENARIO_METRICS", "run_prefix", "key_doc",
-           "metric_doc"]
+import numpy as np
+
+__all__ = ["Key", "CONFIG_KEYS", "RENAMED_KEYS", "declaration", "METRICS",
+           "run_prefix", "key_doc", "metric_doc"]
 
 _LAMBDA = "Lambda = ||I - R_d^T R||_F"
 
+@dataclass(frozen=True)
+class Key:
+    """The declaration of a config key: its `unit` ("" for none), `meaning`, and what a
+    value may be: `range` (inclusive (low, high) for a number or every entry of a list; for
+    a matrix key, bounds on its eigenvalues), `choices` (the allowed strings, or a function
+    returning them, called when a value is checked: a vehicle or law registered later is
+    accepted), `matrix` (n for a gain or inertia given as a number, a diagonal or n x n).
+    A scenario's own declaration of the key (narrower bounds, fewer choices) comes first."""
+
+    unit: str
+    meaning: str
+    range: tuple | None = None
+    choices: tuple | Callable | None = None
+    matrix: int | None = None
+
+
+def _engines():
+    from cvdrake.diagrams.fast import ENGINES
+
+    return ENGINES
+
+
+def _vehicles():
+    from cvdrake.vehicles import vehicle_names
+
+    return vehicle_names()
+
+
+def _laws():
+    from cvdrake.controllers import law_names
+
+    return law_names()
+
+
+def _error_functions():
+    from cvdrake.controllers.error_functions import EXAMPLES
+
+    return tuple(EXAMPLES)
+
+
+def _fro_functions():
+    from cvdrake.controllers.velocity_errors import FRO_EXAMPLES
+
+    return tuple(FRO_EXAMPLES)
+
+
+def _mixers():
+    from cvdrake.diagrams.vehicles import MIXERS
+
+    return MIXERS
+
+
+INF = float("inf")
+
 CONFIG_KEYS = {
-    # every scenario
-    "duration": ("s", "simulated time"),
-    "log_period": ("s", "period of the logged series (and of the replay's frames, at most "
-                        "60 per second)"),
-    "replay": ("", "write replay.html with the run's files"),
-    "integrator.scheme": ("", "Drake integrator (runge_kutta3, runge_kutta5, ...)"),
-    "integrator.accuracy": ("", "the integrator's target accuracy (error-controlled schemes)"),
-    "integrator.max_step": ("s", "the integrator's largest step"),
-    "engine": ("", "fast (float-only kernels, one event per sample block) or reference "
-                   "(the scalar-generic systems)"),
-    "plant": ("", "compiled (the continuous part as one C++-evaluated system) or python"),
-    "settle_time": ("s", "metrics named steady-state or after settling use t >= this"),
-    "noise.profile": ("", "sensor noise: none, or table-4.1 (every source of Table 4.1 at "
-                          "its own rate)"),
-    "noise.scale": ("", "multiplies every noise standard deviation and bound"),
-    "noise.gyro_bias": ("rad/s", "the gyro's bias at t = 0 per axis (beyond Table 4.1)"),
-    "noise.gyro_bias_walk": ("rad/s/sqrt(s)", "density of the gyro bias's random walk"),
-    "estimator": ("", "what the law reads. Attitude and cascade scenarios: none (the raw "
-                      "IMU), complementary or mekf (an attitude filter on SO(3) with bias "
-                      "estimation), truth (the true attitude and rates at the IMU's "
-                      "instants). Car scenarios: ekf (the EKF's estimate) or none (the true "
-                      "state)"),
-    "seeds": ("", "noise seeds per law: runs use seed, seed + 1, ..."),
-    "filter.k_P": ("1/s", "the complementary filter's attitude gain"),
-    "filter.k_I": ("1/s^2", "the complementary filter's bias gain"),
-    "flips_duration": ("s", "simulated time of the flips runs"),
-    "fro.function": ("", "the example of F_R,Omega (§8.2.1, 1 to 5) whose g = vee(f) the law "
-                         "drives to 0 by g' = -K g"),
-    "fro.K": ("1/s", "the rate of g' = -K g"),
-    "fro.a": ("", "the constant a of example 4"),
-    "fro.rate_hz": ("Hz", "rate of the sampled law"),
-    "vehicle": ("", "the vehicle block (`cvdrake.vehicles.vehicle_names()`)"),
-    "body.m": ("kg", "mass"),
-    "body.J": ("kg m^2", "inertia (a number, a diagonal or a 3 x 3 matrix)"),
-    "body.g": ("m/s^2", "gravity (along +z, z down)"),
-    "body.k_t": ("N s/m", "translational drag (5.2)"),
-    "body.k_r": ("N m s/rad", "rotational drag (5.2)"),
-    "vehicle_params": ("", "the vehicle's own parameters, named as in its parameter class "
-                           "(`cvdrake.params`)"),
-    "initial.position": ("m", "start position (x, y, z), z down"),
-    "initial.velocity": ("m/s", "start velocity"),
-    "initial.rotvec": ("rad", "start attitude as a rotation vector (for a cascade: turning "
-                              "the heading the outer loop asks for at t = 0)"),
-    "initial.euler_deg": ("deg", "start attitude as z-y-x Euler angles (phi, theta, psi)"),
-    "initial.omega": ("rad/s", "start body rates"),
-    "initial.pose": ("m, m, rad", "the car's start (x1, x2, heading)"),
-    "initial.steering_deg": ("deg", "the car's start steering angle"),
-    "initial.spin": ("", "rest, or steady: the failed-rotor quadrotor starts at its "
-                         "steady yaw rate"),
-    # attitude loop (chapter 6)
-    "attitude.law": ("", "the attitude law: 6.19, 6.23 or exact (the exact class-C_R law)"),
-    "attitude.error_function": ("", "the error function of the family F_R (§6.4)"),
-    "attitude.K1": ("1/s^2", "attitude gain K1 (a number, a diagonal or a 3 x 3 matrix)"),
-    "attitude.K2": ("1/s", "rate gain K2"),
-    "attitude.rate_hz": ("Hz", "rate of the sampled attitude law"),
-    "thrust_fraction": ("", "thrust as a fraction of the weight (attitude-only runs)"),
-    "reference.kind": ("", "attitude reference: constant, sinusoid or flips"),
-    "reference.axis": ("", "axis of the reference's rotation"),
-    "reference.amplitude_deg": ("deg", "amplitude of the sinusoid reference"),
-    "reference.frequency": ("rad/s", "angular frequency of the sinusoid reference"),
-    "reference.rate": ("rad/s", "rate of the flips reference"),
-    # cascade (chapter 7)
-    "mixer": ("", "priority (attitude first inside the rotor limits) or clip"),
-    "position.type": ("", "outer loop: tracking (7.5) or pathfollow (§7.2)"),
-    "position.k_x": ("1/s^2", "outer-loop position gain"),
-    "position.k_v": ("1/s", "outer-loop velocity gain"),
-    "position.omega_terms": ("", "feed the desired body rates Omega_d (and their derivative) "
-                                 "to the inner loop"),
-    "position.heading_mode": ("", "heading: fixed, or along the velocity"),
-    "trajectory.kind": ("", "the reference: hover, circle, line, figure-eight or sinusoid"),
-    "trajectory.center": ("m", "its center (x, y, z), z down"),
-    "trajectory.radius": ("m", "the circle's radius"),
-    "trajectory.size": ("m", "the figure-eight's size"),
-    "trajectory.direction": ("", "the line's direction"),
-    "trajectory.amplitude": ("m", "the sinusoid's amplitude"),
-    "trajectory.wavenumber": ("1/m", "the sinusoid's wavenumber"),
-    "trajectory.speed": ("m/s", "speed along the reference"),
-    "trajectory.phase": ("rad", "start angle on the circle or figure-eight"),
-    "trajectory.ramp_time": ("s", "time to ramp the speed up"),
-    "trajectory.hold_time": ("s", "time held at the start before moving"),
-    "plant_scale.m": ("", "the flown plant's mass over the controllers' model's"),
-    "plant_scale.J": ("", "the flown plant's inertia over the model's (S J S)"),
-    # chapters 3-5
-    "speed": ("m/s", "desired speed along the path"),
-    "path.kind": ("", "the car's path: circle, line or sinusoid"),
-    "path.radius": ("m", "the circle's radius"),
-    "path.center": ("m", "the circle's center (x, y for the car; x, y, z for the level circle)"),
-    "path.direction": ("", "the line's direction"),
-    "path.amplitude": ("m", "the sinusoid's amplitude"),
-    "path.wavenumber": ("1/m", "the sinusoid's wavenumber"),
-    "path.domain": ("", "the path parameter's interval [lo, hi]"),
-    "path.coefficients": ("", "the spline's polynomial coefficients (§4.5)"),
-    "path.height": ("m", "the path's z (z down)"),
-    "controller.period": ("s", "period of the sampled law (0: continuous)"),
-    "controller.k_transversal": ("", "transversal gains (characteristic polynomial, low "
-                                     "order first)"),
-    "controller.k_tangential": ("", "tangential gains"),
-    "controller.k_yaw": ("", "yaw gains"),
-    "ekf.substeps": ("", "EKF prediction substeps per IPS sample"),
-    "linkage_error_deg": ("deg", "the car's wheels stand this far off the steering command "
-                                 "(§3.3.1)"),
-    "ips_marker_offset": ("m", "offset of the IPS marker from the rear axle"),
-    "steering_limit": ("", "saturate the steering at +-27 deg"),
-    "speed_profile.times": ("s", "times of the speed profile's steps"),
-    "speed_profile.speeds": ("m/s", "the speeds from those times on"),
-    "yaw": ("rad", "the desired yaw (a constant)"),
-    "yaw.kind": ("", "the yaw reference: sine or constant"),
-    "yaw.amplitude": ("rad", "its amplitude"),
-    "yaw.frequency": ("rad/s", "its angular frequency"),
-    "model_error.mass_scale": ("", "the true mass over the controller's model's"),
-    "model_error.inertia_scale": ("", "the true inertia over the model's, per axis"),
-    "measurement": ("", "the law's input: sensors (IMU and IPS) or state (the truth)"),
-    "augmented_noise": ("", "the thrust states zeta from the noisy thrust sensor instead of "
-                            "the law's own integrators"),
-    "motor_time_constant": ("s", "first-order motor lag"),
-    "actuators": ("", "ideal (thrust and torques as commanded) or rotors (pwm map, motors, "
-                      "limits)"),
-    "rotors.reversible": ("", "rotors that push both ways (pwm in [-cap, cap])"),
-    "rotors.motor_time_constant": ("s", "first-order motor lag"),
-    "rotors.l": ("m", "arm length, rotor to centre (2.8); also the law's input map"),
-    "rotors.d": ("m", "yaw torque per newton of rotor thrust (2.8); also the law's input map"),
-    "rotors.pwm_offset_kgf": ("kgf", "the offset a of the pwm map f = a + b pwm^2 (2.9)"),
-    "rotors.pwm_gain_kgf": ("kgf", "the gain b of the pwm map f = a + b pwm^2 (2.9)"),
-    "rotors.pwm_max": ("", "the largest pwm value of the electronics"),
-    "rotors.pwm_cap": ("", "the pwm limit the motors are held to (at most pwm_max)"),
-    "rotors.motor_speed_per_pwm": ("rad/s", "steady motor speed per pwm unit"),
-    "mass": ("kg", "the quadrotor's mass"),
-    "drag.k_t": ("N s/m", "translational drag (5.2)"),
-    "drag.k_r": ("N m s/rad", "rotational drag (5.2)"),
-    "failure.time": ("s", "when the rotor fails"),
-    "detector.threshold": ("rad/s", "motor-speed residual that counts as a failure"),
-    "detector.persistence": ("", "consecutive samples over the threshold to declare it"),
-    "detector.latency": ("s", "extra delay before the switch to the three-rotor law"),
-    "recovery_radius": ("m", "back within this distance of the path counts as recovered"),
+    "duration": Key("s", "simulated time", range=(0.0, INF)),
+    "log_period": Key("s", "period of the logged series (and of the replay's frames, at most 60 "
+                           "per second)", range=(1e-4, INF)),
+    "replay": Key("", "write replay.html with the run's files"),
+    "integrator.scheme": Key("", "Drake integrator (runge_kutta3, runge_kutta5, ...)"),
+    "integrator.accuracy": Key("", "the integrator's target accuracy (error-controlled schemes)",
+                                   range=(1e-14, 0.1)),
+    "integrator.max_step": Key("s", "the integrator's largest step", range=(1e-12, 1.0)),
+    "engine": Key("", "fast (float-only kernels, one event per sample block) or reference (the "
+                      "scalar-generic systems)", choices=_engines),
+    "plant": Key("", "compiled (the continuous part as one C++-evaluated system) or python",
+                     choices=("compiled", "python")),
+    "settle_time": Key("s", "metrics named steady-state or after settling use t >= this",
+                            range=(0.0, INF)),
+    "noise.profile": Key("", "sensor noise: none, or table-4.1 (every source of Table 4.1 at its "
+                             "own rate)", choices=("none", "table-4.1")),
+    "noise.scale": Key("", "multiplies every noise standard deviation and bound",
+                           range=(0.0, 1e4)),
+    "noise.gyro_bias": Key("rad/s", "the gyro's bias at t = 0 per axis (beyond Table 4.1)",
+                                    range=(-1.0, 1.0)),
+    "noise.gyro_bias_walk": Key("rad/s/sqrt(s)", "density of the gyro bias's random walk",
+                                                 range=(0.0, 1.0)),
+    "estimator": Key("", "what the law reads. Attitude and cascade scenarios: none (the raw IMU), "
+                         "complementary or mekf (an attitude filter on SO(3) with bias "
+                         "estimation), truth (the true attitude and rates at the IMU's instants). "
+                         "Car scenarios: ekf (the EKF's estimate) or none (the true state)"),
+    "seeds": Key("", "noise seeds per law: runs use seed, seed + 1, ...", range=(1, 1000)),
+    "filter.k_P": Key("1/s", "the complementary filter's attitude gain", range=(0.0, 2000.0)),
+    "filter.k_I": Key("1/s^2", "the complementary filter's bias gain", range=(0.0, 4e6)),
+    "flips_duration": Key("s", "simulated time of the flips runs", range=(1.0, 1e5)),
+    "fro.function": Key("", "the example of F_R,Omega (§8.2.1, 1 to 5) whose g = vee(f) the law "
+                            "drives to 0 by g' = -K g", choices=_fro_functions),
+    "fro.K": Key("1/s", "the rate of g' = -K g", range=(1e-6, 1e4)),
+    "fro.a": Key("", "the constant a of example 4", range=(-1000.0, 1000.0)),
+    "fro.rate_hz": Key("Hz", "rate of the sampled law", range=(1.0, 1e5)),
+    "vehicle": Key("", "the vehicle block (`cvdrake.vehicles.vehicle_names()`)",
+                       choices=_vehicles),
+    "body.m": Key("kg", "mass", range=(1e-6, 1e6)),
+    "body.J": Key("kg m^2", "inertia (a number, a diagonal or a 3 x 3 matrix)",
+                            range=(1e-9, 1e6), matrix=3),
+    "body.g": Key("m/s^2", "gravity (along +z, z down)", range=(0.0, 1000.0)),
+    "body.k_t": Key("N s/m", "translational drag (5.2)", range=(0.0, 1e6)),
+    "body.k_r": Key("N m s/rad", "rotational drag (5.2)", range=(0.0, 1e6)),
+    "vehicle_params": Key("", "the vehicle's own parameters, named as in its parameter class "
+                              "(`cvdrake.params`)"),
+    "initial.position": Key("m", "start position (x, y, z), z down", range=(-1e6, 1e6)),
+    "initial.velocity": Key("m/s", "start velocity", range=(-20.0, 20.0)),
+    "initial.rotvec": Key("rad", "start attitude as a rotation vector (for a cascade: turning the "
+                                 "heading the outer loop asks for at t = 0)",
+                                 range=(-1000.0, 1000.0)),
+    "initial.euler_deg": Key("deg", "start attitude as z-y-x Euler angles (phi, theta, psi)",
+                                    range=(-80.0, 80.0)),
+    "initial.omega": Key("rad/s", "start body rates", range=(-1000.0, 1000.0)),
+    "initial.pose": Key("m, m, rad", "the car's start (x1, x2, heading)", range=(-1000.0, 1000.0)),
+    "initial.steering_deg": Key("deg", "the car's start steering angle", range=(-27.0, 27.0)),
+    "initial.spin": Key("", "rest, or steady: the failed-rotor quadrotor starts at its steady yaw "
+                            "rate", choices=("rest", "steady")),
+    "attitude.law": Key("", "the attitude law: 6.19, 6.23 or exact (the exact class-C_R law)",
+                            choices=_laws),
+    "attitude.error_function": Key("", "the error function of the family F_R (§6.4)",
+                                       choices=_error_functions),
+    "attitude.K1": Key("1/s^2", "attitude gain K1 (a number, a diagonal or a 3 x 3 matrix)",
+                                range=(1e-12, 1e12), matrix=3),
+    "attitude.K2": Key("1/s", "rate gain K2", range=(1e-12, 1e12), matrix=3),
+    "attitude.rate_hz": Key("Hz", "rate of the sampled attitude law", range=(1.0, 1e5)),
+    "thrust_fraction": Key("", "thrust as a fraction of the weight (attitude-only runs)",
+                               range=(0.0, 10.0)),
+    "reference.kind": Key("", "attitude reference: constant, sinusoid or flips",
+                              choices=("constant", "sinusoid", "flips")),
+    "reference.axis": Key("", "axis of the reference's rotation", range=(-1000.0, 1000.0)),
+    "reference.amplitude_deg": Key("deg", "amplitude of the sinusoid reference",
+                                          range=(0.0, 360.0)),
+    "reference.frequency": Key("rad/s", "angular frequency of the sinusoid reference",
+                                        range=(0.0, 1000.0)),
+    "reference.rate": Key("rad/s", "rate of the flips reference", range=(-1000.0, 1000.0)),
+    "mixer": Key("", "priority (attitude first inside the rotor limits) or clip", choices=_mixers),
+    "position.type": Key("", "outer loop: tracking (7.5) or pathfollow (§7.2)",
+                             choices=("tracking", "pathfollow")),
+    "position.k_x": Key("1/s^2", "outer-loop position gain", range=(1e-6, 1e6), matrix=3),
+    "position.k_v": Key("1/s", "outer-loop velocity gain", range=(1e-6, 1e6), matrix=3),
+    "position.omega_terms": Key("", "feed the desired body rates Omega_d (and their derivative) "
+                                    "to the inner loop"),
+    "position.heading_mode": Key("", "heading: fixed, or along the velocity",
+                                     choices=("fixed", "velocity")),
+    "trajectory.kind": Key("", "the reference: hover, circle, line, figure-eight or sinusoid",
+                               choices=("hover", "circle", "line", "figure-eight", "sinusoid")),
+    "trajectory.center": Key("m", "its center (x, y, z), z down", range=(-1e4, 1e4)),
+    "trajectory.radius": Key("m", "the circle's radius", range=(0.01, 1000.0)),
+    "trajectory.size": Key("m", "the figure-eight's size", range=(0.01, 1000.0)),
+    "trajectory.direction": Key("", "the line's direction", range=(-1000.0, 1000.0)),
+    "trajectory.amplitude": Key("m", "the sinusoid's amplitude", range=(0.0, 100.0)),
+    "trajectory.wavenumber": Key("1/m", "the sinusoid's wavenumber", range=(0.0, 100.0)),
+    "trajectory.speed": Key("m/s", "speed along the reference", range=(0.0, 20.0)),
+    "trajectory.phase": Key("rad", "start angle on the circle or figure-eight",
+                                   range=(-1000.0, 1000.0)),
+    "trajectory.ramp_time": Key("s", "time to ramp the speed up", range=(0.0, 1e4)),
+    "trajectory.hold_time": Key("s", "time held at the start before moving", range=(0.0, 1e4)),
+    "path.speed": Key("m/s", "desired speed along the path", range=(-10.0, 10.0)),
+    "path.kind": Key("", "the car's path: circle, line or sinusoid",
+                         choices=("circle", "line", "sinusoid")),
+    "path.radius": Key("m", "the circle's radius", range=(0.1, 1000.0)),
+    "path.center": Key("m", "the circle's center (x, y for the car; x, y, z for the level circle)",
+                            range=(-1e4, 1e4)),
+    "path.direction": Key("", "the line's direction", range=(-1000.0, 1000.0)),
+    "path.amplitude": Key("m", "the sinusoid's amplitude", range=(0.0, 100.0)),
+    "path.wavenumber": Key("1/m", "the sinusoid's wavenumber", range=(0.0, 100.0)),
+    "path.domain": Key("", "the path parameter's interval [lo, hi]", range=(-1e4, 1e4)),
+    "path.coefficients": Key("", "the spline's polynomial coefficients (§4.5)",
+                                 range=(-1000.0, 1000.0)),
+    "path.height": Key("m", "the path's z (z down)", range=(-1e4, 1e4)),
+    "tfl.period": Key("s", "period of the sampled law (0: continuous)", range=(0.0, 1.0)),
+    "tfl.k_transversal": Key("", "transversal gains (characteristic polynomial, low order first)",
+                                 range=(-1e4, 1e8)),
+    "tfl.k_tangential": Key("", "tangential gains", range=(-1e4, 1e8)),
+    "tfl.k_yaw": Key("", "yaw gains", range=(0.0, 1e8)),
+    "ekf.substeps": Key("", "EKF prediction substeps per IPS sample", range=(1, 64)),
+    "linkage_error_deg": Key("deg", "the car's wheels stand this far off the steering command "
+                                    "(§3.3.1)", range=(-44.0, 44.0)),
+    "ips_marker_offset": Key("m", "offset of the IPS marker from the rear axle",
+                                  range=(-1.0, 1.0)),
+    "steering_limit": Key("", "saturate the steering at +-27 deg"),
+    "speed_profile.times": Key("s", "times of the speed profile's steps", range=(0.0, 1e6)),
+    "speed_profile.speeds": Key("m/s", "the speeds from those times on", range=(-20.0, 20.0)),
+    "yaw": Key("rad", "the desired yaw (a constant)", range=(-np.pi, np.pi)),
+    "yaw.kind": Key("", "the yaw reference: sine or constant", choices=("sine", "constant")),
+    "yaw.amplitude": Key("rad", "its amplitude", range=(-np.pi, np.pi)),
+    "yaw.frequency": Key("rad/s", "its angular frequency", range=(0.0, 100.0)),
+    "model_error.applies_to": Key("", "plant (the flown body is `body` with the factors below, "
+                                      "the controllers keep `body`) or controller (the "
+                                      "controllers' model is, the flown body keeps `body`)",
+                                      choices=("plant", "controller")),
+    "model_error.mass_scale": Key("", "factor on the mass of the side `applies_to` names (1: no "
+                                      "model error)", range=(0.1, 10.0)),
+    "model_error.inertia_scale": Key("", "factors S_i on the inertia's axes of that side (J -> S "
+                                         "J S, S = diag(sqrt(S_i)))", range=(0.1, 10.0)),
+    "measurement": Key("", "the law's input: sensors (IMU and IPS) or state (the truth)",
+                           choices=("state", "sensors")),
+    "augmented_noise": Key("", "the thrust states zeta from the noisy thrust sensor instead of "
+                               "the law's own integrators"),
+    "actuators": Key("", "ideal (thrust and torques as commanded) or rotors (pwm map, motors, "
+                         "limits)", choices=("ideal", "rotors")),
+    "rotors.reversible": Key("", "rotors that push both ways (pwm in [-cap, cap])"),
+    "rotors.motor_time_constant": Key("s", "first-order motor lag", range=(0.0, 1.0)),
+    "rotors.l": Key("m", "arm length, rotor to centre (2.8); also the law's input map"),
+    "rotors.d": Key("m", "yaw torque per newton of rotor thrust (2.8); also the law's input map"),
+    "rotors.pwm_offset_kgf": Key("kgf", "the offset a of the pwm map f = a + b pwm^2 (2.9)"),
+    "rotors.pwm_gain_kgf": Key("kgf", "the gain b of the pwm map f = a + b pwm^2 (2.9)"),
+    "rotors.pwm_max": Key("", "the largest pwm value of the electronics"),
+    "rotors.pwm_cap": Key("", "the pwm limit the motors are held to (at most pwm_max)"),
+    "rotors.motor_speed_per_pwm": Key("rad/s", "steady motor speed per pwm unit"),
+    "failure.time": Key("s", "when the rotor fails", range=(0.0, 1e6)),
+    "detector.threshold": Key("rad/s", "motor-speed residual that counts as a failure",
+                                       range=(0.001, 1e4)),
+    "detector.persistence": Key("", "consecutive samples over the threshold to declare it",
+                                    range=(1, 1000)),
+    "detector.latency": Key("s", "extra delay before the switch to the three-rotor law",
+                                 range=(0.0, 10.0)),
+    "recovery_radius": Key("m", "back within this distance of the path counts as recovered",
+                                range=(1e-6, 10.0)),
 }
 
 _RUNS = (r"(demo|flips)_(none|complementary|mekf|truth)_", r"exact_", r"printed_", r"run\d+_",
@@ -191,8 +280,6 @@ METRICS = [
     (r"position_max_error", "m", "largest position (or path) error after settle_time"),
     (r"attitude_error_rms", "", "RMS Lambda(R, R_d) after settle_time"),
     (r"max_tilt_command_deg", "deg", "largest commanded tilt after settle_time"),
-    (r"thrust_saturation_fraction", "", "fraction of samples with an actuator at a limit "
-                                        "(any rotor force, or any of the vehicle's inputs)"),
     (r"altitude_loss", "m", "largest drop below the start height"),
     (r"recovery_time", "s", "from when on Lambda < 0.01 and the position error < 5 cm "
                            "(the duration if never)"),
@@ -224,7 +311,6 @@ METRICS = [
     (r"to_cascade", "", "this law's path-error RMS over the cascade's"),
     (r"xi_rms", "", "RMS of the eight transversal states xi (as the law computes them) after "
                     "settle_time"),
-    (r"pwm_saturation_fraction", "", "fraction of pwm samples at a limit"),
     (r"pwm_std", "", "standard deviation of the pwm about its 0.1 s moving mean after "
                      "settle_time (mean over the rotors)"),
     (r"zeta2_noise_std", "N/s", "the same for the thrust rate zeta2 the law reads"),
@@ -235,7 +321,9 @@ METRICS = [
     (r"yaw_error_rms", "rad", "RMS yaw error after settle_time"),
     (r"det_D_start", "", "determinant of the decoupling matrix D at the start state"),
     (r"relative_degree_sum", "", "sum of the relative degrees of the virtual outputs"),
-    (r"saturation_fraction", "", "fraction of samples with an actuator limit active"),
+    (r"saturation_fraction", "", "share of samples with an actuator at a limit (a rotor's "
+                                 "force or pwm, or any of the vehicle's inputs; a failed "
+                                 "rotor is none)"),
     (r"input_rank", "", "rank of d(u_t, tau)/du at hover (4: every direction reached)"),
     (r"yaw_rate_max", "rad/s", "largest |yaw rate| over the run"),
     (r"yaw_rate_final", "rad/s", "mean yaw rate over the last second"),
@@ -246,7 +334,6 @@ METRICS = [
     (r"rotor_force_peak", "N", "largest |force| of any rotor over the run"),
     (r"opposite_rotor_force_(min|max)", "N", "least / largest force of the rotor opposite the "
                                              "failed one after settle_time"),
-    (r"rotor_saturation_fraction", "", "fraction of rotor samples at a pwm limit"),
     # rotor failure in flight
     (r"detection_delay", "s", "from the failure to the detector's declaration"),
     (r"switch_delay", "s", "from the failure to the switch to the three-rotor law"),
@@ -256,7 +343,6 @@ METRICS = [
                                             "the failure"),
     # vehicles and sensors
     (r"hover_position_drift", "m", "largest distance from the start"),
-    (r"actuator_saturation_fraction", "", "fraction of samples with an actuator limit active"),
     (r"max_tilt_deg", "deg", "largest tilt"),
     (r"final_body_rate", "rad/s", "|Omega| at the end"),
     (rf"samples_{_CHANNEL}", "", "samples of the channel in the run"),
@@ -265,58 +351,69 @@ METRICS = [
     (rf"bound_ratio_{_CHANNEL}", "", "largest error over Table 4.1's bound"),
     (r"zeta1_sigma", "N", "standard deviation of the thrust sensor's zeta1"),
     (r"zeta2_sigma", "N/s", "standard deviation of its zeta2"),
+    # rotor failure in flight, from the failure on
+    (r"recovery_time_after_switch", "s", "from the switch until the distance to the path stays "
+                                         "within recovery_radius (0 if it never left)"),
+    (r"altitude_loss_after_failure", "m", "the most the vehicle sinks below its height at the "
+                                          "failure, from the failure on"),
+    (r"yaw_rate_max_after_failure", "rad/s", "largest |psi'| of the true state from the failure "
+                                             "on"),
+    (r"rotor_force_max_after_failure", "N", "largest rotor force from the failure on"),
+    (r"opposite_rotor_force_min_after_recovery", "N", "least force of the rotor opposite the "
+                                                      "failed one, from 5 s after the switch on"),
+    (r"path_error_rms_after_recovery", "m", "RMS distance to the path from 5 s after the "
+                                            "switch to the end"),
+    (r"speed_error_rms_after_recovery", "m/s", "RMS speed error over the same window"),
+    # fro-noise: per law (fro, 6.19), over the seeds
+    (r"(fro|6\.19)_steady_state_attitude_error_mean", "",
+     "the law's mean Lambda over the last 20 % of a run, averaged over the seeds"),
+    (r"(fro|6\.19)_steady_state_attitude_error_sd", "",
+     "its standard deviation over the seeds"),
+    (r"(fro|6\.19)_torque_rms_steady_mean", "N m",
+     "RMS |torque| over the last 20 % (the noise passed to the actuators), averaged over "
+     "the seeds"),
+    (r"(fro|6\.19)_torque_rms_steady_sd", "N m", "its standard deviation over the seeds"),
+    (r"(fro|6\.19)_settling_time_mean", "s", "settling time (Lambda below 0.01 for good; "
+                                              "the duration if never), averaged over the "
+                                              "seeds"),
+    (r"(fro|6\.19)_max_torque_mean", "N m", "largest |torque|, averaged over the seeds"),
+    (r"(fro|6\.19)_settled_fraction", "", "the fraction of the seeds whose run settled"),
+    (r"lambda_ratio", "", "the F_R,Omega law's mean steady Lambda over (6.19)'s"),
+    (r"torque_ratio", "", "the F_R,Omega law's mean steady torque RMS over (6.19)'s"),
 ]
-# metrics a scenario defines its own way (scenario -> entries, looked up first)
-SCENARIO_METRICS = {
-    "fro-noise": [
-        (r"(fro|6\.19)_steady_state_attitude_error_mean", "",
-         "the law's mean Lambda over the last 20 % of a run, averaged over the seeds"),
-        (r"(fro|6\.19)_steady_state_attitude_error_sd", "",
-         "its standard deviation over the seeds"),
-        (r"(fro|6\.19)_torque_rms_steady_mean", "N m",
-         "RMS |torque| over the last 20 % (the noise passed to the actuators), averaged over "
-         "the seeds"),
-        (r"(fro|6\.19)_torque_rms_steady_sd", "N m", "its standard deviation over the seeds"),
-        (r"(fro|6\.19)_settling_time_mean", "s", "settling time (Lambda below 0.01 for good; "
-                                                  "the duration if never), averaged over the "
-                                                  "seeds"),
-        (r"(fro|6\.19)_max_torque_mean", "N m", "largest |torque|, averaged over the seeds"),
-        (r"(fro|6\.19)_settled_fraction", "", "the fraction of the seeds whose run settled"),
-        (r"lambda_ratio", "", "the F_R,Omega law's mean steady Lambda over (6.19)'s"),
-        (r"torque_ratio", "", "the F_R,Omega law's mean steady torque RMS over (6.19)'s"),
-    ],
-    "rotor-failure-in-flight": [
-        (r"recovery_time", "s", "from the switch until the distance to the path stays within "
-                                "recovery_radius (0 if it never left)"),
-        (r"altitude_loss", "m", "the most the vehicle sinks below its height at the failure, "
-                                "from the failure on"),
-        (r"yaw_rate_max", "rad/s", "largest |psi'| of the true state from the failure on"),
-        (r"rotor_force_max", "N", "largest rotor force from the failure on"),
-        (r"opposite_rotor_force_min", "N", "rotor 4's least force, from 5 s after the switch "
-                                           "on"),
-        (r"path_error_rms_after_recovery", "m", "RMS distance to the path from 5 s after the "
-                                                "switch to the end"),
-        (r"speed_error_rms_after_recovery", "m/s", "RMS speed error over the same window"),
-    ],
-}
 _METRICS = [(re.compile(p + "$"), unit, meaning) for p, unit, meaning in METRICS]
-_SCENARIO_METRICS = {name: [(re.compile(p + "$"), u, m) for p, u, m in entries]
-                     for name, entries in SCENARIO_METRICS.items()}
 
 
-def key_doc(key: str) -> tuple[str, str]:
-    """(unit, meaning) of a dotted config key (a `vehicle_params.*` key falls under
+RENAMED_KEYS = {
+    "mass": "body.m", "drag.k_t": "body.k_t", "drag.k_r": "body.k_r", "speed": "path.speed",
+    "motor_time_constant": "rotors.motor_time_constant",
+    "plant_scale.m": "model_error.mass_scale", "plant_scale.J": "model_error.inertia_scale",
+    "controller.period": "tfl.period", "controller.k_transversal": "tfl.k_transversal",
+    "controller.k_tangential": "tfl.k_tangential", "controller.k_yaw": "tfl.k_yaw",
+}
+"""Keys of the previous release -> their names now: a config that sets one is refused with
+"renamed to" the new name (where the scenario has it)."""
+
+
+def declaration(key: str) -> Key:
+    """The `Key` of a dotted config key (a `vehicle_params.*` key falls under
     `vehicle_params`); KeyError if it has none."""
     if key.startswith("vehicle_params."):
         key = "vehicle_params"
     return CONFIG_KEYS[key]
 
 
-def metric_doc(name: str, scenario: str | None = None) -> tuple[str, str]:
-    """(unit, meaning) of a metric, its run prefix removed (as `scenario` defines it where
-    that differs); KeyError if it has none."""
+def key_doc(key: str) -> tuple[str, str]:
+    """(unit, meaning) of a dotted config key (`declaration`); KeyError if it has none."""
+    entry = declaration(key)
+    return entry.unit, entry.meaning
+
+
+def metric_doc(name: str) -> tuple[str, str]:
+    """(unit, meaning) of a metric, its run prefix removed (one meaning per name); KeyError
+    if it has none."""
     base = run_prefix().sub("", name, count=1)
-    for pattern, unit, meaning in _SCENARIO_METRICS.get(scenario, []) + _METRICS:
+    for pattern, unit, meaning in _METRICS:
         if pattern.match(base):
             return unit, meaning
     raise KeyError(name)

@@ -6,7 +6,10 @@ A scenario is a name, a one-line summary, a default config (nested dict; every s
 that builds its Diagram, runs it and returns a `ScenarioOutput`. Its declarations tell the
 config parser and the runner what a valid config and a successful run are:
 
-- `choices`: dotted key -> allowed strings;
+- every key of the defaults is declared in `cvdrake.diagrams.glossary` (unit, meaning,
+  range, choices, matrix size); `register` refuses a key without a declaration and takes
+  each key's range, choices and matrix size from it unless the scenario narrows them:
+- `choices`: dotted key -> allowed strings (or a function returning them);
 - `ranges`: dotted key -> inclusive (low, high) for a number or every entry of a list
   (`float("inf")` for an open end; for a matrix key, bounds on its eigenvalues);
 - `matrix_keys`: dotted key -> n, for gains and inertias given as a number, a diagonal or a
@@ -42,7 +45,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from cvdrake.diagrams.config import check_declarations, plain_copy, resolve_config
+from cvdrake.diagrams.config import (
+    check_declarations,
+    choice_values,
+    flatten,
+    plain_copy,
+    resolve_config,
+)
+from cvdrake.diagrams.glossary import RENAMED_KEYS, declaration
 
 __all__ = ["Scenario", "ScenarioOutput", "register", "registered", "engine_of_runs"]
 
@@ -104,6 +114,10 @@ class Scenario:
     batched: Callable[[dict], object] | None = None
     batch_keys: tuple = ()
 
+    def choices_of(self, key: str) -> tuple | None:
+        """The allowed strings of the dotted `key` now (None where it has no choices)."""
+        return choice_values(self.choices.get(key))
+
     def horizon(self, config: dict) -> float:
         """The settling horizon [s] of a run with the resolved `config` (module doc)."""
         if callable(self.settling_horizon):
@@ -119,17 +133,37 @@ class Scenario:
         """The defaults with `overrides` (nested or dotted keys), validated against the
         declarations (ConfigError); the defaults that follow a choice are applied first."""
         config = resolve_config(self.defaults, overrides, self.choices, ranges=self.ranges,
-                                matrix_keys=self.matrix_keys)
+                                matrix_keys=self.matrix_keys, renamed=RENAMED_KEYS)
         if self.dependent_defaults is not None:  # defaults that follow a choice, then again
             defaults = self.dependent_defaults(plain_copy(self.defaults), config)
             config = resolve_config(defaults, overrides, self.choices, ranges=self.ranges,
-                                    matrix_keys=self.matrix_keys)
+                                    matrix_keys=self.matrix_keys, renamed=RENAMED_KEYS)
         if self.check is not None:
             self.check(config)
         return config
 
 
 _REGISTRY: dict[str, Scenario] = {}
+
+
+def _declared(scenario: Scenario) -> Scenario:
+    """`scenario` with the glossary's range, choices and matrix size of every key it does
+    not declare itself; ValueError naming a key without a declaration."""
+    choices, ranges, matrix_keys = (dict(scenario.choices), dict(scenario.ranges),
+                                    dict(scenario.matrix_keys))
+    for key in flatten(scenario.defaults):
+        try:
+            entry = declaration(key)
+        except KeyError:
+            raise ValueError(f"scenario {scenario.name!r}: config key '{key}' has no "
+                             f"declaration in cvdrake.diagrams.glossary") from None
+        if entry.range is not None:
+            ranges.setdefault(key, entry.range)
+        if entry.choices is not None:
+            choices.setdefault(key, entry.choices)
+        if entry.matrix is not None:
+            matrix_keys.setdefault(key, entry.matrix)
+    return replace(scenario, choices=choices, ranges=ranges, matrix_keys=matrix_keys)
 
 
 def register(scenario: Scenario) -> Scenario:
@@ -143,6 +177,7 @@ def register(scenario: Scenario) -> Scenario:
         if "replay" in scenario.defaults:
             raise ValueError(f"scenario {scenario.name!r}: 'replay' is the runner's key")
         scenario = replace(scenario, defaults={**scenario.defaults, "replay": True})
+    scenario = _declared(scenario)
     check_declarations(scenario.name, scenario.defaults, scenario.choices, scenario.ranges,
                        scenario.matrix_keys)
     horizon = scenario.settling_horizon

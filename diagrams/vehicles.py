@@ -101,22 +101,32 @@ drag ratio, pwm map, cap, motor speed per pwm) with reversible rotors and 5 ms m
 what the chapter-5 law asks of them (a scenario's `rotors` table)."""
 
 
-def fault_tolerant_quadrotor(config) -> QuadrotorParams:
-    """The quadrotor of a chapter-5 config: `rotors` (its own numbers), `mass` [kg] and
-    `drag` (`cvdrake.controllers.fault_tolerant.ft_body`); ConfigError naming the tables
-    where they do not make a quadrotor."""
+def fault_tolerant_body() -> dict:
+    """Chapter 5's body as a `body` config table: the project's quadrotor without its
+    payload (1.2 kg: the rotors beside the failed one then carry 5.9 N of their 8.09 N
+    cap) and with the drag of (5.2) (`cvdrake.controllers.fault_tolerant.FT_DRAG`)."""
     import dataclasses
 
     from cvdrake.controllers.fault_tolerant import ft_body
-    from cvdrake.diagrams.config import ConfigError
 
-    default = QuadrotorParams()
-    body = ft_body(default, **config["drag"])
+    return body_table(dataclasses.replace(ft_body(), m=1.2))
+
+
+def fault_tolerant_quadrotor(config) -> QuadrotorParams:
+    """The quadrotor of a chapter-5 config: `rotors` (its own numbers) and `body` (m [kg],
+    J [kg m^2], g, k_t, k_r: `fault_tolerant_body`); ConfigError naming the tables where
+    they do not make a quadrotor."""
+    import dataclasses
+
+    from cvdrake.diagrams.config import ConfigError
+    from cvdrake.params import RigidBodyParams
+
     try:
-        return dataclasses.replace(default, body=dataclasses.replace(body, m=config["mass"]),
+        return dataclasses.replace(QuadrotorParams(),
+                                   body=RigidBodyParams(**body_from_table(config["body"])),
                                    **config["rotors"])
     except ValueError as err:
-        raise ConfigError(f"config keys 'rotors', 'mass': {err}") from None
+        raise ConfigError(f"config keys 'rotors', 'body': {err}") from None
 
 
 def working_rotor_saturation(pwm, quad: QuadrotorParams) -> float:
@@ -179,6 +189,22 @@ def body_from_table(table: dict) -> dict:
     out = dict(table)
     out["J"] = as_matrix(table["J"], 3, "body.J")
     return out
+
+
+def model_error_table(applies_to: str, mass_scale: float = 1.0, inertia_scale=(1.0, 1.0, 1.0)):
+    """A scenario's `model_error` config table: factors on the mass and the inertia's axes
+    of the side `applies_to` names ("plant" or "controller"; `model_error_bodies`)."""
+    return {"applies_to": applies_to, "mass_scale": float(mass_scale),
+            "inertia_scale": [float(v) for v in inertia_scale]}
+
+
+def model_error_bodies(body, table: dict) -> tuple:
+    """(flown, model): the RigidBodyParams of the plant and of the controllers' model under
+    a `model_error` config table: the side its `applies_to` names is `body` with the mass
+    times `mass_scale` and the inertia S J S, S = diag(sqrt(`inertia_scale`))
+    (`RigidBodyParams.scaled`, the model error of §4.5); the other side is `body`."""
+    scaled = body.scaled(table["mass_scale"], table["inertia_scale"])
+    return (scaled, body) if table["applies_to"] == "plant" else (body, scaled)
 
 
 def body_follows_vehicle(defaults: dict, config: dict) -> dict:

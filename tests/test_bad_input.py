@@ -307,7 +307,7 @@ def test_the_installed_command_gives_one_line(args, status, fragment):
     (["run", "dmeo"], "did you mean 'demo'? (the full list: cvdrake list)"),
     (["run", "demo", "--set", "body.mas=2"], "did you mean 'body.m'"),
     (["run", "car-circle", "--set", "controller.k_transverse=[1,2,3]"],
-     "did you mean 'controller.k_transversal'"),
+     "did you mean 'tfl.k_transversal'"),
     (["run", "demo", "--set", "zzzzzz=1"], "'zzzzzz' (the full list: --print-config)"),
     (["analyze", "attitude-eigenvalue"], "did you mean 'attitude-eigenvalues'?"),
     (["campaign", "demo-seed"], "did you mean 'demo-seeds'?"),

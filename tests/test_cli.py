@@ -128,12 +128,14 @@ def test_a_run_prints_each_metric_with_its_unit_and_the_factors_as_factors(capsy
     assert "x; simulation alone " in out[0] and "x, fast engine" in out[0]
     lines = {line.split("=")[0].strip(): line.split("=")[1].split("(")[0].split()
              for line in out[1:] if " = " in line}
-    assert lines["detection_delay"][1:] == ["s"] and lines["yaw_rate_max"][1:] == ["rad/s"]
+    assert lines["detection_delay"][1:] == ["s"]
+    assert lines["yaw_rate_max_after_failure"][1:] == ["rad/s"]
     for metric, shown in lines.items():
-        unit = metric_doc(metric, "rotor-failure-in-flight")[0]
+        unit = metric_doc(metric)[0]
         assert shown[1:] == ([unit] if unit else []), metric
     # a value's note in brackets after it (the vehicle never left the tube: 0 s)
-    recovery = next(line for line in out if line.strip().startswith("recovery_time"))
+    recovery = next(line for line in out
+                    if line.strip().startswith("recovery_time_after_switch"))
     assert recovery.endswith("= 0 s (never left the 0.05 m tube)")
     # and whether the actuators could do what the law asked, after the metrics
     assert out[len(lines) + 1].startswith("  feasible: yes (working rotors ")

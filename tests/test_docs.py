@@ -93,12 +93,12 @@ def test_every_config_key_and_rendered_metric_has_a_definition():
         rendering = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
         assert rendering["scenario"] == name
         for metric in rendering["metrics"]:
-            assert metric_doc(metric, name)[1], (name, metric)
+            assert metric_doc(metric)[1], (name, metric)
     with pytest.raises(KeyError):
         metric_doc("no_such_metric")
-    # a scenario that defines a metric its own way gets its own definition
-    assert "from the failure on" in metric_doc("yaw_rate_max", "rotor-failure-in-flight")[1]
-    assert "over the run" in metric_doc("yaw_rate_max", "fault-tolerant-path")[1]
+    # one meaning per name: a scenario's own window is in the name
+    assert "from the failure on" in metric_doc("yaw_rate_max_after_failure")[1]
+    assert "over the run" in metric_doc("yaw_rate_max")[1]
 
 
 def test_every_scenario_and_analysis_has_its_committed_rendering():

@@ -22,7 +22,7 @@ FACTORS = (0.0, 0.1, 0.5, 2.0, 10.0, 1e3, -1.0)
 
 def _engines_scenarios():
     return [n for n in scenario_names()
-            if get_scenario(n).choices.get("engine") == ["fast", "reference"]
+            if get_scenario(n).choices_of("engine") == ("fast", "reference")
             and "engine" in get_scenario(n).defaults]
 
 

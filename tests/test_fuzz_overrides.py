@@ -76,7 +76,7 @@ def fuzz_cases(n: int = CASES, seed: int = SEED) -> list[tuple[str, tuple[str, .
         assignments = []
         for _ in range(rng.randint(1, 2)):
             key = rng.choice(keys) if rng.random() < 0.93 else rng.choice(["no.such.key", "body"])
-            assignments.append(f"{key}={_value(rng, flat.get(key), scenario.choices.get(key))}")
+            assignments.append(f"{key}={_value(rng, flat.get(key), scenario.choices_of(key))}")
         cases.append((name, tuple(assignments)))
     return cases
 
@@ -108,7 +108,9 @@ def test_a_fuzzed_override_never_breaks_the_command(index, tmp_path, capsys):
     err = captured.err
     assert status in (0, 1, 2), err
     assert "Traceback" not in err and "internal error" not in err, err[:2000]
-    lines = [line for line in err.splitlines() if "%  t = " not in line]  # progress lines
+    # leave out the progress lines and the once-per-structure compile notice
+    lines = [line for line in err.splitlines() if "%  t = " not in line
+             and not line.startswith("cvdrake: compiling kernels")]
     if status:
         assert len(lines) == 1 and lines[0].startswith("cvdrake: "), err[:2000]
         assert lines[0].startswith("cvdrake: error: ") == (status == 2), lines[0]

@@ -212,7 +212,7 @@ def test_a_loop_that_blows_up_within_one_sample_is_diverged_on_both_engines(engi
     shorter), and the bounds, checked on the block's samples and a fine re-integration of
     the last one, see the body pass a bound on the way, as the reference's checks do."""
     with pytest.raises(SimulationError) as err:
-        diagrams.run("fault-tolerant-path", {"controller.k_transversal": [1e4] * 4,
+        diagrams.run("fault-tolerant-path", {"tfl.k_transversal": [1e4] * 4,
                                              "engine": engine}, duration=0.5, plots=False)
     e = err.value
     assert e.status == "diverged" and e.engine == engine and e.time < 0.01
@@ -260,7 +260,7 @@ def test_a_chapter_4_body_spun_up_by_huge_gains_is_diverged_at_once_on_both_engi
     stop there with the body-rate bound, instead of the reference integrator crawling
     through the spin (it used to stall for a minute) while the fast one runs on."""
     with pytest.raises(SimulationError) as err:
-        diagrams.run("cv-spline-profiles", {"controller.k_yaw": [1e8, 1e8], "engine": engine,
+        diagrams.run("cv-spline-profiles", {"tfl.k_yaw": [1e8, 1e8], "engine": engine,
                                             "settle_time": 0.0}, duration=0.5, plots=False)
     e = err.value
     assert e.status == "diverged" and e.engine == engine and e.time < 0.05

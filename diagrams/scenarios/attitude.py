@@ -38,7 +38,6 @@ from cvdrake.so3 import exp
 from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
 from cvdrake.diagrams.attitude_runs import (
     ATTITUDE_CHOICES,
-    ATTITUDE_MATRIX_KEYS,
     ATTITUDE_RANGES,
     CONVERGED_LAMBDA,
     attitude_figure,
@@ -166,7 +165,6 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
     limit = "steady_state_attitude_error_max" if tracking else "final_attitude_error"
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=ATTITUDE_CHOICES, ranges=ATTITUDE_RANGES,
-                      matrix_keys=ATTITUDE_MATRIX_KEYS,
                       metric_limits={limit: CONVERGED_LAMBDA},
                       dependent_defaults=body_follows_vehicle, check=config_vehicle_params,
                       scene=attitude_scene, thesis=_THESIS[name], batched=_batched(name),
@@ -246,9 +244,8 @@ register(Scenario(
     summary="the exact class-C_R law and the printed (6.19) from the same start (ERRATA 14)",
     defaults=_exact_defaults,
     simulate=_exact_vs_printed,
-    choices={k: v for k, v in ATTITUDE_CHOICES.items() if k != "attitude.law"},
+    choices=ATTITUDE_CHOICES,
     ranges=ATTITUDE_RANGES,
-    matrix_keys=ATTITUDE_MATRIX_KEYS,
     dependent_defaults=body_follows_vehicle,
     metric_limits={"exact_steady_state_attitude_error_max": CONVERGED_LAMBDA,
                    "printed_steady_state_attitude_error_max": CONVERGED_LAMBDA},

@@ -13,13 +13,14 @@ steering angle (7 deg, the most the Chameleon's linkage permits) and stop at +-2
 the controller knows neither, the EKF knows the stop and learns the linkage error
 (`cvdrake.diagrams.car`). `ips_marker_offset` (forward, left) [m] moves the
 IPS marker off the rear axle, the calibration error §3.3.2 names as the main error source.
-`--set estimator=none --set controller.period=0 --set linkage_error_deg=0` is the ideal
+`--set estimator=none --set tfl.period=0 --set linkage_error_deg=0` is the ideal
 loop: continuous feedback of the true state.
 
-The `path` table: `kind` ("circle": `radius`, `center`; "sinusoid": y = c2 + a cos(b (x -
-c1)) with `amplitude`, `wavenumber`, `center`, over `domain`; "line": through `center` along
-`direction`, over `domain`); a key the kind does not read is refused when changed, and so
-is a path more curved than the car can turn (1/r or a b^2 above tan(27 deg) / l).
+The `path` table: `speed` [m/s] along it, `kind` ("circle": `radius`, `center`; "sinusoid":
+y = c2 + a cos(b (x - c1)) with `amplitude`, `wavenumber`, `center`, over `domain`; "line":
+through `center` along `direction`, over `domain`); a key the kind does not read is refused
+when changed, and so is a path more curved than the car can turn (1/r or a b^2 above tan(27
+deg) / l).
 A run stops as diverged when the car gets farther from the path than 10 m plus ten times
 the path's size, or faster than ten times the reference speed plus 1 m/s; it ends as
 diverged when its steady-state path error exceeds 0.1 m. The controller stops the run where
@@ -27,7 +28,7 @@ its decoupling matrix is singular (v + x5 = 0: the car stops), the EKF where its
 diverges (NIS or covariance, `cvdrake.estimation`).
 
 `engine` ("fast", the default, or "reference"; `cvdrake.diagrams.car`): the fast engine runs
-the sampled loops (with or without the EKF); continuous feedback (`controller.period=0`)
+the sampled loops (with or without the EKF); continuous feedback (`tfl.period=0`)
 and a `log_period` off the 10 ms grid run on the reference engine, and the run says so.
 
 Metrics: `steady_state_path_error` (m, lim sup |e| taken as the largest |e| over the last
@@ -50,7 +51,6 @@ from cvdrake.sampled import wrap
 from cvdrake.sensors import IPS_PERIOD, NoiseProfile
 from cvdrake.diagrams.car import ESTIMATE_NAMES, build_car_loop
 from cvdrake.diagrams.config import ConfigError
-from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
@@ -78,14 +78,13 @@ def _defaults(duration, path, pose):
         "duration": duration,
         "log_period": 0.01,
         "engine": "fast",
-        "path": path,
-        "speed": 0.3,
+        "path": {**path, "speed": 0.3},
         "initial": {"pose": list(pose), "steering_deg": 0.0},
         "linkage_error_deg": 7.0,
         "ips_marker_offset": [0.0, 0.0],
         "steering_limit": True,
         "estimator": "ekf",
-        "controller": {"period": 0.01, "k_transversal": [30.0, 20.0, 10.0],
+        "tfl": {"period": 0.01, "k_transversal": [30.0, 20.0, 10.0],
                        "k_tangential": [0.0, 30.0, 20.0]},
         "noise": {"profile": "table-4.1", "scale": 100.0},
         "ekf": {"substeps": 2},
@@ -93,18 +92,11 @@ def _defaults(duration, path, pose):
     }
 
 
-_CHOICES = {"estimator": ["ekf", "none"], "noise.profile": ["none", "table-4.1"],
-            "path.kind": list(PATH_KINDS), "engine": list(ENGINES)}
+_CHOICES = {"estimator": ["ekf", "none"], "path.kind": list(PATH_KINDS)}
 _RANGES = {
-    "speed": (0.01, 2.0),
-    "path.radius": (0.1, 1e3), "path.center": (-1e3, 1e3), "path.direction": (-1e3, 1e3),
-    "path.amplitude": (0.0, 100.0), "path.wavenumber": (0.0, 100.0),
-    "path.domain": (-1e4, 1e4),
-    "initial.pose": (-1e3, 1e3), "initial.steering_deg": (-27.0, 27.0),
-    "linkage_error_deg": (-44.0, 44.0), "ips_marker_offset": (-1.0, 1.0),
-    "controller.period": (0.0, 1.0), "controller.k_transversal": (-1e4, 1e4),
-    "controller.k_tangential": (-1e4, 1e4),
-    "noise.scale": (0.0, 1e4), "ekf.substeps": (1, 64),
+    "path.speed": (0.01, 2.0),
+    "tfl.k_transversal": (-1e4, 1e4),
+    "tfl.k_tangential": (-1e4, 1e4),
 }
 _LIMITS = {"steady_state_path_error": 0.1}
 # the keys of the `path` table each kind reads (besides `kind`)
@@ -125,7 +117,8 @@ def _path(config, defaults):
     not read, a bad domain or a path more curved than the car can turn."""
     p, kind = config["path"], config["path"]["kind"]
     for key, value in p.items():
-        if key != "kind" and key not in _PATH_KEYS[kind] and value != defaults["path"][key]:
+        if (key not in ("kind", "speed") and key not in _PATH_KEYS[kind]
+                and value != defaults["path"][key]):
             raise ConfigError(f"config key 'path.{key}' does not apply to path.kind {kind!r} "
                               f"(its keys: {', '.join(_PATH_KEYS[kind])})")
     if kind != "circle" and not p["domain"][0] < p["domain"][1]:
@@ -165,12 +158,12 @@ def _bounds(path, speed):
 
 def _build(config, path):
     """(CarLoop, Logs, the engine that runs, why not the one asked for or None)."""
-    c = config["controller"]
+    c = config["tfl"]
     if config["estimator"] == "ekf" and abs(config["log_period"] - IPS_PERIOD) > 1e-12:
         raise ConfigError(f"config key 'log_period': with the EKF it must be the IPS period "
                           f"{IPS_PERIOD} s, got {config['log_period']}")
     options = dict(
-        speed=config["speed"], linkage_error_deg=config["linkage_error_deg"],
+        speed=config["path"]["speed"], linkage_error_deg=config["linkage_error_deg"],
         limit_steering=config["steering_limit"],
         noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
         estimator=config["estimator"] == "ekf", period=c["period"],
@@ -190,7 +183,7 @@ def _simulate_one(config, path, pose, *, seed, progress, label):
                           settings=IntegratorSettings(**config["integrator"]), seed=seed,
                           initialize=lambda ctx: loop.set_state(ctx, pose, steering),
                           label=label, progress=progress,
-                          bounds=_bounds(path, config["speed"]))
+                          bounds=_bounds(path, config["path"]["speed"]))
     except SimulationError as err:
         err.engine, err.engine_note = engine, note
         raise
@@ -329,9 +322,10 @@ def _run_single(config, defaults, *, seed=0, progress=None, name=""):
     loop, series, engine, note = _simulate_one(config, path, config["initial"]["pose"],
                                                seed=seed, progress=progress, label=name)
     linkage = np.radians(config["linkage_error_deg"])
-    metrics, e = car_metrics(series, path, config["speed"], linkage)
+    metrics, e = car_metrics(series, path, config["path"]["speed"], linkage)
     figures = {"path": _path_figure(f"{name}: {path.name}", path, [(series, e)]),
-               "chains": _chains_figure(f"{name}: transformed states", config["speed"], path),
+               "chains": _chains_figure(f"{name}: transformed states",
+                                        config["path"]["speed"], path),
                "path_error": _error_figure(f"{name}: path error", [(series, e)])}
     if "estimate" in series:
         figures["estimation"] = _estimation_figure(f"{name}: EKF estimation errors", linkage)
@@ -350,7 +344,7 @@ def _six_runs(config, defaults, *, seed=0, progress=None, name="car-six-runs"):
                                                    progress=progress,
                                                    label=f"car-six-runs (run {k + 1})")
         diagram = loop.diagram
-        m, e = car_metrics(series, path, config["speed"],
+        m, e = car_metrics(series, path, config["path"]["speed"],
                            np.radians(config["linkage_error_deg"]))
         runs.append((series, e))
         for key, value in m.items():
@@ -406,10 +400,10 @@ def _batched(defaults):
         path = _path(config, defaults)
         loop, logs, _, _ = _build(config, path)
         linkage = np.radians(config["linkage_error_deg"])
-        return BatchPlan(KernelBatch(loop.diagram, logs), _bounds(path, config["speed"]),
+        return BatchPlan(KernelBatch(loop.diagram, logs), _bounds(path, config["path"]["speed"]),
                          lambda run: loop.kernel_state(
                              run["initial"]["pose"], np.radians(run["initial"]["steering_deg"])),
-                         lambda run, series: car_metrics(series, path, run["speed"],
+                         lambda run, series: car_metrics(series, path, run["path"]["speed"],
                                                          linkage)[0])
 
     return plan

@@ -25,7 +25,7 @@ replace the vehicle's own mass and inertia when changed (the vehicle's own other
 Metrics: `position_rms_error`, `position_max_error` (m, after `settle_time`; when following
 a path: the distance to the path and the height error), `attitude_error_rms` (Lambda
 between R and the commanded R_d, after `settle_time`), `max_tilt_command_deg` (largest
-angle of b3d from the vertical after `settle_time`), `thrust_saturation_fraction` (share of
+angle of b3d from the vertical after `settle_time`), `saturation_fraction` (share of
 samples with a rotor at a force limit); for upside-down also `altitude_loss` (m, the largest
 drop below the start) and `recovery_time` (s, from which on Lambda < 0.01 and the position
 error < 5 cm). A run whose position or body rates leave the scenario's bounds stops as
@@ -38,9 +38,6 @@ import copy
 
 import numpy as np
 
-from cvdrake.controllers import law_names
-from cvdrake.controllers.error_functions import EXAMPLES
-from cvdrake.vehicles import vehicle_names
 from cvdrake.diagrams.cascade import (
     TRAJECTORY_KEYS,
     TRAJECTORY_TABLE_KINDS,
@@ -53,7 +50,6 @@ from cvdrake.diagrams.cascade import (
 )
 from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS
 from cvdrake.diagrams.config import ConfigError
-from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.vehicles import body_follows_vehicle, config_vehicle_params
 from cvdrake.diagrams.metrics import (
     at_limit,
@@ -83,38 +79,12 @@ POSITION_BOUND_FACTOR = 10.0  # position error bound: this times the trajectory'
 _INF = float("inf")
 
 
-_CHOICES = {
-    "vehicle": list(vehicle_names()),
-    "engine": list(ENGINES),
-    "plant": ["python", "compiled"],
-    "mixer": ["priority", "clip"],
-    "estimator": list(ESTIMATORS),
-    "noise.profile": ["none", "table-4.1"],
-    "attitude.law": list(law_names()),
-    "attitude.error_function": list(EXAMPLES),
-    "position.heading_mode": ["fixed", "velocity"],
-    "position.type": ["tracking", "pathfollow"],
-    "trajectory.kind": list(TRAJECTORY_TABLE_KINDS),
-}
-_MATRIX_KEYS = {"attitude.K1": 3, "attitude.K2": 3, "position.k_x": 3, "position.k_v": 3,
-                "body.J": 3}
+_CHOICES = {"estimator": list(ESTIMATORS), "trajectory.kind": list(TRAJECTORY_TABLE_KINDS)}
 _RANGES = {
-    "settle_time": (0.0, _INF),
-    "noise.scale": (0.0, 1e3),
     **ESTIMATOR_RANGES,
     "attitude.K1": (1e-6, 1e8), "attitude.K2": (1e-6, 1e8),
-    "position.k_x": (1e-6, 1e6), "position.k_v": (1e-6, 1e6),
-    "body.m": (1e-3, 1e4), "body.J": (1e-6, 1e4), "body.g": (0.0, 1e3),
-    "body.k_t": (0.0, 1e6), "body.k_r": (0.0, 1e6), "log_period": (1e-4, 1.0),
-    "integrator.accuracy": (1e-14, 0.1), "integrator.max_step": (1e-6, 1.0),
-    "trajectory.center": (-1e4, 1e4), "trajectory.radius": (1e-2, 1e3),
-    "trajectory.size": (1e-2, 1e3), "trajectory.direction": (-1e3, 1e3),
-    "trajectory.amplitude": (0.0, 1e2), "trajectory.wavenumber": (0.0, 1e2),
-    "trajectory.speed": (0.0, 20.0), "trajectory.phase": (-1e3, 1e3),
-    "trajectory.ramp_time": (0.0, 1e4), "trajectory.hold_time": (0.0, 1e4),
-    "initial.position": (-1e4, 1e4), "initial.rotvec": (-10.0, 10.0),
-    "initial.omega": (-100.0, 100.0), "plant_scale.m": (0.1, 10.0),
-    "plant_scale.J": (0.1, 10.0),
+    "initial.rotvec": (-10.0, 10.0),
+    "initial.omega": (-100.0, 100.0),
 }
 # a run whose errors after settle_time exceed these did not converge
 _LIMITS = {"position_max_error": 0.5, "attitude_error_rms": 0.3}
@@ -180,7 +150,7 @@ def cascade_metrics(series, vehicle, settle_time, path=None):
         "position_max_error": float(np.max(err[late])),
         "attitude_error_rms": float(np.sqrt(np.mean(lam[late] ** 2))),
         "max_tilt_command_deg": float(np.max(tilt[late])),
-        "thrust_saturation_fraction": float(np.mean(_saturated(series, vehicle))),
+        "saturation_fraction": float(np.mean(_saturated(series, vehicle))),
     }, err, lam
 
 
@@ -298,7 +268,7 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
 
 def cascade_feasibility(series, metrics):
     """The vehicle's actuators clip what they are sent: how often one sat at a limit."""
-    return limit_feasibility(metrics["thrust_saturation_fraction"],
+    return limit_feasibility(metrics["saturation_fraction"],
                              "rotors" if "rotor_forces" in series else "actuators")
 
 
@@ -392,7 +362,7 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
                        recovery_metrics=recovery_metrics)[0]
 
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
-                      choices=_CHOICES, ranges=_RANGES, matrix_keys=_MATRIX_KEYS,
+                      choices=_CHOICES, ranges=_RANGES,
                       metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
                       check=lambda config: _check(config, defaults),
                       scene=_scene, thesis=_THESIS[name],
@@ -507,12 +477,9 @@ register(Scenario(
             "side by side (§7.3.2)",
     defaults=_COMPARE_DEFAULTS,
     simulate=_compare,
-    choices={k: v for k, v in _CHOICES.items() if k not in ("position.type",
-                                                            "trajectory.kind")}
-    | {"trajectory.kind": ["circle", "line"]},
+    choices={**_CHOICES, "trajectory.kind": ["circle", "line"]},
     ranges=_RANGES,
     dependent_defaults=body_follows_vehicle,
-    matrix_keys=_MATRIX_KEYS,
     metric_limits={f"{kind}_{k}": v for kind in ("tracking", "pathfollow")
                    for k, v in _LIMITS.items()},
     scene=_compare_scene,

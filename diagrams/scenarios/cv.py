@@ -14,7 +14,7 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   zeta from the thrust sensor, thrust from the measured motor speeds and its backward
   difference, instead of its own integrators). `--set measurement=state` feeds the true
   state instead of the sensors; `model_error` as for the spline (exact by default);
-  `motor_time_constant` [s] (0.02; 0: static motors).
+  `rotors.motor_time_constant` [s] (0.02; 0: static motors); `body` the quadrotor's.
 
 * `cv-other-vehicles`: the spline of §4.5 with the yaw sin t, flown by every registered
   C_V vehicle block with all its rotors (the thesis: any vehicle of the class follows any
@@ -31,21 +31,23 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   their ratios to the cascade's, whatever they show.
 
 The truth is the rigid body on SO(3), the controller's model the Euler chart (4.13)
-(`cvdrake.diagrams.cv`); the law samples the true state at `controller.period` (0:
+(`cvdrake.diagrams.cv`); the law samples the true state at `tfl.period` (0:
 continuous) and keeps the thrust and its rate in its own integrators.
 
 `engine` ("fast", the default, or "reference"; `cvdrake.diagrams.cv`): the fast engine
-runs the law at 1 kHz from t = 0 (`controller.period` = 0.001) and logs on the 1 ms grid;
+runs the law at 1 kHz from t = 0 (`tfl.period` = 0.001) and logs on the 1 ms grid;
 another period (0: continuous feedback) or log period runs on the reference engine, and
 the run says so in one line.
 
 Keys: `path` (`coefficients` a0..a4, `height` [m], `domain` of lambda; the run must stay
 inside it), `speed_profile` (`times` [s] from 0, `speeds` [m/s]: speed k from time k on),
 `yaw` (`kind` "sine" or "constant", `amplitude` [rad] (the constant for "constant"),
-`frequency` [rad/s]), `model_error` (`mass_scale`, `inertia_scale` per axis: the
-controller's model is the body with these factors; 1 is the exact model), `initial`
+`frequency` [rad/s]), `body` (`m` [kg], `J` [kg m^2], `g`, `k_t`, `k_r`: the body flown),
+`model_error` (`applies_to` "controller" by default: the controller's model is `body` with
+the factors `mass_scale` and `inertia_scale` per axis, 1 the exact model; "plant": the body
+flown is, the model keeps `body`; `cvdrake.diagrams.vehicles.model_error_bodies`), `initial`
 (`position` [m], `euler_deg` [deg], `velocity` [m/s]; at rest in attitude, with the
-thrust that holds the altitude), `controller` (`period` [s], gains `k_transversal` (4),
+thrust that holds the altitude), `tfl` (`period` [s], gains `k_transversal` (4),
 `k_tangential` (4, k1 = 0 for a speed profile), `k_yaw` (2); `cvdrake.controllers.cv`),
 `settle_time` [s] (the transient the path metrics leave out).
 
@@ -57,7 +59,7 @@ determinant of the controller's model at the start, ERRATA 22) and `relative_deg
 (14: {4, 4, 4, 2}, no internal dynamics). The table `derivation` lists the relative degree
 and det D. `cv-quadrotor-circle` reports `path_error_rms` and `path_error_max` (m, after
 `settle_time`), `xi_rms` (the eight transversal coordinates xi_ji as the law computes
-them, RMS over them and over the samples after `settle_time`), `pwm_saturation_fraction`,
+them, RMS over them and over the samples after `settle_time`), `saturation_fraction`,
 `pwm_std` (the pwm's standard deviation about its 0.1 s moving mean, mean over the rotors)
 and `zeta2_noise_std` (N/s, the same for the zeta2 the law reads). A run stops where the
 law is singular (thrust 0, pitch beyond 85 deg), diverges when the body gets farther than
@@ -81,14 +83,13 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from cvdrake.controllers.cv import CV_GAINS, cv_path_following, speed_profile, yaw_reference
-from cvdrake.params import RigidBodyParams
+from cvdrake.params import QuadrotorParams, RigidBodyParams
 from cvdrake.paths import SPLINE_COEFFICIENTS, Path
 from cvdrake.plants import rigid_body_state
 from cvdrake.sampled import wrap
 from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, cv_bounds, fly_cv_loop, hover_thrust
-from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.metrics import limit_feasibility, path_distances
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
@@ -100,6 +101,12 @@ from cvdrake.diagrams.scene import (
     vehicle_kind,
 )
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, SimulationError
+from cvdrake.diagrams.vehicles import (
+    body_from_table,
+    body_table,
+    model_error_bodies,
+    model_error_table,
+)
 
 __all__ = ["profile_metrics", "quadrotor_metrics", "input_rank"]
 
@@ -116,10 +123,11 @@ def _defaults():
                  "domain": [-5.0, 25.0]},
         "speed_profile": {"times": [0.0, 20.0, 40.0], "speeds": [1.0, 0.0, -1.0]},
         "yaw": {"kind": "sine", "amplitude": 1.0, "frequency": 1.0},
-        "model_error": {"mass_scale": 1.01, "inertia_scale": [1.1, 1.1, 1.1]},
+        "body": body_table(RigidBodyParams()),
+        "model_error": model_error_table("controller", 1.01, [1.1, 1.1, 1.1]),
         "initial": {"position": [0.0, -0.5, 2.5], "euler_deg": [0.0, 0.0, 0.0],
                     "velocity": [0.0, 0.0, 0.0]},
-        "controller": {"period": 0.001, "k_transversal": list(CV_GAINS["transversal"]),
+        "tfl": {"period": 0.001, "k_transversal": list(CV_GAINS["transversal"]),
                        "k_tangential": list(CV_GAINS["tangential"]),
                        "k_yaw": list(CV_GAINS["yaw"])},
         "settle_time": 10.0,
@@ -127,17 +135,9 @@ def _defaults():
     }
 
 
-_CHOICES = {"engine": list(ENGINES), "yaw.kind": ["sine", "constant"]}
 _RANGES = {
-    "path.coefficients": (-1e3, 1e3), "path.height": (-1e4, 1e4), "path.domain": (-1e4, 1e4),
-    "speed_profile.times": (0.0, 1e6), "speed_profile.speeds": (-20.0, 20.0),
-    "yaw.amplitude": (-np.pi, np.pi), "yaw.frequency": (0.0, 100.0),
-    "model_error.mass_scale": (0.5, 2.0), "model_error.inertia_scale": (0.5, 2.0),
-    "initial.position": (-1e4, 1e4), "initial.euler_deg": (-80.0, 80.0),
-    "initial.velocity": (-20.0, 20.0),
-    "controller.period": (0.0, 0.1), "controller.k_transversal": (0.0, 1e8),
-    "controller.k_tangential": (0.0, 1e8), "controller.k_yaw": (0.0, 1e8),
-    "settle_time": (0.0, 1e6),
+    "tfl.period": (0.0, 0.1), "tfl.k_transversal": (0.0, 1e8),
+    "tfl.k_tangential": (0.0, 1e8),
 }
 
 
@@ -165,11 +165,6 @@ def _yaw(config):
     if y["kind"] == "constant":
         return yaw_reference(y["amplitude"])
     return yaw_reference("sine", y["amplitude"], y["frequency"])
-
-
-def _model(body, error):
-    """The controller's model: `body` scaled by `model_error` (`RigidBodyParams.scaled`)."""
-    return body.scaled(error["mass_scale"], error["inertia_scale"])
 
 
 def profile_metrics(series, profile, settle_time, yaw):
@@ -252,10 +247,11 @@ class _Setup(NamedTuple):
 
 def _spline_setup(config) -> _Setup:
     path = _path(config)
-    body = RigidBodyParams()
-    c = config["controller"]
+    flown, model = model_error_bodies(RigidBodyParams(**body_from_table(config["body"])),
+                                      config["model_error"])
+    c = config["tfl"]
     controller = cv_path_following(
-        path, body=_model(body, config["model_error"]), gains={"transversal": c["k_transversal"],
+        path, body=model, gains={"transversal": c["k_transversal"],
                                  "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile(_profile(config)), yaw=_yaw(config),
         period=c["period"] or None)
@@ -265,9 +261,9 @@ def _spline_setup(config) -> _Setup:
         euler = np.radians(ini["euler_deg"])
         x0 = rigid_body_state(R=euler_to_rotation(euler), chi=np.asarray(ini["position"], float),
                               v=np.asarray(ini["velocity"], float))
-        return x0, hover_thrust(body, euler)
+        return x0, hover_thrust(flown, euler)
 
-    return _Setup(path, controller, {"body": body}, start)
+    return _Setup(path, controller, {"body": flown}, start)
 
 
 def _det_start(config, setup) -> float:
@@ -339,7 +335,7 @@ register(Scenario(
     name="cv-spline-profiles",
     summary="§4.5: the rigid body on a spline at 1 / 0 / -1 m/s, yaw sin t, 10 % / 1 % "
             "model error (controller (4.23))",
-    defaults=_defaults(), simulate=_run_spline, choices=_CHOICES, ranges=_RANGES,
+    defaults=_defaults(), simulate=_run_spline, ranges=_RANGES,
     metric_limits=_LIMITS, scene=_spline_scene, thesis="§4.5, Figures 4.1-4.2",
     batched=_batched(_spline_setup, _spline_metrics),
     batch_keys=("initial.position", "initial.euler_deg", "initial.velocity")))
@@ -356,16 +352,16 @@ def _quadrotor_defaults():
         "duration": 30.0,
         "log_period": 0.01,
         "engine": "fast",
-        "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0]},
-        "speed": 1.0,
+        "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0], "speed": 1.0},
         "yaw": 0.0,
         "noise": {"profile": "none", "scale": 1.0},
         "augmented_noise": False,
         "measurement": "sensors",
-        "model_error": {"mass_scale": 1.0, "inertia_scale": [1.0, 1.0, 1.0]},
-        "motor_time_constant": 0.02,
+        "body": body_table(QuadrotorParams().body),
+        "model_error": model_error_table("controller"),
+        "rotors": {"motor_time_constant": 0.02},
         "initial": {"position": [1.3, 0.0, -9.8]},
-        "controller": {"period": 0.001, "k_transversal": _QUADROTOR_GAINS["transversal"],
+        "tfl": {"period": 0.001, "k_transversal": _QUADROTOR_GAINS["transversal"],
                        "k_tangential": _QUADROTOR_GAINS["tangential"],
                        "k_yaw": _QUADROTOR_GAINS["yaw"]},
         "settle_time": 10.0,
@@ -373,15 +369,9 @@ def _quadrotor_defaults():
     }
 
 
-_QUADROTOR_CHOICES = {"engine": list(ENGINES), "noise.profile": ["none", "table-4.1"],
-                      "measurement": ["sensors", "state"]}
 _QUADROTOR_RANGES = {
-    "path.radius": (0.1, 1e3), "path.center": (-1e4, 1e4), "speed": (-10.0, 10.0),
-    "yaw": (-np.pi, np.pi), "noise.scale": (0.0, 1e3), "initial.position": (-1e4, 1e4),
-    "model_error.mass_scale": (0.5, 2.0), "model_error.inertia_scale": (0.5, 2.0),
-    "motor_time_constant": (0.0, 1.0), "controller.period": (1e-4, 0.1), "controller.k_transversal": (0.0, 1e8),
-    "controller.k_tangential": (0.0, 1e8), "controller.k_yaw": (0.0, 1e8),
-    "settle_time": (0.0, 1e6),
+    "tfl.period": (1e-4, 0.1), "tfl.k_transversal": (0.0, 1e8),
+    "tfl.k_tangential": (0.0, 1e8),
 }
 
 
@@ -414,7 +404,7 @@ def quadrotor_metrics(series, path, vehicle, settle_time):
     m = {"path_error_rms": float(np.sqrt(np.mean(d[late] ** 2))),
          "path_error_max": float(d[late].max()),
          "xi_rms": float(np.sqrt(np.mean(xi[late] ** 2))),
-         "pwm_saturation_fraction": saturation_fraction(pwm.data, lower, upper, active),
+         "saturation_fraction": saturation_fraction(pwm.data, lower, upper, active),
          "pwm_std": _detrended_std(pwm.t[late], pwm.data[late]),
          "zeta2_noise_std": _detrended_std(t[late], series["extended"]["zeta2"][late])}
     return m, d
@@ -465,7 +455,6 @@ def _quadrotor_case(config):
 
 def _quadrotor_setup(config) -> _Setup:
     from cvdrake.diagrams.vehicles import make_vehicle
-    from cvdrake.params import QuadrotorParams
     from cvdrake.sensors import NoiseProfile
 
     p = config["path"]
@@ -474,22 +463,22 @@ def _quadrotor_setup(config) -> _Setup:
     except ValueError as err:
         raise ConfigError(f"config key 'path': {err}") from None
     noise = NoiseProfile(config["noise"]["profile"], config["noise"]["scale"])
-    params = dataclasses.replace(QuadrotorParams(),
-                                 motor_time_constant=config["motor_time_constant"])
+    flown, model = model_error_bodies(RigidBodyParams(**body_from_table(config["body"])),
+                                      config["model_error"])
+    params = dataclasses.replace(QuadrotorParams(), body=flown,
+                                 motor_time_constant=config["rotors"]["motor_time_constant"])
     vehicle = make_vehicle("quadrotor", params, noise=noise, compiled=True)
-    body = vehicle.body
-    c = config["controller"]
+    c = config["tfl"]
     controller = cv_path_following(
-        path, body=_model(body, config["model_error"]),
-        gains={"transversal": c["k_transversal"],
-                                "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
-        path_reference=speed_profile([(0.0, config["speed"])]),
+        path, body=model, gains={"transversal": c["k_transversal"],
+                                 "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
+        path_reference=speed_profile([(0.0, config["path"]["speed"])]),
         yaw=yaw_reference(config["yaw"]), period=c["period"])
     options = {"vehicle": vehicle, "measurement": config["measurement"],
                "augmented": "thrust-sensor" if config["augmented_noise"] else "integrators"}
     return _Setup(path, controller, options, lambda config: (
         rigid_body_state(chi=np.asarray(config["initial"]["position"], float)),
-        hover_thrust(body, [0.0, 0.0])))
+        hover_thrust(flown, [0.0, 0.0])))
 
 
 def _quadrotor_metrics(config, setup, series) -> dict:
@@ -519,7 +508,7 @@ def _run_quadrotor(config, *, seed=0, progress=None, name="cv-quadrotor-circle")
 
 def _quadrotor_feasibility(series, metrics):
     """The quadrotor's pwm saturates: how often a rotor sat at a limit."""
-    return limit_feasibility(metrics["pwm_saturation_fraction"], "rotors")
+    return limit_feasibility(metrics["saturation_fraction"], "rotors")
 
 
 def _level_circle(config):
@@ -538,7 +527,7 @@ register(Scenario(
     name="cv-quadrotor-circle",
     summary="§4.6: the quadrotor block (pwm map, motors, cap 160) on the unit circle 10 m "
             "up under (4.23); sensor noise and noisy augmented states on request",
-    defaults=_quadrotor_defaults(), simulate=_run_quadrotor, choices=_QUADROTOR_CHOICES,
+    defaults=_quadrotor_defaults(), simulate=_run_quadrotor,
     ranges=_QUADROTOR_RANGES, metric_limits=_LIMITS, scene=_quadrotor_scene,
     thesis="§4.6, Figures 4.3-4.11", batched=_batched(_quadrotor_setup, _quadrotor_metrics,
                                                      _quadrotor_feasibility),
@@ -561,14 +550,14 @@ def _other_defaults():
     d = _defaults()
     # the gains of the quadrotor's scenario: with (s + 10)^4 the quadrotor, started 0.2 m off
     # the path, asks for so little thrust that its pwm floor and det D's x13^2 stop it
-    d["controller"].update({"k_transversal": _QUADROTOR_GAINS["transversal"],
+    d["tfl"].update({"k_transversal": _QUADROTOR_GAINS["transversal"],
                             "k_tangential": _QUADROTOR_GAINS["tangential"],
                             "k_yaw": _QUADROTOR_GAINS["yaw"]})
     d.update({"duration": 30.0, "settle_time": 5.0,
               "speed_profile": {"times": [0.0, 10.0, 20.0], "speeds": [1.0, 0.0, -1.0]},
               "initial": {"position": [0.0, -0.2, 2.8], "euler_deg": [0.0, 0.0, 0.0],
                           "velocity": [0.0, 0.0, 0.0]}})
-    del d["model_error"]
+    del d["model_error"], d["body"]  # each vehicle flies its own body, modelled exactly
     return d
 
 
@@ -585,7 +574,7 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
     path = _path(config)
     profile = _profile(config)
     yaw = _yaw(config)
-    c = config["controller"]
+    c = config["tfl"]
     gains = {"transversal": c["k_transversal"], "tangential": c["k_tangential"],
              "yaw": c["k_yaw"]}
     ini = config["initial"]
@@ -678,8 +667,7 @@ register(Scenario(
     summary="the spline of §4.5 flown by every C_V vehicle block under (4.23); one line per "
             "vehicle on what its input map cannot do",
     defaults=_other_defaults(), simulate=_run_others,
-    choices=_CHOICES, ranges={k: v for k, v in _RANGES.items()
-                              if not k.startswith("model_error")},
+    ranges=_RANGES,
     metric_limits={f"{v}_path_error_max": 0.1 for v in _other_vehicles()},
     scene=_others_scene,
     thesis="beyond the thesis: §4.5's path for every vehicle of §2.3"))
@@ -690,8 +678,7 @@ def _versus_defaults():
         "duration": 20.0,
         "log_period": 0.01,
         "engine": "fast",
-        "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0]},
-        "speed": 1.0,
+        "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0], "speed": 1.0},
         "noise": {"profile": "table-4.1", "scale": 1.0},
         "initial": {"position": [1.1, 0.0, -10.0]},
         "settle_time": 10.0,
@@ -709,7 +696,7 @@ def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
                  "settle_time": config["settle_time"], "engine": config["engine"],
                  "noise": dict(noise), "integrator": dict(config["integrator"]),
                  "trajectory": {"kind": "circle", "radius": p["radius"],
-                                "center": list(p["center"]), "speed": config["speed"]},
+                                "center": list(p["center"]), "speed": config["path"]["speed"]},
                  "initial": {"position": list(config["initial"]["position"])}}
     cascade_config = resolve_config(cascade.defaults, overrides, cascade.choices,
                                     ranges=cascade.ranges, matrix_keys=cascade.matrix_keys)
@@ -717,10 +704,10 @@ def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
     for run, augmented in (("cv", False), ("cv_augmented", True)):
         cfg = copy.deepcopy(_quadrotor_defaults())
         cfg.update({"duration": config["duration"], "log_period": config["log_period"],
-                    "settle_time": config["settle_time"], "speed": config["speed"],
+                    "settle_time": config["settle_time"],
                     "noise": dict(noise), "augmented_noise": augmented,
                     "integrator": dict(config["integrator"]), "engine": config["engine"]})
-        cfg["path"] = {"radius": p["radius"], "center": list(p["center"])}
+        cfg["path"] = {"radius": p["radius"], "center": list(p["center"]), "speed": p["speed"]}
         cfg["initial"] = {"position": list(config["initial"]["position"])}
         outputs[run] = _run_quadrotor(cfg, seed=seed, progress=progress,
                                       name=f"{name} ({run})")
@@ -778,10 +765,7 @@ register(Scenario(
     summary="chapter 4's controller (4.23) against chapter 7's cascade on the same circle, "
             "speed, start and seed under Table 4.1 noise, with and without noisy zeta",
     defaults=_versus_defaults(), simulate=_run_versus,
-    choices={"engine": list(ENGINES), "noise.profile": ["none", "table-4.1"]},
-    ranges={"path.radius": (0.1, 1e3), "path.center": (-1e4, 1e4), "speed": (0.0, 10.0),
-            "noise.scale": (0.0, 1e3), "initial.position": (-1e4, 1e4),
-            "settle_time": (0.0, 1e6)},
+    ranges={"path.speed": (0.0, 10.0)},
     metric_limits={f"{run}_path_error_max": 0.1 for run in ("cascade", "cv",
                                                             "cv_augmented")},
     scene=_versus_scene,

@@ -21,17 +21,18 @@ default, a speed-controlled ESC) and diverges from 10 ms on (the project's quadr
 20 ms). The transient from the printed start asks some 350 N of the rotors: on the rotor
 block start within centimetres of the path (`initial.position`).
 
-Keys: `path.domain` (of lambda; the run must stay inside it), `speed` [m/s], `initial`
+Keys: `path.domain` (of lambda; the run must stay inside it), `path.speed` [m/s], `initial`
 (`position` [m]; level, at rest, hover thrust; `spin`: "rest" or "steady", spinning at d m
 g / k_r already), `actuators`, `rotors` (the quadrotor's own numbers,
-`cvdrake.diagrams.vehicles.FAULT_TOLERANT_ROTORS`: `l`, `d` [m] (also the law's input
-map), the pwm map, `pwm_cap`, `motor_speed_per_pwm`, `reversible`, `motor_time_constant`
-[s]; the rotor block's; kernel data, so another value compiles nothing), `mass` [kg] (the
-vehicle's and the controller's model's), `drag` (`k_t` [N s/m], `k_r` [N m s/rad];
-`FT_DRAG`), `noise` (`profile` none or table-4.1, `scale`; with `measurement=sensors`),
-`measurement` ("state" or "sensors", the rotors only), `controller` (`period` [s], 0:
-continuous; gains `k_transversal` (4), `k_tangential` (4, k1 = 0)), `settle_time` [s],
-`engine` (as chapter 4's: `cvdrake.diagrams.scenarios.cv`).
+`cvdrake.diagrams.vehicles.FAULT_TOLERANT_ROTORS`: `l`, `d` [m] (also the law's input map),
+the pwm map, `pwm_cap`, `motor_speed_per_pwm`, `reversible`, `motor_time_constant` [s]; the
+rotor block's; kernel data, so another value compiles nothing), `body` (`m` [kg], `J` [kg
+m^2], `g` [m/s^2], drag `k_t` [N s/m], `k_r` [N m s/rad]: the vehicle's and the
+controller's model's, `cvdrake.diagrams.vehicles.fault_tolerant_body`), `noise` (`profile`
+none or table-4.1, `scale`; with `measurement=sensors`), `measurement` ("state" or
+"sensors", the rotors only), `tfl` (`period` [s], 0: continuous; gains
+`k_transversal` (4), `k_tangential` (4, k1 = 0)), `settle_time` [s], `engine` (as chapter
+4's: `cvdrake.diagrams.scenarios.cv`).
 
 The logs carry the channel ``internal`` (mu1 = psi, mu2, the yaw rate psi'). Metrics
 (after `settle_time` unless said): `path_error_max` (m), `speed_error_rms` (m/s,
@@ -42,7 +43,7 @@ hover's d m g / k_r, Lemma 5.6.1), `mu2_max` (|mu2| over the whole run, ERRATA 7
 `rotor_force_max` (N, the two rotors beside the failed one after `settle_time`; "ideal":
 the forces the allocation asks for), `opposite_rotor_force_min`, `..._max` (N, the rotor
 opposite it), `rotor_force_peak` (N, the largest |force| over the whole run: the
-transient's demand), `rotor_saturation_fraction` (rotors only, the whole run). The run's
+transient's demand), `saturation_fraction` (rotors only, the whole run). The run's
 `feasible` compares the working rotors' demand with the forces of the pwm range ("ideal":
 the transient's peak is beyond the cap) or, on the rotor block, says how often their pwm sat
 at a limit (`cvdrake.diagrams.metrics.Feasibility`). A run stops where
@@ -61,7 +62,6 @@ from cvdrake.controllers.fault_tolerant import (
     BESIDE_FAILED,
     FAILED_ROTOR,
     OPPOSITE_FAILED,
-    FT_DRAG,
     FT_GAINS,
     FT_TRANSFORMED_NAMES,
     FT_W_NAMES,
@@ -75,7 +75,6 @@ from cvdrake.plants import rigid_body_state
 from cvdrake.scalar import cos, sin
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import fly_cv_loop, hover_thrust
-from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
@@ -83,6 +82,7 @@ from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.metrics import path_distances
 from cvdrake.diagrams.vehicles import (
     FAULT_TOLERANT_ROTORS,
+    fault_tolerant_body,
     fault_tolerant_quadrotor,
     working_rotor_saturation,
 )
@@ -100,31 +100,27 @@ def _defaults():
         "duration": 60.0,
         "log_period": 0.01,
         "engine": "fast",
-        "path": {"domain": [-5.0, 30.0]},
-        "speed": 0.3,
+        "path": {"domain": [-5.0, 30.0], "speed": 0.3},
         "initial": {"position": [0.0, 0.9, 0.0], "spin": "rest"},
         "actuators": "ideal",
         "rotors": dict(FAULT_TOLERANT_ROTORS),
-        "mass": 1.2,
-        "drag": dict(FT_DRAG),
+        "body": fault_tolerant_body(),
         "noise": {"profile": "none", "scale": 1.0},
         "measurement": "state",
-        "controller": {"period": 0.001, "k_transversal": list(FT_GAINS["transversal"]),
+        "tfl": {"period": 0.001, "k_transversal": list(FT_GAINS["transversal"]),
                        "k_tangential": list(FT_GAINS["tangential"])},
         "settle_time": 20.0,
         "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
     }
 
 
-_CHOICES = {"engine": list(ENGINES), "actuators": ["ideal", "rotors"],
+_CHOICES = {"actuators": ["ideal", "rotors"],
             "noise.profile": ["none", "table-4.1"], "measurement": ["state", "sensors"],
             "initial.spin": ["rest", "steady"]}
 _RANGES = {
-    "path.domain": (-1e4, 1e4), "speed": (-5.0, 5.0), "initial.position": (-1e4, 1e4),
-    "mass": (0.2, 20.0), "rotors.motor_time_constant": (0.0, 1.0), "drag.k_t": (0.0, 100.0), "drag.k_r": (1e-4, 10.0),
-    "noise.scale": (0.0, 1e3), "controller.period": (0.0, 0.1),
-    "controller.k_transversal": (0.0, 1e8), "controller.k_tangential": (0.0, 1e8),
-    "settle_time": (0.0, 1e6),
+    "path.speed": (-5.0, 5.0),
+    "tfl.period": (0.0, 0.1),
+    "tfl.k_transversal": (0.0, 1e8), "tfl.k_tangential": (0.0, 1e8),
 }
 
 
@@ -173,11 +169,12 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
     if config["measurement"] == "sensors" and not rotors:
         raise ConfigError("config key 'measurement': the sensors are the rotor block's; "
                           "set actuators=rotors")
-    c = config["controller"]
+    c = config["tfl"]
     controller = fault_tolerant_path_following(
         path, quad=quad, body=body,
         gains={"transversal": c["k_transversal"], "tangential": c["k_tangential"]},
-        path_reference=speed_profile([(0.0, config["speed"])]), period=c["period"] or None)
+        path_reference=speed_profile([(0.0, config["path"]["speed"])]),
+        period=c["period"] or None)
     options = {"input_map": ft_input_map(quad),
                "names": (FT_TRANSFORMED_NAMES, list(FT_W_NAMES)),
                "substeps": _SUBSTEPS}
@@ -197,7 +194,7 @@ def _run(config, *, seed=0, progress=None, name="fault-tolerant-path"):
     series["internal"] = internal_series(series, quad, body)
     metrics = _metrics(series, path, quad, body, config, rotors)
     figures = {"speed": _speed_figure(f"{name}: speed along the path (cf. Figure 5.2)",
-                                      config["speed"]),
+                                      config["path"]["speed"]),
                "yaw_rate": _yaw_figure(f"{name}: yaw rate mu1' and mu2 (cf. Figure 5.3)",
                                        metrics["yaw_rate_predicted"])}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
@@ -210,8 +207,8 @@ def _feasibility(series, quad, metrics):
     rotors' demand against the forces the pwm range gives."""
     from cvdrake.diagrams.metrics import demand_feasibility, limit_feasibility
 
-    if "rotor_saturation_fraction" in metrics:
-        return limit_feasibility(metrics["rotor_saturation_fraction"], "rotors")
+    if "saturation_fraction" in metrics:
+        return limit_feasibility(metrics["saturation_fraction"], "rotors")
     return demand_feasibility(working_rotor_forces(series, quad), quad.min_rotor_force(),
                               quad.max_rotor_force(), "rotor", "N")
 
@@ -228,7 +225,7 @@ def _metrics(series, path, quad, body, config, rotors):
     opposite = OPPOSITE_FAILED - 1
     if rotors:
         forces = series["rotor_forces"].data
-        saturation = {"rotor_saturation_fraction": working_rotor_saturation(
+        saturation = {"saturation_fraction": working_rotor_saturation(
             series["pwm"].data, quad)}
     else:
         working = [i for i in range(4) if i != FAILED_ROTOR - 1]
@@ -236,7 +233,8 @@ def _metrics(series, path, quad, body, config, rotors):
         forces[:, working] = working_rotor_forces(series, quad)
         saturation = {}
     m = {"path_error_max": float(d[late].max()) if late.any() else float("nan"),
-         "speed_error_rms": float(np.sqrt(np.mean((speed[late] - config["speed"]) ** 2)))
+         "speed_error_rms": float(np.sqrt(np.mean(
+             (speed[late] - config["path"]["speed"]) ** 2)))
          if late.any() else float("nan"),
          "yaw_rate_max": float(np.max(np.abs(rate))),
          "yaw_rate_final": float(np.mean(rate[last])),

@@ -25,7 +25,6 @@ from dataclasses import asdict
 import numpy as np
 
 from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS, FILTER_TABLE
-from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.metrics import attitude_errors, estimate_angles, rotations
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import (
@@ -146,8 +145,6 @@ register(Scenario(
     summary="beyond the thesis: the demo and the flips under Table 4.1 noise and a gyro bias, "
             "closed on the raw IMU, the complementary filter, the MEKF and the truth",
     defaults=_defaults(), simulate=_simulate,
-    choices={"noise.profile": ["none", "table-4.1"], "engine": list(ENGINES)},
-    ranges={"flips_duration": (1.0, 1e5), "settle_time": (0.0, 1e6), "noise.scale": (0.0, 1e3),
-            **ESTIMATOR_RANGES},
+    ranges=dict(ESTIMATOR_RANGES),
     scene=_scene,
     thesis="beyond the thesis: §8.2.4, the controllers closed on a geometric filter"))

@@ -30,7 +30,7 @@ import copy
 
 import numpy as np
 
-from cvdrake.controllers.velocity_errors import FRO_EXAMPLES, FROmegaController
+from cvdrake.controllers.velocity_errors import FROmegaController
 from cvdrake.diagrams.metrics import estimation_metrics
 from cvdrake.diagrams.scenario import (
     Scenario,
@@ -88,13 +88,9 @@ def _register(name, summary, base, function, thesis):
     def run(config, *, seed=0, progress=None):
         return _run(config, seed=seed, progress=progress, name=name)
 
-    choices = {k: v for k, v in ATTITUDE_CHOICES.items() if not k.startswith("attitude.")}
-    choices["fro.function"] = list(FRO_EXAMPLES)
     ranges = {k: v for k, v in ATTITUDE_RANGES.items() if not k.startswith("attitude.")}
-    ranges.update({"fro.K": (1e-6, 1e4), "fro.a": (-1e3, 1e3), "fro.rate_hz": (1.0, 1e5)})
     register(Scenario(name=name, summary=summary, defaults=_defaults(base, function),
-                      simulate=run, choices=choices, ranges=ranges,
-                      matrix_keys={"body.J": 3},
+                      simulate=run, choices=ATTITUDE_CHOICES, ranges=ranges,
                       metric_limits={"final_attitude_error" if base == "attitude-stabilization"
                                      else "steady_state_attitude_error_max":
                                      CONVERGED_LAMBDA},
@@ -233,9 +229,9 @@ def _register_noise():
                 "noise seeds (Table 4.1): steady attitude error and torque noise",
         defaults=_noise_defaults(), simulate=_simulate_noise,
         choices=dict(fro.choices),
-        ranges={**fro.ranges, "seeds": (1, 1000), "attitude.K1": (1e-6, 1e6),
+        ranges={**fro.ranges, "attitude.K1": (1e-6, 1e6),
                 "attitude.K2": (1e-6, 1e6)},
-        matrix_keys={"body.J": 3}, dependent_defaults=body_follows_vehicle,
+        dependent_defaults=body_follows_vehicle,
         thesis="beyond the thesis: §8.2.1's law against (6.19) on the start of §6.5.1, "
                "under noise"))
 

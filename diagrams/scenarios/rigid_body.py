@@ -39,10 +39,7 @@ from cvdrake.diagrams.timeseries import Logs
 
 __all__ = ["free_body_metrics"]
 
-_RANGES = {"body.m": (1e-6, 1e6), "body.J": (1e-9, 1e6), "body.g": (0.0, 1e3),
-           "body.k_t": (0.0, 1e6), "body.k_r": (0.0, 1e6),
-           "initial.omega": (-MAX_BODY_RATE, MAX_BODY_RATE), "initial.rotvec": (-1e3, 1e3),
-           "log_period": (1e-4, float("inf"))}
+_RANGES = {"initial.omega": (-MAX_BODY_RATE, MAX_BODY_RATE)}
 
 
 def _defaults(body: RigidBodyParams, omega, duration: float) -> dict:
@@ -197,9 +194,7 @@ register(Scenario(
             "orthogonality drift",
     defaults=_defaults(RigidBodyParams(), [3.0, 9.0, 2.0], 20.0),
     simulate=_tumble,
-    choices={"plant": ["python", "compiled"]},
     ranges=_RANGES,
-    matrix_keys={"body.J": 3},
     scene=_scene,
     thesis="§2.2: the model (2.3), (2.6) checked by its invariants",
 ))
@@ -211,9 +206,7 @@ register(Scenario(
     defaults=_defaults(RigidBodyParams(J=np.diag([0.177, 0.25, 0.344])), [0.02, 6.0, 0.02],
                        30.0),
     simulate=_free_body_flips,
-    choices={"plant": ["python", "compiled"]},
     ranges=_RANGES,
-    matrix_keys={"body.J": 3},
     scene=_scene,
     thesis="§2.2: the model (2.3), (2.6) checked by its invariants",
 ))

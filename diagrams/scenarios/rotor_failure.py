@@ -1,7 +1,7 @@
 """A rotor failing in flight (beyond the thesis; `cvdrake.diagrams.fault_recovery`).
 
 * `rotor-failure-in-flight`: the quadrotor follows the sinusoid y = a cos(b x) at the height
-  z = `path.height` (z down) at `speed` under chapter 7's cascade (§7.2 path following, the
+  z = `path.height` (z down) at `path.speed` under chapter 7's cascade (§7.2 path following, the
   class-C_R inner loop) on four rotors. At `failure.time` rotor 2 stops (its force 0, its
   motor running down with the motor time constant). `RotorFailureDetector` compares each
   motor's measured speed with a model of it driven by the pwm sent, declares the rotor
@@ -14,10 +14,11 @@ The vehicle is chapter 5's (`fault-tolerant-path`): the project's quadrotor at 1
 reversible rotors and 5 ms motors (what the chapter-5 law needs of them), with the drag of
 (5.2) that the cascade does not model. Sensors with Table 4.1 noise by default.
 
-Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down), `speed`
-[m/s], `initial.position` [m] (level, at rest), `mass` [kg], `rotors` (the quadrotor's own
+Keys: `path` (`amplitude` a [m], `wavenumber` b [1/m], `height` [m], z down; `speed`
+[m/s]), `initial.position` [m] (level, at rest), `body` (as chapter 5's:
+`cvdrake.diagrams.vehicles.fault_tolerant_body`), `rotors` (the quadrotor's own
 numbers as chapter 5's, `cvdrake.diagrams.vehicles.FAULT_TOLERANT_ROTORS`;
-`motor_time_constant` [s] > 0: the detector models the motors), `drag` (`k_t`, `k_r`),
+`motor_time_constant` [s] > 0: the detector models the motors),
 `failure.time` [s], `detector` (`threshold` [rad/s], `persistence` [samples], `latency`
 [s]), `noise` (`profile`, `scale`), `recovery_radius` [m], `engine` ("fast", the default,
 or "reference"; `cvdrake.diagrams.fault_recovery`).
@@ -26,21 +27,23 @@ Metrics: `detection_delay` (s, failure to declaration), `residual_max_before_fai
 (rad/s, the detector's largest residual of any sample before it declared: the margin to a
 false alarm), `switch_delay` (s, failure to the chapter-5 law in command),
 `max_deviation_after_failure` (m, the largest distance to the path from the failure on),
-`altitude_loss` (m, the most the vehicle sinks below its height at the failure, from the
-failure on: the sag the cascade flew with before it is not counted), `recovery_time` (s,
-from the switch until the distance stays within `recovery_radius`, 0 if it never left: the
-run's note says so), `path_error_rms_after_recovery` (m, 5 s after the switch to the end),
+`altitude_loss_after_failure` (m, the most the vehicle sinks below its height at the
+failure, from the failure on: the sag the cascade flew with before it is not counted),
+`recovery_time_after_switch` (s, from the switch until the distance stays within
+`recovery_radius`, 0 if it never left: the run's note says so),
+`path_error_rms_after_recovery` (m, 5 s after the switch to the end),
 `speed_error_rms_after_recovery` (m/s, the chapter-5 law's speed along the path against
-`speed`, same window), `path_error_rms_before_failure` (m, the cascade's, the 2 s before
-the failure), `yaw_rate_max` (rad/s, |psi'| of the true state from the failure on),
-`yaw_rate_final` (the mean psi' over the last second), `rotor_force_max` (N, from the
-failure on), `opposite_rotor_force_min` (N, rotor 4's, 5 s after the switch on). The
+`path.speed`, same window), `path_error_rms_before_failure` (m, the cascade's, the 2 s before
+the failure), `yaw_rate_max_after_failure` (rad/s, |psi'| of the true state from the
+failure on), `yaw_rate_final` (the mean psi' over the last second),
+`rotor_force_max_after_failure` (N, from the failure on),
+`opposite_rotor_force_min_after_recovery` (N, rotor 4's, 5 s after the switch on). The
 series gain the channels ``path_distance`` and ``yaw_rate``. A run ends as diverged where
-`max_deviation_after_failure` exceeds 0.5 m (the tube), `recovery_time` 5 s, or the
-vehicle is not back within `recovery_radius` by the end; it stops where the vehicle gets 2
-m from the path, where a law meets its singularity, where the failure is never detected,
-where the detector declares a failure before it happens (a false alarm), or where the
-switch leaves less than 5 s of the run to measure the recovery.
+`max_deviation_after_failure` exceeds 0.5 m (the tube), `recovery_time_after_switch` 5 s,
+or the vehicle is not back within `recovery_radius` by the end; it stops where the vehicle
+gets 2 m from the path, where a law meets its singularity, where the failure is never
+detected, where the detector declares a failure before it happens (a false alarm), or where
+the switch leaves less than 5 s of the run to measure the recovery.
 """
 
 from __future__ import annotations
@@ -51,7 +54,6 @@ import numpy as np
 
 from cvdrake.controllers.fault_tolerant import (
     FAILED_ROTOR,
-    FT_DRAG,
     OPPOSITE_FAILED,
     steady_yaw_rate,
 )
@@ -59,7 +61,6 @@ from cvdrake.paths import Path
 from cvdrake.plants import rigid_body_state
 from cvdrake.sensors import NoiseProfile
 from cvdrake.diagrams.config import ConfigError
-from cvdrake.diagrams.fast import ENGINES
 from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop, sinusoid_in_space
 from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.metrics import (
@@ -74,6 +75,7 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.vehicles import (
     FAULT_TOLERANT_ROTORS,
+    fault_tolerant_body,
     fault_tolerant_quadrotor,
     working_rotor_saturation,
 )
@@ -89,19 +91,17 @@ TUBE = 0.5  # m: the run must stay this close to the path after the failure
 RECOVERY_LIMIT = 5.0  # s: ... and be back within recovery_radius this soon after the switch
 ABORT_DISTANCE = 2.0  # m: farther than this the vehicle has not recovered; the run stops
 _WINDOW = 5.0  # s after the switch: the "after recovery" window starts
-_LIMITS = {"max_deviation_after_failure": TUBE, "recovery_time": RECOVERY_LIMIT}
+_LIMITS = {"max_deviation_after_failure": TUBE, "recovery_time_after_switch": RECOVERY_LIMIT}
 
 
 def _defaults():
     return {
         "duration": 15.0,
         "log_period": 0.01,
-        "path": {"amplitude": 1.0, "wavenumber": 0.5, "height": -3.0},
-        "speed": 0.5,
+        "path": {"amplitude": 1.0, "wavenumber": 0.5, "height": -3.0, "speed": 0.5},
         "initial": {"position": [0.0, 1.0, -3.0]},
-        "mass": 1.2,
         "rotors": dict(FAULT_TOLERANT_ROTORS),
-        "drag": dict(FT_DRAG),
+        "body": fault_tolerant_body(),
         "failure": {"time": 5.0},
         "detector": {"threshold": 30.0, "persistence": 2, "latency": 0.0},
         "noise": {"profile": "table-4.1", "scale": 1.0},
@@ -111,15 +111,10 @@ def _defaults():
     }
 
 
-_CHOICES = {"noise.profile": ["none", "table-4.1"], "engine": list(ENGINES)}
 _RANGES = {
-    "path.amplitude": (0.0, 100.0), "path.wavenumber": (0.0, 10.0),
-    "path.height": (-1e4, 1e4), "speed": (0.0, 5.0), "initial.position": (-1e4, 1e4),
-    "mass": (0.2, 20.0), "rotors.motor_time_constant": (1e-4, 1.0),
-    "drag.k_t": (0.0, 100.0), "drag.k_r": (1e-4, 10.0), "failure.time": (0.0, 1e6),
-    "detector.threshold": (1e-3, 1e4), "detector.persistence": (1, 1000),
-    "detector.latency": (0.0, 10.0), "noise.scale": (0.0, 1e3),
-    "recovery_radius": (1e-6, 10.0),
+    "path.wavenumber": (0.0, 10.0),
+    "path.speed": (0.0, 5.0),
+    "rotors.motor_time_constant": (1e-4, 1.0),
 }
 
 
@@ -135,7 +130,7 @@ def _paths(config):
     p = config["path"]
     start = np.asarray(config["initial"]["position"], float)
     low = start[0] - 5.0
-    high = start[0] + 2.0 * config["speed"] * config["duration"] + 5.0
+    high = start[0] + 2.0 * config["path"]["speed"] * config["duration"] + 5.0
     domain = (_DOMAIN_STEP * np.floor(low / _DOMAIN_STEP),
               _DOMAIN_STEP * np.ceil(high / _DOMAIN_STEP))
     return (Path.sinusoid(p["amplitude"], p["wavenumber"], domain=domain),
@@ -160,7 +155,7 @@ def _built(config):
     p = config["path"]
     path, space = _paths(config)
     loop, logs = build_fault_recovery_loop(
-        path, p["height"], config["speed"], quad, space_path=space,
+        path, p["height"], config["path"]["speed"], quad, space_path=space,
         noise=NoiseProfile(config["noise"]["profile"], config["noise"]["scale"]),
         failure_time=t_f, detector=dict(config["detector"]), log_period=config["log_period"],
         engine=config["engine"])
@@ -254,7 +249,8 @@ def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
                                 steady_yaw_rate(quad, quad.body)),
     }
     feasibility = _feasibility(series, quad)
-    notes = {"recovery_time": f"never left the {config['recovery_radius']:g} m tube"} \
+    notes = {"recovery_time_after_switch":
+             f"never left the {config['recovery_radius']:g} m tube"} \
         if never_left else {}
     return ScenarioOutput(diagram=loop.diagram, series=series, metrics=metrics,
                           sim_time_s=config["duration"], figures=figures, engine=loop.engine,
@@ -289,17 +285,18 @@ def _metrics(series, config, declared, switched, back):
         "residual_max_before_failure": _peak(series),
         "switch_delay": switched - t_f,
         "max_deviation_after_failure": float(d[after].max()),
-        "altitude_loss": float(max(0.0, (z[after] - z_at_failure).max())),
-        "recovery_time": float(back - switched),
+        "altitude_loss_after_failure": float(max(0.0, (z[after] - z_at_failure).max())),
+        "recovery_time_after_switch": float(back - switched),
         "path_error_rms_after_recovery": float(np.sqrt(np.mean(d[window] ** 2))),
         "speed_error_rms_after_recovery": float(np.sqrt(np.mean(
-            (eta2[window] - config["speed"]) ** 2))),
+            (eta2[window] - config["path"]["speed"]) ** 2))),
         "path_error_rms_before_failure": float(np.sqrt(np.mean(d[before] ** 2)))
         if before.any() else 0.0,
-        "yaw_rate_max": float(np.abs(rate[after]).max()),
+        "yaw_rate_max_after_failure": float(np.abs(rate[after]).max()),
         "yaw_rate_final": float(np.mean(rate[t >= t[-1] - 1.0])),
-        "rotor_force_max": float(forces[after].max()),
-        "opposite_rotor_force_min": float(forces[window, OPPOSITE_FAILED - 1].min()),
+        "rotor_force_max_after_failure": float(forces[after].max()),
+        "opposite_rotor_force_min_after_recovery":
+            float(forces[window, OPPOSITE_FAILED - 1].min()),
     }
 
 
@@ -402,8 +399,9 @@ register(Scenario(
     name="rotor-failure-in-flight",
     summary="beyond the thesis: a rotor fails while the cascade flies a path; a detector "
             "notices it from the motor speeds and the chapter-5 law flies on, on three rotors",
-    defaults=_defaults(), simulate=_run, choices=_CHOICES, ranges=_RANGES,
+    defaults=_defaults(), simulate=_run, ranges=_RANGES,
     metric_limits=_LIMITS, scene=_scene, batched=_batched,
-    # the limits judge the recovery: the failure plus the recovery_time limit
-    settling_horizon=lambda config: config["failure"]["time"] + _LIMITS["recovery_time"],
+    # the limits judge the recovery: the failure plus the recovery_time_after_switch limit
+    settling_horizon=lambda config: (config["failure"]["time"]
+                                     + _LIMITS["recovery_time_after_switch"]),
     thesis="beyond the thesis: chapter 7's cascade handing over to chapter 5's law"))

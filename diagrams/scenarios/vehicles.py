@@ -6,7 +6,7 @@
   `body` (m, J as a number, diagonal or 3x3, g, k_t, k_r) and the vehicle's own parameters
   `vehicle_params.<name>.<field>` (the fields of its parameter class, e.g. the quadrotor's
   arm `l` and drag ratio `d`; validated by that class). Metrics `hover_position_drift` (m,
-  the largest distance from the start), `actuator_saturation_fraction` (share of samples
+  the largest distance from the start), `saturation_fraction` (share of samples
   with an active actuator at a limit: `VehicleDiagram.actuator_limits`), `max_tilt_deg`,
   `final_body_rate` (rad/s). A body rate beyond 1000 rad/s stops the run as diverged.
 * `sensors-table-4.1`: one minute of hover (quadrotor; `vehicle` selects any other, `body`
@@ -46,9 +46,6 @@ __all__ = ["hover_defaults"]
 _UNITS = {"ips_position": "m", "ips_velocity": "m/s", "ips_euler": "deg",
           "imu_euler": "deg", "imu_rates": "rad/s", "motor_speeds": "rad/s"}
 _INF = float("inf")
-_RANGES = {"noise.scale": (0.0, 1e3), "body.m": (1e-6, 1e6), "body.J": (1e-9, 1e6),
-           "body.g": (0.0, 1e3), "body.k_t": (0.0, 1e6), "body.k_r": (0.0, 1e6),
-           "initial.position": (-1e6, 1e6), "log_period": (1e-4, _INF)}
 
 
 def hover_defaults(name: str, duration: float = 5.0) -> dict:
@@ -170,7 +167,7 @@ def _hover_scenario(name):
         port, lower, upper, active = vehicle.actuator_limits()
         metrics = {
             "hover_position_drift": float(np.max(np.linalg.norm(chi - chi[0], axis=1))),
-            "actuator_saturation_fraction": saturation_fraction(series[port].data, lower,
+            "saturation_fraction": saturation_fraction(series[port].data, lower,
                                                                 upper, active),
             "max_tilt_deg": float(np.max(tilt_degrees(rotations(s)))),
             "final_body_rate": float(np.linalg.norm(s.block("Omega1", "Omega2", "Omega3")[-1])),
@@ -180,7 +177,7 @@ def _hover_scenario(name):
                               figures={"actuators": _actuator_figure(name, vehicle),
                                        "drift": _drift_figure(name)},
                               feasibility=limit_feasibility(
-                                  metrics["actuator_saturation_fraction"]))
+                                  metrics["saturation_fraction"]))
 
     return run
 
@@ -206,9 +203,6 @@ for _name in vehicle_names():
         summary=f"open-loop hover command allocated on the {vehicle_spec(_name).hover_notes}",
         defaults=hover_defaults(_name),
         simulate=_hover_scenario(_name),
-        choices={"noise.profile": ["none", "table-4.1"], "plant": ["python", "compiled"]},
-        ranges=_RANGES,
-        matrix_keys={"body.J": 3},
         scene=_hover_scene(_name),
         thesis=_HOVER_THESIS.get(_name, "§2.3: the input map of a registered vehicle"),
     ))
@@ -332,10 +326,8 @@ register(Scenario(
     summary="one minute of quadrotor hover with every sensor of Table 4.1 at its own rate",
     defaults=_sensor_defaults(),
     simulate=_sensors_table,
-    choices={"noise.profile": ["table-4.1"], "plant": ["python", "compiled"],
+    choices={"noise.profile": ["table-4.1"],
              "vehicle": list(vehicle_names())},
-    ranges=_RANGES,
-    matrix_keys={"body.J": 3},
     scene=_hover_scene("quadrotor"),
     thesis="Table 4.1",
 ))

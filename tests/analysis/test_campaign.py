@@ -205,7 +205,7 @@ def test_the_runs_say_whether_their_actuators_could_fly_them(tmp_path):
     the rotors, in runs.csv and in the summary's count."""
     c = campaign_from_table({"name": "feasible", "scenario": "fault-tolerant-path",
                              "runs": 2, "seed": 1, "duration": 2.0,
-                             "grid": {"speed": [0.3, 0.35]}})
+                             "grid": {"path.speed": [0.3, 0.35]}})
     result = run_campaign(c, out=str(tmp_path), workers=1, plots=False)
     rows = read_table(str(tmp_path / "runs.csv"))
     assert [r["feasible"] for r in rows] == [False, False]

@@ -7,7 +7,7 @@ from cvdrake import diagrams
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.simulation import RunDiverged, SimulationError
 
-IDEAL = {"estimator": "none", "controller.period": 0.0, "linkage_error_deg": 0.0,
+IDEAL = {"estimator": "none", "tfl.period": 0.0, "linkage_error_deg": 0.0,
          "noise.profile": "none"}
 
 
@@ -86,8 +86,8 @@ def test_off_its_comfort_zone_the_ideal_loop_names_the_singular_decoupling_matri
         diagrams.run("car-circle", {**OFF_COMFORT, **IDEAL}, duration=1.0)
 
 
-@pytest.mark.parametrize("gains", [{"controller.k_transversal": [-30.0, -20.0, -10.0]},
-                                   {"controller.k_tangential": [0.0, 30.0, -20.0]}])
+@pytest.mark.parametrize("gains", [{"tfl.k_transversal": [-30.0, -20.0, -10.0]},
+                                   {"tfl.k_tangential": [0.0, 30.0, -20.0]}])
 def test_wrong_sign_gains_end_as_diverged(gains):
     with pytest.raises(RunDiverged, match=r"diverged at t = .* beyond its bound") as err:
         diagrams.run("car-circle", {**IDEAL, **gains}, duration=20.0)
@@ -104,7 +104,7 @@ def test_a_path_error_above_the_limit_is_unsettled_in_a_short_run_diverged_in_a_
 
 
 @pytest.mark.parametrize("overrides,message", [
-    ({"speed": 20.0}, "'speed': 20.0 is outside its range"),
+    ({"path.speed": 20.0}, "'path.speed': 20.0 is outside its range"),
     ({"path.kind": "sinusoid", "path.amplitude": 1e6}, "'path.amplitude'"),
     ({"path.radius": 0.2}, "curvature 5 1/m exceeds the car's 2.55 1/m"),
     ({"path.kind": "sinusoid", "path.amplitude": 2.0, "path.wavenumber": 2.0},

@@ -90,7 +90,7 @@ def test_the_reference_engine_agrees_from_starts_off_the_path(point, heading, st
 
 def test_the_sinusoids_floor_without_noise_is_the_sampled_laws():
     ideal = {**EXACT, "estimator": "none"}
-    floors = [diagrams.run("car-sinusoid", {**ideal, "controller.period": period},
+    floors = [diagrams.run("car-sinusoid", {**ideal, "tfl.period": period},
                            duration=DURATION, plots=False, progress=False
                            ).metrics["steady_state_path_error"] for period in (0.01, 0.001)]
     assert 1e-6 < floors[0] < LIMITS["car-sinusoid", "exact"]

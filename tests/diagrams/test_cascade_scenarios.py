@@ -21,7 +21,7 @@ def test_tracking_circle_with_table_4_1_noise(speed, max_rms, tilt):
     assert m["max_tilt_command_deg"] == pytest.approx(np.degrees(np.arctan(speed ** 2 / 9.8)),
                                                       abs=1.0)
     assert m["attitude_error_rms"] < 0.01
-    assert m["thrust_saturation_fraction"] < 0.05
+    assert m["saturation_fraction"] < 0.05
 
 
 @pytest.mark.parametrize("vehicle,yaw_torque", [("quadrotor", 1e-6), ("satellite", 1e-6)])
@@ -77,7 +77,7 @@ def test_every_documented_trajectory_kind_flies_at_its_defaults(name, kind):
     assert r.status == "ok", r.reason
     assert r.metrics["position_rms_error"] < 0.015
     assert r.metrics["position_max_error"] < 0.03
-    assert r.metrics["thrust_saturation_fraction"] < 0.01
+    assert r.metrics["saturation_fraction"] < 0.01
 
 
 def test_trajectory_keys_that_the_kind_does_not_read_are_refused():
@@ -121,14 +121,15 @@ def test_body_keys_change_the_flown_vehicle():
     assert r.metrics["position_max_error"] < 1e-6
 
 
-def test_plant_scale_changes_the_body_flown_and_not_the_controllers_model():
+def test_a_model_error_on_the_plant_changes_the_body_flown_and_not_the_controllers_model():
     from cvdrake.diagrams.cascade import build_cascade
     from cvdrake.diagrams.runner import resolved_config
 
     for engine in ("reference", "fast"):
         config = resolved_config("cascade-upside-down", {
             "noise.profile": "none", "initial.rotvec": [0.0, 0.0, 0.0], "engine": engine,
-            "plant_scale.m": 1.1, "plant_scale.J": [1.2, 0.9, 1.0], "settle_time": 0.5}, 1.0)
+            "model_error.mass_scale": 1.1, "model_error.inertia_scale": [1.2, 0.9, 1.0],
+            "settle_time": 0.5}, 1.0)
         built = build_cascade(config)
         assert built.vehicle.body.m == pytest.approx(1.65 * 1.1)
         assert np.diag(built.vehicle.body.J) == pytest.approx([0.0347 * 1.2, 0.0347 * 0.9,
@@ -137,9 +138,17 @@ def test_plant_scale_changes_the_body_flown_and_not_the_controllers_model():
         assert np.diag(built.cascade.inner.J) == pytest.approx([0.0347, 0.0347, 0.0605])
         if engine == "reference":
             assert built.cascade.outer.body.m == 1.65
+    # on the controllers' side: the body flown is `body`, the laws' model the scaled one
+    config = resolved_config("cascade-upside-down", {
+        "engine": "reference", "model_error.applies_to": "controller",
+        "model_error.mass_scale": 1.1, "model_error.inertia_scale": [1.2, 0.9, 1.0]}, 1.0)
+    built = build_cascade(config)
+    assert built.vehicle.body.m == 1.65 and built.cascade.outer.body.m == pytest.approx(1.815)
+    assert np.diag(built.cascade.inner.J) == pytest.approx([0.0347 * 1.2, 0.0347 * 0.9, 0.0605])
     # in flight: the outer loop asks for the nominal hover thrust, and the heavier plant
     # sinks until its integral-free loop settles below the target
-    r = diagrams.run("cascade-upside-down", {"noise.profile": "none", "plant_scale.m": 1.1,
+    r = diagrams.run("cascade-upside-down", {"noise.profile": "none",
+                                             "model_error.mass_scale": 1.1,
                                              "initial.rotvec": [0.0, 0.0, 0.0],
                                              "settle_time": 0.5}, duration=2.0)
     assert r.series["thrust"]["u_t"][0] == pytest.approx(1.65 * 9.8, rel=1e-9)
@@ -200,7 +209,7 @@ def test_fixed_heading_at_3_3_m_s_asks_for_more_yaw_torque_than_the_rotors_have(
                                                  "noise.profile": "none"}, duration=7.0)
     m = err.value.result.metrics
     assert m["position_rms_error"] > 0.1
-    assert m["thrust_saturation_fraction"] > 0.1
+    assert m["saturation_fraction"] > 0.1
 
 
 @pytest.mark.parametrize("speed,max_rms,tilt", [(1.2, 0.01, (6.0, 12.0)),
@@ -210,7 +219,7 @@ def test_path_following_circle_with_table_4_1_noise(speed, max_rms, tilt):
                      seed=2)
     assert r.metrics["position_rms_error"] <= max_rms
     assert tilt[0] <= r.metrics["max_tilt_command_deg"] <= tilt[1]
-    assert r.metrics["thrust_saturation_fraction"] < 0.05
+    assert r.metrics["saturation_fraction"] < 0.05
 
 
 @pytest.mark.parametrize("overrides", [

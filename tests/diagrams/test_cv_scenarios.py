@@ -69,7 +69,7 @@ def test_the_noise_free_quadrotor_follows_the_circle_precisely():
     on_sensors = _quadrotor({})  # IMU at 1 kHz, IPS at 100 Hz, the motors' lag, pwm map
     assert on_sensors.status == "ok"
     assert on_sensors.metrics["path_error_max"] <= 1e-3  # measured 0.29 mm
-    assert on_sensors.metrics["pwm_saturation_fraction"] < 0.01
+    assert on_sensors.metrics["saturation_fraction"] < 0.01
     ideal = _quadrotor({"measurement": "state"})  # the true state at the law's 1 kHz
     assert ideal.metrics["path_error_max"] <= 1e-6  # measured 3.5e-8 m
 
@@ -88,14 +88,14 @@ def test_sensor_noise_degrades_the_path_and_noisy_augmented_states_the_signals()
 def test_with_static_motors_noisy_augmented_states_enlarge_the_path_error():
     # with 20 ms motors the measured thrust also tells the law the motors' lag, which its
     # integrators do not know, and the path error does not grow; without the lag it does
-    static = {"noise.profile": "table-4.1", "motor_time_constant": 0.0}
+    static = {"noise.profile": "table-4.1", "rotors.motor_time_constant": 0.0}
     own = _quadrotor(static)
     augmented = _quadrotor({**static, "augmented_noise": True})
     assert augmented.metrics["path_error_rms"] > 1.1 * own.metrics["path_error_rms"]
 
 
 def test_with_stiffer_gains_noisy_augmented_states_make_the_loop_lose_its_attitude():
-    stiff = {"noise.profile": "table-4.1", "controller.k_transversal": [4096.0, 2048.0, 384.0,
+    stiff = {"noise.profile": "table-4.1", "tfl.k_transversal": [4096.0, 2048.0, 384.0,
                                                                         32.0]}  # (s + 8)^4
     assert _quadrotor(stiff).metrics["path_error_rms"] <= 1e-3
     with pytest.raises(SimulationError) as err:  # measured: 10 m off the path at 2.4 s

@@ -316,7 +316,7 @@ def test_an_ekf_that_diverges_stops_both_engines_with_the_same_message_and_time(
 
 
 @pytest.mark.parametrize("overrides, why", [
-    ({"estimator": "none", "controller.period": 0.0}, "not continuous feedback"),
+    ({"estimator": "none", "tfl.period": 0.0}, "not continuous feedback"),
     ({"estimator": "none", "log_period": 0.005}, "multiples of 10 ms"),
 ])
 def test_a_car_loop_the_fast_engine_cannot_run_runs_on_the_reference_and_says_so(overrides,
@@ -352,10 +352,10 @@ def test_the_loop_builders_choose_the_engine_and_say_why_they_fell_back():
 
 @pytest.mark.slow
 def test_a_continuous_law_on_the_vehicle_blocks_runs_on_the_reference_engine():
-    """controller.period = 0 on the other vehicles: the fast engine says why not, and the
+    """tfl.period = 0 on the other vehicles: the fast engine says why not, and the
     reference closes the loop on each block's Python core (the compiled core's one output
     vector would read as an algebraic loop)."""
-    r = diagrams.run("cv-other-vehicles", {"controller.period": 0.0}, duration=0.3,
+    r = diagrams.run("cv-other-vehicles", {"tfl.period": 0.0}, duration=0.3,
                      progress=False, plots=False)
     assert r.engine == "reference" and "not continuous feedback" in r.engine_note
     assert r.status in ("ok", "unsettled")
@@ -449,8 +449,8 @@ def test_chapter_4_on_every_vehicle_block_agrees_on_both_engines():
 
 
 @pytest.mark.parametrize("overrides, why", [
-    ({"controller.period": 0.0}, "not continuous feedback"),
-    ({"controller.period": 0.002}, "at the IMU's instants"),
+    ({"tfl.period": 0.0}, "not continuous feedback"),
+    ({"tfl.period": 0.002}, "at the IMU's instants"),
     ({"log_period": 0.0015}, "multiples of 1 ms"),
 ])
 def test_a_chapter_4_loop_the_fast_engine_cannot_run_runs_on_the_reference_and_says_so(
@@ -585,8 +585,8 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
 @pytest.mark.parametrize("name, structure, changed, metric", [
     ("cv-spline-profiles", {}, {"model_error.mass_scale": 1.06,
                                 "model_error.inertia_scale": [1.05, 1.0, 0.95],
-                                "controller.k_yaw": [12.0, 7.0]}, "path_error_max"),
-    ("car-circle", {}, {"noise.scale": 40.0, "controller.k_transversal": [25.0, 20.0, 10.0]},
+                                "tfl.k_yaw": [12.0, 7.0]}, "path_error_max"),
+    ("car-circle", {}, {"noise.scale": 40.0, "tfl.k_transversal": [25.0, 20.0, 10.0]},
      "estimation_error_rms_x1"),
     ("attitude-flips", {"estimator": "complementary", "noise.profile": "table-4.1",
                         "noise.gyro_bias": [0.01, 0.0, 0.0]},
@@ -604,18 +604,18 @@ def test_a_changed_body_or_gain_compiles_nothing_on_the_fast_engine():
     ("cascade-pathfollow-circle", {"settle_time": 0.0, "trajectory.kind": "sinusoid"},
      {"trajectory.amplitude": 0.6, "trajectory.wavenumber": 1.2, "trajectory.center":
       [0.1, 0.2, -1.1]}, "position_max_error"),
-    ("car-circle", {}, {"path.radius": 1.5, "path.center": [0.2, 0.1], "speed": 0.35,
+    ("car-circle", {}, {"path.radius": 1.5, "path.center": [0.2, 0.1], "path.speed": 0.35,
                         "linkage_error_deg": 5.0, "ips_marker_offset": [0.01, 0.0],
                         "ekf.substeps": 3}, "estimation_error_rms_x1"),
     ("car-sinusoid", {}, {"path.amplitude": 0.6, "path.wavenumber": 1.2},
      "estimation_error_rms_x2"),
     ("cv-quadrotor-circle", {"settle_time": 0.0},
-     {"path.radius": 1.2, "path.center": [0.1, 0.0, -10.0], "speed": 0.8, "yaw": 0.2},
+     {"path.radius": 1.2, "path.center": [0.1, 0.0, -10.0], "path.speed": 0.8, "yaw": 0.2},
      "path_error_max"),
     ("cv-spline-profiles", {}, {"path.coefficients": [0.1, 0.5, -0.08, 0.003, 0.0],
                                 "path.height": 2.5, "speed_profile.speeds": [0.8, 0.0, -1.0],
                                 "yaw.amplitude": 0.5}, "yaw_error_rms"),
-    ("fault-tolerant-path", {}, {"speed": 0.25, "path.domain": [-4.0, 28.0]},
+    ("fault-tolerant-path", {}, {"path.speed": 0.25, "path.domain": [-4.0, 28.0]},
      "path_error_max"),
 ])
 @pytest.mark.slow
@@ -665,7 +665,7 @@ def _recovery_runs(duration, failure_time, seed=0, **detector):
     runs = {}
     for engine in ("fast", "reference"):
         loop, logs = build_fault_recovery_loop(
-            path, config["path"]["height"], config["speed"], quad, space_path=space,
+            path, config["path"]["height"], config["path"]["speed"], quad, space_path=space,
             noise=NoiseProfile("table-4.1"), failure_time=failure_time,
             detector={**config["detector"], **detector}, engine=engine)
         assert loop.engine == engine
@@ -738,7 +738,7 @@ def test_a_rotor_failure_with_other_numbers_and_duration_compiles_nothing():
                          progress=False)
     before = loaded_kernels()
     changed = diagrams.run("rotor-failure-in-flight", {
-        "failure.time": 1.2345, "mass": 1.25, "drag.k_r": 0.012, "detector.threshold": 35.0,
+        "failure.time": 1.2345, "body.m": 1.25, "body.k_r": 0.012, "detector.threshold": 35.0,
         "detector.latency": 0.002, "rotors.motor_time_constant": 0.004}, duration=7.5,
         progress=False)
     assert loaded_kernels() == before and changed.engine == "fast"

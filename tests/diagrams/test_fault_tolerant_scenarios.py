@@ -35,7 +35,7 @@ def test_on_three_rotors_the_quadrotor_follows_the_path_at_its_speed_and_spins_b
 # checks: (5.11)
 @pytest.mark.slow
 def test_with_continuous_feedback_the_path_error_is_below_a_micrometre():
-    result = diagrams.run("fault-tolerant-path", {"controller.period": 0.0, "settle_time": 8.0},
+    result = diagrams.run("fault-tolerant-path", {"tfl.period": 0.0, "settle_time": 8.0},
                           duration=10.0, progress=False)
     assert result.engine == "reference"
     assert result.metrics["path_error_max"] <= 1e-6  # measured 1e-8 m
@@ -52,7 +52,7 @@ def test_on_reversible_rotors_the_law_keeps_the_path_within_a_tenth_of_a_millime
     assert m["speed_error_rms"] <= 1e-3  # measured 3e-5 m/s
     assert 0.0 < m["rotor_force_min"] and m["rotor_force_max"] <= 8.09
     assert -0.05 <= m["opposite_rotor_force_min"] < 0.0 < m["opposite_rotor_force_max"]
-    assert m["rotor_saturation_fraction"] == 0.0
+    assert m["saturation_fraction"] == 0.0
     assert result.feasible is True and result.feasibility == "rotors never at a limit"
     forces = result.series["rotor_forces"].data
     assert (forces[:, 1] == 0.0).all()  # rotor 2 gives nothing

@@ -22,22 +22,22 @@ def test_a_rotor_failing_in_flight_is_caught_and_the_vehicle_flies_on_along_the_
     # noisy sample
     assert m["residual_max_before_failure"] <= 12.0
     assert m["max_deviation_after_failure"] <= 0.03  # the tube is 0.5 m; measured 1.5 cm
-    assert m["recovery_time"] == 0.0  # never farther than 5 cm, which the run says
-    assert result.notes == {"recovery_time": "never left the 0.05 m tube"}
+    assert m["recovery_time_after_switch"] == 0.0  # never farther than 5 cm, which the run says
+    assert result.notes == {"recovery_time_after_switch": "never left the 0.05 m tube"}
     assert result.feasible is True and result.feasibility.startswith("working rotors ")
     assert m["path_error_rms_after_recovery"] <= 3e-3  # measured 0.7 mm
     assert m["speed_error_rms_after_recovery"] <= 0.03  # of 0.5 m/s; measured 8 mm/s
     # below its height at the failure (measured 5.4-6.0 mm), not the cascade's sag of about
     # 1 cm before it, which the distance to the path holds
-    assert 0.003 <= m["altitude_loss"] <= 0.01
-    assert m["altitude_loss"] < m["max_deviation_after_failure"] - 0.005
-    assert m["rotor_force_max"] <= 8.09  # the cap
+    assert 0.003 <= m["altitude_loss_after_failure"] <= 0.01
+    assert m["altitude_loss_after_failure"] < m["max_deviation_after_failure"] - 0.005
+    assert m["rotor_force_max_after_failure"] <= 8.09  # the cap
     forces, mode = result.series["rotor_forces"], result.series["mode"]
     assert (forces.data[forces.t >= 5.0, 1] == 0.0).all()
     assert (mode.data[mode.t < 5.0, 0] == 0.0).all() and (mode.data[mode.t > 5.01, 0] == 1.0).all()
     # the yaw gives way and spins up towards d m g / k_r = 18.8 rad/s, no further
     rate = m["yaw_rate_final"]
-    assert 8.0 < rate < m["yaw_rate_max"] <= 18.8 * 1.05
+    assert 8.0 < rate < m["yaw_rate_max_after_failure"] <= 18.8 * 1.05
 
 
 def test_a_failure_caught_0_1_s_late_drifts_farther_and_comes_back_within_5_cm():
@@ -46,7 +46,7 @@ def test_a_failure_caught_0_1_s_late_drifts_farther_and_comes_back_within_5_cm()
     m = result.metrics
     assert m["switch_delay"] == pytest.approx(0.103, abs=1e-9)
     assert 0.1 < m["max_deviation_after_failure"] < 0.5  # measured 14.6 cm
-    assert 0.5 < m["recovery_time"] < 2.0  # measured 1.06 s
+    assert 0.5 < m["recovery_time_after_switch"] < 2.0  # measured 1.06 s
     assert result.notes == {}  # it left the tube: the time means what it says
 
 

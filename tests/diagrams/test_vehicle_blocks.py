@@ -87,7 +87,7 @@ def test_compiled_core_agrees_with_python_along_a_driven_trajectory(name, kwargs
 def test_open_loop_hover_scenario_drifts_less_than_1_mm_in_5_s(name):
     result = diagrams.run(f"vehicle-hover-{name}", duration=5.0)
     assert result.metrics["hover_position_drift"] <= 1e-3
-    assert result.metrics["actuator_saturation_fraction"] == 0.0
+    assert result.metrics["saturation_fraction"] == 0.0
     assert result.feasible is True and result.feasibility == "actuators never at a limit"
 
 
@@ -95,7 +95,7 @@ def test_three_rotor_hover_is_not_reachable_and_is_reported():
     result = diagrams.run("vehicle-hover-quadrotor-3rotor", duration=2.0)
     # hover is off the reachable subspace: the block reports a U_RB error and the vehicle
     # leaves the hover point while rotor 1 and 3 sit at the pwm cap and rotor 4 at pwm 0
-    assert result.metrics["actuator_saturation_fraction"] == 1.0
+    assert result.metrics["saturation_fraction"] == 1.0
     assert result.feasibility == "actuators at a limit in 100 % of samples"
     assert result.metrics["hover_position_drift"] > 1.0
     err = result.series["thrust_torque_error"].data

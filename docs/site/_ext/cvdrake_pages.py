@@ -206,7 +206,7 @@ def _flat(d: dict, prefix: str = ""):
 
 def _allowed(key, scenario) -> str:
     if key in scenario.choices:
-        return ", ".join(_literal(c) for c in scenario.choices[key])
+        return ", ".join(_literal(c) for c in scenario.choices_of(key))
     if key in scenario.ranges:
         lo, hi = scenario.ranges[key]
         return f"[{lo:g}, {hi:g}]"
@@ -258,7 +258,7 @@ def scenario_page(name: str, scenario, rendering: dict | None, figures: list) ->
     else:
         rows = []
         for metric, value in rendering["metrics"].items():
-            unit, meaning = metric_doc(metric, name)
+            unit, meaning = metric_doc(metric)
             rows.append([f"``{metric}``", f"{value:.4g}", _text(unit), _text(meaning)])
         out.append(f"The values are those of the committed rendering: ``{rendering['command']}``"
                    f" with the defaults and seed 0 ({rendering['engine']} engine, "
