@@ -24,14 +24,14 @@ def designed_roots(K1, K2):
     return roots[np.lexsort((roots.imag, roots.real))]
 
 
-def attitude_eigenvalues(law, *, K1=9.0, K2=6.0, error_function="6.4.2", R_d=None,
-                         body=None):
-    """Eigenvalues of the continuous attitude loop of `law` around the bare rigid body at
-    R = R_d, Omega = 0 (the attitude coordinates delta, Omega of the SO(3)-reduced
-    linearisation; translation is decoupled from them and left out)."""
+def attitude_eigenvalues(law, *, R_d=None, body=None, **parameters):
+    """Eigenvalues of the continuous attitude loop of `law` (with its `parameters`, e.g. K1,
+    K2; its defaults otherwise) around the bare rigid body at R = R_d, Omega = 0 (the
+    attitude coordinates delta, Omega of the SO(3)-reduced linearisation; translation is
+    decoupled from them and left out)."""
     body = RigidBodyParams() if body is None else body
     R_d = exp([0.3, -0.5, 0.8]) if R_d is None else np.asarray(R_d, float)
-    ctrl = attitude_law(law, J=body.J, K1=K1, K2=K2, error_function=error_function)
+    ctrl = attitude_law(law, J=body.J, **parameters)
     loop = build_attitude_loop(ctrl, constant(R_d), vehicle=None, body=body)
     ctx = loop.diagram.CreateDefaultContext()
     loop.set_state(ctx, rigid_body_state(R=R_d))

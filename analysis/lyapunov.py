@@ -15,6 +15,8 @@ with its own V (the controller's `lyapunov_rate`), and the printed one:
 * `6.19`: (6.19) with V = 1/2 f^T K1 f + 1/2 |e_Omega|^2, f = log(R_d^T R),
   e_Omega = Omega - E^T Omega_d (ERRATA 14; dV/dt = -e^T K2 e for scalar K1 only).
 * `6.23`: (6.23) with V as for the exact law, f = R_d^T R - R^T R_d (local: Lambda < 2).
+* `fro`: the F_{R,Omega} law g' = -K g with V = |g|^2 / 2 (dV/dt = -g^T K g; its own V,
+  `check_fro` below for one on the attitude too).
 * `6.19-printed`: (6.19) with the printed V (6.14) = 1/2 |g|^2 + 1/2 |K1 f|^2, g the
   printed (6.13) (= e_Omega, by the false Proposition 6.3.8).
 * `lemma-5.6.1`: the body rates with rotor drag (5.14), V = sum J_i x_i^2 (5.16).
@@ -129,16 +131,18 @@ def _printed_v_and_rate(ctrl, R, W, R_d, W_d, u_d):
     return V.v, V.d1
 
 
-def check_attitude_candidate(name, *, K1=9.0, K2=6.0, samples=10000, tolerance=1e-9,
-                             body=None, **sampling):
-    """dV/dt of candidate `name` (module doc) on `samples` states; a LyapunovReport."""
+def check_attitude_candidate(name, *, samples=10000, tolerance=1e-9, body=None,
+                             sampling=None, **parameters):
+    """dV/dt of candidate `name` (module doc) on `samples` states (`sample_attitude_states`
+    with the keywords `sampling`), the law with its `parameters` (e.g. K1, K2; the law's
+    defaults otherwise); a LyapunovReport."""
     if name not in candidates():
         raise ValueError(f"unknown candidate {name!r}; available: {', '.join(candidates())}")
     body = RigidBodyParams() if body is None else body
-    ctrl = attitude_law("6.19" if name == _PRINTED else name, J=body.J, K1=K1, K2=K2)
+    ctrl = attitude_law("6.19" if name == _PRINTED else name, J=body.J, **parameters)
     rate = ((lambda *x: _printed_v_and_rate(ctrl, *x)) if name == _PRINTED
             else ctrl.lyapunov_rate)
-    states = sample_attitude_states(samples, **sampling)
+    states = sample_attitude_states(samples, **(sampling or {}))
     V, Vd, lam = np.empty(samples), np.empty(samples), np.empty(samples)
     for k, (R, W, R_d, W_d, u_d) in enumerate(states):
         V[k], Vd[k] = rate(R, W, R_d, W_d, u_d)
@@ -256,8 +260,8 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
     """The sampled Lyapunov check of the F_{R,Omega} controller of example `name` (module
     doc) on `samples` states of `sample_attitude_states` (tracking references by default),
     with V = alpha |g|^2 / 2 + |log E|^2 / 2 (alpha = 1 / K by default). Every quantity
-    is a time `Jet` along R' = R hat(Omega), Omega' = J^-1 (tau - Omega x J Omega) with the
-    controller's torque. `K` [1/s] and `alpha` are positive numbers. Returns a dict: the
+    is a time `Jet` along R' = R hat(Omega), Omega' the controller's (its torque through the
+    body: `law`'s first value). `K` [1/s] and `alpha` are positive numbers. Returns a dict: the
     LyapunovReport summary of dV/dt, the largest |g' + K g| relative to 1 + |g| (g' from
     the jets, a differentiation independent of the controller's AutoDiffXd), the largest
     error of dV_r/dt on g = 0 (Omega solved from g = 0) against `REDUCED_RATE`, the
@@ -281,17 +285,15 @@ def check_fro(name, *, K=5.0, alpha=None, samples=2000, tolerance=1e-9, body=Non
                          f"{type(body).__name__}")
     law = FROmegaController(name, J=body.J, K=K)
     alpha = 1.0 / K if alpha is None else float(alpha)
-    J, Jinv = np.array(body.J), np.linalg.inv(np.array(body.J))
-    states = sample_attitude_states(samples, **sampling)
+    states = sample_attitude_states(samples, **(sampling or {}))
     V, Vd, lam, angles = [], [], [], []
     exact, reduced, singular = 0.0, 0.0, 0
     for R, W, R_d, W_d, u_d in states:
         try:
-            tau, g, _ = law.law(R, W, R_d, W_d, u_d)
+            accel, _, g, _, _ = law.law(R, W, R_d, W_d, u_d)
         except ValueError:  # A2 fails at this state
             singular += 1
             continue
-        accel = Jinv @ (tau - np.cross(W, J @ W))
         Rj, Rdj, Wj, Wdj = closed_loop_jets(R, W, R_d, W_d, u_d, accel)
         gj = g_of(Rj, Rdj, Wj, Wdj, 1.0)
         phi = log(Rdj.T @ Rj)

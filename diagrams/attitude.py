@@ -20,26 +20,76 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, ZeroOrderHold
 
 from cvdrake.attitude_filters import FILTER_KINDS, make_attitude_filter
-from cvdrake.controllers.laws import attitude_law
+from cvdrake.controllers.laws import attitude_law, law_spec
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, NoiseProfile
 from cvdrake.signals import Concatenate, ConstantSignal
+from cvdrake.diagrams.config import ConfigError, as_matrix
+from cvdrake.diagrams.glossary import LAW_TABLES
 from cvdrake.diagrams.sensors import selector
 from cvdrake.diagrams.vehicles import make_vehicle
 
-__all__ = ["make_attitude_controller", "AttitudeLoop", "add_attitude_loop",
+__all__ = ["attitude_controller", "law_parameters", "law_table", "law_follows_choice",
+           "LAW_TABLE_KEYS",
+           "AttitudeLoop", "add_attitude_loop",
            "build_attitude_loop", "ESTIMATORS", "estimator_from_config", "noise_table",
            "FILTER_TABLE", "ESTIMATOR_RANGES", "ESTIMATE_COLUMNS", "estimate_ports",
            "add_estimate_logs"]
 
 
-def make_attitude_controller(law: str, *, J, K1=9.0, K2=6.0, error_function="6.4.2"):
-    """The controller of the registered law `law` (`cvdrake.controllers.law_names()`:
-    "6.19", "6.23", "exact" with `error_function`, ...); gains numbers, diagonals or SPD
-    3x3 matrices."""
-    return attitude_law(law, J=J, K1=K1, K2=K2, error_function=error_function)
+LAW_TABLE_KEYS = ("law", "rate_hz")
+"""The keys of an attitude config table that are not the law's parameters."""
+
+
+def law_parameters(table: dict, where: str = "attitude") -> dict:
+    """The parameters of the law an attitude config table names (`law`, its parameters by
+    name, and `rate_hz` where the loop is sampled): the matrix ones (`Key.matrix`) as n x n
+    arrays (`as_matrix`, errors naming `where`.key); ConfigError for a key the law does not
+    take."""
+    spec = law_spec(table["law"])
+    out = {}
+    for key, value in table.items():
+        if key in LAW_TABLE_KEYS:
+            continue
+        entry = spec.parameters.get(key)
+        if entry is None:
+            raise ConfigError(f"config key '{where}.{key}': the law {table['law']!r} does not "
+                              f"take it (its parameters: {', '.join(spec.parameters)})")
+        out[key] = as_matrix(value, entry.matrix, f"{where}.{key}") if entry.matrix else value
+    return out
+
+
+def law_table(table: dict, law: str) -> dict:
+    """The attitude config table `table` made for the registered law `law`: its `rate_hz`
+    where it has one, and each parameter `law` takes, from `table` where it has it (the
+    gains a scenario chose), else the law's default."""
+    spec = law_spec(law)
+    out = {"law": law}
+    for key, entry in spec.parameters.items():
+        out[key] = table[key] if key in table else entry.default
+    if "rate_hz" in table:
+        out["rate_hz"] = table["rate_hz"]
+    return out
+
+
+def law_follows_choice(defaults: dict, config: dict) -> dict:
+    """Scenario `dependent_defaults`: every law table of the defaults (`attitude`,
+    `baseline`: `cvdrake.diagrams.glossary.LAW_TABLES`) made for the law `config` chooses
+    (`law_table`), so that `--set attitude.law=fro` brings the F_R,Omega law's parameters
+    and the recorded config says so."""
+    for name in LAW_TABLES:
+        if isinstance(defaults.get(name), dict) and "law" in defaults[name]:
+            defaults[name] = law_table(defaults[name], config[name]["law"])
+    return defaults
+
+
+def attitude_controller(table: dict, J, where: str = "attitude"):
+    """The controller system of an attitude config table (`law_parameters`), e.g.
+    {"law": "6.19", "K1": 100.0, "K2": 20.0}, for the inertia `J` (3x3, diagonal or a
+    RigidBodyParams)."""
+    return attitude_law(table["law"], J=J, **law_parameters(table, where))
 
 
 @dataclass

@@ -29,10 +29,10 @@ from cvdrake.diagrams.attitude import (
     ESTIMATORS,
     add_attitude_loop,
     add_estimate_logs,
+    attitude_controller,
     estimator_from_config,
-    make_attitude_controller,
+    law_table,
 )
-from cvdrake.diagrams.config import as_matrix
 from cvdrake.diagrams.metrics import (
     attitude_errors,
     euler_degrees,
@@ -120,14 +120,11 @@ class AttitudeRun(NamedTuple):
 
 def registered_law(config, law=None):
     """`make_law(vehicle) -> (controller, rate [Hz])` of the config's `attitude` table (or
-    of the registered `law` with its gains)."""
-    a = config["attitude"]
+    of the registered `law` with the table's gains: `law_table`)."""
+    a = config["attitude"] if law is None else law_table(config["attitude"], law)
 
     def make_law(vehicle):
-        return make_attitude_controller(law or a["law"], J=vehicle.body,
-                                        K1=as_matrix(a["K1"], 3, "attitude.K1"),
-                                        K2=as_matrix(a["K2"], 3, "attitude.K2"),
-                                        error_function=a["error_function"]), a["rate_hz"]
+        return attitude_controller(a, vehicle.body), a["rate_hz"]
 
     return make_law
 
@@ -164,12 +161,12 @@ def build_attitude_run(config, make_law, label="", extra_logs=None):
                                    else controller).GetOutputPort, period)
     diagram = builder.Build()
     diagram.set_name(label)
-    R_d0 = reference_at(reference, 0.0)[0]
+    R_d0, Omega_d0, _ = reference_at(reference, 0.0)
 
     def start(config):
         x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]),
                               Omega=config["initial"]["omega"])
-        controller.check_start(x0[0:9].reshape(3, 3), R_d0)
+        controller.check_start(x0[0:9].reshape(3, 3), R_d0, x0[9:12], Omega_d0)
         return x0
 
     return AttitudeRun(diagram, loop.plant_or_vehicle, logs, loop, start, engine, note)

@@ -13,8 +13,9 @@ and for the analyses alike:
   sinusoid, the hover point), `radius` [m] (circle), `size` [m] (figure eight, 2 by
   default), `direction` (line), `amplitude` [m], `wavenumber` [1/m] (sinusoid), `speed`
   [m/s], `phase` [rad], `ramp_time`, `hold_time` [s] (see `cvdrake.references`);
-* `attitude`: the inner class-C_R law: `law`, `error_function`, `K1`, `K2` (number,
-  diagonal or 3 x 3);
+* `attitude`: the inner law: `law` (a registered name) and its parameters (the class-C_R
+  laws' `K1`, `K2`: number, diagonal or 3 x 3; the exact law's `error_function`; the
+  F_R,Omega law's `function`, `K`, `a`), following the law chosen (`INNER_LAW` by default);
 * `position`: the outer loop: `type` ("tracking": (7.5) on the trajectory; "pathfollow":
   §7.2 on the trajectory's path, a circle, line or sinusoid, at its speed from t = 0),
   `k_x`, `k_v` (tracking; number, diagonal or 3 x 3), `omega_terms`, `heading_mode`;
@@ -61,9 +62,9 @@ from cvdrake.diagrams.attitude import (
     FILTER_TABLE,
     add_attitude_loop,
     add_estimate_logs,
+    attitude_controller,
     estimate_ports,
     estimator_from_config,
-    make_attitude_controller,
     noise_table,
 )
 from cvdrake.diagrams.fast import (
@@ -86,7 +87,7 @@ from cvdrake.diagrams.vehicles import (
 )
 
 __all__ = ["Cascade", "CascadeBuild", "add_cascade", "add_fast_cascade", "build_cascade",
-           "cascade_defaults", "cascade_start",
+           "cascade_defaults", "cascade_start", "INNER_LAW",
            "trajectory_table", "trajectory_from_table", "path_from_trajectory",
            "TRAJECTORY_TABLE_KINDS", "TRAJECTORY_KEYS"]
 
@@ -130,16 +131,23 @@ class Cascade:
                                        x0[12:15], x0[15:18])
 
 
+INNER_LAW = {"law": "6.19", "K1": 100.0, "K2": 20.0}
+"""The cascade's inner law by default: (6.19) with K1 = 100, K2 = 20, a loop ten times
+faster than chapter 6's (K1 = 9, K2 = 6) so that it follows the outer loop's attitudes
+(§7.1)."""
+
+
 def add_cascade(builder, reference, *, vehicle="quadrotor",
-                noise: NoiseProfile | None = None, law="6.19", K1=100.0, K2=20.0,
-                error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
+                noise: NoiseProfile | None = None, attitude=None, k_x=4.0, k_v=4.0,
+                omega_terms=True,
                 heading=(0.0, -1.0, 0.0), heading_mode="fixed", compiled=True,
                 command_in=None, model=None, estimator=None) -> Cascade:
     """Add the cascade around `vehicle` (a name or a VehicleDiagram). `reference`: a
     TrajectorySpec (tracking outer loop (7.5) with gains `k_x`, `k_v`), or a
     PathFollowingController (the path-following outer loop of §7.2, already configured).
-    The inner loop: class-C_R `law` with `error_function`, gains `K1`, `K2` (number,
-    3-vector or SPD 3 x 3). `heading` (v_d), `heading_mode`, `omega_terms`: see
+    The inner loop: the attitude law of the config table `attitude` (`law` and its
+    parameters, `cvdrake.diagrams.attitude.attitude_controller`; default `INNER_LAW`).
+    `heading` (v_d), `heading_mode`, `omega_terms`: see
     `cvdrake.controllers.position`. `command_in`: where the command (u_t, tau) goes
     (`add_attitude_loop`; default the vehicle). `model`: the RigidBodyParams the
     controllers assume (default the vehicle's body). `estimator`: an attitude filter for the
@@ -159,8 +167,7 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
     else:
         raise ValueError("add_cascade: reference must be a TrajectorySpec or a "
                          f"PathFollowingController, got {type(reference).__name__}")
-    inner = make_attitude_controller(law, J=model, K1=K1, K2=K2,
-                                     error_function=error_function)
+    inner = attitude_controller(attitude or INNER_LAW, model)
     loop = add_attitude_loop(builder, inner, outer.GetOutputPort("attitude_reference"),
                              vehicle=vehicle, thrust=outer.GetOutputPort("thrust"),
                              command_in=command_in, estimator=estimator)
@@ -170,8 +177,8 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
                    estimator=loop.estimator)
 
 
-def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0, K2=20.0,
-                     error_function="6.4.2", k_x=4.0, k_v=4.0, omega_terms=True,
+def add_fast_cascade(builder, reference, vehicle, noise, *, attitude=None, k_x=4.0, k_v=4.0,
+                     omega_terms=True,
                      heading=(0.0, -1.0, 0.0), heading_mode="fixed", model=None,
                      estimator=None) -> Cascade:
     """`add_cascade` on the fast engine: `cvdrake.diagrams.fast.SampledInnerLoop` for the
@@ -183,8 +190,7 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, law="6.19", K1=100.0
     `estimator`: as for `add_cascade` (the inner loop's ports ``estimate``,
     ``imu_attitude``, ``imu_truth`` with a filter)."""
     model = vehicle.body if model is None else model
-    inner = make_attitude_controller(law, J=model, K1=K1, K2=K2,
-                                     error_function=error_function)
+    inner = attitude_controller(attitude or INNER_LAW, model)
     notes = []
     if isinstance(reference, TrajectorySpec):
         controller = PositionTrackingController(
@@ -349,8 +355,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         nonlocal builder
         builder = DiagramBuilder()
         check_log_period(config["log_period"])
-        return add_fast_cascade(builder, outer, vehicle, noise, law=a["law"], K1=a["K1"],
-                                K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
+        return add_fast_cascade(builder, outer, vehicle, noise, attitude=a, k_x=o["k_x"],
                                 k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
                                 heading_mode=o["heading_mode"], model=model,
                                 estimator=estimator)
@@ -358,8 +363,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
     def reference():
         nonlocal builder
         builder = DiagramBuilder()
-        return add_cascade(builder, outer, vehicle=vehicle, law=a["law"], K1=a["K1"],
-                           K2=a["K2"], error_function=a["error_function"], k_x=o["k_x"],
+        return add_cascade(builder, outer, vehicle=vehicle, attitude=a, k_x=o["k_x"],
                            k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
                            heading_mode=o["heading_mode"], model=model, estimator=estimator)
 
@@ -448,7 +452,7 @@ def cascade_defaults(duration, vehicle="quadrotor", **extra):
         "filter": dict(FILTER_TABLE),
         "body": body_table(own_body(vehicle)),
         "vehicle_params": own_params_tables(),
-        "attitude": {"law": "6.19", "error_function": "6.4.2", "K1": 100.0, "K2": 20.0},
+        "attitude": dict(INNER_LAW),
         "position": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
                      "heading_mode": "velocity"},
         "trajectory": trajectory_table(),

@@ -27,6 +27,8 @@ import sys
 
 import numpy as np
 
+from cvdrake.declarations import choice_values
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
@@ -179,14 +181,6 @@ def _check_value(key: str, value, default):
             f"{brief(default)}, got {brief(value)}"
         )
     _check_integers(key, value, default)
-
-
-def choice_values(choices) -> tuple | None:
-    """The allowed strings of a key's `choices` declaration: a list, or a function returning
-    one (called now, so that a vehicle or law registered later is among them)."""
-    if choices is None:
-        return None
-    return tuple(choices() if callable(choices) else choices)
 
 
 def _check_text(key: str, value: str, choices):

@@ -116,7 +116,6 @@ IPS_SAMPLES = round(IPS_PERIOD / IMU_PERIOD)  # samples per IPS sample: an outer
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
-_GAINS = ("K1", "K2", "J", "K", "a")  # a law's numbers, kernel inputs, not compiled in
 # an outer loop's numbers, kernel inputs: gains, mass, gravity, heading, and in path
 # following the speed, height and the path's closed-form numbers
 _OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g", "heading", "speed", "height_z",
@@ -918,10 +917,11 @@ def vehicle_functions(vehicle):
 
 def law_function(controller):
     """(the law's symbolic form, its kernel function ``law`` (torque, lyapunov, then its
-    `SHOWN_OUTPUTS`), those names, their sizes) for a class-C_R law or F_R,Omega, its
-    gains `_GAINS` lifted to parameters. FastEngineUnavailable where it has no form."""
+    `SHOWN_OUTPUTS`), those names, their sizes) for an `AttitudeController`
+    (`cvdrake.controllers.laws`), its `NUMBERS` lifted to parameters (kernel inputs, never
+    compiled in). FastEngineUnavailable where it has no form."""
     try:
-        law = symbolic_form(controller, lift=tuple(n for n in _GAINS if hasattr(controller, n)))
+        law = symbolic_form(controller, lift=tuple(getattr(controller, "NUMBERS", ("J",))))
     except (TypeError, ValueError, RuntimeError) as err:
         raise FastEngineUnavailable(
             f"the law {type(controller).__name__.split('_')[0]} has no symbolic form "

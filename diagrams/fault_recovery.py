@@ -21,7 +21,6 @@ reference where the fast engine cannot run the configuration, with the loop's
 
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,10 +42,10 @@ from cvdrake.plants import RIGID_BODY_STATE_NAMES
 from cvdrake.scalar import cos
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.signals import Concatenate
-from cvdrake.diagrams.attitude import make_attitude_controller
-from cvdrake.diagrams.cascade import add_cascade
+from cvdrake.diagrams.attitude import attitude_controller
+from cvdrake.diagrams.cascade import INNER_LAW, add_cascade
 from cvdrake.diagrams.cv import EXTENDED_STATE_NAMES
-from cvdrake.diagrams.fast import BLOCK, FastEngineUnavailable, check_log_period, on_engine
+from cvdrake.diagrams.fast import BLOCK, check_log_period, on_engine
 from cvdrake.diagrams.fast_recovery import SampledFaultRecovery
 from cvdrake.diagrams.sensors import add_vehicle_noise_sources
 from cvdrake.diagrams.timeseries import Logs
@@ -99,14 +98,14 @@ class FaultRecoveryLoop:
 
 def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
                               space_path: Path, noise=None, failure_time: float,
-                              detector=None, cascade=None, log_period=0.01,
+                              detector=None, attitude=None, log_period=0.01,
                               engine="reference"):
     """The loop of the module doc on the planar `path` at the height `height` [m] (z down)
     and `speed` [m/s], `space_path` the same curve in space (`sinusoid_in_space`), for
     the quadrotor `quad` (QuadrotorParams; reversible rotors for the chapter-5 law) with
     sensor `noise` (NoiseProfile), rotor `FAILED_ROTOR` failing at `failure_time` [s].
-    `detector`: keywords of `RotorFailureDetector`; `cascade`: keywords of `add_cascade`
-    (gains). Returns (FaultRecoveryLoop, Logs). Logs: ``state`` (18), ``rotor_forces``,
+    `detector`: keywords of `RotorFailureDetector`; `attitude`: the cascade's inner law as
+    an attitude config table (`cvdrake.diagrams.cascade.INNER_LAW` by default). Returns (FaultRecoveryLoop, Logs). Logs: ``state`` (18), ``rotor_forces``,
     ``pwm``, ``motor_speeds`` (measured), ``residuals`` (4, the detector's), ``mode`` (1),
     ``declared_at`` (1, the detector's), ``residual_peak`` (1, the detector's),
     ``switched_at`` (1, the switch's; -1 before),
@@ -114,9 +113,9 @@ def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
     input), ``transformed`` (12, its chain coordinates). `engine`: module doc."""
     (loop, logs), running, note = on_engine(
         engine, lambda: _build_fast(path, height, speed, quad, space_path, noise, failure_time,
-                                    detector, cascade, log_period),
+                                    detector, attitude, log_period),
         lambda: _build_reference(path, height, speed, quad, space_path, noise, failure_time,
-                                 detector, cascade, log_period))
+                                 detector, attitude, log_period))
     loop.engine, loop.engine_note = running, note
     return loop, logs
 
@@ -134,28 +133,15 @@ def _parts(path, height, speed, quad, space_path, detector):
     return law, RotorFailureDetector(quad, **(detector or {})), outer, heading
 
 
-_FAST_CASCADE_KEYS = ("law", "K1", "K2", "error_function")
-# the inner law's defaults: `add_cascade`'s own
-_INNER_DEFAULTS = {name: p.default for name, p in
-                   inspect.signature(add_cascade).parameters.items()
-                   if name in _FAST_CASCADE_KEYS}
-
-
-def _build_fast(path, height, speed, quad, space_path, noise, failure_time, detector, cascade,
-                log_period):
+def _build_fast(path, height, speed, quad, space_path, noise, failure_time, detector,
+                attitude, log_period):
     """The fast engine's loop (module doc), its noise sources created in the vehicle
     block's order (IMU, IPS, motor speeds) so a seed draws the same noise."""
     check_log_period(log_period)
-    other = sorted(set(cascade or {}) - set(_FAST_CASCADE_KEYS))
-    if other:
-        raise FastEngineUnavailable(f"the fast engine's recovery loop takes the cascade's "
-                                    f"{', '.join(_FAST_CASCADE_KEYS)}, not {', '.join(other)}")
     vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
                            failure_time=failure_time)
     law, watch, outer, _ = _parts(path, height, speed, quad, space_path, detector)
-    options = {**_INNER_DEFAULTS, **(cascade or {})}
-    inner = make_attitude_controller(options["law"], J=quad.body, K1=options["K1"],
-                                     K2=options["K2"], error_function=options["error_function"])
+    inner = attitude_controller(attitude or INNER_LAW, quad.body)
     builder = DiagramBuilder()
     inputs = {"imu": "noise", "ips": "ips_noise", "motor_speeds": "motor_noise"}
     sources = {inputs[name]: port for name, port in
@@ -194,7 +180,7 @@ def _logs(builder, ports, log_period) -> Logs:
 
 
 def _build_reference(path, height, speed, quad, space_path, noise, failure_time, detector,
-                     cascade, log_period):
+                     attitude, log_period):
     """The reference engine's loop (module doc)."""
     builder = DiagramBuilder()
     vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
@@ -204,7 +190,7 @@ def _build_reference(path, height, speed, quad, space_path, noise, failure_time,
         ft_input_map(quad), period=law.period))
     parts = add_cascade(builder, outer, vehicle=vehicle, heading=heading,
                         heading_mode="velocity", command_in=switch.GetInputPort("nominal"),
-                        **(cascade or {}))
+                        attitude=attitude)
     builder.Connect(switch.GetOutputPort("thrust_torque"), vehicle.GetInputPort("thrust_torque"))
     builder.AddNamedSystem("fault_tolerant_law", law)
     measured = builder.AddNamedSystem("measured_state", Multiplexer([3, 3, 3, 3]))

@@ -17,31 +17,14 @@ vehicle's name, `cascade_`, `cv_`, `cv_augmented_`, `demo_<estimator>_`,
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 
-__all__ = ["Key", "CONFIG_KEYS", "RENAMED_KEYS", "declaration", "METRICS",
+from cvdrake.declarations import Key
+
+__all__ = ["Key", "CONFIG_KEYS", "RENAMED_KEYS", "LAW_TABLES", "declaration", "laws_taking", "METRICS",
            "run_prefix", "key_doc", "metric_doc"]
 
 _LAMBDA = "Lambda = ||I - R_d^T R||_F"
-
-@dataclass(frozen=True)
-class Key:
-    """The declaration of a config key: its `unit` ("" for none), `meaning`, and what a
-    value may be: `range` (inclusive (low, high) for a number or every entry of a list; for
-    a matrix key, bounds on its eigenvalues), `choices` (the allowed strings, or a function
-    returning them, called when a value is checked: a vehicle or law registered later is
-    accepted), `matrix` (n for a gain or inertia given as a number, a diagonal or n x n).
-    A scenario's own declaration of the key (narrower bounds, fewer choices) comes first."""
-
-    unit: str
-    meaning: str
-    range: tuple | None = None
-    choices: tuple | Callable | None = None
-    matrix: int | None = None
-
 
 def _engines():
     from cvdrake.diagrams.fast import ENGINES
@@ -59,18 +42,6 @@ def _laws():
     from cvdrake.controllers import law_names
 
     return law_names()
-
-
-def _error_functions():
-    from cvdrake.controllers.error_functions import EXAMPLES
-
-    return tuple(EXAMPLES)
-
-
-def _fro_functions():
-    from cvdrake.controllers.velocity_errors import FRO_EXAMPLES
-
-    return tuple(FRO_EXAMPLES)
 
 
 def _mixers():
@@ -112,11 +83,6 @@ CONFIG_KEYS = {
     "filter.k_P": Key("1/s", "the complementary filter's attitude gain", range=(0.0, 2000.0)),
     "filter.k_I": Key("1/s^2", "the complementary filter's bias gain", range=(0.0, 4e6)),
     "flips_duration": Key("s", "simulated time of the flips runs", range=(1.0, 1e5)),
-    "fro.function": Key("", "the example of F_R,Omega (§8.2.1, 1 to 5) whose g = vee(f) the law "
-                            "drives to 0 by g' = -K g", choices=_fro_functions),
-    "fro.K": Key("1/s", "the rate of g' = -K g", range=(1e-6, 1e4)),
-    "fro.a": Key("", "the constant a of example 4", range=(-1000.0, 1000.0)),
-    "fro.rate_hz": Key("Hz", "rate of the sampled law", range=(1.0, 1e5)),
     "vehicle": Key("", "the vehicle block (`cvdrake.vehicles.vehicle_names()`)",
                        choices=_vehicles),
     "body.m": Key("kg", "mass", range=(1e-6, 1e6)),
@@ -139,13 +105,11 @@ CONFIG_KEYS = {
     "initial.steering_deg": Key("deg", "the car's start steering angle", range=(-27.0, 27.0)),
     "initial.spin": Key("", "rest, or steady: the failed-rotor quadrotor starts at its steady yaw "
                             "rate", choices=("rest", "steady")),
-    "attitude.law": Key("", "the attitude law: 6.19, 6.23 or exact (the exact class-C_R law)",
-                            choices=_laws),
-    "attitude.error_function": Key("", "the error function of the family F_R (§6.4)",
-                                       choices=_error_functions),
-    "attitude.K1": Key("1/s^2", "attitude gain K1 (a number, a diagonal or a 3 x 3 matrix)",
-                                range=(1e-12, 1e12), matrix=3),
-    "attitude.K2": Key("1/s", "rate gain K2", range=(1e-12, 1e12), matrix=3),
+    "attitude.law": Key("", "the attitude law (`cvdrake.controllers.law_names()`: 6.19, 6.23, "
+                            "exact, fro, ...); the table's other keys are its parameters "
+                            "and follow the law chosen", choices=_laws),
+    "baseline.law": Key("", "the law a scenario compares against, its parameters beside it",
+                        choices=_laws),
     "attitude.rate_hz": Key("Hz", "rate of the sampled attitude law", range=(1.0, 1e5)),
     "thrust_fraction": Key("", "thrust as a fraction of the weight (attitude-only runs)",
                                range=(0.0, 10.0)),
@@ -365,26 +329,28 @@ METRICS = [
                                             "switch to the end"),
     (r"speed_error_rms_after_recovery", "m/s", "RMS speed error over the same window"),
     # fro-noise: per law (fro, 6.19), over the seeds
-    (r"(fro|6\.19)_steady_state_attitude_error_mean", "",
+    (r"(fro|baseline)_steady_state_attitude_error_mean", "",
      "the law's mean Lambda over the last 20 % of a run, averaged over the seeds"),
-    (r"(fro|6\.19)_steady_state_attitude_error_sd", "",
+    (r"(fro|baseline)_steady_state_attitude_error_sd", "",
      "its standard deviation over the seeds"),
-    (r"(fro|6\.19)_torque_rms_steady_mean", "N m",
+    (r"(fro|baseline)_torque_rms_steady_mean", "N m",
      "RMS |torque| over the last 20 % (the noise passed to the actuators), averaged over "
      "the seeds"),
-    (r"(fro|6\.19)_torque_rms_steady_sd", "N m", "its standard deviation over the seeds"),
-    (r"(fro|6\.19)_settling_time_mean", "s", "settling time (Lambda below 0.01 for good; "
+    (r"(fro|baseline)_torque_rms_steady_sd", "N m", "its standard deviation over the seeds"),
+    (r"(fro|baseline)_settling_time_mean", "s", "settling time (Lambda below 0.01 for good; "
                                               "the duration if never), averaged over the "
                                               "seeds"),
-    (r"(fro|6\.19)_max_torque_mean", "N m", "largest |torque|, averaged over the seeds"),
-    (r"(fro|6\.19)_settled_fraction", "", "the fraction of the seeds whose run settled"),
-    (r"lambda_ratio", "", "the F_R,Omega law's mean steady Lambda over (6.19)'s"),
-    (r"torque_ratio", "", "the F_R,Omega law's mean steady torque RMS over (6.19)'s"),
+    (r"(fro|baseline)_max_torque_mean", "N m", "largest |torque|, averaged over the seeds"),
+    (r"(fro|baseline)_settled_fraction", "", "the fraction of the seeds whose run settled"),
+    (r"lambda_ratio", "", "the F_R,Omega law's mean steady Lambda over the baseline law's"),
+    (r"torque_ratio", "", "the F_R,Omega law's mean steady torque RMS over the baseline law's"),
 ]
 _METRICS = [(re.compile(p + "$"), unit, meaning) for p, unit, meaning in METRICS]
 
 
 RENAMED_KEYS = {
+    "fro.function": "attitude.function", "fro.K": "attitude.K", "fro.a": "attitude.a",
+    "fro.rate_hz": "attitude.rate_hz",
     "mass": "body.m", "drag.k_t": "body.k_t", "drag.k_r": "body.k_r", "speed": "path.speed",
     "motor_time_constant": "rotors.motor_time_constant",
     "plant_scale.m": "model_error.mass_scale", "plant_scale.J": "model_error.inertia_scale",
@@ -395,12 +361,44 @@ RENAMED_KEYS = {
 "renamed to" the new name (where the scenario has it)."""
 
 
+LAW_TABLES = ("attitude", "baseline")
+"""The config tables that name an attitude law (`law`) and hold its parameters."""
+
+
+def laws_taking(name: str) -> tuple:
+    """The registered laws that take a parameter `name`."""
+    from cvdrake.controllers import law_names, law_spec
+
+    return tuple(law for law in law_names() if name in law_spec(law).parameters)
+
+
+def _law_parameter(name: str) -> Key:
+    """The `Key` the registered laws declare for their parameter `name` (one for all the
+    laws that take it: a gain means the same in each); KeyError if none takes it."""
+    from cvdrake.controllers import law_spec
+
+    found = {law: law_spec(law).parameters[name] for law in laws_taking(name)}
+    if not found:
+        raise KeyError(name)
+    entries = set(found.values())
+    if len(entries) > 1:
+        raise ValueError(f"the laws {', '.join(found)} declare their parameter {name!r} "
+                         f"differently")
+    return entries.pop()
+
+
 def declaration(key: str) -> Key:
     """The `Key` of a dotted config key (a `vehicle_params.*` key falls under
-    `vehicle_params`); KeyError if it has none."""
+    `vehicle_params`; a law's parameter in a `LAW_TABLES` table is the law's own
+    declaration); KeyError if it has none."""
     if key.startswith("vehicle_params."):
         key = "vehicle_params"
-    return CONFIG_KEYS[key]
+    if key in CONFIG_KEYS:
+        return CONFIG_KEYS[key]
+    table, _, name = key.partition(".")
+    if table in LAW_TABLES and name:
+        return _law_parameter(name)
+    raise KeyError(key)
 
 
 def key_doc(key: str) -> tuple[str, str]:

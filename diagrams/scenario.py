@@ -25,8 +25,9 @@ config parser and the runner what a valid config and a successful run are:
 - `check(config)`: the checks of a resolved config that need more than a key's own
   declaration and no built loop (a key the chosen kind does not read, a path the car cannot
   turn): ConfigError, so that a campaign can check its values before any run;
-- `dependent_defaults(defaults, config) -> defaults`: defaults that follow a choice the
-  user made (the body of the chosen vehicle); the overrides are applied to what it returns;
+- `dependent_defaults(defaults, config) -> defaults` (or a tuple of such rules, applied in
+  order): defaults that follow a choice the user made (the body of the chosen vehicle, the
+  parameters of the chosen law); the overrides are applied to what they return;
 - `scene(config, series) -> Scene | None`: the run in space (`cvdrake.diagrams.scene`),
   for its 3-D replay and its `path3d.png` (None when the series hold no body: a run that
   stopped before logging one); a scenario with one takes the config key `replay` (default
@@ -46,13 +47,15 @@ from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from cvdrake.diagrams.config import (
+    ConfigError,
+    brief,
     check_declarations,
     choice_values,
     flatten,
     plain_copy,
     resolve_config,
 )
-from cvdrake.diagrams.glossary import RENAMED_KEYS, declaration
+from cvdrake.diagrams.glossary import LAW_TABLES, RENAMED_KEYS, declaration, laws_taking
 
 __all__ = ["Scenario", "ScenarioOutput", "register", "registered", "engine_of_runs"]
 
@@ -108,7 +111,7 @@ class Scenario:
     metric_limits: dict = field(default_factory=dict)
     settling_horizon: float | Callable[[dict], float] | None = None
     check: Callable[[dict], object] | None = None
-    dependent_defaults: Callable[[dict, dict], dict] | None = None
+    dependent_defaults: Callable[[dict, dict], dict] | tuple | None = None
     scene: Callable[[dict, dict], object] | None = None
     thesis: str = ""
     batched: Callable[[dict], object] | None = None
@@ -131,13 +134,28 @@ class Scenario:
 
     def resolve(self, overrides: dict) -> dict:
         """The defaults with `overrides` (nested or dotted keys), validated against the
-        declarations (ConfigError); the defaults that follow a choice are applied first."""
-        config = resolve_config(self.defaults, overrides, self.choices, ranges=self.ranges,
-                                matrix_keys=self.matrix_keys, renamed=RENAMED_KEYS)
-        if self.dependent_defaults is not None:  # defaults that follow a choice, then again
-            defaults = self.dependent_defaults(plain_copy(self.defaults), config)
-            config = resolve_config(defaults, overrides, self.choices, ranges=self.ranges,
+        declarations (ConfigError); the defaults that follow a choice are applied first
+        (the keys they bring, e.g. a law's parameters, checked against their
+        declarations)."""
+        if self.dependent_defaults is None:
+            config = resolve_config(self.defaults, overrides, self.choices, ranges=self.ranges,
                                     matrix_keys=self.matrix_keys, renamed=RENAMED_KEYS)
+        else:  # the choices first, then every override on the defaults that follow them
+            if not isinstance(overrides or {}, dict):
+                raise ConfigError(f"config overrides must be a table, got {brief(overrides)}")
+            valid = flatten(self.defaults)
+            known = {k: v for k, v in flatten(overrides or {}).items() if k in valid}
+            first = resolve_config(self.defaults, known, self.choices, ranges=self.ranges,
+                                   matrix_keys=self.matrix_keys, renamed=RENAMED_KEYS)
+            defaults = plain_copy(self.defaults)
+            follow = self.dependent_defaults
+            for rule in follow if isinstance(follow, tuple) else (follow,):
+                defaults = rule(defaults, first)
+            _check_law_parameters(overrides or {}, defaults)
+            choices, ranges, matrix_keys = _declarations(
+                self.name, defaults, self.choices, self.ranges, self.matrix_keys)
+            config = resolve_config(defaults, overrides, choices, ranges=ranges,
+                                    matrix_keys=matrix_keys, renamed=RENAMED_KEYS)
         if self.check is not None:
             self.check(config)
         return config
@@ -146,24 +164,39 @@ class Scenario:
 _REGISTRY: dict[str, Scenario] = {}
 
 
-def _declared(scenario: Scenario) -> Scenario:
-    """`scenario` with the glossary's range, choices and matrix size of every key it does
-    not declare itself; ValueError naming a key without a declaration."""
-    choices, ranges, matrix_keys = (dict(scenario.choices), dict(scenario.ranges),
-                                    dict(scenario.matrix_keys))
-    for key in flatten(scenario.defaults):
+def _check_law_parameters(overrides: dict, defaults: dict):
+    """ConfigError for an override of a law table's parameter that the chosen law does not
+    take but another registered law does (`--set attitude.K=3` with (6.19) chosen)."""
+    valid = flatten(defaults)
+    for key in flatten(overrides):
+        table, _, name = key.partition(".")
+        if table in LAW_TABLES and key not in valid and isinstance(defaults.get(table), dict):
+            laws = laws_taking(name)
+            if laws:
+                raise ConfigError(f"config key '{key}' is a parameter of the law "
+                                  f"{' or '.join(map(repr, laws))}, not of "
+                                  f"{defaults[table].get('law')!r} (set {table}.law)")
+
+
+def _declarations(name: str, defaults: dict, choices: dict, ranges: dict,
+                  matrix_keys: dict) -> tuple:
+    """(choices, ranges, matrix_keys) of a scenario's `defaults`: its own, and the
+    glossary's range, choices and matrix size of every key it does not declare itself;
+    ValueError naming a key without a declaration."""
+    choices, ranges, matrix_keys = dict(choices), dict(ranges), dict(matrix_keys)
+    for key in flatten(defaults):
         try:
             entry = declaration(key)
         except KeyError:
-            raise ValueError(f"scenario {scenario.name!r}: config key '{key}' has no "
-                             f"declaration in cvdrake.diagrams.glossary") from None
+            raise ValueError(f"scenario {name!r}: config key '{key}' has no declaration in "
+                             f"cvdrake.diagrams.glossary") from None
         if entry.range is not None:
             ranges.setdefault(key, entry.range)
         if entry.choices is not None:
             choices.setdefault(key, entry.choices)
         if entry.matrix is not None:
             matrix_keys.setdefault(key, entry.matrix)
-    return replace(scenario, choices=choices, ranges=ranges, matrix_keys=matrix_keys)
+    return choices, ranges, matrix_keys
 
 
 def register(scenario: Scenario) -> Scenario:
@@ -177,7 +210,10 @@ def register(scenario: Scenario) -> Scenario:
         if "replay" in scenario.defaults:
             raise ValueError(f"scenario {scenario.name!r}: 'replay' is the runner's key")
         scenario = replace(scenario, defaults={**scenario.defaults, "replay": True})
-    scenario = _declared(scenario)
+    choices, ranges, matrix_keys = _declarations(scenario.name, scenario.defaults,
+                                                 scenario.choices, scenario.ranges,
+                                                 scenario.matrix_keys)
+    scenario = replace(scenario, choices=choices, ranges=ranges, matrix_keys=matrix_keys)
     check_declarations(scenario.name, scenario.defaults, scenario.choices, scenario.ranges,
                        scenario.matrix_keys)
     horizon = scenario.settling_horizon

@@ -211,6 +211,15 @@ def test_the_how_to_snippets_run():
             exec(compile("\n".join(line[3:] for line in block.splitlines()), "howto.rst",
                          "exec"), {})
         assert "four-thrusters" in vehicle_names() and "6.19-damped" in law_names()
+        # the law's own parameter is a key of every attitude table, checked by its range
+        from cvdrake.diagrams.scenarios import get_scenario
+
+        scenario = get_scenario("attitude-stabilization")
+        config = scenario.resolve({"attitude.law": "6.19-damped", "attitude.factor": 3.0})
+        assert config["attitude"] == {"law": "6.19-damped", "K1": 9.0, "K2": 6.0,
+                                      "factor": 3.0, "rate_hz": 1000.0}
+        with pytest.raises(ValueError, match="'attitude.factor': 20.0 is outside its range"):
+            scenario.resolve({"attitude.law": "6.19-damped", "attitude.factor": 20.0})
     finally:
         for name, names, drop in (("four-thrusters", vehicle_names, unregister_vehicle),
                                   ("6.19-damped", law_names, unregister_law)):

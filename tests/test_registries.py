@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 
 from cvdrake.controllers import (
+    GAIN_K1,
+    GAIN_K2,
     AttitudeLaw,
     attitude_law,
     law_names,
@@ -33,7 +35,6 @@ from cvdrake.vehicles import (
 from cvdrake.diagrams.attitude import (
     add_attitude_loop,
     build_attitude_loop,
-    make_attitude_controller,
 )
 from cvdrake.diagrams.simulation import simulate
 from cvdrake.diagrams.timeseries import Logs
@@ -64,9 +65,12 @@ class ToyThrusterBody(VehicleModel):
         return np.linalg.inv(self.M) @ as_vector(u_rb, 4, "thrust_torque")
 
 
-def _toy_law(*, J, K1, K2, error_function):
+def _toy_law(*, J, K1, K2):
     """A toy law: (6.19) with doubled damping."""
     return AlmostGlobalController(J=J, K1=K1, K2=2.0 * np.asarray(K2))
+
+
+_TOY_PARAMETERS = {"K1": GAIN_K1, "K2": GAIN_K2}
 
 
 @pytest.fixture
@@ -78,7 +82,8 @@ def toy_vehicle():
 
 @pytest.fixture
 def toy_law():
-    register_law(AttitudeLaw("toy-damped", build=_toy_law, summary="(6.19), K2 doubled"))
+    register_law(AttitudeLaw("toy-damped", build=_toy_law, summary="(6.19), K2 doubled",
+                             parameters=_TOY_PARAMETERS))
     yield "toy-damped"
     unregister_law("toy-damped")
 
@@ -88,7 +93,7 @@ def test_a_toy_vehicle_and_a_toy_law_fly_with_registration_calls_only(toy_vehicl
     assert toy_vehicle in vehicle_names() and toy_law in law_names()
     vehicle = make_vehicle(toy_vehicle)
     assert vehicle.model.actuator_chain[0].startswith("allocation")
-    controller = make_attitude_controller(toy_law, J=vehicle.body, K1=16.0, K2=4.0)
+    controller = attitude_law(toy_law, J=vehicle.body, K1=16.0, K2=4.0)
     assert np.allclose(controller.K2, 8.0 * np.eye(3))  # (s + 4)^2: critically damped
     builder = DiagramBuilder()
     loop = add_attitude_loop(builder, controller, constant(), vehicle=vehicle,
@@ -120,7 +125,8 @@ def test_unregistered_names_are_gone_and_refused(toy_vehicle, toy_law):
     with pytest.raises(ValueError, match="unknown attitude law 'toy-damped'; available: "):
         attitude_law(toy_law, J=np.eye(3))
     register_vehicle(VehicleSpec(ToyThrusterBody, options={"limit": 100.0}))  # for teardown
-    register_law(AttitudeLaw("toy-damped", build=_toy_law, summary="again"))
+    register_law(AttitudeLaw("toy-damped", build=_toy_law, summary="again",
+                             parameters=_TOY_PARAMETERS))
 
 
 def test_registration_refuses_duplicates_and_incomplete_descriptions(toy_vehicle):
@@ -166,11 +172,13 @@ def test_every_registered_vehicle_describes_itself(name):
 
 
 def test_the_registered_laws_and_their_gains():
-    assert law_names()[:3] == ("6.19", "6.23", "exact")
-    assert law_spec("exact").uses_error_function and not law_spec("6.19").uses_error_function
+    assert law_names()[:4] == ("6.19", "6.23", "exact", "fro")
+    assert "error_function" in law_spec("exact").parameters
+    assert set(law_spec("6.19").parameters) == {"K1", "K2"}
+    assert set(law_spec("fro").parameters) == {"function", "K", "a"}
     J = np.diag([0.2, 0.25, 0.3])
     full = np.array([[9.0, 1.0, 0.0], [1.0, 16.0, 0.0], [0.0, 0.0, 4.0]])
-    for name in law_names():
+    for name in ("6.19", "6.23", "exact"):
         for K1 in (9.0, [9.0, 16.0, 4.0], full):
             c = attitude_law(name, J=J, K1=K1, K2=[6.0, 8.0, 4.0])
             assert c.K1.shape == (3, 3) and np.allclose(c.K2, np.diag([6.0, 8.0, 4.0]))

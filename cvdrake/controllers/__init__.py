@@ -1,6 +1,6 @@
 """Controllers: the geometric attitude class C_R (chapter 6), its error functions and the
-registry of attitude laws (`law_names()`, `attitude_law(name, J=, K1=, K2=,
-error_function=)`, `register_law(AttitudeLaw(...))`)."""
+registry of attitude laws (`law_names()`, `attitude_law(name, J=, **parameters)`,
+`register_law(AttitudeLaw(...))`) with their contract `AttitudeController`."""
 
 from cvdrake.controllers.attitude import (
     AlmostGlobalController,
@@ -17,6 +17,9 @@ from cvdrake.controllers.error_functions import (
     error_function,
 )
 from cvdrake.controllers.laws import (
+    GAIN_K1,
+    GAIN_K2,
+    AttitudeController,
     AttitudeLaw,
     attitude_law,
     law_names,
@@ -31,6 +34,9 @@ __all__ = [
     "LocalController",
     "gain_matrix",
     "closed_loop_jets",
+    "GAIN_K1",
+    "GAIN_K2",
+    "AttitudeController",
     "AttitudeLaw",
     "attitude_law",
     "law_names",

@@ -1,11 +1,8 @@
 """Geometric attitude controllers of the class C_R (chapter 6).
 
-All three share the ports and the preliminary feedback `tau = Omega x J Omega + J u` (§6.1):
-
-input ports  ``R`` (9, row-major, body to inertial), ``Omega`` (3) [rad/s],
-             ``reference`` (15) = [R_d (9), Omega_d (3), u_d (3)] (the exosystem (6.4))
-output ports ``torque`` (3) [N m], ``lyapunov`` (1), ``attitude_error`` (1) Lambda,
-             ``f`` (3) the error function, ``f_dot`` (3) its rate (see each law)
+All three are `cvdrake.controllers.laws.AttitudeController`s (its ports: ``R``, ``Omega``,
+``reference`` in; ``torque``, ``lyapunov``, ``attitude_error``, ``f``, ``f_dot`` out) with
+the preliminary feedback `tau = Omega x J Omega + J u` (§6.1):
 
 * `ExactCRController(f, ...)`: the class-C_R law (6.12) for any error function f of F_R,
   with exact derivatives: `u = A^-1 (-B u_d - c - K1 f - K2 f')`, so that
@@ -27,7 +24,8 @@ Gains K1, K2: positive scalars, diagonals (3 numbers) or symmetric positive defi
 matrices. Each law's `input_matrix(R, R_d)` is the matrix it inverts (A, D or I) and
 `lyapunov_rate(...)` gives its V and the exact dV/dt along the closed loop (second-order
 `Jet`s in time, no finite differences). The three laws are registered in
-`cvdrake.controllers.laws` as "6.19", "6.23" and "exact".
+`cvdrake.controllers.laws` as "6.19", "6.23" and "exact", their parameters `K1`, `K2`
+(`GAIN_K1`, `GAIN_K2`) and, for "exact", `error_function` (`ERROR_FUNCTION`).
 """
 
 from __future__ import annotations
@@ -42,11 +40,17 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.controllers.error_functions import error_function
-from cvdrake.controllers.laws import AttitudeLaw, evaluate_once, register_law
+from cvdrake.controllers.laws import (
+    GAIN_K1,
+    GAIN_K2,
+    AttitudeController,
+    AttitudeLaw,
+    register_law,
+)
+from cvdrake.declarations import Key
 from cvdrake.params import RigidBodyParams
-from cvdrake.references import REFERENCE_SIZE
-from cvdrake.scalar import Jet, cross, is_symbolic, value_of
-from cvdrake.so3 import distance, hat, log, vee
+from cvdrake.scalar import Jet, is_symbolic, value_of
+from cvdrake.so3 import hat, log, vee
 
 __all__ = [
     "ExactCRController",
@@ -58,6 +62,7 @@ __all__ = [
     "gain_matrix",
     "closed_loop_jets",
     "DAMPING",
+    "ERROR_FUNCTION",
 ]
 
 DAMPING = 1e-9  # regularisation of the solve where A (or D) is singular
@@ -99,12 +104,6 @@ def closed_loop_jets(R, Omega, R_d, Omega_d, u_d, u):
     return Rj, Rdj, Wj, Wdj
 
 
-def _inertia(J):
-    if isinstance(J, RigidBodyParams):
-        return np.array(J.J)
-    return np.array(RigidBodyParams(J=J).J)
-
-
 def _solve(A, b):
     """A^-1 b, or the damped least-squares solution where A is (nearly) singular."""
     if not is_symbolic(A) and abs(np.linalg.det(np.asarray(value_of(A), float))) < _SINGULAR_DET:
@@ -112,46 +111,15 @@ def _solve(A, b):
     return inv(A) @ b
 
 
-class _AttitudeControllerBase:
-    """Ports, parameters and output plumbing shared by the laws (mixin for LeafSystem_)."""
+class _ClassCR(AttitudeController):
+    """What the three class-C_R laws share: their gains K1, K2 and the V of (6.12)."""
+
+    NUMBERS = ("J", "K1", "K2")
 
     def _declare(self, J, K1, K2):
-        self.J = _inertia(J)
         self.K1 = gain_matrix(K1, "K1")
         self.K2 = gain_matrix(K2, "K2")
-        self.R_port = self.DeclareVectorInputPort("R", 9)
-        self.Omega_port = self.DeclareVectorInputPort("Omega", 3)
-        self.reference_port = self.DeclareVectorInputPort("reference", REFERENCE_SIZE)
-        self._memo = (None, None)
-        for name, size, index in (("torque", 3, 0), ("lyapunov", 1, 1),
-                                  ("attitude_error", 1, 2), ("f", 3, 3), ("f_dot", 3, 4)):
-            self.DeclareVectorOutputPort(name, size, self._output_calc(index),
-                                         prerequisites_of_calc={self.all_input_ports_ticket()})
-
-    def _output_calc(self, index):
-        def calc(context, output):
-            output.SetFromVector(np.atleast_1d(self._evaluate(context)[index]))
-        return calc
-
-    def _evaluate(self, context):
-        """(torque, V, Lambda, f, f') at the inputs, once for all five outputs."""
-        def compute(R, Omega, R_d, Omega_d, u_d):
-            u, V, f, f_dot = self.law(R, Omega, R_d, Omega_d, u_d)
-            torque = cross(Omega, self.J @ Omega) + self.J @ u
-            return torque, V, distance(R_d, R), f, f_dot
-
-        return evaluate_once(self, context, compute)
-
-    def check_start(self, R, R_d, min_det: float = 1e-3):
-        """ValueError if the law's input matrix is (nearly) singular at (R, R_d): a start
-        on or next to the excluded set, where the torques would be unbounded."""
-        det = float(np.linalg.det(self.input_matrix(np.asarray(R, float),
-                                                    np.asarray(R_d, float))))
-        if abs(det) < min_det:
-            raise ValueError(
-                f"{type(self).__name__.split('_')[0]}: the start (Lambda = "
-                f"{float(distance(np.asarray(R_d, float), np.asarray(R, float))):.4f}) is at a "
-                f"singular configuration of the law (|det| = {abs(det):.2e} < {min_det:g})")
+        self.declare_attitude_ports(J)
 
     def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
         """(V, dV/dt) of the law's V = 1/2 |f'|^2 + 1/2 f^T K1 f at one state, exactly along
@@ -165,18 +133,12 @@ class _AttitudeControllerBase:
         return (float(0.5 * f1 @ f1 + 0.5 * fv @ self.K1 @ fv),
                 float(f1 @ f2 + fv @ self.K1 @ f1))
 
-    def torque(self, R, Omega, R_d, Omega_d=np.zeros(3), u_d=np.zeros(3)):
-        """Body torque [N m] of the law at one point (plain function form)."""
-        u = self.law(np.asarray(R), np.asarray(Omega), np.asarray(R_d), np.asarray(Omega_d),
-                     np.asarray(u_d))[0]
-        return cross(Omega, self.J @ Omega) + self.J @ u
-
 
 # implements: (6.12) -- exact derivatives of f, ERRATA 13, 15
 @TemplateSystem.define("ExactCRController_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def ExactCRController_(T):
-    class Impl(LeafSystem_[T], _AttitudeControllerBase):
+    class Impl(LeafSystem_[T], _ClassCR):
         """Class-C_R law (6.12) with exact derivatives of any error function (module doc).
 
         Keyword arguments: ``f`` (ErrorFunction, example name such as "6.4.2", or
@@ -192,7 +154,7 @@ def ExactCRController_(T):
             Impl._construct(self, other.error_function, J=other.J, K1=other.K1, K2=other.K2,
                             converter=converter)
 
-        def error_vector(self, R, R_d):
+        def error_vector(self, R, R_d, Omega=None, Omega_d=None):
             """f(R, R_d) as a 3-vector (any scalar type the error function takes)."""
             return np.asarray(self.error_function(R, R_d))
 
@@ -214,7 +176,7 @@ def ExactCRController_(T):
 # implements: (6.19) -- as printed; it linearises e_Omega, ERRATA 14
 @TemplateSystem.define("AlmostGlobalController_", scope=sys.modules[__name__])
 def AlmostGlobalController_(T):
-    class Impl(LeafSystem_[T], _AttitudeControllerBase):
+    class Impl(LeafSystem_[T], _ClassCR):
         """(6.19) as printed with f = log(R_d^T R) (module doc). Keyword arguments ``J``,
         ``K1``, ``K2``."""
 
@@ -228,6 +190,10 @@ def AlmostGlobalController_(T):
         def input_matrix(self, R, R_d):
             """The identity: (6.19) needs no inversion."""
             return np.eye(3)
+
+        def error_vector(self, R, R_d, Omega=None, Omega_d=None):
+            """f = log(R_d^T R) (scalar-generic)."""
+            return log(np.asarray(R_d).T @ np.asarray(R))
 
         def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
             """(V, dV/dt) of V = 1/2 f^T K1 f + 1/2 |e_Omega|^2 (module doc) at one state,
@@ -259,7 +225,7 @@ def AlmostGlobalController_(T):
 # implements: (6.10) (6.23) -- minus sign before K1 f restored, ERRATA 16
 @TemplateSystem.define("LocalController_", scope=sys.modules[__name__])
 def LocalController_(T):
-    class Impl(LeafSystem_[T], _AttitudeControllerBase):
+    class Impl(LeafSystem_[T], _ClassCR):
         """(6.23) with f = R_d^T R - R^T R_d (module doc). Keyword arguments ``J``, ``K1``,
         ``K2``."""
 
@@ -279,7 +245,7 @@ def LocalController_(T):
             return (E[0, 0] + E[1, 1] + E[2, 2]) * np.eye(3) - E.T
 
         @staticmethod
-        def error_vector(R, R_d):
+        def error_vector(R, R_d, Omega=None, Omega_d=None):
             """f = vee(R_d^T R - R^T R_d) (scalar-generic)."""
             E = np.asarray(R_d).T @ np.asarray(R)
             return vee(E - E.T)
@@ -306,14 +272,25 @@ AlmostGlobalController = AlmostGlobalController_[None]
 LocalController = LocalController_[None]
 
 
+def _error_functions():
+    from cvdrake.controllers.error_functions import EXAMPLES
+
+    return tuple(EXAMPLES)
+
+
+ERROR_FUNCTION = Key("", "the error function of the family F_R (§6.4) the exact law drives "
+                         "to 0", choices=_error_functions, default="6.4.2")
+"""The exact law's error function: an example name of `cvdrake.controllers.EXAMPLES`."""
+
+_GAINS = {"K1": GAIN_K1, "K2": GAIN_K2}
 register_law(AttitudeLaw(
-    "6.19", summary="(6.19) as printed, f = log(R_d^T R): almost global",
-    build=lambda *, J, K1, K2, error_function: AlmostGlobalController(J=J, K1=K1, K2=K2)))
+    "6.19", summary="(6.19) as printed, f = log(R_d^T R): almost global", parameters=_GAINS,
+    build=lambda *, J, K1, K2: AlmostGlobalController(J=J, K1=K1, K2=K2)))
 register_law(AttitudeLaw(
     "6.23", summary="(6.23), f = R_d^T R - R^T R_d: local, singular at Lambda = 2",
-    build=lambda *, J, K1, K2, error_function: LocalController(J=J, K1=K1, K2=K2)))
+    parameters=_GAINS, build=lambda *, J, K1, K2: LocalController(J=J, K1=K1, K2=K2)))
 register_law(AttitudeLaw(
     "exact", summary="the class-C_R law (6.12) with exact derivatives of any error function",
+    parameters={**_GAINS, "error_function": ERROR_FUNCTION},
     build=lambda *, J, K1, K2, error_function: ExactCRController(error_function, J=J, K1=K1,
-                                                                 K2=K2),
-    uses_error_function=True))
+                                                                 K2=K2)))

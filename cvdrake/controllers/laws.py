@@ -1,32 +1,58 @@
-"""The registry of attitude laws of the class C_R: one `AttitudeLaw` per name.
+"""The attitude-law contract (`AttitudeController`) and the registry of laws (`AttitudeLaw`).
 
-A law is registered next to the code that defines it:
+A law is a LeafSystem_ that mixes in `AttitudeController`:
 
-    register_law(AttitudeLaw("6.19", build=lambda *, J, K1, K2, error_function:
-                             AlmostGlobalController(J=J, K1=K1, K2=K2),
-                             summary="(6.19) as printed, f = log(R_d^T R)"))
+input ports  ``R`` (9, row-major, body to inertial), ``Omega`` (3) [rad/s],
+             ``reference`` (15) = [R_d (9), Omega_d (3), u_d (3)] (the exosystem (6.4))
+output ports ``torque`` (3) [N m], ``lyapunov`` (1) V, ``attitude_error`` (1) Lambda,
+             ``f`` (3) the law's error vector, ``f_dot`` (3) its rate along the closed
+             loop, then its `EXTRA_OUTPUTS` (name, size)
+
+and defines `law(R, Omega, R_d, Omega_d, u_d) -> (u, V, f, f_dot, *extras)` (u the body
+angular acceleration [rad/s^2] it asks for; the torque is `Omega x J Omega + J u`),
+`input_matrix(R, R_d)` (the matrix it inverts), `error_vector(R, R_d, Omega, Omega_d)` and
+`lyapunov_rate(R, Omega, R_d, Omega_d, u_d) -> (V, dV/dt)` exactly along the closed loop.
+Its numbers are the attributes `NUMBERS` names (the fast engine takes them as kernel
+inputs), and `SHOWN_OUTPUTS` the outputs the fast engine shows beside the torque and V.
+
+A law is registered next to the code that defines it, with its own parameter table
+(`cvdrake.declarations.Key`, each with its default):
+
+    register_law(AttitudeLaw("6.19", summary="(6.19) as printed, f = log(R_d^T R)",
+                             parameters={"K1": GAIN_K1, "K2": GAIN_K2},
+                             build=lambda *, J, K1, K2: AlmostGlobalController(J=J, K1=K1,
+                                                                                K2=K2)))
 
 `law_names()` lists them (registration order), `law_spec(name)` gives one,
-`attitude_law(name, J=, K1=, K2=, error_function=)` builds the controller system (ports
-``R``, ``Omega``, ``reference`` in; ``torque``, ``lyapunov``, ``attitude_error``, ``f``,
-``f_dot`` out, see `cvdrake.controllers.attitude`), `unregister_law(name)` removes one.
-Gains K1, K2: a positive number, a diagonal (3 numbers) or a symmetric positive definite
-3x3 matrix (`gain_matrix`). Every module of the `cvdrake.controllers` package is imported
-before the first look-up, so a law defined and registered in a new module of the package
-needs no other edit.
+`attitude_law(name, J=, **parameters)` builds the controller system (the table's defaults
+for the parameters not given; ValueError naming one the law does not take),
+`unregister_law(name)` removes one. Every module of the `cvdrake.controllers` package is
+imported before the first look-up, so a law defined and registered in a new module of the
+package needs no other edit.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
+from cvdrake.declarations import Key
+from cvdrake.references import REFERENCE_SIZE
 from cvdrake.registry import Registry
+from cvdrake.scalar import cross
+from cvdrake.so3 import distance
 
-__all__ = ["AttitudeLaw", "register_law", "unregister_law", "law_names", "law_spec",
-           "attitude_law", "evaluate_once"]
+__all__ = ["AttitudeController", "AttitudeLaw", "register_law", "unregister_law", "law_names",
+           "law_spec", "attitude_law", "evaluate_once", "GAIN_K1", "GAIN_K2", "inertia_of"]
+
+GAIN_K1 = Key("1/s^2", "attitude gain K1 (a number, a diagonal or a 3 x 3 matrix)",
+              range=(1e-12, 1e12), matrix=3, default=9.0)
+GAIN_K2 = Key("1/s", "rate gain K2 (a number, a diagonal or a 3 x 3 matrix)",
+              range=(1e-12, 1e12), matrix=3, default=6.0)
+"""The gains of the class-C_R laws (6.12): f'' + K2 f' + K1 f = 0 (their one home; the
+defaults are the thesis' K1 = 9, K2 = 6)."""
 
 
 def evaluate_once(system, context, compute):
@@ -48,22 +74,109 @@ def evaluate_once(system, context, compute):
     return result
 
 
+def inertia_of(J) -> np.ndarray:
+    """The 3x3 inertia [kg m^2] of `J`: a RigidBodyParams, a 3x3 matrix or its diagonal."""
+    from cvdrake.params import RigidBodyParams
+
+    if isinstance(J, RigidBodyParams):
+        return np.array(J.J)
+    return np.array(RigidBodyParams(J=J).J)
+
+
+class AttitudeController:
+    """The attitude-law contract (module doc): ports, the once-per-evaluation output
+    plumbing, the start check and the plain-function torque (mixin for a LeafSystem_;
+    `declare_attitude_ports(J)` in its constructor)."""
+
+    NUMBERS: tuple = ("J",)
+    SHOWN_OUTPUTS: tuple = ()
+    EXTRA_OUTPUTS: tuple = ()
+
+    def declare_attitude_ports(self, J):
+        """Set `J` (3x3) and declare the ports of the module doc."""
+        self.J = inertia_of(J)
+        self.R_port = self.DeclareVectorInputPort("R", 9)
+        self.Omega_port = self.DeclareVectorInputPort("Omega", 3)
+        self.reference_port = self.DeclareVectorInputPort("reference", REFERENCE_SIZE)
+        self._memo = (None, None)
+        outputs = (("torque", 3), ("lyapunov", 1), ("attitude_error", 1), ("f", 3),
+                   ("f_dot", 3)) + tuple(self.EXTRA_OUTPUTS)
+        for index, (name, size) in enumerate(outputs):
+            self.DeclareVectorOutputPort(name, size, self._output_calc(index),
+                                         prerequisites_of_calc={self.all_input_ports_ticket()})
+
+    def _output_calc(self, index):
+        def calc(context, output):
+            output.SetFromVector(np.atleast_1d(self._evaluate(context)[index]))
+        return calc
+
+    def _evaluate(self, context):
+        """(torque, V, Lambda, f, f', *extras) at the inputs, once for all the outputs."""
+        def compute(R, Omega, R_d, Omega_d, u_d):
+            u, V, f, f_dot, *extras = self.law(R, Omega, R_d, Omega_d, u_d)
+            torque = cross(Omega, self.J @ Omega) + self.J @ u
+            return (torque, V, distance(R_d, R), f, f_dot, *extras)
+
+        return evaluate_once(self, context, compute)
+
+    def law(self, R, Omega, R_d, Omega_d, u_d):
+        """(u [rad/s^2], V, f, f', *extras) at one state (any scalar type)."""
+        raise NotImplementedError
+
+    def input_matrix(self, R, R_d):
+        """The matrix the law inverts at (R, R_d) (float 3x3)."""
+        raise NotImplementedError
+
+    def error_vector(self, R, R_d, Omega=None, Omega_d=None):
+        """The law's error vector f (3) at one state (scalar-generic)."""
+        raise NotImplementedError
+
+    def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
+        """(V, dV/dt) at one state, exactly along the closed loop (float inputs)."""
+        raise NotImplementedError
+
+    def check_start(self, R, R_d, Omega=None, Omega_d=None, min_det: float = 1e-3):
+        """ValueError if the law's input matrix is (nearly) singular at the start: on or
+        next to the excluded set, where the torques would be unbounded."""
+        det = float(np.linalg.det(self.input_matrix(np.asarray(R, float),
+                                                    np.asarray(R_d, float))))
+        if abs(det) < min_det:
+            raise ValueError(
+                f"{type(self).__name__.split('_')[0]}: the start (Lambda = "
+                f"{float(distance(np.asarray(R_d, float), np.asarray(R, float))):.4f}) is at a "
+                f"singular configuration of the law (|det| = {abs(det):.2e} < {min_det:g})")
+
+    def torque(self, R, Omega, R_d, Omega_d=np.zeros(3), u_d=np.zeros(3)):
+        """Body torque [N m] of the law at one point (plain function form)."""
+        u = self.law(np.asarray(R), np.asarray(Omega), np.asarray(R_d), np.asarray(Omega_d),
+                     np.asarray(u_d))[0]
+        return cross(Omega, self.J @ Omega) + self.J @ u
+
+
 @dataclass(frozen=True)
 class AttitudeLaw:
-    """A registered law: `name`, `build(*, J, K1, K2, error_function)` returning the
-    controller system, a one-line `summary`, and whether it uses `error_function` (the
-    others ignore it)."""
+    """A registered law: `name`, `build(*, J, **parameters)` returning the controller
+    system (an `AttitudeController`), a one-line `summary` and its `parameters` (name ->
+    `Key` with its default: the law's own table, e.g. K1, K2)."""
 
     name: str
     build: Callable
     summary: str
-    uses_error_function: bool = False
+    parameters: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"AttitudeLaw: name must be a non-empty string, got {self.name!r}")
         if not callable(self.build):
             raise ValueError(f"AttitudeLaw {self.name!r}: build must be callable")
+        for key, entry in self.parameters.items():
+            if not isinstance(entry, Key) or entry.default is None:
+                raise ValueError(f"AttitudeLaw {self.name!r}: parameter {key!r} must be a "
+                                 f"Key with a default")
+
+    def defaults(self) -> dict:
+        """The default of each parameter."""
+        return {key: entry.default for key, entry in self.parameters.items()}
 
 
 _LAWS = Registry("attitude law", AttitudeLaw, "cvdrake.controllers")
@@ -89,9 +202,13 @@ def law_spec(name: str) -> AttitudeLaw:
     return _LAWS.get(name)
 
 
-def attitude_law(name: str, *, J, K1=9.0, K2=6.0, error_function="6.4.2"):
+def attitude_law(name: str, *, J, **parameters):
     """The controller system of law `name` for inertia `J` (3x3, its diagonal or a
-    RigidBodyParams) with gains K1, K2 (numbers, diagonals or SPD 3x3 matrices) and, for
-    the laws that use one, `error_function` (an example name such as "6.4.2", an
-    ErrorFunction or fn(R, R_d))."""
-    return law_spec(name).build(J=J, K1=K1, K2=K2, error_function=error_function)
+    RigidBodyParams) with its `parameters` (the law's table: e.g. K1, K2 for the class-C_R
+    laws; the defaults for those not given); ValueError naming one the law does not take."""
+    spec = law_spec(name)
+    unknown = sorted(set(parameters) - set(spec.parameters))
+    if unknown:
+        raise ValueError(f"attitude law {name!r} takes no parameter {', '.join(unknown)} (its "
+                         f"parameters: {', '.join(spec.parameters) or 'none'})")
+    return spec.build(J=J, **{**spec.defaults(), **parameters})

@@ -47,12 +47,14 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.controllers.laws import evaluate_once
+from cvdrake.controllers.attitude import closed_loop_jets
+from cvdrake.controllers.laws import AttitudeController, AttitudeLaw, register_law
+from cvdrake.declarations import Key
 from cvdrake.scalar import Jet, is_symbolic, value_of
 from cvdrake.so3 import distance, hat, log, vee
 
 __all__ = ["FRO_EXAMPLES", "fro_function", "FROmegaController", "FROmegaController_",
-           "check_A2", "A2Report", "flow_derivatives"]
+           "check_A2", "A2Report", "flow_derivatives", "FRO_PARAMETERS"]
 
 
 def _E(R, R_d):
@@ -133,53 +135,37 @@ def _det3(B):
 @TemplateSystem.define("FROmegaController_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def FROmegaController_(T):
-    class Impl(LeafSystem_[T]):
+    class Impl(LeafSystem_[T], AttitudeController):
         """The relative-degree-one controller of a function of F_{R,Omega} (module doc): the
-        torque that makes g' = -K g. Arguments: `function` ("1".."5" or
-        g(R, R_d, W, W_d, a)), `J` (3 x 3 or RigidBodyParams), `K` [1/s] (a number or
-        3 x 3), `a` (of example 4).
+        torque that makes g' = -K g; an `AttitudeController` (ports
+        `cvdrake.controllers.laws`; its ``f`` is g, ``f_dot`` g' along the closed loop,
+        ``lyapunov`` |g|^2 / 2, and it adds ``det_B`` (1)). Arguments: `function` ("1".."5"
+        or g(R, R_d, W, W_d, a)), `J` (3 x 3 or RigidBodyParams), `K` [1/s] (a number or
+        3 x 3), `a` (of example 4). A float state where |det B| falls below `min_det`
+        raises ValueError naming it (A2 fails there); the symbolic form shows det B
+        (``det_B``) for an engine to check (`SHOWN_OUTPUTS`)."""
 
-        Input ports ``R`` (9), ``Omega`` (3) [rad/s], ``reference`` (15: R_d, Omega_d,
-        u_d); output ports ``torque`` (3) [N m], ``f`` (3: g), ``attitude_error`` (1:
-        Lambda), ``lyapunov`` (1: |g|^2 / 2), ``det_B`` (1). A float state where |det B|
-        falls below `min_det` raises ValueError naming it (A2 fails there); the symbolic
-        form shows det B (``det_B``) for an engine to check (`SHOWN_OUTPUTS`)."""
-
+        NUMBERS = ("J", "K", "a")
         SHOWN_OUTPUTS = ("f", "det_B")
+        EXTRA_OUTPUTS = (("det_B", 1),)
 
-        def _construct(self, function, *, J, K=5.0, a: float = 1.0, min_det: float = 1e-9,
+        def _construct(self, function="2", *, J, K=5.0, a: float = 1.0, min_det: float = 1e-9,
                        converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.function = function
             self.g = function if callable(function) else fro_function(function)
-            J = getattr(J, "J", J)
-            self.J = np.asarray(J, float).reshape(3, 3)
             self.K = np.eye(3) * float(K) if np.isscalar(K) else \
                 np.asarray(K, float).reshape(3, 3)
             self.a, self.min_det = float(a), float(min_det)
-            self.R_port = self.DeclareVectorInputPort("R", 9)
-            self.Omega_port = self.DeclareVectorInputPort("Omega", 3)
-            self.reference_port = self.DeclareVectorInputPort("reference", 15)
-            self._memo = (None, None)
-            for name, size, index in (("torque", 3, 0), ("f", 3, 1),
-                                      ("attitude_error", 1, 2), ("lyapunov", 1, 3),
-                                      ("det_B", 1, 4)):
-                self.DeclareVectorOutputPort(name, size, self._calc(index),
-                                             prerequisites_of_calc={
-                                                 self.all_input_ports_ticket()})
+            self.declare_attitude_ports(J)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.function, J=other.J, K=other.K, a=other.a,
                             min_det=other.min_det, converter=converter)
 
-        def _calc(self, index):
-            def calc(context, output):
-                output.SetFromVector(np.atleast_1d(self._evaluate(context)[index]))
-            return calc
-
         def law(self, R, W, R_d, W_d, u_d):
-            """(torque, g, det B) at one state (any scalar type; a float one where A2
-            fails raises ValueError)."""
+            """(Omega' [rad/s^2], |g|^2 / 2, g, g', det B) at one state (any scalar type; a
+            float one where A2 fails raises ValueError)."""
             g, A, B = flow_derivatives(self.g, R, R_d, W, W_d, u_d, self.a)
             det = _det3(B)
             if not is_symbolic(det) and not abs(value_of(det)) >= self.min_det:
@@ -187,25 +173,55 @@ def FROmegaController_(T):
                                  f"{abs(value_of(det)):.2e}) at Lambda = "
                                  f"{float(value_of(distance(R_d, R))):.4f}: A2 fails here")
             W_dot = inv(B) @ (-self.K @ g - A)
-            return self.J @ W_dot + hat(W) @ (self.J @ W), g, det
+            return W_dot, 0.5 * (g @ g), g, A + B @ W_dot, det
 
-        def check_start(self, R, R_d, Omega=np.zeros(3), Omega_d=np.zeros(3)):
+        def input_matrix(self, R, R_d):
+            """B = dg/dOmega at (R, R_d) at rest (Omega = Omega_d = 0): A2 asks it
+            invertible."""
+            z = np.zeros(3)
+            return np.asarray(flow_derivatives(self.g, R, R_d, z, z, z, self.a)[2], float)
+
+        def error_vector(self, R, R_d, Omega=None, Omega_d=None):
+            """g(R, R_d, Omega, Omega_d) (rates 0 where not given; scalar-generic)."""
+            z = np.zeros(3)
+            return np.asarray(self.g(R, R_d, z if Omega is None else Omega,
+                                     z if Omega_d is None else Omega_d, self.a))
+
+        def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
+            """(V, dV/dt) of V = |g|^2 / 2 at one state, exactly along the closed loop: g
+            evaluated on time jets of the loop under the law's own Omega' (float inputs)."""
+            u = self.law(R, Omega, R_d, Omega_d, u_d)[0]
+            Rj, Rdj, Wj, Wdj = closed_loop_jets(R, Omega, R_d, Omega_d, u_d, u)
+            g = self.g(Rj, Rdj, Wj, Wdj, self.a)
+            gv = np.array([e.v for e in g])
+            g1 = np.array([e.d1 for e in g])
+            return float(0.5 * gv @ gv), float(gv @ g1)
+
+        def check_start(self, R, R_d, Omega=None, Omega_d=None, min_det=None):
             """ValueError (one line) if the start is where A2 fails (dg/dOmega singular)."""
-            self.law(np.asarray(R, float), np.asarray(Omega, float), np.asarray(R_d, float),
-                     np.asarray(Omega_d, float), np.zeros(3))
-
-        def _evaluate(self, context):
-            """(torque, g, Lambda, V, det B) at the inputs, once for all five outputs."""
-            def compute(R, W, R_d, W_d, u_d):
-                torque, g, det = self.law(R, W, R_d, W_d, u_d)
-                return torque, g, distance(R_d, R), 0.5 * (g @ g), det
-
-            return evaluate_once(self, context, compute)
+            z = np.zeros(3)
+            self.law(np.asarray(R, float), np.asarray(z if Omega is None else Omega, float),
+                     np.asarray(R_d, float), np.asarray(z if Omega_d is None else Omega_d,
+                                                        float), z)
 
     return Impl
 
 
 FROmegaController = FROmegaController_[None]
+
+FRO_PARAMETERS = {
+    "function": Key("", "the example of F_R,Omega (§8.2.1, 1 to 5) whose g = vee(f) the law "
+                        "drives to 0 by g' = -K g", choices=tuple(FRO_EXAMPLES), default="2"),
+    "K": Key("1/s", "the rate of g' = -K g (a number, a diagonal or a 3 x 3 matrix)",
+             range=(1e-6, 1e4), matrix=3, default=5.0),
+    "a": Key("", "the constant a of example 4", range=(-1e3, 1e3), default=1.0),
+}
+"""The parameter table of the registered law "fro"."""
+
+register_law(AttitudeLaw(
+    "fro", summary="beyond the thesis (§8.2.1): g' = -K g for a function of F_R,Omega",
+    parameters=FRO_PARAMETERS,
+    build=lambda *, J, function, K, a: FROmegaController(function, J=J, K=K, a=a)))
 
 
 @dataclass

@@ -35,7 +35,7 @@ import numpy as np
 
 from cvdrake.controllers.attitude import LocalController
 from cvdrake.so3 import exp
-from cvdrake.diagrams.attitude import FILTER_TABLE, noise_table
+from cvdrake.diagrams.attitude import FILTER_TABLE, law_follows_choice, law_table, noise_table
 from cvdrake.diagrams.attitude_runs import (
     ATTITUDE_CHOICES,
     ATTITUDE_RANGES,
@@ -85,8 +85,7 @@ def _defaults(*, duration, law="6.19", rotvec, reference):
         "filter": dict(FILTER_TABLE),
         "body": body_table(own_body("satellite")),
         "vehicle_params": own_params_tables(),
-        "attitude": {"law": law, "error_function": "6.4.2", "K1": 9.0, "K2": 6.0,
-                     "rate_hz": 1000.0},
+        "attitude": law_table({"rate_hz": 1000.0}, law),
         "initial": {"rotvec": [float(v) for v in rotvec], "omega": [0.0, 0.0, 0.0]},
         "reference": {"kind": "constant", "axis": [1.0, 0.0, 0.0], "amplitude_deg": 170.0,
                       "frequency": 0.5, "rate": 2.5, **reference},
@@ -166,7 +165,8 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=ATTITUDE_CHOICES, ranges=ATTITUDE_RANGES,
                       metric_limits={limit: CONVERGED_LAMBDA},
-                      dependent_defaults=body_follows_vehicle, check=config_vehicle_params,
+                      dependent_defaults=(body_follows_vehicle, law_follows_choice),
+                      check=config_vehicle_params,
                       scene=attitude_scene, thesis=_THESIS[name], batched=_batched(name),
                       batch_keys=_BATCH_KEYS))
 
@@ -236,9 +236,9 @@ def _exact_vs_printed(config, *, seed=0, progress=None):
                           sim_time_s=2 * config["duration"], figures={"exact_vs_printed": figure})
 
 
-_exact_defaults = _defaults(duration=8.0, rotvec=[0.0, np.pi / 2, 0.0],
+_exact_defaults = _defaults(duration=8.0, law="exact", rotvec=[0.0, np.pi / 2, 0.0],
                             reference={"kind": "sinusoid"})
-del _exact_defaults["attitude"]["law"]  # it runs both laws
+del _exact_defaults["attitude"]["law"]  # it runs both laws, with the exact law's gains
 register(Scenario(
     name="attitude-exact-vs-printed",
     summary="the exact class-C_R law and the printed (6.19) from the same start (ERRATA 14)",

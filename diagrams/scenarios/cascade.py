@@ -48,7 +48,7 @@ from cvdrake.diagrams.cascade import (
     trajectory_from_table,
     trajectory_table,
 )
-from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS
+from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS, law_follows_choice
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.vehicles import body_follows_vehicle, config_vehicle_params
 from cvdrake.diagrams.metrics import (
@@ -363,7 +363,8 @@ def _register(name, summary, defaults, *, recovery_metrics=False):
 
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES,
-                      metric_limits=_LIMITS, dependent_defaults=body_follows_vehicle,
+                      metric_limits=_LIMITS,
+                      dependent_defaults=(body_follows_vehicle, law_follows_choice),
                       check=lambda config: _check(config, defaults),
                       scene=_scene, thesis=_THESIS[name],
                       batched=_batched(name, defaults, recovery_metrics),
@@ -479,7 +480,7 @@ register(Scenario(
     simulate=_compare,
     choices={**_CHOICES, "trajectory.kind": ["circle", "line"]},
     ranges=_RANGES,
-    dependent_defaults=body_follows_vehicle,
+    dependent_defaults=(body_follows_vehicle, law_follows_choice),
     metric_limits={f"{kind}_{k}": v for kind in ("tracking", "pathfollow")
                    for k, v in _LIMITS.items()},
     scene=_compare_scene,

@@ -3,25 +3,29 @@
 2.5 rad/s from 90 deg of pitch, as `attitude-flips`), beyond the thesis
 (`cvdrake.controllers.velocity_errors`).
 
-The law `FROmegaController(fro.function, K = fro.K [1/s], a = fro.a)` makes g' = -K g exactly
-for g = vee(f) of example `fro.function` ("1".."5"), closed on the vehicle block's IMU at
-`fro.rate_hz` like the chapter-6 laws (the same keys otherwise: `vehicle`, `body`,
-`noise`, `estimator`, `initial`, `reference`, `thrust_fraction`, `engine`). Metrics:
-those of the attitude scenarios (`attitude_metrics`) and `g_final` (|g| at the end). A state where the example's dg/dOmega is singular (A2 fails: example 5 at
-R = R_d) stops the run with one line.
+They are the attitude scenarios' runs with the registered law "fro" (`attitude.law`, the
+only choice here): `FROmegaController(attitude.function, K = attitude.K [1/s],
+a = attitude.a)` makes g' = -K g exactly for g = vee(f) of example `attitude.function`
+("1".."5"), closed on the vehicle block's IMU at `attitude.rate_hz` like the chapter-6 laws
+(the same keys otherwise: `vehicle`, `body`, `noise`, `estimator`, `initial`, `reference`,
+`thrust_fraction`, `engine`; `--set attitude.law=fro` flies the same law in any attitude or
+cascade scenario). Metrics: those of the attitude scenarios (`attitude_metrics`) and
+`g_final` (|g| at the end). A state where the example's dg/dOmega is singular (A2 fails:
+example 5 at R = R_d) stops the run with one line.
 
-`fro-noise` compares the noise sensitivity of the law with (6.19) (`attitude.K1`, `K2`) on
-the start of `fro-stabilization`: `seeds` runs of each under the `noise` table (Table 4.1
+`fro-noise` compares the noise sensitivity of the law (`attitude`) with a `baseline` law
+((6.19) with K1 = 9, K2 = 6 by default; `baseline.law` and its parameters) on the start of
+`fro-stabilization`: `seeds` runs of each under the `noise` table (Table 4.1
 by default) with the same seeds (seed, seed + 1, ...), both on the `engine` asked for, for
 20 s (the last 20 % lies after both transients: at 16 s the law's e^-t tail is below 1e-6).
-Metrics per law L (`fro`, `6.19`), mean and standard deviation over the seeds:
+Metrics per law L (`fro`, `baseline`), mean and standard deviation over the seeds:
 `L_steady_state_attitude_error_mean|_sd`, `L_torque_rms_steady_mean|_sd` (the torque's RMS
 over the last 20 %, N m: the noise the law passes to the actuators, the steady torque being
 0), `L_settling_time_mean` (a run that never settles counts its duration),
 `L_settled_fraction`, `L_max_torque_mean`; and `lambda_ratio`, `torque_ratio` (fro over
-(6.19), of the means). Both laws hold their torque at `fro.rate_hz` and follow the same
-`reference`; the scenario's diagram and its logged series (`fro_*`, `6.19_*`) are those of
-the first seed's runs.
+the baseline, of the means). Both laws hold their torque at `attitude.rate_hz` and follow
+the same `reference`; the scenario's diagram and its logged series (`fro_*`,
+`baseline_*`) are those of the first seed's runs.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import copy
 
 import numpy as np
 
-from cvdrake.controllers.velocity_errors import FROmegaController
+from cvdrake.diagrams.attitude import law_follows_choice, law_table
 from cvdrake.diagrams.metrics import estimation_metrics
 from cvdrake.diagrams.scenario import (
     Scenario,
@@ -55,24 +59,17 @@ from cvdrake.diagrams.vehicles import body_follows_vehicle
 
 def _defaults(base: str, function: str):
     d = copy.deepcopy(registered()[base].defaults)
-    for key in ("attitude", "replay"):
-        del d[key]
-    d["fro"] = {"function": function, "K": 5.0, "a": 1.0, "rate_hz": 1000.0}
+    del d["replay"]  # the runner's key: `register` adds it again
+    d["attitude"] = law_table({"function": function, "rate_hz": 1000.0}, "fro")
     return d
 
 
 def _run(config, *, seed=0, progress=None, name=""):
-    p = config["fro"]
-
-    def make_law(vehicle):
-        return (FROmegaController(p["function"], J=vehicle.body.J, K=p["K"], a=p["a"]),
-                p["rate_hz"])
-
     def log_g(builder, logs, law_port, period):
         logs.add(builder, "g", law_port("f"), ["g1", "g2", "g3"], period)
 
     built, series = fly_attitude_loop(config, label=name, seed=seed, progress=progress,
-                                       make_law=make_law, extra_logs=log_g)
+                                       extra_logs=log_g)
     t = series["state"].t
     metrics = {**attitude_metrics(series, config["duration"]),
                "g_final": float(np.linalg.norm(series["g"].data[-1])),
@@ -88,29 +85,28 @@ def _register(name, summary, base, function, thesis):
     def run(config, *, seed=0, progress=None):
         return _run(config, seed=seed, progress=progress, name=name)
 
-    ranges = {k: v for k, v in ATTITUDE_RANGES.items() if not k.startswith("attitude.")}
     register(Scenario(name=name, summary=summary, defaults=_defaults(base, function),
-                      simulate=run, choices=ATTITUDE_CHOICES, ranges=ranges,
+                      simulate=run, choices={**ATTITUDE_CHOICES, "attitude.law": ["fro"]},
+                      ranges=ATTITUDE_RANGES,
                       metric_limits={"final_attitude_error" if base == "attitude-stabilization"
                                      else "steady_state_attitude_error_max":
                                      CONVERGED_LAMBDA},
-                      dependent_defaults=body_follows_vehicle, scene=attitude_scene,
-                      thesis=thesis))
+                      dependent_defaults=(body_follows_vehicle, law_follows_choice),
+                      scene=attitude_scene, thesis=thesis))
 
 
 def _noise_defaults():
     d = copy.deepcopy(registered()["fro-stabilization"].defaults)
-    base = registered()["attitude-stabilization"].defaults
     d["noise"]["profile"] = "table-4.1"
-    d["attitude"] = {k: base["attitude"][k] for k in ("K1", "K2")}
+    d["baseline"] = law_table({}, "6.19")
     d["seeds"] = 6
     d["duration"] = 20.0  # the steady window (the last 20 %) after both transients
     d.pop("replay", None)  # several runs: no replay
     return d
 
 
-NOISE_LAWS = ("fro", "6.19")
-"""The runs of `fro-noise`: the F_R,Omega law and (6.19)."""
+NOISE_LAWS = ("fro", "baseline")
+"""The runs of `fro-noise`: the F_R,Omega law and the baseline law ((6.19) by default)."""
 _NOISE_METRICS = ("steady_state_attitude_error", "torque_rms_steady", "settling_time",
                   "max_torque", "settled")
 
@@ -123,10 +119,10 @@ def _noise_configs(config):
     common.update(engine=config["engine"], replay=False)
     fro = registered()["fro-stabilization"]
     base = registered()["attitude-stabilization"]
-    return [("fro", fro.resolve({**common, "fro": dict(config["fro"])})),
-            ("6.19", base.resolve({**common, "attitude": {
-                "law": "6.19", "K1": config["attitude"]["K1"],
-                "K2": config["attitude"]["K2"], "rate_hz": config["fro"]["rate_hz"]}}))]
+    rate = config["attitude"]["rate_hz"]
+    return [("fro", fro.resolve({**common, "attitude": copy.deepcopy(config["attitude"])})),
+            ("baseline", base.resolve({**common, "attitude": {
+                **copy.deepcopy(config["baseline"]), "rate_hz": rate}}))]
 
 
 def _simulate_noise(config, *, seed=0, progress=None):
@@ -168,13 +164,18 @@ def _simulate_noise(config, *, seed=0, progress=None):
             metrics[f"{law}_{key}_mean"] = float(np.mean(per[law][key]))
         metrics[f"{law}_settled_fraction"] = float(np.mean(per[law]["settled"]))
     metrics["lambda_ratio"] = (metrics["fro_steady_state_attitude_error_mean"]
-                               / metrics["6.19_steady_state_attitude_error_mean"])
+                               / metrics["baseline_steady_state_attitude_error_mean"])
     metrics["torque_ratio"] = (metrics["fro_torque_rms_steady_mean"]
-                               / metrics["6.19_torque_rms_steady_mean"])
+                               / metrics["baseline_torque_rms_steady_mean"])
     return ScenarioOutput(
         diagram=diagram, series=series, metrics=metrics,
         sim_time_s=2 * n * config["duration"],
         figures={"fro_noise": _noise_figure(lam, per, config)}, **engine_of_runs(engines))
+
+
+def _brief(value) -> str:
+    """A gain as the figure's legend gives it: a number, else its list."""
+    return f"{value:g}" if isinstance(value, (int, float)) else str(value)
 
 
 def _noise_figure(lam, per, config):
@@ -182,11 +183,12 @@ def _noise_figure(lam, per, config):
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
-        colors = {"fro": "tab:purple", "6.19": "tab:blue"}
-        labels = {"fro": f"F_R,Omega example {config['fro']['function']} (K = "
-                         f"{config['fro']['K']:g})",
-                  "6.19": f"(6.19) (K1 = {config['attitude']['K1']:g}, "
-                          f"K2 = {config['attitude']['K2']:g})"}
+        colors = {"fro": "tab:purple", "baseline": "tab:blue"}
+        labels = {"fro": f"F_R,Omega example {config['attitude']['function']} (K = "
+                         f"{_brief(config['attitude']['K'])})",
+                  "baseline": f"({config['baseline']['law']}) (" + ", ".join(
+                      f"{k} = {_brief(v)}" for k, v in config["baseline"].items()
+                      if k != "law") + ")"}
         for law in NOISE_LAWS:
             for i, (t, y) in enumerate(lam[law]):
                 ax[0].semilogy(t, np.maximum(y, 1e-9), color=colors[law], lw=0.7, alpha=0.7,
@@ -228,10 +230,8 @@ def _register_noise():
         summary="beyond the thesis (§8.2.1): the F_R,Omega law and (6.19) from 179.94 deg over "
                 "noise seeds (Table 4.1): steady attitude error and torque noise",
         defaults=_noise_defaults(), simulate=_simulate_noise,
-        choices=dict(fro.choices),
-        ranges={**fro.ranges, "attitude.K1": (1e-6, 1e6),
-                "attitude.K2": (1e-6, 1e6)},
-        dependent_defaults=body_follows_vehicle,
+        choices=dict(fro.choices), ranges=dict(fro.ranges),
+        dependent_defaults=(body_follows_vehicle, law_follows_choice),
         thesis="beyond the thesis: §8.2.1's law against (6.19) on the start of §6.5.1, "
                "under noise"))
 

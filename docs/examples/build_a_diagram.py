@@ -18,13 +18,14 @@ from cvdrake import so3
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants import rigid_body_state
 from cvdrake.references import constant
-from cvdrake.diagrams.attitude import add_attitude_loop, make_attitude_controller
+from cvdrake.controllers import attitude_law
+from cvdrake.diagrams.attitude import add_attitude_loop
 
 
 def main(out="."):
     body = RigidBodyParams()  # the satellite of §4.5: 4.493 kg
     builder = DiagramBuilder()
-    controller = make_attitude_controller("6.19", J=body.J, K1=9.0, K2=6.0)
+    controller = attitude_law("6.19", J=body.J, K1=9.0, K2=6.0)
     loop = add_attitude_loop(builder, controller, constant(np.eye(3)), vehicle=None, body=body)
     error = LogVectorOutput(loop.controller.GetOutputPort("attitude_error"), builder, 0.01)
     diagram = builder.Build()

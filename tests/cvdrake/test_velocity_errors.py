@@ -102,7 +102,7 @@ def test_near_the_identity_example_two_is_a_linear_law_with_roots_minus_one_and_
     def field(z):
         phi, W = z[:3], z[3:]
         R = so3.exp(phi)
-        tau = controller.law(R, W, np.eye(3), np.zeros(3), np.zeros(3))[0]
+        tau = controller.torque(R, W, np.eye(3))
         return np.concatenate([so3.right_jacobian_inv(phi) @ W,
                                np.linalg.solve(J, tau - np.cross(W, J @ W))])
 

@@ -146,7 +146,7 @@ def test_a_loop_closed_on_an_estimator_with_a_walking_gyro_bias_agrees_on_both_e
 
 @pytest.mark.parametrize("name, extra", [
     ("fro-flips", {"noise.profile": "table-4.1"}),
-    ("fro-stabilization", {"fro.function": "1", "fro.K": 4.0, "estimator": "mekf",
+    ("fro-stabilization", {"attitude.function": "1", "attitude.K": 4.0, "estimator": "mekf",
                            **GYRO_BIAS})])
 @pytest.mark.slow
 def test_the_f_r_omega_law_agrees_on_both_engines(name, extra):
@@ -164,7 +164,7 @@ def test_a_law_s_singular_state_stops_both_engines_with_the_same_line_at_the_sam
     stops = {}
     for engine in ("fast", "reference"):
         with pytest.raises(SimulationError) as info:
-            diagrams.run("fro-stabilization", {"fro.function": "5", "engine": engine},
+            diagrams.run("fro-stabilization", {"attitude.function": "5", "engine": engine},
                          progress=False)
         stops[engine] = info.value
         assert stops[engine].result.engine == engine

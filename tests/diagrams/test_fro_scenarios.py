@@ -29,7 +29,7 @@ def test_fro_flips_track_the_flips():
 @pytest.mark.slow
 def test_example_five_stops_where_its_differential_vanishes():
     with pytest.raises(SimulationError) as info:
-        diagrams.run("fro-stabilization", {"fro.function": "5"})
+        diagrams.run("fro-stabilization", {"attitude.function": "5"})
     err = info.value
     assert err.status == "stopped" and "A2 fails here" in err.reason
     assert "\n" not in err.reason and err.result.stop_time < 10.0
@@ -43,11 +43,11 @@ def test_fro_noise_compares_the_laws_over_the_same_seeds():
     m = diagrams.run("fro-noise", {"seeds": 2, "duration": 16.0}).metrics
     assert m["torque_ratio"] == pytest.approx(1.0, abs=0.02)  # 0.9999 over 6 seeds, 20 s
     assert 1.1 < m["lambda_ratio"] < 2.0  # 1.36 over 6 seeds
-    assert 5e-4 < m["6.19_steady_state_attitude_error_mean"] < 2e-3
-    assert m["fro_settled_fraction"] == m["6.19_settled_fraction"] == 1.0
+    assert 5e-4 < m["baseline_steady_state_attitude_error_mean"] < 2e-3
+    assert m["fro_settled_fraction"] == m["baseline_settled_fraction"] == 1.0
     assert m["fro_settling_time_mean"] == pytest.approx(6.35, abs=0.2)
-    assert m["6.19_settling_time_mean"] == pytest.approx(2.8, abs=0.2)
-    assert m["fro_max_torque_mean"] < 3.0 < m["6.19_max_torque_mean"]
+    assert m["baseline_settling_time_mean"] == pytest.approx(2.8, abs=0.2)
+    assert m["fro_max_torque_mean"] < 3.0 < m["baseline_max_torque_mean"]
 
 
 def test_fro_noise_refuses_a_fractional_seed_count():
