@@ -1,5 +1,5 @@
-"""The built-in campaigns behind `cvdrake campaign NAME` (`cvdrake.analysis.campaign`), and
-campaigns from TOML files.
+"""The built-in campaigns behind `cvdrake campaign NAME` (`cvdrake.analysis.campaign`): the
+TOML files of `CAMPAIGN_DIR`, read like a user's campaign file.
 
 | name | what it runs |
 |---|---|
@@ -16,50 +16,27 @@ import os
 
 from cvdrake.analysis.campaign import Campaign, campaign_from_table
 
-__all__ = ["campaign_names", "get_campaign", "load_campaign"]
+__all__ = ["CAMPAIGN_DIR", "campaign_names", "get_campaign", "load_campaign"]
 
-_BUILT_IN = {
-    "robustness-model-error": {
-        "scenario": "cascade-tracking-circle", "runs": 200, "duration": 10.0,
-        "summary": "the 3.3 m/s circle with 10 % inertia and 1 % mass error in the plant "
-                   "(§4.5's), Table 4.1 noise",
-        "base": {"settle_time": 5.0, "trajectory.speed": 3.3},
-        "vary": {"model_error.inertia_scale": {"scale": "uniform", "low": 0.9, "high": 1.1},
-                 "model_error.mass_scale": {"scale": "uniform", "low": 0.99, "high": 1.01}}},
-    "cascade-region-of-attraction": {
-        "scenario": "cascade-upside-down", "runs": 1000, "duration": 10.0,
-        "summary": "the hover cascade from Haar-random attitudes and body rates up to 3 rad/s, "
-                   "with and without the Omega_d terms (§8.2.2, numerically)",
-        "base": {"settle_time": 8.0},
-        "grid": {"position.omega_terms": [True, False]},
-        "vary": {"initial.rotvec": {"distribution": "rotation"},
-                 "initial.omega": {"distribution": "ball", "radius": 3.0}}},
-    "demo-seeds": {
-        "scenario": "demo", "runs": 100,
-        "summary": "the headline demo over 100 noise seeds"},
-    "attitude-gain-sweep": {
-        "scenario": "attitude-stabilization",
-        "summary": "(6.19) from 179.94 deg: K1 x K2 grid",
-        "grid": {"attitude.K1": [25.0, 50.0, 100.0, 200.0, 400.0],
-                 "attitude.K2": [5.0, 10.0, 20.0, 40.0]}},
-    "rotor-failure-seeds": {
-        "scenario": "rotor-failure-in-flight", "runs": 10,
-        "summary": "rotor 2 failing at 5 s while the cascade flies, over 10 noise seeds"},
-}
+CAMPAIGN_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "campaigns")
+"""The built-in campaigns: one TOML file each, `NAME.toml` (a new file there is a new
+built-in campaign; `tests/analysis/test_campaign.py` checks each one)."""
 
 
-def campaign_names() -> list:
-    return sorted(_BUILT_IN)
+def campaign_names(directory: str = CAMPAIGN_DIR) -> list:
+    """The names of the campaign files in `directory` (the built-in ones by default)."""
+    return sorted(f[:-len(".toml")] for f in os.listdir(directory) if f.endswith(".toml"))
 
 
-def get_campaign(name: str) -> Campaign:
-    """The built-in campaign `name`; ConfigError naming the closest ones otherwise."""
-    if name not in _BUILT_IN:
+def get_campaign(name: str, directory: str = CAMPAIGN_DIR) -> Campaign:
+    """The campaign `name` of `directory` (built in by default); ConfigError naming the
+    closest ones otherwise."""
+    if name not in campaign_names(directory):
         from cvdrake.diagrams.config import unknown_name
 
-        raise unknown_name("campaign", name, campaign_names(),
+        raise unknown_name("campaign", name, campaign_names(directory),
                            "cvdrake campaign --list; or a FILE.toml")
-    return campaign_from_table({"name": name, **_BUILT_IN[name]})
+    return load_campaign(os.path.join(directory, name + ".toml"))
 
 
 def load_campaign(name_or_path: str) -> Campaign:

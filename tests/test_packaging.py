@@ -56,6 +56,7 @@ def test_wheel_holds_only_the_cvdrake_namespace(tmp_path):
     assert "cvdrake/diagrams/runner.py" in names
     assert "cvdrake/diagrams/scenarios/cascade.py" in names
     assert "cvdrake/analysis/catalogue.py" in names
+    assert "cvdrake/analysis/campaigns/demo-seeds.toml" in names  # the built-in campaigns
 
 
 def test_importing_a_diagrams_module_loads_neither_scenarios_nor_matplotlib():

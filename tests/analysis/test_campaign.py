@@ -374,6 +374,22 @@ def test_the_readme_s_campaign_file_and_every_built_in_campaign_are_valid(tmp_pa
             resolved_config(c.scenario, sample_run(c, k)[1], c.duration)
 
 
+def test_a_campaign_is_one_toml_file_in_its_directory(tmp_path):
+    from cvdrake.analysis.campaigns import CAMPAIGN_DIR, campaign_names, get_campaign
+    from cvdrake.diagrams.config import ConfigError
+
+    assert campaign_names() == sorted(p.stem for p in __import__("pathlib").Path(
+        CAMPAIGN_DIR).glob("*.toml"))
+    (tmp_path / "toy-sweep.toml").write_text(
+        'scenario = "attitude-stabilization"\nsummary = "a toy"\nduration = 1.0\n'
+        '[grid]\n"attitude.K1" = [4.0, 9.0]\n')
+    assert campaign_names(str(tmp_path)) == ["toy-sweep"]
+    toy = get_campaign("toy-sweep", str(tmp_path))
+    assert toy.name == "toy-sweep" and toy.size == 2 and toy.summary == "a toy"
+    with pytest.raises(ConfigError, match="unknown campaign 'toy-swept'; did you mean"):
+        get_campaign("toy-swept", str(tmp_path))
+
+
 @pytest.mark.slow
 def test_the_campaign_command_lists_refuses_in_one_line_and_runs(tmp_path, capsys):
     from cvdrake_cli import main
