@@ -2,7 +2,8 @@
 (`cvdrake.diagrams.scenarios.attitude`) and the F_R,Omega ones (`...scenarios.fro`).
 
 * `ATTITUDE_CHOICES`, `ATTITUDE_RANGES`: the family's own config declarations (the shared
-  keys' are `cvdrake.diagrams.glossary`'s);
+  keys' are `cvdrake.diagrams.glossary`'s); `attitude_defaults(...)` a scenario's config,
+  `STABILIZATION_START`, `FLIPS_START` the starts of §6.5.1 and §6.5.3;
 * `build_attitude_run(config, make_law, label, extra_logs)` -> `AttitudeRun`: the logged
   class-C_R loop of a config around its vehicle block, with any law (`make_law(vehicle) ->
   (controller, rate [Hz])`; `registered_law(config)` the `attitude` table's);
@@ -15,6 +16,7 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Callable, NamedTuple
 
 import numpy as np
@@ -27,11 +29,13 @@ from cvdrake.so3 import exp
 from cvdrake.diagrams.attitude import (
     ESTIMATOR_RANGES,
     ESTIMATORS,
+    FILTER_TABLE,
     add_attitude_loop,
     add_estimate_logs,
     attitude_controller,
     estimator_from_config,
     law_table,
+    noise_table,
 )
 from cvdrake.diagrams.metrics import (
     attitude_errors,
@@ -43,11 +47,23 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import MAX_BODY_RATE, body_rate_bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
-from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, simulate
+from cvdrake.diagrams.simulation import (
+    SAMPLED_LOOP_INTEGRATOR,
+    IntegratorSettings,
+    SimulationError,
+    simulate,
+)
 from cvdrake.diagrams.timeseries import Logs
-from cvdrake.diagrams.vehicles import config_vehicle_params, make_vehicle
+from cvdrake.diagrams.vehicles import (
+    body_table,
+    config_vehicle_params,
+    make_vehicle,
+    own_body,
+    own_params_tables,
+)
 
-__all__ = ["ATTITUDE_CHOICES", "ATTITUDE_RANGES", "AttitudeRun",
+__all__ = ["ATTITUDE_CHOICES", "ATTITUDE_RANGES", "attitude_defaults", "STABILIZATION_START",
+           "FLIPS_START", "AttitudeRun",
            "registered_law", "build_attitude_run", "fly_attitude_loop", "lambda_series",
            "attitude_metrics", "attitude_figure", "euler_figure", "attitude_scene",
            "SETTLED_LAMBDA", "CONVERGED_LAMBDA"]
@@ -57,6 +73,36 @@ CONVERGED_LAMBDA = 0.05  # largest final / steady-state Lambda of a converged ru
 
 _REF_COLUMNS = [f"Rd{i}{j}" for i in range(1, 4) for j in range(1, 4)] + \
     ["Wd1", "Wd2", "Wd3", "ud1", "ud2", "ud3"]
+
+
+def attitude_defaults(*, duration, law="6.19", rotvec, reference):
+    """The config of an attitude scenario: the satellite (`vehicle`, its `body`), the law
+    `law` with its parameters' defaults at 1 kHz, the start `rotvec` [rad] at rest and the
+    `reference` table's entries over the constant default, noise-free, on the fast engine."""
+    return {
+        "duration": duration,
+        "log_period": 0.01,
+        "vehicle": "satellite",
+        "engine": "fast",
+        "plant": "compiled",
+        "thrust_fraction": 1.0,
+        "noise": noise_table("none"),
+        "estimator": "none",
+        "filter": dict(FILTER_TABLE),
+        "body": body_table(own_body("satellite")),
+        "vehicle_params": own_params_tables(),
+        "attitude": law_table({"rate_hz": 1000.0}, law),
+        "initial": {"rotvec": [float(v) for v in rotvec], "omega": [0.0, 0.0, 0.0]},
+        "reference": {"kind": "constant", "axis": [1.0, 0.0, 0.0], "amplitude_deg": 170.0,
+                      "frequency": 0.5, "rate": 2.5, **reference},
+        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
+    }
+
+
+STABILIZATION_START = {"duration": 10.0, "rotvec": [np.pi - 1e-3, 0.0, 0.0], "reference": {}}
+"""§6.5.1's start: upright from 179.94 deg, a constant reference, 10 s."""
+FLIPS_START = {"duration": 20.0, "rotvec": [0.0, np.pi / 2, 0.0], "reference": {"kind": "flips"}}
+"""§6.5.3's start: 90 deg of pitch, flips about e1 at 2.5 rad/s, 20 s."""
 
 
 def lambda_series(series):

@@ -6,9 +6,11 @@ A scenario is a name, a one-line summary, a default config (nested dict; every s
 that builds its Diagram, runs it and returns a `ScenarioOutput`. Its declarations tell the
 config parser and the runner what a valid config and a successful run are:
 
-- every key of the defaults is declared in `cvdrake.diagrams.glossary` (unit, meaning,
-  range, choices, matrix size); `register` refuses a key without a declaration and takes
-  each key's range, choices and matrix size from it unless the scenario narrows them:
+- every key of the defaults is declared (unit, meaning, range, choices, matrix size): in
+  `cvdrake.diagrams.glossary` for the shared ones, in the scenario's own `keys` (dotted
+  key -> `cvdrake.declarations.Key`) for a key only it has; `register` refuses a key
+  without a declaration and takes each key's range, choices and matrix size from it
+  unless the scenario narrows them:
 - `choices`: dotted key -> allowed strings (or a function returning them);
 - `ranges`: dotted key -> inclusive (low, high) for a number or every entry of a list
   (`float("inf")` for an open end; for a matrix key, bounds on its eigenvalues);
@@ -55,9 +57,12 @@ from cvdrake.diagrams.config import (
     plain_copy,
     resolve_config,
 )
+from cvdrake.declarations import Key
+from cvdrake.registry import Registry
 from cvdrake.diagrams.glossary import LAW_TABLES, RENAMED_KEYS, declaration, laws_taking
 
-__all__ = ["Scenario", "ScenarioOutput", "register", "registered", "engine_of_runs"]
+__all__ = ["Scenario", "ScenarioOutput", "register", "unregister", "registered",
+           "engine_of_runs"]
 
 
 @dataclass
@@ -116,6 +121,12 @@ class Scenario:
     thesis: str = ""
     batched: Callable[[dict], object] | None = None
     batch_keys: tuple = ()
+    keys: dict = field(default_factory=dict)
+
+    def declaration(self, key: str):
+        """The `Key` of a dotted config key: the scenario's own, else the glossary's
+        (`cvdrake.diagrams.glossary.declaration`); KeyError if it has none."""
+        return self.keys[key] if key in self.keys else declaration(key)
 
     def choices_of(self, key: str) -> tuple | None:
         """The allowed strings of the dotted `key` now (None where it has no choices)."""
@@ -152,8 +163,7 @@ class Scenario:
             for rule in follow if isinstance(follow, tuple) else (follow,):
                 defaults = rule(defaults, first)
             _check_law_parameters(overrides or {}, defaults)
-            choices, ranges, matrix_keys = _declarations(
-                self.name, defaults, self.choices, self.ranges, self.matrix_keys)
+            choices, ranges, matrix_keys = _declarations(self, defaults)
             config = resolve_config(defaults, overrides, choices, ranges=ranges,
                                     matrix_keys=matrix_keys, renamed=RENAMED_KEYS)
         if self.check is not None:
@@ -161,7 +171,7 @@ class Scenario:
         return config
 
 
-_REGISTRY: dict[str, Scenario] = {}
+_SCENARIOS = Registry("scenario", Scenario, "cvdrake.diagrams.scenarios")
 
 
 def _check_law_parameters(overrides: dict, defaults: dict):
@@ -178,18 +188,19 @@ def _check_law_parameters(overrides: dict, defaults: dict):
                                   f"{defaults[table].get('law')!r} (set {table}.law)")
 
 
-def _declarations(name: str, defaults: dict, choices: dict, ranges: dict,
-                  matrix_keys: dict) -> tuple:
-    """(choices, ranges, matrix_keys) of a scenario's `defaults`: its own, and the
-    glossary's range, choices and matrix size of every key it does not declare itself;
-    ValueError naming a key without a declaration."""
-    choices, ranges, matrix_keys = dict(choices), dict(ranges), dict(matrix_keys)
+def _declarations(scenario: Scenario, defaults: dict) -> tuple:
+    """(choices, ranges, matrix_keys) of `scenario` with the config `defaults`: its own,
+    and the declared range, choices and matrix size (`Scenario.declaration`) of every key
+    it does not narrow; ValueError naming a key without a declaration."""
+    choices, ranges, matrix_keys = (dict(scenario.choices), dict(scenario.ranges),
+                                    dict(scenario.matrix_keys))
     for key in flatten(defaults):
         try:
-            entry = declaration(key)
+            entry = scenario.declaration(key)
         except KeyError:
-            raise ValueError(f"scenario {name!r}: config key '{key}' has no declaration in "
-                             f"cvdrake.diagrams.glossary") from None
+            raise ValueError(f"scenario {scenario.name!r}: config key '{key}' has no "
+                             f"declaration (cvdrake.diagrams.glossary, or the scenario's "
+                             f"keys)") from None
         if entry.range is not None:
             ranges.setdefault(key, entry.range)
         if entry.choices is not None:
@@ -200,9 +211,8 @@ def _declarations(name: str, defaults: dict, choices: dict, ranges: dict,
 
 
 def register(scenario: Scenario) -> Scenario:
-    """Add a scenario to the registry (names are unique)."""
-    if scenario.name in _REGISTRY:
-        raise ValueError(f"scenario {scenario.name!r} registered twice")
+    """Add a scenario to the registry (names are unique) and return it as registered (its
+    declarations completed from the glossary)."""
     for key in ("duration", "integrator"):
         if key not in scenario.defaults:
             raise ValueError(f"scenario {scenario.name!r}: defaults lack '{key}'")
@@ -210,9 +220,11 @@ def register(scenario: Scenario) -> Scenario:
         if "replay" in scenario.defaults:
             raise ValueError(f"scenario {scenario.name!r}: 'replay' is the runner's key")
         scenario = replace(scenario, defaults={**scenario.defaults, "replay": True})
-    choices, ranges, matrix_keys = _declarations(scenario.name, scenario.defaults,
-                                                 scenario.choices, scenario.ranges,
-                                                 scenario.matrix_keys)
+    for key, entry in scenario.keys.items():
+        if not isinstance(entry, Key):
+            raise ValueError(f"scenario {scenario.name!r}: keys['{key}'] must be a "
+                             f"cvdrake.declarations.Key")
+    choices, ranges, matrix_keys = _declarations(scenario, scenario.defaults)
     scenario = replace(scenario, choices=choices, ranges=ranges, matrix_keys=matrix_keys)
     check_declarations(scenario.name, scenario.defaults, scenario.choices, scenario.ranges,
                        scenario.matrix_keys)
@@ -225,10 +237,16 @@ def register(scenario: Scenario) -> Scenario:
         if not (isinstance(limit, (int, float)) and limit == limit):
             raise ValueError(f"scenario {scenario.name!r}: metric_limits['{metric}'] must be "
                              f"a number, got {limit!r}")
-    _REGISTRY[scenario.name] = scenario
-    return scenario
+    return _SCENARIOS.register(scenario)
+
+
+def unregister(name: str) -> None:
+    """Remove the scenario `name`; ValueError if it is not registered."""
+    _SCENARIOS.unregister(name)
 
 
 def registered() -> dict:
-    """The registered scenarios by name (`cvdrake.diagrams.scenarios` registers the project's)."""
-    return dict(_REGISTRY)
+    """The registered scenarios by name, in registration order: every module of the package
+    `cvdrake.diagrams.scenarios` is imported before the first look-up, so a scenario
+    defined and registered in a new module there needs no other edit."""
+    return {name: _SCENARIOS.get(name) for name in _SCENARIOS.names()}

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from cvdrake.analysis.catalogue import analysis_names
-from cvdrake.diagrams.glossary import key_doc, metric_doc
+from cvdrake.diagrams.glossary import metric_doc
 from cvdrake.diagrams.scenarios import registered
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -87,8 +87,7 @@ def test_every_config_key_and_rendered_metric_has_a_definition():
     for name, scenario in registered().items():
         assert scenario.thesis, f"{name}: no thesis reference"
         for key in _flat(scenario.defaults):
-            unit, meaning = key_doc(key)
-            assert meaning, (name, key)
+            assert scenario.declaration(key).meaning, (name, key)
     for name in registered():
         rendering = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
         assert rendering["scenario"] == name

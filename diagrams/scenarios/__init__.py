@@ -1,19 +1,9 @@
-"""The named scenarios: importing this package registers them all."""
+"""The named scenarios, one module per family: every module of this package is imported
+(and its scenarios registered) before the registry's first look-up
+(`cvdrake.diagrams.scenario.registered`), so a new scenario is one new module here."""
 
 from cvdrake.diagrams.config import unknown_name
 from cvdrake.diagrams.scenario import Scenario, registered
-from cvdrake.diagrams.scenarios import (  # noqa: F401
-    attitude,
-    car,
-    cascade,
-    cv,
-    fault_tolerant,
-    filters,
-    fro,
-    rigid_body,
-    rotor_failure,
-    vehicles,
-)
 
 __all__ = ["get_scenario", "scenario_names"]
 

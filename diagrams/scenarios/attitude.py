@@ -29,17 +29,19 @@ turn at 2.5 rad/s (50 rad: 7.96 revolutions of the reference in 20 s).
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict
 
 import numpy as np
 
 from cvdrake.controllers.attitude import LocalController
 from cvdrake.so3 import exp
-from cvdrake.diagrams.attitude import FILTER_TABLE, law_follows_choice, law_table, noise_table
+from cvdrake.diagrams.attitude import law_follows_choice
 from cvdrake.diagrams.attitude_runs import (
+    FLIPS_START,
+    STABILIZATION_START,
     ATTITUDE_CHOICES,
     ATTITUDE_RANGES,
     CONVERGED_LAMBDA,
+    attitude_defaults,
     attitude_figure,
     attitude_metrics,
     attitude_scene,
@@ -53,14 +55,7 @@ from cvdrake.diagrams.metrics import estimation_metrics
 from cvdrake.diagrams.monitor import body_rate_bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
-from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
-from cvdrake.diagrams.vehicles import (
-    body_follows_vehicle,
-    body_table,
-    config_vehicle_params,
-    own_body,
-    own_params_tables,
-)
+from cvdrake.diagrams.vehicles import body_follows_vehicle, config_vehicle_params
 
 __all__ = ["det_D"]
 
@@ -70,27 +65,6 @@ def det_D(angle):
     controller's own input matrix D = trace(E) I - E^T."""
     return float(np.linalg.det(LocalController.input_matrix(exp([angle, 0.0, 0.0]),
                                                             np.eye(3))))
-
-
-def _defaults(*, duration, law="6.19", rotvec, reference):
-    return {
-        "duration": duration,
-        "log_period": 0.01,
-        "vehicle": "satellite",
-        "engine": "fast",
-        "plant": "compiled",
-        "thrust_fraction": 1.0,
-        "noise": noise_table("none"),
-        "estimator": "none",
-        "filter": dict(FILTER_TABLE),
-        "body": body_table(own_body("satellite")),
-        "vehicle_params": own_params_tables(),
-        "attitude": law_table({"rate_hz": 1000.0}, law),
-        "initial": {"rotvec": [float(v) for v in rotvec], "omega": [0.0, 0.0, 0.0]},
-        "reference": {"kind": "constant", "axis": [1.0, 0.0, 0.0], "amplitude_deg": 170.0,
-                      "frequency": 0.5, "rate": 2.5, **reference},
-        "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
-    }
 
 
 def _det_figure(series):
@@ -173,24 +147,23 @@ def _scenario(name, summary, defaults, *, local=False, tracking=False):
 
 _scenario("attitude-stabilization",
           "(6.19) brings the satellite upright from 179.94 deg (§6.5.1)",
-          _defaults(duration=10.0, rotvec=[np.pi - 1e-3, 0.0, 0.0], reference={}))
+          attitude_defaults(**STABILIZATION_START))
 _scenario("attitude-sinusoid",
           "(6.19) tracks a 170 deg sinusoid about e1 from 90 deg pitch, through gimbal lock "
           "(§6.5.2)",
-          _defaults(duration=20.0, rotvec=[0.0, np.pi / 2, 0.0],
+          attitude_defaults(duration=20.0, rotvec=[0.0, np.pi / 2, 0.0],
                     reference={"kind": "sinusoid"}), tracking=True)
 _scenario("attitude-flips",
           "(6.19) tracks flips about e1 at 2.5 rad/s: 7.96 reference revolutions in 20 s "
           "(§6.5.3)",
-          _defaults(duration=20.0, rotvec=[0.0, np.pi / 2, 0.0], reference={"kind": "flips"}),
-          tracking=True)
+          attitude_defaults(**FLIPS_START), tracking=True)
 _scenario("local-stabilization",
           "(6.23) stabilises from Lambda = 1.6 (§6.6.1)",
-          _defaults(duration=10.0, law="6.23", reference={},
+          attitude_defaults(duration=10.0, law="6.23", reference={},
                     rotvec=list(np.radians([60.0, 30.0, 15.0]))), local=True)
 _scenario("local-flips",
           "(6.23) tracks constant-rate flips from 60 deg roll (§6.6.2)",
-          _defaults(duration=20.0, law="6.23", rotvec=[np.radians(60.0), 0.0, 0.0],
+          attitude_defaults(duration=20.0, law="6.23", rotvec=[np.radians(60.0), 0.0, 0.0],
                     reference={"kind": "flips"}), local=True, tracking=True)
 
 
@@ -236,7 +209,7 @@ def _exact_vs_printed(config, *, seed=0, progress=None):
                           sim_time_s=2 * config["duration"], figures={"exact_vs_printed": figure})
 
 
-_exact_defaults = _defaults(duration=8.0, law="exact", rotvec=[0.0, np.pi / 2, 0.0],
+_exact_defaults = attitude_defaults(duration=8.0, law="exact", rotvec=[0.0, np.pi / 2, 0.0],
                             reference={"kind": "sinusoid"})
 del _exact_defaults["attitude"]["law"]  # it runs both laws, with the exact law's gains
 register(Scenario(

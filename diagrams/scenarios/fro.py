@@ -47,6 +47,9 @@ from cvdrake.diagrams.attitude_runs import (
     ATTITUDE_CHOICES,
     ATTITUDE_RANGES,
     CONVERGED_LAMBDA,
+    FLIPS_START,
+    STABILIZATION_START,
+    attitude_defaults,
     attitude_figure,
     attitude_metrics,
     attitude_scene,
@@ -57,9 +60,8 @@ from cvdrake.diagrams.attitude_runs import (
 from cvdrake.diagrams.vehicles import body_follows_vehicle
 
 
-def _defaults(base: str, function: str):
-    d = copy.deepcopy(registered()[base].defaults)
-    del d["replay"]  # the runner's key: `register` adds it again
+def _defaults(start: dict, function: str):
+    d = attitude_defaults(**start)
     d["attitude"] = law_table({"function": function, "rate_hz": 1000.0}, "fro")
     return d
 
@@ -81,14 +83,14 @@ def _run(config, *, seed=0, progress=None, name=""):
                           engine_note=built.engine_note)
 
 
-def _register(name, summary, base, function, thesis):
+def _register(name, summary, start, function, thesis):
     def run(config, *, seed=0, progress=None):
         return _run(config, seed=seed, progress=progress, name=name)
 
-    register(Scenario(name=name, summary=summary, defaults=_defaults(base, function),
+    register(Scenario(name=name, summary=summary, defaults=_defaults(start, function),
                       simulate=run, choices={**ATTITUDE_CHOICES, "attitude.law": ["fro"]},
                       ranges=ATTITUDE_RANGES,
-                      metric_limits={"final_attitude_error" if base == "attitude-stabilization"
+                      metric_limits={"final_attitude_error" if start is STABILIZATION_START
                                      else "steady_state_attitude_error_max":
                                      CONVERGED_LAMBDA},
                       dependent_defaults=(body_follows_vehicle, law_follows_choice),
@@ -215,11 +217,11 @@ def _noise_figure(lam, per, config):
 
 _register("fro-stabilization",
           "beyond the thesis (§8.2.1): g' = -K g for an F_R,Omega function (example 2), "
-          "the satellite upright from 179.94 deg", "attitude-stabilization", "2",
+          "the satellite upright from 179.94 deg", STABILIZATION_START, "2",
           "beyond the thesis: §8.2.1's family on the start of §6.5.1")
 _register("fro-flips",
           "beyond the thesis (§8.2.1): g' = -K g for an F_R,Omega function (example 3), "
-          "flips at 2.5 rad/s from 90 deg of pitch", "attitude-flips", "3",
+          "flips at 2.5 rad/s from 90 deg of pitch", FLIPS_START, "3",
           "beyond the thesis: §8.2.1's family on the flips of §6.5.3")
 
 

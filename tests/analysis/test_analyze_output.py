@@ -54,10 +54,13 @@ def test_headline_rows_show_scalars_and_short_lists_and_stop_at_the_limit():
 
 def test_a_long_analysis_says_it_is_still_running(monkeypatch):
     monkeypatch.setattr(catalogue, "HEARTBEAT_S", 0.05)
-    monkeypatch.setitem(catalogue._REGISTRY, "slow-toy", catalogue.Analysis(
+    catalogue.register_analysis(catalogue.Analysis(
         "slow-toy", "sleeps", lambda: (time.sleep(0.3) or {"x": 1.0}, {})))
     lines = []
-    result = run_analysis("slow-toy", progress=lines.append)
+    try:
+        result = run_analysis("slow-toy", progress=lines.append)
+    finally:
+        catalogue.unregister_analysis("slow-toy")
     assert result["x"] == 1.0
     assert len(lines) >= 3 and all(line.startswith("slow-toy: running, ") for line in lines)
 

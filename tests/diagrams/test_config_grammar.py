@@ -35,7 +35,7 @@ def test_every_key_of_every_scenario_has_one_declaration_and_the_scenario_checks
 
 
 def test_a_scenario_with_an_undeclared_key_is_refused_at_registration():
-    with pytest.raises(ValueError, match="config key 'flux_capacitor' has no declaration"):
+    with pytest.raises(ValueError, match="config key .flux_capacitor. has no declaration"):
         register(Scenario(name="toy-undeclared", summary="", simulate=lambda *a, **k: None,
                           defaults={"duration": 1.0, "integrator": {"scheme": "runge_kutta3"},
                                     "flux_capacitor": 1.21}))

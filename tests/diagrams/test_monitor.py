@@ -14,6 +14,7 @@ from pydrake.symbolic import Variable
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, SymbolicVectorSystem
 
+from cvdrake.declarations import Key
 from cvdrake.plants import RIGID_BODY_STATE_NAMES, RigidBodyPlant, rigid_body_state
 from cvdrake.diagrams import scenario as scenario_registry
 from cvdrake.diagrams import run
@@ -227,7 +228,7 @@ def test_a_run_past_its_wall_budget_reports_stopped_and_writes_what_ran(tmp_path
 
 
 @pytest.fixture
-def toy_scenario(monkeypatch):
+def toy_scenario():
     """Registers a cheap toy scenario (removed after the test): the growth x' = rate x,
     with a metric that can be made NaN and a metric limit."""
 
@@ -246,9 +247,14 @@ def toy_scenario(monkeypatch):
     toy = Scenario("toy-growth", "x' = rate x", {
         "duration": 1.0, "log_period": 0.01, "rate": -1.0, "bound": 0.0, "nan_metric": False,
         "substeps": 2, "integrator": {"scheme": "runge_kutta3"}}, simulate_toy,
-        ranges={"rate": (-5.0, 5.0), "substeps": (1, 10)}, metric_limits={"final": 2.0})
-    monkeypatch.setitem(scenario_registry._REGISTRY, toy.name, toy)
-    return toy.name
+        keys={"rate": Key("1/s", "growth rate", range=(-5.0, 5.0)),
+              "bound": Key("", "the bound on x (0: none)", range=(0.0, 1e6)),
+              "nan_metric": Key("", "make the metric ratio NaN"),
+              "substeps": Key("", "unused", range=(1, 10))},
+        metric_limits={"final": 2.0})
+    scenario_registry.register(toy)
+    yield toy.name
+    scenario_registry.unregister(toy.name)
 
 
 def test_a_metric_limit_exceeded_is_a_divergence_that_keeps_its_metrics(toy_scenario, tmp_path):

@@ -229,7 +229,7 @@ def _figure_section(kind: str, name: str, figures: list) -> list:
 
 
 def scenario_page(name: str, scenario, rendering: dict | None, figures: list) -> str:
-    from cvdrake.diagrams.glossary import key_doc, metric_doc
+    from cvdrake.diagrams.glossary import metric_doc
 
     out = [f".. _{_label('scenario', name)}:\n", _title(name), _text(scenario.summary) + "\n",
            f"**Reproduces:** {_text(scenario.thesis)}\n",
@@ -238,7 +238,8 @@ def scenario_page(name: str, scenario, rendering: dict | None, figures: list) ->
            + "and the figures)\n"]
     rows = []
     for key, default in _flat(scenario.defaults):
-        unit, meaning = key_doc(key)
+        entry = scenario.declaration(key)
+        unit, meaning = entry.unit, entry.meaning
         rows.append([f"``{key}``", _literal(default), _text(unit), _allowed(key, scenario),
                      _text(meaning)])
     out += [_title("Config keys", "-"),
