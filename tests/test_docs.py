@@ -198,29 +198,13 @@ def test_example_plot_a_result(tmp_path):
     assert (tmp_path / "position_error.png").exists()
 
 
-def test_the_how_to_snippets_run():
-    from cvdrake.controllers import law_names, unregister_law
-    from cvdrake.vehicles import unregister_vehicle, vehicle_names
-
+def test_the_how_to_snippets_run_and_show_the_five_recipes():
     text = (SITE / "howto.rst").read_text()
     blocks = re.findall(r"\.\. code-block:: python\n\n((?:   .*\n|\n)+)", text)
-    assert len(blocks) == 3  # a vehicle, a law, a batch of runs
-    try:
-        for block in blocks:
-            exec(compile("\n".join(line[3:] for line in block.splitlines()), "howto.rst",
-                         "exec"), {})
-        assert "four-thrusters" in vehicle_names() and "6.19-damped" in law_names()
-        # the law's own parameter is a key of every attitude table, checked by its range
-        from cvdrake.diagrams.scenarios import get_scenario
-
-        scenario = get_scenario("attitude-stabilization")
-        config = scenario.resolve({"attitude.law": "6.19-damped", "attitude.factor": 3.0})
-        assert config["attitude"] == {"law": "6.19-damped", "K1": 9.0, "K2": 6.0,
-                                      "factor": 3.0, "rate_hz": 1000.0}
-        with pytest.raises(ValueError, match="'attitude.factor': 20.0 is outside its range"):
-            scenario.resolve({"attitude.law": "6.19-damped", "attitude.factor": 20.0})
-    finally:
-        for name, names, drop in (("four-thrusters", vehicle_names, unregister_vehicle),
-                                  ("6.19-damped", law_names, unregister_law)):
-            if name in names():
-                drop(name)
+    assert len(blocks) == 1  # a batch of runs
+    for block in blocks:
+        exec(compile("\n".join(line[3:] for line in block.splitlines()), "howto.rst",
+                     "exec"), {})
+    # the additions are the recipes themselves (tests/test_recipes.py runs each)
+    shown = re.findall(r"\.\. literalinclude:: \.\./recipes/(\S+)", text)
+    assert sorted(shown) == sorted(p.name for p in (ROOT / "docs" / "recipes").iterdir())
