@@ -49,16 +49,9 @@ class Analysis:
 
 
 _ANALYSES = Registry("analysis", Analysis, "cvdrake.analysis.analyses")
-
-
-def register_analysis(entry: Analysis) -> Analysis:
-    """Add an analysis under its name; ValueError if the name is taken."""
-    return _ANALYSES.register(entry)
-
-
-def unregister_analysis(name: str) -> None:
-    """Remove the analysis `name`; ValueError if it is not registered."""
-    _ANALYSES.unregister(name)
+register_analysis, unregister_analysis = _ANALYSES.register, _ANALYSES.unregister
+"""`register_analysis(Analysis)`, `unregister_analysis(name)`: `cvdrake.registry.Registry`'s
+methods for the analyses."""
 
 
 def analysis(name: str, summary: str, thesis: str = ""):

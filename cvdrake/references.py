@@ -155,34 +155,50 @@ def with_reference_numbers(spec: ReferenceSpec, numbers) -> ReferenceSpec:
         frequency=n[13], rate=n[14])
 
 
+class _SpecSource:
+    """What the two reference sources share (mixin for a LeafSystem_): a spec whose
+    numbers are the numeric parameter 0 (none for a `function` spec) and one output port,
+    its value at the Context's time from the spec with the Context's numbers."""
+
+    def _declare_source(self, spec, spec_type, numbers, port: str, size: int):
+        if not isinstance(spec, spec_type):
+            raise ValueError(f"{type(self).__name__.split('_')[0]}: spec must be a "
+                             f"{spec_type.__name__}")
+        self.spec = spec
+        self._numbers = None if spec.kind == "function" else \
+            self.DeclareNumericParameter(BasicVector_[self._T](numbers(spec)))
+        self.DeclareVectorOutputPort(port, size, self._calc,
+                                     prerequisites_of_calc={self.time_ticket(),
+                                                            self.all_parameters_ticket()})
+
+    def _spec_now(self, context, with_numbers_of):
+        """The spec with the Context's numbers (`with_numbers_of(spec, numbers)`)."""
+        if self._numbers is None:
+            return self.spec
+        return with_numbers_of(self.spec,
+                               context.get_numeric_parameter(self._numbers).CopyToVector())
+
+
 @TemplateSystem.define("AttitudeReference_", scope=sys.modules[__name__])
 def AttitudeReference_(T):
-    class Impl(LeafSystem_[T]):
+    class Impl(LeafSystem_[T], _SpecSource):
         """Source of the exosystem (6.4). Output port ``reference`` (15):
         [R_d row-major (9), Omega_d [rad/s] (3), u_d [rad/s^2] (3)]. No state. Numeric
         parameter 0: the reference's numbers (`reference_numbers`; a `function` reference
         has none), read from the Context, so a compiled loop takes them as data."""
 
+        _T = T
+
         def _construct(self, spec: ReferenceSpec, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            if not isinstance(spec, ReferenceSpec):
-                raise ValueError("AttitudeReference: spec must be a ReferenceSpec")
-            self.spec = spec
-            self._numbers = None if spec.kind == "function" else \
-                self.DeclareNumericParameter(BasicVector_[T](reference_numbers(spec)))
-            self.DeclareVectorOutputPort("reference", REFERENCE_SIZE, self._calc,
-                                         prerequisites_of_calc={
-                                             self.time_ticket(),
-                                             self.all_parameters_ticket()})
+            self._declare_source(spec, ReferenceSpec, reference_numbers, "reference",
+                                 REFERENCE_SIZE)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.spec, converter=converter)
 
         def _calc(self, context, output):
-            spec = self.spec
-            if self._numbers is not None:
-                spec = with_reference_numbers(
-                    spec, context.get_numeric_parameter(self._numbers).CopyToVector())
+            spec = self._spec_now(context, with_reference_numbers)
             R, Omega, u = reference_at(spec, context.get_time())
             output.SetFromVector(np.concatenate([np.asarray(R).reshape(9),
                                                  as_vector(Omega, 3, "Omega_d"),
@@ -471,32 +487,24 @@ def with_numbers(spec: TrajectorySpec, numbers) -> TrajectorySpec:
 
 @TemplateSystem.define("PositionTrajectory_", scope=sys.modules[__name__])
 def PositionTrajectory_(T):
-    class Impl(LeafSystem_[T]):
+    class Impl(LeafSystem_[T], _SpecSource):
         """Source of a position reference. Output port ``trajectory`` (15): [chi_d [m],
         its first four time derivatives [m/s, m/s^2, m/s^3, m/s^4]]. Numeric parameter
         0: the trajectory's numbers (`trajectory_numbers`; a `function` trajectory has
         none), read from the Context, so a compiled loop takes them as data."""
 
+        _T = T
+
         def _construct(self, spec: TrajectorySpec, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            if not isinstance(spec, TrajectorySpec):
-                raise ValueError("PositionTrajectory: spec must be a TrajectorySpec")
-            self.spec = spec
-            self._numbers = None if spec.kind == "function" else \
-                self.DeclareNumericParameter(BasicVector_[T](trajectory_numbers(spec)))
-            self.DeclareVectorOutputPort("trajectory", TRAJECTORY_SIZE, self._calc,
-                                         prerequisites_of_calc={
-                                             self.time_ticket(),
-                                             self.all_parameters_ticket()})
+            self._declare_source(spec, TrajectorySpec, trajectory_numbers, "trajectory",
+                                 TRAJECTORY_SIZE)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.spec, converter=converter)
 
         def _calc(self, context, output):
-            spec = self.spec
-            if self._numbers is not None:
-                spec = with_numbers(spec, context.get_numeric_parameter(self._numbers)
-                                    .CopyToVector())
+            spec = self._spec_now(context, with_numbers)
             output.SetFromVector(trajectory_at(spec, context.get_time()))
 
     return Impl

@@ -329,6 +329,14 @@ class VirtualOutput:
         return cls(name, value)
 
 
+def _derived(attribute: str, doc: str) -> property:
+    """A property whose value the derivation sets (`_derive`, run on first use)."""
+    def get(self):
+        self._derive()
+        return getattr(self, attribute)
+    return property(get, doc=doc)
+
+
 class TransverseFeedbackLinearization:
     """Relative degree, decoupling matrix, T(x) and the linearising feedback of a
     control-affine `form` for virtual `outputs` (module doc, step 3).
@@ -491,25 +499,10 @@ class TransverseFeedbackLinearization:
         self._formulas = np.concatenate([flat, self._b, self._D.reshape(-1)])
         self._derived = True
 
-    @property
-    def chains(self):
-        self._derive()
-        return self._chains
-
-    @property
-    def D(self):
-        self._derive()
-        return self._D
-
-    @property
-    def b(self):
-        self._derive()
-        return self._b
-
-    @property
-    def formulas(self):
-        self._derive()
-        return self._formulas
+    chains = _derived("_chains", "the chains of derivatives of the virtual outputs")
+    D = _derived("_D", "the decoupling matrix (symbolic)")
+    b = _derived("_b", "the drift terms of the chains' last derivatives (symbolic)")
+    formulas = _derived("_formulas", "every formula the law evaluates, flat")
 
     def compile_kernel(self) -> bool:
         """Evaluate the formulas through a numba kernel (`cvdrake.kernels`: compiled once per

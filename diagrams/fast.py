@@ -1378,7 +1378,21 @@ def export_observables(builder, kernel, hidden=()):
         builder.ExportInput(port, port.get_name())
 
 
-class SampledInnerLoop(Diagram):
+class KernelDiagram(Diagram):
+    """A fast kernel as a Diagram: the `kernel` (a system, added as "kernel"), its
+    observables split into output ports by name (`export_observables`, those in `hidden`
+    left out), its input ports exported as they are; the Diagram named `name`."""
+
+    def __init__(self, kernel, name: str, hidden=()):
+        Diagram.__init__(self)
+        builder = DiagramBuilder()
+        self.kernel = builder.AddNamedSystem("kernel", kernel)
+        export_observables(builder, self.kernel, hidden)
+        builder.BuildInto(self)
+        self.set_name(name)
+
+
+class SampledInnerLoop(KernelDiagram):
     """The fast engine's inner loop (module doc): an `InnerLoopKernel` (same arguments) and
     the split of its observables into named output ports: ``state`` (18),
     ``thrust_torque`` (4) the held command, ``torque`` (3), ``lyapunov`` (1) (the law's V
@@ -1390,13 +1404,8 @@ class SampledInnerLoop(Diagram):
     times."""
 
     def __init__(self, vehicle, controller, **kwargs):
-        Diagram.__init__(self)
-        builder = DiagramBuilder()
-        self.kernel = builder.AddNamedSystem("kernel", InnerLoopKernel(vehicle, controller,
-                                                                       **kwargs))
-        export_observables(builder, self.kernel, hidden=("core_state",))
-        builder.BuildInto(self)
-        self.set_name("fast inner loop")
+        KernelDiagram.__init__(self, InnerLoopKernel(vehicle, controller, **kwargs),
+                               "fast inner loop", hidden=("core_state",))
         self.vehicle, self.body, self.kernels = vehicle, vehicle.body, self.kernel.kernels
         self.fused, self.substeps = self.kernel.fused, self.kernel.substeps
 

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.symbolic import Expression, Jacobian, MakeVectorVariable
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.plants.car import STEERING_COS_LIMIT, check_steering
@@ -52,7 +52,7 @@ from cvdrake.diagrams.fast import (
     batch_glue,
     row_cuts,
     note_line,
-    export_observables,
+    KernelDiagram,
     fast_symbolic_form,
     kernel_blow_up,
     hold_index,  # kernel glue shared with the other block kernels: the record a time reads,
@@ -557,7 +557,7 @@ class CarLoopKernel(BlockKernel):
         return s
 
 
-class SampledCarLoop(Diagram):
+class SampledCarLoop(KernelDiagram):
     """The fast engine's car loop (module doc): a `CarLoopKernel` (same arguments) and the
     split of its observables into output ports ``state`` (NX), ``input`` (w, M),
     ``transformed``, ``auxiliary`` (the law's held outputs), ``estimate``, ``covariance``,
@@ -566,13 +566,8 @@ class SampledCarLoop(Diagram):
     the accuracy of its RK4 steps."""
 
     def __init__(self, truth, controller, **kwargs):
-        Diagram.__init__(self)
-        builder = DiagramBuilder()
-        self.kernel = builder.AddNamedSystem("kernel", CarLoopKernel(truth, controller,
-                                                                     **kwargs))
-        export_observables(builder, self.kernel)
-        builder.BuildInto(self)
-        self.set_name("fast car loop")
+        KernelDiagram.__init__(self, CarLoopKernel(truth, controller, **kwargs),
+                               "fast car loop")
 
     def set_state(self, root_context, x0, estimate0=None):
         """As `CarLoopKernel.set_state`."""

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.symbolic import Expression
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.plants import EulerStateFromRigidBody
@@ -48,7 +48,7 @@ from cvdrake.diagrams.fast import (
     row_cuts,
     allocation_function,
     note_line,
-    export_observables,
+    KernelDiagram,
     fast_symbolic_form,
     kernel_blow_up,
     sample_substeps,
@@ -559,7 +559,7 @@ class CVLoopKernel(BlockKernel):
         return s
 
 
-class SampledCVLoop(Diagram):
+class SampledCVLoop(KernelDiagram):
     """The fast engine's chapter-4 loop (module doc): a `CVLoopKernel` (same arguments) and
     the split of its observables into output ports ``state`` (18), ``extended`` (14),
     ``transformed``, ``input`` (w, m), ``auxiliary`` (v, m), ``thrust_torque`` (4) and
@@ -568,13 +568,8 @@ class SampledCVLoop(Diagram):
     the sample times, to the accuracy of its RK4 steps."""
 
     def __init__(self, truth, controller, **kwargs):
-        Diagram.__init__(self)
-        builder = DiagramBuilder()
-        self.kernel = builder.AddNamedSystem("kernel", CVLoopKernel(truth, controller,
-                                                                    **kwargs))
-        export_observables(builder, self.kernel)
-        builder.BuildInto(self)
-        self.set_name("fast C_V loop")
+        KernelDiagram.__init__(self, CVLoopKernel(truth, controller, **kwargs),
+                               "fast C_V loop")
         self.vehicle, self.substeps = self.kernel.vehicle, self.kernel.substeps
 
     def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):

@@ -34,7 +34,7 @@ stops the run with the reference's own error at that sample's instant.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from cvdrake.controllers.fault_tolerant import FAILED_ROTOR, check_reported_rotor
 from cvdrake.fault_detection import DETECTOR_STATE_SIZE
@@ -49,7 +49,7 @@ from cvdrake.diagrams.fast import (
     MAX_TURN_PER_STEP,
     FastEngineUnavailable,
     note_line,
-    export_observables,
+    KernelDiagram,
     fast_symbolic_form,
     fused_outer_functions,
     kernel_blow_up,
@@ -496,19 +496,15 @@ class FaultRecoveryKernel(BlockKernel):
         return s
 
 
-class SampledFaultRecovery(Diagram):
+class SampledFaultRecovery(KernelDiagram):
     """The fast engine's recovery loop (module doc): a `FaultRecoveryKernel` (same
     arguments) and the split of its observables into output ports named as its layout.
     Inputs as the kernel's. Exact at the sample times, to the accuracy of its RK4
     steps."""
 
     def __init__(self, *args, **kwargs):
-        Diagram.__init__(self)
-        builder = DiagramBuilder()
-        self.kernel = builder.AddNamedSystem("kernel", FaultRecoveryKernel(*args, **kwargs))
-        export_observables(builder, self.kernel)
-        builder.BuildInto(self)
-        self.set_name("fast recovery loop")
+        KernelDiagram.__init__(self, FaultRecoveryKernel(*args, **kwargs),
+                               "fast recovery loop")
         self.vehicle, self.substeps = self.kernel.vehicle, self.kernel.substeps
 
     def set_state(self, root_context, x0):

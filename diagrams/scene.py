@@ -106,17 +106,14 @@ class Scene:
 
 
 def vehicle_kind(vehicle: str) -> tuple[str, int | None]:
-    """(drawn kind, failed rotor or None) of a registered vehicle block `vehicle`; a model
-    this module does not know is drawn as a rigid body."""
-    from cvdrake.vehicles.models import FailedRotorQuadrotor, Quadrotor
+    """(drawn kind, failed rotor or None) of a registered vehicle block `vehicle`: its
+    model's `drawing` (`cvdrake.vehicles.VehicleModel`; a shape this module does not know
+    is drawn as a rigid body) and `failed_rotor`."""
     from cvdrake.vehicles.registry import vehicle_spec
 
-    spec = vehicle_spec(vehicle)
-    if issubclass(spec.model, FailedRotorQuadrotor):
-        return "quadrotor", int(spec.options.get("failed", 2))
-    if issubclass(spec.model, Quadrotor):
-        return "quadrotor", None
-    return (spec.name if spec.name in VEHICLE_KINDS else "rigid-body"), None
+    model = vehicle_spec(vehicle).build(None)
+    kind = model.drawing if model.drawing in VEHICLE_KINDS else "rigid-body"
+    return kind, model.failed_rotor
 
 
 def rigid_body_body(series: dict, channel: str, kind: str, label: str, *,

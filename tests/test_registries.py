@@ -188,3 +188,20 @@ def test_the_registered_laws_and_their_gains():
 
 def test_satellite_model_is_the_registered_satellite():
     assert isinstance(vehicle_model("satellite"), Satellite)
+
+
+def test_a_vehicle_draws_itself(toy_vehicle):
+    from cvdrake.diagrams.scene import vehicle_kind
+
+    assert vehicle_kind("quadrotor-3rotor") == ("quadrotor", 2)
+    assert vehicle_kind("underwater") == ("underwater", None)
+    assert vehicle_kind(toy_vehicle) == ("rigid-body", None)  # the default drawing
+
+    class DrawnToy(ToyThrusterBody):
+        name, drawing = "drawn-toy", "satellite"
+
+    register_vehicle(VehicleSpec(DrawnToy))
+    try:
+        assert vehicle_kind("drawn-toy") == ("satellite", None)
+    finally:
+        unregister_vehicle("drawn-toy")

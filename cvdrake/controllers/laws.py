@@ -180,26 +180,11 @@ class AttitudeLaw:
 
 
 _LAWS = Registry("attitude law", AttitudeLaw, "cvdrake.controllers")
-
-
-def register_law(law: AttitudeLaw) -> AttitudeLaw:
-    """Add `law` under its name; ValueError if the name is taken."""
-    return _LAWS.register(law)
-
-
-def unregister_law(name: str) -> None:
-    """Remove the law `name`; ValueError if it is not registered."""
-    _LAWS.unregister(name)
-
-
-def law_names() -> tuple:
-    """Names of the registered laws, in registration order."""
-    return _LAWS.names()
-
-
-def law_spec(name: str) -> AttitudeLaw:
-    """The AttitudeLaw called `name`; ValueError listing the known ones otherwise."""
-    return _LAWS.get(name)
+register_law, unregister_law = _LAWS.register, _LAWS.unregister
+law_names, law_spec = _LAWS.names, _LAWS.get
+"""`register_law(AttitudeLaw)`, `unregister_law(name)`, `law_names()` (registration
+order), `law_spec(name)` (ValueError listing the known ones): `cvdrake.registry.Registry`'s
+methods for the laws."""
 
 
 def attitude_law(name: str, *, J, **parameters):

@@ -9,6 +9,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.params import CarParams, declare_numbers, numbers_in
+from cvdrake.plants.ports import declare_state_ports
 from cvdrake.scalar import is_symbolic, value_of
 
 __all__ = ["CarPlant", "CarPlant_", "CAR_STATE_SIZE", "STEERING_COS_LIMIT", "check_steering"]
@@ -63,22 +64,16 @@ def CarPlant_(T):
             if self.linkage_state and self.linkage_error:
                 raise ValueError("CarPlant: a linkage_state replaces the constant linkage_error")
             size = CAR_STATE_SIZE + self.linkage_state
-            self.DeclareContinuousState(BasicVector_[T](np.zeros(size)))
+            self.input_port, self.state_port = declare_state_ports(
+                self, T, np.zeros(size), "speed_steering_rate", 2)
             self._numbers = declare_numbers(self, T, params)
             self._linkage = self.DeclareNumericParameter(
                 BasicVector_[T](np.array([self.linkage_error])))
-            self.input_port = self.DeclareVectorInputPort("speed_steering_rate", 2)
-            self.state_port = self.DeclareVectorOutputPort(
-                "state", size, self._copy_state,
-                prerequisites_of_calc={self.all_state_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, linkage_error=other.linkage_error,
                             limit_steering=other.limit_steering,
                             linkage_state=other.linkage_state, converter=converter)
-
-        def _copy_state(self, context, output):
-            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()

@@ -21,6 +21,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.params import RigidBodyParams
+from cvdrake.plants.ports import declare_state_ports
 from cvdrake.plants.rigid_body import (inverse3, rigid_body_parameters,
                                        split_rigid_body_state)
 from cvdrake.scalar import as_vector, cross, is_symbolic, value_of
@@ -74,18 +75,12 @@ def EulerRigidBodyPlant_(T):
             self._default_body = rigid_body_parameters(params)
             self._body_index = self.DeclareNumericParameter(
                 BasicVector_[T](self._default_body))
-            self.DeclareContinuousState(BasicVector_[T](np.zeros(EULER_STATE_SIZE)))
-            self.input_port = self.DeclareVectorInputPort("thrust_torque", 4)
-            self.state_port = self.DeclareVectorOutputPort(
-                "state", EULER_STATE_SIZE, self._copy_state,
-                prerequisites_of_calc={self.all_state_ticket()})
+            self.input_port, self.state_port = declare_state_ports(
+                self, T, np.zeros(EULER_STATE_SIZE), "thrust_torque", 4)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, singularity_cos=other.singularity_cos,
                             converter=converter)
-
-        def _copy_state(self, context, output):
-            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()

@@ -25,6 +25,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.params import RigidBodyParams
+from cvdrake.plants.ports import declare_state_ports
 from cvdrake.scalar import as_matrix3, as_vector, cross
 from cvdrake.so3 import check_rotation, hat
 
@@ -138,18 +139,12 @@ def RigidBodyPlant_(T):
             self._default_body = rigid_body_parameters(params)
             self._body_index = self.DeclareNumericParameter(
                 BasicVector_[T](self._default_body))
-            self.DeclareContinuousState(BasicVector_[T](rigid_body_state()))
-            self.input_port = self.DeclareVectorInputPort("thrust_torque", 4)
-            self.state_port = self.DeclareVectorOutputPort(
-                "state", RIGID_BODY_STATE_SIZE, self._copy_state,
-                prerequisites_of_calc={self.all_state_ticket()})
+            self.input_port, self.state_port = declare_state_ports(
+                self, T, rigid_body_state(), "thrust_torque", 4)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, orthogonality_gain=other.orthogonality_gain,
                             converter=converter)
-
-        def _copy_state(self, context, output):
-            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
         def set_body(self, context, params: RigidBodyParams):
             """Write the body `params` into this plant's `context` (its own or, through

@@ -69,7 +69,9 @@ class VehicleModel:
       saturation holds the limits, so the allocation is not clipped),
       `allocation_outside_core` (the allocation runs once per command sample, outside the
       continuous core), `priority_mixer` (the model has an attitude-priority `mix`),
-      `failed_rotor` (a rotor missing from the start, 1..4, or None).
+      `failed_rotor` (a rotor missing from the start, 1..4, or None);
+    * how a replay draws it: `drawing` (a shape of `cvdrake.diagrams.scene.VEHICLE_KINDS`,
+      "rigid-body" by default: a box of its inertia).
     """
 
     name: str = ""
@@ -83,6 +85,7 @@ class VehicleModel:
     has_rotor_motors: bool = False
     allocation_outside_core: bool = False
     failed_rotor = None
+    drawing: str = "rigid-body"
     body: RigidBodyParams
     params: object
     options: dict = {}  # the constructor's keywords after `params`
@@ -160,6 +163,7 @@ class Satellite(VehicleModel):
     """Satellite (§2.3.1): U_S = (u_th, tau_x, tau_y, tau_z) = U_RB, N_S = I."""
 
     name = "satellite"
+    drawing = "satellite"
     params_class = RigidBodyParams
     actuator_chain = ("thruster and reaction torques: U_RB applied directly",)
     reachable = "all of U_RB = R^4 inside the thrust and torque limits"
@@ -202,6 +206,7 @@ class Quadrotor(VehicleModel):
     actuator chain enforces them through the pwm saturation)."""
 
     name = "quadrotor"
+    drawing = "quadrotor"
     params_class = QuadrotorParams
     actuator_chain = ("allocation with attitude-priority mixer (U_RB -> rotor forces)",
                       "pwm map, inverse of (2.9), saturated to [pwm_floor, pwm_cap]",
@@ -270,6 +275,7 @@ class FailedRotorQuadrotor(VehicleModel):
     """
 
     name = "quadrotor-3rotor"
+    drawing = "quadrotor"
     params_class = QuadrotorParams
     actuator_chain = ("allocation on the three working rotors (u_t and two torques exact)",
                       "pwm map, inverse of (2.9), saturated to [pwm_floor, pwm_cap]",
@@ -351,6 +357,7 @@ class Underwater(VehicleModel):
     propeller slipstream (see UnderwaterParams), so the map depends on the state."""
 
     name = "underwater"
+    drawing = "underwater"
     params_class = UnderwaterParams
     actuator_chain = ("allocation (U_RB -> thrust, rudder, stern), clipped to the limits",
                       "propeller thrust along b3",
@@ -418,6 +425,7 @@ class Tailsitter(VehicleModel):
     """
 
     name = "tailsitter"
+    drawing = "tailsitter"
     params_class = TailsitterParams
     actuator_chain = ("allocation in closed form (U_RB -> rotor forces, flap angles), clipped",
                       "two rotors along b3", "two flaps in the rotors' slipstream (2.11)-(2.14)")

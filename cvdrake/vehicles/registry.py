@@ -21,7 +21,10 @@ from types import MappingProxyType
 from cvdrake.registry import Registry
 
 __all__ = ["VehicleSpec", "register_vehicle", "unregister_vehicle", "vehicle_names",
-           "vehicle_spec", "vehicle_model"]
+           "vehicle_spec", "vehicle_model", "DESCRIBED"]
+
+DESCRIBED = ("name", "params_class", "actuator_chain", "reachable", "hover_notes")
+"""What a vehicle model describes of itself and its spec reads through (`VehicleSpec`)."""
 
 
 @dataclass(frozen=True)
@@ -38,30 +41,17 @@ class VehicleSpec:
         if not (isinstance(self.model, type) and issubclass(self.model, VehicleModel)):
             raise ValueError(f"VehicleSpec: model must be a VehicleModel subclass, got "
                              f"{self.model!r}")
-        for attr in ("name", "params_class", "actuator_chain", "reachable", "hover_notes"):
+        for attr in DESCRIBED:
             if not getattr(self.model, attr, None):
                 raise ValueError(f"VehicleSpec: {self.model.__name__} lacks '{attr}'")
         object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
 
-    @property
-    def name(self) -> str:
-        return self.model.name
-
-    @property
-    def params_class(self) -> type:
-        return self.model.params_class
-
-    @property
-    def actuator_chain(self) -> tuple:
-        return tuple(self.model.actuator_chain)
-
-    @property
-    def reachable(self) -> str:
-        return self.model.reachable
-
-    @property
-    def hover_notes(self) -> str:
-        return self.model.hover_notes
+    def __getattr__(self, attr):
+        """The model's description (`DESCRIBED`: name, parameter class, actuator chain,
+        what it reaches, its hover notes) read through the spec."""
+        if attr in DESCRIBED:
+            return getattr(self.model, attr)
+        raise AttributeError(f"VehicleSpec has no attribute {attr!r}")
 
     def build(self, params=None, **options):
         """The model with `params` (default: the parameter class's defaults) and `options`
@@ -80,26 +70,11 @@ class VehicleSpec:
 
 
 _VEHICLES = Registry("vehicle", VehicleSpec, "cvdrake.vehicles")
-
-
-def register_vehicle(spec: VehicleSpec) -> VehicleSpec:
-    """Add `spec` under its name; ValueError if the name is taken."""
-    return _VEHICLES.register(spec)
-
-
-def unregister_vehicle(name: str) -> None:
-    """Remove the vehicle `name`; ValueError if it is not registered."""
-    _VEHICLES.unregister(name)
-
-
-def vehicle_names() -> tuple:
-    """Names of the registered vehicles, in registration order."""
-    return _VEHICLES.names()
-
-
-def vehicle_spec(name: str) -> VehicleSpec:
-    """The VehicleSpec called `name`; ValueError listing the known ones otherwise."""
-    return _VEHICLES.get(name)
+register_vehicle, unregister_vehicle = _VEHICLES.register, _VEHICLES.unregister
+vehicle_names, vehicle_spec = _VEHICLES.names, _VEHICLES.get
+"""`register_vehicle(VehicleSpec)`, `unregister_vehicle(name)`, `vehicle_names()`
+(registration order), `vehicle_spec(name)` (ValueError listing the known ones):
+`cvdrake.registry.Registry`'s methods for the vehicles."""
 
 
 def vehicle_model(name: str, params=None, **options):
