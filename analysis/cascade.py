@@ -28,6 +28,7 @@ import numpy as np
 
 from cvdrake.analysis.linearize import period_map
 from cvdrake.controllers.position import OUTER_PERIOD
+from cvdrake.plants import RIGID_BODY_STATE
 from cvdrake.scalar import checked_number
 
 __all__ = ["hover_cascade", "cascade_spectrum", "hover_mass_sensitivity", "simulate_offset",
@@ -376,7 +377,8 @@ def simulate_offset(w_o, w_i=10.0, offset=(0.2, 0.0, 0.0), duration=12.0, omega_
     except (RuntimeError, ValueError):
         return float("inf")
     port = cascade.state_port
-    chi = np.asarray(port.Eval(port.get_system().GetMyContextFromRoot(ctx)))[12:15]
+    state = np.asarray(port.Eval(port.get_system().GetMyContextFromRoot(ctx)))
+    chi = state[RIGID_BODY_STATE["chi"]]
     err = float(np.linalg.norm(chi - np.array([0.0, 0.0, -1.0])))
     return err if np.isfinite(err) and err < 1e3 else float("inf")
 

@@ -40,6 +40,7 @@ import numpy as np
 from cvdrake.controllers import attitude_law, closed_loop_jets, law_names
 from cvdrake.controllers.attitude import LocalController
 from cvdrake.params import RigidBodyParams
+from cvdrake.plants import RIGID_BODY_STATE
 from cvdrake.scalar import checked_number
 from cvdrake.so3 import distance, exp, log
 
@@ -224,8 +225,8 @@ def _roa_batch(task):
         def monitor(_root, plant=plant, plant_ctx=plant_ctx, steps=steps):
             steps[0] += 1
             x = plant_ctx.get_continuous_state_vector().CopyToVector()
-            lam_now = distance(np.eye(3), x[:9].reshape(3, 3))
-            if (not np.all(np.isfinite(x)) or np.linalg.norm(x[9:12]) > 100.0
+            lam_now = distance(np.eye(3), x[RIGID_BODY_STATE["R"]].reshape(3, 3))
+            if (not np.all(np.isfinite(x)) or np.linalg.norm(x[RIGID_BODY_STATE["Omega"]]) > 100.0
                     or abs(lam_now - 2.0) < 1e-3 or steps[0] > 50000):
                 return EventStatus.ReachedTermination(plant, "left the region")
             return EventStatus.Succeeded()
@@ -239,7 +240,7 @@ def _roa_batch(task):
                     if status.reason() == status.ReturnReason.kReachedTerminationCondition:
                         break
                     x = np.asarray(plant.get_output_port().Eval(plant_ctx))
-                    if distance(np.eye(3), x[:9].reshape(3, 3)) < 1e-4:
+                    if distance(np.eye(3), x[RIGID_BODY_STATE["R"]].reshape(3, 3)) < 1e-4:
                         converged = True
                         break
             except (RuntimeError, ValueError):

@@ -41,18 +41,20 @@ from pydrake.symbolic import if_then_else
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cvdrake.layouts import Layout
 from cvdrake.scalar import Jet, as_vector, cos, is_symbolic, sin, value_of
 from cvdrake.so3 import check_rotation, exp, vee
 
-__all__ = ["ReferenceSpec", "constant", "sinusoid", "flips", "from_function",
-           "reference_at", "AttitudeReference", "AttitudeReference_", "REFERENCE_SIZE",
-           "REFERENCE_KINDS", "TrajectorySpec", "TRAJECTORY_KINDS", "hover_at", "circle",
-           "line", "figure_eight", "trajectory_function", "trajectory_at", "initial_heading",
+__all__ = ["ReferenceSpec", "constant", "sinusoid", "flips", "from_function", "reference_at",
+           "AttitudeReference", "AttitudeReference_", "REFERENCE", "REFERENCE_SIZE",
+           "REFERENCE_KINDS", "TrajectorySpec", "TRAJECTORY_KINDS", "hover_at", "circle", "line",
+           "figure_eight", "trajectory_function", "trajectory_at", "initial_heading",
            "trajectory_size", "PositionTrajectory", "PositionTrajectory_", "TRAJECTORY_SIZE",
-           "trajectory_numbers", "with_numbers", "reference_numbers",
-           "with_reference_numbers"]
+           "trajectory_numbers", "with_numbers", "reference_numbers", "with_reference_numbers"]
 
-REFERENCE_SIZE = 15
+REFERENCE = Layout([("R_d", 9), ("Omega_d", 3), ("u_d", 3)])
+"""The attitude reference (15): R_d row-major, Omega_d [rad/s], u_d [rad/s^2] (6.4)."""
+REFERENCE_SIZE = REFERENCE.size()
 REFERENCE_KINDS = ("constant", "sinusoid", "flips", "function")
 
 

@@ -48,7 +48,8 @@ Algorithms and the slots each reads:
   `cvdrake.controllers.fault_tolerant.FaultTolerantSwitch` (the chapter-5 law's thrust
   integrators carried exactly over a sample, the mode, the command it sends).
 
-`Layout` is the one record layout type (field -> slice) of the kernels' states.
+`Layout` (`cvdrake.layouts`) is the one record layout type (field -> slice) of the kernels'
+states.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ import types
 import numpy as np
 
 from cvdrake.kernels import glue_sources
+from cvdrake.layouts import Layout
 
 __all__ = ["matmul", "lu_solve", "wrap", "rk4", "rk4_lagged", "advance", "next_stop",
            "stopped_step",
@@ -554,45 +556,3 @@ def bind(names, **slots) -> types.SimpleNamespace:
     if unknown:
         raise ValueError(f"bind: no algorithm {sorted(unknown)}")
     return types.SimpleNamespace(**{name: namespace[name] for name in names})
-
-
-class Layout:
-    """A record layout: named fields, each a slice of one flat float vector, in order.
-
-    `Layout([(name, size), ...], start=0)`; `layout[name]` the field's slice, `offset(name)`
-    its first index, `size(name)` its length, `size()` the whole record's, `fields` the
-    (name, size) pairs, `offsets()` {field: offset}, `constants(names)` {NAME: offset} for
-    a kernel's globals."""
-
-    def __init__(self, fields, start: int = 0):
-        self.fields = [(str(name), int(size)) for name, size in fields]
-        self._slices, at = {}, int(start)
-        for name, size in self.fields:
-            if size < 0 or name in self._slices:
-                raise ValueError(f"Layout: field {name!r} repeated or of negative size")
-            self._slices[name] = slice(at, at + size)
-            at += size
-        self.start, self.end = int(start), at
-
-    def __getitem__(self, name) -> slice:
-        return self._slices[name]
-
-    def __contains__(self, name) -> bool:
-        return name in self._slices
-
-    def offset(self, name) -> int:
-        return self._slices[name].start
-
-    def size(self, name=None) -> int:
-        if name is None:
-            return self.end - self.start
-        s = self._slices[name]
-        return s.stop - s.start
-
-    def offsets(self) -> dict:
-        """{field: offset} for every field, in order."""
-        return {name: s.start for name, s in self._slices.items()}
-
-    def constants(self, names: dict) -> dict:
-        """{constant name: offset} for the fields `names` ({field: constant name})."""
-        return {constant: self.offset(field) for field, constant in names.items()}

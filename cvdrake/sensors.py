@@ -30,6 +30,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.math import cos, sin
 
 from cvdrake.params import QuadrotorParams, declare_numbers, numbers_in
+from cvdrake.plants.rigid_body import RIGID_BODY_STATE
 from cvdrake.so3 import exp, rotation_to_euler
 
 __all__ = [
@@ -147,7 +148,8 @@ def EulerFromState_(T):
 
         def _calc(self, context, output):
             x = self.get_input_port(0).Eval(context)
-            output.SetFromVector(rotation_to_euler(np.asarray(x[0:9]).reshape(3, 3)))
+            R = np.asarray(x[RIGID_BODY_STATE["R"]]).reshape(3, 3)
+            output.SetFromVector(rotation_to_euler(R))
 
     return Impl
 

@@ -22,7 +22,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
+from cvdrake.plants import RIGID_BODY_STATE, RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.references import constant, flips, reference_at, sinusoid
 from cvdrake.sensors import NoiseProfile
 from cvdrake.so3 import exp
@@ -212,7 +212,8 @@ def build_attitude_run(config, make_law, label="", extra_logs=None):
     def start(config):
         x0 = rigid_body_state(R=exp(config["initial"]["rotvec"]),
                               Omega=config["initial"]["omega"])
-        controller.check_start(x0[0:9].reshape(3, 3), R_d0, x0[9:12], Omega_d0)
+        controller.check_start(x0[RIGID_BODY_STATE["R"]].reshape(3, 3), R_d0,
+                               x0[RIGID_BODY_STATE["Omega"]], Omega_d0)
         return x0
 
     return AttitudeRun(diagram, loop.plant_or_vehicle, logs, loop, start, engine, note)

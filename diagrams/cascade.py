@@ -45,7 +45,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from cvdrake.controllers.position import PathFollowingController, PositionTrackingController
 from cvdrake.paths import Path
-from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
+from cvdrake.plants import RIGID_BODY_STATE, RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.references import (
     PositionTrajectory,
     TrajectorySpec,
@@ -128,7 +128,7 @@ class Cascade:
             return
         x0 = np.asarray(x0, float)
         self.outer.set_initial_command(self.outer.GetMyMutableContextFromRoot(root_context),
-                                       x0[12:15], x0[15:18])
+                                       x0[RIGID_BODY_STATE["chi"]], x0[RIGID_BODY_STATE["v"]])
 
 
 INNER_LAW = {"law": "6.19", "K1": 100.0, "K2": 20.0}

@@ -5,8 +5,8 @@ A scenario declares its defaults; a user overrides any value by a dotted key
 checked against the default it replaces, and `ConfigError` (one line naming the key, the
 value shortened and escaped, and what was expected) refuses:
 
-- an unknown key (a key of the previous release with its new name), a value given for a table (`body = 1`) or a table for a value
-  (`duration.x = 1`);
+- an unknown key (a key of the previous release with its new name), a value given
+  for a table (`body = 1`) or a table for a value (`duration.x = 1`);
 - a value of another type or shape than the default (a number for a list of 3, ...);
 - a non-integer for an integer default (a Python `int`), a non-finite number, and any
   number beyond +-`MAX_NUMBER`;

@@ -35,7 +35,12 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer
 from cvdrake.compiled import compile_system
 from cvdrake.params import RigidBodyParams
 from cvdrake.paths import Path
-from cvdrake.plants import EulerStateFromRigidBody, RigidBodyPlant, RIGID_BODY_STATE_NAMES
+from cvdrake.plants import (
+    RIGID_BODY_STATE,
+    RIGID_BODY_STATE_NAMES,
+    EulerStateFromRigidBody,
+    RigidBodyPlant,
+)
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.signals import Concatenate
 from cvdrake.tfl import DynamicExtension
@@ -252,8 +257,9 @@ def cv_bounds(path: Path) -> tuple:
     `path` beyond 10 m, the speed beyond 20 m/s, the body rate."""
     within = path.distance_check(10.0)
     return (Bound("distance to the path", "m", 10.0,
-                  lambda x: np.array([within(point) for point in x[:, 12:15]])),
-            Bound("speed", "m/s", 20.0, lambda x: np.linalg.norm(x[:, 15:18], axis=1)),
+                  lambda x: np.array([within(point) for point in x[:, RIGID_BODY_STATE["chi"]]])),
+            Bound("speed", "m/s", 20.0,
+                  lambda x: np.linalg.norm(x[:, RIGID_BODY_STATE["v"]], axis=1)),
             body_rate_bound())
 
 

@@ -100,17 +100,18 @@ def build_fault_recovery_loop(path: Path, height: float, speed: float, quad, *,
                               space_path: Path, noise=None, failure_time: float,
                               detector=None, attitude=None, log_period=0.01,
                               engine="reference"):
-    """The loop of the module doc on the planar `path` at the height `height` [m] (z down)
-    and `speed` [m/s], `space_path` the same curve in space (`sinusoid_in_space`), for
-    the quadrotor `quad` (QuadrotorParams; reversible rotors for the chapter-5 law) with
-    sensor `noise` (NoiseProfile), rotor `FAILED_ROTOR` failing at `failure_time` [s].
-    `detector`: keywords of `RotorFailureDetector`; `attitude`: the cascade's inner law as
-    an attitude config table (`cvdrake.diagrams.cascade.INNER_LAW` by default). Returns (FaultRecoveryLoop, Logs). Logs: ``state`` (18), ``rotor_forces``,
-    ``pwm``, ``motor_speeds`` (measured), ``residuals`` (4, the detector's), ``mode`` (1),
+    """The loop of the module doc on the planar `path` at the height `height` [m] (z down) and
+    `speed` [m/s], `space_path` the same curve in space (`sinusoid_in_space`), for the
+    quadrotor `quad` (QuadrotorParams; reversible rotors for the chapter-5 law) with sensor
+    `noise` (NoiseProfile), rotor `FAILED_ROTOR` failing at `failure_time` [s]. `detector`:
+    keywords of `RotorFailureDetector`; `attitude`: the cascade's inner law as an attitude
+    config table (`cvdrake.diagrams.cascade.INNER_LAW` by default). Returns
+    (FaultRecoveryLoop, Logs). Logs: ``state`` (18), ``rotor_forces``, ``pwm``,
+    ``motor_speeds`` (measured), ``residuals`` (4, the detector's), ``mode`` (1),
     ``declared_at`` (1, the detector's), ``residual_peak`` (1, the detector's),
-    ``switched_at`` (1, the switch's; -1 before),
-    ``thrust_torque`` (4, the vehicle's command), ``extended`` (14, the chapter-5 law's
-    input), ``transformed`` (12, its chain coordinates). `engine`: module doc."""
+    ``switched_at`` (1, the switch's; -1 before), ``thrust_torque`` (4, the vehicle's
+    command), ``extended`` (14, the chapter-5 law's input), ``transformed`` (12, its chain
+    coordinates). `engine`: module doc."""
     (loop, logs), running, note = on_engine(
         engine, lambda: _build_fast(path, height, speed, quad, space_path, noise, failure_time,
                                     detector, attitude, log_period),

@@ -21,8 +21,8 @@ import numpy as np
 
 from cvdrake.declarations import Key
 
-__all__ = ["Key", "CONFIG_KEYS", "RENAMED_KEYS", "LAW_TABLES", "declaration", "laws_taking", "METRICS",
-           "run_prefix", "key_doc", "metric_doc"]
+__all__ = ["Key", "CONFIG_KEYS", "RENAMED_KEYS", "LAW_TABLES", "declaration", "laws_taking",
+           "METRICS", "run_prefix", "key_doc", "metric_doc"]
 
 _LAMBDA = "Lambda = ||I - R_d^T R||_F"
 

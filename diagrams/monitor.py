@@ -48,6 +48,7 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.framework import Diagram, EventStatus
 
+from cvdrake.plants import RIGID_BODY_STATE
 from cvdrake.so3 import DRIFT_TOL
 from cvdrake.diagrams.config import ConfigError, brief
 from cvdrake.diagrams.metrics import orthogonality_errors
@@ -111,7 +112,7 @@ def body_rate_bound() -> Bound:
     """The divergence bound |Omega| <= MAX_BODY_RATE on the logged rigid-body state (the
     channel "state", `RIGID_BODY_STATE_NAMES`)."""
     return Bound("body rate", "rad/s", MAX_BODY_RATE,
-                 lambda x: np.linalg.norm(x[:, 9:12], axis=1))
+                 lambda x: np.linalg.norm(x[:, RIGID_BODY_STATE["Omega"]], axis=1))
 
 
 class BlowUp(ValueError):

@@ -6,6 +6,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from cvdrake.plants import RIGID_BODY_STATE  # noqa: E402
+from cvdrake.references import REFERENCE  # noqa: E402
+
 __all__ = ["stacked_axes", "plot_rate_errors"]
 
 
@@ -25,7 +28,8 @@ def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: flo
 
 def plot_rate_errors(ax, state, reference):
     """Omega - Omega_d per axis on `ax` (columns 9..11 of both series)."""
-    rate_err = state.data[:, 9:12] - reference.data[:, 9:12]
+    rate_err = (state.data[:, RIGID_BODY_STATE["Omega"]]
+                - reference.data[:, REFERENCE["Omega_d"]])
     for k in range(3):
         ax.plot(state.t, rate_err[:, k], label=f"Omega{k + 1} - Omega_d{k + 1}")
     ax.set_ylabel("body-rate error [rad/s]")

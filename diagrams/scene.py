@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cvdrake.plants import RIGID_BODY_STATE
+from cvdrake.references import REFERENCE
+
 __all__ = ["Body", "Curve", "Scene", "rigid_body_body", "car_body", "curve_of_path",
            "trajectory_curve", "vehicle_kind", "inertia_box", "path3d_figure", "VEHICLE_KINDS"]
 
@@ -127,9 +130,10 @@ def rigid_body_body(series: dict, channel: str, kind: str, label: str, *,
     if reference is not None and reference in series:
         ref = series[reference]
         if len(ref.t) == len(state.t):
-            desired = np.asarray(ref.data[:, :9], float).reshape(-1, 3, 3)
+            desired = np.asarray(ref.data[:, REFERENCE["R_d"]], float).reshape(-1, 3, 3)
     return Body(kind=kind, label=label, t=np.asarray(state.t, float),
-                position=data[:, 12:15].copy(), rotation=data[:, :9].reshape(-1, 3, 3).copy(),
+                position=data[:, RIGID_BODY_STATE["chi"]].copy(),
+                rotation=data[:, RIGID_BODY_STATE["R"]].reshape(-1, 3, 3).copy(),
                 desired_rotation=desired, **options)
 
 

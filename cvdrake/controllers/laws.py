@@ -39,7 +39,7 @@ from typing import Callable
 import numpy as np
 
 from cvdrake.declarations import Key
-from cvdrake.references import REFERENCE_SIZE
+from cvdrake.references import REFERENCE, REFERENCE_SIZE
 from cvdrake.registry import Registry
 from cvdrake.scalar import cross
 from cvdrake.so3 import distance
@@ -68,7 +68,8 @@ def evaluate_once(system, context, compute):
         key = (R.tobytes(), Omega.tobytes(), ref.tobytes())
         if system._memo[0] == key:
             return system._memo[1]
-    result = compute(R, Omega, ref[0:9].reshape(3, 3), ref[9:12], ref[12:15])
+    result = compute(R, Omega, ref[REFERENCE["R_d"]].reshape(3, 3), ref[REFERENCE["Omega_d"]],
+                     ref[REFERENCE["u_d"]])
     if key is not None:
         system._memo = (key, result)
     return result

@@ -11,6 +11,7 @@ from cvdrake.plants.euler_rigid_body import (
 )
 from cvdrake.plants.rigid_body import (
     RIGID_BODY_PARAMETER_NAMES,
+    RIGID_BODY_STATE,
     RIGID_BODY_STATE_NAMES,
     RIGID_BODY_STATE_SIZE,
     RigidBodyPlant,
@@ -21,6 +22,7 @@ from cvdrake.plants.rigid_body import (
 )
 
 __all__ = [
+    "RIGID_BODY_STATE",
     "RigidBodyPlant",
     "RigidBodyPlant_",
     "EulerRigidBodyPlant",

@@ -24,6 +24,7 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from cvdrake.layouts import Layout
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants.ports import declare_state_ports
 from cvdrake.scalar import as_matrix3, as_vector, cross
@@ -32,6 +33,7 @@ from cvdrake.so3 import check_rotation, hat
 __all__ = [
     "RigidBodyPlant",
     "RigidBodyPlant_",
+    "RIGID_BODY_STATE",
     "RIGID_BODY_STATE_SIZE",
     "RIGID_BODY_STATE_NAMES",
     "RIGID_BODY_PARAMETER_NAMES",
@@ -41,7 +43,10 @@ __all__ = [
     "split_rigid_body_state",
 ]
 
-RIGID_BODY_STATE_SIZE = 18
+RIGID_BODY_STATE = Layout([("R", 9), ("Omega", 3), ("chi", 3), ("v", 3)])
+"""The rigid body's state (18): R row-major (body to inertial), Omega [rad/s] (body),
+chi [m] and v [m/s] (inertial, z down); the columns of every logged ``state`` channel."""
+RIGID_BODY_STATE_SIZE = RIGID_BODY_STATE.size()
 RIGID_BODY_STATE_NAMES = (
     [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]
     + ["Omega1", "Omega2", "Omega3", "x", "y", "z", "vx", "vy", "vz"]
@@ -105,7 +110,8 @@ def rigid_body_state(R=np.eye(3), Omega=np.zeros(3), chi=np.zeros(3), v=np.zeros
 def split_rigid_body_state(x):
     """Unpack an 18-vector into `(R (3x3), Omega, chi, v)`."""
     x = as_vector(x, RIGID_BODY_STATE_SIZE, "rigid body state")
-    return x[0:9].reshape(3, 3), x[9:12], x[12:15], x[15:18]
+    L = RIGID_BODY_STATE
+    return x[L["R"]].reshape(3, 3), x[L["Omega"]], x[L["chi"]], x[L["v"]]
 
 
 # implements: (2.3) (2.6) (2.7) (5.2) -- z down, ERRATA 1; of 5.2 only the drag terms
@@ -166,8 +172,8 @@ def RigidBodyPlant_(T):
             body = self._default_body if body is None else body
             m, J, g, k_t, k_r = body[0], np.reshape(body[1:10], (3, 3)), body[10], \
                 body[11], body[12]
-            R = x[0:9].reshape(3, 3)
-            Omega, v = x[9:12], x[15:18]
+            R = x[RIGID_BODY_STATE["R"]].reshape(3, 3)
+            Omega, v = x[RIGID_BODY_STATE["Omega"]], x[RIGID_BODY_STATE["v"]]
             u_t, tau = u[0], u[1:4]
             E = R.T @ R - np.eye(3)
             R_dot = R @ hat(Omega) - (0.5 * self.orthogonality_gain) * (R @ E)

@@ -29,6 +29,7 @@ from pydrake.math import max as smax
 from pydrake.math import min as smin
 
 from cvdrake.params import QuadrotorParams, RigidBodyParams, TailsitterParams, UnderwaterParams
+from cvdrake.plants.rigid_body import RIGID_BODY_STATE
 from cvdrake.scalar import as_vector, value_of
 from cvdrake.vehicles.registry import VehicleSpec, register_vehicle
 
@@ -346,8 +347,8 @@ class FailedRotorQuadrotor(VehicleModel):
 
 def _body_velocity(x):
     """Body-frame velocity R^T v of an 18-state."""
-    R = np.array(x[0:9]).reshape(3, 3)
-    return R.T @ np.array(x[15:18])
+    R = np.array(x[RIGID_BODY_STATE["R"]]).reshape(3, 3)
+    return R.T @ np.array(x[RIGID_BODY_STATE["v"]])
 
 
 class Underwater(VehicleModel):

@@ -38,6 +38,7 @@ import copy
 
 import numpy as np
 
+from cvdrake.plants import RIGID_BODY_STATE
 from cvdrake.diagrams.cascade import (
     TRAJECTORY_KEYS,
     TRAJECTORY_TABLE_KINDS,
@@ -108,7 +109,8 @@ def cascade_bounds(build):
     limit = POSITION_BOUND_FACTOR * build.size
     if build.path is None:
         position = Bound("position error", "m", limit,
-                         lambda x, p: np.linalg.norm(x[:, 12:15] - p[:, 0:3], axis=1),
+                         lambda x, p: np.linalg.norm(x[:, RIGID_BODY_STATE["chi"]] - p[:, 0:3],
+                                                     axis=1),
                          channels=("state", "trajectory"))
     else:
         position = Bound("position error", "m", limit, lambda e: np.hypot(e[:, 0], e[:, 2]),
@@ -119,7 +121,7 @@ def cascade_bounds(build):
 def cascade_position_errors(series, path=None):
     """Per sample (N, 3): chi - chi_d when tracking; when following `path`, the signed
     distance to the path in the plane, 0 and the height error f_z."""
-    chi = series["state"].data[:, 12:15]
+    chi = series["state"].data[:, RIGID_BODY_STATE["chi"]]
     if path is not None:
         d = path.distances(chi[:, :2])
         return np.column_stack([d, np.zeros(len(d)), series["path_errors"]["f_z"]])

@@ -71,7 +71,7 @@ from cvdrake.controllers.fault_tolerant import (
     steady_yaw_rate,
 )
 from cvdrake.paths import Path
-from cvdrake.plants import rigid_body_state
+from cvdrake.plants import RIGID_BODY_STATE, rigid_body_state
 from cvdrake.scalar import cos, sin
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import fly_cv_loop, hover_thrust
@@ -132,7 +132,7 @@ def internal_series(series, quad, body):
     from cvdrake.diagrams.timeseries import Series
 
     state = series["state"]
-    R, Omega = rotations(state), state.data[:, 9:12]
+    R, Omega = rotations(state), state.data[:, RIGID_BODY_STATE["Omega"]]
     angles_rates = np.column_stack([np.radians(euler_degrees(R)), Omega])
     mu = internal_states(angles_rates, quad, body)
     return Series(state.t, np.column_stack([mu, yaw_rates(R, Omega)]),

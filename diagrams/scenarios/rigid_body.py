@@ -25,7 +25,12 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from cvdrake.compiled import compile_system
 from cvdrake.params import RigidBodyParams
-from cvdrake.plants import RIGID_BODY_STATE_NAMES, RigidBodyPlant, rigid_body_state
+from cvdrake.plants import (
+    RIGID_BODY_STATE,
+    RIGID_BODY_STATE_NAMES,
+    RigidBodyPlant,
+    rigid_body_state,
+)
 from cvdrake.so3 import exp
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.vehicles import body_from_table, body_table
@@ -55,8 +60,8 @@ def _defaults(body: RigidBodyParams, omega, duration: float) -> dict:
 
 def _unpack(series, J):
     s = series["state"]
-    R = s.data[:, 0:9].reshape(-1, 3, 3)
-    Omega = s.data[:, 9:12]
+    R = s.data[:, RIGID_BODY_STATE["R"]].reshape(-1, 3, 3)
+    Omega = s.data[:, RIGID_BODY_STATE["Omega"]]
     energy = 0.5 * np.einsum("ni,ij,nj->n", Omega, J, Omega)
     momentum = np.einsum("nij,jk,nk->ni", R, J, Omega)  # spatial: R J Omega
     ortho = orthogonality_errors(R)

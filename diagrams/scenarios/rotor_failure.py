@@ -58,7 +58,7 @@ from cvdrake.controllers.fault_tolerant import (
     steady_yaw_rate,
 )
 from cvdrake.paths import Path
-from cvdrake.plants import rigid_body_state
+from cvdrake.plants import RIGID_BODY_STATE, rigid_body_state
 from cvdrake.sensors import NoiseProfile
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.fault_recovery import build_fault_recovery_loop, sinusoid_in_space
@@ -161,7 +161,8 @@ def _built(config):
         engine=config["engine"])
     within = space.distance_check(ABORT_DISTANCE)
     bounds = (Bound("distance to the path", "m", ABORT_DISTANCE,
-                    lambda x: np.array([within(point) for point in x[:, 12:15]])),)
+                    lambda x: np.array([within(point)
+                                        for point in x[:, RIGID_BODY_STATE["chi"]]])),)
     return quad, space, loop, logs, bounds
 
 
@@ -225,7 +226,8 @@ def _score(config, name, quad, space, loop, series) -> ScenarioOutput:
     distances = path_distances(state.block("x", "y", "z"), space)
     series["path_distance"] = Series(state.t, distances[:, None],
                                      ["distance"])
-    series["yaw_rate"] = Series(state.t, yaw_rates(rotations(state), state.data[:, 9:12])
+    series["yaw_rate"] = Series(state.t, yaw_rates(rotations(state),
+                                                state.data[:, RIGID_BODY_STATE["Omega"]])
                                 [:, None], ["psi_dot"])
     after = state.t >= switched
     distance = series["path_distance"]["distance"][after]
@@ -308,7 +310,7 @@ def _mark(ax, marks):
 def _path_figure(title, space, marks):
     def make(series):
         state = series["state"]
-        pos = state.data[:, 12:15]
+        pos = state.data[:, RIGID_BODY_STATE["chi"]]
         pts = space.points(800)
         keep = (pts[:, 0] >= pos[:, 0].min() - 0.5) & (pts[:, 0] <= pos[:, 0].max() + 0.5)
         fig, ax = stacked_axes(2, title, height_per_axis=2.8)

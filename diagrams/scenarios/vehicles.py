@@ -26,7 +26,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from cvdrake.params import RigidBodyParams
-from cvdrake.plants import RIGID_BODY_STATE_NAMES, rigid_body_state
+from cvdrake.plants import RIGID_BODY_STATE, RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.sensors import TABLE_4_1, NoiseProfile
 from cvdrake.so3 import rotation_to_euler
 from cvdrake.vehicles import vehicle_names, vehicle_spec
@@ -215,13 +215,13 @@ _TABLE_CHANNELS = ("ips_position", "ips_velocity", "ips_euler", "imu_euler", "im
 
 def _truth(channel, state):
     if channel == "ips_position":
-        return state[:, 12:15]
+        return state[:, RIGID_BODY_STATE["chi"]]
     if channel == "ips_velocity":
-        return state[:, 15:18]
+        return state[:, RIGID_BODY_STATE["v"]]
     if channel in ("ips_euler", "imu_euler"):
-        return np.array([rotation_to_euler(x[0:9].reshape(3, 3)) for x in state])
+        return np.array([rotation_to_euler(x[RIGID_BODY_STATE["R"]].reshape(3, 3)) for x in state])
     if channel == "imu_rates":
-        return state[:, 9:12]
+        return state[:, RIGID_BODY_STATE["Omega"]]
     raise ValueError(channel)
 
 

@@ -393,3 +393,17 @@ def test_derivatives_with_respect_to_the_body_by_autodiff_match_closed_form_and_
         assert np.allclose(gradient[:, column], difference, rtol=1e-6, atol=1e-8), \
             RIGID_BODY_PARAMETER_NAMES[index]
     assert np.abs(gradient[9:12, 1]).max() > 1e-3  # J11 moves the body rates' derivative
+
+
+def test_the_named_layouts_are_the_state_and_the_reference():
+    from cvdrake.plants import RIGID_BODY_STATE, RIGID_BODY_STATE_NAMES, split_rigid_body_state
+    from cvdrake.references import REFERENCE, REFERENCE_SIZE
+
+    assert [name for name, _ in RIGID_BODY_STATE.fields] == ["R", "Omega", "chi", "v"]
+    assert RIGID_BODY_STATE.size() == len(RIGID_BODY_STATE_NAMES) == 18
+    assert RIGID_BODY_STATE_NAMES[RIGID_BODY_STATE["Omega"]] == ["Omega1", "Omega2", "Omega3"]
+    assert RIGID_BODY_STATE_NAMES[RIGID_BODY_STATE["chi"]] == ["x", "y", "z"]
+    x = np.arange(18.0)
+    R, Omega, chi, v = split_rigid_body_state(x)
+    assert np.array_equal(Omega, x[9:12]) and np.array_equal(v, x[15:18])
+    assert REFERENCE.size() == REFERENCE_SIZE == 15 and REFERENCE["u_d"] == slice(12, 15)
