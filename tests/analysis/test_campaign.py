@@ -94,7 +94,7 @@ def test_a_bad_campaign_is_refused_with_one_line(table, fragment):
 
 
 def test_a_scale_on_a_matrix_scales_its_axes_and_keeps_it_symmetric():
-    from cvdrake.analysis.campaign import _draw
+    from cvdrake.analysis.campaign_spec import _draw
 
     J = np.array([[0.2, 0.05, 0.0], [0.05, 0.2, 0.0], [0.0, 0.0, 0.3]])
     rng = np.random.default_rng(0)
@@ -107,7 +107,7 @@ def test_a_scale_on_a_matrix_scales_its_axes_and_keeps_it_symmetric():
 
 
 def test_every_value_comes_back_from_the_table_as_it_was_written(tmp_path):
-    from cvdrake.analysis.campaign import _csv_text
+    from cvdrake.analysis.campaign_tables import csv_text
 
     rows = [{"index": 0, "seed": 7, "status": "ok", "reason": "", "flag": True,
              "law": "6.19", "code": "007", "x": 0.1, "n": 3, "v": [1.0, 2.5]},
@@ -115,9 +115,9 @@ def test_every_value_comes_back_from_the_table_as_it_was_written(tmp_path):
              "flag": False, "law": "6.23", "code": "1e3", "x": 1e-300, "n": -1,
              "v": [0.0, -1.0]}]
     path = tmp_path / "runs.csv"
-    path.write_text(_csv_text(rows))
+    path.write_text(csv_text(rows))
     assert read_table(str(path)) == rows
-    assert _csv_text(read_table(str(path))) == path.read_text()
+    assert csv_text(read_table(str(path))) == path.read_text()
     (tmp_path / "foreign.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ConfigError, match="not a campaign table"):
         read_table(str(tmp_path / "foreign.csv"))
