@@ -27,8 +27,9 @@ transverse feedback linearisation (controller (4.23), `cvdrake.controllers.cv`).
   path-following outer loop of §7.2 over (6.19), `cascade-pathfollow-circle`) on the same
   circle at the same speed from the same start, same seed, Table 4.1 noise: the thesis'
   reason for chapters 6-7 (§4.6.3, Remark 4.6.1, §8.1). Chapter 4 flies twice, on its own
-  integrators and on noisy augmented states; the metrics are each run's path error and
-  their ratios to the cascade's, whatever they show.
+  integrators and on noisy augmented states (both fly the `body` table, the quadrotor's by
+  default); the metrics are each run's path error and their ratios to the cascade's,
+  whatever they show.
 
 The truth is the rigid body on SO(3), the controller's model the Euler chart (4.13)
 (`cvdrake.diagrams.cv`); the law samples the true state at `tfl.period` (0:
@@ -679,6 +680,7 @@ def _versus_defaults():
         "log_period": 0.01,
         "engine": "fast",
         "path": {"radius": 1.0, "center": [0.0, 0.0, -10.0], "speed": 1.0},
+        "body": body_table(QuadrotorParams().body),
         "noise": {"profile": "table-4.1", "scale": 1.0},
         "initial": {"position": [1.1, 0.0, -10.0]},
         "settle_time": 10.0,
@@ -687,7 +689,6 @@ def _versus_defaults():
 
 
 def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
-    from cvdrake.diagrams.config import resolve_config
     from cvdrake.diagrams.scenario import registered
 
     p, noise = config["path"], config["noise"]
@@ -697,9 +698,9 @@ def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
                  "noise": dict(noise), "integrator": dict(config["integrator"]),
                  "trajectory": {"kind": "circle", "radius": p["radius"],
                                 "center": list(p["center"]), "speed": config["path"]["speed"]},
-                 "initial": {"position": list(config["initial"]["position"])}}
-    cascade_config = resolve_config(cascade.defaults, overrides, cascade.choices,
-                                    ranges=cascade.ranges, matrix_keys=cascade.matrix_keys)
+                 "initial": {"position": list(config["initial"]["position"])},
+                 "vehicle": "quadrotor", "body": dict(config["body"])}
+    cascade_config = cascade.resolve(overrides)
     outputs = {"cascade": cascade.simulate(cascade_config, seed=seed, progress=progress)}
     for run, augmented in (("cv", False), ("cv_augmented", True)):
         cfg = copy.deepcopy(_quadrotor_defaults())
@@ -709,6 +710,7 @@ def _run_versus(config, *, seed=0, progress=None, name="cv-vs-cascade-noise"):
                     "integrator": dict(config["integrator"]), "engine": config["engine"]})
         cfg["path"] = {"radius": p["radius"], "center": list(p["center"]), "speed": p["speed"]}
         cfg["initial"] = {"position": list(config["initial"]["position"])}
+        cfg["body"] = dict(config["body"])
         outputs[run] = _run_quadrotor(cfg, seed=seed, progress=progress,
                                       name=f"{name} ({run})")
     path = Path.level_circle(p["radius"], p["center"])
