@@ -32,7 +32,7 @@ Algorithms and the slots each reads:
   EKF_STATE_PERIODS (NE: a state's period, 0 for none). `ekf_verdict` (with
   `positive_definite`): its divergence guard, slots EKF_OK ... EKF_NIS (the verdicts).
 * `tfl_command(t, z, numbers)`: the transverse-feedback-linearising law of
-  `cvdrake.tfl.TFLController`: the linear loops on the chains and the solve of
+  `cvdrake.tfl_law.TFLController`: the linear loops on the chains and the solve of
   D w = v - b (`numbers`: the gains, the outputs' periods, the references' numbers).
   Slots `tfl_all(z)` -> [chains (TOTAL), b (M), D (M * M)], `references([t, the
   references' numbers])` -> per output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE.

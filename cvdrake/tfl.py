@@ -13,14 +13,15 @@ The method, once for any control-affine plant `x' = f(x) + G(x) u`:
    decoupling matrix D(x), the map T(x) to the chains (eta, xi) and the feedback
    `w = D^-1 (-L_f^r y + v)`, which turns every output into a chain of integrators
    `y_j^(r_j) = v_j`. The derivation is kept on disk (the relative degree and the
-   generated code of its formulas, by the hash of what it starts from): a rerun starts
-   from it and derives the symbolic formulas only when they are asked for.
+   generated code of its formulas, by the hash of what it starts from:
+   `cvdrake.tfl_cache`): a rerun starts from it and derives the symbolic formulas only
+   when they are asked for.
    Tangential functions without a closed form enter through
    coordinates z(y) (the closest-point parameter, the arc length) whose differentials are
    known: their rates `dz/dy . y'` extend the vector fields, so the derivation stays exact.
-4. `TFLController` closes linear loops on the chains (`v_j = ref_j^(r_j) - sum_i k_ji
-   (y_j^(i-1) - ref_j^(i-1))`, (3.12), (3.13)) as a Drake system, evaluated through code
-   generated from the formulas (`cvdrake.compiled.compile_expressions`).
+4. `cvdrake.tfl_law.TFLController` closes linear loops on the chains (`v_j = ref_j^(r_j) -
+   sum_i k_ji (y_j^(i-1) - ref_j^(i-1))`, (3.12), (3.13)) as a Drake system, evaluated
+   through code generated from the formulas (`cvdrake.compiled.compile_expressions`).
 
 Where D is singular the controller stops the run with a one-line error naming the
 condition (for the car: `v + x5 = 0`, the car stops) instead of dividing by zero.
@@ -30,32 +31,29 @@ from __future__ import annotations
 
 import hashlib
 import json
-import pathlib
 import sys
 from dataclasses import dataclass, field
-from importlib import metadata
 
 import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Jacobian, MakeVectorVariable, Variable
-from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem, LeafSystem_
+from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake import kernels as _kernels
 from cvdrake.compiled import (compile_expressions, function_from_source,
                               lift_numeric_parameters)
-from cvdrake.kernels import (
-    formula_module,
-    function_source,
-    kernel_cache_dir,
-    write_atomically,
-)
+from cvdrake.kernels import formula_module, function_source
 from cvdrake.paths import CoordinateKernel, TangentialOutput
-from cvdrake.sampled import bind
 from cvdrake.signals import Concatenate
+from cvdrake.tfl_cache import (
+    DERIVATION_VERSION,
+    GENERATOR,
+    load_derivation,
+    store_derivation,
+)
 
 __all__ = ["ControlAffineForm", "DynamicExtension", "DynamicExtension_", "extend",
-           "VirtualOutput", "TransverseFeedbackLinearization", "TFLController",
-           "Reference", "constant_speed_reference", "NO_COORDINATES"]
+           "VirtualOutput", "TransverseFeedbackLinearization", "NO_COORDINATES",
+           "SINGULAR_TOLERANCE", "SINGULAR_RATIO"]
 
 
 # the kernel glue of `coordinate_kernel`; NO_COORDINATES: the kernel form of no coordinates
@@ -73,53 +71,6 @@ SINGULAR_RATIO = 1e-4
 
 def _expr(e):
     return e if isinstance(e, Expression) else Expression(e)
-
-
-# Derivations kept on disk (`kernel_cache_dir()/tfl`, one JSON file per derivation, named
-# by the hash of the vector fields, output map, virtual outputs, variables, `at` and the
-# order searched): the relative degree and the generated code of the formulas. A rerun
-# starts from them in milliseconds; the symbolic formulas are derived again only when asked
-# for. Bump the version when the derivation or the generated code changes.
-_DERIVATION_VERSION = 2
-
-
-def _derivation_path(key):
-    path = kernel_cache_dir() / "tfl"
-    path.mkdir(exist_ok=True)
-    return path / f"{key}.json"
-
-
-def _load_derivation(key):
-    """The record kept for `key`, or None (none kept, unreadable, or no usable cache)."""
-    try:
-        record = json.loads(_derivation_path(key).read_text())
-    except (OSError, ValueError):
-        return None
-    if not (isinstance(record, dict) and {"relative_degree", "python", "kernel"} <= set(record)):
-        return None
-    return record
-
-
-def _store_derivation(key, record):
-    """Keep `record` for `key` (atomically; not at all where the cache is unusable)."""
-    try:
-        write_atomically(_derivation_path(key), json.dumps(record))
-    except OSError:
-        pass
-
-
-def _generator_digest() -> str:
-    """A digest of what turns formulas into code (this module, `cvdrake.kernels`, Drake's
-    version): a change to any of them makes every kept derivation stale."""
-    try:
-        drake = metadata.version("drake")
-    except metadata.PackageNotFoundError:
-        drake = "unknown"
-    code = b"".join(pathlib.Path(f).read_bytes() for f in (__file__, _kernels.__file__))
-    return hashlib.sha256(code + drake.encode()).hexdigest()[:16]
-
-
-_GENERATOR = _generator_digest()
 
 
 _CLEARLY_NONZERO = 1e-6  # a value no formula that vanishes takes at a probe point
@@ -411,7 +362,7 @@ class TransverseFeedbackLinearization:
         self._derived = False
         # the derivation's results, kept on disk by the formulas it starts from (module doc)
         key = self._cache_key(h)
-        record = _load_derivation(key)
+        record = load_derivation(key)
         if record is not None:
             try:
                 self._use(record, n, m)
@@ -424,7 +375,7 @@ class TransverseFeedbackLinearization:
                       "python": function_source("tfl", flat, self.variables, library="math"),
                       "kernel": function_source("tfl_all", flat, self.variables)}
             self._use(record, n, m)
-            _store_derivation(key, record)
+            store_derivation(key, record)
         self.internal_dimension = n - sum(self.relative_degree)
         if self.internal_dimension < 0:
             raise ValueError("TransverseFeedbackLinearization: relative degrees sum to more "
@@ -455,7 +406,7 @@ class TransverseFeedbackLinearization:
         reuses it. A relative degree that would differ at the new `at` shows as a singular
         D there, which the constructor refuses."""
         text = json.dumps({
-            "version": _DERIVATION_VERSION, "generator": _GENERATOR,
+            "version": DERIVATION_VERSION, "generator": GENERATOR,
             "F": [str(e) for e in self.F], "G": [[str(e) for e in row] for row in self.GG],
             "h": [str(e) for e in h], "outputs": [str(_expr(o.expr)) for o in self.outputs],
             "variables": [v.get_name() for v in self.variables],
@@ -591,156 +542,3 @@ class TransverseFeedbackLinearization:
                              f"{abs(det) / self.det_scale:.2g} of its value at the design "
                              "point)" + (f": {self.singular_hint}" if self.singular_hint
                                          else ""))
-
-
-@dataclass(eq=False)
-class Reference:
-    """A reference for one output of a `TFLController` whose numbers are data: `of(t,
-    numbers)` -> the reference and its r_j derivatives (r_j + 1 values), written for any
-    scalar type (float t and numbers, or symbolic ones: a kernel takes the numbers as an
-    input, so another speed or profile compiles nothing); `numbers` its float values.
-    Calling it gives `of(t, numbers)`."""
-
-    of: object
-    numbers: np.ndarray
-
-    def __post_init__(self):
-        self.numbers = np.asarray(self.numbers, float).reshape(-1)
-
-    def __call__(self, t):
-        values = self.of(t, self.numbers)
-        return np.array(values, dtype=float if isinstance(t, (int, float)) else object)
-
-
-def _constant_speed(order):
-    def of(t, numbers):
-        start, speed = numbers[0], numbers[1]
-        return [start + speed * t] + [speed] * min(order, 1) + [0.0] * (order - 1)
-    return of
-
-
-def constant_speed_reference(speed, order, start=0.0):
-    """Reference for a tangential chain of length `order`: position `start + speed t`,
-    speed `speed`, higher derivatives 0 (a `Reference`, numbers (start, speed))."""
-    return Reference(_constant_speed(order), [start, speed])
-
-
-class TFLController(LeafSystem):
-    """Linear loops on the chains of a `TransverseFeedbackLinearization` (module doc).
-
-    Input port ``state`` (n): the plant's (extended) state, measured or estimated.
-    Output ports ``input`` (m): w; ``transformed`` (sum r): the chain coordinates;
-    ``auxiliary`` (m): v. With `period` [s] the law is sampled (held between samples, at
-    `offset`); with `period=None` it is evaluated continuously.
-    `gains`: per output the r_j gains (k_1 on y_j, ..., k_r on y_j^(r-1)); `references`:
-    per output None (regulate to 0), a `Reference` (its numbers data of a kernel) or fn(t)
-    -> r_j + 1 values (the reference and its derivatives, the last one the feedforward;
-    a kernel compiles in the numbers of such a function); `periods`: per output None, or the length
-    of a closed path (errors of that output are wrapped into half a period); `guard`:
-    fn(x, t) raising ValueError with one line where the state is outside the law's domain
-    (e.g. a chart's singularity), checked before every evaluation; a guard whose domain is a
-    box may say so in its attribute `bounds` ({state index: (lo, hi)}: it raises exactly
-    where some x[i] is not in [lo, hi], NaN included), so a kernel can check it.
-
-    Float only (a plain LeafSystem, not a TemplateSystem): it evaluates the engine's formulas
-    through generated float code; for symbolic or AutoDiffXd work use the engine's formulas
-    (`tfl.D`, `tfl.b`, `tfl.chains`) directly.
-    """
-
-    def __init__(self, tfl: TransverseFeedbackLinearization, gains, references=None, *,
-                 periods=None, period=None, offset=0.0, guard=None):
-        super().__init__()
-        self.tfl = tfl
-        self.guard = guard
-        m = len(tfl.relative_degree)
-        self.gains = [np.asarray(g, float) for g in gains]
-        for g, r, o in zip(self.gains, tfl.relative_degree, tfl.outputs):
-            if g.shape != (r,):
-                raise ValueError(f"TFLController: output {o.name!r} has relative degree {r}, "
-                                 f"got {g.size} gains")
-        if len(self.gains) != m:
-            raise ValueError(f"TFLController: need gains for {m} outputs, got {len(gains)}")
-        self.references = list(references) if references is not None else [None] * m
-        self.periods = list(periods) if periods is not None else [None] * m
-        n = len(tfl.form.x)
-        self.DeclareVectorInputPort("state", n)
-        total = sum(tfl.relative_degree)
-        self.period = period
-        if period is None:
-            deps = {self.all_input_ports_ticket(), self.time_ticket()}
-            self.DeclareVectorOutputPort("input", m, lambda c, o: o.SetFromVector(
-                self._law(c)[0]), prerequisites_of_calc=deps)
-            self.DeclareVectorOutputPort("transformed", total, lambda c, o: o.SetFromVector(
-                self._law(c)[1]), prerequisites_of_calc=deps)
-            self.DeclareVectorOutputPort("auxiliary", m, lambda c, o: o.SetFromVector(
-                self._law(c)[2]), prerequisites_of_calc=deps)
-        else:
-            if not (period > 0 and 0 <= offset < period):
-                raise ValueError("TFLController: need period > 0 and 0 <= offset < period")
-            self.DeclareDiscreteState(np.zeros(m + total + m))
-            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
-            deps = {self.all_state_ticket()}
-            for name, lo, size in (("input", 0, m), ("transformed", m, total),
-                                   ("auxiliary", m + total, m)):
-                self.DeclareVectorOutputPort(
-                    name, size, self._held(lo, size), prerequisites_of_calc=deps)
-        self._memo = (None, None)
-        # `cvdrake.sampled`'s law on the engine's formulas (read at each call: a compiled
-        # kernel may replace them) and this controller's references
-        self._algorithms = bind(
-            ("tfl_command",), tfl_all=lambda z: tfl._all(z), references=self._targets, M=m,
-            TOTAL=total, RELATIVE_DEGREE=np.array(tfl.relative_degree, float))
-
-    def _held(self, lo, size):
-        def calc(context, output):
-            output.SetFromVector(context.get_discrete_state_vector().CopyToVector()[
-                lo:lo + size])
-        return calc
-
-    def _update(self, context, state):
-        w, eta, v = self._law(context)
-        state.get_mutable_vector().SetFromVector(np.concatenate([w, eta, v]))
-
-    # implements: (3.12) (3.13) (4.25)-(4.27) -- gains positive, signs flipped
-    def control(self, x, t):
-        """(w, transformed coordinates, v) at state x and time t (plain function): the guard,
-        then `cvdrake.sampled.tfl_command` (the fast engine's algorithm too), then the
-        decoupling check."""
-        if self.guard is not None:
-            self.guard(x, t)
-        w, chains, v, det, b_finite = self._algorithms.tfl_command(
-            float(t), self.tfl.point(x), self.command_numbers)
-        self.tfl.check_decoupling(det, b_finite, t=t)
-        return w, chains, v
-
-    @property
-    def command_numbers(self) -> np.ndarray:
-        """What `cvdrake.sampled.tfl_command` takes besides t and z: the gains, output after
-        output, the outputs' periods (0 for none), then the numbers of the references that
-        are `Reference`s, in order."""
-        return np.concatenate([*self.gains, [per or 0.0 for per in self.periods],
-                               *(ref.numbers for ref in self.references
-                                 if isinstance(ref, Reference))])
-
-    def _targets(self, tt):
-        """The references at time tt[0] with their numbers tt[1:] (`command_numbers`' last
-        part), output after output (r_j + 1 values each: zeros for None)."""
-        t, values, k = float(tt[0]), [], 1
-        for ref, r in zip(self.references, self.tfl.relative_degree):
-            if ref is None:
-                values.append(np.zeros(r + 1))
-            elif isinstance(ref, Reference):
-                numbers = tt[k:k + ref.numbers.size]
-                k += ref.numbers.size
-                values.append(np.asarray(ref.of(t, numbers), float))
-            else:
-                values.append(np.asarray(ref(t), float))
-        return np.concatenate(values)
-
-    def _law(self, context):
-        x = self.get_input_port(0).Eval(context)
-        t = context.get_time()
-        key = (t, x.tobytes())
-        if self._memo[0] != key:
-            self._memo = (key, self.control(x, t))
-        return self._memo[1]

@@ -1,4 +1,4 @@
-"""The path-following law (`cvdrake.tfl.TFLController`) inside the fast engine's kernels.
+"""The path-following law (`cvdrake.tfl_law.TFLController`) inside the fast engine's kernels.
 
 `law_kernel(controller)` gives what a kernel module needs to compute the sampled law's
 command without Python: the engine's generated formulas (`tfl_all`: chains, b, D), the
@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.symbolic import Expression, Variable
 
 from cvdrake.sampled import SOURCES
-from cvdrake.tfl import Reference
+from cvdrake.tfl_law import Reference
 from cvdrake.diagrams.fast import FastEngineUnavailable, note_line
 
 __all__ = ["law_kernel", "coordinate_kernel", "guard_constants", "kernel_guard",

@@ -15,14 +15,8 @@ import numpy as np
 from cvdrake.params import CarParams
 from cvdrake.paths import Path
 from cvdrake.plants import CarPlant
-from cvdrake.tfl import (
-    ControlAffineForm,
-    TFLController,
-    TransverseFeedbackLinearization,
-    VirtualOutput,
-    constant_speed_reference,
-    extend,
-)
+from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
+from cvdrake.tfl_law import TFLController, constant_speed_reference
 
 __all__ = ["TABLE_3_1", "car_model", "car_path_following", "on_path_state"]
 

@@ -28,14 +28,8 @@ from cvdrake.params import RigidBodyParams
 from cvdrake.paths import Path
 from cvdrake.plants import EulerRigidBodyPlant
 from cvdrake.scalar import cos, sin
-from cvdrake.tfl import (
-    ControlAffineForm,
-    Reference,
-    TFLController,
-    TransverseFeedbackLinearization,
-    VirtualOutput,
-    extend,
-)
+from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
+from cvdrake.tfl_law import Reference, TFLController
 
 __all__ = ["CV_GAINS", "PITCH_LIMIT_DEG", "cv_model", "cv_path_following", "on_path_state",
            "speed_profile", "path_point", "acceleration_profile", "yaw_reference",

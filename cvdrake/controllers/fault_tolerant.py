@@ -35,13 +35,8 @@ from cvdrake.params import QuadrotorParams, RigidBodyParams
 from cvdrake.paths import Path
 from cvdrake.plants import EulerRigidBodyPlant
 from cvdrake.sampled import switch_command, switch_step, switch_zeta
-from cvdrake.tfl import (
-    ControlAffineForm,
-    TFLController,
-    TransverseFeedbackLinearization,
-    VirtualOutput,
-    extend,
-)
+from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
+from cvdrake.tfl_law import TFLController
 from cvdrake.controllers.cv import check_pitch, on_path_state, speed_profile
 
 __all__ = ["FT_DRAG", "FT_GAINS", "FAILED_ROTOR", "BESIDE_FAILED", "OPPOSITE_FAILED",

@@ -16,11 +16,10 @@ from cvdrake.paths import Path
 from cvdrake.tfl import (
     ControlAffineForm,
     DynamicExtension,
-    TFLController,
     TransverseFeedbackLinearization,
     VirtualOutput,
-    constant_speed_reference,
 )
+from cvdrake.tfl_law import TFLController, constant_speed_reference
 from cvdrake.diagrams.simulation import IntegratorSettings, configure_integrator
 
 P = CarParams()
@@ -221,12 +220,12 @@ def test_a_derivation_is_kept_on_disk_and_a_rerun_starts_from_it(tmp_path, monke
 
 
 def test_without_a_usable_cache_the_derivation_still_runs(monkeypatch):
-    import cvdrake.tfl as tfl
+    import cvdrake.tfl_cache as tfl_cache
 
     def unusable():
         raise OSError("no cache here")
 
-    monkeypatch.setattr(tfl, "kernel_cache_dir", unusable)
+    monkeypatch.setattr(tfl_cache, "kernel_cache_dir", unusable)
     law = car_path_following(Path.circle(1.3), speed=0.3)
     assert law.tfl.relative_degree == [3, 3] and law.tfl._derived
 
