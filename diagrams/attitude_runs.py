@@ -47,12 +47,7 @@ from cvdrake.diagrams.metrics import (
 from cvdrake.diagrams.monitor import MAX_BODY_RATE, body_rate_bound
 from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
-from cvdrake.diagrams.simulation import (
-    SAMPLED_LOOP_INTEGRATOR,
-    IntegratorSettings,
-    SimulationError,
-    simulate,
-)
+from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, simulate_config
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import (
     body_table,
@@ -227,15 +222,11 @@ def fly_attitude_loop(config, *, law=None, label="", seed=0, progress=None, make
     built = build_attitude_run(config, make_law or registered_law(config, law), label,
                                extra_logs)
     x0 = built.start(config)
-    try:
-        series = simulate(built.diagram, built.logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: built.loop.set_state(ctx, x0), label=label,
-                          progress=progress,
-                          bounds=(body_rate_bound(),))
-    except SimulationError as err:
-        err.engine, err.engine_note = built.engine, built.engine_note
-        raise
+    series = simulate_config(built.diagram, built.logs, config,
+                             initialize=lambda ctx: built.loop.set_state(ctx, x0),
+                             bounds=(body_rate_bound(),), seed=seed, label=label,
+                             progress=progress, engine=built.engine,
+                             engine_note=built.engine_note)
     return built, series
 
 

@@ -49,7 +49,7 @@ from cvdrake.diagrams.fast import BLOCK, ENGINES, check_log_period, on_engine
 from cvdrake.diagrams.fast_cv import SampledCVLoop
 from cvdrake.diagrams.monitor import Bound, body_rate_bound
 from cvdrake.diagrams.sensors import add_vehicle_noise_sources
-from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, simulate
+from cvdrake.diagrams.simulation import simulate_config
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import VehicleDiagram
 
@@ -273,12 +273,9 @@ def fly_cv_loop(config, path: Path, controller, x0, thrust, *, seed=0, progress=
     `err.engine_note`)."""
     loop, logs = build_cv_loop(path, controller, engine=config["engine"],
                                log_period=config["log_period"], **options)
-    try:
-        series = simulate(loop.diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: loop.set_state(ctx, x0, thrust), label=label,
-                          progress=progress, bounds=cv_bounds(path))
-    except SimulationError as err:
-        err.engine, err.engine_note = loop.engine, loop.engine_note
-        raise
+    series = simulate_config(loop.diagram, logs, config,
+                             initialize=lambda ctx: loop.set_state(ctx, x0, thrust),
+                             bounds=cv_bounds(path), seed=seed, label=label,
+                             progress=progress, engine=loop.engine,
+                             engine_note=loop.engine_note)
     return loop, series, loop.engine, loop.engine_note

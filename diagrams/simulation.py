@@ -30,6 +30,7 @@ from cvdrake.diagrams.monitor import BlowUp, RunMonitor, leaf_systems
 from cvdrake.diagrams.timeseries import up_to
 
 __all__ = [
+    "simulate_config",
     "IntegratorSettings",
     "SAMPLED_LOOP_INTEGRATOR",
     "SimulationError",
@@ -281,3 +282,19 @@ def prime_sample_holds(diagram, root_context):
                 hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
             else:
                 hold.prime_samples(root_context)
+
+
+def simulate_config(diagram, logs, config: dict, *, initialize, bounds=(), seed: int = 0,
+                    label: str = "", progress: bool | None = None, engine: str | None = None,
+                    engine_note: str | None = None):
+    """`simulate` for a scenario's resolved `config`: its `duration` [s] with its
+    `integrator` table. A run that stops carries the `engine` that ran it and why not the
+    other (`engine_note`) on its SimulationError."""
+    try:
+        return simulate(diagram, logs, config["duration"],
+                        settings=IntegratorSettings(**config["integrator"]), seed=seed,
+                        initialize=initialize, label=label, progress=progress, bounds=bounds)
+    except SimulationError as err:
+        if engine is not None:
+            err.engine, err.engine_note = engine, engine_note
+        raise

@@ -55,12 +55,7 @@ from cvdrake.diagrams.monitor import Bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, car_body, curve_of_path
-from cvdrake.diagrams.simulation import (
-    SAMPLED_LOOP_INTEGRATOR,
-    IntegratorSettings,
-    SimulationError,
-    simulate,
-)
+from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, simulate_config
 
 __all__ = ["TABLE_3_2_POSES", "car_metrics", "estimation_errors", "path_errors"]
 
@@ -178,15 +173,10 @@ def _simulate_one(config, path, pose, *, seed, progress, label):
     """(CarLoop, series, engine, engine note) of one run from `pose`."""
     loop, logs, engine, note = _build(config, path)
     steering = np.radians(config["initial"]["steering_deg"])
-    try:
-        series = simulate(loop.diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: loop.set_state(ctx, pose, steering),
-                          label=label, progress=progress,
-                          bounds=_bounds(path, config["path"]["speed"]))
-    except SimulationError as err:
-        err.engine, err.engine_note = engine, note
-        raise
+    series = simulate_config(loop.diagram, logs, config,
+                             initialize=lambda ctx: loop.set_state(ctx, pose, steering),
+                             bounds=_bounds(path, config["path"]["speed"]), seed=seed,
+                             label=label, progress=progress, engine=engine, engine_note=note)
     return loop, series, engine, note
 
 

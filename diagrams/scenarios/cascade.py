@@ -72,7 +72,7 @@ from cvdrake.diagrams.scene import (
     trajectory_curve,
     vehicle_kind,
 )
-from cvdrake.diagrams.simulation import IntegratorSettings, SimulationError, simulate
+from cvdrake.diagrams.simulation import simulate_config
 
 __all__ = ["cascade_metrics", "cascade_position_errors", "cascade_bounds"]
 
@@ -247,14 +247,10 @@ def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
     """Build, run and measure one cascade flight: (ScenarioOutput, CascadeBuild)."""
     _check(config, defaults)
     build = build_cascade(config, trajectory=_trajectory(config), label=name)
-    try:
-        series = simulate(build.diagram, build.logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=build.initialize, label=name, progress=progress,
-                          bounds=cascade_bounds(build))
-    except SimulationError as err:
-        err.engine, err.engine_note = build.engine, build.engine_note
-        raise
+    series = simulate_config(build.diagram, build.logs, config, initialize=build.initialize,
+                             bounds=cascade_bounds(build), seed=seed, label=name,
+                             progress=progress, engine=build.engine,
+                             engine_note=build.engine_note)
     metrics = _measured(config, build, series, recovery_metrics)
     figures = {"overview": _overview_figure(f"{name}: errors, tilt and speed", build.path),
                "path": _path_figure(f"{name}: path seen from above (in 3-D: path3d.png)",

@@ -39,7 +39,7 @@ from cvdrake.diagrams.monitor import MAX_BODY_RATE, body_rate_bound
 from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, inertia_box, rigid_body_body
-from cvdrake.diagrams.simulation import IntegratorSettings, simulate
+from cvdrake.diagrams.simulation import IntegratorSettings, simulate_config
 from cvdrake.diagrams.timeseries import Logs
 
 __all__ = ["free_body_metrics"]
@@ -158,10 +158,9 @@ def _simulate_free_body(config, *, seed=0, progress=None, label=""):
     def initialize(context):
         plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
 
-    series = simulate(diagram, logs, config["duration"],
-                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                      initialize=initialize, label=label, progress=progress,
-                      bounds=(body_rate_bound(),))
+    series = simulate_config(diagram, logs, config, initialize=initialize,
+                             bounds=(body_rate_bound(),), seed=seed, label=label,
+                             progress=progress)
     return diagram, series, params.J
 
 

@@ -80,11 +80,10 @@ from cvdrake.diagrams.vehicles import (
     working_rotor_saturation,
 )
 from cvdrake.diagrams.simulation import (
-    SAMPLED_LOOP_INTEGRATOR,
-    IntegratorSettings,
     RunDiverged,
+    SAMPLED_LOOP_INTEGRATOR,
     SimulationError,
-    simulate,
+    simulate_config,
 )
 
 TUBE = 0.5  # m: the run must stay this close to the path after the failure
@@ -173,11 +172,11 @@ def _start(config):
 def _run(config, *, seed=0, progress=None, name="rotor-failure-in-flight"):
     quad, space, loop, logs, bounds = _built(config)
     x0 = _start(config)
+    series = simulate_config(loop.diagram, logs, config,
+                             initialize=lambda ctx: loop.set_state(ctx, x0), bounds=bounds,
+                             seed=seed, label=name, progress=progress, engine=loop.engine,
+                             engine_note=loop.engine_note)
     try:
-        series = simulate(loop.diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=lambda ctx: loop.set_state(ctx, x0), label=name,
-                          progress=progress, bounds=bounds)
         return _score(config, name, quad, space, loop, series)
     except SimulationError as err:  # a run that stops says which engine ran
         err.engine, err.engine_note = loop.engine, loop.engine_note

@@ -37,7 +37,7 @@ from cvdrake.diagrams.plotting import stacked_axes
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.sensors import SENSOR_COLUMNS, SENSOR_PERIODS
-from cvdrake.diagrams.simulation import IntegratorSettings, simulate
+from cvdrake.diagrams.simulation import IntegratorSettings, simulate_config
 from cvdrake.diagrams.timeseries import Logs
 from cvdrake.diagrams.vehicles import body_table, config_vehicle_params, make_vehicle, own_params
 
@@ -158,10 +158,9 @@ def _drift_figure(name):
 def _hover_scenario(name):
     def run(config, *, seed=0, progress=None):
         diagram, vehicle, logs, initialize = _build_hover(name, config)
-        series = simulate(diagram, logs, config["duration"],
-                          settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                          initialize=initialize, label=f"vehicle-hover-{name}",
-                          progress=progress, bounds=(body_rate_bound(),))
+        series = simulate_config(diagram, logs, config, initialize=initialize,
+                                 bounds=(body_rate_bound(),), seed=seed,
+                                 label=f"vehicle-hover-{name}", progress=progress)
         s = series["state"]
         chi = s.block("x", "y", "z")
         port, lower, upper, active = vehicle.actuator_limits()
@@ -289,10 +288,9 @@ def _thrust_sensor_figure(series):
 def _sensors_table(config, *, seed=0, progress=None):
     channels = _TABLE_CHANNELS + ("imu_attitude", "motor_speeds", "thrust_sensor")
     diagram, vehicle, logs, initialize = _build_hover(config["vehicle"], config, channels)
-    series = simulate(diagram, logs, config["duration"],
-                      settings=IntegratorSettings(**config["integrator"]), seed=seed,
-                      initialize=initialize, label="sensors-table-4.1", progress=progress,
-                      bounds=(body_rate_bound(),))
+    series = simulate_config(diagram, logs, config, initialize=initialize,
+                             bounds=(body_rate_bound(),), seed=seed,
+                             label="sensors-table-4.1", progress=progress)
     errors = _sensor_errors(series)
     scale = config["noise"]["scale"]
     metrics = {}
