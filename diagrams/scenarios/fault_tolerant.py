@@ -32,7 +32,7 @@ controller's model's, `cvdrake.diagrams.vehicles.fault_tolerant_body`), `noise` 
 none or table-4.1, `scale`; with `measurement=sensors`), `measurement` ("state" or
 "sensors", the rotors only), `tfl` (`period` [s], 0: continuous; gains
 `k_transversal` (4), `k_tangential` (4, k1 = 0)), `settle_time` [s], `engine` (as chapter
-4's: `cvdrake.diagrams.scenarios.cv`).
+4's: `cvdrake.diagrams.cv_runs`).
 
 The logs carry the channel ``internal`` (mu1 = psi, mu2, the yaw rate psi'). Metrics
 (after `settle_time` unless said): `path_error_max` (m), `speed_error_rms` (m/s,
