@@ -26,7 +26,7 @@ from cvdrake.plants import RigidBodyPlant
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sensors import IMU_PERIOD, NoiseProfile
 from cvdrake.signals import Concatenate, ConstantSignal
-from cvdrake.diagrams.config import ConfigError, as_matrix
+from cvdrake.diagrams.config import as_matrix
 from cvdrake.diagrams.glossary import LAW_TABLES
 from cvdrake.diagrams.sensors import selector
 from cvdrake.diagrams.vehicles import make_vehicle
@@ -46,18 +46,12 @@ LAW_TABLE_KEYS = ("law", "rate_hz")
 def law_parameters(table: dict, where: str = "attitude") -> dict:
     """The parameters of the law an attitude config table names (`law`, its parameters by
     name, and `rate_hz` where the loop is sampled): the matrix ones (`Key.matrix`) as n x n
-    arrays (`as_matrix`, errors naming `where`.key); ConfigError for a key the law does not
-    take."""
-    spec = law_spec(table["law"])
-    out = {}
-    for key, value in table.items():
-        if key in LAW_TABLE_KEYS:
-            continue
-        entry = spec.parameters.get(key)
-        if entry is None:
-            raise ConfigError(f"config key '{where}.{key}': the law {table['law']!r} does not "
-                              f"take it (its parameters: {', '.join(spec.parameters)})")
-        out[key] = as_matrix(value, entry.matrix, f"{where}.{key}") if entry.matrix else value
+    arrays (`as_matrix`, errors naming `where`.key). A name the law does not take is
+    `attitude_law`'s to refuse."""
+    out = {key: value for key, value in table.items() if key not in LAW_TABLE_KEYS}
+    for key, entry in law_spec(table["law"]).parameters.items():
+        if entry.matrix and key in out:
+            out[key] = as_matrix(out[key], entry.matrix, f"{where}.{key}")
     return out
 
 

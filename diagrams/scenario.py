@@ -163,7 +163,7 @@ class Scenario:
             for rule in follow if isinstance(follow, tuple) else (follow,):
                 defaults = rule(defaults, first)
             _check_law_parameters(overrides or {}, defaults)
-            choices, ranges, matrix_keys = _declarations(self, defaults)
+            choices, ranges, matrix_keys = _declarations(self, defaults, known=valid)
             config = resolve_config(defaults, overrides, choices, ranges=ranges,
                                     matrix_keys=matrix_keys, renamed=RENAMED_KEYS)
         if self.check is not None:
@@ -188,13 +188,16 @@ def _check_law_parameters(overrides: dict, defaults: dict):
                                   f"{defaults[table].get('law')!r} (set {table}.law)")
 
 
-def _declarations(scenario: Scenario, defaults: dict) -> tuple:
+def _declarations(scenario: Scenario, defaults: dict, known=()) -> tuple:
     """(choices, ranges, matrix_keys) of `scenario` with the config `defaults`: its own,
     and the declared range, choices and matrix size (`Scenario.declaration`) of every key
-    it does not narrow; ValueError naming a key without a declaration."""
+    it does not narrow, but the `known` ones (those its declarations already hold: the
+    registered defaults' keys); ValueError naming a key without a declaration."""
     choices, ranges, matrix_keys = (dict(scenario.choices), dict(scenario.ranges),
                                     dict(scenario.matrix_keys))
     for key in flatten(defaults):
+        if key in known:
+            continue
         try:
             entry = scenario.declaration(key)
         except KeyError:
