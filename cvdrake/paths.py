@@ -72,6 +72,21 @@ class TangentialOutput:
     kernel: CoordinateKernel | None = None
 
 
+def newton_step(c, y, dim):
+    """The Newton step on <sigma - y, sigma'> = 0 from c = (sigma, sigma', sigma'') stacked
+    (3 dim entries, or rows of them for a row of points y): <sigma - y, sigma'> over
+    |sigma'|^2 + <sigma - y, sigma''>, or over |sigma'|^2 alone where that is not
+    positive. Every closest-point search of a path takes its steps here."""
+    g = curvature = speed2 = 0.0
+    for k in range(dim):
+        r = c[k] - y[k]
+        g = g + r * c[dim + k]
+        speed2 = speed2 + c[dim + k] * c[dim + k]
+        curvature = curvature + r * c[2 * dim + k]
+    dg = speed2 + curvature
+    return g / (dg * (dg > 0) + speed2 * (dg <= 0))
+
+
 def arclength_at(lam, data):
     """Kernel glue: `Path.arclength` (the table, then the Gauss-Legendre rule) on the path's
     data (`CoordinateKernel.data`)."""
@@ -111,15 +126,7 @@ def closest_point_coordinates(y, data):
     z[1:] = data[:PATH_NQ]
     for _ in range(30):
         z[0] = lam
-        c = path_curve(z)
-        g, curvature, speed2 = 0.0, 0.0, 0.0
-        for k in range(PATH_DIM):
-            r = c[k] - y[k]
-            g += r * c[PATH_DIM + k]
-            speed2 += c[PATH_DIM + k] * c[PATH_DIM + k]
-            curvature += r * c[2 * PATH_DIM + k]
-        dg = speed2 + curvature
-        step = g / dg if dg > 0 else g / speed2
+        step = newton_step(path_curve(z), y, PATH_DIM)
         lam -= step
         if abs(step) < 1e-13:
             break
@@ -134,7 +141,7 @@ def closest_point_coordinates(y, data):
 
 _GLUE_PARAMETER = glue_sources([arclength_at, arclength_at_parameter]) + (
     "def path_coordinates(y, data):\n    return arclength_at_parameter(y, data)\n",)
-_GLUE_CLOSEST = glue_sources([arclength_at, closest_point_coordinates]) + (
+_GLUE_CLOSEST = glue_sources([newton_step, arclength_at, closest_point_coordinates]) + (
     "def path_coordinates(y, data):\n    return closest_point_coordinates(y, data)\n",)
 _GRID_POINTS = 401  # the grid of the closest-point search and of the arc-length table
 
@@ -264,15 +271,7 @@ class Path:
         (fewer once a step is below 1e-13)."""
         n = self.dim
         for _ in range(iterations):  # on floats, summed in the order the kernel form sums
-            c = self._curve([lam]).ravel().tolist()
-            g = curvature = speed2 = 0.0
-            for k in range(n):
-                r = c[k] - point[k]
-                g += r * c[n + k]
-                speed2 += c[n + k] * c[n + k]
-                curvature += r * c[2 * n + k]
-            dg = speed2 + curvature
-            step = g / dg if dg > 0 else g / speed2
+            step = newton_step(self._curve([lam]).ravel().tolist(), point, n)
             lam -= step
             if abs(step) < 1e-13:
                 break
@@ -296,19 +295,11 @@ class Path:
             near = np.sum((self._grid_pts[None, :, :] - chunk[:, None, :]) ** 2, axis=2)
             lam[start:start + 512] = self._grid[np.argmin(near, axis=1)]
         n, active = self.dim, np.arange(len(points))
-        for _ in range(30):  # `_newton`'s steps, row by row
+        for _ in range(30):  # `newton_step` on the rows still moving
             if not active.size:
                 break
-            c, y = curves(lam[active][None, :]), points[active].T
-            g = curvature = speed2 = 0.0
-            for k in range(n):
-                r = c[k] - y[k]
-                g = g + r * c[n + k]
-                speed2 = speed2 + c[n + k] * c[n + k]
-                curvature = curvature + r * c[2 * n + k]
-            dg = speed2 + curvature
             with np.errstate(divide="ignore", invalid="ignore"):
-                step = np.where(dg > 0, g / dg, g / speed2)
+                step = newton_step(curves(lam[active][None, :]), points[active].T, n)
             lam[active] -= step
             active = active[~(np.abs(step) < 1e-13)]
         if self.closed:

@@ -45,7 +45,7 @@ from cvdrake.diagrams.metrics import (
     settling_time,
 )
 from cvdrake.diagrams.monitor import MAX_BODY_RATE, body_rate_bound
-from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
+from cvdrake.diagrams.plotting import plot_rate_errors, stacked_figure
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, simulate_config
 from cvdrake.diagrams.timeseries import Logs
@@ -232,25 +232,21 @@ def fly_attitude_loop(config, *, law=None, label="", seed=0, progress=None, make
 
 def attitude_figure(title):
     """The figure maker of Lambda and the rate errors over time."""
-    def make(series):
+    def draw(ax, series):
         s, ref = series["state"], series["reference"]
-        fig, ax = stacked_axes(2, title)
         ax[0].plot(s.t, lambda_series(series), "k")
         ax[0].set_ylabel("Lambda = ||I - R_d^T R||_F")
         ax[0].set_ylim(bottom=0.0)
         plot_rate_errors(ax[1], s, ref)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw)
 
 
 def euler_figure(title):
     """The figure maker of the z-y-x Euler angles (with R_d's) and the torques."""
-    def make(series):
+    def draw(ax, series):
         s, ref = series["state"], series["reference"]
         eul, eul_d = euler_degrees(rotations(s)), euler_degrees(rotations(ref))
-        fig, ax = stacked_axes(2, title)
         for k, name in enumerate(["phi", "theta", "psi"]):
             line, = ax[0].plot(s.t, eul[:, k], label=name)
             ax[0].plot(s.t, eul_d[:, k], "--", color=line.get_color(), lw=0.9,
@@ -262,10 +258,8 @@ def euler_figure(title):
             ax[1].plot(tau.t, tau.data[:, k], label=col)
         ax[1].set_ylabel("torque [N m]")
         ax[1].legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw)
 
 
 def attitude_scene(config, series, runs=(("", "state", "reference"),)):

@@ -63,7 +63,7 @@ from cvdrake.sampled import wrap
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import build_cv_loop, cv_bounds, fly_cv_loop, hover_thrust
 from cvdrake.diagrams.metrics import limit_feasibility, path_distances
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import ScenarioOutput
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
 from cvdrake.diagrams.vehicles import (
@@ -167,19 +167,15 @@ def profile_metrics(series, profile, settle_time, yaw):
 
 def path_error_figure(title, distances, settle_time):
     """The figure maker of the distance to the path [m] over time, `settle_time` marked."""
-    def make(series):
+    def draw(ax, series):
         t = series["state"].t
         late = t >= settle_time
-        fig, ax = stacked_axes(2, title, sharex=False)
         ax[0].semilogy(t, np.maximum(distances, 1e-12))
         ax[0].set_ylabel("distance to the path [m]")
         ax[1].plot(t[late], 1000 * distances[late])
         ax[1].set_ylabel(f"after {settle_time:g} s [mm]")
-        ax[1].set_xlabel("time [s]")
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw, sharex=False)
 
 
 def build_setup(config, path, controller, **options):
@@ -286,24 +282,20 @@ def quadrotor_metrics(series, path, vehicle, settle_time):
 
 
 def _xi_figure(title):
-    def make(series):
+    def draw(ax, series):
         tr = series["transformed"]
-        fig, ax = stacked_axes(2, title)
         for j, a in ((1, ax[0]), (2, ax[1])):
             for i in range(1, 5):
                 a.plot(tr.t, tr[f"xi{j}{i}"], lw=1, label=f"xi{j}{i}")
             a.set_ylabel(f"xi{j}")
             a.legend(loc="upper right", fontsize=8, ncol=4)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw)
 
 
 def _augmented_figure(title):
-    def make(series):
+    def draw(ax, series):
         ext, pwm = series["extended"], series["pwm"]
-        fig, ax = stacked_axes(3, title)
         ax[0].plot(ext.t, ext["zeta1"], "b")
         ax[0].set_ylabel("zeta1 = thrust [N]")
         ax[1].plot(ext.t, ext["zeta2"], "b", lw=0.8)
@@ -312,10 +304,8 @@ def _augmented_figure(title):
             ax[2].plot(pwm.t, pwm.data[:, k], lw=0.8, label=f"rotor {k + 1}")
         ax[2].set_ylabel("pwm")
         ax[2].legend(loc="upper right", fontsize=8, ncol=4)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def quadrotor_case(config):

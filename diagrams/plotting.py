@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from cvdrake.plants import RIGID_BODY_STATE  # noqa: E402
 from cvdrake.references import REFERENCE  # noqa: E402
 
-__all__ = ["stacked_axes", "plot_rate_errors"]
+__all__ = ["stacked_axes", "stacked_figure", "plot_rate_errors"]
 
 
 def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: float = 2.2,
@@ -24,6 +24,18 @@ def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: flo
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     return fig, axes
+
+
+def stacked_figure(n: int, title: str, draw, **options):
+    """A scenario's figure maker (series -> Figure): `draw(axes, series)` on `n` stacked
+    axes under `title` (`stacked_axes`, with its keyword `options`), then a tight layout."""
+    def make(series):
+        fig, axes = stacked_axes(n, title, **options)
+        draw(axes, series)
+        fig.tight_layout()
+        return fig
+
+    return make
 
 
 def plot_rate_errors(ax, state, reference):

@@ -2,6 +2,7 @@
 the registry of vehicles (`vehicle_names()`, `vehicle_spec(name)`, `vehicle_model(name)`,
 `register_vehicle(VehicleSpec(...))`)."""
 
+from cvdrake.vehicles import models, registry, systems
 from cvdrake.vehicles.models import (
     AllocationResult,
     FailedRotorQuadrotor,
@@ -14,6 +15,7 @@ from cvdrake.vehicles.models import (
     quadrotor_matrix_inverse,
 )
 from cvdrake.vehicles.registry import (
+    DESCRIBED,
     VehicleSpec,
     register_vehicle,
     unregister_vehicle,
@@ -28,24 +30,4 @@ from cvdrake.vehicles.systems import (
     InputMapSystem_,
 )
 
-__all__ = [
-    "AllocationResult",
-    "VehicleModel",
-    "Satellite",
-    "Quadrotor",
-    "FailedRotorQuadrotor",
-    "Underwater",
-    "Tailsitter",
-    "quadrotor_matrix",
-    "quadrotor_matrix_inverse",
-    "InputMapSystem",
-    "InputMapSystem_",
-    "AllocatorSystem",
-    "AllocatorSystem_",
-    "VehicleSpec",
-    "register_vehicle",
-    "unregister_vehicle",
-    "vehicle_names",
-    "vehicle_spec",
-    "vehicle_model",
-]
+__all__ = [*models.__all__, *systems.__all__, *registry.__all__]

@@ -52,7 +52,7 @@ from cvdrake.sensors import IPS_PERIOD, NoiseProfile
 from cvdrake.diagrams.car import ESTIMATE_NAMES, build_car_loop
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.monitor import Bound
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, car_body, curve_of_path
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR, simulate_config
@@ -244,10 +244,9 @@ def _path_figure(title, path, runs):
 def _chains_figure(title, speed, path):
     length = path.arclength(path.domain[1]) if path.closed else None
 
-    def make(series):
+    def draw(ax, series):
         tr = series["transformed"]
         eta1 = tr["eta1"] % length if length else tr["eta1"]
-        fig, ax = stacked_axes(3, title)
         for name in ("xi1", "xi2", "xi3"):
             ax[0].plot(tr.t, tr[name], label=name)
         ax[0].set_ylabel("transversal xi")
@@ -258,15 +257,12 @@ def _chains_figure(title, speed, path):
         ax[2].axhline(speed, color="g", ls="--", label="reference")
         ax[2].set_ylabel("speed [m/s]")
         ax[2].legend(loc="lower right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def _error_figure(title, runs):
-    def make(_series):
-        fig, ax = stacked_axes(2, title, sharex=False)
+    def draw(ax, _series):
         for k, (series, e) in enumerate(runs):
             t = series["state"].t
             late = t >= (1.0 - _LATE) * t[-1]
@@ -275,20 +271,16 @@ def _error_figure(title, runs):
             ax[1].plot(t[late], 100 * e[late], lw=1, label=label)
         ax[0].set_ylabel("path error e [m]")
         ax[1].set_ylabel("zoom: e [cm]")
-        ax[1].set_xlabel("time [s]")
         if len(runs) > 1:
             ax[0].legend(fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw, sharex=False)
 
 
 def _estimation_figure(title, linkage):
-    def make(series):
+    def draw(ax, series):
         s = series["state"]
         err = estimation_errors(series, linkage)
-        fig, ax = stacked_axes(3, title)
         ax[0].plot(s.t, 1000 * err[:, 0], label="x1")
         ax[0].plot(s.t, 1000 * err[:, 1], label="x2")
         ax[0].set_ylabel("position [mm]")
@@ -301,10 +293,8 @@ def _estimation_figure(title, linkage):
         ax[2].set_ylabel("extension states")
         for a in ax:
             a.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def _run_single(config, defaults, *, seed=0, progress=None, name=""):

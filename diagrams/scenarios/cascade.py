@@ -63,7 +63,7 @@ from cvdrake.diagrams.metrics import (
     tilt_degrees,
 )
 from cvdrake.diagrams.monitor import Bound, body_rate_bound
-from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes
+from cvdrake.diagrams.plotting import plot_rate_errors, stacked_axes, stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
 from cvdrake.diagrams.scene import (
     Scene,
@@ -181,9 +181,8 @@ def _path_figure(title, path):
 
 
 def _errors_figure(title, path):
-    def make(series):
+    def draw(ax, series):
         s, ref = series["state"], series["attitude_reference"]
-        fig, ax = stacked_axes(3, title)
         e = cascade_position_errors(series, path)
         for k, a in enumerate("xyz"):
             ax[0].plot(s.t, e[:, k], label=f"e_{a}")
@@ -192,34 +191,28 @@ def _errors_figure(title, path):
         ax[1].plot(s.t, attitude_errors(rotations(s), rotations(ref)), "k")
         ax[1].set_ylabel("Lambda(R, R_d)")
         plot_rate_errors(ax[2], s, ref)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def _euler_figure(title):
-    def make(series):
+    def draw(ax, series):
         s, ref = series["state"], series["attitude_reference"]
         eul, eul_d = euler_degrees(rotations(s)), euler_degrees(rotations(ref))
-        fig, ax = stacked_axes(3, title)
         for k, name in enumerate(["phi", "theta", "psi"]):
             ax[k].plot(s.t, eul_d[:, k], "g", lw=2, label=f"{name}_d")
             ax[k].plot(s.t, eul[:, k], "r", lw=1, label=name)
             ax[k].set_ylabel(f"{name} [deg]")
             ax[k].legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def _overview_figure(title, path):
     """Log-scale position error and Lambda, with tilt and speed: a whole flight at a glance."""
-    def make(series):
+    def draw(ax, series):
         s, ref = series["state"], series["attitude_reference"]
         R = rotations(s)
-        fig, ax = stacked_axes(3, title)
         ax[0].semilogy(s.t, np.linalg.norm(cascade_position_errors(series, path), axis=1)
                        + 1e-9, "k")
         ax[0].set_ylabel("|position error| [m]")
@@ -229,10 +222,8 @@ def _overview_figure(title, path):
         speed = np.sqrt(s["vx"] ** 2 + s["vy"] ** 2 + s["vz"] ** 2)
         ax[2].plot(s.t, 10.0 * speed, "b", label="10 x speed [m/s]")
         ax[2].legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def _trajectory(config):

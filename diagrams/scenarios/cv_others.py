@@ -17,7 +17,7 @@ from cvdrake.plants import rigid_body_state
 from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.cv import fly_cv_loop, hover_thrust
 from cvdrake.diagrams.metrics import path_distances
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.simulation import SimulationError
@@ -132,8 +132,7 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
 
 
 def _vehicles_figure(title, runs, settle_time):
-    def make(_series):
-        fig, ax = stacked_axes(2, title, sharex=False)
+    def draw(ax, _series):
         for vehicle_name, (series, d) in runs.items():
             t = series["state"].t
             ax[0].semilogy(t, np.maximum(d, 1e-12), lw=1, label=vehicle_name)
@@ -144,13 +143,10 @@ def _vehicles_figure(title, runs, settle_time):
             ax[1].plot(t, np.sin(t), "k--", lw=1, label="reference sin t")
         ax[0].set_ylabel("distance to the path [m]")
         ax[1].set_ylabel("yaw [rad]")
-        ax[1].set_xlabel("time [s]")
         for a in ax:
             a.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw, sharex=False)
 
 
 def _others_scene(config, series):

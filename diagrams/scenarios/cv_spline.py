@@ -17,7 +17,7 @@ from cvdrake.plants import rigid_body_state
 from cvdrake.so3 import euler_to_rotation
 from cvdrake.diagrams.cv import fly_cv_loop, hover_thrust
 from cvdrake.diagrams.metrics import path_distances
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, inertia_box, rigid_body_body
 from cvdrake.diagrams.vehicles import body_from_table, model_error_bodies
@@ -36,13 +36,12 @@ from cvdrake.diagrams.cv_runs import (
 
 
 def _profiles_figure(title, profile, yaw):
-    def make(series):
+    def draw(ax, series):
         tr, ext = series["transformed"], series["extended"]
         t = tr.t
         times = np.array([p[0] for p in profile])
         ref = np.array([profile[max(int(np.searchsorted(times, tt, side="right")) - 1, 0)][1]
                         for tt in t])
-        fig, ax = stacked_axes(2, title)
         ax[0].plot(t, tr["eta12"], "r", label="speed along the path eta12")
         ax[0].plot(t, ref, "g--", label="reference")
         ax[0].set_ylabel("speed [m/s]")
@@ -51,10 +50,8 @@ def _profiles_figure(title, profile, yaw):
         ax[1].plot(t, [yaw(tt)[0] for tt in t], "g--", label="reference")
         ax[1].set_ylabel("yaw [rad]")
         ax[1].legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw)
 
 
 def _spline_setup(config) -> CVSetup:

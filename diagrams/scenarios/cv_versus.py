@@ -19,7 +19,7 @@ import numpy as np
 from cvdrake.params import QuadrotorParams
 from cvdrake.paths import Path
 from cvdrake.diagrams.metrics import path_distances
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
@@ -93,17 +93,14 @@ def _versus_figure(title, distances, settle_time):
               "cv": "chapter 4 (4.23), own integrators",
               "cv_augmented": "chapter 4 (4.23), noisy augmented states"}
 
-    def make(_series):
-        fig, ax = stacked_axes(1, title)
+    def draw(ax, _series):
         for run, (t, d) in distances.items():
             late = t >= settle_time
             ax[0].plot(t[late], 1000 * d[late], lw=1, label=labels[run])
         ax[0].set_ylabel(f"distance to the path after {settle_time:g} s [mm]")
         ax[0].legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(1, title, draw)
 
 
 def _versus_scene(config, series):

@@ -75,7 +75,7 @@ from cvdrake.plants import RIGID_BODY_STATE, rigid_body_state
 from cvdrake.scalar import cos, sin
 from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.cv import fly_cv_loop, hover_thrust
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.simulation import SAMPLED_LOOP_INTEGRATOR
@@ -250,37 +250,29 @@ def _metrics(series, path, quad, body, config, rotors):
 
 
 def _speed_figure(title, speed):
-    def make(series):
+    def draw(ax, series):
         tr = series["transformed"]
-        fig, ax = stacked_axes(1, title)
         ax[0].plot(tr.t, tr["eta2"], "r", label="speed along the path eta2")
         ax[0].axhline(speed, color="g", ls="--", label=f"desired {speed:g} m/s")
         ax[0].set_ylabel("speed [m/s]")
-        ax[0].set_xlabel("time [s]")
         ax[0].legend(loc="lower right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(1, title, draw)
 
 
 def _yaw_figure(title, predicted):
-    def make(series):
+    def draw(ax, series):
         internal = series["internal"]
         t = internal.t
-        fig, ax = stacked_axes(2, title)
         ax[0].plot(t, internal["yaw_rate"], "r", label="yaw rate mu1' = psi'")
         ax[0].axhline(predicted, color="k", ls=":", label=f"d m g / k_r = {predicted:.3g}")
         ax[0].set_ylabel("psi' [rad/s]")
         ax[0].legend(loc="lower right", fontsize=8)
         ax[1].plot(t, internal["mu2"], "b", label="mu2 = x4 / Jz + l x6 / (2 Jx d)")
         ax[1].set_ylabel("mu2 [1/(kg m^2 s)]")
-        ax[1].set_xlabel("time [s]")
         ax[1].legend(loc="lower right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw)
 
 
 def _scene(config, series):

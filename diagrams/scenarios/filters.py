@@ -26,7 +26,7 @@ import numpy as np
 
 from cvdrake.diagrams.attitude import ESTIMATOR_RANGES, ESTIMATORS, FILTER_TABLE
 from cvdrake.diagrams.metrics import attitude_errors, estimate_angles, rotations
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import (
     Scenario,
     ScenarioOutput,
@@ -95,9 +95,7 @@ def _simulate(config, *, seed=0, progress=None):
 
 
 def _figure(outputs, settle_time):
-    def make(_series):
-        fig, ax = stacked_axes(3, "filter-vs-raw: the demo (top two), the flips (bottom)\n"
-                                  "Table 4.1 noise and a gyro bias", sharex=False)
+    def draw(ax, _series):
         for estimator in ESTIMATORS:
             color = _COLORS[estimator]
             demo = outputs[("demo", estimator)].series
@@ -123,10 +121,9 @@ def _figure(outputs, settle_time):
         ax[2].set_ylabel("flips Lambda(R, R_d)")
         for a in ax:
             a.legend(loc="upper right", fontsize=7, ncol=2)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, "filter-vs-raw: the demo (top two), the flips (bottom)\n"
+                             "Table 4.1 noise and a gyro bias", draw, sharex=False)
 
 
 def _scene(config, series):

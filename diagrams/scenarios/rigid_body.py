@@ -36,7 +36,7 @@ from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.vehicles import body_from_table, body_table
 from cvdrake.diagrams.metrics import axis_flips, orthogonality_errors
 from cvdrake.diagrams.monitor import MAX_BODY_RATE, body_rate_bound
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_axes, stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, inertia_box, rigid_body_body
 from cvdrake.diagrams.simulation import IntegratorSettings, simulate_config
@@ -81,9 +81,8 @@ def free_body_metrics(series, J) -> dict:
 
 
 def _drift_figure(J, title):
-    def make(series):
+    def draw(ax, series):
         t, _, _, energy, momentum, ortho = _unpack(series, J)
-        fig, ax = stacked_axes(3, title)
         tiny = 1e-18
         ax[0].semilogy(t, np.abs(energy - energy[0]) / energy[0] + tiny)
         ax[0].set_ylabel("|E - E0| / E0")
@@ -92,10 +91,8 @@ def _drift_figure(J, title):
         ax[1].set_ylabel("|h - h0| / |h0|")
         ax[2].semilogy(t, ortho + tiny)
         ax[2].set_ylabel("||R^T R - I||_F")
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def _rates_figure(series):

@@ -70,7 +70,7 @@ from cvdrake.diagrams.metrics import (
     settling_time,
     yaw_rates,
 )
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body
 from cvdrake.diagrams.vehicles import (
@@ -307,12 +307,11 @@ def _mark(ax, marks):
 
 
 def _path_figure(title, space, marks):
-    def make(series):
+    def draw(ax, series):
         state = series["state"]
         pos = state.data[:, RIGID_BODY_STATE["chi"]]
         pts = space.points(800)
         keep = (pts[:, 0] >= pos[:, 0].min() - 0.5) & (pts[:, 0] <= pos[:, 0].max() + 0.5)
-        fig, ax = stacked_axes(2, title, height_per_axis=2.8)
         for k, (col, label) in enumerate(((1, "y [m]"), (2, "z [m] (down)"))):
             ax[k].plot(pts[keep, 0], pts[keep, col], "g--", lw=2, label="desired path")
             ax[k].plot(pos[:, 0], pos[:, col], "r", lw=1.2, label="quadrotor")
@@ -329,16 +328,13 @@ def _path_figure(title, space, marks):
         ax[1].set_ylim(mid + half, mid - half)  # z down: up is up
         ax[1].set_xlabel("x [m]")
         ax[0].legend(loc="lower left", fontsize=7, ncol=2)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw, height_per_axis=2.8)
 
 
 def _deviation_figure(title, marks, radius):
-    def make(series):
+    def draw(ax, series):
         state = series["state"]
-        fig, ax = stacked_axes(2, title)
         d = series["path_distance"]["distance"]
         ax[0].semilogy(state.t, np.maximum(d, 1e-7), "r", label="distance to the path")
         ax[0].axhline(TUBE, color="k", lw=0.8, label=f"tube {TUBE:g} m")
@@ -350,18 +346,14 @@ def _deviation_figure(title, marks, radius):
         ax[1].plot(state.t, z, "b", label="z (down)")
         _mark(ax[1], marks)
         ax[1].set_ylabel("z [m]")
-        ax[1].set_xlabel("time [s]")
         ax[1].invert_yaxis()
         ax[1].legend(loc="lower right", fontsize=7)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, title, draw)
 
 
 def _rotor_figure(title, marks):
-    def make(series):
-        fig, ax = stacked_axes(3, title)
+    def draw(ax, series):
         lo, hi = marks["failure"] - 0.2, marks["switch"] + 1.0
         for k, (channel, unit) in enumerate((("rotor_forces", "force [N]"),
                                              ("motor_speeds", "speed [rad/s]"),
@@ -373,27 +365,20 @@ def _rotor_figure(title, marks):
             _mark(ax[k], marks)
             ax[k].set_ylabel(unit)
         ax[0].legend(loc="upper right", fontsize=7, ncol=3)
-        ax[2].set_xlabel("time [s]")
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(3, title, draw)
 
 
 def _yaw_figure(title, marks, predicted):
-    def make(series):
-        fig, ax = stacked_axes(1, title)
+    def draw(ax, series):
         t = series["state"].t
         ax[0].plot(t, series["yaw_rate"]["psi_dot"], "r", label="yaw rate psi'")
         ax[0].axhline(predicted, color="k", ls=":", label=f"d m g / k_r = {predicted:.3g}")
         _mark(ax[0], marks)
         ax[0].set_ylabel("psi' [rad/s]")
-        ax[0].set_xlabel("time [s]")
         ax[0].legend(loc="lower right", fontsize=8)
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(1, title, draw)
 
 
 register(Scenario(

@@ -33,7 +33,7 @@ from cvdrake.vehicles import vehicle_names, vehicle_spec
 from cvdrake.diagrams.metrics import (limit_feasibility, rotations, saturation_fraction,
                                       tilt_degrees)
 from cvdrake.diagrams.monitor import body_rate_bound
-from cvdrake.diagrams.plotting import stacked_axes
+from cvdrake.diagrams.plotting import stacked_axes, stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.sensors import SENSOR_COLUMNS, SENSOR_PERIODS
@@ -139,9 +139,8 @@ def _actuator_figure(name, vehicle):
 
 
 def _drift_figure(name):
-    def make(series):
+    def draw(ax, series):
         s = series["state"]
-        fig, ax = stacked_axes(2, f"{name}: open-loop hover")
         chi = s.block("x", "y", "z")
         for k, col in enumerate("xyz"):
             ax[0].plot(s.t, chi[:, k] - chi[0, k], label=col)
@@ -149,10 +148,8 @@ def _drift_figure(name):
         ax[0].legend(loc="best")
         ax[1].plot(s.t, tilt_degrees(rotations(s)))
         ax[1].set_ylabel("tilt [deg]")
-        fig.tight_layout()
-        return fig
 
-    return make
+    return stacked_figure(2, f"{name}: open-loop hover", draw)
 
 
 def _hover_scenario(name):
