@@ -208,3 +208,24 @@ def test_the_how_to_snippets_run_and_show_the_five_recipes():
     # the additions are the recipes themselves (tests/test_recipes.py runs each)
     shown = re.findall(r"\.\. literalinclude:: \.\./recipes/(\S+)", text)
     assert sorted(shown) == sorted(p.name for p in (ROOT / "docs" / "recipes").iterdir())
+
+
+def test_the_landing_pages_commands_run_as_written(capsys):
+    """Each `cvdrake` line of the landing page's code blocks is accepted as printed: `run`
+    lines resolve their config (`--print-config` in place of the run), the others run."""
+    from cvdrake_cli import main
+
+    lines = [line.strip().split("cvdrake ", 1)[1]
+             for line in (SITE / "index.rst").read_text().splitlines()
+             if line.strip().startswith(".venv/bin/cvdrake ")]
+    assert {line.split()[0] for line in lines} >= {"run", "list", "analyze"}
+    for line in lines:
+        args = line.split()
+        if args[0] == "run":
+            args = [a for k, a in enumerate(args)
+                    if a != "--out" and (k == 0 or args[k - 1] != "--out")]
+            args.append("--print-config")
+        assert main(args) == 0, line
+    printed = capsys.readouterr().out  # the config as TOML: the values set are in it
+    assert re.search(r"\[body\]\nm = 1.8\n", printed)
+    assert re.search(r"\[trajectory\]\n(.+\n)*?speed = 2.0\n", printed)

@@ -24,7 +24,6 @@ import inspect
 import json
 import os
 import re
-import shutil
 from dataclasses import dataclass
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
@@ -146,8 +145,24 @@ def _literal(value) -> str:
 
 
 def _text(value: str) -> str:
-    """Plain text safe inside reST (markup characters escaped)."""
-    return re.sub(r"([\\*`|_<>\[\]])", r"\\\1", str(value))
+    """Text safe inside reST: markup characters escaped, and a name between single
+    backticks (the docstrings' and the glossary's way) set as a literal."""
+    parts = str(value).split("`")
+    if len(parts) % 2 == 0:  # an unpaired backtick stays a character
+        parts = ["'".join(parts)]
+    out = []
+    for k, part in enumerate(parts):
+        if k % 2 == 0:
+            out.append(re.sub(r"([\\*|_<>\[\]])", r"\\\1", part))
+            continue
+        if not part.strip():  # the empty pair of a reST ``literal``: its text stays plain
+            continue
+        before = out[-1][-1:] if out and out[-1] else ""
+        after = parts[k + 1][:1] if k + 1 < len(parts) else ""
+        out.append(("\\ " if before and not before.isspace() and before not in "([{'\"" else "")
+                   + f"``{part.strip()}``"
+                   + ("\\ " if after and after.isalnum() else ""))
+    return "".join(out)
 
 
 def _block(text: str, language: str = "text") -> str:
@@ -189,10 +204,25 @@ def _documented_name(module_name: str, qual: str) -> str:
     return qual
 
 
-def _write(path: str, text: str):
+_WRITTEN: set = set()  # the files the build step wrote (`generate`)
+
+
+def _write(path: str, text: str | bytes):
+    """`path` holds `text` (bytes: a figure): replaced in one step where it differs, so a
+    build reading it alongside (two builds of one tree at once) never sees half a file."""
+    _WRITTEN.add(os.path.abspath(path))
+    data = text.encode("utf-8") if isinstance(text, str) else text
+    try:
+        with open(path, "rb") as fh:
+            if fh.read() == data:
+                return
+    except OSError:
+        pass
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(text)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+    os.replace(tmp, path)
 
 
 # ------------------------------------------------------------------ scenarios
@@ -431,9 +461,8 @@ def generate(srcdir: str):
     from cvdrake.diagrams.scenarios import registered
 
     gen = os.path.join(srcdir, "generated")
-    shutil.rmtree(gen, ignore_errors=True)  # nothing of a removed scenario stays behind
     figures = os.path.join(gen, "figures")
-    os.makedirs(figures, exist_ok=True)
+    _WRITTEN.clear()
 
     def rendering(kind, name):
         base = os.path.join(ROOT, "docs", kind, name)
@@ -446,8 +475,8 @@ def generate(srcdir: str):
         copies = []
         for run_name, committed in shown:
             copy = f"{kind}-{committed}"
-            shutil.copyfile(os.path.join(ROOT, "docs", kind, committed),
-                            os.path.join(figures, copy))
+            with open(os.path.join(ROOT, "docs", kind, committed), "rb") as fh:
+                _write(os.path.join(figures, copy), fh.read())
             copies.append((run_name, copy))
         return record, copies
 
@@ -493,6 +522,11 @@ def generate(srcdir: str):
         "Every module of the three layers (``cvdrake``, ``cvdrake.diagrams``, "
         "``cvdrake.analysis``), from its docstrings as written.\n",
         ".. toctree::\n   :maxdepth: 1\n\n" + "\n".join(f"   {m}" for m in modules)]))
+    for folder, _, files in os.walk(gen):  # nothing of a removed scenario stays behind
+        for name in files:
+            path = os.path.abspath(os.path.join(folder, name))
+            if path not in _WRITTEN and not name.endswith(".tmp"):
+                os.remove(path)
 
 
 def _on_builder_inited(app):
