@@ -259,29 +259,17 @@ def _figure_section(kind: str, name: str, figures: list) -> list:
 
 
 def scenario_page(name: str, scenario, rendering: dict | None, figures: list) -> str:
+    """A scenario's page, story first: what it shows and reproduces, its figure, its
+    metrics, then its keys."""
     from cvdrake.diagrams.glossary import metric_doc
 
     out = [f".. _{_label('scenario', name)}:\n", _title(name), _text(scenario.summary) + "\n",
-           f"**Reproduces:** {_text(scenario.thesis)}\n",
-           f"**Command:** ``cvdrake run {name} --out DIR`` (writes summary.json, log.npz, "
-           + ("replay.html " if scenario.scene is not None else "")
-           + "and the figures)\n"]
-    rows = []
-    for key, default in _flat(scenario.defaults):
-        entry = scenario.declaration(key)
-        unit, meaning = entry.unit, entry.meaning
-        rows.append([f"``{key}``", _literal(default), _text(unit), _allowed(key, scenario),
-                     _text(meaning)])
-    out += [_title("Config keys", "-"),
-            "Override any key with ``--set key=value`` (TOML syntax) or ``--config FILE.toml``; "
-            "``--print-config`` prints them all.\n",
-            _table(["key", "default", "unit", "allowed", "meaning"], rows, [22, 18, 8, 16, 36])]
-    if scenario.metric_limits:
-        limits = ", ".join(f"``{k}`` <= {v:g}" for k, v in scenario.metric_limits.items())
-        out.append(f"A finished run is ``diverged`` beyond these limits: {limits}; a run "
-                   f"shorter than the settling horizon, {scenario.horizon(scenario.defaults):g}"
-                   " s at the defaults, is "
-                   "``unsettled`` instead (see :ref:`run-statuses`).\n")
+           f"**Reproduces:** {_text(scenario.thesis)}\n"]
+    out.append(f"**Command:** ``cvdrake run {name} --out DIR`` (writes summary.json, log.npz, "
+               + ("replay.html, a 3-D replay to open in any browser, " if scenario.scene
+                  is not None else "")
+               + "and the figures)\n")
+    out += _figure_section("scenarios", name, figures)
     out.append(_title("Metrics", "-"))
     if rendering is None:
         out.append("No rendering committed (``python docs/render_scenarios.py "
@@ -296,7 +284,22 @@ def scenario_page(name: str, scenario, rendering: dict | None, figures: list) ->
                    f"status ``{rendering['status']}``, {rendering['wall_time_s']:g} s of wall "
                    "time), made by ``docs/render_scenarios.py``, not at docs-build time.\n")
         out.append(_table(["metric", "rendering", "unit", "definition"], rows, [30, 12, 8, 50]))
-    out += _figure_section("scenarios", name, figures)
+    if scenario.metric_limits:
+        limits = ", ".join(f"``{k}`` <= {v:g}" for k, v in scenario.metric_limits.items())
+        out.append(f"A finished run is ``diverged`` beyond these limits: {limits}; a run "
+                   f"shorter than the settling horizon, {scenario.horizon(scenario.defaults):g}"
+                   " s at the defaults, is "
+                   "``unsettled`` instead (see :ref:`run-statuses`).\n")
+    rows = []
+    for key, default in _flat(scenario.defaults):
+        entry = scenario.declaration(key)
+        unit, meaning = entry.unit, entry.meaning
+        rows.append([f"``{key}``", _literal(default), _text(unit), _allowed(key, scenario),
+                     _text(meaning)])
+    out += [_title("Config keys", "-"),
+            "Override any key with ``--set key=value`` (TOML syntax) or ``--config FILE.toml``; "
+            "``--print-config`` prints them all.\n",
+            _table(["key", "default", "unit", "allowed", "meaning"], rows, [22, 18, 8, 16, 36])]
     return "\n".join(out)
 
 
