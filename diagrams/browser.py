@@ -134,6 +134,19 @@ class Chromium:
             raise BrowserError(f"page script failed: {text.strip().splitlines()[0]}")
         return result["result"].get("value")
 
+    def new_tab(self, width: int, height: int) -> str:
+        """A new tab of `width` x `height` pixels (not a phone's layout) with its network,
+        page and runtime events on; returns its session id for `send` and `evaluate`."""
+        target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
+        session = self.send("Target.attachToTarget", {"targetId": target,
+                                                      "flatten": True})["sessionId"]
+        for domain in ("Network", "Page", "Runtime"):
+            self.send(f"{domain}.enable", {}, session)
+        self.send("Emulation.setDeviceMetricsOverride",
+                  {"width": width, "height": height, "deviceScaleFactor": 1,
+                   "mobile": False}, session)
+        return session
+
     def close(self):
         try:
             self.send("Browser.close")
@@ -220,14 +233,7 @@ def capture_replay(page: str, png: str, *, at: float | None = None, width: int =
 
     url = "file://" + os.path.abspath(page)
     with Chromium(executable, width=width, height=height, timeout=timeout) as chromium:
-        target = chromium.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-        session = chromium.send("Target.attachToTarget", {"targetId": target,
-                                                          "flatten": True})["sessionId"]
-        for domain in ("Network", "Page", "Runtime"):
-            chromium.send(f"{domain}.enable", {}, session)
-        chromium.send("Emulation.setDeviceMetricsOverride",
-                      {"width": width, "height": height, "deviceScaleFactor": 1,
-                       "mobile": False}, session)
+        session = chromium.new_tab(width, height)
         chromium.send("Page.navigate", {"url": url}, session)
         deadline = time.monotonic() + timeout
         paths = []

@@ -50,14 +50,7 @@ def _read_pages(html: Path) -> tuple[dict, list]:
     """(page -> what `_READ` saw, every URL the pages asked for)."""
     seen = {}
     with Chromium(width=1280, height=900) as chromium:
-        target = chromium.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-        session = chromium.send("Target.attachToTarget", {"targetId": target,
-                                                          "flatten": True})["sessionId"]
-        for domain in ("Network", "Page", "Runtime"):
-            chromium.send(f"{domain}.enable", {}, session)
-        chromium.send("Emulation.setDeviceMetricsOverride",
-                      {"width": 1280, "height": 900, "deviceScaleFactor": 1,
-                       "mobile": False}, session)
+        session = chromium.new_tab(1280, 900)
         for page in PAGES:
             chromium.send("Page.navigate", {"url": (html / page).as_uri()}, session)
             deadline = time.monotonic() + 60.0
