@@ -418,6 +418,8 @@ class WorstRuns:
 
     @classmethod
     def parse(cls, text: str) -> "WorstRuns":
+        """The policy `worst:K[:METRIC]` written on the command line; ConfigError naming the
+        form otherwise."""
         parts = text.split(":")
         if len(parts) not in (2, 3) or parts[0] != "worst" or not parts[1].isdigit() \
                 or int(parts[1]) < 1 or (len(parts) == 3 and not parts[2]):

@@ -15,6 +15,22 @@ from cvdrake.analysis.campaign_tables import COLUMNS, CampaignResult
 __all__ = ["write_figures"]
 
 
+def _with_unit(name: str, shown: str | None = None) -> str:
+    """An axis label: `shown` (default the name) with the unit of the metric or config key
+    `name` from the glossary ("final_position_error [m]"); without a unit where it has
+    none."""
+    from cvdrake.diagrams.glossary import key_doc, metric_doc
+
+    shown = name if shown is None else shown
+    for doc in (metric_doc, key_doc):
+        try:
+            unit = doc(name.split("[")[0] if doc is key_doc else name)[0]
+        except KeyError:
+            continue
+        return f"{shown} [{unit}]" if unit else shown
+    return shown
+
+
 def _norms(result: CampaignResult, key: str) -> np.ndarray:
     """The Euclidean norm per run of a varied 3-vector key (its columns key[0..2])."""
     return np.linalg.norm(np.stack([result.column(f"{key}[{i}]") for i in range(3)],
@@ -41,6 +57,9 @@ def _success_cells(x, y, ok):
 
 
 def write_figures(result: CampaignResult, out: str) -> list:
+    """Write the campaign's figures into folder `out` (a histogram per metric, labelled with
+    its unit; a map over the grid's first two keys where the campaign has a grid); the paths
+    written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -59,8 +78,17 @@ def write_figures(result: CampaignResult, out: str) -> list:
         for ax, name in zip(axes.ravel(), metrics):
             values = result.column(f"metric.{name}")
             values = values[np.isfinite(values)]
-            ax.hist(values, bins=min(30, max(5, len(values) // 5)), color="tab:blue")
-            ax.set_title(name, fontsize=8)
+            if values.size and np.ptp(values) <= 1e-12 * max(1.0, abs(values[0])):
+                # one value: one bar centred on it (not bins spread around a rounding error)
+                width = 0.05 * abs(values[0]) or 0.5
+                ax.hist(values, bins=1, range=(values[0] - width, values[0] + width),
+                        color="tab:blue")
+                ax.set_title(f"{name}: all {values.size} runs {values[0]:.4g}", fontsize=8)
+            else:
+                ax.hist(values, bins=min(30, max(5, len(values) // 5)), color="tab:blue")
+                ax.set_title(name, fontsize=8)
+            ax.set_xlabel(_with_unit(name), fontsize=7)
+            ax.set_ylabel("runs", fontsize=7)
             ax.tick_params(labelsize=7)
         for ax in axes.ravel()[n:]:
             ax.axis("off")
@@ -84,10 +112,10 @@ def write_figures(result: CampaignResult, out: str) -> list:
             ax.plot(x[ok], y[ok], ".", ms=3, label="ok")
             if (~ok).any():
                 ax.plot(x[~ok], y[~ok], "x", color="tab:red", ms=4, label="not ok")
-            ax.set_ylabel(name, fontsize=7)
+            ax.set_ylabel(_with_unit(name), fontsize=7)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
-        axes[-1, 0].set_xlabel(column)
+        axes[-1, 0].set_xlabel(_with_unit(column))
         axes[0, 0].legend(fontsize=7)
         fig.suptitle(f"{result.campaign.name}: metrics against {column}")
         fig.tight_layout()
@@ -117,10 +145,10 @@ def write_figures(result: CampaignResult, out: str) -> list:
                                            str(x) for x in xs], fontsize=7)
             ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, (int, float)) else
                                            str(y) for y in ys], fontsize=7)
-            ax.set_xlabel(kx, fontsize=8)
-            ax.set_ylabel(ky, fontsize=8)
+            ax.set_xlabel(_with_unit(kx), fontsize=8)
+            ax.set_ylabel(_with_unit(ky), fontsize=8)
             ax.set_title(f"{name} (median)", fontsize=8)
-            fig.colorbar(shown_image, ax=ax)
+            fig.colorbar(shown_image, ax=ax).set_label(_with_unit(name), fontsize=8)
         for ax in axes.ravel()[len(shown):]:
             ax.axis("off")
         fig.suptitle(f"{result.campaign.name}: {kx} x {ky}")
@@ -150,11 +178,11 @@ def write_figures(result: CampaignResult, out: str) -> list:
                 cells = _success_cells(angle[mine], other[mine], ok[mine])
                 shown = ax.pcolormesh(*cells, cmap="RdYlGn", vmin=0.0, vmax=1.0)
                 fig.colorbar(shown, ax=ax, label="fraction of the runs ok")
-                ax.set_ylabel(f"|{vectors[0]}|")
+                ax.set_ylabel(_with_unit(vectors[0], f"|{vectors[0]}|"))
             elif other is not None:  # the outcome over (angle, size of the other vector)
                 ax.plot(angle[good], other[good], "o", color="tab:green", ms=3, label="ok")
                 ax.plot(angle[poor], other[poor], "x", color="tab:red", ms=4, label="not ok")
-                ax.set_ylabel(f"|{vectors[0]}|")
+                ax.set_ylabel(_with_unit(vectors[0], f"|{vectors[0]}|"))
             else:
                 ax.plot(angle[good], np.ones(good.sum()), "|", color="tab:green", ms=20,
                         label="ok")

@@ -54,6 +54,8 @@ class Campaign:
 
     @property
     def grid_size(self) -> int:
+        """The number of points of the grid (the product of each key's count; 1 without a
+        grid)."""
         return int(np.prod([len(v) for v in self.grid.values()])) if self.grid else 1
 
     @property

@@ -42,11 +42,13 @@ class CampaignResult:
 
     @property
     def metrics(self) -> list:
+        """The names of the metrics the rows carry (without the `metric.` prefix), sorted."""
         return sorted({k[len("metric."):] for r in self.rows for k in r
                        if k.startswith("metric.")})
 
 
 def as_float(value):
+    """`value` as a float (bools as 0 / 1); nan where it is not a number (a missing metric)."""
     try:
         return float(value)  # bools count as 0 / 1
     except (TypeError, ValueError):
@@ -122,6 +124,9 @@ def _parse_cell(key, text):
 
 
 def summarise(campaign, rows, wall, workers, executed) -> dict:
+    """The campaign's summary record: per metric its count, mean, spread and extremes over
+    the finished runs, the statuses' counts, the wall time [s], the workers and the
+    versions."""
     from cvdrake.diagrams.runner import versions
 
     finished = [r for r in rows if r["status"] in ("ok", "unsettled", "diverged")]

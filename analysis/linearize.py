@@ -58,6 +58,7 @@ class Linearization:
         return ev[np.lexsort((ev.imag, ev.real))]
 
     def modes(self):
+        """Per eigenvalue: (eigenvalue, damping ratio, time constant [s]), as `modes` gives."""
         return modes(self.eigenvalues)
 
 

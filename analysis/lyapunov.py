@@ -70,13 +70,17 @@ class LyapunovReport:
 
     @property
     def violations(self):
+        """Indices of the samples where dV/dt exceeds the tolerance (relative to 1 + |V|)."""
         return np.nonzero(self.v_dot > self.tolerance * (1.0 + np.abs(self.V)))[0]
 
     @property
     def max_v_dot(self):
+        """The largest dV/dt over the samples."""
         return float(np.max(self.v_dot))
 
     def summary(self):
+        """{samples, max_v_dot, violations, violation_fraction, min_lambda_of_violation}
+        (the last None without a violation)."""
         bad = self.violations
         return {"samples": self.samples, "max_v_dot": self.max_v_dot,
                 "violations": int(bad.size),

@@ -42,6 +42,8 @@ class SymbolicForm:
 
     @property
     def variables(self) -> list:
+        """Every variable of the form, in the kernel's argument order: time, state, inputs,
+        parameters."""
         return [self.time, *self.state, *self.inputs, *self.parameters]
 
 

@@ -111,6 +111,8 @@ class ExpressionWriter:
         return f"np.{name}"
 
     def value(self, e) -> str:
+        """The Python text of expression `e` (a Variable, an Expression, a Formula or a
+        number), its common subexpressions as named temporaries."""
         if isinstance(e, Variable):
             e = Expression(e)
         if not isinstance(e, (Expression, Formula)):

@@ -36,9 +36,11 @@ class Layout:
         return name in self._slices
 
     def offset(self, name) -> int:
+        """Where field `name` starts in the vector."""
         return self._slices[name].start
 
     def size(self, name=None) -> int:
+        """The size of field `name`, or of the whole layout without a name."""
         if name is None:
             return self.end - self.start
         s = self._slices[name]

@@ -75,6 +75,7 @@ REFINE = 16  # a span's steps that come out non-finite are retried 16 and 256 ti
 
 
 def matmul(A, B):
+    """A @ B written as loops (what numba compiles for small matrices without a BLAS call)."""
     C = np.zeros((A.shape[0], B.shape[1]))
     for i in range(A.shape[0]):
         for j in range(B.shape[1]):

@@ -49,6 +49,7 @@ class Jet:
 
     @staticmethod
     def variable(v, d1=1.0):
+        """The jet of the parameter itself at value `v` (first derivative `d1`, second 0)."""
         return Jet(v, d1, 0.0 * d1)
 
     def __repr__(self):
@@ -114,19 +115,23 @@ class Jet:
         return Jet(f0, f1 * self.d1, f2 * self.d1 * self.d1 + f1 * self.d2)
 
     def sin(self):
+        """sin of the jet (chain rule to second order)."""
         s, c = _dm.sin(self.v), _dm.cos(self.v)
         return self._chain(s, c, -s)
 
     def cos(self):
+        """cos of the jet (chain rule to second order)."""
         s, c = _dm.sin(self.v), _dm.cos(self.v)
         return self._chain(c, -s, -c)
 
     def sqrt(self):
+        """sqrt of the jet (chain rule to second order; the value must be positive)."""
         r = _dm.sqrt(self.v)
         return self._chain(r, 0.5 / r, -0.25 / (r * self.v))
 
     @staticmethod
     def atan2(y, x):
+        """atan2(y, x) of two jets (or a jet and a number), to second order."""
         y = y if isinstance(y, Jet) else Jet(y, 0.0 * x.d1, 0.0 * x.d1)
         x = x if isinstance(x, Jet) else Jet(x, 0.0 * y.d1, 0.0 * y.d1)
         h0 = _dm.atan2(y.v, x.v)
@@ -138,18 +143,22 @@ class Jet:
 
 
 def sin(x):
+    """sin of a jet, or of any scalar Drake's math takes (float, AutoDiffXd, Expression)."""
     return x.sin() if isinstance(x, Jet) else _dm.sin(x)
 
 
 def cos(x):
+    """cos of a jet, or of any scalar Drake's math takes (float, AutoDiffXd, Expression)."""
     return x.cos() if isinstance(x, Jet) else _dm.cos(x)
 
 
 def sqrt(x):
+    """sqrt of a jet, or of any scalar Drake's math takes (float, AutoDiffXd, Expression)."""
     return x.sqrt() if isinstance(x, Jet) else _dm.sqrt(x)
 
 
 def atan2(y, x):
+    """atan2 of jets, or of any scalars Drake's math takes (float, AutoDiffXd, Expression)."""
     if isinstance(y, Jet) or isinstance(x, Jet):
         return Jet.atan2(y, x)
     return _dm.atan2(y, x)

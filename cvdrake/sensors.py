@@ -64,6 +64,7 @@ class SensorNoise:
     unit: str
 
     def scaled(self, scale: float) -> "SensorNoise":
+        """This noise with its sigma and bound multiplied by `scale` (unit kept)."""
         return SensorNoise(self.sigma * scale, self.bound * scale, self.unit)
 
 
@@ -115,10 +116,12 @@ class NoiseProfile:
 
     @property
     def has_gyro_bias(self) -> bool:
+        """Whether the profile has a constant gyro bias or a bias random walk."""
         return any(self.gyro_bias) or self.gyro_bias_walk > 0
 
     @property
     def enabled(self) -> bool:
+        """Whether the profile adds any noise (not "none", scale above 0)."""
         return self.name != "none" and self.scale > 0
 
     def noise(self, channel: str) -> SensorNoise | None:

@@ -275,6 +275,8 @@ class VirtualOutput:
 
     @classmethod
     def of(cls, name, value):
+        """The output `name` from `value`: an expression, or a TangentialOutput with its
+        coordinates and kernel."""
         if isinstance(value, TangentialOutput):
             return cls(name, value.expr, tuple(value.coordinates), value.kernel)
         return cls(name, value)
@@ -530,6 +532,7 @@ class TransverseFeedbackLinearization:
         return np.concatenate(self.evaluate(x)[0])
 
     def decoupling_matrix(self, x):
+        """The decoupling matrix D (m, m) at state `x`."""
         return self.evaluate(x)[2]
 
     def check_decoupling(self, det, b_finite=True, *, t=None):

@@ -27,6 +27,7 @@ DERIVATION_VERSION = 2
 
 
 def derivation_path(key):
+    """The cache file of the derivation with key `key` (its folder made where missing)."""
     path = kernel_cache_dir() / "tfl"
     path.mkdir(exist_ok=True)
     return path / f"{key}.json"

@@ -75,6 +75,7 @@ class BatchRun:
 
     @property
     def clean(self) -> bool:
+        """Whether the run ended at its duration: no failure and no stop of the monitor."""
         return self.failed_at is None and self.stop is None
 
 

@@ -108,6 +108,9 @@ class Chromium:
         return json.loads(raw)
 
     def send(self, method: str, params: dict | None = None, session: str | None = None):
+        """Send one DevTools command (`method`, `params`, to the tab `session` or the
+        browser) and return its result; BrowserError where the browser answers with an
+        error."""
         self._id += 1
         message = {"id": self._id, "method": method, "params": params or {}}
         if session:
@@ -148,6 +151,8 @@ class Chromium:
         return session
 
     def close(self):
+        """Close the browser (quietly where it is gone already) and remove its profile
+        folder."""
         try:
             self.send("Browser.close")
         except (BrowserError, OSError, ValueError):

@@ -192,6 +192,7 @@ class KernelLog:
         return KernelLogSink(self, float(period), slice(start, start + size), state_of)
 
     def reset(self):
+        """Forget every logged sample (a new simulation from the start)."""
         for entry in self._logs.values():
             entry[0] = 0
         self._done = -math.inf
@@ -251,17 +252,21 @@ class KernelLogSink:
         return self._log, self._period, self._entries
 
     def FindLog(self, root_context):
+        """This sink, its samples brought up to the context's time (the VectorLogSink way)."""
         if root_context.get_time() > self._log.logged_until:
             self._log.until(*self._state_of(root_context))
         return self
 
     def num_samples(self) -> int:
+        """The number of logged samples."""
         return self._log.rows(self._period)[0].size
 
     def sample_times(self):
+        """The sample times [s] (N,)."""
         return self._log.rows(self._period)[0]
 
     def data(self):
+        """The logged values, one column per sample (size, N)."""
         rows = self._log.rows(self._period)[1]
         return rows[self._entries] if rows.size else np.zeros((self._entries.stop
                                                                - self._entries.start, 0))

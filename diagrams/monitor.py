@@ -235,6 +235,7 @@ class RunMonitor:
         self._step = 0.0  # the last step's length when last checked
 
     def install(self, simulator):
+        """Make this the simulator's monitor (called on every step)."""
         simulator.set_monitor(self)
 
     def __call__(self, context):
@@ -492,6 +493,8 @@ class LoggedChecks:
                                                                             self._sinks)])
 
     def look(self, count: int) -> Stop | None:
+        """Check the first `count` logged samples; the Stop the first failing check gives,
+        or None."""
         for sink in self._sinks:
             sink.count = count
         return self._monitor.check_samples(None)

@@ -90,6 +90,7 @@ class Scene:
 
     @property
     def heading(self) -> str:
+        """The replay's heading: the title, then the caption where there is one."""
         return f"{self.title}: {self.caption}" if self.caption else self.title
 
     def near_references(self) -> list:

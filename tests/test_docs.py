@@ -75,6 +75,26 @@ def test_the_site_builds_with_zero_warnings(tmp_path):
         assert "(no docstring)" not in entry[1].split(".. _api-", 1)[0], (m.module, name)
 
 
+def test_the_api_reference_documents_every_entry_once_in_the_project_s_own_words():
+    pages = _pages()
+    marked = {}
+    for m in pages.equation_markers():
+        if m.kind == "implements":
+            marked.setdefault(m.module, []).append(m.name)
+    homes = {}
+    for module in pages._modules():
+        text = pages.api_page(module, marked)
+        assert "(no docstring)" not in text, module
+        # Drake's scalar converters and LeafSystem overrides are Drake's to document
+        assert not re.search(r"^[\w\\]+\.(ToAutoDiffXd|ToScalarType|DoCalc\w*)\b", text,
+                             re.M), module
+        assert "-\\> '" not in text and ": '" not in text, module  # no quoted annotations
+        for title in re.findall(r"^(\w[\w\\]*)(?:\(| \(property)", text, re.M):
+            homes.setdefault(title.replace("\\", ""), []).append(module)
+    assert "also importable from here" in pages.api_page("cvdrake.plants", marked).lower()
+    assert homes["RigidBodyPlant"] == ["cvdrake.plants.rigid_body"]  # one home, not two
+
+
 def _flat(d, prefix=""):
     for key, value in d.items():
         if isinstance(value, dict) and value and key != "vehicle_params":

@@ -190,6 +190,8 @@ class ErrorFunctionReport:
 
     @property
     def member(self) -> bool:
+        """Whether the function passed all three checks (P1-P3), i.e. belongs to the family
+        F_R."""
         return self.p1 and self.p2 and self.p3
 
 

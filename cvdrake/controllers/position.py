@@ -229,6 +229,8 @@ def PositionTrackingController_(T):
                             offset=other.offset, converter=converter)
 
         def command(self, context):
+            """`command_at` on the values of the position, velocity and trajectory ports in
+            `context`."""
             return self.command_at(self.position_port.Eval(context),
                                    self.velocity_port.Eval(context),
                                    self.trajectory_port.Eval(context))
@@ -343,6 +345,8 @@ def PathFollowingController_(T):
             return np.array([ax, ay, az]), np.array([a1, a2_dot - target, f_z])
 
         def command(self, context):
+            """`command_at` on the values of the position, velocity and trajectory ports in
+            `context`."""
             return self.command_at(self.position_port.Eval(context),
                                    self.velocity_port.Eval(context))
 

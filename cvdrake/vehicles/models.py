@@ -98,11 +98,23 @@ class VehicleModel:
 
     @property
     def priority_mixer(self) -> bool:
+        """Whether the model has an attitude-priority mixer (`mix`)."""
         return callable(getattr(self, "mix", None))
 
     @property
     def num_inputs(self) -> int:
+        """The number of inputs u (the length of `input_names`)."""
         return len(self.input_names)
+
+    def map(self, u, x=None):
+        """U_RB = M_i(u, x) = (u_t [N], tau [N m]): what the inputs `u` (in `input_units`)
+        give at the state `x` (any scalar type; `x` only where `needs_state`)."""
+        raise NotImplementedError(f"{type(self).__name__} defines no input map")
+
+    def allocate(self, u_rb, x=None):
+        """The inputs u that give U_RB = `u_rb` = (u_t [N], tau [N m]) at the state `x`
+        (the inverse of `map` where it has one; unclipped, any scalar type)."""
+        raise NotImplementedError(f"{type(self).__name__} defines no allocation")
 
     def clip(self, u):
         """`u` held inside [lower, upper] (scalar-generic)."""

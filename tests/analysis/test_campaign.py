@@ -546,3 +546,34 @@ def test_a_batched_rotor_failure_campaign_gives_the_rows_of_runs_alone(base):
         assert a == b
     statuses = {r["status"] for r in batched}
     assert statuses == ({"ok"} if len(base) == 1 else {"stopped"})
+
+
+def test_the_campaign_figures_label_their_axes_with_units_and_centre_a_constant(
+        tmp_path, monkeypatch):
+    import cvdrake.diagrams.results as results
+    from cvdrake.analysis.campaign_figures import write_figures
+    from cvdrake.analysis.campaign_tables import CampaignResult
+
+    campaign = campaign_from_table({
+        "name": "grid", "scenario": "attitude-stabilization", "duration": 2.0,
+        "grid": {"attitude.K1": [25.0, 50.0], "attitude.K2": [5.0, 10.0]}})
+    rows = [{"index": k, "seed": k, "status": "ok", "reason": "",
+             "attitude.K1": [25.0, 50.0][k // 2], "attitude.K2": [5.0, 10.0][k % 2],
+             "metric.max_torque": 10.0 * (k + 1), "metric.settled": 1.0} for k in range(4)]
+    seen = {}
+
+    def keep(fig, path):
+        seen[os.path.basename(path)] = fig
+
+    monkeypatch.setattr(results, "save_figure", keep)
+    write_figures(CampaignResult(campaign, rows, {}), str(tmp_path))
+    histograms = seen["histograms.png"].axes
+    assert [ax.get_xlabel() for ax in histograms[:2]] == ["max_torque [N m]", "settled"]
+    assert all(ax.get_ylabel() == "runs" for ax in histograms[:2])
+    bars = [p for p in histograms[1].patches if p.get_height() > 0]
+    assert len(bars) == 1 and bars[0].get_x() < 1.0 < bars[0].get_x() + bars[0].get_width()
+    assert "all 4 runs 1" in histograms[1].get_title()
+    grid_map = seen["grid_map.png"].axes
+    assert grid_map[0].get_xlabel() == "attitude.K1 [1/s^2]"
+    assert grid_map[0].get_ylabel() == "attitude.K2 [1/s]"
+    assert seen["vs_attitude_K1.png"].axes[0].get_ylabel() == "max_torque [N m]"

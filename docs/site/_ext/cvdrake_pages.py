@@ -383,11 +383,43 @@ def _public(module) -> list:
     return list(names)
 
 
+class _Annotation:
+    """An annotation shown as written (`from __future__ import annotations` keeps them as
+    strings, which a signature would print in quotes)."""
+
+    def __init__(self, text):
+        text = text if isinstance(text, str) else inspect.formatannotation(text)
+        if text[:1] in "'\"" and text[-1:] == text[:1]:  # a forward reference, "Name"
+            text = text[1:-1]
+        self.text = text
+
+    def __repr__(self):
+        return self.text
+
+
 def _signature(obj) -> str:
     try:
-        return " ".join(str(inspect.signature(obj)).split())
+        sig = inspect.signature(obj)
     except (TypeError, ValueError):
         return "(...)"
+    empty = inspect.Parameter.empty
+    sig = sig.replace(
+        parameters=[p.replace(annotation=_Annotation(p.annotation))
+                    if p.annotation is not empty else p for p in sig.parameters.values()],
+        return_annotation=_Annotation(sig.return_annotation)
+        if sig.return_annotation is not empty else empty)
+    return " ".join(str(sig).split())
+
+
+def _own(name: str, value) -> bool:
+    """Whether a class member is the project's own: not one Drake's TemplateSystem adds
+    (the scalar converters such as `ToAutoDiffXd`), nor an override of a LeafSystem method
+    (`DoCalcTimeDerivatives`: Drake documents what it does)."""
+    from pydrake.systems.framework import LeafSystem
+
+    function = value.fget if isinstance(value, property) else value
+    return (str(getattr(function, "__module__", "")).startswith("cvdrake")
+            and not hasattr(LeafSystem, name))
 
 
 def _member(obj, qual: str):
@@ -404,7 +436,7 @@ def _methods(cls) -> list:
             continue
         if isinstance(value, (staticmethod, classmethod)):
             value = value.__func__
-        if inspect.isfunction(value) or isinstance(value, property):
+        if (inspect.isfunction(value) or isinstance(value, property)) and _own(name, value):
             out.append((name, value))
     return out
 
@@ -413,7 +445,7 @@ def api_page(module_name: str, marked: dict) -> str:
     module = importlib.import_module(module_name)
     out, labels = [_title(module_name), _block(module.__doc__)], set()
 
-    def entry(qual, obj, level, suffix=""):
+    def entry(qual, obj, level, suffix="", owner=None):
         if obj is None:
             raise ValueError(f"{module_name}.{qual}: marked, but no such object")
         labels.add(qual)
@@ -426,25 +458,40 @@ def api_page(module_name: str, marked: dict) -> str:
             doc = inspect.getdoc(obj)
         else:
             sig, doc = _signature(obj), inspect.getdoc(obj)
+        for base in (owner.__mro__[1:] if owner is not None and not doc else ()):
+            if qual.rpartition(".")[2] in vars(base):  # an override says what its base says
+                doc = inspect.getdoc(vars(base)[qual.rpartition(".")[2]])
+                break
         out.extend([f".. _{_label('api', module_name + '.' + qual)}:\n",
                     _title(_text(qual + sig + suffix), level), _block(doc)])
 
     mine = list(dict.fromkeys(_documented_name(module_name, q)
                               for q in marked.get(module_name, [])))
     public = _public(module)
+    pages, moved = set(_modules()), []
     for name in dict.fromkeys(n for n in public if not (n.endswith("_") and n[:-1] in public)):
         obj = getattr(module, name, None)
         if obj is None or not (inspect.isclass(obj) or callable(obj)):
             continue
+        home = getattr(obj, "__module__", module_name)
+        if (home != module_name and home in pages and name in _public(
+                importlib.import_module(home))
+                and getattr(importlib.import_module(home), name) is obj):  # one home
+            moved.append(f":ref:`{name} <{_label('api', home + '.' + name)}>` "
+                         f"(``{home}``)")
+            continue
         entry(name, obj, "-")
         if inspect.isclass(obj):
             for method, value in _methods(obj):
-                entry(f"{name}.{method}", value, "^")
+                entry(f"{name}.{method}", value, "^", owner=obj)
         for qual in (q for q in mine if q.startswith(name + ".") and q not in labels):
             entry(qual, _member(module, qual), "^")
     for qual in mine:  # marked, not public: shown too, for the equation index
         if qual not in labels:
             entry(qual, _member(module, qual), "-", " (internal)")
+    if moved:
+        out.insert(2, "Also importable from here, documented in their home modules: "
+                   + ", ".join(moved) + ".\n")
     return "\n".join(out)
 
 
