@@ -1413,6 +1413,52 @@ class SampledInnerLoop(KernelDiagram):
                                "fast inner loop", hidden=("core_state",))
         self.vehicle, self.body, self.kernels = vehicle, vehicle.body, self.kernel.kernels
         self.fused, self.substeps = self.kernel.fused, self.kernel.substeps
+        self._stands_for = dict(controller=controller, **{
+            k: kwargs.get(k) for k in ("reference", "outer", "trajectory", "estimator")})
+
+    def logical_parts(self):
+        """What the loop stands for in a logical diagram
+        (`cvdrake.diagrams.picture.logical_graph`): the vehicle block's parts
+        (`VehicleDiagram.logical_parts`) and, named as the reference engine names them, the
+        attitude law, its attitude reference or the fused outer loop (and its trajectory),
+        and the attitude filter, wired as the reference engine wires them."""
+        from cvdrake.diagrams.picture import LogicalParts, system_label
+
+        parts = self.vehicle.logical_parts()
+        nodes, edges = dict(parts.nodes), list(parts.edges)
+        first = parts.input_node("thrust_torque")
+        law = self._stands_for["controller"]
+        nodes["attitude_controller"] = system_label("attitude_controller", law)
+        edges.append(("attitude_controller", first, "torque"))
+        estimator, reads = self._stands_for["estimator"], "imu"
+        if estimator is not None and not isinstance(estimator, str):
+            nodes["attitude_filter"] = system_label("attitude_filter", estimator)
+            edges += [("imu", "attitude_filter", "imu_rates, imu_attitude")]
+            reads = "attitude_filter"
+        edges.append((reads, "attitude_controller", "attitude, rates" if reads != "imu"
+                      else "imu_attitude, imu_rates"))
+        outer, trajectory = self._stands_for["outer"], self._stands_for["trajectory"]
+        inputs = {"noise": "imu", "gyro_bias_noise": "imu", "ips_noise": "ips",
+                  "command": "attitude_controller"}
+        outputs = dict(parts.outputs, torque="attitude_controller",
+                       thrust_torque="attitude_controller", lyapunov="attitude_controller",
+                       estimate=reads)
+        if outer is not None:
+            name = "position_controller" if trajectory is not None else "path_controller"
+            nodes[name] = system_label(name, outer)
+            edges += [(name, "attitude_controller", "attitude_reference"),
+                      (name, first, "thrust"), ("ips", name, "ips_position, ips_velocity")]
+            outputs.update(command=name, thrust=name, attitude_reference=name,
+                           path_errors=name)
+            if trajectory is not None:
+                nodes["trajectory"] = system_label("trajectory", trajectory)
+                edges.append(("trajectory", name, "trajectory"))
+                outputs["trajectory"] = "trajectory"
+        elif self._stands_for["reference"] is not None:
+            nodes["reference"] = "reference\nAttitudeReference"
+            edges.append(("reference", "attitude_controller", "reference"))
+            outputs["reference"] = "reference"
+        return LogicalParts(nodes, edges, parts.default, inputs, outputs, parts.groups)
 
     def actuator_limits(self):
         """The vehicle's actuator limits (`VehicleDiagram.actuator_limits`), on this

@@ -39,7 +39,8 @@ holds one complete result):
     *.png          the scenario's figures (finished runs only), with `path3d.png` for a
                    scenario that tracks or follows a reference in space
     *.txt          the scenario's tables (e.g. the per-run table of `car-six-runs`)
-    diagram.dot / diagram.png (/ diagram.svg)   the Diagram that ran (finished runs only)
+    diagram.dot / .png / .svg   its logical block diagram (`cvdrake.diagrams.picture`; the
+                   .svg with Graphviz), diagram.drake.dot Drake's system tree (finished runs)
 
 A stopped or diverged-during-the-run result has no metrics (`metrics` is empty); a run that
 finished but exceeds a metric limit keeps its metrics, with status "diverged" or

@@ -285,6 +285,43 @@ class VehicleDiagram(Diagram):
         builder.BuildInto(self)
         self.set_name(f"vehicle {name}")
 
+    def logical_parts(self):
+        """The block in a logical diagram (`cvdrake.diagrams.picture.logical_graph`): the
+        model's actuator chain (`VehicleModel.actuator_chain`, from ``thrust_torque``), the
+        rigid body, the IMU and IPS, the motor speed and thrust sensors with rotor motors,
+        and each sensor's noise where the profile has it, in one box."""
+        from cvdrake.diagrams.picture import LogicalParts, noise_label, wrapped
+
+        chain = self.model.actuator_chain or ("input map",)
+        stages = [f"stage {k + 1}" for k in range(len(chain))]
+        nodes = {stage: wrapped(text) for stage, text in zip(stages, chain)}
+        nodes["rigid_body"] = f"rigid body\nm = {float(self.body.m):.4g} kg"
+        nodes["imu"], nodes["ips"] = "IMU\nattitude, rates", "IPS\nposition, velocity"
+        edges = [(a, b, "") for a, b in zip(stages, stages[1:])]
+        edges += [(stages[-1], "rigid_body", "thrust, torques"), ("rigid_body", "imu", "state"),
+                  ("rigid_body", "ips", "state")]
+        outputs = {"thrust_torque_achieved": stages[-1], "vehicle_input": stages[0]}
+        sensors = [("imu", "imu_rates"), ("ips", "ips_position")]
+        if self.motors is not None:
+            motors = next((s for s, text in zip(stages, chain) if "motors" in text), stages[-1])
+            nodes["thrust_sensor"] = "motor speed sensors\nthrust sensor"
+            edges.append((motors, "thrust_sensor", "motor speeds"))
+            outputs.update(motor_speeds="thrust_sensor", thrust_sensor="thrust_sensor",
+                           pwm=next((s for s, t in zip(stages, chain) if "pwm" in t), motors),
+                           rotor_forces=motors)
+            sensors.append(("thrust_sensor", "motor_speeds"))
+        for sensor, channel in sensors:
+            if self.noise.noise(channel) is not None:
+                source = f"{channel.split('_')[0] if sensor != 'thrust_sensor' else channel} noise"
+                nodes[source] = noise_label(source)
+                edges.append((source, sensor, "noise"))
+        for port in (self.get_output_port(i).get_name() for i in range(self.num_output_ports())):
+            for prefix in ("imu", "ips"):
+                if port.startswith(prefix + "_"):
+                    outputs[port] = prefix
+        return LogicalParts(nodes, edges, "rigid_body", {"thrust_torque": stages[0]}, outputs,
+                            {node: f"vehicle {self.vehicle_name}" for node in nodes})
+
     def _allocator(self):
         model = self.model
         # with rotor motors, the pwm saturation holds the limits: no clipping before it
