@@ -162,6 +162,11 @@ def test_the_equation_markers_mark_code_and_tests():
     implements = {eq for m in markers if m.kind == "implements" for eq in m.equations}
     checks = {eq for m in markers if m.kind == "checks" for eq in m.equations}
     assert set(REQUIRED) <= implements and set(REQUIRED) <= checks
+    assert implements <= checks  # every implemented equation has a marked test
+    texts = pages.equation_texts()  # a name and a formula for each, no other
+    assert set(texts) == implements, sorted(set(texts) ^ implements)
+    for eq, (name, latex) in texts.items():
+        assert name and latex.count("{") == latex.count("}"), eq
     assert pages.parse_equations("(7.1)-(7.3) (6.19) -- note (9.9)") == \
         ("7.1", "7.2", "7.3", "6.19")
     with pytest.raises(ValueError, match="not a list of equations"):

@@ -121,6 +121,49 @@ def test_path_following_law_gives_the_designed_transversal_and_tangential_dynami
         assert a[2] == pytest.approx(-ctrl.k_z[0] * (-0.2) - ctrl.k_z[1] * 0.1)  # f_z = -0.2
 
 
+# checks: (7.9)-(7.14) -- z-down rows, ERRATA 1, 12
+def test_path_following_command_meets_the_z_down_rows_and_the_height_law():
+    from cvdrake.controllers.position import PathFollowingController
+    from cvdrake.paths import Path
+    from cvdrake.plants import RigidBodyPlant, rigid_body_state
+    from cvdrake.scalar import Jet
+
+    body, rng = Q.body, np.random.default_rng(7)
+    m, g = body.m, body.g
+    plant = RigidBodyPlant(body)  # no drag: k_t = 0
+    for path in (Path.circle(1.5, center=(0.2, -0.1)), Path.line((0, 1), (1, 1)),
+                 Path.sinusoid(0.8, 1.0)):
+        ctrl = PathFollowingController(path, speed=2.0, height_z=-1.0, body=body)
+        states = [(np.array([1.0, 0.7, -1.2]), np.array([0.3, 1.1, 0.1]))] + [
+            (rng.uniform([0.5, -1.5, -2.0], [2.0, 1.5, -0.5]), rng.normal(size=3))
+            for _ in range(5)]
+        for p, v in states:
+            u_t, R_d, _, _, _ = ctrl.command_at(p, v)
+            a, errors = ctrl.acceleration(p, v)
+            r13, r23, r33 = R_d[:, 2]
+            # (7.9)-(7.11) in the z-down frame: the rows give the commanded acceleration
+            assert -(u_t / m) * r13 == pytest.approx(a[0], abs=1e-9)
+            assert -(u_t / m) * r23 == pytest.approx(a[1], abs=1e-9)
+            assert g - (u_t / m) * r33 == pytest.approx(a[2], abs=1e-9)
+            # ... and so does the plant (2.7) flown at R = R_d with that thrust
+            x_dot = plant.dynamics(rigid_body_state(R=R_d, chi=p, v=v), np.r_[u_t, 0, 0, 0])
+            assert np.allclose(x_dot[15:18], a, atol=1e-9)
+            # (7.12): f_z = z - z0; (7.14) with f_z' = 1, f_z'' = 0 and the law (7.16)
+            f_z = p[2] - ctrl.height_z
+            assert errors[2] == pytest.approx(f_z)
+            u_z = -ctrl.k_z[0] * f_z - ctrl.k_z[1] * v[2]
+            assert u_t == pytest.approx((m / r33) * (g - u_z), rel=1e-12)
+            # (7.13): along z'' = g - (r33/m) u_t the height function's second derivative
+            # (exact, by a Jet in time) is the commanded u_z
+            z = Jet(p[2], v[2], g - r33 * u_t / m)
+            assert (z - ctrl.height_z).d2 == pytest.approx(u_z, abs=1e-9)
+        # the printed z-up rows (7.9), (7.11) would not give the commanded acceleration
+        u_t, R_d, _, _, _ = ctrl.command_at(*states[0])
+        a, _ = ctrl.acceleration(*states[0])
+        assert abs((u_t / m) * R_d[0, 2] - a[0]) > 1e-3
+        assert abs(-g + (u_t / m) * R_d[2, 2] - a[2]) > 0.5  # = 2 |z''|
+
+
 # checks: (7.20)
 def test_path_following_refuses_the_singular_point_of_its_decoupling_matrix():
     from cvdrake.controllers.position import PathFollowingController

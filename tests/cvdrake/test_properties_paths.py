@@ -64,6 +64,7 @@ def test_the_closest_point_is_a_local_minimiser_of_the_distance(path, y, where):
         assert d == pytest.approx(abs(np.linalg.norm(y - path.center) - path.radius), abs=1e-9)
 
 
+# checks: (7.17) -- alpha1 vanishes on the path
 @SETTINGS
 @given(paths(), st.lists(st.floats(0.0, 1.0), min_size=1, max_size=5))
 def test_s_vanishes_on_sigma_and_alpha1_with_it(path, fractions):
@@ -91,6 +92,7 @@ def test_the_arc_length_increases_along_the_path(path, fractions):
             assert a2 - a1 == pytest.approx(l2 - l1, abs=1e-9)
 
 
+# checks: (7.17) -- the gradients d_xy alpha_i
 @SETTINGS
 @given(paths(), point, st.floats(0.0, 1.0))
 def test_the_closed_forms_have_the_gradients_of_their_values(path, y, where):

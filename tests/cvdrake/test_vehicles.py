@@ -143,6 +143,49 @@ def test_underwater_map_has_rank_3():
     assert np.allclose(J[3], 0.0)
 
 
+# checks: (2.10)-(2.14) -- ERRATA 10
+def test_tailsitter_map_is_thrust_and_aerodynamic_plus_propeller_torque():
+    from pydrake.symbolic import Expression, Variable
+
+    def ev(e, env):
+        return (e if isinstance(e, Expression) else Expression(e)).Evaluate(env)
+
+    p = TailsitterParams()
+    f_r, f_l, d_r, d_l = (Variable(n) for n in ("f_r", "f_l", "delta_r", "delta_l"))
+    u_rb = Tailsitter(p).map(np.array([f_r, f_l, d_r, d_l]))
+    # (2.11)-(2.13) written out, zero free stream: v_s^2 = 2 f_s / (rho A)
+    v_l2, v_r2 = 2 * f_l / (p.rho * p.prop_disk_area), 2 * f_r / (p.rho * p.prop_disk_area)
+    aero = [(p.k_x + p.p_x * d_l) * v_l2 + (p.k_x + p.p_x * d_r) * v_r2,
+            p.k_y * v_l2 - p.k_y * v_r2,
+            (p.k_z + p.p_z * d_l) * v_l2 - (p.k_z + p.p_z * d_r) * v_r2]
+    prop = [0.0, p.l * (f_r - f_l), p.kappa * (f_r - f_l)]
+    expected = [f_l + f_r] + [a + b for a, b in zip(aero, prop)]  # (2.13), (2.10), (2.14)
+    rng = np.random.default_rng(10)
+    for _ in range(20):
+        env = dict(zip((f_r, f_l, d_r, d_l), rng.uniform([0, 0, -0.5, -0.5], [5, 5, 0.5, 0.5])))
+        for got, want in zip(u_rb, expected):
+            assert ev(got, env) == pytest.approx(ev(want, env), rel=1e-12, abs=1e-15)
+    env = {f_r: 2.1, f_l: 1.7, d_r: 0.15, d_l: -0.1}
+    # the propeller part alone (2.12): what is left once the flaps' and wing's terms go
+    rest = [ev(u_rb[1 + i] - aero[i], env) for i in range(3)]
+    assert np.allclose(rest, [0.0, p.l * (2.1 - 1.7), p.kappa * (2.1 - 1.7)], atol=1e-15)
+    assert abs(rest[1]) > 0.04  # the propeller torque is not vacuous here
+    # with free stream the slipstream adds the body velocity's v_by^2 + max(0, v_bz)^2
+    u = np.array([2.1, 1.7, 0.15, -0.1])
+    x = MOVING
+    R, v = x[:9].reshape(3, 3), x[15:18]
+    vb = R.T @ v
+    e = vb[1] ** 2 + max(0.0, vb[2]) ** 2
+    c = 2 / (p.rho * p.prop_disk_area)
+    vl2, vr2 = c * u[1] + e, c * u[0] + e
+    want = [u[0] + u[1],
+            (p.k_x + p.p_x * u[3]) * vl2 + (p.k_x + p.p_x * u[2]) * vr2,
+            p.k_y * (vl2 - vr2) + p.l * (u[0] - u[1]),
+            (p.k_z + p.p_z * u[3]) * vl2 - (p.k_z + p.p_z * u[2]) * vr2 + p.kappa * (u[0] - u[1])]
+    assert np.allclose(Tailsitter(p, free_stream=True).map(u, x), want, rtol=1e-12, atol=1e-15)
+    assert e > 0.1  # MOVING has a sideways body speed
+
+
 @pytest.mark.parametrize("key", ["quadrotor", "underwater", "tailsitter-free-stream"])
 def test_map_and_allocator_systems_match_the_functions_and_convert(key):
     model, x = MODELS[key]

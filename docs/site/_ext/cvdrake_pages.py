@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import importlib.util
 import inspect
 import json
 import os
@@ -327,7 +328,24 @@ def _eq_key(eq: str):
     return int(a), int(b)
 
 
+def equation_texts() -> dict:
+    """{"n.m": (name, LaTeX)}: each implemented equation's name and formula in the
+    project's frame (`thesis_equations.EQUATIONS`, next to this file)."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "thesis_equations.py")
+    spec = importlib.util.spec_from_file_location("thesis_equations", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.EQUATIONS
+
+
+def _math_cell(name: str, latex: str) -> str:
+    """A table cell: the equation's name, then its formula as display maths."""
+    body = "\n".join("          " + line for line in latex.strip().splitlines())
+    return f"{_text(name)}\n\n       .. math::\n\n{body}\n"
+
+
 def equations_page(markers: list) -> str:
+    texts = equation_texts()
     implements, checks = {}, {}
     for m in markers:
         for eq in m.equations:
@@ -340,14 +358,19 @@ def equations_page(markers: list) -> str:
                          for m in implements.get(eq, [])) or "not marked"
         tests = "; ".join(f":ref:`{m.name} <{_label('check', m.path + '-' + m.name)}>` "
                           f"(``{m.path}``)" for m in checks.get(eq, [])) or "no marked test"
-        rows.append([f"({eq})", code, tests])
+        if eq not in texts:
+            raise ValueError(f"equation ({eq}) is implemented but has no name and formula in "
+                             "docs/site/_ext/thesis_equations.py")
+        rows.append([f"({eq})", _math_cell(*texts[eq]), code, tests])
     return "\n".join([".. _equations:\n", _title("Equation index"),
                       "Every thesis equation the project implements, by number: the function or "
                       "class that implements it (in the project's frame, z down, with the "
                       "corrections of ERRATA.md where they apply) and the tests that check it. "
+                      "Each formula is written as the project implements it, in its frame. "
                       "Generated from the ``# implements: (n.m)`` comments above the code and "
                       "the ``# checks: (n.m)`` comments above the tests, so it stays true.\n",
-                      _table(["equation", "implemented by", "checked by"], rows, [10, 50, 40])])
+                      _table(["", "equation", "implemented by", "checked by"], rows,
+                             [6, 38, 30, 26])])
 
 
 def checks_page(markers: list) -> str:
