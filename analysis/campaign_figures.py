@@ -60,10 +60,7 @@ def write_figures(result: CampaignResult, out: str) -> list:
     """Write the campaign's figures into folder `out` (a histogram per metric, labelled with
     its unit; a map over the grid's first two keys where the campaign has a grid); the paths
     written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from cvdrake.diagrams.plotting import plt
 
     from cvdrake.diagrams.results import save_figure
 

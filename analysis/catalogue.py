@@ -17,18 +17,18 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-
-from cvdrake.registry import Registry  # noqa: E402
-from cvdrake.diagrams.results import (  # noqa: E402
+from cvdrake.registry import Registry
+from cvdrake.diagrams.plotting import select_backend
+from cvdrake.diagrams.results import (
     output_directory,
     remove_listed_files,
     save_figure,
     write_json,
 )
+
+select_backend()  # analyses draw into files (a notebook keeps its inline figures)
 
 __all__ = ["Analysis", "analysis", "register_analysis", "unregister_analysis",
            "analysis_names", "get_analysis", "run_analysis", "headline_rows", "HEARTBEAT_S"]

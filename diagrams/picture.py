@@ -238,11 +238,9 @@ def _layers(names, edges):
 def draw_diagram(diagram, path: str, title: str | None = None):
     """Save a PNG of the logical diagram of `diagram` (`logical_graph`) to `path`, drawn
     with matplotlib: the picture where Graphviz is not installed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import FancyBboxPatch
+
+    from cvdrake.diagrams.plotting import plt
 
     labels, edges, _ = logical_graph(diagram)
     names = list(labels)

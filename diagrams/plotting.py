@@ -1,15 +1,26 @@
-"""Figure helpers: one look for every scenario figure (matplotlib, Agg backend). The
+"""Figure helpers: one look for every scenario figure (matplotlib; `select_backend`). The
 quantities the figures show are computed in `cvdrake.diagrams.metrics`."""
+
+import os
 
 import matplotlib
 
-matplotlib.use("Agg")
+
+def select_backend():
+    """Draw into files (Agg: no window opens, any thread may draw), except inside a Jupyter
+    kernel, whose inline backend (`MPLBACKEND`) is kept so that figures show in the
+    notebook."""
+    if "inline" not in os.environ.get("MPLBACKEND", ""):
+        matplotlib.use("Agg")
+
+
+select_backend()
 import matplotlib.pyplot as plt  # noqa: E402
 
 from cvdrake.plants import RIGID_BODY_STATE  # noqa: E402
 from cvdrake.references import REFERENCE  # noqa: E402
 
-__all__ = ["stacked_axes", "stacked_figure", "plot_rate_errors"]
+__all__ = ["select_backend", "stacked_axes", "stacked_figure", "plot_rate_errors"]
 
 
 def stacked_axes(n: int, title: str, *, width: float = 8.0, height_per_axis: float = 2.2,
