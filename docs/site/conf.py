@@ -9,9 +9,12 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "_ext"))
 project = "cvdrake"
 author = "the cvdrake developers"
 copyright = f"2026, {author}"  # the footer's line (unset, it reads a bare "(c).")
-# Markdown pages (the errata, `docs/ERRATA.md`), and MathJax copied into the built site
-# (`_static/mathjax`): the equations render with no network at build or view time
-extensions = ["cvdrake_pages", "myst_parser", "sphinx-mathjax-offline"]
+# Markdown pages (the errata, `docs/ERRATA.md`), the notebooks with their committed outputs
+# (MyST-NB, not executed at build time: the tests execute them), and MathJax copied into the
+# built site (`_static/mathjax`): the equations render with no network at build or view time
+extensions = ["cvdrake_pages", "myst_nb", "sphinx-mathjax-offline"]
+nb_execution_mode = "off"
+myst_enable_extensions = ["dollarmath", "amsmath"]
 smartquotes = False  # `--set` stays two hyphens in a command, never an en dash
 exclude_patterns = ["_build"]
 html_theme = "alabaster"

@@ -13,7 +13,9 @@
 - `generated/checks.rst`: the source of every marked test;
 - `generated/statuses.rst`: the table of run statuses, included by the how-to page;
 - `generated/api/*.rst`: per module, its docstring and every public (and every marked)
-  function and class with its signature and docstring, shown as written.
+  function and class with its signature and docstring, shown as written;
+- `generated/notebooks/`: the notebooks of `docs/notebooks` as they are committed (with
+  their outputs; `docs/render_notebooks.py`), and their index.
 """
 
 from __future__ import annotations
@@ -595,6 +597,20 @@ def generate(srcdir: str):
         "Every module of the three layers (``cvdrake``, ``cvdrake.diagrams``, "
         "``cvdrake.analysis``), from its docstrings as written.\n",
         ".. toctree::\n   :maxdepth: 1\n\n" + "\n".join(f"   {m}" for m in modules)]))
+    notebooks = sorted(n for n in os.listdir(os.path.join(ROOT, "docs", "notebooks"))
+                       if n.endswith(".ipynb"))
+    for name in notebooks:  # shown with the outputs committed in them, not executed here
+        with open(os.path.join(ROOT, "docs", "notebooks", name), "rb") as fh:
+            _write(os.path.join(gen, "notebooks", name), fh.read())
+    _write(os.path.join(gen, "notebooks", "index.rst"), "\n".join([
+        _title("Notebooks"),
+        "Worked examples as Jupyter notebooks (``docs/notebooks``), shown here with the "
+        "outputs they give: the tests execute each one and compare its printed outputs "
+        "with these (``python docs/render_notebooks.py`` renders them again). Run one "
+        "yourself with ``.venv/bin/pip install -e '.[notebooks]'`` and Jupyter, or "
+        "execute it as the tests do.\n",
+        ".. toctree::\n   :maxdepth: 1\n\n" + "\n".join(
+            f"   {os.path.splitext(n)[0]}" for n in notebooks)]))
     for folder, _, files in os.walk(gen):  # nothing of a removed scenario stays behind
         for name in files:
             path = os.path.abspath(os.path.join(folder, name))
