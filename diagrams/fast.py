@@ -1454,9 +1454,10 @@ class SampledInnerLoop(KernelDiagram):
                 nodes["trajectory"] = system_label("trajectory", trajectory)
                 edges.append(("trajectory", name, "trajectory"))
                 outputs["trajectory"] = "trajectory"
-        elif self._stands_for["reference"] is not None:
+        elif self._stands_for["reference"] is not None:  # with its constant thrust
             nodes["reference"] = "reference\nAttitudeReference"
-            edges.append(("reference", "attitude_controller", "reference"))
+            nodes["thrust"] = "thrust\nConstantSignal"
+            edges += [("reference", "attitude_controller", "reference"), ("thrust", first, "y")]
             outputs["reference"] = "reference"
         return LogicalParts(nodes, edges, parts.default, inputs, outputs, parts.groups)
 

@@ -568,6 +568,38 @@ class SampledCarLoop(KernelDiagram):
     def __init__(self, truth, controller, **kwargs):
         KernelDiagram.__init__(self, CarLoopKernel(truth, controller, **kwargs),
                                "fast car loop")
+        self._stands_for = dict(truth=truth, controller=controller, ekf=kwargs.get("ekf"),
+                                marker=kwargs.get("marker"), noise=kwargs.get("noise"))
+
+    def logical_parts(self):
+        """What the loop stands for in a logical diagram
+        (`cvdrake.diagrams.picture.logical_graph`), named and wired as the reference engine
+        builds it: the extended car, the path-following law and, with the EKF, the IPS
+        marker, its noise and the filter."""
+        from cvdrake.diagrams.picture import LogicalParts, system_label
+
+        parts = self._stands_for
+        nodes = {"car": system_label("car", parts["truth"]),
+                 "path_following": system_label("path_following", parts["controller"])}
+        edges = [("path_following", "car", "input")]
+        inputs, outputs = {}, {"input": "path_following", "transformed": "path_following",
+                               "auxiliary": "path_following"}
+        if parts["ekf"] is None:
+            edges.append(("car", "path_following", "state"))
+        else:
+            nodes["ips_marker"] = system_label("ips_marker", parts["marker"])
+            nodes["ekf"] = system_label("ekf", parts["ekf"])
+            measured = "ips_marker"
+            if parts["noise"]:
+                nodes["ips_noisy"] = "ips noisy\nAdder"
+                edges += [("ips_marker", "ips_noisy", "pose")]
+                inputs["ips_noise"], measured = "ips_noisy", "ips_noisy"
+            edges += [("car", "ips_marker", "state"),
+                      (measured, "ekf", "sum" if parts["noise"] else "pose"),
+                      ("ekf", "path_following", "estimate"), ("path_following", "ekf", "input")]
+            outputs.update(estimate="ekf", covariance="ekf", innovation="ekf", nis="ekf",
+                           measurement=measured)
+        return LogicalParts(nodes, edges, "car", inputs, outputs)
 
     def set_state(self, root_context, x0, estimate0=None):
         """As `CarLoopKernel.set_state`."""

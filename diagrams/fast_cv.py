@@ -571,6 +571,43 @@ class SampledCVLoop(KernelDiagram):
         KernelDiagram.__init__(self, CVLoopKernel(truth, controller, **kwargs),
                                "fast C_V loop")
         self.vehicle, self.substeps = self.kernel.vehicle, self.kernel.substeps
+        self._stands_for = dict(truth=truth, controller=controller, **{
+            k: kwargs.get(k) for k in ("measurement", "augmented")})
+
+    def logical_parts(self):
+        """What the loop stands for in a logical diagram
+        (`cvdrake.diagrams.picture.logical_graph`), named and wired as the reference engine
+        builds it: the vehicle block's parts (`VehicleDiagram.logical_parts`) or the bare
+        rigid body and its Euler chart, the C_V law and its thrust integrators."""
+        from cvdrake.diagrams.picture import LogicalParts, system_label
+
+        parts = self._stands_for
+        law = "path_following"
+        nodes = {law: system_label(law, parts["controller"]),
+                 "thrust_integrators": "thrust integrators"}
+        edges = [(law, "thrust_integrators", "input")]
+        if self.vehicle is None:
+            vehicle = LogicalParts({"rigid_body": "rigid body"}, [], "rigid_body")
+        else:
+            vehicle = self.vehicle.logical_parts()
+        nodes.update(vehicle.nodes)
+        edges += vehicle.edges + [("thrust_integrators", vehicle.input_node("thrust_torque"),
+                                   "u")]
+        if (parts["measurement"] or "state") == "state":
+            nodes["euler_state"] = "euler state\nEulerStateFromRigidBody"
+            edges += [(vehicle.output_node("state"), "euler_state", "state"),
+                      ("euler_state", law, "euler_state")]
+        else:
+            edges += [("imu", law, "imu_euler, imu_rates"),
+                      ("ips", law, "ips_position, ips_velocity")]
+        if (parts["augmented"] or "integrators") == "integrators":
+            edges.append(("thrust_integrators", law, "zeta"))
+        else:
+            edges.append(("thrust_sensor", law, "thrust_sensor"))
+        inputs = {"imu_noise": "imu", "ips_noise": "ips", "motor_noise": "thrust_sensor"}
+        outputs = dict(vehicle.outputs, extended=law, transformed=law, input=law,
+                       auxiliary=law, thrust_torque="thrust_integrators")
+        return LogicalParts(nodes, edges, vehicle.default, inputs, outputs, vehicle.groups)
 
     def set_state(self, root_context, x_rb, thrust, thrust_rate=0.0):
         """As `CVLoopKernel.set_state`."""

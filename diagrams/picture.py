@@ -83,7 +83,7 @@ def wrapped(text: str, width: int = 28) -> str:
 def system_label(name: str, system) -> str:
     """A block's label: its name in words and, where it says more, its class."""
     words, kind = name.replace("_", " "), _kind(system)
-    return words if kind.lower().replace(" ", "") in words.replace(" ", "") else \
+    return words if kind == "Diagram" or kind.lower() in words.replace(" ", "") else \
         f"{words}\n{kind}"
 
 

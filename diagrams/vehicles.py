@@ -315,6 +315,9 @@ class VehicleDiagram(Diagram):
                 source = f"{channel.split('_')[0] if sensor != 'thrust_sensor' else channel} noise"
                 nodes[source] = noise_label(source)
                 edges.append((source, sensor, "noise"))
+        if self.noise.has_gyro_bias:
+            nodes["gyro_bias noise"] = noise_label("gyro_bias noise")
+            edges.append(("gyro_bias noise", "imu", "noise"))
         for port in (self.get_output_port(i).get_name() for i in range(self.num_output_ports())):
             for prefix in ("imu", "ips"):
                 if port.startswith(prefix + "_"):

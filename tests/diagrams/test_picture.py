@@ -62,3 +62,26 @@ def test_the_pictures_are_laid_out_by_graphviz_or_drawn_without_it(tmp_path, mon
     assert (tmp_path / "plain" / "diagram.png").read_bytes()[:4] == b"\x89PNG"
     assert '"trajectory" -> "position_controller"' in (tmp_path / "plain" /
                                                        "diagram.dot").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, blocks", [
+    ("car-circle", {("path_following", "car"), ("car", "ips_marker"),
+                    ("ips_noisy", "ekf"), ("ekf", "path_following")}),
+    ("cv-vs-cascade-noise", {("path_following", "thrust_integrators"),
+                             ("thrust_integrators", "stage 1"), ("imu", "path_following"),
+                             ("ips", "path_following"), ("imu noise", "imu")}),
+    ("attitude-stabilization", {("reference", "attitude_controller"),
+                                ("attitude_controller", "stage 1"), ("thrust", "stage 1")}),
+])
+def test_the_car_c_v_and_attitude_loops_draw_the_same_blocks_on_both_engines(name, blocks):
+    from cvdrake.diagrams.scenarios import get_scenario
+
+    graphs = {}
+    for engine in ("reference", "fast"):
+        output = get_scenario(name).simulate(resolved_config(name, {"engine": engine},
+                                                             duration=0.5))
+        assert output.engine == engine
+        graphs[engine] = logical_graph(output.diagram)
+    assert graphs["fast"] == graphs["reference"]
+    assert blocks <= {(a, b) for a, b, _ in graphs["fast"][1]}
