@@ -1,6 +1,6 @@
 """The documentation site as a reader sees it: built from this tree, its landing page, the
-method, a scenario page, the errata and the equation index opened from file:// in headless
-Chromium. Their equations are typeset by the MathJax copy the build put into the site
+method, a scenario page, the errata, the equation index and a notebook opened from file:// in
+headless Chromium. Their equations are typeset by the MathJax copy the build put into the site
 (nothing fetched from elsewhere), the errata are a rendered page (no Markdown markers left),
 commands keep their double dashes, and the wide tables fit the window. Skipped, with the
 reason, where no Chromium is installed."""
@@ -19,8 +19,9 @@ from cvdrake.diagrams.browser import BrowserError, Chromium, find_chromium
 ROOT = Path(__file__).resolve().parents[1]
 SITE = ROOT / "docs" / "site"
 PAGES = ("index.html", "method.html", "generated/scenarios/demo.html", "errata.html",
-         "generated/equations.html")
-WITH_EQUATIONS = ("index.html", "method.html")
+         "generated/equations.html", "generated/notebooks/02_compare_attitude_laws.html")
+WITH_EQUATIONS = ("index.html", "method.html", "errata.html", "generated/equations.html",
+                  "generated/notebooks/02_compare_attitude_laws.html")
 
 pytestmark = pytest.mark.skipif(
     find_chromium() is None,
@@ -100,6 +101,10 @@ def test_the_errata_are_a_rendered_page_with_every_item(site):
     headings = len(re.findall(r"^#{2,3} ", errata, re.M))
     shown = seen["errata.html"]
     assert shown["headings"] == headings  # each section and item a heading of the page
+    # its formulas are maths, typeset: as many as the Markdown has $...$ and $$...$$
+    formulas = len(re.findall(r"\$\$.+?\$\$|\$[^$\n]+?\$", errata, re.S))
+    assert formulas >= 200 and shown["math_sources"] == formulas
+    assert not any("$" in text for text in shown["prose"])
     for page, shown in seen.items():
         for text in shown["prose"]:  # no Markdown left in the prose
             assert not re.search(r"(^|\s)#{1,6} \S|\*\*\S|\S\*\*(\s|$)|`", text), (page, text)
