@@ -100,9 +100,12 @@ def make_simulator(diagram, settings: IntegratorSettings | None = None) -> Simul
 def advance_with_progress(simulator: Simulator, duration: float, *, label: str = "",
                           progress: bool | None = None, stream=None):
     """Advance `simulator` to `duration` (s) in 2% chunks, printing progress to `stream`
-    (stderr) when `progress` is True, or when None and the run takes longer than 2 s.
-    Returns the last `SimulatorStatus`; stops early when a monitor ends the run."""
+    (stderr) when `progress` is True, or when None, the stream is a terminal and the run
+    takes longer than 2 s (a log, a notebook or a pipe gets no lines that depend on the
+    wall clock). Returns the last `SimulatorStatus`; stops early when a monitor ends the
+    run."""
     stream = stream or sys.stderr
+    terminal = getattr(stream, "isatty", lambda: False)()
     start_wall = time.perf_counter()
     t0 = simulator.get_context().get_time()
     chunks = 50
@@ -113,15 +116,15 @@ def advance_with_progress(simulator: Simulator, duration: float, *, label: str =
         if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
             break
         elapsed = time.perf_counter() - start_wall
-        if progress or (progress is None and elapsed > 2.0):
-            end = "\r" if getattr(stream, "isatty", lambda: False)() else "\n"
+        if progress or (progress is None and terminal and elapsed > 2.0):
+            end = "\r" if terminal else "\n"
             if end == "\r" or k % 10 == 0 or not shown:
                 stream.write(f"{label} {100 * k // chunks:3d}%  t = "
                              f"{simulator.get_context().get_time():.2f} / {duration:g} s  "
                              f"wall {elapsed:.1f} s{end}")
                 stream.flush()
                 shown = True
-    if shown and getattr(stream, "isatty", lambda: False)():
+    if shown and terminal:
         stream.write("\n")
     return status
 

@@ -1,5 +1,6 @@
 """Render the committed pictures of the scenario pages: every registered scenario run with
-its defaults (seed 0), its headline figure copied to docs/scenarios/NAME.png and what the
+its defaults (seed 0), its headline figure copied to docs/scenarios/NAME.png, its overview
+and its block diagram to docs/scenarios/NAME.overview.png and NAME.diagram.svg, and what the
 run gave (status, metrics, engine, the command) to docs/scenarios/NAME.json.
 
     python docs/render_scenarios.py [NAME ...]
@@ -37,6 +38,13 @@ def headline(name, files, planar):
     return pngs[0] if pngs else None
 
 
+def more_figures(files, figure):
+    """The further figures a page shows after its headline: the run's overview where it
+    draws one, then its logical block diagram (the SVG Graphviz lays out, else the PNG)."""
+    diagram = "diagram.svg" if "diagram.svg" in files else "diagram.png"
+    return [f for f in ("overview.png", diagram) if f in files and f != figure]
+
+
 def render_overrides(name):
     """What a rendering sets: no replay (the pages show figures), for a scenario that has one."""
     return {"replay": False} if "replay" in registered()[name].defaults else {}
@@ -52,9 +60,13 @@ def render(name):
         figure = headline(name, result.files, scene is not None and scene.planar)
         if figure:
             shutil.copyfile(os.path.join(out, figure), os.path.join(HERE, f"{name}.png"))
+        more = more_figures(result.files, figure)
+        for extra in more:
+            stem, ext = os.path.splitext(extra)
+            shutil.copyfile(os.path.join(out, extra), os.path.join(HERE, f"{name}.{stem}{ext}"))
         record = {"scenario": name, "command": f"cvdrake run {name} --out DIR",
                   "status": result.status, "reason": result.reason,
-                  "figure": figure, "engine": result.engine,
+                  "figure": figure, "more_figures": more, "engine": result.engine,
                   "sim_time_s": result.sim_time_s, "wall_time_s": round(result.wall_time_s, 1),
                   "metrics": result.metrics, "files": result.files,
                   "config": result.config}

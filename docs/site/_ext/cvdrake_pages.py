@@ -255,8 +255,10 @@ def _figure_section(kind: str, name: str, figures: list) -> list:
     out = [_title("Figures" if len(figures) > 1 else "Figure", "-")]
     for shown, copy in figures:
         source = copy.split("-", 1)[1]
-        out += [f"``{shown}`` of the committed rendering (``docs/{kind}/{source}``), not made "
-                "at docs-build time.\n",
+        what = {"overview.png": "The run at a glance", "diagram.svg": "Its block diagram",
+                "diagram.png": "Its block diagram"}.get(shown)
+        out += [(f"{what}: " if what else "") + f"``{shown}`` of the committed rendering "
+                f"(``docs/{kind}/{source}``), not made at docs-build time.\n",
                 f".. image:: ../figures/{copy}\n   :width: 90%\n"]
     return out
 
@@ -546,7 +548,8 @@ def generate(srcdir: str):
         if os.path.exists(base + ".png") and record is not None:
             shown.append((record["figure"], f"{name}.png"))
             for extra in record.get("more_figures", []):
-                shown.append((extra, f"{name}.{os.path.splitext(extra)[0]}.png"))
+                stem, ext = os.path.splitext(extra)
+                shown.append((extra, f"{name}.{stem}{ext or '.png'}"))
         copies = []
         for run_name, committed in shown:
             copy = f"{kind}-{committed}"
