@@ -175,8 +175,9 @@ class Capture:
     """What `capture_replay` saw: the screenshot `png` (path), its `width` x `height`
     [pixels], the instant `time` [s] shown, per vehicle (Meshcat path) its screen `boxes`
     (x0, y0, x1, y1 in pixels, clipped to the screen) and `changed` (the fraction of the
-    box's pixels that differ once the vehicle is hidden), and every URL the page
-    `requests`ed. `time` is the longest clip's (every clip lasts the whole replay)."""
+    box's pixels that differ once the vehicle is hidden), every URL the page `requests`ed
+    and the text of its `clock` (None on a page without one). `time` is the longest
+    clip's (every clip lasts the whole replay)."""
 
     png: str
     width: int
@@ -185,6 +186,7 @@ class Capture:
     boxes: dict = field(default_factory=dict)
     changed: dict = field(default_factory=dict)
     requests: list = field(default_factory=list)
+    clock: str | None = None
 
 
 _PROJECT = """
@@ -262,6 +264,10 @@ def capture_replay(page: str, png: str, *, at: float | None = None, width: int =
             session)
         if script:
             chromium.evaluate(f"(() => {{ {script} }})()", session)
+        time.sleep(0.2)  # the page's clock updates every 50 ms
+        clock = chromium.evaluate("(() => { const c = document.getElementById("
+                                  "'cvdrake-clock'); return c ? c.textContent : null; })()",
+                                  session)
         first = _screenshot(chromium, session)
         boxes = chromium.evaluate(_PROJECT % json.dumps(paths), session)
         changed = {}
@@ -288,7 +294,7 @@ def capture_replay(page: str, png: str, *, at: float | None = None, width: int =
 
     atomic_write(png, write)
     return Capture(png=png, width=width, height=height, time=float(shown or 0.0),
-                   boxes=boxes, changed=changed, requests=requests)
+                   boxes=boxes, changed=changed, requests=requests, clock=clock)
 
 
 def _clip(box, width, height):

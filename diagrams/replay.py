@@ -13,7 +13,9 @@ the box of its inertia's proportions), its body axes (b1 red, b2 green, b3 blue)
 desired attitude R_d as a faint frame at the vehicle, each reference (dashed in the figure,
 a green line here) with the moving desired position of a tracking reference (green ball),
 the flown trail (drawn as it is flown), the world frame of the project at the origin, and
-the ground (below everything flown). A legend names the scene and colours.
+the ground (below everything flown). A legend names the scene and colours, a clock shows
+the flight's time, and where the flight is wide the vehicles are drawn larger
+(`drawn_scale`, said in the legend) so that they stay visible.
 
 Frames: Meshcat's world is z up. An aerial scene (z down) is drawn in Meshcat's frame
 M = C W with C = diag(1, -1, -1) (a half turn about x): a point p_W is drawn at C p_W and a
@@ -38,8 +40,8 @@ import numpy as np
 from cvdrake.diagrams.results import atomic_write
 from cvdrake.diagrams.scene import Scene
 
-__all__ = ["replay_html", "write_replay", "ReplayInfo", "frame_times", "MAX_FPS",
-           "TO_MESHCAT", "vehicle_half_extent"]
+__all__ = ["replay_html", "write_replay", "ReplayInfo", "drawn_scale", "frame_times",
+           "MAX_FPS", "TO_MESHCAT", "vehicle_half_extent"]
 
 MAX_FPS = 60.0
 LOOPS = 1000
@@ -248,7 +250,38 @@ def _bounds(scene: Scene, *, framed: bool = False):
     return np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
 
 
-def _legend(scene: Scene, note: str | None) -> str:
+_SEEN_FRACTION = 1.0 / 12.0  # a vehicle drawn smaller than this part of the view is enlarged
+
+
+def drawn_scale(scene: Scene) -> float:
+    """How many times their size the vehicles are drawn: 1, or where the camera frames a
+    flight so wide that the largest vehicle would be lost in it (smaller than
+    `_SEEN_FRACTION` of the framed radius), the next of 2, 3, 5, 10, 20, ... that shows it
+    at that part."""
+    low, high = _bounds(scene, framed=True)
+    radius = max(float(np.linalg.norm(high - low)) / 2, 0.5)
+    largest = max(vehicle_half_extent(b.kind, b.size) for b in scene.bodies)
+    need = _SEEN_FRACTION * radius / largest
+    if need <= 1.5:
+        return 1.0
+    decade = 10.0 ** math.floor(math.log10(need))
+    return next(decade * k for k in (1, 2, 3, 5, 10) if decade * k >= need)
+
+
+def _clock(t0: float) -> str:
+    """A display of the flight's time [s] while the replay plays (Meshcat's player keeps the
+    clips' time; frame k is at t0 + k / fps, the flight's own pace)."""
+    return ('<div id="cvdrake-clock" style="position:fixed;right:12px;bottom:10px;'
+            'font:bold 16px monospace;background:rgba(255,255,255,0.85);padding:4px 8px;'
+            'border-radius:4px">t = -.-- s</div>\n<script>setInterval(() => {'
+            ' const a = typeof viewer === "undefined" ? null : viewer.animator;'
+            ' if (!a || !a.actions.length) return;'
+            f' const t = {float(t0)!r} + Math.max(...a.actions.map(x => x.time));'
+            ' document.getElementById("cvdrake-clock").textContent ='
+            ' "t = " + t.toFixed(2) + " s"; }, 50);</script>')
+
+
+def _legend(scene: Scene, note: str | None, scale: float = 1.0) -> str:
     rows = []
     for k, b in enumerate(scene.bodies):
         r, g, bl = (int(255 * c) for c in _BODY_COLORS[k % len(_BODY_COLORS)])
@@ -268,6 +301,9 @@ def _legend(scene: Scene, note: str | None) -> str:
     else:
         keys.append("drawn in place: the attitude is the point")
     rows.append(f"<div>{'; '.join(keys)}</div>")
+    if scale > 1.0:
+        rows.append(f"<div>vehicles drawn {scale:g} x their size, to be seen over the "
+                    "flight</div>")
     if not scene.planar:
         rows.append("<div>drawn z up: height is -z of the project's z-down frame</div>")
     if note:
@@ -323,8 +359,14 @@ def replay_html(scene: Scene, *, note: str | None = None) -> tuple[str, int, flo
         if not body.pinned:
             trails.append(_add_trail(meshcat, f"{root}/trail", body, color, planar))
     _record(meshcat, scene, times, fps, trails)
+    scale = drawn_scale(scene)
+    for k, body in enumerate(scene.bodies):  # the animation moves them, never resizes them
+        for part in ("vehicle", "desired") if body.desired_rotation is not None else ("vehicle",):
+            if scale > 1.0:
+                meshcat.SetProperty(f"/cvdrake/body{k}/{part}", "scale", [scale] * 3)
     page = meshcat.StaticHtml()
-    return page.replace("</body>", _legend(scene, note) + "\n</body>", 1), len(times), fps
+    extras = _legend(scene, note, scale) + "\n" + _clock(float(times[0]))
+    return page.replace("</body>", extras + "\n</body>", 1), len(times), fps
 
 
 def _add_trail(meshcat, path, body, color, planar, pieces=150):

@@ -252,3 +252,23 @@ def test_path3d_figure_shows_the_reference_and_the_flown_curve(tmp_path):
     x, y, z = lines["q (flown)"].get_data_3d()
     assert np.allclose(z, 1 + t)  # height = -z
     assert np.allclose(ax.get_box_aspect(), ax.get_box_aspect()[0])  # equal axes
+
+
+def test_a_wide_flight_is_drawn_with_larger_vehicles_and_a_clock(tmp_path):
+    from cvdrake.diagrams.replay import drawn_scale, write_replay
+
+    t = np.linspace(0.0, 2.0, 201)
+    wide = Scene([Body("quadrotor", "q", t, np.column_stack([20 * t, 0 * t, -1 + 0 * t]),
+                       np.tile(np.eye(3), (201, 1, 1)))])
+    near = Scene([Body("quadrotor", "q", t, np.column_stack([0.5 * t, 0 * t, -1 + 0 * t]),
+                       np.tile(np.eye(3), (201, 1, 1)))])
+    assert drawn_scale(near) == 1.0 and drawn_scale(wide) in (2.0, 3.0, 5.0, 10.0)
+    for scene, name in ((wide, "wide.html"), (near, "near.html")):
+        write_replay(scene, str(tmp_path / name))
+    scaled = [c for c in page_commands(tmp_path / "wide.html")
+              if c["type"] == "set_property" and c["property"] == "scale"]
+    assert [(c["path"], c["value"]) for c in scaled] == [
+        ("/cvdrake/body0/vehicle", [drawn_scale(wide)] * 3)]
+    assert not [c for c in page_commands(tmp_path / "near.html")
+                if c["type"] == "set_property" and c["property"] == "scale"]
+    assert 'id="cvdrake-clock"' in (tmp_path / "near.html").read_text()

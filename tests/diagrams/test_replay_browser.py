@@ -54,3 +54,30 @@ def test_the_check_sees_a_vehicle_that_is_not_drawn(tmp_path):
     assert seen.time == pytest.approx(0.5) and unseen.time == pytest.approx(0.5)
     assert seen.changed[vehicle] >= 0.05
     assert unseen.changed[vehicle] < 0.01
+
+
+@pytest.mark.slow
+def test_a_wide_flight_draws_its_vehicle_large_and_shows_the_clock(tmp_path):
+    """A 40 m flight: the camera frames all of it, so the quadrotor is drawn larger (said in
+    the legend) and stays a visible shape of 40 pixels or more; the clock shows the flight's
+    time."""
+    import numpy as np
+
+    from cvdrake.diagrams.replay import drawn_scale, write_replay
+    from cvdrake.diagrams.scene import Body, Scene
+
+    t = np.linspace(0.0, 2.0, 201)
+    body = Body("quadrotor", "q", t, np.column_stack([20 * t, 0 * t, -1 + 0 * t]),
+                np.tile(np.eye(3), (201, 1, 1)), failed_rotor=2, failed_from=0.5)
+    scene = Scene([body], title="wide")
+    scale = drawn_scale(scene)
+    assert scale >= 2 and drawn_scale(Scene([Body("quadrotor", "q", t[:2], np.zeros((2, 3)),
+                                                  np.tile(np.eye(3), (2, 1, 1)))])) == 1
+    page = tmp_path / "replay.html"
+    write_replay(scene, str(page))
+    assert f"vehicles drawn {scale:g} x their size" in page.read_text()
+    shot = capture_replay(str(page), str(tmp_path / "wide.png"), at=1.0)
+    assert shot.clock == "t = 1.00 s"
+    (vehicle,) = shot.boxes
+    x0, y0, x1, y1 = shot.boxes[vehicle]
+    assert (x1 - x0) >= 40 and shot.changed[vehicle] >= 0.05
