@@ -12,6 +12,7 @@ own (no background networking, component updates or sync) and a fresh profile.
 from __future__ import annotations
 
 import base64
+import fcntl
 import json
 import os
 import select
@@ -59,9 +60,18 @@ class Chromium:
         to_browser, from_browser = os.pipe(), os.pipe()
 
         def wire():  # in the child: its fd 3 reads our writes, its fd 4 writes to us
-            a, b = os.dup(to_browser[0]), os.dup(from_browser[1])
+            # copies above 4 first, so that neither lands on 3 or 4 before both are placed
+            a, b = (fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 5)
+                    for fd in (to_browser[0], from_browser[1]))
             os.dup2(a, 3)
             os.dup2(b, 4)
+            for name in os.listdir("/proc/self/fd") if os.path.isdir("/proc/self/fd") else ():
+                fd = int(name)  # an inheritable fd of the parent (a shell's, a library's)
+                try:
+                    if fd > 4 and not fcntl.fcntl(fd, fcntl.F_GETFD) & fcntl.FD_CLOEXEC:
+                        os.close(fd)
+                except OSError:
+                    pass
 
         args = [executable, "--headless", "--no-sandbox", "--disable-gpu",
                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-quic",
@@ -70,9 +80,13 @@ class Chromium:
                 "--disable-sync", "--disable-extensions", "--remote-debugging-pipe",
                 f"--user-data-dir={self.profile}", f"--window-size={width},{height}",
                 "about:blank"]
-        try:  # preexec runs before the child closes every fd but 3 and 4
-            self.process = subprocess.Popen(args, preexec_fn=wire, close_fds=True,
-                                            pass_fds=(3, 4), stdin=subprocess.DEVNULL,
+        # the child keeps its stdio and, put there by `wire`, fds 3 and 4: every other fd is
+        # close-on-exec or closed by `wire`. Not pass_fds: that needs fds 3 and 4 open in this
+        # process at fork time, and a font file matplotlib holds there may be collected just
+        # before
+        try:
+            self.process = subprocess.Popen(args, preexec_fn=wire, close_fds=False,
+                                            stdin=subprocess.DEVNULL,
                                             stdout=subprocess.DEVNULL,
                                             stderr=subprocess.DEVNULL)
         except OSError as err:
@@ -264,10 +278,10 @@ def capture_replay(page: str, png: str, *, at: float | None = None, width: int =
             session)
         if script:
             chromium.evaluate(f"(() => {{ {script} }})()", session)
-        time.sleep(0.2)  # the page's clock updates every 50 ms
-        clock = chromium.evaluate("(() => { const c = document.getElementById("
-                                  "'cvdrake-clock'); return c ? c.textContent : null; })()",
-                                  session)
+        clock = chromium.evaluate(  # the page's clock, brought to the paused instant
+            "(() => { if (typeof cvdrakeClock === 'function') cvdrakeClock();"
+            " const c = document.getElementById('cvdrake-clock');"
+            " return c ? c.textContent : null; })()", session)
         first = _screenshot(chromium, session)
         boxes = chromium.evaluate(_PROJECT % json.dumps(paths), session)
         changed = {}

@@ -273,12 +273,12 @@ def _clock(t0: float) -> str:
     clips' time; frame k is at t0 + k / fps, the flight's own pace)."""
     return ('<div id="cvdrake-clock" style="position:fixed;right:12px;bottom:10px;'
             'font:bold 16px monospace;background:rgba(255,255,255,0.85);padding:4px 8px;'
-            'border-radius:4px">t = -.-- s</div>\n<script>setInterval(() => {'
+            'border-radius:4px">t = -.-- s</div>\n<script>function cvdrakeClock() {'
             ' const a = typeof viewer === "undefined" ? null : viewer.animator;'
             ' if (!a || !a.actions.length) return;'
             f' const t = {float(t0)!r} + Math.max(...a.actions.map(x => x.time));'
             ' document.getElementById("cvdrake-clock").textContent ='
-            ' "t = " + t.toFixed(2) + " s"; }, 50);</script>')
+            ' "t = " + t.toFixed(2) + " s"; }\nsetInterval(cvdrakeClock, 50);</script>')
 
 
 def _legend(scene: Scene, note: str | None, scale: float = 1.0) -> str:

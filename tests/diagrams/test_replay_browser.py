@@ -81,3 +81,31 @@ def test_a_wide_flight_draws_its_vehicle_large_and_shows_the_clock(tmp_path):
     (vehicle,) = shot.boxes
     x0, y0, x1, y1 = shot.boxes[vehicle]
     assert (x1 - x0) >= 40 and shot.changed[vehicle] >= 0.05
+
+
+@pytest.mark.slow
+def test_the_browser_gets_its_pipe_and_no_fd_of_this_process(tmp_path):
+    """Chromium starts with its DevTools pipe on fds 3 and 4, also where fd 4 is closed here
+    (a collected font file), and holds none of this process's inheritable fds (a shell's)."""
+    import os
+
+    from cvdrake.diagrams.browser import Chromium
+
+    marker = tmp_path / "held-by-the-parent"
+    marker.write_text("")
+    inheritable = os.open(marker, os.O_RDONLY)
+    os.set_inheritable(inheritable, True)
+    saved = os.dup(4) if os.path.exists("/proc/self/fd/4") else None
+    try:
+        if saved is not None:
+            os.close(4)
+        with Chromium() as chromium:
+            assert chromium.evaluate("6 * 7", chromium.new_tab(100, 100)) == 42
+            folder = f"/proc/{chromium.process.pid}/fd"
+            held = {os.readlink(os.path.join(folder, fd)) for fd in os.listdir(folder)}
+        assert str(marker) not in held
+    finally:
+        if saved is not None:
+            os.dup2(saved, 4)
+            os.close(saved)
+        os.close(inheritable)
