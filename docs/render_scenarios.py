@@ -1,7 +1,8 @@
 """Render the committed pictures of the scenario pages: every registered scenario run with
-its defaults (seed 0), its headline figure copied to docs/scenarios/NAME.png, its overview
-and its block diagram to docs/scenarios/NAME.overview.png and NAME.diagram.svg, and what the
-run gave (status, metrics, engine, the command) to docs/scenarios/NAME.json.
+its defaults (seed 0), its headline figure copied to docs/scenarios/NAME.png, a still of its
+3-D replay at 70 % of the flight (headless Chromium, where installed), its overview and its
+block diagram to docs/scenarios/NAME.replay.png, NAME.overview.png and NAME.diagram.svg,
+and what the run gave (status, metrics, engine, the command) to docs/scenarios/NAME.json.
 
     python docs/render_scenarios.py [NAME ...]
 
@@ -18,6 +19,8 @@ import sys
 import tempfile
 
 from cvdrake import diagrams
+from cvdrake.diagrams.browser import capture_replay, find_chromium
+from cvdrake.diagrams.replay import write_replay
 from cvdrake.diagrams.runner import run_scene
 from cvdrake.diagrams.scenarios import registered
 from cvdrake.diagrams.simulation import SimulationError
@@ -64,6 +67,13 @@ def render(name):
         for extra in more:
             stem, ext = os.path.splitext(extra)
             shutil.copyfile(os.path.join(out, extra), os.path.join(HERE, f"{name}.{stem}{ext}"))
+        if scene is not None and find_chromium() is not None and result.sim_time_s > 0:
+            # a still of the 3-D replay, at 70 % of the flight
+            write_replay(scene, os.path.join(out, "replay.html"))
+            capture_replay(os.path.join(out, "replay.html"),
+                           os.path.join(HERE, f"{name}.replay.png"),
+                           at=round(0.7 * result.sim_time_s, 1))
+            more.insert(0, "replay.png")
         record = {"scenario": name, "command": f"cvdrake run {name} --out DIR",
                   "status": result.status, "reason": result.reason,
                   "figure": figure, "more_figures": more, "engine": result.engine,

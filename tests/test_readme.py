@@ -38,9 +38,33 @@ def test_the_readme_s_test_counts_are_the_suite_s():
     assert f"runs {quick} of the {total} " in text.replace("\n", " ")
 
 
+# a README picture that is no scenario's rendering, and the command (in its caption) that
+# makes it
+MADE_ELSEWHERE = {"docs/cascade_region_of_attraction.png":
+                  "cascade-region-of-attraction --runs 100000"}
+
+
 def test_readme_picture_exists():
     for path in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (ROOT / "README.md").read_text()):
         assert (ROOT / path).is_file(), path
+
+
+def test_the_readme_s_pictures_are_committed_renderings_or_say_how_they_are_made():
+    """A scenario's picture is one of its rendering's figures (docs/scenarios/NAME.*, held to
+    the scenario's defaults by tests/test_docs.py), so it cannot show an older demo."""
+    import json
+
+    text = (ROOT / "README.md").read_text()
+    for caption, path in re.findall(r"!\[([^\]]*)\]\(([^)]+)\)", text):
+        if path in MADE_ELSEWHERE:
+            assert MADE_ELSEWHERE[path] in caption, path
+            continue
+        match = re.fullmatch(r"docs/scenarios/([\w-]+?)(?:\.([\w]+))?\.(png|svg)", path)
+        assert match, f"{path}: not a committed scenario rendering"
+        name, stem, ext = match.groups()
+        record = json.loads((ROOT / "docs" / "scenarios" / f"{name}.json").read_text())
+        shown = record["figure"] if stem is None else f"{stem}.{ext}"
+        assert shown == record["figure"] or shown in record.get("more_figures", []), path
 
 
 @pytest.mark.slow

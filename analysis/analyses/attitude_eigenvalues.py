@@ -42,8 +42,8 @@ def _attitude_eigenvalues():
         for marker, (law, ev) in zip("x+.", evs.items()):
             ax.plot(ev.real, ev.imag, marker, ms=9, label=law)
         ax.axvline(0, color="k", lw=0.5)
-        ax.set_xlabel("Re")
-        ax.set_ylabel("Im")
+        ax.set_xlabel("Re [1/s]")
+        ax.set_ylabel("Im [1/s]")
         ax.grid(alpha=0.3)
         ax.legend()
         ax.set_title("attitude loop at R = R_d: eigenvalues")

@@ -41,7 +41,8 @@ def _lyapunov_attitude():
                 ax.legend(fontsize=8)
             ax.set_title(label, fontsize=9)
             ax.set_yscale("log")
-        axes[-1].set_xlabel("dV/dt")
+            ax.set_ylabel("samples", fontsize=8)
+        axes[-1].set_xlabel("dV/dt [rad^2/s^3]")
         fig.tight_layout()
         return fig
 
@@ -52,7 +53,7 @@ def _lyapunov_attitude():
             if bad.size:
                 ax.plot(rep.lam[bad], rep.v_dot[bad], ".", ms=3, label=label)
         ax.set_xlabel("Lambda(R, R_d)")
-        ax.set_ylabel("dV/dt > 0")
+        ax.set_ylabel("dV/dt > 0 [rad^2/s^3]")
         ax.set_yscale("log")
         ax.legend(fontsize=8)
         ax.set_title("where the candidates fail")

@@ -24,7 +24,8 @@ def _lyapunov_body_rates():
     def figure():
         fig, ax = plt.subplots(figsize=(7, 4))
         ax.hist(rep.v_dot, bins=100)
-        ax.set_xlabel("dV/dt")
+        ax.set_xlabel("dV/dt [kg m^2 rad^2/s^3]")
+        ax.set_ylabel("sampled body rates")
         ax.set_title("Lemma 5.6.1 on 10^4 body rates (|x| < 20 rad/s)")
         return fig
 

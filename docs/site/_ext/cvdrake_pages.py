@@ -174,6 +174,36 @@ def _block(text: str, language: str = "text") -> str:
     return f".. code-block:: {language}\n\n{body}\n"
 
 
+_BULLET = re.compile(r"^([-*]|\d+\.) ")
+
+
+def _prose(doc: str | None) -> str:
+    """A docstring as reST prose: its paragraphs with `name` set as literals, its "- " / "* "
+    / "1. " lists as lists, and an indented or `>>>` block, or a block laid out in columns,
+    kept as it is written (a literal block)."""
+    if not doc:
+        raise ValueError("an API entry without a docstring")
+    out = []
+    for block in re.split(r"\n\s*\n", inspect.cleandoc(doc)):
+        lines = block.splitlines()
+        if not lines:
+            continue
+        laid_out = any(re.search(r"\S {2,}\S", line) for line in lines)
+        if lines[0].startswith((" ", ">>>")) or laid_out:
+            out.append("::\n\n" + "\n".join("   " + line for line in lines) + "\n")
+        elif _BULLET.match(lines[0]):
+            items = []
+            for line in lines:
+                if _BULLET.match(line):
+                    items.append(_BULLET.sub("", line).strip())
+                else:
+                    items[-1] += " " + line.strip()
+            out.append("\n".join(f"- {_text(item)}" for item in items) + "\n")
+        else:
+            out.append(_text(" ".join(line.strip() for line in lines)) + "\n")
+    return "\n".join(out)
+
+
 def _table(header, rows, widths=None) -> str:
     out = [".. list-table::", "   :header-rows: 1"]
     if widths:
@@ -256,7 +286,9 @@ def _figure_section(kind: str, name: str, figures: list) -> list:
     for shown, copy in figures:
         source = copy.split("-", 1)[1]
         what = {"overview.png": "The run at a glance", "diagram.svg": "Its block diagram",
-                "diagram.png": "Its block diagram"}.get(shown)
+                "diagram.png": "Its block diagram",
+                "replay.png": "A still of its 3-D replay (``replay.html``, at 70 % of the "
+                              "flight)"}.get(shown)
         out += [(f"{what}: " if what else "") + f"``{shown}`` of the committed rendering "
                 f"(``docs/{kind}/{source}``), not made at docs-build time.\n",
                 f".. image:: ../figures/{copy}\n   :width: 90%\n"]
@@ -470,7 +502,7 @@ def _methods(cls) -> list:
 
 def api_page(module_name: str, marked: dict) -> str:
     module = importlib.import_module(module_name)
-    out, labels = [_title(module_name), _block(module.__doc__)], set()
+    out, labels = [_title(module_name), _prose(module.__doc__)], set()
 
     def entry(qual, obj, level, suffix="", owner=None):
         if obj is None:
@@ -481,16 +513,20 @@ def api_page(module_name: str, marked: dict) -> str:
         elif inspect.isclass(obj):
             init = obj.__dict__.get("__init__")
             sig = _signature(init).replace("(self, ", "(").replace("(self)", "()") \
-                if inspect.isfunction(init) else ""
+                .removesuffix(" -> None") if inspect.isfunction(init) else ""
             doc = inspect.getdoc(obj)
         else:
             sig, doc = _signature(obj), inspect.getdoc(obj)
+            if owner is not None:  # a method: `self` / `cls` left out, as Python's docs do
+                sig = re.sub(r"^\((self|cls)(, |\))", lambda m: "(" if m.group(2) == ", "
+                             else "()", sig)
         for base in (owner.__mro__[1:] if owner is not None and not doc else ()):
             if qual.rpartition(".")[2] in vars(base):  # an override says what its base says
                 doc = inspect.getdoc(vars(base)[qual.rpartition(".")[2]])
                 break
         out.extend([f".. _{_label('api', module_name + '.' + qual)}:\n",
-                    _title(_text(qual + sig + suffix), level), _block(doc)])
+                    ".. rst-class:: api-entry\n",
+                    _title(_text(qual + sig + suffix), level), _prose(doc)])
 
     mine = list(dict.fromkeys(_documented_name(module_name, q)
                               for q in marked.get(module_name, [])))
