@@ -187,9 +187,7 @@ def path3d_figure(scene: Scene):
     """The 3-D path figure (after Figures 4.1, 4.3, 5.1 and §7.3): each reference (the part
     the run comes near), each moving body's flown curve with its start dot, z as height,
     equal axes. Returns a Figure."""
-    import matplotlib.pyplot as plt
-
-    from cvdrake.diagrams import plotting  # noqa: F401  (the Agg backend)
+    from cvdrake.diagrams.plotting import plt  # its backend (`select_backend`)
 
     fig = plt.figure(figsize=(8.5, 6.5))
     ax = fig.add_subplot(projection="3d")
