@@ -62,7 +62,7 @@ def noise_node(name: str) -> str | None:
 
 
 def noise_label(node: str) -> str:
-    """The label of a noise node ("imu noise" -> "IMU noise")."""
+    """The label of a noise node ("imu noise" -> "IMU" over "noise")."""
     sensor = node[:-len(" noise")]
     return {"imu": "IMU", "ips": "IPS", "motor_speeds": "motor speed"}.get(
         sensor, sensor.replace("_", " ")) + "\nnoise"
