@@ -213,11 +213,14 @@ _RUNS = (r"(demo|flips)_(none|complementary|mekf|truth)_", r"exact_", r"printed_
 
 def run_prefix() -> re.Pattern:
     """The prefixes that name one of a scenario's runs, the registered vehicles' names
-    (`cv-other-vehicles`) among them."""
+    (`cv-other-vehicles`) and laws' (`compare-attitude-laws`) among them."""
+    from cvdrake.controllers import law_names
     from cvdrake.vehicles import vehicle_names
 
     vehicles = [re.escape(v) + "_" for v in sorted(vehicle_names(), key=len, reverse=True)]
-    return re.compile("^(" + "|".join(list(_RUNS) + vehicles) + ")")
+    laws = ["law_" + re.escape(law.replace(".", "_").replace("-", "_")) + "_"
+            for law in sorted(law_names(), key=len, reverse=True)]  # compare-attitude-laws
+    return re.compile("^(" + "|".join(list(_RUNS) + vehicles + laws) + ")")
 
 _CHANNEL = r"(ips_position|ips_velocity|ips_euler|imu_euler|imu_rates)"
 
@@ -228,6 +231,10 @@ METRICS = [
     (r"settling_time", "s", "first time after which Lambda stays below 0.01 (the duration if "
                            "never)"),
     (r"settled", "", "1 if Lambda settled below 0.01, else 0"),
+    (r"rise_time", "s", "time for the rotation angle to fall from 90 % to 10 % of its start "
+                        "(the duration if it does not)"),
+    (r"overshoot", "", "largest rotation angle past 0, the other way round, as a share of "
+                       "the start (0 if none)"),
     (r"max_torque", "N m", "largest |torque|"),
     (r"revolutions", "", "turns made: |sum of the spatial rotation increments| / 2 pi"),
     (r"steady_state_attitude_error", "", "mean Lambda over the last 20 % of the run"),

@@ -19,7 +19,9 @@ All functions take plain arrays (one row per logged sample) and return arrays or
 * `axis_flips(R, direction, axis)`: how often a body axis turned over relative to a
   direction (the intermediate-axis flips of a free body);
 * `settling_time(t, signal, threshold)`: the time after which `signal` stays below
-  `threshold` (None if it does not by the last sample).
+  `threshold` (None if it does not by the last sample);
+* `step_metrics(t, y, start, final)`: rise time (10-90 %), overshoot, peak time and 2 %
+  settling time of a step response (`StepMetrics`).
 """
 
 from __future__ import annotations
@@ -30,10 +32,11 @@ import numpy as np
 
 from cvdrake.so3 import log, rotation_to_euler
 
-__all__ = ["rotations", "attitude_errors", "orthogonality_errors", "euler_degrees", "tilt_degrees", "yaw_rates",
-           "position_errors", "path_distances",
+__all__ = ["rotations", "attitude_errors", "orthogonality_errors", "euler_degrees",
+           "tilt_degrees", "yaw_rates", "position_errors", "path_distances",
            "at_limit", "saturation_fraction", "Feasibility", "demand_feasibility",
            "limit_feasibility", "revolutions", "axis_flips", "settling_time",
+           "StepMetrics", "step_metrics",
            "estimation_metrics", "estimate_angles", "SATURATION_TOLERANCE"]
 
 SATURATION_TOLERANCE = 1e-6  # share of an actuator's range that counts as "at the limit"
@@ -212,6 +215,59 @@ def settling_time(t, signal, threshold: float):
     if above[-1] == len(t) - 1:
         return None
     return float(t[above[-1] + 1])
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """The classical measures of a step response from `start` to `final`: `rise_time` [s]
+    (from 10 % to 90 % of the way), `overshoot` (the largest excursion past `final`, as a
+    fraction of the step; 0 if none), `peak_time` [s] (of that excursion; None without one)
+    and `settling_time` [s] (after which the response stays within `band` of the step of
+    `final`). A time is None where the run ends before it."""
+
+    rise_time: float | None
+    overshoot: float
+    peak_time: float | None
+    settling_time: float | None
+
+
+def step_metrics(t, y, start: float, final: float, *, band: float = 0.02) -> StepMetrics:
+    """`StepMetrics` of the sampled response `y` (at times `t` [s], the step at t[0]) going
+    from `start` to `final` (either way), times read between samples by linear
+    interpolation; ValueError for a zero step or unmatched arrays."""
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
+    if t.shape != y.shape or t.size < 2:
+        raise ValueError(f"step_metrics needs matching t and y of 2 samples or more, got "
+                         f"{t.shape} and {y.shape}")
+    step = float(final) - float(start)
+    if step == 0.0 or not np.isfinite(step):
+        raise ValueError(f"step_metrics needs a finite non-zero step, got {start} -> {final}")
+    progress = (y - start) / step  # 0 at the start, 1 at the final value
+
+    def first_crossing(level):
+        above = np.nonzero(progress >= level)[0]
+        if above.size == 0:
+            return None
+        k = above[0]
+        if k == 0:
+            return float(t[0])
+        a, b = progress[k - 1], progress[k]
+        return float(t[k - 1] + (level - a) / (b - a) * (t[k] - t[k - 1]))
+
+    t10, t90 = first_crossing(0.1), first_crossing(0.9)
+    rise = None if t10 is None or t90 is None else t90 - t10
+    k_peak = int(np.argmax(progress))
+    overshoot = max(0.0, float(progress[k_peak]) - 1.0)
+    outside = np.nonzero(~(np.abs(progress - 1.0) <= band))[0]  # NaN counts as outside
+    if outside.size == 0:
+        settle = float(t[0])
+    elif outside[-1] == len(t) - 1:
+        settle = None
+    else:
+        k = outside[-1]  # the last sample outside; the band is entered between k and k + 1
+        a, b = abs(progress[k] - 1.0), abs(progress[k + 1] - 1.0)
+        settle = float(t[k] + (a - band) / (a - b) * (t[k + 1] - t[k]))
+    return StepMetrics(rise, overshoot, float(t[k_peak]) if overshoot > 0.0 else None, settle)
 
 
 def estimation_metrics(series, late) -> dict:
