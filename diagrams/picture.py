@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from cvdrake.diagrams.results import atomic_write, write_text
 
-__all__ = ["LogicalParts", "diagram_graph", "draw_diagram", "logical_dot", "logical_graph",
+__all__ = ["LogicalParts", "draw_diagram", "logical_dot", "logical_graph",
            "noise_label", "noise_node", "system_label", "wrapped", "write_diagram_pictures"]
 
 
@@ -177,34 +177,6 @@ def logical_dot(diagram, title: str | None = None) -> str:
         out.append(f"  {_quoted(a)} -> {_quoted(b)} [label={_quoted(signal)}"
                    + (', constraint=false, style="dashed"' if back else "") + "];")
     return "\n".join(out + ["}"]) + "\n"
-
-
-def diagram_graph(diagram):
-    """(names, edges): top-level system names and wires
-    `(src, dst, 'out_port -> in_port')` of a Diagram, exported ports as `in:NAME`/`out:NAME`
-    (Drake's own structure, every system included)."""
-    systems = list(diagram.GetSystems())
-    names = [s.get_name() or f"system{i}" for i, s in enumerate(systems)]
-    index = {id(s): i for i, s in enumerate(systems)}
-    edges = []
-    for (dst, in_idx), (src, out_idx) in diagram.connection_map().items():
-        label = (f"{src.get_output_port(int(out_idx)).get_name()} -> "
-                 f"{dst.get_input_port(int(in_idx)).get_name()}")
-        edges.append((names[index[id(src)]], names[index[id(dst)]], label))
-    for i in range(diagram.num_input_ports()):
-        port = diagram.get_input_port(i)
-        node = f"in:{port.get_name()}"
-        names.append(node)
-        for sys_port in diagram.GetInputPortLocators(port.get_index()):
-            s, p = sys_port
-            edges.append((node, names[index[id(s)]], s.get_input_port(int(p)).get_name()))
-    for i in range(diagram.num_output_ports()):
-        port = diagram.get_output_port(i)
-        node = f"out:{port.get_name()}"
-        names.append(node)
-        s, p = diagram.get_output_port_locator(port.get_index())
-        edges.append((names[index[id(s)]], node, s.get_output_port(int(p)).get_name()))
-    return names, edges
 
 
 def _layers(names, edges):
