@@ -22,7 +22,7 @@ import numpy as np
 from cvdrake.declarations import Key
 
 __all__ = ["Key", "CONFIG_KEYS", "RENAMED_KEYS", "LAW_TABLES", "declaration", "laws_taking",
-           "METRICS", "run_prefix", "key_doc", "metric_doc"]
+           "METRICS", "law_prefix", "run_prefix", "key_doc", "metric_doc"]
 
 _LAMBDA = "Lambda = ||I - R_d^T R||_F"
 
@@ -211,6 +211,11 @@ _RUNS = (r"(demo|flips)_(none|complementary|mekf|truth)_", r"exact_", r"printed_
          r"tracking_", r"pathfollow_", r"cv_augmented_", r"cascade_", r"cv_")
 
 
+def law_prefix(law: str) -> str:
+    """The metric prefix of a law's run in `compare-attitude-laws`: "law_6_19_" for "6.19"."""
+    return "law_" + law.replace(".", "_").replace("-", "_") + "_"
+
+
 def run_prefix() -> re.Pattern:
     """The prefixes that name one of a scenario's runs, the registered vehicles' names
     (`cv-other-vehicles`) and laws' (`compare-attitude-laws`) among them."""
@@ -218,8 +223,7 @@ def run_prefix() -> re.Pattern:
     from cvdrake.vehicles import vehicle_names
 
     vehicles = [re.escape(v) + "_" for v in sorted(vehicle_names(), key=len, reverse=True)]
-    laws = ["law_" + re.escape(law.replace(".", "_").replace("-", "_")) + "_"
-            for law in sorted(law_names(), key=len, reverse=True)]  # compare-attitude-laws
+    laws = [re.escape(law_prefix(law)) for law in sorted(law_names(), key=len, reverse=True)]
     return re.compile("^(" + "|".join(list(_RUNS) + vehicles + laws) + ")")
 
 _CHANNEL = r"(ips_position|ips_velocity|ips_euler|imu_euler|imu_rates)"

@@ -32,20 +32,16 @@ from cvdrake.diagrams.attitude_runs import (
     fly_attitude_loop,
     lambda_series,
 )
+from cvdrake.diagrams.glossary import law_prefix
 from cvdrake.diagrams.metrics import step_metrics
 from cvdrake.diagrams.plotting import stacked_figure
 from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, register
 from cvdrake.diagrams.simulation import SimulationError
 from cvdrake.diagrams.vehicles import body_follows_vehicle
 
-__all__ = ["law_prefix"]
+__all__ = ["angle_degrees"]
 
 _START = list(np.radians(150.0) * np.array([1.0, 2.0, 2.0]) / 3.0)
-
-
-def law_prefix(law: str) -> str:
-    """The metric prefix of a law's run: "law_6_19_" for "6.19"."""
-    return "law_" + law.replace(".", "_").replace("-", "_") + "_"
 
 
 def angle_degrees(series) -> np.ndarray:

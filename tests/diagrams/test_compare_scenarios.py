@@ -6,7 +6,8 @@ import pytest
 
 from cvdrake import diagrams
 from cvdrake.controllers import law_names
-from cvdrake.diagrams.scenarios.compare import angle_degrees, law_prefix
+from cvdrake.diagrams.glossary import law_prefix
+from cvdrake.diagrams.scenarios.compare import angle_degrees
 
 
 @pytest.mark.slow
