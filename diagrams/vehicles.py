@@ -301,7 +301,8 @@ class VehicleDiagram(Diagram):
         edges += [(stages[-1], "rigid_body", "thrust, torques"), ("rigid_body", "imu", "state"),
                   ("rigid_body", "ips", "state")]
         outputs = {"thrust_torque_achieved": stages[-1], "vehicle_input": stages[0]}
-        sensors = [("imu", "imu_rates"), ("ips", "ips_position")]
+        # (sensor, its noise channel, the noise node: its sources' name, `noise_node`)
+        sensors = [("imu", "imu_rates", "imu noise"), ("ips", "ips_position", "ips noise")]
         if self.motors is not None:
             motors = next((s for s, text in zip(stages, chain) if "motors" in text), stages[-1])
             nodes["thrust_sensor"] = "motor speed sensors\nthrust sensor"
@@ -309,10 +310,9 @@ class VehicleDiagram(Diagram):
             outputs.update(motor_speeds="thrust_sensor", thrust_sensor="thrust_sensor",
                            pwm=next((s for s, t in zip(stages, chain) if "pwm" in t), motors),
                            rotor_forces=motors)
-            sensors.append(("thrust_sensor", "motor_speeds"))
-        for sensor, channel in sensors:
+            sensors.append(("thrust_sensor", "motor_speeds", "motor_speeds noise"))
+        for sensor, channel, source in sensors:
             if self.noise.noise(channel) is not None:
-                source = f"{channel.split('_')[0] if sensor != 'thrust_sensor' else channel} noise"
                 nodes[source] = noise_label(source)
                 edges.append((source, sensor, "noise"))
         if self.noise.has_gyro_bias:

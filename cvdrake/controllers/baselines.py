@@ -12,10 +12,10 @@ when its law changes; the paper's torque gains are `J K1`, `J K2`). With E = R_d
 
 so that `e_Omega' = -K1 e_R - K2 e_Omega` exactly. Its Lyapunov function is
 `V = 1/2 |e_Omega|^2 + k Psi` with `Psi = 1/2 trace(I - E)` (`Psi' = e_R . e_Omega`) and k
-the mean of K1's eigenvalues; for scalar gains (the paper's) `V' = -K2 |e_Omega|^2`. Unlike (6.19) (whose f is log E), e_R vanishes at E = I and at
-every half turn (Psi = 2): the law converges exponentially from Psi < 2 and does not turn a
-body out of a half turn. Its ``f`` output is e_R, ``f_dot`` its rate
-`e_R' = 1/2 (trace(E^T) I - E^T) e_Omega`.
+the mean of K1's eigenvalues; for scalar gains (the paper's) `V' = -K2 |e_Omega|^2`.
+Unlike (6.19) (whose f is log E), e_R vanishes at E = I and at every half turn (Psi = 2):
+the law converges exponentially from Psi < 2 and does not turn a body out of a half turn.
+Its ``f`` output is e_R, ``f_dot`` its rate `e_R' = 1/2 (trace(E^T) I - E^T) e_Omega`.
 """
 
 from __future__ import annotations
@@ -91,9 +91,8 @@ def GeometricSE3AttitudeController_(T):
             e_Omega = Omega - Et @ Omega_d
             u = (-self.K1 @ e_R - self.K2 @ e_Omega - hat(Omega) @ (Et @ Omega_d)
                  + Et @ u_d)
-            psi = 0.5 * (3.0 - (E[0, 0] + E[1, 1] + E[2, 2]))
-            V = 0.5 * (e_Omega @ e_Omega) + self._k() * psi
-            trace = Et[0, 0] + Et[1, 1] + Et[2, 2]
+            trace = E[0, 0] + E[1, 1] + E[2, 2]  # of E and of E^T alike
+            V = 0.5 * (e_Omega @ e_Omega) + self._k() * 0.5 * (3.0 - trace)  # Psi = (3 - tr)/2
             e_R_dot = 0.5 * ((trace * np.eye(3) - Et) @ e_Omega)
             return u, V, e_R, e_R_dot
 

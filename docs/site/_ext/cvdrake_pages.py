@@ -21,12 +21,14 @@
 from __future__ import annotations
 
 import ast
+import functools
 import importlib
 import importlib.util
 import inspect
 import json
 import os
 import re
+import sys
 from dataclasses import dataclass
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
@@ -421,7 +423,9 @@ def checks_page(markers: list) -> str:
     return "\n".join(out)
 
 
-def _modules():
+@functools.lru_cache(maxsize=None)
+def _modules() -> tuple:
+    """Every module of the three layers, by name (walked once per build)."""
     names = []
     for folder, package in LIBRARY.items():
         for dirpath, dirs, files in os.walk(os.path.join(ROOT, folder)):
@@ -430,7 +434,7 @@ def _modules():
                 if fname.endswith(".py") and not fname.startswith("_") or fname == "__init__.py":
                     rel = os.path.relpath(os.path.join(dirpath, fname), ROOT)
                     names.append(_module_of(rel))
-    return sorted(set(names))
+    return tuple(sorted(set(names)))
 
 
 def _public(module) -> list:
@@ -531,16 +535,15 @@ def api_page(module_name: str, marked: dict) -> str:
     mine = list(dict.fromkeys(_documented_name(module_name, q)
                               for q in marked.get(module_name, [])))
     public = _public(module)
-    pages, moved = set(_modules()), []
+    pages, moved = set(_modules()), []  # the modules that have a page
     for name in dict.fromkeys(n for n in public if not (n.endswith("_") and n[:-1] in public)):
         obj = getattr(module, name, None)
         if obj is None or not (inspect.isclass(obj) or callable(obj)):
             continue
         home = getattr(obj, "__module__", module_name)
-        if (home != module_name and home in pages and name in _public(
-                importlib.import_module(home))
-                and getattr(importlib.import_module(home), name) is obj):  # one home
-            moved.append(f":ref:`{name} <{_label('api', home + '.' + name)}>` "
+        if home != module_name and home in pages and name in _public(
+                importlib.import_module(home)) and getattr(sys.modules[home], name) is obj:
+            moved.append(f":ref:`{name} <{_label('api', home + '.' + name)}>` "  # one home
                          f"(``{home}``)")
             continue
         entry(name, obj, "-")
@@ -576,6 +579,7 @@ def generate(srcdir: str):
     gen = os.path.join(srcdir, "generated")
     figures = os.path.join(gen, "figures")
     _WRITTEN.clear()
+    _modules.cache_clear()  # a module added since the last build in this process counts
 
     def rendering(kind, name):
         base = os.path.join(ROOT, "docs", kind, name)
