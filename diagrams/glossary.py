@@ -235,6 +235,8 @@ METRICS = [
     (r"settling_time", "s", "first time after which Lambda stays below 0.01 (the duration if "
                            "never)"),
     (r"settled", "", "1 if Lambda settled below 0.01, else 0"),
+    (r"laws_unsettled", "", "how many of the compared laws did not settle (stopped, refused "
+                            "the start, or still outside Lambda < 0.01 at the end)"),
     (r"rise_time", "s", "time for the rotation angle to fall from 90 % to 10 % of its start "
                         "(the duration if it does not)"),
     (r"overshoot", "", "largest rotation angle past 0, the other way round, as a share of "

@@ -7,8 +7,10 @@ Metrics per law L (prefix `law_L_`, L the law's name with "." and "-" as "_"): `
 `settling_time` [s] (Lambda below 0.01 for good), `max_torque` [N m], `revolutions`, and
 the step metrics of the rotation angle from its start to 0 (`rise_time` [s], 90 % to 10 %
 of the start; `overshoot`, past 0 as a share of the start: `cvdrake.diagrams.metrics.
-step_metrics`). A law whose run stops (a start on its excluded set) has `settled` = 0 and
-a note saying why; the comparison itself is then still "ok". The default start is 150 deg
+step_metrics`). A law whose run stops, or that refuses the start (one on its excluded
+set), has `settled` = 0 and a note saying why; `laws_unsettled` counts them. The
+comparison is "ok" while at least one law settles, "diverged" when none does, and
+"stopped" when no law could fly at all. The default start is 150 deg
 about (1, 2, 2) / 3, outside (6.23)'s domain (Lambda = 2.73 > 2): (6.23) turns the body to
 its other equilibrium, the half turn (`settled` = 0), while the others right it; the SE(3)
 law, whose e_R is small near a half turn, starts slowly and asks for a fifth of (6.19)'s
@@ -32,6 +34,7 @@ from cvdrake.diagrams.attitude_runs import (
     fly_attitude_loop,
     lambda_series,
 )
+from cvdrake.diagrams.config import ConfigError
 from cvdrake.diagrams.glossary import law_prefix
 from cvdrake.diagrams.metrics import step_metrics
 from cvdrake.diagrams.plotting import stacked_figure
@@ -58,9 +61,12 @@ def _compare(config, *, seed=0, progress=None):
             built, logged = fly_attitude_loop(copy.deepcopy(config), law=law, seed=seed,
                                               progress=progress,
                                               label=f"compare-attitude-laws ({law})")
-        except SimulationError as err:
+        except ConfigError:
+            raise
+        except (SimulationError, ValueError) as err:  # it stopped, or refused its start
             metrics[prefix + "settled"] = 0.0
-            notes[prefix + "settled"] = f"stopped: {err}".splitlines()[0]
+            notes[prefix + "settled"] = str(err).splitlines()[0] if isinstance(
+                err, SimulationError) else f"refused the start: {str(err).splitlines()[0]}"
             continue
         runs[law] = built
         done[law] = logged
@@ -84,6 +90,12 @@ def _compare(config, *, seed=0, progress=None):
         ax[1].set_yscale("log")
         ax[0].legend(fontsize=8)
 
+    metrics["laws_unsettled"] = float(sum(metrics[law_prefix(law) + "settled"] == 0.0
+                                          for law in law_names()))
+    if not runs:  # nothing flew to compare
+        raise SimulationError("every law stopped or refused the start; "
+                              + "; ".join(f"{k[:-len('settled')].rstrip('_')}: {v}"
+                                          for k, v in notes.items()))
     first = next(iter(runs.values()))
     return ScenarioOutput(diagram=first.diagram, series=series, metrics=metrics,
                           **engine_of_runs((law, built.engine, built.engine_note)
@@ -112,6 +124,8 @@ register(Scenario(
     choices=ATTITUDE_CHOICES,
     ranges=ATTITUDE_RANGES,
     dependent_defaults=body_follows_vehicle,
+    # a comparison in which no law settled has nothing to show: "diverged"
+    metric_limits={"laws_unsettled": len(law_names()) - 0.5},
     scene=_scene,
     thesis="beyond the thesis: §6.5-6.6's laws and §8.2's beside a textbook baseline",
 ))

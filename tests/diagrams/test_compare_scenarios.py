@@ -21,7 +21,7 @@ def test_every_law_flies_the_same_start_and_the_comparison_says_how():
         assert m[p + "settled"] == 1.0 and m[p + "settling_time"] < 7.0, law
         assert m[p + "overshoot"] < 0.01 and m[p + "rise_time"] < 3.0, law
     # (6.23) from beyond its domain ends at its other equilibrium, the half turn
-    assert m["law_6_23_settled"] == 0.0
+    assert m["law_6_23_settled"] == 0.0 and m["laws_unsettled"] == 1.0
     final = angle_degrees({k[len("law_6_23_"):]: v for k, v in result.series.items()
                            if k.startswith("law_6_23_")})[-1]
     assert final > 179.0
@@ -29,3 +29,18 @@ def test_every_law_flies_the_same_start_and_the_comparison_says_how():
     assert m["law_lee_se3_max_torque"] < m["law_6_19_max_torque"] / 4.0
     assert m["law_lee_se3_rise_time"] > 1.4 * m["law_6_19_rise_time"]
     assert np.isclose(m["law_6_19_revolutions"], m["law_lee_se3_revolutions"], atol=1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_a_law_that_refuses_the_start_is_a_row_of_the_comparison_not_its_end(engine):
+    """From a half turn (6.23) refuses the start (its D is singular there); the others fly,
+    and a run too short to settle is "unsettled", never "ok"."""
+    result = diagrams.run("compare-attitude-laws", {"engine": engine,
+                                                    "initial.rotvec": [np.pi, 0.0, 0.0]},
+                          duration=1.0, plots=False, progress=False)
+    assert result.status == "unsettled"
+    assert result.metrics["law_6_23_settled"] == 0.0
+    assert result.notes["law_6_23_settled"].startswith("refused the start: LocalController")
+    assert result.metrics["laws_unsettled"] == len(law_names())
+    assert "law_6_19_max_torque" in result.metrics
