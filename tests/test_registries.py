@@ -172,7 +172,7 @@ def test_every_registered_vehicle_describes_itself(name):
 
 
 def test_the_registered_laws_and_their_gains():
-    assert law_names()[:4] == ("6.19", "6.23", "exact", "fro")
+    assert {"6.19", "6.23", "exact", "fro", "lee-se3", "linear"} <= set(law_names())
     assert "error_function" in law_spec("exact").parameters
     assert set(law_spec("6.19").parameters) == {"K1", "K2"}
     assert set(law_spec("fro").parameters) == {"function", "K", "a"}

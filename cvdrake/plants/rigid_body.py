@@ -20,7 +20,7 @@ import sys
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.symbolic import Expression
+from pydrake.symbolic import Expression, Variable
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -65,7 +65,9 @@ def rigid_body_parameters(params: RigidBodyParams) -> np.ndarray:
 
 def _exactly_zero(e) -> bool:
     """Whether the scalar `e` is an exact 0 that carries nothing (a float 0, the constant
-    Expression 0, an AutoDiffXd 0 without derivatives)."""
+    Expression 0, an AutoDiffXd 0 without derivatives; never a Variable)."""
+    if isinstance(e, Variable):
+        return False
     if isinstance(e, Expression):
         return e.EqualTo(Expression(0.0))
     if isinstance(e, AutoDiffXd):

@@ -1,6 +1,6 @@
 """`compare-attitude-laws`: every registered attitude law (`cvdrake.controllers.law_names()`:
-the thesis' (6.19), (6.23) and exact class-C_R laws, F_R,Omega, and the SE(3) baseline of
-Lee, Leok and McClamroch) flies the same start on the same satellite block, each with the
+the thesis' (6.19), (6.23) and exact class-C_R laws, F_R,Omega, the SE(3) baseline of
+Lee, Leok and McClamroch and the linear state feedback of the hover LQR) flies the same start on the same satellite block, each with the
 `attitude` table's gains where it takes them (its own defaults for its other parameters).
 
 Metrics per law L (prefix `law_L_`, L the law's name with "." and "-" as "_"): `settled`,

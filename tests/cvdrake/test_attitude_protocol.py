@@ -21,7 +21,7 @@ def _ports(system, count, get):
     return [get(i).get_name() for i in range(count)]
 
 
-@pytest.mark.parametrize("name", ["6.19", "6.23", "exact", "fro"])
+@pytest.mark.parametrize("name", sorted(law_names()))
 def test_every_registered_law_keeps_the_contract(name):
     spec = law_spec(name)
     law = attitude_law(name, J=J)

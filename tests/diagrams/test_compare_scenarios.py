@@ -16,7 +16,7 @@ def test_every_law_flies_the_same_start_and_the_comparison_says_how():
     m = result.metrics
     assert result.status == "ok"
     assert {law_prefix(law) + "settled" for law in law_names()} <= set(m)
-    for law in ("6.19", "exact", "lee-se3", "fro"):
+    for law in ("6.19", "exact", "lee-se3", "linear", "fro"):
         p = law_prefix(law)
         assert m[p + "settled"] == 1.0 and m[p + "settling_time"] < 7.0, law
         assert m[p + "overshoot"] < 0.01 and m[p + "rise_time"] < 3.0, law
