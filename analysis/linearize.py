@@ -7,9 +7,13 @@ Two treatments of a loop:
   AutoDiffXd) of a loop without sampled parts, e.g. a controller evaluated continuously
   around the bare plant: the *continuous counterpart* of a sampled loop.
 * `period_map(system, context, period)`: the Jacobian of the state after one `period`
-  with respect to the state at its start, for loops with sample-and-hold parts and
-  discrete controllers (a simulation on AutoDiffXd): the discrete map over one period.
-  Its eigenvalues mu give continuous equivalents `log(mu) / period`.
+  with respect to the state at its start (and to an input held over it), for loops with
+  sample-and-hold parts and discrete controllers (a simulation on AutoDiffXd): the
+  discrete map over one period. Its eigenvalues mu give continuous equivalents
+  `log(mu) / period`.
+
+`Linearization.to_control()` gives either as a python-control `StateSpace` (discrete with
+its `dt` for a period map).
 
 SO(3) reduction: a rotation stored row-major as 9 entries at `offset` is perturbed as
 `R exp(hat(delta))`, delta in body axes; the basis columns are vec(R hat(e_i)), i = 1..3,
@@ -37,8 +41,9 @@ __all__ = ["Linearization", "tangent_basis", "linearize", "period_map", "modes",
 @dataclass
 class Linearization:
     """Reduced linear model `x' = A x + B u, y = C x + D u` (continuous time) or the
-    period map `x+ = A x` (`period` set). `basis` (n_full, n) maps reduced coordinates
-    to full-state perturbations; `names` labels the reduced coordinates."""
+    period map `x+ = A x + B u` (`period` set; B empty without an input). `basis`
+    (n_full, n) maps reduced coordinates to full-state perturbations; `names` labels the
+    reduced coordinates."""
 
     A: np.ndarray
     B: np.ndarray
@@ -60,6 +65,18 @@ class Linearization:
     def modes(self):
         """Per eigenvalue: (eigenvalue, damping ratio, time constant [s]), as `modes` gives."""
         return modes(self.eigenvalues)
+
+    def to_control(self):
+        """This model as a python-control `StateSpace`: continuous time, or discrete with
+        `dt` = `period` for a period map (the optional extra "control": ImportError saying
+        how to install it)."""
+        try:
+            import control
+        except ImportError:
+            raise ImportError("Linearization.to_control needs python-control: pip install "
+                              "'cvdrake[control]'") from None
+        dt = 0 if self.period is None else self.period
+        return control.ss(self.A, self.B, self.C, self.D, dt)
 
 
 def modes(eigenvalues):
@@ -132,15 +149,19 @@ def _state_of(context):
         for i in range(context.num_discrete_state_groups())])
 
 
-def _flow(ad, context, x0, period, parameter=None):
+def _flow(ad, context, x0, period, parameter=None, held=None):
     """The state (AutoDiffXd) after `period` s of the AutoDiffXd twin `ad` from `context`'s
     time and parameters at the state `x0` (AutoDiffXd entries), with the numeric parameter
-    entry `parameter` = (group, index, its AutoDiffXd value) set in it."""
+    entry `parameter` = (group, index, its AutoDiffXd value) set in it and the input
+    `held` = (port index, its AutoDiffXd value) fixed over the period."""
     ctx = ad.CreateDefaultContext()
     ctx.SetTimeStateAndParametersFrom(context)
     if parameter is not None:
         group, index, value = parameter
         ctx.get_mutable_numeric_parameter(group).SetAtIndex(index, value)
+    if held is not None:
+        port, value = held
+        ad.get_input_port(port).FixValue(ctx, value)
     k = context.get_continuous_state_vector().size()
     ctx.SetContinuousState(x0[:k])
     for i in range(context.num_discrete_state_groups()):
@@ -153,19 +174,27 @@ def _flow(ad, context, x0, period, parameter=None):
     return _state_of(sim.get_context())
 
 
-def period_map(system, context, period, *, so3_offsets=(), names=None):
+def period_map(system, context, period, *, so3_offsets=(), names=None, input_port=None):
     """The discrete map over one `period` of a loop with continuous and discrete state
     (module doc), by simulating `system` on AutoDiffXd from `context`. The state is the
-    continuous state followed by the discrete state groups."""
+    continuous state followed by the discrete state groups. With `input_port` (an input
+    port of `system`, its value fixed in `context`) also `B`: the derivative of the state
+    after the period with respect to that input held over it, `x+ = A x + B w`."""
     x0 = _state_of(context)
     n = len(x0)
-    x1 = _flow(system.ToAutoDiffXd(), context, InitializeAutoDiff(x0).reshape(-1), period)
-    Phi = np.array([e.derivatives() if e.derivatives().size else np.zeros(n)
-                    for e in x1]).reshape(n, n)
+    w0 = np.zeros(0) if input_port is None else \
+        np.asarray(input_port.Eval(context), float).reshape(-1)
+    seeds = InitializeAutoDiff(np.concatenate([x0, w0])).reshape(-1)
+    held = None if input_port is None else (input_port.get_index(), seeds[n:])
+    x1 = _flow(system.ToAutoDiffXd(), context, seeds[:n], period, held=held)
+    m = n + len(w0)
+    jac = np.array([e.derivatives() if e.derivatives().size else np.zeros(m)
+                    for e in x1]).reshape(n, m)
     E, labels = tangent_basis(x0, so3_offsets, names)
-    A = np.linalg.pinv(E) @ Phi @ E
-    z = np.zeros((len(A), 0))
-    return Linearization(A, z, np.zeros((0, len(A))), np.zeros((0, 0)), E, labels,
+    E_plus = np.linalg.pinv(E)
+    A = E_plus @ jac[:, :n] @ E
+    B = E_plus @ jac[:, n:]
+    return Linearization(A, B, np.zeros((0, len(A))), np.zeros((0, len(w0))), E, labels,
                          period=float(period),
                          extra={"drift": float(np.max(np.abs(ExtractValue(x1).reshape(-1)
                                                              - x0)))})

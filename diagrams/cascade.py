@@ -141,7 +141,7 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
                 noise: NoiseProfile | None = None, attitude=None, k_x=4.0, k_v=4.0,
                 omega_terms=True,
                 heading=(0.0, -1.0, 0.0), heading_mode="fixed", compiled=True,
-                command_in=None, model=None, estimator=None) -> Cascade:
+                command_in=None, model=None, estimator=None, between=None) -> Cascade:
     """Add the cascade around `vehicle` (a name or a VehicleDiagram). `reference`: a
     TrajectorySpec (tracking outer loop (7.5) with gains `k_x`, `k_v`), or a
     PathFollowingController (the path-following outer loop of §7.2, already configured).
@@ -151,7 +151,9 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
     `cvdrake.controllers.position`. `command_in`: where the command (u_t, tau) goes
     (`add_attitude_loop`; default the vehicle). `model`: the RigidBodyParams the
     controllers assume (default the vehicle's body). `estimator`: an attitude filter for the
-    inner loop (`add_attitude_loop`)."""
+    inner loop (`add_attitude_loop`). `between`: a function (builder, outer loop) ->
+    (thrust port, attitude_reference port) that places systems between the outer loop
+    and the inner loop (where an analysis breaks the loop, `cvdrake.analysis.margins`)."""
     if isinstance(vehicle, str):
         vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
     model = vehicle.body if model is None else model
@@ -168,9 +170,12 @@ def add_cascade(builder, reference, *, vehicle="quadrotor",
         raise ValueError("add_cascade: reference must be a TrajectorySpec or a "
                          f"PathFollowingController, got {type(reference).__name__}")
     inner = attitude_controller(attitude or INNER_LAW, model)
-    loop = add_attitude_loop(builder, inner, outer.GetOutputPort("attitude_reference"),
-                             vehicle=vehicle, thrust=outer.GetOutputPort("thrust"),
-                             command_in=command_in, estimator=estimator)
+    thrust, attitude_reference = outer.GetOutputPort("thrust"), \
+        outer.GetOutputPort("attitude_reference")
+    if between is not None:
+        thrust, attitude_reference = between(builder, outer)
+    loop = add_attitude_loop(builder, inner, attitude_reference, vehicle=vehicle,
+                             thrust=thrust, command_in=command_in, estimator=estimator)
     builder.Connect(vehicle.GetOutputPort("ips_position"), outer.GetInputPort("position"))
     builder.Connect(vehicle.GetOutputPort("ips_velocity"), outer.GetInputPort("velocity"))
     return Cascade(vehicle, outer, loop.controller, traj, loop.state_port, loop.torque_port,
