@@ -16,7 +16,9 @@ loop broken at channel i with the others closed:
 optional extra "control"). From L_i, discrete with the period as dt: the gain margin (a
 ratio) and its phase-crossover frequency [rad/s], the phase margin [deg] at the gain
 crossover [rad/s], the delay margin [s] (the least phase margin over its crossover
-frequency), and the peaks of S = 1/(1 + L) and T = L/(1 + L) up to the Nyquist frequency.
+frequency), and the peaks of S = 1/(1 + L) and T = L/(1 + L) up to the Nyquist frequency;
+from the loop's eigenvalues, the lower gain margin (where a loop opened at the channel is
+unstable by itself, a gain reduction loses it too).
 
 Checks in the time domain (`gain_check`, `delay_check`): the loop's own nonlinear diagram
 with the channel's gain at 0.9 and 1.1 times its gain margin, from a small start: the
@@ -43,7 +45,7 @@ from cvdrake.analysis.cascade import _rotation_blocks
 from cvdrake.analysis.linearize import period_map
 
 __all__ = ["CommandBreak", "CommandBreak_", "ReferenceBreak", "ReferenceBreak_",
-           "BrokenLoop", "Margins", "loop_margins", "attitude_loop", "outer_loop",
+           "BrokenLoop", "Margins", "loop_margins", "spectral_radius", "lower_gain_margin", "attitude_loop", "outer_loop",
            "gain_check", "delay_check", "ATTITUDE_CHANNELS", "OUTER_CHANNELS"]
 
 ATTITUDE_CHANNELS = ("thrust", "roll torque", "pitch torque", "yaw torque")
@@ -129,8 +131,12 @@ class Margins:
     """The margins of one broken channel (module doc): `gain_margin` (ratio; inf where the
     phase never crosses -180 deg), `phase_crossover` [rad/s], `phase_margin` [deg],
     `gain_crossover` [rad/s], `delay_margin` [s], `sensitivity_peak` (max |S|),
-    `complementary_peak` (max |T|), `period` [s] (the loop's dt)."""
+    `complementary_peak` (max |T|), `period` [s] (the loop's dt), and
+    `lower_gain_margin`: the gain below which the loop is lost (0: none; above 0 where the
+    loop opened at this channel is unstable by itself, the other channels' loops
+    failing to hold it)."""
 
+    lower_gain_margin: float
     gain_margin: float
     phase_crossover: float
     phase_margin: float
@@ -188,25 +194,34 @@ class BrokenLoop:
     channels: tuple
     simulate: object = None
 
+    def opened(self, i: int) -> tuple:
+        """(A - b g, b, g) of the loop broken at channel `i` (module doc) on the coordinates
+        its input reaches and its output sees (`_relevant`)."""
+        b, g = self.B[:, i], self.G[i]
+        A0 = self.A - np.outer(b, g)
+        keep = _relevant(A0, b, g)
+        return A0[np.ix_(keep, keep)], b[keep], g[keep]
+
     def open_loop(self, i: int):
         """The loop broken at channel `i` (the others closed): a python-control discrete
         `StateSpace` L_i (negative-feedback convention) on its relevant coordinates."""
         import control
 
-        b, g = self.B[:, i], self.G[i]
-        A0 = self.A - np.outer(b, g)
-        keep = _relevant(A0, b, g)
-        return control.ss(A0[np.ix_(keep, keep)], b[keep, None], -g[None, keep], 0.0,
-                          self.period)
+        A0, b, g = self.opened(i)
+        return control.ss(A0, b[:, None], -g[None, :], 0.0, self.period)
+
+    def frequency_response(self, i: int, w) -> np.ndarray:
+        """L_i at the frequencies `w` [rad/s] (complex, z = exp(j w dt))."""
+        import control
+
+        return np.asarray(control.frequency_response(self.open_loop(i), np.asarray(w, float))
+                          .complex).ravel()
 
     def closed_with_delay(self, i: int, periods: int) -> np.ndarray:
         """The loop's matrix, on the coordinates the channel's loop reaches and sees, with
         the command of channel `i` reaching the plant `periods` periods late (the others
         closed at once): a shift register on the channel."""
-        b, g = self.B[:, i], self.G[i]
-        A0 = self.A - np.outer(b, g)
-        keep = _relevant(A0, b, g)
-        A0, b, g = A0[np.ix_(keep, keep)], b[keep], g[keep]
+        A0, b, g = self.opened(i)
         n, d = len(A0), int(periods)
         if d == 0:
             return A0 + np.outer(b, g)
@@ -227,9 +242,8 @@ def loop_margins(loop: BrokenLoop, i: int, points: int = 6000) -> Margins:
     ill-conditioned to trust)."""
     import control
 
-    L = loop.open_loop(i)
     w = np.logspace(-2, np.log10(np.pi / loop.period) - 1e-9, points)
-    response = np.asarray(control.frequency_response(L, w).complex).ravel()
+    response = loop.frequency_response(i, w)
     gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, w),
                                                        returnall=True)
     gm, pm, wpc, wgc = (np.atleast_1d(np.asarray(v, float)) for v in (gm, pm, wpc, wgc))
@@ -243,9 +257,30 @@ def loop_margins(loop: BrokenLoop, i: int, points: int = 6000) -> Margins:
     else:
         phase_margin, gain_crossover, delay = np.inf, np.nan, np.inf
     S = 1.0 / (1.0 + response)
-    return Margins(float(gain_margin), float(crossover), float(phase_margin),
+    return Margins(lower_gain_margin(loop, i), float(gain_margin), float(crossover),
+                   float(phase_margin),
                    float(gain_crossover), float(delay), float(np.max(np.abs(S))),
                    float(np.max(np.abs(response * S))), loop.period)
+
+
+def spectral_radius(loop: BrokenLoop, i: int, gain: float) -> float:
+    """The largest |eigenvalue| of the loop closed with channel `i`'s gain at `gain`, on
+    the coordinates that channel's loop reaches and sees."""
+    A0, b, g = loop.opened(i)
+    return float(np.max(np.abs(np.linalg.eigvals(A0 + gain * np.outer(b, g)))))
+
+
+def lower_gain_margin(loop: BrokenLoop, i: int, tol: float = 1e-6) -> float:
+    """The least gain on channel `i` down to which the loop stays stable (bisection on
+    `spectral_radius` between 0 and 1): 0 where any gain above `tol` keeps it (opened,
+    the loop may be marginal: a double integrator's eigenvalues at 1)."""
+    if spectral_radius(loop, i, tol) < 1.0:
+        return 0.0
+    low, high = 0.0, 1.0
+    while high - low > tol:
+        mid = 0.5 * (low + high)
+        low, high = (low, mid) if spectral_radius(loop, i, mid) < 1.0 else (mid, high)
+    return float(high)
 
 
 def _reduced_index(lin, full_index):

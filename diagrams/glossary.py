@@ -80,6 +80,14 @@ CONFIG_KEYS = {
                          "estimation), truth (the true attitude and rates at the IMU's instants). "
                          "Car scenarios: ekf (the EKF's estimate) or none (the true state)"),
     "seeds": Key("", "noise seeds per law: runs use seed, seed + 1, ...", range=(1, 1000)),
+    "case": Key("", "which of compare-controllers' cases to fly: all, circle, fast_circle, "
+                    "model_error, upside_down, position_step or attitude_step"),
+    "step.position_m": Key("m", "the position step of compare-controllers' position_step "
+                                "(a start this far from the hover point in x)",
+                           range=(0.01, 5.0)),
+    "step.attitude_deg": Key("deg", "the attitude step of compare-controllers' attitude_step "
+                                    "(a start turned this far about b1)",
+                             range=(1.0, 179.0)),
     "filter.k_P": Key("1/s", "the complementary filter's attitude gain", range=(0.0, 2000.0)),
     "filter.k_I": Key("1/s^2", "the complementary filter's bias gain", range=(0.0, 4e6)),
     "flips_duration": Key("s", "simulated time of the flips runs", range=(1.0, 1e5)),
@@ -208,6 +216,8 @@ CONFIG_KEYS = {
 }
 
 _RUNS = (r"(demo|flips)_(none|complementary|mekf|truth)_", r"exact_", r"printed_", r"run\d+_",
+         r"(thesis|lee_se3|lqr)_(circle|fast_circle|model_error|upside_down|position_step"
+         r"|attitude_step)_",
          r"tracking_", r"pathfollow_", r"cv_augmented_", r"cascade_", r"cv_")
 
 
@@ -321,6 +331,19 @@ METRICS = [
     # vehicles and sensors
     (r"hover_position_drift", "m", "largest distance from the start"),
     (r"max_tilt_deg", "deg", "largest tilt"),
+    (r"max_rotor_force", "N", "largest rotor force"),
+    (r"step_rise_time", "s", "time for the step case's error (the distance to the hover point, "
+                             "or the angle from R_d) to fall from 90 % to 10 % of its start "
+                             "(the duration if never)"),
+    (r"step_overshoot", "", "largest excursion of the step case's error past 0, as a share "
+                            "of its start"),
+    (r"step_settling_time", "s", "time after which the step case's error stays within 2 % "
+                                 "of its start (the duration if never)"),
+    (r"converged", "", "1 if the run flew its duration within the cascade's limits "
+                       "(position error 0.5 m, attitude error rms 0.3 after settle_time), "
+                       "else 0"),
+    (r"runs_not_converged", "", "how many of the comparison's runs stopped or left the "
+                                "cascade's limits"),
     (r"final_body_rate", "rad/s", "|Omega| at the end"),
     (rf"samples_{_CHANNEL}", "", "samples of the channel in the run"),
     (rf"sigma_ratio_{_CHANNEL}", "", "measured over Table 4.1's standard deviation "

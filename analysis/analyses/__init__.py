@@ -11,5 +11,6 @@
 | `cascade-hover` | the quadrotor cascade at hover: eigenvalues of the period map, time scales, and the outer-loop bandwidth sweep (about 2.5 min) |
 | `lyapunov-fro` | the F_R,Omega controller g' = -K g, examples 1-5: V = alpha abs(g)^2 / 2 + abs(log E)^2 / 2 along the loop on 2000 tracking states each, g' = -K g by time jets, the reduced dynamics' dV_r/dt on g = 0 against its closed form, where V fails (about 10 s) |
 | `cascade-filters` | the hover cascade closed on each attitude filter: its period map against the filter-free one and the filter's closed-form modes, time scales, and the complementary filter's gains swept to where the cascade is lost (about 20 s) |
+| `loop-margins` | gain, phase and delay margins and the peaks of S and T of the attitude loop (broken at its held torque) and of the hover cascade's outer loop (at its held command) for each compared controller, checked in the time domain (about 3 min) |
 | `lyapunov-cascade` | the hover cascade: V = z^T P z from the discrete Lyapunov equation of its period map, V's decrease over one period on 10^4 sampled states of the nonlinear loop (on dask), the largest sublevel set without a violation and its extent (about 1 min) |
 """

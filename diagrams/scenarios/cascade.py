@@ -74,7 +74,8 @@ from cvdrake.diagrams.scene import (
 )
 from cvdrake.diagrams.simulation import simulate_config
 
-__all__ = ["cascade_metrics", "cascade_position_errors", "cascade_bounds"]
+__all__ = ["cascade_metrics", "cascade_position_errors", "cascade_bounds", "fly_cascade",
+           "CASCADE_LIMITS"]
 
 POSITION_BOUND_FACTOR = 10.0  # position error bound: this times the trajectory's size [m]
 _INF = float("inf")
@@ -88,7 +89,7 @@ _RANGES = {
     "initial.omega": (-100.0, 100.0),
 }
 # a run whose errors after settle_time exceed these did not converge
-_LIMITS = {"position_max_error": 0.5, "attitude_error_rms": 0.3}
+CASCADE_LIMITS = {"position_max_error": 0.5, "attitude_error_rms": 0.3}
 
 
 def _check(config, defaults):
@@ -234,7 +235,7 @@ def _trajectory(config):
         raise ConfigError(f"config key 'trajectory': {err}") from None
 
 
-def _flight(name, config, defaults, *, seed, progress, recovery_metrics=False):
+def fly_cascade(name, config, defaults, *, seed, progress, recovery_metrics=False):
     """Build, run and measure one cascade flight: (ScenarioOutput, CascadeBuild)."""
     _check(config, defaults)
     build = build_cascade(config, trajectory=_trajectory(config), label=name)
@@ -347,12 +348,12 @@ _THESIS = {
 
 def _register(name, summary, defaults, *, recovery_metrics=False):
     def run(config, *, seed=0, progress=None):
-        return _flight(name, config, defaults, seed=seed, progress=progress,
+        return fly_cascade(name, config, defaults, seed=seed, progress=progress,
                        recovery_metrics=recovery_metrics)[0]
 
     register(Scenario(name=name, summary=summary, defaults=defaults, simulate=run,
                       choices=_CHOICES, ranges=_RANGES,
-                      metric_limits=_LIMITS,
+                      metric_limits=CASCADE_LIMITS,
                       dependent_defaults=(body_follows_vehicle, law_follows_choice),
                       check=lambda config: _check(config, defaults),
                       scene=_scene, thesis=_THESIS[name],
@@ -427,7 +428,7 @@ def _compare(config, *, seed=0, progress=None):
     for kind in ("tracking", "pathfollow"):
         cfg = copy.deepcopy(config)
         cfg["position"]["type"] = kind
-        outputs[kind] = _flight(f"cascade-compare-outer-loops ({kind})", cfg, defaults,
+        outputs[kind] = fly_cascade(f"cascade-compare-outer-loops ({kind})", cfg, defaults,
                                 seed=seed, progress=progress)
     metrics = {}
     for kind, (out, _) in outputs.items():
@@ -471,7 +472,7 @@ register(Scenario(
     ranges=_RANGES,
     dependent_defaults=(body_follows_vehicle, law_follows_choice),
     metric_limits={f"{kind}_{k}": v for kind in ("tracking", "pathfollow")
-                   for k, v in _LIMITS.items()},
+                   for k, v in CASCADE_LIMITS.items()},
     scene=_compare_scene,
     thesis=_THESIS["cascade-compare-outer-loops"],
 ))

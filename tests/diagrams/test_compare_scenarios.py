@@ -44,3 +44,41 @@ def test_a_law_that_refuses_the_start_is_a_row_of_the_comparison_not_its_end(eng
     assert result.notes["law_6_23_settled"].startswith("refused the start: LocalController")
     assert result.metrics["laws_unsettled"] == len(law_names())
     assert "law_6_19_max_torque" in result.metrics
+
+
+@pytest.mark.slow
+def test_compare_controllers_flies_each_controller_on_each_case_and_says_which_failed():
+    """The claims of the README's table: on the circle the thesis' rate terms keep 6 mm
+    where the LQR (none) lags by 3.6 cm; with 10 % mass error the LQR's stiffer height
+    loop sags a quarter as much; upside down the SE(3) law does not converge (a row with
+    its note) and the LQR recovers later; the LQR settles the steps faster, with more
+    tilt; (7.5) over the SE(3) law is (7.5) over (6.19) wherever both fly."""
+    result = diagrams.run("compare-controllers", plots=False, progress=False)
+    m = result.metrics
+    assert result.status == "ok" and m["runs_not_converged"] == 2.0
+    assert 0.004 < m["thesis_circle_position_rms_error"] < 0.008
+    assert 0.03 < m["lqr_circle_position_rms_error"] < 0.04
+    assert m["lqr_model_error_position_rms_error"] < m["thesis_model_error_position_rms_error"] / 3
+    assert m["thesis_upside_down_recovered"] == 1.0
+    assert m["lqr_upside_down_recovery_time"] > m["thesis_upside_down_recovery_time"]
+    assert m["lee_se3_upside_down_converged"] == 0.0
+    assert result.notes["lee_se3_upside_down_converged"].startswith("diverged")
+    assert m["lqr_fast_circle_converged"] == 0.0  # no rate feed-forward at 48 deg of tilt
+    for case in ("position_step", "attitude_step"):
+        assert m[f"lqr_{case}_step_settling_time"] < m[f"thesis_{case}_step_settling_time"]
+        assert m[f"lqr_{case}_max_torque"] > m[f"thesis_{case}_max_torque"]
+        assert m[f"thesis_{case}_step_overshoot"] < 0.01
+    for case in ("circle", "fast_circle", "position_step"):
+        assert m[f"lee_se3_{case}_position_rms_error"] == pytest.approx(
+            m[f"thesis_{case}_position_rms_error"], rel=0.1), case
+
+
+@pytest.mark.slow
+def test_compare_controllers_gives_the_same_numbers_on_both_engines():
+    runs = {engine: diagrams.run("compare-controllers", {"case": "attitude_step",
+                                                         "engine": engine},
+                                 duration=3.0, plots=False, progress=False)
+            for engine in ("fast", "reference")}
+    assert {e: r.engine for e, r in runs.items()} == {"fast": "fast", "reference": "reference"}
+    for name, value in runs["reference"].metrics.items():
+        assert runs["fast"].metrics[name] == pytest.approx(value, rel=1e-6, abs=1e-9), name

@@ -75,7 +75,7 @@ def test_an_old_name_the_scenario_never_had_is_an_unknown_key():
 
 def test_every_scenario_with_a_body_takes_body_m_and_chapter_5_builds_from_it():
     with_body = [n for n, s in registered().items() if "body" in s.defaults]
-    assert len(with_body) == 31  # all but the car (no rigid body) and two of several bodies
+    assert len(with_body) == 32  # all but the car (no rigid body) and two of several bodies
     for name in with_body:
         heavier = 1.05 * get_scenario(name).resolve({})["body"]["m"]
         config = get_scenario(name).resolve({"body.m": heavier})
