@@ -148,6 +148,7 @@ class Margins:
 
     @property
     def gain_margin_db(self) -> float:
+        """The gain margin in dB."""
         return float(20.0 * np.log10(self.gain_margin))
 
     @property
@@ -156,6 +157,7 @@ class Margins:
         return self.delay_margin / self.period
 
     def as_dict(self) -> dict:
+        """The fields and the derived numbers as plain floats (for JSON)."""
         return {**{k: float(v) for k, v in self.__dict__.items()},
                 "gain_margin_db": self.gain_margin_db,
                 "delay_margin_periods": self.delay_margin_periods}

@@ -59,7 +59,8 @@ from cvdrake.diagrams.monitor import BlowUp
 
 __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_log_period",
            "on_engine",
-           "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up", "note_line",
+           "export_observables", "fast_symbolic_form", "fine_trace", "kernel_blow_up",
+           "kernel_law_stop", "note_line",
            "FINE_STEPS",
            "CompiledDiscreteSystem", "FastOuterLoop", "FastEngineUnavailable", "ENGINES",
            "sample_substeps", "motor_lags", "allocation_function",
@@ -152,6 +153,18 @@ def fine_trace(step, t: float, x, span: float, steps: int = FINE_STEPS) -> list:
     return trace
 
 
+def _shown(kernel, state_index, s, slots):
+    """show(root_context, t, x) of a kernel's trace: the time and `s` with x in every
+    slice of `slots` (where the state's samples sit)."""
+    def show(root_context, t_shown, x_shown):
+        shown = s.copy()
+        for slot in slots:
+            shown[slot] = x_shown
+        root_context.SetTime(t_shown)
+        kernel.GetMyMutableContextFromRoot(root_context).SetDiscreteState(state_index, shown)
+    return show
+
+
 def kernel_blow_up(kernel, state_index, s, slots, samples, step, t, span, whose) -> BlowUp:
     """The BlowUp of a fast kernel (a LeafSystem whose discrete state `state_index` came
     out as `s`) whose state from the last of `samples` ((t, x) pairs, the samples before
@@ -159,17 +172,20 @@ def kernel_blow_up(kernel, state_index, s, slots, samples, step, t, span, whose)
     stretch re-integrated finely by `step(t, x, h)`; a point is shown as the time and `s`
     with its x in every slice of `slots` (where the state's samples sit). `whose`: "the
     vehicle's", "the car's", for the message."""
-    def show(root_context, t_shown, x_shown):
-        shown = s.copy()
-        for slot in slots:
-            shown[slot] = x_shown
-        root_context.SetTime(t_shown)
-        kernel.GetMyMutableContextFromRoot(root_context).SetDiscreteState(state_index, shown)
-
     trace = list(samples[:-1]) + fine_trace(step, t, samples[-1][1], span)
     end = t + span
     return BlowUp(f"{whose} state became non-finite at t = {end:.6g} s", time=end,
-                  trace=trace, show=show)
+                  trace=trace, show=_shown(kernel, state_index, s, slots))
+
+
+def kernel_law_stop(kernel, state_index, s, slots, samples, err) -> BlowUp:
+    """A fast kernel's law refused the last of `samples` ((t, x) pairs of its block, in
+    order) with the ValueError `err` (its reference's own check): as a BlowUp whose trace
+    is those samples, so that the run's bounds read them first, as the reference engine's
+    monitor does between its steps (a bound crossed on the way: diverged; else `err`'s
+    line, at its instant)."""
+    return BlowUp(str(err).splitlines()[0], time=getattr(err, "event_time", samples[-1][0]),
+                  trace=samples, show=_shown(kernel, state_index, s, slots))
 
 
 class KernelLog:
@@ -1330,7 +1346,11 @@ class InnerLoopKernel(BlockKernel):
                                 ref[9:12], ref[12:15])
         except ValueError as err:
             err.event_time = t  # the reference's law fails at its own sample
-            raise
+            nc = self._nc
+            slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(self.block + 1)]
+            samples = [((j * self.block + m) * self.period, s[slots[m]].copy())
+                       for m in range(k + 1)]
+            raise kernel_law_stop(self, self._state_index, s, slots, samples, err) from None
         raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s on det B, "
                            "which the law's own check passes")
 

@@ -51,6 +51,7 @@ from cvdrake.diagrams.fast import (
     KernelDiagram,
     fast_symbolic_form,
     kernel_blow_up,
+    kernel_law_stop,
     sample_substeps,
     core_input,  # kernel glue shared with the inner loop's: the allocation, the same block
     hold_index,  # layout of times
@@ -511,8 +512,11 @@ class CVLoopKernel(BlockKernel):
         for k in range(first, first + 1) if in_kernel else range(self._samples_in(j)):
             t = (j * _BLOCK + k) * self.period
             try:
-                check_law_sample(self.controller, s[o["RECS"] + k * o["REC"]:
-                                                    o["RECS"] + (k + 1) * o["REC"]], o, t)
+                try:
+                    check_law_sample(self.controller, s[o["RECS"] + k * o["REC"]:
+                                                        o["RECS"] + (k + 1) * o["REC"]], o, t)
+                except ValueError as err:  # the bounds read the samples up to it first
+                    raise self._law_stop(s, j, k, err) from None
                 at = o["XS"] + (k + 1) * o["NX"]
                 if not np.all(np.isfinite(s[at:at + o["NX"]])):
                     raise self._blow_up(s, j, k)
@@ -524,12 +528,23 @@ class CVLoopKernel(BlockKernel):
             self._log_until(t, s)
             raise guard_disagreement(t)
 
+    def _slots(self):
+        o = self._offsets
+        return [slice(o["XS"] + m * o["NX"], o["XS"] + (m + 1) * o["NX"])
+                for m in range(_BLOCK + 1)]
+
+    def _law_stop(self, s, j, k, err) -> BlowUp:
+        """The law refused sample k of block j (`kernel_law_stop`: the block's samples up
+        to it)."""
+        slots = self._slots()
+        samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
+        return kernel_law_stop(self, self._state_index, s, slots, samples, err)
+
     def _blow_up(self, s, j, k) -> BlowUp:
         """Sample k of block j came out non-finite (`kernel_blow_up`: the block's samples
         up to k, then sample k re-integrated finely under its held input)."""
         o = self._offsets
-        slots = [slice(o["XS"] + m * o["NX"], o["XS"] + (m + 1) * o["NX"])
-                 for m in range(_BLOCK + 1)]
+        slots = self._slots()
         samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
         record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
         w = record[o["R_W"]:o["R_W"] + self._inputs_size].copy()

@@ -116,11 +116,12 @@ def body_rate_bound() -> Bound:
 
 
 class BlowUp(ValueError):
-    """A sampled system's state became non-finite inside one of its integration steps.
-    `trace`: (t [s], x) pairs of a fine re-integration of that step up to its last finite
-    point; `show(root_context, t, x)` puts one of them into the context (time and the
-    system's state) so the run's bounds read it. `event_time` [s] is when the state was
-    found non-finite."""
+    """A sampled system stopped inside one of its blocks: its state became non-finite in an
+    integration step, or its law refused a sample. `trace`: (t [s], x) pairs it passed
+    through on the way (for a blow-up, ending in a fine re-integration of that step up to
+    its last finite point); `show(root_context, t, x)` puts one of them into the context
+    (time and the system's state) so the run's bounds read it first. `event_time` [s] is
+    when it stopped."""
 
     def __init__(self, message: str, *, time: float, trace, show):
         super().__init__(message)
