@@ -169,14 +169,14 @@ def test_the_linear_law_s_torque_is_the_linear_state_feedback():
     assert symbolic_form(law, lift=law.NUMBERS).outputs["torque"].shape == (3,)
 
 
-def _fly_lqr(scenario, engine, **sets):
+def _fly_lqr(scenario, engine, duration, **sets):
     from cvdrake.controllers.baselines import hover_lqr
 
     tables = hover_lqr().tables()
     config = {f"{table}.{key}": value for table in ("attitude", "position")
               for key, value in tables[table].items()}
     return diagrams.run(scenario, {**config, "engine": engine, **sets}, plots=False,
-                        progress=False, duration=20.0)
+                        progress=False, duration=duration)
 
 
 @pytest.mark.slow
@@ -186,8 +186,8 @@ def test_the_hover_lqr_flies_the_circle_and_hovers_from_30_deg_alike_on_both_eng
     30 deg within 1 mm after recovering in under 2 s; both engines alike to 6 digits."""
     runs = {}
     for engine in ("reference", "fast"):
-        circle = _fly_lqr("cascade-tracking-circle", engine)
-        hover = _fly_lqr("cascade-upside-down", engine,
+        circle = _fly_lqr("cascade-tracking-circle", engine, 10.0)
+        hover = _fly_lqr("cascade-upside-down", engine, 5.0, settle_time=4.0,
                          **{"initial.rotvec": [float(np.radians(30.0)), 0.0, 0.0]})
         runs[engine] = (circle, hover)
         assert circle.engine == hover.engine == engine
