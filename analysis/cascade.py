@@ -33,8 +33,8 @@ from cvdrake.scalar import checked_number
 
 __all__ = ["hover_cascade", "cascade_spectrum", "hover_mass_sensitivity", "simulate_offset",
            "bandwidth_sweep", "HoverEquilibrium", "cascade_lyapunov", "hover_filter",
-           "filter_spectra", "filter_gain_sweep", "FILTER_WALK", "SWEEP_POINTS",
-           "SWEEP_BIAS_ERROR"]
+           "filter_spectra", "filter_gain_sweep", "rotation_blocks", "FILTER_WALK",
+           "SWEEP_POINTS", "SWEEP_BIAS_ERROR"]
 
 def _positive(where, **values):
     """Each value as a float if it is a positive finite number (`checked_number`)."""
@@ -150,7 +150,7 @@ def cascade_spectrum(w_o, w_i=10.0, omega_terms=True, estimator=None):
     (`mu`), the continuous-time equivalents of the non-zero ones, and the count of states
     and of deadbeat modes."""
     diagram, ctx = _settled_hover(w_o, w_i, omega_terms, estimator)
-    R_at = _rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())[0]
+    R_at = rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())[0]
     lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=(R_at,))
     keep = [i for i in range(len(lin.A)) if i not in _clocks(lin.A)]
     A = lin.A[np.ix_(keep, keep)]
@@ -177,7 +177,7 @@ def hover_mass_sensitivity(w_o=2.0, w_i=10.0, count=3):
     plant = diagram.GetSubsystemByName("vehicle").GetSubsystemByName("core") \
         .GetSubsystemByName("rigid_body")
     group = parameter_group(diagram, plant)
-    R_at = _rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())
+    R_at = rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())
     lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=tuple(R_at))
     mu, dmu = eigenvalue_sensitivity(diagram, ctx, OUTER_PERIOD, (group, 0), lin, count=count)
     return {"mu": mu, "dmu_dm": dmu, "diagram": diagram, "context": ctx, "group": group,
@@ -200,7 +200,7 @@ class HoverEquilibrium:
         self._sizes = [ctx.get_continuous_state().size()] + [
             ctx.get_discrete_state(i).size() for i in range(ctx.num_discrete_state_groups())]
         self.x_star = self._full(ctx)
-        self.offsets = _rotation_blocks(self.x_star)
+        self.offsets = rotation_blocks(self.x_star)
         lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=self.offsets)
         drift = np.abs(self._advance(self.x_star) - self.x_star)
         moving = {j for j in range(len(lin.A))
@@ -272,7 +272,7 @@ class HoverEquilibrium:
         return self.reduced_of(self._advance(self.state_of(z)))
 
 
-def _rotation_blocks(x):
+def rotation_blocks(x):
     """Where rotation matrices (9 entries, row-major) sit in a state vector, left to right;
     ValueError where there is none."""
     offsets, k = [], 0

@@ -6,14 +6,17 @@ Each loop is its own reference-engine diagram (the quadrotor at hover, its motor
 and sensors, no noise) with a break block where it holds the command (`CommandBreak`,
 `ReferenceBreak`): the block passes the command on, each channel scaled about its hover
 value by `gain`, plus an injected input w. The loop's period map (`period_map` on
-AutoDiffXd, with w held over the period) `x+ = A x + B w` at hover, and the rows g of A
-that are the command the loop computes over the period (the hold's next value), give the
-loop broken at channel i with the others closed:
+AutoDiffXd, with w held over the period) `x+ = A x + B w` at hover, and the rows g of the
+command give the loop broken at channel i with the others closed:
 
     x+ = (A - B_i g_i) x + B_i w,   y = g_i x,   L_i(z) = -g_i (zI - A + B_i g_i)^-1 B_i
 
 (closing w = y gives A back; L_i in python-control's negative-feedback convention, the
-optional extra "control"). From L_i, discrete with the period as dt: the gain margin (a
+optional extra "control"). Where the map starts as the hold takes its new value (the
+attitude loop: the torque hold updates at the map's first instant from the IMU's sample),
+g_i is the hold's row of A, the command computed over the period; where it starts after
+the command was computed (the outer loop: half a sample after its update), g_i picks the
+held command itself. From L_i, discrete with the period as dt: the gain margin (a
 ratio) and its phase-crossover frequency [rad/s], the phase margin [deg] at the gain
 crossover [rad/s], the delay margin [s] (the least phase margin over its crossover
 frequency), and the peaks of S = 1/(1 + L) and T = L/(1 + L) up to the Nyquist frequency;
@@ -21,8 +24,8 @@ from the loop's eigenvalues, the lower gain margin (where a loop opened at the c
 unstable by itself, a gain reduction loses it too).
 
 Checks in the time domain (`gain_check`, `delay_check`): the loop's own nonlinear diagram
-with the channel's gain at 0.9 and 1.1 times its gain margin, from a small start: the
-first decays, the second grows, at the phase-crossover frequency; the broken loop closed
+with the channel's gain at 0.9, 1 and 1.1 times its gain margin, from a small start:
+decays, holds, grows, at the phase-crossover frequency; the broken loop closed
 through a delay of d periods on the channel: stable below the delay margin, unstable
 above it.
 """
@@ -41,12 +44,13 @@ from cvdrake.controllers.position import OUTER_PERIOD, carried_reference
 from cvdrake.references import REFERENCE_SIZE
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.so3 import exp, log
-from cvdrake.analysis.cascade import _rotation_blocks
+from cvdrake.analysis.cascade import rotation_blocks
 from cvdrake.analysis.linearize import period_map
 
 __all__ = ["CommandBreak", "CommandBreak_", "ReferenceBreak", "ReferenceBreak_",
-           "BrokenLoop", "Margins", "loop_margins", "spectral_radius", "lower_gain_margin", "attitude_loop", "outer_loop",
-           "gain_check", "delay_check", "ATTITUDE_CHANNELS", "OUTER_CHANNELS"]
+           "BrokenLoop", "Margins", "loop_margins", "spectral_radius", "lower_gain_margin",
+           "attitude_loop", "outer_loop", "gain_check", "delay_check", "ATTITUDE_CHANNELS",
+           "OUTER_CHANNELS"]
 
 ATTITUDE_CHANNELS = ("thrust", "roll torque", "pitch torque", "yaw torque")
 """The channels of the attitude loop's break: (u_t [N], tau [N m]) into the vehicle."""
@@ -345,7 +349,7 @@ def _broken(diagram, context, period, rows, channels, rerun, held):
     else the hold is overwritten at the map's start by the command computed from the
     state, so its row of A is the command (module doc)."""
     x = _state_vector(context)
-    lin = period_map(diagram, context, period, so3_offsets=_rotation_blocks(x),
+    lin = period_map(diagram, context, period, so3_offsets=rotation_blocks(x),
                      input_port=diagram.get_input_port(0))
     G = np.zeros((len(rows), len(lin.A)))
     for k, row in enumerate(rows):

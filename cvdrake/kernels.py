@@ -14,7 +14,7 @@ formulas are the one source of truth. This module turns them into code:
   and a changed formula never meets a stale kernel; each generated function sits in a
   module of its own, so kernels that share a formula share its compiled code. With
   `NUMBA_DISABLE_JIT=1` the same modules run as plain Python (slowly). The cache is
-  bounded (`CVDRAKE_KERNEL_CACHE_MB`, default 512): a process that adds to it first
+  bounded (`CVDRAKE_KERNEL_CACHE_MB`, default 1024): a process that adds to it first
   removes the modules used least recently beyond the bound (`prune_cache`), never one used
   in the last hour;
 * `kernel_module(..., specialise=False)`: shared glue (`SharedGlue`, `BoundGlue`), one
@@ -253,7 +253,7 @@ def kernel_cache_dir() -> Path:
     return path
 
 
-CACHE_LIMIT_MB = 512.0
+CACHE_LIMIT_MB = 1024.0
 """Default bound of the kernel cache (`CVDRAKE_KERNEL_CACHE_MB` sets another): past it, the
 kernels used least recently go (`prune_cache`), so the cache holds the structures in use."""
 _IN_USE_S = 3600.0  # a kernel used this recently may be loading in another process: kept

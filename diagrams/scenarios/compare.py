@@ -1,7 +1,10 @@
-"""`compare-attitude-laws`: every registered attitude law (`cvdrake.controllers.law_names()`:
+"""The comparisons of laws and controllers.
+
+`compare-attitude-laws`: every registered attitude law (`cvdrake.controllers.law_names()`:
 the thesis' (6.19), (6.23) and exact class-C_R laws, F_R,Omega, the SE(3) baseline of
-Lee, Leok and McClamroch and the linear state feedback of the hover LQR) flies the same start on the same satellite block, each with the
-`attitude` table's gains where it takes them (its own defaults for its other parameters).
+Lee, Leok and McClamroch and the linear state feedback of the hover LQR) flies the same
+start on the same satellite block, each with the `attitude` table's gains where it takes
+them (its own defaults for its other parameters).
 
 Metrics per law L (prefix `law_L_`, L the law's name with "." and "-" as "_"): `settled`,
 `settling_time` [s] (Lambda below 0.01 for good), `max_torque` [N m], `revolutions`, and
@@ -15,6 +18,15 @@ about (1, 2, 2) / 3, outside (6.23)'s domain (Lambda = 2.73 > 2): (6.23) turns t
 its other equilibrium, the half turn (`settled` = 0), while the others right it; the SE(3)
 law, whose e_R is small near a half turn, starts slowly and asks for a fifth of (6.19)'s
 torque.
+
+`compare-controllers`: the controllers of `cvdrake.diagrams.baselines` on the cascade
+through the `CASES`, each `duration` s (the circles and upside down measured over the
+last fifth, the steps from their start): per run (prefix `controller_prefix`) the
+tracking errors, the actual tilt, the peaks of torque and rotor force, saturation, for
+upside down its recovery, for the steps their rise, overshoot and settling
+(`step_metrics` of the distance to the hover point or the angle from R_d), and
+`converged`; a run that diverges is a row with its note, `runs_not_converged` counts
+them. `case` flies one case; `step.position_m`, `step.attitude_deg` size the steps.
 """
 
 from __future__ import annotations

@@ -269,7 +269,7 @@ def test_a_cache_bound_that_is_not_a_size_is_named(monkeypatch, value):
                                          "megabytes >= 0"):
         cache_limit_bytes()
     monkeypatch.delenv("CVDRAKE_KERNEL_CACHE_MB")
-    assert cache_limit_bytes() == 512e6
+    assert cache_limit_bytes() == 1024e6
 
 
 _RACER = """
