@@ -245,7 +245,7 @@ def _compare_controllers(config, *, seed=0, progress=None):
     from cvdrake.diagrams.scenarios.cascade import fly_cascade
 
     cases = list(CASES) if config["case"] == "all" else [config["case"]]
-    metrics, series, notes, runs, flown = {}, {}, {}, [], {}
+    metrics, series, notes, runs, flown, statuses = {}, {}, {}, [], {}, []
     for case in cases:
         for controller in CONTROLLERS:
             prefix = controller_prefix(controller, case)
@@ -259,6 +259,7 @@ def _compare_controllers(config, *, seed=0, progress=None):
             except SimulationError as err:  # it diverged or stopped: a row with its note
                 metrics[prefix + "converged"] = 0.0
                 notes[prefix + "converged"] = str(err).splitlines()[0]
+                statuses.append(err.status)
                 continue
             measured = _run_metrics(case, out, cfg)
             metrics.update({prefix + k: v for k, v in measured.items()})
@@ -268,9 +269,11 @@ def _compare_controllers(config, *, seed=0, progress=None):
     metrics["runs_not_converged"] = float(sum(
         metrics[controller_prefix(c, k) + "converged"] == 0.0
         for k in cases for c in CONTROLLERS))
-    if not flown:
-        raise SimulationError("every run of the comparison stopped; " + "; ".join(
-            f"{k}: {v}" for k, v in notes.items()))
+    if not flown:  # diverged where every run did, else stopped
+        status = "diverged" if set(statuses) == {"diverged"} else "stopped"
+        raise SimulationError(f"every run of the comparison {status}; " + "; ".join(
+            f"{k[:-len('converged')].rstrip('_')}: {v}" for k, v in notes.items()),
+                              status=status)
     headline = {"circle": "position_rms_error", "fast_circle": "position_rms_error",
                 "model_error": "position_rms_error", "upside_down": "recovery_time",
                 "position_step": "step_settling_time", "attitude_step": "step_settling_time"}

@@ -8,6 +8,7 @@ from cvdrake import diagrams
 from cvdrake.controllers import law_names
 from cvdrake.diagrams.glossary import law_prefix
 from cvdrake.diagrams.scenarios.compare import angle_degrees
+from cvdrake.diagrams.simulation import SimulationError
 
 
 @pytest.mark.slow
@@ -82,3 +83,13 @@ def test_compare_controllers_gives_the_same_numbers_on_both_engines():
     assert {e: r.engine for e, r in runs.items()} == {"fast": "fast", "reference": "reference"}
     for name, value in runs["reference"].metrics.items():
         assert runs["fast"].metrics[name] == pytest.approx(value, rel=1e-6, abs=1e-9), name
+
+
+@pytest.mark.slow
+def test_a_comparison_whose_every_run_diverged_is_diverged_naming_each():
+    with pytest.raises(SimulationError) as err:
+        diagrams.run("compare-controllers", {"case": "circle", "noise.scale": 1000.0},
+                     duration=3.0, plots=False, progress=False)
+    assert err.value.status == "diverged"
+    assert err.value.reason.startswith("every run of the comparison diverged; thesis_circle: "
+                                     "diverged at t = ")
