@@ -38,6 +38,8 @@ from typing import Callable
 
 import numpy as np
 
+from pydrake.symbolic import Expression
+
 from cvdrake.declarations import Key
 from cvdrake.references import REFERENCE, REFERENCE_SIZE
 from cvdrake.registry import Registry
@@ -58,16 +60,19 @@ defaults are the thesis' K1 = 9, K2 = 6)."""
 def evaluate_once(system, context, compute):
     """`compute(R (3 x 3), Omega, R_d, Omega_d, u_d)` at the inputs of an attitude law
     `system` (its ports ``R``, ``Omega``, ``reference``: `R_port`, `Omega_port`,
-    `reference_port`); for float inputs kept in `system._memo`, so that all the outputs
-    of one evaluation share it."""
+    `reference_port`); kept in `system._memo` for float inputs and for symbolic ones (by
+    their text: a symbolic form reads every output at the same variables), so that all
+    the outputs of one evaluation share it. AutoDiffXd inputs are evaluated each time."""
     R = np.asarray(system.R_port.Eval(context)).reshape(3, 3)
     Omega = np.asarray(system.Omega_port.Eval(context))
     ref = np.asarray(system.reference_port.Eval(context))
     key = None
     if R.dtype != object:
         key = (R.tobytes(), Omega.tobytes(), ref.tobytes())
-        if system._memo[0] == key:
-            return system._memo[1]
+    elif isinstance(R.flat[0], Expression):
+        key = tuple(str(e) for e in (*R.flat, *Omega, *ref))
+    if key is not None and system._memo[0] == key:
+        return system._memo[1]
     result = compute(R, Omega, ref[REFERENCE["R_d"]].reshape(3, 3), ref[REFERENCE["Omega_d"]],
                      ref[REFERENCE["u_d"]])
     if key is not None:
