@@ -20,13 +20,14 @@ law, whose e_R is small near a half turn, starts slowly and asks for a fifth of 
 torque.
 
 `compare-controllers`: the controllers of `cvdrake.diagrams.baselines` on the cascade
-through the `CASES`, each `duration` s (the circles and upside down measured over the
-last fifth, the steps from their start): per run (prefix `controller_prefix`) the
-tracking errors, the actual tilt, the peaks of torque and rotor force, saturation, for
-upside down its recovery, for the steps their rise, overshoot and settling
-(`step_metrics` of the distance to the hover point or the angle from R_d), and
-`converged`; a run that diverges is a row with its note, `runs_not_converged` counts
-them. `case` flies one case; `step.position_m`, `step.attitude_deg` size the steps.
+through the `CASES`, each `duration` s (errors after `settle_time`; upside down, which
+recovers first, over the last fifth; the steps' metrics from their start): per run
+(prefix `controller_prefix`) the tracking errors, the actual tilt, the peaks of torque
+and rotor force, saturation, for upside down its recovery, for the steps their rise,
+overshoot and settling (`step_metrics` of the distance to the hover point or the angle
+from R_d), and `converged`; a run that diverges is a row with its note,
+`runs_not_converged` counts them. `case` flies one case; `step.position_m`,
+`step.attitude_deg` size the steps.
 """
 
 from __future__ import annotations
@@ -195,7 +196,7 @@ def _case_config(config: dict, case: str, controller: str) -> dict:
                               rotvec=[float(np.radians(turn.get(case, 0.0))), 0.0, 0.0])
         if case in _STEPS:
             cfg["noise"]["profile"] = "none"
-        else:  # measured once it is back: the last fifth of the flight
+        else:  # upside down: measured once it is back, over the last fifth
             cfg["settle_time"] = max(cfg["settle_time"], 0.8 * config["duration"])
     tables = controller_tables(controller, RigidBodyParams(**cfg["body"]))
     cfg["attitude"] = tables["attitude"]
