@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cvdrake.analysis.linearize import period_map
+from cvdrake.analysis.linearize import full_state, period_map
 from cvdrake.controllers.position import OUTER_PERIOD
 from cvdrake.plants import RIGID_BODY_STATE
 from cvdrake.scalar import checked_number
@@ -199,7 +199,7 @@ class HoverEquilibrium:
         self.diagram, self.context, self.t0 = diagram, ctx, ctx.get_time()
         self._sizes = [ctx.get_continuous_state().size()] + [
             ctx.get_discrete_state(i).size() for i in range(ctx.num_discrete_state_groups())]
-        self.x_star = self._full(ctx)
+        self.x_star = full_state(ctx)
         self.offsets = rotation_blocks(self.x_star)
         lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=self.offsets)
         drift = np.abs(self._advance(self.x_star) - self.x_star)
@@ -221,12 +221,6 @@ class HoverEquilibrium:
                 self._blocks.setdefault(block, []).append(j)
             else:
                 self._index[j] = int(np.argmax(np.abs(basis[:, j])))
-
-    @staticmethod
-    def _full(ctx):
-        return np.concatenate([ctx.get_continuous_state_vector().CopyToVector()] + [
-            ctx.get_discrete_state(i).CopyToVector()
-            for i in range(ctx.num_discrete_state_groups())])
 
     def state_of(self, z):
         """The full state at the reduced perturbation `z` of x_star."""
@@ -264,7 +258,7 @@ class HoverEquilibrium:
         sim = Simulator(self.diagram, ctx)
         sim.Initialize()
         sim.AdvanceTo(self.t0 + OUTER_PERIOD)
-        return self._full(sim.get_context())
+        return full_state(sim.get_context())
 
     def step(self, z):
         """The reduced state one outer period after starting at `z` (the nonlinear sampled

@@ -35,7 +35,7 @@ from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 from cvdrake.so3 import hat
 
 __all__ = ["Linearization", "tangent_basis", "linearize", "period_map", "modes",
-           "eigenvalue_sensitivity", "parameter_group"]
+           "eigenvalue_sensitivity", "parameter_group", "discrete_state_offset", "full_state"]
 
 
 @dataclass
@@ -142,8 +142,9 @@ def linearize(system, context, *, so3_offsets=(), names=None, input_port=None,
     return Linearization(A, B, C, D, E, labels)
 
 
-def _state_of(context):
-    """The continuous state followed by the discrete state groups, one vector."""
+def full_state(context):
+    """The state a period map reads: the continuous state followed by the discrete state
+    groups, one vector."""
     return np.concatenate([context.get_continuous_state_vector().CopyToVector()] + [
         context.get_discrete_state(i).CopyToVector()
         for i in range(context.num_discrete_state_groups())])
@@ -171,7 +172,7 @@ def _flow(ad, context, x0, period, parameter=None, held=None):
     sim = Simulator_[AutoDiffXd](ad, ctx)
     sim.Initialize()
     sim.AdvanceTo(context.get_time() + period)
-    return _state_of(sim.get_context())
+    return full_state(sim.get_context())
 
 
 def period_map(system, context, period, *, so3_offsets=(), names=None, input_port=None):
@@ -180,7 +181,7 @@ def period_map(system, context, period, *, so3_offsets=(), names=None, input_por
     continuous state followed by the discrete state groups. With `input_port` (an input
     port of `system`, its value fixed in `context`) also `B`: the derivative of the state
     after the period with respect to that input held over it, `x+ = A x + B w`."""
-    x0 = _state_of(context)
+    x0 = full_state(context)
     n = len(x0)
     w0 = np.zeros(0) if input_port is None else \
         np.asarray(input_port.Eval(context), float).reshape(-1)
@@ -200,10 +201,11 @@ def period_map(system, context, period, *, so3_offsets=(), names=None, input_por
                                                              - x0)))})
 
 
-def parameter_group(diagram, system) -> int:
-    """The number, among the numeric parameter groups of `diagram`'s root context, of the
-    first group of its subsystem `system` (at any depth): Drake numbers them leaf by leaf
-    in the order of the subsystems. ValueError if `system` is not inside `diagram`."""
+def _groups_before(diagram, system, groups_of, who: str) -> int:
+    """How many groups (`groups_of(leaf)` each) the leaves of `diagram` before its
+    subsystem `system` (at any depth) have: Drake numbers a root context's groups leaf by
+    leaf in the order of the subsystems. ValueError naming `who` if `system` is not inside
+    `diagram`."""
     from pydrake.systems.framework import Diagram
 
     count = 0
@@ -217,13 +219,30 @@ def parameter_group(diagram, system) -> int:
                 if walk(child):
                     return True
             else:
-                count += child.num_numeric_parameter_groups()
+                count += groups_of(child)
         return False
 
     if not walk(diagram):
-        raise ValueError(f"parameter_group: {system.get_name()!r} is not inside "
-                         f"{diagram.get_name()!r}")
+        raise ValueError(f"{who}: {system.get_name()!r} is not inside {diagram.get_name()!r}")
     return count
+
+
+def parameter_group(diagram, system) -> int:
+    """The number, among the numeric parameter groups of `diagram`'s root context, of the
+    first group of its subsystem `system` (at any depth). ValueError if `system` is not
+    inside `diagram`."""
+    return _groups_before(diagram, system, lambda leaf: leaf.num_numeric_parameter_groups(),
+                          "parameter_group")
+
+
+def discrete_state_offset(diagram, context, system) -> int:
+    """The index, in the state a period map reads (`context`'s continuous state, then its
+    discrete groups), of the first discrete state entry of the leaf `system` of
+    `diagram`. ValueError if `system` is not inside `diagram`."""
+    group = _groups_before(diagram, system, lambda leaf: leaf.num_discrete_state_groups(),
+                           "discrete_state_offset")
+    return context.get_continuous_state().size() + sum(
+        context.get_discrete_state(k).size() for k in range(group))
 
 
 def eigenvalue_sensitivity(system, context, period, parameter, lin=None, *, count=2,
@@ -245,7 +264,7 @@ def eigenvalue_sensitivity(system, context, period, parameter, lin=None, *, coun
     order = [i for i in np.argsort(-np.abs(mu)) if abs(mu[i]) < 1.0 - 1e-9][:count]
     left_mu, W = np.linalg.eig(A.T)
     ad = system.ToAutoDiffXd()
-    x0 = _state_of(context)
+    x0 = full_state(context)
     p = float(context.get_numeric_parameter(group).GetAtIndex(index))
     seeded = (group, index, AutoDiffXd(p, np.ones(1)))
     h = step * max(1.0, float(np.max(np.abs(x0))))

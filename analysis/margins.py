@@ -45,7 +45,7 @@ from cvdrake.references import REFERENCE_SIZE
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.so3 import exp, log
 from cvdrake.analysis.cascade import rotation_blocks
-from cvdrake.analysis.linearize import period_map
+from cvdrake.analysis.linearize import discrete_state_offset, full_state, period_map
 
 __all__ = ["CommandBreak", "CommandBreak_", "ReferenceBreak", "ReferenceBreak_",
            "BrokenLoop", "Margins", "loop_margins", "spectral_radius", "lower_gain_margin",
@@ -295,38 +295,9 @@ def _reduced_index(lin, full_index):
     return int(column[0])
 
 
-def _discrete_offset(diagram, context, system):
-    """The index in the period map's state (continuous, then the discrete groups) of the
-    first discrete state entry of the leaf `system` of `diagram`."""
-    from pydrake.systems.framework import Diagram
-
-    group = 0
-
-    def walk(parent):
-        nonlocal group
-        for child in parent.GetSystems():
-            if child is system:
-                return True
-            if isinstance(child, Diagram):
-                if walk(child):
-                    return True
-            else:
-                group += child.num_discrete_state_groups()
-        return False
-
-    if not walk(diagram):
-        raise ValueError(f"{system.get_name()!r} is not inside {diagram.get_name()!r}")
-    return context.get_continuous_state().size() + sum(
-        context.get_discrete_state(k).size() for k in range(group))
-
-
-def _state_vector(context):
-    return np.concatenate([context.get_continuous_state_vector().CopyToVector()] + [
-        context.get_discrete_state(k).CopyToVector()
-        for k in range(context.num_discrete_state_groups())])
-
-
 def _settle(diagram, initialize, t_start):
+    """(simulator, context) of `diagram` (its injection input 0 at zero) started by
+    `initialize(context)`, its holds primed, advanced to `t_start` [s]."""
     from cvdrake.diagrams.simulation import (SAMPLED_LOOP_INTEGRATOR, make_simulator,
                                              prime_sample_holds)
 
@@ -348,7 +319,7 @@ def _broken(diagram, context, period, rows, channels, rerun, held):
     over the period is the state there (its map starts after the command was computed);
     else the hold is overwritten at the map's start by the command computed from the
     state, so its row of A is the command (module doc)."""
-    x = _state_vector(context)
+    x = full_state(context)
     lin = period_map(diagram, context, period, so3_offsets=rotation_blocks(x),
                      input_port=diagram.get_input_port(0))
     G = np.zeros((len(rows), len(lin.A)))
@@ -371,15 +342,7 @@ def _trace(diagram, initialize, t_start, duration, probe, start):
     """(t, signal) of the nonlinear `diagram` from its hover start moved by `start` (a
     rotation vector [rad] in body axes and a position offset [m], 6) from t_start on,
     sampling `probe(context)` at every IMU sample."""
-    from cvdrake.diagrams.simulation import (SAMPLED_LOOP_INTEGRATOR, make_simulator,
-                                             prime_sample_holds)
-
-    simulator = make_simulator(diagram, SAMPLED_LOOP_INTEGRATOR)
-    context = simulator.get_mutable_context()
-    diagram.get_input_port(0).FixValue(context, np.zeros(diagram.get_input_port(0).size()))
-    initialize(context, start)
-    prime_sample_holds(diagram, context)
-    simulator.Initialize()
+    simulator, context = _settle(diagram, lambda c: initialize(c, start), t_start)
     times = t_start + IMU_PERIOD * np.arange(int(round(duration / IMU_PERIOD)) + 1)
     values = []
     for t in times:
@@ -428,7 +391,7 @@ def attitude_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> Broken
     t_start = 10 * IMU_PERIOD
     _, context = _settle(diagram, _hover_initializer(loop.plant_or_vehicle.set_state, np.eye(3)),
                          t_start)
-    torque_at = _discrete_offset(diagram, context, hold)
+    torque_at = discrete_state_offset(diagram, context, hold)
 
     def rerun(gains, duration, start):
         d, lp, _, h = build(gains)
@@ -482,7 +445,7 @@ def outer_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> BrokenLoo
     diagram, cascade, body, R_0 = build(gain)
     t_start = 0.5 + 0.5 * IMU_PERIOD  # between an outer update (+0.1 ms) and the next sample
     _, context = _settle(diagram, _hover_initializer(cascade.set_state, R_0), t_start)
-    command_at = _discrete_offset(diagram, context, cascade.outer)
+    command_at = discrete_state_offset(diagram, context, cascade.outer)
 
     def rerun(gains, duration, start):
         d, c, b, R0 = build(gains)

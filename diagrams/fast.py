@@ -1346,20 +1346,22 @@ class InnerLoopKernel(BlockKernel):
                                 ref[9:12], ref[12:15])
         except ValueError as err:
             err.event_time = t  # the reference's law fails at its own sample
-            nc = self._nc
-            slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(self.block + 1)]
-            samples = [((j * self.block + m) * self.period, s[slots[m]].copy())
-                       for m in range(k + 1)]
+            slots, samples = self._samples(s, j, k)
             raise kernel_law_stop(self, self._state_index, s, slots, samples, err) from None
         raise RuntimeError(f"the fast engine stopped the sample at t = {t:.6g} s on det B, "
                            "which the law's own check passes")
 
+    def _samples(self, s, j, k):
+        """(slots, samples): where the state's samples sit in `s`, and the (t, x) of block
+        j's samples 0..k."""
+        nc, nb = self._nc, self.block
+        slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(nb + 1)]
+        return slots, [((j * nb + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
+
     def _blow_up(self, s, j, k) -> BlowUp:
         """Sample k of block j came out non-finite (`kernel_blow_up`: the block's samples
         up to k, then sample k re-integrated finely under its held command)."""
-        nc, nb = self._nc, self.block
-        slots = [slice(1 + m * nc, 1 + (m + 1) * nc) for m in range(nb + 1)]
-        samples = [((j * nb + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
+        slots, samples = self._samples(s, j, k)
         record = self._record(s, k)
         t = samples[-1][0]
         P = s[self._parameters_at:].copy()

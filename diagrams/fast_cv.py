@@ -528,24 +528,25 @@ class CVLoopKernel(BlockKernel):
             self._log_until(t, s)
             raise guard_disagreement(t)
 
-    def _slots(self):
+    def _samples(self, s, j, k):
+        """(slots, samples): where the state's samples sit in `s`, and the (t, x) of block
+        j's samples 0..k."""
         o = self._offsets
-        return [slice(o["XS"] + m * o["NX"], o["XS"] + (m + 1) * o["NX"])
-                for m in range(_BLOCK + 1)]
+        slots = [slice(o["XS"] + m * o["NX"], o["XS"] + (m + 1) * o["NX"])
+                 for m in range(_BLOCK + 1)]
+        return slots, [((j * _BLOCK + m) * self.period, s[slots[m]].copy())
+                       for m in range(k + 1)]
 
     def _law_stop(self, s, j, k, err) -> BlowUp:
         """The law refused sample k of block j (`kernel_law_stop`: the block's samples up
         to it)."""
-        slots = self._slots()
-        samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
-        return kernel_law_stop(self, self._state_index, s, slots, samples, err)
+        return kernel_law_stop(self, self._state_index, s, *self._samples(s, j, k), err)
 
     def _blow_up(self, s, j, k) -> BlowUp:
         """Sample k of block j came out non-finite (`kernel_blow_up`: the block's samples
         up to k, then sample k re-integrated finely under its held input)."""
         o = self._offsets
-        slots = self._slots()
-        samples = [((j * _BLOCK + m) * self.period, s[slots[m]].copy()) for m in range(k + 1)]
+        slots, samples = self._samples(s, j, k)
         record = s[o["RECS"] + k * o["REC"]:o["RECS"] + (k + 1) * o["REC"]]
         w = record[o["R_W"]:o["R_W"] + self._inputs_size].copy()
         P = s[o["PARAMETERS"]:].copy()

@@ -59,6 +59,8 @@ __all__ = [
     "AlmostGlobalController_",
     "LocalController",
     "LocalController_",
+    "GainedLaw",
+    "LogErrorLaw",
     "gain_matrix",
     "closed_loop_jets",
     "DAMPING",
@@ -111,15 +113,47 @@ def _solve(A, b):
     return inv(A) @ b
 
 
-class _ClassCR(AttitudeController):
-    """What the three class-C_R laws share: their gains K1, K2 and the V of (6.12)."""
+class GainedLaw(AttitudeController):
+    """A law with the gains K1 [1/s^2] and K2 [1/s] (`GAIN_K1`, `GAIN_K2`: a positive
+    number, a diagonal or an SPD 3 x 3 matrix) among its numbers, set with its ports by
+    `_declare(J, K1, K2)` in its constructor."""
 
     NUMBERS = ("J", "K1", "K2")
 
     def _declare(self, J, K1, K2):
         self.K1 = gain_matrix(K1, "K1")
         self.K2 = gain_matrix(K2, "K2")
-        self.declare_attitude_ports(J)
+        self.declare_attitude_ports(RigidBodyParams() if J is None else J)
+
+
+class LogErrorLaw(GainedLaw):
+    """A gained law on f = log(R_d^T R), inverting nothing, whose V is 1/2 f^T K1 f +
+    1/2 |e_Omega|^2 with e_Omega = Omega - E^T Omega_d ((6.19), the hover LQR's linear
+    law)."""
+
+    def input_matrix(self, R, R_d):
+        """The identity: the law needs no inversion."""
+        return np.eye(3)
+
+    def error_vector(self, R, R_d, Omega=None, Omega_d=None):
+        """f = log(R_d^T R) (scalar-generic)."""
+        return log(np.asarray(R_d).T @ np.asarray(R))
+
+    def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
+        """(V, dV/dt) of V = 1/2 f^T K1 f + 1/2 |e_Omega|^2 at one state, exactly along the
+        closed loop of this law (second-order jets in time; float inputs)."""
+        u = self.law(R, Omega, R_d, Omega_d, u_d)[0]
+        Rj, Rdj, Wj, Wdj = closed_loop_jets(R, Omega, R_d, Omega_d, u_d, u)
+        E = Rdj.T @ Rj
+        f = log(E)
+        e = Wj - E.T @ Wdj
+        V = 0.5 * (f @ (self.K1 @ f)) + 0.5 * (e @ e)
+        return float(V.v), float(V.d1)
+
+
+class _ClassCR(GainedLaw):
+    """What the class-C_R laws on an error function share: their gains and the V of
+    (6.12)."""
 
     def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
         """(V, dV/dt) of the law's V = 1/2 |f'|^2 + 1/2 f^T K1 f at one state, exactly along
@@ -148,7 +182,7 @@ def ExactCRController_(T):
         def _construct(self, f="6.4.2", *, J=None, K1=9.0, K2=6.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.error_function = error_function(f)
-            self._declare(RigidBodyParams() if J is None else J, K1, K2)
+            self._declare(J, K1, K2)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.error_function, J=other.J, K1=other.K1, K2=other.K2,
@@ -176,35 +210,16 @@ def ExactCRController_(T):
 # implements: (6.19) -- as printed; it linearises e_Omega, ERRATA 14
 @TemplateSystem.define("AlmostGlobalController_", scope=sys.modules[__name__])
 def AlmostGlobalController_(T):
-    class Impl(LeafSystem_[T], _ClassCR):
-        """(6.19) as printed with f = log(R_d^T R) (module doc). Keyword arguments ``J``,
-        ``K1``, ``K2``."""
+    class Impl(LeafSystem_[T], LogErrorLaw):
+        """(6.19) as printed with f = log(R_d^T R) (module doc; its V and f of
+        `LogErrorLaw`). Keyword arguments ``J``, ``K1``, ``K2``."""
 
         def _construct(self, *, J=None, K1=9.0, K2=6.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self._declare(RigidBodyParams() if J is None else J, K1, K2)
+            self._declare(J, K1, K2)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)
-
-        def input_matrix(self, R, R_d):
-            """The identity: (6.19) needs no inversion."""
-            return np.eye(3)
-
-        def error_vector(self, R, R_d, Omega=None, Omega_d=None):
-            """f = log(R_d^T R) (scalar-generic)."""
-            return log(np.asarray(R_d).T @ np.asarray(R))
-
-        def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
-            """(V, dV/dt) of V = 1/2 f^T K1 f + 1/2 |e_Omega|^2 (module doc) at one state,
-            exactly along the closed loop (float inputs)."""
-            u = self.law(R, Omega, R_d, Omega_d, u_d)[0]
-            Rj, Rdj, Wj, Wdj = closed_loop_jets(R, Omega, R_d, Omega_d, u_d, u)
-            E = Rdj.T @ Rj
-            f = log(E)
-            e = Wj - E.T @ Wdj
-            V = 0.5 * (f @ (self.K1 @ f)) + 0.5 * (e @ e)
-            return float(V.v), float(V.d1)
 
         def law(self, R, Omega, R_d, Omega_d, u_d):
             E = R_d.T @ R
@@ -231,7 +246,7 @@ def LocalController_(T):
 
         def _construct(self, *, J=None, K1=9.0, K2=6.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self._declare(RigidBodyParams() if J is None else J, K1, K2)
+            self._declare(J, K1, K2)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)

@@ -53,14 +53,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.primitives import Linearize
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.controllers.attitude import closed_loop_jets, gain_matrix
-from cvdrake.controllers.laws import (
-    GAIN_K1,
-    GAIN_K2,
-    AttitudeController,
-    AttitudeLaw,
-    register_law,
-)
+from cvdrake.controllers.attitude import GainedLaw, LogErrorLaw, closed_loop_jets
+from cvdrake.controllers.laws import GAIN_K1, GAIN_K2, AttitudeLaw, register_law
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants import EulerRigidBodyPlant
 from cvdrake.plants.rigid_body import inverse3
@@ -75,17 +69,14 @@ __all__ = ["GeometricSE3AttitudeController", "GeometricSE3AttitudeController_",
 @TemplateSystem.define("GeometricSE3AttitudeController_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def GeometricSE3AttitudeController_(T):
-    class Impl(LeafSystem_[T], AttitudeController):
+    class Impl(LeafSystem_[T], GainedLaw):
         """The attitude law of Lee, Leok and McClamroch on SE(3) (module doc). Keyword
         arguments ``J`` (3 x 3 or RigidBodyParams), ``K1`` [1/s^2] and ``K2`` [1/s] (a
         positive number, a diagonal or an SPD 3 x 3 matrix)."""
 
-        NUMBERS = ("J", "K1", "K2")
-
         def _construct(self, *, J=None, K1=9.0, K2=6.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self.K1, self.K2 = gain_matrix(K1, "K1"), gain_matrix(K2, "K2")
-            self.declare_attitude_ports(RigidBodyParams() if J is None else J)
+            self._declare(J, K1, K2)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)
@@ -216,41 +207,19 @@ def hover_lqr(body: RigidBodyParams | None = None, **deviations) -> HoverLQR:
 @TemplateSystem.define("LinearAttitudeController_", T_list=[float, AutoDiffXd, Expression],
                        scope=sys.modules[__name__])
 def LinearAttitudeController_(T):
-    class Impl(LeafSystem_[T], AttitudeController):
+    class Impl(LeafSystem_[T], LogErrorLaw):
         """The hover LQR's attitude rows as a law ("linear", module doc): torque =
-        -J (K1 log(R_d^T R) + K2 e_Omega). Keyword arguments ``J`` (3 x 3 or
-        RigidBodyParams), ``K1`` [1/s^2] and ``K2`` [1/s] (a positive number, a diagonal
-        or an SPD 3 x 3 matrix)."""
-
-        NUMBERS = ("J", "K1", "K2")
+        -J (K1 log(R_d^T R) + K2 e_Omega); its f and V those of `LogErrorLaw` (V is no
+        Lyapunov function of this law away from R = R_d: its rate may be positive there).
+        Keyword arguments ``J`` (3 x 3 or RigidBodyParams), ``K1`` [1/s^2] and ``K2``
+        [1/s] (a positive number, a diagonal or an SPD 3 x 3 matrix)."""
 
         def _construct(self, *, J=None, K1=9.0, K2=6.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self.K1, self.K2 = gain_matrix(K1, "K1"), gain_matrix(K2, "K2")
-            self.declare_attitude_ports(RigidBodyParams() if J is None else J)
+            self._declare(J, K1, K2)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, J=other.J, K1=other.K1, K2=other.K2, converter=converter)
-
-        def input_matrix(self, R, R_d):
-            """The identity: the law inverts nothing."""
-            return np.eye(3)
-
-        def error_vector(self, R, R_d, Omega=None, Omega_d=None):
-            """f = log(R_d^T R) (scalar-generic)."""
-            return log(np.asarray(R_d).T @ np.asarray(R))
-
-        def lyapunov_rate(self, R, Omega, R_d, Omega_d, u_d):
-            """(V, dV/dt) of V = 1/2 f^T K1 f + 1/2 |e_Omega|^2 at one state, exactly along
-            the closed loop (second-order jets in time; float inputs). Not a Lyapunov
-            function of this law away from R = R_d: the rate may be positive there."""
-            u = self.law(R, Omega, R_d, Omega_d, u_d)[0]
-            Rj, Rdj, Wj, Wdj = closed_loop_jets(R, Omega, R_d, Omega_d, u_d, u)
-            E = Rdj.T @ Rj
-            f = log(E)
-            e = Wj - E.T @ Wdj
-            V = 0.5 * (f @ (self.K1 @ f)) + 0.5 * (e @ e)
-            return float(V.v), float(V.d1)
 
         def law(self, R, Omega, R_d, Omega_d, u_d):
             """(Omega' [rad/s^2], V, log(E), e_Omega) at one state (any scalar type)."""
