@@ -4,9 +4,9 @@ time scales, and the outer-loop bandwidth at which the cascade is lost.
 The loop is the `cascade-upside-down` one without noise, started at its hover point: the
 quadrotor with motors and the pwm map, the inner (6.19) loop at 1 kHz, the tracking outer
 loop at 100 Hz. It is linearised as its map over one outer period (`period_map`, 10 ms,
-AutoDiffXd through every block, R reduced to SO(3)); states that only count time (a
-clock: x+ = x + const, read by nothing) are left out. Stable means a spectral radius
-below 1; continuous-time equivalents are log(mu) / T.
+AutoDiffXd through every block, R reduced to SO(3)); states that nothing drives (x+ = x +
+const: a clock, or the outer loop's integral term at zero integral gain) are left out.
+Stable means a spectral radius below 1; continuous-time equivalents are log(mu) / T.
 
 Gains: inner `k1 = w_i^2`, `k2 = 2 w_i` (critically damped, w_i = 10 rad/s by default);
 outer `k_x = w_o^2`, `k_v = 2 w_o`. The sweep lowers the time-scale ratio w_i / w_o and
@@ -117,15 +117,16 @@ def hover_cascade(w_o, w_i=10.0, offset=(0.0, 0.0, 0.0), omega_terms=True, estim
     return build.diagram, build.cascade, build.initialize
 
 
-def _clocks(Phi):
-    n = len(Phi)
-    out = []
-    for i in range(n):
-        row = np.delete(Phi[i], i)
-        col = np.delete(Phi[:, i], i)
-        if abs(Phi[i, i] - 1.0) < 1e-12 and not row.any() and not col.any():
-            out.append(i)
-    return out
+def _undriven(lin):
+    """The states of the period map `lin` (a Linearization) that nothing drives (x+ = x +
+    const) and that are read by nothing (a clock), or, outside a rotation's coordinates, by
+    some blocks (a held constant: the outer loop's integral term without integral gain).
+    The map is block-triangular in them, so the other states' eigenvalues are the loop's
+    and each left out only adds an eigenvalue 1."""
+    Phi = lin.A
+    return [i for i in range(len(Phi))
+            if abs(Phi[i, i] - 1.0) < 1e-12 and not np.delete(Phi[i], i).any()
+            and (not lin.names[i].startswith("delta") or not np.delete(Phi[:, i], i).any())]
 
 
 def _settled_hover(w_o, w_i, omega_terms, estimator=None, plant="compiled"):
@@ -152,7 +153,7 @@ def cascade_spectrum(w_o, w_i=10.0, omega_terms=True, estimator=None):
     diagram, ctx = _settled_hover(w_o, w_i, omega_terms, estimator)
     R_at = rotation_blocks(ctx.get_continuous_state_vector().CopyToVector())[0]
     lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=(R_at,))
-    keep = [i for i in range(len(lin.A)) if i not in _clocks(lin.A)]
+    keep = [i for i in range(len(lin.A)) if i not in _undriven(lin)]
     A = lin.A[np.ix_(keep, keep)]
     mu = np.linalg.eigvals(A)
     live = mu[np.abs(mu) > 1e-9]
@@ -191,8 +192,8 @@ class HoverEquilibrium:
     coordinates), `labels`, and the maps between a reduced perturbation z and a full state
     (`state_of(z)`, `reduced_of(x)`). Every rotation in the state (the body's and the
     samples the loop holds of it and of R_d) is perturbed as R* exp(hat(delta)); states
-    that only carry the time (a clock, or the time of a loop's last sample, which moves at
-    the equilibrium) are left out."""
+    that nothing drives (`_undriven`) and those that carry the time (the time of a loop's
+    last sample, which moves at the equilibrium) are left out."""
 
     def __init__(self, w_o=2.0, w_i=10.0, omega_terms=True):
         diagram, ctx = _settled_hover(w_o, w_i, omega_terms)
@@ -206,7 +207,7 @@ class HoverEquilibrium:
         moving = {j for j in range(len(lin.A))
                   if not lin.names[j].startswith("delta")
                   and drift[int(np.argmax(np.abs(lin.basis[:, j])))] > 1e-9}
-        self.keep = [j for j in range(len(lin.A)) if j not in _clocks(lin.A)
+        self.keep = [j for j in range(len(lin.A)) if j not in _undriven(lin)
                      and j not in moving]
         self.A = lin.A[np.ix_(self.keep, self.keep)]
         self.labels = [lin.names[j] for j in self.keep]

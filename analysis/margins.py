@@ -40,7 +40,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.controllers.position import OUTER_PERIOD, carried_reference
+from cvdrake.controllers.position import COMMAND_SIZE, OUTER_PERIOD, carried_reference
 from cvdrake.references import REFERENCE_SIZE
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.so3 import exp, log
@@ -90,8 +90,9 @@ def CommandBreak_(T):
                        scope=sys.modules[__name__])
 def ReferenceBreak_(T):
     class Impl(LeafSystem_[T]):
-        """A loop break on an outer loop's held command: ``command`` (18, the outer loop's
-        discrete state: `cvdrake.controllers.position.carried_reference`) and ``w`` (4) in;
+        """A loop break on an outer loop's held command: ``command`` (COMMAND_SIZE, the
+        outer loop's discrete state: `cvdrake.controllers.position.carried_reference`) and
+        ``w`` (4) in;
         the command with u_t' = u_0 + gain_0 (u_t - u_0) + w_0 and R_d' = R_0 exp(hat(gain_123
         log(R_0^T R_d))) exp(hat(w_123)) (turned about its body axes; Omega_d, Omega_d'
         kept) out as ``thrust_out`` (1) [N] and ``reference_out`` (15), the reference carried
@@ -102,7 +103,7 @@ def ReferenceBreak_(T):
             LeafSystem_[T].__init__(self, converter)
             self.thrust, self.R_0 = float(thrust), np.asarray(R_0, float)
             self.gain = np.ones(4) if gain is None else np.asarray(gain, float)
-            self.DeclareVectorInputPort("command", 18)
+            self.DeclareVectorInputPort("command", COMMAND_SIZE)
             self.DeclareVectorInputPort("w", 4)
             self.DeclareVectorOutputPort("thrust_out", BasicVector_[T](1),
                                          lambda c, o: o.SetFromVector(self._command(c)[0:1]))

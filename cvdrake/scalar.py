@@ -13,6 +13,7 @@ import numpy as np
 import pydrake.math as _dm
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Formula, Variable, if_then_else
+from pydrake.symbolic import max as _sym_max, min as _sym_min
 
 __all__ = [
     "Jet",
@@ -28,6 +29,7 @@ __all__ = [
     "sqrt",
     "atan2",
     "select",
+    "clip",
     "value_part",
 ]
 
@@ -173,6 +175,18 @@ def select(condition, a, b):
         return Jet(select(condition, a.v, b.v), select(condition, a.d1, b.d1),
                    select(condition, a.d2, b.d2))
     return if_then_else(condition, a, b)
+
+
+def clip(x, low, high):
+    """`x` limited to [low, high] (`min`/`max` for Expressions, comparisons otherwise: the
+    derivatives of an AutoDiffXd pass where it is inside, vanish where it is clipped)."""
+    if is_symbolic(x, low, high):
+        return _sym_min(_sym_max(x, low), high)
+    if x < low:
+        return low + 0.0 * x
+    if x > high:
+        return high + 0.0 * x
+    return x
 
 
 def value_part(x):

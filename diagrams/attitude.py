@@ -21,6 +21,7 @@ from pydrake.systems.primitives import MatrixGain, ZeroOrderHold
 
 from cvdrake.attitude_filters import FILTER_KINDS, make_attitude_filter
 from cvdrake.controllers.laws import attitude_law, law_spec
+from cvdrake.controllers.position import ThrustProjection
 from cvdrake.params import RigidBodyParams
 from cvdrake.plants import RigidBodyPlant
 from cvdrake.references import AttitudeReference, ReferenceSpec
@@ -201,7 +202,8 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
                       body: RigidBodyParams | None = None, noise: NoiseProfile | None = None,
                       control_period: float = IMU_PERIOD, thrust=0.0,
                       compiled: bool = True, command_in=None, estimator=None,
-                      engine: str = "reference", log_period=None) -> AttitudeLoop:
+                      engine: str = "reference", log_period=None,
+                      thrust_projection: bool = False) -> AttitudeLoop:
     """The loop of `_add_reference_loop` (same arguments) on the `engine` asked for:
     "reference", or "fast": one `cvdrake.diagrams.fast.SampledInnerLoop` kernel for a
     vehicle block with its own attitude reference (a ReferenceSpec), a thrust in newtons
@@ -242,7 +244,7 @@ def add_attitude_loop(builder, controller, reference, *, vehicle="satellite",
         return _add_reference_loop(builder, controller, reference, vehicle=vehicle, body=body,
                                    noise=noise, control_period=control_period,
                                    thrust=thrust, compiled=compiled, command_in=command_in,
-                                   estimator=estimator)
+                                   estimator=estimator, thrust_projection=thrust_projection)
 
     loop, chosen, note = on_engine(engine, fast, reference_engine)
     loop.engine, loop.engine_note = chosen, note
@@ -254,7 +256,7 @@ def _add_reference_loop(builder, controller, reference, *, vehicle="satellite",
                         noise: NoiseProfile | None = None,
                         control_period: float = IMU_PERIOD, thrust=0.0,
                         compiled: bool = True, command_in=None,
-                        estimator=None) -> AttitudeLoop:
+                        estimator=None, thrust_projection: bool = False) -> AttitudeLoop:
     """Close the loop of `controller` around `vehicle` (a name of `cvdrake.diagrams.vehicles`, a
     VehicleDiagram, or None for the bare rigid body `body` in continuous time), inside
     `builder`. `reference`: a ReferenceSpec, or an output port giving the 15-vector
@@ -264,13 +266,18 @@ def _add_reference_loop(builder, controller, reference, *, vehicle="satellite",
     `estimator`: an attitude filter (`cvdrake.attitude_filters`: inputs ``imu_rates``,
     ``imu_attitude``, outputs ``attitude``, ``rates``) the controller reads instead of the
     raw IMU, or "truth": the true R and Omega sampled at the IMU's instants (a vehicle block
-    only)."""
+    only). `thrust_projection`: the thrust port's u_t projected on the body's thrust axis
+    as the law reads it (`cvdrake.controllers.position.ThrustProjection`; a thrust port and
+    a vehicle block only)."""
     controller = builder.AddNamedSystem("attitude_controller", controller)
     if isinstance(reference, ReferenceSpec):
         ref = builder.AddNamedSystem("reference", AttitudeReference(reference))
         ref_port = ref.get_output_port(0)
     else:
         ref, ref_port = None, reference
+    if thrust_projection and (vehicle is None or isinstance(thrust, (int, float))):
+        raise ValueError("add_attitude_loop: the thrust projection needs a vehicle block and "
+                         "an outer loop's thrust port")
     if vehicle is None:
         if estimator is not None:
             raise ValueError("add_attitude_loop: an attitude filter needs a vehicle block's "
@@ -316,6 +323,12 @@ def _add_reference_loop(builder, controller, reference, *, vehicle="satellite",
         hold = builder.AddNamedSystem("torque_hold", ZeroOrderHold(control_period, 3))
         builder.Connect(controller.GetOutputPort("torque"), hold.get_input_port())
         torque = hold.get_output_port()
+        if thrust_projection:  # on the attitude and reference the law reads
+            projection = builder.AddNamedSystem("thrust_projection", ThrustProjection())
+            builder.Connect(thrust, projection.GetInputPort("thrust"))
+            builder.Connect(attitude, projection.GetInputPort("R"))
+            builder.Connect(ref_hold.get_output_port(), projection.GetInputPort("reference"))
+            thrust = projection.GetOutputPort("thrust")
         if not isinstance(thrust, (int, float)):
             # the inner loop applies (u_t, tau) together at its own rate
             thrust_hold = builder.AddNamedSystem("thrust_hold",

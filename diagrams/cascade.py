@@ -18,7 +18,10 @@ and for the analyses alike:
   F_R,Omega law's `function`, `K`, `a`), following the law chosen (`INNER_LAW` by default);
 * `position`: the outer loop: `type` ("tracking": (7.5) on the trajectory; "pathfollow":
   §7.2 on the trajectory's path, a circle, line or sinusoid, at its speed from t = 0),
-  `k_x`, `k_v` (tracking; number, diagonal or 3 x 3), `omega_terms`, `heading_mode`;
+  `k_x`, `k_v` (tracking; number, diagonal or 3 x 3), `k_i` [1/s^3] and `integral_limit`
+  [m/s^2] (tracking: integral action with anti-windup, off at `k_i = 0`, the default;
+  `cvdrake.controllers.position`), `omega_terms`, `heading_mode`, `thrust_projection`
+  (u_t projected on the body's thrust axis, Lee et al.'s thrust; off by default);
 * `body`: `m` [kg], `J` [kg m^2], `g`, `k_t`, `k_r`: the body (its defaults are the
   chosen vehicle's own body); `model_error`: `mass_scale`, `inertia_scale` (3): factors on
   the mass and the inertia's axes of the side `applies_to` names ("plant" by default: the
@@ -43,7 +46,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from cvdrake.controllers.position import PathFollowingController, PositionTrackingController
+from cvdrake.controllers.position import (
+    INTEGRAL_LIMIT,
+    PathFollowingController,
+    PositionTrackingController,
+)
 from cvdrake.paths import Path
 from cvdrake.plants import RIGID_BODY_STATE, RIGID_BODY_STATE_NAMES, rigid_body_state
 from cvdrake.references import (
@@ -137,74 +144,85 @@ faster than chapter 6's (K1 = 9, K2 = 6) so that it follows the outer loop's att
 (§7.1)."""
 
 
+def _tracking_loop(reference, model, tracking: dict):
+    """The outer loop for `reference`: the tracking loop (7.5) of a TrajectorySpec with the
+    keyword arguments `tracking`, or the PathFollowingController itself (which takes none)."""
+    if isinstance(reference, TrajectorySpec):
+        return PositionTrackingController(model, **tracking)
+    if isinstance(reference, PathFollowingController):
+        if tracking:
+            raise ValueError("add_cascade: a path-following outer loop comes configured; "
+                             f"got tracking arguments {sorted(tracking)}")
+        return reference
+    raise ValueError("add_cascade: reference must be a TrajectorySpec or a "
+                     f"PathFollowingController, got {type(reference).__name__}")
+
+
 def add_cascade(builder, reference, *, vehicle="quadrotor",
-                noise: NoiseProfile | None = None, attitude=None, k_x=4.0, k_v=4.0,
-                omega_terms=True,
-                heading=(0.0, -1.0, 0.0), heading_mode="fixed", compiled=True,
-                command_in=None, model=None, estimator=None, between=None) -> Cascade:
+                noise: NoiseProfile | None = None, attitude=None, compiled=True,
+                command_in=None, model=None, estimator=None, between=None,
+                thrust_projection=False, **tracking) -> Cascade:
     """Add the cascade around `vehicle` (a name or a VehicleDiagram). `reference`: a
-    TrajectorySpec (tracking outer loop (7.5) with gains `k_x`, `k_v`), or a
-    PathFollowingController (the path-following outer loop of §7.2, already configured).
-    The inner loop: the attitude law of the config table `attitude` (`law` and its
-    parameters, `cvdrake.diagrams.attitude.attitude_controller`; default `INNER_LAW`).
-    `heading` (v_d), `heading_mode`, `omega_terms`: see
-    `cvdrake.controllers.position`. `command_in`: where the command (u_t, tau) goes
+    TrajectorySpec (the tracking outer loop (7.5), `PositionTrackingController` with the
+    keyword arguments `tracking`: `k_x`, `k_v`, `k_i`, `integral_limit`, `heading`,
+    `heading_mode`, `omega_terms`), or a PathFollowingController (the path-following
+    outer loop of §7.2, already configured). The inner loop: the attitude law of the
+    config table `attitude` (`law` and its parameters,
+    `cvdrake.diagrams.attitude.attitude_controller`; default `INNER_LAW`). `command_in`:
+    where the command (u_t, tau) goes
     (`add_attitude_loop`; default the vehicle). `model`: the RigidBodyParams the
     controllers assume (default the vehicle's body). `estimator`: an attitude filter for the
     inner loop (`add_attitude_loop`). `between`: a function (builder, outer loop) ->
     (thrust port, attitude_reference port) that places systems between the outer loop
-    and the inner loop (where an analysis breaks the loop, `cvdrake.analysis.margins`)."""
+    and the inner loop (where an analysis breaks the loop, `cvdrake.analysis.margins`).
+    `thrust_projection`: the inner loop applies u_t projected on the body's thrust axis,
+    `u_t (R_d e3 . R e3)` (Lee et al.'s thrust, `ThrustProjection`), instead of u_t."""
     if isinstance(vehicle, str):
         vehicle = make_vehicle(vehicle, noise=noise, compiled=compiled)
     model = vehicle.body if model is None else model
-    if isinstance(reference, TrajectorySpec):
-        traj = builder.AddNamedSystem("trajectory", PositionTrajectory(reference))
-        outer = builder.AddNamedSystem("position_controller", PositionTrackingController(
-            model, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
-            omega_terms=omega_terms))
-        builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
-    elif isinstance(reference, PathFollowingController):
+    controller = _tracking_loop(reference, model, tracking)
+    if controller is reference:
         traj = None
         outer = builder.AddNamedSystem("path_controller", reference)
     else:
-        raise ValueError("add_cascade: reference must be a TrajectorySpec or a "
-                         f"PathFollowingController, got {type(reference).__name__}")
+        traj = builder.AddNamedSystem("trajectory", PositionTrajectory(reference))
+        outer = builder.AddNamedSystem("position_controller", controller)
+        builder.Connect(traj.get_output_port(0), outer.GetInputPort("trajectory"))
     inner = attitude_controller(attitude or INNER_LAW, model)
     thrust, attitude_reference = outer.GetOutputPort("thrust"), \
         outer.GetOutputPort("attitude_reference")
     if between is not None:
         thrust, attitude_reference = between(builder, outer)
     loop = add_attitude_loop(builder, inner, attitude_reference, vehicle=vehicle,
-                             thrust=thrust, command_in=command_in, estimator=estimator)
+                             thrust=thrust, command_in=command_in, estimator=estimator,
+                             thrust_projection=thrust_projection)
     builder.Connect(vehicle.GetOutputPort("ips_position"), outer.GetInputPort("position"))
     builder.Connect(vehicle.GetOutputPort("ips_velocity"), outer.GetInputPort("velocity"))
     return Cascade(vehicle, outer, loop.controller, traj, loop.state_port, loop.torque_port,
                    estimator=loop.estimator)
 
 
-def add_fast_cascade(builder, reference, vehicle, noise, *, attitude=None, k_x=4.0, k_v=4.0,
-                     omega_terms=True,
-                     heading=(0.0, -1.0, 0.0), heading_mode="fixed", model=None,
-                     estimator=None) -> Cascade:
+def add_fast_cascade(builder, reference, vehicle, noise, *, attitude=None, model=None,
+                     estimator=None, thrust_projection=False, **tracking) -> Cascade:
     """`add_cascade` on the fast engine: `cvdrake.diagrams.fast.SampledInnerLoop` for the
     VehicleDiagram `vehicle` (not added itself) with the noise profile `noise`; the outer
     loop fused into it, else compiled on its own
     (`FastOuterLoop`), else the reference's Python outer loop, the Cascade's `engine_note`
     saying why. The Cascade's `vehicle` is the inner loop. FastEngineUnavailable (with
     nothing added to `builder`) where the fast engine cannot run the inner loop. `model`,
-    `estimator`: as for `add_cascade` (the inner loop's ports ``estimate``,
+    `estimator`, `thrust_projection`, `tracking`: as for `add_cascade` (the inner loop's
+    ports ``estimate``,
     ``imu_attitude``, ``imu_truth`` with a filter)."""
     model = vehicle.body if model is None else model
     inner = attitude_controller(attitude or INNER_LAW, model)
     notes = []
-    if isinstance(reference, TrajectorySpec):
-        controller = PositionTrackingController(
-            model, k_x=k_x, k_v=k_v, heading=heading, heading_mode=heading_mode,
-            omega_terms=omega_terms)
+    controller = _tracking_loop(reference, model, tracking)
+    if controller is not reference:
         trajectory = PositionTrajectory(reference)
         try:  # the outer loop inside the inner loop's kernel
             loop, _ = add_fast_inner_loop(builder, vehicle, inner, noise, outer=controller,
-                                          trajectory=trajectory, estimator=estimator)
+                                          trajectory=trajectory, estimator=estimator,
+                                          thrust_projection=thrust_projection)
             return Cascade(loop, loop, inner, loop, loop.GetOutputPort("state"),
                            loop.GetOutputPort("torque"))
         except FastEngineUnavailable as err:
@@ -222,7 +240,8 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, attitude=None, k_x=4
         traj = None
         try:  # the outer loop inside the inner loop's kernel
             loop, _ = add_fast_inner_loop(builder, vehicle, inner, noise, outer=reference,
-                                          estimator=estimator)
+                                          estimator=estimator,
+                                          thrust_projection=thrust_projection)
             return Cascade(loop, loop, inner, None, loop.GetOutputPort("state"),
                            loop.GetOutputPort("torque"))
         except FastEngineUnavailable as err:
@@ -233,7 +252,8 @@ def add_fast_cascade(builder, reference, vehicle, noise, *, attitude=None, k_x=4
             notes.append(f"outer loop in Python: {err}")
             outer = builder.AddNamedSystem("path_controller", reference)
     loop, ips = add_fast_inner_loop(builder, vehicle, inner, noise,
-                                    command=outer.GetOutputPort("command"), estimator=estimator)
+                                    command=outer.GetOutputPort("command"), estimator=estimator,
+                                    thrust_projection=thrust_projection)
     builder.Connect(ips["ips_position"], outer.GetInputPort("position"))
     builder.Connect(ips["ips_velocity"], outer.GetInputPort("velocity"))
     return Cascade(loop, outer, inner, traj, loop.GetOutputPort("state"),
@@ -354,23 +374,26 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         heading = initial_heading(reference)
         outer = reference
         size = trajectory_size(reference, duration)
+    tracking = {} if pathfollow else {
+        "k_x": o["k_x"], "k_v": o["k_v"], "k_i": o["k_i"],
+        "integral_limit": o["integral_limit"], "omega_terms": o["omega_terms"],
+        "heading": heading, "heading_mode": o["heading_mode"]}
     builder = None
 
     def fast():
         nonlocal builder
         builder = DiagramBuilder()
         check_log_period(config["log_period"])
-        return add_fast_cascade(builder, outer, vehicle, noise, attitude=a, k_x=o["k_x"],
-                                k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
-                                heading_mode=o["heading_mode"], model=model,
-                                estimator=estimator)
+        return add_fast_cascade(builder, outer, vehicle, noise, attitude=a, model=model,
+                                estimator=estimator,
+                                thrust_projection=o["thrust_projection"], **tracking)
 
     def reference():
         nonlocal builder
         builder = DiagramBuilder()
-        return add_cascade(builder, outer, vehicle=vehicle, attitude=a, k_x=o["k_x"],
-                           k_v=o["k_v"], omega_terms=o["omega_terms"], heading=heading,
-                           heading_mode=o["heading_mode"], model=model, estimator=estimator)
+        return add_cascade(builder, outer, vehicle=vehicle, attitude=a, model=model,
+                           estimator=estimator, thrust_projection=o["thrust_projection"],
+                           **tracking)
 
     cascade, engine, note = on_engine(config.get("engine", "reference"), fast, reference)
     note = note or cascade.engine_note
@@ -458,8 +481,9 @@ def cascade_defaults(duration, vehicle="quadrotor", **extra):
         "body": body_table(own_body(vehicle)),
         "vehicle_params": own_params_tables(),
         "attitude": dict(INNER_LAW),
-        "position": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "omega_terms": True,
-                     "heading_mode": "velocity"},
+        "position": {"type": "tracking", "k_x": 4.0, "k_v": 4.0, "k_i": 0.0,
+                     "integral_limit": INTEGRAL_LIMIT, "omega_terms": True,
+                     "heading_mode": "velocity", "thrust_projection": False},
         "trajectory": trajectory_table(),
         "initial": {"position": [1.1, 0.0, -1.0], "rotvec": [0.0, 0.0, 0.0],
                     "omega": [0.0, 0.0, 0.0]},

@@ -50,6 +50,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import Demultiplexer
 
 from cvdrake.compiled import symbolic_form
+from cvdrake.controllers.position import COMMAND_SIZE, carried_reference
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sampled import REFINE, SOURCES, Layout, last_log_row, samples_in
@@ -67,16 +68,20 @@ __all__ = ["SampledInnerLoop", "InnerLoopKernel", "add_fast_inner_loop", "check_
            "vehicle_functions", "law_function",
            "fused_outer_functions",
            "BlockKernel", "block_inputs", "KernelLog", "KernelLogSink", "KernelRun", "NoiseDraws",
-           "BLOCK", "IPS_SAMPLES"]
+           "BLOCK", "IPS_SAMPLES", "COMMAND_CONSTANTS"]
 
 ENGINES = ("fast", "reference")
+COMMAND_CONSTANTS = {"NCMD": COMMAND_SIZE, "OUTER_POINT": 1 + COMMAND_SIZE + 6}
+"""The glue's sizes of an outer loop's command and of the point its update reads
+([t, command, position, velocity], then the trajectory and the gains)."""
 
 
 def kept_layout(updates: int) -> Layout:
     """What a block keeps after its samples: the command held for the next block's first
     sample, the sample that blew up (NB: none), and for each of its `updates` outer-loop
     updates the command after it and the IPS measurement it used."""
-    return Layout([("K_CMD", 18), ("K_FAILED", 1), ("K_UPDATED", 18 * updates),
+    return Layout([("K_CMD", COMMAND_SIZE), ("K_FAILED", 1),
+                   ("K_UPDATED", COMMAND_SIZE * updates),
                    ("K_MEASURED", 6 * updates)])
 
 
@@ -117,10 +122,10 @@ IPS_SAMPLES = round(IPS_PERIOD / IMU_PERIOD)  # samples per IPS sample: an outer
 MAX_TURN_PER_STEP = 0.05  # rad: a body faster than this per RK4 step takes more steps
 MAX_SUBSTEPS = 256  # RK4 steps per sample at most (12800 rad/s at 1 kHz); beyond them the
 # run monitor's check of the attitude stops a run whose rotation the steps lose
-# an outer loop's numbers, kernel inputs: gains, mass, gravity, heading, and in path
-# following the speed, height and the path's closed-form numbers
-_OUTER_GAINS = ("k_x", "k_v", "k_t", "k_s", "k_z", "m", "g", "heading", "speed", "height_z",
-                "path_numbers")
+# an outer loop's numbers, kernel inputs: gains, the integral's bound, mass, gravity,
+# heading, and in path following the speed, height and the path's closed-form numbers
+_OUTER_GAINS = ("k_x", "k_v", "k_i", "integral_limit", "k_t", "k_s", "k_z", "m", "g",
+                "heading", "speed", "height_z", "path_numbers")
 
 
 def note_line(err) -> str:
@@ -402,14 +407,14 @@ def fast_symbolic_form(part, system, **kwargs):
 # allocate([t, u_rb (4), its numbers (NP_ALLOC, at ALLOC_AT)]) -> w;
 # measure([t, R (9), n (3)]) -> R_measured (9);
 # law([t, R (9), Omega (3), reference (15), gains]) -> [tau (3), V];
-# reference([t, its numbers]) -> 15 (own reference) or carried([t, command (18)]) -> 15
+# reference([t, its numbers]) -> 15 (own reference) or carried([t, command (NCMD)]) -> 15
 # (outer loop).
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (RECORD each, the
 #         layout `_sample_layout`),
-#         command kept for the first sample of the next block (18), the sample whose
+#         command kept for the first sample of the next block (NCMD), the sample whose
 #         state came out non-finite (NB: none; the samples after it hold its state),
 #         the command after this block's outer update and the IPS measurement it used
-#         (18 + 6, with a fused outer loop),
+#         (NCMD + 6, with a fused outer loop),
 #         the parameters P: the gains (NP_LAW of the law, NP_OUTER of a fused outer
 #         loop), the trajectory's numbers (NP_TRAJ, at TRAJ_AT), the own attitude
 #         reference's (NP_REF, at REF_AT), the core's numeric
@@ -417,7 +422,8 @@ def fast_symbolic_form(part, system, **kwargs):
 #         filter's (NP_FILTER, at FILTER_AT), the allocation's (NP_ALLOC, at ALLOC_AT),
 #         the law's least |det B| (MIN_DET_AT), the gyro bias's walk per sample (walk
 #         sqrt(T), at BIAS_STEP_AT), the held thrust of a loop without an outer loop (1,
-#         at THRUST_AT), the RK4 steps per sample (at SUBSTEPS_AT) and the motors' time
+#         at THRUST_AT), the thrust projection's switch (1, at PROJECTION_AT), the RK4
+#         steps per sample (at SUBSTEPS_AT) and the motors' time
 #         constant (at LAG_TAU_AT: their NLAG speeds, from LAG_AT on in x, are first-order
 #         lags `rk4_lagged` takes exactly)].
 # law(...) -> [tau (3), V, the law's SHOWN_OUTPUTS (NSHOWN), det B at DET_AT among them
@@ -426,8 +432,8 @@ def fast_symbolic_form(part, system, **kwargs):
 # measured rates (3), the measured attitude (9), its gains]) -> its state after the
 # sample.
 # The generated core functions take [t, x (NC), w (NW), the core's parameters].
-# A fused outer loop adds outer_update([t, command (18), position, velocity (6),
-# trajectory (NT = 15, tracking; 0, path following), gains]) -> command (18),
+# A fused outer loop adds outer_update([t, command (NCMD), position, velocity (6),
+# trajectory (NT = 15, tracking; 0, path following), gains]) -> command (NCMD),
 # trajectory([t, its numbers]) -> 15 (tracking) and path_errors(same point) -> 3 (path
 # following).
 
@@ -524,11 +530,24 @@ def controller(t, record, P):
     return law_at(t, law_input(t, record, P), record, P)
 
 
+def held_thrust(command, read, record, P):
+    """The thrust of a sample: the loop's own (P[THRUST_AT]) without an outer loop, else the
+    outer loop's u_t, where P[PROJECTION_AT] is 1 projected on the body's thrust axis
+    (`ThrustProjection`: R_d e3 . R e3, R the attitude the law reads in `read`, R_d the
+    reference in `record`)."""
+    if not HAS_OUTER_LOOP:
+        return P[THRUST_AT]
+    if P[PROJECTION_AT] == 0.0:
+        return command[0]
+    return command[0] * (record[R_REF + 2] * read[2] + record[R_REF + 5] * read[5]
+                         + record[R_REF + 8] * read[8])
+
+
 def sampled_reference(t, command, P):
     if HAS_OUTER_LOOP:
-        z = np.empty(19)
+        z = np.empty(1 + NCMD)
         z[0] = t
-        z[1:19] = command
+        z[1:] = command
         return carried(z)
     z = np.empty(1 + NP_REF)
     z[0] = t
@@ -557,10 +576,11 @@ def sample_update(t, x, previous, noise, white, command, P):
     if ESTIMATOR == 2:  # the estimate the law reads is the state the filter stores
         post = posterior(t, previous, measured_imu(t, previous, P), P)
         record[R_FILTER:R_FILTER + NF] = post if later else previous[R_FILTER:R_FILTER + NF]
-        c = law_at(t, estimate_read(post), previous, P)
+        read = estimate_read(post)
     else:
-        c = controller(t, previous, P)
-    record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
+        read = law_input(t, previous, P)
+    c = law_at(t, read, previous, P)
+    record[R_CMD] = held_thrust(command, read, previous, P)
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
     z = core_point(t, x, core_input(t, record[R_CMD:R_CMD + 4], P), P)
@@ -584,21 +604,21 @@ def rotation_substeps(omega, P):
 
 def keep(s, command):
     out = s.copy()
-    out[KEPT + K_CMD:KEPT + K_CMD + 18] = command
+    out[KEPT + K_CMD:KEPT + K_CMD + NCMD] = command
     return out
 
 
 def outer_point(t, command, measured, P):
-    z = np.empty(25 + NT + NP_OUTER)
+    z = np.empty(OUTER_POINT + NT + NP_OUTER)
     z[0] = t
-    z[1:19] = command
-    z[19:25] = measured
+    z[1:1 + NCMD] = command
+    z[1 + NCMD:OUTER_POINT] = measured
     if NT:
         tz = np.empty(1 + NP_TRAJ)
         tz[0] = t
         tz[1:] = P[TRAJ_AT:TRAJ_AT + NP_TRAJ]
-        z[25:25 + NT] = trajectory(tz)
-    z[25 + NT:] = P[NP_LAW:NP_LAW + NP_OUTER]
+        z[OUTER_POINT:OUTER_POINT + NT] = trajectory(tz)
+    z[OUTER_POINT + NT:] = P[NP_LAW:NP_LAW + NP_OUTER]
     return z
 
 
@@ -614,7 +634,7 @@ def block_outer_update(t, i, previous, out, x, ips_noise, P):
     measured = core_state(core_point(t, x, np.zeros(NW), P))[12:18] \
         + ips_noise[9 * i:9 * i + 6]
     command = outer_command(t + OUTER_OFFSET, previous, measured, P)
-    out[KEPT + K_UPDATED + 18 * i:KEPT + K_UPDATED + 18 * i + 18] = command
+    out[KEPT + K_UPDATED + NCMD * i:KEPT + K_UPDATED + NCMD * (i + 1)] = command
     out[KEPT + K_MEASURED + 6 * i:KEPT + K_MEASURED + 6 * i + 6] = measured
     return command
 
@@ -627,7 +647,7 @@ def block_step(j, count, s, block, bias_block, command, ips_noise):
     x = s[xs + NB * NC:xs + (NB + 1) * NC].copy()
     previous = s[records + (NB - 1) * RECORD:records + NB * RECORD].copy()
     out[xs:xs + NC] = x
-    current = s[kept + K_CMD:kept + K_CMD + 18].copy()
+    current = s[kept + K_CMD:kept + K_CMD + NCMD].copy()
     for k in range(count):  # the block's samples up to the run's end
         t = (j * NB + k) * PERIOD
         # the sample of an outer update (every NO samples) takes the command held before
@@ -651,7 +671,7 @@ def block_step(j, count, s, block, bias_block, command, ips_noise):
         out[records + k * RECORD:records + (k + 1) * RECORD] = record
         out[xs + (k + 1) * NC:xs + (k + 2) * NC] = x
         previous = record
-    out[kept + K_CMD:kept + K_CMD + 18] = current  # still held at the next block's first sample
+    out[kept + K_CMD:kept + K_CMD + NCMD] = current  # still held at the next block's first sample
     out[kept + K_FAILED] = NB
     return out
 
@@ -661,12 +681,12 @@ def prime_outer_loop(t, out, state, ips_noise, P):
     command for it (`set_initial_command`), which this returns; the loop's initialisation
     update then takes the first IPS measurement (kept in `out`, with its command, as the
     last update of the block before t)."""
-    command = outer_command(t, np.zeros(18), state[12:18].copy(), P)
+    command = outer_command(t, np.zeros(NCMD), state[12:18].copy(), P)
     measured = state[12:18] + ips_noise[0:6]
     first = outer_command(t, command, measured, P)
-    out[KEPT + K_CMD:KEPT + K_CMD + 18] = first
+    out[KEPT + K_CMD:KEPT + K_CMD + NCMD] = first
     last = NU - 1
-    out[KEPT + K_UPDATED + 18 * last:KEPT + K_UPDATED + 18 * last + 18] = first
+    out[KEPT + K_UPDATED + NCMD * last:KEPT + K_UPDATED + NCMD * (last + 1)] = first
     out[KEPT + K_MEASURED + 6 * last:KEPT + K_MEASURED + 6 * last + 6] = measured
     return command
 
@@ -685,8 +705,9 @@ def prime(t, s, block, bias_block, command, ips_noise):
         command = prime_outer_loop(t, out, record[R_IMU:R_IMU + 18], ips_noise, P)
     record[R_REF:R_REF + 15] = sampled_reference(t, command, P)
     record[R_NOISE:R_NOISE + 6] = block_noise(block, 0)
-    c = controller(t, record, P)
-    record[R_CMD] = command[0] if HAS_OUTER_LOOP else P[THRUST_AT]
+    read = law_input(t, record, P)
+    c = law_at(t, read, record, P)
+    record[R_CMD] = held_thrust(command, read, record, P)
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
     for k in range(NB):
@@ -722,26 +743,26 @@ def outer_index(t, s):
 def command_at(t, s):
     i = outer_index(t, s)
     if i >= 0:
-        return s[KEPT + K_UPDATED + 18 * i:KEPT + K_UPDATED + 18 * i + 18].copy()
-    return s[KEPT + K_CMD:KEPT + K_CMD + 18].copy()
+        return s[KEPT + K_UPDATED + NCMD * i:KEPT + K_UPDATED + NCMD * (i + 1)].copy()
+    return s[KEPT + K_CMD:KEPT + K_CMD + NCMD].copy()
 
 
 def outer_outputs_at(t, s):
     out = np.empty(NOUTER)
     c = command_at(t, s)
-    out[0:18] = c
-    out[18] = c[0]
-    z = np.empty(19)
+    out[0:NCMD] = c
+    out[NCMD] = c[0]
+    z = np.empty(1 + NCMD)
     z[0] = t
-    z[1:19] = c
-    out[19:34] = carried(z)
+    z[1:] = c
+    out[NCMD + 1:NCMD + 16] = carried(z)
     i = max(0, outer_index(t, s))
     point = outer_point(t, c, s[KEPT + K_MEASURED + 6 * i:KEPT + K_MEASURED + 6 * i + 6].copy(),
                         s[PARAMETERS:])
     if NT:
-        out[34:34 + NT] = point[25:25 + NT]
+        out[NCMD + 16:NCMD + 16 + NT] = point[OUTER_POINT:OUTER_POINT + NT]
     if PATH_ERRORS:
-        out[34 + NT:37 + NT] = path_errors(point)
+        out[NCMD + 16 + NT:NCMD + 19 + NT] = path_errors(point)
     return out
 
 
@@ -779,7 +800,7 @@ def observables_at(t, s):
 
 
 def reference_at(t, P):
-    return sampled_reference(t, np.zeros(18), P)
+    return sampled_reference(t, np.zeros(NCMD), P)
 
 
 def observables_at_times(times, s):
@@ -851,7 +872,7 @@ def outputs_at(t, s):
 
 
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
-         estimate_read, law_input, law_at, controller, sampled_reference, block_noise,
+         estimate_read, law_input, law_at, controller, held_thrust, sampled_reference, block_noise,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
          block_step, prime_outer_loop, prime, outer_index,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
@@ -1111,9 +1132,12 @@ class InnerLoopKernel(BlockKernel):
     reads instead of the IMU, an attitude filter of `cvdrake.attitude_filters` (at the
     IMU's rate) or "truth" (the true R, Omega at the IMU's instants). `gyro_bias`:
     (initial [rad/s] (3), walk [rad/s/sqrt(s)]) of a gyro bias (`GyroBias`), or None.
+    `thrust_projection`: with an outer loop, its u_t projected on the body's thrust axis
+    as the law reads it (`cvdrake.controllers.position.ThrustProjection`; a kernel input,
+    so either value runs the same compiled kernel).
 
     Input ports: ``noise`` (6 n: n samples of IMU rate noise [rad/s] (3) and angle noise
-    [rad] (3)) with noise; ``command`` (18) or ``ips_noise`` (9) as above;
+    [rad] (3)) with noise; ``command`` (COMMAND_SIZE) or ``ips_noise`` (9) as above;
     ``gyro_bias_noise`` (3 n unit Gaussian samples of the bias's walk) with a bias.
     Output port ``observables``: everything it shows, laid out as `layout` ((name, size)
     pairs; see `SampledInnerLoop`).
@@ -1122,7 +1146,8 @@ class InnerLoopKernel(BlockKernel):
     def __init__(self, vehicle, controller, *, reference: ReferenceSpec | None = None,
                  thrust: float = 0.0, noise_samples: int | None = None,
                  period: float = IMU_PERIOD, block: int = BLOCK, outer=None, trajectory=None,
-                 ips_noise: bool | None = None, estimator=None, gyro_bias=None):
+                 ips_noise: bool | None = None, estimator=None, gyro_bias=None,
+                 thrust_projection: bool = False):
         LeafSystem.__init__(self)
         ips_noise = noise_samples is not None if ips_noise is None else bool(ips_noise)
         if not np.isclose(period, IMU_PERIOD, rtol=0, atol=1e-12):
@@ -1189,8 +1214,7 @@ class InnerLoopKernel(BlockKernel):
         if has_outer:
             from pydrake.symbolic import MakeVectorVariable, Variable
 
-            from cvdrake.controllers.position import carried_reference
-            t, cmd = Variable("t"), MakeVectorVariable(18, "command")
+            t, cmd = Variable("t"), MakeVectorVariable(COMMAND_SIZE, "command")
             functions.append(("carried", carried_reference(cmd, t), [t, *cmd]))
         else:  # its numbers are its numeric parameter
             ref = symbolic_form(AttitudeReference(reference), parameters=True)
@@ -1200,7 +1224,8 @@ class InnerLoopKernel(BlockKernel):
         self.substeps = LAGGED_SUBSTEPS if lags else 1
         trajectory_size = 15 if trajectory is not None else 0
         path_errors = fused and any(name == "path_errors" for name, *_ in functions)
-        outer_size = (34 + trajectory_size + (3 if path_errors else 0)) if fused else 0
+        outer_size = (COMMAND_SIZE + 16 + trajectory_size + (3 if path_errors else 0)) \
+            if fused else 0
         estimate_size = 30 if kind == 2 else 0
         observed = 26 + (0 if has_outer else 15) + sum(self._out_sizes) + outer_size \
             + estimate_size + sum(shown_sizes)
@@ -1214,7 +1239,9 @@ class InnerLoopKernel(BlockKernel):
                   ("ALLOC", allocation_numbers),
                   ("MIN_DET", [float(getattr(controller, "min_det", 0.0))]),
                   ("BIAS_STEP", [float(walk) * math.sqrt(self.period)]),
-                  ("THRUST", [float(thrust)]), ("SUBSTEPS", [self.substeps]),
+                  ("THRUST", [float(thrust)]),
+                  ("PROJECTION", [1.0 if thrust_projection else 0.0]),
+                  ("SUBSTEPS", [self.substeps]),
                   ("LAG_TAU", [lag_tau])]
         parameters = Layout([(name, len(values)) for name, values in groups])
         self.parameters = np.concatenate([np.asarray(values, float) for _, values in groups])
@@ -1239,6 +1266,7 @@ class InnerLoopKernel(BlockKernel):
                      "CHECK_DET": check_det, "DET_AT": det_at,
                      "NSHOWN": sum(shown_sizes),
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
+                     **COMMAND_CONSTANTS,
                      "MAX_TURN": MAX_TURN_PER_STEP,
                      "MAX_SUBSTEPS": MAX_SUBSTEPS, "REFINE": REFINE,
                      "NLAG": lags, "LAG_AT": lag_at,
@@ -1273,7 +1301,8 @@ class InnerLoopKernel(BlockKernel):
         self.layout += [(name if name != "state" else "core_state", size)
                         for name, size in zip(self._out_names, self._out_sizes)]
         if fused:
-            self.layout += [("command", 18), ("thrust", 1), ("attitude_reference", 15)]
+            self.layout += [("command", COMMAND_SIZE), ("thrust", 1),
+                            ("attitude_reference", 15)]
             if trajectory_size:
                 self.layout.append(("trajectory", trajectory_size))
             if path_errors:
@@ -1297,7 +1326,7 @@ class InnerLoopKernel(BlockKernel):
         """The kernel's inputs in its argument order (`BlockKernel`): IMU noise, the gyro
         bias's walk, the outer loop's held command (read as it is), IPS noise."""
         return block_inputs(self.block, {"noise": "imu", "gyro_bias_noise": "gyro_bias",
-                                         "command": 18, "ips_noise": "ips"})
+                                         "command": COMMAND_SIZE, "ips_noise": "ips"})
 
     def _warm_up(self, default):
         """Compile (or load from the cache) every kernel entry point now, with the argument
@@ -1306,7 +1335,7 @@ class InnerLoopKernel(BlockKernel):
         state = default.copy()
         state.setflags(write=False)
         warm_up(self.kernels, self._warm_up_calls(default, self._inputs_of()) + [
-            ("keep", (state, np.zeros(18)))])
+            ("keep", (state, np.zeros(COMMAND_SIZE)))])
 
     def _keep(self, context, discrete_state):
         self._log_until(context.get_time(), self._state(context))
@@ -1426,7 +1455,8 @@ class SampledInnerLoop(KernelDiagram):
     on the held samples), ``reference`` (15, own reference only), the core's outputs
     ``thrust_torque_achieved`` (4), ``vehicle_input`` (n) and with rotor motors ``pwm``,
     ``rotor_forces``, ``motor_speeds`` (4 each), and with a fused outer loop ``command``
-    (18), ``thrust`` (1), ``attitude_reference`` (15) and ``trajectory`` (15, tracking) or
+    (COMMAND_SIZE), ``thrust`` (1), ``attitude_reference`` (15) and ``trajectory`` (15,
+    tracking) or
     ``path_errors`` (3, path following). Inputs as the kernel's. Exact at the sample
     times."""
 
@@ -1495,14 +1525,15 @@ class SampledInnerLoop(KernelDiagram):
 
 def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None,
                         thrust=0.0, command=None, outer=None, trajectory=None,
-                        period=IMU_PERIOD, estimator=None):
+                        period=IMU_PERIOD, estimator=None, thrust_projection=False):
     """Add a `SampledInnerLoop` for `vehicle` (a VehicleDiagram, which itself is not
     added) with the IMU's noise sources, the IPS noise or sensors its outer loop reads and
     the gyro bias's walk, in the reference engine's order; returns (loop, IPS sensor ports
     by name: only with an outer loop on the input ``command``). `reference` (a
     ReferenceSpec) and `thrust` [N]; or `command`, the output port of an outer loop's held
     command; or `outer` (and its `trajectory` when tracking), an outer loop fused into the
-    kernel. `estimator`: an attitude filter or "truth" (`InnerLoopKernel`).
+    kernel. `estimator`: an attitude filter or "truth"; `thrust_projection`: the outer
+    loop's thrust projected on the body's thrust axis (`InnerLoopKernel`).
     FastEngineUnavailable (before anything is added to `builder`) where the fast engine
     cannot run it."""
     from pydrake.common import RandomDistribution
@@ -1523,7 +1554,7 @@ def add_fast_inner_loop(builder, vehicle, controller, profile, *, reference=None
                             noise_samples=block if noisy else None, block=block,
                             period=period, outer=outer, trajectory=trajectory,
                             ips_noise=profile.noise("ips_position") is not None,
-                            estimator=estimator,
+                            estimator=estimator, thrust_projection=thrust_projection,
                             gyro_bias=(profile.gyro_bias, profile.gyro_bias_walk)
                             if profile.has_gyro_bias else None)
     # the IMU's sources draw their seeds first, as in the vehicle block, then the IPS's

@@ -179,7 +179,7 @@ def block_step(j, count, s, block, motor_block, ips_noise):
     x = s[1 + NB * NC:1 + (NB + 1) * NC].copy()
     previous = s[RECORDS + (NB - 1) * RECORD:RECORDS + NB * RECORD].copy()
     out[1:1 + NC] = x
-    command = s[KEPT + K_CMD:KEPT + K_CMD + 18].copy()
+    command = s[KEPT + K_CMD:KEPT + K_CMD + NCMD].copy()
     for k in range(count):  # the block's samples up to the run's end
         t = (j * NB + k) * PERIOD
         # every NO samples the outer loop's update from the IPS sample; that sample takes
@@ -202,7 +202,7 @@ def block_step(j, count, s, block, motor_block, ips_noise):
         out[RECORDS + k * RECORD:RECORDS + (k + 1) * RECORD] = record
         out[1 + (k + 1) * NC:1 + (k + 2) * NC] = x
         previous = record
-    out[KEPT + K_CMD:KEPT + K_CMD + 18] = command  # still held at the next block's first
+    out[KEPT + K_CMD:KEPT + K_CMD + NCMD] = command  # still held at the next block's first
     out[KEPT + K_FAILED] = NB
     return out
 
@@ -336,8 +336,8 @@ class FaultRecoveryKernel(BlockKernel):
         functions += outer_functions
         from pydrake.symbolic import MakeVectorVariable, Variable
 
-        from cvdrake.controllers.position import carried_reference
-        t, cmd = Variable("t"), MakeVectorVariable(18, "command")
+        from cvdrake.controllers.position import COMMAND_SIZE, carried_reference
+        t, cmd = Variable("t"), MakeVectorVariable(COMMAND_SIZE, "command")
         functions.append(("carried", carried_reference(cmd, t), [t, *cmd]))
         euler = fast_symbolic_form("IMU's angles", EulerFromState())
         functions.append(("imu_euler", euler.outputs["euler"], euler.variables))
@@ -404,7 +404,7 @@ class FaultRecoveryKernel(BlockKernel):
             "NP_CORE": len(core.parameter_values), "CORE_AT": p["P_CORE"],
             "NP_TRAJ": 0, "TRAJ_AT": p["P_CORE"], "NP_REF": 0, "REF_AT": p["P_CORE"],
             "NT": 0, "ESTIMATOR": 0, "NF": 0, "NP_FILTER": 0, "FILTER_AT": p["P_COMMAND"],
-            "HAS_OUTER_LOOP": True, "OUTER_OFFSET": outer_offset,
+            "HAS_OUTER_LOOP": True, "OUTER_OFFSET": outer_offset, **fast.COMMAND_CONSTANTS,
             "HAS_NOISE": "noise" in noise, "HAS_MOTOR_NOISE": "motor_noise" in noise,
             "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core),
             "NP_ALLOC": len(allocation_numbers), "ALLOC_AT": p["P_ALLOC"],

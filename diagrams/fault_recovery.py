@@ -186,12 +186,11 @@ def _build_reference(path, height, speed, quad, space_path, noise, failure_time,
     builder = DiagramBuilder()
     vehicle = make_vehicle("quadrotor", quad, noise=noise, failed_rotor=FAILED_ROTOR,
                            failure_time=failure_time, compiled=True)
-    law, watch, outer, heading = _parts(path, height, speed, quad, space_path, detector)
+    law, watch, outer, _ = _parts(path, height, speed, quad, space_path, detector)
     switch = builder.AddNamedSystem("fault_tolerant_switch", FaultTolerantSwitch(
         ft_input_map(quad), period=law.period))
-    parts = add_cascade(builder, outer, vehicle=vehicle, heading=heading,
-                        heading_mode="velocity", command_in=switch.GetInputPort("nominal"),
-                        attitude=attitude)
+    parts = add_cascade(builder, outer, vehicle=vehicle,
+                        command_in=switch.GetInputPort("nominal"), attitude=attitude)
     builder.Connect(switch.GetOutputPort("thrust_torque"), vehicle.GetInputPort("thrust_torque"))
     builder.AddNamedSystem("fault_tolerant_law", law)
     measured = builder.AddNamedSystem("measured_state", Multiplexer([3, 3, 3, 3]))

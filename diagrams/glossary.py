@@ -134,8 +134,14 @@ CONFIG_KEYS = {
                              choices=("tracking", "pathfollow")),
     "position.k_x": Key("1/s^2", "outer-loop position gain", range=(1e-6, 1e6), matrix=3),
     "position.k_v": Key("1/s", "outer-loop velocity gain", range=(1e-6, 1e6), matrix=3),
+    "position.k_i": Key("1/s^3", "outer-loop integral gain (a number or one per axis; 0: no "
+                                 "integral action)", range=(0.0, 1e6)),
+    "position.integral_limit": Key("m/s^2", "bound of the outer loop's integral term per axis "
+                                            "(anti-windup)", range=(1e-6, 1e3)),
     "position.omega_terms": Key("", "feed the desired body rates Omega_d (and their derivative) "
                                     "to the inner loop"),
+    "position.thrust_projection": Key("", "apply u_t (R_d e3 . R e3), the thrust projected on "
+                                          "the body's thrust axis (Lee et al.), instead of u_t"),
     "position.heading_mode": Key("", "heading: fixed, or along the velocity",
                                      choices=("fixed", "velocity")),
     "trajectory.kind": Key("", "the reference: hover, circle, line, figure-eight or sinusoid",
@@ -216,7 +222,8 @@ CONFIG_KEYS = {
 }
 
 _RUNS = (r"(demo|flips)_(none|complementary|mekf|truth)_", r"exact_", r"printed_", r"run\d+_",
-         r"(thesis|lee_se3|lqr)_(circle|fast_circle|model_error|upside_down|position_step"
+         # compare-controllers: any controller of `cvdrake.diagrams.baselines`, one case
+         r"[a-z][a-z0-9_]*?_(circle|fast_circle|model_error|upside_down|position_step"
          r"|attitude_step)_",
          r"tracking_", r"pathfollow_", r"cv_augmented_", r"cascade_", r"cv_")
 

@@ -149,12 +149,14 @@ class HoverLQR:
 
     def tables(self) -> dict:
         """The scenario tables that fly it in a cascade: ``attitude`` (law "linear", K1, K2)
-        and ``position`` (k_x, k_v, no rate terms, the fixed heading it was designed at)."""
+        and ``position`` (k_x, k_v, no integral, no rate terms, the fixed heading it was
+        designed at, the plain u_t)."""
         return {"attitude": {"law": "linear", "K1": np.diag(self.K1).tolist(),
                              "K2": np.diag(self.K2).tolist()},
                 "position": {"k_x": np.diag(self.k_x).tolist(),
-                             "k_v": np.diag(self.k_v).tolist(), "omega_terms": False,
-                             "heading_mode": "fixed"}}
+                             "k_v": np.diag(self.k_v).tolist(), "k_i": 0.0,
+                             "omega_terms": False, "heading_mode": "fixed",
+                             "thrust_projection": False}}
 
 
 def hover_lqr(body: RigidBodyParams | None = None, **deviations) -> HoverLQR:

@@ -12,7 +12,8 @@ law (7.5) `T = -g e3 + chi_d'' - k_x e_x - k_v e_v` makes them linear (7.6). Ext
 at hover (`heading_mode="fixed"`); `heading_mode="velocity"` takes `v_d = u x e3` with u the
 direction of the desired velocity, so b1d points along the travel: on a circle the body then
 turns at a constant rate instead of rolling and pitching back and forth (and needs no yaw
-torque in steady flight, which a quadrotor has little of). The inner loop also needs `Omega_d` and `Omega_d'`: `R_d` is a function of `T`,
+torque in steady flight, which a quadrotor has little of). The inner loop also needs
+`Omega_d` and `Omega_d'`: `R_d` is a function of `T`,
 so they follow from `T'` and `T''` by exact second-order differentiation (`Jet`), with
 
     T'  = chi_d''' - k_x e_v - k_v a,         a  = -k_x e_x - k_v e_v
@@ -21,6 +22,14 @@ so they follow from `T'` and `T''` by exact second-order differentiation (`Jet`)
 i.e. the closed-loop terms evaluated on the ideal error dynamics (7.6) (documented choice:
 no inner-loop state enters them). `omega_terms=False` sets Omega_d = Omega_d' = 0, the variant
 some peer controllers use, so the difference can be shown.
+
+Integral action (not in the thesis; off by default, `k_i = 0`): the tracking loop adds
+`-zeta` to (7.5), with `zeta` the integral term `k_i int e_x dt` [m/s^2] held in the
+command. Each update adds `period k_i e_x` (an update after a command that is not yet valid
+adds nothing) and clips every entry to `[-integral_limit, integral_limit]` (anti-windup: a
+clipped integrator stops growing). The ideal error dynamics become
+`e_x''' = -k_x e_x' - k_v e_x'' - k_i e_x` (stable per axis when `k_x k_v > k_i`), and T',
+T'' above take `zeta' = k_i e_x`, `zeta'' = k_i e_v` on the entries that are not clipped.
 """
 
 from __future__ import annotations
@@ -33,18 +42,26 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cvdrake.controllers.attitude import gain_matrix
+from cvdrake.layouts import Layout
 from cvdrake.params import RigidBodyParams
 from cvdrake.paths import Path
 from cvdrake.references import REFERENCE_SIZE, TRAJECTORY_SIZE
-from cvdrake.scalar import Jet, cross, dot, is_symbolic, sqrt, value_of
+from cvdrake.scalar import Jet, clip, cross, dot, is_symbolic, select, sqrt, value_of
 from cvdrake.so3 import exp, vee
 
 __all__ = ["extract_thrust_attitude", "carried_reference", "PositionTrackingController",
            "PositionTrackingController_", "PathFollowingController", "PathFollowingController_",
-           "OUTER_PERIOD"]
+           "ThrustProjection", "ThrustProjection_", "thrust_alignment", "OUTER_PERIOD",
+           "COMMAND", "COMMAND_SIZE", "INTEGRAL_LIMIT"]
 
 OUTER_PERIOD = 0.01  # s, the positioning system's rate
-_STATE = 18  # [u_t, R_d (9), Omega_d (3), Omega_d' (3), t_k, valid]
+COMMAND = Layout([("u_t", 1), ("R_d", 9), ("Omega_d", 3), ("Omega_d_dot", 3), ("zeta", 3),
+                  ("t_k", 1), ("valid", 1)])
+"""An outer loop's held command: u_t [N], R_d (row-major), Omega_d, Omega_d', zeta (the
+integral term [m/s^2], zero without integral action), the time of the update t_k and its
+flag (1 once an update has run)."""
+COMMAND_SIZE = COMMAND.size()
+INTEGRAL_LIMIT = 2.0  # m/s^2, the integral term's bound per axis by default
 
 
 # implements: (7.3) (7.7) (7.8) -- z down, ERRATA 1, 11
@@ -101,16 +118,18 @@ def _attitude_from_jets(T_jet, v_d):
 
 def carried_reference(command, t):
     """The inner loop's reference (15) = [R_d (9), Omega_d (3), Omega_d' (3)] at time `t`
-    from an outer loop's held `command` (18, its discrete state): `R_d(t_k) exp((t - t_k)
-    hat Omega_d)`, `Omega_d + (t - t_k) Omega_d'`; before the first update (flag 0) the
-    initial reference itself. Scalar-generic (the flag through `if_then_else` for
-    Expression)."""
-    x = command
-    R_k, Omega_k, Omega_dot = np.asarray(x[1:10]).reshape(3, 3), x[10:13], x[13:16]
-    if is_symbolic(x[17]):
-        dt = if_then_else(x[17] == 0, 0.0, t - x[16])
+    from an outer loop's held `command` (COMMAND_SIZE, its discrete state; the integral term
+    is not read): `R_d(t_k) exp((t - t_k) hat Omega_d)`, `Omega_d + (t - t_k) Omega_d'`;
+    before the first update (flag 0) the initial reference itself. Scalar-generic (the flag
+    through `if_then_else` for Expression)."""
+    x, L = command, COMMAND
+    R_k = np.asarray(x[L["R_d"]]).reshape(3, 3)
+    Omega_k, Omega_dot = x[L["Omega_d"]], x[L["Omega_d_dot"]]
+    t_k, valid = x[L.offset("t_k")], x[L.offset("valid")]
+    if is_symbolic(valid):
+        dt = if_then_else(valid == 0, 0.0, t - t_k)
     else:
-        dt = t - x[16] if value_of(x[17]) != 0 else 0.0 * (t - x[16])
+        dt = t - t_k if value_of(valid) != 0 else 0.0 * (t - t_k)
     R = R_k @ exp(np.array([dt * w for w in Omega_k]))
     return np.concatenate([R.reshape(9), Omega_k + dt * Omega_dot, Omega_dot])
 
@@ -118,7 +137,7 @@ def carried_reference(command, t):
 class _OuterLoop:
     """Ports, state and inner-loop reference shared by the outer loops (LeafSystem mixin):
     a subclass defines `_inputs_declare()` and `command(context) -> (u_t, R_d, Omega_d,
-    Omega_d', T)`."""
+    Omega_d', T, zeta)` (zeta: the integral term after the update)."""
 
     def _declare_outer(self, body, heading, heading_mode, omega_terms, period, offset):
         self.body = RigidBodyParams() if body is None else body
@@ -137,7 +156,7 @@ class _OuterLoop:
         self.position_port = self.DeclareVectorInputPort("position", 3)
         self.velocity_port = self.DeclareVectorInputPort("velocity", 3)
         self._inputs_declare()
-        x0 = np.zeros(_STATE)
+        x0 = np.zeros(COMMAND_SIZE)
         x0[0] = self.body.m * self.body.g
         x0[1:10] = np.eye(3).reshape(9)
         command_state = self.DeclareDiscreteState(BasicVector_[self._T](x0))
@@ -157,8 +176,8 @@ class _OuterLoop:
                                                             self.time_ticket()})
 
     def _held_command(self, command, t):
-        u_t, R_d, Omega_d, Omega_d_dot, _ = command
-        return np.concatenate([[u_t], np.asarray(R_d).reshape(9), Omega_d, Omega_d_dot,
+        u_t, R_d, Omega_d, Omega_d_dot, _, zeta = command
+        return np.concatenate([[u_t], np.asarray(R_d).reshape(9), Omega_d, Omega_d_dot, zeta,
                                [t, 1.0 + 0.0 * u_t]])
 
     def _update(self, context, discrete_state):
@@ -197,34 +216,47 @@ def PositionTrackingController_(T):
         Output ports ``thrust`` (1) [N] and ``attitude_reference`` (15) = [R_d (9),
         Omega_d (3), Omega_d' (3)] for the inner loop; between two updates R_d is carried
         forward as `R_d(t_k) exp((t - t_k) hat Omega_d)` so the inner loop sees a smooth
-        reference. ``thrust_acceleration`` (3): the commanded T; ``command`` (18): the held
-        command (the discrete state, see `carried_reference`).
-        Discrete state (18), set at initialisation from the inputs at the start (the
+        reference. ``thrust_acceleration`` (3): the commanded T; ``command``
+        (COMMAND_SIZE): the held command (the discrete state, see `carried_reference`).
+        Discrete state (COMMAND_SIZE), set at initialisation from the inputs at the start (the
         measured state and the trajectory at t = 0) and updated every `period` s at
         `offset` (the measurement latency, so the update reads the sample of the same
         instant).
 
         Keyword arguments: ``body`` (RigidBodyParams: m, g), ``k_x``, ``k_v`` (scalars or
-        SPD 3x3), ``heading`` (v_d), ``heading_mode`` ("fixed" or "velocity"),
-        ``omega_terms`` (bool), ``period``, ``offset``.
+        SPD 3x3), ``k_i`` [1/s^3] (the integral gain: a number or one per axis, >= 0; 0: no
+        integral action), ``integral_limit`` [m/s^2] (the integral term's bound per axis),
+        ``heading`` (v_d), ``heading_mode`` ("fixed" or "velocity"), ``omega_terms``
+        (bool), ``period``, ``offset``.
         """
 
         _T = T
 
-        def _construct(self, body=None, *, k_x=4.0, k_v=4.0, heading=(0.0, -1.0, 0.0),
+        def _construct(self, body=None, *, k_x=4.0, k_v=4.0, k_i=0.0,
+                       integral_limit=INTEGRAL_LIMIT, heading=(0.0, -1.0, 0.0),
                        heading_mode="fixed", omega_terms=True, period=OUTER_PERIOD,
                        offset=1e-4, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.k_x = gain_matrix(k_x, "k_x")
             self.k_v = gain_matrix(k_v, "k_v")
+            self.k_i = np.broadcast_to(np.asarray(k_i, dtype=float), (3,)).copy() \
+                if np.ndim(k_i) == 0 or np.shape(k_i) == (3,) else None
+            if self.k_i is None or not np.all(self.k_i >= 0) or not np.all(np.isfinite(self.k_i)):
+                raise ValueError(f"PositionTrackingController: k_i must be a number or three "
+                                 f"numbers >= 0, got {k_i!r}")
+            self.integral_limit = float(integral_limit)
+            if not (np.isfinite(self.integral_limit) and self.integral_limit > 0):
+                raise ValueError("PositionTrackingController: integral_limit must be a finite "
+                                 f"number > 0 [m/s^2], got {integral_limit!r}")
             self._declare_outer(body, heading, heading_mode, omega_terms, period, offset)
 
         def _inputs_declare(self):
             self.trajectory_port = self.DeclareVectorInputPort("trajectory", TRAJECTORY_SIZE)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.body, k_x=other.k_x, k_v=other.k_v,
-                            heading=other.heading, heading_mode=other.heading_mode,
+            Impl._construct(self, other.body, k_x=other.k_x, k_v=other.k_v, k_i=other.k_i,
+                            integral_limit=other.integral_limit, heading=other.heading,
+                            heading_mode=other.heading_mode,
                             omega_terms=other.omega_terms, period=other.period,
                             offset=other.offset, converter=converter)
 
@@ -233,28 +265,52 @@ def PositionTrackingController_(T):
             `context`."""
             return self.command_at(self.position_port.Eval(context),
                                    self.velocity_port.Eval(context),
-                                   self.trajectory_port.Eval(context))
+                                   self.trajectory_port.Eval(context),
+                                   context.get_discrete_state_vector().CopyToVector())
+
+        def _integral(self, e_x, e_v, previous):
+            """(zeta after this update, zeta', zeta'') from the held command `previous`
+            (None: none yet) and the errors (module doc)."""
+            if previous is None:  # as after a command that is not valid: zeta = 0
+                previous = np.zeros(COMMAND_SIZE)
+            zeta, rate, rate_dot = [], [], []
+            held, valid = previous[COMMAND["zeta"]], previous[COMMAND.offset("valid")]
+            for i in range(3):
+                raw = held[i] + valid * self.period * self.k_i[i] * e_x[i]
+                zeta.append(clip(raw, -self.integral_limit, self.integral_limit))
+                if is_symbolic(raw, self.integral_limit):
+                    inside = select(raw * raw < self.integral_limit * self.integral_limit,
+                                    1.0, 0.0)
+                else:
+                    inside = 1.0 if abs(raw) < self.integral_limit else 0.0
+                rate.append(inside * self.k_i[i] * e_x[i])
+                rate_dot.append(inside * self.k_i[i] * e_v[i])
+            return np.array(zeta), np.array(rate), np.array(rate_dot)
 
         # implements: (7.1)-(7.8) -- z down, ERRATA 1, 11
-        def command_at(self, position, velocity, trajectory):
-            """(u_t [N], R_d, Omega_d, Omega_d', T) for one measurement (plain function)."""
+        def command_at(self, position, velocity, trajectory, previous=None):
+            """(u_t [N], R_d, Omega_d, Omega_d', T, zeta) for one measurement after the held
+            command `previous` (COMMAND_SIZE; None: none, zeta starts at 0) (plain
+            function)."""
             traj = np.asarray(trajectory)
             chi_d, v_d, a_d, j_d, s_d = (traj[3 * k:3 * k + 3] for k in range(5))
             e_x = np.asarray(position) - chi_d
             e_v = np.asarray(velocity) - v_d
             g_e3 = np.array([0.0, 0.0, self.g])
-            T_cmd = -g_e3 + a_d - self.k_x @ e_x - self.k_v @ e_v
+            zeta, zeta1, zeta2 = self._integral(e_x, e_v, previous)
+            a = -self.k_x @ e_x - self.k_v @ e_v - zeta
+            T_cmd = -g_e3 + a_d + a
             if self.omega_terms:
-                a = -self.k_x @ e_x - self.k_v @ e_v
-                T1 = j_d - self.k_x @ e_v - self.k_v @ a
-                T2 = s_d - self.k_x @ a - self.k_v @ (-self.k_x @ e_v - self.k_v @ a)
+                a1 = -self.k_x @ e_v - self.k_v @ a - zeta1
+                T1 = j_d + a1
+                T2 = s_d - self.k_x @ a - self.k_v @ a1 - zeta2
             else:
                 T1 = T2 = np.zeros(3) * T_cmd[0]
             T_jet = np.array([Jet(T_cmd[i], T1[i], T2[i]) for i in range(3)], dtype=object)
             heading = _heading_jets(self.heading_mode, self.heading, v_d, a_d, j_d,
                                     self.omega_terms)
             n, R_d, Omega_d, Omega_d_dot = _attitude_from_jets(T_jet, heading)
-            return self.m * n, R_d, Omega_d, Omega_d_dot, T_cmd
+            return self.m * n, R_d, Omega_d, Omega_d_dot, T_cmd, zeta
 
     return Impl
 
@@ -352,7 +408,8 @@ def PathFollowingController_(T):
 
         # implements: (7.9)-(7.11) (7.14) -- z-down rows, ERRATA 1, 12
         def command_at(self, position, velocity):
-            """(u_t [N], R_d, Omega_d, Omega_d', T) for one measurement (plain function)."""
+            """(u_t [N], R_d, Omega_d, Omega_d', T, zeta = 0) for one measurement (plain
+            function)."""
             p, v = np.asarray(position), np.asarray(velocity)
             if not is_symbolic(p):  # (a compiled form sees a singular point as non-finite)
                 self.path.check_point(value_of(p[0]), value_of(p[1]))
@@ -369,7 +426,7 @@ def PathFollowingController_(T):
             heading = self.heading if self.heading_mode == "fixed" else \
                 self._tangent_heading(p, v, a)
             n, R_d, Omega_d, Omega_d_dot = _attitude_from_jets(T_jet, heading)
-            return self.m * n, R_d, Omega_d, Omega_d_dot, a - g_e3
+            return self.m * n, R_d, Omega_d, Omega_d_dot, a - g_e3, np.zeros(3) * n
 
         def _tangent_heading(self, p, v, a):
             """v_d = t x e3 with t the path's unit tangent (direction of travel) at the
@@ -402,5 +459,43 @@ def PathFollowingController_(T):
     return Impl
 
 
+@TemplateSystem.define("ThrustProjection_", scope=sys.modules[__name__])
+def ThrustProjection_(T):
+    class Impl(LeafSystem_[T]):
+        """The thrust of Lee, Leok and McClamroch (2010) in a cascade: the outer loop's
+        `u_t = m |T|` projected on the body's thrust axis, `u_t (R_d e3 . R e3)`, so the
+        thrust that reaches the desired direction is the one asked for while the body is
+        still turning (a tilted body gets less thrust; past 90 deg from R_d it is
+        negative, which one-way rotors clip).
+
+        Input ports ``thrust`` (1) [N], ``R`` (9, row-major: the attitude the inner law
+        reads), ``reference`` (15: R_d first, the inner law's reference); output port
+        ``thrust`` (1) [N]."""
+
+        def _construct(self, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.DeclareVectorInputPort("thrust", 1)
+            self.DeclareVectorInputPort("R", 9)
+            self.DeclareVectorInputPort("reference", REFERENCE_SIZE)
+            self.DeclareVectorOutputPort("thrust", 1, self._calc)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter)
+
+        def _calc(self, context, output):
+            u = self.get_input_port(0).Eval(context)[0]
+            output.SetFromVector([u * thrust_alignment(self.get_input_port(1).Eval(context),
+                                                       self.get_input_port(2).Eval(context))])
+
+    return Impl
+
+
+def thrust_alignment(R, reference):
+    """`R_d e3 . R e3` for the attitude `R` (9, row-major) and a reference (R_d in its first
+    9 entries, row-major): the cosine of the angle between desired and actual thrust axes."""
+    return reference[2] * R[2] + reference[5] * R[5] + reference[8] * R[8]
+
+
 PositionTrackingController = PositionTrackingController_[None]
 PathFollowingController = PathFollowingController_[None]
+ThrustProjection = ThrustProjection_[None]

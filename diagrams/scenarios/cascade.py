@@ -402,8 +402,8 @@ _register("cascade-reposition-underwater",
           cascade_defaults(10.0, "underwater", trajectory=trajectory_table("hover"),
                            settle_time=6.0,
                            initial={"position": [1.0, 0.5, -1.0], "rotvec": [0.0, 0.0, 0.0]},
-                           position={"type": "tracking", "k_x": 4.0, "k_v": 4.0,
-                                     "omega_terms": True, "heading_mode": "fixed"}),
+                           position={**cascade_defaults(0.0)["position"],
+                                     "heading_mode": "fixed"}),
           recovery_metrics=True)
 
 # --- path following (§7.2) and the comparison of the two outer loops ------------------------

@@ -205,13 +205,17 @@ def _case_config(config: dict, case: str, controller: str) -> dict:
 
 
 def _step_response(case, series):
-    """(t, error): the step case's error: the distance to the hover point [m] or the
-    rotation angle from R_d [deg]."""
+    """(t, error): the step case's signed error along the step, so that an overshoot
+    crosses zero: x - x_d [m] (the position step is along x), or the roll of R_d^T R about
+    the body's x axis [deg] (the attitude step's axis)."""
+    from cvdrake.diagrams.metrics import rotations
+    from cvdrake.so3 import log
+
     state = series["state"]
     if case == "position_step":
-        return state.t, np.linalg.norm(state.data[:, 12:15] - series["trajectory"].data[:, 0:3],
-                                       axis=1)
-    return state.t, angle_degrees(series, "attitude_reference")
+        return state.t, state.data[:, 12] - series["trajectory"].data[:, 0]
+    errors = zip(rotations(series["attitude_reference"]), rotations(state))
+    return state.t, np.degrees([log(R_d.T @ R)[0] for R_d, R in errors])
 
 
 def _run_metrics(case, out, config) -> dict:
@@ -288,11 +292,13 @@ def _compare_controllers(config, *, seed=0, progress=None):
             name = headline[case]
             values = [metrics.get(controller_prefix(c, case) + name, np.nan)
                       for c in CONTROLLERS]
-            ax.bar(range(len(CONTROLLERS)), values, color=["C0", "C1", "C2"])
+            ax.bar(range(len(CONTROLLERS)), values,
+                   color=[f"C{i}" for i in range(len(CONTROLLERS))])
             for k, c in enumerate(CONTROLLERS):
                 if metrics.get(controller_prefix(c, case) + "converged") == 0.0:
                     ax.text(k, 0, "did not\nconverge", ha="center", va="bottom", fontsize=8)
-            ax.set_xticks(range(len(CONTROLLERS)), CONTROLLERS)
+            ax.set_xticks(range(len(CONTROLLERS)),
+                          [c.replace("-", "-\n") for c in CONTROLLERS])
             ax.set_title(f"{case}: {name.replace('_', ' ')}", fontsize=10)
             ax.set_ylabel(units[name])
             ax.grid(alpha=0.3, axis="y")
@@ -308,8 +314,8 @@ def _compare_controllers(config, *, seed=0, progress=None):
                     out = flown[(controller, case)]
                     t, error = _step_response(case, out.series)
                     ax[row].plot(t, error, label=controller)
-            ax[row].set_ylabel("distance to the target [m]" if case == "position_step"
-                               else "angle from R_d [deg]")
+            ax[row].set_ylabel("x - x_d [m]" if case == "position_step"
+                               else "roll error about x [deg]")
             ax[row].legend(fontsize=8)
         ax[-1].set_xlabel("t [s]")
         fig.tight_layout()

@@ -109,7 +109,7 @@ def _hover_lqr_map(body, lqr, offset=np.array([0.3, -0.2, -1.0])):
                        K2=tables["attitude"]["K2"])
     x = InitializeAutoDiff(np.zeros(12)).ravel()
     trajectory = np.concatenate([offset, np.zeros(12)])
-    u_t, R_d, Omega_d, _, _ = outer.command_at(offset + x[6:9], x[9:12], trajectory)
+    u_t, R_d, Omega_d, _, _, _ = outer.command_at(offset + x[6:9], x[9:12], trajectory)
     tau = law.torque(euler_to_rotation(x[0:3]), x[3:6], R_d, Omega_d)
     return ExtractGradient(np.concatenate([[u_t], tau]))
 

@@ -2,7 +2,12 @@ import numpy as np
 import pytest
 
 from cvdrake import so3
-from cvdrake.controllers.position import PositionTrackingController, extract_thrust_attitude
+from cvdrake.controllers.position import (
+    COMMAND,
+    COMMAND_SIZE,
+    PositionTrackingController,
+    extract_thrust_attitude,
+)
 from cvdrake.params import QuadrotorParams
 from cvdrake.references import circle, figure_eight, hover_at, line, trajectory_at
 from cvdrake.vehicles import Quadrotor
@@ -24,36 +29,44 @@ def test_extraction_inverts_the_thrust_acceleration_in_the_z_down_frame():
     assert n == pytest.approx(9.8) and np.allclose(R_d, np.eye(3))  # hover, yaw 0
 
 
-# checks: (7.1) (7.6) -- T', T'' along the error dynamics
-@pytest.mark.parametrize("heading_mode", ["fixed", "velocity"])
-def test_omega_d_and_its_rate_are_the_derivatives_of_the_extracted_attitude(heading_mode):
+# checks: (7.1) (7.6) -- T', T'' along the error dynamics, with and without integral action
+@pytest.mark.parametrize("heading_mode, k_i", [("fixed", 0.0), ("velocity", 0.0),
+                                               ("fixed", [1.5, 0.5, 2.0])])
+def test_omega_d_and_its_rate_are_the_derivatives_of_the_extracted_attitude(heading_mode, k_i):
     ctrl = PositionTrackingController(Q.body, heading_mode=heading_mode,
-                                      heading=(1.0, 0.0, 0.0))
+                                      heading=(1.0, 0.0, 0.0), k_i=k_i)
     spec = circle(1.0, 3.3, ramp_time=2.0)
-    k_x, k_v = ctrl.k_x, ctrl.k_v
-    # a state whose errors follow the ideal error dynamics (7.6) exactly
+    k_x, k_v, K_i = ctrl.k_x, ctrl.k_v, np.diag(ctrl.k_i)
+    # a state whose errors follow the ideal error dynamics (7.6) exactly: e_x' = e_v,
+    # e_v' = -k_x e_x - k_v e_v - zeta, zeta' = k_i e_x (zeta held in the command)
     e0, ev0 = np.array([0.05, -0.02, 0.03]), np.array([0.1, 0.0, -0.05])
-    M = np.block([[np.zeros((3, 3)), np.eye(3)], [-k_x, -k_v]])
+    zeta0 = np.array([0.2, -0.1, 0.3]) if np.any(ctrl.k_i) else np.zeros(3)
+    M = np.block([[np.zeros((3, 3)), np.eye(3), np.zeros((3, 3))],
+                  [-k_x, -k_v, -np.eye(3)],
+                  [K_i, np.zeros((3, 6))]])
     from scipy.linalg import expm
 
     def at(t):
-        e = expm(M * t) @ np.concatenate([e0, ev0])
+        e = expm(M * t) @ np.concatenate([e0, ev0, zeta0])
         traj = trajectory_at(spec, t)
-        return ctrl.command_at(traj[0:3] + e[0:3], traj[3:6] + e[3:6], traj)
+        held = np.zeros(COMMAND_SIZE)
+        held[COMMAND["zeta"]] = e[6:9]  # not valid (flag 0): the update adds nothing
+        return ctrl.command_at(traj[0:3] + e[0:3], traj[3:6] + e[3:6], traj, held)
 
     for t in [0.5, 1.5, 3.0]:
         h = 1e-5
-        _, R, W, Wd, _ = at(t)
-        _, Rp, Wp, _, _ = at(t + h)
-        _, Rm, Wm, _, _ = at(t - h)
+        _, R, W, Wd, _, zeta = at(t)
+        _, Rp, Wp, _, _, _ = at(t + h)
+        _, Rm, Wm, _, _, _ = at(t - h)
         assert np.allclose(so3.vee(R.T @ (Rp - Rm) / (2 * h)), W, atol=1e-6)
         assert np.allclose((Wp - Wm) / (2 * h), Wd, atol=1e-4)
+        assert np.allclose(zeta, (expm(M * t) @ np.concatenate([e0, ev0, zeta0]))[6:9])
 
 
 def test_without_omega_terms_the_reference_rates_are_zero():
     ctrl = PositionTrackingController(Q.body, omega_terms=False)
     traj = trajectory_at(circle(1.0, 3.3), 0.7)
-    _, _, W, Wd, _ = ctrl.command_at(traj[0:3], traj[3:6], traj)
+    _, _, W, Wd, _, _ = ctrl.command_at(traj[0:3], traj[3:6], traj)
     assert np.all(W == 0) and np.all(Wd == 0)
 
 
@@ -138,7 +151,7 @@ def test_path_following_command_meets_the_z_down_rows_and_the_height_law():
             (rng.uniform([0.5, -1.5, -2.0], [2.0, 1.5, -0.5]), rng.normal(size=3))
             for _ in range(5)]
         for p, v in states:
-            u_t, R_d, _, _, _ = ctrl.command_at(p, v)
+            u_t, R_d, _, _, _, _ = ctrl.command_at(p, v)
             a, errors = ctrl.acceleration(p, v)
             r13, r23, r33 = R_d[:, 2]
             # (7.9)-(7.11) in the z-down frame: the rows give the commanded acceleration
@@ -158,7 +171,7 @@ def test_path_following_command_meets_the_z_down_rows_and_the_height_law():
             z = Jet(p[2], v[2], g - r33 * u_t / m)
             assert (z - ctrl.height_z).d2 == pytest.approx(u_z, abs=1e-9)
         # the printed z-up rows (7.9), (7.11) would not give the commanded acceleration
-        u_t, R_d, _, _, _ = ctrl.command_at(*states[0])
+        u_t, R_d, _, _, _, _ = ctrl.command_at(*states[0])
         a, _ = ctrl.acceleration(*states[0])
         assert abs((u_t / m) * R_d[0, 2] - a[0]) > 1e-3
         assert abs(-g + (u_t / m) * R_d[2, 2] - a[2]) > 0.5  # = 2 |z''|
@@ -224,7 +237,7 @@ def test_a_circle_at_speed_zero_is_a_hover_with_a_defined_heading():
     heading = initial_heading(spec)
     assert np.all(np.isfinite(heading)) and np.allclose(heading, [0.0, -1.0, 0.0])
     ctrl = PositionTrackingController(Q.body, heading=heading, heading_mode="velocity")
-    u_t, R_d, W, Wd, _ = ctrl.command_at(start[0:3], np.zeros(3), start)
+    u_t, R_d, W, Wd, _, _ = ctrl.command_at(start[0:3], np.zeros(3), start)
     assert np.isfinite(u_t) and so3.is_rotation(R_d, 1e-12)
     assert np.allclose(R_d, np.eye(3)) and np.all(W == 0)  # the fixed heading: yaw 0
 
@@ -277,3 +290,29 @@ def test_path_following_needs_a_path_with_closed_forms():
                    domain=(0, 2 * np.pi), closed=True, name="ellipse")
     with pytest.raises(ValueError, match="closed forms"):
         PathFollowingController(ellipse, body=Q.body)
+
+
+# checks: (7.5) -- the integral term's update and its anti-windup clip (module doc)
+def test_the_integral_term_adds_period_k_i_e_x_and_is_clipped_at_its_limit():
+    ctrl = PositionTrackingController(Q.body, k_i=[2.0, 0.0, 4.0], integral_limit=0.5)
+    traj = trajectory_at(hover_at([0.0, 0.0, -1.0]), 0.0)
+    held = np.zeros(COMMAND_SIZE)
+    held[COMMAND.offset("valid")], held[COMMAND["zeta"]] = 1.0, [0.1, 0.3, 0.49]
+    e_x = np.array([0.2, -0.4, 0.5])
+    _, _, _, _, T, zeta = ctrl.command_at(traj[0:3] + e_x, np.zeros(3), traj, held)
+    assert np.allclose(zeta, [0.1 + 0.01 * 2.0 * 0.2, 0.3, 0.5])  # z: 0.51 clipped to 0.5
+    g_e3 = np.array([0.0, 0.0, Q.body.g])
+    assert np.allclose(T, -g_e3 - ctrl.k_x @ e_x - zeta)
+    # before a valid command (the set start) nothing is added; without one zeta is 0
+    held[COMMAND.offset("valid")] = 0.0
+    assert np.allclose(ctrl.command_at(traj[0:3] + e_x, np.zeros(3), traj, held)[5],
+                       held[COMMAND["zeta"]])
+    assert np.all(ctrl.command_at(traj[0:3] + e_x, np.zeros(3), traj)[5] == 0)
+
+
+@pytest.mark.parametrize("kwargs, named", [({"k_i": -1.0}, "k_i"), ({"k_i": [1.0, 2.0]}, "k_i"),
+                                           ({"integral_limit": 0.0}, "integral_limit"),
+                                           ({"integral_limit": np.inf}, "integral_limit")])
+def test_bad_integral_settings_are_named(kwargs, named):
+    with pytest.raises(ValueError, match=named):
+        PositionTrackingController(Q.body, **kwargs)

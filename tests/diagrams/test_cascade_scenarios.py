@@ -155,6 +155,53 @@ def test_a_model_error_on_the_plant_changes_the_body_flown_and_not_the_controlle
     assert r.series["state"]["z"][-1] > -1.0 + 0.1  # z down: 0.1 m or more below
 
 
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_integral_action_removes_the_sag_of_a_heavier_plant_up_to_its_anti_windup_bound(engine):
+    # 20 % more mass than the model: the integral-free loop sits 0.2 g / k_x = 0.49 m low;
+    # with k_i = 2 (poles -2.84, -0.58 +- 0.61i) the sag decays; a bound of 1 m/s^2 on the
+    # integral term leaves (1.96 - 1) / 4 = 0.24 m of it
+    base = {"noise.profile": "none", "engine": engine, "model_error.mass_scale": 1.2,
+            "initial.rotvec": [0.0, 0.0, 0.0], "settle_time": 8.0}
+    sag = {}
+    for name, extra in (("none", {}), ("integral", {"position.k_i": 2.0}),
+                        ("bounded", {"position.k_i": 2.0, "position.integral_limit": 1.0})):
+        r = diagrams.run("cascade-upside-down", {**base, **extra}, duration=12.0)
+        assert r.status == "ok" and r.engine == engine
+        sag[name] = r.series["state"]["z"][-1] - r.series["trajectory"]["pz"][-1]
+    assert sag["none"] == pytest.approx(0.2 * 9.8 / 4.0, abs=2e-3)
+    assert 0 < sag["integral"] < 1e-3  # 0.44 mm at 12 s
+    assert sag["bounded"] == pytest.approx((0.2 * 9.8 - 1.0) / 4.0, abs=1e-4)
+
+
+def test_the_thrust_projection_is_u_t_times_the_cosine_between_the_thrust_axes():
+    from cvdrake.controllers.position import ThrustProjection
+    from cvdrake.so3 import exp
+
+    block = ThrustProjection()
+    ctx = block.CreateDefaultContext()
+    R_d, R = exp(np.array([0.1, -0.2, 0.3])), exp(np.array([0.7, 0.4, -0.2]))
+    block.GetInputPort("thrust").FixValue(ctx, [16.0])
+    block.GetInputPort("R").FixValue(ctx, R.reshape(9))
+    block.GetInputPort("reference").FixValue(ctx, np.concatenate([R_d.reshape(9), np.zeros(6)]))
+    assert block.GetOutputPort("thrust").Eval(ctx)[0] == pytest.approx(
+        16.0 * R_d[:, 2] @ R[:, 2], rel=1e-14)
+    assert block.ToSymbolic() is not None  # the fast engine's form
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_with_the_thrust_projection_an_upside_down_start_falls_less(engine):
+    # 178 deg from R_d the projected thrust u_t cos(178 deg) is negative (the mixer keeps the
+    # torque inside the rotor limits), where the plain u_t pushes the body down while it
+    # turns over: its lowest point is 5 cm higher, the same on both engines
+    base = {"noise.profile": "none", "settle_time": 6.0, "engine": engine}
+    runs = {p: diagrams.run("cascade-upside-down", {**base, "position.thrust_projection": p},
+                            duration=7.0) for p in (False, True)}
+    lowest = {p: r.series["state"]["z"].max() for p, r in runs.items()}  # z down
+    assert lowest[False] == pytest.approx(2.562, abs=2e-3)
+    assert lowest[True] == pytest.approx(2.507, abs=2e-3)
+    assert all(r.status == "ok" and r.metrics["recovered"] == 1.0 for r in runs.values())
+
+
 def test_initial_body_rates_start_the_cascade_spinning():
     r = diagrams.run("cascade-upside-down", {"noise.profile": "none",
                                              "initial.rotvec": [0.0, 0.0, 0.0],

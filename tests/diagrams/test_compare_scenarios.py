@@ -53,7 +53,8 @@ def test_compare_controllers_flies_each_controller_on_each_case_and_says_which_f
     where the LQR (none) lags by 3.6 cm; with 10 % mass error the LQR's stiffer height
     loop sags a quarter as much; upside down the SE(3) law does not converge (a row with
     its note) and the LQR recovers later; the LQR settles the steps faster, with more
-    tilt; (7.5) over the SE(3) law is (7.5) over (6.19) wherever both fly."""
+    tilt; (7.5) over the SE(3) law is (7.5) over (6.19) wherever both fly; integral
+    action removes most of the sag."""
     result = diagrams.run("compare-controllers", plots=False, progress=False)
     m = result.metrics
     assert result.status == "ok" and m["runs_not_converged"] == 2.0
@@ -72,6 +73,17 @@ def test_compare_controllers_flies_each_controller_on_each_case_and_says_which_f
     for case in ("circle", "fast_circle", "position_step"):
         assert m[f"lee_se3_{case}_position_rms_error"] == pytest.approx(
             m[f"thesis_{case}_position_rms_error"], rel=0.1), case
+    # integral action: a sixth of the sag with model error, bought with a slower, 38 %
+    # overshooting step (the integral of the step's error) and a slower recovery
+    assert m["thesis_integral_model_error_position_rms_error"] < \
+        m["thesis_model_error_position_rms_error"] / 5
+    assert m["thesis_integral_position_step_step_overshoot"] == pytest.approx(0.38, abs=0.02)
+    assert m["thesis_integral_position_step_step_settling_time"] > \
+        1.5 * m["thesis_position_step_step_settling_time"]
+    assert m["thesis_integral_upside_down_recovery_time"] > \
+        m["thesis_upside_down_recovery_time"]
+    # the LQR's faster steps overshoot (their signed errors cross zero)
+    assert m["lqr_attitude_step_step_overshoot"] == pytest.approx(0.19, abs=0.02)
 
 
 @pytest.mark.slow
