@@ -40,7 +40,12 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.controllers.position import COMMAND_SIZE, OUTER_PERIOD, carried_reference
+from cvdrake.controllers.position import (
+    COMMAND_SIZE,
+    INTEGRAL_LIMIT,
+    OUTER_PERIOD,
+    carried_reference,
+)
 from cvdrake.references import REFERENCE_SIZE
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.so3 import exp, log
@@ -409,8 +414,9 @@ def attitude_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> Broken
 
 
 def outer_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> BrokenLoop:
-    """The hover cascade of the controller `tables` (``attitude``, ``position``) on
-    `vehicle`, broken at the thrust and attitude reference its outer loop holds (module
+    """The hover cascade of the controller `tables` (``attitude``, ``position``: k_x, k_v,
+    omega_terms and, if given, k_i, integral_limit, thrust_projection) on `vehicle`, broken
+    at the thrust and attitude reference its outer loop holds (module
     doc; the rate terms Omega_d, Omega_d' stay closed); `gain`: the break's gain per
     channel (`ReferenceBreak`; default 1). The period map starts half an IMU sample after
     an outer update, so that the held command acts over the whole period."""
@@ -435,10 +441,12 @@ def outer_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> BrokenLoo
             return cut.GetOutputPort("thrust_out"), cut.GetOutputPort("reference_out")
 
         builder = DiagramBuilder()
-        cascade = add_cascade(builder, reference, vehicle=block,
-                              attitude=tables["attitude"], k_x=position["k_x"],
-                              k_v=position["k_v"], omega_terms=position["omega_terms"],
-                              heading=heading, heading_mode="fixed", between=between)
+        cascade = add_cascade(
+            builder, reference, vehicle=block, attitude=tables["attitude"],
+            k_x=position["k_x"], k_v=position["k_v"], k_i=position.get("k_i", 0.0),
+            integral_limit=position.get("integral_limit", INTEGRAL_LIMIT),
+            omega_terms=position["omega_terms"], heading=heading, heading_mode="fixed",
+            thrust_projection=position.get("thrust_projection", False), between=between)
         diagram = builder.Build()
         diagram.set_name("outer loop break")
         return diagram, cascade, body, R_0

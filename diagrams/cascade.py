@@ -346,6 +346,9 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
     pathfollow = o["type"] == "pathfollow"
     if o["type"] not in ("tracking", "pathfollow"):
         raise ValueError(f"position.type must be 'tracking' or 'pathfollow', got {o['type']!r}")
+    if pathfollow and np.any(np.asarray(o["k_i"], dtype=float) != 0):
+        raise ValueError("position.k_i: integral action is the tracking outer loop's "
+                         "(position.type = 'tracking'); the path-following loop has none")
     if isinstance(reference, tuple) and not pathfollow:
         raise ValueError("a sinusoid trajectory is a path: it needs position.type = "
                          "'pathfollow'")

@@ -134,8 +134,8 @@ CONFIG_KEYS = {
                              choices=("tracking", "pathfollow")),
     "position.k_x": Key("1/s^2", "outer-loop position gain", range=(1e-6, 1e6), matrix=3),
     "position.k_v": Key("1/s", "outer-loop velocity gain", range=(1e-6, 1e6), matrix=3),
-    "position.k_i": Key("1/s^3", "outer-loop integral gain (a number or one per axis; 0: no "
-                                 "integral action)", range=(0.0, 1e6)),
+    "position.k_i": Key("1/s^3", "outer-loop integral gain (0: no integral action)",
+                            range=(0.0, 1e6), matrix=3),
     "position.integral_limit": Key("m/s^2", "bound of the outer loop's integral term per axis "
                                             "(anti-windup)", range=(1e-6, 1e3)),
     "position.omega_terms": Key("", "feed the desired body rates Omega_d (and their derivative) "

@@ -84,6 +84,21 @@ def extract_thrust_attitude(T, v_d):
     return n, np.array([[b1[i], b2[i], b3[i]] for i in range(3)])
 
 
+def _integral_gain(k_i) -> np.ndarray:
+    """The integral gain as a 3x3 array: a number (times I), a diagonal or a symmetric
+    positive semi-definite matrix; ValueError naming k_i otherwise."""
+    K = np.asarray(k_i, dtype=float)
+    if K.shape == ():
+        K = K * np.eye(3)
+    elif K.shape == (3,):
+        K = np.diag(K)
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or not np.allclose(K, K.T) \
+            or np.linalg.eigvalsh(K).min() < -1e-12 * max(1.0, np.abs(K).max()):
+        raise ValueError("PositionTrackingController: k_i must be a number >= 0, three of them "
+                         f"or a symmetric positive semi-definite 3x3, got {k_i!r}")
+    return K
+
+
 def _heading_jets(mode, fixed, v, a, j, rate_terms):
     """v_d of the extraction as Jets in time: the fixed vector, or `u x e3` with u the
     direction of the horizontal part of the velocity v (derivatives a, j; dropped without
@@ -224,8 +239,8 @@ def PositionTrackingController_(T):
         instant).
 
         Keyword arguments: ``body`` (RigidBodyParams: m, g), ``k_x``, ``k_v`` (scalars or
-        SPD 3x3), ``k_i`` [1/s^3] (the integral gain: a number or one per axis, >= 0; 0: no
-        integral action), ``integral_limit`` [m/s^2] (the integral term's bound per axis),
+        SPD 3x3), ``k_i`` [1/s^3] (the integral gain: a number, a diagonal or a symmetric
+        positive semi-definite 3x3; 0: no integral action), ``integral_limit`` [m/s^2] (the integral term's bound per axis),
         ``heading`` (v_d), ``heading_mode`` ("fixed" or "velocity"), ``omega_terms``
         (bool), ``period``, ``offset``.
         """
@@ -239,11 +254,7 @@ def PositionTrackingController_(T):
             LeafSystem_[T].__init__(self, converter)
             self.k_x = gain_matrix(k_x, "k_x")
             self.k_v = gain_matrix(k_v, "k_v")
-            self.k_i = np.broadcast_to(np.asarray(k_i, dtype=float), (3,)).copy() \
-                if np.ndim(k_i) == 0 or np.shape(k_i) == (3,) else None
-            if self.k_i is None or not np.all(self.k_i >= 0) or not np.all(np.isfinite(self.k_i)):
-                raise ValueError(f"PositionTrackingController: k_i must be a number or three "
-                                 f"numbers >= 0, got {k_i!r}")
+            self.k_i = _integral_gain(k_i)
             self.integral_limit = float(integral_limit)
             if not (np.isfinite(self.integral_limit) and self.integral_limit > 0):
                 raise ValueError("PositionTrackingController: integral_limit must be a finite "
@@ -275,16 +286,17 @@ def PositionTrackingController_(T):
                 previous = np.zeros(COMMAND_SIZE)
             zeta, rate, rate_dot = [], [], []
             held, valid = previous[COMMAND["zeta"]], previous[COMMAND.offset("valid")]
+            k_e, k_e_dot = self.k_i @ e_x, self.k_i @ e_v
             for i in range(3):
-                raw = held[i] + valid * self.period * self.k_i[i] * e_x[i]
+                raw = held[i] + valid * self.period * k_e[i]
                 zeta.append(clip(raw, -self.integral_limit, self.integral_limit))
                 if is_symbolic(raw, self.integral_limit):
                     inside = select(raw * raw < self.integral_limit * self.integral_limit,
                                     1.0, 0.0)
                 else:
                     inside = 1.0 if abs(raw) < self.integral_limit else 0.0
-                rate.append(inside * self.k_i[i] * e_x[i])
-                rate_dot.append(inside * self.k_i[i] * e_v[i])
+                rate.append(inside * k_e[i])
+                rate_dot.append(inside * k_e_dot[i])
             return np.array(zeta), np.array(rate), np.array(rate_dot)
 
         # implements: (7.1)-(7.8) -- z down, ERRATA 1, 11

@@ -36,7 +36,7 @@ def test_omega_d_and_its_rate_are_the_derivatives_of_the_extracted_attitude(head
     ctrl = PositionTrackingController(Q.body, heading_mode=heading_mode,
                                       heading=(1.0, 0.0, 0.0), k_i=k_i)
     spec = circle(1.0, 3.3, ramp_time=2.0)
-    k_x, k_v, K_i = ctrl.k_x, ctrl.k_v, np.diag(ctrl.k_i)
+    k_x, k_v, K_i = ctrl.k_x, ctrl.k_v, ctrl.k_i
     # a state whose errors follow the ideal error dynamics (7.6) exactly: e_x' = e_v,
     # e_v' = -k_x e_x - k_v e_v - zeta, zeta' = k_i e_x (zeta held in the command)
     e0, ev0 = np.array([0.05, -0.02, 0.03]), np.array([0.1, 0.0, -0.05])
@@ -311,6 +311,7 @@ def test_the_integral_term_adds_period_k_i_e_x_and_is_clipped_at_its_limit():
 
 
 @pytest.mark.parametrize("kwargs, named", [({"k_i": -1.0}, "k_i"), ({"k_i": [1.0, 2.0]}, "k_i"),
+                                           ({"k_i": [[0, 1, 0], [1, 0, 0], [0, 0, 1]]}, "k_i"),
                                            ({"integral_limit": 0.0}, "integral_limit"),
                                            ({"integral_limit": np.inf}, "integral_limit")])
 def test_bad_integral_settings_are_named(kwargs, named):

@@ -279,3 +279,8 @@ def test_path_following_other_paths(overrides):
     r = diagrams.run("cascade-pathfollow-circle", {**overrides, "noise.profile": "none",
                                                    "settle_time": 3.5}, duration=4.0)
     assert r.metrics["position_max_error"] < 0.02
+
+
+def test_integral_action_on_a_path_following_run_is_refused_not_ignored():
+    with pytest.raises(ValueError, match="position.k_i: integral action is the tracking"):
+        diagrams.run("cascade-pathfollow-circle", {"position.k_i": 2.0}, duration=1.0)
