@@ -269,6 +269,10 @@ def _add_reference_loop(builder, controller, reference, *, vehicle="satellite",
     only). `thrust_projection`: the thrust port's u_t projected on the body's thrust axis
     as the law reads it (`cvdrake.controllers.position.ThrustProjection`; a thrust port and
     a vehicle block only)."""
+    if controller.STATE_SIZE and vehicle is not None and not np.isclose(
+            controller.period, control_period, rtol=1e-12, atol=0):
+        raise ValueError(f"add_attitude_loop: the law's state is updated every "
+                         f"{controller.period:g} s, the loop samples every {control_period:g} s")
     controller = builder.AddNamedSystem("attitude_controller", controller)
     if isinstance(reference, ReferenceSpec):
         ref = builder.AddNamedSystem("reference", AttitudeReference(reference))

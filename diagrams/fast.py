@@ -106,12 +106,14 @@ def block_inputs(block: int, inputs: dict) -> dict:
     return out
 
 
-def _sample_layout(filter_size: int) -> Layout:
+def _sample_layout(filter_size: int, law_state_size: int) -> Layout:
     """One sample's holds: the true state, the reference, the command, the IMU noise, the
-    gyro bias, the attitude filter's state (`filter_size`: 0 without a filter) and det B
-    of the law that made the command (a law that shows it, `CHECK_DET`)."""
+    gyro bias, the attitude filter's state (`filter_size`: 0 without a filter), the law's
+    state after the sample (`law_state_size`: 0 for a law without) and det B of the law
+    that made the command (a law that shows it, `CHECK_DET`)."""
     return Layout([("R_IMU", 18), ("R_REF", 15), ("R_CMD", 4), ("R_NOISE", 6),
-                   ("R_BIAS", 3), ("R_FILTER", filter_size), ("R_DET", 1)])
+                   ("R_BIAS", 3), ("R_FILTER", filter_size), ("R_LAW", law_state_size),
+                   ("R_DET", 1)])
 
 
 _FILTER_GAINS = ("k_P", "k_I", "gyro_sigma", "attitude_sigma", "bias_walk")
@@ -406,7 +408,8 @@ def fast_symbolic_form(part, system, **kwargs):
 # Generated: core_rhs(z), core_state(z), core_outputs(z) with z = [t, x (NC), w (NW)];
 # allocate([t, u_rb (4), its numbers (NP_ALLOC, at ALLOC_AT)]) -> w;
 # measure([t, R (9), n (3)]) -> R_measured (9);
-# law([t, R (9), Omega (3), reference (15), gains]) -> [tau (3), V];
+# law([t, its state (NLS), R (9), Omega (3), reference (15), gains]) -> [tau (3), V] and,
+# for a law with state, law_update(same point) -> its state after the sample;
 # reference([t, its numbers]) -> 15 (own reference) or carried([t, command (NCMD)]) -> 15
 # (outer loop).
 # State: [T0, x at T0 + k T (k = 0..NB, NC each), NB records (RECORD each, the
@@ -516,14 +519,21 @@ def law_input(t, record, P):
     return imu
 
 
+def law_point(t, read, record, P):
+    """The law's point at the sample of `record`: its state there, (R, Omega) = `read`,
+    the reference, the gains."""
+    z = np.empty(28 + NLS + NP_LAW)
+    z[0] = t
+    z[1:1 + NLS] = record[R_LAW:R_LAW + NLS]
+    z[1 + NLS:13 + NLS] = read
+    z[13 + NLS:28 + NLS] = record[R_REF:R_REF + 15]
+    z[28 + NLS:] = P[0:NP_LAW]
+    return z
+
+
 def law_at(t, read, record, P):
     """The law's outputs at the sample of `record`, reading (R, Omega) = `read`."""
-    z = np.empty(28 + NP_LAW)
-    z[0] = t
-    z[1:13] = read
-    z[13:28] = record[R_REF:R_REF + 15]
-    z[28:] = P[0:NP_LAW]
-    return law(z)
+    return law(law_point(t, read, record, P))
 
 
 def controller(t, record, P):
@@ -580,6 +590,8 @@ def sample_update(t, x, previous, noise, white, command, P):
     else:
         read = law_input(t, previous, P)
     c = law_at(t, read, previous, P)
+    if NLS:  # the law's state after this sample, from the same point as its torque
+        record[R_LAW:R_LAW + NLS] = law_update(law_point(t, read, previous, P))
     record[R_CMD] = held_thrust(command, read, previous, P)
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
@@ -872,7 +884,7 @@ def outputs_at(t, s):
 
 
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
-         estimate_read, law_input, law_at, controller, held_thrust, sampled_reference, block_noise,
+         estimate_read, law_input, law_point, law_at, controller, held_thrust, sampled_reference, block_noise,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
          block_step, prime_outer_loop, prime, outer_index,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
@@ -1202,7 +1214,16 @@ class InnerLoopKernel(BlockKernel):
         self._initial_filter = initial_filter
         bias0, walk = (np.zeros(3), 0.0) if gyro_bias is None else gyro_bias
         self._bias0 = np.array(bias0, dtype=float)
-        self._sample = _sample_layout(initial_filter.size)
+        law_state = np.zeros(0)
+        if controller.STATE_SIZE:
+            if not np.isclose(controller.period, self.period, rtol=1e-12, atol=0):
+                raise FastEngineUnavailable(
+                    f"the fast engine runs a law with state at the IMU rate, not every "
+                    f"{controller.period:g} s")
+            functions.append(("law_update", law.derivatives, law.variables))
+            law_state = np.asarray(controller.initial_state(), dtype=float)
+        self._initial_law_state = law_state
+        self._sample = _sample_layout(initial_filter.size, law_state.size)
         has_outer = reference is None
         fused = outer is not None
         outer_offset = 0.0
@@ -1263,6 +1284,7 @@ class InnerLoopKernel(BlockKernel):
                         if name not in ("LAW", "OUTER")},
                      **{f"NP_{name}": parameters.size(name) for name, _ in groups[:7]},
                      "ESTIMATOR": kind, "NF": initial_filter.size,
+                     "NLS": self._initial_law_state.size,
                      "CHECK_DET": check_det, "DET_AT": det_at,
                      "NSHOWN": sum(shown_sizes),
                      "NT": trajectory_size, "PATH_ERRORS": path_errors, "NOUTER": outer_size,
@@ -1415,6 +1437,7 @@ class InnerLoopKernel(BlockKernel):
         last = s[self._records + (nb - 1) * self._sample.size():]  # a view
         last[self._sample["R_BIAS"]] = self._bias0
         last[self._sample["R_FILTER"]] = self._initial_filter
+        last[self._sample["R_LAW"]] = self._initial_law_state
         s[self._parameters_at:] = self.parameters
         return s
 

@@ -269,8 +269,8 @@ _GLUE = (rate, advance_sample, motor_noise, extended_state, recovery_sample, blo
 # read now: the kernels run the code imported
 _GLUE_SOURCES = (glue_sources((
     fast.core_input, fast.core_point, fast.substep, fast.rotation_substeps,
-    fast.measured_imu, fast.posterior, fast.estimate_read, fast.law_input, fast.law_at,
-    fast.controller, fast.sampled_reference, fast.block_noise, fast.outer_point,
+    fast.measured_imu, fast.posterior, fast.estimate_read, fast.law_input, fast.law_point,
+    fast.law_at, fast.controller, fast.sampled_reference, fast.block_noise, fast.outer_point,
     fast.outer_command, fast.block_outer_update, fast.prime_outer_loop, fast.sample_index,
     fast.hold_index,
     fast_cv.tfl_law, fast_cv.law_sample, fast_cv.sample_fails)) + glue_sources(_GLUE)
@@ -327,9 +327,9 @@ class FaultRecoveryKernel(BlockKernel):
         nc, nw = len(core.state), len(core.inputs)
         self._nc = nc
         inner_form, entry, shown, _ = law_function(inner)
-        if shown:
+        if shown or inner.STATE_SIZE:
             raise FastEngineUnavailable("the fast engine's recovery loop runs a class-C_R "
-                                        "inner law")
+                                        "inner law without state")
         functions.append(entry)
         outer_functions, outer_offset, outer_parameters, _ = fused_outer_functions(
             outer, None, IPS_PERIOD, self.period)
@@ -403,7 +403,8 @@ class FaultRecoveryKernel(BlockKernel):
             "NP_LAW": len(inner_form.parameter_values), "NP_OUTER": len(outer_parameters),
             "NP_CORE": len(core.parameter_values), "CORE_AT": p["P_CORE"],
             "NP_TRAJ": 0, "TRAJ_AT": p["P_CORE"], "NP_REF": 0, "REF_AT": p["P_CORE"],
-            "NT": 0, "ESTIMATOR": 0, "NF": 0, "NP_FILTER": 0, "FILTER_AT": p["P_COMMAND"],
+            "NT": 0, "ESTIMATOR": 0, "NF": 0, "NLS": 0, "R_LAW": 0, "NP_FILTER": 0,
+            "FILTER_AT": p["P_COMMAND"],
             "HAS_OUTER_LOOP": True, "OUTER_OFFSET": outer_offset, **fast.COMMAND_CONSTANTS,
             "HAS_NOISE": "noise" in noise, "HAS_MOTOR_NOISE": "motor_noise" in noise,
             "ALLOCATION_OUTSIDE_CORE": bool(vehicle.model.allocation_outside_core),

@@ -71,20 +71,23 @@ DAMPING = 1e-9  # regularisation of the solve where A (or D) is singular
 _SINGULAR_DET = 1e-9
 
 
-def gain_matrix(K, name: str) -> np.ndarray:
-    """A positive scalar or an SPD 3x3 matrix as a 3x3 array; ValueError naming `name`."""
+def gain_matrix(K, name: str, *, zero: bool = False) -> np.ndarray:
+    """A positive scalar, a diagonal (3) or an SPD 3x3 matrix as a 3x3 array (with `zero`,
+    positive semi-definite: 0 switches the term off); ValueError naming `name`."""
     K = np.asarray(K, dtype=float)
     if K.shape == ():
         K = K * np.eye(3)
     elif K.shape == (3,):
         K = np.diag(K)
+    kind = "a number >= 0" if zero else "a positive number"
     if K.shape != (3, 3) or not np.all(np.isfinite(K)):
-        raise ValueError(f"gain {name} must be a positive number, a 3-vector or a 3x3 matrix")
+        raise ValueError(f"gain {name} must be {kind}, a 3-vector or a 3x3 matrix, got {K!r}")
     if not np.allclose(K, K.T, atol=1e-12):
         raise ValueError(f"gain {name} must be symmetric")
-    if np.linalg.eigvalsh(K)[0] <= 0:
-        raise ValueError(f"gain {name} must be positive definite (eigenvalues "
-                         f"{np.linalg.eigvalsh(K)})")
+    low = np.linalg.eigvalsh(K)[0]
+    if low < -1e-12 * max(1.0, np.abs(K).max()) if zero else low <= 0:
+        raise ValueError(f"gain {name} must be positive {'semi-' if zero else ''}definite "
+                         f"(eigenvalues {np.linalg.eigvalsh(K)})")
     return K
 
 

@@ -15,6 +15,13 @@ angular acceleration [rad/s^2] it asks for; the torque is `Omega x J Omega + J u
 Its numbers are the attributes `NUMBERS` names (the fast engine takes them as kernel
 inputs), and `SHOWN_OUTPUTS` the outputs the fast engine shows beside the torque and V.
 
+A law with state (an integrator, a filter: `STATE_SIZE` > 0) calls `declare_law_state(period)`
+in its constructor and takes that state as a last argument, `law(R, Omega, R_d, Omega_d, u_d,
+state)`; `next_state(R, Omega, R_d, Omega_d, u_d, state)` gives the state after a sample. The
+state (from `initial_state()`) is updated every `period` s from t = 0, the sampled loop's
+rate: the torque of a sample reads the state before it (the update and the torque read the
+same inputs, so both engines agree). The plain-function `torque` takes the initial state.
+
 A law is registered next to the code that defines it, with its own parameter table
 (`cvdrake.declarations.Key`, each with its default):
 
@@ -58,23 +65,26 @@ defaults are the thesis' K1 = 9, K2 = 6)."""
 
 
 def evaluate_once(system, context, compute):
-    """`compute(R (3 x 3), Omega, R_d, Omega_d, u_d)` at the inputs of an attitude law
-    `system` (its ports ``R``, ``Omega``, ``reference``: `R_port`, `Omega_port`,
-    `reference_port`); kept in `system._memo` for float inputs and for symbolic ones (by
-    their text: a symbolic form reads every output at the same variables), so that all
-    the outputs of one evaluation share it. AutoDiffXd inputs are evaluated each time."""
+    """`compute(R (3 x 3), Omega, R_d, Omega_d, u_d[, state])` at the inputs (and, for a
+    law with state, the state) of an attitude law `system` (its ports ``R``, ``Omega``,
+    ``reference``: `R_port`, `Omega_port`, `reference_port`); kept in `system._memo` for
+    float inputs and for symbolic ones (by their text: a symbolic form reads every output
+    at the same variables), so that all the outputs of one evaluation share it.
+    AutoDiffXd inputs are evaluated each time."""
     R = np.asarray(system.R_port.Eval(context)).reshape(3, 3)
     Omega = np.asarray(system.Omega_port.Eval(context))
     ref = np.asarray(system.reference_port.Eval(context))
+    state = (np.asarray(context.get_discrete_state_vector().CopyToVector()),) \
+        if system.STATE_SIZE else ()
     key = None
-    if R.dtype != object:
-        key = (R.tobytes(), Omega.tobytes(), ref.tobytes())
-    elif isinstance(R.flat[0], Expression):
-        key = tuple(str(e) for e in (*R.flat, *Omega, *ref))
+    if R.dtype != object and all(x.dtype != object for x in state):
+        key = (R.tobytes(), Omega.tobytes(), ref.tobytes(), *(x.tobytes() for x in state))
+    elif R.dtype == object and isinstance(R.flat[0], Expression):
+        key = tuple(str(e) for e in (*R.flat, *Omega, *ref, *(e for x in state for e in x)))
     if key is not None and system._memo[0] == key:
         return system._memo[1]
     result = compute(R, Omega, ref[REFERENCE["R_d"]].reshape(3, 3), ref[REFERENCE["Omega_d"]],
-                     ref[REFERENCE["u_d"]])
+                     ref[REFERENCE["u_d"]], *state)
     if key is not None:
         system._memo = (key, result)
     return result
@@ -97,6 +107,7 @@ class AttitudeController:
     NUMBERS: tuple = ("J",)
     SHOWN_OUTPUTS: tuple = ()
     EXTRA_OUTPUTS: tuple = ()
+    STATE_SIZE: int = 0
 
     def declare_attitude_ports(self, J):
         """Set `J` (3x3) and declare the ports of the module doc."""
@@ -109,7 +120,34 @@ class AttitudeController:
                    ("f_dot", 3)) + tuple(self.EXTRA_OUTPUTS)
         for index, (name, size) in enumerate(outputs):
             self.DeclareVectorOutputPort(name, size, self._output_calc(index),
-                                         prerequisites_of_calc={self.all_input_ports_ticket()})
+                                         prerequisites_of_calc={self.all_input_ports_ticket(),
+                                                                self.all_state_ticket()})
+
+    def declare_law_state(self, period: float):
+        """Declare the state of a law with `STATE_SIZE` entries (module doc): its initial
+        value `initial_state()`, updated by `next_state` every `period` [s] from t = 0."""
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"{type(self).__name__.split('_')[0]}: the state's period must "
+                             f"be a number > 0 [s], got {period!r}")
+        self.period = float(period)
+        self.DeclareDiscreteState(np.asarray(self.initial_state(), dtype=float))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update_state)
+
+    def initial_state(self) -> np.ndarray:
+        """The state of a law with state at the start (`STATE_SIZE` floats)."""
+        return np.zeros(self.STATE_SIZE)
+
+    def next_state(self, R, Omega, R_d, Omega_d, u_d, state):
+        """The state of a law with state after a sample at these inputs (any scalar type)."""
+        raise NotImplementedError
+
+    def _update_state(self, context, discrete_state):
+        R = np.asarray(self.R_port.Eval(context)).reshape(3, 3)
+        ref = np.asarray(self.reference_port.Eval(context))
+        discrete_state.get_mutable_vector().SetFromVector(self.next_state(
+            R, np.asarray(self.Omega_port.Eval(context)), ref[REFERENCE["R_d"]].reshape(3, 3),
+            ref[REFERENCE["Omega_d"]], ref[REFERENCE["u_d"]],
+            context.get_discrete_state_vector().CopyToVector()))
 
     def _output_calc(self, index):
         def calc(context, output):
@@ -118,8 +156,8 @@ class AttitudeController:
 
     def _evaluate(self, context):
         """(torque, V, Lambda, f, f', *extras) at the inputs, once for all the outputs."""
-        def compute(R, Omega, R_d, Omega_d, u_d):
-            u, V, f, f_dot, *extras = self.law(R, Omega, R_d, Omega_d, u_d)
+        def compute(R, Omega, R_d, Omega_d, u_d, *state):
+            u, V, f, f_dot, *extras = self.law(R, Omega, R_d, Omega_d, u_d, *state)
             torque = cross(Omega, self.J @ Omega) + self.J @ u
             return (torque, V, distance(R_d, R), f, f_dot, *extras)
 
@@ -153,9 +191,11 @@ class AttitudeController:
                 f"singular configuration of the law (|det| = {abs(det):.2e} < {min_det:g})")
 
     def torque(self, R, Omega, R_d, Omega_d=np.zeros(3), u_d=np.zeros(3)):
-        """Body torque [N m] of the law at one point (plain function form)."""
+        """Body torque [N m] of the law at one point (plain function form; a law with
+        state at its initial state)."""
+        state = (self.initial_state(),) if self.STATE_SIZE else ()
         u = self.law(np.asarray(R), np.asarray(Omega), np.asarray(R_d), np.asarray(Omega_d),
-                     np.asarray(u_d))[0]
+                     np.asarray(u_d), *state)[0]
         return cross(Omega, self.J @ Omega) + self.J @ u
 
 

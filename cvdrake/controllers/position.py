@@ -84,21 +84,6 @@ def extract_thrust_attitude(T, v_d):
     return n, np.array([[b1[i], b2[i], b3[i]] for i in range(3)])
 
 
-def _integral_gain(k_i) -> np.ndarray:
-    """The integral gain as a 3x3 array: a number (times I), a diagonal or a symmetric
-    positive semi-definite matrix; ValueError naming k_i otherwise."""
-    K = np.asarray(k_i, dtype=float)
-    if K.shape == ():
-        K = K * np.eye(3)
-    elif K.shape == (3,):
-        K = np.diag(K)
-    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or not np.allclose(K, K.T) \
-            or np.linalg.eigvalsh(K).min() < -1e-12 * max(1.0, np.abs(K).max()):
-        raise ValueError("PositionTrackingController: k_i must be a number >= 0, three of them "
-                         f"or a symmetric positive semi-definite 3x3, got {k_i!r}")
-    return K
-
-
 def _heading_jets(mode, fixed, v, a, j, rate_terms):
     """v_d of the extraction as Jets in time: the fixed vector, or `u x e3` with u the
     direction of the horizontal part of the velocity v (derivatives a, j; dropped without
@@ -254,7 +239,7 @@ def PositionTrackingController_(T):
             LeafSystem_[T].__init__(self, converter)
             self.k_x = gain_matrix(k_x, "k_x")
             self.k_v = gain_matrix(k_v, "k_v")
-            self.k_i = _integral_gain(k_i)
+            self.k_i = gain_matrix(k_i, "k_i", zero=True)
             self.integral_limit = float(integral_limit)
             if not (np.isfinite(self.integral_limit) and self.integral_limit > 0):
                 raise ValueError("PositionTrackingController: integral_limit must be a finite "
