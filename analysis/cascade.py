@@ -198,10 +198,9 @@ class HoverEquilibrium:
     def __init__(self, w_o=2.0, w_i=10.0, omega_terms=True):
         diagram, ctx = _settled_hover(w_o, w_i, omega_terms)
         self.diagram, self.context, self.t0 = diagram, ctx, ctx.get_time()
-        self._sizes = [ctx.get_continuous_state().size()] + [
-            ctx.get_discrete_state(i).size() for i in range(ctx.num_discrete_state_groups())]
+        self._sizes = state_sizes(ctx)
         self.x_star = full_state(ctx)
-        self.offsets = rotation_blocks(self.x_star)
+        self.offsets = rotation_blocks(self.x_star, self._sizes)
         lin = period_map(diagram, ctx, OUTER_PERIOD, so3_offsets=self.offsets)
         drift = np.abs(self._advance(self.x_star) - self.x_star)
         moving = {j for j in range(len(lin.A))
@@ -267,20 +266,37 @@ class HoverEquilibrium:
         return self.reduced_of(self._advance(self.state_of(z)))
 
 
-def rotation_blocks(x):
-    """Where rotation matrices (9 entries, row-major) sit in a state vector, left to right;
-    ValueError where there is none."""
-    offsets, k = [], 0
-    while k <= len(x) - 9:
-        R = x[k:k + 9].reshape(3, 3)
-        if np.allclose(R.T @ R, np.eye(3), atol=1e-9) and abs(np.linalg.det(R) - 1) < 1e-9:
-            offsets.append(k)
-            k += 9
-        else:
-            k += 1
+def rotation_blocks(x, sizes=None):
+    """Where rotation matrices (9 entries, row-major) sit in a state vector, left to right,
+    each inside one of the state's groups (`sizes`: their lengths in order, the continuous
+    state's first, as `full_state` joins them; None: one group), so that entries of two
+    groups never pass for one (a flag of 1 and zeros before an identity); ValueError where
+    there is none."""
+    sizes = [len(x)] if sizes is None else list(sizes)
+    if sum(sizes) != len(x):
+        raise ValueError(f"rotation_blocks: groups of {sum(sizes)} entries for a state of "
+                         f"{len(x)}")
+    offsets, start = [], 0
+    for size in sizes:
+        k, end = start, start + size
+        while k <= end - 9:
+            R = x[k:k + 9].reshape(3, 3)
+            if np.allclose(R.T @ R, np.eye(3), atol=1e-9) and abs(np.linalg.det(R) - 1) < 1e-9:
+                offsets.append(k)
+                k += 9
+            else:
+                k += 1
+        start = end
     if not offsets:
         raise ValueError("no rotation matrix found in the cascade's state")
     return tuple(offsets)
+
+
+def state_sizes(context) -> list:
+    """The lengths of a context's state groups in `full_state`'s order: the continuous
+    state, then each discrete group."""
+    return [context.get_continuous_state().size()] + [
+        context.get_discrete_state(i).size() for i in range(context.num_discrete_state_groups())]
 
 
 def _lyapunov_batch(task):

@@ -49,7 +49,7 @@ from cvdrake.controllers.position import (
 from cvdrake.references import REFERENCE_SIZE
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.so3 import exp, log
-from cvdrake.analysis.cascade import rotation_blocks
+from cvdrake.analysis.cascade import rotation_blocks, state_sizes
 from cvdrake.analysis.linearize import discrete_state_offset, full_state, period_map
 
 __all__ = ["CommandBreak", "CommandBreak_", "ReferenceBreak", "ReferenceBreak_",
@@ -326,7 +326,8 @@ def _broken(diagram, context, period, rows, channels, rerun, held):
     else the hold is overwritten at the map's start by the command computed from the
     state, so its row of A is the command (module doc)."""
     x = full_state(context)
-    lin = period_map(diagram, context, period, so3_offsets=rotation_blocks(x),
+    lin = period_map(diagram, context, period,
+                     so3_offsets=rotation_blocks(x, state_sizes(context)),
                      input_port=diagram.get_input_port(0))
     G = np.zeros((len(rows), len(lin.A)))
     for k, row in enumerate(rows):

@@ -49,7 +49,7 @@ from cvdrake.sensors import IMU_PERIOD
 from cvdrake.so3 import vee
 
 __all__ = ["PX4AttitudeController", "PX4AttitudeController_", "PX4_STATE",
-           "quaternion_error", "PX4_RATE_LIMIT"]
+           "quaternion_error", "PX4_RATE_LIMIT", "PX4_POSITION", "px4_position_gains"]
 
 PX4_STATE = Layout([("xi", 3), ("previous_rate", 3), ("rate_derivative", 3), ("primed", 1)])
 """The PX4-style law's state (module doc)."""
@@ -199,3 +199,24 @@ register_law(AttitudeLaw(
     build=lambda *, J, K1, K2, K_I, K_D, integral_limit, rate_limit, derivative_cutoff:
     PX4AttitudeController(J=J, K1=K1, K2=K2, K_I=K_I, K_D=K_D, integral_limit=integral_limit,
                           rate_limit=rate_limit, derivative_cutoff=derivative_cutoff)))
+
+
+PX4_POSITION = {"xy": {"P": 0.95, "vel_P": 1.8, "vel_I": 0.4},
+                "z": {"P": 1.0, "vel_P": 4.0, "vel_I": 2.0}}
+"""PX4's position and velocity gains by default (MPC_XY_P, MPC_XY_VEL_P_ACC,
+MPC_XY_VEL_I_ACC; MPC_Z_*), [1/s], [1/s], [1/s^2]."""
+
+
+def px4_position_gains(xy: dict | None = None, z: dict | None = None) -> dict:
+    """The tracking loop (7.5) with integral action that is PX4's position loop: a P loop
+    on the position, `v_sp = v_d - P e_x`, over a PI loop on the velocity, `a = a_d +
+    vel_P (v_sp - v) + vel_I int (v_sp - v) dt`. Since `int (v_sp - v) = -P int e_x - e_x`
+    (up to the integral's start), that is (7.5) with `k_x = vel_P P + vel_I`, `k_v = vel_P`
+    and `k_i = vel_I P` per axis. `xy`, `z`: PX4's gains ({"P", "vel_P", "vel_I"}, those of
+    `PX4_POSITION` by default). PX4's velocity D term acts on an estimated acceleration the
+    positioning system does not give, and is left out. Returns {"k_x", "k_v", "k_i"} (3
+    each)."""
+    axes = [{**PX4_POSITION["xy"], **(xy or {})}] * 2 + [{**PX4_POSITION["z"], **(z or {})}]
+    return {"k_x": [a["vel_P"] * a["P"] + a["vel_I"] for a in axes],
+            "k_v": [a["vel_P"] for a in axes],
+            "k_i": [a["vel_I"] * a["P"] for a in axes]}

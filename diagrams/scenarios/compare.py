@@ -290,8 +290,10 @@ def _compare_controllers(config, *, seed=0, progress=None):
         fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), squeeze=False)
         for ax, case in zip(axes.ravel(), CASES):
             name = headline[case]
+            # a run that did not converge is its note, not a bar that sets the scale
             values = [metrics.get(controller_prefix(c, case) + name, np.nan)
-                      for c in CONTROLLERS]
+                      if metrics.get(controller_prefix(c, case) + "converged") != 0.0
+                      else np.nan for c in CONTROLLERS]
             ax.bar(range(len(CONTROLLERS)), values,
                    color=[f"C{i}" for i in range(len(CONTROLLERS))])
             for k, c in enumerate(CONTROLLERS):

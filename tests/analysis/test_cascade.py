@@ -111,3 +111,16 @@ def test_the_period_map_s_eigenvalues_move_with_the_mass_as_autodiff_says():
         finite = (ends[0] - ends[1]) / (2.0 * h)
         assert abs(dmu) > 1e-3  # the mass moves them
         assert dmu == pytest.approx(finite, rel=1e-3, abs=1e-6)
+
+
+def test_rotation_blocks_stay_inside_their_state_groups():
+    from cvdrake.analysis.cascade import rotation_blocks
+
+    # a group ending in a flag of 1 and zeros, then a group holding the identity: scanned
+    # as one vector the flag and the identity's first entries pass for a rotation
+    flag_group = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    x = np.concatenate([flag_group, np.eye(3).reshape(9), [2.0]])
+    assert rotation_blocks(x) == (3,)  # the false one, which hides the true one
+    assert rotation_blocks(x, [7, 10]) == (7,)
+    with pytest.raises(ValueError, match="groups of 16 entries for a state of 17"):
+        rotation_blocks(x, [7, 9])

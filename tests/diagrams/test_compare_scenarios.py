@@ -57,7 +57,7 @@ def test_compare_controllers_flies_each_controller_on_each_case_and_says_which_f
     action removes most of the sag."""
     result = diagrams.run("compare-controllers", plots=False, progress=False)
     m = result.metrics
-    assert result.status == "ok" and m["runs_not_converged"] == 2.0
+    assert result.status == "ok" and m["runs_not_converged"] == 4.0
     assert 0.004 < m["thesis_circle_position_rms_error"] < 0.008
     assert 0.03 < m["lqr_circle_position_rms_error"] < 0.04
     assert m["lqr_model_error_position_rms_error"] < m["thesis_model_error_position_rms_error"] / 3
@@ -84,6 +84,11 @@ def test_compare_controllers_flies_each_controller_on_each_case_and_says_which_f
         m["thesis_upside_down_recovery_time"]
     # the LQR's faster steps overshoot (their signed errors cross zero)
     assert m["lqr_attitude_step_step_overshoot"] == pytest.approx(0.19, abs=0.02)
+    # PX4 at its default position gains (k_x 2.1, k_v 1.8 in x, y) and without the rate
+    # terms lags the circle by 21 cm; its flip, limited to 220 deg/s, falls 10 m
+    assert m["px4_circle_position_rms_error"] == pytest.approx(0.21, abs=0.01)
+    assert m["px4_upside_down_converged"] == 0.0
+    assert m["px4_attitude_step_step_overshoot"] == pytest.approx(0.067, abs=0.01)
 
 
 @pytest.mark.slow
