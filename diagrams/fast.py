@@ -112,8 +112,8 @@ def _sample_layout(filter_size: int, law_state_size: int) -> Layout:
     state after the sample (`law_state_size`: 0 for a law without) and det B of the law
     that made the command (a law that shows it, `CHECK_DET`)."""
     return Layout([("R_IMU", 18), ("R_REF", 15), ("R_CMD", 4), ("R_NOISE", 6),
-                   ("R_BIAS", 3), ("R_FILTER", filter_size), ("R_LAW", law_state_size),
-                   ("R_DET", 1)])
+                   ("R_BIAS", 3), ("R_FILTER", filter_size),
+                   ("R_LAW_STATE", law_state_size), ("R_DET", 1)])
 
 
 _FILTER_GAINS = ("k_P", "k_I", "gyro_sigma", "attitude_sigma", "bias_walk")
@@ -524,7 +524,7 @@ def law_point(t, read, record, P):
     the reference, the gains."""
     z = np.empty(28 + NLS + NP_LAW)
     z[0] = t
-    z[1:1 + NLS] = record[R_LAW:R_LAW + NLS]
+    z[1:1 + NLS] = record[R_LAW_STATE:R_LAW_STATE + NLS]
     z[1 + NLS:13 + NLS] = read
     z[13 + NLS:28 + NLS] = record[R_REF:R_REF + 15]
     z[28 + NLS:] = P[0:NP_LAW]
@@ -591,7 +591,8 @@ def sample_update(t, x, previous, noise, white, command, P):
         read = law_input(t, previous, P)
     c = law_at(t, read, previous, P)
     if NLS:  # the law's state after this sample, from the same point as its torque
-        record[R_LAW:R_LAW + NLS] = law_update(law_point(t, read, previous, P))
+        record[R_LAW_STATE:R_LAW_STATE + NLS] = law_update(
+            law_point(t, read, previous, P))
     record[R_CMD] = held_thrust(command, read, previous, P)
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
@@ -884,7 +885,8 @@ def outputs_at(t, s):
 
 
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
-         estimate_read, law_input, law_point, law_at, controller, held_thrust, sampled_reference, block_noise,
+         estimate_read, law_input, law_point, law_at, controller, held_thrust,
+         sampled_reference, block_noise,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
          block_step, prime_outer_loop, prime, outer_index,
          command_at, outer_outputs_at, sample_index, hold_index, state_at, record_at,
@@ -1437,7 +1439,7 @@ class InnerLoopKernel(BlockKernel):
         last = s[self._records + (nb - 1) * self._sample.size():]  # a view
         last[self._sample["R_BIAS"]] = self._bias0
         last[self._sample["R_FILTER"]] = self._initial_filter
-        last[self._sample["R_LAW"]] = self._initial_law_state
+        last[self._sample["R_LAW_STATE"]] = self._initial_law_state
         s[self._parameters_at:] = self.parameters
         return s
 

@@ -403,7 +403,7 @@ class FaultRecoveryKernel(BlockKernel):
             "NP_LAW": len(inner_form.parameter_values), "NP_OUTER": len(outer_parameters),
             "NP_CORE": len(core.parameter_values), "CORE_AT": p["P_CORE"],
             "NP_TRAJ": 0, "TRAJ_AT": p["P_CORE"], "NP_REF": 0, "REF_AT": p["P_CORE"],
-            "NT": 0, "ESTIMATOR": 0, "NF": 0, "NLS": 0, "R_LAW": 0, "NP_FILTER": 0,
+            "NT": 0, "ESTIMATOR": 0, "NF": 0, "NLS": 0, "R_LAW_STATE": 0, "NP_FILTER": 0,
             "FILTER_AT": p["P_COMMAND"],
             "HAS_OUTER_LOOP": True, "OUTER_OFFSET": outer_offset, **fast.COMMAND_CONSTANTS,
             "HAS_NOISE": "noise" in noise, "HAS_MOTOR_NOISE": "motor_noise" in noise,
