@@ -31,9 +31,11 @@ Algorithms and the slots each reads:
   dh/dx), NE, NP, EKF_PERIOD, EKF_ANGLES (NP: 1 where the measurement is an angle),
   EKF_STATE_PERIODS (NE: a state's period, 0 for none). `ekf_verdict` (with
   `positive_definite`): its divergence guard, slots EKF_OK ... EKF_NIS (the verdicts).
-* `tfl_command(t, z, numbers)`: the transverse-feedback-linearising law of
-  `cvdrake.tfl_law.TFLController`: the linear loops on the chains and the solve of
-  D w = v - b (`numbers`: the gains, the outputs' periods, the references' numbers).
+* `tfl_command(t, z, numbers, zeta)`: the transverse-feedback-linearising law of
+  `cvdrake.tfl_law.TFLController`: the linear loops on the chains, their integral terms
+  `zeta` (held from sample to sample) and the solve of D w = v - b (`numbers`: the
+  gains, the outputs' periods, integral gains and bounds, the sample period, the
+  references' numbers).
   Slots `tfl_all(z)` -> [chains (TOTAL), b (M), D (M * M)], `references([t, the
   references' numbers])` -> per output r_j + 1 values, M, TOTAL, RELATIVE_DEGREE.
 * `samples_in(end, j, block, period)`, `last_log_row(t, period)`: a kernel's schedule,
@@ -376,31 +378,42 @@ def ekf_verdict(x, P, nis, beyond, ranges, covariance_bound, nis_bound, nis_wind
 
 
 # implements: (3.10) (3.11) (4.23) (5.11) -- w = D^-1 (-b + v)
-def tfl_command(t, z, numbers):
-    """(w, chains, v, det D (NaN where D is not finite), whether b is finite) of the law at
-    time t for z = (state, path coordinates, the formulas' parameters) and `numbers`: the
-    gains (TOTAL, output after output), the outputs' periods (M, 0 for none), then the
-    references' numbers: v_j = y_j^(r_j)_ref - sum_i k_ji (y_j^(i) - y_j^(i)_ref) (the
-    error of an output with a period, a closed path's, wrapped into half of it), w = D^-1
-    (v - b)."""
+def tfl_command(t, z, numbers, zeta):
+    """(w, chains, v, det D (NaN where D is not finite), whether b is finite, the integral
+    terms after this sample) of the law at time t for z = (state, path coordinates, the
+    formulas' parameters), the integral terms `zeta` (M) held from the sample before, and
+    `numbers`: the gains (TOTAL, output after output), the outputs' periods (M, 0 for
+    none), integral gains k_I (M, 0 for none) and bounds (M), the sample period T, then
+    the references' numbers: v_j = y_j^(r_j)_ref - sum_i k_ji (y_j^(i) - y_j^(i)_ref) -
+    zeta_j (the error e_j of an output with a period, a closed path's, wrapped into half
+    of it), w = D^-1 (v - b), zeta_j after = clip(zeta_j + T k_Ij e_j, +-bound_j)."""
     values = tfl_all(z)
-    tt = np.empty(1 + numbers.size - TOTAL - M)
+    refs_at = TOTAL + 3 * M + 1
+    tt = np.empty(1 + numbers.size - refs_at)
     tt[0] = t
-    tt[1:] = numbers[TOTAL + M:]
+    tt[1:] = numbers[refs_at:]
     refs = references(tt)
     gains = numbers[:TOTAL]
     periods = numbers[TOTAL:TOTAL + M]
+    k_integral = numbers[TOTAL + M:TOTAL + 2 * M]
+    bounds = numbers[TOTAL + 2 * M:TOTAL + 3 * M]
+    T = numbers[TOTAL + 3 * M]
     v = np.empty(M)
+    zeta_after = np.empty(M)
     k, r0 = 0, 0
     for j in range(M):
         r = int(RELATIVE_DEGREE[j])
-        acc = refs[r0 + r]
+        acc = refs[r0 + r] - zeta[j]
+        error = 0.0
         for i in range(r):
             e = values[k + i] - refs[r0 + i]
-            if i == 0 and periods[j] > 0.0:
-                e = wrap(e, periods[j])
+            if i == 0:
+                if periods[j] > 0.0:
+                    e = wrap(e, periods[j])
+                error = e
             acc -= gains[k + i] * e
         v[j] = acc
+        zeta_after[j] = min(max(zeta[j] + T * k_integral[j] * error, -bounds[j]), bounds[j])
         k += r
         r0 += r + 1
     D = values[TOTAL + M:].reshape((M, M))  # lu_solve works on a copy
@@ -411,7 +424,7 @@ def tfl_command(t, z, numbers):
     if not np.all(np.isfinite(D)):
         det = np.nan
     b_finite = bool(np.all(np.isfinite(values[TOTAL:TOTAL + M])))
-    return solution[:, 0].copy(), values[:TOTAL].copy(), v, det, b_finite
+    return solution[:, 0].copy(), values[:TOTAL].copy(), v, det, b_finite, zeta_after
 
 
 def samples_in(end, j, block, period):

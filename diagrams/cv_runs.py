@@ -55,7 +55,13 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from cvdrake.controllers.cv import CV_GAINS, cv_path_following, speed_profile, yaw_reference
+from cvdrake.controllers.cv import (
+    CV_GAINS,
+    CV_INTEGRAL_LIMIT,
+    cv_path_following,
+    speed_profile,
+    yaw_reference,
+)
 from cvdrake.params import QuadrotorParams, RigidBodyParams
 from cvdrake.paths import SPLINE_COEFFICIENTS, Path
 from cvdrake.plants import rigid_body_state
@@ -77,11 +83,19 @@ __all__ = ["CV_LIMITS", "CV_RANGES", "CVSetup", "spline_defaults", "spline_path"
            "yaw_of", "profile_metrics", "path_error_figure", "build_setup", "cv_batched",
            "QUADROTOR_GAINS", "QUADROTOR_RANGES", "quadrotor_defaults", "quadrotor_metrics",
            "quadrotor_case", "quadrotor_setup", "quadrotor_setup_metrics", "run_quadrotor",
-           "quadrotor_feasibility", "level_circle"]
+           "quadrotor_feasibility", "level_circle", "TFL_INTEGRAL", "tfl_integral"]
 
 
 _SETTLE_IN_SEGMENT = 3.0  # s: the speed metrics start this long into each segment
 CV_LIMITS = {"path_error_max": 0.1}
+TFL_INTEGRAL = {"k_integral": 0.0, "integral_limit": CV_INTEGRAL_LIMIT}
+"""The `tfl` table's integral action by default: none (`cvdrake.controllers.cv`)."""
+
+
+def tfl_integral(c: dict) -> dict:
+    """The keyword arguments of `cv_path_following` for a `tfl` config table's integral
+    action (`tfl.k_integral` [1/s^5], `tfl.integral_limit` [m/s^4])."""
+    return {"integral_gain": c["k_integral"], "integral_limit": c["integral_limit"]}
 
 
 def spline_defaults():
@@ -100,7 +114,7 @@ def spline_defaults():
                     "velocity": [0.0, 0.0, 0.0]},
         "tfl": {"period": 0.001, "k_transversal": list(CV_GAINS["transversal"]),
                        "k_tangential": list(CV_GAINS["tangential"]),
-                       "k_yaw": list(CV_GAINS["yaw"])},
+                       "k_yaw": list(CV_GAINS["yaw"]), **TFL_INTEGRAL},
         "settle_time": 10.0,
         "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
     }
@@ -234,7 +248,7 @@ def quadrotor_defaults():
         "initial": {"position": [1.3, 0.0, -9.8]},
         "tfl": {"period": 0.001, "k_transversal": QUADROTOR_GAINS["transversal"],
                        "k_tangential": QUADROTOR_GAINS["tangential"],
-                       "k_yaw": QUADROTOR_GAINS["yaw"]},
+                       "k_yaw": QUADROTOR_GAINS["yaw"], **TFL_INTEGRAL},
         "settle_time": 10.0,
         "integrator": asdict(SAMPLED_LOOP_INTEGRATOR),
     }
@@ -339,7 +353,7 @@ def quadrotor_setup(config) -> CVSetup:
         path, body=model, gains={"transversal": c["k_transversal"],
                                  "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile([(0.0, config["path"]["speed"])]),
-        yaw=yaw_reference(config["yaw"]), period=c["period"])
+        yaw=yaw_reference(config["yaw"]), period=c["period"], **tfl_integral(c))
     options = {"vehicle": vehicle, "measurement": config["measurement"],
                "augmented": "thrust-sensor" if config["augmented_noise"] else "integrators"}
     return CVSetup(path, controller, options, lambda config: (

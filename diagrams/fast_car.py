@@ -188,7 +188,8 @@ def control(t, s):
         if not (GUARD_LO[i] <= z[int(GUARD_INDEX[i])] <= GUARD_HI[i]):
             return
     z[NX:NX + NZ] = tfl_coordinates(z[:NX], P[P_PATH:P_PATH + NPATH])
-    w, chains, v, det, b_finite = tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy())
+    w, chains, v, det, b_finite, _ = tfl_command(  # the car's law: no integral terms
+        t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy(), np.zeros(M))
     s[DET] = det
     s[B_FINITE] = 1.0 if b_finite else 0.0
     s[W:W + M] = w
@@ -303,6 +304,9 @@ class CarLoopKernel(BlockKernel):
         if steering_limit is not None and not car.derivatives[_STEERING_STATE].Substitute(
                 at_values).EqualTo(Expression(car.inputs[_STEERING_INPUT])):
             raise FastEngineUnavailable("the fast engine's steering stop needs x4' = w2")
+        if np.any(controller.integral_gains):
+            raise FastEngineUnavailable("the fast engine's car loop runs the law without "
+                                        "integral action")
         functions = [("truth_rhs", car.derivatives, car.variables)]
         law_functions, law_glue, law_constants, law_imports = law_kernel(controller)
         total = law_constants["TOTAL"]

@@ -200,20 +200,23 @@ def sample_holds(t, point, record, previous, imu_noise, ips_noise, motor_noise, 
         record[R_DIFF + 2] = previous[R_DIFF + 2] + 1.0
 
 
-def tfl_law(t, zl, P):
-    """The law's (w, chains, v, det D, whether b is finite) at its sample t, reading the
-    extended state `zl` (NL), its gains and model parameters from P."""
+def tfl_law(t, zl, zeta, P):
+    """The law's (w, chains, v, det D, whether b is finite, its integral terms after the
+    sample) at its sample t, reading the extended state `zl` (NL), the integral terms
+    `zeta` (M) before it, its gains and model parameters from P."""
     z = np.empty(NL + NZ + NPL)
     z[0:NL] = zl
     z[NL:NL + NZ] = tfl_coordinates(zl, P[P_PATH:P_PATH + NPATH])
     z[NL + NZ:] = P[P_LAW:P_LAW + NPL]
-    return tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy())
+    return tfl_command(t, z, P[P_COMMAND:P_COMMAND + NCOMMAND].copy(), zeta)
 
 
-def law_sample(t, zl, record, P):
-    """The law's sample at t on the extended state `zl`, written into `record` (its w,
-    chains, v, input, det D, whether b is finite); returns w."""
-    w, chains, v, det, b_finite = tfl_law(t, zl, P)
+def law_sample(t, zl, previous, record, P):
+    """The law's sample at t on the extended state `zl` after the sample `previous`,
+    written into `record` (its w, chains, v, input, det D, whether b is finite, integral
+    terms); returns w."""
+    w, chains, v, det, b_finite, zeta = tfl_law(t, zl, previous[R_ZETA:R_ZETA + M].copy(), P)
+    record[R_ZETA:R_ZETA + M] = zeta
     record[R_W:R_W + M] = w
     record[R_CH:R_CH + TOTAL] = chains
     record[R_V:R_V + M] = v
@@ -226,7 +229,7 @@ def law_sample(t, zl, record, P):
 def sample_update(t, x, previous, imu_noise, ips_noise, motor_noise, first, P):
     record = np.zeros(REC)
     point = core_point(t, x, thrust_torque(x, previous[R_W:R_W + M], P), P)
-    w = law_sample(t, law_state(t, x, point, previous, ips_noise, P), record, P)
+    w = law_sample(t, law_state(t, x, point, previous, ips_noise, P), previous, record, P)
     sample_holds(t, point, record, previous, imu_noise, ips_noise, motor_noise, first, P)
     held = held_point(t, x, w, P)  # the RK4 steps' (`rate`)
     return record, advance(t, x, held, PERIOD, int(P[P_SUBSTEPS]), P)
@@ -423,7 +426,7 @@ class CVLoopKernel(BlockKernel):
                              f"the input map be (4, {m}) for its {m} inputs")
         sample = Layout([("R_W", m), ("R_CH", total), ("R_V", m), ("R_IMU", 6),
                          ("R_IPS", 6), ("R_IPSN", 6), ("R_THRUST", 1), ("R_DIFF", 3),
-                         ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1)])
+                         ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1), ("R_ZETA", m)])
         record = sample.offsets()
         rec = sample.size()
         nx = nc + 2

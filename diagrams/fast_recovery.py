@@ -138,7 +138,7 @@ def recovery_sample(t, x, previous, noise, speed_noise, ips_noise, command, firs
     c = controller(t, previous, P)  # the cascade's inner law: the nominal command
     record[R_CMD] = command[0]
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
-    w = law_sample(t, extended_state(t, previous, ips_noise, P), record, P)
+    w = law_sample(t, extended_state(t, previous, ips_noise, P), previous, record, P)
     switch = previous[R_SWITCH:R_SWITCH + 5]
     rotor = 0.0
     if switch[3] == 0.0:
@@ -354,7 +354,8 @@ class FaultRecoveryKernel(BlockKernel):
         self._sample = Layout([
             ("R_IMU", 18), ("R_REF", 15), ("R_CMD", 4), ("R_NOISE", 6), ("R_BIAS", 3),
             ("R_FILTER", 0), ("R_U", 4), ("R_W", m), ("R_CH", total), ("R_V", m),
-            ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1), ("R_IPS", 6), ("R_IPSN", 6),
+            ("R_LAW", _NL), ("R_DET", 1), ("R_BF", 1), ("R_ZETA", m), ("R_IPS", 6),
+            ("R_IPSN", 6),
             ("R_SPEEDS", 4), ("R_DETECTOR", DETECTOR_STATE_SIZE),
             ("R_SWITCH", _SWITCH_STATE), ("R_WRONG", 1)])
         record = self._sample.size()

@@ -174,6 +174,10 @@ CONFIG_KEYS = {
     "tfl.k_transversal": Key("", "transversal gains (characteristic polynomial, low order first)",
                                  range=(-1e4, 1e8)),
     "tfl.k_tangential": Key("", "tangential gains", range=(-1e4, 1e8)),
+    "tfl.k_integral": Key("1/s^5", "integral gain on the transversal outputs (0: none)",
+                          range=(0.0, 1e10)),
+    "tfl.integral_limit": Key("m/s^4", "bound of the transversal integral terms (anti-windup)",
+                              range=(1e-6, 1e8)),
     "tfl.k_yaw": Key("", "yaw gains", range=(0.0, 1e8)),
     "ekf.substeps": Key("", "EKF prediction substeps per IPS sample", range=(1, 64)),
     "linkage_error_deg": Key("deg", "the car's wheels stand this far off the steering command "

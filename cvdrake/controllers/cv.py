@@ -29,10 +29,10 @@ from cvdrake.paths import Path
 from cvdrake.plants import EulerRigidBodyPlant
 from cvdrake.scalar import cos, sin
 from cvdrake.tfl import ControlAffineForm, TransverseFeedbackLinearization, VirtualOutput, extend
-from cvdrake.tfl_law import Reference, TFLController
+from cvdrake.tfl_law import UNBOUNDED, Reference, TFLController
 
-__all__ = ["CV_GAINS", "PITCH_LIMIT_DEG", "cv_model", "cv_path_following", "on_path_state",
-           "speed_profile", "path_point", "acceleration_profile", "yaw_reference",
+__all__ = ["CV_GAINS", "CV_INTEGRAL_LIMIT", "PITCH_LIMIT_DEG", "cv_model", "cv_path_following",
+           "on_path_state", "speed_profile", "path_point", "acceleration_profile", "yaw_reference",
            "check_pitch"]
 
 # The thesis gives no gains. (s + 10)^4 on each xi chain: an acceleration error delta of the
@@ -41,6 +41,11 @@ __all__ = ["CV_GAINS", "PITCH_LIMIT_DEG", "cv_model", "cv_path_following", "on_p
 # speed error (k1 = 0) and (s + 4)^2 on the yaw error.
 CV_GAINS = {"transversal": (1e4, 4e3, 600.0, 40.0), "tangential": (0.0, 64.0, 48.0, 12.0),
             "yaw": (16.0, 8.0)}
+# Integral action on the two transversal outputs (not in the thesis, off by default): v_j
+# gains -zeta_j, zeta_j = k_I int alpha_j dt clipped at the bound below [m/s^4], which
+# removes the steady error a model error leaves ((s + 10)^4 s + k_I: k_I = 1e4 adds a pole
+# near -1 1/s).
+CV_INTEGRAL_LIMIT = 1e3
 EXTENSION = [2, 0, 0, 0]  # the thrust through two integrators, the torques direct
 # The law refuses |theta| beyond this [deg]: near 90 deg the chart (4.2) is singular and the
 # feedback's sec(theta) terms grow without bound.
@@ -82,7 +87,8 @@ check_pitch.bounds = {1: (-np.radians(PITCH_LIMIT_DEG), np.radians(PITCH_LIMIT_D
 # implements: (4.16) (4.23) (4.25)-(4.27)
 def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=None,
                       path_reference=None, yaw=None, period: float | None = None,
-                      offset: float = 0.0, at=None):
+                      offset: float = 0.0, at=None, integral_gain: float = 0.0,
+                      integral_limit: float = CV_INTEGRAL_LIMIT):
     """The chapter-4 controller for the space curve `path`: a `TFLController` with input
     ``state`` (14, the extended state) and output ``input`` (w, 4); its `.tfl` holds the
     derivation (relative degree, D, T). `body`: the controller's model (it may differ from
@@ -90,7 +96,9 @@ def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=
     `path_reference`: fn(t) -> 5 values for eta1 (default `speed_profile([(0, 1)])`);
     `yaw`: fn(t) -> 3 values for psi (default `yaw_reference(0)`); `period` [s] and
     `offset` as for TFLController; `at`: the design point (default: on the path at the
-    middle of its domain, hovering, moving along it at 1 m/s)."""
+    middle of its domain, hovering, moving along it at 1 m/s); `integral_gain` k_I [1/s^5]
+    (>= 0; 0: none) and `integral_limit` [m/s^4]: integral action on the transversal
+    outputs alpha1, alpha2 (`CV_INTEGRAL_LIMIT`; a sampled law's only)."""
     body = RigidBodyParams() if body is None else body
     if path.dim != 3:
         raise ValueError(f"cv_path_following: the C_V vehicles need a space curve, got the "
@@ -115,7 +123,8 @@ def cv_path_following(path: Path, *, body: RigidBodyParams | None = None, gains=
         [None, None, path_reference or speed_profile([(0.0, 1.0)]),
          yaw or yaw_reference(0.0)],
         periods=[None, None, length, 2.0 * np.pi], period=period, offset=offset,
-        guard=check_pitch)
+        guard=check_pitch, integral_gains=[integral_gain, integral_gain, 0.0, 0.0],
+        integral_limits=[integral_limit, integral_limit, UNBOUNDED, UNBOUNDED])
 
 
 def _segments(segments, name):

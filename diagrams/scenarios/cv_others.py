@@ -22,6 +22,7 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, engine_of_runs, 
 from cvdrake.diagrams.scene import Scene, curve_of_path, rigid_body_body, vehicle_kind
 from cvdrake.diagrams.simulation import SimulationError
 from cvdrake.diagrams.cv_runs import (
+    tfl_integral,
     CV_RANGES,
     QUADROTOR_GAINS,
     profile_metrics,
@@ -93,7 +94,7 @@ def _run_others(config, *, seed=0, progress=None, name="cv-other-vehicles"):
         rank = input_rank(model, body)
         controller = cv_path_following(path, body=body, gains=gains,
                                        path_reference=speed_profile(profile), yaw=yaw,
-                                       period=c["period"] or None)
+                                       period=c["period"] or None, **tfl_integral(c))
         thrust = hover_thrust(body, euler)
         reach = "" if rank == 4 else (f"; its input map reaches rank {rank} of (u_t, tau) "
                                       f"({model.reachable}): the law's commands in the "

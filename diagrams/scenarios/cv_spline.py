@@ -22,6 +22,7 @@ from cvdrake.diagrams.scenario import Scenario, ScenarioOutput, register
 from cvdrake.diagrams.scene import Scene, curve_of_path, inertia_box, rigid_body_body
 from cvdrake.diagrams.vehicles import body_from_table, model_error_bodies
 from cvdrake.diagrams.cv_runs import (
+    tfl_integral,
     CVSetup,
     CV_LIMITS,
     CV_RANGES,
@@ -63,7 +64,7 @@ def _spline_setup(config) -> CVSetup:
         path, body=model, gains={"transversal": c["k_transversal"],
                                  "tangential": c["k_tangential"], "yaw": c["k_yaw"]},
         path_reference=speed_profile(profile_of(config)), yaw=yaw_of(config),
-        period=c["period"] or None)
+        period=c["period"] or None, **tfl_integral(c))
 
     def start(config):
         ini = config["initial"]

@@ -37,6 +37,36 @@ def test_with_the_model_error_of_section_4_5_the_claims_hold_within_a_centimetre
     assert m["relative_degree_sum"] == 14.0
 
 
+def test_integral_action_on_the_transversal_outputs_removes_the_model_error_s_path_error():
+    # the 1 % mass error's 5.8 mm; with k_I = 1e4 ((s + 10)^4 s + k_I) 0.14 mm over the
+    # short profile's speed changes (13 um on the 20 s one)
+    runs = {k: diagrams.run("cv-spline-profiles", {**SHORT_PROFILE, "tfl.k_integral": k},
+                            duration=12.0) for k in (0.0, 1e4)}
+    assert all(r.status == "ok" and r.engine == "fast" for r in runs.values())
+    assert 3e-3 <= runs[0.0].metrics["path_error_max"] <= 1e-2
+    assert runs[1e4].metrics["path_error_max"] < 3e-4
+    # a bound of 30 m/s^4, half the 59 the error needs, leaves half of it (2.8 mm)
+    bounded = diagrams.run("cv-spline-profiles", {**SHORT_PROFILE, "tfl.k_integral": 1e4,
+                                                  "tfl.integral_limit": 30.0}, duration=12.0)
+    assert 0.3 * runs[0.0].metrics["path_error_max"] < bounded.metrics["path_error_max"] \
+        < 0.7 * runs[0.0].metrics["path_error_max"]
+
+
+def test_the_integral_terms_agree_on_both_engines():
+    over = {"tfl.k_integral": 1e4, "tfl.integral_limit": 30.0, "settle_time": 2.0}
+    runs = {e: diagrams.run("cv-spline-profiles", {**over, "engine": e}, duration=4.0)
+            for e in ("fast", "reference")}
+    assert {e: r.engine for e, r in runs.items()} == {"fast": "fast", "reference": "reference"}
+    a, b = runs["fast"].series["state"], runs["reference"].series["state"]
+    assert np.abs(a.data - b.data).max() < 1e-6
+
+
+def test_integral_action_needs_a_sampled_law():
+    with pytest.raises(ValueError, match="integral action needs a sampled law"):
+        diagrams.run("cv-spline-profiles", {"tfl.k_integral": 1e4, "tfl.period": 0.0},
+                     duration=1.0)
+
+
 # checks: (4.19) -- ERRATA 22
 def test_the_start_determinant_is_the_closed_form_of_4_19_without_l_squared():
     try:
