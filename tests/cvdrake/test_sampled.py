@@ -251,21 +251,29 @@ def test_ekf_predict_through_a_stop_has_the_derivative_of_its_map(alg):
 def test_tfl_command_closes_the_loops_and_solves(alg):
     """tfl_all(z) = z: chains (y1, y1', y2) = z[:3], b = z[3:5], D = z[5:9]; references
     (c t, c, 0 | 1, 0) at t = 2 with their number c = 0.5; output 1 on a closed path of
-    length 4 (its period, a number too)."""
+    length 4 (its period, a number too); integral terms zeta = (0.1, -0.3) held, output 1
+    with k_I = 10 bounded at 0.2 (its update is clipped), output 2 without."""
     D = np.array([[2.0, 0.5], [-1.0, 3.0]])
     b = np.array([0.2, -0.4])
     chains = np.array([5.2, 0.3, 0.7])  # y1 = 5.2: 4.2 past its reference, wrapped to 0.2
-    numbers = np.array([4.0, 2.5, 1.5, 4.0, 0.0, 0.5])  # the gains, the periods, c
+    # the gains, the periods, k_I, their bounds, the sample period T, c
+    numbers = np.array([4.0, 2.5, 1.5, 4.0, 0.0, 10.0, 0.0, 0.2, 5.0, 0.01, 0.5])
+    zeta = np.array([0.1, -0.3])
     z = np.concatenate([chains, b, D.ravel()])
-    w, eta, v, det, b_finite = alg.tfl_command(2.0, z, numbers)
-    v_expected = np.array([0.0 - 4.0 * 0.2 - 2.5 * (0.3 - 0.5), 0.0 - 1.5 * (0.7 - 1.0)])
+    w, eta, v, det, b_finite, zeta_after = alg.tfl_command(2.0, z, numbers, zeta)
+    v_expected = np.array([0.0 - 4.0 * 0.2 - 2.5 * (0.3 - 0.5) - 0.1,
+                           0.0 - 1.5 * (0.7 - 1.0) + 0.3])
     assert np.allclose(v, v_expected, atol=1e-14)
     assert np.allclose(w, np.linalg.solve(D, v_expected - b), atol=1e-14)
     assert np.array_equal(eta, chains) and det == pytest.approx(np.linalg.det(D)) and b_finite
+    # output 1: 0.1 + 0.01 * 10 * 0.2 (the wrapped error) = 0.12; output 2: no gain, held
+    assert np.allclose(zeta_after, [0.12, -0.3], atol=1e-14)
+    numbers[5] = 100.0  # 0.1 + 0.2 = 0.3: clipped at its bound 0.2
+    assert alg.tfl_command(2.0, z, numbers, zeta)[5][0] == pytest.approx(0.2)
     z[3] = np.inf
-    assert not alg.tfl_command(2.0, z, numbers)[4]
+    assert not alg.tfl_command(2.0, z, numbers, zeta)[4]
     z[3], z[5] = 0.2, np.nan
-    assert np.isnan(alg.tfl_command(2.0, z, numbers)[3])
+    assert np.isnan(alg.tfl_command(2.0, z, numbers, zeta)[3])
 
 
 def test_backward_difference_is_drakes_discrete_derivative(alg):

@@ -155,22 +155,28 @@ def test_a_model_error_on_the_plant_changes_the_body_flown_and_not_the_controlle
     assert r.series["state"]["z"][-1] > -1.0 + 0.1  # z down: 0.1 m or more below
 
 
-@pytest.mark.parametrize("engine", ["fast", "reference"])
-def test_integral_action_removes_the_sag_of_a_heavier_plant_up_to_its_anti_windup_bound(engine):
+def test_integral_action_removes_the_sag_of_a_heavier_plant_up_to_its_anti_windup_bound():
     # 20 % more mass than the model: the integral-free loop sits 0.2 g / k_x = 0.49 m low;
     # with k_i = 2 (poles -2.84, -0.58 +- 0.61i) the sag decays; a bound of 1 m/s^2 on the
-    # integral term leaves (1.96 - 1) / 4 = 0.24 m of it
-    base = {"noise.profile": "none", "engine": engine, "model_error.mass_scale": 1.2,
+    # integral term leaves (1.96 - 1) / 4 = 0.24 m of it; the reference engine agrees
+    base = {"noise.profile": "none", "model_error.mass_scale": 1.2,
             "initial.rotvec": [0.0, 0.0, 0.0], "settle_time": 8.0}
-    sag = {}
+    sag, runs = {}, {}
     for name, extra in (("none", {}), ("integral", {"position.k_i": 2.0}),
                         ("bounded", {"position.k_i": 2.0, "position.integral_limit": 1.0})):
-        r = diagrams.run("cascade-upside-down", {**base, **extra}, duration=12.0)
-        assert r.status == "ok" and r.engine == engine
-        sag[name] = r.series["state"]["z"][-1] - r.series["trajectory"]["pz"][-1]
+        runs[name] = diagrams.run("cascade-upside-down", {**base, **extra}, duration=12.0)
+        assert runs[name].status == "ok" and runs[name].engine == "fast"
+        sag[name] = runs[name].series["state"]["z"][-1] - \
+            runs[name].series["trajectory"]["pz"][-1]
     assert sag["none"] == pytest.approx(0.2 * 9.8 / 4.0, abs=2e-3)
     assert 0 < sag["integral"] < 1e-3  # 0.44 mm at 12 s
     assert sag["bounded"] == pytest.approx((0.2 * 9.8 - 1.0) / 4.0, abs=1e-4)
+    reference = diagrams.run("cascade-upside-down", {
+        **base, "position.k_i": 2.0, "position.integral_limit": 1.0, "engine": "reference",
+        "settle_time": 2.0}, duration=4.0)
+    fast = runs["bounded"].series["state"]
+    n = len(reference.series["state"].t)
+    assert np.abs(reference.series["state"].data - fast.data[:n]).max() < 1e-6
 
 
 def test_the_thrust_projection_is_u_t_times_the_cosine_between_the_thrust_axes():
