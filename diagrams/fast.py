@@ -50,7 +50,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import Demultiplexer
 
 from cvdrake.compiled import symbolic_form
-from cvdrake.controllers.position import COMMAND_SIZE, carried_reference
+from cvdrake.controllers.position import COMMAND_SIZE, carried_reference, thrust_alignment
 from cvdrake.kernels import glue_sources, kernel_module, warm_up
 from cvdrake.references import AttitudeReference, ReferenceSpec
 from cvdrake.sampled import REFINE, SOURCES, Layout, last_log_row, samples_in
@@ -549,8 +549,7 @@ def held_thrust(command, read, record, P):
         return P[THRUST_AT]
     if P[PROJECTION_AT] == 0.0:
         return command[0]
-    return command[0] * (record[R_REF + 2] * read[2] + record[R_REF + 5] * read[5]
-                         + record[R_REF + 8] * read[8])
+    return command[0] * thrust_alignment(read, record[R_REF:R_REF + 15])
 
 
 def sampled_reference(t, command, P):
@@ -589,10 +588,10 @@ def sample_update(t, x, previous, noise, white, command, P):
         read = estimate_read(post)
     else:
         read = law_input(t, previous, P)
-    c = law_at(t, read, previous, P)
+    point = law_point(t, read, previous, P)
+    c = law(point)
     if NLS:  # the law's state after this sample, from the same point as its torque
-        record[R_LAW_STATE:R_LAW_STATE + NLS] = law_update(
-            law_point(t, read, previous, P))
+        record[R_LAW_STATE:R_LAW_STATE + NLS] = law_update(point)
     record[R_CMD] = held_thrust(command, read, previous, P)
     record[R_CMD + 1:R_CMD + 4] = c[0:3]
     record[R_DET] = c[DET_AT] if CHECK_DET else 1.0
@@ -885,7 +884,7 @@ def outputs_at(t, s):
 
 
 _GLUE = (core_input, core_point, rate, substep, rotation_substeps, measured_imu, posterior,
-         estimate_read, law_input, law_point, law_at, controller, held_thrust,
+         estimate_read, law_input, law_point, law_at, controller, thrust_alignment, held_thrust,
          sampled_reference, block_noise,
          bias_white, sample_update, keep, outer_point, outer_command, block_outer_update,
          block_step, prime_outer_loop, prime, outer_index,
