@@ -40,12 +40,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cvdrake.controllers.position import (
-    COMMAND_SIZE,
-    INTEGRAL_LIMIT,
-    OUTER_PERIOD,
-    carried_reference,
-)
+from cvdrake.controllers.position import COMMAND_SIZE, OUTER_PERIOD, carried_reference
 from cvdrake.references import REFERENCE_SIZE
 from cvdrake.sensors import IMU_PERIOD
 from cvdrake.so3 import exp, log
@@ -415,14 +410,15 @@ def attitude_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> Broken
 
 
 def outer_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> BrokenLoop:
-    """The hover cascade of the controller `tables` (``attitude``, ``position``: k_x, k_v,
-    omega_terms and, if given, k_i, integral_limit, thrust_projection) on `vehicle`, broken
-    at the thrust and attitude reference its outer loop holds (module
-    doc; the rate terms Omega_d, Omega_d' stay closed); `gain`: the break's gain per
+    """The hover cascade of the controller `tables` (``attitude``, ``position``: the keys of
+    `cvdrake.diagrams.cascade.tracking_options` and ``thrust_projection``, at their
+    defaults where not given; the heading fixed) on `vehicle`, broken at the thrust and
+    attitude reference its outer loop holds (module doc; the rate terms Omega_d, Omega_d'
+    stay closed); `gain`: the break's gain per
     channel (`ReferenceBreak`; default 1). The period map starts half an IMU sample after
     an outer update, so that the held command acts over the whole period."""
     from cvdrake.references import hover_at, initial_heading
-    from cvdrake.diagrams.cascade import add_cascade
+    from cvdrake.diagrams.cascade import add_cascade, tracking_options
     from cvdrake.diagrams.vehicles import make_vehicle
 
     reference = hover_at([0.0, 0.0, -1.0])
@@ -444,10 +440,8 @@ def outer_loop(tables: dict, vehicle: str = "quadrotor", gain=None) -> BrokenLoo
         builder = DiagramBuilder()
         cascade = add_cascade(
             builder, reference, vehicle=block, attitude=tables["attitude"],
-            k_x=position["k_x"], k_v=position["k_v"], k_i=position.get("k_i", 0.0),
-            integral_limit=position.get("integral_limit", INTEGRAL_LIMIT),
-            omega_terms=position["omega_terms"], heading=heading, heading_mode="fixed",
-            thrust_projection=position.get("thrust_projection", False), between=between)
+            thrust_projection=position.get("thrust_projection", False), between=between,
+            **{**tracking_options(position, heading), "heading_mode": "fixed"})
         diagram = builder.Build()
         diagram.set_name("outer loop break")
         return diagram, cascade, body, R_0

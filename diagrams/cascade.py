@@ -96,7 +96,7 @@ from cvdrake.diagrams.vehicles import (
 __all__ = ["Cascade", "CascadeBuild", "add_cascade", "add_fast_cascade", "build_cascade",
            "cascade_defaults", "cascade_start", "INNER_LAW",
            "trajectory_table", "trajectory_from_table", "path_from_trajectory",
-           "TRAJECTORY_TABLE_KINDS", "TRAJECTORY_KEYS"]
+           "TRAJECTORY_TABLE_KINDS", "TRAJECTORY_KEYS", "tracking_options"]
 
 TRAJECTORY_TABLE_KINDS = ("hover", "circle", "line", "figure-eight", "sinusoid")
 # the keys of the `trajectory` table each kind reads (besides `kind`)
@@ -142,6 +142,17 @@ INNER_LAW = {"law": "6.19", "K1": 100.0, "K2": 20.0}
 """The cascade's inner law by default: (6.19) with K1 = 100, K2 = 20, a loop ten times
 faster than chapter 6's (K1 = 9, K2 = 6) so that it follows the outer loop's attitudes
 (§7.1)."""
+
+
+_TRACKING_KEYS = ("k_x", "k_v", "k_i", "integral_limit", "omega_terms", "heading_mode")
+
+
+def tracking_options(position: dict, heading) -> dict:
+    """`PositionTrackingController`'s keyword arguments (`add_cascade`'s `tracking`) from a
+    `position` config table: its gains, integral action, rate terms and heading mode where
+    the table has them (the controller's defaults for the others), and the heading vector
+    `heading` (v_d)."""
+    return {"heading": heading, **{k: position[k] for k in _TRACKING_KEYS if k in position}}
 
 
 def _tracking_loop(reference, model, tracking: dict):
@@ -377,10 +388,7 @@ def build_cascade(config: dict, *, trajectory=None, label: str = "cascade",
         heading = initial_heading(reference)
         outer = reference
         size = trajectory_size(reference, duration)
-    tracking = {} if pathfollow else {
-        "k_x": o["k_x"], "k_v": o["k_v"], "k_i": o["k_i"],
-        "integral_limit": o["integral_limit"], "omega_terms": o["omega_terms"],
-        "heading": heading, "heading_mode": o["heading_mode"]}
+    tracking = {} if pathfollow else tracking_options(o, heading)
     builder = None
 
     def fast():
