@@ -157,8 +157,8 @@ class _OuterLoop:
         self.velocity_port = self.DeclareVectorInputPort("velocity", 3)
         self._inputs_declare()
         x0 = np.zeros(COMMAND_SIZE)
-        x0[0] = self.body.m * self.body.g
-        x0[1:10] = np.eye(3).reshape(9)
+        x0[COMMAND["u_t"]] = self.body.m * self.body.g
+        x0[COMMAND["R_d"]] = np.eye(3).reshape(9)
         command_state = self.DeclareDiscreteState(BasicVector_[self._T](x0))
         # the first command comes from the measurements and the reference at the start, so
         # the inner loop steers toward the true R_d from t = 0 (not toward R_d = I)
@@ -225,7 +225,8 @@ def PositionTrackingController_(T):
 
         Keyword arguments: ``body`` (RigidBodyParams: m, g), ``k_x``, ``k_v`` (scalars or
         SPD 3x3), ``k_i`` [1/s^3] (the integral gain: a number, a diagonal or a symmetric
-        positive semi-definite 3x3; 0: no integral action), ``integral_limit`` [m/s^2] (the integral term's bound per axis),
+        positive semi-definite 3x3; 0: no integral action), ``integral_limit`` [m/s^2]
+        (the integral term's bound per axis),
         ``heading`` (v_d), ``heading_mode`` ("fixed" or "velocity"), ``omega_terms``
         (bool), ``period``, ``offset``.
         """
